@@ -1,0 +1,141 @@
+"""The inspected target: its surface mesh and the points of interest (POIs) sampled on it.
+
+Frame: the target body frame, which the co-simulation takes aligned with LVLH and centred on the
+target's centre of mass (the chief is the LVLH origin; DESIGN.md §4). Lengths in metres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+BUILTIN_PREFIX = "builtin:"
+BUILTIN_NAMES = ("satellite", "cube", "sphere")
+
+
+class TargetError(ValueError):
+    """A target mesh that cannot be used: unreadable, empty or not a triangle mesh."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class Pois:
+    """Points of interest on the target surface (paper eq. "information_gain", POIs ``s``).
+
+    Attributes:
+        pos_body_m: (M, 3) positions on the surface, target body frame, metres.
+        normal_body: (M, 3) outward unit normals of the faces the POIs lie on.
+        importance: (M,) importance weights ``phi(s) > 0``.
+        face_index: (M,) index of the mesh face each POI lies on.
+    """
+
+    pos_body_m: np.ndarray
+    normal_body: np.ndarray
+    importance: np.ndarray
+    face_index: np.ndarray
+
+    @property
+    def count(self) -> int:
+        """Number of POIs ``M``."""
+        return int(self.pos_body_m.shape[0])
+
+
+def _box(extents_m: tuple[float, float, float], centre_m: tuple[float, float, float]):
+    """An axis-aligned box mesh of the given extents centred at ``centre_m``."""
+    box = trimesh.creation.box(extents=extents_m)
+    box.apply_translation(centre_m)
+    return box
+
+
+def builtin_satellite() -> trimesh.Trimesh:
+    """The built-in target: a 2 x 2 x 3 m bus with two 5.5 x 2 m solar panels, 14 m span.
+
+    The bus is centred at the origin with its long (3 m) axis along body z; the panels extend
+    along body y on thin booms, leaving a 0.5 m gap on each side (span 2 + 2 x (0.5 + 5.5) = 14 m).
+    Panels are 4 cm thick so that both faces carry POIs and occlude.
+    """
+    parts = [
+        _box((2.0, 2.0, 3.0), (0.0, 0.0, 0.0)),
+        _box((0.1, 0.5, 0.1), (0.0, 1.25, 0.0)),
+        _box((0.1, 0.5, 0.1), (0.0, -1.25, 0.0)),
+        _box((0.04, 5.5, 2.0), (0.0, 4.25, 0.0)),
+        _box((0.04, 5.5, 2.0), (0.0, -4.25, 0.0)),
+    ]
+    return trimesh.util.concatenate(parts)
+
+
+def builtin_mesh(name: str) -> trimesh.Trimesh:
+    """A built-in mesh by name: ``satellite``, ``cube`` (unit cube) or ``sphere`` (1 m radius)."""
+    if name == "satellite":
+        return builtin_satellite()
+    if name == "cube":
+        return trimesh.creation.box(extents=(1.0, 1.0, 1.0))
+    if name == "sphere":
+        return trimesh.creation.icosphere(subdivisions=3, radius=1.0)
+    raise TargetError(f"target.mesh = 'builtin:{name}': unknown built-in, use one of {BUILTIN_NAMES}")
+
+
+def load_mesh(spec: str | Path) -> trimesh.Trimesh:
+    """Load a target mesh from ``builtin:<name>`` or any file trimesh reads (STL, OBJ, PLY, GLB).
+
+    Scenes (GLB, multi-object OBJ) are flattened into one mesh in the scene's frame.
+
+    Raises:
+        TargetError: naming the file when it is unreadable, empty or not a triangle mesh.
+    """
+    text = str(spec)
+    if text.startswith(BUILTIN_PREFIX):
+        return builtin_mesh(text[len(BUILTIN_PREFIX) :])
+    path = Path(text)
+    if not path.is_file():
+        raise TargetError(f"target mesh {path}: no such file")
+    try:
+        loaded = trimesh.load(path, force="mesh")
+    except Exception as exc:  # trimesh raises many types for bad files
+        raise TargetError(f"target mesh {path}: unreadable ({type(exc).__name__}: {exc})") from exc
+    if not isinstance(loaded, trimesh.Trimesh):
+        raise TargetError(f"target mesh {path}: not a triangle mesh ({type(loaded).__name__})")
+    if len(loaded.faces) == 0 or float(loaded.area) <= 0.0:
+        raise TargetError(f"target mesh {path}: empty (no faces with area)")
+    return loaded
+
+
+def sample_pois(
+    mesh: trimesh.Trimesh,
+    n_pois: int,
+    rng: np.random.Generator,
+    importance: str = "uniform",
+) -> Pois:
+    """Sample exactly ``n_pois`` POIs spread evenly over the surface, with normals and weights.
+
+    ``trimesh.sample.sample_surface_even`` rejects points closer than a radius and may return
+    fewer than asked; the shortfall is topped up with area-weighted random samples so the count
+    is exact. Deterministic for a given generator state.
+
+    Args:
+        mesh: the target mesh, body frame.
+        n_pois: number of POIs ``M >= 1``.
+        rng: seeded generator (the only source of randomness).
+        importance: weighting rule for ``phi(s)``; ``"uniform"`` gives ``phi = 1``.
+    """
+    if isinstance(n_pois, bool) or not isinstance(n_pois, int | np.integer) or n_pois < 1:
+        raise ValueError(f"n_pois = {n_pois!r}: must be an integer >= 1")
+    if importance != "uniform":
+        raise ValueError(f"importance = {importance!r}: only 'uniform' is implemented")
+    seed_even, seed_top = rng.integers(0, 2**32 - 1, size=2)
+    points, faces = trimesh.sample.sample_surface_even(mesh, n_pois, seed=int(seed_even))
+    points, faces = np.asarray(points)[:n_pois], np.asarray(faces)[:n_pois]
+    shortfall = n_pois - len(points)
+    if shortfall > 0:
+        extra_pts, extra_faces = trimesh.sample.sample_surface(mesh, shortfall, seed=int(seed_top))
+        points = np.vstack([points.reshape(-1, 3), extra_pts])
+        faces = np.concatenate([faces.astype(np.int64), np.asarray(extra_faces, dtype=np.int64)])
+    faces = faces.astype(np.int64)
+    return Pois(
+        pos_body_m=np.ascontiguousarray(points, dtype=np.float64),
+        normal_body=np.ascontiguousarray(mesh.face_normals[faces], dtype=np.float64),
+        importance=np.ones(n_pois, dtype=np.float64),
+        face_index=faces,
+    )

@@ -1,0 +1,165 @@
+"""Camera model and POI visibility with self-occlusion by ray casting (paper eq. "variance_function").
+
+A POI ``s`` is visible from a camera at ``c`` with unit boresight ``b`` when (DESIGN.md §4):
+  1. in range: ``|s - c| <= max_range_m``;
+  2. in the cone: ``angle(b, s - c) <= fov_half_angle_rad``;
+  3. facing within the incidence limit: ``angle(n(s), c - s) <= max_incidence_rad``;
+  4. not occluded: the segment from ``s`` (offset along its normal) to ``c`` hits no triangle.
+
+Tests 1-3 are cheap and vectorised; only the survivors are ray-cast, all cameras in one embree call
+with the segment length as the ray's far limit (so nothing behind the camera occludes, which
+matters on concave targets). Frames: everything in the target body frame (= LVLH, DESIGN.md §4).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+
+try:  # embree is a hard requirement: trimesh's pure-Python fallback is ~1000x slower.
+    from embreex import rtcore_scene
+    from embreex.mesh_construction import TriangleMesh
+except ImportError as exc:  # pragma: no cover - exercised only on broken installs
+    raise ImportError(
+        "embreex is required for ray-cast visibility (pip install embreex); "
+        "trimesh's pure-Python ray fallback is too slow to use"
+    ) from exc
+
+from inspection.target import Pois
+
+RAY_OFFSET_M = 1.0e-4
+"""Ray origins start this far out along the POI normal so a POI does not hit its own face."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class CameraModel:
+    """A cone camera: half-angle field of view, maximum range, maximum incidence angle.
+
+    Raises ValueError naming the field when a value is out of range.
+    """
+
+    fov_half_angle_rad: float
+    max_range_m: float
+    max_incidence_rad: float
+
+    def __post_init__(self) -> None:
+        _require(
+            0.0 < self.fov_half_angle_rad < math.pi / 2,
+            "fov_half_angle_rad",
+            self.fov_half_angle_rad,
+            "in (0, pi/2): the full field of view must be below 180 deg",
+        )
+        _require(
+            0.0 < self.max_range_m < math.inf, "max_range_m", self.max_range_m, "finite and > 0"
+        )
+        _require(
+            0.0 < self.max_incidence_rad <= math.pi / 2,
+            "max_incidence_rad",
+            self.max_incidence_rad,
+            "in (0, pi/2]",
+        )
+
+
+def _require(ok: bool, name: str, value: object, allowed: str) -> None:
+    """Raise ``ValueError('name = value: must be allowed')`` unless ``ok`` (NaN fails every test)."""
+    if not ok:
+        raise ValueError(f"{name} = {value!r}: must be {allowed}")
+
+
+def check_finite_array(name: str, array: np.ndarray, shape_tail: tuple[int, ...]) -> np.ndarray:
+    """Return ``array`` as float64 with trailing shape ``shape_tail``; raise on NaN/inf or shape."""
+    arr = np.asarray(array, dtype=np.float64)
+    if arr.shape[arr.ndim - len(shape_tail) :] != shape_tail:
+        raise ValueError(f"{name}: shape {arr.shape}, expected (..., {', '.join(map(str, shape_tail))})")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: contains NaN or inf")
+    return arr
+
+
+@dataclass(frozen=True)
+class Visibility:
+    """Result of a visibility query for C cameras and M POIs.
+
+    Attributes:
+        visible: (C, M) bool, POI m visible from camera c.
+        range_m: (C, M) distance camera-POI in metres (computed for every pair).
+    """
+
+    visible: np.ndarray
+    range_m: np.ndarray
+
+
+class VisibilityModel:
+    """Vectorised visibility of a fixed set of POIs on a fixed target mesh.
+
+    Builds the embree scene once; ``query`` is then called per tick with the camera poses.
+    """
+
+    def __init__(self, mesh: trimesh.Trimesh, pois: Pois, camera: CameraModel) -> None:
+        self.camera = camera
+        self.pois = pois
+        self._scene = rtcore_scene.EmbreeScene()
+        TriangleMesh(
+            scene=self._scene,
+            vertices=np.ascontiguousarray(mesh.vertices, dtype=np.float32),
+            indices=np.ascontiguousarray(mesh.faces, dtype=np.int32),
+        )
+        self._origin_m = pois.pos_body_m + RAY_OFFSET_M * pois.normal_body
+        self._cos_fov = math.cos(camera.fov_half_angle_rad)
+        self._cos_inc = math.cos(camera.max_incidence_rad)
+
+    def query(self, pos_m: np.ndarray, boresight: np.ndarray | None) -> Visibility:
+        """Visibility of every POI from C cameras.
+
+        Args:
+            pos_m: (C, 3) or (3,) camera positions, body frame, metres.
+            boresight: (C, 3) or (3,) boresight directions (normalised here), or ``None`` to skip
+                the cone test: "could be seen with some pointing" (used by the pointing policy).
+
+        Returns:
+            Visibility with (C, M) arrays (C = 1 for a single (3,) camera).
+        """
+        pos = check_finite_array("camera position pos_m", pos_m, (3,)).reshape(-1, 3)
+        rel = self.pois.pos_body_m[None, :, :] - pos[:, None, :]  # (C, M, 3) camera -> POI
+        range_m = np.sqrt(np.einsum("cmk,cmk->cm", rel, rel))
+        safe_range = np.maximum(range_m, 1e-12)
+        facing = -np.einsum("cmk,mk->cm", rel, self.pois.normal_body) / safe_range
+        candidate = (range_m <= self.camera.max_range_m) & (facing >= self._cos_inc) & (facing > 0)
+        if boresight is not None:
+            axis = check_finite_array("boresight", boresight, (3,)).reshape(-1, 3)
+            norm = np.linalg.norm(axis, axis=1, keepdims=True)
+            if np.any(norm < 1e-12):
+                raise ValueError("boresight: zero-length direction")
+            in_cone = np.einsum("cmk,ck->cm", rel, axis / norm) >= self._cos_fov * safe_range
+            candidate &= in_cone
+        visible = np.zeros_like(candidate)
+        cam_idx, poi_idx = np.nonzero(candidate)
+        if cam_idx.size:
+            visible[cam_idx, poi_idx] = ~self._occluded(pos[cam_idx], poi_idx)
+        return Visibility(visible=visible, range_m=range_m)
+
+    def _occluded(self, cam_pos_m: np.ndarray, poi_idx: np.ndarray) -> np.ndarray:
+        """Occlusion of the segments POI (offset) -> camera, one embree call with far limits."""
+        origin = self._origin_m[poi_idx]
+        seg = cam_pos_m - origin
+        length = np.linalg.norm(seg, axis=1)
+        direction = seg / length[:, None]
+        hits = self._scene.run(
+            np.ascontiguousarray(origin, dtype=np.float32),
+            np.ascontiguousarray(direction, dtype=np.float32),
+            dists=np.ascontiguousarray(length, dtype=np.float32),
+            query="OCCLUDED",
+        )
+        return np.asarray(hits) != -1
+
+    def cast_rays_any(self, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:
+        """Raw embree occlusion test for arbitrary rays (benchmarks: the physical limit)."""
+        hits = self._scene.run(
+            np.ascontiguousarray(origins, dtype=np.float32),
+            np.ascontiguousarray(directions, dtype=np.float32),
+            query="OCCLUDED",
+        )
+        return np.asarray(hits) != -1
