@@ -255,14 +255,19 @@ def pro_from_state(state_lvlh: ArrayLike, n_rad_s: float, t_s: float) -> Pro:
     x, y, z, vx, _vy, vz = _state_array(state_lvlh, "state_lvlh", single=True)
     n = _positive_scalar(n_rad_s, "n_rad_s")
     nt = n * _finite_scalar(t_s, "t_s")
-    two_pi = 2.0 * math.pi
     return Pro(
         rho_x_m=math.hypot(x, vx / n),
         rho_y_m=float(y - 2.0 * vx / n),
         rho_z_m=math.hypot(z, vz / n),
-        alpha_rad=(math.atan2(x, vx / n) - nt) % two_pi,
-        beta_rad=(math.atan2(z, vz / n) - nt) % two_pi,
+        alpha_rad=_wrap_2pi(math.atan2(x, vx / n) - nt),
+        beta_rad=_wrap_2pi(math.atan2(z, vz / n) - nt),
     )
+
+
+def _wrap_2pi(angle_rad: float) -> float:
+    """``angle`` wrapped to ``[0, 2 pi)`` (``%`` alone can return ``2 pi`` for tiny negatives)."""
+    out = float(angle_rad) % (2.0 * math.pi)
+    return 0.0 if out >= 2.0 * math.pi else out
 
 
 def drift_free_vy_mps(x_m: float | ArrayLike, n_rad_s: float) -> FloatArray | float:
@@ -331,7 +336,9 @@ def default_pros(
         rho = 0.5 * (lo + hi) if count == 1 else lo + (hi - lo) * i / (count - 1)
         alpha = 2.0 * math.pi * i / count
         pros.append(
-            Pro(rho_x_m=rho, rho_y_m=0.0, rho_z_m=rho, alpha_rad=alpha, beta_rad=alpha + math.pi / 2)
+            Pro(
+                rho_x_m=rho, rho_y_m=0.0, rho_z_m=rho, alpha_rad=alpha, beta_rad=alpha + math.pi / 2
+            )
         )
     return tuple(pros)
 
@@ -368,23 +375,47 @@ def circular_chief_state_eci(
     return np.concatenate([r * p_hat, (n * r) * q_hat])
 
 
+def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Cross product over the last axis (``np.cross`` is slow for small arrays)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    c0 = a1 * b2 - a2 * b1
+    out = np.empty(np.shape(c0) + (3,))
+    out[..., 0] = c0
+    out[..., 1] = a2 * b0 - a0 * b2
+    out[..., 2] = a0 * b1 - a1 * b0
+    return out
+
+
 def _lvlh_basis(chief: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Rows-are-axes LVLH matrix ``(..., 3, 3)`` and frame rate ``h / r^2`` ``(...)``."""
+    """Rows-are-axes LVLH matrix ``(..., 3, 3)`` and frame rate ``|h| / |r|^2`` ``(...)``."""
+    if chief.shape == (6,):  # fast path on Python floats for the common single-chief case
+        rx, ry, rz, vx, vy, vz = chief.tolist()
+        hx, hy, hz = ry * vz - rz * vy, rz * vx - rx * vz, rx * vy - ry * vx
+        r2 = rx * rx + ry * ry + rz * rz
+        h_norm = math.sqrt(hx * hx + hy * hy + hz * hz)
+        r_norm = math.sqrt(r2)
+        ax, ay, az = rx / r_norm, ry / r_norm, rz / r_norm
+        cx, cy, cz = hx / h_norm, hy / h_norm, hz / h_norm
+        m1 = np.array(
+            [[ax, ay, az], [cy * az - cz * ay, cz * ax - cx * az, cx * ay - cy * ax], [cx, cy, cz]]
+        )
+        return m1, np.float64(h_norm / r2)
     r = chief[..., :3]
-    v = chief[..., 3:]
-    h = np.cross(r, v)
-    r_norm = np.linalg.norm(r, axis=-1)
-    h_norm = np.linalg.norm(h, axis=-1)
-    x_hat = r / r_norm[..., None]
-    z_hat = h / h_norm[..., None]
-    y_hat = np.cross(z_hat, x_hat)
-    return np.stack([x_hat, y_hat, z_hat], axis=-2), h_norm / r_norm**2
+    h = _cross(r, chief[..., 3:])
+    r2 = np.sum(r * r, axis=-1)
+    h_norm = np.sqrt(np.sum(h * h, axis=-1))
+    m = np.empty(np.shape(r2) + (3, 3))
+    m[..., 0, :] = r / np.sqrt(r2)[..., None]
+    m[..., 2, :] = h / h_norm[..., None]
+    m[..., 1, :] = _cross(m[..., 2, :], m[..., 0, :])
+    return m, h_norm / r2
 
 
 def _chief_array(chief_state_eci: ArrayLike) -> FloatArray:
     chief = _state_array(chief_state_eci, "chief_state_eci")
     r_norm = np.linalg.norm(chief[..., :3], axis=-1)
-    h_norm = np.linalg.norm(np.cross(chief[..., :3], chief[..., 3:]), axis=-1)
+    h_norm = np.linalg.norm(_cross(chief[..., :3], chief[..., 3:]), axis=-1)
     if np.any(r_norm <= 0.0) or np.any(h_norm <= 1e-9 * r_norm * np.linalg.norm(chief[..., 3:])):
         raise ValueError(
             "chief_state_eci must have a non-zero position and a velocity not parallel to it "
@@ -409,31 +440,41 @@ def lvlh_from_eci_matrix(chief_state_eci: ArrayLike) -> FloatArray:
 
 
 def _rel_from_offset(chief: FloatArray, offset: FloatArray) -> FloatArray:
+    """``rho = M dr``, ``rho_dot = M dv - omega x rho`` (no validation)."""
     m, w = _lvlh_basis(chief)
-    rho = np.einsum("...ij,...j->...i", m, offset[..., :3])
-    dv = np.einsum("...ij,...j->...i", m, offset[..., 3:])
-    # rho_dot = M dv - omega x rho, omega = (0, 0, w) in LVLH
-    w = np.asarray(w)[..., None]
-    rho_dot = dv + w * np.stack([rho[..., 1], -rho[..., 0], np.zeros_like(rho[..., 0])], axis=-1)
-    return np.concatenate(np.broadcast_arrays(rho, rho_dot), axis=-1)
+    if chief.ndim == 1:
+        rho = offset[..., :3] @ m.T
+        dv = offset[..., 3:] @ m.T
+        out = np.empty(offset.shape)
+    else:
+        rho = np.einsum("...ij,...j->...i", m, offset[..., :3])
+        dv = np.einsum("...ij,...j->...i", m, offset[..., 3:])
+        out = np.empty(np.broadcast_shapes(rho.shape, dv.shape)[:-1] + (6,))
+    out[..., :3] = rho
+    # omega x rho = w (-rho_y, rho_x, 0) with omega = (0, 0, w) in LVLH
+    out[..., 3] = dv[..., 0] + w * rho[..., 1]
+    out[..., 4] = dv[..., 1] - w * rho[..., 0]
+    out[..., 5] = dv[..., 2]
+    return out
 
 
 def _offset_from_rel(chief: FloatArray, rel: FloatArray) -> FloatArray:
+    """``dr = M^T rho``, ``dv = M^T (rho_dot + omega x rho)`` (no validation)."""
     m, w = _lvlh_basis(chief)
-    w = np.asarray(w)[..., None]
     rho = rel[..., :3]
-    # v_rel_inertial (in LVLH coordinates) = rho_dot + omega x rho
-    v_in = rel[..., 3:] + w * np.stack(
-        [-rho[..., 1], rho[..., 0], np.zeros_like(rho[..., 0])], axis=-1
-    )
+    v_in = np.empty(np.broadcast_shapes(rel.shape[:-1], w.shape) + (3,))
+    v_in[..., 0] = rel[..., 3] - w * rho[..., 1]
+    v_in[..., 1] = rel[..., 4] + w * rho[..., 0]
+    v_in[..., 2] = rel[..., 5]
     dr = np.einsum("...ji,...j->...i", m, rho)
     dv = np.einsum("...ji,...j->...i", m, v_in)
-    return np.concatenate(np.broadcast_arrays(dr, dv), axis=-1)
+    out = np.empty(np.broadcast_shapes(dr.shape, dv.shape)[:-1] + (6,))
+    out[..., :3] = dr
+    out[..., 3:] = dv
+    return out
 
 
-def rel_state_lvlh_from_eci_offset(
-    chief_state_eci: ArrayLike, offset_eci: ArrayLike
-) -> FloatArray:
+def rel_state_lvlh_from_eci_offset(chief_state_eci: ArrayLike, offset_eci: ArrayLike) -> FloatArray:
     """LVLH relative state from the deputy's ECI offset ``deputy - chief``.
 
     ``rho = M dr``, ``rho_dot = M dv - omega x rho`` with ``M`` = :func:`lvlh_from_eci_matrix`
@@ -476,9 +517,7 @@ def eci_offset_from_rel_state_lvlh(
     return _offset_from_rel(chief, rel)
 
 
-def rel_state_lvlh_from_eci(
-    chief_state_eci: ArrayLike, deputy_state_eci: ArrayLike
-) -> FloatArray:
+def rel_state_lvlh_from_eci(chief_state_eci: ArrayLike, deputy_state_eci: ArrayLike) -> FloatArray:
     """LVLH relative state of deputies from ECI states (with the rotating-frame term).
 
     See :func:`rel_state_lvlh_from_eci_offset` for the formula and frame-rate convention.
@@ -495,9 +534,7 @@ def rel_state_lvlh_from_eci(
     return _rel_from_offset(chief, deputy - chief)
 
 
-def deputy_state_eci_from_lvlh(
-    chief_state_eci: ArrayLike, rel_state_lvlh: ArrayLike
-) -> FloatArray:
+def deputy_state_eci_from_lvlh(chief_state_eci: ArrayLike, rel_state_lvlh: ArrayLike) -> FloatArray:
     """ECI state of deputies from LVLH relative states (inverse of
     :func:`rel_state_lvlh_from_eci`).
 
