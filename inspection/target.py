@@ -6,6 +6,7 @@ target's centre of mass (the chief is the LVLH origin; DESIGN.md §4). Lengths i
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -125,7 +126,12 @@ def sample_pois(
     if importance != "uniform":
         raise ValueError(f"importance = {importance!r}: only 'uniform' is implemented")
     seed_even, seed_top = rng.integers(0, 2**32 - 1, size=2)
-    points, faces = trimesh.sample.sample_surface_even(mesh, n_pois, seed=int(seed_even))
+    level = trimesh.util.log.level
+    trimesh.util.log.setLevel(logging.ERROR)  # the shortfall warning is handled below
+    try:
+        points, faces = trimesh.sample.sample_surface_even(mesh, n_pois, seed=int(seed_even))
+    finally:
+        trimesh.util.log.setLevel(level)
     points, faces = np.asarray(points)[:n_pois], np.asarray(faces)[:n_pois]
     shortfall = n_pois - len(points)
     if shortfall > 0:

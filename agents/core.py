@@ -1,0 +1,278 @@
+"""One observer's onboard software as a sans-I/O state machine (DESIGN.md §1, §4, §5).
+
+Each tick ``k`` the core needs two inputs: its sensor frame (from the spacecraft's own sensors)
+and its radio receive bundle (from the comms proxy). ``step()`` then, in this order:
+
+1. applies received radio packets: information shares are fused (max per source), acks prune the
+   store-and-forward outbox;
+2. at a consensus epoch (every ``consensus_interval_s``) freezes ``psi = V^2`` from its map;
+3. accounts the camera measurement: ``dI = dt / sigma`` per POI seen, added to its map and to its
+   contribution ``H_i = sum phi psi dI`` (paper eq. "decomposed_cost");
+4. picks the next pointing target: max ``phi V`` among POIs visible from its navigation position;
+5. every ``report_interval_s`` files a cumulative report; transmits the outbox when it believes
+   the ground is in range (its navigation position within ``comms.radius_m`` of the ground
+   antenna) -- at report ticks and on re-entering range (store-and-forward);
+6. at a consensus epoch broadcasts its information map to every agent and the ground.
+
+It returns the messages to publish: its radio ``TxBundle`` (always one per tick, maybe empty) and
+its ``Actuation`` (the pointing command, also its barrier signal), in that order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from comms import keys
+from comms.schema import (
+    Ack,
+    Actuation,
+    InfoShare,
+    Message,
+    Packet,
+    Report,
+    RxBundle,
+    SensorFrame,
+    Stop,
+    TxBundle,
+)
+from inspection.infomap import ContributionTracker, InformationMap
+from inspection.pointing import pointing_command
+from inspection.world import World
+
+MAX_OUTBOX = 256
+"""Reports kept for store-and-forward; the oldest are dropped beyond this (cumulative values make
+the newest one enough to cover a gap, at coarser resolution)."""
+
+
+@dataclass
+class _TickInputs:
+    sensor: SensorFrame | None = None
+    rx: RxBundle | None = None
+
+
+@dataclass
+class AgentStats:
+    """Counters for the summary."""
+
+    reports_filed: int = 0
+    report_transmissions: int = 0
+    shares_sent: int = 0
+    shares_fused: int = 0
+    acks_received: int = 0
+    rejected: dict[str, int] = field(default_factory=dict)
+
+
+class AgentCore:
+    """Onboard software of agent ``agent_id``.
+
+    Args:
+        scenario: the public scenario (no fault plan).
+        world: the shared model built from it.
+        agent_id: this agent's id.
+    """
+
+    def __init__(self, scenario, world: World, agent_id: int) -> None:
+        self.agent_id = agent_id
+        self.node = keys.agent_node(agent_id)
+        self.world = world
+        self.dt_s = scenario.time.dt_s
+        self.n_agents = scenario.agents.count
+        self.report_every = round(scenario.fdir.report_interval_s / self.dt_s)
+        self.consensus_every = round(scenario.fdir.consensus_interval_s / self.dt_s)
+        self.comms_radius_m = scenario.comms.radius_m
+        self.map = InformationMap(world.pois.importance, scenario.target.prior_variance, self.n_agents)
+        self.tracker = ContributionTracker(world.pois.importance, self.map.information)
+        self.reported_h_i = 0.0
+        self.n_obs = 0
+        self.gain_sum = 0.0
+        self.range_sum_m = 0.0
+        self.outbox: dict[int, Report] = {}
+        self.next_report_seq = 1
+        self.share_seq = 0
+        self.believed_in_range = False
+        self.tick = 0
+        self.stopped = False
+        self.stats = AgentStats()
+        self._inputs: dict[int, _TickInputs] = {}
+        self.events: list[dict] = []
+        self.telemetry: list[tuple] = []
+
+    # ------------------------------------------------------------------ inputs
+    def subscriptions(self) -> list[tuple]:
+        """Logical topics this core consumes."""
+        return [("sensor", self.agent_id), ("rx", self.node), ("control",)]
+
+    def accept(self, msg: Message) -> None:
+        """Buffer one decoded input message for its tick."""
+        if isinstance(msg, Stop):
+            self.stopped = True
+            return
+        if isinstance(msg, SensorFrame) and msg.agent == self.agent_id and msg.tick >= self.tick:
+            self._inputs.setdefault(msg.tick, _TickInputs()).sensor = msg
+        elif isinstance(msg, RxBundle) and msg.dst == self.node and msg.tick >= self.tick:
+            self._inputs.setdefault(msg.tick, _TickInputs()).rx = msg
+        else:
+            self.reject("unexpected_message")
+
+    def reject(self, reason: str) -> None:
+        """Count an input rejected by the shell or by ``accept``."""
+        self.stats.rejected[reason] = self.stats.rejected.get(reason, 0) + 1
+
+    def ready(self) -> bool:
+        """True when both inputs of the current tick are here."""
+        inp = self._inputs.get(self.tick)
+        return inp is not None and inp.sensor is not None and inp.rx is not None
+
+    # ------------------------------------------------------------------ tick
+    def step(self) -> list[tuple[tuple, Message]]:
+        """Run the current tick (requires ``ready()``); returns ``(topic, message)`` to publish."""
+        inp = self._inputs.pop(self.tick)
+        sensor, rx = inp.sensor, inp.rx
+        assert sensor is not None and rx is not None
+        k, t_ns = self.tick, sensor.t_ns
+        self._apply_radio(rx)
+        if k % self.consensus_every == 0 and k > 0:
+            self.tracker.new_epoch(self.map.information)
+        self._account_measurement(sensor)
+        command, target = self._pointing(sensor)
+        packets: list[Packet] = []
+        if sensor.tx_enabled:
+            packets += self._reports(sensor, target, k, t_ns)
+            if k % self.consensus_every == 0 and k > 0:
+                packets += self._shares(t_ns)
+        elif k % self.report_every == 0 and k > 0:
+            self._file_report(sensor, target, t_ns)  # files, but the transmitter is dead
+        self.telemetry.append(("h_i", t_ns, self.tracker.h_i, self.reported_h_i))
+        self.tick += 1
+        tx = TxBundle(src=self.node, seq=k, t_ns=t_ns, tick=k, packets=tuple(packets))
+        act = Actuation(
+            src=self.node,
+            seq=k,
+            t_ns=t_ns,
+            tick=k,
+            agent=self.agent_id,
+            boresight_cmd_lvlh=tuple(float(v) for v in command),
+            target_poi=int(target),
+        )
+        return [(("agent_tx", self.agent_id), tx), (("act", self.agent_id), act)]
+
+    def _apply_radio(self, rx: RxBundle) -> None:
+        for packet in sorted(rx.packets, key=lambda p: (p.src, p.payload.KIND, p.payload.seq)):
+            payload = packet.payload
+            if isinstance(payload, InfoShare):
+                self.stats.shares_fused += self.map.fuse(
+                    tuple(s for s in payload.sources if s != self.agent_id),
+                    np.array(
+                        [r for s, r in zip(payload.sources, payload.gains, strict=True)
+                         if s != self.agent_id]
+                    ).reshape(-1, self.map.gains.shape[1]),
+                )
+            elif isinstance(payload, Ack) and payload.agent == self.agent_id:
+                self.stats.acks_received += 1
+                for seq in payload.acked:
+                    self.outbox.pop(seq, None)
+            else:
+                self.reject("unexpected_packet")
+
+    def _account_measurement(self, sensor: SensorFrame) -> None:
+        n_pois = self.world.pois.count
+        idx = sensor.poi_idx
+        if idx.size and idx.max() >= n_pois:
+            self.reject("poi_index_out_of_range")
+            return
+        delta = np.zeros(n_pois)
+        np.add.at(delta, idx, sensor.dt_s / sensor.sigma)
+        self.map.add(self.agent_id, delta)
+        inc = self.tracker.add(delta)
+        self.reported_h_i += sensor.report_gain * inc
+        self.n_obs += int(idx.size)
+        self.gain_sum += float(delta.sum())
+        self.range_sum_m += float(sensor.range_m.sum())
+
+    def _pointing(self, sensor: SensorFrame) -> tuple[np.ndarray, int]:
+        pos = np.asarray(sensor.nav_pos_lvlh_m)[None, :]
+        candidates = self.world.visibility.query(pos, None).visible
+        command, target = pointing_command(
+            pos,
+            self.world.pois.importance,
+            self.map.variance(),
+            candidates,
+            self.world.pois.pos_body_m,
+        )
+        return command[0], int(target[0])
+
+    def _file_report(self, sensor: SensorFrame, target: int, t_ns: int) -> Report:
+        report = Report(
+            src=self.node,
+            seq=self.next_report_seq,
+            t_ns=t_ns,
+            agent=self.agent_id,
+            h_i=self.reported_h_i,
+            n_obs=self.n_obs,
+            gain_sum=self.gain_sum,
+            range_sum_m=self.range_sum_m,
+            nav_pos_lvlh_m=sensor.nav_pos_lvlh_m,
+            nav_vel_lvlh_mps=sensor.nav_vel_lvlh_mps,
+            boresight_lvlh=sensor.boresight_lvlh,
+            target_poi=target,
+            epoch=self.tracker.epoch,
+        )
+        self.next_report_seq += 1
+        self.outbox[report.seq] = report
+        while len(self.outbox) > MAX_OUTBOX:
+            self.outbox.pop(min(self.outbox))
+        self.stats.reports_filed += 1
+        return report
+
+    def _reports(self, sensor: SensorFrame, target: int, k: int, t_ns: int) -> list[Packet]:
+        report_tick = k % self.report_every == 0 and k > 0
+        if report_tick:
+            self._file_report(sensor, target, t_ns)
+        rel = np.asarray(sensor.nav_pos_lvlh_m) - self.world.ground_pos_lvlh_m
+        in_range = bool(np.linalg.norm(rel) <= self.comms_radius_m)
+        reentered = in_range and not self.believed_in_range
+        self.believed_in_range = in_range
+        if not (in_range and self.outbox and (report_tick or reentered)):
+            return []
+        self.stats.report_transmissions += len(self.outbox)
+        return [
+            Packet(src=self.node, dst=keys.GROUND, payload=self.outbox[seq])
+            for seq in sorted(self.outbox)
+        ]
+
+    def _shares(self, t_ns: int) -> list[Packet]:
+        self.share_seq += 1
+        sources = tuple(range(self.n_agents))
+        share = InfoShare(
+            src=self.node,
+            seq=self.share_seq,
+            t_ns=t_ns,
+            agent=self.agent_id,
+            sources=sources,
+            gains=self.map.gains.copy(),
+        )
+        self.stats.shares_sent += 1
+        return [
+            Packet(src=self.node, dst="*", payload=share),
+            Packet(src=self.node, dst=keys.GROUND, payload=share),
+        ]
+
+    # ------------------------------------------------------------------ outputs
+    def summary(self) -> dict:
+        """Summary fragment of this agent (merged by the launcher)."""
+        return {
+            "node": self.node,
+            "agent": self.agent_id,
+            "ticks": self.tick,
+            "h_i": self.tracker.h_i,
+            "reported_h_i": self.reported_h_i,
+            "reports_sent": self.stats.reports_filed,
+            "report_transmissions": self.stats.report_transmissions,
+            "shares_sent": self.stats.shares_sent,
+            "shares_fused": self.stats.shares_fused,
+            "acks_received": self.stats.acks_received,
+            "outbox_left": len(self.outbox),
+            "rejected": dict(sorted(self.stats.rejected.items())),
+        }

@@ -1,0 +1,172 @@
+"""The comms proxy as a sans-I/O state machine: the only bridge between transmit and receive.
+
+Tick ``k`` needs the sim's ``Clock(k)`` (which agents are live), the ``Truth(k-1)`` positions and
+the ``TxBundle(k-1)`` of every live agent and of the ground. It then steps the link model with the
+positions at send time ``t_{k-1}``, passes every transmitted packet through it, and publishes one
+``RxBundle(k)`` per live receiver (possibly empty: receivers wait for it) and ``Done(k)``.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+
+import numpy as np
+
+from comms import keys
+from comms.linkmodel import LinkModel
+from comms.schema import Clock, Done, Message, Packet, RxBundle, Stop, Truth, TxBundle
+
+
+class CommsCore:
+    """Comm-model proxy for a scenario (public part) and the comms component seed."""
+
+    def __init__(self, scenario, seed: np.random.SeedSequence, ground_pos_lvlh_m: np.ndarray) -> None:
+        self.n_agents = scenario.agents.count
+        self.agent_nodes = tuple(keys.agent_node(i) for i in range(self.n_agents))
+        self.nodes = (*self.agent_nodes, keys.GROUND)
+        self.model = LinkModel(
+            self.nodes,
+            radius_m=scenario.comms.radius_m,
+            drop_probability=scenario.comms.drop_probability,
+            burst_p_enter=scenario.comms.burst_p_enter,
+            burst_p_exit=scenario.comms.burst_p_exit,
+            latency_ticks=scenario.comms.latency_ticks,
+            seed=seed,
+        )
+        self.ground_pos = np.asarray(ground_pos_lvlh_m, dtype=np.float64)
+        self.tick = 0
+        self.stopped = False
+        self._clock: dict[int, Clock] = {}
+        self._truth: dict[int, Truth] = {}
+        self._tx: dict[int, dict[str, TxBundle]] = defaultdict(dict)
+        self._pending: dict[int, dict[str, list[Packet]]] = defaultdict(lambda: defaultdict(list))
+        self.rejected: dict[str, int] = {}
+        self.events: list[dict] = []
+        self.telemetry: list[tuple] = []
+
+    def subscriptions(self) -> list[tuple]:
+        """Logical topics this core consumes."""
+        return [
+            ("clock",),
+            ("truth",),
+            *[("agent_tx", i) for i in range(self.n_agents)],
+            ("ground_tx",),
+            ("control",),
+        ]
+
+    def reject(self, reason: str) -> None:
+        """Count a rejected input."""
+        self.rejected[reason] = self.rejected.get(reason, 0) + 1
+
+    def accept(self, msg: Message) -> None:
+        """Buffer one decoded input."""
+        if isinstance(msg, Stop):
+            self.stopped = True
+        elif isinstance(msg, Clock) and msg.src == keys.SIM:
+            if msg.tick >= self.tick:
+                self._clock[msg.tick] = msg
+        elif isinstance(msg, Truth) and msg.src == keys.SIM:
+            if msg.tick >= self.tick - 1:
+                self._truth[msg.tick] = msg
+        elif isinstance(msg, TxBundle) and msg.src in self.nodes:
+            if msg.tick < self.tick - 1 or msg.src in self._tx[msg.tick]:
+                self.reject("stale_or_duplicate_bundle")
+                return
+            if any(p.src != msg.src for p in msg.packets):
+                self.reject("forged_source")
+                msg = TxBundle(
+                    src=msg.src,
+                    seq=msg.seq,
+                    t_ns=msg.t_ns,
+                    tick=msg.tick,
+                    packets=tuple(p for p in msg.packets if p.src == msg.src),
+                )
+            self._tx[msg.tick][msg.src] = msg
+        else:
+            self.reject("unexpected_message")
+
+    def _senders(self, clock: Clock) -> tuple[str, ...]:
+        return (*(keys.agent_node(i) for i in clock.live_agents), keys.GROUND)
+
+    def ready(self) -> bool:
+        """True when the clock, the previous truth and every live sender's bundle are here."""
+        clock = self._clock.get(self.tick)
+        if clock is None:
+            return False
+        if self.tick == 0:
+            return True
+        prev = self.tick - 1
+        if prev not in self._truth:
+            return False
+        got = self._tx.get(prev, {})
+        return all(node in got for node in self._senders(clock))
+
+    def missing(self) -> list[str]:
+        """Senders whose bundle for the previous tick has not arrived (for timeouts)."""
+        clock = self._clock.get(self.tick)
+        if clock is None or self.tick == 0:
+            return []
+        got = self._tx.get(self.tick - 1, {})
+        return [n for n in self._senders(clock) if n not in got]
+
+    def step(self, *, force: bool = False) -> list[tuple[tuple, Message]]:
+        """Run the current tick; ``force`` proceeds with missing bundles treated as empty."""
+        k = self.tick
+        clock = self._clock.pop(k)
+        if k > 0:
+            self._transmit(k, clock, force)
+        out: list[tuple[tuple, Message]] = []
+        due = self._pending.pop(k, {})
+        receivers = (*(keys.agent_node(i) for i in clock.live_agents), keys.GROUND)
+        for node in self.nodes:
+            for packet in due.get(node, []):
+                self.model.delivered(packet.src, node)
+            if node in receivers:
+                packets = tuple(due.get(node, []))
+                rx = RxBundle(src=keys.COMMS, seq=k, t_ns=clock.t_ns, tick=k, dst=node, packets=packets)
+                out.append((("rx", node), rx))
+        out.append((("done", keys.COMMS), Done(src=keys.COMMS, seq=k, t_ns=clock.t_ns, tick=k)))
+        self.tick += 1
+        return out
+
+    def _transmit(self, k: int, clock: Clock, force: bool) -> None:
+        prev = k - 1
+        truth = self._truth.pop(prev)
+        self._truth = {t: m for t, m in self._truth.items() if t >= prev}
+        pos = {keys.agent_node(a): truth.pos_lvlh_m[j] for j, a in enumerate(truth.agent_ids)}
+        pos[keys.GROUND] = self.ground_pos
+        for (src, dst), up in self.model.step(pos):
+            self.events.append(
+                {"t_ns": truth.t_ns, "kind": "link_up" if up else "link_down", "link": f"{src}->{dst}"}
+            )
+        bundles = self._tx.pop(prev, {})
+        if force:
+            for node in self._senders(clock):
+                if node not in bundles:
+                    self.events.append({"t_ns": truth.t_ns, "kind": "bundle_missing", "node": node})
+        deliver_at = k + self.model.latency_ticks
+        for sender in self.nodes:
+            bundle = bundles.get(sender)
+            if bundle is None:
+                continue
+            for packet in bundle.packets:
+                targets = (
+                    [n for n in self.agent_nodes if n != sender] if packet.dst == "*" else [packet.dst]
+                )
+                for dst in targets:
+                    if dst not in self.nodes or dst == sender:
+                        self.reject("bad_destination")
+                        continue
+                    if self.model.transmit(sender, dst) == "delivered":
+                        self._pending[deliver_at][dst].append(Packet(src=sender, dst=dst, payload=packet.payload))
+        self.telemetry.append(("links", truth.t_ns, dict(self.model.range_m)))
+
+    def summary(self) -> dict:
+        """Summary fragment: totals and per-link counters."""
+        return {
+            "node": keys.COMMS,
+            "ticks": self.tick,
+            "totals": self.model.totals(),
+            "per_link": self.model.per_link(),
+            "rejected": dict(sorted(self.rejected.items())),
+        }

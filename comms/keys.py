@@ -1,0 +1,131 @@
+"""Every Zenoh key expression of the co-simulation, namespaced by run id (DESIGN.md §2).
+
+Layout (``<run>`` is the run id, ``<i>`` an agent id):
+
+==============================  ===========  ===========================  ======================
+key                             publisher    subscriber(s)                message kind(s)
+==============================  ===========  ===========================  ======================
+fdir/<run>/sim/clock            sim          comms                        clock
+fdir/<run>/sim/truth            sim          comms                        truth
+fdir/<run>/sim/sensor/<i>       sim          agent i                      sensor
+fdir/<run>/agent/<i>/act        agent i      sim                          actuation
+fdir/<run>/agent/<i>/tx         agent i      comms                        tx_bundle
+fdir/<run>/ground/tx            ground       comms                        tx_bundle
+fdir/<run>/rx/<node>            comms        the node (agent i, ground)   rx_bundle
+fdir/<run>/done/<node>          comms/ground sim                          done
+fdir/<run>/control              sim          every node                   stop
+fdir/<run>/alive/<node>         every node   sim (liveliness tokens)      -
+==============================  ===========  ===========================  ======================
+
+Agents publish only on their own ``agent/<i>/...`` keys; only the comms proxy publishes ``rx/...``:
+the comms proxy is the one bridge between what is transmitted and what is received.
+"""
+
+from __future__ import annotations
+
+import re
+
+_RUN_ID = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
+
+SIM = "sim"
+COMMS = "comms"
+GROUND = "ground"
+
+
+def agent_node(agent_id: int) -> str:
+    """Node name of agent ``agent_id``: ``agent-<i>`` (used in keys, events and part files)."""
+    return f"agent-{agent_id}"
+
+
+def check_run_id(run_id: str) -> str:
+    """Return ``run_id`` if it is a safe key chunk (letters, digits, ``_``, ``-``), else raise."""
+    if not _RUN_ID.match(run_id):
+        raise ValueError(f"run id {run_id!r}: use 1-64 letters, digits, '_' or '-'")
+    return run_id
+
+
+def _root(run_id: str) -> str:
+    return f"fdir/{check_run_id(run_id)}"
+
+
+def clock(run_id: str) -> str:
+    """Tick announcements from the sim (clock master) to the comms proxy."""
+    return f"{_root(run_id)}/sim/clock"
+
+
+def truth(run_id: str) -> str:
+    """Truth positions from the sim (for the link model's ranges)."""
+    return f"{_root(run_id)}/sim/truth"
+
+
+def sensor(run_id: str, agent_id: int) -> str:
+    """Agent ``agent_id``'s onboard sensor frame (navigation solution, camera measurement)."""
+    return f"{_root(run_id)}/sim/sensor/{agent_id}"
+
+
+def actuation(run_id: str, agent_id: int) -> str:
+    """Agent ``agent_id``'s actuator commands to the sim (pointing); its barrier signal too."""
+    return f"{_root(run_id)}/agent/{agent_id}/act"
+
+
+def agent_tx(run_id: str, agent_id: int) -> str:
+    """What agent ``agent_id`` transmits over the radio (to the comms proxy)."""
+    return f"{_root(run_id)}/agent/{agent_id}/tx"
+
+
+def ground_tx(run_id: str) -> str:
+    """What the ground transmits (to the comms proxy)."""
+    return f"{_root(run_id)}/ground/tx"
+
+
+def rx(run_id: str, node: str) -> str:
+    """What ``node`` receives over the radio (published by the comms proxy only)."""
+    return f"{_root(run_id)}/rx/{node}"
+
+
+def done(run_id: str, node: str) -> str:
+    """Barrier signal of a non-agent node (comms, ground) to the sim."""
+    return f"{_root(run_id)}/done/{node}"
+
+
+def control(run_id: str) -> str:
+    """Run control from the sim to every node (stop)."""
+    return f"{_root(run_id)}/control"
+
+
+def alive(run_id: str, node: str) -> str:
+    """Liveliness token of ``node`` (infrastructure only: FDIR never sees it)."""
+    return f"{_root(run_id)}/alive/{node}"
+
+
+def alive_all(run_id: str) -> str:
+    """Key expression matching every node's liveliness token."""
+    return f"{_root(run_id)}/alive/*"
+
+
+def node_from_alive_key(key: str) -> str:
+    """The node name at the end of a liveliness key."""
+    return key.rsplit("/", 1)[-1]
+
+
+def topic_key(run_id: str, topic: tuple) -> str:
+    """The key of a core's logical topic, e.g. ``("sensor", 3)`` or ``("rx", "ground")``.
+
+    Cores speak in topics (transport-free); the process shells and the in-process harness map them
+    to keys (or route them directly) with this one table.
+    """
+    name, *args = topic
+    builders = {
+        "clock": clock,
+        "truth": truth,
+        "sensor": sensor,
+        "act": actuation,
+        "agent_tx": agent_tx,
+        "ground_tx": ground_tx,
+        "rx": rx,
+        "done": done,
+        "control": control,
+    }
+    if name not in builders:
+        raise ValueError(f"unknown topic {topic!r}")
+    return builders[name](run_id, *args)

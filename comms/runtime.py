@@ -1,0 +1,151 @@
+"""Process runtime shared by every node shell: part files and the lockstep node loop.
+
+A node process owns one core (``on_tick``-style state machine) and one ``Bus``. The loop drains the
+bus inbox, decodes each sample (a malformed one is counted by reason and logged once per source
+and reason, never raised), hands it to the core, and publishes whatever ``core.step()`` returns as
+soon as ``core.ready()``. Outputs of a node go to ``<out>/parts/<node>.*`` and are merged by the
+launcher (``events.jsonl``, ``summary.json``, ``recording.rrd``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from comms import keys
+from comms.schema import SchemaError, decode, encode
+
+
+def json_safe(value: Any) -> Any:
+    """Replace non-finite floats by None (strict JSON), recursively."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    return value
+
+
+def write_json_atomic(path: Path, obj: Any) -> None:
+    """Write JSON to ``path`` via a temp file and rename (a crash never leaves half a file)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    with os.fdopen(fd, "w") as fh:
+        json.dump(json_safe(obj), fh, indent=2, sort_keys=True, allow_nan=False)
+        fh.write("\n")
+    os.replace(tmp, path)
+
+
+class PartWriter:
+    """Writes one node's part files under ``<out>/parts``: events (appended) and summary."""
+
+    def __init__(self, out_dir: Path, node: str) -> None:
+        self.dir = Path(out_dir) / "parts"
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.node = node
+        self._events = open(self.dir / f"{node}.events.jsonl", "w")  # noqa: SIM115
+
+    def events(self, events: list[dict]) -> None:
+        """Append events (each gets ``node`` and ``t_s``)."""
+        for ev in events:
+            row = {"node": self.node, "t_s": ev["t_ns"] / 1e9, **ev}
+            self._events.write(json.dumps(json_safe(row), sort_keys=True, allow_nan=False) + "\n")
+        if events:
+            self._events.flush()
+
+    def summary(self, summary: dict) -> None:
+        """Write the node's summary fragment atomically."""
+        write_json_atomic(self.dir / f"{self.node}.summary.json", summary)
+
+    def close(self) -> None:
+        """Flush and close the events file."""
+        self._events.close()
+
+
+class RateLimitedLog:
+    """Logs each (source, reason) once, then counts silently (no traceback per message)."""
+
+    def __init__(self, node: str) -> None:
+        self.node = node
+        self.seen: set[tuple[str, str]] = set()
+
+    def __call__(self, source: str, reason: str, detail: str) -> None:
+        """Log the first occurrence of ``reason`` from ``source``."""
+        if (source, reason) not in self.seen:
+            self.seen.add((source, reason))
+            print(f"[{self.node}] rejected message from {source}: {reason} ({detail}); "
+                  "further ones are counted silently", file=sys.stderr)
+
+
+def route(core, bus, run_id: str, outputs: list[tuple[tuple, Any]]) -> None:
+    """Publish a core's outputs on their keys."""
+    for topic, msg in outputs:
+        bus.put(keys.topic_key(run_id, topic), encode(msg))
+
+
+def accept_sample(core, key: str, payload: bytes, log: RateLimitedLog) -> None:
+    """Decode one sample and hand it to the core; malformed input is counted, never raised."""
+    try:
+        msg = decode(payload)
+    except SchemaError as exc:
+        core.reject(exc.reason)
+        log(key, exc.reason, str(exc))
+        return
+    core.accept(msg)
+
+
+def node_loop(
+    core,
+    bus,
+    run_id: str,
+    writer: PartWriter,
+    viz=None,
+    *,
+    idle_timeout_s: float = 60.0,
+) -> int:
+    """Run a non-sim node until the sim's ``Stop`` (exit code 0) or an idle timeout (exit 3).
+
+    ``idle_timeout_s`` bounds how long the node waits with nothing arriving (the sim died).
+    """
+    log = RateLimitedLog(writer.node)
+    last = time.monotonic()
+    code = 0
+    while not core.stopped:
+        event = bus.get(timeout_s=1.0)
+        if event is None:
+            if time.monotonic() - last > idle_timeout_s:
+                print(f"[{writer.node}] nothing received for {idle_timeout_s:.0f} s: "
+                      "the sim is gone; stopping", file=sys.stderr)
+                code = 3
+                break
+            continue
+        last = time.monotonic()
+        if event.kind != "sample":
+            continue
+        accept_sample(core, event.key, event.payload, log)
+        while core.ready() and not core.stopped:
+            route(core, bus, run_id, core.step())
+            flush_core(core, writer, viz)
+    flush_core(core, writer, viz)
+    writer.summary(core.summary())
+    writer.close()
+    if viz is not None:
+        viz.close()
+    return code
+
+
+def flush_core(core, writer: PartWriter, viz) -> None:
+    """Move a core's pending events to the part file and its telemetry to the recording."""
+    if core.events:
+        writer.events(core.events)
+        core.events.clear()
+    if viz is not None and core.telemetry:
+        viz.consume(core.telemetry)
+    core.telemetry.clear()

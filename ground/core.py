@@ -1,0 +1,193 @@
+"""The ground agent as a sans-I/O state machine: receives reports and maps, acks, runs a detector.
+
+Tick ``k`` needs one input, the comms proxy's ``RxBundle(k)``. Reports are cumulative with
+per-agent sequence numbers, so:
+
+* a duplicate (same seq again, e.g. a store-and-forward resend) changes nothing;
+* a late report (seq below the newest held) is stored in order and only refines the history;
+* a gap (seq jumps) only coarsens the window between the two reports held.
+
+Every report received is acked back to its agent (store-and-forward pruning). Information shares
+are fused by elementwise maximum per source. The FDIR algorithm sits behind ``Detector``: this
+module's ``RecordingDetector`` only records (no alarms); the FDIR issue supplies the real one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+from comms import keys
+from comms.schema import Ack, Done, InfoShare, Message, Packet, Report, RxBundle, Stop, TxBundle
+from inspection.infomap import InformationMap
+from inspection.world import World
+
+
+@dataclass
+class AgentRecord:
+    """Everything the ground holds about one agent (only what came through the comm model)."""
+
+    reports: dict[int, Report] = field(default_factory=dict)
+    duplicates: int = 0
+    late: int = 0
+    gaps: int = 0
+    last_rx_tick: int | None = None
+
+    @property
+    def newest(self) -> Report | None:
+        """The report with the highest sequence number."""
+        return self.reports[max(self.reports)] if self.reports else None
+
+
+class Detector(Protocol):
+    """FDIR algorithm interface: called with each new report and once per tick.
+
+    Implementations return alarm events (dicts with at least ``kind``, ``agent``, ``t_ns``).
+    """
+
+    def on_report(self, agent: int, report: Report, record: AgentRecord, ground: GroundCore) -> list[dict]:
+        """A new (not duplicate) report from ``agent``."""
+        ...
+
+    def on_tick(self, tick: int, t_ns: int, ground: GroundCore) -> list[dict]:
+        """End of a ground tick."""
+        ...
+
+    def summary(self) -> dict:
+        """Per-agent alarms and detector state for the summary."""
+        ...
+
+
+class RecordingDetector:
+    """Records only; raises no alarms (placeholder until the FDIR core is plugged in)."""
+
+    def on_report(self, agent: int, report: Report, record: AgentRecord, ground: GroundCore) -> list[dict]:
+        """No detection."""
+        return []
+
+    def on_tick(self, tick: int, t_ns: int, ground: GroundCore) -> list[dict]:
+        """No detection."""
+        return []
+
+    def summary(self) -> dict:
+        """No alarms."""
+        return {"alarms": {}}
+
+
+class GroundCore:
+    """Central ground agent."""
+
+    def __init__(self, scenario, world: World, detector: Detector | None = None) -> None:
+        self.scenario = scenario
+        self.world = world
+        self.n_agents = scenario.agents.count
+        self.dt_s = scenario.time.dt_s
+        self.map = InformationMap(world.pois.importance, scenario.target.prior_variance, self.n_agents)
+        self.records = [AgentRecord() for _ in range(self.n_agents)]
+        self.detector: Detector = detector or RecordingDetector()
+        self.tick = 0
+        self.stopped = False
+        self.ack_seq = 0
+        self._rx: dict[int, RxBundle] = {}
+        self.rejected: dict[str, int] = {}
+        self.events: list[dict] = []
+        self.telemetry: list[tuple] = []
+
+    def subscriptions(self) -> list[tuple]:
+        """Logical topics this core consumes."""
+        return [("rx", keys.GROUND), ("control",)]
+
+    def reject(self, reason: str) -> None:
+        """Count a rejected input."""
+        self.rejected[reason] = self.rejected.get(reason, 0) + 1
+
+    def accept(self, msg: Message) -> None:
+        """Buffer one decoded input."""
+        if isinstance(msg, Stop):
+            self.stopped = True
+        elif isinstance(msg, RxBundle) and msg.dst == keys.GROUND and msg.src == keys.COMMS:
+            if msg.tick >= self.tick and msg.tick not in self._rx:
+                self._rx[msg.tick] = msg
+            else:
+                self.reject("stale_or_duplicate_bundle")
+        else:
+            self.reject("unexpected_message")
+
+    def ready(self) -> bool:
+        """True when this tick's receive bundle is here."""
+        return self.tick in self._rx
+
+    def step(self) -> list[tuple[tuple, Message]]:
+        """Run the current tick."""
+        k = self.tick
+        rx = self._rx.pop(k)
+        acks: dict[int, list[int]] = {}
+        for packet in sorted(rx.packets, key=lambda p: (p.src, p.payload.KIND, p.payload.seq)):
+            self._receive(packet, k, rx.t_ns, acks)
+        self.events += self.detector.on_tick(k, rx.t_ns, self)
+        packets = []
+        for agent in sorted(acks):
+            self.ack_seq += 1
+            ack = Ack(src=keys.GROUND, seq=self.ack_seq, t_ns=rx.t_ns, agent=agent, acked=tuple(sorted(acks[agent])))
+            packets.append(Packet(src=keys.GROUND, dst=keys.agent_node(agent), payload=ack))
+        self.telemetry.append(("h_ground", rx.t_ns, self.map.cost()))
+        self.tick += 1
+        tx = TxBundle(src=keys.GROUND, seq=k, t_ns=rx.t_ns, tick=k, packets=tuple(packets))
+        return [(("ground_tx",), tx), (("done", keys.GROUND), Done(src=keys.GROUND, seq=k, t_ns=rx.t_ns, tick=k))]
+
+    def _receive(self, packet: Packet, k: int, t_ns: int, acks: dict[int, list[int]]) -> None:
+        payload = packet.payload
+        agent = getattr(payload, "agent", -1)
+        if not 0 <= agent < self.n_agents or packet.src != keys.agent_node(agent):
+            self.reject("forged_source")
+            return
+        if isinstance(payload, InfoShare):
+            self.map.fuse(payload.sources, payload.gains)
+            return
+        if not isinstance(payload, Report):
+            self.reject("unexpected_packet")
+            return
+        acks.setdefault(agent, []).append(payload.seq)
+        record = self.records[agent]
+        record.last_rx_tick = k
+        if payload.seq in record.reports:
+            record.duplicates += 1
+            return
+        newest = max(record.reports) if record.reports else 0
+        kind = "report_received"
+        if payload.seq < newest:
+            record.late += 1
+            kind = "report_late"
+        elif payload.seq > newest + 1:
+            record.gaps += 1
+            self.events.append(
+                {"t_ns": t_ns, "kind": "report_gap", "agent": agent, "from_seq": newest,
+                 "to_seq": payload.seq}
+            )
+        record.reports[payload.seq] = payload
+        self.events.append(
+            {"t_ns": t_ns, "kind": kind, "agent": agent, "seq": payload.seq, "h_i": payload.h_i,
+             "report_t_ns": payload.t_ns}
+        )
+        self.telemetry.append(("report", payload.t_ns, agent, payload.h_i))
+        self.events += self.detector.on_report(agent, payload, record, self)
+
+    def summary(self) -> dict:
+        """Summary fragment: per-agent report bookkeeping and the detector's output."""
+        return {
+            "node": keys.GROUND,
+            "ticks": self.tick,
+            "h_ground_final": self.map.cost(),
+            "agents": [
+                {
+                    "agent": i,
+                    "reports_received": len(r.reports),
+                    "duplicates": r.duplicates,
+                    "late": r.late,
+                    "gaps": r.gaps,
+                }
+                for i, r in enumerate(self.records)
+            ],
+            "detector": self.detector.summary(),
+            "rejected": dict(sorted(self.rejected.items())),
+        }

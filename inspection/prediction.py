@@ -1,0 +1,88 @@
+"""The nominal plan simulated in one process: agents on their assigned HCW PROs, the pointing
+policy, the nominal sensor (paper §"Implementation and Results": the central agent's "simulation
+setup" that gives ``H_nom`` and each ``H_i^pred``).
+
+Nominal assumptions (documented decision): positions are the HCW PRO positions; attitude follows
+the pointing command under the slew-rate limit; each agent points using the fused map of the whole
+swarm (ideal consensus); the camera has its nominal variance coefficient.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from inspection.information import information_gain
+from inspection.infomap import ContributionTracker, InformationMap
+from inspection.pointing import pointing_command, slew_towards
+from inspection.world import World
+
+
+class NominalSwarm:
+    """Step the nominal plan tick by tick.
+
+    Args:
+        world: the shared model.
+        prior_variance: ``w``.
+        variance_coeff: ``k`` (s / m^2 per unit information).
+        dt_s: tick length.
+        slew_rate_rad_s: attitude slew-rate limit.
+        consensus_every: ticks between consensus epochs (``psi`` refresh).
+        agents: which agents to simulate (default: all).
+    """
+
+    def __init__(
+        self,
+        world: World,
+        *,
+        prior_variance: float,
+        variance_coeff: float,
+        dt_s: float,
+        slew_rate_rad_s: float,
+        consensus_every: int,
+        agents: tuple[int, ...] | None = None,
+    ) -> None:
+        self.world = world
+        self.agents = tuple(range(len(world.pros))) if agents is None else agents
+        self.variance_coeff = variance_coeff
+        self.dt_s = dt_s
+        self.max_slew_rad = slew_rate_rad_s * dt_s
+        self.consensus_every = consensus_every
+        self.map = InformationMap(world.pois.importance, prior_variance, len(world.pros))
+        self.trackers = [
+            ContributionTracker(world.pois.importance, self.map.information) for _ in self.agents
+        ]
+        pos = self._positions(0.0)
+        self.boresight = -pos / np.linalg.norm(pos, axis=1, keepdims=True)
+        self.tick = 0
+
+    def _positions(self, t_s: float) -> np.ndarray:
+        return np.array([self.world.planned_state_lvlh(i, t_s)[:3] for i in self.agents])
+
+    def step(self) -> np.ndarray:
+        """Advance one tick; returns (N,) the increments of each agent's ``H_i`` this tick."""
+        t_s = self.tick * self.dt_s
+        if self.tick % self.consensus_every == 0 and self.tick > 0:
+            for tracker in self.trackers:
+                tracker.new_epoch(self.map.information)
+        pos = self._positions(t_s)
+        vis = self.world.visibility.query(pos, self.boresight)
+        gains = information_gain(vis.visible, vis.range_m, self.dt_s, self.variance_coeff)
+        increments = np.array([tr.add(g) for tr, g in zip(self.trackers, gains, strict=True)])
+        for agent, gain in zip(self.agents, gains, strict=True):
+            self.map.add(agent, gain)
+        candidates = self.world.visibility.query(pos, None).visible
+        command, _ = pointing_command(
+            pos,
+            self.world.pois.importance,
+            self.map.variance(),
+            candidates,
+            self.world.pois.pos_body_m,
+        )
+        self.boresight = slew_towards(self.boresight, command, self.max_slew_rad)
+        self.tick += 1
+        return increments
+
+    @property
+    def h_i(self) -> np.ndarray:
+        """(N,) cumulative contributions."""
+        return np.array([tr.h_i for tr in self.trackers])

@@ -1,0 +1,91 @@
+"""What every process knows of the mission before it starts: target model, POIs, camera, orbit plan.
+
+Built deterministically from the (public part of the) scenario, so the sim, each agent and the
+ground hold identical POIs without exchanging them. Randomness streams: every component draws from
+its own child of ``numpy.random.SeedSequence(scenario.seed)`` at a fixed index (DESIGN.md §3),
+never from ``seed + i``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+
+from inspection.orbits import Pro, mean_motion_rad_s, pro_state_lvlh
+from inspection.target import Pois, load_mesh, sample_pois
+from inspection.visibility import CameraModel, VisibilityModel
+
+SEED_POIS = 0
+SEED_SIM = 1
+SEED_COMMS = 2
+SEED_GROUND = 3
+SEED_AGENT0 = 4
+_SEED_CHILDREN = 4 + 1024  # room for up to 1024 agents
+
+
+def component_seed(seed: int, index: int) -> np.random.SeedSequence:
+    """The ``index``-th child of ``SeedSequence(seed)`` (see the ``SEED_*`` constants)."""
+    return np.random.SeedSequence(seed).spawn(_SEED_CHILDREN)[index]
+
+
+def component_rng(seed: int, index: int) -> np.random.Generator:
+    """A generator on the ``index``-th child seed."""
+    return np.random.default_rng(component_seed(seed, index))
+
+
+@dataclass(frozen=True, kw_only=True)
+class World:
+    """Shared mission model (no truth, no faults).
+
+    Attributes:
+        mesh: target mesh, body frame (= LVLH, target-centred).
+        pois: the POIs.
+        camera: the nominal camera.
+        visibility: ray-cast visibility engine for ``pois`` on ``mesh``.
+        n_rad_s: chief mean motion.
+        pros: assigned PRO of each agent, in id order.
+        ground_pos_lvlh_m: (3,) the ground agent's antenna (relay at the target by default).
+    """
+
+    mesh: trimesh.Trimesh
+    pois: Pois
+    camera: CameraModel
+    visibility: VisibilityModel
+    n_rad_s: float
+    pros: tuple[Pro, ...]
+    ground_pos_lvlh_m: np.ndarray
+
+    def planned_state_lvlh(self, agent: int, t_s: float) -> np.ndarray:
+        """(6,) the agent's nominal (HCW PRO) state at ``t_s``."""
+        return pro_state_lvlh(self.pros[agent], self.n_rad_s, t_s)
+
+    def planned_positions_lvlh_m(self, t_s: float) -> np.ndarray:
+        """(N, 3) every agent's nominal position at ``t_s``."""
+        return np.array([self.planned_state_lvlh(i, t_s)[:3] for i in range(len(self.pros))])
+
+
+def build_world(scenario) -> World:
+    """Build the shared model from a validated ``inspection.scenario.Scenario``."""
+    mesh = load_mesh(scenario.target.mesh)
+    pois = sample_pois(
+        mesh,
+        scenario.target.n_pois,
+        component_rng(scenario.seed, SEED_POIS),
+        scenario.target.importance,
+    )
+    camera = CameraModel(
+        fov_half_angle_rad=scenario.sensor.fov_half_angle_rad,
+        max_range_m=scenario.sensor.max_range_m,
+        max_incidence_rad=scenario.sensor.max_incidence_rad,
+    )
+    return World(
+        mesh=mesh,
+        pois=pois,
+        camera=camera,
+        visibility=VisibilityModel(mesh, pois, camera),
+        n_rad_s=mean_motion_rad_s(scenario.orbit.altitude_m),
+        pros=tuple(scenario.agents.pros),
+        ground_pos_lvlh_m=np.zeros(3),
+    )

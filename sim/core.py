@@ -1,0 +1,211 @@
+"""The simulator as a sans-I/O state machine: clock master, truth, sensors, fault plan.
+
+Tick ``k`` (time ``t_k = k dt``) needs, for ``k > 0``, the ``Actuation(k-1)`` of every live agent
+and ``Done(k-1)`` from the comms proxy and the ground (the lockstep barrier, DESIGN.md §3). Then:
+
+1. truth: propagate every spacecraft to ``t_k`` (``orbit.dynamics``), apply orbit-actuator
+   impulses; attitude follows the last command under the slew-rate limit, plus the
+   pointing-actuator error when that fault acts;
+2. sensors: the camera measurement from the true pose (ray-cast visibility, ``sigma = k mult d^2``
+   with the inspection-sensor multiplier), the navigation solution (truth + white noise of
+   ``nav_noise_m`` + the nav-sensor bias);
+3. publishes ``SensorFrame(k)`` to each live agent, ``Truth(k)`` and ``Clock(k)``.
+
+After the last tick's barrier it publishes ``Stop``. The truth cost ``H`` of every measurement
+actually made is tracked here (the recording's ``H``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from comms import keys
+from comms.schema import Actuation, Clock, Done, Message, SensorFrame, Stop, Truth
+from inspection.information import information_gain
+from inspection.orbits import circular_chief_state_eci, pro_state_lvlh
+from inspection.pointing import slew_towards
+from inspection.world import SEED_SIM, World, component_seed
+from sim.dynamics import TruthPropagator
+from sim.faults import FaultPlan
+
+
+class SimCore:
+    """Clock master and truth for a full scenario (with its fault plan)."""
+
+    def __init__(self, scenario, world: World) -> None:
+        self.scenario = scenario
+        self.world = world
+        self.n_agents = scenario.agents.count
+        self.dt_s = scenario.time.dt_s
+        self.dt_ns = scenario.time.dt_ns
+        self.n_ticks = scenario.time.n_ticks
+        self.variance_coeff = scenario.sensor.variance_coeff
+        self.nav_noise_m = scenario.sensor.nav_noise_m
+        self.max_slew_rad = scenario.sensor.slew_rate_rad_s * self.dt_s
+        sim_seed = component_seed(scenario.seed, SEED_SIM)
+        nav_seed, fault_seed = sim_seed.spawn(2)
+        self.nav_rngs = [np.random.default_rng(s) for s in nav_seed.spawn(self.n_agents)]
+        self.faults = FaultPlan(scenario.faults, fault_seed, self.dt_s)
+        chief = circular_chief_state_eci(scenario.orbit.altitude_m, scenario.orbit.inclination_rad)
+        rel0 = np.array([pro_state_lvlh(p, world.n_rad_s, 0.0) for p in world.pros])
+        self.truth = TruthPropagator(scenario.orbit.dynamics, chief, rel0)
+        pos = rel0[:, :3]
+        self.boresight_ctrl = -pos / np.linalg.norm(pos, axis=1, keepdims=True)
+        self.command = self.boresight_ctrl.copy()
+        self.information = np.full(world.pois.count, 1.0 / scenario.target.prior_variance)
+        self.live = list(range(self.n_agents))
+        self.lost: dict[int, float] = {}
+        self.tick = 0
+        self.finished = False
+        self.aborted: str | None = None
+        self._act: dict[int, dict[int, Actuation]] = {}
+        self._done: dict[int, set[str]] = {}
+        self.rejected: dict[str, int] = {}
+        self.events: list[dict] = []
+        self.telemetry: list[tuple] = []
+
+    # ------------------------------------------------------------------ inputs
+    def subscriptions(self) -> list[tuple]:
+        """Logical topics this core consumes."""
+        return [*[("act", i) for i in range(self.n_agents)], ("done", keys.COMMS), ("done", keys.GROUND)]
+
+    def reject(self, reason: str) -> None:
+        """Count a rejected input."""
+        self.rejected[reason] = self.rejected.get(reason, 0) + 1
+
+    def accept(self, msg: Message) -> None:
+        """Buffer one decoded input."""
+        if isinstance(msg, Actuation) and msg.src == keys.agent_node(msg.agent):
+            if msg.tick >= self.tick - 1 and 0 <= msg.agent < self.n_agents:
+                self._act.setdefault(msg.tick, {})[msg.agent] = msg
+                return
+        elif isinstance(msg, Done) and msg.src in (keys.COMMS, keys.GROUND):
+            if msg.tick >= self.tick - 1:
+                self._done.setdefault(msg.tick, set()).add(msg.src)
+                return
+        self.reject("unexpected_message")
+
+    def missing(self) -> list[str]:
+        """Nodes the barrier is waiting for."""
+        if self.tick == 0 or self.finished:
+            return []
+        prev = self.tick - 1
+        acts = self._act.get(prev, {})
+        done = self._done.get(prev, set())
+        out = [keys.agent_node(i) for i in self.live if i not in acts]
+        return out + [n for n in (keys.COMMS, keys.GROUND) if n not in done]
+
+    def ready(self) -> bool:
+        """True when the barrier of the previous tick is complete."""
+        return not self.finished and self.aborted is None and not self.missing()
+
+    def node_lost(self, node: str, reason: str) -> None:
+        """A process died or timed out. A lost agent leaves the barrier; comms/ground abort the run."""
+        t_ns = max(self.tick - 1, 0) * self.dt_ns
+        if node.startswith("agent-"):
+            agent = int(node.split("-", 1)[1])
+            if agent in self.live:
+                self.live.remove(agent)
+                self.lost[agent] = t_ns / 1e9
+                self.events.append({"t_ns": t_ns, "kind": "process_lost", "node": node, "reason": reason})
+        elif node in (keys.COMMS, keys.GROUND) and self.aborted is None:
+            self.aborted = f"{node} lost ({reason})"
+            self.events.append({"t_ns": t_ns, "kind": "process_lost", "node": node, "reason": reason})
+
+    # ------------------------------------------------------------------ tick
+    def step(self) -> list[tuple[tuple, Message]]:
+        """Run the current tick (requires ``ready()``)."""
+        k = self.tick
+        if k >= self.n_ticks:
+            self.finished = True
+            self.events.append({"t_ns": k * self.dt_ns, "kind": "run_complete", "ticks": k})
+            return [(("control",), Stop(src=keys.SIM, seq=k, t_ns=k * self.dt_ns, reason="complete"))]
+        t_s, t_ns = k * self.dt_s, k * self.dt_ns
+        if k > 0:
+            self._take_commands(k - 1)
+            self.truth.advance_to(t_s)
+        self._inject(t_s, t_ns)
+        rel = self.truth.rel_states_lvlh()
+        pos, vel = rel[:, :3], rel[:, 3:]
+        if k > 0:
+            self.boresight_ctrl = slew_towards(self.boresight_ctrl, self.command, self.max_slew_rad)
+        actual = np.array(
+            [self.faults.pointing_error(i, t_s, self.boresight_ctrl[i]) for i in range(self.n_agents)]
+        )
+        live = np.array(self.live, dtype=int)
+        out: list[tuple[tuple, Message]] = []
+        if live.size:
+            vis = self.world.visibility.query(pos[live], actual[live])
+            for row, agent in enumerate(live):
+                out.append((("sensor", int(agent)), self._sensor_frame(k, t_s, t_ns, int(agent), pos, vel, actual, vis, row)))
+        out.append((("truth",), Truth(src=keys.SIM, seq=k, t_ns=t_ns, tick=k, agent_ids=tuple(self.live), pos_lvlh_m=pos[live].reshape(-1, 3))))
+        out.append((("clock",), Clock(src=keys.SIM, seq=k, t_ns=t_ns, tick=k, live_agents=tuple(self.live))))
+        self.telemetry.append(("truth", t_ns, pos.copy(), actual.copy(), self.command.copy(),
+                               float(np.dot(self.world.pois.importance, 1.0 / self.information)),
+                               tuple(self.live)))
+        self._act.pop(k - 1, None)
+        self._done.pop(k - 1, None)
+        self.tick += 1
+        return out
+
+    def _take_commands(self, prev: int) -> None:
+        for agent, act in self._act.get(prev, {}).items():
+            if agent in self.live:
+                cmd = np.asarray(act.boresight_cmd_lvlh, dtype=float)
+                norm = np.linalg.norm(cmd)
+                if norm > 1e-9:
+                    self.command[agent] = cmd / norm
+
+    def _inject(self, t_s: float, t_ns: int) -> None:
+        for fault in self.faults.newly_started(t_s):
+            self.events.append({"t_ns": t_ns, "kind": "fault_injected", "agent": fault.agent, "type": fault.type,
+                                "magnitude": fault.magnitude, "truth": True})
+        for agent in range(self.n_agents):
+            dv = self.faults.delta_v_lvlh_mps(agent, t_s)
+            if dv is not None:
+                self.truth.apply_delta_v_lvlh(agent, dv)
+
+    def _sensor_frame(self, k, t_s, t_ns, agent, pos, vel, actual, vis, row) -> SensorFrame:
+        idx = np.flatnonzero(vis.visible[row])
+        rng_m = vis.range_m[row, idx]
+        mult = self.faults.variance_multiplier(agent, t_s)
+        sigma = self.variance_coeff * mult * rng_m**2
+        gain = information_gain(np.ones(idx.size, dtype=bool), rng_m, self.dt_s, self.variance_coeff, mult)
+        self.information[idx] += gain
+        noise = self.nav_rngs[agent].normal(scale=self.nav_noise_m, size=6)
+        noise[3:] *= self.world.n_rad_s
+        nav_pos = pos[agent] + noise[:3] + self.faults.nav_bias_m(agent, t_s)
+        nav_vel = vel[agent] + noise[3:]
+        return SensorFrame(
+            src=keys.SIM, seq=k, t_ns=t_ns, tick=k, agent=agent, dt_s=self.dt_s,
+            nav_pos_lvlh_m=tuple(map(float, nav_pos)), nav_vel_lvlh_mps=tuple(map(float, nav_vel)),
+            boresight_lvlh=tuple(map(float, actual[agent])),
+            poi_idx=idx.astype(np.int64), sigma=sigma, range_m=rng_m,
+            report_gain=self.faults.report_gain(agent, t_s), tx_enabled=self.faults.tx_enabled(agent, t_s),
+        )
+
+    def abort_messages(self) -> list[tuple[tuple, Message]]:
+        """The ``Stop`` to publish when the run is aborted."""
+        t_ns = self.tick * self.dt_ns
+        return [(("control",), Stop(src=keys.SIM, seq=self.tick, t_ns=t_ns, reason=self.aborted or "aborted"))]
+
+    def summary(self) -> dict:
+        """Summary fragment: truth-side results."""
+        t_end = self.n_ticks * self.dt_s
+        return {
+            "node": keys.SIM,
+            "ticks": self.tick if not self.finished else self.n_ticks,
+            "sim_time_s": min(self.tick, self.n_ticks) * self.dt_s,
+            "H_final": float(np.dot(self.world.pois.importance, 1.0 / self.information)),
+            "lost": {str(a): t for a, t in sorted(self.lost.items())},
+            "status": {
+                str(i): ("lost" if i in self.lost else self.faults.status(i, t_end)) for i in range(self.n_agents)
+            },
+            "faults_injected": [
+                {"agent": f.agent, "type": f.type, "start_s": f.start_s,
+                 "duration_s": f.end_s - f.start_s, "magnitude": f.magnitude}
+                for f in self.faults.faults
+            ],
+            "aborted": self.aborted,
+            "rejected": dict(sorted(self.rejected.items())),
+        }

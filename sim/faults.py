@@ -1,0 +1,133 @@
+"""The fault plan (truth labels): which agent is faulty, how, and from when (only the sim reads it).
+
+Magnitudes, per type (SI units inside; docs/scenario.md gives the file units):
+
+* ``orbit_actuator``: 1-sigma (per axis, LVLH) of a random velocity impulse in m/s, one impulse
+  every ``ORBIT_IMPULSE_PERIOD_S`` of sim time from the fault start (the first at the start);
+* ``pointing_actuator``: 1-sigma pointing error in rad (per axis perpendicular to the boresight),
+  redrawn every tick, added on top of the slew-limited attitude;
+* ``inspection_sensor``: variance multiplier of the camera (4: a quarter of the information);
+* ``nav_sensor``: navigation position bias in m along a fixed random direction drawn once;
+* ``spurious_report``: multiplier on the reported ``H_i`` increments (the agent lies);
+* ``transmitter_loss``: nothing leaves the agent's radio.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+ORBIT_IMPULSE_PERIOD_S = 60.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class ActiveFault:
+    """A fault of the plan with its own random stream."""
+
+    agent: int
+    type: str
+    start_s: float
+    end_s: float
+    magnitude: float
+
+    def active(self, t_s: float) -> bool:
+        """True while the fault acts at time ``t_s`` (start inclusive, end exclusive)."""
+        return self.start_s <= t_s < self.end_s
+
+
+class FaultPlan:
+    """Evaluates the scenario's fault list tick by tick.
+
+    Args:
+        faults: ``scenario.faults`` (``FaultSpec`` items).
+        seed: the sim's fault ``SeedSequence``; each fault gets its own spawned child.
+        dt_s: tick length (for impulse scheduling).
+    """
+
+    def __init__(self, faults, seed: np.random.SeedSequence, dt_s: float) -> None:
+        self.dt_s = dt_s
+        self.faults = [
+            ActiveFault(
+                agent=f.agent,
+                type=f.type,
+                start_s=f.start_s,
+                end_s=f.start_s + f.duration_s,
+                magnitude=f.magnitude,
+            )
+            for f in faults
+        ]
+        children = seed.spawn(max(1, len(self.faults)))
+        self.rngs = [np.random.default_rng(c) for c in children[: len(self.faults)]]
+        self._nav_bias_dir: dict[int, np.ndarray] = {}
+        for i, (fault, rng) in enumerate(zip(self.faults, self.rngs, strict=True)):
+            if fault.type == "nav_sensor":
+                d = rng.normal(size=3)
+                self._nav_bias_dir[i] = d / np.linalg.norm(d)
+        self._started: set[int] = set()
+
+    def _active(self, agent: int, kind: str, t_s: float):
+        for i, fault in enumerate(self.faults):
+            if fault.agent == agent and fault.type == kind and fault.active(t_s):
+                yield i, fault
+
+    def newly_started(self, t_s: float) -> list[ActiveFault]:
+        """Faults whose start falls at or before ``t_s`` and were not reported yet."""
+        out = []
+        for i, fault in enumerate(self.faults):
+            if i not in self._started and fault.start_s <= t_s:
+                self._started.add(i)
+                out.append(fault)
+        return out
+
+    def delta_v_lvlh_mps(self, agent: int, t_s: float) -> np.ndarray | None:
+        """Impulse to apply to ``agent`` at ``t_s`` (orbit actuator), or None."""
+        total = None
+        for i, fault in self._active(agent, "orbit_actuator", t_s):
+            phase = (t_s - fault.start_s) / ORBIT_IMPULSE_PERIOD_S
+            if abs(phase - round(phase)) * ORBIT_IMPULSE_PERIOD_S < 0.5 * self.dt_s:
+                dv = self.rngs[i].normal(scale=fault.magnitude, size=3)
+                total = dv if total is None else total + dv
+        return total
+
+    def pointing_error(self, agent: int, t_s: float, boresight: np.ndarray) -> np.ndarray:
+        """The actual boresight: ``boresight`` perturbed by the pointing-actuator fault, if any."""
+        out = boresight
+        for i, fault in self._active(agent, "pointing_actuator", t_s):
+            perp = self.rngs[i].normal(scale=fault.magnitude, size=3)
+            perp -= np.dot(perp, out) * out
+            tilted = out + np.tan(min(np.linalg.norm(perp), 0.49 * math.pi)) * (
+                perp / max(np.linalg.norm(perp), 1e-300)
+            )
+            out = tilted / np.linalg.norm(tilted)
+        return out
+
+    def variance_multiplier(self, agent: int, t_s: float) -> float:
+        """Camera variance multiplier (inspection-sensor fault), 1 when healthy."""
+        mult = 1.0
+        for _, fault in self._active(agent, "inspection_sensor", t_s):
+            mult *= fault.magnitude
+        return mult
+
+    def nav_bias_m(self, agent: int, t_s: float) -> np.ndarray:
+        """(3,) navigation position bias (nav-sensor fault), zero when healthy."""
+        bias = np.zeros(3)
+        for i, fault in self._active(agent, "nav_sensor", t_s):
+            bias += fault.magnitude * self._nav_bias_dir[i]
+        return bias
+
+    def report_gain(self, agent: int, t_s: float) -> float:
+        """Multiplier on the reported ``H_i`` increments (spurious-report fault)."""
+        gain = 1.0
+        for _, fault in self._active(agent, "spurious_report", t_s):
+            gain *= fault.magnitude
+        return gain
+
+    def tx_enabled(self, agent: int, t_s: float) -> bool:
+        """False while the agent's transmitter is lost."""
+        return not any(True for _ in self._active(agent, "transmitter_loss", t_s))
+
+    def status(self, agent: int, t_s: float) -> str:
+        """``faulty`` if any fault of ``agent`` has started by ``t_s`` (truth label), else ``nominal``."""
+        return "faulty" if any(f.agent == agent and f.start_s <= t_s for f in self.faults) else "nominal"
