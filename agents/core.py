@@ -12,7 +12,9 @@ and its radio receive bundle (from the comms proxy). ``step()`` then, in this or
 5. every ``report_interval_s`` files a cumulative report; transmits the outbox when it believes
    the ground is in range (its navigation position within ``comms.radius_m`` of the ground
    antenna) -- at report ticks and on re-entering range (store-and-forward);
-6. at a consensus epoch broadcasts its information map to every agent and the ground.
+6. at a consensus epoch broadcasts its information map to every agent and the ground -- the
+   snapshot taken when ``psi`` was frozen (before this tick's measurement), so a receiver can
+   reproduce the sender's ``psi`` exactly.
 
 It returns the messages to publish: its radio ``TxBundle`` (always one per tick, maybe empty) and
 its ``Actuation`` (the pointing command, also its barrier signal), in that order.
@@ -38,7 +40,7 @@ from comms.schema import (
     TxBundle,
 )
 from inspection.infomap import ContributionTracker, InformationMap
-from inspection.pointing import pointing_command
+from inspection.pointing import CandidateCache, angle_between_rad, pointing_command
 from inspection.world import World
 
 MAX_OUTBOX = 256
@@ -82,12 +84,18 @@ class AgentCore:
         self.report_every = round(scenario.fdir.report_interval_s / self.dt_s)
         self.consensus_every = round(scenario.fdir.consensus_interval_s / self.dt_s)
         self.comms_radius_m = scenario.comms.radius_m
-        self.map = InformationMap(world.pois.importance, scenario.target.prior_variance, self.n_agents)
+        self.map = InformationMap(
+            world.pois.importance, scenario.target.prior_variance, self.n_agents
+        )
         self.tracker = ContributionTracker(world.pois.importance, self.map.information)
         self.reported_h_i = 0.0
         self.n_obs = 0
         self.gain_sum = 0.0
         self.range_sum_m = 0.0
+        self.nav_range_sum_m = 0.0
+        self.inv_range_sq_sum = 0.0
+        self.pointing_err_sum_rad = 0.0
+        self.last_command: np.ndarray | None = None
         self.outbox: dict[int, Report] = {}
         self.next_report_seq = 1
         self.share_seq = 0
@@ -95,6 +103,7 @@ class AgentCore:
         self.tick = 0
         self.stopped = False
         self.stats = AgentStats()
+        self.candidates = CandidateCache(world.visibility)
         self._inputs: dict[int, _TickInputs] = {}
         self.events: list[dict] = []
         self.telemetry: list[tuple] = []
@@ -103,6 +112,10 @@ class AgentCore:
     def subscriptions(self) -> list[tuple]:
         """Logical topics this core consumes."""
         return [("sensor", self.agent_id), ("rx", self.node), ("control",)]
+
+    def publishes(self) -> list[tuple]:
+        """Logical topics this core publishes on."""
+        return [("agent_tx", self.agent_id), ("act", self.agent_id)]
 
     def accept(self, msg: Message) -> None:
         """Buffer one decoded input message for its tick."""
@@ -133,15 +146,19 @@ class AgentCore:
         assert sensor is not None and rx is not None
         k, t_ns = self.tick, sensor.t_ns
         self._apply_radio(rx)
-        if k % self.consensus_every == 0 and k > 0:
+        epoch = k % self.consensus_every == 0 and k > 0
+        if epoch:
+            # psi and the shared map are the same snapshot, so the ground can reproduce psi exactly
             self.tracker.new_epoch(self.map.information)
+            snapshot = self.map.gains.copy()
         self._account_measurement(sensor)
         command, target = self._pointing(sensor)
+        self.last_command = command
         packets: list[Packet] = []
         if sensor.tx_enabled:
             packets += self._reports(sensor, target, k, t_ns)
-            if k % self.consensus_every == 0 and k > 0:
-                packets += self._shares(t_ns)
+            if epoch:
+                packets += self._shares(t_ns, snapshot)
         elif k % self.report_every == 0 and k > 0:
             self._file_report(sensor, target, t_ns)  # files, but the transmitter is dead
         self.telemetry.append(("h_i", t_ns, self.tracker.h_i, self.reported_h_i))
@@ -165,8 +182,11 @@ class AgentCore:
                 self.stats.shares_fused += self.map.fuse(
                     tuple(s for s in payload.sources if s != self.agent_id),
                     np.array(
-                        [r for s, r in zip(payload.sources, payload.gains, strict=True)
-                         if s != self.agent_id]
+                        [
+                            r
+                            for s, r in zip(payload.sources, payload.gains, strict=True)
+                            if s != self.agent_id
+                        ]
                     ).reshape(-1, self.map.gains.shape[1]),
                 )
             elif isinstance(payload, Ack) and payload.agent == self.agent_id:
@@ -190,10 +210,19 @@ class AgentCore:
         self.n_obs += int(idx.size)
         self.gain_sum += float(delta.sum())
         self.range_sum_m += float(sensor.range_m.sum())
+        self.inv_range_sq_sum += float(np.sum(1.0 / sensor.range_m**2))
+        nav = np.asarray(sensor.nav_pos_lvlh_m)
+        self.nav_range_sum_m += float(
+            np.linalg.norm(self.world.pois.pos_body_m[idx] - nav, axis=1).sum()
+        )
+        if self.last_command is not None:
+            self.pointing_err_sum_rad += float(
+                angle_between_rad(np.asarray(sensor.boresight_lvlh), self.last_command)
+            )
 
     def _pointing(self, sensor: SensorFrame) -> tuple[np.ndarray, int]:
         pos = np.asarray(sensor.nav_pos_lvlh_m)[None, :]
-        candidates = self.world.visibility.query(pos, None).visible
+        candidates = self.candidates.get(pos, sensor.tick)
         command, target = pointing_command(
             pos,
             self.world.pois.importance,
@@ -213,6 +242,9 @@ class AgentCore:
             n_obs=self.n_obs,
             gain_sum=self.gain_sum,
             range_sum_m=self.range_sum_m,
+            nav_range_sum_m=self.nav_range_sum_m,
+            inv_range_sq_sum=self.inv_range_sq_sum,
+            pointing_err_sum_rad=self.pointing_err_sum_rad,
             nav_pos_lvlh_m=sensor.nav_pos_lvlh_m,
             nav_vel_lvlh_mps=sensor.nav_vel_lvlh_mps,
             boresight_lvlh=sensor.boresight_lvlh,
@@ -242,7 +274,7 @@ class AgentCore:
             for seq in sorted(self.outbox)
         ]
 
-    def _shares(self, t_ns: int) -> list[Packet]:
+    def _shares(self, t_ns: int, gains: np.ndarray) -> list[Packet]:
         self.share_seq += 1
         sources = tuple(range(self.n_agents))
         share = InfoShare(
@@ -251,7 +283,7 @@ class AgentCore:
             t_ns=t_ns,
             agent=self.agent_id,
             sources=sources,
-            gains=self.map.gains.copy(),
+            gains=gains,
         )
         self.stats.shares_sent += 1
         return [

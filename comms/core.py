@@ -20,7 +20,9 @@ from comms.schema import Clock, Done, Message, Packet, RxBundle, Stop, Truth, Tx
 class CommsCore:
     """Comm-model proxy for a scenario (public part) and the comms component seed."""
 
-    def __init__(self, scenario, seed: np.random.SeedSequence, ground_pos_lvlh_m: np.ndarray) -> None:
+    def __init__(
+        self, scenario, seed: np.random.SeedSequence, ground_pos_lvlh_m: np.ndarray
+    ) -> None:
         self.n_agents = scenario.agents.count
         self.agent_nodes = tuple(keys.agent_node(i) for i in range(self.n_agents))
         self.nodes = (*self.agent_nodes, keys.GROUND)
@@ -53,6 +55,10 @@ class CommsCore:
             ("ground_tx",),
             ("control",),
         ]
+
+    def publishes(self) -> list[tuple]:
+        """Logical topics this core publishes on."""
+        return [*[("rx", node) for node in self.nodes], ("done", keys.COMMS)]
 
     def reject(self, reason: str) -> None:
         """Count a rejected input."""
@@ -123,7 +129,9 @@ class CommsCore:
                 self.model.delivered(packet.src, node)
             if node in receivers:
                 packets = tuple(due.get(node, []))
-                rx = RxBundle(src=keys.COMMS, seq=k, t_ns=clock.t_ns, tick=k, dst=node, packets=packets)
+                rx = RxBundle(
+                    src=keys.COMMS, seq=k, t_ns=clock.t_ns, tick=k, dst=node, packets=packets
+                )
                 out.append((("rx", node), rx))
         out.append((("done", keys.COMMS), Done(src=keys.COMMS, seq=k, t_ns=clock.t_ns, tick=k)))
         self.tick += 1
@@ -137,7 +145,11 @@ class CommsCore:
         pos[keys.GROUND] = self.ground_pos
         for (src, dst), up in self.model.step(pos):
             self.events.append(
-                {"t_ns": truth.t_ns, "kind": "link_up" if up else "link_down", "link": f"{src}->{dst}"}
+                {
+                    "t_ns": truth.t_ns,
+                    "kind": "link_up" if up else "link_down",
+                    "link": f"{src}->{dst}",
+                }
             )
         bundles = self._tx.pop(prev, {})
         if force:
@@ -151,14 +163,18 @@ class CommsCore:
                 continue
             for packet in bundle.packets:
                 targets = (
-                    [n for n in self.agent_nodes if n != sender] if packet.dst == "*" else [packet.dst]
+                    [n for n in self.agent_nodes if n != sender]
+                    if packet.dst == "*"
+                    else [packet.dst]
                 )
                 for dst in targets:
                     if dst not in self.nodes or dst == sender:
                         self.reject("bad_destination")
                         continue
                     if self.model.transmit(sender, dst) == "delivered":
-                        self._pending[deliver_at][dst].append(Packet(src=sender, dst=dst, payload=packet.payload))
+                        self._pending[deliver_at][dst].append(
+                            Packet(src=sender, dst=dst, payload=packet.payload)
+                        )
         self.telemetry.append(("links", truth.t_ns, dict(self.model.range_m)))
 
     def summary(self) -> dict:

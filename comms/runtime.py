@@ -80,8 +80,11 @@ class RateLimitedLog:
         """Log the first occurrence of ``reason`` from ``source``."""
         if (source, reason) not in self.seen:
             self.seen.add((source, reason))
-            print(f"[{self.node}] rejected message from {source}: {reason} ({detail}); "
-                  "further ones are counted silently", file=sys.stderr)
+            print(
+                f"[{self.node}] rejected message from {source}: {reason} ({detail}); "
+                "further ones are counted silently",
+                file=sys.stderr,
+            )
 
 
 def route(core, bus, run_id: str, outputs: list[tuple[tuple, Any]]) -> None:
@@ -121,8 +124,11 @@ def node_loop(
         event = bus.get(timeout_s=1.0)
         if event is None:
             if time.monotonic() - last > idle_timeout_s:
-                print(f"[{writer.node}] nothing received for {idle_timeout_s:.0f} s: "
-                      "the sim is gone; stopping", file=sys.stderr)
+                print(
+                    f"[{writer.node}] nothing received for {idle_timeout_s:.0f} s: "
+                    "the sim is gone; stopping",
+                    file=sys.stderr,
+                )
                 code = 3
                 break
             continue
@@ -145,6 +151,8 @@ def flush_core(core, writer: PartWriter, viz) -> None:
     """Move a core's pending events to the part file and its telemetry to the recording."""
     if core.events:
         writer.events(core.events)
+        if viz is not None:
+            viz.events(core.events)
         core.events.clear()
     if viz is not None and core.telemetry:
         viz.consume(core.telemetry)

@@ -123,7 +123,11 @@ class Report(Message):
     Cumulative values make a lost report cost only resolution. ``h_i`` is the agent's cumulative
     contribution (paper eq. "decomposed_cost"); ``n_obs`` the cumulative number of POI
     observations, ``gain_sum`` the cumulative information gained, ``range_sum_m`` the cumulative
-    sum of ranges over observations; the rest is the state at report time.
+    sum of measured ranges over observations, ``nav_range_sum_m`` the same ranges computed from
+    the navigation position (a navigation-consistency statistic), ``inv_range_sq_sum`` the sum of
+    ``1/d^2`` over observations (with ``dt/k`` it gives the information a nominal camera would
+    have gained), ``pointing_err_sum_rad`` the cumulative angle between attitude and the previous
+    pointing command (per tick); the rest is the state at report time.
     """
 
     KIND: ClassVar[str] = "report"
@@ -132,6 +136,9 @@ class Report(Message):
     n_obs: int
     gain_sum: float
     range_sum_m: float
+    nav_range_sum_m: float
+    inv_range_sq_sum: float
+    pointing_err_sum_rad: float
     nav_pos_lvlh_m: Vec3
     nav_vel_lvlh_mps: Vec3
     boresight_lvlh: Vec3
@@ -237,8 +244,8 @@ def _encode_value(value: Any) -> Any:
 
 def _to_dict(msg: Message) -> dict[str, Any]:
     out: dict[str, Any] = {"v": SCHEMA_VERSION, "kind": msg.KIND}
-    for f in fields(msg):
-        out[f.name] = _encode_value(getattr(msg, f.name))
+    for name, _, _ in _specs(type(msg))[0]:
+        out[name] = _encode_value(getattr(msg, name))
     return out
 
 
@@ -250,15 +257,21 @@ def encode(msg: Message) -> bytes:
 # ---------------------------------------------------------------------------------------- decode
 
 
-def _hints(cls: type) -> dict[str, Any]:
-    cache = _HINTS.get(cls)
-    if cache is None:
-        cache = get_type_hints(cls, include_extras=True)
-        _HINTS[cls] = cache
-    return cache
+def _specs(cls: type) -> tuple[list[tuple[str, Any, bool]], set[str]]:
+    """Cached ``(name, type hint, optional)`` per field of a message class."""
+    cached = _SPECS.get(cls)
+    if cached is None:
+        hints = get_type_hints(cls, include_extras=True)
+        specs = [
+            (f.name, hints[f.name], f.default is not MISSING or f.default_factory is not MISSING)
+            for f in fields(cls)
+        ]
+        cached = (specs, {name for name, _, _ in specs})
+        _SPECS[cls] = cached
+    return cached
 
 
-_HINTS: dict[type, dict[str, Any]] = {}
+_SPECS: dict[type, tuple[list[tuple[str, Any, bool]], set[str]]] = {}
 
 
 def _num(name: str, value: Any, kind: type) -> Any:
@@ -281,7 +294,7 @@ def _array(name: str, value: Any, marker: type) -> np.ndarray:
         raise SchemaError("wrong_type", f"{name} must be an array")
     shape, data = value["s"], value["d"]
     if not isinstance(shape, list) or not all(
-        isinstance(s, int) and not isinstance(s, bool) and 0 <= s for s in shape
+        isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in shape
     ):
         raise SchemaError("wrong_type", f"{name} has a bad shape")
     if not isinstance(data, bytes):
@@ -292,7 +305,11 @@ def _array(name: str, value: Any, marker: type) -> np.ndarray:
     dtype = "<f8" if marker is _F64 else "<i4"
     if len(data) != count * np.dtype(dtype).itemsize:
         raise SchemaError("truncated", f"{name} data length does not match its shape")
-    arr = np.frombuffer(data, dtype=dtype).reshape(shape).astype(np.float64 if marker is _F64 else np.int64)
+    arr = (
+        np.frombuffer(data, dtype=dtype)
+        .reshape(shape)
+        .astype(np.float64 if marker is _F64 else np.int64)
+    )
     if marker is _F64 and not np.all(np.isfinite(arr)):
         raise SchemaError("non_finite", f"{name} contains NaN or inf")
     if marker is _I32 and arr.size and (arr.min() < 0):
@@ -351,18 +368,17 @@ def _from_dict(raw: Any) -> Message:
     cls = MESSAGE_TYPES.get(raw.get("kind"))  # type: ignore[arg-type]
     if cls is None:
         raise SchemaError("unknown_kind", f"kind {raw.get('kind')!r}")
-    hints = _hints(cls)
-    names = {f.name for f in fields(cls)}
-    extra = set(raw) - names - {"v", "kind"}
-    if extra:
+    specs, names = _specs(cls)
+    if len(raw) > len(names) + 2 or not set(raw) <= names | {"v", "kind"}:
+        extra = set(raw) - names - {"v", "kind"}
         raise SchemaError("wrong_shape", f"{cls.KIND}: unknown fields {sorted(map(str, extra))}")
     values: dict[str, Any] = {}
-    for f in fields(cls):
-        if f.name not in raw:
-            if f.default is not MISSING or f.default_factory is not MISSING:
+    for name, hint, optional in specs:
+        if name not in raw:
+            if optional:
                 continue
-            raise SchemaError("wrong_shape", f"{cls.KIND}: missing field {f.name}")
-        values[f.name] = _decode_value(f"{cls.KIND}.{f.name}", raw[f.name], hints[f.name])
+            raise SchemaError("wrong_shape", f"{cls.KIND}: missing field {name}")
+        values[name] = _decode_value(f"{cls.KIND}.{name}", raw[name], hint)
     msg = cls(**values)
     _check_ranges(msg)
     return msg
@@ -410,4 +426,3 @@ def decode(data: bytes) -> Message:
 def kinds() -> tuple[str, ...]:
     """Every message kind in this schema (checked against docs/protocol.md by a test)."""
     return tuple(MESSAGE_TYPES)
-

@@ -45,7 +45,9 @@ class Detector(Protocol):
     Implementations return alarm events (dicts with at least ``kind``, ``agent``, ``t_ns``).
     """
 
-    def on_report(self, agent: int, report: Report, record: AgentRecord, ground: GroundCore) -> list[dict]:
+    def on_report(
+        self, agent: int, report: Report, record: AgentRecord, ground: GroundCore
+    ) -> list[dict]:
         """A new (not duplicate) report from ``agent``."""
         ...
 
@@ -61,7 +63,9 @@ class Detector(Protocol):
 class RecordingDetector:
     """Records only; raises no alarms (placeholder until the FDIR core is plugged in)."""
 
-    def on_report(self, agent: int, report: Report, record: AgentRecord, ground: GroundCore) -> list[dict]:
+    def on_report(
+        self, agent: int, report: Report, record: AgentRecord, ground: GroundCore
+    ) -> list[dict]:
         """No detection."""
         return []
 
@@ -82,13 +86,16 @@ class GroundCore:
         self.world = world
         self.n_agents = scenario.agents.count
         self.dt_s = scenario.time.dt_s
-        self.map = InformationMap(world.pois.importance, scenario.target.prior_variance, self.n_agents)
+        self.map = InformationMap(
+            world.pois.importance, scenario.target.prior_variance, self.n_agents
+        )
         self.records = [AgentRecord() for _ in range(self.n_agents)]
         self.detector: Detector = detector or RecordingDetector()
         self.tick = 0
         self.stopped = False
         self.ack_seq = 0
         self._rx: dict[int, RxBundle] = {}
+        self._shares: list[tuple] = []
         self.rejected: dict[str, int] = {}
         self.events: list[dict] = []
         self.telemetry: list[tuple] = []
@@ -96,6 +103,10 @@ class GroundCore:
     def subscriptions(self) -> list[tuple]:
         """Logical topics this core consumes."""
         return [("rx", keys.GROUND), ("control",)]
+
+    def publishes(self) -> list[tuple]:
+        """Logical topics this core publishes on."""
+        return [("ground_tx",), ("done", keys.GROUND)]
 
     def reject(self, reason: str) -> None:
         """Count a rejected input."""
@@ -128,12 +139,21 @@ class GroundCore:
         packets = []
         for agent in sorted(acks):
             self.ack_seq += 1
-            ack = Ack(src=keys.GROUND, seq=self.ack_seq, t_ns=rx.t_ns, agent=agent, acked=tuple(sorted(acks[agent])))
+            ack = Ack(
+                src=keys.GROUND,
+                seq=self.ack_seq,
+                t_ns=rx.t_ns,
+                agent=agent,
+                acked=tuple(sorted(acks[agent])),
+            )
             packets.append(Packet(src=keys.GROUND, dst=keys.agent_node(agent), payload=ack))
         self.telemetry.append(("h_ground", rx.t_ns, self.map.cost()))
         self.tick += 1
         tx = TxBundle(src=keys.GROUND, seq=k, t_ns=rx.t_ns, tick=k, packets=tuple(packets))
-        return [(("ground_tx",), tx), (("done", keys.GROUND), Done(src=keys.GROUND, seq=k, t_ns=rx.t_ns, tick=k))]
+        return [
+            (("ground_tx",), tx),
+            (("done", keys.GROUND), Done(src=keys.GROUND, seq=k, t_ns=rx.t_ns, tick=k)),
+        ]
 
     def _receive(self, packet: Packet, k: int, t_ns: int, acks: dict[int, list[int]]) -> None:
         payload = packet.payload
@@ -143,6 +163,8 @@ class GroundCore:
             return
         if isinstance(payload, InfoShare):
             self.map.fuse(payload.sources, payload.gains)
+            epoch_tick = round(payload.t_ns / (self.dt_s * 1e9))
+            self._shares.append((agent, epoch_tick, payload.sources, payload.gains))
             return
         if not isinstance(payload, Report):
             self.reject("unexpected_packet")
@@ -161,16 +183,32 @@ class GroundCore:
         elif payload.seq > newest + 1:
             record.gaps += 1
             self.events.append(
-                {"t_ns": t_ns, "kind": "report_gap", "agent": agent, "from_seq": newest,
-                 "to_seq": payload.seq}
+                {
+                    "t_ns": t_ns,
+                    "kind": "report_gap",
+                    "agent": agent,
+                    "from_seq": newest,
+                    "to_seq": payload.seq,
+                }
             )
         record.reports[payload.seq] = payload
         self.events.append(
-            {"t_ns": t_ns, "kind": kind, "agent": agent, "seq": payload.seq, "h_i": payload.h_i,
-             "report_t_ns": payload.t_ns}
+            {
+                "t_ns": t_ns,
+                "kind": kind,
+                "agent": agent,
+                "seq": payload.seq,
+                "h_i": payload.h_i,
+                "report_t_ns": payload.t_ns,
+            }
         )
         self.telemetry.append(("report", payload.t_ns, agent, payload.h_i))
         self.events += self.detector.on_report(agent, payload, record, self)
+
+    def pop_shares(self) -> list[tuple]:
+        """Information shares received this tick: ``(agent, epoch_tick, sources, rows)``."""
+        shares, self._shares = self._shares, []
+        return shares
 
     def summary(self) -> dict:
         """Summary fragment: per-agent report bookkeeping and the detector's output."""

@@ -11,6 +11,32 @@ from __future__ import annotations
 
 import numpy as np
 
+CANDIDATE_REFRESH_TICKS = 10
+"""The pointing candidates (POIs visible from a position with some pointing) change slowly -- PRO
+speeds are ~0.1 m/s at ~100 m -- so policies recompute them every this many ticks."""
+
+
+class CandidateCache:
+    """Pointing candidates per camera, recomputed every ``refresh_ticks`` ticks (deterministic).
+
+    Args:
+        visibility: an ``inspection.visibility.VisibilityModel``.
+        refresh_ticks: recompute period in ticks.
+    """
+
+    def __init__(self, visibility, refresh_ticks: int = CANDIDATE_REFRESH_TICKS) -> None:
+        self.visibility = visibility
+        self.refresh_ticks = refresh_ticks
+        self._mask: np.ndarray | None = None
+        self._tick = -(10**9)
+
+    def get(self, pos_m: np.ndarray, tick: int) -> np.ndarray:
+        """(C, M) candidate mask for cameras at ``pos_m`` (C, 3) at ``tick``."""
+        if self._mask is None or tick - self._tick >= self.refresh_ticks or tick < self._tick:
+            self._mask = self.visibility.query(pos_m, None).visible
+            self._tick = tick
+        return self._mask
+
 
 def select_target_poi(
     importance: np.ndarray, variance_map: np.ndarray, candidate: np.ndarray

@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from inspection.information import information_gain
 from inspection.infomap import ContributionTracker, InformationMap
-from inspection.pointing import pointing_command, slew_towards
+from inspection.information import information_gain
+from inspection.pointing import CandidateCache, pointing_command, slew_towards
 from inspection.world import World
 
 
@@ -53,6 +53,7 @@ class NominalSwarm:
         ]
         pos = self._positions(0.0)
         self.boresight = -pos / np.linalg.norm(pos, axis=1, keepdims=True)
+        self.candidates = CandidateCache(world.visibility)
         self.tick = 0
 
     def _positions(self, t_s: float) -> np.ndarray:
@@ -70,7 +71,7 @@ class NominalSwarm:
         increments = np.array([tr.add(g) for tr, g in zip(self.trackers, gains, strict=True)])
         for agent, gain in zip(self.agents, gains, strict=True):
             self.map.add(agent, gain)
-        candidates = self.world.visibility.query(pos, None).visible
+        candidates = self.candidates.get(pos, self.tick)
         command, _ = pointing_command(
             pos,
             self.world.pois.importance,

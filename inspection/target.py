@@ -75,7 +75,9 @@ def builtin_mesh(name: str) -> trimesh.Trimesh:
         return trimesh.creation.box(extents=(1.0, 1.0, 1.0))
     if name == "sphere":
         return trimesh.creation.icosphere(subdivisions=3, radius=1.0)
-    raise TargetError(f"target.mesh = 'builtin:{name}': unknown built-in, use one of {BUILTIN_NAMES}")
+    raise TargetError(
+        f"target.mesh = 'builtin:{name}': unknown built-in, use one of {BUILTIN_NAMES}"
+    )
 
 
 def load_mesh(spec: str | Path) -> trimesh.Trimesh:
@@ -126,12 +128,13 @@ def sample_pois(
     if importance != "uniform":
         raise ValueError(f"importance = {importance!r}: only 'uniform' is implemented")
     seed_even, seed_top = rng.integers(0, 2**32 - 1, size=2)
-    level = trimesh.util.log.level
-    trimesh.util.log.setLevel(logging.ERROR)  # the shortfall warning is handled below
+    sample_log = logging.getLogger("trimesh.sample")
+    level = sample_log.level
+    sample_log.setLevel(logging.ERROR)  # the shortfall warning is handled below
     try:
         points, faces = trimesh.sample.sample_surface_even(mesh, n_pois, seed=int(seed_even))
     finally:
-        trimesh.util.log.setLevel(level)
+        sample_log.setLevel(level)
     points, faces = np.asarray(points)[:n_pois], np.asarray(faces)[:n_pois]
     shortfall = n_pois - len(points)
     if shortfall > 0:

@@ -73,7 +73,9 @@ def check_finite_array(name: str, array: np.ndarray, shape_tail: tuple[int, ...]
     """Return ``array`` as float64 with trailing shape ``shape_tail``; raise on NaN/inf or shape."""
     arr = np.asarray(array, dtype=np.float64)
     if arr.shape[arr.ndim - len(shape_tail) :] != shape_tail:
-        raise ValueError(f"{name}: shape {arr.shape}, expected (..., {', '.join(map(str, shape_tail))})")
+        raise ValueError(
+            f"{name}: shape {arr.shape}, expected (..., {', '.join(map(str, shape_tail))})"
+        )
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name}: contains NaN or inf")
     return arr

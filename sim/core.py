@@ -67,7 +67,11 @@ class SimCore:
     # ------------------------------------------------------------------ inputs
     def subscriptions(self) -> list[tuple]:
         """Logical topics this core consumes."""
-        return [*[("act", i) for i in range(self.n_agents)], ("done", keys.COMMS), ("done", keys.GROUND)]
+        return [
+            *[("act", i) for i in range(self.n_agents)],
+            ("done", keys.COMMS),
+            ("done", keys.GROUND),
+        ]
 
     def reject(self, reason: str) -> None:
         """Count a rejected input."""
@@ -75,14 +79,21 @@ class SimCore:
 
     def accept(self, msg: Message) -> None:
         """Buffer one decoded input."""
-        if isinstance(msg, Actuation) and msg.src == keys.agent_node(msg.agent):
-            if msg.tick >= self.tick - 1 and 0 <= msg.agent < self.n_agents:
-                self._act.setdefault(msg.tick, {})[msg.agent] = msg
-                return
-        elif isinstance(msg, Done) and msg.src in (keys.COMMS, keys.GROUND):
-            if msg.tick >= self.tick - 1:
-                self._done.setdefault(msg.tick, set()).add(msg.src)
-                return
+        if (
+            isinstance(msg, Actuation)
+            and msg.src == keys.agent_node(msg.agent)
+            and msg.tick >= self.tick - 1
+            and 0 <= msg.agent < self.n_agents
+        ):
+            self._act.setdefault(msg.tick, {})[msg.agent] = msg
+            return
+        if (
+            isinstance(msg, Done)
+            and msg.src in (keys.COMMS, keys.GROUND)
+            and msg.tick >= self.tick - 1
+        ):
+            self._done.setdefault(msg.tick, set()).add(msg.src)
+            return
         self.reject("unexpected_message")
 
     def missing(self) -> list[str]:
@@ -107,10 +118,14 @@ class SimCore:
             if agent in self.live:
                 self.live.remove(agent)
                 self.lost[agent] = t_ns / 1e9
-                self.events.append({"t_ns": t_ns, "kind": "process_lost", "node": node, "reason": reason})
+                self.events.append(
+                    {"t_ns": t_ns, "kind": "process_lost", "node": node, "reason": reason}
+                )
         elif node in (keys.COMMS, keys.GROUND) and self.aborted is None:
             self.aborted = f"{node} lost ({reason})"
-            self.events.append({"t_ns": t_ns, "kind": "process_lost", "node": node, "reason": reason})
+            self.events.append(
+                {"t_ns": t_ns, "kind": "process_lost", "node": node, "reason": reason}
+            )
 
     # ------------------------------------------------------------------ tick
     def step(self) -> list[tuple[tuple, Message]]:
@@ -119,7 +134,9 @@ class SimCore:
         if k >= self.n_ticks:
             self.finished = True
             self.events.append({"t_ns": k * self.dt_ns, "kind": "run_complete", "ticks": k})
-            return [(("control",), Stop(src=keys.SIM, seq=k, t_ns=k * self.dt_ns, reason="complete"))]
+            return [
+                (("control",), Stop(src=keys.SIM, seq=k, t_ns=k * self.dt_ns, reason="complete"))
+            ]
         t_s, t_ns = k * self.dt_s, k * self.dt_ns
         if k > 0:
             self._take_commands(k - 1)
@@ -130,19 +147,52 @@ class SimCore:
         if k > 0:
             self.boresight_ctrl = slew_towards(self.boresight_ctrl, self.command, self.max_slew_rad)
         actual = np.array(
-            [self.faults.pointing_error(i, t_s, self.boresight_ctrl[i]) for i in range(self.n_agents)]
+            [
+                self.faults.pointing_error(i, t_s, self.boresight_ctrl[i])
+                for i in range(self.n_agents)
+            ]
         )
         live = np.array(self.live, dtype=int)
         out: list[tuple[tuple, Message]] = []
         if live.size:
             vis = self.world.visibility.query(pos[live], actual[live])
             for row, agent in enumerate(live):
-                out.append((("sensor", int(agent)), self._sensor_frame(k, t_s, t_ns, int(agent), pos, vel, actual, vis, row)))
-        out.append((("truth",), Truth(src=keys.SIM, seq=k, t_ns=t_ns, tick=k, agent_ids=tuple(self.live), pos_lvlh_m=pos[live].reshape(-1, 3))))
-        out.append((("clock",), Clock(src=keys.SIM, seq=k, t_ns=t_ns, tick=k, live_agents=tuple(self.live))))
-        self.telemetry.append(("truth", t_ns, pos.copy(), actual.copy(), self.command.copy(),
-                               float(np.dot(self.world.pois.importance, 1.0 / self.information)),
-                               tuple(self.live)))
+                out.append(
+                    (
+                        ("sensor", int(agent)),
+                        self._sensor_frame(k, t_s, t_ns, int(agent), pos, vel, actual, vis, row),
+                    )
+                )
+        out.append(
+            (
+                ("truth",),
+                Truth(
+                    src=keys.SIM,
+                    seq=k,
+                    t_ns=t_ns,
+                    tick=k,
+                    agent_ids=tuple(self.live),
+                    pos_lvlh_m=pos[live].reshape(-1, 3),
+                ),
+            )
+        )
+        out.append(
+            (
+                ("clock",),
+                Clock(src=keys.SIM, seq=k, t_ns=t_ns, tick=k, live_agents=tuple(self.live)),
+            )
+        )
+        self.telemetry.append(
+            (
+                "truth",
+                t_ns,
+                pos.copy(),
+                actual.copy(),
+                self.command.copy(),
+                float(np.dot(self.world.pois.importance, 1.0 / self.information)),
+                tuple(self.live),
+            )
+        )
         self._act.pop(k - 1, None)
         self._done.pop(k - 1, None)
         self.tick += 1
@@ -158,8 +208,16 @@ class SimCore:
 
     def _inject(self, t_s: float, t_ns: int) -> None:
         for fault in self.faults.newly_started(t_s):
-            self.events.append({"t_ns": t_ns, "kind": "fault_injected", "agent": fault.agent, "type": fault.type,
-                                "magnitude": fault.magnitude, "truth": True})
+            self.events.append(
+                {
+                    "t_ns": t_ns,
+                    "kind": "fault_injected",
+                    "agent": fault.agent,
+                    "type": fault.type,
+                    "magnitude": fault.magnitude,
+                    "truth": True,
+                }
+            )
         for agent in range(self.n_agents):
             dv = self.faults.delta_v_lvlh_mps(agent, t_s)
             if dv is not None:
@@ -170,24 +228,40 @@ class SimCore:
         rng_m = vis.range_m[row, idx]
         mult = self.faults.variance_multiplier(agent, t_s)
         sigma = self.variance_coeff * mult * rng_m**2
-        gain = information_gain(np.ones(idx.size, dtype=bool), rng_m, self.dt_s, self.variance_coeff, mult)
+        gain = information_gain(
+            np.ones(idx.size, dtype=bool), rng_m, self.dt_s, self.variance_coeff, mult
+        )
         self.information[idx] += gain
         noise = self.nav_rngs[agent].normal(scale=self.nav_noise_m, size=6)
         noise[3:] *= self.world.n_rad_s
         nav_pos = pos[agent] + noise[:3] + self.faults.nav_bias_m(agent, t_s)
         nav_vel = vel[agent] + noise[3:]
         return SensorFrame(
-            src=keys.SIM, seq=k, t_ns=t_ns, tick=k, agent=agent, dt_s=self.dt_s,
-            nav_pos_lvlh_m=tuple(map(float, nav_pos)), nav_vel_lvlh_mps=tuple(map(float, nav_vel)),
+            src=keys.SIM,
+            seq=k,
+            t_ns=t_ns,
+            tick=k,
+            agent=agent,
+            dt_s=self.dt_s,
+            nav_pos_lvlh_m=tuple(map(float, nav_pos)),
+            nav_vel_lvlh_mps=tuple(map(float, nav_vel)),
             boresight_lvlh=tuple(map(float, actual[agent])),
-            poi_idx=idx.astype(np.int64), sigma=sigma, range_m=rng_m,
-            report_gain=self.faults.report_gain(agent, t_s), tx_enabled=self.faults.tx_enabled(agent, t_s),
+            poi_idx=idx.astype(np.int64),
+            sigma=sigma,
+            range_m=rng_m,
+            report_gain=self.faults.report_gain(agent, t_s),
+            tx_enabled=self.faults.tx_enabled(agent, t_s),
         )
 
     def abort_messages(self) -> list[tuple[tuple, Message]]:
         """The ``Stop`` to publish when the run is aborted."""
         t_ns = self.tick * self.dt_ns
-        return [(("control",), Stop(src=keys.SIM, seq=self.tick, t_ns=t_ns, reason=self.aborted or "aborted"))]
+        return [
+            (
+                ("control",),
+                Stop(src=keys.SIM, seq=self.tick, t_ns=t_ns, reason=self.aborted or "aborted"),
+            )
+        ]
 
     def summary(self) -> dict:
         """Summary fragment: truth-side results."""
@@ -199,11 +273,17 @@ class SimCore:
             "H_final": float(np.dot(self.world.pois.importance, 1.0 / self.information)),
             "lost": {str(a): t for a, t in sorted(self.lost.items())},
             "status": {
-                str(i): ("lost" if i in self.lost else self.faults.status(i, t_end)) for i in range(self.n_agents)
+                str(i): ("lost" if i in self.lost else self.faults.status(i, t_end))
+                for i in range(self.n_agents)
             },
             "faults_injected": [
-                {"agent": f.agent, "type": f.type, "start_s": f.start_s,
-                 "duration_s": f.end_s - f.start_s, "magnitude": f.magnitude}
+                {
+                    "agent": f.agent,
+                    "type": f.type,
+                    "start_s": f.start_s,
+                    "duration_s": f.end_s - f.start_s,
+                    "magnitude": f.magnitude,
+                }
                 for f in self.faults.faults
             ],
             "aborted": self.aborted,

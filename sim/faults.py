@@ -130,4 +130,8 @@ class FaultPlan:
 
     def status(self, agent: int, t_s: float) -> str:
         """``faulty`` if any fault of ``agent`` has started by ``t_s`` (truth label), else ``nominal``."""
-        return "faulty" if any(f.agent == agent and f.start_s <= t_s for f in self.faults) else "nominal"
+        return (
+            "faulty"
+            if any(f.agent == agent and f.start_s <= t_s for f in self.faults)
+            else "nominal"
+        )

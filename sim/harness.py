@@ -82,7 +82,12 @@ def run_in_process(
     agents = [make_agent(scenario, i, public_world) for i in range(scenario.agents.count)]
     comms = make_comms(scenario)
     ground = make_ground(scenario, public_world)
-    nodes = [(keys.SIM, sim), (keys.COMMS, comms), *[(a.node, a) for a in agents], (keys.GROUND, ground)]
+    nodes = [
+        (keys.SIM, sim),
+        (keys.COMMS, comms),
+        *[(a.node, a) for a in agents],
+        (keys.GROUND, ground),
+    ]
     subscribers: dict[tuple, list] = defaultdict(list)
     for _, core in nodes[1:]:
         for topic in core.subscriptions():

@@ -10,9 +10,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from inspection.scenario import scenario_to_dict
+
 from comms import keys
 from comms.runtime import json_safe, write_json_atomic
-from inspection.scenario import scenario_to_dict
 
 WALL_FIELDS = ("wall_time_s",)
 
@@ -104,7 +105,14 @@ def build_summary(
         "agents": agents,
         "comms": {
             name: totals.get(name, 0)
-            for name in ("sent", "delivered", "dropped_range", "dropped_random", "dropped_burst", "in_flight")
+            for name in (
+                "sent",
+                "delivered",
+                "dropped_range",
+                "dropped_random",
+                "dropped_burst",
+                "in_flight",
+            )
         },
         "comms_per_link": comms.get("per_link", {}),
         "global": {

@@ -58,7 +58,9 @@ def _agents_gains(rng: np.random.Generator, n_agents: int, scale: float) -> np.n
 
 @settings(max_examples=40, deadline=None)
 @given(st.integers(0, 2**31), st.integers(1, 6), st.floats(1e-3, 50.0))
-def test_decomposition_equals_second_order_remainder(seed: int, n_agents: int, scale: float) -> None:
+def test_decomposition_equals_second_order_remainder(
+    seed: int, n_agents: int, scale: float
+) -> None:
     """H(t_e) - sum_i H_i - H(t) equals the analytic remainder to 1e-9 relative."""
     rng = np.random.default_rng(seed)
     phi = rng.uniform(0.5, 2.0, M)

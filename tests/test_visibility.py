@@ -12,13 +12,16 @@ from inspection.target import builtin_satellite, sample_pois
 from inspection.visibility import CameraModel, VisibilityModel
 from tests.conftest import pois_from
 
-WIDE = CameraModel(fov_half_angle_rad=math.radians(30), max_range_m=100.0,
-                   max_incidence_rad=math.radians(75))
+WIDE = CameraModel(
+    fov_half_angle_rad=math.radians(30), max_range_m=100.0, max_incidence_rad=math.radians(75)
+)
 
 
 def test_cube_from_plus_x_sees_exactly_the_plus_x_face(unit_cube) -> None:
     pois = sample_pois(unit_cube, 600, np.random.default_rng(0))
-    vis = VisibilityModel(unit_cube, pois, WIDE).query(np.array([10.0, 0, 0]), np.array([-1.0, 0, 0]))
+    vis = VisibilityModel(unit_cube, pois, WIDE).query(
+        np.array([10.0, 0, 0]), np.array([-1.0, 0, 0])
+    )
     on_plus_x = pois.normal_body[:, 0] > 0.99
     assert on_plus_x.sum() > 50
     assert np.array_equal(vis.visible[0], on_plus_x)
@@ -29,10 +32,14 @@ def test_panel_between_camera_and_cube_hides_the_face(unit_cube) -> None:
     panel.apply_translation((3.0, 0.0, 0.0))
     scene_mesh = trimesh.util.concatenate([unit_cube, panel])
     pois = sample_pois(unit_cube, 600, np.random.default_rng(0))  # POIs on the cube only
-    vis = VisibilityModel(scene_mesh, pois, WIDE).query(np.array([10.0, 0, 0]), np.array([-1.0, 0, 0]))
+    vis = VisibilityModel(scene_mesh, pois, WIDE).query(
+        np.array([10.0, 0, 0]), np.array([-1.0, 0, 0])
+    )
     assert not vis.visible.any()
     # The same camera placed between the panel and the cube sees the whole face again.
-    vis2 = VisibilityModel(scene_mesh, pois, WIDE).query(np.array([2.0, 0, 0]), np.array([-1.0, 0, 0]))
+    vis2 = VisibilityModel(scene_mesh, pois, WIDE).query(
+        np.array([2.0, 0, 0]), np.array([-1.0, 0, 0])
+    )
     assert np.array_equal(vis2.visible[0], pois.normal_body[:, 0] > 0.99)
 
 
@@ -83,8 +90,9 @@ def test_incidence_edge(unit_cube) -> None:
 def test_several_cameras_match_single_queries() -> None:
     mesh = builtin_satellite()
     pois = sample_pois(mesh, 1000, np.random.default_rng(3))
-    cam = CameraModel(fov_half_angle_rad=math.radians(10), max_range_m=250.0,
-                      max_incidence_rad=math.radians(75))
+    cam = CameraModel(
+        fov_half_angle_rad=math.radians(10), max_range_m=250.0, max_incidence_rad=math.radians(75)
+    )
     model = VisibilityModel(mesh, pois, cam)
     rng = np.random.default_rng(4)
     pos = rng.normal(size=(5, 3)) * 60

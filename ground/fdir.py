@@ -1,0 +1,401 @@
+"""Ground FDIR: the paper's fault metric, adaptive threshold and performance class, plus fault-type
+identification from the reports' consistency statistics (docs/fdir.md gives the equations).
+
+Per agent and per report window ``(a, b)`` -- two consecutive reports in sequence order as held by
+the ground (a lost report only widens the window; a late or duplicated one changes nothing):
+
+* metric (paper eq. "fault_metric"): ``H_m = |1 - dH / dH_pred|`` with ``dH = h_i(b) - h_i(a)``
+  and ``dH_pred`` from the shadow prediction (``ground.shadow``), guarded where ``dH_pred`` is
+  below ``guard`` (nothing expected to be visible: "no information", unless the agent reports
+  unexpected progress);
+* performance class (paper Table 1): ``x = dH / dH_pred``; sign mismatch or ``x < 1``:
+  deteriorating; ``x > 1``: improved;
+* adaptive threshold (paper eqs. "fault_set", "fault_threshold"): ``tau_s = |1 - dH_s / dH_0|``
+  for the ``S`` threshold samples pointed within ``epsilon`` of the nominal boresight; the paper's
+  rule takes the minimal non-zero ``tau_s`` (``threshold_rule = "paper"``). The default
+  (``"robust"``) takes ``max(median_s tau_s, floor)`` with ``floor = ROBUST_FLOOR``: the plain
+  minimum is exceeded by model mismatch (J2 vs HCW), navigation noise and map divergence after
+  dropped shares, which the sampled pointing set does not represent;
+* feature tests (the "higher-order terms": how ``H_i`` responds to position, pointing, sensor and
+  reporting), each a ratio or deviation that is zero/one for a healthy agent:
+  - ``sensor_ratio = d(gain_sum) / (dt/k * d(inv_range_sq_sum))``: realised vs nominal information
+    for the ranges actually measured (1 healthy; ``1/mult`` with an inspection-sensor fault);
+  - ``pos_dev_m = |nav_pos - PRO(t)|`` and ``vel_dev_mps = |nav_vel - PRO_vel(t)|``: an orbit
+    fault moves position *and* velocity off the PRO; a navigation bias moves the reported position
+    only (velocity stays on the PRO);
+  - ``pointing_err_rad``: mean angle between attitude and command per tick;
+  - ``psi_ratio = (dH/dgain) / (dH_pred/dgain_pred)``: the reported contribution per unit of
+    information gained against the prediction (a spurious report inflates ``dH`` alone);
+  - silence: reports missing at report ticks where the nominal plan puts the agent in range of
+    the ground, beyond what the estimated link loss explains.
+* alarm: a test that exceeds for ``persistence`` consecutive windows raises one; its type is the
+  feature that explains it (``unknown`` while none does), revised as evidence arrives.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from comms.schema import Report
+from ground.shadow import ShadowSwarm
+from inspection.orbits import pro_state_lvlh
+from inspection.world import SEED_GROUND, World, component_rng
+
+FAULT_TYPES = (
+    "orbit_actuator",
+    "pointing_actuator",
+    "inspection_sensor",
+    "nav_sensor",
+    "spurious_report",
+    "transmitter_loss",
+)
+ROBUST_FLOOR = 0.35
+GUARD_FRACTION = 1e-6
+SENSOR_LOG_TOL = math.log(1.25)
+POS_DEV_M = 6.0
+VEL_DEV_MPS = 0.012
+POINTING_ERR_RAD = math.radians(8.0)
+PSI_RATIO_HIGH = 1.8
+SILENCE_FALSE_ALARM = 1e-4
+SILENCE_MARGIN_M = 10.0
+
+
+def performance_class(dh: float, dh_pred: float) -> str:
+    """Paper Table 1: ``deteriorating`` or ``improved`` (``nominal`` when x == 1)."""
+    if np.sign(dh) != np.sign(dh_pred):
+        return "deteriorating"
+    x = dh / dh_pred
+    if x < 1:
+        return "deteriorating"
+    return "improved" if x > 1 else "nominal"
+
+
+def fault_metric(dh: float, dh_pred: float, guard: float) -> float | None:
+    """``|1 - dH/dH_pred|`` (paper eq. "fault_metric"); None when ``|dH_pred| <= guard``.
+
+    A guarded window with unexpected progress (``dH > guard``) returns ``inf``: the agent claims
+    information the plan says it could not get.
+    """
+    if abs(dh_pred) <= guard:
+        return math.inf if dh > guard else None
+    return abs(1.0 - dh / dh_pred)
+
+
+def adaptive_threshold(
+    dh_nominal: float, dh_samples: np.ndarray, rule: str, floor: float = ROBUST_FLOOR
+) -> float:
+    """Threshold from the threshold samples (paper eqs. "fault_set", "fault_threshold").
+
+    ``tau_s = |1 - dH_s / dH_0|``. ``paper``: minimal non-zero ``tau_s``. ``robust``:
+    ``max(median tau_s, floor)``. ``inf`` when nothing is expected (no basis for a threshold).
+    """
+    if dh_nominal <= 0 or dh_samples.size == 0:
+        return math.inf
+    tau = np.abs(1.0 - dh_samples / dh_nominal)
+    if rule == "paper":
+        nonzero = tau[tau > 1e-12]
+        return float(nonzero.min()) if nonzero.size else math.inf
+    return max(float(np.median(tau)), floor)
+
+
+def silence_run_needed(
+    loss_rate: float, persistence: int, false_alarm: float = SILENCE_FALSE_ALARM
+) -> int:
+    """Consecutive missed in-range reports needed so that ``loss_rate**n < false_alarm``."""
+    p = min(max(loss_rate, 1e-9), 0.95)
+    return max(persistence, math.ceil(math.log(false_alarm) / math.log(p)))
+
+
+@dataclass
+class Window:
+    """One evaluated report window of one agent."""
+
+    t_ns: int
+    metric: float | None
+    threshold: float
+    performance: str
+    features: dict[str, float]
+    candidates: tuple[str, ...]
+
+
+@dataclass
+class AgentFdirState:
+    """Detection state of one agent."""
+
+    last_seq: int = 0
+    last_report: Report | None = None
+    exceed_run: int = 0
+    type_runs: dict[str, int] = field(default_factory=dict)
+    alarm: dict | None = None
+    alarms: list[dict] = field(default_factory=list)
+    windows: list[Window] = field(default_factory=list)
+    silence_run: int = 0
+    opportunities: int = 0
+    misses: int = 0
+    clean_run: int = 0
+
+
+class FdirDetector:
+    """The ground's FDIR algorithm behind ``ground.core.Detector``."""
+
+    def __init__(self, scenario, world: World) -> None:
+        self.world = world
+        self.n = scenario.agents.count
+        self.dt_s = scenario.time.dt_s
+        self.k = scenario.sensor.variance_coeff
+        self.persistence = scenario.fdir.persistence
+        self.rule = getattr(scenario.fdir, "threshold_rule", "robust")
+        self.report_every = round(scenario.fdir.report_interval_s / self.dt_s)
+        self.radius_m = scenario.comms.radius_m
+        self.latency_ticks = scenario.comms.latency_ticks
+        self.shadow = ShadowSwarm(
+            world,
+            scenario,
+            component_rng(scenario.seed, SEED_GROUND),
+            samples=scenario.fdir.threshold_samples,
+        )
+        self.state = [AgentFdirState() for _ in range(self.n)]
+        self.guard = GUARD_FRACTION * world.pois.count * scenario.target.prior_variance
+        self.last_report_tick: list[int] = [0] * self.n
+
+    # ------------------------------------------------------------------ Detector protocol
+    def on_report(self, agent: int, report: Report, record, ground) -> list[dict]:
+        """Evaluate the new window ending at ``report`` (in sequence order only)."""
+        st = self.state[agent]
+        tick_b = round(report.t_ns / (self.dt_s * 1e9))
+        if report.seq <= st.last_seq or tick_b >= len(self.shadow.cum_pred):
+            return []
+        if ground.tick - tick_b <= 1 + self.latency_ticks:
+            self.shadow.anchor_attitude(agent, np.asarray(report.boresight_lvlh))
+        prev = st.last_report
+        tick_a = round(prev.t_ns / (self.dt_s * 1e9)) if prev else 0
+        st.last_seq, st.last_report = report.seq, report
+        if tick_b <= tick_a:
+            return []
+        window = self._evaluate(agent, prev, report, tick_a, tick_b)
+        st.windows.append(window)
+        ground.telemetry.append(
+            (
+                "series",
+                report.t_ns,
+                f"fdir/metric/agent-{agent}/H_m",
+                window.metric
+                if window.metric is not None and math.isfinite(window.metric)
+                else 0.0,
+            )
+        )
+        ground.telemetry.append(
+            (
+                "series",
+                report.t_ns,
+                f"fdir/metric/agent-{agent}/tau",
+                window.threshold if math.isfinite(window.threshold) else 0.0,
+            )
+        )
+        return self._decide(agent, window)
+
+    def on_tick(self, tick: int, t_ns: int, ground) -> list[dict]:
+        """Advance the shadows; anchor on shares received; run the silence monitor."""
+        for packet_agent, epoch_tick, sources, rows in ground.pop_shares():
+            self.shadow.anchor_share(packet_agent, epoch_tick, sources, rows)
+        self.shadow.step()
+        events = []
+        check_tick = tick - 1 - self.latency_ticks
+        if check_tick > 0 and check_tick % self.report_every == 0:
+            events += self._silence(check_tick, ground)
+        return events
+
+    def summary(self) -> dict:
+        """Alarms per agent (latest type) and the threshold rule used."""
+        return {
+            "rule": self.rule,
+            "alarms": {str(i): [dict(a) for a in st.alarms] for i, st in enumerate(self.state)},
+            "windows": {str(i): len(st.windows) for i, st in enumerate(self.state)},
+        }
+
+    # ------------------------------------------------------------------ evaluation
+    def _features(
+        self, agent: int, a: Report | None, b: Report, tick_a: int, tick_b: int
+    ) -> dict[str, float]:
+        pro = pro_state_lvlh(self.world.pros[agent], self.world.n_rad_s, tick_b * self.dt_s)
+        feats = {
+            "pos_dev_m": float(np.linalg.norm(np.asarray(b.nav_pos_lvlh_m) - pro[:3])),
+            "vel_dev_mps": float(np.linalg.norm(np.asarray(b.nav_vel_lvlh_mps) - pro[3:])),
+        }
+        d_gain = b.gain_sum - (a.gain_sum if a else 0.0)
+        d_inv = b.inv_range_sq_sum - (a.inv_range_sq_sum if a else 0.0)
+        d_obs = b.n_obs - (a.n_obs if a else 0)
+        nominal_gain = self.dt_s / self.k * d_inv
+        feats["sensor_ratio"] = d_gain / nominal_gain if nominal_gain > 0 else 1.0
+        feats["pointing_err_rad"] = (
+            b.pointing_err_sum_rad - (a.pointing_err_sum_rad if a else 0.0)
+        ) / (tick_b - tick_a)
+        feats["range_resid_m"] = (
+            (
+                (b.range_sum_m - (a.range_sum_m if a else 0.0))
+                - (b.nav_range_sum_m - (a.nav_range_sum_m if a else 0.0))
+            )
+            / d_obs
+            if d_obs > 0
+            else 0.0
+        )
+        dh = b.h_i - (a.h_i if a else 0.0)
+        dh_pred = self.shadow.predicted(agent, tick_a, tick_b)
+        g_pred = self.shadow.predicted_gain(agent, tick_a, tick_b)
+        if d_gain > 0 and g_pred > 0 and dh_pred > 0:
+            feats["psi_ratio"] = (dh / d_gain) / (dh_pred / g_pred)
+        else:
+            feats["psi_ratio"] = 1.0
+        return feats
+
+    def _evaluate(
+        self, agent: int, a: Report | None, b: Report, tick_a: int, tick_b: int
+    ) -> Window:
+        dh = b.h_i - (a.h_i if a else 0.0)
+        dh_pred = self.shadow.predicted(agent, tick_a, tick_b)
+        metric = fault_metric(dh, dh_pred, self.guard)
+        nominal, samples = self.shadow.sampled(agent, tick_a, tick_b)
+        tau = adaptive_threshold(nominal, samples, self.rule)
+        perf = performance_class(dh, dh_pred) if metric is not None else "no_information"
+        feats = self._features(agent, a, b, tick_a, tick_b)
+        feats["dH"], feats["dH_pred"] = dh, dh_pred
+        return Window(
+            t_ns=b.t_ns,
+            metric=metric,
+            threshold=tau,
+            performance=perf,
+            features=feats,
+            candidates=self._candidates(feats, metric, tau, perf),
+        )
+
+    @staticmethod
+    def _candidates(
+        f: dict[str, float], metric: float | None, tau: float, perf: str
+    ) -> tuple[str, ...]:
+        """Fault types whose signature this window shows (most specific first)."""
+        out = []
+        if abs(math.log(max(f["sensor_ratio"], 1e-12))) > SENSOR_LOG_TOL:
+            out.append("inspection_sensor")
+        if f["vel_dev_mps"] > VEL_DEV_MPS:
+            out.append("orbit_actuator")
+        elif f["pos_dev_m"] > POS_DEV_M:
+            out.append("nav_sensor")
+        if f["pointing_err_rad"] > POINTING_ERR_RAD:
+            out.append("pointing_actuator")
+        if not out and f["psi_ratio"] > PSI_RATIO_HIGH:
+            out.append("spurious_report")
+        return tuple(out)
+
+    # ------------------------------------------------------------------ decisions
+    def _decide(self, agent: int, w: Window) -> list[dict]:
+        st = self.state[agent]
+        exceeded = w.metric is not None and w.metric > w.threshold
+        st.exceed_run = st.exceed_run + 1 if exceeded else 0
+        for t in FAULT_TYPES:
+            st.type_runs[t] = st.type_runs.get(t, 0) + 1 if t in w.candidates else 0
+        confirmed = [t for t in FAULT_TYPES if st.type_runs.get(t, 0) >= self.persistence]
+        if (
+            exceeded
+            and not confirmed
+            and w.performance == "improved"
+            and st.exceed_run >= self.persistence
+        ):
+            confirmed = ["spurious_report"] if w.features["psi_ratio"] > PSI_RATIO_HIGH else []
+        events: list[dict] = []
+        base = {
+            "agent": agent,
+            "t_ns": w.t_ns,
+            "performance": w.performance,
+            "metric": w.metric,
+            "threshold": w.threshold,
+        }
+        if st.alarm is None and (confirmed or st.exceed_run >= self.persistence):
+            kind = confirmed[0] if confirmed else "unknown"
+            st.alarm = {
+                "t_s": w.t_ns / 1e9,
+                "type": kind,
+                "performance": w.performance,
+                "metric": w.metric,
+                "threshold": w.threshold,
+                "features": w.features,
+            }
+            st.alarms.append(st.alarm)
+            events.append({**base, "kind": "alarm_raised", "type": kind})
+        elif (
+            st.alarm is not None
+            and confirmed
+            and confirmed[0] != st.alarm["type"]
+            and (
+                st.alarm["type"] == "unknown"
+                or st.type_runs[confirmed[0]] > st.type_runs.get(st.alarm["type"], 0)
+            )
+        ):
+            st.alarm["type"] = confirmed[0]
+            st.alarm["identified_t_s"] = w.t_ns / 1e9
+            events.append({**base, "kind": "fault_identified", "type": confirmed[0]})
+        return events
+
+    def _silence(self, report_tick: int, ground) -> list[dict]:
+        """Transmitter-loss monitor at a report tick (checked once its delivery time has passed)."""
+        pos = self.world.planned_positions_lvlh_m(report_tick * self.dt_s)
+        expected_seq = report_tick // self.report_every
+        rates = [(st.misses + 0.5) / (st.opportunities + 1.0) for st in self.state]
+        loss = float(np.median(rates))
+        events = []
+        for i, st in enumerate(self.state):
+            in_range = (
+                np.linalg.norm(pos[i] - self.world.ground_pos_lvlh_m)
+                <= self.radius_m - SILENCE_MARGIN_M
+            )
+            if not in_range:
+                continue
+            record = ground.records[i]
+            got = bool(record.reports) and max(record.reports) >= expected_seq
+            st.opportunities += 1
+            if got:
+                st.silence_run = 0
+                continue
+            st.misses += 1
+            st.silence_run += 1
+            if st.silence_run >= silence_run_needed(loss, self.persistence):
+                t_ns = report_tick * round(self.dt_s * 1e9)
+                if st.alarm is None:
+                    st.alarm = {
+                        "t_s": t_ns / 1e9,
+                        "type": "transmitter_loss",
+                        "performance": "no_information",
+                        "metric": None,
+                        "threshold": None,
+                        "features": {"silent_reports": st.silence_run, "loss_rate": loss},
+                    }
+                    st.alarms.append(st.alarm)
+                    events.append(
+                        {
+                            "agent": i,
+                            "t_ns": t_ns,
+                            "kind": "alarm_raised",
+                            "type": "transmitter_loss",
+                            "performance": "no_information",
+                            "metric": None,
+                            "threshold": None,
+                        }
+                    )
+                elif st.alarm["type"] == "unknown":
+                    st.alarm["type"] = "transmitter_loss"
+                    events.append(
+                        {
+                            "agent": i,
+                            "t_ns": t_ns,
+                            "kind": "fault_identified",
+                            "type": "transmitter_loss",
+                        }
+                    )
+        return events
+
+
+def build_detector(public_scenario, world: World) -> FdirDetector:
+    """The project's FDIR detector for a (public) scenario."""
+    return FdirDetector(public_scenario, world)

@@ -1,0 +1,198 @@
+"""The ground's nominal prediction of every agent, tick by tick (paper eq. "fault_metric").
+
+For each agent the ground runs a *shadow*: the agent's nominal behaviour -- its assigned PRO (HCW),
+the pointing policy on the shadow's copy of the agent's information map, the slew-rate limit, the
+nominal camera -- and accumulates the predicted contribution ``H_i^pred`` with the same ``psi``
+the agent uses. The shadow is re-anchored on what the ground actually receives:
+
+* an information share from agent i (the snapshot on which agent i froze ``psi``) replaces the
+  shadow's map and ``psi`` by the agent's own, plus the shadow's predicted own gains since then;
+* a share from agent j is fused into the shadows of the agents the nominal plan puts within
+  the communication radius of j (they will have received it too);
+* a fresh report resets the shadow's attitude to the reported attitude.
+
+``predicted(i, a, b)`` is then ``H_i^pred(p_i[t_b]) - H_i^pred(p_i[t_a])``: the prediction over a
+report window, re-anchored at the last actual value (the metric compares increments).
+
+Threshold samples (paper eqs. "fault_set", "fault_threshold", sampling version of §"Implementation
+and Results"): ``samples`` counterfactual cameras per agent point at a direction drawn uniformly
+within ``epsilon`` of the shadow's commanded boresight (redrawn every report interval); their
+predicted contributions accumulate alongside, evaluated every ``sample_stride`` ticks with the
+tick length scaled accordingly (information accrual is dt-independent, so this only coarsens
+the geometry).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from inspection.information import consensus_weights, information_gain
+from inspection.pointing import CandidateCache, pointing_command, slew_towards
+from inspection.world import World
+
+
+def random_directions_in_cone(
+    rng: np.random.Generator, axes: np.ndarray, half_angle_rad: float, count: int
+) -> np.ndarray:
+    """(C, count, 3) unit vectors uniform in the cone of ``half_angle_rad`` around each of (C, 3) axes."""
+    c = axes.shape[0]
+    cos_max = math.cos(half_angle_rad)
+    cos_t = rng.uniform(cos_max, 1.0, size=(c, count))
+    phi = rng.uniform(0.0, 2 * math.pi, size=(c, count))
+    sin_t = np.sqrt(1.0 - cos_t**2)
+    helper = np.where(np.abs(axes[:, :1]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
+    u = np.cross(axes, helper)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    v = np.cross(axes, u)
+    return cos_t[..., None] * axes[:, None, :] + sin_t[..., None] * (
+        np.cos(phi)[..., None] * u[:, None, :] + np.sin(phi)[..., None] * v[:, None, :]
+    )
+
+
+class ShadowSwarm:
+    """Nominal shadows of all agents with threshold samples.
+
+    Args:
+        world: the shared model.
+        scenario: the public scenario.
+        rng: the ground's generator (threshold sampling).
+        samples: threshold samples per agent (``fdir.threshold_samples``).
+        sample_stride: evaluate threshold samples every this many ticks.
+    """
+
+    def __init__(
+        self,
+        world: World,
+        scenario,
+        rng: np.random.Generator,
+        *,
+        samples: int,
+        sample_stride: int = 5,
+    ) -> None:
+        self.world = world
+        self.n = scenario.agents.count
+        self.m = world.pois.count
+        self.phi = world.pois.importance
+        self.dt_s = scenario.time.dt_s
+        self.k = scenario.sensor.variance_coeff
+        self.max_slew = scenario.sensor.slew_rate_rad_s * self.dt_s
+        self.radius_m = scenario.comms.radius_m
+        self.consensus_every = round(scenario.fdir.consensus_interval_s / self.dt_s)
+        self.report_every = round(scenario.fdir.report_interval_s / self.dt_s)
+        self.epsilon = scenario.fdir.epsilon_rad
+        self.samples = samples
+        self.stride = sample_stride
+        self.rng = rng
+        self.prior_info = 1.0 / scenario.target.prior_variance
+        self.gains = np.zeros((self.n, self.n, self.m))  # shadow i's view of source j's row
+        self.psi = np.ones((self.n, self.m)) * scenario.target.prior_variance**2
+        self.since_epoch = np.zeros((self.n, self.m))  # shadow i's own predicted gains this epoch
+        pos = world.planned_positions_lvlh_m(0.0)
+        self.boresight = -pos / np.linalg.norm(pos, axis=1, keepdims=True)
+        self.command = self.boresight.copy()
+        self.offsets = np.repeat(self.command[:, None, :], max(samples, 1), axis=1)
+        self.cum_pred: list[np.ndarray] = []  # per tick (N,): cumulative predicted H_i
+        self.cum_gain: list[np.ndarray] = []  # per tick (N,): cumulative predicted information
+        self.cum_samples: list[np.ndarray] = []  # per tick (N, S)
+        self._cum = np.zeros(self.n)
+        self._cum_g = np.zeros(self.n)
+        self._cum_s = np.zeros((self.n, samples + 1))
+        self.candidates = CandidateCache(world.visibility)
+        self.tick = 0
+
+    def information(self, i: int) -> np.ndarray:
+        """(M,) shadow i's fused information."""
+        return self.prior_info + self.gains[i].sum(axis=0)
+
+    def planned_in_range(self, i: int, j: int, t_s: float) -> bool:
+        """Whether the nominal plan puts agents i and j within the communication radius at ``t_s``."""
+        pos = self.world.planned_positions_lvlh_m(t_s)
+        return bool(np.linalg.norm(pos[i] - pos[j]) <= self.radius_m)
+
+    # ------------------------------------------------------------------ anchoring
+    def anchor_share(
+        self, agent: int, epoch_tick: int, sources: tuple[int, ...], rows: np.ndarray
+    ) -> None:
+        """Re-anchor on a share from ``agent`` taken at ``epoch_tick`` (its psi snapshot)."""
+        current_epoch = (self.tick // self.consensus_every) * self.consensus_every
+        if epoch_tick == current_epoch:
+            view = np.zeros((self.n, self.m))
+            for s, row in zip(sources, rows, strict=True):
+                if 0 <= s < self.n:
+                    view[s] = row
+            info_epoch = self.prior_info + view.sum(axis=0)
+            self.psi[agent] = consensus_weights(info_epoch)
+            view[agent] += self.since_epoch[agent]
+            self.gains[agent] = np.maximum(self.gains[agent], view)
+        t_s = epoch_tick * self.dt_s
+        for other in range(self.n):
+            if other == agent or not self.planned_in_range(agent, other, t_s):
+                continue
+            for s, row in zip(sources, rows, strict=True):
+                if 0 <= s < self.n and s != other:
+                    self.gains[other, s] = np.maximum(self.gains[other, s], row)
+
+    def anchor_attitude(self, agent: int, boresight: np.ndarray) -> None:
+        """Re-anchor agent's shadow attitude on a fresh reported attitude."""
+        b = np.asarray(boresight, dtype=float)
+        n = np.linalg.norm(b)
+        if n > 1e-9:
+            self.boresight[agent] = b / n
+
+    # ------------------------------------------------------------------ tick
+    def step(self) -> None:
+        """Advance every shadow one tick."""
+        k = self.tick
+        t_s = k * self.dt_s
+        if k % self.consensus_every == 0 and k > 0:
+            for i in range(self.n):
+                self.psi[i] = consensus_weights(self.information(i))
+            self.since_epoch[:] = 0.0
+        if k % self.report_every == 0 and self.samples:
+            self.offsets = random_directions_in_cone(
+                self.rng, self.command, self.epsilon, self.samples
+            )
+        pos = self.world.planned_positions_lvlh_m(t_s)
+        vis = self.world.visibility.query(pos, self.boresight)
+        gain = information_gain(vis.visible, vis.range_m, self.dt_s, self.k)
+        inc = np.sum(self.phi * self.psi * gain, axis=1)
+        self._cum = self._cum + inc
+        self._cum_g = self._cum_g + gain.sum(axis=1)
+        for i in range(self.n):
+            self.gains[i, i] += gain[i]
+        self.since_epoch += gain
+        if self.samples and k % self.stride == 0:
+            # column 0: the nominal camera on the same stride grid (like-for-like comparison)
+            axes = np.concatenate([self.boresight[:, None, :], self.offsets], axis=1)
+            width = self.samples + 1
+            cams = np.repeat(pos, width, axis=0)
+            svis = self.world.visibility.query(cams, axes.reshape(-1, 3))
+            sgain = information_gain(svis.visible, svis.range_m, self.dt_s * self.stride, self.k)
+            sinc = np.sum(self.phi * np.repeat(self.psi, width, axis=0) * sgain, axis=1)
+            self._cum_s = self._cum_s + sinc.reshape(self.n, width)
+        self.cum_pred.append(self._cum.copy())
+        self.cum_gain.append(self._cum_g.copy())
+        self.cum_samples.append(self._cum_s.copy())
+        candidates = self.candidates.get(pos, k)
+        variance = 1.0 / (self.prior_info + self.gains.sum(axis=1))
+        command, _ = pointing_command(
+            pos, self.phi, variance, candidates, self.world.pois.pos_body_m
+        )
+        self.command = command
+        self.boresight = slew_towards(self.boresight, command, self.max_slew)
+        self.tick += 1
+
+    def predicted(self, agent: int, tick_a: int, tick_b: int) -> float:
+        """Predicted increment of agent's ``H_i`` between report ticks a < b."""
+        return float(self.cum_pred[tick_b][agent] - self.cum_pred[tick_a][agent])
+
+    def predicted_gain(self, agent: int, tick_a: int, tick_b: int) -> float:
+        """Predicted information gained between report ticks a < b."""
+        return float(self.cum_gain[tick_b][agent] - self.cum_gain[tick_a][agent])
+
+    def sampled(self, agent: int, tick_a: int, tick_b: int) -> tuple[float, np.ndarray]:
+        """Stride-sampled increments between report ticks a < b: (nominal, (S,) samples)."""
+        d = self.cum_samples[tick_b][agent] - self.cum_samples[tick_a][agent]
+        return float(d[0]), d[1:]

@@ -1,0 +1,224 @@
+"""The ``fdir`` command: ``run`` (launcher), the per-process nodes, and ``router``.
+
+Each node is runnable on its own (one host or several)::
+
+    fdir sim    --scenario S --run-id ID --out DIR [--listen EP | --connect EP]
+    fdir agent  --id I --scenario S --run-id ID --out DIR --connect EP
+    fdir comms  --scenario S --run-id ID --out DIR --connect EP
+    fdir ground --scenario S --run-id ID --out DIR --connect EP
+    fdir router --listen tcp/127.0.0.1:7447
+
+``fdir run SCENARIO --out DIR`` validates the scenario, starts them all as child processes and
+merges their outputs. Exit codes: 0 success, 1 run failed (a node crashed), 2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+
+EXIT_BAD_INPUT = 2
+
+
+def _version() -> str:
+    try:
+        return version("swarm-fdir")
+    except PackageNotFoundError:  # pragma: no cover - running from a source tree
+        return "0+unknown"
+
+
+def _bus_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--listen",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="Zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable)",
+    )
+    p.add_argument(
+        "--connect",
+        action="append",
+        default=[],
+        metavar="ENDPOINT",
+        help="Zenoh endpoint to connect to (repeatable)",
+    )
+    p.add_argument(
+        "--client", action="store_true", help="join as a Zenoh client (through a router)"
+    )
+
+
+def _node_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scenario", required=True, type=Path, help="scenario TOML file")
+    p.add_argument("--run-id", required=True, help="run id (namespaces every key)")
+    p.add_argument("--out", required=True, type=Path, help="run output directory")
+    p.add_argument("--seed", type=int, default=None, help="override the scenario seed")
+    p.add_argument("--recording-id", default=None, help="Rerun recording id (default: the run id)")
+    p.add_argument("--no-viz", action="store_true", help="write no Rerun recording")
+    _bus_args(p)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``fdir``."""
+    parser = argparse.ArgumentParser(
+        prog="fdir",
+        description="swarm-fdir: task-aware FDIR co-simulation for multi-spacecraft inspection",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="run a scenario end to end (every process)")
+    run.add_argument("scenario", type=Path, help="scenario TOML file")
+    run.add_argument("--out", required=True, type=Path, help="output directory")
+    run.add_argument("--seed", type=int, default=None, help="override the scenario seed")
+    run.add_argument("--quiet", action="store_true", help="one progress line per 10%% only")
+    run.add_argument(
+        "--in-process",
+        action="store_true",
+        help="run every core in this process, without Zenoh (same results)",
+    )
+    run.add_argument("--no-viz", action="store_true", help="write no Rerun recording")
+    run.add_argument(
+        "--realtime-factor",
+        type=float,
+        default=None,
+        help="pace the sim at X times real time (default: as fast as possible)",
+    )
+    run.add_argument(
+        "--barrier-timeout",
+        type=float,
+        default=30.0,
+        help="seconds the sim waits for a node before dropping it (default 30)",
+    )
+    run.add_argument("--run-id", default=None, help="run id (default: generated)")
+
+    for name, helptext in (
+        ("sim", "the simulator (clock master)"),
+        ("comms", "the comm-model proxy"),
+        ("ground", "the ground FDIR agent"),
+    ):
+        p = sub.add_parser(name, help=f"run {helptext} as a process")
+        _node_args(p)
+        if name == "sim":
+            p.add_argument("--barrier-timeout", type=float, default=30.0)
+            p.add_argument("--realtime-factor", type=float, default=None)
+            p.add_argument(
+                "--progress-every",
+                type=int,
+                default=0,
+                help="print 'PROGRESS k n' every this many ticks (launcher protocol)",
+            )
+    agent = sub.add_parser("agent", help="run one observer spacecraft as a process")
+    agent.add_argument("--id", required=True, type=int, help="agent id (0..count-1)")
+    _node_args(agent)
+
+    router = sub.add_parser("router", help="run a Zenoh router (multi-host deployments)")
+    router.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
+    return parser
+
+
+def _load(args):
+    """Load the scenario for a node process; exit 2 with one line on bad input."""
+    from inspection.scenario import ScenarioError, load_scenario
+
+    from inspection.target import TargetError
+
+    try:
+        return load_scenario(args.scenario, seed=args.seed)
+    except (ScenarioError, TargetError, OSError) as exc:
+        print(f"fdir: {exc}", file=sys.stderr)
+        raise SystemExit(EXIT_BAD_INPUT) from None
+
+
+def _bus(args):
+    from comms.bus import BusConfig, open_bus
+
+    cfg = BusConfig(
+        mode="client" if args.client else "peer",
+        listen=tuple(args.listen),
+        connect=tuple(args.connect),
+    )
+    return open_bus(cfg)
+
+
+def _node_main(args) -> int:
+    """Run one node process."""
+    from comms import keys
+
+    scenario = _load(args)
+    out = Path(args.out)
+    rid = args.recording_id or args.run_id
+    if args.command == "sim":
+        from inspection.world import build_world
+        from sim.node import run_sim
+
+        viz = None
+        if not args.no_viz:
+            from sim.viz import SimRecorder
+
+            viz = SimRecorder(
+                out / "parts" / "sim.rrd", rid, build_world(scenario), scenario.agents.count
+            )
+        with _bus(args) as bus:
+            return run_sim(
+                scenario,
+                args.run_id,
+                bus,
+                out,
+                viz=viz,
+                barrier_timeout_s=args.barrier_timeout,
+                realtime_factor=args.realtime_factor,
+                progress_every=args.progress_every,
+            )
+    from comms.node import run_node
+    from sim.harness import make_agent, make_comms, make_ground
+
+    if args.command == "agent":
+        if not 0 <= args.id < scenario.agents.count:
+            print(
+                f"fdir: --id {args.id}: must be in 0..{scenario.agents.count - 1}", file=sys.stderr
+            )
+            return EXIT_BAD_INPUT
+        core, node = make_agent(scenario, args.id), keys.agent_node(args.id)
+    elif args.command == "comms":
+        core, node = make_comms(scenario), keys.COMMS
+    else:
+        core, node = make_ground(scenario), keys.GROUND
+    viz = None if args.no_viz else make_recorder(node, out / "parts" / f"{node}.rrd", rid, scenario)
+    with _bus(args) as bus:
+        return run_node(core, node, args.run_id, bus, out, viz=viz)
+
+
+def make_recorder(node: str, path: Path, recording_id: str, scenario):
+    """The Rerun recorder of a non-sim node."""
+    if node.startswith("agent-"):
+        from agents.viz import AgentRecorder
+
+        return AgentRecorder(path, recording_id, node)
+    if node == "comms":
+        from comms.viz import CommsRecorder
+
+        return CommsRecorder(path, recording_id, node, scenario.comms.radius_m)
+    from ground.viz import GroundRecorder
+
+    return GroundRecorder(path, recording_id, node)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``fdir`` console script."""
+    args = build_parser().parse_args(argv)
+    if args.command == "run":
+        from sim.launcher import launch
+
+        return launch(args)
+    if args.command == "router":
+        from comms.bus import run_router
+
+        run_router(tuple(args.listen) or ("tcp/127.0.0.1:7447",))
+        return 0
+    return _node_main(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

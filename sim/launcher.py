@@ -1,0 +1,268 @@
+"""``fdir run``: validate, start every process, show progress, merge outputs.
+
+The sim listens on a free loopback port; every other process connects to it (peers then find each
+other by gossip). Children are started with ``python -m sim.cli <node> ...`` so the launcher works
+from a source tree as well as from an installed package. Outputs: ``DIR/events.jsonl``,
+``DIR/summary.json``, ``DIR/recording.rrd`` (the per-process recordings merged).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+from comms import keys
+from comms.runtime import write_json_atomic
+from sim.outputs import build_summary, merge_events
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+CHILD_GRACE_S = 15.0
+
+
+def _check_out_dir(out: Path) -> None:
+    """Fail before any process starts if ``out`` cannot be written."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".fdir-write-test"
+        probe.write_text("ok")
+        probe.unlink()
+    except OSError as exc:
+        print(f"fdir: --out {out}: cannot write there ({exc.strerror or exc})", file=sys.stderr)
+        raise SystemExit(EXIT_BAD_INPUT) from None
+
+
+def _clean(out: Path) -> None:
+    for name in ("parts", "events.jsonl", "summary.json", "recording.rrd"):
+        path = out / name
+        if path.is_dir():
+            shutil.rmtree(path)
+        elif path.exists():
+            path.unlink()
+
+
+class Progress:
+    """A progress bar on a terminal; one line per 10% otherwise (or with ``--quiet``)."""
+
+    def __init__(self, quiet: bool, dt_s: float) -> None:
+        self.bar = sys.stderr.isatty() and not quiet
+        self.dt_s = dt_s
+        self.t0 = time.monotonic()
+        self.last_decile = -1
+
+    def __call__(self, tick: int, total: int) -> None:
+        """Show progress at ``tick`` of ``total``."""
+        frac = tick / max(total, 1)
+        wall = time.monotonic() - self.t0
+        rate = tick / wall if wall > 0 else 0.0
+        eta = (total - tick) / rate if rate > 0 else float("inf")
+        text = (
+            f"sim {tick * self.dt_s:8.0f} s  {100 * frac:5.1f}%  {rate:7.0f} ticks/s  "
+            f"ETA {eta:5.0f} s"
+        )
+        if self.bar:
+            filled = int(30 * frac)
+            sys.stderr.write(f"\r[{'#' * filled}{'.' * (30 - filled)}] {text}")
+            if tick >= total:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+        elif int(10 * frac) > self.last_decile:
+            self.last_decile = int(10 * frac)
+            print(text, file=sys.stderr, flush=True)
+
+
+def _merge_recordings(out: Path) -> str | None:
+    """Merge ``parts/*.rrd`` into ``recording.rrd`` with the ``rerun`` CLI. Returns an error or None."""
+    parts = sorted((out / "parts").glob("*.rrd"))
+    if not parts:
+        return None
+    rerun = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
+    proc = subprocess.run(
+        [rerun, "rrd", "merge", *map(str, parts), "-o", str(out / "recording.rrd")],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if proc.returncode != 0:
+        return f"rerun rrd merge failed: {proc.stderr.strip()[-500:]}"
+    return None
+
+
+def _child_cmd(
+    node: str, scenario_path: Path, run_id: str, out: Path, args, endpoint: str
+) -> list[str]:
+    cmd = [sys.executable, "-m", "sim.cli"]
+    if node.startswith("agent-"):
+        cmd += ["agent", "--id", node.split("-", 1)[1]]
+    else:
+        cmd += [node]
+    cmd += ["--scenario", str(scenario_path), "--run-id", run_id, "--out", str(out)]
+    if args.seed is not None:
+        cmd += ["--seed", str(args.seed)]
+    if args.no_viz:
+        cmd += ["--no-viz"]
+    if node == keys.SIM:
+        cmd += [
+            "--listen",
+            endpoint,
+            "--progress-every",
+            "50",
+            "--barrier-timeout",
+            str(args.barrier_timeout),
+        ]
+        if args.realtime_factor:
+            cmd += ["--realtime-factor", str(args.realtime_factor)]
+    else:
+        cmd += ["--connect", endpoint]
+    return cmd
+
+
+def launch(args) -> int:
+    """Run ``fdir run``."""
+    from inspection.scenario import ScenarioError, load_scenario
+
+    from inspection.target import TargetError, load_mesh
+
+    try:
+        scenario = load_scenario(args.scenario, seed=args.seed)
+        load_mesh(scenario.target.mesh)
+    except (ScenarioError, TargetError, OSError) as exc:
+        print(f"fdir: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    out = Path(args.out)
+    _check_out_dir(out)
+    _clean(out)
+    run_id = keys.check_run_id(args.run_id or f"run-{uuid.uuid4().hex[:12]}")
+    progress = Progress(args.quiet, scenario.time.dt_s)
+    wall0 = time.monotonic()
+    errors: dict[str, str] = {}
+    interrupted = False
+    if args.in_process:
+        from sim.harness import run_in_process
+
+        viz_factory = None if args.no_viz else _in_process_viz(out, run_id, scenario)
+        result = run_in_process(scenario, out, viz_factory=viz_factory, progress=progress)
+        if result.aborted:
+            errors["sim"] = result.aborted
+        mode = "in_process"
+    else:
+        errors, interrupted = _run_processes(scenario, args, out, run_id, progress)
+        mode = "processes"
+    merge_events(out, scenario.agents.count)
+    if not args.no_viz:
+        err = _merge_recordings(out)
+        if err:
+            errors["recording"] = err
+    summary = build_summary(
+        out,
+        scenario,
+        run_id,
+        wall_time_s=time.monotonic() - wall0,
+        mode=mode,
+        process_errors=errors,
+        interrupted=interrupted,
+    )
+    print(_headline(summary), file=sys.stderr)
+    if interrupted:
+        return 130
+    return EXIT_OK if summary["complete"] and "sim" not in errors else EXIT_FAILED
+
+
+def _headline(summary: dict) -> str:
+    c = summary["comms"]
+    alarms = sum(len(a["alarms"]) for a in summary["agents"])
+    return (
+        f"fdir: {summary['ticks']} ticks, {summary['sim_time_s']:.0f} s sim in "
+        f"{summary['wall_time_s']:.1f} s wall; H {summary['global']['H_final']:.4g}; "
+        f"messages {c['sent']} sent / {c['delivered']} delivered; {alarms} alarms; "
+        f"{'complete' if summary['complete'] else 'INCOMPLETE'}"
+    )
+
+
+def _in_process_viz(out: Path, run_id: str, scenario):
+    from inspection.world import build_world
+    from sim.cli import make_recorder
+    from sim.viz import SimRecorder
+
+    def factory(node: str):
+        path = out / "parts" / f"{node}.rrd"
+        if node == keys.SIM:
+            return SimRecorder(path, run_id, build_world(scenario), scenario.agents.count)
+        return make_recorder(node, path, run_id, scenario)
+
+    return factory
+
+
+def _run_processes(scenario, args, out: Path, run_id: str, progress) -> tuple[dict[str, str], bool]:
+    """Start and supervise every process. Returns (errors per node, interrupted)."""
+    from comms.bus import free_tcp_port
+
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    nodes = [
+        keys.SIM,
+        keys.COMMS,
+        keys.GROUND,
+        *[keys.agent_node(i) for i in range(scenario.agents.count)],
+    ]
+    logs = out / "parts" / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    procs: dict[str, subprocess.Popen] = {}
+    interrupted = False
+    try:
+        for node in nodes:
+            cmd = _child_cmd(node, Path(args.scenario).resolve(), run_id, out, args, endpoint)
+            stderr = open(logs / f"{node}.log", "w")  # noqa: SIM115
+            stdout = subprocess.PIPE if node == keys.SIM else stderr
+            procs[node] = subprocess.Popen(
+                cmd, stdout=stdout, stderr=stderr, env=env, text=True, start_new_session=True
+            )
+        sim = procs[keys.SIM]
+        assert sim.stdout is not None
+        for line in sim.stdout:
+            if line.startswith("PROGRESS"):
+                _, tick, total = line.split()
+                progress(int(tick), int(total))
+        sim.wait()
+        deadline = time.monotonic() + CHILD_GRACE_S
+        for proc in procs.values():
+            remaining = max(0.1, deadline - time.monotonic())
+            try:
+                proc.wait(timeout=remaining)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+    except KeyboardInterrupt:
+        interrupted = True
+        for proc in procs.values():
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGTERM)
+        for proc in procs.values():
+            try:
+                proc.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+    errors = {}
+    for node, proc in procs.items():
+        code = proc.returncode
+        if code not in (0, None):
+            tail = (
+                (logs / f"{node}.log").read_text()[-400:] if (logs / f"{node}.log").exists() else ""
+            )
+            errors[node] = (
+                f"exit code {code}: {tail.strip().splitlines()[-1] if tail.strip() else ''}"
+            )
+    write_json_atomic(
+        out / "parts" / "launcher.json",
+        {
+            "run_id": run_id,
+            "endpoint": endpoint,
+            "exit_codes": {n: p.returncode for n, p in procs.items()},
+        },
+    )
+    return errors, interrupted

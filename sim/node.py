@@ -1,0 +1,104 @@
+"""The sim process shell: clock master over the bus (thin: the logic is in ``sim.core``).
+
+Start-up handshake: every other node subscribes, waits until its own publishers have matching
+subscribers, then declares its liveliness token; the sim waits for every expected token, then for
+matching subscribers on its own keys, then runs tick 0. A node whose token disappears (the
+process died) or that misses a barrier for ``barrier_timeout_s`` is dropped: a lost agent leaves
+the barrier and the run goes on; a lost comms proxy or ground aborts the run (exit code 1).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from comms import keys
+from comms.bus import Bus
+from comms.runtime import PartWriter, RateLimitedLog, accept_sample, flush_core, route
+from inspection.world import build_world
+from sim.core import SimCore
+
+STARTUP_TIMEOUT_S = 120.0
+
+
+def expected_nodes(n_agents: int) -> list[str]:
+    """Every node the sim waits for at start-up."""
+    return [keys.COMMS, keys.GROUND, *[keys.agent_node(i) for i in range(n_agents)]]
+
+
+def run_sim(
+    scenario,
+    run_id: str,
+    bus: Bus,
+    out_dir: Path,
+    *,
+    viz=None,
+    barrier_timeout_s: float = 30.0,
+    realtime_factor: float | None = None,
+    progress_every: int = 0,
+) -> int:
+    """Run the sim node to completion. Returns the process exit code."""
+    core = SimCore(scenario, build_world(scenario))
+    writer = PartWriter(out_dir, keys.SIM)
+    log = RateLimitedLog(keys.SIM)
+    for topic in core.subscriptions():
+        bus.subscribe(keys.topic_key(run_id, topic))
+    bus.watch_liveliness(keys.alive_all(run_id))
+    code = _handshake(core, bus, run_id, scenario.agents.count)
+    wall0 = time.monotonic()
+    last_progress = time.monotonic()
+    while code == 0 and not core.finished:
+        while core.ready():
+            if realtime_factor:
+                lag = core.tick * core.dt_s / realtime_factor - (time.monotonic() - wall0)
+                if lag > 0:
+                    time.sleep(lag)
+            route(core, bus, run_id, core.step())
+            flush_core(core, writer, viz)
+            last_progress = time.monotonic()
+            if progress_every and (core.tick % progress_every == 0 or core.finished):
+                print(f"PROGRESS {min(core.tick, core.n_ticks)} {core.n_ticks}", flush=True)
+        if core.finished:
+            break
+        event = bus.get(timeout_s=0.2)
+        if event is not None:
+            if event.kind == "sample":
+                accept_sample(core, event.key, event.payload, log)
+            elif event.kind == "gone":
+                core.node_lost(keys.node_from_alive_key(event.key), "process exited")
+        elif time.monotonic() - last_progress > barrier_timeout_s:
+            for node in core.missing():
+                core.node_lost(node, f"barrier timeout ({barrier_timeout_s:.0f} s)")
+            last_progress = time.monotonic()
+        if core.aborted:
+            print(f"[sim] run aborted: {core.aborted}", file=sys.stderr)
+            route(core, bus, run_id, core.abort_messages())
+            code = 1
+    flush_core(core, writer, viz)
+    writer.summary(core.summary())
+    writer.close()
+    if viz is not None:
+        viz.close()
+    time.sleep(0.2)  # let the Stop reach everyone before the session closes
+    return code
+
+
+def _handshake(core: SimCore, bus: Bus, run_id: str, n_agents: int) -> int:
+    """Wait for every node's token, then for subscribers on the sim's keys. 0 ok, 1 timeout."""
+    waiting = set(expected_nodes(n_agents))
+    deadline = time.monotonic() + STARTUP_TIMEOUT_S
+    while waiting and time.monotonic() < deadline:
+        event = bus.get(timeout_s=0.5)
+        if event is not None and event.kind == "alive":
+            waiting.discard(keys.node_from_alive_key(event.key))
+    if waiting:
+        print(f"[sim] start-up timed out waiting for {sorted(waiting)}", file=sys.stderr)
+        core.aborted = f"start-up timed out waiting for {sorted(waiting)}"
+        route(core, bus, run_id, core.abort_messages())
+        return 1
+    for topic in [("clock",), ("truth",), *[("sensor", i) for i in range(n_agents)]]:
+        if not bus.wait_for_subscribers(keys.topic_key(run_id, topic), timeout_s=30.0):
+            print(f"[sim] no subscriber on {topic}", file=sys.stderr)
+            return 1
+    return 0

@@ -1,0 +1,114 @@
+"""The radio link model: range gate, Bernoulli loss, Gilbert-Elliott bursts, counters, determinism."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from comms.linkmodel import LinkModel
+
+NODES = ("agent-0", "agent-1", "ground")
+
+
+def _model(**kw) -> LinkModel:
+    base = dict(
+        radius_m=100.0,
+        drop_probability=0.0,
+        burst_p_enter=0.0,
+        burst_p_exit=1.0,
+        latency_ticks=0,
+        seed=np.random.SeedSequence(3),
+    )
+    return LinkModel(NODES, **{**base, **kw})
+
+
+POS = {"agent-0": np.array([50.0, 0, 0]), "agent-1": np.array([0.0, 60, 0]), "ground": np.zeros(3)}
+
+
+def _send(model: LinkModel, ticks: int, per_tick: int = 1) -> list[str]:
+    out = []
+    for _ in range(ticks):
+        model.step(POS)
+        for _ in range(per_tick):
+            out.append(model.transmit("agent-0", "ground"))
+    return out
+
+
+def test_radius_smaller_than_every_distance_delivers_nothing() -> None:
+    model = _model(radius_m=10.0)
+    outcomes = _send(model, 200)
+    assert set(outcomes) == {"dropped_range"}
+    assert model.totals()["dropped_range"] == 200 and model.totals()["in_flight"] == 0
+
+
+def test_in_range_lossless_delivers_everything() -> None:
+    model = _model()
+    assert set(_send(model, 100)) == {"delivered"}
+
+
+@pytest.mark.parametrize("p", [0.1, 0.3, 0.5])
+def test_drop_probability_within_binomial_bound(p: float) -> None:
+    n = 4000
+    model = _model(drop_probability=p)
+    delivered = _send(model, n).count("delivered")
+    sd = math.sqrt(n * p * (1 - p))
+    assert abs(delivered - n * (1 - p)) < 4.5 * sd
+
+
+def test_counters_add_up() -> None:
+    model = _model(drop_probability=0.3, burst_p_enter=0.05, burst_p_exit=0.3)
+    rng = np.random.default_rng(0)
+    for _ in range(500):
+        pos = {k: v * rng.uniform(0.5, 2.5) for k, v in POS.items()}
+        model.step(pos)
+        for src in NODES:
+            for dst in NODES:
+                if src != dst and model.transmit(src, dst) == "delivered":
+                    model.delivered(src, dst)
+    for c in [*model.per_link().values(), model.totals()]:
+        assert (
+            c["sent"]
+            == c["delivered"]
+            + c["dropped_range"]
+            + c["dropped_random"]
+            + c["dropped_burst"]
+            + c["in_flight"]
+        )
+    t = model.totals()
+    assert t["dropped_range"] > 0 and t["dropped_random"] > 0 and t["dropped_burst"] > 0
+
+
+def test_gilbert_elliott_burst_fraction() -> None:
+    """Stationary bad-state fraction is p_enter / (p_enter + p_exit); bursts last ~1/p_exit."""
+    enter, exit_ = 0.02, 0.1
+    model = _model(burst_p_enter=enter, burst_p_exit=exit_)
+    outcomes = _send(model, 20000)
+    frac = outcomes.count("dropped_burst") / len(outcomes)
+    assert frac == pytest.approx(enter / (enter + exit_), abs=0.04)
+    runs, current = [], 0
+    for o in outcomes:
+        if o == "dropped_burst":
+            current += 1
+        elif current:
+            runs.append(current)
+            current = 0
+    assert np.mean(runs) == pytest.approx(1 / exit_, rel=0.25)
+
+
+def test_same_seed_same_pattern_other_seed_differs() -> None:
+    a = _send(_model(drop_probability=0.4), 300)
+    b = _send(_model(drop_probability=0.4), 300)
+    c = _send(_model(drop_probability=0.4, seed=np.random.SeedSequence(4)), 300)
+    assert a == b and a != c
+
+
+def test_link_changes_reported() -> None:
+    model = _model()
+    model.step(POS)
+    far = {**POS, "agent-0": np.array([500.0, 0, 0])}
+    changes = model.step(far)
+    assert (("agent-0", "ground"), False) in changes
+    assert (("agent-0", "agent-1"), False) in changes
+    assert (("agent-0", "ground"), True) in model.step(POS)
