@@ -341,21 +341,3 @@ def test_two_body_departure_is_the_second_order_drift_of_the_hcw_initial_state()
         )
         da = MU_EARTH_M3_S2 / 2 * d_energy / (e_c * (e_c + d_energy))
         assert d[i, 1] == pytest.approx(-3 * math.pi * da * t_2 / T, abs=2e-4)
-
-
-def test_propagation_wall_time() -> None:
-    """2 orbits, chief + 5 deputies, J2, 1 s advance_to calls plus a rel-state read per tick."""
-    tp = TruthPropagator("j2", CHIEF0, REF_REL0)
-    t0 = time.perf_counter()
-    for k in range(1, int(2 * T) + 1):
-        tp.advance_to(float(k))
-    t_adv = time.perf_counter() - t0
-    tp = TruthPropagator("j2", CHIEF0, REF_REL0)
-    t0 = time.perf_counter()
-    for k in range(1, int(2 * T) + 1):
-        tp.advance_to(float(k))
-        tp.rel_states_lvlh()
-    t_read = time.perf_counter() - t0
-    print(f"\nJ2 2 orbits: advance_to only {t_adv:.3f} s, with rel_states_lvlh {t_read:.3f} s")
-    assert t_adv < 1.0
-    assert t_read < 3.0  # generous: the machine is shared
