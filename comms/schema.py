@@ -257,13 +257,17 @@ def encode(msg: Message) -> bytes:
 # ---------------------------------------------------------------------------------------- decode
 
 
-def _specs(cls: type) -> tuple[list[tuple[str, Any, bool]], set[str]]:
-    """Cached ``(name, type hint, optional)`` per field of a message class."""
+def _specs(cls: type) -> tuple[list[tuple[str, str, bool]], set[str]]:
+    """Cached ``(name, decoder tag, optional)`` per field of a message class."""
     cached = _SPECS.get(cls)
     if cached is None:
         hints = get_type_hints(cls, include_extras=True)
         specs = [
-            (f.name, hints[f.name], f.default is not MISSING or f.default_factory is not MISSING)
+            (
+                f.name,
+                _tag(hints[f.name]),
+                f.default is not MISSING or f.default_factory is not MISSING,
+            )
             for f in fields(cls)
         ]
         cached = (specs, {name for name, _, _ in specs})
@@ -271,7 +275,7 @@ def _specs(cls: type) -> tuple[list[tuple[str, Any, bool]], set[str]]:
     return cached
 
 
-_SPECS: dict[type, tuple[list[tuple[str, Any, bool]], set[str]]] = {}
+_SPECS: dict[type, tuple[list[tuple[str, str, bool]], set[str]]] = {}
 
 
 def _num(name: str, value: Any, kind: type) -> Any:
@@ -317,35 +321,45 @@ def _array(name: str, value: Any, marker: type) -> np.ndarray:
     return arr
 
 
-def _decode_value(name: str, value: Any, hint: Any) -> Any:
+def _tag(hint: Any) -> str:
+    """The decoder tag of a field type hint (computed once per field)."""
     if get_origin(hint) is Annotated:
-        base, marker = get_args(hint)[0], get_args(hint)[1]
-        if marker is _Vec3:
-            if not isinstance(value, list) or len(value) != 3:
-                raise SchemaError("wrong_type", f"{name} must be a 3-vector")
-            return tuple(_num(name, v, float) for v in value)
-        del base
-        return _array(name, value, marker)
-    if hint is bool:
+        marker = get_args(hint)[1]
+        return {_Vec3: "vec3", _F64: "f64", _I32: "i32"}[marker]
+    if hint in (bool, int, float, str):
+        return hint.__name__
+    if get_origin(hint) is tuple:
+        item = get_args(hint)[0]
+        return "packets" if item is Packet else f"tuple_{item.__name__}"
+    raise TypeError(f"unsupported field type {hint!r}")  # pragma: no cover
+
+
+def _decode_value(name: str, value: Any, tag: str) -> Any:
+    if tag == "float" or tag == "int":
+        return _num(name, value, float if tag == "float" else int)
+    if tag == "vec3":
+        if not isinstance(value, list) or len(value) != 3:
+            raise SchemaError("wrong_type", f"{name} must be a 3-vector")
+        return tuple(_num(name, v, float) for v in value)
+    if tag == "f64":
+        return _array(name, value, _F64)
+    if tag == "i32":
+        return _array(name, value, _I32)
+    if tag == "bool":
         if not isinstance(value, bool):
             raise SchemaError("wrong_type", f"{name} must be a boolean")
         return value
-    if hint in (int, float):
-        return _num(name, value, hint)
-    if hint is str:
+    if tag == "str":
         if not isinstance(value, str) or len(value) > 256:
             raise SchemaError("wrong_type", f"{name} must be a short string")
         return value
-    if get_origin(hint) is tuple:
-        (item,) = get_args(hint)[:1]
-        if not isinstance(value, list) or len(value) > MAX_PACKETS * 16:
-            raise SchemaError("wrong_type", f"{name} must be a list")
-        if item is Packet:
-            if len(value) > MAX_PACKETS:
-                raise SchemaError("oversized", f"{name} has too many packets")
-            return tuple(_packet(name, v) for v in value)
-        return tuple(_decode_value(name, v, item) for v in value)
-    raise SchemaError("wrong_type", f"{name}: unsupported field type")  # pragma: no cover
+    if not isinstance(value, list) or len(value) > MAX_PACKETS * 16:
+        raise SchemaError("wrong_type", f"{name} must be a list")
+    if tag == "packets":
+        if len(value) > MAX_PACKETS:
+            raise SchemaError("oversized", f"{name} has too many packets")
+        return tuple(_packet(name, v) for v in value)
+    return tuple(_decode_value(name, v, tag[6:]) for v in value)
 
 
 def _packet(name: str, value: Any) -> Packet:
@@ -354,10 +368,10 @@ def _packet(name: str, value: Any) -> Packet:
     payload = _from_dict(value["p"])
     if not isinstance(payload, PAYLOAD_KINDS):
         raise SchemaError("wrong_kind", f"{name}: {payload.KIND} cannot travel by radio")
-    src = _decode_value("packet.src", value["src"], str)
+    src = _decode_value("packet.src", value["src"], "str")
     if src != payload.src:
         raise SchemaError("forged_source", f"packet src {src!r} != payload src {payload.src!r}")
-    return Packet(src=src, dst=_decode_value("packet.dst", value["dst"], str), payload=payload)
+    return Packet(src=src, dst=_decode_value("packet.dst", value["dst"], "str"), payload=payload)
 
 
 def _from_dict(raw: Any) -> Message:
