@@ -52,7 +52,7 @@ FAULT_TYPES = (
     "spurious_report",
     "transmitter_loss",
 )
-ROBUST_FLOOR = 0.35
+ROBUST_FLOOR = 0.5
 GUARD_FRACTION = 1e-6
 SENSOR_LOG_TOL = math.log(1.25)
 POS_DEV_M = 6.0
@@ -261,6 +261,7 @@ class FdirDetector:
         tau = adaptive_threshold(nominal, samples, self.rule)
         perf = performance_class(dh, dh_pred) if metric is not None else "no_information"
         feats = self._features(agent, a, b, tick_a, tick_b)
+        feats["anchored"] = float(self.shadow.is_anchored(agent, tick_a, tick_b))
         feats["dH"], feats["dH_pred"] = dh, dh_pred
         return Window(
             t_ns=b.t_ns,
@@ -285,7 +286,7 @@ class FdirDetector:
             out.append("nav_sensor")
         if f["pointing_err_rad"] > POINTING_ERR_RAD:
             out.append("pointing_actuator")
-        if not out and f["psi_ratio"] > PSI_RATIO_HIGH:
+        if not out and f["anchored"] and f["psi_ratio"] > PSI_RATIO_HIGH:
             out.append("spurious_report")
         return tuple(out)
 
@@ -293,7 +294,10 @@ class FdirDetector:
     def _decide(self, agent: int, w: Window) -> list[dict]:
         st = self.state[agent]
         exceeded = w.metric is not None and w.metric > w.threshold
-        st.exceed_run = st.exceed_run + 1 if exceeded else 0
+        if w.features["anchored"]:  # an unanchored window is no data for the H test
+            st.exceed_run = st.exceed_run + 1 if exceeded else 0
+        else:
+            exceeded = False
         for t in FAULT_TYPES:
             st.type_runs[t] = st.type_runs.get(t, 0) + 1 if t in w.candidates else 0
         confirmed = [t for t in FAULT_TYPES if st.type_runs.get(t, 0) >= self.persistence]

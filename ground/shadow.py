@@ -7,8 +7,6 @@ the agent uses. The shadow is re-anchored on what the ground actually receives:
 
 * an information share from agent i (the snapshot on which agent i froze ``psi``) replaces the
   shadow's map and ``psi`` by the agent's own, plus the shadow's predicted own gains since then;
-* a share from agent j is fused into the shadows of the agents the nominal plan puts within
-  the communication radius of j (they will have received it too);
 * a fresh report resets the shadow's attitude to the reported attitude.
 
 ``predicted(i, a, b)`` is then ``H_i^pred(p_i[t_b]) - H_i^pred(p_i[t_a])``: the prediction over a
@@ -100,39 +98,45 @@ class ShadowSwarm:
         self._cum_g = np.zeros(self.n)
         self._cum_s = np.zeros((self.n, samples + 1))
         self.candidates = CandidateCache(world.visibility)
+        self.anchored_epochs: list[set[int]] = [{0} for _ in range(self.n)]
         self.tick = 0
 
     def information(self, i: int) -> np.ndarray:
         """(M,) shadow i's fused information."""
         return self.prior_info + self.gains[i].sum(axis=0)
 
-    def planned_in_range(self, i: int, j: int, t_s: float) -> bool:
-        """Whether the nominal plan puts agents i and j within the communication radius at ``t_s``."""
-        pos = self.world.planned_positions_lvlh_m(t_s)
-        return bool(np.linalg.norm(pos[i] - pos[j]) <= self.radius_m)
-
     # ------------------------------------------------------------------ anchoring
     def anchor_share(
         self, agent: int, epoch_tick: int, sources: tuple[int, ...], rows: np.ndarray
     ) -> None:
-        """Re-anchor on a share from ``agent`` taken at ``epoch_tick`` (its psi snapshot)."""
+        """Re-anchor agent's shadow on its own share taken at ``epoch_tick`` (its psi snapshot).
+
+        Only a share of the current epoch anchors (an older one would roll the map back). The
+        shadow then holds exactly the map and ``psi`` the agent froze, plus its predicted own
+        gains since. Shares are not fused into *other* agents' shadows: whether a neighbour got
+        them depends on links the ground cannot see (measured: fusing by planned range raised
+        false alarms at 40 % loss); the neighbour's next own share brings them in.
+        """
         current_epoch = (self.tick // self.consensus_every) * self.consensus_every
-        if epoch_tick == current_epoch:
-            view = np.zeros((self.n, self.m))
-            for s, row in zip(sources, rows, strict=True):
-                if 0 <= s < self.n:
-                    view[s] = row
-            info_epoch = self.prior_info + view.sum(axis=0)
-            self.psi[agent] = consensus_weights(info_epoch)
-            view[agent] += self.since_epoch[agent]
-            self.gains[agent] = np.maximum(self.gains[agent], view)
-        t_s = epoch_tick * self.dt_s
-        for other in range(self.n):
-            if other == agent or not self.planned_in_range(agent, other, t_s):
-                continue
-            for s, row in zip(sources, rows, strict=True):
-                if 0 <= s < self.n and s != other:
-                    self.gains[other, s] = np.maximum(self.gains[other, s], row)
+        if epoch_tick != current_epoch:
+            return
+        view = np.zeros((self.n, self.m))
+        for s, row in zip(sources, rows, strict=True):
+            if 0 <= s < self.n:
+                view[s] = row
+        self.psi[agent] = consensus_weights(self.prior_info + view.sum(axis=0))
+        view[agent] += self.since_epoch[agent]
+        self.gains[agent] = view
+        self.anchored_epochs[agent].add(epoch_tick)
+
+    def epoch_of(self, tick: int) -> int:
+        """The consensus epoch (its first tick) whose psi applies at ``tick``."""
+        return (tick // self.consensus_every) * self.consensus_every
+
+    def is_anchored(self, agent: int, tick_a: int, tick_b: int) -> bool:
+        """Whether every psi snapshot the window's ticks (a, b] use reached the ground."""
+        epochs = range(self.epoch_of(tick_a + 1), self.epoch_of(tick_b) + 1, self.consensus_every)
+        return all(e in self.anchored_epochs[agent] for e in epochs)
 
     def anchor_attitude(self, agent: int, boresight: np.ndarray) -> None:
         """Re-anchor agent's shadow attitude on a fresh reported attitude."""

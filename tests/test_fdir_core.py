@@ -1,0 +1,72 @@
+"""Unit tests of the FDIR core: metric, guard, Table 1 classes, threshold rules, silence runs."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ground.fdir import (
+    ROBUST_FLOOR,
+    adaptive_threshold,
+    fault_metric,
+    performance_class,
+    silence_run_needed,
+)
+from ground.shadow import random_directions_in_cone
+
+
+def test_metric_is_zero_when_as_predicted_and_grows_with_deviation() -> None:
+    assert fault_metric(2.0, 2.0, 1e-9) == 0.0
+    assert fault_metric(1.0, 2.0, 1e-9) == pytest.approx(0.5)
+    assert fault_metric(6.0, 2.0, 1e-9) == pytest.approx(2.0)
+    assert fault_metric(-1.0, 2.0, 1e-9) == pytest.approx(1.5)
+
+
+def test_guard_nothing_expected() -> None:
+    assert fault_metric(0.0, 1e-12, 1e-9) is None  # no information: not a fault by itself
+    assert fault_metric(0.5, 1e-12, 1e-9) == math.inf  # unexpected progress
+
+
+@pytest.mark.parametrize(
+    ("dh", "pred", "cls"),
+    [
+        (0.5, 1.0, "deteriorating"),
+        (-0.5, 1.0, "deteriorating"),
+        (2.0, 1.0, "improved"),
+        (1.0, 1.0, "nominal"),
+        (-2.0, -1.0, "improved"),
+        (2.0, -1.0, "deteriorating"),
+    ],
+)
+def test_table1_classes(dh: float, pred: float, cls: str) -> None:
+    assert performance_class(dh, pred) == cls
+
+
+def test_paper_threshold_is_minimal_nonzero_deviation() -> None:
+    samples = np.array([1.0, 0.9, 1.2, 0.5])
+    assert adaptive_threshold(1.0, samples, "paper") == pytest.approx(0.1)
+
+
+def test_robust_threshold_is_median_with_floor() -> None:
+    assert adaptive_threshold(1.0, np.array([1.0, 0.95, 1.02]), "robust") == ROBUST_FLOOR
+    wide = np.array([0.1, 0.2, 0.3, 2.0, 3.0])
+    assert adaptive_threshold(1.0, wide, "robust") == pytest.approx(0.8)
+    assert adaptive_threshold(0.0, wide, "robust") == math.inf
+
+
+def test_silence_run_needed_scales_with_loss() -> None:
+    assert silence_run_needed(0.0, 2) == 2
+    assert silence_run_needed(0.4, 2) == math.ceil(math.log(1e-4) / math.log(0.4))
+    assert silence_run_needed(0.2, 2) < silence_run_needed(0.4, 2)
+
+
+def test_cone_samples_within_epsilon() -> None:
+    rng = np.random.default_rng(0)
+    axes = np.array([[1.0, 0, 0], [0, 0, 1.0], [0.6, 0.8, 0]])
+    d = random_directions_in_cone(rng, axes, math.radians(5), 200)
+    assert d.shape == (3, 200, 3)
+    assert np.allclose(np.linalg.norm(d, axis=2), 1.0)
+    ang = np.degrees(np.arccos(np.clip(np.einsum("cnk,ck->cn", d, axes), -1, 1)))
+    assert ang.max() <= 5.0 + 1e-9 and ang.mean() > 2.0
