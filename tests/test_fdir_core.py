@@ -52,7 +52,7 @@ def test_paper_threshold_is_minimal_nonzero_deviation() -> None:
 def test_robust_threshold_is_median_with_floor() -> None:
     assert adaptive_threshold(1.0, np.array([1.0, 0.95, 1.02]), "robust") == ROBUST_FLOOR
     wide = np.array([0.1, 0.2, 0.3, 2.0, 3.0])
-    assert adaptive_threshold(1.0, wide, "robust") == pytest.approx(0.8)
+    assert adaptive_threshold(1.0, wide, "robust") == pytest.approx(0.9)
     assert adaptive_threshold(0.0, wide, "robust") == math.inf
 
 
