@@ -1,7 +1,7 @@
 """The comms proxy as a sans-I/O state machine: the only bridge between transmit and receive.
 
-Tick ``k`` needs the sim's ``Clock(k)`` (which agents are live), the ``Truth(k-1)`` positions and
-the ``TxBundle(k-1)`` of every live agent and of the ground. It then steps the link model with the
+Tick ``k`` needs the sim's ``Clock(k-1)`` (which agents are live), the ``Truth(k-1)`` positions
+and the ``TxBundle(k-1)`` of every live agent and of the ground. It then steps the link model with the
 positions at send time ``t_{k-1}``, passes every transmitted packet through it, and publishes one
 ``RxBundle(k)`` per live receiver (possibly empty: receivers wait for it) and ``Done(k)``.
 """
@@ -24,6 +24,7 @@ class CommsCore:
         self, scenario, seed: np.random.SeedSequence, ground_pos_lvlh_m: np.ndarray
     ) -> None:
         self.n_agents = scenario.agents.count
+        self.dt_ns = scenario.time.dt_ns
         self.agent_nodes = tuple(keys.agent_node(i) for i in range(self.n_agents))
         self.nodes = (*self.agent_nodes, keys.GROUND)
         self.model = LinkModel(
@@ -69,7 +70,7 @@ class CommsCore:
         if isinstance(msg, Stop):
             self.stopped = True
         elif isinstance(msg, Clock) and msg.src == keys.SIM:
-            if msg.tick >= self.tick:
+            if msg.tick >= self.tick - 1:
                 self._clock[msg.tick] = msg
         elif isinstance(msg, Truth) and msg.src == keys.SIM:
             if msg.tick >= self.tick - 1:
@@ -91,53 +92,63 @@ class CommsCore:
         else:
             self.reject("unexpected_message")
 
-    def _senders(self, clock: Clock) -> tuple[str, ...]:
-        return (*(keys.agent_node(i) for i in clock.live_agents), keys.GROUND)
+    def _live(self) -> set[int]:
+        """Agents live as far as comms knows: the previous tick's clock minus any lost since."""
+        prev = self._clock.get(self.tick - 1)
+        live = set(prev.live_agents) if prev is not None else set(range(self.n_agents))
+        for tick, clock in self._clock.items():
+            if tick >= self.tick - 1:
+                live &= set(clock.live_agents)
+        return live
+
+    def _senders(self) -> tuple[str, ...]:
+        return (*(keys.agent_node(i) for i in sorted(self._live())), keys.GROUND)
 
     def ready(self) -> bool:
-        """True when the clock, the previous truth and every live sender's bundle are here."""
-        clock = self._clock.get(self.tick)
-        if clock is None:
-            return False
+        """True when the previous tick's clock, truth and every live sender's bundle are here.
+
+        Tick k does not wait for the sim's ``Clock(k)``: it runs on ``Clock(k-1)``'s live set
+        (minus agents a later clock reports lost), so the proxy works in parallel with the sim's
+        tick instead of after it.
+        """
         if self.tick == 0:
             return True
         prev = self.tick - 1
-        if prev not in self._truth:
+        if prev not in self._truth or prev not in self._clock:
             return False
         got = self._tx.get(prev, {})
-        return all(node in got for node in self._senders(clock))
+        return all(node in got for node in self._senders())
 
     def missing(self) -> list[str]:
         """Senders whose bundle for the previous tick has not arrived (for timeouts)."""
-        clock = self._clock.get(self.tick)
-        if clock is None or self.tick == 0:
+        if self.tick == 0:
             return []
         got = self._tx.get(self.tick - 1, {})
-        return [n for n in self._senders(clock) if n not in got]
+        return [n for n in self._senders() if n not in got]
 
     def step(self, *, force: bool = False) -> list[tuple[tuple, Message]]:
         """Run the current tick; ``force`` proceeds with missing bundles treated as empty."""
         k = self.tick
-        clock = self._clock.pop(k)
+        t_ns = k * self.dt_ns
+        live = self._live()
         if k > 0:
-            self._transmit(k, clock, force)
+            self._transmit(k, force)
+        self._clock = {t: c for t, c in self._clock.items() if t >= k}
         out: list[tuple[tuple, Message]] = []
         due = self._pending.pop(k, {})
-        receivers = (*(keys.agent_node(i) for i in clock.live_agents), keys.GROUND)
+        receivers = (*(keys.agent_node(i) for i in sorted(live)), keys.GROUND)
         for node in self.nodes:
             for packet in due.get(node, []):
                 self.model.delivered(packet.src, node)
             if node in receivers:
                 packets = tuple(due.get(node, []))
-                rx = RxBundle(
-                    src=keys.COMMS, seq=k, t_ns=clock.t_ns, tick=k, dst=node, packets=packets
-                )
+                rx = RxBundle(src=keys.COMMS, seq=k, t_ns=t_ns, tick=k, dst=node, packets=packets)
                 out.append((("rx", node), rx))
-        out.append((("done", keys.COMMS), Done(src=keys.COMMS, seq=k, t_ns=clock.t_ns, tick=k)))
+        out.append((("done", keys.COMMS), Done(src=keys.COMMS, seq=k, t_ns=t_ns, tick=k)))
         self.tick += 1
         return out
 
-    def _transmit(self, k: int, clock: Clock, force: bool) -> None:
+    def _transmit(self, k: int, force: bool) -> None:
         prev = k - 1
         truth = self._truth.pop(prev)
         self._truth = {t: m for t, m in self._truth.items() if t >= prev}
@@ -153,7 +164,7 @@ class CommsCore:
             )
         bundles = self._tx.pop(prev, {})
         if force:
-            for node in self._senders(clock):
+            for node in self._senders():
                 if node not in bundles:
                     self.events.append({"t_ns": truth.t_ns, "kind": "bundle_missing", "node": node})
         deliver_at = k + self.model.latency_ticks

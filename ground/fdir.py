@@ -20,9 +20,9 @@ the ground (a lost report only widens the window; a late or duplicated one chang
   reporting), each a ratio or deviation that is zero/one for a healthy agent:
   - ``sensor_ratio = d(gain_sum) / (dt/k * d(inv_range_sq_sum))``: realised vs nominal information
     for the ranges actually measured (1 healthy; ``1/mult`` with an inspection-sensor fault);
-  - ``pos_dev_m = |nav_pos - PRO(t)|`` and ``vel_dev_mps = |nav_vel - PRO_vel(t)|``: an orbit
-    fault moves position *and* velocity off the PRO; a navigation bias moves the reported position
-    only (velocity stays on the PRO);
+  - ``pos_dev_m``, ``vel_dev_mps``: the reported navigation state's deviation from the PRO,
+    minus its healthy linear trend (J2 drift): an orbit fault moves position *and* velocity off
+    the PRO; a navigation bias moves the reported position only (velocity stays on the PRO);
   - ``pointing_err_rad``: mean angle between attitude and command per tick;
   - ``psi_ratio = (dH/dgain) / (dH_pred/dgain_pred)``: the reported contribution per unit of
     information gained against the prediction (a spurious report inflates ``dH`` alone);
@@ -55,8 +55,9 @@ FAULT_TYPES = (
 ROBUST_FLOOR = 0.5
 GUARD_FRACTION = 1e-6
 SENSOR_LOG_TOL = math.log(1.25)
-POS_DEV_M = 6.0
-VEL_DEV_MPS = 0.012
+POS_DEV_M = 4.0
+VEL_DEV_MPS = 0.01
+TREND_WINDOWS = 10
 POINTING_ERR_RAD = math.radians(8.0)
 PSI_RATIO_HIGH = 1.8
 SILENCE_FALSE_ALARM = 1e-4
@@ -132,10 +133,16 @@ class AgentFdirState:
     alarm: dict | None = None
     alarms: list[dict] = field(default_factory=list)
     windows: list[Window] = field(default_factory=list)
+    deviations: list[tuple[int, np.ndarray]] = field(default_factory=list)
+    clean: list[bool] = field(default_factory=list)
     silence_run: int = 0
     opportunities: int = 0
     misses: int = 0
     clean_run: int = 0
+
+    def trend_history(self) -> list[tuple[int, np.ndarray, bool]]:
+        """Past windows' (tick, state deviation, flagged by no test)."""
+        return [(t, d, c) for (t, d), c in zip(self.deviations, self.clean, strict=False)]
 
 
 class FdirDetector:
@@ -177,6 +184,7 @@ class FdirDetector:
             return []
         window = self._evaluate(agent, prev, report, tick_a, tick_b)
         st.windows.append(window)
+        st.clean.append(not window.candidates and st.alarm is None)
         ground.telemetry.append(
             (
                 "series",
@@ -221,9 +229,13 @@ class FdirDetector:
         self, agent: int, a: Report | None, b: Report, tick_a: int, tick_b: int
     ) -> dict[str, float]:
         pro = pro_state_lvlh(self.world.pros[agent], self.world.n_rad_s, tick_b * self.dt_s)
+        dev = np.concatenate([np.asarray(b.nav_pos_lvlh_m), np.asarray(b.nav_vel_lvlh_mps)]) - pro
+        resid = dev - self._trend(agent, tick_b)
+        self.state[agent].deviations.append((tick_b, dev))
         feats = {
-            "pos_dev_m": float(np.linalg.norm(np.asarray(b.nav_pos_lvlh_m) - pro[:3])),
-            "vel_dev_mps": float(np.linalg.norm(np.asarray(b.nav_vel_lvlh_mps) - pro[3:])),
+            "pos_dev_m": float(np.linalg.norm(resid[:3])),
+            "vel_dev_mps": float(np.linalg.norm(resid[3:])),
+            "pos_dev_raw_m": float(np.linalg.norm(dev[:3])),
         }
         d_gain = b.gain_sum - (a.gain_sum if a else 0.0)
         d_inv = b.inv_range_sq_sum - (a.inv_range_sq_sum if a else 0.0)
@@ -250,6 +262,24 @@ class FdirDetector:
         else:
             feats["psi_ratio"] = 1.0
         return feats
+
+    def _trend(self, agent: int, tick: int) -> np.ndarray:
+        """(6,) the healthy trend of the state deviation from the PRO, extrapolated to ``tick``.
+
+        J2 (and any unmodelled perturbation) makes a healthy agent drift slowly and smoothly off
+        its HCW PRO -- metres per orbit, growing about linearly. A straight-line fit over the last
+        ``TREND_WINDOWS`` windows flagged by no test follows that drift; a fault shows as a
+        residual from it (a navigation bias as a step, an orbit fault as a growing residual with
+        a velocity residual).
+        """
+        hist = [(t, d) for t, d, clean in self.state[agent].trend_history() if clean]
+        hist = hist[-TREND_WINDOWS:]
+        if len(hist) < 3:
+            return np.zeros(6)
+        t = np.array([h[0] for h in hist], dtype=float)
+        d = np.array([h[1] for h in hist])
+        slope, intercept = np.polyfit(t, d, 1)
+        return intercept + slope * tick
 
     def _evaluate(
         self, agent: int, a: Report | None, b: Report, tick_a: int, tick_b: int

@@ -92,6 +92,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="seconds the sim waits for a node before dropping it (default 30)",
     )
     run.add_argument("--run-id", default=None, help="run id (default: generated)")
+    run.add_argument(
+        "--router",
+        default=None,
+        metavar="ENDPOINT",
+        help="join every process to this Zenoh router (e.g. tcp/127.0.0.1:7447) instead of "
+        "having the sim listen on a free loopback port",
+    )
 
     for name, helptext in (
         ("sim", "the simulator (clock master)"),

@@ -107,9 +107,8 @@ def _child_cmd(
     if args.no_viz:
         cmd += ["--no-viz"]
     if node == keys.SIM:
+        cmd += ["--connect", endpoint] if getattr(args, "router", None) else ["--listen", endpoint]
         cmd += [
-            "--listen",
-            endpoint,
             "--progress-every",
             "50",
             "--barrier-timeout",
@@ -202,7 +201,7 @@ def _run_processes(scenario, args, out: Path, run_id: str, progress) -> tuple[di
     """Start and supervise every process. Returns (errors per node, interrupted)."""
     from comms.bus import free_tcp_port
 
-    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    endpoint = args.router or f"tcp/127.0.0.1:{free_tcp_port()}"
     nodes = [
         keys.SIM,
         keys.COMMS,

@@ -1,0 +1,43 @@
+"""Helpers for the end-to-end tests: run ``fdir`` as a subprocess, variants of shipped scenarios."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SHORT = ROOT / "scenarios" / "short.toml"
+
+
+def fdir(*args: str, timeout: float = 240.0, **kw) -> subprocess.CompletedProcess:
+    """Run ``python -m sim.cli ARGS`` and return the completed process (text output)."""
+    return subprocess.run(
+        [sys.executable, "-m", "sim.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=ROOT,
+        check=False,
+        **kw,
+    )
+
+
+def variant(tmp: Path, name: str, base: Path = SHORT, **replace: object) -> Path:
+    """Write a copy of ``base`` with ``key = value`` lines replaced (keys must exist once)."""
+    text = base.read_text()
+    for key, value in replace.items():
+        literal = json.dumps(value) if isinstance(value, str) else repr(value)
+        text, count = re.subn(rf"(?m)^{key}\s*=.*$", f"{key} = {literal}", text)
+        assert count == 1, f"{key} occurs {count} times in {base}"
+    path = tmp / f"{name}.toml"
+    path.write_text(text)
+    return path
+
+
+def read_run(out: Path) -> tuple[list[dict], dict]:
+    """(events, summary) of a finished run."""
+    events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+    return events, json.loads((out / "summary.json").read_text())

@@ -1,0 +1,215 @@
+"""End-to-end runs: real processes over loopback Zenoh (scouting off, free ports)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+from sim.outputs import comparable
+from tests.e2e_util import ROOT, SHORT, fdir, read_run, variant
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    """One multi-process run of the short scenario, shared by several tests."""
+    out = tmp_path_factory.mktemp("short") / "run"
+    proc = fdir("run", str(SHORT), "--out", str(out), "--quiet")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return out
+
+
+def test_multi_process_run_writes_every_output(short_run) -> None:
+    events, summary = read_run(short_run)
+    assert summary["complete"] and summary["mode"] == "processes"
+    assert summary["ticks"] == 300 and summary["sim_time_s"] == 300.0
+    assert {a["status"] for a in summary["agents"]} == {"nominal"}
+    assert all(a["reports_received"] > 0 for a in summary["agents"])
+    c = summary["comms"]
+    assert (
+        c["sent"]
+        == c["delivered"]
+        + c["dropped_range"]
+        + c["dropped_random"]
+        + c["dropped_burst"]
+        + c["in_flight"]
+    )
+    assert c["dropped_range"] > 0  # the short scenario has links going down
+    kinds = {e["kind"] for e in events}
+    assert {"link_down", "report_received", "run_complete"} <= kinds
+    assert all(events[i]["t_ns"] <= events[i + 1]["t_ns"] for i in range(len(events) - 1))
+
+
+def test_recording_verifies_and_holds_the_entities(short_run) -> None:
+    rrd = short_run / "recording.rrd"
+    verify = subprocess.run(
+        [
+            str(ROOT / ".venv" / "bin" / "rerun")
+            if (ROOT / ".venv" / "bin" / "rerun").exists()
+            else "rerun",
+            "rrd",
+            "verify",
+            str(rrd),
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert verify.returncode == 0, verify.stderr
+    import rerun.chunk as chunk
+
+    reader = chunk.RrdReader(str(rrd))
+    recordings = reader.recordings()
+    assert len(recordings) == 1  # one recording id merged from every process
+    paths = set(reader.store().schema().entity_paths())
+    expected = {"/world/target", "/world/pois", "/world/agents", "/metrics/H", "/metrics/H_ground"}
+    expected |= {f"/metrics/H_i/agent-{i}" for i in range(5)}
+    expected |= {f"/fdir/reports/agent-{i}" for i in range(5)}
+    assert expected <= paths, expected - paths
+    assert any(p.startswith("/links/") for p in paths)
+
+
+def test_in_process_equals_multi_process(short_run, tmp_path) -> None:
+    out = tmp_path / "inproc"
+    proc = fdir("run", str(SHORT), "--out", str(out), "--quiet", "--in-process", "--no-viz")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    ev_a, sum_a = read_run(short_run)
+    ev_b, sum_b = read_run(out)
+    assert ev_a == ev_b
+    assert comparable(sum_a) == comparable(sum_b)
+
+
+def test_determinism_same_seed_same_results_other_seed_other_drops(tmp_path) -> None:
+    scn = variant(tmp_path, "lossy", drop_probability=0.3)
+    outs = []
+    for name, seed in (("a", "11"), ("b", "11"), ("c", "12")):
+        out = tmp_path / name
+        proc = fdir("run", str(scn), "--out", str(out), "--quiet", "--seed", seed, "--no-viz")
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        outs.append(read_run(out))
+    (ev_a, s_a), (ev_b, s_b), (ev_c, s_c) = outs
+    assert ev_a == ev_b and comparable(s_a) == comparable(s_b)
+    assert s_a["comms"]["dropped_random"] > 0
+    assert s_a["comms_per_link"] != s_c["comms_per_link"]
+
+
+def test_two_runs_at_once_through_one_router_do_not_interfere(tmp_path) -> None:
+    """Both runs' processes join one Zenoh router; keys are namespaced by run id."""
+    from comms.bus import free_tcp_port
+
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    router = subprocess.Popen(
+        [sys.executable, "-m", "sim.cli", "router", "--listen", endpoint],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        time.sleep(1.0)
+        results = {}
+
+        def one(name: str) -> None:
+            results[name] = fdir(
+                "run",
+                str(SHORT),
+                "--out",
+                str(tmp_path / name),
+                "--quiet",
+                "--no-viz",
+                "--router",
+                endpoint,
+            )
+
+        threads = [threading.Thread(target=one, args=(n,)) for n in ("x", "y")]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        for name in ("x", "y"):
+            assert results[name].returncode == 0, results[name].stderr[-2000:]
+        ev_x, s_x = read_run(tmp_path / "x")
+        ev_y, s_y = read_run(tmp_path / "y")
+        assert s_x["run_id"] != s_y["run_id"]
+        assert ev_x == ev_y and comparable(s_x) == comparable(s_y)
+        assert all(not v for v in s_x["rejected"].values())  # nothing from the other run leaked in
+    finally:
+        router.send_signal(signal.SIGINT)
+        try:
+            router.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            router.kill()
+
+
+def test_killed_agent_does_not_hang_the_run(tmp_path) -> None:
+    """SIGKILL an agent mid-run: the run completes, the agent is reported lost, exit code 0."""
+    out = tmp_path / "kill"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "sim.cli",
+            "run",
+            str(SHORT),
+            "--out",
+            str(out),
+            "--quiet",
+            "--no-viz",
+            "--realtime-factor",
+            "40",
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        pid = _wait_for_child(out, "agent-2", timeout=60)
+        time.sleep(3.0)  # well inside the ~7.5 s of paced sim
+        os.kill(pid, signal.SIGKILL)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err[-2000:]
+    events, summary = read_run(out)
+    agent2 = summary["agents"][2]
+    assert agent2["status"] == "lost"
+    assert any(e["kind"] == "process_lost" and e["node"] == "agent-2" for e in events)
+    assert summary["complete"] and summary["ticks"] == 300
+    assert [a["status"] for i, a in enumerate(summary["agents"]) if i != 2] == ["nominal"] * 4
+
+
+def _wait_for_child(out, node: str, timeout: float) -> int:
+    """PID of the run's child process for ``node`` (from /proc), once it runs."""
+    deadline = time.monotonic() + timeout
+    needle = ["agent", "--id", node.split("-")[1]] if node.startswith("agent-") else [node]
+    while time.monotonic() < deadline:
+        for entry in os.listdir("/proc"):
+            if not entry.isdigit():
+                continue
+            try:
+                cmd = open(f"/proc/{entry}/cmdline", "rb").read().split(b"\0")
+            except OSError:
+                continue
+            args = [c.decode(errors="replace") for c in cmd]
+            if str(out) in args and all(n in args for n in needle) and "sim.cli" in args:
+                return int(entry)
+        time.sleep(0.1)
+    raise AssertionError(f"no process for {node}")
+
+
+def test_bad_scenario_fails_before_any_process(tmp_path) -> None:
+    bad = variant(tmp_path, "bad", fov_half_angle_deg=190.0)
+    out = tmp_path / "never"
+    proc = fdir("run", str(bad), "--out", str(out))
+    assert proc.returncode == 2
+    line = proc.stderr.strip().splitlines()[-1]
+    assert "sensor.fov_half_angle_deg" in line and len(proc.stderr.strip().splitlines()) == 1
+    assert not (out / "parts").exists()
