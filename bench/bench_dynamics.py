@@ -26,8 +26,10 @@ def main() -> None:
     n = mean_motion_rad_s(500e3)
     period = orbital_period_s(n)
     chief = circular_chief_state_eci(500e3, math.radians(45))
-    pros = [Pro(rho_x_m=50, rho_y_m=0, rho_z_m=50, alpha_rad=a, beta_rad=a + math.pi / 2)
-            for a in np.arange(5) * 2 * math.pi / 5]
+    pros = [
+        Pro(rho_x_m=50, rho_y_m=0, rho_z_m=50, alpha_rad=a, beta_rad=a + math.pi / 2)
+        for a in np.arange(5) * 2 * math.pi / 5
+    ]
     rel0 = np.array([pro_state_lvlh(p, n, 0.0) for p in pros])
     ticks = int(2 * period)
     for model in ("hcw", "two_body", "j2"):
@@ -44,8 +46,10 @@ def main() -> None:
         read = time.perf_counter() - t0
         hcw = np.array([pro_state_lvlh(p, n, float(ticks)) for p in pros])
         dep = np.linalg.norm(rel[:, :3] - hcw[:, :3], axis=1)
-        print(f"{model:8s}: {ticks} ticks advance_to {adv:.3f} s, with reads {read:.3f} s; "
-              f"departure from HCW after 2 orbits mean {dep.mean():.3f} m max {dep.max():.3f} m")
+        print(
+            f"{model:8s}: {ticks} ticks advance_to {adv:.3f} s, with reads {read:.3f} s; "
+            f"departure from HCW after 2 orbits mean {dep.mean():.3f} m max {dep.max():.3f} m"
+        )
 
 
 if __name__ == "__main__":

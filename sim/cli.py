@@ -128,7 +128,6 @@ def build_parser() -> argparse.ArgumentParser:
 def _load(args):
     """Load the scenario for a node process; exit 2 with one line on bad input."""
     from inspection.scenario import ScenarioError, load_scenario
-
     from inspection.target import TargetError
 
     try:

@@ -124,7 +124,6 @@ def _child_cmd(
 def launch(args) -> int:
     """Run ``fdir run``."""
     from inspection.scenario import ScenarioError, load_scenario
-
     from inspection.target import TargetError, load_mesh
 
     try:

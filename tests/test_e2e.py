@@ -195,7 +195,8 @@ def _wait_for_child(out, node: str, timeout: float) -> int:
             if not entry.isdigit():
                 continue
             try:
-                cmd = open(f"/proc/{entry}/cmdline", "rb").read().split(b"\0")
+                with open(f"/proc/{entry}/cmdline", "rb") as fh:
+                    cmd = fh.read().split(b"\0")
             except OSError:
                 continue
             args = [c.decode(errors="replace") for c in cmd]
