@@ -17,7 +17,10 @@ and Results"): ``samples`` counterfactual cameras per agent point at a direction
 within ``epsilon`` of the shadow's commanded boresight (redrawn every report interval); their
 predicted contributions accumulate alongside, evaluated every ``sample_stride`` ticks with the
 tick length scaled accordingly (information accrual is dt-independent, so this only coarsens
-the geometry).
+the geometry). The shadows reuse each position's pointing candidates (range, incidence and
+occlusion, refreshed every ``CANDIDATE_REFRESH_TICKS``) and only apply the cone per boresight:
+a prediction, so a 10 s old occlusion mask is an acceptable approximation (the sim's truth
+casts its rays every tick).
 """
 
 from __future__ import annotations
@@ -159,8 +162,9 @@ class ShadowSwarm:
                 self.rng, self.command, self.epsilon, self.samples
             )
         pos = self.world.planned_positions_lvlh_m(t_s)
-        vis = self.world.visibility.query(pos, self.boresight)
-        gain = information_gain(vis.visible, vis.range_m, self.dt_s, self.k)
+        candidates = self.candidates.get(pos, k)  # range, incidence, occlusion (cached)
+        vis = self.world.visibility.cone(pos, self.boresight)
+        gain = information_gain(candidates & vis.visible, vis.range_m, self.dt_s, self.k)
         inc = np.sum(self.phi * self.psi * gain, axis=1)
         self._cum = self._cum + inc
         self._cum_g = self._cum_g + gain.sum(axis=1)
@@ -172,14 +176,14 @@ class ShadowSwarm:
             axes = np.concatenate([self.boresight[:, None, :], self.offsets], axis=1)
             width = self.samples + 1
             cams = np.repeat(pos, width, axis=0)
-            svis = self.world.visibility.query(cams, axes.reshape(-1, 3))
-            sgain = information_gain(svis.visible, svis.range_m, self.dt_s * self.stride, self.k)
+            svis = self.world.visibility.cone(cams, axes.reshape(-1, 3))
+            visible = np.repeat(candidates, width, axis=0) & svis.visible
+            sgain = information_gain(visible, svis.range_m, self.dt_s * self.stride, self.k)
             sinc = np.sum(self.phi * np.repeat(self.psi, width, axis=0) * sgain, axis=1)
             self._cum_s = self._cum_s + sinc.reshape(self.n, width)
         self.cum_pred.append(self._cum.copy())
         self.cum_gain.append(self._cum_g.copy())
         self.cum_samples.append(self._cum_s.copy())
-        candidates = self.candidates.get(pos, k)
         variance = 1.0 / (self.prior_info + self.gains.sum(axis=1))
         command, _ = pointing_command(
             pos, self.phi, variance, candidates, self.world.pois.pos_body_m

@@ -143,6 +143,21 @@ class VisibilityModel:
             visible[cam_idx, poi_idx] = ~self._occluded(pos[cam_idx], poi_idx)
         return Visibility(visible=visible, range_m=range_m)
 
+    def cone(self, pos_m: np.ndarray, boresight: np.ndarray) -> Visibility:
+        """Only the cone test (no range, incidence or occlusion): (C, M) in-cone mask and ranges.
+
+        ``query(pos, b).visible == query(pos, None).visible & cone(pos, b).visible`` exactly, so
+        a caller that holds the pointing candidates of a position (``query(pos, None)``) gets the
+        visibility of any number of boresights from there without casting a ray.
+        """
+        pos = check_finite_array("camera position pos_m", pos_m, (3,)).reshape(-1, 3)
+        axis = check_finite_array("boresight", boresight, (3,)).reshape(-1, 3)
+        axis = axis / np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-12)
+        rel = self.pois.pos_body_m[None, :, :] - pos[:, None, :]
+        range_m = np.sqrt(np.einsum("cmk,cmk->cm", rel, rel))
+        in_cone = np.einsum("cmk,ck->cm", rel, axis) >= self._cos_fov * np.maximum(range_m, 1e-12)
+        return Visibility(visible=in_cone, range_m=range_m)
+
     def _occluded(self, cam_pos_m: np.ndarray, poi_idx: np.ndarray) -> np.ndarray:
         """Occlusion of the segments POI (offset) -> camera, one embree call with far limits."""
         origin = self._origin_m[poi_idx]

@@ -124,3 +124,17 @@ def test_nan_pose_raises(unit_cube) -> None:
         model.query(np.array([np.nan, 0, 0]), np.array([-1.0, 0, 0]))
     with pytest.raises(ValueError, match="boresight"):
         model.query(np.array([5.0, 0, 0]), np.array([np.nan, 0, 0]))
+
+
+def test_cone_and_candidates_compose_to_the_full_query() -> None:
+    mesh = builtin_satellite()
+    pois = sample_pois(mesh, 800, np.random.default_rng(8))
+    cam = CameraModel(fov_half_angle_rad=math.radians(10), max_range_m=250.0,
+                      max_incidence_rad=math.radians(75))
+    model = VisibilityModel(mesh, pois, cam)
+    rng = np.random.default_rng(9)
+    pos = rng.normal(size=(4, 3)) * 40
+    bore = -pos / np.linalg.norm(pos, axis=1, keepdims=True) + rng.normal(size=(4, 3)) * 0.05
+    full = model.query(pos, bore).visible
+    composed = model.query(pos, None).visible & model.cone(pos, bore).visible
+    assert np.array_equal(full, composed) and full.any()
