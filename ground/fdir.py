@@ -29,7 +29,9 @@ the ground (a lost report only widens the window; a late or duplicated one chang
   - silence: reports missing at report ticks where the nominal plan puts the agent in range of
     the ground, beyond what the estimated link loss explains.
 * alarm: a test that exceeds for ``persistence`` consecutive windows raises one; its type is the
-  feature that explains it (``unknown`` while none does), revised as evidence arrives.
+  feature that explains it (``unknown`` while none does), identified when one does, revised when
+  the current type's signature is gone and another one persists ``REVISE_RUNS`` windows, and
+  cleared after ``CLEAR_RUNS * persistence`` quiet windows (a fault that stopped).
 """
 
 from __future__ import annotations
@@ -53,11 +55,13 @@ FAULT_TYPES = (
     "transmitter_loss",
 )
 ROBUST_FLOOR = 0.5
-GUARD_FRACTION = 1e-6
+GUARD_FRACTION = 1e-12
 SENSOR_LOG_TOL = math.log(1.25)
 POS_DEV_M = 4.0
 VEL_DEV_MPS = 0.01
 TREND_WINDOWS = 10
+REVISE_RUNS = 4
+CLEAR_RUNS = 3
 POINTING_ERR_RAD = math.radians(8.0)
 PSI_RATIO_HIGH = 1.8
 SILENCE_FALSE_ALARM = 1e-4
@@ -293,6 +297,7 @@ class FdirDetector:
         feats = self._features(agent, a, b, tick_a, tick_b)
         feats["anchored"] = float(self.shadow.is_anchored(agent, tick_a, tick_b))
         feats["dH"], feats["dH_pred"] = dh, dh_pred
+        feats["tau_paper"] = adaptive_threshold(nominal, samples, "paper")
         return Window(
             t_ns=b.t_ns,
             metric=metric,
@@ -339,6 +344,11 @@ class FdirDetector:
         ):
             confirmed = ["spurious_report"] if w.features["psi_ratio"] > PSI_RATIO_HIGH else []
         events: list[dict] = []
+        if w.features["anchored"]:  # unanchored windows neither clear nor confirm
+            quiet = not w.candidates and not exceeded
+            st.clean_run = st.clean_run + 1 if quiet else 0
+        elif w.candidates:
+            st.clean_run = 0
         base = {
             "agent": agent,
             "t_ns": w.t_ns,
@@ -358,18 +368,30 @@ class FdirDetector:
             }
             st.alarms.append(st.alarm)
             events.append({**base, "kind": "alarm_raised", "type": kind})
-        elif (
-            st.alarm is not None
-            and confirmed
-            and confirmed[0] != st.alarm["type"]
-            and (
-                st.alarm["type"] == "unknown"
-                or st.type_runs[confirmed[0]] > st.type_runs.get(st.alarm["type"], 0)
-            )
-        ):
+        elif st.alarm is not None and confirmed and st.alarm["type"] == "unknown":
             st.alarm["type"] = confirmed[0]
             st.alarm["identified_t_s"] = w.t_ns / 1e9
             events.append({**base, "kind": "fault_identified", "type": confirmed[0]})
+        elif (
+            st.alarm is not None
+            and confirmed
+            and st.alarm["type"] not in w.candidates
+            and st.type_runs.get(confirmed[0], 0) >= REVISE_RUNS
+            and st.alarm["type"] != "transmitter_loss"
+        ):
+            # revise only when the current type's signature is gone and another one persists
+            st.alarm["type"] = confirmed[0]
+            st.alarm["identified_t_s"] = w.t_ns / 1e9
+            events.append({**base, "kind": "fault_revised", "type": confirmed[0]})
+        elif (
+            st.alarm is not None
+            and st.alarm["type"] != "transmitter_loss"
+            and st.clean_run >= CLEAR_RUNS * self.persistence
+            and w.features.get("pos_dev_m", 0.0) < POS_DEV_M
+        ):
+            st.alarm["cleared_t_s"] = w.t_ns / 1e9
+            events.append({**base, "kind": "alarm_cleared", "type": st.alarm["type"]})
+            st.alarm = None
         return events
 
     def _silence(self, report_tick: int, ground) -> list[dict]:

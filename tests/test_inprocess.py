@@ -1,0 +1,80 @@
+"""The in-process harness on shipped scenarios: comm model end to end, store-and-forward, outputs."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import pytest
+
+from inspection.scenario import load_scenario
+from sim.harness import run_in_process
+from sim.outputs import build_summary, merge_events
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _run(scenario, out: Path) -> tuple[list[dict], dict]:
+    run_in_process(scenario, out)
+    events = merge_events(out, scenario.agents.count)
+    summary = build_summary(out, scenario, "test", wall_time_s=0.0, mode="in_process")
+    return events, summary
+
+
+def _short(**comms):
+    s = load_scenario(ROOT / "scenarios" / "short.toml")
+    return dataclasses.replace(s, comms=dataclasses.replace(s.comms, **comms)) if comms else s
+
+
+def test_radius_smaller_than_every_distance_delivers_nothing(tmp_path) -> None:
+    _, summary = _run(_short(radius_m=1.0), tmp_path)
+    c = summary["comms"]
+    assert c["sent"] > 0 and c["delivered"] == 0 and c["dropped_range"] == c["sent"]
+    assert all(a["reports_received"] == 0 for a in summary["agents"])
+
+
+def test_delivered_fraction_matches_drop_probability(tmp_path) -> None:
+    p = 0.3
+    _, summary = _run(_short(radius_m=math.inf, drop_probability=p), tmp_path)
+    c = summary["comms"]
+    n = c["sent"] - c["in_flight"]
+    assert c["dropped_range"] == 0 and c["dropped_burst"] == 0
+    sd = math.sqrt(n * p * (1 - p))
+    assert abs(c["dropped_random"] - n * p) < 4 * sd
+    assert c["sent"] == c["delivered"] + c["dropped_random"] + c["in_flight"]
+
+
+def test_bursts_drop_in_runs(tmp_path) -> None:
+    _, summary = _run(_short(radius_m=math.inf, burst_p_enter=0.05, burst_p_exit=0.2), tmp_path)
+    c = summary["comms"]
+    assert c["dropped_burst"] > 0 and c["dropped_random"] == 0
+
+
+def test_store_and_forward_delivers_reports_filed_out_of_range(tmp_path) -> None:
+    """In the default scenario agent 2 leaves the ground's range at t ~ 1155 s and is back at
+    ~1808 s: the reports it filed meanwhile arrive when the link is back (store-and-forward), so
+    the ground ends up with every report."""
+    s = load_scenario(ROOT / "scenarios" / "default.toml")
+    s = dataclasses.replace(s, time=dataclasses.replace(s.time, duration_s=2400.0),
+                            target=dataclasses.replace(s.target, n_pois=200))
+    events, summary = _run(s, tmp_path)
+    downs = [e for e in events if e["kind"] == "link_down" and e["link"] == "agent-2->ground"]
+    ups = [e for e in events if e["kind"] == "link_up" and e["link"] == "agent-2->ground"]
+    assert downs and ups and ups[0]["t_ns"] > downs[0]["t_ns"]
+    late = [e for e in events if e["node"] == "ground" and e.get("agent") == 2 and e["kind"].startswith("report")
+            and e["t_ns"] - e["report_t_ns"] > 120e9]
+    assert late, "reports filed out of range should arrive later"
+    for agent in summary["agents"]:
+        assert agent["reports_received"] >= agent["reports_sent"] - 1  # the last one may be in flight
+    assert all(not a["alarms"] for a in summary["agents"])
+
+
+@pytest.mark.parametrize("seed", [7, 8])
+def test_short_run_outputs(tmp_path, seed: int) -> None:
+    s = dataclasses.replace(_short(), seed=seed)
+    events, summary = _run(s, tmp_path)
+    assert summary["ticks"] == 300 and summary["complete"]
+    assert summary["global"]["H_final"] < s.target.n_pois * s.target.prior_variance
+    assert [a["status"] for a in summary["agents"]] == ["nominal"] * 5
+    assert events[-1]["kind"] in ("run_complete", "report_received", "link_up", "link_down")
