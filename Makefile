@@ -18,7 +18,7 @@ demo: $(STAMP)
 	$(VENV)/bin/fdir run scenarios/default.toml --out runs/default
 
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

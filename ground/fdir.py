@@ -188,7 +188,9 @@ class FdirDetector:
             return []
         window = self._evaluate(agent, prev, report, tick_a, tick_b)
         st.windows.append(window)
-        st.clean.append(not window.candidates and st.alarm is None)
+        # the trend follows every window whose position and velocity look healthy (an alarm of
+        # another kind does not freeze it, or J2 drift would later read as an orbit/nav fault)
+        st.clean.append(not {"orbit_actuator", "nav_sensor"} & set(window.candidates))
         ground.telemetry.append(
             (
                 "series",
@@ -272,7 +274,7 @@ class FdirDetector:
 
         J2 (and any unmodelled perturbation) makes a healthy agent drift slowly and smoothly off
         its HCW PRO -- metres per orbit, growing about linearly. A straight-line fit over the last
-        ``TREND_WINDOWS`` windows flagged by no test follows that drift; a fault shows as a
+        ``TREND_WINDOWS`` windows not flagged by a position or velocity test follows that drift; a fault shows as a
         residual from it (a navigation bias as a step, an orbit fault as a growing residual with
         a velocity residual).
         """

@@ -41,3 +41,14 @@ def read_run(out: Path) -> tuple[list[dict], dict]:
     """(events, summary) of a finished run."""
     events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
     return events, json.loads((out / "summary.json").read_text())
+
+
+def run_inprocess(scenario, out: Path) -> tuple[list[dict], dict]:
+    """Run a scenario object with the in-process harness; (events, summary) like a real run."""
+    from sim.harness import run_in_process
+    from sim.outputs import build_summary, merge_events
+
+    run_in_process(scenario, out)
+    events = merge_events(out, scenario.agents.count)
+    summary = build_summary(out, scenario, "test", wall_time_s=0.0, mode="in_process")
+    return events, summary

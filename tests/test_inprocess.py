@@ -9,17 +9,9 @@ from pathlib import Path
 import pytest
 
 from inspection.scenario import load_scenario
-from sim.harness import run_in_process
-from sim.outputs import build_summary, merge_events
+from tests.e2e_util import run_inprocess as _run
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def _run(scenario, out: Path) -> tuple[list[dict], dict]:
-    run_in_process(scenario, out)
-    events = merge_events(out, scenario.agents.count)
-    summary = build_summary(out, scenario, "test", wall_time_s=0.0, mode="in_process")
-    return events, summary
 
 
 def _short(**comms):

@@ -1,0 +1,92 @@
+"""FDIR acceptance on the default scenario (in-process harness: same results as the processes).
+
+Each fault type at its nominal magnitude is injected on agent 1 (always within the ground's range
+in the default scenario) a third of the way into a 2-orbit run: it must be detected within 5
+report intervals of the fault start, identified as the right type, with no alarm on any other
+agent. Fault-free runs must raise nothing at several loss rates and with bursts. For the suite's
+time the POI count is cut from 1,000 to 400; ``bench/fdir_quality.py`` runs the full scenario.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import pytest
+
+from inspection.scenario import NOMINAL_MAGNITUDE, FaultSpec, load_scenario
+from tests.e2e_util import run_inprocess
+
+pytestmark = pytest.mark.slow
+ROOT = Path(__file__).resolve().parents[2]
+N_POIS = 400
+FAULTY = 1
+
+
+def _default(seed: int = 7, **comms):
+    s = load_scenario(ROOT / "scenarios" / "default.toml", seed=seed)
+    s = dataclasses.replace(s, target=dataclasses.replace(s.target, n_pois=N_POIS))
+    if comms:
+        s = dataclasses.replace(s, comms=dataclasses.replace(s.comms, **comms))
+    return s
+
+
+def _fault_start(s) -> float:
+    interval = s.fdir.report_interval_s
+    return round(s.time.duration_s / 3 / interval) * interval
+
+
+@pytest.mark.parametrize(
+    "fault",
+    ["orbit_actuator", "pointing_actuator", "inspection_sensor", "nav_sensor", "spurious_report",
+     "transmitter_loss"],
+)
+def test_each_fault_type_is_detected_identified_and_isolated(fault: str, tmp_path) -> None:
+    s = _default()
+    start = _fault_start(s)
+    spec = FaultSpec(agent=FAULTY, type=fault, start_s=start, duration_s=math.inf,
+                     magnitude=NOMINAL_MAGNITUDE[fault])
+    events, summary = run_inprocess(dataclasses.replace(s, faults=(spec,)), tmp_path)
+    interval = s.fdir.report_interval_s
+    faulty = summary["agents"][FAULTY]
+    assert faulty["alarms"], f"{fault} not detected"
+    first = faulty["alarms"][0]
+    assert start <= first["t_s"] <= start + 5 * interval, first
+    assert first["type"] == fault, first
+    assert faulty["status"] == "faulty"
+    others = {a["id"]: a["alarms"] for a in summary["agents"] if a["id"] != FAULTY and a["alarms"]}
+    assert not others, others
+    raised = [e for e in events if e["kind"] == "alarm_raised"]
+    assert raised and all(e["agent"] == FAULTY for e in raised)
+    assert any(e["kind"] == "fault_injected" and e["truth"] for e in events)
+
+
+@pytest.mark.parametrize(
+    ("drop", "burst"),
+    [(0.0, None), (0.2, None), (0.4, None), (0.0, (0.01, 0.1))],
+)
+def test_no_fault_no_alarm(drop: float, burst, tmp_path) -> None:
+    comms = {"drop_probability": drop}
+    if burst:
+        comms |= {"burst_p_enter": burst[0], "burst_p_exit": burst[1]}
+    _, summary = run_inprocess(_default(seed=21, **comms), tmp_path)
+    alarms = {a["id"]: a["alarms"] for a in summary["agents"] if a["alarms"]}
+    assert not alarms, alarms
+    if drop or burst:
+        assert summary["comms"]["dropped_random"] + summary["comms"]["dropped_burst"] > 0
+
+
+@pytest.mark.parametrize(
+    ("name", "agent"), [("paper_actuator_attack_1", 4), ("paper_actuator_attack_2", 3)]
+)
+def test_paper_attacks_detected(name: str, agent: int, tmp_path) -> None:
+    s = load_scenario(ROOT / "scenarios" / f"{name}.toml")
+    s = dataclasses.replace(s, target=dataclasses.replace(s.target, n_pois=N_POIS))
+    _, summary = run_inprocess(s, tmp_path)
+    (fault,) = s.faults
+    alarms = summary["agents"][agent]["alarms"]
+    assert alarms and alarms[0]["t_s"] >= fault.start_s
+    assert alarms[0]["type"] == fault.type
+    assert alarms[0]["performance"] in ("improved", "deteriorating", "no_information")
+    assert not [a for a in summary["agents"] if a["id"] != agent and a["alarms"]]
