@@ -1,9 +1,9 @@
 """The comms proxy as a sans-I/O state machine: the only bridge between transmit and receive.
 
-Tick ``k`` needs the sim's ``Clock(k-1)`` (which agents are live), the ``Truth(k-1)`` positions
-and the ``TxBundle(k-1)`` of every live agent and of the ground. It then steps the link model with the
+Tick ``k`` needs the sim's ``Truth(k-1)`` (the live agents' positions) and the ``TxBundle(k-1)``
+of every live agent and of the ground. It then steps the link model with the
 positions at send time ``t_{k-1}``, passes every transmitted packet through it, and publishes one
-``RxBundle(k)`` per live receiver (possibly empty: receivers wait for it) and ``Done(k)``.
+``RxBundle(k)`` per live receiver (possibly empty: receivers wait for it).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import numpy as np
 
 from comms import keys
 from comms.linkmodel import LinkModel
-from comms.schema import Clock, Done, Message, Packet, RxBundle, Stop, Truth, TxBundle
+from comms.schema import Message, Packet, RxBundle, Stop, Truth, TxBundle
 
 
 class CommsCore:
@@ -39,7 +39,6 @@ class CommsCore:
         self.ground_pos = np.asarray(ground_pos_lvlh_m, dtype=np.float64)
         self.tick = 0
         self.stopped = False
-        self._clock: dict[int, Clock] = {}
         self._truth: dict[int, Truth] = {}
         self._tx: dict[int, dict[str, TxBundle]] = defaultdict(dict)
         self._pending: dict[int, dict[str, list[Packet]]] = defaultdict(lambda: defaultdict(list))
@@ -50,7 +49,6 @@ class CommsCore:
     def subscriptions(self) -> list[tuple]:
         """Logical topics this core consumes."""
         return [
-            ("clock",),
             ("truth",),
             *[("agent_tx", i) for i in range(self.n_agents)],
             ("ground_tx",),
@@ -59,7 +57,7 @@ class CommsCore:
 
     def publishes(self) -> list[tuple]:
         """Logical topics this core publishes on."""
-        return [*[("rx", node) for node in self.nodes], ("done", keys.COMMS)]
+        return [("rx", node) for node in self.nodes]
 
     def reject(self, reason: str) -> None:
         """Count a rejected input."""
@@ -69,9 +67,6 @@ class CommsCore:
         """Buffer one decoded input."""
         if isinstance(msg, Stop):
             self.stopped = True
-        elif isinstance(msg, Clock) and msg.src == keys.SIM:
-            if msg.tick >= self.tick - 1:
-                self._clock[msg.tick] = msg
         elif isinstance(msg, Truth) and msg.src == keys.SIM:
             if msg.tick >= self.tick - 1:
                 self._truth[msg.tick] = msg
@@ -93,28 +88,27 @@ class CommsCore:
             self.reject("unexpected_message")
 
     def _live(self) -> set[int]:
-        """Agents live as far as comms knows: the previous tick's clock minus any lost since."""
-        prev = self._clock.get(self.tick - 1)
-        live = set(prev.live_agents) if prev is not None else set(range(self.n_agents))
-        for tick, clock in self._clock.items():
+        """Agents live as far as comms knows: the previous tick's truth minus any lost since."""
+        prev = self._truth.get(self.tick - 1)
+        live = set(prev.agent_ids) if prev is not None else set(range(self.n_agents))
+        for tick, truth in self._truth.items():
             if tick >= self.tick - 1:
-                live &= set(clock.live_agents)
+                live &= set(truth.agent_ids)
         return live
 
     def _senders(self) -> tuple[str, ...]:
         return (*(keys.agent_node(i) for i in sorted(self._live())), keys.GROUND)
 
     def ready(self) -> bool:
-        """True when the previous tick's clock, truth and every live sender's bundle are here.
+        """True when the previous tick's truth and every live sender's bundle are here.
 
-        Tick k does not wait for the sim's ``Clock(k)``: it runs on ``Clock(k-1)``'s live set
-        (minus agents a later clock reports lost), so the proxy works in parallel with the sim's
-        tick instead of after it.
+        Tick k does not wait for the sim's tick k: it runs on ``Truth(k-1)``'s live set (minus
+        agents a later truth reports lost), so the proxy works in parallel with the sim's tick.
         """
         if self.tick == 0:
             return True
         prev = self.tick - 1
-        if prev not in self._truth or prev not in self._clock:
+        if prev not in self._truth:
             return False
         got = self._tx.get(prev, {})
         return all(node in got for node in self._senders())
@@ -133,7 +127,6 @@ class CommsCore:
         live = self._live()
         if k > 0:
             self._transmit(k, force)
-        self._clock = {t: c for t, c in self._clock.items() if t >= k}
         out: list[tuple[tuple, Message]] = []
         due = self._pending.pop(k, {})
         receivers = (*(keys.agent_node(i) for i in sorted(live)), keys.GROUND)
@@ -144,7 +137,6 @@ class CommsCore:
                 packets = tuple(due.get(node, []))
                 rx = RxBundle(src=keys.COMMS, seq=k, t_ns=t_ns, tick=k, dst=node, packets=packets)
                 out.append((("rx", node), rx))
-        out.append((("done", keys.COMMS), Done(src=keys.COMMS, seq=k, t_ns=t_ns, tick=k)))
         self.tick += 1
         return out
 

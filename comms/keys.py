@@ -5,14 +5,12 @@ Layout (``<run>`` is the run id, ``<i>`` an agent id):
 ==============================  ===========  ===========================  ======================
 key                             publisher    subscriber(s)                message kind(s)
 ==============================  ===========  ===========================  ======================
-fdir/<run>/sim/clock            sim          comms                        clock
 fdir/<run>/sim/truth            sim          comms                        truth
 fdir/<run>/sim/sensor/<i>       sim          agent i                      sensor
 fdir/<run>/agent/<i>/act        agent i      sim                          actuation
 fdir/<run>/agent/<i>/tx         agent i      comms                        tx_bundle
-fdir/<run>/ground/tx            ground       comms                        tx_bundle
+fdir/<run>/ground/tx            ground       comms, sim (barrier)         tx_bundle
 fdir/<run>/rx/<node>            comms        the node (agent i, ground)   rx_bundle
-fdir/<run>/done/<node>          comms/ground sim                          done
 fdir/<run>/control              sim          every node                   stop
 fdir/<run>/alive/<node>         every node   sim (liveliness tokens)      -
 ==============================  ===========  ===========================  ======================
@@ -48,11 +46,6 @@ def _root(run_id: str) -> str:
     return f"fdir/{check_run_id(run_id)}"
 
 
-def clock(run_id: str) -> str:
-    """Tick announcements from the sim (clock master) to the comms proxy."""
-    return f"{_root(run_id)}/sim/clock"
-
-
 def truth(run_id: str) -> str:
     """Truth positions from the sim (for the link model's ranges)."""
     return f"{_root(run_id)}/sim/truth"
@@ -83,11 +76,6 @@ def rx(run_id: str, node: str) -> str:
     return f"{_root(run_id)}/rx/{node}"
 
 
-def done(run_id: str, node: str) -> str:
-    """Barrier signal of a non-agent node (comms, ground) to the sim."""
-    return f"{_root(run_id)}/done/{node}"
-
-
 def control(run_id: str) -> str:
     """Run control from the sim to every node (stop)."""
     return f"{_root(run_id)}/control"
@@ -116,14 +104,12 @@ def topic_key(run_id: str, topic: tuple) -> str:
     """
     name, *args = topic
     builders = {
-        "clock": clock,
         "truth": truth,
         "sensor": sensor,
         "act": actuation,
         "agent_tx": agent_tx,
         "ground_tx": ground_tx,
         "rx": rx,
-        "done": done,
         "control": control,
     }
     if name not in builders:

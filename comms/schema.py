@@ -62,17 +62,9 @@ class Message:
 
 
 @dataclass(frozen=True, kw_only=True)
-class Clock(Message):
-    """Sim -> comms: tick ``tick`` starts at ``t_ns``; ``live_agents`` are still in the barrier."""
-
-    KIND: ClassVar[str] = "clock"
-    tick: int
-    live_agents: tuple[int, ...]
-
-
-@dataclass(frozen=True, kw_only=True)
 class Truth(Message):
-    """Sim -> comms (and recording): true positions of the live agents at ``tick``, LVLH, m."""
+    """Sim -> comms: true positions of the live agents at ``tick``, LVLH, m (also the proxy's clock:
+    ``agent_ids`` are the agents still in the barrier)."""
 
     KIND: ClassVar[str] = "truth"
     tick: int
@@ -184,7 +176,9 @@ class Packet:
 
 @dataclass(frozen=True, kw_only=True)
 class TxBundle(Message):
-    """Node -> comms: everything the node transmitted during ``tick`` (possibly nothing)."""
+    """Node -> comms: everything the node transmitted during ``tick`` (possibly nothing).
+
+    The ground's bundle is also its barrier signal to the sim (the sim subscribes to it)."""
 
     KIND: ClassVar[str] = "tx_bundle"
     tick: int
@@ -202,14 +196,6 @@ class RxBundle(Message):
 
 
 @dataclass(frozen=True, kw_only=True)
-class Done(Message):
-    """Comms/ground -> sim: the node finished ``tick`` (barrier)."""
-
-    KIND: ClassVar[str] = "done"
-    tick: int
-
-
-@dataclass(frozen=True, kw_only=True)
 class Stop(Message):
     """Sim -> every node: the run is over (``reason``: ``complete`` or an error)."""
 
@@ -219,23 +205,30 @@ class Stop(Message):
 
 MESSAGE_TYPES: dict[str, type[Message]] = {
     cls.KIND: cls
-    for cls in (Clock, Truth, SensorFrame, Actuation, Report, InfoShare, Ack, TxBundle, RxBundle)
-    + (Done, Stop)
+    for cls in (Truth, SensorFrame, Actuation, Report, InfoShare, Ack, TxBundle, RxBundle, Stop)
 }
 
 
 # ---------------------------------------------------------------------------------------- encode
 
 
+_PLAIN = (str, int, float, bool)
+
+
 def _encode_value(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
+    kind = type(value)
+    if kind in _PLAIN:
+        return value
+    if kind is tuple:
+        if all(type(v) in _PLAIN for v in value):
+            return list(value)
+        return [_encode_value(v) for v in value]
+    if kind is np.ndarray:
         arr = value.astype("<f8") if value.dtype.kind == "f" else value.astype("<i4")
         return {"s": list(arr.shape), "d": arr.tobytes()}
-    if isinstance(value, Packet):
+    if kind is Packet:
         return {"src": value.src, "dst": value.dst, "p": _to_dict(value.payload)}
-    if isinstance(value, tuple):
-        return [_encode_value(v) for v in value]
-    if isinstance(value, float | np.floating):
+    if isinstance(value, np.floating):
         return float(value)
     if isinstance(value, np.integer):
         return int(value)

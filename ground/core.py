@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 from comms import keys
-from comms.schema import Ack, Done, InfoShare, Message, Packet, Report, RxBundle, Stop, TxBundle
+from comms.schema import Ack, InfoShare, Message, Packet, Report, RxBundle, Stop, TxBundle
 from inspection.infomap import InformationMap
 from inspection.world import World
 
@@ -106,7 +106,7 @@ class GroundCore:
 
     def publishes(self) -> list[tuple]:
         """Logical topics this core publishes on."""
-        return [("ground_tx",), ("done", keys.GROUND)]
+        return [("ground_tx",)]
 
     def reject(self, reason: str) -> None:
         """Count a rejected input."""
@@ -150,10 +150,7 @@ class GroundCore:
         self.telemetry.append(("h_ground", rx.t_ns, self.map.cost()))
         self.tick += 1
         tx = TxBundle(src=keys.GROUND, seq=k, t_ns=rx.t_ns, tick=k, packets=tuple(packets))
-        return [
-            (("ground_tx",), tx),
-            (("done", keys.GROUND), Done(src=keys.GROUND, seq=k, t_ns=rx.t_ns, tick=k)),
-        ]
+        return [(("ground_tx",), tx)]  # also the ground's barrier signal to the sim
 
     def _receive(self, packet: Packet, k: int, t_ns: int, acks: dict[int, list[int]]) -> None:
         payload = packet.payload

@@ -174,13 +174,11 @@ class ShadowSwarm:
         if self.samples and k % self.stride == 0:
             # column 0: the nominal camera on the same stride grid (like-for-like comparison)
             axes = np.concatenate([self.boresight[:, None, :], self.offsets], axis=1)
-            width = self.samples + 1
-            cams = np.repeat(pos, width, axis=0)
-            svis = self.world.visibility.cone(cams, axes.reshape(-1, 3))
-            visible = np.repeat(candidates, width, axis=0) & svis.visible
-            sgain = information_gain(visible, svis.range_m, self.dt_s * self.stride, self.k)
-            sinc = np.sum(self.phi * np.repeat(self.psi, width, axis=0) * sgain, axis=1)
-            self._cum_s = self._cum_s + sinc.reshape(self.n, width)
+            in_cone, range_m = self.world.visibility.cone_fan(pos, axes)  # (N, S+1, M), (N, M)
+            visible = candidates[:, None, :] & in_cone
+            sgain = information_gain(visible, range_m[:, None, :], self.dt_s * self.stride, self.k)
+            sinc = np.sum((self.phi * self.psi)[:, None, :] * sgain, axis=2)
+            self._cum_s = self._cum_s + sinc
         self.cum_pred.append(self._cum.copy())
         self.cum_gain.append(self._cum_g.copy())
         self.cum_samples.append(self._cum_s.copy())

@@ -158,6 +158,24 @@ class VisibilityModel:
         in_cone = np.einsum("cmk,ck->cm", rel, axis) >= self._cos_fov * np.maximum(range_m, 1e-12)
         return Visibility(visible=in_cone, range_m=range_m)
 
+    def cone_fan(self, pos_m: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The cone test for S boresights per camera position, sharing the geometry.
+
+        Args:
+            pos_m: (C, 3) camera positions.
+            axes: (C, S, 3) boresights (normalised here).
+
+        Returns:
+            ``(in_cone (C, S, M), range_m (C, M))``.
+        """
+        pos = check_finite_array("camera position pos_m", pos_m, (3,)).reshape(-1, 3)
+        axes = np.asarray(axes, dtype=np.float64)
+        axes = axes / np.maximum(np.linalg.norm(axes, axis=-1, keepdims=True), 1e-12)
+        rel = self.pois.pos_body_m[None, :, :] - pos[:, None, :]
+        range_m = np.sqrt(np.einsum("cmk,cmk->cm", rel, rel))
+        dots = np.einsum("cmk,csk->csm", rel, axes)
+        return dots >= (self._cos_fov * np.maximum(range_m, 1e-12))[:, None, :], range_m
+
     def _occluded(self, cam_pos_m: np.ndarray, poi_idx: np.ndarray) -> np.ndarray:
         """Occlusion of the segments POI (offset) -> camera, one embree call with far limits."""
         origin = self._origin_m[poi_idx]

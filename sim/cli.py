@@ -15,6 +15,7 @@ merges their outputs. Exit codes: 0 success, 1 run failed (a node crashed), 2 ba
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -223,6 +224,17 @@ def main(argv: list[str] | None = None) -> int:
 
         run_router(tuple(args.listen) or ("tcp/127.0.0.1:7447",))
         return 0
+    profile_dir = os.environ.get("FDIR_PROFILE_DIR")
+    if profile_dir:  # per-process profiles for benchmarks: FDIR_PROFILE_DIR=DIR fdir run ...
+        import cProfile
+
+        node = f"agent-{args.id}" if args.command == "agent" else args.command
+        Path(profile_dir).mkdir(parents=True, exist_ok=True)
+        profiler = cProfile.Profile()
+        try:
+            return profiler.runcall(_node_main, args)
+        finally:
+            profiler.dump_stats(str(Path(profile_dir) / f"{node}.prof"))
     return _node_main(args)
 
 

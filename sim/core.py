@@ -1,7 +1,9 @@
 """The simulator as a sans-I/O state machine: clock master, truth, sensors, fault plan.
 
 Tick ``k`` (time ``t_k = k dt``) needs, for ``k > 0``, the ``Actuation(k-1)`` of every live agent
-and ``Done(k-1)`` from the comms proxy and the ground (the lockstep barrier, DESIGN.md §3). Then:
+and the ground's ``TxBundle(k-1)`` (the lockstep barrier, DESIGN.md §3: an agent's actuation and
+the ground's radio bundle are their "tick done" signals; the comms proxy's tick k-1 is implied by
+the agents' tick k-1, which needed its receive bundles). Then:
 
 1. truth: propagate every spacecraft to ``t_k`` (``orbit.dynamics``), apply orbit-actuator
    impulses; attitude follows the last command under the slew-rate limit, plus the
@@ -9,7 +11,8 @@ and ``Done(k-1)`` from the comms proxy and the ground (the lockstep barrier, DES
 2. sensors: the camera measurement from the true pose (ray-cast visibility, ``sigma = k mult d^2``
    with the inspection-sensor multiplier), the navigation solution (truth + white noise of
    ``nav_noise_m`` + the nav-sensor bias);
-3. publishes ``SensorFrame(k)`` to each live agent, ``Truth(k)`` and ``Clock(k)``.
+3. publishes ``SensorFrame(k)`` to each live agent and ``Truth(k)`` (positions of the live agents:
+   also the clock of the comms proxy).
 
 After the last tick's barrier it publishes ``Stop``. The truth cost ``H`` of every measurement
 actually made is tracked here (the recording's ``H``).
@@ -20,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from comms import keys
-from comms.schema import Actuation, Clock, Done, Message, SensorFrame, Stop, Truth
+from comms.schema import Actuation, Message, SensorFrame, Stop, Truth, TxBundle
 from inspection.information import information_gain
 from inspection.orbits import circular_chief_state_eci, pro_state_lvlh
 from inspection.pointing import slew_towards
@@ -67,11 +70,7 @@ class SimCore:
     # ------------------------------------------------------------------ inputs
     def subscriptions(self) -> list[tuple]:
         """Logical topics this core consumes."""
-        return [
-            *[("act", i) for i in range(self.n_agents)],
-            ("done", keys.COMMS),
-            ("done", keys.GROUND),
-        ]
+        return [*[("act", i) for i in range(self.n_agents)], ("ground_tx",)]
 
     def reject(self, reason: str) -> None:
         """Count a rejected input."""
@@ -87,12 +86,8 @@ class SimCore:
         ):
             self._act.setdefault(msg.tick, {})[msg.agent] = msg
             return
-        if (
-            isinstance(msg, Done)
-            and msg.src in (keys.COMMS, keys.GROUND)
-            and msg.tick >= self.tick - 1
-        ):
-            self._done.setdefault(msg.tick, set()).add(msg.src)
+        if isinstance(msg, TxBundle) and msg.src == keys.GROUND and msg.tick >= self.tick - 1:
+            self._done.setdefault(msg.tick, set()).add(msg.src)  # the ground's barrier signal
             return
         self.reject("unexpected_message")
 
@@ -104,7 +99,7 @@ class SimCore:
         acts = self._act.get(prev, {})
         done = self._done.get(prev, set())
         out = [keys.agent_node(i) for i in self.live if i not in acts]
-        return out + [n for n in (keys.COMMS, keys.GROUND) if n not in done]
+        return out + ([] if keys.GROUND in done else [keys.GROUND])
 
     def ready(self) -> bool:
         """True when the barrier of the previous tick is complete."""
@@ -174,12 +169,6 @@ class SimCore:
                     agent_ids=tuple(self.live),
                     pos_lvlh_m=pos[live].reshape(-1, 3),
                 ),
-            )
-        )
-        out.append(
-            (
-                ("clock",),
-                Clock(src=keys.SIM, seq=k, t_ns=t_ns, tick=k, live_agents=tuple(self.live)),
             )
         )
         self.telemetry.append(

@@ -97,7 +97,7 @@ def _handshake(core: SimCore, bus: Bus, run_id: str, n_agents: int) -> int:
         core.aborted = f"start-up timed out waiting for {sorted(waiting)}"
         route(core, bus, run_id, core.abort_messages())
         return 1
-    for topic in [("clock",), ("truth",), *[("sensor", i) for i in range(n_agents)]]:
+    for topic in [("truth",), *[("sensor", i) for i in range(n_agents)]]:
         if not bus.wait_for_subscribers(keys.topic_key(run_id, topic), timeout_s=30.0):
             print(f"[sim] no subscriber on {topic}", file=sys.stderr)
             return 1

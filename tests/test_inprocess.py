@@ -48,17 +48,28 @@ def test_store_and_forward_delivers_reports_filed_out_of_range(tmp_path) -> None
     ~1808 s: the reports it filed meanwhile arrive when the link is back (store-and-forward), so
     the ground ends up with every report."""
     s = load_scenario(ROOT / "scenarios" / "default.toml")
-    s = dataclasses.replace(s, time=dataclasses.replace(s.time, duration_s=2400.0),
-                            target=dataclasses.replace(s.target, n_pois=200))
+    s = dataclasses.replace(
+        s,
+        time=dataclasses.replace(s.time, duration_s=2400.0),
+        target=dataclasses.replace(s.target, n_pois=200),
+    )
     events, summary = _run(s, tmp_path)
     downs = [e for e in events if e["kind"] == "link_down" and e["link"] == "agent-2->ground"]
     ups = [e for e in events if e["kind"] == "link_up" and e["link"] == "agent-2->ground"]
     assert downs and ups and ups[0]["t_ns"] > downs[0]["t_ns"]
-    late = [e for e in events if e["node"] == "ground" and e.get("agent") == 2 and e["kind"].startswith("report")
-            and e["t_ns"] - e["report_t_ns"] > 120e9]
+    late = [
+        e
+        for e in events
+        if e["node"] == "ground"
+        and e.get("agent") == 2
+        and e["kind"].startswith("report")
+        and e["t_ns"] - e["report_t_ns"] > 120e9
+    ]
     assert late, "reports filed out of range should arrive later"
     for agent in summary["agents"]:
-        assert agent["reports_received"] >= agent["reports_sent"] - 1  # the last one may be in flight
+        assert (
+            agent["reports_received"] >= agent["reports_sent"] - 1
+        )  # the last one may be in flight
     assert all(not a["alarms"] for a in summary["agents"])
 
 

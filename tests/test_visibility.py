@@ -129,8 +129,9 @@ def test_nan_pose_raises(unit_cube) -> None:
 def test_cone_and_candidates_compose_to_the_full_query() -> None:
     mesh = builtin_satellite()
     pois = sample_pois(mesh, 800, np.random.default_rng(8))
-    cam = CameraModel(fov_half_angle_rad=math.radians(10), max_range_m=250.0,
-                      max_incidence_rad=math.radians(75))
+    cam = CameraModel(
+        fov_half_angle_rad=math.radians(10), max_range_m=250.0, max_incidence_rad=math.radians(75)
+    )
     model = VisibilityModel(mesh, pois, cam)
     rng = np.random.default_rng(9)
     pos = rng.normal(size=(4, 3)) * 40
@@ -138,3 +139,21 @@ def test_cone_and_candidates_compose_to_the_full_query() -> None:
     full = model.query(pos, bore).visible
     composed = model.query(pos, None).visible & model.cone(pos, bore).visible
     assert np.array_equal(full, composed) and full.any()
+
+
+def test_cone_fan_matches_cone_per_axis() -> None:
+    mesh = builtin_satellite()
+    pois = sample_pois(mesh, 300, np.random.default_rng(2))
+    cam = CameraModel(
+        fov_half_angle_rad=math.radians(10), max_range_m=250.0, max_incidence_rad=math.radians(75)
+    )
+    model = VisibilityModel(mesh, pois, cam)
+    rng = np.random.default_rng(3)
+    pos = rng.normal(size=(3, 3)) * 40
+    axes = -pos[:, None, :] + rng.normal(size=(3, 4, 3)) * 5
+    fan, rng_m = model.cone_fan(pos, axes)
+    for c in range(3):
+        for s in range(4):
+            single = model.cone(pos[c], axes[c, s])
+            assert np.array_equal(fan[c, s], single.visible[0])
+            assert np.allclose(rng_m[c], single.range_m[0])

@@ -39,14 +39,25 @@ def _fault_start(s) -> float:
 
 @pytest.mark.parametrize(
     "fault",
-    ["orbit_actuator", "pointing_actuator", "inspection_sensor", "nav_sensor", "spurious_report",
-     "transmitter_loss"],
+    [
+        "orbit_actuator",
+        "pointing_actuator",
+        "inspection_sensor",
+        "nav_sensor",
+        "spurious_report",
+        "transmitter_loss",
+    ],
 )
 def test_each_fault_type_is_detected_identified_and_isolated(fault: str, tmp_path) -> None:
     s = _default()
     start = _fault_start(s)
-    spec = FaultSpec(agent=FAULTY, type=fault, start_s=start, duration_s=math.inf,
-                     magnitude=NOMINAL_MAGNITUDE[fault])
+    spec = FaultSpec(
+        agent=FAULTY,
+        type=fault,
+        start_s=start,
+        duration_s=math.inf,
+        magnitude=NOMINAL_MAGNITUDE[fault],
+    )
     events, summary = run_inprocess(dataclasses.replace(s, faults=(spec,)), tmp_path)
     interval = s.fdir.report_interval_s
     faulty = summary["agents"][FAULTY]
