@@ -171,7 +171,11 @@ def test_killed_agent_does_not_hang_the_run(tmp_path) -> None:
     )
     try:
         pid = _wait_for_child(out, "agent-2", timeout=60)
-        time.sleep(3.0)  # well inside the ~7.5 s of paced sim
+        part = out / "parts" / "agent-2.events.jsonl"  # written once the agent joined the run
+        deadline = time.monotonic() + 90
+        while not part.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        time.sleep(2.0)  # inside the ~7.5 s of paced sim
         os.kill(pid, signal.SIGKILL)
         _, err = proc.communicate(timeout=120)
     finally:
