@@ -42,6 +42,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from comms.schema import Report
+from ground.globalcheck import GlobalCheck
 from ground.shadow import ShadowSwarm
 from inspection.orbits import pro_state_lvlh
 from inspection.world import SEED_GROUND, World, component_rng
@@ -169,6 +170,7 @@ class FdirDetector:
             samples=scenario.fdir.threshold_samples,
         )
         self.state = [AgentFdirState() for _ in range(self.n)]
+        self.global_check = GlobalCheck(world, scenario)
         self.guard = GUARD_FRACTION * world.pois.count * scenario.target.prior_variance
         self.last_report_tick: list[int] = [0] * self.n
 
@@ -215,8 +217,14 @@ class FdirDetector:
         """Advance the shadows; anchor on shares received; run the silence monitor."""
         for packet_agent, epoch_tick, sources, rows in ground.pop_shares():
             self.shadow.anchor_share(packet_agent, epoch_tick, sources, rows)
+            self.global_check.note_share(packet_agent, epoch_tick)
         self.shadow.step()
         events = []
+        fired = self.global_check.step(tick, ground.map.cost())
+        if fired:
+            events.append(fired)
+        if tick % 10 == 0:
+            ground.telemetry.append(("series", t_ns, "metrics/H_nom", self.global_check.h_nom))
         check_tick = tick - 1 - self.latency_ticks
         if check_tick > 0 and check_tick % self.report_every == 0:
             events += self._silence(check_tick, ground)
@@ -225,6 +233,9 @@ class FdirDetector:
     def summary(self) -> dict:
         """Alarms per agent (latest type) and the threshold rule used."""
         return {
+            "H_nom_final": self.global_check.h_nom,
+            "global_alarm_t_s": self.global_check.alarm_t_s,
+            "global_integral": self.global_check.integral,
             "rule": self.rule,
             "alarms": {str(i): [dict(a) for a in st.alarms] for i, st in enumerate(self.state)},
             "windows": {str(i): len(st.windows) for i, st in enumerate(self.state)},

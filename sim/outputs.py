@@ -10,10 +10,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from inspection.scenario import scenario_to_dict
-
 from comms import keys
 from comms.runtime import json_safe, write_json_atomic
+from inspection.scenario import scenario_to_dict
 
 WALL_FIELDS = ("wall_time_s",)
 
