@@ -190,6 +190,47 @@ def test_killed_agent_does_not_hang_the_run(tmp_path) -> None:
     assert [a["status"] for i, a in enumerate(summary["agents"]) if i != 2] == ["nominal"] * 4
 
 
+def test_killed_ground_ends_the_run_with_an_error_and_partial_outputs(tmp_path) -> None:
+    """SIGKILL the ground mid-run: the sim aborts, exit code 1, summary and events still written."""
+    out = tmp_path / "kill_ground"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "sim.cli",
+            "run",
+            str(SHORT),
+            "--out",
+            str(out),
+            "--quiet",
+            "--realtime-factor",
+            "40",
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        pid = _wait_for_child(out, "ground", timeout=60)
+        part = out / "parts" / "ground.events.jsonl"
+        deadline = time.monotonic() + 90
+        while not part.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        time.sleep(2.0)
+        os.kill(pid, signal.SIGKILL)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1, err[-2000:]
+    events, summary = read_run(out)
+    assert not summary["complete"] and "ground lost" in (summary["aborted"] or "")
+    assert 0 < summary["ticks"] < 300
+    assert any(e["kind"] == "process_lost" and e["node"] == "ground" for e in events)
+    assert (out / "recording.rrd").exists()
+
+
 def _wait_for_child(out, node: str, timeout: float) -> int:
     """PID of the run's child process for ``node`` (from /proc), once it runs."""
     deadline = time.monotonic() + timeout

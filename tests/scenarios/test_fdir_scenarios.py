@@ -74,14 +74,21 @@ def test_each_fault_type_is_detected_identified_and_isolated(fault: str, tmp_pat
 
 
 @pytest.mark.parametrize(
-    ("drop", "burst"),
-    [(0.0, None), (0.2, None), (0.4, None), (0.0, (0.01, 0.1))],
+    ("drop", "burst", "seed"),
+    [
+        (0.0, None, 21),
+        (0.2, None, 21),
+        (0.4, None, 21),
+        (0.4, None, 22),
+        (0.0, (0.01, 0.1), 21),
+        (0.0, (0.01, 0.1), 23),
+    ],
 )
-def test_no_fault_no_alarm(drop: float, burst, tmp_path) -> None:
+def test_no_fault_no_alarm(drop: float, burst, seed: int, tmp_path) -> None:
     comms = {"drop_probability": drop}
     if burst:
         comms |= {"burst_p_enter": burst[0], "burst_p_exit": burst[1]}
-    _, summary = run_inprocess(_default(seed=21, **comms), tmp_path)
+    _, summary = run_inprocess(_default(seed=seed, **comms), tmp_path)
     alarms = {a["id"]: a["alarms"] for a in summary["agents"] if a["alarms"]}
     assert not alarms, alarms
     if drop or burst:

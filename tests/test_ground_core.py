@@ -1,0 +1,144 @@
+"""The ground core's report bookkeeping and the detector's persistence rule (pure, no transport)."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+
+from comms import keys
+from comms.schema import Packet, Report, RxBundle
+from ground.core import GroundCore
+from ground.fdir import FdirDetector, Window
+from inspection.scenario import load_scenario
+from inspection.world import build_world
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def setup():
+    s = load_scenario(ROOT / "scenarios" / "short.toml").public()
+    return s, build_world(s)
+
+
+def _report(agent: int, seq: int, t_s: float, h_i: float) -> Report:
+    return Report(
+        src=keys.agent_node(agent),
+        seq=seq,
+        t_ns=round(t_s * 1e9),
+        agent=agent,
+        h_i=h_i,
+        n_obs=10 * seq,
+        gain_sum=float(seq),
+        range_sum_m=100.0 * seq,
+        nav_range_sum_m=100.0 * seq,
+        inv_range_sq_sum=1e-3 * seq,
+        pointing_err_sum_rad=0.0,
+        nav_pos_lvlh_m=(50.0, 0, 0),
+        nav_vel_lvlh_mps=(0.0, 0, 0),
+        boresight_lvlh=(-1.0, 0, 0),
+        target_poi=0,
+        epoch=0,
+    )
+
+
+def _deliver(ground: GroundCore, tick: int, reports: list[Report]):
+    packets = tuple(Packet(src=r.src, dst=keys.GROUND, payload=r) for r in reports)
+    ground.accept(
+        RxBundle(
+            src=keys.COMMS, seq=tick, t_ns=tick * 10**9, tick=tick, dst=keys.GROUND, packets=packets
+        )
+    )
+    assert ground.ready()
+    return ground.step()
+
+
+def test_duplicates_late_and_gaps(setup) -> None:
+    s, world = setup
+    ground = GroundCore(s, world)
+    for k in range(3):
+        _deliver(ground, k, [])
+    out = _deliver(ground, 3, [_report(0, 1, 30, 1.0), _report(0, 3, 90, 3.0)])  # seq 2 lost
+    acks = [p.payload for p in out[0][1].packets]
+    assert acks and acks[0].acked == (1, 3)
+    _deliver(ground, 4, [_report(0, 3, 90, 3.0), _report(0, 2, 60, 2.0)])  # duplicate, late
+    record = ground.records[0]
+    assert sorted(record.reports) == [1, 2, 3]
+    assert (record.duplicates, record.late, record.gaps) == (1, 1, 1)
+    kinds = [e["kind"] for e in ground.events if e.get("agent") == 0]
+    assert kinds.count("report_received") == 2 and kinds.count("report_late") == 1
+    assert kinds.count("report_gap") == 1
+
+
+def test_forged_report_rejected(setup) -> None:
+    s, world = setup
+    ground = GroundCore(s, world)
+    forged = dataclasses.replace(_report(1, 1, 0, 1.0), src=keys.agent_node(2))
+    ground.accept(
+        RxBundle(
+            src=keys.COMMS,
+            seq=0,
+            t_ns=0,
+            tick=0,
+            dst=keys.GROUND,
+            packets=(Packet(src=forged.src, dst=keys.GROUND, payload=forged),),
+        )
+    )
+    ground.step()
+    assert ground.rejected == {"forged_source": 1} and not ground.records[1].reports
+
+
+def _window(t_s: float, metric: float, candidates=(), anchored=1.0) -> Window:
+    feats = {"anchored": anchored, "psi_ratio": 1.0, "pos_dev_m": 0.0}
+    return Window(
+        t_ns=round(t_s * 1e9),
+        metric=metric,
+        threshold=0.5,
+        performance="deteriorating",
+        features=feats,
+        candidates=tuple(candidates),
+    )
+
+
+def test_persistence_needs_consecutive_windows(setup) -> None:
+    s, world = setup
+    det = FdirDetector(s, world)
+    assert det.persistence == 2
+    assert det._decide(0, _window(30, 0.9)) == []
+    assert det._decide(0, _window(60, 0.1)) == []  # interrupted
+    assert det._decide(0, _window(90, 0.9)) == []
+    raised = det._decide(0, _window(120, 0.9))
+    assert [e["kind"] for e in raised] == ["alarm_raised"] and raised[0]["type"] == "unknown"
+    ident = det._decide(0, _window(150, 0.9, ["inspection_sensor"]))
+    assert ident == []  # one window of evidence is not enough
+    ident = det._decide(0, _window(180, 0.9, ["inspection_sensor"]))
+    assert [e["kind"] for e in ident] == ["fault_identified"] and ident[0][
+        "type"
+    ] == "inspection_sensor"
+    assert det.state[0].alarms[0]["type"] == "inspection_sensor"
+
+
+def test_unanchored_windows_are_no_data(setup) -> None:
+    s, world = setup
+    det = FdirDetector(s, world)
+    det._decide(1, _window(30, 0.9))
+    det._decide(1, _window(60, 5.0, anchored=0.0))  # psi unknown: neither counts nor resets
+    raised = det._decide(1, _window(90, 0.9))
+    assert [e["kind"] for e in raised] == ["alarm_raised"]
+
+
+def test_alarm_clears_after_quiet_windows(setup) -> None:
+    s, world = setup
+    det = FdirDetector(s, world)
+    for t in (30, 60):
+        det._decide(2, _window(t, 0.1, ["pointing_actuator"]))
+    assert det.state[2].alarm is not None
+    events = []
+    for i in range(6):
+        events += det._decide(2, _window(90 + 30 * i, 0.05))
+    assert [e["kind"] for e in events] == ["alarm_cleared"]
+    assert det.state[2].alarm is None and det.state[2].alarms[0]["cleared_t_s"] == pytest.approx(
+        240.0
+    )
