@@ -140,7 +140,7 @@ def node_loop(
             route(core, bus, run_id, core.step())
             flush_core(core, writer, viz)
     flush_core(core, writer, viz)
-    writer.summary(core.summary())
+    writer.summary({**core.summary(), "cpu_s": time.process_time()})
     writer.close()
     if viz is not None:
         viz.close()

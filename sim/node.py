@@ -76,7 +76,7 @@ def run_sim(
             route(core, bus, run_id, core.abort_messages())
             code = 1
     flush_core(core, writer, viz)
-    writer.summary(core.summary())
+    writer.summary({**core.summary(), "cpu_s": time.process_time()})
     writer.close()
     if viz is not None:
         viz.close()

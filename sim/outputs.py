@@ -14,7 +14,7 @@ from comms import keys
 from comms.runtime import json_safe, write_json_atomic
 from inspection.scenario import scenario_to_dict
 
-WALL_FIELDS = ("wall_time_s",)
+WALL_FIELDS = ("wall_time_s", "wall_process_cpu_s")
 
 
 def node_order(n_agents: int) -> list[str]:
@@ -126,6 +126,11 @@ def build_summary(
             if (part := _part(out_dir, node)) is not None
         },
         "process_errors": process_errors or {},
+        "wall_process_cpu_s": {
+            node: part["cpu_s"]
+            for node in node_order(n)
+            if (part := _part(out_dir, node)) is not None and "cpu_s" in part
+        },
     }
     write_json_atomic(out_dir / "summary.json", summary)
     return json_safe(summary)
