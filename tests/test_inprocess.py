@@ -81,3 +81,20 @@ def test_short_run_outputs(tmp_path, seed: int) -> None:
     assert summary["global"]["H_final"] < s.target.n_pois * s.target.prior_variance
     assert [a["status"] for a in summary["agents"]] == ["nominal"] * 5
     assert events[-1]["kind"] in ("run_complete", "report_received", "link_up", "link_down")
+
+
+def test_latency_delays_delivery_by_whole_ticks(tmp_path) -> None:
+    events0, _ = _run(_short(radius_m=math.inf), tmp_path / "a")
+    events5, summary = _run(
+        _short(radius_m=math.inf, latency_s=5.0, latency_ticks=5), tmp_path / "b"
+    )
+
+    def delays(events):
+        return sorted(
+            (e["t_ns"] - e["report_t_ns"]) / 1e9 for e in events if e["kind"] == "report_received"
+        )
+
+    d0, d5 = delays(events0), delays(events5)
+    assert d0 and set(d0) == {1.0}  # sent at tick k, received at tick k + 1
+    assert set(d5) == {6.0}
+    assert summary["comms"]["sent"] == summary["comms"]["delivered"] + summary["comms"]["in_flight"]
