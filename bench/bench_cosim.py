@@ -84,6 +84,10 @@ def main() -> None:
             f"{name:20s}: {s['wall_time_s']:7.1f} s wall ({s['outer_wall_s']:.1f} s with start-up), "
             f"{sim_s / s['wall_time_s']:6.0f}x real time, {s['ticks']} ticks"
         )
+    cpu = rows[0][1].get("wall_process_cpu_s", {})
+    if cpu:
+        per = ", ".join(f"{k} {v:.1f}" for k, v in cpu.items())
+        print(f"CPU s per process (processes run): {per}; total {sum(cpu.values()):.1f}")
     print(
         f"messaging overhead (processes / in-process): {rows[0][1]['wall_time_s'] / rows[1][1]['wall_time_s']:.2f}x"
     )
