@@ -211,7 +211,7 @@ class FdirDetector:
                 window.threshold if math.isfinite(window.threshold) else 0.0,
             )
         )
-        return self._decide(agent, window)
+        return self._decide(agent, window, now_ns=round(ground.tick * self.dt_s * 1e9))
 
     def on_tick(self, tick: int, t_ns: int, ground) -> list[dict]:
         """Advance the shadows; anchor on shares received; run the silence monitor."""
@@ -339,7 +339,14 @@ class FdirDetector:
         return tuple(out)
 
     # ------------------------------------------------------------------ decisions
-    def _decide(self, agent: int, w: Window) -> list[dict]:
+    def _decide(self, agent: int, w: Window, now_ns: int | None = None) -> list[dict]:
+        """Update the agent's alarm state with window ``w``, evaluated at ground time ``now_ns``.
+
+        Alarms and events carry the ground's time of decision (``t_s``/``t_ns``: when the ground
+        could know) and the time of the report that showed it (``evidence_t_s``); the two differ
+        when reports arrive late (store-and-forward after an outage).
+        """
+        now_ns = w.t_ns if now_ns is None else max(now_ns, w.t_ns)
         st = self.state[agent]
         exceeded = w.metric is not None and w.metric > w.threshold
         if w.features["anchored"]:  # an unanchored window is no data for the H test
@@ -364,7 +371,8 @@ class FdirDetector:
             st.clean_run = 0
         base = {
             "agent": agent,
-            "t_ns": w.t_ns,
+            "t_ns": now_ns,
+            "evidence_t_s": w.t_ns / 1e9,
             "performance": w.performance,
             "metric": w.metric,
             "threshold": w.threshold,
@@ -372,7 +380,8 @@ class FdirDetector:
         if st.alarm is None and (confirmed or st.exceed_run >= self.persistence):
             kind = confirmed[0] if confirmed else "unknown"
             st.alarm = {
-                "t_s": w.t_ns / 1e9,
+                "t_s": now_ns / 1e9,
+                "evidence_t_s": w.t_ns / 1e9,
                 "type": kind,
                 "performance": w.performance,
                 "metric": w.metric,
@@ -383,7 +392,7 @@ class FdirDetector:
             events.append({**base, "kind": "alarm_raised", "type": kind})
         elif st.alarm is not None and confirmed and st.alarm["type"] == "unknown":
             st.alarm["type"] = confirmed[0]
-            st.alarm["identified_t_s"] = w.t_ns / 1e9
+            st.alarm["identified_t_s"] = now_ns / 1e9
             events.append({**base, "kind": "fault_identified", "type": confirmed[0]})
         elif (
             st.alarm is not None
@@ -394,7 +403,7 @@ class FdirDetector:
         ):
             # revise only when the current type's signature is gone and another one persists
             st.alarm["type"] = confirmed[0]
-            st.alarm["identified_t_s"] = w.t_ns / 1e9
+            st.alarm["identified_t_s"] = now_ns / 1e9
             events.append({**base, "kind": "fault_revised", "type": confirmed[0]})
         elif (
             st.alarm is not None
@@ -402,7 +411,7 @@ class FdirDetector:
             and st.clean_run >= CLEAR_RUNS * self.persistence
             and w.features.get("pos_dev_m", 0.0) < POS_DEV_M
         ):
-            st.alarm["cleared_t_s"] = w.t_ns / 1e9
+            st.alarm["cleared_t_s"] = now_ns / 1e9
             events.append({**base, "kind": "alarm_cleared", "type": st.alarm["type"]})
             st.alarm = None
         return events
