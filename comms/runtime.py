@@ -40,6 +40,7 @@ def write_json_atomic(path: Path, obj: Any) -> None:
     with os.fdopen(fd, "w") as fh:
         json.dump(json_safe(obj), fh, indent=2, sort_keys=True, allow_nan=False)
         fh.write("\n")
+    os.chmod(tmp, 0o644)  # mkstemp makes 0600 files; outputs are for everyone to read
     os.replace(tmp, path)
 
 
