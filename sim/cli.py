@@ -160,13 +160,12 @@ def _node_main(args) -> int:
         from inspection.world import build_world
         from sim.node import run_sim
 
+        world = build_world(scenario)
         viz = None
         if not args.no_viz:
             from sim.viz import SimRecorder
 
-            viz = SimRecorder(
-                out / "parts" / "sim.rrd", rid, build_world(scenario), scenario.agents.count
-            )
+            viz = SimRecorder(out / "parts" / "sim.rrd", rid, world, scenario.agents.count)
         with _bus(args) as bus:
             return run_sim(
                 scenario,
@@ -177,6 +176,7 @@ def _node_main(args) -> int:
                 barrier_timeout_s=args.barrier_timeout,
                 realtime_factor=args.realtime_factor,
                 progress_every=args.progress_every,
+                world=world,
             )
     from comms.node import run_node
     from sim.harness import make_agent, make_comms, make_ground

@@ -37,9 +37,10 @@ def run_sim(
     barrier_timeout_s: float = 30.0,
     realtime_factor: float | None = None,
     progress_every: int = 0,
+    world=None,
 ) -> int:
     """Run the sim node to completion. Returns the process exit code."""
-    core = SimCore(scenario, build_world(scenario))
+    core = SimCore(scenario, world or build_world(scenario))
     writer = PartWriter(out_dir, keys.SIM)
     log = RateLimitedLog(keys.SIM)
     for topic in core.subscriptions():
