@@ -127,6 +127,28 @@ class Window:
     candidates: tuple[str, ...]
 
 
+def _trace_value(x: float | None) -> float | str | None:
+    """A window value for JSON: ``None`` stays (no information), ``inf`` becomes ``"inf"``."""
+    if x is None:
+        return None
+    return "inf" if math.isinf(x) and x > 0 else float(x)
+
+
+def trace_row(w: Window) -> list:
+    """``[t_s, H_m, tau, anchored, tau_paper]`` of a window (re-scored offline by campaigns).
+
+    ``t_s`` is the report's (evidence) time; ``H_m`` is ``None`` for a no-information window;
+    ``inf`` values are written as the string ``"inf"`` (strict JSON; ``float("inf")`` reads them).
+    """
+    return [
+        w.t_ns / 1e9,
+        _trace_value(w.metric),
+        _trace_value(w.threshold),
+        float(w.features.get("anchored", 1.0)),
+        _trace_value(w.features.get("tau_paper", math.inf)),
+    ]
+
+
 @dataclass
 class AgentFdirState:
     """Detection state of one agent."""
@@ -207,6 +229,14 @@ class FdirDetector:
             (
                 "series",
                 report.t_ns,
+                f"fdir/predicted/agent-{agent}",
+                (prev.h_i if prev else 0.0) + window.features["dH_pred"],
+            )
+        )
+        ground.telemetry.append(
+            (
+                "series",
+                report.t_ns,
                 f"fdir/metric/agent-{agent}/tau",
                 window.threshold if math.isfinite(window.threshold) else 0.0,
             )
@@ -239,6 +269,9 @@ class FdirDetector:
             "rule": self.rule,
             "alarms": {str(i): [dict(a) for a in st.alarms] for i, st in enumerate(self.state)},
             "windows": {str(i): len(st.windows) for i, st in enumerate(self.state)},
+            "trace": {
+                str(i): [trace_row(w) for w in st.windows] for i, st in enumerate(self.state)
+            },
         }
 
     # ------------------------------------------------------------------ evaluation
