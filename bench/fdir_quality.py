@@ -11,7 +11,8 @@ same residual:
 
 Printed per detector and drop rate: detection rate, false alarms per orbit (alarms on healthy
 agents and on fault-free runs), median and worst detection delay in report intervals, and (for
-the project's detector) identification accuracy.
+the project's detector) identification accuracy. The scoring is `sim.campaign`'s (`fdir campaign`
+uses the same); `fdir campaign scenarios/campaigns/drop_sweep.toml` is the full version.
 
 Usage: ``python bench/fdir_quality.py [--seeds 2] [--drops 0,0.2,0.4] [--workers 2] [--pois 400]``.
 """
@@ -21,8 +22,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
-import statistics
-import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -41,20 +40,11 @@ FAULTY_AGENT = 1
 
 
 def run_one(job: tuple[str, float, int, int, float]) -> dict:
-    """One in-process run; returns the windows per agent and the project detector's alarms."""
+    """One in-process run, kept as a campaign keeps it (``sim.campaign.execute_run``)."""
     fault, drop, seed, n_pois, orbits = job
-    import sim.harness as harness
-    from inspection.scenario import FaultSpec, load_scenario
+    from inspection.scenario import FaultSpec, load_scenario, scenario_to_dict
+    from sim.campaign import execute_run
 
-    captured = {}
-    original = harness.make_detector
-
-    def capture(scenario, world):
-        detector = original(scenario, world)
-        captured["d"] = detector
-        return detector
-
-    harness.make_detector = capture
     s = load_scenario(ROOT / "scenarios" / "default.toml", seed=seed)
     duration = orbits * s.orbit.period_s
     s = dataclasses.replace(
@@ -78,94 +68,18 @@ def run_one(job: tuple[str, float, int, int, float]) -> dict:
                 ),
             ),
         )
-    t0 = time.perf_counter()
-    with tempfile.TemporaryDirectory() as tmp:
-        harness.run_in_process(s, Path(tmp))
-    det = captured["d"]
-    windows = {
-        i: [
-            (w.t_ns / 1e9, w.metric, w.threshold, w.features.get("anchored", 1.0), _paper_tau(w))
-            for w in st.windows
-        ]
-        for i, st in enumerate(det.state)
-    }
-    alarms = {i: [(a["t_s"], a["type"]) for a in st.alarms] for i, st in enumerate(det.state)}
-    return {
-        "fault": fault,
-        "drop": drop,
-        "seed": seed,
-        "start_s": start if fault != "none" else None,
-        "interval_s": interval,
-        "orbits": orbits,
-        "persistence": s.fdir.persistence,
-        "windows": windows,
-        "alarms": alarms,
-        "wall_s": time.perf_counter() - t0,
-    }
-
-
-def _paper_tau(w) -> float:
-    return w.features.get("tau_paper", math.inf)
-
-
-def _first_alarm(windows, rule: str, persistence: int) -> float | None:
-    run, cusum = 0, 0.0
-    for t_s, metric, _tau, anchored, tau_paper in windows:
-        if metric is None or not anchored:
-            continue
-        m = min(metric, 1e6)
-        if rule == "cusum":
-            cusum = max(0.0, cusum + m - 0.1)
-            if cusum > 1.0:
-                return t_s
-            continue
-        limit = tau_paper if rule == "paper" else 0.2
-        run = run + 1 if m > limit else 0
-        if run >= persistence:
-            return t_s
-    return None
+    job = {"key": f"{fault}-{drop}-{seed}", "scenario": scenario_to_dict(s), "mode": "in-process"}
+    result = execute_run({**job, "run_id": "bench", "out_dir": None})
+    if result["status"] != "ok":
+        raise RuntimeError(f"{job['key']}: {result['error']}")
+    return {**result, "fault": fault, "drop": drop, "seed": seed}
 
 
 def score(results: list[dict]) -> list[str]:
-    """The summary table as text lines."""
-    lines = [
-        "| detector | drop | detection | false alarms / orbit | median delay | worst delay | type correct |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    drops = sorted({r["drop"] for r in results})
-    for rule in ("project", "paper", "fixed", "cusum"):
-        for drop in drops:
-            rs = [r for r in results if r["drop"] == drop]
-            detected, delays, correct, faulty_runs, false_alarms, orbits = 0, [], 0, 0, 0, 0.0
-            for r in rs:
-                orbits += r["orbits"]
-                for agent, win in r["windows"].items():
-                    if rule == "project":
-                        first = r["alarms"][agent][0] if r["alarms"][agent] else None
-                        t_first = first[0] if first else None
-                    else:
-                        t_first = _first_alarm(win, rule, r["persistence"])
-                    is_faulty = r["fault"] != "none" and agent == FAULTY_AGENT
-                    if is_faulty:
-                        faulty_runs += 1
-                        if t_first is not None and t_first >= r["start_s"]:
-                            detected += 1
-                            delays.append((t_first - r["start_s"]) / r["interval_s"])
-                            if rule == "project" and first[1] == r["fault"]:
-                                correct += 1
-                        elif t_first is not None:
-                            false_alarms += 1  # before the fault started
-                    elif t_first is not None:
-                        false_alarms += 1
-            rate = detected / faulty_runs if faulty_runs else float("nan")
-            med = statistics.median(delays) if delays else float("nan")
-            worst = max(delays) if delays else float("nan")
-            ident = f"{correct / detected:.0%}" if rule == "project" and detected else "-"
-            lines.append(
-                f"| {rule} | {drop:.1f} | {rate:.0%} ({detected}/{faulty_runs}) | "
-                f"{false_alarms / orbits:.2f} | {med:.1f} | {worst:.1f} | {ident} |"
-            )
-    return lines
+    """The summary table as text lines (the campaign's scoring, ``sim.campaign``)."""
+    from sim.campaign import by_drop, quality_lines
+
+    return quality_lines(by_drop(results), ("project", "paper", "fixed", "cusum"))
 
 
 def main() -> None:

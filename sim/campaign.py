@@ -1183,3 +1183,55 @@ def stored_results(out: Path, campaign: Campaign) -> list[dict[str, Any]]:
         if stored.get("digest") == spec.digest:
             rows.append(stored)
     return rows
+
+
+def main_campaign(args) -> int:
+    """``fdir campaign CAMPAIGN --out DIR``: validate everything, run, write tables and report.
+
+    Returns 0 when every run is ok, 1 when some failed (they are recorded; re-run to retry).
+
+    Raises:
+        CampaignError: bad campaign or options (the CLI exits 2; nothing has run).
+    """
+    if args.workers < 1:
+        raise CampaignError(f"--workers {args.workers}: must be at least 1", key="--workers")
+    if args.cluster is not None and args.mode == "processes":
+        raise CampaignError(
+            "--cluster: runs on a cluster are in-process; drop --mode processes", key="--cluster"
+        )
+    if args.cluster is not None and not args.cluster.startswith(("tcp://", "tls://", "inproc://")):
+        raise CampaignError(
+            f"--cluster {args.cluster}: give a Dask scheduler address such as tcp://HOST:8786",
+            key="--cluster",
+        )
+    campaign = load_campaign(args.campaign, seeds=args.seeds)
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".fdir-write-test"
+        probe.write_text("ok")
+        probe.unlink()
+    except OSError as exc:
+        raise CampaignError(f"--out {out}: cannot write there ({exc.strerror or exc})") from None
+    t0 = time.monotonic()
+    try:
+        results = run_campaign(
+            campaign, out, mode=args.mode, workers=args.workers, cluster=args.cluster
+        )
+    except KeyboardInterrupt:
+        print("fdir: campaign interrupted; re-run the same command to resume", file=sys.stderr)
+        return 130
+    failed = [r for r in results if r["status"] != "ok"]
+    if not args.no_report:
+        from sim.campaign_report import headline_lines, write_report
+
+        index = write_report(out, campaign)
+        print("\n".join(headline_lines(by_drop(results))), file=sys.stderr)
+        print(f"fdir: report written to {index}", file=sys.stderr)
+    print(
+        f"fdir: campaign {campaign.name}: {len(results) - len(failed)}/{len(campaign.runs)} runs "
+        f"ok, {len(failed)} failed, {time.monotonic() - t0:.0f} s wall; results in "
+        f"{out / 'runs.parquet'} and {out / 'runs.csv'}",
+        file=sys.stderr,
+    )
+    return EXIT_OK if not failed else EXIT_FAILED

@@ -1,0 +1,305 @@
+"""A campaign's aggregates: ``DIR/report/`` with PNG figures, ``index.html`` and the tables.
+
+Everything is computed from the stored results (``DIR/runs/*/result.json``) with the scoring of
+:mod:`sim.campaign`, so a report can be rebuilt without re-running anything:
+
+* ``headline.md``: per drop probability, the project's detector: detection rate, false alarms per
+  orbit, median delay, identification accuracy;
+* ``detectors.md``: the same per detector variant at threshold scale 1;
+* ``roc.png``: detection rate vs false alarms per orbit over the threshold scales, per rule and
+  drop probability (the project's full detector as a single operating point);
+* ``detection_vs_drop.png``, ``delays.png`` (distributions), ``confusion_type.png`` and
+  ``confusion_agent.png`` (truth vs identified), ``identification_vs_drop.png``;
+* ``aggregates.json``: the numbers behind the figures.
+"""
+
+from __future__ import annotations
+
+import html
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from comms.runtime import write_json_atomic
+from inspection.scenario import FAULT_TYPES
+from sim.campaign import (
+    Campaign,
+    aggregate,
+    by_drop,
+    outcome,
+    quality_lines,
+    roc,
+    stored_results,
+)
+
+FIGURES = (
+    ("detection_vs_drop.png", "Detection rate and false alarms vs drop probability (scale 1)"),
+    ("roc.png", "ROC over the threshold scale (same runs, re-scored offline)"),
+    ("delays.png", "Detection delay distributions (project's detector)"),
+    ("identification_vs_drop.png", "Identification accuracy vs drop probability"),
+    ("confusion_type.png", "Fault type: truth vs identified (project's detector)"),
+    ("confusion_agent.png", "Faulty agent: truth vs first alarmed agent"),
+)
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _fmt(x: float, spec: str) -> str:
+    return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, spec)
+
+
+def headline_lines(groups: Mapping[float, Sequence[Mapping[str, Any]]]) -> list[str]:
+    """Markdown table: per drop probability, the project's detector's headline figures."""
+    lines = [
+        "| drop probability | runs | detection rate | false alarms / orbit | median delay "
+        "[report intervals] | median delay [s] | identification accuracy |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for drop, results in groups.items():
+        a = aggregate(results)
+        lines.append(
+            f"| {drop:g} | {a['runs']} | {_fmt(a['detection_rate'], '.0%')} "
+            f"({a['detected']}/{a['faulty_runs']}) | {_fmt(a['false_alarms_per_orbit'], '.2f')} | "
+            f"{_fmt(a['median_delay_intervals'], '.1f')} | {_fmt(a['median_delay_s'], '.0f')} | "
+            f"{_fmt(a['identification_accuracy'], '.0%')} |"
+        )
+    return lines
+
+
+def confusion(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Truth vs identified: fault type (first alarm on the faulty agent) and agent.
+
+    Type rows are the true types (``none`` for fault-free runs); columns are the identified type,
+    ``unknown``, or ``no alarm`` (none on the faulty agent at or after the start; for
+    ``none`` rows: the type of the earliest false alarm, if any). Agent rows are the true faulty agent (``none``); columns the agent of the
+    earliest first alarm at or after the fault start (``no alarm``).
+    """
+    types = ["none", *FAULT_TYPES]
+    cols = [*FAULT_TYPES, "unknown", "no alarm"]
+    type_m = {t: dict.fromkeys(cols, 0) for t in types}
+    agents: set[int] = set()
+    agent_pairs: dict[tuple[str, str], int] = {}
+    for r in results:
+        if r.get("status") != "ok":
+            continue
+        o = outcome(r)
+        fault = r["faults"][0] if r["faults"] else None
+        truth = fault["type"] if fault else "none"
+        if fault is None:
+            alarms = [a for al in r["alarms"].values() for a in al]
+            col = min(alarms, key=lambda a: a["t_s"])["type"] if alarms else "no alarm"
+        else:
+            col = o.identified if o.detected else "no alarm"
+        type_m[truth][col if col in cols else "unknown"] += 1
+        n = len(r["alarms"])
+        agents.update(range(n))
+        key = (
+            str(fault["agent"]) if fault else "none",
+            "no alarm" if o.first_agent is None else str(o.first_agent),
+        )
+        agent_pairs[key] = agent_pairs.get(key, 0) + 1
+    agent_rows = ["none", *[str(a) for a in sorted(agents)]]
+    agent_cols = [*[str(a) for a in sorted(agents)], "no alarm"]
+    agent_m = {r: {c: agent_pairs.get((r, c), 0) for c in agent_cols} for r in agent_rows}
+    return {"type": type_m, "type_columns": cols, "agent": agent_m, "agent_columns": agent_cols}
+
+
+def _heatmap(
+    plt,
+    matrix: Mapping[str, Mapping[str, int]],
+    cols: Sequence[str],
+    title: str,
+    xlabel: str,
+    ylabel: str,
+    path: Path,
+) -> None:
+    rows = [r for r in matrix if sum(matrix[r].values()) > 0] or list(matrix)
+    data = [[matrix[r][c] for c in cols] for r in rows]
+    fig, ax = plt.subplots(figsize=(1.2 + 0.9 * len(cols), 1.2 + 0.5 * len(rows)))
+    ax.imshow(data, cmap="Blues", aspect="auto")
+    ax.set_xticks(range(len(cols)), cols, rotation=35, ha="right")
+    ax.set_yticks(range(len(rows)), rows)
+    for i, row in enumerate(data):
+        for j, v in enumerate(row):
+            if v:
+                dark = v > 0.5 * max(max(r) for r in data)
+                color = "white" if dark else "black"
+                ax.text(j, i, str(v), ha="center", va="center", fontsize=9, color=color)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _figures(
+    plt, campaign: Campaign, groups: Mapping[float, Sequence], results: Sequence, d: Path
+) -> dict[str, Any]:
+    drops = list(groups)
+    rules = [r for r in campaign.detectors if r != "project"]
+    agg: dict[str, Any] = {"per_drop": {}, "roc": {}}
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+    for name in campaign.detectors:
+        rows = [aggregate(groups[x], None if name == "project" else name) for x in drops]
+        agg["per_drop"][name] = {
+            str(x): {k: v for k, v in a.items() if k != "delays_intervals"}
+            for x, a in zip(drops, rows, strict=True)
+        }
+        ax1.plot(drops, [a["detection_rate"] for a in rows], "o-", label=name)
+        ax2.plot(drops, [a["false_alarms_per_orbit"] for a in rows], "o-", label=name)
+    ax1.set(xlabel="drop probability", ylabel="detection rate", ylim=(-0.05, 1.05))
+    ax2.set(xlabel="drop probability", ylabel="false alarms per orbit")
+    ax1.legend()
+    fig.tight_layout()
+    fig.savefig(d / "detection_vs_drop.png", dpi=110)
+    plt.close(fig)
+
+    roc_rules = ["project", *rules]
+    fig, axes = plt.subplots(1, len(roc_rules), figsize=(3.6 * len(roc_rules), 3.6), squeeze=False)
+    for ax, rule in zip(axes[0], roc_rules, strict=True):
+        agg["roc"][rule] = {}
+        for x in drops:
+            pts = roc(groups[x], rule, campaign.threshold_scales)
+            agg["roc"][rule][str(x)] = pts
+            ax.plot([p[1] for p in pts], [p[2] for p in pts], "o-", ms=3, label=f"drop {x:g}")
+            if rule == "project":
+                a = aggregate(groups[x])
+                ax.plot([a["false_alarms_per_orbit"]], [a["detection_rate"]], "k*", ms=10)
+        ax.set_title("project: H test" if rule == "project" else rule)
+        ax.set(xlabel="false alarms per orbit", ylabel="detection rate", ylim=(-0.05, 1.05))
+    axes[0][0].legend(fontsize=7, title="* full detector", title_fontsize=7)
+    fig.tight_layout()
+    fig.savefig(d / "roc.png", dpi=110)
+    plt.close(fig)
+
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
+    delays = [aggregate(groups[x])["delays_intervals"] for x in drops]
+    if any(delays):
+        ax1.boxplot([v or [math.nan] for v in delays], tick_labels=[f"{x:g}" for x in drops])
+    ax1.set(xlabel="drop probability", ylabel="delay [report intervals]")
+    by_type = {t: [] for t in FAULT_TYPES}
+    for r in results:
+        o = outcome(r) if r.get("status") == "ok" else None
+        if o is not None and o.detected:
+            by_type[r["faults"][0]["type"]].append(o.delay_s / r["report_interval_s"])
+    present = [t for t in FAULT_TYPES if by_type[t]]
+    if present:
+        ax2.boxplot(
+            [by_type[t] for t in present], tick_labels=[t.replace("_", "\n") for t in present]
+        )
+    ax2.set(ylabel="delay [report intervals]")
+    ax2.tick_params(axis="x", labelsize=7)
+    fig.tight_layout()
+    fig.savefig(d / "delays.png", dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(
+        drops,
+        [aggregate(groups[x])["identification_accuracy"] for x in drops],
+        "ko-",
+        label="all types",
+    )
+    for t in FAULT_TYPES:
+        acc = [
+            aggregate([r for r in groups[x] if r["faults"] and r["faults"][0]["type"] == t])[
+                "identification_accuracy"
+            ]
+            for x in drops
+        ]
+        if any(not math.isnan(a) for a in acc):
+            ax.plot(drops, acc, ".--", label=t)
+    ax.set(xlabel="drop probability", ylabel="correct type among detected", ylim=(-0.05, 1.05))
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(d / "identification_vs_drop.png", dpi=110)
+    plt.close(fig)
+
+    conf = confusion(results)
+    agg["confusion"] = conf
+    _heatmap(
+        plt,
+        conf["type"],
+        conf["type_columns"],
+        "fault type",
+        "identified",
+        "truth",
+        d / "confusion_type.png",
+    )
+    _heatmap(
+        plt,
+        conf["agent"],
+        conf["agent_columns"],
+        "faulty agent",
+        "first alarm on agent",
+        "truth",
+        d / "confusion_agent.png",
+    )
+    return agg
+
+
+def _html_table(md: Sequence[str]) -> str:
+    rows = [
+        [c.strip() for c in line.strip("|").split("|")]
+        for line in md
+        if not line.startswith("|---")
+    ]
+    head = "".join(f"<th>{html.escape(c)}</th>" for c in rows[0])
+    body = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows[1:]
+    )
+    return f"<table><tr>{head}</tr>{body}</table>"
+
+
+def write_report(out: Path, campaign: Campaign) -> Path:
+    """Write ``DIR/report/`` from the stored results; returns the path of ``index.html``."""
+    d = Path(out) / "report"
+    d.mkdir(parents=True, exist_ok=True)
+    results = stored_results(Path(out), campaign)
+    groups = by_drop(results)
+    failed = [r for r in results if r.get("status") != "ok"]
+    headline = headline_lines(groups)
+    detectors = quality_lines(groups, campaign.detectors)
+    (d / "headline.md").write_text("\n".join(headline) + "\n")
+    (d / "detectors.md").write_text("\n".join(detectors) + "\n")
+    agg = _figures(_pyplot(), campaign, groups, results, d) if groups else {}
+    write_json_atomic(d / "aggregates.json", {"headline": headline, "detectors": detectors, **agg})
+    wall = sum(r.get("wall_s") or 0.0 for r in results)
+    parts = [
+        f"<!doctype html><meta charset='utf-8'><title>campaign {html.escape(campaign.name)}</title>",
+        "<style>body{font-family:sans-serif;max-width:1100px;margin:auto}"
+        "table{border-collapse:collapse}td,th{border:1px solid #bbb;padding:2px 6px}</style>",
+        f"<h1>Campaign {html.escape(campaign.name)}</h1>",
+        f"<p>{len(campaign.runs)} runs ({len(results) - len(failed)} ok, {len(failed)} failed, "
+        f"{len(campaign.runs) - len(results)} missing); base {html.escape(str(campaign.base))}; "
+        f"campaign seed {campaign.seed}, {campaign.seeds} seeds per grid point; "
+        f"{wall:.0f} s of run wall time.</p>",
+        "<h2>Headline (the project's detector)</h2>",
+        _html_table(headline),
+        "<p>Detection: the faulty agent's first alarm at or after the fault start. False alarm: a "
+        "healthy agent's first alarm, or the faulty agent's before the start (at most one per "
+        "agent and run). Delays in report intervals. Identification: the detected alarm's type "
+        "is the injected one.</p>",
+        "<h2>Detector variants (threshold scale 1)</h2>",
+        _html_table(detectors),
+    ]
+    if groups:
+        for name, caption in FIGURES:
+            parts.append(f"<h2>{html.escape(caption)}</h2><img src='{name}' alt='{name}'>")
+    if failed:
+        parts.append("<h2>Failed runs</h2><ul>")
+        parts += [
+            f"<li>{html.escape(r['key'])}: {html.escape(str(r.get('error')))}</li>" for r in failed
+        ]
+        parts.append("</ul>")
+    (d / "index.html").write_text("\n".join(parts) + "\n")
+    return d / "index.html"
