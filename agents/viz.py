@@ -2,11 +2,26 @@
 
 from __future__ import annotations
 
-from comms.viz import Recorder
+from pathlib import Path
+
+import rerun as rr
+
+from comms.viz import Recorder, agent_color
 
 
 class AgentRecorder(Recorder):
-    """Series ``metrics/H_i/<node>`` (onboard) and ``metrics/H_i_reported/<node>``."""
+    """Series ``metrics/H_i/<node>`` (onboard, every tick) and ``metrics/H_i_reported/<node>``."""
+
+    def __init__(
+        self, path: Path, recording_id: str, node: str, live_url: str | None = None
+    ) -> None:
+        super().__init__(path, recording_id, node, live_url)
+        colour = agent_color(int(node.split("-", 1)[1]))
+        self.log(
+            f"metrics/H_i/{node}",
+            rr.SeriesLines(colors=[colour], names=[f"H_i {node}"]),
+            static=True,
+        )
 
     def consume(self, telemetry: list[tuple]) -> None:
         """``("h_i", t_ns, h_i, reported_h_i)``."""

@@ -16,6 +16,8 @@ from comms import keys
 from comms.linkmodel import LinkModel
 from comms.schema import Message, Packet, RxBundle, Stop, Truth, TxBundle
 
+COUNTERS_EVERY_TICKS = 10  # per-link counters in the telemetry (for the recording) this often
+
 
 class CommsCore:
     """Comm-model proxy for a scenario (public part) and the comms component seed."""
@@ -178,7 +180,8 @@ class CommsCore:
                         self._pending[deliver_at][dst].append(
                             Packet(src=sender, dst=dst, payload=packet.payload)
                         )
-        self.telemetry.append(("links", truth.t_ns, dict(self.model.range_m)))
+        counters = self.model.per_link() if k % COUNTERS_EVERY_TICKS == 0 else None
+        self.telemetry.append(("links", truth.t_ns, dict(self.model.range_m), pos, counters))
 
     def summary(self) -> dict:
         """Summary fragment: totals and per-link counters."""

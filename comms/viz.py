@@ -3,7 +3,17 @@
 Every process writes its own ``parts/<node>.rrd`` with the run's shared recording id; the launcher
 merges them (``rerun rrd merge``). The timeline ``sim_time`` comes from message ``t_ns`` (never the
 wall clock), and wall-clock log times are disabled so recordings are reproducible. Per-tick scalar
-series are buffered and sent with ``send_columns`` (Rerun's ``log`` costs 30-70 us per call).
+series and poses are buffered and sent with ``send_columns`` (Rerun's ``log`` costs 30-70 us per
+call). With ``live_url`` the same stream also goes to a running viewer over gRPC.
+
+Entity layout (the blueprint in ``sim.viz.build_blueprint`` shows it):
+
+* ``world/...``          3D scene in LVLH, target at the origin (sim truth, comms links, ground flags)
+* ``metrics/...``        ``H``, ``H_nom``, ``H_ground``, each ``H_i`` (truth and onboard values)
+* ``fdir/...``           what the ground knows: reports, predictions, metric, threshold, alarms
+* ``links/...``          per-link state and message counters (comms proxy)
+* ``events/truth``       the sim's events (faults injected: truth, kept apart from FDIR)
+* ``events/fdir``        the ground's events (alarms); ``events/comms``, ``events/agents/<node>``
 """
 
 from __future__ import annotations
@@ -17,19 +27,64 @@ import rerun as rr
 APP_ID = "swarm-fdir"
 TIMELINE = "sim_time"
 FLUSH_EVERY = 2000
+DEFAULT_VIEWER_URL = "rerun+http://127.0.0.1:9876/proxy"
+WARN_EVENTS = (
+    "fault_injected",
+    "process_lost",
+    "alarm_raised",
+    "fault_identified",
+    "fault_revised",
+)
+AGENT_PALETTE = np.array(
+    [
+        [31, 119, 180],
+        [255, 127, 14],
+        [44, 160, 44],
+        [148, 103, 189],
+        [140, 86, 75],
+        [227, 119, 194],
+        [127, 127, 127],
+        [188, 189, 34],
+        [23, 190, 207],
+        [214, 39, 40],
+    ],
+    dtype=np.uint8,
+)
+
+
+def agent_color(i: int) -> np.ndarray:
+    """(3,) uint8 RGB of agent ``i`` (the same in the 3D view and every plot)."""
+    return AGENT_PALETTE[i % len(AGENT_PALETTE)]
+
+
+def event_entity(node: str) -> str:
+    """Text-log entity of a node's events: truth (sim) and FDIR (ground) kept apart."""
+    if node == "sim":
+        return "events/truth"
+    if node == "ground":
+        return "events/fdir"
+    if node.startswith("agent-"):
+        return f"events/agents/{node}"
+    return f"events/{node}"
 
 
 class Recorder:
     """A per-process recording: buffered scalar series, immediate logs, text events."""
 
-    def __init__(self, path: Path, recording_id: str, node: str) -> None:
+    def __init__(
+        self, path: Path, recording_id: str, node: str, live_url: str | None = None
+    ) -> None:
         self.node = node
         self.stream = rr.RecordingStream(APP_ID, recording_id=recording_id, send_properties=False)
         self.stream.set_log_time_enabled(False)
         self.stream.set_log_tick_enabled(False)
         Path(path).parent.mkdir(parents=True, exist_ok=True)
-        self.stream.save(str(path))
+        if live_url:
+            self.stream.set_sinks(rr.FileSink(str(path)), rr.GrpcSink(live_url))
+        else:
+            self.stream.save(str(path))
         self._series: dict[str, tuple[list[int], list[float]]] = defaultdict(lambda: ([], []))
+        self._poses: dict[str, tuple[list[int], list[np.ndarray]]] = defaultdict(lambda: ([], []))
         self._pending = 0
 
     def scalar(self, entity: str, t_ns: int, value: float) -> None:
@@ -41,16 +96,32 @@ class Recorder:
         if self._pending >= FLUSH_EVERY:
             self.flush_series()
 
+    def pose(self, entity: str, t_ns: int, matrix: np.ndarray) -> None:
+        """Buffer one sample of a transform: ``(3,)`` translation or ``(3, 3)`` rotation matrix."""
+        times, values = self._poses[entity]
+        times.append(int(t_ns))
+        values.append(np.asarray(matrix, dtype=np.float32))
+        self._pending += 1
+        if self._pending >= FLUSH_EVERY:
+            self.flush_series()
+
     def flush_series(self) -> None:
-        """Send every buffered scalar series with ``send_columns``."""
+        """Send every buffered scalar series and pose with ``send_columns``."""
         for entity, (times, values) in self._series.items():
             if times:
                 self.stream.send_columns(
                     entity,
-                    indexes=[
-                        rr.TimeColumn(TIMELINE, duration=np.asarray(times, dtype=np.int64) * 1e-9)
-                    ],
+                    indexes=[_time_column(times)],
                     columns=rr.Scalars.columns(scalars=np.asarray(values)),
+                )
+                times.clear()
+                values.clear()
+        for entity, (times, values) in self._poses.items():
+            if times:
+                stacked = np.stack(values)
+                fields = {"translation": stacked} if stacked.ndim == 2 else {"mat3x3": stacked}
+                self.stream.send_columns(
+                    entity, indexes=[_time_column(times)], columns=rr.Transform3D.columns(**fields)
                 )
                 times.clear()
                 values.clear()
@@ -65,16 +136,13 @@ class Recorder:
         self.stream.log(entity, archetype, static=static)
 
     def events(self, events: list[dict]) -> None:
-        """Log events as text lines under ``events/<node>``."""
+        """Log events as text lines (see :func:`event_entity`)."""
+        entity = event_entity(self.node)
         for ev in events:
             self.at(ev["t_ns"])
             details = ", ".join(f"{k}={v}" for k, v in ev.items() if k not in ("t_ns", "kind"))
-            level = (
-                "WARN"
-                if ev["kind"] in ("fault_injected", "process_lost", "alarm_raised")
-                else "INFO"
-            )
-            self.log(f"events/{self.node}", rr.TextLog(f"{ev['kind']}: {details}", level=level))
+            level = "WARN" if ev["kind"] in WARN_EVENTS else "INFO"
+            self.log(entity, rr.TextLog(f"{ev['kind']}: {details}", level=level))
 
     def consume(self, telemetry: list[tuple]) -> None:
         """Handle a core's telemetry records (overridden per node)."""
@@ -86,18 +154,65 @@ class Recorder:
         self.stream.disconnect()
 
 
-class CommsRecorder(Recorder):
-    """Comms proxy: link ranges and states (``links/<src>-><dst>/up``)."""
+def _time_column(times: list[int]) -> rr.TimeColumn:
+    return rr.TimeColumn(TIMELINE, duration=np.asarray(times, dtype=np.int64) * 1e-9)
 
-    def __init__(self, path: Path, recording_id: str, node: str, radius_m: float) -> None:
-        super().__init__(path, recording_id, node)
+
+def _link_name(link: str) -> str:
+    """``agent-0->ground`` as an entity-path part (``agent-0_to_ground``: no escaping needed)."""
+    return link.replace("->", "_to_")
+
+
+LINK_UP_RGB = (60, 200, 90)
+LINK_DOWN_RGB = (220, 50, 50)
+LINKS_EVERY_TICKS = 5
+
+
+class CommsRecorder(Recorder):
+    """Comms proxy: link state per pair, message counters per directed link, links in 3D.
+
+    * ``links/up/<a>--<b>``: 1 while the pair is within the communication radius (every tick);
+    * ``links/delivered/<src>_to_<dst>`` and ``links/dropped/<src>_to_<dst>`` (range + random +
+      burst): cumulative message counts, every ``COUNTERS_EVERY_TICKS`` ticks;
+    * ``world/links``: one segment per pair, green when up, red when out of range.
+    """
+
+    def __init__(
+        self,
+        path: Path,
+        recording_id: str,
+        node: str,
+        radius_m: float,
+        live_url: str | None = None,
+    ) -> None:
+        super().__init__(path, recording_id, node, live_url)
         self.radius_m = radius_m
+        self.ticks = 0
 
     def consume(self, telemetry: list[tuple]) -> None:
-        """``("links", t_ns, {(src, dst): range_m})``."""
-        for kind, t_ns, ranges in telemetry:
+        """``("links", t_ns, {(src, dst): range_m}, {node: pos (3,)}, per-link counters | None)``."""
+        for kind, t_ns, ranges, pos, counters in telemetry:
             if kind != "links":
                 continue
-            for (src, dst), dist in ranges.items():
-                if src < dst:  # one series per undirected pair
-                    self.scalar(f"links/{src}--{dst}/up", t_ns, float(dist <= self.radius_m))
+            pairs = [(src, dst, dist) for (src, dst), dist in ranges.items() if src < dst]
+            for src, dst, dist in pairs:  # one series per undirected pair
+                self.scalar(f"links/up/{src}--{dst}", t_ns, float(dist <= self.radius_m))
+            for link, c in (counters or {}).items():
+                self.scalar(f"links/delivered/{_link_name(link)}", t_ns, c["delivered"])
+                dropped = c["dropped_range"] + c["dropped_random"] + c["dropped_burst"]
+                self.scalar(f"links/dropped/{_link_name(link)}", t_ns, dropped)
+            shown = [p for p in pairs if p[0] in pos and p[1] in pos]
+            if self.ticks % LINKS_EVERY_TICKS == 0 and shown:
+                self.at(t_ns)
+                self.log(
+                    "world/links",
+                    rr.LineStrips3D(
+                        [[pos[src], pos[dst]] for src, dst, _ in shown],
+                        colors=[
+                            LINK_UP_RGB if d <= self.radius_m else LINK_DOWN_RGB
+                            for _, _, d in shown
+                        ],
+                        radii=0.15,
+                    ),
+                )
+            self.ticks += 1

@@ -9,7 +9,9 @@ Each node is runnable on its own (one host or several)::
     fdir router --listen tcp/127.0.0.1:7447
 
 ``fdir run SCENARIO --out DIR`` validates the scenario, starts them all as child processes and
-merges their outputs. Exit codes: 0 success, 1 run failed (a node crashed), 2 bad input.
+merges their outputs (``--viewer`` / ``--serve-web`` also stream it live). ``fdir view DIR`` opens
+a run's recording; ``fdir report DIR`` writes the paper's figures to ``DIR/report/``. Exit codes:
+0 success, 1 run failed (a node crashed), 2 bad input.
 """
 
 from __future__ import annotations
@@ -57,7 +59,18 @@ def _node_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=None, help="override the scenario seed")
     p.add_argument("--recording-id", default=None, help="Rerun recording id (default: the run id)")
     p.add_argument("--no-viz", action="store_true", help="write no Rerun recording")
+    p.add_argument(
+        "--viewer",
+        default=None,
+        metavar="URL",
+        help="also stream the recording live to a Rerun viewer at this gRPC URL",
+    )
     _bus_args(p)
+
+
+def _port_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--web-port", type=int, default=9090, help="web viewer port (--serve-web)")
+    p.add_argument("--grpc-port", type=int, default=9877, help="gRPC proxy port (--serve-web)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -92,6 +105,22 @@ def build_parser() -> argparse.ArgumentParser:
         default=30.0,
         help="seconds the sim waits for a node before dropping it (default 30)",
     )
+    run.add_argument(
+        "--viewer",
+        nargs="?",
+        const="rerun+http://127.0.0.1:9876/proxy",
+        default=None,
+        metavar="URL",
+        help="also stream live to a running Rerun viewer (default URL: the local viewer's, "
+        "rerun+http://127.0.0.1:9876/proxy); the recording file is written as well",
+    )
+    run.add_argument(
+        "--serve-web",
+        action="store_true",
+        help="serve the web viewer on 127.0.0.1 and stream to it live; keeps serving after the "
+        "run until Ctrl-C",
+    )
+    _port_args(run)
     run.add_argument("--run-id", default=None, help="run id (default: generated)")
     run.add_argument(
         "--router",
@@ -120,6 +149,38 @@ def build_parser() -> argparse.ArgumentParser:
     agent = sub.add_parser("agent", help="run one observer spacecraft as a process")
     agent.add_argument("--id", required=True, type=int, help="agent id (0..count-1)")
     _node_args(agent)
+
+    view = sub.add_parser("view", help="open a run's recording in the Rerun viewer")
+    view.add_argument("run_dir", type=Path, help="run directory (or an .rrd file)")
+    view.add_argument(
+        "--serve-web", action="store_true", help="serve the web viewer on 127.0.0.1 instead"
+    )
+    _port_args(view)
+
+    report = sub.add_parser("report", help="write the paper's figures for a run to DIR/report/")
+    report.add_argument("run_dir", type=Path, help="run directory (made by fdir run)")
+    report.add_argument("--agent", type=int, default=None, help="agent for the per-agent figures")
+    report.add_argument(
+        "--time", type=float, default=None, metavar="T_S", help="sim time of the visible-set figure"
+    )
+
+    campaign = sub.add_parser(
+        "campaign", help="run a Monte Carlo campaign (grid x seeds) and write its report"
+    )
+    campaign.add_argument("campaign", type=Path, help="campaign TOML file (docs/campaigns.md)")
+    campaign.add_argument("--out", required=True, type=Path, help="campaign output directory")
+    campaign.add_argument("--workers", type=int, default=1, help="runs at a time (default 1)")
+    campaign.add_argument(
+        "--mode",
+        choices=("in-process", "processes"),
+        default="in-process",
+        help="in-process (default, fast) or processes (each run a real fdir run on one router)",
+    )
+    campaign.add_argument(
+        "--cluster", default=None, metavar="ADDRESS", help="Dask scheduler, e.g. tcp://HOST:8786"
+    )
+    campaign.add_argument("--seeds", type=int, default=None, help="override runs per grid point")
+    campaign.add_argument("--no-report", action="store_true", help="skip DIR/report/")
 
     router = sub.add_parser("router", help="run a Zenoh router (multi-host deployments)")
     router.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
@@ -163,9 +224,16 @@ def _node_main(args) -> int:
         world = build_world(scenario)
         viz = None
         if not args.no_viz:
-            from sim.viz import SimRecorder
+            from sim.viz import make_recorder
 
-            viz = SimRecorder(out / "parts" / "sim.rrd", rid, world, scenario.agents.count)
+            viz = make_recorder(
+                keys.SIM,
+                out / "parts" / "sim.rrd",
+                rid,
+                scenario,
+                world=world,
+                live_url=args.viewer,
+            )
         with _bus(args) as bus:
             return run_sim(
                 scenario,
@@ -192,24 +260,26 @@ def _node_main(args) -> int:
         core, node = make_comms(scenario), keys.COMMS
     else:
         core, node = make_ground(scenario), keys.GROUND
-    viz = None if args.no_viz else make_recorder(node, out / "parts" / f"{node}.rrd", rid, scenario)
+    viz = None
+    if not args.no_viz:
+        from sim.viz import make_recorder
+
+        viz = make_recorder(
+            node, out / "parts" / f"{node}.rrd", rid, scenario, live_url=args.viewer
+        )
     with _bus(args) as bus:
         return run_node(core, node, args.run_id, bus, out, viz=viz)
 
 
-def make_recorder(node: str, path: Path, recording_id: str, scenario):
-    """The Rerun recorder of a non-sim node."""
-    if node.startswith("agent-"):
-        from agents.viz import AgentRecorder
+def _cmd_campaign(args) -> int:
+    """``fdir campaign``: 0 all runs ok, 1 some failed, 2 bad campaign (nothing ran)."""
+    from sim.campaign import CampaignError, main_campaign
 
-        return AgentRecorder(path, recording_id, node)
-    if node == "comms":
-        from comms.viz import CommsRecorder
-
-        return CommsRecorder(path, recording_id, node, scenario.comms.radius_m)
-    from ground.viz import GroundRecorder
-
-    return GroundRecorder(path, recording_id, node)
+    try:
+        return main_campaign(args)
+    except CampaignError as exc:
+        print(f"fdir: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -219,6 +289,31 @@ def main(argv: list[str] | None = None) -> int:
         from sim.launcher import launch
 
         return launch(args)
+    if args.command == "view":
+        from sim.viewer import ViewerError, view
+
+        try:
+            return view(
+                args.run_dir,
+                serve_web=args.serve_web,
+                grpc_port=args.grpc_port,
+                web_port=args.web_port,
+            )
+        except ViewerError as exc:
+            print(f"fdir: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+    if args.command == "report":
+        from sim.report import ReportError, write_report
+
+        try:
+            index = write_report(args.run_dir, agent=args.agent, t_s=args.time)
+        except ReportError as exc:
+            print(f"fdir: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        print(f"fdir: report written to {index}", file=sys.stderr)
+        return 0
+    if args.command == "campaign":
+        return _cmd_campaign(args)
     if args.command == "router":
         from comms.bus import run_router
 

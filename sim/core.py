@@ -180,6 +180,7 @@ class SimCore:
                 self.command.copy(),
                 float(np.dot(self.world.pois.importance, 1.0 / self.information)),
                 tuple(self.live),
+                1.0 / self.information,
             )
         )
         self._act.pop(k - 1, None)

@@ -106,6 +106,8 @@ def _child_cmd(
         cmd += ["--seed", str(args.seed)]
     if args.no_viz:
         cmd += ["--no-viz"]
+    elif getattr(args, "live_url", None):
+        cmd += ["--viewer", args.live_url]
     if node == keys.SIM:
         cmd += ["--connect", endpoint] if getattr(args, "router", None) else ["--listen", endpoint]
         cmd += [
@@ -136,6 +138,7 @@ def launch(args) -> int:
     _check_out_dir(out)
     _clean(out)
     run_id = keys.check_run_id(args.run_id or f"run-{uuid.uuid4().hex[:12]}")
+    web = _start_live_viewer(args)
     progress = Progress(args.quiet, scenario.time.dt_s)
     wall0 = time.monotonic()
     errors: dict[str, str] = {}
@@ -143,7 +146,7 @@ def launch(args) -> int:
     if args.in_process:
         from sim.harness import run_in_process
 
-        viz_factory = None if args.no_viz else _in_process_viz(out, run_id, scenario)
+        viz_factory = None if args.no_viz else _in_process_viz(out, run_id, scenario, args.live_url)
         result = run_in_process(scenario, out, viz_factory=viz_factory, progress=progress)
         if result.aborted:
             errors["sim"] = result.aborted
@@ -166,9 +169,34 @@ def launch(args) -> int:
         interrupted=interrupted,
     )
     print(_headline(summary), file=sys.stderr)
+    if web is not None:
+        if interrupted:
+            web.stop()
+        else:
+            from sim.viewer import serve_until_interrupted
+
+            print(f"fdir: still serving at {web.web_url} (Ctrl-C stops)", file=sys.stderr)
+            serve_until_interrupted(web)
     if interrupted:
         return 130
     return EXIT_OK if summary["complete"] and "sim" not in errors else EXIT_FAILED
+
+
+def _start_live_viewer(args):
+    """Resolve ``--viewer`` / ``--serve-web`` into ``args.live_url``; start the web server."""
+    args.live_url = None if args.no_viz else getattr(args, "viewer", None)
+    if args.no_viz or not getattr(args, "serve_web", False):
+        return None
+    from sim.viewer import ViewerError, start_web_server
+
+    try:
+        web = start_web_server(args.grpc_port, args.web_port)
+    except ViewerError as exc:
+        print(f"fdir: --serve-web: {exc}", file=sys.stderr)
+        raise SystemExit(EXIT_BAD_INPUT) from None
+    args.live_url = web.grpc_url
+    print(f"fdir: web viewer at {web.web_url}", file=sys.stderr, flush=True)
+    return web
 
 
 def _headline(summary: dict) -> str:
@@ -182,16 +210,14 @@ def _headline(summary: dict) -> str:
     )
 
 
-def _in_process_viz(out: Path, run_id: str, scenario):
+def _in_process_viz(out: Path, run_id: str, scenario, live_url: str | None):
     from inspection.world import build_world
-    from sim.cli import make_recorder
-    from sim.viz import SimRecorder
+    from sim.viz import make_recorder
 
     def factory(node: str):
+        world = build_world(scenario) if node == keys.SIM else None
         path = out / "parts" / f"{node}.rrd"
-        if node == keys.SIM:
-            return SimRecorder(path, run_id, build_world(scenario), scenario.agents.count)
-        return make_recorder(node, path, run_id, scenario)
+        return make_recorder(node, path, run_id, scenario, world=world, live_url=live_url)
 
     return factory
 

@@ -68,12 +68,56 @@ def test_recording_verifies_and_holds_the_entities(short_run) -> None:
     reader = chunk.RrdReader(str(rrd))
     recordings = reader.recordings()
     assert len(recordings) == 1  # one recording id merged from every process
+    assert len(reader.blueprints()) == 1  # the sim's blueprint survives the merge
     paths = set(reader.store().schema().entity_paths())
-    expected = {"/world/target", "/world/pois", "/world/agents", "/metrics/H", "/metrics/H_ground"}
-    expected |= {f"/metrics/H_i/agent-{i}" for i in range(5)}
-    expected |= {f"/fdir/reports/agent-{i}" for i in range(5)}
+    expected = {"/world/target", "/world/pois", "/world/trails", "/world/links", "/legend"}
+    expected |= {"/metrics/H", "/metrics/H_ground", "/metrics/H_nom", "/events/truth"}
+    for i in range(5):
+        expected |= {f"/world/agents/agent-{i}", f"/world/agents/agent-{i}/camera"}
+        expected |= {f"/metrics/H_i/agent-{i}", f"/fdir/reports/agent-{i}"}
+        expected |= {f"/fdir/predicted/agent-{i}", f"/fdir/metric/agent-{i}/H_m"}
+        expected |= {f"/fdir/metric/agent-{i}/tau"}
     assert expected <= paths, expected - paths
-    assert any(p.startswith("/links/") for p in paths)
+    assert any(p.startswith("/links/up/") for p in paths)
+    assert any(p.startswith("/links/delivered/") for p in paths)
+
+
+def test_recording_samples_match_the_run(short_run) -> None:
+    """One H and one H_i sample per agent per tick; one metric sample per report received."""
+    from sim.viz import read_poses, read_scalars
+
+    _, summary = read_run(short_run)
+    rrd = short_run / "recording.rrd"
+    series = read_scalars(rrd)
+    ticks, dt = summary["ticks"], summary["scenario_resolved"]["time"]["dt_s"]
+    t_h, _ = series["/metrics/H"]
+    assert len(t_h) == ticks and t_h[0] == 0.0 and t_h[-1] == (ticks - 1) * dt
+    for agent in summary["agents"]:
+        i = agent["id"]
+        t_i, h_i = series[f"/metrics/H_i/agent-{i}"]
+        assert len(t_i) == ticks and t_i[-1] == (ticks - 1) * dt
+        assert h_i[-1] == agent["h_i_final"]
+        n_reports = agent["reports_received"]
+        assert len(series[f"/fdir/metric/agent-{i}/H_m"][0]) == n_reports
+        assert len(series[f"/fdir/reports/agent-{i}"][0]) == n_reports
+        t_p, pos, fwd = read_poses(rrd, i)
+        assert len(t_p) == len(range(0, ticks, 5))  # a pose every 5 ticks
+        # the camera looks at the target (at the origin): forward points against the position
+        assert ((fwd * -pos).sum(axis=1) > 0.0).all()
+
+
+def test_report_writes_every_figure_and_the_index(short_run) -> None:
+    from sim.report import FIGURES
+
+    proc = fdir("report", str(short_run))
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    report = short_run / "report"
+    for name in FIGURES:
+        png = (report / name).read_bytes()
+        assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000, name
+    page = (report / "index.html").read_text()
+    assert all(name in page for name in FIGURES)
+    assert "agent-4" in page and "nominal" in page
 
 
 def test_in_process_equals_multi_process(short_run, tmp_path) -> None:

@@ -1,0 +1,151 @@
+"""Viewing runs: the Rerun viewer binary, a local web-viewer server, and ``fdir view``.
+
+Everything binds to 127.0.0.1. The ``rerun_cli`` package's binary is started directly (its
+``bin/rerun`` wrapper does not forward signals), so stopping the server really stops it.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import shutil
+import socket
+import subprocess
+import sys
+import time
+import urllib.parse
+from dataclasses import dataclass
+from pathlib import Path
+
+DEFAULT_GRPC_PORT = 9877
+DEFAULT_WEB_PORT = 9090
+START_TIMEOUT_S = 15.0
+
+
+class ViewerError(RuntimeError):
+    """The viewer could not be found or started (the message says what to do)."""
+
+
+def rerun_binary() -> str:
+    """Path of the Rerun viewer/CLI binary shipped with ``rerun-sdk``."""
+    spec = importlib.util.find_spec("rerun_cli")
+    if spec is not None and spec.origin:
+        candidate = Path(spec.origin).parent / "rerun"
+        if candidate.exists():
+            return str(candidate)
+    found = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
+    if not Path(found).exists():
+        raise ViewerError("the Rerun viewer is not installed: pip install 'rerun-sdk>=0.41,<0.42'")
+    return found
+
+
+def grpc_url(port: int) -> str:
+    """The gRPC proxy URL loggers stream to."""
+    return f"rerun+http://127.0.0.1:{port}/proxy"
+
+
+def web_url(web_port: int, grpc_port: int) -> str:
+    """The browser URL of the web viewer, pointed at the gRPC proxy (software WebGL works)."""
+    return f"http://127.0.0.1:{web_port}/?url={urllib.parse.quote(grpc_url(grpc_port), safe='')}"
+
+
+def _wait_port(port: int, proc: subprocess.Popen, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise ViewerError(f"rerun exited with code {proc.returncode} while starting")
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return
+        time.sleep(0.1)
+    raise ViewerError(f"rerun did not listen on 127.0.0.1:{port} within {timeout_s:.0f} s")
+
+
+@dataclass
+class WebServer:
+    """A running ``rerun --serve-web`` (gRPC proxy + web viewer) on loopback."""
+
+    proc: subprocess.Popen
+    grpc_port: int
+    web_port: int
+
+    @property
+    def grpc_url(self) -> str:
+        """Where nodes stream to."""
+        return grpc_url(self.grpc_port)
+
+    @property
+    def web_url(self) -> str:
+        """What to open in a browser."""
+        return web_url(self.web_port, self.grpc_port)
+
+    def stop(self) -> None:
+        """Terminate the server (kill after 5 s)."""
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+
+
+def start_web_server(
+    grpc_port: int = DEFAULT_GRPC_PORT,
+    web_port: int = DEFAULT_WEB_PORT,
+    recording: Path | None = None,
+) -> WebServer:
+    """Start the web viewer and gRPC proxy on 127.0.0.1 (optionally preloaded with a file)."""
+    cmd = [
+        rerun_binary(),
+        "--serve-web",
+        "--bind",
+        "127.0.0.1",
+        "--port",
+        str(grpc_port),
+        "--web-viewer-port",
+        str(web_port),
+    ]
+    if recording is not None:
+        cmd.append(str(recording))
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    server = WebServer(proc, grpc_port, web_port)
+    try:
+        _wait_port(web_port, proc, START_TIMEOUT_S)
+        _wait_port(grpc_port, proc, START_TIMEOUT_S)
+    except ViewerError:
+        server.stop()
+        raise
+    return server
+
+
+def serve_until_interrupted(server: WebServer) -> None:
+    """Block until Ctrl-C (or the server exits), then stop the server."""
+    try:
+        server.proc.wait()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.stop()
+
+
+def recording_of(path: Path) -> Path:
+    """``DIR/recording.rrd`` for a run directory, or the ``.rrd`` file itself."""
+    path = Path(path)
+    rrd = path / "recording.rrd" if path.is_dir() else path
+    if not rrd.is_file() or rrd.suffix != ".rrd":
+        raise ViewerError(
+            f"{path}: no recording here (expected a run directory with recording.rrd, or an .rrd "
+            "file; runs made with --no-viz have none)"
+        )
+    return rrd
+
+
+def view(path: Path, *, serve_web: bool, grpc_port: int, web_port: int) -> int:
+    """``fdir view``: open a run's recording in the native viewer, or serve it to a browser."""
+    rrd = recording_of(path)
+    if not serve_web:
+        return subprocess.call([rerun_binary(), str(rrd)])
+    server = start_web_server(grpc_port, web_port, recording=rrd)
+    print(f"fdir: serving {rrd} at {server.web_url} (Ctrl-C stops)", file=sys.stderr, flush=True)
+    serve_until_interrupted(server)
+    return 0

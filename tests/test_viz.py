@@ -1,0 +1,89 @@
+"""Recording helpers: POI colour scale, camera frames, poses read back, the report's choices."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim.report import ReportError, choose_agent, choose_time, load_run
+from sim.viz import camera_rotation, read_poses, read_scalars, variance_colours
+
+
+def test_variance_colours_span_the_scale_and_are_monotone() -> None:
+    prior = 2.0
+    var = prior * 10.0 ** np.linspace(-6.0, 0.0, 61)
+    rgb = variance_colours(var, prior).astype(int)
+    assert rgb.shape == (61, 3) and rgb.dtype == int
+    assert (rgb[0] == [68, 1, 84]).all()  # 4+ decades below the prior: darkest
+    assert (rgb[-1] == [253, 231, 37]).all()  # the prior: yellow
+    assert (rgb[:20] == rgb[0]).all()  # clipped below 4 decades
+    green = rgb[:, 1]
+    assert (np.diff(green[20:]) >= 0).all()  # brighter as variance grows (viridis green rises)
+
+
+@pytest.mark.parametrize(
+    "boresight", [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.3, -0.4, 0.866], [0.0, 1e-3, 1.0]]
+)
+def test_camera_rotation_is_proper_and_looks_along_the_boresight(boresight) -> None:
+    b = np.asarray(boresight) / np.linalg.norm(boresight)
+    r = camera_rotation(np.asarray(boresight))
+    assert np.allclose(r.T @ r, np.eye(3), atol=1e-12)
+    assert np.isclose(np.linalg.det(r), 1.0)
+    assert np.allclose(r[:, 2], b)  # RDF: forward is the third column
+
+
+def test_poses_and_scalars_read_back_from_a_recording(tmp_path) -> None:
+    from comms.viz import Recorder
+
+    rec = Recorder(tmp_path / "x.rrd", "rid", "sim")
+    pos = np.array([[10.0, -5.0, 2.0], [11.0, -5.5, 2.5]])
+    fwd = np.array([[0.0, 0.0, 1.0], [0.6, 0.0, 0.8]])
+    for k in range(2):
+        t_ns = k * 5_000_000_000
+        rec.pose("world/agents/agent-0", t_ns, pos[k])
+        rec.pose("world/agents/agent-0/camera", t_ns, camera_rotation(fwd[k]))
+        rec.scalar("metrics/H", t_ns, 10.0 - k)
+    rec.close()
+    t, p, f = read_poses(tmp_path / "x.rrd", 0)
+    assert np.allclose(t, [0.0, 5.0]) and np.allclose(p, pos) and np.allclose(f, fwd, atol=1e-6)
+    series = read_scalars(tmp_path / "x.rrd")
+    assert np.allclose(series["/metrics/H"][1], [10.0, 9.0])
+    with pytest.raises(ValueError, match="no poses of agent 3"):
+        read_poses(tmp_path / "x.rrd", 3)
+
+
+def test_report_refuses_what_is_not_a_run(tmp_path) -> None:
+    with pytest.raises(ReportError, match="not a run directory"):
+        load_run(tmp_path)
+    (tmp_path / "summary.json").write_text("{")
+    with pytest.raises(ReportError, match="not valid JSON"):
+        load_run(tmp_path)
+    (tmp_path / "summary.json").write_text('{"scenario_resolved": {}, "agents": []}')
+    with pytest.raises(ReportError, match="--no-viz"):
+        load_run(tmp_path)
+    with pytest.raises(ReportError, match="not a directory"):
+        load_run(tmp_path / "missing")
+
+
+def test_report_cli_fails_clearly_on_a_non_run(tmp_path) -> None:
+    from tests.e2e_util import fdir
+
+    proc = fdir("report", str(tmp_path))
+    assert proc.returncode == 2
+    assert "not a run directory" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_report_picks_the_alarmed_agent_and_its_first_alarm() -> None:
+    summary = {
+        "sim_time_s": 1000.0,
+        "faults_injected": [{"agent": 2, "start_s": 300.0}],
+        "agents": [{"id": i, "alarms": []} for i in range(4)],
+    }
+    assert choose_agent(summary, None) == 2  # no alarm: the truly faulty agent
+    assert choose_time(summary, 2, None) == 500.0  # no alarm: mid-run
+    summary["agents"][3]["alarms"] = [{"t_s": 420.0, "type": "nav_sensor"}]
+    assert choose_agent(summary, None) == 3
+    assert choose_time(summary, 3, None) == 420.0
+    assert choose_agent(summary, 1) == 1
+    with pytest.raises(ReportError, match="--agent 9"):
+        choose_agent(summary, 9)
