@@ -1,0 +1,95 @@
+"""Live viewing: ``fdir run --viewer URL`` streams to a gRPC server; ``fdir view --serve-web``."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+import urllib.request
+import warnings
+
+import pytest
+
+from comms.bus import free_tcp_port
+from sim.viewer import ViewerError, recording_of, rerun_binary
+from tests.e2e_util import ROOT, SHORT, fdir
+
+pytestmark = pytest.mark.slow
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
+def test_run_streams_live_to_a_viewer_and_still_writes_the_file(tmp_path) -> None:
+    port = free_tcp_port()
+    live = tmp_path / "live.rrd"
+    saver = subprocess.Popen(
+        [rerun_binary(), "--serve-grpc", "--bind", "127.0.0.1", "--port", str(port)]
+        + ["--save", str(live)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        time.sleep(1.5)
+        url = f"rerun+http://127.0.0.1:{port}/proxy"
+        out = tmp_path / "run"
+        proc = fdir(
+            "run", str(SHORT), "--out", str(out), "--quiet", "--in-process", "--viewer", url
+        )
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        time.sleep(1.0)
+    finally:
+        _stop(saver)
+    import rerun.chunk as chunk
+
+    with warnings.catch_warnings():  # the saver was interrupted: its file has no footer
+        warnings.simplefilter("ignore")
+        streamed = {c.entity_path for c in chunk.RrdReader(str(live)).stream().to_chunks()}
+    on_disk = set(chunk.RrdReader(str(out / "recording.rrd")).store().schema().entity_paths())
+    for entity in ("/metrics/H", "/metrics/H_i/agent-2", "/fdir/metric/agent-0/H_m", "/world/pois"):
+        assert entity in streamed and entity in on_disk, entity
+
+
+def test_view_serves_the_web_viewer_on_loopback(tmp_path) -> None:
+    out = tmp_path / "run"
+    proc = fdir("run", str(SHORT), "--out", str(out), "--quiet", "--in-process")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    web, grpc = free_tcp_port(), free_tcp_port()
+    server = subprocess.Popen(
+        [sys.executable, "-m", "sim.cli", "view", str(out), "--serve-web"]
+        + ["--web-port", str(web), "--grpc-port", str(grpc)],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        deadline, page = time.monotonic() + 30, ""
+        while time.monotonic() < deadline and not page:
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=2) as resp:
+                    page = resp.read().decode("utf-8", "replace")
+            except OSError:
+                time.sleep(0.3)
+        assert "rerun" in page.lower()
+    finally:
+        _stop(server)
+    assert server.returncode == 0
+    assert (
+        f"http://127.0.0.1:{web}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}"
+        in server.stderr.read()
+    )
+
+
+def test_view_refuses_a_directory_without_recording(tmp_path) -> None:
+    with pytest.raises(ViewerError, match="--no-viz"):
+        recording_of(tmp_path)
+    proc = fdir("view", str(tmp_path))
+    assert proc.returncode == 2 and "no recording here" in proc.stderr
