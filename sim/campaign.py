@@ -433,7 +433,7 @@ def load_campaign(path: str | os.PathLike[str], *, seeds: int | None = None) -> 
                 )
             )
     _check_meshes({r.scenario["target"]["mesh"] for r in runs}, p)
-    _check_toml(runs[:1] + runs[-1:], base_dir)
+    _check_toml(runs, base_dir)
     return Campaign(
         path=p,
         name=name,
@@ -963,7 +963,11 @@ def _execute(
         return
     if workers <= 1:
         for spec in todo:
-            done(spec, runner(_job(spec, out, mode, router)))
+            try:
+                result = runner(_job(spec, out, mode, router))
+            except Exception as exc:
+                result = _failed(spec, mode, exc)
+            done(spec, result)
         return
     pool: cf.Executor
     if mode == "processes":  # the work happens in the fdir run process trees

@@ -1,0 +1,327 @@
+"""``fdir campaign``: grid and seeds, results table and report, resume, failures, bad files, and
+the same results in-process, as processes on one router, and on a Dask cluster (loopback only)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from inspection.scenario import FAULT_TYPES
+from sim.campaign import (
+    execute_run,
+    first_alarm,
+    load_campaign,
+    roc,
+    run_campaign,
+    to_toml,
+)
+from tests.e2e_util import ROOT, fdir
+
+SMOKE = ROOT / "scenarios" / "campaigns" / "smoke.toml"
+SHORT = ROOT / "scenarios" / "short.toml"
+WALL = {"wall_s", "mode"}
+
+
+def write_campaign(tmp: Path, name: str, body: str, base: Path = SHORT) -> Path:
+    """A campaign file on ``base`` (absolute path) with ``body`` after ``base``."""
+    path = tmp / f"{name}.toml"
+    path.write_text(f'base = "{base}"\n{body}')
+    return path
+
+
+TWO_RUNS = """seed = 3
+seeds = 1
+[set]
+"target.n_pois" = 100
+[axes]
+"fault.type" = ["pointing_actuator"]
+"fault.agent" = [1]
+"fault.start_s" = [120.0]
+"comms.drop_probability" = [0.0, 0.2]
+"""
+
+
+def rows(out: Path) -> list[dict]:
+    """``runs.parquet`` rows without wall-clock columns."""
+    return [
+        {k: v for k, v in r.items() if k not in WALL}
+        for r in pq.read_table(out / "runs.parquet").to_pylist()
+    ]
+
+
+def results(out: Path) -> dict[str, dict]:
+    """Every ``result.json`` by run key, without wall-clock fields."""
+    return {
+        p.parent.name: {k: v for k, v in json.loads(p.read_text()).items() if k not in WALL}
+        for p in sorted((out / "runs").glob("*/result.json"))
+    }
+
+
+# ------------------------------------------------------------------------------- the file
+
+
+def test_grid_order_and_seeds_from_seed_sequence(tmp_path):
+    body = """seed = 42
+seeds = 3
+[axes]
+"fault.type" = ["none", "nav_sensor"]
+"fault.agent" = [1, 3]
+"fault.start_s" = [60.0]
+"comms.drop_probability" = [0.0, 0.3]
+"""
+    c = load_campaign(write_campaign(tmp_path, "grid", body))
+    # none x {0, 0.3} once (fault.agent ignored), nav_sensor x 2 agents x 2 drops; 3 seeds each
+    assert len(c.runs) == (2 + 4) * 3
+    children = np.random.SeedSequence(42).spawn(len(c.runs))
+    expected = [int(ch.generate_state(1, dtype=np.uint64)[0]) >> 1 for ch in children]
+    assert [r.seed for r in c.runs] == expected
+    assert [r.scenario["seed"] for r in c.runs] == expected
+    assert [r.index for r in c.runs] == list(range(len(c.runs)))
+    assert [r.seed_index for r in c.runs[:4]] == [0, 1, 2, 0]
+    points = [
+        (r.point["fault.type"], r.point["fault.agent"], r.point["comms.drop_probability"])
+        for r in c.runs[::3]
+    ]
+    assert points == [
+        ("none", None, 0.0),
+        ("none", None, 0.3),
+        ("nav_sensor", 1, 0.0),
+        ("nav_sensor", 1, 0.3),
+        ("nav_sensor", 3, 0.0),
+        ("nav_sensor", 3, 0.3),
+    ]
+    assert c.runs[0].scenario.get("faults") == []
+    fault = c.runs[-1].scenario["faults"][0]
+    assert (fault["agent"], fault["type"], fault["start_s"]) == (3, "nav_sensor", 60.0)
+    assert c.runs[-1].scenario["comms"]["drop_probability"] == 0.3
+    assert len({r.key for r in c.runs}) == len(c.runs)
+    # the same file gives the same runs
+    assert [r.key for r in load_campaign(tmp_path / "grid.toml").runs] == [r.key for r in c.runs]
+
+
+def test_shipped_campaigns_load():
+    sweep = load_campaign(ROOT / "scenarios" / "campaigns" / "drop_sweep.toml")
+    assert len(sweep.runs) == 7 * 5 * 10
+    assert len({r.seed for r in sweep.runs}) == len(sweep.runs)
+    types = {r.point["fault.type"] for r in sweep.runs}
+    assert types == {"none", *FAULT_TYPES}
+    quick = load_campaign(ROOT / "scenarios" / "campaigns" / "drop_sweep_quick.toml")
+    assert len(quick.runs) == 7 * 5 * 2
+    assert len(load_campaign(SMOKE, seeds=2).runs) == 8
+
+
+def test_toml_of_a_run_reads_back(tmp_path):
+    body = 'seed = 1\nseeds = 1\n[axes]\n"comms.radius_m" = [150.0, inf]\n'
+    c = load_campaign(write_campaign(tmp_path, "radius", body))  # checks every run's TOML
+    assert c.runs[1].scenario["comms"]["radius_m"] == "inf"
+    assert "radius_m = inf" in c.runs[1].toml
+    assert (
+        to_toml({"a": 1, "t": {"x": [1.0, 2.5], "s": 'q"'}})
+        == 'a = 1\n\n[t]\nx = [1.0, 2.5]\ns = "q\\""\n'
+    )
+
+
+@pytest.mark.parametrize(
+    ("body", "needle"),
+    [
+        (
+            'seed = 1\nseeds = 1\n[axes]\n"comms.drop_prob" = [0.1]\n',
+            "comms.drop_prob: unknown key",
+        ),
+        (
+            'seed = 1\nseeds = 1\n[axes]\n"comms.drop_probability" = [0.1, 1.5]\n',
+            'axes."comms.drop_probability"',
+        ),
+        (
+            'seed = 1\nseeds = 1\n[axes]\n"sensr.fov" = [1.0]\n',
+            'axes."sensr.fov": not a scenario key',
+        ),
+        ("seed = 1\nseeds = 0\n", "seeds = 0: must be an integer in 1..100000"),
+        ("seed = 1\nseeds = 1\nsweep = 3\n", "sweep: unknown key"),
+        ('seed = 1\nseeds = 1\n[axes]\n"fault.type" = ["nav_sensor"]\n', "fault.agent: missing"),
+    ],
+)
+def test_bad_campaign_exits_2_before_any_run(tmp_path, body, needle):
+    path = write_campaign(tmp_path, "bad", body)
+    proc = fdir("campaign", str(path), "--out", str(tmp_path / "out"), timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    assert needle in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()
+
+
+def test_bad_base_path_names_the_key(tmp_path):
+    path = write_campaign(tmp_path, "nobase", "seed = 1\nseeds = 1\n", base=tmp_path / "nope.toml")
+    proc = fdir("campaign", str(path), "--out", str(tmp_path / "out"), timeout=60)
+    assert proc.returncode == 2
+    assert "base = " in proc.stderr and "relative to the campaign file or absolute" in proc.stderr
+
+
+# ------------------------------------------------------------------------------- running
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    """The smoke campaign (4 runs) through the CLI, in-process, twice."""
+    out = tmp_path_factory.mktemp("smoke")
+    first = fdir("campaign", str(SMOKE), "--out", str(out), timeout=300)
+    mtimes = {p: p.stat().st_mtime_ns for p in (out / "runs").glob("*/result.json")}
+    table = rows(out)
+    second = fdir("campaign", str(SMOKE), "--out", str(out), "--no-report", timeout=300)
+    return out, first, second, mtimes, table
+
+
+def test_campaign_writes_results_and_report(smoke):
+    out, first, _, _, _ = smoke
+    assert first.returncode == 0, first.stderr
+    assert "ETA" in first.stderr
+    table = pq.read_table(out / "runs.parquet").to_pylist()
+    assert len(table) == 4
+    with open(out / "runs.csv") as fh:
+        assert len(list(csv.DictReader(fh))) == 4
+    for col in (
+        "comms.drop_probability",
+        "fault.type",
+        "seed",
+        "detection_t_s",
+        "identified_type",
+        "false_alarms",
+        "msgs_dropped_range",
+        "msgs_dropped_random",
+        "msgs_dropped_burst",
+        "wall_s",
+        "status",
+        "error",
+        "paper_false_alarms",
+        "cusum_detected",
+    ):
+        assert col in table[0], col
+    assert [r["status"] for r in table] == ["ok"] * 4
+    faulty = [r for r in table if r["fault.type"] == "pointing_actuator"]
+    assert all(r["detected"] and r["identified_type"] == "pointing_actuator" for r in faulty)
+    assert all(r["detection_t_s"] > 120.0 for r in faulty)
+    lossy = [r for r in table if r["comms.drop_probability"] == 0.2]
+    assert all(r["msgs_dropped_random"] > 0 for r in lossy)
+    assert all(r["msgs_dropped_random"] == 0 for r in table if r not in lossy)
+    report = out / "report"
+    for name in (
+        "index.html",
+        "headline.md",
+        "roc.png",
+        "delays.png",
+        "confusion_type.png",
+        "confusion_agent.png",
+        "identification_vs_drop.png",
+        "detection_vs_drop.png",
+    ):
+        assert (report / name).stat().st_size > 0, name
+    assert "<img src='roc.png'" in (report / "index.html").read_text()
+    agg = json.loads((report / "aggregates.json").read_text())
+    assert len(agg["roc"]["fixed"]["0.0"]) == 11  # one point per default threshold scale
+
+
+def test_rerun_does_no_work(smoke):
+    out, _, second, mtimes, table = smoke
+    assert second.returncode == 0, second.stderr
+    assert "4 runs, 0 to run" in second.stderr
+    assert {p: p.stat().st_mtime_ns for p in mtimes} == mtimes
+    assert rows(out) == table
+
+
+def test_failed_run_is_recorded_and_retried(tmp_path):
+    campaign = load_campaign(write_campaign(tmp_path, "two", TWO_RUNS))
+    bad_key = campaign.runs[0].key
+
+    def flaky(job):
+        if job["key"] == bad_key:
+            raise RuntimeError("injected failure")
+        return execute_run(job)
+
+    out = tmp_path / "out"
+    first = run_campaign(campaign, out, runner=flaky)
+    assert [r["status"] for r in first] == ["failed", "ok"]
+    assert "injected failure" in first[0]["error"]
+    table = pq.read_table(out / "runs.parquet").to_pylist()
+    assert [r["status"] for r in table] == ["failed", "ok"] and table[1]["detected"]
+    calls = []
+
+    def counting(job):
+        calls.append(job["key"])
+        return execute_run(job)
+
+    again = run_campaign(campaign, out, runner=counting)
+    assert calls == [bad_key]  # the finished run is skipped, the failed one retried
+    assert [r["status"] for r in again] == ["ok", "ok"]
+
+
+def test_offline_rules_and_threshold_scale():
+    w = [(float(t), m, 0.5, 1.0, 0.05) for t, m in enumerate([0.1, 0.3, 0.3, 0.1, 0.9, 0.9])]
+    assert first_alarm(w, "fixed", 2) == 2.0
+    assert first_alarm(w, "fixed", 2, scale=2.0) == 5.0
+    assert first_alarm(w, "fixed", 2, scale=5.0) is None
+    assert first_alarm(w, "project", 2) == 5.0
+    assert first_alarm(w, "paper", 2) == 1.0
+    assert first_alarm(w, "cusum", 2) == 4.0  # S: 0, .2, .4, .4, 1.2 > 1 at t = 4
+    unanchored = [(t, m, tau, 0.0, tp) for t, m, tau, _, tp in w]
+    assert first_alarm(unanchored, "fixed", 1) is None
+    assert (
+        first_alarm([(0.0, None, 0.5, 1.0, 0.1), (1.0, math.inf, 0.5, 1.0, 0.1)], "fixed", 1) == 1.0
+    )
+    result = {
+        "status": "ok",
+        "faults": [{"agent": 0, "type": "nav_sensor", "start_s": 1.5, "magnitude": 10.0}],
+        "alarms": {"0": [], "1": []},
+        "trace": {"0": [list(x) for x in w], "1": [[0.0, 0.25, 0.5, 1.0, 0.05]] * 3},
+        "persistence": 2,
+        "orbits": 1.0,
+        "report_interval_s": 1.0,
+    }
+    curve = roc([result], "fixed", [1.0, 2.0, 5.0])
+    # scale 1: agent 0 alarms at t=2 (>= start: detected), agent 1 false-alarms; scale 2: no false
+    assert curve == [(1.0, 1.0, 1.0), (2.0, 0.0, 1.0), (5.0, 0.0, 0.0)]
+
+
+@pytest.mark.slow
+def test_in_process_equals_processes(tmp_path):
+    path = write_campaign(tmp_path, "one", TWO_RUNS.replace("[0.0, 0.2]", "[0.2]"))
+    a = fdir("campaign", str(path), "--out", str(tmp_path / "a"), "--no-report", timeout=120)
+    b = fdir(
+        "campaign",
+        str(path),
+        "--out",
+        str(tmp_path / "b"),
+        "--no-report",
+        "--mode",
+        "processes",
+        timeout=300,
+    )
+    assert a.returncode == 0 and b.returncode == 0, (a.stderr, b.stderr)
+    assert rows(tmp_path / "a") == rows(tmp_path / "b")
+    assert results(tmp_path / "a") == results(tmp_path / "b")
+    row = rows(tmp_path / "b")[0]
+    assert row["detected"] and row["msgs_dropped_random"] > 0
+    assert not (tmp_path / "b" / "router.log").read_text().count("Traceback")
+
+
+@pytest.mark.slow
+def test_dask_cluster_equals_local(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    campaign = load_campaign(write_campaign(tmp_path, "two", TWO_RUNS))
+    run_campaign(campaign, tmp_path / "local")
+    with distributed.LocalCluster(
+        n_workers=1,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+    ) as cluster:
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        run_campaign(campaign, tmp_path / "dask", cluster=cluster.scheduler_address)
+    assert rows(tmp_path / "local") == rows(tmp_path / "dask")
+    assert results(tmp_path / "local") == results(tmp_path / "dask")
