@@ -165,7 +165,7 @@ def _link_name(link: str) -> str:
 
 LINK_UP_RGB = (60, 200, 90)
 LINK_DOWN_RGB = (220, 50, 50)
-LINKS_EVERY_TICKS = 5
+LINKS_EVERY_TICKS = 10
 
 
 class CommsRecorder(Recorder):

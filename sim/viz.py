@@ -10,6 +10,7 @@ scene, the cost plots, one metric-vs-threshold plot per agent, link counters and
 from __future__ import annotations
 
 import math
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,7 @@ from comms.viz import TIMELINE, Recorder, agent_color
 from inspection.world import World
 
 POSE_EVERY_TICKS = 5
+TRAIL_EVERY_TICKS = 30
 POI_COLOUR_EVERY_TICKS = 30
 TRAIL_TICKS = 600
 FRUSTUM_DEPTH_M = 25.0
@@ -83,12 +85,15 @@ class SimRecorder(Recorder):
         n_agents: int,
         *,
         prior_variance: float = 1.0,
+        duration_s: float = 0.0,
         live_url: str | None = None,
     ) -> None:
         super().__init__(path, recording_id, "sim", live_url)
         self.n = n_agents
         self.prior = prior_variance
-        self.stream.send_blueprint(build_blueprint(n_agents), make_active=True, make_default=True)
+        self.stream.send_blueprint(
+            build_blueprint(n_agents, duration_s), make_active=True, make_default=True
+        )
         self.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         self.log("legend", rr.TextDocument(LEGEND_MD, media_type="text/markdown"), static=True)
         self.log(
@@ -134,7 +139,9 @@ class SimRecorder(Recorder):
                 rr.Arrows3D.from_fields(colors=[colour], radii=0.08),
                 static=True,
             )
-        self.trail: list[np.ndarray] = []
+            self.log(f"{ent}/camera", rr.TransformAxes3D(0.0), static=True)
+        self.trail: deque[np.ndarray] = deque(maxlen=TRAIL_TICKS)
+        self.ticks = 0
         self._cmd_shown = [False] * n_agents
 
     def consume(self, telemetry: list[tuple]) -> None:
@@ -144,7 +151,8 @@ class SimRecorder(Recorder):
                 continue
             self.scalar("metrics/H", t_ns, h)
             self.trail.append(pos)
-            tick = len(self.trail) - 1
+            tick = self.ticks
+            self.ticks += 1
             if tick % POI_COLOUR_EVERY_TICKS == 0:
                 self.at(t_ns)
                 colours = variance_colours(variance, self.prior)
@@ -152,7 +160,9 @@ class SimRecorder(Recorder):
             if tick % POSE_EVERY_TICKS:
                 continue
             self._log_poses(t_ns, pos, actual, command)
-            recent = np.array(self.trail[-TRAIL_TICKS::POSE_EVERY_TICKS])
+            if tick % TRAIL_EVERY_TICKS:
+                continue
+            recent = np.array(self.trail)[::POSE_EVERY_TICKS]
             self.at(t_ns)
             self.log(
                 "world/trails",
@@ -185,11 +195,21 @@ class SimRecorder(Recorder):
             self._cmd_shown[i] = show
 
 
-def build_blueprint(n_agents: int) -> rrb.Blueprint:
-    """The run's layout: 3D scene + events on the left, cost, H_i, FDIR and links on the right."""
+def build_blueprint(n_agents: int, duration_s: float) -> rrb.Blueprint:
+    """The run's layout: 3D scene + events on the left, cost, H_i, FDIR and links on the right.
+
+    Every plot shows the whole run (``0..duration_s``) rather than following the time cursor.
+    """
     agents = [f"agent-{i}" for i in range(n_agents)]
     whole = rrb.VisibleTimeRange(
         "sim_time", start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite()
+    )
+    axis = rrb.TimeAxis(
+        link="Independent",
+        view_range=rrb.TimeRange(
+            start=rrb.TimeRangeBoundary.absolute(seconds=0.0),
+            end=rrb.TimeRangeBoundary.absolute(seconds=duration_s),
+        ),
     )
     scene = rrb.Spatial3DView(
         name="LVLH scene (target at origin)",
@@ -208,6 +228,7 @@ def build_blueprint(n_agents: int) -> rrb.Blueprint:
         name="H (truth), H_ground, H_nom",
         contents=["metrics/H", "metrics/H_ground", "metrics/H_nom"],
         time_ranges=whole,
+        axis_x=axis,
     )
     shares = rrb.Tabs(
         *[
@@ -215,20 +236,27 @@ def build_blueprint(n_agents: int) -> rrb.Blueprint:
                 name=f"H_i {a}",
                 contents=[f"metrics/H_i/{a}", f"fdir/reports/{a}", f"fdir/predicted/{a}"],
                 time_ranges=whole,
+                axis_x=axis,
             )
             for a in agents
         ]
     )
     metrics = rrb.Grid(
         *[
-            rrb.TimeSeriesView(name=f"H_m vs tau {a}", origin=f"fdir/metric/{a}", time_ranges=whole)
+            rrb.TimeSeriesView(
+                name=f"H_m vs tau {a}", origin=f"fdir/metric/{a}", time_ranges=whole, axis_x=axis
+            )
             for a in agents
         ]
     )
     links = rrb.Tabs(
-        rrb.TimeSeriesView(name="delivered per link", origin="links/delivered", time_ranges=whole),
-        rrb.TimeSeriesView(name="dropped per link", origin="links/dropped", time_ranges=whole),
-        rrb.TimeSeriesView(name="links up", origin="links/up", time_ranges=whole),
+        rrb.TimeSeriesView(
+            name="delivered per link", origin="links/delivered", time_ranges=whole, axis_x=axis
+        ),
+        rrb.TimeSeriesView(
+            name="dropped per link", origin="links/dropped", time_ranges=whole, axis_x=axis
+        ),
+        rrb.TimeSeriesView(name="links up", origin="links/up", time_ranges=whole, axis_x=axis),
     )
     return rrb.Blueprint(
         rrb.Horizontal(
@@ -261,6 +289,7 @@ def make_recorder(
             world,
             scenario.agents.count,
             prior_variance=scenario.target.prior_variance,
+            duration_s=scenario.time.duration_s,
             live_url=live_url,
         )
     if node.startswith("agent-"):
