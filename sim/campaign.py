@@ -27,6 +27,7 @@ the same runs without re-running.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import csv
 import hashlib
 import itertools
@@ -1048,26 +1049,15 @@ def run_campaign(
         progress(record)
 
     try:
-        if todo and mode == "processes":
-            with Router(out / "router.log") as router:
-                _execute(
-                    todo,
-                    out,
-                    mode=mode,
-                    workers=workers,
-                    cluster=cluster,
-                    router=router.endpoint,
-                    runner=runner,
-                    done=done,
-                )
-        elif todo:
+        router = Router(out / "router.log") if todo and mode == "processes" else None
+        with router or contextlib.nullcontext():
             _execute(
                 todo,
                 out,
                 mode=mode,
                 workers=workers,
                 cluster=cluster,
-                router=None,
+                router=router.endpoint if router else None,
                 runner=runner,
                 done=done,
             )
@@ -1210,13 +1200,9 @@ def main_campaign(args) -> int:
         )
     campaign = load_campaign(args.campaign, seeds=args.seeds)
     out = Path(args.out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".fdir-write-test"
-        probe.write_text("ok")
-        probe.unlink()
-    except OSError as exc:
-        raise CampaignError(f"--out {out}: cannot write there ({exc.strerror or exc})") from None
+    from sim.launcher import _check_out_dir
+
+    _check_out_dir(out)  # one line and exit 2 if it cannot be written
     t0 = time.monotonic()
     try:
         results = run_campaign(
