@@ -29,6 +29,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import contextlib
 import csv
+import dataclasses
 import hashlib
 import itertools
 import json
@@ -408,18 +409,17 @@ def load_campaign(path: str | os.PathLike[str], *, seeds: int | None = None) -> 
         base_data["target"]["mesh"] = str(base_dir / mesh)
     runs = []
     for gi, point in enumerate(points):
+        doc = _apply(base_data, {**fixed, **point})
+        try:
+            scenario = parse_scenario(doc, base_dir=base_dir)
+        except ScenarioError as exc:
+            shown = {k: v for k, v in point.items() if v is not None}
+            raise CampaignError(
+                f"{p}: {_where(exc, axes, fixed)} (grid point {gi}: {shown}): {exc}", key=exc.key
+            ) from None
         for si in range(n_seeds):
             index = gi * n_seeds + si
-            doc = _apply(base_data, {**fixed, **point})
-            doc["seed"] = run_seeds[index]
-            try:
-                resolved = scenario_to_dict(parse_scenario(doc, base_dir=base_dir))
-            except ScenarioError as exc:
-                where = _where(exc, axes, fixed)
-                shown = {k: v for k, v in point.items() if v is not None}
-                raise CampaignError(
-                    f"{p}: {where} (grid point {gi}: {shown}): {exc}", key=exc.key
-                ) from None
+            resolved = scenario_to_dict(dataclasses.replace(scenario, seed=run_seeds[index]))
             digest = _digest(resolved)
             runs.append(
                 RunSpec(
@@ -429,12 +429,12 @@ def load_campaign(path: str | os.PathLike[str], *, seeds: int | None = None) -> 
                     seed_index=si,
                     seed=run_seeds[index],
                     scenario=resolved,
-                    toml=to_toml(doc),
+                    toml=to_toml({**doc, "seed": run_seeds[index]}),
                     digest=digest,
                 )
             )
     _check_meshes({r.scenario["target"]["mesh"] for r in runs}, p)
-    _check_toml(runs, base_dir)
+    _check_toml(runs[::n_seeds], base_dir)  # one per grid point: seeds change only the seed
     return Campaign(
         path=p,
         name=name,

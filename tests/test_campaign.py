@@ -168,9 +168,9 @@ def test_bad_base_path_names_the_key(tmp_path):
 
 @pytest.fixture(scope="module")
 def smoke(tmp_path_factory):
-    """The smoke campaign (4 runs) through the CLI, in-process, twice."""
+    """The smoke campaign (4 runs) through the CLI, in-process on 2 workers, then again."""
     out = tmp_path_factory.mktemp("smoke")
-    first = fdir("campaign", str(SMOKE), "--out", str(out), timeout=300)
+    first = fdir("campaign", str(SMOKE), "--out", str(out), "--workers", "2", timeout=300)
     mtimes = {p: p.stat().st_mtime_ns for p in (out / "runs").glob("*/result.json")}
     table = rows(out)
     second = fdir("campaign", str(SMOKE), "--out", str(out), "--no-report", timeout=300)
