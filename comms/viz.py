@@ -171,7 +171,8 @@ LINKS_EVERY_TICKS = 10
 class CommsRecorder(Recorder):
     """Comms proxy: link state per pair, message counters per directed link, links in 3D.
 
-    * ``links/up/<a>--<b>``: 1 while the pair is within the communication radius (every tick);
+    * ``links/up/<a>--<b>``: 1 while the pair is within the communication radius, 0 otherwise,
+      logged when it changes (and at the first and last tick), drawn as a step;
     * ``links/delivered/<src>_to_<dst>`` and ``links/dropped/<src>_to_<dst>`` (range + random +
       burst): cumulative message counts, every ``COUNTERS_EVERY_TICKS`` ticks;
     * ``world/links``: one segment per pair, green when up, red when out of range.
@@ -188,6 +189,8 @@ class CommsRecorder(Recorder):
         super().__init__(path, recording_id, node, live_url)
         self.radius_m = radius_m
         self.ticks = 0
+        self._up: dict[str, float] = {}
+        self._last_t_ns = 0
 
     def consume(self, telemetry: list[tuple]) -> None:
         """``("links", t_ns, {(src, dst): range_m}, {node: pos (3,)}, per-link counters | None)``."""
@@ -196,7 +199,8 @@ class CommsRecorder(Recorder):
                 continue
             pairs = [(src, dst, dist) for (src, dst), dist in ranges.items() if src < dst]
             for src, dst, dist in pairs:  # one series per undirected pair
-                self.scalar(f"links/up/{src}--{dst}", t_ns, float(dist <= self.radius_m))
+                self._link_state(f"links/up/{src}--{dst}", t_ns, float(dist <= self.radius_m))
+            self._last_t_ns = t_ns
             for link, c in (counters or {}).items():
                 self.scalar(f"links/delivered/{_link_name(link)}", t_ns, c["delivered"])
                 dropped = c["dropped_range"] + c["dropped_random"] + c["dropped_burst"]
@@ -216,3 +220,18 @@ class CommsRecorder(Recorder):
                     ),
                 )
             self.ticks += 1
+
+    def _link_state(self, entity: str, t_ns: int, up: float) -> None:
+        if entity not in self._up:
+            self.log(
+                entity, rr.SeriesLines(interpolation_mode="StepAfter", names=[entity]), static=True
+            )
+        if self._up.get(entity) != up:
+            self.scalar(entity, t_ns, up)
+            self._up[entity] = up
+
+    def close(self) -> None:
+        """Close every link-state step at the last tick, then flush and close."""
+        for entity, up in self._up.items():
+            self.scalar(entity, self._last_t_ns, up)
+        super().close()
