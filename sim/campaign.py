@@ -945,7 +945,14 @@ def _execute(
     if cluster is not None:
         from distributed import Client, as_completed
 
-        with Client(cluster, timeout=30) as client:
+        try:
+            client = Client(cluster, timeout=30)
+        except (OSError, TimeoutError) as exc:
+            raise CampaignError(
+                f"--cluster {cluster}: cannot reach the Dask scheduler ({exc}); "
+                "start one with `dask scheduler` or check the address"
+            ) from None
+        with client:
             futures = {
                 client.submit(
                     runner,
