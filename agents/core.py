@@ -122,12 +122,26 @@ class AgentCore:
         if isinstance(msg, Stop):
             self.stopped = True
             return
-        if isinstance(msg, SensorFrame) and msg.agent == self.agent_id and msg.tick >= self.tick:
-            self._inputs.setdefault(msg.tick, _TickInputs()).sensor = msg
-        elif isinstance(msg, RxBundle) and msg.dst == self.node and msg.tick >= self.tick:
-            self._inputs.setdefault(msg.tick, _TickInputs()).rx = msg
+        if isinstance(msg, SensorFrame) and msg.agent == self.agent_id:
+            slot = "sensor"
+        elif isinstance(msg, RxBundle) and msg.dst == self.node:
+            slot = "rx"
         else:
             self.reject("unexpected_message")
+            return
+        if msg.tick < self.tick:
+            self.reject("stale")
+            return
+        inputs = self._inputs.setdefault(msg.tick, _TickInputs())
+        if getattr(inputs, slot) is not None:
+            self.reject("duplicate")  # the first one counts
+            return
+        setattr(inputs, slot, msg)
+
+    @property
+    def rejected(self) -> dict[str, int]:
+        """Rejected inputs by reason."""
+        return self.stats.rejected
 
     def reject(self, reason: str) -> None:
         """Count an input rejected by the shell or by ``accept``."""

@@ -70,11 +70,15 @@ class CommsCore:
         if isinstance(msg, Stop):
             self.stopped = True
         elif isinstance(msg, Truth) and msg.src == keys.SIM:
-            if msg.tick >= self.tick - 1:
+            if msg.tick < self.tick - 1:
+                self.reject("stale")
+            elif msg.tick in self._truth:
+                self.reject("duplicate")  # the first one counts
+            else:
                 self._truth[msg.tick] = msg
         elif isinstance(msg, TxBundle) and msg.src in self.nodes:
-            if msg.tick < self.tick - 1 or msg.src in self._tx[msg.tick]:
-                self.reject("stale_or_duplicate_bundle")
+            if msg.tick < self.tick - 1 or msg.src in self._tx.get(msg.tick, {}):
+                self.reject("stale" if msg.tick < self.tick - 1 else "duplicate")
                 return
             if any(p.src != msg.src for p in msg.packets):
                 self.reject("forged_source")

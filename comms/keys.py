@@ -115,3 +115,32 @@ def topic_key(run_id: str, topic: tuple) -> str:
     if name not in builders:
         raise ValueError(f"unknown topic {topic!r}")
     return builders[name](run_id, *args)
+
+
+def contract(key: str) -> tuple[str, str] | None:
+    """``(publisher node, message kind)`` allowed on a concrete key of any run, or None.
+
+    The receiving shell rejects a message whose ``kind`` or ``src`` does not match its key's
+    contract (``wrong_kind``, ``forged_source``), so a process can only speak for the node whose
+    keys it publishes on (and, with access control, only its own keys: ``docs/security.md``).
+    """
+    parts = key.split("/")
+    if len(parts) < 3 or parts[0] != "fdir":
+        return None
+    rest = parts[2:]
+    match rest:
+        case ["sim", "truth"]:
+            return SIM, "truth"
+        case ["sim", "sensor", i] if i.isdigit():
+            return SIM, "sensor"
+        case ["agent", i, "act"] if i.isdigit():
+            return agent_node(int(i)), "actuation"
+        case ["agent", i, "tx"] if i.isdigit():
+            return agent_node(int(i)), "tx_bundle"
+        case ["ground", "tx"]:
+            return GROUND, "tx_bundle"
+        case ["rx", _]:
+            return COMMS, "rx_bundle"
+        case ["control"]:
+            return SIM, "stop"
+    return None

@@ -94,15 +94,37 @@ def route(core, bus, run_id: str, outputs: list[tuple[tuple, Any]]) -> None:
         bus.put(keys.topic_key(run_id, topic), encode(msg))
 
 
+def check_contract(key: str, msg) -> None:
+    """Raise ``SchemaError`` unless ``msg`` is the kind its key carries, from that key's publisher."""
+    expected = keys.contract(key)
+    if expected is None:
+        raise SchemaError("unknown_key", key)
+    publisher, kind = expected
+    if msg.KIND != kind:  # noqa: SIM300
+        raise SchemaError("wrong_kind", f"{msg.KIND} on a {kind} key")
+    if msg.src != publisher:
+        raise SchemaError("forged_source", f"src {msg.src!r} on a key of {publisher!r}")
+
+
 def accept_sample(core, key: str, payload: bytes, log: RateLimitedLog) -> None:
-    """Decode one sample and hand it to the core; malformed input is counted, never raised."""
+    """Decode one sample and hand it to the core; malformed input is counted, never raised.
+
+    Rejections by the core itself (a stale tick, a duplicate) are logged like decode errors:
+    once per key and reason.
+    """
     try:
         msg = decode(payload)
+        check_contract(key, msg)
     except SchemaError as exc:
         core.reject(exc.reason)
         log(key, exc.reason, str(exc))
         return
+    before = dict(core.rejected)
     core.accept(msg)
+    if core.rejected != before:
+        for reason, count in core.rejected.items():
+            if count != before.get(reason, 0):
+                log(key, reason, f"{msg.KIND} tick {getattr(msg, 'tick', '-')} seq {msg.seq}")
 
 
 def node_loop(

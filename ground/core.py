@@ -117,10 +117,12 @@ class GroundCore:
         if isinstance(msg, Stop):
             self.stopped = True
         elif isinstance(msg, RxBundle) and msg.dst == keys.GROUND and msg.src == keys.COMMS:
-            if msg.tick >= self.tick and msg.tick not in self._rx:
-                self._rx[msg.tick] = msg
+            if msg.tick < self.tick:
+                self.reject("stale")
+            elif msg.tick in self._rx:
+                self.reject("duplicate")  # the first one counts
             else:
-                self.reject("stale_or_duplicate_bundle")
+                self._rx[msg.tick] = msg
         else:
             self.reject("unexpected_message")
 

@@ -78,16 +78,21 @@ class SimCore:
 
     def accept(self, msg: Message) -> None:
         """Buffer one decoded input."""
-        if (
-            isinstance(msg, Actuation)
-            and msg.src == keys.agent_node(msg.agent)
-            and msg.tick >= self.tick - 1
-            and 0 <= msg.agent < self.n_agents
+        if isinstance(msg, Actuation) and (
+            msg.src == keys.agent_node(msg.agent) and 0 <= msg.agent < self.n_agents
         ):
-            self._act.setdefault(msg.tick, {})[msg.agent] = msg
+            if msg.tick < self.tick - 1:
+                self.reject("stale")
+            elif msg.agent in self._act.get(msg.tick, {}):
+                self.reject("duplicate")  # the first one counts
+            else:
+                self._act.setdefault(msg.tick, {})[msg.agent] = msg
             return
-        if isinstance(msg, TxBundle) and msg.src == keys.GROUND and msg.tick >= self.tick - 1:
-            self._done.setdefault(msg.tick, set()).add(msg.src)  # the ground's barrier signal
+        if isinstance(msg, TxBundle) and msg.src == keys.GROUND:
+            if msg.tick < self.tick - 1:
+                self.reject("stale")
+            else:
+                self._done.setdefault(msg.tick, set()).add(msg.src)  # the ground's barrier signal
             return
         self.reject("unexpected_message")
 
@@ -108,8 +113,9 @@ class SimCore:
     def node_lost(self, node: str, reason: str) -> None:
         """A process died or timed out. A lost agent leaves the barrier; comms/ground abort the run."""
         t_ns = max(self.tick - 1, 0) * self.dt_ns
-        if node.startswith("agent-"):
-            agent = int(node.split("-", 1)[1])
+        agents = {keys.agent_node(i): i for i in range(self.n_agents)}
+        if node in agents:  # any other name (a stray token) is not part of the run
+            agent = agents[node]
             if agent in self.live:
                 self.live.remove(agent)
                 self.lost[agent] = t_ns / 1e9

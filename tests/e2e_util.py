@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import json
+import os
 import re
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -52,3 +54,23 @@ def run_inprocess(scenario, out: Path) -> tuple[list[dict], dict]:
     events = merge_events(out, scenario.agents.count)
     summary = build_summary(out, scenario, "test", wall_time_s=0.0, mode="in_process")
     return events, summary
+
+
+def wait_for_child(out, node: str, timeout: float) -> int:
+    """PID of the run's child process for ``node`` (from /proc), once it runs."""
+    deadline = time.monotonic() + timeout
+    needle = ["agent", "--id", node.split("-")[1]] if node.startswith("agent-") else [node]
+    while time.monotonic() < deadline:
+        for entry in os.listdir("/proc"):
+            if not entry.isdigit():
+                continue
+            try:
+                with open(f"/proc/{entry}/cmdline", "rb") as fh:
+                    cmd = fh.read().split(b"\0")
+            except OSError:
+                continue
+            args = [c.decode(errors="replace") for c in cmd]
+            if str(out) in args and all(n in args for n in needle) and "sim.cli" in args:
+                return int(entry)
+        time.sleep(0.1)
+    raise AssertionError(f"no process for {node}")

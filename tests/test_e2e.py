@@ -12,7 +12,7 @@ import time
 import pytest
 
 from sim.outputs import comparable
-from tests.e2e_util import ROOT, SHORT, fdir, read_run, variant
+from tests.e2e_util import ROOT, SHORT, fdir, read_run, variant, wait_for_child
 
 pytestmark = pytest.mark.slow
 
@@ -213,7 +213,7 @@ def _run_and_kill(out, node: str, *extra: str) -> tuple[int, str]:
         text=True,
     )
     try:
-        pid = _wait_for_child(out, node, timeout=60)
+        pid = wait_for_child(out, node, timeout=60)
         part = out / "parts" / f"{node}.events.jsonl"  # written once the node joined the run
         deadline = time.monotonic() + 90
         while not part.exists() and time.monotonic() < deadline:
@@ -250,26 +250,6 @@ def test_killed_ground_ends_the_run_with_an_error_and_partial_outputs(tmp_path) 
     assert 0 < summary["ticks"] < 300
     assert any(e["kind"] == "process_lost" and e["node"] == "ground" for e in events)
     assert (out / "recording.rrd").exists()
-
-
-def _wait_for_child(out, node: str, timeout: float) -> int:
-    """PID of the run's child process for ``node`` (from /proc), once it runs."""
-    deadline = time.monotonic() + timeout
-    needle = ["agent", "--id", node.split("-")[1]] if node.startswith("agent-") else [node]
-    while time.monotonic() < deadline:
-        for entry in os.listdir("/proc"):
-            if not entry.isdigit():
-                continue
-            try:
-                with open(f"/proc/{entry}/cmdline", "rb") as fh:
-                    cmd = fh.read().split(b"\0")
-            except OSError:
-                continue
-            args = [c.decode(errors="replace") for c in cmd]
-            if str(out) in args and all(n in args for n in needle) and "sim.cli" in args:
-                return int(entry)
-        time.sleep(0.1)
-    raise AssertionError(f"no process for {node}")
 
 
 def test_bad_scenario_fails_before_any_process(tmp_path) -> None:

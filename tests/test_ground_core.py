@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -11,7 +12,7 @@ from comms import keys
 from comms.schema import Packet, Report, RxBundle
 from ground.core import GroundCore
 from ground.fdir import FdirDetector, Window
-from inspection.scenario import load_scenario
+from inspection.scenario import load_scenario, parse_scenario
 from inspection.world import build_world
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -142,3 +143,65 @@ def test_alarm_clears_after_quiet_windows(setup) -> None:
     assert det.state[2].alarm is None and det.state[2].alarms[0]["cleared_t_s"] == pytest.approx(
         240.0
     )
+
+
+def _ground_inputs(scenario, tmp_path: Path, monkeypatch) -> list:
+    """Every message the ground core accepted during an in-process run of ``scenario``."""
+    from sim import harness
+
+    got: list = []
+    real = harness.make_ground
+
+    def spy(s, world=None):
+        ground = real(s, world)
+        accept = ground.accept
+
+        def recording(msg) -> None:
+            got.append(msg)
+            accept(msg)
+
+        ground.accept = recording
+        return ground
+
+    monkeypatch.setattr(harness, "make_ground", spy)
+    harness.run_in_process(scenario, tmp_path)
+    monkeypatch.undo()
+    return got
+
+
+def _feed(scenario, inputs) -> GroundCore:
+    from sim.harness import make_ground
+
+    ground = make_ground(scenario)
+    for msg in inputs:
+        ground.accept(msg)
+        while ground.ready() and not ground.stopped:
+            ground.step()
+    return ground
+
+
+def test_replayed_duplicated_and_reordered_reports_change_nothing(tmp_path, monkeypatch) -> None:
+    """Replays of old reports (old seq), duplicates and reordering within a bundle: same FDIR."""
+    data = tomllib.loads((ROOT / "scenarios" / "short.toml").read_text())
+    data["faults"] = [{"agent": 1, "type": "pointing_actuator", "start_s": 60.0, "magnitude": 30.0}]
+    scenario = parse_scenario(data, base_dir=ROOT / "scenarios")
+    inputs = _ground_inputs(scenario, tmp_path, monkeypatch)
+    clean = _feed(scenario, inputs)
+    assert clean.detector.summary()["alarms"]["1"]  # the fault is found: there is something to keep
+    seen: list[Packet] = []
+    attacked = []
+    for msg in inputs:
+        if isinstance(msg, RxBundle):
+            replays = tuple(p for p in seen if isinstance(p.payload, Report))[-8:]
+            seen += msg.packets
+            packets = (*msg.packets, *replays, *msg.packets)[::-1]  # dup, replay, reverse order
+            msg = dataclasses.replace(msg, packets=packets)
+            attacked.append(msg)
+            attacked.append(msg)  # the whole bundle again: rejected as a duplicate or stale
+        else:
+            attacked.append(msg)
+    hit = _feed(scenario, attacked)
+    assert hit.events == clean.events
+    assert hit.detector.summary() == clean.detector.summary()
+    assert sum(r.duplicates for r in hit.records) > sum(r.duplicates for r in clean.records)
+    assert hit.rejected.get("duplicate", 0) + hit.rejected.get("stale", 0) > 0
