@@ -163,6 +163,20 @@ def test_bad_base_path_names_the_key(tmp_path):
     assert "base = " in proc.stderr and "relative to the campaign file or absolute" in proc.stderr
 
 
+@pytest.mark.parametrize(
+    ("options", "needle"),
+    [
+        (["--workers", "0"], "--workers 0: must be at least 1"),
+        (["--cluster", "tcp://127.0.0.1:1", "--mode", "processes"], "--cluster: runs on a cluster"),
+        (["--cluster", "127.0.0.1:1"], "give a Dask scheduler address"),
+    ],
+)
+def test_bad_options_exit_2(tmp_path, options, needle):
+    proc = fdir("campaign", str(SMOKE), "--out", str(tmp_path / "out"), *options, timeout=60)
+    assert proc.returncode == 2 and needle in proc.stderr, proc.stderr
+    assert not (tmp_path / "out").exists()
+
+
 # ------------------------------------------------------------------------------- running
 
 
