@@ -234,6 +234,8 @@ def _apply(data: dict[str, Any], values: Mapping[str, Any]) -> dict[str, Any]:
         section, _, leaf = key.partition(".")
         if section == "fault":
             continue
+        if not isinstance(doc.get(section), dict):
+            doc[section] = {}  # the scenario check names what is missing
         doc[section][leaf] = value
         if section == "time" and leaf in ("duration_s", "duration_orbits"):
             other = "duration_orbits" if leaf == "duration_s" else "duration_s"
@@ -290,71 +292,37 @@ def _grid(axes: Mapping[str, tuple]) -> list[dict[str, Any]]:
     return points
 
 
-def load_campaign(path: str | os.PathLike[str], *, seeds: int | None = None) -> Campaign:
-    """Read a campaign file and validate every run's scenario.
-
-    Args:
-        path: the campaign TOML; ``base`` is resolved against its directory.
-        seeds: if given, overrides the file's ``seeds`` (runs per grid point).
-
-    Raises:
-        CampaignError: one line naming the key and the fix (nothing has run).
-    """
-    p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as exc:
-        raise CampaignError(f"{p}: cannot read campaign file: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise CampaignError(f"{p}: invalid TOML: {exc}") from None
-    for k in data:
-        if k not in CAMPAIGN_KEYS:
-            raise CampaignError(
-                f"{p}: {k}: unknown key; allowed: {', '.join(CAMPAIGN_KEYS)}", key=str(k)
-            )
+def _read_base(p: Path, data: Mapping[str, Any]) -> tuple[Path, dict[str, Any]]:
+    """The base scenario's path and raw TOML document."""
     base_raw = data.get("base")
     if not isinstance(base_raw, str) or not base_raw:
         raise CampaignError(
-            f'{p}: base: missing or not a string; give the base scenario, e.g. base = "../default.toml"',
+            f"{p}: base: missing or not a string; give the base scenario, "
+            'e.g. base = "../default.toml"',
             key="base",
         )
     base = Path(base_raw) if Path(base_raw).is_absolute() else (p.resolve().parent / base_raw)
     try:
-        base_data = tomllib.loads(base.read_text(encoding="utf-8"))
+        return base, tomllib.loads(base.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError) as exc:
+        why = getattr(exc, "strerror", None) or exc
         raise CampaignError(
-            f"{p}: base = {base_raw!r}: cannot read {base} ({getattr(exc, 'strerror', None) or exc}); "
+            f"{p}: base = {base_raw!r}: cannot read {base} ({why}); "
             "give a scenario path relative to the campaign file or absolute",
             key="base",
         ) from None
     except tomllib.TOMLDecodeError as exc:
         raise CampaignError(f"{p}: base = {base_raw!r}: invalid TOML: {exc}", key="base") from None
-    seed = data.get("seed")
-    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= SEED_MAX:
-        raise CampaignError(f"{p}: seed = {seed!r}: must be an integer in 0..2**63-1", key="seed")
-    n_seeds = data.get("seeds") if seeds is None else seeds
-    if isinstance(n_seeds, bool) or not isinstance(n_seeds, int) or not 1 <= n_seeds <= 100_000:
-        raise CampaignError(
-            f"{p}: seeds = {n_seeds!r}: must be an integer in 1..100000 (runs per grid point)",
-            key="seeds",
-        )
-    name = data.get("name", p.stem)
-    if not isinstance(name, str) or not name:
-        raise CampaignError(f"{p}: name = {name!r}: must be a non-empty string", key="name")
-    detectors = _list_of(
-        p,
-        "detectors",
-        data.get("detectors", list(DETECTORS)),
-        lambda v: v in DETECTORS,
-        "detector names among " + ", ".join(f'"{d}"' for d in DETECTORS),
-    )
-    scales = _list_of(
-        p,
-        "threshold_scales",
-        data.get("threshold_scales", list(DEFAULT_SCALES)),
-        lambda v: not isinstance(v, bool) and isinstance(v, int | float) and 0 < v < math.inf,
-        "positive finite numbers",
-    )
+
+
+def _int_key(p: Path, key: str, value: object, lo: int, hi: int, what: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+        raise CampaignError(f"{p}: {key} = {value!r}: must be an integer in {what}", key=key)
+    return value
+
+
+def _sweep_tables(p: Path, data: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, tuple]]:
+    """``[set]`` (key -> value) and ``[axes]`` (key -> values), dotted keys checked."""
     tables = {}
     for section in ("set", "axes"):
         raw = data.get(section, {})
@@ -377,25 +345,83 @@ def load_campaign(path: str | os.PathLike[str], *, seeds: int | None = None) -> 
                 f'{p}: axes."{key}": also given in [set]; keep it in one of them', key=f"axes.{key}"
             )
         axes[key] = _list_of(p, f'axes."{key}"', values, _is_scalar, "values")
+    return fixed, axes
+
+
+def _check_fault_keys(p: Path, fixed: Mapping[str, Any], axes: Mapping[str, tuple]) -> None:
+    """``fault.type`` values are known; a real fault has an agent and a start."""
     given = {**fixed, **{k: v[0] for k, v in axes.items()}}
-    fault_keys = [k for k in given if k.startswith("fault.")]
-    if fault_keys:
-        types = axes.get("fault.type", (fixed.get("fault.type"),))
-        for t in types:
-            if t not in (*FAULT_TYPES, "none"):
+    if not any(k.startswith("fault.") for k in given):
+        return
+    types = axes.get("fault.type", (fixed.get("fault.type"),))
+    allowed = (*FAULT_TYPES, "none")
+    for t in types:
+        if t not in allowed:
+            raise CampaignError(
+                f"{p}: fault.type = {t!r}: must be one of " + " | ".join(f'"{x}"' for x in allowed),
+                key="fault.type",
+            )
+    if any(t != "none" for t in types):
+        for need in ("fault.agent", "fault.start_s"):
+            if need not in given:
                 raise CampaignError(
-                    f"{p}: fault.type = {t!r}: must be one of "
-                    + " | ".join(f'"{x}"' for x in (*FAULT_TYPES, "none")),
-                    key="fault.type",
+                    f'{p}: {need}: missing; a fault.type other than "none" needs '
+                    f"{need} in [axes] or [set]",
+                    key=need,
                 )
-        if any(t != "none" for t in types):
-            for need in ("fault.agent", "fault.start_s"):
-                if need not in given:
-                    raise CampaignError(
-                        f'{p}: {need}: missing; a fault.type other than "none" needs '
-                        f"{need} in [axes] or [set]",
-                        key=need,
-                    )
+
+
+def load_campaign(path: str | os.PathLike[str], *, seeds: int | None = None) -> Campaign:
+    """Read a campaign file and validate every run's scenario.
+
+    Args:
+        path: the campaign TOML; ``base`` is resolved against its directory.
+        seeds: if given, overrides the file's ``seeds`` (runs per grid point).
+
+    Raises:
+        CampaignError: one line naming the key and the fix (nothing has run).
+    """
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise CampaignError(f"{p}: cannot read campaign file: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise CampaignError(f"{p}: invalid TOML: {exc}") from None
+    for k in data:
+        if k not in CAMPAIGN_KEYS:
+            raise CampaignError(
+                f"{p}: {k}: unknown key; allowed: {', '.join(CAMPAIGN_KEYS)}", key=str(k)
+            )
+    base, base_data = _read_base(p, data)
+    seed = _int_key(p, "seed", data.get("seed"), 0, SEED_MAX, "0..2**63-1")
+    n_seeds = _int_key(
+        p,
+        "seeds",
+        data.get("seeds") if seeds is None else seeds,
+        1,
+        100_000,
+        "1..100000 (runs per grid point)",
+    )
+    name = data.get("name", p.stem)
+    if not isinstance(name, str) or not name:
+        raise CampaignError(f"{p}: name = {name!r}: must be a non-empty string", key="name")
+    detectors = _list_of(
+        p,
+        "detectors",
+        data.get("detectors", list(DETECTORS)),
+        lambda v: v in DETECTORS,
+        "detector names among " + ", ".join(f'"{d}"' for d in DETECTORS),
+    )
+    scales = _list_of(
+        p,
+        "threshold_scales",
+        data.get("threshold_scales", list(DEFAULT_SCALES)),
+        lambda v: not isinstance(v, bool) and isinstance(v, int | float) and 0 < v < math.inf,
+        "positive finite numbers",
+    )
+    fixed, axes = _sweep_tables(p, data)
+    _check_fault_keys(p, fixed, axes)
     points = _grid(axes)
     n_runs = len(points) * n_seeds
     run_seeds = run_seed(seed, n_runs)
