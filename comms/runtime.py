@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import signal
 import sys
 import tempfile
 import time
@@ -42,6 +43,31 @@ def write_json_atomic(path: Path, obj: Any) -> None:
         fh.write("\n")
     os.chmod(tmp, 0o644)  # mkstemp makes 0600 files; outputs are for everyone to read
     os.replace(tmp, path)
+
+
+EXIT_INTERRUPTED = 130
+_signal_received: list[int] = []
+
+
+def install_interrupt_handlers() -> None:
+    """Make SIGINT and SIGTERM request a clean stop instead of killing the process.
+
+    The node loops poll :func:`interrupted` (at least once a second), then flush their recording,
+    write their part summary marked ``interrupted`` and exit with code 130. Main thread only.
+    """
+
+    def on_signal(signum: int, frame) -> None:
+        _signal_received.append(signum)
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, on_signal)
+
+
+def interrupted() -> str | None:
+    """``"interrupted (SIGINT)"`` (or SIGTERM) once such a signal arrived, else None."""
+    if not _signal_received:
+        return None
+    return f"interrupted ({signal.Signals(_signal_received[0]).name})"
 
 
 class PartWriter:
@@ -144,6 +170,10 @@ def node_loop(
     last = time.monotonic()
     code = 0
     while not core.stopped:
+        if interrupted():
+            print(f"[{writer.node}] {interrupted()}: stopping", file=sys.stderr)
+            code = EXIT_INTERRUPTED
+            break
         event = bus.get(timeout_s=1.0)
         if event is None:
             if time.monotonic() - last > idle_timeout_s:
@@ -162,12 +192,17 @@ def node_loop(
         while core.ready() and not core.stopped:
             route(core, bus, run_id, core.step())
             flush_core(core, writer, viz)
+    finish_node(core, writer, viz)
+    return code
+
+
+def finish_node(core, writer: PartWriter, viz) -> None:
+    """Flush the core, write its part summary (marked if interrupted), close the outputs."""
     flush_core(core, writer, viz)
-    writer.summary({**core.summary(), "cpu_s": time.process_time()})
+    writer.summary({**core.summary(), "cpu_s": time.process_time(), "interrupted": interrupted()})
     writer.close()
     if viz is not None:
         viz.close()
-    return code
 
 
 def flush_core(core, writer: PartWriter, viz) -> None:

@@ -213,7 +213,9 @@ def _bus(args):
 def _node_main(args) -> int:
     """Run one node process."""
     from comms import keys
+    from comms.runtime import install_interrupt_handlers
 
+    install_interrupt_handlers()  # SIGINT/SIGTERM: stop cleanly, flush outputs, exit 130
     scenario = _load(args)
     out = Path(args.out)
     rid = args.recording_id or args.run_id

@@ -8,11 +8,13 @@ from a source tree as well as from an installed package. Outputs: ``DIR/events.j
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 import uuid
 from pathlib import Path
@@ -23,6 +25,7 @@ from sim.outputs import build_summary, merge_events
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 CHILD_GRACE_S = 15.0
+CHILD_STOP_S = 8.0  # after Ctrl-C: SIGTERM, then SIGKILL whoever is still running
 
 
 def _check_out_dir(out: Path) -> None:
@@ -38,7 +41,7 @@ def _check_out_dir(out: Path) -> None:
 
 
 def _clean(out: Path) -> None:
-    for name in ("parts", "events.jsonl", "summary.json", "recording.rrd"):
+    for name in ("parts", "events.jsonl", "summary.json", "recording.rrd", ".recording.rrd.tmp"):
         path = out / name
         if path.is_dir():
             shutil.rmtree(path)
@@ -82,14 +85,17 @@ def _merge_recordings(out: Path) -> str | None:
     if not parts:
         return None
     rerun = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
+    tmp = out / ".recording.rrd.tmp"  # then renamed: a crash never leaves half a recording
     proc = subprocess.run(
-        [rerun, "rrd", "merge", *map(str, parts), "-o", str(out / "recording.rrd")],
+        [rerun, "rrd", "merge", *map(str, parts), "-o", str(tmp)],
         capture_output=True,
         text=True,
         check=False,
     )
     if proc.returncode != 0:
+        tmp.unlink(missing_ok=True)
         return f"rerun rrd merge failed: {proc.stderr.strip()[-500:]}"
+    tmp.replace(out / "recording.rrd")
     return None
 
 
@@ -222,6 +228,18 @@ def _in_process_viz(out: Path, run_id: str, scenario, live_url: str | None):
     return factory
 
 
+def _raise_interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+def _signal_all(procs: dict[str, subprocess.Popen], sig: int) -> None:
+    """Send ``sig`` to the process group of every child still running."""
+    for proc in procs.values():
+        if proc.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, sig)
+
+
 def _run_processes(scenario, args, out: Path, run_id: str, progress) -> tuple[dict[str, str], bool]:
     """Start and supervise every process. Returns (errors per node, interrupted)."""
     from comms.bus import free_tcp_port
@@ -238,6 +256,8 @@ def _run_processes(scenario, args, out: Path, run_id: str, progress) -> tuple[di
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     procs: dict[str, subprocess.Popen] = {}
     interrupted = False
+    main = threading.current_thread() is threading.main_thread()
+    previous_term = signal.signal(signal.SIGTERM, _raise_interrupt) if main else None
     try:
         for node in nodes:
             cmd = _child_cmd(node, Path(args.scenario).resolve(), run_id, out, args, endpoint)
@@ -261,16 +281,21 @@ def _run_processes(scenario, args, out: Path, run_id: str, progress) -> tuple[di
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # Ctrl-C or SIGTERM: every child stops cleanly (flushes, exits 130)
         interrupted = True
-        for proc in procs.values():
-            if proc.poll() is None:
-                os.killpg(proc.pid, signal.SIGTERM)
+        if main:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)  # a 2nd Ctrl-C must not orphan children
+        _signal_all(procs, signal.SIGTERM)
+        deadline = time.monotonic() + CHILD_STOP_S
         for proc in procs.values():
             try:
-                proc.wait(timeout=5.0)
+                proc.wait(timeout=max(0.1, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
+                _signal_all({"": proc}, signal.SIGKILL)
+                proc.wait()
+    finally:
+        if main:
+            signal.signal(signal.SIGTERM, previous_term)
     errors = {}
     for node, proc in procs.items():
         code = proc.returncode

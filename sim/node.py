@@ -15,7 +15,16 @@ from pathlib import Path
 
 from comms import keys
 from comms.bus import Bus
-from comms.runtime import PartWriter, RateLimitedLog, accept_sample, flush_core, route
+from comms.runtime import (
+    EXIT_INTERRUPTED,
+    PartWriter,
+    RateLimitedLog,
+    accept_sample,
+    finish_node,
+    flush_core,
+    interrupted,
+    route,
+)
 from inspection.world import build_world
 from sim.core import SimCore
 
@@ -72,15 +81,13 @@ def run_sim(
             for node in core.missing():
                 core.node_lost(node, f"barrier timeout ({barrier_timeout_s:.0f} s)")
             last_progress = time.monotonic()
+        if interrupted() and not core.aborted:
+            core.aborted = interrupted()
         if core.aborted:
             print(f"[sim] run aborted: {core.aborted}", file=sys.stderr)
             route(core, bus, run_id, core.abort_messages())
-            code = 1
-    flush_core(core, writer, viz)
-    writer.summary({**core.summary(), "cpu_s": time.process_time()})
-    writer.close()
-    if viz is not None:
-        viz.close()
+            code = EXIT_INTERRUPTED if interrupted() else 1
+    finish_node(core, writer, viz)
     time.sleep(0.2)  # let the Stop reach everyone before the session closes
     return code
 
@@ -89,10 +96,14 @@ def _handshake(core: SimCore, bus: Bus, run_id: str, n_agents: int) -> int:
     """Wait for every node's token, then for subscribers on the sim's keys. 0 ok, 1 timeout."""
     waiting = set(expected_nodes(n_agents))
     deadline = time.monotonic() + STARTUP_TIMEOUT_S
-    while waiting and time.monotonic() < deadline:
+    while waiting and time.monotonic() < deadline and not interrupted():
         event = bus.get(timeout_s=0.5)
         if event is not None and event.kind == "alive":
             waiting.discard(keys.node_from_alive_key(event.key))
+    if interrupted():
+        core.aborted = interrupted()
+        route(core, bus, run_id, core.abort_messages())
+        return EXIT_INTERRUPTED
     if waiting:
         print(f"[sim] start-up timed out waiting for {sorted(waiting)}", file=sys.stderr)
         core.aborted = f"start-up timed out waiting for {sorted(waiting)}"

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import signal
 import subprocess
 import sys
 import time
@@ -56,21 +57,65 @@ def run_inprocess(scenario, out: Path) -> tuple[list[dict], dict]:
     return events, summary
 
 
+def run_processes(out) -> dict[int, list[str]]:
+    """Every running ``sim.cli`` process of the run writing to ``out``: pid -> argv (from /proc)."""
+    found = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/cmdline", "rb") as fh:
+                args = [c.decode(errors="replace") for c in fh.read().split(b"\0")]
+            with open(f"/proc/{entry}/stat") as fh:
+                if fh.read().rsplit(")", 1)[1].split()[0] == "Z":
+                    continue  # a zombie has exited (its parent has not reaped it yet)
+        except OSError:
+            continue
+        if str(out) in args and "sim.cli" in args:
+            found[int(entry)] = args
+    return found
+
+
 def wait_for_child(out, node: str, timeout: float) -> int:
     """PID of the run's child process for ``node`` (from /proc), once it runs."""
     deadline = time.monotonic() + timeout
     needle = ["agent", "--id", node.split("-")[1]] if node.startswith("agent-") else [node]
     while time.monotonic() < deadline:
-        for entry in os.listdir("/proc"):
-            if not entry.isdigit():
-                continue
-            try:
-                with open(f"/proc/{entry}/cmdline", "rb") as fh:
-                    cmd = fh.read().split(b"\0")
-            except OSError:
-                continue
-            args = [c.decode(errors="replace") for c in cmd]
-            if str(out) in args and all(n in args for n in needle) and "sim.cli" in args:
-                return int(entry)
+        for pid, args in run_processes(out).items():
+            if all(n in args for n in needle):
+                return pid
         time.sleep(0.1)
     raise AssertionError(f"no process for {node}")
+
+
+def start_run(out, *extra: str, realtime_factor: str = "40", **kw) -> subprocess.Popen:
+    """Start a paced ``fdir run`` of the short scenario (text pipes for stdout and stderr)."""
+    cmd = [sys.executable, "-m", "sim.cli", "run", str(SHORT), "--out", str(out), "--quiet"]
+    cmd += ["--realtime-factor", realtime_factor, *extra]
+    return subprocess.Popen(
+        cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw
+    )
+
+
+def wait_joined(out, node: str) -> int:
+    """PID of ``node`` once it joined the run (its part events file exists)."""
+    pid = wait_for_child(out, node, timeout=60)
+    part = out / "parts" / f"{node}.events.jsonl"  # written once the node joined the run
+    deadline = time.monotonic() + 90
+    while not part.exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return pid
+
+
+def run_and_kill(out, node: str, *extra: str) -> tuple[int, str]:
+    """Start a paced run of the short scenario, SIGKILL ``node`` once it joined, wait for the end."""
+    proc = start_run(out, *extra)
+    try:
+        pid = wait_joined(out, node)
+        time.sleep(2.0)  # inside the ~7.5 s of paced sim
+        os.kill(pid, signal.SIGKILL)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return proc.returncode, err

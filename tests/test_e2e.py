@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
 import sys
@@ -12,7 +11,7 @@ import time
 import pytest
 
 from sim.outputs import comparable
-from tests.e2e_util import ROOT, SHORT, fdir, read_run, variant, wait_for_child
+from tests.e2e_util import ROOT, SHORT, fdir, read_run, run_and_kill, variant
 
 pytestmark = pytest.mark.slow
 
@@ -191,46 +190,10 @@ def test_two_runs_at_once_through_one_router_do_not_interfere(tmp_path) -> None:
             router.kill()
 
 
-def _run_and_kill(out, node: str, *extra: str) -> tuple[int, str]:
-    """Start a paced run of the short scenario, SIGKILL ``node`` once it joined, wait for the end."""
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "sim.cli",
-            "run",
-            str(SHORT),
-            "--out",
-            str(out),
-            "--quiet",
-            "--realtime-factor",
-            "40",
-            *extra,
-        ],
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    try:
-        pid = wait_for_child(out, node, timeout=60)
-        part = out / "parts" / f"{node}.events.jsonl"  # written once the node joined the run
-        deadline = time.monotonic() + 90
-        while not part.exists() and time.monotonic() < deadline:
-            time.sleep(0.1)
-        time.sleep(2.0)  # inside the ~7.5 s of paced sim
-        os.kill(pid, signal.SIGKILL)
-        _, err = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    return proc.returncode, err
-
-
 def test_killed_agent_does_not_hang_the_run(tmp_path) -> None:
     """SIGKILL an agent mid-run: the run completes, the agent is reported lost, exit code 0."""
     out = tmp_path / "kill"
-    code, err = _run_and_kill(out, "agent-2", "--no-viz")
+    code, err = run_and_kill(out, "agent-2", "--no-viz")
     assert code == 0, err[-2000:]
     events, summary = read_run(out)
     agent2 = summary["agents"][2]
@@ -243,7 +206,7 @@ def test_killed_agent_does_not_hang_the_run(tmp_path) -> None:
 def test_killed_ground_ends_the_run_with_an_error_and_partial_outputs(tmp_path) -> None:
     """SIGKILL the ground mid-run: the sim aborts, exit code 1, summary and events still written."""
     out = tmp_path / "kill_ground"
-    code, err = _run_and_kill(out, "ground")
+    code, err = run_and_kill(out, "ground")
     assert code == 1, err[-2000:]
     events, summary = read_run(out)
     assert not summary["complete"] and "ground lost" in (summary["aborted"] or "")
