@@ -80,6 +80,14 @@ def builtin_mesh(name: str) -> trimesh.Trimesh:
     )
 
 
+def _mesh_error(path: Path, problem: str) -> TargetError:
+    """One line naming the key, the value, the problem and what is allowed."""
+    return TargetError(
+        f'target.mesh = "{path}": {problem}; must be a triangle mesh file trimesh reads '
+        f"(STL, OBJ, PLY, GLB) or builtin:satellite"
+    )
+
+
 def load_mesh(spec: str | Path) -> trimesh.Trimesh:
     """Load a target mesh from ``builtin:<name>`` or any file trimesh reads (STL, OBJ, PLY, GLB).
 
@@ -93,15 +101,15 @@ def load_mesh(spec: str | Path) -> trimesh.Trimesh:
         return builtin_mesh(text[len(BUILTIN_PREFIX) :])
     path = Path(text)
     if not path.is_file():
-        raise TargetError(f"target mesh {path}: no such file")
+        raise _mesh_error(path, "no such file")
     try:
         loaded = trimesh.load(path, force="mesh")
     except Exception as exc:  # trimesh raises many types for bad files
-        raise TargetError(f"target mesh {path}: unreadable ({type(exc).__name__}: {exc})") from exc
+        raise _mesh_error(path, f"unreadable ({type(exc).__name__}: {exc})") from exc
     if not isinstance(loaded, trimesh.Trimesh):
-        raise TargetError(f"target mesh {path}: not a triangle mesh ({type(loaded).__name__})")
+        raise _mesh_error(path, f"not a triangle mesh ({type(loaded).__name__})")
     if len(loaded.faces) == 0 or float(loaded.area) <= 0.0:
-        raise TargetError(f"target mesh {path}: empty (no faces with area)")
+        raise _mesh_error(path, "empty (no faces with area)")
     return loaded
 
 

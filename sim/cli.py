@@ -188,15 +188,20 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _load(args):
-    """Load the scenario for a node process; exit 2 with one line on bad input."""
+    """Load the scenario (and its mesh) for a node process, check ``--out`` is writable; exit 2
+    with one line on bad input, before joining the network."""
     from inspection.scenario import ScenarioError, load_scenario
-    from inspection.target import TargetError
+    from inspection.target import TargetError, load_mesh
+    from sim.launcher import _check_out_dir
 
     try:
-        return load_scenario(args.scenario, seed=args.seed)
+        scenario = load_scenario(args.scenario, seed=args.seed)
+        load_mesh(scenario.target.mesh)
     except (ScenarioError, TargetError, OSError) as exc:
         print(f"fdir: {exc}", file=sys.stderr)
         raise SystemExit(EXIT_BAD_INPUT) from None
+    _check_out_dir(Path(args.out))
+    return scenario
 
 
 def _bus(args):

@@ -229,6 +229,12 @@ BAD_CASES: list[tuple[str, Any, str | None]] = [
     ("seed", True, None),
     ("orbit", 5, None),
     ("orbit", DELETE, None),
+    ("target", 5, None),
+    ("sensor", "x", None),
+    ("time", True, None),
+    ("comms", 1.0, None),
+    ("fdir", "on", None),
+    ("agents", [1], None),
     ("orbit.altitude_km", "500", None),
     ("orbit.altitude_km", True, None),
     ("orbit.altitude_km", NAN, None),
@@ -282,6 +288,10 @@ BAD_CASES: list[tuple[str, Any, str | None]] = [
     ("agents.pro", {"rho_x_m": 1.0}, None),
     ("agents.pro[2].alpha_deg", NAN, None),
     ("agents.pro[2].beta_deg", DELETE, None),
+    ("agents.pro[2].beta_deg", "90", None),
+    ("agents.pro[1].rho_x_m", "x", None),
+    ("agents.pro[1].rho_y_m", INF, None),
+    ("agents.pro[1].rho_z_m", "20", None),
     ("agents.pro[0].rho_w_m", 1.0, None),  # unknown key
     ("extra_section", {}, None),  # unknown top-level key
     ("faults[0].agent", 7, None),
@@ -491,3 +501,97 @@ def test_fov_bound_property(fov_deg: float) -> None:
             parse(data)
         assert info.value.key == "sensor.fov_half_angle_deg"
         assert "\n" not in str(info.value)
+
+
+def _schema_keys() -> set[str]:
+    """Every key the scenario schema accepts, dotted (``agents.pro.rho_x_m``, ``faults.agent``)."""
+    import inspection.scenario as sc
+
+    sections = {
+        "orbit": sc._ORBIT_KEYS,
+        "target": sc._TARGET_KEYS,
+        "sensor": sc._SENSOR_KEYS,
+        "time": sc._TIME_KEYS,
+        "comms": sc._COMMS_KEYS,
+        "fdir": sc._FDIR_KEYS,
+        "agents": sc._AGENTS_KEYS,
+        "agents.pro": sc._PRO_KEYS,
+        "faults": sc._FAULT_KEYS,
+    }
+    out = set(sc._TOP_KEYS)
+    for section, names in sections.items():
+        out |= {f"{section}.{name}" for name in names}
+    return out
+
+
+def test_every_schema_key_has_a_wrong_value_case() -> None:
+    """The table above covers every key of the schema with at least one wrong value."""
+    covered = {re.sub(r"\[\d+\]", "", p) for p, v, _ in BAD_CASES if v is not DELETE}
+    assert _schema_keys() <= covered, sorted(_schema_keys() - covered)
+
+
+@pytest.mark.parametrize(
+    ("path", "value", "key"),
+    [c for c in BAD_CASES if c[1] is not DELETE],
+    ids=[f"{p}={v!r}" for p, v, _ in BAD_CASES if v is not DELETE],
+)
+def test_bad_value_message_names_value_and_what_is_allowed(path: str, value: Any, key) -> None:
+    msg = str(pytest.raises(ScenarioError, parse, mutate(with_fault(), path, value)).value)
+    allowed = ("must ", "allowed", "give either", "or use builtin:")
+    assert any(word in msg for word in allowed), msg
+    if "unknown key" not in msg and key is None:  # the value as the file spells it
+        shown = msg.split(" = ", 1)[1].split(": ", 1)[0]
+        assert shown in (json.dumps(value), str(value), repr(value)) or shown.startswith(
+            ("{", "[")
+        ), msg
+
+
+BAD_FILES = [
+    ("mesh missing", {"mesh": "nothere.stl"}, None, 'target.mesh = "nothere.stl"'),
+    ("mesh garbage", {"mesh": "garbage.stl"}, "not a mesh\n", "garbage.stl"),
+    ("mesh empty", {"mesh": "empty.stl"}, "", "empty.stl"),
+    ("mesh is a directory", {"mesh": "dir.stl"}, "DIR", "dir.stl"),
+    ("out under a file", {}, None, "--out"),
+    ("out on /proc", {}, None, "--out /proc"),
+]
+
+
+@pytest.mark.parametrize("command", ["run", "agent"])
+@pytest.mark.parametrize(
+    ("case", "target", "content", "needle"), BAD_FILES, ids=[c[0] for c in BAD_FILES]
+)
+def test_bad_files_exit_2_before_any_process(
+    tmp_path: Path, monkeypatch, capsys, command: str, case: str, target, content, needle: str
+) -> None:
+    """Missing / unreadable mesh, unwritable output directory: one line, exit 2, nothing started."""
+    import subprocess
+
+    from sim import cli
+
+    text = (SCENARIOS / "short.toml").read_text()
+    for key, value in target.items():
+        text = re.sub(rf"(?m)^{key}\s*=.*$", f"{key} = {json.dumps(value)}", text)
+        if content == "DIR":
+            (tmp_path / value).mkdir()
+        elif content is not None:
+            (tmp_path / value).write_text(content)
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(text)
+    (tmp_path / "afile").write_text("x")
+    out = {"out under a file": tmp_path / "afile" / "run", "out on /proc": Path("/proc/fdir-run")}
+    out_dir = out.get(case, tmp_path / "run")
+
+    def no_process(*args, **kw):
+        raise AssertionError("a process was started")
+
+    monkeypatch.setattr(subprocess, "Popen", no_process)
+    argv = ["run", str(scenario)] if command == "run" else ["agent", "--id", "0"]
+    argv += ["--scenario", str(scenario)] if command == "agent" else []
+    argv += ["--out", str(out_dir)]
+    argv += ["--run-id", "r", "--connect", "tcp/127.0.0.1:1"] if command == "agent" else []
+    with pytest.raises(SystemExit) as exit_info:
+        raise SystemExit(cli.main(argv))
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0] and err[0].startswith("fdir: "), err
+    assert not (out_dir / "parts").exists()
