@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import resource
 import signal
 import sys
 import tempfile
@@ -46,6 +47,7 @@ def write_json_atomic(path: Path, obj: Any) -> None:
 
 
 EXIT_INTERRUPTED = 130
+SIM_GONE_GRACE_S = 2.0
 _signal_received: list[int] = []
 
 
@@ -164,15 +166,26 @@ def node_loop(
 ) -> int:
     """Run a non-sim node until the sim's ``Stop`` (exit code 0) or an idle timeout (exit 3).
 
-    ``idle_timeout_s`` bounds how long the node waits with nothing arriving (the sim died).
+    ``idle_timeout_s`` bounds how long the node waits with nothing arriving. If the sim's
+    liveliness token vanishes (the sim died, or this node lost the network) and no ``Stop`` follows
+    within ``SIM_GONE_GRACE_S``, the node stops with exit code 1.
     """
     log = RateLimitedLog(writer.node)
     last = time.monotonic()
+    sim_gone: float | None = None
     code = 0
     while not core.stopped:
         if interrupted():
             print(f"[{writer.node}] {interrupted()}: stopping", file=sys.stderr)
             code = EXIT_INTERRUPTED
+            break
+        if sim_gone is not None and time.monotonic() - sim_gone > SIM_GONE_GRACE_S:
+            print(
+                f"[{writer.node}] the sim's liveliness token vanished and no stop came "
+                f"within {SIM_GONE_GRACE_S:.0f} s (the sim died or the network is gone): stopping",
+                file=sys.stderr,
+            )
+            code = 1
             break
         event = bus.get(timeout_s=1.0)
         if event is None:
@@ -187,6 +200,8 @@ def node_loop(
             continue
         last = time.monotonic()
         if event.kind != "sample":
+            if keys.node_from_alive_key(event.key) == keys.SIM:
+                sim_gone = time.monotonic() if event.kind == "gone" else None
             continue
         accept_sample(core, event.key, event.payload, log)
         while core.ready() and not core.stopped:
@@ -196,10 +211,22 @@ def node_loop(
     return code
 
 
-def finish_node(core, writer: PartWriter, viz) -> None:
-    """Flush the core, write its part summary (marked if interrupted), close the outputs."""
+def finish_node(core, writer: PartWriter, viz, extra: dict | None = None) -> None:
+    """Flush the core, write its part summary (marked if interrupted), close the outputs.
+
+    The summary adds the process's CPU seconds and peak RSS (and ``extra``, e.g. the sim's loop
+    wall time) to the core's own summary.
+    """
     flush_core(core, writer, viz)
-    writer.summary({**core.summary(), "cpu_s": time.process_time(), "interrupted": interrupted()})
+    writer.summary(
+        {
+            **core.summary(),
+            **(extra or {}),
+            "cpu_s": time.process_time(),
+            "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+            "interrupted": interrupted(),
+        }
+    )
     writer.close()
     if viz is not None:
         viz.close()

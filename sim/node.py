@@ -55,6 +55,7 @@ def run_sim(
     for topic in core.subscriptions():
         bus.subscribe(keys.topic_key(run_id, topic))
     bus.watch_liveliness(keys.alive_all(run_id))
+    bus.declare_token(keys.alive(run_id, keys.SIM))  # the nodes stop when it vanishes
     code = _handshake(core, bus, run_id, scenario.agents.count)
     wall0 = time.monotonic()
     last_progress = time.monotonic()
@@ -76,7 +77,7 @@ def run_sim(
             if event.kind == "sample":
                 accept_sample(core, event.key, event.payload, log)
             elif event.kind == "gone":
-                core.node_lost(keys.node_from_alive_key(event.key), "process exited")
+                core.node_lost(keys.node_from_alive_key(event.key), _gone_reason(bus))
         elif time.monotonic() - last_progress > barrier_timeout_s:
             for node in core.missing():
                 core.node_lost(node, f"barrier timeout ({barrier_timeout_s:.0f} s)")
@@ -87,9 +88,16 @@ def run_sim(
             print(f"[sim] run aborted: {core.aborted}", file=sys.stderr)
             route(core, bus, run_id, core.abort_messages())
             code = EXIT_INTERRUPTED if interrupted() else 1
-    finish_node(core, writer, viz)
+    finish_node(core, writer, viz, extra={"loop_wall_s": time.monotonic() - wall0})
     time.sleep(0.2)  # let the Stop reach everyone before the session closes
     return code
+
+
+def _gone_reason(bus: Bus) -> str:
+    """Why a token vanished: its process exited, or this process lost its own link (router down)."""
+    if bus.peers():
+        return "process exited"
+    return "connection to the Zenoh network lost (is the router down?)"
 
 
 def _handshake(core: SimCore, bus: Bus, run_id: str, n_agents: int) -> int:

@@ -1,8 +1,8 @@
 """Merge the part files every node wrote into a run's ``events.jsonl`` and ``summary.json``.
 
 Events are merged by ``(t_ns, node rank, order within the node)`` with node rank sim, comms,
-agents by id, ground -- deterministic whatever the process scheduling. Wall-clock values appear
-only in ``summary.json`` fields named ``wall_*``.
+agents by id, ground -- deterministic whatever the process scheduling. Machine-dependent values
+(wall clock, CPU time, peak memory) appear only in ``summary.json`` fields named ``wall_*``.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from comms import keys
 from comms.runtime import json_safe, write_json_atomic
 from inspection.scenario import scenario_to_dict
 
-WALL_FIELDS = ("wall_time_s", "wall_process_cpu_s")
+WALL_FIELDS = ("wall_time_s", "wall_loop_s", "wall_process_cpu_s", "wall_process_max_rss_mb")
 
 
 def node_order(n_agents: int) -> list[str]:
@@ -97,6 +97,7 @@ def build_summary(
         "sim_time_s": sim.get("sim_time_s", 0.0),
         "ticks": sim.get("ticks", 0),
         "wall_time_s": wall_time_s,
+        "wall_loop_s": sim.get("loop_wall_s"),  # the sim's stepping loop (processes mode only)
         "complete": bool(sim) and not sim.get("aborted") and not interrupted,
         "interrupted": interrupted,
         "aborted": sim.get("aborted"),
@@ -130,6 +131,11 @@ def build_summary(
             node: part["cpu_s"]
             for node in node_order(n)
             if (part := _part(out_dir, node)) is not None and "cpu_s" in part
+        },
+        "wall_process_max_rss_mb": {
+            node: part["max_rss_mb"]
+            for node in node_order(n)
+            if (part := _part(out_dir, node)) is not None and "max_rss_mb" in part
         },
     }
     write_json_atomic(out_dir / "summary.json", summary)
