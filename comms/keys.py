@@ -12,7 +12,7 @@ fdir/<run>/agent/<i>/tx         agent i      comms                        tx_bun
 fdir/<run>/ground/tx            ground       comms, sim (barrier)         tx_bundle
 fdir/<run>/rx/<node>            comms        the node (agent i, ground)   rx_bundle
 fdir/<run>/control              sim          every node                   stop
-fdir/<run>/alive/<node>         every node   sim (liveliness tokens)      -
+fdir/<run>/alive/<node>         every node   sim; nodes watch the sim's     -
 ==============================  ===========  ===========================  ======================
 
 Agents publish only on their own ``agent/<i>/...`` keys; only the comms proxy publishes ``rx/...``:

@@ -14,6 +14,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 import uuid
@@ -32,9 +33,8 @@ def _check_out_dir(out: Path) -> None:
     """Fail before any process starts if ``out`` cannot be written."""
     try:
         out.mkdir(parents=True, exist_ok=True)
-        probe = out / ".fdir-write-test"
-        probe.write_text("ok")
-        probe.unlink()
+        with tempfile.TemporaryFile(dir=out, prefix=".fdir-write-test."):
+            pass  # a unique probe: several node processes may check one directory at once
     except OSError as exc:
         print(f"fdir: --out {out}: cannot write there ({exc.strerror or exc})", file=sys.stderr)
         raise SystemExit(EXIT_BAD_INPUT) from None
@@ -190,10 +190,17 @@ def launch(args) -> int:
 
 def _start_live_viewer(args):
     """Resolve ``--viewer`` / ``--serve-web`` into ``args.live_url``; start the web server."""
+    from sim.viewer import ViewerError, check_viewer, start_web_server
+
     args.live_url = None if args.no_viz else getattr(args, "viewer", None)
+    if args.live_url:
+        try:
+            check_viewer(args.live_url)
+        except ViewerError as exc:
+            print(f"fdir: {exc}", file=sys.stderr)
+            raise SystemExit(EXIT_BAD_INPUT) from None
     if args.no_viz or not getattr(args, "serve_web", False):
         return None
-    from sim.viewer import ViewerError, start_web_server
 
     try:
         web = start_web_server(args.grpc_port, args.web_port)

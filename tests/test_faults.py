@@ -3,6 +3,7 @@ its partial outputs are valid. SIGKILL of an agent and of the ground are in ``te
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -15,6 +16,25 @@ import pytest
 from tests.e2e_util import ROOT, read_run, run_and_kill, run_processes, start_run, wait_joined
 
 pytestmark = pytest.mark.slow
+
+
+@contextlib.contextmanager
+def running(out: Path, *extra: str, **kw):
+    """A paced ``fdir run`` of the short scenario, killed on the way out if still running."""
+    proc = start_run(out, *extra, **kw)
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def finish(proc: subprocess.Popen, timeout: float = 120) -> tuple[str, float]:
+    """Wait for the launcher: (its stderr, seconds it took)."""
+    t0 = time.monotonic()
+    _, err = proc.communicate(timeout=timeout)
+    return err, time.monotonic() - t0
 
 
 def rrd_verify(path: Path) -> subprocess.CompletedProcess:
@@ -51,20 +71,13 @@ def test_killed_comms_proxy_aborts_the_run_with_valid_partial_outputs(tmp_path) 
 def test_ctrl_c_stops_every_child_flushes_and_leaves_no_orphan(tmp_path) -> None:
     """SIGINT to the ``fdir run`` process group (what Ctrl-C does) mid-run."""
     out = tmp_path / "ctrl_c"
-    proc = start_run(out, realtime_factor="20", start_new_session=True)
-    try:
+    with running(out, realtime_factor="20", start_new_session=True) as proc:
         wait_joined(out, "agent-4")
         time.sleep(2.0)
         children = set(run_processes(out)) - {proc.pid}
         assert len(children) == 8  # sim, comms, ground, 5 agents
-        t0 = time.monotonic()
         os.killpg(proc.pid, signal.SIGINT)
-        _, err = proc.communicate(timeout=60)
-        stopped_s = time.monotonic() - t0
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        err, stopped_s = finish(proc, timeout=60)
     assert proc.returncode == 130, err[-2000:]
     assert not run_processes(out), "orphans left"
     assert stopped_s < 30, stopped_s  # measured 1-3 s; generous for a loaded machine
@@ -81,18 +94,13 @@ def test_ctrl_c_stops_every_child_flushes_and_leaves_no_orphan(tmp_path) -> None
 def test_stopped_agent_is_dropped_and_the_run_completes(tmp_path) -> None:
     """SIGSTOP an agent for longer than the barrier timeout, then SIGCONT."""
     out = tmp_path / "stop"
-    proc = start_run(out, "--no-viz", "--barrier-timeout", "2")
-    try:
+    with running(out, "--no-viz", "--barrier-timeout", "2") as proc:
         pid = wait_joined(out, "agent-2")
         time.sleep(1.0)
         os.kill(pid, signal.SIGSTOP)
         time.sleep(5.0)  # > barrier timeout (2 s) and > the Zenoh lease (3 s)
         os.kill(pid, signal.SIGCONT)
-        _, err = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+        err, _ = finish(proc)
     events, summary = read_run(out)
     assert proc.returncode == 0, err[-2000:]
     assert summary["complete"] and summary["ticks"] == 300
@@ -103,3 +111,25 @@ def test_stopped_agent_is_dropped_and_the_run_completes(tmp_path) -> None:
     assert lost[0]["reason"] in ("barrier timeout (2 s)", "process exited"), lost
     assert [a["status"] for i, a in enumerate(summary["agents"]) if i != 2] == ["nominal"] * 4
     assert not run_processes(out)
+
+
+def test_killed_sim_stops_every_node_quickly(tmp_path) -> None:
+    """SIGKILL the sim mid-run: every node sees its liveliness token vanish and stops (exit 1)."""
+    out = tmp_path / "kill_sim"
+    with running(out, "--no-viz") as proc:
+        sim = wait_joined(out, "sim")
+        wait_joined(out, "ground")  # the ground has passed its handshake: the run is under way
+        time.sleep(2.0)
+        os.kill(sim, signal.SIGKILL)
+        err, stopped_s = finish(proc)
+    assert proc.returncode == 1, err[-2000:]
+    assert stopped_s < 14, stopped_s  # < the launcher's 15 s grace: the nodes stopped themselves
+    assert not run_processes(out)
+    _, summary = read_run(out)
+    assert not summary["complete"] and "sim" in summary["process_errors"]
+    launcher = json.loads((out / "parts" / "launcher.json").read_text())
+    assert {n: c for n, c in launcher["exit_codes"].items() if n != "sim"} == {
+        n: 1 for n in launcher["exit_codes"] if n != "sim"
+    }
+    log = (out / "parts" / "logs" / "ground.log").read_text()
+    assert "the sim's liveliness token vanished" in log

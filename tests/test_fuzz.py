@@ -159,7 +159,7 @@ def expected_reason(key: str, payload: bytes) -> str:
     return "stale"  # the only valid messages sent are replays of old ticks
 
 
-def fuzz(endpoint: str, subs: dict[str, list[str]], n_nodes: int) -> list[tuple[str, bytes]]:
+def fuzz(endpoint: str, subs: dict[str, list[str]], nodes: set[str]) -> list[tuple[str, bytes]]:
     """Join the run, wait for every node, then attack every key. Returns what was sent."""
     rng = random.Random(6)
     sent: list[tuple[str, bytes]] = []
@@ -167,11 +167,11 @@ def fuzz(endpoint: str, subs: dict[str, list[str]], n_nodes: int) -> list[tuple[
         bus.watch_liveliness(keys.alive_all(RUN_ID))
         alive: set[str] = set()
         deadline = time.monotonic() + 90
-        while len(alive) < n_nodes and time.monotonic() < deadline:
+        while not nodes <= alive and time.monotonic() < deadline:
             ev = bus.get(1.0)
             if ev is not None and ev.kind == "alive":
                 alive.add(keys.node_from_alive_key(ev.key))
-        assert len(alive) == n_nodes, f"only {sorted(alive)} joined"
+        assert nodes <= alive, f"only {sorted(alive)} joined"
         for name in STRAY_TOKENS:
             bus.declare_token(keys.alive(RUN_ID, name))
         bus.subscribe(f"fdir/{RUN_ID}/**")
@@ -223,7 +223,7 @@ def fuzzed(tmp_path_factory):
         sim = wait_for_child(out, "sim", timeout=60)
         args = Path(f"/proc/{sim}/cmdline").read_bytes().decode().split("\0")
         endpoint = args[args.index("--listen") + 1]
-        sent = fuzz(endpoint, subs, len(expected_nodes(scenario.agents.count)))
+        sent = fuzz(endpoint, subs, set(expected_nodes(scenario.agents.count)))
         _, err = proc.communicate(timeout=180)
     finally:
         if proc.poll() is None:

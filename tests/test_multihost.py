@@ -1,0 +1,186 @@
+"""Multi-host over network namespaces: a router in one, sim + comms + ground in another, each agent in
+its own; every address is namespace-local (a private /24 on veth pairs that exist only inside the
+test's namespaces, no default route, nothing in the host's namespace). Skipped with the reason when
+namespaces cannot be made (not root, no ``ip``, no permission)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from inspection.scenario import load_scenario
+from sim.outputs import build_summary, comparable, merge_events
+from tests.e2e_util import ROOT, SHORT, run_inprocess
+
+pytestmark = pytest.mark.slow
+
+NET = "10.213.77"  # namespace-local only: the veths live inside the test's namespaces
+PORT = 7447
+N_AGENTS = 5
+
+
+def _ip(*args: str) -> None:
+    subprocess.run(["ip", *args], check=True, capture_output=True, text=True, timeout=30)
+
+
+@pytest.fixture(scope="module")
+def netns():
+    """{role: namespace}: ``router`` (bridge at NET.1), ``ground`` (NET.2), ``agent-i`` (NET.10+i)."""
+    if os.geteuid() != 0 or shutil.which("ip") is None:
+        pytest.skip("network namespaces need root and iproute2 ('ip')")
+    tag = f"fd{os.getpid() % 100000}"
+    names = {"router": f"{tag}r", "ground": f"{tag}g"}
+    names |= {f"agent-{i}": f"{tag}a{i}" for i in range(N_AGENTS)}
+    addrs = {"router": f"{NET}.1", "ground": f"{NET}.2"}
+    addrs |= {f"agent-{i}": f"{NET}.{10 + i}" for i in range(N_AGENTS)}
+    created: list[str] = []
+    try:
+        for ns in names.values():
+            _ip("netns", "add", ns)
+            created.append(ns)
+            _ip("-n", ns, "link", "set", "lo", "up")
+        r = names["router"]
+        _ip("-n", r, "link", "add", "br0", "type", "bridge")
+        _ip("-n", r, "addr", "add", f"{addrs['router']}/24", "dev", "br0")
+        _ip("-n", r, "link", "set", "br0", "up")
+        for k, role in enumerate(n for n in names if n != "router"):
+            ns, veth = names[role], f"v{k}"
+            _ip("-n", r, "link", "add", veth, "type", "veth", "peer", "name", "eth0", "netns", ns)
+            _ip("-n", r, "link", "set", veth, "master", "br0")
+            _ip("-n", r, "link", "set", veth, "up")
+            _ip("-n", ns, "addr", "add", f"{addrs[role]}/24", "dev", "eth0")
+            _ip("-n", ns, "link", "set", "eth0", "up")
+    except (subprocess.CalledProcessError, subprocess.TimeoutExpired) as exc:
+        for ns in created:
+            subprocess.run(["ip", "netns", "del", ns], capture_output=True, check=False)
+        pytest.skip(f"cannot build network namespaces: {getattr(exc, 'stderr', exc)}".strip())
+    try:
+        yield names, addrs
+    finally:
+        for ns in created:  # deleting a namespace deletes its veth ends too
+            subprocess.run(["ip", "netns", "del", ns], capture_output=True, check=False)
+
+
+def _in_ns(ns: str, *args: str, log: Path) -> subprocess.Popen:
+    """``python -m sim.cli ARGS`` inside namespace ``ns`` (``ip netns exec`` execs: same pid)."""
+    fh = open(log, "w")  # noqa: SIM115 - closed with the process by the test's cleanup
+    cmd = ["ip", "netns", "exec", ns, sys.executable, "-m", "sim.cli", *args]
+    return subprocess.Popen(cmd, cwd=ROOT, stdout=fh, stderr=subprocess.STDOUT, text=True)
+
+
+def _start_router(names, addrs, log: Path) -> subprocess.Popen:
+    endpoint = f"tcp/{addrs['router']}:{PORT}"
+    router = _in_ns(names["router"], "router", "--listen", endpoint, log=log)
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:  # a client fails at once if its router is not listening
+        ss = subprocess.run(
+            ["ip", "netns", "exec", names["router"], "ss", "-ltnH"],
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+        if f"{addrs['router']}:{PORT}" in ss.stdout:
+            return router
+        time.sleep(0.1)
+    raise AssertionError(f"router not listening: {log.read_text()[-1000:]}")
+
+
+def _start_nodes(names, addrs, out: Path, run_id: str, *extra: str) -> dict[str, subprocess.Popen]:
+    """Start sim, comms and ground in the ground namespace and each agent in its own, as clients."""
+    endpoint = f"tcp/{addrs['router']}:{PORT}"
+    common = ["--scenario", str(SHORT), "--run-id", run_id, "--out", str(out), "--no-viz"]
+    common += ["--client", "--connect", endpoint]
+    logs = out / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    procs = {}
+    for node in ("comms", "ground"):
+        procs[node] = _in_ns(names["ground"], node, *common, log=logs / f"{node}.log")
+    for i in range(N_AGENTS):
+        node = f"agent-{i}"
+        procs[node] = _in_ns(
+            names[node], "agent", "--id", str(i), *common, log=logs / f"{node}.log"
+        )
+    procs["sim"] = _in_ns(names["ground"], "sim", *common, *extra, log=logs / "sim.log")
+    return procs
+
+
+def _stop_all(procs: dict[str, subprocess.Popen]) -> None:
+    for proc in procs.values():
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+    for proc in procs.values():
+        try:
+            proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def _results(out: Path, run_id: str) -> tuple[list[dict], dict]:
+    scenario = load_scenario(SHORT)
+    events = merge_events(out, scenario.agents.count)
+    return events, build_summary(out, scenario, run_id, wall_time_s=0.0, mode="processes")
+
+
+def test_multi_host_run_equals_the_single_host_run(netns, tmp_path) -> None:
+    names, addrs = netns
+    out = tmp_path / "mh"
+    out.mkdir()
+    router = _start_router(names, addrs, tmp_path / "router.log")
+    procs = _start_nodes(names, addrs, out, "mh")
+    try:
+        procs["sim"].wait(timeout=180)
+        for proc in procs.values():
+            proc.wait(timeout=30)
+    finally:
+        _stop_all({**procs, "router": router})
+    logs = {n: (out / "logs" / f"{n}.log").read_text()[-1500:] for n in procs}
+    assert {n: p.returncode for n, p in procs.items()} == dict.fromkeys(procs, 0), logs
+    events, summary = _results(out, "mh")
+    clean_events, clean_summary = run_inprocess(load_scenario(SHORT), tmp_path / "single")
+    assert summary["complete"] and summary["ticks"] == 300
+    assert events == clean_events
+    assert comparable(summary) == comparable(clean_summary)
+
+
+def test_router_restart_mid_run_aborts_with_a_clear_message(netns, tmp_path) -> None:
+    """SIGKILL the router mid-run and start a new one: the sim sees every node vanish with its
+    own link to the network and aborts the run saying so (in-flight lockstep messages are lost
+    with the router, so the run cannot resume); every process exits, none hangs."""
+    names, addrs = netns
+    out = tmp_path / "restart"
+    out.mkdir()
+    router = _start_router(names, addrs, tmp_path / "router1.log")
+    procs = _start_nodes(names, addrs, out, "rr", "--realtime-factor", "30")
+    try:
+        part = out / "parts" / "sim.events.jsonl"
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline and not (out / "parts" / "ground.events.jsonl").exists():
+            time.sleep(0.1)
+        time.sleep(2.0)
+        router.kill()
+        router.wait()
+        router = _start_router(names, addrs, tmp_path / "router2.log")
+        code = procs["sim"].wait(timeout=120)
+        assert part.exists()
+        for proc in procs.values():  # the others stop by themselves once the sim's token is gone
+            proc.wait(timeout=60)
+    finally:
+        _stop_all({**procs, "router": router})
+    sim_log = (out / "logs" / "sim.log").read_text()
+    assert code == 1, sim_log[-2000:]
+    for node, proc in procs.items():
+        log = (out / "logs" / f"{node}.log").read_text()
+        assert proc.returncode == 1, (node, log[-1000:])
+        assert node == "sim" or "the sim's liveliness token vanished" in log, (node, log[-1000:])
+    assert "connection to the Zenoh network lost" in sim_log, sim_log[-2000:]
+    _, summary = _results(out, "rr")
+    assert not summary["complete"] and 0 < summary["ticks"] < 300
+    assert "connection to the Zenoh network lost" in summary["aborted"]
