@@ -18,6 +18,7 @@ Entity layout (the blueprint in ``sim.viz.build_blueprint`` shows it):
 
 from __future__ import annotations
 
+import contextlib
 from collections import defaultdict
 from pathlib import Path
 
@@ -27,6 +28,7 @@ import rerun as rr
 APP_ID = "swarm-fdir"
 TIMELINE = "sim_time"
 FLUSH_EVERY = 2000
+CLOSE_TIMEOUT_S = 10.0
 DEFAULT_VIEWER_URL = "rerun+http://127.0.0.1:9876/proxy"
 WARN_EVENTS = (
     "fault_injected",
@@ -148,9 +150,10 @@ class Recorder:
         """Handle a core's telemetry records (overridden per node)."""
 
     def close(self) -> None:
-        """Flush buffered series and close the file."""
+        """Flush buffered series and close the file (a live viewer gets at most 10 s)."""
         self.flush_series()
-        self.stream.flush()
+        with contextlib.suppress(Exception):  # a live viewer that went away must not lose the file
+            self.stream.flush(timeout_sec=CLOSE_TIMEOUT_S)
         self.stream.disconnect()
 
 

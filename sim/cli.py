@@ -222,6 +222,14 @@ def _node_main(args) -> int:
 
     install_interrupt_handlers()  # SIGINT/SIGTERM: stop cleanly, flush outputs, exit 130
     scenario = _load(args)
+    if args.viewer and not args.no_viz:
+        from sim.viewer import ViewerError, check_viewer
+
+        try:
+            check_viewer(args.viewer)
+        except ViewerError as exc:
+            print(f"fdir: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
     out = Path(args.out)
     rid = args.recording_id or args.run_id
     if args.command == "sim":

@@ -140,6 +140,7 @@ def launch(args) -> int:
     except (ScenarioError, TargetError, OSError) as exc:
         print(f"fdir: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    _check_live_viewer(args)
     out = Path(args.out)
     _check_out_dir(out)
     _clean(out)
@@ -188,9 +189,9 @@ def launch(args) -> int:
     return EXIT_OK if summary["complete"] and "sim" not in errors else EXIT_FAILED
 
 
-def _start_live_viewer(args):
-    """Resolve ``--viewer`` / ``--serve-web`` into ``args.live_url``; start the web server."""
-    from sim.viewer import ViewerError, check_viewer, start_web_server
+def _check_live_viewer(args) -> None:
+    """Set ``args.live_url`` from ``--viewer`` and check a viewer listens there (exit 2 if not)."""
+    from sim.viewer import ViewerError, check_viewer
 
     args.live_url = None if args.no_viz else getattr(args, "viewer", None)
     if args.live_url:
@@ -199,6 +200,12 @@ def _start_live_viewer(args):
         except ViewerError as exc:
             print(f"fdir: {exc}", file=sys.stderr)
             raise SystemExit(EXIT_BAD_INPUT) from None
+
+
+def _start_live_viewer(args):
+    """With ``--serve-web``: start the web server and stream to it (``args.live_url``)."""
+    from sim.viewer import ViewerError, start_web_server
+
     if args.no_viz or not getattr(args, "serve_web", False):
         return None
 

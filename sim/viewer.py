@@ -48,6 +48,27 @@ def web_url(web_port: int, grpc_port: int) -> str:
     return f"http://127.0.0.1:{web_port}/?url={urllib.parse.quote(grpc_url(grpc_port), safe='')}"
 
 
+def check_viewer(url: str, timeout_s: float = 2.0) -> None:
+    """Raise ViewerError unless something listens at the gRPC ``url`` (``rerun+http://H:P/...``).
+
+    Checked before a run starts: Rerun's gRPC sink does not fail when nobody listens, it slows
+    every log call down and blocks at the end.
+    """
+    parsed = urllib.parse.urlparse(url)
+    if not parsed.scheme.startswith("rerun") or parsed.hostname is None or parsed.port is None:
+        raise ViewerError(
+            f"--viewer {url}: not a Rerun gRPC URL (e.g. rerun+http://127.0.0.1:9876/proxy)"
+        )
+    try:
+        with socket.create_connection((parsed.hostname, parsed.port), timeout=timeout_s):
+            pass
+    except OSError:
+        raise ViewerError(
+            f"--viewer {url}: no viewer listens at {parsed.hostname}:{parsed.port} (start one "
+            "with `rerun`, or use --serve-web, or drop --viewer)"
+        ) from None
+
+
 def _wait_port(port: int, proc: subprocess.Popen, timeout_s: float) -> None:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:

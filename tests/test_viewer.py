@@ -93,3 +93,50 @@ def test_view_refuses_a_directory_without_recording(tmp_path) -> None:
         recording_of(tmp_path)
     proc = fdir("view", str(tmp_path))
     assert proc.returncode == 2 and "no recording here" in proc.stderr
+
+
+def test_viewer_url_with_nobody_listening_fails_before_anything_starts(tmp_path) -> None:
+    port = free_tcp_port()  # free: nothing listens there
+    out = tmp_path / "run"
+    proc = fdir(
+        "run",
+        str(SHORT),
+        "--out",
+        str(out),
+        "--in-process",
+        "--viewer",
+        f"rerun+http://127.0.0.1:{port}/proxy",
+    )
+    assert proc.returncode == 2
+    assert f"no viewer listens at 127.0.0.1:{port}" in proc.stderr
+    assert not (out / "summary.json").exists()
+    bad = fdir("run", str(SHORT), "--out", str(out), "--viewer", "http//nonsense")
+    assert bad.returncode == 2 and "not a Rerun gRPC URL" in bad.stderr
+
+
+def test_run_serve_web_streams_then_keeps_serving_until_ctrl_c(tmp_path) -> None:
+    web, grpc = free_tcp_port(), free_tcp_port()
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sim.cli", "run", str(SHORT), "--out", str(out), "--quiet"]
+        + ["--in-process", "--serve-web", "--web-port", str(web), "--grpc-port", str(grpc)],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        lines = []
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            line = proc.stderr.readline()
+            lines.append(line)
+            if "still serving" in line or not line:
+                break
+        assert any("still serving" in line for line in lines), lines
+        with urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=5) as resp:
+            assert resp.status == 200
+        assert (out / "summary.json").exists() and (out / "recording.rrd").exists()
+    finally:
+        _stop(proc)
+    assert proc.returncode == 0
