@@ -514,6 +514,7 @@ def run_router(
     block_timeout_ms: int = 3000,
     on_ready: Callable[[], None] | None = None,
     close_timeout_s: float = 2.0,
+    extra: tuple[tuple[str, str], ...] = (),
 ) -> None:
     """Run a Zenoh router (``zenoh.open`` in mode ``"router"``) until stopped.
 
@@ -521,7 +522,8 @@ def run_router(
     received (the previous handlers are restored on return).  ``listen`` must be explicit,
     e.g. ``("tcp/127.0.0.1:7447",)``; ``connect`` links it to other routers.  ``on_ready`` is
     called once the router is listening.  Multicast scouting is off; gossip stays on so that
-    peers connected to the router also learn about each other.
+    peers connected to the router also learn about each other.  ``extra`` are raw
+    ``(key, json5 value)`` overrides (TLS, access control: ``comms.security``).
     """
     if not listen:
         raise BusError("run_router needs at least one explicit listen endpoint")
@@ -534,6 +536,7 @@ def run_router(
         block_timeout_ms=block_timeout_ms,
         gossip=True,
         connect_retry_ms=(100, 1000),
+        extra=extra,
     )
     done = stop if stop is not None else threading.Event()
     installed: dict[int, object] = {}

@@ -50,6 +50,18 @@ def _bus_args(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--client", action="store_true", help="join as a Zenoh client (through a router)"
     )
+    _secure_arg(p)
+
+
+def _secure_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--secure",
+        default=None,
+        type=Path,
+        metavar="CERT_DIR",
+        help="mutual TLS with this process's certificate from CERT_DIR (made by fdir certs) "
+        "and the router's access control; implies --client (docs/security.md)",
+    )
 
 
 def _node_args(p: argparse.ArgumentParser) -> None:
@@ -129,6 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="join every process to this Zenoh router (e.g. tcp/127.0.0.1:7447) instead of "
         "having the sim listen on a free loopback port",
     )
+    _secure_arg(run)  # starts a TLS router with access control unless --router is given
 
     for name, helptext in (
         ("sim", "the simulator (clock master)"),
@@ -184,6 +197,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     router = sub.add_parser("router", help="run a Zenoh router (multi-host deployments)")
     router.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
+    _secure_arg(router)
+
+    certs = sub.add_parser(
+        "certs", help="make a development CA and one certificate per process (docs/security.md)"
+    )
+    certs.add_argument("dir", type=Path, help="directory to write ca.pem, NODE.pem, NODE.key")
+    certs.add_argument("--agents", type=int, default=5, help="number of agent identities")
+    certs.add_argument(
+        "--host",
+        action="append",
+        default=[],
+        help="an extra name or IP address the router is reached at (repeatable)",
+    )
     return parser
 
 
@@ -207,12 +233,66 @@ def _load(args):
 def _bus(args):
     from comms.bus import BusConfig, open_bus
 
+    extra: tuple[tuple[str, str], ...] = ()
+    if args.secure is not None:
+        from comms.security import SecurityError, client_extra
+
+        node = f"agent-{args.id}" if args.command == "agent" else args.command
+        try:
+            if args.listen or not args.connect:
+                raise SecurityError("--secure: give --connect tls/ROUTER:PORT and no --listen")
+            extra = client_extra(args.secure, node)
+        except SecurityError as exc:
+            print(f"fdir: {exc}", file=sys.stderr)
+            raise SystemExit(EXIT_BAD_INPUT) from None
     cfg = BusConfig(
-        mode="client" if args.client else "peer",
+        mode="client" if args.client or args.secure is not None else "peer",
         listen=tuple(args.listen),
         connect=tuple(args.connect),
+        extra=extra,
     )
     return open_bus(cfg)
+
+
+def _cmd_router(args) -> int:
+    """``fdir router``: prints ``READY`` once listening; runs until SIGINT/SIGTERM."""
+    from comms.bus import BusError, run_router
+
+    extra: tuple[tuple[str, str], ...] = ()
+    if args.secure is not None:
+        from comms.security import SecurityError, router_extra
+
+        try:
+            extra = router_extra(args.secure)
+        except SecurityError as exc:
+            print(f"fdir: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+    try:
+        run_router(
+            tuple(args.listen) or ("tcp/127.0.0.1:7447",),
+            extra=extra,
+            on_ready=lambda: print("READY", flush=True),
+        )
+    except BusError as exc:
+        print(f"fdir: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return 0
+
+
+def _cmd_certs(args) -> int:
+    """``fdir certs DIR``: a development CA and one certificate per process."""
+    from comms.security import make_certs
+
+    if not 1 <= args.agents <= 1000:
+        print(f"fdir: --agents {args.agents}: must be in 1..1000", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        written = make_certs(args.dir, args.agents, hosts=tuple(args.host))
+    except (OSError, ValueError) as exc:
+        print(f"fdir: certs {args.dir}: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    print(f"fdir: {len(written)} files written to {args.dir} (keep ca.key off the hosts)")
+    return 0
 
 
 def _node_main(args) -> int:
@@ -330,10 +410,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "campaign":
         return _cmd_campaign(args)
     if args.command == "router":
-        from comms.bus import run_router
-
-        run_router(tuple(args.listen) or ("tcp/127.0.0.1:7447",))
-        return 0
+        return _cmd_router(args)
+    if args.command == "certs":
+        return _cmd_certs(args)
     profile_dir = os.environ.get("FDIR_PROFILE_DIR")
     if profile_dir:  # per-process profiles for benchmarks: FDIR_PROFILE_DIR=DIR fdir run ...
         import cProfile

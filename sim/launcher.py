@@ -114,8 +114,12 @@ def _child_cmd(
         cmd += ["--no-viz"]
     elif getattr(args, "live_url", None):
         cmd += ["--viewer", args.live_url]
+    secure = getattr(args, "secure", None)
+    if secure is not None:
+        cmd += ["--secure", str(secure)]
     if node == keys.SIM:
-        cmd += ["--connect", endpoint] if getattr(args, "router", None) else ["--listen", endpoint]
+        joins = getattr(args, "router", None) or secure is not None
+        cmd += ["--connect", endpoint] if joins else ["--listen", endpoint]
         cmd += [
             "--progress-every",
             "50",
@@ -141,6 +145,14 @@ def launch(args) -> int:
         print(f"fdir: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     _check_live_viewer(args)
+    if getattr(args, "secure", None) is not None:
+        from comms.security import SecurityError, check_cert_dir
+
+        try:
+            check_cert_dir(args.secure, scenario.agents.count)
+        except SecurityError as exc:
+            print(f"fdir: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
     out = Path(args.out)
     _check_out_dir(out)
     _clean(out)
@@ -242,6 +254,25 @@ def _in_process_viz(out: Path, run_id: str, scenario, live_url: str | None):
     return factory
 
 
+def _start_secure_router(endpoint: str, cert_dir, log: Path, env: dict) -> subprocess.Popen:
+    """Start ``fdir router --secure`` (mutual TLS, access control) and wait until it listens."""
+    cmd = [sys.executable, "-m", "sim.cli", "router", "--listen", endpoint]
+    cmd += ["--secure", str(cert_dir)]
+    proc = subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=open(log, "w"),  # noqa: SIM115
+        env=env,
+        text=True,
+        start_new_session=True,
+    )
+    assert proc.stdout is not None
+    if proc.stdout.readline().strip() != "READY":
+        proc.wait()
+        raise RuntimeError(f"the secure router did not start: {log.read_text()[-400:]}")
+    return proc
+
+
 def _raise_interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
 
@@ -258,7 +289,9 @@ def _run_processes(scenario, args, out: Path, run_id: str, progress) -> tuple[di
     """Start and supervise every process. Returns (errors per node, interrupted)."""
     from comms.bus import free_tcp_port
 
-    endpoint = args.router or f"tcp/127.0.0.1:{free_tcp_port()}"
+    secure = getattr(args, "secure", None)
+    scheme = "tls" if secure is not None else "tcp"
+    endpoint = args.router or f"{scheme}/127.0.0.1:{free_tcp_port()}"
     nodes = [
         keys.SIM,
         keys.COMMS,
@@ -272,7 +305,10 @@ def _run_processes(scenario, args, out: Path, run_id: str, progress) -> tuple[di
     interrupted = False
     main = threading.current_thread() is threading.main_thread()
     previous_term = signal.signal(signal.SIGTERM, _raise_interrupt) if main else None
+    router = None
     try:
+        if secure is not None and not args.router:
+            router = _start_secure_router(endpoint, secure, logs / "router.log", env)
         for node in nodes:
             cmd = _child_cmd(node, Path(args.scenario).resolve(), run_id, out, args, endpoint)
             stderr = open(logs / f"{node}.log", "w")  # noqa: SIM115
@@ -310,6 +346,9 @@ def _run_processes(scenario, args, out: Path, run_id: str, progress) -> tuple[di
     finally:
         if main:
             signal.signal(signal.SIGTERM, previous_term)
+        if router is not None:
+            _signal_all({"": router}, signal.SIGTERM)
+            router.wait()
     errors = {}
     for node, proc in procs.items():
         code = proc.returncode

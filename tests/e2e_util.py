@@ -119,3 +119,14 @@ def run_and_kill(out, node: str, *extra: str) -> tuple[int, str]:
         if proc.poll() is None:
             proc.kill()
     return proc.returncode, err
+
+
+def stop_process(proc: subprocess.Popen, sig: int = signal.SIGTERM, timeout: float = 10.0) -> None:
+    """Send ``sig`` to ``proc`` if it runs; SIGKILL it if it has not exited after ``timeout``."""
+    if proc.poll() is None:
+        proc.send_signal(sig)
+    try:
+        proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()

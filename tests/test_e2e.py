@@ -11,7 +11,7 @@ import time
 import pytest
 
 from sim.outputs import comparable
-from tests.e2e_util import ROOT, SHORT, fdir, read_run, run_and_kill, variant
+from tests.e2e_util import ROOT, SHORT, fdir, read_run, run_and_kill, stop_process, variant
 
 pytestmark = pytest.mark.slow
 
@@ -183,11 +183,7 @@ def test_two_runs_at_once_through_one_router_do_not_interfere(tmp_path) -> None:
         assert ev_x == ev_y and comparable(s_x) == comparable(s_y)
         assert all(not v for v in s_x["rejected"].values())  # nothing from the other run leaked in
     finally:
-        router.send_signal(signal.SIGINT)
-        try:
-            router.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            router.kill()
+        stop_process(router, signal.SIGINT)
 
 
 def test_killed_agent_does_not_hang_the_run(tmp_path) -> None:

@@ -17,7 +17,7 @@ import pytest
 
 from inspection.scenario import load_scenario
 from sim.outputs import build_summary, comparable, merge_events
-from tests.e2e_util import ROOT, SHORT, run_inprocess
+from tests.e2e_util import ROOT, SHORT, run_inprocess, stop_process
 
 pytestmark = pytest.mark.slow
 
@@ -116,11 +116,7 @@ def _stop_all(procs: dict[str, subprocess.Popen]) -> None:
         if proc.poll() is None:
             proc.send_signal(signal.SIGTERM)
     for proc in procs.values():
-        try:
-            proc.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
+        stop_process(proc, timeout=15)
 
 
 def _results(out: Path, run_id: str) -> tuple[list[dict], dict]:
