@@ -5,7 +5,8 @@ once every node has joined, publishes on every subscribed key: random bytes, tru
 msgpack of the wrong shape, wrong types, a wrong schema version, an unknown kind, NaN / inf /
 huge numbers, truncated and oversized arrays and payloads, a valid message with a forged source
 id, a valid message of the wrong kind, a replay of an old valid message (old tick and sequence
-number), valid messages on another run's keys, and stray liveliness tokens. Every process must
+number), valid messages on another run's keys, stray liveliness tokens and duplicates of every
+real node's token (Zenoh reports a token gone only when its last holder goes). Every process must
 keep running, the results must equal a clean run's, every rejection must be counted by process
 and reason in ``summary.json``, and each (key, reason) logged exactly once, without tracebacks.
 """
@@ -172,8 +173,8 @@ def fuzz(endpoint: str, subs: dict[str, list[str]], nodes: set[str]) -> list[tup
             if ev is not None and ev.kind == "alive":
                 alive.add(keys.node_from_alive_key(ev.key))
         assert nodes <= alive, f"only {sorted(alive)} joined"
-        for name in STRAY_TOKENS:
-            bus.declare_token(keys.alive(RUN_ID, name))
+        for name in (*STRAY_TOKENS, *sorted(nodes), keys.SIM):  # strays and duplicates of real
+            bus.declare_token(keys.alive(RUN_ID, name))  # ones: all vanish when the fuzzer leaves
         bus.subscribe(f"fdir/{RUN_ID}/**")
         captured: dict[str, dict] = {}
         deadline = time.monotonic() + 30
