@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from comms import keys
-from comms.schema import SchemaError, decode, encode
+from comms.schema import Message, SchemaError, Stop, decode, encode
 
 
 def json_safe(value: Any) -> Any:
@@ -134,11 +134,11 @@ def check_contract(key: str, msg) -> None:
         raise SchemaError("forged_source", f"src {msg.src!r} on a key of {publisher!r}")
 
 
-def accept_sample(core, key: str, payload: bytes, log: RateLimitedLog) -> None:
+def accept_sample(core, key: str, payload: bytes, log: RateLimitedLog) -> Message | None:
     """Decode one sample and hand it to the core; malformed input is counted, never raised.
 
     Rejections by the core itself (a stale tick, a duplicate) are logged like decode errors:
-    once per key and reason.
+    once per key and reason. Returns the decoded message (None if rejected by the shell).
     """
     try:
         msg = decode(payload)
@@ -146,13 +146,14 @@ def accept_sample(core, key: str, payload: bytes, log: RateLimitedLog) -> None:
     except SchemaError as exc:
         core.reject(exc.reason)
         log(key, exc.reason, str(exc))
-        return
+        return None
     before = dict(core.rejected)
     core.accept(msg)
     if core.rejected != before:
         for reason, count in core.rejected.items():
             if count != before.get(reason, 0):
                 log(key, reason, f"{msg.KIND} tick {getattr(msg, 'tick', '-')} seq {msg.seq}")
+    return msg
 
 
 def node_loop(
@@ -164,7 +165,8 @@ def node_loop(
     *,
     idle_timeout_s: float = 60.0,
 ) -> int:
-    """Run a non-sim node until the sim's ``Stop`` (exit code 0) or an idle timeout (exit 3).
+    """Run a non-sim node until the sim's ``Stop`` (exit code 0; 1 if the run was aborted) or an
+    idle timeout (exit 3).
 
     ``idle_timeout_s`` bounds how long the node waits with nothing arriving. If the sim's
     liveliness token vanishes (the sim died, or this node lost the network) and no ``Stop`` follows
@@ -203,7 +205,10 @@ def node_loop(
             if keys.node_from_alive_key(event.key) == keys.SIM:
                 sim_gone = time.monotonic() if event.kind == "gone" else None
             continue
-        accept_sample(core, event.key, event.payload, log)
+        msg = accept_sample(core, event.key, event.payload, log)
+        if isinstance(msg, Stop) and msg.reason != "complete":
+            print(f"[{writer.node}] the sim aborted the run: {msg.reason}", file=sys.stderr)
+            code = 1  # the run failed: this node stops with it
         while core.ready() and not core.stopped:
             route(core, bus, run_id, core.step())
             flush_core(core, writer, viz)

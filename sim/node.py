@@ -29,6 +29,7 @@ from inspection.world import build_world
 from sim.core import SimCore
 
 STARTUP_TIMEOUT_S = 120.0
+GONE_WINDOW_S = 0.5
 
 
 def expected_nodes(n_agents: int) -> list[str]:
@@ -77,7 +78,7 @@ def run_sim(
             if event.kind == "sample":
                 accept_sample(core, event.key, event.payload, log)
             elif event.kind == "gone":
-                core.node_lost(keys.node_from_alive_key(event.key), _gone_reason(bus))
+                _tokens_gone(core, bus, keys.node_from_alive_key(event.key), log)
         elif time.monotonic() - last_progress > barrier_timeout_s:
             for node in core.missing():
                 core.node_lost(node, f"barrier timeout ({barrier_timeout_s:.0f} s)")
@@ -93,11 +94,30 @@ def run_sim(
     return code
 
 
-def _gone_reason(bus: Bus) -> str:
-    """Why a token vanished: its process exited, or this process lost its own link (router down)."""
-    if bus.peers():
-        return "process exited"
-    return "connection to the Zenoh network lost (is the router down?)"
+def _tokens_gone(core: SimCore, bus: Bus, first: str, log: RateLimitedLog) -> None:
+    """A node's token vanished: its process exited, or this process lost its own network link.
+
+    Tokens that vanish with it within ``GONE_WINDOW_S`` are gathered (samples meanwhile are
+    accepted as usual): if every node still in the run vanished at once, or this process has no
+    link left, the network is gone (a router restart), not the processes.
+    """
+    gone = [first]
+    deadline = time.monotonic() + GONE_WINDOW_S
+    while (left := deadline - time.monotonic()) > 0:
+        event = bus.get(timeout_s=left)
+        if event is None:
+            break
+        if event.kind == "gone":
+            gone.append(keys.node_from_alive_key(event.key))
+        elif event.kind == "sample":
+            accept_sample(core, event.key, event.payload, log)
+    members = {keys.COMMS, keys.GROUND, *map(keys.agent_node, core.live)}
+    if not bus.peers() or members <= set(gone):
+        reason = "connection to the Zenoh network lost (every node vanished at once: router down?)"
+    else:
+        reason = "process exited"
+    for node in gone:
+        core.node_lost(node, reason)
 
 
 def _handshake(core: SimCore, bus: Bus, run_id: str, n_agents: int) -> int:

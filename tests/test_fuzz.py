@@ -209,10 +209,8 @@ def fuzz(endpoint: str, subs: dict[str, list[str]], nodes: set[str]) -> list[tup
     return sent
 
 
-@pytest.fixture(scope="module")
-def fuzzed(tmp_path_factory):
-    """(output dir, exit code, stderr, messages sent) of the fuzzed run."""
-    out = tmp_path_factory.mktemp("fuzz") / "run"
+def fuzzed_run(out: Path):
+    """(exit code, stderr, messages sent, subscribers per key) of a fuzzed run into ``out``."""
     scenario = load_scenario(SHORT)
     subs = subscribers(scenario.public())
     cmd = [sys.executable, "-m", "sim.cli", "run", str(SHORT), "--out", str(out), "--quiet"]
@@ -230,11 +228,19 @@ def fuzzed(tmp_path_factory):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    return out, proc.returncode, err, sent, subs
+    return proc.returncode, err, sent, subs
 
 
-def test_every_process_survives_and_results_equal_a_clean_run(fuzzed, tmp_path) -> None:
-    out, code, err, sent, _ = fuzzed
+def test_fuzzed_run(tmp_path) -> None:
+    """One fuzzed run (one test, so that xdist never runs it twice), three checks."""
+    out = tmp_path / "run"
+    code, err, sent, subs = fuzzed_run(out)
+    _survives_with_clean_results(out, code, err, sent, tmp_path)
+    _every_rejection_counted_by_process_and_reason(out, sent, subs)
+    _each_reason_logged_once_per_source_without_tracebacks(out, sent, subs)
+
+
+def _survives_with_clean_results(out, code, err, sent, tmp_path) -> None:
     assert code == 0, err[-3000:]
     events, summary = read_run(out)
     assert summary["complete"] and not summary["process_errors"]
@@ -245,8 +251,7 @@ def test_every_process_survives_and_results_equal_a_clean_run(fuzzed, tmp_path) 
     assert len(sent) > 1000
 
 
-def test_every_rejection_counted_by_process_and_reason(fuzzed) -> None:
-    out, _, _, sent, subs = fuzzed
+def _every_rejection_counted_by_process_and_reason(out, sent, subs) -> None:
     expected: dict[str, Counter] = defaultdict(Counter)
     for key, payload in sent:
         reason = expected_reason(key, payload)
@@ -262,8 +267,7 @@ def test_every_rejection_counted_by_process_and_reason(fuzzed) -> None:
     assert listed <= reasons, listed - reasons
 
 
-def test_each_reason_logged_once_per_source_without_tracebacks(fuzzed) -> None:
-    out, _, _, sent, subs = fuzzed
+def _each_reason_logged_once_per_source_without_tracebacks(out, sent, subs) -> None:
     pattern = re.compile(r"^\[([\w-]+)\] rejected message from (\S+): (\w+) ")
     for node in {n for nodes in subs.values() for n in nodes}:
         text = (out / "parts" / "logs" / f"{node}.log").read_text()

@@ -147,9 +147,9 @@ def test_multi_host_run_equals_the_single_host_run(netns, tmp_path) -> None:
 
 
 def test_router_restart_mid_run_aborts_with_a_clear_message(netns, tmp_path) -> None:
-    """SIGKILL the router mid-run and start a new one: the sim sees every node vanish with its
-    own link to the network and aborts the run saying so (in-flight lockstep messages are lost
-    with the router, so the run cannot resume); every process exits, none hangs."""
+    """SIGKILL the router mid-run and start a new one: the sim sees every node vanish at once and
+    aborts the run saying the network was lost (in-flight lockstep messages die with the router,
+    so the run cannot resume); every process exits 1 by itself, none hangs."""
     names, addrs = netns
     out = tmp_path / "restart"
     out.mkdir()
@@ -175,7 +175,9 @@ def test_router_restart_mid_run_aborts_with_a_clear_message(netns, tmp_path) -> 
     for node, proc in procs.items():
         log = (out / "logs" / f"{node}.log").read_text()
         assert proc.returncode == 1, (node, log[-1000:])
-        assert node == "sim" or "the sim's liveliness token vanished" in log, (node, log[-1000:])
+        # either the sim's abort reached it (it had reconnected) or it saw the sim's token vanish
+        why = ("the sim aborted the run: ", "the sim's liveliness token vanished")
+        assert node == "sim" or any(w in log for w in why), (node, log[-1000:])
     assert "connection to the Zenoh network lost" in sim_log, sim_log[-2000:]
     _, summary = _results(out, "rr")
     assert not summary["complete"] and 0 < summary["ticks"] < 300
