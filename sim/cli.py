@@ -7,11 +7,12 @@ Each node is runnable on its own (one host or several)::
     fdir comms  --scenario S --run-id ID --out DIR --connect EP
     fdir ground --scenario S --run-id ID --out DIR --connect EP
     fdir router --listen tcp/127.0.0.1:7447
+    fdir certs  DIR          # then --secure DIR on run, router and nodes (docs/security.md)
 
 ``fdir run SCENARIO --out DIR`` validates the scenario, starts them all as child processes and
 merges their outputs (``--viewer`` / ``--serve-web`` also stream it live). ``fdir view DIR`` opens
 a run's recording; ``fdir report DIR`` writes the paper's figures to ``DIR/report/``. Exit codes:
-0 success, 1 run failed (a node crashed), 2 bad input.
+0 success, 1 run failed (a node crashed), 2 bad input, 130 interrupted.
 """
 
 from __future__ import annotations

@@ -17,7 +17,7 @@ import pytest
 
 from inspection.scenario import load_scenario
 from sim.outputs import build_summary, comparable, merge_events
-from tests.e2e_util import ROOT, SHORT, run_inprocess, stop_process
+from tests.e2e_util import ROOT, run_inprocess, stop_process, variant
 
 pytestmark = pytest.mark.slow
 
@@ -92,10 +92,18 @@ def _start_router(names, addrs, log: Path) -> subprocess.Popen:
     raise AssertionError(f"router not listening: {log.read_text()[-1000:]}")
 
 
-def _start_nodes(names, addrs, out: Path, run_id: str, *extra: str) -> dict[str, subprocess.Popen]:
+@pytest.fixture(scope="module")
+def scenario(tmp_path_factory) -> Path:
+    """The short scenario cut to 150 s (it keeps the agent-link changes at ~112 s and ~147 s)."""
+    return variant(tmp_path_factory.mktemp("scn"), "mh", duration_s=150.0)
+
+
+def _start_nodes(
+    names, addrs, scenario: Path, out: Path, run_id: str, *extra: str
+) -> dict[str, subprocess.Popen]:
     """Start sim, comms and ground in the ground namespace and each agent in its own, as clients."""
     endpoint = f"tcp/{addrs['router']}:{PORT}"
-    common = ["--scenario", str(SHORT), "--run-id", run_id, "--out", str(out), "--no-viz"]
+    common = ["--scenario", str(scenario), "--run-id", run_id, "--out", str(out), "--no-viz"]
     common += ["--client", "--connect", endpoint]
     logs = out / "logs"
     logs.mkdir(parents=True, exist_ok=True)
@@ -119,18 +127,18 @@ def _stop_all(procs: dict[str, subprocess.Popen]) -> None:
         stop_process(proc, timeout=15)
 
 
-def _results(out: Path, run_id: str) -> tuple[list[dict], dict]:
-    scenario = load_scenario(SHORT)
-    events = merge_events(out, scenario.agents.count)
-    return events, build_summary(out, scenario, run_id, wall_time_s=0.0, mode="processes")
+def _results(scenario: Path, out: Path, run_id: str) -> tuple[list[dict], dict]:
+    loaded = load_scenario(scenario)
+    events = merge_events(out, loaded.agents.count)
+    return events, build_summary(out, loaded, run_id, wall_time_s=0.0, mode="processes")
 
 
-def test_multi_host_run_equals_the_single_host_run(netns, tmp_path) -> None:
+def test_multi_host_run_equals_the_single_host_run(netns, scenario, tmp_path) -> None:
     names, addrs = netns
     out = tmp_path / "mh"
     out.mkdir()
     router = _start_router(names, addrs, tmp_path / "router.log")
-    procs = _start_nodes(names, addrs, out, "mh")
+    procs = _start_nodes(names, addrs, scenario, out, "mh")
     try:
         procs["sim"].wait(timeout=180)
         for proc in procs.values():
@@ -139,14 +147,14 @@ def test_multi_host_run_equals_the_single_host_run(netns, tmp_path) -> None:
         _stop_all({**procs, "router": router})
     logs = {n: (out / "logs" / f"{n}.log").read_text()[-1500:] for n in procs}
     assert {n: p.returncode for n, p in procs.items()} == dict.fromkeys(procs, 0), logs
-    events, summary = _results(out, "mh")
-    clean_events, clean_summary = run_inprocess(load_scenario(SHORT), tmp_path / "single")
-    assert summary["complete"] and summary["ticks"] == 300
+    events, summary = _results(scenario, out, "mh")
+    clean_events, clean_summary = run_inprocess(load_scenario(scenario), tmp_path / "single")
+    assert summary["complete"] and summary["ticks"] == 150
     assert events == clean_events
     assert comparable(summary) == comparable(clean_summary)
 
 
-def test_router_restart_mid_run_aborts_with_a_clear_message(netns, tmp_path) -> None:
+def test_router_restart_mid_run_aborts_with_a_clear_message(netns, scenario, tmp_path) -> None:
     """SIGKILL the router mid-run and start a new one: the sim sees every node vanish at once and
     aborts the run saying the network was lost (in-flight lockstep messages die with the router,
     so the run cannot resume); every process exits 1 by itself, none hangs."""
@@ -154,7 +162,7 @@ def test_router_restart_mid_run_aborts_with_a_clear_message(netns, tmp_path) -> 
     out = tmp_path / "restart"
     out.mkdir()
     router = _start_router(names, addrs, tmp_path / "router1.log")
-    procs = _start_nodes(names, addrs, out, "rr", "--realtime-factor", "30")
+    procs = _start_nodes(names, addrs, scenario, out, "rr", "--realtime-factor", "20")
     try:
         part = out / "parts" / "sim.events.jsonl"
         deadline = time.monotonic() + 90
@@ -179,6 +187,6 @@ def test_router_restart_mid_run_aborts_with_a_clear_message(netns, tmp_path) -> 
         why = ("the sim aborted the run: ", "the sim's liveliness token vanished")
         assert node == "sim" or any(w in log for w in why), (node, log[-1000:])
     assert "connection to the Zenoh network lost" in sim_log, sim_log[-2000:]
-    _, summary = _results(out, "rr")
-    assert not summary["complete"] and 0 < summary["ticks"] < 300
+    _, summary = _results(scenario, out, "rr")
+    assert not summary["complete"] and 0 < summary["ticks"] < 150
     assert "connection to the Zenoh network lost" in summary["aborted"]

@@ -16,7 +16,7 @@ from comms.security import ROUTER, client_extra, make_certs, node_names
 from inspection.scenario import load_scenario
 from sim import cli
 from sim.outputs import comparable
-from tests.e2e_util import ROOT, SHORT, fdir, read_run, run_inprocess, stop_process
+from tests.e2e_util import ROOT, SHORT, fdir, read_run, run_inprocess, stop_process, variant
 
 pytestmark = pytest.mark.slow
 
@@ -114,10 +114,11 @@ def test_agent_2_cannot_publish_as_agent_3_or_as_comms_or_sim(certs, router) -> 
 
 def test_secured_run_equals_the_plain_run(certs, tmp_path) -> None:
     out = tmp_path / "secure"
-    proc = fdir("run", str(SHORT), "--out", str(out), "--quiet", "--no-viz", "--secure", str(certs))
+    scn = variant(tmp_path, "sec", duration_s=150.0)
+    proc = fdir("run", str(scn), "--out", str(out), "--quiet", "--no-viz", "--secure", str(certs))
     assert proc.returncode == 0, proc.stderr[-2000:]
     events, summary = read_run(out)
-    clean_events, clean_summary = run_inprocess(load_scenario(SHORT), tmp_path / "plain")
+    clean_events, clean_summary = run_inprocess(load_scenario(scn), tmp_path / "plain")
     assert events == clean_events
     assert comparable(summary) == comparable(clean_summary)
     assert (out / "parts" / "logs" / "router.log").exists()
