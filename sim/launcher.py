@@ -158,6 +158,15 @@ def launch(args) -> int:
     _clean(out)
     run_id = keys.check_run_id(args.run_id or f"run-{uuid.uuid4().hex[:12]}")
     web = _start_live_viewer(args)
+    try:
+        return _run(args, scenario, out, run_id, web)
+    finally:
+        if web is not None:
+            web.stop()  # whatever happened (Ctrl-C included), no server is left behind
+
+
+def _run(args, scenario, out: Path, run_id: str, web) -> int:
+    """Run the scenario (in-process or as processes), merge the outputs, serve if asked."""
     progress = Progress(args.quiet, scenario.time.dt_s)
     wall0 = time.monotonic()
     errors: dict[str, str] = {}
@@ -188,13 +197,11 @@ def launch(args) -> int:
         interrupted=interrupted,
     )
     print(_headline(summary), file=sys.stderr)
-    if web is not None:
-        if interrupted:
-            web.stop()
-        else:
-            from sim.viewer import serve_until_interrupted
+    if web is not None and not interrupted:
+        from sim.viewer import serve_until_interrupted
 
-            print(f"fdir: still serving at {web.web_url} (Ctrl-C stops)", file=sys.stderr)
+        print(f"fdir: still serving at {web.web_url} (Ctrl-C stops)", file=sys.stderr, flush=True)
+        with contextlib.suppress(KeyboardInterrupt):  # Ctrl-C here is the normal way out
             serve_until_interrupted(web)
     if interrupted:
         return 130
