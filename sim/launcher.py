@@ -200,8 +200,10 @@ def _run(args, scenario, out: Path, run_id: str, web) -> int:
     if web is not None and not interrupted:
         from sim.viewer import serve_until_interrupted
 
-        print(f"fdir: still serving at {web.web_url} (Ctrl-C stops)", file=sys.stderr, flush=True)
         with contextlib.suppress(KeyboardInterrupt):  # Ctrl-C here is the normal way out
+            print(
+                f"fdir: still serving at {web.web_url} (Ctrl-C stops)", file=sys.stderr, flush=True
+            )
             serve_until_interrupted(web)
     if interrupted:
         return 130
