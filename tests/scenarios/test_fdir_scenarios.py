@@ -4,7 +4,10 @@ Each fault type at its nominal magnitude is injected on agent 1 (always within t
 in the default scenario) a third of the way into a 2-orbit run: it must be detected within 5
 report intervals of the fault start, identified as the right type, with no alarm on any other
 agent. Fault-free runs must raise nothing at several loss rates and with bursts. For the suite's
-time the POI count is cut from 1,000 to 400; ``bench/fdir_quality.py`` runs the full scenario.
+time the POI count is cut from 1,000 to 400, and runs with a fault end ``AFTER_FAULT_INTERVALS``
+report intervals after the fault starts (the fault start is still placed on the full 2-orbit
+run; results up to the cut are those of the full run: nothing depends on the end time).
+Fault-free runs keep the full 2 orbits. ``bench/fdir_quality.py`` runs the full scenario.
 """
 
 from __future__ import annotations
@@ -22,6 +25,13 @@ pytestmark = pytest.mark.slow
 ROOT = Path(__file__).resolve().parents[2]
 N_POIS = 400
 FAULTY = 1
+AFTER_FAULT_INTERVALS = 15  # detection is required within 5; 10 more to see it stays isolated
+
+
+def _cut(s, fault_start_s: float, intervals: int = AFTER_FAULT_INTERVALS):
+    """``s`` ending ``intervals`` report intervals after ``fault_start_s``."""
+    end = min(s.time.duration_s, fault_start_s + intervals * s.fdir.report_interval_s)
+    return dataclasses.replace(s, time=dataclasses.replace(s.time, duration_s=end))
 
 
 def _default(seed: int = 7, **comms):
@@ -58,7 +68,7 @@ def test_each_fault_type_is_detected_identified_and_isolated(fault: str, tmp_pat
         duration_s=math.inf,
         magnitude=NOMINAL_MAGNITUDE[fault],
     )
-    events, summary = run_inprocess(dataclasses.replace(s, faults=(spec,)), tmp_path)
+    events, summary = run_inprocess(_cut(dataclasses.replace(s, faults=(spec,)), start), tmp_path)
     interval = s.fdir.report_interval_s
     faulty = summary["agents"][FAULTY]
     assert faulty["alarms"], f"{fault} not detected"
@@ -101,8 +111,8 @@ def test_no_fault_no_alarm(drop: float, burst, seed: int, tmp_path) -> None:
 def test_paper_attacks_detected(name: str, agent: int, tmp_path) -> None:
     s = load_scenario(ROOT / "scenarios" / f"{name}.toml")
     s = dataclasses.replace(s, target=dataclasses.replace(s.target, n_pois=N_POIS))
-    _, summary = run_inprocess(s, tmp_path)
     (fault,) = s.faults
+    _, summary = run_inprocess(_cut(s, fault.start_s, intervals=40), tmp_path)
     alarms = summary["agents"][agent]["alarms"]
     assert alarms and alarms[0]["t_s"] >= fault.start_s
     assert alarms[0]["type"] == fault.type
