@@ -7,6 +7,7 @@ Everything binds to 127.0.0.1. The ``rerun_cli`` package's binary is started dir
 from __future__ import annotations
 
 import importlib.util
+import os
 import shutil
 import socket
 import subprocess
@@ -165,7 +166,12 @@ def view(path: Path, *, serve_web: bool, grpc_port: int, web_port: int) -> int:
     """``fdir view``: open a run's recording in the native viewer, or serve it to a browser."""
     rrd = recording_of(path)
     if not serve_web:
-        return subprocess.call([rerun_binary(), str(rrd)])
+        if not any(os.environ.get(v) for v in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET")):
+            raise ViewerError(
+                "no display here (DISPLAY / WAYLAND_DISPLAY unset): use fdir view --serve-web "
+                "and open the printed URL in a browser"
+            )
+        return subprocess.call([rerun_binary(), "--bind", "127.0.0.1", str(rrd)])
     server = start_web_server(grpc_port, web_port, recording=rrd)
     print(f"fdir: serving {rrd} at {server.web_url} (Ctrl-C stops)", file=sys.stderr, flush=True)
     serve_until_interrupted(server)

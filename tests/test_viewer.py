@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -93,6 +94,17 @@ def test_view_refuses_a_directory_without_recording(tmp_path) -> None:
         recording_of(tmp_path)
     proc = fdir("view", str(tmp_path))
     assert proc.returncode == 2 and "no recording here" in proc.stderr
+
+
+def test_native_view_without_a_display_points_to_the_web_viewer(tmp_path) -> None:
+    (tmp_path / "recording.rrd").write_bytes(b"")
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET")
+    }
+    proc = fdir("view", str(tmp_path), env=env)
+    assert proc.returncode == 2 and "--serve-web" in proc.stderr
 
 
 def test_viewer_url_with_nobody_listening_fails_before_anything_starts(tmp_path) -> None:
