@@ -40,7 +40,7 @@ from comms.schema import (
     TxBundle,
 )
 from inspection.infomap import ContributionTracker, InformationMap
-from inspection.pointing import CandidateCache, angle_between_rad, pointing_command
+from inspection.pointing import CandidateCache, angle_between_rad, pointing_command, slew_towards
 from inspection.world import World
 
 MAX_OUTBOX = 256
@@ -95,7 +95,9 @@ class AgentCore:
         self.nav_range_sum_m = 0.0
         self.inv_range_sq_sum = 0.0
         self.pointing_err_sum_rad = 0.0
+        self.max_slew_rad = scenario.sensor.slew_rate_rad_s * self.dt_s
         self.last_command: np.ndarray | None = None
+        self.last_boresight: np.ndarray | None = None
         self.outbox: dict[int, Report] = {}
         self.next_report_seq = 1
         self.share_seq = 0
@@ -229,10 +231,22 @@ class AgentCore:
         self.nav_range_sum_m += float(
             np.linalg.norm(self.world.pois.pos_body_m[idx] - nav, axis=1).sum()
         )
-        if self.last_command is not None:
-            self.pointing_err_sum_rad += float(
-                angle_between_rad(np.asarray(sensor.boresight_lvlh), self.last_command)
-            )
+        boresight = np.asarray(sensor.boresight_lvlh, dtype=float)
+        if self.last_command is not None and self.last_boresight is not None:
+            self.pointing_err_sum_rad += self.tracking_error_rad(boresight)
+        self.last_boresight = boresight
+
+    def tracking_error_rad(self, boresight: np.ndarray) -> float:
+        """Angle between the attitude and where a healthy, slew-rate-limited actuator puts it.
+
+        The expected attitude is the previous attitude slewed towards the last command by at most
+        ``slew_rate * dt`` (``inspection.pointing.slew_towards``, the model the sim's actuator
+        follows), so a healthy agent reads ~0 even while it slews to a far target; a pointing
+        actuator fault shows as its error. (The raw angle to the command, used before, grows to
+        tens of degrees during long slews and raised false alarms with many agents.)
+        """
+        expected = slew_towards(self.last_boresight, self.last_command, self.max_slew_rad)[0]
+        return float(angle_between_rad(boresight, expected))
 
     def _pointing(self, sensor: SensorFrame) -> tuple[np.ndarray, int]:
         pos = np.asarray(sensor.nav_pos_lvlh_m)[None, :]

@@ -118,8 +118,9 @@ class Report(Message):
     sum of measured ranges over observations, ``nav_range_sum_m`` the same ranges computed from
     the navigation position (a navigation-consistency statistic), ``inv_range_sq_sum`` the sum of
     ``1/d^2`` over observations (with ``dt/k`` it gives the information a nominal camera would
-    have gained), ``pointing_err_sum_rad`` the cumulative angle between attitude and the previous
-    pointing command (per tick); the rest is the state at report time.
+    have gained), ``pointing_err_sum_rad`` the cumulative per-tick angle between the attitude and the
+    previous attitude slewed towards the previous command under the slew-rate limit (the
+    actuator's tracking error); the rest is the state at report time.
     """
 
     KIND: ClassVar[str] = "report"

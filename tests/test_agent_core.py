@@ -1,0 +1,44 @@
+"""The agent's pointing statistic: the actuator's tracking error under the slew-rate limit."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from inspection.pointing import slew_towards
+from inspection.scenario import load_scenario
+from inspection.world import build_world
+from sim.harness import make_agent
+from tests.e2e_util import SHORT
+
+
+def _agent():
+    scenario = load_scenario(SHORT)
+    return make_agent(scenario, 0, build_world(scenario.public()))
+
+
+def _rotate(v: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:
+    axis = axis / np.linalg.norm(axis)
+    return (
+        v * math.cos(angle)
+        + np.cross(axis, v) * math.sin(angle)
+        + axis * np.dot(axis, v) * (1 - math.cos(angle))
+    )
+
+
+def test_a_healthy_slew_to_a_far_target_reads_zero_and_a_tilt_reads_its_angle() -> None:
+    agent = _agent()
+    prev = np.array([1.0, 0.0, 0.0])
+    command = _rotate(prev, np.array([0.0, 0.0, 1.0]), math.radians(60.0))  # 60 deg away
+    agent.last_boresight, agent.last_command = prev, command
+    healthy = slew_towards(prev, command, agent.max_slew_rad)[0]
+    raw = math.degrees(math.acos(np.clip(np.dot(healthy, command), -1, 1)))
+    assert raw > 50.0  # the old statistic (angle to the command) read this as a fault
+    assert agent.tracking_error_rad(healthy) < 1e-6  # arccos near 1 resolves ~1e-8 rad
+    tilted = _rotate(healthy, np.cross(healthy, [0.0, 0.0, 1.0]), math.radians(15.0))
+    assert math.isclose(math.degrees(agent.tracking_error_rad(tilted)), 15.0, rel_tol=1e-6)
+    # within the slew limit the healthy attitude is the command itself
+    near = _rotate(prev, np.array([0.0, 0.0, 1.0]), 0.5 * agent.max_slew_rad)
+    agent.last_command = near
+    assert agent.tracking_error_rad(near) < 1e-6  # arccos near 1 resolves ~1e-8 rad
