@@ -45,16 +45,9 @@ from comms.schema import Report
 from ground.globalcheck import GlobalCheck
 from ground.shadow import ShadowSwarm
 from inspection.orbits import pro_state_lvlh
+from inspection.scenario import FAULT_TYPES  # one list of fault types, in the schema's order
 from inspection.world import SEED_GROUND, World, component_rng
 
-FAULT_TYPES = (
-    "orbit_actuator",
-    "pointing_actuator",
-    "inspection_sensor",
-    "nav_sensor",
-    "spurious_report",
-    "transmitter_loss",
-)
 ROBUST_FLOOR = 0.5
 GUARD_FRACTION = 1e-12
 SENSOR_LOG_TOL = math.log(1.25)
