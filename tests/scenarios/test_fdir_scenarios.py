@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from inspection.scenario import NOMINAL_MAGNITUDE, FaultSpec, load_scenario
+from inspection.scenario import FAULT_TYPES, NOMINAL_MAGNITUDE, FaultSpec, load_scenario
 from tests.e2e_util import run_inprocess
 
 pytestmark = pytest.mark.slow
@@ -47,17 +47,7 @@ def _fault_start(s) -> float:
     return round(s.time.duration_s / 3 / interval) * interval
 
 
-@pytest.mark.parametrize(
-    "fault",
-    [
-        "orbit_actuator",
-        "pointing_actuator",
-        "inspection_sensor",
-        "nav_sensor",
-        "spurious_report",
-        "transmitter_loss",
-    ],
-)
+@pytest.mark.parametrize("fault", FAULT_TYPES)
 def test_each_fault_type_is_detected_identified_and_isolated(fault: str, tmp_path) -> None:
     s = _default()
     start = _fault_start(s)
