@@ -13,6 +13,7 @@ Arrays travel as ``{"s": shape, "d": little-endian bytes}`` (float64 or int32).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import MISSING, dataclass, field, fields
 from typing import Annotated, Any, ClassVar, get_args, get_origin, get_type_hints
 
@@ -211,7 +212,12 @@ MESSAGE_TYPES: dict[str, type[Message]] = {
 
 
 # ---------------------------------------------------------------------------------------- encode
-
+#
+# Both directions use per-class codecs compiled once from the dataclass type hints (``_codec``):
+# a list of ``(field name, qualified name, decoder, optional)`` and the allowed key set, so a
+# message costs one dict pass and one call per field, not a dispatch on a type tag per value.
+# Plain finite numbers take a fast path; everything else falls through to the full checks, whose
+# reasons and messages are the wire contract (docs/protocol.md).
 
 _PLAIN = (str, int, float, bool)
 
@@ -238,8 +244,10 @@ def _encode_value(value: Any) -> Any:
 
 def _to_dict(msg: Message) -> dict[str, Any]:
     out: dict[str, Any] = {"v": SCHEMA_VERSION, "kind": msg.KIND}
-    for name, _, _ in _specs(type(msg))[0]:
-        out[name] = _encode_value(getattr(msg, name))
+    plain = _PLAIN
+    for name in _codec(type(msg)).names:
+        value = getattr(msg, name)
+        out[name] = value if type(value) in plain else _encode_value(value)
     return out
 
 
@@ -250,26 +258,39 @@ def encode(msg: Message) -> bytes:
 
 # ---------------------------------------------------------------------------------------- decode
 
+_Decoder = Callable[[str, Any], Any]
 
-def _specs(cls: type) -> tuple[list[tuple[str, str, bool]], set[str]]:
-    """Cached ``(name, decoder tag, optional)`` per field of a message class."""
-    cached = _SPECS.get(cls)
+
+@dataclass(frozen=True)
+class _Codec:
+    """A message class's compiled field list (see the section comment above)."""
+
+    names: tuple[str, ...]
+    fields: tuple[tuple[str, str, _Decoder, bool], ...]
+    allowed: frozenset[str]
+
+
+def _codec(cls: type) -> _Codec:
+    """The cached codec of a message class, compiled from its type hints on first use."""
+    cached = _CODECS.get(cls)
     if cached is None:
         hints = get_type_hints(cls, include_extras=True)
-        specs = [
+        entries = tuple(
             (
                 f.name,
-                _tag(hints[f.name]),
+                f"{getattr(cls, 'KIND', cls.__name__)}.{f.name}",
+                _DECODERS[_tag(hints[f.name])],
                 f.default is not MISSING or f.default_factory is not MISSING,
             )
             for f in fields(cls)
-        ]
-        cached = (specs, {name for name, _, _ in specs})
-        _SPECS[cls] = cached
+        )
+        names = tuple(name for name, _, _, _ in entries)
+        cached = _Codec(names=names, fields=entries, allowed=frozenset((*names, "v", "kind")))
+        _CODECS[cls] = cached
     return cached
 
 
-_SPECS: dict[type, tuple[list[tuple[str, str, bool]], set[str]]] = {}
+_CODECS: dict[type, _Codec] = {}
 
 
 def _num(name: str, value: Any, kind: type) -> Any:
@@ -287,32 +308,81 @@ def _num(name: str, value: Any, kind: type) -> Any:
     return value
 
 
+def _float(name: str, value: Any) -> float:
+    """A finite float field: a plain in-range float passes at once (NaN fails the comparison)."""
+    if type(value) is float and -1e300 <= value <= 1e300:
+        return value
+    return _num(name, value, float)
+
+
+def _int(name: str, value: Any) -> int:
+    """A 64-bit integer field (``bool`` is refused by ``_num``)."""
+    if type(value) is int and -(2**63) <= value < 2**63:
+        return value
+    return _num(name, value, int)
+
+
+def _vec3(name: str, value: Any) -> tuple[float, float, float]:
+    if type(value) is not list or len(value) != 3:
+        raise SchemaError("wrong_type", f"{name} must be a 3-vector")
+    x, y, z = value
+    return (_float(name, x), _float(name, y), _float(name, z))
+
+
 def _array(name: str, value: Any, marker: type) -> np.ndarray:
-    if not isinstance(value, dict) or set(value) != {"s", "d"}:
+    if type(value) is not dict or len(value) != 2 or "s" not in value or "d" not in value:
         raise SchemaError("wrong_type", f"{name} must be an array")
     shape, data = value["s"], value["d"]
-    if not isinstance(shape, list) or not all(
-        isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in shape
-    ):
+    if type(shape) is not list or not all(type(s) is int and s >= 0 for s in shape):
         raise SchemaError("wrong_type", f"{name} has a bad shape")
-    if not isinstance(data, bytes):
+    if type(data) is not bytes:
         raise SchemaError("wrong_type", f"{name} data must be bytes")
     count = math.prod(shape)
     if len(shape) > 3 or count > MAX_ARRAY_ELEMENTS:
         raise SchemaError("oversized", f"{name} too large")
-    dtype = "<f8" if marker is _F64 else "<i4"
-    if len(data) != count * np.dtype(dtype).itemsize:
+    f64 = marker is _F64
+    if len(data) != count * (8 if f64 else 4):
         raise SchemaError("truncated", f"{name} data length does not match its shape")
-    arr = (
-        np.frombuffer(data, dtype=dtype)
-        .reshape(shape)
-        .astype(np.float64 if marker is _F64 else np.int64)
-    )
-    if marker is _F64 and not np.all(np.isfinite(arr)):
-        raise SchemaError("non_finite", f"{name} contains NaN or inf")
-    if marker is _I32 and arr.size and (arr.min() < 0):
+    if f64:
+        arr = np.frombuffer(data, dtype="<f8").astype(np.float64).reshape(shape)
+        if not np.isfinite(arr).all():
+            raise SchemaError("non_finite", f"{name} contains NaN or inf")
+        return arr
+    arr = np.frombuffer(data, dtype="<i4").astype(np.int64).reshape(shape)
+    if arr.size and arr.min() < 0:
         raise SchemaError("out_of_range", f"{name} has negative indices")
     return arr
+
+
+def _bool(name: str, value: Any) -> bool:
+    if type(value) is not bool:
+        raise SchemaError("wrong_type", f"{name} must be a boolean")
+    return value
+
+
+def _str(name: str, value: Any) -> str:
+    if type(value) is not str or len(value) > 256:
+        raise SchemaError("wrong_type", f"{name} must be a short string")
+    return value
+
+
+def _list(name: str, value: Any, limit: int = MAX_PACKETS * 16) -> list:
+    if type(value) is not list or len(value) > limit:
+        raise SchemaError("wrong_type", f"{name} must be a list")
+    return value
+
+
+def _tuple_of(item: _Decoder) -> _Decoder:
+    def decode_tuple(name: str, value: Any) -> tuple:
+        return tuple(item(name, v) for v in _list(name, value))
+
+    return decode_tuple
+
+
+def _packets(name: str, value: Any) -> tuple[Packet, ...]:
+    if len(_list(name, value)) > MAX_PACKETS:
+        raise SchemaError("oversized", f"{name} has too many packets")
+    return tuple(_packet(name, v) for v in value)
 
 
 def _tag(hint: Any) -> str:
@@ -328,68 +398,59 @@ def _tag(hint: Any) -> str:
     raise TypeError(f"unsupported field type {hint!r}")  # pragma: no cover
 
 
-def _decode_value(name: str, value: Any, tag: str) -> Any:
-    if tag == "float" or tag == "int":
-        return _num(name, value, float if tag == "float" else int)
-    if tag == "vec3":
-        if not isinstance(value, list) or len(value) != 3:
-            raise SchemaError("wrong_type", f"{name} must be a 3-vector")
-        return tuple(_num(name, v, float) for v in value)
-    if tag == "f64":
-        return _array(name, value, _F64)
-    if tag == "i32":
-        return _array(name, value, _I32)
-    if tag == "bool":
-        if not isinstance(value, bool):
-            raise SchemaError("wrong_type", f"{name} must be a boolean")
-        return value
-    if tag == "str":
-        if not isinstance(value, str) or len(value) > 256:
-            raise SchemaError("wrong_type", f"{name} must be a short string")
-        return value
-    if not isinstance(value, list) or len(value) > MAX_PACKETS * 16:
-        raise SchemaError("wrong_type", f"{name} must be a list")
-    if tag == "packets":
-        if len(value) > MAX_PACKETS:
-            raise SchemaError("oversized", f"{name} has too many packets")
-        return tuple(_packet(name, v) for v in value)
-    return tuple(_decode_value(name, v, tag[6:]) for v in value)
+_DECODERS: dict[str, _Decoder] = {
+    "float": _float,
+    "int": _int,
+    "bool": _bool,
+    "str": _str,
+    "vec3": _vec3,
+    "f64": lambda name, value: _array(name, value, _F64),
+    "i32": lambda name, value: _array(name, value, _I32),
+    "packets": _packets,
+    "tuple_int": _tuple_of(_int),
+    "tuple_float": _tuple_of(_float),
+    "tuple_str": _tuple_of(_str),
+}
 
 
 def _packet(name: str, value: Any) -> Packet:
-    if not isinstance(value, dict) or set(value) != {"src", "dst", "p"}:
+    if type(value) is not dict or value.keys() != {"src", "dst", "p"}:
         raise SchemaError("wrong_shape", f"{name} item is not a packet")
     payload = _from_dict(value["p"])
     if not isinstance(payload, PAYLOAD_KINDS):
         raise SchemaError("wrong_kind", f"{name}: {payload.KIND} cannot travel by radio")
-    src = _decode_value("packet.src", value["src"], "str")
+    src = _str("packet.src", value["src"])
     if src != payload.src:
         raise SchemaError("forged_source", f"packet src {src!r} != payload src {payload.src!r}")
-    return Packet(src=src, dst=_decode_value("packet.dst", value["dst"], "str"), payload=payload)
+    return Packet(src=src, dst=_str("packet.dst", value["dst"]), payload=payload)
 
 
 def _from_dict(raw: Any) -> Message:
-    if not isinstance(raw, dict):
+    if type(raw) is not dict:
         raise SchemaError("wrong_shape", "message is not a map")
     if raw.get("v") != SCHEMA_VERSION:
         raise SchemaError("wrong_version", f"schema version {raw.get('v')!r} != {SCHEMA_VERSION}")
     cls = MESSAGE_TYPES.get(raw.get("kind"))  # type: ignore[arg-type]
     if cls is None:
         raise SchemaError("unknown_kind", f"kind {raw.get('kind')!r}")
-    specs, names = _specs(cls)
-    if len(raw) > len(names) + 2 or not set(raw) <= names | {"v", "kind"}:
-        extra = set(raw) - names - {"v", "kind"}
+    codec = _codec(cls)
+    if not raw.keys() <= codec.allowed:
+        extra = set(raw) - codec.allowed
         raise SchemaError("wrong_shape", f"{cls.KIND}: unknown fields {sorted(map(str, extra))}")
     values: dict[str, Any] = {}
-    for name, hint, optional in specs:
-        if name not in raw:
+    for name, qualified, decoder, optional in codec.fields:
+        value = raw.get(name, _ABSENT)
+        if value is _ABSENT:
             if optional:
                 continue
             raise SchemaError("wrong_shape", f"{cls.KIND}: missing field {name}")
-        values[name] = _decode_value(f"{cls.KIND}.{name}", raw[name], hint)
+        values[name] = decoder(qualified, value)
     msg = cls(**values)
     _check_ranges(msg)
     return msg
+
+
+_ABSENT = object()
 
 
 def _check_ranges(msg: Message) -> None:

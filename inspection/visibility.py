@@ -81,6 +81,15 @@ def check_finite_array(name: str, array: np.ndarray, shape_tail: tuple[int, ...]
     return arr
 
 
+def _unit_axes(boresight: np.ndarray) -> np.ndarray:
+    """(C, 3) unit boresights from (C, 3) or (3,) directions; raise on NaN/inf or zero length."""
+    axis = check_finite_array("boresight", boresight, (3,)).reshape(-1, 3)
+    norm = np.sqrt(np.einsum("ck,ck->c", axis, axis))[:, None]
+    if np.any(norm < 1e-12):
+        raise ValueError("boresight: zero-length direction")
+    return axis / norm
+
+
 @dataclass(frozen=True)
 class Visibility:
     """Result of a visibility query for C cameras and M POIs.
@@ -110,8 +119,34 @@ class VisibilityModel:
             indices=np.ascontiguousarray(mesh.faces, dtype=np.int32),
         )
         self._origin_m = pois.pos_body_m + RAY_OFFSET_M * pois.normal_body
+        self._origin32 = np.ascontiguousarray(self._origin_m, dtype=np.float32)
         self._cos_fov = math.cos(camera.fov_half_angle_rad)
         self._cos_inc = math.cos(camera.max_incidence_rad)
+        # Per-POI constants of the expanded dot products (see ``_geometry``): (3, M) layouts.
+        self._pos_t = np.ascontiguousarray(pois.pos_body_m.T)
+        self._normal_t = np.ascontiguousarray(pois.normal_body.T)
+        self._pos_sq = np.einsum("mk,mk->m", pois.pos_body_m, pois.pos_body_m)
+        self._normal_dot_pos = np.einsum("mk,mk->m", pois.normal_body, pois.pos_body_m)
+
+    def _geometry(self, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(range_m, safe_range_m)`` (C, M) from camera positions ``pos`` (C, 3).
+
+        Computed without the (C, M, 3) camera-to-POI vectors: ``|s - c|^2 = |s|^2 - 2 s.c + |c|^2``
+        with the per-POI ``|s|^2`` precomputed (the rounding differs from the direct form by
+        ~1e-16 relative at inspection ranges; clipped at 0). The dot products are per-element sums
+        (``einsum`` without BLAS), so a camera's row does not depend on how many cameras are
+        queried together.
+        """
+        range_sq = self._pos_sq - 2.0 * np.einsum("ck,km->cm", pos, self._pos_t)
+        range_sq += np.einsum("ck,ck->c", pos, pos)[:, None]
+        range_m = np.sqrt(np.maximum(range_sq, 0.0, out=range_sq), out=range_sq)
+        return range_m, np.maximum(range_m, 1e-12)
+
+    def _in_cone(self, pos: np.ndarray, axis: np.ndarray, safe_range: np.ndarray) -> np.ndarray:
+        """(C, M) cone test ``b.(s - c) >= cos(fov) |s - c|`` for unit boresights ``axis`` (C, 3)."""
+        along = np.einsum("ck,km->cm", axis, self._pos_t)
+        along -= np.einsum("ck,ck->c", axis, pos)[:, None]
+        return along >= self._cos_fov * safe_range
 
     def query(self, pos_m: np.ndarray, boresight: np.ndarray | None) -> Visibility:
         """Visibility of every POI from C cameras.
@@ -125,38 +160,35 @@ class VisibilityModel:
             Visibility with (C, M) arrays (C = 1 for a single (3,) camera).
         """
         pos = check_finite_array("camera position pos_m", pos_m, (3,)).reshape(-1, 3)
-        rel = self.pois.pos_body_m[None, :, :] - pos[:, None, :]  # (C, M, 3) camera -> POI
-        range_m = np.sqrt(np.einsum("cmk,cmk->cm", rel, rel))
-        safe_range = np.maximum(range_m, 1e-12)
-        facing = -np.einsum("cmk,mk->cm", rel, self.pois.normal_body) / safe_range
-        candidate = (range_m <= self.camera.max_range_m) & (facing >= self._cos_inc) & (facing > 0)
+        range_m, safe_range = self._geometry(pos)
+        # facing * range = n.(c - s) = n.c - n.s
+        facing_range = np.einsum("ck,km->cm", pos, self._normal_t)
+        facing_range -= self._normal_dot_pos
+        candidate = range_m <= self.camera.max_range_m
+        candidate &= facing_range >= self._cos_inc * safe_range
+        candidate &= facing_range > 0
         if boresight is not None:
-            axis = check_finite_array("boresight", boresight, (3,)).reshape(-1, 3)
-            norm = np.linalg.norm(axis, axis=1, keepdims=True)
-            if np.any(norm < 1e-12):
-                raise ValueError("boresight: zero-length direction")
-            in_cone = np.einsum("cmk,ck->cm", rel, axis / norm) >= self._cos_fov * safe_range
-            candidate &= in_cone
-        visible = np.zeros_like(candidate)
-        cam_idx, poi_idx = np.nonzero(candidate)
-        if cam_idx.size:
-            visible[cam_idx, poi_idx] = ~self._occluded(pos[cam_idx], poi_idx)
-        return Visibility(visible=visible, range_m=range_m)
+            candidate &= self._in_cone(pos, _unit_axes(boresight), safe_range)
+        flat = np.flatnonzero(candidate)
+        if flat.size:
+            cam_idx, poi_idx = np.divmod(flat, candidate.shape[1])
+            cam_pos = np.take(pos, cam_idx, axis=0)
+            candidate.ravel()[flat] = ~self._occluded(cam_pos, poi_idx)
+        return Visibility(visible=candidate, range_m=range_m)
 
     def cone(self, pos_m: np.ndarray, boresight: np.ndarray) -> Visibility:
         """Only the cone test (no range, incidence or occlusion): (C, M) in-cone mask and ranges.
 
-        ``query(pos, b).visible == query(pos, None).visible & cone(pos, b).visible`` exactly, so
-        a caller that holds the pointing candidates of a position (``query(pos, None)``) gets the
-        visibility of any number of boresights from there without casting a ray.
+        ``query(pos, b).visible == query(pos, None).visible & cone(pos, b).visible`` exactly (the
+        same ``_geometry`` and ``_in_cone``), so a caller that holds the pointing candidates of a
+        position (``query(pos, None)``) gets the visibility of any number of boresights from there
+        without casting a ray.
         """
         pos = check_finite_array("camera position pos_m", pos_m, (3,)).reshape(-1, 3)
-        axis = check_finite_array("boresight", boresight, (3,)).reshape(-1, 3)
-        axis = axis / np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-12)
-        rel = self.pois.pos_body_m[None, :, :] - pos[:, None, :]
-        range_m = np.sqrt(np.einsum("cmk,cmk->cm", rel, rel))
-        in_cone = np.einsum("cmk,ck->cm", rel, axis) >= self._cos_fov * np.maximum(range_m, 1e-12)
-        return Visibility(visible=in_cone, range_m=range_m)
+        range_m, safe_range = self._geometry(pos)
+        return Visibility(
+            visible=self._in_cone(pos, _unit_axes(boresight), safe_range), range_m=range_m
+        )
 
     def cone_fan(self, pos_m: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The cone test for S boresights per camera position, sharing the geometry.
@@ -166,28 +198,27 @@ class VisibilityModel:
             axes: (C, S, 3) boresights (normalised here).
 
         Returns:
-            ``(in_cone (C, S, M), range_m (C, M))``.
+            ``(in_cone (C, S, M), range_m (C, M))``; row ``[c, s]`` equals
+            ``cone(pos_m[c], axes[c, s])`` exactly.
         """
         pos = check_finite_array("camera position pos_m", pos_m, (3,)).reshape(-1, 3)
         axes = np.asarray(axes, dtype=np.float64)
         axes = axes / np.maximum(np.linalg.norm(axes, axis=-1, keepdims=True), 1e-12)
-        rel = self.pois.pos_body_m[None, :, :] - pos[:, None, :]
-        range_m = np.sqrt(np.einsum("cmk,cmk->cm", rel, rel))
-        dots = np.einsum("cmk,csk->csm", rel, axes)
-        return dots >= (self._cos_fov * np.maximum(range_m, 1e-12))[:, None, :], range_m
+        range_m, safe_range = self._geometry(pos)
+        along = np.einsum("csk,km->csm", axes, self._pos_t)
+        along -= np.einsum("csk,ck->cs", axes, pos)[:, :, None]
+        return along >= (self._cos_fov * safe_range)[:, None, :], range_m
 
     def _occluded(self, cam_pos_m: np.ndarray, poi_idx: np.ndarray) -> np.ndarray:
-        """Occlusion of the segments POI (offset) -> camera, one embree call with far limits."""
-        origin = self._origin_m[poi_idx]
-        seg = cam_pos_m - origin
-        length = np.linalg.norm(seg, axis=1)
-        direction = seg / length[:, None]
-        hits = self._scene.run(
-            np.ascontiguousarray(origin, dtype=np.float32),
-            np.ascontiguousarray(direction, dtype=np.float32),
-            dists=np.ascontiguousarray(length, dtype=np.float32),
-            query="OCCLUDED",
-        )
+        """Occlusion of the segments POI (offset) -> camera, one embree call with far limits.
+
+        Ray set-up is in float32, embree's own precision (origins precomputed once).
+        """
+        origin = np.take(self._origin32, poi_idx, axis=0)  # (faster than fancy indexing)
+        seg = cam_pos_m.astype(np.float32) - origin
+        length = np.sqrt(np.einsum("rk,rk->r", seg, seg))
+        seg /= length[:, None]
+        hits = self._scene.run(origin, seg, dists=length, query="OCCLUDED")
         return np.asarray(hits) != -1
 
     def cast_rays_any(self, origins: np.ndarray, directions: np.ndarray) -> np.ndarray:

@@ -1,0 +1,279 @@
+"""Message-path benchmark: the co-simulation's lockstep with empty work, as separate processes.
+
+The same topology, keys pattern and messages as a real run (docs/protocol.md "Lockstep"), with no
+model at all: a sim, a comms proxy, a ground and N agents, each its own OS process on one Zenoh
+network (peers on loopback, or clients of a router with ``--router``). Per tick:
+
+* sim(k) waits for actuation(k-1) from every agent and the ground's tx(k-1), then publishes
+  sensor(k) to every agent and truth(k) to comms;
+* comms(k) waits for truth(k-1) and tx(k-1) from every agent and the ground, then publishes
+  rx(k) to every agent and the ground;
+* agent i(k) waits for sensor(k) and rx(k), then publishes tx(k) and actuation(k);
+* ground(k) waits for rx(k), then publishes tx(k) (to comms and the sim).
+
+Every message is a real ``comms.schema`` message of a real run's size (a sensor frame with 60
+POIs, empty radio bundles), encoded per tick and decoded on receipt, so the figure is the ceiling
+that transport + codec + lockstep put on a real run: lockstep ticks per second with empty work.
+
+Usage: ``python bench/bench_lockstep.py [--agents 5 20] [--ticks 3000] [--router]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from comms import schema  # noqa: E402
+from comms.bus import client_config, free_tcp_port, open_bus, peer_config, run_router  # noqa: E402
+
+N_POIS_SEEN = 60  # POIs in a typical sensor frame of the default scenario
+
+
+def _key(run: str, *parts: object) -> str:
+    return "/".join(("lockstep", run, *map(str, parts)))
+
+
+def _messages(n_agents: int) -> dict[str, schema.Message]:
+    """One real message of each kind, with a real run's sizes (the tick is replaced per tick)."""
+    rng = np.random.default_rng(0)
+    v3 = (1.0, 2.0, 3.0)
+    return {
+        "sensor": schema.SensorFrame(
+            src="sim",
+            tick=0,
+            agent=0,
+            dt_s=1.0,
+            nav_pos_lvlh_m=v3,
+            nav_vel_lvlh_mps=v3,
+            boresight_lvlh=(0.0, 0.6, 0.8),
+            poi_idx=np.arange(N_POIS_SEEN),
+            sigma=rng.random(N_POIS_SEEN) + 0.1,
+            range_m=rng.random(N_POIS_SEEN) * 100,
+        ),
+        "truth": schema.Truth(
+            src="sim",
+            tick=0,
+            agent_ids=tuple(range(n_agents)),
+            pos_lvlh_m=rng.random((n_agents, 3)),
+        ),
+        "act": schema.Actuation(
+            src="agent", tick=0, agent=0, boresight_cmd_lvlh=(0.0, 0.6, 0.8), target_poi=3
+        ),
+        "tx": schema.TxBundle(src="agent", tick=0),
+        "rx": schema.RxBundle(src="comms", tick=0, dst="agent"),
+    }
+
+
+def _tick_of(payload: bytes) -> int:
+    return schema.decode(payload).tick  # type: ignore[attr-defined]
+
+
+def role(name: str, run: str, n_agents: int, ticks: int, cfg_json: str) -> None:
+    """Run one process of the lockstep: ``sim``, ``comms``, ``ground`` or ``agent-<i>``."""
+    spec = json.loads(cfg_json)
+    mode = spec.pop("mode")
+    cfg = client_config(**spec) if mode == "client" else peer_config(**spec)
+    msgs = _messages(n_agents)
+    agents = [f"agent-{i}" for i in range(n_agents)]
+
+    def put(bus, key: str, kind: str, tick: int, **fields: object) -> None:  # noqa: ANN001
+        bus.put(key, schema.encode(dataclasses.replace(msgs[kind], tick=tick, **fields)))
+
+    with open_bus(cfg) as bus:
+        if name == "sim":
+            subs = [_key(run, a, "act") for a in agents] + [_key(run, "ground", "tx")]
+            pubs = [_key(run, "sim", "sensor", a) for a in agents] + [_key(run, "sim", "truth")]
+        elif name == "comms":
+            subs = [_key(run, "sim", "truth")] + [_key(run, n, "tx") for n in (*agents, "ground")]
+            pubs = [_key(run, "rx", n) for n in (*agents, "ground")]
+        elif name == "ground":
+            subs, pubs = [_key(run, "rx", "ground")], [_key(run, "ground", "tx")]
+        else:
+            subs = [_key(run, "sim", "sensor", name), _key(run, "rx", name)]
+            pubs = [_key(run, name, "tx"), _key(run, name, "act")]
+        for key in subs:
+            bus.subscribe(key)
+        for key in pubs:
+            if not bus.wait_for_subscribers(key, 30.0):
+                raise SystemExit(f"{name}: nobody subscribes to {key}")
+        print("READY", flush=True)
+        if name == "sim":
+            sys.stdin.readline()  # GO from the parent once every process is ready
+        need = len(subs)
+        counts: dict[int, int] = {}
+        t0 = time.perf_counter()
+        # tick -1's inputs do not exist: sim and comms start at once, agents and ground wait
+        start_now = name in ("sim", "comms")
+        for k in range(ticks):
+            if k > 0 or not start_now:
+                want = k - 1 if start_now else k
+                while counts.get(want, 0) < need:
+                    ev = bus.get(30.0)
+                    if ev is None:
+                        raise SystemExit(f"{name}: stalled at tick {k}")
+                    tick = _tick_of(ev.payload)
+                    counts[tick] = counts.get(tick, 0) + 1
+                counts.pop(want)
+            if name == "sim":
+                for i, a in enumerate(agents):
+                    put(bus, _key(run, "sim", "sensor", a), "sensor", k, agent=i)
+                put(bus, _key(run, "sim", "truth"), "truth", k)
+            elif name == "comms":
+                for n in (*agents, "ground"):
+                    put(bus, _key(run, "rx", n), "rx", k, dst=n)
+            elif name == "ground":
+                put(bus, _key(run, "ground", "tx"), "tx", k, src="ground")
+            else:
+                put(bus, _key(run, name, "tx"), "tx", k, src=name)
+                put(bus, _key(run, name, "act"), "act", k, src=name)
+        if name == "sim":  # wait for the last tick's barrier
+            while counts.get(ticks - 1, 0) < need:
+                ev = bus.get(30.0)
+                if ev is None:
+                    raise SystemExit("sim: stalled at the end")
+                tick = _tick_of(ev.payload)
+                counts[tick] = counts.get(tick, 0) + 1
+            wall = time.perf_counter() - t0
+            print("RESULT", json.dumps({"ticks": ticks, "wall_s": wall}), flush=True)
+        else:
+            time.sleep(0.5)  # let the last puts drain before the session closes
+
+
+def _spawn(*args: str) -> subprocess.Popen[str]:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.Popen(
+        [sys.executable, __file__, *args],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+
+
+def _expect(proc: subprocess.Popen[str], word: str) -> str:
+    assert proc.stdout is not None
+    for line in proc.stdout:
+        head, _, rest = line.strip().partition(" ")
+        if head == word:
+            return rest
+    raise RuntimeError(f"child exited before printing {word}")
+
+
+def measure(n_agents: int, ticks: int, use_router: bool) -> dict[str, float]:
+    """One lockstep run with ``n_agents``; returns ticks/s, ms/tick and CPU seconds."""
+    port = free_tcp_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    run = f"b{os.getpid()}n{n_agents}"
+    procs: list[subprocess.Popen[str]] = []
+    cpu0 = os.times()
+    try:
+        if use_router:
+            procs.append(_spawn("--router-child", ep))
+            _expect(procs[-1], "READY")
+            sim_cfg = other_cfg = {"mode": "client", "connect": [ep]}
+        else:
+            sim_cfg, other_cfg = {"mode": "peer", "listen": [ep]}, {"mode": "peer", "connect": [ep]}
+        names = ["sim", "comms", "ground", *(f"agent-{i}" for i in range(n_agents))]
+        for name in names:
+            cfg = sim_cfg if name == "sim" else other_cfg
+            procs.append(
+                _spawn(
+                    "--role",
+                    name,
+                    "--run",
+                    run,
+                    "--agents",
+                    str(n_agents),
+                    "--ticks",
+                    str(ticks),
+                    "--cfg",
+                    json.dumps(cfg),
+                )
+            )
+        for p in procs[-len(names) :]:
+            _expect(p, "READY")
+        sim = procs[-len(names)]
+        assert sim.stdin is not None
+        sim.stdin.write("GO\n")
+        sim.stdin.flush()
+        result = json.loads(_expect(sim, "RESULT"))
+        for p in procs[-len(names) :]:
+            p.wait(30)
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.terminate()
+        for p in procs:
+            try:
+                p.wait(5)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    cpu1 = os.times()
+    cpu_s = (cpu1.children_user - cpu0.children_user) + (
+        cpu1.children_system - cpu0.children_system
+    )
+    wall = result["wall_s"]
+    return {
+        "agents": n_agents,
+        "ticks": ticks,
+        "wall_s": wall,
+        "ticks_per_s": ticks / wall,
+        "ms_per_tick": 1e3 * wall / ticks,
+        "cpu_s_all_processes": cpu_s,
+        "messages_per_tick": 4 * n_agents + 3,
+    }
+
+
+def main() -> None:
+    """Run the benchmark (or one child role) according to the command line."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--agents", type=int, nargs="+", default=[5, 20])
+    ap.add_argument("--ticks", type=int, default=3000)
+    ap.add_argument("--router", action="store_true", help="every process a client of a router")
+    ap.add_argument("--json", type=Path, help="also write the figures here")
+    ap.add_argument("--role", help=argparse.SUPPRESS)
+    ap.add_argument("--run", help=argparse.SUPPRESS)
+    ap.add_argument("--cfg", help=argparse.SUPPRESS)
+    ap.add_argument("--router-child", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.router_child:
+        run_router((args.router_child,), on_ready=lambda: print("READY", flush=True))
+        return
+    if args.role:
+        role(args.role, args.run, args.agents[0], args.ticks, args.cfg)
+        return
+    print(
+        f"lockstep message path, empty work: {platform.processor() or platform.machine()}, "
+        f"{os.cpu_count()} CPUs, Python {platform.python_version()}, "
+        f"{'clients of a router' if args.router else 'peers on loopback'}"
+    )
+    print(
+        f"{'agents':>6} {'msgs/tick':>9} {'ticks/s':>9} {'ms/tick':>8} {'CPU-s':>7}  (ticks: {args.ticks})"
+    )
+    rows = []
+    for n in args.agents:
+        row = measure(n, args.ticks, args.router)
+        rows.append(row)
+        print(
+            f"{n:>6} {row['messages_per_tick']:>9} {row['ticks_per_s']:>9.0f} "
+            f"{row['ms_per_tick']:>8.2f} {row['cpu_s_all_processes']:>7.1f}"
+        )
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=2))
+
+
+if __name__ == "__main__":
+    main()
