@@ -157,3 +157,28 @@ def test_cone_fan_matches_cone_per_axis() -> None:
             single = model.cone(pos[c], axes[c, s])
             assert np.array_equal(fan[c, s], single.visible[0])
             assert np.allclose(rng_m[c], single.range_m[0])
+
+
+def test_expanded_geometry_matches_the_direct_vectors() -> None:
+    """The kernel's ``|s|^2 - 2 s.c + |c|^2`` ranges and its facing/cone tests agree with the
+    direct camera-to-POI vectors (to 1e-12 relative), so culling decides like the textbook form."""
+    mesh = builtin_satellite()
+    pois = sample_pois(mesh, 500, np.random.default_rng(4))
+    cam = CameraModel(
+        fov_half_angle_rad=math.radians(10), max_range_m=250.0, max_incidence_rad=math.radians(75)
+    )
+    model = VisibilityModel(mesh, pois, cam)
+    rng = np.random.default_rng(5)
+    pos = rng.normal(size=(6, 3)) * 80
+    bore = -pos / np.linalg.norm(pos, axis=1, keepdims=True) + rng.normal(size=(6, 3)) * 0.05
+    rel = pois.pos_body_m[None] - pos[:, None]
+    direct_range = np.linalg.norm(rel, axis=2)
+    res = model.query(pos, bore)
+    assert np.allclose(res.range_m, direct_range, rtol=1e-12, atol=0)
+    unit = bore / np.linalg.norm(bore, axis=1, keepdims=True)
+    in_cone = np.einsum("cmk,ck->cm", rel, unit) >= math.cos(cam.fov_half_angle_rad) * direct_range
+    facing = -np.einsum("cmk,mk->cm", rel, pois.normal_body) / direct_range
+    candidate = (direct_range <= cam.max_range_m) & (facing >= math.cos(cam.max_incidence_rad))
+    # visible implies every cheap test passes; and it is exactly the composed query
+    assert not (res.visible & ~(candidate & in_cone)).any() and res.visible.any()
+    assert np.array_equal(model.cone(pos, bore).visible, in_cone)
