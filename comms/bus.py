@@ -197,6 +197,11 @@ def _zenoh_config(
         "connect/retry",
         {"period_init_ms": lo, "period_max_ms": hi, "period_increase_factor": 2},
     )
+    # Zenoh's implicit shared-memory transport copies every message over 3 KB into a 16 MiB pool
+    # per process, which every receiving peer maps: ~65 MB of RSS per process in a 5-agent run
+    # for no speed-up (our messages are small; only consensus shares exceed 3 KB, every 300
+    # ticks) and no use across hosts. Off; ``extra`` can turn it back on.
+    put("transport/shared_memory/enabled", False)
     put("transport/link/tx/lease", lease_ms)
     put("transport/link/tx/keep_alive", keep_alive)
     put(
