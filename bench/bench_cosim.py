@@ -3,7 +3,8 @@ scenario in-process without Zenoh, in one run of this script.
 
 Prints wall time and real-time factor of both, and their ratio (the messaging overhead), plus the
 same for the recording switched off (the cost of Rerun logging). Optionally per-process profiles
-(``--profile DIR``: every node under cProfile, a top-5 summary per node).
+(``--profile DIR``: one more, untimed run with every node under cProfile, a top-5 summary
+per node), and CPU seconds and peak RSS per process.
 
 Usage: ``python bench/bench_cosim.py [--scenario scenarios/default.toml] [--no-viz-too]``.
 """
@@ -71,23 +72,24 @@ def main() -> None:
                 ("in-process, no viz", ("--in-process", "--no-viz")),
             ]
         for name, extra in variants:
-            env = None
-            if args.profile and name == "processes":
-                env = {**os.environ, "FDIR_PROFILE_DIR": str(args.profile)}
-            s = run(
-                args.scenario, Path(tmp) / name.replace(" ", "_").replace(",", ""), *extra, env=env
-            )
+            s = run(args.scenario, Path(tmp) / name.replace(" ", "_").replace(",", ""), *extra)
             rows.append((name, s))
+        if args.profile:  # a separate run: cProfile slows the nodes, so it is not timed above
+            env = {**os.environ, "FDIR_PROFILE_DIR": str(args.profile)}
+            run(args.scenario, Path(tmp) / "profiled", "--no-viz", env=env)
     sim_s = rows[0][1]["sim_time_s"]
     for name, s in rows:
         print(
             f"{name:20s}: {s['wall_time_s']:7.1f} s wall ({s['outer_wall_s']:.1f} s with start-up), "
             f"{sim_s / s['wall_time_s']:6.0f}x real time, {s['ticks']} ticks"
         )
-    cpu = rows[0][1].get("wall_process_cpu_s", {})
-    if cpu:
-        per = ", ".join(f"{k} {v:.1f}" for k, v in cpu.items())
-        print(f"CPU s per process (processes run): {per}; total {sum(cpu.values()):.1f}")
+    for name, s in rows:
+        cpu = s.get("wall_process_cpu_s", {})
+        rss = s.get("wall_process_max_rss_mb", {})
+        if cpu and not name.startswith("in-process"):
+            per = ", ".join(f"{k} {v:.1f}" for k, v in cpu.items())
+            print(f"CPU s per process ({name}): {per}; total {sum(cpu.values()):.1f}")
+            print(f"peak RSS MB ({name}): " + ", ".join(f"{k} {v:.0f}" for k, v in rss.items()))
     print(
         f"messaging overhead (processes / in-process): {rows[0][1]['wall_time_s'] / rows[1][1]['wall_time_s']:.2f}x"
     )

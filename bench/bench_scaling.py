@@ -5,7 +5,8 @@ Runs the default scenario as separate processes over Zenoh (``fdir run --no-viz`
 N = 5 (agents on ``default_pros(N)`` orbits when N differs from the file's 5). Prints per run: wall
 time per tick, real-time factor, total CPU seconds, peak RSS per process kind; then the fitted
 exponent ``b`` of ``wall per tick ~ N^b`` and ``~ M^b`` (least squares in log-log). Wall time is
-the sim's stepping loop (``wall_loop_s``: process start-up and output merging excluded).
+the sim's stepping loop (``wall_loop_s``: process start-up and output merging excluded; ``start s``
+is the rest of the command's wall time). ``--extra`` adds N:M points (default the issue's 20:4000).
 
 Usage: ``python bench/bench_scaling.py [--duration 600] [--agents 2,5,10,20]
 [--pois 250,1000,4000,16000] [--in-process]``.
@@ -84,6 +85,7 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=600.0, help="sim seconds per run")
     ap.add_argument("--agents", default="2,5,10,20")
     ap.add_argument("--pois", default="250,1000,4000,16000")
+    ap.add_argument("--extra", default="20:4000", help="more N:M points (the issue's N=20, M=4000)")
     ap.add_argument("--in-process", action="store_true", help="in-process runs instead")
     args = ap.parse_args()
     agents = [int(x) for x in args.agents.split(",")]
@@ -91,9 +93,12 @@ def main() -> None:
     print(f"machine: {platform.machine()}, {platform.python_version()}, {platform.platform()}")
     mode = "in-process" if args.in_process else "processes over Zenoh"
     print(f"mode: {mode}; {args.duration:.0f} s of sim time per run, 1 s ticks, --no-viz")
-    print(f"{'N':>3} {'M':>6} {'ms/tick':>8} {'x real':>7} {'CPU s':>7}  peak RSS [MB]")
+    print(
+        f"{'N':>3} {'M':>6} {'ms/tick':>8} {'x real':>7} {'start s':>7} {'CPU s':>7}  peak RSS [MB]"
+    )
     per_tick: dict[tuple[int, int], float] = {}
     configs = [(n, 1000) for n in agents] + [(5, m) for m in pois]
+    configs += [tuple(int(v) for v in x.split(":")) for x in args.extra.split(",") if x]
     seen = set()
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
@@ -110,7 +115,7 @@ def main() -> None:
             cpu = sum(summary.get("wall_process_cpu_s", {}).values()) or math.nan
             print(
                 f"{n:>3} {m:>6} {1e3 * wall / ticks:8.2f} {summary['sim_time_s'] / wall:7.0f} "
-                f"{cpu:7.1f}  {peak_rss(summary)}",
+                f"{summary['bench_wall_s'] - wall:7.1f} {cpu:7.1f}  {peak_rss(summary)}",
                 flush=True,
             )
     b_n = fit_exponent([float(n) for n in agents], [per_tick[(n, 1000)] for n in agents])

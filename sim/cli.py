@@ -24,6 +24,21 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 EXIT_BAD_INPUT = 2
+BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def one_blas_thread(environ: dict[str, str] | os._Environ) -> None:
+    """Default every process of a run to one BLAS thread (set before numpy loads; inherited).
+
+    The processes are the parallelism. OpenBLAS threads a dot product over 10,000 elements and
+    its idle workers spin, so with several processes per core each large ``np.dot`` waited for
+    a descheduled worker: 7 ms per ``InformationMap.cost`` at 16,000 POIs, a run 2.7x slower
+    (bench/bench_scaling.py). A threaded reduction also rounds differently with the machine's
+    core count, which would break same-seed-same-result across machines. A value the user set
+    is kept.
+    """
+    for var in BLAS_THREAD_VARS:
+        environ.setdefault(var, "1")
 
 
 def _version() -> str:
@@ -380,6 +395,7 @@ def _cmd_campaign(args) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``fdir`` console script."""
+    one_blas_thread(os.environ)
     args = build_parser().parse_args(argv)
     if args.command == "run":
         from sim.launcher import launch
