@@ -36,8 +36,10 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from bench_bus import expect, run_router_child  # noqa: E402  (bench/ is on sys.path[0])
+
 from comms import schema  # noqa: E402
-from comms.bus import client_config, free_tcp_port, open_bus, peer_config, run_router  # noqa: E402
+from comms.bus import client_config, free_tcp_port, open_bus, peer_config  # noqa: E402
 
 N_POIS_SEEN = 60  # POIs in a typical sensor frame of the default scenario
 
@@ -163,15 +165,6 @@ def _spawn(*args: str) -> subprocess.Popen[str]:
     )
 
 
-def _expect(proc: subprocess.Popen[str], word: str) -> str:
-    assert proc.stdout is not None
-    for line in proc.stdout:
-        head, _, rest = line.strip().partition(" ")
-        if head == word:
-            return rest
-    raise RuntimeError(f"child exited before printing {word}")
-
-
 def measure(n_agents: int, ticks: int, use_router: bool) -> dict[str, float]:
     """One lockstep run with ``n_agents``; returns ticks/s, ms/tick and CPU seconds."""
     port = free_tcp_port()
@@ -182,7 +175,7 @@ def measure(n_agents: int, ticks: int, use_router: bool) -> dict[str, float]:
     try:
         if use_router:
             procs.append(_spawn("--router-child", ep))
-            _expect(procs[-1], "READY")
+            expect(procs[-1], "READY")
             sim_cfg = other_cfg = {"mode": "client", "connect": [ep]}
         else:
             sim_cfg, other_cfg = {"mode": "peer", "listen": [ep]}, {"mode": "peer", "connect": [ep]}
@@ -204,12 +197,12 @@ def measure(n_agents: int, ticks: int, use_router: bool) -> dict[str, float]:
                 )
             )
         for p in procs[-len(names) :]:
-            _expect(p, "READY")
+            expect(p, "READY")
         sim = procs[-len(names)]
         assert sim.stdin is not None
         sim.stdin.write("GO\n")
         sim.stdin.flush()
-        result = json.loads(_expect(sim, "RESULT"))
+        result = json.loads(expect(sim, "RESULT"))
         for p in procs[-len(names) :]:
             p.wait(30)
     finally:
@@ -250,7 +243,7 @@ def main() -> None:
     ap.add_argument("--router-child", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.router_child:
-        run_router((args.router_child,), on_ready=lambda: print("READY", flush=True))
+        run_router_child(args.router_child)
         return
     if args.role:
         role(args.role, args.run, args.agents[0], args.ticks, args.cfg)
