@@ -71,11 +71,14 @@ def test_killed_comms_proxy_aborts_the_run_with_valid_partial_outputs(tmp_path) 
 def test_ctrl_c_stops_every_child_flushes_and_leaves_no_orphan(tmp_path) -> None:
     """SIGINT to the ``fdir run`` process group (what Ctrl-C does) mid-run."""
     out = tmp_path / "ctrl_c"
-    with running(out, realtime_factor="20", start_new_session=True) as proc:
+    # paced at 10x (30 s of run): on a loaded 2-core machine a 20x run once ended before the
+    # interrupt landed (start-up and the pace both slow down)
+    with running(out, realtime_factor="10", start_new_session=True) as proc:
         wait_joined(out, "agent-4")
         time.sleep(2.0)
         children = set(run_processes(out)) - {proc.pid}
         assert len(children) == 8  # sim, comms, ground, 5 agents
+        assert proc.poll() is None, "the run ended before the interrupt"
         os.killpg(proc.pid, signal.SIGINT)
         err, stopped_s = finish(proc, timeout=60)
     assert proc.returncode == 130, err[-2000:]
