@@ -442,3 +442,23 @@ def test_close_is_prompt_when_peers_died(procs) -> None:
     t = time.monotonic()
     bus.close()
     assert time.monotonic() - t < 1.0
+
+
+def test_shared_memory_transport_is_off_unless_asked() -> None:
+    """Zenoh's implicit SHM pools (16 MiB per peer, mapped by every receiver) stay off;
+    ``extra`` can turn them back on (docs/protocol.md "Transport")."""
+    from comms.bus import _zenoh_config
+
+    common = {
+        "lease_ms": 3000,
+        "keep_alive": 4,
+        "block_timeout_ms": 3000,
+        "gossip": True,
+        "connect_retry_ms": (100, 1000),
+    }
+    off = _zenoh_config("peer", (), (), **common)
+    assert off.get_json("transport/shared_memory/enabled") == "false"
+    on = _zenoh_config(
+        "peer", (), (), **common, extra=(("transport/shared_memory/enabled", "true"),)
+    )
+    assert on.get_json("transport/shared_memory/enabled") == "true"
