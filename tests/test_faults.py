@@ -71,9 +71,15 @@ def test_killed_comms_proxy_aborts_the_run_with_valid_partial_outputs(tmp_path) 
 def test_ctrl_c_stops_every_child_flushes_and_leaves_no_orphan(tmp_path) -> None:
     """SIGINT to the ``fdir run`` process group (what Ctrl-C does) mid-run."""
     out = tmp_path / "ctrl_c"
-    # paced at 10x (30 s of run): on a loaded 2-core machine a 20x run once ended before the
-    # interrupt landed (start-up and the pace both slow down)
-    with running(out, realtime_factor="10", start_new_session=True) as proc:
+    # The launcher gets SIGINT's default action even when the test session was started with
+    # SIGINT ignored (a background job: `make test &`, nohup), which its children would inherit:
+    # Python then installs no KeyboardInterrupt handler and Ctrl-C would be ignored by design.
+    with running(
+        out,
+        realtime_factor="10",
+        start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    ) as proc:
         wait_joined(out, "agent-4")
         time.sleep(2.0)
         children = set(run_processes(out)) - {proc.pid}
