@@ -26,8 +26,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from comms import keys
-from comms.schema import (
+from swarm_fdir.comms import keys
+from swarm_fdir.comms.schema import (
     Ack,
     Actuation,
     InfoShare,
@@ -38,10 +38,16 @@ from comms.schema import (
     SensorFrame,
     Stop,
     TxBundle,
+    vec3,
 )
-from inspection.infomap import ContributionTracker, InformationMap
-from inspection.pointing import CandidateCache, angle_between_rad, pointing_command, slew_towards
-from inspection.world import World
+from swarm_fdir.inspection.infomap import ContributionTracker, InformationMap
+from swarm_fdir.inspection.pointing import (
+    CandidateCache,
+    angle_between_rad,
+    pointing_command,
+    slew_towards,
+)
+from swarm_fdir.inspection.world import World
 
 MAX_OUTBOX = 256
 """Reports kept for store-and-forward; the oldest are dropped beyond this (cumulative values make
@@ -186,7 +192,7 @@ class AgentCore:
             t_ns=t_ns,
             tick=k,
             agent=self.agent_id,
-            boresight_cmd_lvlh=tuple(float(v) for v in command),
+            boresight_cmd_lvlh=vec3(command),
             target_poi=int(target),
         )
         return [(("agent_tx", self.agent_id), tx), (("act", self.agent_id), act)]
@@ -245,6 +251,8 @@ class AgentCore:
         actuator fault shows as its error. (The raw angle to the command, used before, grows to
         tens of degrees during long slews and raised false alarms with many agents.)
         """
+        if self.last_boresight is None or self.last_command is None:
+            return 0.0
         expected = slew_towards(self.last_boresight, self.last_command, self.max_slew_rad)[0]
         return float(angle_between_rad(boresight, expected))
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import rerun as rr
 
-from comms.viz import Recorder, agent_color
+from swarm_fdir.comms.viz import Recorder, agent_color
 
 
 class AgentRecorder(Recorder):

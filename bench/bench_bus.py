@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from comms.bus import (  # noqa: E402
+from swarm_fdir.comms.bus import (  # noqa: E402
     BusConfig,
     client_config,
     free_tcp_port,

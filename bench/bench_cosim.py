@@ -32,7 +32,7 @@ def run(scenario: Path, out: Path, *extra: str, env: dict | None = None) -> dict
         [
             sys.executable,
             "-m",
-            "sim.cli",
+            "swarm_fdir.app.cli",
             "run",
             str(scenario),
             "--out",

@@ -11,14 +11,14 @@ import time
 
 import numpy as np
 
-from inspection.orbits import (
+from swarm_fdir.inspection.orbits import (
     Pro,
     circular_chief_state_eci,
     mean_motion_rad_s,
     orbital_period_s,
     pro_state_lvlh,
 )
-from sim.dynamics import TruthPropagator
+from swarm_fdir.sim.dynamics import TruthPropagator
 
 
 def main() -> None:

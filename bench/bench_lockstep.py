@@ -38,8 +38,8 @@ if str(ROOT) not in sys.path:
 
 from bench_bus import expect, run_router_child  # noqa: E402  (bench/ is on sys.path[0])
 
-from comms import schema  # noqa: E402
-from comms.bus import client_config, free_tcp_port, open_bus, peer_config  # noqa: E402
+from swarm_fdir.comms import schema  # noqa: E402
+from swarm_fdir.comms.bus import client_config, free_tcp_port, open_bus, peer_config  # noqa: E402
 
 N_POIS_SEEN = 60  # POIs in a typical sensor frame of the default scenario
 

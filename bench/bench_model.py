@@ -19,11 +19,16 @@ import time
 
 import numpy as np
 
-from inspection.orbits import default_pros, mean_motion_rad_s, orbital_period_s, pro_state_lvlh
-from inspection.prediction import NominalSwarm
-from inspection.target import builtin_satellite, sample_pois
-from inspection.visibility import CameraModel, VisibilityModel
-from inspection.world import World
+from swarm_fdir.inspection.orbits import (
+    default_pros,
+    mean_motion_rad_s,
+    orbital_period_s,
+    pro_state_lvlh,
+)
+from swarm_fdir.inspection.prediction import NominalSwarm
+from swarm_fdir.inspection.target import builtin_satellite, sample_pois
+from swarm_fdir.inspection.visibility import CameraModel, VisibilityModel
+from swarm_fdir.inspection.world import World
 
 
 def main() -> None:

@@ -388,7 +388,7 @@ def write_scenario(folder: Path, dt_s: float) -> Path:
 def fdir_cmd() -> list[str]:
     """The fdir CLI next to this interpreter, else the module."""
     exe = Path(sys.executable).parent / "fdir"
-    return [str(exe)] if exe.exists() else [sys.executable, "-m", "sim.cli"]
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "swarm_fdir"]
 
 
 def run_ours(scenario: Path, out: Path, viz: bool) -> dict:

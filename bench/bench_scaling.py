@@ -30,7 +30,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from sim.campaign import to_toml  # noqa: E402
+from swarm_fdir.studies.campaign import to_toml  # noqa: E402
 
 
 def scenario_file(tmp: Path, n_agents: int, n_pois: int, duration_s: float) -> Path:
@@ -50,7 +50,7 @@ def scenario_file(tmp: Path, n_agents: int, n_pois: int, duration_s: float) -> P
 
 def run(path: Path, out: Path, in_process: bool) -> dict:
     """One ``fdir run``; its summary plus the measured wall time."""
-    cmd = [sys.executable, "-m", "sim.cli", "run", str(path), "--out", str(out), "--quiet"]
+    cmd = [sys.executable, "-m", "swarm_fdir", "run", str(path), "--out", str(out), "--quiet"]
     cmd += ["--no-viz"] + (["--in-process"] if in_process else [])
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, check=False)

@@ -34,9 +34,14 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from inspection.orbits import default_pros, mean_motion_rad_s, orbital_period_s, pro_state_lvlh  # noqa: E402
-from inspection.target import builtin_satellite, sample_pois  # noqa: E402
-from inspection.visibility import CameraModel, VisibilityModel  # noqa: E402
+from swarm_fdir.inspection.orbits import (  # noqa: E402
+    default_pros,
+    mean_motion_rad_s,
+    orbital_period_s,
+    pro_state_lvlh,
+)
+from swarm_fdir.inspection.target import builtin_satellite, sample_pois  # noqa: E402
+from swarm_fdir.inspection.visibility import CameraModel, VisibilityModel  # noqa: E402
 
 
 def _median_time(fn, repeats: int) -> float:  # noqa: ANN001

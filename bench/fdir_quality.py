@@ -11,7 +11,7 @@ same residual:
 
 Printed per detector and drop rate: detection rate, false alarms per orbit (alarms on healthy
 agents and on fault-free runs), median and worst detection delay in report intervals, and (for
-the project's detector) identification accuracy. The scoring is `sim.campaign`'s (`fdir campaign`
+the project's detector) identification accuracy. The scoring is `swarm_fdir.app.campaign`'s (`fdir campaign`
 uses the same); `fdir campaign scenarios/campaigns/drop_sweep.toml` is the full version.
 
 Usage: ``python bench/fdir_quality.py [--seeds 2] [--drops 0,0.2,0.4] [--workers 2] [--pois 400]``.
@@ -40,10 +40,10 @@ FAULTY_AGENT = 1
 
 
 def run_one(job: tuple[str, float, int, int, float]) -> dict:
-    """One in-process run, kept as a campaign keeps it (``sim.campaign.execute_run``)."""
+    """One in-process run, kept as a campaign keeps it (``swarm_fdir.app.campaign.execute_run``)."""
     fault, drop, seed, n_pois, orbits = job
-    from inspection.scenario import FaultSpec, load_scenario, scenario_to_dict
-    from sim.campaign import execute_run
+    from swarm_fdir.app.campaign import execute_run
+    from swarm_fdir.scenario import FaultSpec, load_scenario, scenario_to_dict
 
     s = load_scenario(ROOT / "scenarios" / "default.toml", seed=seed)
     duration = orbits * s.orbit.period_s
@@ -76,8 +76,8 @@ def run_one(job: tuple[str, float, int, int, float]) -> dict:
 
 
 def score(results: list[dict]) -> list[str]:
-    """The summary table as text lines (the campaign's scoring, ``sim.campaign``)."""
-    from sim.campaign import by_drop, quality_lines
+    """The summary table as text lines (the campaign's scoring, ``swarm_fdir.app.campaign``)."""
+    from swarm_fdir.studies.scoring import by_drop, quality_lines
 
     return quality_lines(by_drop(results), ("project", "paper", "fixed", "cusum"))
 

@@ -54,7 +54,7 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from types import FrameType, TracebackType
-from typing import Literal, Self
+from typing import Any, Literal, Self
 
 import zenoh
 
@@ -378,7 +378,7 @@ class Bus:
 
     def has_subscribers(self, key: str) -> bool:
         """Whether at least one subscriber (remote or in this session) matches ``key`` now."""
-        return bool(self._publisher(key).matching_status.matching)
+        return bool(self._publisher(key).matching_status.matching)  # type: ignore[attr-defined]
 
     def wait_for_subscribers(self, key: str, timeout_s: float, poll_s: float = 0.002) -> bool:
         """Wait until some subscriber matches ``key``; return False if ``timeout_s`` elapses.
@@ -391,7 +391,7 @@ class Bus:
         pub = self._publisher(key)
         deadline = time.monotonic() + timeout_s
         while True:
-            if pub.matching_status.matching:
+            if pub.matching_status.matching:  # type: ignore[attr-defined]  # zenoh's stub says bool
                 return True
             if time.monotonic() >= deadline:
                 return False
@@ -453,6 +453,8 @@ class Bus:
         if item is _CLOSED:
             self._inbox.put(_CLOSED)  # keep waking any other reader
             return None
+        tag: object
+        sample: Any
         tag, sample = item  # type: ignore[misc]
         key = str(sample.key_expr)
         if tag == _DATA:
@@ -544,7 +546,7 @@ def run_router(
         extra=extra,
     )
     done = stop if stop is not None else threading.Event()
-    installed: dict[int, object] = {}
+    installed: dict[signal.Signals, Any] = {}
     if threading.current_thread() is threading.main_thread():
 
         def on_signal(signum: int, frame: FrameType | None) -> None:
@@ -566,4 +568,4 @@ def run_router(
             _close_session(session, close_timeout_s)
     finally:
         for sig, handler in installed.items():
-            signal.signal(sig, handler)  # type: ignore[arg-type]
+            signal.signal(sig, handler)

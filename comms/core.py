@@ -12,9 +12,9 @@ from collections import defaultdict
 
 import numpy as np
 
-from comms import keys
-from comms.linkmodel import LinkModel
-from comms.schema import Message, Packet, RxBundle, Stop, Truth, TxBundle
+from swarm_fdir.comms import keys
+from swarm_fdir.comms.linkmodel import LinkModel
+from swarm_fdir.comms.schema import Message, Packet, RxBundle, Stop, Truth, TxBundle
 
 COUNTERS_EVERY_TICKS = 10  # per-link counters in the telemetry (for the recording) this often
 

@@ -22,6 +22,7 @@ the comms proxy is the one bridge between what is transmitted and what is receiv
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 
 _RUN_ID = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
 
@@ -33,6 +34,14 @@ GROUND = "ground"
 def agent_node(agent_id: int) -> str:
     """Node name of agent ``agent_id``: ``agent-<i>`` (used in keys, events and part files)."""
     return f"agent-{agent_id}"
+
+
+def agent_id(node: str) -> int:
+    """Agent id of node name ``agent-<i>`` (inverse of :func:`agent_node`; ValueError otherwise)."""
+    prefix, sep, rest = node.partition("-")
+    if prefix != "agent" or not sep or not rest.isdigit():
+        raise ValueError(f"not an agent node name: {node!r}")
+    return int(rest)
 
 
 def check_run_id(run_id: str) -> str:
@@ -96,14 +105,14 @@ def node_from_alive_key(key: str) -> str:
     return key.rsplit("/", 1)[-1]
 
 
-def topic_key(run_id: str, topic: tuple) -> str:
+def topic_key(run_id: str, topic: tuple[str | int, ...]) -> str:
     """The key of a core's logical topic, e.g. ``("sensor", 3)`` or ``("rx", "ground")``.
 
     Cores speak in topics (transport-free); the process shells and the in-process harness map them
     to keys (or route them directly) with this one table.
     """
     name, *args = topic
-    builders = {
+    builders: dict[str | int, Callable[..., str]] = {
         "truth": truth,
         "sensor": sensor,
         "act": actuation,
@@ -114,7 +123,8 @@ def topic_key(run_id: str, topic: tuple) -> str:
     }
     if name not in builders:
         raise ValueError(f"unknown topic {topic!r}")
-    return builders[name](run_id, *args)
+    key: str = builders[name](run_id, *args)
+    return key
 
 
 def contract(key: str) -> tuple[str, str] | None:

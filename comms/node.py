@@ -1,33 +1,35 @@
-"""Shell shared by the non-sim nodes (agents, comms proxy, ground): join, handshake, loop."""
+"""The comms-model proxy as a process: ``fdir comms --scenario S --run-id R --out D``.
+
+It is the only bridge between what agents transmit and what anyone receives; its random streams
+are its own seed child (``SEED_COMMS``).
+"""
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
+import numpy as np
 
-from comms import keys
-from comms.bus import Bus
-from comms.runtime import PartWriter, node_loop
-
-HANDSHAKE_TIMEOUT_S = 120.0
-
-
-def publish_topics(core) -> list[tuple]:
-    """The topics a core publishes on (declared so the handshake can wait for subscribers)."""
-    return list(getattr(core, "publishes", lambda: [])())
+from swarm_fdir.comms import keys
+from swarm_fdir.comms.core import CommsCore
+from swarm_fdir.comms.shell import NodeOptions, serve
+from swarm_fdir.inspection.world import SEED_COMMS, component_seed
+from swarm_fdir.scenario import Scenario
 
 
-def run_node(core, node: str, run_id: str, bus: Bus, out_dir: Path, *, viz=None) -> int:
-    """Subscribe, wait for subscribers on every published key, declare the token, run the loop."""
-    for topic in core.subscriptions():
-        bus.subscribe(keys.topic_key(run_id, topic))
-    bus.watch_liveliness(keys.alive(run_id, keys.SIM))  # the sim gone: stop (see node_loop)
-    for topic in publish_topics(core):
-        if not bus.wait_for_subscribers(keys.topic_key(run_id, topic), HANDSHAKE_TIMEOUT_S):
-            print(
-                f"[{node}] nobody subscribes to {topic} after {HANDSHAKE_TIMEOUT_S:.0f} s",
-                file=sys.stderr,
-            )
-            return 2
-    bus.declare_token(keys.alive(run_id, node))
-    return node_loop(core, bus, run_id, PartWriter(out_dir, node), viz)
+def build_core(scenario: Scenario) -> CommsCore:
+    """The comms proxy core from the public scenario (ground antenna at the target: LVLH origin)."""
+    public = scenario.public()
+    return CommsCore(public, component_seed(public.seed, SEED_COMMS), np.zeros(3))
+
+
+def build_recorder(scenario: Scenario, opts: NodeOptions):
+    """The comms proxy's part of the recording (links, counters)."""
+    from swarm_fdir.comms.viz import CommsRecorder
+
+    return CommsRecorder(
+        opts.part_rrd(keys.COMMS), opts.rerun_id, keys.COMMS, scenario.comms.radius_m, opts.viewer
+    )
+
+
+def main(opts: NodeOptions) -> int:
+    """Run the comms proxy until the sim's stop; returns the exit code."""
+    return serve(opts, keys.COMMS, build_core, build_recorder)

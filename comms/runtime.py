@@ -20,8 +20,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from comms import keys
-from comms.schema import Message, SchemaError, Stop, decode, encode
+from swarm_fdir.comms import keys
+from swarm_fdir.comms.exitcodes import ExitCode
+from swarm_fdir.comms.schema import Message, SchemaError, Stop, decode, encode
 
 
 def json_safe(value: Any) -> Any:
@@ -46,7 +47,6 @@ def write_json_atomic(path: Path, obj: Any) -> None:
     os.replace(tmp, path)
 
 
-EXIT_INTERRUPTED = 130
 SIM_GONE_GRACE_S = 2.0
 _signal_received: list[int] = []
 
@@ -179,7 +179,7 @@ def node_loop(
     while not core.stopped:
         if interrupted():
             print(f"[{writer.node}] {interrupted()}: stopping", file=sys.stderr)
-            code = EXIT_INTERRUPTED
+            code = ExitCode.INTERRUPTED
             break
         if sim_gone is not None and time.monotonic() - sim_gone > SIM_GONE_GRACE_S:
             print(
@@ -187,7 +187,7 @@ def node_loop(
                 f"within {SIM_GONE_GRACE_S:.0f} s (the sim died or the network is gone): stopping",
                 file=sys.stderr,
             )
-            code = 1
+            code = ExitCode.FAILED
             break
         event = bus.get(timeout_s=1.0)
         if event is None:
@@ -197,7 +197,7 @@ def node_loop(
                     "the sim is gone; stopping",
                     file=sys.stderr,
                 )
-                code = 3
+                code = ExitCode.IDLE
                 break
             continue
         last = time.monotonic()
@@ -208,7 +208,7 @@ def node_loop(
         msg = accept_sample(core, event.key, event.payload, log)
         if isinstance(msg, Stop) and msg.reason != "complete":
             print(f"[{writer.node}] the sim aborted the run: {msg.reason}", file=sys.stderr)
-            code = 1  # the run failed: this node stops with it
+            code = ExitCode.FAILED  # the run failed: this node stops with it
         while core.ready() and not core.stopped:
             route(core, bus, run_id, core.step())
             flush_core(core, writer, viz)

@@ -52,6 +52,12 @@ IntArray = Annotated[np.ndarray, _I32]
 Vec3 = Annotated[tuple[float, float, float], _Vec3]
 
 
+def vec3(v: Any) -> tuple[float, float, float]:
+    """A (3,) array or sequence as a ``Vec3`` field value (three Python floats)."""
+    x, y, z = (float(c) for c in v)
+    return (x, y, z)
+
+
 @dataclass(frozen=True, kw_only=True)
 class Message:
     """Common header of every message."""
@@ -348,10 +354,10 @@ def _array(name: str, value: Any, marker: type) -> np.ndarray:
         if not np.isfinite(arr).all():
             raise SchemaError("non_finite", f"{name} contains NaN or inf")
         return arr
-    arr = np.frombuffer(data, dtype="<i4").astype(np.int64).reshape(shape)
-    if arr.size and arr.min() < 0:
+    arr_i = np.frombuffer(data, dtype="<i4").astype(np.int64).reshape(shape)
+    if arr_i.size and arr_i.min() < 0:
         raise SchemaError("out_of_range", f"{name} has negative indices")
-    return arr
+    return arr_i
 
 
 def _bool(name: str, value: Any) -> bool:

@@ -22,7 +22,7 @@ import json
 import os
 from pathlib import Path
 
-from comms import keys
+from swarm_fdir.comms import keys
 
 ROUTER = "router"
 CA_CERT = "ca.pem"

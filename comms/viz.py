@@ -19,6 +19,8 @@ Entity layout (the blueprint in ``sim.viz.build_blueprint`` shows it):
 from __future__ import annotations
 
 import contextlib
+import socket
+import urllib.parse
 from collections import defaultdict
 from pathlib import Path
 
@@ -52,6 +54,31 @@ AGENT_PALETTE = np.array(
     ],
     dtype=np.uint8,
 )
+
+
+class ViewerError(RuntimeError):
+    """The viewer could not be found or started (the message says what to do)."""
+
+
+def check_viewer(url: str, timeout_s: float = 2.0) -> None:
+    """Raise ViewerError unless something listens at the gRPC ``url`` (``rerun+http://H:P/...``).
+
+    Checked before a run starts: Rerun's gRPC sink does not fail when nobody listens, it slows
+    every log call down and blocks at the end.
+    """
+    parsed = urllib.parse.urlparse(url)
+    if not parsed.scheme.startswith("rerun") or parsed.hostname is None or parsed.port is None:
+        raise ViewerError(
+            f"--viewer {url}: not a Rerun gRPC URL (e.g. rerun+http://127.0.0.1:9876/proxy)"
+        )
+    try:
+        with socket.create_connection((parsed.hostname, parsed.port), timeout=timeout_s):
+            pass
+    except OSError:
+        raise ViewerError(
+            f"--viewer {url}: no viewer listens at {parsed.hostname}:{parsed.port} (start one "
+            "with `rerun`, or use --serve-web, or drop --viewer)"
+        ) from None
 
 
 def agent_color(i: int) -> np.ndarray:
@@ -118,15 +145,17 @@ class Recorder:
                 )
                 times.clear()
                 values.clear()
-        for entity, (times, values) in self._poses.items():
+        for entity, (times, mats) in self._poses.items():
             if times:
-                stacked = np.stack(values)
+                stacked = np.stack(mats)
                 fields = {"translation": stacked} if stacked.ndim == 2 else {"mat3x3": stacked}
                 self.stream.send_columns(
-                    entity, indexes=[_time_column(times)], columns=rr.Transform3D.columns(**fields)
+                    entity,
+                    indexes=[_time_column(times)],
+                    columns=rr.Transform3D.columns(**fields),  # type: ignore[arg-type]
                 )
                 times.clear()
-                values.clear()
+                mats.clear()
         self._pending = 0
 
     def at(self, t_ns: int) -> None:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from sim.viewer import recording_of, start_web_server  # noqa: E402
+from swarm_fdir.app.viewer import recording_of, start_web_server  # noqa: E402
 
 CHROMIUM_ARGS = [
     "--headless",

@@ -9,7 +9,7 @@ per-agent sequence numbers, so:
 
 Every report received is acked back to its agent (store-and-forward pruning). Information shares
 are fused by elementwise maximum per source. The FDIR algorithm sits behind ``Detector``: this
-module's ``RecordingDetector`` only records (no alarms); the FDIR issue supplies the real one.
+detector is :mod:`swarm_fdir.ground.fdir` (built by ``ground/node.py``).
 """
 
 from __future__ import annotations
@@ -17,10 +17,19 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Protocol
 
-from comms import keys
-from comms.schema import Ack, InfoShare, Message, Packet, Report, RxBundle, Stop, TxBundle
-from inspection.infomap import InformationMap
-from inspection.world import World
+from swarm_fdir.comms import keys
+from swarm_fdir.comms.schema import (
+    Ack,
+    InfoShare,
+    Message,
+    Packet,
+    Report,
+    RxBundle,
+    Stop,
+    TxBundle,
+)
+from swarm_fdir.inspection.infomap import InformationMap
+from swarm_fdir.inspection.world import World
 
 
 @dataclass
@@ -60,28 +69,10 @@ class Detector(Protocol):
         ...
 
 
-class RecordingDetector:
-    """Records only; raises no alarms (placeholder until the FDIR core is plugged in)."""
-
-    def on_report(
-        self, agent: int, report: Report, record: AgentRecord, ground: GroundCore
-    ) -> list[dict]:
-        """No detection."""
-        return []
-
-    def on_tick(self, tick: int, t_ns: int, ground: GroundCore) -> list[dict]:
-        """No detection."""
-        return []
-
-    def summary(self) -> dict:
-        """No alarms."""
-        return {"alarms": {}}
-
-
 class GroundCore:
     """Central ground agent."""
 
-    def __init__(self, scenario, world: World, detector: Detector | None = None) -> None:
+    def __init__(self, scenario, world: World, *, detector: Detector) -> None:
         self.scenario = scenario
         self.world = world
         self.n_agents = scenario.agents.count
@@ -90,7 +81,7 @@ class GroundCore:
             world.pois.importance, scenario.target.prior_variance, self.n_agents
         )
         self.records = [AgentRecord() for _ in range(self.n_agents)]
-        self.detector: Detector = detector or RecordingDetector()
+        self.detector: Detector = detector
         self.tick = 0
         self.stopped = False
         self.ack_seq = 0

@@ -41,12 +41,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from comms.schema import Report
-from ground.globalcheck import GlobalCheck
-from ground.shadow import ShadowSwarm
-from inspection.orbits import pro_state_lvlh
-from inspection.scenario import FAULT_TYPES  # one list of fault types, in the schema's order
-from inspection.world import SEED_GROUND, World, component_rng
+from swarm_fdir.comms.schema import Report
+from swarm_fdir.ground.globalcheck import GlobalCheck
+from swarm_fdir.ground.shadow import ShadowSwarm
+from swarm_fdir.inspection.orbits import pro_state_lvlh
+from swarm_fdir.inspection.world import SEED_GROUND, World, component_rng
+from swarm_fdir.scenario import FAULT_TYPES  # one list of fault types, in the schema's order
 
 ROBUST_FLOOR = 0.5
 GUARD_FRACTION = 1e-12

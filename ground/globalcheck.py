@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from inspection.prediction import NominalSwarm
-from inspection.world import World
+from swarm_fdir.inspection.prediction import NominalSwarm
+from swarm_fdir.inspection.world import World
 
 
 class GlobalCheck:

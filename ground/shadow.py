@@ -29,9 +29,9 @@ import math
 
 import numpy as np
 
-from inspection.information import consensus_weights, information_gain
-from inspection.pointing import CandidateCache, pointing_command, slew_towards
-from inspection.world import World
+from swarm_fdir.inspection.information import consensus_weights, information_gain
+from swarm_fdir.inspection.pointing import CandidateCache, pointing_command, slew_towards
+from swarm_fdir.inspection.world import World
 
 
 def random_directions_in_cone(

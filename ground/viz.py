@@ -17,7 +17,7 @@ from pathlib import Path
 
 import rerun as rr
 
-from comms.viz import Recorder, agent_color
+from swarm_fdir.comms.viz import Recorder, agent_color
 
 ALARM_KINDS = ("alarm_raised", "fault_identified", "fault_revised")
 FLAG_RGB = (230, 30, 30)
@@ -35,8 +35,8 @@ class GroundRecorder(Recorder):
             self.log(f"metrics/{name}", rr.SeriesLines(colors=[colour], names=[name]), static=True)
         for i in range(n_agents):
             base = f"fdir/metric/agent-{i}"
-            colour = agent_color(i)
-            self.log(f"{base}/H_m", rr.SeriesLines(colors=[colour], names=["H_m"]), static=True)
+            agent_rgb = agent_color(i)
+            self.log(f"{base}/H_m", rr.SeriesLines(colors=[agent_rgb], names=["H_m"]), static=True)
             self.log(
                 f"{base}/tau", rr.SeriesLines(colors=[(90, 90, 90)], names=["tau"]), static=True
             )
@@ -49,7 +49,7 @@ class GroundRecorder(Recorder):
             )
             self.log(
                 f"fdir/reports/agent-{i}",
-                rr.SeriesPoints(colors=[colour], markers=["circle"], names=["reported H_i"]),
+                rr.SeriesPoints(colors=[agent_rgb], markers=["circle"], names=["reported H_i"]),
                 static=True,
             )
             self.log(
@@ -89,7 +89,7 @@ class GroundRecorder(Recorder):
                     rr.Ellipsoids3D(
                         half_sizes=[[FLAG_HALF_SIZE_M] * 3],
                         colors=[FLAG_RGB],
-                        fill_mode="wireframe",
+                        fill_mode="wireframe",  # type: ignore[arg-type]  # accepted case-insensitively
                         labels=[f"FLAGGED {ev.get('type', '')}"],
                     ),
                 )

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from inspection.information import consensus_weights, contribution
+from swarm_fdir.inspection.information import consensus_weights, contribution
 
 
 class InformationMap:

@@ -400,7 +400,7 @@ def _lvlh_basis(chief: FloatArray) -> tuple[FloatArray, FloatArray]:
         m1 = np.array(
             [[ax, ay, az], [cy * az - cz * ay, cz * ax - cx * az, cx * ay - cy * ax], [cx, cy, cz]]
         )
-        return m1, np.float64(h_norm / r2)
+        return m1, np.asarray(h_norm / r2, dtype=np.float64)
     r = chief[..., :3]
     h = _cross(r, chief[..., 3:])
     r2 = np.sum(r * r, axis=-1)

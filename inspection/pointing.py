@@ -9,6 +9,8 @@ the truth; the ground's prediction applies the same function).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 CANDIDATE_REFRESH_TICKS = 10
@@ -24,7 +26,7 @@ class CandidateCache:
         refresh_ticks: recompute period in ticks.
     """
 
-    def __init__(self, visibility, refresh_ticks: int = CANDIDATE_REFRESH_TICKS) -> None:
+    def __init__(self, visibility: Any, refresh_ticks: int = CANDIDATE_REFRESH_TICKS) -> None:
         self.visibility = visibility
         self.refresh_ticks = refresh_ticks
         self._mask: np.ndarray | None = None

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from inspection.infomap import ContributionTracker, InformationMap
-from inspection.information import information_gain
-from inspection.pointing import CandidateCache, pointing_command, slew_towards
-from inspection.world import World
+from swarm_fdir.inspection.infomap import ContributionTracker, InformationMap
+from swarm_fdir.inspection.information import information_gain
+from swarm_fdir.inspection.pointing import CandidateCache, pointing_command, slew_towards
+from swarm_fdir.inspection.world import World
 
 
 class NominalSwarm:

@@ -43,7 +43,9 @@ class Pois:
         return int(self.pos_body_m.shape[0])
 
 
-def _box(extents_m: tuple[float, float, float], centre_m: tuple[float, float, float]):
+def _box(
+    extents_m: tuple[float, float, float], centre_m: tuple[float, float, float]
+) -> trimesh.Trimesh:
     """An axis-aligned box mesh of the given extents centred at ``centre_m``."""
     box = trimesh.creation.box(extents=extents_m)
     box.apply_translation(centre_m)
@@ -64,7 +66,9 @@ def builtin_satellite() -> trimesh.Trimesh:
         _box((0.04, 5.5, 2.0), (0.0, 4.25, 0.0)),
         _box((0.04, 5.5, 2.0), (0.0, -4.25, 0.0)),
     ]
-    return trimesh.util.concatenate(parts)
+    mesh = trimesh.util.concatenate(parts)
+    assert isinstance(mesh, trimesh.Trimesh)
+    return mesh
 
 
 def builtin_mesh(name: str) -> trimesh.Trimesh:

@@ -28,7 +28,7 @@ except ImportError as exc:  # pragma: no cover - exercised only on broken instal
         "trimesh's pure-Python ray fallback is too slow to use"
     ) from exc
 
-from inspection.target import Pois
+from swarm_fdir.inspection.target import Pois
 
 RAY_OFFSET_M = 1.0e-4
 """Ray origins start this far out along the POI normal so a POI does not hit its own face."""

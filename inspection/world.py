@@ -9,13 +9,14 @@ never from ``seed + i``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import trimesh
 
-from inspection.orbits import Pro, mean_motion_rad_s, pro_state_lvlh
-from inspection.target import Pois, load_mesh, sample_pois
-from inspection.visibility import CameraModel, VisibilityModel
+from swarm_fdir.inspection.orbits import Pro, mean_motion_rad_s, pro_state_lvlh
+from swarm_fdir.inspection.target import Pois, load_mesh, sample_pois
+from swarm_fdir.inspection.visibility import CameraModel, VisibilityModel
 
 SEED_POIS = 0
 SEED_SIM = 1
@@ -66,8 +67,8 @@ class World:
         return np.array([self.planned_state_lvlh(i, t_s)[:3] for i in range(len(self.pros))])
 
 
-def build_world(scenario) -> World:
-    """Build the shared model from a validated ``inspection.scenario.Scenario``."""
+def build_world(scenario: Any) -> World:
+    """Build the shared model from a validated ``swarm_fdir.scenario.Scenario``."""
     mesh = load_mesh(scenario.target.mesh)
     pois = sample_pois(
         mesh,

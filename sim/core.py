@@ -22,14 +22,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from comms import keys
-from comms.schema import Actuation, Message, SensorFrame, Stop, Truth, TxBundle
-from inspection.information import information_gain
-from inspection.orbits import circular_chief_state_eci, pro_state_lvlh
-from inspection.pointing import slew_towards
-from inspection.world import SEED_SIM, World, component_seed
-from sim.dynamics import TruthPropagator
-from sim.faults import FaultPlan
+from swarm_fdir.comms import keys
+from swarm_fdir.comms.schema import Actuation, Message, SensorFrame, Stop, Truth, TxBundle, vec3
+from swarm_fdir.inspection.information import information_gain
+from swarm_fdir.inspection.orbits import circular_chief_state_eci, pro_state_lvlh
+from swarm_fdir.inspection.pointing import slew_towards
+from swarm_fdir.inspection.world import SEED_SIM, World, component_seed
+from swarm_fdir.sim.dynamics import TruthPropagator
+from swarm_fdir.sim.faults import FaultPlan
 
 
 class SimCore:
@@ -71,6 +71,15 @@ class SimCore:
     def subscriptions(self) -> list[tuple]:
         """Logical topics this core consumes."""
         return [*[("act", i) for i in range(self.n_agents)], ("ground_tx",)]
+
+    def publishes(self) -> list[tuple]:
+        """Logical topics this core produces (truth, one sensor topic per agent, stop)."""
+        return [("truth",), *[("sensor", i) for i in range(self.n_agents)]]
+
+    @property
+    def stopped(self) -> bool:
+        """The run is over (the clock master's own stop)."""
+        return self.finished
 
     def reject(self, reason: str) -> None:
         """Count a rejected input."""
@@ -239,9 +248,9 @@ class SimCore:
             tick=k,
             agent=agent,
             dt_s=self.dt_s,
-            nav_pos_lvlh_m=tuple(map(float, nav_pos)),
-            nav_vel_lvlh_mps=tuple(map(float, nav_vel)),
-            boresight_lvlh=tuple(map(float, actual[agent])),
+            nav_pos_lvlh_m=vec3(nav_pos),
+            nav_vel_lvlh_mps=vec3(nav_vel),
+            boresight_lvlh=vec3(actual[agent]),
             poi_idx=idx.astype(np.int64),
             sigma=sigma,
             range_m=rng_m,

@@ -29,7 +29,7 @@ from scipy.integrate import DOP853
 
 # The unchecked LVLH kernels of inspection.orbits are used on the per-tick path (inputs here are
 # validated once, in the constructor); the public wrappers add ~10 us of checks per call.
-from inspection.orbits import (
+from swarm_fdir.inspection.orbits import (
     J2_EARTH,
     MU_EARTH_M3_S2,
     R_EARTH_M,
@@ -240,7 +240,9 @@ class TruthPropagator:
         else:
             if self._interp is None:
                 self._interp = solver.dense_output()
-            y = self._interp(self._t_s)
+            interp = self._interp
+            assert interp is not None
+            y = interp(self._t_s)
         self._cache_t_s = self._t_s
         self._cache_y = y
         return y

@@ -97,7 +97,7 @@ class FaultPlan:
         for i, fault in self._active(agent, "pointing_actuator", t_s):
             perp = self.rngs[i].normal(scale=fault.magnitude, size=3)
             perp -= np.dot(perp, out) * out
-            tilted = out + np.tan(min(np.linalg.norm(perp), 0.49 * math.pi)) * (
+            tilted = out + np.tan(min(float(np.linalg.norm(perp)), 0.49 * math.pi)) * (
                 perp / max(np.linalg.norm(perp), 1e-300)
             )
             out = tilted / np.linalg.norm(tilted)

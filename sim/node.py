@@ -13,23 +13,70 @@ import sys
 import time
 from pathlib import Path
 
-from comms import keys
-from comms.bus import Bus
-from comms.runtime import (
-    EXIT_INTERRUPTED,
+from swarm_fdir.comms import keys
+from swarm_fdir.comms.bus import Bus
+from swarm_fdir.comms.exitcodes import ExitCode
+from swarm_fdir.comms.runtime import (
     PartWriter,
     RateLimitedLog,
     accept_sample,
     finish_node,
     flush_core,
+    install_interrupt_handlers,
     interrupted,
     route,
 )
-from inspection.world import build_world
-from sim.core import SimCore
+from swarm_fdir.comms.shell import BadInput, NodeOptions, load_checked, open_node_bus
+from swarm_fdir.inspection.world import World, build_world
+from swarm_fdir.scenario import Scenario
+from swarm_fdir.sim.core import SimCore
 
 STARTUP_TIMEOUT_S = 120.0
 GONE_WINDOW_S = 0.5
+
+
+def build_core(scenario: Scenario, world: World | None = None) -> SimCore:
+    """The sim core (sees the full scenario, faults included)."""
+    return SimCore(scenario, world or build_world(scenario))
+
+
+def build_recorder(scenario: Scenario, opts: NodeOptions, world: World):
+    """The truth side of the recording (and the run's blueprint)."""
+    from swarm_fdir.sim.viz import SimRecorder
+
+    return SimRecorder(
+        opts.part_rrd(keys.SIM),
+        opts.rerun_id,
+        world,
+        scenario.agents.count,
+        prior_variance=scenario.target.prior_variance,
+        duration_s=scenario.time.duration_s,
+        live_url=opts.viewer,
+    )
+
+
+def main(opts: NodeOptions) -> int:
+    """Run the sim process (the clock master) to completion; returns the exit code."""
+    install_interrupt_handlers()  # SIGINT/SIGTERM: stop cleanly, flush outputs, exit 130
+    try:
+        scenario = load_checked(opts)
+        world = build_world(scenario)
+        viz = None if opts.no_viz else build_recorder(scenario, opts, world)
+        with open_node_bus(opts.bus, keys.SIM) as bus:
+            return run_sim(
+                scenario,
+                opts.run_id,
+                bus,
+                opts.out,
+                viz=viz,
+                barrier_timeout_s=opts.barrier_timeout_s,
+                realtime_factor=opts.realtime_factor,
+                progress_every=opts.progress_every,
+                world=world,
+            )
+    except BadInput as exc:
+        print(f"fdir: {exc}", file=sys.stderr)
+        return ExitCode.BAD_INPUT
 
 
 def expected_nodes(n_agents: int) -> list[str]:
@@ -50,7 +97,7 @@ def run_sim(
     world=None,
 ) -> int:
     """Run the sim node to completion. Returns the process exit code."""
-    core = SimCore(scenario, world or build_world(scenario))
+    core = build_core(scenario, world)
     writer = PartWriter(out_dir, keys.SIM)
     log = RateLimitedLog(keys.SIM)
     for topic in core.subscriptions():
@@ -88,7 +135,7 @@ def run_sim(
         if core.aborted:
             print(f"[sim] run aborted: {core.aborted}", file=sys.stderr)
             route(core, bus, run_id, core.abort_messages())
-            code = EXIT_INTERRUPTED if interrupted() else 1
+            code = ExitCode.INTERRUPTED if interrupted() else 1
     finish_node(core, writer, viz, extra={"loop_wall_s": time.monotonic() - wall0})
     time.sleep(0.2)  # let the Stop reach everyone before the session closes
     return code
@@ -131,13 +178,13 @@ def _handshake(core: SimCore, bus: Bus, run_id: str, n_agents: int) -> int:
     if interrupted():
         core.aborted = interrupted()
         route(core, bus, run_id, core.abort_messages())
-        return EXIT_INTERRUPTED
+        return ExitCode.INTERRUPTED
     if waiting:
         print(f"[sim] start-up timed out waiting for {sorted(waiting)}", file=sys.stderr)
         core.aborted = f"start-up timed out waiting for {sorted(waiting)}"
         route(core, bus, run_id, core.abort_messages())
         return 1
-    for topic in [("truth",), *[("sensor", i) for i in range(n_agents)]]:
+    for topic in core.publishes():
         if not bus.wait_for_subscribers(keys.topic_key(run_id, topic), timeout_s=30.0):
             print(f"[sim] no subscriber on {topic}", file=sys.stderr)
             return 1

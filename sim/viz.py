@@ -17,8 +17,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from comms.viz import TIMELINE, Recorder, agent_color
-from inspection.world import World
+from swarm_fdir.comms.viz import TIMELINE, Recorder, agent_color
+from swarm_fdir.inspection.world import World
 
 POSE_EVERY_TICKS = 5
 TRAIL_EVERY_TICKS = 30
@@ -268,41 +268,6 @@ def build_blueprint(n_agents: int, duration_s: float) -> rrb.Blueprint:
         rrb.SelectionPanel(state="collapsed"),
         auto_views=False,
     )
-
-
-def make_recorder(
-    node: str,
-    path: Path,
-    recording_id: str,
-    scenario,
-    *,
-    world: World | None = None,
-    live_url: str | None = None,
-) -> Recorder:
-    """The Rerun recorder of any node (``world`` is needed for the sim's)."""
-    if node == "sim":
-        if world is None:
-            raise ValueError("make_recorder('sim', ...) needs the world")
-        return SimRecorder(
-            path,
-            recording_id,
-            world,
-            scenario.agents.count,
-            prior_variance=scenario.target.prior_variance,
-            duration_s=scenario.time.duration_s,
-            live_url=live_url,
-        )
-    if node.startswith("agent-"):
-        from agents.viz import AgentRecorder
-
-        return AgentRecorder(path, recording_id, node, live_url)
-    if node == "comms":
-        from comms.viz import CommsRecorder
-
-        return CommsRecorder(path, recording_id, node, scenario.comms.radius_m, live_url)
-    from ground.viz import GroundRecorder
-
-    return GroundRecorder(path, recording_id, node, scenario.agents.count, live_url)
 
 
 # ---------------------------------------------------------------------------- reading back

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from inspection.target import Pois
+from swarm_fdir.inspection.target import Pois
 
 
 def pois_from(points: np.ndarray, normals: np.ndarray) -> Pois:

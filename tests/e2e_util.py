@@ -16,9 +16,9 @@ SHORT = ROOT / "scenarios" / "short.toml"
 
 
 def fdir(*args: str, timeout: float = 240.0, **kw) -> subprocess.CompletedProcess:
-    """Run ``python -m sim.cli ARGS`` and return the completed process (text output)."""
+    """Run ``python -m swarm_fdir.app.cli ARGS`` and return the completed process (text output)."""
     return subprocess.run(
-        [sys.executable, "-m", "sim.cli", *args],
+        [sys.executable, "-m", "swarm_fdir", *args],
         capture_output=True,
         text=True,
         timeout=timeout,
@@ -48,8 +48,8 @@ def read_run(out: Path) -> tuple[list[dict], dict]:
 
 def run_inprocess(scenario, out: Path) -> tuple[list[dict], dict]:
     """Run a scenario object with the in-process harness; (events, summary) like a real run."""
-    from sim.harness import run_in_process
-    from sim.outputs import build_summary, merge_events
+    from swarm_fdir.app.harness import run_in_process
+    from swarm_fdir.app.outputs import build_summary, merge_events
 
     run_in_process(scenario, out)
     events = merge_events(out, scenario.agents.count)
@@ -58,7 +58,7 @@ def run_inprocess(scenario, out: Path) -> tuple[list[dict], dict]:
 
 
 def run_processes(out) -> dict[int, list[str]]:
-    """Every running ``sim.cli`` process of the run writing to ``out``: pid -> argv (from /proc)."""
+    """Every running ``python -m swarm_fdir`` process of the run writing to ``out``: pid -> argv (from /proc)."""
     found = {}
     for entry in os.listdir("/proc"):
         if not entry.isdigit():
@@ -71,7 +71,7 @@ def run_processes(out) -> dict[int, list[str]]:
                     continue  # a zombie has exited (its parent has not reaped it yet)
         except OSError:
             continue
-        if str(out) in args and "sim.cli" in args:
+        if str(out) in args and "swarm_fdir" in args:
             found[int(entry)] = args
     return found
 
@@ -90,7 +90,7 @@ def wait_for_child(out, node: str, timeout: float) -> int:
 
 def start_run(out, *extra: str, realtime_factor: str = "40", **kw) -> subprocess.Popen:
     """Start a paced ``fdir run`` of the short scenario (text pipes for stdout and stderr)."""
-    cmd = [sys.executable, "-m", "sim.cli", "run", str(SHORT), "--out", str(out), "--quiet"]
+    cmd = [sys.executable, "-m", "swarm_fdir", "run", str(SHORT), "--out", str(out), "--quiet"]
     cmd += ["--realtime-factor", realtime_factor, *extra]
     return subprocess.Popen(
         cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw

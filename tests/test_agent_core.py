@@ -6,10 +6,10 @@ import math
 
 import numpy as np
 
-from inspection.pointing import slew_towards
-from inspection.scenario import load_scenario
-from inspection.world import build_world
-from sim.harness import make_agent
+from swarm_fdir.agents.node import build_core as make_agent
+from swarm_fdir.inspection.pointing import slew_towards
+from swarm_fdir.inspection.world import build_world
+from swarm_fdir.scenario import load_scenario
 from tests.e2e_util import SHORT
 
 

@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # the project is not necessarily installed in the venv
     sys.path.insert(0, str(ROOT))
 
-from comms.bus import (  # noqa: E402
+from swarm_fdir.comms.bus import (  # noqa: E402
     BusConfig,
     BusError,
     Event,
@@ -38,7 +38,7 @@ from comms.bus import (  # noqa: E402
 
 HELPER = r"""
 import json, sys
-from comms.bus import BusConfig, open_bus, run_router
+from swarm_fdir.comms.bus import BusConfig, open_bus, run_router
 
 def say(*args):
     print(*args, flush=True)
@@ -447,7 +447,7 @@ def test_close_is_prompt_when_peers_died(procs) -> None:
 def test_shared_memory_transport_is_off_unless_asked() -> None:
     """Zenoh's implicit SHM pools (16 MiB per peer, mapped by every receiver) stay off;
     ``extra`` can turn them back on (docs/protocol.md "Transport")."""
-    from comms.bus import _zenoh_config
+    from swarm_fdir.comms.bus import _zenoh_config
 
     common = {
         "lease_ms": 3000,

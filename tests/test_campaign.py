@@ -6,21 +6,17 @@ from __future__ import annotations
 import csv
 import json
 import math
+import tomllib
 from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from inspection.scenario import FAULT_TYPES
-from sim.campaign import (
-    execute_run,
-    first_alarm,
-    load_campaign,
-    roc,
-    run_campaign,
-    to_toml,
-)
+from swarm_fdir.app.campaign import execute_run, run_campaign
+from swarm_fdir.scenario import FAULT_TYPES
+from swarm_fdir.studies.campaign import load_campaign, to_toml
+from swarm_fdir.studies.scoring import first_alarm, roc
 from tests.e2e_util import ROOT, fdir
 
 SMOKE = ROOT / "scenarios" / "campaigns" / "smoke.toml"
@@ -121,10 +117,8 @@ def test_toml_of_a_run_reads_back(tmp_path):
     c = load_campaign(write_campaign(tmp_path, "radius", body))  # checks every run's TOML
     assert c.runs[1].scenario["comms"]["radius_m"] == "inf"
     assert "radius_m = inf" in c.runs[1].toml
-    assert (
-        to_toml({"a": 1, "t": {"x": [1.0, 2.5], "s": 'q"'}})
-        == 'a = 1\n\n[t]\nx = [1.0, 2.5]\ns = "q\\""\n'
-    )
+    doc = {"a": 1, "t": {"x": [1.0, 2.5, math.inf], "s": 'q"'}, "f": [{"k": 1}, {"k": 2}]}
+    assert tomllib.loads(to_toml(doc)) == doc
 
 
 @pytest.mark.parametrize(
@@ -320,7 +314,7 @@ def test_in_process_equals_processes(tmp_path):
     assert results(tmp_path / "a") == results(tmp_path / "b")
     row = rows(tmp_path / "b")[0]
     assert row["detected"] and row["msgs_dropped_random"] > 0
-    assert not (tmp_path / "b" / "router.log").read_text().count("Traceback")
+    assert "Traceback" not in b.stderr  # the router runs in a thread of the campaign process
 
 
 @pytest.mark.slow

@@ -5,7 +5,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
-from sim.cli import BLAS_THREAD_VARS, one_blas_thread
+from swarm_fdir.app.cli import BLAS_THREAD_VARS, one_blas_thread
 
 
 def test_one_blas_thread_defaults_every_variable_and_keeps_the_users() -> None:
@@ -19,7 +19,7 @@ def test_one_blas_thread_defaults_every_variable_and_keeps_the_users() -> None:
 def test_the_entry_point_sets_it_before_numpy_loads() -> None:
     """``fdir`` imports nothing heavy before ``main`` runs, so the setting reaches OpenBLAS."""
     code = (
-        "import os, sys; import sim.cli as c; "
+        "import os, sys; import swarm_fdir.app.cli as c; "
         "assert 'numpy' not in sys.modules, 'numpy imported before main'; "
         "c.one_blas_thread(os.environ); import numpy; print(os.environ['OPENBLAS_NUM_THREADS'])"
     )

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from inspection.orbits import (
+from swarm_fdir.inspection.orbits import (
     J2_EARTH,
     MU_EARTH_M3_S2,
     R_EARTH_M,
@@ -22,7 +22,7 @@ from inspection.orbits import (
     pro_state_lvlh,
     rel_state_lvlh_from_eci,
 )
-from sim.dynamics import (
+from swarm_fdir.sim.dynamics import (
     TruthPropagator,
     j2_accel_eci_mps2,
     point_mass_accel_difference_mps2,

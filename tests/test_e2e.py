@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from sim.outputs import comparable
+from swarm_fdir.app.outputs import comparable
 from tests.e2e_util import ROOT, SHORT, fdir, read_run, run_and_kill, stop_process, variant
 
 pytestmark = pytest.mark.slow
@@ -83,7 +83,7 @@ def test_recording_verifies_and_holds_the_entities(short_run) -> None:
 
 def test_recording_samples_match_the_run(short_run) -> None:
     """One H and one H_i sample per agent per tick; one metric sample per report received."""
-    from sim.viz import read_poses, read_scalars
+    from swarm_fdir.sim.viz import read_poses, read_scalars
 
     _, summary = read_run(short_run)
     rrd = short_run / "recording.rrd"
@@ -106,7 +106,7 @@ def test_recording_samples_match_the_run(short_run) -> None:
 
 
 def test_report_writes_every_figure_and_the_index(short_run) -> None:
-    from sim.report import FIGURES
+    from swarm_fdir.studies.run_report import FIGURES
 
     proc = fdir("report", str(short_run))
     assert proc.returncode == 0, proc.stderr[-2000:]
@@ -145,11 +145,11 @@ def test_determinism_same_seed_same_results_other_seed_other_drops(tmp_path) -> 
 
 def test_two_runs_at_once_through_one_router_do_not_interfere(tmp_path) -> None:
     """Both runs' processes join one Zenoh router; keys are namespaced by run id."""
-    from comms.bus import free_tcp_port
+    from swarm_fdir.comms.bus import free_tcp_port
 
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     router = subprocess.Popen(
-        [sys.executable, "-m", "sim.cli", "router", "--listen", endpoint],
+        [sys.executable, "-m", "swarm_fdir", "router", "--listen", endpoint],
         cwd=ROOT,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,

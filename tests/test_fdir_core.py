@@ -7,14 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from ground.fdir import (
+from swarm_fdir.ground.fdir import (
     ROBUST_FLOOR,
     adaptive_threshold,
     fault_metric,
     performance_class,
     silence_run_needed,
 )
-from ground.shadow import random_directions_in_cone
+from swarm_fdir.ground.shadow import random_directions_in_cone
 
 
 def test_metric_is_zero_when_as_predicted_and_grows_with_deviation() -> None:

@@ -25,14 +25,16 @@ from pathlib import Path
 import msgpack
 import pytest
 
-from comms import keys
-from comms.bus import open_bus, peer_config
-from comms.runtime import check_contract
-from comms.schema import MAX_MESSAGE_BYTES, SchemaError, Stop, decode, encode
-from inspection.scenario import load_scenario
-from sim.harness import make_agent, make_comms, make_ground
-from sim.node import expected_nodes
-from sim.outputs import comparable
+from swarm_fdir.agents.node import build_core as make_agent
+from swarm_fdir.app.outputs import comparable
+from swarm_fdir.comms import keys
+from swarm_fdir.comms.bus import open_bus, peer_config
+from swarm_fdir.comms.node import build_core as make_comms
+from swarm_fdir.comms.runtime import check_contract
+from swarm_fdir.comms.schema import MAX_MESSAGE_BYTES, SchemaError, Stop, decode, encode
+from swarm_fdir.ground.node import build_core as make_ground
+from swarm_fdir.scenario import load_scenario
+from swarm_fdir.sim.node import expected_nodes
 from tests.e2e_util import ROOT, SHORT, read_run, run_inprocess, wait_for_child
 
 pytestmark = pytest.mark.slow
@@ -213,7 +215,7 @@ def fuzzed_run(out: Path):
     """(exit code, stderr, messages sent, subscribers per key) of a fuzzed run into ``out``."""
     scenario = load_scenario(SHORT)
     subs = subscribers(scenario.public())
-    cmd = [sys.executable, "-m", "sim.cli", "run", str(SHORT), "--out", str(out), "--quiet"]
+    cmd = [sys.executable, "-m", "swarm_fdir", "run", str(SHORT), "--out", str(out), "--quiet"]
     cmd += ["--no-viz", "--run-id", RUN_ID, "--realtime-factor", "25"]
     proc = subprocess.Popen(
         cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True

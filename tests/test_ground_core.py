@@ -8,12 +8,12 @@ from pathlib import Path
 
 import pytest
 
-from comms import keys
-from comms.schema import Packet, Report, RxBundle
-from ground.core import GroundCore
-from ground.fdir import FdirDetector, Window
-from inspection.scenario import load_scenario, parse_scenario
-from inspection.world import build_world
+from swarm_fdir.comms import keys
+from swarm_fdir.comms.schema import Packet, Report, RxBundle
+from swarm_fdir.ground.core import GroundCore
+from swarm_fdir.ground.fdir import FdirDetector, Window, build_detector
+from swarm_fdir.inspection.world import build_world
+from swarm_fdir.scenario import load_scenario, parse_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -58,7 +58,7 @@ def _deliver(ground: GroundCore, tick: int, reports: list[Report]):
 
 def test_duplicates_late_and_gaps(setup) -> None:
     s, world = setup
-    ground = GroundCore(s, world)
+    ground = GroundCore(s, world, detector=build_detector(s, world))
     for k in range(3):
         _deliver(ground, k, [])
     out = _deliver(ground, 3, [_report(0, 1, 30, 1.0), _report(0, 3, 90, 3.0)])  # seq 2 lost
@@ -75,7 +75,7 @@ def test_duplicates_late_and_gaps(setup) -> None:
 
 def test_forged_report_rejected(setup) -> None:
     s, world = setup
-    ground = GroundCore(s, world)
+    ground = GroundCore(s, world, detector=build_detector(s, world))
     forged = dataclasses.replace(_report(1, 1, 0, 1.0), src=keys.agent_node(2))
     ground.accept(
         RxBundle(
@@ -147,10 +147,11 @@ def test_alarm_clears_after_quiet_windows(setup) -> None:
 
 def _ground_inputs(scenario, tmp_path: Path, monkeypatch) -> list:
     """Every message the ground core accepted during an in-process run of ``scenario``."""
-    from sim import harness
+    from swarm_fdir.app import harness
+    from swarm_fdir.ground import node as ground_node
 
     got: list = []
-    real = harness.make_ground
+    real = ground_node.build_core
 
     def spy(s, world=None):
         ground = real(s, world)
@@ -163,16 +164,16 @@ def _ground_inputs(scenario, tmp_path: Path, monkeypatch) -> list:
         ground.accept = recording
         return ground
 
-    monkeypatch.setattr(harness, "make_ground", spy)
+    monkeypatch.setattr(ground_node, "build_core", spy)
     harness.run_in_process(scenario, tmp_path)
     monkeypatch.undo()
     return got
 
 
 def _feed(scenario, inputs) -> GroundCore:
-    from sim.harness import make_ground
+    from swarm_fdir.ground.node import build_core
 
-    ground = make_ground(scenario)
+    ground = build_core(scenario)
     for msg in inputs:
         ground.accept(msg)
         while ground.ready() and not ground.stopped:

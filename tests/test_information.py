@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from inspection.information import (
+from swarm_fdir.inspection.information import (
     consensus_weights,
     contribution,
     information_gain,

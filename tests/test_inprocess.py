@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from inspection.scenario import load_scenario
+from swarm_fdir.scenario import load_scenario
 from tests.e2e_util import run_inprocess as _run
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from comms.linkmodel import LinkModel
+from swarm_fdir.comms.linkmodel import LinkModel
 
 NODES = ("agent-0", "agent-1", "ground")
 

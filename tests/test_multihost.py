@@ -15,8 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from inspection.scenario import load_scenario
-from sim.outputs import build_summary, comparable, merge_events
+from swarm_fdir.app.outputs import build_summary, comparable, merge_events
+from swarm_fdir.scenario import load_scenario
 from tests.e2e_util import ROOT, run_inprocess, stop_process, variant
 
 pytestmark = pytest.mark.slow
@@ -69,9 +69,9 @@ def netns():
 
 
 def _in_ns(ns: str, *args: str, log: Path) -> subprocess.Popen:
-    """``python -m sim.cli ARGS`` inside namespace ``ns`` (``ip netns exec`` execs: same pid)."""
+    """``python -m swarm_fdir.app.cli ARGS`` inside namespace ``ns`` (``ip netns exec`` execs: same pid)."""
     fh = open(log, "w")  # noqa: SIM115 - closed with the process by the test's cleanup
-    cmd = ["ip", "netns", "exec", ns, sys.executable, "-m", "sim.cli", *args]
+    cmd = ["ip", "netns", "exec", ns, sys.executable, "-m", "swarm_fdir", *args]
     return subprocess.Popen(cmd, cwd=ROOT, stdout=fh, stderr=subprocess.STDOUT, text=True)
 
 

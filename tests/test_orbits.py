@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from inspection.orbits import (
+from swarm_fdir.inspection.orbits import (
     MU_EARTH_M3_S2,
     R_EARTH_M,
     Pro,

@@ -17,8 +17,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from inspection.orbits import Pro, default_pros
-from inspection.scenario import (
+from swarm_fdir.inspection.orbits import Pro, default_pros
+from swarm_fdir.scenario import (
     FAULT_TYPES,
     NOMINAL_MAGNITUDE,
     Scenario,
@@ -505,7 +505,7 @@ def test_fov_bound_property(fov_deg: float) -> None:
 
 def _schema_keys() -> set[str]:
     """Every key the scenario schema accepts, dotted (``agents.pro.rho_x_m``, ``faults.agent``)."""
-    import inspection.scenario as sc
+    import swarm_fdir.scenario.parse as sc
 
     sections = {
         "orbit": sc._ORBIT_KEYS,
@@ -566,7 +566,7 @@ def test_bad_files_exit_2_before_any_process(
     """Missing / unreadable mesh, unwritable output directory: one line, exit 2, nothing started."""
     import subprocess
 
-    from sim import cli
+    from swarm_fdir.app import cli
 
     text = (SCENARIOS / "short.toml").read_text()
     for key, value in target.items():

@@ -8,8 +8,8 @@ import msgpack
 import numpy as np
 import pytest
 
-from comms import keys
-from comms.schema import (
+from swarm_fdir.comms import keys
+from swarm_fdir.comms.schema import (
     Ack,
     InfoShare,
     Packet,

@@ -11,11 +11,11 @@ from pathlib import Path
 
 import pytest
 
-from comms.bus import BusError, client_config, free_tcp_port, open_bus
-from comms.security import ROUTER, client_extra, make_certs, node_names
-from inspection.scenario import load_scenario
-from sim import cli
-from sim.outputs import comparable
+from swarm_fdir.app import cli
+from swarm_fdir.app.outputs import comparable
+from swarm_fdir.comms.bus import BusError, client_config, free_tcp_port, open_bus
+from swarm_fdir.comms.security import ROUTER, client_extra, make_certs, node_names
+from swarm_fdir.scenario import load_scenario
 from tests.e2e_util import ROOT, SHORT, fdir, read_run, run_inprocess, stop_process, variant
 
 pytestmark = pytest.mark.slow
@@ -33,7 +33,16 @@ def certs(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def router(certs):
     endpoint = f"tls/127.0.0.1:{free_tcp_port()}"
-    cmd = [sys.executable, "-m", "sim.cli", "router", "--listen", endpoint, "--secure", str(certs)]
+    cmd = [
+        sys.executable,
+        "-m",
+        "swarm_fdir",
+        "router",
+        "--listen",
+        endpoint,
+        "--secure",
+        str(certs),
+    ]
     proc = subprocess.Popen(
         cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
     )

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from inspection.target import TargetError, builtin_satellite, load_mesh, sample_pois
+from swarm_fdir.inspection.target import TargetError, builtin_satellite, load_mesh, sample_pois
 
 
 def test_builtin_satellite_dimensions() -> None:

@@ -12,8 +12,8 @@ import warnings
 
 import pytest
 
-from comms.bus import free_tcp_port
-from sim.viewer import ViewerError, recording_of, rerun_binary
+from swarm_fdir.app.viewer import ViewerError, recording_of, rerun_binary
+from swarm_fdir.comms.bus import free_tcp_port
 from tests.e2e_util import ROOT, SHORT, fdir
 
 pytestmark = pytest.mark.slow
@@ -64,7 +64,7 @@ def test_view_serves_the_web_viewer_on_loopback(tmp_path) -> None:
     assert proc.returncode == 0, proc.stderr[-2000:]
     web, grpc = free_tcp_port(), free_tcp_port()
     server = subprocess.Popen(
-        [sys.executable, "-m", "sim.cli", "view", str(out), "--serve-web"]
+        [sys.executable, "-m", "swarm_fdir", "view", str(out), "--serve-web"]
         + ["--web-port", str(web), "--grpc-port", str(grpc)],
         cwd=ROOT,
         stdout=subprocess.PIPE,
@@ -130,7 +130,7 @@ def test_run_serve_web_streams_then_keeps_serving_until_ctrl_c(tmp_path) -> None
     web, grpc = free_tcp_port(), free_tcp_port()
     out = tmp_path / "run"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "sim.cli", "run", str(SHORT), "--out", str(out), "--quiet"]
+        [sys.executable, "-m", "swarm_fdir", "run", str(SHORT), "--out", str(out), "--quiet"]
         + ["--in-process", "--serve-web", "--web-port", str(web), "--grpc-port", str(grpc)],
         cwd=ROOT,
         stdout=subprocess.DEVNULL,

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from inspection.target import builtin_satellite, sample_pois
-from inspection.visibility import CameraModel, VisibilityModel
+from swarm_fdir.inspection.target import builtin_satellite, sample_pois
+from swarm_fdir.inspection.visibility import CameraModel, VisibilityModel
 from tests.conftest import pois_from
 
 WIDE = CameraModel(

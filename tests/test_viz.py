@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim.report import ReportError, choose_agent, choose_time, load_run
-from sim.viz import camera_rotation, read_poses, read_scalars, variance_colours
+from swarm_fdir.sim.viz import camera_rotation, read_poses, read_scalars, variance_colours
+from swarm_fdir.studies.run_report import ReportError, choose_agent, choose_time, load_run
 
 
 def test_variance_colours_span_the_scale_and_are_monotone() -> None:
@@ -33,7 +33,7 @@ def test_camera_rotation_is_proper_and_looks_along_the_boresight(boresight) -> N
 
 
 def test_poses_and_scalars_read_back_from_a_recording(tmp_path) -> None:
-    from comms.viz import Recorder
+    from swarm_fdir.comms.viz import Recorder
 
     rec = Recorder(tmp_path / "x.rrd", "rid", "sim")
     pos = np.array([[10.0, -5.0, 2.0], [11.0, -5.5, 2.5]])

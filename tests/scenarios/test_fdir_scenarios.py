@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from inspection.scenario import FAULT_TYPES, NOMINAL_MAGNITUDE, FaultSpec, load_scenario
+from swarm_fdir.scenario import FAULT_TYPES, NOMINAL_MAGNITUDE, FaultSpec, load_scenario
 from tests.e2e_util import run_inprocess
 
 pytestmark = pytest.mark.slow

@@ -10,9 +10,9 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from comms import keys
-from comms.runtime import json_safe, write_json_atomic
-from inspection.scenario import scenario_to_dict
+from swarm_fdir.comms import keys
+from swarm_fdir.comms.runtime import json_safe, write_json_atomic
+from swarm_fdir.scenario import scenario_to_dict
 
 WALL_FIELDS = ("wall_time_s", "wall_loop_s", "wall_process_cpu_s", "wall_process_max_rss_mb")
 
@@ -70,7 +70,7 @@ def build_summary(
     agents = []
     for i in range(n):
         part = _part(out_dir, keys.agent_node(i)) or {}
-        g = next((a for a in ground.get("agents", []) if a["agent"] == i), {})
+        g: dict = next((a for a in ground.get("agents", []) if a["agent"] == i), {})
         alarms = alarms_by_agent.get(str(i), [])
         lost = str(i) in sim.get("lost", {})
         agents.append(
@@ -122,20 +122,20 @@ def build_summary(
             "alarm_t_s": detector.get("global_alarm_t_s"),
         },
         "rejected": {
-            node: part.get("rejected", {})
+            node: pt.get("rejected", {})
             for node in node_order(n)
-            if (part := _part(out_dir, node)) is not None
+            if (pt := _part(out_dir, node)) is not None
         },
         "process_errors": process_errors or {},
         "wall_process_cpu_s": {
-            node: part["cpu_s"]
+            node: pt["cpu_s"]
             for node in node_order(n)
-            if (part := _part(out_dir, node)) is not None and "cpu_s" in part
+            if (pt := _part(out_dir, node)) is not None and "cpu_s" in pt
         },
         "wall_process_max_rss_mb": {
-            node: part["max_rss_mb"]
+            node: pt["max_rss_mb"]
             for node in node_order(n)
-            if (part := _part(out_dir, node)) is not None and "max_rss_mb" in part
+            if (pt := _part(out_dir, node)) is not None and "max_rss_mb" in pt
         },
     }
     write_json_atomic(out_dir / "summary.json", summary)

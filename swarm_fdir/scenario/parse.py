@@ -1,403 +1,44 @@
-"""The scenario file: TOML in, validated frozen dataclasses out (docs/scenario.md is the reference).
-
-One scenario file drives the launcher, every process and the in-process tests. It is read with
-``tomllib`` and validated completely before anything starts; any problem raises one
-:class:`ScenarioError` whose message is a single line naming the dotted key, the bad value and
-what is allowed, e.g. ``sensor.fov_half_angle_deg = 190.0: must be in (0, 90)``.
-
-Units: the file uses degrees (``*_deg``) and kilometres (``orbit.altitude_km``) where humans
-think in them; inside, everything is SI with radians, and every field name carries its unit
-(``fov_half_angle_rad``, ``altitude_m``). Fault magnitudes are stored in SI as well (the
-pointing-actuator magnitude is written in degrees and stored in radians), see
-:data:`NOMINAL_MAGNITUDE` and :data:`MAGNITUDE_UNIT`.
-
-Who sees what: only the sim reads the fault plan. Agents and the ground receive
-:meth:`Scenario.public` (the same scenario with ``faults=()``), so no truth label can leak into
-onboard or ground software.
-
-Shipping: :func:`scenario_to_dict` gives a JSON-able dict of the *resolved* scenario (SI units,
-PROs resolved, mesh path absolute, ``inf`` written as the string ``"inf"``);
-:func:`scenario_from_dict` is its exact inverse.
-
-Pure: standard library plus :mod:`inspection.orbits` (``Pro``, mean motion, period and
-``default_pros``).
-"""
+"""Reading a scenario file: TOML -> validated :class:`Scenario` (one-line errors naming the key)."""
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import json
 import math
 import os
 import re
 import tomllib
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Final, Literal, get_args
+from typing import Any, Final
 
-from inspection.orbits import Pro, mean_motion_rad_s, orbital_period_s
-
-__all__ = [
-    "DYNAMICS",
-    "FAULT_TYPES",
-    "GROUND_POSITIONS",
-    "IMPORTANCE_MODELS",
-    "MAGNITUDE_UNIT",
-    "NOMINAL_MAGNITUDE",
-    "SCHEMA_VERSION",
-    "THRESHOLD_RULES",
-    "AgentsConfig",
-    "CommsConfig",
-    "FaultSpec",
-    "FdirConfig",
-    "OrbitConfig",
-    "Scenario",
-    "ScenarioError",
-    "SensorConfig",
-    "TargetConfig",
-    "TimeConfig",
-    "load_scenario",
-    "parse_scenario",
-    "scenario_from_dict",
-    "scenario_to_dict",
-]
-
-Dynamics = Literal["hcw", "two_body", "j2"]
-FaultType = Literal[
-    "orbit_actuator",
-    "pointing_actuator",
-    "inspection_sensor",
-    "nav_sensor",
-    "spurious_report",
-    "transmitter_loss",
-]
-ThresholdRule = Literal["robust", "paper"]
-
-DYNAMICS: Final[tuple[str, ...]] = get_args(Dynamics)
-"""Allowed ``orbit.dynamics`` (truth propagation only; agents and ground predict with HCW)."""
-
-FAULT_TYPES: Final[tuple[str, ...]] = get_args(FaultType)
-"""Allowed ``faults[].type``."""
-
-THRESHOLD_RULES: Final[tuple[str, ...]] = get_args(ThresholdRule)
-"""Allowed ``fdir.threshold_rule``."""
-
-GROUND_POSITIONS: Final[tuple[str, ...]] = ("target",)
-"""Allowed ``comms.ground_position`` (the ground antenna is co-located with the target)."""
-
-IMPORTANCE_MODELS: Final[tuple[str, ...]] = ("uniform",)
-"""Allowed ``target.importance`` (POI importance ``phi(s)``; uniform means 1 everywhere)."""
-
-BUILTIN_MESHES: Final[tuple[str, ...]] = ("builtin:satellite",)
-"""Mesh names that need no file."""
-
-SCHEMA_VERSION: Final[int] = 1
-"""Version of the :func:`scenario_to_dict` layout."""
-
-NOMINAL_MAGNITUDE: Final[Mapping[str, float]] = MappingProxyType(
-    {
-        "orbit_actuator": 0.05,  # m/s, 1-sigma of one random velocity impulse every 60 s
-        "pointing_actuator": math.radians(15.0),  # rad (15 deg in the file), 1-sigma, per tick
-        "inspection_sensor": 4.0,  # variance multiplier (a quarter of the information)
-        "nav_sensor": 10.0,  # m, navigation position bias along a fixed random direction
-        "spurious_report": 3.0,  # multiplier on the reported H_i increments
-        "transmitter_loss": 0.0,  # no magnitude: nothing leaves the agent
-    }
+from swarm_fdir.inspection.orbits import Pro
+from swarm_fdir.scenario.model import (
+    _MISSING,
+    _NAME_RE,
+    _SEED_MAX,
+    _TICK_TOL,
+    BUILTIN_MESHES,
+    DYNAMICS,
+    FAULT_TYPES,
+    GROUND_POSITIONS,
+    IMPORTANCE_MODELS,
+    NOMINAL_MAGNITUDE,
+    THRESHOLD_RULES,
+    AgentsConfig,
+    CommsConfig,
+    FaultSpec,
+    FdirConfig,
+    OrbitConfig,
+    Scenario,
+    ScenarioError,
+    SensorConfig,
+    TargetConfig,
+    TimeConfig,
+    _is_multiple,
 )
-"""Nominal fault magnitude per type, in SI (the value used when a fault gives no magnitude)."""
-
-MAGNITUDE_UNIT: Final[Mapping[str, str]] = MappingProxyType(
-    {
-        "orbit_actuator": "m/s",
-        "pointing_actuator": "deg in the file, rad inside",
-        "inspection_sensor": "variance multiplier",
-        "nav_sensor": "m",
-        "spurious_report": "multiplier on H_i increments",
-        "transmitter_loss": "none (must be 0)",
-    }
-)
-"""Unit of ``faults[].magnitude`` per type."""
-
-_NAME_RE: Final = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")
-_SEED_MAX: Final[int] = 2**63 - 1
-_TICK_TOL: Final[float] = 1e-9  # relative tolerance for "is a multiple of dt"
-_MISSING: Final = object()
-
-
-class ScenarioError(ValueError):
-    """A scenario that cannot be run; the message is one line naming the key and the fix.
-
-    Attributes:
-        key: the dotted key at fault (``"sensor.fov_half_angle_deg"``, ``"faults[2].agent"``),
-            or ``""`` for file-level problems (unreadable file, TOML syntax).
-    """
-
-    def __init__(self, message: str, *, key: str = "") -> None:
-        super().__init__(" ".join(message.split()))
-        self.key = key
-
-
-# --------------------------------------------------------------------------------------------
-# the dataclasses
-
-
-@dataclass(frozen=True, kw_only=True)
-class OrbitConfig:
-    """The target's (chief's) circular orbit and the truth dynamics.
-
-    Attributes:
-        altitude_m: circular-orbit altitude above ``R_EARTH_M`` [m].
-        inclination_rad: orbit inclination [rad].
-        dynamics: truth propagation, ``"hcw" | "two_body" | "j2"``; agents and ground always
-            predict with HCW.
-    """
-
-    altitude_m: float
-    inclination_rad: float
-    dynamics: Dynamics
-
-    @property
-    def mean_motion_rad_s(self) -> float:
-        """Mean motion ``n`` of the chief orbit [rad/s] (500 km: 1.1068e-3)."""
-        return mean_motion_rad_s(self.altitude_m)
-
-    @property
-    def period_s(self) -> float:
-        """Orbital period ``2 pi / n`` [s] (500 km: 5677 s)."""
-        return orbital_period_s(self.mean_motion_rad_s)
-
-
-@dataclass(frozen=True, kw_only=True)
-class TargetConfig:
-    """The inspected spacecraft and its points of interest.
-
-    Attributes:
-        mesh: ``"builtin:satellite"`` or the absolute path of a mesh file trimesh can load.
-        n_pois: number of POIs sampled evenly on the surface, >= 1.
-        prior_variance: prior variance ``w`` of every POI (information starts at ``1/w``).
-        importance: POI importance model; ``"uniform"`` (``phi = 1``).
-    """
-
-    mesh: str
-    n_pois: int
-    prior_variance: float
-    importance: str
-
-
-@dataclass(frozen=True, kw_only=True)
-class SensorConfig:
-    """Camera, navigation and attitude limits shared by every observer.
-
-    Attributes:
-        fov_half_angle_rad: half-angle of the cone field of view [rad], in (0, pi/2).
-        max_range_m: maximum observation range [m].
-        max_incidence_rad: maximum angle between POI normal and line of sight [rad], (0, pi/2].
-        variance_coeff: ``k`` in ``sigma = k d^2`` per second of observation [1/(m^2 s)].
-        nav_noise_m: 1-sigma noise of each agent's own position solution (per axis) [m].
-        slew_rate_rad_s: attitude slew-rate limit [rad/s].
-    """
-
-    fov_half_angle_rad: float
-    max_range_m: float
-    max_incidence_rad: float
-    variance_coeff: float
-    nav_noise_m: float
-    slew_rate_rad_s: float
-
-
-@dataclass(frozen=True, kw_only=True)
-class TimeConfig:
-    """The simulation clock.
-
-    The sim advances ``n_ticks`` steps of ``dt_s``; tick ``k`` is at ``t = k * dt_s`` and the run
-    ends at ``n_ticks * dt_s <= duration_s``.
-
-    Attributes:
-        dt_s: tick length [s] (a whole number of nanoseconds).
-        duration_s: run length [s] (the file may give ``duration_orbits`` instead).
-    """
-
-    dt_s: float
-    duration_s: float
-
-    @property
-    def dt_ns(self) -> int:
-        """Tick length in integer nanoseconds."""
-        return round(self.dt_s * 1e9)
-
-    @property
-    def n_ticks(self) -> int:
-        """Number of ticks in the run, ``floor(duration_s / dt_s)``."""
-        return math.floor(self.duration_s / self.dt_s + _TICK_TOL)
-
-    def ticks(self, interval_s: float) -> int:
-        """Whole number of ticks in ``interval_s`` (validated intervals are exact multiples)."""
-        return round(interval_s / self.dt_s)
-
-
-@dataclass(frozen=True, kw_only=True)
-class CommsConfig:
-    """The comm model applied by the comms proxy to every message.
-
-    Attributes:
-        radius_m: communication radius [m]; longer links are down (``inf``: never out of range).
-        ground_position: where the ground antenna is; ``"target"`` (co-located, a relay).
-        drop_probability: independent loss probability per message on an up link.
-        burst_p_enter: Gilbert-Elliott P(good -> bad) per tick (bad drops everything).
-        burst_p_exit: Gilbert-Elliott P(bad -> good) per tick.
-        latency_s: delivery latency [s], a multiple of ``time.dt_s``.
-        latency_ticks: ``latency_s / time.dt_s`` (derived, kept consistent by :class:`Scenario`).
-    """
-
-    radius_m: float
-    ground_position: str
-    drop_probability: float
-    burst_p_enter: float
-    burst_p_exit: float
-    latency_s: float
-    latency_ticks: int
-
-
-@dataclass(frozen=True, kw_only=True)
-class FdirConfig:
-    """Reporting, consensus and detection parameters.
-
-    Attributes:
-        report_interval_s: every agent reports its cumulative ``H_i`` this often [s].
-        consensus_interval_s: information-sharing epoch among agents in range [s].
-        epsilon_rad: half-angle of the pointing neighbourhood sampled for the threshold [rad].
-        threshold_samples: pointing samples drawn in that neighbourhood per window.
-        persistence: consecutive windows over threshold before an alarm.
-        threshold_rule: ``"paper"`` (the paper's minimal non-zero sampled deviation, as is) or
-            ``"robust"`` (default: the project's improved rule, see docs/scenario.md).
-        global_threshold: the paper's ``Delta H_threshold`` for the global check
-            ``integral(H - H_nom) dt >= Delta H_threshold * t`` [units of H].
-        report_interval_ticks: ``report_interval_s / time.dt_s`` (derived).
-        consensus_interval_ticks: ``consensus_interval_s / time.dt_s`` (derived).
-    """
-
-    report_interval_s: float
-    consensus_interval_s: float
-    epsilon_rad: float
-    threshold_samples: int
-    persistence: int
-    threshold_rule: ThresholdRule
-    global_threshold: float
-    report_interval_ticks: int
-    consensus_interval_ticks: int
-
-
-@dataclass(frozen=True, kw_only=True)
-class AgentsConfig:
-    """The observers: numbered ``0 .. count-1``, each on its assigned PRO.
-
-    Attributes:
-        count: number of agents, >= 1.
-        pros: one :class:`inspection.orbits.Pro` per agent, in id order (always resolved: from
-            the file's ``[[agents.pro]]`` tables or from ``inspection.orbits.default_pros``).
-    """
-
-    count: int
-    pros: tuple[Pro, ...]
-
-
-@dataclass(frozen=True, kw_only=True)
-class FaultSpec:
-    """One planned fault (a truth label; only the sim sees these).
-
-    Attributes:
-        agent: faulty agent id.
-        type: one of :data:`FAULT_TYPES`.
-        start_s: sim time at which the fault starts acting [s], ``0 <= start_s < duration``.
-        duration_s: how long it acts [s]; ``inf`` (the default) means to the end of the run.
-        magnitude: size of the fault in SI (see :data:`MAGNITUDE_UNIT`).
-    """
-
-    agent: int
-    type: FaultType
-    start_s: float
-    duration_s: float
-    magnitude: float
-
-    @property
-    def end_s(self) -> float:
-        """Time at which the fault stops acting [s] (``inf`` for a permanent fault)."""
-        return self.start_s + self.duration_s
-
-    def active_at(self, t_s: float) -> bool:
-        """True while the fault acts at ``t_s`` (start inclusive, end exclusive)."""
-        return self.start_s <= t_s < self.end_s
-
-
-@dataclass(frozen=True, kw_only=True)
-class Scenario:
-    """A complete, validated scenario.
-
-    Attributes:
-        name: short identifier (letters, digits, ``.``, ``_``, ``-``; at most 64 characters).
-        seed: root of every random stream (``numpy.random.SeedSequence(seed)``), 0 <= seed < 2**63.
-        orbit, target, sensor, time, comms, fdir, agents: the sections.
-        faults: the fault plan (empty in :meth:`public`).
-    """
-
-    name: str
-    seed: int
-    orbit: OrbitConfig
-    target: TargetConfig
-    sensor: SensorConfig
-    time: TimeConfig
-    comms: CommsConfig
-    fdir: FdirConfig
-    agents: AgentsConfig
-    faults: tuple[FaultSpec, ...]
-
-    def __post_init__(self) -> None:
-        """Check the cross-section invariants (catches ``dataclasses.replace`` slips)."""
-        t = self.time
-        derived = (
-            ("comms.latency_ticks", self.comms.latency_ticks, self.comms.latency_s),
-            (
-                "fdir.report_interval_ticks",
-                self.fdir.report_interval_ticks,
-                self.fdir.report_interval_s,
-            ),
-            (
-                "fdir.consensus_interval_ticks",
-                self.fdir.consensus_interval_ticks,
-                self.fdir.consensus_interval_s,
-            ),
-        )
-        for key, ticks, seconds in derived:
-            if not _is_multiple(seconds, t.dt_s) or ticks != t.ticks(seconds):
-                raise ScenarioError(
-                    f"{key} = {ticks!r}: must equal {key.removesuffix('_ticks')}_s / time.dt_s "
-                    f"({seconds!r} / {t.dt_s!r}), a whole number",
-                    key=key,
-                )
-        if len(self.agents.pros) != self.agents.count:
-            raise ScenarioError(
-                f"agents.pros = [{len(self.agents.pros)} PROs]: must hold exactly "
-                f"agents.count = {self.agents.count}",
-                key="agents.pros",
-            )
-        for i, fault in enumerate(self.faults):
-            if not 0 <= fault.agent < self.agents.count:
-                raise ScenarioError(
-                    f"faults[{i}].agent = {fault.agent!r}: must be an agent id in "
-                    f"0..{self.agents.count - 1}",
-                    key=f"faults[{i}].agent",
-                )
-
-    @property
-    def n_agents(self) -> int:
-        """Number of agents (``agents.count``)."""
-        return self.agents.count
-
-    def public(self) -> Scenario:
-        """The scenario without its fault plan: what agents and the ground receive."""
-        return dataclasses.replace(self, faults=())
-
 
 # --------------------------------------------------------------------------------------------
 # reading helpers: one line per error, dotted keys
@@ -420,12 +61,6 @@ def _fmt(value: object) -> str:
 def _is_number(value: object) -> bool:
     """True for an int or float that is not a bool."""
     return isinstance(value, int | float) and not isinstance(value, bool)
-
-
-def _is_multiple(value_s: float, dt_s: float) -> bool:
-    """True if ``value_s`` is a whole number (>= 0) of ``dt_s`` steps, to rounding error."""
-    ratio = value_s / dt_s
-    return math.isfinite(ratio) and abs(ratio - round(ratio)) <= _TICK_TOL * max(1.0, ratio)
 
 
 def _range_text(lo: float | None, hi: float | None, lo_open: bool, hi_open: bool) -> str:
@@ -762,7 +397,7 @@ def _parse_agents(t: _Table) -> AgentsConfig:
     count = t.integer("count", lo=1, hi=1000)
     tables = t.array_of_tables("pro", _PRO_KEYS)
     if tables is None:
-        from inspection import orbits  # lazily: default_pros lives with the PRO geometry
+        from swarm_fdir.inspection import orbits  # lazily: default_pros lives with the PRO geometry
 
         return AgentsConfig(count=count, pros=tuple(orbits.default_pros(count)))
     if len(tables) != count:
@@ -914,140 +549,78 @@ def _toml_error(path: Path, text: str, exc: tomllib.TOMLDecodeError) -> Scenario
     return ScenarioError(f"{path}: invalid TOML: {msg}")
 
 
-def load_scenario(path: str | os.PathLike[str], *, seed: int | None = None) -> Scenario:
-    """Read and validate a scenario file.
+def set_dotted(doc: dict[str, Any], key: str, value: object) -> None:
+    """Set ``doc["a"]["b"]["c"] = value`` for ``key = "a.b.c"`` (creating tables on the way)."""
+    *path, leaf = key.split(".")
+    table = doc
+    for part in path:
+        if not isinstance(table.get(part), dict):
+            table[part] = {}  # the scenario check names what is missing or wrong
+        table = table[part]
+    table[leaf] = value
+    if path == ["time"] and leaf in ("duration_s", "duration_orbits"):
+        table.pop("duration_orbits" if leaf == "duration_s" else "duration_s", None)
 
-    Args:
-        path: the TOML file; a relative ``target.mesh`` is resolved against its directory.
-        seed: if given, overrides the file's ``seed`` (``fdir run --seed N``).
 
-    Raises:
-        ScenarioError: unreadable file, TOML syntax error or invalid content (one line).
-    """
+def apply_overrides(data: Mapping[str, Any], overrides: Mapping[str, object]) -> dict[str, Any]:
+    """A deep copy of a scenario document with dotted ``overrides`` set, in file units
+    (``{"comms.drop_probability": 0.3, "time.duration_s": 600.0}``); ``faults`` replaces the
+    whole fault plan (a list of fault tables, ``[]`` for none)."""
+    doc = copy.deepcopy(dict(data))
+    for key, value in overrides.items():
+        if not isinstance(key, str) or not key or any(not p for p in key.split(".")):
+            raise ScenarioError(f"override {key!r}: must be a dotted key such as comms.radius_m")
+        set_dotted(doc, key, value)
+    return doc
+
+
+def read_scenario_document(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """The raw document of a scenario file (TOML), before validation."""
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{p}: cannot read scenario file: {exc}") from None
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise _toml_error(p, text, exc) from None
-    scenario = parse_scenario(data, base_dir=p.resolve().parent)
+
+
+def load_scenario(
+    path: str | os.PathLike[str],
+    *,
+    seed: int | None = None,
+    overrides: Mapping[str, object] | None = None,
+) -> Scenario:
+    """Read and validate a scenario file.
+
+    Args:
+        path: the TOML file; a relative ``target.mesh`` is resolved against its directory.
+            A ``.json`` file holds a *resolved* scenario (:func:`scenario_to_dict`, SI units), as
+            the launcher ships a scenario built in Python to its child processes.
+        seed: if given, overrides the file's ``seed`` (``fdir run --seed N``).
+        overrides: dotted keys in file units set before validation (:func:`apply_overrides`);
+            errors name the key as if it were in the file. Not for ``.json`` files.
+
+    Raises:
+        ScenarioError: unreadable file, TOML syntax error or invalid content (one line).
+    """
+    p = Path(path)
+    if p.suffix == ".json":
+        from swarm_fdir.scenario.codec import scenario_from_dict
+
+        try:
+            scenario = scenario_from_dict(json.loads(p.read_text(encoding="utf-8")))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ScenarioError(f"{p}: cannot read resolved scenario: {exc}") from None
+        if overrides:
+            raise ScenarioError(f"{p}: overrides apply to TOML scenario files only")
+    else:
+        data = read_scenario_document(p)
+        if overrides:
+            data = apply_overrides(data, overrides)
+        scenario = parse_scenario(data, base_dir=p.resolve().parent)
     if seed is not None:
         scenario = dataclasses.replace(scenario, seed=_check_seed(seed, "seed (--seed)"))
     return scenario
-
-
-# --------------------------------------------------------------------------------------------
-# to / from a JSON-able dict (summary.json, shipping the resolved scenario)
-
-
-def _to_plain(value: object) -> object:
-    """Dataclasses -> dicts, tuples -> lists, ``inf`` -> ``"inf"``."""
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f.name: _to_plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
-    if isinstance(value, tuple | list):
-        return [_to_plain(v) for v in value]
-    if isinstance(value, float) and math.isinf(value):
-        return "inf" if value > 0 else "-inf"
-    return value
-
-
-def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
-    """The resolved scenario as a JSON-able dict (SI units, ``inf`` as ``"inf"``).
-
-    Layout: ``{"schema_version": 1, "name", "seed", "orbit": {...}, ..., "agents": {"count",
-    "pros": [{...}]}, "faults": [{...}]}``, field names as in the dataclasses.
-    :func:`scenario_from_dict` is the exact inverse.
-    """
-    out = _to_plain(scenario)
-    assert isinstance(out, dict)
-    return {"schema_version": SCHEMA_VERSION, **out}
-
-
-_SECTIONS: Final[Mapping[str, type]] = MappingProxyType(
-    {
-        "orbit": OrbitConfig,
-        "target": TargetConfig,
-        "sensor": SensorConfig,
-        "time": TimeConfig,
-        "comms": CommsConfig,
-        "fdir": FdirConfig,
-    }
-)
-
-
-_CHOICES: Final[Mapping[str, tuple[str, ...]]] = MappingProxyType(
-    {"Dynamics": DYNAMICS, "FaultType": FAULT_TYPES, "ThresholdRule": THRESHOLD_RULES}
-)
-
-
-def _plain_fields(cls: type, obj: object, path: str) -> dict[str, Any]:
-    """Read the scalar fields of ``cls`` from ``obj`` (a dict from :func:`scenario_to_dict`)."""
-    names = tuple(f.name for f in dataclasses.fields(cls))
-    t = _Table(obj, path, names)
-    out: dict[str, Any] = {}
-    for f in dataclasses.fields(cls):
-        value = t.raw(f.name)
-        kind = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", "")
-        if kind in _CHOICES:
-            out[f.name] = t.choice(f.name, _CHOICES[kind])
-        elif kind == "int":
-            out[f.name] = t.integer(f.name)
-        elif kind == "float":
-            if value == "inf":
-                value = math.inf
-            elif value == "-inf":
-                value = -math.inf
-            if not _is_number(value) or math.isnan(float(value)):
-                raise t.fail(f.name, value, 'must be a number or "inf"')
-            out[f.name] = float(value)
-        else:
-            if not isinstance(value, str):
-                raise t.fail(f.name, value, "must be a string")
-            out[f.name] = value
-    return out
-
-
-def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
-    """Rebuild a :class:`Scenario` from :func:`scenario_to_dict` output (exact inverse).
-
-    The dict is checked for structure (keys, types, schema version) and the cross-section
-    invariants; value ranges were validated when the scenario was first parsed. The mesh path is
-    not re-checked (a child process on another host may mount it elsewhere).
-
-    Raises:
-        ScenarioError: wrong layout or version.
-    """
-    top = _Table(data, "", ("schema_version", *_TOP_KEYS))
-    version = top.raw("schema_version")
-    if version != SCHEMA_VERSION:
-        raise top.fail("schema_version", version, f"must be {SCHEMA_VERSION}")
-    name = top.raw("name")
-    if not isinstance(name, str):
-        raise top.fail("name", name, "must be a string")
-    sections = {key: cls(**_plain_fields(cls, top.raw(key), key)) for key, cls in _SECTIONS.items()}
-    agents_t = _Table(top.raw("agents"), "agents", ("count", "pros"))
-    pros_raw = agents_t.raw("pros")
-    if not isinstance(pros_raw, list):
-        raise agents_t.fail("pros", pros_raw, "must be a list of PRO objects")
-    agents = AgentsConfig(
-        count=agents_t.integer("count", lo=1),
-        pros=tuple(
-            Pro(**_plain_fields(Pro, p, f"agents.pros[{i}]")) for i, p in enumerate(pros_raw)
-        ),
-    )
-    faults_raw = top.raw("faults")
-    if not isinstance(faults_raw, list):
-        raise top.fail("faults", faults_raw, "must be a list of fault objects")
-    faults = tuple(
-        FaultSpec(**_plain_fields(FaultSpec, f, f"faults[{i}]")) for i, f in enumerate(faults_raw)
-    )
-    return Scenario(
-        name=name,
-        seed=_check_seed(top.raw("seed")),
-        agents=agents,
-        faults=faults,
-        **sections,
-    )

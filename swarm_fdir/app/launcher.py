@@ -1,7 +1,7 @@
 """``fdir run``: validate, start every process, show progress, merge outputs.
 
 The sim listens on a free loopback port; every other process connects to it (peers then find each
-other by gossip). Children are started with ``python -m sim.cli <node> ...`` so the launcher works
+other by gossip). Children are started with ``python -m swarm_fdir.app.cli <node> ...`` so the launcher works
 from a source tree as well as from an installed package. Outputs: ``DIR/events.jsonl``,
 ``DIR/summary.json``, ``DIR/recording.rrd`` (the per-process recordings merged).
 """
@@ -9,35 +9,30 @@ from a source tree as well as from an installed package. Outputs: ``DIR/events.j
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
 import shutil
 import signal
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 import uuid
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
-from comms import keys
-from comms.runtime import write_json_atomic
-from sim.outputs import build_summary, merge_events
+from swarm_fdir.app.options import RunOptions
+from swarm_fdir.app.outputs import build_summary, merge_events
+from swarm_fdir.app.progress import Progress
+from swarm_fdir.comms import keys
+from swarm_fdir.comms.exitcodes import ExitCode
+from swarm_fdir.comms.runtime import write_json_atomic
+from swarm_fdir.comms.shell import BadInput
+from swarm_fdir.scenario import Scenario
 
-EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 CHILD_GRACE_S = 15.0
 CHILD_STOP_S = 8.0  # after Ctrl-C: SIGTERM, then SIGKILL whoever is still running
-
-
-def _check_out_dir(out: Path) -> None:
-    """Fail before any process starts if ``out`` cannot be written."""
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=out, prefix=".fdir-write-test."):
-            pass  # a unique probe: several node processes may check one directory at once
-    except OSError as exc:
-        print(f"fdir: --out {out}: cannot write there ({exc.strerror or exc})", file=sys.stderr)
-        raise SystemExit(EXIT_BAD_INPUT) from None
 
 
 def _clean(out: Path) -> None:
@@ -49,34 +44,17 @@ def _clean(out: Path) -> None:
             path.unlink()
 
 
-class Progress:
-    """A progress bar on a terminal; one line per 10% otherwise (or with ``--quiet``)."""
+def tick_progress(
+    opts: RunOptions, scenario: Scenario
+) -> tuple[Progress, Callable[[int, int], None]]:
+    """The run's progress display and its ``(tick, n_ticks)`` callback."""
+    progress = Progress(scenario.time.n_ticks, desc="sim", unit="ticks", quiet=opts.quiet)
+    dt_s = scenario.time.dt_s
 
-    def __init__(self, quiet: bool, dt_s: float) -> None:
-        self.bar = sys.stderr.isatty() and not quiet
-        self.dt_s = dt_s
-        self.t0 = time.monotonic()
-        self.last_decile = -1
+    def on_tick(tick: int, total: int) -> None:
+        progress.update_to(tick, f"sim {tick * dt_s:.0f} s")
 
-    def __call__(self, tick: int, total: int) -> None:
-        """Show progress at ``tick`` of ``total``."""
-        frac = tick / max(total, 1)
-        wall = time.monotonic() - self.t0
-        rate = tick / wall if wall > 0 else 0.0
-        eta = (total - tick) / rate if rate > 0 else float("inf")
-        text = (
-            f"sim {tick * self.dt_s:8.0f} s  {100 * frac:5.1f}%  {rate:7.0f} ticks/s  "
-            f"ETA {eta:5.0f} s"
-        )
-        if self.bar:
-            filled = int(30 * frac)
-            sys.stderr.write(f"\r[{'#' * filled}{'.' * (30 - filled)}] {text}")
-            if tick >= total:
-                sys.stderr.write("\n")
-            sys.stderr.flush()
-        elif int(10 * frac) > self.last_decile:
-            self.last_decile = int(10 * frac)
-            print(text, file=sys.stderr, flush=True)
+    return progress, on_tick
 
 
 def _merge_recordings(out: Path) -> str | None:
@@ -99,91 +77,99 @@ def _merge_recordings(out: Path) -> str | None:
     return None
 
 
-def _child_cmd(
-    node: str, scenario_path: Path, run_id: str, out: Path, args, endpoint: str
-) -> list[str]:
-    cmd = [sys.executable, "-m", "sim.cli"]
-    if node.startswith("agent-"):
-        cmd += ["agent", "--id", node.split("-", 1)[1]]
-    else:
-        cmd += [node]
-    cmd += ["--scenario", str(scenario_path), "--run-id", run_id, "--out", str(out)]
-    if args.seed is not None:
-        cmd += ["--seed", str(args.seed)]
-    if args.no_viz:
-        cmd += ["--no-viz"]
-    elif getattr(args, "live_url", None):
-        cmd += ["--viewer", args.live_url]
-    secure = getattr(args, "secure", None)
-    if secure is not None:
-        cmd += ["--secure", str(secure)]
-    if node == keys.SIM:
-        joins = getattr(args, "router", None) or secure is not None
-        cmd += ["--connect", endpoint] if joins else ["--listen", endpoint]
-        cmd += [
-            "--progress-every",
-            "50",
-            "--barrier-timeout",
-            str(args.barrier_timeout),
-        ]
-        if args.realtime_factor:
-            cmd += ["--realtime-factor", str(args.realtime_factor)]
-    else:
-        cmd += ["--connect", endpoint]
-    return cmd
+@dataclass(frozen=True)
+class LaunchResult:
+    """What a run leaves: the exit code, and the summary (None if nothing ran)."""
+
+    code: int
+    summary: dict | None
 
 
-def launch(args) -> int:
-    """Run ``fdir run``."""
-    from inspection.scenario import ScenarioError, load_scenario
-    from inspection.target import TargetError, load_mesh
+def load_run_scenario(opts: RunOptions) -> Scenario:
+    """The scenario of ``fdir run`` (and its mesh), or :class:`BadInput` with one line."""
+    from swarm_fdir.inspection.target import TargetError, load_mesh
+    from swarm_fdir.scenario import ScenarioError, load_scenario
 
     try:
-        scenario = load_scenario(args.scenario, seed=args.seed)
+        scenario = load_scenario(opts.scenario, seed=opts.seed)
         load_mesh(scenario.target.mesh)
     except (ScenarioError, TargetError, OSError) as exc:
+        raise BadInput(str(exc)) from None
+    return scenario
+
+
+def launch(opts: RunOptions) -> int:
+    """Run ``fdir run``: 0 ok, 1 failed, 2 bad input (nothing started), 130 interrupted."""
+    try:
+        return execute(opts, load_run_scenario(opts)).code
+    except BadInput as exc:
         print(f"fdir: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    _check_live_viewer(args)
-    if getattr(args, "secure", None) is not None:
-        from comms.security import SecurityError, check_cert_dir
+        return ExitCode.BAD_INPUT
+
+
+def execute(opts: RunOptions, scenario: Scenario) -> LaunchResult:
+    """Run a validated scenario end to end (raises :class:`BadInput` before anything starts)."""
+    from swarm_fdir.comms.shell import check_out_dir
+
+    live_url = _check_live_viewer(opts)
+    if opts.secure is not None:
+        from swarm_fdir.comms.security import SecurityError, check_cert_dir
 
         try:
-            check_cert_dir(args.secure, scenario.agents.count)
+            check_cert_dir(opts.secure, scenario.agents.count)
         except SecurityError as exc:
-            print(f"fdir: {exc}", file=sys.stderr)
-            return EXIT_BAD_INPUT
-    out = Path(args.out)
-    _check_out_dir(out)
+            raise BadInput(str(exc)) from None
+    out = Path(opts.out)
+    check_out_dir(out)
     _clean(out)
-    run_id = keys.check_run_id(args.run_id or f"run-{uuid.uuid4().hex[:12]}")
-    web = _start_live_viewer(args)
+    run_id = keys.check_run_id(opts.run_id or f"run-{uuid.uuid4().hex[:12]}")
+    web = _start_live_viewer(opts)
+    if web is not None:
+        live_url = web.grpc_url
     try:
-        return _run(args, scenario, out, run_id, web)
+        return _run(opts, scenario, out, run_id, web, live_url)
     finally:
         if web is not None:
             web.stop()  # whatever happened (Ctrl-C included), no server is left behind
 
 
-def _run(args, scenario, out: Path, run_id: str, web) -> int:
+def _ship_scenario(scenario: Scenario, out: Path) -> Path:
+    """Write the resolved scenario for the children (they run exactly what was validated)."""
+    from swarm_fdir.scenario import scenario_to_dict
+
+    path = out / "parts" / "scenario.json"
+    write_json_atomic(path, scenario_to_dict(scenario))
+    return path
+
+
+def _run(
+    opts: RunOptions, scenario, out: Path, run_id: str, web, live_url: str | None
+) -> LaunchResult:
     """Run the scenario (in-process or as processes), merge the outputs, serve if asked."""
-    progress = Progress(args.quiet, scenario.time.dt_s)
+    progress_display, progress = tick_progress(opts, scenario)
     wall0 = time.monotonic()
     errors: dict[str, str] = {}
     interrupted = False
-    if args.in_process:
-        from sim.harness import run_in_process
+    if opts.in_process:
+        from swarm_fdir.app.harness import recorder_factory, run_in_process
+        from swarm_fdir.comms.shell import NodeOptions
 
-        viz_factory = None if args.no_viz else _in_process_viz(out, run_id, scenario, args.live_url)
+        viz_factory = None
+        if not opts.no_viz:
+            node_opts = NodeOptions(scenario=opts.scenario, run_id=run_id, out=out, viewer=live_url)
+            viz_factory = recorder_factory(scenario, node_opts)
         result = run_in_process(scenario, out, viz_factory=viz_factory, progress=progress)
         if result.aborted:
             errors["sim"] = result.aborted
         mode = "in_process"
     else:
-        errors, interrupted = _run_processes(scenario, args, out, run_id, progress)
+        shipped = _ship_scenario(scenario, out)
+        opts = dataclasses.replace(opts, scenario=shipped, seed=None)
+        errors, interrupted = _run_processes(scenario, opts, out, run_id, progress, live_url)
         mode = "processes"
+    progress_display.close()
     merge_events(out, scenario.agents.count)
-    if not args.no_viz:
+    if not opts.no_viz:
         err = _merge_recordings(out)
         if err:
             errors["recording"] = err
@@ -198,7 +184,7 @@ def _run(args, scenario, out: Path, run_id: str, web) -> int:
     )
     print(_headline(summary), file=sys.stderr)
     if web is not None and not interrupted:
-        from sim.viewer import serve_until_interrupted
+        from swarm_fdir.app.viewer import serve_until_interrupted
 
         with contextlib.suppress(KeyboardInterrupt):  # Ctrl-C here is the normal way out
             print(
@@ -206,36 +192,34 @@ def _run(args, scenario, out: Path, run_id: str, web) -> int:
             )
             serve_until_interrupted(web)
     if interrupted:
-        return 130
-    return EXIT_OK if summary["complete"] and "sim" not in errors else EXIT_FAILED
+        return LaunchResult(ExitCode.INTERRUPTED, summary)
+    ok = summary["complete"] and "sim" not in errors
+    return LaunchResult(ExitCode.OK if ok else ExitCode.FAILED, summary)
 
 
-def _check_live_viewer(args) -> None:
-    """Set ``args.live_url`` from ``--viewer`` and check a viewer listens there (exit 2 if not)."""
-    from sim.viewer import ViewerError, check_viewer
+def _check_live_viewer(opts: RunOptions) -> str | None:
+    """The live viewer URL from ``--viewer`` (checked: :class:`BadInput` if nobody listens)."""
+    from swarm_fdir.app.viewer import ViewerError, check_viewer
 
-    args.live_url = None if args.no_viz else getattr(args, "viewer", None)
-    if args.live_url:
+    live_url = None if opts.no_viz else opts.viewer
+    if live_url:
         try:
-            check_viewer(args.live_url)
+            check_viewer(live_url)
         except ViewerError as exc:
-            print(f"fdir: {exc}", file=sys.stderr)
-            raise SystemExit(EXIT_BAD_INPUT) from None
+            raise BadInput(str(exc)) from None
+    return live_url
 
 
-def _start_live_viewer(args):
-    """With ``--serve-web``: start the web server and stream to it (``args.live_url``)."""
-    from sim.viewer import ViewerError, start_web_server
+def _start_live_viewer(opts: RunOptions):
+    """With ``--serve-web``: start the web server (the run streams to its gRPC URL)."""
+    from swarm_fdir.app.viewer import ViewerError, start_web_server
 
-    if args.no_viz or not getattr(args, "serve_web", False):
+    if opts.no_viz or not opts.serve_web:
         return None
-
     try:
-        web = start_web_server(args.grpc_port, args.web_port)
+        web = start_web_server(opts.grpc_port, opts.web_port)
     except ViewerError as exc:
-        print(f"fdir: --serve-web: {exc}", file=sys.stderr)
-        raise SystemExit(EXIT_BAD_INPUT) from None
-    args.live_url = web.grpc_url
+        raise BadInput(f"--serve-web: {exc}") from None
     print(f"fdir: web viewer at {web.web_url}", file=sys.stderr, flush=True)
     return web
 
@@ -251,21 +235,9 @@ def _headline(summary: dict) -> str:
     )
 
 
-def _in_process_viz(out: Path, run_id: str, scenario, live_url: str | None):
-    from inspection.world import build_world
-    from sim.viz import make_recorder
-
-    def factory(node: str):
-        world = build_world(scenario) if node == keys.SIM else None
-        path = out / "parts" / f"{node}.rrd"
-        return make_recorder(node, path, run_id, scenario, world=world, live_url=live_url)
-
-    return factory
-
-
 def _start_secure_router(endpoint: str, cert_dir, log: Path, env: dict) -> subprocess.Popen:
     """Start ``fdir router --secure`` (mutual TLS, access control) and wait until it listens."""
-    cmd = [sys.executable, "-m", "sim.cli", "router", "--listen", endpoint]
+    cmd = [sys.executable, "-m", "swarm_fdir", "router", "--listen", endpoint]
     cmd += ["--secure", str(cert_dir)]
     proc = subprocess.Popen(
         cmd,
@@ -294,13 +266,15 @@ def _signal_all(procs: dict[str, subprocess.Popen], sig: int) -> None:
                 os.killpg(proc.pid, sig)
 
 
-def _run_processes(scenario, args, out: Path, run_id: str, progress) -> tuple[dict[str, str], bool]:
+def _run_processes(
+    scenario, opts: RunOptions, out: Path, run_id: str, progress, live_url: str | None
+) -> tuple[dict[str, str], bool]:
     """Start and supervise every process. Returns (errors per node, interrupted)."""
-    from comms.bus import free_tcp_port
+    from swarm_fdir.comms.bus import free_tcp_port
 
-    secure = getattr(args, "secure", None)
+    secure = opts.secure
     scheme = "tls" if secure is not None else "tcp"
-    endpoint = args.router or f"{scheme}/127.0.0.1:{free_tcp_port()}"
+    endpoint = opts.router or f"{scheme}/127.0.0.1:{free_tcp_port()}"
     nodes = [
         keys.SIM,
         keys.COMMS,
@@ -316,10 +290,12 @@ def _run_processes(scenario, args, out: Path, run_id: str, progress) -> tuple[di
     previous_term = signal.signal(signal.SIGTERM, _raise_interrupt) if main else None
     router = None
     try:
-        if secure is not None and not args.router:
+        if secure is not None and not opts.router:
             router = _start_secure_router(endpoint, secure, logs / "router.log", env)
         for node in nodes:
-            cmd = _child_cmd(node, Path(args.scenario).resolve(), run_id, out, args, endpoint)
+            command = "agent" if node.startswith("agent-") else node
+            node_opts = opts.node(run_id, endpoint, node, live_url=live_url)
+            cmd = [sys.executable, "-m", "swarm_fdir", *node_opts.to_argv(command)]
             stderr = open(logs / f"{node}.log", "w")  # noqa: SIM115
             stdout = subprocess.PIPE if node == keys.SIM else stderr
             procs[node] = subprocess.Popen(

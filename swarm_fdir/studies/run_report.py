@@ -181,8 +181,8 @@ def visible_sets(
 
     See the module docstring for the choice of the target POI and the sampled set.
     """
-    from ground.shadow import random_directions_in_cone
-    from inspection.world import build_world
+    from swarm_fdir.ground.shadow import random_directions_in_cone
+    from swarm_fdir.inspection.world import build_world
 
     world = build_world(scenario)
     vis = world.visibility
@@ -198,13 +198,13 @@ def visible_sets(
         0
     ]
     sampled = vis.query(np.repeat(pos_m[None, :], count, axis=0), dirs).visible.any(axis=0)
-    return visible, sampled, target, dirs
+    return visible, np.asarray(sampled), target, dirs
 
 
 def plot_visible_set(summary: dict, rrd: Path, agent: int, t_s: float, out: Path) -> float:
     """Visible set and epsilon-neighbourhood (paper Fig. 3). Returns the time actually used."""
-    from inspection.scenario import scenario_from_dict
-    from sim.viz import read_poses
+    from swarm_fdir.scenario import scenario_from_dict
+    from swarm_fdir.sim.viz import read_poses
 
     plt = _plt()
     scenario = scenario_from_dict(summary["scenario_resolved"])
@@ -212,7 +212,7 @@ def plot_visible_set(summary: dict, rrd: Path, agent: int, t_s: float, out: Path
     k = int(np.argmin(np.abs(times - t_s)))
     pos, fwd = positions[k], boresights[k] / np.linalg.norm(boresights[k])
     visible, sampled, target, dirs = visible_sets(scenario, pos, fwd)
-    from inspection.world import build_world
+    from swarm_fdir.inspection.world import build_world
 
     pois = build_world(scenario).pois.pos_body_m
     fig = plt.figure(figsize=(12, 5.5))
@@ -345,7 +345,7 @@ td,th{{border:1px solid #ccc;padding:4px 8px;text-align:left}}img{{max-width:100
 
 def write_report(run_dir: Path, *, agent: int | None = None, t_s: float | None = None) -> Path:
     """Write every figure and ``index.html`` into ``run_dir/report/``; returns the index path."""
-    from sim.viz import read_scalars
+    from swarm_fdir.sim.viz import read_scalars
 
     summary, rrd = load_run(run_dir)
     agent = choose_agent(summary, agent)

@@ -13,51 +13,36 @@ from collections import defaultdict
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
-from agents.core import AgentCore
-from comms import keys
-from comms.core import CommsCore
-from comms.runtime import PartWriter, flush_core
-from comms.schema import decode, encode
-from ground.core import GroundCore
-from inspection.world import SEED_COMMS, World, build_world, component_seed
-
-
-def make_sim(scenario, world: World | None = None):
-    """The sim core (sees the full scenario, faults included)."""
-    from sim.core import SimCore
-
-    return SimCore(scenario, world or build_world(scenario))
+from swarm_fdir.agents import node as agent_node
+from swarm_fdir.comms import keys
+from swarm_fdir.comms import node as comms_node
+from swarm_fdir.comms.runtime import PartWriter, flush_core
+from swarm_fdir.comms.schema import decode, encode
+from swarm_fdir.comms.shell import NodeCore, NodeOptions
+from swarm_fdir.ground import node as ground_node
+from swarm_fdir.inspection.world import World, build_world
+from swarm_fdir.scenario import Scenario
+from swarm_fdir.sim import node as sim_node
 
 
-def make_agent(scenario, agent_id: int, world: World | None = None) -> AgentCore:
-    """Agent ``agent_id``'s core from the public scenario."""
-    public = scenario.public()
-    return AgentCore(public, world or build_world(public), agent_id)
+def recorder_factory(
+    scenario: Scenario, opts: NodeOptions, world: World | None = None
+) -> Callable[[str], object]:
+    """``node -> recorder`` for an in-process run: each package's own ``build_recorder``."""
+    world = world or build_world(scenario)
 
+    def factory(node: str):
+        if node == keys.SIM:
+            return sim_node.build_recorder(scenario, opts, world)
+        if node == keys.COMMS:
+            return comms_node.build_recorder(scenario, opts)
+        if node == keys.GROUND:
+            return ground_node.build_recorder(scenario, opts)
+        return agent_node.build_recorder(scenario, opts, keys.agent_id(node))
 
-def make_comms(scenario) -> CommsCore:
-    """The comms proxy core (its own seed child)."""
-    public = scenario.public()
-    import numpy as np
-
-    return CommsCore(public, component_seed(public.seed, SEED_COMMS), np.zeros(3))
-
-
-def make_ground(scenario, world: World | None = None) -> GroundCore:
-    """The ground core with the project's detector."""
-    public = scenario.public()
-    world = world or build_world(public)
-    return GroundCore(public, world, detector=make_detector(public, world))
-
-
-def make_detector(public_scenario, world: World):
-    """The FDIR detector (``ground.fdir`` when present, else the recording placeholder)."""
-    try:
-        from ground.fdir import build_detector
-    except ImportError:
-        return None
-    return build_detector(public_scenario, world)
+    return factory
 
 
 @dataclass
@@ -78,29 +63,31 @@ def run_in_process(
     """Run every core in this process; writes ``out_dir/parts/*`` like the processes do."""
     world = build_world(scenario)
     public_world = world  # the POIs and plan are built from public fields only
-    sim = make_sim(scenario, world)
-    agents = [make_agent(scenario, i, public_world) for i in range(scenario.agents.count)]
-    comms = make_comms(scenario)
-    ground = make_ground(scenario, public_world)
-    nodes = [
+    sim = sim_node.build_core(scenario, world)
+    agents = [
+        agent_node.build_core(scenario, i, public_world) for i in range(scenario.agents.count)
+    ]
+    comms = comms_node.build_core(scenario)
+    ground = ground_node.build_core(scenario, public_world)
+    nodes: list[tuple[str, NodeCore]] = [
         (keys.SIM, sim),
         (keys.COMMS, comms),
         *[(a.node, a) for a in agents],
         (keys.GROUND, ground),
     ]
-    subscribers: dict[tuple, list] = defaultdict(list)
+    subscribers: dict[tuple, list[NodeCore]] = defaultdict(list)
     for _, core in nodes[1:]:
         for topic in core.subscriptions():
             subscribers[topic].append(core)
     for topic in sim.subscriptions():
         subscribers[topic].append(sim)
     writers = {name: PartWriter(out_dir, name) for name, _ in nodes}
-    vizs = {name: (viz_factory(name) if viz_factory else None) for name, _ in nodes}
+    vizs: dict[str, Any] = {name: (viz_factory(name) if viz_factory else None) for name, _ in nodes}
     progressed = True
     while progressed and not sim.finished:
         progressed = False
         for name, core in nodes:
-            while core.ready() and not getattr(core, "stopped", False):
+            while core.ready() and not core.stopped:
                 for topic, msg in core.step():
                     data = encode(msg)
                     for sub in subscribers.get(topic, []):

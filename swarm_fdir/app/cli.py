@@ -23,7 +23,8 @@ import sys
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
-EXIT_BAD_INPUT = 2
+from swarm_fdir.comms.exitcodes import ExitCode
+
 BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
@@ -229,60 +230,19 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _load(args):
-    """Load the scenario (and its mesh) for a node process, check ``--out`` is writable; exit 2
-    with one line on bad input, before joining the network."""
-    from inspection.scenario import ScenarioError, load_scenario
-    from inspection.target import TargetError, load_mesh
-    from sim.launcher import _check_out_dir
-
-    try:
-        scenario = load_scenario(args.scenario, seed=args.seed)
-        load_mesh(scenario.target.mesh)
-    except (ScenarioError, TargetError, OSError) as exc:
-        print(f"fdir: {exc}", file=sys.stderr)
-        raise SystemExit(EXIT_BAD_INPUT) from None
-    _check_out_dir(Path(args.out))
-    return scenario
-
-
-def _bus(args):
-    from comms.bus import BusConfig, open_bus
-
-    extra: tuple[tuple[str, str], ...] = ()
-    if args.secure is not None:
-        from comms.security import SecurityError, client_extra
-
-        node = f"agent-{args.id}" if args.command == "agent" else args.command
-        try:
-            if args.listen or not args.connect:
-                raise SecurityError("--secure: give --connect tls/ROUTER:PORT and no --listen")
-            extra = client_extra(args.secure, node)
-        except SecurityError as exc:
-            print(f"fdir: {exc}", file=sys.stderr)
-            raise SystemExit(EXIT_BAD_INPUT) from None
-    cfg = BusConfig(
-        mode="client" if args.client or args.secure is not None else "peer",
-        listen=tuple(args.listen),
-        connect=tuple(args.connect),
-        extra=extra,
-    )
-    return open_bus(cfg)
-
-
 def _cmd_router(args) -> int:
     """``fdir router``: prints ``READY`` once listening; runs until SIGINT/SIGTERM."""
-    from comms.bus import BusError, run_router
+    from swarm_fdir.comms.bus import BusError, run_router
 
     extra: tuple[tuple[str, str], ...] = ()
     if args.secure is not None:
-        from comms.security import SecurityError, router_extra
+        from swarm_fdir.comms.security import SecurityError, router_extra
 
         try:
             extra = router_extra(args.secure)
         except SecurityError as exc:
             print(f"fdir: {exc}", file=sys.stderr)
-            return EXIT_BAD_INPUT
+            return ExitCode.BAD_INPUT
     try:
         run_router(
             tuple(args.listen) or ("tcp/127.0.0.1:7447",),
@@ -291,106 +251,72 @@ def _cmd_router(args) -> int:
         )
     except BusError as exc:
         print(f"fdir: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return ExitCode.BAD_INPUT
     return 0
 
 
 def _cmd_certs(args) -> int:
     """``fdir certs DIR``: a development CA and one certificate per process."""
-    from comms.security import make_certs
+    from swarm_fdir.comms.security import make_certs
 
     if not 1 <= args.agents <= 1000:
         print(f"fdir: --agents {args.agents}: must be in 1..1000", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return ExitCode.BAD_INPUT
     try:
         written = make_certs(args.dir, args.agents, hosts=tuple(args.host))
+    except ImportError as exc:  # cryptography is the 'secure' extra
+        return missing_extra(exc, "fdir certs", "secure")
     except (OSError, ValueError) as exc:
         print(f"fdir: certs {args.dir}: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return ExitCode.BAD_INPUT
     print(f"fdir: {len(written)} files written to {args.dir} (keep ca.key off the hosts)")
     return 0
 
 
-def _node_main(args) -> int:
-    """Run one node process."""
-    from comms import keys
-    from comms.runtime import install_interrupt_handlers
-
-    install_interrupt_handlers()  # SIGINT/SIGTERM: stop cleanly, flush outputs, exit 130
-    scenario = _load(args)
-    if args.viewer and not args.no_viz:
-        from sim.viewer import ViewerError, check_viewer
-
-        try:
-            check_viewer(args.viewer)
-        except ViewerError as exc:
-            print(f"fdir: {exc}", file=sys.stderr)
-            return EXIT_BAD_INPUT
-    out = Path(args.out)
-    rid = args.recording_id or args.run_id
-    if args.command == "sim":
-        from inspection.world import build_world
-        from sim.node import run_sim
-
-        world = build_world(scenario)
-        viz = None
-        if not args.no_viz:
-            from sim.viz import make_recorder
-
-            viz = make_recorder(
-                keys.SIM,
-                out / "parts" / "sim.rrd",
-                rid,
-                scenario,
-                world=world,
-                live_url=args.viewer,
-            )
-        with _bus(args) as bus:
-            return run_sim(
-                scenario,
-                args.run_id,
-                bus,
-                out,
-                viz=viz,
-                barrier_timeout_s=args.barrier_timeout,
-                realtime_factor=args.realtime_factor,
-                progress_every=args.progress_every,
-                world=world,
-            )
-    from comms.node import run_node
-    from sim.harness import make_agent, make_comms, make_ground
-
-    if args.command == "agent":
-        if not 0 <= args.id < scenario.agents.count:
-            print(
-                f"fdir: --id {args.id}: must be in 0..{scenario.agents.count - 1}", file=sys.stderr
-            )
-            return EXIT_BAD_INPUT
-        core, node = make_agent(scenario, args.id), keys.agent_node(args.id)
-    elif args.command == "comms":
-        core, node = make_comms(scenario), keys.COMMS
-    else:
-        core, node = make_ground(scenario), keys.GROUND
-    viz = None
-    if not args.no_viz:
-        from sim.viz import make_recorder
-
-        viz = make_recorder(
-            node, out / "parts" / f"{node}.rrd", rid, scenario, live_url=args.viewer
-        )
-    with _bus(args) as bus:
-        return run_node(core, node, args.run_id, bus, out, viz=viz)
+NODE_MAINS = {
+    "sim": "swarm_fdir.sim.node",
+    "agent": "swarm_fdir.agents.node",
+    "comms": "swarm_fdir.comms.node",
+    "ground": "swarm_fdir.ground.node",
+}
+"""Each node command's module (its ``main(opts: NodeOptions) -> int``)."""
 
 
-def _cmd_campaign(args) -> int:
+def _node_main(args: argparse.Namespace) -> int:
+    """Run one node process: its package's ``node.main`` with typed options."""
+    import importlib
+
+    from swarm_fdir.app.options import node_from_args
+
+    module = importlib.import_module(NODE_MAINS[args.command])
+    return int(module.main(node_from_args(args)))
+
+
+def _cmd_campaign(args: argparse.Namespace) -> int:
     """``fdir campaign``: 0 all runs ok, 1 some failed, 2 bad campaign (nothing ran)."""
-    from sim.campaign import CampaignError, main_campaign
+    from swarm_fdir.app.campaign import main_campaign
+    from swarm_fdir.app.options import campaign_from_args
+    from swarm_fdir.studies.campaign import CampaignError
 
     try:
-        return main_campaign(args)
+        return main_campaign(campaign_from_args(args))
+    except ImportError as exc:
+        if exc.name != "distributed":
+            raise
+        return missing_extra(exc, "fdir campaign --cluster", "cluster")
     except CampaignError as exc:
         print(f"fdir: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return ExitCode.BAD_INPUT
+
+
+def missing_extra(exc: ImportError, command: str, extra: str) -> int:
+    """One line naming the extra to install for an optional command; exit 2."""
+    print(
+        f"fdir: {command} needs the optional dependency {exc.name!r}: "
+        f"pip install 'swarm-fdir[{extra}]'",
+        file=sys.stderr,
+    )
+    return ExitCode.BAD_INPUT
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -398,11 +324,12 @@ def main(argv: list[str] | None = None) -> int:
     one_blas_thread(os.environ)
     args = build_parser().parse_args(argv)
     if args.command == "run":
-        from sim.launcher import launch
+        from swarm_fdir.app.launcher import launch
+        from swarm_fdir.app.options import run_from_args
 
-        return launch(args)
+        return launch(run_from_args(args))
     if args.command == "view":
-        from sim.viewer import ViewerError, view
+        from swarm_fdir.app.viewer import ViewerError, view
 
         try:
             return view(
@@ -413,15 +340,15 @@ def main(argv: list[str] | None = None) -> int:
             )
         except ViewerError as exc:
             print(f"fdir: {exc}", file=sys.stderr)
-            return EXIT_BAD_INPUT
+            return ExitCode.BAD_INPUT
     if args.command == "report":
-        from sim.report import ReportError, write_report
+        from swarm_fdir.studies.run_report import ReportError, write_report
 
         try:
             index = write_report(args.run_dir, agent=args.agent, t_s=args.time)
         except ReportError as exc:
             print(f"fdir: {exc}", file=sys.stderr)
-            return EXIT_BAD_INPUT
+            return ExitCode.BAD_INPUT
         print(f"fdir: report written to {index}", file=sys.stderr)
         return 0
     if args.command == "campaign":

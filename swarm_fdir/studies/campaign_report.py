@@ -1,7 +1,7 @@
 """A campaign's aggregates: ``DIR/report/`` with PNG figures, ``index.html`` and the tables.
 
 Everything is computed from the stored results (``DIR/runs/*/result.json``) with the scoring of
-:mod:`sim.campaign`, so a report can be rebuilt without re-running anything:
+:mod:`swarm_fdir.app.campaign`, so a report can be rebuilt without re-running anything:
 
 * ``headline.md``: per drop probability, the project's detector: detection rate, false alarms per
   orbit, median delay, identification accuracy;
@@ -21,17 +21,10 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from comms.runtime import write_json_atomic
-from inspection.scenario import FAULT_TYPES
-from sim.campaign import (
-    Campaign,
-    aggregate,
-    by_drop,
-    outcome,
-    quality_lines,
-    roc,
-    stored_results,
-)
+from swarm_fdir.comms.runtime import write_json_atomic
+from swarm_fdir.scenario import FAULT_TYPES
+from swarm_fdir.studies.campaign import Campaign, stored_results
+from swarm_fdir.studies.scoring import aggregate, by_drop, outcome, quality_lines, roc
 
 FIGURES = (
     ("detection_vs_drop.png", "Detection rate and false alarms vs drop probability (scale 1)"),
@@ -186,7 +179,7 @@ def _figures(
     if any(delays):
         ax1.boxplot([v or [math.nan] for v in delays], tick_labels=[f"{x:g}" for x in drops])
     ax1.set(xlabel="drop probability", ylabel="delay [report intervals]")
-    by_type = {t: [] for t in FAULT_TYPES}
+    by_type: dict[str, list[Any]] = {t: [] for t in FAULT_TYPES}
     for r in results:
         o = outcome(r) if r.get("status") == "ok" else None
         if o is not None and o.detected:

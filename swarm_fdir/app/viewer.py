@@ -9,21 +9,18 @@ from __future__ import annotations
 import importlib.util
 import os
 import shutil
-import socket
 import subprocess
 import sys
-import time
 import urllib.parse
 from dataclasses import dataclass
 from pathlib import Path
 
+from swarm_fdir.app.process import ManagedProcess, ProcessStartError
+from swarm_fdir.comms.viz import ViewerError, check_viewer  # noqa: F401 - re-exported
+
 DEFAULT_GRPC_PORT = 9877
 DEFAULT_WEB_PORT = 9090
 START_TIMEOUT_S = 15.0
-
-
-class ViewerError(RuntimeError):
-    """The viewer could not be found or started (the message says what to do)."""
 
 
 def rerun_binary() -> str:
@@ -49,44 +46,11 @@ def web_url(web_port: int, grpc_port: int) -> str:
     return f"http://127.0.0.1:{web_port}/?url={urllib.parse.quote(grpc_url(grpc_port), safe='')}"
 
 
-def check_viewer(url: str, timeout_s: float = 2.0) -> None:
-    """Raise ViewerError unless something listens at the gRPC ``url`` (``rerun+http://H:P/...``).
-
-    Checked before a run starts: Rerun's gRPC sink does not fail when nobody listens, it slows
-    every log call down and blocks at the end.
-    """
-    parsed = urllib.parse.urlparse(url)
-    if not parsed.scheme.startswith("rerun") or parsed.hostname is None or parsed.port is None:
-        raise ViewerError(
-            f"--viewer {url}: not a Rerun gRPC URL (e.g. rerun+http://127.0.0.1:9876/proxy)"
-        )
-    try:
-        with socket.create_connection((parsed.hostname, parsed.port), timeout=timeout_s):
-            pass
-    except OSError:
-        raise ViewerError(
-            f"--viewer {url}: no viewer listens at {parsed.hostname}:{parsed.port} (start one "
-            "with `rerun`, or use --serve-web, or drop --viewer)"
-        ) from None
-
-
-def _wait_port(port: int, proc: subprocess.Popen, timeout_s: float) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if proc.poll() is not None:
-            raise ViewerError(f"rerun exited with code {proc.returncode} while starting")
-        with socket.socket() as s:
-            if s.connect_ex(("127.0.0.1", port)) == 0:
-                return
-        time.sleep(0.1)
-    raise ViewerError(f"rerun did not listen on 127.0.0.1:{port} within {timeout_s:.0f} s")
-
-
 @dataclass
 class WebServer:
     """A running ``rerun --serve-web`` (gRPC proxy + web viewer) on loopback."""
 
-    proc: subprocess.Popen
+    proc: ManagedProcess
     grpc_port: int
     web_port: int
 
@@ -101,14 +65,8 @@ class WebServer:
         return web_url(self.web_port, self.grpc_port)
 
     def stop(self) -> None:
-        """Terminate the server (kill after 5 s)."""
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(timeout=5.0)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+        """Stop the server (terminate, kill after 5 s)."""
+        self.proc.stop(grace_s=5.0)
 
 
 def start_web_server(
@@ -129,14 +87,13 @@ def start_web_server(
     ]
     if recording is not None:
         cmd.append(str(recording))
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    server = WebServer(proc, grpc_port, web_port)
+    server = WebServer(ManagedProcess("rerun --serve-web", cmd), grpc_port, web_port)
     try:
-        _wait_port(web_port, proc, START_TIMEOUT_S)
-        _wait_port(grpc_port, proc, START_TIMEOUT_S)
-    except ViewerError:
+        server.proc.wait_port(web_port, START_TIMEOUT_S)
+        server.proc.wait_port(grpc_port, START_TIMEOUT_S)
+    except ProcessStartError as exc:
         server.stop()
-        raise
+        raise ViewerError(str(exc)) from None
     return server
 
 

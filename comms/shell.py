@@ -1,0 +1,253 @@
+"""The one generic node process: typed options, the core protocol, and ``serve``.
+
+Every process of a run is a node: a pure core (``NodeCore``) driven by a thin shell. The shell is
+written once, here: load and check the scenario (exit 2 with one line before joining the
+network), check ``--out`` and a live viewer, open the bus (plain, or mutual TLS with
+``--secure``), install the interrupt handlers, and run :func:`run_node` (handshake, then
+:func:`swarm_fdir.comms.runtime.node_loop`). Each package's ``node.py`` only says how to build its
+core and its recorder (``agents/node.py``, ``ground/node.py``, ``comms/node.py``); the sim,
+the clock master, has its own loop in ``sim/node.py`` on the same helpers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+
+from swarm_fdir.comms import keys
+from swarm_fdir.comms.exitcodes import ExitCode
+from swarm_fdir.comms.runtime import PartWriter, install_interrupt_handlers, node_loop
+from swarm_fdir.comms.schema import Message
+
+if TYPE_CHECKING:  # pragma: no cover
+    from swarm_fdir.comms.bus import Bus
+    from swarm_fdir.comms.viz import Recorder
+    from swarm_fdir.scenario import Scenario
+
+HANDSHAKE_TIMEOUT_S = 120.0
+
+
+class BadInput(ValueError):
+    """Bad input for a node (one line naming the field and the fix); the process exits 2."""
+
+
+@runtime_checkable
+class NodeCore(Protocol):
+    """What a shell needs of a core (``agents.core.AgentCore``, ``ground.core.GroundCore``, ...).
+
+    A core is a state machine: messages in (:meth:`accept`), messages out (:meth:`step` once
+    :meth:`ready`). It never sleeps, reads the clock or publishes. Rejected input is counted in
+    :attr:`rejected` by reason; events and telemetry are drained by the shell after every step.
+    """
+
+    events: list[dict]
+    telemetry: list[Any]
+
+    @property
+    def stopped(self) -> bool:
+        """The core is done (the run's stop arrived)."""
+        ...
+
+    def subscriptions(self) -> list[tuple]:
+        """Topics the core reads (``keys.topic_key`` turns them into key expressions)."""
+        ...
+
+    def publishes(self) -> list[tuple]:
+        """Topics the core writes (the handshake waits for their subscribers)."""
+        ...
+
+    def accept(self, msg: Message) -> None:
+        """Take one decoded, contract-checked message."""
+        ...
+
+    def reject(self, reason: str) -> None:
+        """Count a message the shell rejected before the core saw it."""
+        ...
+
+    @property
+    def rejected(self) -> dict[str, int]:
+        """Rejected messages by reason."""
+        ...
+
+    def ready(self) -> bool:
+        """Whether :meth:`step` can run (every input of the current tick is in)."""
+        ...
+
+    def step(self) -> list[tuple[tuple, Message]]:
+        """Advance one tick; ``(topic, message)`` pairs to publish."""
+        ...
+
+    def summary(self) -> dict:
+        """The core's part of ``summary.json``."""
+        ...
+
+
+@dataclass(frozen=True, kw_only=True)
+class BusOptions:
+    """How a process joins Zenoh: peer (default) or client, endpoints, optional mutual TLS."""
+
+    listen: tuple[str, ...] = ()
+    connect: tuple[str, ...] = ()
+    client: bool = False
+    secure: Path | None = None  # certificate directory (``fdir certs``); implies client mode
+
+    def to_argv(self) -> list[str]:
+        """The command-line flags that give these options back."""
+        argv: list[str] = []
+        for ep in self.listen:
+            argv += ["--listen", ep]
+        for ep in self.connect:
+            argv += ["--connect", ep]
+        if self.client:
+            argv.append("--client")
+        if self.secure is not None:
+            argv += ["--secure", str(self.secure)]
+        return argv
+
+
+@dataclass(frozen=True, kw_only=True)
+class NodeOptions:
+    """Options of one node process (``fdir sim|agent|comms|ground``), typed; see ``fdir NODE -h``."""
+
+    scenario: Path
+    run_id: str
+    out: Path
+    seed: int | None = None
+    recording_id: str | None = None
+    no_viz: bool = False
+    viewer: str | None = None  # live gRPC URL of a Rerun viewer
+    bus: BusOptions = dataclasses.field(default_factory=BusOptions)
+    agent_id: int | None = None  # ``fdir agent --id``
+    # the sim's own
+    barrier_timeout_s: float = 30.0
+    realtime_factor: float | None = None
+    progress_every: int = 0
+
+    def to_argv(self, command: str) -> list[str]:
+        """``[command, flags...]`` for ``python -m swarm_fdir`` (the launcher's children)."""
+        argv = [command]
+        if command == "agent":
+            argv += ["--id", str(self.agent_id)]
+        argv += ["--scenario", str(self.scenario), "--run-id", self.run_id, "--out", str(self.out)]
+        if self.seed is not None:
+            argv += ["--seed", str(self.seed)]
+        if self.recording_id is not None:
+            argv += ["--recording-id", self.recording_id]
+        if self.no_viz:
+            argv.append("--no-viz")
+        elif self.viewer:
+            argv += ["--viewer", self.viewer]
+        argv += self.bus.to_argv()
+        if command == keys.SIM:
+            argv += ["--barrier-timeout", str(self.barrier_timeout_s)]
+            argv += ["--progress-every", str(self.progress_every)]
+            if self.realtime_factor:
+                argv += ["--realtime-factor", str(self.realtime_factor)]
+        return argv
+
+    @property
+    def rerun_id(self) -> str:
+        """The Rerun recording id (the run id unless given)."""
+        return self.recording_id or self.run_id
+
+    def part_rrd(self, node: str) -> Path:
+        """This node's part recording."""
+        return self.out / "parts" / f"{node}.rrd"
+
+
+def check_out_dir(out: Path) -> None:
+    """Raise :class:`BadInput` unless ``out`` can be written (a unique probe file: several node
+    processes may check one directory at once)."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out, prefix=".fdir-write-test."):
+            pass
+    except OSError as exc:
+        raise BadInput(f"--out {out}: cannot write there ({exc.strerror or exc})") from None
+
+
+def load_checked(opts: NodeOptions) -> Scenario:
+    """The scenario (and its mesh) of a node, ``--out`` and a live viewer checked: raises
+    :class:`BadInput` with one line, before the process joins the network."""
+    from swarm_fdir.inspection.target import TargetError, load_mesh
+    from swarm_fdir.scenario import ScenarioError, load_scenario
+
+    try:
+        scenario = load_scenario(opts.scenario, seed=opts.seed)
+        load_mesh(scenario.target.mesh)
+    except (ScenarioError, TargetError, OSError) as exc:
+        raise BadInput(str(exc)) from None
+    if opts.agent_id is not None and not 0 <= opts.agent_id < scenario.agents.count:
+        raise BadInput(f"--id {opts.agent_id}: must be in 0..{scenario.agents.count - 1}")
+    check_out_dir(opts.out)
+    if opts.viewer and not opts.no_viz:
+        from swarm_fdir.comms.viz import ViewerError, check_viewer
+
+        try:
+            check_viewer(opts.viewer)
+        except ViewerError as exc:
+            raise BadInput(str(exc)) from None
+    return scenario
+
+
+def open_node_bus(bus: BusOptions, node: str) -> Bus:
+    """Open this node's Zenoh session (mutual TLS with its own certificate under ``secure``)."""
+    from swarm_fdir.comms.bus import BusConfig, open_bus
+
+    extra: tuple[tuple[str, str], ...] = ()
+    if bus.secure is not None:
+        from swarm_fdir.comms.security import SecurityError, client_extra
+
+        try:
+            if bus.listen or not bus.connect:
+                raise SecurityError("--secure: give --connect tls/ROUTER:PORT and no --listen")
+            extra = client_extra(bus.secure, node)
+        except SecurityError as exc:
+            raise BadInput(str(exc)) from None
+    cfg = BusConfig(
+        mode="client" if bus.client or bus.secure is not None else "peer",
+        listen=bus.listen,
+        connect=bus.connect,
+        extra=extra,
+    )
+    return open_bus(cfg)
+
+
+def run_node(core: NodeCore, node: str, run_id: str, bus: Bus, out_dir: Path, *, viz=None) -> int:
+    """Subscribe, wait for subscribers on every published key, declare the token, run the loop."""
+    for topic in core.subscriptions():
+        bus.subscribe(keys.topic_key(run_id, topic))
+    bus.watch_liveliness(keys.alive(run_id, keys.SIM))  # the sim gone: stop (see node_loop)
+    for topic in core.publishes():
+        if not bus.wait_for_subscribers(keys.topic_key(run_id, topic), HANDSHAKE_TIMEOUT_S):
+            print(
+                f"[{node}] nobody subscribes to {topic} after {HANDSHAKE_TIMEOUT_S:.0f} s",
+                file=sys.stderr,
+            )
+            return ExitCode.BAD_INPUT
+    bus.declare_token(keys.alive(run_id, node))
+    return node_loop(core, bus, run_id, PartWriter(out_dir, node), viz)
+
+
+def serve(
+    opts: NodeOptions,
+    node: str,
+    build_core: Callable[[Scenario], NodeCore],
+    build_recorder: Callable[[Scenario, NodeOptions], Recorder],
+) -> int:
+    """Run a non-sim node process to completion; returns its exit code (:class:`ExitCode`)."""
+    install_interrupt_handlers()  # SIGINT/SIGTERM: stop cleanly, flush outputs, exit 130
+    try:
+        scenario = load_checked(opts)
+        core = build_core(scenario)
+        viz = None if opts.no_viz else build_recorder(scenario, opts)
+        with open_node_bus(opts.bus, node) as bus:
+            return run_node(core, node, opts.run_id, bus, opts.out, viz=viz)
+    except BadInput as exc:
+        print(f"fdir: {exc}", file=sys.stderr)
+        return ExitCode.BAD_INPUT

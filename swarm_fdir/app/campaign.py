@@ -1,0 +1,555 @@
+"""The campaign runner: ``fdir campaign CAMPAIGN --out DIR`` (docs/campaigns.md is the guide).
+
+The definition (file, grid, seeds) is :mod:`swarm_fdir.studies.campaign`, the scoring
+:mod:`swarm_fdir.studies.scoring`; this module runs the runs (a worker pool in-process, real
+process trees on one shared router, or a Dask cluster), resumes, and writes the tables.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import csv
+import json
+import multiprocessing
+import os
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import traceback
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from swarm_fdir.app.options import CampaignOptions
+from swarm_fdir.app.progress import Progress
+from swarm_fdir.comms.exitcodes import ExitCode
+from swarm_fdir.comms.runtime import write_json_atomic
+from swarm_fdir.scenario import (
+    scenario_from_dict,
+)
+from swarm_fdir.studies.campaign import (
+    Campaign,
+    CampaignError,
+    RunSpec,
+    _plain,
+    load_campaign,
+    load_done,
+    result_path,
+)
+from swarm_fdir.studies.scoring import by_drop, outcome
+
+# ----------------------------------------------------------------------------------- one run
+
+
+def _agent_alarms(summary: Mapping[str, Any]) -> dict[str, list[dict]]:
+    return {
+        str(a["id"]): [
+            {"t_s": al["t_s"], "type": al["type"], "evidence_t_s": al.get("evidence_t_s")}
+            for al in a["alarms"]
+        ]
+        for a in summary["agents"]
+    }
+
+
+def collect(out: Path, summary: Mapping[str, Any], scenario) -> dict[str, Any]:
+    """What a campaign keeps of a finished run: truth, alarms, the ground's windows, comms."""
+    ground_part = out / "parts" / "ground.summary.json"
+    ground = json.loads(ground_part.read_text()) if ground_part.exists() else {}
+    return {
+        "complete": bool(summary["complete"]),
+        "ticks": summary["ticks"],
+        "sim_time_s": summary["sim_time_s"],
+        "orbits": summary["sim_time_s"] / scenario.orbit.period_s,
+        "report_interval_s": scenario.fdir.report_interval_s,
+        "persistence": scenario.fdir.persistence,
+        "drop_probability": scenario.comms.drop_probability,
+        "faults": [
+            {"agent": f.agent, "type": f.type, "start_s": f.start_s, "magnitude": f.magnitude}
+            for f in scenario.faults
+        ],
+        "comms": dict(summary["comms"]),
+        "alarms": _agent_alarms(summary),
+        "trace": ground.get("detector", {}).get("trace", {}),
+        "process_errors": dict(summary.get("process_errors") or {}),
+        "aborted": summary.get("aborted"),
+    }
+
+
+def _clear(out: Path) -> None:
+    import shutil
+
+    for name in ("parts", "events.jsonl", "summary.json"):
+        path = out / name
+        if path.is_dir():
+            shutil.rmtree(path)
+        elif path.exists():
+            path.unlink()
+
+
+def _in_process(job: Mapping[str, Any], out: Path) -> dict:
+    from swarm_fdir.app.harness import run_in_process
+    from swarm_fdir.app.outputs import build_summary, merge_events
+
+    scenario = scenario_from_dict(job["scenario"])
+    _clear(out)
+    t0 = time.monotonic()
+    result = run_in_process(scenario, out)
+    merge_events(out, scenario.agents.count)
+    return build_summary(
+        out,
+        scenario,
+        job["run_id"],
+        wall_time_s=time.monotonic() - t0,
+        mode="in_process",
+        process_errors={"sim": result.aborted} if result.aborted else {},
+    )
+
+
+def _tail(text: str) -> str:
+    lines = [ln for ln in text.strip().splitlines() if ln.strip()]
+    return lines[-1][-300:] if lines else ""
+
+
+def _processes(job: Mapping[str, Any], out: Path) -> dict:
+    scenario_path = out / "scenario.toml"
+    out.mkdir(parents=True, exist_ok=True)
+    scenario_path.write_text(job["toml"])
+    cmd = [sys.executable, "-m", "swarm_fdir", "run", str(scenario_path), "--out", str(out)]
+    cmd += ["--router", job["router"], "--run-id", job["run_id"], "--no-viz", "--quiet"]
+    proc = subprocess.run(
+        cmd, capture_output=True, text=True, timeout=job.get("timeout_s"), check=False
+    )
+    if not (out / "summary.json").exists():
+        raise RuntimeError(f"fdir run exited {proc.returncode}: {_tail(proc.stderr)}")
+    summary = json.loads((out / "summary.json").read_text())
+    if proc.returncode != 0:
+        summary["process_errors"].setdefault(
+            "fdir run", f"exit code {proc.returncode}: {_tail(proc.stderr)}"
+        )
+    return summary
+
+
+class _RunDir:
+    """The run's output directory, or a temporary one (cluster workers share no disk)."""
+
+    def __init__(self, path: str | None) -> None:
+        self.path = path
+        self.tmp: tempfile.TemporaryDirectory | None = None
+
+    def __enter__(self) -> Path:
+        if self.path:
+            Path(self.path).mkdir(parents=True, exist_ok=True)
+            return Path(self.path)
+        self.tmp = tempfile.TemporaryDirectory(prefix="fdir-campaign-")
+        return Path(self.tmp.name)
+
+    def __exit__(self, *exc: object) -> None:
+        if self.tmp is not None:
+            self.tmp.cleanup()
+
+
+def execute_run(job: Mapping[str, Any]) -> dict[str, Any]:
+    """Run one campaign run; never raises (a failure comes back as ``status = "failed"``).
+
+    Args:
+        job: ``key``, ``scenario`` (``scenario_to_dict``), ``toml``, ``mode`` (one of
+            :data:`MODES`), ``run_id``, ``out_dir`` (``None``: a temporary directory), and for
+            ``processes`` the ``router`` endpoint and an optional ``timeout_s``.
+
+    Returns:
+        ``key``, ``status`` (``ok``/``failed``), ``error``, ``wall_s``, ``mode`` and, when the run
+        got far enough, what :func:`collect` keeps.
+    """
+    t0 = time.monotonic()
+    raw: dict[str, Any] = {}
+    try:
+        with _RunDir(job.get("out_dir")) as out:
+            summary = (_processes if job["mode"] == "processes" else _in_process)(job, out)
+            raw = collect(out, summary, scenario_from_dict(job["scenario"]))
+        problems = dict(raw["process_errors"])
+        if not raw["complete"]:
+            problems.setdefault("sim", f"incomplete run (aborted: {raw['aborted']})")
+        error = "; ".join(f"{k}: {v}" for k, v in sorted(problems.items())) or None
+    except Exception as exc:  # a failed run is recorded, never raised
+        error = f"{type(exc).__name__}: {exc} [{_tail(traceback.format_exc())}]"
+    return {
+        "key": job["key"],
+        "status": "ok" if error is None else "failed",
+        "error": error,
+        "wall_s": time.monotonic() - t0,
+        "mode": job["mode"],
+        **raw,
+    }
+
+
+class Router:
+    """A Zenoh router for ``--mode processes``, in a thread of the campaign process (a context
+    manager): one free loopback port, ready when it listens, stopped on exit. Its log is the
+    campaign's stderr (runs are real ``fdir run`` process trees that join it)."""
+
+    START_TIMEOUT_S = 20.0
+
+    def __init__(self) -> None:
+        from swarm_fdir.comms.bus import free_tcp_port
+
+        self.endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+        self._stop = threading.Event()
+        self._ready = threading.Event()
+        self._error: list[BaseException] = []
+        self._thread = threading.Thread(target=self._serve, name="fdir-router", daemon=True)
+
+    def _serve(self) -> None:
+        from swarm_fdir.comms.bus import run_router
+
+        try:
+            run_router((self.endpoint,), self._stop, on_ready=self._ready.set)
+        except BaseException as exc:  # reported by __enter__
+            self._error.append(exc)
+            self._ready.set()
+
+    def __enter__(self) -> Router:
+        self._thread.start()
+        if not self._ready.wait(self.START_TIMEOUT_S) or self._error:
+            self.__exit__()
+            why = self._error[0] if self._error else f"not ready in {self.START_TIMEOUT_S:.0f} s"
+            raise RuntimeError(f"the campaign's router on {self.endpoint} did not start: {why}")
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join(timeout=10.0)
+
+
+def _job(spec: RunSpec, out: Path | None, mode: str, router: str | None) -> dict[str, Any]:
+    return {
+        "key": spec.key,
+        "scenario": spec.scenario,
+        "toml": spec.toml,
+        "mode": mode,
+        "run_id": f"c{spec.digest[:16]}-{os.urandom(4).hex()}",
+        "out_dir": None if out is None else str(out / "runs" / spec.key / "run"),
+        "router": router,
+    }
+
+
+def _failed(spec: RunSpec, mode: str, exc: BaseException) -> dict[str, Any]:
+    return {
+        "key": spec.key,
+        "status": "failed",
+        "error": f"worker: {type(exc).__name__}: {exc}",
+        "wall_s": 0.0,
+        "mode": mode,
+    }
+
+
+def _execute(
+    todo: Sequence[RunSpec],
+    out: Path,
+    *,
+    mode: str,
+    workers: int,
+    cluster: str | None,
+    router: str | None,
+    runner: Callable[[Mapping[str, Any]], dict],
+    done: Callable[[RunSpec, dict], None],
+) -> None:
+    """Run ``todo`` inline, on a local pool or on a Dask cluster; ``done`` gets each result."""
+    if cluster is not None:
+        from distributed import Client, as_completed
+
+        try:
+            client = Client(cluster, timeout=30)
+        except (OSError, TimeoutError) as exc:
+            raise CampaignError(
+                f"--cluster {cluster}: cannot reach the Dask scheduler ({exc}); "
+                "start one with `dask scheduler` or check the address"
+            ) from None
+        with client:
+            futures_d: dict[Any, RunSpec] = {
+                client.submit(
+                    runner,
+                    _job(s, None, mode, router),
+                    pure=False,
+                    key=f"fdir-{s.key}-{os.urandom(4).hex()}",
+                ): s
+                for s in todo
+            }
+            for fut in as_completed(futures_d):
+                spec = futures_d[fut]
+                try:
+                    done(spec, fut.result())
+                except Exception as exc:
+                    done(spec, _failed(spec, mode, exc))
+        return
+    if workers <= 1:
+        for spec in todo:
+            try:
+                result = runner(_job(spec, out, mode, router))
+            except Exception as exc:
+                result = _failed(spec, mode, exc)
+            done(spec, result)
+        return
+    pool: cf.Executor
+    futures: dict[Any, RunSpec]
+    if mode == "processes":  # the work happens in the fdir run process trees
+        pool = cf.ThreadPoolExecutor(max_workers=workers)
+    else:
+        pool = cf.ProcessPoolExecutor(
+            max_workers=workers, mp_context=multiprocessing.get_context("spawn")
+        )
+    with pool:
+        futures = {pool.submit(runner, _job(s, out, mode, router)): s for s in todo}
+        try:
+            for fut in cf.as_completed(futures):
+                spec = futures[fut]
+                try:
+                    done(spec, fut.result())
+                except Exception as exc:
+                    done(spec, _failed(spec, mode, exc))
+        except KeyboardInterrupt:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+
+
+def run_campaign(
+    campaign: Campaign,
+    out: Path,
+    *,
+    mode: str = "in-process",
+    workers: int = 1,
+    cluster: str | None = None,
+    runner: Callable[[Mapping[str, Any]], dict] = execute_run,
+    stream=None,
+) -> list[dict[str, Any]]:
+    """Run every unfinished run of ``campaign`` and write the results table.
+
+    Args:
+        campaign: from :func:`load_campaign`.
+        out: the campaign directory (``runs/``, ``runs.parquet``, ``runs.csv``, ``campaign.json``).
+        mode: ``in-process`` or ``processes`` (one loopback ``fdir router`` for all runs).
+        workers: runs at a time on this machine (1: one after the other, in this process).
+        cluster: a Dask scheduler address (``tcp://HOST:PORT``); in-process runs only.
+        runner: the function that executes one job (:func:`execute_run`; tests wrap it).
+        stream: where progress goes (stderr).
+
+    Returns:
+        The results in run order (stored ones for skipped runs).
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out / "campaign.json", campaign_manifest(campaign))
+    results: dict[str, dict] = {}
+    todo = []
+    for spec in campaign.runs:
+        stored = load_done(out, spec)
+        if stored is None:
+            todo.append(spec)
+        else:
+            results[spec.key] = stored
+    progress = Progress(
+        len(campaign.runs),
+        desc=f"campaign {campaign.name}",
+        unit="runs",
+        stream=stream,
+        initial=len(campaign.runs) - len(todo),
+    )
+    failed = 0
+    print(
+        f"campaign {campaign.name}: {len(campaign.runs)} runs, {len(todo)} to run "
+        f"({mode}, {cluster or f'{workers} worker(s)'})",
+        file=progress.stream,
+        flush=True,
+    )
+
+    def done(spec: RunSpec, result: dict) -> None:
+        record = {
+            **result,
+            "key": spec.key,
+            "index": spec.index,
+            "digest": spec.digest,
+            "point": _plain(spec.point),
+            "seed_index": spec.seed_index,
+            "seed": spec.seed,
+        }
+        write_json_atomic(result_path(out, spec), record)
+        results[spec.key] = json.loads(result_path(out, spec).read_text())
+        nonlocal failed
+        status = "ok" if record["status"] == "ok" else f"FAILED: {record['error']}"
+        if record["status"] != "ok":
+            failed += 1
+            progress.note(f"campaign: run {spec.key} {status}")
+        progress.update_to(
+            progress.n + 1, f"{failed} failed | {spec.key} {record['wall_s']:.1f} s {status}"
+        )
+
+    try:
+        router = Router() if todo and mode == "processes" else None
+        with router or contextlib.nullcontext():
+            _execute(
+                todo,
+                out,
+                mode=mode,
+                workers=workers,
+                cluster=cluster,
+                router=router.endpoint if router else None,
+                runner=runner,
+                done=done,
+            )
+    finally:
+        progress.close()
+        ordered = [results[s.key] for s in campaign.runs if s.key in results]
+        write_tables(out, results_table(campaign, results))
+    return ordered
+
+
+def campaign_manifest(campaign: Campaign) -> dict[str, Any]:
+    """``DIR/campaign.json``: the campaign as loaded and its runs in order."""
+    return {
+        "name": campaign.name,
+        "file": str(campaign.path.resolve()),
+        "base": str(campaign.base.resolve()),
+        "seed": campaign.seed,
+        "seeds": campaign.seeds,
+        "detectors": list(campaign.detectors),
+        "threshold_scales": list(campaign.threshold_scales),
+        "set": _plain(campaign.fixed),
+        "axes": _plain({k: list(v) for k, v in campaign.axes.items()}),
+        "runs": [
+            {"index": r.index, "key": r.key, "point": _plain(r.point), "seed": r.seed}
+            for r in campaign.runs
+        ],
+    }
+
+
+COMMS_COLUMNS = ("sent", "delivered", "dropped_range", "dropped_random", "dropped_burst")
+
+
+def results_table(campaign: Campaign, results: Mapping[str, Mapping[str, Any]]) -> list[dict]:
+    """One row per run in run order: axes, seed, outcome, messages dropped, wall time, status.
+
+    A run with no result yet has ``status = "missing"``.
+    """
+    rows = []
+    for spec in campaign.runs:
+        r = results.get(spec.key) or {"status": "missing"}
+        fault = (r.get("faults") or [None])[0]
+        row: dict[str, Any] = {"index": spec.index, "run_key": spec.key}
+        row.update(spec.point)
+        row.update(
+            {
+                "seed_index": spec.seed_index,
+                "seed": spec.seed,
+                "status": r["status"],
+                "error": r.get("error"),
+                "wall_s": r.get("wall_s"),
+                "mode": r.get("mode"),
+                "fault_type": fault["type"] if fault else ("none" if r["status"] == "ok" else None),
+                "fault_agent": fault["agent"] if fault else None,
+                "fault_start_s": fault["start_s"] if fault else None,
+                "drop_probability": r.get("drop_probability"),
+            }
+        )
+        ok = r["status"] == "ok"
+        o = outcome(r) if ok else None
+        row.update(
+            {
+                "detected": o.detected if o else None,
+                "detection_t_s": (fault["start_s"] + o.delay_s) if o and o.detected else None,
+                "detection_delay_s": o.delay_s if o else None,
+                "identified_type": o.identified if o else None,
+                "identified_correct": (o.identified == fault["type"]) if o and o.detected else None,
+                "false_alarms": o.false_alarms if o else None,
+                "first_alarm_agent": o.first_agent if o else None,
+            }
+        )
+        for name in campaign.detectors:
+            if name == "project":
+                continue
+            od = outcome(r, name) if ok else None
+            row[f"{name}_detected"] = od.detected if od else None
+            row[f"{name}_delay_s"] = od.delay_s if od else None
+            row[f"{name}_false_alarms"] = od.false_alarms if od else None
+        comms = r.get("comms") or {}
+        for c in COMMS_COLUMNS:
+            row[f"msgs_{c}"] = comms.get(c)
+        row["sim_time_s"] = r.get("sim_time_s")
+        row["orbits"] = r.get("orbits")
+        rows.append(row)
+    return rows
+
+
+def write_tables(out: Path, rows: Sequence[Mapping[str, Any]]) -> None:
+    """``DIR/runs.parquet`` (pyarrow) and ``DIR/runs.csv``, each written atomically."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    if not rows:
+        return
+    columns = list(rows[0])
+    table = pa.Table.from_pylist([dict(r) for r in rows])
+    tmp = out / ".runs.parquet.tmp"
+    pq.write_table(table, tmp)
+    os.chmod(tmp, 0o644)
+    tmp.replace(out / "runs.parquet")
+    tmp = out / ".runs.csv.tmp"
+    with open(tmp, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=columns)
+        writer.writeheader()
+        for r in rows:
+            writer.writerow({k: "" if v is None else v for k, v in r.items()})
+    os.chmod(tmp, 0o644)
+    tmp.replace(out / "runs.csv")
+
+
+def main_campaign(args: CampaignOptions) -> int:
+    """``fdir campaign CAMPAIGN --out DIR``: validate everything, run, write tables and report.
+
+    Returns 0 when every run is ok, 1 when some failed (they are recorded; re-run to retry).
+
+    Raises:
+        CampaignError: bad campaign or options (the CLI exits 2; nothing has run).
+    """
+    if args.workers < 1:
+        raise CampaignError(f"--workers {args.workers}: must be at least 1", key="--workers")
+    if args.cluster is not None and args.mode == "processes":
+        raise CampaignError(
+            "--cluster: runs on a cluster are in-process; drop --mode processes", key="--cluster"
+        )
+    if args.cluster is not None and not args.cluster.startswith(("tcp://", "tls://", "inproc://")):
+        raise CampaignError(
+            f"--cluster {args.cluster}: give a Dask scheduler address such as tcp://HOST:8786",
+            key="--cluster",
+        )
+    campaign = load_campaign(args.campaign, seeds=args.seeds)
+    out = Path(args.out)
+    from swarm_fdir.comms.shell import BadInput, check_out_dir
+
+    try:
+        check_out_dir(out)
+    except BadInput as exc:
+        raise CampaignError(str(exc), key="--out") from None
+    t0 = time.monotonic()
+    try:
+        results = run_campaign(
+            campaign, out, mode=args.mode, workers=args.workers, cluster=args.cluster
+        )
+    except KeyboardInterrupt:
+        print("fdir: campaign interrupted; re-run the same command to resume", file=sys.stderr)
+        return ExitCode.INTERRUPTED
+    failed = [r for r in results if r["status"] != "ok"]
+    if not args.no_report:
+        from swarm_fdir.studies.campaign_report import headline_lines, write_report
+
+        index = write_report(out, campaign)
+        print("\n".join(headline_lines(by_drop(results))), file=sys.stderr)
+        print(f"fdir: report written to {index}", file=sys.stderr)
+    print(
+        f"fdir: campaign {campaign.name}: {len(results) - len(failed)}/{len(campaign.runs)} runs "
+        f"ok, {len(failed)} failed, {time.monotonic() - t0:.0f} s wall; results in "
+        f"{out / 'runs.parquet'} and {out / 'runs.csv'}",
+        file=sys.stderr,
+    )
+    return ExitCode.OK if not failed else ExitCode.FAILED

@@ -1,0 +1,135 @@
+"""Typed options of the ``fdir`` commands, built from argparse in one place (:func:`from_args`).
+
+Business logic takes these frozen dataclasses, never an ``argparse.Namespace``; the launcher
+turns them back into its children's command lines with ``NodeOptions.to_argv``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+from pathlib import Path
+
+from swarm_fdir.comms.shell import BusOptions, NodeOptions
+
+DEFAULT_LIVE_URL = "rerun+http://127.0.0.1:9876/proxy"
+
+
+@dataclass(frozen=True, kw_only=True)
+class RunOptions:
+    """``fdir run SCENARIO --out DIR`` (and :func:`swarm_fdir.run`)."""
+
+    scenario: Path
+    out: Path
+    seed: int | None = None
+    quiet: bool = False
+    in_process: bool = False
+    no_viz: bool = False
+    realtime_factor: float | None = None
+    barrier_timeout_s: float = 30.0
+    viewer: str | None = None  # stream live to this gRPC URL too
+    serve_web: bool = False
+    web_port: int = 9090
+    grpc_port: int = 9877
+    run_id: str | None = None
+    router: str | None = None  # join this Zenoh router instead of a sim-hosted loopback peer
+    secure: Path | None = None
+
+    def node(
+        self, run_id: str, endpoint: str, command: str, *, live_url: str | None
+    ) -> NodeOptions:
+        """The options of one child process of this run (``command``: sim, comms, ground, agent-I)."""
+        agent_id = int(command.split("-", 1)[1]) if command.startswith("agent-") else None
+        listens = command == "sim" and not self.router and self.secure is None
+        return NodeOptions(
+            scenario=self.scenario.resolve(),
+            run_id=run_id,
+            out=self.out,
+            seed=self.seed,
+            no_viz=self.no_viz,
+            viewer=None if self.no_viz else live_url,
+            bus=BusOptions(
+                listen=(endpoint,) if listens else (),
+                connect=() if listens else (endpoint,),
+                secure=self.secure,
+            ),
+            agent_id=agent_id,
+            barrier_timeout_s=self.barrier_timeout_s,
+            realtime_factor=self.realtime_factor,
+            progress_every=50 if command == "sim" else 0,
+        )
+
+
+@dataclass(frozen=True, kw_only=True)
+class CampaignOptions:
+    """``fdir campaign CAMPAIGN --out DIR``."""
+
+    campaign: Path
+    out: Path
+    workers: int = 1
+    mode: str = "in-process"
+    cluster: str | None = None
+    seeds: int | None = None
+    no_report: bool = False
+
+
+def bus_from_args(args: argparse.Namespace) -> BusOptions:
+    """The ``--listen/--connect/--client/--secure`` flags."""
+    return BusOptions(
+        listen=tuple(args.listen),
+        connect=tuple(args.connect),
+        client=bool(args.client),
+        secure=args.secure,
+    )
+
+
+def node_from_args(args: argparse.Namespace) -> NodeOptions:
+    """``fdir sim|agent|comms|ground`` flags."""
+    return NodeOptions(
+        scenario=args.scenario,
+        run_id=args.run_id,
+        out=args.out,
+        seed=args.seed,
+        recording_id=args.recording_id,
+        no_viz=args.no_viz,
+        viewer=args.viewer,
+        bus=bus_from_args(args),
+        agent_id=getattr(args, "id", None),
+        barrier_timeout_s=getattr(args, "barrier_timeout", 30.0),
+        realtime_factor=getattr(args, "realtime_factor", None),
+        progress_every=getattr(args, "progress_every", 0),
+    )
+
+
+def run_from_args(args: argparse.Namespace) -> RunOptions:
+    """``fdir run`` flags."""
+    return RunOptions(
+        scenario=args.scenario,
+        out=args.out,
+        seed=args.seed,
+        quiet=args.quiet,
+        in_process=args.in_process,
+        no_viz=args.no_viz,
+        realtime_factor=args.realtime_factor,
+        barrier_timeout_s=args.barrier_timeout,
+        viewer=args.viewer,
+        serve_web=args.serve_web,
+        web_port=args.web_port,
+        grpc_port=args.grpc_port,
+        run_id=args.run_id,
+        router=args.router,
+        secure=args.secure,
+    )
+
+
+def campaign_from_args(args: argparse.Namespace) -> CampaignOptions:
+    """``fdir campaign`` flags."""
+    return CampaignOptions(
+        campaign=args.campaign,
+        out=args.out,
+        workers=args.workers,
+        mode=args.mode,
+        cluster=args.cluster,
+        seeds=args.seeds,
+        no_report=args.no_report,
+    )

@@ -1,0 +1,156 @@
+"""One helper for every child process the application starts (nodes, routers, the viewer).
+
+:class:`ManagedProcess` starts a command in its own session (so a signal reaches its whole
+group and a Ctrl-C on the terminal reaches only the launcher), optionally waits for its
+``READY`` line or a listening port, and stops it the one way: SIGTERM to the group, a grace
+period, then SIGKILL. Used by the launcher, the campaign, the viewer helper and the tests.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import socket
+import subprocess
+import threading
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import IO
+
+READY_LINE = "READY"
+
+
+class ProcessStartError(RuntimeError):
+    """A child did not become ready (the message names it and the tail of its log)."""
+
+
+class ManagedProcess:
+    """A child process in its own session; ready on its ``READY`` line or a port; stopped with
+    terminate-then-kill on :meth:`stop` (and on leaving a ``with`` block)."""
+
+    def __init__(
+        self,
+        name: str,
+        cmd: Sequence[str],
+        *,
+        log: Path | None = None,
+        env: Mapping[str, str] | None = None,
+        stdout_pipe: bool = False,
+        cwd: Path | None = None,
+    ) -> None:
+        self.name = name
+        self.log = log
+        self._log_fh: IO[str] | None = None
+        stderr: int | IO[str]
+        if log is not None:
+            log.parent.mkdir(parents=True, exist_ok=True)
+            self._log_fh = open(log, "w")  # noqa: SIM115 - closed in stop()
+            stderr = self._log_fh
+        else:
+            stderr = subprocess.DEVNULL
+        self.proc = subprocess.Popen(
+            list(cmd),
+            stdout=subprocess.PIPE if stdout_pipe else stderr,
+            stderr=stderr,
+            env=dict(env) if env is not None else None,
+            cwd=cwd,
+            text=True,
+            start_new_session=True,
+        )
+
+    # ------------------------------------------------------------------ state
+    @property
+    def pid(self) -> int:
+        """The child's pid (also its process group id)."""
+        return self.proc.pid
+
+    @property
+    def returncode(self) -> int | None:
+        """Exit code once it ended (negative: killed by that signal), else None."""
+        return self.proc.poll()
+
+    def running(self) -> bool:
+        """Whether the child is still running."""
+        return self.proc.poll() is None
+
+    def log_tail(self, chars: int = 400) -> str:
+        """The end of its log (empty without one)."""
+        if self.log is None or not self.log.exists():
+            return ""
+        return self.log.read_text(errors="replace")[-chars:].strip()
+
+    # ------------------------------------------------------------------ readiness
+    def wait_ready_line(self, timeout_s: float, line: str = READY_LINE) -> None:
+        """Wait for ``line`` on its stdout (``stdout_pipe=True``); :class:`ProcessStartError`
+        if it exits or stays silent for ``timeout_s``."""
+        assert self.proc.stdout is not None, "wait_ready_line needs stdout_pipe=True"
+        got: list[str] = []
+
+        def read() -> None:
+            assert self.proc.stdout is not None
+            for text in self.proc.stdout:
+                if text.strip() == line:
+                    got.append(text)
+                    return
+
+        reader = threading.Thread(target=read, daemon=True)
+        reader.start()
+        reader.join(timeout_s)
+        if not got:
+            self.stop()
+            raise ProcessStartError(
+                f"{self.name} did not print {line} within {timeout_s:.0f} s "
+                f"(exit code {self.returncode}): {self.log_tail()}"
+            )
+
+    def wait_port(self, port: int, timeout_s: float, host: str = "127.0.0.1") -> None:
+        """Wait until something listens on ``host:port``; :class:`ProcessStartError` otherwise."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if not self.running():
+                raise ProcessStartError(
+                    f"{self.name} exited with code {self.returncode} while starting: "
+                    f"{self.log_tail()}"
+                )
+            with socket.socket() as s:
+                if s.connect_ex((host, port)) == 0:
+                    return
+            time.sleep(0.1)
+        self.stop()
+        raise ProcessStartError(f"{self.name} did not listen on {host}:{port} in {timeout_s:.0f} s")
+
+    # ------------------------------------------------------------------ ending
+    def signal(self, sig: int) -> None:
+        """Send ``sig`` to the child's process group (if it still runs)."""
+        if self.running():
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(self.proc.pid, sig)
+
+    def wait(self, timeout_s: float | None = None) -> int | None:
+        """Wait up to ``timeout_s`` for it to end; its exit code, or None if still running."""
+        try:
+            return self.proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def stop(self, grace_s: float = 8.0) -> int:
+        """SIGTERM to the group, up to ``grace_s`` to exit, then SIGKILL. Returns the exit code."""
+        if self.running():
+            self.signal(signal.SIGTERM)
+            if self.wait(grace_s) is None:
+                self.signal(signal.SIGKILL)
+                self.proc.wait()
+        if self.proc.stdout is not None:
+            self.proc.stdout.close()
+        if self._log_fh is not None:
+            self._log_fh.close()
+            self._log_fh = None
+        return int(self.proc.returncode)
+
+    def __enter__(self) -> ManagedProcess:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()

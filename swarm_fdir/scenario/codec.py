@@ -1,0 +1,145 @@
+"""The resolved scenario as a JSON-able dict and back (summary.json, shipping to workers), and TOML."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from types import MappingProxyType
+from typing import Any, Final
+
+from swarm_fdir.inspection.orbits import Pro
+from swarm_fdir.scenario.model import (
+    DYNAMICS,
+    FAULT_TYPES,
+    SCHEMA_VERSION,
+    THRESHOLD_RULES,
+    AgentsConfig,
+    CommsConfig,
+    FaultSpec,
+    FdirConfig,
+    OrbitConfig,
+    Scenario,
+    SensorConfig,
+    TargetConfig,
+    TimeConfig,
+)
+from swarm_fdir.scenario.parse import (
+    _TOP_KEYS,
+    _check_seed,
+    _is_number,
+    _Table,
+)
+
+# --------------------------------------------------------------------------------------------
+# to / from a JSON-able dict (summary.json, shipping the resolved scenario)
+
+
+def _to_plain(value: object) -> object:
+    """Dataclasses -> dicts, tuples -> lists, ``inf`` -> ``"inf"``."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: _to_plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, tuple | list):
+        return [_to_plain(v) for v in value]
+    if isinstance(value, float) and math.isinf(value):
+        return "inf" if value > 0 else "-inf"
+    return value
+
+
+def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
+    """The resolved scenario as a JSON-able dict (SI units, ``inf`` as ``"inf"``).
+
+    Layout: ``{"schema_version": 1, "name", "seed", "orbit": {...}, ..., "agents": {"count",
+    "pros": [{...}]}, "faults": [{...}]}``, field names as in the dataclasses.
+    :func:`scenario_from_dict` is the exact inverse.
+    """
+    out = _to_plain(scenario)
+    assert isinstance(out, dict)
+    return {"schema_version": SCHEMA_VERSION, **out}
+
+
+_SECTIONS: Final[Mapping[str, type]] = MappingProxyType(
+    {
+        "orbit": OrbitConfig,
+        "target": TargetConfig,
+        "sensor": SensorConfig,
+        "time": TimeConfig,
+        "comms": CommsConfig,
+        "fdir": FdirConfig,
+    }
+)
+
+
+_CHOICES: Final[Mapping[str, tuple[str, ...]]] = MappingProxyType(
+    {"Dynamics": DYNAMICS, "FaultType": FAULT_TYPES, "ThresholdRule": THRESHOLD_RULES}
+)
+
+
+def _plain_fields(cls: type, obj: object, path: str) -> dict[str, Any]:
+    """Read the scalar fields of ``cls`` from ``obj`` (a dict from :func:`scenario_to_dict`)."""
+    names = tuple(f.name for f in dataclasses.fields(cls))
+    t = _Table(obj, path, names)
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        value = t.raw(f.name)
+        kind = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", "")
+        if kind in _CHOICES:
+            out[f.name] = t.choice(f.name, _CHOICES[kind])
+        elif kind == "int":
+            out[f.name] = t.integer(f.name)
+        elif kind == "float":
+            if value == "inf":
+                value = math.inf
+            elif value == "-inf":
+                value = -math.inf
+            if not _is_number(value) or math.isnan(float(value)):  # type: ignore[arg-type]
+                raise t.fail(f.name, value, 'must be a number or "inf"')
+            out[f.name] = float(value)  # type: ignore[arg-type]
+        else:
+            if not isinstance(value, str):
+                raise t.fail(f.name, value, "must be a string")
+            out[f.name] = value
+    return out
+
+
+def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
+    """Rebuild a :class:`Scenario` from :func:`scenario_to_dict` output (exact inverse).
+
+    The dict is checked for structure (keys, types, schema version) and the cross-section
+    invariants; value ranges were validated when the scenario was first parsed. The mesh path is
+    not re-checked (a child process on another host may mount it elsewhere).
+
+    Raises:
+        ScenarioError: wrong layout or version.
+    """
+    top = _Table(data, "", ("schema_version", *_TOP_KEYS))
+    version = top.raw("schema_version")
+    if version != SCHEMA_VERSION:
+        raise top.fail("schema_version", version, f"must be {SCHEMA_VERSION}")
+    name = top.raw("name")
+    if not isinstance(name, str):
+        raise top.fail("name", name, "must be a string")
+    sections = {key: cls(**_plain_fields(cls, top.raw(key), key)) for key, cls in _SECTIONS.items()}
+    agents_t = _Table(top.raw("agents"), "agents", ("count", "pros"))
+    pros_raw = agents_t.raw("pros")
+    if not isinstance(pros_raw, list):
+        raise agents_t.fail("pros", pros_raw, "must be a list of PRO objects")
+    agents = AgentsConfig(
+        count=agents_t.integer("count", lo=1),
+        pros=tuple(
+            Pro(**_plain_fields(Pro, p, f"agents.pros[{i}]")) for i, p in enumerate(pros_raw)
+        ),
+    )
+    faults_raw = top.raw("faults")
+    if not isinstance(faults_raw, list):
+        raise top.fail("faults", faults_raw, "must be a list of fault objects")
+    faults = tuple(
+        FaultSpec(**_plain_fields(FaultSpec, f, f"faults[{i}]")) for i, f in enumerate(faults_raw)
+    )
+    return Scenario(
+        name=name,
+        seed=_check_seed(top.raw("seed")),
+        agents=agents,
+        faults=faults,
+        **sections,
+    )

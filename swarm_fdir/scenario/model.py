@@ -1,0 +1,398 @@
+"""The scenario file: TOML in, validated frozen dataclasses out (docs/scenario.md is the reference).
+
+One scenario file drives the launcher, every process and the in-process tests. It is read with
+``tomllib`` and validated completely before anything starts; any problem raises one
+:class:`ScenarioError` whose message is a single line naming the dotted key, the bad value and
+what is allowed, e.g. ``sensor.fov_half_angle_deg = 190.0: must be in (0, 90)``.
+
+Units: the file uses degrees (``*_deg``) and kilometres (``orbit.altitude_km``) where humans
+think in them; inside, everything is SI with radians, and every field name carries its unit
+(``fov_half_angle_rad``, ``altitude_m``). Fault magnitudes are stored in SI as well (the
+pointing-actuator magnitude is written in degrees and stored in radians), see
+:data:`NOMINAL_MAGNITUDE` and :data:`MAGNITUDE_UNIT`.
+
+Who sees what: only the sim reads the fault plan. Agents and the ground receive
+:meth:`Scenario.public` (the same scenario with ``faults=()``), so no truth label can leak into
+onboard or ground software.
+
+Shipping: :func:`scenario_to_dict` gives a JSON-able dict of the *resolved* scenario (SI units,
+PROs resolved, mesh path absolute, ``inf`` written as the string ``"inf"``);
+:func:`scenario_from_dict` is its exact inverse.
+
+Pure: standard library plus :mod:`inspection.orbits` (``Pro``, mean motion, period and
+``default_pros``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Final, Literal, get_args
+
+from swarm_fdir.inspection.orbits import Pro, mean_motion_rad_s, orbital_period_s
+
+__all__ = [
+    "DYNAMICS",
+    "FAULT_TYPES",
+    "GROUND_POSITIONS",
+    "IMPORTANCE_MODELS",
+    "MAGNITUDE_UNIT",
+    "NOMINAL_MAGNITUDE",
+    "SCHEMA_VERSION",
+    "THRESHOLD_RULES",
+    "AgentsConfig",
+    "CommsConfig",
+    "FaultSpec",
+    "FdirConfig",
+    "OrbitConfig",
+    "Scenario",
+    "ScenarioError",
+    "SensorConfig",
+    "TargetConfig",
+    "TimeConfig",
+]
+
+Dynamics = Literal["hcw", "two_body", "j2"]
+FaultType = Literal[
+    "orbit_actuator",
+    "pointing_actuator",
+    "inspection_sensor",
+    "nav_sensor",
+    "spurious_report",
+    "transmitter_loss",
+]
+ThresholdRule = Literal["robust", "paper"]
+
+DYNAMICS: Final[tuple[str, ...]] = get_args(Dynamics)
+"""Allowed ``orbit.dynamics`` (truth propagation only; agents and ground predict with HCW)."""
+
+FAULT_TYPES: Final[tuple[str, ...]] = get_args(FaultType)
+"""Allowed ``faults[].type``."""
+
+THRESHOLD_RULES: Final[tuple[str, ...]] = get_args(ThresholdRule)
+"""Allowed ``fdir.threshold_rule``."""
+
+GROUND_POSITIONS: Final[tuple[str, ...]] = ("target",)
+"""Allowed ``comms.ground_position`` (the ground antenna is co-located with the target)."""
+
+IMPORTANCE_MODELS: Final[tuple[str, ...]] = ("uniform",)
+"""Allowed ``target.importance`` (POI importance ``phi(s)``; uniform means 1 everywhere)."""
+
+BUILTIN_MESHES: Final[tuple[str, ...]] = ("builtin:satellite",)
+"""Mesh names that need no file."""
+
+SCHEMA_VERSION: Final[int] = 1
+"""Version of the :func:`scenario_to_dict` layout."""
+
+NOMINAL_MAGNITUDE: Final[Mapping[str, float]] = MappingProxyType(
+    {
+        "orbit_actuator": 0.05,  # m/s, 1-sigma of one random velocity impulse every 60 s
+        "pointing_actuator": math.radians(15.0),  # rad (15 deg in the file), 1-sigma, per tick
+        "inspection_sensor": 4.0,  # variance multiplier (a quarter of the information)
+        "nav_sensor": 10.0,  # m, navigation position bias along a fixed random direction
+        "spurious_report": 3.0,  # multiplier on the reported H_i increments
+        "transmitter_loss": 0.0,  # no magnitude: nothing leaves the agent
+    }
+)
+"""Nominal fault magnitude per type, in SI (the value used when a fault gives no magnitude)."""
+
+MAGNITUDE_UNIT: Final[Mapping[str, str]] = MappingProxyType(
+    {
+        "orbit_actuator": "m/s",
+        "pointing_actuator": "deg in the file, rad inside",
+        "inspection_sensor": "variance multiplier",
+        "nav_sensor": "m",
+        "spurious_report": "multiplier on H_i increments",
+        "transmitter_loss": "none (must be 0)",
+    }
+)
+"""Unit of ``faults[].magnitude`` per type."""
+
+_NAME_RE: Final = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")
+_SEED_MAX: Final[int] = 2**63 - 1
+_TICK_TOL: Final[float] = 1e-9  # relative tolerance for "is a multiple of dt"
+_MISSING: Final = object()
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be run; the message is one line naming the key and the fix.
+
+    Attributes:
+        key: the dotted key at fault (``"sensor.fov_half_angle_deg"``, ``"faults[2].agent"``),
+            or ``""`` for file-level problems (unreadable file, TOML syntax).
+    """
+
+    def __init__(self, message: str, *, key: str = "") -> None:
+        super().__init__(" ".join(message.split()))
+        self.key = key
+
+
+# --------------------------------------------------------------------------------------------
+# the dataclasses
+
+
+@dataclass(frozen=True, kw_only=True)
+class OrbitConfig:
+    """The target's (chief's) circular orbit and the truth dynamics.
+
+    Attributes:
+        altitude_m: circular-orbit altitude above ``R_EARTH_M`` [m].
+        inclination_rad: orbit inclination [rad].
+        dynamics: truth propagation, ``"hcw" | "two_body" | "j2"``; agents and ground always
+            predict with HCW.
+    """
+
+    altitude_m: float
+    inclination_rad: float
+    dynamics: Dynamics
+
+    @property
+    def mean_motion_rad_s(self) -> float:
+        """Mean motion ``n`` of the chief orbit [rad/s] (500 km: 1.1068e-3)."""
+        return mean_motion_rad_s(self.altitude_m)
+
+    @property
+    def period_s(self) -> float:
+        """Orbital period ``2 pi / n`` [s] (500 km: 5677 s)."""
+        return orbital_period_s(self.mean_motion_rad_s)
+
+
+@dataclass(frozen=True, kw_only=True)
+class TargetConfig:
+    """The inspected spacecraft and its points of interest.
+
+    Attributes:
+        mesh: ``"builtin:satellite"`` or the absolute path of a mesh file trimesh can load.
+        n_pois: number of POIs sampled evenly on the surface, >= 1.
+        prior_variance: prior variance ``w`` of every POI (information starts at ``1/w``).
+        importance: POI importance model; ``"uniform"`` (``phi = 1``).
+    """
+
+    mesh: str
+    n_pois: int
+    prior_variance: float
+    importance: str
+
+
+@dataclass(frozen=True, kw_only=True)
+class SensorConfig:
+    """Camera, navigation and attitude limits shared by every observer.
+
+    Attributes:
+        fov_half_angle_rad: half-angle of the cone field of view [rad], in (0, pi/2).
+        max_range_m: maximum observation range [m].
+        max_incidence_rad: maximum angle between POI normal and line of sight [rad], (0, pi/2].
+        variance_coeff: ``k`` in ``sigma = k d^2`` per second of observation [1/(m^2 s)].
+        nav_noise_m: 1-sigma noise of each agent's own position solution (per axis) [m].
+        slew_rate_rad_s: attitude slew-rate limit [rad/s].
+    """
+
+    fov_half_angle_rad: float
+    max_range_m: float
+    max_incidence_rad: float
+    variance_coeff: float
+    nav_noise_m: float
+    slew_rate_rad_s: float
+
+
+@dataclass(frozen=True, kw_only=True)
+class TimeConfig:
+    """The simulation clock.
+
+    The sim advances ``n_ticks`` steps of ``dt_s``; tick ``k`` is at ``t = k * dt_s`` and the run
+    ends at ``n_ticks * dt_s <= duration_s``.
+
+    Attributes:
+        dt_s: tick length [s] (a whole number of nanoseconds).
+        duration_s: run length [s] (the file may give ``duration_orbits`` instead).
+    """
+
+    dt_s: float
+    duration_s: float
+
+    @property
+    def dt_ns(self) -> int:
+        """Tick length in integer nanoseconds."""
+        return round(self.dt_s * 1e9)
+
+    @property
+    def n_ticks(self) -> int:
+        """Number of ticks in the run, ``floor(duration_s / dt_s)``."""
+        return math.floor(self.duration_s / self.dt_s + _TICK_TOL)
+
+    def ticks(self, interval_s: float) -> int:
+        """Whole number of ticks in ``interval_s`` (validated intervals are exact multiples)."""
+        return round(interval_s / self.dt_s)
+
+
+@dataclass(frozen=True, kw_only=True)
+class CommsConfig:
+    """The comm model applied by the comms proxy to every message.
+
+    Attributes:
+        radius_m: communication radius [m]; longer links are down (``inf``: never out of range).
+        ground_position: where the ground antenna is; ``"target"`` (co-located, a relay).
+        drop_probability: independent loss probability per message on an up link.
+        burst_p_enter: Gilbert-Elliott P(good -> bad) per tick (bad drops everything).
+        burst_p_exit: Gilbert-Elliott P(bad -> good) per tick.
+        latency_s: delivery latency [s], a multiple of ``time.dt_s``.
+        latency_ticks: ``latency_s / time.dt_s`` (derived, kept consistent by :class:`Scenario`).
+    """
+
+    radius_m: float
+    ground_position: str
+    drop_probability: float
+    burst_p_enter: float
+    burst_p_exit: float
+    latency_s: float
+    latency_ticks: int
+
+
+@dataclass(frozen=True, kw_only=True)
+class FdirConfig:
+    """Reporting, consensus and detection parameters.
+
+    Attributes:
+        report_interval_s: every agent reports its cumulative ``H_i`` this often [s].
+        consensus_interval_s: information-sharing epoch among agents in range [s].
+        epsilon_rad: half-angle of the pointing neighbourhood sampled for the threshold [rad].
+        threshold_samples: pointing samples drawn in that neighbourhood per window.
+        persistence: consecutive windows over threshold before an alarm.
+        threshold_rule: ``"paper"`` (the paper's minimal non-zero sampled deviation, as is) or
+            ``"robust"`` (default: the project's improved rule, see docs/scenario.md).
+        global_threshold: the paper's ``Delta H_threshold`` for the global check
+            ``integral(H - H_nom) dt >= Delta H_threshold * t`` [units of H].
+        report_interval_ticks: ``report_interval_s / time.dt_s`` (derived).
+        consensus_interval_ticks: ``consensus_interval_s / time.dt_s`` (derived).
+    """
+
+    report_interval_s: float
+    consensus_interval_s: float
+    epsilon_rad: float
+    threshold_samples: int
+    persistence: int
+    threshold_rule: ThresholdRule
+    global_threshold: float
+    report_interval_ticks: int
+    consensus_interval_ticks: int
+
+
+@dataclass(frozen=True, kw_only=True)
+class AgentsConfig:
+    """The observers: numbered ``0 .. count-1``, each on its assigned PRO.
+
+    Attributes:
+        count: number of agents, >= 1.
+        pros: one :class:`inspection.orbits.Pro` per agent, in id order (always resolved: from
+            the file's ``[[agents.pro]]`` tables or from ``inspection.orbits.default_pros``).
+    """
+
+    count: int
+    pros: tuple[Pro, ...]
+
+
+@dataclass(frozen=True, kw_only=True)
+class FaultSpec:
+    """One planned fault (a truth label; only the sim sees these).
+
+    Attributes:
+        agent: faulty agent id.
+        type: one of :data:`FAULT_TYPES`.
+        start_s: sim time at which the fault starts acting [s], ``0 <= start_s < duration``.
+        duration_s: how long it acts [s]; ``inf`` (the default) means to the end of the run.
+        magnitude: size of the fault in SI (see :data:`MAGNITUDE_UNIT`).
+    """
+
+    agent: int
+    type: FaultType
+    start_s: float
+    duration_s: float
+    magnitude: float
+
+    @property
+    def end_s(self) -> float:
+        """Time at which the fault stops acting [s] (``inf`` for a permanent fault)."""
+        return self.start_s + self.duration_s
+
+    def active_at(self, t_s: float) -> bool:
+        """True while the fault acts at ``t_s`` (start inclusive, end exclusive)."""
+        return self.start_s <= t_s < self.end_s
+
+
+@dataclass(frozen=True, kw_only=True)
+class Scenario:
+    """A complete, validated scenario.
+
+    Attributes:
+        name: short identifier (letters, digits, ``.``, ``_``, ``-``; at most 64 characters).
+        seed: root of every random stream (``numpy.random.SeedSequence(seed)``), 0 <= seed < 2**63.
+        orbit, target, sensor, time, comms, fdir, agents: the sections.
+        faults: the fault plan (empty in :meth:`public`).
+    """
+
+    name: str
+    seed: int
+    orbit: OrbitConfig
+    target: TargetConfig
+    sensor: SensorConfig
+    time: TimeConfig
+    comms: CommsConfig
+    fdir: FdirConfig
+    agents: AgentsConfig
+    faults: tuple[FaultSpec, ...]
+
+    def __post_init__(self) -> None:
+        """Check the cross-section invariants (catches ``dataclasses.replace`` slips)."""
+        t = self.time
+        derived = (
+            ("comms.latency_ticks", self.comms.latency_ticks, self.comms.latency_s),
+            (
+                "fdir.report_interval_ticks",
+                self.fdir.report_interval_ticks,
+                self.fdir.report_interval_s,
+            ),
+            (
+                "fdir.consensus_interval_ticks",
+                self.fdir.consensus_interval_ticks,
+                self.fdir.consensus_interval_s,
+            ),
+        )
+        for key, ticks, seconds in derived:
+            if not _is_multiple(seconds, t.dt_s) or ticks != t.ticks(seconds):
+                raise ScenarioError(
+                    f"{key} = {ticks!r}: must equal {key.removesuffix('_ticks')}_s / time.dt_s "
+                    f"({seconds!r} / {t.dt_s!r}), a whole number",
+                    key=key,
+                )
+        if len(self.agents.pros) != self.agents.count:
+            raise ScenarioError(
+                f"agents.pros = [{len(self.agents.pros)} PROs]: must hold exactly "
+                f"agents.count = {self.agents.count}",
+                key="agents.pros",
+            )
+        for i, fault in enumerate(self.faults):
+            if not 0 <= fault.agent < self.agents.count:
+                raise ScenarioError(
+                    f"faults[{i}].agent = {fault.agent!r}: must be an agent id in "
+                    f"0..{self.agents.count - 1}",
+                    key=f"faults[{i}].agent",
+                )
+
+    @property
+    def n_agents(self) -> int:
+        """Number of agents (``agents.count``)."""
+        return self.agents.count
+
+    def public(self) -> Scenario:
+        """The scenario without its fault plan: what agents and the ground receive."""
+        return dataclasses.replace(self, faults=())
+
+
+def _is_multiple(value_s: float, dt_s: float) -> bool:
+    """True if ``value_s`` is a whole number (>= 0) of ``dt_s`` steps, to rounding error."""
+    ratio = value_s / dt_s
+    return math.isfinite(ratio) and abs(ratio - round(ratio)) <= _TICK_TOL * max(1.0, ratio)

@@ -1,0 +1,1 @@
+"""Studies apart from running: campaign definition, scoring, and the run and campaign reports."""
