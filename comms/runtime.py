@@ -10,7 +10,6 @@ launcher (``events.jsonl``, ``summary.json``, ``recording.rrd``).
 from __future__ import annotations
 
 import json
-import math
 import os
 import resource
 import signal
@@ -23,17 +22,12 @@ from typing import Any
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.exitcodes import ExitCode
 from swarm_fdir.comms.schema import Message, SchemaError, Stop, decode, encode
+from swarm_fdir.jsonsafe import to_jsonable
 
 
 def json_safe(value: Any) -> Any:
-    """Replace non-finite floats by None (strict JSON), recursively."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {str(k): json_safe(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [json_safe(v) for v in value]
-    return value
+    """Strict-JSON data for outputs: non-finite floats become ``null`` (:mod:`swarm_fdir.jsonsafe`)."""
+    return to_jsonable(value, non_finite="null")
 
 
 def write_json_atomic(path: Path, obj: Any) -> None:

@@ -9,6 +9,7 @@ from types import MappingProxyType
 from typing import Any, Final
 
 from swarm_fdir.inspection.orbits import Pro
+from swarm_fdir.jsonsafe import to_jsonable
 from swarm_fdir.scenario.model import (
     DYNAMICS,
     FAULT_TYPES,
@@ -36,14 +37,8 @@ from swarm_fdir.scenario.parse import (
 
 
 def _to_plain(value: object) -> object:
-    """Dataclasses -> dicts, tuples -> lists, ``inf`` -> ``"inf"``."""
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f.name: _to_plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
-    if isinstance(value, tuple | list):
-        return [_to_plain(v) for v in value]
-    if isinstance(value, float) and math.isinf(value):
-        return "inf" if value > 0 else "-inf"
-    return value
+    """Dataclasses -> dicts, tuples -> lists, ``inf`` -> ``"inf"`` (:mod:`swarm_fdir.jsonsafe`)."""
+    return to_jsonable(value, non_finite="string")
 
 
 def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:

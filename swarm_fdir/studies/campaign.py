@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 import tomli_w
 
+from swarm_fdir.jsonsafe import to_jsonable
 from swarm_fdir.scenario import (
     FAULT_TYPES,
     ScenarioError,
@@ -428,13 +429,7 @@ def _check_toml(runs: Sequence[RunSpec], base_dir: Path) -> None:
 
 def _plain(value: Any) -> Any:
     """JSON-able with ``inf`` as ``"inf"`` (axis values such as ``comms.radius_m = inf``)."""
-    if isinstance(value, float) and math.isinf(value):
-        return "inf" if value > 0 else "-inf"
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_plain(v) for v in value]
-    return value
+    return to_jsonable(value, non_finite="string")
 
 
 def result_path(out: Path, spec: RunSpec) -> Path:
