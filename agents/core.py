@@ -40,6 +40,7 @@ from swarm_fdir.comms.schema import (
     TxBundle,
     vec3,
 )
+from swarm_fdir.comms.telemetry import AgentCost, Telemetry
 from swarm_fdir.inspection.infomap import ContributionTracker, InformationMap
 from swarm_fdir.inspection.pointing import (
     CandidateCache,
@@ -114,7 +115,7 @@ class AgentCore:
         self.candidates = CandidateCache(world.visibility)
         self._inputs: dict[int, _TickInputs] = {}
         self.events: list[dict] = []
-        self.telemetry: list[tuple] = []
+        self.telemetry: list[Telemetry] = []
 
     # ------------------------------------------------------------------ inputs
     def subscriptions(self) -> list[tuple]:
@@ -183,7 +184,9 @@ class AgentCore:
                 packets += self._shares(t_ns, snapshot)
         elif k % self.report_every == 0 and k > 0:
             self._file_report(sensor, target, t_ns)  # files, but the transmitter is dead
-        self.telemetry.append(("h_i", t_ns, self.tracker.h_i, self.reported_h_i))
+        self.telemetry.append(
+            AgentCost(t_ns=t_ns, h_i=self.tracker.h_i, h_i_reported=self.reported_h_i)
+        )
         self.tick += 1
         tx = TxBundle(src=self.node, seq=k, t_ns=t_ns, tick=k, packets=tuple(packets))
         act = Actuation(

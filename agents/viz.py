@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import rerun as rr
 
+from swarm_fdir.comms.telemetry import AgentCost, Telemetry
 from swarm_fdir.comms.viz import Recorder, agent_color
 
 
@@ -33,11 +35,11 @@ class AgentRecorder(Recorder):
         )
         self._reported: float | None = None
 
-    def consume(self, telemetry: list[tuple]) -> None:
-        """``("h_i", t_ns, h_i, reported_h_i)``."""
-        for kind, t_ns, h_i, reported in telemetry:
-            if kind == "h_i":
-                self.scalar(f"metrics/H_i/{self.node}", t_ns, h_i)
-                if reported != self._reported:
-                    self.scalar(f"metrics/H_i_reported/{self.node}", t_ns, reported)
-                    self._reported = reported
+    def consume(self, telemetry: Sequence[Telemetry]) -> None:
+        """:class:`AgentCost` records: ``H_i`` every tick, the reported value when it changes."""
+        for rec in telemetry:
+            if isinstance(rec, AgentCost):
+                self.scalar(f"metrics/H_i/{self.node}", rec.t_ns, rec.h_i)
+                if rec.h_i_reported != self._reported:
+                    self.scalar(f"metrics/H_i_reported/{self.node}", rec.t_ns, rec.h_i_reported)
+                    self._reported = rec.h_i_reported

@@ -15,6 +15,7 @@ import numpy as np
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.linkmodel import LinkModel
 from swarm_fdir.comms.schema import Message, Packet, RxBundle, Stop, Truth, TxBundle
+from swarm_fdir.comms.telemetry import LinkState, Telemetry
 
 COUNTERS_EVERY_TICKS = 10  # per-link counters in the telemetry (for the recording) this often
 
@@ -46,7 +47,7 @@ class CommsCore:
         self._pending: dict[int, dict[str, list[Packet]]] = defaultdict(lambda: defaultdict(list))
         self.rejected: dict[str, int] = {}
         self.events: list[dict] = []
-        self.telemetry: list[tuple] = []
+        self.telemetry: list[Telemetry] = []
 
     def subscriptions(self) -> list[tuple]:
         """Logical topics this core consumes."""
@@ -185,7 +186,11 @@ class CommsCore:
                             Packet(src=sender, dst=dst, payload=packet.payload)
                         )
         counters = self.model.per_link() if k % COUNTERS_EVERY_TICKS == 0 else None
-        self.telemetry.append(("links", truth.t_ns, dict(self.model.range_m), pos, counters))
+        self.telemetry.append(
+            LinkState(
+                t_ns=truth.t_ns, range_m=dict(self.model.range_m), pos_lvlh_m=pos, counters=counters
+            )
+        )
 
     def summary(self) -> dict:
         """Summary fragment: totals and per-link counters."""

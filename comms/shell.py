@@ -17,12 +17,13 @@ import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.exitcodes import ExitCode
 from swarm_fdir.comms.runtime import PartWriter, install_interrupt_handlers, node_loop
 from swarm_fdir.comms.schema import Message
+from swarm_fdir.comms.telemetry import Telemetry
 
 if TYPE_CHECKING:  # pragma: no cover
     from swarm_fdir.comms.bus import Bus
@@ -46,7 +47,7 @@ class NodeCore(Protocol):
     """
 
     events: list[dict]
-    telemetry: list[Any]
+    telemetry: list[Telemetry]
 
     @property
     def stopped(self) -> bool:

@@ -22,10 +22,13 @@ import contextlib
 import socket
 import urllib.parse
 from collections import defaultdict
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 import rerun as rr
+
+from swarm_fdir.comms.telemetry import LinkState, Telemetry
 
 APP_ID = "swarm-fdir"
 TIMELINE = "sim_time"
@@ -175,7 +178,7 @@ class Recorder:
             level = "WARN" if ev["kind"] in WARN_EVENTS else "INFO"
             self.log(entity, rr.TextLog(f"{ev['kind']}: {details}", level=level))
 
-    def consume(self, telemetry: list[tuple]) -> None:
+    def consume(self, telemetry: Sequence[Telemetry]) -> None:
         """Handle a core's telemetry records (overridden per node)."""
 
     def close(self) -> None:
@@ -224,11 +227,12 @@ class CommsRecorder(Recorder):
         self._up: dict[str, float] = {}
         self._last_t_ns = 0
 
-    def consume(self, telemetry: list[tuple]) -> None:
-        """``("links", t_ns, {(src, dst): range_m}, {node: pos (3,)}, per-link counters | None)``."""
-        for kind, t_ns, ranges, pos, counters in telemetry:
-            if kind != "links":
+    def consume(self, telemetry: Sequence[Telemetry]) -> None:
+        """:class:`LinkState` records: link up/down per pair, counters, the 3D links."""
+        for rec in telemetry:
+            if not isinstance(rec, LinkState):
                 continue
+            t_ns, ranges, pos, counters = rec.t_ns, rec.range_m, rec.pos_lvlh_m, rec.counters
             pairs = [(src, dst, dist) for (src, dst), dist in ranges.items() if src < dst]
             for src, dst, dist in pairs:  # one series per undirected pair
                 self._link_state(f"links/up/{src}--{dst}", t_ns, float(dist <= self.radius_m))

@@ -28,6 +28,7 @@ from swarm_fdir.comms.schema import (
     Stop,
     TxBundle,
 )
+from swarm_fdir.comms.telemetry import GroundCost, ReportPoint, Telemetry
 from swarm_fdir.inspection.infomap import InformationMap
 from swarm_fdir.inspection.world import World
 
@@ -89,7 +90,7 @@ class GroundCore:
         self._shares: list[tuple] = []
         self.rejected: dict[str, int] = {}
         self.events: list[dict] = []
-        self.telemetry: list[tuple] = []
+        self.telemetry: list[Telemetry] = []
 
     def subscriptions(self) -> list[tuple]:
         """Logical topics this core consumes."""
@@ -140,7 +141,7 @@ class GroundCore:
                 acked=tuple(sorted(acks[agent])),
             )
             packets.append(Packet(src=keys.GROUND, dst=keys.agent_node(agent), payload=ack))
-        self.telemetry.append(("h_ground", rx.t_ns, self.map.cost()))
+        self.telemetry.append(GroundCost(t_ns=rx.t_ns, h_ground=self.map.cost()))
         self.tick += 1
         tx = TxBundle(src=keys.GROUND, seq=k, t_ns=rx.t_ns, tick=k, packets=tuple(packets))
         return [(("ground_tx",), tx)]  # also the ground's barrier signal to the sim
@@ -192,7 +193,7 @@ class GroundCore:
                 "report_t_ns": payload.t_ns,
             }
         )
-        self.telemetry.append(("report", payload.t_ns, agent, payload.h_i))
+        self.telemetry.append(ReportPoint(t_ns=payload.t_ns, agent=agent, h_i=payload.h_i))
         self.events += self.detector.on_report(agent, payload, record, self)
 
     def pop_shares(self) -> list[tuple]:

@@ -42,6 +42,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from swarm_fdir.comms.schema import Report
+from swarm_fdir.comms.telemetry import FdirWindow, NominalCost
 from swarm_fdir.ground.globalcheck import GlobalCheck
 from swarm_fdir.ground.shadow import ShadowSwarm
 from swarm_fdir.inspection.orbits import pro_state_lvlh
@@ -209,29 +210,14 @@ class FdirDetector:
         # another kind does not freeze it, or J2 drift would later read as an orbit/nav fault)
         st.clean.append(not {"orbit_actuator", "nav_sensor"} & set(window.candidates))
         ground.telemetry.append(
-            (
-                "series",
-                report.t_ns,
-                f"fdir/metric/agent-{agent}/H_m",
-                window.metric
+            FdirWindow(
+                t_ns=report.t_ns,
+                agent=agent,
+                metric=window.metric
                 if window.metric is not None and math.isfinite(window.metric)
                 else 0.0,
-            )
-        )
-        ground.telemetry.append(
-            (
-                "series",
-                report.t_ns,
-                f"fdir/predicted/agent-{agent}",
-                (prev.h_i if prev else 0.0) + window.features["dH_pred"],
-            )
-        )
-        ground.telemetry.append(
-            (
-                "series",
-                report.t_ns,
-                f"fdir/metric/agent-{agent}/tau",
-                window.threshold if math.isfinite(window.threshold) else 0.0,
+                threshold_used=window.threshold if math.isfinite(window.threshold) else 0.0,
+                h_i_predicted=(prev.h_i if prev else 0.0) + window.features["dH_pred"],
             )
         )
         return self._decide(agent, window, now_ns=round(ground.tick * self.dt_s * 1e9))
@@ -247,7 +233,7 @@ class FdirDetector:
         if fired:
             events.append(fired)
         if tick % 10 == 0:
-            ground.telemetry.append(("series", t_ns, "metrics/H_nom", self.global_check.h_nom))
+            ground.telemetry.append(NominalCost(t_ns=t_ns, h_nom=self.global_check.h_nom))
         check_tick = tick - 1 - self.latency_ticks
         if check_tick > 0 and check_tick % self.report_every == 0:
             events += self._silence(check_tick, ground)

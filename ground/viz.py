@@ -13,10 +13,12 @@ Series (sim time = the report's time, except alarm markers at the ground's decis
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import rerun as rr
 
+from swarm_fdir.comms.telemetry import FdirWindow, GroundCost, NominalCost, ReportPoint, Telemetry
 from swarm_fdir.comms.viz import Recorder, agent_color
 
 ALARM_KINDS = ("alarm_raised", "fault_identified", "fault_revised")
@@ -60,16 +62,19 @@ class GroundRecorder(Recorder):
                 static=True,
             )
 
-    def consume(self, telemetry: list[tuple]) -> None:
-        """``("report", t_ns, agent, h_i)``, ``("h_ground", t_ns, H)``, ``("series", t_ns, path, v)``."""
-        for record in telemetry:
-            kind, t_ns = record[0], record[1]
-            if kind == "report":
-                self.scalar(f"fdir/reports/agent-{record[2]}", t_ns, record[3])
-            elif kind == "h_ground":
-                self.scalar("metrics/H_ground", t_ns, record[2])
-            elif kind == "series":
-                self.scalar(record[2], t_ns, record[3])
+    def consume(self, telemetry: Sequence[Telemetry]) -> None:
+        """Reports received, ``H_ground``, ``H_nom`` and each evaluated FDIR window."""
+        for rec in telemetry:
+            if isinstance(rec, ReportPoint):
+                self.scalar(f"fdir/reports/agent-{rec.agent}", rec.t_ns, rec.h_i)
+            elif isinstance(rec, GroundCost):
+                self.scalar("metrics/H_ground", rec.t_ns, rec.h_ground)
+            elif isinstance(rec, NominalCost):
+                self.scalar("metrics/H_nom", rec.t_ns, rec.h_nom)
+            elif isinstance(rec, FdirWindow):
+                self.scalar(f"fdir/metric/agent-{rec.agent}/H_m", rec.t_ns, rec.metric)
+                self.scalar(f"fdir/predicted/agent-{rec.agent}", rec.t_ns, rec.h_i_predicted)
+                self.scalar(f"fdir/metric/agent-{rec.agent}/tau", rec.t_ns, rec.threshold_used)
 
     def events(self, events: list[dict]) -> None:
         """Text log, plus alarm markers and the 3D flag of a flagged agent."""

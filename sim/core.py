@@ -24,6 +24,7 @@ import numpy as np
 
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.schema import Actuation, Message, SensorFrame, Stop, Truth, TxBundle, vec3
+from swarm_fdir.comms.telemetry import Telemetry, TruthSample
 from swarm_fdir.inspection.information import information_gain
 from swarm_fdir.inspection.orbits import circular_chief_state_eci, pro_state_lvlh
 from swarm_fdir.inspection.pointing import slew_towards
@@ -65,7 +66,7 @@ class SimCore:
         self._done: dict[int, set[str]] = {}
         self.rejected: dict[str, int] = {}
         self.events: list[dict] = []
-        self.telemetry: list[tuple] = []
+        self.telemetry: list[Telemetry] = []
 
     # ------------------------------------------------------------------ inputs
     def subscriptions(self) -> list[tuple]:
@@ -187,15 +188,14 @@ class SimCore:
             )
         )
         self.telemetry.append(
-            (
-                "truth",
-                t_ns,
-                pos.copy(),
-                actual.copy(),
-                self.command.copy(),
-                float(np.dot(self.world.pois.importance, 1.0 / self.information)),
-                tuple(self.live),
-                1.0 / self.information,
+            TruthSample(
+                t_ns=t_ns,
+                pos_lvlh_m=pos.copy(),
+                boresight_lvlh=actual.copy(),
+                boresight_cmd_lvlh=self.command.copy(),
+                h_true=float(np.dot(self.world.pois.importance, 1.0 / self.information)),
+                live=tuple(self.live),
+                variance=1.0 / self.information,
             )
         )
         self._act.pop(k - 1, None)

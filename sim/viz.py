@@ -11,12 +11,14 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from swarm_fdir.comms.telemetry import Telemetry, TruthSample
 from swarm_fdir.comms.viz import TIMELINE, Recorder, agent_color
 from swarm_fdir.inspection.world import World
 
@@ -144,11 +146,13 @@ class SimRecorder(Recorder):
         self.ticks = 0
         self._cmd_shown = [False] * n_agents
 
-    def consume(self, telemetry: list[tuple]) -> None:
-        """``("truth", t_ns, pos (N,3), actual boresight, commanded, H, live, variance (M,))``."""
-        for kind, t_ns, pos, actual, command, h, _live, variance in telemetry:
-            if kind != "truth":
+    def consume(self, telemetry: Sequence[Telemetry]) -> None:
+        """:class:`TruthSample` records: ``H``, poses, frustums, trails and POI colours."""
+        for rec in telemetry:
+            if not isinstance(rec, TruthSample):
                 continue
+            t_ns, pos, h, variance = rec.t_ns, rec.pos_lvlh_m, rec.h_true, rec.variance
+            actual, command = rec.boresight_lvlh, rec.boresight_cmd_lvlh
             self.scalar("metrics/H", t_ns, h)
             self.trail.append(pos)
             tick = self.ticks
