@@ -11,6 +11,8 @@ import sys
 import time
 from pathlib import Path
 
+from swarm_fdir.app.process import ManagedProcess
+
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = ROOT / "scenarios" / "short.toml"
 
@@ -119,6 +121,19 @@ def run_and_kill(out, node: str, *extra: str) -> tuple[int, str]:
         if proc.poll() is None:
             proc.kill()
     return proc.returncode, err
+
+
+def start_router(endpoint: str, *extra: str, log: Path | None = None) -> ManagedProcess:
+    """``fdir router`` on ``endpoint`` (``extra``: e.g. ``--secure DIR``), ready on its READY line."""
+    router = ManagedProcess(
+        "fdir router",
+        [sys.executable, "-m", "swarm_fdir", "router", "--listen", endpoint, *extra],
+        log=log,
+        stdout_pipe=True,
+        cwd=ROOT,
+    )
+    router.wait_ready_line(timeout_s=30.0)
+    return router
 
 
 def stop_process(proc: subprocess.Popen, sig: int = signal.SIGTERM, timeout: float = 10.0) -> None:

@@ -2,16 +2,21 @@
 
 from __future__ import annotations
 
-import signal
 import subprocess
-import sys
 import threading
-import time
 
 import pytest
 
 from swarm_fdir.app.outputs import comparable
-from tests.e2e_util import ROOT, SHORT, fdir, read_run, run_and_kill, stop_process, variant
+from tests.e2e_util import (
+    ROOT,
+    SHORT,
+    fdir,
+    read_run,
+    run_and_kill,
+    start_router,
+    variant,
+)
 
 pytestmark = pytest.mark.slow
 
@@ -148,14 +153,8 @@ def test_two_runs_at_once_through_one_router_do_not_interfere(tmp_path) -> None:
     from swarm_fdir.comms.bus import free_tcp_port
 
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
-    router = subprocess.Popen(
-        [sys.executable, "-m", "swarm_fdir", "router", "--listen", endpoint],
-        cwd=ROOT,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
+    router = start_router(endpoint)
     try:
-        time.sleep(1.0)
         results = {}
 
         def one(name: str) -> None:
@@ -183,7 +182,7 @@ def test_two_runs_at_once_through_one_router_do_not_interfere(tmp_path) -> None:
         assert ev_x == ev_y and comparable(s_x) == comparable(s_y)
         assert all(not v for v in s_x["rejected"].values())  # nothing from the other run leaked in
     finally:
-        stop_process(router, signal.SIGINT)
+        router.stop()
 
 
 def test_killed_agent_does_not_hang_the_run(tmp_path) -> None:

@@ -4,8 +4,6 @@ certificate common name. Every endpoint is ``tls/127.0.0.1:<free port>``."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -16,7 +14,14 @@ from swarm_fdir.app.outputs import comparable
 from swarm_fdir.comms.bus import BusError, client_config, free_tcp_port, open_bus
 from swarm_fdir.comms.security import ROUTER, client_extra, make_certs, node_names
 from swarm_fdir.scenario import load_scenario
-from tests.e2e_util import ROOT, SHORT, fdir, read_run, run_inprocess, stop_process, variant
+from tests.e2e_util import (
+    SHORT,
+    fdir,
+    read_run,
+    run_inprocess,
+    start_router,
+    variant,
+)
 
 pytestmark = pytest.mark.slow
 
@@ -33,24 +38,11 @@ def certs(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def router(certs):
     endpoint = f"tls/127.0.0.1:{free_tcp_port()}"
-    cmd = [
-        sys.executable,
-        "-m",
-        "swarm_fdir",
-        "router",
-        "--listen",
-        endpoint,
-        "--secure",
-        str(certs),
-    ]
-    proc = subprocess.Popen(
-        cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
+    router = start_router(endpoint, "--secure", str(certs))
     try:
-        assert proc.stdout.readline().strip() == "READY", proc.stderr.read()[-2000:]
         yield endpoint
     finally:
-        stop_process(proc)
+        router.stop()
 
 
 def _join(endpoint: str, extra) -> object:
