@@ -128,3 +128,37 @@ def test_layers_contract_catches_an_upward_import(tmp_path: Path) -> None:
 def test_type_checker_passes() -> None:
     proc = subprocess.run([_tool("mypy")], cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-2000:]
+
+
+def test_no_import_cycle_between_modules() -> None:
+    """No module imports itself back through others, at module level or inside a function
+    (grimp sees both), anywhere in the namespace."""
+    import grimp
+
+    graph = grimp.build_graph("swarm_fdir")
+    ours = {m for m in graph.modules if m.startswith("swarm_fdir")}
+    edges = {
+        m: {
+            d
+            for d in graph.find_modules_directly_imported_by(m)
+            if d in ours and not m.startswith(d + ".")  # a module importing its own package's face
+        }
+        for m in ours
+    }
+    cycles, state = [], {}
+
+    def visit(m: str, stack: list[str]) -> None:
+        state[m] = 1
+        stack.append(m)
+        for d in sorted(edges[m]):
+            if state.get(d) == 1:
+                cycles.append(stack[stack.index(d) :] + [d])
+            elif d not in state:
+                visit(d, stack)
+        stack.pop()
+        state[m] = 2
+
+    for m in sorted(ours):
+        if m not in state:
+            visit(m, [])
+    assert not cycles, cycles[:5]

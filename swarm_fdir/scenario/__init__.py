@@ -7,9 +7,10 @@ the reader.
 """
 
 from swarm_fdir.scenario.codec import scenario_from_dict, scenario_to_dict
+from swarm_fdir.scenario.load import load_scenario
 from swarm_fdir.scenario.model import *  # noqa: F403
 from swarm_fdir.scenario.model import __all__ as _model_all
-from swarm_fdir.scenario.parse import apply_overrides, load_scenario, parse_scenario
+from swarm_fdir.scenario.parse import apply_overrides, parse_scenario
 
 __all__ = [
     *_model_all,
