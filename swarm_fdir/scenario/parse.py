@@ -244,6 +244,19 @@ _AGENTS_KEYS: Final = ("count", "pro")
 _PRO_KEYS: Final = ("rho_x_m", "rho_y_m", "rho_z_m", "alpha_deg", "beta_deg")
 _FAULT_KEYS: Final = ("agent", "type", "start_s", "duration_s", "magnitude")
 
+TABLE_KEYS: Final[Mapping[str, tuple[str, ...]]] = MappingProxyType(
+    {
+        "orbit": _ORBIT_KEYS,
+        "target": _TARGET_KEYS,
+        "sensor": _SENSOR_KEYS,
+        "time": _TIME_KEYS,
+        "comms": _COMMS_KEYS,
+        "fdir": _FDIR_KEYS,
+    }
+)
+"""The plain tables of a scenario file and their keys (``agents`` and ``faults`` have nested
+tables of their own); the one list the campaign loader and the docs test use."""
+
 GLOBAL_THRESHOLD_DEFAULT_FRACTION: Final[float] = 0.01
 """Default ``fdir.global_threshold`` as a fraction of the initial cost ``H(0) = n_pois * w``."""
 

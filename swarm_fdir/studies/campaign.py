@@ -49,10 +49,11 @@ from swarm_fdir.scenario import (
     parse_scenario,
     scenario_to_dict,
 )
+from swarm_fdir.scenario.parse import TABLE_KEYS
 from swarm_fdir.studies.scoring import DEFAULT_SCALES, DETECTORS
 
 FAULT_AXES: tuple[str, ...] = ("type", "agent", "start_s", "duration_s", "magnitude")
-SCENARIO_SECTIONS: tuple[str, ...] = ("orbit", "target", "sensor", "time", "comms", "fdir")
+SCENARIO_SECTIONS: tuple[str, ...] = tuple(TABLE_KEYS)  # the scenario schema's plain tables
 CAMPAIGN_KEYS: tuple[str, ...] = (
     "name",
     "base",
