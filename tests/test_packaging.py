@@ -162,3 +162,29 @@ def test_no_import_cycle_between_modules() -> None:
         if m not in state:
             visit(m, [])
     assert not cycles, cycles[:5]
+
+
+def test_optional_commands_name_their_extra_when_it_is_missing(
+    tmp_path: Path, monkeypatch, capsys
+) -> None:
+    """Without ``distributed`` or ``cryptography`` installed, ``fdir campaign --cluster`` and
+    ``fdir certs`` exit 2 with one line naming the extra to install (no traceback)."""
+    from swarm_fdir.app import cli
+
+    campaign = tmp_path / "c.toml"
+    campaign.write_text(f'base = "{ROOT / "scenarios" / "short.toml"}"\nseed = 1\nseeds = 1\n')
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import raises ImportError
+    code = cli.main(
+        ["campaign", str(campaign), "--out", str(tmp_path / "o"), "--cluster", "tcp://127.0.0.1:1"]
+    )
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and err[-1] == (
+        "fdir: fdir campaign --cluster needs the optional dependency 'distributed': "
+        "pip install 'swarm-fdir[cluster]'"
+    )
+    for name in [m for m in sys.modules if m == "cryptography" or m.startswith("cryptography.")]:
+        monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setitem(sys.modules, "cryptography", None)
+    code = cli.main(["certs", str(tmp_path / "certs")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and "pip install 'swarm-fdir[secure]'" in err[-1]
