@@ -27,10 +27,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from swarm_fdir.comms import keys
+from swarm_fdir.comms.lockstep import TickInbox, conflict_event, stop_problem
 from swarm_fdir.comms.schema import (
     Ack,
     Actuation,
     InfoShare,
+    Limits,
     Message,
     Packet,
     Report,
@@ -38,6 +40,8 @@ from swarm_fdir.comms.schema import (
     SensorFrame,
     Stop,
     TxBundle,
+    message_problem,
+    packet_problem,
     vec3,
 )
 from swarm_fdir.inspection.infomap import ContributionTracker, InformationMap
@@ -52,12 +56,6 @@ from swarm_fdir.inspection.world import World
 MAX_OUTBOX = 256
 """Reports kept for store-and-forward; the oldest are dropped beyond this (cumulative values make
 the newest one enough to cover a gap, at coarser resolution)."""
-
-
-@dataclass
-class _TickInputs:
-    sensor: SensorFrame | None = None
-    rx: RxBundle | None = None
 
 
 @dataclass
@@ -86,7 +84,10 @@ class AgentCore:
         self.node = keys.agent_node(agent_id)
         self.world = world
         self.dt_s = scenario.time.dt_s
+        self.dt_ns = scenario.time.dt_ns
+        self.n_ticks = scenario.time.n_ticks
         self.n_agents = scenario.agents.count
+        self.limits = Limits(n_agents=self.n_agents, n_pois=world.pois.count)
         self.report_every = round(scenario.fdir.report_interval_s / self.dt_s)
         self.consensus_every = round(scenario.fdir.consensus_interval_s / self.dt_s)
         self.comms_radius_m = scenario.comms.radius_m
@@ -112,7 +113,7 @@ class AgentCore:
         self.stopped = False
         self.stats = AgentStats()
         self.candidates = CandidateCache(world.visibility)
-        self._inputs: dict[int, _TickInputs] = {}
+        self._inputs = TickInbox()
         self.events: list[dict] = []
         self.telemetry: list[tuple] = []
 
@@ -126,25 +127,28 @@ class AgentCore:
         return [("agent_tx", self.agent_id), ("act", self.agent_id)]
 
     def accept(self, msg: Message) -> None:
-        """Buffer one decoded input message for its tick."""
+        """Hold one decoded input message for its tick (checked against the scenario first)."""
         if isinstance(msg, Stop):
-            self.stopped = True
+            problem = stop_problem(msg, self.tick, self.n_ticks)
+            if problem is not None:
+                self.reject(problem)
+            else:
+                self.stopped = True
             return
-        if isinstance(msg, SensorFrame) and msg.agent == self.agent_id:
+        if isinstance(msg, SensorFrame) and msg.agent == self.agent_id and msg.src == keys.SIM:
             slot = "sensor"
-        elif isinstance(msg, RxBundle) and msg.dst == self.node:
+        elif isinstance(msg, RxBundle) and msg.dst == self.node and msg.src == keys.COMMS:
             slot = "rx"
         else:
             self.reject("unexpected_message")
             return
-        if msg.tick < self.tick:
-            self.reject("stale")
-            return
-        inputs = self._inputs.setdefault(msg.tick, _TickInputs())
-        if getattr(inputs, slot) is not None:
-            self.reject("duplicate")  # the first one counts
-            return
-        setattr(inputs, slot, msg)
+        problem = message_problem(msg, self.limits)
+        if problem is None:
+            problem = self._inputs.offer(msg, msg.tick, slot, self.tick)
+        if problem == "conflict":
+            self.events.append(conflict_event(msg.tick * self.dt_ns, self.node, msg, msg.tick))
+        if problem is not None:
+            self.reject(problem)
 
     @property
     def rejected(self) -> dict[str, int]:
@@ -157,15 +161,15 @@ class AgentCore:
 
     def ready(self) -> bool:
         """True when both inputs of the current tick are here."""
-        inp = self._inputs.get(self.tick)
-        return inp is not None and inp.sensor is not None and inp.rx is not None
+        return self._inputs.has(self.tick, "sensor") and self._inputs.has(self.tick, "rx")
 
     # ------------------------------------------------------------------ tick
     def step(self) -> list[tuple[tuple, Message]]:
         """Run the current tick (requires ``ready()``); returns ``(topic, message)`` to publish."""
-        inp = self._inputs.pop(self.tick)
-        sensor, rx = inp.sensor, inp.rx
-        assert sensor is not None and rx is not None
+        sensor = self._inputs.pop(self.tick, "sensor")
+        rx = self._inputs.pop(self.tick, "rx")
+        assert isinstance(sensor, SensorFrame) and isinstance(rx, RxBundle)
+        self._inputs.drop_before(self.tick + 1)
         k, t_ns = self.tick, sensor.t_ns
         self._apply_radio(rx)
         epoch = k % self.consensus_every == 0 and k > 0
@@ -200,6 +204,12 @@ class AgentCore:
     def _apply_radio(self, rx: RxBundle) -> None:
         for packet in sorted(rx.packets, key=lambda p: (p.src, p.payload.KIND, p.payload.seq)):
             payload = packet.payload
+            problem = packet_problem(packet, packet.src, self.limits)
+            if problem is None and packet.dst not in (self.node, "*"):
+                problem = "bad_destination"
+            if problem is not None:
+                self.reject(problem)  # acks only from the ground, shares only about oneself
+                continue
             if isinstance(payload, InfoShare):
                 self.stats.shares_fused += self.map.fuse(
                     tuple(s for s in payload.sources if s != self.agent_id),

@@ -14,7 +14,19 @@ import numpy as np
 
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.linkmodel import LinkModel
-from swarm_fdir.comms.schema import Message, Packet, RxBundle, Stop, Truth, TxBundle
+from swarm_fdir.comms.lockstep import WINDOW_TICKS, conflict_event, stop_problem
+from swarm_fdir.comms.schema import (
+    Limits,
+    Message,
+    Packet,
+    RxBundle,
+    Stop,
+    Truth,
+    TxBundle,
+    message_problem,
+    packet_problem,
+    same_message,
+)
 
 COUNTERS_EVERY_TICKS = 10  # per-link counters in the telemetry (for the recording) this often
 
@@ -23,10 +35,18 @@ class CommsCore:
     """Comm-model proxy for a scenario (public part) and the comms component seed."""
 
     def __init__(
-        self, scenario, seed: np.random.SeedSequence, ground_pos_lvlh_m: np.ndarray
+        self,
+        scenario,
+        seed: np.random.SeedSequence,
+        ground_pos_lvlh_m: np.ndarray,
+        n_pois: int | None = None,
     ) -> None:
         self.n_agents = scenario.agents.count
         self.dt_ns = scenario.time.dt_ns
+        self.n_ticks = scenario.time.n_ticks
+        self.limits = Limits(
+            n_agents=self.n_agents, n_pois=scenario.target.n_pois if n_pois is None else n_pois
+        )
         self.agent_nodes = tuple(keys.agent_node(i) for i in range(self.n_agents))
         self.nodes = (*self.agent_nodes, keys.GROUND)
         self.model = LinkModel(
@@ -66,32 +86,54 @@ class CommsCore:
         self.rejected[reason] = self.rejected.get(reason, 0) + 1
 
     def accept(self, msg: Message) -> None:
-        """Buffer one decoded input."""
+        """Hold one decoded input for its tick (only the needed tick and the next one; a second,
+        different message for a held tick is a reported conflict, the first one is kept)."""
         if isinstance(msg, Stop):
-            self.stopped = True
-        elif isinstance(msg, Truth) and msg.src == keys.SIM:
-            if msg.tick < self.tick - 1:
-                self.reject("stale")
-            elif msg.tick in self._truth:
-                self.reject("duplicate")  # the first one counts
+            problem = stop_problem(msg, self.tick, self.n_ticks)
+            if problem is not None:
+                self.reject(problem)
             else:
+                self.stopped = True
+        elif isinstance(msg, Truth) and msg.src == keys.SIM:
+            held = self._truth.get(msg.tick)
+            problem = message_problem(msg, self.limits) or self._window(msg, held)
+            if problem is None:
                 self._truth[msg.tick] = msg
+            else:
+                self.reject(problem)
         elif isinstance(msg, TxBundle) and msg.src in self.nodes:
-            if msg.tick < self.tick - 1 or msg.src in self._tx.get(msg.tick, {}):
-                self.reject("stale" if msg.tick < self.tick - 1 else "duplicate")
+            problem = self._window(msg, self._tx.get(msg.tick, {}).get(msg.src))
+            if problem is not None:
+                self.reject(problem)
                 return
-            if any(p.src != msg.src for p in msg.packets):
-                self.reject("forged_source")
-                msg = TxBundle(
-                    src=msg.src,
-                    seq=msg.seq,
-                    t_ns=msg.t_ns,
-                    tick=msg.tick,
-                    packets=tuple(p for p in msg.packets if p.src == msg.src),
-                )
-            self._tx[msg.tick][msg.src] = msg
+            self._tx[msg.tick][msg.src] = msg  # the original, for duplicate detection
         else:
             self.reject("unexpected_message")
+
+    def _window(self, msg: Truth | TxBundle, held: Message | None) -> str | None:
+        """``stale``/``early``/``duplicate``/``conflict`` (reported) for ``msg``, or None."""
+        needed = self.tick - 1
+        if msg.tick < needed:
+            return "stale"
+        if msg.tick >= needed + WINDOW_TICKS:
+            return "early"
+        if held is None:
+            return None
+        if same_message(held, msg):
+            return "duplicate"
+        self.events.append(conflict_event(msg.tick * self.dt_ns, keys.COMMS, msg, msg.tick))
+        return "conflict"
+
+    def _allowed(self, bundle: TxBundle) -> list[Packet]:
+        """The packets of a sender's bundle it may send (who may send what about whom)."""
+        out = []
+        for packet in bundle.packets:
+            problem = packet_problem(packet, bundle.src, self.limits)
+            if problem is None:
+                out.append(packet)
+            else:
+                self.reject(problem)
+        return out
 
     def _live(self) -> set[int]:
         """Agents live as far as comms knows: the previous tick's truth minus any lost since."""
@@ -170,7 +212,7 @@ class CommsCore:
             bundle = bundles.get(sender)
             if bundle is None:
                 continue
-            for packet in bundle.packets:
+            for packet in self._allowed(bundle):
                 targets = (
                     [n for n in self.agent_nodes if n != sender]
                     if packet.dst == "*"

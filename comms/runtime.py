@@ -48,6 +48,11 @@ def write_json_atomic(path: Path, obj: Any) -> None:
 
 
 SIM_GONE_GRACE_S = 2.0
+STOP_CONFIRM_S = 10.0
+"""A ``Stop`` is handed to the core once the sim's liveliness token has gone (the sim ends right
+after sending it), or this long after it arrived; the core then checks its tick against its own.
+A forged stop while the run goes on is thereby stale by the time the core sees it (``bad_stop``)."""
+MAX_PENDING_STOPS = 16
 _signal_received: list[int] = []
 
 
@@ -148,12 +153,26 @@ def accept_sample(core, key: str, payload: bytes, log: RateLimitedLog) -> Messag
         log(key, exc.reason, str(exc))
         return None
     before = dict(core.rejected)
-    core.accept(msg)
+    try:
+        core.accept(msg)
+    except Exception as exc:  # a core never raises on a message; if one does, count it here
+        core.reject("core_error")
+        log(key, "core_error", f"{msg.KIND}: {type(exc).__name__}: {str(exc)[:120]}")
+        return None
     if core.rejected != before:
         for reason, count in core.rejected.items():
             if count != before.get(reason, 0):
                 log(key, reason, f"{msg.KIND} tick {getattr(msg, 'tick', '-')} seq {msg.seq}")
     return msg
+
+
+def _valid(event) -> bool:
+    """Whether a sample decodes and fits its key's contract (a malformed one is counted later)."""
+    try:
+        check_contract(event.key, decode(event.payload))
+    except SchemaError:
+        return False
+    return True
 
 
 def node_loop(
@@ -164,19 +183,32 @@ def node_loop(
     viz=None,
     *,
     idle_timeout_s: float = 60.0,
+    confirm_stop: bool = True,
 ) -> int:
     """Run a non-sim node until the sim's ``Stop`` (exit code 0; 1 if the run was aborted) or an
     idle timeout (exit 3).
 
     ``idle_timeout_s`` bounds how long the node waits with nothing arriving. If the sim's
     liveliness token vanishes (the sim died, or this node lost the network) and no ``Stop`` follows
-    within ``SIM_GONE_GRACE_S``, the node stops with exit code 1.
+    within ``SIM_GONE_GRACE_S``, the node stops with exit code 1. With ``confirm_stop`` a
+    ``Stop`` is handed to the core only once the sim's token has gone (or ``STOP_CONFIRM_S``).
     """
+    stop_key = keys.control(run_id)
     log = RateLimitedLog(writer.node)
     last = time.monotonic()
     sim_gone: float | None = None
+    pending_stops: list[tuple[float, str, bytes]] = []  # (arrival, key, payload), see below
     code = 0
     while not core.stopped:
+        if pending_stops and (
+            sim_gone is not None or time.monotonic() - pending_stops[0][0] > STOP_CONFIRM_S
+        ):
+            _, key, payload = pending_stops.pop(0)
+            msg = accept_sample(core, key, payload, log)  # the core checks its tick
+            if isinstance(msg, Stop) and msg.reason != "complete" and core.stopped:
+                print(f"[{writer.node}] the sim aborted the run: {msg.reason}", file=sys.stderr)
+                code = ExitCode.FAILED  # the run failed: this node stops with it
+            continue
         if interrupted():
             print(f"[{writer.node}] {interrupted()}: stopping", file=sys.stderr)
             code = ExitCode.INTERRUPTED
@@ -205,8 +237,15 @@ def node_loop(
             if keys.node_from_alive_key(event.key) == keys.SIM:
                 sim_gone = time.monotonic() if event.kind == "gone" else None
             continue
+        if event.key == stop_key and sim_gone is None and confirm_stop and _valid(event):
+            if len(pending_stops) < MAX_PENDING_STOPS:  # held until the sim's token goes
+                pending_stops.append((time.monotonic(), event.key, event.payload))
+            else:
+                core.reject("too_many_stops")
+                log(event.key, "too_many_stops", f"more than {MAX_PENDING_STOPS} stops pending")
+            continue
         msg = accept_sample(core, event.key, event.payload, log)
-        if isinstance(msg, Stop) and msg.reason != "complete":
+        if isinstance(msg, Stop) and msg.reason != "complete" and core.stopped:
             print(f"[{writer.node}] the sim aborted the run: {msg.reason}", file=sys.stderr)
             code = ExitCode.FAILED  # the run failed: this node stops with it
         while core.ready() and not core.stopped:

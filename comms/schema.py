@@ -205,9 +205,13 @@ class RxBundle(Message):
 
 @dataclass(frozen=True, kw_only=True)
 class Stop(Message):
-    """Sim -> every node: the run is over (``reason``: ``complete`` or an error)."""
+    """Sim -> every node: the run is over at ``tick`` (``reason``: ``complete`` or an error).
+
+    A receiver checks the tick against its own (``stop_problem``) and, in the process shells,
+    believes a stop only once the sim's liveliness token has gone (``docs/protocol.md``)."""
 
     KIND: ClassVar[str] = "stop"
+    tick: int
     reason: str
 
 
@@ -478,6 +482,112 @@ def _check_ranges(msg: Message) -> None:
         raise SchemaError("wrong_shape", "info_share: gains rows != sources")
     if isinstance(msg, Truth) and msg.pos_lvlh_m.shape != (len(msg.agent_ids), 3):
         raise SchemaError("wrong_shape", "truth: pos_lvlh_m shape != (len(agent_ids), 3)")
+
+
+# ------------------------------------------------------------------- checks against the scenario
+#
+# ``decode`` knows nothing of the run; these functions check a decoded message against the
+# scenario's sizes (agents, POIs) and the roles (who may publish which kind about whom). The cores
+# call them in ``accept`` (counted by reason, never raised: a core never raises on a message).
+
+
+@dataclass(frozen=True)
+class Limits:
+    """The sizes a message is checked against: agent count and POI count of the scenario."""
+
+    n_agents: int
+    n_pois: int
+
+
+def _agent_ok(agent: int, limits: Limits) -> bool:
+    return 0 <= agent < limits.n_agents
+
+
+def payload_problem(payload: Message, limits: Limits) -> str | None:
+    """Why a radio payload does not fit the scenario (a reason tag), or None."""
+    if not _agent_ok(getattr(payload, "agent", -1), limits):
+        return "agent_out_of_range"
+    if isinstance(payload, Report):
+        if not -1 <= payload.target_poi < limits.n_pois:
+            return "poi_index_out_of_range"
+        if payload.n_obs < 0 or payload.epoch < 0:
+            return "out_of_range"
+        if payload.src != f"agent-{payload.agent}":
+            return "forged_source"  # an agent reports only about itself
+        return None
+    if isinstance(payload, InfoShare):
+        if payload.src != f"agent-{payload.agent}":
+            return "forged_source"  # a share is sent by the agent it names
+        if payload.gains.shape != (len(payload.sources), limits.n_pois):
+            return "wrong_shape"
+        if len(set(payload.sources)) != len(payload.sources) or not all(
+            _agent_ok(s, limits) for s in payload.sources
+        ):
+            return "agent_out_of_range"
+        if payload.gains.size and payload.gains.min() < 0:
+            return "out_of_range"
+        return None
+    if isinstance(payload, Ack):
+        if payload.src != "ground":
+            return "forged_source"  # only the ground acks
+        if any(seq < 1 for seq in payload.acked):
+            return "out_of_range"
+        return None
+    return "wrong_kind"  # pragma: no cover - decode admits only the payload kinds
+
+
+def packet_problem(packet: Packet, sender: str, limits: Limits) -> str | None:
+    """Why a packet transmitted by node ``sender`` is not allowed (a reason tag), or None.
+
+    Who may send what about whom: an agent sends its own reports (to the ground) and its own
+    information shares (to ``*`` or the ground); only the ground sends acks, each to its agent.
+    """
+    payload = packet.payload
+    if packet.src != sender or payload.src != sender:
+        return "forged_source"
+    problem = payload_problem(payload, limits)
+    if problem is not None:
+        return problem
+    agents = {f"agent-{i}" for i in range(limits.n_agents)}
+    if isinstance(payload, Ack):
+        return None if packet.dst == f"agent-{payload.agent}" else "bad_destination"
+    if sender not in agents:
+        return "forged_source"
+    if isinstance(payload, Report) and packet.dst != "ground":
+        return "bad_destination"
+    if packet.dst not in ("*", "ground", *agents) or packet.dst == sender:
+        return "bad_destination"
+    return None
+
+
+def message_problem(msg: Message, limits: Limits) -> str | None:
+    """Why a top-level message does not fit the scenario (a reason tag), or None.
+
+    Bundles are checked packet by packet with :func:`packet_problem` by their receivers (a bad
+    packet is dropped and counted, its bundle kept: the lockstep goes on).
+    """
+    if isinstance(msg, Truth):
+        ids = msg.agent_ids
+        if len(set(ids)) != len(ids) or not all(_agent_ok(a, limits) for a in ids):
+            return "agent_out_of_range"
+    elif isinstance(msg, SensorFrame):
+        if not _agent_ok(msg.agent, limits):
+            return "agent_out_of_range"
+        if msg.poi_idx.size and msg.poi_idx.max() >= limits.n_pois:
+            return "poi_index_out_of_range"
+        if not msg.dt_s > 0 or (msg.range_m.size and msg.range_m.min() <= 0):
+            return "out_of_range"
+    elif isinstance(msg, Actuation):
+        if not _agent_ok(msg.agent, limits):
+            return "agent_out_of_range"
+        if not -1 <= msg.target_poi < limits.n_pois:
+            return "poi_index_out_of_range"
+    return None
+
+
+def same_message(a: Message, b: Message) -> bool:
+    """Whether two messages are the same on the wire (a re-sent duplicate, not a conflict)."""
+    return a is b or encode(a) == encode(b)
 
 
 def decode(data: bytes) -> Message:

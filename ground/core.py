@@ -18,15 +18,18 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 from swarm_fdir.comms import keys
+from swarm_fdir.comms.lockstep import TickInbox, conflict_event, stop_problem
 from swarm_fdir.comms.schema import (
     Ack,
     InfoShare,
+    Limits,
     Message,
     Packet,
     Report,
     RxBundle,
     Stop,
     TxBundle,
+    packet_problem,
 )
 from swarm_fdir.inspection.infomap import InformationMap
 from swarm_fdir.inspection.world import World
@@ -77,6 +80,9 @@ class GroundCore:
         self.world = world
         self.n_agents = scenario.agents.count
         self.dt_s = scenario.time.dt_s
+        self.dt_ns = scenario.time.dt_ns
+        self.n_ticks = scenario.time.n_ticks
+        self.limits = Limits(n_agents=self.n_agents, n_pois=world.pois.count)
         self.map = InformationMap(
             world.pois.importance, scenario.target.prior_variance, self.n_agents
         )
@@ -85,7 +91,7 @@ class GroundCore:
         self.tick = 0
         self.stopped = False
         self.ack_seq = 0
-        self._rx: dict[int, RxBundle] = {}
+        self._rx = TickInbox()
         self._shares: list[tuple] = []
         self.rejected: dict[str, int] = {}
         self.events: list[dict] = []
@@ -104,27 +110,34 @@ class GroundCore:
         self.rejected[reason] = self.rejected.get(reason, 0) + 1
 
     def accept(self, msg: Message) -> None:
-        """Buffer one decoded input."""
+        """Hold one decoded input for its tick (a bad stop or a conflict is counted, not raised)."""
         if isinstance(msg, Stop):
-            self.stopped = True
-        elif isinstance(msg, RxBundle) and msg.dst == keys.GROUND and msg.src == keys.COMMS:
-            if msg.tick < self.tick:
-                self.reject("stale")
-            elif msg.tick in self._rx:
-                self.reject("duplicate")  # the first one counts
+            problem = stop_problem(msg, self.tick, self.n_ticks)
+            if problem is not None:
+                self.reject(problem)
             else:
-                self._rx[msg.tick] = msg
+                self.stopped = True
+        elif isinstance(msg, RxBundle) and msg.dst == keys.GROUND and msg.src == keys.COMMS:
+            problem = self._rx.offer(msg, msg.tick, "rx", self.tick)
+            if problem == "conflict":
+                self.events.append(
+                    conflict_event(msg.tick * self.dt_ns, keys.GROUND, msg, msg.tick)
+                )
+            if problem is not None:
+                self.reject(problem)
         else:
             self.reject("unexpected_message")
 
     def ready(self) -> bool:
         """True when this tick's receive bundle is here."""
-        return self.tick in self._rx
+        return self._rx.has(self.tick, "rx")
 
     def step(self) -> list[tuple[tuple, Message]]:
         """Run the current tick."""
         k = self.tick
-        rx = self._rx.pop(k)
+        rx = self._rx.pop(k, "rx")
+        assert isinstance(rx, RxBundle)
+        self._rx.drop_before(k + 1)
         acks: dict[int, list[int]] = {}
         for packet in sorted(rx.packets, key=lambda p: (p.src, p.payload.KIND, p.payload.seq)):
             self._receive(packet, k, rx.t_ns, acks)
@@ -150,6 +163,12 @@ class GroundCore:
         agent = getattr(payload, "agent", -1)
         if not 0 <= agent < self.n_agents or packet.src != keys.agent_node(agent):
             self.reject("forged_source")
+            return
+        problem = packet_problem(packet, packet.src, self.limits)
+        if problem is None and packet.dst != keys.GROUND:
+            problem = "bad_destination"
+        if problem is not None:
+            self.reject(problem)  # checked against the scenario before the shadows see it
             return
         if isinstance(payload, InfoShare):
             self.map.fuse(payload.sources, payload.gains)

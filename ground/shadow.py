@@ -121,7 +121,9 @@ class ShadowSwarm:
         false alarms at 40 % loss); the neighbour's next own share brings them in.
         """
         current_epoch = (self.tick // self.consensus_every) * self.consensus_every
-        if epoch_tick != current_epoch:
+        if epoch_tick != current_epoch or not 0 <= agent < self.n:
+            return
+        if rows.shape != (len(sources), self.m):  # checked by the core; never raise on a message
             return
         view = np.zeros((self.n, self.m))
         for s, row in zip(sources, rows, strict=True):

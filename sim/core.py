@@ -23,7 +23,18 @@ from __future__ import annotations
 import numpy as np
 
 from swarm_fdir.comms import keys
-from swarm_fdir.comms.schema import Actuation, Message, SensorFrame, Stop, Truth, TxBundle, vec3
+from swarm_fdir.comms.lockstep import TickInbox, conflict_event
+from swarm_fdir.comms.schema import (
+    Actuation,
+    Limits,
+    Message,
+    SensorFrame,
+    Stop,
+    Truth,
+    TxBundle,
+    message_problem,
+    vec3,
+)
 from swarm_fdir.inspection.information import information_gain
 from swarm_fdir.inspection.orbits import circular_chief_state_eci, pro_state_lvlh
 from swarm_fdir.inspection.pointing import slew_towards
@@ -61,8 +72,8 @@ class SimCore:
         self.tick = 0
         self.finished = False
         self.aborted: str | None = None
-        self._act: dict[int, dict[int, Actuation]] = {}
-        self._done: dict[int, set[str]] = {}
+        self.limits = Limits(n_agents=self.n_agents, n_pois=world.pois.count)
+        self._inbox = TickInbox()  # ("act", i) and ("done",) for the barrier's tick and the next
         self.rejected: dict[str, int] = {}
         self.events: list[dict] = []
         self.telemetry: list[tuple] = []
@@ -86,34 +97,31 @@ class SimCore:
         self.rejected[reason] = self.rejected.get(reason, 0) + 1
 
     def accept(self, msg: Message) -> None:
-        """Buffer one decoded input."""
+        """Hold one decoded input for the barrier (only the barrier's tick and the next one)."""
         if isinstance(msg, Actuation) and (
             msg.src == keys.agent_node(msg.agent) and 0 <= msg.agent < self.n_agents
         ):
-            if msg.tick < self.tick - 1:
-                self.reject("stale")
-            elif msg.agent in self._act.get(msg.tick, {}):
-                self.reject("duplicate")  # the first one counts
-            else:
-                self._act.setdefault(msg.tick, {})[msg.agent] = msg
+            slot: tuple = ("act", msg.agent)
+        elif isinstance(msg, TxBundle) and msg.src == keys.GROUND:
+            slot = ("done",)  # the ground's bundle is its barrier signal
+        else:
+            self.reject("unexpected_message")
             return
-        if isinstance(msg, TxBundle) and msg.src == keys.GROUND:
-            if msg.tick < self.tick - 1:
-                self.reject("stale")
-            else:
-                self._done.setdefault(msg.tick, set()).add(msg.src)  # the ground's barrier signal
-            return
-        self.reject("unexpected_message")
+        problem = message_problem(msg, self.limits)
+        if problem is None:
+            problem = self._inbox.offer(msg, msg.tick, slot, self.tick - 1)
+        if problem == "conflict":
+            self.events.append(conflict_event(msg.tick * self.dt_ns, keys.SIM, msg, msg.tick))
+        if problem is not None:
+            self.reject(problem)
 
     def missing(self) -> list[str]:
         """Nodes the barrier is waiting for."""
         if self.tick == 0 or self.finished:
             return []
         prev = self.tick - 1
-        acts = self._act.get(prev, {})
-        done = self._done.get(prev, set())
-        out = [keys.agent_node(i) for i in self.live if i not in acts]
-        return out + ([] if keys.GROUND in done else [keys.GROUND])
+        out = [keys.agent_node(i) for i in self.live if not self._inbox.has(prev, ("act", i))]
+        return out + ([] if self._inbox.has(prev, ("done",)) else [keys.GROUND])
 
     def ready(self) -> bool:
         """True when the barrier of the previous tick is complete."""
@@ -144,9 +152,8 @@ class SimCore:
         if k >= self.n_ticks:
             self.finished = True
             self.events.append({"t_ns": k * self.dt_ns, "kind": "run_complete", "ticks": k})
-            return [
-                (("control",), Stop(src=keys.SIM, seq=k, t_ns=k * self.dt_ns, reason="complete"))
-            ]
+            stop = Stop(src=keys.SIM, seq=k, t_ns=k * self.dt_ns, tick=k, reason="complete")
+            return [(("control",), stop)]
         t_s, t_ns = k * self.dt_s, k * self.dt_ns
         if k > 0:
             self._take_commands(k - 1)
@@ -198,14 +205,14 @@ class SimCore:
                 1.0 / self.information,
             )
         )
-        self._act.pop(k - 1, None)
-        self._done.pop(k - 1, None)
+        self._inbox.drop_before(k)
         self.tick += 1
         return out
 
     def _take_commands(self, prev: int) -> None:
-        for agent, act in self._act.get(prev, {}).items():
-            if agent in self.live:
+        for agent in range(self.n_agents):
+            act = self._inbox.get(prev, ("act", agent))
+            if isinstance(act, Actuation) and agent in self.live:
                 cmd = np.asarray(act.boresight_cmd_lvlh, dtype=float)
                 norm = np.linalg.norm(cmd)
                 if norm > 1e-9:
@@ -264,7 +271,13 @@ class SimCore:
         return [
             (
                 ("control",),
-                Stop(src=keys.SIM, seq=self.tick, t_ns=t_ns, reason=self.aborted or "aborted"),
+                Stop(
+                    src=keys.SIM,
+                    seq=self.tick,
+                    t_ns=t_ns,
+                    tick=self.tick,
+                    reason=self.aborted or "aborted",
+                ),
             )
         ]
 

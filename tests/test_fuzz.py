@@ -184,7 +184,7 @@ def fuzz(endpoint: str, subs: dict[str, list[str]], nodes: set[str]) -> list[tup
             ev = bus.get(1.0)
             if ev is not None and ev.kind == "sample" and ev.key in subs:
                 captured.setdefault(ev.key, msgpack.unpackb(ev.payload))
-        stop = Stop(src=keys.SIM, seq=0, t_ns=0, reason="complete")
+        stop = Stop(src=keys.SIM, seq=0, t_ns=0, tick=0, reason="complete")
         captured.setdefault(keys.control(RUN_ID), msgpack.unpackb(encode(stop)))
         assert set(captured) == set(subs), set(subs) - set(captured)
         for key in subs:

@@ -151,7 +151,7 @@ def test_non_radio_payload_rejected() -> None:
     tx = TxBundle(
         src="agent-1",
         tick=1,
-        packets=(Packet(src="sim", dst="ground", payload=Stop(src="sim", reason="x")),),
+        packets=(Packet(src="sim", dst="ground", payload=Stop(src="sim", tick=0, reason="x")),),
     )
     with pytest.raises(SchemaError) as err:
         decode(encode(tx))
