@@ -9,6 +9,7 @@ launcher (``events.jsonl``, ``summary.json``, ``recording.rrd``).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -37,14 +38,22 @@ def json_safe(value: Any) -> Any:
 
 
 def write_json_atomic(path: Path, obj: Any) -> None:
-    """Write JSON to ``path`` via a temp file and rename (a crash never leaves half a file)."""
+    """Write JSON to ``path`` via a temp file and rename (a crash never leaves half a file).
+
+    The text is built in memory first; on any error (a full disk) the temp file is removed and
+    the error raised, ``path`` left as it was."""
+    text = json.dumps(json_safe(obj), indent=2, sort_keys=True, allow_nan=False) + "\n"
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        json.dump(json_safe(obj), fh, indent=2, sort_keys=True, allow_nan=False)
-        fh.write("\n")
-    os.chmod(tmp, 0o644)  # mkstemp makes 0600 files; outputs are for everyone to read
-    os.replace(tmp, path)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.chmod(tmp, 0o644)  # mkstemp makes 0600 files; outputs are for everyone to read
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
 
 
 SIM_GONE_GRACE_S = 2.0

@@ -171,9 +171,61 @@ def check_out_dir(out: Path) -> None:
         raise BadInput(f"--out {out}: cannot write there ({exc.strerror or exc})") from None
 
 
-def load_checked(opts: NodeOptions) -> Scenario:
-    """The scenario (and its mesh) of a node, ``--out`` and a live viewer checked: raises
-    :class:`BadInput` with one line, before the process joins the network."""
+def available_memory_bytes() -> int | None:
+    """What this machine can still give: ``MemAvailable``, capped by a cgroup v2 memory limit
+    (``memory.max - memory.current``); None if unknown (not Linux)."""
+    avail: int | None = None
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                avail = int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    try:
+        limit = Path("/sys/fs/cgroup/memory.max").read_text().strip()
+        used = int(Path("/sys/fs/cgroup/memory.current").read_text().strip())
+        if limit != "max" and avail is not None:
+            avail = min(avail, int(limit) - used)
+    except (OSError, ValueError):
+        pass
+    return avail
+
+
+def check_resources(
+    scenario: Scenario, *, node: str | None = None, in_process: bool = False
+) -> None:
+    """:class:`BadInput` (one line naming ``target.n_pois``) if the run cannot work: its largest
+    message over the wire limit, or its estimated memory (``inspection.footprint``: the whole
+    run, or one ``node``) over what the machine has available."""
+    from swarm_fdir.comms.schema import MAX_MESSAGE_BYTES
+    from swarm_fdir.inspection import footprint
+
+    m, n = scenario.target.n_pois, scenario.agents.count
+    biggest = footprint.largest_message_bytes(scenario)
+    if biggest > MAX_MESSAGE_BYTES:
+        most = footprint.max_pois_for_message_limit(n, MAX_MESSAGE_BYTES)
+        raise BadInput(
+            f"target.n_pois = {m}: with {n} agents a consensus epoch's receive bundle is "
+            f"{biggest / 2**20:.0f} MiB, over the {MAX_MESSAGE_BYTES // 2**20} MiB message "
+            f"limit; use at most {most} POIs with {n} agents"
+        )
+    fp = footprint.estimate(scenario)
+    need = fp.of(node) if node else (fp.in_process if in_process else fp.processes)
+    avail = available_memory_bytes()
+    if avail is not None and need > avail:
+        what = node or (
+            "the run (in one process)" if in_process else f"the run ({n + 3} processes)"
+        )
+        raise BadInput(
+            f"target.n_pois = {m}: {what} needs about {need / 2**30:.1f} GiB, "
+            f"{avail / 2**30:.1f} GiB available; use fewer POIs or agents"
+        )
+
+
+def load_checked(opts: NodeOptions, node: str | None = None) -> Scenario:
+    """The scenario (and its mesh) of a node, its resources (:func:`check_resources`),
+    ``--out`` and a live viewer checked: raises :class:`BadInput` with one line, before the
+    process joins the network."""
     from swarm_fdir.inspection.target import TargetError, load_mesh
     from swarm_fdir.scenario import ScenarioError, load_scenario
 
@@ -184,6 +236,9 @@ def load_checked(opts: NodeOptions) -> Scenario:
         raise BadInput(str(exc)) from None
     if opts.agent_id is not None and not 0 <= opts.agent_id < scenario.agents.count:
         raise BadInput(f"--id {opts.agent_id}: must be in 0..{scenario.agents.count - 1}")
+    if node is None and opts.agent_id is not None:
+        node = keys.agent_node(opts.agent_id)
+    check_resources(scenario, node=node)
     check_out_dir(opts.out)
     if opts.viewer and not opts.no_viz:
         from swarm_fdir.comms.viz import ViewerError, check_viewer
@@ -243,7 +298,7 @@ def serve(
     """Run a non-sim node process to completion; returns its exit code (:class:`ExitCode`)."""
     install_interrupt_handlers()  # SIGINT/SIGTERM: stop cleanly, flush outputs, exit 130
     try:
-        scenario = load_checked(opts)
+        scenario = load_checked(opts, node)
         core = build_core(scenario)
         viz = None if opts.no_viz else build_recorder(scenario, opts)
         with open_node_bus(opts.bus, node) as bus:
@@ -251,3 +306,6 @@ def serve(
     except BadInput as exc:
         print(f"fdir: {exc}", file=sys.stderr)
         return ExitCode.BAD_INPUT
+    except OSError as exc:  # a full disk: one line, no traceback
+        print(f"fdir: {node}: cannot write its outputs: {exc.strerror or exc}", file=sys.stderr)
+        return ExitCode.FAILED

@@ -9,7 +9,9 @@ the barrier and the run goes on; a lost comms proxy or ground aborts the run (ex
 
 from __future__ import annotations
 
+import contextlib
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -33,6 +35,23 @@ from swarm_fdir.sim.core import SimCore
 
 STARTUP_TIMEOUT_S = 120.0
 GONE_WINDOW_S = 0.5
+HEARTBEAT_S = 1.0
+
+
+def start_heartbeat(core: SimCore, every_s: float = HEARTBEAT_S) -> threading.Event:
+    """Print ``PROGRESS tick n_ticks`` every ``every_s`` from a daemon thread (launcher protocol):
+    the launcher knows the sim is alive, and how far it got, even between progress lines; a
+    stopped (SIGSTOP) or dead sim falls silent. Set the returned event to end it."""
+    done = threading.Event()
+
+    def beat() -> None:
+        while not done.wait(every_s):
+            with contextlib.suppress(OSError, ValueError):
+                sys.stdout.write(f"PROGRESS {min(core.tick, core.n_ticks)} {core.n_ticks}\n")
+                sys.stdout.flush()
+
+    threading.Thread(target=beat, daemon=True, name="sim-heartbeat").start()
+    return done
 
 
 def build_core(scenario: Scenario, world: World | None = None) -> SimCore:
@@ -59,7 +78,7 @@ def main(opts: NodeOptions) -> int:
     """Run the sim process (the clock master) to completion; returns the exit code."""
     install_interrupt_handlers()  # SIGINT/SIGTERM: stop cleanly, flush outputs, exit 130
     try:
-        scenario = load_checked(opts)
+        scenario = load_checked(opts, keys.SIM)
         world = build_world(scenario)
         viz = None if opts.no_viz else build_recorder(scenario, opts, world)
         with open_node_bus(opts.bus, keys.SIM) as bus:
@@ -77,6 +96,9 @@ def main(opts: NodeOptions) -> int:
     except BadInput as exc:
         print(f"fdir: {exc}", file=sys.stderr)
         return ExitCode.BAD_INPUT
+    except OSError as exc:  # a full disk: one line, no traceback
+        print(f"fdir: sim: cannot write its outputs: {exc.strerror or exc}", file=sys.stderr)
+        return ExitCode.FAILED
 
 
 def expected_nodes(n_agents: int) -> list[str]:
@@ -100,6 +122,7 @@ def run_sim(
     core = build_core(scenario, world)
     writer = PartWriter(out_dir, keys.SIM)
     log = RateLimitedLog(keys.SIM)
+    heartbeat = start_heartbeat(core) if progress_every else None
     for topic in core.subscriptions():
         bus.subscribe(keys.topic_key(run_id, topic))
     bus.watch_liveliness(keys.alive_all(run_id))
@@ -117,7 +140,8 @@ def run_sim(
             flush_core(core, writer, viz)
             last_progress = time.monotonic()
             if progress_every and (core.tick % progress_every == 0 or core.finished):
-                print(f"PROGRESS {min(core.tick, core.n_ticks)} {core.n_ticks}", flush=True)
+                sys.stdout.write(f"PROGRESS {min(core.tick, core.n_ticks)} {core.n_ticks}\n")
+                sys.stdout.flush()
         if core.finished:
             break
         event = bus.get(timeout_s=0.2)
@@ -137,6 +161,8 @@ def run_sim(
             route(core, bus, run_id, core.abort_messages())
             code = ExitCode.INTERRUPTED if interrupted() else 1
     finish_node(core, writer, viz, extra={"loop_wall_s": time.monotonic() - wall0})
+    if heartbeat is not None:
+        heartbeat.set()
     time.sleep(0.2)  # let the Stop reach everyone before the session closes
     return code
 

@@ -114,11 +114,14 @@ def _tail(text: str) -> str:
 
 
 def _processes(job: Mapping[str, Any], out: Path) -> dict:
+    from swarm_fdir.app.outputs import mark_run_dir
+
     scenario_path = out / "scenario.toml"
-    out.mkdir(parents=True, exist_ok=True)
+    mark_run_dir(out)  # a run directory of ours: ``fdir run --force`` keeps scenario.toml
     scenario_path.write_text(job["toml"])
     cmd = [sys.executable, "-m", "swarm_fdir", "run", str(scenario_path), "--out", str(out)]
     cmd += ["--router", job["router"], "--run-id", job["run_id"], "--no-viz", "--quiet"]
+    cmd.append("--force")
     proc = subprocess.run(
         cmd, capture_output=True, text=True, timeout=job.get("timeout_s"), check=False
     )

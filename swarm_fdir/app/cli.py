@@ -113,7 +113,17 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="run a scenario end to end (every process)")
     run.add_argument("scenario", type=Path, help="scenario TOML file")
-    run.add_argument("--out", required=True, type=Path, help="output directory")
+    run.add_argument(
+        "--out",
+        required=True,
+        type=Path,
+        help="output directory: new or empty, or a previous run with --force",
+    )
+    run.add_argument(
+        "--force",
+        action="store_true",
+        help="overwrite a previous run in --out (its parts/, report/ and outputs; nothing else)",
+    )
     run.add_argument("--seed", type=int, default=None, help="override the scenario seed")
     run.add_argument("--quiet", action="store_true", help="one progress line per 10%% only")
     run.add_argument(

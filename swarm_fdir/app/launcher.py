@@ -23,7 +23,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from swarm_fdir.app.options import RunOptions
-from swarm_fdir.app.outputs import build_summary, merge_events
+from swarm_fdir.app.outputs import build_summary, merge_events, prepare_out_dir, write_summary
+from swarm_fdir.app.process import EOF, ManagedProcess, ProcessStartError
 from swarm_fdir.app.progress import Progress
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.exitcodes import ExitCode
@@ -33,15 +34,7 @@ from swarm_fdir.scenario import Scenario
 
 CHILD_GRACE_S = 15.0
 CHILD_STOP_S = 8.0  # after Ctrl-C: SIGTERM, then SIGKILL whoever is still running
-
-
-def _clean(out: Path) -> None:
-    for name in ("parts", "events.jsonl", "summary.json", "recording.rrd", ".recording.rrd.tmp"):
-        path = out / name
-        if path.is_dir():
-            shutil.rmtree(path)
-        elif path.exists():
-            path.unlink()
+ROUTER_START_S = 30.0
 
 
 def tick_progress(
@@ -119,18 +112,38 @@ def execute(opts: RunOptions, scenario: Scenario) -> LaunchResult:
             check_cert_dir(opts.secure, scenario.agents.count)
         except SecurityError as exc:
             raise BadInput(str(exc)) from None
+    check_memory(scenario, processes=not opts.in_process)
     out = Path(opts.out)
+    prepare_out_dir(out, force=opts.force)
     check_out_dir(out)
-    _clean(out)
     run_id = keys.check_run_id(opts.run_id or f"run-{uuid.uuid4().hex[:12]}")
-    web = _start_live_viewer(opts)
-    if web is not None:
-        live_url = web.grpc_url
+    main = threading.current_thread() is threading.main_thread()
+    previous_term = signal.signal(signal.SIGTERM, _raise_interrupt) if main else None
+    web = None
     try:
+        web = _start_live_viewer(opts)
+        if web is not None:
+            live_url = web.grpc_url
         return _run(opts, scenario, out, run_id, web, live_url)
+    except OSError as exc:  # a full disk, a vanished directory: one line, a valid summary
+        reason = f"cannot write the outputs in {out}: {exc.strerror or exc}"
+        print(f"fdir: {reason}", file=sys.stderr)
+        summary = {"complete": False, "reason": reason, "run_id": run_id, "scenario": scenario.name}
+        write_summary(out, summary)
+        return LaunchResult(ExitCode.FAILED, summary)
     finally:
         if web is not None:
-            web.stop()  # whatever happened (Ctrl-C included), no server is left behind
+            web.stop()  # whatever happened (Ctrl-C, SIGTERM included), no server is left behind
+        if main:
+            signal.signal(signal.SIGTERM, previous_term)
+
+
+def check_memory(scenario: Scenario, *, processes: bool = True) -> None:
+    """:class:`BadInput` (one line naming ``target.n_pois``) if the run's largest message or its
+    estimated memory (``swarm_fdir.inspection.footprint``) does not fit, before anything starts."""
+    from swarm_fdir.comms.shell import check_resources
+
+    check_resources(scenario, in_process=not processes)
 
 
 def _ship_scenario(scenario: Scenario, out: Path) -> Path:
@@ -225,51 +238,83 @@ def _start_live_viewer(opts: RunOptions):
 
 
 def _headline(summary: dict) -> str:
-    c = summary["comms"]
-    alarms = sum(len(a["alarms"]) for a in summary["agents"])
+    """One line about a run; any field may be missing or None (a run that died)."""
+    c = summary.get("comms") or {}
+    alarms = sum(len(a.get("alarms") or []) for a in summary.get("agents") or [])
+    h = (summary.get("global") or {}).get("H_final")
+    h_text = f"{h:.4g}" if isinstance(h, int | float) else "n/a"
+    state = "complete" if summary.get("complete") else "INCOMPLETE"
+    if not summary.get("complete") and summary.get("reason"):
+        state += f" ({summary['reason']})"
     return (
-        f"fdir: {summary['ticks']} ticks, {summary['sim_time_s']:.0f} s sim in "
-        f"{summary['wall_time_s']:.1f} s wall; H {summary['global']['H_final']:.4g}; "
-        f"messages {c['sent']} sent / {c['delivered']} delivered; {alarms} alarms; "
-        f"{'complete' if summary['complete'] else 'INCOMPLETE'}"
+        f"fdir: {summary.get('ticks', 0)} ticks, {summary.get('sim_time_s') or 0:.0f} s sim in "
+        f"{summary.get('wall_time_s') or 0:.1f} s wall; H {h_text}; "
+        f"messages {c.get('sent', 0)} sent / {c.get('delivered', 0)} delivered; "
+        f"{alarms} alarms; {state}"
     )
 
 
-def _start_secure_router(endpoint: str, cert_dir, log: Path, env: dict) -> subprocess.Popen:
+def _start_secure_router(endpoint: str, cert_dir, log: Path, env: dict) -> ManagedProcess:
     """Start ``fdir router --secure`` (mutual TLS, access control) and wait until it listens."""
     cmd = [sys.executable, "-m", "swarm_fdir", "router", "--listen", endpoint]
     cmd += ["--secure", str(cert_dir)]
-    proc = subprocess.Popen(
-        cmd,
-        stdout=subprocess.PIPE,
-        stderr=open(log, "w"),  # noqa: SIM115
-        env=env,
-        text=True,
-        start_new_session=True,
-    )
-    assert proc.stdout is not None
-    if proc.stdout.readline().strip() != "READY":
-        proc.wait()
-        raise RuntimeError(f"the secure router did not start: {log.read_text()[-400:]}")
-    return proc
+    router = ManagedProcess("the secure router", cmd, log=log, env=env, stdout_pipe=True)
+    try:
+        router.wait_ready_line(ROUTER_START_S)
+    except ProcessStartError as exc:
+        raise RuntimeError(str(exc)) from None
+    return router
 
 
 def _raise_interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
 
 
-def _signal_all(procs: dict[str, subprocess.Popen], sig: int) -> None:
-    """Send ``sig`` to the process group of every child still running."""
+def silence_limit_s(barrier_timeout_s: float) -> float:
+    """How long the launcher waits with no line from the sim (it prints a heartbeat every
+    second, ``sim/node.py``) before it declares the sim stopped or hung: tied to the barrier
+    timeout (the longest the sim itself waits for a node)."""
+    return barrier_timeout_s + CHILD_GRACE_S
+
+
+def _watch_sim(sim: ManagedProcess, progress, limit_s: float) -> str | None:
+    """Follow the sim's stdout until it closes; None, or why the sim had to be stopped."""
+    last_heard = time.monotonic()
+    while True:
+        line = sim.next_line(1.0)
+        if line is EOF:
+            return None
+        now = time.monotonic()
+        if line is False:
+            if now - last_heard > limit_s:
+                how = "was stopped (SIGSTOP)" if sim.stopped_by_signal() else "stopped responding"
+                return f"the sim {how}: nothing from it for {limit_s:.0f} s; the run was ended"
+            continue
+        last_heard = now
+        parts = str(line).split()
+        if len(parts) == 3 and parts[0] == "PROGRESS" and parts[1].isdigit() and parts[2].isdigit():
+            progress(int(parts[1]), int(parts[2]))
+
+
+def _stop_all(procs: dict[str, ManagedProcess], grace_s: float) -> None:
+    """SIGTERM (and SIGCONT) to every child still running, then SIGKILL after ``grace_s``."""
     for proc in procs.values():
-        if proc.poll() is None:
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(proc.pid, sig)
+        proc.signal(signal.SIGTERM)
+        proc.signal(signal.SIGCONT)
+    deadline = time.monotonic() + grace_s
+    for proc in procs.values():
+        if proc.wait(max(0.1, deadline - time.monotonic())) is None:
+            proc.stop(grace_s=0.1)
 
 
 def _run_processes(
     scenario, opts: RunOptions, out: Path, run_id: str, progress, live_url: str | None
 ) -> tuple[dict[str, str], bool]:
-    """Start and supervise every process. Returns (errors per node, interrupted)."""
+    """Start and supervise every process. Returns (errors per node, interrupted).
+
+    Every wait is bounded: the sim's stdout by :func:`silence_limit_s` (a SIGSTOPped or hung sim
+    ends the run with a reason), the other children by ``CHILD_GRACE_S`` after the sim.
+    """
     from swarm_fdir.comms.bus import free_tcp_port
 
     secure = opts.secure
@@ -284,7 +329,8 @@ def _run_processes(
     logs = out / "parts" / "logs"
     logs.mkdir(parents=True, exist_ok=True)
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    procs: dict[str, subprocess.Popen] = {}
+    procs: dict[str, ManagedProcess] = {}
+    errors: dict[str, str] = {}
     interrupted = False
     main = threading.current_thread() is threading.main_thread()
     previous_term = signal.signal(signal.SIGTERM, _raise_interrupt) if main else None
@@ -296,60 +342,45 @@ def _run_processes(
             command = "agent" if node.startswith("agent-") else node
             node_opts = opts.node(run_id, endpoint, node, live_url=live_url)
             cmd = [sys.executable, "-m", "swarm_fdir", *node_opts.to_argv(command)]
-            stderr = open(logs / f"{node}.log", "w")  # noqa: SIM115
-            stdout = subprocess.PIPE if node == keys.SIM else stderr
-            procs[node] = subprocess.Popen(
-                cmd, stdout=stdout, stderr=stderr, env=env, text=True, start_new_session=True
+            procs[node] = ManagedProcess(
+                node, cmd, log=logs / f"{node}.log", env=env, stdout_pipe=node == keys.SIM
             )
         sim = procs[keys.SIM]
-        assert sim.stdout is not None
-        for line in sim.stdout:
-            if line.startswith("PROGRESS"):
-                _, tick, total = line.split()
-                progress(int(tick), int(total))
-        sim.wait()
+        stalled = _watch_sim(sim, progress, silence_limit_s(opts.barrier_timeout_s))
+        if stalled is not None:
+            errors[keys.SIM] = stalled
+            _stop_all(procs, CHILD_STOP_S)
+        if sim.wait(CHILD_GRACE_S) is None:
+            sim.stop(grace_s=CHILD_STOP_S)
         deadline = time.monotonic() + CHILD_GRACE_S
         for proc in procs.values():
-            remaining = max(0.1, deadline - time.monotonic())
-            try:
-                proc.wait(timeout=remaining)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+            if proc.wait(max(0.1, deadline - time.monotonic())) is None:
+                proc.stop(grace_s=0.1)
     except KeyboardInterrupt:  # Ctrl-C or SIGTERM: every child stops cleanly (flushes, exits 130)
         interrupted = True
         if main:
             signal.signal(signal.SIGINT, signal.SIG_IGN)  # a 2nd Ctrl-C must not orphan children
-        _signal_all(procs, signal.SIGTERM)
-        deadline = time.monotonic() + CHILD_STOP_S
-        for proc in procs.values():
-            try:
-                proc.wait(timeout=max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                _signal_all({"": proc}, signal.SIGKILL)
-                proc.wait()
+        _stop_all(procs, CHILD_STOP_S)
     finally:
         if main:
             signal.signal(signal.SIGTERM, previous_term)
+        for proc in procs.values():
+            proc.stop(grace_s=0.1)  # closes the logs; a no-op for children that ended
         if router is not None:
-            _signal_all({"": router}, signal.SIGTERM)
-            router.wait()
-    errors = {}
+            router.stop()
     for node, proc in procs.items():
         code = proc.returncode
-        if code not in (0, None):
-            tail = (
-                (logs / f"{node}.log").read_text()[-400:] if (logs / f"{node}.log").exists() else ""
-            )
-            errors[node] = (
-                f"exit code {code}: {tail.strip().splitlines()[-1] if tail.strip() else ''}"
-            )
+        if code not in (0, None) and node not in errors:
+            tail = proc.log_tail()
+            last = tail.splitlines()[-1] if tail else ""
+            errors[node] = f"{proc.exit_reason()}: {last}".rstrip(": ")
     write_json_atomic(
         out / "parts" / "launcher.json",
         {
             "run_id": run_id,
             "endpoint": endpoint,
             "exit_codes": {n: p.returncode for n, p in procs.items()},
+            "router_exit_code": None if router is None else router.returncode,
         },
     )
     return errors, interrupted

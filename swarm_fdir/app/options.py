@@ -34,6 +34,7 @@ class RunOptions:
     run_id: str | None = None
     router: str | None = None  # join this Zenoh router instead of a sim-hosted loopback peer
     secure: Path | None = None
+    force: bool = False  # overwrite a previous run in ``out`` (never anything else)
 
     def node(
         self, run_id: str, endpoint: str, command: str, *, live_url: str | None
@@ -119,6 +120,7 @@ def run_from_args(args: argparse.Namespace) -> RunOptions:
         run_id=args.run_id,
         router=args.router,
         secure=args.secure,
+        force=args.force,
     )
 
 

@@ -7,14 +7,139 @@ agents by id, ground -- deterministic whatever the process scheduling. Machine-d
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import json
+import os
+import shutil
 from pathlib import Path
 
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.runtime import json_safe, write_json_atomic
+from swarm_fdir.comms.shell import BadInput
 from swarm_fdir.scenario import scenario_to_dict
 
 WALL_FIELDS = ("wall_time_s", "wall_loop_s", "wall_process_cpu_s", "wall_process_max_rss_mb")
+
+MARKER = ".fdir-run"
+"""The file that makes a directory a run of ours (``fdir run`` writes it first)."""
+OUR_FILES = (
+    "events.jsonl",
+    "summary.json",
+    "recording.rrd",
+    ".recording.rrd.tmp",
+    ".events.jsonl.tmp",
+)
+OUR_DIRS = ("parts", "report")
+SUMMARY_RESERVE_BYTES = 8192
+"""``summary.json`` is reserved at this size when a run starts (a placeholder): on a full disk the
+final summary is then written over it, as small as needed, and is always valid JSON."""
+
+
+def prepare_out_dir(out: Path, *, force: bool = False) -> None:
+    """Make ``out`` ready for a run, touching nothing that is not ours; :class:`BadInput` else.
+
+    An empty or missing directory is used as it is. A previous run of ours (``MARKER``) is
+    overwritten only with ``force``: its ``parts/`` and ``report/`` and our output files are
+    removed, nothing else. Anything else that is not empty is refused. Then the marker and a
+    placeholder ``summary.json`` (``SUMMARY_RESERVE_BYTES``) are written.
+    """
+    if out.is_symlink() and not out.exists():
+        raise BadInput(f"--out {out}: a dangling symlink; give a directory")
+    if out.exists() and not out.is_dir():
+        raise BadInput(f"--out {out}: not a directory")
+    entries = sorted(p.name for p in out.iterdir()) if out.is_dir() else []
+    if entries:
+        if MARKER not in entries:
+            shown = ", ".join(entries[:3]) + (", ..." if len(entries) > 3 else "")
+            raise BadInput(
+                f"--out {out}: not empty and not a run of ours ({shown}); "
+                "give a new or empty directory"
+            )
+        if not force:
+            raise BadInput(f"--out {out}: holds a previous run; add --force to overwrite it")
+        for name in (*OUR_DIRS, *OUR_FILES):
+            path = out / name
+            if path.is_symlink():
+                raise BadInput(f"--out {out}: {name} is a symlink, not ours; remove it yourself")
+            if name in OUR_DIRS and path.exists() and not path.is_dir():
+                raise BadInput(f"--out {out}: {name} is not a directory; remove it yourself")
+            if name in OUR_FILES and path.is_dir():
+                raise BadInput(f"--out {out}: {name} is a directory; remove it yourself")
+        for name in OUR_DIRS:
+            if (out / name).is_dir():
+                shutil.rmtree(out / name)
+        for name in OUR_FILES:
+            (out / name).unlink(missing_ok=True)
+    try:
+        mark_run_dir(out)
+        _write_reserved(out / "summary.json", _placeholder())
+    except OSError as exc:
+        raise BadInput(f"--out {out}: cannot write there ({exc.strerror or exc})") from None
+
+
+def mark_run_dir(out: Path) -> None:
+    """Make ``out`` (created if needed) a run directory of ours (``MARKER``)."""
+    out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out / MARKER, {"fdir": "run directory", "summary": "summary.json"})
+
+
+def _placeholder() -> dict:
+    return {"complete": False, "reason": "the run has not finished (or its launcher died)"}
+
+
+def _write_reserved(path: Path, obj: dict) -> None:
+    """Write ``obj`` as JSON padded with spaces to ``SUMMARY_RESERVE_BYTES`` (atomically)."""
+    text = json.dumps(json_safe(obj), sort_keys=True, allow_nan=False)
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        with open(tmp, "w") as fh:
+            fh.write(text.ljust(SUMMARY_RESERVE_BYTES - 1) + "\n")
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    finally:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+
+
+def _overwrite_in_place(path: Path, obj: dict) -> None:
+    """Write small JSON over the reserved file's blocks (needs no free space), padded."""
+    text = json.dumps(json_safe(obj), sort_keys=True, allow_nan=False)
+    size = path.stat().st_size if path.exists() else 0
+    if len(text) + 1 > size:
+        raise OSError(errno.ENOSPC, "no room for the summary")
+    with open(path, "r+") as fh:
+        fh.write(text.ljust(size - 1) + "\n")
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def minimal_summary(summary: dict, reason: str) -> dict:
+    """The fields of ``summary`` that matter, small (for a full disk)."""
+    keep = ("scenario", "seed", "run_id", "mode", "sim_time_s", "ticks", "interrupted", "aborted")
+    out = {k: summary.get(k) for k in keep}
+    out |= {"complete": False, "reason": reason, "global": summary.get("global", {})}
+    out["process_errors"] = {k: str(v)[:200] for k, v in summary.get("process_errors", {}).items()}
+    return out
+
+
+def write_summary(out_dir: Path, summary: dict) -> str | None:
+    """Write ``summary.json``: in full, else (disk full) as small as needed over the reserved
+    placeholder. Returns None, or the one-line reason the full summary could not be written."""
+    try:
+        write_json_atomic(out_dir / "summary.json", summary)
+        return None
+    except OSError as exc:
+        reason = f"cannot write {out_dir / 'summary.json'}: {exc.strerror or exc}"
+    small = minimal_summary(summary, reason)
+    with contextlib.suppress(OSError):
+        write_json_atomic(out_dir / "summary.json", small)
+        return reason
+    for obj in (small, {"complete": False, "reason": reason[:1000]}):
+        with contextlib.suppress(OSError):
+            _overwrite_in_place(out_dir / "summary.json", obj)
+            return reason
+    return reason
 
 
 def node_order(n_agents: int) -> list[str]:
@@ -38,16 +163,24 @@ def merge_events(out_dir: Path, n_agents: int) -> list[dict]:
     rows.sort(key=lambda r: (r[0]["t_ns"], r[1], r[2]))
     events = [r[0] for r in rows]
     tmp = out_dir / ".events.jsonl.tmp"
-    with open(tmp, "w") as fh:
-        for ev in events:
-            fh.write(json.dumps(ev, sort_keys=True, allow_nan=False) + "\n")
-    tmp.replace(out_dir / "events.jsonl")
+    try:
+        with open(tmp, "w") as fh:
+            for ev in events:
+                fh.write(json.dumps(ev, sort_keys=True, allow_nan=False) + "\n")
+        tmp.replace(out_dir / "events.jsonl")
+    finally:
+        with contextlib.suppress(OSError):
+            tmp.unlink()  # only left if the write failed (a full disk): never half a file
     return events
 
 
 def _part(out_dir: Path, node: str) -> dict | None:
     path = out_dir / "parts" / f"{node}.summary.json"
-    return json.loads(path.read_text()) if path.exists() else None
+    try:
+        part = json.loads(path.read_text()) if path.exists() else None
+    except (OSError, ValueError):
+        return None  # unreadable: reported as missing
+    return part if isinstance(part, dict) else None
 
 
 def build_summary(
@@ -59,6 +192,7 @@ def build_summary(
     mode: str,
     process_errors: dict[str, str] | None = None,
     interrupted: bool = False,
+    write: bool = True,
 ) -> dict:
     """Compose ``summary.json`` from the part summaries (missing parts are reported, not fatal)."""
     n = scenario.agents.count
@@ -88,17 +222,23 @@ def build_summary(
             }
         )
     totals = comms.get("totals", {})
+    parts = {node: pt for node in node_order(n) if (pt := _part(out_dir, node)) is not None}
+    ticks = sim.get("ticks")
+    if ticks is None:  # the sim died before writing its part: how far the others got
+        ticks = max((pt.get("ticks", 0) for pt in parts.values()), default=0)
+    complete = bool(sim) and not sim.get("aborted") and not interrupted
     summary = {
         "scenario": scenario.name,
         "scenario_resolved": scenario_to_dict(scenario),
         "seed": scenario.seed,
         "run_id": run_id,
         "mode": mode,
-        "sim_time_s": sim.get("sim_time_s", 0.0),
-        "ticks": sim.get("ticks", 0),
+        "sim_time_s": sim.get("sim_time_s", min(ticks, scenario.time.n_ticks) * scenario.time.dt_s),
+        "ticks": ticks,
         "wall_time_s": wall_time_s,
         "wall_loop_s": sim.get("loop_wall_s"),  # the sim's stepping loop (processes mode only)
-        "complete": bool(sim) and not sim.get("aborted") and not interrupted,
+        "complete": complete,
+        "reason": None if complete else _reason(sim, interrupted, process_errors or {}),
         "interrupted": interrupted,
         "aborted": sim.get("aborted"),
         "faults_injected": sim.get("faults_injected", []),
@@ -138,8 +278,26 @@ def build_summary(
             if (pt := _part(out_dir, node)) is not None and "max_rss_mb" in pt
         },
     }
-    write_json_atomic(out_dir / "summary.json", summary)
+    if write:
+        reason = write_summary(out_dir, summary)
+        if reason is not None:
+            summary["complete"] = False
+            summary["write_error"] = reason
     return json_safe(summary)
+
+
+def _reason(sim: dict, interrupted: bool, errors: dict[str, str]) -> str:
+    """One line: why a run is not complete."""
+    if interrupted:
+        return "interrupted"
+    if sim.get("aborted"):
+        return f"aborted: {sim['aborted']}"
+    if keys.SIM in errors:
+        return f"sim: {errors[keys.SIM]}"
+    if errors:
+        node, text = sorted(errors.items())[0]
+        return f"{node}: {text}"
+    return "the sim left no summary (it died)"
 
 
 def comparable(summary: dict) -> dict:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import queue
 import signal
 import socket
 import subprocess
@@ -20,6 +21,7 @@ from pathlib import Path
 from typing import IO
 
 READY_LINE = "READY"
+EOF = None  # what :meth:`ManagedProcess.next_line` returns once the child closed its stdout
 
 
 class ProcessStartError(RuntimeError):
@@ -59,6 +61,30 @@ class ManagedProcess:
             text=True,
             start_new_session=True,
         )
+        self._lines: queue.SimpleQueue[str | None] = queue.SimpleQueue()
+        self._eof = False
+        if stdout_pipe:  # read continuously: a child never blocks on a full pipe
+            threading.Thread(target=self._read, daemon=True, name=f"{name}-stdout").start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        with contextlib.suppress(ValueError, OSError):  # closed by stop()
+            for text in self.proc.stdout:
+                self._lines.put(text.rstrip("\n"))
+        self._lines.put(EOF)
+
+    def next_line(self, timeout_s: float) -> str | None | bool:
+        """The next stdout line (``stdout_pipe=True``); ``EOF`` (None) once stdout closed;
+        ``False`` if nothing came within ``timeout_s``."""
+        if self._eof:
+            return EOF
+        try:
+            line = self._lines.get(timeout=timeout_s)
+        except queue.Empty:
+            return False
+        if line is EOF:
+            self._eof = True
+        return line
 
     # ------------------------------------------------------------------ state
     @property
@@ -75,6 +101,24 @@ class ManagedProcess:
         """Whether the child is still running."""
         return self.proc.poll() is None
 
+    def stopped_by_signal(self) -> bool:
+        """Whether the child is stopped (SIGSTOP, SIGTSTP: state ``T`` in ``/proc``), Linux only."""
+        try:
+            stat = Path(f"/proc/{self.proc.pid}/stat").read_text()
+        except OSError:
+            return False
+        return stat.rsplit(")", 1)[-1].split()[0] in ("T", "t")
+
+    def exit_reason(self) -> str:
+        """``exit code N`` or ``killed by SIGKILL`` (or ``running``)."""
+        code = self.returncode
+        if code is None:
+            return "running"
+        if code < 0:
+            with contextlib.suppress(ValueError):
+                return f"killed by {signal.Signals(-code).name}"
+        return f"exit code {code}"
+
     def log_tail(self, chars: int = 400) -> str:
         """The end of its log (empty without one)."""
         if self.log is None or not self.log.exists():
@@ -86,18 +130,13 @@ class ManagedProcess:
         """Wait for ``line`` on its stdout (``stdout_pipe=True``); :class:`ProcessStartError`
         if it exits or stays silent for ``timeout_s``."""
         assert self.proc.stdout is not None, "wait_ready_line needs stdout_pipe=True"
-        got: list[str] = []
-
-        def read() -> None:
-            assert self.proc.stdout is not None
-            for text in self.proc.stdout:
-                if text.strip() == line:
-                    got.append(text)
-                    return
-
-        reader = threading.Thread(target=read, daemon=True)
-        reader.start()
-        reader.join(timeout_s)
+        deadline = time.monotonic() + timeout_s
+        got = False
+        while not got and (left := deadline - time.monotonic()) > 0:
+            text = self.next_line(left)
+            if text is EOF or text is False:
+                break
+            got = str(text).strip() == line
         if not got:
             self.stop()
             raise ProcessStartError(
@@ -139,11 +178,13 @@ class ManagedProcess:
         """SIGTERM to the group, up to ``grace_s`` to exit, then SIGKILL. Returns the exit code."""
         if self.running():
             self.signal(signal.SIGTERM)
+            self.signal(signal.SIGCONT)  # a stopped child handles SIGTERM only once continued
             if self.wait(grace_s) is None:
                 self.signal(signal.SIGKILL)
                 self.proc.wait()
         if self.proc.stdout is not None:
-            self.proc.stdout.close()
+            with contextlib.suppress(OSError, ValueError):
+                self.proc.stdout.close()
         if self._log_fh is not None:
             self._log_fh.close()
             self._log_fh = None

@@ -9,8 +9,9 @@ from __future__ import annotations
 import importlib.util
 import os
 import shutil
-import subprocess
+import signal
 import sys
+import threading
 import urllib.parse
 from dataclasses import dataclass
 from pathlib import Path
@@ -119,17 +120,40 @@ def recording_of(path: Path) -> Path:
     return rrd
 
 
+def _sigterm_as_interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
 def view(path: Path, *, serve_web: bool, grpc_port: int, web_port: int) -> int:
-    """``fdir view``: open a run's recording in the native viewer, or serve it to a browser."""
+    """``fdir view``: open a run's recording in the native viewer, or serve it to a browser.
+
+    SIGTERM is handled like Ctrl-C: the viewer child is stopped (terminate, then kill), never
+    orphaned; returns 130 then."""
     rrd = recording_of(path)
-    if not serve_web:
-        if not any(os.environ.get(v) for v in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET")):
-            raise ViewerError(
-                "no display here (DISPLAY / WAYLAND_DISPLAY unset): use fdir view --serve-web "
-                "and open the printed URL in a browser"
-            )
-        return subprocess.call([rerun_binary(), "--bind", "127.0.0.1", str(rrd)])
-    server = start_web_server(grpc_port, web_port, recording=rrd)
-    print(f"fdir: serving {rrd} at {server.web_url} (Ctrl-C stops)", file=sys.stderr, flush=True)
-    serve_until_interrupted(server)
-    return 0
+    if not serve_web and not any(
+        os.environ.get(v) for v in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET")
+    ):
+        raise ViewerError(
+            "no display here (DISPLAY / WAYLAND_DISPLAY unset): use fdir view --serve-web "
+            "and open the printed URL in a browser"
+        )
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _sigterm_as_interrupt) if main else None
+    try:
+        if not serve_web:
+            native = ManagedProcess("rerun", [rerun_binary(), "--bind", "127.0.0.1", str(rrd)])
+            try:
+                return int(native.wait() or 0)
+            except KeyboardInterrupt:
+                return 130
+            finally:
+                native.stop(grace_s=5.0)
+        server = start_web_server(grpc_port, web_port, recording=rrd)
+        print(
+            f"fdir: serving {rrd} at {server.web_url} (Ctrl-C stops)", file=sys.stderr, flush=True
+        )
+        serve_until_interrupted(server)
+        return 0
+    finally:
+        if main:
+            signal.signal(signal.SIGTERM, previous)
