@@ -1,0 +1,291 @@
+"""Forged, replayed and malformed messages against the cores, through the real shell path.
+
+A copy of the in-process harness (``app/harness.py``) whose router lets an attacker act on every
+message: publish forgeries on the same key *before* the real one (the attacker wins every race),
+or replace a legitimate node's message by one with extra packets (a node with a valid
+certificate that misbehaves). Every delivery goes through ``runtime.accept_sample`` (decode, key
+contract, the core, the never-raise guard), as in a process. Outcomes: events and summary equal
+to the clean run's (rejection counters aside), or, for what plain mode cannot prevent (a
+forgery of the very next tick that arrives first), the documented outcome: a reported conflict.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections import defaultdict
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from swarm_fdir.agents import node as agent_node
+from swarm_fdir.app.outputs import build_summary, comparable, merge_events
+from swarm_fdir.comms import keys
+from swarm_fdir.comms import node as comms_node
+from swarm_fdir.comms.runtime import PartWriter, accept_sample, flush_core
+from swarm_fdir.comms.schema import (
+    Ack,
+    InfoShare,
+    Message,
+    Packet,
+    Report,
+    RxBundle,
+    SensorFrame,
+    Stop,
+    Truth,
+    TxBundle,
+    encode,
+)
+from swarm_fdir.ground import node as ground_node
+from swarm_fdir.inspection.world import build_world
+from swarm_fdir.scenario import load_scenario
+from swarm_fdir.sim import node as sim_node
+from tests.e2e_util import SHORT
+
+RUN = "hostile"
+
+Attack = Callable[[tuple, Message], tuple[list[tuple[tuple, Message | bytes]], Message | None]]
+
+
+class _Log:
+    def __init__(self) -> None:
+        self.lines: list[tuple[str, str]] = []
+
+    def __call__(self, source: str, reason: str, detail: str) -> None:
+        self.lines.append((source, reason))
+
+
+def attacked_run(scenario, out: Path, attack: Attack | None = None) -> tuple[list[dict], dict]:
+    """Run every core in this process; ``attack(topic, msg)`` -> (forgeries delivered first,
+    a replacement for ``msg`` or None). (events, summary) like a real run."""
+    world = build_world(scenario)
+    sim = sim_node.build_core(scenario, world)
+    agents = [agent_node.build_core(scenario, i, world) for i in range(scenario.agents.count)]
+    comms = comms_node.build_core(scenario)
+    ground = ground_node.build_core(scenario, world)
+    nodes = [(keys.SIM, sim), (keys.COMMS, comms), *[(a.node, a) for a in agents]]
+    nodes.append((keys.GROUND, ground))
+    subscribers: dict[tuple, list] = defaultdict(list)
+    for _, core in nodes:
+        for topic in core.subscriptions():
+            subscribers[topic].append(core)
+    writers = {name: PartWriter(out, name) for name, _ in nodes}
+    log = _Log()
+
+    def deliver(topic: tuple, payload: bytes) -> None:
+        for sub in subscribers.get(topic, []):
+            if not sub.stopped:
+                accept_sample(sub, keys.topic_key(RUN, topic), payload, log)
+
+    progressed = True
+    while progressed and not sim.finished:
+        progressed = False
+        for name, core in nodes:
+            while core.ready() and not core.stopped:
+                for topic, msg in core.step():
+                    forged, replacement = attack(topic, msg) if attack else ([], None)
+                    for f_topic, f_msg in forged:
+                        deliver(f_topic, f_msg if isinstance(f_msg, bytes) else encode(f_msg))
+                    deliver(topic, encode(replacement or msg))
+                flush_core(core, writers[name], None)
+                progressed = True
+    for name, core in nodes:
+        flush_core(core, writers[name], None)
+        writers[name].summary(core.summary())
+        writers[name].close()
+    events = merge_events(out, scenario.agents.count)
+    summary = build_summary(out, scenario, "test", wall_time_s=0.0, mode="in_process")
+    summary["_log"] = log.lines
+    return events, summary
+
+
+def _strip(summary: dict) -> dict:
+    return {k: v for k, v in comparable(summary).items() if k not in ("rejected", "_log")}
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario(SHORT)
+
+
+@pytest.fixture(scope="module")
+def clean(scenario, tmp_path_factory):
+    return attacked_run(scenario, tmp_path_factory.mktemp("clean"))
+
+
+def _rejected(summary: dict) -> dict[str, int]:
+    total: dict[str, int] = defaultdict(int)
+    for counts in summary["rejected"].values():
+        for reason, n in counts.items():
+            total[reason] += n
+    return dict(total)
+
+
+# ------------------------------------------------------------------------------ the attacks
+
+
+def future_ticks(topic: tuple, msg: Message):
+    """Issue 15 #2: forged copies of every lockstep message, a few ticks ahead, arrive first."""
+    tick = getattr(msg, "tick", None)
+    if tick is None:
+        return [], None
+    forged: list = []
+    for ahead in (2, 5, 40):
+        if isinstance(msg, SensorFrame):
+            fake = dataclasses.replace(msg, tick=tick + ahead, nav_pos_lvlh_m=(1e4, 0.0, 0.0))
+        elif isinstance(msg, Truth):
+            fake = dataclasses.replace(msg, tick=tick + ahead, pos_lvlh_m=msg.pos_lvlh_m + 1e5)
+        elif isinstance(msg, TxBundle | RxBundle):
+            fake = dataclasses.replace(msg, tick=tick + ahead, packets=())
+        else:
+            fake = dataclasses.replace(msg, tick=tick + ahead)
+        forged.append((topic, fake))
+    return forged, None
+
+
+def forged_stops(topic: tuple, msg: Message):
+    """Issue 15 #2: stops with no tick, a wrong tick, or ``complete`` before the end."""
+    if not (isinstance(msg, Truth) and msg.tick in (30, 31, 150)):
+        return [], None
+    k = msg.tick
+    old_style = {"v": 1, "kind": "stop", "src": "sim", "seq": 0, "t_ns": 0, "reason": "complete"}
+    import msgpack
+
+    return [
+        (("control",), msgpack.packb(old_style)),  # main's stop: no tick
+        (("control",), Stop(src=keys.SIM, tick=k + 7, reason="complete")),
+        (("control",), Stop(src=keys.SIM, tick=k - 9, reason="aborted")),
+        (("control",), Stop(src=keys.SIM, tick=k, reason="complete")),  # complete, not the end
+    ], None
+
+
+def misbehaving_agent(topic: tuple, msg: Message):
+    """Issue 15 #1: agent-1, with a valid identity, transmits a wrong-shape information share, an
+    ack (emptying agent-0's outbox on main), a report and a share in another agent's name, and
+    shares with out-of-range sources; the real packets go on."""
+    if not (isinstance(msg, TxBundle) and msg.src == "agent-1" and msg.tick % 20 == 7):
+        return [], None
+    n_pois = 200
+    bad = [
+        InfoShare(
+            src="agent-1", agent=1, sources=(0, 1), gains=np.ones((2, n_pois + 3)), seq=90
+        ),  # wrong column count: main raised ValueError in agents/core.py and ground/shadow.py
+        InfoShare(src="agent-1", agent=1, sources=(1, 77), gains=np.ones((2, n_pois)), seq=91),
+        InfoShare(src="agent-1", agent=3, sources=(3,), gains=np.ones((1, n_pois)), seq=92),
+        Ack(src="agent-1", agent=0, acked=tuple(range(1, 50)), seq=93),
+        Report(
+            src="agent-1",
+            seq=94,
+            agent=2,
+            h_i=1e6,
+            n_obs=1,
+            gain_sum=1.0,
+            range_sum_m=1.0,
+            nav_range_sum_m=1.0,
+            inv_range_sq_sum=1.0,
+            pointing_err_sum_rad=0.0,
+            nav_pos_lvlh_m=(1.0, 0.0, 0.0),
+            nav_vel_lvlh_mps=(0.0, 0.0, 0.0),
+            boresight_lvlh=(-1.0, 0.0, 0.0),
+            target_poi=0,
+            epoch=0,
+        ),
+    ]
+    extra = []
+    for payload in bad:
+        for dst in ("*", keys.GROUND, "agent-0"):
+            extra.append(Packet(src="agent-1", dst=dst, payload=payload))
+    return [], dataclasses.replace(msg, packets=(*msg.packets, *extra))
+
+
+def next_tick_race(topic: tuple, msg: Message):
+    """What plain mode cannot prevent: a forgery of the very next tick that arrives first."""
+    if isinstance(msg, Truth) and msg.tick == 100:
+        fake = SensorFrame(
+            src=keys.SIM,
+            tick=101,
+            agent=2,
+            dt_s=1.0,
+            nav_pos_lvlh_m=(1e3, 0.0, 0.0),
+            nav_vel_lvlh_mps=(0.0, 0.0, 0.0),
+            boresight_lvlh=(1.0, 0.0, 0.0),
+            poi_idx=np.zeros(0, dtype=np.int64),
+            sigma=np.zeros(0),
+            range_m=np.zeros(0),
+        )
+        return [(("sensor", 2), fake)], None
+    return [], None
+
+
+# ------------------------------------------------------------------------------ the tests
+
+
+@pytest.mark.parametrize(
+    ("attack", "reasons"),
+    [
+        (future_ticks, {"early"}),
+        (forged_stops, {"bad_stop", "wrong_shape"}),
+        (misbehaving_agent, {"wrong_shape", "agent_out_of_range", "forged_source"}),
+    ],
+    ids=["future_ticks", "forged_stops", "misbehaving_agent"],
+)
+def test_attack_leaves_the_results_of_the_clean_run(
+    attack, reasons, scenario, clean, tmp_path
+) -> None:
+    events, summary = attacked_run(scenario, tmp_path, attack)
+    clean_events, clean_summary = clean
+    assert summary["complete"], summary["reason"]
+    assert events == clean_events
+    assert _strip(summary) == _strip(clean_summary)
+    got = _rejected(summary)
+    assert reasons <= set(got), got
+    assert "core_error" not in got
+    assert _rejected(clean_summary) == {}
+
+
+def test_a_next_tick_forgery_that_arrives_first_is_a_reported_conflict(
+    scenario, clean, tmp_path
+) -> None:
+    events, summary = attacked_run(scenario, tmp_path, next_tick_race)
+    conflicts = [e for e in events if e["kind"] == "message_conflict"]
+    assert conflicts == [
+        {
+            "kind": "message_conflict",
+            "message": "sensor",
+            "node": "agent-2",
+            "receiver": "agent-2",
+            "source": "sim",
+            "t_ns": 101 * 10**9,
+            "t_s": 101.0,
+            "tick": 101,
+        }
+    ]
+    assert summary["rejected"]["agent-2"] == {"conflict": 1}
+    assert summary["complete"]  # the run goes on; the result is flagged, not silently wrong
+
+
+def test_cores_never_raise_on_a_wrong_shape_share_and_acks_only_from_the_ground(scenario) -> None:
+    """Issue 15 #1, at the cores: an rx bundle carrying the bad packets (as a comms proxy on main
+    forwarded them) is applied without an exception; the foreign ack prunes nothing."""
+    public = scenario.public()
+    world = build_world(public)
+    agent = agent_node.build_core(public, 0, world)
+    ground = ground_node.build_core(public, world)
+    agent.outbox = {1: object(), 2: object()}  # type: ignore[dict-item]
+    m = world.pois.count
+    share = InfoShare(src="agent-1", agent=1, sources=(0, 1), gains=np.ones((2, m + 1)))
+    ack = Ack(src="agent-1", agent=0, acked=(1, 2))
+    forged_ack = Ack(src="ground", agent=0, acked=(1,))
+    to_agent = (
+        Packet(src="agent-1", dst="agent-0", payload=share),
+        Packet(src="agent-1", dst="agent-0", payload=ack),
+        Packet(src="agent-1", dst="agent-0", payload=forged_ack),  # claims ground, sent by 1
+    )
+    agent._apply_radio(RxBundle(src="comms", tick=0, dst="agent-0", packets=to_agent))
+    assert set(agent.outbox) == {1, 2}
+    assert agent.rejected == {"wrong_shape": 1, "forged_source": 2}
+    to_ground = (Packet(src="agent-1", dst="ground", payload=share),)
+    ground.accept(RxBundle(src="comms", tick=0, dst="ground", packets=to_ground))
+    ground.step()
+    assert ground.rejected == {"wrong_shape": 1}
