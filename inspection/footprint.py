@@ -15,7 +15,7 @@ What each process holds per POI (``M`` POIs, ``N`` agents, ``S`` threshold sampl
 
 Measured on the short scenario (5 agents, 10 samples): peak RSS per process 169-181 MB at 20,000
 POIs, and at 100,000 POIs agents 189-201 MB, comms 235 MB, ground 334 MB, sim 171 MB; the
-estimate is above every one of these (``tests/test_resources.py``).
+estimate is above every one of these (``tests/test_outcomes.py``).
 
 The largest message is the ground's receive bundle at a consensus epoch: up to ``N`` shares of
 ``N x M`` float64 (:func:`largest_message_bytes`), bounded by the wire's message limit.

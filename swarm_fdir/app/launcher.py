@@ -181,11 +181,14 @@ def _run(
         errors, interrupted = _run_processes(scenario, opts, out, run_id, progress, live_url)
         mode = "processes"
     progress_display.close()
-    merge_events(out, scenario.agents.count)
-    if not opts.no_viz:
-        err = _merge_recordings(out)
-        if err:
-            errors["recording"] = err
+    try:
+        merge_events(out, scenario.agents.count)
+        if not opts.no_viz:
+            err = _merge_recordings(out)
+            if err:
+                errors["recording"] = err
+    except OSError as exc:  # a full disk: the summary is still built (in memory) and written small
+        errors["outputs"] = f"cannot write the outputs in {out}: {exc.strerror or exc}"
     summary = build_summary(
         out,
         scenario,
@@ -196,6 +199,9 @@ def _run(
         interrupted=interrupted,
     )
     print(_headline(summary), file=sys.stderr)
+    write_error = errors.get("outputs") or summary.get("write_error")
+    if write_error:
+        print(f"fdir: {write_error}", file=sys.stderr)
     if web is not None and not interrupted:
         from swarm_fdir.app.viewer import serve_until_interrupted
 
@@ -206,7 +212,7 @@ def _run(
             serve_until_interrupted(web)
     if interrupted:
         return LaunchResult(ExitCode.INTERRUPTED, summary)
-    ok = summary["complete"] and "sim" not in errors
+    ok = summary["complete"] and "sim" not in errors and not write_error
     return LaunchResult(ExitCode.OK if ok else ExitCode.FAILED, summary)
 
 
@@ -348,7 +354,7 @@ def _run_processes(
         sim = procs[keys.SIM]
         stalled = _watch_sim(sim, progress, silence_limit_s(opts.barrier_timeout_s))
         if stalled is not None:
-            errors[keys.SIM] = stalled
+            errors["launcher"] = stalled
             _stop_all(procs, CHILD_STOP_S)
         if sim.wait(CHILD_GRACE_S) is None:
             sim.stop(grace_s=CHILD_STOP_S)
@@ -374,13 +380,16 @@ def _run_processes(
             tail = proc.log_tail()
             last = tail.splitlines()[-1] if tail else ""
             errors[node] = f"{proc.exit_reason()}: {last}".rstrip(": ")
-    write_json_atomic(
-        out / "parts" / "launcher.json",
-        {
-            "run_id": run_id,
-            "endpoint": endpoint,
-            "exit_codes": {n: p.returncode for n, p in procs.items()},
-            "router_exit_code": None if router is None else router.returncode,
-        },
-    )
+    try:
+        write_json_atomic(
+            out / "parts" / "launcher.json",
+            {
+                "run_id": run_id,
+                "endpoint": endpoint,
+                "exit_codes": {n: p.returncode for n, p in procs.items()},
+                "router_exit_code": None if router is None else router.returncode,
+            },
+        )
+    except OSError as exc:  # a full disk: reported, the summary still written (small)
+        errors["outputs"] = f"cannot write the outputs in {out}: {exc.strerror or exc}"
     return errors, interrupted

@@ -227,6 +227,7 @@ def build_summary(
     if ticks is None:  # the sim died before writing its part: how far the others got
         ticks = max((pt.get("ticks", 0) for pt in parts.values()), default=0)
     complete = bool(sim) and not sim.get("aborted") and not interrupted
+    complete = complete and "outputs" not in (process_errors or {})  # e.g. a full disk
     summary = {
         "scenario": scenario.name,
         "scenario_resolved": scenario_to_dict(scenario),
@@ -290,6 +291,8 @@ def _reason(sim: dict, interrupted: bool, errors: dict[str, str]) -> str:
     """One line: why a run is not complete."""
     if interrupted:
         return "interrupted"
+    if "launcher" in errors:  # the launcher ended the run (a stopped or hung sim)
+        return errors["launcher"]
     if sim.get("aborted"):
         return f"aborted: {sim['aborted']}"
     if keys.SIM in errors:
