@@ -511,6 +511,36 @@ def open_bus(cfg: BusConfig) -> Bus:
     return Bus(cfg)
 
 
+def watch_zenoh_log(counter: Any, log: Callable[[str], None]) -> None:
+    """Route Zenoh's own log (which it writes to file descriptor 1) through ``counter.feed``
+    (``comms.refusals.RefusalCounter``); ``log`` gets the lines it returns. Python's own
+    ``sys.stdout`` keeps the original standard output (``READY`` still reaches the launcher).
+    Call once, before the session opens. ``RUST_LOG`` set by the user wins over the filter."""
+    import os
+    import sys
+
+    from swarm_fdir.comms.refusals import RUST_LOG_FILTER
+
+    os.environ.setdefault("RUST_LOG", RUST_LOG_FILTER)
+    sys.stdout.flush()
+    original = os.dup(1)
+    read_fd, write_fd = os.pipe()
+    os.dup2(write_fd, 1)
+    os.close(write_fd)
+    sys.stdout = open(original, "w", buffering=1)  # noqa: SIM115 - the process's stdout
+
+    def pump() -> None:
+        with open(read_fd, errors="replace") as lines:
+            for line in lines:
+                with contextlib.suppress(Exception):  # a log line never stops the router
+                    text = counter.feed(line)
+                    if text is not None:
+                        log(text)
+
+    threading.Thread(target=pump, daemon=True, name="zenoh-log").start()
+    zenoh.init_log_from_env_or("warn")
+
+
 def run_router(
     listen: tuple[str, ...],
     stop: threading.Event | None = None,

@@ -18,6 +18,8 @@ a run's recording; ``fdir report DIR`` writes the paper's figures to ``DIR/repor
 from __future__ import annotations
 
 import argparse
+import contextlib
+import json
 import os
 import sys
 from importlib.metadata import PackageNotFoundError, version
@@ -224,6 +226,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     router = sub.add_parser("router", help="run a Zenoh router (multi-host deployments)")
     router.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
+    router.add_argument(
+        "--stats",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="with --secure: write the counts of refused connections and denials here on exit",
+    )
     _secure_arg(router)
 
     certs = sub.add_parser(
@@ -253,6 +262,13 @@ def _cmd_router(args) -> int:
         except SecurityError as exc:
             print(f"fdir: {exc}", file=sys.stderr)
             return ExitCode.BAD_INPUT
+    counter = None
+    if args.secure is not None:  # log and count refused connections and denials (docs/security.md)
+        from swarm_fdir.comms.bus import watch_zenoh_log
+        from swarm_fdir.comms.refusals import RefusalCounter
+
+        counter = RefusalCounter()
+        watch_zenoh_log(counter, lambda line: print(line, file=sys.stderr, flush=True))
     try:
         run_router(
             tuple(args.listen) or ("tcp/127.0.0.1:7447",),
@@ -262,6 +278,15 @@ def _cmd_router(args) -> int:
     except BusError as exc:
         print(f"fdir: {exc}", file=sys.stderr)
         return ExitCode.BAD_INPUT
+    finally:
+        if counter is not None:
+            refused = counter.summary()
+            print(f"[router] refusals: {json.dumps(refused, sort_keys=True)}", file=sys.stderr)
+            if args.stats is not None:
+                from swarm_fdir.comms.runtime import write_json_atomic
+
+                with contextlib.suppress(OSError):
+                    write_json_atomic(args.stats, refused)
     return 0
 
 

@@ -263,7 +263,7 @@ def _headline(summary: dict) -> str:
 def _start_secure_router(endpoint: str, cert_dir, log: Path, env: dict) -> ManagedProcess:
     """Start ``fdir router --secure`` (mutual TLS, access control) and wait until it listens."""
     cmd = [sys.executable, "-m", "swarm_fdir", "router", "--listen", endpoint]
-    cmd += ["--secure", str(cert_dir)]
+    cmd += ["--secure", str(cert_dir), "--stats", str(log.parent.parent / "router.refusals.json")]
     router = ManagedProcess("the secure router", cmd, log=log, env=env, stdout_pipe=True)
     try:
         router.wait_ready_line(ROUTER_START_S)

@@ -279,6 +279,10 @@ def build_summary(
             if (pt := _part(out_dir, node)) is not None and "max_rss_mb" in pt
         },
     }
+    refusals = out_dir / "parts" / "router.refusals.json"
+    if refusals.exists():  # a secured run's router: refused connections, access-control denials
+        with contextlib.suppress(OSError, ValueError):
+            summary["refused"] = json.loads(refusals.read_text())
     if write:
         reason = write_summary(out_dir, summary)
         if reason is not None:
