@@ -62,6 +62,10 @@ STOP_CONFIRM_S = 10.0
 after sending it), or this long after it arrived; the core then checks its tick against its own.
 A forged stop while the run goes on is thereby stale by the time the core sees it (``bad_stop``)."""
 MAX_PENDING_STOPS = 16
+RECONNECT_S = 30.0
+"""How long a node whose own link is gone (no peer, no router: a router restart) waits for the
+sim's token to come back before it stops. When a node's token comes back, every node publishes
+its last step's messages again (the in-flight ones died with the router; a duplicate is dropped)."""
 _signal_received: list[int] = []
 
 
@@ -207,6 +211,8 @@ def node_loop(
     last = time.monotonic()
     sim_gone: float | None = None
     pending_stops: list[tuple[float, str, bytes]] = []  # (arrival, key, payload), see below
+    gone_nodes: set[str] = set()  # whose liveliness token vanished (back: re-send, see below)
+    last_out: list[tuple[str, bytes]] = []  # the last step's messages
     code = 0
     while not core.stopped:
         if pending_stops and (
@@ -222,10 +228,11 @@ def node_loop(
             print(f"[{writer.node}] {interrupted()}: stopping", file=sys.stderr)
             code = ExitCode.INTERRUPTED
             break
-        if sim_gone is not None and time.monotonic() - sim_gone > SIM_GONE_GRACE_S:
+        grace = SIM_GONE_GRACE_S if bus.peers() else RECONNECT_S  # no link: wait for it
+        if sim_gone is not None and time.monotonic() - sim_gone > grace:
             print(
                 f"[{writer.node}] the sim's liveliness token vanished and no stop came "
-                f"within {SIM_GONE_GRACE_S:.0f} s (the sim died or the network is gone): stopping",
+                f"within {grace:.0f} s (the sim died or the network is gone): stopping",
                 file=sys.stderr,
             )
             code = ExitCode.FAILED
@@ -243,8 +250,14 @@ def node_loop(
             continue
         last = time.monotonic()
         if event.kind != "sample":
-            if keys.node_from_alive_key(event.key) == keys.SIM:
+            node = keys.node_from_alive_key(event.key)
+            if node == keys.SIM:
                 sim_gone = time.monotonic() if event.kind == "gone" else None
+            if event.kind == "gone":
+                gone_nodes.add(node)
+            elif node in gone_nodes:  # back after a network outage (a router restart): the
+                gone_nodes.discard(node)  # current tick's messages may have died with it
+                resend(bus, last_out)
             continue
         if event.key == stop_key and sim_gone is None and confirm_stop and _valid(event):
             if len(pending_stops) < MAX_PENDING_STOPS:  # held until the sim's token goes
@@ -258,10 +271,22 @@ def node_loop(
             print(f"[{writer.node}] the sim aborted the run: {msg.reason}", file=sys.stderr)
             code = ExitCode.FAILED  # the run failed: this node stops with it
         while core.ready() and not core.stopped:
-            route(core, bus, run_id, core.step())
+            last_out = encoded(run_id, core.step())
+            resend(bus, last_out)
             flush_core(core, writer, viz)
     finish_node(core, writer, viz)
     return code
+
+
+def encoded(run_id: str, outputs: list[tuple[tuple, Any]]) -> list[tuple[str, bytes]]:
+    """A core's outputs as ``(key, payload)``, kept to be published again after an outage."""
+    return [(keys.topic_key(run_id, topic), encode(msg)) for topic, msg in outputs]
+
+
+def resend(bus, outputs: list[tuple[str, bytes]]) -> None:
+    """Publish ``(key, payload)`` pairs (again: receivers drop a duplicate, idempotent)."""
+    for key, payload in outputs:
+        bus.put(key, payload)
 
 
 def finish_node(core, writer: PartWriter, viz, extra: dict | None = None) -> None:

@@ -277,7 +277,7 @@ def run_node(core: NodeCore, node: str, run_id: str, bus: Bus, out_dir: Path, *,
     """Subscribe, wait for subscribers on every published key, declare the token, run the loop."""
     for topic in core.subscriptions():
         bus.subscribe(keys.topic_key(run_id, topic))
-    bus.watch_liveliness(keys.alive(run_id, keys.SIM))  # the sim gone: stop (see node_loop)
+    bus.watch_liveliness(keys.alive_all(run_id))  # the sim gone: stop; a node back: re-send
     for topic in core.publishes():
         if not bus.wait_for_subscribers(keys.topic_key(run_id, topic), HANDSHAKE_TIMEOUT_S):
             print(

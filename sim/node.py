@@ -22,10 +22,12 @@ from swarm_fdir.comms.runtime import (
     PartWriter,
     RateLimitedLog,
     accept_sample,
+    encoded,
     finish_node,
     flush_core,
     install_interrupt_handlers,
     interrupted,
+    resend,
     route,
 )
 from swarm_fdir.comms.shell import BadInput, NodeOptions, load_checked, open_node_bus
@@ -130,13 +132,17 @@ def run_sim(
     code = _handshake(core, bus, run_id, scenario.agents.count)
     wall0 = time.monotonic()
     last_progress = time.monotonic()
+    last_out: list[tuple[str, bytes]] = []  # the last tick's messages (re-sent after an outage)
+    outage: tuple[float, set[str]] | None = None  # (since, nodes not back yet)
+    gone: set[str] = set()  # members whose token vanished
     while code == 0 and not core.finished:
         while core.ready():
             if realtime_factor:
                 lag = core.tick * core.dt_s / realtime_factor - (time.monotonic() - wall0)
                 if lag > 0:
                     time.sleep(lag)
-            route(core, bus, run_id, core.step())
+            last_out = encoded(run_id, core.step())
+            resend(bus, last_out)
             flush_core(core, writer, viz)
             last_progress = time.monotonic()
             if progress_every and (core.tick % progress_every == 0 or core.finished):
@@ -146,11 +152,40 @@ def run_sim(
             break
         event = bus.get(timeout_s=0.2)
         if event is not None:
+            node = keys.node_from_alive_key(event.key)
             if event.kind == "sample":
                 accept_sample(core, event.key, event.payload, log)
             elif event.kind == "gone":
-                _tokens_gone(core, bus, keys.node_from_alive_key(event.key), log)
-        elif time.monotonic() - last_progress > barrier_timeout_s:
+                lost, back = _tokens_gone(core, bus, node, log)
+                gone |= lost
+                if lost and outage is None:
+                    print(
+                        "[sim] connection to the Zenoh network lost (every node vanished at "
+                        f"once: router down?); waiting up to {barrier_timeout_s:.0f} s for it",
+                        file=sys.stderr,
+                    )
+                    outage = (time.monotonic(), set(lost))
+                for name in back:  # came back within the window: it may have missed messages
+                    gone.discard(name)
+                    resend(bus, last_out)
+            elif event.kind == "alive" and node in gone:  # back after an outage: re-send
+                gone.discard(node)
+                resend(bus, last_out)
+            if outage is not None:
+                outage[1].difference_update(set(outage[1]) - gone)
+                if not outage[1]:
+                    print("[sim] every node is back: the run goes on", file=sys.stderr)
+                    outage, last_progress = None, time.monotonic()
+        if outage is not None:
+            if time.monotonic() - outage[0] > barrier_timeout_s:
+                for name in sorted(outage[1]):
+                    core.node_lost(
+                        name,
+                        "connection to the Zenoh network lost (every node vanished at once: "
+                        f"router down?) and not back within {barrier_timeout_s:.0f} s",
+                    )
+                outage, last_progress = None, time.monotonic()
+        elif event is None and time.monotonic() - last_progress > barrier_timeout_s:
             for node in core.missing():
                 core.node_lost(node, f"barrier timeout ({barrier_timeout_s:.0f} s)")
             last_progress = time.monotonic()
@@ -167,14 +202,19 @@ def run_sim(
     return code
 
 
-def _tokens_gone(core: SimCore, bus: Bus, first: str, log: RateLimitedLog) -> None:
+def _tokens_gone(
+    core: SimCore, bus: Bus, first: str, log: RateLimitedLog
+) -> tuple[set[str], set[str]]:
     """A node's token vanished: its process exited, or this process lost its own network link.
 
     Tokens that vanish with it within ``GONE_WINDOW_S`` are gathered (samples meanwhile are
     accepted as usual): if every node still in the run vanished at once, or this process has no
-    link left, the network is gone (a router restart), not the processes.
+    link left, the network is gone (a router restart), not the processes: those nodes are
+    returned (the caller waits for them to come back, up to the barrier timeout) instead of
+    dropped. Returns (nodes the network lost, nodes that came back within the window).
     """
     gone = [first]
+    back: set[str] = set()
     deadline = time.monotonic() + GONE_WINDOW_S
     while (left := deadline - time.monotonic()) > 0:
         event = bus.get(timeout_s=left)
@@ -182,15 +222,17 @@ def _tokens_gone(core: SimCore, bus: Bus, first: str, log: RateLimitedLog) -> No
             break
         if event.kind == "gone":
             gone.append(keys.node_from_alive_key(event.key))
+        elif event.kind == "alive":
+            back.add(keys.node_from_alive_key(event.key))
         elif event.kind == "sample":
             accept_sample(core, event.key, event.payload, log)
     members = {keys.COMMS, keys.GROUND, *map(keys.agent_node, core.live)}
     if not bus.peers() or members <= set(gone):
-        reason = "connection to the Zenoh network lost (every node vanished at once: router down?)"
-    else:
-        reason = "process exited"
+        return {n for n in gone if n in members} - back, back & members
     for node in gone:
-        core.node_lost(node, reason)
+        if node not in back:
+            core.node_lost(node, "process exited")
+    return set(), set()
 
 
 def _handshake(core: SimCore, bus: Bus, run_id: str, n_agents: int) -> int:

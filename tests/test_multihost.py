@@ -154,17 +154,18 @@ def test_multi_host_run_equals_the_single_host_run(netns, scenario, tmp_path) ->
     assert comparable(summary) == comparable(clean_summary)
 
 
-def test_router_restart_mid_run_aborts_with_a_clear_message(netns, scenario, tmp_path) -> None:
-    """SIGKILL the router mid-run and start a new one: the sim sees every node vanish at once and
-    aborts the run saying the network was lost (in-flight lockstep messages die with the router,
-    so the run cannot resume); every process exits 1 by itself, none hangs."""
+def test_router_restart_mid_run_gives_the_uninterrupted_results(netns, scenario, tmp_path) -> None:
+    """SIGKILL the router mid-run and start a new one (issue 15 #7): every node's link drops, the
+    sim waits for the nodes to come back instead of dropping them, and every node publishes its
+    current tick's messages again once a token reappears (the in-flight ones died with the
+    router; receivers drop the duplicates). The run completes with the uninterrupted run's events
+    and summary (the rejection counters aside: the re-sent duplicates are counted there)."""
     names, addrs = netns
     out = tmp_path / "restart"
     out.mkdir()
     router = _start_router(names, addrs, tmp_path / "router1.log")
     procs = _start_nodes(names, addrs, scenario, out, "rr", "--realtime-factor", "20")
     try:
-        part = out / "parts" / "sim.events.jsonl"
         deadline = time.monotonic() + 90
         while time.monotonic() < deadline and not (out / "parts" / "ground.events.jsonl").exists():
             time.sleep(0.1)
@@ -172,21 +173,19 @@ def test_router_restart_mid_run_aborts_with_a_clear_message(netns, scenario, tmp
         router.kill()
         router.wait()
         router = _start_router(names, addrs, tmp_path / "router2.log")
-        code = procs["sim"].wait(timeout=120)
-        assert part.exists()
-        for proc in procs.values():  # the others stop by themselves once the sim's token is gone
+        code = procs["sim"].wait(timeout=180)
+        for proc in procs.values():
             proc.wait(timeout=60)
     finally:
         _stop_all({**procs, "router": router})
-    sim_log = (out / "logs" / "sim.log").read_text()
-    assert code == 1, sim_log[-2000:]
-    for node, proc in procs.items():
-        log = (out / "logs" / f"{node}.log").read_text()
-        assert proc.returncode == 1, (node, log[-1000:])
-        # either the sim's abort reached it (it had reconnected) or it saw the sim's token vanish
-        why = ("the sim aborted the run: ", "the sim's liveliness token vanished")
-        assert node == "sim" or any(w in log for w in why), (node, log[-1000:])
-    assert "connection to the Zenoh network lost" in sim_log, sim_log[-2000:]
-    _, summary = _results(scenario, out, "rr")
-    assert not summary["complete"] and 0 < summary["ticks"] < 150
-    assert "connection to the Zenoh network lost" in summary["aborted"]
+    logs = {n: (out / "logs" / f"{n}.log").read_text()[-1500:] for n in procs}
+    assert code == 0, logs["sim"]
+    assert {n: p.returncode for n, p in procs.items()} == dict.fromkeys(procs, 0), logs
+    assert "connection to the Zenoh network lost" in logs["sim"], logs["sim"]
+    assert "every node is back" in logs["sim"], logs["sim"]
+    events, summary = _results(scenario, out, "rr")
+    clean_events, clean_summary = run_inprocess(load_scenario(scenario), tmp_path / "single")
+    assert summary["complete"] and summary["ticks"] == 150
+    assert events == clean_events
+    strip = lambda s: {k: v for k, v in comparable(s).items() if k != "rejected"}  # noqa: E731
+    assert strip(summary) == strip(clean_summary)
