@@ -309,4 +309,5 @@ def _reason(sim: dict, interrupted: bool, errors: dict[str, str]) -> str:
 
 def comparable(summary: dict) -> dict:
     """A summary without wall-clock and run-identity fields (for determinism comparisons)."""
-    return {k: v for k, v in summary.items() if k not in (*WALL_FIELDS, "run_id", "mode")}
+    skip = (*WALL_FIELDS, "run_id", "mode", "refused")  # refused: the router's, not a result
+    return {k: v for k, v in summary.items() if k not in skip}

@@ -95,6 +95,9 @@ def start_web_server(
     except ProcessStartError as exc:
         server.stop()
         raise ViewerError(str(exc)) from None
+    except BaseException:  # Ctrl-C or SIGTERM while it starts: never leave it behind
+        server.stop()
+        raise
     return server
 
 
@@ -148,11 +151,13 @@ def view(path: Path, *, serve_web: bool, grpc_port: int, web_port: int) -> int:
                 return 130
             finally:
                 native.stop(grace_s=5.0)
-        server = start_web_server(grpc_port, web_port, recording=rrd)
-        print(
-            f"fdir: serving {rrd} at {server.web_url} (Ctrl-C stops)", file=sys.stderr, flush=True
-        )
-        serve_until_interrupted(server)
+        try:
+            server = start_web_server(grpc_port, web_port, recording=rrd)
+            print(f"fdir: serving {rrd} at {server.web_url} (Ctrl-C stops)", file=sys.stderr)
+            sys.stderr.flush()
+            serve_until_interrupted(server)
+        except KeyboardInterrupt:  # Ctrl-C (or SIGTERM) while it was starting: it is stopped
+            pass
         return 0
     finally:
         if main:
