@@ -289,3 +289,114 @@ def test_cores_never_raise_on_a_wrong_shape_share_and_acks_only_from_the_ground(
     ground.accept(RxBundle(src="comms", tick=0, dst="ground", packets=to_ground))
     ground.step()
     assert ground.rejected == {"wrong_shape": 1}
+
+
+# ------------------------------------------------------------------ a real run, plain mode
+
+
+def _flood_and_forge(endpoint: str, nodes: set[str], n_ticks: int) -> dict[str, int]:
+    """Join a running plain-mode run; forge stops and future ticks from the live tick, flood
+    agent-0 with 8 MB sensor frames for future ticks. Returns what was sent, by kind."""
+    import time
+
+    from swarm_fdir.comms.bus import open_bus, peer_config
+    from swarm_fdir.comms.schema import decode
+
+    sent: dict[str, int] = defaultdict(int)
+    with open_bus(peer_config(connect=(endpoint,))) as bus:
+        bus.watch_liveliness(keys.alive_all(RUN_MP))
+        alive: set[str] = set()
+        deadline = time.monotonic() + 90
+        while not nodes <= alive and time.monotonic() < deadline:
+            ev = bus.get(1.0)
+            if ev is not None and ev.kind == "alive":
+                alive.add(keys.node_from_alive_key(ev.key))
+        bus.subscribe(f"fdir/{RUN_MP}/**")
+        seen: dict[str, Message] = {}
+        tick = 0
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and (len(seen) < 4 or tick < 40):
+            ev = bus.get(1.0)
+            if ev is None or ev.kind != "sample":
+                continue
+            msg = decode(ev.payload)
+            seen.setdefault(ev.key, msg)
+            tick = max(tick, getattr(msg, "tick", 0))
+        big = 400_000  # 20 bytes per entry: an 8 MB frame
+        frame = SensorFrame(
+            src=keys.SIM,
+            tick=0,
+            agent=0,
+            dt_s=1.0,
+            nav_pos_lvlh_m=(1e4, 0.0, 0.0),
+            nav_vel_lvlh_mps=(0.0, 0.0, 0.0),
+            boresight_lvlh=(1.0, 0.0, 0.0),
+            poi_idx=np.zeros(big, dtype=np.int64),
+            sigma=np.ones(big),
+            range_m=np.ones(big),
+        )
+        for i in range(20):
+            bus.put(keys.sensor(RUN_MP, 0), encode(dataclasses.replace(frame, tick=tick + 80 + i)))
+            sent["flood"] += 1
+        for reason in ("aborted by an attacker", "complete"):
+            for k in (tick, tick + 1):
+                bus.put(keys.control(RUN_MP), encode(Stop(src=keys.SIM, tick=k, reason=reason)))
+                sent["stop"] += 1
+        for key, msg in seen.items():
+            for ahead in (60, 120, n_ticks):
+                if hasattr(msg, "tick"):
+                    bus.put(key, encode(dataclasses.replace(msg, tick=tick + ahead)))
+                    sent["future"] += 1
+        time.sleep(1.0)
+    return dict(sent)
+
+
+RUN_MP = "hostile-mp"
+
+
+@pytest.mark.slow
+def test_forged_stops_future_ticks_and_a_flood_in_a_real_run(scenario, clean, tmp_path) -> None:
+    """Issue 15 #2 over Zenoh: a forged stop of the current tick and of the next one (abort and
+    complete), forged future ticks of every kind seen, and 20 x 8 MB future sensor frames to one
+    agent (main held them all: 179 -> 420 MB). The run completes with the clean results and the
+    flooded agent's memory stays near the others'.
+
+    The forgeries are for ticks well ahead (60 and more: the paced run moves ~20 ticks a second
+    while they are sent). Measured: a flood for tick + 5 was overtaken by the run, became the
+    next tick's message at arrival and won the race: a reported conflict (the documented
+    plain-mode limit, ``test_a_next_tick_forgery_that_arrives_first_is_a_reported_conflict``)."""
+    import subprocess
+    import sys
+
+    from swarm_fdir.sim.node import expected_nodes
+    from tests.e2e_util import ROOT, read_run, wait_for_child
+
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "swarm_fdir", "run", str(SHORT), "--out", str(out), "--quiet"]
+    cmd += ["--no-viz", "--run-id", RUN_MP, "--realtime-factor", "20"]
+    proc = subprocess.Popen(
+        cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        sim = wait_for_child(out, "sim", timeout=60)
+        args = Path(f"/proc/{sim}/cmdline").read_bytes().decode().split("\0")
+        endpoint = args[args.index("--listen") + 1]
+        nodes = set(expected_nodes(scenario.agents.count))
+        sent = _flood_and_forge(endpoint, nodes, scenario.time.n_ticks)
+        _, err = proc.communicate(timeout=180)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err[-3000:]
+    assert sent["stop"] == 4 and sent["flood"] == 20 and sent["future"] > 0
+    events, summary = read_run(out)
+    clean_events, clean_summary = clean
+    assert events == clean_events
+    assert _strip(summary) == _strip(clean_summary)
+    got = _rejected(summary)
+    assert got.get("early", 0) >= 20 and got.get("bad_stop", 0) >= 1, got
+    rss = summary["wall_process_max_rss_mb"]
+    others = max(v for k, v in rss.items() if k.startswith("agent-") and k != "agent-0")
+    print("peak RSS MB:", {k: round(v) for k, v in rss.items()})
+    assert rss["agent-0"] < others + 100, rss  # decoded and dropped, not held
