@@ -40,16 +40,19 @@ GONE_WINDOW_S = 0.5
 HEARTBEAT_S = 1.0
 
 
-def start_heartbeat(core: SimCore, every_s: float = HEARTBEAT_S) -> threading.Event:
-    """Print ``PROGRESS tick n_ticks`` every ``every_s`` from a daemon thread (launcher protocol):
-    the launcher knows the sim is alive, and how far it got, even between progress lines; a
-    stopped (SIGSTOP) or dead sim falls silent. Set the returned event to end it."""
+def start_heartbeat(state: dict, every_s: float = HEARTBEAT_S) -> threading.Event:
+    """Print ``PROGRESS tick n_ticks`` every ``every_s`` from a daemon thread (launcher protocol;
+    ``state["core"]`` is the core once it exists, ``0 0`` before): the launcher knows the sim is
+    alive, and how far it got, from its start (loading a big scenario included); a stopped
+    (SIGSTOP) or dead sim falls silent. Set the returned event to end it."""
     done = threading.Event()
 
     def beat() -> None:
         while not done.wait(every_s):
+            core = state.get("core")
+            tick, total = (min(core.tick, core.n_ticks), core.n_ticks) if core else (0, 0)
             with contextlib.suppress(OSError, ValueError):
-                sys.stdout.write(f"PROGRESS {min(core.tick, core.n_ticks)} {core.n_ticks}\n")
+                sys.stdout.write(f"PROGRESS {tick} {total}\n")
                 sys.stdout.flush()
 
     threading.Thread(target=beat, daemon=True, name="sim-heartbeat").start()
@@ -79,6 +82,8 @@ def build_recorder(scenario: Scenario, opts: NodeOptions, world: World):
 def main(opts: NodeOptions) -> int:
     """Run the sim process (the clock master) to completion; returns the exit code."""
     install_interrupt_handlers()  # SIGINT/SIGTERM: stop cleanly, flush outputs, exit 130
+    state: dict = {}
+    heartbeat = start_heartbeat(state) if opts.progress_every else None
     try:
         scenario = load_checked(opts, keys.SIM)
         world = build_world(scenario)
@@ -94,6 +99,7 @@ def main(opts: NodeOptions) -> int:
                 realtime_factor=opts.realtime_factor,
                 progress_every=opts.progress_every,
                 world=world,
+                heartbeat_state=state,
             )
     except BadInput as exc:
         print(f"fdir: {exc}", file=sys.stderr)
@@ -101,6 +107,9 @@ def main(opts: NodeOptions) -> int:
     except OSError as exc:  # a full disk: one line, no traceback
         print(f"fdir: sim: cannot write its outputs: {exc.strerror or exc}", file=sys.stderr)
         return ExitCode.FAILED
+    finally:
+        if heartbeat is not None:
+            heartbeat.set()
 
 
 def expected_nodes(n_agents: int) -> list[str]:
@@ -119,12 +128,14 @@ def run_sim(
     realtime_factor: float | None = None,
     progress_every: int = 0,
     world=None,
+    heartbeat_state: dict | None = None,
 ) -> int:
     """Run the sim node to completion. Returns the process exit code."""
     core = build_core(scenario, world)
     writer = PartWriter(out_dir, keys.SIM)
     log = RateLimitedLog(keys.SIM)
-    heartbeat = start_heartbeat(core) if progress_every else None
+    if heartbeat_state is not None:
+        heartbeat_state["core"] = core
     for topic in core.subscriptions():
         bus.subscribe(keys.topic_key(run_id, topic))
     bus.watch_liveliness(keys.alive_all(run_id))
@@ -196,8 +207,6 @@ def run_sim(
             route(core, bus, run_id, core.abort_messages())
             code = ExitCode.INTERRUPTED if interrupted() else 1
     finish_node(core, writer, viz, extra={"loop_wall_s": time.monotonic() - wall0})
-    if heartbeat is not None:
-        heartbeat.set()
     time.sleep(0.2)  # let the Stop reach everyone before the session closes
     return code
 

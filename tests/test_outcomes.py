@@ -16,7 +16,6 @@ from pathlib import Path
 
 import pytest
 
-from swarm_fdir.inspection.footprint import estimate, largest_message_bytes
 from swarm_fdir.scenario import load_scenario
 from tests.e2e_util import (
     ROOT,
@@ -131,6 +130,8 @@ def test_a_run_whose_epoch_bundle_exceeds_the_message_limit_is_refused(tmp_path)
 
 def test_the_estimate_covers_the_measured_peak_memory() -> None:
     """Measured peak RSS (MB) of the short scenario's processes at 20,000 and 100,000 POIs."""
+    from swarm_fdir.inspection.footprint import estimate, largest_message_bytes
+
     measured = {
         20_000: {"sim": 169, "agent": 169, "comms": 169, "ground": 181},
         100_000: {"sim": 171, "agent": 201, "comms": 235, "ground": 334},
