@@ -9,6 +9,7 @@ launcher (``events.jsonl``, ``summary.json``, ``recording.rrd``).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import resource
@@ -31,17 +32,34 @@ def json_safe(value: Any) -> Any:
 
 
 def write_json_atomic(path: Path, obj: Any) -> None:
-    """Write JSON to ``path`` via a temp file and rename (a crash never leaves half a file)."""
+    """Write JSON to ``path`` via a temp file and rename (a crash never leaves half a file).
+
+    The text is built in memory first; on any error (a full disk) the temp file is removed and
+    the error raised, ``path`` left as it was."""
+    text = json.dumps(json_safe(obj), indent=2, sort_keys=True, allow_nan=False) + "\n"
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(fd, "w") as fh:
-        json.dump(json_safe(obj), fh, indent=2, sort_keys=True, allow_nan=False)
-        fh.write("\n")
-    os.chmod(tmp, 0o644)  # mkstemp makes 0600 files; outputs are for everyone to read
-    os.replace(tmp, path)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.chmod(tmp, 0o644)  # mkstemp makes 0600 files; outputs are for everyone to read
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
 
 
 SIM_GONE_GRACE_S = 2.0
+STOP_CONFIRM_S = 10.0
+"""A ``Stop`` is handed to the core once the sim's liveliness token has gone (the sim ends right
+after sending it), or this long after it arrived; the core then checks its tick against its own.
+A forged stop while the run goes on is thereby stale by the time the core sees it (``bad_stop``)."""
+MAX_PENDING_STOPS = 16
+RECONNECT_S = 30.0
+"""How long a node whose own link is gone (no peer, no router: a router restart) waits for the
+sim's token to come back before it stops. When a node's token comes back, every node publishes
+its last step's messages again (the in-flight ones died with the router; a duplicate is dropped)."""
 _signal_received: list[int] = []
 
 
@@ -142,12 +160,26 @@ def accept_sample(core, key: str, payload: bytes, log: RateLimitedLog) -> Messag
         log(key, exc.reason, str(exc))
         return None
     before = dict(core.rejected)
-    core.accept(msg)
+    try:
+        core.accept(msg)
+    except Exception as exc:  # a core never raises on a message; if one does, count it here
+        core.reject("core_error")
+        log(key, "core_error", f"{msg.KIND}: {type(exc).__name__}: {str(exc)[:120]}")
+        return None
     if core.rejected != before:
         for reason, count in core.rejected.items():
             if count != before.get(reason, 0):
                 log(key, reason, f"{msg.KIND} tick {getattr(msg, 'tick', '-')} seq {msg.seq}")
     return msg
+
+
+def _valid(event) -> bool:
+    """Whether a sample decodes and fits its key's contract (a malformed one is counted later)."""
+    try:
+        check_contract(event.key, decode(event.payload))
+    except SchemaError:
+        return False
+    return True
 
 
 def node_loop(
@@ -158,27 +190,43 @@ def node_loop(
     viz=None,
     *,
     idle_timeout_s: float = 60.0,
+    confirm_stop: bool = True,
 ) -> int:
     """Run a non-sim node until the sim's ``Stop`` (exit code 0; 1 if the run was aborted) or an
     idle timeout (exit 3).
 
     ``idle_timeout_s`` bounds how long the node waits with nothing arriving. If the sim's
     liveliness token vanishes (the sim died, or this node lost the network) and no ``Stop`` follows
-    within ``SIM_GONE_GRACE_S``, the node stops with exit code 1.
+    within ``SIM_GONE_GRACE_S``, the node stops with exit code 1. With ``confirm_stop`` a
+    ``Stop`` is handed to the core only once the sim's token has gone (or ``STOP_CONFIRM_S``).
     """
+    stop_key = keys.control(run_id)
     log = RateLimitedLog(writer.node)
     last = time.monotonic()
     sim_gone: float | None = None
+    pending_stops: list[tuple[float, str, bytes]] = []  # (arrival, key, payload), see below
+    gone_nodes: set[str] = set()  # whose liveliness token vanished (back: re-send, see below)
+    last_out: list[tuple[str, bytes]] = []  # the last step's messages
     code = 0
     while not core.stopped:
+        if pending_stops and (
+            sim_gone is not None or time.monotonic() - pending_stops[0][0] > STOP_CONFIRM_S
+        ):
+            _, key, payload = pending_stops.pop(0)
+            msg = accept_sample(core, key, payload, log)  # the core checks its tick
+            if isinstance(msg, Stop) and msg.reason != "complete" and core.stopped:
+                print(f"[{writer.node}] the sim aborted the run: {msg.reason}", file=sys.stderr)
+                code = ExitCode.FAILED  # the run failed: this node stops with it
+            continue
         if interrupted():
             print(f"[{writer.node}] {interrupted()}: stopping", file=sys.stderr)
             code = ExitCode.INTERRUPTED
             break
-        if sim_gone is not None and time.monotonic() - sim_gone > SIM_GONE_GRACE_S:
+        grace = SIM_GONE_GRACE_S if bus.peers() else RECONNECT_S  # no link: wait for it
+        if sim_gone is not None and time.monotonic() - sim_gone > grace:
             print(
                 f"[{writer.node}] the sim's liveliness token vanished and no stop came "
-                f"within {SIM_GONE_GRACE_S:.0f} s (the sim died or the network is gone): stopping",
+                f"within {grace:.0f} s (the sim died or the network is gone): stopping",
                 file=sys.stderr,
             )
             code = ExitCode.FAILED
@@ -196,18 +244,43 @@ def node_loop(
             continue
         last = time.monotonic()
         if event.kind != "sample":
-            if keys.node_from_alive_key(event.key) == keys.SIM:
+            node = keys.node_from_alive_key(event.key)
+            if node == keys.SIM:
                 sim_gone = time.monotonic() if event.kind == "gone" else None
+            if event.kind == "gone":
+                gone_nodes.add(node)
+            elif node in gone_nodes:  # back after a network outage (a router restart): the
+                gone_nodes.discard(node)  # current tick's messages may have died with it
+                resend(bus, last_out)
+            continue
+        if event.key == stop_key and sim_gone is None and confirm_stop and _valid(event):
+            if len(pending_stops) < MAX_PENDING_STOPS:  # held until the sim's token goes
+                pending_stops.append((time.monotonic(), event.key, event.payload))
+            else:
+                core.reject("too_many_stops")
+                log(event.key, "too_many_stops", f"more than {MAX_PENDING_STOPS} stops pending")
             continue
         msg = accept_sample(core, event.key, event.payload, log)
-        if isinstance(msg, Stop) and msg.reason != "complete":
+        if isinstance(msg, Stop) and msg.reason != "complete" and core.stopped:
             print(f"[{writer.node}] the sim aborted the run: {msg.reason}", file=sys.stderr)
             code = ExitCode.FAILED  # the run failed: this node stops with it
         while core.ready() and not core.stopped:
-            route(core, bus, run_id, core.step())
+            last_out = encoded(run_id, core.step())
+            resend(bus, last_out)
             flush_core(core, writer, viz)
     finish_node(core, writer, viz)
     return code
+
+
+def encoded(run_id: str, outputs: list[tuple[tuple, Any]]) -> list[tuple[str, bytes]]:
+    """A core's outputs as ``(key, payload)``, kept to be published again after an outage."""
+    return [(keys.topic_key(run_id, topic), encode(msg)) for topic, msg in outputs]
+
+
+def resend(bus, outputs: list[tuple[str, bytes]]) -> None:
+    """Publish ``(key, payload)`` pairs (again: receivers drop a duplicate, idempotent)."""
+    for key, payload in outputs:
+        bus.put(key, payload)
 
 
 def finish_node(core, writer: PartWriter, viz, extra: dict | None = None) -> None:
