@@ -44,12 +44,22 @@ class GlobalCheck:
         self.h = float(self.phi.sum() * scenario.target.prior_variance)
         self.h_nom = self.h
         self.alarm_t_s: float | None = None
+        self._matched_key: tuple | None = None
+        self._matched = 0.0
 
     def note_share(self, agent: int, epoch_tick: int) -> None:
         """The ground fused a share of ``agent`` taken at ``epoch_tick``."""
         self.vintage[agent] = max(self.vintage[agent], epoch_tick)
 
     def _nominal_matched(self) -> float:
+        """``H_nom`` with every agent's row at the vintage the ground holds (cached: it changes
+        only when a vintage or the set of epoch snapshots does; rows are never rewritten)."""
+        key = (tuple(self.vintage), len(self.rows_at_epoch))
+        if key != self._matched_key:
+            self._matched_key, self._matched = key, self._nominal_matched_now()
+        return self._matched
+
+    def _nominal_matched_now(self) -> float:
         rows = np.zeros_like(self.rows_at_epoch[0])
         for agent, epoch in enumerate(self.vintage):
             known = max((e for e in self.rows_at_epoch if e <= epoch), default=0)

@@ -29,7 +29,11 @@ import math
 
 import numpy as np
 
-from swarm_fdir.inspection.information import consensus_weights, information_gain
+from swarm_fdir.inspection.information import (
+    consensus_weights,
+    information_gain,
+    information_rate,
+)
 from swarm_fdir.inspection.pointing import CandidateCache, pointing_command, slew_towards
 from swarm_fdir.inspection.world import World
 
@@ -165,20 +169,20 @@ class ShadowSwarm:
         candidates = self.candidates.get(pos, k)  # range, incidence, occlusion (cached)
         vis = self.world.visibility.cone(pos, self.boresight)
         gain = information_gain(candidates & vis.visible, vis.range_m, self.dt_s, self.k)
-        inc = np.sum(self.phi * self.psi * gain, axis=1)
+        weight = self.phi * self.psi  # (N, M)
+        inc = np.sum(weight * gain, axis=1)
         self._cum = self._cum + inc
         self._cum_g = self._cum_g + gain.sum(axis=1)
-        for i in range(self.n):
-            self.gains[i, i] += gain[i]
+        diag = np.arange(self.n)
+        self.gains[diag, diag] += gain
         self.since_epoch += gain
         if self.samples and k % self.stride == 0:
             # column 0: the nominal camera on the same stride grid (like-for-like comparison)
             axes = np.concatenate([self.boresight[:, None, :], self.offsets], axis=1)
             in_cone, range_m = self.world.visibility.cone_fan(pos, axes)  # (N, S+1, M), (N, M)
-            visible = candidates[:, None, :] & in_cone
-            sgain = information_gain(visible, range_m[:, None, :], self.dt_s * self.stride, self.k)
-            sinc = np.sum((self.phi * self.psi)[:, None, :] * sgain, axis=2)
-            self._cum_s = self._cum_s + sinc
+            self._cum_s = self._cum_s + self._sample_increments(
+                candidates, in_cone, range_m, weight
+            )
         self.cum_pred.append(self._cum.copy())
         self.cum_gain.append(self._cum_g.copy())
         self.cum_samples.append(self._cum_s.copy())
@@ -189,6 +193,21 @@ class ShadowSwarm:
         self.command = command
         self.boresight = slew_towards(self.boresight, command, self.max_slew)
         self.tick += 1
+
+    def _sample_increments(
+        self, candidates: np.ndarray, in_cone: np.ndarray, range_m: np.ndarray, weight: np.ndarray
+    ) -> np.ndarray:
+        """(N, S+1) predicted ``H_i`` increments of the fan's cameras over one stride.
+
+        ``sum_m phi psi dI`` with ``dI = stride dt / (k d^2)`` where seen: the weighted rate is
+        formed once per (agent, POI) and masked per camera, the same products and the same sum
+        over M as weighting the masked gains (an unseen pair adds +0.0 either way).
+        """
+        rate = information_rate(range_m, self.dt_s * self.stride, self.k)  # (N, M)
+        with np.errstate(invalid="ignore"):  # 0 * inf at an unseen d = 0, masked below
+            weighted = weight * rate
+        visible = candidates[:, None, :] & in_cone
+        return np.sum(np.where(visible, weighted[:, None, :], 0.0), axis=2)
 
     def predicted(self, agent: int, tick_a: int, tick_b: int) -> float:
         """Predicted increment of agent's ``H_i`` between report ticks a < b."""

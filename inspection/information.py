@@ -45,9 +45,25 @@ def information_gain(
     Returns:
         (..., M) information increments ``dI >= 0`` (zero where not visible).
     """
-    safe_range = np.where(visible, range_m, 1.0)
-    gain = dt_s / (variance_coeff * variance_multiplier * safe_range**2)
-    return np.where(visible, gain, 0.0)
+    return np.where(
+        visible, information_rate(range_m, dt_s, variance_coeff, variance_multiplier), 0.0
+    )
+
+
+def information_rate(
+    range_m: np.ndarray,
+    dt_s: float,
+    variance_coeff: float,
+    variance_multiplier: float | np.ndarray = 1.0,
+) -> np.ndarray:
+    """``dt / (k * mult * d^2)`` for every pair, seen or not (``information_gain`` before the mask).
+
+    Evaluated on ``range_m``'s own shape, so a caller masking it with a larger (broadcast)
+    visibility pays the division once per pair; an unmasked ``d = 0`` gives ``inf`` (no warning),
+    which every caller masks.
+    """
+    with np.errstate(divide="ignore"):
+        return dt_s / (variance_coeff * variance_multiplier * range_m**2)
 
 
 def variance(information: np.ndarray) -> np.ndarray:

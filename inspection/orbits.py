@@ -42,7 +42,9 @@ __all__ = [
     "mean_motion_rad_s",
     "orbital_period_s",
     "pro_from_state",
+    "pro_positions_lvlh_m",
     "pro_state_lvlh",
+    "pro_table",
     "rel_state_lvlh_from_eci",
     "rel_state_lvlh_from_eci_offset",
 ]
@@ -203,6 +205,33 @@ def hcw_propagate(state_lvlh: ArrayLike, n_rad_s: float, dt_s: float | ArrayLike
 
 # --------------------------------------------------------------------------------------------
 # passive relative orbits
+
+
+def pro_table(pros: tuple[Pro, ...]) -> FloatArray:
+    """(N, 5) ``[rho_x, rho_y, rho_z, alpha, beta]`` of N PROs (for :func:`pro_positions_lvlh_m`)."""
+    table = np.array(
+        [[p.rho_x_m, p.rho_y_m, p.rho_z_m, p.alpha_rad, p.beta_rad] for p in pros], dtype=float
+    ).reshape(-1, 5)
+    if not np.all(np.isfinite(table)):
+        raise ValueError("pros must hold finite numbers")
+    return table
+
+
+def pro_positions_lvlh_m(table: FloatArray, n_rad_s: float, t_s: float) -> FloatArray:
+    """(N, 3) LVLH positions at one time ``t_s`` [s] of the N PROs in ``table`` (:func:`pro_table`).
+
+    Row ``i`` equals ``pro_state_lvlh(pros[i], n_rad_s, t_s)[:3]`` bit for bit: the same
+    operations in the same order, elementwise (numpy's sin/cos give the same bits on an array as
+    on its elements; tested).
+    """
+    nt = _positive_scalar(n_rad_s, "n_rad_s") * _finite_scalar(t_s, "t_s")
+    rx = table[:, 0]
+    th = nt + table[:, 3]
+    out = np.empty((table.shape[0], 3))
+    out[:, 0] = rx * np.sin(th)
+    out[:, 1] = table[:, 1] + 2.0 * rx * np.cos(th)
+    out[:, 2] = table[:, 2] * np.sin(nt + table[:, 4])
+    return out
 
 
 def pro_state_lvlh(pro: Pro, n_rad_s: float, t_s: float | ArrayLike) -> FloatArray:

@@ -57,7 +57,8 @@ class NominalSwarm:
         self.tick = 0
 
     def _positions(self, t_s: float) -> np.ndarray:
-        return np.array([self.world.planned_state_lvlh(i, t_s)[:3] for i in self.agents])
+        """(A, 3) planned positions of the simulated agents at ``t_s``."""
+        return self.world.planned_positions_lvlh_m(t_s)[list(self.agents)]
 
     def step(self) -> np.ndarray:
         """Advance one tick; returns (N,) the increments of each agent's ``H_i`` this tick."""

@@ -9,12 +9,19 @@ never from ``seed + i``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
 import trimesh
 
-from swarm_fdir.inspection.orbits import Pro, mean_motion_rad_s, pro_state_lvlh
+from swarm_fdir.inspection.orbits import (
+    Pro,
+    mean_motion_rad_s,
+    pro_positions_lvlh_m,
+    pro_state_lvlh,
+    pro_table,
+)
 from swarm_fdir.inspection.target import Pois, load_mesh, sample_pois
 from swarm_fdir.inspection.visibility import CameraModel, VisibilityModel
 
@@ -63,8 +70,13 @@ class World:
         return pro_state_lvlh(self.pros[agent], self.n_rad_s, t_s)
 
     def planned_positions_lvlh_m(self, t_s: float) -> np.ndarray:
-        """(N, 3) every agent's nominal position at ``t_s``."""
-        return np.array([self.planned_state_lvlh(i, t_s)[:3] for i in range(len(self.pros))])
+        """(N, 3) every agent's nominal position at ``t_s`` (rows equal ``planned_state_lvlh``)."""
+        return pro_positions_lvlh_m(self._pro_table, self.n_rad_s, t_s)
+
+    @cached_property
+    def _pro_table(self) -> np.ndarray:
+        """(N, 5) the PROs' parameters, built on first use (the dataclass stays frozen)."""
+        return pro_table(self.pros)
 
 
 def build_world(scenario: Any) -> World:
