@@ -225,7 +225,10 @@ class AgentCore:
             self.reject("poi_index_out_of_range")
             return
         delta = np.zeros(n_pois)
-        np.add.at(delta, idx, sensor.dt_s / sensor.sigma)
+        if idx.size < 2 or bool(np.all(idx[1:] > idx[:-1])):
+            delta[idx] = sensor.dt_s / sensor.sigma  # distinct indices: 0 + x == x, as add.at
+        else:
+            np.add.at(delta, idx, sensor.dt_s / sensor.sigma)
         self.map.add(self.agent_id, delta)
         inc = self.tracker.add(delta)
         self.reported_h_i += sensor.report_gain * inc

@@ -129,7 +129,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--scenario", default="scenarios/default.toml")
     ap.add_argument("--duration-s", type=float, default=600.0)
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=3, help="replays per core (0: record only)")
     ap.add_argument("--profile", metavar="CORE", help="print a cProfile of this core's replay")
     ap.add_argument(
         "--digest",
@@ -147,6 +147,8 @@ def main() -> None:
     ticks = len(recs[keys.SIM])
     if args.digest:
         check_digest(recs, results, Path(args.digest))
+    if args.repeat == 0:
+        return
     if args.profile:
         profile = cProfile.Profile()
         profile.runcall(replay, scenario, args.profile, recs[args.profile])

@@ -95,13 +95,15 @@ def slew_towards(current: np.ndarray, commanded: np.ndarray, max_angle_rad: floa
         c, t = cur[slow], cmd[slow]
         perp = t - cosang[slow, None] * c
         pn = np.linalg.norm(perp, axis=1, keepdims=True)
-        fallback = np.cross(c, np.array([0.0, 0.0, 1.0]))
-        fallback = np.where(
-            np.linalg.norm(fallback, axis=1, keepdims=True) < 1e-9,
-            np.cross(c, np.array([0.0, 1.0, 0.0])),
-            fallback,
-        )
-        perp = np.where(pn < 1e-12, fallback, perp)
+        degenerate = pn < 1e-12
+        if np.any(degenerate):  # (antiparallel) only then is the fallback axis needed
+            fallback = np.cross(c, np.array([0.0, 0.0, 1.0]))
+            fallback = np.where(
+                np.linalg.norm(fallback, axis=1, keepdims=True) < 1e-9,
+                np.cross(c, np.array([0.0, 1.0, 0.0])),
+                fallback,
+            )
+            perp = np.where(degenerate, fallback, perp)
         perp /= np.linalg.norm(perp, axis=1, keepdims=True)
         out[slow] = np.cos(max_angle_rad) * c + np.sin(max_angle_rad) * perp
     return out

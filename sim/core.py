@@ -24,7 +24,6 @@ import numpy as np
 
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.schema import Actuation, Message, SensorFrame, Stop, Truth, TxBundle, vec3
-from swarm_fdir.inspection.information import information_gain
 from swarm_fdir.inspection.orbits import circular_chief_state_eci, pro_state_lvlh
 from swarm_fdir.inspection.pointing import slew_towards
 from swarm_fdir.inspection.world import SEED_SIM, World, component_seed
@@ -233,10 +232,8 @@ class SimCore:
         rng_m = vis.range_m[row, idx]
         mult = self.faults.variance_multiplier(agent, t_s)
         sigma = self.variance_coeff * mult * rng_m**2
-        gain = information_gain(
-            np.ones(idx.size, dtype=bool), rng_m, self.dt_s, self.variance_coeff, mult
-        )
-        self.information[idx] += gain
+        # = information_gain(seen, rng_m, dt, k, mult): dt / (k mult d^2), the same operations
+        self.information[idx] += self.dt_s / sigma
         noise = self.nav_rngs[agent].normal(scale=self.nav_noise_m, size=6)
         noise[3:] *= self.world.n_rad_s
         nav_pos = pos[agent] + noise[:3] + self.faults.nav_bias_m(agent, t_s)
