@@ -274,6 +274,7 @@ class _Codec:
     names: tuple[str, ...]
     fields: tuple[tuple[str, str, _Decoder, bool], ...]
     allowed: frozenset[str]
+    build: Callable[[dict], Any]  # raw dict -> message, see ``_compile_build``
 
 
 def _codec(cls: type) -> _Codec:
@@ -291,7 +292,12 @@ def _codec(cls: type) -> _Codec:
             for f in fields(cls)
         )
         names = tuple(name for name, _, _, _ in entries)
-        cached = _Codec(names=names, fields=entries, allowed=frozenset((*names, "v", "kind")))
+        cached = _Codec(
+            names=names,
+            fields=entries,
+            allowed=frozenset((*names, "v", "kind")),
+            build=_compile_build(cls, entries),
+        )
         _CODECS[cls] = cached
     return cached
 
@@ -335,7 +341,16 @@ def _vec3(name: str, value: Any) -> tuple[float, float, float]:
     return (_float(name, x), _float(name, y), _float(name, z))
 
 
+_F8 = np.dtype("<f8")
+_I4 = np.dtype("<i4")
+
+
 def _array(name: str, value: Any, marker: type) -> np.ndarray:
+    """Validate and decode an array field.
+
+    A float64 array is a read-only view of the message bytes (no copy; messages are frozen and
+    no consumer writes into them); an int32 array is widened to a fresh int64 array.
+    """
     if type(value) is not dict or len(value) != 2 or "s" not in value or "d" not in value:
         raise SchemaError("wrong_type", f"{name} must be an array")
     shape, data = value["s"], value["d"]
@@ -350,11 +365,11 @@ def _array(name: str, value: Any, marker: type) -> np.ndarray:
     if len(data) != count * (8 if f64 else 4):
         raise SchemaError("truncated", f"{name} data length does not match its shape")
     if f64:
-        arr = np.frombuffer(data, dtype="<f8").astype(np.float64).reshape(shape)
+        arr = np.frombuffer(data, dtype=_F8).reshape(shape)
         if not np.isfinite(arr).all():
             raise SchemaError("non_finite", f"{name} contains NaN or inf")
         return arr
-    arr_i = np.frombuffer(data, dtype="<i4").astype(np.int64).reshape(shape)
+    arr_i = np.frombuffer(data, dtype=_I4).astype(np.int64).reshape(shape)
     if arr_i.size and arr_i.min() < 0:
         raise SchemaError("out_of_range", f"{name} has negative indices")
     return arr_i
@@ -443,17 +458,52 @@ def _from_dict(raw: Any) -> Message:
     if not raw.keys() <= codec.allowed:
         extra = set(raw) - codec.allowed
         raise SchemaError("wrong_shape", f"{cls.KIND}: unknown fields {sorted(map(str, extra))}")
-    values: dict[str, Any] = {}
-    for name, qualified, decoder, optional in codec.fields:
-        value = raw.get(name, _ABSENT)
-        if value is _ABSENT:
-            if optional:
-                continue
-            raise SchemaError("wrong_shape", f"{cls.KIND}: missing field {name}")
-        values[name] = decoder(qualified, value)
-    msg = cls(**values)
+    msg = codec.build(raw)
     _check_ranges(msg)
     return msg
+
+
+def _compile_build(cls: type, entries: tuple[tuple[str, str, _Decoder, bool], ...]) -> Any:
+    """``raw dict -> cls(...)``: the field loop unrolled into generated code, once per class.
+
+    Field by field in declaration order, like a loop over ``entries`` would: a missing required
+    field raises ``wrong_shape``, a missing optional one takes its default, every present value
+    goes through its decoder (plain in-range floats and ints are accepted inline, exactly the
+    decoders' own fast paths); the first failure raises. Same checks, same errors, fewer calls.
+    """
+    env: dict[str, Any] = {"cls": cls, "ABSENT": _ABSENT, "SchemaError": SchemaError}
+    lines = ["def build(raw):", "    get = raw.get"]
+    kwargs = []
+    defaults = {f.name: f for f in fields(cls)}
+    for i, (name, qualified, decoder, optional) in enumerate(entries):
+        env[f"D{i}"], env[f"Q{i}"] = decoder, qualified
+        lines.append(f"    v = get({name!r}, ABSENT)")
+        lines.append("    if v is ABSENT:")
+        if optional:
+            f = defaults[name]
+            if f.default is not MISSING:
+                env[f"F{i}"] = f.default
+                lines.append(f"        x{i} = F{i}")
+            else:
+                env[f"F{i}"] = f.default_factory
+                lines.append(f"        x{i} = F{i}()")
+        else:
+            missing = f"{getattr(cls, 'KIND', cls.__name__)}: missing field {name}"
+            lines.append(f"        raise SchemaError('wrong_shape', {missing!r})")
+        if decoder is _float:
+            lines.append("    elif type(v) is float and -1e300 <= v <= 1e300:")
+            lines.append(f"        x{i} = v")
+        elif decoder is _int:
+            lines.append(
+                "    elif type(v) is int and -9223372036854775808 <= v < 9223372036854775808:"
+            )
+            lines.append(f"        x{i} = v")
+        lines.append("    else:")
+        lines.append(f"        x{i} = D{i}(Q{i}, v)")
+        kwargs.append(f"{name}=x{i}")
+    lines.append(f"    return cls({', '.join(kwargs)})")
+    exec("\n".join(lines), env)  # noqa: S102 - source built above from the dataclass fields only
+    return env["build"]
 
 
 _ABSENT = object()
