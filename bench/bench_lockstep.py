@@ -165,7 +165,7 @@ def _spawn(*args: str) -> subprocess.Popen[str]:
     )
 
 
-def measure(n_agents: int, ticks: int, use_router: bool) -> dict[str, float]:
+def measure(n_agents: int, ticks: int, use_router: bool, express: bool = False) -> dict[str, float]:
     """One lockstep run with ``n_agents``; returns ticks/s, ms/tick and CPU seconds."""
     port = free_tcp_port()
     ep = f"tcp/127.0.0.1:{port}"
@@ -179,6 +179,7 @@ def measure(n_agents: int, ticks: int, use_router: bool) -> dict[str, float]:
             sim_cfg = other_cfg = {"mode": "client", "connect": [ep]}
         else:
             sim_cfg, other_cfg = {"mode": "peer", "listen": [ep]}, {"mode": "peer", "connect": [ep]}
+        sim_cfg, other_cfg = {**sim_cfg, "express": express}, {**other_cfg, "express": express}
         names = ["sim", "comms", "ground", *(f"agent-{i}" for i in range(n_agents))]
         for name in names:
             cfg = sim_cfg if name == "sim" else other_cfg
@@ -230,12 +231,35 @@ def measure(n_agents: int, ticks: int, use_router: bool) -> dict[str, float]:
     }
 
 
+def ab_express(agents: list[int], ticks: int, use_router: bool, rounds: int) -> None:
+    """Plain and express publishers run in turn; the ratio is taken pair by pair (drift)."""
+    for n in agents:
+        ratios = []
+        for _ in range(rounds):
+            plain = measure(n, ticks, use_router, express=False)
+            fast = measure(n, ticks, use_router, express=True)
+            ratios.append(plain["ms_per_tick"] / fast["ms_per_tick"])
+            print(
+                f"N={n}: plain {plain['ms_per_tick']:.2f} ms/tick ({plain['cpu_s_all_processes']:.1f}"
+                f" CPU-s), express {fast['ms_per_tick']:.2f} ms/tick "
+                f"({fast['cpu_s_all_processes']:.1f} CPU-s), plain/express {ratios[-1]:.2f}"
+            )
+        print(f"N={n}: median plain/express {float(np.median(ratios)):.2f} over {rounds} pairs")
+
+
 def main() -> None:
     """Run the benchmark (or one child role) according to the command line."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--agents", type=int, nargs="+", default=[5, 20])
     ap.add_argument("--ticks", type=int, default=3000)
     ap.add_argument("--router", action="store_true", help="every process a client of a router")
+    ap.add_argument("--express", action="store_true", help="Zenoh express publishers")
+    ap.add_argument(
+        "--ab-express",
+        type=int,
+        metavar="ROUNDS",
+        help="alternate plain and express publishers ROUNDS times per N; print the paired ratios",
+    )
     ap.add_argument("--json", type=Path, help="also write the figures here")
     ap.add_argument("--role", help=argparse.SUPPRESS)
     ap.add_argument("--run", help=argparse.SUPPRESS)
@@ -256,9 +280,12 @@ def main() -> None:
     print(
         f"{'agents':>6} {'msgs/tick':>9} {'ticks/s':>9} {'ms/tick':>8} {'CPU-s':>7}  (ticks: {args.ticks})"
     )
+    if args.ab_express:
+        ab_express(args.agents, args.ticks, args.router, args.ab_express)
+        return
     rows = []
     for n in args.agents:
-        row = measure(n, args.ticks, args.router)
+        row = measure(n, args.ticks, args.router, args.express)
         rows.append(row)
         print(
             f"{n:>6} {row['messages_per_tick']:>9} {row['ticks_per_s']:>9.0f} "

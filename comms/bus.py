@@ -119,6 +119,8 @@ class BusConfig:
             can finish its work (write its outputs) first; exiting waits for it.
         extra: raw ``(key, json5 value)`` overrides applied last, e.g.
             ``(("transport/link/tx/queue/congestion_control/block/wait_before_close", "1000000"),)``.
+        express: declare publishers with Zenoh's ``express`` flag (each message sent at once,
+            not batched with others); ``bench/bench_lockstep.py --express`` measures it.
     """
 
     mode: Literal["peer", "client"] = "peer"
@@ -131,6 +133,7 @@ class BusConfig:
     connect_retry_ms: tuple[int, int] = (100, 1000)
     close_timeout_s: float = 2.0
     extra: tuple[tuple[str, str], ...] = ()
+    express: bool = False
 
     def __post_init__(self) -> None:
         if self.mode not in ("peer", "client"):
@@ -355,6 +358,7 @@ class Bus:
                 congestion_control=zenoh.CongestionControl.BLOCK,
                 reliability=zenoh.Reliability.RELIABLE,
                 priority=zenoh.Priority.DATA,
+                express=self.config.express,
             )
             self._publishers[key] = pub
         return pub
