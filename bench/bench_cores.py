@@ -5,8 +5,8 @@ encoded messages it accepts between two steps. Each core is then rebuilt and rep
 ``--repeat`` times on its own recording: the inputs are decoded beforehand, so the figure is the
 core's own ``step()`` (the model: visibility, pointing, information maps, FDIR), and decode and
 encode are timed apart on the same messages. The replay checks that every step publishes the
-same bytes as in the recording (a replay is deterministic). Minimum over repeats, to read through
-a noisy machine.
+same bytes as in the recording (a replay is deterministic). Times are the main thread's CPU
+time (``time.thread_time``), minimum over repeats, to read through a noisy, shared machine.
 
 Usage: ``python bench/bench_cores.py [--scenario scenarios/default.toml] [--duration-s 600]
 [--repeat 3]``.
@@ -88,18 +88,18 @@ def record(scenario) -> tuple[dict[str, Recording], dict[str, bytes]]:
 def replay(scenario, name: str, rec: Recording) -> dict[str, float]:
     """Seconds in decode, step and encode of core ``name`` replayed on ``rec``."""
     core = dict(build_cores(scenario))[name]
-    t0 = time.perf_counter()
+    t0 = time.thread_time()
     decoded = [[decode(d) for d in inputs] for inputs, _ in rec]
-    t_decode = time.perf_counter() - t0
+    t_decode = time.thread_time() - t0
     t_step = t_encode = 0.0
     for msgs, (_, expected) in zip(decoded, rec, strict=True):
         for msg in msgs:
             core.accept(msg)
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         out = core.step()
-        t1 = time.perf_counter()
+        t1 = time.thread_time()
         data = [encode(m) for _, m in out]
-        t_encode += time.perf_counter() - t1
+        t_encode += time.thread_time() - t1
         t_step += t1 - t0
         if data != expected:
             raise SystemExit(f"{name}: replay diverged from the recording")

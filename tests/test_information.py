@@ -110,3 +110,17 @@ def test_sensor_multiplier_scales_information() -> None:
     g4 = information_gain(mask, np.full(M, 50.0), 1.0, 1e-4, variance_multiplier=4.0)
     assert np.allclose(g4, g1 / 4)
     assert g1[0] == pytest.approx(1.0 / (1e-4 * 2500.0))
+
+
+def test_information_gain_equals_the_masked_textbook_form_bit_for_bit() -> None:
+    """``information_gain`` (rate on the range's shape, one mask) gives the bits of the form it
+    replaced (unseen ranges set to 1, divided, masked), with a broadcast range and a multiplier."""
+    rng = np.random.default_rng(0)
+    range_m = rng.uniform(0.0, 300.0, size=(4, 1, 500))
+    range_m[0, 0, :7] = 0.0  # an unseen zero range must stay 0 (no inf, no warning)
+    visible = rng.random((4, 6, 500)) < 0.3
+    visible[0, :, :7] = False
+    for mult in (1.0, 4.0):
+        safe = np.where(visible, range_m, 1.0)
+        want = np.where(visible, 5.0 / (1e-4 * mult * safe**2), 0.0)
+        assert np.array_equal(information_gain(visible, range_m, 5.0, 1e-4, mult), want)

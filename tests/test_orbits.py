@@ -26,7 +26,9 @@ from swarm_fdir.inspection.orbits import (
     mean_motion_rad_s,
     orbital_period_s,
     pro_from_state,
+    pro_positions_lvlh_m,
     pro_state_lvlh,
+    pro_table,
     rel_state_lvlh_from_eci,
     rel_state_lvlh_from_eci_offset,
 )
@@ -336,3 +338,14 @@ def test_conversions_reject_bad_input() -> None:
         rel_state_lvlh_from_eci(chief, np.zeros(4))
     with pytest.raises(ValueError, match="rel_state_lvlh"):
         deputy_state_eci_from_lvlh(chief, [0, 0, math.inf, 0, 0, 0])
+
+
+def test_vectorised_pro_positions_equal_the_per_pro_states_bit_for_bit() -> None:
+    """The one-pass positions of every PRO are the scalar function's, to the last bit (the model's
+    results must not change with how many agents a query batches)."""
+    pros = tuple(default_pros(7))
+    table = pro_table(pros)
+    for t_s in np.linspace(0.0, 2 * T_500KM, 997):
+        got = pro_positions_lvlh_m(table, N_500KM, float(t_s))
+        want = np.array([pro_state_lvlh(p, N_500KM, float(t_s))[:3] for p in pros])
+        assert np.array_equal(got, want)
