@@ -54,7 +54,10 @@ Vec3 = Annotated[tuple[float, float, float], _Vec3]
 
 def vec3(v: Any) -> tuple[float, float, float]:
     """A (3,) array or sequence as a ``Vec3`` field value (three Python floats)."""
-    x, y, z = (float(c) for c in v)
+    if type(v) is np.ndarray and v.shape == (3,) and v.dtype == np.float64:
+        x, y, z = v.tolist()  # the same floats as float(c), without a generator
+    else:
+        x, y, z = (float(c) for c in v)
     return (x, y, z)
 
 
