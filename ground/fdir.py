@@ -44,20 +44,25 @@ import numpy as np
 from swarm_fdir.comms.schema import Report
 from swarm_fdir.ground.globalcheck import GlobalCheck
 from swarm_fdir.ground.shadow import ShadowSwarm
+from swarm_fdir.ground.thresholds import (
+    TailPool,
+    per_test_probability,
+    pointing_threshold_rad,
+    position_threshold_m,
+    sensor_log_threshold,
+    trend_variance_factor,
+    velocity_threshold_mps,
+)
 from swarm_fdir.inspection.orbits import pro_state_lvlh
 from swarm_fdir.inspection.world import SEED_GROUND, World, component_rng
 from swarm_fdir.scenario import FAULT_TYPES  # one list of fault types, in the schema's order
 
-ROBUST_FLOOR = 0.5
+ROBUST_FLOOR = 0.5  # the "robust" rule's floor (kept as an option for the comparison)
 GUARD_FRACTION = 1e-12
-SENSOR_LOG_TOL = math.log(1.25)
-POS_DEV_M = 4.0
-VEL_DEV_MPS = 0.01
+UNEXPECTED_FRACTION = 0.5  # guarded window: progress above this share of a typical window counts
 TREND_WINDOWS = 10
 REVISE_RUNS = 4
 CLEAR_RUNS = 3
-POINTING_ERR_RAD = math.radians(8.0)
-PSI_RATIO_HIGH = 1.8
 SILENCE_FALSE_ALARM = 1e-4
 SILENCE_MARGIN_M = 10.0
 
@@ -72,14 +77,17 @@ def performance_class(dh: float, dh_pred: float) -> str:
     return "improved" if x > 1 else "nominal"
 
 
-def fault_metric(dh: float, dh_pred: float, guard: float) -> float | None:
+def fault_metric(
+    dh: float, dh_pred: float, guard: float, unexpected: float = math.inf
+) -> float | None:
     """``|1 - dH/dH_pred|`` (paper eq. "fault_metric"); None when ``|dH_pred| <= guard``.
 
-    A guarded window with unexpected progress (``dH > guard``) returns ``inf``: the agent claims
-    information the plan says it could not get.
+    A guarded window with unexpected progress (``dH > max(guard, unexpected)``, ``unexpected``
+    being a share of the agent's typical window increment) returns ``inf``: the agent claims
+    information the plan says it could not get. ``inf`` exceeds every finite threshold.
     """
     if abs(dh_pred) <= guard:
-        return math.inf if dh > guard else None
+        return math.inf if dh > max(guard, unexpected) else None
     return abs(1.0 - dh / dh_pred)
 
 
@@ -159,6 +167,7 @@ class AgentFdirState:
     opportunities: int = 0
     misses: int = 0
     clean_run: int = 0
+    dh_pred_recent: list[float] = field(default_factory=list)
 
     def trend_history(self) -> list[tuple[int, np.ndarray, bool]]:
         """Past windows' (tick, state deviation, flagged by no test)."""
@@ -174,7 +183,13 @@ class FdirDetector:
         self.dt_s = scenario.time.dt_s
         self.k = scenario.sensor.variance_coeff
         self.persistence = scenario.fdir.persistence
-        self.rule = getattr(scenario.fdir, "threshold_rule", "robust")
+        self.rule = scenario.fdir.threshold_rule
+        self.p_test = per_test_probability(scenario.fdir.false_alarm_probability)
+        self.nav_noise_m = scenario.sensor.nav_noise_m
+        self.attitude_noise_rad = scenario.sensor.attitude_noise_rad
+        self.sigma_calibration = scenario.sensor.sigma_calibration_noise
+        self.h_pool = TailPool()  # healthy H_m of the whole swarm (calibrated rule)
+        self.psi_pool = TailPool()  # healthy psi ratios of the whole swarm
         self.report_every = round(scenario.fdir.report_interval_s / self.dt_s)
         self.radius_m = scenario.comms.radius_m
         self.latency_ticks = scenario.comms.latency_ticks
@@ -234,7 +249,24 @@ class FdirDetector:
                 window.threshold if math.isfinite(window.threshold) else 0.0,
             )
         )
-        return self._decide(agent, window, now_ns=round(ground.tick * self.dt_s * 1e9))
+        events = self._decide(agent, window, now_ns=round(ground.tick * self.dt_s * 1e9))
+        self._calibrate(agent, window)
+        return events
+
+    def _calibrate(self, agent: int, w: Window) -> None:
+        """Add a healthy-looking window to the swarm's calibration pools (``thresholds.TailPool``).
+
+        Healthy-looking: anchored, informative, no feature test and no ``H`` test exceeded, and
+        the agent under no alarm. The window's own threshold was computed before (no self-use).
+        """
+        if self.state[agent].alarm is not None or w.candidates or not w.features["anchored"]:
+            return
+        if w.metric is None or not math.isfinite(w.metric) or w.metric > w.threshold:
+            return
+        self.h_pool.add(w.metric)
+        log_psi = abs(math.log(max(w.features["psi_ratio"], 1e-300)))
+        if w.features.get("psi_valid", 0.0) and log_psi > 1e-9:  # exactly 1 by construction: skip
+            self.psi_pool.add(log_psi)
 
     def on_tick(self, tick: int, t_ns: int, ground) -> list[dict]:
         """Advance the shadows; anchor on shares received; run the silence monitor."""
@@ -273,12 +305,20 @@ class FdirDetector:
     ) -> dict[str, float]:
         pro = pro_state_lvlh(self.world.pros[agent], self.world.n_rad_s, tick_b * self.dt_s)
         dev = np.concatenate([np.asarray(b.nav_pos_lvlh_m), np.asarray(b.nav_vel_lvlh_mps)]) - pro
-        resid = dev - self._trend(agent, tick_b)
+        trend, factor = self._trend(agent, tick_b)
+        resid = dev - trend
         self.state[agent].deviations.append((tick_b, dev))
+        ticks = tick_b - tick_a
         feats = {
             "pos_dev_m": float(np.linalg.norm(resid[:3])),
             "vel_dev_mps": float(np.linalg.norm(resid[3:])),
             "pos_dev_raw_m": float(np.linalg.norm(dev[:3])),
+            "pos_thr_m": position_threshold_m(self.nav_noise_m, self.p_test, factor),
+            "vel_thr_mps": velocity_threshold_mps(
+                self.nav_noise_m, self.world.n_rad_s, self.p_test, factor
+            ),
+            "sensor_log_thr": sensor_log_threshold(self.sigma_calibration, ticks, self.p_test),
+            "pointing_thr_rad": pointing_threshold_rad(self.attitude_noise_rad, ticks, self.p_test),
         }
         d_gain = b.gain_sum - (a.gain_sum if a else 0.0)
         d_inv = b.inv_range_sq_sum - (a.inv_range_sq_sum if a else 0.0)
@@ -302,12 +342,14 @@ class FdirDetector:
         g_pred = self.shadow.predicted_gain(agent, tick_a, tick_b)
         if d_gain > 0 and g_pred > 0 and dh_pred > 0:
             feats["psi_ratio"] = (dh / d_gain) / (dh_pred / g_pred)
+            feats["psi_valid"] = 1.0
         else:
-            feats["psi_ratio"] = 1.0
+            feats["psi_ratio"], feats["psi_valid"] = 1.0, 0.0
         return feats
 
-    def _trend(self, agent: int, tick: int) -> np.ndarray:
-        """(6,) the healthy trend of the state deviation from the PRO, extrapolated to ``tick``.
+    def _trend(self, agent: int, tick: int) -> tuple[np.ndarray, float]:
+        """(6,) the healthy trend of the state deviation from the PRO, extrapolated to ``tick``,
+        and the variance factor of the residual (``thresholds.trend_variance_factor``).
 
         J2 (and any unmodelled perturbation) makes a healthy agent drift slowly and smoothly off
         its HCW PRO -- metres per orbit, growing about linearly. A straight-line fit over the last
@@ -318,22 +360,31 @@ class FdirDetector:
         hist = [(t, d) for t, d, clean in self.state[agent].trend_history() if clean]
         hist = hist[-TREND_WINDOWS:]
         if len(hist) < 3:
-            return np.zeros(6)
+            return np.zeros(6), 1.0
         t = np.array([h[0] for h in hist], dtype=float)
         d = np.array([h[1] for h in hist])
         slope, intercept = np.polyfit(t, d, 1)
-        return intercept + slope * tick
+        return intercept + slope * tick, trend_variance_factor(t, float(tick))
 
     def _evaluate(
         self, agent: int, a: Report | None, b: Report, tick_a: int, tick_b: int
     ) -> Window:
         dh = b.h_i - (a.h_i if a else 0.0)
         dh_pred = self.shadow.predicted(agent, tick_a, tick_b)
-        metric = fault_metric(dh, dh_pred, self.guard)
+        recent = self.state[agent].dh_pred_recent
+        unexpected = UNEXPECTED_FRACTION * float(np.median(recent)) if recent else math.inf
+        metric = fault_metric(dh, dh_pred, self.guard, unexpected)
+        if abs(dh_pred) > self.guard:
+            recent.append(dh_pred)
+            del recent[:-TREND_WINDOWS]
         nominal, samples = self.shadow.sampled(agent, tick_a, tick_b)
-        tau = adaptive_threshold(nominal, samples, self.rule)
+        if self.rule == "calibrated":
+            tau = self.h_pool.threshold(self.p_test)
+        else:
+            tau = adaptive_threshold(nominal, samples, self.rule)
         perf = performance_class(dh, dh_pred) if metric is not None else "no_information"
         feats = self._features(agent, a, b, tick_a, tick_b)
+        feats["psi_thr"] = math.exp(self.psi_pool.threshold(self.p_test))
         feats["anchored"] = float(self.shadow.is_anchored(agent, tick_a, tick_b))
         feats["dH"], feats["dH_pred"] = dh, dh_pred
         feats["tau_paper"] = adaptive_threshold(nominal, samples, "paper")
@@ -352,15 +403,15 @@ class FdirDetector:
     ) -> tuple[str, ...]:
         """Fault types whose signature this window shows (most specific first)."""
         out = []
-        if abs(math.log(max(f["sensor_ratio"], 1e-12))) > SENSOR_LOG_TOL:
+        if abs(math.log(max(f["sensor_ratio"], 1e-12))) > f["sensor_log_thr"]:
             out.append("inspection_sensor")
-        if f["vel_dev_mps"] > VEL_DEV_MPS:
+        if f["vel_dev_mps"] > f["vel_thr_mps"]:
             out.append("orbit_actuator")
-        elif f["pos_dev_m"] > POS_DEV_M:
+        elif f["pos_dev_m"] > f["pos_thr_m"]:
             out.append("nav_sensor")
-        if f["pointing_err_rad"] > POINTING_ERR_RAD:
+        if f["pointing_err_rad"] > f["pointing_thr_rad"]:
             out.append("pointing_actuator")
-        if not out and f["anchored"] and f["psi_ratio"] > PSI_RATIO_HIGH:
+        if not out and f["anchored"] and f["psi_ratio"] > f["psi_thr"]:
             out.append("spurious_report")
         return tuple(out)
 
@@ -388,7 +439,9 @@ class FdirDetector:
             and w.performance == "improved"
             and st.exceed_run >= self.persistence
         ):
-            confirmed = ["spurious_report"] if w.features["psi_ratio"] > PSI_RATIO_HIGH else []
+            confirmed = (
+                ["spurious_report"] if w.features["psi_ratio"] > w.features["psi_thr"] else []
+            )
         events: list[dict] = []
         if w.features["anchored"]:  # unanchored windows neither clear nor confirm
             quiet = not w.candidates and not exceeded
@@ -435,7 +488,7 @@ class FdirDetector:
             st.alarm is not None
             and st.alarm["type"] != "transmitter_loss"
             and st.clean_run >= CLEAR_RUNS * self.persistence
-            and w.features.get("pos_dev_m", 0.0) < POS_DEV_M
+            and w.features.get("pos_dev_m", 0.0) < w.features.get("pos_thr_m", math.inf)
         ):
             st.alarm["cleared_t_s"] = now_ns / 1e9
             events.append({**base, "kind": "alarm_cleared", "type": st.alarm["type"]})

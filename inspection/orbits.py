@@ -306,19 +306,21 @@ def default_pros(
 ) -> tuple[Pro, ...]:
     """A deterministic spread of ``count`` drift-free PROs for scenarios that give none.
 
-    Rule, for agent ``i = 0 .. count-1``:
+    Rule, for agent ``i = 0 .. count-1``, with ``P = min(count, 3)`` planes and ``k = i mod P``:
 
     - ``alpha_i = 2 pi i / count`` (phases spread evenly over the orbit),
-    - ``beta_i = alpha_i + pi/2`` (cross-track motion in quadrature: ``z`` peaks when ``x = 0``,
-      so every PRO is a tilted ellipse around the target that never crosses the target's
-      along-track axis),
+    - ``beta_i = alpha_i + pi/2 + 2 pi k / P`` (the cross-track phase offset picks the plane),
     - ``rho_x_i = rho_z_i`` spaced linearly from ``rho_min_m`` to ``rho_max_m``
       (the midpoint for ``count == 1``),
     - ``rho_y_i = 0`` (centred on the target).
 
-    With ``rho_z = rho_x`` and ``beta = alpha + pi/2`` all these ellipses are concentric and
-    similar in one plane, so two PROs never intersect; the range to the target stays in
-    ``[rho, sqrt(5) rho]``.
+    With ``delta = beta - alpha`` the PRO lies in the plane ``z = (rho_z/rho_x) cos(delta) x +
+    (rho_z / (2 rho_x)) sin(delta) y``: offsets ``pi/2, 7pi/6, 11pi/6`` give three planes whose
+    normals are spread 120 deg apart around the cross-track axis, so the swarm sees the target
+    from above, below and both sides of the orbital plane (the former rule put every agent in
+    one plane and left a band of the target unseen). The range to the target stays in
+    ``[rho, sqrt(5 + 1) rho]``; agents stay >= 18 m apart for up to 12 agents on 30-60 m
+    (tests/test_orbits.py).
 
     Args:
         count: number of agents, >= 0.
@@ -331,14 +333,14 @@ def default_pros(
     if hi < lo:
         raise ValueError(f"rho_max_m ({hi}) must be >= rho_min_m ({lo})")
     count = int(count)
+    planes = max(min(count, 3), 1)
     pros = []
     for i in range(count):
         rho = 0.5 * (lo + hi) if count == 1 else lo + (hi - lo) * i / (count - 1)
         alpha = 2.0 * math.pi * i / count
+        offset = math.pi / 2 + 2.0 * math.pi * (i % planes) / planes
         pros.append(
-            Pro(
-                rho_x_m=rho, rho_y_m=0.0, rho_z_m=rho, alpha_rad=alpha, beta_rad=alpha + math.pi / 2
-            )
+            Pro(rho_x_m=rho, rho_y_m=0.0, rho_z_m=rho, alpha_rad=alpha, beta_rad=alpha + offset)
         )
     return tuple(pros)
 

@@ -9,8 +9,10 @@ the agents' tick k-1, which needed its receive bundles). Then:
    impulses; attitude follows the last command under the slew-rate limit, plus the
    pointing-actuator error when that fault acts;
 2. sensors: the camera measurement from the true pose (ray-cast visibility, ``sigma = k mult d^2``
-   with the inspection-sensor multiplier), the navigation solution (truth + white noise of
-   ``nav_noise_m`` + the nav-sensor bias);
+   with the inspection-sensor multiplier; the *reported* sigma carries the camera's calibration
+   error, ``sensor.sigma_calibration_noise``), the navigation solution (truth + white noise of
+   ``nav_noise_m`` + the nav-sensor bias), the measured attitude (truth + white knowledge noise of
+   ``sensor.attitude_noise_deg``);
 3. publishes ``SensorFrame(k)`` to each live agent and ``Truth(k)`` (positions of the live agents:
    also the clock of the comms proxy).
 
@@ -29,7 +31,7 @@ from swarm_fdir.inspection.orbits import circular_chief_state_eci, pro_state_lvl
 from swarm_fdir.inspection.pointing import slew_towards
 from swarm_fdir.inspection.world import SEED_SIM, World, component_seed
 from swarm_fdir.sim.dynamics import TruthPropagator
-from swarm_fdir.sim.faults import FaultPlan
+from swarm_fdir.sim.faults import FaultPlan, SensorKnowledge
 
 
 class SimCore:
@@ -48,6 +50,13 @@ class SimCore:
         sim_seed = component_seed(scenario.seed, SEED_SIM)
         nav_seed, fault_seed = sim_seed.spawn(2)
         self.nav_rngs = [np.random.default_rng(s) for s in nav_seed.spawn(self.n_agents)]
+        (knowledge_seed,) = sim_seed.spawn(1)  # a third child: the first two streams unchanged
+        self.knowledge = SensorKnowledge(
+            knowledge_seed,
+            self.n_agents,
+            attitude_noise_rad=scenario.sensor.attitude_noise_rad,
+            sigma_calibration_noise=scenario.sensor.sigma_calibration_noise,
+        )
         self.faults = FaultPlan(scenario.faults, fault_seed, self.dt_s)
         chief = circular_chief_state_eci(scenario.orbit.altitude_m, scenario.orbit.inclination_rad)
         rel0 = np.array([pro_state_lvlh(p, world.n_rad_s, 0.0) for p in world.pros])
@@ -250,9 +259,9 @@ class SimCore:
             dt_s=self.dt_s,
             nav_pos_lvlh_m=vec3(nav_pos),
             nav_vel_lvlh_mps=vec3(nav_vel),
-            boresight_lvlh=vec3(actual[agent]),
+            boresight_lvlh=vec3(self.knowledge.measured_boresight(agent, actual[agent])),
             poi_idx=idx.astype(np.int64),
-            sigma=sigma,
+            sigma=sigma * self.knowledge.sigma_factor(agent),
             range_m=rng_m,
             report_gain=self.faults.report_gain(agent, t_s),
             tx_enabled=self.faults.tx_enabled(agent, t_s),

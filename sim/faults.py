@@ -135,3 +135,49 @@ class FaultPlan:
             if any(f.agent == agent and f.start_s <= t_s for f in self.faults)
             else "nominal"
         )
+
+
+class SensorKnowledge:
+    """Healthy sensor imperfections (truth side): attitude knowledge and camera calibration.
+
+    * attitude knowledge: the measured boresight is the true one tilted by a white 2-axis error
+      of ``attitude_noise_rad`` 1-sigma per axis (star-tracker class knowledge);
+    * camera calibration: the variance the camera reports is the achieved one times
+      ``exp(b_i + e_t)``, ``b_i ~ N(0, s^2)`` drawn once per agent (calibration bias) and
+      ``e_t ~ N(0, s^2)`` per image, ``s = sigma_calibration_noise``. The information really
+      gained (the truth's ``H``) uses the achieved variance; the agent books the reported one.
+
+    Args:
+        seed: the sim's knowledge ``SeedSequence`` (one child per agent).
+        n_agents: number of agents.
+        attitude_noise_rad: 1-sigma per-axis attitude-knowledge error [rad].
+        sigma_calibration_noise: 1-sigma log-scale calibration error [-].
+    """
+
+    def __init__(
+        self,
+        seed: np.random.SeedSequence,
+        n_agents: int,
+        *,
+        attitude_noise_rad: float,
+        sigma_calibration_noise: float,
+    ) -> None:
+        self.attitude_noise_rad = attitude_noise_rad
+        self.log_sigma = sigma_calibration_noise
+        self.rngs = [np.random.default_rng(c) for c in seed.spawn(n_agents)]
+        self.bias = np.array([r.normal(scale=sigma_calibration_noise) for r in self.rngs])
+
+    def measured_boresight(self, agent: int, boresight: np.ndarray) -> np.ndarray:
+        """(3,) the measured boresight: ``boresight`` with the knowledge error (unit vector)."""
+        if self.attitude_noise_rad <= 0.0:
+            return boresight
+        perp = self.rngs[agent].normal(scale=self.attitude_noise_rad, size=3)
+        perp -= np.dot(perp, boresight) * boresight
+        out = boresight + perp  # small-angle tilt
+        return out / np.linalg.norm(out)
+
+    def sigma_factor(self, agent: int) -> float:
+        """Reported / achieved camera variance of this image, ``exp(b_i + e_t)``."""
+        if self.log_sigma <= 0.0:
+            return 1.0
+        return float(np.exp(self.bias[agent] + self.rngs[agent].normal(scale=self.log_sigma)))

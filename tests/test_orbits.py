@@ -204,7 +204,8 @@ def test_default_pros_rule() -> None:
     five = default_pros(5)
     assert five == default_pros(5)  # deterministic
     np.testing.assert_allclose([p.alpha_rad for p in five], 2 * np.pi * np.arange(5) / 5)
-    np.testing.assert_allclose([p.beta_rad - p.alpha_rad for p in five], np.pi / 2)
+    offsets = np.pi / 2 + 2 * np.pi * np.array([0, 1, 2, 0, 1]) / 3
+    np.testing.assert_allclose([p.beta_rad - p.alpha_rad for p in five], offsets)
     np.testing.assert_allclose([p.rho_x_m for p in five], [30.0, 37.5, 45.0, 52.5, 60.0])
     assert all(p.rho_y_m == 0.0 and p.rho_z_m == p.rho_x_m for p in five)
     # never closer to the target than rho_min, and pairwise separated over a whole orbit
@@ -214,6 +215,15 @@ def test_default_pros_rule() -> None:
     for i in range(5):
         for j in range(i):
             assert np.linalg.norm(pos[i] - pos[j], axis=-1).min() > 5.0
+    # several planes: the PRO planes' normals are not all parallel
+    normals = [np.cross(pos[i][0], pos[i][180]) for i in range(3)]
+    normals = [n / np.linalg.norm(n) for n in normals]
+    assert abs(np.dot(normals[0], normals[1])) < 0.9 and abs(np.dot(normals[1], normals[2])) < 0.9
+    for count in range(2, 13):  # never closer than 18 m for up to 12 agents
+        many = default_pros(count)
+        p = np.stack([pro_state_lvlh(q, N_500KM, ts)[:, :3] for q in many])
+        d = min(np.linalg.norm(p[i] - p[j], axis=-1).min() for i in range(count) for j in range(i))
+        assert d > 18.0
 
 
 @pytest.mark.parametrize("bad", [-1, 2.5, True, "3"])

@@ -76,7 +76,11 @@ def build_summary(
         agents.append(
             {
                 "id": i,
-                "status": "lost" if lost else ("faulty" if alarms else "nominal"),
+                # an alarm that cleared sets the status back; "ever_flagged" keeps the history
+                "status": "lost"
+                if lost
+                else ("faulty" if any("cleared_t_s" not in a for a in alarms) else "nominal"),
+                "ever_flagged": bool(alarms),
                 "truth": sim.get("status", {}).get(str(i)),
                 "reports_sent": part.get("reports_sent", 0),
                 "reports_received": g.get("reports_received", 0),

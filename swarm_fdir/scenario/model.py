@@ -65,7 +65,7 @@ FaultType = Literal[
     "spurious_report",
     "transmitter_loss",
 ]
-ThresholdRule = Literal["robust", "paper"]
+ThresholdRule = Literal["calibrated", "robust", "paper"]
 
 DYNAMICS: Final[tuple[str, ...]] = get_args(Dynamics)
 """Allowed ``orbit.dynamics`` (truth propagation only; agents and ground predict with HCW)."""
@@ -189,6 +189,11 @@ class SensorConfig:
         variance_coeff: ``k`` in ``sigma = k d^2`` per second of observation [1/(m^2 s)].
         nav_noise_m: 1-sigma noise of each agent's own position solution (per axis) [m].
         slew_rate_rad_s: attitude slew-rate limit [rad/s].
+        attitude_noise_rad: 1-sigma attitude-knowledge noise of the measured boresight, per axis
+            perpendicular to it, white per tick [rad] (star-tracker class knowledge).
+        sigma_calibration_noise: 1-sigma relative (log-scale) error of the variance the camera
+            reports for its own measurements: a per-agent calibration bias plus the same size of
+            white per-image noise [-].
     """
 
     fov_half_angle_rad: float
@@ -197,6 +202,8 @@ class SensorConfig:
     variance_coeff: float
     nav_noise_m: float
     slew_rate_rad_s: float
+    attitude_noise_rad: float = 0.0
+    sigma_calibration_noise: float = 0.0
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -262,8 +269,12 @@ class FdirConfig:
         epsilon_rad: half-angle of the pointing neighbourhood sampled for the threshold [rad].
         threshold_samples: pointing samples drawn in that neighbourhood per window.
         persistence: consecutive windows over threshold before an alarm.
-        threshold_rule: ``"paper"`` (the paper's minimal non-zero sampled deviation, as is) or
-            ``"robust"`` (default: the project's improved rule, see docs/scenario.md).
+        threshold_rule: ``"calibrated"`` (default: every threshold from the scenario's noise
+            for ``false_alarm_probability``, docs/fdir.md), ``"paper"`` (the paper's minimal
+            non-zero sampled deviation, as is) or ``"robust"`` (the former rule: median of the
+            sampled deviations with a 0.5 floor).
+        false_alarm_probability: per-window probability that a healthy agent's window exceeds
+            some test's threshold (shared among the tests), ``(0, 0.5)``.
         global_threshold: the paper's ``Delta H_threshold`` for the global check
             ``integral(H - H_nom) dt >= Delta H_threshold * t`` [units of H].
         report_interval_ticks: ``report_interval_s / time.dt_s`` (derived).
@@ -279,6 +290,7 @@ class FdirConfig:
     global_threshold: float
     report_interval_ticks: int
     consensus_interval_ticks: int
+    false_alarm_probability: float = 1e-3
 
 
 @dataclass(frozen=True, kw_only=True)

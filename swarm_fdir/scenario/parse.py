@@ -223,6 +223,8 @@ _SENSOR_KEYS: Final = (
     "variance_coeff",
     "nav_noise_m",
     "slew_rate_deg_s",
+    "attitude_noise_deg",
+    "sigma_calibration_noise",
 )
 _TIME_KEYS: Final = ("dt_s", "duration_s", "duration_orbits")
 _COMMS_KEYS: Final = (
@@ -241,10 +243,22 @@ _FDIR_KEYS: Final = (
     "persistence",
     "threshold_rule",
     "global_threshold",
+    "false_alarm_probability",
 )
 _AGENTS_KEYS: Final = ("count", "pro")
 _PRO_KEYS: Final = ("rho_x_m", "rho_y_m", "rho_z_m", "alpha_deg", "beta_deg")
 _FAULT_KEYS: Final = ("agent", "type", "start_s", "duration_s", "magnitude")
+
+ATTITUDE_NOISE_DEFAULT_DEG: Final[float] = 0.01
+"""Default ``sensor.attitude_noise_deg``: 36 arcsec 1-sigma per axis, a small-satellite star
+tracker's cross-boresight knowledge after attitude estimation (typically 5-40 arcsec)."""
+
+SIGMA_CALIBRATION_DEFAULT: Final[float] = 0.05
+"""Default ``sensor.sigma_calibration_noise``: 5 % 1-sigma error of the camera's own variance
+estimate (radiometric/flat-field calibration of a visible-band camera: 2-5 %)."""
+
+FALSE_ALARM_DEFAULT: Final[float] = 1e-3
+"""Default ``fdir.false_alarm_probability`` per healthy agent and report window."""
 
 GLOBAL_THRESHOLD_DEFAULT_FRACTION: Final[float] = 0.01
 """Default ``fdir.global_threshold`` as a fraction of the initial cost ``H(0) = n_pois * w``."""
@@ -312,6 +326,12 @@ def _parse_sensor(t: _Table) -> SensorConfig:
         nav_noise_m=t.number("nav_noise_m", default=0.2, lo=0.0),
         slew_rate_rad_s=math.radians(
             t.number("slew_rate_deg_s", default=3.0, lo=0.0, hi=360.0, lo_open=True)
+        ),
+        attitude_noise_rad=math.radians(
+            t.number("attitude_noise_deg", default=ATTITUDE_NOISE_DEFAULT_DEG, lo=0.0, hi=10.0)
+        ),
+        sigma_calibration_noise=t.number(
+            "sigma_calibration_noise", default=SIGMA_CALIBRATION_DEFAULT, lo=0.0, hi=1.0
         ),
     )
 
@@ -383,12 +403,20 @@ def _parse_fdir(t: _Table, time: TimeConfig, target: TargetConfig) -> FdirConfig
         ),
         threshold_samples=t.integer("threshold_samples", default=10, lo=1, hi=100_000),
         persistence=t.integer("persistence", default=2, lo=1, hi=1_000_000),
-        threshold_rule=t.choice("threshold_rule", THRESHOLD_RULES, default="robust"),  # type: ignore[arg-type]
+        threshold_rule=t.choice("threshold_rule", THRESHOLD_RULES, default="calibrated"),  # type: ignore[arg-type]
         global_threshold=t.number(
             "global_threshold", default=GLOBAL_THRESHOLD_DEFAULT_FRACTION * h0, lo=0.0
         ),
         report_interval_ticks=report_ticks,
         consensus_interval_ticks=consensus_ticks,
+        false_alarm_probability=t.number(
+            "false_alarm_probability",
+            default=FALSE_ALARM_DEFAULT,
+            lo=0.0,
+            hi=0.5,
+            lo_open=True,
+            hi_open=True,
+        ),
     )
 
 

@@ -1,0 +1,149 @@
+"""Thresholds for a stated false-alarm probability, from the scenario's own noise (docs/fdir.md).
+
+Every test the detector runs on a report window compares a statistic with a threshold chosen so
+that a *healthy* agent exceeds it with probability ``p_test`` per window, where
+``p_test = fdir.false_alarm_probability / N_TESTS`` (Bonferroni over the window's tests; the
+``persistence`` rule then needs that many consecutive exceedances, a further margin the budget
+does not count on, because consecutive windows are correlated).
+
+* Analytic, where the healthy spread follows from scenario parameters:
+
+  - navigation position residual (reported state minus the PRO minus its fitted linear trend):
+    white ``nav_noise_m`` per axis, inflated by the trend's extrapolation variance,
+    ``|r| <= sigma sqrt(f) chi_3(p) + m`` (``chi_3(p)``: the ``1 - p`` quantile of a chi
+    distribution with 3 degrees of freedom; ``f = 1 + 1/n + (t - tbar)^2 / S_tt``);
+  - navigation velocity residual: the same with ``sigma_v = nav_noise_m n`` (the sim's model);
+  - camera sensor ratio: ``|log ratio| <= z(p/2) s sqrt(1 + 1/T)`` for a calibration error of
+    ``s`` (log scale) shared by the agent's images plus ``s`` white per image over ``T`` images;
+  - pointing residual (mean tracking error over ``T`` ticks of a white knowledge error
+    ``sigma_a`` per axis; the per-tick error is at most Rayleigh(sqrt(2) sigma_a)):
+    ``mean <= sqrt(pi) sigma_a + z(p) sqrt(2 (2 - pi/2)) sigma_a / sqrt(T / 2)`` (``T/2``
+    independent ticks: consecutive errors share one knowledge sample).
+
+* Calibrated, where the healthy spread depends on geometry, map divergence after lost shares and
+  model mismatch (the metric ``H_m`` and ``log`` of the psi ratio): the ground keeps a pool of
+  the swarm's healthy-looking windows and estimates the ``1 - p`` quantile from the pool's tail
+  (:class:`TailPool`).
+
+Pure: numpy, scipy and the standard library.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from statistics import NormalDist
+
+import numpy as np
+from scipy.stats import chi
+
+N_TESTS = 6
+"""Tests sharing the per-window false-alarm budget: H_m, position, velocity, sensor, pointing, psi."""
+
+POOL_SIZE = 400
+"""Healthy windows kept in a calibration pool (the most recent; the spread drifts over a run)."""
+
+MIN_POOL = 50
+"""Healthy windows a pool needs before its threshold is armed (``inf`` before)."""
+
+TAIL_FRACTION = 0.2
+"""``zeta``: the share of the pool above the tail threshold ``u`` of :class:`TailPool`."""
+
+MODEL_POS_M = 0.5
+"""Position margin for HCW-vs-truth curvature a linear trend cannot follow within its window [m]."""
+
+MODEL_VEL_MPS = 5e-4
+"""Velocity margin for the same curvature (``n`` times ``MODEL_POS_M``, rounded up) [m/s]."""
+
+MIN_POINTING_RAD = 1e-6
+"""Floor of the pointing threshold (rounding of unit vectors), [rad]."""
+
+
+def per_test_probability(false_alarm_probability: float, n_tests: int = N_TESTS) -> float:
+    """Per-test exceedance probability of a healthy window: ``p / n_tests`` (Bonferroni)."""
+    return false_alarm_probability / n_tests
+
+
+def z_upper(p: float) -> float:
+    """``z`` with ``P(N(0,1) > z) = p``."""
+    return NormalDist().inv_cdf(1.0 - p)
+
+
+def chi3_upper(p: float) -> float:
+    """``c`` with ``P(|N(0, I_3)| > c) = p`` (the chi distribution, 3 degrees of freedom)."""
+    return float(chi.isf(p, 3))
+
+
+def trend_variance_factor(t_fit: np.ndarray, t_eval: float) -> float:
+    """Variance of ``x(t_eval) - fit(t_eval)`` over the noise variance, for a least-squares line.
+
+    ``f = 1 + 1/n + (t - tbar)^2 / sum (t_j - tbar)^2`` (new white sample minus the fitted
+    line's prediction); ``1`` without a fit (fewer than 3 points: no trend is removed).
+    """
+    n = t_fit.size
+    if n < 3:
+        return 1.0
+    tbar = float(t_fit.mean())
+    stt = float(np.sum((t_fit - tbar) ** 2))
+    return 1.0 + 1.0 / n + ((t_eval - tbar) ** 2 / stt if stt > 0 else 0.0)
+
+
+def position_threshold_m(nav_noise_m: float, p: float, factor: float) -> float:
+    """Navigation position residual limit: ``sigma sqrt(f) chi_3(p) + MODEL_POS_M`` [m]."""
+    return nav_noise_m * math.sqrt(factor) * chi3_upper(p) + MODEL_POS_M
+
+
+def velocity_threshold_mps(nav_noise_m: float, n_rad_s: float, p: float, factor: float) -> float:
+    """Navigation velocity residual limit: ``sigma n sqrt(f) chi_3(p) + MODEL_VEL_MPS`` [m/s]."""
+    return nav_noise_m * n_rad_s * math.sqrt(factor) * chi3_upper(p) + MODEL_VEL_MPS
+
+
+def sensor_log_threshold(sigma_calibration: float, n_images: int, p: float) -> float:
+    """Limit on ``|log sensor_ratio|``: ``z(p/2) s sqrt(1 + 1/T)`` (two-sided)."""
+    t = max(n_images, 1)
+    return z_upper(p / 2.0) * sigma_calibration * math.sqrt(1.0 + 1.0 / t)
+
+
+def pointing_threshold_rad(attitude_noise_rad: float, n_ticks: int, p: float) -> float:
+    """Limit on the window's mean tracking error [rad] (white knowledge noise, see module doc)."""
+    t_eff = max(n_ticks / 2.0, 1.0)
+    s = attitude_noise_rad
+    mean = math.sqrt(math.pi) * s
+    spread = math.sqrt(2.0 * (2.0 - math.pi / 2.0)) * s / math.sqrt(t_eff)
+    return max(mean + z_upper(p) * spread, MIN_POINTING_RAD)
+
+
+class TailPool:
+    """A pool of healthy values ``x >= 0`` and a peaks-over-threshold estimate of a tail quantile.
+
+    The healthy spread of the calibrated statistics is heavy-tailed (the agent and its shadow
+    occasionally point at different POIs), so neither a normal nor a log-normal fit of the bulk
+    predicts the tail. The ``1 - p`` quantile is estimated from the pool's tail (Pickands-Balkema-
+    de Haan with shape 0): above ``u = q_{1 - zeta}`` the excesses are taken as exponential with
+    the mean excess ``beta``, so ``x_p = u + beta ln(zeta / p)``; never below the largest healthy
+    value seen (a healthy window the ground has seen must not alarm). ``inf`` until ``min_count``
+    values are in.
+    """
+
+    def __init__(self, size: int = POOL_SIZE, min_count: int = MIN_POOL) -> None:
+        self.values: deque[float] = deque(maxlen=size)
+        self.min_count = min_count
+
+    def add(self, x: float) -> None:
+        """Add a healthy value (negative or non-finite values are ignored)."""
+        if x >= 0 and math.isfinite(x):
+            self.values.append(x)
+
+    def __len__(self) -> int:
+        """Number of values held."""
+        return len(self.values)
+
+    def threshold(self, p: float) -> float:
+        """``max(u + beta ln(zeta / p), max x)``, ``inf`` while the pool is below its minimum."""
+        if len(self.values) < self.min_count:
+            return math.inf
+        x = np.fromiter(self.values, dtype=float)
+        u = float(np.quantile(x, 1.0 - TAIL_FRACTION))
+        excess = x[x > u] - u
+        beta = float(excess.mean()) if excess.size else 0.0
+        return max(u + beta * math.log(TAIL_FRACTION / p), float(x.max()))

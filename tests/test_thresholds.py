@@ -1,0 +1,82 @@
+"""The thresholds of the calibrated rule: each one exceeded by healthy noise with about the stated
+probability (checked by Monte Carlo on the model's own noise), and by a fault."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from swarm_fdir.ground.thresholds import (
+    TailPool,
+    chi3_upper,
+    per_test_probability,
+    pointing_threshold_rad,
+    position_threshold_m,
+    sensor_log_threshold,
+    trend_variance_factor,
+    z_upper,
+)
+
+
+def test_quantiles() -> None:
+    assert z_upper(0.5) == pytest.approx(0.0, abs=1e-12)
+    assert z_upper(1e-3) == pytest.approx(3.0902, rel=1e-4)
+    rng = np.random.default_rng(1)
+    norms = np.linalg.norm(rng.normal(size=(200_000, 3)), axis=1)
+    assert np.mean(norms > chi3_upper(0.01)) == pytest.approx(0.01, rel=0.1)
+    assert per_test_probability(6e-3) == pytest.approx(1e-3)
+
+
+def test_trend_factor_is_the_extrapolation_variance() -> None:
+    rng = np.random.default_rng(2)
+    t = np.arange(10.0)
+    resid = []
+    for _ in range(4000):
+        x = rng.normal(size=11)
+        slope, icpt = np.polyfit(t, x[:10], 1)
+        resid.append(x[10] - (icpt + slope * 10.0))
+    assert np.var(resid) == pytest.approx(trend_variance_factor(t, 10.0), rel=0.08)
+    assert trend_variance_factor(np.arange(2.0), 5.0) == 1.0
+
+
+def test_position_threshold_false_alarm_rate_on_white_noise() -> None:
+    rng = np.random.default_rng(3)
+    sigma, p = 0.5, 0.01
+    thr = position_threshold_m(sigma, p, 1.0) - 0.5  # without the model margin
+    rate = np.mean(np.linalg.norm(rng.normal(scale=sigma, size=(100_000, 3)), axis=1) > thr)
+    assert rate == pytest.approx(p, rel=0.15)
+    assert position_threshold_m(0.2, 1e-4, 1.4) < 5.0  # a 5 m bias (half nominal) is seen
+
+
+def test_sensor_and_pointing_thresholds_cover_healthy_noise_and_not_faults() -> None:
+    rng = np.random.default_rng(4)
+    s, t, p = 0.05, 60, 1e-3
+    thr = sensor_log_threshold(s, t, p)
+    ratios = rng.normal(scale=s, size=20_000) + rng.normal(scale=s / math.sqrt(t), size=20_000)
+    assert np.mean(np.abs(ratios) > thr) < 3 * p
+    assert math.log(2.0) > thr  # a doubled camera variance (half nominal) is seen
+    sa = math.radians(0.01)
+    thr_p = pointing_threshold_rad(sa, t, p)
+    e = rng.normal(scale=sa, size=(5000, t + 1, 2))
+    mean_err = np.linalg.norm(np.diff(e, axis=1), axis=2).mean(axis=1)  # the slew-limited case
+    assert np.mean(mean_err > thr_p) < 3 * p
+    assert thr_p < math.radians(1.0)
+
+
+def test_tail_pool_arms_and_bounds_the_healthy_values() -> None:
+    pool = TailPool(min_count=50)
+    rng = np.random.default_rng(5)
+    x = rng.exponential(size=400)
+    for v in x[:49]:
+        pool.add(float(v))
+    assert pool.threshold(1e-3) == math.inf  # not armed yet
+    for v in x[49:]:
+        pool.add(float(v))
+    thr = pool.threshold(1e-3)
+    assert thr >= x.max()
+    assert thr == pytest.approx(-math.log(1e-3), rel=0.25)  # the exponential's own quantile
+    pool.add(math.inf)
+    pool.add(-1.0)
+    assert len(pool) == 400
