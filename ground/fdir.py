@@ -168,6 +168,7 @@ class AgentFdirState:
     misses: int = 0
     clean_run: int = 0
     dh_pred_recent: list[float] = field(default_factory=list)
+    pending: list[Window] = field(default_factory=list)
 
     def trend_history(self) -> list[tuple[int, np.ndarray, bool]]:
         """Past windows' (tick, state deviation, flagged by no test)."""
@@ -254,19 +255,29 @@ class FdirDetector:
         return events
 
     def _calibrate(self, agent: int, w: Window) -> None:
-        """Add a healthy-looking window to the swarm's calibration pools (``thresholds.TailPool``).
+        """Admit healthy-looking windows to the swarm's calibration pools (``thresholds.TailPool``).
 
-        Healthy-looking: anchored, informative, no feature test and no ``H`` test exceeded, and
-        the agent under no alarm. The window's own threshold was computed before (no self-use).
+        Healthy-looking: anchored, informative (finite metric), no feature test flagged, and the
+        agent under no alarm. A window waits ``persistence`` further windows of its agent before
+        it is admitted, and the wait is dropped when an alarm is raised meanwhile: the windows
+        that led to an alarm never calibrate, while a healthy window above the threshold (the
+        tail the pool must learn) does -- excluding every exceedance would truncate the tail and
+        pull the threshold down onto the healthy spread. A window's own threshold is computed
+        before it can be admitted.
         """
-        if self.state[agent].alarm is not None or w.candidates or not w.features["anchored"]:
+        st = self.state[agent]
+        if st.alarm is not None:
+            st.pending.clear()
             return
-        if w.metric is None or not math.isfinite(w.metric) or w.metric > w.threshold:
-            return
-        self.h_pool.add(w.metric)
-        log_psi = abs(math.log(max(w.features["psi_ratio"], 1e-300)))
-        if w.features.get("psi_valid", 0.0) and log_psi > 1e-9:  # exactly 1 by construction: skip
-            self.psi_pool.add(log_psi)
+        informative = w.metric is not None and math.isfinite(w.metric)
+        if informative and not w.candidates and w.features["anchored"]:
+            st.pending.append(w)
+        while len(st.pending) > self.persistence:
+            old = st.pending.pop(0)
+            self.h_pool.add(old.metric if old.metric is not None else -1.0)
+            log_psi = abs(math.log(max(old.features["psi_ratio"], 1e-300)))
+            if old.features.get("psi_valid", 0.0) and log_psi > 1e-9:  # exactly 1: no spread
+                self.psi_pool.add(log_psi)
 
     def on_tick(self, tick: int, t_ns: int, ground) -> list[dict]:
         """Advance the shadows; anchor on shares received; run the silence monitor."""

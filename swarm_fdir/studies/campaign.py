@@ -61,7 +61,9 @@ CAMPAIGN_KEYS: tuple[str, ...] = (
     "threshold_scales",
     "set",
     "axes",
+    "suite",
 )
+SUITE_KEYS: tuple[str, ...] = ("first_seed", "count", "faults", "duration_orbits", "max_cost")
 MODES: tuple[str, ...] = ("in-process", "processes")
 SEED_MAX = 2**63 - 1
 
@@ -320,6 +322,8 @@ def load_campaign(path: str | os.PathLike[str], *, seeds: int | None = None) -> 
             raise CampaignError(
                 f"{p}: {k}: unknown key; allowed: {', '.join(CAMPAIGN_KEYS)}", key=str(k)
             )
+    if "suite" in data:
+        return _suite_campaign(p, data)
     base, base_data = _read_base(p, data)
     seed = _int_key(p, "seed", data.get("seed"), 0, SEED_MAX, "0..2**63-1")
     n_seeds = _int_key(
@@ -398,6 +402,106 @@ def load_campaign(path: str | os.PathLike[str], *, seeds: int | None = None) -> 
         threshold_scales=tuple(float(s) for s in scales),
         fixed=fixed,
         axes=axes,
+        runs=tuple(runs),
+    )
+
+
+def _suite_campaign(p: Path, data: Mapping[str, Any]) -> Campaign:
+    """A campaign over the generalization suite (``[suite]``, :mod:`swarm_fdir.studies.suite`).
+
+    ``first_seed``, ``count`` (cases), ``faults`` (``"each"``: fault-free plus every type per
+    case; ``"drawn"``: the case's own draw; or a list of types), ``duration_orbits`` (2) and
+    ``max_cost`` (skip cases above this agent-POI-tick count; the next seeds fill in). The
+    procedural meshes are written under the system's temporary directory (named by content).
+    """
+    import tempfile
+
+    from swarm_fdir.studies import suite
+
+    raw = data["suite"]
+    if not isinstance(raw, Mapping):
+        raise CampaignError(f"{p}: suite: must be a table [suite]", key="suite")
+    for k in raw:
+        if k not in SUITE_KEYS:
+            raise CampaignError(
+                f"{p}: suite.{k}: unknown key; allowed: {', '.join(SUITE_KEYS)}", key=f"suite.{k}"
+            )
+    first = _int_key(p, "suite.first_seed", raw.get("first_seed", 0), 0, SEED_MAX, "0..2**63-1")
+    count = _int_key(p, "suite.count", raw.get("count"), 1, 100_000, "1..100000")
+    faults_raw = raw.get("faults", "each")
+    if faults_raw == "each":
+        faults: tuple[str | None, ...] = ("none", *FAULT_TYPES)
+    elif faults_raw == "drawn":
+        faults = (None,)
+    else:
+        faults = _list_of(
+            p,
+            "suite.faults",
+            faults_raw,
+            lambda v: v in ("none", *FAULT_TYPES),
+            '"each", "drawn" or a list of fault types and "none"',
+        )
+    orbits = raw.get("duration_orbits", 2.0)
+    if isinstance(orbits, bool) or not isinstance(orbits, int | float) or not 0 < orbits <= 100:
+        raise CampaignError(
+            f"{p}: suite.duration_orbits = {orbits!r}: must be a number in (0, 100]",
+            key="suite.duration_orbits",
+        )
+    max_cost = raw.get("max_cost", math.inf)
+    if isinstance(max_cost, bool) or not isinstance(max_cost, int | float) or max_cost <= 0:
+        raise CampaignError(
+            f"{p}: suite.max_cost = {max_cost!r}: must be a positive number", key="suite.max_cost"
+        )
+    mesh_dir = Path(tempfile.gettempdir()) / "swarm-fdir-suite"
+    runs: list[RunSpec] = []
+    case_seed = first
+    accepted = 0
+    while accepted < count:
+        if case_seed - first > 100 * count:
+            raise CampaignError(
+                f"{p}: suite.max_cost = {max_cost!r}: too few cases are that cheap",
+                key="suite.max_cost",
+            )
+        probe = suite.case(case_seed, faults[0], duration_orbits=float(orbits))
+        if probe.cost > max_cost:
+            case_seed += 1
+            continue
+        for fault in faults:
+            c = suite.case(case_seed, fault, duration_orbits=float(orbits))
+            doc = dict(c.doc)
+            doc["target"] = {**doc["target"], "mesh": str(suite.write_mesh(c, mesh_dir))}
+            try:
+                scenario = parse_scenario(doc, base_dir=p.resolve().parent)
+            except ScenarioError as exc:  # a generator bug: say which case
+                raise CampaignError(f"{p}: suite case {case_seed} ({fault}): {exc}") from None
+            resolved = scenario_to_dict(scenario)
+            digest = _digest(resolved)
+            index = len(runs)
+            runs.append(
+                RunSpec(
+                    index=index,
+                    key=f"{index:04d}-{digest[:10]}",
+                    point={"suite.case": case_seed, "fault.type": c.fault},
+                    seed_index=0,
+                    seed=scenario.seed,
+                    scenario=resolved,
+                    toml=to_toml(doc),
+                    digest=digest,
+                )
+            )
+        accepted += 1
+        case_seed += 1
+    name = data.get("name", p.stem)
+    return Campaign(
+        path=p,
+        name=str(name),
+        base=p,
+        seed=first,
+        seeds=1,
+        detectors=tuple(data.get("detectors", DETECTORS)),
+        threshold_scales=tuple(float(x) for x in data.get("threshold_scales", DEFAULT_SCALES)),
+        fixed={f"suite.{k}": v for k, v in raw.items() if _is_scalar(v)},
+        axes={"fault.type": tuple(f or "drawn" for f in faults)},
         runs=tuple(runs),
     )
 

@@ -1,0 +1,182 @@
+"""FDIR quality on the generalization suite (``swarm_fdir.studies.suite``), and the CI gate.
+
+Runs ``--count`` suite cases from ``--first-seed`` (each fault-free and with ``--faults``; cases
+above ``--max-cost`` agent-POI-ticks are skipped, the next seeds fill in) in-process on
+``--workers`` processes, scores them with the campaign scoring (``swarm_fdir.studies.scoring``)
+and prints: false alarms (fault-free runs and healthy agents of faulty runs) per agent-orbit with
+the 95 % upper bound, detection within 10 report windows, delays, identification per type.
+
+Seed ranges: the thresholds were tuned on seeds 0-99 (``--first-seed 0``); report on 1000+.
+``make fdir-gate`` runs the fixed slice ``--first-seed 1000 --count 6 --max-cost 2e7 --orbits 1``
+and, with ``--check``, exits 1 when a quality target of the slice fails (never on time):
+no false alarm, every detected fault typed correctly >= ``--min-ident``, detection within 10
+windows >= ``--min-detect``.
+
+Usage: ``python bench/fdir_gate.py [--first-seed 1000] [--count 6] [--max-cost 2e7]
+[--orbits 1] [--workers 2] [--faults each] [--check]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+DETECT_WINDOWS = 10
+
+
+def _jobs(args: argparse.Namespace) -> list[dict]:
+    import tempfile
+
+    from swarm_fdir.scenario import FAULT_TYPES, parse_scenario, scenario_to_dict
+    from swarm_fdir.studies import suite
+
+    faults = ("none", *FAULT_TYPES) if args.faults == "each" else tuple(args.faults.split(","))
+    mesh_dir = Path(tempfile.gettempdir()) / "swarm-fdir-suite"
+    jobs, seed, accepted = [], args.first_seed, 0
+    while accepted < args.count:
+        probe = suite.case(seed, "none", duration_orbits=args.orbits)
+        if probe.cost <= args.max_cost:
+            for fault in faults:
+                c = suite.case(seed, fault, duration_orbits=args.orbits)
+                doc = dict(c.doc)
+                doc["target"] = {**doc["target"], "mesh": str(suite.write_mesh(c, mesh_dir))}
+                s = parse_scenario(doc, base_dir=Path("."))
+                jobs.append(
+                    {
+                        "key": f"case{seed}-{fault}",
+                        "scenario": scenario_to_dict(s),
+                        "mode": "in-process",
+                        "run_id": "gate",
+                        "out_dir": None,
+                        "case": seed,
+                        "fault": fault,
+                    }
+                )
+            accepted += 1
+        seed += 1
+    return jobs
+
+
+def run_one(job: dict) -> dict:
+    """One in-process run, kept as a campaign keeps it."""
+    from swarm_fdir.app.campaign import execute_run
+
+    result = execute_run(job)
+    return {**result, "case": job["case"], "fault": job["fault"]}
+
+
+def upper95(events: int, trials: float) -> float:
+    """One-sided 95 % upper bound of a rate with ``events`` in ``trials`` (0 events: 1-0.05^(1/n))."""
+    if trials <= 0:
+        return math.nan
+    if events == 0:
+        return 1.0 - 0.05 ** (1.0 / trials)
+    from scipy.stats import beta
+
+    return float(beta.ppf(0.95, events + 1, trials - events))
+
+
+def score(results: list[dict]) -> dict:
+    """False alarms per agent-orbit, detection within 10 windows, delays, identification."""
+    from swarm_fdir.studies.scoring import outcome
+
+    fa = 0
+    agent_orbits = 0.0
+    per_type: dict[str, dict[str, int]] = {}
+    delays: list[float] = []
+    failed = [r["key"] for r in results if r["status"] != "ok"]
+    false_runs = []
+    for r in results:
+        if r["status"] != "ok":
+            continue
+        n_agents = len(r["scenario_agents"]) if "scenario_agents" in r else r["n_agents"]
+        o = outcome(r)
+        healthy = n_agents - (1 if r["faults"] else 0)
+        agent_orbits += healthy * r["orbits"]
+        fa += o.false_alarms
+        if o.false_alarms:
+            false_runs.append(r["key"])
+        if r["faults"]:
+            t = r["faults"][0]["type"]
+            d = per_type.setdefault(t, {"runs": 0, "detected": 0, "typed": 0})
+            d["runs"] += 1
+            windows = (o.delay_s or 0.0) / r["report_interval_s"]
+            if o.detected and windows <= DETECT_WINDOWS:
+                d["detected"] += 1
+                d["typed"] += o.identified == t
+                delays.append(windows)
+    runs = sum(d["runs"] for d in per_type.values())
+    det = sum(d["detected"] for d in per_type.values())
+    typed = sum(d["typed"] for d in per_type.values())
+    delays.sort()
+    return {
+        "failed_runs": failed,
+        "false_alarms": fa,
+        "false_alarm_runs": false_runs,
+        "healthy_agent_orbits": agent_orbits,
+        "false_alarm_upper95_per_agent_orbit": upper95(fa, agent_orbits),
+        "faulty_runs": runs,
+        "detected_within_10": det,
+        "detection_rate": det / runs if runs else math.nan,
+        "identification_accuracy": typed / det if det else math.nan,
+        "median_delay_windows": delays[len(delays) // 2] if delays else math.nan,
+        "p95_delay_windows": delays[min(len(delays) - 1, int(0.95 * len(delays)))]
+        if delays
+        else math.nan,
+        "per_type": per_type,
+    }
+
+
+def main() -> int:
+    """Run the slice, print the scores, check the targets with ``--check``."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--first-seed", type=int, default=1000)
+    ap.add_argument("--count", type=int, default=6)
+    ap.add_argument("--max-cost", type=float, default=2e7)
+    ap.add_argument("--orbits", type=float, default=1.0)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--faults", default="each")
+    ap.add_argument("--min-detect", type=float, default=0.8)
+    ap.add_argument("--min-ident", type=float, default=0.8)
+    ap.add_argument("--json", type=Path, default=None, help="write the results and scores here")
+    ap.add_argument("--check", action="store_true", help="exit 1 when a target fails")
+    args = ap.parse_args()
+    t0 = time.monotonic()
+    jobs = _jobs(args)
+    n_agents = {j["key"]: j["scenario"]["agents"]["count"] for j in jobs}
+    print(f"{len(jobs)} runs ({args.count} cases from seed {args.first_seed})", flush=True)
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        results = []
+        for r in pool.map(run_one, jobs):
+            r["n_agents"] = n_agents[r["key"]]
+            results.append(r)
+            alarms = {a: [x["type"] for x in v] for a, v in r.get("alarms", {}).items() if v}
+            print(f"  {r['key']}: {r['status']} {r['wall_s']:.0f} s alarms {alarms}", flush=True)
+    s = score(results)
+    s["wall_s"] = time.monotonic() - t0
+    print(json.dumps(s, indent=1, default=str))
+    if args.json:
+        args.json.write_text(json.dumps({"scores": s, "results": results}, default=str))
+    if not args.check:
+        return 0
+    problems = []
+    if s["failed_runs"]:
+        problems.append(f"failed runs {s['failed_runs']}")
+    if s["false_alarms"]:
+        problems.append(f"{s['false_alarms']} false alarms in {s['false_alarm_runs']}")
+    if not s["detection_rate"] >= args.min_detect:
+        problems.append(f"detection {s['detection_rate']:.2f} < {args.min_detect}")
+    if not s["identification_accuracy"] >= args.min_ident:
+        problems.append(f"identification {s['identification_accuracy']:.2f} < {args.min_ident}")
+    for p in problems:
+        print("fdir-gate FAILED:", p, file=sys.stderr)
+    return 1 if problems else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
