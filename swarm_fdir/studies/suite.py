@@ -98,7 +98,18 @@ def procedural_mesh(rng: np.random.Generator) -> tuple[trimesh.Trimesh, float]:
     """A union of 1-4 primitives with an overall span of 1-25 m; returns (mesh, span [m])."""
     span = math.exp(rng.uniform(math.log(1.0), math.log(25.0)))
     parts = [_primitive(rng, span) for _ in range(int(rng.integers(1, 5)))]
-    mesh = trimesh.util.concatenate(parts)
+    mesh = trimesh.Trimesh(
+        vertices=np.concatenate([m.vertices for m in parts]),
+        faces=np.concatenate(
+            [
+                m.faces + off
+                for m, off in zip(
+                    parts, np.cumsum([0] + [len(m.vertices) for m in parts[:-1]]), strict=True
+                )
+            ]
+        ),
+        process=False,
+    )
     extent = float(np.max(mesh.extents))
     mesh.apply_scale(span / extent)
     mesh.apply_translation(-mesh.bounds.mean(axis=0))
@@ -237,12 +248,13 @@ def case(seed: int, fault: str | None = None, *, duration_orbits: float = 2.0) -
 def write_mesh(c: SuiteCase, directory: Path) -> Path:
     """Write the case's mesh as PLY under ``directory`` (named by content; idempotent)."""
     mesh = trimesh.Trimesh(vertices=c.vertices, faces=c.faces, process=False)
-    data = mesh.export(file_type="ply")
-    digest = hashlib.sha256(data if isinstance(data, bytes) else data.encode()).hexdigest()[:16]
+    exported = mesh.export(file_type="ply")
+    data = exported if isinstance(exported, bytes) else str(exported).encode()
+    digest = hashlib.sha256(data).hexdigest()[:16]
     path = Path(directory) / f"suite-mesh-{digest}.ply"
     if not path.exists():
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(".tmp")
-        tmp.write_bytes(data if isinstance(data, bytes) else data.encode())
+        tmp.write_bytes(data)
         tmp.replace(path)
     return path
