@@ -1,0 +1,79 @@
+"""Closed-loop FDIR behaviour (in-process runs of short.toml, 100 POIs): a fault-free run raises
+nothing; each fault the analytic tests cover is detected on the faulty agent, identified, and no
+healthy agent alarms (isolation) -- with the sim's attitude-knowledge and camera-calibration noise
+on, so no healthy statistic is exact."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import pytest
+
+from swarm_fdir.app.harness import run_in_process
+from swarm_fdir.ground import node as ground_node
+from swarm_fdir.scenario import NOMINAL_MAGNITUDE, FaultSpec, load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+FAULT_START_S = 90.0
+
+
+def _run(tmp_path: Path, monkeypatch, fault: str | None, scale: float = 1.0):
+    s = load_scenario(ROOT / "scenarios" / "short.toml", overrides={"target.n_pois": 100})
+    assert s.sensor.attitude_noise_rad > 0 and s.sensor.sigma_calibration_noise > 0
+    if fault:
+        spec = FaultSpec(
+            agent=1,
+            type=fault,  # type: ignore[arg-type]
+            start_s=FAULT_START_S,
+            duration_s=math.inf,
+            magnitude=NOMINAL_MAGNITUDE[fault] * scale,
+        )
+        s = dataclasses.replace(s, faults=(spec,))
+    grounds = []
+    real = ground_node.build_core
+
+    def spy(scenario, world=None):
+        g = real(scenario, world)
+        grounds.append(g)
+        return g
+
+    monkeypatch.setattr(ground_node, "build_core", spy)
+    run_in_process(s, tmp_path)
+    (ground,) = grounds
+    return ground.detector
+
+
+def test_fault_free_run_raises_nothing_and_healthy_statistics_are_noisy(
+    tmp_path, monkeypatch
+) -> None:
+    det = _run(tmp_path, monkeypatch, None)
+    assert all(not st.alarms for st in det.state)
+    windows = [w for st in det.state for w in st.windows]
+    assert windows
+    # real noise: no healthy statistic is exact, and each stays below its own threshold
+    assert all(abs(math.log(w.features["sensor_ratio"])) > 1e-6 for w in windows)
+    assert all(w.features["pointing_err_rad"] > 1e-6 for w in windows)
+    assert all(w.features["pos_dev_m"] < w.features["pos_thr_m"] for w in windows)
+    assert all(w.features["pointing_err_rad"] < w.features["pointing_thr_rad"] for w in windows)
+
+
+@pytest.mark.parametrize(
+    ("fault", "scale"),
+    [
+        ("nav_sensor", 0.5),
+        ("orbit_actuator", 0.5),
+        ("pointing_actuator", 0.5),
+        ("inspection_sensor", 0.5),
+    ],
+)
+def test_fault_detected_identified_and_isolated(tmp_path, monkeypatch, fault, scale) -> None:
+    det = _run(tmp_path, monkeypatch, fault, scale)
+    alarms = det.state[1].alarms
+    assert alarms, f"{fault} not detected"
+    assert alarms[0]["t_s"] >= FAULT_START_S
+    assert alarms[0]["type"] == fault
+    assert alarms[0]["t_s"] <= FAULT_START_S + 4 * 30.0  # within 4 report windows
+    healthy = [i for i in range(len(det.state)) if i != 1]
+    assert all(not det.state[i].alarms for i in healthy)
