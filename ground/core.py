@@ -14,8 +14,9 @@ detector is :mod:`swarm_fdir.ground.fdir` (built by ``ground/node.py``).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.schema import (
@@ -48,19 +49,25 @@ class AgentRecord:
         return self.reports[max(self.reports)] if self.reports else None
 
 
+def _as_dict(e: Any) -> dict:
+    """An event leaving the detector as its JSON object (``FdirEvent.as_dict`` or a dict)."""
+    return e.as_dict() if hasattr(e, "as_dict") else dict(e)
+
+
 class Detector(Protocol):
     """FDIR algorithm interface: called with each new report and once per tick.
 
-    Implementations return alarm events (dicts with at least ``kind``, ``agent``, ``t_ns``).
+    Implementations return alarm events: frozen ``ground.alarms.FdirEvent`` (or dicts with at
+    least ``kind``, ``t_ns``), written to ``events.jsonl`` as their ``as_dict()``.
     """
 
     def on_report(
         self, agent: int, report: Report, record: AgentRecord, ground: GroundCore
-    ) -> list[dict]:
+    ) -> Sequence[Any]:
         """A new (not duplicate) report from ``agent``."""
         ...
 
-    def on_tick(self, tick: int, t_ns: int, ground: GroundCore) -> list[dict]:
+    def on_tick(self, tick: int, t_ns: int, ground: GroundCore) -> Sequence[Any]:
         """End of a ground tick."""
         ...
 
@@ -128,7 +135,7 @@ class GroundCore:
         acks: dict[int, list[int]] = {}
         for packet in sorted(rx.packets, key=lambda p: (p.src, p.payload.KIND, p.payload.seq)):
             self._receive(packet, k, rx.t_ns, acks)
-        self.events += self.detector.on_tick(k, rx.t_ns, self)
+        self.events += [_as_dict(e) for e in self.detector.on_tick(k, rx.t_ns, self)]
         packets = []
         for agent in sorted(acks):
             self.ack_seq += 1
@@ -193,7 +200,7 @@ class GroundCore:
             }
         )
         self.telemetry.append(("report", payload.t_ns, agent, payload.h_i))
-        self.events += self.detector.on_report(agent, payload, record, self)
+        self.events += [_as_dict(e) for e in self.detector.on_report(agent, payload, record, self)]
 
     def pop_shares(self) -> list[tuple]:
         """Information shares received this tick: ``(agent, epoch_tick, sources, rows)``."""

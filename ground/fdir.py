@@ -28,10 +28,12 @@ the ground (a lost report only widens the window; a late or duplicated one chang
     information gained against the prediction (a spurious report inflates ``dH`` alone);
   - silence: reports missing at report ticks where the nominal plan puts the agent in range of
     the ground, beyond what the estimated link loss explains.
-* alarm: a test that exceeds for ``persistence`` consecutive windows raises one; its type is the
-  feature that explains it (``unknown`` while none does), identified when one does, revised when
-  the current type's signature is gone and another one persists ``REVISE_RUNS`` windows, and
-  cleared after ``CLEAR_RUNS * persistence`` quiet windows (a fault that stopped).
+* alarm: the state machine of ``ground.alarms`` (modes and rules at the top of that module): a
+  test that exceeds for ``persistence`` consecutive windows raises one; its type is the feature
+  that explains it (``unknown`` while none does), identified when one does, revised when the
+  current type's signature is gone and another one persists ``REVISE_RUNS`` windows, and cleared
+  after ``CLEAR_RUNS * persistence`` quiet windows (a fault that stopped). Events leave as
+  frozen ``ground.alarms.FdirEvent``.
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from swarm_fdir.comms.schema import Report
+from swarm_fdir.ground.alarms import AgentAlarms, FdirEvent, WindowVerdict, event
 from swarm_fdir.ground.globalcheck import GlobalCheck
 from swarm_fdir.ground.shadow import ShadowSwarm
 from swarm_fdir.ground.thresholds import (
@@ -61,8 +64,6 @@ ROBUST_FLOOR = 0.5  # the "robust" rule's floor (kept as an option for the compa
 GUARD_FRACTION = 1e-12
 UNEXPECTED_FRACTION = 0.5  # guarded window: progress above this share of a typical window counts
 TREND_WINDOWS = 10
-REVISE_RUNS = 4
-CLEAR_RUNS = 3
 SILENCE_FALSE_ALARM = 1e-4
 SILENCE_MARGIN_M = 10.0
 
@@ -156,8 +157,7 @@ class AgentFdirState:
 
     last_seq: int = 0
     last_report: Report | None = None
-    exceed_run: int = 0
-    type_runs: dict[str, int] = field(default_factory=dict)
+    exceed_run: int = 0  # mirrors of the state machine's counters (read by tests and viz)
     alarm: dict | None = None
     alarms: list[dict] = field(default_factory=list)
     windows: list[Window] = field(default_factory=list)
@@ -169,6 +169,7 @@ class AgentFdirState:
     clean_run: int = 0
     dh_pred_recent: list[float] = field(default_factory=list)
     pending: list[Window] = field(default_factory=list)
+    machine: AgentAlarms = field(default_factory=lambda: AgentAlarms(FAULT_TYPES, 2))
 
     def trend_history(self) -> list[tuple[int, np.ndarray, bool]]:
         """Past windows' (tick, state deviation, flagged by no test)."""
@@ -200,13 +201,16 @@ class FdirDetector:
             component_rng(scenario.seed, SEED_GROUND),
             samples=scenario.fdir.threshold_samples,
         )
-        self.state = [AgentFdirState() for _ in range(self.n)]
+        self.state = [
+            AgentFdirState(machine=AgentAlarms(FAULT_TYPES, self.persistence))
+            for _ in range(self.n)
+        ]
         self.global_check = GlobalCheck(world, scenario)
         self.guard = GUARD_FRACTION * world.pois.count * scenario.target.prior_variance
         self.last_report_tick: list[int] = [0] * self.n
 
     # ------------------------------------------------------------------ Detector protocol
-    def on_report(self, agent: int, report: Report, record, ground) -> list[dict]:
+    def on_report(self, agent: int, report: Report, record, ground) -> list[FdirEvent]:
         """Evaluate the new window ending at ``report`` (in sequence order only)."""
         st = self.state[agent]
         tick_b = round(report.t_ns / (self.dt_s * 1e9))
@@ -279,16 +283,17 @@ class FdirDetector:
             if old.features.get("psi_valid", 0.0) and log_psi > 1e-9:  # exactly 1: no spread
                 self.psi_pool.add(log_psi)
 
-    def on_tick(self, tick: int, t_ns: int, ground) -> list[dict]:
+    def on_tick(self, tick: int, t_ns: int, ground) -> list[FdirEvent]:
         """Advance the shadows; anchor on shares received; run the silence monitor."""
         for packet_agent, epoch_tick, sources, rows in ground.pop_shares():
             self.shadow.anchor_share(packet_agent, epoch_tick, sources, rows)
             self.global_check.note_share(packet_agent, epoch_tick)
         self.shadow.step()
-        events = []
+        events: list[FdirEvent] = []
         fired = self.global_check.step(tick, ground.map.cost())
         if fired:
-            events.append(fired)
+            detail = {k: v for k, v in fired.items() if k not in ("t_ns", "kind")}
+            events.append(event(fired["kind"], fired["t_ns"], None, None, **detail))
         if tick % 10 == 0:
             ground.telemetry.append(("series", t_ns, "metrics/H_nom", self.global_check.h_nom))
         check_tick = tick - 1 - self.latency_ticks
@@ -427,8 +432,9 @@ class FdirDetector:
         return tuple(out)
 
     # ------------------------------------------------------------------ decisions
-    def _decide(self, agent: int, w: Window, now_ns: int | None = None) -> list[dict]:
-        """Update the agent's alarm state with window ``w``, evaluated at ground time ``now_ns``.
+    def _decide(self, agent: int, w: Window, now_ns: int | None = None) -> list[FdirEvent]:
+        """Step the agent's alarm state machine (``ground.alarms``) with window ``w``, evaluated
+        at ground time ``now_ns``, and keep the alarm record.
 
         Alarms and events carry the ground's time of decision (``t_s``/``t_ns``: when the ground
         could know) and the time of the report that showed it (``evidence_t_s``); the two differ
@@ -436,77 +442,45 @@ class FdirDetector:
         """
         now_ns = w.t_ns if now_ns is None else max(now_ns, w.t_ns)
         st = self.state[agent]
-        exceeded = w.metric is not None and w.metric > w.threshold
-        if w.features["anchored"]:  # an unanchored window is no data for the H test
-            st.exceed_run = st.exceed_run + 1 if exceeded else 0
-        else:
-            exceeded = False
-        for t in FAULT_TYPES:
-            st.type_runs[t] = st.type_runs.get(t, 0) + 1 if t in w.candidates else 0
-        confirmed = [t for t in FAULT_TYPES if st.type_runs.get(t, 0) >= self.persistence]
-        if (
-            exceeded
-            and not confirmed
-            and w.performance == "improved"
-            and st.exceed_run >= self.persistence
-        ):
-            confirmed = (
-                ["spurious_report"] if w.features["psi_ratio"] > w.features["psi_thr"] else []
-            )
-        events: list[dict] = []
-        if w.features["anchored"]:  # unanchored windows neither clear nor confirm
-            quiet = not w.candidates and not exceeded
-            st.clean_run = st.clean_run + 1 if quiet else 0
-        elif w.candidates:
-            st.clean_run = 0
-        base = {
-            "agent": agent,
-            "t_ns": now_ns,
+        f = w.features
+        verdict = WindowVerdict(
+            anchored=bool(f["anchored"]),
+            exceeded=w.metric is not None and w.metric > w.threshold,
+            candidates=w.candidates,
+            position_ok=f.get("pos_dev_m", 0.0) < f.get("pos_thr_m", math.inf),
+        )
+        unexplained = w.performance == "improved" and f["psi_ratio"] > f.get("psi_thr", math.inf)
+        kind = st.machine.step(verdict, unexplained)
+        st.exceed_run, st.clean_run = st.machine.exceed_run, st.machine.clean_run
+        if kind is None:
+            return []
+        fault_type = st.machine.type if kind != "alarm_cleared" else st.alarm and st.alarm["type"]
+        detail = {
             "evidence_t_s": w.t_ns / 1e9,
             "performance": w.performance,
             "metric": w.metric,
             "threshold": w.threshold,
         }
-        if st.alarm is None and (confirmed or st.exceed_run >= self.persistence):
-            kind = confirmed[0] if confirmed else "unknown"
+        if kind == "alarm_raised":
             st.alarm = {
                 "t_s": now_ns / 1e9,
                 "evidence_t_s": w.t_ns / 1e9,
-                "type": kind,
+                "type": fault_type,
                 "performance": w.performance,
                 "metric": w.metric,
                 "threshold": w.threshold,
                 "features": w.features,
             }
             st.alarms.append(st.alarm)
-            events.append({**base, "kind": "alarm_raised", "type": kind})
-        elif st.alarm is not None and confirmed and st.alarm["type"] == "unknown":
-            st.alarm["type"] = confirmed[0]
+        elif kind in ("fault_identified", "fault_revised") and st.alarm is not None:
+            st.alarm["type"] = fault_type
             st.alarm["identified_t_s"] = now_ns / 1e9
-            events.append({**base, "kind": "fault_identified", "type": confirmed[0]})
-        elif (
-            st.alarm is not None
-            and confirmed
-            and st.alarm["type"] not in w.candidates
-            and st.type_runs.get(confirmed[0], 0) >= REVISE_RUNS
-            and st.alarm["type"] != "transmitter_loss"
-        ):
-            # revise only when the current type's signature is gone and another one persists
-            st.alarm["type"] = confirmed[0]
-            st.alarm["identified_t_s"] = now_ns / 1e9
-            events.append({**base, "kind": "fault_revised", "type": confirmed[0]})
-        elif (
-            st.alarm is not None
-            and st.alarm["type"] != "transmitter_loss"
-            and st.clean_run >= CLEAR_RUNS * self.persistence
-            and w.features.get("pos_dev_m", 0.0) < w.features.get("pos_thr_m", math.inf)
-        ):
+        elif kind == "alarm_cleared" and st.alarm is not None:
             st.alarm["cleared_t_s"] = now_ns / 1e9
-            events.append({**base, "kind": "alarm_cleared", "type": st.alarm["type"]})
             st.alarm = None
-        return events
+        return [event(kind, now_ns, agent, str(fault_type), **detail)]
 
-    def _silence(self, report_tick: int, ground) -> list[dict]:
+    def _silence(self, report_tick: int, ground) -> list[FdirEvent]:
         """Transmitter-loss monitor at a report tick (checked once its delivery time has passed)."""
         pos = self.world.planned_positions_lvlh_m(report_tick * self.dt_s)
         expected_seq = report_tick // self.report_every
@@ -528,39 +502,34 @@ class FdirDetector:
                 continue
             st.misses += 1
             st.silence_run += 1
-            if st.silence_run >= silence_run_needed(loss, self.persistence):
-                t_ns = report_tick * round(self.dt_s * 1e9)
-                if st.alarm is None:
-                    st.alarm = {
-                        "t_s": t_ns / 1e9,
-                        "type": "transmitter_loss",
-                        "performance": "no_information",
-                        "metric": None,
-                        "threshold": None,
-                        "features": {"silent_reports": st.silence_run, "loss_rate": loss},
-                    }
-                    st.alarms.append(st.alarm)
-                    events.append(
-                        {
-                            "agent": i,
-                            "t_ns": t_ns,
-                            "kind": "alarm_raised",
-                            "type": "transmitter_loss",
-                            "performance": "no_information",
-                            "metric": None,
-                            "threshold": None,
-                        }
+            if st.silence_run < silence_run_needed(loss, self.persistence):
+                continue
+            t_ns = report_tick * round(self.dt_s * 1e9)
+            kind = st.machine.silent()
+            if kind == "alarm_raised":
+                st.alarm = {
+                    "t_s": t_ns / 1e9,
+                    "type": "transmitter_loss",
+                    "performance": "no_information",
+                    "metric": None,
+                    "threshold": None,
+                    "features": {"silent_reports": st.silence_run, "loss_rate": loss},
+                }
+                st.alarms.append(st.alarm)
+                events.append(
+                    event(
+                        kind,
+                        t_ns,
+                        i,
+                        "transmitter_loss",
+                        performance="no_information",
+                        metric=None,
+                        threshold=None,
                     )
-                elif st.alarm["type"] == "unknown":
-                    st.alarm["type"] = "transmitter_loss"
-                    events.append(
-                        {
-                            "agent": i,
-                            "t_ns": t_ns,
-                            "kind": "fault_identified",
-                            "type": "transmitter_loss",
-                        }
-                    )
+                )
+            elif kind == "fault_identified" and st.alarm is not None:
+                st.alarm["type"] = "transmitter_loss"
+                events.append(event(kind, t_ns, i, "transmitter_loss"))
         return events
 
 

@@ -26,7 +26,21 @@ def test_metric_is_zero_when_as_predicted_and_grows_with_deviation() -> None:
 
 def test_guard_nothing_expected() -> None:
     assert fault_metric(0.0, 1e-12, 1e-9) is None  # no information: not a fault by itself
-    assert fault_metric(0.5, 1e-12, 1e-9) == math.inf  # unexpected progress
+    assert fault_metric(0.5, 1e-12, 1e-9) is None  # no typical increment known: no basis
+    assert fault_metric(0.5, 1e-12, 1e-9, unexpected=0.1) == math.inf  # unexpected progress
+    assert fault_metric(0.05, 1e-12, 1e-9, unexpected=0.1) is None  # within healthy noise
+
+
+def test_guarded_window_with_unexpected_progress_raises_an_alarm() -> None:
+    """The former bug: a guarded window gave H_m = inf but tau = inf too, and inf > inf is false."""
+    from swarm_fdir.ground.alarms import AgentAlarms, WindowVerdict
+    from swarm_fdir.scenario import FAULT_TYPES
+
+    machine = AgentAlarms(FAULT_TYPES, 2)
+    tau = 0.8  # the calibrated threshold is finite once armed
+    verdict = WindowVerdict(anchored=True, exceeded=math.inf > tau, candidates=(), position_ok=True)
+    assert machine.step(verdict) is None
+    assert machine.step(verdict) == "alarm_raised" and machine.type == "unknown"
 
 
 @pytest.mark.parametrize(
@@ -70,3 +84,30 @@ def test_cone_samples_within_epsilon() -> None:
     assert np.allclose(np.linalg.norm(d, axis=2), 1.0)
     ang = np.degrees(np.arccos(np.clip(np.einsum("cnk,ck->cn", d, axes), -1, 1)))
     assert ang.max() <= 5.0 + 1e-9 and ang.mean() > 2.0
+
+
+def test_state_machine_rules_and_events() -> None:
+    from swarm_fdir.ground.alarms import CLEAR_RUNS, AgentAlarms, Mode, WindowVerdict, event
+    from swarm_fdir.scenario import FAULT_TYPES
+
+    m = AgentAlarms(FAULT_TYPES, 2)
+    nav = WindowVerdict(
+        anchored=True, exceeded=False, candidates=("nav_sensor",), position_ok=False
+    )
+    quiet = WindowVerdict(anchored=True, exceeded=False, candidates=(), position_ok=True)
+    assert m.step(nav) is None and m.mode is Mode.NOMINAL
+    assert m.step(nav) == "alarm_raised" and (m.mode, m.type) == (Mode.ALARM_TYPED, "nav_sensor")
+    kinds = [m.step(quiet) for _ in range(CLEAR_RUNS * 2)]
+    assert kinds[-1] == "alarm_cleared" and m.mode is Mode.NOMINAL and set(kinds[:-1]) == {None}
+    assert m.silent() == "alarm_raised" and m.type == "transmitter_loss"
+    assert all(m.step(quiet) is None for _ in range(20))  # transmitter loss never clears
+    e = event("alarm_raised", 5, 1, "nav_sensor", metric=0.5)
+    assert e.as_dict() == {
+        "t_ns": 5,
+        "agent": 1,
+        "metric": 0.5,
+        "kind": "alarm_raised",
+        "type": "nav_sensor",
+    }
+    with pytest.raises(AttributeError):
+        e.kind = "x"  # type: ignore[misc]

@@ -111,13 +111,11 @@ def test_persistence_needs_consecutive_windows(setup) -> None:
     assert det._decide(0, _window(60, 0.1)) == []  # interrupted
     assert det._decide(0, _window(90, 0.9)) == []
     raised = det._decide(0, _window(120, 0.9))
-    assert [e["kind"] for e in raised] == ["alarm_raised"] and raised[0]["type"] == "unknown"
+    assert [e.kind for e in raised] == ["alarm_raised"] and raised[0].type == "unknown"
     ident = det._decide(0, _window(150, 0.9, ["inspection_sensor"]))
     assert ident == []  # one window of evidence is not enough
     ident = det._decide(0, _window(180, 0.9, ["inspection_sensor"]))
-    assert [e["kind"] for e in ident] == ["fault_identified"] and ident[0][
-        "type"
-    ] == "inspection_sensor"
+    assert [e.kind for e in ident] == ["fault_identified"] and ident[0].type == "inspection_sensor"
     assert det.state[0].alarms[0]["type"] == "inspection_sensor"
 
 
@@ -127,7 +125,7 @@ def test_unanchored_windows_are_no_data(setup) -> None:
     det._decide(1, _window(30, 0.9))
     det._decide(1, _window(60, 5.0, anchored=0.0))  # psi unknown: neither counts nor resets
     raised = det._decide(1, _window(90, 0.9))
-    assert [e["kind"] for e in raised] == ["alarm_raised"]
+    assert [e.kind for e in raised] == ["alarm_raised"]
 
 
 def test_alarm_clears_after_quiet_windows(setup) -> None:
@@ -139,7 +137,7 @@ def test_alarm_clears_after_quiet_windows(setup) -> None:
     events = []
     for i in range(6):
         events += det._decide(2, _window(90 + 30 * i, 0.05))
-    assert [e["kind"] for e in events] == ["alarm_cleared"]
+    assert [e.kind for e in events] == ["alarm_cleared"]
     assert det.state[2].alarm is None and det.state[2].alarms[0]["cleared_t_s"] == pytest.approx(
         240.0
     )

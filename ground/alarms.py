@@ -1,0 +1,189 @@
+"""The alarm modes of one agent as an explicit state machine, and the events that leave the detector.
+
+Modes (``Mode``)::
+
+    NOMINAL --raise--> ALARM_UNKNOWN --identify--> ALARM_TYPED --revise--> ALARM_TYPED
+       ^                    |                          |
+       +-------clear--------+-----------clear----------+        (transmitter loss never clears)
+
+Inputs per report window (``WindowVerdict``): whether the window is anchored (its psi snapshot
+reached the ground), whether ``H_m > tau`` (``exceeded``), the fault types whose signature the
+window shows (``candidates``), and whether the position residual is below its threshold.
+Counters: ``exceed_run`` (consecutive anchored exceedances), ``type_runs[t]`` (consecutive
+windows showing ``t``), ``clean_run`` (consecutive anchored windows with neither).
+
+Rules, evaluated in this order, at most one fires per window:
+
+* R0 counters: an unanchored window neither counts nor resets ``exceed_run`` / ``clean_run``
+  (no data for the H test), except that a candidate resets ``clean_run``;
+* R1 raise (NOMINAL): some type confirmed (``type_runs >= persistence``; or, with none, a
+  persisting H test on "improved" windows whose psi ratio is above its threshold: a spurious
+  report) -> ALARM_TYPED with the first confirmed type in schema order; else
+  ``exceed_run >= persistence`` -> ALARM_UNKNOWN;
+* R2 identify (ALARM_UNKNOWN): a type confirmed -> ALARM_TYPED;
+* R3 revise (ALARM_TYPED, type not transmitter_loss): the current type's signature is absent this
+  window and another type is confirmed for ``REVISE_RUNS`` windows -> ALARM_TYPED(new type);
+* R4 clear (any ALARM, type not transmitter_loss): ``clean_run >= CLEAR_RUNS * persistence`` and
+  the position residual below its threshold -> NOMINAL (the alarm keeps ``cleared_t_s``).
+
+The silence monitor (transmitter loss) drives the same machine through :meth:`AgentAlarms.silent`:
+NOMINAL -> ALARM_TYPED(transmitter_loss), ALARM_UNKNOWN -> identified as transmitter loss.
+
+Events leave the detector as frozen :class:`FdirEvent`; ``as_dict()`` is the JSON line of
+``events.jsonl`` (format unchanged). Pure: standard library only.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
+
+REVISE_RUNS = 4
+CLEAR_RUNS = 3
+NEVER_CLEARS = "transmitter_loss"
+
+
+class Mode(enum.Enum):
+    """Alarm mode of one agent."""
+
+    NOMINAL = "nominal"
+    ALARM_UNKNOWN = "alarm_unknown"
+    ALARM_TYPED = "alarm_typed"
+
+
+@dataclass(frozen=True)
+class FdirEvent:
+    """An event that leaves the detector (alarm raised, identified, revised, cleared; global).
+
+    Attributes:
+        kind: ``alarm_raised | fault_identified | fault_revised | alarm_cleared | global_alarm``.
+        t_ns: the ground's time of decision [ns].
+        agent: the agent (``None`` for the global alarm).
+        type: the fault type (``None`` for the global alarm).
+        detail: the other JSON fields (evidence time, performance, metric, threshold, ...).
+    """
+
+    kind: str
+    t_ns: int
+    agent: int | None = None
+    type: str | None = None
+    detail: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
+
+    def as_dict(self) -> dict[str, Any]:
+        """The event's JSON object (the ``events.jsonl`` format)."""
+        out: dict[str, Any] = {"t_ns": self.t_ns}
+        if self.agent is not None:
+            out["agent"] = self.agent
+        out.update(self.detail)
+        out["kind"] = self.kind
+        if self.type is not None:
+            out["type"] = self.type
+        return out
+
+
+def event(kind: str, t_ns: int, agent: int | None, type_: str | None, **detail: Any) -> FdirEvent:
+    """An :class:`FdirEvent` with a read-only ``detail``."""
+    return FdirEvent(
+        kind=kind, t_ns=t_ns, agent=agent, type=type_, detail=MappingProxyType(dict(detail))
+    )
+
+
+@dataclass(frozen=True)
+class WindowVerdict:
+    """What one report window says, as the state machine needs it."""
+
+    anchored: bool
+    exceeded: bool
+    candidates: tuple[str, ...]
+    position_ok: bool
+
+
+@dataclass
+class AgentAlarms:
+    """The state machine of one agent (rules R0-R4 in the module doc).
+
+    Args:
+        fault_types: every type in schema order (the order ties are broken in).
+        persistence: consecutive windows needed to confirm.
+    """
+
+    fault_types: tuple[str, ...]
+    persistence: int
+    mode: Mode = Mode.NOMINAL
+    type: str | None = None
+    exceed_run: int = 0
+    clean_run: int = 0
+    type_runs: dict[str, int] = field(default_factory=dict)
+
+    def confirmed(self) -> list[str]:
+        """Types whose signature persisted ``persistence`` windows, in schema order."""
+        return [t for t in self.fault_types if self.type_runs.get(t, 0) >= self.persistence]
+
+    def count(self, v: WindowVerdict) -> None:
+        """R0: update the counters with a window."""
+        exceeded = v.exceeded and v.anchored
+        if v.anchored:
+            self.exceed_run = self.exceed_run + 1 if exceeded else 0
+            self.clean_run = self.clean_run + 1 if not v.candidates and not exceeded else 0
+        elif v.candidates:
+            self.clean_run = 0
+        for t in self.fault_types:
+            self.type_runs[t] = self.type_runs.get(t, 0) + 1 if t in v.candidates else 0
+
+    def step(self, v: WindowVerdict, unexplained_gain: bool = False) -> str | None:
+        """Apply R0-R4 for one window; returns the transition's event kind (or ``None``).
+
+        ``unexplained_gain``: the window is "improved" with a psi ratio above its threshold; when
+        the H test has persisted and no signature is confirmed, that confirms a spurious report.
+        """
+        self.count(v)
+        confirmed = self.confirmed()
+        if (
+            not confirmed
+            and unexplained_gain
+            and v.exceeded
+            and v.anchored
+            and self.exceed_run >= self.persistence
+        ):
+            confirmed = ["spurious_report"]
+        if self.mode is Mode.NOMINAL:
+            if confirmed:
+                self.mode, self.type = Mode.ALARM_TYPED, confirmed[0]
+                return "alarm_raised"
+            if self.exceed_run >= self.persistence:
+                self.mode, self.type = Mode.ALARM_UNKNOWN, "unknown"
+                return "alarm_raised"
+            return None
+        if self.mode is Mode.ALARM_UNKNOWN and confirmed:
+            self.mode, self.type = Mode.ALARM_TYPED, confirmed[0]
+            return "fault_identified"
+        if (
+            self.mode is Mode.ALARM_TYPED
+            and confirmed
+            and self.type not in v.candidates
+            and self.type_runs.get(confirmed[0], 0) >= REVISE_RUNS
+            and self.type != NEVER_CLEARS
+        ):
+            self.type = confirmed[0]
+            return "fault_revised"
+        if (
+            self.type != NEVER_CLEARS
+            and self.clean_run >= CLEAR_RUNS * self.persistence
+            and v.position_ok
+        ):
+            self.mode, self.type = Mode.NOMINAL, None
+            return "alarm_cleared"
+        return None
+
+    def silent(self) -> str | None:
+        """The silence monitor confirmed a transmitter loss; returns the event kind or ``None``."""
+        if self.mode is Mode.NOMINAL:
+            self.mode, self.type = Mode.ALARM_TYPED, NEVER_CLEARS
+            return "alarm_raised"
+        if self.mode is Mode.ALARM_UNKNOWN:
+            self.mode, self.type = Mode.ALARM_TYPED, NEVER_CLEARS
+            return "fault_identified"
+        return None
