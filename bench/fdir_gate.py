@@ -1,18 +1,18 @@
 """FDIR quality on the generalization suite (``swarm_fdir.studies.suite``), and the CI gate.
 
 Runs ``--count`` suite cases from ``--first-seed`` (each fault-free and with ``--faults``; cases
-above ``--max-cost`` agent-POI-ticks are skipped, the next seeds fill in) in-process on
+above ``--max-cost`` agent-ticks are skipped, the next seeds fill in) in-process on
 ``--workers`` processes, scores them with the campaign scoring (``swarm_fdir.studies.scoring``)
 and prints: false alarms (fault-free runs and healthy agents of faulty runs) per agent-orbit with
 the 95 % upper bound, detection within 10 report windows, delays, identification per type.
 
 Seed ranges: the thresholds were tuned on seeds 0-99 (``--first-seed 0``); report on 1000+.
-``make fdir-gate`` runs the fixed slice ``--first-seed 1000 --count 6 --max-cost 2e7 --orbits 1``
+``make fdir-gate`` runs the fixed slice ``--first-seed 1000 --count 6 --max-cost 1.5e4 --orbits 1``
 and, with ``--check``, exits 1 when a quality target of the slice fails (never on time):
 no false alarm, every detected fault typed correctly >= ``--min-ident``, detection within 10
 windows >= ``--min-detect``.
 
-Usage: ``python bench/fdir_gate.py [--first-seed 1000] [--count 6] [--max-cost 2e7]
+Usage: ``python bench/fdir_gate.py [--first-seed 1000] [--count 6] [--max-cost 1.5e4]
 [--orbits 1] [--workers 2] [--faults each] [--check]``.
 """
 
@@ -137,7 +137,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--first-seed", type=int, default=1000)
     ap.add_argument("--count", type=int, default=6)
-    ap.add_argument("--max-cost", type=float, default=2e7)
+    ap.add_argument("--max-cost", type=float, default=1.5e4)
     ap.add_argument("--orbits", type=float, default=1.0)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--faults", default="each")

@@ -66,6 +66,7 @@ UNEXPECTED_FRACTION = 0.5  # guarded window: progress above this share of a typi
 TREND_WINDOWS = 10
 SILENCE_FALSE_ALARM = 1e-4
 SILENCE_MARGIN_M = 10.0
+SILENCE_MARGIN_FRACTION = 0.1
 
 
 def performance_class(dh: float, dh_pred: float) -> str:
@@ -194,6 +195,9 @@ class FdirDetector:
         self.psi_pool = TailPool()  # healthy psi ratios of the whole swarm
         self.report_every = round(scenario.fdir.report_interval_s / self.dt_s)
         self.radius_m = scenario.comms.radius_m
+        # the plan's range must clear the radius by the drift it may be off by (J2: metres per
+        # orbit for 50 m PROs); never more than a tenth of the radius (small formations)
+        self.silence_margin_m = min(SILENCE_MARGIN_M, SILENCE_MARGIN_FRACTION * self.radius_m)
         self.latency_ticks = scenario.comms.latency_ticks
         self.shadow = ShadowSwarm(
             world,
@@ -490,7 +494,7 @@ class FdirDetector:
         for i, st in enumerate(self.state):
             in_range = (
                 np.linalg.norm(pos[i] - self.world.ground_pos_lvlh_m)
-                <= self.radius_m - SILENCE_MARGIN_M
+                <= self.radius_m - self.silence_margin_m
             )
             if not in_range:
                 continue

@@ -411,7 +411,7 @@ def _suite_campaign(p: Path, data: Mapping[str, Any]) -> Campaign:
 
     ``first_seed``, ``count`` (cases), ``faults`` (``"each"``: fault-free plus every type per
     case; ``"drawn"``: the case's own draw; or a list of types), ``duration_orbits`` (2) and
-    ``max_cost`` (skip cases above this agent-POI-tick count; the next seeds fill in). The
+    ``max_cost`` (skip cases above this agent-tick count; the next seeds fill in). The
     procedural meshes are written under the system's temporary directory (named by content).
     """
     import tempfile

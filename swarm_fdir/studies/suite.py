@@ -15,7 +15,7 @@ so a case is the same on every machine and independent of every other case:
   2-5 reports, ``duration_orbits`` (default 2);
 * POIs 100-3000 (log-uniform), drop probability 0-0.5, Gilbert-Elliott bursts in half the cases,
   truth ``j2`` / ``two_body`` / ``hcw``, altitude 400-800 km, inclination 0-98 deg, comm radius
-  unlimited or 0.8-1.2x the farthest agent range;
+  unlimited or 0.8-1.2x the farthest agent range (at least ``MIN_RADIO_RANGE_M``);
 * fault: ``"none"`` or one of the six types at 0.5-1.5x its nominal magnitude, on a random agent,
   starting at a random report tick in [20 %, 60 %] of the run.
 
@@ -44,6 +44,8 @@ SUITE_TAG = 0x5017E
 DT_CHOICES_S = (0.5, 1.0, 2.0, 2.5, 5.0)
 REPORT_CHOICES_S = (30.0, 60.0, 90.0, 120.0)
 DYNAMICS = ("j2", "two_body", "hcw")
+MIN_RADIO_RANGE_M = 50.0
+"""A finite comm radius is at least this (a proximity radio reaches tens of metres at least)."""
 
 
 @dataclass(frozen=True)
@@ -65,15 +67,15 @@ class SuiteCase:
 
     @property
     def cost(self) -> float:
-        """A rough run cost (agent-POI-ticks), to pick cheap slices."""
+        """A rough run cost, agent-ticks (the per-agent, per-tick work dominates), to pick slices."""
         t = self.doc["time"]
-        ticks = (
+        seconds = (
             t["duration_orbits"]
             * 2
             * math.pi
             / mean_motion_rad_s(self.doc["orbit"]["altitude_km"] * 1e3)
         )
-        return self.doc["agents"]["count"] * self.doc["target"]["n_pois"] * ticks / t["dt_s"]
+        return self.doc["agents"]["count"] * seconds / t["dt_s"]
 
 
 def _primitive(rng: np.random.Generator, span_m: float) -> trimesh.Trimesh:
@@ -198,7 +200,9 @@ def case(seed: int, fault: str | None = None, *, duration_orbits: float = 2.0) -
         },
         "time": {"dt_s": dt, "duration_orbits": duration_orbits},
         "comms": {
-            "radius_m": math.inf if rng.uniform() < 0.5 else far * float(rng.uniform(0.8, 1.2)),
+            "radius_m": math.inf
+            if rng.uniform() < 0.5
+            else max(far * float(rng.uniform(0.8, 1.2)), MIN_RADIO_RANGE_M),
             "drop_probability": float(rng.uniform(0.0, 0.5)),
             "burst_p_enter": float(rng.uniform(0.001, 0.01)) if bursts else 0.0,
             "burst_p_exit": float(rng.uniform(0.1, 0.5)) if bursts else 1.0,
