@@ -6,7 +6,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench fdir-gate clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -24,6 +24,11 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/lint-imports
+
+# FDIR quality gate: a fixed seeded slice of the generalization suite (bench/fdir_gate.py,
+# reported-on seeds from 1000), in-process on 2 workers; fails on quality targets, never on time
+fdir-gate: $(STAMP)
+	$(PY) bench/fdir_gate.py --first-seed 1000 --count 4 --max-cost 1.5e4 --orbits 1 --workers 2 --check
 
 bench: $(STAMP)
 	$(PY) bench/bench_model.py
