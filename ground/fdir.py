@@ -163,7 +163,7 @@ class AgentFdirState:
     alarms: list[dict] = field(default_factory=list)
     windows: list[Window] = field(default_factory=list)
     deviations: list[tuple[int, np.ndarray]] = field(default_factory=list)
-    clean: list[bool] = field(default_factory=list)
+    clean: list[tuple[bool, bool]] = field(default_factory=list)  # (position, velocity)
     silence_run: int = 0
     opportunities: int = 0
     misses: int = 0
@@ -172,9 +172,12 @@ class AgentFdirState:
     pending: list[Window] = field(default_factory=list)
     machine: AgentAlarms = field(default_factory=lambda: AgentAlarms(FAULT_TYPES, 2))
 
-    def trend_history(self) -> list[tuple[int, np.ndarray, bool]]:
-        """Past windows' (tick, state deviation, flagged by no test)."""
+    def trend_history(self) -> list[tuple[int, np.ndarray, tuple[bool, bool]]]:
+        """Past windows' (tick, state deviation, (position clean, velocity clean))."""
         return [(t, d, c) for (t, d), c in zip(self.deviations, self.clean, strict=False)]
+
+    last_resid_m: np.ndarray | None = None  # position residual of the previous window
+    last_pos_flagged: bool = False
 
 
 class FdirDetector:
@@ -231,7 +234,14 @@ class FdirDetector:
         st.windows.append(window)
         # the trend follows every window whose position and velocity look healthy (an alarm of
         # another kind does not freeze it, or J2 drift would later read as an orbit/nav fault)
-        st.clean.append(not {"orbit_actuator", "nav_sensor"} & set(window.candidates))
+        # the velocity trend keeps following a nav-flagged window (under that hypothesis the
+        # velocity is healthy; freezing it let its extrapolation error grow into an orbit type)
+        st.clean.append(
+            (
+                not {"orbit_actuator", "nav_sensor"} & set(window.candidates),
+                "orbit_actuator" not in window.candidates,
+            )
+        )
         ground.telemetry.append(
             (
                 "series",
@@ -327,13 +337,25 @@ class FdirDetector:
         dev = np.concatenate([np.asarray(b.nav_pos_lvlh_m), np.asarray(b.nav_vel_lvlh_mps)]) - pro
         trend, factor = self._trend(agent, tick_b)
         resid = dev - trend
-        self.state[agent].deviations.append((tick_b, dev))
+        st = self.state[agent]
+        st.deviations.append((tick_b, dev))
         ticks = tick_b - tick_a
+        pos_thr = position_threshold_m(self.nav_noise_m, self.p_test, factor)
+        step = (
+            float(np.linalg.norm(resid[:3] - st.last_resid_m))
+            if st.last_pos_flagged and st.last_resid_m is not None
+            else 0.0
+        )
+        st.last_resid_m = resid[:3].copy()
+        st.last_pos_flagged = float(np.linalg.norm(resid[:3])) > pos_thr
         feats = {
             "pos_dev_m": float(np.linalg.norm(resid[:3])),
             "vel_dev_mps": float(np.linalg.norm(resid[3:])),
             "pos_dev_raw_m": float(np.linalg.norm(dev[:3])),
-            "pos_thr_m": position_threshold_m(self.nav_noise_m, self.p_test, factor),
+            "pos_thr_m": pos_thr,
+            # nav-bias hypothesis: the residual holds still between two flagged windows
+            "pos_step_m": step,
+            "pos_step_thr_m": position_threshold_m(self.nav_noise_m, self.p_test, 2.0 * factor),
             "vel_thr_mps": velocity_threshold_mps(
                 self.nav_noise_m, self.world.n_rad_s, self.p_test, factor
             ),
@@ -377,14 +399,18 @@ class FdirDetector:
         residual from it (a navigation bias as a step, an orbit fault as a growing residual with
         a velocity residual).
         """
-        hist = [(t, d) for t, d, clean in self.state[agent].trend_history() if clean]
-        hist = hist[-TREND_WINDOWS:]
-        if len(hist) < 3:
-            return np.zeros(6), 1.0
-        t = np.array([h[0] for h in hist], dtype=float)
-        d = np.array([h[1] for h in hist])
-        slope, intercept = np.polyfit(t, d, 1)
-        return intercept + slope * tick, trend_variance_factor(t, float(tick))
+        history = self.state[agent].trend_history()
+        out, factor = np.zeros(6), 1.0
+        for comp, part in ((0, slice(0, 3)), (1, slice(3, 6))):
+            hist = [(t, d[part]) for t, d, clean in history if clean[comp]][-TREND_WINDOWS:]
+            if len(hist) < 3:
+                continue
+            t = np.array([h[0] for h in hist], dtype=float)
+            d = np.array([h[1] for h in hist])
+            slope, intercept = np.polyfit(t, d, 1)
+            out[part] = intercept + slope * tick
+            factor = max(factor, trend_variance_factor(t, float(tick)))
+        return out, factor
 
     def _evaluate(
         self, agent: int, a: Report | None, b: Report, tick_a: int, tick_b: int
@@ -425,10 +451,11 @@ class FdirDetector:
         out = []
         if abs(math.log(max(f["sensor_ratio"], 1e-12))) > f["sensor_log_thr"]:
             out.append("inspection_sensor")
-        if f["vel_dev_mps"] > f["vel_thr_mps"]:
-            out.append("orbit_actuator")
+        moved = f["pos_step_m"] > f.get("pos_step_thr_m", math.inf)
+        if f["vel_dev_mps"] > f["vel_thr_mps"] or (f["pos_dev_m"] > f["pos_thr_m"] and moved):
+            out.append("orbit_actuator")  # the offset moves: a velocity error propagating
         elif f["pos_dev_m"] > f["pos_thr_m"]:
-            out.append("nav_sensor")
+            out.append("nav_sensor")  # a still offset with the velocity on the PRO: a bias
         if f["pointing_err_rad"] > f["pointing_thr_rad"]:
             out.append("pointing_actuator")
         if not out and f["anchored"] and f["psi_ratio"] > f["psi_thr"]:
