@@ -153,6 +153,7 @@ def test_pro_vectorised_over_time() -> None:
     np.testing.assert_array_equal(out[1, 0], pro_state_lvlh(pro, N_500KM, 200.0))
 
 
+@settings(deadline=None)  # no timed tests: the machine may be loaded
 @given(pro=pros, t=times)
 def test_pro_from_state_round_trip(pro: Pro, t: float) -> None:
     s = pro_state_lvlh(pro, N_500KM, t)

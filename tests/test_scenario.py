@@ -117,7 +117,9 @@ def test_default_values_are_the_issue_example() -> None:
     assert s.fdir.consensus_interval_s == 300.0 and s.fdir.consensus_interval_ticks == 300
     assert s.fdir.epsilon_rad == pytest.approx(math.radians(5.0))
     assert (s.fdir.threshold_samples, s.fdir.persistence) == (10, 2)
-    assert s.fdir.threshold_rule == "robust"
+    assert s.fdir.threshold_rule == "calibrated" and s.fdir.false_alarm_probability == 1e-3
+    assert s.sensor.attitude_noise_rad == pytest.approx(math.radians(0.01))
+    assert s.sensor.sigma_calibration_noise == 0.05
     assert s.fdir.global_threshold == pytest.approx(0.01 * 1000 * 1.0)
     assert s.faults == ()
 
@@ -257,6 +259,10 @@ BAD_CASES: list[tuple[str, Any, str | None]] = [
     ("sensor.max_range_m", DELETE, None),
     ("sensor.variance_coeff", -1e-4, None),
     ("sensor.nav_noise_m", -0.1, None),
+    ("sensor.attitude_noise_deg", -1.0, None),
+    ("sensor.attitude_noise_deg", 20.0, None),
+    ("sensor.sigma_calibration_noise", -0.1, None),
+    ("sensor.sigma_calibration_noise", 2.0, None),
     ("sensor.slew_rate_deg_s", 0.0, None),
     ("sensor.fov_deg", 10.0, None),  # unknown key
     ("time.dt_s", 0.0, None),
@@ -281,6 +287,8 @@ BAD_CASES: list[tuple[str, Any, str | None]] = [
     ("fdir.threshold_samples", 0, None),
     ("fdir.persistence", 1.5, None),
     ("fdir.threshold_rule", "magic", None),
+    ("fdir.false_alarm_probability", 0.0, None),
+    ("fdir.false_alarm_probability", 0.6, None),
     ("fdir.global_threshold", -1.0, None),
     ("agents.count", 0, None),
     ("agents.count", "5", None),
@@ -384,7 +392,8 @@ def test_defaults_for_optional_keys() -> None:
     s = parse(data)
     assert s.orbit.dynamics == "j2" and s.sensor.nav_noise_m == 0.2
     assert s.comms.latency_ticks == 0 and s.fdir.persistence == 2
-    assert s.fdir.threshold_rule == "robust" and s.target.importance == "uniform"
+    assert s.fdir.threshold_rule == "calibrated" and s.target.importance == "uniform"
+    assert s.fdir.false_alarm_probability == 1e-3 and s.sensor.sigma_calibration_noise == 0.05
     assert s.agents.pros == tuple(default_pros(5))
 
 
