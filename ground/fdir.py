@@ -10,19 +10,22 @@ the ground (a lost report only widens the window; a late or duplicated one chang
   unexpected progress);
 * performance class (paper Table 1): ``x = dH / dH_pred``; sign mismatch or ``x < 1``:
   deteriorating; ``x > 1``: improved;
-* adaptive threshold (paper eqs. "fault_set", "fault_threshold"): ``tau_s = |1 - dH_s / dH_0|``
-  for the ``S`` threshold samples pointed within ``epsilon`` of the nominal boresight; the paper's
-  rule takes the minimal non-zero ``tau_s`` (``threshold_rule = "paper"``). The default
-  (``"robust"``) takes ``max(median_s tau_s, floor)`` with ``floor = ROBUST_FLOOR``: the plain
-  minimum is exceeded by model mismatch (J2 vs HCW), navigation noise and map divergence after
-  dropped shares, which the sampled pointing set does not represent;
-* feature tests (the "higher-order terms": how ``H_i`` responds to position, pointing, sensor and
-  reporting), each a ratio or deviation that is zero/one for a healthy agent:
+* threshold of the metric (``fdir.threshold_rule``): ``"calibrated"`` (default) -- the tail
+  quantile of the swarm's own healthy windows for the per-test false-alarm probability
+  (``ground.thresholds``, docs/fdir.md); or the adaptive threshold of the paper (eqs.
+  "fault_set", "fault_threshold"): ``tau_s = |1 - dH_s / dH_0|`` for the ``S`` threshold samples
+  pointed within ``epsilon`` of the nominal boresight, ``"paper"`` taking the minimal non-zero
+  ``tau_s`` and ``"robust"`` ``max(median_s tau_s, ROBUST_FLOOR)``. The window's ``threshold``
+  (plotted and recorded ``tau``) is always the one used;
+* feature tests (residual tests on the reported telemetry, each against its threshold from
+  ``ground.thresholds`` for the scenario's noise), each a ratio or deviation that is zero/one
+  for a healthy agent up to that noise:
   - ``sensor_ratio = d(gain_sum) / (dt/k * d(inv_range_sq_sum))``: realised vs nominal information
     for the ranges actually measured (1 healthy; ``1/mult`` with an inspection-sensor fault);
   - ``pos_dev_m``, ``vel_dev_mps``: the reported navigation state's deviation from the PRO,
     minus its healthy linear trend (J2 drift): an orbit fault moves position *and* velocity off
-    the PRO; a navigation bias moves the reported position only (velocity stays on the PRO);
+    the PRO, or an offset that moves between windows; a navigation bias is a still offset of the
+    reported position only (velocity stays on the PRO);
   - ``pointing_err_rad``: mean angle between attitude and command per tick;
   - ``psi_ratio = (dH/dgain) / (dH_pred/dgain_pred)``: the reported contribution per unit of
     information gained against the prediction (a spurious report inflates ``dH`` alone);
