@@ -111,3 +111,26 @@ def test_state_machine_rules_and_events() -> None:
     }
     with pytest.raises(AttributeError):
         e.kind = "x"  # type: ignore[misc]
+
+
+def test_cleared_alarm_sets_status_back_and_keeps_ever_flagged(tmp_path) -> None:
+    import json
+    from pathlib import Path
+
+    from swarm_fdir.app.outputs import build_summary
+    from swarm_fdir.scenario import load_scenario
+
+    root = Path(__file__).resolve().parents[1]
+    s = load_scenario(root / "scenarios" / "short.toml")
+    parts = tmp_path / "parts"
+    parts.mkdir()
+    alarms = {
+        "0": [{"t_s": 60.0, "type": "pointing_actuator", "cleared_t_s": 240.0}],
+        "1": [{"t_s": 90.0, "type": "nav_sensor"}],
+    }
+    (parts / "ground.summary.json").write_text(json.dumps({"detector": {"alarms": alarms}}))
+    summary = build_summary(tmp_path, s, "t", wall_time_s=0.0, mode="in_process")
+    by_id = {a["id"]: a for a in summary["agents"]}
+    assert (by_id[0]["status"], by_id[0]["ever_flagged"]) == ("nominal", True)
+    assert (by_id[1]["status"], by_id[1]["ever_flagged"]) == ("faulty", True)
+    assert (by_id[2]["status"], by_id[2]["ever_flagged"]) == ("nominal", False)
