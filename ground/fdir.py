@@ -10,28 +10,33 @@ the ground (a lost report only widens the window; a late or duplicated one chang
   unexpected progress);
 * performance class (paper Table 1): ``x = dH / dH_pred``; sign mismatch or ``x < 1``:
   deteriorating; ``x > 1``: improved;
-* adaptive threshold (paper eqs. "fault_set", "fault_threshold"): ``tau_s = |1 - dH_s / dH_0|``
-  for the ``S`` threshold samples pointed within ``epsilon`` of the nominal boresight; the paper's
-  rule takes the minimal non-zero ``tau_s`` (``threshold_rule = "paper"``). The default
-  (``"robust"``) takes ``max(median_s tau_s, floor)`` with ``floor = ROBUST_FLOOR``: the plain
-  minimum is exceeded by model mismatch (J2 vs HCW), navigation noise and map divergence after
-  dropped shares, which the sampled pointing set does not represent;
-* feature tests (the "higher-order terms": how ``H_i`` responds to position, pointing, sensor and
-  reporting), each a ratio or deviation that is zero/one for a healthy agent:
+* threshold of the metric (``fdir.threshold_rule``): ``"calibrated"`` (default) -- the tail
+  quantile of the swarm's own healthy windows for the per-test false-alarm probability
+  (``ground.thresholds``, docs/fdir.md); or the adaptive threshold of the paper (eqs.
+  "fault_set", "fault_threshold"): ``tau_s = |1 - dH_s / dH_0|`` for the ``S`` threshold samples
+  pointed within ``epsilon`` of the nominal boresight, ``"paper"`` taking the minimal non-zero
+  ``tau_s`` and ``"robust"`` ``max(median_s tau_s, ROBUST_FLOOR)``. The window's ``threshold``
+  (plotted and recorded ``tau``) is always the one used;
+* feature tests (residual tests on the reported telemetry, each against its threshold from
+  ``ground.thresholds`` for the scenario's noise), each a ratio or deviation that is zero/one
+  for a healthy agent up to that noise:
   - ``sensor_ratio = d(gain_sum) / (dt/k * d(inv_range_sq_sum))``: realised vs nominal information
     for the ranges actually measured (1 healthy; ``1/mult`` with an inspection-sensor fault);
   - ``pos_dev_m``, ``vel_dev_mps``: the reported navigation state's deviation from the PRO,
     minus its healthy linear trend (J2 drift): an orbit fault moves position *and* velocity off
-    the PRO; a navigation bias moves the reported position only (velocity stays on the PRO);
+    the PRO, or an offset that moves between windows; a navigation bias is a still offset of the
+    reported position only (velocity stays on the PRO);
   - ``pointing_err_rad``: mean angle between attitude and command per tick;
   - ``psi_ratio = (dH/dgain) / (dH_pred/dgain_pred)``: the reported contribution per unit of
     information gained against the prediction (a spurious report inflates ``dH`` alone);
   - silence: reports missing at report ticks where the nominal plan puts the agent in range of
     the ground, beyond what the estimated link loss explains.
-* alarm: a test that exceeds for ``persistence`` consecutive windows raises one; its type is the
-  feature that explains it (``unknown`` while none does), identified when one does, revised when
-  the current type's signature is gone and another one persists ``REVISE_RUNS`` windows, and
-  cleared after ``CLEAR_RUNS * persistence`` quiet windows (a fault that stopped).
+* alarm: the state machine of ``ground.alarms`` (modes and rules at the top of that module): a
+  test that exceeds for ``persistence`` consecutive windows raises one; its type is the feature
+  that explains it (``unknown`` while none does), identified when one does, revised when the
+  current type's signature is gone and another one persists ``REVISE_RUNS`` windows, and cleared
+  after ``CLEAR_RUNS * persistence`` quiet windows (a fault that stopped). Events leave as
+  frozen ``ground.alarms.FdirEvent``.
 """
 
 from __future__ import annotations
@@ -43,24 +48,29 @@ import numpy as np
 
 from swarm_fdir.comms.schema import Report
 from swarm_fdir.comms.telemetry import FdirWindow, NominalCost
+from swarm_fdir.ground.alarms import AgentAlarms, FdirEvent, WindowVerdict, event
 from swarm_fdir.ground.globalcheck import GlobalCheck
 from swarm_fdir.ground.shadow import ShadowSwarm
+from swarm_fdir.ground.thresholds import (
+    TailPool,
+    per_test_probability,
+    pointing_threshold_rad,
+    position_threshold_m,
+    sensor_log_threshold,
+    trend_variance_factor,
+    velocity_threshold_mps,
+)
 from swarm_fdir.inspection.orbits import pro_state_lvlh
 from swarm_fdir.inspection.world import SEED_GROUND, World, component_rng
 from swarm_fdir.scenario import FAULT_TYPES  # one list of fault types, in the schema's order
 
-ROBUST_FLOOR = 0.5
+ROBUST_FLOOR = 0.5  # the "robust" rule's floor (kept as an option for the comparison)
 GUARD_FRACTION = 1e-12
-SENSOR_LOG_TOL = math.log(1.25)
-POS_DEV_M = 4.0
-VEL_DEV_MPS = 0.01
+UNEXPECTED_FRACTION = 0.5  # guarded window: progress above this share of a typical window counts
 TREND_WINDOWS = 10
-REVISE_RUNS = 4
-CLEAR_RUNS = 3
-POINTING_ERR_RAD = math.radians(8.0)
-PSI_RATIO_HIGH = 1.8
 SILENCE_FALSE_ALARM = 1e-4
 SILENCE_MARGIN_M = 10.0
+SILENCE_MARGIN_FRACTION = 0.1
 
 
 def performance_class(dh: float, dh_pred: float) -> str:
@@ -73,14 +83,17 @@ def performance_class(dh: float, dh_pred: float) -> str:
     return "improved" if x > 1 else "nominal"
 
 
-def fault_metric(dh: float, dh_pred: float, guard: float) -> float | None:
+def fault_metric(
+    dh: float, dh_pred: float, guard: float, unexpected: float = math.inf
+) -> float | None:
     """``|1 - dH/dH_pred|`` (paper eq. "fault_metric"); None when ``|dH_pred| <= guard``.
 
-    A guarded window with unexpected progress (``dH > guard``) returns ``inf``: the agent claims
-    information the plan says it could not get.
+    A guarded window with unexpected progress (``dH > max(guard, unexpected)``, ``unexpected``
+    being a share of the agent's typical window increment) returns ``inf``: the agent claims
+    information the plan says it could not get. ``inf`` exceeds every finite threshold.
     """
     if abs(dh_pred) <= guard:
-        return math.inf if dh > guard else None
+        return math.inf if dh > max(guard, unexpected) else None
     return abs(1.0 - dh / dh_pred)
 
 
@@ -149,21 +162,26 @@ class AgentFdirState:
 
     last_seq: int = 0
     last_report: Report | None = None
-    exceed_run: int = 0
-    type_runs: dict[str, int] = field(default_factory=dict)
+    exceed_run: int = 0  # mirrors of the state machine's counters (read by tests and viz)
     alarm: dict | None = None
     alarms: list[dict] = field(default_factory=list)
     windows: list[Window] = field(default_factory=list)
     deviations: list[tuple[int, np.ndarray]] = field(default_factory=list)
-    clean: list[bool] = field(default_factory=list)
+    clean: list[tuple[bool, bool]] = field(default_factory=list)  # (position, velocity)
     silence_run: int = 0
     opportunities: int = 0
     misses: int = 0
     clean_run: int = 0
+    dh_pred_recent: list[float] = field(default_factory=list)
+    pending: list[Window] = field(default_factory=list)
+    machine: AgentAlarms = field(default_factory=lambda: AgentAlarms(FAULT_TYPES, 2))
 
-    def trend_history(self) -> list[tuple[int, np.ndarray, bool]]:
-        """Past windows' (tick, state deviation, flagged by no test)."""
+    def trend_history(self) -> list[tuple[int, np.ndarray, tuple[bool, bool]]]:
+        """Past windows' (tick, state deviation, (position clean, velocity clean))."""
         return [(t, d, c) for (t, d), c in zip(self.deviations, self.clean, strict=False)]
+
+    last_resid_m: np.ndarray | None = None  # position residual of the previous window
+    last_pos_flagged: bool = False
 
 
 class FdirDetector:
@@ -175,9 +193,18 @@ class FdirDetector:
         self.dt_s = scenario.time.dt_s
         self.k = scenario.sensor.variance_coeff
         self.persistence = scenario.fdir.persistence
-        self.rule = getattr(scenario.fdir, "threshold_rule", "robust")
+        self.rule = scenario.fdir.threshold_rule
+        self.p_test = per_test_probability(scenario.fdir.false_alarm_probability)
+        self.nav_noise_m = scenario.sensor.nav_noise_m
+        self.attitude_noise_rad = scenario.sensor.attitude_noise_rad
+        self.sigma_calibration = scenario.sensor.sigma_calibration_noise
+        self.h_pool = TailPool()  # healthy H_m of the whole swarm (calibrated rule)
+        self.psi_pool = TailPool()  # healthy psi ratios of the whole swarm
         self.report_every = round(scenario.fdir.report_interval_s / self.dt_s)
         self.radius_m = scenario.comms.radius_m
+        # the plan's range must clear the radius by the drift it may be off by (J2: metres per
+        # orbit for 50 m PROs); never more than a tenth of the radius (small formations)
+        self.silence_margin_m = min(SILENCE_MARGIN_M, SILENCE_MARGIN_FRACTION * self.radius_m)
         self.latency_ticks = scenario.comms.latency_ticks
         self.shadow = ShadowSwarm(
             world,
@@ -185,13 +212,16 @@ class FdirDetector:
             component_rng(scenario.seed, SEED_GROUND),
             samples=scenario.fdir.threshold_samples,
         )
-        self.state = [AgentFdirState() for _ in range(self.n)]
+        self.state = [
+            AgentFdirState(machine=AgentAlarms(FAULT_TYPES, self.persistence))
+            for _ in range(self.n)
+        ]
         self.global_check = GlobalCheck(world, scenario)
         self.guard = GUARD_FRACTION * world.pois.count * scenario.target.prior_variance
         self.last_report_tick: list[int] = [0] * self.n
 
     # ------------------------------------------------------------------ Detector protocol
-    def on_report(self, agent: int, report: Report, record, ground) -> list[dict]:
+    def on_report(self, agent: int, report: Report, record, ground) -> list[FdirEvent]:
         """Evaluate the new window ending at ``report`` (in sequence order only)."""
         st = self.state[agent]
         tick_b = round(report.t_ns / (self.dt_s * 1e9))
@@ -208,7 +238,14 @@ class FdirDetector:
         st.windows.append(window)
         # the trend follows every window whose position and velocity look healthy (an alarm of
         # another kind does not freeze it, or J2 drift would later read as an orbit/nav fault)
-        st.clean.append(not {"orbit_actuator", "nav_sensor"} & set(window.candidates))
+        # the velocity trend keeps following a nav-flagged window (under that hypothesis the
+        # velocity is healthy; freezing it let its extrapolation error grow into an orbit type)
+        st.clean.append(
+            (
+                not {"orbit_actuator", "nav_sensor"} & set(window.candidates),
+                "orbit_actuator" not in window.candidates,
+            )
+        )
         ground.telemetry.append(
             FdirWindow(
                 t_ns=report.t_ns,
@@ -220,18 +257,46 @@ class FdirDetector:
                 h_i_predicted=(prev.h_i if prev else 0.0) + window.features["dH_pred"],
             )
         )
-        return self._decide(agent, window, now_ns=round(ground.tick * self.dt_s * 1e9))
+        events = self._decide(agent, window, now_ns=round(ground.tick * self.dt_s * 1e9))
+        self._calibrate(agent, window)
+        return events
 
-    def on_tick(self, tick: int, t_ns: int, ground) -> list[dict]:
+    def _calibrate(self, agent: int, w: Window) -> None:
+        """Admit healthy-looking windows to the swarm's calibration pools (``thresholds.TailPool``).
+
+        Healthy-looking: anchored, informative (finite metric), no feature test flagged, and the
+        agent under no alarm. A window waits ``persistence`` further windows of its agent before
+        it is admitted, and the wait is dropped when an alarm is raised meanwhile: the windows
+        that led to an alarm never calibrate, while a healthy window above the threshold (the
+        tail the pool must learn) does -- excluding every exceedance would truncate the tail and
+        pull the threshold down onto the healthy spread. A window's own threshold is computed
+        before it can be admitted.
+        """
+        st = self.state[agent]
+        if st.alarm is not None:
+            st.pending.clear()
+            return
+        informative = w.metric is not None and math.isfinite(w.metric)
+        if informative and not w.candidates and w.features["anchored"]:
+            st.pending.append(w)
+        while len(st.pending) > self.persistence:
+            old = st.pending.pop(0)
+            self.h_pool.add(old.metric if old.metric is not None else -1.0)
+            log_psi = abs(math.log(max(old.features["psi_ratio"], 1e-300)))
+            if old.features.get("psi_valid", 0.0) and log_psi > 1e-9:  # exactly 1: no spread
+                self.psi_pool.add(log_psi)
+
+    def on_tick(self, tick: int, t_ns: int, ground) -> list[FdirEvent]:
         """Advance the shadows; anchor on shares received; run the silence monitor."""
         for packet_agent, epoch_tick, sources, rows in ground.pop_shares():
             self.shadow.anchor_share(packet_agent, epoch_tick, sources, rows)
             self.global_check.note_share(packet_agent, epoch_tick)
         self.shadow.step()
-        events = []
+        events: list[FdirEvent] = []
         fired = self.global_check.step(tick, ground.map.cost())
         if fired:
-            events.append(fired)
+            detail = {k: v for k, v in fired.items() if k not in ("t_ns", "kind")}
+            events.append(event(fired["kind"], fired["t_ns"], None, None, **detail))
         if tick % 10 == 0:
             ground.telemetry.append(NominalCost(t_ns=t_ns, h_nom=self.global_check.h_nom))
         check_tick = tick - 1 - self.latency_ticks
@@ -259,12 +324,32 @@ class FdirDetector:
     ) -> dict[str, float]:
         pro = pro_state_lvlh(self.world.pros[agent], self.world.n_rad_s, tick_b * self.dt_s)
         dev = np.concatenate([np.asarray(b.nav_pos_lvlh_m), np.asarray(b.nav_vel_lvlh_mps)]) - pro
-        resid = dev - self._trend(agent, tick_b)
-        self.state[agent].deviations.append((tick_b, dev))
+        trend, factor = self._trend(agent, tick_b)
+        resid = dev - trend
+        st = self.state[agent]
+        st.deviations.append((tick_b, dev))
+        ticks = tick_b - tick_a
+        pos_thr = position_threshold_m(self.nav_noise_m, self.p_test, factor)
+        step = (
+            float(np.linalg.norm(resid[:3] - st.last_resid_m))
+            if st.last_pos_flagged and st.last_resid_m is not None
+            else 0.0
+        )
+        st.last_resid_m = resid[:3].copy()
+        st.last_pos_flagged = float(np.linalg.norm(resid[:3])) > pos_thr
         feats = {
             "pos_dev_m": float(np.linalg.norm(resid[:3])),
             "vel_dev_mps": float(np.linalg.norm(resid[3:])),
             "pos_dev_raw_m": float(np.linalg.norm(dev[:3])),
+            "pos_thr_m": pos_thr,
+            # nav-bias hypothesis: the residual holds still between two flagged windows
+            "pos_step_m": step,
+            "pos_step_thr_m": position_threshold_m(self.nav_noise_m, self.p_test, 2.0 * factor),
+            "vel_thr_mps": velocity_threshold_mps(
+                self.nav_noise_m, self.world.n_rad_s, self.p_test, factor
+            ),
+            "sensor_log_thr": sensor_log_threshold(self.sigma_calibration, ticks, self.p_test),
+            "pointing_thr_rad": pointing_threshold_rad(self.attitude_noise_rad, ticks, self.p_test),
         }
         d_gain = b.gain_sum - (a.gain_sum if a else 0.0)
         d_inv = b.inv_range_sq_sum - (a.inv_range_sq_sum if a else 0.0)
@@ -288,12 +373,14 @@ class FdirDetector:
         g_pred = self.shadow.predicted_gain(agent, tick_a, tick_b)
         if d_gain > 0 and g_pred > 0 and dh_pred > 0:
             feats["psi_ratio"] = (dh / d_gain) / (dh_pred / g_pred)
+            feats["psi_valid"] = 1.0
         else:
-            feats["psi_ratio"] = 1.0
+            feats["psi_ratio"], feats["psi_valid"] = 1.0, 0.0
         return feats
 
-    def _trend(self, agent: int, tick: int) -> np.ndarray:
-        """(6,) the healthy trend of the state deviation from the PRO, extrapolated to ``tick``.
+    def _trend(self, agent: int, tick: int) -> tuple[np.ndarray, float]:
+        """(6,) the healthy trend of the state deviation from the PRO, extrapolated to ``tick``,
+        and the variance factor of the residual (``thresholds.trend_variance_factor``).
 
         J2 (and any unmodelled perturbation) makes a healthy agent drift slowly and smoothly off
         its HCW PRO -- metres per orbit, growing about linearly. A straight-line fit over the last
@@ -301,25 +388,38 @@ class FdirDetector:
         residual from it (a navigation bias as a step, an orbit fault as a growing residual with
         a velocity residual).
         """
-        hist = [(t, d) for t, d, clean in self.state[agent].trend_history() if clean]
-        hist = hist[-TREND_WINDOWS:]
-        if len(hist) < 3:
-            return np.zeros(6)
-        t = np.array([h[0] for h in hist], dtype=float)
-        d = np.array([h[1] for h in hist])
-        slope, intercept = np.polyfit(t, d, 1)
-        return intercept + slope * tick
+        history = self.state[agent].trend_history()
+        out, factor = np.zeros(6), 1.0
+        for comp, part in ((0, slice(0, 3)), (1, slice(3, 6))):
+            hist = [(t, d[part]) for t, d, clean in history if clean[comp]][-TREND_WINDOWS:]
+            if len(hist) < 3:
+                continue
+            t = np.array([h[0] for h in hist], dtype=float)
+            d = np.array([h[1] for h in hist])
+            slope, intercept = np.polyfit(t, d, 1)
+            out[part] = intercept + slope * tick
+            factor = max(factor, trend_variance_factor(t, float(tick)))
+        return out, factor
 
     def _evaluate(
         self, agent: int, a: Report | None, b: Report, tick_a: int, tick_b: int
     ) -> Window:
         dh = b.h_i - (a.h_i if a else 0.0)
         dh_pred = self.shadow.predicted(agent, tick_a, tick_b)
-        metric = fault_metric(dh, dh_pred, self.guard)
+        recent = self.state[agent].dh_pred_recent
+        unexpected = UNEXPECTED_FRACTION * float(np.median(recent)) if recent else math.inf
+        metric = fault_metric(dh, dh_pred, self.guard, unexpected)
+        if abs(dh_pred) > self.guard:
+            recent.append(dh_pred)
+            del recent[:-TREND_WINDOWS]
         nominal, samples = self.shadow.sampled(agent, tick_a, tick_b)
-        tau = adaptive_threshold(nominal, samples, self.rule)
+        if self.rule == "calibrated":
+            tau = self.h_pool.threshold(self.p_test)
+        else:
+            tau = adaptive_threshold(nominal, samples, self.rule)
         perf = performance_class(dh, dh_pred) if metric is not None else "no_information"
         feats = self._features(agent, a, b, tick_a, tick_b)
+        feats["psi_thr"] = math.exp(self.psi_pool.threshold(self.p_test))
         feats["anchored"] = float(self.shadow.is_anchored(agent, tick_a, tick_b))
         feats["dH"], feats["dH_pred"] = dh, dh_pred
         feats["tau_paper"] = adaptive_threshold(nominal, samples, "paper")
@@ -338,21 +438,23 @@ class FdirDetector:
     ) -> tuple[str, ...]:
         """Fault types whose signature this window shows (most specific first)."""
         out = []
-        if abs(math.log(max(f["sensor_ratio"], 1e-12))) > SENSOR_LOG_TOL:
+        if abs(math.log(max(f["sensor_ratio"], 1e-12))) > f["sensor_log_thr"]:
             out.append("inspection_sensor")
-        if f["vel_dev_mps"] > VEL_DEV_MPS:
-            out.append("orbit_actuator")
-        elif f["pos_dev_m"] > POS_DEV_M:
-            out.append("nav_sensor")
-        if f["pointing_err_rad"] > POINTING_ERR_RAD:
+        moved = f["pos_step_m"] > f.get("pos_step_thr_m", math.inf)
+        if f["vel_dev_mps"] > f["vel_thr_mps"] or (f["pos_dev_m"] > f["pos_thr_m"] and moved):
+            out.append("orbit_actuator")  # the offset moves: a velocity error propagating
+        elif f["pos_dev_m"] > f["pos_thr_m"]:
+            out.append("nav_sensor")  # a still offset with the velocity on the PRO: a bias
+        if f["pointing_err_rad"] > f["pointing_thr_rad"]:
             out.append("pointing_actuator")
-        if not out and f["anchored"] and f["psi_ratio"] > PSI_RATIO_HIGH:
+        if not out and f["anchored"] and f["psi_ratio"] > f["psi_thr"]:
             out.append("spurious_report")
         return tuple(out)
 
     # ------------------------------------------------------------------ decisions
-    def _decide(self, agent: int, w: Window, now_ns: int | None = None) -> list[dict]:
-        """Update the agent's alarm state with window ``w``, evaluated at ground time ``now_ns``.
+    def _decide(self, agent: int, w: Window, now_ns: int | None = None) -> list[FdirEvent]:
+        """Step the agent's alarm state machine (``ground.alarms``) with window ``w``, evaluated
+        at ground time ``now_ns``, and keep the alarm record.
 
         Alarms and events carry the ground's time of decision (``t_s``/``t_ns``: when the ground
         could know) and the time of the report that showed it (``evidence_t_s``); the two differ
@@ -360,75 +462,45 @@ class FdirDetector:
         """
         now_ns = w.t_ns if now_ns is None else max(now_ns, w.t_ns)
         st = self.state[agent]
-        exceeded = w.metric is not None and w.metric > w.threshold
-        if w.features["anchored"]:  # an unanchored window is no data for the H test
-            st.exceed_run = st.exceed_run + 1 if exceeded else 0
-        else:
-            exceeded = False
-        for t in FAULT_TYPES:
-            st.type_runs[t] = st.type_runs.get(t, 0) + 1 if t in w.candidates else 0
-        confirmed = [t for t in FAULT_TYPES if st.type_runs.get(t, 0) >= self.persistence]
-        if (
-            exceeded
-            and not confirmed
-            and w.performance == "improved"
-            and st.exceed_run >= self.persistence
-        ):
-            confirmed = ["spurious_report"] if w.features["psi_ratio"] > PSI_RATIO_HIGH else []
-        events: list[dict] = []
-        if w.features["anchored"]:  # unanchored windows neither clear nor confirm
-            quiet = not w.candidates and not exceeded
-            st.clean_run = st.clean_run + 1 if quiet else 0
-        elif w.candidates:
-            st.clean_run = 0
-        base = {
-            "agent": agent,
-            "t_ns": now_ns,
+        f = w.features
+        verdict = WindowVerdict(
+            anchored=bool(f["anchored"]),
+            exceeded=w.metric is not None and w.metric > w.threshold,
+            candidates=w.candidates,
+            position_ok=f.get("pos_dev_m", 0.0) < f.get("pos_thr_m", math.inf),
+        )
+        unexplained = w.performance == "improved" and f["psi_ratio"] > f.get("psi_thr", math.inf)
+        kind = st.machine.step(verdict, unexplained)
+        st.exceed_run, st.clean_run = st.machine.exceed_run, st.machine.clean_run
+        if kind is None:
+            return []
+        fault_type = st.machine.type if kind != "alarm_cleared" else st.alarm and st.alarm["type"]
+        detail = {
             "evidence_t_s": w.t_ns / 1e9,
             "performance": w.performance,
             "metric": w.metric,
             "threshold": w.threshold,
         }
-        if st.alarm is None and (confirmed or st.exceed_run >= self.persistence):
-            kind = confirmed[0] if confirmed else "unknown"
+        if kind == "alarm_raised":
             st.alarm = {
                 "t_s": now_ns / 1e9,
                 "evidence_t_s": w.t_ns / 1e9,
-                "type": kind,
+                "type": fault_type,
                 "performance": w.performance,
                 "metric": w.metric,
                 "threshold": w.threshold,
                 "features": w.features,
             }
             st.alarms.append(st.alarm)
-            events.append({**base, "kind": "alarm_raised", "type": kind})
-        elif st.alarm is not None and confirmed and st.alarm["type"] == "unknown":
-            st.alarm["type"] = confirmed[0]
+        elif kind in ("fault_identified", "fault_revised") and st.alarm is not None:
+            st.alarm["type"] = fault_type
             st.alarm["identified_t_s"] = now_ns / 1e9
-            events.append({**base, "kind": "fault_identified", "type": confirmed[0]})
-        elif (
-            st.alarm is not None
-            and confirmed
-            and st.alarm["type"] not in w.candidates
-            and st.type_runs.get(confirmed[0], 0) >= REVISE_RUNS
-            and st.alarm["type"] != "transmitter_loss"
-        ):
-            # revise only when the current type's signature is gone and another one persists
-            st.alarm["type"] = confirmed[0]
-            st.alarm["identified_t_s"] = now_ns / 1e9
-            events.append({**base, "kind": "fault_revised", "type": confirmed[0]})
-        elif (
-            st.alarm is not None
-            and st.alarm["type"] != "transmitter_loss"
-            and st.clean_run >= CLEAR_RUNS * self.persistence
-            and w.features.get("pos_dev_m", 0.0) < POS_DEV_M
-        ):
+        elif kind == "alarm_cleared" and st.alarm is not None:
             st.alarm["cleared_t_s"] = now_ns / 1e9
-            events.append({**base, "kind": "alarm_cleared", "type": st.alarm["type"]})
             st.alarm = None
-        return events
+        return [event(kind, now_ns, agent, str(fault_type), **detail)]
 
-    def _silence(self, report_tick: int, ground) -> list[dict]:
+    def _silence(self, report_tick: int, ground) -> list[FdirEvent]:
         """Transmitter-loss monitor at a report tick (checked once its delivery time has passed)."""
         pos = self.world.planned_positions_lvlh_m(report_tick * self.dt_s)
         expected_seq = report_tick // self.report_every
@@ -438,7 +510,7 @@ class FdirDetector:
         for i, st in enumerate(self.state):
             in_range = (
                 np.linalg.norm(pos[i] - self.world.ground_pos_lvlh_m)
-                <= self.radius_m - SILENCE_MARGIN_M
+                <= self.radius_m - self.silence_margin_m
             )
             if not in_range:
                 continue
@@ -450,39 +522,34 @@ class FdirDetector:
                 continue
             st.misses += 1
             st.silence_run += 1
-            if st.silence_run >= silence_run_needed(loss, self.persistence):
-                t_ns = report_tick * round(self.dt_s * 1e9)
-                if st.alarm is None:
-                    st.alarm = {
-                        "t_s": t_ns / 1e9,
-                        "type": "transmitter_loss",
-                        "performance": "no_information",
-                        "metric": None,
-                        "threshold": None,
-                        "features": {"silent_reports": st.silence_run, "loss_rate": loss},
-                    }
-                    st.alarms.append(st.alarm)
-                    events.append(
-                        {
-                            "agent": i,
-                            "t_ns": t_ns,
-                            "kind": "alarm_raised",
-                            "type": "transmitter_loss",
-                            "performance": "no_information",
-                            "metric": None,
-                            "threshold": None,
-                        }
+            if st.silence_run < silence_run_needed(loss, self.persistence):
+                continue
+            t_ns = report_tick * round(self.dt_s * 1e9)
+            kind = st.machine.silent()
+            if kind == "alarm_raised":
+                st.alarm = {
+                    "t_s": t_ns / 1e9,
+                    "type": "transmitter_loss",
+                    "performance": "no_information",
+                    "metric": None,
+                    "threshold": None,
+                    "features": {"silent_reports": st.silence_run, "loss_rate": loss},
+                }
+                st.alarms.append(st.alarm)
+                events.append(
+                    event(
+                        kind,
+                        t_ns,
+                        i,
+                        "transmitter_loss",
+                        performance="no_information",
+                        metric=None,
+                        threshold=None,
                     )
-                elif st.alarm["type"] == "unknown":
-                    st.alarm["type"] = "transmitter_loss"
-                    events.append(
-                        {
-                            "agent": i,
-                            "t_ns": t_ns,
-                            "kind": "fault_identified",
-                            "type": "transmitter_loss",
-                        }
-                    )
+                )
+            elif kind == "fault_identified" and st.alarm is not None:
+                st.alarm["type"] = "transmitter_loss"
+                events.append(event(kind, t_ns, i, "transmitter_loss"))
         return events
 
 
