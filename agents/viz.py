@@ -1,4 +1,10 @@
-"""An agent's recording: its contribution ``H_i`` and what it reports."""
+"""An agent's recording: its contribution ``H_i`` and what it reports.
+
+``H_i`` is the agent's cumulative first-order decrease of the cost since the start (paper eq.
+"decomposed_cost": ``sum_s phi psi dI`` with ``psi = V^2`` frozen at each consensus epoch), in the
+cost's units; it is a progress score, not a share of ``H`` (1e5 at the end of a default run while
+``H`` is about 0.04).
+"""
 
 from __future__ import annotations
 
@@ -6,7 +12,7 @@ from pathlib import Path
 
 import rerun as rr
 
-from swarm_fdir.comms.viz import Recorder, agent_color
+from swarm_fdir.comms.viz import Recorder, agent_color, h_i_entity, h_i_reported_entity
 
 
 class AgentRecorder(Recorder):
@@ -22,12 +28,12 @@ class AgentRecorder(Recorder):
         super().__init__(path, recording_id, node, live_url)
         colour = agent_color(int(node.split("-", 1)[1]))
         self.log(
-            f"metrics/H_i/{node}",
+            h_i_entity(node),
             rr.SeriesLines(colors=[colour], names=[f"H_i {node}"]),
             static=True,
         )
         self.log(
-            f"metrics/H_i_reported/{node}",
+            h_i_reported_entity(node),
             rr.SeriesLines(colors=[colour], names=["reported"], interpolation_mode="StepAfter"),
             static=True,
         )
@@ -37,7 +43,7 @@ class AgentRecorder(Recorder):
         """``("h_i", t_ns, h_i, reported_h_i)``."""
         for kind, t_ns, h_i, reported in telemetry:
             if kind == "h_i":
-                self.scalar(f"metrics/H_i/{self.node}", t_ns, h_i)
+                self.scalar(h_i_entity(self.node), t_ns, h_i)
                 if reported != self._reported:
-                    self.scalar(f"metrics/H_i_reported/{self.node}", t_ns, reported)
+                    self.scalar(h_i_reported_entity(self.node), t_ns, reported)
                     self._reported = reported

@@ -56,6 +56,102 @@ AGENT_PALETTE = np.array(
 )
 
 
+# ------------------------------------------------------------------------------ entity paths
+# The one definition of every entity path: each recorder logs through these and the blueprint
+# (``sim.viz.build_blueprint``) shows them. They live here, in the base every recorder imports,
+# because sim, agents and ground may not import one another (import-linter independence).
+WORLD = "world"
+TARGET = "world/target"
+POIS = "world/pois"
+TRAILS = "world/trails"
+LINKS_UP_3D = "world/links/in_range"
+LINKS_DOWN_3D = "world/links/out_of_range"
+H_TRUTH = "metrics/H"
+H_GROUND = "metrics/H_ground"
+H_NOM = "metrics/H_nom"
+LOG_H = "metrics/log10_H"
+"""``log10`` of the costs (Rerun 0.41 plots have no log axis): ``truth``, ``ground``, ``nom``."""
+LINKS_UP = "links/up"
+LINKS_DELIVERED = "links/delivered"
+LINKS_DROPPED = "links/dropped"
+EVENTS = "events"
+TRUTH_EVENTS = "events/truth"
+FDIR_EVENTS = "events/fdir"
+DECISIONS = "events/decisions"
+"""FDIR decisions only: alarms raised, identified, revised, cleared (ground)."""
+REPORT_EVENTS = "events/reports"
+"""Routine ``report_received`` lines, kept out of the FDIR log (they would flood it)."""
+FDIR_STATUS = "fdir/status"
+LEGEND = "legend"
+
+
+def agent_entity(i: int) -> str:
+    """Entity of agent ``i``'s body (its transform is the truth position)."""
+    return f"world/agents/agent-{i}"
+
+
+def flag_entity(i: int) -> str:
+    """The red shell the ground draws around a flagged agent."""
+    return f"{agent_entity(i)}/flag"
+
+
+def log_h_entity(which: str) -> str:
+    """``log10`` series of one cost: ``truth``, ``ground`` or ``nom``."""
+    return f"{LOG_H}/{which}"
+
+
+def h_i_entity(node: str) -> str:
+    """An agent's onboard ``H_i`` (every tick)."""
+    return f"metrics/H_i/{node}"
+
+
+def h_i_reported_entity(node: str) -> str:
+    """The ``H_i`` an agent last reported (a step)."""
+    return f"metrics/H_i_reported/{node}"
+
+
+def metric_entity(i: int) -> str:
+    """Folder of agent ``i``'s fault metric ``H_m``, threshold ``tau`` and alarm markers."""
+    return f"fdir/metric/agent-{i}"
+
+
+def report_entity(i: int) -> str:
+    """``H_i`` in each report the ground received from agent ``i``."""
+    return f"fdir/reports/agent-{i}"
+
+
+def predicted_entity(i: int) -> str:
+    """The ground's prediction of agent ``i``'s reported ``H_i``."""
+    return f"fdir/predicted/agent-{i}"
+
+
+def fmt_value(value: object) -> str:
+    """A value for a log line: floats to 4 significant digits, times in ns to seconds."""
+    if isinstance(value, bool) or not isinstance(value, float | np.floating):
+        if isinstance(value, dict):
+            return "{" + ", ".join(f"{k}={fmt_value(v)}" for k, v in value.items()) + "}"
+        if isinstance(value, list | tuple):
+            return "[" + ", ".join(fmt_value(v) for v in value) + "]"
+        return str(value)
+    v = float(value)
+    if v == 0.0 or not np.isfinite(v):
+        return f"{v:g}"
+    return f"{v:.4g}"
+
+
+def event_line(ev: dict) -> str:
+    """``kind: key=value, ...`` with rounded numbers and ``*_t_ns`` as seconds."""
+    parts = []
+    for k, v in ev.items():
+        if k in ("t_ns", "kind"):
+            continue
+        if k.endswith("_t_ns") and isinstance(v, int | float):
+            parts.append(f"{k[:-3]}_s={v * 1e-9:.1f}")
+        else:
+            parts.append(f"{k}={fmt_value(v)}")
+    return f"{ev['kind']}: {', '.join(parts)}"
+
+
 class ViewerError(RuntimeError):
     """The viewer could not be found or started (the message says what to do)."""
 
@@ -86,12 +182,17 @@ def agent_color(i: int) -> np.ndarray:
     return AGENT_PALETTE[i % len(AGENT_PALETTE)]
 
 
-def event_entity(node: str) -> str:
+ROUTINE_EVENTS = ("report_received",)
+
+
+def event_entity(node: str, kind: str = "") -> str:
     """Text-log entity of a node's events: truth (sim) and FDIR (ground) kept apart."""
+    if kind in ROUTINE_EVENTS:
+        return f"{REPORT_EVENTS}/{node}"
     if node == "sim":
-        return "events/truth"
+        return TRUTH_EVENTS
     if node == "ground":
-        return "events/fdir"
+        return FDIR_EVENTS
     if node.startswith("agent-"):
         return f"events/agents/{node}"
     return f"events/{node}"
@@ -168,12 +269,11 @@ class Recorder:
 
     def events(self, events: list[dict]) -> None:
         """Log events as text lines (see :func:`event_entity`)."""
-        entity = event_entity(self.node)
         for ev in events:
             self.at(ev["t_ns"])
-            details = ", ".join(f"{k}={v}" for k, v in ev.items() if k not in ("t_ns", "kind"))
-            level = "WARN" if ev["kind"] in WARN_EVENTS else "INFO"
-            self.log(entity, rr.TextLog(f"{ev['kind']}: {details}", level=level))
+            routine = ev["kind"] in ROUTINE_EVENTS
+            level = "WARN" if ev["kind"] in WARN_EVENTS else "DEBUG" if routine else "INFO"
+            self.log(event_entity(self.node, ev["kind"]), rr.TextLog(event_line(ev), level=level))
 
     def consume(self, telemetry: list[tuple]) -> None:
         """Handle a core's telemetry records (overridden per node)."""
@@ -195,8 +295,10 @@ def _link_name(link: str) -> str:
     return link.replace("->", "_to_")
 
 
-LINK_UP_RGB = (60, 200, 90)
-LINK_DOWN_RGB = (220, 50, 50)
+LINK_UP_RGB = (40, 190, 80)
+LINK_DOWN_RGBA = (200, 90, 90, 70)  # out of range: faint, thin (it carries nothing)
+LINK_UP_RADIUS_M = 0.35
+LINK_DOWN_RADIUS_M = 0.08
 LINKS_EVERY_TICKS = 10
 
 
@@ -207,7 +309,8 @@ class CommsRecorder(Recorder):
       logged when it changes (and at the first and last tick), drawn as a step;
     * ``links/delivered/<src>_to_<dst>`` and ``links/dropped/<src>_to_<dst>`` (range + random +
       burst): cumulative message counts, every ``COUNTERS_EVERY_TICKS`` ticks;
-    * ``world/links``: one segment per pair, green when up, red when out of range.
+    * ``world/links/in_range`` (green, thick) and ``world/links/out_of_range`` (faint red, thin):
+      one segment per pair.
     """
 
     def __init__(
@@ -231,25 +334,24 @@ class CommsRecorder(Recorder):
                 continue
             pairs = [(src, dst, dist) for (src, dst), dist in ranges.items() if src < dst]
             for src, dst, dist in pairs:  # one series per undirected pair
-                self._link_state(f"links/up/{src}--{dst}", t_ns, float(dist <= self.radius_m))
+                self._link_state(f"{LINKS_UP}/{src}--{dst}", t_ns, float(dist <= self.radius_m))
             self._last_t_ns = t_ns
             for link, c in (counters or {}).items():
-                self.scalar(f"links/delivered/{_link_name(link)}", t_ns, c["delivered"])
+                self.scalar(f"{LINKS_DELIVERED}/{_link_name(link)}", t_ns, c["delivered"])
                 dropped = c["dropped_range"] + c["dropped_random"] + c["dropped_burst"]
-                self.scalar(f"links/dropped/{_link_name(link)}", t_ns, dropped)
+                self.scalar(f"{LINKS_DROPPED}/{_link_name(link)}", t_ns, dropped)
             shown = [p for p in pairs if p[0] in pos and p[1] in pos]
             if self.ticks % LINKS_EVERY_TICKS == 0 and shown:
                 self.at(t_ns)
+                up = [[pos[a], pos[b]] for a, b, d in shown if d <= self.radius_m]
+                down = [[pos[a], pos[b]] for a, b, d in shown if d > self.radius_m]
                 self.log(
-                    "world/links",
-                    rr.LineStrips3D(
-                        [[pos[src], pos[dst]] for src, dst, _ in shown],
-                        colors=[
-                            LINK_UP_RGB if d <= self.radius_m else LINK_DOWN_RGB
-                            for _, _, d in shown
-                        ],
-                        radii=0.15,
-                    ),
+                    LINKS_UP_3D,
+                    rr.LineStrips3D(up, colors=[LINK_UP_RGB], radii=LINK_UP_RADIUS_M),
+                )
+                self.log(
+                    LINKS_DOWN_3D,
+                    rr.LineStrips3D(down, colors=[LINK_DOWN_RGBA], radii=LINK_DOWN_RADIUS_M),
                 )
             self.ticks += 1
 

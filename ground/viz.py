@@ -6,22 +6,82 @@ Series (sim time = the report's time, except alarm markers at the ground's decis
 * ``fdir/predicted/agent-<i>``: the ground's prediction of that ``H_i`` (previous report + the
   shadow's predicted increment over the window: the quantity the metric compares against);
 * ``fdir/metric/agent-<i>/H_m`` and ``.../tau``: the fault metric (paper eq. 12) and the adaptive
-  threshold; ``.../alarm``: markers at alarms raised, identified or revised (value = metric);
-* ``metrics/H_ground`` and ``metrics/H_nom``; ``world/agents/agent-<i>/flag``: a red shell around
-  a flagged agent from the alarm until it is cleared.
+  threshold; ``.../alarm``: big markers at alarms raised, identified or revised (value = metric);
+* ``metrics/H_ground``, ``metrics/H_nom`` and their ``log10`` (``metrics/log10_H/...``);
+* ``events/decisions``: FDIR decisions only (raised, identified, revised, cleared) with the
+  evidence time, the decision time and the delay between them; ``fdir/status``: a large-type
+  summary of who is flagged at the time cursor; ``world/agents/agent-<i>/flag``: a red shell and
+  label around a flagged agent from the alarm until it is cleared.
+
+Entity paths come from ``comms.viz`` (the one definition).
 """
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import rerun as rr
 
-from swarm_fdir.comms.viz import Recorder, agent_color
+from swarm_fdir.comms.viz import (
+    DECISIONS,
+    FDIR_STATUS,
+    H_GROUND,
+    H_NOM,
+    Recorder,
+    agent_color,
+    flag_entity,
+    log_h_entity,
+    metric_entity,
+    predicted_entity,
+    report_entity,
+)
 
 ALARM_KINDS = ("alarm_raised", "fault_identified", "fault_revised")
+DECISION_KINDS = (*ALARM_KINDS, "alarm_cleared")
+DECISION_COLOUR = {
+    "alarm_raised": (235, 40, 40),
+    "fault_identified": (255, 140, 0),
+    "fault_revised": (255, 140, 0),
+    "alarm_cleared": (60, 180, 90),
+}
+DECISION_LEVEL = {
+    "alarm_raised": "ERROR",
+    "fault_identified": "WARN",
+    "fault_revised": "WARN",
+    "alarm_cleared": "INFO",
+}
 FLAG_RGB = (230, 30, 30)
-FLAG_HALF_SIZE_M = 4.0
+FLAG_HALF_SIZE_M = 9.0
+FLAG_LINE_RADIUS = rr.Radius.ui_points(2.5)
+ALARM_MARKER_SIZE = 14.0
+COST_COLOURS = {"ground": (40, 40, 40), "nom": (150, 150, 150)}
+
+
+def decision_line(ev: dict) -> str:
+    """One line per FDIR decision: what, whom, type, evidence and decision times, delay, metric."""
+    t_s = ev["t_ns"] * 1e-9
+    what = ev["kind"].replace("_", " ").upper()
+    line = f"agent-{ev['agent']} {what}: {ev.get('type', '?')}"
+    evidence = ev.get("evidence_t_s")
+    if evidence is not None:
+        line += f" | evidence {evidence:.0f} s, decided {t_s:.0f} s, delay {t_s - evidence:.0f} s"
+    else:
+        line += f" | decided {t_s:.0f} s"
+    metric, threshold = ev.get("metric"), ev.get("threshold")
+    if metric is not None and threshold is not None:
+        line += f" | H_m {metric:.3g} vs tau {threshold:.3g}"
+    return line
+
+
+def status_markdown(flagged: dict[int, str], t_s: float) -> str:
+    """Large-type markdown of who is flagged (shown at the time cursor)."""
+    if not flagged:
+        return f"# FDIR: no alarm\n\nat {t_s:.0f} s"
+    lines = [f"# ALARM: agent-{a} ({kind})" for a, kind in sorted(flagged.items())]
+    return (
+        "\n\n".join(lines) + f"\n\nsince the decision at {t_s:.0f} s (see the FDIR decisions log)"
+    )
 
 
 class GroundRecorder(Recorder):
@@ -31,10 +91,16 @@ class GroundRecorder(Recorder):
         self, path: Path, recording_id: str, node: str, n_agents: int, live_url: str | None = None
     ) -> None:
         super().__init__(path, recording_id, node, live_url)
-        for name, colour in (("H_ground", (40, 40, 40)), ("H_nom", (150, 150, 150))):
-            self.log(f"metrics/{name}", rr.SeriesLines(colors=[colour], names=[name]), static=True)
+        for entity, which, name in ((H_GROUND, "ground", "H_ground"), (H_NOM, "nom", "H_nom")):
+            colour = COST_COLOURS[which]
+            self.log(entity, rr.SeriesLines(colors=[colour], names=[name]), static=True)
+            self.log(
+                log_h_entity(which),
+                rr.SeriesLines(colors=[colour], names=[f"log10 {name}"], widths=[1.5]),
+                static=True,
+            )
         for i in range(n_agents):
-            base = f"fdir/metric/agent-{i}"
+            base = metric_entity(i)
             agent_rgb = agent_color(i)
             self.log(f"{base}/H_m", rr.SeriesLines(colors=[agent_rgb], names=["H_m"]), static=True)
             self.log(
@@ -43,56 +109,85 @@ class GroundRecorder(Recorder):
             self.log(
                 f"{base}/alarm",
                 rr.SeriesPoints(
-                    colors=[FLAG_RGB], markers=["cross"], marker_sizes=[6.0], names=["alarm"]
+                    colors=[FLAG_RGB],
+                    markers=["diamond"],
+                    marker_sizes=[ALARM_MARKER_SIZE],
+                    names=["ALARM"],
                 ),
                 static=True,
             )
             self.log(
-                f"fdir/reports/agent-{i}",
+                report_entity(i),
                 rr.SeriesPoints(colors=[agent_rgb], markers=["circle"], names=["reported H_i"]),
                 static=True,
             )
             self.log(
-                f"fdir/predicted/agent-{i}",
+                predicted_entity(i),
                 rr.SeriesPoints(
                     colors=[(90, 90, 90)], markers=["diamond"], names=["predicted H_i"]
                 ),
                 static=True,
             )
+        self.at(0)
+        self.log(FDIR_STATUS, rr.TextDocument(status_markdown({}, 0.0), media_type="text/markdown"))
+        self._flagged: dict[int, str] = {}
 
     def consume(self, telemetry: list[tuple]) -> None:
         """``("report", t_ns, agent, h_i)``, ``("h_ground", t_ns, H)``, ``("series", t_ns, path, v)``."""
         for record in telemetry:
             kind, t_ns = record[0], record[1]
             if kind == "report":
-                self.scalar(f"fdir/reports/agent-{record[2]}", t_ns, record[3])
+                self.scalar(report_entity(record[2]), t_ns, record[3])
             elif kind == "h_ground":
-                self.scalar("metrics/H_ground", t_ns, record[2])
+                self.scalar(H_GROUND, t_ns, record[2])
+                if record[2] > 0:
+                    self.scalar(log_h_entity("ground"), t_ns, math.log10(record[2]))
             elif kind == "series":
                 self.scalar(record[2], t_ns, record[3])
+                if record[2] == H_NOM and record[3] > 0:
+                    self.scalar(log_h_entity("nom"), t_ns, math.log10(record[3]))
 
     def events(self, events: list[dict]) -> None:
-        """Text log, plus alarm markers and the 3D flag of a flagged agent."""
+        """Text log, the decisions log, alarm markers, the status and the 3D flag."""
         super().events(events)
         for ev in events:
-            if "agent" not in ev:
+            if "agent" not in ev or ev["kind"] not in DECISION_KINDS:
                 continue
             agent = ev["agent"]
+            self.at(ev["t_ns"])
+            self.log(
+                DECISIONS,
+                rr.TextLog(
+                    decision_line(ev),
+                    level=DECISION_LEVEL[ev["kind"]],
+                    color=DECISION_COLOUR[ev["kind"]],
+                ),
+            )
             if ev["kind"] in ALARM_KINDS:
                 metric = ev.get("metric")
                 value = metric if metric is not None else ev.get("threshold") or 0.0
-                self.scalar(f"fdir/metric/agent-{agent}/alarm", ev["t_ns"], value)
-            if ev["kind"] == "alarm_raised":
-                self.at(ev["t_ns"])
-                self.log(
-                    f"world/agents/agent-{agent}/flag",
-                    rr.Ellipsoids3D(
-                        half_sizes=[[FLAG_HALF_SIZE_M] * 3],
-                        colors=[FLAG_RGB],
-                        fill_mode="wireframe",  # type: ignore[arg-type]  # accepted case-insensitively
-                        labels=[f"FLAGGED {ev.get('type', '')}"],
-                    ),
-                )
-            elif ev["kind"] == "alarm_cleared":
-                self.at(ev["t_ns"])
-                self.log(f"world/agents/agent-{agent}/flag", rr.Clear(recursive=False))
+                self.scalar(f"{metric_entity(agent)}/alarm", ev["t_ns"], value)
+                self._flagged[agent] = str(ev.get("type", "unknown"))
+                self._flag(agent, self._flagged[agent])
+            else:
+                self._flagged.pop(agent, None)
+                self.log(flag_entity(agent), rr.Clear(recursive=False))
+            self.log(
+                FDIR_STATUS,
+                rr.TextDocument(
+                    status_markdown(self._flagged, ev["t_ns"] * 1e-9), media_type="text/markdown"
+                ),
+            )
+
+    def _flag(self, agent: int, kind: str) -> None:
+        self.log(
+            flag_entity(agent),
+            rr.Ellipsoids3D(
+                half_sizes=[[FLAG_HALF_SIZE_M] * 3],
+                colors=[FLAG_RGB],
+                line_radii=[FLAG_LINE_RADIUS],
+                fill_mode="wireframe",  # type: ignore[arg-type]  # accepted case-insensitively
+                labels=[f"FLAGGED agent-{agent}: {kind}"],
+                show_labels=True,
+            ),
+        )

@@ -11,13 +11,16 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from swarm_fdir.comms.viz import TIMELINE, Recorder, agent_color
+from swarm_fdir.comms import viz as paths
+from swarm_fdir.comms.viz import TIMELINE, Recorder, agent_color, agent_entity
+from swarm_fdir.inspection.orbits import Pro
 from swarm_fdir.inspection.world import World
 
 POSE_EVERY_TICKS = 5
@@ -32,17 +35,22 @@ VARIANCE_DECADES = 4.0  # POI colour scale: prior variance down to prior * 10**-
 _STOPS = np.array(
     [[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37]], dtype=float
 )
-LEGEND_MD = f"""**POI colour**: true variance on a log scale, from the prior down to
-{VARIANCE_DECADES:.0f} decades below (viridis).
+LEGEND_MD = f"""**POI colour** (target close-up): true variance on a log scale, from the prior
+down to {VARIANCE_DECADES:.0f} decades below (viridis).
 
 - yellow: uninspected (prior variance)
 - green / teal: partly inspected
 - dark purple: {VARIANCE_DECADES:.0f} decades or more below the prior
 
-**Links**: green = within the communication radius, red = out of range.
-**Observers**: boxes with trails, camera frustum along the actual boresight; a thin arrow is the
-commanded boresight when it differs by more than 1 deg; a red shell marks an agent the ground
-has flagged (from the alarm until it is cleared).
+**Links**: thick green = within the communication radius; faint thin red = out of range.
+**Observers**: boxes with a labelled marker and trails, camera frustum along the actual
+boresight; a thin arrow is the commanded boresight when it differs by more than 1 deg; a red
+labelled shell marks an agent the ground has flagged (from the alarm until it is cleared).
+
+**Plots**: cost on a log10 scale (truth, as fused on the ground, nominal plan); per agent the
+fault metric H_m (agent colour) against the adaptive threshold tau (grey), red diamonds at FDIR
+decisions. Decision times are the ground's: an agent out of its range reports in a batch when it
+comes back, so the decision can lag the evidence (both are in the FDIR decisions log).
 """
 
 
@@ -69,9 +77,94 @@ def camera_rotation(boresight: np.ndarray) -> np.ndarray:
     return np.column_stack([right, down, fwd])
 
 
-def agent_entity(i: int) -> str:
-    """Entity of agent ``i``'s body (its transform is the truth position)."""
-    return f"world/agents/agent-{i}"
+VIEW_FOV_Y_RAD = math.radians(45.0)
+"""Vertical field of view assumed for framing: below Rerun's 3D eye (55 deg), so it is safe."""
+EYE_DIRECTION = (-0.55, -0.70, 0.45)
+"""From the scene's centre towards the eye (LVLH): behind-left, above the orbit plane."""
+FRAME_MARGIN = 1.15
+"""Bounding radius x this: room for the truth's drift from the HCW plan (J2, navigation)."""
+MARKER_RADIUS = rr.Radius.ui_points(6.0)
+POI_RADIUS_M = 0.12
+
+
+def pro_points(pros: tuple[Pro, ...] | list[Pro], samples: int = 120) -> np.ndarray:
+    """(P * samples + 1, 3) points on every PRO over one period, and the target (the origin).
+
+    An HCW PRO is periodic, so one period is the whole run's planned trail.
+    """
+    theta = np.linspace(0.0, 2.0 * math.pi, samples, endpoint=False)
+    pts = [np.zeros((1, 3))]
+    for p in pros:
+        th = theta + p.alpha_rad
+        ph = theta + p.beta_rad
+        pts.append(
+            np.column_stack(
+                [
+                    p.rho_x_m * np.sin(th),
+                    p.rho_y_m + 2.0 * p.rho_x_m * np.cos(th),
+                    p.rho_z_m * np.sin(ph),
+                ]
+            )
+        )
+    return np.concatenate(pts)
+
+
+def frame_points(
+    points: np.ndarray,
+    *,
+    direction: tuple[float, float, float] | np.ndarray = EYE_DIRECTION,
+    fov_y_rad: float = VIEW_FOV_Y_RAD,
+    margin: float = FRAME_MARGIN,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(eye position, look target)`` whose view cone of half-angle ``fov_y_rad / 2`` holds
+    every point (pure; the 3D view's framing).
+
+    The look target is the centre of the points' bounding box; the eye is on ``direction`` at the
+    distance where the bounding sphere (radius x ``margin``) is tangent to the cone.
+    """
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+    radius = max(float(np.max(np.linalg.norm(pts - centre, axis=1))), 1e-3) * margin
+    unit = np.asarray(direction, dtype=float)
+    unit = unit / np.linalg.norm(unit)
+    distance = radius / math.sin(0.5 * fov_y_rad)
+    return centre + distance * unit, centre
+
+
+def in_view(
+    points: np.ndarray, eye: np.ndarray, target: np.ndarray, fov_y_rad: float = VIEW_FOV_Y_RAD
+) -> np.ndarray:
+    """(K,) True where a point is inside the cone of half-angle ``fov_y_rad / 2`` from ``eye``."""
+    axis = (target - eye) / np.linalg.norm(target - eye)
+    rel = np.asarray(points, dtype=float).reshape(-1, 3) - eye
+    cos = (rel @ axis) / np.maximum(np.linalg.norm(rel, axis=1), 1e-12)
+    return cos >= math.cos(0.5 * fov_y_rad)
+
+
+@dataclass(frozen=True)
+class Framing:
+    """Eye and look target of the two 3D views (the whole swarm, and the target close up)."""
+
+    swarm_eye: tuple[float, float, float] = (-120.0, -160.0, 110.0)
+    swarm_target: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    target_eye: tuple[float, float, float] = (-12.0, -16.0, 10.0)
+    target_target: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+def framing_of(world: World) -> Framing:
+    """The views' framing from the PRO extents and the mesh's extents."""
+    eye, target = frame_points(pro_points(world.pros))
+    lo, hi = world.mesh.bounds
+    corners = np.array(
+        [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
+    )
+    t_eye, t_target = frame_points(corners, margin=1.05)
+    return Framing(
+        swarm_eye=tuple(map(float, eye)),  # type: ignore[arg-type]
+        swarm_target=tuple(map(float, target)),  # type: ignore[arg-type]
+        target_eye=tuple(map(float, t_eye)),  # type: ignore[arg-type]
+        target_target=tuple(map(float, t_target)),  # type: ignore[arg-type]
+    )
 
 
 class SimRecorder(Recorder):
@@ -92,22 +185,32 @@ class SimRecorder(Recorder):
         self.n = n_agents
         self.prior = prior_variance
         self.stream.send_blueprint(
-            build_blueprint(n_agents, duration_s), make_active=True, make_default=True
+            build_blueprint(n_agents, duration_s, framing_of(world)),
+            make_active=True,
+            make_default=True,
         )
-        self.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        self.log("legend", rr.TextDocument(LEGEND_MD, media_type="text/markdown"), static=True)
+        self.log(paths.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        self.log(paths.LEGEND, rr.TextDocument(LEGEND_MD, media_type="text/markdown"), static=True)
+        flat = world.mesh.copy()
+        flat.unmerge_vertices()  # flat shading: one normal per face, so edges read clearly
         self.log(
-            "world/target",
+            paths.TARGET,
             rr.Mesh3D(
-                vertex_positions=world.mesh.vertices,
-                triangle_indices=world.mesh.faces,
-                albedo_factor=[0.7, 0.7, 0.75],
+                vertex_positions=flat.vertices,
+                triangle_indices=flat.faces,
+                vertex_normals=flat.vertex_normals,
+                albedo_factor=[0.78, 0.78, 0.82],
             ),
             static=True,
         )
-        self.log("world/pois", rr.Points3D(world.pois.pos_body_m, radii=0.06), static=True)
+        self.log(paths.POIS, rr.Points3D(world.pois.pos_body_m, radii=POI_RADIUS_M), static=True)
         self.log(
-            "metrics/H", rr.SeriesLines(colors=[(31, 119, 180)], names=["H (truth)"]), static=True
+            paths.H_TRUTH, rr.SeriesLines(colors=[(31, 119, 180)], names=["H (truth)"]), static=True
+        )
+        self.log(
+            paths.log_h_entity("truth"),
+            rr.SeriesLines(colors=[(31, 119, 180)], names=["log10 H (truth)"], widths=[2.5]),
+            static=True,
         )
         fov = 2.0 * world.camera.fov_half_angle_rad
         for i in range(n_agents):
@@ -115,11 +218,17 @@ class SimRecorder(Recorder):
             colour = agent_color(i)
             self.log(
                 f"{ent}/body",
-                rr.Boxes3D(
-                    half_sizes=[[BODY_HALF_SIZE_M] * 3],
+                rr.Boxes3D(half_sizes=[[BODY_HALF_SIZE_M] * 3], colors=[colour], fill_mode="solid"),
+                static=True,
+            )
+            self.log(
+                f"{ent}/marker",
+                rr.Points3D(
+                    [[0.0, 0.0, 0.0]],
+                    radii=MARKER_RADIUS,
                     colors=[colour],
                     labels=[f"agent-{i}"],
-                    fill_mode="solid",
+                    show_labels=True,
                 ),
                 static=True,
             )
@@ -149,14 +258,16 @@ class SimRecorder(Recorder):
         for kind, t_ns, pos, actual, command, h, _live, variance in telemetry:
             if kind != "truth":
                 continue
-            self.scalar("metrics/H", t_ns, h)
+            self.scalar(paths.H_TRUTH, t_ns, h)
+            if h > 0:
+                self.scalar(paths.log_h_entity("truth"), t_ns, math.log10(h))
             self.trail.append(pos)
             tick = self.ticks
             self.ticks += 1
             if tick % POI_COLOUR_EVERY_TICKS == 0:
                 self.at(t_ns)
                 colours = variance_colours(variance, self.prior)
-                self.log("world/pois", rr.Points3D.from_fields(colors=colours))
+                self.log(paths.POIS, rr.Points3D.from_fields(colors=colours))
             if tick % POSE_EVERY_TICKS:
                 continue
             self._log_poses(t_ns, pos, actual, command)
@@ -165,7 +276,7 @@ class SimRecorder(Recorder):
             recent = np.array(self.trail)[::POSE_EVERY_TICKS]
             self.at(t_ns)
             self.log(
-                "world/trails",
+                paths.TRAILS,
                 rr.LineStrips3D(
                     [recent[:, i] for i in range(pos.shape[0])],
                     colors=[agent_color(i) for i in range(pos.shape[0])],
@@ -195,14 +306,28 @@ class SimRecorder(Recorder):
             self._cmd_shown[i] = show
 
 
-def build_blueprint(n_agents: int, duration_s: float) -> rrb.Blueprint:
-    """The run's layout: 3D scene + events on the left, cost, H_i, FDIR and links on the right.
+CUSTOM_VIEW_NAMES = {
+    "swarm": "Swarm, LVLH (whole run framed; target at the origin)",
+    "target": "Target close-up: POIs by variance",
+    "cost": "log10 H: truth (blue), ground (black), nominal (grey)  [y: log10 cost, x: sim time]",
+    "decisions": "FDIR decisions (raised / identified / revised / cleared)",
+    "status": "FDIR status",
+}
+
+
+def build_blueprint(
+    n_agents: int, duration_s: float, framing: Framing | None = None
+) -> rrb.Blueprint:
+    """The run's layout. Left: the swarm framed for the whole run, the target close up, the FDIR
+    decisions and status; right: log10 of the cost, the per-agent fault metric against its
+    threshold (alarm diamonds), and tabs with ``H_i``, links and the other logs.
 
     Every plot shows the whole run (``0..duration_s``) rather than following the time cursor.
     """
+    framing = framing or Framing()
     agents = [f"agent-{i}" for i in range(n_agents)]
     whole = rrb.VisibleTimeRange(
-        "sim_time", start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite()
+        TIMELINE, start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite()
     )
     axis = rrb.TimeAxis(
         link="Independent",
@@ -211,61 +336,104 @@ def build_blueprint(n_agents: int, duration_s: float) -> rrb.Blueprint:
             end=rrb.TimeRangeBoundary.absolute(seconds=duration_s),
         ),
     )
-    scene = rrb.Spatial3DView(
-        name="LVLH scene (target at origin)",
-        origin="world",
+    no_legend = rrb.PlotLegend(visible=False)
+    swarm = rrb.Spatial3DView(
+        name=CUSTOM_VIEW_NAMES["swarm"],
+        origin=paths.WORLD,
+        contents=["$origin/**", f"- {paths.POIS}"],
         eye_controls=rrb.EyeControls3D(
-            position=[-120.0, -160.0, 110.0], look_target=[0.0, 0.0, 0.0], eye_up=[0.0, 0.0, 1.0]
+            position=framing.swarm_eye, look_target=framing.swarm_target, eye_up=[0.0, 0.0, 1.0]
         ),
+        background=(250, 250, 252),
     )
+    target = rrb.Spatial3DView(
+        name=CUSTOM_VIEW_NAMES["target"],
+        origin=paths.WORLD,
+        contents=[paths.TARGET, paths.POIS],
+        eye_controls=rrb.EyeControls3D(
+            position=framing.target_eye, look_target=framing.target_target, eye_up=[0.0, 0.0, 1.0]
+        ),
+        background=(250, 250, 252),
+    )
+    decisions = rrb.TextLogView(name=CUSTOM_VIEW_NAMES["decisions"], origin=paths.DECISIONS)
+    status = rrb.TextDocumentView(name=CUSTOM_VIEW_NAMES["status"], origin=paths.FDIR_STATUS)
     logs = rrb.Tabs(
-        rrb.TextLogView(name="FDIR (ground)", origin="events/fdir"),
-        rrb.TextLogView(name="Truth (sim)", origin="events/truth"),
-        rrb.TextLogView(name="All events", origin="events"),
-        rrb.TextDocumentView(name="Legend", origin="legend"),
+        decisions,
+        rrb.TextLogView(name="FDIR log (ground)", origin=paths.FDIR_EVENTS),
+        rrb.TextLogView(name="Truth (sim)", origin=paths.TRUTH_EVENTS),
+        rrb.TextLogView(name="All events", origin=paths.EVENTS),
+        rrb.TextDocumentView(name="Legend", origin=paths.LEGEND),
     )
     cost = rrb.TimeSeriesView(
-        name="H (truth), H_ground, H_nom",
-        contents=["metrics/H", "metrics/H_ground", "metrics/H_nom"],
+        name=CUSTOM_VIEW_NAMES["cost"],
+        origin=paths.LOG_H,
         time_ranges=whole,
         axis_x=axis,
-    )
-    shares = rrb.Tabs(
-        *[
-            rrb.TimeSeriesView(
-                name=f"H_i {a}",
-                contents=[f"metrics/H_i/{a}", f"fdir/reports/{a}", f"fdir/predicted/{a}"],
-                time_ranges=whole,
-                axis_x=axis,
-            )
-            for a in agents
-        ]
+        plot_legend=rrb.PlotLegend(corner="RightTop"),
     )
     metrics = rrb.Grid(
         *[
             rrb.TimeSeriesView(
-                name=f"H_m vs tau {a}", origin=f"fdir/metric/{a}", time_ranges=whole, axis_x=axis
+                name=f"{a}: H_m (colour) vs tau (grey), red = alarm",
+                origin=paths.metric_entity(i),
+                time_ranges=whole,
+                axis_x=axis,
+                plot_legend=no_legend,
             )
-            for a in agents
-        ]
+            for i, a in enumerate(agents)
+        ],
+        grid_columns=2 if n_agents > 2 else 1,
     )
-    links = rrb.Tabs(
+    shares = [
         rrb.TimeSeriesView(
-            name="delivered per link", origin="links/delivered", time_ranges=whole, axis_x=axis
+            name=f"H_i {a} (cumulative first-order cost decrease)",
+            contents=[
+                paths.h_i_entity(a),
+                paths.report_entity(i),
+                paths.predicted_entity(i),
+            ],
+            time_ranges=whole,
+            axis_x=axis,
+            plot_legend=rrb.PlotLegend(corner="LeftTop"),
+        )
+        for i, a in enumerate(agents)
+    ]
+    links = [
+        rrb.TimeSeriesView(
+            name="agent-ground link up (1) / out of range (0)",
+            contents=[f"{paths.LINKS_UP}/{a}--ground" for a in agents],
+            time_ranges=whole,
+            axis_x=axis,
+            plot_legend=rrb.PlotLegend(corner="RightBottom"),
         ),
         rrb.TimeSeriesView(
-            name="dropped per link", origin="links/dropped", time_ranges=whole, axis_x=axis
+            name="delivered per link",
+            origin=paths.LINKS_DELIVERED,
+            time_ranges=whole,
+            axis_x=axis,
+            plot_legend=no_legend,
         ),
-        rrb.TimeSeriesView(name="links up", origin="links/up", time_ranges=whole, axis_x=axis),
-    )
+        rrb.TimeSeriesView(
+            name="dropped per link",
+            origin=paths.LINKS_DROPPED,
+            time_ranges=whole,
+            axis_x=axis,
+            plot_legend=no_legend,
+        ),
+    ]
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Vertical(scene, logs, row_shares=[3, 1]),
-            rrb.Vertical(cost, shares, metrics, links, row_shares=[1, 1, 2, 1]),
+            rrb.Vertical(
+                rrb.Horizontal(swarm, target, column_shares=[3, 2]),
+                rrb.Horizontal(logs, status, column_shares=[3, 1]),
+                row_shares=[3, 1],
+            ),
+            rrb.Vertical(cost, metrics, rrb.Tabs(*links, *shares), row_shares=[2, 4, 2]),
             column_shares=[3, 2],
         ),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed"),
         auto_views=False,
     )
 

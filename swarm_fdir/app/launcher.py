@@ -183,6 +183,11 @@ def _run(
         interrupted=interrupted,
     )
     print(_headline(summary), file=sys.stderr)
+    if not interrupted and not opts.no_viz:
+        print(
+            f"fdir: next: fdir report {out}  (figures)  |  fdir view {out}  (viewer)",
+            file=sys.stderr,
+        )
     if web is not None and not interrupted:
         from swarm_fdir.app.viewer import serve_until_interrupted
 
