@@ -72,6 +72,9 @@ H_NOM = "metrics/H_nom"
 LOG_H = "metrics/log10_H"
 """``log10`` of the costs (Rerun 0.41 plots have no log axis): ``truth``, ``ground``, ``nom``."""
 LINKS_UP = "links/up"
+LINKS_TO_GROUND = "links/to_ground"
+"""Per agent ``i`` a step at ``i + 0.7`` while its link to the ground is up, ``i`` when not."""
+PLAN = "world/plan"
 LINKS_DELIVERED = "links/delivered"
 LINKS_DROPPED = "links/dropped"
 EVENTS = "events"
@@ -300,6 +303,16 @@ LINK_DOWN_RGBA = (200, 90, 90, 70)  # out of range: faint, thin (it carries noth
 LINK_UP_RADIUS_M = 0.35
 LINK_DOWN_RADIUS_M = 0.08
 LINKS_EVERY_TICKS = 10
+GROUND_ROW_UP = 0.7
+GROUND_ROWS_EVERY_TICKS = 60
+
+
+def _ground_row(pair: str) -> int | None:
+    """``3`` for the pair ``agent-3--ground``, else None."""
+    a, _, b = pair.partition("--")
+    if b == "ground" and a.startswith("agent-"):
+        return int(a.split("-", 1)[1])
+    return None
 
 
 class CommsRecorder(Recorder):
@@ -336,6 +349,13 @@ class CommsRecorder(Recorder):
             for src, dst, dist in pairs:  # one series per undirected pair
                 self._link_state(f"{LINKS_UP}/{src}--{dst}", t_ns, float(dist <= self.radius_m))
             self._last_t_ns = t_ns
+            if self.ticks % GROUND_ROWS_EVERY_TICKS == 0:  # so a cut or live view draws every row
+                for entity, up in self._up.items():
+                    row = _ground_row(entity.rsplit("/", 1)[1])
+                    if row is not None:
+                        self.scalar(
+                            f"{LINKS_TO_GROUND}/agent-{row}", t_ns, row + GROUND_ROW_UP * up
+                        )
             for link, c in (counters or {}).items():
                 self.scalar(f"{LINKS_DELIVERED}/{_link_name(link)}", t_ns, c["delivered"])
                 dropped = c["dropped_range"] + c["dropped_random"] + c["dropped_burst"]
@@ -356,16 +376,36 @@ class CommsRecorder(Recorder):
             self.ticks += 1
 
     def _link_state(self, entity: str, t_ns: int, up: float) -> None:
+        pair = entity.rsplit("/", 1)[1]
+        row = _ground_row(pair)
         if entity not in self._up:
             self.log(
-                entity, rr.SeriesLines(interpolation_mode="StepAfter", names=[entity]), static=True
+                entity, rr.SeriesLines(interpolation_mode="StepAfter", names=[pair]), static=True
             )
+            if row is not None:
+                self.log(
+                    f"{LINKS_TO_GROUND}/agent-{row}",
+                    rr.SeriesLines(
+                        interpolation_mode="StepAfter",
+                        names=[f"agent-{row}"],
+                        colors=[agent_color(row)],
+                        widths=[2.0],
+                    ),
+                    static=True,
+                )
         if self._up.get(entity) != up:
             self.scalar(entity, t_ns, up)
+            if row is not None:
+                self.scalar(f"{LINKS_TO_GROUND}/agent-{row}", t_ns, row + GROUND_ROW_UP * up)
             self._up[entity] = up
 
     def close(self) -> None:
         """Close every link-state step at the last tick, then flush and close."""
         for entity, up in self._up.items():
             self.scalar(entity, self._last_t_ns, up)
+            row = _ground_row(entity.rsplit("/", 1)[1])
+            if row is not None:
+                self.scalar(
+                    f"{LINKS_TO_GROUND}/agent-{row}", self._last_t_ns, row + GROUND_ROW_UP * up
+                )
         super().close()

@@ -7,8 +7,13 @@ The one way the README's viewer pictures are made::
 
 With a directory, it writes ``viewer_before_fault.png`` (half-way to the first fault),
 ``viewer_alarm.png`` (just after the ground's first alarm decision) and ``viewer_end.png`` (the last
-tick), the times taken from the run's ``summary.json``. The time cursor is set with the viewer
-URL's ``#when=sim_time@<T>s`` fragment, one page load per moment.
+tick), the times taken from the run's ``summary.json``.
+
+A moment is shown as a viewer shows a live run at that time: the recording is cut at ``T`` (every
+temporal row after ``T`` dropped, static data kept), the run's blueprint (rebuilt from the
+resolved scenario, as the sim sends it) merged back in, and the cut served; the viewer's cursor
+is then at ``T``. (Rerun 0.41's ``#when=`` URL fragment is not applied to a proxy URL, and its
+blueprint has no field for the time cursor.)
 
 Needs Debian's ``chromium`` (``apt-get install chromium``) and the ``playwright`` Python package
 (``.venv/bin/pip install playwright``; no browser download: it drives ``/usr/bin/chromium``).
@@ -20,14 +25,16 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from swarm_fdir.app.viewer import recording_of, start_web_server  # noqa: E402
-from swarm_fdir.comms.viz import TIMELINE  # noqa: E402
+from swarm_fdir.app.viewer import recording_of, rerun_binary, start_web_server  # noqa: E402
+from swarm_fdir.comms.viz import APP_ID, TIMELINE  # noqa: E402
 
 CHROMIUM_ARGS = [
     "--headless",
@@ -55,13 +62,71 @@ def moments(summary: dict) -> dict[str, float]:
     return out
 
 
-def shoot(page, url: str, out: Path, wait_s: float) -> None:
-    """Load ``url`` in a fresh page state, let the viewer render, save a PNG."""
-    page.goto("about:blank")
-    page.goto(url)
-    time.sleep(wait_s)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    page.screenshot(path=str(out))
+def cut_recording(rrd: Path, summary: dict, t_s: float, out: Path) -> Path:
+    """``out``: the recording up to ``t_s`` (static data kept) with the run's blueprint."""
+    import pyarrow.compute as pc
+    import rerun.chunk as chunk
+
+    from swarm_fdir.inspection.world import build_world
+    from swarm_fdir.scenario import scenario_from_dict
+    from swarm_fdir.sim.viz import build_blueprint, framing_of
+
+    t_ns = int(round(t_s * 1e9))
+
+    def upto(ch):
+        if ch.is_static:
+            return [ch]
+        batch = ch.to_record_batch()
+        if TIMELINE not in batch.schema.names:
+            return [ch]
+        mask = pc.less_equal(batch.column(TIMELINE).cast("int64"), t_ns)
+        kept = pc.sum(mask).as_py() or 0
+        if kept == batch.num_rows:
+            return [ch]
+        if kept == 0:
+            return []
+        return chunk.Chunk.from_record_batch(
+            batch.filter(mask), index=TIMELINE, entity_path=ch.entity_path
+        )
+
+    reader = chunk.RrdReader(str(rrd))
+    store = reader.recordings()[0]
+    data = out.with_suffix(".data.rrd")
+    reader.stream().flat_map(upto).write_rrd(
+        str(data), application_id=store.application_id, recording_id=store.recording_id
+    )
+    scenario = scenario_from_dict(summary["scenario_resolved"])
+    blueprint = build_blueprint(
+        scenario.agents.count, scenario.time.duration_s, framing_of(build_world(scenario))
+    )
+    rbl = out.with_suffix(".rbl")
+    blueprint.save(APP_ID, str(rbl))
+    subprocess.run(
+        [rerun_binary(), "rrd", "merge", str(data), str(rbl), "-o", str(out)],
+        check=True,
+        capture_output=True,
+    )
+    return out
+
+
+def shoot(rrd: Path, out: Path, args) -> None:
+    """Serve ``rrd``, load it in headless Chromium, let the viewer render, save a PNG."""
+    from playwright.sync_api import sync_playwright
+
+    server = start_web_server(args.grpc_port, args.web_port, recording=rrd)
+    try:
+        with sync_playwright() as pw:
+            browser = pw.chromium.launch(
+                executable_path=shutil.which("chromium"), args=CHROMIUM_ARGS
+            )
+            page = browser.new_page(viewport={"width": args.width, "height": args.height})
+            page.goto(server.web_url + "&renderer=webgl")
+            time.sleep(args.wait)
+            out.parent.mkdir(parents=True, exist_ok=True)
+            page.screenshot(path=str(out))
+            browser.close()
+    finally:
+        server.stop()
     print(f"wrote {out}")
 
 
@@ -73,29 +138,20 @@ def main() -> int:
     ap.add_argument("--wait", type=float, default=40.0, help="seconds to let the viewer render")
     ap.add_argument("--width", type=int, default=1800)
     ap.add_argument("--height", type=int, default=1000)
+    ap.add_argument("--grpc-port", type=int, default=19877)
+    ap.add_argument("--web-port", type=int, default=19090)
     args = ap.parse_args()
-    from playwright.sync_api import sync_playwright
-
+    summary = json.loads((args.run_dir / "summary.json").read_text())
+    rrd = recording_of(args.run_dir)
     if args.out.suffix == ".png":
-        summary = json.loads((args.run_dir / "summary.json").read_text())
         t = args.time if args.time is not None else float(summary["sim_time_s"])
         shots = {args.out: t}
     else:
-        summary = json.loads((args.run_dir / "summary.json").read_text())
         shots = {args.out / f"{stem}.png": t for stem, t in moments(summary).items()}
-    server = start_web_server(19877, 19090, recording=recording_of(args.run_dir))
-    try:
-        with sync_playwright() as pw:
-            browser = pw.chromium.launch(
-                executable_path=shutil.which("chromium"), args=CHROMIUM_ARGS
-            )
-            page = browser.new_page(viewport={"width": args.width, "height": args.height})
-            for out, t_s in shots.items():
-                url = f"{server.web_url}&renderer=webgl#when={TIMELINE}@{t_s:.0f}s"
-                shoot(page, url, out, args.wait)
-            browser.close()
-    finally:
-        server.stop()
+    with tempfile.TemporaryDirectory() as tmp:
+        for out, t_s in shots.items():
+            cut = cut_recording(rrd, summary, t_s, Path(tmp) / f"{out.stem}.rrd")
+            shoot(cut, out, args)
     return 0
 
 

@@ -30,7 +30,7 @@ TRAIL_TICKS = 600
 FRUSTUM_DEPTH_M = 25.0
 BODY_HALF_SIZE_M = 1.0
 COMMAND_SHOWN_ABOVE_RAD = math.radians(1.0)
-VARIANCE_DECADES = 4.0  # POI colour scale: prior variance down to prior * 10**-4
+VARIANCE_DECADES = 6.0  # POI colour scale: prior variance down to prior * 10**-6
 # viridis, 5 stops: dark purple = well inspected (low variance) ... yellow = uninspected
 _STOPS = np.array(
     [[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37]], dtype=float
@@ -42,6 +42,7 @@ down to {VARIANCE_DECADES:.0f} decades below (viridis).
 - green / teal: partly inspected
 - dark purple: {VARIANCE_DECADES:.0f} decades or more below the prior
 
+**Planned orbits**: faint loops in each agent's colour (the HCW PRO); the view frames them all.
 **Links**: thick green = within the communication radius; faint thin red = out of range.
 **Observers**: boxes with a labelled marker and trails, camera frustum along the actual
 boresight; a thin arrow is the commanded boresight when it differs by more than 1 deg; a red
@@ -77,14 +78,15 @@ def camera_rotation(boresight: np.ndarray) -> np.ndarray:
     return np.column_stack([right, down, fwd])
 
 
-VIEW_FOV_Y_RAD = math.radians(45.0)
-"""Vertical field of view assumed for framing: below Rerun's 3D eye (55 deg), so it is safe."""
+VIEW_FOV_Y_RAD = math.radians(50.0)
+"""Field of view the framing fills: below the 3D eye's vertical field of view, so it is safe."""
 EYE_DIRECTION = (-0.55, -0.70, 0.45)
 """From the scene's centre towards the eye (LVLH): behind-left, above the orbit plane."""
-FRAME_MARGIN = 1.15
+FRAME_MARGIN = 1.08
 """Bounding radius x this: room for the truth's drift from the HCW plan (J2, navigation)."""
 MARKER_RADIUS = rr.Radius.ui_points(6.0)
-POI_RADIUS_M = 0.12
+POI_RADIUS_M = 0.07
+PLAN_ALPHA = 110
 
 
 def pro_points(pros: tuple[Pro, ...] | list[Pro], samples: int = 120) -> np.ndarray:
@@ -210,6 +212,16 @@ class SimRecorder(Recorder):
         self.log(
             paths.log_h_entity("truth"),
             rr.SeriesLines(colors=[(31, 119, 180)], names=["log10 H (truth)"], widths=[2.5]),
+            static=True,
+        )
+        plan = pro_points(world.pros)[1:].reshape(len(world.pros), -1, 3)
+        self.log(
+            paths.PLAN,
+            rr.LineStrips3D(
+                [np.vstack([p, p[:1]]) for p in plan],
+                colors=[(*agent_color(i), PLAN_ALPHA) for i in range(len(plan))],
+                radii=0.12,
+            ),
             static=True,
         )
         fov = 2.0 * world.camera.fov_half_angle_rad
@@ -355,7 +367,17 @@ def build_blueprint(
         ),
         background=(250, 250, 252),
     )
-    decisions = rrb.TextLogView(name=CUSTOM_VIEW_NAMES["decisions"], origin=paths.DECISIONS)
+    decisions = rrb.TextLogView(
+        name=CUSTOM_VIEW_NAMES["decisions"],
+        origin=paths.DECISIONS,
+        columns=rrb.archetypes.TextLogColumns(
+            text_log_columns=[
+                rrb.encodings.TextLogColumn("EntityPath", visible=False),
+                rrb.encodings.TextLogColumn("LogLevel", visible=False),
+                rrb.encodings.TextLogColumn("Body", visible=True),
+            ]
+        ),
+    )
     status = rrb.TextDocumentView(name=CUSTOM_VIEW_NAMES["status"], origin=paths.FDIR_STATUS)
     logs = rrb.Tabs(
         decisions,
@@ -374,7 +396,7 @@ def build_blueprint(
     metrics = rrb.Grid(
         *[
             rrb.TimeSeriesView(
-                name=f"{a}: H_m (colour) vs tau (grey), red = alarm",
+                name=f"{a}: H_m vs tau",
                 origin=paths.metric_entity(i),
                 time_ranges=whole,
                 axis_x=axis,
@@ -400,11 +422,18 @@ def build_blueprint(
     ]
     links = [
         rrb.TimeSeriesView(
-            name="agent-ground link up (1) / out of range (0)",
-            contents=[f"{paths.LINKS_UP}/{a}--ground" for a in agents],
+            name="link to the ground per agent (row i: high = in range, low = out of range)",
+            origin=paths.LINKS_TO_GROUND,
             time_ranges=whole,
             axis_x=axis,
-            plot_legend=rrb.PlotLegend(corner="RightBottom"),
+            plot_legend=no_legend,
+        ),
+        rrb.TimeSeriesView(
+            name="links up (1) / out of range (0), every pair",
+            origin=paths.LINKS_UP,
+            time_ranges=whole,
+            axis_x=axis,
+            plot_legend=no_legend,
         ),
         rrb.TimeSeriesView(
             name="delivered per link",

@@ -58,21 +58,24 @@ def tick_progress(
 
 
 def _merge_recordings(out: Path) -> str | None:
-    """Merge ``parts/*.rrd`` into ``recording.rrd`` with the ``rerun`` CLI. Returns an error or None."""
+    """Merge ``parts/*.rrd`` into ``recording.rrd`` with the ``rerun`` CLI. Returns an error or None.
+
+    ``rrd optimize`` merges and compacts (~20x fewer chunks than ``rrd merge``: a viewer loads it
+    in seconds instead of minutes)."""
     parts = sorted((out / "parts").glob("*.rrd"))
     if not parts:
         return None
     rerun = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
     tmp = out / ".recording.rrd.tmp"  # then renamed: a crash never leaves half a recording
     proc = subprocess.run(
-        [rerun, "rrd", "merge", *map(str, parts), "-o", str(tmp)],
+        [rerun, "rrd", "optimize", *map(str, parts), "-o", str(tmp)],
         capture_output=True,
         text=True,
         check=False,
     )
     if proc.returncode != 0:
         tmp.unlink(missing_ok=True)
-        return f"rerun rrd merge failed: {proc.stderr.strip()[-500:]}"
+        return f"rerun rrd optimize failed: {proc.stderr.strip()[-500:]}"
     tmp.replace(out / "recording.rrd")
     return None
 

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-FIGURES = ("cost.png", "fault_signal.png", "threshold.png", "visible_set.png")
+FIGURES = ("fault_signal.png", "cost.png", "threshold.png", "visible_set.png")
 
 
 class ReportError(ValueError):
@@ -84,11 +84,58 @@ def choose_time(summary: dict, agent: int, t_s: float | None) -> float:
 
 
 def _fault_starts(summary: dict, agent: int) -> list[float]:
-    return [
-        float(f["start_s"])
-        for f in summary.get("faults_injected", [])
-        if f.get("agent") == agent and "start_s" in f
-    ]
+    return [float(w[0]) for w in fault_windows(summary, agent)]
+
+
+def fault_windows(summary: dict, agent: int) -> list[tuple[float, float, str]]:
+    """``(start_s, end_s, type)`` of every truth fault of ``agent`` (end = run end if open)."""
+    end_run = float(summary.get("sim_time_s", 0.0))
+    out = []
+    for f in summary.get("faults_injected", []):
+        if f.get("agent") != agent or "start_s" not in f:
+            continue
+        start = float(f["start_s"])
+        dur = f.get("duration_s")
+        end = end_run if dur is None or not math.isfinite(float(dur)) else start + float(dur)
+        out.append((start, min(end, end_run), str(f.get("type", "fault"))))
+    return out
+
+
+def fault_in_file_units(fault: dict) -> str:
+    """One fault as the scenario file writes it (degrees for pointing, not radians)."""
+    kind = str(fault.get("type", "?"))
+    mag = fault.get("magnitude")
+    if mag is None or kind == "transmitter_loss":
+        size = ""
+    elif kind == "pointing_actuator":
+        size = f", {math.degrees(float(mag)):.3g} deg 1-sigma"
+    elif kind == "orbit_actuator":
+        size = f", {float(mag):.3g} m/s 1-sigma impulses"
+    elif kind == "nav_sensor":
+        size = f", {float(mag):.3g} m bias"
+    else:
+        size = f", x{float(mag):.3g}"
+    dur = fault.get("duration_s")
+    until = "to the end" if dur is None or not math.isfinite(float(dur)) else f"for {dur:.0f} s"
+    return f"agent-{fault.get('agent')}: {kind}{size}, from {float(fault['start_s']):.0f} s {until}"
+
+
+def link_down_periods(series: dict, agent: int, end_s: float) -> list[tuple[float, float]]:
+    """``(start_s, end_s)`` while agent ``agent`` is out of the ground's range (recorded steps)."""
+    key = f"/links/up/agent-{agent}--ground"
+    if key not in series:
+        return []
+    t, up = series[key]
+    periods, down_since = [], None
+    for ti, ui in zip(t, up, strict=True):
+        if ui < 0.5 and down_since is None:
+            down_since = float(ti)
+        elif ui >= 0.5 and down_since is not None:
+            periods.append((down_since, float(ti)))
+            down_since = None
+    if down_since is not None:
+        periods.append((down_since, end_s))
+    return periods
 
 
 def _plt():
@@ -97,80 +144,200 @@ def _plt():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    plt.rcParams.update({"font.size": 10, "axes.titlesize": 11, "legend.fontsize": 9})
     return plt
 
 
-def plot_cost(series: dict, out: Path) -> None:
-    """Real-time vs expected cost (paper Fig. 4)."""
+def agent_rgb(i: int) -> tuple[float, float, float]:
+    """Agent ``i``'s colour, the same as in the viewer (never the alarm's red)."""
+    from swarm_fdir.comms.viz import agent_color
+
+    r, g, b = (int(c) for c in agent_color(i))
+    return (r / 255, g / 255, b / 255)
+
+
+TRUTH_RGB = "#f4a582"  # the truth fault window (light orange)
+DOWN_RGB = "0.85"  # link to the ground down (light grey)
+ALARM_RGB = "#d62728"
+
+
+def _shade_context(ax, series: dict, summary: dict, agent: int) -> None:
+    """Link-down periods (grey) and the truth fault window (orange) behind the data."""
+    end = float(summary.get("sim_time_s", 0.0))
+    for lo, hi in link_down_periods(series, agent, end):
+        ax.axvspan(lo, hi, color=DOWN_RGB, lw=0, zorder=0, label="out of the ground's range")
+    for lo, hi, _ in fault_windows(summary, agent):
+        ax.axvspan(lo, hi, color=TRUTH_RGB, alpha=0.35, lw=0, zorder=0, label="fault (truth)")
+
+
+def _mark_alarms(ax, summary: dict, agent: int, *, annotate: bool = True) -> None:
+    """Evidence time (dotted) and decision time (solid, red) of each alarm, with its type."""
+    for alarm in summary["agents"][agent]["alarms"]:
+        t_dec = float(alarm["t_s"])
+        t_ev = alarm.get("evidence_t_s")
+        if t_ev is not None:
+            ax.axvline(t_ev, color=ALARM_RGB, ls=":", lw=1.5, label="alarm evidence time")
+        ax.axvline(t_dec, color=ALARM_RGB, lw=2.0, label="alarm decision time")
+        if annotate:
+            text = f"ALARM {alarm['type']}\ndecided {t_dec:.0f} s"
+            if t_ev is not None:
+                text += f"\nevidence {float(t_ev):.0f} s (delay {t_dec - float(t_ev):.0f} s)"
+            ax.annotate(
+                text,
+                xy=(t_dec, 0.42),
+                xycoords=("data", "axes fraction"),
+                xytext=(6, 0),
+                textcoords="offset points",
+                va="top",
+                fontsize=9,
+                color=ALARM_RGB,
+                fontweight="bold",
+                bbox={"boxstyle": "round", "fc": "white", "ec": ALARM_RGB, "alpha": 0.9},
+            )
+
+
+def _unique_legend(fig_or_ax, axes, **kw) -> None:
+    seen: dict[str, object] = {}
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            seen.setdefault(lab, h)
+    fig_or_ax.legend(list(seen.values()), list(seen.keys()), **kw)
+
+
+def _interp(series: dict, key: str, t: np.ndarray) -> np.ndarray | None:
+    if key not in series:
+        return None
+    ts, v = series[key]
+    return np.interp(t, ts, v)
+
+
+def plot_cost(series: dict, summary: dict, out: Path) -> None:
+    """Real-time vs expected cost (paper Fig. 4), fault and alarm marked, and ``H - H_nom``."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    for entity, label, style in (
-        ("/metrics/H", "H (truth)", "-"),
-        ("/metrics/H_ground", "H as fused on the ground", "--"),
-        ("/metrics/H_nom", "H_nom (expected, nominal swarm)", ":"),
+    fig, (ax, ax2) = plt.subplots(
+        2, 1, figsize=(11.5, 6.5), sharex=True, gridspec_kw={"height_ratios": [3, 2]}
+    )
+    for entity, label, style, colour in (
+        ("/metrics/H", "H (truth)", "-", "C0"),
+        ("/metrics/H_ground", "H as fused on the ground", "--", "k"),
+        ("/metrics/H_nom", "H_nom (expected, nominal swarm)", ":", "0.45"),
     ):
         if entity in series:
             t, v = series[entity]
-            ax.plot(t / 3600.0, v, style, label=label)
+            ax.plot(t, v, style, color=colour, lw=1.6, label=label)
+    faulty = sorted({f["agent"] for f in summary.get("faults_injected", []) if "agent" in f})
+    alarmed = [a["id"] for a in summary["agents"] if a["alarms"]]
+    for axis in (ax, ax2):
+        for agent in faulty:
+            for lo, _, kind in fault_windows(summary, agent):
+                axis.axvline(
+                    lo, color="#e66101", lw=1.5, label=f"fault injected: agent-{agent} ({kind})"
+                )
+        for agent in alarmed:
+            _mark_alarms(axis, summary, agent, annotate=False)
+    for agent in alarmed:
+        al = summary["agents"][agent]["alarms"][0]
+        ax.annotate(
+            f"ALARM agent-{agent}\n{al['type']}",
+            xy=(float(al["t_s"]), 0.97),
+            xycoords=("data", "axes fraction"),
+            xytext=(5, 0),
+            textcoords="offset points",
+            va="top",
+            color=ALARM_RGB,
+            fontweight="bold",
+        )
     ax.set_yscale("log")
-    ax.set_xlabel("time [h]")
     ax.set_ylabel("information cost H")
     ax.set_title("Real-time vs expected information cost")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
+    ax.grid(True, which="major", alpha=0.3)
+    _unique_legend(ax, [ax], loc="upper left", bbox_to_anchor=(1.01, 1.0), framealpha=0.95)
+    # H_ground - H_nom at H_nom's samples (same vintages: what the global check compares); the
+    # curves overlap on the log axis. Linear, scaled to the run after its first tenth.
+    if "/metrics/H_nom" in series and "/metrics/H_ground" in series:
+        t_nom, h_nom = series["/metrics/H_nom"]
+        diff = _interp(series, "/metrics/H_ground", t_nom) - h_nom  # type: ignore[operator]
+        ax2.plot(t_nom, diff, "-", color="k", lw=1.4, label="H_ground - H_nom")
+        end = float(summary.get("sim_time_s", t_nom[-1]))
+        tail = diff[t_nom >= 0.1 * end]
+        if tail.size:
+            span = max(float(np.nanmax(np.abs(tail))), 1e-12) * 1.2
+            ax2.set_ylim(-span, span)
+        ax2.axhline(0.0, color="0.3", lw=0.8)
+        ax2.fill_between(t_nom, 0, diff, where=diff > 0, color=ALARM_RGB, alpha=0.15, lw=0)
+    ax2.set_ylabel("H_ground - H_nom\n(> 0: behind the plan)")
+    ax2.set_xlabel("sim time [s]")
+    ax2.grid(True, alpha=0.3)
+    _unique_legend(ax2, [ax2], loc="upper left", bbox_to_anchor=(1.01, 1.0), framealpha=0.95)
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
+    fig.savefig(out, dpi=120)
     plt.close(fig)
 
 
-def _mark_truth_and_alarms(ax, summary: dict, agent: int) -> None:
-    for start in _fault_starts(summary, agent):
-        ax.axvline(start / 3600.0, color="k", ls="--", lw=1, label="fault injected (truth)")
-    for alarm in summary["agents"][agent]["alarms"]:
-        ax.axvline(alarm["t_s"] / 3600.0, color="r", lw=1, label=f"alarm: {alarm['type']}")
-
-
 def plot_fault_signal(series: dict, summary: dict, out: Path) -> None:
-    """The fault metric per spacecraft (paper Figs. 5-6)."""
+    """The story: per spacecraft the fault metric ``H_m`` and its threshold on one shared scale,
+    the truth fault window, the link-down periods, the alarm's evidence and decision times."""
     plt = _plt()
     n = len(summary["agents"])
-    fig, axes = plt.subplots(n, 1, figsize=(8, 1.6 * n + 1), sharex=True, squeeze=False)
-    for i, ax in enumerate(axes[:, 0]):
-        key = f"/fdir/metric/agent-{i}/H_m"
-        if key in series:
-            t, v = series[key]
-            ax.plot(t / 3600.0, v, ".-", ms=3, lw=0.8, color=f"C{i}")
-        _mark_truth_and_alarms(ax, summary, i)
-        ax.set_ylabel(f"H_m agent-{i}")
+    fig, axes = plt.subplots(n, 1, figsize=(10, 1.55 * n + 1.6), sharex=True, sharey=True)
+    axes = np.atleast_1d(axes)
+    top = 0.0
+    for i, ax in enumerate(axes):
+        base = f"/fdir/metric/agent-{i}"
+        _shade_context(ax, series, summary, i)
+        if f"{base}/tau" in series:
+            t, v = series[f"{base}/tau"]
+            ax.step(t, v, where="post", color="0.2", ls="--", lw=1.2, label="threshold tau")
+            top = max(top, float(np.nanmax(v)))
+        if f"{base}/H_m" in series:
+            t, v = series[f"{base}/H_m"]
+            ax.plot(t, v, ".-", ms=2.5, lw=0.8, color=agent_rgb(i), label="fault metric H_m")
+            top = max(top, float(np.nanmax(v)))
+        _mark_alarms(ax, summary, i)
+        a = summary["agents"][i]
+        ax.set_ylabel(f"agent-{i}", rotation=0, ha="right", va="center", fontweight="bold")
+        ax.text(
+            1.005,
+            0.5,
+            f"truth: {a.get('truth')}\nFDIR: {a.get('status')}",
+            transform=ax.transAxes,
+            va="center",
+            fontsize=8,
+        )
         ax.grid(True, alpha=0.3)
-    axes[-1, 0].set_xlabel("time [h]")
-    axes[0, 0].set_title("Fault signal H_m per spacecraft (dashed: fault injected, red: alarm)")
-    fig.tight_layout()
-    fig.savefig(out, dpi=110)
+    axes[0].set_ylim(0.0, top * 1.15 if top > 0 else 1.0)
+    axes[-1].set_xlabel("sim time [s] (reports every 60 s; metric at the report's time)")
+    fig.suptitle(
+        "Fault metric H_m per spacecraft against its threshold tau (one shared y scale)", y=0.995
+    )
+    _unique_legend(
+        fig, axes, loc="upper center", ncol=4, bbox_to_anchor=(0.5, 0.965), frameon=False
+    )
+    fig.tight_layout(rect=(0.0, 0.0, 0.93, 0.93))
+    fig.savefig(out, dpi=120)
     plt.close(fig)
 
 
 def plot_threshold(series: dict, summary: dict, agent: int, out: Path) -> None:
     """Adaptive threshold against the metric for one spacecraft (paper Fig. 7)."""
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(8, 4.5))
+    fig, ax = plt.subplots(figsize=(9, 4.5))
     base = f"/fdir/metric/agent-{agent}"
+    _shade_context(ax, series, summary, agent)
     if f"{base}/H_m" in series:
         t, v = series[f"{base}/H_m"]
-        ax.plot(t / 3600.0, v, ".-", label="H_m (fault metric)")
+        ax.plot(t, v, ".-", ms=3, color=agent_rgb(agent), label="H_m (fault metric)")
     if f"{base}/tau" in series:
         t, v = series[f"{base}/tau"]
-        ax.step(t / 3600.0, v, where="post", label="tau (adaptive threshold)")
-    _mark_truth_and_alarms(ax, summary, agent)
-    handles, labels = ax.get_legend_handles_labels()
-    unique = dict(zip(labels, handles, strict=True))
-    ax.legend(unique.values(), unique.keys())
-    ax.set_xlabel("time [h]")
-    ax.set_ylabel("metric")
+        ax.step(t, v, where="post", color="0.2", ls="--", label="tau (adaptive threshold)")
+    _mark_alarms(ax, summary, agent)
+    _unique_legend(ax, [ax], loc="upper left", bbox_to_anchor=(1.01, 1.0), framealpha=0.95)
+    ax.set_xlabel("sim time [s]")
+    ax.set_ylabel("metric H_m, threshold tau")
     ax.set_title(f"Adaptive threshold vs fault metric, agent-{agent}")
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
+    fig.savefig(out, dpi=120)
     plt.close(fig)
 
 
@@ -201,67 +368,104 @@ def visible_sets(
     return visible, np.asarray(sampled), target, dirs
 
 
+MIN_VISIBLE = 15
+"""The visible-set figure moves to the nearest pose where the agent sees at least this many POIs."""
+
+
+def seeing_index(world, times: np.ndarray, positions, boresights, t_s: float) -> int:
+    """Index of the pose nearest ``t_s`` (searching outward, every 12th pose) that sees at least
+    ``MIN_VISIBLE`` POIs; the nearest pose when none does."""
+    k0 = int(np.argmin(np.abs(times - t_s)))
+    order = np.argsort(np.abs(np.arange(len(times)) - k0), kind="stable")[::12]
+    best, best_count = k0, -1
+    for k in order[:200]:
+        fwd = boresights[k] / np.linalg.norm(boresights[k])
+        count = int(world.visibility.query(positions[k], fwd).visible[0].sum())
+        if count >= MIN_VISIBLE:
+            return int(k)
+        if count > best_count:
+            best, best_count = int(k), count
+    return best
+
+
 def plot_visible_set(summary: dict, rrd: Path, agent: int, t_s: float, out: Path) -> float:
     """Visible set and epsilon-neighbourhood (paper Fig. 3). Returns the time actually used."""
+    from matplotlib.ticker import MaxNLocator
+
+    from swarm_fdir.inspection.world import build_world
     from swarm_fdir.scenario import scenario_from_dict
     from swarm_fdir.sim.viz import read_poses
 
     plt = _plt()
     scenario = scenario_from_dict(summary["scenario_resolved"])
+    world = build_world(scenario)
     times, positions, boresights = read_poses(rrd, agent)
-    k = int(np.argmin(np.abs(times - t_s)))
+    k = seeing_index(world, times, positions, boresights, t_s)
     pos, fwd = positions[k], boresights[k] / np.linalg.norm(boresights[k])
     visible, sampled, target, dirs = visible_sets(scenario, pos, fwd)
-    from swarm_fdir.inspection.world import build_world
-
-    pois = build_world(scenario).pois.pos_body_m
-    fig = plt.figure(figsize=(12, 5.5))
-    ax = fig.add_subplot(1, 2, 1, projection="3d")
-    ax.scatter(*pois[~visible].T, s=2, c="0.75", label="POIs")
-    ax.scatter(*pois[visible].T, s=6, c="C0", label=f"visible ({int(visible.sum())})")
-    ax.scatter(*pois[target], s=60, c="C3", marker="*", label="target POI")
-    ax.set_title(f"agent-{agent} at t = {times[k]:.0f} s: visible set")
-    ax.set_xlabel("x LVLH [m]")
-    ax.set_ylabel("y LVLH [m]")
-    ax.set_zlabel("z LVLH [m]")
-    ax.set_box_aspect(np.maximum(np.ptp(pois, axis=0), 1e-3))
-    ax.legend(loc="upper left", fontsize=8)
-    # right: angular view around the boresight (gnomonic projection, degrees)
+    pois = world.pois.pos_body_m
     up = np.array([0.0, 0.0, 1.0]) if abs(fwd[2]) < 0.95 else np.array([1.0, 0.0, 0.0])
     right = np.cross(fwd, up)
     right /= np.linalg.norm(right)
     down = np.cross(fwd, right)
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(13, 5.8), gridspec_kw={"width_ratios": [1, 1]})
+    # left: the target as the camera sees it, orthographic (metres, equal axes), far side first
+    order = np.argsort(-(pois - pos) @ fwd)
+    plane = np.column_stack([pois @ right, pois @ down])
+    hidden = order[~visible[order]]
+    ax.scatter(*plane[hidden].T, s=4, c="0.78", label="POIs not visible")
+    ax.scatter(*plane[visible].T, s=10, c="C0", label=f"visible now ({int(visible.sum())})")
+    ax.scatter(*plane[target], s=160, c="C3", marker="*", label="target POI", zorder=5)
+    rng_m = float(np.linalg.norm(pos))
+    ax.set_title(
+        f"agent-{agent} at t = {times[k]:.0f} s, {rng_m:.0f} m from the target: visible set"
+    )
+    ax.set_aspect("equal")
+    ax.invert_yaxis()
+    ax.set_xlabel("right of boresight [m] (target seen from the camera, orthographic)")
+    ax.set_ylabel("below boresight [m]")
+    ax.xaxis.set_major_locator(MaxNLocator(8, integer=True))
+    ax.yaxis.set_major_locator(MaxNLocator(8, integer=True))
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.12), ncol=3, fontsize=8, frameon=False)
+    # right: angular view around the boresight (gnomonic projection, degrees)
     rel = pois - pos
     depth = rel @ fwd
     ahead = depth > 0
     xy = np.degrees(np.column_stack([rel @ right, rel @ down]) / np.maximum(depth, 1e-9)[:, None])
     dxy = np.degrees(np.column_stack([dirs @ right, dirs @ down]) / (dirs @ fwd)[:, None])
-    ax2 = fig.add_subplot(1, 2, 2)
     ax2.scatter(*xy[ahead & ~visible & ~sampled].T, s=3, c="0.8", label="not visible")
     ax2.scatter(
         *xy[ahead & sampled & ~visible].T, s=8, c="C1", label="visible with sampled pointing (S')"
     )
     ax2.scatter(*xy[ahead & visible].T, s=8, c="C0", label="visible now")
     ax2.scatter(*dxy.T, s=30, c="k", marker="x", label="sampled pointings")
-    ax2.scatter(*xy[target], s=90, c="C3", marker="*", label="target POI")
+    ax2.scatter(*xy[target], s=120, c="C3", marker="*", label="target POI")
     fov = math.degrees(scenario.sensor.fov_half_angle_rad)
     eps = math.degrees(scenario.fdir.epsilon_rad)
     ax2.add_patch(plt.Circle((0, 0), fov, fill=False, color="C0", ls="-", label="field of view"))
     ax2.add_patch(
         plt.Circle(tuple(xy[target]), eps, fill=False, color="C3", ls="--", label="epsilon")
     )
-    lim = fov + eps + 5
+    reach = float(np.max(np.abs(xy[target]))) + eps + np.degrees(scenario.sensor.fov_half_angle_rad)
+    lim = max(fov, reach) + 2.0
     ax2.set_xlim(-lim, lim)
     ax2.set_ylim(lim, -lim)
     ax2.set_aspect("equal")
     ax2.set_xlabel("right of boresight [deg]")
     ax2.set_ylabel("below boresight [deg]")
     ax2.set_title(f"epsilon-neighbourhood ({eps:.1f} deg) around the target POI")
-    ax2.legend(loc="lower left", fontsize=7)
+    ax2.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
+    ax2.grid(True, alpha=0.3)
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
+    fig.savefig(out, dpi=120)
     plt.close(fig)
     return float(times[k])
+
+
+def _num(value) -> str:
+    """A number to 4 significant digits (``-`` when absent)."""
+    return "-" if value is None else f"{float(value):.4g}"
 
 
 def summary_table(summary: dict) -> str:
@@ -269,7 +473,13 @@ def summary_table(summary: dict) -> str:
     rows = []
     for a in summary["agents"]:
         alarms = "; ".join(
-            f"{al['type']} at {al['t_s']:.0f} s ({al.get('performance', '')})" for al in a["alarms"]
+            f"{al['type']} decided at {al['t_s']:.0f} s"
+            + (
+                f" (evidence {al['evidence_t_s']:.0f} s)"
+                if al.get("evidence_t_s") is not None
+                else ""
+            )
+            for al in a["alarms"]
         )
         rows.append(
             "<tr>"
@@ -280,6 +490,7 @@ def summary_table(summary: dict) -> str:
                     a.get("truth"),
                     a.get("status"),
                     alarms or "none",
+                    _num(a.get("h_i_final")),
                     a.get("reports_sent"),
                     a.get("reports_received"),
                 )
@@ -288,7 +499,15 @@ def summary_table(summary: dict) -> str:
         )
     head = "".join(
         f"<th>{h}</th>"
-        for h in ("agent", "truth", "FDIR status", "alarms", "reports sent", "received")
+        for h in (
+            "agent",
+            "truth",
+            "FDIR status",
+            "alarms",
+            "H_i final",
+            "reports sent",
+            "received",
+        )
     )
     return f"<table><tr>{head}</tr>{''.join(rows)}</table>"
 
@@ -297,27 +516,39 @@ def write_index(summary: dict, out_dir: Path, agent: int, t_used: float) -> Path
     """``index.html``: the summary table, the comm totals and every figure."""
     c = summary.get("comms", {})
     g = summary.get("global", {})
+    faults = summary.get("faults_injected", [])
     facts = {
         "scenario": summary.get("scenario"),
         "seed": summary.get("seed"),
-        "sim time [s]": summary.get("sim_time_s"),
-        "wall time [s]": round(float(summary.get("wall_time_s", 0.0)), 1),
+        "sim time [s]": f"{float(summary.get('sim_time_s', 0.0)):.0f}",
+        "wall time [s]": f"{float(summary.get('wall_time_s', 0.0)):.1f}",
         "complete": summary.get("complete"),
-        "H final (truth)": g.get("H_final"),
-        "H_nom final": g.get("H_nom_final"),
+        "H final (truth)": _num(g.get("H_final")),
+        "H final (as fused on the ground)": _num(g.get("H_ground_final")),
+        "H_nom final": _num(g.get("H_nom_final")),
         "messages sent / delivered": f"{c.get('sent')} / {c.get('delivered')}",
         "dropped range / random / burst": (
             f"{c.get('dropped_range')} / {c.get('dropped_random')} / {c.get('dropped_burst')}"
         ),
-        "faults injected (truth)": json.dumps(summary.get("faults_injected", [])),
+        "faults injected (truth)": "; ".join(fault_in_file_units(f) for f in faults) or "none",
     }
+    if "poi_check" in summary:
+        pc = summary["poi_check"]
+        facts["POIs no camera position can see"] = (
+            f"{pc.get('unseeable')} of {pc.get('checked')} ({pc.get('policy')})"
+        )
     fact_rows = "".join(
         f"<tr><th>{html.escape(k)}</th><td>{html.escape(str(v))}</td></tr>"
         for k, v in facts.items()
     )
     captions = {
-        "cost.png": "Real-time vs expected information cost",
-        "fault_signal.png": "Fault signal H_m per spacecraft",
+        "fault_signal.png": (
+            "The story: fault metric H_m against the threshold per spacecraft, on one scale; "
+            "orange = fault (truth), grey = out of the ground's range, dotted red = the alarm's "
+            "evidence time, solid red = the ground's decision (reports made out of range arrive "
+            "in a batch when the agent comes back)"
+        ),
+        "cost.png": "Real-time vs expected information cost, and H - H_nom",
         "threshold.png": f"Adaptive threshold vs metric, agent-{agent}",
         "visible_set.png": f"Visible set and epsilon-neighbourhood, agent-{agent} at {t_used:.0f} s",
     }
@@ -333,6 +564,8 @@ td,th{{border:1px solid #ccc;padding:4px 8px;text-align:left}}img{{max-width:100
 </head><body><h1>swarm-fdir run report</h1>
 <table>{fact_rows}</table>
 <h2>Agents: truth and FDIR</h2>{summary_table(summary)}
+<p>H_i is each observer's cumulative first-order decrease of the cost (paper eq. "decomposed_cost",
+in the cost's units, weights frozen at each consensus epoch): a progress score, not a share of H.</p>
 <h2>Figures</h2>{figs}
 </body></html>
 """
@@ -353,7 +586,7 @@ def write_report(run_dir: Path, *, agent: int | None = None, t_s: float | None =
     out = Path(run_dir) / "report"
     out.mkdir(exist_ok=True)
     series = read_scalars(rrd)
-    plot_cost(series, out / "cost.png")
+    plot_cost(series, summary, out / "cost.png")
     plot_fault_signal(series, summary, out / "fault_signal.png")
     plot_threshold(series, summary, agent, out / "threshold.png")
     t_used = plot_visible_set(summary, rrd, agent, t_s, out / "visible_set.png")
