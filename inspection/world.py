@@ -15,6 +15,7 @@ import numpy as np
 import trimesh
 
 from swarm_fdir.inspection.orbits import Pro, mean_motion_rad_s, pro_state_lvlh
+from swarm_fdir.inspection.poi_check import PoiCheck, check_pois, drop_pois
 from swarm_fdir.inspection.target import Pois, load_mesh, sample_pois
 from swarm_fdir.inspection.visibility import CameraModel, VisibilityModel
 
@@ -48,6 +49,8 @@ class World:
         n_rad_s: chief mean motion.
         pros: assigned PRO of each agent, in id order.
         ground_pos_lvlh_m: (3,) the ground agent's antenna (relay at the target by default).
+        poi_check: POIs no camera position can see (``inspection.poi_check``); with
+            ``target.unseeable_pois = "exclude"`` they are not in ``pois``.
     """
 
     mesh: trimesh.Trimesh
@@ -57,6 +60,7 @@ class World:
     n_rad_s: float
     pros: tuple[Pro, ...]
     ground_pos_lvlh_m: np.ndarray
+    poi_check: PoiCheck | None = None
 
     def planned_state_lvlh(self, agent: int, t_s: float) -> np.ndarray:
         """(6,) the agent's nominal (HCW PRO) state at ``t_s``."""
@@ -81,6 +85,9 @@ def build_world(scenario: Any) -> World:
         max_range_m=scenario.sensor.max_range_m,
         max_incidence_rad=scenario.sensor.max_incidence_rad,
     )
+    check = check_pois(mesh, pois, camera, policy=scenario.target.unseeable_pois)
+    if check.unseeable and check.policy == "exclude":
+        pois = drop_pois(pois, check.mask)
     return World(
         mesh=mesh,
         pois=pois,
@@ -89,4 +96,5 @@ def build_world(scenario: Any) -> World:
         n_rad_s=mean_motion_rad_s(scenario.orbit.altitude_m),
         pros=tuple(scenario.agents.pros),
         ground_pos_lvlh_m=np.zeros(3),
+        poi_check=check,
     )

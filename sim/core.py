@@ -293,4 +293,5 @@ class SimCore:
             ],
             "aborted": self.aborted,
             "rejected": dict(sorted(self.rejected.items())),
+            "poi_check": self.world.poi_check.as_dict() if self.world.poi_check else None,
         }

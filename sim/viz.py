@@ -83,6 +83,7 @@ VIEW_FOV_Y_RAD = math.radians(50.0)
 EYE_DIRECTION = (-0.55, -0.70, 0.45)
 """From the scene's centre towards the eye (LVLH): behind-left, above the orbit plane."""
 FRAME_MARGIN = 1.08
+TARGET_VIEW_FOV_RAD = math.radians(34.0)
 """Bounding radius x this: room for the truth's drift from the HCW plan (J2, navigation)."""
 MARKER_RADIUS = rr.Radius.ui_points(6.0)
 POI_RADIUS_M = 0.07
@@ -160,7 +161,8 @@ def framing_of(world: World) -> Framing:
     corners = np.array(
         [[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]
     )
-    t_eye, t_target = frame_points(corners, margin=1.05)
+    # the close-up is a narrow (portrait) view: frame for its horizontal field of view
+    t_eye, t_target = frame_points(corners, fov_y_rad=TARGET_VIEW_FOV_RAD, margin=1.0)
     return Framing(
         swarm_eye=tuple(map(float, eye)),  # type: ignore[arg-type]
         swarm_target=tuple(map(float, target)),  # type: ignore[arg-type]

@@ -29,6 +29,7 @@ from swarm_fdir.comms import keys
 from swarm_fdir.comms.exitcodes import ExitCode
 from swarm_fdir.comms.runtime import write_json_atomic
 from swarm_fdir.comms.shell import BadInput
+from swarm_fdir.inspection.poi_check import warning_line as poi_warning
 from swarm_fdir.scenario import Scenario
 
 CHILD_GRACE_S = 15.0
@@ -186,11 +187,11 @@ def _run(
         interrupted=interrupted,
     )
     print(_headline(summary), file=sys.stderr)
+    if (summary.get("poi_check") or {}).get("unseeable"):
+        print(f"fdir: {poi_warning(summary['poi_check'])}", file=sys.stderr)
     if not interrupted and not opts.no_viz:
-        print(
-            f"fdir: next: fdir report {out}  (figures)  |  fdir view {out}  (viewer)",
-            file=sys.stderr,
-        )
+        prog = sys.argv[0] if Path(sys.argv[0]).name == "fdir" else "fdir"  # as the user typed it
+        print(f"fdir: next: {prog} report {out}  |  {prog} view {out}", file=sys.stderr)
     if web is not None and not interrupted:
         from swarm_fdir.app.viewer import serve_until_interrupted
 

@@ -102,6 +102,7 @@ def build_summary(
         "interrupted": interrupted,
         "aborted": sim.get("aborted"),
         "faults_injected": sim.get("faults_injected", []),
+        "poi_check": sim.get("poi_check"),  # POIs no camera position can see (target mesh)
         "agents": agents,
         "comms": {
             name: totals.get(name, 0)

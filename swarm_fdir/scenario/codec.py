@@ -81,6 +81,9 @@ def _plain_fields(cls: type, obj: object, path: str) -> dict[str, Any]:
     t = _Table(obj, path, names)
     out: dict[str, Any] = {}
     for f in dataclasses.fields(cls):
+        if f.name not in t.data and f.default is not dataclasses.MISSING:
+            out[f.name] = f.default  # a key added later: older summaries still read
+            continue
         value = t.raw(f.name)
         kind = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", "")
         if kind in _CHOICES:

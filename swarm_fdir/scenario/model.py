@@ -40,6 +40,7 @@ __all__ = [
     "FAULT_TYPES",
     "GROUND_POSITIONS",
     "IMPORTANCE_MODELS",
+    "UNSEEABLE_POI_POLICIES",
     "MAGNITUDE_UNIT",
     "NOMINAL_MAGNITUDE",
     "SCHEMA_VERSION",
@@ -80,6 +81,8 @@ GROUND_POSITIONS: Final[tuple[str, ...]] = ("target",)
 """Allowed ``comms.ground_position`` (the ground antenna is co-located with the target)."""
 
 IMPORTANCE_MODELS: Final[tuple[str, ...]] = ("uniform",)
+UNSEEABLE_POI_POLICIES: Final[tuple[str, ...]] = ("exclude", "keep")
+"""``target.unseeable_pois``: POIs no camera position can see are left out of H, or kept."""
 """Allowed ``target.importance`` (POI importance ``phi(s)``; uniform means 1 everywhere)."""
 
 BUILTIN_MESHES: Final[tuple[str, ...]] = ("builtin:satellite",)
@@ -170,12 +173,15 @@ class TargetConfig:
         n_pois: number of POIs sampled evenly on the surface, >= 1.
         prior_variance: prior variance ``w`` of every POI (information starts at ``1/w``).
         importance: POI importance model; ``"uniform"`` (``phi = 1``).
+        unseeable_pois: ``"exclude"`` (default) leaves POIs that no camera position within range
+            can see (buried or hidden faces) out of H; ``"keep"`` keeps them (H cannot reach 0).
     """
 
     mesh: str
     n_pois: int
     prior_variance: float
     importance: str
+    unseeable_pois: str = "exclude"
 
 
 @dataclass(frozen=True, kw_only=True)

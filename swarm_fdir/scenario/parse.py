@@ -27,6 +27,7 @@ from swarm_fdir.scenario.model import (
     IMPORTANCE_MODELS,
     NOMINAL_MAGNITUDE,
     THRESHOLD_RULES,
+    UNSEEABLE_POI_POLICIES,
     AgentsConfig,
     CommsConfig,
     FaultSpec,
@@ -215,7 +216,7 @@ _TOP_KEYS: Final = (
     "faults",
 )
 _ORBIT_KEYS: Final = ("altitude_km", "inclination_deg", "dynamics")
-_TARGET_KEYS: Final = ("mesh", "n_pois", "prior_variance", "importance")
+_TARGET_KEYS: Final = ("mesh", "n_pois", "prior_variance", "importance", "unseeable_pois")
 _SENSOR_KEYS: Final = (
     "fov_half_angle_deg",
     "max_range_m",
@@ -295,6 +296,7 @@ def _parse_target(t: _Table, base_dir: Path) -> TargetConfig:
         n_pois=t.integer("n_pois", lo=1, hi=10_000_000),
         prior_variance=t.number("prior_variance", default=1.0, lo=0.0, lo_open=True),
         importance=t.choice("importance", IMPORTANCE_MODELS, default="uniform"),
+        unseeable_pois=t.choice("unseeable_pois", UNSEEABLE_POI_POLICIES, default="exclude"),
     )
 
 

@@ -141,35 +141,70 @@ def _figures(
     rules = [r for r in campaign.detectors if r != "project"]
     agg: dict[str, Any] = {"per_drop": {}, "roc": {}}
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
-    for name in campaign.detectors:
+    one = len(drops) == 1  # one drop value: bars per detector, not lone dots on a one-value axis
+    for k, name in enumerate(campaign.detectors):
         rows = [aggregate(groups[x], None if name == "project" else name) for x in drops]
         agg["per_drop"][name] = {
             str(x): {k: v for k, v in a.items() if k != "delays_intervals"}
             for x, a in zip(drops, rows, strict=True)
         }
-        ax1.plot(drops, [a["detection_rate"] for a in rows], "o-", label=name)
-        ax2.plot(drops, [a["false_alarms_per_orbit"] for a in rows], "o-", label=name)
-    ax1.set(xlabel="drop probability", ylabel="detection rate", ylim=(-0.05, 1.05))
-    ax2.set(xlabel="drop probability", ylabel="false alarms per orbit")
-    ax1.legend()
+        if one:
+            for ax, value in (
+                (ax1, rows[0]["detection_rate"]),
+                (ax2, rows[0]["false_alarms_per_orbit"]),
+            ):
+                ax.bar(k, value, color=f"C{k}")
+                ax.annotate(f"{value:.2f}", (k, value), ha="center", va="bottom", fontsize=8)
+        else:
+            ax1.plot(drops, [a["detection_rate"] for a in rows], "o-", label=name)
+            ax2.plot(drops, [a["false_alarms_per_orbit"] for a in rows], "o-", label=name)
+    if one:
+        names = list(campaign.detectors)
+        for ax in (ax1, ax2):
+            ax.set_xticks(range(len(names)), names, rotation=30, ha="right")
+            ax.set_xlabel(f"detector (drop probability {drops[0]:g})")
+        ax1.set(ylabel="detection rate", ylim=(0, 1.12))
+        ax2.set(ylabel="false alarms per orbit")
+        ax2.set_ylim(0, max(1.0, ax2.get_ylim()[1] * 1.08))
+    else:
+        ax1.set(xlabel="drop probability", ylabel="detection rate", ylim=(-0.05, 1.05))
+        ax2.set(xlabel="drop probability", ylabel="false alarms per orbit")
+        ax1.legend(fontsize=8, loc="lower left")
+    for ax in (ax1, ax2):
+        ax.grid(True, alpha=0.3)
     fig.tight_layout()
     fig.savefig(d / "detection_vs_drop.png", dpi=110)
     plt.close(fig)
 
     roc_rules = ["project", *rules]
-    fig, axes = plt.subplots(1, len(roc_rules), figsize=(3.6 * len(roc_rules), 3.6), squeeze=False)
-    for ax, rule in zip(axes[0], roc_rules, strict=True):
+    ncols = min(3, len(roc_rules))  # a grid that fits the page (the page scales images to fit)
+    nrows = math.ceil(len(roc_rules) / ncols)
+    fig, axes = plt.subplots(
+        nrows, ncols, figsize=(3.6 * ncols, 3.3 * nrows), squeeze=False, sharey=True
+    )
+    several = len(campaign.threshold_scales) > 1
+    for ax, rule in zip(axes.flat, roc_rules, strict=False):
         agg["roc"][rule] = {}
         for x in drops:
             pts = roc(groups[x], rule, campaign.threshold_scales)
             agg["roc"][rule][str(x)] = pts
-            ax.plot([p[1] for p in pts], [p[2] for p in pts], "o-", ms=3, label=f"drop {x:g}")
+            style = "o-" if several else "o"
+            ax.plot([p[1] for p in pts], [p[2] for p in pts], style, ms=4, label=f"drop {x:g}")
             if rule == "project":
                 a = aggregate(groups[x])
                 ax.plot([a["false_alarms_per_orbit"]], [a["detection_rate"]], "k*", ms=10)
         ax.set_title("project: H test" if rule == "project" else rule)
-        ax.set(xlabel="false alarms per orbit", ylabel="detection rate", ylim=(-0.05, 1.05))
-    axes[0][0].legend(fontsize=7, title="* full detector", title_fontsize=7)
+        xs = [p[1] for x in drops for p in agg["roc"][rule][str(x)]]
+        hi = max([1.0, *[1.1 * v for v in xs if v == v]])  # a one-value axis still has a scale
+        ax.set_xlim(-0.04 * hi, hi)
+        ax.set(xlabel="false alarms per orbit", ylim=(-0.05, 1.05))
+        ax.grid(True, alpha=0.3)
+    for ax in axes.flat[len(roc_rules) :]:
+        ax.set_visible(False)
+    for row in axes:
+        row[0].set_ylabel("detection rate")
+    title = "* full detector" if several else "one threshold scale: operating points"
+    axes[0][0].legend(fontsize=7, title=title, title_fontsize=7)
     fig.tight_layout()
     fig.savefig(d / "roc.png", dpi=110)
     plt.close(fig)
@@ -195,13 +230,8 @@ def _figures(
     fig.savefig(d / "delays.png", dpi=110)
     plt.close(fig)
 
-    fig, ax = plt.subplots(figsize=(6, 4))
-    ax.plot(
-        drops,
-        [aggregate(groups[x])["identification_accuracy"] for x in drops],
-        "ko-",
-        label="all types",
-    )
+    fig, ax = plt.subplots(figsize=(7, 4))
+    series = {"all types": [aggregate(groups[x])["identification_accuracy"] for x in drops]}
     for t in FAULT_TYPES:
         acc = [
             aggregate([r for r in groups[x] if r["faults"] and r["faults"][0]["type"] == t])[
@@ -210,9 +240,19 @@ def _figures(
             for x in drops
         ]
         if any(not math.isnan(a) for a in acc):
-            ax.plot(drops, acc, ".--", label=t)
-    ax.set(xlabel="drop probability", ylabel="correct type among detected", ylim=(-0.05, 1.05))
-    ax.legend(fontsize=7)
+            series[t] = acc
+    if len(drops) == 1:  # one drop value: bars per fault type
+        names = list(series)
+        ax.bar(range(len(names)), [v[0] for v in series.values()], color="0.4")
+        ax.set_xticks(range(len(names)), names, rotation=30, ha="right")
+        ax.set(xlabel=f"fault type (drop probability {drops[0]:g})")
+    else:
+        for name, acc in series.items():
+            ax.plot(drops, acc, "ko-" if name == "all types" else ".--", label=name)
+        ax.set(xlabel="drop probability")
+        ax.legend(fontsize=7, loc="lower left")
+    ax.set(ylabel="correct type among detected", ylim=(0, 1.05))
+    ax.grid(True, alpha=0.3)
     fig.tight_layout()
     fig.savefig(d / "identification_vs_drop.png", dpi=110)
     plt.close(fig)
@@ -269,7 +309,7 @@ def write_report(out: Path, campaign: Campaign) -> Path:
     wall = sum(r.get("wall_s") or 0.0 for r in results)
     parts = [
         f"<!doctype html><meta charset='utf-8'><title>campaign {html.escape(campaign.name)}</title>",
-        "<style>body{font-family:sans-serif;max-width:1100px;margin:auto}"
+        "<style>body{font-family:sans-serif;max-width:1100px;margin:auto}img{max-width:100%}"
         "table{border-collapse:collapse}td,th{border:1px solid #bbb;padding:2px 6px}</style>",
         f"<h1>Campaign {html.escape(campaign.name)}</h1>",
         f"<p>{len(campaign.runs)} runs ({len(results) - len(failed)} ok, {len(failed)} failed, "

@@ -422,12 +422,12 @@ def plot_visible_set(summary: dict, rrd: Path, agent: int, t_s: float, out: Path
     )
     ax.set_aspect("equal")
     ax.invert_yaxis()
-    ax.set_xlabel("right of boresight [m] (target seen from the camera, orthographic)")
+    ax.set_xlabel("right of boresight [m] (orthographic, seen from the camera)")
     ax.set_ylabel("below boresight [m]")
     ax.xaxis.set_major_locator(MaxNLocator(8, integer=True))
     ax.yaxis.set_major_locator(MaxNLocator(8, integer=True))
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.12), ncol=3, fontsize=8, frameon=False)
+    ax.legend(loc="upper left", bbox_to_anchor=(0.0, -0.16), ncol=3, fontsize=8, frameon=False)
     # right: angular view around the boresight (gnomonic projection, degrees)
     rel = pois - pos
     depth = rel @ fwd
