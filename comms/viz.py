@@ -363,15 +363,15 @@ class CommsRecorder(Recorder):
             shown = [p for p in pairs if p[0] in pos and p[1] in pos]
             if self.ticks % LINKS_EVERY_TICKS == 0 and shown:
                 self.at(t_ns)
-                up = [[pos[a], pos[b]] for a, b, d in shown if d <= self.radius_m]
-                down = [[pos[a], pos[b]] for a, b, d in shown if d > self.radius_m]
+                near = [[pos[a], pos[b]] for a, b, d in shown if d <= self.radius_m]
+                far = [[pos[a], pos[b]] for a, b, d in shown if d > self.radius_m]
                 self.log(
                     LINKS_UP_3D,
-                    rr.LineStrips3D(up, colors=[LINK_UP_RGB], radii=LINK_UP_RADIUS_M),
+                    rr.LineStrips3D(near, colors=[LINK_UP_RGB], radii=LINK_UP_RADIUS_M),
                 )
                 self.log(
                     LINKS_DOWN_3D,
-                    rr.LineStrips3D(down, colors=[LINK_DOWN_RGBA], radii=LINK_DOWN_RADIUS_M),
+                    rr.LineStrips3D(far, colors=[LINK_DOWN_RGBA], radii=LINK_DOWN_RADIUS_M),
                 )
             self.ticks += 1
 

@@ -123,7 +123,7 @@ def shoot(rrd: Path, out: Path, args) -> None:
             page.goto(server.web_url + "&renderer=webgl")
             time.sleep(args.wait)
             out.parent.mkdir(parents=True, exist_ok=True)
-            page.screenshot(path=str(out))
+            page.screenshot(path=str(out), timeout=180_000)  # a loaded machine renders slowly
             browser.close()
     finally:
         server.stop()

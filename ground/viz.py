@@ -53,7 +53,7 @@ DECISION_LEVEL = {
 }
 FLAG_RGB = (230, 30, 30)
 FLAG_HALF_SIZE_M = 9.0
-FLAG_LINE_RADIUS = rr.Radius.ui_points(2.5)
+FLAG_LINE_RADIUS = -2.5  # negative radii are UI points (rr.Radius.ui_points)
 ALARM_MARKER_SIZE = 14.0
 COST_COLOURS = {"ground": (40, 40, 40), "nom": (150, 150, 150)}
 

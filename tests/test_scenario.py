@@ -246,6 +246,7 @@ BAD_CASES: list[tuple[str, Any, str | None]] = [
     ("target.n_pois", 10.0, None),
     ("target.prior_variance", 0.0, None),
     ("target.importance", "gaussian", None),
+    ("target.unseeable_pois", "drop", None),
     ("target.mesh", "no_such_mesh.stl", None),
     ("target.mesh", "builtin:cube", None),
     ("sensor.fov_half_angle_deg", 190.0, None),
@@ -385,6 +386,7 @@ def test_defaults_for_optional_keys() -> None:
     assert s.orbit.dynamics == "j2" and s.sensor.nav_noise_m == 0.2
     assert s.comms.latency_ticks == 0 and s.fdir.persistence == 2
     assert s.fdir.threshold_rule == "robust" and s.target.importance == "uniform"
+    assert s.target.unseeable_pois == "exclude"
     assert s.agents.pros == tuple(default_pros(5))
 
 

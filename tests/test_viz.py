@@ -10,13 +10,16 @@ from swarm_fdir.studies.run_report import ReportError, choose_agent, choose_time
 
 
 def test_variance_colours_span_the_scale_and_are_monotone() -> None:
+    from swarm_fdir.sim.viz import VARIANCE_DECADES
+
     prior = 2.0
-    var = prior * 10.0 ** np.linspace(-6.0, 0.0, 61)
+    decades = int(VARIANCE_DECADES)
+    var = prior * 10.0 ** np.linspace(-(decades + 2.0), 0.0, 10 * (decades + 2) + 1)
     rgb = variance_colours(var, prior).astype(int)
-    assert rgb.shape == (61, 3) and rgb.dtype == int
-    assert (rgb[0] == [68, 1, 84]).all()  # 4+ decades below the prior: darkest
+    assert rgb.shape == (len(var), 3) and rgb.dtype == int
+    assert (rgb[0] == [68, 1, 84]).all()  # VARIANCE_DECADES or more below the prior: darkest
     assert (rgb[-1] == [253, 231, 37]).all()  # the prior: yellow
-    assert (rgb[:20] == rgb[0]).all()  # clipped below 4 decades
+    assert (rgb[:20] == rgb[0]).all()  # clipped below VARIANCE_DECADES
     green = rgb[:, 1]
     assert (np.diff(green[20:]) >= 0).all()  # brighter as variance grows (viridis green rises)
 

@@ -256,7 +256,7 @@ def plot_cost(series: dict, summary: dict, out: Path) -> None:
     # curves overlap on the log axis. Linear, scaled to the run after its first tenth.
     if "/metrics/H_nom" in series and "/metrics/H_ground" in series:
         t_nom, h_nom = series["/metrics/H_nom"]
-        diff = _interp(series, "/metrics/H_ground", t_nom) - h_nom  # type: ignore[operator]
+        diff = _interp(series, "/metrics/H_ground", t_nom) - h_nom
         ax2.plot(t_nom, diff, "-", color="k", lw=1.4, label="H_ground - H_nom")
         end = float(summary.get("sim_time_s", t_nom[-1]))
         tail = diff[t_nom >= 0.1 * end]
