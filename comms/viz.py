@@ -6,14 +6,21 @@ wall clock), and wall-clock log times are disabled so recordings are reproducibl
 series and poses are buffered and sent with ``send_columns`` (Rerun's ``log`` costs 30-70 us per
 call). With ``live_url`` the same stream also goes to a running viewer over gRPC.
 
-Entity layout (the blueprint in ``sim.viz.build_blueprint`` shows it):
+Entity layout (defined once below, as constants and functions; the blueprint in
+``sim.viz.build_blueprint`` shows it):
 
-* ``world/...``          3D scene in LVLH, target at the origin (sim truth, comms links, ground flags)
-* ``metrics/...``        ``H``, ``H_nom``, ``H_ground``, each ``H_i`` (truth and onboard values)
-* ``fdir/...``           what the ground knows: reports, predictions, metric, threshold, alarms
-* ``links/...``          per-link state and message counters (comms proxy)
+* ``world/...``          3D scene in LVLH, target at the origin: mesh, POIs, planned orbits
+  (``world/plan``), agents, trails (sim truth), links in and out of range (comms), flags (ground)
+* ``metrics/...``        ``H``, ``H_nom``, ``H_ground`` and their ``log10`` (``metrics/log10_H``),
+  each ``H_i`` (truth and onboard values)
+* ``fdir/...``           what the ground knows: reports, predictions, metric, threshold, alarms,
+  ``fdir/status`` (who is flagged, as large text)
+* ``links/...``          per-link state and message counters, ``links/to_ground`` (comms proxy)
 * ``events/truth``       the sim's events (faults injected: truth, kept apart from FDIR)
-* ``events/fdir``        the ground's events (alarms); ``events/comms``, ``events/agents/<node>``
+* ``events/fdir``        the ground's events; ``events/decisions`` FDIR decisions only;
+  ``events/reports/<node>`` routine report lines; ``events/comms``, ``events/agents/<node>``
+
+Numbers in log lines are rounded (:func:`fmt_value`: 4 significant digits, ns times as s).
 """
 
 from __future__ import annotations

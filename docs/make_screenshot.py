@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
+import socket
 import subprocess
 import sys
 import tempfile
@@ -60,6 +61,13 @@ def moments(summary: dict) -> dict[str, float]:
         out["viewer_alarm"] = min(min(alarms) + ALARM_AFTER_S, end)
     out["viewer_end"] = end
     return out
+
+
+def free_port() -> int:
+    """A free TCP port on 127.0.0.1."""
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
 
 
 def cut_recording(rrd: Path, summary: dict, t_s: float, out: Path) -> Path:
@@ -113,7 +121,14 @@ def shoot(rrd: Path, out: Path, args) -> None:
     """Serve ``rrd``, load it in headless Chromium, let the viewer render, save a PNG."""
     from playwright.sync_api import sync_playwright
 
-    server = start_web_server(args.grpc_port, args.web_port, recording=rrd)
+    # free ports by default: a viewer someone else serves on a fixed port would be shot instead
+    server = start_web_server(
+        args.grpc_port or free_port(), args.web_port or free_port(), recording=rrd
+    )
+    if server.proc.proc.poll() is not None:
+        raise SystemExit(
+            f"the web viewer did not start (ports {server.grpc_port}, {server.web_port})"
+        )
     try:
         with sync_playwright() as pw:
             browser = pw.chromium.launch(
@@ -138,8 +153,8 @@ def main() -> int:
     ap.add_argument("--wait", type=float, default=40.0, help="seconds to let the viewer render")
     ap.add_argument("--width", type=int, default=1800)
     ap.add_argument("--height", type=int, default=1000)
-    ap.add_argument("--grpc-port", type=int, default=19877)
-    ap.add_argument("--web-port", type=int, default=19090)
+    ap.add_argument("--grpc-port", type=int, default=0, help="default: a free port")
+    ap.add_argument("--web-port", type=int, default=0, help="default: a free port")
     args = ap.parse_args()
     summary = json.loads((args.run_dir / "summary.json").read_text())
     rrd = recording_of(args.run_dir)
