@@ -90,3 +90,28 @@ def test_report_picks_the_alarmed_agent_and_its_first_alarm() -> None:
     assert choose_agent(summary, 1) == 1
     with pytest.raises(ReportError, match="--agent 9"):
         choose_agent(summary, 9)
+
+
+def test_report_writes_faults_in_the_files_units_and_finds_link_down_periods() -> None:
+    import math
+
+    from swarm_fdir.studies.run_report import fault_in_file_units, link_down_periods
+
+    line = fault_in_file_units(
+        {
+            "agent": 3,
+            "type": "pointing_actuator",
+            "start_s": 3000.0,
+            "duration_s": None,
+            "magnitude": math.radians(15.0),
+        }
+    )
+    assert line == "agent-3: pointing_actuator, 15 deg 1-sigma, from 3000 s to the end"
+    series = {
+        "/links/up/agent-3--ground": (
+            np.array([0.0, 2640.0, 4205.0, 9000.0, 11353.0]),
+            np.array([1.0, 0.0, 1.0, 0.0, 0.0]),
+        )
+    }
+    assert link_down_periods(series, 3, 11353.0) == [(2640.0, 4205.0), (9000.0, 11353.0)]
+    assert link_down_periods(series, 1, 11353.0) == []
