@@ -150,7 +150,12 @@ def main() -> int:
     ap.add_argument("run_dir", type=Path)
     ap.add_argument("out", type=Path, help="a .png file (with --time) or a directory")
     ap.add_argument("--time", type=float, default=None, help="sim time of one screenshot [s]")
-    ap.add_argument("--wait", type=float, default=40.0, help="seconds to let the viewer render")
+    ap.add_argument(
+        "--wait",
+        type=float,
+        default=60.0,
+        help="seconds to let the viewer load and render (more on a loaded machine: 180)",
+    )
     ap.add_argument("--width", type=int, default=1800)
     ap.add_argument("--height", type=int, default=1000)
     ap.add_argument("--grpc-port", type=int, default=0, help="default: a free port")
