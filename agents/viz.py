@@ -1,4 +1,10 @@
-"""An agent's recording: its contribution ``H_i`` and what it reports."""
+"""An agent's recording: its contribution ``H_i`` and what it reports.
+
+``H_i`` is the agent's cumulative first-order decrease of the cost since the start (paper eq.
+"decomposed_cost": ``sum_s phi psi dI`` with ``psi = V^2`` frozen at each consensus epoch), in the
+cost's units; it is a progress score, not a share of ``H`` (1e5 at the end of a default run while
+``H`` is about 0.04).
+"""
 
 from __future__ import annotations
 
@@ -8,7 +14,7 @@ from pathlib import Path
 import rerun as rr
 
 from swarm_fdir.comms.telemetry import AgentCost, Telemetry
-from swarm_fdir.comms.viz import Recorder, agent_color
+from swarm_fdir.comms.viz import Recorder, agent_color, h_i_entity, h_i_reported_entity
 
 
 class AgentRecorder(Recorder):
@@ -24,12 +30,12 @@ class AgentRecorder(Recorder):
         super().__init__(path, recording_id, node, live_url)
         colour = agent_color(int(node.split("-", 1)[1]))
         self.log(
-            f"metrics/H_i/{node}",
+            h_i_entity(node),
             rr.SeriesLines(colors=[colour], names=[f"H_i {node}"]),
             static=True,
         )
         self.log(
-            f"metrics/H_i_reported/{node}",
+            h_i_reported_entity(node),
             rr.SeriesLines(colors=[colour], names=["reported"], interpolation_mode="StepAfter"),
             static=True,
         )
@@ -39,7 +45,7 @@ class AgentRecorder(Recorder):
         """:class:`AgentCost` records: ``H_i`` every tick, the reported value when it changes."""
         for rec in telemetry:
             if isinstance(rec, AgentCost):
-                self.scalar(f"metrics/H_i/{self.node}", rec.t_ns, rec.h_i)
+                self.scalar(h_i_entity(self.node), rec.t_ns, rec.h_i)
                 if rec.h_i_reported != self._reported:
-                    self.scalar(f"metrics/H_i_reported/{self.node}", rec.t_ns, rec.h_i_reported)
+                    self.scalar(h_i_reported_entity(self.node), rec.t_ns, rec.h_i_reported)
                     self._reported = rec.h_i_reported

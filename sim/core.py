@@ -312,4 +312,5 @@ class SimCore:
             ],
             "aborted": self.aborted,
             "rejected": dict(sorted(self.rejected.items())),
+            "poi_check": self.world.poi_check.as_dict() if self.world.poi_check else None,
         }

@@ -248,6 +248,7 @@ BAD_CASES: list[tuple[str, Any, str | None]] = [
     ("target.n_pois", 10.0, None),
     ("target.prior_variance", 0.0, None),
     ("target.importance", "gaussian", None),
+    ("target.unseeable_pois", "drop", None),
     ("target.mesh", "no_such_mesh.stl", None),
     ("target.mesh", "builtin:cube", None),
     ("sensor.fov_half_angle_deg", 190.0, None),
@@ -394,6 +395,7 @@ def test_defaults_for_optional_keys() -> None:
     assert s.comms.latency_ticks == 0 and s.fdir.persistence == 2
     assert s.fdir.threshold_rule == "calibrated" and s.target.importance == "uniform"
     assert s.fdir.false_alarm_probability == 1e-3 and s.sensor.sigma_calibration_noise == 0.05
+    assert s.target.unseeable_pois == "exclude"
     assert s.agents.pros == tuple(default_pros(5))
 
 

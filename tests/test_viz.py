@@ -10,13 +10,16 @@ from swarm_fdir.studies.run_report import ReportError, choose_agent, choose_time
 
 
 def test_variance_colours_span_the_scale_and_are_monotone() -> None:
+    from swarm_fdir.sim.viz import VARIANCE_DECADES
+
     prior = 2.0
-    var = prior * 10.0 ** np.linspace(-6.0, 0.0, 61)
+    decades = int(VARIANCE_DECADES)
+    var = prior * 10.0 ** np.linspace(-(decades + 2.0), 0.0, 10 * (decades + 2) + 1)
     rgb = variance_colours(var, prior).astype(int)
-    assert rgb.shape == (61, 3) and rgb.dtype == int
-    assert (rgb[0] == [68, 1, 84]).all()  # 4+ decades below the prior: darkest
+    assert rgb.shape == (len(var), 3) and rgb.dtype == int
+    assert (rgb[0] == [68, 1, 84]).all()  # VARIANCE_DECADES or more below the prior: darkest
     assert (rgb[-1] == [253, 231, 37]).all()  # the prior: yellow
-    assert (rgb[:20] == rgb[0]).all()  # clipped below 4 decades
+    assert (rgb[:20] == rgb[0]).all()  # clipped below VARIANCE_DECADES
     green = rgb[:, 1]
     assert (np.diff(green[20:]) >= 0).all()  # brighter as variance grows (viridis green rises)
 
@@ -87,3 +90,28 @@ def test_report_picks_the_alarmed_agent_and_its_first_alarm() -> None:
     assert choose_agent(summary, 1) == 1
     with pytest.raises(ReportError, match="--agent 9"):
         choose_agent(summary, 9)
+
+
+def test_report_writes_faults_in_the_files_units_and_finds_link_down_periods() -> None:
+    import math
+
+    from swarm_fdir.studies.run_report import fault_in_file_units, link_down_periods
+
+    line = fault_in_file_units(
+        {
+            "agent": 3,
+            "type": "pointing_actuator",
+            "start_s": 3000.0,
+            "duration_s": None,
+            "magnitude": math.radians(15.0),
+        }
+    )
+    assert line == "agent-3: pointing_actuator, 15 deg 1-sigma, from 3000 s to the end"
+    series = {
+        "/links/up/agent-3--ground": (
+            np.array([0.0, 2640.0, 4205.0, 9000.0, 11353.0]),
+            np.array([1.0, 0.0, 1.0, 0.0, 0.0]),
+        )
+    }
+    assert link_down_periods(series, 3, 11353.0) == [(2640.0, 4205.0), (9000.0, 11353.0)]
+    assert link_down_periods(series, 1, 11353.0) == []

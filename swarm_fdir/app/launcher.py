@@ -30,6 +30,7 @@ from swarm_fdir.comms import keys
 from swarm_fdir.comms.exitcodes import ExitCode
 from swarm_fdir.comms.runtime import write_json_atomic
 from swarm_fdir.comms.shell import BadInput
+from swarm_fdir.inspection.poi_check import warning_line as poi_warning
 from swarm_fdir.scenario import Scenario
 
 CHILD_GRACE_S = 15.0
@@ -51,21 +52,24 @@ def tick_progress(
 
 
 def _merge_recordings(out: Path) -> str | None:
-    """Merge ``parts/*.rrd`` into ``recording.rrd`` with the ``rerun`` CLI. Returns an error or None."""
+    """Merge ``parts/*.rrd`` into ``recording.rrd`` with the ``rerun`` CLI. Returns an error or None.
+
+    ``rrd optimize`` merges and compacts (~20x fewer chunks than ``rrd merge``: a viewer loads it
+    in seconds instead of minutes)."""
     parts = sorted((out / "parts").glob("*.rrd"))
     if not parts:
         return None
     rerun = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
     tmp = out / ".recording.rrd.tmp"  # then renamed: a crash never leaves half a recording
     proc = subprocess.run(
-        [rerun, "rrd", "merge", *map(str, parts), "-o", str(tmp)],
+        [rerun, "rrd", "optimize", *map(str, parts), "-o", str(tmp)],
         capture_output=True,
         text=True,
         check=False,
     )
     if proc.returncode != 0:
         tmp.unlink(missing_ok=True)
-        return f"rerun rrd merge failed: {proc.stderr.strip()[-500:]}"
+        return f"rerun rrd optimize failed: {proc.stderr.strip()[-500:]}"
     tmp.replace(out / "recording.rrd")
     return None
 
@@ -202,6 +206,11 @@ def _run(
     write_error = errors.get("outputs") or summary.get("write_error")
     if write_error:
         print(f"fdir: {write_error}", file=sys.stderr)
+    if (summary.get("poi_check") or {}).get("unseeable"):
+        print(f"fdir: {poi_warning(summary['poi_check'])}", file=sys.stderr)
+    if not interrupted and not opts.no_viz:
+        prog = sys.argv[0] if Path(sys.argv[0]).name == "fdir" else "fdir"  # as the user typed it
+        print(f"fdir: next: {prog} report {out}  |  {prog} view {out}", file=sys.stderr)
     if web is not None and not interrupted:
         from swarm_fdir.app.viewer import serve_until_interrupted
 
