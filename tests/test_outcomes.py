@@ -239,3 +239,21 @@ def test_sigterm_to_fdir_view_stops_its_viewer_child(tmp_path) -> None:
     while _children_serving(rrd) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert not _children_serving(rrd), "fdir view left its rerun child running"
+
+
+def test_the_memory_check_names_n_pois_and_the_estimate(monkeypatch) -> None:
+    """The memory side of the check (the message limit passes: 5 agents, 50,000 POIs), against a
+    machine with 1 GiB available (the whole run), then 256 MiB (the ground alone)."""
+    from swarm_fdir.comms import shell
+    from swarm_fdir.comms.shell import BadInput, check_resources
+
+    base = load_scenario(SHORT)
+    s = dataclasses.replace(base, target=dataclasses.replace(base.target, n_pois=50_000))
+    monkeypatch.setattr(shell, "available_memory_bytes", lambda: 2**30)
+    with pytest.raises(BadInput, match=r"^target.n_pois = 50000: the run \(8 processes\) needs"):
+        check_resources(s)
+    monkeypatch.setattr(shell, "available_memory_bytes", lambda: 2**28)
+    with pytest.raises(BadInput, match=r"ground needs .* GiB available; use fewer POIs or agents$"):
+        check_resources(s, node="ground")
+    monkeypatch.setattr(shell, "available_memory_bytes", lambda: 64 * 2**30)
+    check_resources(s)  # fits
