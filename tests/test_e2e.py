@@ -69,8 +69,10 @@ def test_recording_verifies_and_holds_the_entities(short_run) -> None:
     assert len(recordings) == 1  # one recording id merged from every process
     assert len(reader.blueprints()) == 1  # the sim's blueprint survives the merge
     paths = set(reader.store().schema().entity_paths())
-    expected = {"/world/target", "/world/pois", "/world/trails", "/world/links", "/legend"}
+    expected = {"/world/target", "/world/pois", "/world/trails", "/world/plan", "/legend"}
+    expected |= {"/world/links/in_range", "/world/links/out_of_range", "/fdir/status"}
     expected |= {"/metrics/H", "/metrics/H_ground", "/metrics/H_nom", "/events/truth"}
+    expected |= {f"/metrics/log10_H/{w}" for w in ("truth", "ground", "nom")}
     for i in range(5):
         expected |= {f"/world/agents/agent-{i}", f"/world/agents/agent-{i}/camera"}
         expected |= {f"/metrics/H_i/agent-{i}", f"/fdir/reports/agent-{i}"}
