@@ -13,7 +13,6 @@ import csv
 import json
 import multiprocessing
 import os
-import subprocess
 import sys
 import tempfile
 import threading
@@ -24,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from swarm_fdir.app.options import CampaignOptions
+from swarm_fdir.app.process import ManagedProcess
 from swarm_fdir.app.progress import Progress
 from swarm_fdir.comms.exitcodes import ExitCode
 from swarm_fdir.comms.runtime import write_json_atomic
@@ -122,16 +122,21 @@ def _processes(job: Mapping[str, Any], out: Path) -> dict:
     cmd = [sys.executable, "-m", "swarm_fdir", "run", str(scenario_path), "--out", str(out)]
     cmd += ["--router", job["router"], "--run-id", job["run_id"], "--no-viz", "--quiet"]
     cmd.append("--force")
-    proc = subprocess.run(
-        cmd, capture_output=True, text=True, timeout=job.get("timeout_s"), check=False
-    )
+    log = out / "fdir-run.log"
+    # its own session: a timeout stops the launcher's whole process tree, not just the launcher
+    with ManagedProcess("fdir run", cmd, log=log) as proc:
+        code = proc.wait(job.get("timeout_s"))
+        if code is None:
+            proc.stop()
+            raise RuntimeError(
+                f"fdir run timed out after {job.get('timeout_s')} s: {proc.log_tail()}"
+            )
+        stderr = proc.log_tail(4000)
     if not (out / "summary.json").exists():
-        raise RuntimeError(f"fdir run exited {proc.returncode}: {_tail(proc.stderr)}")
+        raise RuntimeError(f"fdir run exited {code}: {_tail(stderr)}")
     summary = json.loads((out / "summary.json").read_text())
-    if proc.returncode != 0:
-        summary["process_errors"].setdefault(
-            "fdir run", f"exit code {proc.returncode}: {_tail(proc.stderr)}"
-        )
+    if code != 0:
+        summary["process_errors"].setdefault("fdir run", f"exit code {code}: {_tail(stderr)}")
     return summary
 
 
