@@ -178,11 +178,15 @@ def test_router_restart_mid_run_gives_the_uninterrupted_results(netns, scenario,
             proc.wait(timeout=60)
     finally:
         _stop_all({**procs, "router": router})
-    logs = {n: (out / "logs" / f"{n}.log").read_text()[-1500:] for n in procs}
+    full = {n: (out / "logs" / f"{n}.log").read_text() for n in procs}
+    logs = {n: text[-1500:] for n, text in full.items()}
     assert code == 0, logs["sim"]
     assert {n: p.returncode for n, p in procs.items()} == dict.fromkeys(procs, 0), logs
-    assert "connection to the Zenoh network lost" in logs["sim"], logs["sim"]
-    assert "every node is back" in logs["sim"], logs["sim"]
+    # Whether the sim sees every token vanish depends on how fast the new router is up (a
+    # restart within the lease loses only the in-flight messages, which the re-sends replace):
+    # either way the outcome below must hold; if it saw the loss, it must have seen the return.
+    if "connection to the Zenoh network lost" in full["sim"]:
+        assert "every node is back" in full["sim"], logs["sim"]
     events, summary = _results(scenario, out, "rr")
     clean_events, clean_summary = run_inprocess(load_scenario(scenario), tmp_path / "single")
     assert summary["complete"] and summary["ticks"] == 150
