@@ -181,8 +181,13 @@ def test_two_runs_at_once_through_one_router_do_not_interfere(tmp_path) -> None:
         ev_x, s_x = read_run(tmp_path / "x")
         ev_y, s_y = read_run(tmp_path / "y")
         assert s_x["run_id"] != s_y["run_id"]
-        assert ev_x == ev_y and comparable(s_x) == comparable(s_y)
-        assert all(not v for v in s_x["rejected"].values())  # nothing from the other run leaked in
+        strip = lambda s: {k: v for k, v in comparable(s).items() if k != "rejected"}  # noqa: E731
+        assert ev_x == ev_y and strip(s_x) == strip(s_y)
+        # nothing from the other run leaked in: the only rejections allowed are a node's own
+        # re-sends after a liveliness flap under load (idempotent: duplicate / stale)
+        for s in (s_x, s_y):
+            reasons = {r for counts in s["rejected"].values() for r in counts}
+            assert reasons <= {"duplicate", "stale"}, s["rejected"]
     finally:
         router.stop()
 

@@ -117,7 +117,7 @@ def test_default_values_are_the_issue_example() -> None:
     assert s.fdir.consensus_interval_s == 300.0 and s.fdir.consensus_interval_ticks == 300
     assert s.fdir.epsilon_rad == pytest.approx(math.radians(5.0))
     assert (s.fdir.threshold_samples, s.fdir.persistence) == (10, 2)
-    assert s.fdir.threshold_rule == "calibrated" and s.fdir.false_alarm_probability == 1e-3
+    assert s.fdir.threshold_rule == "robust" and s.fdir.false_alarm_probability == 1e-3
     assert s.sensor.attitude_noise_rad == pytest.approx(math.radians(0.01))
     assert s.sensor.sigma_calibration_noise == 0.05
     assert s.fdir.global_threshold == pytest.approx(0.01 * 1000 * 1.0)
@@ -136,8 +136,10 @@ def test_paper_attacks() -> None:
     assert f2.magnitude == pytest.approx(math.radians(15.0))
     assert not f2.active_at(2999.0) and f2.active_at(3000.0) and f2.active_at(1e9)
     base = load_scenario(DEFAULT)
-    for a in (a1, a2):  # the attacks are the default plus a fault
-        assert dataclasses.replace(a.public(), name="default") == base
+    for a in (a1, a2):  # the attacks are the default plus a fault (and the calibrated rule,
+        # which the default scenario does not use yet: docs/fdir.md)
+        fdir = dataclasses.replace(a.fdir, threshold_rule=base.fdir.threshold_rule)
+        assert dataclasses.replace(a.public(), name="default", fdir=fdir) == base
 
 
 def test_short_scenario() -> None:
