@@ -6,7 +6,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint bench fdir-gate clean
+.PHONY: demo test lint bench bench-peer fdir-gate clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -32,6 +32,11 @@ fdir-gate: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) bench/bench_model.py
+
+# BSK-RL side by side: builds the peer's own pinned venv and offline support data in .peer/bskrl
+# (once), then runs both sides and prints their real-time factors and ratios
+bench-peer: $(STAMP)
+	$(PY) bench/bench_peer_bskrl.py --peer-env .peer/bskrl
 
 clean:
 	rm -rf $(VENV) runs

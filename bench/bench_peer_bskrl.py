@@ -24,21 +24,22 @@ Both sides simulate 5 inspectors around a 1 m sphere carrying 100 inspection poi
 
 Real-time factor (RTF) = simulated seconds / wall seconds.
 
-Installing the peer (a separate venv, never the project's)
-----------------------------------------------------------
+The peer's environment, reproducibly (one command)
+--------------------------------------------------
 ::
 
-    python3 -m venv /work/bsk_venv
-    /work/bsk_venv/bin/pip install bsk bsk-rl
-    python bench/bench_peer_bskrl.py --bsk-python /work/bsk_venv/bin/python [--json FILE]
+    make bench-peer          # = python bench/bench_peer_bskrl.py --peer-env .peer/bskrl
 
-Basilisk loads its support data (``GGM03S.txt`` gravity field, the SPICE kernels ``de430.bsp``,
-``naif0012.tls``, ``pck00010.tpc``, ``de-403-masses.tpc``) from the Basilisk repository and
-NAIF on first use and caches them; a ``supportData/`` folder up to 6 levels above
-``Basilisk/utilities/supportDataTools/`` (e.g. ``/work/bsk_venv/lib/supportData``) is used
-instead when present. Without either, the peer part stops with Basilisk's
-"Support data file not found" error, which this script prints. The peer runs in a subprocess
-with the given interpreter, so the project's venv never needs ``bsk``; if that interpreter
+``--peer-env DIR`` creates (once) a separate venv in ``DIR`` -- never the project's -- with the
+pinned ``PEER_PINS`` (``bsk`` 2.12.1, ``bsk-rl`` 1.3.8, from PyPI), then writes Basilisk's
+support data into ``DIR/lib/supportData`` with ``bench/peer_support_data.py`` run by the
+peer's interpreter: offline stand-ins (gravity field, SPICE kernels) whose differences from the
+real files, and why they do not change the timing, that module's docstring gives. Basilisk
+looks for ``supportData/`` up to six levels above ``Basilisk/utilities/supportDataTools/`` and
+otherwise downloads from GitHub and NAIF, which this machine cannot reach. Then both sides run
+in the same invocation, one after the other, and the table ends with their ratios.
+``--bsk-python PY`` uses an existing interpreter instead (its support data as it finds them).
+The peer runs in a subprocess, so the project's venv never needs ``bsk``; if the interpreter
 lacks ``bsk_rl`` the peer part is skipped with a message.
 """
 
@@ -57,6 +58,8 @@ from importlib import metadata
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+PEER_PINS = ("bsk==2.12.1", "bsk-rl==1.3.8")
+"""The peer's versions (``--peer-env``): those of the figures in ``docs/performance.md``."""
 
 ALTITUDE_KM = 500.0
 INCLINATION_DEG = 45.0
@@ -310,6 +313,33 @@ def peer_probe(python: str) -> tuple[dict | None, str]:
     return json.loads(proc.stdout.strip().splitlines()[-1]), ""
 
 
+def ensure_peer_env(folder: Path) -> str:
+    """Create the peer's venv in ``folder`` (once) with ``PEER_PINS`` and its support data.
+
+    Returns the venv's interpreter. Idempotent: an existing venv with the pinned versions is
+    reused; the support data are rewritten every time (a few kB, deterministic).
+    """
+    folder = folder.resolve()
+    python = folder / "bin" / "python"
+    stamp = folder / ".pins"
+    if not python.exists() or not stamp.exists() or stamp.read_text() != "\n".join(PEER_PINS):
+        print(f"peer env: creating {folder} with {', '.join(PEER_PINS)} ...", flush=True)
+        subprocess.run([sys.executable, "-m", "venv", str(folder)], check=True)
+        subprocess.run(
+            [str(python), "-m", "pip", "install", "--quiet", "--upgrade", "pip"], check=True
+        )
+        subprocess.run([str(python), "-m", "pip", "install", "--quiet", *PEER_PINS], check=True)
+        stamp.write_text("\n".join(PEER_PINS))
+    support = folder / "lib" / "supportData"
+    subprocess.run(
+        [str(python), str(Path(__file__).with_name("peer_support_data.py")), str(support)],
+        check=True,
+        stdout=subprocess.DEVNULL,
+    )
+    print(f"peer env: {python} (support data stand-ins in {support})", flush=True)
+    return str(python)
+
+
 def run_peer(python: str, step_s: float, decision_s: float | None) -> dict:
     """Run one peer measurement in a subprocess with the BSK interpreter."""
     cmd = [python, str(Path(__file__).resolve()), "--peer-worker", "--step", str(step_s)]
@@ -391,11 +421,14 @@ def fdir_cmd() -> list[str]:
     return [str(exe)] if exe.exists() else [sys.executable, "-m", "swarm_fdir"]
 
 
-def run_ours(scenario: Path, out: Path, viz: bool) -> dict:
-    """Run ``fdir run`` (separate processes) and return its summary plus the outer wall time."""
+def run_ours(scenario: Path, out: Path, viz: bool, in_process: bool = False) -> dict:
+    """Run ``fdir run`` (separate processes, or ``--in-process``) and return its summary plus
+    the outer wall time. In-process there is no separate tick loop: its wall is the run's."""
     cmd = [*fdir_cmd(), "run", str(scenario), "--out", str(out), "--quiet"]
     if not viz:
         cmd.append("--no-viz")
+    if in_process:
+        cmd.append("--in-process")
     load0 = os.getloadavg()[0]
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=3600, check=False)
@@ -408,7 +441,7 @@ def run_ours(scenario: Path, out: Path, viz: bool) -> dict:
         "ticks": summary["ticks"],
         "command_wall_s": wall,
         "wall_time_s": summary["wall_time_s"],
-        "wall_loop_s": summary["wall_loop_s"],
+        "wall_loop_s": summary["wall_loop_s"] or summary["wall_time_s"],
         "complete": summary["complete"],
         "H_final": summary["global"]["H_final"],
         "alarms": sum(len(a.get("alarms", [])) for a in summary.get("agents", [])),
@@ -455,7 +488,13 @@ def machine(peer: dict | None) -> dict:
 def main() -> None:
     """Run both sides and print the table."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--bsk-python", default=None, help="interpreter of the venv with bsk + bsk-rl")
+    ap.add_argument("--bsk-python", default=None, help="interpreter of a venv with bsk + bsk-rl")
+    ap.add_argument(
+        "--peer-env",
+        type=Path,
+        default=None,
+        help="create (once) the peer's pinned venv and support data in this folder and use it",
+    )
     ap.add_argument("--json", type=Path, default=None, help="write the figures to this file")
     ap.add_argument("--skip-ours", action="store_true", help="peer only")
     ap.add_argument(
@@ -469,7 +508,9 @@ def main() -> None:
         print(json.dumps(peer_worker(args.step, args.decision)))
         return
 
-    peer, why = (None, "no --bsk-python given")
+    peer, why = (None, "no --bsk-python or --peer-env given")
+    if args.peer_env is not None:
+        args.bsk_python = ensure_peer_env(args.peer_env)
     if args.bsk_python:
         peer, why = peer_probe(args.bsk_python)
     info = machine(peer)
@@ -515,11 +556,15 @@ def main() -> None:
             )
     if not args.skip_ours:
         with tempfile.TemporaryDirectory(prefix="bench_peer_") as tmp:
-            for dt, viz in ((1.0, True), (1.0, False), (5.0, False)):
+            cases = ((1.0, True, False), (1.0, False, False), (5.0, False, False))
+            cases += ((1.0, False, True), (5.0, False, True))
+            for dt, viz, inproc in cases:
                 scen = write_scenario(Path(tmp), dt)
-                conf = f"8 processes, {'recording' if viz else '--no-viz'}"
+                mode = "1 process (--in-process)" if inproc else "8 processes"
+                conf = f"{mode}, {'recording' if viz else '--no-viz'}"
                 print(f"ours, dt {dt:g} s, {conf} ...", flush=True)
-                r = run_ours(scen, Path(tmp) / f"out_dt{dt:g}_{'viz' if viz else 'noviz'}", viz)
+                name = f"out_dt{dt:g}_{'viz' if viz else 'noviz'}_{'ip' if inproc else 'procs'}"
+                r = run_ours(scen, Path(tmp) / name, viz, in_process=inproc)
                 rows.append(
                     dict(
                         tool="ours",
@@ -560,6 +605,15 @@ def main() -> None:
                 f"ours {r['step_s']:g}s {r['config']}: summary wall_time_s {d['wall_time_s']:.1f} s, "
                 f"H_final {d['H_final']:.2f}, {d['alarms']} alarms, load "
                 f"{d['load1_before']:.1f}->{d['load1_after']:.1f}"
+            )
+    peer_rtf = {
+        r["step_s"]: r["rtf"] for r in rows if r["tool"] == "BSK-RL" and "1 action" in r["config"]
+    }
+    for r in rows:
+        if r["tool"] == "ours" and r["step_s"] in peer_rtf:
+            print(
+                f"ratio ours/BSK-RL at {r['step_s']:g} s steps, {r['config']}: "
+                f"{r['rtf'] / peer_rtf[r['step_s']]:.2f}x the peer's real-time factor"
             )
     if args.json:
         args.json.write_text(json.dumps({"machine": info, "rows": rows}, indent=2))
