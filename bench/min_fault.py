@@ -272,10 +272,13 @@ def table(records: list[dict], args: argparse.Namespace) -> list[str]:
         sizes = sorted({k[2] for k in pts if k[0] == t})
         if not sizes:
             continue
-        unit = "report windows of outage" if t == "transmitter_loss" else "x nominal"
-        lines += ["", f"**{t}** (size in {unit}; cell: detected/runs within 10 windows)", ""]
+        if t == "transmitter_loss":
+            head = "column: outage in report windows"
+        else:
+            head = f"column: x nominal / magnitude in {_UNIT[t]}"
+        lines += ["", f"**{t}** ({head}; cell: detected within 10 windows / runs)", ""]
         lines.append(
-            "| drop | " + " | ".join(f"{s:g}" for s in sizes) + " | 90 % at | typed right |"
+            "| drop | " + " | ".join(_header(t, s) for s in sizes) + " | 90 % at | typed right |"
         )
         lines.append("|---" * (len(sizes) + 3) + "|")
         for drop in sorted({k[1] for k in pts if k[0] == t}):
@@ -323,6 +326,18 @@ def table(records: list[dict], args: argparse.Namespace) -> list[str]:
     return lines
 
 
+def _header(t: str, size: float) -> str:
+    """A size column's header: the fraction and the magnitude in the file's unit."""
+    from swarm_fdir.scenario import NOMINAL_MAGNITUDE
+    from swarm_fdir.studies import minfault
+
+    if t == "transmitter_loss":
+        return f"{size:g}"
+    mag = minfault.magnitude(t, size, NOMINAL_MAGNITUDE[t])
+    mag = math.degrees(mag) if t == "pointing_actuator" else mag
+    return f"{size:g}<br>{mag:.2g}"
+
+
 _UNIT = {
     "orbit_actuator": "m/s",
     "pointing_actuator": "deg",
@@ -339,6 +354,7 @@ def figure(records: list[dict], args: argparse.Namespace, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from swarm_fdir.scenario import NOMINAL_MAGNITUDE
     from swarm_fdir.studies import minfault
 
     pts = minfault.summarize(records)
@@ -349,23 +365,38 @@ def figure(records: list[dict], args: argparse.Namespace, path: Path) -> None:
             sizes = sorted(k[2] for k in pts if k[0] == t and k[1] == drop)
             p = [pts[(t, drop, s)] for s in sizes]
             xs = [s * (1 + 0.03 * (j - 1)) for s in sizes]  # offset the bars a little
-            ax.errorbar(
+            line = ax.errorbar(
                 xs,
                 [q.rate for q in p],
                 yerr=[[q.rate - q.lo for q in p], [q.hi - q.rate for q in p]],
                 marker="o",
                 capsize=3,
-                label=f"drop {drop:g} (n={max(q.runs for q in p)}/pt)",
+                label=f"drop {drop:g} (n={min(q.runs for q in p)}-{max(q.runs for q in p)}/pt)",
             )
+            c = minfault.crossing(sizes, [q.rate for q in p])
+            if c.kind == "interpolated":
+                color = line.lines[0].get_color()
+                ax.axvline(c.value, color=color, ls=":", lw=1.2)
         ax.axhline(minfault.TARGET_RATE, color="grey", ls="--", lw=0.8)
         ax.set_xscale("log")
         ax.set_title(t)
-        ax.set_xlabel("outage, report windows" if t == "transmitter_loss" else "x nominal")
+        if t == "transmitter_loss":
+            ax.set_xlabel("outage, report windows (60 s)")
+        else:
+            nominal = NOMINAL_MAGNITUDE[t]
+            nominal = math.degrees(nominal) if t == "pointing_actuator" else nominal
+            ax.axvline(1.0, color="k", lw=0.6)
+            excess = " (of the excess over 1)" if t in minfault.MULTIPLIER_TYPES else ""
+            ax.set_xlabel(f"x nominal{excess}; nominal = {nominal:g} {_UNIT[t]}")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="lower right")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8, loc="center right")
     for ax in axes[:, 0]:
         ax.set_ylabel("detected within 10 windows")
-    fig.suptitle(f"Smallest fault: default scenario, {args.pois} POIs; Wilson 95 % intervals")
+    fig.suptitle(
+        f"Detection within 10 report windows vs fault size: default scenario, {args.pois} POIs, "
+        "one fault on one agent; bars: Wilson 95 %; dotted: the 90 % crossing"
+    )
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
