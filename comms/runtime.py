@@ -222,8 +222,10 @@ def node_loop(
             print(f"[{writer.node}] {interrupted()}: stopping", file=sys.stderr)
             code = ExitCode.INTERRUPTED
             break
-        grace = SIM_GONE_GRACE_S if bus.peers() else RECONNECT_S  # no link: wait for it
-        if sim_gone is not None and time.monotonic() - sim_gone > grace:
+        # the session query (bus.peers) only once the sim's token is gone: not per message
+        if sim_gone is not None and time.monotonic() - sim_gone > (
+            grace := SIM_GONE_GRACE_S if bus.peers() else RECONNECT_S  # no link: wait for it
+        ):
             print(
                 f"[{writer.node}] the sim's liveliness token vanished and no stop came "
                 f"within {grace:.0f} s (the sim died or the network is gone): stopping",

@@ -35,7 +35,7 @@ from collections import deque
 from statistics import NormalDist
 
 import numpy as np
-from scipy.stats import chi
+from scipy.special import gammainccinv
 
 N_TESTS = 6
 """Tests sharing the per-window false-alarm budget: H_m, position, velocity, sensor, pointing, psi."""
@@ -70,8 +70,13 @@ def z_upper(p: float) -> float:
 
 
 def chi3_upper(p: float) -> float:
-    """``c`` with ``P(|N(0, I_3)| > c) = p`` (the chi distribution, 3 degrees of freedom)."""
-    return float(chi.isf(p, 3))
+    """``c`` with ``P(|N(0, I_3)| > c) = p`` (the chi distribution, 3 degrees of freedom).
+
+    ``sqrt(2 Q^-1(3/2, p))`` with ``Q^-1`` the inverse regularised upper incomplete gamma
+    function: the very expression ``scipy.stats.chi.isf(p, 3)`` evaluates (bit for bit, tested),
+    without importing ``scipy.stats`` (about 0.5 s of start-up per process).
+    """
+    return float(np.sqrt(2 * gammainccinv(0.5 * 3, p)))
 
 
 def trend_variance_factor(t_fit: np.ndarray, t_eval: float) -> float:

@@ -29,6 +29,14 @@ def test_quantiles() -> None:
     assert per_test_probability(6e-3) == pytest.approx(1e-3)
 
 
+def test_chi3_upper_is_scipy_stats_chi_bit_for_bit() -> None:
+    """The lazy form (``scipy.special``) equals ``scipy.stats.chi.isf`` exactly: same results."""
+    from scipy.stats import chi
+
+    for p in (*np.logspace(-300, 0, 601), *np.linspace(0.0, 1.0, 101)):
+        assert chi3_upper(float(p)) == float(chi.isf(float(p), 3))
+
+
 def test_trend_factor_is_the_extrapolation_variance() -> None:
     rng = np.random.default_rng(2)
     t = np.arange(10.0)
