@@ -87,6 +87,7 @@ def role(name: str, run: str, n_agents: int, ticks: int, cfg_json: str) -> None:
     """Run one process of the lockstep: ``sim``, ``comms``, ``ground`` or ``agent-<i>``."""
     spec = json.loads(cfg_json)
     mode = spec.pop("mode")
+    spec["extra"] = tuple(tuple(kv) for kv in spec.get("extra", ()))
     cfg = client_config(**spec) if mode == "client" else peer_config(**spec)
     msgs = _messages(n_agents)
     agents = [f"agent-{i}" for i in range(n_agents)]
@@ -165,7 +166,13 @@ def _spawn(*args: str) -> subprocess.Popen[str]:
     )
 
 
-def measure(n_agents: int, ticks: int, use_router: bool, express: bool = False) -> dict[str, float]:
+def measure(
+    n_agents: int,
+    ticks: int,
+    use_router: bool,
+    express: bool = False,
+    zenoh_extra: tuple[tuple[str, str], ...] = (),
+) -> dict[str, float]:
     """One lockstep run with ``n_agents``; returns ticks/s, ms/tick and CPU seconds."""
     port = free_tcp_port()
     ep = f"tcp/127.0.0.1:{port}"
@@ -179,7 +186,8 @@ def measure(n_agents: int, ticks: int, use_router: bool, express: bool = False) 
             sim_cfg = other_cfg = {"mode": "client", "connect": [ep]}
         else:
             sim_cfg, other_cfg = {"mode": "peer", "listen": [ep]}, {"mode": "peer", "connect": [ep]}
-        sim_cfg, other_cfg = {**sim_cfg, "express": express}, {**other_cfg, "express": express}
+        common = {"express": express, "extra": [list(kv) for kv in zenoh_extra]}
+        sim_cfg, other_cfg = {**sim_cfg, **common}, {**other_cfg, **common}
         names = ["sim", "comms", "ground", *(f"agent-{i}" for i in range(n_agents))]
         for name in names:
             cfg = sim_cfg if name == "sim" else other_cfg
@@ -260,6 +268,14 @@ def main() -> None:
         metavar="ROUNDS",
         help="alternate plain and express publishers ROUNDS times per N; print the paired ratios",
     )
+    ap.add_argument(
+        "--zenoh",
+        action="append",
+        default=[],
+        metavar="KEY=JSON5",
+        help="a raw Zenoh config override for every process (repeatable), e.g. "
+        "transport/unicast/lowlatency=true",
+    )
     ap.add_argument("--json", type=Path, help="also write the figures here")
     ap.add_argument("--role", help=argparse.SUPPRESS)
     ap.add_argument("--run", help=argparse.SUPPRESS)
@@ -285,7 +301,8 @@ def main() -> None:
         return
     rows = []
     for n in args.agents:
-        row = measure(n, args.ticks, args.router, args.express)
+        extra = tuple(tuple(kv.split("=", 1)) for kv in args.zenoh)
+        row = measure(n, args.ticks, args.router, args.express, extra)  # type: ignore[arg-type]
         rows.append(row)
         print(
             f"{n:>6} {row['messages_per_tick']:>9} {row['ticks_per_s']:>9.0f} "
