@@ -1,7 +1,9 @@
 """One observer's onboard software as a sans-I/O state machine (DESIGN.md §1, §4, §5).
 
-Each tick ``k`` the core needs two inputs: its sensor frame (from the spacecraft's own sensors)
-and its radio receive bundle (from the comms proxy). ``step()`` then, in this order:
+Each tick ``k`` the core needs its sensor frame (from the spacecraft's own sensors; the agent's
+shell takes it out of the sim's ``Frame``) and, when the frame says one comes (``rx_due``), its
+radio receive bundle (from the comms proxy, which sends one only when it carries packets; no
+bundle is no packet). ``step()`` then, in this order:
 
 1. applies received radio packets: information shares are fused (max per source), acks prune the
    store-and-forward outbox;
@@ -16,8 +18,8 @@ and its radio receive bundle (from the comms proxy). ``step()`` then, in this or
    snapshot taken when ``psi`` was frozen (before this tick's measurement), so a receiver can
    reproduce the sender's ``psi`` exactly.
 
-It returns the messages to publish: its radio ``TxBundle`` (always one per tick, maybe empty) and
-its ``Actuation`` (the pointing command, also its barrier signal), in that order.
+It returns the one message to publish: its ``AgentStep`` (the pointing command for the sim, its
+radio transmissions for the comms proxy, maybe none; also its barrier signal).
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from swarm_fdir.comms import keys
 from swarm_fdir.comms.lockstep import TickInbox, conflict_event, stop_problem
 from swarm_fdir.comms.schema import (
     Ack,
-    Actuation,
+    AgentStep,
     InfoShare,
     Limits,
     Message,
@@ -39,7 +41,6 @@ from swarm_fdir.comms.schema import (
     RxBundle,
     SensorFrame,
     Stop,
-    TxBundle,
     message_problem,
     packet_problem,
     vec3,
@@ -132,11 +133,11 @@ class AgentCore:
     # ------------------------------------------------------------------ inputs
     def subscriptions(self) -> list[tuple]:
         """Logical topics this core consumes."""
-        return [("sensor", self.agent_id), ("rx", self.node), ("control",)]
+        return [("frame",), ("rx", self.node), ("control",)]
 
     def publishes(self) -> list[tuple]:
         """Logical topics this core publishes on."""
-        return [("agent_tx", self.agent_id), ("act", self.agent_id)]
+        return [("step", self.agent_id)]
 
     def accept(self, msg: Message) -> None:
         """Hold one decoded input message for its tick (checked against the scenario first)."""
@@ -172,18 +173,25 @@ class AgentCore:
         self.stats.rejected[reason] = self.stats.rejected.get(reason, 0) + 1
 
     def ready(self) -> bool:
-        """True when both inputs of the current tick are here."""
-        return self._inputs.has(self.tick, "sensor") and self._inputs.has(self.tick, "rx")
+        """True when the current tick's sensor frame is here, and its rx bundle if one is due."""
+        sensor = self._inputs.get(self.tick, "sensor")
+        if not isinstance(sensor, SensorFrame):
+            return False
+        return not sensor.rx_due or self._inputs.has(self.tick, "rx")
 
     # ------------------------------------------------------------------ tick
     def step(self) -> list[tuple[tuple, Message]]:
         """Run the current tick (requires ``ready()``); returns ``(topic, message)`` to publish."""
         sensor = self._inputs.pop(self.tick, "sensor")
         rx = self._inputs.pop(self.tick, "rx")
-        assert isinstance(sensor, SensorFrame) and isinstance(rx, RxBundle)
+        assert isinstance(sensor, SensorFrame)
+        if rx is not None and not sensor.rx_due:
+            self.reject("unexpected_message")  # a bundle the comms proxy did not announce
+            rx = None
         self._inputs.drop_before(self.tick + 1)
         k, t_ns = self.tick, sensor.t_ns
-        self._apply_radio(rx)
+        if isinstance(rx, RxBundle):
+            self._apply_radio(rx)
         epoch = k % self.consensus_every == 0 and k > 0
         if epoch:
             # psi and the shared map are the same snapshot, so the ground can reproduce psi exactly
@@ -203,8 +211,7 @@ class AgentCore:
             AgentCost(t_ns=t_ns, h_i=self.tracker.h_i, h_i_reported=self.reported_h_i)
         )
         self.tick += 1
-        tx = TxBundle(src=self.node, seq=k, t_ns=t_ns, tick=k, packets=tuple(packets))
-        act = Actuation(
+        out = AgentStep(
             src=self.node,
             seq=k,
             t_ns=t_ns,
@@ -212,8 +219,9 @@ class AgentCore:
             agent=self.agent_id,
             boresight_cmd_lvlh=vec3(command),
             target_poi=int(target),
+            packets=tuple(packets),
         )
-        return [(("agent_tx", self.agent_id), tx), (("act", self.agent_id), act)]
+        return [(("step", self.agent_id), out)]
 
     def _apply_radio(self, rx: RxBundle) -> None:
         for packet in sorted(rx.packets, key=lambda p: (p.src, p.payload.KIND, p.payload.seq)):

@@ -2,26 +2,32 @@
 
 The same topology, keys pattern and messages as a real run (docs/protocol.md "Lockstep"), with no
 model at all: a sim, a comms proxy, a ground and N agents, each its own OS process on one Zenoh
-network (peers on loopback, or clients of a router with ``--router``). Per tick:
+network (peers on loopback, or clients of a router with ``--router``). Per tick, the protocol of
+issue 16 (default, ``--protocol 2``; a tick with no radio mail for the agents, the common case):
 
-* sim(k) waits for actuation(k-1) from every agent and the ground's tx(k-1), then publishes
-  sensor(k) to every agent and truth(k) to comms;
-* comms(k) waits for truth(k-1) and tx(k-1) from every agent and the ground, then publishes
-  rx(k) to every agent and the ground;
-* agent i(k) waits for sensor(k) and rx(k), then publishes tx(k) and actuation(k);
+* sim(k) waits for step(k-1) from every agent, the ground's tx(k-1) and comms' mail(k), then
+  publishes one frame(k) (truth and every agent's sensor part);
+* comms(k) waits for frame(k-1), step(k-1) from every agent and the ground's tx(k-1), then
+  publishes rx(k) to the ground and mail(k) to the sim;
+* agent i(k) waits for frame(k), then publishes step(k);
 * ground(k) waits for rx(k), then publishes tx(k) (to comms and the sim).
 
-Every message is a real ``comms.schema`` message of a real run's size (a sensor frame with 60
-POIs, empty radio bundles), encoded per tick and decoded on receipt, so the figure is the ceiling
-that transport + codec + lockstep put on a real run: lockstep ticks per second with empty work.
+``--protocol 1`` is the lockstep before issue 16 (4N + 3 messages per tick): sim(k) waits for
+actuation(k-1) and the ground's tx(k-1) and publishes sensor(k) to each agent and truth(k);
+comms(k) waits for truth(k-1) and every tx(k-1) and publishes rx(k) to every node; agent i(k)
+waits for sensor(k) and rx(k) and publishes tx(k) and actuation(k).
 
-Usage: ``python bench/bench_lockstep.py [--agents 5 20] [--ticks 3000] [--router]``.
+Every message is a real ``comms.schema`` message of a real run's size (a sensor frame with 60
+POIs, empty radio bundles), encoded per tick and decoded on receipt (an agent decodes its own part
+of the frame), so the figure is the ceiling that transport + codec + lockstep put on a real run:
+lockstep ticks per second with empty work.
+
+Usage: ``python bench/bench_lockstep.py [--agents 5 20] [--ticks 3000] [--router] [--protocol 1]``.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import platform
@@ -48,54 +54,49 @@ def _key(run: str, *parts: object) -> str:
     return "/".join(("lockstep", run, *map(str, parts)))
 
 
-def _messages(n_agents: int) -> dict[str, schema.Message]:
-    """One real message of each kind, with a real run's sizes (the tick is replaced per tick)."""
-    rng = np.random.default_rng(0)
+def _sensor(tick: int, agent: int) -> schema.SensorFrame:
+    rng = np.random.default_rng(agent)
     v3 = (1.0, 2.0, 3.0)
-    return {
-        "sensor": schema.SensorFrame(
-            src="sim",
-            tick=0,
-            agent=0,
-            dt_s=1.0,
-            nav_pos_lvlh_m=v3,
-            nav_vel_lvlh_mps=v3,
-            boresight_lvlh=(0.0, 0.6, 0.8),
-            poi_idx=np.arange(N_POIS_SEEN),
-            sigma=rng.random(N_POIS_SEEN) + 0.1,
-            range_m=rng.random(N_POIS_SEEN) * 100,
-        ),
-        "truth": schema.Truth(
-            src="sim",
-            tick=0,
-            agent_ids=tuple(range(n_agents)),
-            pos_lvlh_m=rng.random((n_agents, 3)),
-        ),
-        "act": schema.Actuation(
-            src="agent", tick=0, agent=0, boresight_cmd_lvlh=(0.0, 0.6, 0.8), target_poi=3
-        ),
-        "tx": schema.TxBundle(src="agent", tick=0),
-        "rx": schema.RxBundle(src="comms", tick=0, dst="agent"),
-    }
+    return schema.SensorFrame(
+        src="sim",
+        tick=tick,
+        agent=agent,
+        dt_s=1.0,
+        nav_pos_lvlh_m=v3,
+        nav_vel_lvlh_mps=v3,
+        boresight_lvlh=(0.0, 0.6, 0.8),
+        poi_idx=np.arange(N_POIS_SEEN),
+        sigma=rng.random(N_POIS_SEEN) + 0.1,
+        range_m=rng.random(N_POIS_SEEN) * 100,
+    )
 
 
-def _tick_of(payload: bytes) -> int:
-    return schema.decode(payload).tick  # type: ignore[attr-defined]
+def _frame(tick: int, n_agents: int, with_parts: bool) -> schema.Frame:
+    """The sim's frame (protocol 2); without parts, the old truth message (positions only)."""
+    ids = tuple(range(n_agents))
+    parts = tuple(schema.encode(_sensor(tick, a)) for a in ids) if with_parts else None
+    return schema.Frame(
+        src="sim",
+        tick=tick,
+        agent_ids=ids,
+        pos_lvlh_m=np.random.default_rng(0).random((n_agents, 3)),
+        sensors=parts if parts is not None else tuple(b"" for _ in ids),
+    )
 
 
-def role(name: str, run: str, n_agents: int, ticks: int, cfg_json: str) -> None:
-    """Run one process of the lockstep: ``sim``, ``comms``, ``ground`` or ``agent-<i>``."""
-    spec = json.loads(cfg_json)
-    mode = spec.pop("mode")
-    spec["extra"] = tuple(tuple(kv) for kv in spec.get("extra", ()))
-    cfg = client_config(**spec) if mode == "client" else peer_config(**spec)
-    msgs = _messages(n_agents)
-    agents = [f"agent-{i}" for i in range(n_agents)]
+def _step(tick: int, agent: int) -> schema.AgentStep:
+    return schema.AgentStep(
+        src=f"agent-{agent}",
+        tick=tick,
+        agent=agent,
+        boresight_cmd_lvlh=(0.0, 0.6, 0.8),
+        target_poi=3,
+    )
 
-    def put(bus, key: str, kind: str, tick: int, **fields: object) -> None:  # noqa: ANN001
-        bus.put(key, schema.encode(dataclasses.replace(msgs[kind], tick=tick, **fields)))
 
-    with open_bus(cfg) as bus:
+def _plan(name: str, run: str, agents: list[str], protocol: int):
+    """(subscriptions, publications, inputs needed per tick) of one role."""
+    if protocol == 1:
         if name == "sim":
             subs = [_key(run, a, "act") for a in agents] + [_key(run, "ground", "tx")]
             pubs = [_key(run, "sim", "sensor", a) for a in agents] + [_key(run, "sim", "truth")]
@@ -107,6 +108,70 @@ def role(name: str, run: str, n_agents: int, ticks: int, cfg_json: str) -> None:
         else:
             subs = [_key(run, "sim", "sensor", name), _key(run, "rx", name)]
             pubs = [_key(run, name, "tx"), _key(run, name, "act")]
+    elif name == "sim":
+        subs = [_key(run, a, "step") for a in agents]
+        subs += [_key(run, "ground", "tx"), _key(run, "comms", "mail")]
+        pubs = [_key(run, "sim", "frame")]
+    elif name == "comms":
+        subs = [_key(run, "sim", "frame")] + [_key(run, a, "step") for a in agents]
+        subs += [_key(run, "ground", "tx")]
+        pubs = [_key(run, "rx", "ground"), _key(run, "comms", "mail")]
+    elif name == "ground":
+        subs, pubs = [_key(run, "rx", "ground")], [_key(run, "ground", "tx")]
+    else:
+        subs, pubs = [_key(run, "sim", "frame")], [_key(run, name, "step")]
+    return subs, pubs, len(subs)
+
+
+def _publish(bus, name: str, run: str, k: int, agents: list[str], protocol: int) -> None:  # noqa: ANN001
+    put = bus.put
+    enc = schema.encode
+    if protocol == 1:
+        if name == "sim":
+            for i, a in enumerate(agents):
+                put(_key(run, "sim", "sensor", a), enc(_sensor(k, i)))
+            put(_key(run, "sim", "truth"), enc(_frame(k, len(agents), with_parts=False)))
+        elif name == "comms":
+            for n in (*agents, "ground"):
+                put(_key(run, "rx", n), enc(schema.RxBundle(src="comms", tick=k, dst=n)))
+        elif name == "ground":
+            put(_key(run, "ground", "tx"), enc(schema.TxBundle(src="ground", tick=k)))
+        else:
+            i = int(name.split("-")[1])
+            put(_key(run, name, "tx"), enc(schema.TxBundle(src=name, tick=k)))
+            put(_key(run, name, "act"), enc(_step(k, i)))
+    elif name == "sim":
+        put(_key(run, "sim", "frame"), enc(_frame(k, len(agents), with_parts=True)))
+    elif name == "comms":
+        put(_key(run, "rx", "ground"), enc(schema.RxBundle(src="comms", tick=k, dst="ground")))
+        if k > 0:
+            put(_key(run, "comms", "mail"), enc(schema.Mail(src="comms", tick=k)))
+    elif name == "ground":
+        put(_key(run, "ground", "tx"), enc(schema.TxBundle(src="ground", tick=k)))
+    else:
+        put(_key(run, name, "step"), enc(_step(k, int(name.split("-")[1]))))
+
+
+def _tick_of(payload: bytes, reader: str) -> int:
+    """The tick a received message counts for: a mail(k) belongs to the sim's barrier of k-1;
+    an agent decodes its own part of a frame, as a real agent's shell does."""
+    msg = schema.decode(payload)
+    if isinstance(msg, schema.Mail):
+        return msg.tick - 1
+    if isinstance(msg, schema.Frame) and reader.startswith("agent-") and msg.sensors:
+        schema.sensor_part(msg, int(reader.split("-")[1]))
+    return msg.tick  # type: ignore[attr-defined]
+
+
+def role(name: str, run: str, n_agents: int, ticks: int, cfg_json: str, protocol: int) -> None:
+    """Run one process of the lockstep: ``sim``, ``comms``, ``ground`` or ``agent-<i>``."""
+    spec = json.loads(cfg_json)
+    mode = spec.pop("mode")
+    spec["extra"] = tuple(tuple(kv) for kv in spec.get("extra", ()))
+    cfg = client_config(**spec) if mode == "client" else peer_config(**spec)
+    agents = [f"agent-{i}" for i in range(n_agents)]
+    with open_bus(cfg) as bus:
+        subs, pubs, need = _plan(name, run, agents, protocol)
         for key in subs:
             bus.subscribe(key)
         for key in pubs:
@@ -115,40 +180,26 @@ def role(name: str, run: str, n_agents: int, ticks: int, cfg_json: str) -> None:
         print("READY", flush=True)
         if name == "sim":
             sys.stdin.readline()  # GO from the parent once every process is ready
-        need = len(subs)
         counts: dict[int, int] = {}
+
+        def wait_for(tick: int, n: int) -> None:
+            while counts.get(tick, 0) < n:
+                ev = bus.get(30.0)
+                if ev is None:
+                    raise SystemExit(f"{name}: stalled at tick {tick}")
+                t = _tick_of(ev.payload, name)
+                counts[t] = counts.get(t, 0) + 1
+            counts.pop(tick)
+
         t0 = time.perf_counter()
         # tick -1's inputs do not exist: sim and comms start at once, agents and ground wait
         start_now = name in ("sim", "comms")
         for k in range(ticks):
             if k > 0 or not start_now:
-                want = k - 1 if start_now else k
-                while counts.get(want, 0) < need:
-                    ev = bus.get(30.0)
-                    if ev is None:
-                        raise SystemExit(f"{name}: stalled at tick {k}")
-                    tick = _tick_of(ev.payload)
-                    counts[tick] = counts.get(tick, 0) + 1
-                counts.pop(want)
-            if name == "sim":
-                for i, a in enumerate(agents):
-                    put(bus, _key(run, "sim", "sensor", a), "sensor", k, agent=i)
-                put(bus, _key(run, "sim", "truth"), "truth", k)
-            elif name == "comms":
-                for n in (*agents, "ground"):
-                    put(bus, _key(run, "rx", n), "rx", k, dst=n)
-            elif name == "ground":
-                put(bus, _key(run, "ground", "tx"), "tx", k, src="ground")
-            else:
-                put(bus, _key(run, name, "tx"), "tx", k, src=name)
-                put(bus, _key(run, name, "act"), "act", k, src=name)
-        if name == "sim":  # wait for the last tick's barrier
-            while counts.get(ticks - 1, 0) < need:
-                ev = bus.get(30.0)
-                if ev is None:
-                    raise SystemExit("sim: stalled at the end")
-                tick = _tick_of(ev.payload)
-                counts[tick] = counts.get(tick, 0) + 1
+                wait_for(k - 1 if start_now else k, need)
+            _publish(bus, name, run, k, agents, protocol)
+        if name == "sim":  # wait for the last tick's barrier (protocol 2: no mail after it)
+            wait_for(ticks - 1, need - (protocol == 2))
             wall = time.perf_counter() - t0
             print("RESULT", json.dumps({"ticks": ticks, "wall_s": wall}), flush=True)
         else:
@@ -172,6 +223,7 @@ def measure(
     use_router: bool,
     express: bool = False,
     zenoh_extra: tuple[tuple[str, str], ...] = (),
+    protocol: int = 2,
 ) -> dict[str, float]:
     """One lockstep run with ``n_agents``; returns ticks/s, ms/tick and CPU seconds."""
     port = free_tcp_port()
@@ -203,6 +255,8 @@ def measure(
                     str(ticks),
                     "--cfg",
                     json.dumps(cfg),
+                    "--protocol",
+                    str(protocol),
                 )
             )
         for p in procs[-len(names) :]:
@@ -235,7 +289,7 @@ def measure(
         "ticks_per_s": ticks / wall,
         "ms_per_tick": 1e3 * wall / ticks,
         "cpu_s_all_processes": cpu_s,
-        "messages_per_tick": 4 * n_agents + 3,
+        "messages_per_tick": 4 * n_agents + 3 if protocol == 1 else n_agents + 4,
     }
 
 
@@ -263,6 +317,13 @@ def main() -> None:
     ap.add_argument("--router", action="store_true", help="every process a client of a router")
     ap.add_argument("--express", action="store_true", help="Zenoh express publishers")
     ap.add_argument(
+        "--protocol",
+        type=int,
+        choices=(1, 2),
+        default=2,
+        help="2: one frame, one step per agent, mail only (issue 16); 1: the old 4N + 3",
+    )
+    ap.add_argument(
         "--ab-express",
         type=int,
         metavar="ROUNDS",
@@ -286,7 +347,7 @@ def main() -> None:
         run_router_child(args.router_child)
         return
     if args.role:
-        role(args.role, args.run, args.agents[0], args.ticks, args.cfg)
+        role(args.role, args.run, args.agents[0], args.ticks, args.cfg, args.protocol)
         return
     print(
         f"lockstep message path, empty work: {platform.processor() or platform.machine()}, "
@@ -302,7 +363,7 @@ def main() -> None:
     rows = []
     for n in args.agents:
         extra = tuple(tuple(kv.split("=", 1)) for kv in args.zenoh)
-        row = measure(n, args.ticks, args.router, args.express, extra)  # type: ignore[arg-type]
+        row = measure(n, args.ticks, args.router, args.express, extra, args.protocol)  # type: ignore[arg-type]
         rows.append(row)
         print(
             f"{n:>6} {row['messages_per_tick']:>9} {row['ticks_per_s']:>9.0f} "

@@ -1,9 +1,12 @@
 """The comms proxy as a sans-I/O state machine: the only bridge between transmit and receive.
 
-Tick ``k`` needs the sim's ``Truth(k-1)`` (the live agents' positions) and the ``TxBundle(k-1)``
-of every live agent and of the ground. It then steps the link model with the
-positions at send time ``t_{k-1}``, passes every transmitted packet through it, and publishes one
-``RxBundle(k)`` per live receiver (possibly empty: receivers wait for it).
+Tick ``k`` needs the sim's ``Frame(k-1)`` (the live agents' positions; its sensor parts are not
+read here), the ``AgentStep(k-1)`` of every live agent (its packets) and the ground's
+``TxBundle(k-1)``. It then steps the link model with the positions at send time ``t_{k-1}``,
+passes every transmitted packet through it, and publishes an ``RxBundle(k)`` to the ground (every
+tick) and to each live agent that receives packets at ``k`` (only then), then ``Mail(k)`` to
+the sim: which agents those are (the sim flags them in its frame of ``k``). The proxy runs the
+run's ticks ``0 .. n_ticks - 1``: nothing is delivered after the last one.
 """
 
 from __future__ import annotations
@@ -16,12 +19,15 @@ from swarm_fdir.comms import keys
 from swarm_fdir.comms.linkmodel import LinkModel
 from swarm_fdir.comms.lockstep import WINDOW_TICKS, conflict_event, stop_problem
 from swarm_fdir.comms.schema import (
+    AgentStep,
+    Frame,
     Limits,
+    Mail,
     Message,
     Packet,
+    Roster,
     RxBundle,
     Stop,
-    Truth,
     TxBundle,
     message_problem,
     packet_problem,
@@ -62,8 +68,9 @@ class CommsCore:
         self.ground_pos = np.asarray(ground_pos_lvlh_m, dtype=np.float64)
         self.tick = 0
         self.stopped = False
-        self._truth: dict[int, Truth] = {}
-        self._tx: dict[int, dict[str, TxBundle]] = defaultdict(dict)
+        self._truth: dict[int, Frame] = {}
+        self._roster: dict[int, frozenset[int]] = {}  # agents the sim dropped since a frame
+        self._tx: dict[int, dict[str, TxBundle | AgentStep]] = defaultdict(dict)
         self._pending: dict[int, dict[str, list[Packet]]] = defaultdict(lambda: defaultdict(list))
         self.rejected: dict[str, int] = {}
         self.events: list[dict] = []
@@ -72,15 +79,16 @@ class CommsCore:
     def subscriptions(self) -> list[tuple]:
         """Logical topics this core consumes."""
         return [
-            ("truth",),
-            *[("agent_tx", i) for i in range(self.n_agents)],
+            ("frame",),
+            ("roster",),
+            *[("step", i) for i in range(self.n_agents)],
             ("ground_tx",),
             ("control",),
         ]
 
     def publishes(self) -> list[tuple]:
         """Logical topics this core publishes on."""
-        return [("rx", node) for node in self.nodes]
+        return [("mail",), *[("rx", node) for node in self.nodes]]
 
     def reject(self, reason: str) -> None:
         """Count a rejected input."""
@@ -95,14 +103,30 @@ class CommsCore:
                 self.reject(problem)
             else:
                 self.stopped = True
-        elif isinstance(msg, Truth) and msg.src == keys.SIM:
+        elif isinstance(msg, Frame) and msg.src == keys.SIM:
             held = self._truth.get(msg.tick)
             problem = message_problem(msg, self.limits) or self._window(msg, held)
             if problem is None:
                 self._truth[msg.tick] = msg
             else:
                 self.reject(problem)
-        elif isinstance(msg, TxBundle) and msg.src in self.nodes:
+        elif isinstance(msg, Roster) and msg.src == keys.SIM:
+            problem = message_problem(msg, self.limits) or self._window(msg, None)
+            if problem is None:  # the live set only shrinks: rosters of a tick intersect
+                held_ids = self._roster.get(msg.tick, frozenset(msg.agent_ids))
+                self._roster[msg.tick] = held_ids & frozenset(msg.agent_ids)
+            else:
+                self.reject(problem)
+        elif (
+            isinstance(msg, TxBundle)
+            and msg.src == keys.GROUND
+            or isinstance(msg, AgentStep)
+            and msg.src in self.agent_nodes
+            and msg.src == keys.agent_node(msg.agent)
+        ):
+            if isinstance(msg, AgentStep) and (problem := message_problem(msg, self.limits)):
+                self.reject(problem)
+                return
             problem = self._window(msg, self._tx.get(msg.tick, {}).get(msg.src))
             if problem is not None:
                 self.reject(problem)
@@ -111,7 +135,9 @@ class CommsCore:
         else:
             self.reject("unexpected_message")
 
-    def _window(self, msg: Truth | TxBundle, held: Message | None) -> str | None:
+    def _window(
+        self, msg: Frame | Roster | TxBundle | AgentStep, held: Message | None
+    ) -> str | None:
         """``stale``/``early``/``duplicate``/``conflict`` (reported) for ``msg``, or None."""
         needed = self.tick - 1
         if msg.tick < needed:
@@ -125,7 +151,7 @@ class CommsCore:
         self.events.append(conflict_event(msg.tick * self.dt_ns, keys.COMMS, msg, msg.tick))
         return "conflict"
 
-    def _allowed(self, bundle: TxBundle) -> list[Packet]:
+    def _allowed(self, bundle: TxBundle | AgentStep) -> list[Packet]:
         """The packets of a sender's bundle it may send (who may send what about whom)."""
         out = []
         for packet in bundle.packets:
@@ -137,12 +163,16 @@ class CommsCore:
         return out
 
     def _live(self) -> set[int]:
-        """Agents live as far as comms knows: the previous tick's truth minus any lost since."""
+        """Agents live as far as comms knows: the previous tick's frame minus any the sim
+        dropped since (a later frame, or a roster)."""
         prev = self._truth.get(self.tick - 1)
         live = set(prev.agent_ids) if prev is not None else set(range(self.n_agents))
         for tick, truth in self._truth.items():
             if tick >= self.tick - 1:
                 live &= set(truth.agent_ids)
+        for tick, ids in self._roster.items():
+            if tick >= self.tick - 1:
+                live &= ids
         return live
 
     def _senders(self) -> tuple[str, ...]:
@@ -151,9 +181,11 @@ class CommsCore:
     def ready(self) -> bool:
         """True when the previous tick's truth and every live sender's bundle are here.
 
-        Tick k does not wait for the sim's tick k: it runs on ``Truth(k-1)``'s live set (minus
-        agents a later truth reports lost), so the proxy works in parallel with the sim's tick.
+        Tick k runs on ``Frame(k-1)``'s live set (minus agents the sim dropped since: a roster).
+        There is no tick ``n_ticks`` (nothing is delivered after the run).
         """
+        if self.tick >= self.n_ticks:
+            return False
         if self.tick == 0:
             return True
         prev = self.tick - 1
@@ -179,13 +211,22 @@ class CommsCore:
         out: list[tuple[tuple, Message]] = []
         due = self._pending.pop(k, {})
         receivers = (*(keys.agent_node(i) for i in sorted(live)), keys.GROUND)
+        mail: list[str] = []
         for node in self.nodes:
             for packet in due.get(node, []):
                 self.model.delivered(packet.src, node)
-            if node in receivers:
-                packets = tuple(due.get(node, []))
+            packets = tuple(due.get(node, []))
+            # the ground gets a bundle every tick; an agent only one with packets (the sim's
+            # frame tells it whether one comes: Mail)
+            if node in receivers and (packets or node == keys.GROUND):
                 rx = RxBundle(src=keys.COMMS, seq=k, t_ns=t_ns, tick=k, dst=node, packets=packets)
                 out.append((("rx", node), rx))
+                if node != keys.GROUND:
+                    mail.append(node)
+        if k > 0:  # the sim's tick k waits for it (its tick 0 waits for nothing)
+            out.append(
+                (("mail",), Mail(src=keys.COMMS, seq=k, t_ns=t_ns, tick=k, dst=tuple(sorted(mail))))
+            )
         self.tick += 1
         return out
 
@@ -193,6 +234,7 @@ class CommsCore:
         prev = k - 1
         truth = self._truth.pop(prev)
         self._truth = {t: m for t, m in self._truth.items() if t >= prev}
+        self._roster = {t: ids for t, ids in self._roster.items() if t >= prev}
         pos = {keys.agent_node(a): truth.pos_lvlh_m[j] for j, a in enumerate(truth.agent_ids)}
         pos[keys.GROUND] = self.ground_pos
         for (src, dst), up in self.model.step(pos):

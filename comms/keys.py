@@ -5,10 +5,10 @@ Layout (``<run>`` is the run id, ``<i>`` an agent id):
 ==============================  ===========  ===========================  ======================
 key                             publisher    subscriber(s)                message kind(s)
 ==============================  ===========  ===========================  ======================
-fdir/<run>/sim/truth            sim          comms                        truth
-fdir/<run>/sim/sensor/<i>       sim          agent i                      sensor
-fdir/<run>/agent/<i>/act        agent i      sim                          actuation
-fdir/<run>/agent/<i>/tx         agent i      comms                        tx_bundle
+fdir/<run>/sim/frame            sim          comms, every agent           frame
+fdir/<run>/sim/roster           sim          comms                        roster
+fdir/<run>/agent/<i>/step       agent i      sim, comms                   agent_step
+fdir/<run>/comms/mail           comms        sim                          mail
 fdir/<run>/ground/tx            ground       comms, sim (barrier)         tx_bundle
 fdir/<run>/rx/<node>            comms        the node (agent i, ground)   rx_bundle
 fdir/<run>/control              sim          every node                   stop
@@ -55,24 +55,25 @@ def _root(run_id: str) -> str:
     return f"fdir/{check_run_id(run_id)}"
 
 
-def truth(run_id: str) -> str:
-    """Truth positions from the sim (for the link model's ranges)."""
-    return f"{_root(run_id)}/sim/truth"
+def frame(run_id: str) -> str:
+    """The sim's per-tick output: truth positions (comms) and every agent's sensor frame."""
+    return f"{_root(run_id)}/sim/frame"
 
 
-def sensor(run_id: str, agent_id: int) -> str:
-    """Agent ``agent_id``'s onboard sensor frame (navigation solution, camera measurement)."""
-    return f"{_root(run_id)}/sim/sensor/{agent_id}"
+def roster(run_id: str) -> str:
+    """The agents still in the barrier, from the sim to the comms proxy when one is dropped."""
+    return f"{_root(run_id)}/sim/roster"
 
 
-def actuation(run_id: str, agent_id: int) -> str:
-    """Agent ``agent_id``'s actuator commands to the sim (pointing); its barrier signal too."""
-    return f"{_root(run_id)}/agent/{agent_id}/act"
+def agent_step(run_id: str, agent_id: int) -> str:
+    """Agent ``agent_id``'s output of a tick: pointing command (sim) and radio transmissions
+    (comms); its barrier signal too."""
+    return f"{_root(run_id)}/agent/{agent_id}/step"
 
 
-def agent_tx(run_id: str, agent_id: int) -> str:
-    """What agent ``agent_id`` transmits over the radio (to the comms proxy)."""
-    return f"{_root(run_id)}/agent/{agent_id}/tx"
+def mail(run_id: str) -> str:
+    """Which agents receive a radio bundle at a tick (comms proxy to the sim)."""
+    return f"{_root(run_id)}/comms/mail"
 
 
 def ground_tx(run_id: str) -> str:
@@ -106,17 +107,17 @@ def node_from_alive_key(key: str) -> str:
 
 
 def topic_key(run_id: str, topic: tuple[str | int, ...]) -> str:
-    """The key of a core's logical topic, e.g. ``("sensor", 3)`` or ``("rx", "ground")``.
+    """The key of a core's logical topic, e.g. ``("step", 3)`` or ``("rx", "ground")``.
 
     Cores speak in topics (transport-free); the process shells and the in-process harness map them
     to keys (or route them directly) with this one table.
     """
     name, *args = topic
     builders: dict[str | int, Callable[..., str]] = {
-        "truth": truth,
-        "sensor": sensor,
-        "act": actuation,
-        "agent_tx": agent_tx,
+        "frame": frame,
+        "roster": roster,
+        "step": agent_step,
+        "mail": mail,
         "ground_tx": ground_tx,
         "rx": rx,
         "control": control,
@@ -139,14 +140,14 @@ def contract(key: str) -> tuple[str, str] | None:
         return None
     rest = parts[2:]
     match rest:
-        case ["sim", "truth"]:
-            return SIM, "truth"
-        case ["sim", "sensor", i] if i.isdigit():
-            return SIM, "sensor"
-        case ["agent", i, "act"] if i.isdigit():
-            return agent_node(int(i)), "actuation"
-        case ["agent", i, "tx"] if i.isdigit():
-            return agent_node(int(i)), "tx_bundle"
+        case ["sim", "frame"]:
+            return SIM, "frame"
+        case ["sim", "roster"]:
+            return SIM, "roster"
+        case ["agent", i, "step"] if i.isdigit():
+            return agent_node(int(i)), "agent_step"
+        case ["comms", "mail"]:
+            return COMMS, "mail"
         case ["ground", "tx"]:
             return GROUND, "tx_bundle"
         case ["rx", _]:

@@ -7,7 +7,11 @@ message fall there, ``docs/protocol.md``), so it holds at most ``2 x slots`` mes
 most ``schema.MAX_MESSAGE_BYTES``. Anything older is ``stale``, anything further ahead ``early``;
 a second copy of a held message is a ``duplicate`` (a re-send, harmless), a second *different*
 message for the same tick and slot a ``conflict``: the first one is kept and the conflict is
-reported (counted and an event), never silently resolved.
+reported (counted and an event), never silently resolved. The message last taken (``pop``) from a
+slot is remembered for one tick more, so a different message for the tick a core has just used
+is a ``conflict`` too, not merely ``stale``: a forgery that arrived first *and was used* before
+the real message came is reported all the same (an agent needs no radio bundle on most ticks, so
+it can step on a forged frame at once).
 """
 
 from __future__ import annotations
@@ -24,12 +28,16 @@ class TickInbox:
 
     def __init__(self) -> None:
         self._held: dict[tuple[int, Hashable], Message] = {}
+        self._used: dict[tuple[int, Hashable], Message] = {}  # popped, kept for one tick more
 
     def offer(self, msg: Message, tick: int, slot: Hashable, needed: int) -> str | None:
         """Hold ``msg`` for ``(tick, slot)``; None if held, else why not: ``stale``, ``early``,
         ``duplicate`` (the same message again) or ``conflict`` (a different one: the first is
         kept; the caller reports it)."""
         if tick < needed:
+            used = self._used.get((tick, slot)) if tick == needed - 1 else None
+            if used is not None:
+                return "duplicate" if same_message(used, msg) else "conflict"
             return "stale"
         if tick >= needed + WINDOW_TICKS:
             return "early"
@@ -53,13 +61,18 @@ class TickInbox:
         return [slot for (t, slot) in self._held if t == tick]
 
     def pop(self, tick: int, slot: Hashable) -> Message | None:
-        """Remove and return the message held for ``(tick, slot)``."""
-        return self._held.pop((tick, slot), None)
+        """Remove and return the message held for ``(tick, slot)`` (remembered as used)."""
+        msg = self._held.pop((tick, slot), None)
+        if msg is not None:
+            self._used[(tick, slot)] = msg
+        return msg
 
     def drop_before(self, tick: int) -> None:
-        """Forget everything held for ticks before ``tick``."""
+        """Forget everything held for ticks before ``tick`` (what was used: before ``tick - 1``)."""
         for key in [k for k in self._held if k[0] < tick]:
             del self._held[key]
+        for key in [k for k in self._used if k[0] < tick - 1]:
+            del self._used[key]
 
     def __len__(self) -> int:
         return len(self._held)

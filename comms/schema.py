@@ -72,17 +72,6 @@ class Message:
 
 
 @dataclass(frozen=True, kw_only=True)
-class Truth(Message):
-    """Sim -> comms: true positions of the live agents at ``tick``, LVLH, m (also the proxy's clock:
-    ``agent_ids`` are the agents still in the barrier)."""
-
-    KIND: ClassVar[str] = "truth"
-    tick: int
-    agent_ids: tuple[int, ...]
-    pos_lvlh_m: FloatArray  # (N, 3)
-
-
-@dataclass(frozen=True, kw_only=True)
 class SensorFrame(Message):
     """Sim -> agent: the agent's own sensors at ``tick`` (onboard, not over the radio).
 
@@ -105,17 +94,24 @@ class SensorFrame(Message):
     range_m: FloatArray
     report_gain: float = 1.0
     tx_enabled: bool = True
+    rx_due: bool = False  # lockstep: an rx bundle for this tick comes from the comms proxy
 
 
 @dataclass(frozen=True, kw_only=True)
-class Actuation(Message):
-    """Agent -> sim: pointing command for the next tick; also the agent's barrier signal."""
+class Frame(Message):
+    """Sim -> comms and every agent: the sim's whole output of ``tick`` in one publication.
 
-    KIND: ClassVar[str] = "actuation"
+    ``agent_ids``/``pos_lvlh_m``: the true positions (LVLH, m) of the agents still in the
+    barrier (the comms proxy's clock and link geometry). ``sensors``: each of those agents'
+    ``SensorFrame`` (in ``agent_ids`` order), encoded: an opaque blob that only the named
+    agent's shell decodes (:func:`sensor_part`), so an agent core never sees another's data.
+    """
+
+    KIND: ClassVar[str] = "frame"
     tick: int
-    agent: int
-    boresight_cmd_lvlh: Vec3
-    target_poi: int
+    agent_ids: tuple[int, ...]
+    pos_lvlh_m: FloatArray  # (N, 3)
+    sensors: tuple[bytes, ...]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -197,6 +193,48 @@ class TxBundle(Message):
 
 
 @dataclass(frozen=True, kw_only=True)
+class AgentStep(Message):
+    """Agent -> sim and comms: everything an agent outputs for ``tick``, in one publication.
+
+    The pointing command for the next tick (``boresight_cmd_lvlh``, unit vector, LVLH;
+    ``target_poi``, -1 if none; the sim reads these, and the message is the agent's barrier
+    signal) and its radio transmissions of the tick (``packets``, possibly none: the comms
+    proxy reads these, as a ``TxBundle``)."""
+
+    KIND: ClassVar[str] = "agent_step"
+    tick: int
+    agent: int
+    boresight_cmd_lvlh: Vec3
+    target_poi: int
+    packets: tuple[Packet, ...] = field(default=())
+
+
+@dataclass(frozen=True, kw_only=True)
+class Mail(Message):
+    """Comms -> sim: the agents that receive an ``RxBundle`` at ``tick`` (sorted node names).
+
+    The comms proxy sends a receive bundle to an agent only when it carries packets; the sim
+    sets ``SensorFrame.rx_due`` for these agents in its frame of ``tick``, so an agent waits for
+    a bundle exactly when one comes. Also the comms proxy's barrier signal to the sim."""
+
+    KIND: ClassVar[str] = "mail"
+    tick: int
+    dst: tuple[str, ...] = field(default=())
+
+
+@dataclass(frozen=True, kw_only=True)
+class Roster(Message):
+    """Sim -> comms: the agents still in the barrier at ``tick``, sent when the sim drops one.
+
+    The comms proxy then stops waiting for the dropped agents' ``AgentStep`` of ``tick`` (the
+    sim cannot send its next frame, which would say so, before the comms proxy's ``Mail``)."""
+
+    KIND: ClassVar[str] = "roster"
+    tick: int
+    agent_ids: tuple[int, ...]
+
+
+@dataclass(frozen=True, kw_only=True)
 class RxBundle(Message):
     """Comms -> node: everything delivered to ``dst`` at the start of ``tick``."""
 
@@ -220,7 +258,19 @@ class Stop(Message):
 
 MESSAGE_TYPES: dict[str, type[Message]] = {
     cls.KIND: cls
-    for cls in (Truth, SensorFrame, Actuation, Report, InfoShare, Ack, TxBundle, RxBundle, Stop)
+    for cls in (
+        Frame,
+        SensorFrame,
+        AgentStep,
+        Mail,
+        Roster,
+        Report,
+        InfoShare,
+        Ack,
+        TxBundle,
+        RxBundle,
+        Stop,
+    )
 }
 
 
@@ -400,6 +450,12 @@ def _list(name: str, value: Any, limit: int = MAX_PACKETS * 16) -> list:
     return value
 
 
+def _bytes(name: str, value: Any) -> bytes:
+    if type(value) is not bytes:
+        raise SchemaError("wrong_type", f"{name} must be bytes")
+    return value
+
+
 def _tuple_of(item: _Decoder) -> _Decoder:
     def decode_tuple(name: str, value: Any) -> tuple:
         return tuple(item(name, v) for v in _list(name, value))
@@ -438,6 +494,7 @@ _DECODERS: dict[str, _Decoder] = {
     "tuple_int": _tuple_of(_int),
     "tuple_float": _tuple_of(_float),
     "tuple_str": _tuple_of(_str),
+    "tuple_bytes": _tuple_of(_bytes),
 }
 
 
@@ -533,8 +590,10 @@ def _check_ranges(msg: Message) -> None:
         msg.gains.ndim != 2 or msg.gains.shape[0] != len(msg.sources)
     ):
         raise SchemaError("wrong_shape", "info_share: gains rows != sources")
-    if isinstance(msg, Truth) and msg.pos_lvlh_m.shape != (len(msg.agent_ids), 3):
-        raise SchemaError("wrong_shape", "truth: pos_lvlh_m shape != (len(agent_ids), 3)")
+    if isinstance(msg, Frame) and msg.pos_lvlh_m.shape != (len(msg.agent_ids), 3):
+        raise SchemaError("wrong_shape", "frame: pos_lvlh_m shape != (len(agent_ids), 3)")
+    if isinstance(msg, Frame) and len(msg.sensors) != len(msg.agent_ids):
+        raise SchemaError("wrong_shape", "frame: sensors != agent_ids")
 
 
 # ------------------------------------------------------------------- checks against the scenario
@@ -619,10 +678,14 @@ def message_problem(msg: Message, limits: Limits) -> str | None:
     Bundles are checked packet by packet with :func:`packet_problem` by their receivers (a bad
     packet is dropped and counted, its bundle kept: the lockstep goes on).
     """
-    if isinstance(msg, Truth):
+    if isinstance(msg, Frame | Roster):
         ids = msg.agent_ids
         if len(set(ids)) != len(ids) or not all(_agent_ok(a, limits) for a in ids):
             return "agent_out_of_range"
+    elif isinstance(msg, Mail):
+        agents = {f"agent-{i}" for i in range(limits.n_agents)}
+        if len(set(msg.dst)) != len(msg.dst) or not set(msg.dst) <= agents:
+            return "bad_destination"
     elif isinstance(msg, SensorFrame):
         if not _agent_ok(msg.agent, limits):
             return "agent_out_of_range"
@@ -630,12 +693,29 @@ def message_problem(msg: Message, limits: Limits) -> str | None:
             return "poi_index_out_of_range"
         if not msg.dt_s > 0 or (msg.range_m.size and msg.range_m.min() <= 0):
             return "out_of_range"
-    elif isinstance(msg, Actuation):
+    elif isinstance(msg, AgentStep):
         if not _agent_ok(msg.agent, limits):
             return "agent_out_of_range"
         if not -1 <= msg.target_poi < limits.n_pois:
             return "poi_index_out_of_range"
     return None
+
+
+def sensor_part(frame: Frame, agent: int) -> SensorFrame | None:
+    """Agent ``agent``'s own sensor frame out of the sim's ``frame`` (None if it has none: it
+    left the barrier); raises ``SchemaError`` if that part is malformed or not the sim's sensor
+    frame of that agent and tick. Only the agent's shell calls this: the parts of the others
+    stay undecoded bytes."""
+    if agent not in frame.agent_ids:
+        return None
+    part = decode(frame.sensors[frame.agent_ids.index(agent)])
+    if not isinstance(part, SensorFrame):
+        raise SchemaError("wrong_kind", f"frame part of agent {agent}: {part.KIND}")
+    if part.src != frame.src:
+        raise SchemaError("forged_source", f"frame part src {part.src!r} != {frame.src!r}")
+    if part.agent != agent or part.tick != frame.tick:
+        raise SchemaError("wrong_shape", f"frame part of agent {agent} is not its tick's")
+    return part
 
 
 def same_message(a: Message, b: Message) -> bool:

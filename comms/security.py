@@ -6,7 +6,8 @@ control (``docs/security.md``).
 common name is the node name. With ``--secure DIR`` every process joins as a Zenoh *client* of
 a router over ``tls/`` with its own certificate (mutual TLS: a session without a certificate from
 this CA is refused), and the router enforces, by certificate common name, who may publish where:
-only ``agent-<i>`` on ``fdir/*/agent/<i>/**``, only ``comms`` on ``fdir/*/rx/**``, only ``sim`` on
+only ``agent-<i>`` on ``fdir/*/agent/<i>/**``, only ``comms`` on ``fdir/*/rx/**`` and
+``fdir/*/comms/**``, only ``sim`` on
 ``fdir/*/sim/**`` and ``fdir/*/control``, only ``ground`` on ``fdir/*/ground/**``; each node may
 declare only its own liveliness token. A denied put is dropped silently by the router.
 
@@ -204,7 +205,7 @@ def access_control(n_agents: int) -> dict:
     """
     owned = {
         keys.SIM: ["fdir/*/sim/**", "fdir/*/control"],
-        keys.COMMS: ["fdir/*/rx/**"],
+        keys.COMMS: ["fdir/*/rx/**", "fdir/*/comms/**"],
         keys.GROUND: ["fdir/*/ground/**"],
         **{keys.agent_node(i): [f"fdir/*/agent/{i}/**"] for i in range(n_agents)},
     }

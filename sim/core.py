@@ -1,9 +1,9 @@
 """The simulator as a sans-I/O state machine: clock master, truth, sensors, fault plan.
 
-Tick ``k`` (time ``t_k = k dt``) needs, for ``k > 0``, the ``Actuation(k-1)`` of every live agent
-and the ground's ``TxBundle(k-1)`` (the lockstep barrier, DESIGN.md §3: an agent's actuation and
-the ground's radio bundle are their "tick done" signals; the comms proxy's tick k-1 is implied by
-the agents' tick k-1, which needed its receive bundles). Then:
+Tick ``k`` (time ``t_k = k dt``) needs, for ``k > 0``, the ``AgentStep(k-1)`` of every live
+agent, the ground's ``TxBundle(k-1)`` and the comms proxy's ``Mail(k)`` (the lockstep barrier,
+DESIGN.md §3 and ``docs/protocol.md``: each is its sender's "tick done" signal; the mail says
+which agents receive a radio bundle at ``k``). Then:
 
 1. truth: propagate every spacecraft to ``t_k`` (``orbit.dynamics``), apply orbit-actuator
    impulses; attitude follows the last command under the slew-rate limit, plus the
@@ -13,8 +13,9 @@ the agents' tick k-1, which needed its receive bundles). Then:
    error, ``sensor.sigma_calibration_noise``), the navigation solution (truth + white noise of
    ``nav_noise_m`` + the nav-sensor bias), the measured attitude (truth + white knowledge noise of
    ``sensor.attitude_noise_deg``);
-3. publishes ``SensorFrame(k)`` to each live agent and ``Truth(k)`` (positions of the live agents:
-   also the clock of the comms proxy).
+3. publishes one ``Frame(k)``: the positions of the live agents (the comms proxy's clock) and
+   each live agent's ``SensorFrame(k)`` (encoded: only that agent's shell decodes it), whose
+   ``rx_due`` says whether a radio bundle comes for it at ``k``.
 
 After the last tick's barrier it publishes ``Stop``. The truth cost ``H`` of every measurement
 actually made is tracked here (the recording's ``H``).
@@ -22,18 +23,23 @@ actually made is tracked here (the recording's ``H``).
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.lockstep import TickInbox, conflict_event
 from swarm_fdir.comms.schema import (
-    Actuation,
+    AgentStep,
+    Frame,
     Limits,
+    Mail,
     Message,
+    Roster,
     SensorFrame,
     Stop,
-    Truth,
     TxBundle,
+    encode,
     message_problem,
     vec3,
 )
@@ -82,7 +88,9 @@ class SimCore:
         self.finished = False
         self.aborted: str | None = None
         self.limits = Limits(n_agents=self.n_agents, n_pois=world.pois.count)
-        self._inbox = TickInbox()  # ("act", i) and ("done",) for the barrier's tick and the next
+        self._inbox = TickInbox()  # ("act", i), ("done",), ("mail",): the barrier's tick, next
+        self.outbox: list[tuple[tuple, Message]] = []  # a roster after a drop (the shell sends)
+        self._prepared: tuple | None = None  # tick k computed ahead of the mail (prepare())
         self.rejected: dict[str, int] = {}
         self.events: list[dict] = []
         self.telemetry: list[Telemetry] = []
@@ -90,11 +98,11 @@ class SimCore:
     # ------------------------------------------------------------------ inputs
     def subscriptions(self) -> list[tuple]:
         """Logical topics this core consumes."""
-        return [*[("act", i) for i in range(self.n_agents)], ("ground_tx",)]
+        return [*[("step", i) for i in range(self.n_agents)], ("ground_tx",), ("mail",)]
 
     def publishes(self) -> list[tuple]:
-        """Logical topics this core produces (truth, one sensor topic per agent, stop)."""
-        return [("truth",), *[("sensor", i) for i in range(self.n_agents)]]
+        """Logical topics this core produces (the frame, the roster; and the stop)."""
+        return [("frame",), ("roster",)]
 
     @property
     def stopped(self) -> bool:
@@ -107,30 +115,40 @@ class SimCore:
 
     def accept(self, msg: Message) -> None:
         """Hold one decoded input for the barrier (only the barrier's tick and the next one)."""
-        if isinstance(msg, Actuation) and (
+        tick = getattr(msg, "tick", -1)
+        if isinstance(msg, AgentStep) and (
             msg.src == keys.agent_node(msg.agent) and 0 <= msg.agent < self.n_agents
         ):
             slot: tuple = ("act", msg.agent)
         elif isinstance(msg, TxBundle) and msg.src == keys.GROUND:
             slot = ("done",)  # the ground's bundle is its barrier signal
+        elif isinstance(msg, Mail) and msg.src == keys.COMMS:
+            slot, tick = ("mail",), msg.tick - 1  # Mail(k) belongs to the barrier of tick k-1
         else:
             self.reject("unexpected_message")
             return
         problem = message_problem(msg, self.limits)
         if problem is None:
-            problem = self._inbox.offer(msg, msg.tick, slot, self.tick - 1)
+            problem = self._inbox.offer(msg, tick, slot, self.tick - 1)
         if problem == "conflict":
             self.events.append(conflict_event(msg.tick * self.dt_ns, keys.SIM, msg, msg.tick))
         if problem is not None:
             self.reject(problem)
 
     def missing(self) -> list[str]:
-        """Nodes the barrier is waiting for."""
+        """Nodes the barrier is waiting for.
+
+        The comms proxy is named only once every agent and the ground are in: its ``Mail``
+        waits for their bundles, so a stalled agent is never blamed on the comms proxy. The last
+        tick (``n_ticks``) needs no mail: nothing is delivered after the run."""
         if self.tick == 0 or self.finished:
             return []
         prev = self.tick - 1
         out = [keys.agent_node(i) for i in self.live if not self._inbox.has(prev, ("act", i))]
-        return out + ([] if self._inbox.has(prev, ("done",)) else [keys.GROUND])
+        out += [] if self._inbox.has(prev, ("done",)) else [keys.GROUND]
+        if not out and self.tick < self.n_ticks and not self._inbox.has(prev, ("mail",)):
+            out.append(keys.COMMS)
+        return out
 
     def ready(self) -> bool:
         """True when the barrier of the previous tick is complete."""
@@ -148,6 +166,12 @@ class SimCore:
                 self.events.append(
                     {"t_ns": t_ns, "kind": "process_lost", "node": node, "reason": reason}
                 )
+                if self.tick > 0:  # the comms proxy waits for its step of tick - 1: no longer
+                    prev = self.tick - 1
+                    roster = Roster(
+                        src=keys.SIM, seq=prev, t_ns=t_ns, tick=prev, agent_ids=tuple(self.live)
+                    )
+                    self.outbox.append((("roster",), roster))
         elif node in (keys.COMMS, keys.GROUND) and self.aborted is None:
             self.aborted = f"{node} lost ({reason})"
             self.events.append(
@@ -155,14 +179,19 @@ class SimCore:
             )
 
     # ------------------------------------------------------------------ tick
-    def step(self) -> list[tuple[tuple, Message]]:
-        """Run the current tick (requires ``ready()``)."""
+    def prepare(self) -> bool:
+        """Compute the current tick ahead of the comms proxy's ``Mail`` (True if done now).
+
+        Everything of tick k but the ``rx_due`` flags depends only on the agents' steps of k-1
+        (the mail changes no truth): the process shell calls this as soon as those are in, so
+        the sim computes while the comms proxy does, and :meth:`step` then only adds the flags.
+        Requires the agents' and the ground's part of the barrier; a no-op otherwise.
+        """
         k = self.tick
-        if k >= self.n_ticks:
-            self.finished = True
-            self.events.append({"t_ns": k * self.dt_ns, "kind": "run_complete", "ticks": k})
-            stop = Stop(src=keys.SIM, seq=k, t_ns=k * self.dt_ns, tick=k, reason="complete")
-            return [(("control",), stop)]
+        if self._prepared is not None or self.finished or self.aborted is not None:
+            return False
+        if k >= self.n_ticks or set(self.missing()) - {keys.COMMS}:
+            return False
         t_s, t_ns = k * self.dt_s, k * self.dt_ns
         if k > 0:
             self._take_commands(k - 1)
@@ -179,29 +208,55 @@ class SimCore:
             ]
         )
         live = np.array(self.live, dtype=int)
-        out: list[tuple[tuple, Message]] = []
+        frames: dict[int, tuple[SensorFrame, bytes]] = {}
         if live.size:
             vis = self.world.visibility.query(pos[live], actual[live])
             for row, agent in enumerate(live):
-                out.append(
-                    (
-                        ("sensor", int(agent)),
-                        self._sensor_frame(k, t_s, t_ns, int(agent), pos, vel, actual, vis, row),
-                    )
-                )
-        out.append(
+                frame = self._sensor_frame(k, t_s, t_ns, int(agent), pos, vel, actual, vis, row)
+                frames[int(agent)] = (frame, encode(frame))
+        self._prepared = (pos, actual, frames)
+        return True
+
+    def step(self) -> list[tuple[tuple, Message]]:
+        """Run the current tick (requires ``ready()``): :meth:`prepare` if not done yet, then the
+        frame with the mail's ``rx_due`` flags."""
+        k = self.tick
+        if k >= self.n_ticks:
+            self.finished = True
+            self.events.append({"t_ns": k * self.dt_ns, "kind": "run_complete", "ticks": k})
+            stop = Stop(src=keys.SIM, seq=k, t_ns=k * self.dt_ns, tick=k, reason="complete")
+            return [(("control",), stop)]
+        if self._prepared is None:
+            self.prepare()
+        assert self._prepared is not None
+        pos, actual, frames = self._prepared
+        self._prepared = None
+        t_ns = k * self.dt_ns
+        mail = self._inbox.get(k - 1, ("mail",))
+        due = set(mail.dst) if isinstance(mail, Mail) else set()
+        # an agent dropped since prepare() (its process died meanwhile) is left out, as if it
+        # had been dropped before: the frame's agent ids are the sim's live set
+        live = [a for a in self.live if a in frames]
+        sensors: list[bytes] = []
+        for agent in live:
+            frame, data = frames[agent]
+            if keys.agent_node(agent) in due:
+                data = encode(dataclasses.replace(frame, rx_due=True))
+            sensors.append(data)
+        out: list[tuple[tuple, Message]] = [
             (
-                ("truth",),
-                Truth(
+                ("frame",),
+                Frame(
                     src=keys.SIM,
                     seq=k,
                     t_ns=t_ns,
                     tick=k,
-                    agent_ids=tuple(self.live),
-                    pos_lvlh_m=pos[live].reshape(-1, 3),
+                    agent_ids=tuple(live),
+                    pos_lvlh_m=pos[np.array(live, dtype=int)].reshape(-1, 3),
+                    sensors=tuple(sensors),
                 ),
             )
-        )
+        ]
         self.telemetry.append(
             TruthSample(
                 t_ns=t_ns,
@@ -220,7 +275,7 @@ class SimCore:
     def _take_commands(self, prev: int) -> None:
         for agent in range(self.n_agents):
             act = self._inbox.get(prev, ("act", agent))
-            if isinstance(act, Actuation) and agent in self.live:
+            if isinstance(act, AgentStep) and agent in self.live:
                 cmd = np.asarray(act.boresight_cmd_lvlh, dtype=float)
                 norm = np.linalg.norm(cmd)
                 if norm > 1e-9:

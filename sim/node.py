@@ -147,6 +147,11 @@ def run_sim(
     outage: tuple[float, set[str]] | None = None  # (since, nodes not back yet)
     gone: set[str] = set()  # members whose token vanished
     while code == 0 and not core.finished:
+        if core.outbox:  # a roster after a drop: the comms proxy stops waiting for that agent
+            roster = encoded(run_id, core.outbox)
+            core.outbox.clear()
+            resend(bus, roster)
+            last_out += roster
         while core.ready():
             if realtime_factor:
                 lag = core.tick * core.dt_s / realtime_factor - (time.monotonic() - wall0)
@@ -161,6 +166,7 @@ def run_sim(
                 sys.stdout.flush()
         if core.finished:
             break
+        core.prepare()  # the agents' steps are in: compute while the comms proxy does
         event = bus.get(timeout_s=0.2)
         if event is not None:
             node = keys.node_from_alive_key(event.key)

@@ -31,7 +31,14 @@ from swarm_fdir.comms import keys
 from swarm_fdir.comms.bus import open_bus, peer_config
 from swarm_fdir.comms.node import build_core as make_comms
 from swarm_fdir.comms.runtime import check_contract
-from swarm_fdir.comms.schema import MAX_MESSAGE_BYTES, SchemaError, Stop, decode, encode
+from swarm_fdir.comms.schema import (
+    MAX_MESSAGE_BYTES,
+    Roster,
+    SchemaError,
+    Stop,
+    decode,
+    encode,
+)
 from swarm_fdir.ground.node import build_core as make_ground
 from swarm_fdir.scenario import load_scenario
 from swarm_fdir.sim.node import expected_nodes
@@ -57,8 +64,9 @@ def subscribers(scenario) -> dict[str, list[str]]:
         for topic in core.subscriptions():
             subs[keys.topic_key(RUN_ID, topic)].append(node)
     for i in range(n):  # the sim's subscriptions (SimCore.subscriptions(), without the world)
-        subs[keys.actuation(RUN_ID, i)].append(keys.SIM)
+        subs[keys.agent_step(RUN_ID, i)].append(keys.SIM)
     subs[keys.ground_tx(RUN_ID)].append(keys.SIM)
+    subs[keys.mail(RUN_ID)].append(keys.SIM)
     return dict(subs)
 
 
@@ -180,12 +188,14 @@ def fuzz(endpoint: str, subs: dict[str, list[str]], nodes: set[str]) -> list[tup
         bus.subscribe(f"fdir/{RUN_ID}/**")
         captured: dict[str, dict] = {}
         deadline = time.monotonic() + 30
-        while time.monotonic() < deadline and len(captured) < len(subs) - 1:
+        while time.monotonic() < deadline and len(captured) < len(subs) - 2:
             ev = bus.get(1.0)
             if ev is not None and ev.kind == "sample" and ev.key in subs:
                 captured.setdefault(ev.key, msgpack.unpackb(ev.payload))
         stop = Stop(src=keys.SIM, seq=0, t_ns=0, tick=0, reason="complete")
         captured.setdefault(keys.control(RUN_ID), msgpack.unpackb(encode(stop)))
+        roster = Roster(src=keys.SIM, tick=0, agent_ids=(0,))  # sent only when an agent is lost
+        captured.setdefault(keys.roster(RUN_ID), msgpack.unpackb(encode(roster)))
         assert set(captured) == set(subs), set(subs) - set(captured)
         for key in subs:
             assert bus.wait_for_subscribers(key, 10.0)
@@ -250,7 +260,7 @@ def _survives_with_clean_results(out, code, err, sent, tmp_path) -> None:
     assert events == clean_events
     strip = lambda s: {k: v for k, v in comparable(s).items() if k != "rejected"}  # noqa: E731
     assert strip(summary) == strip(clean_summary)
-    assert len(sent) > 1000
+    assert len(sent) > 900  # about 60 per subscribed key (16 keys with 5 agents)
 
 
 def _every_rejection_counted_by_process_and_reason(out, sent, subs) -> None:

@@ -26,6 +26,8 @@ from swarm_fdir.comms import node as comms_node
 from swarm_fdir.comms.runtime import PartWriter, accept_sample, flush_core
 from swarm_fdir.comms.schema import (
     Ack,
+    AgentStep,
+    Frame,
     InfoShare,
     Message,
     Packet,
@@ -33,8 +35,8 @@ from swarm_fdir.comms.schema import (
     RxBundle,
     SensorFrame,
     Stop,
-    Truth,
     TxBundle,
+    decode,
     encode,
 )
 from swarm_fdir.ground import node as ground_node
@@ -67,16 +69,16 @@ def attacked_run(scenario, out: Path, attack: Attack | None = None) -> tuple[lis
     nodes = [(keys.SIM, sim), (keys.COMMS, comms), *[(a.node, a) for a in agents]]
     nodes.append((keys.GROUND, ground))
     subscribers: dict[tuple, list] = defaultdict(list)
-    for _, core in nodes:
+    for name, core in nodes:
         for topic in core.subscriptions():
-            subscribers[topic].append(core)
+            subscribers[topic].append((name, core))
     writers = {name: PartWriter(out, name) for name, _ in nodes}
     log = _Log()
 
     def deliver(topic: tuple, payload: bytes) -> None:
-        for sub in subscribers.get(topic, []):
+        for name, sub in subscribers.get(topic, []):
             if not sub.stopped:
-                accept_sample(sub, keys.topic_key(RUN, topic), payload, log)
+                accept_sample(sub, keys.topic_key(RUN, topic), payload, log, name)
 
     progressed = True
     while progressed and not sim.finished:
@@ -132,11 +134,20 @@ def future_ticks(topic: tuple, msg: Message):
         return [], None
     forged: list = []
     for ahead in (2, 5, 40):
-        if isinstance(msg, SensorFrame):
-            fake = dataclasses.replace(msg, tick=tick + ahead, nav_pos_lvlh_m=(1e4, 0.0, 0.0))
-        elif isinstance(msg, Truth):
-            fake = dataclasses.replace(msg, tick=tick + ahead, pos_lvlh_m=msg.pos_lvlh_m + 1e5)
-        elif isinstance(msg, TxBundle | RxBundle):
+        if isinstance(msg, Frame):  # every part forged consistently: the agents see it early
+            parts = [decode(p) for p in msg.sensors]
+            fake = dataclasses.replace(
+                msg,
+                tick=tick + ahead,
+                pos_lvlh_m=msg.pos_lvlh_m + 1e5,
+                sensors=tuple(
+                    encode(
+                        dataclasses.replace(p, tick=tick + ahead, nav_pos_lvlh_m=(1e4, 0.0, 0.0))
+                    )
+                    for p in parts
+                ),
+            )
+        elif isinstance(msg, TxBundle | RxBundle | AgentStep):
             fake = dataclasses.replace(msg, tick=tick + ahead, packets=())
         else:
             fake = dataclasses.replace(msg, tick=tick + ahead)
@@ -146,7 +157,7 @@ def future_ticks(topic: tuple, msg: Message):
 
 def forged_stops(topic: tuple, msg: Message):
     """Issue 15 #2: stops with no tick, a wrong tick, or ``complete`` before the end."""
-    if not (isinstance(msg, Truth) and msg.tick in (30, 31, 150)):
+    if not (isinstance(msg, Frame) and msg.tick in (30, 31, 150)):
         return [], None
     k = msg.tick
     old_style = {"v": 1, "kind": "stop", "src": "sim", "seq": 0, "t_ns": 0, "reason": "complete"}
@@ -164,7 +175,7 @@ def misbehaving_agent(topic: tuple, msg: Message):
     """Issue 15 #1: agent-1, with a valid identity, transmits a wrong-shape information share, an
     ack (emptying agent-0's outbox on main), a report and a share in another agent's name, and
     shares with out-of-range sources; the real packets go on."""
-    if not (isinstance(msg, TxBundle) and msg.src == "agent-1" and msg.tick % 20 == 7):
+    if not (isinstance(msg, AgentStep) and msg.src == "agent-1" and msg.tick % 20 == 7):
         return [], None
     n_pois = 200
     bad = [
@@ -200,8 +211,9 @@ def misbehaving_agent(topic: tuple, msg: Message):
 
 
 def next_tick_race(topic: tuple, msg: Message):
-    """What plain mode cannot prevent: a forgery of the very next tick that arrives first."""
-    if isinstance(msg, Truth) and msg.tick == 100:
+    """What plain mode cannot prevent: a forgery of the very next tick that arrives first (the
+    sim's next frame, with a part for agent 2 only: it reaches the comms proxy and every agent)."""
+    if isinstance(msg, Frame) and msg.tick == 100:
         fake = SensorFrame(
             src=keys.SIM,
             tick=101,
@@ -214,7 +226,14 @@ def next_tick_race(topic: tuple, msg: Message):
             sigma=np.zeros(0),
             range_m=np.zeros(0),
         )
-        return [(("sensor", 2), fake)], None
+        frame = Frame(
+            src=keys.SIM,
+            tick=101,
+            agent_ids=(2,),
+            pos_lvlh_m=np.full((1, 3), 1e3),
+            sensors=(encode(fake),),
+        )
+        return [(("frame",), frame)], None
     return [], None
 
 
@@ -249,19 +268,15 @@ def test_a_next_tick_forgery_that_arrives_first_is_a_reported_conflict(
 ) -> None:
     events, summary = attacked_run(scenario, tmp_path, next_tick_race)
     conflicts = [e for e in events if e["kind"] == "message_conflict"]
-    assert conflicts == [
-        {
-            "kind": "message_conflict",
-            "message": "sensor",
-            "node": "agent-2",
-            "receiver": "agent-2",
-            "source": "sim",
-            "t_ns": 101 * 10**9,
-            "t_s": 101.0,
-            "tick": 101,
-        }
+    common = {"kind": "message_conflict", "source": "sim", "t_ns": 101 * 10**9, "t_s": 101.0}
+    assert sorted(conflicts, key=lambda e: e["node"]) == [
+        {**common, "message": "sensor", "node": "agent-2", "receiver": "agent-2", "tick": 101},
+        {**common, "message": "frame", "node": "comms", "receiver": "comms", "tick": 101},
     ]
     assert summary["rejected"]["agent-2"] == {"conflict": 1}
+    # the comms proxy used the forged live set (agent 2 only) for tick 102: the others' steps
+    # of 101 came after it went on (stale): the consequences of the reported forgery
+    assert summary["rejected"]["comms"] == {"conflict": 1, "stale": 4}
     assert summary["complete"]  # the run goes on; the result is flagged, not silently wrong
 
 
@@ -323,7 +338,7 @@ def _flood_and_forge(endpoint: str, nodes: set[str], n_ticks: int) -> dict[str, 
             seen.setdefault(ev.key, msg)
             tick = max(tick, getattr(msg, "tick", 0))
         big = 400_000  # 20 bytes per entry: an 8 MB frame
-        frame = SensorFrame(
+        part = SensorFrame(
             src=keys.SIM,
             tick=0,
             agent=0,
@@ -336,7 +351,15 @@ def _flood_and_forge(endpoint: str, nodes: set[str], n_ticks: int) -> dict[str, 
             range_m=np.ones(big),
         )
         for i in range(20):
-            bus.put(keys.sensor(RUN_MP, 0), encode(dataclasses.replace(frame, tick=tick + 80 + i)))
+            k = tick + 80 + i
+            frame = Frame(
+                src=keys.SIM,
+                tick=k,
+                agent_ids=(0,),
+                pos_lvlh_m=np.zeros((1, 3)),
+                sensors=(encode(dataclasses.replace(part, tick=k)),),
+            )
+            bus.put(keys.frame(RUN_MP), encode(frame))
             sent["flood"] += 1
         for reason in ("aborted by an attacker", "complete"):
             for k in (tick, tick + 1):

@@ -11,7 +11,11 @@ import pytest
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.schema import (
     Ack,
+    AgentStep,
+    Frame,
     InfoShare,
+    Limits,
+    Mail,
     Packet,
     Report,
     SchemaError,
@@ -21,6 +25,8 @@ from swarm_fdir.comms.schema import (
     decode,
     encode,
     kinds,
+    message_problem,
+    sensor_part,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -171,7 +177,68 @@ def test_every_kind_documented_in_protocol_md() -> None:
 
 
 def test_keys_namespaced_by_run_id() -> None:
-    assert keys.sensor("a", 1) != keys.sensor("b", 1)
+    assert keys.agent_step("a", 1) != keys.agent_step("b", 1)
     assert keys.topic_key("r1", ("rx", "ground")) == "fdir/r1/rx/ground"
     with pytest.raises(ValueError):
         keys.check_run_id("bad/id")
+
+
+def _frame(parts: dict[int, bytes], tick: int = 7) -> Frame:
+    ids = tuple(parts)
+    return Frame(
+        src="sim",
+        tick=tick,
+        agent_ids=ids,
+        pos_lvlh_m=np.ones((len(ids), 3)),
+        sensors=tuple(parts.values()),
+    )
+
+
+def test_frame_parts_are_opaque_until_the_named_agent_takes_its_own() -> None:
+    """Issue 16: one publication of the sim per tick; each agent decodes only its own part."""
+    mine, theirs = _sensor(agent=2, tick=7, rx_due=True), _sensor(agent=0, tick=7)
+    frame = decode(encode(_frame({0: encode(theirs), 2: encode(mine)})))
+    assert isinstance(frame, Frame) and all(type(p) is bytes for p in frame.sensors)
+    part = sensor_part(frame, 2)
+    assert part is not None and part.rx_due and encode(part) == encode(mine)
+    assert sensor_part(frame, 1) is None  # not in the barrier: nothing for it
+    wrong_tick = _frame({2: encode(_sensor(agent=2, tick=8))})
+    other_agent = _frame({2: encode(_sensor(agent=0, tick=7))})
+    forged = _frame({2: encode(_sensor(agent=2, tick=7, src="agent-0"))})
+    not_sensor = _frame({2: encode(Stop(src="sim", tick=7, reason="x"))})
+    garbage = _frame({2: b"\xc1"})
+    for frame_, reason in [
+        (wrong_tick, "wrong_shape"),
+        (other_agent, "wrong_shape"),
+        (forged, "forged_source"),
+        (not_sensor, "wrong_kind"),
+        (garbage, "not_msgpack"),
+    ]:
+        with pytest.raises(SchemaError) as err:
+            sensor_part(decode(encode(frame_)), 2)
+        assert err.value.reason == reason
+    raw = _raw(_frame({2: encode(mine)}))
+    raw["sensors"] = []
+    with pytest.raises(SchemaError) as err:
+        decode(msgpack.packb(raw, use_bin_type=True))
+    assert err.value.reason == "wrong_shape"  # a part per agent id
+    raw["sensors"] = ["text, not bytes"]
+    with pytest.raises(SchemaError) as err:
+        decode(msgpack.packb(raw, use_bin_type=True))
+    assert err.value.reason == "wrong_type"
+
+
+def test_agent_step_and_mail_round_trip_and_scenario_checks() -> None:
+    limits = Limits(n_agents=3, n_pois=10)
+    step = AgentStep(
+        src="agent-1", tick=4, agent=1, boresight_cmd_lvlh=(0.0, 0.6, 0.8), target_poi=9
+    )
+    assert encode(decode(encode(step))) == encode(step)
+    assert message_problem(step, limits) is None
+    assert message_problem(AgentStep(**{**step.__dict__, "target_poi": 10}), limits) == (
+        "poi_index_out_of_range"
+    )
+    mail = Mail(src="comms", tick=4, dst=("agent-0", "agent-2"))
+    assert decode(encode(mail)) == mail and message_problem(mail, limits) is None
+    for bad in [("agent-3",), ("ground",), ("agent-0", "agent-0")]:
+        assert message_problem(Mail(src="comms", tick=4, dst=bad), limits) == "bad_destination"

@@ -18,7 +18,7 @@ from typing import Any
 from swarm_fdir.agents import node as agent_node
 from swarm_fdir.comms import keys
 from swarm_fdir.comms import node as comms_node
-from swarm_fdir.comms.runtime import PartWriter, flush_core
+from swarm_fdir.comms.runtime import PartWriter, flush_core, own_part
 from swarm_fdir.comms.schema import decode, encode
 from swarm_fdir.comms.shell import NodeCore, NodeOptions
 from swarm_fdir.ground import node as ground_node
@@ -75,12 +75,10 @@ def run_in_process(
         *[(a.node, a) for a in agents],
         (keys.GROUND, ground),
     ]
-    subscribers: dict[tuple, list[NodeCore]] = defaultdict(list)
-    for _, core in nodes[1:]:
+    subscribers: dict[tuple, list[tuple[str, NodeCore]]] = defaultdict(list)
+    for name, core in (*nodes[1:], nodes[0]):
         for topic in core.subscriptions():
-            subscribers[topic].append(core)
-    for topic in sim.subscriptions():
-        subscribers[topic].append(sim)
+            subscribers[topic].append((name, core))
     writers = {name: PartWriter(out_dir, name) for name, _ in nodes}
     vizs: dict[str, Any] = {name: (viz_factory(name) if viz_factory else None) for name, _ in nodes}
     progressed = True
@@ -90,8 +88,10 @@ def run_in_process(
             while core.ready() and not core.stopped:
                 for topic, msg in core.step():
                     data = encode(msg)
-                    for sub in subscribers.get(topic, []):
-                        sub.accept(decode(data))
+                    for reader, sub in subscribers.get(topic, []):
+                        part = own_part(decode(data), reader)  # an agent: its own sensor frame
+                        if part is not None:
+                            sub.accept(part)
                 flush_core(core, writers[name], vizs[name])
                 progressed = True
                 if core is sim and progress is not None:
