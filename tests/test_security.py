@@ -87,19 +87,20 @@ def test_agent_2_cannot_publish_as_agent_3_or_as_comms_or_sim(certs, router) -> 
     ):
         comms.subscribe(f"fdir/{RUN}/**")
         comms.watch_liveliness(f"fdir/{RUN}/alive/*")
-        assert agent2.wait_for_subscribers(f"fdir/{RUN}/agent/2/tx", 10.0)
+        assert agent2.wait_for_subscribers(f"fdir/{RUN}/agent/2/step", 10.0)
         forged = [
-            f"fdir/{RUN}/agent/3/tx",  # agent 3's transmit key
-            f"fdir/{RUN}/agent/3/act",
+            f"fdir/{RUN}/agent/3/step",  # agent 3's step (pointing command and transmissions)
             f"fdir/{RUN}/rx/ground",  # only comms publishes receive keys
-            f"fdir/{RUN}/sim/truth",  # only the sim publishes clock and truth
+            f"fdir/{RUN}/comms/mail",  # and the mail list
+            f"fdir/{RUN}/sim/frame",  # only the sim publishes clock, truth and sensors
+            f"fdir/{RUN}/sim/roster",
             f"fdir/{RUN}/control",
         ]
         for key in forged:
             agent2.put(key, b"forged")
         agent2.declare_token(f"fdir/{RUN}/alive/ground")  # posing as the ground
         agent2.declare_token(f"fdir/{RUN}/alive/agent-2")
-        agent2.put(f"fdir/{RUN}/agent/2/tx", b"own")
+        agent2.put(f"fdir/{RUN}/agent/2/step", b"own")
         got: list = []
         deadline = time.monotonic() + 10
         while time.monotonic() < deadline and not any(e.payload == b"own" for e in got):
@@ -108,7 +109,7 @@ def test_agent_2_cannot_publish_as_agent_3_or_as_comms_or_sim(certs, router) -> 
         time.sleep(0.5)
         got += comms.drain()
     samples = [(e.key, e.payload) for e in got if e.kind == "sample"]
-    assert samples == [(f"fdir/{RUN}/agent/2/tx", b"own")]
+    assert samples == [(f"fdir/{RUN}/agent/2/step", b"own")]
     alive = {e.key for e in got if e.kind == "alive"}
     assert alive == {f"fdir/{RUN}/alive/agent-2"}  # its own token only
 
