@@ -11,14 +11,22 @@ import numpy as np
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.core import CommsCore
 from swarm_fdir.comms.shell import NodeOptions, serve
-from swarm_fdir.inspection.world import SEED_COMMS, component_seed
+from swarm_fdir.inspection.world import SEED_COMMS, World, build_world, component_seed
 from swarm_fdir.scenario import Scenario
 
 
-def build_core(scenario: Scenario) -> CommsCore:
-    """The comms proxy core from the public scenario (ground antenna at the target: LVLH origin)."""
+def build_core(scenario: Scenario, world: World | None = None) -> CommsCore:
+    """The comms proxy core from the public scenario (ground antenna at the target: LVLH origin).
+
+    The shares' shape is checked against the world's POI count, not ``target.n_pois``: the POI
+    check (``target.unseeable_pois = "exclude"``) may leave fewer POIs than asked for, and a
+    limit of ``n_pois`` then rejected every information share as ``wrong_shape``.
+    """
     public = scenario.public()
-    return CommsCore(public, component_seed(public.seed, SEED_COMMS), np.zeros(3))
+    world = world or build_world(public)
+    return CommsCore(
+        public, component_seed(public.seed, SEED_COMMS), np.zeros(3), n_pois=world.pois.count
+    )
 
 
 def build_recorder(scenario: Scenario, opts: NodeOptions):

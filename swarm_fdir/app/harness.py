@@ -67,7 +67,7 @@ def run_in_process(
     agents = [
         agent_node.build_core(scenario, i, public_world) for i in range(scenario.agents.count)
     ]
-    comms = comms_node.build_core(scenario)
+    comms = comms_node.build_core(scenario, public_world)
     ground = ground_node.build_core(scenario, public_world)
     nodes: list[tuple[str, NodeCore]] = [
         (keys.SIM, sim),
