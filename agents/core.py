@@ -249,19 +249,28 @@ class AgentCore:
             self.reject("poi_index_out_of_range")
             return
         delta = np.zeros(n_pois)
+        booked = sensor.booked_gain  # 1 unless the agent is a consistent liar (sim/faults.py)
+        rate = sensor.dt_s / sensor.sigma if booked == 1.0 else booked * sensor.dt_s / sensor.sigma
         if idx.size < 2 or bool(np.all(idx[1:] > idx[:-1])):
-            delta[idx] = sensor.dt_s / sensor.sigma  # distinct indices: 0 + x == x, as add.at
+            delta[idx] = rate  # distinct indices: 0 + x == x, as add.at
         else:
-            np.add.at(delta, idx, sensor.dt_s / sensor.sigma)
+            np.add.at(delta, idx, rate)
         self.map.add(self.agent_id, delta)
         inc = self.tracker.add(delta)
         self.reported_h_i += sensor.report_gain * inc
         self.n_obs += int(idx.size)
         self.gain_sum += float(delta.sum())
-        self.range_sum_m += float(sensor.range_m.sum())
-        self.inv_range_sq_sum += float(np.sum(1.0 / sensor.range_m**2))
         nav = np.asarray(sensor.nav_pos_lvlh_m)
-        self.nav_range_sum_m += float(row_norms(self.world.pois.pos_body_m[idx] - nav).sum())
+        nav_ranges = row_norms(self.world.pois.pos_body_m[idx] - nav)
+        if booked == 1.0:
+            self.range_sum_m += float(sensor.range_m.sum())
+            self.inv_range_sq_sum += float(np.sum(1.0 / sensor.range_m**2))
+            self.nav_range_sum_m += float(nav_ranges.sum())
+        else:  # the liar books its images as if taken at d / sqrt(booked): dI = booked dt / (k d^2)
+            shrink = 1.0 / np.sqrt(booked)
+            self.range_sum_m += float(sensor.range_m.sum()) * shrink
+            self.inv_range_sq_sum += float(np.sum(1.0 / sensor.range_m**2)) * booked
+            self.nav_range_sum_m += float(nav_ranges.sum()) * shrink
         boresight = np.asarray(sensor.boresight_lvlh, dtype=float)
         if self.last_command is not None and self.last_boresight is not None:
             self.pointing_err_sum_rad += self.tracking_error_rad(boresight)

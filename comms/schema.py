@@ -89,8 +89,10 @@ class SensorFrame(Message):
     ``poi_idx``/``sigma``/``range_m`` is the camera measurement over ``[t, t + dt]``: the POIs
     seen, the variance *rate* achieved for each (``sigma = k d^2`` nominally, in s per unit
     information) and the measured range. ``nav_*`` is the navigation solution; ``boresight_lvlh``
-    the attitude determination (unit vector). ``report_gain`` and ``tx_enabled`` are the
-    fault-injection harness for onboard-software faults (nominal 1.0 and true).
+    the attitude determination (unit vector). ``report_gain``, ``booked_gain`` and
+    ``tx_enabled`` are the fault-injection harness for onboard-software faults (nominal 1.0, 1.0
+    and true): ``report_gain`` multiplies the reported ``H_i`` increments, ``booked_gain`` the
+    information the agent books (a consistent liar, ``sim/faults.py``).
     """
 
     KIND: ClassVar[str] = "sensor"
@@ -105,6 +107,7 @@ class SensorFrame(Message):
     range_m: FloatArray
     report_gain: float = 1.0
     tx_enabled: bool = True
+    booked_gain: float = 1.0
 
 
 @dataclass(frozen=True, kw_only=True)

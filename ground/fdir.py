@@ -68,6 +68,7 @@ ROBUST_FLOOR = 0.5  # the "robust" rule's floor (kept as an option for the compa
 GUARD_FRACTION = 1e-12
 UNEXPECTED_FRACTION = 0.5  # guarded window: progress above this share of a typical window counts
 TREND_WINDOWS = 10
+CALIBRATION_WINDOWS = 10  # healthy windows whose sensor ratio gives an agent's camera calibration
 SILENCE_FALSE_ALARM = 1e-4
 SILENCE_MARGIN_M = 10.0
 SILENCE_MARGIN_FRACTION = 0.1
@@ -173,6 +174,7 @@ class AgentFdirState:
     misses: int = 0
     clean_run: int = 0
     dh_pred_recent: list[float] = field(default_factory=list)
+    log_sensor: list[float] = field(default_factory=list)  # healthy windows' log sensor ratio
     pending: list[Window] = field(default_factory=list)
     machine: AgentAlarms = field(default_factory=lambda: AgentAlarms(FAULT_TYPES, 2))
 
@@ -258,8 +260,44 @@ class FdirDetector:
             )
         )
         events = self._decide(agent, window, now_ns=round(ground.tick * self.dt_s * 1e9))
+        self._track_performance(st.alarm, window)
         self._calibrate(agent, window)
+        self._learn_camera(agent, window)
         return events
+
+    @staticmethod
+    def _track_performance(alarm: dict | None, w: Window) -> None:
+        """The open alarm's performance class over its windows (paper Table 1 on the sums).
+
+        ``performance`` is the class of the window that raised the alarm; ``performance_since``
+        that of ``x = sum dH / sum dH_pred`` over every informative window from it on while the
+        alarm is open -- the class of the fault rather than of one window (under the orbit
+        attack the first window can read "deteriorating" and the fault "improved", paper §5).
+        """
+        if alarm is None or w.metric is None:
+            return
+        alarm["dH_since"] = alarm.get("dH_since", 0.0) + w.features["dH"]
+        alarm["dH_pred_since"] = alarm.get("dH_pred_since", 0.0) + w.features["dH_pred"]
+        alarm["performance_since"] = performance_class(alarm["dH_since"], alarm["dH_pred_since"])
+
+    def _learn_camera(self, agent: int, w: Window) -> None:
+        """Learn the agent's camera calibration from its healthy windows' sensor ratios.
+
+        The agent books the variance its camera reports, ``sigma_true exp(b_i + e_t)``
+        (``sensor.sigma_calibration_noise``), so its information, its map and -- through the map
+        -- its pointing differ from a nominal camera's by ``exp(-b_i)``; the sensor ratio of a
+        window measures that factor (``log rho = -b_i - mean e_t``). The shadow's camera takes
+        ``exp(-mean log rho)`` over the last ``CALIBRATION_WINDOWS`` windows with measured
+        ranges and no sensor signature (an inspection-sensor fault never calibrates: its windows
+        are flagged by the sensor test). Without it a healthy agent's ``H_m`` carried its
+        ``|1 - exp(-b_i)|`` (up to ~0.1) and its shadow's pointing drifted off the agent's.
+        """
+        if not w.features.get("sensor_valid") or "inspection_sensor" in w.candidates:
+            return
+        st = self.state[agent]
+        st.log_sensor.append(math.log(w.features["sensor_ratio"]))
+        del st.log_sensor[:-CALIBRATION_WINDOWS]
+        self.shadow.variance_mult[agent, 0] = math.exp(-float(np.mean(st.log_sensor)))
 
     def _calibrate(self, agent: int, w: Window) -> None:
         """Admit healthy-looking windows to the swarm's calibration pools (``thresholds.TailPool``).
@@ -356,9 +394,18 @@ class FdirDetector:
         d_obs = b.n_obs - (a.n_obs if a else 0)
         nominal_gain = self.dt_s / self.k * d_inv
         feats["sensor_ratio"] = d_gain / nominal_gain if nominal_gain > 0 else 1.0
+        feats["sensor_valid"] = float(nominal_gain > 0 and d_gain > 0)
         feats["pointing_err_rad"] = (
             b.pointing_err_sum_rad - (a.pointing_err_sum_rad if a else 0.0)
         ) / (tick_b - tick_a)
+        # geometry the agent cannot fake: no image is closer than the nearest POI to its camera,
+        # whose position is the plan's up to the reported offset from it (and the nav noise)
+        dev_a = st.deviations[-2][1][:3] if len(st.deviations) > 1 else np.zeros(3)
+        offset_m = max(float(np.linalg.norm(dev[:3])), float(np.linalg.norm(dev_a)))
+        feats["range_claim_m"] = (d_obs / d_inv) ** 0.5 if d_inv > 0 and d_obs > 0 else math.inf
+        feats["range_floor_m"] = (
+            self.shadow.closest_range_m(agent, tick_a, tick_b) - offset_m - pos_thr
+        )
         feats["range_resid_m"] = (
             (
                 (b.range_sum_m - (a.range_sum_m if a else 0.0))
@@ -447,7 +494,9 @@ class FdirDetector:
             out.append("nav_sensor")  # a still offset with the velocity on the PRO: a bias
         if f["pointing_err_rad"] > f["pointing_thr_rad"]:
             out.append("pointing_actuator")
-        if not out and f["anchored"] and f["psi_ratio"] > f["psi_thr"]:
+        if f.get("range_claim_m", math.inf) < f.get("range_floor_m", -math.inf):
+            out.append("spurious_report")  # images claimed closer than the camera can be
+        elif not out and f["anchored"] and f["psi_ratio"] > f["psi_thr"]:
             out.append("spurious_report")
         return tuple(out)
 

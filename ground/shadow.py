@@ -7,7 +7,9 @@ the agent uses. The shadow is re-anchored on what the ground actually receives:
 
 * an information share from agent i (the snapshot on which agent i froze ``psi``) replaces the
   shadow's map and ``psi`` by the agent's own, plus the shadow's predicted own gains since then;
-* a fresh report resets the shadow's attitude to the reported attitude.
+* a fresh report resets the shadow's attitude to the reported attitude;
+* the agent's camera calibration (its booked variance over the nominal one, learned by the
+  detector from the reports' sensor ratios) scales the shadow's own gains (``variance_mult``).
 
 ``predicted(i, a, b)`` is then ``H_i^pred(p_i[t_b]) - H_i^pred(p_i[t_a])``: the prediction over a
 report window, re-anchored at the last actual value (the metric compares increments).
@@ -93,6 +95,11 @@ class ShadowSwarm:
         self.prior_info = 1.0 / scenario.target.prior_variance
         self.gains = np.zeros((self.n, self.n, self.m))  # shadow i's view of source j's row
         self.psi = np.ones((self.n, self.m)) * scenario.target.prior_variance**2
+        # (N, 1) each agent's camera variance over the nominal one, as the ground learned it from
+        # the agent's reports (``FdirDetector``: the sensor ratio of its healthy windows); 1 until
+        # then. The agent books its camera's *reported* variance, so a calibration bias scales
+        # its gains -- and through its map its pointing -- the shadow must follow it
+        self.variance_mult = np.ones((self.n, 1))
         self.since_epoch = np.zeros((self.n, self.m))  # shadow i's own predicted gains this epoch
         pos = world.planned_positions_lvlh_m(0.0)
         self.boresight = -pos / np.linalg.norm(pos, axis=1, keepdims=True)
@@ -101,6 +108,7 @@ class ShadowSwarm:
         self.cum_pred: list[np.ndarray] = []  # per tick (N,): cumulative predicted H_i
         self.cum_gain: list[np.ndarray] = []  # per tick (N,): cumulative predicted information
         self.cum_samples: list[np.ndarray] = []  # per tick (N, S)
+        self.closest_m: list[np.ndarray] = []  # per tick (N,): planned position's nearest POI
         self._cum = np.zeros(self.n)
         self._cum_g = np.zeros(self.n)
         self._cum_s = np.zeros((self.n, samples + 1))
@@ -170,7 +178,9 @@ class ShadowSwarm:
         pos = self.world.planned_positions_lvlh_m(t_s)
         candidates = self.candidates.get(pos, k)  # range, incidence, occlusion (cached)
         vis = self.world.visibility.cone(pos, self.boresight)
-        gain = information_gain(candidates & vis.visible, vis.range_m, self.dt_s, self.k)
+        gain = information_gain(
+            candidates & vis.visible, vis.range_m, self.dt_s, self.k, self.variance_mult
+        )
         weight = self.phi * self.psi  # (N, M)
         inc = np.sum(weight * gain, axis=1)
         self._cum = self._cum + inc
@@ -188,6 +198,7 @@ class ShadowSwarm:
         self.cum_pred.append(self._cum.copy())
         self.cum_gain.append(self._cum_g.copy())
         self.cum_samples.append(self._cum_s.copy())
+        self.closest_m.append(vis.range_m.min(axis=1))
         variance = 1.0 / (self.prior_info + self.gains.sum(axis=1))
         command, _ = pointing_command(
             pos, self.phi, variance, candidates, self.world.pois.pos_body_m
@@ -205,7 +216,7 @@ class ShadowSwarm:
         formed once per (agent, POI) and masked per camera, the same products and the same sum
         over M as weighting the masked gains (an unseen pair adds +0.0 either way).
         """
-        rate = information_rate(range_m, self.dt_s * self.stride, self.k)  # (N, M)
+        rate = information_rate(range_m, self.dt_s * self.stride, self.k, self.variance_mult)
         with np.errstate(invalid="ignore"):  # 0 * inf at an unseen d = 0, masked below
             weighted = weight * rate
         visible = candidates[:, None, :] & in_cone
@@ -218,6 +229,10 @@ class ShadowSwarm:
     def predicted_gain(self, agent: int, tick_a: int, tick_b: int) -> float:
         """Predicted information gained between report ticks a < b."""
         return float(self.cum_gain[tick_b][agent] - self.cum_gain[tick_a][agent])
+
+    def closest_range_m(self, agent: int, tick_a: int, tick_b: int) -> float:
+        """The planned position's smallest distance to any POI over ticks (a, b] [m]."""
+        return float(min(self.closest_m[k][agent] for k in range(tick_a + 1, tick_b + 1)))
 
     def sampled(self, agent: int, tick_a: int, tick_b: int) -> tuple[float, np.ndarray]:
         """Stride-sampled increments between report ticks a < b: (nominal, (S,) samples)."""

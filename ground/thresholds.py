@@ -23,7 +23,7 @@ does not count on, because consecutive windows are correlated).
 * Calibrated, where the healthy spread depends on geometry, map divergence after lost shares and
   model mismatch (the metric ``H_m`` and ``log`` of the psi ratio): the ground keeps a pool of
   the swarm's healthy-looking windows and estimates the ``1 - p`` quantile from the pool's tail
-  (:class:`TailPool`).
+  (:class:`TailPool`: generalized Pareto excesses, shape estimated).
 
 Pure: numpy, scipy and the standard library.
 """
@@ -117,12 +117,21 @@ class TailPool:
     """A pool of healthy values ``x >= 0`` and a peaks-over-threshold estimate of a tail quantile.
 
     The healthy spread of the calibrated statistics is heavy-tailed (the agent and its shadow
-    occasionally point at different POIs), so neither a normal nor a log-normal fit of the bulk
-    predicts the tail. The ``1 - p`` quantile is estimated from the pool's tail (Pickands-Balkema-
-    de Haan with shape 0): above ``u = q_{1 - zeta}`` the excesses are taken as exponential with
-    the mean excess ``beta``, so ``x_p = u + beta ln(zeta / p)``; never below the largest healthy
-    value seen (a healthy window the ground has seen must not alarm). ``inf`` until ``min_count``
-    values are in.
+    occasionally point at different POIs, and late in a run a window's prediction rests on a few
+    POIs), so neither a normal nor a log-normal fit of the bulk predicts the tail. Above
+    ``u = q_{1 - zeta}`` the excesses ``y = x - u`` are taken as generalized Pareto
+    (Pickands-Balkema-de Haan) with shape ``xi`` and scale ``s`` estimated by the method of moments
+    (Hosking and Wallis 1987) from their mean ``m`` and variance ``v``:
+
+        xi = (1 - m^2 / v) / 2,    s = m (1 + m^2 / v) / 2,
+        x_p = u + s / xi ((zeta / p)^xi - 1)        (x_p = u + s ln(zeta / p) as xi -> 0)
+
+    with ``xi`` clipped to ``[-0.5, XI_MAX]``; never below the largest healthy value seen (a
+    healthy window the ground has seen must not alarm). ``inf`` until ``min_count`` values are in.
+
+    The shape was fixed at 0 (exponential excesses) before: on the default scenario's fault-free
+    runs the healthy ``H_m`` excesses have ``v > m^2`` (a heavy tail, ``xi > 0``), and the
+    exponential quantile fell below pairs of healthy windows (a false alarm at 40 % loss, seed 22).
     """
 
     def __init__(self, size: int = POOL_SIZE, min_count: int = MIN_POOL) -> None:
@@ -139,11 +148,30 @@ class TailPool:
         return len(self.values)
 
     def threshold(self, p: float) -> float:
-        """``max(u + beta ln(zeta / p), max x)``, ``inf`` while the pool is below its minimum."""
+        """The pool's ``1 - p`` quantile (see the class doc); ``inf`` below the minimum count."""
         if len(self.values) < self.min_count:
             return math.inf
         x = np.fromiter(self.values, dtype=float)
-        u = float(np.quantile(x, 1.0 - TAIL_FRACTION))
-        excess = x[x > u] - u
-        beta = float(excess.mean()) if excess.size else 0.0
-        return max(u + beta * math.log(TAIL_FRACTION / p), float(x.max()))
+        return max(gpd_quantile(x, p), float(x.max()))
+
+
+XI_MAX = 0.5
+"""Largest tail shape used (the moment estimator needs a finite variance, ``xi < 1/2``)."""
+
+
+def gpd_quantile(x: np.ndarray, p: float, zeta: float = TAIL_FRACTION) -> float:
+    """``1 - p`` quantile of ``x`` from a generalized Pareto tail above its ``1 - zeta`` quantile."""
+    u = float(np.quantile(x, 1.0 - zeta))
+    excess = x[x > u] - u
+    if excess.size == 0:
+        return u
+    m = float(excess.mean())
+    v = float(excess.var(ddof=1)) if excess.size > 1 else 0.0
+    if v <= 0.0 or m <= 0.0:
+        return u + m * math.log(zeta / p)
+    ratio = m * m / v
+    xi = min(max(0.5 * (1.0 - ratio), -0.5), XI_MAX)
+    scale = 0.5 * m * (1.0 + ratio)
+    if abs(xi) < 1e-9:
+        return u + scale * math.log(zeta / p)
+    return u + scale / xi * ((zeta / p) ** xi - 1.0)

@@ -268,6 +268,7 @@ class SimCore:
             sigma=sigma * self.knowledge.sigma_factor(agent),
             range_m=rng_m,
             report_gain=self.faults.report_gain(agent, t_s),
+            booked_gain=self.faults.booked_gain(agent, t_s),
             tx_enabled=self.faults.tx_enabled(agent, t_s),
         )
 

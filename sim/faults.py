@@ -8,7 +8,11 @@ Magnitudes, per type (SI units inside; docs/scenario.md gives the file units):
   redrawn every tick, added on top of the slew-limited attitude;
 * ``inspection_sensor``: variance multiplier of the camera (4: a quarter of the information);
 * ``nav_sensor``: navigation position bias in m along a fixed random direction drawn once;
-* ``spurious_report``: multiplier on the reported ``H_i`` increments (the agent lies);
+* ``spurious_report``: the agent lies by a multiplier; mode ``scaled`` (default): on the reported
+  ``H_i`` increments only; mode ``consistent``: on the information it books (map, shares,
+  reported gains and ``1/d^2`` sums, and so ``H_i`` through its own ``psi``), with its booked
+  ranges divided by ``sqrt(multiplier)`` -- the images claimed as if taken closer -- so that its
+  reported ratios (sensor, psi, range residual) stay those of a healthy agent;
 * ``transmitter_loss``: nothing leaves the agent's radio.
 """
 
@@ -31,6 +35,7 @@ class ActiveFault:
     start_s: float
     end_s: float
     magnitude: float
+    mode: str = "scaled"
 
     def active(self, t_s: float) -> bool:
         """True while the fault acts at time ``t_s`` (start inclusive, end exclusive)."""
@@ -55,6 +60,7 @@ class FaultPlan:
                 start_s=f.start_s,
                 end_s=f.start_s + f.duration_s,
                 magnitude=f.magnitude,
+                mode=getattr(f, "mode", "scaled"),
             )
             for f in faults
         ]
@@ -118,10 +124,19 @@ class FaultPlan:
         return bias
 
     def report_gain(self, agent: int, t_s: float) -> float:
-        """Multiplier on the reported ``H_i`` increments (spurious-report fault)."""
+        """Multiplier on the reported ``H_i`` increments (spurious report, mode ``scaled``)."""
         gain = 1.0
         for _, fault in self._active(agent, "spurious_report", t_s):
-            gain *= fault.magnitude
+            if fault.mode == "scaled":
+                gain *= fault.magnitude
+        return gain
+
+    def booked_gain(self, agent: int, t_s: float) -> float:
+        """Multiplier on the information the agent books (spurious report, mode ``consistent``)."""
+        gain = 1.0
+        for _, fault in self._active(agent, "spurious_report", t_s):
+            if fault.mode == "consistent":
+                gain *= fault.magnitude
         return gain
 
     def tx_enabled(self, agent: int, t_s: float) -> bool:

@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[1]
 FAULT_START_S = 90.0
 
 
-def _run(tmp_path: Path, monkeypatch, fault: str | None, scale: float = 1.0):
+def _run(tmp_path: Path, monkeypatch, fault: str | None, scale: float = 1.0, mode: str = "scaled"):
     s = load_scenario(ROOT / "scenarios" / "short.toml", overrides={"target.n_pois": 100})
     assert s.sensor.attitude_noise_rad > 0 and s.sensor.sigma_calibration_noise > 0
     if fault:
@@ -29,6 +29,7 @@ def _run(tmp_path: Path, monkeypatch, fault: str | None, scale: float = 1.0):
             start_s=FAULT_START_S,
             duration_s=math.inf,
             magnitude=NOMINAL_MAGNITUDE[fault] * scale,
+            mode=mode,  # type: ignore[arg-type]
         )
         s = dataclasses.replace(s, faults=(spec,))
     grounds = []
@@ -60,16 +61,19 @@ def test_fault_free_run_raises_nothing_and_healthy_statistics_are_noisy(
 
 
 @pytest.mark.parametrize(
-    ("fault", "scale"),
+    ("fault", "scale", "mode"),
     [
-        ("nav_sensor", 0.5),
-        ("orbit_actuator", 0.5),
-        ("pointing_actuator", 0.5),
-        ("inspection_sensor", 0.5),
+        ("nav_sensor", 0.5, "scaled"),
+        ("orbit_actuator", 0.5, "scaled"),
+        ("pointing_actuator", 0.5, "scaled"),
+        ("inspection_sensor", 0.5, "scaled"),
+        # the consistent liar (x1.5 on everything it books): its ratios are healthy, its claimed
+        # images are closer than its camera can be to any POI
+        ("spurious_report", 0.5, "consistent"),
     ],
 )
-def test_fault_detected_identified_and_isolated(tmp_path, monkeypatch, fault, scale) -> None:
-    det = _run(tmp_path, monkeypatch, fault, scale)
+def test_fault_detected_identified_and_isolated(tmp_path, monkeypatch, fault, scale, mode) -> None:
+    det = _run(tmp_path, monkeypatch, fault, scale, mode)
     alarms = det.state[1].alarms
     assert alarms, f"{fault} not detected"
     assert alarms[0]["t_s"] >= FAULT_START_S

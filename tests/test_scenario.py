@@ -316,6 +316,8 @@ BAD_CASES: list[tuple[str, Any, str | None]] = [
     ("faults[0].magnitude", 120.0, None),  # pointing error in deg, must be < 90
     ("faults[0].magnitude", INF, None),
     ("faults[0].severity", 1.0, None),  # unknown key
+    ("faults[0].mode", "consistent", None),  # a mode on a pointing fault
+    ("faults[0].mode", 3, None),
     ("faults", {"agent": 1}, None),
 ]
 
@@ -608,3 +610,14 @@ def test_bad_files_exit_2_before_any_process(
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0] and err[0].startswith("fdir: "), err
     assert not (out_dir / "parts").exists()
+
+
+def test_spurious_report_mode() -> None:
+    """``faults[].mode``: ``scaled`` by default, ``consistent`` for a spurious report, else an error."""
+    plain = parse(with_fault(type="spurious_report", magnitude=3.0))
+    assert plain.faults[0].mode == "scaled"
+    liar = parse(with_fault(type="spurious_report", magnitude=3.0, mode="consistent"))
+    assert liar.faults[0].mode == "consistent"
+    assert scenario_from_dict(scenario_to_dict(liar)).faults[0].mode == "consistent"
+    with pytest.raises(ScenarioError, match=r"^faults\[0\]\.mode = \"honest\": must be one of"):
+        parse(with_fault(type="spurious_report", magnitude=3.0, mode="honest"))

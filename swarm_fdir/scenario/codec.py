@@ -13,6 +13,7 @@ from swarm_fdir.jsonsafe import to_jsonable
 from swarm_fdir.scenario.model import (
     DYNAMICS,
     FAULT_TYPES,
+    LIAR_MODES,
     SCHEMA_VERSION,
     THRESHOLD_RULES,
     AgentsConfig,
@@ -66,7 +67,12 @@ _SECTIONS: Final[Mapping[str, type]] = MappingProxyType(
 
 
 _CHOICES: Final[Mapping[str, tuple[str, ...]]] = MappingProxyType(
-    {"Dynamics": DYNAMICS, "FaultType": FAULT_TYPES, "ThresholdRule": THRESHOLD_RULES}
+    {
+        "Dynamics": DYNAMICS,
+        "FaultType": FAULT_TYPES,
+        "ThresholdRule": THRESHOLD_RULES,
+        "LiarMode": LIAR_MODES,
+    }
 )
 
 

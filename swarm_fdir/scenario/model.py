@@ -40,6 +40,7 @@ __all__ = [
     "FAULT_TYPES",
     "GROUND_POSITIONS",
     "IMPORTANCE_MODELS",
+    "LIAR_MODES",
     "UNSEEABLE_POI_POLICIES",
     "MAGNITUDE_UNIT",
     "NOMINAL_MAGNITUDE",
@@ -67,6 +68,7 @@ FaultType = Literal[
     "transmitter_loss",
 ]
 ThresholdRule = Literal["calibrated", "robust", "paper"]
+LiarMode = Literal["scaled", "consistent"]
 
 DYNAMICS: Final[tuple[str, ...]] = get_args(Dynamics)
 """Allowed ``orbit.dynamics`` (truth propagation only; agents and ground predict with HCW)."""
@@ -76,6 +78,12 @@ FAULT_TYPES: Final[tuple[str, ...]] = get_args(FaultType)
 
 THRESHOLD_RULES: Final[tuple[str, ...]] = get_args(ThresholdRule)
 """Allowed ``fdir.threshold_rule``."""
+
+LIAR_MODES: Final[tuple[str, ...]] = get_args(LiarMode)
+"""Allowed ``faults[].mode`` of a ``spurious_report``: ``scaled`` (only the reported ``H_i``
+increments are multiplied) or ``consistent`` (the information the agent books -- its map, its
+shares, its reported gains, ``H_i`` through its own ``psi`` -- is multiplied, with ranges booked
+as if each image were taken at ``d / sqrt(magnitude)``, so every reported ratio stays healthy)."""
 
 GROUND_POSITIONS: Final[tuple[str, ...]] = ("target",)
 """Allowed ``comms.ground_position`` (the ground antenna is co-located with the target)."""
@@ -323,6 +331,7 @@ class FaultSpec:
         start_s: sim time at which the fault starts acting [s], ``0 <= start_s < duration``.
         duration_s: how long it acts [s]; ``inf`` (the default) means to the end of the run.
         magnitude: size of the fault in SI (see :data:`MAGNITUDE_UNIT`).
+        mode: how a ``spurious_report`` lies (:data:`LIAR_MODES`); ``scaled`` for every type.
     """
 
     agent: int
@@ -330,6 +339,7 @@ class FaultSpec:
     start_s: float
     duration_s: float
     magnitude: float
+    mode: LiarMode = "scaled"
 
     @property
     def end_s(self) -> float:

@@ -23,6 +23,7 @@ from swarm_fdir.scenario.model import (
     FAULT_TYPES,
     GROUND_POSITIONS,
     IMPORTANCE_MODELS,
+    LIAR_MODES,
     NOMINAL_MAGNITUDE,
     THRESHOLD_RULES,
     UNSEEABLE_POI_POLICIES,
@@ -246,7 +247,7 @@ _FDIR_KEYS: Final = (
 )
 _AGENTS_KEYS: Final = ("count", "pro")
 _PRO_KEYS: Final = ("rho_x_m", "rho_y_m", "rho_z_m", "alpha_deg", "beta_deg")
-_FAULT_KEYS: Final = ("agent", "type", "start_s", "duration_s", "magnitude")
+_FAULT_KEYS: Final = ("agent", "type", "start_s", "duration_s", "magnitude", "mode")
 
 ATTITUDE_NOISE_DEFAULT_DEG: Final[float] = 0.01
 """Default ``sensor.attitude_noise_deg``: 36 arcsec 1-sigma per axis, a small-satellite star
@@ -504,12 +505,16 @@ def _parse_fault(t: _Table, agents: AgentsConfig, time: TimeConfig) -> FaultSpec
         )
     else:
         magnitude = NOMINAL_MAGNITUDE[kind]
+    mode = t.choice("mode", LIAR_MODES, default="scaled")
+    if "mode" in t.data and kind != "spurious_report":
+        raise t.fail("mode", t.data["mode"], f"allowed only for a spurious_report, not {kind}")
     return FaultSpec(
         agent=agent,
         type=kind,  # type: ignore[arg-type]
         start_s=start_s,
         duration_s=duration_s,
         magnitude=magnitude,
+        mode=mode,  # type: ignore[arg-type]
     )
 
 

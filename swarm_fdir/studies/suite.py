@@ -17,7 +17,8 @@ so a case is the same on every machine and independent of every other case:
   truth ``j2`` / ``two_body`` / ``hcw``, altitude 400-800 km, inclination 0-98 deg, comm radius
   unlimited or 0.8-1.2x the farthest agent range (at least ``MIN_RADIO_RANGE_M``);
 * fault: ``"none"`` or one of the six types at 0.5-1.5x its nominal magnitude, on a random agent,
-  starting at a random report tick in [20 %, 60 %] of the run.
+  starting at a random report tick in [20 %, 60 %] of the run; a spurious report lies in a
+  random mode (``scaled`` or ``consistent``, docs/scenario.md).
 
 :func:`case_document` gives the scenario as a TOML-ready dict (file units) plus the mesh as
 vertices and faces; writing the mesh file is the caller's (:func:`write_mesh`). Pure apart from
@@ -240,6 +241,8 @@ def case(seed: int, fault: str | None = None, *, duration_orbits: float = 2.0) -
                 "magnitude": magnitude,
             }
         ]
+        if fault_type == "spurious_report":  # drawn last: every other draw is unchanged
+            doc["faults"][0]["mode"] = str(rng.choice(("scaled", "consistent")))
     return SuiteCase(
         seed=seed,
         fault=fault_type,

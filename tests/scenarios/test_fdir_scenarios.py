@@ -47,31 +47,22 @@ def _fault_start(s) -> float:
     return round(s.time.duration_s / 3 / interval) * interval
 
 
-KNOWN_MISSES = {
-    "spurious_report": "issue 14 regression, left open: since the sensor-noise and threshold "
-    "changes, the nominal spurious report (x3 on the reported increments) on agent 1 of the "
-    "default scenario is no longer detected (the psi-ratio test's spread under loss is too wide)",
-}
-
-
 @pytest.mark.parametrize(
-    "fault",
-    [
-        pytest.param(f, marks=pytest.mark.xfail(strict=True, reason=KNOWN_MISSES[f]))
-        if f in KNOWN_MISSES
-        else f
-        for f in FAULT_TYPES
-    ],
+    ("fault", "mode"),
+    [(f, "scaled") for f in FAULT_TYPES] + [("spurious_report", "consistent")],
 )
-def test_each_fault_type_is_detected_identified_and_isolated(fault: str, tmp_path) -> None:
+def test_each_fault_type_is_detected_identified_and_isolated(
+    fault: str, mode: str, tmp_path
+) -> None:
     s = _default()
     start = _fault_start(s)
     spec = FaultSpec(
         agent=FAULTY,
-        type=fault,
+        type=fault,  # type: ignore[arg-type]
         start_s=start,
         duration_s=math.inf,
         magnitude=NOMINAL_MAGNITUDE[fault],
+        mode=mode,  # type: ignore[arg-type]
     )
     events, summary = run_inprocess(_cut(dataclasses.replace(s, faults=(spec,)), start), tmp_path)
     interval = s.fdir.report_interval_s
@@ -111,9 +102,15 @@ def test_no_fault_no_alarm(drop: float, burst, seed: int, tmp_path) -> None:
 
 
 @pytest.mark.parametrize(
-    ("name", "agent"), [("paper_actuator_attack_1", 4), ("paper_actuator_attack_2", 3)]
+    ("name", "agent", "performance"),
+    [
+        # paper §5: under actuator attack I (orbit) the task performance *improves* -- the faulty
+        # agent, off its PRO, gains more than its nominal prediction
+        ("paper_actuator_attack_1", 4, "improved"),
+        ("paper_actuator_attack_2", 3, None),
+    ],
 )
-def test_paper_attacks_detected(name: str, agent: int, tmp_path) -> None:
+def test_paper_attacks_detected(name: str, agent: int, performance, tmp_path) -> None:
     s = load_scenario(ROOT / "scenarios" / f"{name}.toml")
     s = dataclasses.replace(s, target=dataclasses.replace(s.target, n_pois=N_POIS))
     (fault,) = s.faults
@@ -122,4 +119,7 @@ def test_paper_attacks_detected(name: str, agent: int, tmp_path) -> None:
     assert alarms and alarms[0]["t_s"] >= fault.start_s
     assert alarms[0]["type"] == fault.type
     assert alarms[0]["performance"] in ("improved", "deteriorating", "no_information")
+    if performance is not None:
+        assert alarms[0]["performance_since"] == performance, alarms[0]
+        assert alarms[0]["dH_since"] > alarms[0]["dH_pred_since"] > 0
     assert not [a for a in summary["agents"] if a["id"] != agent and a["alarms"]]
