@@ -3,8 +3,8 @@
 Runs ``--count`` suite cases from ``--first-seed`` (each fault-free and with ``--faults``; cases
 above ``--max-cost`` agent-ticks are skipped, the next seeds fill in) in-process on
 ``--workers`` processes, scores them with the campaign scoring (``swarm_fdir.studies.scoring``)
-and prints: false alarms (fault-free runs and healthy agents of faulty runs) per agent-orbit with
-the 95 % upper bound, detection within 10 report windows, delays, identification per type.
+and prints: false alarms (fault-free runs and healthy agents of faulty runs; the latter also on
+their own, ``false_alarms_in_faulty_runs``: isolation) per agent-orbit with the 95 % upper bound, detection within 10 report windows, delays, identification per type.
 
 Seed ranges: the thresholds were tuned on seeds 0-99 (``--first-seed 0``); report on 1000+.
 ``make fdir-gate`` runs the fixed slice ``--first-seed 1000 --count 6 --max-cost 1.5e4 --orbits 1``
@@ -86,6 +86,7 @@ def score(results: list[dict]) -> dict:
     from swarm_fdir.studies.scoring import outcome
 
     fa = 0
+    in_faulty = 0
     agent_orbits = 0.0
     per_type: dict[str, dict[str, int]] = {}
     delays: list[float] = []
@@ -99,6 +100,8 @@ def score(results: list[dict]) -> dict:
         healthy = n_agents - (1 if r["faults"] else 0)
         agent_orbits += healthy * r["orbits"]
         fa += o.false_alarms
+        if r["faults"]:
+            in_faulty += o.false_alarms  # healthy agents of a faulty run (or before the start)
         if o.false_alarms:
             false_runs.append(r["key"])
         if r["faults"]:
@@ -118,6 +121,7 @@ def score(results: list[dict]) -> dict:
         "failed_runs": failed,
         "false_alarms": fa,
         "false_alarm_runs": false_runs,
+        "false_alarms_in_faulty_runs": in_faulty,
         "healthy_agent_orbits": agent_orbits,
         "false_alarm_upper95_per_agent_orbit": upper95(fa, agent_orbits),
         "faulty_runs": runs,
