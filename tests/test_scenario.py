@@ -117,7 +117,7 @@ def test_default_values_are_the_issue_example() -> None:
     assert s.fdir.consensus_interval_s == 300.0 and s.fdir.consensus_interval_ticks == 300
     assert s.fdir.epsilon_rad == pytest.approx(math.radians(5.0))
     assert (s.fdir.threshold_samples, s.fdir.persistence) == (10, 2)
-    assert s.fdir.threshold_rule == "robust" and s.fdir.false_alarm_probability == 1e-3
+    assert s.fdir.threshold_rule == "calibrated" and s.fdir.false_alarm_probability == 1e-3
     assert s.sensor.attitude_noise_rad == pytest.approx(math.radians(0.01))
     assert s.sensor.sigma_calibration_noise == 0.05
     assert s.fdir.global_threshold == pytest.approx(0.01 * 1000 * 1.0)
