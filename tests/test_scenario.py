@@ -117,7 +117,7 @@ def test_default_values_are_the_issue_example() -> None:
     assert s.fdir.consensus_interval_s == 300.0 and s.fdir.consensus_interval_ticks == 300
     assert s.fdir.epsilon_rad == pytest.approx(math.radians(5.0))
     assert (s.fdir.threshold_samples, s.fdir.persistence) == (10, 2)
-    assert s.fdir.threshold_rule == "robust" and s.fdir.false_alarm_probability == 1e-3
+    assert s.fdir.threshold_rule == "calibrated" and s.fdir.false_alarm_probability == 1e-3
     assert s.sensor.attitude_noise_rad == pytest.approx(math.radians(0.01))
     assert s.sensor.sigma_calibration_noise == 0.05
     assert s.fdir.global_threshold == pytest.approx(0.01 * 1000 * 1.0)
@@ -316,6 +316,8 @@ BAD_CASES: list[tuple[str, Any, str | None]] = [
     ("faults[0].magnitude", 120.0, None),  # pointing error in deg, must be < 90
     ("faults[0].magnitude", INF, None),
     ("faults[0].severity", 1.0, None),  # unknown key
+    ("faults[0].mode", "consistent", None),  # a mode on a pointing fault
+    ("faults[0].mode", 3, None),
     ("faults", {"agent": 1}, None),
 ]
 
@@ -608,3 +610,14 @@ def test_bad_files_exit_2_before_any_process(
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0] and err[0].startswith("fdir: "), err
     assert not (out_dir / "parts").exists()
+
+
+def test_spurious_report_mode() -> None:
+    """``faults[].mode``: ``scaled`` by default, ``consistent`` for a spurious report, else an error."""
+    plain = parse(with_fault(type="spurious_report", magnitude=3.0))
+    assert plain.faults[0].mode == "scaled"
+    liar = parse(with_fault(type="spurious_report", magnitude=3.0, mode="consistent"))
+    assert liar.faults[0].mode == "consistent"
+    assert scenario_from_dict(scenario_to_dict(liar)).faults[0].mode == "consistent"
+    with pytest.raises(ScenarioError, match=r"^faults\[0\]\.mode = \"honest\": must be one of"):
+        parse(with_fault(type="spurious_report", magnitude=3.0, mode="honest"))
