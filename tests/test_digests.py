@@ -117,11 +117,12 @@ def test_shipped_scenario_matches_stored_results(name: str, tmp_path: Path) -> N
     stored = json.loads(DIGESTS.read_text())[name]
     got = digest(result)
     assert got["n_events"] == stored["n_events"]
-    if got == stored:
-        return  # bit-identical
-    # JSON round trip: the reference was stored as JSON (tuples are lists there)
+    # Always against the reference (so it cannot go stale beside the digests); the JSON round
+    # trip because the reference was stored as JSON (tuples are lists there).
     found = differences(json.loads(json.dumps(content(result))), _reference(name))
     assert not found, f"{len(found)} differences, first: {found[:5]}"
+    if got != stored:  # the same behaviour, not the same bits: another CPU's floating point
+        print(f"{name}: equal to the reference within {REL_TOL:g}, not bit-identical")
 
 
 if __name__ == "__main__" and "--update" in sys.argv:  # pragma: no cover
