@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -71,22 +72,26 @@ def test_view_serves_the_web_viewer_on_loopback(tmp_path) -> None:
         stderr=subprocess.PIPE,
         text=True,
     )
+    url = f"http://127.0.0.1:{web}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}"
     try:
-        deadline, page = time.monotonic() + 30, ""
-        while time.monotonic() < deadline and not page:
-            try:
-                with urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=2) as resp:
-                    page = resp.read().decode("utf-8", "replace")
-            except OSError:
-                time.sleep(0.3)
+        # The URL is printed once both the web and the gRPC ports are up. Wait for that line
+        # before fetching and interrupting: a Ctrl-C while the server starts (the web port is
+        # already up, the gRPC one not yet) stops it without a URL, by design.
+        deadline, printed = time.monotonic() + 60, ""
+        while time.monotonic() < deadline and url not in printed:
+            ready, _, _ = select.select([server.stderr], [], [], 1.0)
+            if ready:  # raw reads: a buffered readline could hold the line select cannot see
+                chunk = os.read(server.stderr.fileno(), 65536)
+                if not chunk:
+                    break  # the process ended
+                printed += chunk.decode("utf-8", "replace")
+        assert url in printed, printed[-2000:]
+        with urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=10) as resp:
+            page = resp.read().decode("utf-8", "replace")
         assert "rerun" in page.lower()
     finally:
         _stop(server)
     assert server.returncode == 0
-    assert (
-        f"http://127.0.0.1:{web}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}"
-        in server.stderr.read()
-    )
 
 
 def test_view_refuses_a_directory_without_recording(tmp_path) -> None:
