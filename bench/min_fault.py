@@ -33,8 +33,11 @@ import os
 import subprocess
 import sys
 import time
+import typing
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
+
+from swarm_fdir.scenario.model import FaultType
 
 ROOT = Path(__file__).resolve().parents[1]
 LADDER = (
@@ -69,14 +72,7 @@ START = {
 }
 END = {"spurious_report": 4.0}  # beyond nominal (1.5x) only for the type known to be missed at 1
 TX_WINDOWS = "1,2,4,8,12"
-TYPES = (
-    "orbit_actuator",
-    "pointing_actuator",
-    "inspection_sensor",
-    "nav_sensor",
-    "spurious_report",
-    "transmitter_loss",
-)
+TYPES = typing.get_args(FaultType)  # every fault type, in the scenario model's order
 CASE_TAG = 0x31F4  # the seed's agent and start stream
 
 
