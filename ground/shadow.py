@@ -115,6 +115,26 @@ class ShadowSwarm:
         self.candidates = CandidateCache(world.visibility)
         self.anchored_epochs: list[set[int]] = [{0} for _ in range(self.n)]
         self.tick = 0
+        # the paper's identification route (``ground.gradients``), off unless enabled: per tick
+        # (N, 3) cumulative central differences of the predicted increment w.r.t. the position
+        self.gradient_step_m = 0.0
+        self.cum_grad: list[np.ndarray] = []
+        self._cum_grad = np.zeros((self.n, 3))
+
+    def enable_gradients(self, step_m: float) -> None:
+        """Accumulate ``dH_i^pred/dr`` (LVLH, per metre) by central differences of ``step_m``.
+
+        The paper identifies faults from the gradients of ``H`` with respect to the pose (§"Fault
+        Type"); this gives the position part for ``ground.gradients``, the epsilon fan the
+        pointing part. The shifted cameras keep the planned position's candidates (range,
+        incidence, occlusion) and the boresight: a first-order sensitivity at the plan. Must be
+        called before the first ``step`` (the sums start at tick 0); costs 6 cone tests per tick.
+        """
+        if self.tick:
+            raise ValueError("enable_gradients must be called before the first step")
+        if not step_m > 0:
+            raise ValueError(f"gradient step_m must be > 0 m, got {step_m}")
+        self.gradient_step_m = float(step_m)
 
     def information(self, i: int) -> np.ndarray:
         """(M,) shadow i's fused information."""
@@ -185,6 +205,9 @@ class ShadowSwarm:
         inc = np.sum(weight * gain, axis=1)
         self._cum = self._cum + inc
         self._cum_g = self._cum_g + gain.sum(axis=1)
+        if self.gradient_step_m:
+            self._cum_grad = self._cum_grad + self._position_gradient(pos, candidates, weight)
+            self.cum_grad.append(self._cum_grad.copy())
         diag = np.arange(self.n)
         self.gains[diag, diag] += gain
         self.since_epoch += gain
@@ -206,6 +229,31 @@ class ShadowSwarm:
         self.command = command
         self.boresight = slew_towards(self.boresight, command, self.max_slew)
         self.tick += 1
+
+    def _position_gradient(
+        self, pos: np.ndarray, candidates: np.ndarray, weight: np.ndarray
+    ) -> np.ndarray:
+        """(N, 3) ``d(sum_m phi psi dI)/dr`` of this tick by central differences (per metre)."""
+        h = self.gradient_step_m
+        out = np.zeros((self.n, 3))
+        for axis in range(3):
+            incs = []
+            for sign in (1.0, -1.0):
+                shifted = pos.copy()
+                shifted[:, axis] += sign * h
+                vis = self.world.visibility.cone(shifted, self.boresight)
+                g = information_gain(
+                    candidates & vis.visible, vis.range_m, self.dt_s, self.k, self.variance_mult
+                )
+                incs.append(np.sum(weight * g, axis=1))
+            out[:, axis] = (incs[0] - incs[1]) / (2.0 * h)
+        return out
+
+    def position_gradient(self, agent: int, tick_a: int, tick_b: int) -> np.ndarray:
+        """(3,) ``d(H_i^pred(t_b) - H_i^pred(t_a))/dr`` [per m, LVLH] (``enable_gradients``)."""
+        if not self.gradient_step_m:
+            raise ValueError("position gradients are off: call enable_gradients first")
+        return self.cum_grad[tick_b][agent] - self.cum_grad[tick_a][agent]
 
     def _sample_increments(
         self, candidates: np.ndarray, in_cone: np.ndarray, range_m: np.ndarray, weight: np.ndarray
