@@ -89,6 +89,7 @@ def score(results: list[dict]) -> dict:
     in_faulty = 0
     agent_orbits = 0.0
     per_type: dict[str, dict[str, int]] = {}
+    per_drop: dict[str, dict[str, int]] = {}  # the detection targets by link loss
     delays: list[float] = []
     failed = [r["key"] for r in results if r["status"] != "ok"]
     false_runs = []
@@ -107,10 +108,16 @@ def score(results: list[dict]) -> dict:
         if r["faults"]:
             t = r["faults"][0]["type"]
             d = per_type.setdefault(t, {"runs": 0, "detected": 0, "typed": 0})
+            b = per_drop.setdefault(
+                "drop <= 0.3" if r.get("drop", 0.0) <= 0.3 else "drop > 0.3",
+                {"runs": 0, "detected": 0},
+            )
             d["runs"] += 1
+            b["runs"] += 1
             windows = (o.delay_s or 0.0) / r["report_interval_s"]
             if o.detected and windows <= DETECT_WINDOWS:
                 d["detected"] += 1
+                b["detected"] += 1
                 d["typed"] += o.identified == t
                 delays.append(windows)
     runs = sum(d["runs"] for d in per_type.values())
@@ -133,6 +140,11 @@ def score(results: list[dict]) -> dict:
         if delays
         else math.nan,
         "per_type": per_type,
+        "per_drop": per_drop,
+        "lowest_type_identification": min(
+            (d["typed"] / d["detected"] for d in per_type.values() if d["detected"]),
+            default=math.nan,
+        ),
     }
 
 
@@ -153,11 +165,12 @@ def main() -> int:
     t0 = time.monotonic()
     jobs = _jobs(args)
     n_agents = {j["key"]: j["scenario"]["agents"]["count"] for j in jobs}
+    drop = {j["key"]: j["scenario"]["comms"]["drop_probability"] for j in jobs}
     print(f"{len(jobs)} runs ({args.count} cases from seed {args.first_seed})", flush=True)
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         results = []
         for r in pool.map(run_one, jobs):
-            r["n_agents"] = n_agents[r["key"]]
+            r["n_agents"], r["drop"] = n_agents[r["key"]], drop[r["key"]]
             results.append(r)
             alarms = {a: [x["type"] for x in v] for a, v in r.get("alarms", {}).items() if v}
             print(f"  {r['key']}: {r['status']} {r['wall_s']:.0f} s alarms {alarms}", flush=True)
