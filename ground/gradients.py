@@ -49,9 +49,10 @@ def mean_cone_angle_rad(half_angle_rad: float) -> float:
 
 
 def pointing_slope(nominal: float, samples: np.ndarray, epsilon_rad: float) -> float:
-    """``c = d dH_pred / d theta``: the predicted increment's change per radian of pointing offset.
+    """``c``: the predicted increment lost per radian of pointing offset.
 
-    ``H`` decreases, so ``dH < 0`` and a fan that gains less has ``c < 0``.
+    ``dH`` is the window's increment of the agent's contribution (positive: the reports carry
+    the cumulative contribution, ``schema.Report.h_i``), so a fan that gains less has ``c > 0``.
 
     The finite difference of ``H_i`` over the epsilon fan: ``(dH_0 - mean_s dH_s) / E[theta]``,
     ``dH_0`` the nominal camera and ``dH_s`` the fan's cameras over the same window (stride grid).
@@ -113,7 +114,7 @@ def attribute(
     if fits:
         return Attribution(r, e_pos, e_point, min(fits, key=fits.__getitem__))
     # the free-scale hypotheses fit any residual of their sign: no pose offset explains it
-    # H decreases: r of dh_pred's sign is more progress than predicted (x > 1, paper Table 1)
+    # r of dh_pred's sign is more progress than predicted (x > 1, paper Table 1)
     more = r * dh_pred > 0
     return Attribution(r, e_pos, e_point, "spurious_report" if more else "inspection_sensor")
 

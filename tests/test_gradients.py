@@ -49,34 +49,36 @@ def _attr(dh, dh_pred, grad, offset, perr=0.0, slope=0.0, off=True, point=False)
 
 
 def test_a_residual_that_follows_the_reported_offset_is_an_orbit_fault() -> None:
-    # g_r . dr = -0.1 * 5 = -0.5: the agent really is 5 m off and H followed
-    a = _attr(-1.5, -1.0, [-0.1, 0.0, 0.0], [5.0, 0.0, 0.0])
+    # g_r . dr = -0.1 * 5 = -0.5: the agent really is 5 m off (farther) and H followed
+    a = _attr(0.5, 1.0, [-0.1, 0.0, 0.0], [5.0, 0.0, 0.0])
     assert a.residual == pytest.approx(-0.5)
     assert a.position == pytest.approx(-0.5)
     assert a.fault_type == "orbit_actuator"
 
 
 def test_an_offset_h_did_not_follow_is_a_navigation_fault() -> None:
-    a = _attr(-1.02, -1.0, [-0.1, 0.0, 0.0], [5.0, 0.0, 0.0])
+    a = _attr(0.98, 1.0, [-0.1, 0.0, 0.0], [5.0, 0.0, 0.0])
     assert a.fault_type == "nav_sensor"
 
 
 def test_a_residual_of_the_reported_pointing_error_is_a_pointing_fault() -> None:
-    # H decreases; the fan gains less: c = -30 per rad; 0.01 rad off loses 0.3 of the -1.0
-    a = _attr(-0.7, -1.0, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], 0.01, -30.0, off=False, point=True)
-    assert a.pointing == pytest.approx(0.3)
+    # the fan gains less: c = 30 per rad; 0.01 rad off loses 0.3 of the predicted 1.0
+    a = _attr(0.7, 1.0, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], 0.01, 30.0, off=False, point=True)
+    assert a.pointing == pytest.approx(-0.3)
     assert a.fault_type == "pointing_actuator"
 
 
 def test_residuals_no_pose_explains_take_the_free_scale_hypotheses() -> None:
-    # H decreases: -0.5 against -1.0 is less progress, -2.0 more
-    deficit = _attr(-0.5, -1.0, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], off=False)
-    gain = _attr(-2.0, -1.0, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], off=False)
+    # increments of the contribution: 0.5 against 1.0 is less progress, 2.0 more; the sign
+    # convention does not matter (the same residuals negated give the same types)
+    deficit = _attr(0.5, 1.0, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], off=False)
+    gain = _attr(2.0, 1.0, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], off=False)
+    assert _attr(-0.5, -1.0, [0.0] * 3, [0.0] * 3, off=False).fault_type == "inspection_sensor"
     assert deficit.fault_type == "inspection_sensor"  # less gained than predicted
     assert gain.fault_type == "spurious_report"  # more claimed than predicted
     # an offset that explains a residual of the other sign explains nothing
-    wrong_sign = _attr(-0.5, -1.0, [-0.1, 0.0, 0.0], [5.0, 0.0, 0.0])
-    assert wrong_sign.fault_type == "inspection_sensor"
+    wrong_sign = _attr(1.5, 1.0, [-0.1, 0.0, 0.0], [5.0, 0.0, 0.0])
+    assert wrong_sign.fault_type == "spurious_report"
     assert _attr(0.0, 0.0, [0.0] * 3, [0.0] * 3).fault_type is None
 
 
