@@ -70,6 +70,7 @@ class CommsCore:
         self.stopped = False
         self._truth: dict[int, Frame] = {}
         self._roster: dict[int, frozenset[int]] = {}  # agents the sim dropped since a frame
+        self._roster_msgs: dict[int, Roster] = {}  # the first roster of each tick (for reports)
         self._tx: dict[int, dict[str, TxBundle | AgentStep]] = defaultdict(dict)
         self._pending: dict[int, dict[str, list[Packet]]] = defaultdict(lambda: defaultdict(list))
         self.rejected: dict[str, int] = {}
@@ -108,6 +109,7 @@ class CommsCore:
             problem = message_problem(msg, self.limits) or self._window(msg, held)
             if problem is None:
                 self._truth[msg.tick] = msg
+                self._check_rosters(msg)
             else:
                 self.reject(problem)
         elif isinstance(msg, Roster) and msg.src == keys.SIM:
@@ -115,6 +117,9 @@ class CommsCore:
             if problem is None:  # the live set only shrinks: rosters of a tick intersect
                 held_ids = self._roster.get(msg.tick, frozenset(msg.agent_ids))
                 self._roster[msg.tick] = held_ids & frozenset(msg.agent_ids)
+                self._roster_msgs.setdefault(msg.tick, msg)
+                for frame in self._truth.values():  # a frame that came first contradicts it
+                    self._check_rosters(frame)
             else:
                 self.reject(problem)
         elif (
@@ -134,6 +139,25 @@ class CommsCore:
             self._tx[msg.tick][msg.src] = msg  # the original, for duplicate detection
         else:
             self.reject("unexpected_message")
+
+    def _check_rosters(self, frame: Frame) -> None:
+        """Report a roster that a later frame contradicts (a forgery in plain mode).
+
+        The sim's live set only shrinks and its ``Roster(t)`` lists the agents it keeps at ``t``,
+        so every later frame's ``agent_ids`` is a subset of it. A roster whose dropped agent a
+        later frame still lists was not the sim's: comms may already have stepped a tick
+        without that agent's packets (the forgery was used), so it cannot be undone -- it is
+        reported (``message_conflict``, ``rejected.conflict``) like any forgery of a receiver's
+        next tick, and the agent is waited for again from the frame on (``_live``).
+        """
+        ids = set(frame.agent_ids)
+        for tick in sorted(self._roster_msgs):
+            roster = self._roster_msgs[tick]
+            if tick < frame.tick and not ids <= self._roster[tick]:
+                self.events.append(conflict_event(frame.t_ns, keys.COMMS, roster, tick))
+                self.reject("conflict")
+                del self._roster_msgs[tick]  # reported once
+                self._roster[tick] = self._roster[tick] | ids
 
     def _window(
         self, msg: Frame | Roster | TxBundle | AgentStep, held: Message | None
@@ -235,6 +259,7 @@ class CommsCore:
         truth = self._truth.pop(prev)
         self._truth = {t: m for t, m in self._truth.items() if t >= prev}
         self._roster = {t: ids for t, ids in self._roster.items() if t >= prev}
+        self._roster_msgs = {t: m for t, m in self._roster_msgs.items() if t >= prev}
         pos = {keys.agent_node(a): truth.pos_lvlh_m[j] for j, a in enumerate(truth.agent_ids)}
         pos[keys.GROUND] = self.ground_pos
         for (src, dst), up in self.model.step(pos):
