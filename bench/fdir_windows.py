@@ -34,10 +34,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def run(args: argparse.Namespace):
     """The detector of one in-process run."""
-    from swarm_fdir.agents import node as agent_node
     from swarm_fdir.app.harness import run_in_process
+    from swarm_fdir.comms import keys
     from swarm_fdir.ground import fdir as ground_fdir
-    from swarm_fdir.ground import node as ground_node
     from swarm_fdir.scenario import NOMINAL_MAGNITUDE, FaultSpec, load_scenario
 
     overrides = {"target.n_pois": args.pois, "comms.drop_probability": args.drop}
@@ -56,24 +55,7 @@ def run(args: argparse.Namespace):
             mode=args.mode,
         )
         s = dataclasses.replace(s, faults=(spec,))
-    grounds = []
-    real = ground_node.build_core
-
-    def spy(scenario, world=None):
-        g = real(scenario, world)
-        grounds.append(g)
-        return g
-
-    ground_node.build_core = spy
-    agents = []
-    real_agent = agent_node.build_core
-
-    def spy_agent(*a, **kw):
-        core = real_agent(*a, **kw)
-        agents.append(core)
-        return core
-
-    agent_node.build_core = spy_agent
+    cores: dict = {}
     if args.oracle_neighbours:
         on_report = ground_fdir.FdirDetector.on_report
 
@@ -81,13 +63,13 @@ def run(args: argparse.Namespace):
             events = on_report(self, agent, report, record, ground)
             for j in range(self.n):
                 if j != agent:
-                    self.shadow.gains[agent][j] = agents[agent].map.gains[j]
+                    self.shadow.gains[agent][j] = cores[keys.agent_node(agent)].map.gains[j]
             return events
 
         ground_fdir.FdirDetector.on_report = oracle
     with tempfile.TemporaryDirectory() as tmp:
-        run_in_process(s, Path(tmp))
-    return grounds[0].detector, s
+        run_in_process(s, Path(tmp), prepare=cores.update)
+    return cores[keys.GROUND].detector, s
 
 
 def quantiles(x: list[float]) -> str:

@@ -39,7 +39,7 @@ H_FAULTS = (
 def run_case(seed: int, fault: str, orbits: float, step_m: float) -> list[dict]:
     """One faulty suite run: per alarm on the faulty agent, both routes' types."""
     from swarm_fdir.app.harness import run_in_process
-    from swarm_fdir.ground import node as ground_node
+    from swarm_fdir.comms import keys
     from swarm_fdir.scenario import parse_scenario
     from swarm_fdir.studies import suite
 
@@ -48,21 +48,11 @@ def run_case(seed: int, fault: str, orbits: float, step_m: float) -> list[dict]:
     doc = dict(c.doc)
     doc["target"] = {**doc["target"], "mesh": str(suite.write_mesh(c, tmp))}
     s = parse_scenario(doc, base_dir=Path("."))
-    grounds = []
-    real = ground_node.build_core
 
-    def spy(scenario, world=None):
-        g = real(scenario, world)
-        g.detector.shadow.enable_gradients(step_m)
-        grounds.append(g)
-        return g
+    def prepare(cores) -> None:
+        cores[keys.GROUND].detector.shadow.enable_gradients(step_m)
 
-    ground_node.build_core = spy
-    try:
-        run_in_process(s, tmp / "run")
-    finally:
-        ground_node.build_core = real
-    (ground,) = grounds
+    ground = run_in_process(s, tmp / "run", prepare=prepare).cores[keys.GROUND]
     return alarms_both_routes(ground.detector, s.faults[0].agent, fault, seed)
 
 

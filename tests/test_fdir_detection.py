@@ -12,14 +12,14 @@ from pathlib import Path
 import pytest
 
 from swarm_fdir.app.harness import run_in_process
-from swarm_fdir.ground import node as ground_node
+from swarm_fdir.comms import keys
 from swarm_fdir.scenario import NOMINAL_MAGNITUDE, FaultSpec, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 FAULT_START_S = 90.0
 
 
-def _run(tmp_path: Path, monkeypatch, fault: str | None, scale: float = 1.0, mode: str = "scaled"):
+def _run(tmp_path: Path, fault: str | None, scale: float = 1.0, mode: str = "scaled"):
     s = load_scenario(ROOT / "scenarios" / "short.toml", overrides={"target.n_pois": 100})
     assert s.sensor.attitude_noise_rad > 0 and s.sensor.sigma_calibration_noise > 0
     if fault:
@@ -32,24 +32,11 @@ def _run(tmp_path: Path, monkeypatch, fault: str | None, scale: float = 1.0, mod
             mode=mode,  # type: ignore[arg-type]
         )
         s = dataclasses.replace(s, faults=(spec,))
-    grounds = []
-    real = ground_node.build_core
-
-    def spy(scenario, world=None):
-        g = real(scenario, world)
-        grounds.append(g)
-        return g
-
-    monkeypatch.setattr(ground_node, "build_core", spy)
-    run_in_process(s, tmp_path)
-    (ground,) = grounds
-    return ground.detector
+    return run_in_process(s, tmp_path).cores[keys.GROUND].detector
 
 
-def test_fault_free_run_raises_nothing_and_healthy_statistics_are_noisy(
-    tmp_path, monkeypatch
-) -> None:
-    det = _run(tmp_path, monkeypatch, None)
+def test_fault_free_run_raises_nothing_and_healthy_statistics_are_noisy(tmp_path) -> None:
+    det = _run(tmp_path, None)
     assert all(not st.alarms for st in det.state)
     windows = [w for st in det.state for w in st.windows]
     assert windows
@@ -72,8 +59,8 @@ def test_fault_free_run_raises_nothing_and_healthy_statistics_are_noisy(
         ("spurious_report", 0.5, "consistent"),
     ],
 )
-def test_fault_detected_identified_and_isolated(tmp_path, monkeypatch, fault, scale, mode) -> None:
-    det = _run(tmp_path, monkeypatch, fault, scale, mode)
+def test_fault_detected_identified_and_isolated(tmp_path, fault, scale, mode) -> None:
+    det = _run(tmp_path, fault, scale, mode)
     alarms = det.state[1].alarms
     assert alarms, f"{fault} not detected"
     assert alarms[0]["t_s"] >= FAULT_START_S

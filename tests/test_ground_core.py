@@ -143,16 +143,15 @@ def test_alarm_clears_after_quiet_windows(setup) -> None:
     )
 
 
-def _ground_inputs(scenario, tmp_path: Path, monkeypatch) -> list:
+def _ground_inputs(scenario, tmp_path: Path) -> list:
     """Every message the ground core accepted during an in-process run of ``scenario``."""
     from swarm_fdir.app import harness
-    from swarm_fdir.ground import node as ground_node
+    from swarm_fdir.comms import keys
 
     got: list = []
-    real = ground_node.build_core
 
-    def spy(s, world=None):
-        ground = real(s, world)
+    def record(cores) -> None:
+        ground = cores[keys.GROUND]
         accept = ground.accept
 
         def recording(msg) -> None:
@@ -160,11 +159,8 @@ def _ground_inputs(scenario, tmp_path: Path, monkeypatch) -> list:
             accept(msg)
 
         ground.accept = recording
-        return ground
 
-    monkeypatch.setattr(ground_node, "build_core", spy)
-    harness.run_in_process(scenario, tmp_path)
-    monkeypatch.undo()
+    harness.run_in_process(scenario, tmp_path, prepare=record)
     return got
 
 
@@ -179,12 +175,12 @@ def _feed(scenario, inputs) -> GroundCore:
     return ground
 
 
-def test_replayed_duplicated_and_reordered_reports_change_nothing(tmp_path, monkeypatch) -> None:
+def test_replayed_duplicated_and_reordered_reports_change_nothing(tmp_path) -> None:
     """Replays of old reports (old seq), duplicates and reordering within a bundle: same FDIR."""
     data = tomllib.loads((ROOT / "scenarios" / "short.toml").read_text())
     data["faults"] = [{"agent": 1, "type": "pointing_actuator", "start_s": 60.0, "magnitude": 30.0}]
     scenario = parse_scenario(data, base_dir=ROOT / "scenarios")
-    inputs = _ground_inputs(scenario, tmp_path, monkeypatch)
+    inputs = _ground_inputs(scenario, tmp_path)
     clean = _feed(scenario, inputs)
     assert clean.detector.summary()["alarms"]["1"]  # the fault is found: there is something to keep
     seen: list[Packet] = []

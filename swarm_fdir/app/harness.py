@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections import defaultdict
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -47,10 +47,15 @@ def recorder_factory(
 
 @dataclass
 class InProcessResult:
-    """What an in-process run leaves behind besides its part files."""
+    """What an in-process run leaves behind besides its part files.
+
+    ``cores``: every core by node name, in their final state (studies and tests read the
+    ground's detector or an agent's map from here instead of patching ``build_core``).
+    """
 
     ticks: int
     aborted: str | None
+    cores: dict[str, NodeCore] = field(default_factory=dict)
 
 
 def run_in_process(
@@ -59,8 +64,13 @@ def run_in_process(
     *,
     viz_factory: Callable[[str], object] | None = None,
     progress: Callable[[int, int], None] | None = None,
+    prepare: Callable[[dict[str, NodeCore]], None] | None = None,
 ) -> InProcessResult:
-    """Run every core in this process; writes ``out_dir/parts/*`` like the processes do."""
+    """Run every core in this process; writes ``out_dir/parts/*`` like the processes do.
+
+    ``prepare`` is called with the cores by node name once they are built, before the first
+    tick (a study switching on an instrument of a core, e.g. the ground shadow's gradients).
+    """
     world = build_world(scenario)
     public_world = world  # the POIs and plan are built from public fields only
     sim = sim_node.build_core(scenario, world)
@@ -75,6 +85,8 @@ def run_in_process(
         *[(a.node, a) for a in agents],
         (keys.GROUND, ground),
     ]
+    if prepare is not None:
+        prepare(dict(nodes))
     subscribers: dict[tuple, list[tuple[str, NodeCore]]] = defaultdict(list)
     for name, core in (*nodes[1:], nodes[0]):
         for topic in core.subscriptions():
@@ -102,4 +114,6 @@ def run_in_process(
         writers[name].close()
         if vizs[name] is not None:
             vizs[name].close()
-    return InProcessResult(ticks=sim.tick, aborted=sim.aborted if sim.finished else "stalled")
+    return InProcessResult(
+        ticks=sim.tick, aborted=sim.aborted if sim.finished else "stalled", cores=dict(nodes)
+    )
