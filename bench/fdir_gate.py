@@ -4,7 +4,12 @@ Runs ``--count`` suite cases from ``--first-seed`` (each fault-free and with ``-
 above ``--max-cost`` agent-ticks are skipped, the next seeds fill in) in-process on
 ``--workers`` processes, scores them with the campaign scoring (``swarm_fdir.studies.scoring``)
 and prints: false alarms (fault-free runs and healthy agents of faulty runs; the latter also on
-their own, ``false_alarms_in_faulty_runs``: isolation) per agent-orbit with the 95 % upper bound, detection within 10 report windows, delays, identification per type.
+their own, ``false_alarms_in_faulty_runs``: isolation) per agent-orbit with the 95 % upper bound,
+detection within 10 report windows (overall, per type and for drop <= 0.3 / > 0.3), delays,
+identification per type. Detection windows and delays are counted from the first window whose
+report the ground could receive (``origin_s``: ``studies.minfault.detection_origin_s``), as the
+issue's targets are; a fault whose agent never comes within the comm radius of the ground
+between its start and the end of the run is not scored.
 
 Seed ranges: the thresholds were tuned on seeds 0-99 (``--first-seed 0``); report on 1000+.
 ``make fdir-gate`` runs the fixed slice ``--first-seed 1000 --count 6 --max-cost 1.5e4 --orbits 1``
@@ -55,11 +60,33 @@ def _jobs(args: argparse.Namespace) -> list[dict]:
                         "out_dir": None,
                         "case": seed,
                         "fault": fault,
+                        "origin_s": origin_s(s),
                     }
                 )
             accepted += 1
         seed += 1
     return jobs
+
+
+def origin_s(s) -> float | None:
+    """Where the detection clock starts for a faulty scenario: the first report window whose
+    report the ground could receive (``studies.minfault.detection_origin_s``: the plan puts the
+    faulty agent within the comm radius of the ground at the window's report tick); ``None``
+    for a fault-free run or when that never happens before the run ends."""
+    from swarm_fdir.inspection.orbits import pro_state_lvlh
+    from swarm_fdir.studies import minfault
+
+    if not s.faults:
+        return None
+    f = s.faults[0]
+    pro, n = s.agents.pros[f.agent], s.orbit.mean_motion_rad_s
+
+    def in_range(t: float) -> bool:  # the ground antenna is at the target (comms.ground_position)
+        return bool(math.hypot(*pro_state_lvlh(pro, n, t)[:3]) <= s.comms.radius_m)
+
+    return minfault.detection_origin_s(
+        f.start_s, s.fdir.report_interval_s, in_range, s.time.duration_s
+    )
 
 
 def run_one(job: dict) -> dict:
@@ -105,7 +132,10 @@ def score(results: list[dict]) -> dict:
             in_faulty += o.false_alarms  # healthy agents of a faulty run (or before the start)
         if o.false_alarms:
             false_runs.append(r["key"])
-        if r["faults"]:
+        # counted from the first window whose report the ground could receive (the issue's
+        # clock); a fault the ground could not hear of before the run ended is not scored
+        if r["faults"] and r.get("origin_s") is not None:
+            origin = r["origin_s"]
             t = r["faults"][0]["type"]
             d = per_type.setdefault(t, {"runs": 0, "detected": 0, "typed": 0})
             b = per_drop.setdefault(
@@ -114,7 +144,8 @@ def score(results: list[dict]) -> dict:
             )
             d["runs"] += 1
             b["runs"] += 1
-            windows = (o.delay_s or 0.0) / r["report_interval_s"]
+            t_alarm = r["faults"][0]["start_s"] + (o.delay_s or 0.0)
+            windows = max(0.0, t_alarm - origin) / r["report_interval_s"]
             if o.detected and windows <= DETECT_WINDOWS:
                 d["detected"] += 1
                 b["detected"] += 1
@@ -166,11 +197,13 @@ def main() -> int:
     jobs = _jobs(args)
     n_agents = {j["key"]: j["scenario"]["agents"]["count"] for j in jobs}
     drop = {j["key"]: j["scenario"]["comms"]["drop_probability"] for j in jobs}
+    origin = {j["key"]: j["origin_s"] for j in jobs}
     print(f"{len(jobs)} runs ({args.count} cases from seed {args.first_seed})", flush=True)
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         results = []
         for r in pool.map(run_one, jobs):
             r["n_agents"], r["drop"] = n_agents[r["key"]], drop[r["key"]]
+            r["origin_s"] = origin[r["key"]]
             results.append(r)
             alarms = {a: [x["type"] for x in v] for a, v in r.get("alarms", {}).items() if v}
             print(f"  {r['key']}: {r['status']} {r['wall_s']:.0f} s alarms {alarms}", flush=True)
