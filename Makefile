@@ -17,17 +17,22 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(VENV)/bin/fdir run scenarios/default.toml --out runs/default
 
+# everything but the default-scenario FDIR acceptance tests (tests/scenarios), which run in the
+# slower quality gate below (.ci/run runs both)
 test: $(STAMP)
-	$(PY) -m pytest -q -n 2
+	$(PY) -m pytest -q -n 2 --ignore=tests/scenarios
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/lint-imports
 
-# FDIR quality gate: a fixed seeded slice of the generalization suite (bench/fdir_gate.py,
-# reported-on seeds from 1000), in-process on 2 workers; fails on quality targets, never on time
+# FDIR quality gate: the default-scenario acceptance tests (tests/scenarios: every fault type,
+# loss, bursts, the paper's attacks) and a fixed seeded slice of the generalization suite
+# (bench/fdir_gate.py, reported-on seeds from 1000), in-process on 2 workers; fails on quality
+# targets, never on time
 fdir-gate: $(STAMP)
+	$(PY) -m pytest -q -n 2 tests/scenarios
 	$(PY) bench/fdir_gate.py --first-seed 1000 --count 4 --max-cost 1.5e4 --orbits 1 --workers 2 --check
 
 bench: $(STAMP)
