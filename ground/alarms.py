@@ -16,7 +16,9 @@ Rules, evaluated in this order, at most one fires per window:
 
 * R0 counters: an unanchored window neither counts nor resets ``exceed_run`` / ``clean_run``
   (no data for the H test), except that a candidate resets ``clean_run``;
-* R1 raise (NOMINAL): some type confirmed (``type_runs >= persistence``; or, with none, a
+* R1 raise (NOMINAL): some type confirmed (``type_runs >= persistence``, or proven this window
+  by an exact test -- the share check of ``ground.sharecheck`` -- which needs no persistence;
+  or, with none, a
   persisting H test on "improved" windows whose psi ratio is above its threshold: a spurious
   report) -> ALARM_TYPED with the first confirmed type in schema order; else
   ``exceed_run >= persistence`` -> ALARM_UNKNOWN;
@@ -99,6 +101,7 @@ class WindowVerdict:
     exceeded: bool
     candidates: tuple[str, ...]
     position_ok: bool
+    proven: tuple[str, ...] = ()  # types an exact (non-statistical) test proved this window
 
 
 @dataclass
@@ -132,6 +135,8 @@ class AgentAlarms:
             self.clean_run = 0
         for t in self.fault_types:
             self.type_runs[t] = self.type_runs.get(t, 0) + 1 if t in v.candidates else 0
+            if t in v.proven:  # a proof needs no persistence (no false-alarm rate to control)
+                self.type_runs[t] = max(self.type_runs[t], self.persistence)
 
     def step(self, v: WindowVerdict, unexplained_gain: bool = False) -> str | None:
         """Apply R0-R4 for one window; returns the transition's event kind (or ``None``).

@@ -222,6 +222,11 @@ class GroundCore:
         self.telemetry.append(ReportPoint(t_ns=payload.t_ns, agent=agent, h_i=payload.h_i))
         self.events += [_as_dict(e) for e in self.detector.on_report(agent, payload, record, self)]
 
+    def pending_shares(self) -> tuple[tuple, ...]:
+        """Information shares received so far this tick, not popped (a detector reading a
+        report may need the share that came in the same bundle)."""
+        return tuple(self._shares)
+
     def pop_shares(self) -> list[tuple]:
         """Information shares received this tick: ``(agent, epoch_tick, sources, rows)``."""
         shares, self._shares = self._shares, []

@@ -51,6 +51,7 @@ from swarm_fdir.comms.telemetry import FdirWindow, NominalCost
 from swarm_fdir.ground.alarms import AgentAlarms, FdirEvent, WindowVerdict, event
 from swarm_fdir.ground.globalcheck import GlobalCheck
 from swarm_fdir.ground.shadow import ShadowSwarm
+from swarm_fdir.ground.sharecheck import ShareLedger
 from swarm_fdir.ground.thresholds import (
     TailPool,
     per_test_probability,
@@ -183,6 +184,7 @@ class AgentFdirState:
         return [(t, d, c) for (t, d), c in zip(self.deviations, self.clean, strict=False)]
 
     last_resid_m: np.ndarray | None = None  # position residual of the previous window
+    share_margin: list[float] = field(default_factory=list)  # share check: claim / bound
     last_pos_flagged: bool = False
 
 
@@ -219,6 +221,11 @@ class FdirDetector:
             for _ in range(self.n)
         ]
         self.global_check = GlobalCheck(world, scenario)
+        n_ops = (self.n + 2) * scenario.time.n_ticks + world.pois.count + 16
+        self.ledgers = [
+            ShareLedger(world.pois.importance, scenario.target.prior_variance, i, n_ops)
+            for i in range(self.n)
+        ]
         self.guard = GUARD_FRACTION * world.pois.count * scenario.target.prior_variance
         self.last_report_tick: list[int] = [0] * self.n
 
@@ -236,7 +243,11 @@ class FdirDetector:
         st.last_seq, st.last_report = report.seq, report
         if tick_b <= tick_a:
             return []
+        pending = getattr(ground, "pending_shares", tuple)()
+        for share in pending:  # a share in the same bundle as this report is read first
+            self._hold_share(*share)
         window = self._evaluate(agent, prev, report, tick_a, tick_b)
+        self._share_check(agent, record, window)
         st.windows.append(window)
         # the trend follows every window whose position and velocity look healthy (an alarm of
         # another kind does not freeze it, or J2 drift would later read as an orbit/nav fault)
@@ -264,6 +275,36 @@ class FdirDetector:
         self._calibrate(agent, window)
         self._learn_camera(agent, window)
         return events
+
+    def _hold_share(self, agent: int, epoch_tick: int, sources, rows) -> None:
+        """Keep an agent's own share for its share check (duplicates are ignored there)."""
+        if 0 <= agent < self.n:
+            self.ledgers[agent].add(epoch_tick, tuple(sources), rows)
+
+    def _share_check(self, agent: int, record, w: Window) -> None:
+        """The exact share-consistency test (``ground.sharecheck``): the reported ``H_i`` change
+        between two of the agent's own shares cannot exceed what the shares' rows imply (plus
+        the edge ticks and a floating-point margin). A violation is a ``spurious_report``
+        candidate whatever else the window shows: no honest agent can produce it. The claim and
+        the bound enter the window's features only when it fires (the healthy windows' records
+        stay as they were); ``share_margin`` keeps the healthy ratios for the measurements.
+        """
+        reports = sorted(
+            (round(r.t_ns / (self.dt_s * 1e9)), r.h_i, r.gain_sum)
+            for r in (record.reports.values() if record is not None else ())
+        )
+        verdict = self.ledgers[agent].check(reports)
+        if verdict is None:
+            return
+        if verdict.bound > 0:
+            self.state[agent].share_margin.append(verdict.claim / verdict.bound)
+        if verdict.excess > 0:
+            w.features["share_claim"] = verdict.claim
+            w.features["share_bound"] = verdict.bound
+            w.features["share_from_s"] = verdict.start_tick * self.dt_s
+            w.features["share_to_s"] = verdict.end_tick * self.dt_s
+            if "spurious_report" not in w.candidates:
+                w.candidates = (*w.candidates, "spurious_report")
 
     @staticmethod
     def _track_performance(alarm: dict | None, w: Window) -> None:
@@ -327,6 +368,7 @@ class FdirDetector:
     def on_tick(self, tick: int, t_ns: int, ground) -> list[FdirEvent]:
         """Advance the shadows; anchor on shares received; run the silence monitor."""
         for packet_agent, epoch_tick, sources, rows in ground.pop_shares():
+            self._hold_share(packet_agent, epoch_tick, sources, rows)
             self.shadow.anchor_share(packet_agent, epoch_tick, sources, rows)
             self.global_check.note_share(packet_agent, epoch_tick)
         self.shadow.step()
@@ -517,6 +559,7 @@ class FdirDetector:
             exceeded=w.metric is not None and w.metric > w.threshold,
             candidates=w.candidates,
             position_ok=f.get("pos_dev_m", 0.0) < f.get("pos_thr_m", math.inf),
+            proven=("spurious_report",) if "share_claim" in f else (),
         )
         unexplained = w.performance == "improved" and f["psi_ratio"] > f.get("psi_thr", math.inf)
         kind = st.machine.step(verdict, unexplained)

@@ -58,6 +58,9 @@ def test_fault_free_run_raises_nothing_and_healthy_statistics_are_noisy(
     assert all(w.features["pointing_err_rad"] > 1e-6 for w in windows)
     assert all(w.features["pos_dev_m"] < w.features["pos_thr_m"] for w in windows)
     assert all(w.features["pointing_err_rad"] < w.features["pointing_thr_rad"] for w in windows)
+    # the exact share check ran on every agent and never fired: claim / bound below 1
+    assert all(st.share_margin and max(st.share_margin) <= 1.0 for st in det.state)
+    assert not any("share_claim" in w.features for w in windows)
 
 
 @pytest.mark.parametrize(
@@ -70,6 +73,9 @@ def test_fault_free_run_raises_nothing_and_healthy_statistics_are_noisy(
         # the consistent liar (x1.5 on everything it books): its ratios are healthy, its claimed
         # images are closer than its camera can be to any POI
         ("spurious_report", 0.5, "consistent"),
+        # the scaled liar at 1.3x (its shares honest): its reported H_i change exceeds what its
+        # own shares' rows allow (the exact share check, ground.sharecheck)
+        ("spurious_report", 1.3 / 3.0, "scaled"),
     ],
 )
 def test_fault_detected_identified_and_isolated(tmp_path, monkeypatch, fault, scale, mode) -> None:

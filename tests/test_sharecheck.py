@@ -1,0 +1,146 @@
+"""The exact share-consistency test (``ground.sharecheck``): an honest agent's reports can never
+exceed the bound its own shares imply -- with lost, duplicated and reordered shares, lost reports,
+neighbours' rows fused at random ticks -- and a liar that scales its reported increments is
+caught. The agent side is the agent core's own bookkeeping (``InformationMap``,
+``ContributionTracker``) driven in the core's order (fuse, epoch, measure, report)."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from swarm_fdir.ground.sharecheck import ShareLedger, max_weighted_fill
+from swarm_fdir.inspection.infomap import ContributionTracker, InformationMap
+
+
+def test_max_weighted_fill_is_the_fractional_knapsack_optimum() -> None:
+    w = np.array([0.5, 3.0, 1.0, 2.0])
+    caps = np.array([1.0, 0.5, 2.0, 1.0])
+    # largest weights first: 0.5 at 3, 1 at 2, then 1 at 1 -> 1.5 + 2 + 1 = 4.5
+    assert max_weighted_fill(w, caps, 2.5) == pytest.approx(4.5)
+    assert max_weighted_fill(w, caps, 0.0) == 0.0
+    assert max_weighted_fill(w, None, 2.0) == pytest.approx(6.0)
+    # beyond the caps (rounding): the rest at the largest weight, still an upper bound
+    assert max_weighted_fill(w, caps, 5.0) == pytest.approx(float(w @ caps) + 3.0 * 0.5)
+    # against brute force over vertices of the feasible set on a grid of random cases
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        w = rng.uniform(0, 1, 5)
+        caps = rng.uniform(0, 1, 5)
+        total = rng.uniform(0, caps.sum())
+        best = 0.0
+        for perm in itertools.permutations(range(5)):
+            left, val = total, 0.0
+            for k in perm:
+                y = min(caps[k], left)
+                val += w[k] * y
+                left -= y
+            best = max(best, val)
+        assert max_weighted_fill(w, caps, total) == pytest.approx(best, rel=1e-12)
+
+
+def _mission(seed: int, liar: float = 1.0, liar_from: int = 10**9, *, n_pois: int = 60):
+    """An agent's bookkeeping over a random mission, as the agent core does it.
+
+    Returns its shares ``(epoch_tick, sources, rows)`` and reports ``(tick, h_i, gain_sum)``.
+    The gains are random (bursty visibility, a few POIs per tick, sometimes none), neighbours'
+    rows arrive at random ticks; a liar multiplies its reported increments from ``liar_from``.
+    """
+    rng = np.random.default_rng(seed)
+    n_agents, me = 4, 1
+    report_every = int(rng.integers(3, 9))
+    consensus_every = report_every * int(rng.integers(2, 6))
+    phi = rng.uniform(0.2, 2.0, n_pois)
+    amap = InformationMap(phi, 1.0, n_agents)
+    tracker = ContributionTracker(phi, amap.information)
+    neighbours = np.zeros((n_agents, n_pois))
+    reported, gain_sum = 0.0, 0.0
+    shares, reports = [], []
+    for k in range(consensus_every * 12):
+        # 1. radio: neighbours' cumulative rows (max-fused), at random ticks
+        if rng.random() < 0.2:
+            neighbours[[j for j in range(n_agents) if j != me]] += rng.exponential(
+                0.5, (n_agents - 1, n_pois)
+            ) * (rng.random((n_agents - 1, n_pois)) < 0.1)
+            src = tuple(j for j in range(n_agents) if j != me)
+            amap.fuse(src, neighbours[list(src)])
+        # 2. epoch: psi frozen on the map the share carries (before this tick's measurement)
+        if k % consensus_every == 0 and k > 0:
+            tracker.new_epoch(amap.information)
+            shares.append((k, tuple(range(n_agents)), amap.gains.copy()))
+        # 3. measurement: a few POIs, rates spanning decades (near and far images)
+        delta = np.zeros(n_pois)
+        if rng.random() < 0.8:
+            seen = rng.choice(n_pois, size=int(rng.integers(1, 8)), replace=False)
+            delta[seen] = 10 ** rng.uniform(-2, 2, seen.size)
+        amap.add(me, delta)
+        inc = tracker.add(delta)
+        reported += (liar if k >= liar_from else 1.0) * inc
+        gain_sum += float(delta.sum())
+        # 5. report
+        if k % report_every == 0 and k > 0:
+            reports.append((k, reported, gain_sum))
+    return (phi, shares, reports), consensus_every
+
+
+def _run_ledger(seed, mission, *, keep_share=0.5, keep_report=0.7, shuffle=True):
+    """Feed a ledger what a lossy, reordering link delivers; return every verdict on the way."""
+    phi, shares, reports = mission
+    rng = np.random.default_rng(seed + 1000)
+    ledger = ShareLedger(phi, 1.0, agent=1, n_ops=6 * 10_000 + phi.size + 16)
+    held: list[tuple[int, float, float]] = []
+    arrivals = [("share", s) for s in shares if rng.random() < keep_share]
+    arrivals += [("share", s) for s in shares if rng.random() < 0.1]  # duplicates
+    arrivals += [("report", r) for r in reports if rng.random() < keep_report]
+    arrivals.sort(key=lambda a: a[1][0] + (rng.integers(0, 40) if shuffle else 0))
+    verdicts = []
+    for kind, item in arrivals:
+        if kind == "share":
+            ledger.add(*item)
+        else:
+            held = sorted({*held, item})
+        v = ledger.check(held)
+        if v is not None:
+            verdicts.append(v)
+    return verdicts
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_an_honest_agent_never_exceeds_its_share_bound(seed) -> None:
+    """Every delivery pattern (loss, duplicates, reordering, late reports), all shares and all
+    reports too: the claim stays at or below the bound (and the bound is not vacuous: the
+    tightest pair is within a few per cent of it)."""
+    mission, _ = _mission(seed)
+    for keep_share, keep_report, shuffle in ((1.0, 1.0, False), (0.5, 0.7, True), (0.3, 0.5, True)):
+        verdicts = _run_ledger(
+            seed, mission, keep_share=keep_share, keep_report=keep_report, shuffle=shuffle
+        )
+        assert verdicts
+        assert all(v.excess <= 0 for v in verdicts), max(v.excess for v in verdicts)
+    full = _run_ledger(seed, mission, keep_share=1.0, keep_report=1.0, shuffle=False)
+    assert max(v.claim / v.bound for v in full if v.bound > 0) > 0.95
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_a_liar_scaling_its_increments_is_caught(seed) -> None:
+    """A 1.3x liar from the middle of the mission, all shares and reports delivered."""
+    mission, consensus_every = _mission(seed, liar=1.3, liar_from=consensus_every_for(seed) * 5)
+    verdicts = _run_ledger(seed, mission, keep_share=1.0, keep_report=1.0, shuffle=False)
+    assert any(v.excess > 0 for v in verdicts)
+    caught = next(v for v in verdicts if v.excess > 0)
+    assert caught.end_tick >= consensus_every * 5
+
+
+def consensus_every_for(seed: int) -> int:
+    """The consensus interval ``_mission`` draws for ``seed`` (its first two draws)."""
+    rng = np.random.default_rng(seed)
+    report_every = int(rng.integers(3, 9))
+    return report_every * int(rng.integers(2, 6))
+
+
+def test_the_rounding_margin_is_numerical() -> None:
+    """``8 N eps`` for an orbit of 1 s ticks with 12 agents and 3,000 POIs: far below 1e-6."""
+    ledger = ShareLedger(np.ones(3000), 1.0, agent=0, n_ops=14 * 5700 + 3000 + 16)
+    assert ledger.rel_margin < 2e-10
