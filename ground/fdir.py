@@ -124,6 +124,29 @@ def silence_run_needed(
     return max(persistence, math.ceil(math.log(false_alarm) / math.log(p)))
 
 
+def silence_confirmed(
+    n_ground: int,
+    p_ground: float,
+    n_neighbour: int,
+    p_neighbour: float,
+    persistence: int,
+    false_alarm: float = SILENCE_FALSE_ALARM,
+) -> bool:
+    """Whether a silence run is beyond what link loss explains: ``p_g^n_g p_n^n_n < false_alarm``.
+
+    ``n_ground`` in-range report ticks without a report (each lost with probability
+    ``p_ground``) and ``n_neighbour`` neighbours' shares without the agent's news (each its own
+    link, lost with probability ``p_neighbour``), all consecutive (no news of the agent in
+    between). Without neighbour evidence this is :func:`silence_run_needed`'s rule exactly.
+    """
+    if n_neighbour == 0:
+        return n_ground >= silence_run_needed(p_ground, persistence, false_alarm)
+    pg = min(max(p_ground, 1e-9), 0.95)
+    pn = min(max(p_neighbour, 1e-9), 0.95)
+    log_p = n_ground * math.log(pg) + n_neighbour * math.log(pn)
+    return n_ground + n_neighbour >= persistence and log_p <= math.log(false_alarm)
+
+
 @dataclass
 class Window:
     """One evaluated report window of one agent."""
@@ -171,6 +194,10 @@ class AgentFdirState:
     deviations: list[tuple[int, np.ndarray]] = field(default_factory=list)
     clean: list[tuple[bool, bool]] = field(default_factory=list)  # (position, velocity)
     silence_run: int = 0
+    neighbour_run: int = 0  # neighbours' shares in the current silence run without our news
+    neighbour_trials: int = 0
+    neighbour_stale: int = 0
+    row_seen: list[tuple[int, float]] = field(default_factory=list)  # (epoch tick, max total)
     opportunities: int = 0
     misses: int = 0
     clean_run: int = 0
@@ -367,12 +394,13 @@ class FdirDetector:
 
     def on_tick(self, tick: int, t_ns: int, ground) -> list[FdirEvent]:
         """Advance the shadows; anchor on shares received; run the silence monitor."""
+        events: list[FdirEvent] = []
         for packet_agent, epoch_tick, sources, rows in ground.pop_shares():
             self._hold_share(packet_agent, epoch_tick, sources, rows)
+            events += self._neighbour_evidence(packet_agent, epoch_tick, sources, rows, t_ns)
             self.shadow.anchor_share(packet_agent, epoch_tick, sources, rows)
             self.global_check.note_share(packet_agent, epoch_tick)
         self.shadow.step()
-        events: list[FdirEvent] = []
         fired = self.global_check.step(tick, ground.map.cost())
         if fired:
             detail = {k: v for k, v in fired.items() if k not in ("t_ns", "kind")}
@@ -592,12 +620,117 @@ class FdirDetector:
             st.alarm = None
         return [event(kind, now_ns, agent, str(fault_type), **detail)]
 
+    def _ground_loss_rate(self) -> float:
+        """The agent-to-ground loss estimate: median over agents of ``(misses + 0.5) / (n + 1)``."""
+        return float(np.median([(st.misses + 0.5) / (st.opportunities + 1.0) for st in self.state]))
+
+    def _neighbour_loss_rate(self) -> float:
+        """The agent-to-agent loss estimate from the neighbour evidence, the same way."""
+        return float(
+            np.median(
+                [(st.neighbour_stale + 0.5) / (st.neighbour_trials + 1.0) for st in self.state]
+            )
+        )
+
+    def _silence_alarm(self, i: int, t_ns: int, loss: float) -> list[FdirEvent]:
+        """Raise (or identify) a transmitter loss when agent ``i``'s silence run is confirmed."""
+        st = self.state[i]
+        if not silence_confirmed(
+            st.silence_run,
+            loss,
+            st.neighbour_run,
+            self._neighbour_loss_rate(),
+            self.persistence,
+        ):
+            return []
+        kind = st.machine.silent()
+        if kind == "alarm_raised":
+            features = {"silent_reports": st.silence_run, "loss_rate": loss}
+            if st.neighbour_run:
+                features["stale_neighbour_shares"] = st.neighbour_run
+                features["neighbour_loss_rate"] = self._neighbour_loss_rate()
+            st.alarm = {
+                "t_s": t_ns / 1e9,
+                "type": "transmitter_loss",
+                "performance": "no_information",
+                "metric": None,
+                "threshold": None,
+                "features": features,
+            }
+            st.alarms.append(st.alarm)
+            return [
+                event(
+                    kind,
+                    t_ns,
+                    i,
+                    "transmitter_loss",
+                    performance="no_information",
+                    metric=None,
+                    threshold=None,
+                )
+            ]
+        if kind == "fault_identified" and st.alarm is not None:
+            st.alarm["type"] = "transmitter_loss"
+            return [event(kind, t_ns, i, "transmitter_loss")]
+        return []
+
+    def _neighbour_evidence(
+        self, sender: int, epoch_tick: int, sources, rows, t_ns: int
+    ) -> list[FdirEvent]:
+        """Transmitter-loss evidence from a share of ``sender`` (docs/fdir.md, "Transmitter loss").
+
+        A share is news of its sender (its transmitter works: the silence run restarts). For
+        every other agent ``i`` it is a trial: ``i`` broadcast its share at the previous epoch
+        ``k_e`` (``epoch_tick - C``) to every agent in range, and the sender's map at
+        ``epoch_tick`` holds ``i``'s row of ``k_e`` iff that link delivered it (relays arrive
+        only after the sender's snapshot). That row is newer than any row of ``i`` in a share of
+        an epoch ``<= k_e - C`` whenever ``i`` gained information in ``[k_e - C, k_e)``; so with
+        the planned ``i``-sender distance within the comm radius (less the silence margin) and
+        a predicted gain in both halves of that epoch (a healthy agent that saw nothing for a
+        whole epoch would read stale: the one assumption), a stale row happens to a live ``i`` with the link's
+        loss probability, independently of the ground's link and of other neighbours' links.
+        A sender under an alarm gives no trials (its position or map may be off).
+        """
+        if not 0 <= sender < self.n:
+            return []
+        events: list[FdirEvent] = []
+        src = list(sources)
+        totals = {s: float(r.sum()) for s, r in zip(src, rows, strict=True) if 0 <= s < self.n}
+        st_s = self.state[sender]
+        st_s.silence_run = st_s.neighbour_run = 0
+        c = self.shadow.consensus_every
+        k_e, k_prev = epoch_tick - c, epoch_tick - 2 * c
+        trials = st_s.alarm is None and k_prev >= 0
+        pos = self.world.planned_positions_lvlh_m(k_e * self.dt_s) if trials else None
+        for i, total in totals.items():
+            st = self.state[i]
+            if trials and i != sender and pos is not None:
+                near = np.linalg.norm(pos[i] - pos[sender]) <= self.radius_m - self.silence_margin_m
+                half = k_prev + c // 2
+                gained = (
+                    self.shadow.predicted_gain(i, k_prev, half) > 0
+                    and self.shadow.predicted_gain(i, half, k_e - 1) > 0
+                )
+                if near and gained:
+                    seen = max((m for t, m in st.row_seen if t <= k_prev), default=0.0)
+                    st.neighbour_trials += 1
+                    if total > seen:
+                        st.silence_run = st.neighbour_run = 0
+                    else:
+                        st.neighbour_stale += 1
+                        st.neighbour_run += 1
+                        events += self._silence_alarm(i, t_ns, self._ground_loss_rate())
+            if st.row_seen and st.row_seen[-1][0] == epoch_tick:
+                st.row_seen[-1] = (epoch_tick, max(st.row_seen[-1][1], total))
+            else:
+                st.row_seen.append((epoch_tick, total))
+        return events
+
     def _silence(self, report_tick: int, ground) -> list[FdirEvent]:
         """Transmitter-loss monitor at a report tick (checked once its delivery time has passed)."""
         pos = self.world.planned_positions_lvlh_m(report_tick * self.dt_s)
         expected_seq = report_tick // self.report_every
-        rates = [(st.misses + 0.5) / (st.opportunities + 1.0) for st in self.state]
-        loss = float(np.median(rates))
+        loss = self._ground_loss_rate()
         events = []
         for i, st in enumerate(self.state):
             in_range = (
@@ -610,38 +743,11 @@ class FdirDetector:
             got = bool(record.reports) and max(record.reports) >= expected_seq
             st.opportunities += 1
             if got:
-                st.silence_run = 0
+                st.silence_run = st.neighbour_run = 0
                 continue
             st.misses += 1
             st.silence_run += 1
-            if st.silence_run < silence_run_needed(loss, self.persistence):
-                continue
-            t_ns = report_tick * round(self.dt_s * 1e9)
-            kind = st.machine.silent()
-            if kind == "alarm_raised":
-                st.alarm = {
-                    "t_s": t_ns / 1e9,
-                    "type": "transmitter_loss",
-                    "performance": "no_information",
-                    "metric": None,
-                    "threshold": None,
-                    "features": {"silent_reports": st.silence_run, "loss_rate": loss},
-                }
-                st.alarms.append(st.alarm)
-                events.append(
-                    event(
-                        kind,
-                        t_ns,
-                        i,
-                        "transmitter_loss",
-                        performance="no_information",
-                        metric=None,
-                        threshold=None,
-                    )
-                )
-            elif kind == "fault_identified" and st.alarm is not None:
-                st.alarm["type"] = "transmitter_loss"
-                events.append(event(kind, t_ns, i, "transmitter_loss"))
+            events += self._silence_alarm(i, report_tick * round(self.dt_s * 1e9), loss)
         return events
 
 
