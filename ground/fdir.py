@@ -29,8 +29,13 @@ the ground (a lost report only widens the window; a late or duplicated one chang
   - ``pointing_err_rad``: mean angle between attitude and command per tick;
   - ``psi_ratio = (dH/dgain) / (dH_pred/dgain_pred)``: the reported contribution per unit of
     information gained against the prediction (a spurious report inflates ``dH`` alone);
+  - share check (``ground.sharecheck``, exact): the reported ``H_i`` change between two of the
+    agent's own shares cannot exceed what the shares' rows imply; a violation is a proven
+    ``spurious_report`` (no persistence needed);
   - silence: reports missing at report ticks where the nominal plan puts the agent in range of
-    the ground, beyond what the estimated link loss explains.
+    the ground, and neighbours' shares (received by the ground) whose copy of the agent's row
+    is stale although the plan put the agent in their range, beyond what the estimated link
+    losses explain.
 * alarm: the state machine of ``ground.alarms`` (modes and rules at the top of that module): a
   test that exceeds for ``persistence`` consecutive windows raises one; its type is the feature
   that explains it (``unknown`` while none does), identified when one does, revised when the

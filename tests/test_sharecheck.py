@@ -144,3 +144,59 @@ def test_the_rounding_margin_is_numerical() -> None:
     """``8 N eps`` for an orbit of 1 s ticks with 12 agents and 3,000 POIs: far below 1e-6."""
     ledger = ShareLedger(np.ones(3000), 1.0, agent=0, n_ops=14 * 5700 + 3000 + 16)
     assert ledger.rel_margin < 2e-10
+
+
+# --------------------------------------------------------------------------- transmitter loss
+def test_silence_confirmed_reduces_to_the_ground_rule_and_adds_neighbour_evidence() -> None:
+    from swarm_fdir.ground.fdir import silence_confirmed, silence_run_needed
+
+    for p in (0.05, 0.3, 0.5):
+        n = silence_run_needed(p, 2)
+        assert silence_confirmed(n, p, 0, 0.5, 2) and not silence_confirmed(n - 1, p, 0, 0.5, 2)
+    # at 50 % loss on both: 14 misses of any kind (0.5^14 < 1e-4 < 0.5^13)
+    assert silence_confirmed(7, 0.5, 7, 0.5, 2) and not silence_confirmed(7, 0.5, 6, 0.5, 2)
+    assert not silence_confirmed(0, 0.5, 1, 1e-9, 2)  # never below the persistence
+
+
+def _detector_with_shadow(ticks: int):
+    from pathlib import Path
+
+    from swarm_fdir.ground import node as ground_node
+    from swarm_fdir.scenario import load_scenario
+
+    root = Path(__file__).resolve().parents[1]
+    s = load_scenario(
+        root / "scenarios" / "short.toml",
+        overrides={"target.n_pois": 100, "time.duration_s": 1200.0, "comms.radius_m": 2000.0},
+    )
+    det = ground_node.build_core(s).detector
+    for _ in range(ticks):
+        det.shadow.step()
+    return det
+
+
+def test_neighbour_shares_show_a_dead_transmitter_and_never_a_live_one() -> None:
+    """Neighbours' shares of each epoch carry every live agent's newer row; a dead agent's row
+    stays frozen, which the evidence counts until the loss the other links show cannot explain
+    it; live agents are never flagged."""
+    det = _detector_with_shadow(1000)
+    c = det.shadow.consensus_every
+    n, m = det.n, det.world.pois.count
+    rows = np.zeros((n, m))
+    events = []
+    for e in range(1, 1000 // c):
+        for j in range(n):
+            if j != 1:
+                rows[j] += 1.0  # every live agent gains every epoch
+        if e < 4:
+            rows[1] += 1.0  # agent 1's transmitter dies after epoch 3: its row freezes
+        for sender in range(n):
+            if sender == 1 and e >= 4:
+                continue  # a dead transmitter sends nothing
+            events += det._neighbour_evidence(sender, e * c, tuple(range(n)), rows.copy(), 0)
+    raised = [ev for ev in events if ev.kind == "alarm_raised"]
+    assert [(ev.agent, ev.type) for ev in raised] == [(1, "transmitter_loss")]
+    st = det.state[1]
+    assert st.alarms[0]["features"]["stale_neighbour_shares"] >= 2
+    assert all(not det.state[i].alarms for i in range(n) if i != 1)
+    assert all(det.state[i].neighbour_stale == 0 for i in range(n) if i != 1)
