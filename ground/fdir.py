@@ -78,6 +78,7 @@ CALIBRATION_WINDOWS = 10  # healthy windows whose sensor ratio gives an agent's 
 SILENCE_FALSE_ALARM = 1e-4
 SILENCE_MARGIN_M = 10.0
 SILENCE_MARGIN_FRACTION = 0.1
+SEEING_FRACTION = 0.5  # neighbour evidence: share of an epoch-half's ticks the shadow must see in
 
 
 def performance_class(dh: float, dh_pred: float) -> str:
@@ -691,8 +692,9 @@ class FdirDetector:
         only after the sender's snapshot). That row is newer than any row of ``i`` in a share of
         an epoch ``<= k_e - C`` whenever ``i`` gained information in ``[k_e - C, k_e)``; so with
         the planned ``i``-sender distance within the comm radius (less the silence margin) and
-        a predicted gain in both halves of that epoch (a healthy agent that saw nothing for a
-        whole epoch would read stale: the one assumption), a stale row happens to a live ``i`` with the link's
+        the shadow seeing POIs in at least half the ticks of each half of that epoch (a healthy
+        agent that saw nothing for a whole epoch would read stale: the one assumption), a stale
+        row happens to a live ``i`` with the link's
         loss probability, independently of the ground's link and of other neighbours' links.
         A sender under an alarm gives no trials (its position or map may be off).
         """
@@ -713,8 +715,8 @@ class FdirDetector:
                 near = np.linalg.norm(pos[i] - pos[sender]) <= self.radius_m - self.silence_margin_m
                 half = k_prev + c // 2
                 gained = (
-                    self.shadow.predicted_gain(i, k_prev, half) > 0
-                    and self.shadow.predicted_gain(i, half, k_e - 1) > 0
+                    self.shadow.seeing_fraction(i, k_prev, half) >= SEEING_FRACTION
+                    and self.shadow.seeing_fraction(i, half, k_e - 1) >= SEEING_FRACTION
                 )
                 if near and gained:
                     seen = max((m for t, m in st.row_seen if t <= k_prev), default=0.0)

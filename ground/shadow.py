@@ -230,6 +230,13 @@ class ShadowSwarm:
         """Predicted information gained between report ticks a < b."""
         return float(self.cum_gain[tick_b][agent] - self.cum_gain[tick_a][agent])
 
+    def seeing_fraction(self, agent: int, tick_a: int, tick_b: int) -> float:
+        """Share of the ticks (a, b] in which the shadow of ``agent`` gains information."""
+        if tick_b <= tick_a:
+            return 0.0
+        cum = np.array([self.cum_gain[k][agent] for k in range(tick_a, tick_b + 1)])
+        return float(np.count_nonzero(np.diff(cum) > 0)) / (tick_b - tick_a)
+
     def closest_range_m(self, agent: int, tick_a: int, tick_b: int) -> float:
         """The planned position's smallest distance to any POI over ticks (a, b] [m]."""
         return float(min(self.closest_m[k][agent] for k in range(tick_a + 1, tick_b + 1)))
