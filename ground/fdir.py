@@ -136,21 +136,27 @@ def silence_confirmed(
     n_neighbour: int,
     p_neighbour: float,
     persistence: int,
+    neighbour_trials_per_window: float = 0.0,
     false_alarm: float = SILENCE_FALSE_ALARM,
 ) -> bool:
-    """Whether a silence run is beyond what link loss explains: ``p_g^n_g p_n^n_n < false_alarm``.
+    """Whether a silence run is beyond what link loss explains: ``p_g^n_g p_n^n_n < budget``.
 
     ``n_ground`` in-range report ticks without a report (each lost with probability
     ``p_ground``) and ``n_neighbour`` neighbours' shares without the agent's news (each its own
     link, lost with probability ``p_neighbour``), all consecutive (no news of the agent in
-    between). Without neighbour evidence this is :func:`silence_run_needed`'s rule exactly.
+    between). Without neighbour evidence this is :func:`silence_run_needed`'s rule exactly
+    (``budget = false_alarm``, one run start per report window); with it, each neighbour trial
+    can start a run too, so the budget is shared: ``false_alarm / (1 + r)`` with ``r`` the most
+    neighbour trials a report window can hold (the per-window false-alarm rate stays that of
+    the ground's rule).
     """
     if n_neighbour == 0:
         return n_ground >= silence_run_needed(p_ground, persistence, false_alarm)
     pg = min(max(p_ground, 1e-9), 0.95)
     pn = min(max(p_neighbour, 1e-9), 0.95)
     log_p = n_ground * math.log(pg) + n_neighbour * math.log(pn)
-    return n_ground + n_neighbour >= persistence and log_p <= math.log(false_alarm)
+    budget = false_alarm / (1.0 + neighbour_trials_per_window)
+    return n_ground + n_neighbour >= persistence and log_p <= math.log(budget)
 
 
 @dataclass
@@ -203,6 +209,9 @@ class AgentFdirState:
     neighbour_run: int = 0  # neighbours' shares in the current silence run without our news
     neighbour_trials: int = 0
     neighbour_stale: int = 0
+    known_trials: int = 0  # trials whose previous own share the ground holds: stale = lost
+    known_stale: int = 0
+    own_share_epochs: set[int] = field(default_factory=set)
     row_seen: list[tuple[int, float]] = field(default_factory=list)  # (epoch tick, max total)
     opportunities: int = 0
     misses: int = 0
@@ -631,11 +640,13 @@ class FdirDetector:
         return float(np.median([(st.misses + 0.5) / (st.opportunities + 1.0) for st in self.state]))
 
     def _neighbour_loss_rate(self) -> float:
-        """The agent-to-agent loss estimate from the neighbour evidence, the same way."""
+        """The agent-to-agent loss estimate, the same way, from the trials whose outcome is the
+        link's alone: those where the ground holds the agent's own share of the previous epoch,
+        so that a stale row is exactly a lost share (in the other trials a lost share can still
+        read fresh, through an older row the ground had not seen, so their stale rate is below
+        the loss rate: counting them biased the estimate low)."""
         return float(
-            np.median(
-                [(st.neighbour_stale + 0.5) / (st.neighbour_trials + 1.0) for st in self.state]
-            )
+            np.median([(st.known_stale + 0.5) / (st.known_trials + 1.0) for st in self.state])
         )
 
     def _silence_alarm(self, i: int, t_ns: int, loss: float) -> list[FdirEvent]:
@@ -647,6 +658,7 @@ class FdirDetector:
             st.neighbour_run,
             self._neighbour_loss_rate(),
             self.persistence,
+            (self.n - 1) * self.report_every / self.shadow.consensus_every,
         ):
             return []
         kind = st.machine.silent()
@@ -705,6 +717,7 @@ class FdirDetector:
         totals = {s: float(r.sum()) for s, r in zip(src, rows, strict=True) if 0 <= s < self.n}
         st_s = self.state[sender]
         st_s.silence_run = st_s.neighbour_run = 0
+        st_s.own_share_epochs.add(epoch_tick)
         c = self.shadow.consensus_every
         k_e, k_prev = epoch_tick - c, epoch_tick - 2 * c
         trials = st_s.alarm is None and k_prev >= 0
@@ -720,11 +733,14 @@ class FdirDetector:
                 )
                 if near and gained:
                     seen = max((m for t, m in st.row_seen if t <= k_prev), default=0.0)
+                    known = k_prev in st.own_share_epochs
                     st.neighbour_trials += 1
+                    st.known_trials += known
                     if total > seen:
                         st.silence_run = st.neighbour_run = 0
                     else:
                         st.neighbour_stale += 1
+                        st.known_stale += known
                         st.neighbour_run += 1
                         events += self._silence_alarm(i, t_ns, self._ground_loss_rate())
             if st.row_seen and st.row_seen[-1][0] == epoch_tick:

@@ -155,6 +155,9 @@ def test_silence_confirmed_reduces_to_the_ground_rule_and_adds_neighbour_evidenc
         assert silence_confirmed(n, p, 0, 0.5, 2) and not silence_confirmed(n - 1, p, 0, 0.5, 2)
     # at 50 % loss on both: 14 misses of any kind (0.5^14 < 1e-4 < 0.5^13)
     assert silence_confirmed(7, 0.5, 7, 0.5, 2) and not silence_confirmed(7, 0.5, 6, 0.5, 2)
+    # the budget shared with 3 neighbour trials per window: 1e-4 / 4 needs 16 (0.5^16 < 2.5e-5)
+    assert silence_confirmed(8, 0.5, 8, 0.5, 2, 3.0)
+    assert not silence_confirmed(8, 0.5, 7, 0.5, 2, 3.0)
     assert not silence_confirmed(0, 0.5, 1, 1e-9, 2)  # never below the persistence
 
 
