@@ -205,8 +205,7 @@ class AgentFdirState:
     windows: list[Window] = field(default_factory=list)
     deviations: list[tuple[int, np.ndarray]] = field(default_factory=list)
     clean: list[tuple[bool, bool]] = field(default_factory=list)  # (position, velocity)
-    silence_run: int = 0
-    neighbour_run: int = 0  # neighbours' shares in the current silence run without our news
+    silence_misses: list[tuple[int, bool]] = field(default_factory=list)  # (tick, neighbour?)
     neighbour_trials: int = 0
     neighbour_stale: int = 0
     known_trials: int = 0  # trials whose previous own share the ground holds: stale = lost
@@ -226,6 +225,23 @@ class AgentFdirState:
         return [(t, d, c) for (t, d), c in zip(self.deviations, self.clean, strict=False)]
 
     last_resid_m: np.ndarray | None = None  # position residual of the previous window
+
+    @property
+    def silence_run(self) -> int:
+        """Missed in-range reports in the current silence run."""
+        return sum(1 for _, nb in self.silence_misses if not nb)
+
+    @property
+    def neighbour_run(self) -> int:
+        """Stale neighbours' shares in the current silence run."""
+        return sum(1 for _, nb in self.silence_misses if nb)
+
+    def alive_at(self, tick: int) -> None:
+        """Proof that the agent transmitted at ``tick``: the misses before it leave the run
+        (it was alive then); later ones stay (a late proof of an old transmission does not
+        clear a silence that began after it)."""
+        self.silence_misses = [(t, nb) for t, nb in self.silence_misses if t > tick]
+
     share_margin: list[float] = field(default_factory=list)  # share check: claim / bound
     last_pos_flagged: bool = False
 
@@ -709,6 +725,13 @@ class FdirDetector:
         row happens to a live ``i`` with the link's
         loss probability, independently of the ground's link and of other neighbours' links.
         A sender under an alarm gives no trials (its position or map may be off).
+
+        A fresh row is a proof of life at ``k_e`` (it removes the misses dated before ``k_e``
+        from the run, ``AgentFdirState.alive_at``) only when the ground holds ``i``'s own share
+        of ``k_e - C``: then the row is ``i``'s of ``k_e``. Otherwise it may be an older row the
+        ground had not seen -- a dead agent's last one, carried by one neighbour after another
+        -- and the trial is neutral. Fewer restarts never weaken the bound: each counted stale
+        row still happens to a live agent with probability at most the loss rate.
         """
         if not 0 <= sender < self.n:
             return []
@@ -716,7 +739,7 @@ class FdirDetector:
         src = list(sources)
         totals = {s: float(r.sum()) for s, r in zip(src, rows, strict=True) if 0 <= s < self.n}
         st_s = self.state[sender]
-        st_s.silence_run = st_s.neighbour_run = 0
+        st_s.alive_at(epoch_tick)
         st_s.own_share_epochs.add(epoch_tick)
         c = self.shadow.consensus_every
         k_e, k_prev = epoch_tick - c, epoch_tick - 2 * c
@@ -737,11 +760,12 @@ class FdirDetector:
                     st.neighbour_trials += 1
                     st.known_trials += known
                     if total > seen:
-                        st.silence_run = st.neighbour_run = 0
+                        if known:  # the row of k_e itself: i was alive at k_e
+                            st.alive_at(k_e)
                     else:
                         st.neighbour_stale += 1
                         st.known_stale += known
-                        st.neighbour_run += 1
+                        st.silence_misses.append((k_e, True))
                         events += self._silence_alarm(i, t_ns, self._ground_loss_rate())
             if st.row_seen and st.row_seen[-1][0] == epoch_tick:
                 st.row_seen[-1] = (epoch_tick, max(st.row_seen[-1][1], total))
@@ -766,10 +790,10 @@ class FdirDetector:
             got = bool(record.reports) and max(record.reports) >= expected_seq
             st.opportunities += 1
             if got:
-                st.silence_run = st.neighbour_run = 0
+                st.alive_at(report_tick)
                 continue
             st.misses += 1
-            st.silence_run += 1
+            st.silence_misses.append((report_tick, False))
             events += self._silence_alarm(i, report_tick * round(self.dt_s * 1e9), loss)
         return events
 
