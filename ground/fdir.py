@@ -29,8 +29,13 @@ the ground (a lost report only widens the window; a late or duplicated one chang
   - ``pointing_err_rad``: mean angle between attitude and command per tick;
   - ``psi_ratio = (dH/dgain) / (dH_pred/dgain_pred)``: the reported contribution per unit of
     information gained against the prediction (a spurious report inflates ``dH`` alone);
+  - share check (``ground.sharecheck``, exact): the reported ``H_i`` change between two of the
+    agent's own shares cannot exceed what the shares' rows imply; a violation is a proven
+    ``spurious_report`` (no persistence needed);
   - silence: reports missing at report ticks where the nominal plan puts the agent in range of
-    the ground, beyond what the estimated link loss explains.
+    the ground, and neighbours' shares (received by the ground) whose copy of the agent's row
+    is stale although the plan put the agent in their range, beyond what the estimated link
+    losses explain.
 * alarm: the state machine of ``ground.alarms`` (modes and rules at the top of that module): a
   test that exceeds for ``persistence`` consecutive windows raises one; its type is the feature
   that explains it (``unknown`` while none does), identified when one does, revised when the
@@ -51,6 +56,7 @@ from swarm_fdir.comms.telemetry import FdirWindow, NominalCost
 from swarm_fdir.ground.alarms import AgentAlarms, FdirEvent, WindowVerdict, event
 from swarm_fdir.ground.globalcheck import GlobalCheck
 from swarm_fdir.ground.shadow import ShadowSwarm
+from swarm_fdir.ground.sharecheck import ShareLedger
 from swarm_fdir.ground.thresholds import (
     TailPool,
     per_test_probability,
@@ -72,6 +78,7 @@ CALIBRATION_WINDOWS = 10  # healthy windows whose sensor ratio gives an agent's 
 SILENCE_FALSE_ALARM = 1e-4
 SILENCE_MARGIN_M = 10.0
 SILENCE_MARGIN_FRACTION = 0.1
+SEEING_FRACTION = 0.5  # neighbour evidence: share of an epoch-half's ticks the shadow must see in
 
 
 def performance_class(dh: float, dh_pred: float) -> str:
@@ -123,6 +130,35 @@ def silence_run_needed(
     return max(persistence, math.ceil(math.log(false_alarm) / math.log(p)))
 
 
+def silence_confirmed(
+    n_ground: int,
+    p_ground: float,
+    n_neighbour: int,
+    p_neighbour: float,
+    persistence: int,
+    neighbour_trials_per_window: float = 0.0,
+    false_alarm: float = SILENCE_FALSE_ALARM,
+) -> bool:
+    """Whether a silence run is beyond what link loss explains: ``p_g^n_g p_n^n_n < budget``.
+
+    ``n_ground`` in-range report ticks without a report (each lost with probability
+    ``p_ground``) and ``n_neighbour`` neighbours' shares without the agent's news (each its own
+    link, lost with probability ``p_neighbour``), all consecutive (no news of the agent in
+    between). Without neighbour evidence this is :func:`silence_run_needed`'s rule exactly
+    (``budget = false_alarm``, one run start per report window); with it, each neighbour trial
+    can start a run too, so the budget is shared: ``false_alarm / (1 + r)`` with ``r`` the most
+    neighbour trials a report window can hold (the per-window false-alarm rate stays that of
+    the ground's rule).
+    """
+    if n_neighbour == 0:
+        return n_ground >= silence_run_needed(p_ground, persistence, false_alarm)
+    pg = min(max(p_ground, 1e-9), 0.95)
+    pn = min(max(p_neighbour, 1e-9), 0.95)
+    log_p = n_ground * math.log(pg) + n_neighbour * math.log(pn)
+    budget = false_alarm / (1.0 + neighbour_trials_per_window)
+    return n_ground + n_neighbour >= persistence and log_p <= math.log(budget)
+
+
 @dataclass
 class Window:
     """One evaluated report window of one agent."""
@@ -169,7 +205,13 @@ class AgentFdirState:
     windows: list[Window] = field(default_factory=list)
     deviations: list[tuple[int, np.ndarray]] = field(default_factory=list)
     clean: list[tuple[bool, bool]] = field(default_factory=list)  # (position, velocity)
-    silence_run: int = 0
+    silence_misses: list[tuple[int, bool]] = field(default_factory=list)  # (tick, neighbour?)
+    neighbour_trials: int = 0
+    neighbour_stale: int = 0
+    known_trials: int = 0  # trials whose previous own share the ground holds: stale = lost
+    known_stale: int = 0
+    own_share_epochs: set[int] = field(default_factory=set)
+    row_seen: list[tuple[int, float]] = field(default_factory=list)  # (epoch tick, max total)
     opportunities: int = 0
     misses: int = 0
     clean_run: int = 0
@@ -183,6 +225,24 @@ class AgentFdirState:
         return [(t, d, c) for (t, d), c in zip(self.deviations, self.clean, strict=False)]
 
     last_resid_m: np.ndarray | None = None  # position residual of the previous window
+
+    @property
+    def silence_run(self) -> int:
+        """Missed in-range reports in the current silence run."""
+        return sum(1 for _, nb in self.silence_misses if not nb)
+
+    @property
+    def neighbour_run(self) -> int:
+        """Stale neighbours' shares in the current silence run."""
+        return sum(1 for _, nb in self.silence_misses if nb)
+
+    def alive_at(self, tick: int) -> None:
+        """Proof that the agent transmitted at ``tick``: the misses before it leave the run
+        (it was alive then); later ones stay (a late proof of an old transmission does not
+        clear a silence that began after it)."""
+        self.silence_misses = [(t, nb) for t, nb in self.silence_misses if t > tick]
+
+    share_margin: list[float] = field(default_factory=list)  # share check: claim / bound
     last_pos_flagged: bool = False
 
 
@@ -219,6 +279,11 @@ class FdirDetector:
             for _ in range(self.n)
         ]
         self.global_check = GlobalCheck(world, scenario)
+        n_ops = (self.n + 2) * scenario.time.n_ticks + world.pois.count + 16
+        self.ledgers = [
+            ShareLedger(world.pois.importance, scenario.target.prior_variance, i, n_ops)
+            for i in range(self.n)
+        ]
         self.guard = GUARD_FRACTION * world.pois.count * scenario.target.prior_variance
         self.last_report_tick: list[int] = [0] * self.n
 
@@ -236,7 +301,11 @@ class FdirDetector:
         st.last_seq, st.last_report = report.seq, report
         if tick_b <= tick_a:
             return []
+        pending = getattr(ground, "pending_shares", tuple)()
+        for share in pending:  # a share in the same bundle as this report is read first
+            self._hold_share(*share)
         window = self._evaluate(agent, prev, report, tick_a, tick_b)
+        self._share_check(agent, record, window)
         st.windows.append(window)
         # the trend follows every window whose position and velocity look healthy (an alarm of
         # another kind does not freeze it, or J2 drift would later read as an orbit/nav fault)
@@ -264,6 +333,36 @@ class FdirDetector:
         self._calibrate(agent, window)
         self._learn_camera(agent, window)
         return events
+
+    def _hold_share(self, agent: int, epoch_tick: int, sources, rows) -> None:
+        """Keep an agent's own share for its share check (duplicates are ignored there)."""
+        if 0 <= agent < self.n:
+            self.ledgers[agent].add(epoch_tick, tuple(sources), rows)
+
+    def _share_check(self, agent: int, record, w: Window) -> None:
+        """The exact share-consistency test (``ground.sharecheck``): the reported ``H_i`` change
+        between two of the agent's own shares cannot exceed what the shares' rows imply (plus
+        the edge ticks and a floating-point margin). A violation is a ``spurious_report``
+        candidate whatever else the window shows: no honest agent can produce it. The claim and
+        the bound enter the window's features only when it fires (the healthy windows' records
+        stay as they were); ``share_margin`` keeps the healthy ratios for the measurements.
+        """
+        reports = sorted(
+            (round(r.t_ns / (self.dt_s * 1e9)), r.h_i, r.gain_sum)
+            for r in (record.reports.values() if record is not None else ())
+        )
+        verdict = self.ledgers[agent].check(reports)
+        if verdict is None:
+            return
+        if verdict.bound > 0:
+            self.state[agent].share_margin.append(verdict.claim / verdict.bound)
+        if verdict.excess > 0:
+            w.features["share_claim"] = verdict.claim
+            w.features["share_bound"] = verdict.bound
+            w.features["share_from_s"] = verdict.start_tick * self.dt_s
+            w.features["share_to_s"] = verdict.end_tick * self.dt_s
+            if "spurious_report" not in w.candidates:
+                w.candidates = (*w.candidates, "spurious_report")
 
     @staticmethod
     def _track_performance(alarm: dict | None, w: Window) -> None:
@@ -326,11 +425,13 @@ class FdirDetector:
 
     def on_tick(self, tick: int, t_ns: int, ground) -> list[FdirEvent]:
         """Advance the shadows; anchor on shares received; run the silence monitor."""
+        events: list[FdirEvent] = []
         for packet_agent, epoch_tick, sources, rows in ground.pop_shares():
+            self._hold_share(packet_agent, epoch_tick, sources, rows)
+            events += self._neighbour_evidence(packet_agent, epoch_tick, sources, rows, t_ns)
             self.shadow.anchor_share(packet_agent, epoch_tick, sources, rows)
             self.global_check.note_share(packet_agent, epoch_tick)
         self.shadow.step()
-        events: list[FdirEvent] = []
         fired = self.global_check.step(tick, ground.map.cost())
         if fired:
             detail = {k: v for k, v in fired.items() if k not in ("t_ns", "kind")}
@@ -517,6 +618,7 @@ class FdirDetector:
             exceeded=w.metric is not None and w.metric > w.threshold,
             candidates=w.candidates,
             position_ok=f.get("pos_dev_m", 0.0) < f.get("pos_thr_m", math.inf),
+            proven=("spurious_report",) if "share_claim" in f else (),
         )
         unexplained = w.performance == "improved" and f["psi_ratio"] > f.get("psi_thr", math.inf)
         kind = st.machine.step(verdict, unexplained)
@@ -549,12 +651,133 @@ class FdirDetector:
             st.alarm = None
         return [event(kind, now_ns, agent, str(fault_type), **detail)]
 
+    def _ground_loss_rate(self) -> float:
+        """The agent-to-ground loss estimate: median over agents of ``(misses + 0.5) / (n + 1)``."""
+        return float(np.median([(st.misses + 0.5) / (st.opportunities + 1.0) for st in self.state]))
+
+    def _neighbour_loss_rate(self) -> float:
+        """The agent-to-agent loss estimate, the same way, from the trials whose outcome is the
+        link's alone: those where the ground holds the agent's own share of the previous epoch,
+        so that a stale row is exactly a lost share (in the other trials a lost share can still
+        read fresh, through an older row the ground had not seen, so their stale rate is below
+        the loss rate: counting them biased the estimate low)."""
+        return float(
+            np.median([(st.known_stale + 0.5) / (st.known_trials + 1.0) for st in self.state])
+        )
+
+    def _silence_alarm(self, i: int, t_ns: int, loss: float) -> list[FdirEvent]:
+        """Raise (or identify) a transmitter loss when agent ``i``'s silence run is confirmed."""
+        st = self.state[i]
+        if not silence_confirmed(
+            st.silence_run,
+            loss,
+            st.neighbour_run,
+            self._neighbour_loss_rate(),
+            self.persistence,
+            (self.n - 1) * self.report_every / self.shadow.consensus_every,
+        ):
+            return []
+        kind = st.machine.silent()
+        if kind == "alarm_raised":
+            features = {"silent_reports": st.silence_run, "loss_rate": loss}
+            if st.neighbour_run:
+                features["stale_neighbour_shares"] = st.neighbour_run
+                features["neighbour_loss_rate"] = self._neighbour_loss_rate()
+            st.alarm = {
+                "t_s": t_ns / 1e9,
+                "type": "transmitter_loss",
+                "performance": "no_information",
+                "metric": None,
+                "threshold": None,
+                "features": features,
+            }
+            st.alarms.append(st.alarm)
+            return [
+                event(
+                    kind,
+                    t_ns,
+                    i,
+                    "transmitter_loss",
+                    performance="no_information",
+                    metric=None,
+                    threshold=None,
+                )
+            ]
+        if kind == "fault_identified" and st.alarm is not None:
+            st.alarm["type"] = "transmitter_loss"
+            return [event(kind, t_ns, i, "transmitter_loss")]
+        return []
+
+    def _neighbour_evidence(
+        self, sender: int, epoch_tick: int, sources, rows, t_ns: int
+    ) -> list[FdirEvent]:
+        """Transmitter-loss evidence from a share of ``sender`` (docs/fdir.md, "Transmitter loss").
+
+        A share is news of its sender (its transmitter works: the silence run restarts). For
+        every other agent ``i`` it is a trial: ``i`` broadcast its share at the previous epoch
+        ``k_e`` (``epoch_tick - C``) to every agent in range, and the sender's map at
+        ``epoch_tick`` holds ``i``'s row of ``k_e`` iff that link delivered it (relays arrive
+        only after the sender's snapshot). That row is newer than any row of ``i`` in a share of
+        an epoch ``<= k_e - C`` whenever ``i`` gained information in ``[k_e - C, k_e)``; so with
+        the planned ``i``-sender distance within the comm radius (less the silence margin) and
+        the shadow seeing POIs in at least half the ticks of each half of that epoch (a healthy
+        agent that saw nothing for a whole epoch would read stale: the one assumption), a stale
+        row happens to a live ``i`` with the link's
+        loss probability, independently of the ground's link and of other neighbours' links.
+        A sender under an alarm gives no trials (its position or map may be off).
+
+        A fresh row is a proof of life at ``k_e`` (it removes the misses dated before ``k_e``
+        from the run, ``AgentFdirState.alive_at``) only when the ground holds ``i``'s own share
+        of ``k_e - C``: then the row is ``i``'s of ``k_e``. Otherwise it may be an older row the
+        ground had not seen -- a dead agent's last one, carried by one neighbour after another
+        -- and the trial is neutral. Fewer restarts never weaken the bound: each counted stale
+        row still happens to a live agent with probability at most the loss rate.
+        """
+        if not 0 <= sender < self.n:
+            return []
+        events: list[FdirEvent] = []
+        src = list(sources)
+        totals = {s: float(r.sum()) for s, r in zip(src, rows, strict=True) if 0 <= s < self.n}
+        st_s = self.state[sender]
+        st_s.alive_at(epoch_tick)
+        st_s.own_share_epochs.add(epoch_tick)
+        c = self.shadow.consensus_every
+        k_e, k_prev = epoch_tick - c, epoch_tick - 2 * c
+        trials = st_s.alarm is None and k_prev >= 0
+        pos = self.world.planned_positions_lvlh_m(k_e * self.dt_s) if trials else None
+        for i, total in totals.items():
+            st = self.state[i]
+            if trials and i != sender and pos is not None:
+                near = np.linalg.norm(pos[i] - pos[sender]) <= self.radius_m - self.silence_margin_m
+                half = k_prev + c // 2
+                gained = (
+                    self.shadow.seeing_fraction(i, k_prev, half) >= SEEING_FRACTION
+                    and self.shadow.seeing_fraction(i, half, k_e - 1) >= SEEING_FRACTION
+                )
+                if near and gained:
+                    seen = max((m for t, m in st.row_seen if t <= k_prev), default=0.0)
+                    known = k_prev in st.own_share_epochs
+                    st.neighbour_trials += 1
+                    st.known_trials += known
+                    if total > seen:
+                        if known:  # the row of k_e itself: i was alive at k_e
+                            st.alive_at(k_e)
+                    else:
+                        st.neighbour_stale += 1
+                        st.known_stale += known
+                        st.silence_misses.append((k_e, True))
+                        events += self._silence_alarm(i, t_ns, self._ground_loss_rate())
+            if st.row_seen and st.row_seen[-1][0] == epoch_tick:
+                st.row_seen[-1] = (epoch_tick, max(st.row_seen[-1][1], total))
+            else:
+                st.row_seen.append((epoch_tick, total))
+        return events
+
     def _silence(self, report_tick: int, ground) -> list[FdirEvent]:
         """Transmitter-loss monitor at a report tick (checked once its delivery time has passed)."""
         pos = self.world.planned_positions_lvlh_m(report_tick * self.dt_s)
         expected_seq = report_tick // self.report_every
-        rates = [(st.misses + 0.5) / (st.opportunities + 1.0) for st in self.state]
-        loss = float(np.median(rates))
+        loss = self._ground_loss_rate()
         events = []
         for i, st in enumerate(self.state):
             in_range = (
@@ -567,38 +790,11 @@ class FdirDetector:
             got = bool(record.reports) and max(record.reports) >= expected_seq
             st.opportunities += 1
             if got:
-                st.silence_run = 0
+                st.alive_at(report_tick)
                 continue
             st.misses += 1
-            st.silence_run += 1
-            if st.silence_run < silence_run_needed(loss, self.persistence):
-                continue
-            t_ns = report_tick * round(self.dt_s * 1e9)
-            kind = st.machine.silent()
-            if kind == "alarm_raised":
-                st.alarm = {
-                    "t_s": t_ns / 1e9,
-                    "type": "transmitter_loss",
-                    "performance": "no_information",
-                    "metric": None,
-                    "threshold": None,
-                    "features": {"silent_reports": st.silence_run, "loss_rate": loss},
-                }
-                st.alarms.append(st.alarm)
-                events.append(
-                    event(
-                        kind,
-                        t_ns,
-                        i,
-                        "transmitter_loss",
-                        performance="no_information",
-                        metric=None,
-                        threshold=None,
-                    )
-                )
-            elif kind == "fault_identified" and st.alarm is not None:
-                st.alarm["type"] = "transmitter_loss"
-                events.append(event(kind, t_ns, i, "transmitter_loss"))
+            st.silence_misses.append((report_tick, False))
+            events += self._silence_alarm(i, report_tick * round(self.dt_s * 1e9), loss)
         return events
 
 
