@@ -49,26 +49,18 @@ from swarm_fdir.comms.telemetry import AgentCost, Telemetry
 from swarm_fdir.inspection.infomap import ContributionTracker, InformationMap
 from swarm_fdir.inspection.pointing import (
     CandidateCache,
+    angle_between_one,
     angle_between_rad,
     pointing_command,
+    slew_one,
     slew_towards,
 )
+from swarm_fdir.inspection.vectors import as_vec, norm, row_norms
 from swarm_fdir.inspection.world import World
 
 MAX_OUTBOX = 256
 """Reports kept for store-and-forward; the oldest are dropped beyond this (cumulative values make
 the newest one enough to cover a gap, at coarser resolution)."""
-
-
-def row_norms(v: np.ndarray) -> np.ndarray:
-    """(R,) Euclidean norms of the rows of ``v`` (R, 3): ``np.linalg.norm(v, axis=1)`` bit for bit.
-
-    ``linalg.norm`` squares and sums each row left to right, ``(x^2 + y^2) + z^2``; written out
-    here it skips the general reduction's per-row set-up (2.5x faster at 400 rows; equality
-    tested).
-    """
-    sq = v * v
-    return np.sqrt((sq[:, 0] + sq[:, 1]) + sq[:, 2])
 
 
 @dataclass
@@ -104,6 +96,7 @@ class AgentCore:
         self.report_every = round(scenario.fdir.report_interval_s / self.dt_s)
         self.consensus_every = round(scenario.fdir.consensus_interval_s / self.dt_s)
         self.comms_radius_m = scenario.comms.radius_m
+        self._ground_pos = as_vec(world.ground_pos_lvlh_m)
         self.map = InformationMap(
             world.pois.importance, scenario.target.prior_variance, self.n_agents
         )
@@ -117,7 +110,7 @@ class AgentCore:
         self.pointing_err_sum_rad = 0.0
         self.max_slew_rad = scenario.sensor.slew_rate_rad_s * self.dt_s
         self.last_command: np.ndarray | None = None
-        self.last_boresight: np.ndarray | None = None
+        self.last_boresight: tuple[float, float, float] | None = None  # measured, as received
         self.outbox: dict[int, Report] = {}
         self.next_report_seq = 1
         self.share_seq = 0
@@ -259,7 +252,7 @@ class AgentCore:
         delta = np.zeros(n_pois)
         booked = sensor.booked_gain  # 1 unless the agent is a consistent liar (sim/faults.py)
         rate = sensor.dt_s / sensor.sigma if booked == 1.0 else booked * sensor.dt_s / sensor.sigma
-        if idx.size < 2 or bool(np.all(idx[1:] > idx[:-1])):
+        if idx.size < 2 or bool((idx[1:] > idx[:-1]).all()):
             delta[idx] = rate  # distinct indices: 0 + x == x, as add.at
         else:
             np.add.at(delta, idx, rate)
@@ -272,19 +265,19 @@ class AgentCore:
         nav_ranges = row_norms(self.world.pois.pos_body_m[idx] - nav)
         if booked == 1.0:
             self.range_sum_m += float(sensor.range_m.sum())
-            self.inv_range_sq_sum += float(np.sum(1.0 / sensor.range_m**2))
+            self.inv_range_sq_sum += float((1.0 / sensor.range_m**2).sum())
             self.nav_range_sum_m += float(nav_ranges.sum())
         else:  # the liar books its images as if taken at d / sqrt(booked): dI = booked dt / (k d^2)
             shrink = 1.0 / np.sqrt(booked)
             self.range_sum_m += float(sensor.range_m.sum()) * shrink
-            self.inv_range_sq_sum += float(np.sum(1.0 / sensor.range_m**2)) * booked
+            self.inv_range_sq_sum += float((1.0 / sensor.range_m**2).sum()) * booked
             self.nav_range_sum_m += float(nav_ranges.sum()) * shrink
-        boresight = np.asarray(sensor.boresight_lvlh, dtype=float)
+        boresight = sensor.boresight_lvlh
         if self.last_command is not None and self.last_boresight is not None:
             self.pointing_err_sum_rad += self.tracking_error_rad(boresight)
         self.last_boresight = boresight
 
-    def tracking_error_rad(self, boresight: np.ndarray) -> float:
+    def tracking_error_rad(self, boresight: np.ndarray | tuple[float, float, float]) -> float:
         """Angle between the attitude and where a healthy, slew-rate-limited actuator puts it.
 
         The expected attitude is the previous attitude slewed towards the last command by at most
@@ -295,8 +288,12 @@ class AgentCore:
         """
         if self.last_boresight is None or self.last_command is None:
             return 0.0
-        expected = slew_towards(self.last_boresight, self.last_command, self.max_slew_rad)[0]
-        return float(angle_between_rad(boresight, expected))
+        last, command = as_vec(self.last_boresight), as_vec(self.last_command)
+        expected = slew_one(last, command, self.max_slew_rad)  # in floats: 3-vectors
+        if expected is None:  # antiparallel: the array version picks the fallback axis
+            fallback = slew_towards(np.array(last), np.array(command), self.max_slew_rad)[0]
+            return float(angle_between_rad(np.array(as_vec(boresight)), fallback))
+        return angle_between_one(as_vec(boresight), expected)
 
     def _pointing(self, sensor: SensorFrame) -> tuple[np.ndarray, int]:
         pos = np.asarray(sensor.nav_pos_lvlh_m)[None, :]
@@ -340,8 +337,8 @@ class AgentCore:
         report_tick = k % self.report_every == 0 and k > 0
         if report_tick:
             self._file_report(sensor, target, t_ns)
-        rel = np.asarray(sensor.nav_pos_lvlh_m) - self.world.ground_pos_lvlh_m
-        in_range = bool(np.linalg.norm(rel) <= self.comms_radius_m)
+        (x, y, z), (gx, gy, gz) = sensor.nav_pos_lvlh_m, self._ground_pos
+        in_range = norm((x - gx, y - gy, z - gz)) <= self.comms_radius_m  # = np.linalg.norm
         reentered = in_range and not self.believed_in_range
         self.believed_in_range = in_range
         if not (in_range and self.outbox and (report_tick or reentered)):

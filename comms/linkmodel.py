@@ -18,9 +18,12 @@ drop pattern regardless of process scheduling.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from swarm_fdir.inspection.vectors import row_norms
 
 OUTCOMES = ("delivered", "dropped_range", "dropped_random", "dropped_burst")
 
@@ -88,13 +91,13 @@ class LinkModel:
         Nodes missing from ``pos_m`` (lost) are out of range. Returns the links whose range state
         changed, as ``((src, dst), now_in_range)``, in canonical order.
         """
+        present = [n for n in self.nodes if n in pos_m]
+        row = {n: i for i, n in enumerate(present)}
+        table = _distances_m(np.array([pos_m[n] for n in present], dtype=np.float64))
         changes = []
         for pair, link in self.links.items():
             a, b = pair
-            if a in pos_m and b in pos_m:
-                dist = float(np.linalg.norm(pos_m[a] - pos_m[b]))
-            else:
-                dist = float("inf")
+            dist = table[row[a]][row[b]] if a in row and b in row else math.inf
             self.range_m[pair] = dist
             in_range = dist <= self.radius_m
             if link.in_range is not None and in_range != link.in_range:
@@ -139,3 +142,14 @@ class LinkModel:
     def per_link(self) -> dict[str, dict[str, int]]:
         """Counters per link, keyed ``"src->dst"``."""
         return {f"{a}->{b}": link.counters.as_dict() for (a, b), link in self.links.items()}
+
+
+def _distances_m(pos_m: np.ndarray) -> list[list[float]]:
+    """``d[a][b] = |pos_a - pos_b|`` for (P, 3) positions, as floats: each equals
+    ``float(np.linalg.norm(pos_m[a] - pos_m[b]))`` (the same differences, squared and summed
+    left to right: ``inspection.vectors``), for all pairs in three numpy calls instead of one
+    ``linalg.norm`` per directed link."""
+    if not pos_m.size:
+        return []
+    diff = pos_m[:, None, :] - pos_m[None, :, :]
+    return row_norms(diff.reshape(-1, 3)).reshape(pos_m.shape[0], -1).tolist()

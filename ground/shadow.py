@@ -95,6 +95,7 @@ class ShadowSwarm:
         self.prior_info = 1.0 / scenario.target.prior_variance
         self.gains = np.zeros((self.n, self.n, self.m))  # shadow i's view of source j's row
         self.psi = np.ones((self.n, self.m)) * scenario.target.prior_variance**2
+        self._weight: np.ndarray | None = None  # phi psi, formed again when psi changes
         # (N, 1) each agent's camera variance over the nominal one, as the ground learned it from
         # the agent's reports (``FdirDetector``: the sensor ratio of its healthy windows); 1 until
         # then. The agent books its camera's *reported* variance, so a calibration bias scales
@@ -142,6 +143,7 @@ class ShadowSwarm:
             if 0 <= s < self.n:
                 view[s] = row
         self.psi[agent] = consensus_weights(self.prior_info + view.sum(axis=0))
+        self._weight = None
         view[agent] += self.since_epoch[agent]
         self.gains[agent] = view
         self.anchored_epochs[agent].add(epoch_tick)
@@ -170,6 +172,7 @@ class ShadowSwarm:
         if k % self.consensus_every == 0 and k > 0:
             for i in range(self.n):
                 self.psi[i] = consensus_weights(self.information(i))
+            self._weight = None
             self.since_epoch[:] = 0.0
         if k % self.report_every == 0 and self.samples:
             self.offsets = random_directions_in_cone(
@@ -181,8 +184,10 @@ class ShadowSwarm:
         gain = information_gain(
             candidates & vis.visible, vis.range_m, self.dt_s, self.k, self.variance_mult
         )
-        weight = self.phi * self.psi  # (N, M)
-        inc = np.sum(weight * gain, axis=1)
+        if self._weight is None:  # phi psi changes only with psi (epochs, anchors)
+            self._weight = self.phi * self.psi  # (N, M)
+        weight = self._weight
+        inc = (weight * gain).sum(axis=1)
         self._cum = self._cum + inc
         self._cum_g = self._cum_g + gain.sum(axis=1)
         diag = np.arange(self.n)
@@ -220,7 +225,7 @@ class ShadowSwarm:
         with np.errstate(invalid="ignore"):  # 0 * inf at an unseen d = 0, masked below
             weighted = weight * rate
         visible = candidates[:, None, :] & in_cone
-        return np.sum(np.where(visible, weighted[:, None, :], 0.0), axis=2)
+        return np.where(visible, weighted[:, None, :], 0.0).sum(axis=2)
 
     def predicted(self, agent: int, tick_a: int, tick_b: int) -> float:
         """Predicted increment of agent's ``H_i`` between report ticks a < b."""

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarm_fdir.inspection.information import consensus_weights, contribution
+from swarm_fdir.inspection.information import consensus_weights
 
 
 class InformationMap:
@@ -69,17 +69,24 @@ class ContributionTracker:
 
     def __init__(self, importance: np.ndarray, information_epoch: np.ndarray) -> None:
         self.importance = importance
-        self.psi = consensus_weights(information_epoch)
+        self._freeze(information_epoch)
         self.h_i = 0.0
         self.epoch = 0
 
+    def _freeze(self, information_epoch: np.ndarray) -> None:
+        self.psi = consensus_weights(information_epoch)
+        # phi psi, formed once per epoch: ``contribution`` evaluates ``(phi * psi) * dI`` in this
+        # order anyway, so the per-tick product is the same
+        self._weight = self.importance * self.psi
+
     def new_epoch(self, information_epoch: np.ndarray) -> None:
         """Freeze ``psi = V^2`` from the map at this consensus epoch."""
-        self.psi = consensus_weights(information_epoch)
+        self._freeze(information_epoch)
         self.epoch += 1
 
     def add(self, delta_information: np.ndarray) -> float:
-        """Account (M,) new own information; returns the increment of ``H_i``."""
-        inc = float(contribution(self.importance, self.psi, delta_information))
+        """Account (M,) new own information; returns the increment of ``H_i``
+        (``contribution(phi, psi, dI)`` with ``phi psi`` formed at the epoch)."""
+        inc = float((self._weight * delta_information).sum(axis=-1))
         self.h_i += inc
         return inc

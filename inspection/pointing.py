@@ -9,9 +9,12 @@ the truth; the ground's prediction applies the same function).
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
+
+from swarm_fdir.inspection.vectors import Vec, clip_unit, dot_einsum, row_norms
 
 CANDIDATE_REFRESH_TICKS = 10
 """The pointing candidates (POIs visible from a position with some pointing) change slowly -- PRO
@@ -54,14 +57,14 @@ def select_target_poi(
         (C,) int indices (ties resolved to the lowest index, deterministic).
     """
     score = np.where(candidate, importance * variance_map, -np.inf)
-    best = np.argmax(score, axis=-1)
-    return np.where(np.any(candidate, axis=-1), best, -1)
+    best = score.argmax(axis=-1)  # the methods: np.argmax/np.any's dispatch costs more here
+    return np.where(candidate.any(axis=-1), best, -1)
 
 
 def boresight_towards(pos_m: np.ndarray, aim_m: np.ndarray) -> np.ndarray:
     """(C, 3) unit vectors from ``pos_m`` (C, 3) towards ``aim_m`` (C, 3), body frame."""
     d = np.asarray(aim_m, dtype=np.float64) - np.asarray(pos_m, dtype=np.float64)
-    n = np.linalg.norm(d, axis=-1, keepdims=True)
+    n = row_norms(d.reshape(-1, 3)).reshape(*d.shape[:-1], 1)  # = linalg.norm(axis=-1)
     return d / np.maximum(n, 1e-12)
 
 
@@ -87,16 +90,17 @@ def slew_towards(current: np.ndarray, commanded: np.ndarray, max_angle_rad: floa
     """
     cur = np.atleast_2d(current)
     cmd = np.atleast_2d(commanded)
-    cosang = np.clip(np.einsum("ck,ck->c", cur, cmd), -1.0, 1.0)
+    # np.clip(x, -1, 1) is minimum(maximum(x, -1), 1), without np.clip's dispatch
+    cosang = np.minimum(np.maximum(np.einsum("ck,ck->c", cur, cmd), -1.0), 1.0)
     angle = np.arccos(cosang)
     out = cmd.copy()
     slow = angle > max_angle_rad
-    if np.any(slow):
+    if slow.any():
         c, t = cur[slow], cmd[slow]
         perp = t - cosang[slow, None] * c
         pn = np.linalg.norm(perp, axis=1, keepdims=True)
         degenerate = pn < 1e-12
-        if np.any(degenerate):  # (antiparallel) only then is the fallback axis needed
+        if degenerate.any():  # (antiparallel) only then is the fallback axis needed
             fallback = np.cross(c, np.array([0.0, 0.0, 1.0]))
             fallback = np.where(
                 np.linalg.norm(fallback, axis=1, keepdims=True) < 1e-9,
@@ -107,6 +111,35 @@ def slew_towards(current: np.ndarray, commanded: np.ndarray, max_angle_rad: floa
         perp /= np.linalg.norm(perp, axis=1, keepdims=True)
         out[slow] = np.cos(max_angle_rad) * c + np.sin(max_angle_rad) * perp
     return out
+
+
+def slew_one(current: Vec, commanded: Vec, max_angle_rad: float) -> Vec | None:
+    """``slew_towards(current, commanded, max_angle_rad)[0]`` for one pair of unit vectors, bit for
+    bit, in Python floats (the same operations in the same order; tested); None where the
+    antiparallel fallback axis would be needed (then call :func:`slew_towards`)."""
+    cosang = clip_unit(dot_einsum(current, commanded))
+    if not math.acos(cosang) > max_angle_rad:
+        return commanded
+    c0, c1, c2 = current
+    p0, p1, p2 = (
+        commanded[0] - cosang * c0,
+        commanded[1] - cosang * c1,
+        commanded[2] - cosang * c2,
+    )
+    pn = math.sqrt((p0 * p0 + p1 * p1) + p2 * p2)  # linalg.norm(axis=1)'s order
+    if pn < 1e-12:
+        return None
+    cos_max, sin_max = math.cos(max_angle_rad), math.sin(max_angle_rad)
+    return (
+        cos_max * c0 + sin_max * (p0 / pn),
+        cos_max * c1 + sin_max * (p1 / pn),
+        cos_max * c2 + sin_max * (p2 / pn),
+    )
+
+
+def angle_between_one(a: Vec, b: Vec) -> float:
+    """``float(angle_between_rad(a, b))`` for two 3-vectors, bit for bit (tested)."""
+    return math.acos(clip_unit(dot_einsum(a, b)))
 
 
 def angle_between_rad(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -76,7 +76,7 @@ def check_finite_array(name: str, array: np.ndarray, shape_tail: tuple[int, ...]
         raise ValueError(
             f"{name}: shape {arr.shape}, expected (..., {', '.join(map(str, shape_tail))})"
         )
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ValueError(f"{name}: contains NaN or inf")
     return arr
 
@@ -85,7 +85,7 @@ def _unit_axes(boresight: np.ndarray) -> np.ndarray:
     """(C, 3) unit boresights from (C, 3) or (3,) directions; raise on NaN/inf or zero length."""
     axis = check_finite_array("boresight", boresight, (3,)).reshape(-1, 3)
     norm = np.sqrt(np.einsum("ck,ck->c", axis, axis))[:, None]
-    if np.any(norm < 1e-12):
+    if (norm < 1e-12).any():
         raise ValueError("boresight: zero-length direction")
     return axis / norm
 

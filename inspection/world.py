@@ -35,8 +35,14 @@ _SEED_CHILDREN = 4 + 1024  # room for up to 1024 agents
 
 
 def component_seed(seed: int, index: int) -> np.random.SeedSequence:
-    """The ``index``-th child of ``SeedSequence(seed)`` (see the ``SEED_*`` constants)."""
-    return np.random.SeedSequence(seed).spawn(_SEED_CHILDREN)[index]
+    """The ``index``-th child of ``SeedSequence(seed)`` (see the ``SEED_*`` constants).
+
+    That child is ``SeedSequence(seed, spawn_key=(index,))`` (what ``spawn`` builds, the same
+    state; tested): built directly instead of spawning all ``_SEED_CHILDREN`` (~15 ms a call).
+    """
+    if not 0 <= index < _SEED_CHILDREN:
+        raise IndexError(f"seed child {index} out of range 0..{_SEED_CHILDREN - 1}")
+    return np.random.SeedSequence(seed, spawn_key=(index,))
 
 
 def component_rng(seed: int, index: int) -> np.random.Generator:

@@ -46,6 +46,7 @@ from swarm_fdir.comms.schema import (
 from swarm_fdir.comms.telemetry import Telemetry, TruthSample
 from swarm_fdir.inspection.orbits import circular_chief_state_eci, pro_state_lvlh
 from swarm_fdir.inspection.pointing import slew_towards
+from swarm_fdir.inspection.vectors import norm
 from swarm_fdir.inspection.world import SEED_SIM, World, component_seed
 from swarm_fdir.sim.dynamics import TruthPropagator
 from swarm_fdir.sim.faults import FaultPlan, SensorKnowledge
@@ -276,10 +277,10 @@ class SimCore:
         for agent in range(self.n_agents):
             act = self._inbox.get(prev, ("act", agent))
             if isinstance(act, AgentStep) and agent in self.live:
-                cmd = np.asarray(act.boresight_cmd_lvlh, dtype=float)
-                norm = np.linalg.norm(cmd)
-                if norm > 1e-9:
-                    self.command[agent] = cmd / norm
+                x, y, z = act.boresight_cmd_lvlh
+                length = norm((x, y, z))  # = np.linalg.norm of the (3,) command
+                if length > 1e-9:
+                    self.command[agent] = (x / length, y / length, z / length)
 
     def _inject(self, t_s: float, t_ns: int) -> None:
         for fault in self.faults.newly_started(t_s):
@@ -300,15 +301,20 @@ class SimCore:
 
     def _sensor_frame(self, k, t_s, t_ns, agent, pos, vel, actual, vis, row) -> SensorFrame:
         idx = np.flatnonzero(vis.visible[row])
-        rng_m = vis.range_m[row, idx]
+        rng_m = np.take(vis.range_m[row], idx)  # = range_m[row, idx], without fancy indexing
         mult = self.faults.variance_multiplier(agent, t_s)
         sigma = self.variance_coeff * mult * rng_m**2
         # = information_gain(seen, rng_m, dt, k, mult): dt / (k mult d^2), the same operations
         self.information[idx] += self.dt_s / sigma
-        noise = self.nav_rngs[agent].normal(scale=self.nav_noise_m, size=6)
-        noise[3:] *= self.world.n_rad_s
-        nav_pos = pos[agent] + noise[:3] + self.faults.nav_bias_m(agent, t_s)
-        nav_vel = vel[agent] + noise[3:]
+        # in floats, the same operations as the (3,) arrays: (pos + noise) + bias, vel + n noise
+        n0, n1, n2, n3, n4, n5 = (
+            self.nav_rngs[agent].normal(scale=self.nav_noise_m, size=6).tolist()
+        )
+        n_rad_s = self.world.n_rad_s
+        (p0, p1, p2), (v0, v1, v2) = pos[agent].tolist(), vel[agent].tolist()
+        b0, b1, b2 = self.faults.nav_bias_m(agent, t_s).tolist()
+        nav_pos = ((p0 + n0) + b0, (p1 + n1) + b1, (p2 + n2) + b2)
+        nav_vel = (v0 + n3 * n_rad_s, v1 + n4 * n_rad_s, v2 + n5 * n_rad_s)
         return SensorFrame(
             src=keys.SIM,
             seq=k,
@@ -316,8 +322,8 @@ class SimCore:
             tick=k,
             agent=agent,
             dt_s=self.dt_s,
-            nav_pos_lvlh_m=vec3(nav_pos),
-            nav_vel_lvlh_mps=vec3(nav_vel),
+            nav_pos_lvlh_m=nav_pos,
+            nav_vel_lvlh_mps=nav_vel,
             boresight_lvlh=vec3(self.knowledge.measured_boresight(agent, actual[agent])),
             poi_idx=idx.astype(np.int64),
             sigma=sigma * self.knowledge.sigma_factor(agent),

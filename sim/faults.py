@@ -23,6 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swarm_fdir.inspection.vectors import Vec, as_vec, dot_blas, norm
+
 ORBIT_IMPULSE_PERIOD_S = 60.0
 
 
@@ -182,14 +184,24 @@ class SensorKnowledge:
         self.rngs = [np.random.default_rng(c) for c in seed.spawn(n_agents)]
         self.bias = np.array([r.normal(scale=sigma_calibration_noise) for r in self.rngs])
 
-    def measured_boresight(self, agent: int, boresight: np.ndarray) -> np.ndarray:
-        """(3,) the measured boresight: ``boresight`` with the knowledge error (unit vector)."""
+    def measured_boresight(self, agent: int, boresight: np.ndarray) -> np.ndarray | Vec:
+        """(3,) the measured boresight: ``boresight`` with the knowledge error (unit vector).
+
+        In floats, the operations of the (3,) arrays (``perp -= (perp . b) b``, ``b + perp``,
+        divided by its norm: ``inspection.vectors``), so the same bits.
+        """
         if self.attitude_noise_rad <= 0.0:
             return boresight
-        perp = self.rngs[agent].normal(scale=self.attitude_noise_rad, size=3)
-        perp -= np.dot(perp, boresight) * boresight
-        out = boresight + perp  # small-angle tilt
-        return out / np.linalg.norm(out)
+        p = as_vec(self.rngs[agent].normal(scale=self.attitude_noise_rad, size=3))
+        b = as_vec(boresight)
+        along = dot_blas(p, b)
+        out = (
+            b[0] + (p[0] - along * b[0]),
+            b[1] + (p[1] - along * b[1]),
+            b[2] + (p[2] - along * b[2]),
+        )
+        length = norm(out)  # small-angle tilt, renormalised
+        return (out[0] / length, out[1] / length, out[2] / length)
 
     def sigma_factor(self, agent: int) -> float:
         """Reported / achieved camera variance of this image, ``exp(b_i + e_t)``."""

@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 
-from swarm_fdir.agents.core import row_norms
 from swarm_fdir.agents.node import build_core as make_agent
 from swarm_fdir.inspection.pointing import slew_towards
 from swarm_fdir.inspection.world import build_world
@@ -43,12 +42,3 @@ def test_a_healthy_slew_to_a_far_target_reads_zero_and_a_tilt_reads_its_angle() 
     near = _rotate(prev, np.array([0.0, 0.0, 1.0]), 0.5 * agent.max_slew_rad)
     agent.last_command = near
     assert agent.tracking_error_rad(near) < 1e-6  # arccos near 1 resolves ~1e-8 rad
-
-
-def test_row_norms_equal_linalg_norm_bit_for_bit() -> None:
-    """The agent's navigation-range statistic must not change with how the norms are formed."""
-    rng = np.random.default_rng(0)
-    for scale in (1e-3, 1.0, 150.0, 1e6):
-        v = rng.normal(size=(2000, 3)) * scale
-        assert np.array_equal(row_norms(v), np.linalg.norm(v, axis=1))
-    assert row_norms(np.zeros((0, 3))).shape == (0,)

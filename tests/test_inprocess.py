@@ -6,8 +6,11 @@ import dataclasses
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from swarm_fdir.app.harness import deliver
+from swarm_fdir.comms.schema import Frame, Stop, encode
 from swarm_fdir.scenario import load_scenario
 from tests.e2e_util import run_inprocess as _run
 
@@ -98,3 +101,38 @@ def test_latency_delays_delivery_by_whole_ticks(tmp_path) -> None:
     assert d0 and set(d0) == {1.0}  # sent at tick k, received at tick k + 1
     assert set(d5) == {6.0}
     assert summary["comms"]["sent"] == summary["comms"]["delivered"] + summary["comms"]["in_flight"]
+
+
+def test_deliver_decodes_once_and_rejects_like_a_receiving_shell() -> None:
+    """The harness hands every reader the same decoded record (frozen, read-only arrays), and a
+    message that does not decode is counted by every reader, a bad frame part by its agent."""
+
+    class Reader:
+        def __init__(self) -> None:
+            self.got: list = []
+            self.rejected: dict[str, int] = {}
+
+        def accept(self, msg) -> None:
+            self.got.append(msg)
+
+        def reject(self, reason: str) -> None:
+            self.rejected[reason] = self.rejected.get(reason, 0) + 1
+
+    comms, agent = Reader(), Reader()
+    readers = [("comms", comms), ("agent-0", agent)]
+    deliver(encode(Stop(src="sim", seq=3, t_ns=3, tick=3, reason="complete")), readers)
+    assert comms.got[0] is agent.got[0]  # one decode, one record
+    bad_part = Frame(
+        src="sim",
+        seq=1,
+        t_ns=1,
+        tick=1,
+        agent_ids=(0,),
+        pos_lvlh_m=np.zeros((1, 3)),
+        sensors=(b"not msgpack",),
+    )
+    deliver(encode(bad_part), readers)
+    assert comms.got[-1].pos_lvlh_m.flags.writeable is False  # what comms reads is read-only
+    assert agent.rejected == {"not_msgpack": 1} and len(agent.got) == 1
+    deliver(b"\xc1", readers)  # not msgpack at all
+    assert comms.rejected == {"not_msgpack": 1} and agent.rejected == {"not_msgpack": 2}

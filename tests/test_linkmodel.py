@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from swarm_fdir.comms.linkmodel import LinkModel
+from swarm_fdir.inspection.world import _SEED_CHILDREN, component_seed
 
 NODES = ("agent-0", "agent-1", "ground")
 
@@ -112,3 +113,18 @@ def test_link_changes_reported() -> None:
     assert (("agent-0", "ground"), False) in changes
     assert (("agent-0", "agent-1"), False) in changes
     assert (("agent-0", "ground"), True) in model.step(POS)
+
+
+def test_component_seed_is_the_spawned_child() -> None:
+    """``component_seed`` builds the child directly: the same state and grandchildren as
+    ``SeedSequence(seed).spawn(...)[index]``, so every random stream is unchanged."""
+    for seed in (0, 7, 2**40 + 3):
+        spawned = np.random.SeedSequence(seed).spawn(_SEED_CHILDREN)
+        for index in (0, 1, 4, _SEED_CHILDREN - 1):
+            got, want = component_seed(seed, index), spawned[index]
+            assert np.array_equal(got.generate_state(8), want.generate_state(8))
+            assert got.spawn_key == want.spawn_key and got.pool_size == want.pool_size
+            kids = zip(got.spawn(3), want.spawn(3), strict=True)
+            assert all(np.array_equal(a.generate_state(4), b.generate_state(4)) for a, b in kids)
+    with pytest.raises(IndexError):
+        component_seed(0, _SEED_CHILDREN)

@@ -1,8 +1,9 @@
 """Build every core from a scenario, and run them all in one process without Zenoh.
 
 The in-process harness routes each core's ``(topic, message)`` outputs to the cores that subscribe
-to the topic, through ``encode``/``decode`` exactly as the bus would, so a run gives the same
-events and summary as the multi-process run with the same scenario and seed (tested). Cores are
+to the topic, through ``encode``/``decode`` exactly as the bus would (decoded once per message,
+:func:`deliver`), so a run gives the same events and summary as the multi-process run with the
+same scenario and seed (tested). Cores are
 stepped in a fixed order whenever they are ready, which is a valid schedule of the lockstep
 protocol; the protocol makes the results independent of the schedule.
 """
@@ -19,7 +20,7 @@ from swarm_fdir.agents import node as agent_node
 from swarm_fdir.comms import keys
 from swarm_fdir.comms import node as comms_node
 from swarm_fdir.comms.runtime import PartWriter, flush_core, own_part
-from swarm_fdir.comms.schema import decode, encode
+from swarm_fdir.comms.schema import SchemaError, decode, encode
 from swarm_fdir.comms.shell import NodeCore, NodeOptions
 from swarm_fdir.ground import node as ground_node
 from swarm_fdir.inspection.world import World, build_world
@@ -43,6 +44,31 @@ def recorder_factory(
         return agent_node.build_recorder(scenario, opts, keys.agent_id(node))
 
     return factory
+
+
+def deliver(data: bytes, readers: list[tuple[str, NodeCore]]) -> None:
+    """Hand one published message to every reader, as each receiving process would.
+
+    Every reader gets the same bytes, so the message is decoded once and the one decoded record
+    goes to all of them: records are frozen and their float arrays read-only views of ``data``
+    (``comms.schema``), so no reader can change what another receives. A message that fails to
+    decode is rejected by every reader, and a malformed frame part by its agent, counted by
+    reason as ``comms.runtime.accept_sample`` counts them.
+    """
+    try:
+        msg = decode(data)
+    except SchemaError as exc:
+        for _, core in readers:
+            core.reject(exc.reason)
+        return
+    for reader, core in readers:
+        try:
+            part = own_part(msg, reader)  # an agent: its own sensor frame
+        except SchemaError as exc:
+            core.reject(exc.reason)
+            continue
+        if part is not None:
+            core.accept(part)
 
 
 @dataclass
@@ -87,11 +113,7 @@ def run_in_process(
         for name, core in nodes:
             while core.ready() and not core.stopped:
                 for topic, msg in core.step():
-                    data = encode(msg)
-                    for reader, sub in subscribers.get(topic, []):
-                        part = own_part(decode(data), reader)  # an agent: its own sensor frame
-                        if part is not None:
-                            sub.accept(part)
+                    deliver(encode(msg), subscribers.get(topic, []))
                 flush_core(core, writers[name], vizs[name])
                 progressed = True
                 if core is sim and progress is not None:

@@ -227,10 +227,10 @@ def _run(
 
 def _check_live_viewer(opts: RunOptions) -> str | None:
     """The live viewer URL from ``--viewer`` (checked: :class:`BadInput` if nobody listens)."""
-    from swarm_fdir.app.viewer import ViewerError, check_viewer
-
     live_url = None if opts.no_viz else opts.viewer
     if live_url:
+        from swarm_fdir.app.viewer import ViewerError, check_viewer  # imports rerun: only if used
+
         try:
             check_viewer(live_url)
         except ViewerError as exc:
@@ -240,10 +240,10 @@ def _check_live_viewer(opts: RunOptions) -> str | None:
 
 def _start_live_viewer(opts: RunOptions):
     """With ``--serve-web``: start the web server (the run streams to its gRPC URL)."""
-    from swarm_fdir.app.viewer import ViewerError, start_web_server
-
     if opts.no_viz or not opts.serve_web:
         return None
+    from swarm_fdir.app.viewer import ViewerError, start_web_server  # imports rerun: only if used
+
     try:
         web = start_web_server(opts.grpc_port, opts.web_port)
     except ViewerError as exc:
