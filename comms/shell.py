@@ -228,11 +228,13 @@ def load_checked(opts: NodeOptions, node: str | None = None) -> Scenario:
     ``--out`` and a live viewer checked: raises :class:`BadInput` with one line, before the
     process joins the network."""
     from swarm_fdir.inspection.target import TargetError, load_mesh
+    from swarm_fdir.inspection.world import cached_world
     from swarm_fdir.scenario import ScenarioError, load_scenario
 
     try:
         scenario = load_scenario(opts.scenario, seed=opts.seed)
-        load_mesh(scenario.target.mesh)
+        if cached_world(scenario.public()) is None:  # the launcher's world file: mesh checked
+            load_mesh(scenario.target.mesh)
     except (ScenarioError, TargetError, OSError) as exc:
         raise BadInput(str(exc)) from None
     if opts.agent_id is not None and not 0 <= opts.agent_id < scenario.agents.count:

@@ -18,12 +18,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import trimesh
 
 from swarm_fdir.inspection.target import Pois
 from swarm_fdir.inspection.visibility import CameraModel, VisibilityModel
+
+if TYPE_CHECKING:
+    import trimesh
 
 CHECK_POSITIONS = 400
 CHECK_RADIUS_MAX_M = 60.0

@@ -9,9 +9,12 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import trimesh
+
+if TYPE_CHECKING:
+    import trimesh
 
 BUILTIN_PREFIX = "builtin:"
 BUILTIN_NAMES = ("satellite", "cube", "sphere")
@@ -47,6 +50,8 @@ def _box(
     extents_m: tuple[float, float, float], centre_m: tuple[float, float, float]
 ) -> trimesh.Trimesh:
     """An axis-aligned box mesh of the given extents centred at ``centre_m``."""
+    import trimesh  # imported where a mesh is built (0.7 s): a node with a cached world needs none
+
     box = trimesh.creation.box(extents=extents_m)
     box.apply_translation(centre_m)
     return box
@@ -59,6 +64,8 @@ def builtin_satellite() -> trimesh.Trimesh:
     along body y on thin booms, leaving a 0.5 m gap on each side (span 2 + 2 x (0.5 + 5.5) = 14 m).
     Panels are 4 cm thick so that both faces carry POIs and occlude.
     """
+    import trimesh
+
     parts = [
         _box((2.0, 2.0, 3.0), (0.0, 0.0, 0.0)),
         _box((0.1, 0.5, 0.1), (0.0, 1.25, 0.0)),
@@ -73,6 +80,8 @@ def builtin_satellite() -> trimesh.Trimesh:
 
 def builtin_mesh(name: str) -> trimesh.Trimesh:
     """A built-in mesh by name: ``satellite``, ``cube`` (unit cube) or ``sphere`` (1 m radius)."""
+    import trimesh
+
     if name == "satellite":
         return builtin_satellite()
     if name == "cube":
@@ -100,6 +109,8 @@ def load_mesh(spec: str | Path) -> trimesh.Trimesh:
     Raises:
         TargetError: naming the file when it is unreadable, empty or not a triangle mesh.
     """
+    import trimesh
+
     text = str(spec)
     if text.startswith(BUILTIN_PREFIX):
         return builtin_mesh(text[len(BUILTIN_PREFIX) :])
@@ -139,6 +150,8 @@ def sample_pois(
         raise ValueError(f"n_pois = {n_pois!r}: must be an integer >= 1")
     if importance != "uniform":
         raise ValueError(f"importance = {importance!r}: only 'uniform' is implemented")
+    import trimesh
+
     seed_even, seed_top = rng.integers(0, 2**32 - 1, size=2)
     sample_log = logging.getLogger("trimesh.sample")
     level = sample_log.level

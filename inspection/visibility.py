@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import trimesh
 
 try:  # embree is a hard requirement: trimesh's pure-Python fallback is ~1000x slower.
     from embreex import rtcore_scene
@@ -29,6 +29,9 @@ except ImportError as exc:  # pragma: no cover - exercised only on broken instal
     ) from exc
 
 from swarm_fdir.inspection.target import Pois
+
+if TYPE_CHECKING:
+    import trimesh
 
 RAY_OFFSET_M = 1.0e-4
 """Ray origins start this far out along the POI normal so a POI does not hit its own face."""
@@ -109,7 +112,9 @@ class VisibilityModel:
     Builds the embree scene once; ``query`` is then called per tick with the camera poses.
     """
 
-    def __init__(self, mesh: trimesh.Trimesh, pois: Pois, camera: CameraModel) -> None:
+    def __init__(self, mesh: trimesh.Trimesh | Any, pois: Pois, camera: CameraModel) -> None:
+        """``mesh``: a ``trimesh.Trimesh`` or anything with its ``vertices`` and ``faces``
+        (``inspection.world.MeshArrays``)."""
         self.camera = camera
         self.pois = pois
         self._scene = rtcore_scene.EmbreeScene()

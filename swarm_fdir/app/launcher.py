@@ -31,6 +31,7 @@ from swarm_fdir.comms.exitcodes import ExitCode
 from swarm_fdir.comms.runtime import write_json_atomic
 from swarm_fdir.comms.shell import BadInput
 from swarm_fdir.inspection.poi_check import warning_line as poi_warning
+from swarm_fdir.inspection.world import WORLD_CACHE_ENV
 from swarm_fdir.scenario import Scenario
 
 CHILD_GRACE_S = 15.0
@@ -159,6 +160,23 @@ def _ship_scenario(scenario: Scenario, out: Path) -> Path:
     return path
 
 
+def _ship_world(scenario: Scenario, out: Path) -> Path | None:
+    """Build the world once and write it for the children (``inspection.world.WORLD_CACHE_ENV``):
+    each then loads it (0.05 s) instead of importing trimesh and building it (~0.8 CPU-s). The
+    file carries the scenario's content key, so a child uses it only for its own scenario; a
+    node started by hand, without it, builds the world itself. None if there is no key (an
+    unreadable mesh file: the children build, and report it)."""
+    from swarm_fdir.inspection.world import build_world, save_world, world_key
+
+    public = scenario.public()
+    key = world_key(public)
+    if key is None:
+        return None
+    path = out / "parts" / "world.npz"
+    save_world(build_world(public), path, key)
+    return path
+
+
 def _run(
     opts: RunOptions, scenario, out: Path, run_id: str, web, live_url: str | None
 ) -> LaunchResult:
@@ -181,8 +199,11 @@ def _run(
         mode = "in_process"
     else:
         shipped = _ship_scenario(scenario, out)
+        world_file = _ship_world(scenario, out)
         opts = dataclasses.replace(opts, scenario=shipped, seed=None)
-        errors, interrupted = _run_processes(scenario, opts, out, run_id, progress, live_url)
+        errors, interrupted = _run_processes(
+            scenario, opts, out, run_id, progress, live_url, world_file
+        )
         mode = "processes"
     progress_display.close()
     try:
@@ -323,7 +344,13 @@ def _stop_all(procs: dict[str, ManagedProcess], grace_s: float) -> None:
 
 
 def _run_processes(
-    scenario, opts: RunOptions, out: Path, run_id: str, progress, live_url: str | None
+    scenario,
+    opts: RunOptions,
+    out: Path,
+    run_id: str,
+    progress,
+    live_url: str | None,
+    world_file: Path | None = None,
 ) -> tuple[dict[str, str], bool]:
     """Start and supervise every process. Returns (errors per node, interrupted).
 
@@ -344,6 +371,9 @@ def _run_processes(
     logs = out / "parts" / "logs"
     logs.mkdir(parents=True, exist_ok=True)
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    env.pop(WORLD_CACHE_ENV, None)
+    if world_file is not None:
+        env[WORLD_CACHE_ENV] = str(world_file.resolve())
     procs: dict[str, ManagedProcess] = {}
     errors: dict[str, str] = {}
     interrupted = False
