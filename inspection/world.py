@@ -1,7 +1,8 @@
 """What every process knows of the mission before it starts: target model, POIs, camera, orbit plan.
 
 Built deterministically from the (public part of the) scenario, so the sim, each agent and the
-ground hold identical POIs without exchanging them. Randomness streams: every component draws from
+ground hold identical POIs without exchanging them (the launcher builds it once and hands its
+children the result, :func:`cached_world`, keyed by the scenario's content: the same arrays). Randomness streams: every component draws from
 its own child of ``numpy.random.SeedSequence(scenario.seed)`` at a fixed index (DESIGN.md §3),
 never from ``seed + i``.
 """
