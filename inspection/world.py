@@ -133,8 +133,12 @@ def world_key(scenario: Any) -> str | None:
     :func:`build_world` (the mesh spec and, for a file, its bytes; POI count, importance, seed,
     camera, unseeable-POI policy), of the code that builds it and of the numpy, trimesh and
     embree versions. None if the mesh file cannot be read (then the world is built, and fails
-    there with the usual message)."""
+    there with the usual message) or a version is unknown."""
     target, sensor = scenario.target, scenario.sensor
+    try:
+        versions = [metadata.version(name) for name in _WORLD_PACKAGES]
+    except metadata.PackageNotFoundError:  # not an installed distribution: no key, no cache
+        return None
     inputs = {
         "format": 1,
         "mesh": str(target.mesh),
@@ -143,7 +147,7 @@ def world_key(scenario: Any) -> str | None:
         "seed": scenario.seed,
         "camera": [sensor.fov_half_angle_rad, sensor.max_range_m, sensor.max_incidence_rad],
         "unseeable_pois": target.unseeable_pois,
-        "versions": [metadata.version(name) for name in _WORLD_PACKAGES],
+        "versions": versions,
     }
     digest = hashlib.sha256(json.dumps(inputs, sort_keys=True).encode())
     here = Path(__file__).resolve().parent
