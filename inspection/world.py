@@ -183,7 +183,11 @@ def save_world(world: World, path: Path, key: str) -> None:
         }
     path.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.NamedTemporaryFile(dir=path.parent, suffix=".npz", delete=False) as fh:
-        np.savez(fh, **arrays)
+        try:
+            np.savez(fh, **arrays)
+        except BaseException:
+            Path(fh.name).unlink(missing_ok=True)
+            raise
     os.replace(fh.name, path)
 
 

@@ -15,6 +15,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 import uuid
@@ -160,20 +161,23 @@ def _ship_scenario(scenario: Scenario, out: Path) -> Path:
     return path
 
 
-def _ship_world(scenario: Scenario, out: Path) -> Path | None:
+def _ship_world(scenario: Scenario, directory: Path) -> Path | None:
     """Build the world once and write it for the children (``inspection.world.WORLD_CACHE_ENV``):
     each then loads it (0.05 s) instead of importing trimesh and building it (~0.8 CPU-s). The
     file carries the scenario's content key, so a child uses it only for its own scenario; a
     node started by hand, without it, builds the world itself. None if there is no key (an
-    unreadable mesh file: the children build, and report it)."""
+    unreadable mesh file: the children build, and report it) or the file cannot be written."""
     from swarm_fdir.inspection.world import build_world, save_world, world_key
 
     public = scenario.public()
     key = world_key(public)
     if key is None:
         return None
-    path = out / "parts" / "world.npz"
-    save_world(build_world(public), path, key)
+    path = directory / "world.npz"
+    try:
+        save_world(build_world(public), path, key)
+    except OSError:  # a full disk: the file is an optimisation, the children build their own
+        return None
     return path
 
 
@@ -199,11 +203,12 @@ def _run(
         mode = "in_process"
     else:
         shipped = _ship_scenario(scenario, out)
-        world_file = _ship_world(scenario, out)
         opts = dataclasses.replace(opts, scenario=shipped, seed=None)
-        errors, interrupted = _run_processes(
-            scenario, opts, out, run_id, progress, live_url, world_file
-        )
+        with tempfile.TemporaryDirectory(prefix="fdir-world-") as tmp:  # not in --out: a cache
+            world_file = _ship_world(scenario, Path(tmp))
+            errors, interrupted = _run_processes(
+                scenario, opts, out, run_id, progress, live_url, world_file
+            )
         mode = "processes"
     progress_display.close()
     try:
