@@ -15,6 +15,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 import uuid
@@ -31,6 +32,7 @@ from swarm_fdir.comms.exitcodes import ExitCode
 from swarm_fdir.comms.runtime import write_json_atomic
 from swarm_fdir.comms.shell import BadInput
 from swarm_fdir.inspection.poi_check import warning_line as poi_warning
+from swarm_fdir.inspection.world import WORLD_CACHE_ENV
 from swarm_fdir.scenario import Scenario
 
 CHILD_GRACE_S = 15.0
@@ -159,6 +161,26 @@ def _ship_scenario(scenario: Scenario, out: Path) -> Path:
     return path
 
 
+def _ship_world(scenario: Scenario, directory: Path) -> Path | None:
+    """Build the world once and write it for the children (``inspection.world.WORLD_CACHE_ENV``):
+    each then loads it (0.05 s) instead of importing trimesh and building it (~0.8 CPU-s). The
+    file carries the scenario's content key, so a child uses it only for its own scenario; a
+    node started by hand, without it, builds the world itself. None if there is no key (an
+    unreadable mesh file: the children build, and report it) or the file cannot be written."""
+    from swarm_fdir.inspection.world import build_world, save_world, world_key
+
+    public = scenario.public()
+    key = world_key(public)
+    if key is None:
+        return None
+    path = directory / "world.npz"
+    try:
+        save_world(build_world(public), path, key)
+    except OSError:  # a full disk: the file is an optimisation, the children build their own
+        return None
+    return path
+
+
 def _run(
     opts: RunOptions, scenario, out: Path, run_id: str, web, live_url: str | None
 ) -> LaunchResult:
@@ -182,7 +204,11 @@ def _run(
     else:
         shipped = _ship_scenario(scenario, out)
         opts = dataclasses.replace(opts, scenario=shipped, seed=None)
-        errors, interrupted = _run_processes(scenario, opts, out, run_id, progress, live_url)
+        with tempfile.TemporaryDirectory(prefix="fdir-world-") as tmp:  # not in --out: a cache
+            world_file = _ship_world(scenario, Path(tmp))
+            errors, interrupted = _run_processes(
+                scenario, opts, out, run_id, progress, live_url, world_file
+            )
         mode = "processes"
     progress_display.close()
     try:
@@ -227,10 +253,10 @@ def _run(
 
 def _check_live_viewer(opts: RunOptions) -> str | None:
     """The live viewer URL from ``--viewer`` (checked: :class:`BadInput` if nobody listens)."""
-    from swarm_fdir.app.viewer import ViewerError, check_viewer
-
     live_url = None if opts.no_viz else opts.viewer
     if live_url:
+        from swarm_fdir.app.viewer import ViewerError, check_viewer  # imports rerun: only if used
+
         try:
             check_viewer(live_url)
         except ViewerError as exc:
@@ -240,10 +266,10 @@ def _check_live_viewer(opts: RunOptions) -> str | None:
 
 def _start_live_viewer(opts: RunOptions):
     """With ``--serve-web``: start the web server (the run streams to its gRPC URL)."""
-    from swarm_fdir.app.viewer import ViewerError, start_web_server
-
     if opts.no_viz or not opts.serve_web:
         return None
+    from swarm_fdir.app.viewer import ViewerError, start_web_server  # imports rerun: only if used
+
     try:
         web = start_web_server(opts.grpc_port, opts.web_port)
     except ViewerError as exc:
@@ -323,7 +349,13 @@ def _stop_all(procs: dict[str, ManagedProcess], grace_s: float) -> None:
 
 
 def _run_processes(
-    scenario, opts: RunOptions, out: Path, run_id: str, progress, live_url: str | None
+    scenario,
+    opts: RunOptions,
+    out: Path,
+    run_id: str,
+    progress,
+    live_url: str | None,
+    world_file: Path | None = None,
 ) -> tuple[dict[str, str], bool]:
     """Start and supervise every process. Returns (errors per node, interrupted).
 
@@ -344,6 +376,9 @@ def _run_processes(
     logs = out / "parts" / "logs"
     logs.mkdir(parents=True, exist_ok=True)
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    env.pop(WORLD_CACHE_ENV, None)
+    if world_file is not None:
+        env[WORLD_CACHE_ENV] = str(world_file.resolve())
     procs: dict[str, ManagedProcess] = {}
     errors: dict[str, str] = {}
     interrupted = False
