@@ -123,7 +123,8 @@ def main() -> None:
     args = ap.parse_args()
     print(
         f"machine: {platform.machine()} {os.cpu_count()} CPUs, python {platform.python_version()}; "
-        f"load {os.getloadavg()[0]:.1f}; {args.orbits} orbits per run, in-process"
+        f"load {os.getloadavg()[0]:.1f}; in-process; default and suite runs cut to "
+        f"{args.orbits} orbits, campaign runs at full length"
     )
     if args.runs:
         measure("default", default_jobs(args.runs, args.orbits), args.workers)
