@@ -26,7 +26,6 @@ import argparse
 import os
 import platform
 import resource
-import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -56,15 +55,15 @@ def suite_jobs(count: int, first_seed: int, orbits: float, max_cost: float) -> l
     from swarm_fdir.scenario import parse_scenario, scenario_to_dict
     from swarm_fdir.studies import suite
 
-    mesh_dir = Path(tempfile.gettempdir()) / "swarm-fdir-suite"
-    jobs, seed = [], first_seed
-    while len(jobs) < count:
+    jobs = []
+    for seed in suite.seeds_within(first_seed, count, max_cost, duration_orbits=orbits):
         c = suite.case(seed, "none", duration_orbits=orbits)
-        if c.cost <= max_cost:
-            doc = dict(c.doc)
-            doc["target"] = {**doc["target"], "mesh": str(suite.write_mesh(c, mesh_dir))}
-            jobs.append(_job(f"suite-{seed}", scenario_to_dict(parse_scenario(doc, base_dir=ROOT))))
-        seed += 1
+        jobs.append(
+            _job(
+                f"suite-{seed}",
+                scenario_to_dict(parse_scenario(suite.scenario_doc(c), base_dir=ROOT)),
+            )
+        )
     return jobs
 
 

@@ -35,36 +35,30 @@ DETECT_WINDOWS = 10
 
 
 def _jobs(args: argparse.Namespace) -> list[dict]:
-    import tempfile
 
     from swarm_fdir.scenario import FAULT_TYPES, parse_scenario, scenario_to_dict
     from swarm_fdir.studies import suite
 
     faults = ("none", *FAULT_TYPES) if args.faults == "each" else tuple(args.faults.split(","))
-    mesh_dir = Path(tempfile.gettempdir()) / "swarm-fdir-suite"
-    jobs, seed, accepted = [], args.first_seed, 0
-    while accepted < args.count:
-        probe = suite.case(seed, "none", duration_orbits=args.orbits)
-        if probe.cost <= args.max_cost:
-            for fault in faults:
-                c = suite.case(seed, fault, duration_orbits=args.orbits)
-                doc = dict(c.doc)
-                doc["target"] = {**doc["target"], "mesh": str(suite.write_mesh(c, mesh_dir))}
-                s = parse_scenario(doc, base_dir=Path("."))
-                jobs.append(
-                    {
-                        "key": f"case{seed}-{fault}",
-                        "scenario": scenario_to_dict(s),
-                        "mode": "in-process",
-                        "run_id": "gate",
-                        "out_dir": None,
-                        "case": seed,
-                        "fault": fault,
-                        "origin_s": origin_s(s),
-                    }
-                )
-            accepted += 1
-        seed += 1
+    jobs = []
+    for seed in suite.seeds_within(
+        args.first_seed, args.count, args.max_cost, duration_orbits=args.orbits
+    ):
+        for fault in faults:
+            c = suite.case(seed, fault, duration_orbits=args.orbits)
+            s = parse_scenario(suite.scenario_doc(c), base_dir=Path("."))
+            jobs.append(
+                {
+                    "key": f"case{seed}-{fault}",
+                    "scenario": scenario_to_dict(s),
+                    "mode": "in-process",
+                    "run_id": "gate",
+                    "out_dir": None,
+                    "case": seed,
+                    "fault": fault,
+                    "origin_s": origin_s(s),
+                }
+            )
     return jobs
 
 

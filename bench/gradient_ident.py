@@ -45,9 +45,7 @@ def run_case(seed: int, fault: str, orbits: float, step_m: float) -> list[dict]:
 
     c = suite.case(seed, fault, duration_orbits=orbits)
     tmp = Path(tempfile.mkdtemp(prefix="gradid-"))
-    doc = dict(c.doc)
-    doc["target"] = {**doc["target"], "mesh": str(suite.write_mesh(c, tmp))}
-    s = parse_scenario(doc, base_dir=Path("."))
+    s = parse_scenario(suite.scenario_doc(c), base_dir=Path("."))
 
     def prepare(cores) -> None:
         cores[keys.GROUND].detector.shadow.enable_gradients(step_m)
@@ -149,17 +147,16 @@ def main() -> int:
     if args.report:
         report(json.loads(args.report.read_text()))
         return 0
-    rows, seed, accepted = [], args.first_seed, 0
-    while accepted < args.count:
-        if suite.case(seed, "none", duration_orbits=args.orbits).cost <= args.max_cost:
-            for fault in H_FAULTS:
-                got = run_case(seed, fault, args.orbits, args.step_m)
-                rows.extend(got)
-                print(f"case {seed} {fault}: {[(g['residual']) for g in got]}", flush=True)
-                if args.json:
-                    args.json.write_text(json.dumps(rows, indent=1))
-            accepted += 1
-        seed += 1
+    rows = []
+    for seed in suite.seeds_within(
+        args.first_seed, args.count, args.max_cost, duration_orbits=args.orbits
+    ):
+        for fault in H_FAULTS:
+            got = run_case(seed, fault, args.orbits, args.step_m)
+            rows.extend(got)
+            print(f"case {seed} {fault}: {[(g['residual']) for g in got]}", flush=True)
+            if args.json:
+                args.json.write_text(json.dumps(rows, indent=1))
     report(rows)
     return 0
 

@@ -54,3 +54,14 @@ def test_suite_campaign_file_and_bad_keys(tmp_path: Path) -> None:
     bad.write_text("[suite]\ncount = 2\nspeed = 3\n")
     with pytest.raises(CampaignError, match="suite.speed"):
         load_campaign(bad)
+
+
+def test_seeds_within_picks_the_first_cheap_enough_cases_and_says_when_none_are(tmp_path) -> None:
+    costs = {seed: suite.case(seed, duration_orbits=1.0).cost for seed in range(40, 60)}
+    limit = sorted(costs.values())[len(costs) // 2]  # about half of them
+    want = [seed for seed in sorted(costs) if costs[seed] <= limit][:3]
+    assert suite.seeds_within(40, 3, limit, duration_orbits=1.0) == want
+    with pytest.raises(ValueError, match="max_cost"):
+        suite.seeds_within(40, 1, 0.0, duration_orbits=1.0)
+    doc = suite.scenario_doc(suite.case(want[0], duration_orbits=1.0), tmp_path)
+    assert Path(doc["target"]["mesh"]).parent == tmp_path and Path(doc["target"]["mesh"]).exists()

@@ -416,7 +416,6 @@ def _suite_campaign(p: Path, data: Mapping[str, Any]) -> Campaign:
     ``max_cost`` (skip cases above this agent-tick count; the next seeds fill in). The
     procedural meshes are written under the system's temporary directory (named by content).
     """
-    import tempfile
 
     from swarm_fdir.studies import suite
 
@@ -454,24 +453,20 @@ def _suite_campaign(p: Path, data: Mapping[str, Any]) -> Campaign:
         raise CampaignError(
             f"{p}: suite.max_cost = {max_cost!r}: must be a positive number", key="suite.max_cost"
         )
-    mesh_dir = Path(tempfile.gettempdir()) / "swarm-fdir-suite"
+    try:
+        seeds = suite.seeds_within(
+            first, count, max_cost, duration_orbits=float(orbits), probe=faults[0]
+        )
+    except ValueError:
+        raise CampaignError(
+            f"{p}: suite.max_cost = {max_cost!r}: too few cases are that cheap",
+            key="suite.max_cost",
+        ) from None
     runs: list[RunSpec] = []
-    case_seed = first
-    accepted = 0
-    while accepted < count:
-        if case_seed - first > 100 * count:
-            raise CampaignError(
-                f"{p}: suite.max_cost = {max_cost!r}: too few cases are that cheap",
-                key="suite.max_cost",
-            )
-        probe = suite.case(case_seed, faults[0], duration_orbits=float(orbits))
-        if probe.cost > max_cost:
-            case_seed += 1
-            continue
+    for case_seed in seeds:
         for fault in faults:
             c = suite.case(case_seed, fault, duration_orbits=float(orbits))
-            doc = dict(c.doc)
-            doc["target"] = {**doc["target"], "mesh": str(suite.write_mesh(c, mesh_dir))}
+            doc = suite.scenario_doc(c)
             try:
                 scenario = parse_scenario(doc, base_dir=p.resolve().parent)
             except ScenarioError as exc:  # a generator bug: say which case
@@ -491,8 +486,6 @@ def _suite_campaign(p: Path, data: Mapping[str, Any]) -> Campaign:
                     digest=digest,
                 )
             )
-        accepted += 1
-        case_seed += 1
     name = data.get("name", p.stem)
     return Campaign(
         path=p,

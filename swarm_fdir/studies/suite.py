@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -265,3 +266,32 @@ def write_mesh(c: SuiteCase, directory: Path) -> Path:
         tmp.write_bytes(data)
         tmp.replace(path)
     return path
+
+
+MESH_DIR = Path(tempfile.gettempdir()) / "swarm-fdir-suite"
+"""Where the suite's meshes are written by default (content-named, shared by every user)."""
+
+
+def seeds_within(
+    first_seed: int, count: int, max_cost: float, *, duration_orbits: float, probe: str = "none"
+) -> list[int]:
+    """The first ``count`` case seeds from ``first_seed`` whose ``cost`` is at most ``max_cost``.
+
+    The cost is the ``probe`` fault's case (a case's cost does not depend on its fault). Raises
+    ``ValueError`` naming ``max_cost`` when fewer than ``count`` are found in ``100 count`` seeds.
+    """
+    seeds, seed = [], first_seed
+    while len(seeds) < count:
+        if seed - first_seed > 100 * count:
+            raise ValueError(f"max_cost = {max_cost!r}: too few suite cases are that cheap")
+        if case(seed, probe, duration_orbits=duration_orbits).cost <= max_cost:
+            seeds.append(seed)
+        seed += 1
+    return seeds
+
+
+def scenario_doc(c: SuiteCase, mesh_dir: Path = MESH_DIR) -> dict[str, Any]:
+    """The case's scenario as a TOML-ready dict with its mesh written under ``mesh_dir``."""
+    doc = dict(c.doc)
+    doc["target"] = {**doc["target"], "mesh": str(write_mesh(c, mesh_dir))}
+    return doc
