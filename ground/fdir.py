@@ -301,7 +301,7 @@ class FdirDetector:
         st.last_seq, st.last_report = report.seq, report
         if tick_b <= tick_a:
             return []
-        pending = getattr(ground, "pending_shares", tuple)()
+        pending: tuple[tuple, ...] = getattr(ground, "pending_shares", tuple)()
         for share in pending:  # a share in the same bundle as this report is read first
             self._hold_share(*share)
         window = self._evaluate(agent, prev, report, tick_a, tick_b)

@@ -273,14 +273,20 @@ MESH_DIR = Path(tempfile.gettempdir()) / "swarm-fdir-suite"
 
 
 def seeds_within(
-    first_seed: int, count: int, max_cost: float, *, duration_orbits: float, probe: str = "none"
+    first_seed: int,
+    count: int,
+    max_cost: float,
+    *,
+    duration_orbits: float,
+    probe: str | None = "none",
 ) -> list[int]:
     """The first ``count`` case seeds from ``first_seed`` whose ``cost`` is at most ``max_cost``.
 
     The cost is the ``probe`` fault's case (a case's cost does not depend on its fault). Raises
     ``ValueError`` naming ``max_cost`` when fewer than ``count`` are found in ``100 count`` seeds.
     """
-    seeds, seed = [], first_seed
+    seeds: list[int] = []
+    seed = first_seed
     while len(seeds) < count:
         if seed - first_seed > 100 * count:
             raise ValueError(f"max_cost = {max_cost!r}: too few suite cases are that cheap")
