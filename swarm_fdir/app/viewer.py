@@ -151,13 +151,19 @@ def view(path: Path, *, serve_web: bool, grpc_port: int, web_port: int) -> int:
                 return 130
             finally:
                 native.stop(grace_s=5.0)
+        server: WebServer | None = None
         try:
             server = start_web_server(grpc_port, web_port, recording=rrd)
             print(f"fdir: serving {rrd} at {server.web_url} (Ctrl-C stops)", file=sys.stderr)
             sys.stderr.flush()
             serve_until_interrupted(server)
-        except KeyboardInterrupt:  # Ctrl-C (or SIGTERM) while it was starting: it is stopped
+        except KeyboardInterrupt:  # Ctrl-C (or SIGTERM) while starting or just after the URL
             pass
+        finally:
+            # a SIGTERM between the printed URL and serve_until_interrupted's own try (seen
+            # under load) must not leave the server behind; stop() is idempotent
+            if server is not None:
+                server.stop()
         return 0
     finally:
         if main:
