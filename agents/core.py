@@ -11,9 +11,11 @@ bundle is no packet). ``step()`` then, in this order:
 3. accounts the camera measurement: ``dI = dt / sigma`` per POI seen, added to its map and to its
    contribution ``H_i = sum phi psi dI`` (paper eq. "decomposed_cost");
 4. picks the next pointing target: max ``phi V`` among POIs visible from its navigation position;
-5. every ``report_interval_s`` files a cumulative report; transmits the outbox when it believes
-   the ground is in range (its navigation position within ``comms.radius_m`` of the ground
-   antenna) -- at report ticks and on re-entering range (store-and-forward);
+5. every ``report_interval_s`` files a cumulative report; transmits the outbox (the reports
+   not yet acked) when it believes the ground is in range (its navigation position within
+   ``comms.radius_m`` of the ground antenna) -- at report ticks, on re-entering range
+   (store-and-forward) and at the window's retry ticks ``fdir.report_retry_ticks`` after a
+   report tick (automatic repeat request: a lossless link acks before the first retry);
 6. at a consensus epoch broadcasts its information map to every agent and the ground -- the
    snapshot taken when ``psi`` was frozen (before this tick's measurement), so a receiver can
    reproduce the sender's ``psi`` exactly.
@@ -57,6 +59,7 @@ from swarm_fdir.inspection.pointing import (
 )
 from swarm_fdir.inspection.vectors import as_vec, norm, row_norms
 from swarm_fdir.inspection.world import World
+from swarm_fdir.scenario import report_retry_ticks
 
 MAX_OUTBOX = 256
 """Reports kept for store-and-forward; the oldest are dropped beyond this (cumulative values make
@@ -95,6 +98,7 @@ class AgentCore:
         self.limits = Limits(n_agents=self.n_agents, n_pois=world.pois.count)
         self.report_every = round(scenario.fdir.report_interval_s / self.dt_s)
         self.consensus_every = round(scenario.fdir.consensus_interval_s / self.dt_s)
+        self.retry_offsets = frozenset(report_retry_ticks(scenario))
         self.comms_radius_m = scenario.comms.radius_m
         self._ground_pos = as_vec(world.ground_pos_lvlh_m)
         self.map = InformationMap(
@@ -341,7 +345,8 @@ class AgentCore:
         in_range = norm((x - gx, y - gy, z - gz)) <= self.comms_radius_m  # = np.linalg.norm
         reentered = in_range and not self.believed_in_range
         self.believed_in_range = in_range
-        if not (in_range and self.outbox and (report_tick or reentered)):
+        retry = k > self.report_every and (k % self.report_every) in self.retry_offsets
+        if not (in_range and self.outbox and (report_tick or reentered or retry)):
             return []
         self.stats.report_transmissions += len(self.outbox)
         return [

@@ -68,7 +68,10 @@ from swarm_fdir.ground.thresholds import (
 )
 from swarm_fdir.inspection.orbits import pro_state_lvlh
 from swarm_fdir.inspection.world import SEED_GROUND, World, component_rng
-from swarm_fdir.scenario import FAULT_TYPES  # one list of fault types, in the schema's order
+from swarm_fdir.scenario import (  # one list of fault types, in the schema's order
+    FAULT_TYPES,
+    report_retry_ticks,
+)
 
 ROBUST_FLOOR = 0.5  # the "robust" rule's floor (kept as an option for the comparison)
 GUARD_FRACTION = 1e-12
@@ -138,24 +141,31 @@ def silence_confirmed(
     persistence: int,
     neighbour_trials_per_window: float = 0.0,
     false_alarm: float = SILENCE_FALSE_ALARM,
+    p_ground_after_miss: float | None = None,
 ) -> bool:
-    """Whether a silence run is beyond what link loss explains: ``p_g^n_g p_n^n_n < budget``.
+    """Whether a silence run is beyond what link loss explains: ``P(run) < budget``.
 
-    ``n_ground`` in-range report ticks without a report (each lost with probability
-    ``p_ground``) and ``n_neighbour`` neighbours' shares without the agent's news (each its own
-    link, lost with probability ``p_neighbour``), all consecutive (no news of the agent in
-    between). Without neighbour evidence this is :func:`silence_run_needed`'s rule exactly
-    (``budget = false_alarm``, one run start per report window); with it, each neighbour trial
-    can start a run too, so the budget is shared: ``false_alarm / (1 + r)`` with ``r`` the most
-    neighbour trials a report window can hold (the per-window false-alarm rate stays that of
-    the ground's rule).
+    ``n_ground`` in-range report windows without a report and ``n_neighbour`` neighbours'
+    shares without the agent's news (each its own link, lost with probability
+    ``p_neighbour``), all consecutive (no news of the agent in between). The ground's windows
+    are a first-order Markov chain: the first is lost with probability ``p_ground``, each
+    further one with ``p_ground_after_miss`` (the measured loss of a window that follows a
+    lost one: bursts make it larger than ``p_ground``; ``None`` or smaller: ``p_ground``, the
+    independent case), so ``P(run) = p_g q^(n_g - 1) p_n^n_n``. Without neighbour evidence and
+    with independent windows this is :func:`silence_run_needed`'s rule exactly (``budget =
+    false_alarm``, one run start per report window); with neighbour evidence each neighbour
+    trial can start a run too, so the budget is shared: ``false_alarm / (1 + r)`` with ``r``
+    the most neighbour trials a report window can hold (the per-window false-alarm rate stays
+    that of the ground's rule).
     """
-    if n_neighbour == 0:
-        return n_ground >= silence_run_needed(p_ground, persistence, false_alarm)
     pg = min(max(p_ground, 1e-9), 0.95)
-    pn = min(max(p_neighbour, 1e-9), 0.95)
-    log_p = n_ground * math.log(pg) + n_neighbour * math.log(pn)
-    budget = false_alarm / (1.0 + neighbour_trials_per_window)
+    q = pg if p_ground_after_miss is None else min(max(p_ground_after_miss, pg), 0.95)
+    if n_neighbour == 0 and q == pg:
+        return n_ground >= silence_run_needed(p_ground, persistence, false_alarm)
+    log_p = (math.log(pg) + (n_ground - 1) * math.log(q)) if n_ground else 0.0
+    if n_neighbour:
+        log_p += n_neighbour * math.log(min(max(p_neighbour, 1e-9), 0.95))
+    budget = false_alarm / (1.0 + neighbour_trials_per_window) if n_neighbour else false_alarm
     return n_ground + n_neighbour >= persistence and log_p <= math.log(budget)
 
 
@@ -214,6 +224,7 @@ class AgentFdirState:
     row_seen: list[tuple[int, float]] = field(default_factory=list)  # (epoch tick, max total)
     opportunities: int = 0
     misses: int = 0
+    open_loss_run: int = 0  # consecutive ground windows lost so far (not yet closed by a report)
     clean_run: int = 0
     dh_pred_recent: list[float] = field(default_factory=list)
     log_sensor: list[float] = field(default_factory=list)  # healthy windows' log sensor ratio
@@ -268,6 +279,8 @@ class FdirDetector:
         # orbit for 50 m PROs); never more than a tenth of the radius (small formations)
         self.silence_margin_m = min(SILENCE_MARGIN_M, SILENCE_MARGIN_FRACTION * self.radius_m)
         self.latency_ticks = scenario.comms.latency_ticks
+        # a window's report may come with its last retry: silence is judged after that arrives
+        self.last_retry_ticks = max(report_retry_ticks(scenario), default=0)
         self.shadow = ShadowSwarm(
             world,
             scenario,
@@ -286,6 +299,8 @@ class FdirDetector:
         ]
         self.guard = GUARD_FRACTION * world.pois.count * scenario.target.prior_variance
         self.last_report_tick: list[int] = [0] * self.n
+        # windows that followed a lost window, in closed loss runs of every agent: (lost, all)
+        self.after_miss = [0, 0]
 
     # ------------------------------------------------------------------ Detector protocol
     def on_report(self, agent: int, report: Report, record, ground) -> list[FdirEvent]:
@@ -438,9 +453,9 @@ class FdirDetector:
             events.append(event(fired["kind"], fired["t_ns"], None, None, **detail))
         if tick % 10 == 0:
             ground.telemetry.append(NominalCost(t_ns=t_ns, h_nom=self.global_check.h_nom))
-        check_tick = tick - 1 - self.latency_ticks
+        check_tick = tick - 1 - self.latency_ticks - self.last_retry_ticks
         if check_tick > 0 and check_tick % self.report_every == 0:
-            events += self._silence(check_tick, ground)
+            events += self._silence(check_tick, t_ns, ground)
         return events
 
     def summary(self) -> dict:
@@ -655,6 +670,26 @@ class FdirDetector:
         """The agent-to-ground loss estimate: median over agents of ``(misses + 0.5) / (n + 1)``."""
         return float(np.median([(st.misses + 0.5) / (st.opportunities + 1.0) for st in self.state]))
 
+    def _ground_loss_after_miss(self) -> float:
+        """The loss of a window that follows a lost one, ``q = (lost + 0.5) / (n + 1)``.
+
+        Counted over the *closed* loss runs of every agent (runs that a later report ended: a
+        live agent's link loss, never the open run under test, which a dead transmitter would
+        fill with misses) -- a run of ``L`` lost windows gives ``L`` windows after a loss of
+        which ``L - 1`` were lost; the estimator is ``p_g``'s (Jeffreys). Before any run has
+        closed the links have shown no loss that could be correlated: ``p_g`` (the independent
+        case). The caller never uses less than ``p_g``.
+        """
+        lost, n = self.after_miss
+        return (lost + 0.5) / (n + 1.0) if n else self._ground_loss_rate()
+
+    def _close_loss_run(self, st: AgentFdirState) -> None:
+        """A report ended agent ``st``'s loss run: its windows enter :meth:`_ground_loss_after_miss`."""
+        if st.open_loss_run:
+            self.after_miss[0] += st.open_loss_run - 1
+            self.after_miss[1] += st.open_loss_run
+        st.open_loss_run = 0
+
     def _neighbour_loss_rate(self) -> float:
         """The agent-to-agent loss estimate, the same way, from the trials whose outcome is the
         link's alone: those where the ground holds the agent's own share of the previous epoch,
@@ -675,11 +710,16 @@ class FdirDetector:
             self._neighbour_loss_rate(),
             self.persistence,
             (self.n - 1) * self.report_every / self.shadow.consensus_every,
+            p_ground_after_miss=self._ground_loss_after_miss(),
         ):
             return []
         kind = st.machine.silent()
         if kind == "alarm_raised":
-            features = {"silent_reports": st.silence_run, "loss_rate": loss}
+            features = {
+                "silent_reports": st.silence_run,
+                "loss_rate": loss,
+                "loss_rate_after_loss": self._ground_loss_after_miss(),
+            }
             if st.neighbour_run:
                 features["stale_neighbour_shares"] = st.neighbour_run
                 features["neighbour_loss_rate"] = self._neighbour_loss_rate()
@@ -773,16 +813,23 @@ class FdirDetector:
                 st.row_seen.append((epoch_tick, total))
         return events
 
-    def _silence(self, report_tick: int, ground) -> list[FdirEvent]:
-        """Transmitter-loss monitor at a report tick (checked once its delivery time has passed)."""
+    def _silence(self, report_tick: int, now_ns: int, ground) -> list[FdirEvent]:
+        """Transmitter-loss monitor at a report tick, checked once the delivery time of the
+        window's last retry has passed. A trial needs the plan within range (less the margin)
+        both at the report tick and at that last retry (an agent leaving range mid-window stops
+        retrying: its miss rate would not be the in-range windows' one)."""
         pos = self.world.planned_positions_lvlh_m(report_tick * self.dt_s)
+        pos_last = self.world.planned_positions_lvlh_m(
+            (report_tick + self.last_retry_ticks) * self.dt_s
+        )
         expected_seq = report_tick // self.report_every
         loss = self._ground_loss_rate()
         events = []
         for i, st in enumerate(self.state):
+            reach = self.radius_m - self.silence_margin_m
             in_range = (
-                np.linalg.norm(pos[i] - self.world.ground_pos_lvlh_m)
-                <= self.radius_m - self.silence_margin_m
+                np.linalg.norm(pos[i] - self.world.ground_pos_lvlh_m) <= reach
+                and np.linalg.norm(pos_last[i] - self.world.ground_pos_lvlh_m) <= reach
             )
             if not in_range:
                 continue
@@ -791,10 +838,12 @@ class FdirDetector:
             st.opportunities += 1
             if got:
                 st.alive_at(report_tick)
+                self._close_loss_run(st)
                 continue
             st.misses += 1
+            st.open_loss_run += 1
             st.silence_misses.append((report_tick, False))
-            events += self._silence_alarm(i, report_tick * round(self.dt_s * 1e9), loss)
+            events += self._silence_alarm(i, now_ns, loss)  # when the ground can know
         return events
 
 

@@ -11,7 +11,7 @@ import pytest
 
 from swarm_fdir.app.harness import deliver
 from swarm_fdir.comms.schema import Frame, Stop, encode
-from swarm_fdir.scenario import load_scenario
+from swarm_fdir.scenario import load_scenario, report_retry_offsets
 from tests.e2e_util import run_inprocess as _run
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -44,6 +44,52 @@ def test_bursts_drop_in_runs(tmp_path) -> None:
     _, summary = _run(_short(radius_m=math.inf, burst_p_enter=0.05, burst_p_exit=0.2), tmp_path)
     c = summary["comms"]
     assert c["dropped_burst"] > 0 and c["dropped_random"] == 0
+
+
+def _with_retries(s, retries: int):
+    return dataclasses.replace(s, fdir=dataclasses.replace(s.fdir, report_retries=retries))
+
+
+def test_report_retry_offsets_clear_the_round_trip_and_stay_in_the_window() -> None:
+    assert report_retry_offsets(30, 4, 0) == (2, 4, 6, 8)
+    assert report_retry_offsets(30, 4, 5) == (12, 24)  # the round trip is 12 ticks
+    assert report_retry_offsets(6, 4, 0) == (2, 4)
+    assert report_retry_offsets(2, 4, 0) == ()  # no room for a retry before the next report
+    assert report_retry_offsets(60, 0, 0) == ()
+
+
+@pytest.mark.parametrize("latency_ticks", [0, 5])
+def test_retries_send_nothing_more_on_a_lossless_link(tmp_path, latency_ticks: int) -> None:
+    """The ack of a delivered report always arrives before the first retry: with every link up
+    and lossless the agents transmit exactly what they would without retries."""
+    s = _short(radius_m=math.inf, latency_s=float(latency_ticks), latency_ticks=latency_ticks)
+    _, with_retries = _run(_with_retries(s, 4), tmp_path / "a")
+    _, without = _run(_with_retries(s, 0), tmp_path / "b")
+    assert with_retries["comms_per_link"] == without["comms_per_link"]
+    assert with_retries["comms"]["dropped_random"] == 0
+
+
+def _in_window_fraction(events: list[dict], report_s: float) -> float:
+    """Fraction of the reports received that reached the ground before the next report time."""
+    got = [e for e in events if e["kind"] == "report_received"]
+    return sum(e["t_ns"] - e["report_t_ns"] < report_s * 1e9 for e in got) / max(len(got), 1)
+
+
+def test_retries_deliver_a_lossy_window_report_within_its_window(tmp_path) -> None:
+    """At 50 % loss a report reaches the ground in its own window about half the time with one
+    try; with four retries (five tries) all but ~3 % do."""
+    s = _short(radius_m=math.inf, drop_probability=0.5)
+    events4, summary4 = _run(_with_retries(s, 4), tmp_path / "a")
+    events0, _ = _run(_with_retries(s, 0), tmp_path / "b")
+    reports_s = s.fdir.report_interval_s
+    filed = sum(a["reports_sent"] for a in summary4["agents"])
+    on_time4 = sum(
+        e["kind"] == "report_received" and e["t_ns"] - e["report_t_ns"] < reports_s * 1e9
+        for e in events4
+    )
+    assert on_time4 >= 0.85 * filed
+    assert _in_window_fraction(events0, reports_s) < _in_window_fraction(events4, reports_s)
+    assert all(not a["alarms"] for a in summary4["agents"])
 
 
 def test_store_and_forward_delivers_reports_filed_out_of_range(tmp_path) -> None:

@@ -292,6 +292,8 @@ BAD_CASES: list[tuple[str, Any, str | None]] = [
     ("fdir.threshold_rule", "magic", None),
     ("fdir.false_alarm_probability", 0.0, None),
     ("fdir.false_alarm_probability", 0.6, None),
+    ("fdir.report_retries", -1, None),
+    ("fdir.report_retries", 1.5, None),
     ("fdir.global_threshold", -1.0, None),
     ("agents.count", 0, None),
     ("agents.count", "5", None),

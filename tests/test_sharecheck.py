@@ -161,6 +161,35 @@ def test_silence_confirmed_reduces_to_the_ground_rule_and_adds_neighbour_evidenc
     assert not silence_confirmed(0, 0.5, 1, 1e-9, 2)  # never below the persistence
 
 
+def test_silence_confirmed_follows_burst_correlated_windows() -> None:
+    """Bursts: a window after a lost window is lost with ``q > p``; the run needs
+    ``p q^(n-1) < 1e-4`` -- at p = 0.05, q = 0.5: 10 windows instead of 4."""
+    from swarm_fdir.ground.fdir import silence_confirmed, silence_run_needed
+
+    assert silence_run_needed(0.05, 2) == 4
+    assert silence_confirmed(4, 0.05, 0, 0.5, 2, p_ground_after_miss=0.05)  # independent
+    assert silence_confirmed(4, 0.05, 0, 0.5, 2, p_ground_after_miss=0.01)  # never below p
+    assert not silence_confirmed(9, 0.05, 0, 0.5, 2, p_ground_after_miss=0.5)
+    assert silence_confirmed(10, 0.05, 0, 0.5, 2, p_ground_after_miss=0.5)
+
+
+def test_loss_after_loss_is_learnt_from_closed_runs_only() -> None:
+    """An open run (maybe a dead transmitter) never raises ``q``; a run a report closed does:
+    a run of L lost windows gives L windows after a loss, L - 1 of them lost."""
+    from swarm_fdir.ground.fdir import AgentFdirState, FdirDetector
+
+    det = FdirDetector.__new__(FdirDetector)
+    det.after_miss = [0, 0]
+    det.state = [AgentFdirState(opportunities=100, misses=5) for _ in range(3)]
+    p = det._ground_loss_rate()
+    assert det._ground_loss_after_miss() == pytest.approx(p)  # the independent prior
+    det.state[0].open_loss_run = 6
+    assert det._ground_loss_after_miss() == pytest.approx(p)  # open: not evidence
+    det._close_loss_run(det.state[0])
+    assert det.after_miss == [5, 6] and det.state[0].open_loss_run == 0
+    assert det._ground_loss_after_miss() == pytest.approx((5 + 0.5) / 7)
+
+
 def _detector_with_shadow(ticks: int):
     from pathlib import Path
 

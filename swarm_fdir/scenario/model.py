@@ -56,6 +56,8 @@ __all__ = [
     "SensorConfig",
     "TargetConfig",
     "TimeConfig",
+    "report_retry_offsets",
+    "report_retry_ticks",
 ]
 
 Dynamics = Literal["hcw", "two_body", "j2"]
@@ -293,6 +295,10 @@ class FdirConfig:
             ``integral(H - H_nom) dt >= Delta H_threshold * t`` [units of H].
         report_interval_ticks: ``report_interval_s / time.dt_s`` (derived).
         consensus_interval_ticks: ``consensus_interval_s / time.dt_s`` (derived).
+        report_retries: how often, at most, an agent retransmits its unacknowledged reports
+            within a report window (automatic repeat request; 0: only at report ticks and on
+            re-entering range, the former protocol); the retry ticks are
+            :func:`report_retry_ticks`.
     """
 
     report_interval_s: float
@@ -305,6 +311,35 @@ class FdirConfig:
     report_interval_ticks: int
     consensus_interval_ticks: int
     false_alarm_probability: float = 1e-3
+    report_retries: int = 0
+
+
+def report_retry_offsets(report_ticks: int, retries: int, latency_ticks: int) -> tuple[int, ...]:
+    """Ticks after a report tick at which unacknowledged reports are sent again.
+
+    ``s = 2 (1 + latency_ticks)`` apart, ``(s, 2 s, ...)``, at most ``retries`` of them and all
+    before the next report tick. ``s`` is the round trip of the lockstep (a report sent at tick
+    ``k`` reaches the ground at ``k + 1 + L``, whose ack reaches the agent at ``k + 2 + 2 L``,
+    before that tick's transmissions), so on a lossless link the ack always arrives before the
+    first retry and nothing is sent twice; no longer, so that the window's last try -- after
+    which the ground can count a lost window (``ground.fdir``, transmitter loss) -- comes as
+    early as the round trip allows. Independent drops lose all ``1 + retries`` tries with
+    ``p^(1 + retries)``; a burst longer than the tries' span loses them all, which the ground's
+    loss-after-loss estimate measures. A window too short gets fewer retries.
+    """
+    if retries <= 0:
+        return ()
+    spacing = 2 * (1 + latency_ticks)
+    return tuple(j * spacing for j in range(1, retries + 1) if j * spacing < report_ticks)
+
+
+def report_retry_ticks(scenario: Scenario) -> tuple[int, ...]:
+    """The scenario's retry offsets (:func:`report_retry_offsets`), one rule for agent and ground."""
+    return report_retry_offsets(
+        scenario.fdir.report_interval_ticks,
+        scenario.fdir.report_retries,
+        scenario.comms.latency_ticks,
+    )
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -244,6 +244,7 @@ _FDIR_KEYS: Final = (
     "threshold_rule",
     "global_threshold",
     "false_alarm_probability",
+    "report_retries",
 )
 _AGENTS_KEYS: Final = ("count", "pro")
 _PRO_KEYS: Final = ("rho_x_m", "rho_y_m", "rho_z_m", "alpha_deg", "beta_deg")
@@ -256,6 +257,10 @@ tracker's cross-boresight knowledge after attitude estimation (typically 5-40 ar
 SIGMA_CALIBRATION_DEFAULT: Final[float] = 0.05
 """Default ``sensor.sigma_calibration_noise``: 5 % 1-sigma error of the camera's own variance
 estimate (radiometric/flat-field calibration of a visible-band camera: 2-5 %)."""
+
+REPORT_RETRIES_DEFAULT: Final[int] = 4
+"""Default ``fdir.report_retries``: five tries per report window, so a window's report is lost
+only if all five are (``p^5``: 3 % at a 50 % loss rate; docs/protocol.md, "Reports")."""
 
 FALSE_ALARM_DEFAULT: Final[float] = 1e-3
 """Default ``fdir.false_alarm_probability`` per healthy agent and report window."""
@@ -407,6 +412,7 @@ def _parse_comms(t: _Table, time: TimeConfig) -> CommsConfig:
 def _parse_fdir(t: _Table, time: TimeConfig, target: TargetConfig) -> FdirConfig:
     """``[fdir]``."""
     report_s, report_ticks = _interval(t, "report_interval_s", time)
+    retries = t.integer("report_retries", default=REPORT_RETRIES_DEFAULT, lo=0, hi=1000)
     consensus_s, consensus_ticks = _interval(t, "consensus_interval_s", time)
     h0 = target.n_pois * target.prior_variance
     return FdirConfig(
@@ -431,6 +437,7 @@ def _parse_fdir(t: _Table, time: TimeConfig, target: TargetConfig) -> FdirConfig
             lo_open=True,
             hi_open=True,
         ),
+        report_retries=retries,
     )
 
 
