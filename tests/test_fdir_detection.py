@@ -74,3 +74,41 @@ def test_fault_detected_identified_and_isolated(tmp_path, fault, scale, mode) ->
     assert alarms[0]["t_s"] <= FAULT_START_S + 4 * 30.0  # within 4 report windows
     healthy = [i for i in range(len(det.state)) if i != 1]
     assert all(not det.state[i].alarms for i in healthy)
+
+
+def _lossy_transmitter_loss(tmp_path: Path, retries: int):
+    """short.toml (5 agents, 30 s windows, 300 s), every link up and 50 % of messages lost,
+    agent 1's transmitter dead from 60 s."""
+    s = load_scenario(
+        ROOT / "scenarios" / "short.toml",
+        overrides={
+            "target.n_pois": 100,
+            "comms.radius_m": math.inf,
+            "comms.drop_probability": 0.5,
+            "fdir.report_retries": retries,
+        },
+    )
+    spec = FaultSpec(
+        agent=1,
+        type="transmitter_loss",
+        start_s=60.0,
+        duration_s=math.inf,
+        magnitude=0.0,
+        mode="scaled",
+    )
+    s = dataclasses.replace(s, faults=(spec,))
+    return run_in_process(s, tmp_path).cores[keys.GROUND].detector
+
+
+def test_retries_convict_a_dead_transmitter_at_50_percent_loss(tmp_path) -> None:
+    """At 50 % loss one try per window needs ~14 silent windows (0.5^14 < 1e-4): not within
+    this 10-window run. Five tries per window lose a live agent's window 3 % of the time, so
+    the silence is proven in a few windows; no healthy agent alarms either way."""
+    without = _lossy_transmitter_loss(tmp_path / "a", 0)
+    assert all(not st.alarms for st in without.state)
+    det = _lossy_transmitter_loss(tmp_path / "b", 4)
+    assert [i for i, st in enumerate(det.state) if st.alarms] == [1]
+    alarm = det.state[1].alarms[0]
+    assert alarm["type"] == "transmitter_loss"
+    assert alarm["t_s"] <= 60.0 + 6 * 30.0
+    assert alarm["features"]["loss_rate"] < 0.25  # whole windows lost, not single tries
