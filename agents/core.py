@@ -18,7 +18,8 @@ bundle is no packet). ``step()`` then, in this order:
    report tick (automatic repeat request: a lossless link acks before the first retry);
 6. at a consensus epoch broadcasts its information map to every agent and the ground -- the
    snapshot taken when ``psi`` was frozen (before this tick's measurement), so a receiver can
-   reproduce the sender's ``psi`` exactly.
+   reproduce the sender's ``psi`` exactly; the ground's copy of the latest share is re-sent at
+   the epoch's retry ticks (``share_retry_ticks``) while the ground has not acked it.
 
 It returns the one message to publish: its ``AgentStep`` (the pointing command for the sim, its
 radio transmissions for the comms proxy, maybe none; also its barrier signal).
@@ -59,7 +60,7 @@ from swarm_fdir.inspection.pointing import (
 )
 from swarm_fdir.inspection.vectors import as_vec, norm, row_norms
 from swarm_fdir.inspection.world import World
-from swarm_fdir.scenario import report_retry_ticks
+from swarm_fdir.scenario import report_retry_ticks, share_retry_ticks
 
 MAX_OUTBOX = 256
 """Reports kept for store-and-forward; the oldest are dropped beyond this (cumulative values make
@@ -73,6 +74,7 @@ class AgentStats:
     reports_filed: int = 0
     report_transmissions: int = 0
     shares_sent: int = 0
+    share_retransmissions: int = 0
     shares_fused: int = 0
     acks_received: int = 0
     rejected: dict[str, int] = field(default_factory=dict)
@@ -99,6 +101,9 @@ class AgentCore:
         self.report_every = round(scenario.fdir.report_interval_s / self.dt_s)
         self.consensus_every = round(scenario.fdir.consensus_interval_s / self.dt_s)
         self.retry_offsets = frozenset(report_retry_ticks(scenario))
+        self.share_retry_offsets = frozenset(share_retry_ticks(scenario))
+        self.unacked_share: InfoShare | None = None  # the latest share, until the ground acks it
+        self.share_tick = 0
         self.comms_radius_m = scenario.comms.radius_m
         self._ground_pos = as_vec(world.ground_pos_lvlh_m)
         self.map = InformationMap(
@@ -202,6 +207,14 @@ class AgentCore:
             packets += self._reports(sensor, target, k, t_ns)
             if epoch:
                 packets += self._shares(t_ns, snapshot)
+                self.share_tick = k
+            elif (
+                self.unacked_share is not None
+                and self.believed_in_range
+                and (k - self.share_tick) in self.share_retry_offsets
+            ):
+                self.stats.share_retransmissions += 1
+                packets.append(Packet(src=self.node, dst=keys.GROUND, payload=self.unacked_share))
         elif k % self.report_every == 0 and k > 0:
             self._file_report(sensor, target, t_ns)  # files, but the transmitter is dead
         self.telemetry.append(
@@ -244,6 +257,8 @@ class AgentCore:
                 self.stats.acks_received += 1
                 for seq in payload.acked:
                     self.outbox.pop(seq, None)
+                if self.unacked_share is not None and self.unacked_share.seq in payload.shares:
+                    self.unacked_share = None
             else:
                 self.reject("unexpected_packet")
 
@@ -366,6 +381,7 @@ class AgentCore:
             gains=gains,
         )
         self.stats.shares_sent += 1
+        self.unacked_share = share  # supersedes an older one: the map is cumulative
         return [
             Packet(src=self.node, dst="*", payload=share),
             Packet(src=self.node, dst=keys.GROUND, payload=share),
@@ -383,6 +399,7 @@ class AgentCore:
             "reports_sent": self.stats.reports_filed,
             "report_transmissions": self.stats.report_transmissions,
             "shares_sent": self.stats.shares_sent,
+            "share_retransmissions": self.stats.share_retransmissions,
             "shares_fused": self.stats.shares_fused,
             "acks_received": self.stats.acks_received,
             "outbox_left": len(self.outbox),

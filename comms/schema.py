@@ -165,11 +165,13 @@ class InfoShare(Message):
 
 @dataclass(frozen=True, kw_only=True)
 class Ack(Message):
-    """Ground -> agent (radio): report sequence numbers received (store-and-forward pruning)."""
+    """Ground -> agent (radio): report sequence numbers received (store-and-forward pruning),
+    and the information-share sequence numbers received (the agent stops re-sending them)."""
 
     KIND: ClassVar[str] = "ack"
     agent: int
     acked: tuple[int, ...]
+    shares: tuple[int, ...] = ()
 
 
 PAYLOAD_KINDS: tuple[type[Message], ...] = (Report, InfoShare, Ack)
@@ -645,7 +647,7 @@ def payload_problem(payload: Message, limits: Limits) -> str | None:
     if isinstance(payload, Ack):
         if payload.src != "ground":
             return "forged_source"  # only the ground acks
-        if any(seq < 1 for seq in payload.acked):
+        if any(seq < 1 for seq in payload.acked) or any(seq < 1 for seq in payload.shares):
             return "out_of_range"
         return None
     return "wrong_kind"  # pragma: no cover - decode admits only the payload kinds

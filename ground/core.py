@@ -7,8 +7,11 @@ per-agent sequence numbers, so:
 * a late report (seq below the newest held) is stored in order and only refines the history;
 * a gap (seq jumps) only coarsens the window between the two reports held.
 
-Every report received is acked back to its agent (store-and-forward pruning). Information shares
-are fused by elementwise maximum per source. The FDIR algorithm sits behind ``Detector``: this
+Every report and information share received is acked back to its agent (store-and-forward
+pruning; the agent re-sends an unacked share's ground copy at its retry ticks). Information shares
+are fused by elementwise maximum per source; a share whose sequence number is not above the
+newest taken from its agent (a re-sent copy, or one overtaken by a newer share) is acked and
+counted, never taken twice (the detector's per-share trials count each share once). The FDIR algorithm sits behind ``Detector``: this
 detector is :mod:`swarm_fdir.ground.fdir` (built by ``ground/node.py``).
 """
 
@@ -46,6 +49,8 @@ class AgentRecord:
     late: int = 0
     gaps: int = 0
     last_rx_tick: int | None = None
+    last_share_seq: int = 0  # newest information share taken (older or re-sent copies are not)
+    share_duplicates: int = 0
 
     @property
     def newest(self) -> Report | None:
@@ -87,6 +92,7 @@ class GroundCore:
         self.scenario = scenario
         self.world = world
         self.n_agents = scenario.agents.count
+        self.ack_shares = scenario.fdir.report_retries > 0  # only an agent that retries needs it
         self.dt_s = scenario.time.dt_s
         self.dt_ns = scenario.time.dt_ns
         self.n_ticks = scenario.time.n_ticks
@@ -147,18 +153,20 @@ class GroundCore:
         assert isinstance(rx, RxBundle)
         self._rx.drop_before(k + 1)
         acks: dict[int, list[int]] = {}
+        share_acks: dict[int, list[int]] = {}
         for packet in sorted(rx.packets, key=lambda p: (p.src, p.payload.KIND, p.payload.seq)):
-            self._receive(packet, k, rx.t_ns, acks)
+            self._receive(packet, k, rx.t_ns, acks, share_acks)
         self.events += [_as_dict(e) for e in self.detector.on_tick(k, rx.t_ns, self)]
         packets = []
-        for agent in sorted(acks):
+        for agent in sorted(set(acks) | set(share_acks)):
             self.ack_seq += 1
             ack = Ack(
                 src=keys.GROUND,
                 seq=self.ack_seq,
                 t_ns=rx.t_ns,
                 agent=agent,
-                acked=tuple(sorted(acks[agent])),
+                acked=tuple(sorted(acks.get(agent, ()))),
+                shares=tuple(sorted(share_acks.get(agent, ()))),
             )
             packets.append(Packet(src=keys.GROUND, dst=keys.agent_node(agent), payload=ack))
         self.telemetry.append(GroundCost(t_ns=rx.t_ns, h_ground=self.map.cost()))
@@ -166,7 +174,14 @@ class GroundCore:
         tx = TxBundle(src=keys.GROUND, seq=k, t_ns=rx.t_ns, tick=k, packets=tuple(packets))
         return [(("ground_tx",), tx)]  # also the ground's barrier signal to the sim
 
-    def _receive(self, packet: Packet, k: int, t_ns: int, acks: dict[int, list[int]]) -> None:
+    def _receive(
+        self,
+        packet: Packet,
+        k: int,
+        t_ns: int,
+        acks: dict[int, list[int]],
+        share_acks: dict[int, list[int]],
+    ) -> None:
         payload = packet.payload
         agent = getattr(payload, "agent", -1)
         if not 0 <= agent < self.n_agents or packet.src != keys.agent_node(agent):
@@ -179,6 +194,13 @@ class GroundCore:
             self.reject(problem)  # checked against the scenario before the shadows see it
             return
         if isinstance(payload, InfoShare):
+            if self.ack_shares:
+                share_acks.setdefault(agent, []).append(payload.seq)
+            record = self.records[agent]
+            if payload.seq <= record.last_share_seq:  # a re-sent copy (its ack was lost), or
+                record.share_duplicates += 1  # older than one we hold: the map is cumulative
+                return
+            record.last_share_seq = payload.seq
             self.map.fuse(payload.sources, payload.gains)
             epoch_tick = round(payload.t_ns / (self.dt_s * 1e9))
             self._shares.append((agent, epoch_tick, payload.sources, payload.gains))
@@ -245,6 +267,7 @@ class GroundCore:
                     "duplicates": r.duplicates,
                     "late": r.late,
                     "gaps": r.gaps,
+                    "share_duplicates": r.share_duplicates,
                 }
                 for i, r in enumerate(self.records)
             ],

@@ -182,3 +182,22 @@ def test_deliver_decodes_once_and_rejects_like_a_receiving_shell() -> None:
     assert agent.rejected == {"not_msgpack": 1} and len(agent.got) == 1
     deliver(b"\xc1", readers)  # not msgpack at all
     assert comms.rejected == {"not_msgpack": 1} and agent.rejected == {"not_msgpack": 2}
+
+
+def test_share_retries_bring_the_ground_its_copy_of_lost_shares(tmp_path) -> None:
+    """At 50 % loss about half the ground's copies of the agents' shares are lost with one try;
+    re-sent at the epoch's retry ticks until acked, nearly all arrive (each taken once)."""
+    from swarm_fdir.app.harness import run_in_process
+    from swarm_fdir.comms import keys
+
+    s = _short(radius_m=math.inf, drop_probability=0.5)
+    got = {}
+    for retries in (0, 4):
+        res = run_in_process(_with_retries(s, retries), tmp_path / str(retries))
+        det = res.cores[keys.GROUND].detector
+        got[retries] = sum(len(st.own_share_epochs) for st in det.state)
+        records = res.cores[keys.GROUND].records
+        assert all(r.last_share_seq >= 1 for r in records)
+    epochs = s.agents.count * (s.time.n_ticks // s.fdir.consensus_interval_ticks - 1)
+    assert got[0] <= 0.75 * epochs
+    assert got[4] >= 0.9 * epochs and got[4] > got[0]

@@ -58,6 +58,7 @@ __all__ = [
     "TimeConfig",
     "report_retry_offsets",
     "report_retry_ticks",
+    "share_retry_ticks",
 ]
 
 Dynamics = Literal["hcw", "two_body", "j2"]
@@ -296,9 +297,10 @@ class FdirConfig:
         report_interval_ticks: ``report_interval_s / time.dt_s`` (derived).
         consensus_interval_ticks: ``consensus_interval_s / time.dt_s`` (derived).
         report_retries: how often, at most, an agent retransmits its unacknowledged reports
-            within a report window (automatic repeat request; 0: only at report ticks and on
-            re-entering range, the former protocol); the retry ticks are
-            :func:`report_retry_ticks`.
+            within a report window, and the ground's copy of its latest share within a
+            consensus interval (automatic repeat request; 0: reports only at report ticks and
+            on re-entering range, shares once, the former protocol); the retry ticks are
+            :func:`report_retry_ticks` and :func:`share_retry_ticks`.
     """
 
     report_interval_s: float
@@ -337,6 +339,16 @@ def report_retry_ticks(scenario: Scenario) -> tuple[int, ...]:
     """The scenario's retry offsets (:func:`report_retry_offsets`), one rule for agent and ground."""
     return report_retry_offsets(
         scenario.fdir.report_interval_ticks,
+        scenario.fdir.report_retries,
+        scenario.comms.latency_ticks,
+    )
+
+
+def share_retry_ticks(scenario: Scenario) -> tuple[int, ...]:
+    """Ticks after a consensus epoch at which an agent re-sends the ground's copy of its share
+    while unacked: the same rule within the consensus interval (:func:`report_retry_offsets`)."""
+    return report_retry_offsets(
+        scenario.fdir.consensus_interval_ticks,
         scenario.fdir.report_retries,
         scenario.comms.latency_ticks,
     )
