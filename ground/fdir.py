@@ -50,6 +50,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.special import betaincinv
 
 from swarm_fdir.comms.schema import Report
 from swarm_fdir.comms.telemetry import FdirWindow, NominalCost
@@ -79,6 +80,7 @@ UNEXPECTED_FRACTION = 0.5  # guarded window: progress above this share of a typi
 TREND_WINDOWS = 10
 CALIBRATION_WINDOWS = 10  # healthy windows whose sensor ratio gives an agent's camera calibration
 SILENCE_FALSE_ALARM = 1e-4
+LOSS_AFTER_LOSS_CONFIDENCE = 0.95  # one-sided bound on the loss of a window after a lost one
 SILENCE_MARGIN_M = 10.0
 SILENCE_MARGIN_FRACTION = 0.1
 SEEING_FRACTION = 0.5  # neighbour evidence: share of an epoch-half's ticks the shadow must see in
@@ -671,17 +673,25 @@ class FdirDetector:
         return float(np.median([(st.misses + 0.5) / (st.opportunities + 1.0) for st in self.state]))
 
     def _ground_loss_after_miss(self) -> float:
-        """The loss of a window that follows a lost one, ``q = (lost + 0.5) / (n + 1)``.
+        """The loss of a window that follows a lost one: an upper confidence bound on it.
 
         Counted over the *closed* loss runs of every agent (runs that a later report ended: a
         live agent's link loss, never the open run under test, which a dead transmitter would
         fill with misses) -- a run of ``L`` lost windows gives ``L`` windows after a loss of
-        which ``L - 1`` were lost; the estimator is ``p_g``'s (Jeffreys). Before any run has
-        closed the links have shown no loss that could be correlated: ``p_g`` (the independent
-        case). The caller never uses less than ``p_g``.
+        which ``L - 1`` were lost. With retries the lost windows are mostly bursts, so ``q``
+        sets how long a live agent's silence can last, and it rests on few runs: the posterior
+        mean (Jeffreys, ``(lost + 0.5) / (n + 1)``, the first version) read 0.06 from 7 windows
+        on a link whose true ``q`` was ~0.2 and let a 3-window burst pass for a dead transmitter
+        (held-out case 3510: 5 s ticks, 30 s windows, bursts of 3.5 ticks). So the bound is the
+        one-sided ``LOSS_AFTER_LOSS_CONFIDENCE`` quantile of the Jeffreys posterior
+        ``Beta(lost + 1/2, n - lost + 1/2)``. Before any run has closed the links have shown no
+        loss that could be correlated: ``p_g`` (the independent case). The caller never uses
+        less than ``p_g``.
         """
         lost, n = self.after_miss
-        return (lost + 0.5) / (n + 1.0) if n else self._ground_loss_rate()
+        if not n:
+            return self._ground_loss_rate()
+        return float(betaincinv(lost + 0.5, n - lost + 0.5, LOSS_AFTER_LOSS_CONFIDENCE))
 
     def _close_loss_run(self, st: AgentFdirState) -> None:
         """A report ended agent ``st``'s loss run: its windows enter :meth:`_ground_loss_after_miss`."""

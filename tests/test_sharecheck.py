@@ -176,6 +176,8 @@ def test_silence_confirmed_follows_burst_correlated_windows() -> None:
 def test_loss_after_loss_is_learnt_from_closed_runs_only() -> None:
     """An open run (maybe a dead transmitter) never raises ``q``; a run a report closed does:
     a run of L lost windows gives L windows after a loss, L - 1 of them lost."""
+    from scipy.special import betaincinv
+
     from swarm_fdir.ground.fdir import AgentFdirState, FdirDetector
 
     det = FdirDetector.__new__(FdirDetector)
@@ -187,7 +189,10 @@ def test_loss_after_loss_is_learnt_from_closed_runs_only() -> None:
     assert det._ground_loss_after_miss() == pytest.approx(p)  # open: not evidence
     det._close_loss_run(det.state[0])
     assert det.after_miss == [5, 6] and det.state[0].open_loss_run == 0
-    assert det._ground_loss_after_miss() == pytest.approx((5 + 0.5) / 7)
+    # the 95 % Jeffreys bound: above the posterior mean (5 + 0.5) / 7, below 1
+    q = det._ground_loss_after_miss()
+    assert (5 + 0.5) / 7 < q < 1.0
+    assert q == pytest.approx(float(betaincinv(5.5, 1.5, 0.95)))
 
 
 def _detector_with_shadow(ticks: int):
