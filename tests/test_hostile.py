@@ -351,7 +351,7 @@ def _flood_and_forge(endpoint: str, nodes: set[str], n_ticks: int) -> dict[str, 
             range_m=np.ones(big),
         )
         for i in range(20):
-            k = tick + 80 + i
+            k = tick + 100 + i
             frame = Frame(
                 src=keys.SIM,
                 tick=k,
@@ -366,7 +366,7 @@ def _flood_and_forge(endpoint: str, nodes: set[str], n_ticks: int) -> dict[str, 
                 bus.put(keys.control(RUN_MP), encode(Stop(src=keys.SIM, tick=k, reason=reason)))
                 sent["stop"] += 1
         for key, msg in seen.items():
-            for ahead in (60, 120, n_ticks):
+            for ahead in (150, 200, n_ticks):
                 if hasattr(msg, "tick"):
                     bus.put(key, encode(dataclasses.replace(msg, tick=tick + ahead)))
                     sent["future"] += 1
@@ -384,8 +384,9 @@ def test_forged_stops_future_ticks_and_a_flood_in_a_real_run(scenario, clean, tm
     agent (main held them all: 179 -> 420 MB). The run completes with the clean results and the
     flooded agent's memory stays near the others'.
 
-    The forgeries are for ticks well ahead (60 and more: the paced run moves ~20 ticks a second
-    while they are sent). Measured: a flood for tick + 5 was overtaken by the run, became the
+    The forgeries are for ticks well ahead (150 and more: the paced run moves ~20 ticks a second
+    while they are sent; at 60 ahead a fresh-clone CI on a loaded machine saw the run reach the
+    forged rx_bundle's tick before the flood was out -- a reported conflict, not a defect). Measured: a flood for tick + 5 was overtaken by the run, became the
     next tick's message at arrival and won the race: a reported conflict (the documented
     plain-mode limit, ``test_a_next_tick_forgery_that_arrives_first_is_a_reported_conflict``)."""
     import subprocess
