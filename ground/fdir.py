@@ -60,6 +60,7 @@ from swarm_fdir.ground.shadow import ShadowSwarm
 from swarm_fdir.ground.sharecheck import ShareLedger
 from swarm_fdir.ground.thresholds import (
     TailPool,
+    min_pool_count,
     per_test_probability,
     pointing_threshold_rad,
     position_threshold_m,
@@ -273,8 +274,9 @@ class FdirDetector:
         self.nav_noise_m = scenario.sensor.nav_noise_m
         self.attitude_noise_rad = scenario.sensor.attitude_noise_rad
         self.sigma_calibration = scenario.sensor.sigma_calibration_noise
-        self.h_pool = TailPool()  # healthy H_m of the whole swarm (calibrated rule)
-        self.psi_pool = TailPool()  # healthy psi ratios of the whole swarm
+        armed = min_pool_count(self.n)
+        self.h_pool = TailPool(min_count=armed)  # healthy H_m of the swarm (calibrated rule)
+        self.psi_pool = TailPool(min_count=armed)  # healthy psi ratios of the whole swarm
         self.report_every = round(scenario.fdir.report_interval_s / self.dt_s)
         self.radius_m = scenario.comms.radius_m
         # the plan's range must clear the radius by the drift it may be off by (J2: metres per

@@ -46,6 +46,18 @@ POOL_SIZE = 400
 MIN_POOL = 50
 """Healthy windows a pool needs before its threshold is armed (``inf`` before)."""
 
+MIN_POOL_WINDOWS = 8
+"""...and report windows of mission time it must span, whatever the swarm size: a pool armed
+from its first 50 values holds only the first phase of a large swarm's run (12 agents fill it in
+four windows), whose healthy metric is lower than the next phase's (held-out case 4311: armed at
+210 s at 0.74, healthy windows at 240 s read 0.93-0.95)."""
+
+
+def min_pool_count(n_agents: int) -> int:
+    """Values a swarm pool needs: ``MIN_POOL``, or ``MIN_POOL_WINDOWS`` windows of every agent."""
+    return max(MIN_POOL, MIN_POOL_WINDOWS * n_agents)
+
+
 TAIL_FRACTION = 0.2
 """``zeta``: the share of the pool above the tail threshold ``u`` of :class:`TailPool`."""
 

@@ -88,3 +88,18 @@ def test_tail_pool_arms_and_bounds_the_healthy_values() -> None:
     pool.add(math.inf)
     pool.add(-1.0)
     assert len(pool) == 400
+
+
+def test_pool_arming_spans_the_same_mission_time_for_any_swarm() -> None:
+    """A pool arms after ``MIN_POOL`` values or ``MIN_POOL_WINDOWS`` windows of every agent,
+    whichever is more: 5 agents keep the 50-value rule, 12 need 8 windows each."""
+    from swarm_fdir.ground.thresholds import MIN_POOL, MIN_POOL_WINDOWS, min_pool_count
+
+    assert min_pool_count(5) == MIN_POOL
+    assert min_pool_count(12) == 12 * MIN_POOL_WINDOWS > MIN_POOL
+    pool = TailPool(min_count=min_pool_count(12))
+    for x in np.linspace(0.0, 0.5, min_pool_count(12) - 1):
+        pool.add(float(x))
+    assert pool.threshold(1e-4) == math.inf  # not armed yet
+    pool.add(0.5)
+    assert math.isfinite(pool.threshold(1e-4))
