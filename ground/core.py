@@ -7,12 +7,13 @@ per-agent sequence numbers, so:
 * a late report (seq below the newest held) is stored in order and only refines the history;
 * a gap (seq jumps) only coarsens the window between the two reports held.
 
-Every report and information share received is acked back to its agent (store-and-forward
-pruning; the agent re-sends an unacked share's ground copy at its retry ticks). Information shares
-are fused by elementwise maximum per source; a share whose sequence number is not above the
-newest taken from its agent (a re-sent copy, or one overtaken by a newer share) is acked and
-counted, never taken twice (the detector's per-share trials count each share once). The FDIR algorithm sits behind ``Detector``: this
-detector is :mod:`swarm_fdir.ground.fdir` (built by ``ground/node.py``).
+Every report received is acked back to its agent (store-and-forward pruning), and with report
+retries every information share too (the agent re-sends an unacked share's ground copy at its
+retry ticks). Information shares are fused by elementwise maximum per source; a share whose
+sequence number is not above the newest taken from its agent (a re-sent copy, or one overtaken
+by a newer share) is acked and counted, never taken twice (the detector's per-share trials
+count each share once). The FDIR algorithm sits behind ``Detector``: this detector is
+:mod:`swarm_fdir.ground.fdir` (built by ``ground/node.py``).
 """
 
 from __future__ import annotations

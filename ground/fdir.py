@@ -831,14 +831,17 @@ class FdirDetector:
         both at the report tick and at that last retry (an agent leaving range mid-window stops
         retrying: its miss rate would not be the in-range windows' one)."""
         pos = self.world.planned_positions_lvlh_m(report_tick * self.dt_s)
-        pos_last = self.world.planned_positions_lvlh_m(
-            (report_tick + self.last_retry_ticks) * self.dt_s
+        last_tick = report_tick + self.last_retry_ticks
+        pos_last = (
+            self.world.planned_positions_lvlh_m(last_tick * self.dt_s)
+            if self.last_retry_ticks
+            else pos
         )
         expected_seq = report_tick // self.report_every
         loss = self._ground_loss_rate()
+        reach = self.radius_m - self.silence_margin_m
         events = []
         for i, st in enumerate(self.state):
-            reach = self.radius_m - self.silence_margin_m
             in_range = (
                 np.linalg.norm(pos[i] - self.world.ground_pos_lvlh_m) <= reach
                 and np.linalg.norm(pos_last[i] - self.world.ground_pos_lvlh_m) <= reach

@@ -313,7 +313,7 @@ class FdirConfig:
     report_interval_ticks: int
     consensus_interval_ticks: int
     false_alarm_probability: float = 1e-3
-    report_retries: int = 0
+    report_retries: int = 0  # a file's default is 4 (parse); 0 reads summaries written before it
 
 
 def report_retry_offsets(report_ticks: int, retries: int, latency_ticks: int) -> tuple[int, ...]:

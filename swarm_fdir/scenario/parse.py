@@ -260,7 +260,7 @@ estimate (radiometric/flat-field calibration of a visible-band camera: 2-5 %).""
 
 REPORT_RETRIES_DEFAULT: Final[int] = 4
 """Default ``fdir.report_retries``: five tries per report window, so a window's report is lost
-only if all five are (``p^5``: 3 % at a 50 % loss rate; docs/protocol.md, "Reports")."""
+only if all five are (``p^5``: 3 % at a 50 % loss rate; docs/protocol.md, `report`)."""
 
 FALSE_ALARM_DEFAULT: Final[float] = 1e-3
 """Default ``fdir.false_alarm_probability`` per healthy agent and report window."""
