@@ -54,6 +54,7 @@ from swarm_fdir.inspection.pointing import (
     CandidateCache,
     angle_between_one,
     angle_between_rad,
+    candidate_refresh_ticks,
     pointing_command,
     slew_one,
     slew_towards,
@@ -127,7 +128,7 @@ class AgentCore:
         self.tick = 0
         self.stopped = False
         self.stats = AgentStats()
-        self.candidates = CandidateCache(world.visibility)
+        self.candidates = CandidateCache(world.visibility, candidate_refresh_ticks(self.dt_s))
         self._inputs = TickInbox()
         self.events: list[dict] = []
         self.telemetry: list[Telemetry] = []

@@ -20,8 +20,8 @@ within ``epsilon`` of the shadow's commanded boresight (redrawn every report int
 predicted contributions accumulate alongside, evaluated every ``sample_stride`` ticks with the
 tick length scaled accordingly (information accrual is dt-independent, so this only coarsens
 the geometry). The shadows reuse each position's pointing candidates (range, incidence and
-occlusion, refreshed every ``CANDIDATE_REFRESH_TICKS``) and only apply the cone per boresight:
-a prediction, so a 10 s old occlusion mask is an acceptable approximation (the sim's truth
+occlusion, refreshed every ``CANDIDATE_REFRESH_S`` of mission time) and only apply the cone per
+boresight: a prediction, so a 10 s old occlusion mask is an acceptable approximation (the sim's truth
 casts its rays every tick).
 """
 
@@ -36,7 +36,12 @@ from swarm_fdir.inspection.information import (
     information_gain,
     information_rate,
 )
-from swarm_fdir.inspection.pointing import CandidateCache, pointing_command, slew_towards
+from swarm_fdir.inspection.pointing import (
+    CandidateCache,
+    candidate_refresh_ticks,
+    pointing_command,
+    slew_towards,
+)
 from swarm_fdir.inspection.world import World
 
 
@@ -113,7 +118,7 @@ class ShadowSwarm:
         self._cum = np.zeros(self.n)
         self._cum_g = np.zeros(self.n)
         self._cum_s = np.zeros((self.n, samples + 1))
-        self.candidates = CandidateCache(world.visibility)
+        self.candidates = CandidateCache(world.visibility, candidate_refresh_ticks(self.dt_s))
         self.anchored_epochs: list[set[int]] = [{0} for _ in range(self.n)]
         self.tick = 0
         # the paper's identification route (``ground.gradients``), off unless enabled: per tick

@@ -16,9 +16,19 @@ import numpy as np
 
 from swarm_fdir.inspection.vectors import Vec, clip_unit, dot_einsum, row_norms
 
-CANDIDATE_REFRESH_TICKS = 10
+CANDIDATE_REFRESH_S = 10.0
 """The pointing candidates (POIs visible from a position with some pointing) change slowly -- PRO
-speeds are ~0.1 m/s at ~100 m -- so policies recompute them every this many ticks."""
+speeds are ~0.1 m/s at ~100 m -- so policies recompute them about every this many seconds of
+mission time (``candidate_refresh_ticks``): a period in time, not in ticks, so a 5 s tick does
+not leave a 50 s old occlusion mask (it did: the ground's shadow then missed POIs rising over the
+limb for up to 50 s while the truth saw them, and its prediction fell far below the report)."""
+
+
+def candidate_refresh_ticks(dt_s: float, refresh_s: float = CANDIDATE_REFRESH_S) -> int:
+    """Ticks between candidate refreshes: ``round(refresh_s / dt_s)``, at least 1 (10 at 1 s)."""
+    if not dt_s > 0:
+        raise ValueError(f"dt_s must be > 0 s, got {dt_s}")
+    return max(1, round(refresh_s / dt_s))
 
 
 class CandidateCache:
@@ -26,10 +36,10 @@ class CandidateCache:
 
     Args:
         visibility: an ``inspection.visibility.VisibilityModel``.
-        refresh_ticks: recompute period in ticks.
+        refresh_ticks: recompute period in ticks (``candidate_refresh_ticks(dt_s)``).
     """
 
-    def __init__(self, visibility: Any, refresh_ticks: int = CANDIDATE_REFRESH_TICKS) -> None:
+    def __init__(self, visibility: Any, refresh_ticks: int) -> None:
         self.visibility = visibility
         self.refresh_ticks = refresh_ticks
         self._mask: np.ndarray | None = None

@@ -13,7 +13,12 @@ import numpy as np
 
 from swarm_fdir.inspection.infomap import ContributionTracker, InformationMap
 from swarm_fdir.inspection.information import information_gain
-from swarm_fdir.inspection.pointing import CandidateCache, pointing_command, slew_towards
+from swarm_fdir.inspection.pointing import (
+    CandidateCache,
+    candidate_refresh_ticks,
+    pointing_command,
+    slew_towards,
+)
 from swarm_fdir.inspection.world import World
 
 
@@ -53,7 +58,7 @@ class NominalSwarm:
         ]
         pos = self._positions(0.0)
         self.boresight = -pos / np.linalg.norm(pos, axis=1, keepdims=True)
-        self.candidates = CandidateCache(world.visibility)
+        self.candidates = CandidateCache(world.visibility, candidate_refresh_ticks(self.dt_s))
         self.tick = 0
 
     def _positions(self, t_s: float) -> np.ndarray:

@@ -182,3 +182,34 @@ def test_expanded_geometry_matches_the_direct_vectors() -> None:
     # visible implies every cheap test passes; and it is exactly the composed query
     assert not (res.visible & ~(candidate & in_cone)).any() and res.visible.any()
     assert np.array_equal(model.cone(pos, bore).visible, in_cone)
+
+
+def test_candidate_refresh_is_a_period_of_mission_time() -> None:
+    """Pointing candidates age by seconds, not ticks: 10 ticks at 1 s, 2 at 5 s, every tick at
+    30 s (a 5 s tick with a 10-tick period left the ground's shadow a 50 s old occlusion mask)."""
+    from swarm_fdir.inspection.pointing import (
+        CANDIDATE_REFRESH_S,
+        CandidateCache,
+        candidate_refresh_ticks,
+    )
+
+    assert candidate_refresh_ticks(1.0) == 10
+    assert candidate_refresh_ticks(5.0) == 2
+    assert candidate_refresh_ticks(0.5) == 20
+    assert candidate_refresh_ticks(30.0) == 1
+    for dt_s in (0.5, 1.0, 2.0, 5.0):
+        assert candidate_refresh_ticks(dt_s) * dt_s <= CANDIDATE_REFRESH_S * 1.25
+    with pytest.raises(ValueError, match="dt_s"):
+        candidate_refresh_ticks(0.0)
+
+    class Counting:
+        calls = 0
+
+        def query(self, pos, _axes):
+            Counting.calls += 1
+            return type("V", (), {"visible": np.ones((len(pos), 3), dtype=bool)})()
+
+    cache = CandidateCache(Counting(), candidate_refresh_ticks(5.0))
+    for tick in range(10):
+        cache.get(np.zeros((1, 3)), tick)
+    assert Counting.calls == 5  # ticks 0, 2, 4, 6, 8
