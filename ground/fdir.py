@@ -274,6 +274,8 @@ class FdirDetector:
         self.nav_noise_m = scenario.sensor.nav_noise_m
         self.attitude_noise_rad = scenario.sensor.attitude_noise_rad
         self.sigma_calibration = scenario.sensor.sigma_calibration_noise
+        # the camera's calibration bias is one draw per run: its test spends p once per run
+        self.windows_per_run = scenario.time.duration_s / scenario.fdir.report_interval_s
         armed = min_pool_count(self.n)
         self.h_pool = TailPool(min_count=armed)  # healthy H_m of the swarm (calibrated rule)
         self.psi_pool = TailPool(min_count=armed)  # healthy psi ratios of the whole swarm
@@ -506,7 +508,9 @@ class FdirDetector:
             "vel_thr_mps": velocity_threshold_mps(
                 self.nav_noise_m, self.world.n_rad_s, self.p_test, factor
             ),
-            "sensor_log_thr": sensor_log_threshold(self.sigma_calibration, ticks, self.p_test),
+            "sensor_log_thr": sensor_log_threshold(
+                self.sigma_calibration, ticks, self.p_test, self.windows_per_run
+            ),
             "pointing_thr_rad": pointing_threshold_rad(self.attitude_noise_rad, ticks, self.p_test),
         }
         d_gain = b.gain_sum - (a.gain_sum if a else 0.0)

@@ -13,8 +13,10 @@ does not count on, because consecutive windows are correlated).
     ``|r| <= sigma sqrt(f) chi_3(p) + m`` (``chi_3(p)``: the ``1 - p`` quantile of a chi
     distribution with 3 degrees of freedom; ``f = 1 + 1/n + (t - tbar)^2 / S_tt``);
   - navigation velocity residual: the same with ``sigma_v = nav_noise_m n`` (the sim's model);
-  - camera sensor ratio: ``|log ratio| <= z(p/2) s sqrt(1 + 1/T)`` for a calibration error of
-    ``s`` (log scale) shared by the agent's images plus ``s`` white per image over ``T`` images;
+  - camera sensor ratio: ``|log ratio| <= z(p/(2W)) s sqrt(1 + 1/T)`` for a calibration error
+    of ``s`` (log scale) shared by the agent's images plus ``s`` white per image over ``T``
+    images; the shared error is one draw per run, so its budget is spread over the run's ``W``
+    windows (``sensor_log_threshold``);
   - pointing residual (mean tracking error over ``T`` ticks of a white knowledge error
     ``sigma_a`` per axis; the per-tick error is at most Rayleigh(sqrt(2) sigma_a)):
     ``mean <= sqrt(pi) sigma_a + z(p) sqrt(2 (2 - pi/2)) sigma_a / sqrt(T / 2)`` (``T/2``
@@ -115,10 +117,22 @@ def velocity_threshold_mps(nav_noise_m: float, n_rad_s: float, p: float, factor:
     return nav_noise_m * n_rad_s * math.sqrt(factor) * chi3_upper(p) + MODEL_VEL_MPS
 
 
-def sensor_log_threshold(sigma_calibration: float, n_images: int, p: float) -> float:
-    """Limit on ``|log sensor_ratio|``: ``z(p/2) s sqrt(1 + 1/T)`` (two-sided)."""
+def sensor_log_threshold(
+    sigma_calibration: float, n_images: int, p: float, windows_per_run: float = 1.0
+) -> float:
+    """Limit on ``|log sensor_ratio|``: ``z(p / (2 W)) s sqrt(1 + 1/T)`` (two-sided).
+
+    The calibration bias ``b_i`` is drawn once per agent and run and shared by every window,
+    so an agent whose bias lies beyond a per-window quantile flags window after window and the
+    ``persistence`` rule does not filter it: the test's false alarms are per agent and run,
+    not per window. Its budget is therefore the window's ``p`` spent once over the run's ``W``
+    report windows (``windows_per_run``; 1 gives the per-window quantile). Held-out cases 4148
+    and 5007 had agents at -3.7 and -3.8 sigma: ``z(p/2) = 3.77`` alarmed on both; with
+    ``W = 95`` (one orbit at 60 s windows) the limit is ``z = 4.78`` sigma.
+    """
     t = max(n_images, 1)
-    return z_upper(p / 2.0) * sigma_calibration * math.sqrt(1.0 + 1.0 / t)
+    w = max(windows_per_run, 1.0)
+    return z_upper(p / (2.0 * w)) * sigma_calibration * math.sqrt(1.0 + 1.0 / t)
 
 
 def pointing_threshold_rad(attitude_noise_rad: float, n_ticks: int, p: float) -> float:

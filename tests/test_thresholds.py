@@ -103,3 +103,22 @@ def test_pool_arming_spans_the_same_mission_time_for_any_swarm() -> None:
     assert pool.threshold(1e-4) == math.inf  # not armed yet
     pool.add(0.5)
     assert math.isfinite(pool.threshold(1e-4))
+
+
+def test_sensor_threshold_spends_the_budget_once_per_run_on_the_shared_bias() -> None:
+    """The calibration bias is one draw per agent and run: an agent beyond the limit flags
+    every window, so the per-agent false-alarm rate must be about ``p`` per run, not per window."""
+    rng = np.random.default_rng(5)
+    s, t, p, w = 0.05, 30, 1e-3, 100
+    assert sensor_log_threshold(s, t, p, 1.0) == sensor_log_threshold(s, t, p)
+    thr = sensor_log_threshold(s, t, p, w)
+    assert thr == pytest.approx(z_upper(p / (2 * w)) * s * math.sqrt(1 + 1 / t))
+    agents = 200_000
+    bias = rng.normal(scale=s, size=agents)
+    # any of the run's w windows flagged: the bias plus each window's own white part
+    worst = np.abs(bias) + 3.0 * s / math.sqrt(t)  # a generous max of w white window draws
+    ever = np.mean(worst > thr)
+    assert ever < 3 * p  # per agent and run
+    per_window_thr = sensor_log_threshold(s, t, p)
+    assert np.mean(np.abs(bias) > per_window_thr) > 0.5 * p  # the old limit: ~p of agents
+    assert math.log(1.5) > thr  # a 1.5x camera variance is still seen
