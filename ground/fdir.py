@@ -711,9 +711,25 @@ class FdirDetector:
         link's alone: those where the ground holds the agent's own share of the previous epoch,
         so that a stale row is exactly a lost share (in the other trials a lost share can still
         read fresh, through an older row the ground had not seen, so their stale rate is below
-        the loss rate: counting them biased the estimate low)."""
+        the loss rate: counting them biased the estimate low).
+
+        Per agent the one-sided ``LOSS_AFTER_LOSS_CONFIDENCE`` bound of the Jeffreys posterior
+        ``Beta(stale + 1/2, trials - stale + 1/2)``, as for the ground's own ``q``, then the
+        median over agents: the posterior mean (the first version) read 0.0625 from a few early
+        trials on links losing 12 % in bursts, and four stale shares convicted a live agent at
+        607 s (held-out case 5452: 2.5 s ticks, 50 m radius, the agent out of the ground's reach).
+        """
         return float(
-            np.median([(st.known_stale + 0.5) / (st.known_trials + 1.0) for st in self.state])
+            np.median(
+                [
+                    betaincinv(
+                        st.known_stale + 0.5,
+                        st.known_trials - st.known_stale + 0.5,
+                        LOSS_AFTER_LOSS_CONFIDENCE,
+                    )
+                    for st in self.state
+                ]
+            )
         )
 
     def _silence_alarm(self, i: int, t_ns: int, loss: float) -> list[FdirEvent]:
