@@ -15,7 +15,11 @@ windows showing ``t``), ``clean_run`` (consecutive anchored windows with neither
 Rules, evaluated in this order, at most one fires per window:
 
 * R0 counters: an unanchored window neither counts nor resets ``exceed_run`` / ``clean_run``
-  (no data for the H test), except that a candidate resets ``clean_run``;
+  (no data for the H test), except that a candidate resets ``clean_run``; an exceedance in the
+  other direction than the run's (``improved`` after ``deteriorating`` or back) starts a new
+  run of 1: a fault adds or removes information one way, while a healthy agent that saw some
+  POIs a tick earlier than its shadow shows ``+x`` in one window and ``-x`` in the next (held-out
+  case 5620: 0.29 improved, then 0.15 deteriorating, over a threshold of 0.13 at 5 s ticks);
 * R1 raise (NOMINAL): some type confirmed (``type_runs >= persistence``, or proven this window
   by an exact test -- the share check of ``ground.sharecheck`` -- which needs no persistence;
   or, with none, a
@@ -102,6 +106,7 @@ class WindowVerdict:
     candidates: tuple[str, ...]
     position_ok: bool
     proven: tuple[str, ...] = ()  # types an exact (non-statistical) test proved this window
+    direction: int = 0  # +1 "improved" (dH > dH_pred), -1 "deteriorating", 0 unknown
 
 
 @dataclass
@@ -118,6 +123,7 @@ class AgentAlarms:
     mode: Mode = Mode.NOMINAL
     type: str | None = None
     exceed_run: int = 0
+    exceed_sign: int = 0  # the direction of the current exceedance run
     clean_run: int = 0
     type_runs: dict[str, int] = field(default_factory=dict)
 
@@ -129,7 +135,9 @@ class AgentAlarms:
         """R0: update the counters with a window."""
         exceeded = v.exceeded and v.anchored
         if v.anchored:
-            self.exceed_run = self.exceed_run + 1 if exceeded else 0
+            flipped = exceeded and self.exceed_run and v.direction * self.exceed_sign < 0
+            self.exceed_run = (1 if flipped else self.exceed_run + 1) if exceeded else 0
+            self.exceed_sign = v.direction if exceeded else 0
             self.clean_run = self.clean_run + 1 if not v.candidates and not exceeded else 0
         elif v.candidates:
             self.clean_run = 0

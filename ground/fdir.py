@@ -642,6 +642,7 @@ class FdirDetector:
             candidates=w.candidates,
             position_ok=f.get("pos_dev_m", 0.0) < f.get("pos_thr_m", math.inf),
             proven=("spurious_report",) if "share_claim" in f else (),
+            direction={"improved": 1, "deteriorating": -1}.get(w.performance, 0),
         )
         unexplained = w.performance == "improved" and f["psi_ratio"] > f.get("psi_thr", math.inf)
         kind = st.machine.step(verdict, unexplained)

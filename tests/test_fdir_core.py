@@ -134,3 +134,22 @@ def test_cleared_alarm_sets_status_back_and_keeps_ever_flagged(tmp_path) -> None
     assert (by_id[0]["status"], by_id[0]["ever_flagged"]) == ("nominal", True)
     assert (by_id[1]["status"], by_id[1]["ever_flagged"]) == ("faulty", True)
     assert (by_id[2]["status"], by_id[2]["ever_flagged"]) == ("nominal", False)
+
+
+def test_an_exceedance_run_restarts_when_its_direction_flips() -> None:
+    """A healthy agent that saw POIs a tick before its shadow reads +x then -x: two
+    exceedances of opposite direction are no persistence; two of one direction are."""
+    from swarm_fdir.ground.alarms import AgentAlarms, WindowVerdict
+
+    def window(direction: int) -> WindowVerdict:
+        return WindowVerdict(
+            anchored=True, exceeded=True, candidates=(), position_ok=True, direction=direction
+        )
+
+    alternating = AgentAlarms(fault_types=("spurious_report",), persistence=2)
+    assert [alternating.step(window(d)) for d in (1, -1, 1, -1, 1, -1)] == [None] * 6
+    assert alternating.exceed_run == 1
+    steady = AgentAlarms(fault_types=("spurious_report",), persistence=2)
+    assert [steady.step(window(-1)) for _ in range(2)] == [None, "alarm_raised"]
+    unknown_sign = AgentAlarms(fault_types=("spurious_report",), persistence=2)
+    assert [unknown_sign.step(window(0)) for _ in range(2)] == [None, "alarm_raised"]
