@@ -63,6 +63,7 @@ from swarm_fdir.ground.thresholds import (
     min_pool_count,
     per_test_probability,
     pointing_threshold_rad,
+    pool_size,
     position_threshold_m,
     sensor_log_threshold,
     trend_variance_factor,
@@ -277,8 +278,9 @@ class FdirDetector:
         # the camera's calibration bias is one draw per run: its test spends p once per run
         self.windows_per_run = scenario.time.duration_s / scenario.fdir.report_interval_s
         armed = min_pool_count(self.n)
-        self.h_pool = TailPool(min_count=armed)  # healthy H_m of the swarm (calibrated rule)
-        self.psi_pool = TailPool(min_count=armed)  # healthy psi ratios of the whole swarm
+        kept = pool_size(self.n)
+        self.h_pool = TailPool(kept, armed)  # healthy H_m of the swarm (calibrated rule)
+        self.psi_pool = TailPool(kept, armed)  # healthy psi ratios of the whole swarm
         self.report_every = round(scenario.fdir.report_interval_s / self.dt_s)
         self.radius_m = scenario.comms.radius_m
         # the plan's range must clear the radius by the drift it may be off by (J2: metres per

@@ -55,6 +55,19 @@ four windows), whose healthy metric is lower than the next phase's (held-out cas
 210 s at 0.74, healthy windows at 240 s read 0.93-0.95)."""
 
 
+POOL_WINDOWS = 80
+"""...and a pool holds at least this many report windows of every agent (``pool_size``): a
+count of 400 alone held 17 minutes of a 12-agent swarm with 30 s windows, so it forgot the
+healthy transients of the run's earlier phases and armed a tail on the calm one (held-out cases
+5620, 5966, 6012: 8-12 agents at 5 s ticks, healthy 2-window transients over thresholds 0.08-0.2).
+80 windows of 5 agents is the 400 of the shipped scenarios."""
+
+
+def pool_size(n_agents: int) -> int:
+    """Values a swarm pool keeps: ``POOL_SIZE``, or ``POOL_WINDOWS`` windows of every agent."""
+    return max(POOL_SIZE, POOL_WINDOWS * n_agents)
+
+
 def min_pool_count(n_agents: int) -> int:
     """Values a swarm pool needs: ``MIN_POOL``, or ``MIN_POOL_WINDOWS`` windows of every agent."""
     return max(MIN_POOL, MIN_POOL_WINDOWS * n_agents)

@@ -105,6 +105,26 @@ def test_pool_arming_spans_the_same_mission_time_for_any_swarm() -> None:
     assert math.isfinite(pool.threshold(1e-4))
 
 
+def test_pool_keeps_the_same_windows_per_agent_for_any_swarm() -> None:
+    """A pool keeps ``POOL_WINDOWS`` windows of every agent (400 values at 5 agents, as
+    before): a healthy tail seen early in a 12-agent run is still in the pool 80 windows of
+    every agent later, while a 400-value pool has forgotten it and arms on the calm phase."""
+    from swarm_fdir.ground.thresholds import POOL_SIZE, POOL_WINDOWS, pool_size
+
+    assert pool_size(5) == POOL_SIZE == 5 * POOL_WINDOWS
+    assert pool_size(2) == POOL_SIZE
+    n = 12
+    big, small = TailPool(pool_size(n)), TailPool(POOL_SIZE)
+    rng = np.random.default_rng(6)
+    early = 0.3 + 0.05 * rng.random(20)  # the transients of the first phase
+    calm = 0.03 * rng.random(POOL_WINDOWS * n - 20)  # then every agent calm for 80 windows
+    for x in (*early, *calm):
+        big.add(float(x))
+        small.add(float(x))
+    assert big.threshold(1e-4) >= early.max()  # never below a healthy value it holds
+    assert small.threshold(1e-4) < early.min()  # the early tail is gone
+
+
 def test_sensor_threshold_spends_the_budget_once_per_run_on_the_shared_bias() -> None:
     """The calibration bias is one draw per agent and run: an agent beyond the limit flags
     every window, so the per-agent false-alarm rate must be about ``p`` per run, not per window."""
