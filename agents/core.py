@@ -15,7 +15,8 @@ bundle is no packet). ``step()`` then, in this order:
    not yet acked) when it believes the ground is in range (its navigation position within
    ``comms.radius_m`` of the ground antenna) -- at report ticks, on re-entering range
    (store-and-forward) and at the window's retry ticks after a report tick
-   (``swarm_fdir.scenario.report_retry_ticks``, from ``fdir.report_retries``) (automatic repeat request: a lossless link acks before the first retry);
+   (``swarm_fdir.scenario.report_retry_ticks``, from ``fdir.report_retries``: automatic
+   repeat request; a lossless link acks before the first retry);
 6. at a consensus epoch broadcasts its information map to every agent and the ground -- the
    snapshot taken when ``psi`` was frozen (before this tick's measurement), so a receiver can
    reproduce the sender's ``psi`` exactly; the ground's copy of the latest share is re-sent at

@@ -21,8 +21,9 @@ predicted contributions accumulate alongside, evaluated every ``sample_stride`` 
 tick length scaled accordingly (information accrual is dt-independent, so this only coarsens
 the geometry). The shadows reuse each position's pointing candidates (range, incidence and
 occlusion, refreshed every ``CANDIDATE_REFRESH_S`` of mission time) and only apply the cone per
-boresight: a prediction, so a 10 s old occlusion mask is an acceptable approximation (the sim's truth
-casts its rays every tick).
+boresight: a prediction with an up to 10 s old occlusion mask, while the sim's truth casts its
+rays every tick, so the shadow lags a region coming into view (docs/fdir.md "Weaknesses": a full
+query per tick was measured and not kept).
 """
 
 from __future__ import annotations
