@@ -1,7 +1,7 @@
 """One observer's onboard software as a sans-I/O state machine (DESIGN.md §1, §4, §5).
 
-Each tick ``k`` the core needs its sensor frame (from the spacecraft's own sensors; the agent's
-shell takes it out of the sim's ``Frame``) and, when the frame says one comes (``rx_due``), its
+Each tick ``k`` the core needs its sensor frame (from the spacecraft's own sensors: the sim
+publishes it on the agent's own key) and, when the frame says one comes (``rx_due``), its
 radio receive bundle (from the comms proxy, which sends one only when it carries packets; no
 bundle is no packet). ``step()`` then, in this order:
 
@@ -137,7 +137,7 @@ class AgentCore:
     # ------------------------------------------------------------------ inputs
     def subscriptions(self) -> list[tuple]:
         """Logical topics this core consumes."""
-        return [("frame",), ("rx", self.node), ("control",)]
+        return [("sensor", self.agent_id), ("rx", self.node), ("control",)]
 
     def publishes(self) -> list[tuple]:
         """Logical topics this core publishes on."""

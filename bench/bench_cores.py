@@ -30,7 +30,6 @@ import swarm_fdir
 from swarm_fdir.agents import node as agent_node
 from swarm_fdir.comms import keys
 from swarm_fdir.comms import node as comms_node
-from swarm_fdir.comms.runtime import own_part
 from swarm_fdir.comms.schema import decode, encode
 from swarm_fdir.ground import node as ground_node
 from swarm_fdir.inspection.world import build_world
@@ -76,10 +75,8 @@ def record(scenario) -> tuple[dict[str, Recording], dict[str, bytes]]:
                 pending[name] = []
                 for data, (topic, _) in zip(outputs, published, strict=True):
                     for sub in subscribers.get(topic, []):
-                        part = own_part(decode(data), sub)  # an agent: its sensor frame
-                        if part is not None:
-                            cores[sub].accept(part)
-                            pending[sub].append(data)
+                        cores[sub].accept(decode(data))
+                        pending[sub].append(data)
                 progressed = True
     results = {
         name: json.dumps([core.events, core.summary()], sort_keys=True, default=str).encode()
@@ -92,7 +89,7 @@ def replay(scenario, name: str, rec: Recording) -> dict[str, float]:
     """Seconds in decode, step and encode of core ``name`` replayed on ``rec``."""
     core = dict(build_cores(scenario))[name]
     t0 = time.thread_time()
-    decoded = [[own_part(decode(d), name) for d in inputs] for inputs, _ in rec]
+    decoded = [[decode(d) for d in inputs] for inputs, _ in rec]
     t_decode = time.thread_time() - t0
     t_step = t_encode = 0.0
     for msgs, (_, expected) in zip(decoded, rec, strict=True):

@@ -3,26 +3,32 @@
 The same topology, keys pattern and messages as a real run (docs/protocol.md "Lockstep"), with no
 model at all: a sim, a comms proxy, a ground and N agents, each its own OS process on one Zenoh
 network (peers on loopback, or clients of a router with ``--router``). Per tick, the protocol of
-issue 16 (default, ``--protocol 2``; a tick with no radio mail for the agents, the common case):
+today (default, ``--protocol 3``; a tick with no radio mail for the agents, the common case):
 
 * sim(k) waits for step(k-1) from every agent, the ground's tx(k-1) and comms' mail(k), then
-  publishes one frame(k) (truth and every agent's sensor part);
+  publishes frame(k) (the truth, to comms) and sensor(k) to each agent on its own key;
 * comms(k) waits for frame(k-1), step(k-1) from every agent and the ground's tx(k-1), then
   publishes rx(k) to the ground and mail(k) to the sim;
-* agent i(k) waits for frame(k), then publishes step(k);
+* agent i(k) waits for sensor(k), then publishes step(k);
 * ground(k) waits for rx(k), then publishes tx(k) (to comms and the sim).
+
+``--protocol 2`` is issue 16's first frame protocol: one frame(k) carrying the truth and every
+agent's encoded sensor part, read by comms and every agent (each agent unpacks the envelope and
+decodes its own part), so every reader receives all N parts.
 
 ``--protocol 1`` is the lockstep before issue 16 (4N + 3 messages per tick): sim(k) waits for
 actuation(k-1) and the ground's tx(k-1) and publishes sensor(k) to each agent and truth(k);
 comms(k) waits for truth(k-1) and every tx(k-1) and publishes rx(k) to every node; agent i(k)
 waits for sensor(k) and rx(k) and publishes tx(k) and actuation(k).
 
-Every message is a real ``comms.schema`` message of a real run's size (a sensor frame with 60
-POIs, empty radio bundles), encoded per tick and decoded on receipt (an agent decodes its own part
-of the frame), so the figure is the ceiling that transport + codec + lockstep put on a real run:
-lockstep ticks per second with empty work.
+Every message is a real ``comms.schema`` message of a real run's size (a sensor frame with
+``--pois-seen`` POIs, empty radio bundles), encoded per tick and decoded on receipt, so the
+figure is the ceiling that transport + codec + lockstep put on a real run: lockstep ticks per
+second with empty work. (A default-scenario sensor frame is ~7 kB, about 330 POIs seen; at
+4,000 POIs about 26 kB.)
 
-Usage: ``python bench/bench_lockstep.py [--agents 5 20] [--ticks 3000] [--router] [--protocol 1]``.
+Usage: ``python bench/bench_lockstep.py [--agents 5 20] [--ticks 3000] [--router]
+[--protocol 1|2|3] [--pois-seen 330]``.
 """
 
 from __future__ import annotations
@@ -36,6 +42,7 @@ import sys
 import time
 from pathlib import Path
 
+import msgpack
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -47,7 +54,7 @@ from bench_bus import expect, run_router_child  # noqa: E402  (bench/ is on sys.
 from swarm_fdir.comms import schema  # noqa: E402
 from swarm_fdir.comms.bus import client_config, free_tcp_port, open_bus, peer_config  # noqa: E402
 
-N_POIS_SEEN = 60  # POIs in a typical sensor frame of the default scenario
+N_POIS_SEEN = [330]  # POIs in a sensor frame (``--pois-seen``; the default scenario's ~7 kB)
 
 
 def _key(run: str, *parts: object) -> str:
@@ -65,23 +72,26 @@ def _sensor(tick: int, agent: int) -> schema.SensorFrame:
         nav_pos_lvlh_m=v3,
         nav_vel_lvlh_mps=v3,
         boresight_lvlh=(0.0, 0.6, 0.8),
-        poi_idx=np.arange(N_POIS_SEEN),
-        sigma=rng.random(N_POIS_SEEN) + 0.1,
-        range_m=rng.random(N_POIS_SEEN) * 100,
+        poi_idx=np.arange(N_POIS_SEEN[0]),
+        sigma=rng.random(N_POIS_SEEN[0]) + 0.1,
+        range_m=rng.random(N_POIS_SEEN[0]) * 100,
     )
 
 
-def _frame(tick: int, n_agents: int, with_parts: bool) -> schema.Frame:
-    """The sim's frame (protocol 2); without parts, the old truth message (positions only)."""
-    ids = tuple(range(n_agents))
-    parts = tuple(schema.encode(_sensor(tick, a)) for a in ids) if with_parts else None
+def _frame(tick: int, n_agents: int) -> schema.Frame:
+    """The sim's truth frame: the agents' positions."""
     return schema.Frame(
         src="sim",
         tick=tick,
-        agent_ids=ids,
+        agent_ids=tuple(range(n_agents)),
         pos_lvlh_m=np.random.default_rng(0).random((n_agents, 3)),
-        sensors=parts if parts is not None else tuple(b"" for _ in ids),
     )
+
+
+def _frame_with_parts(tick: int, n_agents: int) -> bytes:
+    """Protocol 2's frame: the truth frame and every agent's encoded sensor frame, one envelope."""
+    parts = [schema.encode(_sensor(tick, a)) for a in range(n_agents)]
+    return msgpack.packb({"frame": schema.encode(_frame(tick, n_agents)), "parts": parts})
 
 
 def _step(tick: int, agent: int) -> schema.AgentStep:
@@ -112,6 +122,8 @@ def _plan(name: str, run: str, agents: list[str], protocol: int):
         subs = [_key(run, a, "step") for a in agents]
         subs += [_key(run, "ground", "tx"), _key(run, "comms", "mail")]
         pubs = [_key(run, "sim", "frame")]
+        if protocol == 3:
+            pubs += [_key(run, "sim", "sensor", a) for a in agents]
     elif name == "comms":
         subs = [_key(run, "sim", "frame")] + [_key(run, a, "step") for a in agents]
         subs += [_key(run, "ground", "tx")]
@@ -119,7 +131,8 @@ def _plan(name: str, run: str, agents: list[str], protocol: int):
     elif name == "ground":
         subs, pubs = [_key(run, "rx", "ground")], [_key(run, "ground", "tx")]
     else:
-        subs, pubs = [_key(run, "sim", "frame")], [_key(run, name, "step")]
+        sensor = _key(run, "sim", "frame") if protocol == 2 else _key(run, "sim", "sensor", name)
+        subs, pubs = [sensor], [_key(run, name, "step")]
     return subs, pubs, len(subs)
 
 
@@ -130,7 +143,7 @@ def _publish(bus, name: str, run: str, k: int, agents: list[str], protocol: int)
         if name == "sim":
             for i, a in enumerate(agents):
                 put(_key(run, "sim", "sensor", a), enc(_sensor(k, i)))
-            put(_key(run, "sim", "truth"), enc(_frame(k, len(agents), with_parts=False)))
+            put(_key(run, "sim", "truth"), enc(_frame(k, len(agents))))
         elif name == "comms":
             for n in (*agents, "ground"):
                 put(_key(run, "rx", n), enc(schema.RxBundle(src="comms", tick=k, dst=n)))
@@ -140,8 +153,12 @@ def _publish(bus, name: str, run: str, k: int, agents: list[str], protocol: int)
             i = int(name.split("-")[1])
             put(_key(run, name, "tx"), enc(schema.TxBundle(src=name, tick=k)))
             put(_key(run, name, "act"), enc(_step(k, i)))
+    elif name == "sim" and protocol == 2:
+        put(_key(run, "sim", "frame"), _frame_with_parts(k, len(agents)))
     elif name == "sim":
-        put(_key(run, "sim", "frame"), enc(_frame(k, len(agents), with_parts=True)))
+        put(_key(run, "sim", "frame"), enc(_frame(k, len(agents))))
+        for i, a in enumerate(agents):
+            put(_key(run, "sim", "sensor", a), enc(_sensor(k, i)))
     elif name == "comms":
         put(_key(run, "rx", "ground"), enc(schema.RxBundle(src="comms", tick=k, dst="ground")))
         if k > 0:
@@ -154,12 +171,17 @@ def _publish(bus, name: str, run: str, k: int, agents: list[str], protocol: int)
 
 def _tick_of(payload: bytes, reader: str) -> int:
     """The tick a received message counts for: a mail(k) belongs to the sim's barrier of k-1;
-    an agent decodes its own part of a frame, as a real agent's shell does."""
-    msg = schema.decode(payload)
+    of protocol 2's frame, comms decodes the truth and an agent its own part."""
+    if not payload.startswith(b"\x82\xa5frame"):  # a schema message: its map starts with "v"
+        msg = schema.decode(payload)
+    else:
+        envelope = msgpack.unpackb(payload)
+        own = reader.startswith("agent-")
+        msg = schema.decode(
+            envelope["parts"][int(reader.split("-")[1])] if own else envelope["frame"]
+        )
     if isinstance(msg, schema.Mail):
         return msg.tick - 1
-    if isinstance(msg, schema.Frame) and reader.startswith("agent-") and msg.sensors:
-        schema.sensor_part(msg, int(reader.split("-")[1]))
     return msg.tick  # type: ignore[attr-defined]
 
 
@@ -198,8 +220,8 @@ def role(name: str, run: str, n_agents: int, ticks: int, cfg_json: str, protocol
             if k > 0 or not start_now:
                 wait_for(k - 1 if start_now else k, need)
             _publish(bus, name, run, k, agents, protocol)
-        if name == "sim":  # wait for the last tick's barrier (protocol 2: no mail after it)
-            wait_for(ticks - 1, need - (protocol == 2))
+        if name == "sim":  # wait for the last tick's barrier (protocols 2, 3: no mail after it)
+            wait_for(ticks - 1, need - (protocol >= 2))
             wall = time.perf_counter() - t0
             print("RESULT", json.dumps({"ticks": ticks, "wall_s": wall}), flush=True)
         else:
@@ -257,6 +279,8 @@ def measure(
                     json.dumps(cfg),
                     "--protocol",
                     str(protocol),
+                    "--pois-seen",
+                    str(N_POIS_SEEN[0]),
                 )
             )
         for p in procs[-len(names) :]:
@@ -289,7 +313,7 @@ def measure(
         "ticks_per_s": ticks / wall,
         "ms_per_tick": 1e3 * wall / ticks,
         "cpu_s_all_processes": cpu_s,
-        "messages_per_tick": 4 * n_agents + 3 if protocol == 1 else n_agents + 4,
+        "messages_per_tick": {1: 4 * n_agents + 3, 2: n_agents + 4, 3: 2 * n_agents + 4}[protocol],
     }
 
 
@@ -319,10 +343,12 @@ def main() -> None:
     ap.add_argument(
         "--protocol",
         type=int,
-        choices=(1, 2),
-        default=2,
-        help="2: one frame, one step per agent, mail only (issue 16); 1: the old 4N + 3",
+        choices=(1, 2, 3),
+        default=3,
+        help="3: truth frame, a sensor frame per agent, one step per agent, mail only (today); "
+        "2: one frame with every agent's part; 1: the old 4N + 3",
     )
+    ap.add_argument("--pois-seen", type=int, default=330, help="POIs in each sensor frame")
     ap.add_argument(
         "--ab-express",
         type=int,
@@ -343,6 +369,7 @@ def main() -> None:
     ap.add_argument("--cfg", help=argparse.SUPPRESS)
     ap.add_argument("--router-child", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    N_POIS_SEEN[0] = args.pois_seen
     if args.router_child:
         run_router_child(args.router_child)
         return

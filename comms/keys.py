@@ -5,7 +5,8 @@ Layout (``<run>`` is the run id, ``<i>`` an agent id):
 ==============================  ===========  ===========================  ======================
 key                             publisher    subscriber(s)                message kind(s)
 ==============================  ===========  ===========================  ======================
-fdir/<run>/sim/frame            sim          comms, every agent           frame
+fdir/<run>/sim/frame            sim          comms                        frame
+fdir/<run>/sim/sensor/<i>       sim          agent i                      sensor
 fdir/<run>/sim/roster           sim          comms                        roster
 fdir/<run>/agent/<i>/step       agent i      sim, comms                   agent_step
 fdir/<run>/comms/mail           comms        sim                          mail
@@ -56,8 +57,13 @@ def _root(run_id: str) -> str:
 
 
 def frame(run_id: str) -> str:
-    """The sim's per-tick output: truth positions (comms) and every agent's sensor frame."""
+    """The sim's per-tick truth: the live agents' positions (the comms proxy's clock)."""
     return f"{_root(run_id)}/sim/frame"
+
+
+def sensor(run_id: str, agent_id: int) -> str:
+    """Agent ``agent_id``'s own sensors of a tick (from the sim; its lockstep clock too)."""
+    return f"{_root(run_id)}/sim/sensor/{agent_id}"
 
 
 def roster(run_id: str) -> str:
@@ -115,6 +121,7 @@ def topic_key(run_id: str, topic: tuple[str | int, ...]) -> str:
     name, *args = topic
     builders: dict[str | int, Callable[..., str]] = {
         "frame": frame,
+        "sensor": sensor,
         "roster": roster,
         "step": agent_step,
         "mail": mail,
@@ -142,6 +149,8 @@ def contract(key: str) -> tuple[str, str] | None:
     match rest:
         case ["sim", "frame"]:
             return SIM, "frame"
+        case ["sim", "sensor", i] if i.isdigit():
+            return SIM, "sensor"
         case ["sim", "roster"]:
             return SIM, "roster"
         case ["agent", i, "step"] if i.isdigit():

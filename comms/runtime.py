@@ -22,7 +22,7 @@ from typing import Any
 
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.exitcodes import ExitCode
-from swarm_fdir.comms.schema import Frame, Message, SchemaError, Stop, decode, encode, sensor_part
+from swarm_fdir.comms.schema import Message, SchemaError, Stop, decode, encode
 from swarm_fdir.jsonsafe import to_jsonable
 
 
@@ -148,32 +148,17 @@ def check_contract(key: str, msg: Message) -> Message:
     return msg
 
 
-def own_part(msg: Message, reader: str | None) -> Message | None:
-    """What node ``reader`` takes out of ``msg``: an agent its own ``SensorFrame`` out of the
-    sim's ``Frame`` (None if the frame has none for it; raises ``SchemaError`` if that part is
-    malformed), every other node the message itself. The other agents' parts stay undecoded."""
-    if isinstance(msg, Frame) and reader is not None and reader.startswith("agent-"):
-        return sensor_part(msg, keys.agent_id(reader))
-    return msg
-
-
-def accept_sample(
-    core, key: str, payload: bytes, log: RateLimitedLog, reader: str | None = None
-) -> Message | None:
+def accept_sample(core, key: str, payload: bytes, log: RateLimitedLog) -> Message | None:
     """Decode one sample and hand it to the core; malformed input is counted, never raised.
 
-    ``reader`` is the receiving node (an agent takes its own part of the sim's frame,
-    :func:`own_part`). Rejections by the core itself (a stale tick, a duplicate) are logged like
-    decode errors: once per key and reason. Returns the decoded message (None if rejected by the
-    shell, or nothing in it for ``reader``).
+    Rejections by the core itself (a stale tick, a duplicate) are logged like decode errors:
+    once per key and reason. Returns the decoded message (None if rejected by the shell).
     """
     try:
-        msg = own_part(check_contract(key, decode(payload)), reader)
+        msg = check_contract(key, decode(payload))
     except SchemaError as exc:
         core.reject(exc.reason)
         log(key, exc.reason, str(exc))
-        return None
-    if msg is None:
         return None
     before = dict(core.rejected)
     try:
@@ -229,7 +214,7 @@ def node_loop(
             sim_gone is not None or time.monotonic() - pending_stops[0][0] > STOP_CONFIRM_S
         ):
             _, key, payload = pending_stops.pop(0)
-            msg = accept_sample(core, key, payload, log, writer.node)  # the core checks its tick
+            msg = accept_sample(core, key, payload, log)  # the core checks its tick
             if isinstance(msg, Stop) and msg.reason != "complete" and core.stopped:
                 print(f"[{writer.node}] the sim aborted the run: {msg.reason}", file=sys.stderr)
                 code = ExitCode.FAILED  # the run failed: this node stops with it
@@ -278,7 +263,7 @@ def node_loop(
                 core.reject("too_many_stops")
                 log(event.key, "too_many_stops", f"more than {MAX_PENDING_STOPS} stops pending")
             continue
-        msg = accept_sample(core, event.key, event.payload, log, writer.node)
+        msg = accept_sample(core, event.key, event.payload, log)
         if isinstance(msg, Stop) and msg.reason != "complete" and core.stopped:
             print(f"[{writer.node}] the sim aborted the run: {msg.reason}", file=sys.stderr)
             code = ExitCode.FAILED  # the run failed: this node stops with it

@@ -102,19 +102,20 @@ class SensorFrame(Message):
 
 @dataclass(frozen=True, kw_only=True)
 class Frame(Message):
-    """Sim -> comms and every agent: the sim's whole output of ``tick`` in one publication.
+    """Sim -> comms: the truth of ``tick`` (the comms proxy's clock and link geometry).
 
     ``agent_ids``/``pos_lvlh_m``: the true positions (LVLH, m) of the agents still in the
-    barrier (the comms proxy's clock and link geometry). ``sensors``: each of those agents'
-    ``SensorFrame`` (in ``agent_ids`` order), encoded: an opaque blob that only the named
-    agent's shell decodes (:func:`sensor_part`), so an agent core never sees another's data.
+    barrier. Each of those agents gets its own ``SensorFrame`` of the tick on its own key
+    (``keys.sensor``), published in the same step: an agent receives its own sensors and
+    nothing else, and the bytes the sim sends per tick grow as ``N``, not ``N^2`` (one frame
+    carrying every agent's part reached every agent: 0.53 MB per tick to each of 21 readers at
+    20 agents and 4,000 POIs).
     """
 
     KIND: ClassVar[str] = "frame"
     tick: int
     agent_ids: tuple[int, ...]
     pos_lvlh_m: FloatArray  # (N, 3)
-    sensors: tuple[bytes, ...]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -455,12 +456,6 @@ def _list(name: str, value: Any, limit: int = MAX_PACKETS * 16) -> list:
     return value
 
 
-def _bytes(name: str, value: Any) -> bytes:
-    if type(value) is not bytes:
-        raise SchemaError("wrong_type", f"{name} must be bytes")
-    return value
-
-
 def _tuple_of(item: _Decoder) -> _Decoder:
     def decode_tuple(name: str, value: Any) -> tuple:
         return tuple(item(name, v) for v in _list(name, value))
@@ -499,7 +494,6 @@ _DECODERS: dict[str, _Decoder] = {
     "tuple_int": _tuple_of(_int),
     "tuple_float": _tuple_of(_float),
     "tuple_str": _tuple_of(_str),
-    "tuple_bytes": _tuple_of(_bytes),
 }
 
 
@@ -597,8 +591,6 @@ def _check_ranges(msg: Message) -> None:
         raise SchemaError("wrong_shape", "info_share: gains rows != sources")
     if isinstance(msg, Frame) and msg.pos_lvlh_m.shape != (len(msg.agent_ids), 3):
         raise SchemaError("wrong_shape", "frame: pos_lvlh_m shape != (len(agent_ids), 3)")
-    if isinstance(msg, Frame) and len(msg.sensors) != len(msg.agent_ids):
-        raise SchemaError("wrong_shape", "frame: sensors != agent_ids")
 
 
 # ------------------------------------------------------------------- checks against the scenario
@@ -704,23 +696,6 @@ def message_problem(msg: Message, limits: Limits) -> str | None:
         if not -1 <= msg.target_poi < limits.n_pois:
             return "poi_index_out_of_range"
     return None
-
-
-def sensor_part(frame: Frame, agent: int) -> SensorFrame | None:
-    """Agent ``agent``'s own sensor frame out of the sim's ``frame`` (None if it has none: it
-    left the barrier); raises ``SchemaError`` if that part is malformed or not the sim's sensor
-    frame of that agent and tick. Only the agent's shell calls this: the parts of the others
-    stay undecoded bytes."""
-    if agent not in frame.agent_ids:
-        return None
-    part = decode(frame.sensors[frame.agent_ids.index(agent)])
-    if not isinstance(part, SensorFrame):
-        raise SchemaError("wrong_kind", f"frame part of agent {agent}: {part.KIND}")
-    if part.src != frame.src:
-        raise SchemaError("forged_source", f"frame part src {part.src!r} != {frame.src!r}")
-    if part.agent != agent or part.tick != frame.tick:
-        raise SchemaError("wrong_shape", f"frame part of agent {agent} is not its tick's")
-    return part
 
 
 def same_message(a: Message, b: Message) -> bool:

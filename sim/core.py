@@ -13,9 +13,9 @@ which agents receive a radio bundle at ``k``). Then:
    error, ``sensor.sigma_calibration_noise``), the navigation solution (truth + white noise of
    ``nav_noise_m`` + the nav-sensor bias), the measured attitude (truth + white knowledge noise of
    ``sensor.attitude_noise_deg``);
-3. publishes one ``Frame(k)``: the positions of the live agents (the comms proxy's clock) and
-   each live agent's ``SensorFrame(k)`` (encoded: only that agent's shell decodes it), whose
-   ``rx_due`` says whether a radio bundle comes for it at ``k``.
+3. publishes ``Frame(k)``, the positions of the live agents (the comms proxy's clock), and
+   each live agent's ``SensorFrame(k)`` on that agent's own key, whose ``rx_due`` says whether
+   a radio bundle comes for it at ``k``.
 
 After the last tick's barrier it publishes ``Stop``. The truth cost ``H`` of every measurement
 actually made is tracked here (the recording's ``H``).
@@ -39,7 +39,6 @@ from swarm_fdir.comms.schema import (
     SensorFrame,
     Stop,
     TxBundle,
-    encode,
     message_problem,
     vec3,
 )
@@ -102,8 +101,9 @@ class SimCore:
         return [*[("step", i) for i in range(self.n_agents)], ("ground_tx",), ("mail",)]
 
     def publishes(self) -> list[tuple]:
-        """Logical topics this core produces (the frame, the roster; and the stop)."""
-        return [("frame",), ("roster",)]
+        """Logical topics this core produces (the frame, the roster, each agent's sensors; and
+        the stop)."""
+        return [("frame",), ("roster",), *[("sensor", i) for i in range(self.n_agents)]]
 
     @property
     def stopped(self) -> bool:
@@ -209,18 +209,19 @@ class SimCore:
             ]
         )
         live = np.array(self.live, dtype=int)
-        frames: dict[int, tuple[SensorFrame, bytes]] = {}
+        frames: dict[int, SensorFrame] = {}
         if live.size:
             vis = self.world.visibility.query(pos[live], actual[live])
             for row, agent in enumerate(live):
-                frame = self._sensor_frame(k, t_s, t_ns, int(agent), pos, vel, actual, vis, row)
-                frames[int(agent)] = (frame, encode(frame))
+                frames[int(agent)] = self._sensor_frame(
+                    k, t_s, t_ns, int(agent), pos, vel, actual, vis, row
+                )
         self._prepared = (pos, actual, frames)
         return True
 
     def step(self) -> list[tuple[tuple, Message]]:
         """Run the current tick (requires ``ready()``): :meth:`prepare` if not done yet, then the
-        frame with the mail's ``rx_due`` flags."""
+        frame and each live agent's sensors with the mail's ``rx_due`` flag."""
         k = self.tick
         if k >= self.n_ticks:
             self.finished = True
@@ -238,12 +239,6 @@ class SimCore:
         # an agent dropped since prepare() (its process died meanwhile) is left out, as if it
         # had been dropped before: the frame's agent ids are the sim's live set
         live = [a for a in self.live if a in frames]
-        sensors: list[bytes] = []
-        for agent in live:
-            frame, data = frames[agent]
-            if keys.agent_node(agent) in due:
-                data = encode(dataclasses.replace(frame, rx_due=True))
-            sensors.append(data)
         out: list[tuple[tuple, Message]] = [
             (
                 ("frame",),
@@ -254,10 +249,14 @@ class SimCore:
                     tick=k,
                     agent_ids=tuple(live),
                     pos_lvlh_m=pos[np.array(live, dtype=int)].reshape(-1, 3),
-                    sensors=tuple(sensors),
                 ),
             )
         ]
+        for agent in live:
+            sensor = frames[agent]
+            if keys.agent_node(agent) in due:
+                sensor = dataclasses.replace(sensor, rx_due=True)
+            out.append((("sensor", agent), sensor))
         self.telemetry.append(
             TruthSample(
                 t_ns=t_ns,

@@ -28,7 +28,6 @@ def _frame(tick: int, ids: tuple[int, ...], dt_ns: int) -> Frame:
         tick=tick,
         agent_ids=ids,
         pos_lvlh_m=np.full((len(ids), 3), 50.0),
-        sensors=tuple(b"" for _ in ids),
     )
 
 

@@ -36,7 +36,6 @@ from swarm_fdir.comms.schema import (
     SensorFrame,
     Stop,
     TxBundle,
-    decode,
     encode,
 )
 from swarm_fdir.ground import node as ground_node
@@ -76,9 +75,9 @@ def attacked_run(scenario, out: Path, attack: Attack | None = None) -> tuple[lis
     log = _Log()
 
     def deliver(topic: tuple, payload: bytes) -> None:
-        for name, sub in subscribers.get(topic, []):
+        for _, sub in subscribers.get(topic, []):
             if not sub.stopped:
-                accept_sample(sub, keys.topic_key(RUN, topic), payload, log, name)
+                accept_sample(sub, keys.topic_key(RUN, topic), payload, log)
 
     progressed = True
     while progressed and not sim.finished:
@@ -134,19 +133,10 @@ def future_ticks(topic: tuple, msg: Message):
         return [], None
     forged: list = []
     for ahead in (2, 5, 40):
-        if isinstance(msg, Frame):  # every part forged consistently: the agents see it early
-            parts = [decode(p) for p in msg.sensors]
-            fake = dataclasses.replace(
-                msg,
-                tick=tick + ahead,
-                pos_lvlh_m=msg.pos_lvlh_m + 1e5,
-                sensors=tuple(
-                    encode(
-                        dataclasses.replace(p, tick=tick + ahead, nav_pos_lvlh_m=(1e4, 0.0, 0.0))
-                    )
-                    for p in parts
-                ),
-            )
+        if isinstance(msg, Frame):  # the truth and every agent's sensors forged consistently
+            fake = dataclasses.replace(msg, tick=tick + ahead, pos_lvlh_m=msg.pos_lvlh_m + 1e5)
+        elif isinstance(msg, SensorFrame):
+            fake = dataclasses.replace(msg, tick=tick + ahead, nav_pos_lvlh_m=(1e4, 0.0, 0.0))
         elif isinstance(msg, TxBundle | RxBundle | AgentStep):
             fake = dataclasses.replace(msg, tick=tick + ahead, packets=())
         else:
@@ -212,7 +202,7 @@ def misbehaving_agent(topic: tuple, msg: Message):
 
 def next_tick_race(topic: tuple, msg: Message):
     """What plain mode cannot prevent: a forgery of the very next tick that arrives first (the
-    sim's next frame, with a part for agent 2 only: it reaches the comms proxy and every agent)."""
+    sim's next frame, with agent 2 only, to the comms proxy, and agent 2's next sensors)."""
     if isinstance(msg, Frame) and msg.tick == 100:
         fake = SensorFrame(
             src=keys.SIM,
@@ -226,14 +216,8 @@ def next_tick_race(topic: tuple, msg: Message):
             sigma=np.zeros(0),
             range_m=np.zeros(0),
         )
-        frame = Frame(
-            src=keys.SIM,
-            tick=101,
-            agent_ids=(2,),
-            pos_lvlh_m=np.full((1, 3), 1e3),
-            sensors=(encode(fake),),
-        )
-        return [(("frame",), frame)], None
+        frame = Frame(src=keys.SIM, tick=101, agent_ids=(2,), pos_lvlh_m=np.full((1, 3), 1e3))
+        return [(("frame",), frame), (("sensor", 2), fake)], None
     return [], None
 
 
@@ -337,7 +321,7 @@ def _flood_and_forge(endpoint: str, nodes: set[str], n_ticks: int) -> dict[str, 
             msg = decode(ev.payload)
             seen.setdefault(ev.key, msg)
             tick = max(tick, getattr(msg, "tick", 0))
-        big = 400_000  # 20 bytes per entry: an 8 MB frame
+        big = 400_000  # 20 bytes per entry: an 8 MB sensor frame
         part = SensorFrame(
             src=keys.SIM,
             tick=0,
@@ -352,14 +336,7 @@ def _flood_and_forge(endpoint: str, nodes: set[str], n_ticks: int) -> dict[str, 
         )
         for i in range(20):
             k = tick + 100 + i
-            frame = Frame(
-                src=keys.SIM,
-                tick=k,
-                agent_ids=(0,),
-                pos_lvlh_m=np.zeros((1, 3)),
-                sensors=(encode(dataclasses.replace(part, tick=k)),),
-            )
-            bus.put(keys.frame(RUN_MP), encode(frame))
+            bus.put(keys.sensor(RUN_MP, 0), encode(dataclasses.replace(part, tick=k)))
             sent["flood"] += 1
         for reason in ("aborted by an attacker", "complete"):
             for k in (tick, tick + 1):

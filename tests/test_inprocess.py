@@ -151,7 +151,7 @@ def test_latency_delays_delivery_by_whole_ticks(tmp_path) -> None:
 
 def test_deliver_decodes_once_and_rejects_like_a_receiving_shell() -> None:
     """The harness hands every reader the same decoded record (frozen, read-only arrays), and a
-    message that does not decode is counted by every reader, a bad frame part by its agent."""
+    message that does not decode is counted by every reader."""
 
     class Reader:
         def __init__(self) -> None:
@@ -168,20 +168,12 @@ def test_deliver_decodes_once_and_rejects_like_a_receiving_shell() -> None:
     readers = [("comms", comms), ("agent-0", agent)]
     deliver(encode(Stop(src="sim", seq=3, t_ns=3, tick=3, reason="complete")), readers)
     assert comms.got[0] is agent.got[0]  # one decode, one record
-    bad_part = Frame(
-        src="sim",
-        seq=1,
-        t_ns=1,
-        tick=1,
-        agent_ids=(0,),
-        pos_lvlh_m=np.zeros((1, 3)),
-        sensors=(b"not msgpack",),
-    )
-    deliver(encode(bad_part), readers)
+    frame = Frame(src="sim", seq=1, t_ns=1, tick=1, agent_ids=(0,), pos_lvlh_m=np.zeros((1, 3)))
+    deliver(encode(frame), readers)
     assert comms.got[-1].pos_lvlh_m.flags.writeable is False  # what comms reads is read-only
-    assert agent.rejected == {"not_msgpack": 1} and len(agent.got) == 1
+    assert comms.got[-1] is agent.got[-1] and not comms.rejected
     deliver(b"\xc1", readers)  # not msgpack at all
-    assert comms.rejected == {"not_msgpack": 1} and agent.rejected == {"not_msgpack": 2}
+    assert comms.rejected == {"not_msgpack": 1} and agent.rejected == {"not_msgpack": 1}
 
 
 def test_share_retries_bring_the_ground_its_copy_of_lost_shares(tmp_path) -> None:

@@ -26,7 +26,6 @@ from swarm_fdir.comms.schema import (
     encode,
     kinds,
     message_problem,
-    sensor_part,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -183,49 +182,30 @@ def test_keys_namespaced_by_run_id() -> None:
         keys.check_run_id("bad/id")
 
 
-def _frame(parts: dict[int, bytes], tick: int = 7) -> Frame:
-    ids = tuple(parts)
-    return Frame(
-        src="sim",
-        tick=tick,
-        agent_ids=ids,
-        pos_lvlh_m=np.ones((len(ids), 3)),
-        sensors=tuple(parts.values()),
-    )
+def test_each_agent_has_its_own_sensor_key_and_the_frame_is_truth_only() -> None:
+    """Issue 16: the sim's truth goes to the comms proxy on ``sim/frame``, each agent's sensors
+    on ``sim/sensor/<i>`` (bytes per tick grow as N, not N^2); both keys are the sim's only."""
+    from swarm_fdir.comms.runtime import check_contract
 
-
-def test_frame_parts_are_opaque_until_the_named_agent_takes_its_own() -> None:
-    """Issue 16: one publication of the sim per tick; each agent decodes only its own part."""
-    mine, theirs = _sensor(agent=2, tick=7, rx_due=True), _sensor(agent=0, tick=7)
-    frame = decode(encode(_frame({0: encode(theirs), 2: encode(mine)})))
-    assert isinstance(frame, Frame) and all(type(p) is bytes for p in frame.sensors)
-    part = sensor_part(frame, 2)
-    assert part is not None and part.rx_due and encode(part) == encode(mine)
-    assert sensor_part(frame, 1) is None  # not in the barrier: nothing for it
-    wrong_tick = _frame({2: encode(_sensor(agent=2, tick=8))})
-    other_agent = _frame({2: encode(_sensor(agent=0, tick=7))})
-    forged = _frame({2: encode(_sensor(agent=2, tick=7, src="agent-0"))})
-    not_sensor = _frame({2: encode(Stop(src="sim", tick=7, reason="x"))})
-    garbage = _frame({2: b"\xc1"})
-    for frame_, reason in [
-        (wrong_tick, "wrong_shape"),
-        (other_agent, "wrong_shape"),
-        (forged, "forged_source"),
-        (not_sensor, "wrong_kind"),
-        (garbage, "not_msgpack"),
+    key = keys.topic_key("r1", ("sensor", 2))
+    assert key == "fdir/r1/sim/sensor/2" and keys.contract(key) == ("sim", "sensor")
+    assert keys.contract("fdir/r1/sim/sensor/x") is None
+    mine = _sensor(agent=2, tick=7, rx_due=True)
+    assert encode(check_contract(key, decode(encode(mine)))) == encode(mine)
+    for msg, reason in [
+        (_sensor(agent=2, tick=7, src="agent-0"), "forged_source"),
+        (Stop(src="sim", tick=7, reason="x"), "wrong_kind"),
     ]:
         with pytest.raises(SchemaError) as err:
-            sensor_part(decode(encode(frame_)), 2)
+            check_contract(key, decode(encode(msg)))
         assert err.value.reason == reason
-    raw = _raw(_frame({2: encode(mine)}))
-    raw["sensors"] = []
+    frame = Frame(src="sim", tick=7, agent_ids=(0, 2), pos_lvlh_m=np.ones((2, 3)))
+    assert decode(encode(frame)).agent_ids == (0, 2)
+    raw = _raw(frame)
+    raw["sensors"] = [encode(mine)]  # the old frame carried every agent's part: not any more
     with pytest.raises(SchemaError) as err:
         decode(msgpack.packb(raw, use_bin_type=True))
-    assert err.value.reason == "wrong_shape"  # a part per agent id
-    raw["sensors"] = ["text, not bytes"]
-    with pytest.raises(SchemaError) as err:
-        decode(msgpack.packb(raw, use_bin_type=True))
-    assert err.value.reason == "wrong_type"
+    assert err.value.reason == "wrong_shape"
 
 
 def test_agent_step_and_mail_round_trip_and_scenario_checks() -> None:

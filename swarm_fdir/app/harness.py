@@ -19,7 +19,7 @@ from typing import Any
 from swarm_fdir.agents import node as agent_node
 from swarm_fdir.comms import keys
 from swarm_fdir.comms import node as comms_node
-from swarm_fdir.comms.runtime import PartWriter, flush_core, own_part
+from swarm_fdir.comms.runtime import PartWriter, flush_core
 from swarm_fdir.comms.schema import SchemaError, decode, encode
 from swarm_fdir.comms.shell import NodeCore, NodeOptions
 from swarm_fdir.ground import node as ground_node
@@ -52,8 +52,8 @@ def deliver(data: bytes, readers: list[tuple[str, NodeCore]]) -> None:
     Every reader gets the same bytes, so the message is decoded once and the one decoded record
     goes to all of them: records are frozen and their float arrays read-only views of ``data``
     (``comms.schema``), so no reader can change what another receives. A message that fails to
-    decode is rejected by every reader, and a malformed frame part by its agent, counted by
-    reason as ``comms.runtime.accept_sample`` counts them.
+    decode is rejected by every reader, counted by reason as ``comms.runtime.accept_sample``
+    counts it.
     """
     try:
         msg = decode(data)
@@ -61,14 +61,8 @@ def deliver(data: bytes, readers: list[tuple[str, NodeCore]]) -> None:
         for _, core in readers:
             core.reject(exc.reason)
         return
-    for reader, core in readers:
-        try:
-            part = own_part(msg, reader)  # an agent: its own sensor frame
-        except SchemaError as exc:
-            core.reject(exc.reason)
-            continue
-        if part is not None:
-            core.accept(part)
+    for _, core in readers:
+        core.accept(msg)
 
 
 @dataclass
