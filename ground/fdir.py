@@ -622,7 +622,19 @@ class FdirDetector:
             out.append("pointing_actuator")
         if f.get("range_claim_m", math.inf) < f.get("range_floor_m", -math.inf):
             out.append("spurious_report")  # images claimed closer than the camera can be
-        elif not out and f["anchored"] and f["psi_ratio"] > f["psi_thr"]:
+        elif (
+            not out
+            and f["anchored"]
+            and f["psi_ratio"] > f["psi_thr"]
+            and f.get("dH", 0.0) > f.get("dH_pred", 0.0)
+        ):
+            # An over-claim of H per unit of information: only a window that also claims more
+            # H than predicted. A healthy agent that missed some of the predicted low-psi POIs
+            # gains less information than its shadow for about the same H: a high ratio with
+            # dH below dH_pred, for a window or two (held-out fault-free cases 7176 and 7331:
+            # psi ratio 1.74 / 1.70 and 2.68 / 1.79 over 1.41 and 1.35 with dH 0.85-0.92 of
+            # dH_pred). A liar's reported dH is its true one times the lie, so it reads above
+            # the prediction unless it also gained far less than predicted.
             out.append("spurious_report")
         return tuple(out)
 

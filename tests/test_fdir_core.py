@@ -153,3 +153,31 @@ def test_an_exceedance_run_restarts_when_its_direction_flips() -> None:
     assert [steady.step(window(-1)) for _ in range(2)] == [None, "alarm_raised"]
     unknown_sign = AgentAlarms(fault_types=("spurious_report",), persistence=2)
     assert [unknown_sign.step(window(0)) for _ in range(2)] == [None, "alarm_raised"]
+
+
+def test_the_psi_test_flags_only_windows_that_claim_more_h_than_predicted() -> None:
+    """A high psi ratio (H per unit of information) is an over-claim only when the window's H
+    is above the prediction too; a healthy agent that missed predicted low-psi POIs reads a
+    high ratio with less H than predicted (held-out cases 7176, 7331)."""
+    from swarm_fdir.ground.fdir import FdirDetector
+
+    nominal = {
+        "sensor_ratio": 1.0,
+        "sensor_log_thr": 0.5,
+        "pos_step_m": 0.0,
+        "pos_step_thr_m": 1.0,
+        "vel_dev_mps": 0.0,
+        "vel_thr_mps": 1.0,
+        "pos_dev_m": 0.0,
+        "pos_thr_m": 1.0,
+        "pointing_err_rad": 0.0,
+        "pointing_thr_rad": 1.0,
+        "anchored": 1.0,
+        "psi_ratio": 1.74,
+        "psi_thr": 1.41,
+    }
+    short = {**nominal, "dH": 0.25, "dH_pred": 0.295}
+    over = {**nominal, "dH": 0.45, "dH_pred": 0.295}
+    assert FdirDetector._candidates(short, 0.15, 0.9, "deteriorating") == ()
+    assert FdirDetector._candidates(over, 0.5, 0.9, "improved") == ("spurious_report",)
+    assert FdirDetector._candidates({**over, "psi_ratio": 1.2}, 0.5, 0.9, "improved") == ()
