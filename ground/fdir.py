@@ -689,23 +689,20 @@ class FdirDetector:
             st.alarm = None
         return [event(kind, now_ns, agent, str(fault_type), **detail)]
 
-    def _ground_loss_rate(self, under_test: int | None = None) -> float:
+    def _ground_loss_rate(self) -> float:
         """The agent-to-ground loss estimate: median over agents of ``(misses + 0.5) / (n + 1)``.
 
-        ``under_test`` is the agent whose silence is being judged: its open loss run (the
-        windows lost since its last report) is left out of its own counts, because that run is
-        the hypothesis under test -- a dead transmitter would fill it with misses and so raise
-        the loss rate that excuses it (case 6512: 2 agents, 1 % loss, the median of two read
-        0.29 after the dead agent's own misses, and the fault was never convicted). Other
-        agents' open runs stay in (they are evidence about the links, not under test).
+        The open loss run of the agent under test stays in its own counts. Leaving it out (the
+        run is the hypothesis under test) was tried: it convicted the dead transmitter of case
+        6512 (2 agents, 1 % loss, never convicted otherwise) after 23 windows, but raised a false
+        transmitter loss on held-out fault-free case 7658 (2 agents, no loss in 85 windows, then
+        a 2-window burst: with no closed run ``q`` falls back to ``p_g`` = 0.006, and 0.006^2
+        passed for a dead transmitter). The open run in ``p_g`` is the only evidence of the
+        link's burstiness before a run has closed.
         """
-        rates = []
-        for j, st in enumerate(self.state):
-            held_out = st.open_loss_run if j == under_test else 0
-            rates.append((st.misses - held_out + 0.5) / (st.opportunities - held_out + 1.0))
-        return float(np.median(rates))
+        return float(np.median([(st.misses + 0.5) / (st.opportunities + 1.0) for st in self.state]))
 
-    def _ground_loss_after_miss(self, under_test: int | None = None) -> float:
+    def _ground_loss_after_miss(self) -> float:
         """The loss of a window that follows a lost one: an upper confidence bound on it.
 
         Counted over the *closed* loss runs of every agent (runs that a later report ended: a
@@ -723,7 +720,7 @@ class FdirDetector:
         """
         lost, n = self.after_miss
         if not n:
-            return self._ground_loss_rate(under_test)
+            return self._ground_loss_rate()
         return float(betaincinv(lost + 0.5, n - lost + 0.5, LOSS_AFTER_LOSS_CONFIDENCE))
 
     def _close_loss_run(self, st: AgentFdirState) -> None:
@@ -759,10 +756,9 @@ class FdirDetector:
             )
         )
 
-    def _silence_alarm(self, i: int, t_ns: int) -> list[FdirEvent]:
+    def _silence_alarm(self, i: int, t_ns: int, loss: float) -> list[FdirEvent]:
         """Raise (or identify) a transmitter loss when agent ``i``'s silence run is confirmed."""
         st = self.state[i]
-        loss = self._ground_loss_rate(under_test=i)
         if not silence_confirmed(
             st.silence_run,
             loss,
@@ -770,7 +766,7 @@ class FdirDetector:
             self._neighbour_loss_rate(),
             self.persistence,
             (self.n - 1) * self.report_every / self.shadow.consensus_every,
-            p_ground_after_miss=self._ground_loss_after_miss(i),
+            p_ground_after_miss=self._ground_loss_after_miss(),
         ):
             return []
         kind = st.machine.silent()
@@ -778,7 +774,7 @@ class FdirDetector:
             features = {
                 "silent_reports": st.silence_run,
                 "loss_rate": loss,
-                "loss_rate_after_loss": self._ground_loss_after_miss(i),
+                "loss_rate_after_loss": self._ground_loss_after_miss(),
             }
             if st.neighbour_run:
                 features["stale_neighbour_shares"] = st.neighbour_run
@@ -866,7 +862,7 @@ class FdirDetector:
                         st.neighbour_stale += 1
                         st.known_stale += known
                         st.silence_misses.append((k_e, True))
-                        events += self._silence_alarm(i, t_ns)
+                        events += self._silence_alarm(i, t_ns, self._ground_loss_rate())
             if st.row_seen and st.row_seen[-1][0] == epoch_tick:
                 st.row_seen[-1] = (epoch_tick, max(st.row_seen[-1][1], total))
             else:
@@ -886,6 +882,7 @@ class FdirDetector:
             else pos
         )
         expected_seq = report_tick // self.report_every
+        loss = self._ground_loss_rate()
         reach = self.radius_m - self.silence_margin_m
         events = []
         for i, st in enumerate(self.state):
@@ -905,7 +902,7 @@ class FdirDetector:
             st.misses += 1
             st.open_loss_run += 1
             st.silence_misses.append((report_tick, False))
-            events += self._silence_alarm(i, now_ns)  # when the ground can know
+            events += self._silence_alarm(i, now_ns, loss)  # when the ground can know
         return events
 
 

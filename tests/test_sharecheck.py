@@ -195,23 +195,6 @@ def test_loss_after_loss_is_learnt_from_closed_runs_only() -> None:
     assert q == pytest.approx(float(betaincinv(5.5, 1.5, 0.95)))
 
 
-def test_the_first_loss_rate_leaves_out_the_open_run_under_test() -> None:
-    """A dead transmitter's own misses never excuse it: with 2 agents (median = mean) the run
-    under test is left out of its own counts, other agents' open runs stay in."""
-    from swarm_fdir.ground.fdir import AgentFdirState, FdirDetector
-
-    det = FdirDetector.__new__(FdirDetector)
-    det.after_miss = [0, 0]
-    det.state = [AgentFdirState(opportunities=20, misses=0) for _ in range(2)]
-    det.state[1].opportunities, det.state[1].misses, det.state[1].open_loss_run = 30, 10, 10
-    honest = (0.5 / 21 + 0.5 / 21) / 2  # agent 1's 10 open misses left out: 0 of 20
-    assert det._ground_loss_rate(under_test=1) == pytest.approx(honest)
-    assert det._ground_loss_rate(under_test=0) == pytest.approx((0.5 / 21 + 10.5 / 31) / 2)
-    assert det._ground_loss_rate() == det._ground_loss_rate(under_test=0)
-    # no closed run yet: the loss after a loss falls back to the same held-out p_g
-    assert det._ground_loss_after_miss(1) == pytest.approx(honest)
-
-
 def _detector_with_shadow(ticks: int):
     from pathlib import Path
 
