@@ -28,7 +28,8 @@ the ground (a lost report only widens the window; a late or duplicated one chang
     reported position only (velocity stays on the PRO);
   - ``pointing_err_rad``: mean angle between attitude and command per tick;
   - ``psi_ratio = (dH/dgain) / (dH_pred/dgain_pred)``: the reported contribution per unit of
-    information gained against the prediction (a spurious report inflates ``dH`` alone);
+    information gained against the prediction (a spurious report inflates ``dH`` alone): it
+    types a persisting "improved" H test as a spurious report, never flags a window alone;
   - share check (``ground.sharecheck``, exact): the reported ``H_i`` change between two of the
     agent's own shares cannot exceed what the shares' rows imply; a violation is a proven
     ``spurious_report`` (no persistence needed);
@@ -622,20 +623,13 @@ class FdirDetector:
             out.append("pointing_actuator")
         if f.get("range_claim_m", math.inf) < f.get("range_floor_m", -math.inf):
             out.append("spurious_report")  # images claimed closer than the camera can be
-        elif (
-            not out
-            and f["anchored"]
-            and f["psi_ratio"] > f["psi_thr"]
-            and f.get("dH", 0.0) > f.get("dH_pred", 0.0)
-        ):
-            # An over-claim of H per unit of information: only a window that also claims more
-            # H than predicted. A healthy agent that missed some of the predicted low-psi POIs
-            # gains less information than its shadow for about the same H: a high ratio with
-            # dH below dH_pred, for a window or two (held-out fault-free cases 7176 and 7331:
-            # psi ratio 1.74 / 1.70 and 2.68 / 1.79 over 1.41 and 1.35 with dH 0.85-0.92 of
-            # dH_pred). A liar's reported dH is its true one times the lie, so it reads above
-            # the prediction unless it also gained far less than predicted.
-            out.append("spurious_report")
+        # The psi ratio is no signature on its own: it types a persisting "improved" H test
+        # (``_decide``, ``unexplained``). As a candidate by itself it detected none of 30
+        # held-out liar runs (seeds 7600-7702) that the other tests missed -- identical
+        # results with and without it -- and made 3 of the 7 false alarms of 200 held-out
+        # fault-free runs (7176, 7331, 7468: healthy agents that saw other POIs than their
+        # shadow for a window or two; the ratio's pool mixes the early, near-uniform psi
+        # with the later spread).
         return tuple(out)
 
     # ------------------------------------------------------------------ decisions

@@ -155,10 +155,10 @@ def test_an_exceedance_run_restarts_when_its_direction_flips() -> None:
     assert [unknown_sign.step(window(0)) for _ in range(2)] == [None, "alarm_raised"]
 
 
-def test_the_psi_test_flags_only_windows_that_claim_more_h_than_predicted() -> None:
-    """A high psi ratio (H per unit of information) is an over-claim only when the window's H
-    is above the prediction too; a healthy agent that missed predicted low-psi POIs reads a
-    high ratio with less H than predicted (held-out cases 7176, 7331)."""
+def test_a_high_psi_ratio_alone_is_no_signature_and_types_a_persisting_improved_h_test() -> None:
+    """The psi ratio never flags a window by itself (held-out cases 7176, 7331, 7468); with a
+    persisting "improved" H exceedance and nothing else it confirms a spurious report."""
+    from swarm_fdir.ground.alarms import AgentAlarms, WindowVerdict
     from swarm_fdir.ground.fdir import FdirDetector
 
     nominal = {
@@ -175,9 +175,12 @@ def test_the_psi_test_flags_only_windows_that_claim_more_h_than_predicted() -> N
         "anchored": 1.0,
         "psi_ratio": 1.74,
         "psi_thr": 1.41,
+        "dH": 0.45,
+        "dH_pred": 0.295,
     }
-    short = {**nominal, "dH": 0.25, "dH_pred": 0.295}
-    over = {**nominal, "dH": 0.45, "dH_pred": 0.295}
-    assert FdirDetector._candidates(short, 0.15, 0.9, "deteriorating") == ()
-    assert FdirDetector._candidates(over, 0.5, 0.9, "improved") == ("spurious_report",)
-    assert FdirDetector._candidates({**over, "psi_ratio": 1.2}, 0.5, 0.9, "improved") == ()
+    assert FdirDetector._candidates(nominal, 0.5, 0.9, "improved") == ()
+    machine = AgentAlarms(("orbit_actuator", "spurious_report"), persistence=2)
+    up = WindowVerdict(anchored=True, exceeded=True, candidates=(), position_ok=True, direction=1)
+    assert machine.step(up, unexplained_gain=True) is None
+    assert machine.step(up, unexplained_gain=True) == "alarm_raised"
+    assert machine.type == "spurious_report"
