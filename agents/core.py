@@ -123,6 +123,7 @@ class AgentCore:
         self.last_command: np.ndarray | None = None
         self.last_boresight: tuple[float, float, float] | None = None  # measured, as received
         self.outbox: dict[int, Report] = {}
+        self.fused_since_share: list[tuple[int, int]] = []  # (sender, epoch tick), see Report
         self.next_report_seq = 1
         self.share_seq = 0
         self.believed_in_range = False
@@ -201,6 +202,7 @@ class AgentCore:
             # psi and the shared map are the same snapshot, so the ground can reproduce psi exactly
             self.tracker.new_epoch(self.map.information)
             snapshot = self.map.gains.copy()
+            self.fused_since_share = []  # the own share carries them from now on
         self._account_measurement(sensor)
         command, target = self._pointing(sensor)
         self.last_command = command
@@ -245,6 +247,9 @@ class AgentCore:
                 self.reject(problem)  # acks only from the ground, shares only about oneself
                 continue
             if isinstance(payload, InfoShare):
+                key = (payload.agent, round(payload.t_ns / self.dt_ns))
+                if key not in self.fused_since_share:  # the report names it (schema.Report)
+                    self.fused_since_share.append(key)
                 self.stats.shares_fused += self.map.fuse(
                     tuple(s for s in payload.sources if s != self.agent_id),
                     np.array(
@@ -346,6 +351,7 @@ class AgentCore:
             boresight_lvlh=sensor.boresight_lvlh,
             target_poi=target,
             epoch=self.tracker.epoch,
+            fused_shares=tuple(v for pair in self.fused_since_share for v in pair),
         )
         self.next_report_seq += 1
         self.outbox[report.seq] = report

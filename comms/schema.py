@@ -130,7 +130,10 @@ class Report(Message):
     ``1/d^2`` over observations (with ``dt/k`` it gives the information a nominal camera would
     have gained), ``pointing_err_sum_rad`` the cumulative per-tick angle between the attitude and the
     previous attitude slewed towards the previous command under the slew-rate limit (the
-    actuator's tracking error); the rest is the state at report time.
+    actuator's tracking error); the rest is the state at report time. ``fused_shares``:
+    the neighbours' shares the agent fused into its map since its own last share, as flat
+    ``(sender, epoch tick)`` pairs, so the ground's shadow of it can fuse the same rows (its
+    pointing follows that map).
     """
 
     KIND: ClassVar[str] = "report"
@@ -147,6 +150,7 @@ class Report(Message):
     boresight_lvlh: Vec3
     target_poi: int
     epoch: int
+    fused_shares: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -585,6 +589,10 @@ def _check_ranges(msg: Message) -> None:
         raise SchemaError("wrong_shape", "sensor: poi_idx, sigma and range_m differ in shape")
     if isinstance(msg, SensorFrame) and msg.sigma.size and msg.sigma.min() <= 0:
         raise SchemaError("out_of_range", "sensor.sigma must be > 0")
+    if isinstance(msg, Report) and (
+        len(msg.fused_shares) % 2 or any(v < 0 for v in msg.fused_shares)
+    ):
+        raise SchemaError("wrong_shape", "report: fused_shares must be (sender, tick) pairs")
     if isinstance(msg, InfoShare) and (
         msg.gains.ndim != 2 or msg.gains.shape[0] != len(msg.sources)
     ):

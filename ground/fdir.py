@@ -83,6 +83,7 @@ UNEXPECTED_FRACTION = 0.5  # guarded window: progress above this share of a typi
 TREND_WINDOWS = 10
 CALIBRATION_WINDOWS = 10  # healthy windows whose sensor ratio gives an agent's camera calibration
 SILENCE_FALSE_ALARM = 1e-4
+SHARES_KEPT = 3  # epochs of each agent's own shares held for the reports' fused_shares
 LOSS_AFTER_LOSS_CONFIDENCE = 0.95  # one-sided bound on the loss of a window after a lost one
 SILENCE_MARGIN_M = 10.0
 SILENCE_MARGIN_FRACTION = 0.1
@@ -307,6 +308,12 @@ class FdirDetector:
             for i in range(self.n)
         ]
         self.guard = GUARD_FRACTION * world.pois.count * scenario.target.prior_variance
+        # every agent's own shares of the last SHARES_KEPT epochs, by epoch tick: the rows a
+        # report's ``fused_shares`` names are fused into that reporter's shadow from here
+        self.recent_shares: list[dict[int, tuple[tuple[int, ...], np.ndarray]]] = [
+            {} for _ in range(self.n)
+        ]
+        self.fused_into: list[set[tuple[int, int]]] = [set() for _ in range(self.n)]
         self.last_report_tick: list[int] = [0] * self.n
         # windows that followed a lost window, in closed loss runs of every agent: (lost, all)
         self.after_miss = [0, 0]
@@ -329,6 +336,7 @@ class FdirDetector:
         for share in pending:  # a share in the same bundle as this report is read first
             self._hold_share(*share)
         window = self._evaluate(agent, prev, report, tick_a, tick_b)
+        self._fuse_named_shares(agent, report)
         self._share_check(agent, record, window)
         st.windows.append(window)
         # the trend follows every window whose position and velocity look healthy (an alarm of
@@ -362,6 +370,36 @@ class FdirDetector:
         """Keep an agent's own share for its share check (duplicates are ignored there)."""
         if 0 <= agent < self.n:
             self.ledgers[agent].add(epoch_tick, tuple(sources), rows)
+            held = self.recent_shares[agent]
+            held.setdefault(epoch_tick, (tuple(sources), np.asarray(rows, dtype=np.float64)))
+            for old in sorted(held)[:-SHARES_KEPT]:
+                del held[old]
+
+    def _fuse_named_shares(self, agent: int, report: Report) -> None:
+        """Fuse into agent's shadow the neighbours' shares its report says it fused (isolation).
+
+        A healthy agent points by its own map, which takes in every neighbour share it
+        receives; without this its shadow caught up only at the agent's next own share, and for
+        up to a consensus interval the two pointed at different POIs (held-out fault-free cases
+        7262, 7689, 8405, 8446: ``dH`` 0.7-2.6x ``dH_pred`` over several windows; case 8021: a
+        faulty neighbour's shares moved a healthy agent's pointing, an alarm on the healthy
+        one). The rows are the ground's own copies of those agents' shares (none is taken from
+        the reporter), so a false list can only make the reporter's own prediction worse. A
+        share the ground does not hold is skipped (the next own share brings it in).
+        """
+        pairs = report.fused_shares
+        done = self.fused_into[agent]
+        for sender, epoch_tick in zip(pairs[0::2], pairs[1::2], strict=True):
+            if (sender, epoch_tick) in done or not 0 <= sender < self.n or sender == agent:
+                continue
+            held = self.recent_shares[sender].get(epoch_tick)
+            if held is None:
+                continue
+            self.shadow.fuse_share(agent, *held)
+            done.add((sender, epoch_tick))
+        if len(done) > 4 * self.n * SHARES_KEPT:  # old epochs can no longer be named
+            oldest = min(min(h, default=0) for h in self.recent_shares)
+            self.fused_into[agent] = {p for p in done if p[1] >= oldest}
 
     def _share_check(self, agent: int, record, w: Window) -> None:
         """The exact share-consistency test (``ground.sharecheck``): the reported ``H_i`` change

@@ -174,6 +174,18 @@ class ShadowSwarm:
         self.gains[agent] = view
         self.anchored_epochs[agent].add(epoch_tick)
 
+    def fuse_share(self, agent: int, sources: tuple[int, ...], rows: np.ndarray) -> None:
+        """Fuse a neighbour's share into agent's shadow map, as the agent did (elementwise max
+        per source; its own row stays its own): the agent's report named it
+        (``schema.Report.fused_shares``), so it is known, not guessed from the links. Its psi
+        stays the epoch's (the agent's does too); its pointing follows the fused map at once.
+        """
+        if not 0 <= agent < self.n or rows.shape != (len(sources), self.m):
+            return
+        for s, row in zip(sources, rows, strict=True):
+            if 0 <= s < self.n and s != agent:
+                np.maximum(self.gains[agent, s], row, out=self.gains[agent, s])
+
     def epoch_of(self, tick: int) -> int:
         """The consensus epoch (its first tick) whose psi applies at ``tick``."""
         return (tick // self.consensus_every) * self.consensus_every

@@ -222,3 +222,12 @@ def test_agent_step_and_mail_round_trip_and_scenario_checks() -> None:
     assert decode(encode(mail)) == mail and message_problem(mail, limits) is None
     for bad in [("agent-3",), ("ground",), ("agent-0", "agent-0")]:
         assert message_problem(Mail(src="comms", tick=4, dst=bad), limits) == "bad_destination"
+
+
+def test_a_report_names_fused_shares_as_pairs() -> None:
+    assert decode(encode(_report(fused_shares=(1, 300, 2, 300)))).fused_shares == (1, 300, 2, 300)
+    assert decode(encode(_report())).fused_shares == ()
+    for bad in [(1, 300, 2), (1, -5)]:
+        with pytest.raises(SchemaError) as err:
+            decode(encode(_report(fused_shares=bad)))
+        assert err.value.reason == "wrong_shape"

@@ -237,3 +237,43 @@ def test_neighbour_shares_show_a_dead_transmitter_and_never_a_live_one() -> None
     assert st.alarms[0]["features"]["stale_neighbour_shares"] >= 2
     assert all(not det.state[i].alarms for i in range(n) if i != 1)
     assert all(det.state[i].neighbour_stale == 0 for i in range(n) if i != 1)
+
+
+def test_the_shadow_fuses_the_shares_a_report_names_and_only_the_grounds_copies() -> None:
+    """Isolation: a report's ``fused_shares`` pulls the ground's own copy of each named
+    neighbour share into the reporter's shadow (max per source, its own row untouched); a
+    share the ground does not hold, or one named twice, changes nothing more."""
+    import dataclasses
+
+    from swarm_fdir.comms.schema import Report
+
+    det = _detector_with_shadow(ticks=3)
+    m = det.shadow.m
+    rows = np.vstack([np.full(m, 0.25), np.full(m, 2.0), np.zeros((det.n - 2, m))])
+    det._hold_share(1, 300, tuple(range(det.n)), rows)
+    before = det.shadow.gains[0].copy()
+    report = Report(
+        src="agent-0",
+        agent=0,
+        h_i=0.0,
+        n_obs=0,
+        gain_sum=0.0,
+        range_sum_m=0.0,
+        nav_range_sum_m=0.0,
+        inv_range_sq_sum=0.0,
+        pointing_err_sum_rad=0.0,
+        nav_pos_lvlh_m=(0.0, 0.0, 0.0),
+        nav_vel_lvlh_mps=(0.0, 0.0, 0.0),
+        boresight_lvlh=(1.0, 0.0, 0.0),
+        target_poi=0,
+        epoch=0,
+        fused_shares=(1, 300, 2, 600),  # agent 2's share of 600 never reached the ground
+    )
+    det._fuse_named_shares(0, report)
+    after = det.shadow.gains[0]
+    assert np.array_equal(after[0], before[0])  # its own row stays its own
+    assert np.all(after[1] == np.maximum(before[1], 2.0))
+    assert np.array_equal(after[2:], before[2:])
+    assert det.fused_into[0] == {(1, 300)}
+    det._fuse_named_shares(0, dataclasses.replace(report, fused_shares=(1, 300)))
+    assert np.array_equal(det.shadow.gains[0], after)
