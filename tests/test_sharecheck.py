@@ -245,30 +245,15 @@ def test_the_shadow_fuses_the_shares_a_report_names_and_only_the_grounds_copies(
     share the ground does not hold, or one named twice, changes nothing more."""
     import dataclasses
 
-    from swarm_fdir.comms.schema import Report
+    from tests.test_schema import _report
 
     det = _detector_with_shadow(ticks=3)
     m = det.shadow.m
     rows = np.vstack([np.full(m, 0.25), np.full(m, 2.0), np.zeros((det.n - 2, m))])
     det._hold_share(1, 300, tuple(range(det.n)), rows)
     before = det.shadow.gains[0].copy()
-    report = Report(
-        src="agent-0",
-        agent=0,
-        h_i=0.0,
-        n_obs=0,
-        gain_sum=0.0,
-        range_sum_m=0.0,
-        nav_range_sum_m=0.0,
-        inv_range_sq_sum=0.0,
-        pointing_err_sum_rad=0.0,
-        nav_pos_lvlh_m=(0.0, 0.0, 0.0),
-        nav_vel_lvlh_mps=(0.0, 0.0, 0.0),
-        boresight_lvlh=(1.0, 0.0, 0.0),
-        target_poi=0,
-        epoch=0,
-        fused_shares=(1, 300, 2, 600),  # agent 2's share of 600 never reached the ground
-    )
+    # agent 2's share of 600 never reached the ground
+    report = _report(src="agent-0", agent=0, fused_shares=(1, 300, 2, 600))
     det._fuse_named_shares(0, report)
     after = det.shadow.gains[0]
     assert np.array_equal(after[0], before[0])  # its own row stays its own
