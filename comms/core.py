@@ -1,11 +1,12 @@
 """The comms proxy as a sans-I/O state machine: the only bridge between transmit and receive.
 
-Tick ``k`` needs the sim's ``Frame(k-1)`` (the live agents' true positions), the ``AgentStep(k-1)`` of every live agent (its packets) and the ground's
-``TxBundle(k-1)``. It then steps the link model with the positions at send time ``t_{k-1}``,
-passes every transmitted packet through it, and publishes an ``RxBundle(k)`` to the ground (every
-tick) and to each live agent that receives packets at ``k`` (only then), then ``Mail(k)`` to
-the sim: which agents those are (the sim flags them in their sensor frames of ``k``). The proxy runs the
-run's ticks ``0 .. n_ticks - 1``: nothing is delivered after the last one.
+Tick ``k`` needs the sim's ``Frame(k-1)`` (the live agents' true positions), the
+``AgentStep(k-1)`` of every live agent (its packets) and the ground's ``TxBundle(k-1)``. It then
+steps the link model with the positions at send time ``t_{k-1}``, passes every transmitted
+packet through it, and publishes an ``RxBundle(k)`` to the ground (every tick) and to each live
+agent that receives packets at ``k`` (only then), then ``Mail(k)`` to the sim: which agents
+those are (the sim flags them in their sensor frames of ``k``). The proxy runs the run's ticks
+``0 .. n_ticks - 1``: nothing is delivered after the last one.
 """
 
 from __future__ import annotations

@@ -397,9 +397,8 @@ class FdirDetector:
                 continue
             self.shadow.fuse_share(agent, *held)
             done.add((sender, epoch_tick))
-        if len(done) > 4 * self.n * SHARES_KEPT:  # old epochs can no longer be named
-            oldest = min(min(h, default=0) for h in self.recent_shares)
-            self.fused_into[agent] = {p for p in done if p[1] >= oldest}
+        if len(done) > self.n * SHARES_KEPT:  # forget pairs whose share is no longer held
+            self.fused_into[agent] = {p for p in done if p[1] in self.recent_shares[p[0]]}
 
     def _share_check(self, agent: int, record, w: Window) -> None:
         """The exact share-consistency test (``ground.sharecheck``): the reported ``H_i`` change
