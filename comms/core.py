@@ -3,10 +3,13 @@
 Tick ``k`` needs the sim's ``Frame(k-1)`` (the live agents' true positions), the
 ``AgentStep(k-1)`` of every live agent (its packets) and the ground's ``TxBundle(k-1)``. It then
 steps the link model with the positions at send time ``t_{k-1}``, passes every transmitted
-packet through it, and publishes an ``RxBundle(k)`` to the ground (every tick) and to each live
-agent that receives packets at ``k`` (only then), then ``Mail(k)`` to the sim: which agents
-those are (the sim flags them in their sensor frames of ``k``). The proxy runs the run's ticks
-``0 .. n_ticks - 1``: nothing is delivered after the last one.
+packet through it, and publishes an ``RxBundle(k)`` to each live agent that receives packets at
+``k`` and to the ground when it receives packets or ``k`` is one of its sync ticks
+(``lockstep.ground_sync_tick``), then ``Mail(k)`` to the sim and the ground: which nodes got a
+bundle (the sim flags the agents in their sensor frames of ``k``; the ground's tick k steps on
+it). The ground's ``TxBundle(k-1)`` is waited for only if the ground got a bundle at ``k-1``
+(it publishes none otherwise). The proxy runs the run's ticks ``0 .. n_ticks - 1``: nothing is
+delivered after the last one.
 """
 
 from __future__ import annotations
@@ -17,7 +20,12 @@ import numpy as np
 
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.linkmodel import LinkModel
-from swarm_fdir.comms.lockstep import WINDOW_TICKS, conflict_event, stop_problem
+from swarm_fdir.comms.lockstep import (
+    WINDOW_TICKS,
+    conflict_event,
+    ground_sync_tick,
+    stop_problem,
+)
 from swarm_fdir.comms.schema import (
     AgentStep,
     Frame,
@@ -73,6 +81,10 @@ class CommsCore:
         self._roster_msgs: dict[int, Roster] = {}  # the first roster of each tick (for reports)
         self._tx: dict[int, dict[str, TxBundle | AgentStep]] = defaultdict(dict)
         self._pending: dict[int, dict[str, list[Packet]]] = defaultdict(lambda: defaultdict(list))
+        self._ground_rx: set[int] = set()  # ticks whose bundle the ground got (its tx follows)
+        # the inputs the last step used, by (tick, slot), kept one tick more: a different copy
+        # that comes after is a reported conflict, not merely stale (``lockstep.TickInbox``)
+        self._used: dict[tuple[int, str], Message] = {}
         self.rejected: dict[str, int] = {}
         self.events: list[dict] = []
         self.telemetry: list[Telemetry] = []
@@ -165,7 +177,11 @@ class CommsCore:
         """``stale``/``early``/``duplicate``/``conflict`` (reported) for ``msg``, or None."""
         needed = self.tick - 1
         if msg.tick < needed:
-            return "stale"
+            slot = "frame" if isinstance(msg, Frame) else msg.src
+            used = self._used.get((msg.tick, slot)) if msg.tick == needed - 1 else None
+            if used is None or isinstance(msg, Roster):
+                return "stale"
+            held = used  # the copy the last step used: a different one is a conflict
         if msg.tick >= needed + WINDOW_TICKS:
             return "early"
         if held is None:
@@ -200,7 +216,8 @@ class CommsCore:
         return live
 
     def _senders(self) -> tuple[str, ...]:
-        return (*(keys.agent_node(i) for i in sorted(self._live())), keys.GROUND)
+        ground = (keys.GROUND,) if self.tick - 1 in self._ground_rx else ()
+        return (*(keys.agent_node(i) for i in sorted(self._live())), *ground)
 
     def ready(self) -> bool:
         """True when the previous tick's truth and every live sender's bundle are here.
@@ -240,13 +257,16 @@ class CommsCore:
             for packet in due.get(node, []):
                 self.model.delivered(packet.src, node)
             packets = tuple(due.get(node, []))
-            # the ground gets a bundle every tick; an agent only one with packets (the sim's
-            # frame tells it whether one comes: Mail)
-            if node in receivers and (packets or node == keys.GROUND):
+            # a node gets a bundle only with packets, the ground at its sync ticks too; the mail
+            # says who got one (the sim flags the agents in their frames; the ground steps on it)
+            sync = node == keys.GROUND and ground_sync_tick(k, self.n_ticks)
+            if node in receivers and (packets or sync):
                 rx = RxBundle(src=keys.COMMS, seq=k, t_ns=t_ns, tick=k, dst=node, packets=packets)
                 out.append((("rx", node), rx))
-                if node != keys.GROUND:
-                    mail.append(node)
+                mail.append(node)
+                if node == keys.GROUND:
+                    self._ground_rx.add(k)
+        self._ground_rx = {t for t in self._ground_rx if t >= k - 1}
         if k > 0:  # the sim's tick k waits for it (its tick 0 waits for nothing)
             out.append(
                 (("mail",), Mail(src=keys.COMMS, seq=k, t_ns=t_ns, tick=k, dst=tuple(sorted(mail))))
@@ -271,6 +291,7 @@ class CommsCore:
                 }
             )
         bundles = self._tx.pop(prev, {})
+        self._used = {(prev, "frame"): truth, **{(prev, src): b for src, b in bundles.items()}}
         if force:
             for node in self._senders():
                 if node not in bundles:

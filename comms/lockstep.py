@@ -22,11 +22,29 @@ from swarm_fdir.comms.schema import Message, Stop, same_message
 
 WINDOW_TICKS = 2  # the needed tick and the next one
 
+GROUND_SYNC_TICKS = 16
+"""The ground takes part in the lockstep barrier only at ticks where the comms proxy delivers it
+something (``ground_due``): a bundle with packets, or -- every this many ticks and at the run's
+last tick -- an empty one. Between two such ticks the ground steps on the comms proxy's ``Mail``
+alone (its clock) and publishes nothing, off the barrier's critical path; the sync ticks bound how
+far it may fall behind (and so the mails it holds: ``GROUND_WINDOW_TICKS``), and the last one
+makes the sim's final barrier wait until the ground has stepped every tick (docs/protocol.md)."""
+
+GROUND_WINDOW_TICKS = GROUND_SYNC_TICKS + WINDOW_TICKS
+"""The ground's inbox window: it may be up to ``GROUND_SYNC_TICKS`` ticks behind the comms proxy."""
+
+
+def ground_sync_tick(tick: int, n_ticks: int) -> bool:
+    """Whether the comms proxy sends the ground a bundle at ``tick`` even with no packets."""
+    return tick % GROUND_SYNC_TICKS == 0 or tick == n_ticks - 1
+
 
 class TickInbox:
-    """Messages held per ``(tick, slot)`` for the ticks ``needed .. needed + 1``."""
+    """Messages held per ``(tick, slot)`` for the ticks ``needed .. needed + window - 1``
+    (``window`` = ``WINDOW_TICKS`` unless given: the needed tick and the next one)."""
 
-    def __init__(self) -> None:
+    def __init__(self, window: int = WINDOW_TICKS) -> None:
+        self.window = window
         self._held: dict[tuple[int, Hashable], Message] = {}
         self._used: dict[tuple[int, Hashable], Message] = {}  # popped, kept for one tick more
 
@@ -39,7 +57,7 @@ class TickInbox:
             if used is not None:
                 return "duplicate" if same_message(used, msg) else "conflict"
             return "stale"
-        if tick >= needed + WINDOW_TICKS:
+        if tick >= needed + self.window:
             return "early"
         key = (tick, slot)
         held = self._held.get(key)
@@ -78,13 +96,14 @@ class TickInbox:
         return len(self._held)
 
 
-def stop_problem(stop: Stop, tick: int, n_ticks: int) -> str | None:
+def stop_problem(stop: Stop, tick: int, n_ticks: int, behind: int = 0) -> str | None:
     """Why a ``Stop`` cannot be the sim's for a core at ``tick`` (``bad_stop``), or None.
 
-    The sim stops at its own tick, which is within one of every live core's; ``complete`` only
-    after the last tick.
+    The sim stops at its own tick, which is within one of every live core's (within ``behind``
+    more of the ground's, which may lag the barrier by up to ``GROUND_SYNC_TICKS``); ``complete``
+    only after the last tick.
     """
-    if not tick - 1 <= stop.tick <= tick + 1:
+    if not tick - 1 <= stop.tick <= tick + 1 + behind:
         return "bad_stop"
     if stop.reason == "complete" and stop.tick != n_ticks:
         return "bad_stop"

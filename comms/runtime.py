@@ -268,8 +268,10 @@ def node_loop(
             print(f"[{writer.node}] the sim aborted the run: {msg.reason}", file=sys.stderr)
             code = ExitCode.FAILED  # the run failed: this node stops with it
         while core.ready() and not core.stopped:
-            last_out = encoded(run_id, core.step())
-            resend(bus, last_out)
+            out = encoded(run_id, core.step())
+            resend(bus, out)
+            if out:  # the ground publishes only at some ticks: re-send its last publication
+                last_out = out
             flush_core(core, writer, viz)
     finish_node(core, writer, viz)
     return code

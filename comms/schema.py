@@ -221,11 +221,14 @@ class AgentStep(Message):
 
 @dataclass(frozen=True, kw_only=True)
 class Mail(Message):
-    """Comms -> sim: the agents that receive an ``RxBundle`` at ``tick`` (sorted node names).
+    """Comms -> sim and ground: the nodes that receive an ``RxBundle`` at ``tick`` (sorted
+    node names: agents, and ``ground`` when it gets one).
 
-    The comms proxy sends a receive bundle to an agent only when it carries packets; the sim
-    sets ``SensorFrame.rx_due`` for these agents in its frame of ``tick``, so an agent waits for
-    a bundle exactly when one comes. Also the comms proxy's barrier signal to the sim."""
+    The comms proxy sends a receive bundle to an agent only when it carries packets, to the
+    ground also at its sync ticks; the sim sets ``SensorFrame.rx_due`` for these agents in its
+    frame of ``tick``, so an agent waits for a bundle exactly when one comes, and waits for the
+    ground's ``TxBundle(tick)`` only if the ground is listed; the ground steps its tick on it.
+    Also the comms proxy's barrier signal to the sim."""
 
     KIND: ClassVar[str] = "mail"
     tick: int
@@ -688,8 +691,8 @@ def message_problem(msg: Message, limits: Limits) -> str | None:
         if len(set(ids)) != len(ids) or not all(_agent_ok(a, limits) for a in ids):
             return "agent_out_of_range"
     elif isinstance(msg, Mail):
-        agents = {f"agent-{i}" for i in range(limits.n_agents)}
-        if len(set(msg.dst)) != len(msg.dst) or not set(msg.dst) <= agents:
+        nodes = {f"agent-{i}" for i in range(limits.n_agents)} | {"ground"}
+        if len(set(msg.dst)) != len(msg.dst) or not set(msg.dst) <= nodes:
             return "bad_destination"
     elif isinstance(msg, SensorFrame):
         if not _agent_ok(msg.agent, limits):

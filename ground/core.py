@@ -1,7 +1,11 @@
 """The ground agent as a sans-I/O state machine: receives reports and maps, acks, runs a detector.
 
-Tick ``k`` needs one input, the comms proxy's ``RxBundle(k)``. Reports are cumulative with
-per-agent sequence numbers, so:
+Tick ``k`` needs the comms proxy's ``Mail(k)`` (its clock: tick 0 needs none) and, when the mail
+lists the ground (``GROUND`` in ``dst``; always at tick 0), its ``RxBundle(k)``; it publishes its
+``TxBundle(k)`` (acks, and the barrier signal the sim and the comms proxy wait for) only at those
+ticks. At the other ticks it steps with no packets -- exactly what an empty bundle gave -- off the
+lockstep's critical path (``comms.lockstep.GROUND_SYNC_TICKS``, docs/protocol.md). Reports are
+cumulative with per-agent sequence numbers, so:
 
 * a duplicate (same seq again, e.g. a store-and-forward resend) changes nothing;
 * a late report (seq below the newest held) is stored in order and only refines the history;
@@ -23,17 +27,25 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from swarm_fdir.comms import keys
-from swarm_fdir.comms.lockstep import TickInbox, conflict_event, stop_problem
+from swarm_fdir.comms.lockstep import (
+    GROUND_SYNC_TICKS,
+    GROUND_WINDOW_TICKS,
+    TickInbox,
+    conflict_event,
+    stop_problem,
+)
 from swarm_fdir.comms.schema import (
     Ack,
     InfoShare,
     Limits,
+    Mail,
     Message,
     Packet,
     Report,
     RxBundle,
     Stop,
     TxBundle,
+    message_problem,
     packet_problem,
 )
 from swarm_fdir.comms.telemetry import GroundCost, ReportPoint, Telemetry
@@ -106,7 +118,8 @@ class GroundCore:
         self.tick = 0
         self.stopped = False
         self.ack_seq = 0
-        self._rx = TickInbox()
+        self._rx = TickInbox(GROUND_WINDOW_TICKS)  # mails and bundles; it may lag the barrier
+        self._mail_tick = 0  # the newest mail held (the comms proxy sends none for tick 0)
         self._shares: list[tuple] = []
         self.rejected: dict[str, int] = {}
         self.events: list[dict] = []
@@ -114,7 +127,7 @@ class GroundCore:
 
     def subscriptions(self) -> list[tuple]:
         """Logical topics this core consumes."""
-        return [("rx", keys.GROUND), ("control",)]
+        return [("rx", keys.GROUND), ("mail",), ("control",)]
 
     def publishes(self) -> list[tuple]:
         """Logical topics this core publishes on."""
@@ -127,13 +140,26 @@ class GroundCore:
     def accept(self, msg: Message) -> None:
         """Hold one decoded input for its tick (a bad stop or a conflict is counted, not raised)."""
         if isinstance(msg, Stop):
-            problem = stop_problem(msg, self.tick, self.n_ticks)
+            problem = stop_problem(msg, self.tick, self.n_ticks, behind=GROUND_SYNC_TICKS)
             if problem is not None:
                 self.reject(problem)
             else:
                 self.stopped = True
-        elif isinstance(msg, RxBundle) and msg.dst == keys.GROUND and msg.src == keys.COMMS:
-            problem = self._rx.offer(msg, msg.tick, "rx", self.tick)
+        elif (
+            isinstance(msg, RxBundle)
+            and msg.dst == keys.GROUND
+            or isinstance(msg, Mail)
+            and message_problem(msg, self.limits) is None
+        ) and msg.src == keys.COMMS:
+            slot = "rx" if isinstance(msg, RxBundle) else "mail"
+            # the proxy's mails come in order (one publisher, one key): a mail beyond the next
+            # one, or a bundle beyond the mail after it, is a forgery (``early``), as two ticks
+            # ahead of the barrier is for every other core (docs/protocol.md)
+            ahead = msg.tick - self._mail_tick
+            problem = "early" if ahead > (1 if slot == "mail" else 2) else None
+            problem = problem or self._rx.offer(msg, msg.tick, slot, self.tick)
+            if problem is None and slot == "mail":
+                self._mail_tick = max(self._mail_tick, msg.tick)
             if problem == "conflict":
                 self.events.append(
                     conflict_event(msg.tick * self.dt_ns, keys.GROUND, msg, msg.tick)
@@ -143,36 +169,54 @@ class GroundCore:
         else:
             self.reject("unexpected_message")
 
+    def _due(self, k: int) -> bool | None:
+        """Whether tick ``k`` brings the ground a bundle (None: its mail is not here yet)."""
+        if k == 0:
+            return True  # the comms proxy's tick 0 always sends one (a sync tick) and no mail
+        mail = self._rx.get(k, "mail")
+        return None if mail is None else keys.GROUND in mail.dst  # type: ignore[union-attr]
+
     def ready(self) -> bool:
-        """True when this tick's receive bundle is here."""
-        return self._rx.has(self.tick, "rx")
+        """True when this tick's mail is here and, if it lists the ground, its bundle."""
+        if self.tick >= self.n_ticks:
+            return False
+        due = self._due(self.tick)
+        return due is not None and (not due or self._rx.has(self.tick, "rx"))
 
     def step(self) -> list[tuple[tuple, Message]]:
-        """Run the current tick."""
+        """Run the current tick; publish the tick's bundle only if one came (module doc)."""
         k = self.tick
+        t_ns = k * self.dt_ns
+        due = self._due(k)
         rx = self._rx.pop(k, "rx")
-        assert isinstance(rx, RxBundle)
+        self._rx.pop(k, "mail")
         self._rx.drop_before(k + 1)
+        if rx is not None and not due:
+            self.reject("unexpected_message")  # a bundle the mail did not announce
+            rx = None
+        packets = rx.packets if isinstance(rx, RxBundle) else ()
         acks: dict[int, list[int]] = {}
         share_acks: dict[int, list[int]] = {}
-        for packet in sorted(rx.packets, key=lambda p: (p.src, p.payload.KIND, p.payload.seq)):
-            self._receive(packet, k, rx.t_ns, acks, share_acks)
-        self.events += [_as_dict(e) for e in self.detector.on_tick(k, rx.t_ns, self)]
+        for packet in sorted(packets, key=lambda p: (p.src, p.payload.KIND, p.payload.seq)):
+            self._receive(packet, k, t_ns, acks, share_acks)
+        self.events += [_as_dict(e) for e in self.detector.on_tick(k, t_ns, self)]
         packets = []
         for agent in sorted(set(acks) | set(share_acks)):
             self.ack_seq += 1
             ack = Ack(
                 src=keys.GROUND,
                 seq=self.ack_seq,
-                t_ns=rx.t_ns,
+                t_ns=t_ns,
                 agent=agent,
                 acked=tuple(sorted(acks.get(agent, ()))),
                 shares=tuple(sorted(share_acks.get(agent, ()))),
             )
             packets.append(Packet(src=keys.GROUND, dst=keys.agent_node(agent), payload=ack))
-        self.telemetry.append(GroundCost(t_ns=rx.t_ns, h_ground=self.map.cost()))
+        self.telemetry.append(GroundCost(t_ns=t_ns, h_ground=self.map.cost()))
         self.tick += 1
-        tx = TxBundle(src=keys.GROUND, seq=k, t_ns=rx.t_ns, tick=k, packets=tuple(packets))
+        if rx is None:
+            return []  # no bundle, so no acks: the sim and the comms proxy do not wait for one
+        tx = TxBundle(src=keys.GROUND, seq=k, t_ns=t_ns, tick=k, packets=tuple(packets))
         return [(("ground_tx",), tx)]  # also the ground's barrier signal to the sim
 
     def _receive(

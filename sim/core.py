@@ -1,9 +1,10 @@
 """The simulator as a sans-I/O state machine: clock master, truth, sensors, fault plan.
 
 Tick ``k`` (time ``t_k = k dt``) needs, for ``k > 0``, the ``AgentStep(k-1)`` of every live
-agent, the ground's ``TxBundle(k-1)`` and the comms proxy's ``Mail(k)`` (the lockstep barrier,
+agent, the ground's ``TxBundle(k-1)`` if the ground got a bundle at ``k-1`` (listed in
+``Mail(k-1)``; always at tick 0), and the comms proxy's ``Mail(k)`` (the lockstep barrier,
 DESIGN.md §3 and ``docs/protocol.md``: each is its sender's "tick done" signal; the mail says
-which agents receive a radio bundle at ``k``). Then:
+which nodes receive a radio bundle at ``k``). Then:
 
 1. truth: propagate every spacecraft to ``t_k`` (``orbit.dynamics``), apply orbit-actuator
    impulses; attitude follows the last command under the slew-rate limit, plus the
@@ -91,6 +92,7 @@ class SimCore:
         self._inbox = TickInbox()  # ("act", i), ("done",), ("mail",): the barrier's tick, next
         self.outbox: list[tuple[tuple, Message]] = []  # a roster after a drop (the shell sends)
         self._prepared: tuple | None = None  # tick k computed ahead of the mail (prepare())
+        self._ground_due = True  # the ground got a bundle at the previous tick (tick 0: a sync)
         self.rejected: dict[str, int] = {}
         self.events: list[dict] = []
         self.telemetry: list[Telemetry] = []
@@ -146,7 +148,8 @@ class SimCore:
             return []
         prev = self.tick - 1
         out = [keys.agent_node(i) for i in self.live if not self._inbox.has(prev, ("act", i))]
-        out += [] if self._inbox.has(prev, ("done",)) else [keys.GROUND]
+        if self._ground_due and not self._inbox.has(prev, ("done",)):
+            out.append(keys.GROUND)  # only a tick that brought the ground a bundle waits for it
         if not out and self.tick < self.n_ticks and not self._inbox.has(prev, ("mail",)):
             out.append(keys.COMMS)
         return out
@@ -236,6 +239,7 @@ class SimCore:
         t_ns = k * self.dt_ns
         mail = self._inbox.get(k - 1, ("mail",))
         due = set(mail.dst) if isinstance(mail, Mail) else set()
+        self._ground_due = k == 0 or keys.GROUND in due  # the next barrier's ground bundle
         # an agent dropped since prepare() (its process died meanwhile) is left out, as if it
         # had been dropped before: the frame's agent ids are the sim's live set
         live = [a for a in self.live if a in frames]

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from swarm_fdir.comms import keys
-from swarm_fdir.comms.schema import Packet, Report, RxBundle
+from swarm_fdir.comms.schema import Mail, Packet, Report, RxBundle
 from swarm_fdir.ground.core import GroundCore
 from swarm_fdir.ground.fdir import FdirDetector, Window, build_detector
 from swarm_fdir.inspection.world import build_world
@@ -45,15 +45,60 @@ def _report(agent: int, seq: int, t_s: float, h_i: float) -> Report:
     )
 
 
+def _mail(tick: int, *dst: str) -> Mail:
+    return Mail(src=keys.COMMS, seq=tick, t_ns=tick * 10**9, tick=tick, dst=tuple(sorted(dst)))
+
+
 def _deliver(ground: GroundCore, tick: int, reports: list[Report]):
+    """Tick ``tick`` with a bundle for the ground (and its mail listing it, from tick 1)."""
     packets = tuple(Packet(src=r.src, dst=keys.GROUND, payload=r) for r in reports)
     ground.accept(
         RxBundle(
             src=keys.COMMS, seq=tick, t_ns=tick * 10**9, tick=tick, dst=keys.GROUND, packets=packets
         )
     )
+    assert not ground.ready() or tick == 0  # the clock is the mail (tick 0 has none)
+    if tick:
+        ground.accept(_mail(tick, keys.GROUND))
     assert ground.ready()
     return ground.step()
+
+
+def test_the_ground_steps_on_the_mail_and_publishes_only_when_a_bundle_came(setup) -> None:
+    """Protocol: a tick whose mail does not list the ground steps with no packets and publishes
+    nothing; a listed tick waits for its bundle and publishes the barrier's ``TxBundle``; a
+    bundle the mail did not announce is rejected; the ground may run up to the sync period
+    behind (its inbox holds the mails of those ticks)."""
+    from swarm_fdir.comms.lockstep import GROUND_SYNC_TICKS, GROUND_WINDOW_TICKS
+
+    s, world = setup
+    ground = GroundCore(s, world, detector=build_detector(s, world))
+    assert [t for t, _ in _deliver(ground, 0, [])] == [("ground_tx",)]
+    for k in range(1, GROUND_SYNC_TICKS + 1):  # the ground lags: every mail is held
+        ground.accept(_mail(k, "agent-0"))
+    assert ground.rejected == {}
+    for _ in range(1, 4):
+        assert ground.ready() and ground.step() == []
+    ground.accept(_mail(ground.tick + GROUND_WINDOW_TICKS, "agent-0"))  # beyond: early
+    assert ground.rejected == {"early": 1}
+    ground.accept(RxBundle(src=keys.COMMS, seq=4, t_ns=4 * 10**9, tick=4, dst=keys.GROUND))
+    assert ground.ready() and ground.step() == []  # not announced by mail 4
+    assert ground.rejected == {"early": 1, "unexpected_message": 1}
+    while ground.tick < GROUND_SYNC_TICKS + 1:
+        ground.step()
+    assert not ground.ready()  # the clock stops with the mails
+    k = ground.tick
+    ground.accept(_mail(k, "agent-1", keys.GROUND))
+    assert not ground.ready()  # listed: waits for its bundle
+    report = _report(0, 1, k, 1.0)
+    packet = Packet(src=report.src, dst=keys.GROUND, payload=report)
+    ground.accept(
+        RxBundle(src=keys.COMMS, seq=k, t_ns=k * 10**9, tick=k, dst=keys.GROUND, packets=(packet,))
+    )
+    assert ground.ready()
+    out = ground.step()
+    assert [t for t, _ in out] == [("ground_tx",)] and out[0][1].tick == k
+    assert [p.payload.acked for p in out[0][1].packets] == [(1,)]
 
 
 def test_duplicates_late_and_gaps(setup) -> None:

@@ -220,7 +220,9 @@ def test_agent_step_and_mail_round_trip_and_scenario_checks() -> None:
     )
     mail = Mail(src="comms", tick=4, dst=("agent-0", "agent-2"))
     assert decode(encode(mail)) == mail and message_problem(mail, limits) is None
-    for bad in [("agent-3",), ("ground",), ("agent-0", "agent-0")]:
+    ground_too = Mail(src="comms", tick=4, dst=("agent-0", "ground"))  # the ground got one
+    assert message_problem(ground_too, limits) is None
+    for bad in [("agent-3",), ("sim",), ("ground", "ground"), ("agent-0", "agent-0")]:
         assert message_problem(Mail(src="comms", tick=4, dst=bad), limits) == "bad_destination"
 
 
