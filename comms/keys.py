@@ -9,7 +9,7 @@ fdir/<run>/sim/frame            sim          comms                        frame
 fdir/<run>/sim/sensor/<i>       sim          agent i                      sensor
 fdir/<run>/sim/roster           sim          comms                        roster
 fdir/<run>/agent/<i>/step       agent i      sim, comms                   agent_step
-fdir/<run>/comms/mail           comms        sim                          mail
+fdir/<run>/comms/mail           comms        sim, ground (its clock)      mail
 fdir/<run>/ground/tx            ground       comms, sim (barrier)         tx_bundle
 fdir/<run>/rx/<node>            comms        the node (agent i, ground)   rx_bundle
 fdir/<run>/control              sim          every node                   stop
