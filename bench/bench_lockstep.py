@@ -2,8 +2,9 @@
 
 The same topology, keys pattern and messages as a real run (docs/protocol.md "Lockstep"), with no
 model at all: a sim, a comms proxy, a ground and N agents, each its own OS process on one Zenoh
-network (peers on loopback, or clients of a router with ``--router``). Per tick, the protocol of
-today (default, ``--protocol 3``; a tick with no radio mail for the agents, the common case):
+network (peers on loopback, or clients of a router with ``--router``). Per tick, the protocol
+before the ground left the critical path (``--protocol 3``; a tick with no radio mail for the
+agents, the common case):
 
 * sim(k) waits for step(k-1) from every agent, the ground's tx(k-1) and comms' mail(k), then
   publishes frame(k) (the truth, to comms) and sensor(k) to each agent on its own key;
@@ -11,6 +12,11 @@ today (default, ``--protocol 3``; a tick with no radio mail for the agents, the 
   publishes rx(k) to the ground and mail(k) to the sim;
 * agent i(k) waits for sensor(k), then publishes step(k);
 * ground(k) waits for rx(k), then publishes tx(k) (to comms and the sim).
+
+``--protocol 4`` (today, the default) is 3 with the ground off the critical path: the ground reads comms'
+mail(k) as its clock and gets rx(k) and publishes tx(k) only at its sync ticks (every
+``GROUND_SYNC_TICKS`` and the last; a real run adds the ticks with packets for it), and the sim
+and comms wait for the ground's tx(k) only after those ticks.
 
 ``--protocol 2`` is issue 16's first frame protocol: one frame(k) carrying the truth and every
 agent's encoded sensor part, read by comms and every agent (each agent unpacks the envelope and
@@ -28,7 +34,7 @@ second with empty work. (A default-scenario sensor frame is ~7 kB, about 330 POI
 4,000 POIs about 26 kB.)
 
 Usage: ``python bench/bench_lockstep.py [--agents 5 20] [--ticks 3000] [--router]
-[--protocol 1|2|3] [--pois-seen 330]``.
+[--protocol 1|2|3|4] [--pois-seen 330]``.
 """
 
 from __future__ import annotations
@@ -122,7 +128,7 @@ def _plan(name: str, run: str, agents: list[str], protocol: int):
         subs = [_key(run, a, "step") for a in agents]
         subs += [_key(run, "ground", "tx"), _key(run, "comms", "mail")]
         pubs = [_key(run, "sim", "frame")]
-        if protocol == 3:
+        if protocol >= 3:
             pubs += [_key(run, "sim", "sensor", a) for a in agents]
     elif name == "comms":
         subs = [_key(run, "sim", "frame")] + [_key(run, a, "step") for a in agents]
@@ -130,13 +136,36 @@ def _plan(name: str, run: str, agents: list[str], protocol: int):
         pubs = [_key(run, "rx", "ground"), _key(run, "comms", "mail")]
     elif name == "ground":
         subs, pubs = [_key(run, "rx", "ground")], [_key(run, "ground", "tx")]
+        if protocol == 4:
+            subs.append(_key(run, "comms", "mail"))
     else:
         sensor = _key(run, "sim", "frame") if protocol == 2 else _key(run, "sim", "sensor", name)
         subs, pubs = [sensor], [_key(run, name, "step")]
     return subs, pubs, len(subs)
 
 
-def _publish(bus, name: str, run: str, k: int, agents: list[str], protocol: int) -> None:  # noqa: ANN001
+def _sync(k: int, ticks: int) -> bool:
+    """Protocol 4: the ground's sync ticks (``comms.lockstep.ground_sync_tick``)."""
+    from swarm_fdir.comms.lockstep import ground_sync_tick
+
+    return ground_sync_tick(k, ticks)
+
+
+def _need(name: str, k: int, need: int, ticks: int, protocol: int) -> int:
+    """Inputs ``name`` counts for tick ``k`` (protocol 4: the ground's tx only after its sync
+    ticks; the ground's own: its mail from tick 1, its rx at sync ticks)."""
+    if protocol != 4:
+        return need
+    if name in ("sim", "comms"):
+        return need - (0 if _sync(k, ticks) else 1)
+    if name == "ground":
+        return (1 if k > 0 else 0) + (1 if _sync(k, ticks) else 0)
+    return need
+
+
+def _publish(  # noqa: ANN001
+    bus, name: str, run: str, k: int, agents: list[str], protocol: int, ticks: int
+) -> None:
     put = bus.put
     enc = schema.encode
     if protocol == 1:
@@ -160,11 +189,15 @@ def _publish(bus, name: str, run: str, k: int, agents: list[str], protocol: int)
         for i, a in enumerate(agents):
             put(_key(run, "sim", "sensor", a), enc(_sensor(k, i)))
     elif name == "comms":
-        put(_key(run, "rx", "ground"), enc(schema.RxBundle(src="comms", tick=k, dst="ground")))
+        ground = protocol != 4 or _sync(k, ticks)
+        if ground:
+            put(_key(run, "rx", "ground"), enc(schema.RxBundle(src="comms", tick=k, dst="ground")))
         if k > 0:
-            put(_key(run, "comms", "mail"), enc(schema.Mail(src="comms", tick=k)))
+            dst = ("ground",) if ground and protocol == 4 else ()
+            put(_key(run, "comms", "mail"), enc(schema.Mail(src="comms", tick=k, dst=dst)))
     elif name == "ground":
-        put(_key(run, "ground", "tx"), enc(schema.TxBundle(src="ground", tick=k)))
+        if protocol != 4 or _sync(k, ticks):
+            put(_key(run, "ground", "tx"), enc(schema.TxBundle(src="ground", tick=k)))
     else:
         put(_key(run, name, "step"), enc(_step(k, int(name.split("-")[1]))))
 
@@ -181,7 +214,7 @@ def _tick_of(payload: bytes, reader: str) -> int:
             envelope["parts"][int(reader.split("-")[1])] if own else envelope["frame"]
         )
     if isinstance(msg, schema.Mail):
-        return msg.tick - 1
+        return msg.tick if reader == "ground" else msg.tick - 1  # the ground's clock: tick k
     return msg.tick  # type: ignore[attr-defined]
 
 
@@ -218,10 +251,11 @@ def role(name: str, run: str, n_agents: int, ticks: int, cfg_json: str, protocol
         start_now = name in ("sim", "comms")
         for k in range(ticks):
             if k > 0 or not start_now:
-                wait_for(k - 1 if start_now else k, need)
-            _publish(bus, name, run, k, agents, protocol)
-        if name == "sim":  # wait for the last tick's barrier (protocols 2, 3: no mail after it)
-            wait_for(ticks - 1, need - (protocol >= 2))
+                tick = k - 1 if start_now else k
+                wait_for(tick, _need(name, tick, need, ticks, protocol))
+            _publish(bus, name, run, k, agents, protocol, ticks)
+        if name == "sim":  # wait for the last tick's barrier (protocols 2-4: no mail after it)
+            wait_for(ticks - 1, _need(name, ticks - 1, need, ticks, protocol) - (protocol >= 2))
             wall = time.perf_counter() - t0
             print("RESULT", json.dumps({"ticks": ticks, "wall_s": wall}), flush=True)
         else:
@@ -313,7 +347,12 @@ def measure(
         "ticks_per_s": ticks / wall,
         "ms_per_tick": 1e3 * wall / ticks,
         "cpu_s_all_processes": cpu_s,
-        "messages_per_tick": {1: 4 * n_agents + 3, 2: n_agents + 4, 3: 2 * n_agents + 4}[protocol],
+        "messages_per_tick": {
+            1: 4 * n_agents + 3,
+            2: n_agents + 4,
+            3: 2 * n_agents + 4,
+            4: 2 * n_agents + 2,  # + 2 at the ground's sync ticks
+        }[protocol],
     }
 
 
@@ -343,10 +382,11 @@ def main() -> None:
     ap.add_argument(
         "--protocol",
         type=int,
-        choices=(1, 2, 3),
-        default=3,
-        help="3: truth frame, a sensor frame per agent, one step per agent, mail only (today); "
-        "2: one frame with every agent's part; 1: the old 4N + 3",
+        choices=(1, 2, 3, 4),
+        default=4,
+        help="4: 3 with the ground off the critical path (today); 3: truth frame, a sensor "
+        "frame per agent, one step per agent, mail only, the ground every tick; 2: one frame "
+        "with every agent's part; 1: the old 4N + 3",
     )
     ap.add_argument("--pois-seen", type=int, default=330, help="POIs in each sensor frame")
     ap.add_argument(
