@@ -114,6 +114,19 @@ def fault_metric(
     return abs(1.0 - dh / dh_pred)
 
 
+def within_band(dh: float, band: tuple[float, float]) -> bool:
+    """Whether the reported increment lies in the prediction's visibility band (``ground.shadow``).
+
+    ``dH_lo <= dH <= dH_hi``: what a healthy agent somewhere in its position band could have
+    gathered (a POI at the edge of visibility seen, or missed). Such a window's ``H_m`` (the
+    paper's, against ``dH_pred``) is explained and does not count as an exceedance
+    (``_decide``); its ``H_m`` and ``tau`` are recorded and pooled unchanged. A degenerate band
+    (``lo = hi = dH_pred``: no POI at the edge) explains only the prediction itself.
+    """
+    lo, hi = band
+    return lo <= dh <= hi
+
+
 def adaptive_threshold(
     dh_nominal: float, dh_samples: np.ndarray, rule: str, floor: float = ROBUST_FLOOR
 ) -> float:
@@ -297,6 +310,8 @@ class FdirDetector:
             component_rng(scenario.seed, SEED_GROUND),
             samples=scenario.fdir.threshold_samples,
         )
+        # the visibility band before any report: the position test's noise bound at the plan
+        self.shadow.band_m[:] = position_threshold_m(self.nav_noise_m, self.p_test, 1.0)
         self.state = [
             AgentFdirState(machine=AgentAlarms(FAULT_TYPES, self.persistence))
             for _ in range(self.n)
@@ -536,6 +551,10 @@ class FdirDetector:
             else 0.0
         )
         st.last_resid_m = resid[:3].copy()
+        # the shadow's visibility band for the coming windows: the healthy offset from the plan
+        # (the fitted trend) and the position test's noise bound around it (ground.shadow)
+        self.shadow.band_offset_m[agent] = trend[:3]
+        self.shadow.band_m[agent] = pos_thr
         st.last_pos_flagged = float(np.linalg.norm(resid[:3])) > pos_thr
         feats = {
             "pos_dev_m": float(np.linalg.norm(resid[:3])),
@@ -619,6 +638,7 @@ class FdirDetector:
         dh_pred = self.shadow.predicted(agent, tick_a, tick_b)
         recent = self.state[agent].dh_pred_recent
         unexpected = UNEXPECTED_FRACTION * float(np.median(recent)) if recent else math.inf
+        band = self.shadow.predicted_band(agent, tick_a, tick_b)
         metric = fault_metric(dh, dh_pred, self.guard, unexpected)
         if abs(dh_pred) > self.guard:
             recent.append(dh_pred)
@@ -633,6 +653,8 @@ class FdirDetector:
         feats["psi_thr"] = math.exp(self.psi_pool.threshold(self.p_test))
         feats["anchored"] = float(self.shadow.is_anchored(agent, tick_a, tick_b))
         feats["dH"], feats["dH_pred"] = dh, dh_pred
+        feats["dH_lo"], feats["dH_hi"] = band
+        feats["in_band"] = float(within_band(dh, band))
         feats["tau_paper"] = adaptive_threshold(nominal, samples, "paper")
         return Window(
             t_ns=b.t_ns,
@@ -683,7 +705,8 @@ class FdirDetector:
         f = w.features
         verdict = WindowVerdict(
             anchored=bool(f["anchored"]),
-            exceeded=w.metric is not None and w.metric > w.threshold,
+            # a report inside the prediction's visibility band is explained (``within_band``)
+            exceeded=w.metric is not None and w.metric > w.threshold and not f.get("in_band"),
             candidates=w.candidates,
             position_ok=f.get("pos_dev_m", 0.0) < f.get("pos_thr_m", math.inf),
             proven=("spurious_report",) if "share_claim" in f else (),

@@ -14,6 +14,22 @@ the agent uses. The shadow is re-anchored on what the ground actually receives:
 ``predicted(i, a, b)`` is then ``H_i^pred(p_i[t_b]) - H_i^pred(p_i[t_a])``: the prediction over a
 report window, re-anchored at the last actual value (the metric compares increments).
 
+Visibility band (``predicted_band``): the shadow flies the plan, a healthy agent flies within
+its healthy position band of it (the J2 drift the detector fits, plus the navigation-noise bound
+of the position test), and a POI at the edge of visibility (grazing incidence, rising over a limb)
+is seen from one of those positions and not from the other. Late in a mission such a POI is often
+one nobody has imaged yet, whose ``phi psi`` outweighs everything else the camera sees by 10^3-10^4
+(held-out fault-free cases 10222 and 10240: one never-seen POI entered the truth's view 20 ticks
+before the shadow's and ``dH`` read 25-3,000x ``dH_pred`` for two windows). So the shadow also
+evaluates, per agent and tick, its own camera from seven positions -- the plan and the plan
+shifted by ``+-band_m`` along each LVLH axis around the fitted offset ``band_offset_m``
+(``BAND_DIRECTIONS``, visibility refreshed with the pointing candidates) -- and accumulates the
+smallest and the largest of the seven increments: ``dH_lo <= dH_pred <= dH_hi``, the prediction's
+spread from where in its band the agent flies (one position per tick, not the union of all).
+Only the *edge* POIs, those whose visibility differs between the seven positions, are evaluated
+per position, so a tick costs a few dot products over a handful of POIs. The detector
+treats a report inside that interval as explained (``ground.fdir.within_band``).
+
 Threshold samples (paper eqs. "fault_set", "fault_threshold", sampling version of §"Implementation
 and Results"): ``samples`` counterfactual cameras per agent point at a direction drawn uniformly
 within ``epsilon`` of the shadow's commanded boresight (redrawn every report interval); their
@@ -62,6 +78,14 @@ def random_directions_in_cone(
     return cos_t[..., None] * axes[:, None, :] + sin_t[..., None] * (
         np.cos(phi)[..., None] * u[:, None, :] + np.sin(phi)[..., None] * v[:, None, :]
     )
+
+
+BAND_DIRECTIONS = np.array(
+    [[1.0, 0, 0], [-1.0, 0, 0], [0, 1.0, 0], [0, -1.0, 0], [0, 0, 1.0], [0, 0, -1.0]]
+)
+"""The shifts (unit LVLH axes, times ``band_m``) of the visibility band's positions: the six
+faces of the position box -- a coarse cover of the ball of healthy positions, one batched
+query of 6N cameras per candidate refresh."""
 
 
 class ShadowSwarm:
@@ -121,6 +145,17 @@ class ShadowSwarm:
         self._cum_s = np.zeros((self.n, samples + 1))
         self.candidates = CandidateCache(world.visibility, candidate_refresh_ticks(self.dt_s))
         self.anchored_epochs: list[set[int]] = [{0} for _ in range(self.n)]
+        # the visibility band (module doc): half-width per agent [m], its centre's offset from
+        # the plan (LVLH, m), both set by the detector from the reports; the masks of the POIs
+        # visible from any / every band position, refreshed with the candidates
+        self.band_m = np.zeros(self.n)
+        self.band_offset_m = np.zeros((self.n, 3))
+        self._band: tuple[np.ndarray, np.ndarray] | None = None
+        self._band_tick = -(10**9)
+        self.cum_lo: list[np.ndarray] = []  # per tick (N,): cumulative band low increment
+        self.cum_hi: list[np.ndarray] = []  # per tick (N,): cumulative band high increment
+        self._cum_lo = np.zeros(self.n)
+        self._cum_hi = np.zeros(self.n)
         self.tick = 0
         # the paper's identification route (``ground.gradients``), off unless enabled: per tick
         # (N, 3) cumulative central differences of the predicted increment w.r.t. the position
@@ -227,6 +262,11 @@ class ShadowSwarm:
         weight = self._weight
         inc = (weight * gain).sum(axis=1)
         self._cum = self._cum + inc
+        lo, hi = self._band_increments(pos, candidates, vis, weight, k)
+        self._cum_lo = self._cum_lo + inc + lo
+        self._cum_hi = self._cum_hi + inc + hi
+        self.cum_hi.append(self._cum_hi.copy())
+        self.cum_lo.append(self._cum_lo.copy())
         self._cum_g = self._cum_g + gain.sum(axis=1)
         if self.gradient_step_m:
             self._cum_grad = self._cum_grad + self._position_gradient(pos, candidates, weight)
@@ -252,6 +292,50 @@ class ShadowSwarm:
         self.command = command
         self.boresight = slew_towards(self.boresight, command, self.max_slew)
         self.tick += 1
+
+    def _band_edges(self, pos: np.ndarray, candidates: np.ndarray, k: int) -> tuple:
+        """The band's edge POIs: ``(agent, poi, D, G)`` with ``D`` (6, E) the visibility (range,
+        incidence, occlusion) from each shifted position minus the plan's candidates (-1, 0, +1)
+        and ``G`` (N, E) the edges' agents one-hot.
+
+        The shifted positions are ``plan + band_offset_m + band_m * u`` for the six
+        ``BAND_DIRECTIONS`` (one query of 6N cameras); an edge POI is one where a shifted
+        position and the plan disagree. Recomputed on the candidates' refresh period.
+        """
+        refresh = self.candidates.refresh_ticks
+        if self._band is not None and 0 <= k - self._band_tick < refresh:
+            return self._band
+        centre = pos + self.band_offset_m
+        shifted = centre[:, None, :] + self.band_m[:, None, None] * BAND_DIRECTIONS[None, :, :]
+        vis = self.world.visibility.query(shifted.reshape(-1, 3), None).visible
+        vis = vis.reshape(self.n, len(BAND_DIRECTIONS), self.m)
+        differs = (vis != candidates[:, None, :]).any(axis=1) & (self.band_m > 0)[:, None]
+        agent, poi = np.nonzero(differs)
+        d = vis[agent, :, poi].T.astype(float) - candidates[agent, poi]  # (6, E)
+        onehot = (agent[None, :] == np.arange(self.n)[:, None]).astype(float)  # (N, E)
+        self._band, self._band_tick = (agent, poi, d, onehot), k
+        return self._band
+
+    def _band_increments(self, pos, candidates, vis, weight, k: int) -> tuple[np.ndarray, ...]:
+        """(N,) the smallest and largest increment of the seven band positions (the plan and the
+        six shifts), relative to the plan's own (<= 0 and >= 0): ``sum_m phi psi dI`` over the
+        edge POIs in the shadow camera's cone, per position."""
+        agent, poi, d, onehot = self._band_edges(pos, candidates, k)
+        if not agent.size:
+            return np.zeros(self.n), np.zeros(self.n)
+        rate = information_rate(
+            vis.range_m[agent, poi], self.dt_s, self.k, self.variance_mult[agent, 0]
+        )
+        wr = np.where(vis.visible[agent, poi], weight[agent, poi] * rate, 0.0)
+        per = (d * wr) @ onehot.T  # (6, N): each shifted position's increment minus the plan's
+        return np.minimum(per.min(axis=0), 0.0), np.maximum(per.max(axis=0), 0.0)
+
+    def predicted_band(self, agent: int, tick_a: int, tick_b: int) -> tuple[float, float]:
+        """``(dH_lo, dH_hi)``: the predicted increment between report ticks a < b from the
+        POIs visible from every / any band position (module doc), ``dH_lo <= predicted <= dH_hi``."""
+        lo = float(self.cum_lo[tick_b][agent] - self.cum_lo[tick_a][agent])
+        hi = float(self.cum_hi[tick_b][agent] - self.cum_hi[tick_a][agent])
+        return lo, hi
 
     def _position_gradient(
         self, pos: np.ndarray, candidates: np.ndarray, weight: np.ndarray

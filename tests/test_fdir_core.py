@@ -13,6 +13,7 @@ from swarm_fdir.ground.fdir import (
     fault_metric,
     performance_class,
     silence_run_needed,
+    within_band,
 )
 from swarm_fdir.ground.shadow import random_directions_in_cone
 
@@ -22,6 +23,49 @@ def test_metric_is_zero_when_as_predicted_and_grows_with_deviation() -> None:
     assert fault_metric(1.0, 2.0, 1e-9) == pytest.approx(0.5)
     assert fault_metric(6.0, 2.0, 1e-9) == pytest.approx(2.0)
     assert fault_metric(-1.0, 2.0, 1e-9) == pytest.approx(1.5)
+
+
+def test_a_report_inside_the_visibility_band_is_explained() -> None:
+    band = (1.5, 30.0)  # a never-seen POI at the edge of visibility: up to 15x the prediction
+    assert within_band(9.0, band) and within_band(1.5, band) and within_band(30.0, band)
+    assert not within_band(31.0, band) and not within_band(1.4, band)
+    assert within_band(2.0, (2.0, 2.0)) and not within_band(2.1, (2.0, 2.0))  # no band
+
+
+def test_shadow_band_brackets_the_prediction_and_is_degenerate_without_a_band() -> None:
+    """``dH_lo <= dH_pred <= dH_hi`` on every window; with ``band_m`` 0 the band is the prediction
+    itself; a wider band is no narrower (its positions see at least the edge POIs of the plan)."""
+    from swarm_fdir.ground.shadow import ShadowSwarm
+    from swarm_fdir.inspection.world import build_world
+    from swarm_fdir.scenario import load_scenario
+
+    s = load_scenario("scenarios/short.toml", overrides={"target.n_pois": 300})
+    world = build_world(s)
+    shadows = {}
+    for band_m in (0.0, 1.0, 5.0):
+        sh = ShadowSwarm(world, s, np.random.default_rng(0), samples=0)
+        sh.band_m[:] = band_m
+        for _ in range(120):
+            sh.step()
+        shadows[band_m] = sh
+    widths = {}
+    for band_m, sh in shadows.items():
+        for i in range(s.agents.count):
+            for a, b in ((0, 30), (30, 119)):
+                lo, hi = sh.predicted_band(i, a, b)
+                pred = sh.predicted(i, a, b)
+                assert lo <= pred * (1 + 1e-12) and pred <= hi * (1 + 1e-12)
+                widths[(band_m, i, a)] = hi - lo
+                if band_m == 0.0:
+                    assert lo == pytest.approx(pred, rel=1e-12) and hi == pytest.approx(
+                        pred, rel=1e-12
+                    )
+    assert any(widths[(5.0, i, a)] > 0 for i in range(s.agents.count) for a in (0, 30))
+    assert sum(widths[k] for k in widths if k[0] == 5.0) >= sum(
+        widths[k] for k in widths if k[0] == 1.0
+    )
+    # the band does not move the prediction itself
+    assert shadows[5.0].predicted(0, 0, 119) == shadows[0.0].predicted(0, 0, 119)
 
 
 def test_guard_nothing_expected() -> None:
