@@ -114,17 +114,34 @@ def fault_metric(
     return abs(1.0 - dh / dh_pred)
 
 
-def within_band(dh: float, band: tuple[float, float]) -> bool:
-    """Whether the reported increment lies in the prediction's visibility band (``ground.shadow``).
+def band_metric(
+    dh: float,
+    dh_pred: float,
+    band: tuple[float, float],
+    guard: float,
+    unexpected: float = math.inf,
+) -> float | None:
+    """The fault metric against the nearest prediction of the visibility band (``ground.shadow``).
 
-    ``dH_lo <= dH <= dH_hi``: what a healthy agent somewhere in its position band could have
-    gathered (a POI at the edge of visibility seen, or missed). Such a window's ``H_m`` (the
-    paper's, against ``dH_pred``) is explained and does not count as an exceedance
-    (``_decide``); its ``H_m`` and ``tau`` are recorded and pooled unchanged. A degenerate band
-    (``lo = hi = dH_pred``: no POI at the edge) explains only the prediction itself.
+    The paper's ``|1 - dH/dH_ref|`` (eq. "fault_metric") with ``dH_ref`` the point of
+    ``[dH_lo, dH_hi]`` nearest to ``dH``: 0 inside the band (what a healthy agent somewhere in its
+    position band could have gathered), ``dH/dH_hi - 1`` above it, ``1 - dH/dH_lo`` below it; a
+    degenerate band (``lo = hi = dH_pred``: no POI at the edge of visibility) gives the paper's
+    metric exactly, and it is never above it. A window exceeds only if this exceeds ``tau``
+    (``_decide``): the report is more than ``tau`` from *every* prediction of the band. The
+    guard is :func:`fault_metric`'s, with unexpected progress only above ``dH_hi``; below a band
+    whose low edge is within the guard a non-negative ``dH`` is explained (0).
     """
     lo, hi = band
-    return lo <= dh <= hi
+    if abs(dh_pred) <= guard:
+        return fault_metric(dh, dh_pred, guard, max(unexpected, hi))
+    if dh > hi:
+        return dh / hi - 1.0
+    if dh >= lo:
+        return 0.0
+    if lo <= guard:
+        return 0.0 if dh >= 0 else math.inf
+    return 1.0 - dh / lo
 
 
 def adaptive_threshold(
@@ -654,7 +671,9 @@ class FdirDetector:
         feats["anchored"] = float(self.shadow.is_anchored(agent, tick_a, tick_b))
         feats["dH"], feats["dH_pred"] = dh, dh_pred
         feats["dH_lo"], feats["dH_hi"] = band
-        feats["in_band"] = float(within_band(dh, band))
+        bm = band_metric(dh, dh_pred, band, self.guard, unexpected)
+        if bm is not None:  # None exactly when the metric is (no information: no exceedance)
+            feats["band_metric"] = bm
         feats["tau_paper"] = adaptive_threshold(nominal, samples, "paper")
         return Window(
             t_ns=b.t_ns,
@@ -705,8 +724,10 @@ class FdirDetector:
         f = w.features
         verdict = WindowVerdict(
             anchored=bool(f["anchored"]),
-            # a report inside the prediction's visibility band is explained (``within_band``)
-            exceeded=w.metric is not None and w.metric > w.threshold and not f.get("in_band"),
+            # exceeded: more than tau from every prediction of the visibility band (band_metric)
+            exceeded=w.metric is not None
+            and w.metric > w.threshold
+            and f.get("band_metric", w.metric) > w.threshold,
             candidates=w.candidates,
             position_ok=f.get("pos_dev_m", 0.0) < f.get("pos_thr_m", math.inf),
             proven=("spurious_report",) if "share_claim" in f else (),

@@ -28,7 +28,8 @@ smallest and the largest of the seven increments: ``dH_lo <= dH_pred <= dH_hi``,
 spread from where in its band the agent flies (one position per tick, not the union of all).
 Only the *edge* POIs, those whose visibility differs between the seven positions, are evaluated
 per position, so a tick costs a few dot products over a handful of POIs. The detector
-treats a report inside that interval as explained (``ground.fdir.within_band``).
+counts a window as an exceedance only if its report is more than ``tau`` from every
+prediction of that interval (``ground.fdir.band_metric``).
 
 Threshold samples (paper eqs. "fault_set", "fault_threshold", sampling version of §"Implementation
 and Results"): ``samples`` counterfactual cameras per agent point at a direction drawn uniformly

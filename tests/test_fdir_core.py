@@ -10,10 +10,10 @@ import pytest
 from swarm_fdir.ground.fdir import (
     ROBUST_FLOOR,
     adaptive_threshold,
+    band_metric,
     fault_metric,
     performance_class,
     silence_run_needed,
-    within_band,
 )
 from swarm_fdir.ground.shadow import random_directions_in_cone
 
@@ -25,11 +25,21 @@ def test_metric_is_zero_when_as_predicted_and_grows_with_deviation() -> None:
     assert fault_metric(-1.0, 2.0, 1e-9) == pytest.approx(1.5)
 
 
-def test_a_report_inside_the_visibility_band_is_explained() -> None:
+def test_band_metric_is_the_paper_metric_for_a_degenerate_band_and_zero_inside_a_band() -> None:
+    for dh in (2.0, 1.0, 6.0, -1.0, 0.0):
+        assert band_metric(dh, 2.0, (2.0, 2.0), 1e-9) == fault_metric(dh, 2.0, 1e-9)
     band = (1.5, 30.0)  # a never-seen POI at the edge of visibility: up to 15x the prediction
-    assert within_band(9.0, band) and within_band(1.5, band) and within_band(30.0, band)
-    assert not within_band(31.0, band) and not within_band(1.4, band)
-    assert within_band(2.0, (2.0, 2.0)) and not within_band(2.1, (2.0, 2.0))  # no band
+    assert band_metric(9.0, 2.0, band, 1e-9) == 0.0  # what a healthy agent could have got
+    assert band_metric(1.5, 2.0, band, 1e-9) == 0.0 and band_metric(30.0, 2.0, band, 1e-9) == 0.0
+    assert band_metric(60.0, 2.0, band, 1e-9) == pytest.approx(1.0)  # twice the band's top
+    assert band_metric(0.75, 2.0, band, 1e-9) == pytest.approx(0.5)  # half its bottom
+    for dh in (0.1, 0.75, 1.9, 2.0, 2.5, 29.0, 31.0, 90.0):  # never above the paper's metric
+        assert band_metric(dh, 2.0, band, 1e-9) <= fault_metric(dh, 2.0, 1e-9)
+    assert band_metric(0.0, 2.0, (0.0, 3.0), 1e-9) == 0.0  # it could have seen nothing
+    assert band_metric(-1.0, 2.0, (0.0, 3.0), 1e-9) == math.inf  # H_i never falls
+    # guarded: unexpected progress only above the band's top too
+    assert band_metric(0.5, 1e-12, (0.0, 1e-12), 1e-9, unexpected=0.1) == math.inf
+    assert band_metric(0.5, 1e-12, (0.0, 0.8), 1e-9, unexpected=0.1) is None
 
 
 def test_shadow_band_brackets_the_prediction_and_is_degenerate_without_a_band() -> None:

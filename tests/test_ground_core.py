@@ -164,19 +164,20 @@ def test_persistence_needs_consecutive_windows(setup) -> None:
     assert det.state[0].alarms[0]["type"] == "inspection_sensor"
 
 
-def test_a_window_inside_the_visibility_band_is_no_exceedance(setup) -> None:
-    """``H_m`` far above ``tau`` but the report inside ``[dH_lo, dH_hi]`` (a never-seen POI at the
-    edge of visibility): explained, no alarm however long it lasts; outside the band it counts."""
+def test_a_window_within_tau_of_the_visibility_band_is_no_exceedance(setup) -> None:
+    """``H_m`` far above ``tau`` but the report within ``tau`` of ``[dH_lo, dH_hi]`` (a never-seen
+    POI at the edge of visibility; ``band_metric``): no alarm however long it lasts; beyond it,
+    the window counts as before."""
     s, world = setup
     det = FdirDetector(s, world)
     for t in range(30, 300, 30):
-        w = _window(t, 25.0)
-        w.features.update({"in_band": 1.0, "dH": 9.1, "dH_lo": 0.003, "dH_hi": 26.0})
+        w = _window(t, 25.0)  # threshold 0.5
+        w.features.update({"band_metric": 0.3, "dH": 9.1, "dH_lo": 0.003, "dH_hi": 7.0})
         assert det._decide(3, w) == []
     assert det.state[3].exceed_run == 0
     for t in (300, 330):
         w = _window(t, 25.0)
-        w.features.update({"in_band": 0.0, "dH": 30.0, "dH_lo": 0.003, "dH_hi": 26.0})
+        w.features.update({"band_metric": 0.6, "dH": 11.2, "dH_lo": 0.003, "dH_hi": 7.0})
         events = det._decide(3, w)
     assert [e.kind for e in events] == ["alarm_raised"]
 
