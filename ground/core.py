@@ -174,7 +174,7 @@ class GroundCore:
         if k == 0:
             return True  # the comms proxy's tick 0 always sends one (a sync tick) and no mail
         mail = self._rx.get(k, "mail")
-        return None if mail is None else keys.GROUND in mail.dst  # type: ignore[union-attr]
+        return keys.GROUND in mail.dst if isinstance(mail, Mail) else None
 
     def ready(self) -> bool:
         """True when this tick's mail is here and, if it lists the ground, its bundle."""
@@ -194,10 +194,10 @@ class GroundCore:
         if rx is not None and not due:
             self.reject("unexpected_message")  # a bundle the mail did not announce
             rx = None
-        packets = rx.packets if isinstance(rx, RxBundle) else ()
+        received = rx.packets if isinstance(rx, RxBundle) else ()
         acks: dict[int, list[int]] = {}
         share_acks: dict[int, list[int]] = {}
-        for packet in sorted(packets, key=lambda p: (p.src, p.payload.KIND, p.payload.seq)):
+        for packet in sorted(received, key=lambda p: (p.src, p.payload.KIND, p.payload.seq)):
             self._receive(packet, k, t_ns, acks, share_acks)
         self.events += [_as_dict(e) for e in self.detector.on_tick(k, t_ns, self)]
         packets = []

@@ -151,7 +151,7 @@ class ShadowSwarm:
         # visible from any / every band position, refreshed with the candidates
         self.band_m = np.zeros(self.n)
         self.band_offset_m = np.zeros((self.n, 3))
-        self._band: tuple[np.ndarray, np.ndarray] | None = None
+        self._band: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._band_tick = -(10**9)
         self.cum_lo: list[np.ndarray] = []  # per tick (N,): cumulative band low increment
         self.cum_hi: list[np.ndarray] = []  # per tick (N,): cumulative band high increment
@@ -294,7 +294,9 @@ class ShadowSwarm:
         self.boresight = slew_towards(self.boresight, command, self.max_slew)
         self.tick += 1
 
-    def _band_edges(self, pos: np.ndarray, candidates: np.ndarray, k: int) -> tuple:
+    def _band_edges(
+        self, pos: np.ndarray, candidates: np.ndarray, k: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The band's edge POIs: ``(agent, poi, D, G)`` with ``D`` (6, E) the visibility (range,
         incidence, occlusion) from each shifted position minus the plan's candidates (-1, 0, +1)
         and ``G`` (N, E) the edges' agents one-hot.

@@ -1,5 +1,7 @@
 """The 3-vector helpers give the numpy expressions they replace bit for bit (results must not change
-with how a 3-vector's norm, dot product or slew is computed)."""
+with how a 3-vector's norm, dot product or slew is computed); the BLAS-backed ones (``np.dot``,
+``np.linalg.norm`` of a (3,) vector) bit for bit where this CPU's BLAS kernel sums in order,
+within 2 ulp of the terms where it fuses (``_blas_sums_in_order``)."""
 
 from __future__ import annotations
 
@@ -35,6 +37,33 @@ def _same(a: float, b: float) -> bool:
     return a == b or (math.isnan(a) and math.isnan(b))
 
 
+def _blas_sums_in_order() -> bool:
+    """Whether this CPU's BLAS ``ddot`` of 3-vectors is the plain ``(x0 y0 + x1 y1) + x2 y2``.
+
+    OpenBLAS picks its kernel at run time per CPU (``DYNAMIC_ARCH``); some kernels fuse the
+    multiply-adds and round differently (seen on 2026-12-21's VM: 1 ulp on a third of the
+    vectors), so ``np.dot`` and ``np.linalg.norm`` of a (3,) vector are bit-for-bit the
+    helpers' on some CPUs and within an ulp on others. The helpers (and so every core) are
+    deterministic on each; the shipped digests' reference level is what holds across CPUs.
+    """
+    a, b = _vectors(500, 11), _vectors(500, 12)
+    return all(
+        float(np.dot(p, q)) == (p[0] * q[0] + p[1] * q[1]) + p[2] * q[2]
+        for p, q in zip(a, b, strict=True)
+    )
+
+
+BLAS_IN_ORDER = _blas_sums_in_order()
+
+
+def _as_blas(a: float, b: float, scale: float | None = None) -> bool:
+    """``a == b`` where this CPU's BLAS sums in order, else within 2 ulp of ``scale`` (the sum
+    of the magnitudes of the terms; default the values': ``_blas_sums_in_order``)."""
+    if BLAS_IN_ORDER:
+        return a == b
+    return abs(a - b) <= 2 * math.ulp(scale if scale is not None else max(abs(a), abs(b)))
+
+
 def test_row_norms_equal_linalg_norm_bit_for_bit() -> None:
     for seed in range(4):
         v = _vectors(2000, seed)
@@ -47,8 +76,9 @@ def test_norm_and_dots_equal_numpy_bit_for_bit() -> None:
     rows = np.einsum("ck,ck->c", a, b)
     for k in range(len(a)):
         x, y = as_vec(a[k]), as_vec(b[k])
-        assert norm(x) == float(np.linalg.norm(a[k]))
-        assert dot_blas(x, y) == float(np.dot(a[k], b[k]))
+        assert _as_blas(norm(x), float(np.linalg.norm(a[k])))
+        terms = float(np.abs(a[k] * b[k]).sum())
+        assert _as_blas(dot_blas(x, y), float(np.dot(a[k], b[k])), terms)
         assert dot_einsum(x, y) == float(np.einsum("k,k->", a[k], b[k])) == rows[k]
     # the two dot products do differ: which one a call replaces matters
     assert any(
@@ -84,5 +114,5 @@ def test_pair_distances_equal_linalg_norm_per_pair() -> None:
     table = _distances_m(pos)
     for a in range(7):
         for b in range(7):
-            assert table[a][b] == float(np.linalg.norm(pos[a] - pos[b]))
+            assert _as_blas(table[a][b], float(np.linalg.norm(pos[a] - pos[b])))
     assert _distances_m(np.zeros((0, 3))) == []
