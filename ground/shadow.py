@@ -60,6 +60,7 @@ from swarm_fdir.inspection.pointing import (
     pointing_command,
     slew_towards,
 )
+from swarm_fdir.inspection.visibility import Visibility
 from swarm_fdir.inspection.world import World
 
 
@@ -147,8 +148,8 @@ class ShadowSwarm:
         self.candidates = CandidateCache(world.visibility, candidate_refresh_ticks(self.dt_s))
         self.anchored_epochs: list[set[int]] = [{0} for _ in range(self.n)]
         # the visibility band (module doc): half-width per agent [m], its centre's offset from
-        # the plan (LVLH, m), both set by the detector from the reports; the masks of the POIs
-        # visible from any / every band position, refreshed with the candidates
+        # the plan (LVLH, m), both set by the detector from the reports; the edge POIs of the
+        # band (``_band_edges``), refreshed with the candidates
         self.band_m = np.zeros(self.n)
         self.band_offset_m = np.zeros((self.n, 3))
         self._band: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -263,7 +264,7 @@ class ShadowSwarm:
         weight = self._weight
         inc = (weight * gain).sum(axis=1)
         self._cum = self._cum + inc
-        lo, hi = self._band_increments(pos, candidates, vis, weight, k)
+        lo, hi = self._band_increments(pos, candidates, vis, weight)
         self._cum_lo = self._cum_lo + inc + lo
         self._cum_hi = self._cum_hi + inc + hi
         self.cum_hi.append(self._cum_hi.copy())
@@ -295,7 +296,7 @@ class ShadowSwarm:
         self.tick += 1
 
     def _band_edges(
-        self, pos: np.ndarray, candidates: np.ndarray, k: int
+        self, pos: np.ndarray, candidates: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The band's edge POIs: ``(agent, poi, D, G)`` with ``D`` (6, E) the visibility (range,
         incidence, occlusion) from each shifted position minus the plan's candidates (-1, 0, +1)
@@ -303,11 +304,10 @@ class ShadowSwarm:
 
         The shifted positions are ``plan + band_offset_m + band_m * u`` for the six
         ``BAND_DIRECTIONS`` (one query of 6N cameras); an edge POI is one where a shifted
-        position and the plan disagree. Recomputed on the candidates' refresh period.
+        position and the plan disagree. Recomputed whenever the candidates were.
         """
-        refresh = self.candidates.refresh_ticks
-        if self._band is not None and 0 <= k - self._band_tick < refresh:
-            return self._band
+        if self._band is not None and self._band_tick == self.candidates.tick:
+            return self._band  # refreshed with the candidates (``get`` already ran this tick)
         centre = pos + self.band_offset_m
         shifted = centre[:, None, :] + self.band_m[:, None, None] * BAND_DIRECTIONS[None, :, :]
         vis = self.world.visibility.query(shifted.reshape(-1, 3), None).visible
@@ -316,14 +316,16 @@ class ShadowSwarm:
         agent, poi = np.nonzero(differs)
         d = vis[agent, :, poi].T.astype(float) - candidates[agent, poi]  # (6, E)
         onehot = (agent[None, :] == np.arange(self.n)[:, None]).astype(float)  # (N, E)
-        self._band, self._band_tick = (agent, poi, d, onehot), k
+        self._band, self._band_tick = (agent, poi, d, onehot), self.candidates.tick
         return self._band
 
-    def _band_increments(self, pos, candidates, vis, weight, k: int) -> tuple[np.ndarray, ...]:
+    def _band_increments(
+        self, pos: np.ndarray, candidates: np.ndarray, vis: Visibility, weight: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """(N,) the smallest and largest increment of the seven band positions (the plan and the
         six shifts), relative to the plan's own (<= 0 and >= 0): ``sum_m phi psi dI`` over the
         edge POIs in the shadow camera's cone, per position."""
-        agent, poi, d, onehot = self._band_edges(pos, candidates, k)
+        agent, poi, d, onehot = self._band_edges(pos, candidates)
         if not agent.size:
             return np.zeros(self.n), np.zeros(self.n)
         rate = information_rate(
@@ -334,8 +336,9 @@ class ShadowSwarm:
         return np.minimum(per.min(axis=0), 0.0), np.maximum(per.max(axis=0), 0.0)
 
     def predicted_band(self, agent: int, tick_a: int, tick_b: int) -> tuple[float, float]:
-        """``(dH_lo, dH_hi)``: the predicted increment between report ticks a < b from the
-        POIs visible from every / any band position (module doc), ``dH_lo <= predicted <= dH_hi``."""
+        """``(dH_lo, dH_hi)``: the predicted increment between report ticks a < b with, per tick,
+        the smallest / largest of the seven band positions' (module doc); ``dH_lo <= predicted
+        <= dH_hi``."""
         lo = float(self.cum_lo[tick_b][agent] - self.cum_lo[tick_a][agent])
         hi = float(self.cum_hi[tick_b][agent] - self.cum_hi[tick_a][agent])
         return lo, hi

@@ -45,6 +45,11 @@ class CandidateCache:
         self._mask: np.ndarray | None = None
         self._tick = -(10**9)
 
+    @property
+    def tick(self) -> int:
+        """The tick of the mask held (its last refresh)."""
+        return self._tick
+
     def get(self, pos_m: np.ndarray, tick: int) -> np.ndarray:
         """(C, M) candidate mask for cameras at ``pos_m`` (C, 3) at ``tick``."""
         if self._mask is None or tick - self._tick >= self.refresh_ticks or tick < self._tick:
