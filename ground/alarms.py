@@ -23,8 +23,9 @@ Rules, evaluated in this order, at most one fires per window:
 * R1 raise (NOMINAL): some type confirmed (``type_runs >= persistence``, or proven this window
   by an exact test -- the share check of ``ground.sharecheck`` -- which needs no persistence;
   or, with none, a
-  persisting H test on "improved" windows whose psi ratio is above its threshold: a spurious
-  report) -> ALARM_TYPED with the first confirmed type in schema order; else
+  persisting H test on "improved" windows that nothing but the report explains -- a psi ratio
+  above its threshold, or no telemetry signature at all (``ground.fdir.unexplained_gain``): a
+  spurious report) -> ALARM_TYPED with the first confirmed type in schema order; else
   ``exceed_run >= persistence`` -> ALARM_UNKNOWN;
 * R2 identify (ALARM_UNKNOWN): a type confirmed -> ALARM_TYPED;
 * R3 revise (ALARM_TYPED, type not transmitter_loss): the current type's signature is absent this
@@ -149,8 +150,9 @@ class AgentAlarms:
     def step(self, v: WindowVerdict, unexplained_gain: bool = False) -> str | None:
         """Apply R0-R4 for one window; returns the transition's event kind (or ``None``).
 
-        ``unexplained_gain``: the window is "improved" with a psi ratio above its threshold; when
-        the H test has persisted and no signature is confirmed, that confirms a spurious report.
+        ``unexplained_gain``: the window is "improved" and nothing but the report explains it
+        (``ground.fdir.unexplained_gain``); when the H test has persisted and no signature is
+        confirmed, that confirms a spurious report.
         """
         self.count(v)
         confirmed = self.confirmed()

@@ -161,6 +161,35 @@ def adaptive_threshold(
     return max(float(np.median(tau)), floor)
 
 
+def unexplained_gain(
+    features: dict[str, float], candidates: tuple[str, ...], performance: str
+) -> bool:
+    """Whether an "improved" window's excess information has no explanation but the report.
+
+    A spurious report's signature for the alarm machine (``AgentAlarms.step``: a persisting H
+    test with no confirmed type is then typed ``spurious_report``, not ``unknown``). The window
+    is "improved" (the agent reports more than the shadow predicts) and either
+
+    * its psi ratio is above its calibrated threshold (the scaled liar: the report gains
+      information per unit of booked gain that the geometry does not give), or
+    * no telemetry test fired in it (``candidates`` empty): its navigation state is on its PRO,
+      its attitude on the slew model, its sigma matches its ranges and its images are no closer
+      than its camera can be -- so the geometry the ground has verified, within the visibility
+      band's position tolerance, cannot produce the excess (the exceedance is measured from the
+      band's nearest point). The consistent liar (``mode = "consistent"``) inflates everything it
+      books in step and keeps every ratio healthy; this is what is left of it. The paper's
+      attack I (an orbit fault) also improves ``H`` but shows the orbit signature, which is
+      confirmed first.
+
+    Added 2026-12-21 (held-out case 11017, a x2.6 consistent liar typed ``unknown`` for 23
+    windows). It changes no alarm's time, only the type of alarms the H test raises: a
+    persisting exceedance raises an alarm either way.
+    """
+    if performance != "improved":
+        return False
+    return features["psi_ratio"] > features.get("psi_thr", math.inf) or not candidates
+
+
 def silence_run_needed(
     loss_rate: float, persistence: int, false_alarm: float = SILENCE_FALSE_ALARM
 ) -> int:
@@ -733,8 +762,7 @@ class FdirDetector:
             proven=("spurious_report",) if "share_claim" in f else (),
             direction={"improved": 1, "deteriorating": -1}.get(w.performance, 0),
         )
-        unexplained = w.performance == "improved" and f["psi_ratio"] > f.get("psi_thr", math.inf)
-        kind = st.machine.step(verdict, unexplained)
+        kind = st.machine.step(verdict, unexplained_gain(f, w.candidates, w.performance))
         st.exceed_run, st.clean_run = st.machine.exceed_run, st.machine.clean_run
         if kind is None:
             return []

@@ -238,3 +238,16 @@ def test_a_high_psi_ratio_alone_is_no_signature_and_types_a_persisting_improved_
     assert machine.step(up, unexplained_gain=True) is None
     assert machine.step(up, unexplained_gain=True) == "alarm_raised"
     assert machine.type == "spurious_report"
+
+
+def test_unexplained_gain_is_an_improved_window_without_a_telemetry_signature() -> None:
+    """``unexplained_gain``: "improved" and (psi above its threshold, or no candidate)."""
+    from swarm_fdir.ground.fdir import unexplained_gain
+
+    healthy_psi = {"psi_ratio": 1.0, "psi_thr": 1.4}
+    high_psi = {"psi_ratio": 2.0, "psi_thr": 1.4}
+    assert unexplained_gain(healthy_psi, (), "improved")
+    assert not unexplained_gain(healthy_psi, ("nav_sensor",), "improved")
+    assert unexplained_gain(high_psi, ("nav_sensor",), "improved")
+    for perf in ("deteriorating", "nominal", "no_information"):
+        assert not unexplained_gain(high_psi, (), perf)

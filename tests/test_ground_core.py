@@ -136,13 +136,15 @@ def test_forged_report_rejected(setup) -> None:
     assert ground.rejected == {"forged_source": 1} and not ground.records[1].reports
 
 
-def _window(t_s: float, metric: float, candidates=(), anchored=1.0) -> Window:
+def _window(
+    t_s: float, metric: float, candidates=(), anchored=1.0, performance="deteriorating"
+) -> Window:
     feats = {"anchored": anchored, "psi_ratio": 1.0, "pos_dev_m": 0.0}
     return Window(
         t_ns=round(t_s * 1e9),
         metric=metric,
         threshold=0.5,
-        performance="deteriorating",
+        performance=performance,
         features=feats,
         candidates=tuple(candidates),
     )
@@ -263,3 +265,25 @@ def test_replayed_duplicated_and_reordered_reports_change_nothing(tmp_path) -> N
     assert hit.detector.summary() == clean.detector.summary()
     assert sum(r.duplicates for r in hit.records) > sum(r.duplicates for r in clean.records)
     assert hit.rejected.get("duplicate", 0) + hit.rejected.get("stale", 0) > 0
+
+
+def test_an_improved_h_test_that_no_telemetry_explains_is_a_spurious_report(setup) -> None:
+    """A persisting "improved" exceedance with every telemetry test nominal (the consistent
+    liar: its psi ratio stays 1) is typed ``spurious_report`` at the same window an ``unknown``
+    alarm would be raised; a deteriorating one stays ``unknown``; an improved one that a
+    telemetry test explains is typed by that test, not as a liar."""
+    s, world = setup
+    times = (30, 60, 90)
+    liar = FdirDetector(s, world)
+    events = [liar._decide(0, _window(t, 0.9, performance="improved")) for t in times]
+    assert [[e.kind for e in ev] for ev in events] == [[], ["alarm_raised"], []]
+    assert events[1][0].type == "spurious_report"
+    worse = FdirDetector(s, world)
+    events = [worse._decide(0, _window(t, 0.9)) for t in times]
+    assert [[e.kind for e in ev] for ev in events] == [[], ["alarm_raised"], []]
+    assert events[1][0].type == "unknown"
+    orbit = FdirDetector(s, world)
+    windows = [_window(t, 0.9, ["orbit_actuator"], performance="improved") for t in times]
+    events = [orbit._decide(0, w) for w in windows]
+    assert events[1][0].kind == "alarm_raised" and events[1][0].type == "orbit_actuator"
+    assert orbit.state[0].alarms[0]["type"] == "orbit_actuator"
