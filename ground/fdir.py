@@ -61,6 +61,8 @@ from swarm_fdir.ground.shadow import ShadowSwarm
 from swarm_fdir.ground.sharecheck import ShareLedger
 from swarm_fdir.ground.thresholds import (
     TailPool,
+    link_loss_probability,
+    link_model_consistent,
     min_pool_count,
     per_test_probability,
     pointing_threshold_rad,
@@ -207,6 +209,7 @@ def silence_confirmed(
     neighbour_trials_per_window: float = 0.0,
     false_alarm: float = SILENCE_FALSE_ALARM,
     p_ground_after_miss: float | None = None,
+    p_ground_run: float | None = None,
 ) -> bool:
     """Whether a silence run is beyond what link loss explains: ``P(run) < budget``.
 
@@ -221,13 +224,18 @@ def silence_confirmed(
     false_alarm``, one run start per report window); with neighbour evidence each neighbour
     trial can start a run too, so the budget is shared: ``false_alarm / (1 + r)`` with ``r``
     the most neighbour trials a report window can hold (the per-window false-alarm rate stays
-    that of the ground's rule).
+    that of the ground's rule). ``p_ground_run``: the probability of the ground's ``n_ground``
+    windows under the scenario's link model (:meth:`FdirDetector._link_model_run_probability`),
+    which replaces ``p_g q^(n_g - 1)`` when given.
     """
-    pg = min(max(p_ground, 1e-9), 0.95)
-    q = pg if p_ground_after_miss is None else min(max(p_ground_after_miss, pg), 0.95)
-    if n_neighbour == 0 and q == pg:
-        return n_ground >= silence_run_needed(p_ground, persistence, false_alarm)
-    log_p = (math.log(pg) + (n_ground - 1) * math.log(q)) if n_ground else 0.0
+    if p_ground_run is not None:  # the link model's probability of the ground's whole run
+        log_p = math.log(max(p_ground_run, 1e-300)) if n_ground else 0.0
+    else:
+        pg = min(max(p_ground, 1e-9), 0.95)
+        q = pg if p_ground_after_miss is None else min(max(p_ground_after_miss, pg), 0.95)
+        if n_neighbour == 0 and q == pg:
+            return n_ground >= silence_run_needed(p_ground, persistence, false_alarm)
+        log_p = (math.log(pg) + (n_ground - 1) * math.log(q)) if n_ground else 0.0
     if n_neighbour:
         log_p += n_neighbour * math.log(min(max(p_neighbour, 1e-9), 0.95))
     budget = false_alarm / (1.0 + neighbour_trials_per_window) if n_neighbour else false_alarm
@@ -350,6 +358,14 @@ class FdirDetector:
         self.latency_ticks = scenario.comms.latency_ticks
         # a window's report may come with its last retry: silence is judged after that arrives
         self.last_retry_ticks = max(report_retry_ticks(scenario), default=0)
+        # the scenario's link model (public: the operator's link budget), for the silence test
+        self.try_offsets = (0, *report_retry_ticks(scenario))
+        self.link_model = (
+            scenario.comms.drop_probability,
+            scenario.comms.burst_p_enter,
+            scenario.comms.burst_p_exit,
+        )
+        self.window_loss_model = link_loss_probability(self.try_offsets, *self.link_model)
         self.shadow = ShadowSwarm(
             world,
             scenario,
@@ -859,9 +875,41 @@ class FdirDetector:
             )
         )
 
+    def _link_model_run_probability(self, i: int) -> float | None:
+        """``P(agent i's run of missed report windows | its transmitter works)`` under the
+        scenario's link model, or ``None`` when the ground's own losses reject the model.
+
+        Each missed window is ``1 + report_retries`` lost tries at the report tick and its retry
+        offsets (``scenario.report_retry_ticks``); the run's probability is that of losing every
+        one of those tries (``thresholds.link_loss_probability``: the Gilbert-Elliott chain of
+        ``comms.linkmodel``, bursts included, so two windows in one burst are as likely as the
+        burst is long). The model is the scenario's (public, like the navigation noise the
+        position test uses) and is checked against what the ground has seen: the missed windows
+        of every agent but the open run under test, against the model's per-window loss
+        (``thresholds.link_model_consistent``). Rejected, the silence test falls back to the
+        measured loss rates (``_ground_loss_rate``, ``_ground_loss_after_miss``).
+
+        Added 2026-12-21: the measured rule convicted live agent 0 of fault-free case 9210 on
+        two windows lost in one burst before any loss run had closed (``q`` fell back to
+        ``p_g`` = 0.0088; the model gives the pair 3e-3), and needed 11 windows for the dead
+        transmitter of held-out case 12000 (19 % loss, 4 retries: two closed runs bounded ``q``
+        at 0.57; the model gives two windows 6e-6).
+        """
+        st = self.state[i]
+        ticks = [k for k, neighbour in st.silence_misses if not neighbour]
+        if not ticks:
+            return None
+        misses = sum(s.misses for s in self.state) - st.open_loss_run
+        windows = sum(s.opportunities for s in self.state) - st.open_loss_run
+        if not link_model_consistent(misses, windows, self.window_loss_model):
+            return None
+        tries = [k + o for k in ticks for o in self.try_offsets]
+        return link_loss_probability(tries, *self.link_model)
+
     def _silence_alarm(self, i: int, t_ns: int, loss: float) -> list[FdirEvent]:
         """Raise (or identify) a transmitter loss when agent ``i``'s silence run is confirmed."""
         st = self.state[i]
+        p_run = self._link_model_run_probability(i)
         if not silence_confirmed(
             st.silence_run,
             loss,
@@ -870,6 +918,7 @@ class FdirDetector:
             self.persistence,
             (self.n - 1) * self.report_every / self.shadow.consensus_every,
             p_ground_after_miss=self._ground_loss_after_miss(),
+            p_ground_run=p_run,
         ):
             return []
         kind = st.machine.silent()
@@ -879,6 +928,8 @@ class FdirDetector:
                 "loss_rate": loss,
                 "loss_rate_after_loss": self._ground_loss_after_miss(),
             }
+            if p_run is not None:
+                features["link_model_run_probability"] = p_run
             if st.neighbour_run:
                 features["stale_neighbour_shares"] = st.neighbour_run
                 features["neighbour_loss_rate"] = self._neighbour_loss_rate()

@@ -27,6 +27,11 @@ does not count on, because consecutive windows are correlated).
   the swarm's healthy-looking windows and estimates the ``1 - p`` quantile from the pool's tail
   (:class:`TailPool`: generalized Pareto excesses, shape estimated).
 
+* From the scenario's link model, where the statistic is a count of lost messages (the
+  transmitter-loss monitor): :func:`link_loss_probability`, the probability that a live link
+  loses every try at given ticks, and :func:`link_model_consistent`, whether the losses the
+  ground has seen are consistent with that model.
+
 Pure: numpy, scipy and the standard library.
 """
 
@@ -219,3 +224,67 @@ def gpd_quantile(x: np.ndarray, p: float, zeta: float = TAIL_FRACTION) -> float:
     if abs(xi) < 1e-9:
         return u + scale * math.log(zeta / p)
     return u + scale / xi * ((zeta / p) ** xi - 1.0)
+
+
+LINK_MODEL_REJECT_P = 1e-3
+"""A link model is rejected when the ground's missed windows are this improbable under it."""
+
+
+def link_loss_probability(
+    try_ticks, drop_probability: float, burst_p_enter: float, burst_p_exit: float
+) -> float:
+    """``P(every try at try_ticks is lost)`` on a live link of the comms model (comms.linkmodel).
+
+    The link is a two-state Gilbert-Elliott chain stepped once per tick (``P(G->B) = a =
+    burst_p_enter``, ``P(B->G) = b = burst_p_exit``); in the bad state every message is lost, in
+    the good one each with ``p = drop_probability``, independently. Forward recursion from the
+    chain's stationary law ``pi = (b, a) / (a + b)`` over the sorted tries: ``v <- v M^d`` for
+    the ``d`` ticks since the previous try, then ``v <- v diag(p, 1)`` (lost); the result is
+    ``sum(v)``. ``M^d = 1 pi + lambda^d (I - 1 pi)`` with ``lambda = 1 - a - b`` (closed form).
+    Starting from ``pi`` is conservative after a delivered message: a delivery means the good
+    state, from which the bad one's probability rises towards ``pi_B`` (``lambda >= 0``), never
+    above it. ``a = 0``: the link is always good (``p^n``); ``b = 0 < a``: always bad at
+    stationarity (1).
+    """
+    ticks = sorted(int(t) for t in try_ticks)
+    if not ticks:
+        return 1.0
+    p = min(max(float(drop_probability), 0.0), 1.0)
+    a, b = float(burst_p_enter), float(burst_p_exit)
+    if a <= 0.0:
+        return p ** len(ticks)
+    if b <= 0.0:
+        return 1.0
+    pi_b = a / (a + b)
+    lam = 1.0 - a - b
+    vg, vb = (1.0 - pi_b) * p, pi_b  # after the first try, lost
+    log_scale = 0.0
+    for prev, t in zip(ticks, ticks[1:], strict=False):
+        decay = lam ** (t - prev)
+        total = vg + vb
+        if total <= 0.0:
+            return 0.0
+        # v M^d = total * pi + decay * (v - total * pi), for a row vector v
+        ng = total * (1.0 - pi_b) + decay * (vg - total * (1.0 - pi_b))
+        nb = total * pi_b + decay * (vb - total * pi_b)
+        vg, vb = ng * p, nb
+        norm = vg + vb
+        if norm <= 0.0:
+            return 0.0
+        log_scale += math.log(norm)
+        vg, vb = vg / norm, vb / norm
+    return math.exp(log_scale) * (vg + vb) if len(ticks) > 1 else vg + vb
+
+
+def link_model_consistent(misses: int, windows: int, window_loss_probability: float) -> bool:
+    """Whether ``misses`` lost report windows out of ``windows`` are consistent with a per-window
+    loss probability ``window_loss_probability`` (the link model's, stationary): the one-sided
+    binomial tail ``P(X >= misses)`` is at least :data:`LINK_MODEL_REJECT_P`. Windows are taken
+    as independent, which understates the spread of a bursty link: a bursty link is rejected
+    more readily, and the caller then falls back to the losses it has measured (the slower,
+    model-free rule), never to a faster one."""
+    if misses <= 0 or windows <= 0:
+        return True
+    from scipy.stats import binom
+
+    return float(binom.sf(misses - 1, windows, window_loss_probability)) >= LINK_MODEL_REJECT_P

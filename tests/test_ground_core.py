@@ -287,3 +287,32 @@ def test_an_improved_h_test_that_no_telemetry_explains_is_a_spurious_report(setu
     events = [orbit._decide(0, w) for w in windows]
     assert events[1][0].kind == "alarm_raised" and events[1][0].type == "orbit_actuator"
     assert orbit.state[0].alarms[0]["type"] == "orbit_actuator"
+
+
+def test_the_silence_test_uses_the_link_model_until_the_losses_reject_it(setup) -> None:
+    """``_link_model_run_probability``: the run's tries under the scenario's (bursty) link
+    model while the other agents' missed windows fit it; ``None`` (the measured rule) once
+    they are far more than the model allows."""
+    from swarm_fdir.ground.thresholds import link_loss_probability
+    from swarm_fdir.scenario import scenario_from_dict, scenario_to_dict
+
+    s, world = setup
+    doc = scenario_to_dict(s)
+    doc["comms"].update(drop_probability=0.2, burst_p_enter=0.005, burst_p_exit=0.21)
+    doc["fdir"]["report_retries"] = 2
+    bursty = scenario_from_dict(doc)
+    det = FdirDetector(bursty, world)
+    every = det.report_every
+    assert det.try_offsets[0] == 0 and len(det.try_offsets) == 3
+    st = det.state[0]
+    st.silence_misses = [(10 * every, False), (11 * every, False)]
+    st.misses = st.open_loss_run = 2
+    for other in det.state:
+        other.opportunities = 100
+    p_run = det._link_model_run_probability(0)
+    tries = [k + o for k in (10 * every, 11 * every) for o in det.try_offsets]
+    assert p_run == pytest.approx(link_loss_probability(tries, 0.2, 0.005, 0.21))
+    assert p_run > 1e-4  # one burst: no transmitter loss
+    for other in det.state[1:]:
+        other.misses = 30  # 30 % of windows lost: far worse than the model's ~2 %
+    assert det._link_model_run_probability(0) is None

@@ -262,3 +262,15 @@ def test_the_shadow_fuses_the_shares_a_report_names_and_only_the_grounds_copies(
     assert det.fused_into[0] == {(1, 300)}
     det._fuse_named_shares(0, dataclasses.replace(report, fused_shares=(1, 300)))
     assert np.array_equal(det.shadow.gains[0], after)
+
+
+def test_silence_confirmed_takes_the_link_models_run_probability() -> None:
+    """Given the link model's probability of the ground's run, the measured ``p_g q^(n-1)``
+    is not used: a run the model finds likely (a burst) is no silence however small ``p_g``."""
+    from swarm_fdir.ground.fdir import silence_confirmed
+
+    assert silence_confirmed(2, 0.0088, 0, 0.5, 2)  # measured only: 0.0088^2 < 1e-4
+    assert not silence_confirmed(2, 0.0088, 0, 0.5, 2, p_ground_run=3e-3)
+    assert silence_confirmed(2, 0.5, 0, 0.5, 2, p_ground_run=6e-6)
+    assert not silence_confirmed(1, 0.5, 0, 0.5, 2, p_ground_run=1e-9)  # the persistence
+    assert silence_confirmed(1, 0.5, 1, 0.5, 2, 1.0, p_ground_run=1e-9)  # with a neighbour
