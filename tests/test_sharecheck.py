@@ -274,3 +274,17 @@ def test_silence_confirmed_takes_the_link_models_run_probability() -> None:
     assert silence_confirmed(2, 0.5, 0, 0.5, 2, p_ground_run=6e-6)
     assert not silence_confirmed(1, 0.5, 0, 0.5, 2, p_ground_run=1e-9)  # the persistence
     assert silence_confirmed(1, 0.5, 1, 0.5, 2, 1.0, p_ground_run=1e-9)  # with a neighbour
+
+
+def test_the_link_models_budget_is_per_agent_orbit() -> None:
+    """``link_model_budget``: ``1e-3`` per agent-orbit spread over its report windows (5.7e-6
+    per window at 30 s windows in a 95-min orbit), never looser than the measured ``1e-4``."""
+    from swarm_fdir.ground.fdir import (
+        SILENCE_FALSE_ALARM,
+        SILENCE_FALSE_ALARM_PER_ORBIT,
+        link_model_budget,
+    )
+
+    assert link_model_budget(5700.0, 30.0) == pytest.approx(SILENCE_FALSE_ALARM_PER_ORBIT / 190)
+    assert link_model_budget(5700.0, 120.0) == pytest.approx(4 * link_model_budget(5700.0, 30.0))
+    assert link_model_budget(5700.0, 5700.0) == SILENCE_FALSE_ALARM
