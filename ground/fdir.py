@@ -901,8 +901,8 @@ class FdirDetector:
         """``P(agent i's run of missed report windows | its transmitter works)`` under the
         scenario's link model, or ``None`` when the ground's own losses reject the model.
 
-        Each missed window is ``1 + report_retries`` lost tries at the report tick and its retry
-        offsets (``scenario.report_retry_ticks``); the run's probability is that of losing every
+        Each missed window is ``1 + r`` lost tries at the report tick and its ``r`` retry offsets
+        (``scenario.report_retry_ticks``: the retries that fit in the window); the run's probability is that of losing every
         one of those tries (``thresholds.link_loss_probability``: the Gilbert-Elliott chain of
         ``comms.linkmodel``, bursts included, so two windows in one burst are as likely as the
         burst is long). The model is the scenario's (public, like the navigation noise the

@@ -42,7 +42,7 @@ from collections import deque
 from statistics import NormalDist
 
 import numpy as np
-from scipy.special import gammainccinv
+from scipy.special import bdtrc, gammainccinv
 
 N_TESTS = 6
 """Tests sharing the per-window false-alarm budget: H_m, position, velocity, sensor, pointing, psi."""
@@ -260,20 +260,18 @@ def link_loss_probability(
     vg, vb = (1.0 - pi_b) * p, pi_b  # after the first try, lost
     log_scale = 0.0
     for prev, t in zip(ticks, ticks[1:], strict=False):
-        decay = lam ** (t - prev)
-        total = vg + vb
+        total = (
+            vg + vb
+        )  # v is kept normalised (its scale in log_scale), so this is 1 after the first
         if total <= 0.0:
             return 0.0
-        # v M^d = total * pi + decay * (v - total * pi), for a row vector v
-        ng = total * (1.0 - pi_b) + decay * (vg - total * (1.0 - pi_b))
-        nb = total * pi_b + decay * (vb - total * pi_b)
-        vg, vb = ng * p, nb
-        norm = vg + vb
-        if norm <= 0.0:
-            return 0.0
-        log_scale += math.log(norm)
-        vg, vb = vg / norm, vb / norm
-    return math.exp(log_scale) * (vg + vb) if len(ticks) > 1 else vg + vb
+        decay = lam ** (t - prev)
+        # v M^d = total * pi + decay * (v - total * pi), then lost: diag(p, 1)
+        vg = p * (total * (1.0 - pi_b) + decay * (vg - total * (1.0 - pi_b)))
+        vb = total * pi_b + decay * (vb - total * pi_b)
+        log_scale += math.log(vg + vb)
+        vg, vb = vg / (vg + vb), vb / (vg + vb)
+    return math.exp(log_scale) * (vg + vb)
 
 
 def link_model_consistent(misses: int, windows: int, window_loss_probability: float) -> bool:
@@ -285,6 +283,5 @@ def link_model_consistent(misses: int, windows: int, window_loss_probability: fl
     model-free rule), never to a faster one."""
     if misses <= 0 or windows <= 0:
         return True
-    from scipy.stats import binom
-
-    return float(binom.sf(misses - 1, windows, window_loss_probability)) >= LINK_MODEL_REJECT_P
+    tail = bdtrc(misses - 1, windows, window_loss_probability)  # P(X >= misses)
+    return float(tail) >= LINK_MODEL_REJECT_P
