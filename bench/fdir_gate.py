@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -193,7 +194,11 @@ def main() -> int:
     drop = {j["key"]: j["scenario"]["comms"]["drop_probability"] for j in jobs}
     origin = {j["key"]: j["origin_s"] for j in jobs}
     print(f"{len(jobs)} runs ({args.count} cases from seed {args.first_seed})", flush=True)
-    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+    from swarm_fdir.app.campaign import _die_with_parent  # workers end with this process
+
+    with ProcessPoolExecutor(
+        max_workers=args.workers, initializer=_die_with_parent, initargs=(os.getpid(),)
+    ) as pool:
         results = []
         for r in pool.map(run_one, jobs):
             r["n_agents"], r["drop"] = n_agents[r["key"]], drop[r["key"]]

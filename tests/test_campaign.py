@@ -3,9 +3,11 @@ the same results in-process, as processes on one router, and on a Dask cluster (
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
+import os
 import tomllib
 from pathlib import Path
 
@@ -333,3 +335,70 @@ def test_dask_cluster_equals_local(tmp_path):
         run_campaign(campaign, tmp_path / "dask", cluster=cluster.scheduler_address)
     assert rows(tmp_path / "local") == rows(tmp_path / "dask")
     assert results(tmp_path / "local") == results(tmp_path / "dask")
+
+
+SLOW_CAMPAIGN_SCRIPT = """
+import os, sys, time
+from pathlib import Path
+
+
+def slow(job):
+    Path(sys.argv[2], f"{os.getpid()}.pid").write_text(job["key"])
+    time.sleep(300)
+    return {}
+
+
+if __name__ == "__main__":
+    from swarm_fdir.app.campaign import run_campaign
+    from swarm_fdir.studies.campaign import load_campaign
+
+    run_campaign(load_campaign(Path(sys.argv[1])), Path(sys.argv[3]), workers=2, runner=slow)
+"""
+
+
+def _alive(pid: int) -> bool:
+    """Whether ``pid`` runs (a zombie counts as gone)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, IndexError):
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
+@pytest.mark.parametrize("how", ["SIGTERM", "SIGKILL"])
+def test_a_killed_campaign_leaves_no_worker_running(tmp_path, how):
+    """SIGTERM unwinds the campaign like Ctrl-C and terminates the pool's workers; SIGKILL
+    gives it no chance, and the workers' parent-death signal ends them: either way no run
+    keeps a core busy after the campaign is gone (before: both workers ran on as orphans)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script = tmp_path / "slow_campaign.py"
+    script.write_text(SLOW_CAMPAIGN_SCRIPT)
+    pids = tmp_path / "pids"
+    pids.mkdir()
+    campaign = write_campaign(tmp_path, "two", TWO_RUNS)
+    proc = subprocess.Popen(
+        [sys.executable, str(script), str(campaign), str(pids), str(tmp_path / "out")],
+        cwd=ROOT,
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while len(list(pids.iterdir())) < 2 and time.monotonic() < deadline:
+            time.sleep(0.1)
+        workers = [int(p.stem) for p in pids.iterdir()]
+        assert len(workers) == 2 and all(_alive(w) for w in workers)
+        proc.send_signal(getattr(signal, how))
+        proc.wait(timeout=30)
+        deadline = time.monotonic() + 15
+        while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not [w for w in workers if _alive(w)]
+    finally:
+        proc.kill()
+        for p in pids.iterdir():
+            with contextlib.suppress(ProcessLookupError, ValueError):
+                os.kill(int(p.stem), signal.SIGKILL)

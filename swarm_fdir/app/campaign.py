@@ -13,6 +13,7 @@ import csv
 import json
 import multiprocessing
 import os
+import signal
 import sys
 import tempfile
 import threading
@@ -306,20 +307,69 @@ def _execute(
         pool = cf.ThreadPoolExecutor(max_workers=workers)
     else:
         pool = cf.ProcessPoolExecutor(
-            max_workers=workers, mp_context=multiprocessing.get_context("spawn")
+            max_workers=workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_die_with_parent,
+            initargs=(os.getpid(),),
         )
-    with pool:
-        futures = {pool.submit(runner, _job(s, out, mode, router)): s for s in todo}
-        try:
-            for fut in cf.as_completed(futures):
-                spec = futures[fut]
-                try:
-                    done(spec, fut.result())
-                except Exception as exc:
-                    done(spec, _failed(spec, mode, exc))
-        except KeyboardInterrupt:
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
+    main = threading.current_thread() is threading.main_thread()
+    previous_term = signal.signal(signal.SIGTERM, _raise_interrupt) if main else None
+    try:
+        with pool:
+            futures = {pool.submit(runner, _job(s, out, mode, router)): s for s in todo}
+            try:
+                for fut in cf.as_completed(futures):
+                    spec = futures[fut]
+                    try:
+                        done(spec, fut.result())
+                    except Exception as exc:
+                        done(spec, _failed(spec, mode, exc))
+            except KeyboardInterrupt:
+                _terminate_workers(pool)  # first: shutdown forgets the process table
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
+    finally:
+        if main:
+            signal.signal(signal.SIGTERM, previous_term)
+
+
+PR_SET_PDEATHSIG = 1
+"""``prctl(2)`` option: the signal the kernel sends this process when its parent exits (Linux)."""
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """Pool-worker initializer: ask the kernel for SIGTERM when the campaign process dies, so a
+    campaign killed by any signal (SIGKILL included) leaves no worker finishing its run as an
+    orphan (measured before: ``pkill -f 'fdir campaign'`` left both spawn workers running).
+    Linux only (``prctl``); elsewhere a no-op, and the interrupt path terminates them."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    with contextlib.suppress(OSError, AttributeError):
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    if os.getppid() != parent_pid:  # the parent died before the prctl took effect
+        os._exit(ExitCode.INTERRUPTED)
+
+
+def _terminate_workers(pool: cf.Executor) -> None:
+    """SIGTERM the worker processes of an interrupted ``ProcessPoolExecutor``: its
+    ``shutdown(cancel_futures=True)`` cancels the queued runs but lets the running ones finish
+    (minutes each), and ``with pool`` would then wait for them. Python 3.14's
+    ``terminate_workers`` where present, else the executor's process table."""
+    terminate = getattr(pool, "terminate_workers", None)
+    if callable(terminate):
+        terminate()
+        return
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        with contextlib.suppress(OSError, ValueError):
+            proc.terminate()
+
+
+def _raise_interrupt(signum, frame) -> None:
+    """SIGTERM handler: unwind like Ctrl-C (the campaign's resumable interrupt path)."""
+    raise KeyboardInterrupt
 
 
 def run_campaign(
