@@ -10,7 +10,8 @@ bundle is no packet). ``step()`` then, in this order:
 2. at a consensus epoch (every ``consensus_interval_s``) freezes ``psi = V^2`` from its map;
 3. accounts the camera measurement: ``dI = dt / sigma`` per POI seen, added to its map and to its
    contribution ``H_i = sum phi psi dI`` (paper eq. "decomposed_cost");
-4. picks the next pointing target: max ``phi V`` among POIs visible from its navigation position;
+4. picks the next pointing target: max ``phi V`` among POIs visible from its navigation position,
+   holding the current target within ``[sensor] target_switch_ratio`` (pointing hysteresis);
 5. every ``report_interval_s`` files a cumulative report; transmits the outbox (the reports
    not yet acked) when it believes the ground is in range (its navigation position within
    ``comms.radius_m`` of the ground antenna) -- at report ticks, on re-entering range
@@ -131,6 +132,8 @@ class AgentCore:
         self.stopped = False
         self.stats = AgentStats()
         self.candidates = CandidateCache(world.visibility, candidate_refresh_ticks(self.dt_s))
+        self.target_poi = -1  # the pointing target held (hysteresis), -1 before the first
+        self.switch_ratio = scenario.sensor.target_switch_ratio
         self._inputs = TickInbox()
         self.events: list[dict] = []
         self.telemetry: list[Telemetry] = []
@@ -330,8 +333,11 @@ class AgentCore:
             self.map.variance(),
             candidates,
             self.world.pois.pos_body_m,
+            np.array([self.target_poi]),
+            self.switch_ratio,
         )
-        return command[0], int(target[0])
+        self.target_poi = int(target[0])
+        return command[0], self.target_poi
 
     def _file_report(self, sensor: SensorFrame, target: int, t_ns: int) -> Report:
         report = Report(

@@ -425,7 +425,9 @@ class FdirDetector:
         if report.seq <= st.last_seq or tick_b >= len(self.shadow.cum_pred):
             return []
         if ground.tick - tick_b <= 1 + self.latency_ticks:
-            self.shadow.anchor_attitude(agent, np.asarray(report.boresight_lvlh))
+            self.shadow.anchor_attitude(
+                agent, np.asarray(report.boresight_lvlh), int(report.target_poi)
+            )
         prev = st.last_report
         tick_a = round(prev.t_ns / (self.dt_s * 1e9)) if prev else 0
         st.last_seq, st.last_report = report.seq, report

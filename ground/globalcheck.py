@@ -34,6 +34,7 @@ class GlobalCheck:
             dt_s=self.dt_s * stride,
             slew_rate_rad_s=scenario.sensor.slew_rate_rad_s,
             consensus_every=max(1, self.consensus_every // stride),
+            switch_ratio=scenario.sensor.target_switch_ratio,
         )
         self.rows_at_epoch: dict[int, np.ndarray] = {0: self.nominal.map.gains.copy()}
         self.prior_info = 1.0 / scenario.target.prior_variance

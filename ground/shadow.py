@@ -137,6 +137,8 @@ class ShadowSwarm:
         pos = world.planned_positions_lvlh_m(0.0)
         self.boresight = -pos / np.linalg.norm(pos, axis=1, keepdims=True)
         self.command = self.boresight.copy()
+        self.target_poi = np.full(self.n, -1)  # each shadow's pointing target held (hysteresis)
+        self.switch_ratio = scenario.sensor.target_switch_ratio
         self.offsets = np.repeat(self.command[:, None, :], max(samples, 1), axis=1)
         self.cum_pred: list[np.ndarray] = []  # per tick (N,): cumulative predicted H_i
         self.cum_gain: list[np.ndarray] = []  # per tick (N,): cumulative predicted information
@@ -232,12 +234,19 @@ class ShadowSwarm:
         epochs = range(self.epoch_of(tick_a + 1), self.epoch_of(tick_b) + 1, self.consensus_every)
         return all(e in self.anchored_epochs[agent] for e in epochs)
 
-    def anchor_attitude(self, agent: int, boresight: np.ndarray) -> None:
-        """Re-anchor agent's shadow attitude on a fresh reported attitude."""
+    def anchor_attitude(self, agent: int, boresight: np.ndarray, target_poi: int = -1) -> None:
+        """Re-anchor agent's shadow attitude, and the pointing target it holds, on a fresh report.
+
+        The target matters with the pointing hysteresis (``[sensor] target_switch_ratio``): a
+        shadow holding another of two near-equal POIs than the agent would keep it for the whole
+        dwell. A target out of range (-1 or not a POI) leaves the shadow's own.
+        """
         b = np.asarray(boresight, dtype=float)
         n = np.linalg.norm(b)
         if n > 1e-9:
             self.boresight[agent] = b / n
+        if 0 <= target_poi < self.m:
+            self.target_poi[agent] = target_poi
 
     # ------------------------------------------------------------------ tick
     def step(self) -> None:
@@ -288,8 +297,14 @@ class ShadowSwarm:
         self.cum_samples.append(self._cum_s.copy())
         self.closest_m.append(vis.range_m.min(axis=1))
         variance = 1.0 / (self.prior_info + self.gains.sum(axis=1))
-        command, _ = pointing_command(
-            pos, self.phi, variance, candidates, self.world.pois.pos_body_m
+        command, self.target_poi = pointing_command(
+            pos,
+            self.phi,
+            variance,
+            candidates,
+            self.world.pois.pos_body_m,
+            self.target_poi,
+            self.switch_ratio,
         )
         self.command = command
         self.boresight = slew_towards(self.boresight, command, self.max_slew)

@@ -2,7 +2,10 @@
 
 Each agent points its camera at the POI of maximum ``phi * V`` in its own information map among
 the POIs it could see from its (estimated) position with some pointing (range, incidence and
-occlusion tests, no cone). With no such POI it points at the target centre (body origin).
+occlusion tests, no cone), holding its current target until a rival scores ``switch_ratio``
+times more (``select_target_poi``; ``[sensor] target_switch_ratio``, default
+``TARGET_SWITCH_RATIO_DEFAULT``: a dwell margin DESIGN.md's greedy rule lacks, against chatter
+between near-equal POIs). With no such POI it points at the target centre (body origin).
 The attitude follows the command at most ``slew_rate_rad_s`` per second (the sim applies this to
 the truth; the ground's prediction applies the same function).
 """
@@ -22,6 +25,20 @@ speeds are ~0.1 m/s at ~100 m -- so policies recompute them about every this man
 mission time (``candidate_refresh_ticks``): a period in time, not in ticks, so a 5 s tick does
 not leave a 50 s old occlusion mask (it did: the ground's shadow then missed POIs rising over the
 limb for up to 50 s while the truth saw them, and its prediction fell far below the report)."""
+
+
+TARGET_SWITCH_RATIO_DEFAULT = 1.25
+"""Default ``[sensor] target_switch_ratio``: a new pointing target must score ``phi V`` 25 %
+above the held one to replace it. Without a margin the greedy argmax chatters between near-equal
+POIs -- each image lowers the held target's ``V`` just below its rival's, so the camera flips every
+tick or two and spends its slew on the flips -- and the ground's shadow, whose map differs from
+the agent's by the camera's calibration noise, flips at other ticks: held-out fault-free case
+12177 read ``dH`` 0.43-2.3x ``dH_pred`` over 120 s windows and raised a false alarm. With the
+margin each target is held until its score fell by a factor ``switch_ratio^2`` relative to its
+rival's, and agent and shadow switch within a tick or two of each other (a crossing of a ratio
+by a smooth quantity, not a tie). 1.25 is well above the map's relative disagreement (a few %:
+the calibration noise ``SIGMA_CALIBRATION_DEFAULT`` of the gains since the last share) and small
+against the spread of ``phi V`` over a mesh (decades); ``1`` restores the plain argmax."""
 
 
 def candidate_refresh_ticks(dt_s: float, refresh_s: float = CANDIDATE_REFRESH_S) -> int:
@@ -59,20 +76,39 @@ class CandidateCache:
 
 
 def select_target_poi(
-    importance: np.ndarray, variance_map: np.ndarray, candidate: np.ndarray
+    importance: np.ndarray,
+    variance_map: np.ndarray,
+    candidate: np.ndarray,
+    current: np.ndarray | None = None,
+    switch_ratio: float = 1.0,
 ) -> np.ndarray:
-    """Index of the max ``phi * V`` candidate POI per camera, or -1 where none.
+    """Index of the max ``phi * V`` candidate POI per camera, or -1 where none, with hysteresis.
+
+    A camera keeps its ``current`` target while that POI is still a candidate and its score is
+    at least ``1 / switch_ratio`` of the best one (DESIGN.md §4 "Pointing": a dwell margin, see
+    ``TARGET_SWITCH_RATIO_DEFAULT``); ``switch_ratio = 1`` or no ``current`` is the plain argmax.
 
     Args:
         importance: (M,) ``phi``.
         variance_map: (M,) or (C, M) variance ``V`` in each camera's own map.
         candidate: (C, M) bool, POIs visible from the camera's position with some pointing.
+        current: (C,) int, each camera's previous target (-1: none), or None.
+        switch_ratio: >= 1, how much better a new target must score to replace the current one.
 
     Returns:
         (C,) int indices (ties resolved to the lowest index, deterministic).
     """
     score = np.where(candidate, importance * variance_map, -np.inf)
     best = score.argmax(axis=-1)  # the methods: np.argmax/np.any's dispatch costs more here
+    if current is not None and switch_ratio > 1.0:
+        rows = np.arange(score.shape[0])
+        held = np.maximum(current, 0)
+        keep = (
+            (current >= 0)
+            & candidate[rows, held]
+            & (score[rows, held] * switch_ratio >= score[rows, best])
+        )
+        best = np.where(keep, held, best)
     return np.where(candidate.any(axis=-1), best, -1)
 
 
@@ -89,9 +125,12 @@ def pointing_command(
     variance_map: np.ndarray,
     candidate: np.ndarray,
     pois_pos_m: np.ndarray,
+    current: np.ndarray | None = None,
+    switch_ratio: float = 1.0,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Commanded boresights (C, 3) and target POI indices (C,) of the pointing policy."""
-    target = select_target_poi(importance, variance_map, candidate)
+    """Commanded boresights (C, 3) and target POI indices (C,) of the pointing policy
+    (``select_target_poi``; ``current`` and ``switch_ratio`` its hysteresis)."""
+    target = select_target_poi(importance, variance_map, candidate, current, switch_ratio)
     aim = np.where(target[:, None] >= 0, pois_pos_m[np.maximum(target, 0)], 0.0)
     return boresight_towards(pos_m, aim), target
 

@@ -33,6 +33,7 @@ class NominalSwarm:
         slew_rate_rad_s: attitude slew-rate limit.
         consensus_every: ticks between consensus epochs (``psi`` refresh).
         agents: which agents to simulate (default: all).
+        switch_ratio: the pointing hysteresis (``[sensor] target_switch_ratio``).
     """
 
     def __init__(
@@ -45,6 +46,7 @@ class NominalSwarm:
         slew_rate_rad_s: float,
         consensus_every: int,
         agents: tuple[int, ...] | None = None,
+        switch_ratio: float = 1.0,
     ) -> None:
         self.world = world
         self.agents = tuple(range(len(world.pros))) if agents is None else agents
@@ -52,6 +54,8 @@ class NominalSwarm:
         self.dt_s = dt_s
         self.max_slew_rad = slew_rate_rad_s * dt_s
         self.consensus_every = consensus_every
+        self.switch_ratio = switch_ratio
+        self.target_poi = np.full(len(self.agents), -1)
         self.map = InformationMap(world.pois.importance, prior_variance, len(world.pros))
         self.trackers = [
             ContributionTracker(world.pois.importance, self.map.information) for _ in self.agents
@@ -78,12 +82,14 @@ class NominalSwarm:
         for agent, gain in zip(self.agents, gains, strict=True):
             self.map.add(agent, gain)
         candidates = self.candidates.get(pos, self.tick)
-        command, _ = pointing_command(
+        command, self.target_poi = pointing_command(
             pos,
             self.world.pois.importance,
             self.map.variance(),
             candidates,
             self.world.pois.pos_body_m,
+            self.target_poi,
+            self.switch_ratio,
         )
         self.boresight = slew_towards(self.boresight, command, self.max_slew_rad)
         self.tick += 1

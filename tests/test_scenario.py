@@ -266,6 +266,8 @@ BAD_CASES: list[tuple[str, Any, str | None]] = [
     ("sensor.attitude_noise_deg", 20.0, None),
     ("sensor.sigma_calibration_noise", -0.1, None),
     ("sensor.sigma_calibration_noise", 2.0, None),
+    ("sensor.target_switch_ratio", 0.99, None),
+    ("sensor.target_switch_ratio", "1.25", None),
     ("sensor.slew_rate_deg_s", 0.0, None),
     ("sensor.fov_deg", 10.0, None),  # unknown key
     ("time.dt_s", 0.0, None),

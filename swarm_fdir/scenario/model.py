@@ -211,6 +211,9 @@ class SensorConfig:
         sigma_calibration_noise: 1-sigma relative (log-scale) error of the variance the camera
             reports for its own measurements: a per-agent calibration bias plus the same size of
             white per-image noise [-].
+        target_switch_ratio: pointing hysteresis, >= 1: a new target must score ``phi V`` this
+            many times the held one's to replace it (``inspection.pointing.select_target_poi``;
+            1 = the plain argmax) [-].
     """
 
     fov_half_angle_rad: float
@@ -221,6 +224,7 @@ class SensorConfig:
     slew_rate_rad_s: float
     attitude_noise_rad: float = 0.0
     sigma_calibration_noise: float = 0.0
+    target_switch_ratio: float = 1.0
 
 
 @dataclass(frozen=True, kw_only=True)

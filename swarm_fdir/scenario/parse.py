@@ -13,6 +13,7 @@ from types import MappingProxyType
 from typing import Any, Final
 
 from swarm_fdir.inspection.orbits import Pro
+from swarm_fdir.inspection.pointing import TARGET_SWITCH_RATIO_DEFAULT
 from swarm_fdir.scenario.model import (
     _MISSING,
     _NAME_RE,
@@ -225,6 +226,7 @@ _SENSOR_KEYS: Final = (
     "slew_rate_deg_s",
     "attitude_noise_deg",
     "sigma_calibration_noise",
+    "target_switch_ratio",
 )
 _TIME_KEYS: Final = ("dt_s", "duration_s", "duration_orbits")
 _COMMS_KEYS: Final = (
@@ -351,6 +353,9 @@ def _parse_sensor(t: _Table) -> SensorConfig:
         ),
         sigma_calibration_noise=t.number(
             "sigma_calibration_noise", default=SIGMA_CALIBRATION_DEFAULT, lo=0.0, hi=1.0
+        ),
+        target_switch_ratio=t.number(
+            "target_switch_ratio", default=TARGET_SWITCH_RATIO_DEFAULT, lo=1.0, hi=100.0
         ),
     )
 
