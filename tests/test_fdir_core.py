@@ -78,6 +78,29 @@ def test_shadow_band_brackets_the_prediction_and_is_degenerate_without_a_band() 
     assert shadows[5.0].predicted(0, 0, 119) == shadows[0.0].predicted(0, 0, 119)
 
 
+def test_shadow_holds_its_target_and_re_anchors_it_on_a_report() -> None:
+    """With the pointing hysteresis the shadow holds a target per agent; a fresh report's
+    ``target_poi`` replaces it (and the attitude), a target that is no POI leaves it."""
+    from swarm_fdir.ground.shadow import ShadowSwarm
+    from swarm_fdir.inspection.world import build_world
+    from swarm_fdir.scenario import load_scenario
+
+    s = load_scenario("scenarios/short.toml", overrides={"target.n_pois": 300})
+    sh = ShadowSwarm(build_world(s), s, np.random.default_rng(0), samples=0)
+    assert sh.switch_ratio == s.sensor.target_switch_ratio > 1.0
+    for _ in range(20):
+        sh.step()
+    held = sh.target_poi.copy()
+    assert (held >= 0).any()
+    other = (int(held[0]) + 1) % 300
+    sh.anchor_attitude(0, np.array([0.0, 0.0, 2.0]), other)
+    assert sh.target_poi[0] == other and np.allclose(sh.boresight[0], [0.0, 0.0, 1.0])
+    for bad in (-1, 300, 10**6):
+        sh.anchor_attitude(0, np.array([0.0, 1.0, 0.0]), bad)
+        assert sh.target_poi[0] == other
+    assert np.array_equal(sh.target_poi[1:], held[1:])
+
+
 def test_guard_nothing_expected() -> None:
     assert fault_metric(0.0, 1e-12, 1e-9) is None  # no information: not a fault by itself
     assert fault_metric(0.5, 1e-12, 1e-9) is None  # no typical increment known: no basis
