@@ -194,10 +194,10 @@ def main() -> int:
     drop = {j["key"]: j["scenario"]["comms"]["drop_probability"] for j in jobs}
     origin = {j["key"]: j["origin_s"] for j in jobs}
     print(f"{len(jobs)} runs ({args.count} cases from seed {args.first_seed})", flush=True)
-    from swarm_fdir.app.campaign import _die_with_parent  # workers end with this process
+    from swarm_fdir.app.process import die_with_parent  # workers end with this process
 
     with ProcessPoolExecutor(
-        max_workers=args.workers, initializer=_die_with_parent, initargs=(os.getpid(),)
+        max_workers=args.workers, initializer=die_with_parent, initargs=(os.getpid(),)
     ) as pool:
         results = []
         for r in pool.map(run_one, jobs):

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from swarm_fdir.app.options import CampaignOptions
-from swarm_fdir.app.process import ManagedProcess
+from swarm_fdir.app.process import ManagedProcess, die_with_parent, raise_interrupt
 from swarm_fdir.app.progress import Progress
 from swarm_fdir.comms.exitcodes import ExitCode
 from swarm_fdir.comms.runtime import write_json_atomic
@@ -309,11 +309,11 @@ def _execute(
         pool = cf.ProcessPoolExecutor(
             max_workers=workers,
             mp_context=multiprocessing.get_context("spawn"),
-            initializer=_die_with_parent,
+            initializer=die_with_parent,
             initargs=(os.getpid(),),
         )
     main = threading.current_thread() is threading.main_thread()
-    previous_term = signal.signal(signal.SIGTERM, _raise_interrupt) if main else None
+    previous_term = signal.signal(signal.SIGTERM, raise_interrupt) if main else None
     try:
         with pool:
             futures = {pool.submit(runner, _job(s, out, mode, router)): s for s in todo}
@@ -333,26 +333,6 @@ def _execute(
             signal.signal(signal.SIGTERM, previous_term)
 
 
-PR_SET_PDEATHSIG = 1
-"""``prctl(2)`` option: the signal the kernel sends this process when its parent exits (Linux)."""
-
-
-def _die_with_parent(parent_pid: int) -> None:
-    """Pool-worker initializer: ask the kernel for SIGTERM when the campaign process dies, so a
-    campaign killed by any signal (SIGKILL included) leaves no worker finishing its run as an
-    orphan (measured before: ``pkill -f 'fdir campaign'`` left both spawn workers running).
-    Linux only (``prctl``); elsewhere a no-op, and the interrupt path terminates them."""
-    if not sys.platform.startswith("linux"):
-        return
-    import ctypes
-
-    with contextlib.suppress(OSError, AttributeError):
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
-    if os.getppid() != parent_pid:  # the parent died before the prctl took effect
-        os._exit(ExitCode.INTERRUPTED)
-
-
 def _terminate_workers(pool: cf.Executor) -> None:
     """SIGTERM the worker processes of an interrupted ``ProcessPoolExecutor``: its
     ``shutdown(cancel_futures=True)`` cancels the queued runs but lets the running ones finish
@@ -365,11 +345,6 @@ def _terminate_workers(pool: cf.Executor) -> None:
     for proc in list((getattr(pool, "_processes", None) or {}).values()):
         with contextlib.suppress(OSError, ValueError):
             proc.terminate()
-
-
-def _raise_interrupt(signum, frame) -> None:
-    """SIGTERM handler: unwind like Ctrl-C (the campaign's resumable interrupt path)."""
-    raise KeyboardInterrupt
 
 
 def run_campaign(

@@ -25,7 +25,7 @@ from pathlib import Path
 
 from swarm_fdir.app.options import RunOptions
 from swarm_fdir.app.outputs import build_summary, merge_events, prepare_out_dir, write_summary
-from swarm_fdir.app.process import EOF, ManagedProcess, ProcessStartError
+from swarm_fdir.app.process import EOF, ManagedProcess, ProcessStartError, raise_interrupt
 from swarm_fdir.app.progress import Progress
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.exitcodes import ExitCode
@@ -124,7 +124,7 @@ def execute(opts: RunOptions, scenario: Scenario) -> LaunchResult:
     check_out_dir(out)
     run_id = keys.check_run_id(opts.run_id or f"run-{uuid.uuid4().hex[:12]}")
     main = threading.current_thread() is threading.main_thread()
-    previous_term = signal.signal(signal.SIGTERM, _raise_interrupt) if main else None
+    previous_term = signal.signal(signal.SIGTERM, raise_interrupt) if main else None
     web = None
     try:
         web = _start_live_viewer(opts)
@@ -307,10 +307,6 @@ def _start_secure_router(endpoint: str, cert_dir, log: Path, env: dict) -> Manag
     return router
 
 
-def _raise_interrupt(signum, frame) -> None:
-    raise KeyboardInterrupt
-
-
 def silence_limit_s(barrier_timeout_s: float) -> float:
     """How long the launcher waits with no line from the sim (it prints a heartbeat every
     second, ``sim/node.py``) before it declares the sim stopped or hung: tied to the barrier
@@ -383,7 +379,7 @@ def _run_processes(
     errors: dict[str, str] = {}
     interrupted = False
     main = threading.current_thread() is threading.main_thread()
-    previous_term = signal.signal(signal.SIGTERM, _raise_interrupt) if main else None
+    previous_term = signal.signal(signal.SIGTERM, raise_interrupt) if main else None
     router = None
     try:
         if secure is not None and not opts.router:

@@ -14,11 +14,14 @@ import queue
 import signal
 import socket
 import subprocess
+import sys
 import threading
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import IO
+
+from swarm_fdir.comms.exitcodes import ExitCode
 
 READY_LINE = "READY"
 EOF = None  # what :meth:`ManagedProcess.next_line` returns once the child closed its stdout
@@ -195,3 +198,28 @@ class ManagedProcess:
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
+
+
+def raise_interrupt(signum, frame) -> None:
+    """SIGTERM handler: unwind like Ctrl-C (the launcher's and the campaign's interrupt path)."""
+    raise KeyboardInterrupt
+
+
+PR_SET_PDEATHSIG = 1
+"""``prctl(2)`` option: the signal the kernel sends this process when its parent exits (Linux)."""
+
+
+def die_with_parent(parent_pid: int) -> None:
+    """Pool-worker initializer: ask the kernel for SIGTERM when the campaign process dies, so a
+    campaign killed by any signal (SIGKILL included) leaves no worker finishing its run as an
+    orphan (measured before: ``pkill -f 'fdir campaign'`` left both spawn workers running).
+    Linux only (``prctl``); elsewhere a no-op, and the interrupt path terminates them."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    with contextlib.suppress(OSError, AttributeError):
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    if os.getppid() != parent_pid:  # the parent died before the prctl took effect
+        os._exit(ExitCode.INTERRUPTED)
