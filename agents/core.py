@@ -23,8 +23,10 @@ bundle is no packet). ``step()`` then, in this order:
    reproduce the sender's ``psi`` exactly; the ground's copy of the latest share is re-sent at
    the epoch's retry ticks (``share_retry_ticks``) while the ground has not acked it.
 
-It returns the one message to publish: its ``AgentStep`` (the pointing command for the sim, its
-radio transmissions for the comms proxy, maybe none; also its barrier signal).
+It returns what to publish: its ``AgentStep`` to the sim (the pointing command and how many
+packets it transmitted; also its barrier signal) and, only at a tick with packets, its
+``TxBundle`` to the comms proxy on its own ``agent_tx`` key (docs/protocol.md: the comms proxy
+takes part only in the ticks that carry radio traffic).
 """
 
 from __future__ import annotations
@@ -46,6 +48,8 @@ from swarm_fdir.comms.schema import (
     RxBundle,
     SensorFrame,
     Stop,
+    TxBundle,
+    digest,
     message_problem,
     packet_problem,
     vec3,
@@ -145,7 +149,7 @@ class AgentCore:
 
     def publishes(self) -> list[tuple]:
         """Logical topics this core publishes on."""
-        return [("step", self.agent_id)]
+        return [("agent_tx", self.agent_id), ("step", self.agent_id)]
 
     def accept(self, msg: Message) -> None:
         """Hold one decoded input message for its tick (checked against the scenario first)."""
@@ -228,6 +232,7 @@ class AgentCore:
             AgentCost(t_ns=t_ns, h_i=self.tracker.h_i, h_i_reported=self.reported_h_i)
         )
         self.tick += 1
+        tx = TxBundle(src=self.node, seq=k, t_ns=t_ns, tick=k, packets=tuple(packets))
         out = AgentStep(
             src=self.node,
             seq=k,
@@ -236,9 +241,12 @@ class AgentCore:
             agent=self.agent_id,
             boresight_cmd_lvlh=vec3(command),
             target_poi=int(target),
-            packets=tuple(packets),
+            n_packets=len(packets),
+            tx_digest=digest(tx) if packets else 0,  # the sim's frame names it to comms
         )
-        return [(("step", self.agent_id), out)]
+        if not packets:  # the step says so: the comms proxy waits for no bundle of this tick
+            return [(("step", self.agent_id), out)]
+        return [(("agent_tx", self.agent_id), tx), (("step", self.agent_id), out)]
 
     def _apply_radio(self, rx: RxBundle) -> None:
         for packet in sorted(rx.packets, key=lambda p: (p.src, p.payload.KIND, p.payload.seq)):

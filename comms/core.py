@@ -1,14 +1,18 @@
 """The comms proxy as a sans-I/O state machine: the only bridge between transmit and receive.
 
-Tick ``k`` needs the sim's ``Frame(k-1)`` (the live agents' true positions), the
-``AgentStep(k-1)`` of every live agent (its packets) and the ground's ``TxBundle(k-1)``. It then
-steps the link model with the positions at send time ``t_{k-1}``, passes every transmitted
-packet through it, and publishes an ``RxBundle(k)`` to each live agent that receives packets at
-``k`` and to the ground when it receives packets or ``k`` is one of its sync ticks
+Tick ``k`` needs the sim's ``Frame(k-1)`` (the live agents' true positions, and who
+transmitted), the ``TxBundle(k-1)`` of every agent the frame lists in ``tx_agents`` (an agent
+publishes one only at a tick it transmits; the copy whose digest the frame names) and the
+ground's ``TxBundle(k-1)`` if the ground got a bundle at ``k-1`` (it publishes none otherwise).
+It then steps the link model with the positions at send time ``t_{k-1}``, passes every
+transmitted packet through it, and publishes an ``RxBundle(k)`` to each live agent that receives
+packets at ``k`` and to the ground when it receives packets or ``k`` is one of its sync ticks
 (``lockstep.ground_sync_tick``), then ``Mail(k)`` to the sim and the ground: which nodes got a
-bundle (the sim flags the agents in their sensor frames of ``k``; the ground's tick k steps on
-it). The ground's ``TxBundle(k-1)`` is waited for only if the ground got a bundle at ``k-1``
-(it publishes none otherwise). The proxy runs the run's ticks ``0 .. n_ticks - 1``: nothing is
+bundle (the sim flags the agents in their sensor frames of ``k``; the ground's tick ``k`` steps
+on it). The sim waits for the mail only at mail ticks (``lockstep.mail_tick``): at the others
+nothing is due to anyone, the sim holds their frames and sends them in a burst before the next
+mail tick, and the proxy steps them then -- it takes part only in the ticks with radio traffic
+(docs/protocol.md, look-ahead). The proxy runs the run's ticks ``0 .. n_ticks - 1``: nothing is
 delivered after the last one.
 """
 
@@ -21,13 +25,12 @@ import numpy as np
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.linkmodel import LinkModel
 from swarm_fdir.comms.lockstep import (
-    WINDOW_TICKS,
+    COMMS_WINDOW_TICKS,
     conflict_event,
     ground_sync_tick,
     stop_problem,
 )
 from swarm_fdir.comms.schema import (
-    AgentStep,
     Frame,
     Limits,
     Mail,
@@ -37,6 +40,7 @@ from swarm_fdir.comms.schema import (
     RxBundle,
     Stop,
     TxBundle,
+    digest,
     message_problem,
     packet_problem,
     same_message,
@@ -44,6 +48,12 @@ from swarm_fdir.comms.schema import (
 from swarm_fdir.comms.telemetry import LinkState, Telemetry
 
 COUNTERS_EVERY_TICKS = 10  # per-link counters in the telemetry (for the recording) this often
+MAX_COPIES = 4
+"""Different copies of one sender's bundle of one tick held at once (the real one and
+forgeries, in plain mode): the frame's digest says which one is used, the others are counted
+(``unnamed_copy``) and never used. More are dropped (``too_many_copies``); if the real one is
+among them the tick stalls and the sim's barrier timeout ends the run -- a denial of service,
+never a forged input used."""
 
 
 class CommsCore:
@@ -79,9 +89,12 @@ class CommsCore:
         self._truth: dict[int, Frame] = {}
         self._roster: dict[int, frozenset[int]] = {}  # agents the sim dropped since a frame
         self._roster_msgs: dict[int, Roster] = {}  # the first roster of each tick (for reports)
-        self._tx: dict[int, dict[str, TxBundle | AgentStep]] = defaultdict(dict)
+        self._tx: dict[int, dict[str, list[tuple[int, TxBundle]]]] = defaultdict(dict)
         self._pending: dict[int, dict[str, list[Packet]]] = defaultdict(lambda: defaultdict(list))
         self._ground_rx: set[int] = set()  # ticks whose bundle the ground got (its tx follows)
+        self._newest_frame = -1  # frames come in order: one beyond the next is a forgery
+        self._mail_next = False  # Frame(tick - 1).mail_next: this tick's mail goes to the sim
+        self._owed: list[Mail] = []  # mails a forged frame made this proxy send to the ground only
         # the inputs the last step used, by (tick, slot), kept one tick more: a different copy
         # that comes after is a reported conflict, not merely stale (``lockstep.TickInbox``)
         self._used: dict[tuple[int, str], Message] = {}
@@ -94,14 +107,14 @@ class CommsCore:
         return [
             ("frame",),
             ("roster",),
-            *[("step", i) for i in range(self.n_agents)],
+            *[("agent_tx", i) for i in range(self.n_agents)],
             ("ground_tx",),
             ("control",),
         ]
 
     def publishes(self) -> list[tuple]:
         """Logical topics this core publishes on."""
-        return [("mail",), *[("rx", node) for node in self.nodes]]
+        return [("mail",), ("clock",), *[("rx", node) for node in self.nodes]]
 
     def reject(self, reason: str) -> None:
         """Count a rejected input."""
@@ -119,8 +132,12 @@ class CommsCore:
         elif isinstance(msg, Frame) and msg.src == keys.SIM:
             held = self._truth.get(msg.tick)
             problem = message_problem(msg, self.limits) or self._window(msg, held)
+            self._owe_mail(msg, problem)
+            if problem is None and msg.tick > self._newest_frame + 1:
+                problem = "early"  # the sim's frames come in order, one per tick
             if problem is None:
                 self._truth[msg.tick] = msg
+                self._newest_frame = max(self._newest_frame, msg.tick)
                 self._check_rosters(msg)
             else:
                 self.reject(problem)
@@ -134,21 +151,18 @@ class CommsCore:
                     self._check_rosters(frame)
             else:
                 self.reject(problem)
-        elif (
-            isinstance(msg, TxBundle)
-            and msg.src == keys.GROUND
-            or isinstance(msg, AgentStep)
-            and msg.src in self.agent_nodes
-            and msg.src == keys.agent_node(msg.agent)
-        ):
-            if isinstance(msg, AgentStep) and (problem := message_problem(msg, self.limits)):
-                self.reject(problem)
-                return
-            problem = self._window(msg, self._tx.get(msg.tick, {}).get(msg.src))
+        elif isinstance(msg, TxBundle) and (msg.src == keys.GROUND or msg.src in self.agent_nodes):
+            problem = self._window(msg, None)
+            copies = self._tx[msg.tick].setdefault(msg.src, []) if problem is None else []
+            fingerprint = digest(msg) if problem is None else 0
+            if problem is None and any(d == fingerprint for d, _ in copies):
+                problem = "duplicate"
+            elif problem is None and len(copies) >= MAX_COPIES:
+                problem = "too_many_copies"
             if problem is not None:
                 self.reject(problem)
                 return
-            self._tx[msg.tick][msg.src] = msg  # the original, for duplicate detection
+            copies.append((fingerprint, msg))  # the frame's digest picks the one used
         else:
             self.reject("unexpected_message")
 
@@ -171,9 +185,7 @@ class CommsCore:
                 del self._roster_msgs[tick]  # reported once
                 self._roster[tick] = self._roster[tick] | ids
 
-    def _window(
-        self, msg: Frame | Roster | TxBundle | AgentStep, held: Message | None
-    ) -> str | None:
+    def _window(self, msg: Frame | Roster | TxBundle, held: Message | None) -> str | None:
         """``stale``/``early``/``duplicate``/``conflict`` (reported) for ``msg``, or None."""
         needed = self.tick - 1
         if msg.tick < needed:
@@ -182,7 +194,7 @@ class CommsCore:
             if used is None or isinstance(msg, Roster):
                 return "stale"
             held = used  # the copy the last step used: a different one is a conflict
-        if msg.tick >= needed + WINDOW_TICKS:
+        if msg.tick >= needed + COMMS_WINDOW_TICKS:
             return "early"
         if held is None:
             return None
@@ -191,7 +203,18 @@ class CommsCore:
         self.events.append(conflict_event(msg.tick * self.dt_ns, keys.COMMS, msg, msg.tick))
         return "conflict"
 
-    def _allowed(self, bundle: TxBundle | AgentStep) -> list[Packet]:
+    def _owe_mail(self, frame: Frame, problem: str | None) -> None:
+        """A different frame for the tick this proxy has just used: the one it used was a
+        forgery (the conflict is reported by ``_window``). If the real one says the sim waits for
+        the next tick's mail and the forged one did not, that mail went to the ground only; the
+        sim would wait for it until its barrier timeout, so it is sent to the sim now (the same
+        empty mail: a tick with deliveries is mailed to the sim anyway)."""
+        used = self._used.get((frame.tick, "frame"))
+        if problem == "conflict" and isinstance(used, Frame) and frame.mail_next > used.mail_next:
+            tick = frame.tick + 1
+            self._owed.append(Mail(src=keys.COMMS, seq=tick, t_ns=tick * self.dt_ns, tick=tick))
+
+    def _allowed(self, bundle: TxBundle) -> list[Packet]:
         """The packets of a sender's bundle it may send (who may send what about whom)."""
         out = []
         for packet in bundle.packets:
@@ -208,16 +231,33 @@ class CommsCore:
         prev = self._truth.get(self.tick - 1)
         live = set(prev.agent_ids) if prev is not None else set(range(self.n_agents))
         for tick, truth in self._truth.items():
-            if tick >= self.tick - 1:
+            if self.tick - 1 <= tick <= self.tick:  # not the frames of a burst further on
                 live &= set(truth.agent_ids)
         for tick, ids in self._roster.items():
             if tick >= self.tick - 1:
                 live &= ids
         return live
 
-    def _senders(self) -> tuple[str, ...]:
-        ground = (keys.GROUND,) if self.tick - 1 in self._ground_rx else ()
-        return (*(keys.agent_node(i) for i in sorted(self._live())), *ground)
+    def _wanted(self) -> dict[str, int]:
+        """Whose bundle of the previous tick this tick waits for, and which copy (its digest):
+        the agents the frame lists as transmitters (still live), the ground if it got a bundle
+        then -- as the sim saw them (``Frame.tx_digests``, ``Frame.ground_digest``)."""
+        frame = self._truth.get(self.tick - 1)
+        if frame is None:
+            return {}
+        live = self._live()
+        wanted = {
+            keys.agent_node(a): d
+            for a, d in sorted(zip(frame.tx_agents, frame.tx_digests, strict=True))
+            if a in live
+        }
+        if self.tick - 1 in self._ground_rx:
+            wanted[keys.GROUND] = frame.ground_digest
+        return wanted
+
+    def _find(self, tick: int, sender: str, want: int) -> TxBundle | None:
+        """The held copy of ``sender``'s bundle of ``tick`` whose digest is ``want``."""
+        return _copy(self._tx.get(tick, {}), sender, want)
 
     def ready(self) -> bool:
         """True when the previous tick's truth and every live sender's bundle are here.
@@ -225,6 +265,8 @@ class CommsCore:
         Tick k runs on ``Frame(k-1)``'s live set (minus agents the sim dropped since: a roster).
         There is no tick ``n_ticks`` (nothing is delivered after the run).
         """
+        if self._owed:
+            return True
         if self.tick >= self.n_ticks:
             return False
         if self.tick == 0:
@@ -232,18 +274,20 @@ class CommsCore:
         prev = self.tick - 1
         if prev not in self._truth:
             return False
-        got = self._tx.get(prev, {})
-        return all(node in got for node in self._senders())
+        return all(self._find(prev, s, d) is not None for s, d in self._wanted().items())
 
     def missing(self) -> list[str]:
         """Senders whose bundle for the previous tick has not arrived (for timeouts)."""
         if self.tick == 0:
             return []
-        got = self._tx.get(self.tick - 1, {})
-        return [n for n in self._senders() if n not in got]
+        prev = self.tick - 1
+        return [s for s, d in self._wanted().items() if self._find(prev, s, d) is None]
 
     def step(self, *, force: bool = False) -> list[tuple[tuple, Message]]:
         """Run the current tick; ``force`` proceeds with missing bundles treated as empty."""
+        if self._owed:  # first, a mail a forged frame kept from the sim (``_owe_mail``)
+            owed, self._owed = self._owed, []
+            return [(("mail",), mail) for mail in owed]
         k = self.tick
         t_ns = k * self.dt_ns
         live = self._live()
@@ -267,16 +311,27 @@ class CommsCore:
                 if node == keys.GROUND:
                     self._ground_rx.add(k)
         self._ground_rx = {t for t in self._ground_rx if t >= k - 1}
-        if k > 0:  # the sim's tick k waits for it (its tick 0 waits for nothing)
-            out.append(
-                (("mail",), Mail(src=keys.COMMS, seq=k, t_ns=t_ns, tick=k, dst=tuple(sorted(mail))))
-            )
+        if k > 0:  # the sim waits for it at a mail tick; at a quiet one it is the ground's clock
+            msg = Mail(src=keys.COMMS, seq=k, t_ns=t_ns, tick=k, dst=tuple(sorted(mail)))
+            if not self._mail_next and mail:  # deliveries at a tick the frame called quiet: a
+                self.reject("unannounced_delivery")  # forged frame; mailed to the sim anyway
+            out.append((("mail",) if self._mail_next or mail else ("clock",), msg))
         self.tick += 1
         return out
 
     def _transmit(self, k: int, force: bool) -> None:
         prev = k - 1
+        wanted = self._wanted()
+        held = self._tx.pop(prev, {})
+        bundles = {s: b for s, d in wanted.items() if (b := _copy(held, s, d)) is not None}
+        for sender, copies in held.items():
+            for _, other in copies:
+                if sender not in wanted:  # the frame says it sent nothing (or it was dropped)
+                    self.reject("unannounced")
+                elif bundles.get(sender) is not other:  # not the copy the frame names: a
+                    self.reject("unnamed_copy")  # forgery, never used (so no event)
         truth = self._truth.pop(prev)
+        self._mail_next = truth.mail_next
         self._truth = {t: m for t, m in self._truth.items() if t >= prev}
         self._roster = {t: ids for t, ids in self._roster.items() if t >= prev}
         self._roster_msgs = {t: m for t, m in self._roster_msgs.items() if t >= prev}
@@ -290,10 +345,9 @@ class CommsCore:
                     "link": f"{src}->{dst}",
                 }
             )
-        bundles = self._tx.pop(prev, {})
         self._used = {(prev, "frame"): truth, **{(prev, src): b for src, b in bundles.items()}}
         if force:
-            for node in self._senders():
+            for node in wanted:
                 if node not in bundles:
                     self.events.append({"t_ns": truth.t_ns, "kind": "bundle_missing", "node": node})
         deliver_at = k + self.model.latency_ticks
@@ -331,3 +385,11 @@ class CommsCore:
             "per_link": self.model.per_link(),
             "rejected": dict(sorted(self.rejected.items())),
         }
+
+
+def _copy(held: dict[str, list[tuple[int, TxBundle]]], sender: str, want: int) -> TxBundle | None:
+    """The copy of ``sender``'s bundle in ``held`` whose digest is ``want``, or None."""
+    for fingerprint, bundle in held.get(sender, ()):
+        if fingerprint == want:
+            return bundle
+    return None

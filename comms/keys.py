@@ -8,8 +8,10 @@ key                             publisher    subscriber(s)                messag
 fdir/<run>/sim/frame            sim          comms                        frame
 fdir/<run>/sim/sensor/<i>       sim          agent i                      sensor
 fdir/<run>/sim/roster           sim          comms                        roster
-fdir/<run>/agent/<i>/step       agent i      sim, comms                   agent_step
-fdir/<run>/comms/mail           comms        sim, ground (its clock)      mail
+fdir/<run>/agent/<i>/step       agent i      sim                          agent_step
+fdir/<run>/agent/<i>/tx         agent i      comms (ticks with packets)   tx_bundle
+fdir/<run>/comms/mail           comms        sim, ground (its clock)      mail (at mail ticks)
+fdir/<run>/comms/clock          comms        ground (its clock)           mail (the other ticks)
 fdir/<run>/ground/tx            ground       comms, sim (barrier)         tx_bundle
 fdir/<run>/rx/<node>            comms        the node (agent i, ground)   rx_bundle
 fdir/<run>/control              sim          every node                   stop
@@ -72,14 +74,26 @@ def roster(run_id: str) -> str:
 
 
 def agent_step(run_id: str, agent_id: int) -> str:
-    """Agent ``agent_id``'s output of a tick: pointing command (sim) and radio transmissions
-    (comms); its barrier signal too."""
+    """Agent ``agent_id``'s output of a tick to the sim: pointing command, how many packets it
+    transmitted; its barrier signal too."""
     return f"{_root(run_id)}/agent/{agent_id}/step"
+
+
+def agent_tx(run_id: str, agent_id: int) -> str:
+    """Agent ``agent_id``'s radio transmissions of a tick (to the comms proxy), published only at
+    a tick with packets (its ``AgentStep.n_packets`` tells the sim, whose frame tells comms)."""
+    return f"{_root(run_id)}/agent/{agent_id}/tx"
 
 
 def mail(run_id: str) -> str:
     """Which agents receive a radio bundle at a tick (comms proxy to the sim)."""
     return f"{_root(run_id)}/comms/mail"
+
+
+def clock(run_id: str) -> str:
+    """The comms proxy's mails of the quiet ticks (the ground's clock; the sim does not wait for
+    them, so they are not sent to it): published in the burst before the next mail tick."""
+    return f"{_root(run_id)}/comms/clock"
 
 
 def ground_tx(run_id: str) -> str:
@@ -124,7 +138,9 @@ def topic_key(run_id: str, topic: tuple[str | int, ...]) -> str:
         "sensor": sensor,
         "roster": roster,
         "step": agent_step,
+        "agent_tx": agent_tx,
         "mail": mail,
+        "clock": clock,
         "ground_tx": ground_tx,
         "rx": rx,
         "control": control,
@@ -155,7 +171,9 @@ def contract(key: str) -> tuple[str, str] | None:
             return SIM, "roster"
         case ["agent", i, "step"] if i.isdigit():
             return agent_node(int(i)), "agent_step"
-        case ["comms", "mail"]:
+        case ["agent", i, "tx"] if i.isdigit():
+            return agent_node(int(i)), "tx_bundle"
+        case ["comms", "mail"] | ["comms", "clock"]:
             return COMMS, "mail"
         case ["ground", "tx"]:
             return GROUND, "tx_bundle"

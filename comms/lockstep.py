@@ -34,9 +34,36 @@ GROUND_WINDOW_TICKS = GROUND_SYNC_TICKS + WINDOW_TICKS
 """The ground's inbox window: it may be up to ``GROUND_SYNC_TICKS`` ticks behind the comms proxy."""
 
 
+COMMS_WINDOW_TICKS = GROUND_SYNC_TICKS + WINDOW_TICKS
+"""The comms proxy's inbox window: it steps the quiet ticks between two mail ticks (at most
+``GROUND_SYNC_TICKS`` apart) in one burst, so the agents' and the ground's bundles of those ticks
+may come up to that many ticks before it needs them (docs/protocol.md, look-ahead)."""
+
+
 def ground_sync_tick(tick: int, n_ticks: int) -> bool:
-    """Whether the comms proxy sends the ground a bundle at ``tick`` even with no packets."""
-    return tick % GROUND_SYNC_TICKS == 0 or tick == n_ticks - 1
+    """Whether the comms proxy sends the ground a bundle at ``tick`` even with no packets.
+
+    Not tick 0: nothing can be delivered then (nothing was sent before it), so the ground steps
+    it quiet on its first mail, and the run's first publication of every node answers one of the
+    sim's, sent once the sim has seen every node's token (a publication of comms' own at tick 0
+    could go out before the ground's subscription had reached it, and be lost)."""
+    return tick > 0 and (tick % GROUND_SYNC_TICKS == 0 or tick == n_ticks - 1)
+
+
+def mail_tick(tick: int, n_ticks: int, sent_ticks: set[int], latency_ticks: int) -> bool:
+    """Whether the comms proxy publishes ``Mail(tick)`` and the sim waits for it (look-ahead).
+
+    Radio traffic sent at tick ``j`` is delivered at ``j + 1 + latency_ticks``
+    (``comms.linkmodel``), and the only other bundles are the ground's sync ones, so a tick that
+    is neither a sync tick nor ``1 + latency_ticks`` after a tick with traffic (``sent_ticks``:
+    some agent's ``AgentStep.n_packets`` or the ground's ``TxBundle`` was non-empty) delivers
+    nothing to anyone: the sim knows that without asking, and the comms proxy steps that tick
+    later, in a burst, with the same inputs. Comms' ticks are ``0 .. n_ticks - 1``; tick 0 sends
+    the ground its first sync bundle and no mail.
+    """
+    if not 1 <= tick < n_ticks:
+        return False
+    return ground_sync_tick(tick, n_ticks) or (tick - 1 - latency_ticks) in sent_ticks
 
 
 class TickInbox:

@@ -207,7 +207,7 @@ def node_loop(
     sim_gone: float | None = None
     pending_stops: list[tuple[float, str, bytes]] = []  # (arrival, key, payload), see below
     gone_nodes: set[str] = set()  # whose liveliness token vanished (back: re-send, see below)
-    last_out: list[tuple[str, bytes]] = []  # the last step's messages
+    last_out = run_ready(core, bus, run_id, writer, viz, [])  # a tick that needs no input (comms 0)
     code = 0
     while not core.stopped:
         if pending_stops and (
@@ -267,14 +267,24 @@ def node_loop(
         if isinstance(msg, Stop) and msg.reason != "complete" and core.stopped:
             print(f"[{writer.node}] the sim aborted the run: {msg.reason}", file=sys.stderr)
             code = ExitCode.FAILED  # the run failed: this node stops with it
-        while core.ready() and not core.stopped:
-            out = encoded(run_id, core.step())
-            resend(bus, out)
-            if out:  # the ground publishes only at some ticks: re-send its last publication
-                last_out = out
-            flush_core(core, writer, viz)
+        last_out = run_ready(core, bus, run_id, writer, viz, last_out)
     finish_node(core, writer, viz)
     return code
+
+
+def run_ready(
+    core, bus, run_id: str, writer: PartWriter, viz, last_out: list[tuple[str, bytes]]
+) -> list[tuple[str, bytes]]:
+    """Step ``core`` while it is ready, publishing each step's messages; returns the last
+    non-empty publication (kept to be re-sent after an outage: the ground and the comms proxy
+    publish only at some ticks)."""
+    while core.ready() and not core.stopped:
+        out = encoded(run_id, core.step())
+        resend(bus, out)
+        if out:
+            last_out = out
+        flush_core(core, writer, viz)
+    return last_out
 
 
 def encoded(run_id: str, outputs: list[tuple[tuple, Any]]) -> list[tuple[str, bytes]]:

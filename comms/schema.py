@@ -12,6 +12,7 @@ Arrays travel as ``{"s": shape, "d": little-endian bytes}`` (float64 or int32).
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections.abc import Callable
 from dataclasses import MISSING, dataclass, field, fields
@@ -20,7 +21,7 @@ from typing import Annotated, Any, ClassVar, get_args, get_origin, get_type_hint
 import msgpack
 import numpy as np
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: the lockstep with look-ahead (agents' packets on their own key)
 MAX_MESSAGE_BYTES = 16 * 1024 * 1024
 MAX_ARRAY_ELEMENTS = 4_000_000
 MAX_PACKETS = 4096
@@ -104,6 +105,14 @@ class SensorFrame(Message):
 class Frame(Message):
     """Sim -> comms: the truth of ``tick`` (the comms proxy's clock and link geometry).
 
+    Sent once the barrier of ``tick`` is in (the agents' steps say who transmitted), and held by
+    the sim until the comms proxy is needed (the next mail tick: the lockstep's look-ahead,
+    docs/protocol.md): the frames of the quiet ticks in between go in one burst. ``tx_agents``:
+    whose ``TxBundle(tick)`` the comms proxy waits for (the agents that said they transmitted),
+    ``tx_digests`` and ``ground_digest`` which copy of each bundle it uses (:func:`digest`):
+    since comms holds bundles up to a burst ahead, a forged bundle that came first must not be
+    taken for the real one -- only the frame chain decides, as the sim's inputs do.
+
     ``agent_ids``/``pos_lvlh_m``: the true positions (LVLH, m) of the agents still in the
     barrier. Each of those agents gets its own ``SensorFrame`` of the tick on its own key
     (``keys.sensor``), published in the same step: an agent receives its own sensors and
@@ -116,6 +125,10 @@ class Frame(Message):
     tick: int
     agent_ids: tuple[int, ...]
     pos_lvlh_m: FloatArray  # (N, 3)
+    tx_agents: tuple[int, ...] = ()  # the agents that transmitted at ``tick`` (their TxBundle)
+    tx_digests: tuple[int, ...] = ()  # each one's ``AgentStep.tx_digest``: the bundle comms uses
+    ground_digest: int = 0  # ``digest`` of the ground's TxBundle of ``tick`` (0: none)
+    mail_next: bool = False  # ``tick + 1`` is a mail tick: the sim waits for its ``Mail``
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -195,6 +208,7 @@ class Packet:
 class TxBundle(Message):
     """Node -> comms: everything the node transmitted during ``tick`` (possibly nothing).
 
+    An agent publishes one only at a tick it transmits (its ``AgentStep.n_packets`` says so).
     The ground's bundle is also its barrier signal to the sim (the sim subscribes to it)."""
 
     KIND: ClassVar[str] = "tx_bundle"
@@ -204,19 +218,21 @@ class TxBundle(Message):
 
 @dataclass(frozen=True, kw_only=True)
 class AgentStep(Message):
-    """Agent -> sim and comms: everything an agent outputs for ``tick``, in one publication.
+    """Agent -> sim: the agent's output for ``tick`` (its barrier signal).
 
     The pointing command for the next tick (``boresight_cmd_lvlh``, unit vector, LVLH;
-    ``target_poi``, -1 if none; the sim reads these, and the message is the agent's barrier
-    signal) and its radio transmissions of the tick (``packets``, possibly none: the comms
-    proxy reads these, as a ``TxBundle``)."""
+    ``target_poi``, -1 if none) and how many radio packets it transmitted at the tick
+    (``n_packets``): those go to the comms proxy in a ``TxBundle`` on the agent's own
+    ``agent/<i>/tx`` key, only at a tick with packets, and the sim lists the agent in its
+    ``Frame.tx_agents`` so that the comms proxy waits for exactly those bundles."""
 
     KIND: ClassVar[str] = "agent_step"
     tick: int
     agent: int
     boresight_cmd_lvlh: Vec3
     target_poi: int
-    packets: tuple[Packet, ...] = field(default=())
+    n_packets: int = 0
+    tx_digest: int = 0  # ``digest`` of its TxBundle of ``tick`` (0 when ``n_packets`` is 0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -228,7 +244,10 @@ class Mail(Message):
     ground also at its sync ticks; the sim sets ``SensorFrame.rx_due`` for these agents in its
     frame of ``tick``, so an agent waits for a bundle exactly when one comes, and waits for the
     ground's ``TxBundle(tick)`` only if the ground is listed; the ground steps its tick on it.
-    Also the comms proxy's barrier signal to the sim."""
+    Also the comms proxy's barrier signal to the sim, which waits for it only at mail ticks
+    (``lockstep.mail_tick``, ``Frame.mail_next``); the mails of the other ticks (empty) go to the
+    ground only, on ``comms/clock``, in the burst before the next mail tick: the ground's clock
+    (docs/protocol.md, look-ahead)."""
 
     KIND: ClassVar[str] = "mail"
     tick: int
@@ -602,6 +621,12 @@ def _check_ranges(msg: Message) -> None:
         raise SchemaError("wrong_shape", "info_share: gains rows != sources")
     if isinstance(msg, Frame) and msg.pos_lvlh_m.shape != (len(msg.agent_ids), 3):
         raise SchemaError("wrong_shape", "frame: pos_lvlh_m shape != (len(agent_ids), 3)")
+    if isinstance(msg, Frame) and not set(msg.tx_agents) <= set(msg.agent_ids):
+        raise SchemaError("wrong_shape", "frame: tx_agents not among agent_ids")
+    if isinstance(msg, Frame) and len(msg.tx_digests) != len(msg.tx_agents):
+        raise SchemaError("wrong_shape", "frame: tx_digests and tx_agents differ in length")
+    if isinstance(msg, AgentStep) and not 0 <= msg.n_packets <= 10**6:
+        raise SchemaError("out_of_range", f"agent_step.n_packets = {msg.n_packets}")
 
 
 # ------------------------------------------------------------------- checks against the scenario
@@ -690,6 +715,8 @@ def message_problem(msg: Message, limits: Limits) -> str | None:
         ids = msg.agent_ids
         if len(set(ids)) != len(ids) or not all(_agent_ok(a, limits) for a in ids):
             return "agent_out_of_range"
+        if isinstance(msg, Frame) and len(set(msg.tx_agents)) != len(msg.tx_agents):
+            return "agent_out_of_range"
     elif isinstance(msg, Mail):
         nodes = {f"agent-{i}" for i in range(limits.n_agents)} | {"ground"}
         if len(set(msg.dst)) != len(msg.dst) or not set(msg.dst) <= nodes:
@@ -707,6 +734,14 @@ def message_problem(msg: Message, limits: Limits) -> str | None:
         if not -1 <= msg.target_poi < limits.n_pois:
             return "poi_index_out_of_range"
     return None
+
+
+def digest(msg: Message) -> int:
+    """A 63-bit fingerprint of a message's wire bytes (BLAKE2b, 8 bytes, top bit dropped: a
+    msgpack int64), never 0. A step and a frame name the bundle they vouch for by it, so that
+    a receiver holding several copies of a slot takes the one the chain of its clock names."""
+    value = int.from_bytes(hashlib.blake2b(encode(msg), digest_size=8).digest(), "big") >> 1
+    return value or 1
 
 
 def same_message(a: Message, b: Message) -> bool:

@@ -1,10 +1,11 @@
 """The ground agent as a sans-I/O state machine: receives reports and maps, acks, runs a detector.
 
-Tick ``k`` needs the comms proxy's ``Mail(k)`` (its clock: tick 0 needs none) and, when the mail
-lists the ground (``GROUND`` in ``dst``; always at tick 0), its ``RxBundle(k)``; it publishes its
+Tick ``k`` needs the comms proxy's ``Mail(k)`` (its clock: tick 0 needs none and brings nothing)
+and, when the mail lists the ground (``GROUND`` in ``dst``), its ``RxBundle(k)``; it publishes its
 ``TxBundle(k)`` (acks, and the barrier signal the sim and the comms proxy wait for) only at those
 ticks. At the other ticks it steps with no packets -- exactly what an empty bundle gave -- off the
-lockstep's critical path (``comms.lockstep.GROUND_SYNC_TICKS``, docs/protocol.md). Reports are
+lockstep's critical path (``comms.lockstep.GROUND_SYNC_TICKS``, docs/protocol.md); the mails of
+the ticks that deliver nothing come in bursts (the look-ahead). Reports are
 cumulative with per-agent sequence numbers, so:
 
 * a duplicate (same seq again, e.g. a store-and-forward resend) changes nothing;
@@ -127,7 +128,7 @@ class GroundCore:
 
     def subscriptions(self) -> list[tuple]:
         """Logical topics this core consumes."""
-        return [("rx", keys.GROUND), ("mail",), ("control",)]
+        return [("rx", keys.GROUND), ("mail",), ("clock",), ("control",)]
 
     def publishes(self) -> list[tuple]:
         """Logical topics this core publishes on."""
@@ -172,7 +173,7 @@ class GroundCore:
     def _due(self, k: int) -> bool | None:
         """Whether tick ``k`` brings the ground a bundle (None: its mail is not here yet)."""
         if k == 0:
-            return True  # the comms proxy's tick 0 always sends one (a sync tick) and no mail
+            return False  # nothing is delivered at tick 0 (nothing was sent before) and no mail
         mail = self._rx.get(k, "mail")
         return keys.GROUND in mail.dst if isinstance(mail, Mail) else None
 

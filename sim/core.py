@@ -2,9 +2,14 @@
 
 Tick ``k`` (time ``t_k = k dt``) needs, for ``k > 0``, the ``AgentStep(k-1)`` of every live
 agent, the ground's ``TxBundle(k-1)`` if the ground got a bundle at ``k-1`` (listed in
-``Mail(k-1)``; always at tick 0), and the comms proxy's ``Mail(k)`` (the lockstep barrier,
-DESIGN.md §3 and ``docs/protocol.md``: each is its sender's "tick done" signal; the mail says
-which nodes receive a radio bundle at ``k``). Then:
+``Mail(k-1)``; always at tick 0), and -- only at a mail tick (``lockstep.mail_tick``: a ground
+sync tick, or one that delivers the radio traffic of ``k - 1 - latency``) -- the comms proxy's
+``Mail(k)`` (the lockstep barrier, DESIGN.md §3 and ``docs/protocol.md``: each is its sender's
+"tick done" signal; the mail says which nodes receive a radio bundle at ``k``; at the other
+ticks nobody does, known without asking). Once the agents' and the ground's part of the barrier
+of ``k - 1`` is in, the sim closes ``Frame(k-1)`` (truth of ``k - 1``, who transmitted, whether
+the sim waits for ``Mail(k)``) and holds it; at a mail tick it first publishes every frame held
+(a step of its own: the comms proxy steps the quiet ticks in a burst), then waits. Then:
 
 1. truth: propagate every spacecraft to ``t_k`` (``orbit.dynamics``), apply orbit-actuator
    impulses; attitude follows the last command under the slew-rate limit, plus the
@@ -14,9 +19,9 @@ which nodes receive a radio bundle at ``k``). Then:
    error, ``sensor.sigma_calibration_noise``), the navigation solution (truth + white noise of
    ``nav_noise_m`` + the nav-sensor bias), the measured attitude (truth + white knowledge noise of
    ``sensor.attitude_noise_deg``);
-3. publishes ``Frame(k)``, the positions of the live agents (the comms proxy's clock), and
-   each live agent's ``SensorFrame(k)`` on that agent's own key, whose ``rx_due`` says whether
-   a radio bundle comes for it at ``k``.
+3. publishes each live agent's ``SensorFrame(k)`` on that agent's own key, whose ``rx_due``
+   says whether a radio bundle comes for it at ``k``; the positions of the live agents go into
+   ``Frame(k)``, closed at the next barrier (above).
 
 After the last tick's barrier it publishes ``Stop``. The truth cost ``H`` of every measurement
 actually made is tracked here (the recording's ``H``).
@@ -29,7 +34,7 @@ import dataclasses
 import numpy as np
 
 from swarm_fdir.comms import keys
-from swarm_fdir.comms.lockstep import TickInbox, conflict_event
+from swarm_fdir.comms.lockstep import TickInbox, conflict_event, mail_tick
 from swarm_fdir.comms.schema import (
     AgentStep,
     Frame,
@@ -40,6 +45,7 @@ from swarm_fdir.comms.schema import (
     SensorFrame,
     Stop,
     TxBundle,
+    digest,
     message_problem,
     vec3,
 )
@@ -92,7 +98,13 @@ class SimCore:
         self._inbox = TickInbox()  # ("act", i), ("done",), ("mail",): the barrier's tick, next
         self.outbox: list[tuple[tuple, Message]] = []  # a roster after a drop (the shell sends)
         self._prepared: tuple | None = None  # tick k computed ahead of the mail (prepare())
-        self._ground_due = True  # the ground got a bundle at the previous tick (tick 0: a sync)
+        self._ground_due = False  # the ground got a bundle at the previous tick (none at 0)
+        self.latency_ticks = scenario.comms.latency_ticks
+        self._truth_prev: tuple | None = None  # (tick, t_ns, agent ids, positions) of the frame
+        self._held_frames: list[Frame] = []  # closed, published at the next mail tick
+        self._closed_tick = -1  # the newest tick whose frame is closed
+        self._mail_due = False  # the sim waits for Mail(tick) (valid once that frame is closed)
+        self._sent_ticks: set[int] = set()  # ticks with radio traffic (recent ones only)
         self.rejected: dict[str, int] = {}
         self.events: list[dict] = []
         self.telemetry: list[Telemetry] = []
@@ -126,6 +138,9 @@ class SimCore:
         elif isinstance(msg, TxBundle) and msg.src == keys.GROUND:
             slot = ("done",)  # the ground's bundle is its barrier signal
         elif isinstance(msg, Mail) and msg.src == keys.COMMS:
+            if msg.tick > self.tick or (msg.tick == self.tick and not self._waits_for_mail()):
+                self.reject("early")  # comms mails tick k only after the sim's frame of k-1
+                return
             slot, tick = ("mail",), msg.tick - 1  # Mail(k) belongs to the barrier of tick k-1
         else:
             self.reject("unexpected_message")
@@ -150,13 +165,60 @@ class SimCore:
         out = [keys.agent_node(i) for i in self.live if not self._inbox.has(prev, ("act", i))]
         if self._ground_due and not self._inbox.has(prev, ("done",)):
             out.append(keys.GROUND)  # only a tick that brought the ground a bundle waits for it
-        if not out and self.tick < self.n_ticks and not self._inbox.has(prev, ("mail",)):
-            out.append(keys.COMMS)
+        if not out:
+            self._close_frame()
+            if self._mail_due and not self._inbox.has(prev, ("mail",)):
+                out.append(keys.COMMS)  # only a mail tick waits for the comms proxy
         return out
 
     def ready(self) -> bool:
-        """True when the barrier of the previous tick is complete."""
-        return not self.finished and self.aborted is None and not self.missing()
+        """True when the barrier of the previous tick is complete, or the frames held must go
+        out first (a mail tick: the comms proxy needs them for its mail)."""
+        if self.finished or self.aborted is not None:
+            return False
+        missing = self.missing()
+        return self._flush_due() or not missing
+
+    def _waits_for_mail(self) -> bool:
+        """Whether the barrier of this tick is closed and waits for the comms proxy's mail."""
+        return self._closed_tick == self.tick - 1 and self._mail_due
+
+    def _flush_due(self) -> bool:
+        """Whether the held frames end with one after which the sim waits for a mail."""
+        return bool(self._held_frames) and self._waits_for_mail()
+
+    def _close_frame(self) -> None:
+        """Close ``Frame(k-1)`` once the agents' and the ground's part of its barrier is in.
+
+        Idempotent. Who transmitted at ``k - 1`` is in the agents' steps (``n_packets``) and the
+        ground's bundle; with the ticks of earlier traffic that gives ``mail_tick(k)``: whether
+        ``Mail(k)`` comes (``comms.lockstep``). The frame is held until the next mail tick."""
+        k = self.tick
+        if k == 0 or self._closed_tick == k - 1 or self._truth_prev is None:
+            return
+        prev, t_ns, ids, pos = self._truth_prev
+        steps = {a: self._inbox.get(prev, ("act", a)) for a in ids if a in self.live}
+        sent = {a: st for a, st in steps.items() if isinstance(st, AgentStep) and st.n_packets}
+        ground = self._inbox.get(prev, ("done",)) if self._ground_due else None
+        if sent or (isinstance(ground, TxBundle) and ground.packets):
+            self._sent_ticks.add(prev)
+        self._sent_ticks = {t for t in self._sent_ticks if t >= prev - self.latency_ticks}
+        self._mail_due = mail_tick(k, self.n_ticks, self._sent_ticks, self.latency_ticks)
+        self._held_frames.append(
+            Frame(
+                src=keys.SIM,
+                seq=prev,
+                t_ns=t_ns,
+                tick=prev,
+                agent_ids=ids,
+                pos_lvlh_m=pos,
+                tx_agents=tuple(sent),
+                tx_digests=tuple(st.tx_digest for st in sent.values()),
+                ground_digest=digest(ground) if isinstance(ground, TxBundle) else 0,
+                mail_next=self._mail_due,
+            )
+        )
+        self._closed_tick = prev
 
     def node_lost(self, node: str, reason: str) -> None:
         """A process died or timed out. A lost agent leaves the barrier; comms/ground abort the run."""
@@ -194,7 +256,7 @@ class SimCore:
         k = self.tick
         if self._prepared is not None or self.finished or self.aborted is not None:
             return False
-        if k >= self.n_ticks or set(self.missing()) - {keys.COMMS}:
+        if k >= self.n_ticks or set(self.missing()) - {keys.COMMS} or self._flush_due():
             return False
         t_s, t_ns = k * self.dt_s, k * self.dt_ns
         if k > 0:
@@ -224,7 +286,11 @@ class SimCore:
 
     def step(self) -> list[tuple[tuple, Message]]:
         """Run the current tick (requires ``ready()``): :meth:`prepare` if not done yet, then the
-        frame and each live agent's sensors with the mail's ``rx_due`` flag."""
+        live agent's sensors with the mail's ``rx_due`` flag. At a mail tick, the frames held
+        go out first, as a step of their own (the tick itself then waits for the mail)."""
+        if self._flush_due():
+            frames, self._held_frames = self._held_frames, []
+            return [(("frame",), frame) for frame in frames]
         k = self.tick
         if k >= self.n_ticks:
             self.finished = True
@@ -237,25 +303,14 @@ class SimCore:
         pos, actual, frames = self._prepared
         self._prepared = None
         t_ns = k * self.dt_ns
-        mail = self._inbox.get(k - 1, ("mail",))
+        mail = self._inbox.get(k - 1, ("mail",)) if k > 0 and self._mail_due else None
         due = set(mail.dst) if isinstance(mail, Mail) else set()
-        self._ground_due = k == 0 or keys.GROUND in due  # the next barrier's ground bundle
+        self._ground_due = keys.GROUND in due  # the next barrier's ground bundle
         # an agent dropped since prepare() (its process died meanwhile) is left out, as if it
         # had been dropped before: the frame's agent ids are the sim's live set
         live = [a for a in self.live if a in frames]
-        out: list[tuple[tuple, Message]] = [
-            (
-                ("frame",),
-                Frame(
-                    src=keys.SIM,
-                    seq=k,
-                    t_ns=t_ns,
-                    tick=k,
-                    agent_ids=tuple(live),
-                    pos_lvlh_m=pos[np.array(live, dtype=int)].reshape(-1, 3),
-                ),
-            )
-        ]
+        self._truth_prev = (k, t_ns, tuple(live), pos[np.array(live, dtype=int)].reshape(-1, 3))
+        out: list[tuple[tuple, Message]] = []
         for agent in live:
             sensor = frames[agent]
             if keys.agent_node(agent) in due:

@@ -14,7 +14,7 @@ import numpy as np
 
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.node import build_core
-from swarm_fdir.comms.schema import AgentStep, Frame, Roster, TxBundle
+from swarm_fdir.comms.schema import Frame, Roster, TxBundle, digest
 from swarm_fdir.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -28,23 +28,18 @@ def _frame(tick: int, ids: tuple[int, ...], dt_ns: int) -> Frame:
         tick=tick,
         agent_ids=ids,
         pos_lvlh_m=np.full((len(ids), 3), 50.0),
+        tx_agents=ids,  # every agent transmitted: comms waits for each one's bundle
+        tx_digests=tuple(digest(_bundle(i, tick, dt_ns)) for i in ids),
     )
+
+
+def _bundle(agent: int, tick: int, dt_ns: int) -> TxBundle:
+    return TxBundle(src=keys.agent_node(agent), seq=tick, t_ns=tick * dt_ns, tick=tick, packets=())
 
 
 def _steps(core, tick: int, ids, dt_ns: int) -> None:
     for i in ids:
-        core.accept(
-            AgentStep(
-                src=keys.agent_node(i),
-                seq=tick,
-                t_ns=tick * dt_ns,
-                tick=tick,
-                agent=i,
-                boresight_cmd_lvlh=(1.0, 0.0, 0.0),
-                target_poi=-1,
-                packets=(),
-            )
-        )
+        core.accept(_bundle(i, tick, dt_ns))
     core.accept(TxBundle(src=keys.GROUND, seq=tick, t_ns=tick * dt_ns, tick=tick, packets=()))
 
 

@@ -33,6 +33,7 @@ from swarm_fdir.comms.node import build_core as make_comms
 from swarm_fdir.comms.runtime import check_contract
 from swarm_fdir.comms.schema import (
     MAX_MESSAGE_BYTES,
+    SCHEMA_VERSION,
     Roster,
     SchemaError,
     Stop,
@@ -103,7 +104,7 @@ def _bad_numbers(raw: dict, bad: float) -> dict:
 
 
 REPORT_RAW = {
-    "v": 1,
+    "v": SCHEMA_VERSION,
     "kind": "report",
     "src": "agent-0",
     "seq": 1,
@@ -140,7 +141,7 @@ def attacks(key: str, raw: dict, other: dict, rng: random.Random, first_round: b
         pack({k: v for k, v in raw.items() if k != required}),  # a field missing
         pack({**raw, "extra": 1}),  # an unknown field
         pack({**raw, "seq": "7"}),  # wrong type
-        pack({**raw, "v": 2}),  # wrong schema version
+        pack({**raw, "v": SCHEMA_VERSION + 1}),  # wrong schema version
         pack({k: v for k, v in raw.items() if k != "v"}),
         pack({**raw, "kind": "bogus"}),  # unknown kind
         pack(_bad_numbers(raw, float("nan"))),  # NaN / inf / huge

@@ -73,7 +73,7 @@ def test_the_ground_steps_on_the_mail_and_publishes_only_when_a_bundle_came(setu
 
     s, world = setup
     ground = GroundCore(s, world, detector=build_detector(s, world))
-    assert [t for t, _ in _deliver(ground, 0, [])] == [("ground_tx",)]
+    assert ground.ready() and ground.step() == []  # tick 0 brings nothing: known, no mail
     for k in range(1, GROUND_SYNC_TICKS + 1):  # the ground lags: every mail is held
         ground.accept(_mail(k, "agent-0"))
     assert ground.rejected == {}
@@ -104,7 +104,8 @@ def test_the_ground_steps_on_the_mail_and_publishes_only_when_a_bundle_came(setu
 def test_duplicates_late_and_gaps(setup) -> None:
     s, world = setup
     ground = GroundCore(s, world, detector=build_detector(s, world))
-    for k in range(3):
+    assert ground.ready() and ground.step() == []  # tick 0
+    for k in range(1, 3):
         _deliver(ground, k, [])
     out = _deliver(ground, 3, [_report(0, 1, 30, 1.0), _report(0, 3, 90, 3.0)])  # seq 2 lost
     acks = [p.payload for p in out[0][1].packets]
@@ -122,17 +123,8 @@ def test_forged_report_rejected(setup) -> None:
     s, world = setup
     ground = GroundCore(s, world, detector=build_detector(s, world))
     forged = dataclasses.replace(_report(1, 1, 0, 1.0), src=keys.agent_node(2))
-    ground.accept(
-        RxBundle(
-            src=keys.COMMS,
-            seq=0,
-            t_ns=0,
-            tick=0,
-            dst=keys.GROUND,
-            packets=(Packet(src=forged.src, dst=keys.GROUND, payload=forged),),
-        )
-    )
-    ground.step()
+    assert ground.ready() and ground.step() == []  # tick 0
+    _deliver(ground, 1, [forged])
     assert ground.rejected == {"forged_source": 1} and not ground.records[1].reports
 
 

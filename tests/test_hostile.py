@@ -25,10 +25,12 @@ from swarm_fdir.comms import keys
 from swarm_fdir.comms import node as comms_node
 from swarm_fdir.comms.runtime import PartWriter, accept_sample, flush_core
 from swarm_fdir.comms.schema import (
+    SCHEMA_VERSION,
     Ack,
     AgentStep,
     Frame,
     InfoShare,
+    Mail,
     Message,
     Packet,
     Report,
@@ -36,6 +38,7 @@ from swarm_fdir.comms.schema import (
     SensorFrame,
     Stop,
     TxBundle,
+    digest,
     encode,
 )
 from swarm_fdir.ground import node as ground_node
@@ -137,8 +140,10 @@ def future_ticks(topic: tuple, msg: Message):
             fake = dataclasses.replace(msg, tick=tick + ahead, pos_lvlh_m=msg.pos_lvlh_m + 1e5)
         elif isinstance(msg, SensorFrame):
             fake = dataclasses.replace(msg, tick=tick + ahead, nav_pos_lvlh_m=(1e4, 0.0, 0.0))
-        elif isinstance(msg, TxBundle | RxBundle | AgentStep):
+        elif isinstance(msg, TxBundle | RxBundle):
             fake = dataclasses.replace(msg, tick=tick + ahead, packets=())
+        elif isinstance(msg, AgentStep):
+            fake = dataclasses.replace(msg, tick=tick + ahead, n_packets=0, tx_digest=0)
         else:
             fake = dataclasses.replace(msg, tick=tick + ahead)
         forged.append((topic, fake))
@@ -147,16 +152,26 @@ def future_ticks(topic: tuple, msg: Message):
 
 def forged_stops(topic: tuple, msg: Message):
     """Issue 15 #2: stops with no tick, a wrong tick, or ``complete`` before the end."""
-    if not (isinstance(msg, Frame) and msg.tick in (30, 31, 150)):
-        return [], None
+    if not (isinstance(msg, SensorFrame) and msg.agent == 0 and msg.tick in (30, 31, 150)):
+        return [], None  # the sim's tick (its frames go out in bursts, docs/protocol.md)
     k = msg.tick
-    old_style = {"v": 1, "kind": "stop", "src": "sim", "seq": 0, "t_ns": 0, "reason": "complete"}
+    old_style = {
+        "v": SCHEMA_VERSION,
+        "kind": "stop",
+        "src": "sim",
+        "seq": 0,
+        "t_ns": 0,
+        "reason": "complete",
+    }
     import msgpack
 
     return [
         (("control",), msgpack.packb(old_style)),  # main's stop: no tick
         (("control",), Stop(src=keys.SIM, tick=k + 7, reason="complete")),
-        (("control",), Stop(src=keys.SIM, tick=k - 9, reason="aborted")),
+        # an abort of a tick none of the cores is near (the ground may be up to a sync period
+        # behind the sim, and an abort within its window would be taken by the core: in a real
+        # run the shell holds any stop until the sim's token has gone, see the real-run test)
+        (("control",), Stop(src=keys.SIM, tick=k - 25, reason="aborted")),
         (("control",), Stop(src=keys.SIM, tick=k, reason="complete")),  # complete, not the end
     ], None
 
@@ -164,8 +179,13 @@ def forged_stops(topic: tuple, msg: Message):
 def misbehaving_agent(topic: tuple, msg: Message):
     """Issue 15 #1: agent-1, with a valid identity, transmits a wrong-shape information share, an
     ack (emptying agent-0's outbox on main), a report and a share in another agent's name, and
-    shares with out-of-range sources; the real packets go on."""
-    if not (isinstance(msg, AgentStep) and msg.src == "agent-1" and msg.tick % 20 == 7):
+    shares with out-of-range sources; the real packets go on. Its packets go in its ``TxBundle``
+    (only at ticks it transmits) and its step names that bundle's digest: both are rewritten,
+    consistently, as the agent itself would publish them."""
+    if isinstance(msg, AgentStep) and msg.src == "agent-1" and msg.tick in _REWRITTEN:
+        fake = _REWRITTEN.pop(msg.tick)
+        return [], dataclasses.replace(msg, n_packets=len(fake.packets), tx_digest=digest(fake))
+    if not (isinstance(msg, TxBundle) and msg.src == "agent-1"):
         return [], None
     n_pois = 200
     bad = [
@@ -197,13 +217,22 @@ def misbehaving_agent(topic: tuple, msg: Message):
     for payload in bad:
         for dst in ("*", keys.GROUND, "agent-0"):
             extra.append(Packet(src="agent-1", dst=dst, payload=payload))
-    return [], dataclasses.replace(msg, packets=(*msg.packets, *extra))
+    fake = dataclasses.replace(msg, packets=(*msg.packets, *extra))
+    _REWRITTEN[msg.tick] = fake
+    return [], fake
+
+
+_REWRITTEN: dict[int, TxBundle] = {}  # misbehaving_agent: its bundles rewritten, by tick
 
 
 def next_tick_race(topic: tuple, msg: Message):
-    """What plain mode cannot prevent: a forgery of the very next tick that arrives first (the
-    sim's next frame, with agent 2 only, to the comms proxy, and agent 2's next sensors)."""
-    if isinstance(msg, Frame) and msg.tick == 100:
+    """What plain mode cannot prevent: a forgery of the very next message that arrives first (the
+    sim's frame of tick 101, with agent 2 only, to the comms proxy, just before the real one: its
+    frames go out in bursts; and agent 2's sensors of tick 101)."""
+    if isinstance(msg, Frame) and msg.tick == 101:
+        frame = Frame(src=keys.SIM, tick=101, agent_ids=(2,), pos_lvlh_m=np.full((1, 3), 1e3))
+        return [(("frame",), frame)], None
+    if isinstance(msg, SensorFrame) and msg.tick == 101 and msg.agent == 2:
         fake = SensorFrame(
             src=keys.SIM,
             tick=101,
@@ -216,8 +245,7 @@ def next_tick_race(topic: tuple, msg: Message):
             sigma=np.zeros(0),
             range_m=np.zeros(0),
         )
-        frame = Frame(src=keys.SIM, tick=101, agent_ids=(2,), pos_lvlh_m=np.full((1, 3), 1e3))
-        return [(("frame",), frame), (("sensor", 2), fake)], None
+        return [(("sensor", 2), fake)], None
     return [], None
 
 
@@ -258,9 +286,9 @@ def test_a_next_tick_forgery_that_arrives_first_is_a_reported_conflict(
         {**common, "message": "frame", "node": "comms", "receiver": "comms", "tick": 101},
     ]
     assert summary["rejected"]["agent-2"] == {"conflict": 1}
-    # the comms proxy used the forged live set (agent 2 only) for tick 102: the others' steps
-    # of 101 came after it went on (stale): the consequences of the reported forgery
-    assert summary["rejected"]["comms"] == {"conflict": 1, "stale": 4}
+    # the comms proxy used the forged frame (agent 2 only, nobody transmitting) for tick 102:
+    # the consequence of the reported forgery (no agent transmitted at 101 on this scenario)
+    assert summary["rejected"]["comms"] == {"conflict": 1}
     assert summary["complete"]  # the run goes on; the result is flagged, not silently wrong
 
 
@@ -285,7 +313,9 @@ def test_cores_never_raise_on_a_wrong_shape_share_and_acks_only_from_the_ground(
     assert set(agent.outbox) == {1, 2}
     assert agent.rejected == {"wrong_shape": 1, "forged_source": 2}
     to_ground = (Packet(src="agent-1", dst="ground", payload=share),)
-    ground.accept(RxBundle(src="comms", tick=0, dst="ground", packets=to_ground))
+    ground.step()  # tick 0: nothing comes
+    ground.accept(RxBundle(src="comms", tick=1, dst="ground", packets=to_ground))
+    ground.accept(Mail(src="comms", tick=1, dst=("ground",)))
     ground.step()
     assert ground.rejected == {"wrong_shape": 1}
 
