@@ -15,7 +15,7 @@ from __future__ import annotations
 import hashlib
 import math
 from collections.abc import Callable
-from dataclasses import MISSING, dataclass, field, fields
+from dataclasses import MISSING, dataclass, field, fields, replace
 from typing import Annotated, Any, ClassVar, get_args, get_origin, get_type_hints
 
 import msgpack
@@ -349,6 +349,49 @@ def _to_dict(msg: Message) -> dict[str, Any]:
 def encode(msg: Message) -> bytes:
     """Serialise a message to msgpack bytes."""
     return msgpack.packb(_to_dict(msg), use_bin_type=True)
+
+
+def wire_record(msg: Message) -> Message:
+    """``msg`` as ``decode(encode(msg))`` gives it, without the bytes.
+
+    Float arrays become read-only float64 copies, int arrays fresh int64 ones, numpy scalars
+    Python numbers, and packets' payloads the same, so a reader in the same process (the
+    in-process harness) holds a record its publisher can no longer change, with the values and
+    types a process receiving the bytes would hold (tested equal, ``tests/test_inprocess.py``).
+    A message that needs no change is returned as it is. Our own messages only: nothing is
+    validated (``decode`` does that for whatever comes over a wire)."""
+    changes = {}
+    for name in _codec(type(msg)).names:
+        value = getattr(msg, name)
+        if type(value) not in _PLAIN:
+            new = _wire_value(value)
+            if new is not value:
+                changes[name] = new
+    return replace(msg, **changes) if changes else msg
+
+
+def _wire_value(value: Any) -> Any:
+    """One field of :func:`wire_record` (the inverse path of ``_encode_value``)."""
+    kind = type(value)
+    if kind is tuple:
+        items = tuple(_wire_value(v) for v in value)
+        return value if all(a is b for a, b in zip(items, value, strict=True)) else items
+    if kind is np.ndarray:
+        if value.dtype.kind == "f":
+            arr = np.array(value, dtype=np.float64)
+            arr.flags.writeable = False
+            return arr
+        return np.array(value, dtype=np.int64)
+    if kind is Packet:
+        payload = wire_record(value.payload)
+        return value if payload is value.payload else replace(value, payload=payload)
+    if isinstance(value, np.floating):
+        return float(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value
 
 
 # ---------------------------------------------------------------------------------------- decode

@@ -48,12 +48,13 @@ def read_run(out: Path) -> tuple[list[dict], dict]:
     return events, json.loads((out / "summary.json").read_text())
 
 
-def run_inprocess(scenario, out: Path) -> tuple[list[dict], dict]:
-    """Run a scenario object with the in-process harness; (events, summary) like a real run."""
+def run_inprocess(scenario, out: Path, *, codec: bool = False) -> tuple[list[dict], dict]:
+    """Run a scenario object with the in-process harness; (events, summary) like a real run.
+    ``codec``: every message through its bytes, as between processes."""
     from swarm_fdir.app.harness import run_in_process
     from swarm_fdir.app.outputs import build_summary, merge_events
 
-    run_in_process(scenario, out)
+    run_in_process(scenario, out, codec=codec)
     events = merge_events(out, scenario.agents.count)
     summary = build_summary(out, scenario, "test", wall_time_s=0.0, mode="in_process")
     return events, summary

@@ -193,3 +193,60 @@ def test_share_retries_bring_the_ground_its_copy_of_lost_shares(tmp_path) -> Non
     epochs = s.agents.count * (s.time.n_ticks // s.fdir.consensus_interval_ticks - 1)
     assert got[0] <= 0.75 * epochs
     assert got[4] >= 0.9 * epochs and got[4] > got[0]
+
+
+def test_records_without_the_bytes_are_the_decoded_messages(tmp_path) -> None:
+    """``wire_record`` gives what ``decode(encode(msg))`` gives (values, dtypes, frozen float
+    arrays, Python scalars, packets), and a run handing records over gives the very events and
+    summary of one routing every message through its bytes (lossy, latency, a fault acting)."""
+    from swarm_fdir.comms.schema import (
+        InfoShare,
+        Packet,
+        SensorFrame,
+        TxBundle,
+        decode,
+        wire_record,
+    )
+
+    gains = np.arange(6.0).reshape(2, 3)
+    share = InfoShare(src="agent-1", agent=np.int64(1), sources=(0, 1), gains=gains)
+    bundle = TxBundle(
+        src="agent-1", tick=4, packets=(Packet(src="agent-1", dst="*", payload=share),)
+    )
+    sensor = SensorFrame(
+        src="sim",
+        tick=3,
+        agent=0,
+        dt_s=np.float64(1.0),
+        nav_pos_lvlh_m=(1.0, 2.0, 3.0),
+        nav_vel_lvlh_mps=(0.0, 0.0, 0.0),
+        boresight_lvlh=(1.0, 0.0, 0.0),
+        poi_idx=np.array([2, 5], dtype=np.int32),
+        sigma=np.array([1.0, 2.0]),
+        range_m=np.array([50.0, 60.0]),
+    )
+    for msg in (bundle, sensor):
+        record, wire = wire_record(msg), decode(encode(msg))
+        assert encode(record) == encode(wire)
+        assert type(record.t_ns) is type(wire.t_ns)
+    rec = wire_record(sensor)
+    assert rec.poi_idx.dtype == np.int64 and type(rec.dt_s) is float
+    assert not rec.sigma.flags.writeable and rec.sigma.base is None  # the publisher's is free
+    held = wire_record(bundle)
+    gains[0, 0] = 99.0  # the publisher changes its array afterwards: the record does not
+    assert held.packets[0].payload.gains[0, 0] == 0.0
+    frame = Frame(src="sim", tick=0, agent_ids=(0,), pos_lvlh_m=np.zeros((1, 3)))
+    assert wire_record(Stop(src="sim", tick=1, reason="complete")) is not None
+    assert encode(wire_record(frame)) == encode(frame)
+
+    import tomllib
+
+    from swarm_fdir.scenario import parse_scenario
+
+    data = tomllib.loads((ROOT / "scenarios" / "short.toml").read_text())
+    data["faults"] = [{"agent": 1, "type": "pointing_actuator", "start_s": 60.0, "magnitude": 30.0}]
+    data["comms"] = {**data.get("comms", {}), "latency_s": 2.0, "drop_probability": 0.3}
+    s = parse_scenario(data, base_dir=ROOT / "scenarios")
+    records = _run(s, tmp_path / "records")
+    wire_run = _run(s, tmp_path / "bytes", codec=True)
+    assert records[0] == wire_run[0] and records[1] == wire_run[1]

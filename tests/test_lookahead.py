@@ -13,7 +13,7 @@ from swarm_fdir.app import harness
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.lockstep import GROUND_SYNC_TICKS, ground_sync_tick, mail_tick
 from swarm_fdir.comms.node import build_core as build_comms
-from swarm_fdir.comms.schema import Frame, Packet, Report, TxBundle, decode, digest
+from swarm_fdir.comms.schema import Frame, Packet, Report, TxBundle, digest
 from swarm_fdir.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -97,19 +97,18 @@ def test_the_sim_waits_for_comms_only_at_mail_ticks(tmp_path) -> None:
     a mail only at mail ticks; the ground gets one mail per tick (both keys)."""
     scenario = load_scenario(SHORT)
     count: Counter = Counter()
-    deliver = harness.deliver
+    deliver = harness.deliver_record
 
-    def counting(data: bytes, readers) -> None:
-        msg = decode(data)
+    def counting(msg, readers) -> None:
         for name, _ in readers:
             count[(msg.KIND, name)] += 1
-        deliver(data, readers)
+        deliver(msg, readers)
 
-    harness.deliver = counting
+    harness.deliver_record = counting
     try:
         result = harness.run_in_process(scenario, tmp_path)
     finally:
-        harness.deliver = deliver
+        harness.deliver_record = deliver
     n = scenario.time.n_ticks
     assert result.ticks == n
     assert count[("frame", keys.COMMS)] == n - 1  # frames 0 .. n - 2: all comms steps on

@@ -1,9 +1,12 @@
 """Build every core from a scenario, and run them all in one process without Zenoh.
 
 The in-process harness routes each core's ``(topic, message)`` outputs to the cores that subscribe
-to the topic, through ``encode``/``decode`` exactly as the bus would (decoded once per message,
-:func:`deliver`), so a run gives the same events and summary as the multi-process run with the
-same scenario and seed (tested). Cores are
+to the topic, as the record a process decoding the bytes would hold (``schema.wire_record``: the
+same values and types, arrays copied and frozen; :func:`deliver_record`) -- or, with
+``codec=True``, through ``encode``/``decode`` exactly as the bus would (:func:`deliver`) -- so a
+run gives the same events and summary as the multi-process run with the same scenario and seed
+(tested, both ways). Skipping the codec is ~10 % of an in-process run (docs/performance.md).
+Cores are
 stepped in a fixed order whenever they are ready, which is a valid schedule of the lockstep
 protocol; the protocol makes the results independent of the schedule.
 """
@@ -20,7 +23,7 @@ from swarm_fdir.agents import node as agent_node
 from swarm_fdir.comms import keys
 from swarm_fdir.comms import node as comms_node
 from swarm_fdir.comms.runtime import PartWriter, flush_core
-from swarm_fdir.comms.schema import SchemaError, decode, encode
+from swarm_fdir.comms.schema import SchemaError, decode, encode, wire_record
 from swarm_fdir.comms.shell import NodeCore, NodeOptions
 from swarm_fdir.ground import node as ground_node
 from swarm_fdir.inspection.world import World, build_world
@@ -65,6 +68,13 @@ def deliver(data: bytes, readers: list[tuple[str, NodeCore]]) -> None:
         core.accept(msg)
 
 
+def deliver_record(msg, readers: list[tuple[str, NodeCore]]) -> None:
+    """Hand one published record to every reader without the bytes (``schema.wire_record``)."""
+    record = wire_record(msg)
+    for _, core in readers:
+        core.accept(record)
+
+
 @dataclass
 class InProcessResult:
     """What an in-process run leaves behind besides its part files.
@@ -85,11 +95,13 @@ def run_in_process(
     viz_factory: Callable[[str], object] | None = None,
     progress: Callable[[int, int], None] | None = None,
     prepare: Callable[[dict[str, NodeCore]], None] | None = None,
+    codec: bool = False,
 ) -> InProcessResult:
     """Run every core in this process; writes ``out_dir/parts/*`` like the processes do.
 
     ``prepare`` is called with the cores by node name once they are built, before the first
     tick (a study switching on an instrument of a core, e.g. the ground shadow's gradients).
+    ``codec``: route every message through its bytes (``encode``/``decode``), as the bus does.
     """
     world = build_world(scenario)
     public_world = world  # the POIs and plan are built from public fields only
@@ -119,7 +131,10 @@ def run_in_process(
         for name, core in nodes:
             while core.ready() and not core.stopped:
                 for topic, msg in core.step():
-                    deliver(encode(msg), subscribers.get(topic, []))
+                    if codec:
+                        deliver(encode(msg), subscribers.get(topic, []))
+                    else:
+                        deliver_record(msg, subscribers.get(topic, []))
                 flush_core(core, writers[name], vizs[name])
                 progressed = True
                 if core is sim and progress is not None:
