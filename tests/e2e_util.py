@@ -10,8 +10,12 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from swarm_fdir.app.process import ManagedProcess
+
+if TYPE_CHECKING:
+    from swarm_fdir.comms.schema import Report
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = ROOT / "scenarios" / "short.toml"
@@ -146,3 +150,28 @@ def stop_process(proc: subprocess.Popen, sig: int = signal.SIGTERM, timeout: flo
     except subprocess.TimeoutExpired:
         proc.kill()
         proc.wait()
+
+
+def make_report(agent: int, seq: int, t_s: float, h_i: float) -> Report:
+    """A valid report of ``agent`` (the cumulative fields grow with ``seq``)."""
+    from swarm_fdir.comms import keys
+    from swarm_fdir.comms.schema import Report
+
+    return Report(
+        src=keys.agent_node(agent),
+        seq=seq,
+        t_ns=round(t_s * 1e9),
+        agent=agent,
+        h_i=h_i,
+        n_obs=10 * seq,
+        gain_sum=float(seq),
+        range_sum_m=100.0 * seq,
+        nav_range_sum_m=100.0 * seq,
+        inv_range_sq_sum=1e-3 * seq,
+        pointing_err_sum_rad=0.0,
+        nav_pos_lvlh_m=(50.0, 0, 0),
+        nav_vel_lvlh_mps=(0.0, 0, 0),
+        boresight_lvlh=(-1.0, 0, 0),
+        target_poi=0,
+        epoch=0,
+    )

@@ -14,6 +14,7 @@ from swarm_fdir.ground.core import GroundCore
 from swarm_fdir.ground.fdir import FdirDetector, Window, build_detector
 from swarm_fdir.inspection.world import build_world
 from swarm_fdir.scenario import load_scenario, parse_scenario
+from tests.e2e_util import make_report
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -22,27 +23,6 @@ ROOT = Path(__file__).resolve().parents[1]
 def setup():
     s = load_scenario(ROOT / "scenarios" / "short.toml").public()
     return s, build_world(s)
-
-
-def _report(agent: int, seq: int, t_s: float, h_i: float) -> Report:
-    return Report(
-        src=keys.agent_node(agent),
-        seq=seq,
-        t_ns=round(t_s * 1e9),
-        agent=agent,
-        h_i=h_i,
-        n_obs=10 * seq,
-        gain_sum=float(seq),
-        range_sum_m=100.0 * seq,
-        nav_range_sum_m=100.0 * seq,
-        inv_range_sq_sum=1e-3 * seq,
-        pointing_err_sum_rad=0.0,
-        nav_pos_lvlh_m=(50.0, 0, 0),
-        nav_vel_lvlh_mps=(0.0, 0, 0),
-        boresight_lvlh=(-1.0, 0, 0),
-        target_poi=0,
-        epoch=0,
-    )
 
 
 def _mail(tick: int, *dst: str) -> Mail:
@@ -90,7 +70,7 @@ def test_the_ground_steps_on_the_mail_and_publishes_only_when_a_bundle_came(setu
     k = ground.tick
     ground.accept(_mail(k, "agent-1", keys.GROUND))
     assert not ground.ready()  # listed: waits for its bundle
-    report = _report(0, 1, k, 1.0)
+    report = make_report(0, 1, k, 1.0)
     packet = Packet(src=report.src, dst=keys.GROUND, payload=report)
     ground.accept(
         RxBundle(src=keys.COMMS, seq=k, t_ns=k * 10**9, tick=k, dst=keys.GROUND, packets=(packet,))
@@ -107,10 +87,12 @@ def test_duplicates_late_and_gaps(setup) -> None:
     assert ground.ready() and ground.step() == []  # tick 0
     for k in range(1, 3):
         _deliver(ground, k, [])
-    out = _deliver(ground, 3, [_report(0, 1, 30, 1.0), _report(0, 3, 90, 3.0)])  # seq 2 lost
+    out = _deliver(
+        ground, 3, [make_report(0, 1, 30, 1.0), make_report(0, 3, 90, 3.0)]
+    )  # seq 2 lost
     acks = [p.payload for p in out[0][1].packets]
     assert acks and acks[0].acked == (1, 3)
-    _deliver(ground, 4, [_report(0, 3, 90, 3.0), _report(0, 2, 60, 2.0)])  # duplicate, late
+    _deliver(ground, 4, [make_report(0, 3, 90, 3.0), make_report(0, 2, 60, 2.0)])  # duplicate, late
     record = ground.records[0]
     assert sorted(record.reports) == [1, 2, 3]
     assert (record.duplicates, record.late, record.gaps) == (1, 1, 1)
@@ -122,7 +104,7 @@ def test_duplicates_late_and_gaps(setup) -> None:
 def test_forged_report_rejected(setup) -> None:
     s, world = setup
     ground = GroundCore(s, world, detector=build_detector(s, world))
-    forged = dataclasses.replace(_report(1, 1, 0, 1.0), src=keys.agent_node(2))
+    forged = dataclasses.replace(make_report(1, 1, 0, 1.0), src=keys.agent_node(2))
     assert ground.ready() and ground.step() == []  # tick 0
     _deliver(ground, 1, [forged])
     assert ground.rejected == {"forged_source": 1} and not ground.records[1].reports
@@ -259,7 +241,7 @@ def test_replayed_duplicated_and_reordered_reports_change_nothing(tmp_path) -> N
     assert hit.rejected.get("duplicate", 0) + hit.rejected.get("stale", 0) > 0
 
 
-def test_an_improved_h_test_that_no_telemetry_explains_is_a_spurious_report(setup) -> None:
+def test_an_improved_h_test_that_no_telemetry_explains_is_a_spuriousmake_report(setup) -> None:
     """A persisting "improved" exceedance with every telemetry test nominal (the consistent
     liar: its psi ratio stays 1) is typed ``spurious_report`` at the same window an ``unknown``
     alarm would be raised; a deteriorating one stays ``unknown``; an improved one that a

@@ -13,8 +13,9 @@ from swarm_fdir.app import harness
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.lockstep import GROUND_SYNC_TICKS, ground_sync_tick, mail_tick
 from swarm_fdir.comms.node import build_core as build_comms
-from swarm_fdir.comms.schema import Frame, Packet, Report, TxBundle, digest
+from swarm_fdir.comms.schema import Frame, Packet, TxBundle, digest
 from swarm_fdir.scenario import load_scenario
+from tests.e2e_util import make_report
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = ROOT / "scenarios" / "short.toml"
@@ -30,29 +31,8 @@ def test_mail_ticks_are_the_sync_ticks_and_the_deliveries() -> None:
     assert not mail_tick(n, n, {n - 1}, 0)  # comms runs ticks 0 .. n - 1 only
 
 
-def _report(agent: int) -> Report:
-    return Report(
-        src=keys.agent_node(agent),
-        seq=1,
-        agent=agent,
-        h_i=1.0,
-        n_obs=1,
-        gain_sum=1.0,
-        range_sum_m=50.0,
-        nav_range_sum_m=50.0,
-        inv_range_sq_sum=1e-3,
-        pointing_err_sum_rad=0.0,
-        nav_pos_lvlh_m=(50.0, 0.0, 0.0),
-        nav_vel_lvlh_mps=(0.0, 0.0, 0.0),
-        boresight_lvlh=(-1.0, 0.0, 0.0),
-        target_poi=0,
-        epoch=0,
-    )
-
-
 def _bundle(agent: int, tick: int, h_i: float) -> TxBundle:
-    report = _report(agent)
-    report = Report(**{**report.__dict__, "h_i": h_i})
+    report = make_report(agent, 1, 0.0, h_i)
     packet = Packet(src=report.src, dst=keys.GROUND, payload=report)
     return TxBundle(src=keys.agent_node(agent), seq=tick, tick=tick, packets=(packet,))
 
