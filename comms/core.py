@@ -372,7 +372,7 @@ class CommsCore:
         counters = self.model.per_link() if k % COUNTERS_EVERY_TICKS == 0 else None
         self.telemetry.append(
             LinkState(
-                t_ns=truth.t_ns, range_m=dict(self.model.range_m), pos_lvlh_m=pos, counters=counters
+                t_ns=truth.t_ns, range_m=self.model.range_m, pos_lvlh_m=pos, counters=counters
             )
         )
 

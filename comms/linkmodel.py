@@ -19,7 +19,7 @@ drop pattern regardless of process scheduling.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -44,16 +44,54 @@ class LinkCounters:
         return dict(self.__dict__)
 
 
-@dataclass
-class _Link:
-    rng: np.random.Generator
-    bad: bool = False
-    in_range: bool | None = None
-    counters: LinkCounters = field(default_factory=LinkCounters)
+DRAW_BLOCK = 128  # uniforms pre-drawn per link and refill (memory: links x 128 x 8 bytes)
+
+
+class _Uniforms:
+    """Each link's stream of uniforms, pre-drawn in blocks from its own generator.
+
+    ``Generator.random(size=B)`` gives the values of ``B`` successive ``random()`` calls, so a
+    link consumes exactly the stream it would draw one by one: the burst chains of all links can
+    step as arrays (:meth:`take_all`) and a message takes the next value of its link (:meth:`take`)
+    with the same drop pattern as the scalar draws.
+    """
+
+    def __init__(self, rngs: list[np.random.Generator]) -> None:
+        self._rngs = rngs
+        self._block = np.stack([r.random(DRAW_BLOCK) for r in rngs]) if rngs else np.empty((0, 0))
+        self._next = np.zeros(len(rngs), dtype=np.int64)
+        self._rows = np.arange(len(rngs))
+
+    def _refill(self, links: np.ndarray) -> None:
+        for link in links.tolist():
+            self._block[link] = self._rngs[link].random(DRAW_BLOCK)
+            self._next[link] = 0
+
+    def take_all(self) -> np.ndarray:
+        """(L,) the next uniform of every link."""
+        spent = self._next == DRAW_BLOCK
+        if spent.any():
+            self._refill(np.flatnonzero(spent))
+        u = self._block[self._rows, self._next]
+        self._next += 1
+        return u
+
+    def take(self, link: int) -> float:
+        """The next uniform of one link."""
+        i = int(self._next[link])
+        if i == DRAW_BLOCK:
+            self._refill(np.array([link]))
+            i = 0
+        self._next[link] = i + 1
+        return float(self._block[link, i])
 
 
 class LinkModel:
     """State of every directed link between ``nodes``.
+
+    Link state lives in arrays over the links in canonical order (``pairs``), so a tick costs a
+    few numpy calls at any swarm size (the comms proxy steps quiet ticks in bursts: ``step`` is
+    on the lockstep's chain at each mail tick).
 
     Args:
         nodes: node names in canonical order (agents by id, then ``ground``).
@@ -78,12 +116,22 @@ class LinkModel:
         self.burst_p_enter = burst_p_enter
         self.burst_p_exit = burst_p_exit
         self.latency_ticks = latency_ticks
-        pairs = [(a, b) for a in nodes for b in nodes if a != b]
-        seeds = seed.spawn(len(pairs))
-        self.links: dict[tuple[str, str], _Link] = {
-            pair: _Link(rng=np.random.default_rng(s)) for pair, s in zip(pairs, seeds, strict=True)
-        }
-        self.range_m: dict[tuple[str, str], float] = {}
+        self.pairs = tuple((a, b) for a in nodes for b in nodes if a != b)
+        seeds = seed.spawn(len(self.pairs))
+        self._link = {pair: i for i, pair in enumerate(self.pairs)}
+        self._uniforms = _Uniforms([np.random.default_rng(s) for s in seeds])
+        row = {n: i for i, n in enumerate(nodes)}
+        self._src = np.array([row[a] for a, _ in self.pairs], dtype=np.int64)
+        self._dst = np.array([row[b] for _, b in self.pairs], dtype=np.int64)
+        self._bad = np.zeros(len(self.pairs), dtype=bool)
+        self._in_range: np.ndarray | None = None  # unknown before the first step
+        self._dist_m = np.full(len(self.pairs), math.inf)
+        self.counters = [LinkCounters() for _ in self.pairs]
+
+    @property
+    def range_m(self) -> dict[tuple[str, str], float]:
+        """Distance of every link at the last step [m] (``inf`` if an end is lost)."""
+        return dict(zip(self.pairs, self._dist_m.tolist(), strict=True))
 
     def step(self, pos_m: dict[str, np.ndarray]) -> list[tuple[tuple[str, str], bool]]:
         """Advance every link one tick with node positions ``pos_m`` (LVLH, m).
@@ -91,65 +139,72 @@ class LinkModel:
         Nodes missing from ``pos_m`` (lost) are out of range. Returns the links whose range state
         changed, as ``((src, dst), now_in_range)``, in canonical order.
         """
-        present = [n for n in self.nodes if n in pos_m]
-        row = {n: i for i, n in enumerate(present)}
-        table = _distances_m(np.array([pos_m[n] for n in present], dtype=np.float64))
+        self._dist_m = _link_distances_m(pos_m, self.nodes, self._src, self._dst)
+        in_range = self._dist_m <= self.radius_m
         changes = []
-        for pair, link in self.links.items():
-            a, b = pair
-            dist = table[row[a]][row[b]] if a in row and b in row else math.inf
-            self.range_m[pair] = dist
-            in_range = dist <= self.radius_m
-            if link.in_range is not None and in_range != link.in_range:
-                changes.append((pair, in_range))
-            link.in_range = in_range
-            u = link.rng.random()
-            link.bad = (u >= self.burst_p_exit) if link.bad else (u < self.burst_p_enter)
+        if self._in_range is not None:
+            changes = [
+                (self.pairs[i], bool(in_range[i]))
+                for i in np.flatnonzero(in_range != self._in_range).tolist()
+            ]
+        self._in_range = in_range
+        u = self._uniforms.take_all()
+        self._bad = np.where(self._bad, u >= self.burst_p_exit, u < self.burst_p_enter)
         return changes
 
     def transmit(self, src: str, dst: str) -> str:
         """Outcome of one message over ``src -> dst`` at the current tick (see ``OUTCOMES``)."""
-        link = self.links[(src, dst)]
-        link.counters.sent += 1
-        u = link.rng.random()  # drawn for every message, so the stream does not depend on range
-        if not link.in_range:
+        link = self._link[(src, dst)]
+        counters = self.counters[link]
+        counters.sent += 1
+        u = self._uniforms.take(link)  # drawn for every message: the stream ignores range
+        if self._in_range is None or not self._in_range[link]:
             outcome = "dropped_range"
-        elif link.bad:
+        elif self._bad[link]:
             outcome = "dropped_burst"
         elif u < self.drop_probability:
             outcome = "dropped_random"
         else:
-            outcome = "delivered"
-            link.counters.in_flight += 1
-            return outcome
-        setattr(link.counters, outcome, getattr(link.counters, outcome) + 1)
+            counters.in_flight += 1
+            return "delivered"
+        setattr(counters, outcome, getattr(counters, outcome) + 1)
         return outcome
 
     def delivered(self, src: str, dst: str) -> None:
         """Record that an in-flight message over ``src -> dst`` reached its receiver."""
-        counters = self.links[(src, dst)].counters
+        counters = self.counters[self._link[(src, dst)]]
         counters.in_flight -= 1
         counters.delivered += 1
 
     def totals(self) -> dict[str, int]:
         """Counters summed over every link."""
         total = LinkCounters()
-        for link in self.links.values():
-            for name, value in link.counters.as_dict().items():
+        for counters in self.counters:
+            for name, value in counters.as_dict().items():
                 setattr(total, name, getattr(total, name) + value)
         return total.as_dict()
 
     def per_link(self) -> dict[str, dict[str, int]]:
         """Counters per link, keyed ``"src->dst"``."""
-        return {f"{a}->{b}": link.counters.as_dict() for (a, b), link in self.links.items()}
+        return {
+            f"{a}->{b}": c.as_dict() for (a, b), c in zip(self.pairs, self.counters, strict=True)
+        }
 
 
-def _distances_m(pos_m: np.ndarray) -> list[list[float]]:
-    """``d[a][b] = |pos_a - pos_b|`` for (P, 3) positions, as floats: each equals
-    ``float(np.linalg.norm(pos_m[a] - pos_m[b]))`` (the same differences, squared and summed
-    left to right: ``inspection.vectors``), for all pairs in three numpy calls instead of one
-    ``linalg.norm`` per directed link."""
-    if not pos_m.size:
-        return []
-    diff = pos_m[:, None, :] - pos_m[None, :, :]
-    return row_norms(diff.reshape(-1, 3)).reshape(pos_m.shape[0], -1).tolist()
+def _link_distances_m(
+    pos_m: dict[str, np.ndarray], nodes: tuple[str, ...], src: np.ndarray, dst: np.ndarray
+) -> np.ndarray:
+    """(L,) ``|pos_src - pos_dst|`` per link, ``inf`` where an end is missing from ``pos_m``.
+
+    Each equals ``float(np.linalg.norm(pos_m[a] - pos_m[b]))`` (the same difference, squared and
+    summed left to right: ``inspection.vectors.row_norms``)."""
+    if not src.size:
+        return np.empty(0)
+    present = np.array([n in pos_m for n in nodes])
+    table = np.zeros((len(nodes), 3))
+    for i, n in enumerate(nodes):
+        if present[i]:
+            table[i] = pos_m[n]
+    dist = row_norms(table[src] - table[dst])
+    dist[~(present[src] & present[dst])] = math.inf
+    return dist

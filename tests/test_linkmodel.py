@@ -128,3 +128,64 @@ def test_component_seed_is_the_spawned_child() -> None:
             assert all(np.array_equal(a.generate_state(4), b.generate_state(4)) for a, b in kids)
     with pytest.raises(IndexError):
         component_seed(0, _SEED_CHILDREN)
+
+
+class _ScalarReference:
+    """The link model drawn one uniform at a time (the definition the arrays must reproduce)."""
+
+    def __init__(self, nodes: tuple[str, ...], seed: np.random.SeedSequence, **kw) -> None:
+        self.kw = kw
+        pairs = [(a, b) for a in nodes for b in nodes if a != b]
+        self.rng = {
+            p: np.random.default_rng(s) for p, s in zip(pairs, seed.spawn(len(pairs)), strict=True)
+        }
+        self.bad = dict.fromkeys(pairs, False)
+        self.up: dict = dict.fromkeys(pairs)
+
+    def step(self, pos: dict) -> list:
+        changes = []
+        for (a, b), rng in self.rng.items():
+            d = float(np.linalg.norm(pos[a] - pos[b])) if a in pos and b in pos else math.inf
+            up = d <= self.kw["radius_m"]
+            if self.up[(a, b)] is not None and up != self.up[(a, b)]:
+                changes.append(((a, b), up))
+            self.up[(a, b)] = up
+            u = rng.random()
+            enter, exit_ = self.kw["burst_p_enter"], self.kw["burst_p_exit"]
+            self.bad[(a, b)] = (u >= exit_) if self.bad[(a, b)] else (u < enter)
+        return changes
+
+    def transmit(self, src: str, dst: str) -> str:
+        u = self.rng[(src, dst)].random()
+        if not self.up[(src, dst)]:
+            return "dropped_range"
+        if self.bad[(src, dst)]:
+            return "dropped_burst"
+        return "dropped_random" if u < self.kw["drop_probability"] else "delivered"
+
+
+def test_array_model_draws_exactly_the_scalar_stream() -> None:
+    """Thousands of ticks of bursty, lossy traffic at uneven rates per link (so the pre-drawn
+    blocks of the links run out at different ticks), nodes lost and back, ranges crossing the
+    radius: every outcome and every range change equals the one-draw-at-a-time definition."""
+    nodes = tuple(f"agent-{i}" for i in range(6)) + ("ground",)
+    kw = dict(radius_m=120.0, drop_probability=0.3, burst_p_enter=0.05, burst_p_exit=0.2)
+    model = LinkModel(nodes, latency_ticks=0, seed=np.random.SeedSequence(11), **kw)
+    ref = _ScalarReference(nodes, np.random.SeedSequence(11), **kw)
+    rng = np.random.default_rng(5)
+    base = {n: rng.uniform(-80, 80, size=3) for n in nodes}
+    n_changes = 0
+    for k in range(3000):
+        pos = {n: p * (1 + 0.6 * math.sin(k / 50 + i)) for i, (n, p) in enumerate(base.items())}
+        if 500 <= k < 700:
+            pos.pop("agent-2")  # lost for a while, then back
+        got, want = model.step(pos), ref.step(pos)
+        assert got == want
+        n_changes += len(got)
+        for _ in range(int(rng.integers(0, 4))):
+            src, dst = rng.choice(len(nodes), size=2, replace=False)
+            assert model.transmit(nodes[src], nodes[dst]) == ref.transmit(nodes[src], nodes[dst])
+    assert n_changes > 20
+    assert model.range_m[("agent-0", "agent-1")] == float(
+        np.linalg.norm(pos["agent-0"] - pos["agent-1"])
+    )

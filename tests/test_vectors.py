@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from swarm_fdir.comms.linkmodel import _distances_m
+from swarm_fdir.comms.linkmodel import _link_distances_m
 from swarm_fdir.inspection.pointing import (
     angle_between_one,
     angle_between_rad,
@@ -109,10 +109,15 @@ def test_slew_and_angle_of_one_pair_equal_the_array_versions() -> None:
     assert slew_one((1.0, 0.0, 0.0), (-1.0, 0.0, 0.0), 0.01) is None  # antiparallel: fallback
 
 
-def test_pair_distances_equal_linalg_norm_per_pair() -> None:
+def test_link_distances_equal_linalg_norm_per_link() -> None:
+    """Every link's distance is ``linalg.norm`` of its ends' difference, ``inf`` for a lost end."""
     pos = _vectors(7, 5)
-    table = _distances_m(pos)
-    for a in range(7):
-        for b in range(7):
-            assert _as_blas(table[a][b], float(np.linalg.norm(pos[a] - pos[b])))
-    assert _distances_m(np.zeros((0, 3))) == []
+    nodes = tuple(f"n{i}" for i in range(7))
+    pairs = [(a, b) for a in range(7) for b in range(7) if a != b]
+    src, dst = np.array([a for a, _ in pairs]), np.array([b for _, b in pairs])
+    got = _link_distances_m({n: pos[i] for i, n in enumerate(nodes)}, nodes, src, dst)
+    for (a, b), d in zip(pairs, got.tolist(), strict=True):
+        assert _as_blas(d, float(np.linalg.norm(pos[a] - pos[b])))
+    lost = _link_distances_m({n: pos[i] for i, n in enumerate(nodes) if i != 3}, nodes, src, dst)
+    assert all((d == math.inf) == (3 in pair) for pair, d in zip(pairs, lost.tolist(), strict=True))
+    assert _link_distances_m({}, (), src[:0], dst[:0]).size == 0
