@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from swarm_fdir.agents.core import AgentCore
 from swarm_fdir.comms import keys
-from swarm_fdir.comms.shell import NodeOptions, serve
+from swarm_fdir.comms.shell import NodeOptions, hosted_process_name, serve_hosted
 from swarm_fdir.inspection.world import World, build_world
 from swarm_fdir.scenario import Scenario
 
@@ -27,11 +27,26 @@ def build_recorder(scenario: Scenario, opts: NodeOptions, agent_id: int):
 
 
 def main(opts: NodeOptions) -> int:
-    """Run agent ``opts.agent_id`` until the sim's stop; returns the exit code."""
-    agent_id = int(opts.agent_id if opts.agent_id is not None else -1)
-    return serve(
+    """Run the agents ``opts.agent_ids`` (one, or several in this one process) until the sim's
+    stop; returns the exit code.
+
+    Several agents in one process (``fdir agent --id 0-4``, ``fdir run --agents-per-process``)
+    keep everything of their own -- core, map, liveliness token, keys, part files, recording --
+    and share the process, its Zenoh session and its copy of the public world: the run's results
+    are the same (the lockstep fixes what every agent sees), its cost per tick lower (one process
+    wakes instead of five; ``docs/performance.md``)."""
+    ids = opts.agent_ids or (-1,)  # -1: load_checked names the bad --id
+    world: list[World] = []  # one public world for the process's agents
+
+    def core(sc: Scenario, node: str) -> AgentCore:
+        if not world:
+            world.append(build_world(sc.public()))
+        return build_core(sc, keys.agent_id(node), world[0])
+
+    return serve_hosted(
         opts,
-        keys.agent_node(agent_id),
-        lambda sc: build_core(sc, agent_id),
-        lambda sc, o: build_recorder(sc, o, agent_id),
+        hosted_process_name(ids),
+        [keys.agent_node(i) for i in ids],
+        core,
+        lambda sc, o, node: build_recorder(sc, o, keys.agent_id(node)),
     )

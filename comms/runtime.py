@@ -17,6 +17,8 @@ import signal
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -183,44 +185,73 @@ def _valid(event) -> bool:
     return True
 
 
+@dataclass
+class Member:
+    """One core a node process drives, with its own outputs (``<out>/parts/<node>.*``).
+
+    A process hosts one core, or several agents (``fdir agent --id 0-4``): each member keeps its
+    own part files, recording, rejection log and last publication, and receives the samples of
+    the keys it subscribes to (``keys``; a key no member names goes to every member, which
+    rejects what is not its own, as a single core does)."""
+
+    core: Any
+    writer: PartWriter
+    viz: Any = None
+    keys: frozenset[str] = frozenset()
+    log: RateLimitedLog = field(init=False)
+    last_out: list[tuple[str, bytes]] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.log = RateLimitedLog(self.writer.node)
+
+
 def node_loop(
-    core,
+    members: Sequence[Member],
     bus,
     run_id: str,
-    writer: PartWriter,
-    viz=None,
     *,
     idle_timeout_s: float = 60.0,
     confirm_stop: bool = True,
+    process: str | None = None,
 ) -> int:
-    """Run a non-sim node until the sim's ``Stop`` (exit code 0; 1 if the run was aborted) or an
-    idle timeout (exit 3).
+    """Run a non-sim node process (named ``process``: its members' names joined if None) until the sim's ``Stop`` (exit code 0; 1 if the run was
+    aborted) or an idle timeout (exit 3).
 
     ``idle_timeout_s`` bounds how long the node waits with nothing arriving. If the sim's
     liveliness token vanishes (the sim died, or this node lost the network) and no ``Stop`` follows
     within ``SIM_GONE_GRACE_S``, the node stops with exit code 1. With ``confirm_stop`` a
-    ``Stop`` is handed to the core only once the sim's token has gone (or ``STOP_CONFIRM_S``).
+    ``Stop`` is handed to the cores only once the sim's token has gone (or ``STOP_CONFIRM_S``).
+    The process ends when every member's core has stopped.
     """
     stop_key = keys.control(run_id)
-    log = RateLimitedLog(writer.node)
+    name = process or "+".join(m.writer.node for m in members)
     last = time.monotonic()
     sim_gone: float | None = None
     pending_stops: list[tuple[float, str, bytes]] = []  # (arrival, key, payload), see below
     gone_nodes: set[str] = set()  # whose liveliness token vanished (back: re-send, see below)
-    last_out = run_ready(core, bus, run_id, writer, viz, [])  # a tick that needs no input (comms 0)
+    for m in members:  # a tick that needs no input (comms' tick 0)
+        m.last_out = run_ready(m.core, bus, run_id, m.writer, m.viz, m.last_out)
     code = 0
-    while not core.stopped:
+
+    def deliver(key: str, payload: bytes) -> None:
+        nonlocal code
+        for m in [m for m in members if key in m.keys] or members:
+            msg = accept_sample(m.core, key, payload, m.log)  # a stop: the core checks its tick
+            if isinstance(msg, Stop) and msg.reason != "complete" and m.core.stopped:
+                if code != ExitCode.FAILED:
+                    print(f"[{name}] the sim aborted the run: {msg.reason}", file=sys.stderr)
+                code = ExitCode.FAILED  # the run failed: this node stops with it
+            m.last_out = run_ready(m.core, bus, run_id, m.writer, m.viz, m.last_out)
+
+    while not all(m.core.stopped for m in members):
         if pending_stops and (
             sim_gone is not None or time.monotonic() - pending_stops[0][0] > STOP_CONFIRM_S
         ):
             _, key, payload = pending_stops.pop(0)
-            msg = accept_sample(core, key, payload, log)  # the core checks its tick
-            if isinstance(msg, Stop) and msg.reason != "complete" and core.stopped:
-                print(f"[{writer.node}] the sim aborted the run: {msg.reason}", file=sys.stderr)
-                code = ExitCode.FAILED  # the run failed: this node stops with it
+            deliver(key, payload)
             continue
         if interrupted():
-            print(f"[{writer.node}] {interrupted()}: stopping", file=sys.stderr)
+            print(f"[{name}] {interrupted()}: stopping", file=sys.stderr)
             code = ExitCode.INTERRUPTED
             break
         # the session query (bus.peers) only once the sim's token is gone: not per message
@@ -228,7 +259,7 @@ def node_loop(
             grace := SIM_GONE_GRACE_S if bus.peers() else RECONNECT_S  # no link: wait for it
         ):
             print(
-                f"[{writer.node}] the sim's liveliness token vanished and no stop came "
+                f"[{name}] the sim's liveliness token vanished and no stop came "
                 f"within {grace:.0f} s (the sim died or the network is gone): stopping",
                 file=sys.stderr,
             )
@@ -238,7 +269,7 @@ def node_loop(
         if event is None:
             if time.monotonic() - last > idle_timeout_s:
                 print(
-                    f"[{writer.node}] nothing received for {idle_timeout_s:.0f} s: "
+                    f"[{name}] nothing received for {idle_timeout_s:.0f} s: "
                     "the sim is gone; stopping",
                     file=sys.stderr,
                 )
@@ -254,21 +285,21 @@ def node_loop(
                 gone_nodes.add(node)
             elif node in gone_nodes:  # back after a network outage (a router restart): the
                 gone_nodes.discard(node)  # current tick's messages may have died with it
-                resend(bus, last_out)
+                for m in members:
+                    resend(bus, m.last_out)
             continue
         if event.key == stop_key and sim_gone is None and confirm_stop and _valid(event):
             if len(pending_stops) < MAX_PENDING_STOPS:  # held until the sim's token goes
                 pending_stops.append((time.monotonic(), event.key, event.payload))
             else:
-                core.reject("too_many_stops")
-                log(event.key, "too_many_stops", f"more than {MAX_PENDING_STOPS} stops pending")
+                for m in members:
+                    m.core.reject("too_many_stops")
+                    m.log(event.key, "too_many_stops", f"more than {MAX_PENDING_STOPS} pending")
             continue
-        msg = accept_sample(core, event.key, event.payload, log)
-        if isinstance(msg, Stop) and msg.reason != "complete" and core.stopped:
-            print(f"[{writer.node}] the sim aborted the run: {msg.reason}", file=sys.stderr)
-            code = ExitCode.FAILED  # the run failed: this node stops with it
-        last_out = run_ready(core, bus, run_id, writer, viz, last_out)
-    finish_node(core, writer, viz)
+        deliver(event.key, event.payload)
+    hosted = {"process": name} if len(members) > 1 else {}
+    for i, m in enumerate(members):
+        finish_node(m.core, m.writer, m.viz, hosted, process_stats=i == 0)
     return code
 
 
@@ -298,25 +329,43 @@ def resend(bus, outputs: list[tuple[str, bytes]]) -> None:
         bus.put(key, payload)
 
 
-def finish_node(core, writer: PartWriter, viz, extra: dict | None = None) -> None:
+def finish_node(
+    core, writer: PartWriter, viz, extra: dict | None = None, *, process_stats: bool = True
+) -> None:
     """Flush the core, write its part summary (marked if interrupted), close the outputs.
 
     The summary adds the process's CPU seconds and peak RSS (and ``extra``, e.g. the sim's loop
-    wall time) to the core's own summary.
+    wall time) to the core's own summary. A process hosting several cores reports them once,
+    in its first core's summary (``process_stats``), so per-process sums stay right.
     """
     flush_core(core, writer, viz)
+    stats = {"cpu_s": time.process_time(), "max_rss_mb": peak_rss_mb()}
     writer.summary(
         {
             **core.summary(),
             **(extra or {}),
-            "cpu_s": time.process_time(),
-            "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+            **(stats if process_stats else {}),
             "interrupted": interrupted(),
         }
     )
     writer.close()
     if viz is not None:
         viz.close()
+
+
+def peak_rss_mb() -> float:
+    """This process's peak resident memory [MiB]: ``VmHWM`` of ``/proc/self/status``.
+
+    Not ``getrusage(RUSAGE_SELF).ru_maxrss``: Linux keeps that across ``execve``, so a child the
+    launcher forked reports the launcher's peak (measured: every process of a run read the same
+    97 MiB). ``ru_maxrss`` where ``/proc`` is missing."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024.0
+    except (OSError, ValueError, IndexError):
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
 def flush_core(core, writer: PartWriter, viz) -> None:

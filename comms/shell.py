@@ -14,14 +14,14 @@ from __future__ import annotations
 import dataclasses
 import sys
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.exitcodes import ExitCode
-from swarm_fdir.comms.runtime import PartWriter, install_interrupt_handlers, node_loop
+from swarm_fdir.comms.runtime import Member, PartWriter, install_interrupt_handlers, node_loop
 from swarm_fdir.comms.schema import Message
 from swarm_fdir.comms.telemetry import Telemetry
 
@@ -123,7 +123,7 @@ class NodeOptions:
     no_viz: bool = False
     viewer: str | None = None  # live gRPC URL of a Rerun viewer
     bus: BusOptions = dataclasses.field(default_factory=BusOptions)
-    agent_id: int | None = None  # ``fdir agent --id``
+    agent_ids: tuple[int, ...] = ()  # ``fdir agent --id``: the agents this process hosts
     # the sim's own
     barrier_timeout_s: float = 30.0
     realtime_factor: float | None = None
@@ -133,7 +133,7 @@ class NodeOptions:
         """``[command, flags...]`` for ``python -m swarm_fdir`` (the launcher's children)."""
         argv = [command]
         if command == "agent":
-            argv += ["--id", str(self.agent_id)]
+            argv += ["--id", format_agent_ids(self.agent_ids)]
         argv += ["--scenario", str(self.scenario), "--run-id", self.run_id, "--out", str(self.out)]
         if self.seed is not None:
             argv += ["--seed", str(self.seed)]
@@ -193,11 +193,11 @@ def available_memory_bytes() -> int | None:
 
 
 def check_resources(
-    scenario: Scenario, *, node: str | None = None, in_process: bool = False
+    scenario: Scenario, *, nodes: Sequence[str] = (), in_process: bool = False
 ) -> None:
     """:class:`BadInput` (one line naming ``target.n_pois``) if the run cannot work: its largest
     message over the wire limit, or its estimated memory (``inspection.footprint``: the whole
-    run, or one ``node``) over what the machine has available."""
+    run, or the ``nodes`` one process hosts) over what the machine has available."""
     from swarm_fdir.comms.schema import MAX_MESSAGE_BYTES
     from swarm_fdir.inspection import footprint
 
@@ -211,10 +211,13 @@ def check_resources(
             f"limit; use at most {most} POIs with {n} agents"
         )
     fp = footprint.estimate(scenario)
-    need = fp.of(node) if node else (fp.in_process if in_process else fp.processes)
+    if nodes:
+        need = sum(fp.of(node) for node in nodes)
+    else:
+        need = fp.in_process if in_process else fp.processes
     avail = available_memory_bytes()
     if avail is not None and need > avail:
-        what = node or (
+        what = "+".join(nodes) or (
             "the run (in one process)" if in_process else f"the run ({n + 3} processes)"
         )
         raise BadInput(
@@ -237,11 +240,18 @@ def load_checked(opts: NodeOptions, node: str | None = None) -> Scenario:
             load_mesh(scenario.target.mesh)
     except (ScenarioError, TargetError, OSError) as exc:
         raise BadInput(str(exc)) from None
-    if opts.agent_id is not None and not 0 <= opts.agent_id < scenario.agents.count:
-        raise BadInput(f"--id {opts.agent_id}: must be in 0..{scenario.agents.count - 1}")
-    if node is None and opts.agent_id is not None:
-        node = keys.agent_node(opts.agent_id)
-    check_resources(scenario, node=node)
+    n = scenario.agents.count
+    if bad := [i for i in opts.agent_ids if not 0 <= i < n]:
+        raise BadInput(
+            f"--id {format_agent_ids(opts.agent_ids)}: agent {bad[0]} is not in 0..{n - 1}"
+        )
+    if len(opts.agent_ids) > 1 and opts.bus.secure is not None:
+        raise BadInput(
+            f"--id {format_agent_ids(opts.agent_ids)} with --secure: a secured process proves one "
+            "identity (its certificate), so it hosts one agent; give one id per process"
+        )
+    hosted = [keys.agent_node(i) for i in opts.agent_ids] or ([node] if node else [])
+    check_resources(scenario, nodes=hosted)
     check_out_dir(opts.out)
     if opts.viewer and not opts.no_viz:
         from swarm_fdir.comms.viz import ViewerError, check_viewer
@@ -276,20 +286,49 @@ def open_node_bus(bus: BusOptions, node: str) -> Bus:
     return open_bus(cfg)
 
 
-def run_node(core: NodeCore, node: str, run_id: str, bus: Bus, out_dir: Path, *, viz=None) -> int:
-    """Subscribe, wait for subscribers on every published key, declare the token, run the loop."""
-    for topic in core.subscriptions():
-        bus.subscribe(keys.topic_key(run_id, topic))
-    bus.watch_liveliness(keys.alive_all(run_id))  # the sim gone: stop; a node back: re-send
-    for topic in core.publishes():
-        if not bus.wait_for_subscribers(keys.topic_key(run_id, topic), HANDSHAKE_TIMEOUT_S):
-            print(
-                f"[{node}] nobody subscribes to {topic} after {HANDSHAKE_TIMEOUT_S:.0f} s",
-                file=sys.stderr,
+def run_node(
+    core: NodeCore | Sequence[tuple[str, NodeCore, Recorder | None]],
+    node: str,
+    run_id: str,
+    bus: Bus,
+    out_dir: Path,
+    *,
+    viz=None,
+) -> int:
+    """Subscribe, wait for subscribers on every published key, declare the token(s), run the loop.
+
+    ``core`` is one core (of ``node``, recording to ``viz``) or several ``(node, core, viz)``
+    hosted by this process (agents grouped: ``fdir agent --id 0-4``); each keeps its own
+    liveliness token, part files and recording, so the rest of the run sees them as it sees
+    agents in processes of their own."""
+    hosted = [(node, core, viz)] if isinstance(core, NodeCore) else list(core)
+    members, subscribed = [], set()
+    for name, c, v in hosted:
+        topics = c.subscriptions()
+        for key in [keys.topic_key(run_id, t) for t in topics]:
+            if key not in subscribed:  # the members' common keys (control) once
+                subscribed.add(key)
+                bus.subscribe(key)
+        members.append(
+            Member(
+                core=c,
+                writer=PartWriter(out_dir, name),
+                viz=v,
+                keys=frozenset(keys.topic_key(run_id, t) for t in topics),
             )
-            return ExitCode.BAD_INPUT
-    bus.declare_token(keys.alive(run_id, node))
-    return node_loop(core, bus, run_id, PartWriter(out_dir, node), viz)
+        )
+    bus.watch_liveliness(keys.alive_all(run_id))  # the sim gone: stop; a node back: re-send
+    for _, c, _ in hosted:
+        for topic in c.publishes():
+            if not bus.wait_for_subscribers(keys.topic_key(run_id, topic), HANDSHAKE_TIMEOUT_S):
+                print(
+                    f"[{node}] nobody subscribes to {topic} after {HANDSHAKE_TIMEOUT_S:.0f} s",
+                    file=sys.stderr,
+                )
+                return ExitCode.BAD_INPUT
+    for name, _, _ in hosted:
+        bus.declare_token(keys.alive(run_id, name))
+    return node_loop(members, bus, run_id, process=node)
 
 
 def serve(
@@ -299,16 +338,72 @@ def serve(
     build_recorder: Callable[[Scenario, NodeOptions], Recorder],
 ) -> int:
     """Run a non-sim node process to completion; returns its exit code (:class:`ExitCode`)."""
+    return serve_hosted(
+        opts, node, [node], lambda sc, _: build_core(sc), lambda sc, o, _: build_recorder(sc, o)
+    )
+
+
+def serve_hosted(
+    opts: NodeOptions,
+    process: str,
+    nodes: Sequence[str],
+    build_core: Callable[[Scenario, str], NodeCore],
+    build_recorder: Callable[[Scenario, NodeOptions, str], Recorder],
+) -> int:
+    """Run a process hosting the cores of ``nodes`` (one, or several agents) to completion."""
     install_interrupt_handlers()  # SIGINT/SIGTERM: stop cleanly, flush outputs, exit 130
     try:
-        scenario = load_checked(opts, node)
-        core = build_core(scenario)
-        viz = None if opts.no_viz else build_recorder(scenario, opts)
-        with open_node_bus(opts.bus, node) as bus:
-            return run_node(core, node, opts.run_id, bus, opts.out, viz=viz)
+        scenario = load_checked(opts, process)
+        hosted = [
+            (n, build_core(scenario, n), None if opts.no_viz else build_recorder(scenario, opts, n))
+            for n in nodes
+        ]
+        with open_node_bus(opts.bus, process) as bus:
+            return run_node(hosted, process, opts.run_id, bus, opts.out)
     except BadInput as exc:
         print(f"fdir: {exc}", file=sys.stderr)
         return ExitCode.BAD_INPUT
     except OSError as exc:  # a full disk: one line, no traceback
-        print(f"fdir: {node}: cannot write its outputs: {exc.strerror or exc}", file=sys.stderr)
+        print(f"fdir: {process}: cannot write its outputs: {exc.strerror or exc}", file=sys.stderr)
         return ExitCode.FAILED
+
+
+def parse_agent_ids(text: str) -> tuple[int, ...]:
+    """``"3"``, ``"0,2,5"`` or ``"0-4"`` (and mixes: ``"0-2,7"``) as sorted, distinct ids.
+
+    Raises ``ValueError`` with the fix for anything else (a negative id, an empty range)."""
+    ids: set[int] = set()
+    for part in text.split(","):
+        lo, sep, hi = part.strip().partition("-")
+        try:
+            a = int(lo)
+            b = int(hi) if sep else a
+        except ValueError:
+            raise ValueError(
+                f"{text!r}: give agent ids as 3, 0,2,5 or 0-4 (non-negative integers)"
+            ) from None
+        if a < 0 or b < a:
+            raise ValueError(
+                f"{text!r}: {part.strip()!r} is not a range of ids (low-high, low <= high)"
+            )
+        ids.update(range(a, b + 1))
+    return tuple(sorted(ids))
+
+
+def format_agent_ids(ids: Sequence[int]) -> str:
+    """The shortest ``--id`` text for ``ids`` (runs of consecutive ids as ``a-b``)."""
+    runs: list[list[int]] = []
+    for i in sorted(ids):
+        if runs and i == runs[-1][1] + 1:
+            runs[-1][1] = i
+        else:
+            runs.append([i, i])
+    return ",".join(f"{a}-{b}" if b > a else str(a) for a, b in runs)
+
+
+def hosted_process_name(ids: Sequence[int]) -> str:
+    """The process name of the agents ``ids``: ``agent-3`` for one, ``agents-0-4`` for a group
+    (its log, its TLS identity check, the launcher's errors)."""
+    if len(ids) == 1:
+        return keys.agent_node(ids[0])
+    return "agents-" + format_agent_ids(ids).replace(",", "_")

@@ -86,7 +86,10 @@ def run_processes(out) -> dict[int, list[str]]:
 def wait_for_child(out, node: str, timeout: float) -> int:
     """PID of the run's child process for ``node`` (from /proc), once it runs."""
     deadline = time.monotonic() + timeout
-    needle = ["agent", "--id", node.split("-")[1]] if node.startswith("agent-") else [node]
+    if node.startswith(("agent-", "agents-")):  # one agent, or a process hosting several
+        needle = ["agent", "--id", node.split("-", 1)[1].replace("_", ",")]
+    else:
+        needle = [node]
     while time.monotonic() < deadline:
         for pid, args in run_processes(out).items():
             if all(n in args for n in needle):
@@ -107,6 +110,10 @@ def start_run(out, *extra: str, realtime_factor: str = "40", **kw) -> subprocess
 def wait_joined(out, node: str) -> int:
     """PID of ``node`` once it joined the run (its part events file exists)."""
     pid = wait_for_child(out, node, timeout=60)
+    if node.startswith("agents-"):  # a process hosting several agents: its first one's part
+        from swarm_fdir.comms.shell import parse_agent_ids
+
+        node = f"agent-{parse_agent_ids(node.split('-', 1)[1].replace('_', ','))[0]}"
     part = out / "parts" / f"{node}.events.jsonl"  # written once the node joined the run
     deadline = time.monotonic() + 90
     while not part.exists() and time.monotonic() < deadline:

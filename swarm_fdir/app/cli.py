@@ -127,6 +127,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="overwrite a previous run in --out (its parts/, report/ and outputs; nothing else)",
     )
     run.add_argument("--seed", type=int, default=None, help="override the scenario seed")
+    run.add_argument(
+        "--agents-per-process",
+        type=int,
+        default=1,
+        metavar="K",
+        help="host K agents (consecutive ids) in each agent process instead of one: same "
+        "results, fewer processes to wake per tick (default 1)",
+    )
     run.add_argument("--quiet", action="store_true", help="one progress line per 10%% only")
     run.add_argument(
         "--in-process",
@@ -188,8 +196,16 @@ def build_parser() -> argparse.ArgumentParser:
                 default=0,
                 help="print 'PROGRESS k n' every this many ticks (launcher protocol)",
             )
-    agent = sub.add_parser("agent", help="run one observer spacecraft as a process")
-    agent.add_argument("--id", required=True, type=int, help="agent id (0..count-1)")
+    agent = sub.add_parser(
+        "agent", help="run one observer spacecraft (or several: --id 0-4) as a process"
+    )
+    agent.add_argument(
+        "--id",
+        required=True,
+        type=_agent_ids,
+        metavar="IDS",
+        help="agent id (0..count-1), or several hosted by this one process: 0,2,5 or 0-4",
+    )
     _node_args(agent)
 
     view = sub.add_parser("view", help="open a run's recording in the Rerun viewer")
@@ -247,6 +263,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="an extra name or IP address the router is reached at (repeatable)",
     )
     return parser
+
+
+def _agent_ids(text: str) -> tuple[int, ...]:
+    """argparse type of ``fdir agent --id`` (``comms.shell.parse_agent_ids``)."""
+    from swarm_fdir.comms.shell import parse_agent_ids
+
+    try:
+        return parse_agent_ids(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _cmd_router(args) -> int:

@@ -111,6 +111,7 @@ def execute(opts: RunOptions, scenario: Scenario) -> LaunchResult:
     from swarm_fdir.comms.shell import check_out_dir
 
     live_url = _check_live_viewer(opts)
+    check_agents_per_process(opts)
     if opts.secure is not None:
         from swarm_fdir.comms.security import SecurityError, check_cert_dir
 
@@ -142,6 +143,35 @@ def execute(opts: RunOptions, scenario: Scenario) -> LaunchResult:
             web.stop()  # whatever happened (Ctrl-C, SIGTERM included), no server is left behind
         if main:
             signal.signal(signal.SIGTERM, previous_term)
+
+
+def check_agents_per_process(opts: RunOptions) -> None:
+    """:class:`BadInput` unless ``agents_per_process`` is a whole number >= 1 that the run's mode
+    can use (separate processes, each with its own identity unless secured: one per process)."""
+    k = opts.agents_per_process
+    if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+        raise BadInput(f"--agents-per-process {k!r}: give a whole number >= 1 (1: one per process)")
+    if k > 1 and opts.in_process:
+        raise BadInput(
+            f"--agents-per-process {k} with --in-process: an in-process run has no agent "
+            "processes; drop one of the two"
+        )
+    if k > 1 and opts.secure is not None:
+        raise BadInput(
+            f"--agents-per-process {k} with --secure: a secured process proves one identity (its "
+            "certificate), so it hosts one agent; drop --agents-per-process"
+        )
+
+
+def agent_processes(n_agents: int, per_process: int) -> list[str]:
+    """The agent processes' names: consecutive ids, ``per_process`` to a process (the last may
+    host fewer): ``agent-I`` for one, ``agents-A-B`` for several (``hosted_process_name``)."""
+    from swarm_fdir.comms.shell import hosted_process_name
+
+    return [
+        hosted_process_name(range(a, min(a + per_process, n_agents)))
+        for a in range(0, n_agents, per_process)
+    ]
 
 
 def check_memory(scenario: Scenario, *, processes: bool = True) -> None:
@@ -367,7 +397,7 @@ def _run_processes(
         keys.SIM,
         keys.COMMS,
         keys.GROUND,
-        *[keys.agent_node(i) for i in range(scenario.agents.count)],
+        *agent_processes(scenario.agents.count, opts.agents_per_process),
     ]
     logs = out / "parts" / "logs"
     logs.mkdir(parents=True, exist_ok=True)
@@ -385,7 +415,7 @@ def _run_processes(
         if secure is not None and not opts.router:
             router = _start_secure_router(endpoint, secure, logs / "router.log", env)
         for node in nodes:
-            command = "agent" if node.startswith("agent-") else node
+            command = "agent" if node.startswith(("agent-", "agents-")) else node
             node_opts = opts.node(run_id, endpoint, node, live_url=live_url)
             cmd = [sys.executable, "-m", "swarm_fdir", *node_opts.to_argv(command)]
             procs[node] = ManagedProcess(

@@ -10,7 +10,7 @@ import argparse
 from dataclasses import dataclass
 from pathlib import Path
 
-from swarm_fdir.comms.shell import BusOptions, NodeOptions
+from swarm_fdir.comms.shell import BusOptions, NodeOptions, parse_agent_ids
 
 DEFAULT_LIVE_URL = "rerun+http://127.0.0.1:9876/proxy"
 
@@ -35,12 +35,18 @@ class RunOptions:
     router: str | None = None  # join this Zenoh router instead of a sim-hosted loopback peer
     secure: Path | None = None
     force: bool = False  # overwrite a previous run in ``out`` (never anything else)
+    agents_per_process: int = 1  # agents hosted per agent process (consecutive ids)
 
     def node(
         self, run_id: str, endpoint: str, command: str, *, live_url: str | None
     ) -> NodeOptions:
-        """The options of one child process of this run (``command``: sim, comms, ground, agent-I)."""
-        agent_id = int(command.split("-", 1)[1]) if command.startswith("agent-") else None
+        """The options of one child process of this run (``command``: sim, comms, ground, or
+        the agents it hosts: ``agent-I``, ``agents-A-B``)."""
+        agent_ids = (
+            parse_agent_ids(command.split("-", 1)[1].replace("_", ","))
+            if command.startswith(("agent-", "agents-"))
+            else ()
+        )
         listens = command == "sim" and not self.router and self.secure is None
         return NodeOptions(
             scenario=self.scenario.resolve(),
@@ -54,7 +60,7 @@ class RunOptions:
                 connect=() if listens else (endpoint,),
                 secure=self.secure,
             ),
-            agent_id=agent_id,
+            agent_ids=agent_ids,
             barrier_timeout_s=self.barrier_timeout_s,
             realtime_factor=self.realtime_factor,
             progress_every=50 if command == "sim" else 0,
@@ -95,7 +101,7 @@ def node_from_args(args: argparse.Namespace) -> NodeOptions:
         no_viz=args.no_viz,
         viewer=args.viewer,
         bus=bus_from_args(args),
-        agent_id=getattr(args, "id", None),
+        agent_ids=getattr(args, "id", None) or (),
         barrier_timeout_s=getattr(args, "barrier_timeout", 30.0),
         realtime_factor=getattr(args, "realtime_factor", None),
         progress_every=getattr(args, "progress_every", 0),
@@ -121,6 +127,7 @@ def run_from_args(args: argparse.Namespace) -> RunOptions:
         router=args.router,
         secure=args.secure,
         force=args.force,
+        agents_per_process=args.agents_per_process,
     )
 
 
