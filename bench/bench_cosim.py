@@ -59,6 +59,13 @@ def main() -> None:
     ap.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "default.toml")
     ap.add_argument("--no-viz-too", action="store_true", help="also time both runs without Rerun")
     ap.add_argument("--profile", type=Path, default=None, help="per-process cProfile output dir")
+    ap.add_argument(
+        "--agents-per-process",
+        type=int,
+        default=1,
+        metavar="K",
+        help="also time the processes run with K agents to an agent process",
+    )
     args = ap.parse_args()
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, python {platform.python_version()}"
@@ -71,6 +78,9 @@ def main() -> None:
                 ("processes, no viz", ("--no-viz",)),
                 ("in-process, no viz", ("--in-process", "--no-viz")),
             ]
+        if args.agents_per_process > 1:
+            k = str(args.agents_per_process)
+            variants.append((f"processes, {k} agents each", ("--agents-per-process", k)))
         for name, extra in variants:
             s = run(args.scenario, Path(tmp) / name.replace(" ", "_").replace(",", ""), *extra)
             rows.append((name, s))
@@ -93,6 +103,12 @@ def main() -> None:
     print(
         f"messaging overhead (processes / in-process): {rows[0][1]['wall_time_s'] / rows[1][1]['wall_time_s']:.2f}x"
     )
+    for name, s in rows:
+        if "agents each" in name:
+            print(
+                f"messaging overhead ({name} / in-process): "
+                f"{s['wall_time_s'] / rows[1][1]['wall_time_s']:.2f}x"
+            )
     if args.no_viz_too:
         print(
             f"recording overhead, processes: {rows[0][1]['wall_time_s'] / rows[2][1]['wall_time_s']:.2f}x; "

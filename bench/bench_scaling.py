@@ -48,10 +48,13 @@ def scenario_file(tmp: Path, n_agents: int, n_pois: int, duration_s: float) -> P
     return path
 
 
-def run(path: Path, out: Path, in_process: bool) -> dict:
-    """One ``fdir run``; its summary plus the measured wall time."""
+def run(path: Path, out: Path, in_process: bool, per_process: int = 1) -> dict:
+    """One ``fdir run`` (``per_process`` agents to an agent process); its summary plus the
+    measured wall time."""
     cmd = [sys.executable, "-m", "swarm_fdir", "run", str(path), "--out", str(out), "--quiet"]
     cmd += ["--no-viz"] + (["--in-process"] if in_process else [])
+    if per_process > 1:
+        cmd += ["--agents-per-process", str(per_process)]
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, check=False)
     wall = time.perf_counter() - t0
@@ -87,11 +90,20 @@ def main() -> None:
     ap.add_argument("--pois", default="250,1000,4000,16000")
     ap.add_argument("--extra", default="20:4000", help="more N:M points (the issue's N=20, M=4000)")
     ap.add_argument("--in-process", action="store_true", help="in-process runs instead")
+    ap.add_argument(
+        "--agents-per-process",
+        type=int,
+        default=1,
+        metavar="K",
+        help="K agents to an agent process (fdir run --agents-per-process; default 1)",
+    )
     args = ap.parse_args()
     agents = [int(x) for x in args.agents.split(",")]
     pois = [int(x) for x in args.pois.split(",")]
     print(f"machine: {platform.machine()}, {platform.python_version()}, {platform.platform()}")
     mode = "in-process" if args.in_process else "processes over Zenoh"
+    if not args.in_process and args.agents_per_process > 1:
+        mode += f", {args.agents_per_process} agents per agent process"
     print(f"mode: {mode}; {args.duration:.0f} s of sim time per run, 1 s ticks, --no-viz")
     print(
         f"{'N':>3} {'M':>6} {'ms/tick':>8} {'x real':>7} {'start s':>7} {'CPU s':>7}  peak RSS [MB]"
@@ -107,7 +119,10 @@ def main() -> None:
                 continue
             seen.add((n, m))
             summary = run(
-                scenario_file(tmp, n, m, args.duration), tmp / f"out_{n}_{m}", args.in_process
+                scenario_file(tmp, n, m, args.duration),
+                tmp / f"out_{n}_{m}",
+                args.in_process,
+                args.agents_per_process,
             )
             ticks = max(summary["ticks"], 1)
             wall = summary.get("wall_loop_s") or summary["wall_time_s"]  # start-up excluded
