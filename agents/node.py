@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from swarm_fdir.agents.core import AgentCore
 from swarm_fdir.comms import keys
-from swarm_fdir.comms.shell import NodeOptions, hosted_process_name, serve_hosted
+from swarm_fdir.comms.shell import NodeOptions, serve_hosted
 from swarm_fdir.inspection.world import World, build_world
 from swarm_fdir.scenario import Scenario
 
@@ -45,7 +45,7 @@ def main(opts: NodeOptions) -> int:
 
     return serve_hosted(
         opts,
-        hosted_process_name(ids),
+        keys.host_node(ids),
         [keys.agent_node(i) for i in ids],
         core,
         lambda sc, o, node: build_recorder(sc, o, keys.agent_id(node)),

@@ -10,6 +10,8 @@ fdir/<run>/sim/sensor/<i>       sim          agent i                      sensor
 fdir/<run>/sim/roster           sim          comms                        roster
 fdir/<run>/agent/<i>/step       agent i      sim                          agent_step
 fdir/<run>/agent/<i>/tx         agent i      comms (ticks with packets)   tx_bundle
+fdir/<run>/sim/sensors/<host>   sim          agent host <host>            batch (sensor frames)
+fdir/<run>/host/<host>/steps    host <host>  sim                          batch (agent steps)
 fdir/<run>/comms/mail           comms        sim, ground (its clock)      mail (at mail ticks)
 fdir/<run>/comms/clock          comms        ground (its clock)           mail (the other ticks)
 fdir/<run>/ground/tx            ground       comms, sim (barrier)         tx_bundle
@@ -19,13 +21,16 @@ fdir/<run>/alive/<node>         every node   sim; nodes watch the sim's     -
 ==============================  ===========  ===========================  ======================
 
 Agents publish only on their own ``agent/<i>/...`` keys; only the comms proxy publishes ``rx/...``:
-the comms proxy is the one bridge between what is transmitted and what is received.
+the comms proxy is the one bridge between what is transmitted and what is received. A process
+hosting several agents (``<host>``: ``agents-0-4``, :func:`host_node`) sends its agents' steps in
+one ``batch`` on its ``host/<host>/steps`` key and gets their sensor frames in one on
+``sim/sensors/<host>`` (when the sim knows the host), each part the message of the agent's own key.
 """
 
 from __future__ import annotations
 
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 
 _RUN_ID = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
 
@@ -45,6 +50,43 @@ def agent_id(node: str) -> int:
     if prefix != "agent" or not sep or not rest.isdigit():
         raise ValueError(f"not an agent node name: {node!r}")
     return int(rest)
+
+
+def format_ids(ids: Iterable[int]) -> str:
+    """The shortest text for agent ids (runs of consecutive ids as ``a-b``, joined by ``,``)."""
+    runs: list[list[int]] = []
+    for i in sorted(ids):
+        if runs and i == runs[-1][1] + 1:
+            runs[-1][1] = i
+        else:
+            runs.append([i, i])
+    return ",".join(f"{a}-{b}" if b > a else str(a) for a, b in runs)
+
+
+def host_node(ids: Iterable[int]) -> str:
+    """The name of the process hosting agents ``ids``: ``agent-3`` for one, ``agents-0-4`` (or
+    ``agents-0_2-3`` for 0, 2, 3) for several."""
+    ordered = sorted(ids)
+    if len(ordered) == 1:
+        return agent_node(ordered[0])
+    return "agents-" + format_ids(ordered).replace(",", "_")
+
+
+_HOST = re.compile(r"^agents-\d+(-\d+)?(_\d+(-\d+)?)*$")
+
+
+def host_ids(host: str) -> tuple[int, ...] | None:
+    """The agent ids of a host name made by :func:`host_node` (several), or None."""
+    if not _HOST.match(host) or len(host) > 200:
+        return None
+    ids: set[int] = set()
+    for part in host[len("agents-") :].split("_"):
+        lo, _, hi = part.partition("-")
+        a, b = int(lo), int(hi or lo)
+        if b < a or b - a > 100_000:
+            return None
+        ids.update(range(a, b + 1))
+    return tuple(sorted(ids)) if len(ids) > 1 else None
 
 
 def check_run_id(run_id: str) -> str:
@@ -83,6 +125,32 @@ def agent_tx(run_id: str, agent_id: int) -> str:
     """Agent ``agent_id``'s radio transmissions of a tick (to the comms proxy), published only at
     a tick with packets (its ``AgentStep.n_packets`` tells the sim, whose frame tells comms)."""
     return f"{_root(run_id)}/agent/{agent_id}/tx"
+
+
+def sensors(run_id: str, host: str) -> str:
+    """The sensor frames of the agents of ``host`` in one ``batch`` (from the sim)."""
+    return f"{_root(run_id)}/sim/sensors/{host}"
+
+
+def host_steps(run_id: str, host: str) -> str:
+    """The steps of the agents of ``host`` in one ``batch`` (to the sim)."""
+    return f"{_root(run_id)}/host/{host}/steps"
+
+
+def host_steps_all(run_id: str) -> str:
+    """Key expression matching every host's step batches (the sim subscribes to it)."""
+    return f"{_root(run_id)}/host/*/steps"
+
+
+def batch_host(key: str) -> tuple[str, str] | None:
+    """``(host, topic inside)`` of a concrete batch key, or None for any other key."""
+    parts = key.split("/")
+    match parts[2:]:
+        case ["sim", "sensors", host] if host_ids(host):
+            return host, "sensor"
+        case ["host", host, "steps"] if host_ids(host):
+            return host, "step"
+    return None
 
 
 def mail(run_id: str) -> str:
@@ -144,6 +212,8 @@ def topic_key(run_id: str, topic: tuple[str | int, ...]) -> str:
         "ground_tx": ground_tx,
         "rx": rx,
         "control": control,
+        "sensors": sensors,
+        "steps": host_steps,
     }
     if name not in builders:
         raise ValueError(f"unknown topic {topic!r}")
@@ -181,4 +251,8 @@ def contract(key: str) -> tuple[str, str] | None:
             return COMMS, "rx_bundle"
         case ["control"]:
             return SIM, "stop"
+        case ["sim", "sensors", host] if host_ids(host):
+            return SIM, "batch"
+        case ["host", host, "steps"] if host_ids(host):
+            return host, "batch"
     return None

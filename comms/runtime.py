@@ -24,7 +24,7 @@ from typing import Any
 
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.exitcodes import ExitCode
-from swarm_fdir.comms.schema import Message, SchemaError, Stop, decode, encode
+from swarm_fdir.comms.schema import Batch, Message, SchemaError, Stop, decode, encode
 from swarm_fdir.jsonsafe import to_jsonable
 
 
@@ -233,15 +233,30 @@ def node_loop(
         m.last_out = run_ready(m.core, bus, run_id, m.writer, m.viz, m.last_out)
     code = 0
 
+    host = process if len(members) > 1 else None  # a host batches its agents' steps
+    host_out: list[tuple[str, bytes]] = []  # a host's last publication (re-sent after an outage)
+
     def deliver(key: str, payload: bytes) -> None:
-        nonlocal code
-        for m in [m for m in members if key in m.keys] or members:
-            msg = accept_sample(m.core, key, payload, m.log)  # a stop: the core checks its tick
-            if isinstance(msg, Stop) and msg.reason != "complete" and m.core.stopped:
-                if code != ExitCode.FAILED:
-                    print(f"[{name}] the sim aborted the run: {msg.reason}", file=sys.stderr)
-                code = ExitCode.FAILED  # the run failed: this node stops with it
-            m.last_out = run_ready(m.core, bus, run_id, m.writer, m.viz, m.last_out)
+        nonlocal code, host_out
+        first = members[0]
+        samples = expand_batch(first.core, run_id, key, payload, first.log) if host else None
+        outputs: list[tuple[tuple, Message]] = []
+        for k, p in samples if samples is not None else [(key, payload)]:
+            for m in [m for m in members if k in m.keys] or members:
+                msg = accept_sample(m.core, k, p, m.log)  # a stop: the core checks its tick
+                if isinstance(msg, Stop) and msg.reason != "complete" and m.core.stopped:
+                    if code != ExitCode.FAILED:
+                        print(f"[{name}] the sim aborted the run: {msg.reason}", file=sys.stderr)
+                    code = ExitCode.FAILED  # the run failed: this node stops with it
+                if host is None:
+                    m.last_out = run_ready(m.core, bus, run_id, m.writer, m.viz, m.last_out)
+                else:
+                    outputs += step_ready(m.core, m.writer, m.viz)
+        if host is not None and outputs:
+            hosted = {keys.agent_id(m.writer.node): host for m in members}
+            out = encoded(run_id, batch_outputs(outputs, "step", hosted, host))
+            resend(bus, out)
+            host_out = out
 
     while not all(m.core.stopped for m in members):
         if pending_stops and (
@@ -287,6 +302,7 @@ def node_loop(
                 gone_nodes.discard(node)  # current tick's messages may have died with it
                 for m in members:
                     resend(bus, m.last_out)
+                resend(bus, host_out)
             continue
         if event.key == stop_key and sim_gone is None and confirm_stop and _valid(event):
             if len(pending_stops) < MAX_PENDING_STOPS:  # held until the sim's token goes
@@ -316,6 +332,87 @@ def run_ready(
             last_out = out
         flush_core(core, writer, viz)
     return last_out
+
+
+def step_ready(core, writer: PartWriter, viz) -> list[tuple[tuple, Message]]:
+    """Step ``core`` while it is ready and return what it would publish (a host publishes its
+    agents' outputs together: :func:`batch_outputs`)."""
+    outputs: list[tuple[tuple, Message]] = []
+    while core.ready() and not core.stopped:
+        outputs += core.step()
+        flush_core(core, writer, viz)
+    return outputs
+
+
+def batch_outputs(
+    outputs: list[tuple[tuple, Message]], topic: str, hosts: dict[int, str], src: str
+) -> list[tuple[tuple, Message]]:
+    """``outputs`` with the messages of the per-agent ``topic`` (``("sensor", i)``, ``("step",
+    i)``) of agents in ``hosts`` (agent -> host name) packed into one :class:`Batch` per host
+    and tick, published where the first of them was; every other output as it is.
+
+    Each part is the message's own encoding, so a receiver unpacking the batch
+    (:func:`expand_batch`) holds exactly the samples it would have received one by one."""
+    batch_topic = {"sensor": "sensors", "step": "steps"}[topic]
+    grouped: dict[tuple[str, int], list[tuple[int, Message]]] = {}
+    order: list[tuple[tuple, Message] | tuple[str, int]] = []  # an output, or a batch's slot
+    for t, msg in outputs:
+        host = hosts.get(t[1]) if t[0] == topic and len(t) == 2 else None
+        if host is None:
+            order.append((t, msg))
+            continue
+        slot = (host, int(getattr(msg, "tick", 0)))
+        if slot not in grouped:
+            grouped[slot] = []
+            order.append(slot)
+        grouped[slot].append((t[1], msg))
+
+    def batch(host: str, tick: int) -> tuple[tuple, Message]:
+        parts = grouped[(host, tick)]
+        head = parts[0][1]
+        msg = Batch(
+            src=src,
+            seq=head.seq,
+            t_ns=head.t_ns,
+            tick=tick,
+            topic=topic,
+            agents=tuple(a for a, _ in parts),
+            parts=tuple(encode(m) for _, m in parts),
+        )
+        return (batch_topic, host), msg
+
+    return [batch(*item) if isinstance(item[0], str) else item for item in order]
+
+
+def expand_batch(
+    core, run_id: str, key: str, payload: bytes, log: RateLimitedLog
+) -> list[tuple[str, bytes]]:
+    """The samples a sample stands for: itself, or the parts of a :class:`Batch` on a batch key
+    as samples of its agents' own keys (each then decoded and checked as usual).
+
+    A batch that does not decode or fit its key's contract, whose topic is not its key's, or
+    that names an agent its host does not host, is counted on ``core`` by reason and logged
+    (``forged_source`` for a foreign agent): none of its parts is taken."""
+    where = keys.batch_host(key)
+    if where is None:
+        return [(key, payload)]
+    host, topic = where
+    try:
+        batch = check_contract(key, decode(payload))
+        assert isinstance(batch, Batch)
+        if batch.topic != topic:
+            raise SchemaError("wrong_kind", f"a {batch.topic} batch on a {topic} key")
+        foreign = set(batch.agents) - set(keys.host_ids(host) or ())
+        if foreign:
+            raise SchemaError("forged_source", f"agents {sorted(foreign)} are not on {host}")
+    except SchemaError as exc:
+        core.reject(exc.reason)
+        log(key, exc.reason, str(exc))
+        return []
+    return [
+        (keys.topic_key(run_id, (topic, a)), part)
+        for a, part in zip(batch.agents, batch.parts, strict=True)
+    ]
 
 
 def encoded(run_id: str, outputs: list[tuple[tuple, Any]]) -> list[tuple[str, bytes]]:

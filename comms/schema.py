@@ -288,6 +288,28 @@ class Stop(Message):
     reason: str
 
 
+BATCH_TOPICS = ("sensor", "step")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Batch(Message):
+    """Several samples of per-agent keys in one publication, between the sim and a process
+    hosting several agents (``fdir agent --id 0-4``): the sim's ``sensor`` frames of the host's
+    agents, or the host's ``agent_step`` messages, at ``tick``.
+
+    ``parts[j]`` is the encoded message of agent ``agents[j]``'s own key (``topic``), byte for
+    byte what would be published there; the receiving shell takes each part as a sample of that
+    key (decoded and checked against the key's contract like any other: an agent's step must
+    come from that agent), and only for agents of the host its key names. One publication per
+    host and tick instead of one per agent, the same messages inside (docs/protocol.md)."""
+
+    KIND: ClassVar[str] = "batch"
+    tick: int
+    topic: str  # ``BATCH_TOPICS``: "sensor" (sim -> host) or "step" (host -> sim)
+    agents: tuple[int, ...]
+    parts: tuple[bytes, ...]
+
+
 MESSAGE_TYPES: dict[str, type[Message]] = {
     cls.KIND: cls
     for cls in (
@@ -302,6 +324,7 @@ MESSAGE_TYPES: dict[str, type[Message]] = {
         TxBundle,
         RxBundle,
         Stop,
+        Batch,
     )
 }
 
@@ -513,6 +536,12 @@ def _bool(name: str, value: Any) -> bool:
     return value
 
 
+def _bytes(name: str, value: Any) -> bytes:
+    if type(value) is not bytes:
+        raise SchemaError("wrong_type", f"{name} must be bytes")
+    return value
+
+
 def _str(name: str, value: Any) -> str:
     if type(value) is not str or len(value) > 256:
         raise SchemaError("wrong_type", f"{name} must be a short string")
@@ -563,6 +592,7 @@ _DECODERS: dict[str, _Decoder] = {
     "tuple_int": _tuple_of(_int),
     "tuple_float": _tuple_of(_float),
     "tuple_str": _tuple_of(_str),
+    "tuple_bytes": _tuple_of(_bytes),
 }
 
 
@@ -668,6 +698,15 @@ def _check_ranges(msg: Message) -> None:
         raise SchemaError("wrong_shape", "frame: tx_agents not among agent_ids")
     if isinstance(msg, Frame) and len(msg.tx_digests) != len(msg.tx_agents):
         raise SchemaError("wrong_shape", "frame: tx_digests and tx_agents differ in length")
+    if isinstance(msg, Batch) and (
+        msg.topic not in BATCH_TOPICS
+        or len(msg.agents) != len(msg.parts)
+        or len(set(msg.agents)) != len(msg.agents)
+        or any(not 0 <= a <= MAX_ID for a in msg.agents)
+    ):
+        raise SchemaError(
+            "wrong_shape", "batch: topic, or agents and parts (distinct ids, one part each)"
+        )
     if isinstance(msg, AgentStep) and not 0 <= msg.n_packets <= 10**6:
         raise SchemaError("out_of_range", f"agent_step.n_packets = {msg.n_packets}")
 

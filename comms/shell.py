@@ -124,6 +124,9 @@ class NodeOptions:
     viewer: str | None = None  # live gRPC URL of a Rerun viewer
     bus: BusOptions = dataclasses.field(default_factory=BusOptions)
     agent_ids: tuple[int, ...] = ()  # ``fdir agent --id``: the agents this process hosts
+    agent_hosts: tuple[
+        tuple[int, ...], ...
+    ] = ()  # ``fdir sim --agent-host``: processes hosting several
     # the sim's own
     barrier_timeout_s: float = 30.0
     realtime_factor: float | None = None
@@ -133,7 +136,7 @@ class NodeOptions:
         """``[command, flags...]`` for ``python -m swarm_fdir`` (the launcher's children)."""
         argv = [command]
         if command == "agent":
-            argv += ["--id", format_agent_ids(self.agent_ids)]
+            argv += ["--id", keys.format_ids(self.agent_ids)]
         argv += ["--scenario", str(self.scenario), "--run-id", self.run_id, "--out", str(self.out)]
         if self.seed is not None:
             argv += ["--seed", str(self.seed)]
@@ -145,6 +148,8 @@ class NodeOptions:
             argv += ["--viewer", self.viewer]
         argv += self.bus.to_argv()
         if command == keys.SIM:
+            for ids in self.agent_hosts:
+                argv += ["--agent-host", keys.format_ids(ids)]
             argv += ["--barrier-timeout", str(self.barrier_timeout_s)]
             argv += ["--progress-every", str(self.progress_every)]
             if self.realtime_factor:
@@ -243,13 +248,23 @@ def load_checked(opts: NodeOptions, node: str | None = None) -> Scenario:
     n = scenario.agents.count
     if bad := [i for i in opts.agent_ids if not 0 <= i < n]:
         raise BadInput(
-            f"--id {format_agent_ids(opts.agent_ids)}: agent {bad[0]} is not in 0..{n - 1}"
+            f"--id {keys.format_ids(opts.agent_ids)}: agent {bad[0]} is not in 0..{n - 1}"
         )
     if len(opts.agent_ids) > 1 and opts.bus.secure is not None:
         raise BadInput(
-            f"--id {format_agent_ids(opts.agent_ids)} with --secure: a secured process proves one "
+            f"--id {keys.format_ids(opts.agent_ids)} with --secure: a secured process proves one "
             "identity (its certificate), so it hosts one agent; give one id per process"
         )
+    seen: set[int] = set()
+    for ids in opts.agent_hosts:
+        text = keys.format_ids(ids)
+        if bad := [i for i in ids if not 0 <= i < n]:
+            raise BadInput(f"--agent-host {text}: agent {bad[0]} is not in 0..{n - 1}")
+        if len(ids) < 2 or seen & set(ids):
+            raise BadInput(
+                f"--agent-host {text}: a host names two or more agents, each on one host only"
+            )
+        seen |= set(ids)
     hosted = [keys.agent_node(i) for i in opts.agent_ids] or ([node] if node else [])
     check_resources(scenario, nodes=hosted)
     check_out_dir(opts.out)
@@ -317,15 +332,18 @@ def run_node(
                 keys=frozenset(keys.topic_key(run_id, t) for t in topics),
             )
         )
+    published = [keys.topic_key(run_id, t) for _, c, _ in hosted for t in c.publishes()]
+    if len(hosted) > 1:  # a host: its agents' frames and steps in one batch each per tick
+        bus.subscribe(keys.sensors(run_id, node))
+        published.append(keys.host_steps(run_id, node))
     bus.watch_liveliness(keys.alive_all(run_id))  # the sim gone: stop; a node back: re-send
-    for _, c, _ in hosted:
-        for topic in c.publishes():
-            if not bus.wait_for_subscribers(keys.topic_key(run_id, topic), HANDSHAKE_TIMEOUT_S):
-                print(
-                    f"[{node}] nobody subscribes to {topic} after {HANDSHAKE_TIMEOUT_S:.0f} s",
-                    file=sys.stderr,
-                )
-                return ExitCode.BAD_INPUT
+    for key in published:
+        if not bus.wait_for_subscribers(key, HANDSHAKE_TIMEOUT_S):
+            print(
+                f"[{node}] nobody subscribes to {key} after {HANDSHAKE_TIMEOUT_S:.0f} s",
+                file=sys.stderr,
+            )
+            return ExitCode.BAD_INPUT
     for name, _, _ in hosted:
         bus.declare_token(keys.alive(run_id, name))
     return node_loop(members, bus, run_id, process=node)
@@ -388,22 +406,3 @@ def parse_agent_ids(text: str) -> tuple[int, ...]:
             )
         ids.update(range(a, b + 1))
     return tuple(sorted(ids))
-
-
-def format_agent_ids(ids: Sequence[int]) -> str:
-    """The shortest ``--id`` text for ``ids`` (runs of consecutive ids as ``a-b``)."""
-    runs: list[list[int]] = []
-    for i in sorted(ids):
-        if runs and i == runs[-1][1] + 1:
-            runs[-1][1] = i
-        else:
-            runs.append([i, i])
-    return ",".join(f"{a}-{b}" if b > a else str(a) for a, b in runs)
-
-
-def hosted_process_name(ids: Sequence[int]) -> str:
-    """The process name of the agents ``ids``: ``agent-3`` for one, ``agents-0-4`` for a group
-    (its log, its TLS identity check, the launcher's errors)."""
-    if len(ids) == 1:
-        return keys.agent_node(ids[0])
-    return "agents-" + format_agent_ids(ids).replace(",", "_")

@@ -22,7 +22,9 @@ from swarm_fdir.comms.runtime import (
     PartWriter,
     RateLimitedLog,
     accept_sample,
+    batch_outputs,
     encoded,
+    expand_batch,
     finish_node,
     flush_core,
     install_interrupt_handlers,
@@ -100,6 +102,7 @@ def main(opts: NodeOptions) -> int:
                 progress_every=opts.progress_every,
                 world=world,
                 heartbeat_state=state,
+                agent_hosts=opts.agent_hosts,
             )
     except BadInput as exc:
         print(f"fdir: {exc}", file=sys.stderr)
@@ -129,18 +132,26 @@ def run_sim(
     progress_every: int = 0,
     world=None,
     heartbeat_state: dict | None = None,
+    agent_hosts: tuple[tuple[int, ...], ...] = (),
 ) -> int:
-    """Run the sim node to completion. Returns the process exit code."""
+    """Run the sim node to completion. Returns the process exit code.
+
+    ``agent_hosts``: the agents hosted together by one process each; their sensor frames go
+    to that process in one ``batch`` per tick (``runtime.batch_outputs``), the same frames. The
+    sim takes the step batches of any host (validated part by part) whether it was told or not.
+    """
     core = build_core(scenario, world)
+    host_of = {a: keys.host_node(ids) for ids in agent_hosts for a in ids}
     writer = PartWriter(out_dir, keys.SIM)
     log = RateLimitedLog(keys.SIM)
     if heartbeat_state is not None:
         heartbeat_state["core"] = core
     for topic in core.subscriptions():
         bus.subscribe(keys.topic_key(run_id, topic))
+    bus.subscribe(keys.host_steps_all(run_id))  # the step batches of agent hosts
     bus.watch_liveliness(keys.alive_all(run_id))
     bus.declare_token(keys.alive(run_id, keys.SIM))  # the nodes stop when it vanishes
-    code = _handshake(core, bus, run_id, scenario.agents.count)
+    code = _handshake(core, bus, run_id, scenario.agents.count, sorted(set(host_of.values())))
     wall0 = time.monotonic()
     last_progress = time.monotonic()
     last_out: list[tuple[str, bytes]] = []  # the last tick's messages (re-sent after an outage)
@@ -157,7 +168,7 @@ def run_sim(
                 lag = core.tick * core.dt_s / realtime_factor - (time.monotonic() - wall0)
                 if lag > 0:
                     time.sleep(lag)
-            last_out = encoded(run_id, core.step())
+            last_out = encoded(run_id, batch_outputs(core.step(), "sensor", host_of, keys.SIM))
             resend(bus, last_out)
             flush_core(core, writer, viz)
             last_progress = time.monotonic()
@@ -171,9 +182,9 @@ def run_sim(
         if event is not None:
             node = keys.node_from_alive_key(event.key)
             if event.kind == "sample":
-                accept_sample(core, event.key, event.payload, log)
+                accept_any(core, run_id, event.key, event.payload, log)
             elif event.kind == "gone":
-                lost, back = _tokens_gone(core, bus, node, log)
+                lost, back = _tokens_gone(core, bus, node, log, run_id)
                 gone |= lost
                 if lost and outage is None:
                     print(
@@ -218,7 +229,7 @@ def run_sim(
 
 
 def _tokens_gone(
-    core: SimCore, bus: Bus, first: str, log: RateLimitedLog
+    core: SimCore, bus: Bus, first: str, log: RateLimitedLog, run_id: str
 ) -> tuple[set[str], set[str]]:
     """A node's token vanished: its process exited, or this process lost its own network link.
 
@@ -240,7 +251,7 @@ def _tokens_gone(
         elif event.kind == "alive":
             back.add(keys.node_from_alive_key(event.key))
         elif event.kind == "sample":
-            accept_sample(core, event.key, event.payload, log)
+            accept_any(core, run_id, event.key, event.payload, log)
     members = {keys.COMMS, keys.GROUND, *map(keys.agent_node, core.live)}
     if not bus.peers() or members <= set(gone):
         return {n for n in gone if n in members} - back, back & members
@@ -250,8 +261,18 @@ def _tokens_gone(
     return set(), set()
 
 
-def _handshake(core: SimCore, bus: Bus, run_id: str, n_agents: int) -> int:
-    """Wait for every node's token, then for subscribers on the sim's keys. 0 ok, 1 timeout."""
+def accept_any(core: SimCore, run_id: str, key: str, payload: bytes, log: RateLimitedLog) -> None:
+    """One sample, or each agent's part of a host's step batch, to the core (as a sample of
+    the agent's own key: ``runtime.expand_batch``)."""
+    for k, p in expand_batch(core, run_id, key, payload, log):
+        accept_sample(core, k, p, log)
+
+
+def _handshake(
+    core: SimCore, bus: Bus, run_id: str, n_agents: int, hosts: list[str] | None = None
+) -> int:
+    """Wait for every node's token, then for subscribers on the sim's keys (a host's batch
+    key too). 0 ok, 1 timeout."""
     waiting = set(expected_nodes(n_agents))
     deadline = time.monotonic() + STARTUP_TIMEOUT_S
     while waiting and time.monotonic() < deadline and not interrupted():
@@ -267,8 +288,9 @@ def _handshake(core: SimCore, bus: Bus, run_id: str, n_agents: int) -> int:
         core.aborted = f"start-up timed out waiting for {sorted(waiting)}"
         route(core, bus, run_id, core.abort_messages())
         return 1
-    for topic in core.publishes():
-        if not bus.wait_for_subscribers(keys.topic_key(run_id, topic), timeout_s=30.0):
-            print(f"[sim] no subscriber on {topic}", file=sys.stderr)
+    published = [keys.topic_key(run_id, t) for t in core.publishes()]
+    for key in published + [keys.sensors(run_id, h) for h in hosts or ()]:
+        if not bus.wait_for_subscribers(key, timeout_s=30.0):
+            print(f"[sim] no subscriber on {key}", file=sys.stderr)
             return 1
     return 0

@@ -3,19 +3,20 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import subprocess
+import sys
 
 import pytest
 
 from swarm_fdir.app.launcher import BadInput, agent_processes, check_agents_per_process
 from swarm_fdir.app.options import RunOptions
 from swarm_fdir.app.outputs import comparable
-from swarm_fdir.comms.shell import (
-    NodeOptions,
-    format_agent_ids,
-    hosted_process_name,
-    parse_agent_ids,
-)
+from swarm_fdir.comms import keys
+from swarm_fdir.comms.runtime import accept_sample, batch_outputs, expand_batch
+from swarm_fdir.comms.schema import AgentStep, Batch, Stop, encode
+from swarm_fdir.comms.shell import NodeOptions, parse_agent_ids
 from tests.e2e_util import SHORT, fdir, read_run, run_and_kill
 
 
@@ -25,7 +26,7 @@ from tests.e2e_util import SHORT, fdir, read_run, run_and_kill
 )
 def test_agent_ids_parse_and_format_back(text: str, ids: tuple[int, ...]) -> None:
     assert parse_agent_ids(text) == ids
-    assert parse_agent_ids(format_agent_ids(ids)) == ids
+    assert parse_agent_ids(keys.format_ids(ids)) == ids
 
 
 @pytest.mark.parametrize("bad", ["", "x", "-1", "3-1", "1,,2", "0-"])
@@ -38,7 +39,7 @@ def test_groups_cover_every_agent_once_with_consecutive_ids() -> None:
     assert agent_processes(5, 1) == [f"agent-{i}" for i in range(5)]
     assert agent_processes(5, 2) == ["agents-0-1", "agents-2-3", "agent-4"]
     assert agent_processes(5, 9) == ["agents-0-4"]
-    assert hosted_process_name((0, 2, 3)) == "agents-0_2-3"
+    assert keys.host_node((0, 2, 3)) == "agents-0_2-3"
     for n in (1, 7, 20):
         for k in (1, 3, 20):
             names = agent_processes(n, k)
@@ -148,3 +149,157 @@ def test_a_killed_group_process_loses_its_agents_and_the_run_goes_on(tmp_path) -
         "lost",
         "nominal",
     ]
+
+
+# ------------------------------------------------------------------ batches (one message per host)
+
+
+def _steps(tick: int, agents) -> list[tuple[tuple, AgentStep]]:
+    return [
+        (
+            ("step", a),
+            AgentStep(
+                src=keys.agent_node(a),
+                seq=tick,
+                t_ns=tick * 10**9,
+                tick=tick,
+                agent=a,
+                boresight_cmd_lvlh=(1.0, 0.0, 0.0),
+                target_poi=a,
+            ),
+        )
+        for a in agents
+    ]
+
+
+class _Counter:
+    def __init__(self) -> None:
+        self.rejected: dict[str, int] = {}
+
+    def reject(self, reason: str) -> None:
+        self.rejected[reason] = self.rejected.get(reason, 0) + 1
+
+
+def test_a_batch_carries_exactly_the_samples_of_the_agents_own_keys() -> None:
+    """``batch_outputs`` packs the hosted agents' steps of a tick into one batch where the first
+    was (others untouched); ``expand_batch`` gives back each agent's own key and the bytes a
+    publication on it would have carried."""
+    host = keys.host_node((1, 2))
+    other = ("agent_tx", 1), Stop(src="agent-1", tick=3, reason="x")
+    outputs = [other, *_steps(3, (1, 2, 4))]
+    packed = batch_outputs(outputs, "step", {1: host, 2: host}, host)
+    assert [t for t, _ in packed] == [("agent_tx", 1), ("steps", host), ("step", 4)]
+    batch = packed[1][1]
+    assert isinstance(batch, Batch) and batch.agents == (1, 2) and batch.tick == 3
+    key = keys.topic_key("r", ("steps", host))
+    got = expand_batch(_Counter(), "r", key, encode(batch), log=lambda *a: None)
+    want = [(keys.topic_key("r", t), encode(m)) for t, m in _steps(3, (1, 2))]
+    assert got == want
+    assert expand_batch(_Counter(), "r", "fdir/r/agent/1/step", b"x", log=None) == [
+        ("fdir/r/agent/1/step", b"x")
+    ]
+
+
+def _forged(host: str, **change) -> bytes:
+    batch = batch_outputs(_steps(5, (0, 1)), "step", {0: host, 1: host}, host)[0][1]
+    return encode(dataclasses.replace(batch, **change))
+
+
+@pytest.mark.parametrize(
+    ("key_host", "payload", "reason"),
+    [
+        ("agents-0-1", lambda h: _forged(h, agents=(0, 3)), "forged_source"),  # not its agent
+        ("agents-0-1", lambda h: _forged(h, src="agents-2-3"), "forged_source"),  # another host
+        ("agents-0-1", lambda h: _forged(h, topic="sensor"), "wrong_kind"),  # frames on steps
+        ("agents-0-1", lambda h: _forged(h, agents=(0,)), "wrong_shape"),  # a part too many
+        ("agents-0-1", lambda h: b"\x93garbage", "not_msgpack"),
+        ("agents-0-1", lambda h: encode(_steps(5, (0,))[0][1]), "wrong_kind"),  # not a batch
+    ],
+)
+def test_a_bad_batch_is_counted_by_reason_and_none_of_its_parts_taken(
+    key_host: str, payload, reason: str
+) -> None:
+    counter = _Counter()
+    key = keys.host_steps("r", key_host)
+    assert expand_batch(counter, "r", key, payload(key_host), log=lambda *a: None) == []
+    assert counter.rejected == {reason: 1}
+
+
+def test_a_part_is_checked_against_its_agents_key_like_any_sample() -> None:
+    """A host may only batch its own agents' steps, and each part must be that agent's: a part
+    claiming to come from another agent is rejected by the key contract (``forged_source``)."""
+    host = keys.host_node((0, 1))
+    steps = _steps(5, (0, 1))
+    steps[1] = (("step", 1), dataclasses.replace(steps[1][1], src="agent-0"))  # 0 speaks for 1
+    batch = batch_outputs(steps, "step", {0: host, 1: host}, host)[0][1]
+    samples = expand_batch(_Counter(), "r", keys.host_steps("r", host), encode(batch), log=None)
+    msgs = []
+
+    class Core(_Counter):
+        def accept(self, msg) -> None:
+            msgs.append(msg)
+
+    core = Core()
+    for k, p in samples:
+        accept_sample(core, k, p, lambda *a: None)
+    assert [m.agent for m in msgs] == [0] and core.rejected == {"forged_source": 1}
+
+
+def test_host_names_round_trip_and_only_hosts_have_batch_keys() -> None:
+    for ids in [(0, 1), (0, 2, 3), tuple(range(20)), (3, 7, 8, 9, 12)]:
+        assert keys.host_ids(keys.host_node(ids)) == ids
+    for bad in ["agent-1", "agents-1", "agents-3-1", "agents-x", "agents-0-1;x", "sim"]:
+        assert keys.host_ids(bad) is None
+        assert keys.contract(f"fdir/r/host/{bad}/steps") is None
+    assert keys.contract("fdir/r/host/agents-0-4/steps") == ("agents-0-4", "batch")
+    assert keys.contract("fdir/r/sim/sensors/agents-0-4") == ("sim", "batch")
+
+
+@pytest.mark.slow
+def test_a_host_started_by_hand_works_whether_the_sim_knows_it_or_not(tmp_path) -> None:
+    """Every node started by hand on one router, agents 0-4 in one process: with ``fdir sim
+    --agent-host 0-4`` (frames batched) and without it (frames on the agents' own keys, steps
+    still batched), the run equals the in-process one."""
+    from swarm_fdir.app.outputs import build_summary, merge_events
+    from swarm_fdir.comms.bus import free_tcp_port
+    from swarm_fdir.scenario import load_scenario
+    from tests.e2e_util import ROOT, run_inprocess, start_router, stop_process, variant
+
+    scn = variant(tmp_path, "hand", duration_s=120.0, drop_probability=0.2)
+    clean_events, clean_summary = run_inprocess(load_scenario(scn), tmp_path / "single")
+    for told in (True, False):
+        endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+        router = start_router(endpoint)
+        out = tmp_path / f"told_{told}"
+        common = ["--scenario", str(scn), "--run-id", "hand", "--out", str(out), "--no-viz"]
+        common += ["--connect", endpoint]
+        host = ["--agent-host", "0-4"] if told else []
+        argvs = {
+            "comms": ["comms"],
+            "ground": ["ground"],
+            "agents": ["agent", "--id", "0-4"],
+            "sim": ["sim", *host],
+        }
+        procs = {
+            n: subprocess.Popen(
+                [sys.executable, "-m", "swarm_fdir", *a, *common],
+                cwd=ROOT,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+            for n, a in argvs.items()
+        }
+        try:
+            errs = {n: p.communicate(timeout=180)[1] for n, p in procs.items()}
+        finally:
+            for p in procs.values():
+                stop_process(p)
+            router.stop()
+        assert {n: p.returncode for n, p in procs.items()} == dict.fromkeys(procs, 0), errs
+        loaded = load_scenario(scn)
+        events = merge_events(out, loaded.agents.count)
+        summary = build_summary(out, loaded, "hand", wall_time_s=0.0, mode="processes")
+        assert events == clean_events, told
+        assert comparable(summary) == comparable(clean_summary), told
+        assert summary["comms"]["dropped_random"] > 0

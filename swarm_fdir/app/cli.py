@@ -188,6 +188,15 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=f"run {helptext} as a process")
         _node_args(p)
         if name == "sim":
+            p.add_argument(
+                "--agent-host",
+                action="append",
+                default=[],
+                type=_agent_ids,
+                metavar="IDS",
+                help="agents hosted by one process (its fdir agent --id, e.g. 0-4; repeatable): "
+                "the sim sends that process their sensor frames in one message per tick",
+            )
             p.add_argument("--barrier-timeout", type=float, default=30.0)
             p.add_argument("--realtime-factor", type=float, default=None)
             p.add_argument(

@@ -165,11 +165,9 @@ def check_agents_per_process(opts: RunOptions) -> None:
 
 def agent_processes(n_agents: int, per_process: int) -> list[str]:
     """The agent processes' names: consecutive ids, ``per_process`` to a process (the last may
-    host fewer): ``agent-I`` for one, ``agents-A-B`` for several (``hosted_process_name``)."""
-    from swarm_fdir.comms.shell import hosted_process_name
-
+    host fewer): ``agent-I`` for one, ``agents-A-B`` for several (``keys.host_node``)."""
     return [
-        hosted_process_name(range(a, min(a + per_process, n_agents)))
+        keys.host_node(range(a, min(a + per_process, n_agents)))
         for a in range(0, n_agents, per_process)
     ]
 
@@ -417,6 +415,11 @@ def _run_processes(
         for node in nodes:
             command = "agent" if node.startswith(("agent-", "agents-")) else node
             node_opts = opts.node(run_id, endpoint, node, live_url=live_url)
+            if node == keys.SIM:  # the processes hosting several agents get batched frames
+                hosts = [keys.host_ids(n) for n in nodes if n.startswith("agents-")]
+                node_opts = dataclasses.replace(
+                    node_opts, agent_hosts=tuple(ids for ids in hosts if ids)
+                )
             cmd = [sys.executable, "-m", "swarm_fdir", *node_opts.to_argv(command)]
             procs[node] = ManagedProcess(
                 node, cmd, log=logs / f"{node}.log", env=env, stdout_pipe=node == keys.SIM

@@ -105,6 +105,7 @@ def node_from_args(args: argparse.Namespace) -> NodeOptions:
         barrier_timeout_s=getattr(args, "barrier_timeout", 30.0),
         realtime_factor=getattr(args, "realtime_factor", None),
         progress_every=getattr(args, "progress_every", 0),
+        agent_hosts=tuple(getattr(args, "agent_host", None) or ()),
     )
 
 
