@@ -317,21 +317,14 @@ def run_node(
     liveliness token, part files and recording, so the rest of the run sees them as it sees
     agents in processes of their own."""
     hosted = [(node, core, viz)] if isinstance(core, NodeCore) else list(core)
-    members, subscribed = [], set()
-    for name, c, v in hosted:
-        topics = c.subscriptions()
-        for key in [keys.topic_key(run_id, t) for t in topics]:
+    member_keys, subscribed = [], set()
+    for _, c, _ in hosted:
+        topics = [keys.topic_key(run_id, t) for t in c.subscriptions()]
+        for key in topics:
             if key not in subscribed:  # the members' common keys (control) once
                 subscribed.add(key)
                 bus.subscribe(key)
-        members.append(
-            Member(
-                core=c,
-                writer=PartWriter(out_dir, name),
-                viz=v,
-                keys=frozenset(keys.topic_key(run_id, t) for t in topics),
-            )
-        )
+        member_keys.append(frozenset(topics))
     published = [keys.topic_key(run_id, t) for _, c, _ in hosted for t in c.publishes()]
     if len(hosted) > 1:  # a host: its agents' frames and steps in one batch each per tick
         bus.subscribe(keys.sensors(run_id, node))
@@ -346,6 +339,11 @@ def run_node(
             return ExitCode.BAD_INPUT
     for name, _, _ in hosted:
         bus.declare_token(keys.alive(run_id, name))
+    # the part files once the node is in the run (a test's sign that it joined)
+    members = [
+        Member(core=c, writer=PartWriter(out_dir, name), viz=v, keys=k)
+        for (name, c, v), k in zip(hosted, member_keys, strict=True)
+    ]
     return node_loop(members, bus, run_id, process=node)
 
 

@@ -254,6 +254,6 @@ def test_the_memory_check_names_n_pois_and_the_estimate(monkeypatch) -> None:
         check_resources(s)
     monkeypatch.setattr(shell, "available_memory_bytes", lambda: 2**28)
     with pytest.raises(BadInput, match=r"ground needs .* GiB available; use fewer POIs or agents$"):
-        check_resources(s, node="ground")
+        check_resources(s, nodes=["ground"])
     monkeypatch.setattr(shell, "available_memory_bytes", lambda: 64 * 2**30)
     check_resources(s)  # fits
