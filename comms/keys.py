@@ -75,15 +75,20 @@ def host_node(ids: Iterable[int]) -> str:
 _HOST = re.compile(r"^agents-\d+(-\d+)?(_\d+(-\d+)?)*$")
 
 
+MAX_HOSTED = 4096
+"""Most agents one host name may name: a name on the bus is untrusted input, so parsing one
+(every batch sample, ``contract``) stays cheap whatever a forger writes."""
+
+
 def host_ids(host: str) -> tuple[int, ...] | None:
-    """The agent ids of a host name made by :func:`host_node` (several), or None."""
-    if not _HOST.match(host) or len(host) > 200:
+    """The agent ids of a host name made by :func:`host_node` (two to ``MAX_HOSTED``), or None."""
+    if len(host) > 200 or not _HOST.match(host):
         return None
     ids: set[int] = set()
     for part in host[len("agents-") :].split("_"):
         lo, _, hi = part.partition("-")
         a, b = int(lo), int(hi or lo)
-        if b < a or b - a > 100_000:
+        if b < a or len(ids) + (b - a) >= MAX_HOSTED:
             return None
         ids.update(range(a, b + 1))
     return tuple(sorted(ids)) if len(ids) > 1 else None

@@ -248,7 +248,8 @@ def test_a_part_is_checked_against_its_agents_key_like_any_sample() -> None:
 def test_host_names_round_trip_and_only_hosts_have_batch_keys() -> None:
     for ids in [(0, 1), (0, 2, 3), tuple(range(20)), (3, 7, 8, 9, 12)]:
         assert keys.host_ids(keys.host_node(ids)) == ids
-    for bad in ["agent-1", "agents-1", "agents-3-1", "agents-x", "agents-0-1;x", "sim"]:
+    huge = "agents-" + "_".join(f"{i * 10**5}-{i * 10**5 + 99_999}" for i in range(10))
+    for bad in ["agent-1", "agents-1", "agents-3-1", "agents-x", "agents-0-1;x", "sim", huge]:
         assert keys.host_ids(bad) is None
         assert keys.contract(f"fdir/r/host/{bad}/steps") is None
     assert keys.contract("fdir/r/host/agents-0-4/steps") == ("agents-0-4", "batch")
