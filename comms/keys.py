@@ -29,6 +29,7 @@ one ``batch`` on its ``host/<host>/steps`` key and gets their sensor frames in o
 
 from __future__ import annotations
 
+import functools
 import re
 from collections.abc import Callable, Iterable
 
@@ -80,18 +81,42 @@ MAX_HOSTED = 4096
 (every batch sample, ``contract``) stays cheap whatever a forger writes."""
 
 
+def parse_ids(text: str, limit: int | None = None) -> tuple[int, ...]:
+    """``"3"``, ``"0,2,5"`` or ``"0-4"`` (and mixes: ``"0-2,7"``) as sorted, distinct ids
+    (``fdir agent --id``; a host name's ids with ``_`` for ``,``).
+
+    Raises ``ValueError`` with the fix for anything else (a negative id, an empty range, more
+    than ``limit`` ids)."""
+    ids: set[int] = set()
+    for part in text.split(","):
+        lo, sep, hi = part.strip().partition("-")
+        try:
+            a = int(lo)
+            b = int(hi) if sep else a
+        except ValueError:
+            raise ValueError(
+                f"{text!r}: give agent ids as 3, 0,2,5 or 0-4 (non-negative integers)"
+            ) from None
+        if a < 0 or b < a:
+            raise ValueError(
+                f"{text!r}: {part.strip()!r} is not a range of ids (low-high, low <= high)"
+            )
+        if limit is not None and len(ids) + (b - a) >= limit:
+            raise ValueError(f"{text!r}: more than {limit} ids")
+        ids.update(range(a, b + 1))
+    return tuple(sorted(ids))
+
+
+@functools.lru_cache(maxsize=256)  # parsed per batch sample: a host's name repeats every tick
 def host_ids(host: str) -> tuple[int, ...] | None:
     """The agent ids of a host name made by :func:`host_node` (two to ``MAX_HOSTED``), or None."""
     if len(host) > 200 or not _HOST.match(host):
         return None
-    ids: set[int] = set()
-    for part in host[len("agents-") :].split("_"):
-        lo, _, hi = part.partition("-")
-        a, b = int(lo), int(hi or lo)
-        if b < a or len(ids) + (b - a) >= MAX_HOSTED:
-            return None
-        ids.update(range(a, b + 1))
-    return tuple(sorted(ids)) if len(ids) > 1 else None
+    try:
+        ids = parse_ids(host[len("agents-") :].replace("_", ","), limit=MAX_HOSTED)
+    except ValueError:
+        return None
+    return ids if len(ids) > 1 else None
 
 
 def check_run_id(run_id: str) -> str:

@@ -234,6 +234,7 @@ def node_loop(
     code = 0
 
     host = process if len(members) > 1 else None  # a host batches its agents' steps
+    hosted = {keys.agent_id(m.writer.node): host for m in members} if host else {}
     host_out: list[tuple[str, bytes]] = []  # a host's last publication (re-sent after an outage)
 
     def deliver(key: str, payload: bytes) -> None:
@@ -253,7 +254,6 @@ def node_loop(
                 else:
                     outputs += step_ready(m.core, m.writer, m.viz)
         if host is not None and outputs:
-            hosted = {keys.agent_id(m.writer.node): host for m in members}
             out = encoded(run_id, batch_outputs(outputs, "step", hosted, host))
             resend(bus, out)
             host_out = out
@@ -313,9 +313,9 @@ def node_loop(
                     m.log(event.key, "too_many_stops", f"more than {MAX_PENDING_STOPS} pending")
             continue
         deliver(event.key, event.payload)
-    hosted = {"process": name} if len(members) > 1 else {}
+    named = {"process": name} if host else {}
     for i, m in enumerate(members):
-        finish_node(m.core, m.writer, m.viz, hosted, process_stats=i == 0)
+        finish_node(m.core, m.writer, m.viz, named, process_stats=i == 0)
     return code
 
 

@@ -382,25 +382,3 @@ def serve_hosted(
     except OSError as exc:  # a full disk: one line, no traceback
         print(f"fdir: {process}: cannot write its outputs: {exc.strerror or exc}", file=sys.stderr)
         return ExitCode.FAILED
-
-
-def parse_agent_ids(text: str) -> tuple[int, ...]:
-    """``"3"``, ``"0,2,5"`` or ``"0-4"`` (and mixes: ``"0-2,7"``) as sorted, distinct ids.
-
-    Raises ``ValueError`` with the fix for anything else (a negative id, an empty range)."""
-    ids: set[int] = set()
-    for part in text.split(","):
-        lo, sep, hi = part.strip().partition("-")
-        try:
-            a = int(lo)
-            b = int(hi) if sep else a
-        except ValueError:
-            raise ValueError(
-                f"{text!r}: give agent ids as 3, 0,2,5 or 0-4 (non-negative integers)"
-            ) from None
-        if a < 0 or b < a:
-            raise ValueError(
-                f"{text!r}: {part.strip()!r} is not a range of ids (low-high, low <= high)"
-            )
-        ids.update(range(a, b + 1))
-    return tuple(sorted(ids))

@@ -111,9 +111,9 @@ def wait_joined(out, node: str) -> int:
     """PID of ``node`` once it joined the run (its part events file exists)."""
     pid = wait_for_child(out, node, timeout=60)
     if node.startswith("agents-"):  # a process hosting several agents: its first one's part
-        from swarm_fdir.comms.shell import parse_agent_ids
+        from swarm_fdir.comms.keys import host_ids
 
-        node = f"agent-{parse_agent_ids(node.split('-', 1)[1].replace('_', ','))[0]}"
+        node = f"agent-{(host_ids(node) or (0,))[0]}"
     part = out / "parts" / f"{node}.events.jsonl"  # written once the node joined the run
     deadline = time.monotonic() + 90
     while not part.exists() and time.monotonic() < deadline:

@@ -275,11 +275,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _agent_ids(text: str) -> tuple[int, ...]:
-    """argparse type of ``fdir agent --id`` (``comms.shell.parse_agent_ids``)."""
-    from swarm_fdir.comms.shell import parse_agent_ids
+    """argparse type of ``fdir agent --id`` (``comms.keys.parse_ids``)."""
+    from swarm_fdir.comms.keys import parse_ids
 
     try:
-        return parse_agent_ids(text)
+        return parse_ids(text)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
 

@@ -10,7 +10,8 @@ import argparse
 from dataclasses import dataclass
 from pathlib import Path
 
-from swarm_fdir.comms.shell import BusOptions, NodeOptions, parse_agent_ids
+from swarm_fdir.comms import keys
+from swarm_fdir.comms.shell import BusOptions, NodeOptions
 
 DEFAULT_LIVE_URL = "rerun+http://127.0.0.1:9876/proxy"
 
@@ -42,11 +43,12 @@ class RunOptions:
     ) -> NodeOptions:
         """The options of one child process of this run (``command``: sim, comms, ground, or
         the agents it hosts: ``agent-I``, ``agents-A-B``)."""
-        agent_ids = (
-            parse_agent_ids(command.split("-", 1)[1].replace("_", ","))
-            if command.startswith(("agent-", "agents-"))
-            else ()
-        )
+        if command.startswith("agents-"):
+            agent_ids = keys.host_ids(command) or ()
+        elif command.startswith("agent-"):
+            agent_ids = (keys.agent_id(command),)
+        else:
+            agent_ids = ()
         listens = command == "sim" and not self.router and self.secure is None
         return NodeOptions(
             scenario=self.scenario.resolve(),
