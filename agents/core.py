@@ -58,6 +58,7 @@ from swarm_fdir.comms.telemetry import AgentCost, Telemetry
 from swarm_fdir.inspection.infomap import ContributionTracker, InformationMap
 from swarm_fdir.inspection.pointing import (
     CandidateCache,
+    CommandDelay,
     angle_between_one,
     angle_between_rad,
     candidate_refresh_ticks,
@@ -125,6 +126,9 @@ class AgentCore:
         self.inv_range_sq_sum = 0.0
         self.pointing_err_sum_rad = 0.0
         self.max_slew_rad = scenario.sensor.slew_rate_rad_s * self.dt_s
+        # the command driving the next slew: the one computed actuation_latency_ticks ago (None
+        # while the actuator holds the sim's initial command, which the agent does not track)
+        self.actuator = CommandDelay(scenario.sensor.actuation_latency_ticks)
         self.last_command: np.ndarray | None = None
         self.last_boresight: tuple[float, float, float] | None = None  # measured, as received
         self.outbox: dict[int, Report] = {}
@@ -212,7 +216,7 @@ class AgentCore:
             self.fused_since_share = []  # the own share carries them from now on
         self._account_measurement(sensor)
         command, target = self._pointing(sensor)
-        self.last_command = command
+        self.last_command = self.actuator.push(command)
         packets: list[Packet] = []
         if sensor.tx_enabled:
             packets += self._reports(sensor, target, k, t_ns)
@@ -319,7 +323,8 @@ class AgentCore:
 
         The expected attitude is the previous attitude slewed towards the last command by at most
         ``slew_rate * dt`` (``inspection.pointing.slew_towards``, the model the sim's actuator
-        follows), so a healthy agent reads ~0 even while it slews to a far target; a pointing
+        follows; the command is the one computed ``actuation_latency_ticks`` before it,
+        ``pointing.CommandDelay``: 0 until the actuator applies one of the agent's own), so a healthy agent reads ~0 even while it slews to a far target; a pointing
         actuator fault shows as its error. (The raw angle to the command, used before, grows to
         tens of degrees during long slews and raised false alarms with many agents.)
         """

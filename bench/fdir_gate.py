@@ -18,7 +18,7 @@ no false alarm, every detected fault typed correctly >= ``--min-ident``, detecti
 windows >= ``--min-detect``.
 
 Usage: ``python bench/fdir_gate.py [--first-seed 1000] [--count 6] [--max-cost 1.5e4]
-[--orbits 1] [--workers 2] [--faults each] [--check]``.
+[--orbits 1] [--workers 2] [--faults each] [--actuation-latency-ticks 0] [--check]``.
 """
 
 from __future__ import annotations
@@ -37,7 +37,12 @@ DETECT_WINDOWS = 10
 
 def _jobs(args: argparse.Namespace) -> list[dict]:
 
-    from swarm_fdir.scenario import FAULT_TYPES, parse_scenario, scenario_to_dict
+    from swarm_fdir.scenario import (
+        FAULT_TYPES,
+        apply_overrides,
+        parse_scenario,
+        scenario_to_dict,
+    )
     from swarm_fdir.studies import suite
 
     faults = ("none", *FAULT_TYPES) if args.faults == "each" else tuple(args.faults.split(","))
@@ -47,7 +52,11 @@ def _jobs(args: argparse.Namespace) -> list[dict]:
     ):
         for fault in faults:
             c = suite.case(seed, fault, duration_orbits=args.orbits)
-            s = parse_scenario(suite.scenario_doc(c), base_dir=Path("."))
+            doc = suite.scenario_doc(c)
+            if args.actuation_latency_ticks:  # in each case's own ticks (dt_s varies)
+                lag_s = args.actuation_latency_ticks * doc["time"]["dt_s"]
+                doc = apply_overrides(doc, {"sensor.actuation_latency_s": lag_s})
+            s = parse_scenario(doc, base_dir=Path("."))
             jobs.append(
                 {
                     "key": f"case{seed}-{fault}",
@@ -186,6 +195,12 @@ def main() -> int:
     ap.add_argument("--min-detect", type=float, default=0.8)
     ap.add_argument("--min-ident", type=float, default=0.8)
     ap.add_argument("--json", type=Path, default=None, help="write the results and scores here")
+    ap.add_argument(
+        "--actuation-latency-ticks",
+        type=int,
+        default=0,
+        help="every case with [sensor] actuation_latency_s = this many of its ticks (default 0)",
+    )
     ap.add_argument("--check", action="store_true", help="exit 1 when a target fails")
     args = ap.parse_args()
     t0 = time.monotonic()

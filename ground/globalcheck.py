@@ -35,6 +35,8 @@ class GlobalCheck:
             slew_rate_rad_s=scenario.sensor.slew_rate_rad_s,
             consensus_every=max(1, self.consensus_every // stride),
             switch_ratio=scenario.sensor.target_switch_ratio,
+            # in the nominal's coarse ticks (its stride), to the nearest
+            actuation_latency_ticks=round(scenario.sensor.actuation_latency_ticks / stride),
         )
         self.rows_at_epoch: dict[int, np.ndarray] = {0: self.nominal.map.gains.copy()}
         self.prior_info = 1.0 / scenario.target.prior_variance

@@ -56,6 +56,7 @@ from swarm_fdir.inspection.information import (
 )
 from swarm_fdir.inspection.pointing import (
     CandidateCache,
+    CommandDelay,
     candidate_refresh_ticks,
     pointing_command,
     slew_towards,
@@ -137,6 +138,8 @@ class ShadowSwarm:
         pos = world.planned_positions_lvlh_m(0.0)
         self.boresight = -pos / np.linalg.norm(pos, axis=1, keepdims=True)
         self.command = self.boresight.copy()
+        # the commands waiting for the attitude actuator (``[sensor] actuation_latency_s``)
+        self.actuator = CommandDelay(scenario.sensor.actuation_latency_ticks, self.command.copy())
         self.target_poi = np.full(self.n, -1)  # each shadow's pointing target held (hysteresis)
         self.switch_ratio = scenario.sensor.target_switch_ratio
         self.offsets = np.repeat(self.command[:, None, :], max(samples, 1), axis=1)
@@ -307,7 +310,7 @@ class ShadowSwarm:
             self.switch_ratio,
         )
         self.command = command
-        self.boresight = slew_towards(self.boresight, command, self.max_slew)
+        self.boresight = slew_towards(self.boresight, self.actuator.push(command), self.max_slew)
         self.tick += 1
 
     def _band_edges(

@@ -7,12 +7,14 @@ times more (``select_target_poi``; ``[sensor] target_switch_ratio``, default
 ``TARGET_SWITCH_RATIO_DEFAULT``: a dwell margin DESIGN.md's greedy rule lacks, against chatter
 between near-equal POIs). With no such POI it points at the target centre (body origin).
 The attitude follows the command at most ``slew_rate_rad_s`` per second (the sim applies this to
-the truth; the ground's prediction applies the same function).
+the truth; the ground's prediction applies the same function), ``actuation_latency_ticks`` ticks
+after it was computed (``CommandDelay``; ``[sensor] actuation_latency_s``, default 0).
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from typing import Any
 
 import numpy as np
@@ -199,3 +201,30 @@ def angle_between_one(a: Vec, b: Vec) -> float:
 def angle_between_rad(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Angle between unit vectors ``a`` and ``b`` (..., 3), radians."""
     return np.arccos(np.clip(np.einsum("...k,...k->...", a, b), -1.0, 1.0))
+
+
+class CommandDelay:
+    """The attitude actuator's latency: which command drives the next slew.
+
+    With ``latency_ticks = L`` the command computed from the sensors of tick ``k`` drives the
+    slew from ``k + L`` to ``k + L + 1`` (``L = 0``: from ``k`` to ``k + 1``, the paper's
+    discrete-time model and the code's behaviour before the key existed). Until ``L`` commands
+    are computed the actuator holds ``initial`` -- the sim's initial command, the boresight at the
+    target centre -- or, where the holder does not know it (``initial=None``), :meth:`push` says
+    so with None. The sim, the agents' tracking-error model, the ground's shadow and the nominal
+    prediction use one rule, so a healthy agent's attitude matches what each expects.
+    """
+
+    def __init__(self, latency_ticks: int, initial: np.ndarray | None = None) -> None:
+        if latency_ticks < 0:
+            raise ValueError(f"latency_ticks = {latency_ticks!r}: must be >= 0")
+        self.latency_ticks = latency_ticks
+        self._queue: deque[Any] = deque([initial] * latency_ticks)
+
+    def push(self, command: Any) -> Any:
+        """Take the command just computed; return the one that drives the next slew (the same
+        object when ``latency_ticks`` is 0)."""
+        if not self.latency_ticks:
+            return command
+        self._queue.append(command)
+        return self._queue.popleft()

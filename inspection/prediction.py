@@ -15,6 +15,7 @@ from swarm_fdir.inspection.infomap import ContributionTracker, InformationMap
 from swarm_fdir.inspection.information import information_gain
 from swarm_fdir.inspection.pointing import (
     CandidateCache,
+    CommandDelay,
     candidate_refresh_ticks,
     pointing_command,
     slew_towards,
@@ -34,6 +35,8 @@ class NominalSwarm:
         consensus_every: ticks between consensus epochs (``psi`` refresh).
         agents: which agents to simulate (default: all).
         switch_ratio: the pointing hysteresis (``[sensor] target_switch_ratio``).
+        actuation_latency_ticks: ticks before a command drives the slew
+            (``[sensor] actuation_latency_s``, ``pointing.CommandDelay``).
     """
 
     def __init__(
@@ -47,6 +50,7 @@ class NominalSwarm:
         consensus_every: int,
         agents: tuple[int, ...] | None = None,
         switch_ratio: float = 1.0,
+        actuation_latency_ticks: int = 0,
     ) -> None:
         self.world = world
         self.agents = tuple(range(len(world.pros))) if agents is None else agents
@@ -62,6 +66,7 @@ class NominalSwarm:
         ]
         pos = self._positions(0.0)
         self.boresight = -pos / np.linalg.norm(pos, axis=1, keepdims=True)
+        self.actuator = CommandDelay(actuation_latency_ticks, self.boresight.copy())
         self.candidates = CandidateCache(world.visibility, candidate_refresh_ticks(self.dt_s))
         self.tick = 0
 
@@ -91,7 +96,9 @@ class NominalSwarm:
             self.target_poi,
             self.switch_ratio,
         )
-        self.boresight = slew_towards(self.boresight, command, self.max_slew_rad)
+        self.boresight = slew_towards(
+            self.boresight, self.actuator.push(command), self.max_slew_rad
+        )
         self.tick += 1
         return increments
 

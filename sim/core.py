@@ -12,7 +12,8 @@ the sim waits for ``Mail(k)``) and holds it; at a mail tick it first publishes e
 (a step of its own: the comms proxy steps the quiet ticks in a burst), then waits. Then:
 
 1. truth: propagate every spacecraft to ``t_k`` (``orbit.dynamics``), apply orbit-actuator
-   impulses; attitude follows the last command under the slew-rate limit, plus the
+   impulses; attitude follows the command of ``AgentStep(k - 1 - L)`` under the slew-rate limit
+   (``L`` = ``sensor.actuation_latency_ticks``, default 0; ``pointing.CommandDelay``), plus the
    pointing-actuator error when that fault acts;
 2. sensors: the camera measurement from the true pose (ray-cast visibility, ``sigma = k mult d^2``
    with the inspection-sensor multiplier; the *reported* sigma carries the camera's calibration
@@ -22,6 +23,11 @@ the sim waits for ``Mail(k)``) and holds it; at a mail tick it first publishes e
 3. publishes each live agent's ``SensorFrame(k)`` on that agent's own key, whose ``rx_due``
    says whether a radio bundle comes for it at ``k``; the positions of the live agents go into
    ``Frame(k)``, closed at the next barrier (above).
+
+With an actuation latency ``L >= 1`` the truth and sensors of tick ``k`` need only the commands
+of ``k - 1 - L``, in the sim since ``Frame(k - 1 - L)`` closed: :meth:`prepare` computes tick
+``k`` as soon as ``SensorFrame(k - 1)`` is out, while the agents decide tick ``k - 1`` (the sim
+and the agents' processes work at the same time; the messages and their order are unchanged).
 
 After the last tick's barrier it publishes ``Stop``. The truth cost ``H`` of every measurement
 actually made is tracked here (the recording's ``H``).
@@ -100,6 +106,8 @@ class SimCore:
         self._prepared: tuple | None = None  # tick k computed ahead of the mail (prepare())
         self._ground_due = False  # the ground got a bundle at the previous tick (none at 0)
         self.latency_ticks = scenario.comms.latency_ticks
+        self.actuation_latency_ticks = scenario.sensor.actuation_latency_ticks
+        self._commands: dict[int, dict[int, tuple]] = {}  # tick -> agent -> its step's command
         self._truth_prev: tuple | None = None  # (tick, t_ns, agent ids, positions) of the frame
         self._held_frames: list[Frame] = []  # closed, published at the next mail tick
         self._closed_tick = -1  # the newest tick whose frame is closed
@@ -200,6 +208,9 @@ class SimCore:
         steps = {a: self._inbox.get(prev, ("act", a)) for a in ids if a in self.live}
         sent = {a: st for a, st in steps.items() if isinstance(st, AgentStep) and st.n_packets}
         ground = self._inbox.get(prev, ("done",)) if self._ground_due else None
+        self._commands[prev] = {
+            a: st.boresight_cmd_lvlh for a, st in steps.items() if isinstance(st, AgentStep)
+        }
         if sent or (isinstance(ground, TxBundle) and ground.packets):
             self._sent_ticks.add(prev)
         self._sent_ticks = {t for t in self._sent_ticks if t >= prev - self.latency_ticks}
@@ -246,21 +257,25 @@ class SimCore:
 
     # ------------------------------------------------------------------ tick
     def prepare(self) -> bool:
-        """Compute the current tick ahead of the comms proxy's ``Mail`` (True if done now).
+        """Compute the current tick ahead of its barrier's last inputs (True if done now).
 
-        Everything of tick k but the ``rx_due`` flags depends only on the agents' steps of k-1
-        (the mail changes no truth): the process shell calls this as soon as those are in, so
-        the sim computes while the comms proxy does, and :meth:`step` then only adds the flags.
-        Requires the agents' and the ground's part of the barrier; a no-op otherwise.
+        Everything of tick k but the ``rx_due`` flags depends only on the commands of the agents'
+        steps of ``k - 1 - L`` (``L`` the actuation latency; the mail changes no truth): the
+        process shell calls this as soon as those are in -- with ``L = 0`` once the agents' and
+        the ground's part of the barrier of ``k - 1`` is, so the sim computes while the comms
+        proxy does; with ``L >= 1`` right after tick ``k - 1`` went out, so it computes while the
+        agents do -- and :meth:`step` then only adds the flags. A no-op before that.
         """
         k = self.tick
         if self._prepared is not None or self.finished or self.aborted is not None:
             return False
-        if k >= self.n_ticks or set(self.missing()) - {keys.COMMS} or self._flush_due():
+        self.missing()  # closes Frame(k-1), and takes its commands, once its barrier part is in
+        applied = k - 1 - self.actuation_latency_ticks  # whose commands drive the slew to k
+        if k >= self.n_ticks or self._closed_tick < applied or self._flush_due():
             return False
         t_s, t_ns = k * self.dt_s, k * self.dt_ns
         if k > 0:
-            self._take_commands(k - 1)
+            self._take_commands(applied)
             self.truth.advance_to(t_s)
         self._inject(t_s, t_ns)
         rel = self.truth.rel_states_lvlh()
@@ -331,11 +346,13 @@ class SimCore:
         self.tick += 1
         return out
 
-    def _take_commands(self, prev: int) -> None:
-        for agent in range(self.n_agents):
-            act = self._inbox.get(prev, ("act", agent))
-            if isinstance(act, AgentStep) and agent in self.live:
-                x, y, z = act.boresight_cmd_lvlh
+    def _take_commands(self, tick: int) -> None:
+        """Apply the live agents' commands of ``AgentStep(tick)`` (none before tick 0: the
+        initial command holds); forget those of earlier ticks."""
+        commands = self._commands.pop(tick, {})
+        self._commands = {t: c for t, c in self._commands.items() if t > tick}
+        for agent, (x, y, z) in commands.items():
+            if agent in self.live:
                 length = norm((x, y, z))  # = np.linalg.norm of the (3,) command
                 if length > 1e-9:
                     self.command[agent] = (x / length, y / length, z / length)

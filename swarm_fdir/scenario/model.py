@@ -214,6 +214,13 @@ class SensorConfig:
         target_switch_ratio: pointing hysteresis, >= 1: a new target must score ``phi V`` this
             many times the held one's to replace it (``inspection.pointing.select_target_poi``;
             1 = the plain argmax) [-].
+        actuation_latency_s: extra delay before the attitude actuator applies a command [s], a
+            multiple of ``time.dt_s``; 0 (the default): the command an agent computes from the
+            sensors of tick ``k`` drives the slew from ``k`` to ``k + 1`` (the paper's
+            discrete-time model, the results of every earlier release); ``L`` ticks: the slew
+            from ``k + L`` to ``k + L + 1`` (``inspection.pointing.CommandDelay``).
+        actuation_latency_ticks: ``actuation_latency_s / time.dt_s`` (derived, kept consistent
+            by :class:`Scenario`).
     """
 
     fov_half_angle_rad: float
@@ -225,6 +232,8 @@ class SensorConfig:
     attitude_noise_rad: float = 0.0
     sigma_calibration_noise: float = 0.0
     target_switch_ratio: float = 1.0
+    actuation_latency_s: float = 0.0
+    actuation_latency_ticks: int = 0
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -429,6 +438,11 @@ class Scenario:
         t = self.time
         derived = (
             ("comms.latency_ticks", self.comms.latency_ticks, self.comms.latency_s),
+            (
+                "sensor.actuation_latency_ticks",
+                self.sensor.actuation_latency_ticks,
+                self.sensor.actuation_latency_s,
+            ),
             (
                 "fdir.report_interval_ticks",
                 self.fdir.report_interval_ticks,

@@ -227,6 +227,7 @@ _SENSOR_KEYS: Final = (
     "attitude_noise_deg",
     "sigma_calibration_noise",
     "target_switch_ratio",
+    "actuation_latency_s",
 )
 _TIME_KEYS: Final = ("dt_s", "duration_s", "duration_orbits")
 _COMMS_KEYS: Final = (
@@ -333,8 +334,9 @@ def _parse_target(t: _Table, base_dir: Path) -> TargetConfig:
     )
 
 
-def _parse_sensor(t: _Table) -> SensorConfig:
+def _parse_sensor(t: _Table, time: TimeConfig) -> SensorConfig:
     """``[sensor]``."""
+    latency_s, latency_ticks = _interval(t, "actuation_latency_s", time, default=0.0, zero_ok=True)
     return SensorConfig(
         fov_half_angle_rad=math.radians(
             t.number("fov_half_angle_deg", lo=0.0, hi=90.0, lo_open=True, hi_open=True)
@@ -357,6 +359,8 @@ def _parse_sensor(t: _Table) -> SensorConfig:
         target_switch_ratio=t.number(
             "target_switch_ratio", default=TARGET_SWITCH_RATIO_DEFAULT, lo=1.0, hi=100.0
         ),
+        actuation_latency_s=latency_s,
+        actuation_latency_ticks=latency_ticks,
     )
 
 
@@ -552,8 +556,8 @@ def parse_scenario(data: Mapping[str, Any], *, base_dir: Path) -> Scenario:
     seed = _check_seed(top.raw("seed"))
     orbit = _parse_orbit(top.table("orbit", _ORBIT_KEYS))
     target = _parse_target(top.table("target", _TARGET_KEYS), Path(base_dir))
-    sensor = _parse_sensor(top.table("sensor", _SENSOR_KEYS))
     time = _parse_time(top.table("time", _TIME_KEYS), orbit)
+    sensor = _parse_sensor(top.table("sensor", _SENSOR_KEYS), time)
     comms = _parse_comms(top.table("comms", _COMMS_KEYS), time)
     fdir = _parse_fdir(top.table("fdir", _FDIR_KEYS), time, target)
     agents = _parse_agents(top.table("agents", _AGENTS_KEYS))

@@ -1,0 +1,177 @@
+"""The attitude actuator's latency (``[sensor] actuation_latency_s``, ``pointing.CommandDelay``).
+
+0 (the default) is the paper's discrete-time model and every earlier release's results
+(``tests/test_digests.py``); ``L`` ticks delays every command by ``L`` ticks in the sim's truth,
+and the agents' tracking-error model, the ground's shadow and the nominal prediction apply the
+same delay, so a healthy agent stays healthy and each fault is still found on its agent.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from swarm_fdir.app.harness import run_in_process
+from swarm_fdir.comms import keys
+from swarm_fdir.inspection.pointing import CommandDelay, slew_towards
+from swarm_fdir.scenario import NOMINAL_MAGNITUDE, FaultSpec, ScenarioError, load_scenario
+from tests.e2e_util import SHORT, fdir, read_run, variant
+
+FAULT_START_S = 90.0
+
+
+def _scenario(latency_s: float, **overrides: object):
+    return load_scenario(
+        SHORT,
+        overrides={"target.n_pois": 100, "sensor.actuation_latency_s": latency_s, **overrides},
+    )
+
+
+def test_command_delay_holds_the_initial_command_then_replays_in_order() -> None:
+    same = object()
+    assert CommandDelay(0).push(same) is same  # no latency: the command itself, at once
+    delay = CommandDelay(2, initial="c_init")
+    assert [delay.push(c) for c in ("c0", "c1", "c2", "c3")] == ["c_init", "c_init", "c0", "c1"]
+    assert CommandDelay(1).push("c0") is None  # the holder does not know the initial command
+    with pytest.raises(ValueError, match="latency_ticks"):
+        CommandDelay(-1)
+
+
+def test_the_key_is_a_whole_number_of_ticks_named_in_the_error() -> None:
+    s = _scenario(3.0)
+    assert (s.sensor.actuation_latency_s, s.sensor.actuation_latency_ticks) == (3.0, 3)
+    assert load_scenario(SHORT).sensor.actuation_latency_ticks == 0  # the default
+    with pytest.raises(ScenarioError, match=r"sensor\.actuation_latency_s.*multiple of time\.dt_s"):
+        _scenario(1.5)
+    with pytest.raises(ScenarioError, match=r"sensor\.actuation_latency_s"):
+        _scenario(-1.0)
+    with pytest.raises(ScenarioError, match=r"sensor\.actuation_latency_ticks"):
+        dataclasses.replace(s, sensor=dataclasses.replace(s.sensor, actuation_latency_ticks=2))
+
+
+def _truth_and_commands(tmp_path: Path, latency_s: float):
+    """(per tick the sim's applied command and true boresight, per tick the agents' commands)."""
+    truth: list[tuple[np.ndarray, np.ndarray]] = []
+    commands: dict[int, np.ndarray] = {}
+
+    def instrument(cores) -> None:
+        sim = cores[keys.SIM]
+        step = sim.step
+
+        def recorded():
+            tick = sim.tick
+            out = step()
+            if sim.tick == tick + 1 and tick < sim.n_ticks:
+                truth.append((sim.command.copy(), sim.boresight_ctrl.copy()))
+            return out
+
+        sim.step = recorded
+        for i in range(sim.n_agents):
+            agent = cores[keys.agent_node(i)]
+            agent_step = agent.step
+
+            def stepped(agent=agent, agent_step=agent_step, i=i):
+                out = agent_step()
+                for _, msg in out:
+                    if msg.KIND == "agent_step":
+                        commands.setdefault(msg.tick, np.zeros((sim.n_agents, 3)))[i] = (
+                            msg.boresight_cmd_lvlh
+                        )
+                return out
+
+            agent.step = stepped
+
+    run_in_process(_scenario(latency_s), tmp_path, prepare=instrument)
+    return truth, commands
+
+
+@pytest.mark.parametrize("latency_s", [0.0, 2.0])
+def test_the_truth_applies_each_command_latency_ticks_later(tmp_path, latency_s) -> None:
+    truth, commands = _truth_and_commands(tmp_path, latency_s)
+    lag = round(latency_s)
+    initial = truth[0][0]
+    max_slew = math.radians(3.0)
+    for k in range(1, len(truth)):
+        command, boresight = truth[k]
+        if k - 1 - lag < 0:  # nothing computed yet reaches the actuator: the initial command
+            np.testing.assert_array_equal(command, initial)
+        else:
+            want = commands[k - 1 - lag]
+            want = want / np.linalg.norm(want, axis=1, keepdims=True)
+            np.testing.assert_allclose(command, want, rtol=0, atol=1e-15)
+        # the attitude slews towards the applied command, at most the slew rate per tick
+        np.testing.assert_allclose(boresight, slew_towards(truth[k - 1][1], command, max_slew))
+    assert any(not np.allclose(truth[k][0], initial) for k in range(len(truth)))  # it moved
+
+
+def _detector(tmp_path: Path, latency_s: float, fault: str | None = None, instrument=None):
+    s = _scenario(latency_s)
+    if fault:
+        spec = FaultSpec(
+            agent=1,
+            type=fault,  # type: ignore[arg-type]
+            start_s=FAULT_START_S,
+            duration_s=math.inf,
+            magnitude=NOMINAL_MAGNITUDE[fault] * 0.5,
+            mode="scaled",
+        )
+        s = dataclasses.replace(s, faults=(spec,))
+    return run_in_process(s, tmp_path, prepare=instrument).cores[keys.GROUND].detector
+
+
+def test_healthy_agents_track_their_delayed_commands(tmp_path) -> None:
+    """L = 2, no fault: no alarm, every window's pointing error below its threshold -- and the
+    same run with agents that assume no latency reads several times that error (the model
+    matters: this test can fail)."""
+    det = _detector(tmp_path / "matched", 2.0)
+    assert all(not st.alarms for st in det.state)
+    windows = [w for st in det.state for w in st.windows]
+    assert windows
+    assert all(w.features["pointing_err_rad"] < w.features["pointing_thr_rad"] for w in windows)
+    matched = np.mean([w.features["pointing_err_rad"] for w in windows])
+
+    def unaware(cores) -> None:
+        for name, core in cores.items():
+            if name.startswith("agent"):
+                core.actuator = CommandDelay(0)
+
+    det = _detector(tmp_path / "unaware", 2.0, instrument=unaware)
+    mismatched = np.mean([w.features["pointing_err_rad"] for st in det.state for w in st.windows])
+    assert mismatched > 3 * matched
+
+
+@pytest.mark.parametrize(
+    "fault", ["pointing_actuator", "orbit_actuator", "nav_sensor", "inspection_sensor"]
+)
+def test_faults_are_found_on_their_agent_with_a_latency(tmp_path, fault) -> None:
+    det = _detector(tmp_path, 2.0, fault)
+    alarms = det.state[1].alarms
+    assert alarms, f"{fault} not detected"
+    assert alarms[0]["type"] == fault
+    assert FAULT_START_S <= alarms[0]["t_s"] <= FAULT_START_S + 4 * 30.0
+    assert all(not det.state[i].alarms for i in range(len(det.state)) if i != 1)
+
+
+def test_processes_give_the_in_process_results_with_a_latency(tmp_path) -> None:
+    """The sim computes tick k while the agents decide k - 1: the same events, over Zenoh."""
+    scenario = variant(tmp_path, "lat", slew_rate_deg_s=3.0)
+    scenario.write_text(
+        scenario.read_text().replace(
+            "slew_rate_deg_s = 3.0", "slew_rate_deg_s = 3.0\nactuation_latency_s = 1.0"
+        )
+    )
+    for mode, extra in (("proc", ()), ("inproc", ("--in-process",))):
+        proc = fdir("run", str(scenario), "--no-viz", "--out", str(tmp_path / mode), *extra)
+        assert proc.returncode == 0, proc.stderr
+    events = {m: read_run(tmp_path / m)[0] for m in ("proc", "inproc")}
+    assert events["proc"] == events["inproc"]
+    summary = read_run(tmp_path / "proc")[1]
+    assert summary["scenario_resolved"]["sensor"]["actuation_latency_ticks"] == 1
+    base = fdir("run", str(SHORT), "--no-viz", "--in-process", "--out", str(tmp_path / "l0"))
+    assert base.returncode == 0, base.stderr
+    h = {m: read_run(tmp_path / m)[1]["global"]["H_final"] for m in ("inproc", "l0")}
+    assert h["inproc"] != h["l0"]  # the latency changes the run
