@@ -165,6 +165,8 @@ def test_bad_base_path_names_the_key(tmp_path):
         (["--workers", "0"], "--workers 0: must be at least 1"),
         (["--cluster", "tcp://127.0.0.1:1", "--mode", "processes"], "--cluster: runs on a cluster"),
         (["--cluster", "127.0.0.1:1"], "give a Dask scheduler address"),
+        (["--agents-per-process", "2"], "--agents-per-process 2: in-process runs have no agent"),
+        (["--agents-per-process", "0", "--mode", "processes"], "give a whole number >= 1"),
     ],
 )
 def test_bad_options_exit_2(tmp_path, options, needle):
@@ -311,9 +313,24 @@ def test_in_process_equals_processes(tmp_path):
         "processes",
         timeout=300,
     )
-    assert a.returncode == 0 and b.returncode == 0, (a.stderr, b.stderr)
-    assert rows(tmp_path / "a") == rows(tmp_path / "b")
-    assert results(tmp_path / "a") == results(tmp_path / "b")
+    # and with the agents hosted 3 per process (``fdir run --agents-per-process``)
+    c = fdir(
+        "campaign",
+        str(path),
+        "--out",
+        str(tmp_path / "c"),
+        "--no-report",
+        "--mode",
+        "processes",
+        "--agents-per-process",
+        "3",
+        timeout=300,
+    )
+    assert a.returncode == 0 and b.returncode == 0 and c.returncode == 0, (a.stderr, b.stderr)
+    assert rows(tmp_path / "a") == rows(tmp_path / "b") == rows(tmp_path / "c")
+    assert results(tmp_path / "a") == results(tmp_path / "b") == results(tmp_path / "c")
+    (log,) = (tmp_path / "c" / "runs").glob("*/run/parts/logs")  # 2 agent hosts, not 5 agents
+    assert sorted(p.name for p in log.glob("agents-*.log")) == ["agents-0-2.log", "agents-3-4.log"]
     row = rows(tmp_path / "b")[0]
     assert row["detected"] and row["msgs_dropped_random"] > 0
     assert "Traceback" not in b.stderr  # the router runs in a thread of the campaign process

@@ -123,6 +123,8 @@ def _processes(job: Mapping[str, Any], out: Path) -> dict:
     cmd = [sys.executable, "-m", "swarm_fdir", "run", str(scenario_path), "--out", str(out)]
     cmd += ["--router", job["router"], "--run-id", job["run_id"], "--no-viz", "--quiet"]
     cmd.append("--force")
+    if job.get("agents_per_process", 1) != 1:
+        cmd += ["--agents-per-process", str(job["agents_per_process"])]
     log = out / "fdir-run.log"
     # its own session: a timeout stops the launcher's whole process tree, not just the launcher
     with ManagedProcess("fdir run", cmd, log=log) as proc:
@@ -232,7 +234,9 @@ class Router:
         self._thread.join(timeout=10.0)
 
 
-def _job(spec: RunSpec, out: Path | None, mode: str, router: str | None) -> dict[str, Any]:
+def _job(
+    spec: RunSpec, out: Path | None, mode: str, router: str | None, agents_per_process: int = 1
+) -> dict[str, Any]:
     return {
         "key": spec.key,
         "scenario": spec.scenario,
@@ -241,6 +245,7 @@ def _job(spec: RunSpec, out: Path | None, mode: str, router: str | None) -> dict
         "run_id": f"c{spec.digest[:16]}-{os.urandom(4).hex()}",
         "out_dir": None if out is None else str(out / "runs" / spec.key / "run"),
         "router": router,
+        "agents_per_process": agents_per_process,
     }
 
 
@@ -264,6 +269,7 @@ def _execute(
     router: str | None,
     runner: Callable[[Mapping[str, Any]], dict],
     done: Callable[[RunSpec, dict], None],
+    agents_per_process: int = 1,
 ) -> None:
     """Run ``todo`` inline, on a local pool or on a Dask cluster; ``done`` gets each result."""
     if cluster is not None:
@@ -280,7 +286,7 @@ def _execute(
             futures_d: dict[Any, RunSpec] = {
                 client.submit(
                     runner,
-                    _job(s, None, mode, router),
+                    _job(s, None, mode, router, agents_per_process),
                     pure=False,
                     key=f"fdir-{s.key}-{os.urandom(4).hex()}",
                 ): s
@@ -296,7 +302,7 @@ def _execute(
     if workers <= 1:
         for spec in todo:
             try:
-                result = runner(_job(spec, out, mode, router))
+                result = runner(_job(spec, out, mode, router, agents_per_process))
             except Exception as exc:
                 result = _failed(spec, mode, exc)
             done(spec, result)
@@ -316,7 +322,9 @@ def _execute(
     previous_term = signal.signal(signal.SIGTERM, raise_interrupt) if main else None
     try:
         with pool:
-            futures = {pool.submit(runner, _job(s, out, mode, router)): s for s in todo}
+            futures = {
+                pool.submit(runner, _job(s, out, mode, router, agents_per_process)): s for s in todo
+            }
             try:
                 for fut in cf.as_completed(futures):
                     spec = futures[fut]
@@ -356,6 +364,7 @@ def run_campaign(
     cluster: str | None = None,
     runner: Callable[[Mapping[str, Any]], dict] = execute_run,
     stream=None,
+    agents_per_process: int = 1,
 ) -> list[dict[str, Any]]:
     """Run every unfinished run of ``campaign`` and write the results table.
 
@@ -367,6 +376,8 @@ def run_campaign(
         cluster: a Dask scheduler address (``tcp://HOST:PORT``); in-process runs only.
         runner: the function that executes one job (:func:`execute_run`; tests wrap it).
         stream: where progress goes (stderr).
+        agents_per_process: ``processes`` only: agents hosted by each agent process of a run
+            (``fdir run --agents-per-process``; the same results, fewer processes).
 
     Returns:
         The results in run order (stored ones for skipped runs).
@@ -430,6 +441,7 @@ def run_campaign(
                 router=router.endpoint if router else None,
                 runner=runner,
                 done=done,
+                agents_per_process=agents_per_process,
             )
     finally:
         progress.close()
@@ -551,6 +563,18 @@ def main_campaign(args: CampaignOptions) -> int:
         raise CampaignError(
             "--cluster: runs on a cluster are in-process; drop --mode processes", key="--cluster"
         )
+    k = args.agents_per_process
+    if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+        raise CampaignError(
+            f"--agents-per-process {k!r}: give a whole number >= 1 (1: one per process)",
+            key="--agents-per-process",
+        )
+    if k != 1 and args.mode != "processes":
+        raise CampaignError(
+            f"--agents-per-process {k}: in-process runs have no agent processes; add "
+            "--mode processes or drop --agents-per-process",
+            key="--agents-per-process",
+        )
     if args.cluster is not None and not args.cluster.startswith(("tcp://", "tls://", "inproc://")):
         raise CampaignError(
             f"--cluster {args.cluster}: give a Dask scheduler address such as tcp://HOST:8786",
@@ -567,7 +591,12 @@ def main_campaign(args: CampaignOptions) -> int:
     t0 = time.monotonic()
     try:
         results = run_campaign(
-            campaign, out, mode=args.mode, workers=args.workers, cluster=args.cluster
+            campaign,
+            out,
+            mode=args.mode,
+            workers=args.workers,
+            cluster=args.cluster,
+            agents_per_process=args.agents_per_process,
         )
     except KeyboardInterrupt:
         print("fdir: campaign interrupted; re-run the same command to resume", file=sys.stderr)

@@ -247,6 +247,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--cluster", default=None, metavar="ADDRESS", help="Dask scheduler, e.g. tcp://HOST:8786"
     )
     campaign.add_argument("--seeds", type=int, default=None, help="override runs per grid point")
+    campaign.add_argument(
+        "--agents-per-process",
+        type=int,
+        default=1,
+        metavar="K",
+        help="--mode processes: host K agents in each agent process of a run (default 1)",
+    )
     campaign.add_argument("--no-report", action="store_true", help="skip DIR/report/")
 
     router = sub.add_parser("router", help="run a Zenoh router (multi-host deployments)")

@@ -80,6 +80,7 @@ class CampaignOptions:
     cluster: str | None = None
     seeds: int | None = None
     no_report: bool = False
+    agents_per_process: int = 1
 
 
 def bus_from_args(args: argparse.Namespace) -> BusOptions:
@@ -144,4 +145,5 @@ def campaign_from_args(args: argparse.Namespace) -> CampaignOptions:
         cluster=args.cluster,
         seeds=args.seeds,
         no_report=args.no_report,
+        agents_per_process=args.agents_per_process,
     )
