@@ -18,7 +18,8 @@ Both sides simulate 5 inspectors around a 1 m sphere carrying 100 inspection poi
 * **Ours** (``fdir run``, separate processes over Zenoh: sim, comms proxy, 5 agents, ground):
   a generated scenario with ``target.mesh`` = an icosphere STL (subdivisions 3, radius 1 m),
   ``n_pois = 100``, the same 5 passive relative orbits (ranges 60-134 m), ``dt_s`` = 1 s (and
-  5 s), 2 orbits, no fault; once with the Rerun recording on, once with ``--no-viz``.
+  5 s), 2 orbits, no fault; once with the Rerun recording on, once with ``--no-viz``, once with
+  the 5 agents hosted in one process (``--agents-per-process 5``), and in-process.
   "Total" wall time is the whole ``fdir run`` command, start-up included; "loop" is
   ``wall_loop_s`` from ``summary.json`` (the tick loop only).
 
@@ -421,14 +422,19 @@ def fdir_cmd() -> list[str]:
     return [str(exe)] if exe.exists() else [sys.executable, "-m", "swarm_fdir"]
 
 
-def run_ours(scenario: Path, out: Path, viz: bool, in_process: bool = False) -> dict:
-    """Run ``fdir run`` (separate processes, or ``--in-process``) and return its summary plus
-    the outer wall time. In-process there is no separate tick loop: its wall is the run's."""
+def run_ours(
+    scenario: Path, out: Path, viz: bool, in_process: bool = False, agents_per_process: int = 1
+) -> dict:
+    """Run ``fdir run`` (separate processes, or ``--in-process``; ``agents_per_process`` agents
+    hosted by each agent process) and return its summary plus the outer wall time. In-process
+    there is no separate tick loop: its wall is the run's."""
     cmd = [*fdir_cmd(), "run", str(scenario), "--out", str(out), "--quiet"]
     if not viz:
         cmd.append("--no-viz")
     if in_process:
         cmd.append("--in-process")
+    if agents_per_process != 1:
+        cmd += ["--agents-per-process", str(agents_per_process)]
     load0 = os.getloadavg()[0]
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=3600, check=False)
@@ -556,15 +562,23 @@ def main() -> None:
             )
     if not args.skip_ours:
         with tempfile.TemporaryDirectory(prefix="bench_peer_") as tmp:
-            cases = ((1.0, True, False), (1.0, False, False), (5.0, False, False))
-            cases += ((1.0, False, True), (5.0, False, True))
-            for dt, viz, inproc in cases:
+            # (dt, recording, in-process, agents per process)
+            cases = ((1.0, True, False, 1), (1.0, False, False, 1), (5.0, False, False, 1))
+            cases += ((1.0, False, False, 5), (5.0, False, False, 5))
+            cases += ((1.0, False, True, 1), (5.0, False, True, 1))
+            for dt, viz, inproc, hosted in cases:
                 scen = write_scenario(Path(tmp), dt)
-                mode = "1 process (--in-process)" if inproc else "8 processes"
+                mode = (
+                    "1 process (--in-process)"
+                    if inproc
+                    else ("8 processes" if hosted == 1 else "4 processes (5 agents in 1)")
+                )
                 conf = f"{mode}, {'recording' if viz else '--no-viz'}"
                 print(f"ours, dt {dt:g} s, {conf} ...", flush=True)
                 name = f"out_dt{dt:g}_{'viz' if viz else 'noviz'}_{'ip' if inproc else 'procs'}"
-                r = run_ours(scen, Path(tmp) / name, viz, in_process=inproc)
+                r = run_ours(
+                    scen, Path(tmp) / f"{name}_k{hosted}", viz, inproc, agents_per_process=hosted
+                )
                 rows.append(
                     dict(
                         tool="ours",
@@ -583,12 +597,12 @@ def main() -> None:
     print()
     print("wall = stepping only (BSK-RL: env.step loop; ours: tick loop, summary wall_loop_s);")
     print("total = the whole process/command incl. imports, construction, start-up.")
-    hdr = f"{'tool':7s} {'configuration':34s} {'step':>5s} {'sim s':>7s} {'wall s':>7s} {'RTF':>6s} {'total s':>8s} {'RTF tot':>7s}"
+    hdr = f"{'tool':7s} {'configuration':40s} {'step':>5s} {'sim s':>7s} {'wall s':>7s} {'RTF':>6s} {'total s':>8s} {'RTF tot':>7s}"
     print(hdr)
     print("-" * len(hdr))
     for r in rows:
         print(
-            f"{r['tool']:7s} {r['config']:34s} {r['step_s']:4g}s {r['sim_s']:7.0f} {r['wall_s']:7.1f} "
+            f"{r['tool']:7s} {r['config']:40s} {r['step_s']:4g}s {r['sim_s']:7.0f} {r['wall_s']:7.1f} "
             f"{r['rtf']:6.0f} {r['total_wall_s']:8.1f} {r['rtf_total']:7.0f}"
         )
     for r in rows:
