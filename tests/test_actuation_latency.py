@@ -175,3 +175,44 @@ def test_processes_give_the_in_process_results_with_a_latency(tmp_path) -> None:
     assert base.returncode == 0, base.stderr
     h = {m: read_run(tmp_path / m)[1]["global"]["H_final"] for m in ("inproc", "l0")}
     assert h["inproc"] != h["l0"]  # the latency changes the run
+
+
+def _shadow_attitude_error_deg(tmp_path: Path, latency_s: float, aware: bool) -> float:
+    """Mean angle between the ground shadow's predicted attitude and the true one [deg]."""
+    truth: dict[int, np.ndarray] = {}
+    shadow: dict[int, np.ndarray] = {}
+
+    def instrument(cores) -> None:
+        sim, ground = cores[keys.SIM], cores[keys.GROUND]
+        swarm = ground.detector.shadow
+        if not aware:
+            swarm.actuator = CommandDelay(0)
+        sim_step, ground_step = sim.step, ground.step
+
+        def sim_recorded():
+            tick = sim.tick
+            out = sim_step()
+            if sim.tick == tick + 1:
+                truth[tick] = sim.boresight_ctrl.copy()
+            return out
+
+        def ground_recorded():
+            out = ground_step()
+            shadow[swarm.tick] = swarm.boresight.copy()  # its prediction for that tick
+            return out
+
+        sim.step, ground.step = sim_recorded, ground_recorded
+
+    run_in_process(_scenario(latency_s), tmp_path, prepare=instrument)
+    ticks = sorted(set(truth) & set(shadow))
+    assert len(ticks) > 100
+    cos = [np.clip((truth[k] * shadow[k]).sum(axis=1), -1.0, 1.0) for k in ticks]
+    return float(np.degrees(np.arccos(np.array(cos))).mean())
+
+
+def test_the_ground_shadow_follows_the_delayed_attitude(tmp_path) -> None:
+    """L = 5: the shadow that delays its commands like the actuator predicts the attitude
+    within ~0.26 deg on average; one that does not, ~0.68 deg (measured)."""
+    aware = _shadow_attitude_error_deg(tmp_path / "aware", 5.0, aware=True)
+    unaware = _shadow_attitude_error_deg(tmp_path / "unaware", 5.0, aware=False)
+    assert unaware > 1.8 * aware
