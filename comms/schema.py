@@ -15,7 +15,7 @@ from __future__ import annotations
 import hashlib
 import math
 from collections.abc import Callable
-from dataclasses import MISSING, dataclass, field, fields, replace
+from dataclasses import MISSING, dataclass, field, fields
 from typing import Annotated, Any, ClassVar, get_args, get_origin, get_type_hints
 
 import msgpack
@@ -390,13 +390,25 @@ def wire_record(msg: Message) -> Message:
             new = _wire_value(value)
             if new is not value:
                 changes[name] = new
-    return replace(msg, **changes) if changes else msg
+    return _with_fields(msg, changes) if changes else msg
+
+
+def _with_fields(msg: Any, changes: dict[str, Any]) -> Any:
+    """``dataclasses.replace(msg, **changes)`` for the frozen message classes, which have no
+    ``__post_init__`` (so ``__init__`` only sets the fields): a copy of the instance dict,
+    without the keyword call through ``__init__`` (a third of ``replace``'s time)."""
+    new = object.__new__(type(msg))
+    new.__dict__.update(msg.__dict__)
+    new.__dict__.update(changes)
+    return new
 
 
 def _wire_value(value: Any) -> Any:
     """One field of :func:`wire_record` (the inverse path of ``_encode_value``)."""
     kind = type(value)
     if kind is tuple:
+        if all(type(v) in _PLAIN for v in value):  # the common case: nothing to change
+            return value
         items = tuple(_wire_value(v) for v in value)
         return value if all(a is b for a, b in zip(items, value, strict=True)) else items
     if kind is np.ndarray:
@@ -407,7 +419,7 @@ def _wire_value(value: Any) -> Any:
         return np.array(value, dtype=np.int64)
     if kind is Packet:
         payload = wire_record(value.payload)
-        return value if payload is value.payload else replace(value, payload=payload)
+        return value if payload is value.payload else _with_fields(value, {"payload": payload})
     if isinstance(value, np.floating):
         return float(value)
     if isinstance(value, np.integer):

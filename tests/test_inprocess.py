@@ -238,6 +238,13 @@ def test_records_without_the_bytes_are_the_decoded_messages(tmp_path) -> None:
     frame = Frame(src="sim", tick=0, agent_ids=(0,), pos_lvlh_m=np.zeros((1, 3)))
     assert wire_record(Stop(src="sim", tick=1, reason="complete")) is not None
     assert encode(wire_record(frame)) == encode(frame)
+    assert rec is not sensor and sensor.sigma.flags.writeable  # a new record, the old intact
+    # the records are built without ``__init__`` (``schema._with_fields``): right only while no
+    # message class has a ``__post_init__``
+    from swarm_fdir.comms.schema import MESSAGE_TYPES
+
+    classes = (*MESSAGE_TYPES.values(), Packet)
+    assert len(classes) > 5 and not any(hasattr(cls, "__post_init__") for cls in classes)
 
     import tomllib
 
