@@ -182,3 +182,22 @@ def make_report(agent: int, seq: int, t_s: float, h_i: float) -> Report:
         target_poi=0,
         epoch=0,
     )
+
+
+def with_fault(scenario, fault: str, *, start_s: float, scale: float = 1.0, mode: str = "scaled"):
+    """``scenario`` with one fault on agent 1 from ``start_s`` to the end, ``scale`` times the
+    type's nominal magnitude."""
+    import dataclasses
+    import math
+
+    from swarm_fdir.scenario import NOMINAL_MAGNITUDE, FaultSpec
+
+    spec = FaultSpec(
+        agent=1,
+        type=fault,  # type: ignore[arg-type]
+        start_s=start_s,
+        duration_s=math.inf,
+        magnitude=NOMINAL_MAGNITUDE[fault] * scale,  # type: ignore[index]
+        mode=mode,  # type: ignore[arg-type]
+    )
+    return dataclasses.replace(scenario, faults=(spec,))

@@ -18,8 +18,8 @@ import pytest
 from swarm_fdir.app.harness import run_in_process
 from swarm_fdir.comms import keys
 from swarm_fdir.inspection.pointing import CommandDelay, slew_towards
-from swarm_fdir.scenario import NOMINAL_MAGNITUDE, FaultSpec, ScenarioError, load_scenario
-from tests.e2e_util import SHORT, fdir, read_run, variant
+from swarm_fdir.scenario import ScenarioError, load_scenario
+from tests.e2e_util import SHORT, fdir, read_run, variant, with_fault
 
 FAULT_START_S = 90.0
 
@@ -111,15 +111,7 @@ def test_the_truth_applies_each_command_latency_ticks_later(tmp_path, latency_s)
 def _detector(tmp_path: Path, latency_s: float, fault: str | None = None, instrument=None):
     s = _scenario(latency_s)
     if fault:
-        spec = FaultSpec(
-            agent=1,
-            type=fault,  # type: ignore[arg-type]
-            start_s=FAULT_START_S,
-            duration_s=math.inf,
-            magnitude=NOMINAL_MAGNITUDE[fault] * 0.5,
-            mode="scaled",
-        )
-        s = dataclasses.replace(s, faults=(spec,))
+        s = with_fault(s, fault, start_s=FAULT_START_S, scale=0.5)
     return run_in_process(s, tmp_path, prepare=instrument).cores[keys.GROUND].detector
 
 

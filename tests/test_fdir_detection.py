@@ -13,7 +13,8 @@ import pytest
 
 from swarm_fdir.app.harness import run_in_process
 from swarm_fdir.comms import keys
-from swarm_fdir.scenario import NOMINAL_MAGNITUDE, FaultSpec, load_scenario
+from swarm_fdir.scenario import FaultSpec, load_scenario
+from tests.e2e_util import with_fault
 
 ROOT = Path(__file__).resolve().parents[1]
 FAULT_START_S = 90.0
@@ -23,15 +24,7 @@ def _run(tmp_path: Path, fault: str | None, scale: float = 1.0, mode: str = "sca
     s = load_scenario(ROOT / "scenarios" / "short.toml", overrides={"target.n_pois": 100})
     assert s.sensor.attitude_noise_rad > 0 and s.sensor.sigma_calibration_noise > 0
     if fault:
-        spec = FaultSpec(
-            agent=1,
-            type=fault,  # type: ignore[arg-type]
-            start_s=FAULT_START_S,
-            duration_s=math.inf,
-            magnitude=NOMINAL_MAGNITUDE[fault] * scale,
-            mode=mode,  # type: ignore[arg-type]
-        )
-        s = dataclasses.replace(s, faults=(spec,))
+        s = with_fault(s, fault, start_s=FAULT_START_S, scale=scale, mode=mode)
     return run_in_process(s, tmp_path).cores[keys.GROUND].detector
 
 
