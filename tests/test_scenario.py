@@ -269,6 +269,9 @@ BAD_CASES: list[tuple[str, Any, str | None]] = [
     ("sensor.target_switch_ratio", 0.99, None),
     ("sensor.target_switch_ratio", "1.25", None),
     ("sensor.slew_rate_deg_s", 0.0, None),
+    ("sensor.actuation_latency_s", 0.5, None),  # not a multiple of dt
+    ("sensor.actuation_latency_s", -1.0, None),
+    ("sensor.actuation_latency_s", 1e6, None),  # longer than the run
     ("sensor.fov_deg", 10.0, None),  # unknown key
     ("time.dt_s", 0.0, None),
     ("time.dt_s", -1.0, None),
