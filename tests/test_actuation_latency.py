@@ -19,7 +19,7 @@ from swarm_fdir.app.harness import run_in_process
 from swarm_fdir.comms import keys
 from swarm_fdir.inspection.pointing import CommandDelay, slew_towards
 from swarm_fdir.scenario import ScenarioError, load_scenario
-from tests.e2e_util import SHORT, fdir, read_run, variant, with_fault
+from tests.e2e_util import SHORT, fdir, read_run, with_fault
 
 FAULT_START_S = 90.0
 
@@ -149,15 +149,12 @@ def test_faults_are_found_on_their_agent_with_a_latency(tmp_path, fault) -> None
 
 
 def test_processes_give_the_in_process_results_with_a_latency(tmp_path) -> None:
-    """The sim computes tick k while the agents decide k - 1: the same events, over Zenoh."""
-    scenario = variant(tmp_path, "lat", slew_rate_deg_s=3.0)
-    scenario.write_text(
-        scenario.read_text().replace(
-            "slew_rate_deg_s = 3.0", "slew_rate_deg_s = 3.0\nactuation_latency_s = 1.0"
-        )
-    )
+    """The sim computes tick k while the agents decide k - 1: the same events, over Zenoh
+    (the key set with ``fdir run --set``, which reaches every process)."""
+    latency = ("--set", "sensor.actuation_latency_s=1.0")
     for mode, extra in (("proc", ()), ("inproc", ("--in-process",))):
-        proc = fdir("run", str(scenario), "--no-viz", "--out", str(tmp_path / mode), *extra)
+        out = str(tmp_path / mode)
+        proc = fdir("run", str(SHORT), "--no-viz", "--out", out, *latency, *extra)
         assert proc.returncode == 0, proc.stderr
     events = {m: read_run(tmp_path / m)[0] for m in ("proc", "inproc")}
     assert events["proc"] == events["inproc"]
@@ -167,6 +164,22 @@ def test_processes_give_the_in_process_results_with_a_latency(tmp_path) -> None:
     assert base.returncode == 0, base.stderr
     h = {m: read_run(tmp_path / m)[1]["global"]["H_final"] for m in ("inproc", "l0")}
     assert h["inproc"] != h["l0"]  # the latency changes the run
+
+
+@pytest.mark.parametrize(
+    ("setting", "needle"),
+    [
+        ("sensor.actuation_latency_s=1.5", "sensor.actuation_latency_s = 1.5: must be a multiple"),
+        ("sensor.latency=1", "sensor.latency: unknown key"),
+        ("latency", "give KEY=VALUE with a dotted scenario key"),
+        ("sensor.actuation_latency_s=", "give KEY=VALUE"),
+    ],
+)
+def test_a_bad_set_fails_before_anything_starts(tmp_path, setting, needle) -> None:
+    out = tmp_path / "out"
+    proc = fdir("run", str(SHORT), "--out", str(out), "--set", setting, timeout=60)
+    assert proc.returncode == 2 and needle in proc.stderr, proc.stderr
+    assert not out.exists()
 
 
 def _shadow_attitude_error_deg(tmp_path: Path, latency_s: float, aware: bool) -> float:

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import argparse
 import subprocess
 import sys
+
+import pytest
 
 from swarm_fdir.app.cli import BLAS_THREAD_VARS, one_blas_thread
 
@@ -28,3 +31,20 @@ def test_the_entry_point_sets_it_before_numpy_loads() -> None:
         [sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True
     )
     assert out.stdout.strip() == "1"
+
+
+def test_set_reads_toml_values_and_bare_strings() -> None:
+    """``fdir run --set KEY=VALUE``: the value as TOML, a bare word as a string."""
+    import math
+
+    from swarm_fdir.app.options import scenario_override
+
+    assert scenario_override("comms.drop_probability=0.3") == ("comms.drop_probability", 0.3)
+    assert scenario_override(" fdir.persistence = 3 ") == ("fdir.persistence", 3)
+    key, value = scenario_override("comms.radius_m=inf")
+    assert key == "comms.radius_m" and math.isinf(value)  # type: ignore[arg-type]
+    assert scenario_override("target.mesh=builtin:cube") == ("target.mesh", "builtin:cube")
+    assert scenario_override('name="x=y"') == ("name", "x=y")  # the first '=' splits
+    for bad in ("x", "=1", "a..b=1", "a.b="):
+        with pytest.raises(argparse.ArgumentTypeError, match="KEY=VALUE"):
+            scenario_override(bad)

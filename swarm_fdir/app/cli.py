@@ -104,6 +104,13 @@ def _port_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--grpc-port", type=int, default=9877, help="gRPC proxy port (--serve-web)")
 
 
+def _scenario_override(text: str) -> tuple[str, object]:
+    """``--set KEY=VALUE`` (``options.scenario_override``, imported when used)."""
+    from swarm_fdir.app.options import scenario_override
+
+    return scenario_override(text)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``fdir``."""
     parser = argparse.ArgumentParser(
@@ -127,6 +134,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="overwrite a previous run in --out (its parts/, report/ and outputs; nothing else)",
     )
     run.add_argument("--seed", type=int, default=None, help="override the scenario seed")
+    run.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        type=_scenario_override,
+        metavar="KEY=VALUE",
+        help="override one scenario key, in file units (docs/scenario.md), e.g. --set "
+        "sensor.actuation_latency_s=1.0; repeatable; checked before anything starts",
+    )
     run.add_argument(
         "--agents-per-process",
         type=int,

@@ -90,7 +90,9 @@ def load_run_scenario(opts: RunOptions) -> Scenario:
     from swarm_fdir.scenario import ScenarioError, load_scenario
 
     try:
-        scenario = load_scenario(opts.scenario, seed=opts.seed)
+        scenario = load_scenario(
+            opts.scenario, seed=opts.seed, overrides=dict(opts.overrides) or None
+        )
         load_mesh(scenario.target.mesh)
     except (ScenarioError, TargetError, OSError) as exc:
         raise BadInput(str(exc)) from None

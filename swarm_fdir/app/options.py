@@ -37,6 +37,7 @@ class RunOptions:
     secure: Path | None = None
     force: bool = False  # overwrite a previous run in ``out`` (never anything else)
     agents_per_process: int = 1  # agents hosted per agent process (consecutive ids)
+    overrides: tuple[tuple[str, object], ...] = ()  # ``--set KEY=VALUE``: dotted file keys
 
     def node(
         self, run_id: str, endpoint: str, command: str, *, live_url: str | None
@@ -132,7 +133,28 @@ def run_from_args(args: argparse.Namespace) -> RunOptions:
         secure=args.secure,
         force=args.force,
         agents_per_process=args.agents_per_process,
+        overrides=tuple(args.set),
     )
+
+
+def scenario_override(text: str) -> tuple[str, object]:
+    """``fdir run --set KEY=VALUE``: a dotted scenario key in file units and its value, read as
+    a TOML value (``1.0``, ``inf``, ``true``, ``[1, 2]``, ``"x"``), else as the bare string
+    (``builtin:cube``). The scenario's own validation then checks key and value."""
+    import tomllib
+
+    key, sep, raw = text.partition("=")
+    key, raw = key.strip(), raw.strip()
+    if not sep or not key or not raw or any(not part for part in key.split(".")):
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: give KEY=VALUE with a dotted scenario key, e.g. "
+            "sensor.actuation_latency_s=1.0 or comms.drop_probability=0.3"
+        )
+    try:
+        value: object = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key, value
 
 
 def campaign_from_args(args: argparse.Namespace) -> CampaignOptions:
