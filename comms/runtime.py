@@ -214,8 +214,8 @@ def node_loop(
     confirm_stop: bool = True,
     process: str | None = None,
 ) -> int:
-    """Run a non-sim node process (named ``process``: its members' names joined if None) until the sim's ``Stop`` (exit code 0; 1 if the run was
-    aborted) or an idle timeout (exit 3).
+    """Run a non-sim node process (named ``process``; its members' names joined if None) until
+    the sim's ``Stop`` (exit code 0; 1 if the run was aborted) or an idle timeout (exit 3).
 
     ``idle_timeout_s`` bounds how long the node waits with nothing arriving. If the sim's
     liveliness token vanishes (the sim died, or this node lost the network) and no ``Stop`` follows

@@ -124,9 +124,8 @@ class NodeOptions:
     viewer: str | None = None  # live gRPC URL of a Rerun viewer
     bus: BusOptions = dataclasses.field(default_factory=BusOptions)
     agent_ids: tuple[int, ...] = ()  # ``fdir agent --id``: the agents this process hosts
-    agent_hosts: tuple[
-        tuple[int, ...], ...
-    ] = ()  # ``fdir sim --agent-host``: processes hosting several
+    # ``fdir sim --agent-host``: the agents of each process that hosts several
+    agent_hosts: tuple[tuple[int, ...], ...] = ()
     # the sim's own
     barrier_timeout_s: float = 30.0
     realtime_factor: float | None = None

@@ -118,7 +118,8 @@ def _detector(tmp_path: Path, latency_s: float, fault: str | None = None, instru
 def test_healthy_agents_track_their_delayed_commands(tmp_path) -> None:
     """L = 2, no fault: no alarm, every window's pointing error below its threshold -- and the
     same run with agents that assume no latency reads several times that error (the model
-    matters: this test can fail)."""
+    matters: this test can fail; measured 24x here, 23x at seed 11, 21x on the default
+    scenario's geometry)."""
     det = _detector(tmp_path / "matched", 2.0)
     assert all(not st.alarms for st in det.state)
     windows = [w for st in det.state for w in st.windows]
@@ -182,7 +183,9 @@ def test_a_bad_set_fails_before_anything_starts(tmp_path, setting, needle) -> No
     assert not out.exists()
 
 
-def _shadow_attitude_error_deg(tmp_path: Path, latency_s: float, aware: bool) -> float:
+def _shadow_attitude_error_deg(
+    tmp_path: Path, latency_s: float, aware: bool, seed: int = 7
+) -> float:
     """Mean angle between the ground shadow's predicted attitude and the true one [deg]."""
     truth: dict[int, np.ndarray] = {}
     shadow: dict[int, np.ndarray] = {}
@@ -208,16 +211,19 @@ def _shadow_attitude_error_deg(tmp_path: Path, latency_s: float, aware: bool) ->
 
         sim.step, ground.step = sim_recorded, ground_recorded
 
-    run_in_process(_scenario(latency_s), tmp_path, prepare=instrument)
+    run_in_process(_scenario(latency_s, seed=seed), tmp_path, prepare=instrument)
     ticks = sorted(set(truth) & set(shadow))
     assert len(ticks) > 100
     cos = [np.clip((truth[k] * shadow[k]).sum(axis=1), -1.0, 1.0) for k in ticks]
     return float(np.degrees(np.arccos(np.array(cos))).mean())
 
 
-def test_the_ground_shadow_follows_the_delayed_attitude(tmp_path) -> None:
+@pytest.mark.parametrize("seed", [7, 11])
+def test_the_ground_shadow_follows_the_delayed_attitude(tmp_path, seed) -> None:
     """L = 5: the shadow that delays its commands like the actuator predicts the attitude
-    within ~0.26 deg on average; one that does not, ~0.68 deg (measured)."""
-    aware = _shadow_attitude_error_deg(tmp_path / "aware", 5.0, aware=True)
-    unaware = _shadow_attitude_error_deg(tmp_path / "unaware", 5.0, aware=False)
-    assert unaware > 1.8 * aware
+    closer to the truth than one that does not. Measured (unaware / aware mean angle): 2.6 on
+    short.toml seed 7 (0.26 vs 0.68 deg), 1.9 on seed 11, 1.5 on the default scenario's
+    geometry over 600 s; the bound is below all three."""
+    aware = _shadow_attitude_error_deg(tmp_path / "aware", 5.0, aware=True, seed=seed)
+    unaware = _shadow_attitude_error_deg(tmp_path / "unaware", 5.0, aware=False, seed=seed)
+    assert unaware > 1.3 * aware

@@ -563,18 +563,13 @@ def main_campaign(args: CampaignOptions) -> int:
         raise CampaignError(
             "--cluster: runs on a cluster are in-process; drop --mode processes", key="--cluster"
         )
-    k = args.agents_per_process
-    if isinstance(k, bool) or not isinstance(k, int) or k < 1:
-        raise CampaignError(
-            f"--agents-per-process {k!r}: give a whole number >= 1 (1: one per process)",
-            key="--agents-per-process",
-        )
-    if k != 1 and args.mode != "processes":
-        raise CampaignError(
-            f"--agents-per-process {k}: in-process runs have no agent processes; add "
-            "--mode processes or drop --agents-per-process",
-            key="--agents-per-process",
-        )
+    from swarm_fdir.app.launcher import agents_per_process_problem
+
+    problem = agents_per_process_problem(
+        args.agents_per_process, in_process=args.mode != "processes", secure=False
+    )
+    if problem:
+        raise CampaignError(problem, key="--agents-per-process")
     if args.cluster is not None and not args.cluster.startswith(("tcp://", "tls://", "inproc://")):
         raise CampaignError(
             f"--cluster {args.cluster}: give a Dask scheduler address such as tcp://HOST:8786",

@@ -149,20 +149,31 @@ def execute(opts: RunOptions, scenario: Scenario) -> LaunchResult:
 
 def check_agents_per_process(opts: RunOptions) -> None:
     """:class:`BadInput` unless ``agents_per_process`` is a whole number >= 1 that the run's mode
-    can use (separate processes, each with its own identity unless secured: one per process)."""
-    k = opts.agents_per_process
+    can use (:func:`agents_per_process_problem`)."""
+    problem = agents_per_process_problem(
+        opts.agents_per_process, in_process=opts.in_process, secure=opts.secure is not None
+    )
+    if problem:
+        raise BadInput(problem)
+
+
+def agents_per_process_problem(k: object, *, in_process: bool, secure: bool) -> str | None:
+    """Why ``--agents-per-process k`` cannot be used (``fdir run``, ``fdir campaign``), or None:
+    not a whole number >= 1; above 1 in-process (no agent processes) or secured (each process
+    proves one identity, its certificate, so it hosts one agent)."""
     if isinstance(k, bool) or not isinstance(k, int) or k < 1:
-        raise BadInput(f"--agents-per-process {k!r}: give a whole number >= 1 (1: one per process)")
-    if k > 1 and opts.in_process:
-        raise BadInput(
-            f"--agents-per-process {k} with --in-process: an in-process run has no agent "
-            "processes; drop one of the two"
+        return f"--agents-per-process {k!r}: give a whole number >= 1 (1: one per process)"
+    if k > 1 and in_process:
+        return (
+            f"--agents-per-process {k}: in-process runs have no agent processes; drop "
+            "--in-process (fdir campaign: add --mode processes) or --agents-per-process"
         )
-    if k > 1 and opts.secure is not None:
-        raise BadInput(
+    if k > 1 and secure:
+        return (
             f"--agents-per-process {k} with --secure: a secured process proves one identity (its "
             "certificate), so it hosts one agent; drop --agents-per-process"
         )
+    return None
 
 
 def agent_processes(n_agents: int, per_process: int) -> list[str]:
