@@ -59,6 +59,7 @@ from swarm_fdir.comms.telemetry import Telemetry, TruthSample
 from swarm_fdir.inspection.orbits import circular_chief_state_eci, pro_state_lvlh
 from swarm_fdir.inspection.pointing import slew_towards
 from swarm_fdir.inspection.vectors import norm
+from swarm_fdir.inspection.visibility import Visibility
 from swarm_fdir.inspection.world import SEED_SIM, World, component_seed
 from swarm_fdir.sim.dynamics import TruthPropagator
 from swarm_fdir.sim.faults import FaultPlan, SensorKnowledge
@@ -292,10 +293,7 @@ class SimCore:
         frames: dict[int, SensorFrame] = {}
         if live.size:
             vis = self.world.visibility.query(pos[live], actual[live])
-            for row, agent in enumerate(live):
-                frames[int(agent)] = self._sensor_frame(
-                    k, t_s, t_ns, int(agent), pos, vel, actual, vis, row
-                )
+            frames = self._sensor_frames(k, t_s, t_ns, live.tolist(), pos, vel, actual, vis)
         self._prepared = (pos, actual, frames)
         return True
 
@@ -374,39 +372,70 @@ class SimCore:
             if dv is not None:
                 self.truth.apply_delta_v_lvlh(agent, dv)
 
-    def _sensor_frame(self, k, t_s, t_ns, agent, pos, vel, actual, vis, row) -> SensorFrame:
-        idx = np.flatnonzero(vis.visible[row])
-        rng_m = np.take(vis.range_m[row], idx)  # = range_m[row, idx], without fancy indexing
-        mult = self.faults.variance_multiplier(agent, t_s)
-        sigma = self.variance_coeff * mult * rng_m**2
-        # = information_gain(seen, rng_m, dt, k, mult): dt / (k mult d^2), the same operations
-        self.information[idx] += self.dt_s / sigma
-        # in floats, the same operations as the (3,) arrays: (pos + noise) + bias, vel + n noise
-        n0, n1, n2, n3, n4, n5 = (
-            self.nav_rngs[agent].normal(scale=self.nav_noise_m, size=6).tolist()
-        )
+    def _sensor_frames(
+        self,
+        k: int,
+        t_s: float,
+        t_ns: int,
+        live: list[int],
+        pos: np.ndarray,
+        vel: np.ndarray,
+        actual: np.ndarray,
+        vis: Visibility,
+    ) -> dict[int, SensorFrame]:
+        """The live agents' sensor frames of tick ``k`` (row ``r`` of ``vis`` is ``live[r]``),
+        and the truth's information gained from them (paper eq. "info_gain").
+
+        The camera part of all agents at once: the POIs seen, their ranges, the achieved variance
+        rate ``sigma = k mult d^2`` and the information ``dt / sigma`` added in agent order
+        (``np.add.at`` adds element by element in index order: the same sums, in the same order,
+        as one ``information[idx] += ...`` per agent). The random draws stay per agent and in
+        the same order within each agent's own generators (navigation noise, attitude knowledge,
+        calibration), so the frames are those of one agent at a time, bit for bit (tested:
+        ``tests/test_digests.py``).
+        """
+        rows, poi = np.nonzero(vis.visible)  # row-major: agent by agent, POIs ascending
+        rng_m = vis.range_m[rows, poi]
+        effects = [self.faults.sensor_effects(agent, t_s) for agent in live]
+        scale = np.array([self.variance_coeff * e.variance_mult for e in effects])
+        sigma = np.take(scale, rows) * rng_m**2
+        np.add.at(self.information, poi, self.dt_s / sigma)
+        cuts = np.searchsorted(rows, np.arange(1, len(live))).tolist()
         n_rad_s = self.world.n_rad_s
-        (p0, p1, p2), (v0, v1, v2) = pos[agent].tolist(), vel[agent].tolist()
-        b0, b1, b2 = self.faults.nav_bias_m(agent, t_s).tolist()
-        nav_pos = ((p0 + n0) + b0, (p1 + n1) + b1, (p2 + n2) + b2)
-        nav_vel = (v0 + n3 * n_rad_s, v1 + n4 * n_rad_s, v2 + n5 * n_rad_s)
-        return SensorFrame(
-            src=keys.SIM,
-            seq=k,
-            t_ns=t_ns,
-            tick=k,
-            agent=agent,
-            dt_s=self.dt_s,
-            nav_pos_lvlh_m=nav_pos,
-            nav_vel_lvlh_mps=nav_vel,
-            boresight_lvlh=vec3(self.knowledge.measured_boresight(agent, actual[agent])),
-            poi_idx=idx.astype(np.int64),
-            sigma=sigma * self.knowledge.sigma_factor(agent),
-            range_m=rng_m,
-            report_gain=self.faults.report_gain(agent, t_s),
-            booked_gain=self.faults.booked_gain(agent, t_s),
-            tx_enabled=self.faults.tx_enabled(agent, t_s),
-        )
+        frames: dict[int, SensorFrame] = {}
+        for agent, e, idx, rng_a, sigma_a in zip(
+            live,
+            effects,
+            np.split(poi, cuts),
+            np.split(rng_m, cuts),
+            np.split(sigma, cuts),
+            strict=True,
+        ):
+            # in floats, the same operations as the (3,) arrays: (pos + noise) + bias, vel + n noise
+            n0, n1, n2, n3, n4, n5 = (
+                self.nav_rngs[agent].normal(scale=self.nav_noise_m, size=6).tolist()
+            )
+            (p0, p1, p2), (v0, v1, v2) = pos[agent].tolist(), vel[agent].tolist()
+            b0, b1, b2 = e.nav_bias_m
+            boresight = vec3(self.knowledge.measured_boresight(agent, actual[agent]))
+            frames[agent] = SensorFrame(
+                src=keys.SIM,
+                seq=k,
+                t_ns=t_ns,
+                tick=k,
+                agent=agent,
+                dt_s=self.dt_s,
+                nav_pos_lvlh_m=((p0 + n0) + b0, (p1 + n1) + b1, (p2 + n2) + b2),
+                nav_vel_lvlh_mps=(v0 + n3 * n_rad_s, v1 + n4 * n_rad_s, v2 + n5 * n_rad_s),
+                boresight_lvlh=boresight,
+                poi_idx=idx,
+                sigma=sigma_a * self.knowledge.sigma_factor(agent),
+                range_m=rng_a,
+                report_gain=e.report_gain,
+                booked_gain=e.booked_gain,
+                tx_enabled=e.tx_enabled,
+            )
+        return frames
 
     def abort_messages(self) -> list[tuple[tuple, Message]]:
         """The ``Stop`` to publish when the run is aborted."""

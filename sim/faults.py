@@ -44,6 +44,23 @@ class ActiveFault:
         return self.start_s <= t_s < self.end_s
 
 
+@dataclass(frozen=True)
+class SensorEffects:
+    """What the fault plan does to one agent's sensor frame at one time (healthy: the defaults).
+
+    ``variance_mult`` (inspection sensor), ``nav_bias_m`` (LVLH, m; nav sensor), ``report_gain``
+    and ``booked_gain`` (spurious report), ``tx_enabled`` (transmitter loss)."""
+
+    variance_mult: float = 1.0
+    nav_bias_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    report_gain: float = 1.0
+    booked_gain: float = 1.0
+    tx_enabled: bool = True
+
+
+HEALTHY = SensorEffects()
+
+
 class FaultPlan:
     """Evaluates the scenario's fault list tick by tick.
 
@@ -74,6 +91,7 @@ class FaultPlan:
                 d = rng.normal(size=3)
                 self._nav_bias_dir[i] = d / np.linalg.norm(d)
         self._started: set[int] = set()
+        self._faulty_agents = frozenset(f.agent for f in self.faults)
 
     def _active(self, agent: int, kind: str, t_s: float):
         for i, fault in enumerate(self.faults):
@@ -88,6 +106,21 @@ class FaultPlan:
                 self._started.add(i)
                 out.append(fault)
         return out
+
+    def sensor_effects(self, agent: int, t_s: float) -> SensorEffects:
+        """The frame's fault effects on ``agent`` at ``t_s``: :meth:`variance_multiplier`,
+        :meth:`nav_bias_m`, :meth:`report_gain`, :meth:`booked_gain` and :meth:`tx_enabled`
+        in one (an agent the plan never names gets ``HEALTHY`` without a loop)."""
+        if agent not in self._faulty_agents:
+            return HEALTHY
+        x, y, z = self.nav_bias_m(agent, t_s).tolist()
+        return SensorEffects(
+            variance_mult=self.variance_multiplier(agent, t_s),
+            nav_bias_m=(x, y, z),
+            report_gain=self.report_gain(agent, t_s),
+            booked_gain=self.booked_gain(agent, t_s),
+            tx_enabled=self.tx_enabled(agent, t_s),
+        )
 
     def delta_v_lvlh_mps(self, agent: int, t_s: float) -> np.ndarray | None:
         """Impulse to apply to ``agent`` at ``t_s`` (orbit actuator), or None."""
