@@ -441,6 +441,15 @@ class Bus:
             return
         self._tokens[key] = self._session.liveliness().declare_token(key)
 
+    def liveliness_tokens(self, key_expr: str, timeout_s: float = 2.0) -> list[str]:
+        """The keys of the liveliness tokens alive now that match ``key_expr`` (a Zenoh
+        liveliness query: every token on the network, whenever it was declared), sorted.
+        Waits at most ``timeout_s`` for the replies."""
+        self._check_open()
+        replies = self._session.liveliness().get(key_expr, timeout=timeout_s)
+        found = {str(reply.ok.key_expr) for reply in replies if reply.ok is not None}
+        return sorted(found)
+
     def get(self, timeout_s: float | None) -> Event | None:
         """Return the next inbox item (FIFO), or None after ``timeout_s`` (None: wait forever).
 

@@ -18,6 +18,8 @@ fdir/<run>/ground/tx            ground       comms, sim (barrier)         tx_bun
 fdir/<run>/rx/<node>            comms        the node (agent i, ground)   rx_bundle
 fdir/<run>/control              sim          every node                   stop
 fdir/<run>/alive/<node>         every node   sim; nodes watch the sim's     -
+fdir/<run>/alive/<node>/        every node   sim (queried at start-up)    - (its scenario's
+  scenario/<section>.<digest>/..                                          digests in the key)
 ==============================  ===========  ===========================  ======================
 
 Agents publish only on their own ``agent/<i>/...`` keys; only the comms proxy publishes ``rx/...``:
@@ -222,6 +224,47 @@ def alive_all(run_id: str) -> str:
 def node_from_alive_key(key: str) -> str:
     """The node name at the end of a liveliness key."""
     return key.rsplit("/", 1)[-1]
+
+
+_DIGEST_CHUNK = re.compile(r"^([a-z0-9_]{1,32})\.([0-9a-f]{1,32})$")
+
+
+def scenario_token(run_id: str, node: str, digests: dict[str, str]) -> str:
+    """The liveliness token that announces ``node``'s scenario digests
+    (``scenario.digest.scenario_digests``) in its key: ``alive/<node>/scenario/<s>.<d>/...``.
+
+    A token, not a message: the sim queries the tokens alive when it starts, so a node that
+    started first is seen as well as one that started later (a put before the sim subscribed
+    would be lost). ``alive/*`` watchers do not match it (one chunk only)."""
+    chunks = []
+    for section, value in sorted(digests.items()):
+        chunk = f"{section}.{value}"
+        if not _DIGEST_CHUNK.match(chunk):
+            raise ValueError(f"scenario digest {section!r}: {value!r} is not a key chunk")
+        chunks.append(chunk)
+    return f"{_root(run_id)}/alive/{node}/scenario/" + "/".join(chunks)
+
+
+def scenario_tokens_all(run_id: str) -> str:
+    """Key expression matching every node's :func:`scenario_token`."""
+    return f"{_root(run_id)}/alive/*/scenario/**"
+
+
+def parse_scenario_token(run_id: str, key: str) -> tuple[str, dict[str, str]] | None:
+    """``(node, digests)`` of a :func:`scenario_token` of this run, or None if it is not one."""
+    prefix = f"{_root(run_id)}/alive/"
+    if not key.startswith(prefix):
+        return None
+    node, sep, rest = key[len(prefix) :].partition("/scenario/")
+    if not sep or not node or "/" in node:
+        return None
+    digests = {}
+    for chunk in rest.split("/"):
+        match = _DIGEST_CHUNK.match(chunk)
+        if match is None:
+            return None
+        digests[match.group(1)] = match.group(2)
+    return node, digests
 
 
 def topic_key(run_id: str, topic: tuple[str | int, ...]) -> str:

@@ -239,7 +239,8 @@ def access_control(n_agents: int) -> dict:
                 "messages": ["put", "liveliness_token"],
                 "flows": ["ingress"],
                 "permission": "allow",
-                "key_exprs": [*exprs, f"fdir/*/alive/{node}"],
+                # its liveliness token, and the one that announces its scenario's digests
+                "key_exprs": [*exprs, f"fdir/*/alive/{node}", f"fdir/*/alive/{node}/**"],
             }
         )
         subjects.append({"id": f"is-{node}", "cert_common_names": [node]})

@@ -14,7 +14,7 @@ from __future__ import annotations
 import dataclasses
 import sys
 import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
@@ -308,13 +308,16 @@ def run_node(
     out_dir: Path,
     *,
     viz=None,
+    digests: Mapping[str, str] | None = None,
 ) -> int:
     """Subscribe, wait for subscribers on every published key, declare the token(s), run the loop.
 
     ``core`` is one core (of ``node``, recording to ``viz``) or several ``(node, core, viz)``
     hosted by this process (agents grouped: ``fdir agent --id 0-4``); each keeps its own
     liveliness token, part files and recording, so the rest of the run sees them as it sees
-    agents in processes of their own."""
+    agents in processes of their own. ``digests``: this process's scenario digests
+    (``scenario.digest.scenario_digests``), announced per node before its liveliness token
+    (``keys.scenario_token``) for the sim's start-up check."""
     hosted = [(node, core, viz)] if isinstance(core, NodeCore) else list(core)
     member_keys, subscribed = [], set()
     for _, c, _ in hosted:
@@ -337,6 +340,8 @@ def run_node(
             )
             return ExitCode.BAD_INPUT
     for name, _, _ in hosted:
+        if digests is not None:  # first: the sim checks it once it has seen the alive token
+            bus.declare_token(keys.scenario_token(run_id, name, dict(digests)))
         bus.declare_token(keys.alive(run_id, name))
     # the part files once the node is in the run (a test's sign that it joined)
     members = [
@@ -366,6 +371,8 @@ def serve_hosted(
     build_recorder: Callable[[Scenario, NodeOptions, str], Recorder],
 ) -> int:
     """Run a process hosting the cores of ``nodes`` (one, or several agents) to completion."""
+    from swarm_fdir.scenario.digest import scenario_digests
+
     install_interrupt_handlers()  # SIGINT/SIGTERM: stop cleanly, flush outputs, exit 130
     try:
         scenario = load_checked(opts, process)
@@ -374,7 +381,9 @@ def serve_hosted(
             for n in nodes
         ]
         with open_node_bus(opts.bus, process) as bus:
-            return run_node(hosted, process, opts.run_id, bus, opts.out)
+            return run_node(
+                hosted, process, opts.run_id, bus, opts.out, digests=scenario_digests(scenario)
+            )
     except BadInput as exc:
         print(f"fdir: {exc}", file=sys.stderr)
         return ExitCode.BAD_INPUT

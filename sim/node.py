@@ -35,9 +35,12 @@ from swarm_fdir.comms.runtime import (
 from swarm_fdir.comms.shell import BadInput, NodeOptions, load_checked, open_node_bus
 from swarm_fdir.inspection.world import World, build_world
 from swarm_fdir.scenario import Scenario
+from swarm_fdir.scenario.digest import differing_sections, scenario_digests
 from swarm_fdir.sim.core import SimCore
 
 STARTUP_TIMEOUT_S = 120.0
+SCENARIO_WAIT_S = 5.0
+"""How long the sim waits for a node's scenario digests once its alive token is in."""
 GONE_WINDOW_S = 0.5
 HEARTBEAT_S = 1.0
 
@@ -268,6 +271,56 @@ def accept_any(core: SimCore, run_id: str, key: str, payload: bytes, log: RateLi
         accept_sample(core, k, p, log)
 
 
+def _announced_digests(
+    bus: Bus, run_id: str, nodes: list[str], wait_s: float = SCENARIO_WAIT_S
+) -> dict[str, list[dict[str, str]]]:
+    """Every node's announced scenario digests (``keys.scenario_token``), by node (one entry
+    per token: a node declares one, a forger in plain mode may add more). A node declares its
+    token before its alive token, so it is normally there at once; the query is repeated for
+    up to ``wait_s`` while a node's is missing."""
+    deadline = time.monotonic() + wait_s
+    while True:
+        found: dict[str, list[dict[str, str]]] = {}
+        for key in bus.liveliness_tokens(keys.scenario_tokens_all(run_id)):
+            parsed = keys.parse_scenario_token(run_id, key)
+            if parsed is not None and parsed[0] in nodes:
+                found.setdefault(parsed[0], []).append(parsed[1])
+        if set(found) >= set(nodes) or time.monotonic() > deadline or interrupted():
+            return found
+        time.sleep(0.1)
+
+
+def scenario_problem(
+    mine: dict[str, str], announced: dict[str, list[dict[str, str]]], nodes: list[str]
+) -> str | None:
+    """Why the run must not start (the nodes read other scenarios than the sim), or None.
+
+    Names each node that differs and the sections (``scenario.digest``) it differs in (any of
+    its announcements that differs counts), and the nodes that announced nothing; the fix is
+    one scenario for all (the path may differ)."""
+    groups: dict[str, list[str]] = {}  # what is wrong -> the nodes it is wrong for
+    for node in nodes:
+        if not announced.get(node):
+            groups.setdefault("announced no scenario digests (an older swarm-fdir?)", [])
+            groups["announced no scenario digests (an older swarm-fdir?)"].append(node)
+            continue
+        differ = sorted({s for d in announced[node] for s in differing_sections(mine, d)})
+        if differ:
+            groups.setdefault(f"in {', '.join(differ)}", []).append(node)
+    if not groups:
+        return None
+    lines = [
+        f"{', '.join(names)} "
+        + (what if what.startswith("announced") else f"differ{'s' * (len(names) == 1)} {what}")
+        for what, names in groups.items()
+    ]
+    return (
+        "the nodes do not run the sim's scenario: " + "; ".join(lines) + ". Start every node "
+        "from the same scenario (the same file content: its path may differ) and the same "
+        "--seed, with one swarm-fdir release; `fdir run` does this itself"
+    )
+
+
 def _handshake(
     core: SimCore, bus: Bus, run_id: str, n_agents: int, hosts: list[str] | None = None
 ) -> int:
@@ -288,6 +341,17 @@ def _handshake(
         core.aborted = f"start-up timed out waiting for {sorted(waiting)}"
         route(core, bus, run_id, core.abort_messages())
         return 1
+    problem = scenario_problem(
+        scenario_digests(core.scenario),
+        _announced_digests(bus, run_id, expected_nodes(n_agents)),
+        expected_nodes(n_agents),
+    )
+    if problem is not None:
+        print(f"[sim] {problem}", file=sys.stderr)
+        core.aborted = "scenario mismatch (the sim's log names the nodes and sections)"
+        core.events.append({"t_ns": 0, "kind": "scenario_mismatch", "detail": problem})
+        route(core, bus, run_id, core.abort_messages())
+        return ExitCode.BAD_INPUT
     published = [keys.topic_key(run_id, t) for t in core.publishes()]
     for key in published + [keys.sensors(run_id, h) for h in hosts or ()]:
         if not bus.wait_for_subscribers(key, timeout_s=30.0):

@@ -148,6 +148,34 @@ def start_router(endpoint: str, *extra: str, log: Path | None = None) -> Managed
     return router
 
 
+def run_by_hand(
+    argvs: dict[str, list[str]], common: list[str], timeout: float = 180.0
+) -> dict[str, tuple[int, str]]:
+    """Start every node by hand (``python -m swarm_fdir ARGV COMMON --connect ROUTER``) on a
+    router of their own on loopback, wait for all: ``{name: (exit code, stderr)}``."""
+    from swarm_fdir.comms.bus import free_tcp_port
+
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    router = start_router(endpoint)
+    procs = {
+        n: subprocess.Popen(
+            [sys.executable, "-m", "swarm_fdir", *a, *common, "--connect", endpoint],
+            cwd=ROOT,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for n, a in argvs.items()
+    }
+    try:
+        errs = {n: p.communicate(timeout=timeout)[1] for n, p in procs.items()}
+    finally:
+        for p in procs.values():
+            stop_process(p)
+        router.stop()
+    return {n: (p.returncode, errs[n]) for n, p in procs.items()}
+
+
 def stop_process(proc: subprocess.Popen, sig: int = signal.SIGTERM, timeout: float = 10.0) -> None:
     """Send ``sig`` to ``proc`` if it runs; SIGKILL it if it has not exited after ``timeout``."""
     if proc.poll() is None:

@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import subprocess
-import sys
 
 import pytest
 
@@ -263,18 +261,14 @@ def test_a_host_started_by_hand_works_whether_the_sim_knows_it_or_not(tmp_path) 
     --agent-host 0-4`` (frames batched) and without it (frames on the agents' own keys, steps
     still batched), the run equals the in-process one."""
     from swarm_fdir.app.outputs import build_summary, merge_events
-    from swarm_fdir.comms.bus import free_tcp_port
     from swarm_fdir.scenario import load_scenario
-    from tests.e2e_util import ROOT, run_inprocess, start_router, stop_process, variant
+    from tests.e2e_util import run_by_hand, run_inprocess, variant
 
     scn = variant(tmp_path, "hand", duration_s=120.0, drop_probability=0.2)
     clean_events, clean_summary = run_inprocess(load_scenario(scn), tmp_path / "single")
     for told in (True, False):
-        endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
-        router = start_router(endpoint)
         out = tmp_path / f"told_{told}"
         common = ["--scenario", str(scn), "--run-id", "hand", "--out", str(out), "--no-viz"]
-        common += ["--connect", endpoint]
         host = ["--agent-host", "0-4"] if told else []
         argvs = {
             "comms": ["comms"],
@@ -282,23 +276,8 @@ def test_a_host_started_by_hand_works_whether_the_sim_knows_it_or_not(tmp_path) 
             "agents": ["agent", "--id", "0-4"],
             "sim": ["sim", *host],
         }
-        procs = {
-            n: subprocess.Popen(
-                [sys.executable, "-m", "swarm_fdir", *a, *common],
-                cwd=ROOT,
-                stdout=subprocess.DEVNULL,
-                stderr=subprocess.PIPE,
-                text=True,
-            )
-            for n, a in argvs.items()
-        }
-        try:
-            errs = {n: p.communicate(timeout=180)[1] for n, p in procs.items()}
-        finally:
-            for p in procs.values():
-                stop_process(p)
-            router.stop()
-        assert {n: p.returncode for n, p in procs.items()} == dict.fromkeys(procs, 0), errs
+        got = run_by_hand(argvs, common)
+        assert {n: c for n, (c, _) in got.items()} == dict.fromkeys(argvs, 0), got
         loaded = load_scenario(scn)
         events = merge_events(out, loaded.agents.count)
         summary = build_summary(out, loaded, "hand", wall_time_s=0.0, mode="processes")
