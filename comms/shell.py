@@ -12,6 +12,7 @@ the clock master, has its own loop in ``sim/node.py`` on the same helpers.
 from __future__ import annotations
 
 import dataclasses
+import json
 import sys
 import tempfile
 from collections.abc import Callable, Mapping, Sequence
@@ -119,6 +120,8 @@ class NodeOptions:
     run_id: str
     out: Path
     seed: int | None = None
+    # ``--set KEY=VALUE``: dotted scenario keys in file units, applied when the node loads it
+    overrides: tuple[tuple[str, object], ...] = ()
     recording_id: str | None = None
     no_viz: bool = False
     viewer: str | None = None  # live gRPC URL of a Rerun viewer
@@ -139,6 +142,8 @@ class NodeOptions:
         argv += ["--scenario", str(self.scenario), "--run-id", self.run_id, "--out", str(self.out)]
         if self.seed is not None:
             argv += ["--seed", str(self.seed)]
+        for key, value in self.overrides:
+            argv += ["--set", f"{key}={toml_literal(value)}"]
         if self.recording_id is not None:
             argv += ["--recording-id", self.recording_id]
         if self.no_viz:
@@ -163,6 +168,24 @@ class NodeOptions:
     def part_rrd(self, node: str) -> Path:
         """This node's part recording."""
         return self.out / "parts" / f"{node}.rrd"
+
+
+def toml_literal(value: object) -> str:
+    """``value`` as a TOML value literal (the inverse of reading ``--set KEY=VALUE``'s value):
+    booleans, numbers (``inf``, ``nan``), strings, and lists of these."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int | float):
+        if value != value:
+            return "nan"
+        if value in (float("inf"), float("-inf")):
+            return "inf" if value > 0 else "-inf"
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value)  # a TOML basic string: JSON's escapes are TOML's
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(toml_literal(v) for v in value) + "]"
+    raise TypeError(f"--set value {value!r}: not a TOML value")
 
 
 def check_out_dir(out: Path) -> None:
@@ -239,7 +262,9 @@ def load_checked(opts: NodeOptions, node: str | None = None) -> Scenario:
     from swarm_fdir.scenario import ScenarioError, load_scenario
 
     try:
-        scenario = load_scenario(opts.scenario, seed=opts.seed)
+        scenario = load_scenario(
+            opts.scenario, seed=opts.seed, overrides=dict(opts.overrides) or None
+        )
         if cached_world(scenario.public()) is None:  # the launcher's world file: mesh checked
             load_mesh(scenario.target.mesh)
     except (ScenarioError, TargetError, OSError) as exc:

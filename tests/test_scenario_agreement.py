@@ -139,3 +139,55 @@ def test_hand_started_nodes_on_copies_of_one_scenario_run(tmp_path) -> None:
 
     events, _ = run_inprocess(load_scenario(scn), tmp_path / "single")
     assert merge_events(tmp_path / "agree", 5) == events  # the very run: nothing was refused
+
+
+def test_node_set_values_round_trip_through_the_command_line() -> None:
+    from pathlib import Path
+
+    from swarm_fdir.app.options import scenario_override
+    from swarm_fdir.comms.shell import NodeOptions
+
+    values = [1.0, 3, float("inf"), True, "builtin:satellite", 'a "quoted" s', [1, 2.5]]
+    overrides = tuple((f"x.k{i}", v) for i, v in enumerate(values))
+    opts = NodeOptions(scenario=Path("s.toml"), run_id="r", out=Path("o"), overrides=overrides)
+    argv = opts.to_argv("ground")
+    got = [scenario_override(argv[i + 1]) for i, a in enumerate(argv) if a == "--set"]
+    assert got == list(overrides)
+
+
+def test_hand_started_nodes_with_the_same_set_run_that_scenario(tmp_path) -> None:
+    from swarm_fdir.app.outputs import merge_events
+
+    scn = variant(tmp_path, "base", duration_s=90.0)
+    setting = ["--set", "comms.drop_probability=0.3", "--set", "sensor.slew_rate_deg_s=2.0"]
+    common = ["--scenario", str(scn), *setting]
+    got = run_by_hand(
+        {
+            "comms": ["comms", *common],
+            "ground": ["ground", *common],
+            "agents": ["agent", "--id", "0-4", *common],
+            "sim": ["sim", *common],
+        },
+        ["--run-id", "set", "--out", str(tmp_path / "set"), "--no-viz"],
+    )
+    assert {n: c for n, (c, _) in got.items()} == dict.fromkeys(got, 0), got
+    overridden = load_scenario(
+        scn, overrides={"comms.drop_probability": 0.3, "sensor.slew_rate_deg_s": 2.0}
+    )
+    events, _ = run_inprocess(overridden, tmp_path / "single")
+    assert merge_events(tmp_path / "set", 5) == events
+    assert events != run_inprocess(load_scenario(scn), tmp_path / "plain")[0]  # it mattered
+
+
+def test_a_bad_set_on_a_node_fails_before_it_joins(tmp_path) -> None:
+    from tests.e2e_util import fdir
+
+    common = ["--scenario", str(SHORT), "--run-id", "bad", "--out", str(tmp_path / "o")]
+    for setting, needle in (
+        ("sensor.no_such_key=1", "sensor.no_such_key"),
+        ("comms.drop_probability=2.0", "comms.drop_probability"),
+        ("comms.drop_probability", "KEY=VALUE"),
+    ):
+        proc = fdir("ground", *common, "--set", setting, "--connect", "tcp/127.0.0.1:9", timeout=60)
+        assert proc.returncode == 2, proc.stderr
+        assert needle in proc.stderr and "Traceback" not in proc.stderr, proc.stderr

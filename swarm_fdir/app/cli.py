@@ -88,6 +88,7 @@ def _node_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--run-id", required=True, help="run id (namespaces every key)")
     p.add_argument("--out", required=True, type=Path, help="run output directory")
     p.add_argument("--seed", type=int, default=None, help="override the scenario seed")
+    _set_arg(p)
     p.add_argument("--recording-id", default=None, help="Rerun recording id (default: the run id)")
     p.add_argument("--no-viz", action="store_true", help="write no Rerun recording")
     p.add_argument(
@@ -109,6 +110,19 @@ def _scenario_override(text: str) -> tuple[str, object]:
     from swarm_fdir.app.options import scenario_override
 
     return scenario_override(text)
+
+
+def _set_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        type=_scenario_override,
+        metavar="KEY=VALUE",
+        help="override one scenario key, in file units (docs/scenario.md), e.g. --set "
+        "sensor.actuation_latency_s=1.0; repeatable; checked before anything starts (nodes "
+        "started by hand: give every node the same, the sim checks that they agree)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -134,15 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="overwrite a previous run in --out (its parts/, report/ and outputs; nothing else)",
     )
     run.add_argument("--seed", type=int, default=None, help="override the scenario seed")
-    run.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        type=_scenario_override,
-        metavar="KEY=VALUE",
-        help="override one scenario key, in file units (docs/scenario.md), e.g. --set "
-        "sensor.actuation_latency_s=1.0; repeatable; checked before anything starts",
-    )
+    _set_arg(run)
     run.add_argument(
         "--agents-per-process",
         type=int,

@@ -101,6 +101,7 @@ def node_from_args(args: argparse.Namespace) -> NodeOptions:
         run_id=args.run_id,
         out=args.out,
         seed=args.seed,
+        overrides=tuple(args.set),
         recording_id=args.recording_id,
         no_viz=args.no_viz,
         viewer=args.viewer,
@@ -138,7 +139,7 @@ def run_from_args(args: argparse.Namespace) -> RunOptions:
 
 
 def scenario_override(text: str) -> tuple[str, object]:
-    """``fdir run --set KEY=VALUE``: a dotted scenario key in file units and its value, read as
+    """``--set KEY=VALUE`` (``fdir run`` and the node commands): a dotted scenario key in file units and its value, read as
     a TOML value (``1.0``, ``inf``, ``true``, ``[1, 2]``, ``"x"``), else as the bare string
     (``builtin:cube``). The scenario's own validation then checks key and value."""
     import tomllib
