@@ -89,7 +89,7 @@ def test_the_problem_names_each_node_and_section_and_the_fix() -> None:
     assert "agent-0 differs in sensor, time;" in problem
     assert "agent-1 announced no scenario digests" in problem
     assert "comms" not in problem.split(":", 1)[1].split(".")[0]
-    assert "same scenario" in problem and "--seed" in problem
+    assert "same scenario" in problem and "--seed and --set" in problem
     assert scenario_problem(mine, {n: [mine] for n in nodes}, nodes) is None
 
 
