@@ -9,7 +9,10 @@ this CA is refused), and the router enforces, by certificate common name, who ma
 only ``agent-<i>`` on ``fdir/*/agent/<i>/**``, only ``comms`` on ``fdir/*/rx/**`` and
 ``fdir/*/comms/**``, only ``sim`` on
 ``fdir/*/sim/**`` and ``fdir/*/control``, only ``ground`` on ``fdir/*/ground/**``; each node may
-declare only its own liveliness token. A denied put is dropped silently by the router.
+declare only its own liveliness tokens. A process hosting several agents (``fdir certs
+--agent-host 0-4``: ``agents-0-4``) has an identity of its own that speaks for exactly those
+agents, plus its ``fdir/*/host/<host>/**`` batch key. A denied put is dropped silently by the
+router.
 
 This module builds the certificates (Python ``cryptography``) and the Zenoh configuration as
 ``(key, json5 value)`` overrides for :class:`comms.bus.BusConfig` (it imports no zenoh).
@@ -40,13 +43,27 @@ def node_names(n_agents: int) -> list[str]:
     return [ROUTER, keys.SIM, keys.COMMS, keys.GROUND, *map(keys.agent_node, range(n_agents))]
 
 
-def make_certs(out_dir: Path, n_agents: int, *, hosts: tuple[str, ...] = ()) -> list[Path]:
+def make_certs(
+    out_dir: Path,
+    n_agents: int,
+    *,
+    hosts: tuple[str, ...] = (),
+    agent_hosts: tuple[tuple[int, ...], ...] = (),
+) -> list[Path]:
     """Write a development CA and one certificate + key per node into ``out_dir``.
 
     Certificates name the node in their common name and carry ``localhost``, ``127.0.0.1`` and
     ``hosts`` (DNS names or IP addresses the router is reached at) as subject alternative names.
-    Private keys are written 0600. Returns the files written.
+    ``agent_hosts``: groups of agents hosted by one process (``fdir agent --id 0-4``), each with
+    an identity of its own, the process's name (``agents-0-4``), which the router lets speak for
+    exactly those agents (:func:`access_control`). Private keys are written 0600. Returns the
+    files written.
     """
+    for ids in agent_hosts:
+        if len(set(ids)) < 2 or not all(0 <= i < n_agents for i in ids):
+            raise ValueError(
+                f"--agent-host {keys.format_ids(ids)}: name two or more of the agents 0..{n_agents - 1}"
+            )
     from cryptography import x509
     from cryptography.hazmat.primitives import hashes
     from cryptography.hazmat.primitives.asymmetric import ec
@@ -78,7 +95,7 @@ def make_certs(out_dir: Path, n_agents: int, *, hosts: tuple[str, ...] = ()) -> 
             names.append(x509.IPAddress(ipaddress.ip_address(host)))
         except ValueError:
             names.append(x509.DNSName(host))
-    for node in node_names(n_agents):
+    for node in [*node_names(n_agents), *(keys.host_node(ids) for ids in agent_hosts)]:
         key = ec.generate_private_key(ec.SECP256R1())
         cert = (
             x509.CertificateBuilder()
@@ -153,18 +170,27 @@ def _write_key(path: Path, key) -> Path:
 def _files(cert_dir: Path, node: str) -> tuple[Path, Path, Path]:
     cert_dir = Path(cert_dir)
     files = (cert_dir / CA_CERT, cert_dir / f"{node}.pem", cert_dir / f"{node}.key")
+    ids = keys.host_ids(node)
+    make = f"fdir certs {cert_dir}" + (f" --agent-host {keys.format_ids(ids)}" if ids else "")
     for path in files:
         if not path.is_file():
-            raise SecurityError(
-                f"--secure {cert_dir}: no {path.name} (make them: fdir certs {cert_dir})"
-            )
+            raise SecurityError(f"--secure {cert_dir}: no {path.name} (make them: {make})")
     return files
 
 
-def check_cert_dir(cert_dir: Path, n_agents: int) -> None:
-    """Raise ``SecurityError`` unless ``cert_dir`` holds the CA and every node's certificate."""
-    for node in node_names(n_agents):
+def check_cert_dir(cert_dir: Path, n_agents: int, processes: tuple[str, ...] = ()) -> None:
+    """Raise ``SecurityError`` unless ``cert_dir`` holds the CA and every node's certificate,
+    and each agent-host process's in ``processes`` (``agents-0-4``; a one-agent process is the
+    agent's own)."""
+    for node in dict.fromkeys([*node_names(n_agents), *processes]):
         _files(cert_dir, node)
+
+
+def host_identities(cert_dir: Path) -> list[str]:
+    """The agent-host identities of a certificate directory: every ``agents-<ids>.pem``."""
+    return sorted(
+        p.stem for p in Path(cert_dir).glob("agents-*.pem") if keys.host_ids(p.stem) is not None
+    )
 
 
 def _tls(ca: Path, cert: Path, key: Path, *, listen: bool) -> list[tuple[str, str]]:
@@ -190,18 +216,22 @@ def router_extra(cert_dir: Path) -> tuple[tuple[str, str], ...]:
     n_agents = 0
     while (Path(cert_dir) / f"{keys.agent_node(n_agents)}.pem").is_file():
         n_agents += 1
+    hosts = [
+        h for h in host_identities(cert_dir) if max(keys.host_ids(h) or (n_agents,)) < n_agents
+    ]
     return (
         *_tls(*_files(cert_dir, ROUTER), listen=True),
-        ("access_control", json.dumps(access_control(n_agents))),
+        ("access_control", json.dumps(access_control(n_agents, hosts=tuple(hosts)))),
     )
 
 
-def access_control(n_agents: int) -> dict:
+def access_control(n_agents: int, *, hosts: tuple[str, ...] = ()) -> dict:
     """The router's ``access_control`` config: who may publish (and hold a token) where.
 
     Everyone with a certificate of the CA may subscribe to anything and receive what it
     subscribed to; a put (ingress to the router) or a liveliness token is allowed only on the
-    keys of the node named by the certificate's common name.
+    keys of the node named by the certificate's common name. An agent host (``hosts``, e.g.
+    ``agents-0-4``) speaks for exactly its agents: their keys and tokens, and its own batch key.
     """
     owned = {
         keys.SIM: ["fdir/*/sim/**", "fdir/*/control"],
@@ -209,6 +239,11 @@ def access_control(n_agents: int) -> dict:
         keys.GROUND: ["fdir/*/ground/**"],
         **{keys.agent_node(i): [f"fdir/*/agent/{i}/**"] for i in range(n_agents)},
     }
+    speaks_for = {node: [node] for node in owned}  # whose liveliness tokens it may hold
+    for host in hosts:
+        ids = keys.host_ids(host) or ()
+        owned[host] = [*(f"fdir/*/agent/{i}/**" for i in ids), f"fdir/*/host/{host}/**"]
+        speaks_for[host] = [keys.agent_node(i) for i in ids]
     nodes = list(owned)
     rules = [
         {
@@ -239,8 +274,12 @@ def access_control(n_agents: int) -> dict:
                 "messages": ["put", "liveliness_token"],
                 "flows": ["ingress"],
                 "permission": "allow",
-                # its liveliness token, and the one that announces its scenario's digests
-                "key_exprs": [*exprs, f"fdir/*/alive/{node}", f"fdir/*/alive/{node}/**"],
+                # its liveliness tokens, and those that announce its scenario's digests
+                "key_exprs": [
+                    *exprs,
+                    *(f"fdir/*/alive/{n}" for n in speaks_for[node]),
+                    *(f"fdir/*/alive/{n}/**" for n in speaks_for[node]),
+                ],
             }
         )
         subjects.append({"id": f"is-{node}", "cert_common_names": [node]})

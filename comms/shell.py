@@ -274,11 +274,6 @@ def load_checked(opts: NodeOptions, node: str | None = None) -> Scenario:
         raise BadInput(
             f"--id {keys.format_ids(opts.agent_ids)}: agent {bad[0]} is not in 0..{n - 1}"
         )
-    if len(opts.agent_ids) > 1 and opts.bus.secure is not None:
-        raise BadInput(
-            f"--id {keys.format_ids(opts.agent_ids)} with --secure: a secured process proves one "
-            "identity (its certificate), so it hosts one agent; give one id per process"
-        )
     seen: set[int] = set()
     for ids in opts.agent_hosts:
         text = keys.format_ids(ids)

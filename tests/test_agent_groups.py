@@ -57,7 +57,6 @@ def test_groups_cover_every_agent_once_with_consecutive_ids() -> None:
         ({"agents_per_process": 0}, "whole number >= 1"),
         ({"agents_per_process": True}, "whole number >= 1"),
         ({"agents_per_process": 2, "in_process": True}, "--in-process"),
-        ({"agents_per_process": 2, "secure": SHORT.parent}, "--secure"),
     ],
 )
 def test_unusable_agents_per_process_is_refused_before_anything_starts(extra, match) -> None:

@@ -31,7 +31,8 @@ RUN = "sec"
 @pytest.fixture(scope="module")
 def certs(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("certs")
-    assert cli.main(["certs", str(out), "--agents", "5"]) == 0
+    argv = ["certs", str(out), "--agents", "5", "--agent-host", "0-4", "--agent-host", "1-2"]
+    assert cli.main(argv) == 0
     return out
 
 
@@ -80,38 +81,71 @@ def test_a_session_without_a_valid_certificate_cannot_connect(certs, router, tmp
     bus.close()
 
 
-def test_agent_2_cannot_publish_as_agent_3_or_as_comms_or_sim(certs, router) -> None:
+def _publish_as(certs, router, identity: str, puts: list[str], tokens: list[str]):
+    """Join as ``identity``, put ``b"x"`` on each key of ``puts`` and declare each liveliness
+    token of ``tokens`` (run ``RUN``; an ``own``-marked key last); return what the comms
+    proxy's session saw arrive: ``(sample keys, alive token keys)``."""
     with (
         _join(router, client_extra(certs, "comms")) as comms,
-        _join(router, client_extra(certs, "agent-2")) as agent2,
+        _join(router, client_extra(certs, identity)) as forger,
     ):
         comms.subscribe(f"fdir/{RUN}/**")
-        comms.watch_liveliness(f"fdir/{RUN}/alive/*")
-        assert agent2.wait_for_subscribers(f"fdir/{RUN}/agent/2/step", 10.0)
-        forged = [
-            f"fdir/{RUN}/agent/3/step",  # agent 3's step (pointing command and transmissions)
-            f"fdir/{RUN}/rx/ground",  # only comms publishes receive keys
-            f"fdir/{RUN}/comms/mail",  # and the mail list
-            f"fdir/{RUN}/sim/frame",  # only the sim publishes clock, truth and sensors
-            f"fdir/{RUN}/sim/roster",
-            f"fdir/{RUN}/control",
-        ]
-        for key in forged:
-            agent2.put(key, b"forged")
-        agent2.declare_token(f"fdir/{RUN}/alive/ground")  # posing as the ground
-        agent2.declare_token(f"fdir/{RUN}/alive/agent-2")
-        agent2.put(f"fdir/{RUN}/agent/2/step", b"own")
+        comms.watch_liveliness(f"fdir/{RUN}/alive/**")
+        assert forger.wait_for_subscribers(puts[-1], 10.0)
+        for key in puts:
+            forger.put(key, b"x")
+        for token in tokens:
+            forger.declare_token(token)
+        forger.put(f"{puts[-1]}", b"last")  # the end marker: everything before it has arrived
         got: list = []
         deadline = time.monotonic() + 10
-        while time.monotonic() < deadline and not any(e.payload == b"own" for e in got):
+        while time.monotonic() < deadline and not any(e.payload == b"last" for e in got):
             if (ev := comms.get(0.5)) is not None:
                 got.append(ev)
         time.sleep(0.5)
         got += comms.drain()
-    samples = [(e.key, e.payload) for e in got if e.kind == "sample"]
-    assert samples == [(f"fdir/{RUN}/agent/2/step", b"own")]
+    samples = {e.key for e in got if e.kind == "sample" and e.payload == b"x"}
     alive = {e.key for e in got if e.kind == "alive"}
+    return samples, alive
+
+
+def test_agent_2_cannot_publish_as_agent_3_or_as_comms_or_sim(certs, router) -> None:
+    forged = [
+        f"fdir/{RUN}/agent/3/step",  # agent 3's step (pointing command and transmissions)
+        f"fdir/{RUN}/rx/ground",  # only comms publishes receive keys
+        f"fdir/{RUN}/comms/mail",  # and the mail list
+        f"fdir/{RUN}/sim/frame",  # only the sim publishes clock, truth and sensors
+        f"fdir/{RUN}/sim/roster",
+        f"fdir/{RUN}/control",
+    ]
+    own = f"fdir/{RUN}/agent/2/step"
+    tokens = [f"fdir/{RUN}/alive/ground", f"fdir/{RUN}/alive/agent-2"]  # posing as the ground
+    samples, alive = _publish_as(certs, router, "agent-2", [*forged, own], tokens)
+    assert samples == {own}
     assert alive == {f"fdir/{RUN}/alive/agent-2"}  # its own token only
+
+
+def test_an_agent_host_speaks_for_its_agents_only(certs, router) -> None:
+    """``agents-1-2`` (``fdir certs --agent-host 1-2``): its agents' keys and tokens and its own
+    batch key, nothing of agent 3, of another host, of comms or of the sim."""
+    own = [
+        f"fdir/{RUN}/agent/2/tx",
+        f"fdir/{RUN}/host/agents-1-2/steps",
+        f"fdir/{RUN}/agent/1/step",
+    ]
+    forged = [
+        f"fdir/{RUN}/agent/3/step",
+        f"fdir/{RUN}/agent/0/tx",
+        f"fdir/{RUN}/host/agents-0-4/steps",
+        f"fdir/{RUN}/rx/agent-1",
+        f"fdir/{RUN}/sim/sensors/agents-1-2",
+    ]
+    names = ["agent-3", "ground", "agent-3/scenario/seed.00", "agent-1", "agent-2"]
+    names.append("agent-2/scenario/seed.00")
+    tokens = [f"fdir/{RUN}/alive/{n}" for n in names]
+    samples, alive = _publish_as(certs, router, "agents-1-2", [*forged, *own], tokens)
+    assert samples == set(own)
+    assert alive == {f"fdir/{RUN}/alive/{n}" for n in names[3:]}
 
 
 def test_secured_run_equals_the_plain_run(certs, tmp_path) -> None:
@@ -135,4 +169,30 @@ def test_missing_certificates_fail_before_any_process(certs, tmp_path) -> None:
     assert proc.returncode == 2
     line = proc.stderr.strip().splitlines()[-1]
     assert line.startswith(f"fdir: --secure {partial}: no ") and "fdir certs" in line
+    assert not (tmp_path / "never" / "parts").exists()
+
+
+def test_secured_run_with_hosted_agents_equals_the_plain_run(certs, tmp_path) -> None:
+    out = tmp_path / "secure_hosted"
+    scn = variant(tmp_path, "sech", duration_s=150.0)
+    proc = fdir(
+        "run", str(scn), "--out", str(out), "--quiet", "--no-viz", "--secure", str(certs),
+        "--agents-per-process", "5",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    events, summary = read_run(out)
+    clean_events, clean_summary = run_inprocess(load_scenario(scn), tmp_path / "plain")
+    assert events == clean_events
+    assert comparable(summary) == comparable(clean_summary)
+    assert (out / "parts" / "logs" / "agents-0-4.log").exists()  # one process hosted them
+
+
+def test_a_missing_host_certificate_fails_before_any_process(certs, tmp_path) -> None:
+    proc = fdir(
+        "run", str(SHORT), "--out", str(tmp_path / "never"), "--secure", str(certs),
+        "--agents-per-process", "2",
+    )  # fmt: skip
+    assert proc.returncode == 2
+    line = proc.stderr.strip().splitlines()[-1]
+    assert "no agents-0-1.pem" in line and f"fdir certs {certs} --agent-host 0-1" in line, line
     assert not (tmp_path / "never" / "parts").exists()

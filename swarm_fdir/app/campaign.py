@@ -566,7 +566,7 @@ def main_campaign(args: CampaignOptions) -> int:
     from swarm_fdir.app.launcher import agents_per_process_problem
 
     problem = agents_per_process_problem(
-        args.agents_per_process, in_process=args.mode != "processes", secure=False
+        args.agents_per_process, in_process=args.mode != "processes"
     )
     if problem:
         raise CampaignError(problem, key="--agents-per-process")

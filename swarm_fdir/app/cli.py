@@ -300,6 +300,15 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         help="an extra name or IP address the router is reached at (repeatable)",
     )
+    certs.add_argument(
+        "--agent-host",
+        action="append",
+        default=[],
+        type=_agent_ids,
+        metavar="IDS",
+        help="also an identity for a process hosting these agents (its fdir agent --id, e.g. "
+        "0-4; fdir run --agents-per-process K hosts 0..K-1, K..2K-1, ...; repeatable)",
+    )
     return parser
 
 
@@ -362,7 +371,9 @@ def _cmd_certs(args) -> int:
         print(f"fdir: --agents {args.agents}: must be in 1..1000", file=sys.stderr)
         return ExitCode.BAD_INPUT
     try:
-        written = make_certs(args.dir, args.agents, hosts=tuple(args.host))
+        written = make_certs(
+            args.dir, args.agents, hosts=tuple(args.host), agent_hosts=tuple(args.agent_host)
+        )
     except ImportError as exc:  # cryptography is the 'secure' extra
         return missing_extra(exc, "fdir certs", "secure")
     except (OSError, ValueError) as exc:

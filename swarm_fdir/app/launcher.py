@@ -117,8 +117,10 @@ def execute(opts: RunOptions, scenario: Scenario) -> LaunchResult:
     if opts.secure is not None:
         from swarm_fdir.comms.security import SecurityError, check_cert_dir
 
-        try:
-            check_cert_dir(opts.secure, scenario.agents.count)
+        n = scenario.agents.count
+        hosts = agent_processes(n, opts.agents_per_process) if opts.agents_per_process > 1 else []
+        try:  # an agent host proves its own identity (fdir certs --agent-host)
+            check_cert_dir(opts.secure, n, processes=tuple(hosts))
         except SecurityError as exc:
             raise BadInput(str(exc)) from None
     check_memory(scenario, processes=not opts.in_process)
@@ -150,28 +152,21 @@ def execute(opts: RunOptions, scenario: Scenario) -> LaunchResult:
 def check_agents_per_process(opts: RunOptions) -> None:
     """:class:`BadInput` unless ``agents_per_process`` is a whole number >= 1 that the run's mode
     can use (:func:`agents_per_process_problem`)."""
-    problem = agents_per_process_problem(
-        opts.agents_per_process, in_process=opts.in_process, secure=opts.secure is not None
-    )
+    problem = agents_per_process_problem(opts.agents_per_process, in_process=opts.in_process)
     if problem:
         raise BadInput(problem)
 
 
-def agents_per_process_problem(k: object, *, in_process: bool, secure: bool) -> str | None:
+def agents_per_process_problem(k: object, *, in_process: bool) -> str | None:
     """Why ``--agents-per-process k`` cannot be used (``fdir run``, ``fdir campaign``), or None:
-    not a whole number >= 1; above 1 in-process (no agent processes) or secured (each process
-    proves one identity, its certificate, so it hosts one agent)."""
+    not a whole number >= 1, or above 1 in-process (no agent processes). Secured, each agent
+    host proves its own identity (``fdir certs --agent-host``; checked with the certificates)."""
     if isinstance(k, bool) or not isinstance(k, int) or k < 1:
         return f"--agents-per-process {k!r}: give a whole number >= 1 (1: one per process)"
     if k > 1 and in_process:
         return (
             f"--agents-per-process {k}: in-process runs have no agent processes; drop "
             "--in-process (fdir campaign: add --mode processes) or --agents-per-process"
-        )
-    if k > 1 and secure:
-        return (
-            f"--agents-per-process {k} with --secure: a secured process proves one identity (its "
-            "certificate), so it hosts one agent; drop --agents-per-process"
         )
     return None
 
