@@ -226,12 +226,16 @@ def router_extra(cert_dir: Path) -> tuple[tuple[str, str], ...]:
 
 
 def access_control(n_agents: int, *, hosts: tuple[str, ...] = ()) -> dict:
-    """The router's ``access_control`` config: who may publish (and hold a token) where.
+    """The router's ``access_control`` config: who may publish (and hold a token) where, and
+    who may subscribe to what.
 
-    Everyone with a certificate of the CA may subscribe to anything and receive what it
-    subscribed to; a put (ingress to the router) or a liveliness token is allowed only on the
-    keys of the node named by the certificate's common name. An agent host (``hosts``, e.g.
-    ``agents-0-4``) speaks for exactly its agents: their keys and tokens, and its own batch key.
+    A put (ingress to the router) or a liveliness token is allowed only on the keys of the node
+    named by the certificate's common name. An agent host (``hosts``, e.g. ``agents-0-4``)
+    speaks for exactly its agents: their keys and tokens, and its own batch key. The sim, the
+    comms proxy and the ground may subscribe to anything; a spacecraft only to what it receives
+    in a run -- its own sensors (``sim/sensor/<i>``, a host's ``sim/sensors/<host>``), its own
+    receive key (``rx/agent-<i>``) and ``control`` -- so no agent reads the truth (``sim/frame``),
+    another agent's sensors or radio, or the ground's. Everyone may watch and query liveliness.
     """
     owned = {
         keys.SIM: ["fdir/*/sim/**", "fdir/*/control"],
@@ -244,16 +248,37 @@ def access_control(n_agents: int, *, hosts: tuple[str, ...] = ()) -> dict:
         ids = keys.host_ids(host) or ()
         owned[host] = [*(f"fdir/*/agent/{i}/**" for i in ids), f"fdir/*/host/{host}/**"]
         speaks_for[host] = [keys.agent_node(i) for i in ids]
+    reads = {  # what a spacecraft may subscribe to; the others: everything
+        keys.agent_node(i): [f"fdir/*/sim/sensor/{i}", f"fdir/*/rx/agent-{i}", "fdir/*/control"]
+        for i in range(n_agents)
+    }
+    for host in hosts:
+        ids = keys.host_ids(host) or ()
+        reads[host] = [f"fdir/*/sim/sensors/{host}", *(x for i in ids for x in reads[f"agent-{i}"])]
     nodes = list(owned)
     rules = [
-        {
+        {  # the router tells publishers who subscribes (egress), everyone watches liveliness
             "id": "read",
             "messages": [
                 "declare_subscriber",
                 "declare_liveliness_subscriber",
                 "liveliness_query",
             ],
-            "flows": ["ingress", "egress"],
+            "flows": ["egress"],
+            "permission": "allow",
+            "key_exprs": ["fdir/**"],
+        },
+        {
+            "id": "watch",
+            "messages": ["declare_liveliness_subscriber", "liveliness_query"],
+            "flows": ["ingress"],
+            "permission": "allow",
+            "key_exprs": ["fdir/**"],
+        },
+        {
+            "id": "subscribe-all",
+            "messages": ["declare_subscriber"],
+            "flows": ["ingress"],
             "permission": "allow",
             "key_exprs": ["fdir/**"],
         },
@@ -265,8 +290,14 @@ def access_control(n_agents: int, *, hosts: tuple[str, ...] = ()) -> dict:
             "key_exprs": ["fdir/**"],
         },
     ]
-    subjects = [{"id": "members", "cert_common_names": nodes}]
-    policies = [{"id": "members", "rules": ["read", "deliver"], "subjects": ["members"]}]
+    subjects = [
+        {"id": "members", "cert_common_names": nodes},
+        {"id": "infrastructure", "cert_common_names": [keys.SIM, keys.COMMS, keys.GROUND]},
+    ]
+    policies = [
+        {"id": "members", "rules": ["read", "watch", "deliver"], "subjects": ["members"]},
+        {"id": "infrastructure", "rules": ["subscribe-all"], "subjects": ["infrastructure"]},
+    ]
     for node, exprs in owned.items():
         rules.append(
             {
@@ -283,7 +314,19 @@ def access_control(n_agents: int, *, hosts: tuple[str, ...] = ()) -> dict:
             }
         )
         subjects.append({"id": f"is-{node}", "cert_common_names": [node]})
-        policies.append({"id": node, "rules": [f"publish-{node}"], "subjects": [f"is-{node}"]})
+        own_rules = [f"publish-{node}"]
+        if node in reads:
+            rules.append(
+                {
+                    "id": f"subscribe-{node}",
+                    "messages": ["declare_subscriber"],
+                    "flows": ["ingress"],
+                    "permission": "allow",
+                    "key_exprs": reads[node],
+                }
+            )
+            own_rules.append(f"subscribe-{node}")
+        policies.append({"id": node, "rules": own_rules, "subjects": [f"is-{node}"]})
     return {
         "enabled": True,
         "default_permission": "deny",

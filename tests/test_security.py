@@ -196,3 +196,42 @@ def test_a_missing_host_certificate_fails_before_any_process(certs, tmp_path) ->
     line = proc.stderr.strip().splitlines()[-1]
     assert "no agents-0-1.pem" in line and f"fdir certs {certs} --agent-host 0-1" in line, line
     assert not (tmp_path / "never" / "parts").exists()
+
+
+@pytest.mark.parametrize("identity", ["agent-2", "agents-1-2"])
+def test_a_spacecraft_cannot_read_the_truth_or_another_agents_sensors(
+    certs, router, identity
+) -> None:
+    """A spacecraft's identity may subscribe only to its own sensors, its own receive key and
+    ``control``: a subscription to the truth, another agent's sensors or radio, the ground's
+    radio, or the whole run is refused by the router, so nothing arrives on it."""
+    own = [f"fdir/{RUN}/sim/sensor/2", f"fdir/{RUN}/control"]
+    if identity.startswith("agents-"):
+        own.append(f"fdir/{RUN}/sim/sensors/{identity}")
+    others = [
+        f"fdir/{RUN}/sim/frame",
+        f"fdir/{RUN}/sim/sensor/3",
+        f"fdir/{RUN}/sim/sensors/agents-0-4",
+    ]
+    radio = [f"fdir/{RUN}/rx/ground", f"fdir/{RUN}/rx/agent-3"]
+    with (
+        _join(router, client_extra(certs, "sim")) as sim,
+        _join(router, client_extra(certs, "comms")) as comms,
+        _join(router, client_extra(certs, identity)) as spy,
+    ):
+        for key in [*others, *radio, f"fdir/{RUN}/**", *own]:
+            spy.subscribe(key)
+        assert sim.wait_for_subscribers(own[0], 10.0)
+        time.sleep(0.5)
+        for key in [*others, *own]:
+            sim.put(key, b"x")  # their publishers' own keys: the router lets them in
+        for key in radio:
+            comms.put(key, b"x")
+        got: list = []
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and len({e.key for e in got}) < len(own):
+            if (ev := spy.get(0.5)) is not None:
+                got.append(ev)
+        time.sleep(0.5)
+        got += spy.drain()
+    assert {e.key for e in got if e.kind == "sample"} == set(own)
