@@ -317,7 +317,8 @@ def scenario_problem(
     return (
         "the nodes do not run the sim's scenario: " + "; ".join(lines) + ". Start every node "
         "from the same scenario (the same file content: its path may differ) with the same "
-        "--seed and --set, and one swarm-fdir release; `fdir run` does this itself"
+        "--seed and --set, and (software) the same swarm-fdir code and numpy, scipy, trimesh "
+        "and embreex versions; `fdir run` does this itself"
     )
 
 

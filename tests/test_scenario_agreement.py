@@ -191,3 +191,25 @@ def test_a_bad_set_on_a_node_fails_before_it_joins(tmp_path) -> None:
         proc = fdir("ground", *common, "--set", setting, "--connect", "tcp/127.0.0.1:9", timeout=60)
         assert proc.returncode == 2, proc.stderr
         assert needle in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+
+
+def test_the_software_digest_covers_the_code_and_the_numerical_stack(tmp_path) -> None:
+    from swarm_fdir.scenario.digest import software_digest, tree_digest
+
+    pkg, shared = tmp_path / "pkg", tmp_path / "shared"
+    (pkg / "__pycache__").mkdir(parents=True)
+    shared.mkdir()
+    (pkg / "a.py").write_text("x = 1\n")
+    (shared / "b.py").write_text("y = 2\n")
+    (pkg / "sub").symlink_to(shared, target_is_directory=True)  # as the layout links packages
+    versions = {"numpy": "2.4.6"}
+    base = tree_digest(pkg, versions)
+    (pkg / "__pycache__" / "a.cpython-311.pyc").write_bytes(b"\0")
+    (pkg / "notes.txt").write_text("not code")
+    assert tree_digest(pkg, versions) == base
+    (shared / "b.py").write_text("y = 3\n")  # a file behind the link
+    assert tree_digest(pkg, versions) != base
+    (shared / "b.py").write_text("y = 2\n")
+    assert tree_digest(pkg, versions) == base
+    assert tree_digest(pkg, {"numpy": "2.4.7"}) != base
+    assert scenario_digests(load_scenario(SHORT))["software"] == software_digest()

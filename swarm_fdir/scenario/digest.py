@@ -16,14 +16,21 @@ Decisions:
   a ``builtin:`` mesh is its name;
 * each section is BLAKE2b (8 bytes) of its canonical JSON (sorted keys, the resolved SI values of
   :func:`scenario_to_dict`), so "differs" means a value differs after resolution: ``60.0`` and
-  ``60`` are the same, ``orbits`` and the ``duration_s`` it resolves to are the same.
+  ``60`` are the same, ``orbits`` and the ``duration_s`` it resolves to are the same;
+* one more entry, ``software``, is the digest of this package's source files and of the numpy,
+  scipy, trimesh and embreex versions (:func:`software_digest`): nodes of another release, or
+  on another numerical stack, could compute other numbers from the same scenario, and the run
+  would no longer be the in-process run's (its determinism across hosts).
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
+import os
 from collections.abc import Mapping
+from importlib import metadata
 from pathlib import Path
 
 from swarm_fdir.scenario.codec import scenario_to_dict
@@ -52,9 +59,44 @@ def mesh_digest(mesh: str) -> str:
         return "unreadable"
 
 
+SOFTWARE_PACKAGES = ("numpy", "scipy", "trimesh", "embreex")
+"""The libraries whose versions count with the code (:func:`software_digest`)."""
+
+
+def tree_digest(root: Path, versions: Mapping[str, str]) -> str:
+    """BLAKE2b (8 bytes) of every ``.py`` file under ``root`` (relative path and bytes, in path
+    order; symlinked folders followed, ``__pycache__`` skipped) and of ``versions``."""
+    files = []
+    for folder, dirs, names in os.walk(root, followlinks=True):
+        dirs[:] = sorted(d for d in dirs if d != "__pycache__")
+        files += [Path(folder) / n for n in names if n.endswith(".py")]
+    h = hashlib.blake2b(digest_size=8)
+    for path in sorted(files, key=lambda p: p.relative_to(root).as_posix()):
+        h.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
+    for name, version in sorted(versions.items()):
+        h.update(f"{name}=={version}\0".encode())
+    return h.hexdigest()
+
+
+@functools.cache
+def software_digest() -> str:
+    """:func:`tree_digest` of the ``swarm_fdir`` package with :data:`SOFTWARE_PACKAGES`'
+    versions (``unknown`` for one that is not installed as a distribution)."""
+    import swarm_fdir
+
+    versions = {}
+    for name in SOFTWARE_PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = "unknown"
+    return tree_digest(Path(swarm_fdir.__file__).resolve().parent, versions)
+
+
 def scenario_digests(scenario: Scenario) -> dict[str, str]:
     """``{section: digest}`` of the public scenario: ``schema_version``, ``seed``, ``orbit``,
-    ``target`` (the mesh by content), ``sensor``, ``time``, ``comms``, ``fdir``, ``agents``.
+    ``target`` (the mesh by content), ``sensor``, ``time``, ``comms``, ``fdir``, ``agents``,
+    and ``software`` (:func:`software_digest`).
 
     Keys and digests are lowercase letters, digits and ``_`` only (they travel in a Zenoh key).
     """
@@ -67,6 +109,7 @@ def scenario_digests(scenario: Scenario) -> dict[str, str]:
             value = {**value, "mesh": mesh_digest(value["mesh"])}
         text = json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False)
         out[section] = _digest(text.encode())
+    out["software"] = software_digest()
     return out
 
 
