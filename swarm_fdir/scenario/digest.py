@@ -82,15 +82,14 @@ def tree_digest(root: Path, versions: Mapping[str, str]) -> str:
 def software_digest() -> str:
     """:func:`tree_digest` of the ``swarm_fdir`` package with :data:`SOFTWARE_PACKAGES`'
     versions (``unknown`` for one that is not installed as a distribution)."""
-    import swarm_fdir
-
     versions = {}
     for name in SOFTWARE_PACKAGES:
         try:
             versions[name] = metadata.version(name)
         except metadata.PackageNotFoundError:
             versions[name] = "unknown"
-    return tree_digest(Path(swarm_fdir.__file__).resolve().parent, versions)
+    package = Path(__file__).resolve().parent.parent  # swarm_fdir/ (this is scenario/digest.py)
+    return tree_digest(package, versions)
 
 
 def scenario_digests(scenario: Scenario) -> dict[str, str]:
