@@ -17,7 +17,7 @@ import pytest
 
 from swarm_fdir.app.campaign import execute_run, run_campaign
 from swarm_fdir.scenario import FAULT_TYPES
-from swarm_fdir.studies.campaign import load_campaign, to_toml
+from swarm_fdir.studies.campaign import CampaignError, load_campaign, to_toml
 from swarm_fdir.studies.scoring import first_alarm, roc
 from tests.e2e_util import ROOT, fdir
 
@@ -62,6 +62,76 @@ def results(out: Path) -> dict[str, dict]:
 
 
 # ------------------------------------------------------------------------------- the file
+
+
+COMMON = """seed = 42
+seeds = 3
+seeding = "common"
+[set]
+"target.n_pois" = 100
+"time.duration_s" = 180.0
+[axes]
+"fault.type" = ["none", "pointing_actuator"]
+"fault.agent" = [1]
+"fault.start_s" = [120.0]
+"comms.drop_probability" = [0.0, 0.3]
+"""
+
+
+def test_common_seeding_gives_every_grid_point_the_same_seeds(tmp_path):
+    c = load_campaign(write_campaign(tmp_path, "common", COMMON))
+    assert c.seeding == "common" and len(c.runs) == 4 * 3
+    children = np.random.SeedSequence(42).spawn(3)
+    per_index = [int(ch.generate_state(1, dtype=np.uint64)[0]) >> 1 for ch in children]
+    assert [r.seed for r in c.runs] == per_index * 4
+    assert len({r.key for r in c.runs}) == len(c.runs)  # the points still differ
+    # the seeds of grid point 0 under the default seeding: SeedSequence children do not
+    # depend on how many are spawned
+    default = load_campaign(
+        write_campaign(tmp_path, "dflt", COMMON.replace('seeding = "common"\n', ""))
+    )
+    assert default.seeding == "per_run"
+    assert [r.seed for r in default.runs[:3]] == per_index
+    assert len({r.seed for r in default.runs}) == len(default.runs)
+
+
+def _paired_prefixes(tmp_path, text: str) -> tuple[list, list]:
+    """Events before the fault (120 s) of the fault-free and the faulty run of seed index 1 at
+    30 % drops, and the two runs' whole event lists."""
+    from swarm_fdir.scenario import scenario_from_dict
+    from tests.e2e_util import run_inprocess
+
+    tmp_path.mkdir()
+    c = load_campaign(write_campaign(tmp_path, "pair", text))
+    pair = [
+        next(
+            r
+            for r in c.runs
+            if r.point["fault.type"] == kind
+            and r.seed_index == 1
+            and r.point["comms.drop_probability"] == 0.3
+        )
+        for kind in ("none", "pointing_actuator")
+    ]
+    runs = [run_inprocess(scenario_from_dict(r.scenario), tmp_path / r.key)[0] for r in pair]
+    before = [[e for e in ev if e["t_ns"] < 120 * 10**9] for ev in runs]
+    return before, runs
+
+
+def test_common_seeding_pairs_runs_up_to_the_fault(tmp_path):
+    """The fault-free run and the faulty run of one seed index are the same run until the
+    fault starts (120 s): their difference is the fault's. With a seed per run they differ
+    from the start."""
+    before, runs = _paired_prefixes(tmp_path / "common", COMMON)
+    assert before[0] and before[0] == before[1]
+    assert runs[0] != runs[1]  # and then they part
+    before, _ = _paired_prefixes(tmp_path / "per_run", COMMON.replace('"common"', '"per_run"'))
+    assert before[0] != before[1]
+
+
+def test_a_bad_seeding_is_refused_naming_the_key(tmp_path):
+    with pytest.raises(CampaignError, match=r'seeding = .random.: must be "per_run"'):
+        load_campaign(write_campaign(tmp_path, "bad", COMMON.replace('"common"', '"random"')))
 
 
 def test_grid_order_and_seeds_from_seed_sequence(tmp_path):

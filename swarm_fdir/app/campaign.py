@@ -458,6 +458,7 @@ def campaign_manifest(campaign: Campaign) -> dict[str, Any]:
         "base": str(campaign.base.resolve()),
         "seed": campaign.seed,
         "seeds": campaign.seeds,
+        "seeding": campaign.seeding,
         "detectors": list(campaign.detectors),
         "threshold_scales": list(campaign.threshold_scales),
         "set": _plain(campaign.fixed),

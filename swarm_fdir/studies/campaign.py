@@ -8,7 +8,12 @@ Grid points with ``fault.type = "none"`` ignore the other ``fault.*`` axes and a
 
 Seeding: with ``n`` runs in that order, run ``i`` gets the scenario seed drawn from
 ``numpy.random.SeedSequence(campaign_seed).spawn(n)[i]`` (:func:`run_seed`), so a campaign is
-reproducible run by run.
+reproducible run by run. With ``seeding = "common"`` (common random numbers) the run with seed
+index ``s`` of *every* grid point gets ``SeedSequence(campaign_seed).spawn(seeds)[s]``: the same
+geometry, noise and POIs at every point, so a difference between two points (drop
+probabilities, fault types) is theirs and not the seeds' -- the paired comparison of Monte Carlo
+practice, with less variance for the same number of runs; and seeds no longer shift when an
+axis value is added.
 
 Every grid point's scenario is validated before any run starts (:func:`load_campaign` raises one
 :class:`CampaignError` line naming the key and the fix). Runs execute in-process (a worker pool
@@ -59,6 +64,7 @@ CAMPAIGN_KEYS: tuple[str, ...] = (
     "base",
     "seed",
     "seeds",
+    "seeding",
     "detectors",
     "threshold_scales",
     "set",
@@ -68,6 +74,8 @@ CAMPAIGN_KEYS: tuple[str, ...] = (
 SUITE_KEYS: tuple[str, ...] = ("first_seed", "count", "faults", "duration_orbits", "max_cost")
 MODES: tuple[str, ...] = ("in-process", "processes")
 SEED_MAX = 2**63 - 1
+SEEDINGS: tuple[str, ...] = ("per_run", "common")
+"""``seeding``: a seed of its own per run (the default), or one per seed index (module doc)."""
 
 
 class CampaignError(ValueError):
@@ -90,7 +98,8 @@ class RunSpec:
         key: ``DIR/runs/<key>``: ``NNNN-<digest>``, the digest of the resolved scenario.
         point: axis -> value (file units; ``None`` for ``fault.*`` of a ``"none"`` point).
         seed_index: 0..seeds-1 within the grid point.
-        seed: the scenario seed (from ``SeedSequence(campaign_seed).spawn(n)[index]``).
+        seed: the scenario seed (``SeedSequence(campaign_seed).spawn(n)[index]``, or
+            ``.spawn(seeds)[seed_index]`` with ``seeding = "common"``).
         scenario: ``scenario_to_dict`` of the run's resolved scenario (what workers run).
         toml: the run's scenario as a TOML document (what ``--mode processes`` runs).
         digest: SHA-256 of the resolved scenario (the identity a re-run checks).
@@ -120,6 +129,7 @@ class Campaign:
     fixed: dict[str, Any]
     axes: dict[str, tuple[Any, ...]]
     runs: tuple[RunSpec, ...] = field(repr=False)
+    seeding: str = "per_run"
 
 
 def _flatten(table: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -324,7 +334,19 @@ def load_campaign(path: str | os.PathLike[str], *, seeds: int | None = None) -> 
             raise CampaignError(
                 f"{p}: {k}: unknown key; allowed: {', '.join(CAMPAIGN_KEYS)}", key=str(k)
             )
+    seeding = data.get("seeding", "per_run")
+    if seeding not in SEEDINGS:
+        raise CampaignError(
+            f'{p}: seeding = {seeding!r}: must be "per_run" (a seed per run) or "common" '
+            "(one per seed index, shared by every grid point)",
+            key="seeding",
+        )
     if "suite" in data:
+        if "seeding" in data:
+            raise CampaignError(
+                f"{p}: seeding: a suite campaign's runs are its cases' own seeds; drop it",
+                key="seeding",
+            )
         return _suite_campaign(p, data)
     base, base_data = _read_base(p, data)
     seed = _int_key(p, "seed", data.get("seed"), 0, SEED_MAX, "0..2**63-1")
@@ -357,7 +379,10 @@ def load_campaign(path: str | os.PathLike[str], *, seeds: int | None = None) -> 
     _check_fault_keys(p, fixed, axes)
     points = _grid(axes)
     n_runs = len(points) * n_seeds
-    run_seeds = run_seed(seed, n_runs)
+    if seeding == "common":  # the run of seed index s of every point: the s-th seed
+        run_seeds = run_seed(seed, n_seeds) * len(points)
+    else:
+        run_seeds = run_seed(seed, n_runs)
     base_dir = base.resolve().parent
     mesh = (
         base_data.get("target", {}).get("mesh")
@@ -405,6 +430,7 @@ def load_campaign(path: str | os.PathLike[str], *, seeds: int | None = None) -> 
         fixed=fixed,
         axes=axes,
         runs=tuple(runs),
+        seeding=seeding,
     )
 
 
