@@ -61,6 +61,7 @@ from swarm_fdir.inspection.pointing import slew_towards
 from swarm_fdir.inspection.vectors import norm
 from swarm_fdir.inspection.visibility import Visibility
 from swarm_fdir.inspection.world import SEED_SIM, World, component_seed
+from swarm_fdir.scenario import Scenario
 from swarm_fdir.sim.dynamics import TruthPropagator
 from swarm_fdir.sim.faults import FaultPlan, SensorKnowledge
 
@@ -89,6 +90,7 @@ class SimCore:
             sigma_calibration_noise=scenario.sensor.sigma_calibration_noise,
         )
         self.faults = FaultPlan(scenario.faults, fault_seed, self.dt_s)
+        self._fault_seed = fault_seed.entropy, fault_seed.spawn_key  # for replan_faults
         chief = circular_chief_state_eci(scenario.orbit.altitude_m, scenario.orbit.inclination_rad)
         rel0 = np.array([pro_state_lvlh(p, world.n_rad_s, 0.0) for p in world.pros])
         self.truth = TruthPropagator(scenario.orbit.dynamics, chief, rel0)
@@ -255,6 +257,29 @@ class SimCore:
             self.events.append(
                 {"t_ns": t_ns, "kind": "process_lost", "node": node, "reason": reason}
             )
+
+    def replan_faults(self, scenario: Scenario) -> None:
+        """Take ``scenario``'s fault plan (and the scenario, for the summary) in place of this
+        one's, before any fault of either has started: the core is then, bit for bit, the core a
+        run of ``scenario`` would hold at this tick (a campaign sharing the fault-free prefix of
+        its runs: ``app.harness.InProcessRun.fork``).
+
+        Valid when ``scenario`` equals this core's scenario but for ``faults`` (its public part
+        is checked), and no fault of either starts before the current tick: until a fault starts
+        the plan changes nothing (its draws are its own streams, spawned from the same seed).
+        """
+        t_s = self.tick * self.dt_s
+        if scenario.public() != self.scenario.public():
+            raise ValueError("replan_faults: the scenarios differ in more than their faults")
+        early = [f for f in (*self.scenario.faults, *scenario.faults) if f.start_s < t_s]
+        if early:
+            raise ValueError(
+                f"replan_faults at t = {t_s} s: a fault started at {early[0].start_s} s"
+            )
+        entropy, spawn_key = self._fault_seed
+        seed = np.random.SeedSequence(entropy, spawn_key=spawn_key)
+        self.faults = FaultPlan(scenario.faults, seed, self.dt_s)
+        self.scenario = scenario
 
     # ------------------------------------------------------------------ tick
     def prepare(self) -> bool:

@@ -13,6 +13,9 @@ protocol; the protocol makes the results independent of the schedule.
 
 from __future__ import annotations
 
+import os
+import sys
+import traceback
 from collections import defaultdict
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -103,48 +106,146 @@ def run_in_process(
     tick (a study switching on an instrument of a core, e.g. the ground shadow's gradients).
     ``codec``: route every message through its bytes (``encode``/``decode``), as the bus does.
     """
-    world = build_world(scenario)
-    public_world = world  # the POIs and plan are built from public fields only
-    sim = sim_node.build_core(scenario, world)
-    agents = [
-        agent_node.build_core(scenario, i, public_world) for i in range(scenario.agents.count)
-    ]
-    comms = comms_node.build_core(scenario, public_world)
-    ground = ground_node.build_core(scenario, public_world)
-    nodes: list[tuple[str, NodeCore]] = [
-        (keys.SIM, sim),
-        (keys.COMMS, comms),
-        *[(a.node, a) for a in agents],
-        (keys.GROUND, ground),
-    ]
-    if prepare is not None:
-        prepare(dict(nodes))
-    subscribers: dict[tuple, list[tuple[str, NodeCore]]] = defaultdict(list)
-    for name, core in (*nodes[1:], nodes[0]):
-        for topic in core.subscriptions():
-            subscribers[topic].append((name, core))
-    writers = {name: PartWriter(out_dir, name) for name, _ in nodes}
-    vizs: dict[str, Any] = {name: (viz_factory(name) if viz_factory else None) for name, _ in nodes}
-    progressed = True
-    while progressed and not sim.finished:
-        progressed = False
-        for name, core in nodes:
-            while core.ready() and not core.stopped:
-                for topic, msg in core.step():
-                    if codec:
-                        deliver(encode(msg), subscribers.get(topic, []))
-                    else:
-                        deliver_record(msg, subscribers.get(topic, []))
-                flush_core(core, writers[name], vizs[name])
-                progressed = True
-                if core is sim and progress is not None:
-                    progress(sim.tick, sim.n_ticks)
-    for name, core in nodes:
-        flush_core(core, writers[name], vizs[name])
-        writers[name].summary(core.summary())
-        writers[name].close()
-        if vizs[name] is not None:
-            vizs[name].close()
-    return InProcessResult(
-        ticks=sim.tick, aborted=sim.aborted if sim.finished else "stalled", cores=dict(nodes)
-    )
+    run = InProcessRun(scenario, prepare=prepare, codec=codec)
+    run.open_outputs(out_dir, viz_factory)
+    run.advance(progress=progress)
+    return run.finish()
+
+
+class InProcessRun:
+    """An in-process run that can stop at a tick, be copied, and go on (:func:`run_in_process`
+    is build, :meth:`open_outputs`, :meth:`advance`, :meth:`finish`).
+
+    Runs that differ only in their fault plan share their fault-free prefix: :meth:`advance`
+    to the first fault's tick without outputs, then per run :meth:`run_forked` (a child process
+    that takes that run's fault plan, ``SimCore.replan_faults``, and finishes). Each child's
+    results are those of its own run from tick 0 (tested): the cores are deterministic
+    functions of their inputs, which do not depend on when the schedule paused; events held
+    while no outputs were open are written, in order, by the first flush after they open.
+    """
+
+    def __init__(
+        self,
+        scenario,
+        *,
+        prepare: Callable[[dict[str, NodeCore]], None] | None = None,
+        codec: bool = False,
+    ) -> None:
+        self.world = build_world(scenario)
+        public_world = self.world  # the POIs and plan are built from public fields only
+        self.sim = sim_node.build_core(scenario, self.world)
+        agents = [
+            agent_node.build_core(scenario, i, public_world) for i in range(scenario.agents.count)
+        ]
+        comms = comms_node.build_core(scenario, public_world)
+        ground = ground_node.build_core(scenario, public_world)
+        self.nodes: list[tuple[str, NodeCore]] = [
+            (keys.SIM, self.sim),
+            (keys.COMMS, comms),
+            *[(a.node, a) for a in agents],
+            (keys.GROUND, ground),
+        ]
+        if prepare is not None:
+            prepare(dict(self.nodes))
+        self.subscribers: dict[tuple, list[tuple[str, NodeCore]]] = defaultdict(list)
+        for name, core in (*self.nodes[1:], self.nodes[0]):
+            for topic in core.subscriptions():
+                self.subscribers[topic].append((name, core))
+        self.codec = codec
+        self.writers: dict[str, PartWriter] = {}
+        self.vizs: dict[str, Any] = {}
+
+    def open_outputs(
+        self, out_dir: Path, viz_factory: Callable[[str], object] | None = None
+    ) -> None:
+        """Write the part files (and recordings) of every core under ``out_dir`` from now on."""
+        self.writers = {name: PartWriter(out_dir, name) for name, _ in self.nodes}
+        self.vizs = {name: (viz_factory(name) if viz_factory else None) for name, _ in self.nodes}
+
+    def _flush(self, name: str, core: NodeCore) -> None:
+        if name in self.writers:
+            flush_core(core, self.writers[name], self.vizs[name])
+        else:  # no outputs yet: the events wait for them, the telemetry is nobody's
+            core.telemetry.clear()
+
+    def advance(
+        self,
+        *,
+        until_tick: int | None = None,
+        progress: Callable[[int, int], None] | None = None,
+    ) -> None:
+        """Step the cores until the run ends or nothing can go on; with ``until_tick``, the sim
+        stops before its tick ``until_tick`` (the others go as far as that lets them)."""
+        sim = self.sim
+        progressed = True
+        while progressed and not sim.finished:
+            progressed = False
+            for name, core in self.nodes:
+                while core.ready() and not core.stopped:
+                    if core is sim and until_tick is not None and sim.tick >= until_tick:
+                        break
+                    for topic, msg in core.step():
+                        readers = self.subscribers.get(topic, [])
+                        if self.codec:
+                            deliver(encode(msg), readers)
+                        else:
+                            deliver_record(msg, readers)
+                    self._flush(name, core)
+                    progressed = True
+                    if core is sim and progress is not None:
+                        progress(sim.tick, sim.n_ticks)
+
+    def run_forked(
+        self,
+        scenario,
+        out_dir: Path,
+        then: Callable[[InProcessRun, InProcessResult], None] | None = None,
+    ) -> int:
+        """Finish, in a forked child process, this run as a run of ``scenario`` -- which
+        differs from this run's only in its fault plan, none of whose faults has started
+        (``SimCore.replan_faults``) -- writing its outputs under ``out_dir``; ``then(run,
+        result)`` runs in the child after :meth:`finish`. This run is left as it was, to fork
+        again. Returns the child's exit code (0 ok, 1 an exception, printed; POSIX only).
+
+        A fork, not a deep copy: the child holds the parent's memory at the same addresses, so
+        every array keeps its alignment and numpy's BLAS reductions round exactly as in the run
+        of ``scenario`` from tick 0 (a deep copy moves the arrays, and a ``np.dot`` of the same
+        values at another alignment may differ in the last bit: measured). One BLAS thread per
+        process (``app.cli.one_blas_thread``) keeps the fork free of worker threads.
+        """
+        sys.stdout.flush()
+        sys.stderr.flush()
+        pid = os.fork()
+        if pid == 0:  # the child: go on as the run of ``scenario``, then leave at once
+            code = 0
+            try:
+                self.sim.replan_faults(scenario)
+                self.open_outputs(out_dir)
+                self.advance()
+                result = self.finish()
+                if then is not None:
+                    then(self, result)
+            except BaseException:  # noqa: BLE001 - reported, and the child's exit code says so
+                traceback.print_exc()
+                code = 1
+            finally:
+                sys.stdout.flush()
+                sys.stderr.flush()
+                os._exit(code)
+        _, status = os.waitpid(pid, 0)
+        return os.waitstatus_to_exitcode(status)
+
+    def finish(self) -> InProcessResult:
+        """Flush every core, write its summary, close the outputs."""
+        for name, core in self.nodes:
+            self._flush(name, core)
+            self.writers[name].summary(core.summary())
+            self.writers[name].close()
+            if self.vizs[name] is not None:
+                self.vizs[name].close()
+        sim = self.sim
+        return InProcessResult(
+            ticks=sim.tick,
+            aborted=sim.aborted if sim.finished else "stalled",
+            cores=dict(self.nodes),
+        )
