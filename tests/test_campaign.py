@@ -15,7 +15,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from swarm_fdir.app.campaign import execute_run, run_campaign
+from swarm_fdir.app.campaign import execute_run, prefix_groups, run_campaign
 from swarm_fdir.scenario import FAULT_TYPES
 from swarm_fdir.studies.campaign import CampaignError, load_campaign, to_toml
 from swarm_fdir.studies.scoring import first_alarm, roc
@@ -489,3 +489,27 @@ def test_a_killed_campaign_leaves_no_worker_running(tmp_path, how):
         for p in pids.iterdir():
             with contextlib.suppress(ProcessLookupError, ValueError):
                 os.kill(int(p.stem), signal.SIGKILL)
+
+
+SHARED = COMMON.replace(
+    '"fault.type" = ["none", "pointing_actuator"]',
+    '"fault.type" = ["none", "pointing_actuator", "spurious_report", "nav_sensor"]',
+).replace("seeds = 3", "seeds = 2")
+
+
+def test_shared_prefixes_give_the_results_of_runs_from_tick_0(tmp_path):
+    """With common seeding the runs of one seed index and drop probability differ only in
+    their fault: a campaign runs their first 120 s once and forks (``execute_group``); every
+    run's result equals the run's own from tick 0 (``--no-shared-prefix``), with 2 workers."""
+    c = load_campaign(write_campaign(tmp_path, "shared", SHARED))
+    groups = prefix_groups(c.runs)
+    assert len(c.runs) == 4 * 2 * 2 and len(groups) == 2 * 2 and all(len(g) == 4 for g in groups)
+    shared = run_campaign(c, tmp_path / "shared", workers=2)
+    alone = run_campaign(c, tmp_path / "alone", workers=2, share_prefix=False)
+    skip = WALL | {"shared_prefix_ticks", "shared_prefix_s"}
+    assert [{k: v for k, v in r.items() if k not in skip} for r in shared] == [
+        {k: v for k, v in r.items() if k not in skip} for r in alone
+    ]
+    assert all(r["status"] == "ok" and r["shared_prefix_ticks"] == 120 for r in shared)
+    assert not any("shared_prefix_ticks" in r for r in alone)
+    assert any(r["alarms"] for r in shared)  # the faults were found: the forks ran on

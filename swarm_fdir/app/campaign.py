@@ -11,6 +11,7 @@ import concurrent.futures as cf
 import contextlib
 import csv
 import json
+import math
 import multiprocessing
 import os
 import signal
@@ -162,6 +163,14 @@ class _RunDir:
             self.tmp.cleanup()
 
 
+def _error(raw: Mapping[str, Any]) -> str | None:
+    """A finished run's problems in one line (None: ok), from what :func:`collect` kept."""
+    problems = dict(raw["process_errors"])
+    if not raw["complete"]:
+        problems.setdefault("sim", f"incomplete run (aborted: {raw['aborted']})")
+    return "; ".join(f"{k}: {v}" for k, v in sorted(problems.items())) or None
+
+
 def execute_run(job: Mapping[str, Any]) -> dict[str, Any]:
     """Run one campaign run; never raises (a failure comes back as ``status = "failed"``).
 
@@ -180,12 +189,86 @@ def execute_run(job: Mapping[str, Any]) -> dict[str, Any]:
         with _RunDir(job.get("out_dir")) as out:
             summary = (_processes if job["mode"] == "processes" else _in_process)(job, out)
             raw = collect(out, summary, scenario_from_dict(job["scenario"]))
-        problems = dict(raw["process_errors"])
-        if not raw["complete"]:
-            problems.setdefault("sim", f"incomplete run (aborted: {raw['aborted']})")
-        error = "; ".join(f"{k}: {v}" for k, v in sorted(problems.items())) or None
+        error = _error(raw)
     except Exception as exc:  # a failed run is recorded, never raised
         error = f"{type(exc).__name__}: {exc} [{_tail(traceback.format_exc())}]"
+    return {
+        "key": job["key"],
+        "status": "ok" if error is None else "failed",
+        "error": error,
+        "wall_s": time.monotonic() - t0,
+        "mode": job["mode"],
+        **raw,
+    }
+
+
+def prefix_groups(specs: Sequence[RunSpec]) -> list[list[RunSpec]]:
+    """The runs that are one run until their faults start, in run order: equal resolved
+    scenarios but for ``faults`` (``seeding = "common"`` makes the runs of one seed index at
+    every fault axis value so; with a seed per run every group is one run)."""
+    groups: dict[str, list[RunSpec]] = {}
+    for spec in specs:
+        rest = {k: v for k, v in spec.scenario.items() if k != "faults"}
+        groups.setdefault(json.dumps(rest, sort_keys=True), []).append(spec)
+    return list(groups.values())
+
+
+def execute_group(jobs: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Run campaign runs that differ only in their fault plan (:func:`prefix_groups`), sharing
+    their fault-free prefix: one in-process run to the tick the first fault starts, then each
+    run finished in a forked child (``app.harness.InProcessRun.run_forked``: bit-identical to
+    the run from tick 0, tested). A group of one, a fault at tick 0, or a prefix that fails runs
+    each job with :func:`execute_run`. Never raises; results in ``jobs`` order, each with
+    ``shared_prefix_ticks`` and ``shared_prefix_s`` (the prefix, counted once per group)."""
+    scenarios = [scenario_from_dict(j["scenario"]) for j in jobs]
+    dt_s = scenarios[0].time.dt_s
+    starts = [f.start_s for s in scenarios for f in s.faults]
+    fork_tick = int(min(starts, default=math.inf) // dt_s) if starts else scenarios[0].time.n_ticks
+    fork_tick = min(fork_tick, scenarios[0].time.n_ticks)
+    if len(jobs) < 2 or fork_tick < 1 or any(j.get("out_dir") is None for j in jobs):
+        return [execute_run(j) for j in jobs]
+    from swarm_fdir.app.harness import InProcessRun
+
+    t0 = time.monotonic()
+    try:
+        prefix = InProcessRun(scenarios[0])
+        prefix.advance(until_tick=fork_tick)
+    except Exception:  # the runs on their own then: each records its own failure
+        return [execute_run(j) for j in jobs]
+    shared = {"shared_prefix_ticks": fork_tick, "shared_prefix_s": time.monotonic() - t0}
+    return [
+        {**_forked(prefix, job, scenario), **shared}
+        for job, scenario in zip(jobs, scenarios, strict=True)
+    ]
+
+
+def _forked(prefix, job: Mapping[str, Any], scenario) -> dict[str, Any]:
+    """One run of a group, finished from the shared prefix in a child process; the result
+    :func:`execute_run` would give (the child writes what :func:`collect` keeps)."""
+    from swarm_fdir.app.outputs import build_summary, merge_events
+
+    t0 = time.monotonic()
+    out = Path(job["out_dir"])
+    out.mkdir(parents=True, exist_ok=True)
+    _clear(out)
+    kept = out / "campaign-result.json"
+
+    def then(_run, result) -> None:
+        merge_events(out, scenario.agents.count)
+        summary = build_summary(
+            out,
+            scenario,
+            job["run_id"],
+            wall_time_s=time.monotonic() - t0,
+            mode="in_process",
+            process_errors={"sim": result.aborted} if result.aborted else {},
+        )
+        write_json_atomic(kept, collect(out, summary, scenario))
+
+    code = prefix.run_forked(scenario, out, then)
+    raw: dict[str, Any] = json.loads(kept.read_text()) if code == 0 and kept.exists() else {}
+    kept.unlink(missing_ok=True)
+    error = _error(raw) if raw else f"forked run exited {code} (its traceback is on stderr)"
     return {
         "key": job["key"],
         "status": "ok" if error is None else "failed",
@@ -270,8 +353,12 @@ def _execute(
     runner: Callable[[Mapping[str, Any]], dict],
     done: Callable[[RunSpec, dict], None],
     agents_per_process: int = 1,
+    share_prefix: bool = True,
 ) -> None:
-    """Run ``todo`` inline, on a local pool or on a Dask cluster; ``done`` gets each result."""
+    """Run ``todo`` inline, on a local pool or on a Dask cluster; ``done`` gets each result.
+
+    ``share_prefix``: local in-process runs with the default runner go by
+    :func:`prefix_groups`, each group as one job (:func:`execute_group`)."""
     if cluster is not None:
         from distributed import Client, as_completed
 
@@ -299,16 +386,32 @@ def _execute(
                 except Exception as exc:
                     done(spec, _failed(spec, mode, exc))
         return
-    if workers <= 1:
-        for spec in todo:
-            try:
-                result = runner(_job(spec, out, mode, router, agents_per_process))
-            except Exception as exc:
-                result = _failed(spec, mode, exc)
+    grouped = share_prefix and mode != "processes" and runner is execute_run
+    units = prefix_groups(todo) if grouped else [[spec] for spec in todo]
+
+    def unit_job(unit: list[RunSpec]):
+        jobs = [_job(s, out, mode, router, agents_per_process) for s in unit]
+        return (execute_group, jobs) if len(unit) > 1 else (runner, jobs[0])
+
+    def unit_done(unit: list[RunSpec], got: Any) -> None:
+        for spec, result in zip(unit, got if len(unit) > 1 else [got], strict=True):
             done(spec, result)
+
+    if workers <= 1:
+        for unit in units:
+            fn, arg = unit_job(unit)
+            try:
+                got = fn(arg)
+            except Exception as exc:
+                got = (
+                    [_failed(s, mode, exc) for s in unit]
+                    if len(unit) > 1
+                    else _failed(unit[0], mode, exc)
+                )
+            unit_done(unit, got)
         return
     pool: cf.Executor
-    futures: dict[Any, RunSpec]
+    futures: dict[Any, list[RunSpec]]
     if mode == "processes":  # the work happens in the fdir run process trees
         pool = cf.ThreadPoolExecutor(max_workers=workers)
     else:
@@ -322,16 +425,19 @@ def _execute(
     previous_term = signal.signal(signal.SIGTERM, raise_interrupt) if main else None
     try:
         with pool:
-            futures = {
-                pool.submit(runner, _job(s, out, mode, router, agents_per_process)): s for s in todo
-            }
+            futures = {pool.submit(*unit_job(unit)): unit for unit in units}
             try:
                 for fut in cf.as_completed(futures):
-                    spec = futures[fut]
+                    unit = futures[fut]
                     try:
-                        done(spec, fut.result())
+                        got = fut.result()
                     except Exception as exc:
-                        done(spec, _failed(spec, mode, exc))
+                        got = (
+                            [_failed(s, mode, exc) for s in unit]
+                            if len(unit) > 1
+                            else _failed(unit[0], mode, exc)
+                        )
+                    unit_done(unit, got)
             except KeyboardInterrupt:
                 _terminate_workers(pool)  # first: shutdown forgets the process table
                 pool.shutdown(wait=False, cancel_futures=True)
@@ -365,6 +471,7 @@ def run_campaign(
     runner: Callable[[Mapping[str, Any]], dict] = execute_run,
     stream=None,
     agents_per_process: int = 1,
+    share_prefix: bool = True,
 ) -> list[dict[str, Any]]:
     """Run every unfinished run of ``campaign`` and write the results table.
 
@@ -378,6 +485,9 @@ def run_campaign(
         stream: where progress goes (stderr).
         agents_per_process: ``processes`` only: agents hosted by each agent process of a run
             (``fdir run --agents-per-process``; the same results, fewer processes).
+        share_prefix: in-process runs that differ only in their fault plan (``seeding =
+            "common"``) run their fault-free prefix once (:func:`execute_group`; the same
+            results).
 
     Returns:
         The results in run order (stored ones for skipped runs).
@@ -442,6 +552,7 @@ def run_campaign(
                 runner=runner,
                 done=done,
                 agents_per_process=agents_per_process,
+                share_prefix=share_prefix,
             )
     finally:
         progress.close()
@@ -593,6 +704,7 @@ def main_campaign(args: CampaignOptions) -> int:
             workers=args.workers,
             cluster=args.cluster,
             agents_per_process=args.agents_per_process,
+            share_prefix=not args.no_shared_prefix,
         )
     except KeyboardInterrupt:
         print("fdir: campaign interrupted; re-run the same command to resume", file=sys.stderr)

@@ -277,6 +277,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="--mode processes: host K agents in each agent process of a run (default 1)",
     )
     campaign.add_argument("--no-report", action="store_true", help="skip DIR/report/")
+    campaign.add_argument(
+        "--no-shared-prefix",
+        action="store_true",
+        help="run every run from tick 0, even runs that share their fault-free prefix "
+        '(seeding = "common"; by default that prefix runs once: the same results)',
+    )
 
     router = sub.add_parser("router", help="run a Zenoh router (multi-host deployments)")
     router.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")

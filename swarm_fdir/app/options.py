@@ -82,6 +82,7 @@ class CampaignOptions:
     seeds: int | None = None
     no_report: bool = False
     agents_per_process: int = 1
+    no_shared_prefix: bool = False  # run every run from tick 0 (see run_campaign)
 
 
 def bus_from_args(args: argparse.Namespace) -> BusOptions:
@@ -169,4 +170,5 @@ def campaign_from_args(args: argparse.Namespace) -> CampaignOptions:
         seeds=args.seeds,
         no_report=args.no_report,
         agents_per_process=args.agents_per_process,
+        no_shared_prefix=args.no_shared_prefix,
     )
