@@ -93,12 +93,18 @@ def _clear(out: Path) -> None:
 
 def _in_process(job: Mapping[str, Any], out: Path) -> dict:
     from swarm_fdir.app.harness import run_in_process
-    from swarm_fdir.app.outputs import build_summary, merge_events
 
     scenario = scenario_from_dict(job["scenario"])
     _clear(out)
     t0 = time.monotonic()
     result = run_in_process(scenario, out)
+    return _in_process_summary(out, scenario, job, result, t0)
+
+
+def _in_process_summary(out: Path, scenario, job: Mapping[str, Any], result, t0: float) -> dict:
+    """The events merged and the summary of an in-process run that has finished in ``out``."""
+    from swarm_fdir.app.outputs import build_summary, merge_events
+
     merge_events(out, scenario.agents.count)
     return build_summary(
         out,
@@ -171,6 +177,18 @@ def _error(raw: Mapping[str, Any]) -> str | None:
     return "; ".join(f"{k}: {v}" for k, v in sorted(problems.items())) or None
 
 
+def _result(job: Mapping[str, Any], error: str | None, t0: float, raw: Mapping[str, Any]) -> dict:
+    """A run's campaign result: ``key``, ``status``, ``error``, ``wall_s``, ``mode``, ``raw``."""
+    return {
+        "key": job["key"],
+        "status": "ok" if error is None else "failed",
+        "error": error,
+        "wall_s": time.monotonic() - t0,
+        "mode": job["mode"],
+        **raw,
+    }
+
+
 def execute_run(job: Mapping[str, Any]) -> dict[str, Any]:
     """Run one campaign run; never raises (a failure comes back as ``status = "failed"``).
 
@@ -192,14 +210,7 @@ def execute_run(job: Mapping[str, Any]) -> dict[str, Any]:
         error = _error(raw)
     except Exception as exc:  # a failed run is recorded, never raised
         error = f"{type(exc).__name__}: {exc} [{_tail(traceback.format_exc())}]"
-    return {
-        "key": job["key"],
-        "status": "ok" if error is None else "failed",
-        "error": error,
-        "wall_s": time.monotonic() - t0,
-        "mode": job["mode"],
-        **raw,
-    }
+    return _result(job, error, t0, raw)
 
 
 def prefix_groups(specs: Sequence[RunSpec]) -> list[list[RunSpec]]:
@@ -245,8 +256,6 @@ def execute_group(jobs: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
 def _forked(prefix, job: Mapping[str, Any], scenario) -> dict[str, Any]:
     """One run of a group, finished from the shared prefix in a child process; the result
     :func:`execute_run` would give (the child writes what :func:`collect` keeps)."""
-    from swarm_fdir.app.outputs import build_summary, merge_events
-
     t0 = time.monotonic()
     out = Path(job["out_dir"])
     out.mkdir(parents=True, exist_ok=True)
@@ -254,29 +263,14 @@ def _forked(prefix, job: Mapping[str, Any], scenario) -> dict[str, Any]:
     kept = out / "campaign-result.json"
 
     def then(_run, result) -> None:
-        merge_events(out, scenario.agents.count)
-        summary = build_summary(
-            out,
-            scenario,
-            job["run_id"],
-            wall_time_s=time.monotonic() - t0,
-            mode="in_process",
-            process_errors={"sim": result.aborted} if result.aborted else {},
-        )
+        summary = _in_process_summary(out, scenario, job, result, t0)
         write_json_atomic(kept, collect(out, summary, scenario))
 
     code = prefix.run_forked(scenario, out, then)
     raw: dict[str, Any] = json.loads(kept.read_text()) if code == 0 and kept.exists() else {}
     kept.unlink(missing_ok=True)
     error = _error(raw) if raw else f"forked run exited {code} (its traceback is on stderr)"
-    return {
-        "key": job["key"],
-        "status": "ok" if error is None else "failed",
-        "error": error,
-        "wall_s": time.monotonic() - t0,
-        "mode": job["mode"],
-        **raw,
-    }
+    return _result(job, error, t0, raw)
 
 
 class Router:
