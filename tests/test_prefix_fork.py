@@ -7,6 +7,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
+
+import pytest
 
 from swarm_fdir.app.harness import InProcessRun
 from swarm_fdir.app.outputs import build_summary, comparable, merge_events
@@ -74,3 +77,65 @@ def test_a_fork_after_a_fault_started_or_of_another_scenario_fails(tmp_path, cap
         == 1
     )
     assert "differ in more than their faults" in capfd.readouterr().err
+
+
+ORPHAN_SCRIPT = """
+import sys, time
+from pathlib import Path
+sys.path.insert(0, sys.argv[3])
+from tests.test_prefix_fork import _base
+from swarm_fdir.app.harness import InProcessRun
+base = _base()
+run = InProcessRun(base)
+run.advance(until_tick=10)
+
+def then(_run, _result):
+    import os
+    Path(sys.argv[1]).write_text(str(os.getpid()))
+    time.sleep(120)
+
+run.run_forked(base, Path(sys.argv[2]), then)
+"""
+
+
+def test_a_killed_parent_takes_its_forked_run_with_it(tmp_path) -> None:
+    """A campaign worker killed (any signal) leaves no forked run finishing as an orphan."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from tests.e2e_util import ROOT
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("the parent-death signal is Linux's (prctl)")
+    marker = tmp_path / "child.pid"
+    parent = subprocess.Popen(
+        [sys.executable, "-c", ORPHAN_SCRIPT, str(marker), str(tmp_path / "out"), str(ROOT)],
+        cwd=ROOT,
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while not marker.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        child = int(marker.read_text())
+        os.kill(parent.pid, signal.SIGKILL)
+        parent.wait(10)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline:
+            try:
+                os.kill(child, 0)
+            except ProcessLookupError:
+                break
+            # a zombie until init reaps it: gone as a run either way
+            status = Path(f"/proc/{child}/status")
+            if status.exists() and "State:\tZ" in status.read_text():
+                break
+            time.sleep(0.1)
+        else:
+            os.kill(child, signal.SIGKILL)
+            raise AssertionError("the forked run outlived its killed parent")
+    finally:
+        if parent.poll() is None:
+            parent.kill()

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from swarm_fdir.agents import node as agent_node
+from swarm_fdir.app.process import die_with_parent
 from swarm_fdir.comms import keys
 from swarm_fdir.comms import node as comms_node
 from swarm_fdir.comms.runtime import PartWriter, flush_core
@@ -205,7 +206,8 @@ class InProcessRun:
         differs from this run's only in its fault plan, none of whose faults has started
         (``SimCore.replan_faults``) -- writing its outputs under ``out_dir``; ``then(run,
         result)`` runs in the child after :meth:`finish`. This run is left as it was, to fork
-        again. Returns the child's exit code (0 ok, 1 an exception, printed; POSIX only).
+        again. Returns the child's exit code (0 ok, 1 an exception, printed; POSIX only). The
+        child gets SIGTERM if this process dies (``app.process.die_with_parent``).
 
         A fork, not a deep copy: the child holds the parent's memory at the same addresses, so
         every array keeps its alignment and numpy's BLAS reductions round exactly as in the run
@@ -215,10 +217,12 @@ class InProcessRun:
         """
         sys.stdout.flush()
         sys.stderr.flush()
+        parent = os.getpid()
         pid = os.fork()
         if pid == 0:  # the child: go on as the run of ``scenario``, then leave at once
             code = 0
             try:
+                die_with_parent(parent)  # a killed campaign leaves no run behind (prctl)
                 self.sim.replan_faults(scenario)
                 self.open_outputs(out_dir)
                 self.advance()
