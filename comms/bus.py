@@ -47,12 +47,14 @@ import contextlib
 import json
 import logging
 import queue
+import secrets
 import signal
 import socket
 import threading
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from pathlib import Path
 from types import FrameType, TracebackType
 from typing import Any, Literal, Self
 
@@ -240,12 +242,39 @@ _LIVE = 1
 _CLOSED = object()
 
 
-def free_tcp_port() -> int:
-    """Return a TCP port on 127.0.0.1 that is free right now (bind to port 0, then release it).
+LISTEN_PORTS = (20000, 32767)
+"""Where :func:`free_tcp_port` looks first: below Linux's default ephemeral range (32768-60999)."""
 
-    There is an unavoidable race between this call and the caller's bind; on loopback with
-    ephemeral ports it does not bite in practice.
+
+def _ephemeral_range() -> tuple[int, int]:
+    """The kernel's range for outgoing connections' source ports (Linux; a default elsewhere)."""
+    try:
+        low, high = Path("/proc/sys/net/ipv4/ip_local_port_range").read_text().split()
+        return int(low), int(high)
+    except (OSError, ValueError):
+        return 32768, 60999
+
+
+def free_tcp_port() -> int:
+    """Return a TCP port on 127.0.0.1 that is free right now, for a listener to bind next.
+
+    Chosen at random among :data:`LISTEN_PORTS` outside the kernel's ephemeral range (each
+    candidate checked by binding it), so that no outgoing connection -- whose source port
+    comes from that range -- can take it between this call and the caller's bind (measured:
+    with the tests in parallel, a port from ``bind(0)`` was taken by another run's Zenoh
+    connection in that window: "Address already in use"). Falls back to ``bind(0)`` if none of
+    32 candidates is free. Not simulation randomness: it never enters a result.
     """
+    low, high = _ephemeral_range()
+    candidates = [p for p in range(*LISTEN_PORTS) if not low <= p <= high]
+    for _ in range(32 if candidates else 0):
+        port = candidates[secrets.randbelow(len(candidates))]
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+            return port
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])

@@ -462,3 +462,19 @@ def test_shared_memory_transport_is_off_unless_asked() -> None:
         "peer", (), (), **common, extra=(("transport/shared_memory/enabled", "true"),)
     )
     assert on.get_json("transport/shared_memory/enabled") == "true"
+
+
+def test_free_ports_are_outside_the_ephemeral_range_and_bindable() -> None:
+    """Listen ports come from outside the range outgoing connections draw from (a parallel
+    run's connection cannot take one before the listener binds it)."""
+    import socket
+
+    from swarm_fdir.comms.bus import LISTEN_PORTS, _ephemeral_range
+
+    low, high = _ephemeral_range()
+    ports = {free_tcp_port() for _ in range(20)}
+    assert len(ports) > 10  # drawn at random, not the same one each time
+    for port in ports:
+        assert LISTEN_PORTS[0] <= port < LISTEN_PORTS[1] and not low <= port <= high
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            s.bind(("127.0.0.1", port))  # free when handed out
