@@ -262,7 +262,7 @@ class SimCore:
         """Take ``scenario``'s fault plan (and the scenario, for the summary) in place of this
         one's, before any fault of either has started: the core is then, bit for bit, the core a
         run of ``scenario`` would hold at this tick (a campaign sharing the fault-free prefix of
-        its runs: ``app.harness.InProcessRun.fork``).
+        its runs: ``app.harness.InProcessRun.run_forked``).
 
         Valid when ``scenario`` equals this core's scenario but for ``faults`` (its public part
         is checked), and no fault of either starts before the current tick: until a fault starts

@@ -301,8 +301,9 @@ def scenario_problem(
     groups: dict[str, list[str]] = {}  # what is wrong -> the nodes it is wrong for
     for node in nodes:
         if not announced.get(node):
-            groups.setdefault("announced no scenario digests (an older swarm-fdir?)", [])
-            groups["announced no scenario digests (an older swarm-fdir?)"].append(node)
+            groups.setdefault("announced no scenario digests (an older swarm-fdir?)", []).append(
+                node
+            )
             continue
         differ = sorted({s for d in announced[node] for s in differing_sections(mine, d)})
         if differ:

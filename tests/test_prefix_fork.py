@@ -1,5 +1,5 @@
 """Runs that differ only in their fault plan share their fault-free prefix
-(``app.harness.InProcessRun.fork``, ``SimCore.replan_faults``): a fork taken before the fault
+(``app.harness.InProcessRun.run_forked``, ``SimCore.replan_faults``): a fork taken before the fault
 starts gives, event for event and summary for summary, the run of its own scenario from tick 0.
 """
 

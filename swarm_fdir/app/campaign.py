@@ -326,6 +326,11 @@ def _job(
     }
 
 
+def _run_unit(runner: Callable[[Mapping[str, Any]], dict], jobs: list[dict]) -> list[dict]:
+    """A pool job: one run (``runner``), or a group sharing its prefix (:func:`execute_group`)."""
+    return execute_group(jobs) if len(jobs) > 1 else [runner(jobs[0])]
+
+
 def _failed(spec: RunSpec, mode: str, exc: BaseException) -> dict[str, Any]:
     return {
         "key": spec.key,
@@ -383,26 +388,21 @@ def _execute(
     grouped = share_prefix and mode != "processes" and runner is execute_run
     units = prefix_groups(todo) if grouped else [[spec] for spec in todo]
 
-    def unit_job(unit: list[RunSpec]):
-        jobs = [_job(s, out, mode, router, agents_per_process) for s in unit]
-        return (execute_group, jobs) if len(unit) > 1 else (runner, jobs[0])
+    def jobs(unit: list[RunSpec]) -> list[dict[str, Any]]:
+        return [_job(s, out, mode, router, agents_per_process) for s in unit]
 
-    def unit_done(unit: list[RunSpec], got: Any) -> None:
-        for spec, result in zip(unit, got if len(unit) > 1 else [got], strict=True):
+    def unit_done(unit: list[RunSpec], got: list[dict] | BaseException) -> None:
+        if isinstance(got, BaseException):
+            got = [_failed(s, mode, got) for s in unit]
+        for spec, result in zip(unit, got, strict=True):
             done(spec, result)
 
     if workers <= 1:
         for unit in units:
-            fn, arg = unit_job(unit)
             try:
-                got = fn(arg)
+                unit_done(unit, _run_unit(runner, jobs(unit)))
             except Exception as exc:
-                got = (
-                    [_failed(s, mode, exc) for s in unit]
-                    if len(unit) > 1
-                    else _failed(unit[0], mode, exc)
-                )
-            unit_done(unit, got)
+                unit_done(unit, exc)
         return
     pool: cf.Executor
     futures: dict[Any, list[RunSpec]]
@@ -419,19 +419,14 @@ def _execute(
     previous_term = signal.signal(signal.SIGTERM, raise_interrupt) if main else None
     try:
         with pool:
-            futures = {pool.submit(*unit_job(unit)): unit for unit in units}
+            futures = {pool.submit(_run_unit, runner, jobs(unit)): unit for unit in units}
             try:
                 for fut in cf.as_completed(futures):
-                    unit = futures[fut]
                     try:
-                        got = fut.result()
+                        got: list[dict] | BaseException = fut.result()
                     except Exception as exc:
-                        got = (
-                            [_failed(s, mode, exc) for s in unit]
-                            if len(unit) > 1
-                            else _failed(unit[0], mode, exc)
-                        )
-                    unit_done(unit, got)
+                        got = exc
+                    unit_done(futures[fut], got)
             except KeyboardInterrupt:
                 _terminate_workers(pool)  # first: shutdown forgets the process table
                 pool.shutdown(wait=False, cancel_futures=True)

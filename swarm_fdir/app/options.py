@@ -140,8 +140,8 @@ def run_from_args(args: argparse.Namespace) -> RunOptions:
 
 
 def scenario_override(text: str) -> tuple[str, object]:
-    """``--set KEY=VALUE`` (``fdir run`` and the node commands): a dotted scenario key in file units and its value, read as
-    a TOML value (``1.0``, ``inf``, ``true``, ``[1, 2]``, ``"x"``), else as the bare string
+    """``--set KEY=VALUE`` (``fdir run`` and the node commands): a dotted scenario key in file
+    units and its value, read as a TOML value (``1.0``, ``inf``, ``true``, ``[1, 2]``, ``"x"``), else as the bare string
     (``builtin:cube``). The scenario's own validation then checks key and value."""
     import tomllib
 
