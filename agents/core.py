@@ -1,4 +1,4 @@
-"""One observer's onboard software as a sans-I/O state machine (DESIGN.md §1, §4, §5).
+"""One observer's onboard software, a sans-I/O state machine (docs/design.md#decomposition).
 
 Each tick ``k`` the core needs its sensor frame (from the spacecraft's own sensors: the sim
 publishes it on the agent's own key) and, when the frame says one comes (``rx_due``), its

@@ -1,7 +1,7 @@
 """Benchmark of the truth propagators: 2 orbits, chief + 5 deputies, 1 s ``advance_to`` calls.
 
 Prints the wall time for each model with and without a relative-state read per tick, and the J2
-departure from HCW after 2 and 10 orbits (the reference figures of DESIGN.md §4).
+departure from HCW after 2 and 10 orbits (the reference figures of docs/design.md#dynamics).
 """
 
 from __future__ import annotations

@@ -35,7 +35,7 @@ Guarantees and measured behaviour (eclipse-zenoh 1.10, loopback, see ``tests/tes
   0.95 x lease measured), or, if a put to it is blocked meanwhile, when that put's block timeout
   expires (:attr:`BusConfig.block_timeout_ms`, which must therefore be >= the lease).
 
-Configuration follows DESIGN.md §8: multicast scouting is always off, endpoints are always
+Configuration (docs/design.md#protocol): multicast scouting is always off, endpoints are always
 explicit (a peer with no ``listen`` endpoint listens on ``tcp/127.0.0.1:0``, never on Zenoh's
 default of every interface), config keys use ``/``.
 """

@@ -1,4 +1,4 @@
-"""Every Zenoh key expression of the co-simulation, namespaced by run id (DESIGN.md §2).
+"""Every Zenoh key expression of the co-simulation, namespaced by run id (docs/design.md#layers).
 
 Layout (``<run>`` is the run id, ``<i>`` an agent id):
 

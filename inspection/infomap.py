@@ -1,4 +1,4 @@
-"""Information maps with per-source bookkeeping, fused by elementwise maximum (DESIGN.md §4-5).
+"""Information maps with per-source bookkeeping, fused by max (docs/design.md#decomposition).
 
 A map holds, for each source agent ``j``, the cumulative information ``G_j(s)`` it has added to
 each POI. The fused information is ``I(s) = 1/w + sum_j G_j(s)`` (paper eq. "information_gain":

@@ -3,7 +3,7 @@
 
 Per POI ``s`` the information ``I(s)`` starts at ``1/w`` (prior variance ``w``); observing it for
 ``dt`` seconds at range ``d`` adds ``dt / (k d^2)`` (``sigma = k d^2`` is a variance *rate*, so
-results converge as dt -> 0; DESIGN.md §4). The variance is ``V = 1/I`` and the cost
+results converge as dt -> 0; docs/design.md#information-model). Variance ``V = 1/I``; the cost
 ``H = sum_s phi(s) V(s)`` never increases.
 
 Decomposition: with ``psi(s) = V(s)^2`` frozen at the consensus epoch ``t_e``, agent i's

@@ -52,7 +52,7 @@ __all__ = [
 
 @dataclass(frozen=True, kw_only=True)
 class Pro:
-    """A drift-free passive relative orbit in the LVLH frame (DESIGN.md §4).
+    """A drift-free passive relative orbit in the LVLH frame (docs/design.md#dynamics).
 
     ``x = rho_x sin(n t + alpha)``, ``y = rho_y + 2 rho_x cos(n t + alpha)``,
     ``z = rho_z sin(n t + beta)``.
@@ -235,7 +235,7 @@ def pro_positions_lvlh_m(table: FloatArray, n_rad_s: float, t_s: float) -> Float
 
 
 def pro_state_lvlh(pro: Pro, n_rad_s: float, t_s: float | ArrayLike) -> FloatArray:
-    """LVLH state of a drift-free PRO (DESIGN.md §4), the bounded HCW solution.
+    """LVLH state of a drift-free PRO (docs/design.md#dynamics), the bounded HCW solution.
 
     ``x = rx sin(th)``, ``y = ry + 2 rx cos(th)``, ``z = rz sin(ph)``,
     ``vx = n rx cos(th)``, ``vy = -2 n rx sin(th)``, ``vz = n rz cos(ph)``,

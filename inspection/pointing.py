@@ -1,10 +1,10 @@
-"""Pointing policy and attitude slew (DESIGN.md §4 "Pointing").
+"""Pointing policy and attitude slew (docs/design.md#pointing).
 
 Each agent points its camera at the POI of maximum ``phi * V`` in its own information map among
 the POIs it could see from its (estimated) position with some pointing (range, incidence and
 occlusion tests, no cone), holding its current target until a rival scores ``switch_ratio``
 times more (``select_target_poi``; ``[sensor] target_switch_ratio``, default
-``TARGET_SWITCH_RATIO_DEFAULT``: a dwell margin DESIGN.md's greedy rule lacks, against chatter
+``TARGET_SWITCH_RATIO_DEFAULT``: a dwell margin the plain greedy rule lacks, against chatter
 between near-equal POIs). With no such POI it points at the target centre (body origin).
 The attitude follows the command at most ``slew_rate_rad_s`` per second (the sim applies this to
 the truth; the ground's prediction applies the same function), ``actuation_latency_ticks`` ticks
@@ -87,7 +87,7 @@ def select_target_poi(
     """Index of the max ``phi * V`` candidate POI per camera, or -1 where none, with hysteresis.
 
     A camera keeps its ``current`` target while that POI is still a candidate and its score is
-    at least ``1 / switch_ratio`` of the best one (DESIGN.md §4 "Pointing": a dwell margin, see
+    at least ``1 / switch_ratio`` of the best one (docs/design.md#pointing: a dwell margin, see
     ``TARGET_SWITCH_RATIO_DEFAULT``); ``switch_ratio = 1`` or no ``current`` is the plain argmax.
 
     Args:

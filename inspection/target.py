@@ -1,7 +1,7 @@
 """The inspected target: its surface mesh and the points of interest (POIs) sampled on it.
 
 Frame: the target body frame, which the co-simulation takes aligned with LVLH and centred on the
-target's centre of mass (the chief is the LVLH origin; DESIGN.md §4). Lengths in metres.
+target's centre of mass (the chief is the LVLH origin, docs/design.md#frames-and-units); metres.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Camera model and POI visibility with self-occlusion by ray casting (paper eq. "variance_function").
 
-A POI ``s`` is visible from a camera at ``c`` with unit boresight ``b`` when (DESIGN.md §4):
+A POI ``s`` is seen from camera ``c``, boresight ``b``, when (docs/design.md#information-model):
   1. in range: ``|s - c| <= max_range_m``;
   2. in the cone: ``angle(b, s - c) <= fov_half_angle_rad``;
   3. facing within the incidence limit: ``angle(n(s), c - s) <= max_incidence_rad``;
@@ -8,7 +8,7 @@ A POI ``s`` is visible from a camera at ``c`` with unit boresight ``b`` when (DE
 
 Tests 1-3 are cheap and vectorised; only the survivors are ray-cast, all cameras in one embree call
 with the segment length as the ray's far limit (so nothing behind the camera occludes, which
-matters on concave targets). Frames: everything in the target body frame (= LVLH, DESIGN.md §4).
+matters on concave targets). Frame: the target body frame (= LVLH, docs/design.md#frames-and-units).
 """
 
 from __future__ import annotations

@@ -3,8 +3,8 @@
 Built deterministically from the (public part of the) scenario, so the sim, each agent and the
 ground hold identical POIs without exchanging them (the launcher builds it once and hands its
 children the result, :func:`cached_world`, keyed by the scenario's content: the same arrays). Randomness streams: every component draws from
-its own child of ``numpy.random.SeedSequence(scenario.seed)`` at a fixed index (DESIGN.md §3),
-never from ``seed + i``.
+its own child of ``numpy.random.SeedSequence(scenario.seed)`` at a fixed index, never from
+``seed + i`` (docs/design.md#seeding).
 """
 
 from __future__ import annotations

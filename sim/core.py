@@ -4,7 +4,7 @@ Tick ``k`` (time ``t_k = k dt``) needs, for ``k > 0``, the ``AgentStep(k-1)`` of
 agent, the ground's ``TxBundle(k-1)`` if the ground got a bundle at ``k-1`` (listed in
 ``Mail(k-1)``; always at tick 0), and -- only at a mail tick (``lockstep.mail_tick``: a ground
 sync tick, or one that delivers the radio traffic of ``k - 1 - latency``) -- the comms proxy's
-``Mail(k)`` (the lockstep barrier, DESIGN.md §3 and ``docs/protocol.md``: each is its sender's
+``Mail(k)`` (the barrier, docs/design.md#protocol and ``docs/protocol.md``: each is its sender's
 "tick done" signal; the mail says which nodes receive a radio bundle at ``k``; at the other
 ticks nobody does, known without asking). Once the agents' and the ground's part of the barrier
 of ``k - 1`` is in, the sim closes ``Frame(k-1)`` (truth of ``k - 1``, who transmitted, whether

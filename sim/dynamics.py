@@ -1,6 +1,6 @@
 """Truth orbital dynamics of the chief (target) and the deputies (observers).
 
-Three models (DESIGN.md §4):
+Three models (docs/design.md#dynamics):
 
 - ``"hcw"``: the Clohessy-Wiltshire state-transition matrix, applied exactly; the chief moves on
   its circular orbit analytically.

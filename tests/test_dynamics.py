@@ -277,7 +277,7 @@ def test_chief_invariants() -> None:
 
 
 # ---------------------------------------------------------------------------------------------
-# reference figures (DESIGN.md §4): J2 truth vs the HCW prediction, 50 m PROs, 500 km, i = 45 deg
+# reference figures (docs/design.md#dynamics): J2 truth vs HCW prediction, 50 m PROs, 500 km, 45 deg
 
 
 def departures(model: str, orbits: list[int]) -> dict[int, np.ndarray]:
