@@ -24,6 +24,7 @@ import os
 import sys
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
+from typing import TypeAlias
 
 from swarm_fdir.comms.exitcodes import ExitCode
 
@@ -87,10 +88,10 @@ def _node_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", required=True, type=Path, help="scenario TOML file")
     p.add_argument("--run-id", required=True, help="run id (namespaces every key)")
     p.add_argument("--out", required=True, type=Path, help="run output directory")
-    p.add_argument("--seed", type=int, default=None, help="override the scenario seed")
+    _seed_arg(p)
     _set_arg(p)
     p.add_argument("--recording-id", default=None, help="Rerun recording id (default: the run id)")
-    p.add_argument("--no-viz", action="store_true", help="write no Rerun recording")
+    _no_viz_arg(p)
     p.add_argument(
         "--viewer",
         default=None,
@@ -125,15 +126,31 @@ def _set_arg(p: argparse.ArgumentParser) -> None:
     )
 
 
+Subcommands: TypeAlias = "argparse._SubParsersAction[argparse.ArgumentParser]"
+"""What ``ArgumentParser.add_subparsers`` returns: each ``_add_*`` helper adds one command to it."""
+
+
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``fdir``."""
+    """The argument parser of ``fdir``: one ``_add_*`` helper per subcommand, in help order."""
     parser = argparse.ArgumentParser(
         prog="fdir",
         description="swarm-fdir: task-aware FDIR co-simulation for multi-spacecraft inspection",
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True)
+    _add_run(sub)
+    _add_process_nodes(sub)
+    _add_agent(sub)
+    _add_view(sub)
+    _add_report(sub)
+    _add_campaign(sub)
+    _add_router(sub)
+    _add_certs(sub)
+    return parser
 
+
+def _add_run(sub: Subcommands) -> None:
+    """``fdir run SCENARIO --out DIR``: the launcher."""
     run = sub.add_parser("run", help="run a scenario end to end (every process)")
     run.add_argument("scenario", type=Path, help="scenario TOML file")
     run.add_argument(
@@ -147,14 +164,11 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="overwrite a previous run in --out (its parts/, report/ and outputs; nothing else)",
     )
-    run.add_argument("--seed", type=int, default=None, help="override the scenario seed")
+    _seed_arg(run)
     _set_arg(run)
-    run.add_argument(
-        "--agents-per-process",
-        type=int,
-        default=1,
-        metavar="K",
-        help="host K agents (consecutive ids) in each agent process instead of one: same "
+    _agents_per_process_arg(
+        run,
+        "host K agents (consecutive ids) in each agent process instead of one: same "
         "results, fewer processes to wake per tick (default 1)",
     )
     run.add_argument("--quiet", action="store_true", help="one progress line per 10%% only")
@@ -163,19 +177,9 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="run every core in this process, without Zenoh (same results)",
     )
-    run.add_argument("--no-viz", action="store_true", help="write no Rerun recording")
-    run.add_argument(
-        "--realtime-factor",
-        type=float,
-        default=None,
-        help="pace the sim at X times real time (default: as fast as possible)",
-    )
-    run.add_argument(
-        "--barrier-timeout",
-        type=float,
-        default=30.0,
-        help="seconds the sim waits for a node before dropping it (default 30)",
-    )
+    _no_viz_arg(run)
+    _realtime_factor_arg(run, "pace the sim at X times real time (default: as fast as possible)")
+    _barrier_timeout_arg(run, "seconds the sim waits for a node before dropping it (default 30)")
     run.add_argument(
         "--viewer",
         nargs="?",
@@ -202,6 +206,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _secure_arg(run)  # starts a TLS router with access control unless --router is given
 
+
+def _add_process_nodes(sub: Subcommands) -> None:
+    """``fdir sim``, ``fdir comms``, ``fdir ground``: one node each, started by hand."""
     for name, helptext in (
         ("sim", "the simulator (clock master)"),
         ("comms", "the comm-model proxy"),
@@ -210,23 +217,28 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=f"run {helptext} as a process")
         _node_args(p)
         if name == "sim":
-            p.add_argument(
-                "--agent-host",
-                action="append",
-                default=[],
-                type=_agent_ids,
-                metavar="IDS",
-                help="agents hosted by one process (its fdir agent --id, e.g. 0-4; repeatable): "
-                "the sim sends that process their sensor frames in one message per tick",
-            )
-            p.add_argument("--barrier-timeout", type=float, default=30.0)
-            p.add_argument("--realtime-factor", type=float, default=None)
-            p.add_argument(
-                "--progress-every",
-                type=int,
-                default=0,
-                help="print 'PROGRESS k n' every this many ticks (launcher protocol)",
-            )
+            _sim_args(p)
+
+
+def _sim_args(p: argparse.ArgumentParser) -> None:
+    """What only the sim takes: the agent hosts it serves, its barrier, pacing and progress."""
+    _agent_host_arg(
+        p,
+        "agents hosted by one process (its fdir agent --id, e.g. 0-4; repeatable): "
+        "the sim sends that process their sensor frames in one message per tick",
+    )
+    _barrier_timeout_arg(p)
+    _realtime_factor_arg(p)
+    p.add_argument(
+        "--progress-every",
+        type=int,
+        default=0,
+        help="print 'PROGRESS k n' every this many ticks (launcher protocol)",
+    )
+
+
+def _add_agent(sub: Subcommands) -> None:
+    """``fdir agent --id IDS``: one observer, or several hosted by one process."""
     agent = sub.add_parser(
         "agent", help="run one observer spacecraft (or several: --id 0-4) as a process"
     )
@@ -239,6 +251,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _node_args(agent)
 
+
+def _add_view(sub: Subcommands) -> None:
+    """``fdir view DIR``: open a run's recording."""
     view = sub.add_parser("view", help="open a run's recording in the Rerun viewer")
     view.add_argument("run_dir", type=Path, help="run directory (or an .rrd file)")
     view.add_argument(
@@ -246,6 +261,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _port_args(view)
 
+
+def _add_report(sub: Subcommands) -> None:
+    """``fdir report DIR``: the paper's figures of a run."""
     report = sub.add_parser("report", help="write the paper's figures for a run to DIR/report/")
     report.add_argument("run_dir", type=Path, help="run directory (made by fdir run)")
     report.add_argument("--agent", type=int, default=None, help="agent for the per-agent figures")
@@ -253,6 +271,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--time", type=float, default=None, metavar="T_S", help="sim time of the visible-set figure"
     )
 
+
+def _add_campaign(sub: Subcommands) -> None:
+    """``fdir campaign FILE --out DIR``: a Monte Carlo campaign and its report."""
     campaign = sub.add_parser(
         "campaign", help="run a Monte Carlo campaign (grid x seeds) and write its report"
     )
@@ -269,12 +290,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--cluster", default=None, metavar="ADDRESS", help="Dask scheduler, e.g. tcp://HOST:8786"
     )
     campaign.add_argument("--seeds", type=int, default=None, help="override runs per grid point")
-    campaign.add_argument(
-        "--agents-per-process",
-        type=int,
-        default=1,
-        metavar="K",
-        help="--mode processes: host K agents in each agent process of a run (default 1)",
+    _agents_per_process_arg(
+        campaign, "--mode processes: host K agents in each agent process of a run (default 1)"
     )
     campaign.add_argument("--no-report", action="store_true", help="skip DIR/report/")
     campaign.add_argument(
@@ -284,6 +301,9 @@ def build_parser() -> argparse.ArgumentParser:
         '(seeding = "common"; by default that prefix runs once: the same results)',
     )
 
+
+def _add_router(sub: Subcommands) -> None:
+    """``fdir router``: a Zenoh router for multi-host runs."""
     router = sub.add_parser("router", help="run a Zenoh router (multi-host deployments)")
     router.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
     router.add_argument(
@@ -295,6 +315,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _secure_arg(router)
 
+
+def _add_certs(sub: Subcommands) -> None:
+    """``fdir certs DIR``: a development CA and one certificate per process."""
     certs = sub.add_parser(
         "certs", help="make a development CA and one certificate per process (docs/security.md)"
     )
@@ -306,16 +329,37 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         help="an extra name or IP address the router is reached at (repeatable)",
     )
-    certs.add_argument(
-        "--agent-host",
-        action="append",
-        default=[],
-        type=_agent_ids,
-        metavar="IDS",
-        help="also an identity for a process hosting these agents (its fdir agent --id, e.g. "
+    _agent_host_arg(
+        certs,
+        "also an identity for a process hosting these agents (its fdir agent --id, e.g. "
         "0-4; fdir run --agents-per-process K hosts 0..K-1, K..2K-1, ...; repeatable)",
     )
-    return parser
+
+
+def _seed_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--seed", type=int, default=None, help="override the scenario seed")
+
+
+def _no_viz_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--no-viz", action="store_true", help="write no Rerun recording")
+
+
+def _agents_per_process_arg(p: argparse.ArgumentParser, helptext: str) -> None:
+    p.add_argument("--agents-per-process", type=int, default=1, metavar="K", help=helptext)
+
+
+def _agent_host_arg(p: argparse.ArgumentParser, helptext: str) -> None:
+    p.add_argument(
+        "--agent-host", action="append", default=[], type=_agent_ids, metavar="IDS", help=helptext
+    )
+
+
+def _barrier_timeout_arg(p: argparse.ArgumentParser, helptext: str | None = None) -> None:
+    p.add_argument("--barrier-timeout", type=float, default=30.0, help=helptext)
+
+
+def _realtime_factor_arg(p: argparse.ArgumentParser, helptext: str | None = None) -> None:
+    p.add_argument("--realtime-factor", type=float, default=None, help=helptext)
 
 
 def _agent_ids(text: str) -> tuple[int, ...]:
