@@ -129,22 +129,35 @@ def _heatmap(
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(plt, fig, path)
 
 
 def _figures(
     plt, campaign: Campaign, groups: Mapping[float, Sequence], results: Sequence, d: Path
 ) -> dict[str, Any]:
+    """Write every figure of ``FIGURES`` to ``d``; returns the aggregates they plot."""
+    agg: dict[str, Any] = {"per_drop": _detection_figure(plt, campaign, groups, d)}
+    agg["roc"] = _roc_figure(plt, campaign, groups, d)
+    _delays_figure(plt, groups, results, d)
+    _identification_figure(plt, groups, d)
+    agg["confusion"] = _confusion_figures(plt, results, d)
+    return agg
+
+
+def _detection_figure(
+    plt, campaign: Campaign, groups: Mapping[float, Sequence], d: Path
+) -> dict[str, Any]:
+    """``detection_vs_drop.png``: detection rate and false alarms per detector and drop value.
+
+    Returns each detector's aggregates per drop value (without the delay lists).
+    """
     drops = list(groups)
-    rules = [r for r in campaign.detectors if r != "project"]
-    agg: dict[str, Any] = {"per_drop": {}, "roc": {}}
+    per_drop: dict[str, Any] = {}
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
     one = len(drops) == 1  # one drop value: bars per detector, not lone dots on a one-value axis
     for k, name in enumerate(campaign.detectors):
         rows = [aggregate(groups[x], None if name == "project" else name) for x in drops]
-        agg["per_drop"][name] = {
+        per_drop[name] = {
             str(x): {k: v for k, v in a.items() if k != "delays_intervals"}
             for x, a in zip(drops, rows, strict=True)
         }
@@ -172,11 +185,20 @@ def _figures(
         ax1.legend(fontsize=8, loc="lower left")
     for ax in (ax1, ax2):
         ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(d / "detection_vs_drop.png", dpi=110)
-    plt.close(fig)
+    _save(plt, fig, d / "detection_vs_drop.png")
+    return per_drop
 
-    roc_rules = ["project", *rules]
+
+def _roc_figure(
+    plt, campaign: Campaign, groups: Mapping[float, Sequence], d: Path
+) -> dict[str, Any]:
+    """``roc.png``: one panel per rule (the project's first), a curve per drop value.
+
+    Returns each rule's ROC points per drop value.
+    """
+    drops = list(groups)
+    roc_rules = ["project", *(r for r in campaign.detectors if r != "project")]
+    curves: dict[str, Any] = {}
     ncols = min(3, len(roc_rules))  # a grid that fits the page (the page scales images to fit)
     nrows = math.ceil(len(roc_rules) / ncols)
     fig, axes = plt.subplots(
@@ -184,17 +206,17 @@ def _figures(
     )
     several = len(campaign.threshold_scales) > 1
     for ax, rule in zip(axes.flat, roc_rules, strict=False):
-        agg["roc"][rule] = {}
+        curves[rule] = {}
         for x in drops:
             pts = roc(groups[x], rule, campaign.threshold_scales)
-            agg["roc"][rule][str(x)] = pts
+            curves[rule][str(x)] = pts
             style = "o-" if several else "o"
             ax.plot([p[1] for p in pts], [p[2] for p in pts], style, ms=4, label=f"drop {x:g}")
             if rule == "project":
                 a = aggregate(groups[x])
                 ax.plot([a["false_alarms_per_orbit"]], [a["detection_rate"]], "k*", ms=10)
         ax.set_title("project: H test" if rule == "project" else rule)
-        xs = [p[1] for x in drops for p in agg["roc"][rule][str(x)]]
+        xs = [p[1] for x in drops for p in curves[rule][str(x)]]
         hi = max([1.0, *[1.1 * v for v in xs if v == v]])  # a one-value axis still has a scale
         ax.set_xlim(-0.04 * hi, hi)
         ax.set(xlabel="false alarms per orbit", ylim=(-0.05, 1.05))
@@ -205,10 +227,13 @@ def _figures(
         row[0].set_ylabel("detection rate")
     title = "* full detector" if several else "one threshold scale: operating points"
     axes[0][0].legend(fontsize=7, title=title, title_fontsize=7)
-    fig.tight_layout()
-    fig.savefig(d / "roc.png", dpi=110)
-    plt.close(fig)
+    _save(plt, fig, d / "roc.png")
+    return curves
 
+
+def _delays_figure(plt, groups: Mapping[float, Sequence], results: Sequence, d: Path) -> None:
+    """``delays.png``: detection delays per drop value and per fault type."""
+    drops = list(groups)
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 4))
     delays = [aggregate(groups[x])["delays_intervals"] for x in drops]
     if any(delays):
@@ -226,10 +251,12 @@ def _figures(
         )
     ax2.set(ylabel="delay [report intervals]")
     ax2.tick_params(axis="x", labelsize=7)
-    fig.tight_layout()
-    fig.savefig(d / "delays.png", dpi=110)
-    plt.close(fig)
+    _save(plt, fig, d / "delays.png")
 
+
+def _identification_figure(plt, groups: Mapping[float, Sequence], d: Path) -> None:
+    """``identification_vs_drop.png``: correct type among detected, overall and per fault type."""
+    drops = list(groups)
     fig, ax = plt.subplots(figsize=(7, 4))
     series = {"all types": [aggregate(groups[x])["identification_accuracy"] for x in drops]}
     for t in FAULT_TYPES:
@@ -253,12 +280,12 @@ def _figures(
         ax.legend(fontsize=7, loc="lower left")
     ax.set(ylabel="correct type among detected", ylim=(0, 1.05))
     ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(d / "identification_vs_drop.png", dpi=110)
-    plt.close(fig)
+    _save(plt, fig, d / "identification_vs_drop.png")
 
+
+def _confusion_figures(plt, results: Sequence, d: Path) -> dict[str, Any]:
+    """``confusion_type.png`` and ``confusion_agent.png``; returns :func:`confusion`'s tables."""
     conf = confusion(results)
-    agg["confusion"] = conf
     _heatmap(
         plt,
         conf["type"],
@@ -277,7 +304,14 @@ def _figures(
         "truth",
         d / "confusion_agent.png",
     )
-    return agg
+    return conf
+
+
+def _save(plt, fig, path: Path) -> None:
+    """Lay out ``fig``, write it to ``path`` (110 dpi) and close it."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def _html_table(md: Sequence[str]) -> str:
