@@ -146,14 +146,18 @@ def in_view(
     return cos >= math.cos(0.5 * fov_y_rad)
 
 
+Point = tuple[float, float, float]
+"""A point of the LVLH frame [m]."""
+
+
 @dataclass(frozen=True)
 class Framing:
     """Eye and look target of the two 3D views (the whole swarm, and the target close up)."""
 
-    swarm_eye: tuple[float, float, float] = (-120.0, -160.0, 110.0)
-    swarm_target: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    target_eye: tuple[float, float, float] = (-12.0, -16.0, 10.0)
-    target_target: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    swarm_eye: Point = (-120.0, -160.0, 110.0)
+    swarm_target: Point = (0.0, 0.0, 0.0)
+    target_eye: Point = (-12.0, -16.0, 10.0)
+    target_target: Point = (0.0, 0.0, 0.0)
 
 
 def framing_of(world: World) -> Framing:
@@ -333,6 +337,62 @@ CUSTOM_VIEW_NAMES = {
 }
 
 
+LINK_VIEWS = (
+    (
+        "link to the ground per agent (row i: high = in range, low = out of range)",
+        paths.LINKS_TO_GROUND,
+    ),
+    ("links up (1) / out of range (0), every pair", paths.LINKS_UP),
+    ("delivered per link", paths.LINKS_DELIVERED),
+    ("dropped per link", paths.LINKS_DROPPED),
+)
+"""The link tabs of the blueprint: ``(view name, origin)``, one time series view each."""
+
+
+@dataclass(frozen=True)
+class _WholeRun:
+    """The time range and axis every plot shares: the whole run, not the time cursor's window."""
+
+    time_ranges: rrb.VisibleTimeRange
+    axis_x: rrb.TimeAxis
+
+    @classmethod
+    def of(cls, duration_s: float) -> _WholeRun:
+        """Every plot over ``0..duration_s`` of sim time, each with its own x axis."""
+        return cls(
+            time_ranges=rrb.VisibleTimeRange(
+                TIMELINE,
+                start=rrb.TimeRangeBoundary.infinite(),
+                end=rrb.TimeRangeBoundary.infinite(),
+            ),
+            axis_x=rrb.TimeAxis(
+                link="Independent",
+                view_range=rrb.TimeRange(
+                    start=rrb.TimeRangeBoundary.absolute(seconds=0.0),
+                    end=rrb.TimeRangeBoundary.absolute(seconds=duration_s),
+                ),
+            ),
+        )
+
+    def series(
+        self,
+        name: str,
+        legend: rrb.PlotLegend,
+        *,
+        origin: str = "/",
+        contents: str | list[str] = "$origin/**",
+    ) -> rrb.TimeSeriesView:
+        """A time series view over the whole run (``TimeSeriesView``'s defaults otherwise)."""
+        return rrb.TimeSeriesView(
+            name=name,
+            origin=origin,
+            contents=contents,
+            time_ranges=self.time_ranges,
+            axis_x=self.axis_x,
+            plot_legend=legend,
+        )
+
+
 def build_blueprint(
     n_agents: int, duration_s: float, framing: Framing | None = None
 ) -> rrb.Blueprint:
@@ -344,35 +404,56 @@ def build_blueprint(
     """
     framing = framing or Framing()
     agents = [f"agent-{i}" for i in range(n_agents)]
-    whole = rrb.VisibleTimeRange(
-        TIMELINE, start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite()
-    )
-    axis = rrb.TimeAxis(
-        link="Independent",
-        view_range=rrb.TimeRange(
-            start=rrb.TimeRangeBoundary.absolute(seconds=0.0),
-            end=rrb.TimeRangeBoundary.absolute(seconds=duration_s),
-        ),
-    )
+    whole = _WholeRun.of(duration_s)
     no_legend = rrb.PlotLegend(visible=False)
-    swarm = rrb.Spatial3DView(
-        name=CUSTOM_VIEW_NAMES["swarm"],
-        origin=paths.WORLD,
-        contents=["$origin/**", f"- {paths.POIS}"],
-        eye_controls=rrb.EyeControls3D(
-            position=framing.swarm_eye, look_target=framing.swarm_target, eye_up=[0.0, 0.0, 1.0]
-        ),
-        background=(250, 250, 252),
+    swarm, target = _scene_views(framing)
+    status = rrb.TextDocumentView(name=CUSTOM_VIEW_NAMES["status"], origin=paths.FDIR_STATUS)
+    cost = whole.series(
+        CUSTOM_VIEW_NAMES["cost"], rrb.PlotLegend(corner="RightTop"), origin=paths.LOG_H
     )
-    target = rrb.Spatial3DView(
-        name=CUSTOM_VIEW_NAMES["target"],
-        origin=paths.WORLD,
-        contents=[paths.TARGET, paths.POIS],
-        eye_controls=rrb.EyeControls3D(
-            position=framing.target_eye, look_target=framing.target_target, eye_up=[0.0, 0.0, 1.0]
+    links = [whole.series(name, no_legend, origin=origin) for name, origin in LINK_VIEWS]
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(
+                rrb.Horizontal(swarm, target, column_shares=[3, 2]),
+                rrb.Horizontal(_log_tabs(), status, column_shares=[3, 1]),
+                row_shares=[3, 1],
+            ),
+            rrb.Vertical(
+                cost,
+                _metric_grid(agents, whole, no_legend),
+                rrb.Tabs(*links, *_share_views(agents, whole)),
+                row_shares=[2, 4, 2],
+            ),
+            column_shares=[3, 2],
         ),
-        background=(250, 250, 252),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed"),
+        auto_views=False,
     )
+
+
+def _scene_views(framing: Framing) -> tuple[rrb.Spatial3DView, rrb.Spatial3DView]:
+    """The 3D views: the whole swarm (POIs left out) and the target close up with its POIs."""
+
+    def view(key: str, contents: list[str], eye: Point, look: Point) -> rrb.Spatial3DView:
+        return rrb.Spatial3DView(
+            name=CUSTOM_VIEW_NAMES[key],
+            origin=paths.WORLD,
+            contents=contents,
+            eye_controls=rrb.EyeControls3D(position=eye, look_target=look, eye_up=[0.0, 0.0, 1.0]),
+            background=(250, 250, 252),
+        )
+
+    return (
+        view("swarm", ["$origin/**", f"- {paths.POIS}"], framing.swarm_eye, framing.swarm_target),
+        view("target", [paths.TARGET, paths.POIS], framing.target_eye, framing.target_target),
+    )
+
+
+def _log_tabs() -> rrb.Tabs:
+    """The event logs: the FDIR decisions first (the message column only), then the others."""
     decisions = rrb.TextLogView(
         name=CUSTOM_VIEW_NAMES["decisions"],
         origin=paths.DECISIONS,
@@ -384,93 +465,36 @@ def build_blueprint(
             ]
         ),
     )
-    status = rrb.TextDocumentView(name=CUSTOM_VIEW_NAMES["status"], origin=paths.FDIR_STATUS)
-    logs = rrb.Tabs(
+    return rrb.Tabs(
         decisions,
         rrb.TextLogView(name="FDIR log (ground)", origin=paths.FDIR_EVENTS),
         rrb.TextLogView(name="Truth (sim)", origin=paths.TRUTH_EVENTS),
         rrb.TextLogView(name="All events", origin=paths.EVENTS),
         rrb.TextDocumentView(name="Legend", origin=paths.LEGEND),
     )
-    cost = rrb.TimeSeriesView(
-        name=CUSTOM_VIEW_NAMES["cost"],
-        origin=paths.LOG_H,
-        time_ranges=whole,
-        axis_x=axis,
-        plot_legend=rrb.PlotLegend(corner="RightTop"),
-    )
-    metrics = rrb.Grid(
+
+
+def _metric_grid(agents: list[str], whole: _WholeRun, legend: rrb.PlotLegend) -> rrb.Grid:
+    """One ``H_m`` against ``tau`` plot per agent, two columns from three agents on."""
+    return rrb.Grid(
         *[
-            rrb.TimeSeriesView(
-                name=f"{a}: H_m vs tau",
-                origin=paths.metric_entity(i),
-                time_ranges=whole,
-                axis_x=axis,
-                plot_legend=no_legend,
-            )
+            whole.series(f"{a}: H_m vs tau", legend, origin=paths.metric_entity(i))
             for i, a in enumerate(agents)
         ],
-        grid_columns=2 if n_agents > 2 else 1,
+        grid_columns=2 if len(agents) > 2 else 1,
     )
-    shares = [
-        rrb.TimeSeriesView(
-            name=f"H_i {a} (cumulative first-order cost decrease)",
-            contents=[
-                paths.h_i_entity(a),
-                paths.report_entity(i),
-                paths.predicted_entity(i),
-            ],
-            time_ranges=whole,
-            axis_x=axis,
-            plot_legend=rrb.PlotLegend(corner="LeftTop"),
+
+
+def _share_views(agents: list[str], whole: _WholeRun) -> list[rrb.TimeSeriesView]:
+    """Per agent: its ``H_i``, the reports the ground received and the ground's prediction."""
+    return [
+        whole.series(
+            f"H_i {a} (cumulative first-order cost decrease)",
+            rrb.PlotLegend(corner="LeftTop"),
+            contents=[paths.h_i_entity(a), paths.report_entity(i), paths.predicted_entity(i)],
         )
         for i, a in enumerate(agents)
     ]
-    links = [
-        rrb.TimeSeriesView(
-            name="link to the ground per agent (row i: high = in range, low = out of range)",
-            origin=paths.LINKS_TO_GROUND,
-            time_ranges=whole,
-            axis_x=axis,
-            plot_legend=no_legend,
-        ),
-        rrb.TimeSeriesView(
-            name="links up (1) / out of range (0), every pair",
-            origin=paths.LINKS_UP,
-            time_ranges=whole,
-            axis_x=axis,
-            plot_legend=no_legend,
-        ),
-        rrb.TimeSeriesView(
-            name="delivered per link",
-            origin=paths.LINKS_DELIVERED,
-            time_ranges=whole,
-            axis_x=axis,
-            plot_legend=no_legend,
-        ),
-        rrb.TimeSeriesView(
-            name="dropped per link",
-            origin=paths.LINKS_DROPPED,
-            time_ranges=whole,
-            axis_x=axis,
-            plot_legend=no_legend,
-        ),
-    ]
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Vertical(
-                rrb.Horizontal(swarm, target, column_shares=[3, 2]),
-                rrb.Horizontal(logs, status, column_shares=[3, 1]),
-                row_shares=[3, 1],
-            ),
-            rrb.Vertical(cost, metrics, rrb.Tabs(*links, *shares), row_shares=[2, 4, 2]),
-            column_shares=[3, 2],
-        ),
-        rrb.BlueprintPanel(state="collapsed"),
-        rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(state="collapsed"),
-        auto_views=False,
-    )
 
 
 # ---------------------------------------------------------------------------- reading back
