@@ -323,32 +323,39 @@ def load_campaign(path: str | os.PathLike[str], *, seeds: int | None = None) -> 
         CampaignError: one line naming the key and the fix (nothing has run).
     """
     p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as exc:
-        raise CampaignError(f"{p}: cannot read campaign file: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise CampaignError(f"{p}: invalid TOML: {exc}") from None
-    for k in data:
-        if k not in CAMPAIGN_KEYS:
-            raise CampaignError(
-                f"{p}: {k}: unknown key; allowed: {', '.join(CAMPAIGN_KEYS)}", key=str(k)
-            )
-    seeding = data.get("seeding", "per_run")
-    if seeding not in SEEDINGS:
-        raise CampaignError(
-            f'{p}: seeding = {seeding!r}: must be "per_run" (a seed per run) or "common" '
-            "(one per seed index, shared by every grid point)",
-            key="seeding",
-        )
+    data = _read_campaign_file(p)
+    seeding = _seeding(p, data)
     if "suite" in data:
-        if "seeding" in data:
-            raise CampaignError(
-                f"{p}: seeding: a suite campaign's runs are its cases' own seeds; drop it",
-                key="seeding",
-            )
         return _suite_campaign(p, data)
     base, base_data = _read_base(p, data)
+    seed, n_seeds, name = _grid_header(p, data, seeds)
+    detectors, scales = _detector_keys(p, data)
+    fixed, axes = _sweep_tables(p, data)
+    _check_fault_keys(p, fixed, axes)
+    points = _grid(axes)
+    base_dir = base.resolve().parent
+    _mesh_from(base_data, base_dir)
+    seeds_by_point = _grid_seeds(seed, n_seeds, len(points), seeding)
+    runs = _grid_runs(p, base_data, base_dir, fixed, axes, points, seeds_by_point)
+    _check_meshes({r.scenario["target"]["mesh"] for r in runs}, p)
+    _check_toml(runs[::n_seeds], base_dir)  # one per grid point: seeds change only the seed
+    return Campaign(
+        path=p,
+        name=name,
+        base=base,
+        seed=seed,
+        seeds=n_seeds,
+        detectors=detectors,
+        threshold_scales=scales,
+        fixed=fixed,
+        axes=axes,
+        runs=tuple(runs),
+        seeding=seeding,
+    )
+
+
+def _grid_header(p: Path, data: Mapping[str, Any], seeds: int | None) -> tuple[int, int, str]:
+    """A grid campaign's ``seed``, ``seeds`` (or the ``seeds`` override) and ``name``."""
     seed = _int_key(p, "seed", data.get("seed"), 0, SEED_MAX, "0..2**63-1")
     n_seeds = _int_key(
         p,
@@ -361,6 +368,44 @@ def load_campaign(path: str | os.PathLike[str], *, seeds: int | None = None) -> 
     name = data.get("name", p.stem)
     if not isinstance(name, str) or not name:
         raise CampaignError(f"{p}: name = {name!r}: must be a non-empty string", key="name")
+    return seed, n_seeds, name
+
+
+def _read_campaign_file(p: Path) -> dict[str, Any]:
+    """The campaign file's TOML tables, its top-level keys checked against ``CAMPAIGN_KEYS``."""
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise CampaignError(f"{p}: cannot read campaign file: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise CampaignError(f"{p}: invalid TOML: {exc}") from None
+    for k in data:
+        if k not in CAMPAIGN_KEYS:
+            raise CampaignError(
+                f"{p}: {k}: unknown key; allowed: {', '.join(CAMPAIGN_KEYS)}", key=str(k)
+            )
+    return data
+
+
+def _seeding(p: Path, data: Mapping[str, Any]) -> str:
+    """``seeding`` (``"per_run"`` by default, or ``"common"``); a suite campaign takes none."""
+    seeding = data.get("seeding", "per_run")
+    if seeding not in SEEDINGS:
+        raise CampaignError(
+            f'{p}: seeding = {seeding!r}: must be "per_run" (a seed per run) or "common" '
+            "(one per seed index, shared by every grid point)",
+            key="seeding",
+        )
+    if "suite" in data and "seeding" in data:
+        raise CampaignError(
+            f"{p}: seeding: a suite campaign's runs are its cases' own seeds; drop it",
+            key="seeding",
+        )
+    return str(seeding)
+
+
+def _detector_keys(p: Path, data: Mapping[str, Any]) -> tuple[tuple[str, ...], tuple[float, ...]]:
+    """``detectors`` (the variants compared) and ``threshold_scales`` (the ROC sweep)."""
     detectors = _list_of(
         p,
         "detectors",
@@ -375,15 +420,19 @@ def load_campaign(path: str | os.PathLike[str], *, seeds: int | None = None) -> 
         lambda v: not isinstance(v, bool) and isinstance(v, int | float) and 0 < v < math.inf,
         "positive finite numbers",
     )
-    fixed, axes = _sweep_tables(p, data)
-    _check_fault_keys(p, fixed, axes)
-    points = _grid(axes)
-    n_runs = len(points) * n_seeds
+    return detectors, tuple(float(s) for s in scales)
+
+
+def _grid_seeds(seed: int, n_seeds: int, n_points: int, seeding: str) -> list[list[int]]:
+    """Each grid point's run seeds, by seed index (``docs/campaigns.md``, "Runs, order and seeds")."""
     if seeding == "common":  # the run of seed index s of every point: the s-th seed
-        run_seeds = run_seed(seed, n_seeds) * len(points)
-    else:
-        run_seeds = run_seed(seed, n_runs)
-    base_dir = base.resolve().parent
+        return [run_seed(seed, n_seeds)] * n_points
+    every = run_seed(seed, n_points * n_seeds)
+    return [every[g * n_seeds : (g + 1) * n_seeds] for g in range(n_points)]
+
+
+def _mesh_from(base_data: dict[str, Any], base_dir: Path) -> None:
+    """Make the base scenario's relative mesh path absolute (relative to the base's folder)."""
     mesh = (
         base_data.get("target", {}).get("mesh")
         if isinstance(base_data.get("target"), Mapping)
@@ -391,8 +440,20 @@ def load_campaign(path: str | os.PathLike[str], *, seeds: int | None = None) -> 
     )
     if isinstance(mesh, str) and not mesh.startswith("builtin:") and not Path(mesh).is_absolute():
         base_data["target"]["mesh"] = str(base_dir / mesh)
-    runs = []
-    for gi, point in enumerate(points):
+
+
+def _grid_runs(
+    p: Path,
+    base_data: dict[str, Any],
+    base_dir: Path,
+    fixed: Mapping[str, Any],
+    axes: Mapping[str, Any],
+    points: Sequence[dict[str, Any]],
+    seeds_by_point: Sequence[Sequence[int]],
+) -> list[RunSpec]:
+    """Every run of the grid in run order: each point's scenario, validated once, at its seeds."""
+    runs: list[RunSpec] = []
+    for gi, (point, run_seeds) in enumerate(zip(points, seeds_by_point, strict=True)):
         doc = _apply(base_data, {**fixed, **point})
         try:
             scenario = parse_scenario(doc, base_dir=base_dir)
@@ -401,36 +462,32 @@ def load_campaign(path: str | os.PathLike[str], *, seeds: int | None = None) -> 
             raise CampaignError(
                 f"{p}: {_where(exc, axes, fixed)} (grid point {gi}: {shown}): {exc}", key=exc.key
             ) from None
-        for si in range(n_seeds):
-            index = gi * n_seeds + si
-            resolved = scenario_to_dict(dataclasses.replace(scenario, seed=run_seeds[index]))
-            digest = _digest(resolved)
-            runs.append(
-                RunSpec(
-                    index=index,
-                    key=f"{index:04d}-{digest[:10]}",
-                    point=point,
-                    seed_index=si,
-                    seed=run_seeds[index],
-                    scenario=resolved,
-                    toml=to_toml({**doc, "seed": run_seeds[index]}),
-                    digest=digest,
-                )
-            )
-    _check_meshes({r.scenario["target"]["mesh"] for r in runs}, p)
-    _check_toml(runs[::n_seeds], base_dir)  # one per grid point: seeds change only the seed
-    return Campaign(
-        path=p,
-        name=name,
-        base=base,
+        for si, seed in enumerate(run_seeds):
+            resolved = scenario_to_dict(dataclasses.replace(scenario, seed=seed))
+            toml = to_toml({**doc, "seed": seed})
+            runs.append(_run_spec(len(runs), point, si, seed, resolved, toml))
+    return runs
+
+
+def _run_spec(
+    index: int,
+    point: dict[str, Any],
+    seed_index: int,
+    seed: int,
+    resolved: dict[str, Any],
+    toml: str,
+) -> RunSpec:
+    """A run, keyed ``NNNN-<digest>`` by its index and its resolved scenario's digest."""
+    digest = _digest(resolved)
+    return RunSpec(
+        index=index,
+        key=f"{index:04d}-{digest[:10]}",
+        point=point,
+        seed_index=seed_index,
         seed=seed,
-        seeds=n_seeds,
-        detectors=detectors,
-        threshold_scales=tuple(float(s) for s in scales),
-        fixed=fixed,
-        axes=axes,
-        runs=tuple(runs),
-        seeding=seeding,
+        scenario=resolved,
+        toml=toml,
+        digest=digest,
     )
 
 
@@ -497,21 +554,9 @@ def _suite_campaign(p: Path, data: Mapping[str, Any]) -> Campaign:
                 scenario = parse_scenario(doc, base_dir=p.resolve().parent)
             except ScenarioError as exc:  # a generator bug: say which case
                 raise CampaignError(f"{p}: suite case {case_seed} ({fault}): {exc}") from None
+            point = {"suite.case": case_seed, "fault.type": c.fault}
             resolved = scenario_to_dict(scenario)
-            digest = _digest(resolved)
-            index = len(runs)
-            runs.append(
-                RunSpec(
-                    index=index,
-                    key=f"{index:04d}-{digest[:10]}",
-                    point={"suite.case": case_seed, "fault.type": c.fault},
-                    seed_index=0,
-                    seed=scenario.seed,
-                    scenario=resolved,
-                    toml=to_toml(doc),
-                    digest=digest,
-                )
-            )
+            runs.append(_run_spec(len(runs), point, 0, scenario.seed, resolved, to_toml(doc)))
     name = data.get("name", p.stem)
     return Campaign(
         path=p,
