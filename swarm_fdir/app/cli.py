@@ -302,20 +302,6 @@ def _add_campaign(sub: Subcommands) -> None:
     )
 
 
-def _add_router(sub: Subcommands) -> None:
-    """``fdir router``: a Zenoh router for multi-host runs."""
-    router = sub.add_parser("router", help="run a Zenoh router (multi-host deployments)")
-    router.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
-    router.add_argument(
-        "--stats",
-        type=Path,
-        default=None,
-        metavar="FILE",
-        help="with --secure: write the counts of refused connections and denials here on exit",
-    )
-    _secure_arg(router)
-
-
 def _add_certs(sub: Subcommands) -> None:
     """``fdir certs DIR``: a development CA and one certificate per process."""
     certs = sub.add_parser(
@@ -334,6 +320,20 @@ def _add_certs(sub: Subcommands) -> None:
         "also an identity for a process hosting these agents (its fdir agent --id, e.g. "
         "0-4; fdir run --agents-per-process K hosts 0..K-1, K..2K-1, ...; repeatable)",
     )
+
+
+def _add_router(sub: Subcommands) -> None:
+    """``fdir router``: a Zenoh router for multi-host runs."""
+    router = sub.add_parser("router", help="run a Zenoh router (multi-host deployments)")
+    router.add_argument("--listen", action="append", default=[], metavar="ENDPOINT")
+    router.add_argument(
+        "--stats",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="with --secure: write the counts of refused connections and denials here on exit",
+    )
+    _secure_arg(router)
 
 
 def _seed_arg(p: argparse.ArgumentParser) -> None:
