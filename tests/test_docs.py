@@ -26,7 +26,7 @@ OUTSIDE = re.compile(
 """References that lead out of the repository (split so that this file does not match)."""
 
 CODE_REF = re.compile(r"docs/([\w-]+\.md)((?:#[\w-]+)(?:,\s*#[\w-]+)*)")
-"""``docs/page.md#anchor`` in any file, also ``docs/page.md#a, #b``."""
+"""``docs/<page>.md#<anchor>`` in any file, also ``docs/<page>.md#<a>, #<b>``."""
 
 MD_LINK = re.compile(r"\]\(([^)\s]+)\)")
 """The target of a Markdown link ``[text](target)``."""
@@ -70,7 +70,7 @@ def anchors(page: Path) -> set[str]:
 
 
 def doc_refs(text: str) -> list[tuple[str, str]]:
-    """``(page, anchor)`` for every ``docs/page.md#anchor`` reference in ``text``."""
+    """``(page, anchor)`` for every ``docs/<page>.md#<anchor>`` reference in ``text``."""
     refs = []
     for m in CODE_REF.finditer(text):
         refs += [(m.group(1), a) for a in re.findall(r"#([\w-]+)", m.group(2))]
