@@ -11,7 +11,9 @@ Each node is runnable on its own (one host or several)::
 
 ``fdir run SCENARIO --out DIR`` validates the scenario, starts them all as child processes and
 merges their outputs (``--viewer`` / ``--serve-web`` also stream it live). ``fdir view DIR`` opens
-a run's recording; ``fdir report DIR`` writes the paper's figures to ``DIR/report/``. Exit codes:
+a run's recording; ``fdir report DIR`` writes the paper's figures to ``DIR/report/``; ``fdir merge
+DIR`` collects the ``parts/`` of nodes started by hand into the outputs ``fdir run`` writes (the
+sim started by hand does it for the parts on its host, and shows progress and the headline). Exit codes:
 0 success, 1 run failed (a node crashed), 2 bad input, 130 interrupted.
 """
 
@@ -143,6 +145,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_agent(sub)
     _add_view(sub)
     _add_report(sub)
+    _add_merge(sub)
     _add_campaign(sub)
     _add_router(sub)
     _add_certs(sub)
@@ -270,6 +273,28 @@ def _add_report(sub: Subcommands) -> None:
     report.add_argument(
         "--time", type=float, default=None, metavar="T_S", help="sim time of the visible-set figure"
     )
+
+
+def _add_merge(sub: Subcommands) -> None:
+    """``fdir merge DIR``: a run started by hand gets the outputs of ``fdir run``."""
+    merge = sub.add_parser(
+        "merge",
+        help="collect the parts/ of nodes started by hand into summary.json, events.jsonl and "
+        "recording.rrd (as fdir run does)",
+    )
+    merge.add_argument(
+        "run_dir", type=Path, help="the nodes' --out (every host's parts/ copied into DIR/parts)"
+    )
+    merge.add_argument(
+        "--scenario",
+        type=Path,
+        default=None,
+        help="the nodes' scenario (default: DIR/parts/scenario.json, written by the sim)",
+    )
+    _seed_arg(merge)
+    _set_arg(merge)
+    merge.add_argument("--run-id", default=None, help="run id (default: the sim's)")
+    _no_viz_arg(merge)
 
 
 def _add_campaign(sub: Subcommands) -> None:
@@ -449,7 +474,28 @@ def _node_main(args: argparse.Namespace) -> int:
     from swarm_fdir.app.options import node_from_args
 
     module = importlib.import_module(NODE_MAINS[args.command])
+    if args.command == "sim" and not args.progress_every:  # started by hand, not by fdir run
+        from swarm_fdir.app.merge import sim_by_hand
+
+        return sim_by_hand(node_from_args(args), module.main)
     return int(module.main(node_from_args(args)))
+
+
+def _cmd_merge(args: argparse.Namespace) -> int:
+    """``fdir merge DIR``: 0 merged (the run complete), 1 merged but incomplete, 2 bad input."""
+    from swarm_fdir.app.merge import merge_run, report_merged, run_scenario
+    from swarm_fdir.comms.shell import BadInput
+
+    try:
+        scenario = run_scenario(
+            args.run_dir, args.scenario, seed=args.seed, overrides=dict(args.set)
+        )
+        summary = merge_run(args.run_dir, scenario, run_id=args.run_id, no_viz=args.no_viz)
+    except BadInput as exc:
+        print(f"fdir: {exc}", file=sys.stderr)
+        return ExitCode.BAD_INPUT
+    report_merged(summary, args.run_dir)
+    return ExitCode.OK if summary.get("complete") else ExitCode.FAILED
 
 
 def _cmd_campaign(args: argparse.Namespace) -> int:
@@ -511,6 +557,8 @@ def main(argv: list[str] | None = None) -> int:
             return ExitCode.BAD_INPUT
         print(f"fdir: report written to {index}", file=sys.stderr)
         return 0
+    if args.command == "merge":
+        return _cmd_merge(args)
     if args.command == "campaign":
         return _cmd_campaign(args)
     if args.command == "router":

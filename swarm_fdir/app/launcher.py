@@ -53,7 +53,7 @@ def tick_progress(
     return progress, on_tick
 
 
-def _merge_recordings(out: Path) -> str | None:
+def merge_recordings(out: Path) -> str | None:
     """Merge ``parts/*.rrd`` into ``recording.rrd`` with the ``rerun`` CLI. Returns an error or None.
 
     ``rrd optimize`` merges and compacts (~20x fewer chunks than ``rrd merge``: a viewer loads it
@@ -250,7 +250,7 @@ def _run(
     try:
         merge_events(out, scenario.agents.count)
         if not opts.no_viz:
-            err = _merge_recordings(out)
+            err = merge_recordings(out)
             if err:
                 errors["recording"] = err
     except OSError as exc:  # a full disk: the summary is still built (in memory) and written small
@@ -264,7 +264,7 @@ def _run(
         process_errors=errors,
         interrupted=interrupted,
     )
-    print(_headline(summary), file=sys.stderr)
+    print(headline(summary), file=sys.stderr)
     write_error = errors.get("outputs") or summary.get("write_error")
     if write_error:
         print(f"fdir: {write_error}", file=sys.stderr)
@@ -314,7 +314,7 @@ def _start_live_viewer(opts: RunOptions):
     return web
 
 
-def _headline(summary: dict) -> str:
+def headline(summary: dict) -> str:
     """One line about a run; any field may be missing or None (a run that died)."""
     c = summary.get("comms") or {}
     alarms = sum(len(a.get("alarms") or []) for a in summary.get("agents") or [])
@@ -328,7 +328,48 @@ def _headline(summary: dict) -> str:
         f"{summary.get('wall_time_s') or 0:.1f} s wall; H {h_text}; "
         f"messages {c.get('sent', 0)} sent / {c.get('delivered', 0)} delivered; "
         f"{alarms} alarms; {state}"
+    ) + "".join(f"\nfdir: {line}" for line in fault_lines(summary))
+
+
+def fault_lines(summary: dict) -> list[str]:
+    """The headline's lines for a run with faults (none without): each fault injected and what
+    the ground found for it (the alarm of the same agent at or after its start: its type and
+    time, and the delay), alarms on agents without a fault, and the messages the comm model
+    lost (out of range, at random, in bursts) -- what a user evaluating the detector asks first."""
+    faults = summary.get("faults_injected") or []
+    if not faults:
+        return []
+    agents = {a.get("id"): a for a in summary.get("agents") or []}
+    lines = []
+    for f in faults:
+        agent, start_s = f.get("agent"), float(f.get("start_s") or 0.0)
+        text = f"fault: {f.get('type')} on agent {agent} from {start_s:.0f} s"
+        alarms = [
+            al
+            for al in (agents.get(agent) or {}).get("alarms") or []
+            if float(al.get("t_s") or 0.0) >= start_s
+        ]
+        if alarms:
+            first = alarms[0]
+            t_s = float(first.get("t_s") or 0.0)
+            text += (
+                f" -> found as {first.get('type')} at {t_s:.0f} s ({t_s - start_s:.0f} s after"
+                f" onset)"
+            )
+        else:
+            text += " -> NOT found"
+        lines.append(text)
+    faulty = {f.get("agent") for f in faults}
+    false = [a["id"] for a in agents.values() if a.get("alarms") and a.get("id") not in faulty]
+    if false:
+        lines.append(f"false alarms on agents {', '.join(map(str, false))}")
+    c = summary.get("comms") or {}
+    lost = {k: int(c.get(f"dropped_{k}") or 0) for k in ("range", "random", "burst")}
+    lines.append(
+        f"messages lost: {sum(lost.values())} of {c.get('sent', 0)} ({lost['range']} out of "
+        f"range, {lost['random']} at random, {lost['burst']} in bursts)"
     )
+    return lines
 
 
 def _start_secure_router(endpoint: str, cert_dir, log: Path, env: dict) -> ManagedProcess:
