@@ -1,12 +1,13 @@
 # Two commands do all the set-up on a fresh machine:
 #   make demo   - run the default scenario end to end (every process over Zenoh, Rerun recording)
 #   make test   - run the whole test suite (lint, import contracts, unit, loopback and multi-process)
+# and one shows the job: make demo-fault - a fault under lossy comms, found by the ground
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint bench bench-peer fdir-gate clean
+.PHONY: demo demo-fault test lint bench bench-peer fdir-gate clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -16,6 +17,11 @@ $(STAMP): pyproject.toml
 
 demo: $(STAMP)
 	$(VENV)/bin/fdir run scenarios/default.toml --out runs/default
+
+# agent 3's pointing actuator attacked under lossy comms (scenarios/demo_fault.toml): the headline
+# says what was injected, what the ground found and when, and how many messages were lost
+demo-fault: $(STAMP)
+	$(VENV)/bin/fdir run scenarios/demo_fault.toml --out runs/demo-fault --force
 
 # everything but the default-scenario FDIR acceptance tests (tests/scenarios), which run in the
 # slower quality gate below (.ci/run runs both)

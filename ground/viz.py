@@ -191,7 +191,9 @@ class GroundRecorder(Recorder):
                 half_sizes=[[FLAG_HALF_SIZE_M] * 3],
                 colors=[FLAG_RGB],
                 line_radii=[FLAG_LINE_RADIUS],
-                fill_mode="wireframe",  # type: ignore[arg-type]  # accepted case-insensitively
+                # a see-through shell around the marker and its label (a plain "wireframe" is
+                # not a FillMode name: Rerun warned on every alarm and drew a solid blob)
+                fill_mode=rr.components.FillMode.MajorWireframe,
                 labels=[f"FLAGGED agent-{agent}: {kind}"],
                 show_labels=True,
             ),

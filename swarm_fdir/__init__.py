@@ -10,6 +10,7 @@ not pull in the launcher)::
     scenario = swarm_fdir.load_scenario("scenarios/short.toml", overrides={"comms.drop_probability": 0.3})
     result = swarm_fdir.run(scenario, out="runs/x", in_process=True)
     result.summary["global"]["H_final"], result.events[:3], result.paths.recording
+    swarm_fdir.run(scenario, out="runs/x", in_process=True, force=True)  # overwrite that run
 """
 
 from __future__ import annotations
@@ -34,3 +35,8 @@ def __getattr__(name: str) -> Any:
 
         return getattr(scenario, name)
     raise AttributeError(f"module 'swarm_fdir' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    """The module's names and the lazy public API (``dir(swarm_fdir)`` lists ``run``)."""
+    return sorted({*globals(), *__all__})

@@ -44,7 +44,7 @@ def test_override_replaces_dataclass_fields_and_revalidates() -> None:
 def test_a_bad_out_raises_before_anything_starts(tmp_path: Path) -> None:
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    with pytest.raises(ValueError, match="--out"):
+    with pytest.raises(ValueError, match="out="):  # the API's words, not the CLI's --out
         swarm_fdir.run(SHORT, out=blocker / "sub", in_process=True, no_viz=True)
 
 

@@ -11,8 +11,10 @@
 
 Errors are exceptions, never ``SystemExit``: a bad scenario raises
 :class:`swarm_fdir.ScenarioError` (one line naming the key and the fix), other bad input
-(an unwritable ``out``, no viewer at ``viewer``) :class:`swarm_fdir.comms.shell.BadInput`; both
-are ``ValueError`` and nothing has started when they are raised.
+(an unwritable ``out``, no viewer at ``viewer``, an ``out`` holding a previous run: pass
+``force=True`` to overwrite it) :class:`swarm_fdir.comms.shell.BadInput`, worded with the
+keyword arguments of :func:`run` (``force=True``, not the command line's ``--force``); both are
+``ValueError`` and nothing has started when they are raised.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import re
 import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -28,6 +31,7 @@ from typing import Any
 
 from swarm_fdir.app.options import RunOptions
 from swarm_fdir.comms.exitcodes import ExitCode
+from swarm_fdir.comms.shell import BadInput
 from swarm_fdir.scenario import Scenario, ScenarioError
 from swarm_fdir.scenario import load_scenario as _load_scenario
 
@@ -121,7 +125,11 @@ def run(
         no_viz: write no Rerun recording.
         quiet: decile progress lines instead of a bar.
         options: any other :class:`~swarm_fdir.app.options.RunOptions` field
-            (``realtime_factor``, ``barrier_timeout_s``, ``viewer``, ``router``, ``secure``, ...).
+            (``force=True``: overwrite a previous run in ``out``, its outputs only;
+            ``realtime_factor``, ``barrier_timeout_s``, ``viewer``, ``router``, ``secure``, ...).
+
+    Raises:
+        ScenarioError, BadInput: before anything starts, in the words of these arguments.
     """
     from swarm_fdir.app.launcher import execute
 
@@ -145,7 +153,10 @@ def run(
         quiet=quiet,
         **options,
     )
-    result = execute(opts, scenario)
+    try:
+        result = execute(opts, scenario)
+    except BadInput as exc:  # the launcher's words are the command line's: say them as arguments
+        raise BadInput(api_words(str(exc))) from None
     events_path = out_dir / "events.jsonl"
     events = [json.loads(line) for line in events_path.read_text().splitlines() if line]
     recording = out_dir / "recording.rrd"
@@ -160,3 +171,24 @@ def run(
             recording=recording if recording.exists() else None,
         ),
     )
+
+
+_FLAG = re.compile(r"--([a-z][a-z-]*)( |\b)")
+
+
+def api_words(message: str) -> str:
+    """A launcher message in the words of :func:`run`: each ``--flag`` that is a
+    :class:`RunOptions` field becomes the keyword argument (``--out X`` -> ``out=X``, a
+    switch ``--force`` -> ``force=True``); other text is left as it is."""
+    fields = {f.name: f for f in dataclasses.fields(RunOptions)}
+
+    def replace(match: re.Match[str]) -> str:
+        name = match.group(1).replace("-", "_")
+        field = fields.get(name) or fields.get(f"{name}_s")
+        if field is None:
+            return match.group(0)
+        if field.type in ("bool", bool):
+            return f"{field.name}=True{match.group(2)}"
+        return f"{field.name}="
+
+    return _FLAG.sub(replace, message)

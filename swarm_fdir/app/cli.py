@@ -13,7 +13,8 @@ Each node is runnable on its own (one host or several)::
 merges their outputs (``--viewer`` / ``--serve-web`` also stream it live). ``fdir view DIR`` opens
 a run's recording; ``fdir report DIR`` writes the paper's figures to ``DIR/report/``; ``fdir merge
 DIR`` collects the ``parts/`` of nodes started by hand into the outputs ``fdir run`` writes (the
-sim started by hand does it for the parts on its host, and shows progress and the headline). Exit codes:
+sim started by hand does it for the parts on its host, and shows progress and the headline);
+``fdir check SCENARIO`` previews a run without running it. Exit codes:
 0 success, 1 run failed (a node crashed), 2 bad input, 130 interrupted.
 """
 
@@ -146,6 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_view(sub)
     _add_report(sub)
     _add_merge(sub)
+    _add_check(sub)
     _add_campaign(sub)
     _add_router(sub)
     _add_certs(sub)
@@ -295,6 +297,18 @@ def _add_merge(sub: Subcommands) -> None:
     _set_arg(merge)
     merge.add_argument("--run-id", default=None, help="run id (default: the sim's)")
     _no_viz_arg(merge)
+
+
+def _add_check(sub: Subcommands) -> None:
+    """``fdir check SCENARIO``: the pre-flight, without running."""
+    check = sub.add_parser(
+        "check",
+        help="preview a scenario without running it: ranges, link-up fractions, separations, "
+        "unseeable POIs, the run's size, warnings",
+    )
+    check.add_argument("scenario", type=Path, help="scenario TOML file")
+    _seed_arg(check)
+    _set_arg(check)
 
 
 def _add_campaign(sub: Subcommands) -> None:
@@ -498,6 +512,22 @@ def _cmd_merge(args: argparse.Namespace) -> int:
     return ExitCode.OK if summary.get("complete") else ExitCode.FAILED
 
 
+def _cmd_check(args: argparse.Namespace) -> int:
+    """``fdir check SCENARIO``: 0 printed (warnings included), 2 bad scenario."""
+    from swarm_fdir.inspection.target import TargetError
+    from swarm_fdir.scenario import ScenarioError, load_scenario
+    from swarm_fdir.studies.preflight import format_preflight, preflight
+
+    try:
+        scenario = load_scenario(args.scenario, seed=args.seed, overrides=dict(args.set) or None)
+        plan = preflight(scenario)
+    except (ScenarioError, TargetError, OSError) as exc:
+        print(f"fdir: {exc}", file=sys.stderr)
+        return ExitCode.BAD_INPUT
+    print("\n".join(format_preflight(plan)))
+    return 0
+
+
 def _cmd_campaign(args: argparse.Namespace) -> int:
     """``fdir campaign``: 0 all runs ok, 1 some failed, 2 bad campaign (nothing ran)."""
     from swarm_fdir.app.campaign import main_campaign
@@ -559,6 +589,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.command == "merge":
         return _cmd_merge(args)
+    if args.command == "check":
+        return _cmd_check(args)
     if args.command == "campaign":
         return _cmd_campaign(args)
     if args.command == "router":
