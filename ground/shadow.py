@@ -39,7 +39,7 @@ tick length scaled accordingly (information accrual is dt-independent, so this o
 the geometry). The shadows reuse each position's pointing candidates (range, incidence and
 occlusion, refreshed every ``CANDIDATE_REFRESH_S`` of mission time) and only apply the cone per
 boresight: a prediction with an up to 10 s old occlusion mask, while the sim's truth casts its
-rays every tick, so the shadow lags a region coming into view (docs/fdir.md "Weaknesses": a full
+rays every tick, so the shadow lags a region coming into view (docs/fdir-results.md "Weaknesses": a full
 query per tick was measured and not kept).
 """
 
