@@ -617,6 +617,15 @@ class FdirDetector:
             "trace": {
                 str(i): [trace_row(w) for w in st.windows] for i, st in enumerate(self.state)
             },
+            # every window's test statistics and thresholds, named (the windows table of
+            # ``studies.tables``: fdir tables DIR)
+            "window_features": {
+                str(i): [
+                    {"performance": w.performance, "candidates": list(w.candidates), **w.features}
+                    for w in st.windows
+                ]
+                for i, st in enumerate(self.state)
+            },
         }
 
     # ------------------------------------------------------------------ evaluation

@@ -24,7 +24,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from swarm_fdir.app.options import RunOptions
-from swarm_fdir.app.outputs import build_summary, merge_events, prepare_out_dir, write_summary
+from swarm_fdir.app.outputs import (
+    build_summary,
+    merge_events,
+    prepare_out_dir,
+    write_summary,
+    write_windows_table,
+)
 from swarm_fdir.app.process import EOF, ManagedProcess, ProcessStartError, raise_interrupt
 from swarm_fdir.app.progress import Progress
 from swarm_fdir.comms import keys
@@ -265,6 +271,9 @@ def _run(
         interrupted=interrupted,
     )
     print(headline(summary), file=sys.stderr)
+    table_error = write_windows_table(out)
+    if table_error:
+        print(f"fdir: {table_error}", file=sys.stderr)
     write_error = errors.get("outputs") or summary.get("write_error")
     if write_error:
         print(f"fdir: {write_error}", file=sys.stderr)

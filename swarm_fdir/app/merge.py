@@ -1,7 +1,7 @@
 """``fdir merge DIR``: a run whose nodes were started by hand gets the outputs of ``fdir run``.
 
-``fdir run`` collects every node's ``parts/`` into ``events.jsonl``, ``summary.json`` and
-``recording.rrd`` (``app.outputs``, ``launcher.merge_recordings``). Nodes started by hand (one
+``fdir run`` collects every node's ``parts/`` into ``events.jsonl``, ``summary.json``,
+``recording.rrd`` and the detector windows table (``windows.csv``/``.parquet``) (``app.outputs``, ``launcher.merge_recordings``). Nodes started by hand (one
 host, or several: copy every host's ``parts/`` into one directory) leave only ``parts/``; this
 module runs the same collection on them, so ``fdir report`` and ``fdir view`` work on any run.
 
@@ -27,6 +27,7 @@ from swarm_fdir.app.outputs import (
     merge_events,
     node_order,
     write_summary,
+    write_windows_table,
 )
 from swarm_fdir.comms.runtime import write_json_atomic
 from swarm_fdir.comms.shell import BadInput
@@ -138,6 +139,7 @@ def merge_run(
     reason = write_summary(out, summary)
     if reason is not None:
         summary["complete"], summary["write_error"] = False, reason
+    write_windows_table(out)
     return summary
 
 

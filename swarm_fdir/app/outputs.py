@@ -29,6 +29,10 @@ OUR_FILES = (
     "recording.rrd",
     ".recording.rrd.tmp",
     ".events.jsonl.tmp",
+    "windows.csv",  # the detector windows table (``studies.tables``)
+    "windows.parquet",
+    ".windows.csv.tmp",
+    ".windows.parquet.tmp",
 )
 OUR_DIRS = ("parts", "report")
 SUMMARY_RESERVE_BYTES = 8192
@@ -140,6 +144,21 @@ def write_summary(out_dir: Path, summary: dict) -> str | None:
             _overwrite_in_place(out_dir / "summary.json", obj)
             return reason
     return reason
+
+
+def write_windows_table(out_dir: Path) -> str | None:
+    """Write the run's detector windows table (``windows.csv``, ``windows.parquet``:
+    ``studies.tables``) from its parts and events; None, or why it could not be written (a run
+    whose ground left no part summary has no table; that is not an error of the run)."""
+    from swarm_fdir.studies.tables import write_windows
+
+    if not (out_dir / "parts" / f"{keys.GROUND}.summary.json").is_file():
+        return None
+    try:
+        write_windows(out_dir)
+    except (OSError, ValueError) as exc:
+        return f"cannot write the windows table in {out_dir}: {exc}"
+    return None
 
 
 def node_order(n_agents: int) -> list[str]:
