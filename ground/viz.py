@@ -150,7 +150,9 @@ class GroundRecorder(Recorder):
             elif isinstance(rec, FdirWindow):
                 self.scalar(f"{metric_entity(rec.agent)}/H_m", rec.t_ns, rec.metric)
                 self.scalar(predicted_entity(rec.agent), rec.t_ns, rec.h_i_predicted)
-                self.scalar(f"{metric_entity(rec.agent)}/tau", rec.t_ns, rec.threshold_used)
+                if rec.threshold_used > 0:  # 0 stands for an infinite tau: the metric test is
+                    # not armed yet, and a line at 0 read as "metric above its threshold"
+                    self.scalar(f"{metric_entity(rec.agent)}/tau", rec.t_ns, rec.threshold_used)
 
     def events(self, events: list[dict]) -> None:
         """Text log, the decisions log, alarm markers, the status and the 3D flag."""

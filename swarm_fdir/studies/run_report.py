@@ -6,8 +6,9 @@ injected) and ``recording.rrd`` (the time series and truth poses, read with ``si
 
 * ``cost.png``: real-time cost ``H`` (truth, and as fused on the ground) against the expected
   (nominal) cost ``H_nom`` (paper Fig. 4);
-* ``fault_signal.png``: the fault metric ``H_m`` per spacecraft (paper Fig. 5-6), with the truth
-  fault start and the alarms;
+* ``fault_signal.png``: the story of each decision (``studies.story``): per spacecraft each test
+  over its own threshold (the fault metric ``H_m``, paper Fig. 5-6, and the test that fired),
+  unarmed periods, persistence, alarms open and cleared, and a comms strip per agent;
 * ``threshold.png``: the adaptive threshold ``tau_i`` against ``H_m`` for the faulty (or chosen)
   spacecraft (paper Fig. 7);
 * ``visible_set.png``: the visible set of POIs for one agent at one time and the
@@ -543,10 +544,13 @@ def write_index(summary: dict, out_dir: Path, agent: int, t_used: float) -> Path
     )
     captions = {
         "fault_signal.png": (
-            "The story: fault metric H_m against the threshold per spacecraft, on one scale; "
-            "orange = fault (truth), grey = out of the ground's range, dotted red = the alarm's "
-            "evidence time, solid red = the ground's decision (reports made out of range arrive "
-            "in a batch when the agent comes back)"
+            "The story: per spacecraft each test over its own threshold (log scale, 1 = the "
+            "threshold): the metric H_m / tau (hatched while tau is infinite: not armed), and "
+            "for an alarmed agent the test that fired; filled dots exceed, k/n counts them "
+            "against the persistence; orange = fault (truth), red bar = alarm open, dotted red "
+            "= the alarm's evidence time, solid red = the ground's decision. Under each row its "
+            "link to the ground: grey = out of range, each report first try / retried / stored "
+            "(sent when back in range) / late, red x = messages dropped while in range"
         ),
         "cost.png": "Real-time vs expected information cost, and H - H_nom",
         "threshold.png": f"Adaptive threshold vs metric, agent-{agent}",
@@ -576,6 +580,18 @@ in the cost's units, weights frozen at each consensus epoch): a progress score, 
     return index
 
 
+def run_windows(run_dir: Path) -> list[dict]:
+    """The run's detector windows (``studies.tables``), or ``[]`` if its parts do not hold
+    them (a run made before the ground recorded each window's tests)."""
+    from swarm_fdir.studies.tables import read_run_windows
+
+    try:
+        rows = read_run_windows(run_dir)
+    except ValueError:
+        return []
+    return rows if any(r.get("performance") is not None for r in rows) else []
+
+
 def write_report(run_dir: Path, *, agent: int | None = None, t_s: float | None = None) -> Path:
     """Write every figure and ``index.html`` into ``run_dir/report/``; returns the index path."""
     from swarm_fdir.sim.viz import read_scalars
@@ -587,7 +603,13 @@ def write_report(run_dir: Path, *, agent: int | None = None, t_s: float | None =
     out.mkdir(exist_ok=True)
     series = read_scalars(rrd)
     plot_cost(series, summary, out / "cost.png")
-    plot_fault_signal(series, summary, out / "fault_signal.png")
+    windows = run_windows(Path(run_dir))
+    if windows:  # the story of each decision (studies.story); the metric alone without the table
+        from swarm_fdir.studies.story import plot_story
+
+        plot_story(series, summary, windows, out / "fault_signal.png")
+    else:
+        plot_fault_signal(series, summary, out / "fault_signal.png")
     plot_threshold(series, summary, agent, out / "threshold.png")
     t_used = plot_visible_set(summary, rrd, agent, t_s, out / "visible_set.png")
     return write_index(summary, out, agent, t_used)
