@@ -83,7 +83,7 @@ def collect(out: Path, summary: Mapping[str, Any], scenario) -> dict[str, Any]:
 def _clear(out: Path) -> None:
     import shutil
 
-    for name in ("parts", "events.jsonl", "summary.json"):
+    for name in ("parts", "events.jsonl", "summary.json", "recording.rrd"):
         path = out / name
         if path.is_dir():
             shutil.rmtree(path)
@@ -92,13 +92,33 @@ def _clear(out: Path) -> None:
 
 
 def _in_process(job: Mapping[str, Any], out: Path) -> dict:
-    from swarm_fdir.app.harness import run_in_process
+    from swarm_fdir.app.harness import recorder_factory, run_in_process
 
     scenario = scenario_from_dict(job["scenario"])
     _clear(out)
     t0 = time.monotonic()
-    result = run_in_process(scenario, out)
-    return _in_process_summary(out, scenario, job, result, t0)
+    viz_factory = None
+    if job.get("record"):  # --keep-recordings: the run's recording, as fdir run writes it
+        from swarm_fdir.comms.shell import NodeOptions
+
+        opts = NodeOptions(scenario=out / "scenario.toml", run_id=job["run_id"], out=out)
+        viz_factory = recorder_factory(scenario, opts)
+    result = run_in_process(scenario, out, viz_factory=viz_factory)
+    summary = _in_process_summary(out, scenario, job, result, t0)
+    if job.get("record"):
+        _finish_recorded(out)
+    return summary
+
+
+def _finish_recorded(out: Path) -> None:
+    """A recorded run's merged recording and windows table (what ``fdir report`` reads)."""
+    from swarm_fdir.app.launcher import merge_recordings
+    from swarm_fdir.app.outputs import write_windows_table
+
+    err = merge_recordings(out)
+    if err:
+        raise RuntimeError(err)
+    write_windows_table(out)
 
 
 def _in_process_summary(out: Path, scenario, job: Mapping[str, Any], result, t0: float) -> dict:
@@ -128,7 +148,9 @@ def _processes(job: Mapping[str, Any], out: Path) -> dict:
     mark_run_dir(out)  # a run directory of ours: ``fdir run --force`` keeps scenario.toml
     scenario_path.write_text(job["toml"])
     cmd = [sys.executable, "-m", "swarm_fdir", "run", str(scenario_path), "--out", str(out)]
-    cmd += ["--router", job["router"], "--run-id", job["run_id"], "--no-viz", "--quiet"]
+    cmd += ["--router", job["router"], "--run-id", job["run_id"], "--quiet"]
+    if not job.get("record"):
+        cmd.append("--no-viz")
     cmd.append("--force")
     if job.get("agents_per_process", 1) != 1:
         cmd += ["--agents-per-process", str(job["agents_per_process"])]
@@ -312,9 +334,15 @@ class Router:
 
 
 def _job(
-    spec: RunSpec, out: Path | None, mode: str, router: str | None, agents_per_process: int = 1
+    spec: RunSpec,
+    out: Path | None,
+    mode: str,
+    router: str | None,
+    agents_per_process: int = 1,
+    record: bool = False,
 ) -> dict[str, Any]:
     return {
+        "record": record,
         "key": spec.key,
         "scenario": spec.scenario,
         "toml": spec.toml,
@@ -353,11 +381,13 @@ def _execute(
     done: Callable[[RunSpec, dict], None],
     agents_per_process: int = 1,
     share_prefix: bool = True,
+    record: bool = False,
 ) -> None:
     """Run ``todo`` inline, on a local pool or on a Dask cluster; ``done`` gets each result.
 
     ``share_prefix``: local in-process runs with the default runner go by
-    :func:`prefix_groups`, each group as one job (:func:`execute_group`)."""
+    :func:`prefix_groups`, each group as one job (:func:`execute_group`); not with ``record``
+    (each run writes its own recording from tick 0)."""
     if cluster is not None:
         from distributed import Client, as_completed
 
@@ -385,11 +415,11 @@ def _execute(
                 except Exception as exc:
                     done(spec, _failed(spec, mode, exc))
         return
-    grouped = share_prefix and mode != "processes" and runner is execute_run
+    grouped = share_prefix and mode != "processes" and runner is execute_run and not record
     units = prefix_groups(todo) if grouped else [[spec] for spec in todo]
 
     def jobs(unit: list[RunSpec]) -> list[dict[str, Any]]:
-        return [_job(s, out, mode, router, agents_per_process) for s in unit]
+        return [_job(s, out, mode, router, agents_per_process, record) for s in unit]
 
     def unit_done(unit: list[RunSpec], got: list[dict] | BaseException) -> None:
         if isinstance(got, BaseException):
@@ -461,6 +491,7 @@ def run_campaign(
     stream=None,
     agents_per_process: int = 1,
     share_prefix: bool = True,
+    keep_recordings: str | None = None,
 ) -> list[dict[str, Any]]:
     """Run every unfinished run of ``campaign`` and write the results table.
 
@@ -477,6 +508,11 @@ def run_campaign(
         share_prefix: in-process runs that differ only in their fault plan (``seeding =
             "common"``) run their fault-free prefix once (:func:`execute_group`; the same
             results).
+        keep_recordings: ``"all"``: every run writes its recording (and windows table) into
+            ``DIR/runs/<key>/run/``, so ``fdir report`` and ``fdir view`` open it; ``"failures"``:
+            only the runs that failed, missed their fault, mistyped it or raised a false alarm
+            (:func:`is_failure`), each re-run with its recording after the campaign (runs are
+            deterministic: the same results). Not on a cluster (its workers share no disk).
 
     Returns:
         The results in run order (stored ones for skipped runs).
@@ -518,6 +554,8 @@ def run_campaign(
             "seed": spec.seed,
         }
         write_json_atomic(result_path(out, spec), record)
+        # the run's scenario beside its result: fdir rerun DIR KEY replays it from this alone
+        result_path(out, spec).with_name("scenario.toml").write_text(spec.toml)
         results[spec.key] = json.loads(result_path(out, spec).read_text())
         nonlocal failed
         status = "ok" if record["status"] == "ok" else f"FAILED: {record['error']}"
@@ -542,12 +580,52 @@ def run_campaign(
                 done=done,
                 agents_per_process=agents_per_process,
                 share_prefix=share_prefix,
+                record=keep_recordings == "all" and cluster is None,
+            )
+        if keep_recordings == "failures" and cluster is None:
+            _record_failures(
+                [s for s in todo if s.key in results and is_failure(results[s.key])],
+                out,
+                mode,
+                router.endpoint if router else None,
+                agents_per_process,
+                progress,
             )
     finally:
         progress.close()
         ordered = [results[s.key] for s in campaign.runs if s.key in results]
         write_tables(out, results_table(campaign, results))
     return ordered
+
+
+def is_failure(result: Mapping[str, Any]) -> bool:
+    """A campaign row worth opening: the run failed, or the detector as it ran missed the
+    fault, typed it wrong, or raised a false alarm."""
+    if result.get("status") != "ok" or "faults" not in result:
+        return True
+    o = outcome(result)
+    fault = result["faults"][0] if result["faults"] else None
+    wrong_type = fault is not None and o.detected and o.identified != fault["type"]
+    return o.detected is False or o.false_alarms > 0 or bool(wrong_type)
+
+
+def _record_failures(
+    specs: Sequence[RunSpec],
+    out: Path,
+    mode: str,
+    router: str | None,
+    agents_per_process: int,
+    progress: Progress,
+) -> None:
+    """``--keep-recordings failures``: re-run each failure with its recording, in its own run
+    directory (its stored result is kept: the re-run's results are the same)."""
+    if specs:
+        progress.note(f"campaign: recording {len(specs)} failure(s) (--keep-recordings failures)")
+    for spec in specs:
+        job = _job(spec, out, mode, router, agents_per_process, record=True)
+        got = execute_run(job)
+        if got["status"] != "ok":
+            progress.note(f"campaign: recording {spec.key} failed: {got['error']}")
 
 
 def campaign_manifest(campaign: Campaign) -> dict[str, Any]:
@@ -671,6 +749,12 @@ def main_campaign(args: CampaignOptions) -> int:
     )
     if problem:
         raise CampaignError(problem, key="--agents-per-process")
+    if args.cluster is not None and args.keep_recordings:
+        raise CampaignError(
+            "--keep-recordings: cluster workers share no disk with this machine; drop --cluster "
+            "(or re-run a row with fdir rerun DIR KEY)",
+            key="--keep-recordings",
+        )
     if args.cluster is not None and not args.cluster.startswith(("tcp://", "tls://", "inproc://")):
         raise CampaignError(
             f"--cluster {args.cluster}: give a Dask scheduler address such as tcp://HOST:8786",
@@ -694,6 +778,7 @@ def main_campaign(args: CampaignOptions) -> int:
             cluster=args.cluster,
             agents_per_process=args.agents_per_process,
             share_prefix=not args.no_shared_prefix,
+            keep_recordings=args.keep_recordings,
         )
     except KeyboardInterrupt:
         print("fdir: campaign interrupted; re-run the same command to resume", file=sys.stderr)

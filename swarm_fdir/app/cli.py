@@ -149,6 +149,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_merge(sub)
     _add_check(sub)
     _add_campaign(sub)
+    _add_rerun(sub)
     _add_router(sub)
     _add_certs(sub)
     return parser
@@ -339,6 +340,31 @@ def _add_campaign(sub: Subcommands) -> None:
         help="run every run from tick 0, even runs that share their fault-free prefix "
         '(seeding = "common"; by default that prefix runs once: the same results)',
     )
+    campaign.add_argument(
+        "--keep-recordings",
+        choices=("all", "failures"),
+        default=None,
+        help="keep each run's recording in DIR/runs/KEY/run/ (fdir report / fdir view open it): "
+        "all runs, or only failures (failed, missed, mistyped or a false alarm: re-run with the "
+        "recording after the campaign, the same results)",
+    )
+
+
+def _add_rerun(sub: Subcommands) -> None:
+    """``fdir rerun DIR KEY``: one campaign row again, as a full run."""
+    rerun = sub.add_parser(
+        "rerun",
+        help="re-run one campaign row by its key (the run_key column) as a full fdir run "
+        "(recording included)",
+    )
+    rerun.add_argument("campaign_dir", type=Path, help="the campaign's --out directory")
+    rerun.add_argument("key", help="the row's run_key, e.g. 0003-6c8dcf69d7")
+    rerun.add_argument(
+        "--out", type=Path, default=None, help="output directory (default: DIR/runs/KEY/replay)"
+    )
+    rerun.add_argument("--in-process", action="store_true", help="without Zenoh (same results)")
+    rerun.add_argument("--force", action="store_true", help="overwrite a previous re-run")
+    _no_viz_arg(rerun)
 
 
 def _add_certs(sub: Subcommands) -> None:
@@ -528,6 +554,25 @@ def _cmd_check(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_rerun(args: argparse.Namespace) -> int:
+    """``fdir rerun DIR KEY``: the run's exit code; 2 no such row or bad output directory."""
+    from swarm_fdir.app.rerun import rerun
+    from swarm_fdir.comms.shell import BadInput
+
+    try:
+        return rerun(
+            args.campaign_dir,
+            args.key,
+            out=args.out,
+            in_process=args.in_process,
+            force=args.force,
+            no_viz=args.no_viz,
+        )
+    except BadInput as exc:
+        print(f"fdir: {exc}", file=sys.stderr)
+        return ExitCode.BAD_INPUT
+
+
 def _cmd_campaign(args: argparse.Namespace) -> int:
     """``fdir campaign``: 0 all runs ok, 1 some failed, 2 bad campaign (nothing ran)."""
     from swarm_fdir.app.campaign import main_campaign
@@ -593,6 +638,8 @@ def main(argv: list[str] | None = None) -> int:
         return _cmd_check(args)
     if args.command == "campaign":
         return _cmd_campaign(args)
+    if args.command == "rerun":
+        return _cmd_rerun(args)
     if args.command == "router":
         return _cmd_router(args)
     if args.command == "certs":

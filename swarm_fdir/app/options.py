@@ -83,6 +83,7 @@ class CampaignOptions:
     no_report: bool = False
     agents_per_process: int = 1
     no_shared_prefix: bool = False  # run every run from tick 0 (see run_campaign)
+    keep_recordings: str | None = None  # "all" | "failures": recordings kept (run_campaign)
 
 
 def bus_from_args(args: argparse.Namespace) -> BusOptions:
@@ -171,4 +172,5 @@ def campaign_from_args(args: argparse.Namespace) -> CampaignOptions:
         no_report=args.no_report,
         agents_per_process=args.agents_per_process,
         no_shared_prefix=args.no_shared_prefix,
+        keep_recordings=getattr(args, "keep_recordings", None),
     )

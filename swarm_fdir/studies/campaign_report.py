@@ -36,6 +36,25 @@ FIGURES = (
 )
 
 
+MARKERS = ("o", "s", "^", "D", "v", "P")
+DASHES = ("-", "--", ":", "-.")
+BASELINES_HTML = (
+    "<p><b>The detector variants.</b> <code>project</code> is the ground's detector as it ran: "
+    "the metric test <i>and</i> the residual tests that type the fault (docs/fdir.md). The "
+    "others are <b>baselines</b> re-scored offline on the same report windows' metric "
+    "<code>H_m</code> only (no residual tests, so they cannot type a fault: '-' in the type "
+    "column): <code>paper</code>, the paper's rule as written, <code>H_m &gt; tau_paper</code> "
+    "with <code>tau_paper</code> the smallest non-zero deviation among the sampled pointings (a "
+    "tiny threshold: it fires on healthy windows, so it reads many false alarms per orbit and, "
+    "as an agent's first alarm then comes before the fault, often 0 % detection); "
+    "<code>fixed</code>, <code>H_m &gt; 0.2</code>; <code>cusum</code>, a CUSUM of "
+    "<code>H_m - 0.1</code> with limit 1 (both with the same persistence). A '-' is nothing to "
+    "measure: no fault detected, so no delay. The ROC's <code>project: H test</code> panel is "
+    "the metric test alone re-scored over the threshold scales; the star is the full detector "
+    "as it ran.</p>"
+)
+
+
 def _pyplot():
     import matplotlib
 
@@ -115,6 +134,8 @@ def _heatmap(
     path: Path,
 ) -> None:
     rows = [r for r in matrix if sum(matrix[r].values()) > 0] or list(matrix)
+    # the columns that hold a count, and the truths present (their diagonal), in order
+    cols = [c for c in cols if c in rows or any(matrix[r][c] for r in rows)] or list(cols)
     data = [[matrix[r][c] for c in cols] for r in rows]
     fig, ax = plt.subplots(figsize=(1.2 + 0.9 * len(cols), 1.2 + 0.5 * len(rows)))
     ax.imshow(data, cmap="Blues", aspect="auto")
@@ -168,9 +189,12 @@ def _detection_figure(
             ):
                 ax.bar(k, value, color=f"C{k}")
                 ax.annotate(f"{value:.2f}", (k, value), ha="center", va="bottom", fontsize=8)
-        else:
-            ax1.plot(drops, [a["detection_rate"] for a in rows], "o-", label=name)
-            ax2.plot(drops, [a["false_alarms_per_orbit"] for a in rows], "o-", label=name)
+        else:  # each detector its own marker, dash and a small offset: equal curves stay visible
+            style = {"marker": MARKERS[k % len(MARKERS)], "ls": DASHES[k % len(DASHES)]}
+            shift = (k - (len(campaign.detectors) - 1) / 2) * 0.006 * (max(drops) - min(drops))
+            xs = [x + shift for x in drops]
+            ax1.plot(xs, [a["detection_rate"] for a in rows], label=name, ms=6, **style)
+            ax2.plot(xs, [a["false_alarms_per_orbit"] for a in rows], label=name, ms=6, **style)
     if one:
         names = list(campaign.detectors)
         for ax in (ax1, ax2):
@@ -183,6 +207,8 @@ def _detection_figure(
         ax1.set(xlabel="drop probability", ylabel="detection rate", ylim=(-0.05, 1.05))
         ax2.set(xlabel="drop probability", ylabel="false alarms per orbit")
         ax1.legend(fontsize=8, loc="lower left")
+        ax2.legend(fontsize=8, loc="upper left")
+        ax2.set_ylim(bottom=0)
     for ax in (ax1, ax2):
         ax.grid(True, alpha=0.3)
     _save(plt, fig, d / "detection_vs_drop.png")
@@ -238,6 +264,7 @@ def _delays_figure(plt, groups: Mapping[float, Sequence], results: Sequence, d: 
     delays = [aggregate(groups[x])["delays_intervals"] for x in drops]
     if any(delays):
         ax1.boxplot([v or [math.nan] for v in delays], tick_labels=[f"{x:g}" for x in drops])
+        _points(ax1, delays)
     ax1.set(xlabel="drop probability", ylabel="delay [report intervals]")
     by_type: dict[str, list[Any]] = {t: [] for t in FAULT_TYPES}
     for r in results:
@@ -249,9 +276,24 @@ def _delays_figure(plt, groups: Mapping[float, Sequence], results: Sequence, d: 
         ax2.boxplot(
             [by_type[t] for t in present], tick_labels=[t.replace("_", "\n") for t in present]
         )
+        _points(ax2, [by_type[t] for t in present])
     ax2.set(ylabel="delay [report intervals]")
     ax2.tick_params(axis="x", labelsize=7)
+    for ax in (ax1, ax2):  # from 0: a spread of 0.2 intervals is not drawn as the whole axis
+        top = max([1.0, *(v for vals in [*delays, *by_type.values()] for v in vals or [])])
+        ax.set_ylim(0, top * 1.15)
+        ax.grid(True, axis="y", alpha=0.3)
+    fig.suptitle("Detection delays (each dot a detected fault; boxes: quartiles)", fontsize=10)
     _save(plt, fig, d / "delays.png")
+
+
+def _points(ax, values: Sequence[Sequence[float] | None]) -> None:
+    """Every value of each box as a dot (a box of two runs says little by itself)."""
+    for k, vals in enumerate(values, start=1):
+        if vals:
+            n = len(vals)
+            spread = [k + (0.3 * (j / (n - 1) - 0.5) if n > 1 else 0.0) for j in range(n)]
+            ax.plot(spread, list(vals), ".", color="C1", ms=5, alpha=0.8, zorder=3)
 
 
 def _identification_figure(plt, groups: Mapping[float, Sequence], d: Path) -> None:
@@ -358,6 +400,7 @@ def write_report(out: Path, campaign: Campaign) -> Path:
         "is the injected one.</p>",
         "<h2>Detector variants (threshold scale 1)</h2>",
         _html_table(detectors),
+        BASELINES_HTML,
     ]
     if groups:
         for name, caption in FIGURES:

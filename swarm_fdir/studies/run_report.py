@@ -55,7 +55,9 @@ def load_run(run_dir: Path) -> tuple[dict, Path]:
     rrd = run_dir / "recording.rrd"
     if not rrd.is_file():
         raise ReportError(
-            f"{run_dir}: no recording.rrd (the run was made with --no-viz; re-run without it)"
+            f"{run_dir}: no recording.rrd (the run was made without one: fdir run --no-viz, or "
+            "a campaign run without --keep-recordings; fdir rerun CAMPAIGN_DIR KEY re-runs a "
+            "campaign row with its recording)"
         )
     return summary, rrd
 

@@ -202,11 +202,16 @@ def quality_lines(
                 else "-"
             )
             lines.append(
-                f"| {name} | {drop:.1f} | {a['detection_rate']:.0%} ({a['detected']}/{a['faulty_runs']}) | "
-                f"{a['false_alarms_per_orbit']:.2f} | {a['median_delay_intervals']:.1f} | "
-                f"{a['worst_delay_intervals']:.1f} | {ident} |"
+                f"| {name} | {drop:.1f} | {_cell(a['detection_rate'], '.0%')} ({a['detected']}/{a['faulty_runs']}) | "
+                f"{_cell(a['false_alarms_per_orbit'], '.2f')} | {_cell(a['median_delay_intervals'], '.1f')} | "
+                f"{_cell(a['worst_delay_intervals'], '.1f')} | {ident} |"
             )
     return lines
+
+
+def _cell(x: float | None, spec: str) -> str:
+    """A table cell: ``-`` where there is nothing to measure (no detection: no delay)."""
+    return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, spec)
 
 
 def by_drop(results: Iterable[Mapping[str, Any]]) -> dict[float, list[Mapping[str, Any]]]:
