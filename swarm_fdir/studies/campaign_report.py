@@ -233,11 +233,22 @@ def _roc_figure(
     several = len(campaign.threshold_scales) > 1
     for ax, rule in zip(axes.flat, roc_rules, strict=False):
         curves[rule] = {}
-        for x in drops:
+        for j, x in enumerate(drops):
             pts = roc(groups[x], rule, campaign.threshold_scales)
             curves[rule][str(x)] = pts
-            style = "o-" if several else "o"
-            ax.plot([p[1] for p in pts], [p[2] for p in pts], style, ms=4, label=f"drop {x:g}")
+            # coinciding curves stay visible: each drop its marker, the first drawn widest
+            ms = max(3.0, 9.0 - 1.5 * j)
+            ax.plot(
+                [p[1] for p in pts],
+                [p[2] for p in pts],
+                marker=MARKERS[j % len(MARKERS)],
+                ls="-" if several else "none",
+                lw=max(0.8, 3.0 - 0.5 * j),
+                ms=ms,
+                mfc="none",
+                alpha=0.85,
+                label=f"drop {x:g}",
+            )
             if rule == "project":
                 a = aggregate(groups[x])
                 ax.plot([a["false_alarms_per_orbit"]], [a["detection_rate"]], "k*", ms=10)
