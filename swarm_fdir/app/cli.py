@@ -14,7 +14,8 @@ merges their outputs (``--viewer`` / ``--serve-web`` also stream it live). ``fdi
 a run's recording; ``fdir report DIR`` writes the paper's figures to ``DIR/report/``; ``fdir merge
 DIR`` collects the ``parts/`` of nodes started by hand into the outputs ``fdir run`` writes (the
 sim started by hand does it for the parts on its host, and shows progress and the headline);
-``fdir check SCENARIO`` previews a run without running it. Exit codes:
+``fdir check SCENARIO`` previews a run without running it; ``fdir rerun DIR KEY`` re-runs
+one campaign row as a full run. Exit codes:
 0 success, 1 run failed (a node crashed), 2 bad input, 130 interrupted.
 """
 
