@@ -40,6 +40,15 @@ FIRED_TEST: dict[str, tuple[str, str, str]] = {
     "spurious_report": ("psi_ratio", "psi_thr", "psi ratio / its threshold"),
 }
 """The test whose statistic raised an alarm of each type: (statistic, threshold, label)."""
+EXTRA_TESTS: dict[str, tuple[tuple[str, str, str], ...]] = {
+    # a spurious report is also caught by its claimed image range below the floor (the ratio
+    # floor / claim is above 1 then); the share check proves one without a window statistic
+    "spurious_report": (
+        ("share_claim", "share_bound", "share check: claim / bound (proven above 1)"),
+        ("range_floor_m", "range_claim_m", "range floor / claimed range"),
+    ),
+}
+"""Further tests behind an alarm type, drawn when their statistic is in the windows."""
 UNARMED_RGB = "0.6"
 STRIP_COLOURS = {
     "first try": "#1a9850",
@@ -162,6 +171,10 @@ def _plot_row(
         if kind in FIRED_TEST:
             stat, thr, label = FIRED_TEST[kind]
             tests.append((stat, thr, label, ALARM_RGB, stat == "sensor_log_ratio"))
+        for (stat, thr, label), colour in zip(
+            EXTRA_TESTS.get(kind, ()), ("#7b3294", "#1b7837"), strict=False
+        ):
+            tests.append((stat, thr, label, colour, False))
     values: list[float] = []
     for stat, thr, label, colour, absolute in tests:
         r = np.array(
@@ -180,12 +193,13 @@ def _plot_row(
         if stat == "H_m":  # the metric exceeds only outside the visibility band as well
             band = np.array([ratio(row.get("band_metric"), row.get("tau")) or 0.0 for row in rows])
             over &= band > 1.0
-        else:
+        elif stat in {s for s, _, _ in FIRED_TEST.values()}:
             over &= np.array([stat_type_in(row, stat) for row in rows])
         runs = exceedance_runs(list(over))
         ax.plot(t[over], shown[over], "o", ms=6, color=colour, mfc=colour, mec="k", mew=0.6)
+        counted = stat == "H_m" or stat in {s for s, _, _ in FIRED_TEST.values()}
         for ti, vi, k in zip(t[over], shown[over], np.array(runs)[over], strict=True):
-            if k < persistence:
+            if counted and k < persistence:  # a proven share check needs no second window
                 ax.annotate(
                     f"{k}/{persistence}",
                     (ti, vi),

@@ -30,8 +30,10 @@ TESTS = (
     ("pointing_err_rad", "pointing_thr_rad"),
     ("psi_ratio", "psi_thr"),
     ("range_claim_m", "range_floor_m"),
+    ("share_claim", "share_bound"),
 )
-"""Each test's (statistic, threshold) columns; the range test fires *below* its floor."""
+"""Each test's (statistic, threshold) columns; the range test fires *below* its floor, the
+share check (docs/fdir.md, "Identification") above its bound, proven in one window."""
 COLUMNS = (
     "t_s",
     "agent",
@@ -108,6 +110,8 @@ def window_rows(detector: dict, events: Iterable[dict]) -> list[dict[str, Any]]:
                 "psi_thr": _num(f.get("psi_thr")),
                 "range_claim_m": _num(f.get("range_claim_m")),
                 "range_floor_m": _num(f.get("range_floor_m")),
+                "share_claim": _num(f.get("share_claim")),
+                "share_bound": _num(f.get("share_bound")),
                 "band_metric": _num(f.get("band_metric")),
                 "dH": _num(f.get("dH")),
                 "dH_pred": _num(f.get("dH_pred")),
