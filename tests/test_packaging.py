@@ -15,7 +15,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
-MAPPED = ("agents", "ground", "sim", "comms", "inspection")
+MAPPED = ("agents", "ground", "sim", "comms", "inspection", "planning")
 
 
 def _tool(name: str) -> str:
