@@ -1,0 +1,225 @@
+"""One planning pass, composed: candidates, predicted information, insertion fuel, assignment,
+safe transfers (docs/planning.md "The planning pass")."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from swarm_fdir.inspection.information import total_cost
+from swarm_fdir.inspection.orbits import Pro, orbital_period_s, pro_state_lvlh
+from swarm_fdir.inspection.visibility import VisibilityModel
+from swarm_fdir.planning.assignment import (
+    Assignment,
+    AssignmentProblem,
+    gain_matrix,
+    greedy_assign,
+    improve_by_swaps,
+)
+from swarm_fdir.planning.family import (
+    candidate_pros,
+    period_grid_s,
+    pro_positions_grid_m,
+)
+from swarm_fdir.planning.safe_set import (
+    SafeSet,
+    Violation,
+    check_trajectories,
+    min_pairwise_separation_m,
+)
+from swarm_fdir.planning.transfer import (
+    TransferPlan,
+    min_fuel_transfers,
+    propagate_with_impulses,
+    two_impulse_delta_v_mps,
+)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlanningOptions:
+    """Parameters of a planning pass (``fdir plan`` gives each a default from the scenario).
+
+    Attributes:
+        safe: the safe set.
+        horizon_s: the information horizon [s] (the paper predicts 2 orbits).
+        grid_step_s: the coarse prediction grid [s].
+        fuel_weight: ``lambda`` [H per m/s].
+        n_candidates: candidate PROs (the scenario's own PROs among them when safe).
+        seed: the candidate generator's seed.
+        transfer_orbits: insertion time of flight [orbits] (0.75: clear of the two-impulse
+            singularities at whole and half orbits).
+        n_impulses: allowed impulse times, evenly spread over the transfer (both ends included).
+        path_samples: samples of each transfer where the safe set is enforced.
+    """
+
+    safe: SafeSet
+    horizon_s: float
+    grid_step_s: float = 60.0
+    fuel_weight: float = 1.0
+    n_candidates: int = 60
+    seed: int = 0
+    transfer_orbits: float = 0.75
+    n_impulses: int = 7
+    path_samples: int = 61
+
+
+@dataclass(frozen=True, kw_only=True)
+class MissionPlan:
+    """The result of :func:`plan_mission`.
+
+    Attributes:
+        pros: (N,) each agent's assigned PRO.
+        assignment: the chosen candidates and their costs.
+        candidates: every candidate PRO.
+        h_prior: ``H`` with no observation.
+        transfers: the insertion transfers (None: every agent already on its PRO).
+        transfer_start_s, transfer_end_s: the insertion window [s].
+        violations: the safe-set check of the planned trajectories (insertion, then one period
+            on the PROs), sampled 10x finer than the enforced path samples.
+    """
+
+    pros: tuple[Pro, ...]
+    assignment: Assignment
+    candidates: tuple[Pro, ...]
+    h_prior: float
+    transfers: TransferPlan | None
+    transfer_start_s: float
+    transfer_end_s: float
+    violations: list[Violation]
+
+    @property
+    def delta_v_mps(self) -> tuple[float, ...]:
+        """(N,) each agent's planned delta-v [m/s]."""
+        n = len(self.pros)
+        if self.transfers is None:
+            return (0.0,) * n
+        return tuple(float(v) for v in self.transfers.delta_v_mps)
+
+
+def plan_mission(
+    visibility: VisibilityModel,
+    importance: np.ndarray,
+    prior_variance: float,
+    variance_coeff: float,
+    n_rad_s: float,
+    starts_lvlh: np.ndarray,
+    options: PlanningOptions,
+    *,
+    include: tuple[Pro, ...] = (),
+) -> MissionPlan:
+    """Assign one PRO to each agent and plan the safe minimum-fuel insertions onto them.
+
+    Args:
+        visibility, importance, prior_variance, variance_coeff: the sensor and target model.
+        n_rad_s: chief mean motion [rad/s].
+        starts_lvlh: (N, 6) each agent's LVLH state at t = 0.
+        options: the planning parameters.
+        include: PROs always among the candidates (e.g. the scenario's own PROs).
+    """
+    starts = np.atleast_2d(np.asarray(starts_lvlh, dtype=float))
+    safe = options.safe
+    cands = candidate_pros(
+        options.n_candidates,
+        n_rad_s,
+        seed=options.seed,
+        keep_out_radius_m=safe.keep_out_radius_m,
+        reach_m=safe.max_range_m,
+        include=include,
+    )
+    tof = options.transfer_orbits * orbital_period_s(n_rad_s)
+    steps = max(1, math.ceil(options.horizon_s / options.grid_step_s))
+    grid = (np.arange(steps) + 0.5) * (options.horizon_s / steps)
+    gains = gain_matrix(
+        visibility,
+        pro_positions_grid_m(cands, n_rad_s, grid),
+        options.horizon_s / steps,
+        variance_coeff,
+    )
+    arrivals = np.stack([pro_state_lvlh(p, n_rad_s, tof) for p in cands])  # (C, 6)
+    fuel = two_impulse_delta_v_mps(starts[:, None, :], arrivals[None, :, :], n_rad_s, tof)
+    sep = min_pairwise_separation_m(pro_positions_grid_m(cands, n_rad_s, period_grid_s(n_rad_s)))
+    prior = np.full(len(importance), 1.0 / prior_variance)
+    problem = AssignmentProblem(
+        gains=gains,
+        prior_information=prior,
+        importance=np.asarray(importance, dtype=float),
+        fuel_mps=fuel,
+        fuel_weight=options.fuel_weight,
+        compatible=sep >= safe.min_separation_m,
+    )
+    best = improve_by_swaps(problem, greedy_assign(problem))
+    pros = tuple(cands[c] for c in best.candidates)
+    targets = arrivals[list(best.candidates)]
+    on_pro = np.allclose(
+        starts, np.stack([pro_state_lvlh(p, n_rad_s, 0.0) for p in pros]), atol=1e-9
+    )
+    transfers = None
+    t_path = np.linspace(0.0, tof, options.path_samples)
+    if not on_pro:
+        transfers = min_fuel_transfers(
+            starts,
+            targets,
+            n_rad_s,
+            t0_s=0.0,
+            tf_s=tof,
+            impulse_times_s=np.linspace(0.0, tof, options.n_impulses),
+            path_times_s=t_path,
+            keep_out_radius_m=safe.keep_out_radius_m,
+            min_separation_m=safe.min_separation_m,
+        )
+    violations = check_trajectories(
+        *planned_trajectories(
+            plan_pros=pros,
+            starts=starts,
+            transfers=transfers,
+            n_rad_s=n_rad_s,
+            tof_s=tof,
+            samples=10 * options.path_samples,
+        ),
+        safe,
+    )
+    return MissionPlan(
+        pros=pros,
+        assignment=best,
+        candidates=cands,
+        h_prior=total_cost(prior, problem.importance),
+        transfers=transfers,
+        transfer_start_s=0.0,
+        transfer_end_s=tof if transfers is not None else 0.0,
+        violations=violations,
+    )
+
+
+def planned_trajectories(
+    *,
+    plan_pros: tuple[Pro, ...],
+    starts: np.ndarray,
+    transfers: TransferPlan | None,
+    n_rad_s: float,
+    tof_s: float,
+    samples: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(pos (N, T, 3), t (T,))`` the planned HCW positions: the insertion (when there is
+    one) sampled ``samples`` times, then one period on the PROs."""
+    period = period_grid_s(n_rad_s)
+    if transfers is None:
+        return pro_positions_grid_m(plan_pros, n_rad_s, period), period
+    t_ins = np.linspace(0.0, tof_s, samples)
+    ins = np.stack(
+        [
+            propagate_with_impulses(
+                starts[i],
+                n_rad_s,
+                0.0,
+                transfers.impulse_times_s,
+                transfers.delta_v_lvlh_mps[i],
+                t_ins,
+            )[:, :3]
+            for i in range(starts.shape[0])
+        ]
+    )
+    after = tof_s + period[1:]
+    on = pro_positions_grid_m(plan_pros, n_rad_s, after)
+    return np.concatenate([ins, on], axis=1), np.concatenate([t_ins, after])
