@@ -129,14 +129,7 @@ def plan_mission(
         include=include,
     )
     tof = options.transfer_orbits * orbital_period_s(n_rad_s)
-    steps = max(1, math.ceil(options.horizon_s / options.grid_step_s))
-    grid = (np.arange(steps) + 0.5) * (options.horizon_s / steps)
-    gains = gain_matrix(
-        visibility,
-        pro_positions_grid_m(cands, n_rad_s, grid),
-        options.horizon_s / steps,
-        variance_coeff,
-    )
+    gains = predicted_gains(visibility, cands, variance_coeff, n_rad_s, options)
     arrivals = np.stack([pro_state_lvlh(p, n_rad_s, tof) for p in cands])  # (C, 6)
     fuel = two_impulse_delta_v_mps(starts[:, None, :], arrivals[None, :, :], n_rad_s, tof)
     sep = min_pairwise_separation_m(pro_positions_grid_m(cands, n_rad_s, period_grid_s(n_rad_s)))
@@ -190,6 +183,41 @@ def plan_mission(
         transfer_end_s=tof if transfers is not None else 0.0,
         violations=violations,
     )
+
+
+def horizon_grid_s(options: PlanningOptions) -> tuple[np.ndarray, float]:
+    """``(t (T,), dt)``: the coarse prediction grid, the midpoints of ``ceil(horizon / step)``
+    equal steps of the horizon."""
+    steps = max(1, math.ceil(options.horizon_s / options.grid_step_s))
+    dt = options.horizon_s / steps
+    return (np.arange(steps) + 0.5) * dt, dt
+
+
+def predicted_gains(
+    visibility: VisibilityModel,
+    pros: tuple[Pro, ...],
+    variance_coeff: float,
+    n_rad_s: float,
+    options: PlanningOptions,
+) -> np.ndarray:
+    """(C, M) the information each PRO gathers over the horizon (``planning.assignment``)."""
+    grid, dt = horizon_grid_s(options)
+    return gain_matrix(visibility, pro_positions_grid_m(pros, n_rad_s, grid), dt, variance_coeff)
+
+
+def predicted_h(
+    visibility: VisibilityModel,
+    importance: np.ndarray,
+    prior_variance: float,
+    variance_coeff: float,
+    n_rad_s: float,
+    pros: tuple[Pro, ...],
+    options: PlanningOptions,
+) -> float:
+    """``H`` at the horizon with ``pros`` flown, by the assignment's predictor (e.g. the
+    scenario's fixed PROs, for comparison)."""
+    gains = predicted_gains(visibility, pros, variance_coeff, n_rad_s, options)
+    return total_cost(1.0 / prior_variance + gains.sum(axis=0), np.asarray(importance, dtype=float))
 
 
 def planned_trajectories(

@@ -21,7 +21,9 @@ with ``e`` the unit vector between the pair's previous positions). Any point of 
 satisfies the original constraint, and the previous iterate satisfies the new half-space, so once
 an iterate is feasible every later one is too and the cost never increases. Infeasibility of the
 first linearisation (the start is the unconstrained optimum) is absorbed by slack variables with
-an exact-penalty weight; a trust region ``|dv - dvbar|_inf <= r`` bounds each step.
+an exact-penalty weight; a trust region ``|dv - dvbar|_inf <= r`` bounds each step. The bounds
+are enforced at the path samples with the chord margin of :func:`chord_sag_m`, so the path between
+samples stays outside too (to the curvature of the path over one sample step).
 
 Solved with cvxpy and the Clarabel interior-point conic solver; the impulses are scaled to mm/s
 inside the program (the response matrices are then O(1) at LEO mean motions).
@@ -223,7 +225,8 @@ def min_fuel_transfers(
                     d = np.einsum("jc,jck->jk", a, g_p)
                     s = cp.Variable(len(a), nonneg=True)
                     slacks.append(s)
-                    cons.append(d @ u[i] + np.einsum("jc,jc->j", a, p0[i]) >= keep_out_radius_m - s)
+                    bound = keep_out_radius_m + chord_sag_m(pos_ref[i], keep_out_radius_m)
+                    cons.append(d @ u[i] + np.einsum("jc,jc->j", a, p0[i]) >= bound - s)
             if min_separation_m > 0.0:
                 for i in range(n_agents):
                     for l in range(i + 1, n_agents):
@@ -232,7 +235,9 @@ def min_fuel_transfers(
                         s = cp.Variable(len(e), nonneg=True)
                         slacks.append(s)
                         const = np.einsum("jc,jc->j", e, p0[i] - p0[l])
-                        cons.append(d @ (u[i] - u[l]) + const >= min_separation_m - s)
+                        rel = pos_ref[i] - pos_ref[l]
+                        bound = min_separation_m + chord_sag_m(rel, min_separation_m)
+                        cons.append(d @ (u[i] - u[l]) + const >= bound - s)
             penalty = PENALTY_PER_M * sum(cp.sum(s) for s in slacks)
             prob = cp.Problem(cp.Minimize(cost + penalty), cons)
             _solve(prob)
@@ -252,6 +257,18 @@ def min_fuel_transfers(
         max_slack_m=max_slack,
         status=status,
     )
+
+
+def chord_sag_m(path_m: np.ndarray, radius_m: float) -> float:
+    """The margin that keeps a sampled path's chords outside a sphere of ``radius_m``.
+
+    Between two samples outside the sphere, a chord of length ``L`` dips at most
+    ``L^2 / (8 R)`` inside it (the sagitta, for ``L << R``); the program enforces
+    ``R + max L^2 / (8 R)`` at the samples, ``L`` taken from the previous iterate's (J, 3) path
+    (for a pair, their relative path).
+    """
+    steps = np.linalg.norm(np.diff(path_m, axis=0), axis=1)
+    return float(steps.max() ** 2 / (8.0 * radius_m)) if steps.size else 0.0
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

@@ -74,7 +74,7 @@ def test_cross_track_amplitude_change_costs_n_times_the_amplitude_change():
 def test_keep_out_holds_on_a_transfer_that_would_cut_through_the_target():
     """A V-bar hop from y = -60 m to +60 m in half an orbit peaks at x = 30 m: inside a 45 m
     keep-out sphere. With the keep-out enforced (61 path samples) the flown HCW trajectory stays
-    outside on a 10x finer grid (to the sampling: 0.1 %), at a higher delta-v."""
+    outside on a 10x finer grid (the chord margin covers the gaps), at a higher delta-v."""
     tof = 0.5 * T
     x0 = np.array([0.0, -60.0, 0.0, 0.0, 0.0, 0.0])
     xf = np.array([0.0, 60.0, 0.0, 0.0, 0.0, 0.0])
@@ -95,7 +95,7 @@ def test_keep_out_holds_on_a_transfer_that_would_cut_through_the_target():
     )
     assert safe.max_slack_m < 1e-6 and safe.iterations >= 1
     path = propagate_with_impulses(x0, N, 0.0, times, safe.delta_v_lvlh_mps[0], fine)
-    assert np.linalg.norm(path[:, :3], axis=1).min() >= 45.0 * 0.999
+    assert np.linalg.norm(path[:, :3], axis=1).min() >= 45.0 * (1 - 1e-6)
     assert np.allclose(path[-1], xf, atol=1e-5)
     assert safe.delta_v_total_mps > free.delta_v_total_mps
     violations = check_trajectories(
@@ -136,7 +136,7 @@ def test_separation_holds_between_two_transfers_that_would_collide():
         max_iterations=8,
     )
     assert safe.max_slack_m < 1e-6
-    assert separation(safe) >= 12.0 * 0.995
+    assert separation(safe) >= 12.0 * (1 - 1e-6)
 
 
 def test_safe_set_checker_reports_intervals_with_times():

@@ -315,6 +315,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="also an identity for a process hosting these agents (its fdir agent --id, e.g. "
         "0-4; fdir run --agents-per-process K hosts 0..K-1, K..2K-1, ...; repeatable)",
     )
+    from swarm_fdir.app import plan  # fdir plan: its options live with it (docs/planning.md)
+
+    plan.add_parser(sub)
     return parser
 
 
@@ -473,6 +476,10 @@ def main(argv: list[str] | None = None) -> int:
         return _cmd_router(args)
     if args.command == "certs":
         return _cmd_certs(args)
+    if args.command == "plan":
+        from swarm_fdir.app.plan import run_plan
+
+        return run_plan(args)
     profile_dir = os.environ.get("FDIR_PROFILE_DIR")
     if profile_dir:  # per-process profiles for benchmarks: FDIR_PROFILE_DIR=DIR fdir run ...
         import cProfile

@@ -1,0 +1,209 @@
+"""``fdir plan SCENARIO``: the paper's orbit assignment phase without running the simulation
+(docs/planning.md): the assigned PROs, each agent's predicted H contribution, the insertion
+transfers and their delta-v, the safe-set check; printed, and with ``--out FILE`` written as JSON.
+
+The planning parameters are options (the scenario has no ``[planning]`` table yet), each with a
+default derived from the scenario:
+
+- ``--horizon-s``: the run's duration, at most 2 orbits (the paper predicts 2 orbits);
+- ``--grid-step-s``: horizon / 20, at most 60 s;
+- ``--keep-out-m``: the target's bounding radius + 5 m;
+- ``--min-separation-m``: 10 m;
+- reach: ``[sensor] max_range_m``;
+- ``--fuel-weight``: 1.0, in units of the prior cost ``H0`` per m/s (lambda = weight x H0);
+- ``--candidates``: 60 (the scenario's own PROs first, where safe); ``--seed``: the scenario's;
+- start: each agent on its scenario PRO at t = 0 (today's start; staying costs 0 m/s), or with
+  ``--start-offset-m D`` a deployment train at rest on the V-bar behind the target, agent i at
+  ``y = -(D + 2 i d_min)`` (an HCW equilibrium), inserted in ``--transfer-orbits`` (0.75) orbits
+  with ``--impulses`` (7) allowed impulse times.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+HELP = "plan informative PROs and minimum-fuel insertions (no simulation)"
+
+
+def add_parser(sub: Any) -> None:
+    """Register ``fdir plan`` on the ``fdir`` subparsers."""
+    p = sub.add_parser("plan", help=HELP, description=__doc__.split("\n\n")[0])
+    p.add_argument("scenario", type=Path, help="scenario TOML file")
+    p.add_argument("--out", type=Path, default=None, metavar="FILE", help="also write JSON here")
+    p.add_argument("--horizon-s", type=float, default=None, help="information horizon [s]")
+    p.add_argument("--grid-step-s", type=float, default=None, help="prediction grid step [s]")
+    p.add_argument("--fuel-weight", type=float, default=1.0, help="lambda in H0 per m/s (1.0)")
+    p.add_argument("--keep-out-m", type=float, default=None, help="keep-out radius [m]")
+    p.add_argument("--min-separation-m", type=float, default=10.0, help="between agents (10)")
+    p.add_argument("--candidates", type=int, default=60, help="candidate PROs (60)")
+    p.add_argument("--seed", type=int, default=None, help="candidate seed (the scenario's)")
+    p.add_argument(
+        "--start-offset-m",
+        type=float,
+        default=None,
+        metavar="D",
+        help="start in a V-bar deployment train D m behind the target (default: on the PROs)",
+    )
+    p.add_argument("--transfer-orbits", type=float, default=0.75, help="insertion time (0.75)")
+    p.add_argument("--impulses", type=int, default=7, help="allowed impulse times (7)")
+
+
+def run_plan(args: argparse.Namespace) -> int:
+    """Run ``fdir plan``; 0 on success, 2 on bad input."""
+    from swarm_fdir.comms.exitcodes import ExitCode
+    from swarm_fdir.scenario.load import load_scenario
+    from swarm_fdir.scenario.model import ScenarioError
+
+    try:
+        scenario = load_scenario(args.scenario)
+        report = plan_report(scenario, args)
+    except (ScenarioError, ValueError) as exc:
+        print(f"fdir: {exc}", file=sys.stderr)
+        return ExitCode.BAD_INPUT
+    print(format_report(report))
+    if args.out is not None:
+        from swarm_fdir.jsonsafe import to_jsonable
+
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(to_jsonable(report), indent=2) + "\n")
+        print(f"fdir: plan written to {args.out}", file=sys.stderr)
+    return 0
+
+
+def plan_report(scenario: Any, args: argparse.Namespace) -> dict[str, Any]:
+    """The plan of ``scenario`` under the options in ``args``, as a JSON-ready dict."""
+    from swarm_fdir.inspection.orbits import orbital_period_s, pro_state_lvlh
+    from swarm_fdir.inspection.world import build_world
+    from swarm_fdir.planning.mission import PlanningOptions, plan_mission, predicted_h
+    from swarm_fdir.planning.safe_set import SafeSet
+
+    world = build_world(scenario)
+    n = world.n_rad_s
+    period = orbital_period_s(n)
+    horizon = args.horizon_s or min(scenario.time.duration_s, 2.0 * period)
+    radius = float(np.linalg.norm(np.asarray(world.mesh.vertices), axis=1).max())
+    safe = SafeSet(
+        keep_out_radius_m=args.keep_out_m if args.keep_out_m is not None else radius + 5.0,
+        min_separation_m=args.min_separation_m,
+        max_range_m=scenario.sensor.max_range_m,
+    )
+    h0 = float(np.sum(world.pois.importance)) * scenario.target.prior_variance
+    options = PlanningOptions(
+        safe=safe,
+        horizon_s=horizon,
+        grid_step_s=args.grid_step_s or min(60.0, horizon / 20.0),
+        fuel_weight=args.fuel_weight * h0,
+        n_candidates=args.candidates,
+        seed=scenario.seed if args.seed is None else args.seed,
+        transfer_orbits=args.transfer_orbits,
+        n_impulses=args.impulses,
+    )
+    count = scenario.agents.count
+    if args.start_offset_m is None:
+        starts = np.stack([pro_state_lvlh(p, n, 0.0) for p in world.pros])
+        start = "on the scenario's PROs"
+    else:
+        starts = np.zeros((count, 6))
+        starts[:, 1] = -(args.start_offset_m + 2.0 * safe.min_separation_m * np.arange(count))
+        start = f"V-bar deployment train from {args.start_offset_m} m behind the target"
+    sensor = scenario.sensor
+    plan = plan_mission(
+        world.visibility,
+        world.pois.importance,
+        scenario.target.prior_variance,
+        sensor.variance_coeff,
+        n,
+        starts,
+        options,
+        include=world.pros,
+    )
+    h_fixed = predicted_h(
+        world.visibility,
+        world.pois.importance,
+        scenario.target.prior_variance,
+        sensor.variance_coeff,
+        n,
+        world.pros,
+        options,
+    )
+    agents = []
+    for i, pro in enumerate(plan.pros):
+        impulses = []
+        if plan.transfers is not None:
+            for t, dv in zip(
+                plan.transfers.impulse_times_s, plan.transfers.delta_v_lvlh_mps[i], strict=True
+            ):
+                if np.linalg.norm(dv) > 1e-9:
+                    impulses.append({"t_s": float(t), "dv_lvlh_mps": [float(v) for v in dv]})
+        agents.append(
+            {
+                "id": i,
+                "pro": {
+                    "rho_x_m": pro.rho_x_m,
+                    "rho_y_m": pro.rho_y_m,
+                    "rho_z_m": pro.rho_z_m,
+                    "alpha_deg": math.degrees(pro.alpha_rad),
+                    "beta_deg": math.degrees(pro.beta_rad),
+                },
+                "scenario_pro": pro == world.pros[i],
+                "h_reduction": plan.assignment.h_reduction[i],
+                "delta_v_mps": plan.delta_v_mps[i],
+                "impulses": impulses,
+            }
+        )
+    return {
+        "scenario": scenario.name,
+        "start": start,
+        "options": {
+            "horizon_s": horizon,
+            "grid_step_s": options.grid_step_s,
+            "fuel_weight_per_mps": options.fuel_weight,
+            "keep_out_radius_m": safe.keep_out_radius_m,
+            "min_separation_m": safe.min_separation_m,
+            "max_range_m": safe.max_range_m,
+            "candidates": len(plan.candidates),
+            "seed": options.seed,
+            "transfer_s": plan.transfer_end_s - plan.transfer_start_s,
+        },
+        "h_prior": plan.h_prior,
+        "h_planned": plan.assignment.h,
+        "h_scenario_pros": h_fixed,
+        "cost": plan.assignment.cost,
+        "delta_v_total_mps": float(sum(plan.delta_v_mps)),
+        "agents": agents,
+        "safe_set_violations": [v.__dict__ for v in plan.violations],
+    }
+
+
+def format_report(report: dict[str, Any]) -> str:
+    """The human-readable table of a :func:`plan_report`."""
+    o = report["options"]
+    lines = [
+        f"plan of {report['scenario']!r}: start {report['start']}",
+        f"  horizon {o['horizon_s']:.0f} s (grid {o['grid_step_s']:.0f} s), {o['candidates']} "
+        f"candidates, keep-out {o['keep_out_radius_m']:.1f} m, separation "
+        f"{o['min_separation_m']:.1f} m, reach {o['max_range_m']:.0f} m",
+        f"  H: prior {report['h_prior']:.4g}, planned {report['h_planned']:.4g}, "
+        f"scenario PROs {report['h_scenario_pros']:.4g}",
+        "  agent  rho_x_m  rho_y_m  rho_z_m  alpha_deg  beta_deg  H_reduction  delta_v_mps",
+    ]
+    for a in report["agents"]:
+        p = a["pro"]
+        mark = " (scenario)" if a["scenario_pro"] else ""
+        lines.append(
+            f"  {a['id']:5d}  {p['rho_x_m']:7.1f}  {p['rho_y_m']:7.1f}  {p['rho_z_m']:7.1f}  "
+            f"{p['alpha_deg']:9.1f}  {p['beta_deg']:8.1f}  {a['h_reduction']:11.4g}  "
+            f"{a['delta_v_mps']:11.4f}{mark}"
+        )
+    lines.append(
+        f"  total delta-v {report['delta_v_total_mps']:.4f} m/s; safe-set violations: "
+        f"{len(report['safe_set_violations'])}"
+    )
+    return "\n".join(lines)
