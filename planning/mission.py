@@ -145,23 +145,8 @@ def plan_mission(
     best = improve_by_swaps(problem, greedy_assign(problem))
     pros = tuple(cands[c] for c in best.candidates)
     targets = arrivals[list(best.candidates)]
-    on_pro = np.allclose(
-        starts, np.stack([pro_state_lvlh(p, n_rad_s, 0.0) for p in pros]), atol=1e-9
-    )
-    transfers = None
     t_path = np.linspace(0.0, tof, options.path_samples)
-    if not on_pro:
-        transfers = min_fuel_transfers(
-            starts,
-            targets,
-            n_rad_s,
-            t0_s=0.0,
-            tf_s=tof,
-            impulse_times_s=np.linspace(0.0, tof, options.n_impulses),
-            path_times_s=t_path,
-            keep_out_radius_m=safe.keep_out_radius_m,
-            min_separation_m=safe.min_separation_m,
-        )
+    transfers = insertion_transfers(starts, pros, targets, n_rad_s, tof, t_path, options)
     violations = check_trajectories(
         *planned_trajectories(
             plan_pros=pros,
@@ -182,6 +167,51 @@ def plan_mission(
         transfer_start_s=0.0,
         transfer_end_s=tof if transfers is not None else 0.0,
         violations=violations,
+    )
+
+
+def insertion_transfers(
+    starts: np.ndarray,
+    pros: tuple[Pro, ...],
+    targets: np.ndarray,
+    n_rad_s: float,
+    tof_s: float,
+    t_path_s: np.ndarray,
+    options: PlanningOptions,
+) -> TransferPlan | None:
+    """The safe insertions of the agents not already on their assigned PRO (None: none moves).
+
+    The agents that stay coast on their PROs and are obstacles the movers keep the minimum
+    separation from; the result lists every agent (zero impulses for those that stay).
+    """
+    on_pro = np.stack([pro_state_lvlh(p, n_rad_s, 0.0) for p in pros])
+    moving = ~np.all(np.isclose(starts, on_pro, rtol=0.0, atol=1e-9), axis=1)
+    if not moving.any():
+        return None
+    staying = [p for p, m in zip(pros, moving, strict=True) if not m]
+    obstacles = pro_positions_grid_m(tuple(staying), n_rad_s, t_path_s) if staying else None
+    times = np.linspace(0.0, tof_s, options.n_impulses)
+    plan = min_fuel_transfers(
+        starts[moving],
+        targets[moving],
+        n_rad_s,
+        t0_s=0.0,
+        tf_s=tof_s,
+        impulse_times_s=times,
+        path_times_s=t_path_s,
+        keep_out_radius_m=options.safe.keep_out_radius_m,
+        min_separation_m=options.safe.min_separation_m,
+        obstacles_lvlh_m=obstacles,
+    )
+    dv = np.zeros((len(pros), len(times), 3))
+    dv[moving] = plan.delta_v_lvlh_mps
+    return TransferPlan(
+        impulse_times_s=plan.impulse_times_s,
+        delta_v_lvlh_mps=dv,
+        delta_v_mps=np.linalg.norm(dv, axis=2).sum(axis=1),
+        iterations=plan.iterations,
+        max_slack_m=plan.max_slack_m,
+        status=plan.status,
     )
 
 

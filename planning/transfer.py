@@ -155,6 +155,7 @@ def min_fuel_transfers(
     path_times_s: np.ndarray | None = None,
     keep_out_radius_m: float = 0.0,
     min_separation_m: float = 0.0,
+    obstacles_lvlh_m: np.ndarray | None = None,
     max_iterations: int = 20,
     trust_region_mps: float = 0.05,
     tol_mps: float = 1e-7,
@@ -172,6 +173,9 @@ def min_fuel_transfers(
         path_times_s: (J,) times where the safe set is enforced (default: none, a pure SOCP).
         keep_out_radius_m: keep-out radius (0: not enforced).
         min_separation_m: minimum pairwise separation (0: not enforced).
+        obstacles_lvlh_m: (O, J, 3) positions at ``path_times_s`` of spacecraft that do not
+            manoeuvre (e.g. agents staying on their PROs during a reconfiguration); every
+            transferring agent keeps ``min_separation_m`` from each.
         max_iterations: SCP iteration cap.
         trust_region_mps: trust-region half-width on each impulse component [m/s].
         tol_mps: stop when no impulse component moves more than this [m/s].
@@ -193,8 +197,10 @@ def min_fuel_transfers(
     b_f = np.stack(
         [xf[i] - coast(x0[i], n_rad_s, t0_s, np.array([tf_s]))[0] for i in range(n_agents)]
     )
+    obstacles = np.zeros((0, 0, 3)) if obstacles_lvlh_m is None else np.asarray(obstacles_lvlh_m)
     need_path = path_times_s is not None and (
-        keep_out_radius_m > 0.0 or (min_separation_m > 0.0 and n_agents > 1)
+        keep_out_radius_m > 0.0
+        or (min_separation_m > 0.0 and (n_agents > 1 or obstacles.shape[0] > 0))
     )
     if need_path:
         t_path = np.asarray(path_times_s, dtype=float).reshape(-1)
@@ -238,6 +244,14 @@ def min_fuel_transfers(
                         rel = pos_ref[i] - pos_ref[l]
                         bound = min_separation_m + chord_sag_m(rel, min_separation_m)
                         cons.append(d @ (u[i] - u[l]) + const >= bound - s)
+                    for q in obstacles:
+                        e = _unit(pos_ref[i] - q)
+                        s = cp.Variable(len(e), nonneg=True)
+                        slacks.append(s)
+                        const = np.einsum("jc,jc->j", e, p0[i] - q)
+                        bound = min_separation_m + chord_sag_m(pos_ref[i] - q, min_separation_m)
+                        d = np.einsum("jc,jck->jk", e, g_p)
+                        cons.append(d @ u[i] + const >= bound - s)
             penalty = PENALTY_PER_M * sum(cp.sum(s) for s in slacks)
             prob = cp.Problem(cp.Minimize(cost + penalty), cons)
             _solve(prob)

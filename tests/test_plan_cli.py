@@ -59,6 +59,8 @@ def test_a_lower_fuel_weight_never_plans_a_worse_information_cost(tmp_path: Path
     light, _ = _plan(tmp_path, capsys, "--fuel-weight", "0")
     assert light["h_planned"] <= heavy["h_planned"] + 1e-12
     assert light["cost"] == pytest.approx(light["h_planned"])
+    # free fuel buys orbits nearer the target (1/d^2): some agents move, and every move is safe
+    assert light["delta_v_total_mps"] > 0.0 and light["safe_set_violations"] == []
 
 
 def test_bad_planning_options_exit_2_with_one_line(tmp_path: Path, capsys) -> None:

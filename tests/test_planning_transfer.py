@@ -171,3 +171,30 @@ def test_candidates_stay_in_the_safe_set_for_all_time():
     assert candidate_pros(40, N, seed=1, keep_out_radius_m=20.0, reach_m=120.0) == pros
     with pytest.raises(ValueError):
         candidate_pros(3, N, seed=1, keep_out_radius_m=20.0, reach_m=10.0)
+
+
+def test_a_moving_agent_keeps_its_distance_from_one_that_stays():
+    """The V-bar hop peaks at (30, 0, 0) m half-way; a spacecraft holding there (an obstacle, as
+    an agent staying on its PRO during a reconfiguration) is passed at 12 m or more."""
+    tof = 0.5 * T
+    x0 = np.array([0.0, -60.0, 0.0, 0.0, 0.0, 0.0])
+    xf = np.array([0.0, 60.0, 0.0, 0.0, 0.0, 0.0])
+    times = np.linspace(0.0, tof, 7)
+    path_t = np.linspace(0.0, tof, 61)
+    fine = np.linspace(0.0, tof, 601)
+    obstacle = np.tile([30.0, 0.0, 0.0], (61, 1))
+    plan = min_fuel_transfers(
+        x0,
+        xf,
+        N,
+        t0_s=0.0,
+        tf_s=tof,
+        impulse_times_s=times,
+        path_times_s=path_t,
+        min_separation_m=12.0,
+        obstacles_lvlh_m=obstacle[None],
+    )
+    path = propagate_with_impulses(x0, N, 0.0, times, plan.delta_v_lvlh_mps[0], fine)
+    assert plan.max_slack_m < 1e-6
+    assert np.linalg.norm(path[:, :3] - [30.0, 0.0, 0.0], axis=1).min() >= 12.0 * (1 - 1e-6)
+    assert np.allclose(path[-1], xf, atol=1e-5)
