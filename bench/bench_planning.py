@@ -9,6 +9,8 @@ Prints:
 * transfer delta-v on 20 random PRO-to-PRO instances: the convex optimum (7 impulse times) against
   the two-impulse closed form (never above) and an independent reference (scipy SLSQP on a
   smoothed norm, same impulse times; within 2 %);
+* the assignment's coarse predictor against the project's nominal predictor (pointing policy,
+  1 s ticks) on 22 PRO sets, and the planned PROs against the scenario's and random safe sets;
 * the terminal miss of the HCW plans flown in the truth dynamics (``sim.dynamics``, J2), i.e.
   how far the plan is from the truth it is flown in.
 
@@ -18,17 +20,20 @@ Usage: ``python bench/bench_planning.py [--quick]``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 from pathlib import Path
 
 import numpy as np
 from scipy.optimize import minimize
+from scipy.stats import spearmanr
 
 from swarm_fdir.inspection.orbits import (
     circular_chief_state_eci,
     orbital_period_s,
     pro_state_lvlh,
 )
+from swarm_fdir.inspection.prediction import NominalSwarm
 from swarm_fdir.inspection.world import build_world
 from swarm_fdir.planning.assignment import (
     AssignmentProblem,
@@ -38,7 +43,12 @@ from swarm_fdir.planning.assignment import (
     improve_by_swaps,
 )
 from swarm_fdir.planning.family import candidate_pros, period_grid_s, pro_positions_grid_m
-from swarm_fdir.planning.mission import PlanningOptions, predicted_gains
+from swarm_fdir.planning.mission import (
+    PlanningOptions,
+    plan_mission,
+    predicted_gains,
+    predicted_h,
+)
 from swarm_fdir.planning.safe_set import SafeSet, min_pairwise_separation_m
 from swarm_fdir.planning.transfer import (
     impulse_response,
@@ -248,6 +258,65 @@ def bench_j2_miss(rows: list[tuple]) -> None:
         )
 
 
+def _nominal_h(world, scenario, pros: tuple, steps: int) -> float:
+    """``H`` after ``steps`` ticks of the project's nominal predictor (pointing policy, 1 s
+    ticks, ``inspection.prediction.NominalSwarm``) with the agents on ``pros``."""
+    w = dataclasses.replace(world, pros=tuple(pros))
+    model = NominalSwarm(
+        w,
+        prior_variance=scenario.target.prior_variance,
+        variance_coeff=scenario.sensor.variance_coeff,
+        dt_s=scenario.time.dt_s,
+        slew_rate_rad_s=scenario.sensor.slew_rate_rad_s,
+        consensus_every=max(1, round(scenario.fdir.consensus_interval_s / scenario.time.dt_s)),
+        switch_ratio=scenario.sensor.target_switch_ratio,
+    )
+    for _ in range(steps):
+        model.step()
+    return model.map.cost()
+
+
+def bench_predictor(random_sets: int) -> None:
+    """The assignment's coarse predictor against the nominal predictor, and planned PROs against
+    the scenario's and random safe sets, on scenarios/short.toml (300 s)."""
+    scenario = load_scenario(SHORT)
+    world = build_world(scenario)
+    n = world.n_rad_s
+    horizon = scenario.time.duration_s
+    options = PlanningOptions(safe=SAFE, horizon_s=horizon, grid_step_s=15.0, fuel_weight=0.0)
+    starts = np.stack([pro_state_lvlh(p, n, 0.0) for p in world.pros])
+    planned = plan_mission(
+        world.visibility, world.pois.importance, 1.0, 1e-4, n, starts, options, include=world.pros
+    ).pros
+    pool = candidate_pros(200, n, seed=99, keep_out_radius_m=SAFE.keep_out_radius_m, reach_m=250.0)
+    sep = min_pairwise_separation_m(pro_positions_grid_m(pool, n, period_grid_s(n)))
+    rng = np.random.default_rng(5)
+    sets: list[tuple[str, tuple]] = [("scenario", world.pros), ("planned", planned)]
+    while len(sets) < 2 + random_sets:
+        pick = rng.choice(len(pool), size=len(world.pros), replace=False)
+        if all(sep[a, b] >= SAFE.min_separation_m for a in pick for b in pick if a != b):
+            sets.append((f"random {len(sets) - 1}", tuple(pool[i] for i in pick)))
+    coarse, nominal = [], []
+    for _, pros in sets:
+        coarse.append(
+            predicted_h(world.visibility, world.pois.importance, 1.0, 1e-4, n, pros, options)
+        )
+        nominal.append(_nominal_h(world, scenario, pros, round(horizon / scenario.time.dt_s)))
+    rho = spearmanr(coarse, nominal).statistic
+    print(
+        f"predictors on {scenario.name!r}, {horizon:.0f} s: H by the assignment's coarse grid "
+        f"(15 s, camera at the centre) vs the nominal predictor (1 s, pointing policy)"
+    )
+    for (name, _), c, m in list(zip(sets, coarse, nominal, strict=True))[:4]:
+        print(f"  {name:10s} coarse {c:8.4f}  nominal {m:8.4f}")
+    best_random = min(nominal[2:])
+    print(f"  Spearman rank correlation over {len(sets)} PRO sets: {rho:.3f}")
+    print(
+        f"  nominal H: planned {nominal[1]:.4f}, scenario {nominal[0]:.4f}, best of "
+        f"{random_sets} random safe sets {best_random:.4f} (fuel free, from the scenario's PROs)"
+    )
+
+
 def main() -> None:
     """Run and print."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -258,6 +327,7 @@ def main() -> None:
     else:
         bench_scaling([3, 5, 8, 12], [200, 500, 1000])
     for name, run in (
+        ("predictor", lambda: bench_predictor(5 if args.quick else 20)),
         ("gap", lambda: bench_gap(2 if args.quick else 10)),
         ("transfers", lambda: bench_transfers(20)),
     ):
