@@ -131,3 +131,31 @@ def test_fuel_weight_keeps_agents_on_their_own_orbits_when_they_are_candidates(w
     )
     assert greedy_assign(heavy).candidates == (0, 1, 2)
     assert exhaustive_assign(heavy).candidates == (0, 1, 2)
+
+
+def test_the_coarse_predictor_agrees_with_the_nominal_predictor(world):
+    """The assignment's H (15 s grid, camera at the target centre) against the project's nominal
+    predictor (1 s ticks, the pointing policy, ``inspection.prediction.NominalSwarm``) on the
+    scenario's PROs over the 300 s run: within 10 % (measured 0.424 vs 0.441)."""
+    from swarm_fdir.inspection.prediction import NominalSwarm
+    from swarm_fdir.planning.mission import PlanningOptions, predicted_h
+    from swarm_fdir.planning.safe_set import SafeSet
+
+    scenario = load_scenario(SHORT)
+    safe = SafeSet(keep_out_radius_m=12.0, min_separation_m=10.0, max_range_m=250.0)
+    options = PlanningOptions(safe=safe, horizon_s=300.0, grid_step_s=15.0)
+    coarse = predicted_h(
+        world.visibility, world.pois.importance, 1.0, 1e-4, world.n_rad_s, world.pros, options
+    )
+    nominal = NominalSwarm(
+        world,
+        prior_variance=1.0,
+        variance_coeff=1e-4,
+        dt_s=1.0,
+        slew_rate_rad_s=scenario.sensor.slew_rate_rad_s,
+        consensus_every=60,
+    )
+    for _ in range(300):
+        nominal.step()
+    assert coarse == pytest.approx(nominal.map.cost(), rel=0.1)
+    assert coarse < 0.01 * float(world.pois.importance.sum())  # and both far below the prior
