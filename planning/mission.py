@@ -142,7 +142,11 @@ def plan_mission(
         fuel_weight=options.fuel_weight,
         compatible=sep >= safe.min_separation_m,
     )
-    best = improve_by_swaps(problem, greedy_assign(problem))
+    start = greedy_assign(problem)
+    stay = staying_assignment(problem, cands, starts, n_rad_s)
+    if stay is not None and stay.cost < start.cost:
+        start = stay
+    best = improve_by_swaps(problem, start)
     pros = tuple(cands[c] for c in best.candidates)
     targets = arrivals[list(best.candidates)]
     t_path = np.linspace(0.0, tof, options.path_samples)
@@ -167,6 +171,34 @@ def plan_mission(
         transfer_start_s=0.0,
         transfer_end_s=tof if transfers is not None else 0.0,
         violations=violations,
+    )
+
+
+def staying_assignment(
+    problem: AssignmentProblem, cands: tuple[Pro, ...], starts: np.ndarray, n_rad_s: float
+) -> Assignment | None:
+    """The assignment "every agent stays on the PRO it starts on", if each start is on a candidate
+    and the assignment is feasible (else None): the plan starts from the better of it and greedy,
+    so a re-plan is never worse than not moving."""
+    at_start = np.stack([pro_state_lvlh(p, n_rad_s, 0.0) for p in cands])
+    picks = []
+    for x in starts:
+        hit = np.flatnonzero(np.all(np.isclose(at_start, x, rtol=0.0, atol=1e-9), axis=1))
+        if hit.size == 0:
+            return None
+        picks.append(int(hit[0]))
+    chosen = tuple(picks)
+    if not problem.feasible(chosen):
+        return None
+    reduction = tuple(
+        problem.h(chosen[:i]) - problem.h(chosen[: i + 1]) for i in range(len(chosen))
+    )
+    return Assignment(
+        candidates=chosen,
+        cost=problem.cost(chosen),
+        h=problem.h(chosen),
+        h_reduction=reduction,
+        evaluations=0,
     )
 
 

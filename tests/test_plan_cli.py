@@ -67,3 +67,15 @@ def test_bad_planning_options_exit_2_with_one_line(tmp_path: Path, capsys) -> No
     code = cli.main(["plan", str(SHORT), "--keep-out-m", "400"])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and err[0].startswith("fdir: ")
+
+
+def test_re_planning_without_a_lost_agent(tmp_path: Path, capsys) -> None:
+    """Agent 0 lost: the survivors keep their ids and start on their PROs; the re-plan is never
+    worse than leaving them there (the search starts from the better of greedy and staying)."""
+    report, printed = _plan(tmp_path, capsys, "--without", "0", "--fuel-weight", "0.2")
+    assert [a["id"] for a in report["agents"]] == [1, 2, 3, 4]
+    assert report["cost"] <= report["h_scenario_pros"] + 1e-12
+    assert report["h_planned"] < report["h_scenario_pros"]
+    assert report["safe_set_violations"] == []
+    assert "without agent(s) 0" in printed
+    assert cli.main(["plan", str(SHORT), "--without", "5"]) == 2

@@ -15,7 +15,9 @@ default derived from the scenario:
 - start: each agent on its scenario PRO at t = 0 (today's start; staying costs 0 m/s), or with
   ``--start-offset-m D`` a deployment train at rest on the V-bar behind the target, agent i at
   ``y = -(D + 2 i d_min)`` (an HCW equilibrium), inserted in ``--transfer-orbits`` (0.75) orbits
-  with ``--impulses`` (7) allowed impulse times.
+  with ``--impulses`` (7) allowed impulse times;
+- ``--without ID`` (repeatable): re-plan for the swarm that lost these agents (the others start
+  on their scenario PROs; ``h_scenario_pros`` is then what the survivors' PROs alone give).
 """
 
 from __future__ import annotations
@@ -26,8 +28,6 @@ import math
 import sys
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 HELP = "plan informative PROs and minimum-fuel insertions (no simulation)"
 
@@ -50,6 +50,13 @@ def add_parser(sub: Any) -> None:
         default=None,
         metavar="D",
         help="start in a V-bar deployment train D m behind the target (default: on the PROs)",
+    )
+    p.add_argument(
+        "--without",
+        type=int,
+        action="append",
+        metavar="ID",
+        help="re-plan the swarm without this (lost) agent; its PRO stays a candidate (repeatable)",
     )
     p.add_argument("--transfer-orbits", type=float, default=0.75, help="insertion time (0.75)")
     p.add_argument("--impulses", type=int, default=7, help="allowed impulse times (7)")
@@ -79,6 +86,8 @@ def run_plan(args: argparse.Namespace) -> int:
 
 def plan_report(scenario: Any, args: argparse.Namespace) -> dict[str, Any]:
     """The plan of ``scenario`` under the options in ``args``, as a JSON-ready dict."""
+    import numpy as np  # not at import: ``fdir`` sets the BLAS threads before numpy loads
+
     from swarm_fdir.inspection.orbits import orbital_period_s, pro_state_lvlh
     from swarm_fdir.inspection.world import build_world
     from swarm_fdir.planning.mission import PlanningOptions, plan_mission, predicted_h
@@ -105,14 +114,21 @@ def plan_report(scenario: Any, args: argparse.Namespace) -> dict[str, Any]:
         transfer_orbits=args.transfer_orbits,
         n_impulses=args.impulses,
     )
-    count = scenario.agents.count
+    lost = set(args.without or ())
+    if not lost < set(range(scenario.agents.count)):
+        raise ValueError(f"--without {sorted(lost)}: agents are 0..{scenario.agents.count - 1}")
+    ids = [i for i in range(scenario.agents.count) if i not in lost]
+    count = len(ids)
+    own = tuple(world.pros[i] for i in ids)
     if args.start_offset_m is None:
-        starts = np.stack([pro_state_lvlh(p, n, 0.0) for p in world.pros])
+        starts = np.stack([pro_state_lvlh(p, n, 0.0) for p in own])
         start = "on the scenario's PROs"
     else:
         starts = np.zeros((count, 6))
         starts[:, 1] = -(args.start_offset_m + 2.0 * safe.min_separation_m * np.arange(count))
         start = f"V-bar deployment train from {args.start_offset_m} m behind the target"
+    if lost:
+        start += f", without agent(s) {', '.join(map(str, sorted(lost)))}"
     sensor = scenario.sensor
     plan = plan_mission(
         world.visibility,
@@ -130,15 +146,15 @@ def plan_report(scenario: Any, args: argparse.Namespace) -> dict[str, Any]:
         scenario.target.prior_variance,
         sensor.variance_coeff,
         n,
-        world.pros,
+        own,
         options,
     )
     agents = []
-    for i, pro in enumerate(plan.pros):
+    for k, (i, pro) in enumerate(zip(ids, plan.pros, strict=True)):
         impulses = []
         if plan.transfers is not None:
             for t, dv in zip(
-                plan.transfers.impulse_times_s, plan.transfers.delta_v_lvlh_mps[i], strict=True
+                plan.transfers.impulse_times_s, plan.transfers.delta_v_lvlh_mps[k], strict=True
             ):
                 if np.linalg.norm(dv) > 1e-9:
                     impulses.append({"t_s": float(t), "dv_lvlh_mps": [float(v) for v in dv]})
@@ -153,8 +169,8 @@ def plan_report(scenario: Any, args: argparse.Namespace) -> dict[str, Any]:
                     "beta_deg": math.degrees(pro.beta_rad),
                 },
                 "scenario_pro": pro == world.pros[i],
-                "h_reduction": plan.assignment.h_reduction[i],
-                "delta_v_mps": plan.delta_v_mps[i],
+                "h_reduction": plan.assignment.h_reduction[k],
+                "delta_v_mps": plan.delta_v_mps[k],
                 "impulses": impulses,
             }
         )
