@@ -8,14 +8,15 @@ from __future__ import annotations
 from swarm_fdir.agents.core import AgentCore
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.shell import NodeOptions, serve_hosted
-from swarm_fdir.inspection.world import World, build_world
+from swarm_fdir.comms.worldcache import world_for
+from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario
 
 
 def build_core(scenario: Scenario, agent_id: int, world: World | None = None) -> AgentCore:
     """Agent ``agent_id``'s core from the public scenario (``world``: a public world to share)."""
     public = scenario.public()
-    return AgentCore(public, world or build_world(public), agent_id)
+    return AgentCore(public, world or world_for(public), agent_id)
 
 
 def build_recorder(scenario: Scenario, opts: NodeOptions, agent_id: int):
@@ -40,7 +41,7 @@ def main(opts: NodeOptions) -> int:
 
     def core(sc: Scenario, node: str) -> AgentCore:
         if not world:
-            world.append(build_world(sc.public()))
+            world.append(world_for(sc.public()))
         return build_core(sc, keys.agent_id(node), world[0])
 
     return serve_hosted(

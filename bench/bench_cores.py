@@ -31,8 +31,8 @@ from swarm_fdir.agents import node as agent_node
 from swarm_fdir.comms import keys
 from swarm_fdir.comms import node as comms_node
 from swarm_fdir.comms.schema import decode, encode
+from swarm_fdir.comms.worldcache import world_for
 from swarm_fdir.ground import node as ground_node
-from swarm_fdir.inspection.world import build_world
 from swarm_fdir.sim import node as sim_node
 
 Recording = list[tuple[list[bytes], list[bytes]]]  # per step: (inputs before it, outputs)
@@ -40,7 +40,7 @@ Recording = list[tuple[list[bytes], list[bytes]]]  # per step: (inputs before it
 
 def build_cores(scenario) -> list[tuple[str, object]]:
     """Every core of the scenario in the harness's stepping order."""
-    world = build_world(scenario)
+    world = world_for(scenario)
     sim = sim_node.build_core(scenario, world)
     agents = [agent_node.build_core(scenario, i, world) for i in range(scenario.agents.count)]
     return [

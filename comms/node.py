@@ -11,7 +11,8 @@ import numpy as np
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.core import CommsCore
 from swarm_fdir.comms.shell import NodeOptions, serve
-from swarm_fdir.inspection.world import SEED_COMMS, World, build_world, component_seed
+from swarm_fdir.comms.worldcache import world_for
+from swarm_fdir.inspection.world import SEED_COMMS, World, component_seed
 from swarm_fdir.scenario import Scenario
 
 
@@ -23,7 +24,7 @@ def build_core(scenario: Scenario, world: World | None = None) -> CommsCore:
     limit of ``n_pois`` then rejected every information share as ``wrong_shape``.
     """
     public = scenario.public()
-    world = world or build_world(public)
+    world = world or world_for(public)
     return CommsCore(
         public, component_seed(public.seed, SEED_COMMS), np.zeros(3), n_pois=world.pois.count
     )

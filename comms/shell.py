@@ -223,10 +223,10 @@ def check_resources(
     scenario: Scenario, *, nodes: Sequence[str] = (), in_process: bool = False
 ) -> None:
     """:class:`BadInput` (one line naming ``target.n_pois``) if the run cannot work: its largest
-    message over the wire limit, or its estimated memory (``inspection.footprint``: the whole
+    message over the wire limit, or its estimated memory (``comms.footprint``: the whole
     run, or the ``nodes`` one process hosts) over what the machine has available."""
+    from swarm_fdir.comms import footprint
     from swarm_fdir.comms.schema import MAX_MESSAGE_BYTES
-    from swarm_fdir.inspection import footprint
 
     m, n = scenario.target.n_pois, scenario.agents.count
     biggest = footprint.largest_message_bytes(scenario)
@@ -257,8 +257,8 @@ def load_checked(opts: NodeOptions, node: str | None = None) -> Scenario:
     """The scenario (and its mesh) of a node, its resources (:func:`check_resources`),
     ``--out`` and a live viewer checked: raises :class:`BadInput` with one line, before the
     process joins the network."""
+    from swarm_fdir.comms.worldcache import cached_world
     from swarm_fdir.inspection.target import TargetError, load_mesh
-    from swarm_fdir.inspection.world import cached_world
     from swarm_fdir.scenario import ScenarioError, load_scenario
 
     try:

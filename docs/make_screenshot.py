@@ -75,7 +75,7 @@ def cut_recording(rrd: Path, summary: dict, t_s: float, out: Path) -> Path:
     import pyarrow.compute as pc
     import rerun.chunk as chunk
 
-    from swarm_fdir.inspection.world import build_world
+    from swarm_fdir.comms.worldcache import world_for
     from swarm_fdir.scenario import scenario_from_dict
     from swarm_fdir.sim.viz import build_blueprint, framing_of
 
@@ -105,7 +105,7 @@ def cut_recording(rrd: Path, summary: dict, t_s: float, out: Path) -> Path:
     )
     scenario = scenario_from_dict(summary["scenario_resolved"])
     blueprint = build_blueprint(
-        scenario.agents.count, scenario.time.duration_s, framing_of(build_world(scenario))
+        scenario.agents.count, scenario.time.duration_s, framing_of(world_for(scenario))
     )
     rbl = out.with_suffix(".rbl")
     blueprint.save(APP_ID, str(rbl))

@@ -8,16 +8,17 @@ from __future__ import annotations
 
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.shell import NodeOptions, serve
+from swarm_fdir.comms.worldcache import world_for
 from swarm_fdir.ground.core import GroundCore
 from swarm_fdir.ground.fdir import build_detector
-from swarm_fdir.inspection.world import World, build_world
+from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario
 
 
 def build_core(scenario: Scenario, world: World | None = None) -> GroundCore:
     """The ground core with the FDIR detector, from the public scenario."""
     public = scenario.public()
-    world = world or build_world(public)
+    world = world or world_for(public)
     return GroundCore(public, world, detector=build_detector(public, world))
 
 

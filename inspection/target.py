@@ -46,6 +46,28 @@ class Pois:
         return int(self.pos_body_m.shape[0])
 
 
+@dataclass(frozen=True)
+class MeshArrays:
+    """A target mesh as its arrays (a cached world's): what the visibility kernel and the
+    recording read, without importing trimesh (0.7 s per process) until a mesh is needed."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """(2, 3) the axis-aligned bounds, as ``trimesh.Trimesh.bounds``."""
+        return np.array([self.vertices.min(axis=0), self.vertices.max(axis=0)])
+
+    def copy(self) -> trimesh.Trimesh:
+        """The mesh as a ``trimesh.Trimesh`` (the recording's flat-shaded copy)."""
+        import trimesh
+
+        return trimesh.Trimesh(
+            vertices=self.vertices.copy(), faces=self.faces.copy(), process=False
+        )
+
+
 def _box(
     extents_m: tuple[float, float, float], centre_m: tuple[float, float, float]
 ) -> trimesh.Trimesh:

@@ -33,7 +33,8 @@ from swarm_fdir.comms.runtime import (
     route,
 )
 from swarm_fdir.comms.shell import BadInput, NodeOptions, load_checked, open_node_bus
-from swarm_fdir.inspection.world import World, build_world
+from swarm_fdir.comms.worldcache import world_for
+from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario
 from swarm_fdir.scenario.digest import differing_sections, scenario_digests
 from swarm_fdir.sim.core import SimCore
@@ -66,7 +67,7 @@ def start_heartbeat(state: dict, every_s: float = HEARTBEAT_S) -> threading.Even
 
 def build_core(scenario: Scenario, world: World | None = None) -> SimCore:
     """The sim core (sees the full scenario, faults included)."""
-    return SimCore(scenario, world or build_world(scenario))
+    return SimCore(scenario, world or world_for(scenario))
 
 
 def build_recorder(scenario: Scenario, opts: NodeOptions, world: World):
@@ -91,7 +92,7 @@ def main(opts: NodeOptions) -> int:
     heartbeat = start_heartbeat(state) if opts.progress_every else None
     try:
         scenario = load_checked(opts, keys.SIM)
-        world = build_world(scenario)
+        world = world_for(scenario)
         viz = None if opts.no_viz else build_recorder(scenario, opts, world)
         with open_node_bus(opts.bus, keys.SIM) as bus:
             return run_sim(

@@ -7,15 +7,15 @@ import math
 import numpy as np
 
 from swarm_fdir.agents.node import build_core as make_agent
+from swarm_fdir.comms.worldcache import world_for
 from swarm_fdir.inspection.pointing import slew_towards
-from swarm_fdir.inspection.world import build_world
 from swarm_fdir.scenario import load_scenario
 from tests.e2e_util import SHORT
 
 
 def _agent():
     scenario = load_scenario(SHORT)
-    return make_agent(scenario, 0, build_world(scenario.public()))
+    return make_agent(scenario, 0, world_for(scenario.public()))
 
 
 def _rotate(v: np.ndarray, axis: np.ndarray, angle: float) -> np.ndarray:

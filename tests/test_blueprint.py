@@ -61,13 +61,13 @@ def test_framing_contains_every_agents_whole_truth_trail(scenario_file) -> None:
     """The swarm view's eye and look target hold every agent's J2 truth trail for the whole run."""
     from pathlib import Path
 
+    from swarm_fdir.comms.worldcache import world_for
     from swarm_fdir.inspection.orbits import circular_chief_state_eci, pro_state_lvlh
-    from swarm_fdir.inspection.world import build_world
     from swarm_fdir.scenario import load_scenario
     from swarm_fdir.sim.dynamics import TruthPropagator
 
     scenario = load_scenario(Path(__file__).resolve().parents[1] / "scenarios" / scenario_file)
-    world = build_world(scenario)
+    world = world_for(scenario)
     framing = framing_of(world)
     eye, target = np.array(framing.swarm_eye), np.array(framing.swarm_target)
     chief = circular_chief_state_eci(scenario.orbit.altitude_m, scenario.orbit.inclination_rad)

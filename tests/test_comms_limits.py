@@ -13,7 +13,7 @@ import numpy as np
 
 from swarm_fdir.comms.node import build_core
 from swarm_fdir.comms.schema import InfoShare, payload_problem
-from swarm_fdir.inspection.world import build_world
+from swarm_fdir.comms.worldcache import world_for
 from swarm_fdir.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_share_of_the_worlds_shape_passes_the_proxy() -> None:
     s = load_scenario(ROOT / "scenarios" / "default.toml", seed=7, overrides={"target.n_pois": 400})
-    world = build_world(s)
+    world = world_for(s)
     assert world.pois.count < s.target.n_pois  # the POI check excluded one (the bug's trigger)
     n = s.agents.count
     share = InfoShare(

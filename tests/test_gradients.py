@@ -87,12 +87,12 @@ def test_shadow_position_gradient_matches_a_finite_difference_of_shifted_shadows
 
     One tick, so both shadows share the boresight: the gradient of the first tick's increment.
     """
+    from swarm_fdir.comms.worldcache import world_for
     from swarm_fdir.ground.shadow import ShadowSwarm
-    from swarm_fdir.inspection.world import build_world
     from swarm_fdir.scenario import load_scenario
 
     s = load_scenario("scenarios/short.toml", overrides={"target.n_pois": 200})
-    world = build_world(s)
+    world = world_for(s)
     h = 2.0
     sh = ShadowSwarm(world, s, np.random.default_rng(0), samples=0)
     sh.enable_gradients(h)

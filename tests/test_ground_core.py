@@ -10,9 +10,9 @@ import pytest
 
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.schema import Mail, Packet, Report, RxBundle
+from swarm_fdir.comms.worldcache import world_for
 from swarm_fdir.ground.core import GroundCore
 from swarm_fdir.ground.fdir import FdirDetector, Window, build_detector
-from swarm_fdir.inspection.world import build_world
 from swarm_fdir.scenario import load_scenario, parse_scenario
 from tests.e2e_util import make_report
 
@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="module")
 def setup():
     s = load_scenario(ROOT / "scenarios" / "short.toml").public()
-    return s, build_world(s)
+    return s, world_for(s)
 
 
 def _mail(tick: int, *dst: str) -> Mail:

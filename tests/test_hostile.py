@@ -41,8 +41,8 @@ from swarm_fdir.comms.schema import (
     digest,
     encode,
 )
+from swarm_fdir.comms.worldcache import world_for
 from swarm_fdir.ground import node as ground_node
-from swarm_fdir.inspection.world import build_world
 from swarm_fdir.scenario import load_scenario
 from swarm_fdir.sim import node as sim_node
 from tests.e2e_util import SHORT
@@ -63,7 +63,7 @@ class _Log:
 def attacked_run(scenario, out: Path, attack: Attack | None = None) -> tuple[list[dict], dict]:
     """Run every core in this process; ``attack(topic, msg)`` -> (forgeries delivered first,
     a replacement for ``msg`` or None). (events, summary) like a real run."""
-    world = build_world(scenario)
+    world = world_for(scenario)
     sim = sim_node.build_core(scenario, world)
     agents = [agent_node.build_core(scenario, i, world) for i in range(scenario.agents.count)]
     comms = comms_node.build_core(scenario)
@@ -296,7 +296,7 @@ def test_cores_never_raise_on_a_wrong_shape_share_and_acks_only_from_the_ground(
     """Issue 15 #1, at the cores: an rx bundle carrying the bad packets (as a comms proxy on main
     forwarded them) is applied without an exception; the foreign ack prunes nothing."""
     public = scenario.public()
-    world = build_world(public)
+    world = world_for(public)
     agent = agent_node.build_core(public, 0, world)
     ground = ground_node.build_core(public, world)
     agent.outbox = {1: object(), 2: object()}  # type: ignore[dict-item]

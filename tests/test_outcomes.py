@@ -130,7 +130,7 @@ def test_a_run_whose_epoch_bundle_exceeds_the_message_limit_is_refused(tmp_path)
 
 def test_the_estimate_covers_the_measured_peak_memory() -> None:
     """Measured peak RSS (MB) of the short scenario's processes at 20,000 and 100,000 POIs."""
-    from swarm_fdir.inspection.footprint import estimate, largest_message_bytes
+    from swarm_fdir.comms.footprint import estimate, largest_message_bytes
 
     measured = {
         20_000: {"sim": 169, "agent": 169, "comms": 169, "ground": 181},

@@ -9,10 +9,10 @@ import pytest
 import trimesh
 
 import swarm_fdir
+from swarm_fdir.comms.worldcache import world_for
 from swarm_fdir.inspection.poi_check import check_pois, sphere_positions
 from swarm_fdir.inspection.target import builtin_mesh, sample_pois
 from swarm_fdir.inspection.visibility import CameraModel
-from swarm_fdir.inspection.world import build_world
 
 ROOT = Path(__file__).resolve().parents[1]
 CAMERA = CameraModel(fov_half_angle_rad=0.17, max_range_m=250.0, max_incidence_rad=1.31)
@@ -59,7 +59,7 @@ def test_a_run_on_a_buried_mesh_warns_counts_and_leaves_them_out_of_h(tmp_path, 
     text = text.replace('mesh = "builtin:satellite"', 'mesh = "buried.stl"')
     scenario_file.write_text(text)
     scenario = swarm_fdir.load_scenario(scenario_file, overrides={"time.duration_s": 60.0})
-    world = build_world(scenario)
+    world = world_for(scenario)
     assert world.poi_check is not None
     n_buried = world.poi_check.unseeable
     assert n_buried > 0 and world.pois.count == 200 - n_buried  # excluded by default
@@ -70,7 +70,7 @@ def test_a_run_on_a_buried_mesh_warns_counts_and_leaves_them_out_of_h(tmp_path, 
     assert err.count("POIs can never be seen") == 1
     assert f"{n_buried} of 200 POIs" in err
     kept = swarm_fdir.override(scenario, {"target.unseeable_pois": "keep"})
-    assert build_world(kept).pois.count == 200
+    assert world_for(kept).pois.count == 200
     # kept, H can never fall below the buried POIs' prior variance
     kept_run = swarm_fdir.run(kept, out=tmp_path / "kept", in_process=True, no_viz=True)
     assert kept_run.summary["global"]["H_final"] >= n_buried * scenario.target.prior_variance

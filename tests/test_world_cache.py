@@ -7,16 +7,18 @@ import dataclasses
 import numpy as np
 import pytest
 
-from swarm_fdir.inspection import world as world_mod
-from swarm_fdir.inspection.world import (
+from swarm_fdir.comms import worldcache as world_mod
+from swarm_fdir.comms.worldcache import (
     WORLD_CACHE_ENV,
-    build_world,
     cached_world,
     load_world,
     save_world,
+    world_for,
     world_key,
 )
+from swarm_fdir.inspection.world import build_world
 from swarm_fdir.scenario import load_scenario
+from swarm_fdir.scenario.views import world_spec
 from tests.e2e_util import SHORT
 
 
@@ -26,7 +28,7 @@ def scenario():
 
 
 def test_a_loaded_world_is_the_built_one(scenario, tmp_path) -> None:
-    built = build_world(scenario)
+    built = build_world(world_spec(scenario))
     key = world_key(scenario)
     assert key is not None
     save_world(built, tmp_path / "w.npz", key)
@@ -49,7 +51,7 @@ def test_another_scenario_never_uses_the_file(scenario, tmp_path, monkeypatch) -
     path = tmp_path / "w.npz"
     key = world_key(scenario)
     assert key is not None
-    save_world(build_world(scenario), path, key)
+    save_world(world_for(scenario), path, key)
     monkeypatch.setattr(world_mod, "_LOADED", {})
     monkeypatch.setenv(WORLD_CACHE_ENV, str(path))
     assert cached_world(scenario) is not None
@@ -60,13 +62,52 @@ def test_another_scenario_never_uses_the_file(scenario, tmp_path, monkeypatch) -
     for changed in (other, reseeded):
         assert world_key(changed) != key
         assert cached_world(changed) is None  # built instead: its own POIs
-        assert build_world(changed).pois.count == changed.target.n_pois
+        assert world_for(changed).pois.count == changed.target.n_pois
     monkeypatch.setenv(WORLD_CACHE_ENV, str(tmp_path / "missing.npz"))
     assert cached_world(scenario) is None
     path.write_bytes(b"garbage")
     monkeypatch.setattr(world_mod, "_LOADED", {})
     monkeypatch.setenv(WORLD_CACHE_ENV, str(path))
     assert cached_world(scenario) is None
+
+
+def test_a_stored_world_takes_the_loading_scenario_s_orbit(scenario, tmp_path, monkeypatch):
+    """The file holds the mesh and POIs only: the mean motion and PROs are the scenario's own,
+    also when one process loads the file for two scenarios that differ only in the orbit."""
+    path = tmp_path / "w.npz"
+    save_world(world_for(scenario), path, world_key(scenario) or "")
+    monkeypatch.setattr(world_mod, "_LOADED", {})
+    monkeypatch.setenv(WORLD_CACHE_ENV, str(path))
+    higher = dataclasses.replace(
+        scenario,
+        orbit=dataclasses.replace(scenario.orbit, altitude_m=scenario.orbit.altitude_m * 2),
+    )
+    assert world_key(higher) == world_key(scenario)  # the same stored arrays
+    first, second = cached_world(scenario), cached_world(higher)
+    assert first is not None and second is not None
+    assert first.n_rad_s == scenario.orbit.mean_motion_rad_s
+    assert second.n_rad_s == higher.orbit.mean_motion_rad_s != first.n_rad_s
+
+
+def test_the_pure_model_reads_no_environment_and_writes_no_file() -> None:
+    """``inspection`` only reads the mesh: the world file and its variable live in comms (the
+    import contract forbids ``os``/``tempfile``/``shutil``; calls through numpy are checked here)."""
+    from pathlib import Path
+
+    import swarm_fdir.inspection as model
+
+    for source in sorted(Path(model.__file__).parent.glob("*.py")):
+        text = source.read_text()
+        for call in (
+            "np.save",
+            "np.load",
+            "environ",
+            "getenv",
+            "open(",
+            "write_bytes",
+            "write_text",
+        ):
+            assert call not in text, (source.name, call)
 
 
 def test_the_key_covers_a_mesh_file_s_bytes(scenario, tmp_path) -> None:

@@ -29,8 +29,9 @@ from swarm_fdir.comms import node as comms_node
 from swarm_fdir.comms.runtime import PartWriter, flush_core
 from swarm_fdir.comms.schema import SchemaError, decode, encode, wire_record
 from swarm_fdir.comms.shell import NodeCore, NodeOptions
+from swarm_fdir.comms.worldcache import world_for
 from swarm_fdir.ground import node as ground_node
-from swarm_fdir.inspection.world import World, build_world
+from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario
 from swarm_fdir.sim import node as sim_node
 
@@ -39,7 +40,7 @@ def recorder_factory(
     scenario: Scenario, opts: NodeOptions, world: World | None = None
 ) -> Callable[[str], object]:
     """``node -> recorder`` for an in-process run: each package's own ``build_recorder``."""
-    world = world or build_world(scenario)
+    world = world or world_for(scenario)
 
     def factory(node: str):
         if node == keys.SIM:
@@ -132,7 +133,7 @@ class InProcessRun:
         prepare: Callable[[dict[str, NodeCore]], None] | None = None,
         codec: bool = False,
     ) -> None:
-        self.world = build_world(scenario)
+        self.world = world_for(scenario)
         public_world = self.world  # the POIs and plan are built from public fields only
         self.sim = sim_node.build_core(scenario, self.world)
         agents = [

@@ -31,8 +31,8 @@ from swarm_fdir.comms import keys
 from swarm_fdir.comms.exitcodes import ExitCode
 from swarm_fdir.comms.runtime import write_json_atomic
 from swarm_fdir.comms.shell import BadInput
+from swarm_fdir.comms.worldcache import WORLD_CACHE_ENV
 from swarm_fdir.inspection.poi_check import warning_line as poi_warning
-from swarm_fdir.inspection.world import WORLD_CACHE_ENV
 from swarm_fdir.scenario import Scenario
 
 CHILD_GRACE_S = 15.0
@@ -182,7 +182,7 @@ def agent_processes(n_agents: int, per_process: int) -> list[str]:
 
 def check_memory(scenario: Scenario, *, processes: bool = True) -> None:
     """:class:`BadInput` (one line naming ``target.n_pois``) if the run's largest message or its
-    estimated memory (``swarm_fdir.inspection.footprint``) does not fit, before anything starts."""
+    estimated memory (``swarm_fdir.comms.footprint``) does not fit, before anything starts."""
     from swarm_fdir.comms.shell import check_resources
 
     check_resources(scenario, in_process=not processes)
@@ -198,12 +198,12 @@ def _ship_scenario(scenario: Scenario, out: Path) -> Path:
 
 
 def _ship_world(scenario: Scenario, directory: Path) -> Path | None:
-    """Build the world once and write it for the children (``inspection.world.WORLD_CACHE_ENV``):
+    """Build the world once and write it for the children (``comms.worldcache.WORLD_CACHE_ENV``):
     each then loads it (0.05 s) instead of importing trimesh and building it (~0.8 CPU-s). The
     file carries the scenario's content key, so a child uses it only for its own scenario; a
     node started by hand, without it, builds the world itself. None if there is no key (an
     unreadable mesh file: the children build, and report it) or the file cannot be written."""
-    from swarm_fdir.inspection.world import build_world, save_world, world_key
+    from swarm_fdir.comms.worldcache import save_world, world_for, world_key
 
     public = scenario.public()
     key = world_key(public)
@@ -211,7 +211,7 @@ def _ship_world(scenario: Scenario, directory: Path) -> Path | None:
         return None
     path = directory / "world.npz"
     try:
-        save_world(build_world(public), path, key)
+        save_world(world_for(public), path, key)
     except OSError:  # a full disk: the file is an optimisation, the children build their own
         return None
     return path

@@ -348,10 +348,10 @@ def visible_sets(
 
     See the module docstring for the choice of the target POI and the sampled set.
     """
+    from swarm_fdir.comms.worldcache import world_for
     from swarm_fdir.ground.shadow import random_directions_in_cone
-    from swarm_fdir.inspection.world import build_world
 
-    world = build_world(scenario)
+    world = world_for(scenario)
     vis = world.visibility
     visible = vis.query(pos_m, boresight).visible[0]
     rel = world.pois.pos_body_m - pos_m
@@ -392,13 +392,13 @@ def plot_visible_set(summary: dict, rrd: Path, agent: int, t_s: float, out: Path
     """Visible set and epsilon-neighbourhood (paper Fig. 3). Returns the time actually used."""
     from matplotlib.ticker import MaxNLocator
 
-    from swarm_fdir.inspection.world import build_world
+    from swarm_fdir.comms.worldcache import world_for
     from swarm_fdir.scenario import scenario_from_dict
     from swarm_fdir.sim.viz import read_poses
 
     plt = _plt()
     scenario = scenario_from_dict(summary["scenario_resolved"])
-    world = build_world(scenario)
+    world = world_for(scenario)
     times, positions, boresights = read_poses(rrd, agent)
     k = seeing_index(world, times, positions, boresights, t_s)
     pos, fwd = positions[k], boresights[k] / np.linalg.norm(boresights[k])

@@ -1,4 +1,5 @@
-"""How much memory a run needs, estimated from the scenario alone (pure; no I/O).
+"""How much memory a run needs, estimated from the scenario alone (no I/O; the node shells
+(``comms.shell.check_resources``) compare it with what the machine has).
 
 What each process holds per POI (``M`` POIs, ``N`` agents, ``S`` threshold samples, float64):
 
@@ -24,7 +25,8 @@ The largest message is the ground's receive bundle at a consensus epoch: up to `
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+
+from swarm_fdir.scenario import Scenario
 
 F64 = 8
 BASE_BYTES = 200 * 1024 * 1024
@@ -58,7 +60,7 @@ class Footprint:
         return {"sim": self.sim, "comms": self.comms, "ground": self.ground}[node]
 
 
-def estimate(scenario: Any) -> Footprint:
+def estimate(scenario: Scenario) -> Footprint:
     """The :class:`Footprint` of a validated scenario."""
     m = int(scenario.target.n_pois)
     n = int(scenario.agents.count)
@@ -73,7 +75,7 @@ def estimate(scenario: Any) -> Footprint:
     )
 
 
-def largest_message_bytes(scenario: Any) -> int:
+def largest_message_bytes(scenario: Scenario) -> int:
     """Bytes of the largest message of a run: an epoch's receive bundle with ``N`` shares of
     ``N x M`` float64 (plus a little framing per share)."""
     m = int(scenario.target.n_pois)
