@@ -15,11 +15,14 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import Any
+from typing import TYPE_CHECKING, Generic, Protocol, TypeVar, cast, overload
 
 import numpy as np
 
 from swarm_fdir.inspection.vectors import Vec, clip_unit, dot_einsum, row_norms
+
+if TYPE_CHECKING:
+    from swarm_fdir.inspection.visibility import Visibility
 
 CANDIDATE_REFRESH_S = 10.0
 """The pointing candidates (POIs visible from a position with some pointing) change slowly -- PRO
@@ -50,6 +53,14 @@ def candidate_refresh_ticks(dt_s: float, refresh_s: float = CANDIDATE_REFRESH_S)
     return max(1, round(refresh_s / dt_s))
 
 
+class VisibilityQuery(Protocol):
+    """What a :class:`CandidateCache` asks: ``inspection.visibility.VisibilityModel.query``."""
+
+    def query(self, pos_m: np.ndarray, boresight: np.ndarray | None) -> Visibility:
+        """Visibility of every POI from cameras at ``pos_m`` (C, 3) (any pointing if None)."""
+        ...
+
+
 class CandidateCache:
     """Pointing candidates per camera, recomputed every ``refresh_ticks`` ticks (deterministic).
 
@@ -58,7 +69,7 @@ class CandidateCache:
         refresh_ticks: recompute period in ticks (``candidate_refresh_ticks(dt_s)``).
     """
 
-    def __init__(self, visibility: Any, refresh_ticks: int) -> None:
+    def __init__(self, visibility: VisibilityQuery, refresh_ticks: int) -> None:
         self.visibility = visibility
         self.refresh_ticks = refresh_ticks
         self._mask: np.ndarray | None = None
@@ -203,7 +214,10 @@ def angle_between_rad(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.arccos(np.clip(np.einsum("...k,...k->...", a, b), -1.0, 1.0))
 
 
-class CommandDelay:
+_Command = TypeVar("_Command", bound=np.ndarray | None)
+
+
+class CommandDelay(Generic[_Command]):
     """The attitude actuator's latency: which command drives the next slew.
 
     With ``latency_ticks = L`` the command computed from the sensors of tick ``k`` drives the
@@ -215,13 +229,23 @@ class CommandDelay:
     prediction use one rule, so a healthy agent's attitude matches what each expects.
     """
 
+    @overload
+    def __init__(self: CommandDelay[np.ndarray | None], latency_ticks: int) -> None: ...
+
+    @overload
+    def __init__(
+        self: CommandDelay[np.ndarray], latency_ticks: int, initial: np.ndarray
+    ) -> None: ...
+
     def __init__(self, latency_ticks: int, initial: np.ndarray | None = None) -> None:
+        """``initial``: the command held until ``latency_ticks`` were computed (None: unknown,
+        then :meth:`push` returns None for the first ``latency_ticks`` calls)."""
         if latency_ticks < 0:
             raise ValueError(f"latency_ticks = {latency_ticks!r}: must be >= 0")
         self.latency_ticks = latency_ticks
-        self._queue: deque[Any] = deque([initial] * latency_ticks)
+        self._queue: deque[_Command] = deque([cast("_Command", initial)] * latency_ticks)
 
-    def push(self, command: Any) -> Any:
+    def push(self, command: _Command) -> _Command:
         """Take the command just computed; return the one that drives the next slew (the same
         object when ``latency_ticks`` is 0)."""
         if not self.latency_ticks:

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -28,7 +28,7 @@ except ImportError as exc:  # pragma: no cover - exercised only on broken instal
         "trimesh's pure-Python ray fallback is too slow to use"
     ) from exc
 
-from swarm_fdir.inspection.target import Pois
+from swarm_fdir.inspection.target import MeshArrays, Pois
 
 if TYPE_CHECKING:
     import trimesh
@@ -112,9 +112,9 @@ class VisibilityModel:
     Builds the embree scene once; ``query`` is then called per tick with the camera poses.
     """
 
-    def __init__(self, mesh: trimesh.Trimesh | Any, pois: Pois, camera: CameraModel) -> None:
+    def __init__(self, mesh: trimesh.Trimesh | MeshArrays, pois: Pois, camera: CameraModel) -> None:
         """``mesh``: a ``trimesh.Trimesh`` or anything with its ``vertices`` and ``faces``
-        (``inspection.world.MeshArrays``)."""
+        (``inspection.target.MeshArrays``)."""
         self.camera = camera
         self.pois = pois
         self._scene = rtcore_scene.EmbreeScene()
