@@ -68,7 +68,7 @@ from swarm_fdir.inspection.pointing import (
 )
 from swarm_fdir.inspection.vectors import as_vec, norm, row_norms
 from swarm_fdir.inspection.world import World
-from swarm_fdir.scenario import report_retry_ticks, share_retry_ticks
+from swarm_fdir.scenario import Scenario, report_retry_ticks, share_retry_ticks
 
 MAX_OUTBOX = 256
 """Reports kept for store-and-forward; the oldest are dropped beyond this (cumulative values make
@@ -97,7 +97,7 @@ class AgentCore:
         agent_id: this agent's id.
     """
 
-    def __init__(self, scenario, world: World, agent_id: int) -> None:
+    def __init__(self, scenario: Scenario, world: World, agent_id: int) -> None:
         self.agent_id = agent_id
         self.node = keys.agent_node(agent_id)
         self.world = world

@@ -46,6 +46,7 @@ from swarm_fdir.comms.schema import (
     same_message,
 )
 from swarm_fdir.comms.telemetry import LinkState, Telemetry
+from swarm_fdir.scenario import Scenario
 
 COUNTERS_EVERY_TICKS = 10  # per-link counters in the telemetry (for the recording) this often
 MAX_COPIES = 4
@@ -61,7 +62,7 @@ class CommsCore:
 
     def __init__(
         self,
-        scenario,
+        scenario: Scenario,
         seed: np.random.SeedSequence,
         ground_pos_lvlh_m: np.ndarray,
         n_pois: int | None = None,

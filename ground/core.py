@@ -52,6 +52,7 @@ from swarm_fdir.comms.schema import (
 from swarm_fdir.comms.telemetry import GroundCost, ReportPoint, Telemetry
 from swarm_fdir.inspection.infomap import InformationMap
 from swarm_fdir.inspection.world import World
+from swarm_fdir.scenario import Scenario
 
 
 @dataclass
@@ -102,7 +103,7 @@ class Detector(Protocol):
 class GroundCore:
     """Central ground agent."""
 
-    def __init__(self, scenario, world: World, *, detector: Detector) -> None:
+    def __init__(self, scenario: Scenario, world: World, *, detector: Detector) -> None:
         self.scenario = scenario
         self.world = world
         self.n_agents = scenario.agents.count

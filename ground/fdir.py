@@ -78,6 +78,7 @@ from swarm_fdir.scenario import (  # one list of fault types, in the schema's or
     FAULT_TYPES,
     report_retry_ticks,
 )
+from swarm_fdir.scenario.model import Scenario
 
 ROBUST_FLOOR = 0.5  # the "robust" rule's floor (kept as an option for the comparison)
 GUARD_FRACTION = 1e-12
@@ -352,7 +353,7 @@ class AgentFdirState:
 class FdirDetector:
     """The ground's FDIR algorithm behind ``ground.core.Detector``."""
 
-    def __init__(self, scenario, world: World) -> None:
+    def __init__(self, scenario: Scenario, world: World) -> None:
         self.world = world
         self.n = scenario.agents.count
         self.dt_s = scenario.time.dt_s
@@ -1085,6 +1086,6 @@ class FdirDetector:
         return events
 
 
-def build_detector(public_scenario, world: World) -> FdirDetector:
+def build_detector(public_scenario: Scenario, world: World) -> FdirDetector:
     """The project's FDIR detector for a (public) scenario."""
     return FdirDetector(public_scenario, world)

@@ -17,12 +17,13 @@ import numpy as np
 
 from swarm_fdir.inspection.prediction import NominalSwarm
 from swarm_fdir.inspection.world import World
+from swarm_fdir.scenario import Scenario
 
 
 class GlobalCheck:
     """Integrates ``H - H_nom`` over time and raises once when the paper's inequality holds."""
 
-    def __init__(self, world: World, scenario, *, stride: int = 10) -> None:
+    def __init__(self, world: World, scenario: Scenario, *, stride: int = 10) -> None:
         self.dt_s = scenario.time.dt_s
         self.stride = stride
         self.consensus_every = round(scenario.fdir.consensus_interval_s / self.dt_s)

@@ -63,6 +63,7 @@ from swarm_fdir.inspection.pointing import (
 )
 from swarm_fdir.inspection.visibility import Visibility
 from swarm_fdir.inspection.world import World
+from swarm_fdir.scenario import Scenario
 
 
 def random_directions_in_cone(
@@ -105,7 +106,7 @@ class ShadowSwarm:
     def __init__(
         self,
         world: World,
-        scenario,
+        scenario: Scenario,
         rng: np.random.Generator,
         *,
         samples: int,

@@ -69,7 +69,7 @@ from swarm_fdir.sim.faults import FaultPlan, SensorKnowledge
 class SimCore:
     """Clock master and truth for a full scenario (with its fault plan)."""
 
-    def __init__(self, scenario, world: World) -> None:
+    def __init__(self, scenario: Scenario, world: World) -> None:
         self.scenario = scenario
         self.world = world
         self.n_agents = scenario.agents.count
