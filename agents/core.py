@@ -1,4 +1,4 @@
-"""One observer's onboard software as a sans-I/O state machine (DESIGN.md §1, §4, §5).
+"""One observer's onboard software, a sans-I/O state machine (docs/design.md#decomposition).
 
 Each tick ``k`` the core needs its sensor frame (from the spacecraft's own sensors: the sim
 publishes it on the agent's own key) and, when the frame says one comes (``rx_due``), its
@@ -68,7 +68,7 @@ from swarm_fdir.inspection.pointing import (
 )
 from swarm_fdir.inspection.vectors import as_vec, norm, row_norms
 from swarm_fdir.inspection.world import World
-from swarm_fdir.scenario import report_retry_ticks, share_retry_ticks
+from swarm_fdir.scenario import Scenario, report_retry_ticks, share_retry_ticks
 
 MAX_OUTBOX = 256
 """Reports kept for store-and-forward; the oldest are dropped beyond this (cumulative values make
@@ -97,7 +97,7 @@ class AgentCore:
         agent_id: this agent's id.
     """
 
-    def __init__(self, scenario, world: World, agent_id: int) -> None:
+    def __init__(self, scenario: Scenario, world: World, agent_id: int) -> None:
         self.agent_id = agent_id
         self.node = keys.agent_node(agent_id)
         self.world = world

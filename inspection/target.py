@@ -1,7 +1,7 @@
 """The inspected target: its surface mesh and the points of interest (POIs) sampled on it.
 
 Frame: the target body frame, which the co-simulation takes aligned with LVLH and centred on the
-target's centre of mass (the chief is the LVLH origin; DESIGN.md §4). Lengths in metres.
+target's centre of mass (the chief is the LVLH origin, docs/design.md#frames-and-units); metres.
 """
 
 from __future__ import annotations
@@ -44,6 +44,28 @@ class Pois:
     def count(self) -> int:
         """Number of POIs ``M``."""
         return int(self.pos_body_m.shape[0])
+
+
+@dataclass(frozen=True)
+class MeshArrays:
+    """A target mesh as its arrays (a cached world's): what the visibility kernel and the
+    recording read, without importing trimesh (0.7 s per process) until a mesh is needed."""
+
+    vertices: np.ndarray
+    faces: np.ndarray
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """(2, 3) the axis-aligned bounds, as ``trimesh.Trimesh.bounds``."""
+        return np.array([self.vertices.min(axis=0), self.vertices.max(axis=0)])
+
+    def copy(self) -> trimesh.Trimesh:
+        """The mesh as a ``trimesh.Trimesh`` (the recording's flat-shaded copy)."""
+        import trimesh
+
+        return trimesh.Trimesh(
+            vertices=self.vertices.copy(), faces=self.faces.copy(), process=False
+        )
 
 
 def _box(

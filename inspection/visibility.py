@@ -1,6 +1,6 @@
 """Camera model and POI visibility with self-occlusion by ray casting (paper eq. "variance_function").
 
-A POI ``s`` is visible from a camera at ``c`` with unit boresight ``b`` when (DESIGN.md §4):
+A POI ``s`` is seen from camera ``c``, boresight ``b``, when (docs/design.md#information-model):
   1. in range: ``|s - c| <= max_range_m``;
   2. in the cone: ``angle(b, s - c) <= fov_half_angle_rad``;
   3. facing within the incidence limit: ``angle(n(s), c - s) <= max_incidence_rad``;
@@ -8,14 +8,14 @@ A POI ``s`` is visible from a camera at ``c`` with unit boresight ``b`` when (DE
 
 Tests 1-3 are cheap and vectorised; only the survivors are ray-cast, all cameras in one embree call
 with the segment length as the ray's far limit (so nothing behind the camera occludes, which
-matters on concave targets). Frames: everything in the target body frame (= LVLH, DESIGN.md §4).
+matters on concave targets). Frame: the target body frame (= LVLH, docs/design.md#frames-and-units).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -28,7 +28,7 @@ except ImportError as exc:  # pragma: no cover - exercised only on broken instal
         "trimesh's pure-Python ray fallback is too slow to use"
     ) from exc
 
-from swarm_fdir.inspection.target import Pois
+from swarm_fdir.inspection.target import MeshArrays, Pois
 
 if TYPE_CHECKING:
     import trimesh
@@ -112,9 +112,9 @@ class VisibilityModel:
     Builds the embree scene once; ``query`` is then called per tick with the camera poses.
     """
 
-    def __init__(self, mesh: trimesh.Trimesh | Any, pois: Pois, camera: CameraModel) -> None:
+    def __init__(self, mesh: trimesh.Trimesh | MeshArrays, pois: Pois, camera: CameraModel) -> None:
         """``mesh``: a ``trimesh.Trimesh`` or anything with its ``vertices`` and ``faces``
-        (``inspection.world.MeshArrays``)."""
+        (``inspection.target.MeshArrays``)."""
         self.camera = camera
         self.pois = pois
         self._scene = rtcore_scene.EmbreeScene()
