@@ -56,6 +56,7 @@ from swarm_fdir.planning.transfer import (
     two_impulse_delta_v_mps,
 )
 from swarm_fdir.scenario.load import load_scenario
+from swarm_fdir.scenario.views import world_spec
 from swarm_fdir.sim.dynamics import TruthPropagator
 
 SHORT = Path(__file__).resolve().parents[1] / "scenarios" / "short.toml"
@@ -70,7 +71,7 @@ def bench_scaling(agent_counts: list[int], poi_counts: list[int]) -> None:
     )
     for m in poi_counts:
         scenario = load_scenario(SHORT, overrides={"target.n_pois": m})
-        world = build_world(scenario)
+        world = build_world(world_spec(scenario))
         n = world.n_rad_s
         tof = 0.75 * orbital_period_s(n)
         options = PlanningOptions(safe=SAFE, horizon_s=2 * orbital_period_s(n), fuel_weight=200.0)
@@ -115,7 +116,7 @@ def bench_scaling(agent_counts: list[int], poi_counts: list[int]) -> None:
 
 def bench_gap(seeds: int) -> None:
     """Greedy and greedy + swaps against exhaustive search."""
-    world = build_world(load_scenario(SHORT))
+    world = build_world(world_spec(load_scenario(SHORT)))
     n = world.n_rad_s
     tof = 0.75 * orbital_period_s(n)
     ratios: dict[str, list[float]] = {"greedy": [], "greedy+swaps": []}
@@ -200,7 +201,7 @@ def _slsqp_reference(
 
 def bench_transfers(instances: int) -> list[tuple]:
     """Convex optimum vs two-impulse closed form and SLSQP; returns the instances for J2."""
-    world_n = build_world(load_scenario(SHORT)).n_rad_s
+    world_n = build_world(world_spec(load_scenario(SHORT))).n_rad_s
     n = world_n
     tof = 0.75 * orbital_period_s(n)
     times = np.linspace(0.0, tof, 7)
@@ -238,7 +239,7 @@ def bench_j2_miss(rows: list[tuple]) -> None:
     terminal miss against the target PRO state."""
     scenario = load_scenario(SHORT)
     chief = circular_chief_state_eci(scenario.orbit.altitude_m, scenario.orbit.inclination_rad)
-    n = build_world(scenario).n_rad_s
+    n = build_world(world_spec(scenario)).n_rad_s
     tof = 0.75 * orbital_period_s(n)
     for model in ("hcw", "two_body", "j2"):
         miss_pos, miss_vel = [], []
@@ -280,7 +281,7 @@ def bench_predictor(random_sets: int) -> None:
     """The assignment's coarse predictor against the nominal predictor, and planned PROs against
     the scenario's and random safe sets, on scenarios/short.toml (300 s)."""
     scenario = load_scenario(SHORT)
-    world = build_world(scenario)
+    world = build_world(world_spec(scenario))
     n = world.n_rad_s
     horizon = scenario.time.duration_s
     options = PlanningOptions(safe=SAFE, horizon_s=horizon, grid_step_s=15.0, fuel_weight=0.0)

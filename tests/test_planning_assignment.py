@@ -21,13 +21,14 @@ from swarm_fdir.planning.family import candidate_pros, period_grid_s, pro_positi
 from swarm_fdir.planning.safe_set import min_pairwise_separation_m
 from swarm_fdir.planning.transfer import two_impulse_delta_v_mps
 from swarm_fdir.scenario.load import load_scenario
+from swarm_fdir.scenario.views import world_spec
 
 SHORT = Path(__file__).resolve().parents[1] / "scenarios" / "short.toml"
 
 
 @pytest.fixture(scope="module")
 def world():
-    return build_world(load_scenario(SHORT))
+    return build_world(world_spec(load_scenario(SHORT)))
 
 
 def _problem(world, seed: int, n_agents: int, fuel_weight: float, horizon_s: float = 300.0):

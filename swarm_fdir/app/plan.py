@@ -92,8 +92,9 @@ def plan_report(scenario: Any, args: argparse.Namespace) -> dict[str, Any]:
     from swarm_fdir.inspection.world import build_world
     from swarm_fdir.planning.mission import PlanningOptions, plan_mission, predicted_h
     from swarm_fdir.planning.safe_set import SafeSet
+    from swarm_fdir.scenario.views import world_spec
 
-    world = build_world(scenario)
+    world = build_world(world_spec(scenario))
     n = world.n_rad_s
     period = orbital_period_s(n)
     horizon = args.horizon_s or min(scenario.time.duration_s, 2.0 * period)
