@@ -2,6 +2,6 @@
 informative passive relative orbits (orbit assignment), minimum-fuel impulsive transfers in the HCW
 relative dynamics (sequential convex programming) and the safe set (docs/planning.md).
 
-Pure model: imports numpy, scipy, cvxpy (with the Clarabel solver) and ``swarm_fdir.inspection``;
-no I/O, no transport, no logging.
+Pure model: imports numpy, cvxpy (with the Clarabel solver) and ``swarm_fdir.inspection``; no
+I/O, no transport, no logging.
 """

@@ -75,9 +75,10 @@ def candidate_pros(
     seeded draws of :func:`random_pro` that stay, for all time, farther than
     ``keep_out_radius_m`` from the target centre and within ``reach_m`` of it.
 
-    Default amplitude range: ``rho_min = keep_out_radius_m`` (a PRO's range is never below
-    ``min(rho_x, rho_z)``-ish) and ``rho_max = reach_m / sqrt(5)`` (the along-track semi-axis is
-    ``2 rho_x``, so the range reaches ``sqrt(4 rho_x^2 + rho_z^2)``).
+    Default amplitude range: ``rho_min = keep_out_radius_m`` (smaller amplitudes mostly dip into
+    the keep-out sphere and are rejected anyway) and ``rho_max = reach_m / sqrt(5)`` (the
+    along-track semi-axis is ``2 rho_x``: with ``rho_z <= rho_max`` the range stays below
+    ``sqrt(4 rho_x^2 + rho_z^2) <= reach`` up to the offset ``rho_y``).
 
     Raises:
         ValueError: bad arguments, or fewer than ``count`` safe PROs in ``max_draws`` draws.
