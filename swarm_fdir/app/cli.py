@@ -146,6 +146,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_campaign(sub)
     _add_router(sub)
     _add_certs(sub)
+    _add_plan(sub)
     return parser
 
 
@@ -336,6 +337,13 @@ def _add_router(sub: Subcommands) -> None:
     _secure_arg(router)
 
 
+def _add_plan(sub: Subcommands) -> None:
+    """``fdir plan SCENARIO``: its options live with it (``app/plan.py``, docs/planning.md)."""
+    from swarm_fdir.app.plan import add_parser
+
+    add_parser(sub)
+
+
 def _seed_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=None, help="override the scenario seed")
 
@@ -517,6 +525,10 @@ def main(argv: list[str] | None = None) -> int:
         return _cmd_router(args)
     if args.command == "certs":
         return _cmd_certs(args)
+    if args.command == "plan":
+        from swarm_fdir.app.plan import run_plan
+
+        return run_plan(args)
     profile_dir = os.environ.get("FDIR_PROFILE_DIR")
     if profile_dir:  # per-process profiles for benchmarks: FDIR_PROFILE_DIR=DIR fdir run ...
         import cProfile
