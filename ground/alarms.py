@@ -37,7 +37,8 @@ The silence monitor (transmitter loss) drives the same machine through :meth:`Ag
 NOMINAL -> ALARM_TYPED(transmitter_loss), ALARM_UNKNOWN -> identified as transmitter loss.
 
 Events leave the detector as frozen :class:`FdirEvent`; ``as_dict()`` is the JSON line of
-``events.jsonl`` (format unchanged). Pure: standard library only.
+``events.jsonl`` (format unchanged). Pure: standard library and the fault registry
+(``scenario.faults``) only.
 """
 
 from __future__ import annotations
@@ -48,9 +49,16 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
+from swarm_fdir.scenario.faults import FAULTS, Signature, of_signature
+
 REVISE_RUNS = 4
 CLEAR_RUNS = 3
-NEVER_CLEARS = "transmitter_loss"
+NEVER_CLEARS: frozenset[str] = frozenset(k.name for k in FAULTS if not k.clears)
+"""Types whose alarm never clears nor is revised (``scenario.faults``: a lost transmitter)."""
+SILENT_TYPE: str = of_signature(Signature.SILENCE).name
+"""The type the silence monitor confirms."""
+UNEXPLAINED_GAIN_TYPE: str = of_signature(Signature.INFLATED_CLAIM).name
+"""The type a persisting, otherwise unexplained "improved" H test confirms."""
 
 
 class Mode(enum.Enum):
@@ -163,7 +171,7 @@ class AgentAlarms:
             and v.anchored
             and self.exceed_run >= self.persistence
         ):
-            confirmed = ["spurious_report"]
+            confirmed = [UNEXPLAINED_GAIN_TYPE]
         if self.mode is Mode.NOMINAL:
             if confirmed:
                 self.mode, self.type = Mode.ALARM_TYPED, confirmed[0]
@@ -180,12 +188,12 @@ class AgentAlarms:
             and confirmed
             and self.type not in v.candidates
             and self.type_runs.get(confirmed[0], 0) >= REVISE_RUNS
-            and self.type != NEVER_CLEARS
+            and self.type not in NEVER_CLEARS
         ):
             self.type = confirmed[0]
             return "fault_revised"
         if (
-            self.type != NEVER_CLEARS
+            self.type not in NEVER_CLEARS
             and self.clean_run >= CLEAR_RUNS * self.persistence
             and v.position_ok
         ):
@@ -196,9 +204,9 @@ class AgentAlarms:
     def silent(self) -> str | None:
         """The silence monitor confirmed a transmitter loss; returns the event kind or ``None``."""
         if self.mode is Mode.NOMINAL:
-            self.mode, self.type = Mode.ALARM_TYPED, NEVER_CLEARS
+            self.mode, self.type = Mode.ALARM_TYPED, SILENT_TYPE
             return "alarm_raised"
         if self.mode is Mode.ALARM_UNKNOWN:
-            self.mode, self.type = Mode.ALARM_TYPED, NEVER_CLEARS
+            self.mode, self.type = Mode.ALARM_TYPED, SILENT_TYPE
             return "fault_identified"
         return None

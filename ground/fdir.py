@@ -78,6 +78,15 @@ from swarm_fdir.scenario import (  # one list of fault types, in the schema's or
     FAULT_TYPES,
     report_retry_ticks,
 )
+from swarm_fdir.scenario.faults import Signature, of_signature
+
+SENSOR_TYPE = of_signature(Signature.SENSOR_RATIO).name
+MOVING_OFFSET_TYPE = of_signature(Signature.MOVING_OFFSET).name
+STILL_OFFSET_TYPE = of_signature(Signature.STILL_OFFSET).name
+POINTING_TYPE = of_signature(Signature.POINTING).name
+CLAIM_TYPE = of_signature(Signature.INFLATED_CLAIM).name
+SILENT_TYPE = of_signature(Signature.SILENCE).name
+"""The fault type each detector test identifies (``scenario.faults``)."""
 
 ROBUST_FLOOR = 0.5  # the "robust" rule's floor (kept as an option for the comparison)
 GUARD_FRACTION = 1e-12
@@ -446,8 +455,8 @@ class FdirDetector:
         # velocity is healthy; freezing it let its extrapolation error grow into an orbit type)
         st.clean.append(
             (
-                not {"orbit_actuator", "nav_sensor"} & set(window.candidates),
-                "orbit_actuator" not in window.candidates,
+                not {MOVING_OFFSET_TYPE, STILL_OFFSET_TYPE} & set(window.candidates),
+                MOVING_OFFSET_TYPE not in window.candidates,
             )
         )
         ground.telemetry.append(
@@ -523,8 +532,8 @@ class FdirDetector:
             w.features["share_bound"] = verdict.bound
             w.features["share_from_s"] = verdict.start_tick * self.dt_s
             w.features["share_to_s"] = verdict.end_tick * self.dt_s
-            if "spurious_report" not in w.candidates:
-                w.candidates = (*w.candidates, "spurious_report")
+            if CLAIM_TYPE not in w.candidates:
+                w.candidates = (*w.candidates, CLAIM_TYPE)
 
     @staticmethod
     def _track_performance(alarm: dict | None, w: Window) -> None:
@@ -553,7 +562,7 @@ class FdirDetector:
         are flagged by the sensor test). Without it a healthy agent's ``H_m`` carried its
         ``|1 - exp(-b_i)|`` (up to ~0.1) and its shadow's pointing drifted off the agent's.
         """
-        if not w.features.get("sensor_valid") or "inspection_sensor" in w.candidates:
+        if not w.features.get("sensor_valid") or SENSOR_TYPE in w.candidates:
             return
         st = self.state[agent]
         st.log_sensor.append(math.log(w.features["sensor_ratio"]))
@@ -760,16 +769,16 @@ class FdirDetector:
         """Fault types whose signature this window shows (most specific first)."""
         out = []
         if abs(math.log(max(f["sensor_ratio"], 1e-12))) > f["sensor_log_thr"]:
-            out.append("inspection_sensor")
+            out.append(SENSOR_TYPE)
         moved = f["pos_step_m"] > f.get("pos_step_thr_m", math.inf)
         if f["vel_dev_mps"] > f["vel_thr_mps"] or (f["pos_dev_m"] > f["pos_thr_m"] and moved):
-            out.append("orbit_actuator")  # the offset moves: a velocity error propagating
+            out.append(MOVING_OFFSET_TYPE)  # the offset moves: a velocity error propagating
         elif f["pos_dev_m"] > f["pos_thr_m"]:
-            out.append("nav_sensor")  # a still offset with the velocity on the PRO: a bias
+            out.append(STILL_OFFSET_TYPE)  # a still offset with the velocity on the PRO: a bias
         if f["pointing_err_rad"] > f["pointing_thr_rad"]:
-            out.append("pointing_actuator")
+            out.append(POINTING_TYPE)
         if f.get("range_claim_m", math.inf) < f.get("range_floor_m", -math.inf):
-            out.append("spurious_report")  # images claimed closer than the camera can be
+            out.append(CLAIM_TYPE)  # images claimed closer than the camera can be
         # The psi ratio is no signature on its own: it types a persisting "improved" H test
         # (``_decide``, ``unexplained``). As a candidate by itself it detected none of 30
         # held-out liar runs (seeds 7600-7702) that the other tests missed -- identical
@@ -799,7 +808,7 @@ class FdirDetector:
             and f.get("band_metric", w.metric) > w.threshold,
             candidates=w.candidates,
             position_ok=f.get("pos_dev_m", 0.0) < f.get("pos_thr_m", math.inf),
-            proven=("spurious_report",) if "share_claim" in f else (),
+            proven=(CLAIM_TYPE,) if "share_claim" in f else (),
             direction={"improved": 1, "deteriorating": -1}.get(w.performance, 0),
         )
         kind = st.machine.step(verdict, unexplained_gain(f, w.candidates, w.performance))
@@ -960,7 +969,7 @@ class FdirDetector:
                 features["neighbour_loss_rate"] = self._neighbour_loss_rate()
             st.alarm = {
                 "t_s": t_ns / 1e9,
-                "type": "transmitter_loss",
+                "type": SILENT_TYPE,
                 "performance": "no_information",
                 "metric": None,
                 "threshold": None,
@@ -972,15 +981,15 @@ class FdirDetector:
                     kind,
                     t_ns,
                     i,
-                    "transmitter_loss",
+                    SILENT_TYPE,
                     performance="no_information",
                     metric=None,
                     threshold=None,
                 )
             ]
         if kind == "fault_identified" and st.alarm is not None:
-            st.alarm["type"] = "transmitter_loss"
-            return [event(kind, t_ns, i, "transmitter_loss")]
+            st.alarm["type"] = SILENT_TYPE
+            return [event(kind, t_ns, i, SILENT_TYPE)]
         return []
 
     def _neighbour_evidence(

@@ -35,6 +35,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swarm_fdir.scenario.faults import (
+    INSPECTION_SENSOR,
+    NAV_SENSOR,
+    ORBIT_ACTUATOR,
+    POINTING_ACTUATOR,
+    SPURIOUS_REPORT,
+)
+
 
 def mean_cone_angle_rad(half_angle_rad: float) -> float:
     """Mean angle from the axis of a direction uniform in solid angle within ``half_angle_rad``.
@@ -106,17 +114,17 @@ def attribute(
         return Attribution(r, e_pos, e_point, None)
     fits: dict[str, float] = {}  # hypothesis -> |r - its predicted residual|
     if offset_significant and _explains(r, e_pos):
-        fits["orbit_actuator"] = abs(r - e_pos)
+        fits[ORBIT_ACTUATOR.name] = abs(r - e_pos)
     if offset_significant and abs(r) < TOLERANCE * abs(e_pos):
-        fits["nav_sensor"] = abs(r)  # H did not follow the offset the reports state
+        fits[NAV_SENSOR.name] = abs(r)  # H did not follow the offset the reports state
     if pointing_significant and _explains(r, e_point):
-        fits["pointing_actuator"] = abs(r - e_point)
+        fits[POINTING_ACTUATOR.name] = abs(r - e_point)
     if fits:
         return Attribution(r, e_pos, e_point, min(fits, key=fits.__getitem__))
     # the free-scale hypotheses fit any residual of their sign: no pose offset explains it
     # r of dh_pred's sign is more progress than predicted (x > 1, paper Table 1)
     more = r * dh_pred > 0
-    return Attribution(r, e_pos, e_point, "spurious_report" if more else "inspection_sensor")
+    return Attribution(r, e_pos, e_point, SPURIOUS_REPORT.name if more else INSPECTION_SENSOR.name)
 
 
 TOLERANCE = 0.5  # a hypothesis explains r when it is off by at most half the larger of the two

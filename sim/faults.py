@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from swarm_fdir.inspection.vectors import Vec, as_vec, dot_blas, norm
+from swarm_fdir.scenario.faults import FAULT_BY_NAME, Effect
 
 ORBIT_IMPULSE_PERIOD_S = 60.0
 
@@ -38,6 +39,11 @@ class ActiveFault:
     end_s: float
     magnitude: float
     mode: str = "scaled"
+
+    @property
+    def effect(self) -> Effect:
+        """The truth channel the fault acts on (``scenario.faults``)."""
+        return FAULT_BY_NAME[self.type].effect
 
     def active(self, t_s: float) -> bool:
         """True while the fault acts at time ``t_s`` (start inclusive, end exclusive)."""
@@ -85,17 +91,19 @@ class FaultPlan:
         ]
         children = seed.spawn(max(1, len(self.faults)))
         self.rngs = [np.random.default_rng(c) for c in children[: len(self.faults)]]
+        self._effects = [f.effect for f in self.faults]
         self._nav_bias_dir: dict[int, np.ndarray] = {}
         for i, (fault, rng) in enumerate(zip(self.faults, self.rngs, strict=True)):
-            if fault.type == "nav_sensor":
+            if fault.effect is Effect.NAV_BIAS:
                 d = rng.normal(size=3)
                 self._nav_bias_dir[i] = d / np.linalg.norm(d)
         self._started: set[int] = set()
         self._faulty_agents = frozenset(f.agent for f in self.faults)
 
-    def _active(self, agent: int, kind: str, t_s: float):
+    def _active(self, agent: int, effect: Effect, t_s: float):
+        """``(index, fault)`` of ``agent``'s faults acting on ``effect`` at ``t_s``."""
         for i, fault in enumerate(self.faults):
-            if fault.agent == agent and fault.type == kind and fault.active(t_s):
+            if fault.agent == agent and self._effects[i] is effect and fault.active(t_s):
                 yield i, fault
 
     def newly_started(self, t_s: float) -> list[ActiveFault]:
@@ -125,7 +133,7 @@ class FaultPlan:
     def delta_v_lvlh_mps(self, agent: int, t_s: float) -> np.ndarray | None:
         """Impulse to apply to ``agent`` at ``t_s`` (orbit actuator), or None."""
         total = None
-        for i, fault in self._active(agent, "orbit_actuator", t_s):
+        for i, fault in self._active(agent, Effect.VELOCITY_IMPULSE, t_s):
             phase = (t_s - fault.start_s) / ORBIT_IMPULSE_PERIOD_S
             if abs(phase - round(phase)) * ORBIT_IMPULSE_PERIOD_S < 0.5 * self.dt_s:
                 dv = self.rngs[i].normal(scale=fault.magnitude, size=3)
@@ -135,7 +143,7 @@ class FaultPlan:
     def pointing_error(self, agent: int, t_s: float, boresight: np.ndarray) -> np.ndarray:
         """The actual boresight: ``boresight`` perturbed by the pointing-actuator fault, if any."""
         out = boresight
-        for i, fault in self._active(agent, "pointing_actuator", t_s):
+        for i, fault in self._active(agent, Effect.POINTING_ERROR, t_s):
             perp = self.rngs[i].normal(scale=fault.magnitude, size=3)
             perp -= np.dot(perp, out) * out
             tilted = out + np.tan(min(float(np.linalg.norm(perp)), 0.49 * math.pi)) * (
@@ -147,21 +155,21 @@ class FaultPlan:
     def variance_multiplier(self, agent: int, t_s: float) -> float:
         """Camera variance multiplier (inspection-sensor fault), 1 when healthy."""
         mult = 1.0
-        for _, fault in self._active(agent, "inspection_sensor", t_s):
+        for _, fault in self._active(agent, Effect.CAMERA_VARIANCE, t_s):
             mult *= fault.magnitude
         return mult
 
     def nav_bias_m(self, agent: int, t_s: float) -> np.ndarray:
         """(3,) navigation position bias (nav-sensor fault), zero when healthy."""
         bias = np.zeros(3)
-        for i, fault in self._active(agent, "nav_sensor", t_s):
+        for i, fault in self._active(agent, Effect.NAV_BIAS, t_s):
             bias += fault.magnitude * self._nav_bias_dir[i]
         return bias
 
     def report_gain(self, agent: int, t_s: float) -> float:
         """Multiplier on the reported ``H_i`` increments (spurious report, mode ``scaled``)."""
         gain = 1.0
-        for _, fault in self._active(agent, "spurious_report", t_s):
+        for _, fault in self._active(agent, Effect.REPORT_GAIN, t_s):
             if fault.mode == "scaled":
                 gain *= fault.magnitude
         return gain
@@ -169,14 +177,14 @@ class FaultPlan:
     def booked_gain(self, agent: int, t_s: float) -> float:
         """Multiplier on the information the agent books (spurious report, mode ``consistent``)."""
         gain = 1.0
-        for _, fault in self._active(agent, "spurious_report", t_s):
+        for _, fault in self._active(agent, Effect.REPORT_GAIN, t_s):
             if fault.mode == "consistent":
                 gain *= fault.magnitude
         return gain
 
     def tx_enabled(self, agent: int, t_s: float) -> bool:
         """False while the agent's transmitter is lost."""
-        return not any(True for _ in self._active(agent, "transmitter_loss", t_s))
+        return not any(True for _ in self._active(agent, Effect.TX_OFF, t_s))
 
     def status(self, agent: int, t_s: float) -> str:
         """``faulty`` if any fault of ``agent`` has started by ``t_s`` (truth label), else ``nominal``."""

@@ -34,6 +34,7 @@ from types import MappingProxyType
 from typing import Final, Literal, get_args
 
 from swarm_fdir.inspection.orbits import Pro, mean_motion_rad_s, orbital_period_s
+from swarm_fdir.scenario.faults import FAULTS
 
 __all__ = [
     "DYNAMICS",
@@ -62,7 +63,7 @@ __all__ = [
 ]
 
 Dynamics = Literal["hcw", "two_body", "j2"]
-FaultType = Literal[
+FaultType = Literal[  # the names of scenario.faults.FAULTS (a test keeps them equal)
     "orbit_actuator",
     "pointing_actuator",
     "inspection_sensor",
@@ -76,8 +77,9 @@ LiarMode = Literal["scaled", "consistent"]
 DYNAMICS: Final[tuple[str, ...]] = get_args(Dynamics)
 """Allowed ``orbit.dynamics`` (truth propagation only; agents and ground predict with HCW)."""
 
-FAULT_TYPES: Final[tuple[str, ...]] = get_args(FaultType)
-"""Allowed ``faults[].type``."""
+FAULT_TYPES: Final[tuple[str, ...]] = tuple(k.name for k in FAULTS)
+"""Allowed ``faults[].type``, in the registry's order (``scenario.faults``; ``FaultType`` is
+its static mirror, checked equal by the tests)."""
 
 THRESHOLD_RULES: Final[tuple[str, ...]] = get_args(ThresholdRule)
 """Allowed ``fdir.threshold_rule``."""
@@ -103,28 +105,13 @@ SCHEMA_VERSION: Final[int] = 1
 """Version of the :func:`scenario_to_dict` layout."""
 
 NOMINAL_MAGNITUDE: Final[Mapping[str, float]] = MappingProxyType(
-    {
-        "orbit_actuator": 0.05,  # m/s, 1-sigma of one random velocity impulse every 60 s
-        "pointing_actuator": math.radians(15.0),  # rad (15 deg in the file), 1-sigma, per tick
-        "inspection_sensor": 4.0,  # variance multiplier (a quarter of the information)
-        "nav_sensor": 10.0,  # m, navigation position bias along a fixed random direction
-        "spurious_report": 3.0,  # multiplier on the reported H_i increments
-        "transmitter_loss": 0.0,  # no magnitude: nothing leaves the agent
-    }
+    {k.name: k.nominal_si for k in FAULTS}
 )
-"""Nominal fault magnitude per type, in SI (the value used when a fault gives no magnitude)."""
+"""Nominal fault magnitude per type, in SI (the value used when a fault gives no magnitude;
+``scenario.faults`` defines them)."""
 
-MAGNITUDE_UNIT: Final[Mapping[str, str]] = MappingProxyType(
-    {
-        "orbit_actuator": "m/s",
-        "pointing_actuator": "deg in the file, rad inside",
-        "inspection_sensor": "variance multiplier",
-        "nav_sensor": "m",
-        "spurious_report": "multiplier on H_i increments",
-        "transmitter_loss": "none (must be 0)",
-    }
-)
-"""Unit of ``faults[].magnitude`` per type."""
+MAGNITUDE_UNIT: Final[Mapping[str, str]] = MappingProxyType({k.name: k.si_unit for k in FAULTS})
+"""Unit of ``faults[].magnitude`` per type (SI, as stored)."""
 
 _NAME_RE: Final = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$")
 _SEED_MAX: Final[int] = 2**63 - 1

@@ -7,13 +7,14 @@ import math
 import os
 import re
 import tomllib
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Final
 
 from swarm_fdir.inspection.orbits import Pro
 from swarm_fdir.inspection.pointing import TARGET_SWITCH_RATIO_DEFAULT
+from swarm_fdir.scenario.faults import FAULT_BY_NAME, FAULTS
 from swarm_fdir.scenario.model import (
     _MISSING,
     _NAME_RE,
@@ -25,7 +26,6 @@ from swarm_fdir.scenario.model import (
     GROUND_POSITIONS,
     IMPORTANCE_MODELS,
     LIAR_MODES,
-    NOMINAL_MAGNITUDE,
     THRESHOLD_RULES,
     UNSEEABLE_POI_POLICIES,
     AgentsConfig,
@@ -484,28 +484,6 @@ def _parse_agents(t: _Table) -> AgentsConfig:
     return AgentsConfig(count=count, pros=tuple(pros))
 
 
-_MAGNITUDE_FILE_UNIT: Final[Mapping[str, str]] = MappingProxyType(
-    {
-        "orbit_actuator": "m/s, 1-sigma impulse every 60 s",
-        "pointing_actuator": "deg, 1-sigma",
-        "inspection_sensor": "variance multiplier",
-        "nav_sensor": "m",
-        "spurious_report": "multiplier",
-        "transmitter_loss": "no magnitude",
-    }
-)
-
-_MAGNITUDE_RULES: Final[Mapping[str, tuple[dict[str, Any], Callable[[float], float]]]] = {
-    "orbit_actuator": ({"lo": 0.0, "hi": 100.0}, float),
-    "pointing_actuator": ({"lo": 0.0, "hi": 90.0, "hi_open": True}, math.radians),
-    "inspection_sensor": ({"lo": 0.0, "lo_open": True, "hi": 1e6}, float),
-    "nav_sensor": ({"lo": 0.0, "hi": 1e6}, float),
-    "spurious_report": ({"lo": 0.0, "hi": 1e6}, float),
-    "transmitter_loss": ({"lo": 0.0, "hi": 0.0}, float),
-}
-"""Per fault type: allowed magnitude range in file units, and the file -> SI conversion."""
-
-
 def _parse_fault(t: _Table, agents: AgentsConfig, time: TimeConfig) -> FaultSpec:
     """One ``[[faults]]`` table."""
     agent = t.integer("agent")
@@ -514,16 +492,17 @@ def _parse_fault(t: _Table, agents: AgentsConfig, time: TimeConfig) -> FaultSpec
     kind = t.choice("type", FAULT_TYPES)
     start_s = t.number("start_s", lo=0.0, hi=time.duration_s, hi_open=True)
     duration_s = t.number("duration_s", default=math.inf, lo=0.0, lo_open=True, allow_inf=True)
-    bounds, to_si = _MAGNITUDE_RULES[kind]
+    spec = FAULT_BY_NAME[kind]
     if "magnitude" in t.data:
-        magnitude = to_si(
-            t.number("magnitude", **bounds, unit=f"{kind}: {_MAGNITUDE_FILE_UNIT[kind]}")
+        magnitude = spec.to_si(
+            t.number("magnitude", **spec.bounds(), unit=f"{kind}: {spec.file_unit}")
         )
     else:
-        magnitude = NOMINAL_MAGNITUDE[kind]
+        magnitude = spec.nominal_si
     mode = t.choice("mode", LIAR_MODES, default="scaled")
-    if "mode" in t.data and kind != "spurious_report":
-        raise t.fail("mode", t.data["mode"], f"allowed only for a spurious_report, not {kind}")
+    if "mode" in t.data and not spec.takes_mode:
+        moded = " or ".join(k.name for k in FAULTS if k.takes_mode)
+        raise t.fail("mode", t.data["mode"], f"allowed only for a {moded}, not {kind}")
     return FaultSpec(
         agent=agent,
         type=kind,  # type: ignore[arg-type]

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from swarm_fdir.scenario.faults import FAULTS, Sizing
 from swarm_fdir.studies.scoring import outcome
 
 DETECT_WINDOWS = 10
@@ -33,10 +34,10 @@ DETECT_WINDOWS = 10
 TARGET_RATE = 0.9
 """The detection rate whose crossing is the "smallest fault it can see"."""
 
-MULTIPLIER_TYPES = frozenset({"inspection_sensor", "spurious_report"})
+MULTIPLIER_TYPES = frozenset(k.name for k in FAULTS if k.sizing is Sizing.MULTIPLIER)
 """Types whose magnitude is a multiplier (healthy = 1): a fraction scales the excess over 1."""
 
-DURATION_TYPES = frozenset({"transmitter_loss"})
+DURATION_TYPES = frozenset(k.name for k in FAULTS if k.sizing is Sizing.DURATION)
 """Types with no magnitude: sized by the outage length, in report windows (nominal: forever)."""
 
 

@@ -30,6 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
+from swarm_fdir.scenario.faults import FAULT_BY_NAME
+
 FIGURES = ("fault_signal.png", "cost.png", "threshold.png", "visible_set.png")
 
 
@@ -105,16 +107,13 @@ def fault_in_file_units(fault: dict) -> str:
     """One fault as the scenario file writes it (degrees for pointing, not radians)."""
     kind = str(fault.get("type", "?"))
     mag = fault.get("magnitude")
-    if mag is None or kind == "transmitter_loss":
+    spec = FAULT_BY_NAME.get(kind)
+    if mag is None:
         size = ""
-    elif kind == "pointing_actuator":
-        size = f", {math.degrees(float(mag)):.3g} deg 1-sigma"
-    elif kind == "orbit_actuator":
-        size = f", {float(mag):.3g} m/s 1-sigma impulses"
-    elif kind == "nav_sensor":
-        size = f", {float(mag):.3g} m bias"
-    else:
+    elif spec is None:  # a type this version does not know: the bare number
         size = f", x{float(mag):.3g}"
+    else:
+        size = spec.magnitude_text(float(mag))
     dur = fault.get("duration_s")
     until = "to the end" if dur is None or not math.isfinite(float(dur)) else f"for {dur:.0f} s"
     return f"agent-{fault.get('agent')}: {kind}{size}, from {float(fault['start_s']):.0f} s {until}"

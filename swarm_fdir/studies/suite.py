@@ -38,7 +38,8 @@ import numpy as np
 import trimesh
 
 from swarm_fdir.inspection.orbits import Pro, default_pros, mean_motion_rad_s, pro_state_lvlh
-from swarm_fdir.scenario import FAULT_TYPES, NOMINAL_MAGNITUDE
+from swarm_fdir.scenario import FAULT_TYPES, LIAR_MODES
+from swarm_fdir.scenario.faults import FAULT_BY_NAME
 
 SUITE_TAG = 0x5017E
 """First word of every case's SeedSequence entropy (keeps the suite's streams apart)."""
@@ -229,9 +230,8 @@ def case(seed: int, fault: str | None = None, *, duration_orbits: float = 2.0) -
     }
     if fault_type != "none":
         scale = float(rng.uniform(0.5, 1.5))
-        magnitude = NOMINAL_MAGNITUDE[fault_type] * scale
-        if fault_type == "pointing_actuator":
-            magnitude = math.degrees(magnitude)  # the file's unit
+        spec = FAULT_BY_NAME[fault_type]
+        magnitude = spec.from_si(spec.nominal_si * scale)  # the file's unit
         reports = int(duration_s // report)
         start = report * int(rng.integers(max(1, int(0.2 * reports)), max(2, int(0.6 * reports))))
         doc["faults"] = [
@@ -242,8 +242,8 @@ def case(seed: int, fault: str | None = None, *, duration_orbits: float = 2.0) -
                 "magnitude": magnitude,
             }
         ]
-        if fault_type == "spurious_report":  # drawn last: every other draw is unchanged
-            doc["faults"][0]["mode"] = str(rng.choice(("scaled", "consistent")))
+        if spec.takes_mode:  # drawn last: every other draw is unchanged
+            doc["faults"][0]["mode"] = str(rng.choice(LIAR_MODES))
     return SuiteCase(
         seed=seed,
         fault=fault_type,

@@ -1,0 +1,230 @@
+"""The fault registry: every fault type defined once (docs/scenario.md, "faults"; docs/fdir.md).
+
+Each :class:`FaultKind` says everything the rest of the code needs to know about one type: its
+name in the scenario file, the unit and bounds of its magnitude in the file and the conversion to
+SI, its nominal value, the truth effect the sim applies (:class:`Effect`), whether an alarm of
+that type may ever clear, the detector signature that identifies it (:class:`Signature`), how a
+report writes its magnitude, whether it takes a ``mode`` and how a size study scales it
+(:class:`Sizing`). The parser, the sim's fault plan, the detector, the alarm machine and the
+studies read this table; adding a type means one entry here, its truth effect in
+``sim/faults.py`` (for a new :class:`Effect`), its detector signature and its test.
+
+Pure: standard library only.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Any, Final
+
+__all__ = [
+    "FAULTS",
+    "FAULT_BY_NAME",
+    "INSPECTION_SENSOR",
+    "NAV_SENSOR",
+    "ORBIT_ACTUATOR",
+    "POINTING_ACTUATOR",
+    "SPURIOUS_REPORT",
+    "TRANSMITTER_LOSS",
+    "Effect",
+    "FaultKind",
+    "Signature",
+    "Sizing",
+    "of_effect",
+    "of_signature",
+]
+
+
+class Effect(enum.Enum):
+    """The truth channel a fault acts on (the sim's ``FaultPlan`` dispatches on it)."""
+
+    VELOCITY_IMPULSE = "velocity_impulse"  # random velocity impulses (LVLH, m/s)
+    POINTING_ERROR = "pointing_error"  # a random tilt of the boresight every tick (rad)
+    CAMERA_VARIANCE = "camera_variance"  # the camera's variance multiplied
+    NAV_BIAS = "nav_bias"  # a fixed navigation position bias (m, random direction)
+    REPORT_GAIN = "report_gain"  # the agent lies about its information (multiplier)
+    TX_OFF = "tx_off"  # nothing leaves the agent's radio
+
+
+class Signature(enum.Enum):
+    """The detector test whose persistence identifies a type (``ground.fdir``, docs/fdir.md)."""
+
+    SENSOR_RATIO = "sensor_ratio"  # realised vs nominal information per measured range
+    MOVING_OFFSET = "moving_offset"  # velocity off the PRO, or a position offset that moves
+    STILL_OFFSET = "still_offset"  # a still position offset with the velocity on the PRO
+    POINTING = "pointing"  # attitude off the command
+    INFLATED_CLAIM = "inflated_claim"  # closer ranges / more H than possible (share check, psi)
+    SILENCE = "silence"  # reports and shares missing beyond the link losses
+
+
+class Sizing(enum.Enum):
+    """How a fraction of the nominal magnitude is formed (``studies.minfault``)."""
+
+    ADDITIVE = "additive"  # fraction * nominal (healthy: 0)
+    MULTIPLIER = "multiplier"  # 1 + fraction * (nominal - 1) (healthy: 1)
+    DURATION = "duration"  # no magnitude: sized by the outage length
+
+
+@dataclass(frozen=True, kw_only=True)
+class FaultKind:
+    """One fault type.
+
+    Attributes:
+        name: ``faults[].type`` in the scenario file (and the type the detector reports).
+        si_unit: the unit of the stored (SI) magnitude (``scenario.MAGNITUDE_UNIT``).
+        file_unit: the unit of ``faults[].magnitude`` in the file (parser messages).
+        lo, hi, lo_open, hi_open: allowed magnitude range in file units.
+        to_si, from_si: file unit -> SI and back (identity except for pointing, in degrees).
+        nominal_si: the magnitude used when the file gives none (SI).
+        effect: the truth channel the sim applies it on.
+        clears: whether an alarm of this type may clear (a lost transmitter never does).
+        signature: the detector test that identifies it.
+        report_size: the report's magnitude text, a ``str.format`` template of the file-unit
+            value (``None``: the type has no magnitude to write).
+        takes_mode: whether ``faults[].mode`` is allowed (only a spurious report lies in modes).
+        sizing: how ``studies.minfault`` scales it.
+    """
+
+    name: str
+    si_unit: str
+    file_unit: str
+    lo: float
+    hi: float
+    lo_open: bool = False
+    hi_open: bool = False
+    to_si: Callable[[float], float] = float
+    from_si: Callable[[float], float] = float
+    nominal_si: float
+    effect: Effect
+    clears: bool = True
+    signature: Signature
+    report_size: str | None
+    takes_mode: bool = False
+    sizing: Sizing
+
+    def bounds(self) -> dict[str, Any]:
+        """The magnitude range as the parser's ``number`` keywords (file units)."""
+        out: dict[str, Any] = {"lo": self.lo, "hi": self.hi}
+        if self.lo_open:
+            out["lo_open"] = True
+        if self.hi_open:
+            out["hi_open"] = True
+        return out
+
+    def magnitude_text(self, magnitude_si: float) -> str:
+        """The magnitude as a report writes it (file units; empty without a magnitude)."""
+        if self.report_size is None:
+            return ""
+        return self.report_size.format(self.from_si(float(magnitude_si)))
+
+
+ORBIT_ACTUATOR: Final = FaultKind(
+    name="orbit_actuator",
+    si_unit="m/s",
+    file_unit="m/s, 1-sigma impulse every 60 s",
+    lo=0.0,
+    hi=100.0,
+    nominal_si=0.05,  # m/s, 1-sigma of one random velocity impulse every 60 s
+    effect=Effect.VELOCITY_IMPULSE,
+    signature=Signature.MOVING_OFFSET,
+    report_size=", {:.3g} m/s 1-sigma impulses",
+    sizing=Sizing.ADDITIVE,
+)
+POINTING_ACTUATOR: Final = FaultKind(
+    name="pointing_actuator",
+    si_unit="deg in the file, rad inside",
+    file_unit="deg, 1-sigma",
+    lo=0.0,
+    hi=90.0,
+    hi_open=True,
+    to_si=math.radians,
+    from_si=math.degrees,
+    nominal_si=math.radians(15.0),  # rad (15 deg in the file), 1-sigma, per tick
+    effect=Effect.POINTING_ERROR,
+    signature=Signature.POINTING,
+    report_size=", {:.3g} deg 1-sigma",
+    sizing=Sizing.ADDITIVE,
+)
+INSPECTION_SENSOR: Final = FaultKind(
+    name="inspection_sensor",
+    si_unit="variance multiplier",
+    file_unit="variance multiplier",
+    lo=0.0,
+    lo_open=True,
+    hi=1e6,
+    nominal_si=4.0,  # variance multiplier (a quarter of the information)
+    effect=Effect.CAMERA_VARIANCE,
+    signature=Signature.SENSOR_RATIO,
+    report_size=", x{:.3g}",
+    sizing=Sizing.MULTIPLIER,
+)
+NAV_SENSOR: Final = FaultKind(
+    name="nav_sensor",
+    si_unit="m",
+    file_unit="m",
+    lo=0.0,
+    hi=1e6,
+    nominal_si=10.0,  # m, navigation position bias along a fixed random direction
+    effect=Effect.NAV_BIAS,
+    signature=Signature.STILL_OFFSET,
+    report_size=", {:.3g} m bias",
+    sizing=Sizing.ADDITIVE,
+)
+SPURIOUS_REPORT: Final = FaultKind(
+    name="spurious_report",
+    si_unit="multiplier on H_i increments",
+    file_unit="multiplier",
+    lo=0.0,
+    hi=1e6,
+    nominal_si=3.0,  # multiplier on the reported H_i increments
+    effect=Effect.REPORT_GAIN,
+    signature=Signature.INFLATED_CLAIM,
+    report_size=", x{:.3g}",
+    takes_mode=True,
+    sizing=Sizing.MULTIPLIER,
+)
+TRANSMITTER_LOSS: Final = FaultKind(
+    name="transmitter_loss",
+    si_unit="none (must be 0)",
+    file_unit="no magnitude",
+    lo=0.0,
+    hi=0.0,
+    nominal_si=0.0,  # no magnitude: nothing leaves the agent
+    effect=Effect.TX_OFF,
+    clears=False,
+    signature=Signature.SILENCE,
+    report_size=None,
+    sizing=Sizing.DURATION,
+)
+
+FAULTS: Final[tuple[FaultKind, ...]] = (
+    ORBIT_ACTUATOR,
+    POINTING_ACTUATOR,
+    INSPECTION_SENSOR,
+    NAV_SENSOR,
+    SPURIOUS_REPORT,
+    TRANSMITTER_LOSS,
+)
+"""Every fault type in the schema's order (the order the alarm machine breaks ties in)."""
+
+FAULT_BY_NAME: Final[Mapping[str, FaultKind]] = MappingProxyType({k.name: k for k in FAULTS})
+"""The registry by ``faults[].type``."""
+
+_BY_EFFECT: Final[Mapping[Effect, FaultKind]] = MappingProxyType({k.effect: k for k in FAULTS})
+_BY_SIGNATURE: Final[Mapping[Signature, FaultKind]] = MappingProxyType(
+    {k.signature: k for k in FAULTS}
+)
+
+
+def of_effect(effect: Effect) -> FaultKind:
+    """The fault type acting on truth channel ``effect``."""
+    return _BY_EFFECT[effect]
+
+
+def of_signature(signature: Signature) -> FaultKind:
+    """The fault type the detector signature ``signature`` identifies."""
+    return _BY_SIGNATURE[signature]

@@ -1,0 +1,187 @@
+"""The fault registry (``scenario.faults``): complete, consistent, and covered by every consumer.
+
+A new fault type is one registry entry; these tests fail until the parser, the sim's truth
+effects, the detector's signatures, the alarm machine and the studies all handle it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import get_args
+
+import numpy as np
+import pytest
+
+from swarm_fdir.ground.alarms import NEVER_CLEARS, AgentAlarms
+from swarm_fdir.ground.fdir import FdirDetector
+from swarm_fdir.scenario import (
+    FAULT_TYPES,
+    MAGNITUDE_UNIT,
+    NOMINAL_MAGNITUDE,
+    FaultSpec,
+    ScenarioError,
+)
+from swarm_fdir.scenario.faults import (
+    FAULT_BY_NAME,
+    FAULTS,
+    Effect,
+    FaultKind,
+    Signature,
+    Sizing,
+    of_effect,
+    of_signature,
+)
+from swarm_fdir.scenario.model import FaultType
+from swarm_fdir.sim.faults import FaultPlan
+from swarm_fdir.studies.minfault import magnitude, outage_s
+from swarm_fdir.studies.run_report import fault_in_file_units
+from tests.test_scenario import parse, with_fault
+
+IDS = [k.name for k in FAULTS]
+
+
+def test_registry_names_are_the_schema_and_the_static_type() -> None:
+    names = tuple(k.name for k in FAULTS)
+    assert names == FAULT_TYPES == get_args(FaultType)
+    assert len(set(names)) == len(names) and tuple(FAULT_BY_NAME) == names
+    assert dict(NOMINAL_MAGNITUDE) == {k.name: k.nominal_si for k in FAULTS}
+    assert dict(MAGNITUDE_UNIT) == {k.name: k.si_unit for k in FAULTS}
+
+
+def test_every_effect_and_signature_names_exactly_one_type() -> None:
+    assert sorted(k.effect.value for k in FAULTS) == sorted(e.value for e in Effect)
+    assert sorted(k.signature.value for k in FAULTS) == sorted(s.value for s in Signature)
+    for k in FAULTS:
+        assert of_effect(k.effect) is k and of_signature(k.signature) is k
+
+
+@pytest.mark.parametrize("kind", FAULTS, ids=IDS)
+def test_nominal_magnitude_is_inside_its_bounds_and_converts_back(kind: FaultKind) -> None:
+    file_value = kind.from_si(kind.nominal_si)
+    lo_ok = file_value > kind.lo if kind.lo_open else file_value >= kind.lo
+    hi_ok = file_value < kind.hi if kind.hi_open else file_value <= kind.hi
+    assert lo_ok and hi_ok
+    assert kind.to_si(file_value) == pytest.approx(kind.nominal_si, rel=1e-15, abs=0.0)
+    assert (kind.report_size is None) == (kind.sizing is Sizing.DURATION)
+
+
+def test_only_the_lost_transmitter_never_clears() -> None:
+    assert frozenset({"transmitter_loss"}) == NEVER_CLEARS
+    assert [k.name for k in FAULTS if k.takes_mode] == ["spurious_report"]
+
+
+# ------------------------------------------------------------------------------ the parser
+@pytest.mark.parametrize("kind", FAULTS, ids=IDS)
+def test_parser_reads_every_type_in_file_units(kind: FaultKind) -> None:
+    (fault,) = parse(with_fault(type=kind.name, magnitude=kind.from_si(kind.nominal_si))).faults
+    assert fault.type == kind.name
+    assert fault.magnitude == pytest.approx(kind.nominal_si, rel=1e-15, abs=0.0)
+    above = kind.hi if kind.hi_open else kind.hi + 1.0
+    with pytest.raises(ScenarioError, match=rf"^faults\[0\]\.magnitude = .*{kind.name}"):
+        parse(with_fault(type=kind.name, magnitude=above))
+
+
+@pytest.mark.parametrize("kind", FAULTS, ids=IDS)
+def test_parser_allows_a_mode_exactly_where_the_registry_does(kind: FaultKind) -> None:
+    data = with_fault(type=kind.name, mode="consistent")
+    del data["faults"][0]["magnitude"]
+    if kind.takes_mode:
+        assert parse(data).faults[0].mode == "consistent"
+    else:
+        with pytest.raises(ScenarioError, match=r"^faults\[0\]\.mode = "):
+            parse(data)
+
+
+# ------------------------------------------------------------------------ the sim's truth
+def _plan(kind: FaultKind) -> FaultPlan:
+    spec = FaultSpec(
+        agent=0,
+        type=kind.name,  # type: ignore[arg-type]
+        start_s=0.0,
+        duration_s=math.inf,
+        magnitude=kind.nominal_si,
+    )
+    return FaultPlan((spec,), np.random.SeedSequence(11), 1.0)
+
+
+BORESIGHT = np.array([1.0, 0.0, 0.0])
+
+SHOWS: dict[Effect, Callable[[FaultPlan], bool]] = {
+    Effect.VELOCITY_IMPULSE: lambda p: p.delta_v_lvlh_mps(0, 0.0) is not None,
+    Effect.POINTING_ERROR: lambda p: (
+        not np.array_equal(p.pointing_error(0, 0.0, BORESIGHT), BORESIGHT)
+    ),
+    Effect.CAMERA_VARIANCE: lambda p: p.variance_multiplier(0, 0.0) != 1.0,
+    Effect.NAV_BIAS: lambda p: bool(np.any(p.nav_bias_m(0, 0.0))),
+    Effect.REPORT_GAIN: lambda p: p.report_gain(0, 0.0) != 1.0,
+    Effect.TX_OFF: lambda p: not p.tx_enabled(0, 0.0),
+}
+"""Whether the plan's agent 0 shows an effect channel at t = 0 (one probe per channel)."""
+
+
+def test_the_sim_has_a_probe_for_every_effect_channel() -> None:
+    assert set(SHOWS) == set(Effect)
+
+
+@pytest.mark.parametrize("kind", FAULTS, ids=IDS)
+def test_each_fault_acts_on_its_own_channel_only(kind: FaultKind) -> None:
+    shown = {effect for effect, probe in SHOWS.items() if probe(_plan(kind))}
+    assert shown == {kind.effect}
+
+
+# ------------------------------------------------------------------------------ the detector
+def _healthy_features() -> dict[str, float]:
+    return {
+        "sensor_ratio": 1.0,
+        "sensor_log_thr": 0.2,
+        "pos_step_m": 0.0,
+        "pos_step_thr_m": 1.0,
+        "vel_dev_mps": 0.0,
+        "vel_thr_mps": 0.01,
+        "pos_dev_m": 0.0,
+        "pos_thr_m": 1.0,
+        "pointing_err_rad": 0.0,
+        "pointing_thr_rad": 0.01,
+        "range_claim_m": 10.0,
+        "range_floor_m": 5.0,
+    }
+
+
+SIGNS: dict[Signature, dict[str, float]] = {
+    Signature.SENSOR_RATIO: {"sensor_ratio": 0.25},
+    Signature.MOVING_OFFSET: {"vel_dev_mps": 1.0},
+    Signature.STILL_OFFSET: {"pos_dev_m": 5.0},
+    Signature.POINTING: {"pointing_err_rad": 0.3},
+    Signature.INFLATED_CLAIM: {"range_claim_m": 1.0},
+}
+"""Features that show each per-window signature (the silence monitor is tested below)."""
+
+
+def test_the_detector_names_every_windowed_signature() -> None:
+    assert set(SIGNS) == set(Signature) - {Signature.SILENCE}
+    assert FdirDetector._candidates(_healthy_features(), 0.0, 1.0, "nominal") == ()
+    for signature, change in SIGNS.items():
+        f = {**_healthy_features(), **change}
+        assert FdirDetector._candidates(f, 0.0, 1.0, "nominal") == (of_signature(signature).name,)
+
+
+def test_the_silence_monitor_confirms_the_silent_type() -> None:
+    machine = AgentAlarms(FAULT_TYPES, 2)
+    assert machine.silent() == "alarm_raised"
+    assert machine.type == of_signature(Signature.SILENCE).name
+
+
+# ------------------------------------------------------------------------------ the studies
+@pytest.mark.parametrize("kind", FAULTS, ids=IDS)
+def test_studies_size_and_write_every_type(kind: FaultKind) -> None:
+    nominal = kind.nominal_si
+    assert magnitude(kind.name, 1.0, nominal) == nominal
+    healthy = {Sizing.ADDITIVE: 0.0, Sizing.MULTIPLIER: 1.0, Sizing.DURATION: 0.0}[kind.sizing]
+    assert magnitude(kind.name, 0.0, nominal) == healthy
+    assert math.isfinite(outage_s(kind.name, 2.0, 60.0)) == (kind.sizing is Sizing.DURATION)
+    line = fault_in_file_units(
+        {"agent": 1, "type": kind.name, "start_s": 10.0, "magnitude": nominal}
+    )
+    assert line.startswith(f"agent-1: {kind.name}{kind.magnitude_text(nominal)}, from 10 s")
+    assert (kind.magnitude_text(nominal) == "") == (kind.report_size is None)
