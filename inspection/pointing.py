@@ -221,6 +221,12 @@ class CommandDelay:
         self.latency_ticks = latency_ticks
         self._queue: deque[Any] = deque([initial] * latency_ticks)
 
+    def source_tick(self, tick: int) -> int:
+        """The tick whose command drives the slew from ``tick - 1`` to ``tick``: ``tick - 1 - L``
+        (negative: none yet, ``initial`` holds). :meth:`push`'s rule by index, for a holder that
+        keeps the commands by tick and may compute ahead of the newest one (the sim)."""
+        return tick - 1 - self.latency_ticks
+
     def push(self, command: Any) -> Any:
         """Take the command just computed; return the one that drives the next slew (the same
         object when ``latency_ticks`` is 0)."""

@@ -57,7 +57,7 @@ from swarm_fdir.comms.schema import (
 )
 from swarm_fdir.comms.telemetry import Telemetry, TruthSample
 from swarm_fdir.inspection.orbits import circular_chief_state_eci, pro_state_lvlh
-from swarm_fdir.inspection.pointing import slew_towards
+from swarm_fdir.inspection.pointing import CommandDelay, slew_towards
 from swarm_fdir.inspection.vectors import norm
 from swarm_fdir.inspection.visibility import Visibility
 from swarm_fdir.inspection.world import SEED_SIM, World, component_seed
@@ -109,7 +109,7 @@ class SimCore:
         self._prepared: tuple | None = None  # tick k computed ahead of the mail (prepare())
         self._ground_due = False  # the ground got a bundle at the previous tick (none at 0)
         self.latency_ticks = scenario.comms.latency_ticks
-        self.actuation_latency_ticks = scenario.sensor.actuation_latency_ticks
+        self.actuator = CommandDelay(scenario.sensor.actuation_latency_ticks)  # the slew rule
         self._commands: dict[int, dict[int, tuple]] = {}  # tick -> agent -> its step's command
         self._truth_prev: tuple | None = None  # (tick, t_ns, agent ids, positions) of the frame
         self._held_frames: list[Frame] = []  # closed, published at the next mail tick
@@ -296,7 +296,7 @@ class SimCore:
         if self._prepared is not None or self.finished or self.aborted is not None:
             return False
         self.missing()  # closes Frame(k-1), and takes its commands, once its barrier part is in
-        applied = k - 1 - self.actuation_latency_ticks  # whose commands drive the slew to k
+        applied = self.actuator.source_tick(k)  # whose commands drive the slew to k
         if k >= self.n_ticks or self._closed_tick < applied or self._flush_due():
             return False
         t_s, t_ns = k * self.dt_s, k * self.dt_ns

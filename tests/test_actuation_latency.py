@@ -41,6 +41,17 @@ def test_command_delay_holds_the_initial_command_then_replays_in_order() -> None
         CommandDelay(-1)
 
 
+@pytest.mark.parametrize("latency", [0, 1, 3])
+def test_the_index_rule_is_the_queue_rule(latency: int) -> None:
+    """``source_tick`` (the sim, commands held by tick) names the command ``push`` returns (the
+    agent, shadow and nominal plan, commands computed in order): one rule in two forms."""
+    delay = CommandDelay(latency, initial="initial")
+    for tick in range(1, 12):  # the slew from tick - 1 to tick, after the command of tick - 1
+        driving = delay.push(tick - 1)
+        source = delay.source_tick(tick)
+        assert driving == (source if source >= 0 else "initial")
+
+
 def test_the_key_is_a_whole_number_of_ticks_named_in_the_error() -> None:
     s = _scenario(3.0)
     assert (s.sensor.actuation_latency_s, s.sensor.actuation_latency_ticks) == (3.0, 3)
