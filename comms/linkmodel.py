@@ -10,6 +10,9 @@ agent-i``). For a message sent at tick ``k`` over link ``l``:
 3. random loss: otherwise dropped with probability ``drop_probability`` (``dropped_random``);
 4. else delivered at tick ``k + 1 + latency_ticks``.
 
+:func:`link_loss_probability` is the model's closed form for a live link: the probability that
+every try at given ticks is lost (the ground's transmitter-loss monitor uses it).
+
 Determinism: each directed link owns a generator spawned from the comms seed in a fixed link
 order; burst chains step every tick whatever the traffic, and messages draw in a canonical order
 (sender order, then the order in the sender's bundle), so the same scenario and seed give the same
@@ -19,6 +22,7 @@ drop pattern regardless of process scheduling.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -189,6 +193,51 @@ class LinkModel:
         return {
             f"{a}->{b}": c.as_dict() for (a, b), c in zip(self.pairs, self.counters, strict=True)
         }
+
+
+def link_loss_probability(
+    try_ticks: Iterable[int], drop_probability: float, burst_p_enter: float, burst_p_exit: float
+) -> float:
+    """``P(every try at try_ticks is lost)`` on a live link of :class:`LinkModel` (in range).
+
+    The link is a two-state Gilbert-Elliott chain stepped once per tick (``P(G->B) = a =
+    burst_p_enter``, ``P(B->G) = b = burst_p_exit``); in the bad state every message is lost, in
+    the good one each with ``p = drop_probability``, independently. Forward recursion from the
+    chain's stationary law ``pi = (b, a) / (a + b)`` over the sorted tries: ``v <- v M^d`` for
+    the ``d`` ticks since the previous try, then ``v <- v diag(p, 1)`` (lost); the result is
+    ``sum(v)``. ``M^d = 1 pi + lambda^d (I - 1 pi)`` with ``lambda = 1 - a - b`` (closed form).
+    Starting from ``pi`` is conservative after a delivered message: a delivery means the good
+    state, from which the bad one's probability rises towards ``pi_B`` (``lambda >= 0``), never
+    above it. ``a = 0``: the link is always good (``p^n``); ``b = 0 < a``: always bad at
+    stationarity (1). The ground's silence monitor reads it (``ground.fdir``); the tests check
+    it against :class:`LinkModel` itself (Monte Carlo) and against a sum over the chain's paths.
+    """
+    ticks = sorted(int(t) for t in try_ticks)
+    if not ticks:
+        return 1.0
+    p = min(max(float(drop_probability), 0.0), 1.0)
+    a, b = float(burst_p_enter), float(burst_p_exit)
+    if a <= 0.0:
+        return p ** len(ticks)
+    if b <= 0.0:
+        return 1.0
+    pi_b = a / (a + b)
+    lam = 1.0 - a - b
+    vg, vb = (1.0 - pi_b) * p, pi_b  # after the first try, lost
+    log_scale = 0.0
+    for prev, t in zip(ticks, ticks[1:], strict=False):
+        total = (
+            vg + vb
+        )  # v is kept normalised (its scale in log_scale), so this is 1 after the first
+        if total <= 0.0:
+            return 0.0
+        decay = lam ** (t - prev)
+        # v M^d = total * pi + decay * (v - total * pi), then lost: diag(p, 1)
+        vg = p * (total * (1.0 - pi_b) + decay * (vg - total * (1.0 - pi_b)))
+        vb = total * pi_b + decay * (vb - total * pi_b)
+        log_scale += math.log(vg + vb)
+        vg, vb = vg / (vg + vb), vb / (vg + vb)
+    return math.exp(log_scale) * (vg + vb)
 
 
 def _link_distances_m(

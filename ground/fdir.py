@@ -53,6 +53,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.special import betaincinv
 
+from swarm_fdir.comms.linkmodel import link_loss_probability
 from swarm_fdir.comms.schema import Report
 from swarm_fdir.comms.telemetry import FdirWindow, NominalCost
 from swarm_fdir.ground.alarms import AgentAlarms, FdirEvent, WindowVerdict, event
@@ -61,7 +62,6 @@ from swarm_fdir.ground.shadow import ShadowSwarm
 from swarm_fdir.ground.sharecheck import ShareLedger
 from swarm_fdir.ground.thresholds import (
     TailPool,
-    link_loss_probability,
     link_model_consistent,
     min_pool_count,
     per_test_probability,
@@ -914,8 +914,8 @@ class FdirDetector:
 
         Each missed window is ``1 + r`` lost tries at the report tick and its ``r`` retry offsets
         (``scenario.report_retry_ticks``: the retries that fit in the window); the run's probability is that of losing every
-        one of those tries (``thresholds.link_loss_probability``: the Gilbert-Elliott chain of
-        ``comms.linkmodel``, bursts included, so two windows in one burst are as likely as the
+        one of those tries (``comms.linkmodel.link_loss_probability``: the Gilbert-Elliott chain of
+        the link model, bursts included, so two windows in one burst are as likely as the
         burst is long). The model is the scenario's (public, like the navigation noise the
         position test uses) and is checked against what the ground has seen: the missed windows
         of every agent but the open run under test, against the model's per-window loss

@@ -28,9 +28,9 @@ does not count on, because consecutive windows are correlated).
   (:class:`TailPool`: generalized Pareto excesses, shape estimated).
 
 * From the scenario's link model, where the statistic is a count of lost messages (the
-  transmitter-loss monitor): :func:`link_loss_probability`, the probability that a live link
-  loses every try at given ticks, and :func:`link_model_consistent`, whether the losses the
-  ground has seen are consistent with that model.
+  transmitter-loss monitor): ``comms.linkmodel.link_loss_probability``, the probability that a
+  live link loses every try at given ticks (next to the model it describes), and
+  :func:`link_model_consistent`, whether the losses the ground has seen are consistent with it.
 
 Pure: numpy, scipy and the standard library.
 """
@@ -228,50 +228,6 @@ def gpd_quantile(x: np.ndarray, p: float, zeta: float = TAIL_FRACTION) -> float:
 
 LINK_MODEL_REJECT_P = 1e-3
 """A link model is rejected when the ground's missed windows are this improbable under it."""
-
-
-def link_loss_probability(
-    try_ticks, drop_probability: float, burst_p_enter: float, burst_p_exit: float
-) -> float:
-    """``P(every try at try_ticks is lost)`` on a live link of the comms model (comms.linkmodel).
-
-    The link is a two-state Gilbert-Elliott chain stepped once per tick (``P(G->B) = a =
-    burst_p_enter``, ``P(B->G) = b = burst_p_exit``); in the bad state every message is lost, in
-    the good one each with ``p = drop_probability``, independently. Forward recursion from the
-    chain's stationary law ``pi = (b, a) / (a + b)`` over the sorted tries: ``v <- v M^d`` for
-    the ``d`` ticks since the previous try, then ``v <- v diag(p, 1)`` (lost); the result is
-    ``sum(v)``. ``M^d = 1 pi + lambda^d (I - 1 pi)`` with ``lambda = 1 - a - b`` (closed form).
-    Starting from ``pi`` is conservative after a delivered message: a delivery means the good
-    state, from which the bad one's probability rises towards ``pi_B`` (``lambda >= 0``), never
-    above it. ``a = 0``: the link is always good (``p^n``); ``b = 0 < a``: always bad at
-    stationarity (1).
-    """
-    ticks = sorted(int(t) for t in try_ticks)
-    if not ticks:
-        return 1.0
-    p = min(max(float(drop_probability), 0.0), 1.0)
-    a, b = float(burst_p_enter), float(burst_p_exit)
-    if a <= 0.0:
-        return p ** len(ticks)
-    if b <= 0.0:
-        return 1.0
-    pi_b = a / (a + b)
-    lam = 1.0 - a - b
-    vg, vb = (1.0 - pi_b) * p, pi_b  # after the first try, lost
-    log_scale = 0.0
-    for prev, t in zip(ticks, ticks[1:], strict=False):
-        total = (
-            vg + vb
-        )  # v is kept normalised (its scale in log_scale), so this is 1 after the first
-        if total <= 0.0:
-            return 0.0
-        decay = lam ** (t - prev)
-        # v M^d = total * pi + decay * (v - total * pi), then lost: diag(p, 1)
-        vg = p * (total * (1.0 - pi_b) + decay * (vg - total * (1.0 - pi_b)))
-        vb = total * pi_b + decay * (vb - total * pi_b)
-        log_scale += math.log(vg + vb)
-        vg, vb = vg / (vg + vb), vb / (vg + vb)
-    return math.exp(log_scale) * (vg + vb)
 
 
 def link_model_consistent(misses: int, windows: int, window_loss_probability: float) -> bool:

@@ -267,7 +267,7 @@ def test_the_silence_test_uses_the_link_model_until_the_losses_reject_it(setup) 
     """``_link_model_run_probability``: the run's tries under the scenario's (bursty) link
     model while the other agents' missed windows fit it; ``None`` (the measured rule) once
     they are far more than the model allows."""
-    from swarm_fdir.ground.thresholds import link_loss_probability
+    from swarm_fdir.comms.linkmodel import link_loss_probability
     from swarm_fdir.scenario import scenario_from_dict, scenario_to_dict
 
     s, world = setup

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from swarm_fdir.comms.linkmodel import LinkModel
+from swarm_fdir.comms.linkmodel import LinkModel, link_loss_probability
 from swarm_fdir.inspection.world import _SEED_CHILDREN, component_seed
 
 NODES = ("agent-0", "agent-1", "ground")
@@ -189,3 +189,106 @@ def test_array_model_draws_exactly_the_scalar_stream() -> None:
     assert model.range_m[("agent-0", "agent-1")] == float(
         np.linalg.norm(pos["agent-0"] - pos["agent-1"])
     )
+
+
+# ------------------------------------------------------------ the closed form of a live link
+def _enumerated_loss_probability(ticks, p: float, a: float, b: float) -> float:
+    """``P(every try lost)`` by summing over every state path of the Gilbert-Elliott chain."""
+    import itertools
+
+    pi_b = a / (a + b)
+    span = max(ticks) - min(ticks) + 1
+    total = 0.0
+    for path in itertools.product((0, 1), repeat=span):  # 0 good, 1 bad
+        prob = pi_b if path[0] else 1.0 - pi_b
+        for prev, nxt in itertools.pairwise(path):
+            stay = 1.0 - (b if prev else a)
+            prob *= stay if prev == nxt else 1.0 - stay
+        for t in ticks:
+            prob *= 1.0 if path[t - min(ticks)] else p
+        total += prob
+    return total
+
+
+@pytest.mark.parametrize(
+    ("ticks", "p", "a", "b"),
+    [((0, 2, 4), 0.2, 0.005, 0.21), ((3, 4, 7, 11), 0.3, 0.05, 0.3), ((0, 9), 0.0, 0.2, 0.1)],
+)
+def test_link_loss_probability_is_the_chains_path_sum(ticks, p, a, b) -> None:
+    """The forward recursion equals the sum over every state path of the chain."""
+    exact = _enumerated_loss_probability(ticks, p, a, b)
+    assert link_loss_probability(ticks, p, a, b) == pytest.approx(exact, rel=1e-12)
+
+
+def test_link_loss_probability_limits_and_bursts() -> None:
+    """No bursts: independent tries, ``p^n``; a burst-prone link makes a second lost window far
+    likelier than the first window's loss squared (held-out case 9210's link), and tries far
+    apart decorrelate towards that product."""
+    loss = link_loss_probability
+    assert loss((0, 2, 4), 0.2, 0.0, 1.0) == pytest.approx(0.008)
+    assert loss((), 0.2, 0.01, 0.2) == 1.0
+    assert loss((0, 5), 0.2, 0.01, 0.0) == 1.0  # a link that never leaves the bad state
+    one = loss((0, 2, 4), 0.2, 0.005, 0.21)
+    two = loss((0, 2, 4, 6, 8, 10), 0.2, 0.005, 0.21)
+    assert two > 5 * one**2
+    apart = loss((0, 2, 4, 1000, 1002, 1004), 0.2, 0.005, 0.21)
+    assert apart == pytest.approx(one**2, rel=1e-6)
+
+
+def _monte_carlo_all_lost(ticks, p: float, a: float, b: float, seed: int) -> tuple[float, int]:
+    """(share of trials that lost every try at ``ticks``, trials) on :class:`LinkModel` itself.
+
+    Every directed link of a 40-node model is one trial stream (in range, its own generator):
+    after a burn-in of ``BURN_IN`` ticks (the chains near their stationary law, the closed
+    form's start) each link sends one message at ``ticks`` shifted by ``t0``, for ``TRIALS``
+    starts ``t0`` spaced ``SPACING`` ticks apart.
+    """
+    nodes = tuple(f"agent-{i}" for i in range(40))
+    model = LinkModel(
+        nodes,
+        radius_m=math.inf,
+        drop_probability=p,
+        burst_p_enter=a,
+        burst_p_exit=b,
+        latency_ticks=0,
+        seed=np.random.SeedSequence(seed),
+    )
+    pos = {n: np.zeros(3) for n in nodes}
+    for _ in range(BURN_IN):
+        model.step(pos)
+    offsets = set(ticks)
+    lost_all = 0
+    for _ in range(TRIALS):
+        lost = dict.fromkeys(model.pairs, True)
+        for k in range(SPACING):
+            model.step(pos)
+            if k in offsets:
+                for pair in model.pairs:
+                    lost[pair] &= model.transmit(*pair) != "delivered"
+        lost_all += sum(lost.values())
+    n = TRIALS * len(model.pairs)
+    return lost_all / n, n
+
+
+BURN_IN = 200
+TRIALS = 20
+SPACING = 16
+
+
+@pytest.mark.parametrize(
+    ("ticks", "p", "a", "b"),
+    [((0, 2, 4), 0.3, 0.05, 0.3), ((0, 1, 5, 9), 0.4, 0.1, 0.2), ((0, 3), 0.4, 0.0, 1.0)],
+)
+def test_link_loss_probability_is_the_link_models_loss(ticks, p, a, b) -> None:
+    """The closed form against :class:`LinkModel` (Monte Carlo, seeded, ``n`` = 31,200 trials):
+    within 4 binomial standard errors, inflated by 1.5 for the correlation of one link's trials
+    (16 ticks apart, ``|1 - a - b|^7 < 0.05``). The tolerance is under 12 % of the value, and
+    on the bursty links it rejects the independent-tries approximation ``q^n`` (``q`` the
+    stationary loss per try), so the test sees the bursts."""
+    exact = link_loss_probability(ticks, p, a, b)
+    share, n = _monte_carlo_all_lost(ticks, p, a, b, seed=41)
+    tolerance = 4.0 * 1.5 * math.sqrt(exact * (1.0 - exact) / n)
+    assert abs(share - exact) < tolerance < 0.12 * exact
+    q = a / (a + b) + b / (a + b) * p  # stationary loss of one try
+    if a > 0:
+        assert abs(share - q ** len(ticks)) > tolerance

@@ -145,52 +145,6 @@ def test_sensor_threshold_spends_the_budget_once_per_run_on_the_shared_bias() ->
 
 
 # --------------------------------------------------------------------------- the link model
-def _enumerated_loss_probability(ticks, p: float, a: float, b: float) -> float:
-    """``P(every try lost)`` by summing over every state path of the Gilbert-Elliott chain."""
-    import itertools
-
-    pi_b = a / (a + b)
-    span = max(ticks) - min(ticks) + 1
-    total = 0.0
-    for path in itertools.product((0, 1), repeat=span):  # 0 good, 1 bad
-        prob = pi_b if path[0] else 1.0 - pi_b
-        for prev, nxt in itertools.pairwise(path):
-            stay = 1.0 - (b if prev else a)
-            prob *= stay if prev == nxt else 1.0 - stay
-        for t in ticks:
-            prob *= 1.0 if path[t - min(ticks)] else p
-        total += prob
-    return total
-
-
-@pytest.mark.parametrize(
-    ("ticks", "p", "a", "b"),
-    [((0, 2, 4), 0.2, 0.005, 0.21), ((3, 4, 7, 11), 0.3, 0.05, 0.3), ((0, 9), 0.0, 0.2, 0.1)],
-)
-def test_link_loss_probability_is_the_chains_path_sum(ticks, p, a, b) -> None:
-    """The forward recursion equals the sum over every state path of the chain."""
-    from swarm_fdir.ground.thresholds import link_loss_probability
-
-    exact = _enumerated_loss_probability(ticks, p, a, b)
-    assert link_loss_probability(ticks, p, a, b) == pytest.approx(exact, rel=1e-12)
-
-
-def test_link_loss_probability_limits_and_bursts() -> None:
-    """No bursts: independent tries, ``p^n``; a burst-prone link makes a second lost window far
-    likelier than the first window's loss squared (held-out case 9210's link), and tries far
-    apart decorrelate towards that product."""
-    from swarm_fdir.ground.thresholds import link_loss_probability as loss
-
-    assert loss((0, 2, 4), 0.2, 0.0, 1.0) == pytest.approx(0.008)
-    assert loss((), 0.2, 0.01, 0.2) == 1.0
-    assert loss((0, 5), 0.2, 0.01, 0.0) == 1.0  # a link that never leaves the bad state
-    one = loss((0, 2, 4), 0.2, 0.005, 0.21)
-    two = loss((0, 2, 4, 6, 8, 10), 0.2, 0.005, 0.21)
-    assert two > 5 * one**2
-    apart = loss((0, 2, 4, 1000, 1002, 1004), 0.2, 0.005, 0.21)
-    assert apart == pytest.approx(one**2, rel=1e-6)
-
-
 def test_link_model_consistent_rejects_a_link_worse_than_its_model() -> None:
     """No miss is always consistent; 2 misses in 200 windows fit a 1 % model, 20 do not."""
     from swarm_fdir.ground.thresholds import link_model_consistent
