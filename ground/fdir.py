@@ -64,11 +64,13 @@ from swarm_fdir.ground.thresholds import (
     TailPool,
     link_model_consistent,
     min_pool_count,
+    paper_threshold,
     per_test_probability,
     pointing_threshold_rad,
     pool_size,
     position_threshold_m,
     sensor_log_threshold,
+    threshold_policy,
     trend_variance_factor,
     velocity_threshold_mps,
 )
@@ -88,7 +90,6 @@ CLAIM_TYPE = of_signature(Signature.INFLATED_CLAIM).name
 SILENT_TYPE = of_signature(Signature.SILENCE).name
 """The fault type each detector test identifies (``scenario.faults``)."""
 
-ROBUST_FLOOR = 0.5  # the "robust" rule's floor (kept as an option for the comparison)
 GUARD_FRACTION = 1e-12
 UNEXPECTED_FRACTION = 0.5  # guarded window: progress above this share of a typical window counts
 TREND_WINDOWS = 10
@@ -155,23 +156,6 @@ def band_metric(
     if lo <= guard:
         return 0.0 if dh >= 0 else math.inf
     return 1.0 - dh / lo
-
-
-def adaptive_threshold(
-    dh_nominal: float, dh_samples: np.ndarray, rule: str, floor: float = ROBUST_FLOOR
-) -> float:
-    """Threshold from the threshold samples (paper eqs. "fault_set", "fault_threshold").
-
-    ``tau_s = |1 - dH_s / dH_0|``. ``paper``: minimal non-zero ``tau_s``. ``robust``:
-    ``max(median tau_s, floor)``. ``inf`` when nothing is expected (no basis for a threshold).
-    """
-    if dh_nominal <= 0 or dh_samples.size == 0:
-        return math.inf
-    tau = np.abs(1.0 - dh_samples / dh_nominal)
-    if rule == "paper":
-        nonzero = tau[tau > 1e-12]
-        return float(nonzero.min()) if nonzero.size else math.inf
-    return max(float(np.median(tau)), floor)
 
 
 def unexplained_gain(
@@ -367,7 +351,7 @@ class FdirDetector:
         self.dt_s = scenario.time.dt_s
         self.k = scenario.sensor.variance_coeff
         self.persistence = scenario.fdir.persistence
-        self.rule = scenario.fdir.threshold_rule
+        self.threshold = threshold_policy(scenario.fdir.threshold_rule)
         self.p_test = per_test_probability(scenario.fdir.false_alarm_probability)
         self.nav_noise_m = scenario.sensor.nav_noise_m
         self.attitude_noise_rad = scenario.sensor.attitude_noise_rad
@@ -620,7 +604,7 @@ class FdirDetector:
             "H_nom_final": self.global_check.h_nom,
             "global_alarm_t_s": self.global_check.alarm_t_s,
             "global_integral": self.global_check.integral,
-            "rule": self.rule,
+            "rule": self.threshold.name,
             "alarms": {str(i): [dict(a) for a in st.alarms] for i, st in enumerate(self.state)},
             "windows": {str(i): len(st.windows) for i, st in enumerate(self.state)},
             "trace": {
@@ -739,10 +723,7 @@ class FdirDetector:
             recent.append(dh_pred)
             del recent[:-TREND_WINDOWS]
         nominal, samples = self.shadow.sampled(agent, tick_a, tick_b)
-        if self.rule == "calibrated":
-            tau = self.h_pool.threshold(self.p_test)
-        else:
-            tau = adaptive_threshold(nominal, samples, self.rule)
+        tau = self.threshold.threshold(nominal, samples, self.h_pool, self.p_test)
         perf = performance_class(dh, dh_pred) if metric is not None else "no_information"
         feats = self._features(agent, a, b, tick_a, tick_b)
         feats["psi_thr"] = math.exp(self.psi_pool.threshold(self.p_test))
@@ -752,7 +733,7 @@ class FdirDetector:
         bm = band_metric(dh, dh_pred, band, self.guard, unexpected)
         if bm is not None:  # None exactly when the metric is (no information: no exceedance)
             feats["band_metric"] = bm
-        feats["tau_paper"] = adaptive_threshold(nominal, samples, "paper")
+        feats["tau_paper"] = paper_threshold(nominal, samples)
         return Window(
             t_ns=b.t_ns,
             metric=metric,

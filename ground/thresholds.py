@@ -27,6 +27,11 @@ does not count on, because consecutive windows are correlated).
   the swarm's healthy-looking windows and estimates the ``1 - p`` quantile from the pool's tail
   (:class:`TailPool`: generalized Pareto excesses, shape estimated).
 
+* The metric's threshold rule (``fdir.threshold_rule``), chosen once as a
+  :class:`ThresholdPolicy`: ``calibrated`` (a :class:`TailPool` of the metric), ``paper`` and
+  ``robust`` (the paper's adaptive threshold from the shadow's threshold samples, eqs.
+  "fault_set", "fault_threshold").
+
 * From the scenario's link model, where the statistic is a count of lost messages (the
   transmitter-loss monitor): ``comms.linkmodel.link_loss_probability``, the probability that a
   live link loses every try at given ticks (next to the model it describes), and
@@ -39,7 +44,11 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass
 from statistics import NormalDist
+from types import MappingProxyType
+from typing import Protocol
 
 import numpy as np
 from scipy.special import bdtrc, gammainccinv
@@ -224,6 +233,102 @@ def gpd_quantile(x: np.ndarray, p: float, zeta: float = TAIL_FRACTION) -> float:
     if abs(xi) < 1e-9:
         return u + scale * math.log(zeta / p)
     return u + scale / xi * ((zeta / p) ** xi - 1.0)
+
+
+# ------------------------------------------------------------------ the metric's threshold rule
+ROBUST_FLOOR = 0.5
+"""The ``robust`` rule's floor (kept as an option for the comparison)."""
+
+
+def _sample_deviations(dh_nominal: float, dh_samples: np.ndarray) -> np.ndarray | None:
+    """``tau_s = |1 - dH_s / dH_0|`` of the threshold samples (paper eq. "fault_set"); None when
+    nothing is expected (no basis for a threshold)."""
+    if dh_nominal <= 0 or dh_samples.size == 0:
+        return None
+    return np.abs(1.0 - dh_samples / dh_nominal)
+
+
+def paper_threshold(dh_nominal: float, dh_samples: np.ndarray) -> float:
+    """The paper's adaptive threshold (eq. "fault_threshold"): the minimal non-zero ``tau_s``
+    (``inf`` without one)."""
+    tau = _sample_deviations(dh_nominal, dh_samples)
+    if tau is None:
+        return math.inf
+    nonzero = tau[tau > 1e-12]
+    return float(nonzero.min()) if nonzero.size else math.inf
+
+
+def robust_threshold(
+    dh_nominal: float, dh_samples: np.ndarray, floor: float = ROBUST_FLOOR
+) -> float:
+    """``max(median_s tau_s, floor)`` of the threshold samples (``inf`` without samples)."""
+    tau = _sample_deviations(dh_nominal, dh_samples)
+    if tau is None:
+        return math.inf
+    return max(float(np.median(tau)), floor)
+
+
+class ThresholdPolicy(Protocol):
+    """How a window's metric threshold ``tau`` is chosen (``fdir.threshold_rule``)."""
+
+    name: str
+
+    def threshold(
+        self, dh_nominal: float, dh_samples: np.ndarray, pool: TailPool, p_test: float
+    ) -> float:
+        """``tau`` of one window from its threshold samples or the swarm's healthy pool."""
+        ...
+
+
+@dataclass(frozen=True)
+class CalibratedRule:
+    """The tail quantile of the swarm's own healthy windows for ``p_test`` (:class:`TailPool`)."""
+
+    name: str = "calibrated"
+
+    def threshold(
+        self, dh_nominal: float, dh_samples: np.ndarray, pool: TailPool, p_test: float
+    ) -> float:
+        """``pool``'s ``1 - p_test`` quantile (the samples are not used)."""
+        return pool.threshold(p_test)
+
+
+@dataclass(frozen=True)
+class PaperRule:
+    """The paper's rule as written (:func:`paper_threshold`)."""
+
+    name: str = "paper"
+
+    def threshold(
+        self, dh_nominal: float, dh_samples: np.ndarray, pool: TailPool, p_test: float
+    ) -> float:
+        """The minimal non-zero sample deviation (the pool is not used)."""
+        return paper_threshold(dh_nominal, dh_samples)
+
+
+@dataclass(frozen=True)
+class RobustRule:
+    """The former default (:func:`robust_threshold`)."""
+
+    name: str = "robust"
+    floor: float = ROBUST_FLOOR
+
+    def threshold(
+        self, dh_nominal: float, dh_samples: np.ndarray, pool: TailPool, p_test: float
+    ) -> float:
+        """The median sample deviation, floored (the pool is not used)."""
+        return robust_threshold(dh_nominal, dh_samples, self.floor)
+
+
+THRESHOLD_POLICIES: Mapping[str, ThresholdPolicy] = MappingProxyType(
+    {rule.name: rule for rule in (CalibratedRule(), RobustRule(), PaperRule())}
+)
+"""Every ``fdir.threshold_rule`` by name (``scenario.THRESHOLD_RULES``; a test keeps them equal)."""
+
+
+def threshold_policy(rule: str) -> ThresholdPolicy:
+    """The policy of ``fdir.threshold_rule = rule`` (chosen once, when the detector is built)."""
+    return THRESHOLD_POLICIES[rule]
 
 
 LINK_MODEL_REJECT_P = 1e-3

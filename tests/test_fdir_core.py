@@ -8,14 +8,21 @@ import numpy as np
 import pytest
 
 from swarm_fdir.ground.fdir import (
-    ROBUST_FLOOR,
-    adaptive_threshold,
     band_metric,
     fault_metric,
     performance_class,
     silence_run_needed,
 )
 from swarm_fdir.ground.shadow import random_directions_in_cone
+from swarm_fdir.ground.thresholds import (
+    ROBUST_FLOOR,
+    THRESHOLD_POLICIES,
+    TailPool,
+    paper_threshold,
+    robust_threshold,
+    threshold_policy,
+)
+from swarm_fdir.scenario import THRESHOLD_RULES
 
 
 def test_metric_is_zero_when_as_predicted_and_grows_with_deviation() -> None:
@@ -137,14 +144,30 @@ def test_table1_classes(dh: float, pred: float, cls: str) -> None:
 
 def test_paper_threshold_is_minimal_nonzero_deviation() -> None:
     samples = np.array([1.0, 0.9, 1.2, 0.5])
-    assert adaptive_threshold(1.0, samples, "paper") == pytest.approx(0.1)
+    assert paper_threshold(1.0, samples) == pytest.approx(0.1)
+    assert paper_threshold(1.0, np.array([1.0, 1.0])) == math.inf  # no non-zero deviation
 
 
 def test_robust_threshold_is_median_with_floor() -> None:
-    assert adaptive_threshold(1.0, np.array([1.0, 0.95, 1.02]), "robust") == ROBUST_FLOOR
+    assert robust_threshold(1.0, np.array([1.0, 0.95, 1.02])) == ROBUST_FLOOR
     wide = np.array([0.1, 0.2, 0.3, 2.0, 3.0])
-    assert adaptive_threshold(1.0, wide, "robust") == pytest.approx(0.9)
-    assert adaptive_threshold(0.0, wide, "robust") == math.inf
+    assert robust_threshold(1.0, wide) == pytest.approx(0.9)
+    assert robust_threshold(0.0, wide) == math.inf
+
+
+def test_threshold_rule_is_one_policy_per_scenario_rule() -> None:
+    """Every ``fdir.threshold_rule`` has its policy, and each policy reads what its rule says:
+    the pool (calibrated) or the threshold samples (paper, robust)."""
+    assert set(THRESHOLD_POLICIES) == set(THRESHOLD_RULES)
+    pool = TailPool(size=100, min_count=10)
+    for x in np.linspace(0.0, 0.3, 60):
+        pool.add(float(x))
+    samples = np.array([1.0, 0.9, 1.2, 0.5])
+    p = 1e-3
+    assert threshold_policy("calibrated").threshold(1.0, samples, pool, p) == pool.threshold(p)
+    assert threshold_policy("paper").threshold(1.0, samples, pool, p) == pytest.approx(0.1)
+    assert threshold_policy("robust").threshold(1.0, samples, pool, p) == ROBUST_FLOOR
+    assert all(threshold_policy(r).name == r for r in THRESHOLD_RULES)
 
 
 def test_silence_run_needed_scales_with_loss() -> None:
