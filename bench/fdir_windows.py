@@ -59,12 +59,12 @@ def run(args: argparse.Namespace):
     if args.oracle_neighbours:
         on_report = ground_fdir.FdirDetector.on_report
 
-        def oracle(self, agent, report, record, ground):
-            events = on_report(self, agent, report, record, ground)
+        def oracle(self, agent, report, view):
+            out = on_report(self, agent, report, view)
             for j in range(self.n):
                 if j != agent:
                     self.shadow.gains[agent][j] = cores[keys.agent_node(agent)].map.gains[j]
-            return events
+            return out
 
         ground_fdir.FdirDetector.on_report = oracle
     with tempfile.TemporaryDirectory() as tmp:

@@ -50,6 +50,7 @@ from swarm_fdir.comms.schema import (
     packet_problem,
 )
 from swarm_fdir.comms.telemetry import GroundCost, ReportPoint, Telemetry
+from swarm_fdir.ground.view import Detected, GroundView
 from swarm_fdir.inspection.infomap import InformationMap
 from swarm_fdir.inspection.world import World
 
@@ -80,18 +81,17 @@ def _as_dict(e: Any) -> dict:
 class Detector(Protocol):
     """FDIR algorithm interface: called with each new report and once per tick.
 
-    Implementations return alarm events: frozen ``ground.alarms.FdirEvent`` (or dicts with at
-    least ``kind``, ``t_ns``), written to ``events.jsonl`` as their ``as_dict()``.
+    Implementations see the ground through a ``ground.view.GroundView`` and return a
+    ``ground.view.Detected``: alarm events (frozen ``ground.alarms.FdirEvent``, written to
+    ``events.jsonl`` as their ``as_dict()``) and telemetry, which the ground records.
     """
 
-    def on_report(
-        self, agent: int, report: Report, record: AgentRecord, ground: GroundCore
-    ) -> Sequence[Any]:
+    def on_report(self, agent: int, report: Report, view: GroundView) -> Detected:
         """A new (not duplicate) report from ``agent``."""
         ...
 
-    def on_tick(self, tick: int, t_ns: int, ground: GroundCore) -> Sequence[Any]:
-        """End of a ground tick."""
+    def on_tick(self, tick: int, t_ns: int, view: GroundView) -> Detected:
+        """End of a ground tick (``view.shares``: every share of the tick)."""
         ...
 
     def summary(self) -> dict:
@@ -200,7 +200,7 @@ class GroundCore:
         share_acks: dict[int, list[int]] = {}
         for packet in sorted(received, key=lambda p: (p.src, p.payload.KIND, p.payload.seq)):
             self._receive(packet, k, t_ns, acks, share_acks)
-        self.events += [_as_dict(e) for e in self.detector.on_tick(k, t_ns, self)]
+        self._record(self.detector.on_tick(k, t_ns, self._view(self.pop_shares())))
         packets = []
         for agent in sorted(set(acks) | set(share_acks)):
             self.ack_seq += 1
@@ -288,12 +288,21 @@ class GroundCore:
             }
         )
         self.telemetry.append(ReportPoint(t_ns=payload.t_ns, agent=agent, h_i=payload.h_i))
-        self.events += [_as_dict(e) for e in self.detector.on_report(agent, payload, record, self)]
+        self._record(self.detector.on_report(agent, payload, self._view(self._shares)))
 
-    def pending_shares(self) -> tuple[tuple, ...]:
-        """Information shares received so far this tick, not popped (a detector reading a
-        report may need the share that came in the same bundle)."""
-        return tuple(self._shares)
+    def _view(self, shares: Sequence[tuple]) -> GroundView:
+        """What the detector may read of the ground now (``ground.view``)."""
+        return GroundView(
+            tick=self.tick,
+            reports=tuple(r.reports for r in self.records),
+            shares=tuple(shares),
+            map_cost=self.map.cost,
+        )
+
+    def _record(self, out: Detected) -> None:
+        """Record what the detector produced: its events, then its telemetry."""
+        self.events += [_as_dict(e) for e in out.events]
+        self.telemetry += out.telemetry
 
     def pop_shares(self) -> list[tuple]:
         """Information shares received this tick: ``(agent, epoch_tick, sources, rows)``."""

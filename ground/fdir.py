@@ -48,6 +48,7 @@ the ground (a lost report only widens the window; a late or duplicated one chang
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -55,7 +56,7 @@ from scipy.special import betaincinv
 
 from swarm_fdir.comms.linkmodel import link_loss_probability
 from swarm_fdir.comms.schema import Report
-from swarm_fdir.comms.telemetry import FdirWindow, NominalCost
+from swarm_fdir.comms.telemetry import FdirWindow, NominalCost, Telemetry
 from swarm_fdir.ground.alarms import AgentAlarms, FdirEvent, WindowVerdict, event
 from swarm_fdir.ground.globalcheck import GlobalCheck
 from swarm_fdir.ground.shadow import ShadowSwarm
@@ -74,6 +75,7 @@ from swarm_fdir.ground.thresholds import (
     trend_variance_factor,
     velocity_threshold_mps,
 )
+from swarm_fdir.ground.view import Detected, GroundView
 from swarm_fdir.inspection.orbits import pro_state_lvlh
 from swarm_fdir.inspection.world import SEED_GROUND, World, component_rng
 from swarm_fdir.scenario import (  # one list of fault types, in the schema's order
@@ -411,13 +413,13 @@ class FdirDetector:
         self.after_miss = [0, 0]
 
     # ------------------------------------------------------------------ Detector protocol
-    def on_report(self, agent: int, report: Report, record, ground) -> list[FdirEvent]:
+    def on_report(self, agent: int, report: Report, view: GroundView) -> Detected:
         """Evaluate the new window ending at ``report`` (in sequence order only)."""
         st = self.state[agent]
         tick_b = round(report.t_ns / (self.dt_s * 1e9))
         if report.seq <= st.last_seq or tick_b >= len(self.shadow.cum_pred):
-            return []
-        if ground.tick - tick_b <= 1 + self.latency_ticks:
+            return Detected()
+        if view.tick - tick_b <= 1 + self.latency_ticks:
             self.shadow.anchor_attitude(
                 agent, np.asarray(report.boresight_lvlh), int(report.target_poi)
             )
@@ -425,13 +427,12 @@ class FdirDetector:
         tick_a = round(prev.t_ns / (self.dt_s * 1e9)) if prev else 0
         st.last_seq, st.last_report = report.seq, report
         if tick_b <= tick_a:
-            return []
-        pending: tuple[tuple, ...] = getattr(ground, "pending_shares", tuple)()
-        for share in pending:  # a share in the same bundle as this report is read first
+            return Detected()
+        for share in view.shares:  # a share in the same bundle as this report is read first
             self._hold_share(*share)
         window = self._evaluate(agent, prev, report, tick_a, tick_b)
         self._fuse_named_shares(agent, report)
-        self._share_check(agent, record, window)
+        self._share_check(agent, view.reports[agent], window)
         st.windows.append(window)
         # the trend follows every window whose position and velocity look healthy (an alarm of
         # another kind does not freeze it, or J2 drift would later read as an orbit/nav fault)
@@ -443,22 +444,20 @@ class FdirDetector:
                 MOVING_OFFSET_TYPE not in window.candidates,
             )
         )
-        ground.telemetry.append(
-            FdirWindow(
-                t_ns=report.t_ns,
-                agent=agent,
-                metric=window.metric
-                if window.metric is not None and math.isfinite(window.metric)
-                else 0.0,
-                threshold_used=window.threshold if math.isfinite(window.threshold) else 0.0,
-                h_i_predicted=(prev.h_i if prev else 0.0) + window.features["dH_pred"],
-            )
+        telemetry = FdirWindow(
+            t_ns=report.t_ns,
+            agent=agent,
+            metric=window.metric
+            if window.metric is not None and math.isfinite(window.metric)
+            else 0.0,
+            threshold_used=window.threshold if math.isfinite(window.threshold) else 0.0,
+            h_i_predicted=(prev.h_i if prev else 0.0) + window.features["dH_pred"],
         )
-        events = self._decide(agent, window, now_ns=round(ground.tick * self.dt_s * 1e9))
+        events = self._decide(agent, window, now_ns=round(view.tick * self.dt_s * 1e9))
         self._track_performance(st.alarm, window)
         self._calibrate(agent, window)
         self._learn_camera(agent, window)
-        return events
+        return Detected(events=tuple(events), telemetry=(telemetry,))
 
     def _hold_share(self, agent: int, epoch_tick: int, sources, rows) -> None:
         """Keep an agent's own share for its share check (duplicates are ignored there)."""
@@ -494,7 +493,7 @@ class FdirDetector:
         if len(done) > self.n * SHARES_KEPT:  # forget pairs whose share is no longer held
             self.fused_into[agent] = {p for p in done if p[1] in self.recent_shares[p[0]]}
 
-    def _share_check(self, agent: int, record, w: Window) -> None:
+    def _share_check(self, agent: int, held: Mapping[int, Report], w: Window) -> None:
         """The exact share-consistency test (``ground.sharecheck``): the reported ``H_i`` change
         between two of the agent's own shares cannot exceed what the shares' rows imply (plus
         the edge ticks and a floating-point margin). A violation is a ``spurious_report``
@@ -503,8 +502,7 @@ class FdirDetector:
         stay as they were); ``share_margin`` keeps the healthy ratios for the measurements.
         """
         reports = sorted(
-            (round(r.t_ns / (self.dt_s * 1e9)), r.h_i, r.gain_sum)
-            for r in (record.reports.values() if record is not None else ())
+            (round(r.t_ns / (self.dt_s * 1e9)), r.h_i, r.gain_sum) for r in held.values()
         )
         verdict = self.ledgers[agent].check(reports)
         if verdict is None:
@@ -578,25 +576,26 @@ class FdirDetector:
             if old.features.get("psi_valid", 0.0) and log_psi > 1e-9:  # exactly 1: no spread
                 self.psi_pool.add(log_psi)
 
-    def on_tick(self, tick: int, t_ns: int, ground) -> list[FdirEvent]:
-        """Advance the shadows; anchor on shares received; run the silence monitor."""
+    def on_tick(self, tick: int, t_ns: int, view: GroundView) -> Detected:
+        """Advance the shadows; anchor on the tick's shares; run the silence monitor."""
         events: list[FdirEvent] = []
-        for packet_agent, epoch_tick, sources, rows in ground.pop_shares():
+        telemetry: list[Telemetry] = []
+        for packet_agent, epoch_tick, sources, rows in view.shares:
             self._hold_share(packet_agent, epoch_tick, sources, rows)
             events += self._neighbour_evidence(packet_agent, epoch_tick, sources, rows, t_ns)
             self.shadow.anchor_share(packet_agent, epoch_tick, sources, rows)
             self.global_check.note_share(packet_agent, epoch_tick)
         self.shadow.step()
-        fired = self.global_check.step(tick, ground.map.cost())
+        fired = self.global_check.step(tick, view.map_cost())
         if fired:
             detail = {k: v for k, v in fired.items() if k not in ("t_ns", "kind")}
             events.append(event(fired["kind"], fired["t_ns"], None, None, **detail))
         if tick % 10 == 0:
-            ground.telemetry.append(NominalCost(t_ns=t_ns, h_nom=self.global_check.h_nom))
+            telemetry.append(NominalCost(t_ns=t_ns, h_nom=self.global_check.h_nom))
         check_tick = tick - 1 - self.latency_ticks - self.last_retry_ticks
         if check_tick > 0 and check_tick % self.report_every == 0:
-            events += self._silence(check_tick, t_ns, ground)
-        return events
+            events += self._silence(check_tick, t_ns, view.reports)
+        return Detected(events=tuple(events), telemetry=tuple(telemetry))
 
     def summary(self) -> dict:
         """Alarms per agent (latest type) and the threshold rule used."""
@@ -1038,7 +1037,9 @@ class FdirDetector:
                 st.row_seen.append((epoch_tick, total))
         return events
 
-    def _silence(self, report_tick: int, now_ns: int, ground) -> list[FdirEvent]:
+    def _silence(
+        self, report_tick: int, now_ns: int, reports: Sequence[Mapping[int, Report]]
+    ) -> list[FdirEvent]:
         """Transmitter-loss monitor at a report tick, checked once the delivery time of the
         window's last retry has passed. A trial needs the plan within range (less the margin)
         both at the report tick and at that last retry (an agent leaving range mid-window stops
@@ -1061,8 +1062,8 @@ class FdirDetector:
             )
             if not in_range:
                 continue
-            record = ground.records[i]
-            got = bool(record.reports) and max(record.reports) >= expected_seq
+            held = reports[i]
+            got = bool(held) and max(held) >= expected_seq
             st.opportunities += 1
             if got:
                 st.alive_at(report_tick)

@@ -271,7 +271,10 @@ def robust_threshold(
 class ThresholdPolicy(Protocol):
     """How a window's metric threshold ``tau`` is chosen (``fdir.threshold_rule``)."""
 
-    name: str
+    @property
+    def name(self) -> str:
+        """The rule's ``fdir.threshold_rule`` value."""
+        ...
 
     def threshold(
         self, dh_nominal: float, dh_samples: np.ndarray, pool: TailPool, p_test: float
