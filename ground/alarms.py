@@ -24,7 +24,7 @@ Rules, evaluated in this order, at most one fires per window:
   by an exact test -- the share check of ``ground.sharecheck`` -- which needs no persistence;
   or, with none, a
   persisting H test on "improved" windows that nothing but the report explains -- a psi ratio
-  above its threshold, or no telemetry signature at all (``ground.fdir.unexplained_gain``): a
+  above its threshold, or no telemetry signature at all (``ground.candidates.unexplained_gain``): a
   spurious report) -> ALARM_TYPED with the first confirmed type in schema order; else
   ``exceed_run >= persistence`` -> ALARM_UNKNOWN;
 * R2 identify (ALARM_UNKNOWN): a type confirmed -> ALARM_TYPED;
@@ -159,7 +159,7 @@ class AgentAlarms:
         """Apply R0-R4 for one window; returns the transition's event kind (or ``None``).
 
         ``unexplained_gain``: the window is "improved" and nothing but the report explains it
-        (``ground.fdir.unexplained_gain``); when the H test has persisted and no signature is
+        (``ground.candidates.unexplained_gain``); when the H test has persisted and no signature is
         confirmed, that confirms a spurious report.
         """
         self.count(v)

@@ -29,7 +29,7 @@ spread from where in its band the agent flies (one position per tick, not the un
 Only the *edge* POIs, those whose visibility differs between the seven positions, are evaluated
 per position, so a tick costs a few dot products over a handful of POIs. The detector
 counts a window as an exceedance only if its report is more than ``tau`` from every
-prediction of that interval (``ground.fdir.band_metric``).
+prediction of that interval (``ground.features.band_metric``).
 
 Threshold samples (paper eqs. "fault_set", "fault_threshold", sampling version of §"Implementation
 and Results"): ``samples`` counterfactual cameras per agent point at a direction drawn uniformly

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from swarm_fdir.ground.alarms import NEVER_CLEARS, AgentAlarms
-from swarm_fdir.ground.fdir import FdirDetector
+from swarm_fdir.ground.candidates import window_candidates
 from swarm_fdir.scenario import (
     FAULT_TYPES,
     MAGNITUDE_UNIT,
@@ -160,10 +160,10 @@ SIGNS: dict[Signature, dict[str, float]] = {
 
 def test_the_detector_names_every_windowed_signature() -> None:
     assert set(SIGNS) == set(Signature) - {Signature.SILENCE}
-    assert FdirDetector._candidates(_healthy_features(), 0.0, 1.0, "nominal") == ()
+    assert window_candidates(_healthy_features()) == ()
     for signature, change in SIGNS.items():
         f = {**_healthy_features(), **change}
-        assert FdirDetector._candidates(f, 0.0, 1.0, "nominal") == (of_signature(signature).name,)
+        assert window_candidates(f) == (of_signature(signature).name,)
 
 
 def test_the_silence_monitor_confirms_the_silent_type() -> None:

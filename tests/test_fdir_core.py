@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from swarm_fdir.ground.fdir import (
+from swarm_fdir.ground.features import (
     band_metric,
     fault_metric,
     performance_class,
-    silence_run_needed,
 )
 from swarm_fdir.ground.shadow import random_directions_in_cone
+from swarm_fdir.ground.silence import silence_run_needed
 from swarm_fdir.ground.thresholds import (
     ROBUST_FLOOR,
     THRESHOLD_POLICIES,
@@ -259,7 +259,7 @@ def test_a_high_psi_ratio_alone_is_no_signature_and_types_a_persisting_improved_
     """The psi ratio never flags a window by itself (held-out cases 7176, 7331, 7468); with a
     persisting "improved" H exceedance and nothing else it confirms a spurious report."""
     from swarm_fdir.ground.alarms import AgentAlarms, WindowVerdict
-    from swarm_fdir.ground.fdir import FdirDetector
+    from swarm_fdir.ground.candidates import window_candidates
 
     nominal = {
         "sensor_ratio": 1.0,
@@ -278,7 +278,7 @@ def test_a_high_psi_ratio_alone_is_no_signature_and_types_a_persisting_improved_
         "dH": 0.45,
         "dH_pred": 0.295,
     }
-    assert FdirDetector._candidates(nominal, 0.5, 0.9, "improved") == ()
+    assert window_candidates(nominal) == ()
     machine = AgentAlarms(("orbit_actuator", "spurious_report"), persistence=2)
     up = WindowVerdict(anchored=True, exceeded=True, candidates=(), position_ok=True, direction=1)
     assert machine.step(up, unexplained_gain=True) is None
@@ -288,7 +288,7 @@ def test_a_high_psi_ratio_alone_is_no_signature_and_types_a_persisting_improved_
 
 def test_unexplained_gain_is_an_improved_window_without_a_telemetry_signature() -> None:
     """``unexplained_gain``: "improved" and (psi above its threshold, or no candidate)."""
-    from swarm_fdir.ground.fdir import unexplained_gain
+    from swarm_fdir.ground.candidates import unexplained_gain
 
     healthy_psi = {"psi_ratio": 1.0, "psi_thr": 1.4}
     high_psi = {"psi_ratio": 2.0, "psi_thr": 1.4}

@@ -11,7 +11,8 @@ import pytest
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.schema import Mail, Packet, Report, RxBundle
 from swarm_fdir.ground.core import GroundCore
-from swarm_fdir.ground.fdir import FdirDetector, Window, build_detector
+from swarm_fdir.ground.fdir import FdirDetector, build_detector
+from swarm_fdir.ground.state import Window
 from swarm_fdir.inspection.world import build_world
 from swarm_fdir.scenario import load_scenario, parse_scenario
 from tests.e2e_util import make_report
@@ -264,7 +265,7 @@ def test_an_improved_h_test_that_no_telemetry_explains_is_a_spuriousmake_report(
 
 
 def test_the_silence_test_uses_the_link_model_until_the_losses_reject_it(setup) -> None:
-    """``_link_model_run_probability``: the run's tries under the scenario's (bursty) link
+    """``SilenceMonitor.link_model_run_probability``: the run's tries under the scenario's (bursty) link
     model while the other agents' missed windows fit it; ``None`` (the measured rule) once
     they are far more than the model allows."""
     from swarm_fdir.comms.linkmodel import link_loss_probability
@@ -276,17 +277,18 @@ def test_the_silence_test_uses_the_link_model_until_the_losses_reject_it(setup) 
     doc["fdir"]["report_retries"] = 2
     bursty = scenario_from_dict(doc)
     det = FdirDetector(bursty, world)
-    every = det.report_every
-    assert det.try_offsets[0] == 0 and len(det.try_offsets) == 3
+    monitor = det.silence
+    every = monitor.report_every
+    assert monitor.try_offsets[0] == 0 and len(monitor.try_offsets) == 3
     st = det.state[0]
     st.silence_misses = [(10 * every, False), (11 * every, False)]
     st.misses = st.open_loss_run = 2
     for other in det.state:
         other.opportunities = 100
-    p_run = det._link_model_run_probability(0)
-    tries = [k + o for k in (10 * every, 11 * every) for o in det.try_offsets]
+    p_run = monitor.link_model_run_probability(0)
+    tries = [k + o for k in (10 * every, 11 * every) for o in monitor.try_offsets]
     assert p_run == pytest.approx(link_loss_probability(tries, 0.2, 0.005, 0.21))
     assert p_run > 1e-4  # one burst: no transmitter loss
     for other in det.state[1:]:
         other.misses = 30  # 30 % of windows lost: far worse than the model's ~2 %
-    assert det._link_model_run_probability(0) is None
+    assert monitor.link_model_run_probability(0) is None

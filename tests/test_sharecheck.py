@@ -148,7 +148,7 @@ def test_the_rounding_margin_is_numerical() -> None:
 
 # --------------------------------------------------------------------------- transmitter loss
 def test_silence_confirmed_reduces_to_the_ground_rule_and_adds_neighbour_evidence() -> None:
-    from swarm_fdir.ground.fdir import silence_confirmed, silence_run_needed
+    from swarm_fdir.ground.silence import silence_confirmed, silence_run_needed
 
     for p in (0.05, 0.3, 0.5):
         n = silence_run_needed(p, 2)
@@ -164,7 +164,7 @@ def test_silence_confirmed_reduces_to_the_ground_rule_and_adds_neighbour_evidenc
 def test_silence_confirmed_follows_burst_correlated_windows() -> None:
     """Bursts: a window after a lost window is lost with ``q > p``; the run needs
     ``p q^(n-1) < 1e-4`` -- at p = 0.05, q = 0.5: 10 windows instead of 4."""
-    from swarm_fdir.ground.fdir import silence_confirmed, silence_run_needed
+    from swarm_fdir.ground.silence import silence_confirmed, silence_run_needed
 
     assert silence_run_needed(0.05, 2) == 4
     assert silence_confirmed(4, 0.05, 0, 0.5, 2, p_ground_after_miss=0.05)  # independent
@@ -178,19 +178,20 @@ def test_loss_after_loss_is_learnt_from_closed_runs_only() -> None:
     a run of L lost windows gives L windows after a loss, L - 1 of them lost."""
     from scipy.special import betaincinv
 
-    from swarm_fdir.ground.fdir import AgentFdirState, FdirDetector
+    from swarm_fdir.ground.silence import SilenceMonitor
+    from swarm_fdir.ground.state import AgentFdirState
 
-    det = FdirDetector.__new__(FdirDetector)
+    det = SilenceMonitor.__new__(SilenceMonitor)
     det.after_miss = [0, 0]
     det.state = [AgentFdirState(opportunities=100, misses=5) for _ in range(3)]
-    p = det._ground_loss_rate()
-    assert det._ground_loss_after_miss() == pytest.approx(p)  # the independent prior
+    p = det.ground_loss_rate()
+    assert det.ground_loss_after_miss() == pytest.approx(p)  # the independent prior
     det.state[0].open_loss_run = 6
-    assert det._ground_loss_after_miss() == pytest.approx(p)  # open: not evidence
-    det._close_loss_run(det.state[0])
+    assert det.ground_loss_after_miss() == pytest.approx(p)  # open: not evidence
+    det.close_loss_run(det.state[0])
     assert det.after_miss == [5, 6] and det.state[0].open_loss_run == 0
     # the 95 % Jeffreys bound: above the posterior mean (5 + 0.5) / 7, below 1
-    q = det._ground_loss_after_miss()
+    q = det.ground_loss_after_miss()
     assert (5 + 0.5) / 7 < q < 1.0
     assert q == pytest.approx(float(betaincinv(5.5, 1.5, 0.95)))
 
@@ -230,7 +231,7 @@ def test_neighbour_shares_show_a_dead_transmitter_and_never_a_live_one() -> None
         for sender in range(n):
             if sender == 1 and e >= 4:
                 continue  # a dead transmitter sends nothing
-            events += det._neighbour_evidence(sender, e * c, tuple(range(n)), rows.copy(), 0)
+            events += det.silence.neighbour_evidence(sender, e * c, tuple(range(n)), rows.copy(), 0)
     raised = [ev for ev in events if ev.kind == "alarm_raised"]
     assert [(ev.agent, ev.type) for ev in raised] == [(1, "transmitter_loss")]
     st = det.state[1]
@@ -267,7 +268,7 @@ def test_the_shadow_fuses_the_shares_a_report_names_and_only_the_grounds_copies(
 def test_silence_confirmed_takes_the_link_models_run_probability() -> None:
     """Given the link model's probability of the ground's run, the measured ``p_g q^(n-1)``
     is not used: a run the model finds likely (a burst) is no silence however small ``p_g``."""
-    from swarm_fdir.ground.fdir import silence_confirmed
+    from swarm_fdir.ground.silence import silence_confirmed
 
     assert silence_confirmed(2, 0.0088, 0, 0.5, 2)  # measured only: 0.0088^2 < 1e-4
     assert not silence_confirmed(2, 0.0088, 0, 0.5, 2, p_ground_run=3e-3)
@@ -279,7 +280,7 @@ def test_silence_confirmed_takes_the_link_models_run_probability() -> None:
 def test_the_link_models_budget_is_per_agent_orbit() -> None:
     """``link_model_budget``: ``1e-3`` per agent-orbit spread over its report windows (5.7e-6
     per window at 30 s windows in a 95-min orbit), never looser than the measured ``1e-4``."""
-    from swarm_fdir.ground.fdir import (
+    from swarm_fdir.ground.silence import (
         SILENCE_FALSE_ALARM,
         SILENCE_FALSE_ALARM_PER_ORBIT,
         link_model_budget,

@@ -1,0 +1,103 @@
+"""The detector's per-agent state and its evaluated report windows (``ground.fdir``).
+
+Pure: numpy and the standard library.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from swarm_fdir.comms.schema import Report
+from swarm_fdir.ground.alarms import AgentAlarms
+from swarm_fdir.scenario import FAULT_TYPES
+
+
+@dataclass
+class Window:
+    """One evaluated report window of one agent."""
+
+    t_ns: int
+    metric: float | None
+    threshold: float
+    performance: str
+    features: dict[str, float]
+    candidates: tuple[str, ...]
+
+
+def _trace_value(x: float | None) -> float | str | None:
+    """A window value for JSON: ``None`` stays (no information), ``inf`` becomes ``"inf"``."""
+    if x is None:
+        return None
+    return "inf" if math.isinf(x) and x > 0 else float(x)
+
+
+def trace_row(w: Window) -> list:
+    """``[t_s, H_m, tau, anchored, tau_paper]`` of a window (re-scored offline by campaigns).
+
+    ``t_s`` is the report's (evidence) time; ``H_m`` is ``None`` for a no-information window;
+    ``inf`` values are written as the string ``"inf"`` (strict JSON; ``float("inf")`` reads them).
+    """
+    return [
+        w.t_ns / 1e9,
+        _trace_value(w.metric),
+        _trace_value(w.threshold),
+        float(w.features.get("anchored", 1.0)),
+        _trace_value(w.features.get("tau_paper", math.inf)),
+    ]
+
+
+@dataclass
+class AgentFdirState:
+    """Detection state of one agent."""
+
+    last_seq: int = 0
+    last_report: Report | None = None
+    exceed_run: int = 0  # mirrors of the state machine's counters (read by tests and viz)
+    alarm: dict | None = None
+    alarms: list[dict] = field(default_factory=list)
+    windows: list[Window] = field(default_factory=list)
+    deviations: list[tuple[int, np.ndarray]] = field(default_factory=list)
+    clean: list[tuple[bool, bool]] = field(default_factory=list)  # (position, velocity)
+    silence_misses: list[tuple[int, bool]] = field(default_factory=list)  # (tick, neighbour?)
+    neighbour_trials: int = 0
+    neighbour_stale: int = 0
+    known_trials: int = 0  # trials whose previous own share the ground holds: stale = lost
+    known_stale: int = 0
+    own_share_epochs: set[int] = field(default_factory=set)
+    row_seen: list[tuple[int, float]] = field(default_factory=list)  # (epoch tick, max total)
+    opportunities: int = 0
+    misses: int = 0
+    open_loss_run: int = 0  # consecutive ground windows lost so far (not yet closed by a report)
+    clean_run: int = 0
+    dh_pred_recent: list[float] = field(default_factory=list)
+    log_sensor: list[float] = field(default_factory=list)  # healthy windows' log sensor ratio
+    pending: list[Window] = field(default_factory=list)
+    machine: AgentAlarms = field(default_factory=lambda: AgentAlarms(FAULT_TYPES, 2))
+
+    def trend_history(self) -> list[tuple[int, np.ndarray, tuple[bool, bool]]]:
+        """Past windows' (tick, state deviation, (position clean, velocity clean))."""
+        return [(t, d, c) for (t, d), c in zip(self.deviations, self.clean, strict=False)]
+
+    last_resid_m: np.ndarray | None = None  # position residual of the previous window
+
+    @property
+    def silence_run(self) -> int:
+        """Missed in-range reports in the current silence run."""
+        return sum(1 for _, nb in self.silence_misses if not nb)
+
+    @property
+    def neighbour_run(self) -> int:
+        """Stale neighbours' shares in the current silence run."""
+        return sum(1 for _, nb in self.silence_misses if nb)
+
+    def alive_at(self, tick: int) -> None:
+        """Proof that the agent transmitted at ``tick``: the misses before it leave the run
+        (it was alive then); later ones stay (a late proof of an old transmission does not
+        clear a silence that began after it)."""
+        self.silence_misses = [(t, nb) for t, nb in self.silence_misses if t > tick]
+
+    share_margin: list[float] = field(default_factory=list)  # share check: claim / bound
+    last_pos_flagged: bool = False
