@@ -2,7 +2,7 @@
 outcome, aggregates and ROC points (shared by the campaign report and ``bench/fdir_quality.py``).
 
 The ground's detector writes every report window it evaluated (``[t_s, H_m, tau, anchored,
-tau_paper]``, ``ground.fdir.trace_row``); offline rules re-score the same windows
+tau_paper]``, ``ground.state.trace_row``); offline rules re-score the same windows
 (:func:`first_alarm`) at any threshold scale, so ROC curves come from the same runs without
 re-running.
 """
@@ -42,7 +42,7 @@ def _num(x: object) -> float:
 
 
 def decode_trace(rows: Iterable[Sequence[Any]]) -> list[Window]:
-    """Windows from ``ground.fdir.trace_row`` rows (``"inf"`` strings, ``None`` thresholds)."""
+    """Windows from ``ground.state.trace_row`` rows (``"inf"`` strings, ``None`` thresholds)."""
     return [
         (float(t), None if m is None else float(m), _num(tau), float(anch), _num(tp))
         for t, m, tau, anch, tp in rows
