@@ -94,7 +94,10 @@ from swarm_fdir.ground.thresholds import (
 )
 from swarm_fdir.ground.view import Detected, GroundView
 from swarm_fdir.inspection.world import SEED_GROUND, World, component_rng
-from swarm_fdir.scenario import FAULT_TYPES  # one list of fault types, in the schema's order
+from swarm_fdir.scenario import (  # one list of fault types, in the schema's order
+    FAULT_TYPES,
+    Scenario,
+)
 
 GUARD_FRACTION = 1e-12
 UNEXPECTED_FRACTION = 0.5  # guarded window: progress above this share of a typical window counts
@@ -105,7 +108,7 @@ SHARES_KEPT = 3  # epochs of each agent's own shares held for the reports' fused
 class FdirDetector:
     """The ground's FDIR algorithm behind ``ground.core.Detector``."""
 
-    def __init__(self, scenario, world: World) -> None:
+    def __init__(self, scenario: Scenario, world: World) -> None:
         self.world = world
         self.n = scenario.agents.count
         self.dt_s = scenario.time.dt_s
@@ -421,6 +424,6 @@ class FdirDetector:
         return [event(kind, now_ns, agent, str(fault_type), **detail)]
 
 
-def build_detector(public_scenario, world: World) -> FdirDetector:
+def build_detector(public_scenario: Scenario, world: World) -> FdirDetector:
     """The project's FDIR detector for a (public) scenario."""
     return FdirDetector(public_scenario, world)

@@ -19,11 +19,13 @@ Magnitudes, per type (SI units inside; docs/scenario.md gives the file units):
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from swarm_fdir.inspection.vectors import Vec, as_vec, dot_blas, norm
+from swarm_fdir.scenario import FaultSpec
 from swarm_fdir.scenario.faults import FAULT_BY_NAME, Effect
 
 ORBIT_IMPULSE_PERIOD_S = 60.0
@@ -76,7 +78,9 @@ class FaultPlan:
         dt_s: tick length (for impulse scheduling).
     """
 
-    def __init__(self, faults, seed: np.random.SeedSequence, dt_s: float) -> None:
+    def __init__(
+        self, faults: Sequence[FaultSpec], seed: np.random.SeedSequence, dt_s: float
+    ) -> None:
         self.dt_s = dt_s
         self.faults = [
             ActiveFault(
@@ -85,7 +89,7 @@ class FaultPlan:
                 start_s=f.start_s,
                 end_s=f.start_s + f.duration_s,
                 magnitude=f.magnitude,
-                mode=getattr(f, "mode", "scaled"),
+                mode=f.mode,
             )
             for f in faults
         ]
