@@ -44,11 +44,10 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from statistics import NormalDist
 from types import MappingProxyType
-from typing import Protocol
 
 import numpy as np
 from scipy.special import bdtrc, gammainccinv
@@ -268,63 +267,38 @@ def robust_threshold(
     return max(float(np.median(tau)), floor)
 
 
-class ThresholdPolicy(Protocol):
-    """How a window's metric threshold ``tau`` is chosen (``fdir.threshold_rule``)."""
-
-    @property
-    def name(self) -> str:
-        """The rule's ``fdir.threshold_rule`` value."""
-        ...
-
-    def threshold(
-        self, dh_nominal: float, dh_samples: np.ndarray, pool: TailPool, p_test: float
-    ) -> float:
-        """``tau`` of one window from its threshold samples or the swarm's healthy pool."""
-        ...
-
-
 @dataclass(frozen=True)
-class CalibratedRule:
-    """The tail quantile of the swarm's own healthy windows for ``p_test`` (:class:`TailPool`)."""
+class ThresholdPolicy:
+    """How a window's metric threshold ``tau`` is chosen (``fdir.threshold_rule``).
 
-    name: str = "calibrated"
+    Attributes:
+        name: the rule's ``fdir.threshold_rule`` value.
+        from_samples: ``tau`` from the shadow's threshold samples ``(dH_0, dH_s)``, or ``None``
+            for the calibrated rule: the tail quantile of the swarm's healthy pool.
+    """
 
-    def threshold(
-        self, dh_nominal: float, dh_samples: np.ndarray, pool: TailPool, p_test: float
-    ) -> float:
-        """``pool``'s ``1 - p_test`` quantile (the samples are not used)."""
-        return pool.threshold(p_test)
-
-
-@dataclass(frozen=True)
-class PaperRule:
-    """The paper's rule as written (:func:`paper_threshold`)."""
-
-    name: str = "paper"
+    name: str
+    from_samples: Callable[[float, np.ndarray], float] | None = None
 
     def threshold(
         self, dh_nominal: float, dh_samples: np.ndarray, pool: TailPool, p_test: float
     ) -> float:
-        """The minimal non-zero sample deviation (the pool is not used)."""
-        return paper_threshold(dh_nominal, dh_samples)
-
-
-@dataclass(frozen=True)
-class RobustRule:
-    """The former default (:func:`robust_threshold`)."""
-
-    name: str = "robust"
-    floor: float = ROBUST_FLOOR
-
-    def threshold(
-        self, dh_nominal: float, dh_samples: np.ndarray, pool: TailPool, p_test: float
-    ) -> float:
-        """The median sample deviation, floored (the pool is not used)."""
-        return robust_threshold(dh_nominal, dh_samples, self.floor)
+        """``tau`` of one window: from its threshold samples, or ``pool``'s ``1 - p_test``
+        quantile (:class:`TailPool`)."""
+        if self.from_samples is None:
+            return pool.threshold(p_test)
+        return self.from_samples(dh_nominal, dh_samples)
 
 
 THRESHOLD_POLICIES: Mapping[str, ThresholdPolicy] = MappingProxyType(
-    {rule.name: rule for rule in (CalibratedRule(), RobustRule(), PaperRule())}
+    {
+        rule.name: rule
+        for rule in (
+            ThresholdPolicy("calibrated"),
+            ThresholdPolicy("robust", robust_threshold),
+            ThresholdPolicy("paper", paper_threshold),
+        )
+    }
 )
 """Every ``fdir.threshold_rule`` by name (``scenario.THRESHOLD_RULES``; a test keeps them equal)."""
 
