@@ -292,3 +292,30 @@ def test_the_silence_test_uses_the_link_model_until_the_losses_reject_it(setup) 
     for other in det.state[1:]:
         other.misses = 30  # 30 % of windows lost: far worse than the model's ~2 %
     assert monitor.link_model_run_probability(0) is None
+
+
+def test_the_detector_reads_a_view_and_returns_what_it_produced(setup) -> None:
+    """The detector sees the ground through a ``GroundView`` and hands its telemetry back in
+    a ``Detected`` (the nominal cost every 10th tick), writing into nothing of the ground's;
+    the ground records it in the order it came, before its own cost of the tick."""
+    from swarm_fdir.comms.telemetry import NominalCost
+    from swarm_fdir.ground.view import Detected, GroundView
+
+    s, world = setup
+    det = build_detector(s, world)
+    costs: list[int] = []
+    reports: tuple[dict, ...] = tuple({} for _ in range(s.agents.count))
+
+    def view(tick: int) -> GroundView:
+        return GroundView(
+            tick=tick, reports=reports, shares=(), map_cost=lambda: costs.append(tick) or 1.0
+        )
+
+    first = det.on_tick(0, 0, view(0))
+    assert isinstance(first, Detected) and first.events == ()
+    assert [type(t) for t in first.telemetry] == [NominalCost]
+    assert det.on_tick(1, 10**9, view(1)).telemetry == ()
+    assert costs == [0, 1]  # the map cost is a query, asked once per tick
+    ground = GroundCore(s, world, detector=build_detector(s, world))
+    assert ground.ready() and ground.step() == []
+    assert [type(t).__name__ for t in ground.telemetry] == ["NominalCost", "GroundCost"]
