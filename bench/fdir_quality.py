@@ -26,16 +26,10 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from swarm_fdir.scenario.faults import FAULTS as REGISTRY
+
 ROOT = Path(__file__).resolve().parents[1]
-FAULTS = {
-    "none": 0.0,
-    "orbit_actuator": 0.05,
-    "pointing_actuator": math.radians(15.0),
-    "inspection_sensor": 4.0,
-    "nav_sensor": 10.0,
-    "spurious_report": 3.0,
-    "transmitter_loss": 0.0,
-}
+FAULTS = {"none": 0.0, **{k.name: k.nominal_si for k in REGISTRY}}  # nominal magnitudes, SI
 FAULTY_AGENT = 1
 
 
