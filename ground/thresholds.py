@@ -27,10 +27,15 @@ does not count on, because consecutive windows are correlated).
   the swarm's healthy-looking windows and estimates the ``1 - p`` quantile from the pool's tail
   (:class:`TailPool`: generalized Pareto excesses, shape estimated).
 
+* The metric's threshold rule (``fdir.threshold_rule``), chosen once as a
+  :class:`ThresholdPolicy`: ``calibrated`` (a :class:`TailPool` of the metric), ``paper`` and
+  ``robust`` (the paper's adaptive threshold from the shadow's threshold samples, eqs.
+  "fault_set", "fault_threshold").
+
 * From the scenario's link model, where the statistic is a count of lost messages (the
-  transmitter-loss monitor): :func:`link_loss_probability`, the probability that a live link
-  loses every try at given ticks, and :func:`link_model_consistent`, whether the losses the
-  ground has seen are consistent with that model.
+  transmitter-loss monitor): ``comms.linkmodel.link_loss_probability``, the probability that a
+  live link loses every try at given ticks (next to the model it describes), and
+  :func:`link_model_consistent`, whether the losses the ground has seen are consistent with it.
 
 Pure: numpy, scipy and the standard library.
 """
@@ -39,7 +44,10 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from statistics import NormalDist
+from types import MappingProxyType
 
 import numpy as np
 from scipy.special import bdtrc, gammainccinv
@@ -226,52 +234,82 @@ def gpd_quantile(x: np.ndarray, p: float, zeta: float = TAIL_FRACTION) -> float:
     return u + scale / xi * ((zeta / p) ** xi - 1.0)
 
 
+# ------------------------------------------------------------------ the metric's threshold rule
+ROBUST_FLOOR = 0.5
+"""The ``robust`` rule's floor (kept as an option for the comparison)."""
+
+
+def _sample_deviations(dh_nominal: float, dh_samples: np.ndarray) -> np.ndarray | None:
+    """``tau_s = |1 - dH_s / dH_0|`` of the threshold samples (paper eq. "fault_set"); None when
+    nothing is expected (no basis for a threshold)."""
+    if dh_nominal <= 0 or dh_samples.size == 0:
+        return None
+    return np.abs(1.0 - dh_samples / dh_nominal)
+
+
+def paper_threshold(dh_nominal: float, dh_samples: np.ndarray) -> float:
+    """The paper's adaptive threshold (eq. "fault_threshold"): the minimal non-zero ``tau_s``
+    (``inf`` without one)."""
+    tau = _sample_deviations(dh_nominal, dh_samples)
+    if tau is None:
+        return math.inf
+    nonzero = tau[tau > 1e-12]
+    return float(nonzero.min()) if nonzero.size else math.inf
+
+
+def robust_threshold(
+    dh_nominal: float, dh_samples: np.ndarray, floor: float = ROBUST_FLOOR
+) -> float:
+    """``max(median_s tau_s, floor)`` of the threshold samples (``inf`` without samples)."""
+    tau = _sample_deviations(dh_nominal, dh_samples)
+    if tau is None:
+        return math.inf
+    return max(float(np.median(tau)), floor)
+
+
+@dataclass(frozen=True)
+class ThresholdPolicy:
+    """How a window's metric threshold ``tau`` is chosen (``fdir.threshold_rule``).
+
+    Attributes:
+        name: the rule's ``fdir.threshold_rule`` value.
+        from_samples: ``tau`` from the shadow's threshold samples ``(dH_0, dH_s)``, or ``None``
+            for the calibrated rule: the tail quantile of the swarm's healthy pool.
+    """
+
+    name: str
+    from_samples: Callable[[float, np.ndarray], float] | None = None
+
+    def threshold(
+        self, dh_nominal: float, dh_samples: np.ndarray, pool: TailPool, p_test: float
+    ) -> float:
+        """``tau`` of one window: from its threshold samples, or ``pool``'s ``1 - p_test``
+        quantile (:class:`TailPool`)."""
+        if self.from_samples is None:
+            return pool.threshold(p_test)
+        return self.from_samples(dh_nominal, dh_samples)
+
+
+THRESHOLD_POLICIES: Mapping[str, ThresholdPolicy] = MappingProxyType(
+    {
+        rule.name: rule
+        for rule in (
+            ThresholdPolicy("calibrated"),
+            ThresholdPolicy("robust", robust_threshold),
+            ThresholdPolicy("paper", paper_threshold),
+        )
+    }
+)
+"""Every ``fdir.threshold_rule`` by name (``scenario.THRESHOLD_RULES``; a test keeps them equal)."""
+
+
+def threshold_policy(rule: str) -> ThresholdPolicy:
+    """The policy of ``fdir.threshold_rule = rule`` (chosen once, when the detector is built)."""
+    return THRESHOLD_POLICIES[rule]
+
+
 LINK_MODEL_REJECT_P = 1e-3
 """A link model is rejected when the ground's missed windows are this improbable under it."""
-
-
-def link_loss_probability(
-    try_ticks, drop_probability: float, burst_p_enter: float, burst_p_exit: float
-) -> float:
-    """``P(every try at try_ticks is lost)`` on a live link of the comms model (comms.linkmodel).
-
-    The link is a two-state Gilbert-Elliott chain stepped once per tick (``P(G->B) = a =
-    burst_p_enter``, ``P(B->G) = b = burst_p_exit``); in the bad state every message is lost, in
-    the good one each with ``p = drop_probability``, independently. Forward recursion from the
-    chain's stationary law ``pi = (b, a) / (a + b)`` over the sorted tries: ``v <- v M^d`` for
-    the ``d`` ticks since the previous try, then ``v <- v diag(p, 1)`` (lost); the result is
-    ``sum(v)``. ``M^d = 1 pi + lambda^d (I - 1 pi)`` with ``lambda = 1 - a - b`` (closed form).
-    Starting from ``pi`` is conservative after a delivered message: a delivery means the good
-    state, from which the bad one's probability rises towards ``pi_B`` (``lambda >= 0``), never
-    above it. ``a = 0``: the link is always good (``p^n``); ``b = 0 < a``: always bad at
-    stationarity (1).
-    """
-    ticks = sorted(int(t) for t in try_ticks)
-    if not ticks:
-        return 1.0
-    p = min(max(float(drop_probability), 0.0), 1.0)
-    a, b = float(burst_p_enter), float(burst_p_exit)
-    if a <= 0.0:
-        return p ** len(ticks)
-    if b <= 0.0:
-        return 1.0
-    pi_b = a / (a + b)
-    lam = 1.0 - a - b
-    vg, vb = (1.0 - pi_b) * p, pi_b  # after the first try, lost
-    log_scale = 0.0
-    for prev, t in zip(ticks, ticks[1:], strict=False):
-        total = (
-            vg + vb
-        )  # v is kept normalised (its scale in log_scale), so this is 1 after the first
-        if total <= 0.0:
-            return 0.0
-        decay = lam ** (t - prev)
-        # v M^d = total * pi + decay * (v - total * pi), then lost: diag(p, 1)
-        vg = p * (total * (1.0 - pi_b) + decay * (vg - total * (1.0 - pi_b)))
-        vb = total * pi_b + decay * (vb - total * pi_b)
-        log_scale += math.log(vg + vb)
-        vg, vb = vg / (vg + vb), vb / (vg + vb)
-    return math.exp(log_scale) * (vg + vb)
 
 
 def link_model_consistent(misses: int, windows: int, window_loss_probability: float) -> bool:
