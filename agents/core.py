@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from swarm_fdir.comms import keys
+from swarm_fdir.comms.events import RunEvent
 from swarm_fdir.comms.lockstep import TickInbox, conflict_event, stop_problem
 from swarm_fdir.comms.schema import (
     Ack,
@@ -143,7 +144,7 @@ class AgentCore:
         self.target_poi = -1  # the pointing target held (hysteresis), -1 before the first
         self.switch_ratio = scenario.sensor.target_switch_ratio
         self._inputs = TickInbox()
-        self.events: list[dict] = []
+        self.events: list[RunEvent] = []
         self.telemetry: list[Telemetry] = []
 
     # ------------------------------------------------------------------ inputs

@@ -79,7 +79,9 @@ def record(scenario) -> tuple[dict[str, Recording], dict[str, bytes]]:
                         pending[sub].append(data)
                 progressed = True
     results = {
-        name: json.dumps([core.events, core.summary()], sort_keys=True, default=str).encode()
+        name: json.dumps(
+            [[e.as_dict() for e in core.events], core.summary()], sort_keys=True, default=str
+        ).encode()
         for name, core in nodes
     }
     return recs, results

@@ -19,10 +19,13 @@ delivered after the last one.
 from __future__ import annotations
 
 from collections import defaultdict
+from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
 from swarm_fdir.comms import keys
+from swarm_fdir.comms.events import RunEvent
 from swarm_fdir.comms.linkmodel import LinkModel
 from swarm_fdir.comms.lockstep import (
     COMMS_WINDOW_TICKS,
@@ -55,6 +58,30 @@ forgeries, in plain mode): the frame's digest says which one is used, the others
 (``unnamed_copy``) and never used. More are dropped (``too_many_copies``); if the real one is
 among them the tick stalls and the sim's barrier timeout ends the run -- a denial of service,
 never a forged input used."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class LinkUp(RunEvent):
+    """A directed link came into range (at the send time of the tick stepped)."""
+
+    KIND: ClassVar[str] = "link_up"
+    link: str  # ``"src->dst"``
+
+
+@dataclass(frozen=True, kw_only=True)
+class LinkDown(RunEvent):
+    """A directed link went out of range (or an end was lost)."""
+
+    KIND: ClassVar[str] = "link_down"
+    link: str  # ``"src->dst"``
+
+
+@dataclass(frozen=True, kw_only=True)
+class BundleMissing(RunEvent):
+    """A forced step went on without a sender's bundle (treated as empty)."""
+
+    KIND: ClassVar[str] = "bundle_missing"
+    node: str
 
 
 class CommsCore:
@@ -100,7 +127,7 @@ class CommsCore:
         # that comes after is a reported conflict, not merely stale (``lockstep.TickInbox``)
         self._used: dict[tuple[int, str], Message] = {}
         self.rejected: dict[str, int] = {}
-        self.events: list[dict] = []
+        self.events: list[RunEvent] = []
         self.telemetry: list[Telemetry] = []
 
     def subscriptions(self) -> list[tuple]:
@@ -339,18 +366,13 @@ class CommsCore:
         pos = {keys.agent_node(a): truth.pos_lvlh_m[j] for j, a in enumerate(truth.agent_ids)}
         pos[keys.GROUND] = self.ground_pos
         for (src, dst), up in self.model.step(pos):
-            self.events.append(
-                {
-                    "t_ns": truth.t_ns,
-                    "kind": "link_up" if up else "link_down",
-                    "link": f"{src}->{dst}",
-                }
-            )
+            change = LinkUp if up else LinkDown
+            self.events.append(change(t_ns=truth.t_ns, link=f"{src}->{dst}"))
         self._used = {(prev, "frame"): truth, **{(prev, src): b for src, b in bundles.items()}}
         if force:
             for node in wanted:
                 if node not in bundles:
-                    self.events.append({"t_ns": truth.t_ns, "kind": "bundle_missing", "node": node})
+                    self.events.append(BundleMissing(t_ns=truth.t_ns, node=node))
         deliver_at = k + self.model.latency_ticks
         for sender in self.nodes:
             bundle = bundles.get(sender)

@@ -17,7 +17,10 @@ it can step on a forged frame at once).
 from __future__ import annotations
 
 from collections.abc import Hashable
+from dataclasses import dataclass
+from typing import ClassVar
 
+from swarm_fdir.comms.events import RunEvent
 from swarm_fdir.comms.schema import Message, Stop, same_message
 
 WINDOW_TICKS = 2  # the needed tick and the next one
@@ -137,13 +140,17 @@ def stop_problem(stop: Stop, tick: int, n_ticks: int, behind: int = 0) -> str | 
     return None
 
 
-def conflict_event(t_ns: int, node: str, msg: Message, tick: int) -> dict[str, object]:
+@dataclass(frozen=True, kw_only=True)
+class MessageConflict(RunEvent):
+    """A second, different message for a tick and slot already held (the first one is kept)."""
+
+    KIND: ClassVar[str] = "message_conflict"
+    receiver: str  # the node that holds both
+    source: str  # the second message's ``src``
+    message: str  # its ``KIND``
+    tick: int
+
+
+def conflict_event(t_ns: int, node: str, msg: Message, tick: int) -> MessageConflict:
     """The event reporting a second, different message for a tick and slot already held."""
-    return {
-        "t_ns": t_ns,
-        "kind": "message_conflict",
-        "receiver": node,
-        "source": msg.src,
-        "message": msg.KIND,
-        "tick": tick,
-    }
+    return MessageConflict(t_ns=t_ns, receiver=node, source=msg.src, message=msg.KIND, tick=tick)

@@ -468,9 +468,10 @@ def peak_rss_mb() -> float:
 def flush_core(core, writer: PartWriter, viz) -> None:
     """Move a core's pending events to the part file and its telemetry to the recording."""
     if core.events:
-        writer.events(core.events)
+        rows = [e.as_dict() for e in core.events]
+        writer.events(rows)
         if viz is not None:
-            viz.events(core.events)
+            viz.events(rows)
         core.events.clear()
     if viz is not None and core.telemetry:
         viz.consume(core.telemetry)

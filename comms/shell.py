@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 from swarm_fdir.comms import keys
+from swarm_fdir.comms.events import RunEvent
 from swarm_fdir.comms.exitcodes import ExitCode
 from swarm_fdir.comms.runtime import Member, PartWriter, install_interrupt_handlers, node_loop
 from swarm_fdir.comms.schema import Message
@@ -47,7 +48,7 @@ class NodeCore(Protocol):
     :attr:`rejected` by reason; events and telemetry are drained by the shell after every step.
     """
 
-    events: list[dict]
+    events: list[RunEvent]
     telemetry: list[Telemetry]
 
     @property

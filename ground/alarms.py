@@ -37,8 +37,8 @@ The silence monitor (transmitter loss) drives the same machine through :meth:`Ag
 NOMINAL -> ALARM_TYPED(transmitter_loss), ALARM_UNKNOWN -> identified as transmitter loss.
 
 Events leave the detector as frozen :class:`FdirEvent`; ``as_dict()`` is the JSON line of
-``events.jsonl`` (format unchanged). Pure: standard library and the fault registry
-(``scenario.faults``) only.
+``events.jsonl`` (format unchanged; the base of every run event: ``comms.events.RunEvent``).
+Pure: standard library, the run-event base and the fault registry (``scenario.faults``) only.
 """
 
 from __future__ import annotations
@@ -49,6 +49,7 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
+from swarm_fdir.comms.events import RunEvent
 from swarm_fdir.scenario.faults import FAULTS, Signature, of_signature
 
 REVISE_RUNS = 4
@@ -69,8 +70,8 @@ class Mode(enum.Enum):
     ALARM_TYPED = "alarm_typed"
 
 
-@dataclass(frozen=True)
-class FdirEvent:
+@dataclass(frozen=True, kw_only=True)
+class FdirEvent(RunEvent):
     """An event that leaves the detector (alarm raised, identified, revised, cleared; global).
 
     Attributes:
@@ -82,7 +83,6 @@ class FdirEvent:
     """
 
     kind: str
-    t_ns: int
     agent: int | None = None
     type: str | None = None
     detail: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))

@@ -25,9 +25,10 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import ClassVar, Protocol
 
 from swarm_fdir.comms import keys
+from swarm_fdir.comms.events import RunEvent
 from swarm_fdir.comms.lockstep import (
     GROUND_SYNC_TICKS,
     GROUND_WINDOW_TICKS,
@@ -74,9 +75,32 @@ class AgentRecord:
         return self.reports[max(self.reports)] if self.reports else None
 
 
-def _as_dict(e: Any) -> dict:
-    """An event leaving the detector as its JSON object (``FdirEvent.as_dict`` or a dict)."""
-    return e.as_dict() if hasattr(e, "as_dict") else dict(e)
+@dataclass(frozen=True, kw_only=True)
+class ReportReceived(RunEvent):
+    """A new report from ``agent`` (sequence number ``seq``, sent at ``report_t_ns``)."""
+
+    KIND: ClassVar[str] = "report_received"
+    agent: int
+    seq: int
+    h_i: float
+    report_t_ns: int
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReportLate(ReportReceived):
+    """A report older than the newest one held (stored in order: it refines the history)."""
+
+    KIND: ClassVar[str] = "report_late"
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReportGap(RunEvent):
+    """Reports ``from_seq + 1 .. to_seq - 1`` of ``agent`` are missing (so far)."""
+
+    KIND: ClassVar[str] = "report_gap"
+    agent: int
+    from_seq: int
+    to_seq: int
 
 
 class Detector(Protocol):
@@ -124,7 +148,7 @@ class GroundCore:
         self._mail_tick = 0  # the newest mail held (the comms proxy sends none for tick 0)
         self._shares: list[tuple] = []
         self.rejected: dict[str, int] = {}
-        self.events: list[dict] = []
+        self.events: list[RunEvent] = []
         self.telemetry: list[Telemetry] = []
 
     def subscriptions(self) -> list[tuple]:
@@ -262,31 +286,20 @@ class GroundCore:
             record.duplicates += 1
             return
         newest = max(record.reports) if record.reports else 0
-        kind = "report_received"
+        received = ReportReceived
         if payload.seq < newest:
             record.late += 1
-            kind = "report_late"
+            received = ReportLate
         elif payload.seq > newest + 1:
             record.gaps += 1
             self.events.append(
-                {
-                    "t_ns": t_ns,
-                    "kind": "report_gap",
-                    "agent": agent,
-                    "from_seq": newest,
-                    "to_seq": payload.seq,
-                }
+                ReportGap(t_ns=t_ns, agent=agent, from_seq=newest, to_seq=payload.seq)
             )
         record.reports[payload.seq] = payload
         self.events.append(
-            {
-                "t_ns": t_ns,
-                "kind": kind,
-                "agent": agent,
-                "seq": payload.seq,
-                "h_i": payload.h_i,
-                "report_t_ns": payload.t_ns,
-            }
+            received(
+                t_ns=t_ns, agent=agent, seq=payload.seq, h_i=payload.h_i, report_t_ns=payload.t_ns
+            )
         )
         self.telemetry.append(ReportPoint(t_ns=payload.t_ns, agent=agent, h_i=payload.h_i))
         self._record(self.detector.on_report(agent, payload, self._view(self._shares)))
@@ -302,7 +315,7 @@ class GroundCore:
 
     def _record(self, out: Detected) -> None:
         """Record what the detector produced: its events, then its telemetry."""
-        self.events += [_as_dict(e) for e in out.events]
+        self.events += out.events
         self.telemetry += out.telemetry
 
     def pop_shares(self) -> list[tuple]:

@@ -36,10 +36,13 @@ actually made is tracked here (the recording's ``H``).
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
 from swarm_fdir.comms import keys
+from swarm_fdir.comms.events import RunEvent
 from swarm_fdir.comms.lockstep import TickInbox, conflict_event, mail_tick
 from swarm_fdir.comms.schema import (
     AgentStep,
@@ -64,6 +67,42 @@ from swarm_fdir.inspection.world import SEED_SIM, World, component_seed
 from swarm_fdir.scenario import Scenario
 from swarm_fdir.sim.dynamics import TruthPropagator
 from swarm_fdir.sim.faults import FaultPlan, SensorKnowledge
+
+
+@dataclass(frozen=True, kw_only=True)
+class ProcessLost(RunEvent):
+    """A node's process died or timed out (an agent leaves the barrier; comms or ground abort)."""
+
+    KIND: ClassVar[str] = "process_lost"
+    node: str
+    reason: str
+
+
+@dataclass(frozen=True, kw_only=True)
+class RunComplete(RunEvent):
+    """The sim ran every tick (``ticks``) and stops the run."""
+
+    KIND: ClassVar[str] = "run_complete"
+    ticks: int
+
+
+@dataclass(frozen=True, kw_only=True)
+class FaultInjected(RunEvent):
+    """A fault of the plan started on ``agent`` (the truth: ``truth`` is always true)."""
+
+    KIND: ClassVar[str] = "fault_injected"
+    agent: int
+    type: str
+    magnitude: float
+    truth: bool = True
+
+
+@dataclass(frozen=True, kw_only=True)
+class ScenarioMismatch(RunEvent):
+    """A node loaded another scenario than the sim's (``detail`` names the sections)."""
+
+    KIND: ClassVar[str] = "scenario_mismatch"
+    detail: str
 
 
 class SimCore:
@@ -117,7 +156,7 @@ class SimCore:
         self._mail_due = False  # the sim waits for Mail(tick) (valid once that frame is closed)
         self._sent_ticks: set[int] = set()  # ticks with radio traffic (recent ones only)
         self.rejected: dict[str, int] = {}
-        self.events: list[dict] = []
+        self.events: list[RunEvent] = []
         self.telemetry: list[Telemetry] = []
 
     # ------------------------------------------------------------------ inputs
@@ -243,9 +282,7 @@ class SimCore:
             if agent in self.live:
                 self.live.remove(agent)
                 self.lost[agent] = t_ns / 1e9
-                self.events.append(
-                    {"t_ns": t_ns, "kind": "process_lost", "node": node, "reason": reason}
-                )
+                self.events.append(ProcessLost(t_ns=t_ns, node=node, reason=reason))
                 if self.tick > 0:  # the comms proxy waits for its step of tick - 1: no longer
                     prev = self.tick - 1
                     roster = Roster(
@@ -254,9 +291,7 @@ class SimCore:
                     self.outbox.append((("roster",), roster))
         elif node in (keys.COMMS, keys.GROUND) and self.aborted is None:
             self.aborted = f"{node} lost ({reason})"
-            self.events.append(
-                {"t_ns": t_ns, "kind": "process_lost", "node": node, "reason": reason}
-            )
+            self.events.append(ProcessLost(t_ns=t_ns, node=node, reason=reason))
 
     def replan_faults(self, scenario: Scenario) -> None:
         """Take ``scenario``'s fault plan (and the scenario, for the summary) in place of this
@@ -332,7 +367,7 @@ class SimCore:
         k = self.tick
         if k >= self.n_ticks:
             self.finished = True
-            self.events.append({"t_ns": k * self.dt_ns, "kind": "run_complete", "ticks": k})
+            self.events.append(RunComplete(t_ns=k * self.dt_ns, ticks=k))
             stop = Stop(src=keys.SIM, seq=k, t_ns=k * self.dt_ns, tick=k, reason="complete")
             return [(("control",), stop)]
         if self._prepared is None:
@@ -383,14 +418,9 @@ class SimCore:
     def _inject(self, t_s: float, t_ns: int) -> None:
         for fault in self.faults.newly_started(t_s):
             self.events.append(
-                {
-                    "t_ns": t_ns,
-                    "kind": "fault_injected",
-                    "agent": fault.agent,
-                    "type": fault.type,
-                    "magnitude": fault.magnitude,
-                    "truth": True,
-                }
+                FaultInjected(
+                    t_ns=t_ns, agent=fault.agent, type=fault.type, magnitude=fault.magnitude
+                )
             )
         for agent in range(self.n_agents):
             dv = self.faults.delta_v_lvlh_mps(agent, t_s)

@@ -37,7 +37,7 @@ from swarm_fdir.comms.worldcache import world_for
 from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario
 from swarm_fdir.scenario.digest import differing_sections, scenario_digests
-from swarm_fdir.sim.core import SimCore
+from swarm_fdir.sim.core import ScenarioMismatch, SimCore
 
 STARTUP_TIMEOUT_S = 120.0
 SCENARIO_WAIT_S = 5.0
@@ -352,7 +352,7 @@ def _handshake(
     if problem is not None:
         print(f"[sim] {problem}", file=sys.stderr)
         core.aborted = "scenario mismatch (the sim's log names the nodes and sections)"
-        core.events.append({"t_ns": 0, "kind": "scenario_mismatch", "detail": problem})
+        core.events.append(ScenarioMismatch(t_ns=0, detail=problem))
         route(core, bus, run_id, core.abort_messages())
         return ExitCode.BAD_INPUT
     published = [keys.topic_key(run_id, t) for t in core.publishes()]

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from swarm_fdir.comms import keys
+from swarm_fdir.comms.lockstep import MessageConflict
 from swarm_fdir.comms.node import build_core
 from swarm_fdir.comms.schema import Frame, Roster, TxBundle, digest
 from swarm_fdir.scenario import load_scenario
@@ -49,7 +50,7 @@ def _core():
 
 
 def _conflicts(core) -> list[dict]:
-    return [e for e in core.events if e["kind"] == "message_conflict"]
+    return [e.as_dict() for e in core.events if isinstance(e, MessageConflict)]
 
 
 def test_a_forged_roster_is_reported_when_the_next_frame_still_lists_the_agent() -> None:

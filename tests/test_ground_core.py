@@ -97,7 +97,7 @@ def test_duplicates_late_and_gaps(setup) -> None:
     record = ground.records[0]
     assert sorted(record.reports) == [1, 2, 3]
     assert (record.duplicates, record.late, record.gaps) == (1, 1, 1)
-    kinds = [e["kind"] for e in ground.events if e.get("agent") == 0]
+    kinds = [e["kind"] for e in (ev.as_dict() for ev in ground.events) if e.get("agent") == 0]
     assert kinds.count("report_received") == 2 and kinds.count("report_late") == 1
     assert kinds.count("report_gap") == 1
 
