@@ -26,7 +26,7 @@ import numpy as np
 
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.events import RunEvent
-from swarm_fdir.comms.linkmodel import LinkModel
+from swarm_fdir.comms.linkmodel import LinkModel, LinkOutcome
 from swarm_fdir.comms.lockstep import (
     COMMS_WINDOW_TICKS,
     conflict_event,
@@ -388,7 +388,7 @@ class CommsCore:
                     if dst not in self.nodes or dst == sender:
                         self.reject("bad_destination")
                         continue
-                    if self.model.transmit(sender, dst) == "delivered":
+                    if self.model.transmit(sender, dst) is LinkOutcome.DELIVERED:
                         self._pending[deliver_at][dst].append(
                             Packet(src=sender, dst=dst, payload=packet.payload)
                         )

@@ -21,31 +21,51 @@ drop pattern regardless of process scheduling.
 
 from __future__ import annotations
 
+import enum
 import math
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from swarm_fdir.inspection.vectors import row_norms
 
-OUTCOMES = ("delivered", "dropped_range", "dropped_random", "dropped_burst")
+
+class LinkOutcome(enum.Enum):
+    """What became of one message over a link (steps 1-4 of the module doc); the value is its
+    counter's name in the summary (``comms.totals``, ``comms.per_link``)."""
+
+    DELIVERED = "delivered"
+    DROPPED_RANGE = "dropped_range"
+    DROPPED_RANDOM = "dropped_random"
+    DROPPED_BURST = "dropped_burst"
 
 
 @dataclass
 class LinkCounters:
-    """Per-link message counters: ``sent = delivered + dropped_* + in_flight``."""
+    """Per-link message counters: ``sent = delivered + dropped_* + in_flight``.
+
+    ``outcomes`` counts each :class:`LinkOutcome`; a delivered message is counted when it
+    reaches its receiver (until then it is ``in_flight``)."""
 
     sent: int = 0
-    delivered: int = 0
-    dropped_range: int = 0
-    dropped_random: int = 0
-    dropped_burst: int = 0
+    outcomes: dict[LinkOutcome, int] = field(default_factory=lambda: dict.fromkeys(LinkOutcome, 0))
     in_flight: int = 0
 
+    def add(self, other: LinkCounters) -> None:
+        """Add ``other``'s counts to these."""
+        self.sent += other.sent
+        self.in_flight += other.in_flight
+        for outcome, count in other.outcomes.items():
+            self.outcomes[outcome] += count
+
     def as_dict(self) -> dict[str, int]:
-        """The counters as a plain dict."""
-        return dict(self.__dict__)
+        """The counters as a plain dict: ``sent``, one key per outcome (its value), ``in_flight``."""
+        return {
+            "sent": self.sent,
+            **{outcome.value: count for outcome, count in self.outcomes.items()},
+            "in_flight": self.in_flight,
+        }
 
 
 DRAW_BLOCK = 128  # uniforms pre-drawn per link and refill (memory: links x 128 x 8 bytes)
@@ -156,36 +176,35 @@ class LinkModel:
         self._bad = np.where(self._bad, u >= self.burst_p_exit, u < self.burst_p_enter)
         return changes
 
-    def transmit(self, src: str, dst: str) -> str:
-        """Outcome of one message over ``src -> dst`` at the current tick (see ``OUTCOMES``)."""
+    def transmit(self, src: str, dst: str) -> LinkOutcome:
+        """Outcome of one message over ``src -> dst`` at the current tick."""
         link = self._link[(src, dst)]
         counters = self.counters[link]
         counters.sent += 1
         u = self._uniforms.take(link)  # drawn for every message: the stream ignores range
         if self._in_range is None or not self._in_range[link]:
-            outcome = "dropped_range"
+            outcome = LinkOutcome.DROPPED_RANGE
         elif self._bad[link]:
-            outcome = "dropped_burst"
+            outcome = LinkOutcome.DROPPED_BURST
         elif u < self.drop_probability:
-            outcome = "dropped_random"
+            outcome = LinkOutcome.DROPPED_RANDOM
         else:
             counters.in_flight += 1
-            return "delivered"
-        setattr(counters, outcome, getattr(counters, outcome) + 1)
+            return LinkOutcome.DELIVERED
+        counters.outcomes[outcome] += 1
         return outcome
 
     def delivered(self, src: str, dst: str) -> None:
         """Record that an in-flight message over ``src -> dst`` reached its receiver."""
         counters = self.counters[self._link[(src, dst)]]
         counters.in_flight -= 1
-        counters.delivered += 1
+        counters.outcomes[LinkOutcome.DELIVERED] += 1
 
     def totals(self) -> dict[str, int]:
         """Counters summed over every link."""
         total = LinkCounters()
         for counters in self.counters:
-            for name, value in counters.as_dict().items():
-                setattr(total, name, getattr(total, name) + value)
+            total.add(counters)
         return total.as_dict()
 
     def per_link(self) -> dict[str, dict[str, int]]:

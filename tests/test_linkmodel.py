@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from swarm_fdir.comms.linkmodel import LinkModel, link_loss_probability
+from swarm_fdir.comms.linkmodel import LinkModel, LinkOutcome, link_loss_probability
 from swarm_fdir.inspection.world import _SEED_CHILDREN, component_seed
 
 NODES = ("agent-0", "agent-1", "ground")
@@ -33,7 +33,7 @@ def _send(model: LinkModel, ticks: int, per_tick: int = 1) -> list[str]:
     for _ in range(ticks):
         model.step(POS)
         for _ in range(per_tick):
-            out.append(model.transmit("agent-0", "ground"))
+            out.append(model.transmit("agent-0", "ground").value)
     return out
 
 
@@ -66,7 +66,7 @@ def test_counters_add_up() -> None:
         model.step(pos)
         for src in NODES:
             for dst in NODES:
-                if src != dst and model.transmit(src, dst) == "delivered":
+                if src != dst and model.transmit(src, dst) is LinkOutcome.DELIVERED:
                     model.delivered(src, dst)
     for c in [*model.per_link().values(), model.totals()]:
         assert (
@@ -184,7 +184,9 @@ def test_array_model_draws_exactly_the_scalar_stream() -> None:
         n_changes += len(got)
         for _ in range(int(rng.integers(0, 4))):
             src, dst = rng.choice(len(nodes), size=2, replace=False)
-            assert model.transmit(nodes[src], nodes[dst]) == ref.transmit(nodes[src], nodes[dst])
+            assert model.transmit(nodes[src], nodes[dst]).value == ref.transmit(
+                nodes[src], nodes[dst]
+            )
     assert n_changes > 20
     assert model.range_m[("agent-0", "agent-1")] == float(
         np.linalg.norm(pos["agent-0"] - pos["agent-1"])
@@ -264,7 +266,7 @@ def _monte_carlo_all_lost(ticks, p: float, a: float, b: float, seed: int) -> tup
             model.step(pos)
             if k in offsets:
                 for pair in model.pairs:
-                    lost[pair] &= model.transmit(*pair) != "delivered"
+                    lost[pair] &= model.transmit(*pair) is not LinkOutcome.DELIVERED
         lost_all += sum(lost.values())
     n = TRIALS * len(model.pairs)
     return lost_all / n, n
