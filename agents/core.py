@@ -37,6 +37,7 @@ import numpy as np
 
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.events import RunEvent
+from swarm_fdir.comms.keys import Topic
 from swarm_fdir.comms.lockstep import TickInbox, conflict_event, stop_problem
 from swarm_fdir.comms.schema import (
     Ack,
@@ -148,13 +149,13 @@ class AgentCore:
         self.telemetry: list[Telemetry] = []
 
     # ------------------------------------------------------------------ inputs
-    def subscriptions(self) -> list[tuple]:
+    def subscriptions(self) -> list[Topic]:
         """Logical topics this core consumes."""
-        return [("sensor", self.agent_id), ("rx", self.node), ("control",)]
+        return [Topic("sensor", self.agent_id), Topic("rx", self.node), Topic("control")]
 
-    def publishes(self) -> list[tuple]:
+    def publishes(self) -> list[Topic]:
         """Logical topics this core publishes on."""
-        return [("agent_tx", self.agent_id), ("step", self.agent_id)]
+        return [Topic("agent_tx", self.agent_id), Topic("step", self.agent_id)]
 
     def accept(self, msg: Message) -> None:
         """Hold one decoded input message for its tick (checked against the scenario first)."""
@@ -197,7 +198,7 @@ class AgentCore:
         return not sensor.rx_due or self._inputs.has(self.tick, "rx")
 
     # ------------------------------------------------------------------ tick
-    def step(self) -> list[tuple[tuple, Message]]:
+    def step(self) -> list[tuple[Topic, Message]]:
         """Run the current tick (requires ``ready()``); returns ``(topic, message)`` to publish."""
         sensor = self._inputs.pop(self.tick, "sensor")
         rx = self._inputs.pop(self.tick, "rx")
@@ -250,8 +251,8 @@ class AgentCore:
             tx_digest=digest(tx) if packets else 0,  # the sim's frame names it to comms
         )
         if not packets:  # the step says so: the comms proxy waits for no bundle of this tick
-            return [(("step", self.agent_id), out)]
-        return [(("agent_tx", self.agent_id), tx), (("step", self.agent_id), out)]
+            return [(Topic("step", self.agent_id), out)]
+        return [(Topic("agent_tx", self.agent_id), tx), (Topic("step", self.agent_id), out)]
 
     def _apply_radio(self, rx: RxBundle) -> None:
         for packet in sorted(rx.packets, key=lambda p: (p.src, p.payload.KIND, p.payload.seq)):

@@ -26,6 +26,7 @@ import numpy as np
 
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.events import RunEvent
+from swarm_fdir.comms.keys import Topic
 from swarm_fdir.comms.linkmodel import LinkModel, LinkOutcome
 from swarm_fdir.comms.lockstep import (
     COMMS_WINDOW_TICKS,
@@ -130,19 +131,19 @@ class CommsCore:
         self.events: list[RunEvent] = []
         self.telemetry: list[Telemetry] = []
 
-    def subscriptions(self) -> list[tuple]:
+    def subscriptions(self) -> list[Topic]:
         """Logical topics this core consumes."""
         return [
-            ("frame",),
-            ("roster",),
-            *[("agent_tx", i) for i in range(self.n_agents)],
-            ("ground_tx",),
-            ("control",),
+            Topic("frame"),
+            Topic("roster"),
+            *[Topic("agent_tx", i) for i in range(self.n_agents)],
+            Topic("ground_tx"),
+            Topic("control"),
         ]
 
-    def publishes(self) -> list[tuple]:
+    def publishes(self) -> list[Topic]:
         """Logical topics this core publishes on."""
-        return [("mail",), ("clock",), *[("rx", node) for node in self.nodes]]
+        return [Topic("mail"), Topic("clock"), *[Topic("rx", node) for node in self.nodes]]
 
     def reject(self, reason: str) -> None:
         """Count a rejected input."""
@@ -311,17 +312,17 @@ class CommsCore:
         prev = self.tick - 1
         return [s for s, d in self._wanted().items() if self._find(prev, s, d) is None]
 
-    def step(self, *, force: bool = False) -> list[tuple[tuple, Message]]:
+    def step(self, *, force: bool = False) -> list[tuple[Topic, Message]]:
         """Run the current tick; ``force`` proceeds with missing bundles treated as empty."""
         if self._owed:  # first, a mail a forged frame kept from the sim (``_owe_mail``)
             owed, self._owed = self._owed, []
-            return [(("mail",), mail) for mail in owed]
+            return [(Topic("mail"), mail) for mail in owed]
         k = self.tick
         t_ns = k * self.dt_ns
         live = self._live()
         if k > 0:
             self._transmit(k, force)
-        out: list[tuple[tuple, Message]] = []
+        out: list[tuple[Topic, Message]] = []
         due = self._pending.pop(k, {})
         receivers = (*(keys.agent_node(i) for i in sorted(live)), keys.GROUND)
         mail: list[str] = []
@@ -334,7 +335,7 @@ class CommsCore:
             sync = node == keys.GROUND and ground_sync_tick(k, self.n_ticks)
             if node in receivers and (packets or sync):
                 rx = RxBundle(src=keys.COMMS, seq=k, t_ns=t_ns, tick=k, dst=node, packets=packets)
-                out.append((("rx", node), rx))
+                out.append((Topic("rx", node), rx))
                 mail.append(node)
                 if node == keys.GROUND:
                     self._ground_rx.add(k)
@@ -343,7 +344,7 @@ class CommsCore:
             msg = Mail(src=keys.COMMS, seq=k, t_ns=t_ns, tick=k, dst=tuple(sorted(mail)))
             if not self._mail_next and mail:  # deliveries at a tick the frame called quiet: a
                 self.reject("unannounced_delivery")  # forged frame; mailed to the sim anyway
-            out.append((("mail",) if self._mail_next or mail else ("clock",), msg))
+            out.append((Topic("mail") if self._mail_next or mail else Topic("clock"), msg))
         self.tick += 1
         return out
 

@@ -34,6 +34,8 @@ from __future__ import annotations
 import functools
 import re
 from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from typing import Literal
 
 _RUN_ID = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
 
@@ -174,7 +176,7 @@ def host_steps_all(run_id: str) -> str:
     return f"{_root(run_id)}/host/*/steps"
 
 
-def batch_host(key: str) -> tuple[str, str] | None:
+def batch_host(key: str) -> tuple[str, BatchTopic] | None:
     """``(host, topic inside)`` of a concrete batch key, or None for any other key."""
     parts = key.split("/")
     match parts[2:]:
@@ -267,14 +269,40 @@ def parse_scenario_token(run_id: str, key: str) -> tuple[str, dict[str, str]] | 
     return node, digests
 
 
-def topic_key(run_id: str, topic: tuple[str | int, ...]) -> str:
-    """The key of a core's logical topic, e.g. ``("step", 3)`` or ``("rx", "ground")``.
+TopicName = Literal[
+    "frame",
+    "sensor",
+    "roster",
+    "step",
+    "agent_tx",
+    "mail",
+    "clock",
+    "ground_tx",
+    "rx",
+    "control",
+    "sensors",
+    "steps",
+]
+BatchTopic = Literal["sensor", "step"]  # the per-agent topics a host's batches carry
 
-    Cores speak in topics (transport-free); the process shells and the in-process harness map them
-    to keys (or route them directly) with this one table.
+
+@dataclass(frozen=True)
+class Topic:
+    """A core's logical topic (transport-free): a name and, for a per-node topic, its agent id
+    (``Topic("step", 3)``) or node name (``Topic("rx", "ground")``, ``Topic("sensors", host)``).
+
+    Cores speak in topics; the process shells and the in-process harness map them to keys (or
+    route them directly) with one table, :func:`topic_key`.
     """
-    name, *args = topic
-    builders: dict[str | int, Callable[..., str]] = {
+
+    name: TopicName
+    arg: int | str | None = None
+
+
+def topic_key(run_id: str, topic: Topic) -> str:
+    """The key of a core's logical topic, e.g. ``Topic("step", 3)`` -> ``fdir/<run>/agent/3/step``."""
+    args = () if topic.arg is None else (topic.arg,)
+    builders: dict[str, Callable[..., str]] = {
         "frame": frame,
         "sensor": sensor,
         "roster": roster,
@@ -288,9 +316,9 @@ def topic_key(run_id: str, topic: tuple[str | int, ...]) -> str:
         "sensors": sensors,
         "steps": host_steps,
     }
-    if name not in builders:
+    if topic.name not in builders:
         raise ValueError(f"unknown topic {topic!r}")
-    key: str = builders[name](run_id, *args)
+    key: str = builders[topic.name](run_id, *args)
     return key
 
 

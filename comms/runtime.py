@@ -24,7 +24,16 @@ from typing import Any
 
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.exitcodes import ExitCode
-from swarm_fdir.comms.schema import Batch, Message, SchemaError, Stop, decode, encode
+from swarm_fdir.comms.keys import BatchTopic, Topic, TopicName
+from swarm_fdir.comms.schema import (
+    Batch,
+    Message,
+    SchemaError,
+    Stop,
+    TickedMessage,
+    decode,
+    encode,
+)
 from swarm_fdir.jsonsafe import to_jsonable
 
 
@@ -130,7 +139,7 @@ class RateLimitedLog:
             )
 
 
-def route(core, bus, run_id: str, outputs: list[tuple[tuple, Any]]) -> None:
+def route(core, bus, run_id: str, outputs: list[tuple[Topic, Message]]) -> None:
     """Publish a core's outputs on their keys."""
     for topic, msg in outputs:
         bus.put(keys.topic_key(run_id, topic), encode(msg))
@@ -172,7 +181,8 @@ def accept_sample(core, key: str, payload: bytes, log: RateLimitedLog) -> Messag
     if core.rejected != before:
         for reason, count in core.rejected.items():
             if count != before.get(reason, 0):
-                log(key, reason, f"{msg.KIND} tick {getattr(msg, 'tick', '-')} seq {msg.seq}")
+                tick = msg.tick if isinstance(msg, TickedMessage) else "-"
+                log(key, reason, f"{msg.KIND} tick {tick} seq {msg.seq}")
     return msg
 
 
@@ -241,7 +251,7 @@ def node_loop(
         nonlocal code, host_out
         first = members[0]
         samples = expand_batch(first.core, run_id, key, payload, first.log) if host else None
-        outputs: list[tuple[tuple, Message]] = []
+        outputs: list[tuple[Topic, Message]] = []
         for k, p in samples if samples is not None else [(key, payload)]:
             for m in [m for m in members if k in m.keys] or members:
                 msg = accept_sample(m.core, k, p, m.log)  # a stop: the core checks its tick
@@ -334,10 +344,10 @@ def run_ready(
     return last_out
 
 
-def step_ready(core, writer: PartWriter, viz) -> list[tuple[tuple, Message]]:
+def step_ready(core, writer: PartWriter, viz) -> list[tuple[Topic, Message]]:
     """Step ``core`` while it is ready and return what it would publish (a host publishes its
     agents' outputs together: :func:`batch_outputs`)."""
-    outputs: list[tuple[tuple, Message]] = []
+    outputs: list[tuple[Topic, Message]] = []
     while core.ready() and not core.stopped:
         outputs += core.step()
         flush_core(core, writer, viz)
@@ -345,29 +355,31 @@ def step_ready(core, writer: PartWriter, viz) -> list[tuple[tuple, Message]]:
 
 
 def batch_outputs(
-    outputs: list[tuple[tuple, Message]], topic: str, hosts: dict[int, str], src: str
-) -> list[tuple[tuple, Message]]:
-    """``outputs`` with the messages of the per-agent ``topic`` (``("sensor", i)``, ``("step",
-    i)``) of agents in ``hosts`` (agent -> host name) packed into one :class:`Batch` per host
-    and tick, published where the first of them was; every other output as it is.
+    outputs: list[tuple[Topic, Message]], topic: BatchTopic, hosts: dict[int, str], src: str
+) -> list[tuple[Topic, Message]]:
+    """``outputs`` with the messages of the per-agent ``topic`` (``Topic("sensor", i)``,
+    ``Topic("step", i)``) of agents in ``hosts`` (agent -> host name) packed into one
+    :class:`Batch` per host and tick, published where the first of them was; every other output
+    as it is.
 
     Each part is the message's own encoding, so a receiver unpacking the batch
     (:func:`expand_batch`) holds exactly the samples it would have received one by one."""
-    batch_topic = {"sensor": "sensors", "step": "steps"}[topic]
+    batch_topic: TopicName = "sensors" if topic == "sensor" else "steps"
     grouped: dict[tuple[str, int], list[tuple[int, Message]]] = {}
-    order: list[tuple[tuple, Message] | tuple[str, int]] = []  # an output, or a batch's slot
+    order: list[tuple[Topic, Message] | tuple[str, int]] = []  # an output, or a batch's slot
     for t, msg in outputs:
-        host = hosts.get(t[1]) if t[0] == topic and len(t) == 2 else None
-        if host is None:
+        agent = t.arg if t.name == topic and isinstance(t.arg, int) else None
+        host = hosts.get(agent) if agent is not None else None
+        if agent is None or host is None:
             order.append((t, msg))
             continue
-        slot = (host, int(getattr(msg, "tick", 0)))
+        slot = (host, msg.tick if isinstance(msg, TickedMessage) else 0)
         if slot not in grouped:
             grouped[slot] = []
             order.append(slot)
-        grouped[slot].append((t[1], msg))
+        grouped[slot].append((agent, msg))
 
-    def batch(host: str, tick: int) -> tuple[tuple, Message]:
+    def batch(host: str, tick: int) -> tuple[Topic, Message]:
         parts = grouped[(host, tick)]
         head = parts[0][1]
         msg = Batch(
@@ -379,7 +391,7 @@ def batch_outputs(
             agents=tuple(a for a, _ in parts),
             parts=tuple(encode(m) for _, m in parts),
         )
-        return (batch_topic, host), msg
+        return Topic(batch_topic, host), msg
 
     return [batch(*item) if isinstance(item[0], str) else item for item in order]
 
@@ -410,12 +422,12 @@ def expand_batch(
         log(key, exc.reason, str(exc))
         return []
     return [
-        (keys.topic_key(run_id, (topic, a)), part)
+        (keys.topic_key(run_id, Topic(topic, a)), part)
         for a, part in zip(batch.agents, batch.parts, strict=True)
     ]
 
 
-def encoded(run_id: str, outputs: list[tuple[tuple, Any]]) -> list[tuple[str, bytes]]:
+def encoded(run_id: str, outputs: list[tuple[Topic, Message]]) -> list[tuple[str, bytes]]:
     """A core's outputs as ``(key, payload)``, kept to be published again after an outage."""
     return [(keys.topic_key(run_id, topic), encode(msg)) for topic, msg in outputs]
 

@@ -73,7 +73,15 @@ class Message:
 
 
 @dataclass(frozen=True, kw_only=True)
-class SensorFrame(Message):
+class TickedMessage(Message):
+    """A message of one lockstep tick: every message but the radio payloads (``Report``,
+    ``InfoShare``, ``Ack``), which travel inside bundles of the tick they are sent at."""
+
+    tick: int
+
+
+@dataclass(frozen=True, kw_only=True)
+class SensorFrame(TickedMessage):
     """Sim -> agent: the agent's own sensors at ``tick`` (onboard, not over the radio).
 
     ``poi_idx``/``sigma``/``range_m`` is the camera measurement over ``[t, t + dt]``: the POIs
@@ -86,7 +94,6 @@ class SensorFrame(Message):
     """
 
     KIND: ClassVar[str] = "sensor"
-    tick: int
     agent: int
     dt_s: float
     nav_pos_lvlh_m: Vec3
@@ -102,7 +109,7 @@ class SensorFrame(Message):
 
 
 @dataclass(frozen=True, kw_only=True)
-class Frame(Message):
+class Frame(TickedMessage):
     """Sim -> comms: the truth of ``tick`` (the comms proxy's clock and link geometry).
 
     Sent once the barrier of ``tick`` is in (the agents' steps say who transmitted), and held by
@@ -122,7 +129,6 @@ class Frame(Message):
     """
 
     KIND: ClassVar[str] = "frame"
-    tick: int
     agent_ids: tuple[int, ...]
     pos_lvlh_m: FloatArray  # (N, 3)
     tx_agents: tuple[int, ...] = ()  # the agents that transmitted at ``tick`` (their TxBundle)
@@ -205,19 +211,18 @@ class Packet:
 
 
 @dataclass(frozen=True, kw_only=True)
-class TxBundle(Message):
+class TxBundle(TickedMessage):
     """Node -> comms: everything the node transmitted during ``tick`` (possibly nothing).
 
     An agent publishes one only at a tick it transmits (its ``AgentStep.n_packets`` says so).
     The ground's bundle is also its barrier signal to the sim (the sim subscribes to it)."""
 
     KIND: ClassVar[str] = "tx_bundle"
-    tick: int
     packets: tuple[Packet, ...] = field(default=())
 
 
 @dataclass(frozen=True, kw_only=True)
-class AgentStep(Message):
+class AgentStep(TickedMessage):
     """Agent -> sim: the agent's output for ``tick`` (its barrier signal).
 
     The pointing command for the next tick (``boresight_cmd_lvlh``, unit vector, LVLH;
@@ -227,7 +232,6 @@ class AgentStep(Message):
     ``Frame.tx_agents`` so that the comms proxy waits for exactly those bundles."""
 
     KIND: ClassVar[str] = "agent_step"
-    tick: int
     agent: int
     boresight_cmd_lvlh: Vec3
     target_poi: int
@@ -236,7 +240,7 @@ class AgentStep(Message):
 
 
 @dataclass(frozen=True, kw_only=True)
-class Mail(Message):
+class Mail(TickedMessage):
     """Comms -> sim and ground: the nodes that receive an ``RxBundle`` at ``tick`` (sorted
     node names: agents, and ``ground`` when it gets one).
 
@@ -250,41 +254,37 @@ class Mail(Message):
     (docs/protocol.md, look-ahead)."""
 
     KIND: ClassVar[str] = "mail"
-    tick: int
     dst: tuple[str, ...] = field(default=())
 
 
 @dataclass(frozen=True, kw_only=True)
-class Roster(Message):
+class Roster(TickedMessage):
     """Sim -> comms: the agents still in the barrier at ``tick``, sent when the sim drops one.
 
     The comms proxy then stops waiting for the dropped agents' ``AgentStep`` of ``tick`` (the
     sim cannot send its next frame, which would say so, before the comms proxy's ``Mail``)."""
 
     KIND: ClassVar[str] = "roster"
-    tick: int
     agent_ids: tuple[int, ...]
 
 
 @dataclass(frozen=True, kw_only=True)
-class RxBundle(Message):
+class RxBundle(TickedMessage):
     """Comms -> node: everything delivered to ``dst`` at the start of ``tick``."""
 
     KIND: ClassVar[str] = "rx_bundle"
-    tick: int
     dst: str
     packets: tuple[Packet, ...] = field(default=())
 
 
 @dataclass(frozen=True, kw_only=True)
-class Stop(Message):
+class Stop(TickedMessage):
     """Sim -> every node: the run is over at ``tick`` (``reason``: ``complete`` or an error).
 
     A receiver checks the tick against its own (``stop_problem``) and, in the process shells,
     believes a stop only once the sim's liveliness token has gone (``docs/protocol.md``)."""
 
     KIND: ClassVar[str] = "stop"
-    tick: int
     reason: str
 
 
@@ -292,7 +292,7 @@ BATCH_TOPICS = ("sensor", "step")
 
 
 @dataclass(frozen=True, kw_only=True)
-class Batch(Message):
+class Batch(TickedMessage):
     """Several samples of per-agent keys in one publication, between the sim and a process
     hosting several agents (``fdir agent --id 0-4``): the sim's ``sensor`` frames of the host's
     agents, or the host's ``agent_step`` messages, at ``tick``.
@@ -304,7 +304,6 @@ class Batch(Message):
     host and tick instead of one per agent, the same messages inside (docs/protocol.md)."""
 
     KIND: ClassVar[str] = "batch"
-    tick: int
     topic: str  # ``BATCH_TOPICS``: "sensor" (sim -> host) or "step" (host -> sim)
     agents: tuple[int, ...]
     parts: tuple[bytes, ...]
@@ -686,8 +685,8 @@ _ABSENT = object()
 def _check_ranges(msg: Message) -> None:
     if msg.seq < 0 or msg.t_ns < 0:
         raise SchemaError("out_of_range", f"{msg.KIND}: negative seq or t_ns")
-    for name in ("tick", "agent"):
-        value = getattr(msg, name, 0)
+    tick = msg.tick if isinstance(msg, TickedMessage) else 0
+    for name, value in (("tick", tick), ("agent", getattr(msg, "agent", 0))):
         if not 0 <= value <= 10**12 or (name == "agent" and value > MAX_ID):
             raise SchemaError("out_of_range", f"{msg.KIND}.{name} = {value}")
     if isinstance(msg, SensorFrame) and not (

@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.events import RunEvent
 from swarm_fdir.comms.exitcodes import ExitCode
+from swarm_fdir.comms.keys import Topic
 from swarm_fdir.comms.runtime import Member, PartWriter, install_interrupt_handlers, node_loop
 from swarm_fdir.comms.schema import Message
 from swarm_fdir.comms.telemetry import Telemetry
@@ -56,11 +57,11 @@ class NodeCore(Protocol):
         """The core is done (the run's stop arrived)."""
         ...
 
-    def subscriptions(self) -> list[tuple]:
+    def subscriptions(self) -> list[Topic]:
         """Topics the core reads (``keys.topic_key`` turns them into key expressions)."""
         ...
 
-    def publishes(self) -> list[tuple]:
+    def publishes(self) -> list[Topic]:
         """Topics the core writes (the handshake waits for their subscribers)."""
         ...
 
@@ -81,7 +82,7 @@ class NodeCore(Protocol):
         """Whether :meth:`step` can run (every input of the current tick is in)."""
         ...
 
-    def step(self) -> list[tuple[tuple, Message]]:
+    def step(self) -> list[tuple[Topic, Message]]:
         """Advance one tick; ``(topic, message)`` pairs to publish."""
         ...
 

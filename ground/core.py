@@ -29,6 +29,7 @@ from typing import ClassVar, Protocol
 
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.events import RunEvent
+from swarm_fdir.comms.keys import Topic
 from swarm_fdir.comms.lockstep import (
     GROUND_SYNC_TICKS,
     GROUND_WINDOW_TICKS,
@@ -151,13 +152,13 @@ class GroundCore:
         self.events: list[RunEvent] = []
         self.telemetry: list[Telemetry] = []
 
-    def subscriptions(self) -> list[tuple]:
+    def subscriptions(self) -> list[Topic]:
         """Logical topics this core consumes."""
-        return [("rx", keys.GROUND), ("mail",), ("clock",), ("control",)]
+        return [Topic("rx", keys.GROUND), Topic("mail"), Topic("clock"), Topic("control")]
 
-    def publishes(self) -> list[tuple]:
+    def publishes(self) -> list[Topic]:
         """Logical topics this core publishes on."""
-        return [("ground_tx",)]
+        return [Topic("ground_tx")]
 
     def reject(self, reason: str) -> None:
         """Count a rejected input."""
@@ -209,7 +210,7 @@ class GroundCore:
         due = self._due(self.tick)
         return due is not None and (not due or self._rx.has(self.tick, "rx"))
 
-    def step(self) -> list[tuple[tuple, Message]]:
+    def step(self) -> list[tuple[Topic, Message]]:
         """Run the current tick; publish the tick's bundle only if one came (module doc)."""
         k = self.tick
         t_ns = k * self.dt_ns
@@ -243,7 +244,7 @@ class GroundCore:
         if rx is None:
             return []  # no bundle, so no acks: the sim and the comms proxy do not wait for one
         tx = TxBundle(src=keys.GROUND, seq=k, t_ns=t_ns, tick=k, packets=tuple(packets))
-        return [(("ground_tx",), tx)]  # also the ground's barrier signal to the sim
+        return [(Topic("ground_tx"), tx)]  # also the ground's barrier signal to the sim
 
     def _receive(
         self,

@@ -43,6 +43,7 @@ import numpy as np
 
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.events import RunEvent
+from swarm_fdir.comms.keys import Topic
 from swarm_fdir.comms.lockstep import TickInbox, conflict_event, mail_tick
 from swarm_fdir.comms.schema import (
     AgentStep,
@@ -144,7 +145,7 @@ class SimCore:
         self.aborted: str | None = None
         self.limits = Limits(n_agents=self.n_agents, n_pois=world.pois.count)
         self._inbox = TickInbox()  # ("act", i), ("done",), ("mail",): the barrier's tick, next
-        self.outbox: list[tuple[tuple, Message]] = []  # a roster after a drop (the shell sends)
+        self.outbox: list[tuple[Topic, Message]] = []  # a roster after a drop (the shell sends)
         self._prepared: tuple | None = None  # tick k computed ahead of the mail (prepare())
         self._ground_due = False  # the ground got a bundle at the previous tick (none at 0)
         self.latency_ticks = scenario.comms.latency_ticks
@@ -160,14 +161,22 @@ class SimCore:
         self.telemetry: list[Telemetry] = []
 
     # ------------------------------------------------------------------ inputs
-    def subscriptions(self) -> list[tuple]:
+    def subscriptions(self) -> list[Topic]:
         """Logical topics this core consumes."""
-        return [*[("step", i) for i in range(self.n_agents)], ("ground_tx",), ("mail",)]
+        return [
+            *[Topic("step", i) for i in range(self.n_agents)],
+            Topic("ground_tx"),
+            Topic("mail"),
+        ]
 
-    def publishes(self) -> list[tuple]:
+    def publishes(self) -> list[Topic]:
         """Logical topics this core produces (the frame, the roster, each agent's sensors; and
         the stop)."""
-        return [("frame",), ("roster",), *[("sensor", i) for i in range(self.n_agents)]]
+        return [
+            Topic("frame"),
+            Topic("roster"),
+            *[Topic("sensor", i) for i in range(self.n_agents)],
+        ]
 
     @property
     def stopped(self) -> bool:
@@ -180,13 +189,13 @@ class SimCore:
 
     def accept(self, msg: Message) -> None:
         """Hold one decoded input for the barrier (only the barrier's tick and the next one)."""
-        tick = getattr(msg, "tick", -1)
         if isinstance(msg, AgentStep) and (
             msg.src == keys.agent_node(msg.agent) and 0 <= msg.agent < self.n_agents
         ):
             slot: tuple = ("act", msg.agent)
+            tick = msg.tick
         elif isinstance(msg, TxBundle) and msg.src == keys.GROUND:
-            slot = ("done",)  # the ground's bundle is its barrier signal
+            slot, tick = ("done",), msg.tick  # the ground's bundle is its barrier signal
         elif isinstance(msg, Mail) and msg.src == keys.COMMS:
             if msg.tick > self.tick or (msg.tick == self.tick and not self._waits_for_mail()):
                 self.reject("early")  # comms mails tick k only after the sim's frame of k-1
@@ -288,7 +297,7 @@ class SimCore:
                     roster = Roster(
                         src=keys.SIM, seq=prev, t_ns=t_ns, tick=prev, agent_ids=tuple(self.live)
                     )
-                    self.outbox.append((("roster",), roster))
+                    self.outbox.append((Topic("roster"), roster))
         elif node in (keys.COMMS, keys.GROUND) and self.aborted is None:
             self.aborted = f"{node} lost ({reason})"
             self.events.append(ProcessLost(t_ns=t_ns, node=node, reason=reason))
@@ -357,19 +366,19 @@ class SimCore:
         self._prepared = (pos, actual, frames)
         return True
 
-    def step(self) -> list[tuple[tuple, Message]]:
+    def step(self) -> list[tuple[Topic, Message]]:
         """Run the current tick (requires ``ready()``): :meth:`prepare` if not done yet, then the
         live agent's sensors with the mail's ``rx_due`` flag. At a mail tick, the frames held
         go out first, as a step of their own (the tick itself then waits for the mail)."""
         if self._flush_due():
             frames, self._held_frames = self._held_frames, []
-            return [(("frame",), frame) for frame in frames]
+            return [(Topic("frame"), frame) for frame in frames]
         k = self.tick
         if k >= self.n_ticks:
             self.finished = True
             self.events.append(RunComplete(t_ns=k * self.dt_ns, ticks=k))
             stop = Stop(src=keys.SIM, seq=k, t_ns=k * self.dt_ns, tick=k, reason="complete")
-            return [(("control",), stop)]
+            return [(Topic("control"), stop)]
         if self._prepared is None:
             self.prepare()
         assert self._prepared is not None
@@ -383,12 +392,12 @@ class SimCore:
         # had been dropped before: the frame's agent ids are the sim's live set
         live = [a for a in self.live if a in frames]
         self._truth_prev = (k, t_ns, tuple(live), pos[np.array(live, dtype=int)].reshape(-1, 3))
-        out: list[tuple[tuple, Message]] = []
+        out: list[tuple[Topic, Message]] = []
         for agent in live:
             sensor = frames[agent]
             if keys.agent_node(agent) in due:
                 sensor = dataclasses.replace(sensor, rx_due=True)
-            out.append((("sensor", agent), sensor))
+            out.append((Topic("sensor", agent), sensor))
         self.telemetry.append(
             TruthSample(
                 t_ns=t_ns,
@@ -492,12 +501,12 @@ class SimCore:
             )
         return frames
 
-    def abort_messages(self) -> list[tuple[tuple, Message]]:
+    def abort_messages(self) -> list[tuple[Topic, Message]]:
         """The ``Stop`` to publish when the run is aborted."""
         t_ns = self.tick * self.dt_ns
         return [
             (
-                ("control",),
+                Topic("control"),
                 Stop(
                     src=keys.SIM,
                     seq=self.tick,

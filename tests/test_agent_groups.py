@@ -12,6 +12,7 @@ from swarm_fdir.app.launcher import BadInput, agent_processes, check_agents_per_
 from swarm_fdir.app.options import RunOptions
 from swarm_fdir.app.outputs import comparable
 from swarm_fdir.comms import keys
+from swarm_fdir.comms.keys import Topic
 from swarm_fdir.comms.keys import parse_ids as parse_agent_ids
 from swarm_fdir.comms.runtime import accept_sample, batch_outputs, expand_batch
 from swarm_fdir.comms.schema import AgentStep, Batch, Stop, encode
@@ -152,10 +153,10 @@ def test_a_killed_group_process_loses_its_agents_and_the_run_goes_on(tmp_path) -
 # ------------------------------------------------------------------ batches (one message per host)
 
 
-def _steps(tick: int, agents) -> list[tuple[tuple, AgentStep]]:
+def _steps(tick: int, agents) -> list[tuple[Topic, AgentStep]]:
     return [
         (
-            ("step", a),
+            Topic("step", a),
             AgentStep(
                 src=keys.agent_node(a),
                 seq=tick,
@@ -183,13 +184,13 @@ def test_a_batch_carries_exactly_the_samples_of_the_agents_own_keys() -> None:
     was (others untouched); ``expand_batch`` gives back each agent's own key and the bytes a
     publication on it would have carried."""
     host = keys.host_node((1, 2))
-    other = ("agent_tx", 1), Stop(src="agent-1", tick=3, reason="x")
+    other = Topic("agent_tx", 1), Stop(src="agent-1", tick=3, reason="x")
     outputs = [other, *_steps(3, (1, 2, 4))]
     packed = batch_outputs(outputs, "step", {1: host, 2: host}, host)
-    assert [t for t, _ in packed] == [("agent_tx", 1), ("steps", host), ("step", 4)]
+    assert [t for t, _ in packed] == [Topic("agent_tx", 1), Topic("steps", host), Topic("step", 4)]
     batch = packed[1][1]
     assert isinstance(batch, Batch) and batch.agents == (1, 2) and batch.tick == 3
-    key = keys.topic_key("r", ("steps", host))
+    key = keys.topic_key("r", Topic("steps", host))
     got = expand_batch(_Counter(), "r", key, encode(batch), log=lambda *a: None)
     want = [(keys.topic_key("r", t), encode(m)) for t, m in _steps(3, (1, 2))]
     assert got == want
@@ -228,7 +229,7 @@ def test_a_part_is_checked_against_its_agents_key_like_any_sample() -> None:
     claiming to come from another agent is rejected by the key contract (``forged_source``)."""
     host = keys.host_node((0, 1))
     steps = _steps(5, (0, 1))
-    steps[1] = (("step", 1), dataclasses.replace(steps[1][1], src="agent-0"))  # 0 speaks for 1
+    steps[1] = (Topic("step", 1), dataclasses.replace(steps[1][1], src="agent-0"))  # 0 speaks for 1
     batch = batch_outputs(steps, "step", {0: host, 1: host}, host)[0][1]
     samples = expand_batch(_Counter(), "r", keys.host_steps("r", host), encode(batch), log=None)
     msgs = []

@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from swarm_fdir.comms import keys
+from swarm_fdir.comms.keys import Topic
 from swarm_fdir.comms.schema import Mail, Packet, Report, RxBundle
 from swarm_fdir.comms.worldcache import world_for
 from swarm_fdir.ground.core import GroundCore
@@ -78,7 +79,7 @@ def test_the_ground_steps_on_the_mail_and_publishes_only_when_a_bundle_came(setu
     )
     assert ground.ready()
     out = ground.step()
-    assert [t for t, _ in out] == [("ground_tx",)] and out[0][1].tick == k
+    assert [t for t, _ in out] == [Topic("ground_tx")] and out[0][1].tick == k
     assert [p.payload.acked for p in out[0][1].packets] == [(1,)]
 
 

@@ -23,6 +23,7 @@ from swarm_fdir.agents import node as agent_node
 from swarm_fdir.app.outputs import build_summary, comparable, merge_events
 from swarm_fdir.comms import keys
 from swarm_fdir.comms import node as comms_node
+from swarm_fdir.comms.keys import Topic
 from swarm_fdir.comms.runtime import PartWriter, accept_sample, flush_core
 from swarm_fdir.comms.schema import (
     SCHEMA_VERSION,
@@ -49,7 +50,7 @@ from tests.e2e_util import SHORT
 
 RUN = "hostile"
 
-Attack = Callable[[tuple, Message], tuple[list[tuple[tuple, Message | bytes]], Message | None]]
+Attack = Callable[[Topic, Message], tuple[list[tuple[Topic, Message | bytes]], Message | None]]
 
 
 class _Log:
@@ -77,7 +78,7 @@ def attacked_run(scenario, out: Path, attack: Attack | None = None) -> tuple[lis
     writers = {name: PartWriter(out, name) for name, _ in nodes}
     log = _Log()
 
-    def deliver(topic: tuple, payload: bytes) -> None:
+    def deliver(topic: Topic, payload: bytes) -> None:
         for _, sub in subscribers.get(topic, []):
             if not sub.stopped:
                 accept_sample(sub, keys.topic_key(RUN, topic), payload, log)
@@ -129,7 +130,7 @@ def _rejected(summary: dict) -> dict[str, int]:
 # ------------------------------------------------------------------------------ the attacks
 
 
-def future_ticks(topic: tuple, msg: Message):
+def future_ticks(topic: Topic, msg: Message):
     """Issue 15 #2: forged copies of every lockstep message, a few ticks ahead, arrive first."""
     tick = getattr(msg, "tick", None)
     if tick is None:
@@ -150,7 +151,7 @@ def future_ticks(topic: tuple, msg: Message):
     return forged, None
 
 
-def forged_stops(topic: tuple, msg: Message):
+def forged_stops(topic: Topic, msg: Message):
     """Issue 15 #2: stops with no tick, a wrong tick, or ``complete`` before the end."""
     if not (isinstance(msg, SensorFrame) and msg.agent == 0 and msg.tick in (30, 31, 150)):
         return [], None  # the sim's tick (its frames go out in bursts, docs/protocol.md)
@@ -166,17 +167,17 @@ def forged_stops(topic: tuple, msg: Message):
     import msgpack
 
     return [
-        (("control",), msgpack.packb(old_style)),  # main's stop: no tick
-        (("control",), Stop(src=keys.SIM, tick=k + 7, reason="complete")),
+        (Topic("control"), msgpack.packb(old_style)),  # main's stop: no tick
+        (Topic("control"), Stop(src=keys.SIM, tick=k + 7, reason="complete")),
         # an abort of a tick none of the cores is near (the ground may be up to a sync period
         # behind the sim, and an abort within its window would be taken by the core: in a real
         # run the shell holds any stop until the sim's token has gone, see the real-run test)
-        (("control",), Stop(src=keys.SIM, tick=k - 25, reason="aborted")),
-        (("control",), Stop(src=keys.SIM, tick=k, reason="complete")),  # complete, not the end
+        (Topic("control"), Stop(src=keys.SIM, tick=k - 25, reason="aborted")),
+        (Topic("control"), Stop(src=keys.SIM, tick=k, reason="complete")),  # complete, not the end
     ], None
 
 
-def misbehaving_agent(topic: tuple, msg: Message):
+def misbehaving_agent(topic: Topic, msg: Message):
     """Issue 15 #1: agent-1, with a valid identity, transmits a wrong-shape information share, an
     ack (emptying agent-0's outbox on main), a report and a share in another agent's name, and
     shares with out-of-range sources; the real packets go on. Its packets go in its ``TxBundle``
@@ -225,13 +226,13 @@ def misbehaving_agent(topic: tuple, msg: Message):
 _REWRITTEN: dict[int, TxBundle] = {}  # misbehaving_agent: its bundles rewritten, by tick
 
 
-def next_tick_race(topic: tuple, msg: Message):
+def next_tick_race(topic: Topic, msg: Message):
     """What plain mode cannot prevent: a forgery of the very next message that arrives first (the
     sim's frame of tick 101, with agent 2 only, to the comms proxy, just before the real one: its
     frames go out in bursts; and agent 2's sensors of tick 101)."""
     if isinstance(msg, Frame) and msg.tick == 101:
         frame = Frame(src=keys.SIM, tick=101, agent_ids=(2,), pos_lvlh_m=np.full((1, 3), 1e3))
-        return [(("frame",), frame)], None
+        return [(Topic("frame"), frame)], None
     if isinstance(msg, SensorFrame) and msg.tick == 101 and msg.agent == 2:
         fake = SensorFrame(
             src=keys.SIM,
@@ -245,7 +246,7 @@ def next_tick_race(topic: tuple, msg: Message):
             sigma=np.zeros(0),
             range_m=np.zeros(0),
         )
-        return [(("sensor", 2), fake)], None
+        return [(Topic("sensor", 2), fake)], None
     return [], None
 
 

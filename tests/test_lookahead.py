@@ -11,6 +11,7 @@ import numpy as np
 
 from swarm_fdir.app import harness
 from swarm_fdir.comms import keys
+from swarm_fdir.comms.keys import Topic
 from swarm_fdir.comms.lockstep import GROUND_SYNC_TICKS, ground_sync_tick, mail_tick
 from swarm_fdir.comms.node import build_core as build_comms
 from swarm_fdir.comms.schema import Frame, Packet, TxBundle, digest
@@ -64,12 +65,12 @@ def test_comms_takes_the_copy_the_frame_names_and_frames_only_in_order() -> None
     comms.accept(_frame(0, n, {1: real}, mail_next=True))
     assert comms.ready()
     out = comms.step()
-    (mail,) = [m for t, m in out if t == ("mail",)]  # a mail tick: to the sim
+    (mail,) = [m for t, m in out if t == Topic("mail")]  # a mail tick: to the sim
     assert mail.tick == 1
     assert comms.rejected == {"early": 1, "unnamed_copy": 1}  # counted, never used
     assert comms.model.totals()["sent"] == 1
     comms.accept(_frame(1, n, {}))  # a quiet tick: its mail goes to the ground's clock only
-    assert [t for t, _ in comms.step()] == [("clock",)]
+    assert [t for t, _ in comms.step()] == [Topic("clock")]
 
 
 def test_the_sim_waits_for_comms_only_at_mail_ticks(tmp_path) -> None:

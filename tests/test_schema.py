@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from swarm_fdir.comms import keys
+from swarm_fdir.comms.keys import Topic
 from swarm_fdir.comms.schema import (
     Ack,
     AgentStep,
@@ -177,7 +178,7 @@ def test_every_kind_documented_in_protocol_md() -> None:
 
 def test_keys_namespaced_by_run_id() -> None:
     assert keys.agent_step("a", 1) != keys.agent_step("b", 1)
-    assert keys.topic_key("r1", ("rx", "ground")) == "fdir/r1/rx/ground"
+    assert keys.topic_key("r1", Topic("rx", "ground")) == "fdir/r1/rx/ground"
     with pytest.raises(ValueError):
         keys.check_run_id("bad/id")
 
@@ -187,7 +188,7 @@ def test_each_agent_has_its_own_sensor_key_and_the_frame_is_truth_only() -> None
     on ``sim/sensor/<i>`` (bytes per tick grow as N, not N^2); both keys are the sim's only."""
     from swarm_fdir.comms.runtime import check_contract
 
-    key = keys.topic_key("r1", ("sensor", 2))
+    key = keys.topic_key("r1", Topic("sensor", 2))
     assert key == "fdir/r1/sim/sensor/2" and keys.contract(key) == ("sim", "sensor")
     assert keys.contract("fdir/r1/sim/sensor/x") is None
     mine = _sensor(agent=2, tick=7, rx_due=True)

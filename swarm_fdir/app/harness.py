@@ -26,6 +26,7 @@ from swarm_fdir.agents import node as agent_node
 from swarm_fdir.app.process import die_with_parent
 from swarm_fdir.comms import keys
 from swarm_fdir.comms import node as comms_node
+from swarm_fdir.comms.keys import Topic
 from swarm_fdir.comms.runtime import PartWriter, flush_core
 from swarm_fdir.comms.schema import SchemaError, decode, encode, wire_record
 from swarm_fdir.comms.shell import NodeCore, NodeOptions
@@ -149,7 +150,7 @@ class InProcessRun:
         ]
         if prepare is not None:
             prepare(dict(self.nodes))
-        self.subscribers: dict[tuple, list[tuple[str, NodeCore]]] = defaultdict(list)
+        self.subscribers: dict[Topic, list[tuple[str, NodeCore]]] = defaultdict(list)
         for name, core in (*self.nodes[1:], self.nodes[0]):
             for topic in core.subscriptions():
                 self.subscribers[topic].append((name, core))
