@@ -20,11 +20,13 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from types import FrameType
+from typing import overload
 
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.exitcodes import ExitCode
 from swarm_fdir.comms.keys import BatchTopic, Topic, TopicName
+from swarm_fdir.comms.ports import BusEvent, BusPort, NodeCore, RecorderPort, RejectLog, Rejects
 from swarm_fdir.comms.schema import (
     Batch,
     Message,
@@ -37,12 +39,16 @@ from swarm_fdir.comms.schema import (
 from swarm_fdir.jsonsafe import to_jsonable
 
 
-def json_safe(value: Any) -> Any:
+@overload
+def json_safe(value: dict) -> dict: ...
+@overload
+def json_safe(value: object) -> object: ...
+def json_safe(value: object) -> object:
     """Strict-JSON data for outputs: non-finite floats become ``null`` (:mod:`swarm_fdir.jsonsafe`)."""
     return to_jsonable(value, non_finite="null")
 
 
-def write_json_atomic(path: Path, obj: Any) -> None:
+def write_json_atomic(path: Path, obj: object) -> None:
     """Write JSON to ``path`` via a temp file and rename (a crash never leaves half a file).
 
     The text is built in memory first; on any error (a full disk) the temp file is removed and
@@ -81,7 +87,7 @@ def install_interrupt_handlers() -> None:
     write their part summary marked ``interrupted`` and exit with code 130. Main thread only.
     """
 
-    def on_signal(signum: int, frame) -> None:
+    def on_signal(signum: int, frame: FrameType | None) -> None:
         _signal_received.append(signum)
 
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -139,7 +145,7 @@ class RateLimitedLog:
             )
 
 
-def route(core, bus, run_id: str, outputs: list[tuple[Topic, Message]]) -> None:
+def route(bus: BusPort, run_id: str, outputs: list[tuple[Topic, Message]]) -> None:
     """Publish a core's outputs on their keys."""
     for topic, msg in outputs:
         bus.put(keys.topic_key(run_id, topic), encode(msg))
@@ -159,7 +165,7 @@ def check_contract(key: str, msg: Message) -> Message:
     return msg
 
 
-def accept_sample(core, key: str, payload: bytes, log: RateLimitedLog) -> Message | None:
+def accept_sample(core: NodeCore, key: str, payload: bytes, log: RejectLog) -> Message | None:
     """Decode one sample and hand it to the core; malformed input is counted, never raised.
 
     Rejections by the core itself (a stale tick, a duplicate) are logged like decode errors:
@@ -186,7 +192,7 @@ def accept_sample(core, key: str, payload: bytes, log: RateLimitedLog) -> Messag
     return msg
 
 
-def _valid(event) -> bool:
+def _valid(event: BusEvent) -> bool:
     """Whether a sample decodes and fits its key's contract (a malformed one is counted later)."""
     try:
         check_contract(event.key, decode(event.payload))
@@ -204,9 +210,9 @@ class Member:
     the keys it subscribes to (``keys``; a key no member names goes to every member, which
     rejects what is not its own, as a single core does)."""
 
-    core: Any
+    core: NodeCore
     writer: PartWriter
-    viz: Any = None
+    viz: RecorderPort | None = None
     keys: frozenset[str] = frozenset()
     log: RateLimitedLog = field(init=False)
     last_out: list[tuple[str, bytes]] = field(default_factory=list)
@@ -217,7 +223,7 @@ class Member:
 
 def node_loop(
     members: Sequence[Member],
-    bus,
+    bus: BusPort,
     run_id: str,
     *,
     idle_timeout_s: float = 60.0,
@@ -233,104 +239,167 @@ def node_loop(
     ``Stop`` is handed to the cores only once the sim's token has gone (or ``STOP_CONFIRM_S``).
     The process ends when every member's core has stopped.
     """
-    stop_key = keys.control(run_id)
-    name = process or "+".join(m.writer.node for m in members)
-    last = time.monotonic()
-    sim_gone: float | None = None
-    pending_stops: list[tuple[float, str, bytes]] = []  # (arrival, key, payload), see below
-    gone_nodes: set[str] = set()  # whose liveliness token vanished (back: re-send, see below)
+    host = process if len(members) > 1 else None  # a host batches its agents' steps
+    loop = _NodeLoop(
+        members=members,
+        bus=bus,
+        run_id=run_id,
+        name=process or "+".join(m.writer.node for m in members),
+        host=host,
+        hosted={keys.agent_id(m.writer.node): host for m in members} if host else {},
+        idle_timeout_s=idle_timeout_s,
+        confirm_stop=confirm_stop,
+    )
     for m in members:  # a tick that needs no input (comms' tick 0)
         m.last_out = run_ready(m.core, bus, run_id, m.writer, m.viz, m.last_out)
-    code = 0
-
-    host = process if len(members) > 1 else None  # a host batches its agents' steps
-    hosted = {keys.agent_id(m.writer.node): host for m in members} if host else {}
-    host_out: list[tuple[str, bytes]] = []  # a host's last publication (re-sent after an outage)
-
-    def deliver(key: str, payload: bytes) -> None:
-        nonlocal code, host_out
-        first = members[0]
-        samples = expand_batch(first.core, run_id, key, payload, first.log) if host else None
-        outputs: list[tuple[Topic, Message]] = []
-        for k, p in samples if samples is not None else [(key, payload)]:
-            for m in [m for m in members if k in m.keys] or members:
-                msg = accept_sample(m.core, k, p, m.log)  # a stop: the core checks its tick
-                if isinstance(msg, Stop) and msg.reason != "complete" and m.core.stopped:
-                    if code != ExitCode.FAILED:
-                        print(f"[{name}] the sim aborted the run: {msg.reason}", file=sys.stderr)
-                    code = ExitCode.FAILED  # the run failed: this node stops with it
-                if host is None:
-                    m.last_out = run_ready(m.core, bus, run_id, m.writer, m.viz, m.last_out)
-                else:
-                    outputs += step_ready(m.core, m.writer, m.viz)
-        if host is not None and outputs:
-            out = encoded(run_id, batch_outputs(outputs, "step", hosted, host))
-            resend(bus, out)
-            host_out = out
-
-    while not all(m.core.stopped for m in members):
-        if pending_stops and (
-            sim_gone is not None or time.monotonic() - pending_stops[0][0] > STOP_CONFIRM_S
-        ):
-            _, key, payload = pending_stops.pop(0)
-            deliver(key, payload)
-            continue
-        if interrupted():
-            print(f"[{name}] {interrupted()}: stopping", file=sys.stderr)
-            code = ExitCode.INTERRUPTED
-            break
-        # the session query (bus.peers) only once the sim's token is gone: not per message
-        if sim_gone is not None and time.monotonic() - sim_gone > (
-            grace := SIM_GONE_GRACE_S if bus.peers() else RECONNECT_S  # no link: wait for it
-        ):
-            print(
-                f"[{name}] the sim's liveliness token vanished and no stop came "
-                f"within {grace:.0f} s (the sim died or the network is gone): stopping",
-                file=sys.stderr,
-            )
-            code = ExitCode.FAILED
-            break
-        event = bus.get(timeout_s=1.0)
-        if event is None:
-            if time.monotonic() - last > idle_timeout_s:
-                print(
-                    f"[{name}] nothing received for {idle_timeout_s:.0f} s: "
-                    "the sim is gone; stopping",
-                    file=sys.stderr,
-                )
-                code = ExitCode.IDLE
-                break
-            continue
-        last = time.monotonic()
-        if event.kind != "sample":
-            node = keys.node_from_alive_key(event.key)
-            if node == keys.SIM:
-                sim_gone = time.monotonic() if event.kind == "gone" else None
-            if event.kind == "gone":
-                gone_nodes.add(node)
-            elif node in gone_nodes:  # back after a network outage (a router restart): the
-                gone_nodes.discard(node)  # current tick's messages may have died with it
-                for m in members:
-                    resend(bus, m.last_out)
-                resend(bus, host_out)
-            continue
-        if event.key == stop_key and sim_gone is None and confirm_stop and _valid(event):
-            if len(pending_stops) < MAX_PENDING_STOPS:  # held until the sim's token goes
-                pending_stops.append((time.monotonic(), event.key, event.payload))
-            else:
-                for m in members:
-                    m.core.reject("too_many_stops")
-                    m.log(event.key, "too_many_stops", f"more than {MAX_PENDING_STOPS} pending")
-            continue
-        deliver(event.key, event.payload)
-    named = {"process": name} if host else {}
+    code = loop.run()
+    named = {"process": loop.name} if host else {}
     for i, m in enumerate(members):
         finish_node(m.core, m.writer, m.viz, named, process_stats=i == 0)
     return code
 
 
+@dataclass
+class _NodeLoop:
+    """The state of one :func:`node_loop`: what came, what is held, what was last published."""
+
+    members: Sequence[Member]
+    bus: BusPort
+    run_id: str
+    name: str  # the process, in log lines
+    host: str | None  # a process hosting several agents (their steps go out in one batch)
+    hosted: dict[int, str]  # agent -> host name (empty for a single core)
+    idle_timeout_s: float
+    confirm_stop: bool
+    last: float = field(default_factory=time.monotonic)  # when something last arrived
+    sim_gone: float | None = None  # when the sim's liveliness token vanished (None: it is there)
+    pending_stops: list[tuple[float, str, bytes]] = field(default_factory=list)  # arrival, sample
+    gone_nodes: set[str] = field(default_factory=set)  # whose token vanished (back: re-send)
+    host_out: list[tuple[str, bytes]] = field(default_factory=list)  # a host's last publication
+    code: int = 0
+
+    def run(self) -> int:
+        """Take samples until every member's core has stopped, or a reason to stop; the exit
+        code."""
+        while not all(m.core.stopped for m in self.members):
+            if self._stop_due():
+                _, key, payload = self.pending_stops.pop(0)
+                self.deliver(key, payload)
+                continue
+            failed = self._reason_to_stop()
+            if failed is not None:
+                return failed
+            event = self.bus.get(timeout_s=1.0)
+            if event is None:
+                if time.monotonic() - self.last > self.idle_timeout_s:
+                    print(
+                        f"[{self.name}] nothing received for {self.idle_timeout_s:.0f} s: "
+                        "the sim is gone; stopping",
+                        file=sys.stderr,
+                    )
+                    return ExitCode.IDLE
+                continue
+            self.last = time.monotonic()
+            if event.kind != "sample":
+                self._liveliness(event)
+            elif not self._hold_stop(event):
+                self.deliver(event.key, event.payload)
+        return self.code
+
+    def _stop_due(self) -> bool:
+        """Whether the oldest held ``Stop`` goes to the cores now: the sim's token has gone, or
+        it has waited ``STOP_CONFIRM_S``."""
+        return bool(self.pending_stops) and (
+            self.sim_gone is not None
+            or time.monotonic() - self.pending_stops[0][0] > STOP_CONFIRM_S
+        )
+
+    def _reason_to_stop(self) -> int | None:
+        """The exit code if this process must stop now (a signal; the sim's token gone with no
+        stop for the grace period), logged once; None to go on."""
+        if interrupted():
+            print(f"[{self.name}] {interrupted()}: stopping", file=sys.stderr)
+            return ExitCode.INTERRUPTED
+        # the session query (bus.peers) only once the sim's token is gone: not per message
+        if self.sim_gone is not None and time.monotonic() - self.sim_gone > (
+            grace := SIM_GONE_GRACE_S if self.bus.peers() else RECONNECT_S  # no link: wait
+        ):
+            print(
+                f"[{self.name}] the sim's liveliness token vanished and no stop came "
+                f"within {grace:.0f} s (the sim died or the network is gone): stopping",
+                file=sys.stderr,
+            )
+            return ExitCode.FAILED
+        return None
+
+    def _liveliness(self, event: BusEvent) -> None:
+        """A node's token came or went: note the sim's; re-send after a node came back."""
+        node = keys.node_from_alive_key(event.key)
+        if node == keys.SIM:
+            self.sim_gone = time.monotonic() if event.kind == "gone" else None
+        if event.kind == "gone":
+            self.gone_nodes.add(node)
+        elif node in self.gone_nodes:  # back after a network outage (a router restart): the
+            self.gone_nodes.discard(node)  # current tick's messages may have died with it
+            for m in self.members:
+                resend(self.bus, m.last_out)
+            resend(self.bus, self.host_out)
+
+    def _hold_stop(self, event: BusEvent) -> bool:
+        """Hold a valid ``Stop`` until the sim's token goes (``confirm_stop``); True if held or
+        refused (too many held), False if the sample goes to the cores now."""
+        stop_key = keys.control(self.run_id)
+        if not (event.key == stop_key and self.sim_gone is None and self.confirm_stop):
+            return False
+        if not _valid(event):
+            return False
+        if len(self.pending_stops) < MAX_PENDING_STOPS:
+            self.pending_stops.append((time.monotonic(), event.key, event.payload))
+        else:
+            for m in self.members:
+                m.core.reject("too_many_stops")
+                m.log(event.key, "too_many_stops", f"more than {MAX_PENDING_STOPS} pending")
+        return True
+
+    def deliver(self, key: str, payload: bytes) -> None:
+        """Hand one sample (or each part of a batch for a host) to the members it is for, step
+        them, and publish (a host: its agents' steps in one batch)."""
+        first = self.members[0]
+        samples = (
+            expand_batch(first.core, self.run_id, key, payload, first.log)
+            if self.host
+            else [(key, payload)]
+        )
+        outputs: list[tuple[Topic, Message]] = []
+        for k, p in samples:
+            for m in [m for m in self.members if k in m.keys] or self.members:
+                outputs += self._hand(m, k, p)
+        if self.host is not None and outputs:
+            out = encoded(self.run_id, batch_outputs(outputs, "step", self.hosted, self.host))
+            resend(self.bus, out)
+            self.host_out = out
+
+    def _hand(self, m: Member, key: str, payload: bytes) -> list[tuple[Topic, Message]]:
+        """One sample to one member, which steps while ready: published at once, or (a host)
+        returned to be batched."""
+        msg = accept_sample(m.core, key, payload, m.log)  # a stop: the core checks its tick
+        if isinstance(msg, Stop) and msg.reason != "complete" and m.core.stopped:
+            if self.code != ExitCode.FAILED:
+                print(f"[{self.name}] the sim aborted the run: {msg.reason}", file=sys.stderr)
+            self.code = ExitCode.FAILED  # the run failed: this node stops with it
+        if self.host is None:
+            m.last_out = run_ready(m.core, self.bus, self.run_id, m.writer, m.viz, m.last_out)
+            return []
+        return step_ready(m.core, m.writer, m.viz)
+
+
 def run_ready(
-    core, bus, run_id: str, writer: PartWriter, viz, last_out: list[tuple[str, bytes]]
+    core: NodeCore,
+    bus: BusPort,
+    run_id: str,
+    writer: PartWriter,
+    viz: RecorderPort | None,
+    last_out: list[tuple[str, bytes]],
 ) -> list[tuple[str, bytes]]:
     """Step ``core`` while it is ready, publishing each step's messages; returns the last
     non-empty publication (kept to be re-sent after an outage: the ground and the comms proxy
@@ -344,7 +413,9 @@ def run_ready(
     return last_out
 
 
-def step_ready(core, writer: PartWriter, viz) -> list[tuple[Topic, Message]]:
+def step_ready(
+    core: NodeCore, writer: PartWriter, viz: RecorderPort | None
+) -> list[tuple[Topic, Message]]:
     """Step ``core`` while it is ready and return what it would publish (a host publishes its
     agents' outputs together: :func:`batch_outputs`)."""
     outputs: list[tuple[Topic, Message]] = []
@@ -397,7 +468,7 @@ def batch_outputs(
 
 
 def expand_batch(
-    core, run_id: str, key: str, payload: bytes, log: RateLimitedLog
+    core: Rejects, run_id: str, key: str, payload: bytes, log: RejectLog
 ) -> list[tuple[str, bytes]]:
     """The samples a sample stands for: itself, or the parts of a :class:`Batch` on a batch key
     as samples of its agents' own keys (each then decoded and checked as usual).
@@ -432,14 +503,19 @@ def encoded(run_id: str, outputs: list[tuple[Topic, Message]]) -> list[tuple[str
     return [(keys.topic_key(run_id, topic), encode(msg)) for topic, msg in outputs]
 
 
-def resend(bus, outputs: list[tuple[str, bytes]]) -> None:
+def resend(bus: BusPort, outputs: list[tuple[str, bytes]]) -> None:
     """Publish ``(key, payload)`` pairs (again: receivers drop a duplicate, idempotent)."""
     for key, payload in outputs:
         bus.put(key, payload)
 
 
 def finish_node(
-    core, writer: PartWriter, viz, extra: dict | None = None, *, process_stats: bool = True
+    core: NodeCore,
+    writer: PartWriter,
+    viz: RecorderPort | None,
+    extra: dict | None = None,
+    *,
+    process_stats: bool = True,
 ) -> None:
     """Flush the core, write its part summary (marked if interrupted), close the outputs.
 
@@ -477,7 +553,7 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def flush_core(core, writer: PartWriter, viz) -> None:
+def flush_core(core: NodeCore, writer: PartWriter, viz: RecorderPort | None) -> None:
     """Move a core's pending events to the part file and its telemetry to the recording."""
     if core.events:
         rows = [e.as_dict() for e in core.events]

@@ -1,7 +1,7 @@
-"""The one generic node process: typed options, the core protocol, and ``serve``.
+"""The one generic node process: typed options and ``serve``.
 
-Every process of a run is a node: a pure core (``NodeCore``) driven by a thin shell. The shell is
-written once, here: load and check the scenario (exit 2 with one line before joining the
+Every process of a run is a node: a pure core (``comms.ports.NodeCore``) driven by a thin shell.
+The shell is written once, here: load and check the scenario (exit 2 with one line before joining the
 network), check ``--out`` and a live viewer, open the bus (plain, or mutual TLS with
 ``--secure``), install the interrupt handlers, and run :func:`run_node` (handshake, then
 :func:`swarm_fdir.comms.runtime.node_loop`). Each package's ``node.py`` only says how to build its
@@ -18,15 +18,12 @@ import tempfile
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import TYPE_CHECKING
 
 from swarm_fdir.comms import keys
-from swarm_fdir.comms.events import RunEvent
 from swarm_fdir.comms.exitcodes import ExitCode
-from swarm_fdir.comms.keys import Topic
+from swarm_fdir.comms.ports import NodeCore, RecorderPort
 from swarm_fdir.comms.runtime import Member, PartWriter, install_interrupt_handlers, node_loop
-from swarm_fdir.comms.schema import Message
-from swarm_fdir.comms.telemetry import Telemetry
 
 if TYPE_CHECKING:  # pragma: no cover
     from swarm_fdir.comms.bus import Bus
@@ -38,57 +35,6 @@ HANDSHAKE_TIMEOUT_S = 120.0
 
 class BadInput(ValueError):
     """Bad input for a node (one line naming the field and the fix); the process exits 2."""
-
-
-@runtime_checkable
-class NodeCore(Protocol):
-    """What a shell needs of a core (``agents.core.AgentCore``, ``ground.core.GroundCore``, ...).
-
-    A core is a state machine: messages in (:meth:`accept`), messages out (:meth:`step` once
-    :meth:`ready`). It never sleeps, reads the clock or publishes. Rejected input is counted in
-    :attr:`rejected` by reason; events and telemetry are drained by the shell after every step.
-    """
-
-    events: list[RunEvent]
-    telemetry: list[Telemetry]
-
-    @property
-    def stopped(self) -> bool:
-        """The core is done (the run's stop arrived)."""
-        ...
-
-    def subscriptions(self) -> list[Topic]:
-        """Topics the core reads (``keys.topic_key`` turns them into key expressions)."""
-        ...
-
-    def publishes(self) -> list[Topic]:
-        """Topics the core writes (the handshake waits for their subscribers)."""
-        ...
-
-    def accept(self, msg: Message) -> None:
-        """Take one decoded, contract-checked message."""
-        ...
-
-    def reject(self, reason: str) -> None:
-        """Count a message the shell rejected before the core saw it."""
-        ...
-
-    @property
-    def rejected(self) -> dict[str, int]:
-        """Rejected messages by reason."""
-        ...
-
-    def ready(self) -> bool:
-        """Whether :meth:`step` can run (every input of the current tick is in)."""
-        ...
-
-    def step(self) -> list[tuple[Topic, Message]]:
-        """Advance one tick; ``(topic, message)`` pairs to publish."""
-        ...
-
-    def summary(self) -> dict:
-        """The core's part of ``summary.json``."""
-        ...
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -323,13 +269,13 @@ def open_node_bus(bus: BusOptions, node: str) -> Bus:
 
 
 def run_node(
-    core: NodeCore | Sequence[tuple[str, NodeCore, Recorder | None]],
+    core: NodeCore | Sequence[tuple[str, NodeCore, RecorderPort | None]],
     node: str,
     run_id: str,
     bus: Bus,
     out_dir: Path,
     *,
-    viz=None,
+    viz: RecorderPort | None = None,
     digests: Mapping[str, str] | None = None,
 ) -> int:
     """Subscribe, wait for subscribers on every published key, declare the token(s), run the loop.

@@ -212,31 +212,45 @@ class SimCore:
         if problem is not None:
             self.reject(problem)
 
-    def missing(self) -> list[str]:
-        """Nodes the barrier is waiting for.
-
-        The comms proxy is named only once every agent and the ground are in: its ``Mail``
-        waits for their bundles, so a stalled agent is never blamed on the comms proxy. The last
-        tick (``n_ticks``) needs no mail: nothing is delivered after the run."""
+    def _missing_steps(self) -> list[str]:
+        """The agents and the ground whose part of the barrier of the previous tick is not in
+        (the ground's only at a tick that brought it a bundle)."""
         if self.tick == 0 or self.finished:
             return []
         prev = self.tick - 1
         out = [keys.agent_node(i) for i in self.live if not self._inbox.has(prev, ("act", i))]
         if self._ground_due and not self._inbox.has(prev, ("done",)):
             out.append(keys.GROUND)  # only a tick that brought the ground a bundle waits for it
-        if not out:
-            self._close_frame()
-            if self._mail_due and not self._inbox.has(prev, ("mail",)):
-                out.append(keys.COMMS)  # only a mail tick waits for the comms proxy
         return out
+
+    def missing(self) -> list[str]:
+        """Nodes the barrier is waiting for (a query: :meth:`close_barrier` is the command).
+
+        The comms proxy is named only once every agent and the ground are in: its ``Mail``
+        waits for their bundles, so a stalled agent is never blamed on the comms proxy. The last
+        tick (``n_ticks``) needs no mail: nothing is delivered after the run. Whether the mail
+        is due is known once the frame is closed: call :meth:`close_barrier` first."""
+        if self.tick == 0 or self.finished:
+            return []
+        out = self._missing_steps()
+        if not out and self._mail_due and not self._inbox.has(self.tick - 1, ("mail",)):
+            out.append(keys.COMMS)  # only a mail tick waits for the comms proxy
+        return out
+
+    def close_barrier(self) -> None:
+        """Close ``Frame(k-1)`` (and take its commands) once the agents' and the ground's part
+        of its barrier is in (:meth:`_close_frame`; idempotent, a no-op before)."""
+        if self.tick > 0 and not self.finished and not self._missing_steps():
+            self._close_frame()
 
     def ready(self) -> bool:
         """True when the barrier of the previous tick is complete, or the frames held must go
-        out first (a mail tick: the comms proxy needs them for its mail)."""
+        out first (a mail tick: the comms proxy needs them for its mail). Closes the frame
+        once it can (:meth:`close_barrier`)."""
         if self.finished or self.aborted is not None:
             return False
-        missing = self.missing()
-        return self._flush_due() or not missing
+        self.close_barrier()
+        return self._flush_due() or not self.missing()
 
     def _waits_for_mail(self) -> bool:
         """Whether the barrier of this tick is closed and waits for the comms proxy's mail."""
@@ -339,7 +353,7 @@ class SimCore:
         k = self.tick
         if self._prepared is not None or self.finished or self.aborted is not None:
             return False
-        self.missing()  # closes Frame(k-1), and takes its commands, once its barrier part is in
+        self.close_barrier()  # Frame(k-1) and its commands, once its barrier part is in
         applied = self.actuator.source_tick(k)  # whose commands drive the slew to k
         if k >= self.n_ticks or self._closed_tick < applied or self._flush_due():
             return False

@@ -218,6 +218,7 @@ def run_sim(
                     )
                 outage, last_progress = None, time.monotonic()
         elif event is None and time.monotonic() - last_progress > barrier_timeout_s:
+            core.close_barrier()
             for node in core.missing():
                 core.node_lost(node, f"barrier timeout ({barrier_timeout_s:.0f} s)")
             last_progress = time.monotonic()
@@ -225,7 +226,7 @@ def run_sim(
             core.aborted = interrupted()
         if core.aborted:
             print(f"[sim] run aborted: {core.aborted}", file=sys.stderr)
-            route(core, bus, run_id, core.abort_messages())
+            route(bus, run_id, core.abort_messages())
             code = ExitCode.INTERRUPTED if interrupted() else 1
     finish_node(core, writer, viz, extra={"loop_wall_s": time.monotonic() - wall0})
     time.sleep(0.2)  # let the Stop reach everyone before the session closes
@@ -337,12 +338,12 @@ def _handshake(
             waiting.discard(keys.node_from_alive_key(event.key))
     if interrupted():
         core.aborted = interrupted()
-        route(core, bus, run_id, core.abort_messages())
+        route(bus, run_id, core.abort_messages())
         return ExitCode.INTERRUPTED
     if waiting:
         print(f"[sim] start-up timed out waiting for {sorted(waiting)}", file=sys.stderr)
         core.aborted = f"start-up timed out waiting for {sorted(waiting)}"
-        route(core, bus, run_id, core.abort_messages())
+        route(bus, run_id, core.abort_messages())
         return 1
     problem = scenario_problem(
         scenario_digests(core.scenario),
@@ -353,7 +354,7 @@ def _handshake(
         print(f"[sim] {problem}", file=sys.stderr)
         core.aborted = "scenario mismatch (the sim's log names the nodes and sections)"
         core.events.append(ScenarioMismatch(t_ns=0, detail=problem))
-        route(core, bus, run_id, core.abort_messages())
+        route(bus, run_id, core.abort_messages())
         return ExitCode.BAD_INPUT
     published = [keys.topic_key(run_id, t) for t in core.publishes()]
     for key in published + [keys.sensors(run_id, h) for h in hosts or ()]:

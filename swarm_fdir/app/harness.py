@@ -20,16 +20,16 @@ from collections import defaultdict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 from swarm_fdir.agents import node as agent_node
 from swarm_fdir.app.process import die_with_parent
 from swarm_fdir.comms import keys
 from swarm_fdir.comms import node as comms_node
 from swarm_fdir.comms.keys import Topic
+from swarm_fdir.comms.ports import NodeCore, RecorderPort
 from swarm_fdir.comms.runtime import PartWriter, flush_core
 from swarm_fdir.comms.schema import SchemaError, decode, encode, wire_record
-from swarm_fdir.comms.shell import NodeCore, NodeOptions
+from swarm_fdir.comms.shell import NodeOptions
 from swarm_fdir.comms.worldcache import world_for
 from swarm_fdir.ground import node as ground_node
 from swarm_fdir.inspection.world import World
@@ -39,11 +39,11 @@ from swarm_fdir.sim import node as sim_node
 
 def recorder_factory(
     scenario: Scenario, opts: NodeOptions, world: World | None = None
-) -> Callable[[str], object]:
+) -> Callable[[str], RecorderPort]:
     """``node -> recorder`` for an in-process run: each package's own ``build_recorder``."""
     world = world or world_for(scenario)
 
-    def factory(node: str):
+    def factory(node: str) -> RecorderPort:
         if node == keys.SIM:
             return sim_node.build_recorder(scenario, opts, world)
         if node == keys.COMMS:
@@ -98,7 +98,7 @@ def run_in_process(
     scenario,
     out_dir: Path,
     *,
-    viz_factory: Callable[[str], object] | None = None,
+    viz_factory: Callable[[str], RecorderPort] | None = None,
     progress: Callable[[int, int], None] | None = None,
     prepare: Callable[[dict[str, NodeCore]], None] | None = None,
     codec: bool = False,
@@ -156,10 +156,10 @@ class InProcessRun:
                 self.subscribers[topic].append((name, core))
         self.codec = codec
         self.writers: dict[str, PartWriter] = {}
-        self.vizs: dict[str, Any] = {}
+        self.vizs: dict[str, RecorderPort | None] = {}
 
     def open_outputs(
-        self, out_dir: Path, viz_factory: Callable[[str], object] | None = None
+        self, out_dir: Path, viz_factory: Callable[[str], RecorderPort] | None = None
     ) -> None:
         """Write the part files (and recordings) of every core under ``out_dir`` from now on."""
         self.writers = {name: PartWriter(out_dir, name) for name, _ in self.nodes}
@@ -247,8 +247,9 @@ class InProcessRun:
             self._flush(name, core)
             self.writers[name].summary(core.summary())
             self.writers[name].close()
-            if self.vizs[name] is not None:
-                self.vizs[name].close()
+            viz = self.vizs[name]
+            if viz is not None:
+                viz.close()
         sim = self.sim
         return InProcessResult(
             ticks=sim.tick,
