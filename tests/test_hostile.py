@@ -38,6 +38,7 @@ from swarm_fdir.comms.schema import (
     RxBundle,
     SensorFrame,
     Stop,
+    TickedMessage,
     TxBundle,
     digest,
     encode,
@@ -132,9 +133,9 @@ def _rejected(summary: dict) -> dict[str, int]:
 
 def future_ticks(topic: Topic, msg: Message):
     """Issue 15 #2: forged copies of every lockstep message, a few ticks ahead, arrive first."""
-    tick = getattr(msg, "tick", None)
-    if tick is None:
+    if not isinstance(msg, TickedMessage):
         return [], None
+    tick = msg.tick
     forged: list = []
     for ahead in (2, 5, 40):
         if isinstance(msg, Frame):  # the truth and every agent's sensors forged consistently
@@ -351,7 +352,7 @@ def _flood_and_forge(endpoint: str, nodes: set[str], n_ticks: int) -> dict[str, 
                 continue
             msg = decode(ev.payload)
             seen.setdefault(ev.key, msg)
-            tick = max(tick, getattr(msg, "tick", 0))
+            tick = max(tick, msg.tick if isinstance(msg, TickedMessage) else 0)
         big = 400_000  # 20 bytes per entry: an 8 MB sensor frame
         part = SensorFrame(
             src=keys.SIM,
