@@ -18,6 +18,7 @@ from pathlib import Path
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.bus import Bus
 from swarm_fdir.comms.exitcodes import ExitCode
+from swarm_fdir.comms.ports import RecorderPort
 from swarm_fdir.comms.runtime import (
     PartWriter,
     RateLimitedLog,
@@ -70,7 +71,7 @@ def build_core(scenario: Scenario, world: World | None = None) -> SimCore:
     return SimCore(scenario, world or world_for(scenario))
 
 
-def build_recorder(scenario: Scenario, opts: NodeOptions, world: World):
+def build_recorder(scenario: Scenario, opts: NodeOptions, world: World) -> RecorderPort:
     """The truth side of the recording (and the run's blueprint)."""
     from swarm_fdir.sim.viz import SimRecorder
 
@@ -125,16 +126,16 @@ def expected_nodes(n_agents: int) -> list[str]:
 
 
 def run_sim(
-    scenario,
+    scenario: Scenario,
     run_id: str,
     bus: Bus,
     out_dir: Path,
     *,
-    viz=None,
+    viz: RecorderPort | None = None,
     barrier_timeout_s: float = 30.0,
     realtime_factor: float | None = None,
     progress_every: int = 0,
-    world=None,
+    world: World | None = None,
     heartbeat_state: dict | None = None,
     agent_hosts: tuple[tuple[int, ...], ...] = (),
 ) -> int:

@@ -28,7 +28,7 @@ from swarm_fdir.comms import node as comms_node
 from swarm_fdir.comms.keys import Topic
 from swarm_fdir.comms.ports import NodeCore, RecorderPort
 from swarm_fdir.comms.runtime import PartWriter, flush_core
-from swarm_fdir.comms.schema import SchemaError, decode, encode, wire_record
+from swarm_fdir.comms.schema import Message, SchemaError, decode, encode, wire_record
 from swarm_fdir.comms.shell import NodeOptions
 from swarm_fdir.comms.worldcache import world_for
 from swarm_fdir.ground import node as ground_node
@@ -74,7 +74,7 @@ def deliver(data: bytes, readers: list[tuple[str, NodeCore]]) -> None:
         core.accept(msg)
 
 
-def deliver_record(msg, readers: list[tuple[str, NodeCore]]) -> None:
+def deliver_record(msg: Message, readers: list[tuple[str, NodeCore]]) -> None:
     """Hand one published record to every reader without the bytes (``schema.wire_record``)."""
     record = wire_record(msg)
     for _, core in readers:
@@ -95,7 +95,7 @@ class InProcessResult:
 
 
 def run_in_process(
-    scenario,
+    scenario: Scenario,
     out_dir: Path,
     *,
     viz_factory: Callable[[str], RecorderPort] | None = None,
@@ -129,7 +129,7 @@ class InProcessRun:
 
     def __init__(
         self,
-        scenario,
+        scenario: Scenario,
         *,
         prepare: Callable[[dict[str, NodeCore]], None] | None = None,
         codec: bool = False,
@@ -200,7 +200,7 @@ class InProcessRun:
 
     def run_forked(
         self,
-        scenario,
+        scenario: Scenario,
         out_dir: Path,
         then: Callable[[InProcessRun, InProcessResult], None] | None = None,
     ) -> int:
