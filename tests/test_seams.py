@@ -4,6 +4,7 @@ and the sim's barrier query (``comms.events``, ``comms.linkmodel``, ``comms.sche
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 from pathlib import Path
 
@@ -22,6 +23,7 @@ from swarm_fdir.ground.core import ReportGap, ReportLate, ReportReceived
 from swarm_fdir.scenario import load_scenario
 from swarm_fdir.sim.core import FaultInjected
 from swarm_fdir.sim.node import build_core as build_sim
+from tests.test_signatures import _functions, _problems
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -151,3 +153,11 @@ def test_asking_the_sim_what_its_barrier_misses_changes_nothing() -> None:
     sim.close_barrier()  # idempotent
     assert sim._closed_tick == 0 and len(sim._held_frames) == before[1] + 1
     assert sim.missing() == ([keys.COMMS] if sim._mail_due else [])
+
+
+@pytest.mark.parametrize("source", ["comms/runtime.py", "comms/ports.py", "comms/shell.py"])
+def test_the_runtime_and_its_seams_take_typed_parameters(source: str) -> None:
+    """No untyped ``core``, ``bus`` or ``viz`` and no ``Any`` in the runtime's signatures."""
+    tree = ast.parse((ROOT / source).read_text())
+    problems = [msg for fn in _functions(tree) for msg in _problems(fn)]
+    assert not problems, problems
