@@ -18,6 +18,7 @@ from pathlib import Path
 from swarm_fdir.comms import keys
 from swarm_fdir.comms.bus import Bus
 from swarm_fdir.comms.exitcodes import ExitCode
+from swarm_fdir.comms.ports import RecorderPort
 from swarm_fdir.comms.runtime import (
     PartWriter,
     RateLimitedLog,
@@ -37,7 +38,7 @@ from swarm_fdir.comms.worldcache import world_for
 from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario
 from swarm_fdir.scenario.digest import differing_sections, scenario_digests
-from swarm_fdir.sim.core import SimCore
+from swarm_fdir.sim.core import ScenarioMismatch, SimCore
 
 STARTUP_TIMEOUT_S = 120.0
 SCENARIO_WAIT_S = 5.0
@@ -70,7 +71,7 @@ def build_core(scenario: Scenario, world: World | None = None) -> SimCore:
     return SimCore(scenario, world or world_for(scenario))
 
 
-def build_recorder(scenario: Scenario, opts: NodeOptions, world: World):
+def build_recorder(scenario: Scenario, opts: NodeOptions, world: World) -> RecorderPort:
     """The truth side of the recording (and the run's blueprint)."""
     from swarm_fdir.sim.viz import SimRecorder
 
@@ -125,16 +126,16 @@ def expected_nodes(n_agents: int) -> list[str]:
 
 
 def run_sim(
-    scenario,
+    scenario: Scenario,
     run_id: str,
     bus: Bus,
     out_dir: Path,
     *,
-    viz=None,
+    viz: RecorderPort | None = None,
     barrier_timeout_s: float = 30.0,
     realtime_factor: float | None = None,
     progress_every: int = 0,
-    world=None,
+    world: World | None = None,
     heartbeat_state: dict | None = None,
     agent_hosts: tuple[tuple[int, ...], ...] = (),
 ) -> int:
@@ -218,6 +219,7 @@ def run_sim(
                     )
                 outage, last_progress = None, time.monotonic()
         elif event is None and time.monotonic() - last_progress > barrier_timeout_s:
+            core.close_barrier()
             for node in core.missing():
                 core.node_lost(node, f"barrier timeout ({barrier_timeout_s:.0f} s)")
             last_progress = time.monotonic()
@@ -225,7 +227,7 @@ def run_sim(
             core.aborted = interrupted()
         if core.aborted:
             print(f"[sim] run aborted: {core.aborted}", file=sys.stderr)
-            route(core, bus, run_id, core.abort_messages())
+            route(bus, run_id, core.abort_messages())
             code = ExitCode.INTERRUPTED if interrupted() else 1
     finish_node(core, writer, viz, extra={"loop_wall_s": time.monotonic() - wall0})
     time.sleep(0.2)  # let the Stop reach everyone before the session closes
@@ -337,12 +339,12 @@ def _handshake(
             waiting.discard(keys.node_from_alive_key(event.key))
     if interrupted():
         core.aborted = interrupted()
-        route(core, bus, run_id, core.abort_messages())
+        route(bus, run_id, core.abort_messages())
         return ExitCode.INTERRUPTED
     if waiting:
         print(f"[sim] start-up timed out waiting for {sorted(waiting)}", file=sys.stderr)
         core.aborted = f"start-up timed out waiting for {sorted(waiting)}"
-        route(core, bus, run_id, core.abort_messages())
+        route(bus, run_id, core.abort_messages())
         return 1
     problem = scenario_problem(
         scenario_digests(core.scenario),
@@ -352,8 +354,8 @@ def _handshake(
     if problem is not None:
         print(f"[sim] {problem}", file=sys.stderr)
         core.aborted = "scenario mismatch (the sim's log names the nodes and sections)"
-        core.events.append({"t_ns": 0, "kind": "scenario_mismatch", "detail": problem})
-        route(core, bus, run_id, core.abort_messages())
+        core.events.append(ScenarioMismatch(t_ns=0, detail=problem))
+        route(bus, run_id, core.abort_messages())
         return ExitCode.BAD_INPUT
     published = [keys.topic_key(run_id, t) for t in core.publishes()]
     for key in published + [keys.sensors(run_id, h) for h in hosts or ()]:

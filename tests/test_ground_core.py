@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from swarm_fdir.comms import keys
+from swarm_fdir.comms.keys import Topic
 from swarm_fdir.comms.schema import Mail, Packet, Report, RxBundle
 from swarm_fdir.comms.worldcache import world_for
 from swarm_fdir.ground.core import GroundCore
@@ -78,7 +79,7 @@ def test_the_ground_steps_on_the_mail_and_publishes_only_when_a_bundle_came(setu
     )
     assert ground.ready()
     out = ground.step()
-    assert [t for t, _ in out] == [("ground_tx",)] and out[0][1].tick == k
+    assert [t for t, _ in out] == [Topic("ground_tx")] and out[0][1].tick == k
     assert [p.payload.acked for p in out[0][1].packets] == [(1,)]
 
 
@@ -97,7 +98,7 @@ def test_duplicates_late_and_gaps(setup) -> None:
     record = ground.records[0]
     assert sorted(record.reports) == [1, 2, 3]
     assert (record.duplicates, record.late, record.gaps) == (1, 1, 1)
-    kinds = [e["kind"] for e in ground.events if e.get("agent") == 0]
+    kinds = [e["kind"] for e in (ev.as_dict() for ev in ground.events) if e.get("agent") == 0]
     assert kinds.count("report_received") == 2 and kinds.count("report_late") == 1
     assert kinds.count("report_gap") == 1
 

@@ -20,15 +20,16 @@ from collections import defaultdict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 from swarm_fdir.agents import node as agent_node
 from swarm_fdir.app.process import die_with_parent
 from swarm_fdir.comms import keys
 from swarm_fdir.comms import node as comms_node
+from swarm_fdir.comms.keys import Topic
+from swarm_fdir.comms.ports import NodeCore, RecorderPort
 from swarm_fdir.comms.runtime import PartWriter, flush_core
-from swarm_fdir.comms.schema import SchemaError, decode, encode, wire_record
-from swarm_fdir.comms.shell import NodeCore, NodeOptions
+from swarm_fdir.comms.schema import Message, SchemaError, decode, encode, wire_record
+from swarm_fdir.comms.shell import NodeOptions
 from swarm_fdir.comms.worldcache import world_for
 from swarm_fdir.ground import node as ground_node
 from swarm_fdir.inspection.world import World
@@ -38,11 +39,11 @@ from swarm_fdir.sim import node as sim_node
 
 def recorder_factory(
     scenario: Scenario, opts: NodeOptions, world: World | None = None
-) -> Callable[[str], object]:
+) -> Callable[[str], RecorderPort]:
     """``node -> recorder`` for an in-process run: each package's own ``build_recorder``."""
     world = world or world_for(scenario)
 
-    def factory(node: str):
+    def factory(node: str) -> RecorderPort:
         if node == keys.SIM:
             return sim_node.build_recorder(scenario, opts, world)
         if node == keys.COMMS:
@@ -73,7 +74,7 @@ def deliver(data: bytes, readers: list[tuple[str, NodeCore]]) -> None:
         core.accept(msg)
 
 
-def deliver_record(msg, readers: list[tuple[str, NodeCore]]) -> None:
+def deliver_record(msg: Message, readers: list[tuple[str, NodeCore]]) -> None:
     """Hand one published record to every reader without the bytes (``schema.wire_record``)."""
     record = wire_record(msg)
     for _, core in readers:
@@ -94,10 +95,10 @@ class InProcessResult:
 
 
 def run_in_process(
-    scenario,
+    scenario: Scenario,
     out_dir: Path,
     *,
-    viz_factory: Callable[[str], object] | None = None,
+    viz_factory: Callable[[str], RecorderPort] | None = None,
     progress: Callable[[int, int], None] | None = None,
     prepare: Callable[[dict[str, NodeCore]], None] | None = None,
     codec: bool = False,
@@ -128,7 +129,7 @@ class InProcessRun:
 
     def __init__(
         self,
-        scenario,
+        scenario: Scenario,
         *,
         prepare: Callable[[dict[str, NodeCore]], None] | None = None,
         codec: bool = False,
@@ -149,16 +150,16 @@ class InProcessRun:
         ]
         if prepare is not None:
             prepare(dict(self.nodes))
-        self.subscribers: dict[tuple, list[tuple[str, NodeCore]]] = defaultdict(list)
+        self.subscribers: dict[Topic, list[tuple[str, NodeCore]]] = defaultdict(list)
         for name, core in (*self.nodes[1:], self.nodes[0]):
             for topic in core.subscriptions():
                 self.subscribers[topic].append((name, core))
         self.codec = codec
         self.writers: dict[str, PartWriter] = {}
-        self.vizs: dict[str, Any] = {}
+        self.vizs: dict[str, RecorderPort | None] = {}
 
     def open_outputs(
-        self, out_dir: Path, viz_factory: Callable[[str], object] | None = None
+        self, out_dir: Path, viz_factory: Callable[[str], RecorderPort] | None = None
     ) -> None:
         """Write the part files (and recordings) of every core under ``out_dir`` from now on."""
         self.writers = {name: PartWriter(out_dir, name) for name, _ in self.nodes}
@@ -199,7 +200,7 @@ class InProcessRun:
 
     def run_forked(
         self,
-        scenario,
+        scenario: Scenario,
         out_dir: Path,
         then: Callable[[InProcessRun, InProcessResult], None] | None = None,
     ) -> int:
@@ -246,8 +247,9 @@ class InProcessRun:
             self._flush(name, core)
             self.writers[name].summary(core.summary())
             self.writers[name].close()
-            if self.vizs[name] is not None:
-                self.vizs[name].close()
+            viz = self.vizs[name]
+            if viz is not None:
+                viz.close()
         sim = self.sim
         return InProcessResult(
             ticks=sim.tick,
