@@ -35,11 +35,25 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from swarm_fdir.comms import keys
-from swarm_fdir.comms.events import RunEvent
-from swarm_fdir.comms.keys import Topic
-from swarm_fdir.comms.lockstep import TickInbox, conflict_event, stop_problem
-from swarm_fdir.comms.schema import (
+from swarm_fdir.inspection.infomap import ContributionTracker, InformationMap
+from swarm_fdir.inspection.pointing import (
+    CandidateCache,
+    CommandDelay,
+    angle_between_one,
+    angle_between_rad,
+    candidate_refresh_ticks,
+    pointing_command,
+    slew_one,
+    slew_towards,
+)
+from swarm_fdir.inspection.vectors import as_vec, norm, row_norms
+from swarm_fdir.inspection.world import World
+from swarm_fdir.scenario import Scenario, report_retry_ticks, share_retry_ticks
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.events import RunEvent
+from swarm_fdir.wire.keys import Topic
+from swarm_fdir.wire.lockstep import TickInbox, conflict_event, stop_problem
+from swarm_fdir.wire.schema import (
     Ack,
     AgentStep,
     InfoShare,
@@ -56,21 +70,7 @@ from swarm_fdir.comms.schema import (
     packet_problem,
     vec3,
 )
-from swarm_fdir.comms.telemetry import AgentCost, Telemetry
-from swarm_fdir.inspection.infomap import ContributionTracker, InformationMap
-from swarm_fdir.inspection.pointing import (
-    CandidateCache,
-    CommandDelay,
-    angle_between_one,
-    angle_between_rad,
-    candidate_refresh_ticks,
-    pointing_command,
-    slew_one,
-    slew_towards,
-)
-from swarm_fdir.inspection.vectors import as_vec, norm, row_norms
-from swarm_fdir.inspection.world import World
-from swarm_fdir.scenario import Scenario, report_retry_ticks, share_retry_ticks
+from swarm_fdir.wire.telemetry import AgentCost, Telemetry
 
 MAX_OUTBOX = 256
 """Reports kept for store-and-forward; the oldest are dropped beyond this (cumulative values make

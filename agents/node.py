@@ -6,11 +6,11 @@ The agent sees the public scenario only (no fault plan) and builds its world fro
 from __future__ import annotations
 
 from swarm_fdir.agents.core import AgentCore
-from swarm_fdir.comms import keys
-from swarm_fdir.comms.shell import NodeOptions, serve_hosted
-from swarm_fdir.comms.worldcache import world_for
 from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.shell import NodeOptions, serve_hosted
+from swarm_fdir.wire.worldcache import world_for
 
 
 def build_core(scenario: Scenario, agent_id: int, world: World | None = None) -> AgentCore:

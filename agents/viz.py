@@ -13,8 +13,8 @@ from pathlib import Path
 
 import rerun as rr
 
-from swarm_fdir.comms.telemetry import AgentCost, Telemetry
-from swarm_fdir.comms.viz import Recorder, agent_color, h_i_entity, h_i_reported_entity
+from swarm_fdir.wire.telemetry import AgentCost, Telemetry
+from swarm_fdir.wire.viz import Recorder, agent_color, h_i_entity, h_i_reported_entity
 
 
 class AgentRecorder(Recorder):

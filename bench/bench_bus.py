@@ -1,4 +1,4 @@
-"""Benchmark of ``comms.bus`` between two OS processes on loopback.
+"""Benchmark of ``wire.bus`` between two OS processes on loopback.
 
 Prints the one-way throughput (messages/s of ``--size``-byte payloads, reliable + BLOCK, none
 lost) and the ping-pong round-trip latency (p50 / p99), peer to peer or through a router::
@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from swarm_fdir.comms.bus import (  # noqa: E402
+from swarm_fdir.wire.bus import (  # noqa: E402
     BusConfig,
     client_config,
     free_tcp_port,
@@ -137,7 +137,7 @@ def main() -> None:
         rtts.sort()
         q = statistics.quantiles(rtts, n=100)
         where = "through a router (client-router-client)" if args.router else "peer to peer"
-        print(f"comms.bus bench, {where}, {args.size}-byte payloads, reliable + BLOCK")
+        print(f"wire.bus bench, {where}, {args.size}-byte payloads, reliable + BLOCK")
         print(
             f"  one-way: {thr['count']}/{args.n} received, "
             f"{thr['count'] / thr['seconds']:,.0f} msg/s at the receiver "

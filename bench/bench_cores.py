@@ -28,12 +28,12 @@ import numpy as np
 
 import swarm_fdir
 from swarm_fdir.agents import node as agent_node
-from swarm_fdir.comms import keys
 from swarm_fdir.comms import node as comms_node
-from swarm_fdir.comms.schema import decode, encode
-from swarm_fdir.comms.worldcache import world_for
 from swarm_fdir.ground import node as ground_node
 from swarm_fdir.sim import node as sim_node
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.schema import decode, encode
+from swarm_fdir.wire.worldcache import world_for
 
 Recording = list[tuple[list[bytes], list[bytes]]]  # per step: (inputs before it, outputs)
 

@@ -27,7 +27,7 @@ actuation(k-1) and the ground's tx(k-1) and publishes sensor(k) to each agent an
 comms(k) waits for truth(k-1) and every tx(k-1) and publishes rx(k) to every node; agent i(k)
 waits for sensor(k) and rx(k) and publishes tx(k) and actuation(k).
 
-Every message is a real ``comms.schema`` message of a real run's size (a sensor frame with
+Every message is a real ``wire.schema`` message of a real run's size (a sensor frame with
 ``--pois-seen`` POIs, empty radio bundles), encoded per tick and decoded on receipt, so the
 figure is the ceiling that transport + codec + lockstep put on a real run: lockstep ticks per
 second with empty work. (A default-scenario sensor frame is ~7 kB, about 330 POIs seen; at
@@ -57,8 +57,8 @@ if str(ROOT) not in sys.path:
 
 from bench_bus import expect, run_router_child  # noqa: E402  (bench/ is on sys.path[0])
 
-from swarm_fdir.comms import schema  # noqa: E402
-from swarm_fdir.comms.bus import client_config, free_tcp_port, open_bus, peer_config  # noqa: E402
+from swarm_fdir.wire import schema  # noqa: E402
+from swarm_fdir.wire.bus import client_config, free_tcp_port, open_bus, peer_config  # noqa: E402
 
 N_POIS_SEEN = [330]  # POIs in a sensor frame (``--pois-seen``; the default scenario's ~7 kB)
 
@@ -145,8 +145,8 @@ def _plan(name: str, run: str, agents: list[str], protocol: int):
 
 
 def _sync(k: int, ticks: int) -> bool:
-    """Protocol 4: the ground's sync ticks (``comms.lockstep.ground_sync_tick``)."""
-    from swarm_fdir.comms.lockstep import ground_sync_tick
+    """Protocol 4: the ground's sync ticks (``wire.lockstep.ground_sync_tick``)."""
+    from swarm_fdir.wire.lockstep import ground_sync_tick
 
     return ground_sync_tick(k, ticks)
 

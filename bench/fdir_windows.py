@@ -35,9 +35,9 @@ ROOT = Path(__file__).resolve().parents[1]
 def run(args: argparse.Namespace):
     """The detector of one in-process run."""
     from swarm_fdir.app.harness import run_in_process
-    from swarm_fdir.comms import keys
     from swarm_fdir.ground import fdir as ground_fdir
     from swarm_fdir.scenario import NOMINAL_MAGNITUDE, FaultSpec, load_scenario
+    from swarm_fdir.wire import keys
 
     overrides = {"target.n_pois": args.pois, "comms.drop_probability": args.drop}
     if args.rule:

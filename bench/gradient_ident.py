@@ -39,9 +39,9 @@ H_FAULTS = (
 def run_case(seed: int, fault: str, orbits: float, step_m: float) -> list[dict]:
     """One faulty suite run: per alarm on the faulty agent, both routes' types."""
     from swarm_fdir.app.harness import run_in_process
-    from swarm_fdir.comms import keys
     from swarm_fdir.scenario import parse_scenario
     from swarm_fdir.studies import suite
+    from swarm_fdir.wire import keys
 
     c = suite.case(seed, fault, duration_orbits=orbits)
     tmp = Path(tempfile.mkdtemp(prefix="gradid-"))

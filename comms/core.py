@@ -24,17 +24,18 @@ from typing import ClassVar
 
 import numpy as np
 
-from swarm_fdir.comms import keys
-from swarm_fdir.comms.events import RunEvent
-from swarm_fdir.comms.keys import Topic
-from swarm_fdir.comms.linkmodel import LinkModel, LinkOutcome
-from swarm_fdir.comms.lockstep import (
+from swarm_fdir.scenario import Scenario
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.events import RunEvent
+from swarm_fdir.wire.keys import Topic
+from swarm_fdir.wire.linkmodel import LinkModel, LinkOutcome
+from swarm_fdir.wire.lockstep import (
     COMMS_WINDOW_TICKS,
     conflict_event,
     ground_sync_tick,
     stop_problem,
 )
-from swarm_fdir.comms.schema import (
+from swarm_fdir.wire.schema import (
     Frame,
     Limits,
     Mail,
@@ -49,8 +50,7 @@ from swarm_fdir.comms.schema import (
     packet_problem,
     same_message,
 )
-from swarm_fdir.comms.telemetry import LinkState, Telemetry
-from swarm_fdir.scenario import Scenario
+from swarm_fdir.wire.telemetry import LinkState, Telemetry
 
 COUNTERS_EVERY_TICKS = 10  # per-link counters in the telemetry (for the recording) this often
 MAX_COPIES = 4

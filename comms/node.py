@@ -8,12 +8,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarm_fdir.comms import keys
 from swarm_fdir.comms.core import CommsCore
-from swarm_fdir.comms.shell import NodeOptions, serve
-from swarm_fdir.comms.worldcache import world_for
 from swarm_fdir.inspection.world import SEED_COMMS, World, component_seed
 from swarm_fdir.scenario import Scenario
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.shell import NodeOptions, serve
+from swarm_fdir.wire.worldcache import world_for
 
 
 def build_core(scenario: Scenario, world: World | None = None) -> CommsCore:

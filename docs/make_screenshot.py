@@ -35,7 +35,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from swarm_fdir.app.viewer import recording_of, rerun_binary, start_web_server  # noqa: E402
-from swarm_fdir.comms.viz import APP_ID, TIMELINE  # noqa: E402
+from swarm_fdir.wire.viz import APP_ID, TIMELINE  # noqa: E402
 
 CHROMIUM_ARGS = [
     "--headless",
@@ -75,9 +75,9 @@ def cut_recording(rrd: Path, summary: dict, t_s: float, out: Path) -> Path:
     import pyarrow.compute as pc
     import rerun.chunk as chunk
 
-    from swarm_fdir.comms.worldcache import world_for
     from swarm_fdir.scenario import scenario_from_dict
     from swarm_fdir.sim.viz import build_blueprint, framing_of
+    from swarm_fdir.wire.worldcache import world_for
 
     t_ns = int(round(t_s * 1e9))
 

@@ -37,7 +37,7 @@ The silence monitor (transmitter loss) drives the same machine through :meth:`Ag
 NOMINAL -> ALARM_TYPED(transmitter_loss), ALARM_UNKNOWN -> identified as transmitter loss.
 
 Events leave the detector as frozen :class:`FdirEvent`; ``as_dict()`` is the JSON line of
-``events.jsonl`` (format unchanged; the base of every run event: ``comms.events.RunEvent``).
+``events.jsonl`` (format unchanged; the base of every run event: ``wire.events.RunEvent``).
 Pure: standard library, the run-event base and the fault registry (``scenario.faults``) only.
 """
 
@@ -49,8 +49,8 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
-from swarm_fdir.comms.events import RunEvent
 from swarm_fdir.scenario.faults import FAULTS, Signature, of_signature
+from swarm_fdir.wire.events import RunEvent
 
 REVISE_RUNS = 4
 CLEAR_RUNS = 3

@@ -4,7 +4,7 @@ Tick ``k`` needs the comms proxy's ``Mail(k)`` (its clock: tick 0 needs none and
 and, when the mail lists the ground (``GROUND`` in ``dst``), its ``RxBundle(k)``; it publishes its
 ``TxBundle(k)`` (acks, and the barrier signal the sim and the comms proxy wait for) only at those
 ticks. At the other ticks it steps with no packets -- exactly what an empty bundle gave -- off the
-lockstep's critical path (``comms.lockstep.GROUND_SYNC_TICKS``, docs/protocol.md); the mails of
+lockstep's critical path (``wire.lockstep.GROUND_SYNC_TICKS``, docs/protocol.md); the mails of
 the ticks that deliver nothing come in bursts (the look-ahead). Reports are
 cumulative with per-agent sequence numbers, so:
 
@@ -27,17 +27,21 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import ClassVar, Protocol
 
-from swarm_fdir.comms import keys
-from swarm_fdir.comms.events import RunEvent
-from swarm_fdir.comms.keys import Topic
-from swarm_fdir.comms.lockstep import (
+from swarm_fdir.ground.view import Detected, GroundView
+from swarm_fdir.inspection.infomap import InformationMap
+from swarm_fdir.inspection.world import World
+from swarm_fdir.scenario import Scenario
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.events import RunEvent
+from swarm_fdir.wire.keys import Topic
+from swarm_fdir.wire.lockstep import (
     GROUND_SYNC_TICKS,
     GROUND_WINDOW_TICKS,
     TickInbox,
     conflict_event,
     stop_problem,
 )
-from swarm_fdir.comms.schema import (
+from swarm_fdir.wire.schema import (
     Ack,
     InfoShare,
     Limits,
@@ -51,11 +55,7 @@ from swarm_fdir.comms.schema import (
     message_problem,
     packet_problem,
 )
-from swarm_fdir.comms.telemetry import GroundCost, ReportPoint, Telemetry
-from swarm_fdir.ground.view import Detected, GroundView
-from swarm_fdir.inspection.infomap import InformationMap
-from swarm_fdir.inspection.world import World
-from swarm_fdir.scenario import Scenario
+from swarm_fdir.wire.telemetry import GroundCost, ReportPoint, Telemetry
 
 
 @dataclass

@@ -59,8 +59,6 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from swarm_fdir.comms.schema import Report
-from swarm_fdir.comms.telemetry import FdirWindow, NominalCost, Telemetry
 from swarm_fdir.ground.alarms import AgentAlarms, FdirEvent, event
 from swarm_fdir.ground.candidates import (
     CLAIM_TYPE,
@@ -98,6 +96,8 @@ from swarm_fdir.scenario import (  # one list of fault types, in the schema's or
     FAULT_TYPES,
     Scenario,
 )
+from swarm_fdir.wire.schema import Report
+from swarm_fdir.wire.telemetry import FdirWindow, NominalCost, Telemetry
 
 GUARD_FRACTION = 1e-12
 UNEXPECTED_FRACTION = 0.5  # guarded window: progress above this share of a typical window counts

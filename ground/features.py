@@ -11,7 +11,6 @@ import math
 
 import numpy as np
 
-from swarm_fdir.comms.schema import Report
 from swarm_fdir.ground.shadow import ShadowSwarm
 from swarm_fdir.ground.state import AgentFdirState
 from swarm_fdir.ground.thresholds import (
@@ -24,6 +23,7 @@ from swarm_fdir.ground.thresholds import (
 from swarm_fdir.inspection.orbits import pro_state_lvlh
 from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario
+from swarm_fdir.wire.schema import Report
 
 TREND_WINDOWS = 10
 """Windows of the healthy linear trend of the state deviation from the PRO (``trend``)."""

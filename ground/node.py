@@ -6,13 +6,13 @@ comm model.
 
 from __future__ import annotations
 
-from swarm_fdir.comms import keys
-from swarm_fdir.comms.shell import NodeOptions, serve
-from swarm_fdir.comms.worldcache import world_for
 from swarm_fdir.ground.core import GroundCore
 from swarm_fdir.ground.fdir import build_detector
 from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.shell import NodeOptions, serve
+from swarm_fdir.wire.worldcache import world_for
 
 
 def build_core(scenario: Scenario, world: World | None = None) -> GroundCore:

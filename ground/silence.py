@@ -12,8 +12,6 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from scipy.special import betaincinv
 
-from swarm_fdir.comms.linkmodel import link_loss_probability
-from swarm_fdir.comms.schema import Report
 from swarm_fdir.ground.alarms import FdirEvent, event
 from swarm_fdir.ground.candidates import SILENT_TYPE
 from swarm_fdir.ground.shadow import ShadowSwarm
@@ -21,6 +19,8 @@ from swarm_fdir.ground.state import AgentFdirState
 from swarm_fdir.ground.thresholds import link_model_consistent
 from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario, report_retry_ticks
+from swarm_fdir.wire.linkmodel import link_loss_probability
+from swarm_fdir.wire.schema import Report
 
 SILENCE_FALSE_ALARM = 1e-4
 SILENCE_FALSE_ALARM_PER_ORBIT = 1e-3
@@ -221,7 +221,7 @@ class SilenceMonitor:
 
         Each missed window is ``1 + r`` lost tries at the report tick and its ``r`` retry offsets
         (``scenario.report_retry_ticks``: the retries that fit in the window); the run's probability is that of losing every
-        one of those tries (``comms.linkmodel.link_loss_probability``: the Gilbert-Elliott chain of
+        one of those tries (``wire.linkmodel.link_loss_probability``: the Gilbert-Elliott chain of
         the link model, bursts included, so two windows in one burst are as likely as the
         burst is long). The model is the scenario's (public, like the navigation noise the
         position test uses) and is checked against what the ground has seen: the missed windows

@@ -10,9 +10,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from swarm_fdir.comms.schema import Report
 from swarm_fdir.ground.alarms import AgentAlarms
 from swarm_fdir.scenario import FAULT_TYPES
+from swarm_fdir.wire.schema import Report
 
 
 @dataclass

@@ -33,7 +33,7 @@ does not count on, because consecutive windows are correlated).
   "fault_set", "fault_threshold").
 
 * From the scenario's link model, where the statistic is a count of lost messages (the
-  transmitter-loss monitor): ``comms.linkmodel.link_loss_probability``, the probability that a
+  transmitter-loss monitor): ``wire.linkmodel.link_loss_probability``, the probability that a
   live link loses every try at given ticks (next to the model it describes), and
   :func:`link_model_consistent`, whether the losses the ground has seen are consistent with it.
 

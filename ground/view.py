@@ -13,9 +13,9 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from swarm_fdir.comms.schema import Report
-from swarm_fdir.comms.telemetry import Telemetry
 from swarm_fdir.ground.alarms import FdirEvent
+from swarm_fdir.wire.schema import Report
+from swarm_fdir.wire.telemetry import Telemetry
 
 Share = tuple[int, int, tuple[int, ...], Any]
 """An information share as the ground received it: ``(agent, epoch_tick, sources, rows)``."""

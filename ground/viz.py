@@ -13,7 +13,7 @@ Series (sim time = the report's time, except alarm markers at the ground's decis
   summary of who is flagged at the time cursor; ``world/agents/agent-<i>/flag``: a red shell and
   label around a flagged agent from the alarm until it is cleared.
 
-Entity paths come from ``comms.viz`` (the one definition).
+Entity paths come from ``wire.viz`` (the one definition).
 """
 
 from __future__ import annotations
@@ -24,8 +24,8 @@ from pathlib import Path
 
 import rerun as rr
 
-from swarm_fdir.comms.telemetry import FdirWindow, GroundCost, NominalCost, ReportPoint, Telemetry
-from swarm_fdir.comms.viz import (
+from swarm_fdir.wire.telemetry import FdirWindow, GroundCost, NominalCost, ReportPoint, Telemetry
+from swarm_fdir.wire.viz import (
     DECISIONS,
     FDIR_STATUS,
     H_GROUND,

@@ -2,7 +2,7 @@
 
 Built deterministically from the (public part of the) scenario, so the sim, each agent and the
 ground hold identical POIs without exchanging them (the launcher builds it once and hands its
-children a stored copy, ``comms.worldcache``: the same arrays). Randomness streams: every
+children a stored copy, ``wire.worldcache``: the same arrays). Randomness streams: every
 component draws from its own child of ``numpy.random.SeedSequence(scenario.seed)`` at a fixed
 index, never from ``seed + i`` (docs/design.md#seeding).
 """

@@ -41,11 +41,19 @@ from typing import ClassVar
 
 import numpy as np
 
-from swarm_fdir.comms import keys
-from swarm_fdir.comms.events import RunEvent
-from swarm_fdir.comms.keys import Topic
-from swarm_fdir.comms.lockstep import TickInbox, conflict_event, mail_tick
-from swarm_fdir.comms.schema import (
+from swarm_fdir.inspection.orbits import circular_chief_state_eci, pro_state_lvlh
+from swarm_fdir.inspection.pointing import CommandDelay, slew_towards
+from swarm_fdir.inspection.vectors import norm
+from swarm_fdir.inspection.visibility import Visibility
+from swarm_fdir.inspection.world import SEED_SIM, World, component_seed
+from swarm_fdir.scenario import Scenario
+from swarm_fdir.sim.dynamics import TruthPropagator
+from swarm_fdir.sim.faults import FaultPlan, SensorKnowledge
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.events import RunEvent
+from swarm_fdir.wire.keys import Topic
+from swarm_fdir.wire.lockstep import TickInbox, conflict_event, mail_tick
+from swarm_fdir.wire.schema import (
     AgentStep,
     Frame,
     Limits,
@@ -59,15 +67,7 @@ from swarm_fdir.comms.schema import (
     message_problem,
     vec3,
 )
-from swarm_fdir.comms.telemetry import Telemetry, TruthSample
-from swarm_fdir.inspection.orbits import circular_chief_state_eci, pro_state_lvlh
-from swarm_fdir.inspection.pointing import CommandDelay, slew_towards
-from swarm_fdir.inspection.vectors import norm
-from swarm_fdir.inspection.visibility import Visibility
-from swarm_fdir.inspection.world import SEED_SIM, World, component_seed
-from swarm_fdir.scenario import Scenario
-from swarm_fdir.sim.dynamics import TruthPropagator
-from swarm_fdir.sim.faults import FaultPlan, SensorKnowledge
+from swarm_fdir.wire.telemetry import Telemetry, TruthSample
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -265,7 +265,7 @@ class SimCore:
 
         Idempotent. Who transmitted at ``k - 1`` is in the agents' steps (``n_packets``) and the
         ground's bundle; with the ticks of earlier traffic that gives ``mail_tick(k)``: whether
-        ``Mail(k)`` comes (``comms.lockstep``). The frame is held until the next mail tick."""
+        ``Mail(k)`` comes (``wire.lockstep``). The frame is held until the next mail tick."""
         k = self.tick
         if k == 0 or self._closed_tick == k - 1 or self._truth_prev is None:
             return

@@ -15,11 +15,15 @@ import threading
 import time
 from pathlib import Path
 
-from swarm_fdir.comms import keys
-from swarm_fdir.comms.bus import Bus
-from swarm_fdir.comms.exitcodes import ExitCode
-from swarm_fdir.comms.ports import RecorderPort
-from swarm_fdir.comms.runtime import (
+from swarm_fdir.inspection.world import World
+from swarm_fdir.scenario import Scenario
+from swarm_fdir.scenario.digest import differing_sections, scenario_digests
+from swarm_fdir.sim.core import ScenarioMismatch, SimCore
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.bus import Bus
+from swarm_fdir.wire.exitcodes import ExitCode
+from swarm_fdir.wire.ports import RecorderPort
+from swarm_fdir.wire.runtime import (
     PartWriter,
     RateLimitedLog,
     accept_sample,
@@ -33,12 +37,8 @@ from swarm_fdir.comms.runtime import (
     resend,
     route,
 )
-from swarm_fdir.comms.shell import BadInput, NodeOptions, load_checked, open_node_bus
-from swarm_fdir.comms.worldcache import world_for
-from swarm_fdir.inspection.world import World
-from swarm_fdir.scenario import Scenario
-from swarm_fdir.scenario.digest import differing_sections, scenario_digests
-from swarm_fdir.sim.core import ScenarioMismatch, SimCore
+from swarm_fdir.wire.shell import BadInput, NodeOptions, load_checked, open_node_bus
+from swarm_fdir.wire.worldcache import world_for
 
 STARTUP_TIMEOUT_S = 120.0
 SCENARIO_WAIT_S = 5.0

@@ -19,11 +19,11 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from swarm_fdir.comms import viz as paths
-from swarm_fdir.comms.telemetry import Telemetry, TruthSample
-from swarm_fdir.comms.viz import TIMELINE, Recorder, agent_color, agent_entity
 from swarm_fdir.inspection.orbits import Pro
 from swarm_fdir.inspection.world import World
+from swarm_fdir.wire import viz as paths
+from swarm_fdir.wire.telemetry import Telemetry, TruthSample
+from swarm_fdir.wire.viz import TIMELINE, Recorder, agent_color, agent_entity
 
 POSE_EVERY_TICKS = 5
 TRAIL_EVERY_TICKS = 30

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 from swarm_fdir.app.process import ManagedProcess
 
 if TYPE_CHECKING:
-    from swarm_fdir.comms.schema import Report
+    from swarm_fdir.wire.schema import Report
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = ROOT / "scenarios" / "short.toml"
@@ -111,7 +111,7 @@ def wait_joined(out, node: str) -> int:
     """PID of ``node`` once it joined the run (its part events file exists)."""
     pid = wait_for_child(out, node, timeout=60)
     if node.startswith("agents-"):  # a process hosting several agents: its first one's part
-        from swarm_fdir.comms.keys import host_ids
+        from swarm_fdir.wire.keys import host_ids
 
         node = f"agent-{(host_ids(node) or (0,))[0]}"
     part = out / "parts" / f"{node}.events.jsonl"  # written once the node joined the run
@@ -153,7 +153,7 @@ def run_by_hand(
 ) -> dict[str, tuple[int, str]]:
     """Start every node by hand (``python -m swarm_fdir ARGV COMMON --connect ROUTER``) on a
     router of their own on loopback, wait for all: ``{name: (exit code, stderr)}``."""
-    from swarm_fdir.comms.bus import free_tcp_port
+    from swarm_fdir.wire.bus import free_tcp_port
 
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     router = start_router(endpoint)
@@ -189,8 +189,8 @@ def stop_process(proc: subprocess.Popen, sig: int = signal.SIGTERM, timeout: flo
 
 def make_report(agent: int, seq: int, t_s: float, h_i: float) -> Report:
     """A valid report of ``agent`` (the cumulative fields grow with ``seq``)."""
-    from swarm_fdir.comms import keys
-    from swarm_fdir.comms.schema import Report
+    from swarm_fdir.wire import keys
+    from swarm_fdir.wire.schema import Report
 
     return Report(
         src=keys.agent_node(agent),

@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 
 from swarm_fdir.app.harness import run_in_process
-from swarm_fdir.comms import keys
 from swarm_fdir.inspection.pointing import CommandDelay, slew_towards
 from swarm_fdir.scenario import ScenarioError, load_scenario
+from swarm_fdir.wire import keys
 from tests.e2e_util import SHORT, fdir, read_run, with_fault
 
 FAULT_START_S = 90.0

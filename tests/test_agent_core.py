@@ -7,9 +7,9 @@ import math
 import numpy as np
 
 from swarm_fdir.agents.node import build_core as make_agent
-from swarm_fdir.comms.worldcache import world_for
 from swarm_fdir.inspection.pointing import slew_towards
 from swarm_fdir.scenario import load_scenario
+from swarm_fdir.wire.worldcache import world_for
 from tests.e2e_util import SHORT
 
 
@@ -47,7 +47,7 @@ def test_a_healthy_slew_to_a_far_target_reads_zero_and_a_tilt_reads_its_angle() 
 def test_a_report_names_the_neighbour_shares_fused_since_the_own_share() -> None:
     """Isolation: the ground's shadow of an agent can fuse what the agent fused, because its
     report names each neighbour share (sender, epoch tick) once, until its own next share."""
-    from swarm_fdir.comms.schema import InfoShare, Packet, RxBundle, decode, encode
+    from swarm_fdir.wire.schema import InfoShare, Packet, RxBundle, decode, encode
 
     agent = _agent()
     m = agent.map.gains.shape[1]
@@ -74,7 +74,7 @@ def test_a_report_names_the_neighbour_shares_fused_since_the_own_share() -> None
 
 
 def _sensor_frame(agent):
-    from swarm_fdir.comms.schema import SensorFrame
+    from swarm_fdir.wire.schema import SensorFrame
 
     return SensorFrame(
         src="sim",

@@ -11,12 +11,12 @@ import pytest
 from swarm_fdir.app.launcher import BadInput, agent_processes, check_agents_per_process
 from swarm_fdir.app.options import RunOptions
 from swarm_fdir.app.outputs import comparable
-from swarm_fdir.comms import keys
-from swarm_fdir.comms.keys import Topic
-from swarm_fdir.comms.keys import parse_ids as parse_agent_ids
-from swarm_fdir.comms.runtime import accept_sample, batch_outputs, expand_batch
-from swarm_fdir.comms.schema import AgentStep, Batch, Stop, encode
-from swarm_fdir.comms.shell import NodeOptions
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.keys import Topic
+from swarm_fdir.wire.keys import parse_ids as parse_agent_ids
+from swarm_fdir.wire.runtime import accept_sample, batch_outputs, expand_batch
+from swarm_fdir.wire.schema import AgentStep, Batch, Stop, encode
+from swarm_fdir.wire.shell import NodeOptions
 from tests.e2e_util import SHORT, fdir, read_run, run_and_kill
 
 

@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 
-from swarm_fdir.comms import viz as paths
 from swarm_fdir.sim.viz import (
     VIEW_FOV_Y_RAD,
     build_blueprint,
@@ -16,6 +15,7 @@ from swarm_fdir.sim.viz import (
     in_view,
     pro_points,
 )
+from swarm_fdir.wire import viz as paths
 
 
 def _views(node):
@@ -61,10 +61,10 @@ def test_framing_contains_every_agents_whole_truth_trail(scenario_file) -> None:
     """The swarm view's eye and look target hold every agent's J2 truth trail for the whole run."""
     from pathlib import Path
 
-    from swarm_fdir.comms.worldcache import world_for
     from swarm_fdir.inspection.orbits import circular_chief_state_eci, pro_state_lvlh
     from swarm_fdir.scenario import load_scenario
     from swarm_fdir.sim.dynamics import TruthPropagator
+    from swarm_fdir.wire.worldcache import world_for
 
     scenario = load_scenario(Path(__file__).resolve().parents[1] / "scenarios" / scenario_file)
     world = world_for(scenario)

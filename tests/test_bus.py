@@ -1,4 +1,4 @@
-"""Loopback tests of the transport adapter ``comms.bus`` with real OS processes.
+"""Loopback tests of the transport adapter ``wire.bus`` with real OS processes.
 
 Every child is ``sys.executable`` running a small helper script written into ``tmp_path``; it
 talks to the test through stdout lines (``READY``, ``GOT <json>``...) and exits when its stdin is
@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # the project is not necessarily installed in the venv
     sys.path.insert(0, str(ROOT))
 
-from swarm_fdir.comms.bus import (  # noqa: E402
+from swarm_fdir.wire.bus import (  # noqa: E402
     BusConfig,
     BusError,
     Event,
@@ -38,7 +38,7 @@ from swarm_fdir.comms.bus import (  # noqa: E402
 
 HELPER = r"""
 import json, sys
-from swarm_fdir.comms.bus import BusConfig, open_bus, run_router
+from swarm_fdir.wire.bus import BusConfig, open_bus, run_router
 
 def say(*args):
     print(*args, flush=True)
@@ -447,7 +447,7 @@ def test_close_is_prompt_when_peers_died(procs) -> None:
 def test_shared_memory_transport_is_off_unless_asked() -> None:
     """Zenoh's implicit SHM pools (16 MiB per peer, mapped by every receiver) stay off;
     ``extra`` can turn them back on (docs/protocol.md "Transport")."""
-    from swarm_fdir.comms.bus import _zenoh_config
+    from swarm_fdir.wire.bus import _zenoh_config
 
     common = {
         "lease_ms": 3000,
@@ -469,7 +469,7 @@ def test_free_ports_are_outside_the_ephemeral_range_and_bindable() -> None:
     run's connection cannot take one before the listener binds it)."""
     import socket
 
-    from swarm_fdir.comms.bus import LISTEN_PORTS, _ephemeral_range
+    from swarm_fdir.wire.bus import LISTEN_PORTS, _ephemeral_range
 
     low, high = _ephemeral_range()
     ports = {free_tcp_port() for _ in range(20)}

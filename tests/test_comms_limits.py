@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 
 from swarm_fdir.comms.node import build_core
-from swarm_fdir.comms.schema import InfoShare, payload_problem
-from swarm_fdir.comms.worldcache import world_for
 from swarm_fdir.scenario import load_scenario
+from swarm_fdir.wire.schema import InfoShare, payload_problem
+from swarm_fdir.wire.worldcache import world_for
 
 ROOT = Path(__file__).resolve().parents[1]
 

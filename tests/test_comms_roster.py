@@ -12,11 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
-from swarm_fdir.comms import keys
-from swarm_fdir.comms.lockstep import MessageConflict
 from swarm_fdir.comms.node import build_core
-from swarm_fdir.comms.schema import Frame, Roster, TxBundle, digest
 from swarm_fdir.scenario import load_scenario
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.lockstep import MessageConflict
+from swarm_fdir.wire.schema import Frame, Roster, TxBundle, digest
 
 ROOT = Path(__file__).resolve().parents[1]
 

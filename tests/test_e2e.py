@@ -152,7 +152,7 @@ def test_determinism_same_seed_same_results_other_seed_other_drops(tmp_path) -> 
 
 def test_two_runs_at_once_through_one_router_do_not_interfere(tmp_path) -> None:
     """Both runs' processes join one Zenoh router; keys are namespaced by run id."""
-    from swarm_fdir.comms.bus import free_tcp_port
+    from swarm_fdir.wire.bus import free_tcp_port
 
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     router = start_router(endpoint)

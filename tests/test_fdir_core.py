@@ -52,9 +52,9 @@ def test_band_metric_is_the_paper_metric_for_a_degenerate_band_and_zero_inside_a
 def test_shadow_band_brackets_the_prediction_and_is_degenerate_without_a_band() -> None:
     """``dH_lo <= dH_pred <= dH_hi`` on every window; with ``band_m`` 0 the band is the prediction
     itself; a wider band is no narrower (its positions see at least the edge POIs of the plan)."""
-    from swarm_fdir.comms.worldcache import world_for
     from swarm_fdir.ground.shadow import ShadowSwarm
     from swarm_fdir.scenario import load_scenario
+    from swarm_fdir.wire.worldcache import world_for
 
     s = load_scenario("scenarios/short.toml", overrides={"target.n_pois": 300})
     world = world_for(s)
@@ -88,9 +88,9 @@ def test_shadow_band_brackets_the_prediction_and_is_degenerate_without_a_band() 
 def test_shadow_holds_its_target_and_re_anchors_it_on_a_report() -> None:
     """With the pointing hysteresis the shadow holds a target per agent; a fresh report's
     ``target_poi`` replaces it (and the attitude), a target that is no POI leaves it."""
-    from swarm_fdir.comms.worldcache import world_for
     from swarm_fdir.ground.shadow import ShadowSwarm
     from swarm_fdir.scenario import load_scenario
+    from swarm_fdir.wire.worldcache import world_for
 
     s = load_scenario("scenarios/short.toml", overrides={"target.n_pois": 300})
     sh = ShadowSwarm(world_for(s), s, np.random.default_rng(0), samples=0)

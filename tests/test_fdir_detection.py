@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 
 from swarm_fdir.app.harness import run_in_process
-from swarm_fdir.comms import keys
 from swarm_fdir.scenario import FaultSpec, load_scenario
+from swarm_fdir.wire import keys
 from tests.e2e_util import with_fault
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -27,11 +27,14 @@ import pytest
 
 from swarm_fdir.agents.node import build_core as make_agent
 from swarm_fdir.app.outputs import comparable
-from swarm_fdir.comms import keys
-from swarm_fdir.comms.bus import open_bus, peer_config
 from swarm_fdir.comms.node import build_core as make_comms
-from swarm_fdir.comms.runtime import check_contract
-from swarm_fdir.comms.schema import (
+from swarm_fdir.ground.node import build_core as make_ground
+from swarm_fdir.scenario import load_scenario
+from swarm_fdir.sim.node import expected_nodes
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.bus import open_bus, peer_config
+from swarm_fdir.wire.runtime import check_contract
+from swarm_fdir.wire.schema import (
     MAX_MESSAGE_BYTES,
     SCHEMA_VERSION,
     Roster,
@@ -40,9 +43,6 @@ from swarm_fdir.comms.schema import (
     decode,
     encode,
 )
-from swarm_fdir.ground.node import build_core as make_ground
-from swarm_fdir.scenario import load_scenario
-from swarm_fdir.sim.node import expected_nodes
 from tests.e2e_util import ROOT, SHORT, read_run, run_inprocess, wait_for_child
 
 pytestmark = pytest.mark.slow

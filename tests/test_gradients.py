@@ -87,9 +87,9 @@ def test_shadow_position_gradient_matches_a_finite_difference_of_shifted_shadows
 
     One tick, so both shadows share the boresight: the gradient of the first tick's increment.
     """
-    from swarm_fdir.comms.worldcache import world_for
     from swarm_fdir.ground.shadow import ShadowSwarm
     from swarm_fdir.scenario import load_scenario
+    from swarm_fdir.wire.worldcache import world_for
 
     s = load_scenario("scenarios/short.toml", overrides={"target.n_pois": 200})
     world = world_for(s)

@@ -8,14 +8,14 @@ from pathlib import Path
 
 import pytest
 
-from swarm_fdir.comms import keys
-from swarm_fdir.comms.keys import Topic
-from swarm_fdir.comms.schema import Mail, Packet, Report, RxBundle
-from swarm_fdir.comms.worldcache import world_for
 from swarm_fdir.ground.core import GroundCore
 from swarm_fdir.ground.fdir import FdirDetector, build_detector
 from swarm_fdir.ground.state import Window
 from swarm_fdir.scenario import load_scenario, parse_scenario
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.keys import Topic
+from swarm_fdir.wire.schema import Mail, Packet, Report, RxBundle
+from swarm_fdir.wire.worldcache import world_for
 from tests.e2e_util import make_report
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -51,7 +51,7 @@ def test_the_ground_steps_on_the_mail_and_publishes_only_when_a_bundle_came(setu
     nothing; a listed tick waits for its bundle and publishes the barrier's ``TxBundle``; a
     bundle the mail did not announce is rejected; the ground may run up to the sync period
     behind (its inbox holds the mails of those ticks)."""
-    from swarm_fdir.comms.lockstep import GROUND_SYNC_TICKS, GROUND_WINDOW_TICKS
+    from swarm_fdir.wire.lockstep import GROUND_SYNC_TICKS, GROUND_WINDOW_TICKS
 
     s, world = setup
     ground = GroundCore(s, world, detector=build_detector(s, world))
@@ -187,7 +187,7 @@ def test_alarm_clears_after_quiet_windows(setup) -> None:
 def _ground_inputs(scenario, tmp_path: Path) -> list:
     """Every message the ground core accepted during an in-process run of ``scenario``."""
     from swarm_fdir.app import harness
-    from swarm_fdir.comms import keys
+    from swarm_fdir.wire import keys
 
     got: list = []
 
@@ -269,8 +269,8 @@ def test_the_silence_test_uses_the_link_model_until_the_losses_reject_it(setup) 
     """``SilenceMonitor.link_model_run_probability``: the run's tries under the scenario's (bursty) link
     model while the other agents' missed windows fit it; ``None`` (the measured rule) once
     they are far more than the model allows."""
-    from swarm_fdir.comms.linkmodel import link_loss_probability
     from swarm_fdir.scenario import scenario_from_dict, scenario_to_dict
+    from swarm_fdir.wire.linkmodel import link_loss_probability
 
     s, world = setup
     doc = scenario_to_dict(s)
@@ -299,8 +299,8 @@ def test_the_detector_reads_a_view_and_returns_what_it_produced(setup) -> None:
     """The detector sees the ground through a ``GroundView`` and hands its telemetry back in
     a ``Detected`` (the nominal cost every 10th tick), writing into nothing of the ground's;
     the ground records it in the order it came, before its own cost of the tick."""
-    from swarm_fdir.comms.telemetry import NominalCost
     from swarm_fdir.ground.view import Detected, GroundView
+    from swarm_fdir.wire.telemetry import NominalCost
 
     s, world = setup
     det = build_detector(s, world)

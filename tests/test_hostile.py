@@ -21,11 +21,14 @@ import pytest
 
 from swarm_fdir.agents import node as agent_node
 from swarm_fdir.app.outputs import build_summary, comparable, merge_events
-from swarm_fdir.comms import keys
 from swarm_fdir.comms import node as comms_node
-from swarm_fdir.comms.keys import Topic
-from swarm_fdir.comms.runtime import PartWriter, accept_sample, flush_core
-from swarm_fdir.comms.schema import (
+from swarm_fdir.ground import node as ground_node
+from swarm_fdir.scenario import load_scenario
+from swarm_fdir.sim import node as sim_node
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.keys import Topic
+from swarm_fdir.wire.runtime import PartWriter, accept_sample, flush_core
+from swarm_fdir.wire.schema import (
     SCHEMA_VERSION,
     Ack,
     AgentStep,
@@ -43,10 +46,7 @@ from swarm_fdir.comms.schema import (
     digest,
     encode,
 )
-from swarm_fdir.comms.worldcache import world_for
-from swarm_fdir.ground import node as ground_node
-from swarm_fdir.scenario import load_scenario
-from swarm_fdir.sim import node as sim_node
+from swarm_fdir.wire.worldcache import world_for
 from tests.e2e_util import SHORT
 
 RUN = "hostile"
@@ -330,8 +330,8 @@ def _flood_and_forge(endpoint: str, nodes: set[str], n_ticks: int) -> dict[str, 
     agent-0 with 8 MB sensor frames for future ticks. Returns what was sent, by kind."""
     import time
 
-    from swarm_fdir.comms.bus import open_bus, peer_config
-    from swarm_fdir.comms.schema import decode
+    from swarm_fdir.wire.bus import open_bus, peer_config
+    from swarm_fdir.wire.schema import decode
 
     sent: dict[str, int] = defaultdict(int)
     with open_bus(peer_config(connect=(endpoint,))) as bus:

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from swarm_fdir.app.harness import deliver
-from swarm_fdir.comms.schema import Frame, Stop, encode
 from swarm_fdir.scenario import load_scenario, report_retry_offsets
+from swarm_fdir.wire.schema import Frame, Stop, encode
 from tests.e2e_util import run_inprocess as _run
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -180,7 +180,7 @@ def test_share_retries_bring_the_ground_its_copy_of_lost_shares(tmp_path) -> Non
     """At 50 % loss about half the ground's copies of the agents' shares are lost with one try;
     re-sent at the epoch's retry ticks until acked, nearly all arrive (each taken once)."""
     from swarm_fdir.app.harness import run_in_process
-    from swarm_fdir.comms import keys
+    from swarm_fdir.wire import keys
 
     s = _short(radius_m=math.inf, drop_probability=0.5)
     got = {}
@@ -199,7 +199,7 @@ def test_records_without_the_bytes_are_the_decoded_messages(tmp_path) -> None:
     """``wire_record`` gives what ``decode(encode(msg))`` gives (values, dtypes, frozen float
     arrays, Python scalars, packets), and a run handing records over gives the very events and
     summary of one routing every message through its bytes (lossy, latency, a fault acting)."""
-    from swarm_fdir.comms.schema import (
+    from swarm_fdir.wire.schema import (
         InfoShare,
         Packet,
         SensorFrame,
@@ -241,7 +241,7 @@ def test_records_without_the_bytes_are_the_decoded_messages(tmp_path) -> None:
     assert rec is not sensor and sensor.sigma.flags.writeable  # a new record, the old intact
     # the records are built without ``__init__`` (``schema._with_fields``): right only while no
     # message class has a ``__post_init__``
-    from swarm_fdir.comms.schema import MESSAGE_TYPES
+    from swarm_fdir.wire.schema import MESSAGE_TYPES
 
     classes = (*MESSAGE_TYPES.values(), Packet)
     assert len(classes) > 5 and not any(hasattr(cls, "__post_init__") for cls in classes)

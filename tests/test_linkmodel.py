@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from swarm_fdir.comms.linkmodel import LinkModel, LinkOutcome, link_loss_probability
 from swarm_fdir.inspection.world import _SEED_CHILDREN, component_seed
+from swarm_fdir.wire.linkmodel import LinkModel, LinkOutcome, link_loss_probability
 
 NODES = ("agent-0", "agent-1", "ground")
 

@@ -10,12 +10,12 @@ from pathlib import Path
 import numpy as np
 
 from swarm_fdir.app import harness
-from swarm_fdir.comms import keys
-from swarm_fdir.comms.keys import Topic
-from swarm_fdir.comms.lockstep import GROUND_SYNC_TICKS, ground_sync_tick, mail_tick
 from swarm_fdir.comms.node import build_core as build_comms
-from swarm_fdir.comms.schema import Frame, Packet, TxBundle, digest
 from swarm_fdir.scenario import load_scenario
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.keys import Topic
+from swarm_fdir.wire.lockstep import GROUND_SYNC_TICKS, ground_sync_tick, mail_tick
+from swarm_fdir.wire.schema import Frame, Packet, TxBundle, digest
 from tests.e2e_util import make_report
 
 ROOT = Path(__file__).resolve().parents[1]

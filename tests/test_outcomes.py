@@ -130,7 +130,7 @@ def test_a_run_whose_epoch_bundle_exceeds_the_message_limit_is_refused(tmp_path)
 
 def test_the_estimate_covers_the_measured_peak_memory() -> None:
     """Measured peak RSS (MB) of the short scenario's processes at 20,000 and 100,000 POIs."""
-    from swarm_fdir.comms.footprint import estimate, largest_message_bytes
+    from swarm_fdir.wire.footprint import estimate, largest_message_bytes
 
     measured = {
         20_000: {"sim": 169, "agent": 169, "comms": 169, "ground": 181},
@@ -215,7 +215,7 @@ def _children_serving(rrd: Path) -> list[int]:
 
 
 def test_sigterm_to_fdir_view_stops_its_viewer_child(tmp_path) -> None:
-    from swarm_fdir.comms.bus import free_tcp_port
+    from swarm_fdir.wire.bus import free_tcp_port
 
     out = tmp_path / "run"
     made = fdir("run", str(SHORT), "--out", str(out), "--in-process", "--quiet")
@@ -244,8 +244,8 @@ def test_sigterm_to_fdir_view_stops_its_viewer_child(tmp_path) -> None:
 def test_the_memory_check_names_n_pois_and_the_estimate(monkeypatch) -> None:
     """The memory side of the check (the message limit passes: 5 agents, 50,000 POIs), against a
     machine with 1 GiB available (the whole run), then 256 MiB (the ground alone)."""
-    from swarm_fdir.comms import shell
-    from swarm_fdir.comms.shell import BadInput, check_resources
+    from swarm_fdir.wire import shell
+    from swarm_fdir.wire.shell import BadInput, check_resources
 
     base = load_scenario(SHORT)
     s = dataclasses.replace(base, target=dataclasses.replace(base.target, n_pois=50_000))

@@ -9,10 +9,10 @@ import pytest
 import trimesh
 
 import swarm_fdir
-from swarm_fdir.comms.worldcache import world_for
 from swarm_fdir.inspection.poi_check import check_pois, sphere_positions
 from swarm_fdir.inspection.target import builtin_mesh, sample_pois
 from swarm_fdir.inspection.visibility import CameraModel
+from swarm_fdir.wire.worldcache import world_for
 
 ROOT = Path(__file__).resolve().parents[1]
 CAMERA = CameraModel(fov_half_angle_rad=0.17, max_range_m=250.0, max_incidence_rad=1.31)

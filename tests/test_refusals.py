@@ -1,5 +1,5 @@
 """Issue 15 #6: a secured router logs and counts refused TLS connections and access-control
-denials (read from Zenoh's own log: ``comms/refusals.py`` says what Zenoh 1.10 exposes)."""
+denials (read from Zenoh's own log: ``swarm_fdir/wire/refusals.py`` says what Zenoh 1.10 exposes)."""
 
 from __future__ import annotations
 
@@ -11,9 +11,9 @@ import time
 import pytest
 
 from swarm_fdir.app import cli
-from swarm_fdir.comms.bus import BusError, client_config, free_tcp_port, open_bus
-from swarm_fdir.comms.refusals import RefusalCounter
-from swarm_fdir.comms.security import client_extra
+from swarm_fdir.wire.bus import BusError, client_config, free_tcp_port, open_bus
+from swarm_fdir.wire.refusals import RefusalCounter
+from swarm_fdir.wire.security import client_extra
 from tests.e2e_util import ROOT, stop_process
 
 pytestmark = pytest.mark.slow

@@ -14,10 +14,10 @@ import shutil
 import pytest
 import trimesh
 
-from swarm_fdir.comms import keys
 from swarm_fdir.scenario import FaultSpec, load_scenario
 from swarm_fdir.scenario.digest import differing_sections, mesh_digest, scenario_digests
 from swarm_fdir.sim.node import scenario_problem
+from swarm_fdir.wire import keys
 from tests.e2e_util import SHORT, run_by_hand, run_inprocess, variant
 
 
@@ -145,7 +145,7 @@ def test_node_set_values_round_trip_through_the_command_line() -> None:
     from pathlib import Path
 
     from swarm_fdir.app.options import scenario_override
-    from swarm_fdir.comms.shell import NodeOptions
+    from swarm_fdir.wire.shell import NodeOptions
 
     values = [1.0, 3, float("inf"), True, "builtin:satellite", 'a "quoted" s', [1, 2.5]]
     overrides = tuple((f"x.k{i}", v) for i, v in enumerate(values))

@@ -8,9 +8,9 @@ import msgpack
 import numpy as np
 import pytest
 
-from swarm_fdir.comms import keys
-from swarm_fdir.comms.keys import Topic
-from swarm_fdir.comms.schema import (
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.keys import Topic
+from swarm_fdir.wire.schema import (
     Ack,
     AgentStep,
     Frame,
@@ -186,7 +186,7 @@ def test_keys_namespaced_by_run_id() -> None:
 def test_each_agent_has_its_own_sensor_key_and_the_frame_is_truth_only() -> None:
     """Issue 16: the sim's truth goes to the comms proxy on ``sim/frame``, each agent's sensors
     on ``sim/sensor/<i>`` (bytes per tick grow as N, not N^2); both keys are the sim's only."""
-    from swarm_fdir.comms.runtime import check_contract
+    from swarm_fdir.wire.runtime import check_contract
 
     key = keys.topic_key("r1", Topic("sensor", 2))
     assert key == "fdir/r1/sim/sensor/2" and keys.contract(key) == ("sim", "sensor")

@@ -1,6 +1,6 @@
 """The typed seams between cores and shells: run events, link outcomes, ticked messages, topics,
-and the sim's barrier query (``comms.events``, ``comms.linkmodel``, ``comms.schema``,
-``comms.keys``, ``sim.core``)."""
+and the sim's barrier query (``wire.events``, ``wire.linkmodel``, ``wire.schema``,
+``wire.keys``, ``sim.core``)."""
 
 from __future__ import annotations
 
@@ -11,18 +11,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swarm_fdir.comms import keys
 from swarm_fdir.comms.core import LinkDown
-from swarm_fdir.comms.events import RunEvent
-from swarm_fdir.comms.keys import Topic
-from swarm_fdir.comms.linkmodel import LinkCounters, LinkModel, LinkOutcome
-from swarm_fdir.comms.lockstep import conflict_event
-from swarm_fdir.comms.schema import MESSAGE_TYPES, PAYLOAD_KINDS, AgentStep, Stop, TickedMessage
 from swarm_fdir.ground.alarms import event
 from swarm_fdir.ground.core import ReportGap, ReportLate, ReportReceived
 from swarm_fdir.scenario import load_scenario
 from swarm_fdir.sim.core import FaultInjected
 from swarm_fdir.sim.node import build_core as build_sim
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.events import RunEvent
+from swarm_fdir.wire.keys import Topic
+from swarm_fdir.wire.linkmodel import LinkCounters, LinkModel, LinkOutcome
+from swarm_fdir.wire.lockstep import conflict_event
+from swarm_fdir.wire.schema import MESSAGE_TYPES, PAYLOAD_KINDS, AgentStep, Stop, TickedMessage
 from tests.test_signatures import _functions, _problems
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -155,7 +155,9 @@ def test_asking_the_sim_what_its_barrier_misses_changes_nothing() -> None:
     assert sim.missing() == ([keys.COMMS] if sim._mail_due else [])
 
 
-@pytest.mark.parametrize("source", ["comms/runtime.py", "comms/ports.py", "comms/shell.py"])
+@pytest.mark.parametrize(
+    "source", ["swarm_fdir/wire/runtime.py", "swarm_fdir/wire/ports.py", "swarm_fdir/wire/shell.py"]
+)
 def test_the_runtime_and_its_seams_take_typed_parameters(source: str) -> None:
     """No untyped ``core``, ``bus`` or ``viz`` and no ``Any`` in the runtime's signatures."""
     tree = ast.parse((ROOT / source).read_text())

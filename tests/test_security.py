@@ -11,9 +11,9 @@ import pytest
 
 from swarm_fdir.app import cli
 from swarm_fdir.app.outputs import comparable
-from swarm_fdir.comms.bus import BusError, client_config, free_tcp_port, open_bus
-from swarm_fdir.comms.security import ROUTER, client_extra, make_certs, node_names
 from swarm_fdir.scenario import load_scenario
+from swarm_fdir.wire.bus import BusError, client_config, free_tcp_port, open_bus
+from swarm_fdir.wire.security import ROUTER, client_extra, make_certs, node_names
 from tests.e2e_util import (
     SHORT,
     fdir,

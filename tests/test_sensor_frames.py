@@ -15,10 +15,10 @@ import math
 import numpy as np
 
 from swarm_fdir.app.harness import run_in_process
-from swarm_fdir.comms import keys
-from swarm_fdir.comms.schema import SensorFrame, vec3
 from swarm_fdir.scenario import NOMINAL_MAGNITUDE, FaultSpec, load_scenario
 from swarm_fdir.sim.faults import HEALTHY, FaultPlan
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.schema import SensorFrame, vec3
 from tests.e2e_util import SHORT
 
 FAULTS = (

@@ -10,7 +10,6 @@ import math
 import numpy as np
 import pytest
 
-from swarm_fdir.comms.linkmodel import _link_distances_m
 from swarm_fdir.inspection.pointing import (
     angle_between_one,
     angle_between_rad,
@@ -25,6 +24,7 @@ from swarm_fdir.inspection.vectors import (
     norm,
     row_norms,
 )
+from swarm_fdir.wire.linkmodel import _link_distances_m
 
 
 def _vectors(n: int, seed: int, *, unit: bool = False) -> np.ndarray:

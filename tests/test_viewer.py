@@ -14,7 +14,7 @@ import warnings
 import pytest
 
 from swarm_fdir.app.viewer import ViewerError, recording_of, rerun_binary
-from swarm_fdir.comms.bus import free_tcp_port
+from swarm_fdir.wire.bus import free_tcp_port
 from tests.e2e_util import ROOT, SHORT, fdir
 
 pytestmark = pytest.mark.slow

@@ -36,7 +36,7 @@ def test_camera_rotation_is_proper_and_looks_along_the_boresight(boresight) -> N
 
 
 def test_poses_and_scalars_read_back_from_a_recording(tmp_path) -> None:
-    from swarm_fdir.comms.viz import Recorder
+    from swarm_fdir.wire.viz import Recorder
 
     rec = Recorder(tmp_path / "x.rrd", "rid", "sim")
     pos = np.array([[10.0, -5.0, 2.0], [11.0, -5.5, 2.5]])

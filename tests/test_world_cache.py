@@ -7,8 +7,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from swarm_fdir.comms import worldcache as world_mod
-from swarm_fdir.comms.worldcache import (
+from swarm_fdir.inspection.world import build_world
+from swarm_fdir.scenario import load_scenario
+from swarm_fdir.scenario.views import world_spec
+from swarm_fdir.wire import worldcache as world_mod
+from swarm_fdir.wire.worldcache import (
     WORLD_CACHE_ENV,
     cached_world,
     load_world,
@@ -16,9 +19,6 @@ from swarm_fdir.comms.worldcache import (
     world_for,
     world_key,
 )
-from swarm_fdir.inspection.world import build_world
-from swarm_fdir.scenario import load_scenario
-from swarm_fdir.scenario.views import world_spec
 from tests.e2e_util import SHORT
 
 
@@ -90,7 +90,7 @@ def test_a_stored_world_takes_the_loading_scenario_s_orbit(scenario, tmp_path, m
 
 
 def test_the_pure_model_reads_no_environment_and_writes_no_file() -> None:
-    """``inspection`` only reads the mesh: the world file and its variable live in comms (the
+    """``inspection`` only reads the mesh: the world file and its variable live in wire (the
     import contract forbids ``os``/``tempfile``/``shutil``; calls through numpy are checked here)."""
     from pathlib import Path
 

@@ -11,7 +11,7 @@
 
 Errors are exceptions, never ``SystemExit``: a bad scenario raises
 :class:`swarm_fdir.ScenarioError` (one line naming the key and the fix), other bad input
-(an unwritable ``out``, no viewer at ``viewer``) :class:`swarm_fdir.comms.shell.BadInput`; both
+(an unwritable ``out``, no viewer at ``viewer``) :class:`swarm_fdir.wire.shell.BadInput`; both
 are ``ValueError`` and nothing has started when they are raised.
 """
 
@@ -27,9 +27,9 @@ from pathlib import Path
 from typing import Any
 
 from swarm_fdir.app.options import RunOptions
-from swarm_fdir.comms.exitcodes import ExitCode
 from swarm_fdir.scenario import Scenario, ScenarioError
 from swarm_fdir.scenario import load_scenario as _load_scenario
+from swarm_fdir.wire.exitcodes import ExitCode
 
 __all__ = ["RunPaths", "RunResult", "load_scenario", "override", "run"]
 

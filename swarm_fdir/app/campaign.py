@@ -27,8 +27,7 @@ from typing import Any
 from swarm_fdir.app.options import CampaignOptions
 from swarm_fdir.app.process import ManagedProcess, die_with_parent, raise_interrupt
 from swarm_fdir.app.progress import Progress
-from swarm_fdir.comms.exitcodes import ExitCode
-from swarm_fdir.comms.runtime import write_json_atomic
+from swarm_fdir.jsonfile import write_json_atomic
 from swarm_fdir.scenario import (
     scenario_from_dict,
 )
@@ -42,6 +41,7 @@ from swarm_fdir.studies.campaign import (
     result_path,
 )
 from swarm_fdir.studies.scoring import by_drop, outcome
+from swarm_fdir.wire.exitcodes import ExitCode
 
 # ----------------------------------------------------------------------------------- one run
 
@@ -281,7 +281,7 @@ class Router:
     START_TIMEOUT_S = 20.0
 
     def __init__(self) -> None:
-        from swarm_fdir.comms.bus import free_tcp_port
+        from swarm_fdir.wire.bus import free_tcp_port
 
         self.endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
         self._stop = threading.Event()
@@ -290,7 +290,7 @@ class Router:
         self._thread = threading.Thread(target=self._serve, name="fdir-router", daemon=True)
 
     def _serve(self) -> None:
-        from swarm_fdir.comms.bus import run_router
+        from swarm_fdir.wire.bus import run_router
 
         try:
             run_router((self.endpoint,), self._stop, on_ready=self._ready.set)
@@ -678,7 +678,7 @@ def main_campaign(args: CampaignOptions) -> int:
         )
     campaign = load_campaign(args.campaign, seeds=args.seeds)
     out = Path(args.out)
-    from swarm_fdir.comms.shell import BadInput, check_out_dir
+    from swarm_fdir.wire.shell import BadInput, check_out_dir
 
     try:
         check_out_dir(out)

@@ -26,7 +26,7 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import TypeAlias
 
-from swarm_fdir.comms.exitcodes import ExitCode
+from swarm_fdir.wire.exitcodes import ExitCode
 
 BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
@@ -371,8 +371,8 @@ def _realtime_factor_arg(p: argparse.ArgumentParser, helptext: str | None = None
 
 
 def _agent_ids(text: str) -> tuple[int, ...]:
-    """argparse type of ``fdir agent --id`` (``comms.keys.parse_ids``)."""
-    from swarm_fdir.comms.keys import parse_ids
+    """argparse type of ``fdir agent --id`` (``wire.keys.parse_ids``)."""
+    from swarm_fdir.wire.keys import parse_ids
 
     try:
         return parse_ids(text)
@@ -382,11 +382,11 @@ def _agent_ids(text: str) -> tuple[int, ...]:
 
 def _cmd_router(args) -> int:
     """``fdir router``: prints ``READY`` once listening; runs until SIGINT/SIGTERM."""
-    from swarm_fdir.comms.bus import BusError, run_router
+    from swarm_fdir.wire.bus import BusError, run_router
 
     extra: tuple[tuple[str, str], ...] = ()
     if args.secure is not None:
-        from swarm_fdir.comms.security import SecurityError, router_extra
+        from swarm_fdir.wire.security import SecurityError, router_extra
 
         try:
             extra = router_extra(args.secure)
@@ -395,8 +395,8 @@ def _cmd_router(args) -> int:
             return ExitCode.BAD_INPUT
     counter = None
     if args.secure is not None:  # log and count refused connections and denials (docs/security.md)
-        from swarm_fdir.comms.bus import watch_zenoh_log
-        from swarm_fdir.comms.refusals import RefusalCounter
+        from swarm_fdir.wire.bus import watch_zenoh_log
+        from swarm_fdir.wire.refusals import RefusalCounter
 
         counter = RefusalCounter()
         watch_zenoh_log(counter, lambda line: print(line, file=sys.stderr, flush=True))
@@ -414,7 +414,7 @@ def _cmd_router(args) -> int:
             refused = counter.summary()
             print(f"[router] refusals: {json.dumps(refused, sort_keys=True)}", file=sys.stderr)
             if args.stats is not None:
-                from swarm_fdir.comms.runtime import write_json_atomic
+                from swarm_fdir.jsonfile import write_json_atomic
 
                 with contextlib.suppress(OSError):
                     write_json_atomic(args.stats, refused)
@@ -423,7 +423,7 @@ def _cmd_router(args) -> int:
 
 def _cmd_certs(args) -> int:
     """``fdir certs DIR``: a development CA and one certificate per process."""
-    from swarm_fdir.comms.security import make_certs
+    from swarm_fdir.wire.security import make_certs
 
     if not 1 <= args.agents <= 1000:
         print(f"fdir: --agents {args.agents}: must be in 1..1000", file=sys.stderr)

@@ -23,18 +23,18 @@ from pathlib import Path
 
 from swarm_fdir.agents import node as agent_node
 from swarm_fdir.app.process import die_with_parent
-from swarm_fdir.comms import keys
 from swarm_fdir.comms import node as comms_node
-from swarm_fdir.comms.keys import Topic
-from swarm_fdir.comms.ports import NodeCore, RecorderPort
-from swarm_fdir.comms.runtime import PartWriter, flush_core
-from swarm_fdir.comms.schema import Message, SchemaError, decode, encode, wire_record
-from swarm_fdir.comms.shell import NodeOptions
-from swarm_fdir.comms.worldcache import world_for
 from swarm_fdir.ground import node as ground_node
 from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario
 from swarm_fdir.sim import node as sim_node
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.keys import Topic
+from swarm_fdir.wire.ports import NodeCore, RecorderPort
+from swarm_fdir.wire.runtime import PartWriter, flush_core
+from swarm_fdir.wire.schema import Message, SchemaError, decode, encode, wire_record
+from swarm_fdir.wire.shell import NodeOptions
+from swarm_fdir.wire.worldcache import world_for
 
 
 def recorder_factory(
@@ -60,8 +60,8 @@ def deliver(data: bytes, readers: list[tuple[str, NodeCore]]) -> None:
 
     Every reader gets the same bytes, so the message is decoded once and the one decoded record
     goes to all of them: records are frozen and their float arrays read-only views of ``data``
-    (``comms.schema``), so no reader can change what another receives. A message that fails to
-    decode is rejected by every reader, counted by reason as ``comms.runtime.accept_sample``
+    (``wire.schema``), so no reader can change what another receives. A message that fails to
+    decode is rejected by every reader, counted by reason as ``wire.runtime.accept_sample``
     counts it.
     """
     try:

@@ -27,13 +27,13 @@ from swarm_fdir.app.options import RunOptions
 from swarm_fdir.app.outputs import build_summary, merge_events, prepare_out_dir, write_summary
 from swarm_fdir.app.process import EOF, ManagedProcess, ProcessStartError, raise_interrupt
 from swarm_fdir.app.progress import Progress
-from swarm_fdir.comms import keys
-from swarm_fdir.comms.exitcodes import ExitCode
-from swarm_fdir.comms.runtime import write_json_atomic
-from swarm_fdir.comms.shell import BadInput
-from swarm_fdir.comms.worldcache import WORLD_CACHE_ENV
 from swarm_fdir.inspection.poi_check import warning_line as poi_warning
+from swarm_fdir.jsonfile import write_json_atomic
 from swarm_fdir.scenario import Scenario
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.exitcodes import ExitCode
+from swarm_fdir.wire.shell import BadInput
+from swarm_fdir.wire.worldcache import WORLD_CACHE_ENV
 
 CHILD_GRACE_S = 15.0
 CHILD_STOP_S = 8.0  # after Ctrl-C: SIGTERM, then SIGKILL whoever is still running
@@ -110,12 +110,12 @@ def launch(opts: RunOptions) -> int:
 
 def execute(opts: RunOptions, scenario: Scenario) -> LaunchResult:
     """Run a validated scenario end to end (raises :class:`BadInput` before anything starts)."""
-    from swarm_fdir.comms.shell import check_out_dir
+    from swarm_fdir.wire.shell import check_out_dir
 
     live_url = _check_live_viewer(opts)
     check_agents_per_process(opts)
     if opts.secure is not None:
-        from swarm_fdir.comms.security import SecurityError, check_cert_dir
+        from swarm_fdir.wire.security import SecurityError, check_cert_dir
 
         n = scenario.agents.count
         hosts = agent_processes(n, opts.agents_per_process) if opts.agents_per_process > 1 else []
@@ -182,8 +182,8 @@ def agent_processes(n_agents: int, per_process: int) -> list[str]:
 
 def check_memory(scenario: Scenario, *, processes: bool = True) -> None:
     """:class:`BadInput` (one line naming ``target.n_pois``) if the run's largest message or its
-    estimated memory (``swarm_fdir.comms.footprint``) does not fit, before anything starts."""
-    from swarm_fdir.comms.shell import check_resources
+    estimated memory (``swarm_fdir.wire.footprint``) does not fit, before anything starts."""
+    from swarm_fdir.wire.shell import check_resources
 
     check_resources(scenario, in_process=not processes)
 
@@ -198,12 +198,12 @@ def _ship_scenario(scenario: Scenario, out: Path) -> Path:
 
 
 def _ship_world(scenario: Scenario, directory: Path) -> Path | None:
-    """Build the world once and write it for the children (``comms.worldcache.WORLD_CACHE_ENV``):
+    """Build the world once and write it for the children (``wire.worldcache.WORLD_CACHE_ENV``):
     each then loads it (0.05 s) instead of importing trimesh and building it (~0.8 CPU-s). The
     file carries the scenario's content key, so a child uses it only for its own scenario; a
     node started by hand, without it, builds the world itself. None if there is no key (an
     unreadable mesh file: the children build, and report it) or the file cannot be written."""
-    from swarm_fdir.comms.worldcache import save_world, world_for, world_key
+    from swarm_fdir.wire.worldcache import save_world, world_for, world_key
 
     public = scenario.public()
     key = world_key(public)
@@ -227,7 +227,7 @@ def _run(
     interrupted = False
     if opts.in_process:
         from swarm_fdir.app.harness import recorder_factory, run_in_process
-        from swarm_fdir.comms.shell import NodeOptions
+        from swarm_fdir.wire.shell import NodeOptions
 
         viz_factory = None
         if not opts.no_viz:
@@ -394,7 +394,7 @@ def _run_processes(
     Every wait is bounded: the sim's stdout by :func:`silence_limit_s` (a SIGSTOPped or hung sim
     ends the run with a reason), the other children by ``CHILD_GRACE_S`` after the sim.
     """
-    from swarm_fdir.comms.bus import free_tcp_port
+    from swarm_fdir.wire.bus import free_tcp_port
 
     secure = opts.secure
     scheme = "tls" if secure is not None else "tcp"

@@ -10,8 +10,8 @@ import argparse
 from dataclasses import dataclass
 from pathlib import Path
 
-from swarm_fdir.comms import keys
-from swarm_fdir.comms.shell import BusOptions, NodeOptions
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.shell import BusOptions, NodeOptions
 
 DEFAULT_LIVE_URL = "rerun+http://127.0.0.1:9876/proxy"
 

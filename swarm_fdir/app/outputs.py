@@ -14,10 +14,10 @@ import os
 import shutil
 from pathlib import Path
 
-from swarm_fdir.comms import keys
-from swarm_fdir.comms.runtime import json_safe, write_json_atomic
-from swarm_fdir.comms.shell import BadInput
+from swarm_fdir.jsonfile import json_safe, write_json_atomic
 from swarm_fdir.scenario import scenario_to_dict
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.shell import BadInput
 
 WALL_FIELDS = ("wall_time_s", "wall_loop_s", "wall_process_cpu_s", "wall_process_max_rss_mb")
 

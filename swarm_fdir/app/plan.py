@@ -64,9 +64,9 @@ def add_parser(sub: Any) -> None:
 
 def run_plan(args: argparse.Namespace) -> int:
     """Run ``fdir plan``; 0 on success, 2 on bad input."""
-    from swarm_fdir.comms.exitcodes import ExitCode
     from swarm_fdir.scenario.load import load_scenario
     from swarm_fdir.scenario.model import ScenarioError
+    from swarm_fdir.wire.exitcodes import ExitCode
 
     try:
         scenario = load_scenario(args.scenario)

@@ -21,7 +21,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import IO
 
-from swarm_fdir.comms.exitcodes import ExitCode
+from swarm_fdir.wire.exitcodes import ExitCode
 
 READY_LINE = "READY"
 EOF = None  # what :meth:`ManagedProcess.next_line` returns once the child closed its stdout

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from swarm_fdir.app.process import ManagedProcess, ProcessStartError
-from swarm_fdir.comms.viz import ViewerError, check_viewer  # noqa: F401 - re-exported
+from swarm_fdir.wire.viz import ViewerError, check_viewer  # noqa: F401 - re-exported
 
 DEFAULT_GRPC_PORT = 9877
 DEFAULT_WEB_PORT = 9090

@@ -4,7 +4,7 @@ Nodes started by hand (``fdir sim``, ``fdir agent --id 3``, ... on one host or s
 their own scenario file. Two files that differ in anything but the fault plan make a run whose
 results are nobody's scenario -- an agent planning with another slew rate, a ground with another
 report interval or seed -- and nothing in the messages shows it. So each node announces these
-digests at start-up (``comms.keys.scenario_token``) and the sim starts tick 0 only if every node's
+digests at start-up (``wire.keys.scenario_token``) and the sim starts tick 0 only if every node's
 digests equal its own, naming the sections that differ otherwise (``sim.node``).
 
 Decisions:
@@ -50,7 +50,7 @@ def mesh_digest(mesh: str) -> str:
     """A mesh's identity: a ``builtin:`` mesh by its name, a file by its bytes' digest.
 
     A file that cannot be read digests as ``unreadable`` (its node fails on it anyway, before
-    it joins the run: ``comms.shell.load_checked``)."""
+    it joins the run: ``wire.shell.load_checked``)."""
     if mesh.startswith(BUILTIN_PREFIX):
         return mesh
     try:

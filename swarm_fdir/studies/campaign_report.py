@@ -21,7 +21,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from swarm_fdir.comms.runtime import write_json_atomic
+from swarm_fdir.jsonfile import write_json_atomic
 from swarm_fdir.scenario import FAULT_TYPES
 from swarm_fdir.studies.campaign import Campaign, stored_results
 from swarm_fdir.studies.scoring import aggregate, by_drop, outcome, quality_lines, roc

@@ -149,7 +149,7 @@ def _plt():
 
 def agent_rgb(i: int) -> tuple[float, float, float]:
     """Agent ``i``'s colour, the same as in the viewer (never the alarm's red)."""
-    from swarm_fdir.comms.viz import agent_color
+    from swarm_fdir.wire.viz import agent_color
 
     r, g, b = (int(c) for c in agent_color(i))
     return (r / 255, g / 255, b / 255)
@@ -347,8 +347,8 @@ def visible_sets(
 
     See the module docstring for the choice of the target POI and the sampled set.
     """
-    from swarm_fdir.comms.worldcache import world_for
     from swarm_fdir.ground.shadow import random_directions_in_cone
+    from swarm_fdir.wire.worldcache import world_for
 
     world = world_for(scenario)
     vis = world.visibility
@@ -391,9 +391,9 @@ def plot_visible_set(summary: dict, rrd: Path, agent: int, t_s: float, out: Path
     """Visible set and epsilon-neighbourhood (paper Fig. 3). Returns the time actually used."""
     from matplotlib.ticker import MaxNLocator
 
-    from swarm_fdir.comms.worldcache import world_for
     from swarm_fdir.scenario import scenario_from_dict
     from swarm_fdir.sim.viz import read_poses
+    from swarm_fdir.wire.worldcache import world_for
 
     plt = _plt()
     scenario = scenario_from_dict(summary["scenario_resolved"])

@@ -1,13 +1,13 @@
 """The typed seams of a node process: what its shell needs of a core, a bus and a recorder.
 
-A process is a pure core driven by a thin shell (``comms.runtime``, ``comms.shell``,
+A process is a pure core driven by a thin shell (``wire.runtime``, ``wire.shell``,
 ``sim/node.py``, the in-process harness). The shell talks to three things through these
 protocols only, so the runtime imports neither Zenoh nor Rerun:
 
 * :class:`NodeCore` -- the core (``agents.core.AgentCore``, ``ground.core.GroundCore``,
   ``comms.core.CommsCore``, ``sim.core.SimCore``);
-* :class:`BusPort` -- the transport as the node loop uses it (``comms.bus.Bus``);
-* :class:`RecorderPort` -- the node's recording (``comms.viz.Recorder`` and its subclasses).
+* :class:`BusPort` -- the transport as the node loop uses it (``wire.bus.Bus``);
+* :class:`RecorderPort` -- the node's recording (``wire.viz.Recorder`` and its subclasses).
 
 Pure: standard library and the wire types only.
 """
@@ -17,10 +17,10 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import Literal, Protocol, runtime_checkable
 
-from swarm_fdir.comms.events import RunEvent
-from swarm_fdir.comms.keys import Topic
-from swarm_fdir.comms.schema import Message
-from swarm_fdir.comms.telemetry import Telemetry
+from swarm_fdir.wire.events import RunEvent
+from swarm_fdir.wire.keys import Topic
+from swarm_fdir.wire.schema import Message
+from swarm_fdir.wire.telemetry import Telemetry
 
 RejectLog = Callable[[str, str, str], None]
 """``log(source, reason, detail)``: how a shell reports a rejected input (``RateLimitedLog``)."""
@@ -86,7 +86,7 @@ class NodeCore(Protocol):
 
 
 class BusEvent(Protocol):
-    """One item of a bus's inbox (``comms.bus.Event``)."""
+    """One item of a bus's inbox (``wire.bus.Event``)."""
 
     @property
     def kind(self) -> Literal["sample", "alive", "gone"]:
@@ -105,7 +105,7 @@ class BusEvent(Protocol):
 
 
 class BusPort(Protocol):
-    """The transport as a node loop uses it (``comms.bus.Bus``)."""
+    """The transport as a node loop uses it (``wire.bus.Bus``)."""
 
     def put(self, key: str, payload: bytes) -> None:
         """Publish ``payload`` on ``key``."""
@@ -121,7 +121,7 @@ class BusPort(Protocol):
 
 
 class RecorderPort(Protocol):
-    """A node's recording as the shell feeds it (``comms.viz.Recorder``)."""
+    """A node's recording as the shell feeds it (``wire.viz.Recorder``)."""
 
     def events(self, events: list[dict]) -> None:
         """Log events (their JSON objects: ``RunEvent.as_dict``)."""

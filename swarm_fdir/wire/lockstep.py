@@ -20,8 +20,8 @@ from collections.abc import Hashable
 from dataclasses import dataclass
 from typing import ClassVar
 
-from swarm_fdir.comms.events import RunEvent
-from swarm_fdir.comms.schema import Message, Stop, same_message
+from swarm_fdir.wire.events import RunEvent
+from swarm_fdir.wire.schema import Message, Stop, same_message
 
 WINDOW_TICKS = 2  # the needed tick and the next one
 
@@ -57,7 +57,7 @@ def mail_tick(tick: int, n_ticks: int, sent_ticks: set[int], latency_ticks: int)
     """Whether the comms proxy publishes ``Mail(tick)`` and the sim waits for it (look-ahead).
 
     Radio traffic sent at tick ``j`` is delivered at ``j + 1 + latency_ticks``
-    (``comms.linkmodel``), and the only other bundles are the ground's sync ones, so a tick that
+    (``wire.linkmodel``), and the only other bundles are the ground's sync ones, so a tick that
     is neither a sync tick nor ``1 + latency_ticks`` after a tick with traffic (``sent_ticks``:
     some agent's ``AgentStep.n_packets`` or the ground's ``TxBundle`` was non-empty) delivers
     nothing to anyone: the sim knows that without asking, and the comms proxy steps that tick

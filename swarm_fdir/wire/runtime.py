@@ -9,25 +9,22 @@ launcher (``events.jsonl``, ``summary.json``, ``recording.rrd``).
 
 from __future__ import annotations
 
-import contextlib
 import json
-import os
 import resource
 import signal
 import sys
-import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import FrameType
-from typing import overload
 
-from swarm_fdir.comms import keys
-from swarm_fdir.comms.exitcodes import ExitCode
-from swarm_fdir.comms.keys import BatchTopic, Topic, TopicName
-from swarm_fdir.comms.ports import BusEvent, BusPort, NodeCore, RecorderPort, RejectLog, Rejects
-from swarm_fdir.comms.schema import (
+from swarm_fdir.jsonfile import json_safe, write_json_atomic
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.exitcodes import ExitCode
+from swarm_fdir.wire.keys import BatchTopic, Topic, TopicName
+from swarm_fdir.wire.ports import BusEvent, BusPort, NodeCore, RecorderPort, RejectLog, Rejects
+from swarm_fdir.wire.schema import (
     Batch,
     Message,
     SchemaError,
@@ -36,36 +33,6 @@ from swarm_fdir.comms.schema import (
     decode,
     encode,
 )
-from swarm_fdir.jsonsafe import to_jsonable
-
-
-@overload
-def json_safe(value: dict) -> dict: ...
-@overload
-def json_safe(value: object) -> object: ...
-def json_safe(value: object) -> object:
-    """Strict-JSON data for outputs: non-finite floats become ``null`` (:mod:`swarm_fdir.jsonsafe`)."""
-    return to_jsonable(value, non_finite="null")
-
-
-def write_json_atomic(path: Path, obj: object) -> None:
-    """Write JSON to ``path`` via a temp file and rename (a crash never leaves half a file).
-
-    The text is built in memory first; on any error (a full disk) the temp file is removed and
-    the error raised, ``path`` left as it was."""
-    text = json.dumps(json_safe(obj), indent=2, sort_keys=True, allow_nan=False) + "\n"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600 files; outputs are for everyone to read
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
 
 SIM_GONE_GRACE_S = 2.0
 STOP_CONFIRM_S = 10.0

@@ -15,7 +15,7 @@ agents, plus its ``fdir/*/host/<host>/**`` batch key. A denied put is dropped si
 router.
 
 This module builds the certificates (Python ``cryptography``) and the Zenoh configuration as
-``(key, json5 value)`` overrides for :class:`comms.bus.BusConfig` (it imports no zenoh).
+``(key, json5 value)`` overrides for :class:`wire.bus.BusConfig` (it imports no zenoh).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ import json
 import os
 from pathlib import Path
 
-from swarm_fdir.comms import keys
+from swarm_fdir.wire import keys
 
 ROUTER = "router"
 CA_CERT = "ca.pem"

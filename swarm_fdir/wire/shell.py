@@ -1,10 +1,10 @@
 """The one generic node process: typed options and ``serve``.
 
-Every process of a run is a node: a pure core (``comms.ports.NodeCore``) driven by a thin shell.
+Every process of a run is a node: a pure core (``wire.ports.NodeCore``) driven by a thin shell.
 The shell is written once, here: load and check the scenario (exit 2 with one line before joining the
 network), check ``--out`` and a live viewer, open the bus (plain, or mutual TLS with
 ``--secure``), install the interrupt handlers, and run :func:`run_node` (handshake, then
-:func:`swarm_fdir.comms.runtime.node_loop`). Each package's ``node.py`` only says how to build its
+:func:`swarm_fdir.wire.runtime.node_loop`). Each package's ``node.py`` only says how to build its
 core and its recorder (``agents/node.py``, ``ground/node.py``, ``comms/node.py``); the sim,
 the clock master, has its own loop in ``sim/node.py`` on the same helpers.
 """
@@ -20,15 +20,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from swarm_fdir.comms import keys
-from swarm_fdir.comms.exitcodes import ExitCode
-from swarm_fdir.comms.ports import NodeCore, RecorderPort
-from swarm_fdir.comms.runtime import Member, PartWriter, install_interrupt_handlers, node_loop
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.exitcodes import ExitCode
+from swarm_fdir.wire.ports import NodeCore, RecorderPort
+from swarm_fdir.wire.runtime import Member, PartWriter, install_interrupt_handlers, node_loop
 
 if TYPE_CHECKING:  # pragma: no cover
-    from swarm_fdir.comms.bus import Bus
-    from swarm_fdir.comms.viz import Recorder
     from swarm_fdir.scenario import Scenario
+    from swarm_fdir.wire.bus import Bus
+    from swarm_fdir.wire.viz import Recorder
 
 HANDSHAKE_TIMEOUT_S = 120.0
 
@@ -171,10 +171,10 @@ def check_resources(
     scenario: Scenario, *, nodes: Sequence[str] = (), in_process: bool = False
 ) -> None:
     """:class:`BadInput` (one line naming ``target.n_pois``) if the run cannot work: its largest
-    message over the wire limit, or its estimated memory (``comms.footprint``: the whole
+    message over the wire limit, or its estimated memory (``wire.footprint``: the whole
     run, or the ``nodes`` one process hosts) over what the machine has available."""
-    from swarm_fdir.comms import footprint
-    from swarm_fdir.comms.schema import MAX_MESSAGE_BYTES
+    from swarm_fdir.wire import footprint
+    from swarm_fdir.wire.schema import MAX_MESSAGE_BYTES
 
     m, n = scenario.target.n_pois, scenario.agents.count
     biggest = footprint.largest_message_bytes(scenario)
@@ -205,9 +205,9 @@ def load_checked(opts: NodeOptions, node: str | None = None) -> Scenario:
     """The scenario (and its mesh) of a node, its resources (:func:`check_resources`),
     ``--out`` and a live viewer checked: raises :class:`BadInput` with one line, before the
     process joins the network."""
-    from swarm_fdir.comms.worldcache import cached_world
     from swarm_fdir.inspection.target import TargetError, load_mesh
     from swarm_fdir.scenario import ScenarioError, load_scenario
+    from swarm_fdir.wire.worldcache import cached_world
 
     try:
         scenario = load_scenario(
@@ -236,7 +236,7 @@ def load_checked(opts: NodeOptions, node: str | None = None) -> Scenario:
     check_resources(scenario, nodes=hosted)
     check_out_dir(opts.out)
     if opts.viewer and not opts.no_viz:
-        from swarm_fdir.comms.viz import ViewerError, check_viewer
+        from swarm_fdir.wire.viz import ViewerError, check_viewer
 
         try:
             check_viewer(opts.viewer)
@@ -247,11 +247,11 @@ def load_checked(opts: NodeOptions, node: str | None = None) -> Scenario:
 
 def open_node_bus(bus: BusOptions, node: str) -> Bus:
     """Open this node's Zenoh session (mutual TLS with its own certificate under ``secure``)."""
-    from swarm_fdir.comms.bus import BusConfig, open_bus
+    from swarm_fdir.wire.bus import BusConfig, open_bus
 
     extra: tuple[tuple[str, str], ...] = ()
     if bus.secure is not None:
-        from swarm_fdir.comms.security import SecurityError, client_extra
+        from swarm_fdir.wire.security import SecurityError, client_extra
 
         try:
             if bus.listen or not bus.connect:

@@ -555,13 +555,13 @@ def open_bus(cfg: BusConfig) -> Bus:
 
 def watch_zenoh_log(counter: Any, log: Callable[[str], None]) -> None:
     """Route Zenoh's own log (which it writes to file descriptor 1) through ``counter.feed``
-    (``comms.refusals.RefusalCounter``); ``log`` gets the lines it returns. Python's own
+    (``wire.refusals.RefusalCounter``); ``log`` gets the lines it returns. Python's own
     ``sys.stdout`` keeps the original standard output (``READY`` still reaches the launcher).
     Call once, before the session opens. ``RUST_LOG`` set by the user wins over the filter."""
     import os
     import sys
 
-    from swarm_fdir.comms.refusals import RUST_LOG_FILTER
+    from swarm_fdir.wire.refusals import RUST_LOG_FILTER
 
     os.environ.setdefault("RUST_LOG", RUST_LOG_FILTER)
     sys.stdout.flush()
@@ -602,7 +602,7 @@ def run_router(
     e.g. ``("tcp/127.0.0.1:7447",)``; ``connect`` links it to other routers.  ``on_ready`` is
     called once the router is listening.  Multicast scouting is off; gossip stays on so that
     peers connected to the router also learn about each other.  ``extra`` are raw
-    ``(key, json5 value)`` overrides (TLS, access control: ``comms.security``).
+    ``(key, json5 value)`` overrides (TLS, access control: ``wire.security``).
     """
     if not listen:
         raise BusError("run_router needs at least one explicit listen endpoint")

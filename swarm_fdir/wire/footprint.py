@@ -1,5 +1,5 @@
 """How much memory a run needs, estimated from the scenario alone (no I/O; the node shells
-(``comms.shell.check_resources``) compare it with what the machine has).
+(``wire.shell.check_resources``) compare it with what the machine has).
 
 What each process holds per POI (``M`` POIs, ``N`` agents, ``S`` threshold samples, float64):
 

@@ -1,7 +1,7 @@
 """The base of every run event: a frozen, keyword-only record, one line of ``events.jsonl``.
 
 A core appends events to its ``events`` list; the shell drains them after each step and writes
-each as its :meth:`RunEvent.as_dict` (``comms.runtime.flush_core``), adding ``node`` and
+each as its :meth:`RunEvent.as_dict` (``wire.runtime.flush_core``), adding ``node`` and
 ``t_s``. A concrete event names its ``KIND`` and declares its fields; its JSON object is
 ``{"t_ns", "kind", <fields in declaration order>}``: the keys and values the events had as
 dicts, so ``events.jsonl`` is unchanged. The detector's events (``ground.alarms.FdirEvent``) share the base and

@@ -16,7 +16,7 @@ What eclipse-zenoh 1.10 exposes (measured; it has no API or callback for either)
 common name when Zenoh logged it, else the Zenoh id) and key, and says which lines to log (the
 first of each kind per peer and key: a flood does not flood the log). :func:`RUST_LOG_FILTER` is
 the filter that makes Zenoh emit exactly those targets. The router process wires it
-(``comms.bus.watch_zenoh_log``).
+(``wire.bus.watch_zenoh_log``).
 """
 
 from __future__ import annotations
