@@ -28,19 +28,19 @@ import numpy as np
 
 import swarm_fdir
 from swarm_fdir.agents import node as agent_node
-from swarm_fdir.comms import keys
 from swarm_fdir.comms import node as comms_node
-from swarm_fdir.comms.schema import decode, encode
 from swarm_fdir.ground import node as ground_node
-from swarm_fdir.inspection.world import build_world
 from swarm_fdir.sim import node as sim_node
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.schema import decode, encode
+from swarm_fdir.wire.worldcache import world_for
 
 Recording = list[tuple[list[bytes], list[bytes]]]  # per step: (inputs before it, outputs)
 
 
 def build_cores(scenario) -> list[tuple[str, object]]:
     """Every core of the scenario in the harness's stepping order."""
-    world = build_world(scenario)
+    world = world_for(scenario)
     sim = sim_node.build_core(scenario, world)
     agents = [agent_node.build_core(scenario, i, world) for i in range(scenario.agents.count)]
     return [
@@ -79,7 +79,9 @@ def record(scenario) -> tuple[dict[str, Recording], dict[str, bytes]]:
                         pending[sub].append(data)
                 progressed = True
     results = {
-        name: json.dumps([core.events, core.summary()], sort_keys=True, default=str).encode()
+        name: json.dumps(
+            [[e.as_dict() for e in core.events], core.summary()], sort_keys=True, default=str
+        ).encode()
         for name, core in nodes
     }
     return recs, results

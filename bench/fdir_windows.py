@@ -35,9 +35,9 @@ ROOT = Path(__file__).resolve().parents[1]
 def run(args: argparse.Namespace):
     """The detector of one in-process run."""
     from swarm_fdir.app.harness import run_in_process
-    from swarm_fdir.comms import keys
     from swarm_fdir.ground import fdir as ground_fdir
     from swarm_fdir.scenario import NOMINAL_MAGNITUDE, FaultSpec, load_scenario
+    from swarm_fdir.wire import keys
 
     overrides = {"target.n_pois": args.pois, "comms.drop_probability": args.drop}
     if args.rule:
@@ -59,12 +59,12 @@ def run(args: argparse.Namespace):
     if args.oracle_neighbours:
         on_report = ground_fdir.FdirDetector.on_report
 
-        def oracle(self, agent, report, record, ground):
-            events = on_report(self, agent, report, record, ground)
+        def oracle(self, agent, report, view):
+            out = on_report(self, agent, report, view)
             for j in range(self.n):
                 if j != agent:
                     self.shadow.gains[agent][j] = cores[keys.agent_node(agent)].map.gains[j]
-            return events
+            return out
 
         ground_fdir.FdirDetector.on_report = oracle
     with tempfile.TemporaryDirectory() as tmp:

@@ -19,18 +19,23 @@ delivered after the last one.
 from __future__ import annotations
 
 from collections import defaultdict
+from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
-from swarm_fdir.comms import keys
-from swarm_fdir.comms.linkmodel import LinkModel
-from swarm_fdir.comms.lockstep import (
+from swarm_fdir.scenario import Scenario
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.events import RunEvent
+from swarm_fdir.wire.keys import Topic
+from swarm_fdir.wire.linkmodel import LinkModel, LinkOutcome
+from swarm_fdir.wire.lockstep import (
     COMMS_WINDOW_TICKS,
     conflict_event,
     ground_sync_tick,
     stop_problem,
 )
-from swarm_fdir.comms.schema import (
+from swarm_fdir.wire.schema import (
     Frame,
     Limits,
     Mail,
@@ -45,7 +50,7 @@ from swarm_fdir.comms.schema import (
     packet_problem,
     same_message,
 )
-from swarm_fdir.comms.telemetry import LinkState, Telemetry
+from swarm_fdir.wire.telemetry import LinkState, Telemetry
 
 COUNTERS_EVERY_TICKS = 10  # per-link counters in the telemetry (for the recording) this often
 MAX_COPIES = 4
@@ -56,12 +61,36 @@ among them the tick stalls and the sim's barrier timeout ends the run -- a denia
 never a forged input used."""
 
 
+@dataclass(frozen=True, kw_only=True)
+class LinkUp(RunEvent):
+    """A directed link came into range (at the send time of the tick stepped)."""
+
+    KIND: ClassVar[str] = "link_up"
+    link: str  # ``"src->dst"``
+
+
+@dataclass(frozen=True, kw_only=True)
+class LinkDown(RunEvent):
+    """A directed link went out of range (or an end was lost)."""
+
+    KIND: ClassVar[str] = "link_down"
+    link: str  # ``"src->dst"``
+
+
+@dataclass(frozen=True, kw_only=True)
+class BundleMissing(RunEvent):
+    """A forced step went on without a sender's bundle (treated as empty)."""
+
+    KIND: ClassVar[str] = "bundle_missing"
+    node: str
+
+
 class CommsCore:
     """Comm-model proxy for a scenario (public part) and the comms component seed."""
 
     def __init__(
         self,
-        scenario,
+        scenario: Scenario,
         seed: np.random.SeedSequence,
         ground_pos_lvlh_m: np.ndarray,
         n_pois: int | None = None,
@@ -99,22 +128,22 @@ class CommsCore:
         # that comes after is a reported conflict, not merely stale (``lockstep.TickInbox``)
         self._used: dict[tuple[int, str], Message] = {}
         self.rejected: dict[str, int] = {}
-        self.events: list[dict] = []
+        self.events: list[RunEvent] = []
         self.telemetry: list[Telemetry] = []
 
-    def subscriptions(self) -> list[tuple]:
+    def subscriptions(self) -> list[Topic]:
         """Logical topics this core consumes."""
         return [
-            ("frame",),
-            ("roster",),
-            *[("agent_tx", i) for i in range(self.n_agents)],
-            ("ground_tx",),
-            ("control",),
+            Topic("frame"),
+            Topic("roster"),
+            *[Topic("agent_tx", i) for i in range(self.n_agents)],
+            Topic("ground_tx"),
+            Topic("control"),
         ]
 
-    def publishes(self) -> list[tuple]:
+    def publishes(self) -> list[Topic]:
         """Logical topics this core publishes on."""
-        return [("mail",), ("clock",), *[("rx", node) for node in self.nodes]]
+        return [Topic("mail"), Topic("clock"), *[Topic("rx", node) for node in self.nodes]]
 
     def reject(self, reason: str) -> None:
         """Count a rejected input."""
@@ -283,17 +312,17 @@ class CommsCore:
         prev = self.tick - 1
         return [s for s, d in self._wanted().items() if self._find(prev, s, d) is None]
 
-    def step(self, *, force: bool = False) -> list[tuple[tuple, Message]]:
+    def step(self, *, force: bool = False) -> list[tuple[Topic, Message]]:
         """Run the current tick; ``force`` proceeds with missing bundles treated as empty."""
         if self._owed:  # first, a mail a forged frame kept from the sim (``_owe_mail``)
             owed, self._owed = self._owed, []
-            return [(("mail",), mail) for mail in owed]
+            return [(Topic("mail"), mail) for mail in owed]
         k = self.tick
         t_ns = k * self.dt_ns
         live = self._live()
         if k > 0:
             self._transmit(k, force)
-        out: list[tuple[tuple, Message]] = []
+        out: list[tuple[Topic, Message]] = []
         due = self._pending.pop(k, {})
         receivers = (*(keys.agent_node(i) for i in sorted(live)), keys.GROUND)
         mail: list[str] = []
@@ -306,7 +335,7 @@ class CommsCore:
             sync = node == keys.GROUND and ground_sync_tick(k, self.n_ticks)
             if node in receivers and (packets or sync):
                 rx = RxBundle(src=keys.COMMS, seq=k, t_ns=t_ns, tick=k, dst=node, packets=packets)
-                out.append((("rx", node), rx))
+                out.append((Topic("rx", node), rx))
                 mail.append(node)
                 if node == keys.GROUND:
                     self._ground_rx.add(k)
@@ -315,7 +344,7 @@ class CommsCore:
             msg = Mail(src=keys.COMMS, seq=k, t_ns=t_ns, tick=k, dst=tuple(sorted(mail)))
             if not self._mail_next and mail:  # deliveries at a tick the frame called quiet: a
                 self.reject("unannounced_delivery")  # forged frame; mailed to the sim anyway
-            out.append((("mail",) if self._mail_next or mail else ("clock",), msg))
+            out.append((Topic("mail") if self._mail_next or mail else Topic("clock"), msg))
         self.tick += 1
         return out
 
@@ -338,18 +367,13 @@ class CommsCore:
         pos = {keys.agent_node(a): truth.pos_lvlh_m[j] for j, a in enumerate(truth.agent_ids)}
         pos[keys.GROUND] = self.ground_pos
         for (src, dst), up in self.model.step(pos):
-            self.events.append(
-                {
-                    "t_ns": truth.t_ns,
-                    "kind": "link_up" if up else "link_down",
-                    "link": f"{src}->{dst}",
-                }
-            )
+            change = LinkUp if up else LinkDown
+            self.events.append(change(t_ns=truth.t_ns, link=f"{src}->{dst}"))
         self._used = {(prev, "frame"): truth, **{(prev, src): b for src, b in bundles.items()}}
         if force:
             for node in wanted:
                 if node not in bundles:
-                    self.events.append({"t_ns": truth.t_ns, "kind": "bundle_missing", "node": node})
+                    self.events.append(BundleMissing(t_ns=truth.t_ns, node=node))
         deliver_at = k + self.model.latency_ticks
         for sender in self.nodes:
             bundle = bundles.get(sender)
@@ -365,7 +389,7 @@ class CommsCore:
                     if dst not in self.nodes or dst == sender:
                         self.reject("bad_destination")
                         continue
-                    if self.model.transmit(sender, dst) == "delivered":
+                    if self.model.transmit(sender, dst) is LinkOutcome.DELIVERED:
                         self._pending[deliver_at][dst].append(
                             Packet(src=sender, dst=dst, payload=packet.payload)
                         )

@@ -4,7 +4,7 @@ Tick ``k`` needs the comms proxy's ``Mail(k)`` (its clock: tick 0 needs none and
 and, when the mail lists the ground (``GROUND`` in ``dst``), its ``RxBundle(k)``; it publishes its
 ``TxBundle(k)`` (acks, and the barrier signal the sim and the comms proxy wait for) only at those
 ticks. At the other ticks it steps with no packets -- exactly what an empty bundle gave -- off the
-lockstep's critical path (``comms.lockstep.GROUND_SYNC_TICKS``, docs/protocol.md); the mails of
+lockstep's critical path (``wire.lockstep.GROUND_SYNC_TICKS``, docs/protocol.md); the mails of
 the ticks that deliver nothing come in bursts (the look-ahead). Reports are
 cumulative with per-agent sequence numbers, so:
 
@@ -25,17 +25,23 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import ClassVar, Protocol
 
-from swarm_fdir.comms import keys
-from swarm_fdir.comms.lockstep import (
+from swarm_fdir.ground.view import Detected, GroundView
+from swarm_fdir.inspection.infomap import InformationMap
+from swarm_fdir.inspection.world import World
+from swarm_fdir.scenario import Scenario
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.events import RunEvent
+from swarm_fdir.wire.keys import Topic
+from swarm_fdir.wire.lockstep import (
     GROUND_SYNC_TICKS,
     GROUND_WINDOW_TICKS,
     TickInbox,
     conflict_event,
     stop_problem,
 )
-from swarm_fdir.comms.schema import (
+from swarm_fdir.wire.schema import (
     Ack,
     InfoShare,
     Limits,
@@ -49,9 +55,7 @@ from swarm_fdir.comms.schema import (
     message_problem,
     packet_problem,
 )
-from swarm_fdir.comms.telemetry import GroundCost, ReportPoint, Telemetry
-from swarm_fdir.inspection.infomap import InformationMap
-from swarm_fdir.inspection.world import World
+from swarm_fdir.wire.telemetry import GroundCost, ReportPoint, Telemetry
 
 
 @dataclass
@@ -72,26 +76,48 @@ class AgentRecord:
         return self.reports[max(self.reports)] if self.reports else None
 
 
-def _as_dict(e: Any) -> dict:
-    """An event leaving the detector as its JSON object (``FdirEvent.as_dict`` or a dict)."""
-    return e.as_dict() if hasattr(e, "as_dict") else dict(e)
+@dataclass(frozen=True, kw_only=True)
+class ReportReceived(RunEvent):
+    """A new report from ``agent`` (sequence number ``seq``, sent at ``report_t_ns``)."""
+
+    KIND: ClassVar[str] = "report_received"
+    agent: int
+    seq: int
+    h_i: float
+    report_t_ns: int
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReportLate(ReportReceived):
+    """A report older than the newest one held (stored in order: it refines the history)."""
+
+    KIND: ClassVar[str] = "report_late"
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReportGap(RunEvent):
+    """Reports ``from_seq + 1 .. to_seq - 1`` of ``agent`` are missing (so far)."""
+
+    KIND: ClassVar[str] = "report_gap"
+    agent: int
+    from_seq: int
+    to_seq: int
 
 
 class Detector(Protocol):
     """FDIR algorithm interface: called with each new report and once per tick.
 
-    Implementations return alarm events: frozen ``ground.alarms.FdirEvent`` (or dicts with at
-    least ``kind``, ``t_ns``), written to ``events.jsonl`` as their ``as_dict()``.
+    Implementations see the ground through a ``ground.view.GroundView`` and return a
+    ``ground.view.Detected``: alarm events (frozen ``ground.alarms.FdirEvent``, written to
+    ``events.jsonl`` as their ``as_dict()``) and telemetry, which the ground records.
     """
 
-    def on_report(
-        self, agent: int, report: Report, record: AgentRecord, ground: GroundCore
-    ) -> Sequence[Any]:
+    def on_report(self, agent: int, report: Report, view: GroundView) -> Detected:
         """A new (not duplicate) report from ``agent``."""
         ...
 
-    def on_tick(self, tick: int, t_ns: int, ground: GroundCore) -> Sequence[Any]:
-        """End of a ground tick."""
+    def on_tick(self, tick: int, t_ns: int, view: GroundView) -> Detected:
+        """End of a ground tick (``view.shares``: every share of the tick)."""
         ...
 
     def summary(self) -> dict:
@@ -102,7 +128,7 @@ class Detector(Protocol):
 class GroundCore:
     """Central ground agent."""
 
-    def __init__(self, scenario, world: World, *, detector: Detector) -> None:
+    def __init__(self, scenario: Scenario, world: World, *, detector: Detector) -> None:
         self.scenario = scenario
         self.world = world
         self.n_agents = scenario.agents.count
@@ -123,16 +149,16 @@ class GroundCore:
         self._mail_tick = 0  # the newest mail held (the comms proxy sends none for tick 0)
         self._shares: list[tuple] = []
         self.rejected: dict[str, int] = {}
-        self.events: list[dict] = []
+        self.events: list[RunEvent] = []
         self.telemetry: list[Telemetry] = []
 
-    def subscriptions(self) -> list[tuple]:
+    def subscriptions(self) -> list[Topic]:
         """Logical topics this core consumes."""
-        return [("rx", keys.GROUND), ("mail",), ("clock",), ("control",)]
+        return [Topic("rx", keys.GROUND), Topic("mail"), Topic("clock"), Topic("control")]
 
-    def publishes(self) -> list[tuple]:
+    def publishes(self) -> list[Topic]:
         """Logical topics this core publishes on."""
-        return [("ground_tx",)]
+        return [Topic("ground_tx")]
 
     def reject(self, reason: str) -> None:
         """Count a rejected input."""
@@ -184,7 +210,7 @@ class GroundCore:
         due = self._due(self.tick)
         return due is not None and (not due or self._rx.has(self.tick, "rx"))
 
-    def step(self) -> list[tuple[tuple, Message]]:
+    def step(self) -> list[tuple[Topic, Message]]:
         """Run the current tick; publish the tick's bundle only if one came (module doc)."""
         k = self.tick
         t_ns = k * self.dt_ns
@@ -200,7 +226,7 @@ class GroundCore:
         share_acks: dict[int, list[int]] = {}
         for packet in sorted(received, key=lambda p: (p.src, p.payload.KIND, p.payload.seq)):
             self._receive(packet, k, t_ns, acks, share_acks)
-        self.events += [_as_dict(e) for e in self.detector.on_tick(k, t_ns, self)]
+        self._record(self.detector.on_tick(k, t_ns, self._view(self.pop_shares())))
         packets = []
         for agent in sorted(set(acks) | set(share_acks)):
             self.ack_seq += 1
@@ -218,7 +244,7 @@ class GroundCore:
         if rx is None:
             return []  # no bundle, so no acks: the sim and the comms proxy do not wait for one
         tx = TxBundle(src=keys.GROUND, seq=k, t_ns=t_ns, tick=k, packets=tuple(packets))
-        return [(("ground_tx",), tx)]  # also the ground's barrier signal to the sim
+        return [(Topic("ground_tx"), tx)]  # also the ground's barrier signal to the sim
 
     def _receive(
         self,
@@ -261,39 +287,37 @@ class GroundCore:
             record.duplicates += 1
             return
         newest = max(record.reports) if record.reports else 0
-        kind = "report_received"
+        received = ReportReceived
         if payload.seq < newest:
             record.late += 1
-            kind = "report_late"
+            received = ReportLate
         elif payload.seq > newest + 1:
             record.gaps += 1
             self.events.append(
-                {
-                    "t_ns": t_ns,
-                    "kind": "report_gap",
-                    "agent": agent,
-                    "from_seq": newest,
-                    "to_seq": payload.seq,
-                }
+                ReportGap(t_ns=t_ns, agent=agent, from_seq=newest, to_seq=payload.seq)
             )
         record.reports[payload.seq] = payload
         self.events.append(
-            {
-                "t_ns": t_ns,
-                "kind": kind,
-                "agent": agent,
-                "seq": payload.seq,
-                "h_i": payload.h_i,
-                "report_t_ns": payload.t_ns,
-            }
+            received(
+                t_ns=t_ns, agent=agent, seq=payload.seq, h_i=payload.h_i, report_t_ns=payload.t_ns
+            )
         )
         self.telemetry.append(ReportPoint(t_ns=payload.t_ns, agent=agent, h_i=payload.h_i))
-        self.events += [_as_dict(e) for e in self.detector.on_report(agent, payload, record, self)]
+        self._record(self.detector.on_report(agent, payload, self._view(self._shares)))
 
-    def pending_shares(self) -> tuple[tuple, ...]:
-        """Information shares received so far this tick, not popped (a detector reading a
-        report may need the share that came in the same bundle)."""
-        return tuple(self._shares)
+    def _view(self, shares: Sequence[tuple]) -> GroundView:
+        """What the detector may read of the ground now (``ground.view``)."""
+        return GroundView(
+            tick=self.tick,
+            reports=tuple(r.reports for r in self.records),
+            shares=tuple(shares),
+            map_cost=self.map.cost,
+        )
+
+    def _record(self, out: Detected) -> None:
+        """Record what the detector produced: its events, then its telemetry."""
+        self.events += out.events
+        self.telemetry += out.telemetry
 
     def pop_shares(self) -> list[tuple]:
         """Information shares received this tick: ``(agent, epoch_tick, sources, rows)``."""

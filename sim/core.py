@@ -36,12 +36,24 @@ actually made is tracked here (the recording's ``H``).
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
-from swarm_fdir.comms import keys
-from swarm_fdir.comms.lockstep import TickInbox, conflict_event, mail_tick
-from swarm_fdir.comms.schema import (
+from swarm_fdir.inspection.orbits import circular_chief_state_eci, pro_state_lvlh
+from swarm_fdir.inspection.pointing import CommandDelay, slew_towards
+from swarm_fdir.inspection.vectors import norm
+from swarm_fdir.inspection.visibility import Visibility
+from swarm_fdir.inspection.world import SEED_SIM, World, component_seed
+from swarm_fdir.scenario import Scenario
+from swarm_fdir.sim.dynamics import TruthPropagator
+from swarm_fdir.sim.faults import FaultPlan, SensorKnowledge
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.events import RunEvent
+from swarm_fdir.wire.keys import Topic
+from swarm_fdir.wire.lockstep import TickInbox, conflict_event, mail_tick
+from swarm_fdir.wire.schema import (
     AgentStep,
     Frame,
     Limits,
@@ -55,21 +67,49 @@ from swarm_fdir.comms.schema import (
     message_problem,
     vec3,
 )
-from swarm_fdir.comms.telemetry import Telemetry, TruthSample
-from swarm_fdir.inspection.orbits import circular_chief_state_eci, pro_state_lvlh
-from swarm_fdir.inspection.pointing import slew_towards
-from swarm_fdir.inspection.vectors import norm
-from swarm_fdir.inspection.visibility import Visibility
-from swarm_fdir.inspection.world import SEED_SIM, World, component_seed
-from swarm_fdir.scenario import Scenario
-from swarm_fdir.sim.dynamics import TruthPropagator
-from swarm_fdir.sim.faults import FaultPlan, SensorKnowledge
+from swarm_fdir.wire.telemetry import Telemetry, TruthSample
+
+
+@dataclass(frozen=True, kw_only=True)
+class ProcessLost(RunEvent):
+    """A node's process died or timed out (an agent leaves the barrier; comms or ground abort)."""
+
+    KIND: ClassVar[str] = "process_lost"
+    node: str
+    reason: str
+
+
+@dataclass(frozen=True, kw_only=True)
+class RunComplete(RunEvent):
+    """The sim ran every tick (``ticks``) and stops the run."""
+
+    KIND: ClassVar[str] = "run_complete"
+    ticks: int
+
+
+@dataclass(frozen=True, kw_only=True)
+class FaultInjected(RunEvent):
+    """A fault of the plan started on ``agent`` (the truth: ``truth`` is always true)."""
+
+    KIND: ClassVar[str] = "fault_injected"
+    agent: int
+    type: str
+    magnitude: float
+    truth: bool = True
+
+
+@dataclass(frozen=True, kw_only=True)
+class ScenarioMismatch(RunEvent):
+    """A node loaded another scenario than the sim's (``detail`` names the sections)."""
+
+    KIND: ClassVar[str] = "scenario_mismatch"
+    detail: str
 
 
 class SimCore:
     """Clock master and truth for a full scenario (with its fault plan)."""
 
-    def __init__(self, scenario, world: World) -> None:
+    def __init__(self, scenario: Scenario, world: World) -> None:
         self.scenario = scenario
         self.world = world
         self.n_agents = scenario.agents.count
@@ -105,11 +145,11 @@ class SimCore:
         self.aborted: str | None = None
         self.limits = Limits(n_agents=self.n_agents, n_pois=world.pois.count)
         self._inbox = TickInbox()  # ("act", i), ("done",), ("mail",): the barrier's tick, next
-        self.outbox: list[tuple[tuple, Message]] = []  # a roster after a drop (the shell sends)
+        self.outbox: list[tuple[Topic, Message]] = []  # a roster after a drop (the shell sends)
         self._prepared: tuple | None = None  # tick k computed ahead of the mail (prepare())
         self._ground_due = False  # the ground got a bundle at the previous tick (none at 0)
         self.latency_ticks = scenario.comms.latency_ticks
-        self.actuation_latency_ticks = scenario.sensor.actuation_latency_ticks
+        self.actuator = CommandDelay(scenario.sensor.actuation_latency_ticks)  # the slew rule
         self._commands: dict[int, dict[int, tuple]] = {}  # tick -> agent -> its step's command
         self._truth_prev: tuple | None = None  # (tick, t_ns, agent ids, positions) of the frame
         self._held_frames: list[Frame] = []  # closed, published at the next mail tick
@@ -117,18 +157,26 @@ class SimCore:
         self._mail_due = False  # the sim waits for Mail(tick) (valid once that frame is closed)
         self._sent_ticks: set[int] = set()  # ticks with radio traffic (recent ones only)
         self.rejected: dict[str, int] = {}
-        self.events: list[dict] = []
+        self.events: list[RunEvent] = []
         self.telemetry: list[Telemetry] = []
 
     # ------------------------------------------------------------------ inputs
-    def subscriptions(self) -> list[tuple]:
+    def subscriptions(self) -> list[Topic]:
         """Logical topics this core consumes."""
-        return [*[("step", i) for i in range(self.n_agents)], ("ground_tx",), ("mail",)]
+        return [
+            *[Topic("step", i) for i in range(self.n_agents)],
+            Topic("ground_tx"),
+            Topic("mail"),
+        ]
 
-    def publishes(self) -> list[tuple]:
+    def publishes(self) -> list[Topic]:
         """Logical topics this core produces (the frame, the roster, each agent's sensors; and
         the stop)."""
-        return [("frame",), ("roster",), *[("sensor", i) for i in range(self.n_agents)]]
+        return [
+            Topic("frame"),
+            Topic("roster"),
+            *[Topic("sensor", i) for i in range(self.n_agents)],
+        ]
 
     @property
     def stopped(self) -> bool:
@@ -141,13 +189,13 @@ class SimCore:
 
     def accept(self, msg: Message) -> None:
         """Hold one decoded input for the barrier (only the barrier's tick and the next one)."""
-        tick = getattr(msg, "tick", -1)
         if isinstance(msg, AgentStep) and (
             msg.src == keys.agent_node(msg.agent) and 0 <= msg.agent < self.n_agents
         ):
             slot: tuple = ("act", msg.agent)
+            tick = msg.tick
         elif isinstance(msg, TxBundle) and msg.src == keys.GROUND:
-            slot = ("done",)  # the ground's bundle is its barrier signal
+            slot, tick = ("done",), msg.tick  # the ground's bundle is its barrier signal
         elif isinstance(msg, Mail) and msg.src == keys.COMMS:
             if msg.tick > self.tick or (msg.tick == self.tick and not self._waits_for_mail()):
                 self.reject("early")  # comms mails tick k only after the sim's frame of k-1
@@ -164,31 +212,45 @@ class SimCore:
         if problem is not None:
             self.reject(problem)
 
-    def missing(self) -> list[str]:
-        """Nodes the barrier is waiting for.
-
-        The comms proxy is named only once every agent and the ground are in: its ``Mail``
-        waits for their bundles, so a stalled agent is never blamed on the comms proxy. The last
-        tick (``n_ticks``) needs no mail: nothing is delivered after the run."""
+    def _missing_steps(self) -> list[str]:
+        """The agents and the ground whose part of the barrier of the previous tick is not in
+        (the ground's only at a tick that brought it a bundle)."""
         if self.tick == 0 or self.finished:
             return []
         prev = self.tick - 1
         out = [keys.agent_node(i) for i in self.live if not self._inbox.has(prev, ("act", i))]
         if self._ground_due and not self._inbox.has(prev, ("done",)):
             out.append(keys.GROUND)  # only a tick that brought the ground a bundle waits for it
-        if not out:
-            self._close_frame()
-            if self._mail_due and not self._inbox.has(prev, ("mail",)):
-                out.append(keys.COMMS)  # only a mail tick waits for the comms proxy
         return out
+
+    def missing(self) -> list[str]:
+        """Nodes the barrier is waiting for (a query: :meth:`close_barrier` is the command).
+
+        The comms proxy is named only once every agent and the ground are in: its ``Mail``
+        waits for their bundles, so a stalled agent is never blamed on the comms proxy. The last
+        tick (``n_ticks``) needs no mail: nothing is delivered after the run. Whether the mail
+        is due is known once the frame is closed: call :meth:`close_barrier` first."""
+        if self.tick == 0 or self.finished:
+            return []
+        out = self._missing_steps()
+        if not out and self._mail_due and not self._inbox.has(self.tick - 1, ("mail",)):
+            out.append(keys.COMMS)  # only a mail tick waits for the comms proxy
+        return out
+
+    def close_barrier(self) -> None:
+        """Close ``Frame(k-1)`` (and take its commands) once the agents' and the ground's part
+        of its barrier is in (:meth:`_close_frame`; idempotent, a no-op before)."""
+        if self.tick > 0 and not self.finished and not self._missing_steps():
+            self._close_frame()
 
     def ready(self) -> bool:
         """True when the barrier of the previous tick is complete, or the frames held must go
-        out first (a mail tick: the comms proxy needs them for its mail)."""
+        out first (a mail tick: the comms proxy needs them for its mail). Closes the frame
+        once it can (:meth:`close_barrier`)."""
         if self.finished or self.aborted is not None:
             return False
-        missing = self.missing()
-        return self._flush_due() or not missing
+        self.close_barrier()
+        return self._flush_due() or not self.missing()
 
     def _waits_for_mail(self) -> bool:
         """Whether the barrier of this tick is closed and waits for the comms proxy's mail."""
@@ -203,7 +265,7 @@ class SimCore:
 
         Idempotent. Who transmitted at ``k - 1`` is in the agents' steps (``n_packets``) and the
         ground's bundle; with the ticks of earlier traffic that gives ``mail_tick(k)``: whether
-        ``Mail(k)`` comes (``comms.lockstep``). The frame is held until the next mail tick."""
+        ``Mail(k)`` comes (``wire.lockstep``). The frame is held until the next mail tick."""
         k = self.tick
         if k == 0 or self._closed_tick == k - 1 or self._truth_prev is None:
             return
@@ -243,20 +305,16 @@ class SimCore:
             if agent in self.live:
                 self.live.remove(agent)
                 self.lost[agent] = t_ns / 1e9
-                self.events.append(
-                    {"t_ns": t_ns, "kind": "process_lost", "node": node, "reason": reason}
-                )
+                self.events.append(ProcessLost(t_ns=t_ns, node=node, reason=reason))
                 if self.tick > 0:  # the comms proxy waits for its step of tick - 1: no longer
                     prev = self.tick - 1
                     roster = Roster(
                         src=keys.SIM, seq=prev, t_ns=t_ns, tick=prev, agent_ids=tuple(self.live)
                     )
-                    self.outbox.append((("roster",), roster))
+                    self.outbox.append((Topic("roster"), roster))
         elif node in (keys.COMMS, keys.GROUND) and self.aborted is None:
             self.aborted = f"{node} lost ({reason})"
-            self.events.append(
-                {"t_ns": t_ns, "kind": "process_lost", "node": node, "reason": reason}
-            )
+            self.events.append(ProcessLost(t_ns=t_ns, node=node, reason=reason))
 
     def replan_faults(self, scenario: Scenario) -> None:
         """Take ``scenario``'s fault plan (and the scenario, for the summary) in place of this
@@ -295,8 +353,8 @@ class SimCore:
         k = self.tick
         if self._prepared is not None or self.finished or self.aborted is not None:
             return False
-        self.missing()  # closes Frame(k-1), and takes its commands, once its barrier part is in
-        applied = k - 1 - self.actuation_latency_ticks  # whose commands drive the slew to k
+        self.close_barrier()  # Frame(k-1) and its commands, once its barrier part is in
+        applied = self.actuator.source_tick(k)  # whose commands drive the slew to k
         if k >= self.n_ticks or self._closed_tick < applied or self._flush_due():
             return False
         t_s, t_ns = k * self.dt_s, k * self.dt_ns
@@ -322,19 +380,19 @@ class SimCore:
         self._prepared = (pos, actual, frames)
         return True
 
-    def step(self) -> list[tuple[tuple, Message]]:
+    def step(self) -> list[tuple[Topic, Message]]:
         """Run the current tick (requires ``ready()``): :meth:`prepare` if not done yet, then the
         live agent's sensors with the mail's ``rx_due`` flag. At a mail tick, the frames held
         go out first, as a step of their own (the tick itself then waits for the mail)."""
         if self._flush_due():
             frames, self._held_frames = self._held_frames, []
-            return [(("frame",), frame) for frame in frames]
+            return [(Topic("frame"), frame) for frame in frames]
         k = self.tick
         if k >= self.n_ticks:
             self.finished = True
-            self.events.append({"t_ns": k * self.dt_ns, "kind": "run_complete", "ticks": k})
+            self.events.append(RunComplete(t_ns=k * self.dt_ns, ticks=k))
             stop = Stop(src=keys.SIM, seq=k, t_ns=k * self.dt_ns, tick=k, reason="complete")
-            return [(("control",), stop)]
+            return [(Topic("control"), stop)]
         if self._prepared is None:
             self.prepare()
         assert self._prepared is not None
@@ -348,12 +406,12 @@ class SimCore:
         # had been dropped before: the frame's agent ids are the sim's live set
         live = [a for a in self.live if a in frames]
         self._truth_prev = (k, t_ns, tuple(live), pos[np.array(live, dtype=int)].reshape(-1, 3))
-        out: list[tuple[tuple, Message]] = []
+        out: list[tuple[Topic, Message]] = []
         for agent in live:
             sensor = frames[agent]
             if keys.agent_node(agent) in due:
                 sensor = dataclasses.replace(sensor, rx_due=True)
-            out.append((("sensor", agent), sensor))
+            out.append((Topic("sensor", agent), sensor))
         self.telemetry.append(
             TruthSample(
                 t_ns=t_ns,
@@ -383,14 +441,9 @@ class SimCore:
     def _inject(self, t_s: float, t_ns: int) -> None:
         for fault in self.faults.newly_started(t_s):
             self.events.append(
-                {
-                    "t_ns": t_ns,
-                    "kind": "fault_injected",
-                    "agent": fault.agent,
-                    "type": fault.type,
-                    "magnitude": fault.magnitude,
-                    "truth": True,
-                }
+                FaultInjected(
+                    t_ns=t_ns, agent=fault.agent, type=fault.type, magnitude=fault.magnitude
+                )
             )
         for agent in range(self.n_agents):
             dv = self.faults.delta_v_lvlh_mps(agent, t_s)
@@ -462,12 +515,12 @@ class SimCore:
             )
         return frames
 
-    def abort_messages(self) -> list[tuple[tuple, Message]]:
+    def abort_messages(self) -> list[tuple[Topic, Message]]:
         """The ``Stop`` to publish when the run is aborted."""
         t_ns = self.tick * self.dt_ns
         return [
             (
-                ("control",),
+                Topic("control"),
                 Stop(
                     src=keys.SIM,
                     seq=self.tick,

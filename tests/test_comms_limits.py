@@ -12,16 +12,16 @@ from pathlib import Path
 import numpy as np
 
 from swarm_fdir.comms.node import build_core
-from swarm_fdir.comms.schema import InfoShare, payload_problem
-from swarm_fdir.inspection.world import build_world
 from swarm_fdir.scenario import load_scenario
+from swarm_fdir.wire.schema import InfoShare, payload_problem
+from swarm_fdir.wire.worldcache import world_for
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_share_of_the_worlds_shape_passes_the_proxy() -> None:
     s = load_scenario(ROOT / "scenarios" / "default.toml", seed=7, overrides={"target.n_pois": 400})
-    world = build_world(s)
+    world = world_for(s)
     assert world.pois.count < s.target.n_pois  # the POI check excluded one (the bug's trigger)
     n = s.agents.count
     share = InfoShare(

@@ -8,12 +8,14 @@ from pathlib import Path
 
 import pytest
 
-from swarm_fdir.comms import keys
-from swarm_fdir.comms.schema import Mail, Packet, Report, RxBundle
 from swarm_fdir.ground.core import GroundCore
-from swarm_fdir.ground.fdir import FdirDetector, Window, build_detector
-from swarm_fdir.inspection.world import build_world
+from swarm_fdir.ground.fdir import FdirDetector, build_detector
+from swarm_fdir.ground.state import Window
 from swarm_fdir.scenario import load_scenario, parse_scenario
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.keys import Topic
+from swarm_fdir.wire.schema import Mail, Packet, Report, RxBundle
+from swarm_fdir.wire.worldcache import world_for
 from tests.e2e_util import make_report
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -22,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="module")
 def setup():
     s = load_scenario(ROOT / "scenarios" / "short.toml").public()
-    return s, build_world(s)
+    return s, world_for(s)
 
 
 def _mail(tick: int, *dst: str) -> Mail:
@@ -49,7 +51,7 @@ def test_the_ground_steps_on_the_mail_and_publishes_only_when_a_bundle_came(setu
     nothing; a listed tick waits for its bundle and publishes the barrier's ``TxBundle``; a
     bundle the mail did not announce is rejected; the ground may run up to the sync period
     behind (its inbox holds the mails of those ticks)."""
-    from swarm_fdir.comms.lockstep import GROUND_SYNC_TICKS, GROUND_WINDOW_TICKS
+    from swarm_fdir.wire.lockstep import GROUND_SYNC_TICKS, GROUND_WINDOW_TICKS
 
     s, world = setup
     ground = GroundCore(s, world, detector=build_detector(s, world))
@@ -77,7 +79,7 @@ def test_the_ground_steps_on_the_mail_and_publishes_only_when_a_bundle_came(setu
     )
     assert ground.ready()
     out = ground.step()
-    assert [t for t, _ in out] == [("ground_tx",)] and out[0][1].tick == k
+    assert [t for t, _ in out] == [Topic("ground_tx")] and out[0][1].tick == k
     assert [p.payload.acked for p in out[0][1].packets] == [(1,)]
 
 
@@ -96,7 +98,7 @@ def test_duplicates_late_and_gaps(setup) -> None:
     record = ground.records[0]
     assert sorted(record.reports) == [1, 2, 3]
     assert (record.duplicates, record.late, record.gaps) == (1, 1, 1)
-    kinds = [e["kind"] for e in ground.events if e.get("agent") == 0]
+    kinds = [e["kind"] for e in (ev.as_dict() for ev in ground.events) if e.get("agent") == 0]
     assert kinds.count("report_received") == 2 and kinds.count("report_late") == 1
     assert kinds.count("report_gap") == 1
 
@@ -185,7 +187,7 @@ def test_alarm_clears_after_quiet_windows(setup) -> None:
 def _ground_inputs(scenario, tmp_path: Path) -> list:
     """Every message the ground core accepted during an in-process run of ``scenario``."""
     from swarm_fdir.app import harness
-    from swarm_fdir.comms import keys
+    from swarm_fdir.wire import keys
 
     got: list = []
 
@@ -264,11 +266,11 @@ def test_an_improved_h_test_that_no_telemetry_explains_is_a_spuriousmake_report(
 
 
 def test_the_silence_test_uses_the_link_model_until_the_losses_reject_it(setup) -> None:
-    """``_link_model_run_probability``: the run's tries under the scenario's (bursty) link
+    """``SilenceMonitor.link_model_run_probability``: the run's tries under the scenario's (bursty) link
     model while the other agents' missed windows fit it; ``None`` (the measured rule) once
     they are far more than the model allows."""
-    from swarm_fdir.ground.thresholds import link_loss_probability
     from swarm_fdir.scenario import scenario_from_dict, scenario_to_dict
+    from swarm_fdir.wire.linkmodel import link_loss_probability
 
     s, world = setup
     doc = scenario_to_dict(s)
@@ -276,17 +278,45 @@ def test_the_silence_test_uses_the_link_model_until_the_losses_reject_it(setup) 
     doc["fdir"]["report_retries"] = 2
     bursty = scenario_from_dict(doc)
     det = FdirDetector(bursty, world)
-    every = det.report_every
-    assert det.try_offsets[0] == 0 and len(det.try_offsets) == 3
+    monitor = det.silence
+    every = monitor.report_every
+    assert monitor.try_offsets[0] == 0 and len(monitor.try_offsets) == 3
     st = det.state[0]
     st.silence_misses = [(10 * every, False), (11 * every, False)]
     st.misses = st.open_loss_run = 2
     for other in det.state:
         other.opportunities = 100
-    p_run = det._link_model_run_probability(0)
-    tries = [k + o for k in (10 * every, 11 * every) for o in det.try_offsets]
+    p_run = monitor.link_model_run_probability(0)
+    tries = [k + o for k in (10 * every, 11 * every) for o in monitor.try_offsets]
     assert p_run == pytest.approx(link_loss_probability(tries, 0.2, 0.005, 0.21))
     assert p_run > 1e-4  # one burst: no transmitter loss
     for other in det.state[1:]:
         other.misses = 30  # 30 % of windows lost: far worse than the model's ~2 %
-    assert det._link_model_run_probability(0) is None
+    assert monitor.link_model_run_probability(0) is None
+
+
+def test_the_detector_reads_a_view_and_returns_what_it_produced(setup) -> None:
+    """The detector sees the ground through a ``GroundView`` and hands its telemetry back in
+    a ``Detected`` (the nominal cost every 10th tick), writing into nothing of the ground's;
+    the ground records it in the order it came, before its own cost of the tick."""
+    from swarm_fdir.ground.view import Detected, GroundView
+    from swarm_fdir.wire.telemetry import NominalCost
+
+    s, world = setup
+    det = build_detector(s, world)
+    costs: list[int] = []
+    reports: tuple[dict, ...] = tuple({} for _ in range(s.agents.count))
+
+    def view(tick: int) -> GroundView:
+        return GroundView(
+            tick=tick, reports=reports, shares=(), map_cost=lambda: costs.append(tick) or 1.0
+        )
+
+    first = det.on_tick(0, 0, view(0))
+    assert isinstance(first, Detected) and first.events == ()
+    assert [type(t) for t in first.telemetry] == [NominalCost]
+    assert det.on_tick(1, 10**9, view(1)).telemetry == ()
+    assert costs == [0, 1]  # the map cost is a query, asked once per tick
+    ground = GroundCore(s, world, detector=build_detector(s, world))
+    assert ground.ready() and ground.step() == []
+    assert [type(t).__name__ for t in ground.telemetry] == ["NominalCost", "GroundCost"]

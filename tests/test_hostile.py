@@ -21,10 +21,14 @@ import pytest
 
 from swarm_fdir.agents import node as agent_node
 from swarm_fdir.app.outputs import build_summary, comparable, merge_events
-from swarm_fdir.comms import keys
 from swarm_fdir.comms import node as comms_node
-from swarm_fdir.comms.runtime import PartWriter, accept_sample, flush_core
-from swarm_fdir.comms.schema import (
+from swarm_fdir.ground import node as ground_node
+from swarm_fdir.scenario import load_scenario
+from swarm_fdir.sim import node as sim_node
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.keys import Topic
+from swarm_fdir.wire.runtime import PartWriter, accept_sample, flush_core
+from swarm_fdir.wire.schema import (
     SCHEMA_VERSION,
     Ack,
     AgentStep,
@@ -37,19 +41,17 @@ from swarm_fdir.comms.schema import (
     RxBundle,
     SensorFrame,
     Stop,
+    TickedMessage,
     TxBundle,
     digest,
     encode,
 )
-from swarm_fdir.ground import node as ground_node
-from swarm_fdir.inspection.world import build_world
-from swarm_fdir.scenario import load_scenario
-from swarm_fdir.sim import node as sim_node
+from swarm_fdir.wire.worldcache import world_for
 from tests.e2e_util import SHORT
 
 RUN = "hostile"
 
-Attack = Callable[[tuple, Message], tuple[list[tuple[tuple, Message | bytes]], Message | None]]
+Attack = Callable[[Topic, Message], tuple[list[tuple[Topic, Message | bytes]], Message | None]]
 
 
 class _Log:
@@ -63,7 +65,7 @@ class _Log:
 def attacked_run(scenario, out: Path, attack: Attack | None = None) -> tuple[list[dict], dict]:
     """Run every core in this process; ``attack(topic, msg)`` -> (forgeries delivered first,
     a replacement for ``msg`` or None). (events, summary) like a real run."""
-    world = build_world(scenario)
+    world = world_for(scenario)
     sim = sim_node.build_core(scenario, world)
     agents = [agent_node.build_core(scenario, i, world) for i in range(scenario.agents.count)]
     comms = comms_node.build_core(scenario)
@@ -77,7 +79,7 @@ def attacked_run(scenario, out: Path, attack: Attack | None = None) -> tuple[lis
     writers = {name: PartWriter(out, name) for name, _ in nodes}
     log = _Log()
 
-    def deliver(topic: tuple, payload: bytes) -> None:
+    def deliver(topic: Topic, payload: bytes) -> None:
         for _, sub in subscribers.get(topic, []):
             if not sub.stopped:
                 accept_sample(sub, keys.topic_key(RUN, topic), payload, log)
@@ -129,11 +131,11 @@ def _rejected(summary: dict) -> dict[str, int]:
 # ------------------------------------------------------------------------------ the attacks
 
 
-def future_ticks(topic: tuple, msg: Message):
+def future_ticks(topic: Topic, msg: Message):
     """Issue 15 #2: forged copies of every lockstep message, a few ticks ahead, arrive first."""
-    tick = getattr(msg, "tick", None)
-    if tick is None:
+    if not isinstance(msg, TickedMessage):
         return [], None
+    tick = msg.tick
     forged: list = []
     for ahead in (2, 5, 40):
         if isinstance(msg, Frame):  # the truth and every agent's sensors forged consistently
@@ -150,7 +152,7 @@ def future_ticks(topic: tuple, msg: Message):
     return forged, None
 
 
-def forged_stops(topic: tuple, msg: Message):
+def forged_stops(topic: Topic, msg: Message):
     """Issue 15 #2: stops with no tick, a wrong tick, or ``complete`` before the end."""
     if not (isinstance(msg, SensorFrame) and msg.agent == 0 and msg.tick in (30, 31, 150)):
         return [], None  # the sim's tick (its frames go out in bursts, docs/protocol.md)
@@ -166,17 +168,17 @@ def forged_stops(topic: tuple, msg: Message):
     import msgpack
 
     return [
-        (("control",), msgpack.packb(old_style)),  # main's stop: no tick
-        (("control",), Stop(src=keys.SIM, tick=k + 7, reason="complete")),
+        (Topic("control"), msgpack.packb(old_style)),  # main's stop: no tick
+        (Topic("control"), Stop(src=keys.SIM, tick=k + 7, reason="complete")),
         # an abort of a tick none of the cores is near (the ground may be up to a sync period
         # behind the sim, and an abort within its window would be taken by the core: in a real
         # run the shell holds any stop until the sim's token has gone, see the real-run test)
-        (("control",), Stop(src=keys.SIM, tick=k - 25, reason="aborted")),
-        (("control",), Stop(src=keys.SIM, tick=k, reason="complete")),  # complete, not the end
+        (Topic("control"), Stop(src=keys.SIM, tick=k - 25, reason="aborted")),
+        (Topic("control"), Stop(src=keys.SIM, tick=k, reason="complete")),  # complete, not the end
     ], None
 
 
-def misbehaving_agent(topic: tuple, msg: Message):
+def misbehaving_agent(topic: Topic, msg: Message):
     """Issue 15 #1: agent-1, with a valid identity, transmits a wrong-shape information share, an
     ack (emptying agent-0's outbox on main), a report and a share in another agent's name, and
     shares with out-of-range sources; the real packets go on. Its packets go in its ``TxBundle``
@@ -225,13 +227,13 @@ def misbehaving_agent(topic: tuple, msg: Message):
 _REWRITTEN: dict[int, TxBundle] = {}  # misbehaving_agent: its bundles rewritten, by tick
 
 
-def next_tick_race(topic: tuple, msg: Message):
+def next_tick_race(topic: Topic, msg: Message):
     """What plain mode cannot prevent: a forgery of the very next message that arrives first (the
     sim's frame of tick 101, with agent 2 only, to the comms proxy, just before the real one: its
     frames go out in bursts; and agent 2's sensors of tick 101)."""
     if isinstance(msg, Frame) and msg.tick == 101:
         frame = Frame(src=keys.SIM, tick=101, agent_ids=(2,), pos_lvlh_m=np.full((1, 3), 1e3))
-        return [(("frame",), frame)], None
+        return [(Topic("frame"), frame)], None
     if isinstance(msg, SensorFrame) and msg.tick == 101 and msg.agent == 2:
         fake = SensorFrame(
             src=keys.SIM,
@@ -245,7 +247,7 @@ def next_tick_race(topic: tuple, msg: Message):
             sigma=np.zeros(0),
             range_m=np.zeros(0),
         )
-        return [(("sensor", 2), fake)], None
+        return [(Topic("sensor", 2), fake)], None
     return [], None
 
 
@@ -296,7 +298,7 @@ def test_cores_never_raise_on_a_wrong_shape_share_and_acks_only_from_the_ground(
     """Issue 15 #1, at the cores: an rx bundle carrying the bad packets (as a comms proxy on main
     forwarded them) is applied without an exception; the foreign ack prunes nothing."""
     public = scenario.public()
-    world = build_world(public)
+    world = world_for(public)
     agent = agent_node.build_core(public, 0, world)
     ground = ground_node.build_core(public, world)
     agent.outbox = {1: object(), 2: object()}  # type: ignore[dict-item]
@@ -328,8 +330,8 @@ def _flood_and_forge(endpoint: str, nodes: set[str], n_ticks: int) -> dict[str, 
     agent-0 with 8 MB sensor frames for future ticks. Returns what was sent, by kind."""
     import time
 
-    from swarm_fdir.comms.bus import open_bus, peer_config
-    from swarm_fdir.comms.schema import decode
+    from swarm_fdir.wire.bus import open_bus, peer_config
+    from swarm_fdir.wire.schema import decode
 
     sent: dict[str, int] = defaultdict(int)
     with open_bus(peer_config(connect=(endpoint,))) as bus:
@@ -350,7 +352,7 @@ def _flood_and_forge(endpoint: str, nodes: set[str], n_ticks: int) -> dict[str, 
                 continue
             msg = decode(ev.payload)
             seen.setdefault(ev.key, msg)
-            tick = max(tick, getattr(msg, "tick", 0))
+            tick = max(tick, msg.tick if isinstance(msg, TickedMessage) else 0)
         big = 400_000  # 20 bytes per entry: an 8 MB sensor frame
         part = SensorFrame(
             src=keys.SIM,

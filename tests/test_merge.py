@@ -17,10 +17,10 @@ import pytest
 
 from swarm_fdir.app.merge import merge_run, run_scenario
 from swarm_fdir.app.outputs import comparable
-from swarm_fdir.comms.bus import free_tcp_port
-from swarm_fdir.comms.shell import BadInput
 from swarm_fdir.scenario import load_scenario
 from swarm_fdir.studies.run_report import load_run
+from swarm_fdir.wire.bus import free_tcp_port
+from swarm_fdir.wire.shell import BadInput
 from tests.e2e_util import ROOT, SHORT, fdir, read_run, run_inprocess
 
 CUT = ("--set", "time.duration_s=90")  # every node the same override: a shorter run

@@ -12,7 +12,7 @@
 Errors are exceptions, never ``SystemExit``: a bad scenario raises
 :class:`swarm_fdir.ScenarioError` (one line naming the key and the fix), other bad input
 (an unwritable ``out``, no viewer at ``viewer``, an ``out`` holding a previous run: pass
-``force=True`` to overwrite it) :class:`swarm_fdir.comms.shell.BadInput`, worded with the
+``force=True`` to overwrite it) :class:`swarm_fdir.wire.shell.BadInput`, worded with the
 keyword arguments of :func:`run` (``force=True``, not the command line's ``--force``); both are
 ``ValueError`` and nothing has started when they are raised.
 """
@@ -30,10 +30,10 @@ from pathlib import Path
 from typing import Any
 
 from swarm_fdir.app.options import RunOptions
-from swarm_fdir.comms.exitcodes import ExitCode
-from swarm_fdir.comms.shell import BadInput
 from swarm_fdir.scenario import Scenario, ScenarioError
 from swarm_fdir.scenario import load_scenario as _load_scenario
+from swarm_fdir.wire.exitcodes import ExitCode
+from swarm_fdir.wire.shell import BadInput
 
 __all__ = ["RunPaths", "RunResult", "load_scenario", "override", "run"]
 

@@ -30,7 +30,7 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import TypeAlias
 
-from swarm_fdir.comms.exitcodes import ExitCode
+from swarm_fdir.wire.exitcodes import ExitCode
 
 BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
@@ -153,6 +153,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_rerun(sub)
     _add_router(sub)
     _add_certs(sub)
+    _add_plan(sub)
     return parser
 
 
@@ -402,6 +403,13 @@ def _add_router(sub: Subcommands) -> None:
     _secure_arg(router)
 
 
+def _add_plan(sub: Subcommands) -> None:
+    """``fdir plan SCENARIO``: its options live with it (``app/plan.py``, docs/planning.md)."""
+    from swarm_fdir.app.plan import add_parser
+
+    add_parser(sub)
+
+
 def _seed_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=None, help="override the scenario seed")
 
@@ -429,8 +437,8 @@ def _realtime_factor_arg(p: argparse.ArgumentParser, helptext: str | None = None
 
 
 def _agent_ids(text: str) -> tuple[int, ...]:
-    """argparse type of ``fdir agent --id`` (``comms.keys.parse_ids``)."""
-    from swarm_fdir.comms.keys import parse_ids
+    """argparse type of ``fdir agent --id`` (``wire.keys.parse_ids``)."""
+    from swarm_fdir.wire.keys import parse_ids
 
     try:
         return parse_ids(text)
@@ -440,11 +448,11 @@ def _agent_ids(text: str) -> tuple[int, ...]:
 
 def _cmd_router(args) -> int:
     """``fdir router``: prints ``READY`` once listening; runs until SIGINT/SIGTERM."""
-    from swarm_fdir.comms.bus import BusError, run_router
+    from swarm_fdir.wire.bus import BusError, run_router
 
     extra: tuple[tuple[str, str], ...] = ()
     if args.secure is not None:
-        from swarm_fdir.comms.security import SecurityError, router_extra
+        from swarm_fdir.wire.security import SecurityError, router_extra
 
         try:
             extra = router_extra(args.secure)
@@ -453,8 +461,8 @@ def _cmd_router(args) -> int:
             return ExitCode.BAD_INPUT
     counter = None
     if args.secure is not None:  # log and count refused connections and denials (docs/security.md)
-        from swarm_fdir.comms.bus import watch_zenoh_log
-        from swarm_fdir.comms.refusals import RefusalCounter
+        from swarm_fdir.wire.bus import watch_zenoh_log
+        from swarm_fdir.wire.refusals import RefusalCounter
 
         counter = RefusalCounter()
         watch_zenoh_log(counter, lambda line: print(line, file=sys.stderr, flush=True))
@@ -472,7 +480,7 @@ def _cmd_router(args) -> int:
             refused = counter.summary()
             print(f"[router] refusals: {json.dumps(refused, sort_keys=True)}", file=sys.stderr)
             if args.stats is not None:
-                from swarm_fdir.comms.runtime import write_json_atomic
+                from swarm_fdir.jsonfile import write_json_atomic
 
                 with contextlib.suppress(OSError):
                     write_json_atomic(args.stats, refused)
@@ -481,7 +489,7 @@ def _cmd_router(args) -> int:
 
 def _cmd_certs(args) -> int:
     """``fdir certs DIR``: a development CA and one certificate per process."""
-    from swarm_fdir.comms.security import make_certs
+    from swarm_fdir.wire.security import make_certs
 
     if not 1 <= args.agents <= 1000:
         print(f"fdir: --agents {args.agents}: must be in 1..1000", file=sys.stderr)
@@ -525,7 +533,7 @@ def _node_main(args: argparse.Namespace) -> int:
 def _cmd_merge(args: argparse.Namespace) -> int:
     """``fdir merge DIR``: 0 merged (the run complete), 1 merged but incomplete, 2 bad input."""
     from swarm_fdir.app.merge import merge_run, report_merged, run_scenario
-    from swarm_fdir.comms.shell import BadInput
+    from swarm_fdir.wire.shell import BadInput
 
     try:
         scenario = run_scenario(
@@ -558,7 +566,7 @@ def _cmd_check(args: argparse.Namespace) -> int:
 def _cmd_rerun(args: argparse.Namespace) -> int:
     """``fdir rerun DIR KEY``: the run's exit code; 2 no such row or bad output directory."""
     from swarm_fdir.app.rerun import rerun
-    from swarm_fdir.comms.shell import BadInput
+    from swarm_fdir.wire.shell import BadInput
 
     try:
         return rerun(
@@ -645,6 +653,10 @@ def main(argv: list[str] | None = None) -> int:
         return _cmd_router(args)
     if args.command == "certs":
         return _cmd_certs(args)
+    if args.command == "plan":
+        from swarm_fdir.app.plan import run_plan
+
+        return run_plan(args)
     profile_dir = os.environ.get("FDIR_PROFILE_DIR")
     if profile_dir:  # per-process profiles for benchmarks: FDIR_PROFILE_DIR=DIR fdir run ...
         import cProfile

@@ -29,9 +29,9 @@ from swarm_fdir.app.outputs import (
     write_summary,
     write_windows_table,
 )
-from swarm_fdir.comms.runtime import write_json_atomic
-from swarm_fdir.comms.shell import BadInput
+from swarm_fdir.jsonfile import write_json_atomic
 from swarm_fdir.scenario import Scenario, ScenarioError, load_scenario, scenario_to_dict
+from swarm_fdir.wire.shell import BadInput
 
 RUN_FILE = "run.json"
 """``parts/run.json``: the run id of a run whose sim was started by hand."""
@@ -192,7 +192,7 @@ def sim_by_hand(opts, sim_main, *, quiet: bool = False) -> int:
     import dataclasses
 
     from swarm_fdir.app.progress import Progress
-    from swarm_fdir.comms.exitcodes import ExitCode
+    from swarm_fdir.wire.exitcodes import ExitCode
 
     try:
         scenario = run_scenario(

@@ -16,9 +16,9 @@ import sys
 from pathlib import Path
 
 from swarm_fdir.app.options import RunOptions
-from swarm_fdir.comms.exitcodes import ExitCode
-from swarm_fdir.comms.shell import BadInput
 from swarm_fdir.scenario import Scenario, ScenarioError, load_scenario
+from swarm_fdir.wire.exitcodes import ExitCode
+from swarm_fdir.wire.shell import BadInput
 
 
 def row_scenario(campaign_dir: Path, key: str) -> tuple[Path, Scenario, dict]:

@@ -21,6 +21,7 @@ import numpy as np
 from swarm_fdir.inspection.orbits import pro_state_lvlh
 from swarm_fdir.inspection.world import build_world
 from swarm_fdir.scenario import Scenario
+from swarm_fdir.scenario.views import world_spec
 
 SAMPLES_MAX = 20_000
 """Times sampled over the horizon (every tick up to this many, else evenly spread)."""
@@ -104,7 +105,7 @@ def run_size(scenario: Scenario) -> tuple[int, int, int, int]:
 
 def preflight(scenario: Scenario) -> Preflight:
     """Every number ``fdir check`` prints, from the pure model (no simulation)."""
-    world = build_world(scenario.public())
+    world = build_world(world_spec(scenario))  # the public model, faults not in it
     t_s = sample_times_s(scenario.time.duration_s, scenario.time.dt_s)
     pos = np.stack([pro_state_lvlh(p, world.n_rad_s, t_s)[:, :3] for p in world.pros])
     ground = np.asarray(world.ground_pos_lvlh_m, dtype=float)

@@ -31,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+from swarm_fdir.scenario.faults import FAULT_BY_NAME
+
 FIGURES = ("fault_signal.png", "cost.png", "threshold.png", "visible_set.png")
 
 
@@ -108,16 +110,13 @@ def fault_in_file_units(fault: dict) -> str:
     """One fault as the scenario file writes it (degrees for pointing, not radians)."""
     kind = str(fault.get("type", "?"))
     mag = fault.get("magnitude")
-    if mag is None or kind == "transmitter_loss":
+    spec = FAULT_BY_NAME.get(kind)
+    if mag is None:
         size = ""
-    elif kind == "pointing_actuator":
-        size = f", {math.degrees(float(mag)):.3g} deg 1-sigma"
-    elif kind == "orbit_actuator":
-        size = f", {float(mag):.3g} m/s 1-sigma impulses"
-    elif kind == "nav_sensor":
-        size = f", {float(mag):.3g} m bias"
-    else:
+    elif spec is None:  # a type this version does not know: the bare number
         size = f", x{float(mag):.3g}"
+    else:
+        size = spec.magnitude_text(float(mag))
     dur = fault.get("duration_s")
     until = "to the end" if dur is None or not math.isfinite(float(dur)) else f"for {dur:.0f} s"
     return f"agent-{fault.get('agent')}: {kind}{size}, from {float(fault['start_s']):.0f} s {until}"
@@ -153,7 +152,7 @@ def _plt():
 
 def agent_rgb(i: int) -> tuple[float, float, float]:
     """Agent ``i``'s colour, the same as in the viewer (never the alarm's red)."""
-    from swarm_fdir.comms.viz import agent_color
+    from swarm_fdir.wire.viz import agent_color
 
     r, g, b = (int(c) for c in agent_color(i))
     return (r / 255, g / 255, b / 255)
@@ -352,9 +351,9 @@ def visible_sets(
     See the module docstring for the choice of the target POI and the sampled set.
     """
     from swarm_fdir.ground.shadow import random_directions_in_cone
-    from swarm_fdir.inspection.world import build_world
+    from swarm_fdir.wire.worldcache import world_for
 
-    world = build_world(scenario)
+    world = world_for(scenario)
     vis = world.visibility
     visible = vis.query(pos_m, boresight).visible[0]
     rel = world.pois.pos_body_m - pos_m
@@ -395,13 +394,13 @@ def plot_visible_set(summary: dict, rrd: Path, agent: int, t_s: float, out: Path
     """Visible set and epsilon-neighbourhood (paper Fig. 3). Returns the time actually used."""
     from matplotlib.ticker import MaxNLocator
 
-    from swarm_fdir.inspection.world import build_world
     from swarm_fdir.scenario import scenario_from_dict
     from swarm_fdir.sim.viz import read_poses
+    from swarm_fdir.wire.worldcache import world_for
 
     plt = _plt()
     scenario = scenario_from_dict(summary["scenario_resolved"])
-    world = build_world(scenario)
+    world = world_for(scenario)
     times, positions, boresights = read_poses(rrd, agent)
     k = seeing_index(world, times, positions, boresights, t_s)
     pos, fwd = positions[k], boresights[k] / np.linalg.norm(boresights[k])

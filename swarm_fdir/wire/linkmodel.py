@@ -10,6 +10,9 @@ agent-i``). For a message sent at tick ``k`` over link ``l``:
 3. random loss: otherwise dropped with probability ``drop_probability`` (``dropped_random``);
 4. else delivered at tick ``k + 1 + latency_ticks``.
 
+:func:`link_loss_probability` is the model's closed form for a live link: the probability that
+every try at given ticks is lost (the ground's transmitter-loss monitor uses it).
+
 Determinism: each directed link owns a generator spawned from the comms seed in a fixed link
 order; burst chains step every tick whatever the traffic, and messages draw in a canonical order
 (sender order, then the order in the sender's bundle), so the same scenario and seed give the same
@@ -18,30 +21,51 @@ drop pattern regardless of process scheduling.
 
 from __future__ import annotations
 
+import enum
 import math
-from dataclasses import dataclass
+from collections.abc import Iterable
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from swarm_fdir.inspection.vectors import row_norms
 
-OUTCOMES = ("delivered", "dropped_range", "dropped_random", "dropped_burst")
+
+class LinkOutcome(enum.Enum):
+    """What became of one message over a link (steps 1-4 of the module doc); the value is its
+    counter's name in the summary (``comms.totals``, ``comms.per_link``)."""
+
+    DELIVERED = "delivered"
+    DROPPED_RANGE = "dropped_range"
+    DROPPED_RANDOM = "dropped_random"
+    DROPPED_BURST = "dropped_burst"
 
 
 @dataclass
 class LinkCounters:
-    """Per-link message counters: ``sent = delivered + dropped_* + in_flight``."""
+    """Per-link message counters: ``sent = delivered + dropped_* + in_flight``.
+
+    ``outcomes`` counts each :class:`LinkOutcome`; a delivered message is counted when it
+    reaches its receiver (until then it is ``in_flight``)."""
 
     sent: int = 0
-    delivered: int = 0
-    dropped_range: int = 0
-    dropped_random: int = 0
-    dropped_burst: int = 0
+    outcomes: dict[LinkOutcome, int] = field(default_factory=lambda: dict.fromkeys(LinkOutcome, 0))
     in_flight: int = 0
 
+    def add(self, other: LinkCounters) -> None:
+        """Add ``other``'s counts to these."""
+        self.sent += other.sent
+        self.in_flight += other.in_flight
+        for outcome, count in other.outcomes.items():
+            self.outcomes[outcome] += count
+
     def as_dict(self) -> dict[str, int]:
-        """The counters as a plain dict."""
-        return dict(self.__dict__)
+        """The counters as a plain dict: ``sent``, one key per outcome (its value), ``in_flight``."""
+        return {
+            "sent": self.sent,
+            **{outcome.value: count for outcome, count in self.outcomes.items()},
+            "in_flight": self.in_flight,
+        }
 
 
 DRAW_BLOCK = 128  # uniforms pre-drawn per link and refill (memory: links x 128 x 8 bytes)
@@ -152,36 +176,35 @@ class LinkModel:
         self._bad = np.where(self._bad, u >= self.burst_p_exit, u < self.burst_p_enter)
         return changes
 
-    def transmit(self, src: str, dst: str) -> str:
-        """Outcome of one message over ``src -> dst`` at the current tick (see ``OUTCOMES``)."""
+    def transmit(self, src: str, dst: str) -> LinkOutcome:
+        """Outcome of one message over ``src -> dst`` at the current tick."""
         link = self._link[(src, dst)]
         counters = self.counters[link]
         counters.sent += 1
         u = self._uniforms.take(link)  # drawn for every message: the stream ignores range
         if self._in_range is None or not self._in_range[link]:
-            outcome = "dropped_range"
+            outcome = LinkOutcome.DROPPED_RANGE
         elif self._bad[link]:
-            outcome = "dropped_burst"
+            outcome = LinkOutcome.DROPPED_BURST
         elif u < self.drop_probability:
-            outcome = "dropped_random"
+            outcome = LinkOutcome.DROPPED_RANDOM
         else:
             counters.in_flight += 1
-            return "delivered"
-        setattr(counters, outcome, getattr(counters, outcome) + 1)
+            return LinkOutcome.DELIVERED
+        counters.outcomes[outcome] += 1
         return outcome
 
     def delivered(self, src: str, dst: str) -> None:
         """Record that an in-flight message over ``src -> dst`` reached its receiver."""
         counters = self.counters[self._link[(src, dst)]]
         counters.in_flight -= 1
-        counters.delivered += 1
+        counters.outcomes[LinkOutcome.DELIVERED] += 1
 
     def totals(self) -> dict[str, int]:
         """Counters summed over every link."""
         total = LinkCounters()
         for counters in self.counters:
-            for name, value in counters.as_dict().items():
-                setattr(total, name, getattr(total, name) + value)
+            total.add(counters)
         return total.as_dict()
 
     def per_link(self) -> dict[str, dict[str, int]]:
@@ -189,6 +212,51 @@ class LinkModel:
         return {
             f"{a}->{b}": c.as_dict() for (a, b), c in zip(self.pairs, self.counters, strict=True)
         }
+
+
+def link_loss_probability(
+    try_ticks: Iterable[int], drop_probability: float, burst_p_enter: float, burst_p_exit: float
+) -> float:
+    """``P(every try at try_ticks is lost)`` on a live link of :class:`LinkModel` (in range).
+
+    The link is a two-state Gilbert-Elliott chain stepped once per tick (``P(G->B) = a =
+    burst_p_enter``, ``P(B->G) = b = burst_p_exit``); in the bad state every message is lost, in
+    the good one each with ``p = drop_probability``, independently. Forward recursion from the
+    chain's stationary law ``pi = (b, a) / (a + b)`` over the sorted tries: ``v <- v M^d`` for
+    the ``d`` ticks since the previous try, then ``v <- v diag(p, 1)`` (lost); the result is
+    ``sum(v)``. ``M^d = 1 pi + lambda^d (I - 1 pi)`` with ``lambda = 1 - a - b`` (closed form).
+    Starting from ``pi`` is conservative after a delivered message: a delivery means the good
+    state, from which the bad one's probability rises towards ``pi_B`` (``lambda >= 0``), never
+    above it. ``a = 0``: the link is always good (``p^n``); ``b = 0 < a``: always bad at
+    stationarity (1). The ground's silence monitor reads it (``ground.fdir``); the tests check
+    it against :class:`LinkModel` itself (Monte Carlo) and against a sum over the chain's paths.
+    """
+    ticks = sorted(int(t) for t in try_ticks)
+    if not ticks:
+        return 1.0
+    p = min(max(float(drop_probability), 0.0), 1.0)
+    a, b = float(burst_p_enter), float(burst_p_exit)
+    if a <= 0.0:
+        return p ** len(ticks)
+    if b <= 0.0:
+        return 1.0
+    pi_b = a / (a + b)
+    lam = 1.0 - a - b
+    vg, vb = (1.0 - pi_b) * p, pi_b  # after the first try, lost
+    log_scale = 0.0
+    for prev, t in zip(ticks, ticks[1:], strict=False):
+        total = (
+            vg + vb
+        )  # v is kept normalised (its scale in log_scale), so this is 1 after the first
+        if total <= 0.0:
+            return 0.0
+        decay = lam ** (t - prev)
+        # v M^d = total * pi + decay * (v - total * pi), then lost: diag(p, 1)
+        vg = p * (total * (1.0 - pi_b) + decay * (vg - total * (1.0 - pi_b)))
+        vb = total * pi_b + decay * (vb - total * pi_b)
+        log_scale += math.log(vg + vb)
+        vg, vb = vg / (vg + vb), vb / (vg + vb)
+    return math.exp(log_scale) * (vg + vb)
 
 
 def _link_distances_m(
