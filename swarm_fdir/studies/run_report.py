@@ -32,6 +32,17 @@ from pathlib import Path
 import numpy as np
 
 from swarm_fdir.scenario.faults import FAULT_BY_NAME
+from swarm_fdir.studies.figures import (
+    ALARM_RGB,
+    DOWN_RGB,
+    TRUTH_RGB,
+    _mark_alarms,
+    _plt,
+    _unique_legend,
+    agent_rgb,
+    fault_windows,
+    link_down_periods,
+)
 
 FIGURES = ("fault_signal.png", "cost.png", "threshold.png", "visible_set.png")
 
@@ -92,20 +103,6 @@ def _fault_starts(summary: dict, agent: int) -> list[float]:
     return [float(w[0]) for w in fault_windows(summary, agent)]
 
 
-def fault_windows(summary: dict, agent: int) -> list[tuple[float, float, str]]:
-    """``(start_s, end_s, type)`` of every truth fault of ``agent`` (end = run end if open)."""
-    end_run = float(summary.get("sim_time_s", 0.0))
-    out = []
-    for f in summary.get("faults_injected", []):
-        if f.get("agent") != agent or "start_s" not in f:
-            continue
-        start = float(f["start_s"])
-        dur = f.get("duration_s")
-        end = end_run if dur is None or not math.isfinite(float(dur)) else start + float(dur)
-        out.append((start, min(end, end_run), str(f.get("type", "fault"))))
-    return out
-
-
 def fault_in_file_units(fault: dict) -> str:
     """One fault as the scenario file writes it (degrees for pointing, not radians)."""
     kind = str(fault.get("type", "?"))
@@ -122,47 +119,6 @@ def fault_in_file_units(fault: dict) -> str:
     return f"agent-{fault.get('agent')}: {kind}{size}, from {float(fault['start_s']):.0f} s {until}"
 
 
-def link_down_periods(series: dict, agent: int, end_s: float) -> list[tuple[float, float]]:
-    """``(start_s, end_s)`` while agent ``agent`` is out of the ground's range (recorded steps)."""
-    key = f"/links/up/agent-{agent}--ground"
-    if key not in series:
-        return []
-    t, up = series[key]
-    periods, down_since = [], None
-    for ti, ui in zip(t, up, strict=True):
-        if ui < 0.5 and down_since is None:
-            down_since = float(ti)
-        elif ui >= 0.5 and down_since is not None:
-            periods.append((down_since, float(ti)))
-            down_since = None
-    if down_since is not None:
-        periods.append((down_since, end_s))
-    return periods
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    plt.rcParams.update({"font.size": 10, "axes.titlesize": 11, "legend.fontsize": 9})
-    return plt
-
-
-def agent_rgb(i: int) -> tuple[float, float, float]:
-    """Agent ``i``'s colour, the same as in the viewer (never the alarm's red)."""
-    from swarm_fdir.wire.viz import agent_color
-
-    r, g, b = (int(c) for c in agent_color(i))
-    return (r / 255, g / 255, b / 255)
-
-
-TRUTH_RGB = "#f4a582"  # the truth fault window (light orange)
-DOWN_RGB = "0.85"  # link to the ground down (light grey)
-ALARM_RGB = "#d62728"
-
-
 def _shade_context(ax, series: dict, summary: dict, agent: int) -> None:
     """Link-down periods (grey) and the truth fault window (orange) behind the data."""
     end = float(summary.get("sim_time_s", 0.0))
@@ -170,40 +126,6 @@ def _shade_context(ax, series: dict, summary: dict, agent: int) -> None:
         ax.axvspan(lo, hi, color=DOWN_RGB, lw=0, zorder=0, label="out of the ground's range")
     for lo, hi, _ in fault_windows(summary, agent):
         ax.axvspan(lo, hi, color=TRUTH_RGB, alpha=0.35, lw=0, zorder=0, label="fault (truth)")
-
-
-def _mark_alarms(ax, summary: dict, agent: int, *, annotate: bool = True) -> None:
-    """Evidence time (dotted) and decision time (solid, red) of each alarm, with its type."""
-    for alarm in summary["agents"][agent]["alarms"]:
-        t_dec = float(alarm["t_s"])
-        t_ev = alarm.get("evidence_t_s")
-        if t_ev is not None:
-            ax.axvline(t_ev, color=ALARM_RGB, ls=":", lw=1.5, label="alarm evidence time")
-        ax.axvline(t_dec, color=ALARM_RGB, lw=2.0, label="alarm decision time")
-        if annotate:
-            text = f"ALARM {alarm['type']}\ndecided {t_dec:.0f} s"
-            if t_ev is not None:
-                text += f"\nevidence {float(t_ev):.0f} s (delay {t_dec - float(t_ev):.0f} s)"
-            ax.annotate(
-                text,
-                xy=(t_dec, 0.42),
-                xycoords=("data", "axes fraction"),
-                xytext=(6, 0),
-                textcoords="offset points",
-                va="top",
-                fontsize=9,
-                color=ALARM_RGB,
-                fontweight="bold",
-                bbox={"boxstyle": "round", "fc": "white", "ec": ALARM_RGB, "alpha": 0.9},
-            )
-
-
-def _unique_legend(fig_or_ax, axes, **kw) -> None:
-    seen: dict[str, object] = {}
-    for ax in axes:
-        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
-            seen.setdefault(lab, h)
-    fig_or_ax.legend(list(seen.values()), list(seen.keys()), **kw)
 
 
 def _interp(series: dict, key: str, t: np.ndarray) -> np.ndarray | None:

@@ -138,7 +138,7 @@ def _plot_row(
     """One agent's tests over their thresholds, the unarmed spans, exceedances, open alarms;
     returns what was drawn (``unarmed`` spans, each test's ``ratios`` and ``exceeding`` count)."""
     drawn: dict[str, Any] = {"unarmed": unarmed_periods(rows), "tests": {}}
-    from swarm_fdir.studies.run_report import ALARM_RGB
+    from swarm_fdir.studies.figures import ALARM_RGB
 
     for lo, hi in unarmed_periods(rows):
         ax.axvspan(
@@ -226,7 +226,7 @@ def stat_type_in(row: dict, stat: str) -> bool:
 
 def _plot_strip(ax, series: dict, summary: dict, rows: list[dict], agent: int) -> None:
     """The agent's link to the ground: out of range, each report's delivery, in-range drops."""
-    from swarm_fdir.studies.run_report import DOWN_RGB, link_down_periods
+    from swarm_fdir.studies.figures import DOWN_RGB, link_down_periods
 
     end = float(summary.get("sim_time_s", 0.0))
     for lo, hi in link_down_periods(series, agent, end):
@@ -276,7 +276,7 @@ def plot_story(
 ) -> list[dict[str, Any]]:
     """Write the story figure (see the module docstring) to ``out``; returns what each agent's
     row drew (``_plot_row``: unarmed spans, each test's ratios and exceedances)."""
-    from swarm_fdir.studies.run_report import (
+    from swarm_fdir.studies.figures import (
         TRUTH_RGB,
         _mark_alarms,
         _plt,
