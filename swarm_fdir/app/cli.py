@@ -11,7 +11,11 @@ Each node is runnable on its own (one host or several)::
 
 ``fdir run SCENARIO --out DIR`` validates the scenario, starts them all as child processes and
 merges their outputs (``--viewer`` / ``--serve-web`` also stream it live). ``fdir view DIR`` opens
-a run's recording; ``fdir report DIR`` writes the paper's figures to ``DIR/report/``. Exit codes:
+a run's recording; ``fdir report DIR`` writes the paper's figures to ``DIR/report/``; ``fdir merge
+DIR`` collects the ``parts/`` of nodes started by hand into the outputs ``fdir run`` writes (the
+sim started by hand does it for the parts on its host, and shows progress and the headline);
+``fdir check SCENARIO`` previews a run without running it; ``fdir rerun DIR KEY`` re-runs
+one campaign row as a full run. Exit codes:
 0 success, 1 run failed (a node crashed), 2 bad input, 130 interrupted.
 """
 
@@ -143,7 +147,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_agent(sub)
     _add_view(sub)
     _add_report(sub)
+    _add_merge(sub)
+    _add_check(sub)
     _add_campaign(sub)
+    _add_rerun(sub)
     _add_router(sub)
     _add_certs(sub)
     _add_plan(sub)
@@ -273,6 +280,40 @@ def _add_report(sub: Subcommands) -> None:
     )
 
 
+def _add_merge(sub: Subcommands) -> None:
+    """``fdir merge DIR``: a run started by hand gets the outputs of ``fdir run``."""
+    merge = sub.add_parser(
+        "merge",
+        help="collect the parts/ of nodes started by hand into summary.json, events.jsonl and "
+        "recording.rrd (as fdir run does)",
+    )
+    merge.add_argument(
+        "run_dir", type=Path, help="the nodes' --out (every host's parts/ copied into DIR/parts)"
+    )
+    merge.add_argument(
+        "--scenario",
+        type=Path,
+        default=None,
+        help="the nodes' scenario (default: DIR/parts/scenario.json, written by the sim)",
+    )
+    _seed_arg(merge)
+    _set_arg(merge)
+    merge.add_argument("--run-id", default=None, help="run id (default: the sim's)")
+    _no_viz_arg(merge)
+
+
+def _add_check(sub: Subcommands) -> None:
+    """``fdir check SCENARIO``: the pre-flight, without running."""
+    check = sub.add_parser(
+        "check",
+        help="preview a scenario without running it: ranges, link-up fractions, separations, "
+        "unseeable POIs, the run's size, warnings",
+    )
+    check.add_argument("scenario", type=Path, help="scenario TOML file")
+    _seed_arg(check)
+    _set_arg(check)
+
+
 def _add_campaign(sub: Subcommands) -> None:
     """``fdir campaign FILE --out DIR``: a Monte Carlo campaign and its report."""
     campaign = sub.add_parser(
@@ -301,6 +342,31 @@ def _add_campaign(sub: Subcommands) -> None:
         help="run every run from tick 0, even runs that share their fault-free prefix "
         '(seeding = "common"; by default that prefix runs once: the same results)',
     )
+    campaign.add_argument(
+        "--keep-recordings",
+        choices=("all", "failures"),
+        default=None,
+        help="keep each run's recording in DIR/runs/KEY/run/ (fdir report / fdir view open it): "
+        "all runs, or only failures (failed, missed, mistyped or a false alarm: re-run with the "
+        "recording after the campaign, the same results)",
+    )
+
+
+def _add_rerun(sub: Subcommands) -> None:
+    """``fdir rerun DIR KEY``: one campaign row again, as a full run."""
+    rerun = sub.add_parser(
+        "rerun",
+        help="re-run one campaign row by its key (the run_key column) as a full fdir run "
+        "(recording included)",
+    )
+    rerun.add_argument("campaign_dir", type=Path, help="the campaign's --out directory")
+    rerun.add_argument("key", help="the row's run_key, e.g. 0003-6c8dcf69d7")
+    rerun.add_argument(
+        "--out", type=Path, default=None, help="output directory (default: DIR/runs/KEY/replay)"
+    )
+    rerun.add_argument("--in-process", action="store_true", help="without Zenoh (same results)")
+    rerun.add_argument("--force", action="store_true", help="overwrite a previous re-run")
+    _no_viz_arg(rerun)
 
 
 def _add_certs(sub: Subcommands) -> None:
@@ -457,7 +523,63 @@ def _node_main(args: argparse.Namespace) -> int:
     from swarm_fdir.app.options import node_from_args
 
     module = importlib.import_module(NODE_MAINS[args.command])
+    if args.command == "sim" and not args.progress_every:  # started by hand, not by fdir run
+        from swarm_fdir.app.merge import sim_by_hand
+
+        return sim_by_hand(node_from_args(args), module.main)
     return int(module.main(node_from_args(args)))
+
+
+def _cmd_merge(args: argparse.Namespace) -> int:
+    """``fdir merge DIR``: 0 merged (the run complete), 1 merged but incomplete, 2 bad input."""
+    from swarm_fdir.app.merge import merge_run, report_merged, run_scenario
+    from swarm_fdir.wire.shell import BadInput
+
+    try:
+        scenario = run_scenario(
+            args.run_dir, args.scenario, seed=args.seed, overrides=dict(args.set)
+        )
+        summary = merge_run(args.run_dir, scenario, run_id=args.run_id, no_viz=args.no_viz)
+    except BadInput as exc:
+        print(f"fdir: {exc}", file=sys.stderr)
+        return ExitCode.BAD_INPUT
+    report_merged(summary, args.run_dir)
+    return ExitCode.OK if summary.get("complete") else ExitCode.FAILED
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    """``fdir check SCENARIO``: 0 printed (warnings included), 2 bad scenario."""
+    from swarm_fdir.inspection.target import TargetError
+    from swarm_fdir.scenario import ScenarioError, load_scenario
+    from swarm_fdir.studies.preflight import format_preflight, preflight
+
+    try:
+        scenario = load_scenario(args.scenario, seed=args.seed, overrides=dict(args.set) or None)
+        plan = preflight(scenario)
+    except (ScenarioError, TargetError, OSError) as exc:
+        print(f"fdir: {exc}", file=sys.stderr)
+        return ExitCode.BAD_INPUT
+    print("\n".join(format_preflight(plan)))
+    return 0
+
+
+def _cmd_rerun(args: argparse.Namespace) -> int:
+    """``fdir rerun DIR KEY``: the run's exit code; 2 no such row or bad output directory."""
+    from swarm_fdir.app.rerun import rerun
+    from swarm_fdir.wire.shell import BadInput
+
+    try:
+        return rerun(
+            args.campaign_dir,
+            args.key,
+            out=args.out,
+            in_process=args.in_process,
+            force=args.force,
+            no_viz=args.no_viz,
+        )
+    except BadInput as exc:
+        print(f"fdir: {exc}", file=sys.stderr)
+        return ExitCode.BAD_INPUT
 
 
 def _cmd_campaign(args: argparse.Namespace) -> int:
@@ -519,8 +641,14 @@ def main(argv: list[str] | None = None) -> int:
             return ExitCode.BAD_INPUT
         print(f"fdir: report written to {index}", file=sys.stderr)
         return 0
+    if args.command == "merge":
+        return _cmd_merge(args)
+    if args.command == "check":
+        return _cmd_check(args)
     if args.command == "campaign":
         return _cmd_campaign(args)
+    if args.command == "rerun":
+        return _cmd_rerun(args)
     if args.command == "router":
         return _cmd_router(args)
     if args.command == "certs":
