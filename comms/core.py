@@ -58,7 +58,14 @@ MAX_COPIES = 4
 forgeries, in plain mode): the frame's digest says which one is used, the others are counted
 (``unnamed_copy``) and never used. More are dropped (``too_many_copies``); if the real one is
 among them the tick stalls and the sim's barrier timeout ends the run -- a denial of service,
-never a forged input used."""
+never a forged input used -- unless the real one was among those dropped: the dropped copies'
+fingerprints are remembered (``MAX_REFUSED_PER_SLOT``), so a sender that crowds out its own
+named bundle loses that tick's packets (``MessageLost``), the lockstep goes on."""
+
+MAX_REFUSED_PER_SLOT = 64
+"""Fingerprints of refused copies remembered per sender and tick (a message that failed
+validation, or one over ``MAX_COPIES``); beyond this many the slot is marked crowded out, and a
+named bundle not held is then lost too. Bounded: ``COMMS_WINDOW_TICKS`` x senders x this."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -83,6 +90,21 @@ class BundleMissing(RunEvent):
 
     KIND: ClassVar[str] = "bundle_missing"
     node: str
+
+
+@dataclass(frozen=True, kw_only=True)
+class MessageLost(RunEvent):
+    """The bundle a frame names for a sender was refused (it failed validation, or was crowded
+    out by the sender's own copies): that sender's loss for the tick, like a drop; the lockstep
+    goes on (docs/protocol.md, "a refused message is its sender's loss")."""
+
+    KIND: ClassVar[str] = "message_lost"
+    node: str  # the sender
+    tick: int  # the tick the bundle was sent at
+    cause: str  # the refusal reason (``non_finite``, ``too_many_copies``, ...)
+
+
+CROWDED = "too_many_copies"
 
 
 class CommsCore:
@@ -127,6 +149,10 @@ class CommsCore:
         # the inputs the last step used, by (tick, slot), kept one tick more: a different copy
         # that comes after is a reported conflict, not merely stale (``lockstep.TickInbox``)
         self._used: dict[tuple[int, str], Message] = {}
+        # fingerprints of refused bundles by (tick, sender) -> cause (``MAX_REFUSED_PER_SLOT``)
+        self._refused: dict[tuple[int, str], dict[int, str]] = {}
+        self._crowded: set[tuple[int, str]] = set()
+        self._lost_now: dict[str, str] = {}  # senders lost at the last step, and why
         self.rejected: dict[str, int] = {}
         self.events: list[RunEvent] = []
         self.telemetry: list[Telemetry] = []
@@ -148,6 +174,31 @@ class CommsCore:
     def reject(self, reason: str) -> None:
         """Count a rejected input."""
         self.rejected[reason] = self.rejected.get(reason, 0) + 1
+
+    def refused(self, publisher: str, tick: int | None, fingerprint: int, reason: str) -> None:
+        """Remember a bundle the shell refused (``reason``) from ``publisher`` for ``tick``:
+        if the frame names it, the slot closes as lost from that sender (``MessageLost``)."""
+        if tick is None or not (publisher == keys.GROUND or publisher in self.agent_nodes):
+            return
+        if self._window_ticks(tick):
+            self._note_refused(tick, publisher, fingerprint, reason)
+
+    def _window_ticks(self, tick: int) -> bool:
+        return self.tick - 1 <= tick < self.tick - 1 + COMMS_WINDOW_TICKS
+
+    def _note_refused(self, tick: int, sender: str, fingerprint: int, reason: str) -> None:
+        seen = self._refused.setdefault((tick, sender), {})
+        if fingerprint in seen or len(seen) < MAX_REFUSED_PER_SLOT:
+            seen.setdefault(fingerprint, reason)
+        else:
+            self._crowded.add((tick, sender))
+
+    def _lost_cause(self, tick: int, sender: str, want: int) -> str | None:
+        """Why ``sender``'s named bundle of ``tick`` will never be held, or None."""
+        cause = self._refused.get((tick, sender), {}).get(want)
+        if cause is None and (tick, sender) in self._crowded:
+            return CROWDED
+        return cause
 
     def accept(self, msg: Message) -> None:
         """Hold one decoded input for its tick (only the needed tick and the next one; a second,
@@ -187,7 +238,8 @@ class CommsCore:
             if problem is None and any(d == fingerprint for d, _ in copies):
                 problem = "duplicate"
             elif problem is None and len(copies) >= MAX_COPIES:
-                problem = "too_many_copies"
+                problem = CROWDED
+                self._note_refused(msg.tick, msg.src, fingerprint, CROWDED)
             if problem is not None:
                 self.reject(problem)
                 return
@@ -303,14 +355,21 @@ class CommsCore:
         prev = self.tick - 1
         if prev not in self._truth:
             return False
-        return all(self._find(prev, s, d) is not None for s, d in self._wanted().items())
+        return all(
+            self._find(prev, s, d) is not None or self._lost_cause(prev, s, d) is not None
+            for s, d in self._wanted().items()
+        )
 
     def missing(self) -> list[str]:
         """Senders whose bundle for the previous tick has not arrived (for timeouts)."""
         if self.tick == 0:
             return []
         prev = self.tick - 1
-        return [s for s, d in self._wanted().items() if self._find(prev, s, d) is None]
+        return [
+            s
+            for s, d in self._wanted().items()
+            if self._find(prev, s, d) is None and self._lost_cause(prev, s, d) is None
+        ]
 
     def step(self, *, force: bool = False) -> list[tuple[Topic, Message]]:
         """Run the current tick; ``force`` proceeds with missing bundles treated as empty."""
@@ -341,7 +400,8 @@ class CommsCore:
                     self._ground_rx.add(k)
         self._ground_rx = {t for t in self._ground_rx if t >= k - 1}
         if k > 0:  # the sim waits for it at a mail tick; at a quiet one it is the ground's clock
-            msg = Mail(src=keys.COMMS, seq=k, t_ns=t_ns, tick=k, dst=tuple(sorted(mail)))
+            lost = tuple(sorted(self._lost_now))
+            msg = Mail(src=keys.COMMS, seq=k, t_ns=t_ns, tick=k, dst=tuple(sorted(mail)), lost=lost)
             if not self._mail_next and mail:  # deliveries at a tick the frame called quiet: a
                 self.reject("unannounced_delivery")  # forged frame; mailed to the sim anyway
             out.append((Topic("mail") if self._mail_next or mail else Topic("clock"), msg))
@@ -359,7 +419,17 @@ class CommsCore:
                     self.reject("unannounced")
                 elif bundles.get(sender) is not other:  # not the copy the frame names: a
                     self.reject("unnamed_copy")  # forgery, never used (so no event)
+        self._lost_now = {}
+        for sender, want in wanted.items():
+            cause = self._lost_cause(prev, sender, want) if sender not in bundles else None
+            if cause is not None:  # refused: the sender's loss for the tick, like a drop
+                self._lost_now[sender] = cause
+                self.reject("lost_refused")
+        self._refused = {key: v for key, v in self._refused.items() if key[0] >= k}
+        self._crowded = {key for key in self._crowded if key[0] >= k}
         truth = self._truth.pop(prev)
+        for sender, cause in self._lost_now.items():
+            self.events.append(MessageLost(t_ns=truth.t_ns, node=sender, tick=prev, cause=cause))
         self._mail_next = truth.mail_next
         self._truth = {t: m for t, m in self._truth.items() if t >= prev}
         self._roster = {t: ids for t, ids in self._roster.items() if t >= prev}
@@ -372,7 +442,7 @@ class CommsCore:
         self._used = {(prev, "frame"): truth, **{(prev, src): b for src, b in bundles.items()}}
         if force:
             for node in wanted:
-                if node not in bundles:
+                if node not in bundles and node not in self._lost_now:
                     self.events.append(BundleMissing(t_ns=truth.t_ns, node=node))
         deliver_at = k + self.model.latency_ticks
         for sender in self.nodes:

@@ -27,10 +27,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import ClassVar, Protocol
 
+from swarm_fdir.ground.alarms import event
 from swarm_fdir.ground.view import Detected, GroundView
 from swarm_fdir.inspection.infomap import InformationMap
 from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario
+from swarm_fdir.scenario.faults import Signature, of_signature
 from swarm_fdir.wire import keys
 from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.keys import Topic
@@ -69,6 +71,7 @@ class AgentRecord:
     last_rx_tick: int | None = None
     last_share_seq: int = 0  # newest information share taken (older or re-sent copies are not)
     share_duplicates: int = 0
+    refused: int = 0  # its bundles the comms proxy refused (invalid or crowded out): evidence
 
     @property
     def newest(self) -> Report | None:
@@ -102,6 +105,24 @@ class ReportGap(RunEvent):
     agent: int
     from_seq: int
     to_seq: int
+
+
+REFUSED_FAULTY_COUNT = 3
+"""An agent whose named bundles the comms proxy refused this many times is faulty: a healthy
+agent never sends an invalid message (docs/protocol.md, "a refused message is its sender's
+loss"). Typed as the registry's lying-agent type (``Signature.INFLATED_CLAIM``), never cleared."""
+
+REFUSED_TYPE: str = of_signature(Signature.INFLATED_CLAIM).name
+
+
+@dataclass(frozen=True, kw_only=True)
+class MessageRefused(RunEvent):
+    """The comms proxy refused ``agent``'s named bundle of ``tick - 1`` (its mail says so)."""
+
+    KIND: ClassVar[str] = "message_refused"
+    agent: int
+    tick: int
+    count: int  # refused so far
 
 
 class Detector(Protocol):
@@ -141,6 +162,7 @@ class GroundCore:
             world.pois.importance, scenario.target.prior_variance, self.n_agents
         )
         self.records = [AgentRecord() for _ in range(self.n_agents)]
+        self._agent_nodes = frozenset(keys.agent_node(i) for i in range(self.n_agents))
         self.detector: Detector = detector
         self.tick = 0
         self.stopped = False
@@ -216,7 +238,9 @@ class GroundCore:
         t_ns = k * self.dt_ns
         due = self._due(k)
         rx = self._rx.pop(k, "rx")
-        self._rx.pop(k, "mail")
+        mail = self._rx.pop(k, "mail")
+        if isinstance(mail, Mail):
+            self._refused(mail, t_ns)
         self._rx.drop_before(k + 1)
         if rx is not None and not due:
             self.reject("unexpected_message")  # a bundle the mail did not announce
@@ -305,6 +329,29 @@ class GroundCore:
         self.telemetry.append(ReportPoint(t_ns=payload.t_ns, agent=agent, h_i=payload.h_i))
         self._record(self.detector.on_report(agent, payload, self._view(self._shares)))
 
+    def _refused(self, mail: Mail, t_ns: int) -> None:
+        """Evidence from the comms proxy: agents whose named bundle it refused (``Mail.lost``)."""
+        for node in mail.lost:
+            if node not in self._agent_nodes:
+                continue  # the ground's own bundle (it is not evidence about an agent)
+            agent = keys.agent_id(node)
+            record = self.records[agent]
+            record.refused += 1
+            self.events.append(
+                MessageRefused(t_ns=t_ns, agent=agent, tick=mail.tick, count=record.refused)
+            )
+            if record.refused == REFUSED_FAULTY_COUNT:
+                self.events.append(
+                    event(
+                        "fault_identified",
+                        t_ns,
+                        agent,
+                        REFUSED_TYPE,
+                        evidence="refused_messages",
+                        refused=record.refused,
+                    )
+                )
+
     def _view(self, shares: Sequence[tuple]) -> GroundView:
         """What the detector may read of the ground now (``ground.view``)."""
         return GroundView(
@@ -338,6 +385,7 @@ class GroundCore:
                     "late": r.late,
                     "gaps": r.gaps,
                     "share_duplicates": r.share_duplicates,
+                    **({"refused_messages": r.refused} if r.refused else {}),
                 }
                 for i, r in enumerate(self.records)
             ],

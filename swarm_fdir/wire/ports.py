@@ -134,3 +134,13 @@ class RecorderPort(Protocol):
     def close(self) -> None:
         """Flush and close the recording."""
         ...
+
+
+@runtime_checkable
+class RefusalAware(Protocol):
+    """A core that is told which of its inputs the shell refused (the comms proxy): a refused
+    bundle its clock names is its sender's loss for the tick, not a stall."""
+
+    def refused(self, publisher: str, tick: int | None, fingerprint: int, reason: str) -> None:
+        """``publisher``'s message for ``tick`` with wire fingerprint ``fingerprint`` was refused."""
+        ...

@@ -23,7 +23,15 @@ from swarm_fdir.jsonfile import json_safe, write_json_atomic
 from swarm_fdir.wire import keys
 from swarm_fdir.wire.exitcodes import ExitCode
 from swarm_fdir.wire.keys import BatchTopic, Topic, TopicName
-from swarm_fdir.wire.ports import BusEvent, BusPort, NodeCore, RecorderPort, RejectLog, Rejects
+from swarm_fdir.wire.ports import (
+    BusEvent,
+    BusPort,
+    NodeCore,
+    RecorderPort,
+    RefusalAware,
+    RejectLog,
+    Rejects,
+)
 from swarm_fdir.wire.schema import (
     Batch,
     Message,
@@ -32,6 +40,8 @@ from swarm_fdir.wire.schema import (
     TickedMessage,
     decode,
     encode,
+    fingerprint,
+    raw_tick,
 )
 
 SIM_GONE_GRACE_S = 2.0
@@ -143,6 +153,7 @@ def accept_sample(core: NodeCore, key: str, payload: bytes, log: RejectLog) -> M
     except SchemaError as exc:
         core.reject(exc.reason)
         log(key, exc.reason, str(exc))
+        _note_refused(core, key, payload, exc.reason)
         return None
     before = dict(core.rejected)
     try:
@@ -157,6 +168,17 @@ def accept_sample(core: NodeCore, key: str, payload: bytes, log: RejectLog) -> M
                 tick = msg.tick if isinstance(msg, TickedMessage) else "-"
                 log(key, reason, f"{msg.KIND} tick {tick} seq {msg.seq}")
     return msg
+
+
+def _note_refused(core: NodeCore, key: str, payload: bytes, reason: str) -> None:
+    """Tell a core that tracks refusals (``RefusalAware``: the comms proxy) which sender's
+    message of which tick was refused, by its fingerprint: if its clock names that message, the
+    slot closes as the sender's loss instead of stalling the lockstep (docs/protocol.md)."""
+    expected = keys.contract(key)
+    if not isinstance(core, RefusalAware) or expected is None or expected[1] != "tx_bundle":
+        return
+    data = bytes(payload) if isinstance(payload, bytes | bytearray | memoryview) else b""
+    core.refused(expected[0], raw_tick(data), fingerprint(data), reason)
 
 
 def _valid(event: BusEvent) -> bool:

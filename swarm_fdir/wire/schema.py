@@ -255,6 +255,7 @@ class Mail(TickedMessage):
 
     KIND: ClassVar[str] = "mail"
     dst: tuple[str, ...] = field(default=())
+    lost: tuple[str, ...] = field(default=())  # senders whose named bundle of tick-1 was refused
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -833,8 +834,25 @@ def digest(msg: Message) -> int:
     """A 63-bit fingerprint of a message's wire bytes (BLAKE2b, 8 bytes, top bit dropped: a
     msgpack int64), never 0. A step and a frame name the bundle they vouch for by it, so that
     a receiver holding several copies of a slot takes the one the chain of its clock names."""
-    value = int.from_bytes(hashlib.blake2b(encode(msg), digest_size=8).digest(), "big") >> 1
+    return fingerprint(encode(msg))
+
+
+def fingerprint(data: bytes) -> int:
+    """:func:`digest` of a message's wire bytes, valid or not (a refused bundle is named by it)."""
+    value = int.from_bytes(hashlib.blake2b(data, digest_size=8).digest(), "big") >> 1
     return value or 1
+
+
+def raw_tick(data: bytes) -> int | None:
+    """The ``tick`` field of msgpack bytes that failed validation, if it has a plain one."""
+    if len(data) > MAX_MESSAGE_BYTES:
+        return None
+    try:
+        raw = msgpack.unpackb(bytes(data), raw=False, strict_map_key=True)
+    except Exception:  # garbage: no tick
+        return None
+    tick = raw.get("tick") if type(raw) is dict else None
+    return tick if type(tick) is int and 0 <= tick < 2**63 else None
 
 
 def same_message(a: Message, b: Message) -> bool:
