@@ -7,6 +7,7 @@ target's centre of mass (the chief is the LVLH origin, docs/design.md#frames-and
 from __future__ import annotations
 
 import logging
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -18,6 +19,14 @@ if TYPE_CHECKING:
 
 BUILTIN_PREFIX = "builtin:"
 BUILTIN_NAMES = ("satellite", "cube", "sphere")
+
+
+MAX_MESH_BYTES = 256 * 2**20
+"""Largest mesh file read (a 5-million-triangle binary STL): bigger is refused before reading."""
+
+MAX_VERTEX_M = 1.0e4
+"""Largest vertex coordinate accepted [m]: an inspection target is metres across; a vertex
+beyond 10 km is a unit or file error (and 1e300 overflows the POI sampling)."""
 
 
 class TargetError(ValueError):
@@ -137,17 +146,73 @@ def load_mesh(spec: str | Path) -> trimesh.Trimesh:
     if text.startswith(BUILTIN_PREFIX):
         return builtin_mesh(text[len(BUILTIN_PREFIX) :])
     path = Path(text)
-    if not path.is_file():
-        raise _mesh_error(path, "no such file")
-    try:
-        loaded = trimesh.load(path, force="mesh")
+    problem = file_problem(path, MAX_MESH_BYTES)
+    if problem is None and path.suffix.lower() == ".stl":
+        problem = _stl_problem(path)
+    if problem is not None:
+        raise _mesh_error(path, problem)
+    try:  # unprocessed first: trimesh's processing drops NaN vertices silently
+        loaded = trimesh.load(path, force="mesh", process=False)
     except Exception as exc:  # trimesh raises many types for bad files
         raise _mesh_error(path, f"unreadable ({type(exc).__name__}: {exc})") from exc
     if not isinstance(loaded, trimesh.Trimesh):
         raise _mesh_error(path, f"not a triangle mesh ({type(loaded).__name__})")
+    problem = _vertex_problem(np.asarray(loaded.vertices, dtype=np.float64))
+    if problem is not None:
+        raise _mesh_error(path, problem)
+    loaded.process()  # what ``trimesh.load`` does by default (merge vertices, ...)
     if len(loaded.faces) == 0 or float(loaded.area) <= 0.0:
         raise _mesh_error(path, "empty (no faces with area)")
     return loaded
+
+
+def file_problem(path: Path, max_bytes: int) -> str | None:
+    """Why ``path`` cannot be read as an input file (missing, a device, a FIFO, a directory,
+    too large), or None. Checked before opening: ``/dev/zero`` would be read forever."""
+    try:
+        info = path.stat()
+    except OSError:
+        return "no such file"
+    if not stat.S_ISREG(info.st_mode):
+        kind = "a directory" if stat.S_ISDIR(info.st_mode) else "a special file (device or FIFO)"
+        return f"not a regular file: {kind}"
+    if info.st_size > max_bytes:
+        return f"too large ({info.st_size} bytes > {max_bytes})"
+    return None
+
+
+def _stl_problem(path: Path) -> str | None:
+    """A binary STL whose triangle count does not match its size and that is not ASCII STL
+    (trimesh would try to guess an encoding, and fail with an unrelated import error)."""
+    with path.open("rb") as f:
+        head = f.read(84)
+        size = path.stat().st_size
+        if head[:5].lower() == b"solid":
+            f.seek(0)
+            sample = f.read(4096)
+            if all(32 <= b < 127 or b in (9, 10, 13) for b in sample):
+                return None  # ASCII STL: trimesh's text parser checks the rest
+    if len(head) < 84:
+        return f"not an STL file ({size} bytes: shorter than a binary STL header)"
+    count = int.from_bytes(head[80:84], "little")
+    if 84 + 50 * count != size:
+        return (
+            f"corrupt binary STL: its header says {count} triangles "
+            f"({84 + 50 * count} bytes) but the file has {size} bytes"
+        )
+    return None
+
+
+def _vertex_problem(vertices: np.ndarray) -> str | None:
+    """NaN/inf or absurd vertex coordinates (``MAX_VERTEX_M``), or None."""
+    if vertices.size and not np.isfinite(vertices).all():
+        bad = int((~np.isfinite(vertices)).any(axis=1).sum())
+        return f"{bad} vertices are NaN or infinite"
+    if vertices.size and float(np.abs(vertices).max()) > MAX_VERTEX_M:
+        return (
+            f"a vertex coordinate is {float(np.abs(vertices).max()):.3g} m (> {MAX_VERTEX_M:g} m)"
+        )
+    return None
 
 
 def sample_pois(

@@ -14,6 +14,7 @@ from swarm_fdir.scenario.model import Scenario, ScenarioError
 from swarm_fdir.scenario.parse import (
     _check_seed,
     apply_overrides,
+    check_scenario_file,
     parse_scenario,
     read_scenario_document,
 )
@@ -40,6 +41,7 @@ def load_scenario(
     """
     p = Path(path)
     if p.suffix == ".json":
+        check_scenario_file(p)
         try:
             scenario = scenario_from_dict(json.loads(p.read_text(encoding="utf-8")))
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:

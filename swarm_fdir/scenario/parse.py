@@ -6,6 +6,7 @@ import copy
 import math
 import os
 import re
+import stat
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
@@ -316,6 +317,8 @@ def _resolve_mesh(t: _Table, base_dir: Path) -> str:
     if not path.is_absolute():
         path = base_dir / path
     path = path.resolve()
+    if path.exists() and not path.is_file():
+        raise t.fail("mesh", mesh, f"not a regular file ({path}: a directory, device or FIFO)")
     if not path.is_file():
         raise t.fail("mesh", mesh, f"no such mesh file ({path}); or use builtin:satellite")
     if not os.access(path, os.R_OK):
@@ -364,6 +367,11 @@ def _parse_sensor(t: _Table, time: TimeConfig) -> SensorConfig:
     )
 
 
+MAX_TICKS = 1_000_000
+"""Most ticks a run may have (the default scenario has a few thousand; at about a thousand
+ticks a second this is a quarter-hour run, and its per-tick telemetry hundreds of MB)."""
+
+
 def _parse_time(t: _Table, orbit: OrbitConfig) -> TimeConfig:
     """``[time]``; ``duration_orbits`` is converted with the orbit period."""
     dt_s = t.number("dt_s", lo=0.0, hi=3600.0, lo_open=True)
@@ -391,6 +399,14 @@ def _parse_time(t: _Table, orbit: OrbitConfig) -> TimeConfig:
         )
     if duration_s / dt_s < 1.0 - _TICK_TOL:
         raise t.fail(name, shown, f"the run must last at least one tick (time.dt_s = {dt_s:g})")
+    if duration_s / dt_s > MAX_TICKS + _TICK_TOL:
+        raise t.fail(
+            "dt_s",
+            dt_s,
+            f"the run would have {duration_s / dt_s:.3g} ticks (> {MAX_TICKS:,}: every tick is "
+            "a lockstep round of every node, so the run would not end in any useful time and its "
+            "per-tick records would not fit in memory); raise time.dt_s or shorten the run",
+        )
     return TimeConfig(dt_s=dt_s, duration_s=duration_s)
 
 
@@ -615,9 +631,29 @@ def apply_overrides(data: Mapping[str, Any], overrides: Mapping[str, object]) ->
     return doc
 
 
+MAX_SCENARIO_BYTES = 4 * 2**20
+"""Largest scenario file read (the shipped ones are a few kB)."""
+
+
+def check_scenario_file(p: Path) -> None:
+    """Raise ``ScenarioError`` unless ``p`` is a regular file of a scenario's size (checked
+    before reading: ``/dev/zero`` would be read forever, a FIFO would block)."""
+    try:
+        info = p.stat()
+    except OSError as exc:
+        raise ScenarioError(f"{p}: cannot read scenario file: {exc}") from None
+    if not stat.S_ISREG(info.st_mode):
+        raise ScenarioError(f"{p}: not a regular file (a directory, device or FIFO)")
+    if info.st_size > MAX_SCENARIO_BYTES:
+        raise ScenarioError(
+            f"{p}: scenario file too large ({info.st_size} bytes > {MAX_SCENARIO_BYTES})"
+        )
+
+
 def read_scenario_document(path: str | os.PathLike[str]) -> dict[str, Any]:
     """The raw document of a scenario file (TOML), before validation."""
     p = Path(path)
+    check_scenario_file(p)
     try:
         text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
@@ -626,3 +662,8 @@ def read_scenario_document(path: str | os.PathLike[str]) -> dict[str, Any]:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise _toml_error(p, text, exc) from None
+    except RecursionError:  # tomllib recurses once per nested array or inline table
+        raise ScenarioError(
+            f"{p}: arrays or inline tables nested too deeply (no scenario key nests more "
+            "than a few levels)"
+        ) from None
