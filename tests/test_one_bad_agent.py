@@ -20,7 +20,7 @@ from swarm_fdir.comms.core import MAX_COPIES, MessageLost
 from swarm_fdir.ground.core import REFUSED_FAULTY_COUNT, REFUSED_TYPE
 from swarm_fdir.wire.keys import Topic
 from swarm_fdir.wire.schema import AgentStep, Message, Packet, Report, TxBundle, digest
-from tests.test_hostile import _strip, attacked_run, clean, scenario  # noqa: F401
+from tests.test_hostile import _strip, attacked_run, clean, scenario  # noqa: F401, F811
 
 LIAR = "agent-2"
 
@@ -74,7 +74,7 @@ def _lost(events: list[dict]) -> list[dict]:
     return [e for e in events if e.get("kind") == MessageLost.KIND]
 
 
-def test_a_nan_report_is_the_agents_loss_and_evidence_not_a_stall(scenario, tmp_path) -> None:
+def test_a_nan_report_is_the_agents_loss_and_evidence_not_a_stall(scenario, tmp_path) -> None:  # noqa: F811
     liar = NanLiar()
     events, summary = attacked_run(scenario, tmp_path, liar)
     assert liar.lied > REFUSED_FAULTY_COUNT
