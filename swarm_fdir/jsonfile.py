@@ -29,12 +29,20 @@ def json_safe(value: object) -> object:
     return to_jsonable(value, non_finite="null")
 
 
-def write_json_atomic(path: Path, obj: object) -> None:
+def write_json_atomic(path: Path, obj: object, *, first: str | None = None) -> None:
     """Write JSON to ``path`` via a temp file and rename (a crash never leaves half a file).
 
-    The text is built in memory first; on any error (a full disk) the temp file is removed and
-    the error raised, ``path`` left as it was."""
-    text = json.dumps(json_safe(obj), indent=2, sort_keys=True, allow_nan=False) + "\n"
+    Keys are sorted, except that a top-level key ``first`` (if present) comes first (a run's
+    ``tampered`` verdict, ``app.outputs``). The text is built in memory first; on any error (a
+    full disk) the temp file is removed and the error raised, ``path`` left as it was."""
+    safe = json_safe(obj)
+    if first is not None and isinstance(safe, dict) and first in safe:
+        head = json.dumps({first: safe[first]}, indent=2, sort_keys=True, allow_nan=False)
+        rest = {k: v for k, v in safe.items() if k != first}
+        tail = json.dumps(rest, indent=2, sort_keys=True, allow_nan=False)
+        text = head[:-2] + ("," + tail[1:] if rest else "\n}") + "\n"
+    else:
+        text = json.dumps(safe, indent=2, sort_keys=True, allow_nan=False) + "\n"
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:

@@ -24,7 +24,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from swarm_fdir.app.options import RunOptions
-from swarm_fdir.app.outputs import build_summary, merge_events, prepare_out_dir, write_summary
+from swarm_fdir.app.outputs import (
+    build_summary,
+    lock_out_dir,
+    merge_events,
+    prepare_out_dir,
+    write_summary,
+)
 from swarm_fdir.app.process import EOF, ManagedProcess, ProcessStartError, raise_interrupt
 from swarm_fdir.app.progress import Progress
 from swarm_fdir.inspection.poi_check import warning_line as poi_warning
@@ -125,8 +131,20 @@ def execute(opts: RunOptions, scenario: Scenario) -> LaunchResult:
             raise BadInput(str(exc)) from None
     check_memory(scenario, processes=not opts.in_process)
     out = Path(opts.out)
-    prepare_out_dir(out, force=opts.force)
-    check_out_dir(out)
+    lock = lock_out_dir(out)  # one launch per --out at a time, held until this returns
+    try:
+        prepare_out_dir(out, force=opts.force)
+        check_out_dir(out)
+        return _execute_locked(opts, scenario, out, live_url)
+    finally:
+        if lock is not None:
+            lock.close()
+
+
+def _execute_locked(
+    opts: RunOptions, scenario: Scenario, out: Path, live_url: str | None
+) -> LaunchResult:
+    """:func:`execute` once ``out`` is locked and prepared."""
     run_id = keys.check_run_id(opts.run_id or f"run-{uuid.uuid4().hex[:12]}")
     main = threading.current_thread() is threading.main_thread()
     previous_term = signal.signal(signal.SIGTERM, raise_interrupt) if main else None
@@ -323,6 +341,14 @@ def _headline(summary: dict) -> str:
     state = "complete" if summary.get("complete") else "INCOMPLETE"
     if not summary.get("complete") and summary.get("reason"):
         state += f" ({summary['reason']})"
+    tampered = summary.get("tampered") or {}
+    if tampered:
+        state += (
+            f"; TAMPERED: {tampered.get('conflicts', 0)} message conflicts, "
+            f"{tampered.get('refused_messages', 0)} messages refused"
+            + ("; the router refused peers" if "router_refusals" in tampered else "")
+            + " (summary.json: tampered)"
+        )
     return (
         f"fdir: {summary.get('ticks', 0)} ticks, {summary.get('sim_time_s') or 0:.0f} s sim in "
         f"{summary.get('wall_time_s') or 0:.1f} s wall; H {h_text}; "

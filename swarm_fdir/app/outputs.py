@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import fcntl
 import json
 import os
 import shutil
 from pathlib import Path
+from typing import IO
 
 from swarm_fdir.jsonfile import json_safe, write_json_atomic
 from swarm_fdir.scenario import scenario_to_dict
@@ -36,6 +38,39 @@ SUMMARY_RESERVE_BYTES = 8192
 final summary is then written over it, as small as needed, and is always valid JSON."""
 
 
+LOCK = ".fdir-lock"
+"""The lock file of a launch on an ``--out`` (``lock_out_dir``: one launch at a time)."""
+
+
+def lock_out_dir(out: Path) -> IO[str] | None:
+    """Take ``out``'s launch lock (an advisory ``flock`` held while the returned file is open;
+    it holds the launcher's pid); :class:`BadInput` naming the holder's pid if another launch
+    has it. None if ``out`` is not a directory (``prepare_out_dir`` refuses it). Taken before
+    ``prepare_out_dir``: a second ``--force`` launch may not delete a running launch's parts."""
+    if out.is_symlink() and not out.exists() or (out.exists() and not out.is_dir()):
+        return None
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        handle = (out / LOCK).open("a+", encoding="utf-8")
+    except OSError as exc:
+        raise BadInput(f"--out {out}: cannot write there ({exc.strerror or exc})") from None
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        handle.seek(0)
+        holder = handle.read().strip() or "unknown"
+        handle.close()
+        raise BadInput(
+            f"--out {out}: another launch (pid {holder}) is running on it; wait for it to end "
+            "or give another directory"
+        ) from None
+    handle.seek(0)
+    handle.truncate()
+    handle.write(f"{os.getpid()}\n")
+    handle.flush()
+    return handle
+
+
 def prepare_out_dir(out: Path, *, force: bool = False) -> None:
     """Make ``out`` ready for a run, touching nothing that is not ours; :class:`BadInput` else.
 
@@ -48,7 +83,7 @@ def prepare_out_dir(out: Path, *, force: bool = False) -> None:
         raise BadInput(f"--out {out}: a dangling symlink; give a directory")
     if out.exists() and not out.is_dir():
         raise BadInput(f"--out {out}: not a directory")
-    entries = sorted(p.name for p in out.iterdir()) if out.is_dir() else []
+    entries = sorted(p.name for p in out.iterdir() if p.name != LOCK) if out.is_dir() else []
     if entries:
         if MARKER not in entries:
             shown = ", ".join(entries[:3]) + (", ..." if len(entries) > 3 else "")
@@ -127,7 +162,7 @@ def write_summary(out_dir: Path, summary: dict) -> str | None:
     """Write ``summary.json``: in full, else (disk full) as small as needed over the reserved
     placeholder. Returns None, or the one-line reason the full summary could not be written."""
     try:
-        write_json_atomic(out_dir / "summary.json", summary)
+        write_json_atomic(out_dir / "summary.json", summary, first="tampered")
         return None
     except OSError as exc:
         reason = f"cannot write {out_dir / 'summary.json'}: {exc.strerror or exc}"
@@ -288,12 +323,35 @@ def build_summary(
     if refusals.exists():  # a secured run's router: refused connections, access-control denials
         with contextlib.suppress(OSError, ValueError):
             summary["refused"] = json.loads(refusals.read_text())
+    tampered = tampering(summary["rejected"], summary.get("refused"))
+    if tampered:  # first in the file: a run that was attacked says so before its results
+        summary = {"tampered": tampered, **summary}
     if write:
         reason = write_summary(out_dir, summary)
         if reason is not None:
             summary["complete"] = False
             summary["write_error"] = reason
     return json_safe(summary)
+
+
+def tampering(rejected: dict[str, dict[str, int]], refused: dict | None) -> dict:
+    """What says a run was tampered with (empty: nothing): messages our own nodes never send --
+    conflicting copies of a slot (a forgery that may have been used), every other refusal by
+    reason, and a secured router's refusals. A clean run refuses nothing."""
+    by_reason: dict[str, int] = {}
+    for counts in rejected.values():
+        for reason, n in counts.items():
+            by_reason[reason] = by_reason.get(reason, 0) + n
+    out: dict = {}
+    if by_reason:
+        out["conflicts"] = by_reason.get("conflict", 0)
+        out["refused_messages"] = sum(by_reason.values())
+        out["by_reason"] = dict(sorted(by_reason.items()))
+    denied = (refused or {}).get("acl_denied") or {}
+    tls = (refused or {}).get("tls_refused") or 0
+    if denied or tls:
+        out["router_refusals"] = {"denied_peers": sorted(denied), "tls_refused": tls}
+    return out
 
 
 def _reason(sim: dict, interrupted: bool, errors: dict[str, str]) -> str:
@@ -314,5 +372,6 @@ def _reason(sim: dict, interrupted: bool, errors: dict[str, str]) -> str:
 
 def comparable(summary: dict) -> dict:
     """A summary without wall-clock and run-identity fields (for determinism comparisons)."""
-    skip = (*WALL_FIELDS, "run_id", "mode", "refused")  # refused: the router's, not a result
+    # refused: the router's; tampered: a verdict on the inputs (from ``rejected``), not a result
+    skip = (*WALL_FIELDS, "run_id", "mode", "refused", "tampered")
     return {k: v for k, v in summary.items() if k not in skip}

@@ -1,0 +1,82 @@
+"""Issue 35 #7: one launch per ``--out`` at a time, and a tampered run says so.
+
+Before: two launches with ``--force`` on one ``--out`` both finished "complete" while the second
+deleted the first's parts mid-run; message conflicts from a forged frame were counted but
+neither the headline nor the top of ``summary.json`` said the run was tampered with.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+from swarm_fdir.app.cli import main
+from swarm_fdir.app.launcher import _headline
+from swarm_fdir.app.outputs import LOCK, lock_out_dir
+from tests.e2e_util import SHORT
+from tests.test_hostile import attacked_run, next_tick_race, scenario  # noqa: F401
+
+
+def test_a_second_launch_on_a_locked_out_is_refused_with_the_first_pid(capsys, tmp_path) -> None:
+    out = tmp_path / "out"
+    lock = lock_out_dir(out)
+    assert lock is not None
+    try:
+        argv = ["run", "--in-process", "--no-viz", "--quiet", "--force", "--out", str(out)]
+        rc = main([*argv, str(SHORT)])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert rc == 2
+        assert err == [
+            f"fdir: --out {out}: another launch (pid {os.getpid()}) is running on it; wait for "
+            "it to end or give another directory"
+        ]
+        assert sorted(p.name for p in out.iterdir()) == [LOCK]  # nothing of the first touched
+    finally:
+        lock.close()
+    rc = main([*argv, str(SHORT)])  # released: the next launch runs, and leaves it usable
+    capsys.readouterr()
+    assert rc == 0 and lock_out_dir(out) is not None
+
+
+def test_two_real_launches_on_one_out(tmp_path) -> None:
+    """A real first launch holds the lock for its whole run; the second, with --force, is
+    refused naming the first's pid and the first completes with its outputs intact."""
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "swarm_fdir", "run", "--in-process", "--no-viz", "--quiet"]
+    cmd += ["--realtime-factor", "50"]  # 300 s of sim in about 6 s: the second comes mid-run
+    cmd += ["--force", "--out", str(out), str(SHORT)]
+    first = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:
+            text = (out / LOCK).read_text() if (out / LOCK).exists() else ""
+            if text.strip() == str(first.pid):
+                break
+            time.sleep(0.05)
+        second = subprocess.run(cmd, stderr=subprocess.PIPE, text=True, timeout=60)
+        assert first.poll() is None, "the first launch ended before the second was tried"
+        assert second.returncode == 2
+        assert f"another launch (pid {first.pid})" in second.stderr
+        assert first.wait(timeout=60) == 0
+    finally:
+        if first.poll() is None:
+            first.kill()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["complete"] and "tampered" not in summary
+
+
+def test_a_tampered_run_says_so_first(scenario, tmp_path) -> None:  # noqa: F811
+    _, summary = attacked_run(scenario, tmp_path, next_tick_race)
+    on_disk = json.loads((tmp_path / "summary.json").read_text())
+    assert next(iter(on_disk)) == "tampered"
+    assert on_disk["tampered"]["conflicts"] >= 1
+    line = _headline(summary)
+    assert "TAMPERED: " in line and "message conflicts" in line
+
+
+def test_a_clean_summary_has_no_tampered_key(scenario, tmp_path) -> None:  # noqa: F811
+    _, summary = attacked_run(scenario, tmp_path)
+    assert "tampered" not in summary and "TAMPERED" not in _headline(summary)
