@@ -51,13 +51,13 @@ from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario, report_retry_ticks, share_retry_ticks
 from swarm_fdir.wire import keys
 from swarm_fdir.wire.events import RunEvent
+from swarm_fdir.wire.claims import claim_limits
 from swarm_fdir.wire.keys import Topic
 from swarm_fdir.wire.lockstep import TickInbox, conflict_event, stop_problem
 from swarm_fdir.wire.schema import (
     Ack,
     AgentStep,
     InfoShare,
-    Limits,
     Message,
     Packet,
     Report,
@@ -107,7 +107,8 @@ class AgentCore:
         self.dt_ns = scenario.time.dt_ns
         self.n_ticks = scenario.time.n_ticks
         self.n_agents = scenario.agents.count
-        self.limits = Limits(n_agents=self.n_agents, n_pois=world.pois.count)
+        # the same physics bounds on claims at the ground and every neighbour (``wire.claims``)
+        self.limits = claim_limits(scenario, world.pois.count, float(world.pois.importance.max()))
         self.report_every = round(scenario.fdir.report_interval_s / self.dt_s)
         self.consensus_every = round(scenario.fdir.consensus_interval_s / self.dt_s)
         self.retry_offsets = frozenset(report_retry_ticks(scenario))

@@ -35,6 +35,7 @@ from swarm_fdir.scenario import Scenario
 from swarm_fdir.scenario.faults import Signature, of_signature
 from swarm_fdir.wire import keys
 from swarm_fdir.wire.events import RunEvent
+from swarm_fdir.wire.claims import claim_limits
 from swarm_fdir.wire.keys import Topic
 from swarm_fdir.wire.lockstep import (
     GROUND_SYNC_TICKS,
@@ -46,7 +47,6 @@ from swarm_fdir.wire.lockstep import (
 from swarm_fdir.wire.schema import (
     Ack,
     InfoShare,
-    Limits,
     Mail,
     Message,
     Packet,
@@ -71,7 +71,8 @@ class AgentRecord:
     last_rx_tick: int | None = None
     last_share_seq: int = 0  # newest information share taken (older or re-sent copies are not)
     share_duplicates: int = 0
-    refused: int = 0  # its bundles the comms proxy refused (invalid or crowded out): evidence
+    refused: int = 0  # its messages refused (invalid, crowded out, impossible): evidence
+    identified: bool = False  # identified as faulty on that evidence (never cleared)
 
     @property
     def newest(self) -> Report | None:
@@ -123,6 +124,24 @@ class MessageRefused(RunEvent):
     agent: int
     tick: int
     count: int  # refused so far
+    cause: str  # ``refused_messages`` (by comms), ``impossible_claim``, ``decreasing_claim``, ...
+
+
+CLAIM_PROBLEMS = frozenset({"impossible_claim", "out_of_range"})
+"""Refusals of an agent's report or share that are evidence against it (``schema.claim_problem``)."""
+
+
+def _falls(reports: dict[int, Report], new: Report) -> bool:
+    """Whether ``new`` has a cumulative sum (``h_i``, ``n_obs``, ``gain_sum``) below an earlier
+    report's or above a later one's (by ``seq``): an honest agent's sums never decrease."""
+    before = max((s for s in reports if s < new.seq), default=None)
+    after = min((s for s in reports if s > new.seq), default=None)
+    for lo, hi in ((reports.get(before), new), (new, reports.get(after))):
+        if lo is None or hi is None:
+            continue
+        if hi.n_obs < lo.n_obs or hi.h_i < lo.h_i or hi.gain_sum < lo.gain_sum:
+            return True
+    return False
 
 
 class Detector(Protocol):
@@ -157,7 +176,8 @@ class GroundCore:
         self.dt_s = scenario.time.dt_s
         self.dt_ns = scenario.time.dt_ns
         self.n_ticks = scenario.time.n_ticks
-        self.limits = Limits(n_agents=self.n_agents, n_pois=world.pois.count)
+        # the same physics bounds on claims at the ground and every neighbour (``wire.claims``)
+        self.limits = claim_limits(scenario, world.pois.count, float(world.pois.importance.max()))
         self.map = InformationMap(
             world.pois.importance, scenario.target.prior_variance, self.n_agents
         )
@@ -288,6 +308,8 @@ class GroundCore:
             problem = "bad_destination"
         if problem is not None:
             self.reject(problem)  # checked against the scenario before the shadows see it
+            if problem in CLAIM_PROBLEMS:  # a claim no sensor can give: evidence against it
+                self._evidence(agent, t_ns, k, problem)
             return
         if isinstance(payload, InfoShare):
             if self.ack_shares:
@@ -309,6 +331,10 @@ class GroundCore:
         record.last_rx_tick = k
         if payload.seq in record.reports:
             record.duplicates += 1
+            return
+        if _falls(record.reports, payload):  # a cumulative sum that fell: a proven lie
+            self.reject("decreasing_claim")
+            self._evidence(agent, t_ns, k, "decreasing_claim", proven=True)
             return
         newest = max(record.reports) if record.reports else 0
         received = ReportReceived
@@ -334,23 +360,32 @@ class GroundCore:
         for node in mail.lost:
             if node not in self._agent_nodes:
                 continue  # the ground's own bundle (it is not evidence about an agent)
-            agent = keys.agent_id(node)
-            record = self.records[agent]
-            record.refused += 1
-            self.events.append(
-                MessageRefused(t_ns=t_ns, agent=agent, tick=mail.tick, count=record.refused)
+            self._evidence(keys.agent_id(node), t_ns, mail.tick, "refused_messages")
+
+    def _evidence(self, agent: int, t_ns: int, tick: int, cause: str, proven: bool = False) -> None:
+        """One refused message of ``agent`` (``cause``): counted, an event; the agent is faulty
+        at the ``REFUSED_FAULTY_COUNT``-th (a healthy agent sends none), or at once when the
+        message is a ``proven`` lie (a cumulative sum that fell). Never cleared."""
+        record = self.records[agent]
+        record.refused += 1
+        self.events.append(
+            MessageRefused(
+                t_ns=t_ns, agent=agent, tick=tick, count=record.refused, cause=cause
             )
-            if record.refused == REFUSED_FAULTY_COUNT:
-                self.events.append(
-                    event(
-                        "fault_identified",
-                        t_ns,
-                        agent,
-                        REFUSED_TYPE,
-                        evidence="refused_messages",
-                        refused=record.refused,
-                    )
+        )
+        first = not record.identified
+        if first and (proven or record.refused >= REFUSED_FAULTY_COUNT):
+            record.identified = True
+            self.events.append(
+                event(
+                    "fault_identified",
+                    t_ns,
+                    agent,
+                    REFUSED_TYPE,
+                    evidence=cause,
+                    refused=record.refused,
                 )
+            )
 
     def _view(self, shares: Sequence[tuple]) -> GroundView:
         """What the detector may read of the ground now (``ground.view``)."""

@@ -14,12 +14,13 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
 import pytest
 
 from swarm_fdir.comms.core import MAX_COPIES, MessageLost
 from swarm_fdir.ground.core import REFUSED_FAULTY_COUNT, REFUSED_TYPE
 from swarm_fdir.wire.keys import Topic
-from swarm_fdir.wire.schema import AgentStep, Message, Packet, Report, TxBundle, digest
+from swarm_fdir.wire.schema import AgentStep, InfoShare, Message, Packet, Report, TxBundle, digest
 from tests.test_hostile import _strip, attacked_run, clean, scenario  # noqa: F401, F811
 
 LIAR = "agent-2"
@@ -101,3 +102,86 @@ def test_a_flood_on_its_own_key_costs_only_that_agent(scenario, clean, tmp_path,
         assert lost and {e["node"] for e in lost} == {LIAR}
         assert {e["cause"] for e in lost} == {"too_many_copies"}
         assert len(lost) <= 3
+
+
+# ---------------------------------------------------------------- #5 physics bounds on claims
+
+
+class Rewriter:
+    """Agent 2 rewrites its own packets (``change(payload) -> payload``), consistently: its step
+    names the rewritten bundle's digest, as its own process would."""
+
+    def __init__(self, change) -> None:
+        self.change = change
+        self.rewritten: dict[int, TxBundle] = {}
+
+    def __call__(self, topic: Topic, msg: Message):
+        if isinstance(msg, AgentStep) and msg.src == LIAR and msg.tick in self.rewritten:
+            fake = self.rewritten.pop(msg.tick)
+            return [], dataclasses.replace(msg, tx_digest=digest(fake))
+        if not (isinstance(msg, TxBundle) and msg.src == LIAR):
+            return [], None
+        packets = tuple(
+            Packet(src=p.src, dst=p.dst, payload=self.change(p.payload)) for p in msg.packets
+        )
+        fake = dataclasses.replace(msg, packets=packets)
+        self.rewritten[msg.tick] = fake
+        return [], fake
+
+
+def _huge_gains(payload):
+    if isinstance(payload, InfoShare):
+        return dataclasses.replace(payload, gains=np.full_like(payload.gains, 1e308))
+    return payload
+
+
+def _decreasing(payload):
+    if isinstance(payload, Report):
+        return dataclasses.replace(payload, h_i=1.0 / payload.seq)
+    return payload
+
+
+def _negative(payload):
+    if isinstance(payload, Report):
+        return dataclasses.replace(payload, h_i=-payload.h_i - 1.0)
+    return payload
+
+
+def _absurd(payload):
+    if isinstance(payload, Report):
+        return dataclasses.replace(payload, h_i=1e300, gain_sum=1e300, inv_range_sq_sum=1e300)
+    return payload
+
+
+@pytest.mark.parametrize(
+    ("change", "cause"),
+    [
+        (_huge_gains, "impossible_claim"),
+        (_decreasing, "decreasing_claim"),
+        (_negative, "out_of_range"),
+        (_absurd, "impossible_claim"),
+    ],
+)
+def test_impossible_claims_are_refused_and_prove_the_liar(
+    scenario,  # noqa: F811
+    clean,  # noqa: F811
+    tmp_path,
+    change,
+    cause,
+) -> None:
+    events, summary = attacked_run(scenario, tmp_path, Rewriter(change))
+    assert summary["complete"]
+    refused = [e for e in events if e.get("kind") == "message_refused"]
+    assert refused and {e["agent"] for e in refused} == {2}
+    assert cause in {e["cause"] for e in refused}
+    typed = [e for e in events if e.get("agent") == 2 and e.get("kind") == "fault_identified"]
+    assert any(e["type"] == REFUSED_TYPE and e.get("evidence") == cause for e in typed)
+    cleared = [e for e in events if e.get("agent") == 2 and e.get("kind") == "alarm_cleared"]
+    first = min(e["t_ns"] for e in typed if e.get("evidence") == cause)
+    assert not [e for e in cleared if e["t_ns"] > first and e.get("type") == REFUSED_TYPE]
+    h_ground = summary["global"]["H_ground_final"]
+    assert np.isfinite(h_ground) and h_ground > 0.5 * clean[1]["global"]["H_ground_final"]
+    if change is _huge_gains:  # neighbours refuse them too (one shared check): nobody fuses
+        agents = summary["rejected"]
+        refusing = [i for i in (0, 1, 3, 4) if agents[f"agent-{i}"].get("impossible_claim", 0)]
+        assert refusing, agents

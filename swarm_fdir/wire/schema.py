@@ -732,10 +732,59 @@ def _check_ranges(msg: Message) -> None:
 
 @dataclass(frozen=True)
 class Limits:
-    """The sizes a message is checked against: agent count and POI count of the scenario."""
+    """The sizes a message is checked against: agent count and POI count of the scenario, and
+    (``wire.claims.claim_limits``; infinite: unchecked) the physics bounds on what an agent may
+    claim -- the information one agent can add to one POI per second at the closest range the
+    geometry allows (``max_gain_rate``), ``max(phi psi)`` (``max_h_per_gain``: ``H_i`` is at most
+    that times the information gained), ``1 / d_min^2`` and one tick of slack (``dt_s``)."""
 
     n_agents: int
     n_pois: int
+    max_gain_rate: float = math.inf
+    max_h_per_gain: float = math.inf
+    max_inv_range_sq: float = math.inf
+    dt_s: float = 0.0
+
+
+CLAIM_RTOL = 1e-6
+"""Relative rounding slack of the claim bounds (every bound is orders of magnitude loose)."""
+
+
+def claim_problem(payload: Report | InfoShare, limits: Limits) -> str | None:
+    """Why an agent's report or share claims what no sensor can physically give (a reason tag),
+    or None: negative cumulative sums (``out_of_range``); more information than ``max_gain_rate``
+    for the time elapsed, ``H_i`` above ``max_h_per_gain`` times the information gained, more
+    ``1/d^2`` than the closest range allows, more observations than POIs x ticks
+    (``impossible_claim``). The one check of the ground and of every neighbour (docs/fdir.md,
+    "Physics bounds on claims"). Unchecked with the default (infinite) limits: the comms proxy
+    carries claims to the ground, which judges them (and counts them as evidence)."""
+    if math.isinf(limits.max_gain_rate):
+        return None
+    elapsed_s = max(payload.t_ns, 0) * 1e-9 + limits.dt_s
+    cap = limits.max_gain_rate * elapsed_s * (1.0 + CLAIM_RTOL)
+    if isinstance(payload, InfoShare):
+        if payload.gains.size and float(payload.gains.max()) > cap:
+            return "impossible_claim"
+        return None
+    sums = (
+        payload.h_i,
+        payload.gain_sum,
+        payload.range_sum_m,
+        payload.nav_range_sum_m,
+        payload.inv_range_sq_sum,
+        payload.pointing_err_sum_rad,
+    )
+    if min(sums) < 0.0:
+        return "out_of_range"
+    if payload.gain_sum > limits.n_pois * cap:
+        return "impossible_claim"
+    if payload.h_i > limits.max_h_per_gain * payload.gain_sum * (1.0 + CLAIM_RTOL) + 1e-300:
+        return "impossible_claim"
+    if payload.inv_range_sq_sum > limits.max_inv_range_sq * payload.n_obs * (1.0 + CLAIM_RTOL):
+        return "impossible_claim"
+    if limits.dt_s > 0 and payload.n_obs > limits.n_pois * (elapsed_s / limits.dt_s + 1.0):
+        return "impossible_claim"
+    return None
 
 
 def _agent_ok(agent: int, limits: Limits) -> bool:
@@ -753,7 +802,7 @@ def payload_problem(payload: Message, limits: Limits) -> str | None:
             return "out_of_range"
         if payload.src != f"agent-{payload.agent}":
             return "forged_source"  # an agent reports only about itself
-        return None
+        return claim_problem(payload, limits)
     if isinstance(payload, InfoShare):
         if payload.src != f"agent-{payload.agent}":
             return "forged_source"  # a share is sent by the agent it names
@@ -765,7 +814,7 @@ def payload_problem(payload: Message, limits: Limits) -> str | None:
             return "agent_out_of_range"
         if payload.gains.size and payload.gains.min() < 0:
             return "out_of_range"
-        return None
+        return claim_problem(payload, limits)
     if isinstance(payload, Ack):
         if payload.src != "ground":
             return "forged_source"  # only the ground acks
