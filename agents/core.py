@@ -50,8 +50,8 @@ from swarm_fdir.inspection.vectors import as_vec, norm, row_norms
 from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario, report_retry_ticks, share_retry_ticks
 from swarm_fdir.wire import keys
-from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.claims import claim_limits
+from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.keys import Topic
 from swarm_fdir.wire.lockstep import TickInbox, conflict_event, stop_problem
 from swarm_fdir.wire.schema import (

@@ -46,6 +46,7 @@ from swarm_fdir.wire.schema import (
     Stop,
     TxBundle,
     digest,
+    held_bytes,
     message_problem,
     packet_problem,
     same_message,
@@ -61,6 +62,20 @@ among them the tick stalls and the sim's barrier timeout ends the run -- a denia
 never a forged input used -- unless the real one was among those dropped: the dropped copies'
 fingerprints are remembered (``MAX_REFUSED_PER_SLOT``), so a sender that crowds out its own
 named bundle loses that tick's packets (``MessageLost``), the lockstep goes on."""
+
+SENDER_BUDGET_MIN_BYTES = 16 * 2**20
+"""The least look-ahead memory each sender's held bundles may take (``sender_budget_bytes``)."""
+
+
+def sender_budget_bytes(n_agents: int, n_pois: int) -> int:
+    """Memory one sender's bundles held ahead of their tick may take [bytes] (``held_bytes``):
+    ``SENDER_BUDGET_MIN_BYTES``, or four of the largest honest information shares (one row per
+    agent and POI, 8 bytes each) if larger. An honest sender publishes one bundle per tick,
+    shares only at epoch ticks, so it never comes near; a bundle over the budget is refused
+    (``over_budget``) and, if its frame names it, is its sender's loss for the tick. The total
+    is this times the senders (agents and the ground): 96 MiB for the shipped scenarios."""
+    return max(SENDER_BUDGET_MIN_BYTES, 4 * (8 * n_agents * n_pois + 4096))
+
 
 MAX_REFUSED_PER_SLOT = 64
 """Fingerprints of refused copies remembered per sender and tick (a message that failed
@@ -105,6 +120,7 @@ class MessageLost(RunEvent):
 
 
 CROWDED = "too_many_copies"
+OVER_BUDGET = "over_budget"
 
 
 class CommsCore:
@@ -153,6 +169,9 @@ class CommsCore:
         self._refused: dict[tuple[int, str], dict[int, str]] = {}
         self._crowded: set[tuple[int, str]] = set()
         self._lost_now: dict[str, str] = {}  # senders lost at the last step, and why
+        self.budget_bytes = sender_budget_bytes(self.n_agents, self.limits.n_pois)
+        self._held_bytes: dict[str, int] = defaultdict(int)  # per sender, in ``_tx``
+        self.peak_held_bytes = 0  # all senders together (the summary reports it)
         self.rejected: dict[str, int] = {}
         self.events: list[RunEvent] = []
         self.telemetry: list[Telemetry] = []
@@ -240,10 +259,16 @@ class CommsCore:
             elif problem is None and len(copies) >= MAX_COPIES:
                 problem = CROWDED
                 self._note_refused(msg.tick, msg.src, fingerprint, CROWDED)
+            size = held_bytes(msg) if problem is None else 0
+            if problem is None and self._held_bytes[msg.src] + size > self.budget_bytes:
+                problem = OVER_BUDGET
+                self._note_refused(msg.tick, msg.src, fingerprint, OVER_BUDGET)
             if problem is not None:
                 self.reject(problem)
                 return
             copies.append((fingerprint, msg))  # the frame's digest picks the one used
+            self._held_bytes[msg.src] += size
+            self.peak_held_bytes = max(self.peak_held_bytes, sum(self._held_bytes.values()))
         else:
             self.reject("unexpected_message")
 
@@ -412,6 +437,8 @@ class CommsCore:
         prev = k - 1
         wanted = self._wanted()
         held = self._tx.pop(prev, {})
+        for sender, copies in held.items():
+            self._held_bytes[sender] -= sum(held_bytes(m) for _, m in copies)
         bundles = {s: b for s, d in wanted.items() if (b := _copy(held, s, d)) is not None}
         for sender, copies in held.items():
             for _, other in copies:
@@ -478,6 +505,7 @@ class CommsCore:
             "totals": self.model.totals(),
             "per_link": self.model.per_link(),
             "rejected": dict(sorted(self.rejected.items())),
+            "peak_held_mb": round(self.peak_held_bytes / 2**20, 1),
         }
 
 

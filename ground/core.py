@@ -34,8 +34,8 @@ from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario
 from swarm_fdir.scenario.faults import Signature, of_signature
 from swarm_fdir.wire import keys
-from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.claims import claim_limits
+from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.keys import Topic
 from swarm_fdir.wire.lockstep import (
     GROUND_SYNC_TICKS,
@@ -369,9 +369,7 @@ class GroundCore:
         record = self.records[agent]
         record.refused += 1
         self.events.append(
-            MessageRefused(
-                t_ns=t_ns, agent=agent, tick=tick, count=record.refused, cause=cause
-            )
+            MessageRefused(t_ns=t_ns, agent=agent, tick=tick, count=record.refused, cause=cause)
         )
         first = not record.identified
         if first and (proven or record.refused >= REFUSED_FAULTY_COUNT):

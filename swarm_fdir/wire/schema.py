@@ -904,6 +904,24 @@ def raw_tick(data: bytes) -> int | None:
     return tick if type(tick) is int and 0 <= tick < 2**63 else None
 
 
+PACKET_OVERHEAD_BYTES = 512
+"""Held-memory estimate of one packet besides its arrays (its fields and Python objects)."""
+
+
+def held_bytes(msg: Message) -> int:
+    """An upper estimate of the memory a decoded message holds [bytes]: its float/int arrays
+    (decoded arrays are views of the received bytes, which they keep alive) plus
+    ``PACKET_OVERHEAD_BYTES`` per packet and for the message itself (look-ahead budgets)."""
+    total = PACKET_OVERHEAD_BYTES
+    for name in _codec(type(msg)).names:
+        value = getattr(msg, name)
+        if isinstance(value, np.ndarray):
+            total += value.nbytes
+        elif type(value) is tuple and value and isinstance(value[0], Packet):
+            total += sum(held_bytes(p.payload) + PACKET_OVERHEAD_BYTES for p in value)
+    return total
+
+
 def same_message(a: Message, b: Message) -> bool:
     """Whether two messages are the same on the wire (a re-sent duplicate, not a conflict)."""
     return a is b or encode(a) == encode(b)

@@ -1,0 +1,40 @@
+"""Issue 35 #3: what the comms proxy holds ahead of its tick is bounded in megabytes per sender
+(``comms.core.sender_budget_bytes``) and in total (that times the senders), under the flood of
+the issue: 216 forged 15 MB bundles inside the look-ahead window (before: 18 ticks x 4 copies x
+16 MiB per sender, 136 MB -> 3.3 GB and an abort)."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+from swarm_fdir.comms import node as comms_node
+from swarm_fdir.comms.core import SENDER_BUDGET_MIN_BYTES, sender_budget_bytes
+from swarm_fdir.scenario import load_scenario
+from tests.e2e_util import SHORT
+
+_BENCH = Path(__file__).resolve().parents[1] / "bench" / "bench_flood_memory.py"
+
+
+def _bench():
+    spec = importlib.util.spec_from_file_location("bench_flood_memory", _BENCH)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_flood_is_held_within_the_budget() -> None:
+    core = comms_node.build_core(load_scenario(SHORT))
+    assert core.budget_bytes == SENDER_BUDGET_MIN_BYTES == 16 * 2**20
+    n = _bench().flood(core, 216, gains=400_000)  # 3.2 MB each (the bench: 15 MB), faster
+    assert n == 216
+    assert 0 < core.peak_held_bytes <= core.budget_bytes * (core.n_agents + 1)
+    assert all(b <= core.budget_bytes for b in core._held_bytes.values())
+    assert core.rejected["over_budget"] > 100  # counted, never held
+
+
+def test_the_budget_grows_with_the_largest_honest_share() -> None:
+    assert sender_budget_bytes(5, 200) == SENDER_BUDGET_MIN_BYTES
+    big = sender_budget_bytes(100, 100_000)  # a share row per agent and POI: 80 MB
+    assert big == 4 * (8 * 100 * 100_000 + 4096)
