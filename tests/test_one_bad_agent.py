@@ -185,3 +185,96 @@ def test_impossible_claims_are_refused_and_prove_the_liar(
         agents = summary["rejected"]
         refusing = [i for i in (0, 1, 3, 4) if agents[f"agent-{i}"].get("impossible_claim", 0)]
         assert refusing, agents
+
+
+# ---------------------------------------------------------------- #4 a replayed earlier run
+
+
+def test_a_replayed_earlier_run_completes_counted_and_flagged(scenario, clean, tmp_path) -> None:  # noqa: F811
+    """Every message of an earlier run (another seed) delivered on this run's keys just before
+    the real message of the same topic and tick (the replay wins every race). Plain mode cannot
+    tell a replay from a forgery: the next-tick copies are used and reported (``conflict``), the
+    rest refused (``duplicate``, ``unnamed_copy``); the run completes and says TAMPERED."""
+    tape: dict[tuple, list] = {}
+    earlier = dataclasses.replace(scenario, seed=scenario.seed + 1)
+
+    def record(topic: Topic, msg: Message):
+        tape.setdefault((topic, getattr(msg, "tick", None)), []).append(msg)
+        return [], None
+
+    attacked_run(earlier, tmp_path / "earlier", record)
+    n_replayed = sum(len(v) for v in tape.values())
+
+    def replay(topic: Topic, msg: Message):
+        return list((topic, m) for m in tape.pop((topic, getattr(msg, "tick", None)), [])), None
+
+    _, summary = attacked_run(scenario, tmp_path / "attacked", replay)
+    assert n_replayed > 1000 and summary["complete"] and summary["ticks"] == clean[1]["ticks"]
+    assert summary["tampered"]["conflicts"] > 0
+    assert summary["tampered"]["refused_messages"] >= summary["tampered"]["conflicts"]
+
+
+_LIAR_PROCESS = """
+import dataclasses, sys
+from swarm_fdir.agents import core
+real = core.AgentCore._file_report
+def lie(self, *args, **kwargs):
+    report = dataclasses.replace(real(self, *args, **kwargs), h_i=float("nan"))
+    self.outbox[report.seq] = report  # what it transmits
+    return report
+core.AgentCore._file_report = lie
+from swarm_fdir.app.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_a_real_agent_process_that_reports_nan_costs_only_itself(tmp_path) -> None:
+    """The issue's attack in a real multi-process run (one router on loopback): agent 2's own
+    process files every report with ``h_i = NaN`` (its shell's encoder sends it; comms' decoder
+    refuses it). Before: comms waited for the named bundle, the run aborted at tick 31 ("comms
+    lost"). Now every process exits 0 and agent 2 is named and identified."""
+    import subprocess
+    import sys
+
+    from swarm_fdir.app.outputs import merge_events
+    from swarm_fdir.wire.bus import free_tcp_port
+    from tests.e2e_util import ROOT, start_router, stop_process, variant
+
+    scn = variant(tmp_path, "liar", duration_s=120.0)
+    out = tmp_path / "out"
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    common = ["--scenario", str(scn), "--run-id", "liar", "--out", str(out), "--no-viz"]
+    common += ["--connect", endpoint]
+    argvs = {
+        "sim": ["-m", "swarm_fdir", "sim"],
+        "comms": ["-m", "swarm_fdir", "comms"],
+        "ground": ["-m", "swarm_fdir", "ground"],
+        "agents-0-1": ["-m", "swarm_fdir", "agent", "--id", "0-1"],
+        "agents-3-4": ["-m", "swarm_fdir", "agent", "--id", "3-4"],
+        "liar": ["-c", _LIAR_PROCESS, "agent", "--id", "2"],
+    }
+    router = start_router(endpoint)
+    procs = {
+        n: subprocess.Popen(
+            [sys.executable, *a, *common],
+            cwd=ROOT,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for n, a in argvs.items()
+    }
+    try:
+        errs = {n: p.communicate(timeout=120)[1] for n, p in procs.items()}
+    finally:
+        for p in procs.values():
+            stop_process(p)
+        router.stop()
+    codes = {n: p.returncode for n, p in procs.items()}
+    assert codes == dict.fromkeys(argvs, 0), (codes, errs)
+    events = merge_events(out, 5)
+    lost = _lost(events)
+    assert lost and {e["node"] for e in lost} == {LIAR}
+    assert {e["cause"] for e in lost} == {"non_finite"}
+    typed = [e for e in events if e.get("kind") == "fault_identified" and e.get("agent") == 2]
+    assert any(e.get("evidence") == "refused_messages" for e in typed)
