@@ -136,7 +136,9 @@ def _falls(reports: dict[int, Report], new: Report) -> bool:
     report's or above a later one's (by ``seq``): an honest agent's sums never decrease."""
     before = max((s for s in reports if s < new.seq), default=None)
     after = min((s for s in reports if s > new.seq), default=None)
-    for lo, hi in ((reports.get(before), new), (new, reports.get(after))):
+    earlier = reports[before] if before is not None else None
+    later = reports[after] if after is not None else None
+    for lo, hi in ((earlier, new), (new, later)):
         if lo is None or hi is None:
             continue
         if hi.n_obs < lo.n_obs or hi.h_i < lo.h_i or hi.gain_sum < lo.gain_sum:
