@@ -193,3 +193,61 @@ def test_router_restart_mid_run_gives_the_uninterrupted_results(netns, scenario,
     assert events == clean_events
     strip = lambda s: {k: v for k, v in comparable(s).items() if k != "rejected"}  # noqa: E731
     assert strip(summary) == strip(clean_summary)
+
+
+_FULL_OUTAGES = os.environ.get("FDIR_OUTAGE_FULL") == "1"
+
+
+@pytest.mark.parametrize(
+    "down_s",
+    [
+        5.0,
+        pytest.param(
+            15.0, marks=pytest.mark.skipif(not _FULL_OUTAGES, reason="FDIR_OUTAGE_FULL=1")
+        ),
+        pytest.param(
+            29.0, marks=pytest.mark.skipif(not _FULL_OUTAGES, reason="FDIR_OUTAGE_FULL=1")
+        ),
+        31.0,
+    ],
+)
+def test_router_down_for_seconds(netns, scenario, tmp_path, down_s) -> None:
+    """Issue 35 #2: the router killed and restarted ``down_s`` later. Within the documented bound
+    (``runtime.RECONNECT_S`` = 30 s, the barrier timeout 30 s) the run gives the uninterrupted
+    run's results (before: 4 s already aborted -- the 2 s grace for the sim's token was counted
+    from its loss, not from the link's return, and the peers are visible before the token is
+    re-announced); beyond it a clean abort that names the router. In ``make test``: 5 s and 31 s
+    (about a minute and a half); 15 s and 29 s with ``FDIR_OUTAGE_FULL=1``."""
+    names, addrs = netns
+    out = tmp_path / "down"
+    out.mkdir()
+    router = _start_router(names, addrs, tmp_path / "router1.log")
+    procs = _start_nodes(names, addrs, scenario, out, "rd", "--realtime-factor", "20")
+    try:
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline and not (out / "parts" / "ground.events.jsonl").exists():
+            time.sleep(0.1)
+        time.sleep(2.0)
+        router.kill()
+        router.wait()
+        time.sleep(down_s)
+        router = _start_router(names, addrs, tmp_path / "router2.log")
+        code = procs["sim"].wait(timeout=180)
+        for proc in procs.values():
+            proc.wait(timeout=60)
+    finally:
+        _stop_all({**procs, "router": router})
+    full = {n: (out / "logs" / f"{n}.log").read_text() for n in procs}
+    logs = {n: text[-1500:] for n, text in full.items()}
+    events, summary = _results(scenario, out, "rd")
+    if down_s < 30.0:
+        assert code == 0, logs["sim"]
+        assert {n: p.returncode for n, p in procs.items()} == dict.fromkeys(procs, 0), logs
+        clean_events, clean_summary = run_inprocess(load_scenario(scenario), tmp_path / "single")
+        assert summary["complete"] and events == clean_events
+        strip = lambda s: {k: v for k, v in comparable(s).items() if k != "rejected"}  # noqa: E731
+        assert strip(summary) == strip(clean_summary)
+    else:
+        assert code == 1, logs["sim"]
+        assert not summary["complete"]
+        assert "router down?" in (summary["reason"] or "") + full["sim"], logs["sim"]

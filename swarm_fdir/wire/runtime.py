@@ -262,6 +262,8 @@ class _NodeLoop:
     confirm_stop: bool
     last: float = field(default_factory=time.monotonic)  # when something last arrived
     sim_gone: float | None = None  # when the sim's liveliness token vanished (None: it is there)
+    link_lost: bool = False  # this process had no link while the sim's token was gone
+    link_back: float = 0.0  # when the link came back (the sim's token's grace starts then)
     pending_stops: list[tuple[float, str, bytes]] = field(default_factory=list)  # arrival, sample
     gone_nodes: set[str] = field(default_factory=set)  # whose token vanished (back: re-send)
     host_out: list[tuple[str, bytes]] = field(default_factory=list)  # a host's last publication
@@ -310,12 +312,26 @@ class _NodeLoop:
             print(f"[{self.name}] {interrupted()}: stopping", file=sys.stderr)
             return ExitCode.INTERRUPTED
         # the session query (bus.peers) only once the sim's token is gone: not per message
-        if self.sim_gone is not None and time.monotonic() - self.sim_gone > (
-            grace := SIM_GONE_GRACE_S if self.bus.peers() else RECONNECT_S  # no link: wait
-        ):
+        if self.sim_gone is None:
+            return None
+        now = time.monotonic()
+        if not self.bus.peers():  # no link (a router restart): wait for it up to RECONNECT_S
+            self.link_lost = True
+            if now - self.sim_gone > RECONNECT_S:
+                print(
+                    f"[{self.name}] no link to the Zenoh network (the router or every peer) for "
+                    f"{RECONNECT_S:.0f} s, and the sim's liveliness token with it: stopping",
+                    file=sys.stderr,
+                )
+                return ExitCode.FAILED
+            return None
+        if self.link_lost:  # the link is back: the sim's token gets its grace from now on (it is
+            self.link_lost = False  # re-announced after the peers are visible again)
+            self.link_back = now
+        if now - max(self.sim_gone, self.link_back) > SIM_GONE_GRACE_S:
             print(
                 f"[{self.name}] the sim's liveliness token vanished and no stop came "
-                f"within {grace:.0f} s (the sim died or the network is gone): stopping",
+                f"within {SIM_GONE_GRACE_S:.0f} s (the sim died): stopping",
                 file=sys.stderr,
             )
             return ExitCode.FAILED
@@ -326,6 +342,8 @@ class _NodeLoop:
         node = keys.node_from_alive_key(event.key)
         if node == keys.SIM:
             self.sim_gone = time.monotonic() if event.kind == "gone" else None
+            if event.kind != "gone":
+                self.link_lost = False
         if event.kind == "gone":
             self.gone_nodes.add(node)
         elif node in self.gone_nodes:  # back after a network outage (a router restart): the
