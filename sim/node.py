@@ -161,6 +161,7 @@ def run_sim(
     last_progress = time.monotonic()
     last_out: list[tuple[str, bytes]] = []  # the last tick's messages (re-sent after an outage)
     outage: tuple[float, set[str]] | None = None  # (since, nodes not back yet)
+    link_back: float | None = None  # when the sim's link came back during an outage
     gone: set[str] = set()  # members whose token vanished
     while code == 0 and not core.finished:
         if core.outbox:  # a roster after a drop: the comms proxy stops waiting for that agent
@@ -197,7 +198,7 @@ def run_sim(
                         f"once: router down?); waiting up to {barrier_timeout_s:.0f} s for it",
                         file=sys.stderr,
                     )
-                    outage = (time.monotonic(), set(lost))
+                    outage, link_back = (time.monotonic(), set(lost)), None
                 for name in back:  # came back within the window: it may have missed messages
                     gone.discard(name)
                     resend(bus, last_out)
@@ -210,7 +211,13 @@ def run_sim(
                     print("[sim] every node is back: the run goes on", file=sys.stderr)
                     outage, last_progress = None, time.monotonic()
         if outage is not None:
-            if time.monotonic() - outage[0] > barrier_timeout_s:
+            now = time.monotonic()
+            if link_back is None and bus.peers():  # the sim's own link is back: the tokens
+                link_back = now  # are re-announced after it (issue 35: grace from the return)
+            limit = outage[0] + barrier_timeout_s
+            if link_back is not None:
+                limit = max(limit, link_back + OUTAGE_RETURN_GRACE_S)
+            if now > limit:
                 for name in sorted(outage[1]):
                     core.node_lost(
                         name,
@@ -232,6 +239,12 @@ def run_sim(
     finish_node(core, writer, viz, extra={"loop_wall_s": time.monotonic() - wall0})
     time.sleep(0.2)  # let the Stop reach everyone before the session closes
     return code
+
+
+OUTAGE_RETURN_GRACE_S = 5.0
+"""After a network outage (every node vanished at once), how long the sim waits for the nodes'
+tokens once its own link is back, even if the barrier timeout has passed by then: the link is
+back before the tokens are re-announced, so an outage just under the bound still survives."""
 
 
 def _tokens_gone(

@@ -221,7 +221,9 @@ def test_router_down_for_seconds(netns, scenario, tmp_path, down_s) -> None:
     names, addrs = netns
     out = tmp_path / "down"
     out.mkdir()
+    started = time.monotonic()
     router = _start_router(names, addrs, tmp_path / "router1.log")
+    startup_s = time.monotonic() - started  # the new router is down this long after its start
     procs = _start_nodes(names, addrs, scenario, out, "rd", "--realtime-factor", "20")
     try:
         deadline = time.monotonic() + 90
@@ -230,7 +232,7 @@ def test_router_down_for_seconds(netns, scenario, tmp_path, down_s) -> None:
         time.sleep(2.0)
         router.kill()
         router.wait()
-        time.sleep(down_s)
+        time.sleep(max(0.0, down_s - startup_s))  # not listening for down_s in all
         router = _start_router(names, addrs, tmp_path / "router2.log")
         code = procs["sim"].wait(timeout=180)
         for proc in procs.values():
