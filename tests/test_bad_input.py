@@ -105,3 +105,18 @@ def test_deep_nesting_special_files_and_too_many_ticks(capsys, tmp_path) -> None
     rc, err = _run(capsys, fine, tmp_path / "o3")
     assert rc == 2 and len(err) == 1
     assert err[0].startswith("fdir: time.dt_s = 1e-09: the run would have 3e+11 ticks")
+
+
+def test_a_fifo_or_a_resolved_scenario_from_a_device_is_refused(capsys, tmp_path) -> None:
+    """Attacks of our own: a FIFO as the scenario (reading it would block forever) and a
+    ``.json`` resolved scenario that is a device."""
+    import os
+
+    fifo = tmp_path / "s.toml"
+    os.mkfifo(fifo)
+    rc, err = _run(capsys, fifo, tmp_path / "o1")
+    assert rc == 2 and len(err) == 1 and "not a regular file" in err[0]
+    dev = tmp_path / "dev.json"
+    dev.symlink_to("/dev/zero")
+    rc, err = _run(capsys, dev, tmp_path / "o2")
+    assert rc == 2 and len(err) == 1 and "not a regular file" in err[0]

@@ -80,3 +80,19 @@ def test_a_tampered_run_says_so_first(scenario, tmp_path) -> None:  # noqa: F811
 def test_a_clean_summary_has_no_tampered_key(scenario, tmp_path) -> None:  # noqa: F811
     _, summary = attacked_run(scenario, tmp_path)
     assert "tampered" not in summary and "TAMPERED" not in _headline(summary)
+
+
+def test_a_symlinked_lock_file_is_refused_and_its_target_untouched(capsys, tmp_path) -> None:
+    """An attack of our own: ``--out/.fdir-lock`` a symlink to a file of the user's; opening it
+    for the pid would truncate that file. Refused, the target unchanged."""
+    out = tmp_path / "out"
+    out.mkdir()
+    precious = tmp_path / "precious.txt"
+    precious.write_text("keep me\n")
+    (out / LOCK).symlink_to(precious)
+    rc = main(["run", "--in-process", "--no-viz", "--quiet", "--out", str(out), str(SHORT)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and err == [
+        f"fdir: --out {out}: {LOCK} is a symlink, not ours; remove it yourself"
+    ]
+    assert precious.read_text() == "keep me\n"

@@ -51,8 +51,14 @@ def lock_out_dir(out: Path) -> IO[str] | None:
         return None
     try:
         out.mkdir(parents=True, exist_ok=True)
-        handle = (out / LOCK).open("a+", encoding="utf-8")
+        # never through a symlink: ``.fdir-lock -> ~/file`` would truncate that file
+        fd = os.open(out / LOCK, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
+        handle = os.fdopen(fd, "r+", encoding="utf-8")
     except OSError as exc:
+        if (out / LOCK).is_symlink():
+            raise BadInput(
+                f"--out {out}: {LOCK} is a symlink, not ours; remove it yourself"
+            ) from None
         raise BadInput(f"--out {out}: cannot write there ({exc.strerror or exc})") from None
     try:
         fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
