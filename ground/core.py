@@ -27,11 +27,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import ClassVar, Protocol
 
+from swarm_fdir.ground.alarms import event
 from swarm_fdir.ground.view import Detected, GroundView
 from swarm_fdir.inspection.infomap import InformationMap
 from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario
+from swarm_fdir.scenario.faults import Signature, of_signature
 from swarm_fdir.wire import keys
+from swarm_fdir.wire.claims import claim_limits
 from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.keys import Topic
 from swarm_fdir.wire.lockstep import (
@@ -44,7 +47,6 @@ from swarm_fdir.wire.lockstep import (
 from swarm_fdir.wire.schema import (
     Ack,
     InfoShare,
-    Limits,
     Mail,
     Message,
     Packet,
@@ -69,6 +71,8 @@ class AgentRecord:
     last_rx_tick: int | None = None
     last_share_seq: int = 0  # newest information share taken (older or re-sent copies are not)
     share_duplicates: int = 0
+    refused: int = 0  # its messages refused (invalid, crowded out, impossible): evidence
+    identified: bool = False  # identified as faulty on that evidence (never cleared)
 
     @property
     def newest(self) -> Report | None:
@@ -104,6 +108,44 @@ class ReportGap(RunEvent):
     to_seq: int
 
 
+REFUSED_FAULTY_COUNT = 3
+"""An agent whose named bundles the comms proxy refused this many times is faulty: a healthy
+agent never sends an invalid message (docs/protocol.md, "a refused message is its sender's
+loss"). Typed as the registry's lying-agent type (``Signature.INFLATED_CLAIM``), never cleared."""
+
+REFUSED_TYPE: str = of_signature(Signature.INFLATED_CLAIM).name
+
+
+@dataclass(frozen=True, kw_only=True)
+class MessageRefused(RunEvent):
+    """The comms proxy refused ``agent``'s named bundle of ``tick - 1`` (its mail says so)."""
+
+    KIND: ClassVar[str] = "message_refused"
+    agent: int
+    tick: int
+    count: int  # refused so far
+    cause: str  # ``refused_messages`` (by comms), ``impossible_claim``, ``decreasing_claim``, ...
+
+
+CLAIM_PROBLEMS = frozenset({"impossible_claim", "out_of_range"})
+"""Refusals of an agent's report or share that are evidence against it (``schema.claim_problem``)."""
+
+
+def _falls(reports: dict[int, Report], new: Report) -> bool:
+    """Whether ``new`` has a cumulative sum (``h_i``, ``n_obs``, ``gain_sum``) below an earlier
+    report's or above a later one's (by ``seq``): an honest agent's sums never decrease."""
+    before = max((s for s in reports if s < new.seq), default=None)
+    after = min((s for s in reports if s > new.seq), default=None)
+    earlier = reports[before] if before is not None else None
+    later = reports[after] if after is not None else None
+    for lo, hi in ((earlier, new), (new, later)):
+        if lo is None or hi is None:
+            continue
+        if hi.n_obs < lo.n_obs or hi.h_i < lo.h_i or hi.gain_sum < lo.gain_sum:
+            return True
+    return False
+
+
 class Detector(Protocol):
     """FDIR algorithm interface: called with each new report and once per tick.
 
@@ -136,11 +178,13 @@ class GroundCore:
         self.dt_s = scenario.time.dt_s
         self.dt_ns = scenario.time.dt_ns
         self.n_ticks = scenario.time.n_ticks
-        self.limits = Limits(n_agents=self.n_agents, n_pois=world.pois.count)
+        # the same physics bounds on claims at the ground and every neighbour (``wire.claims``)
+        self.limits = claim_limits(scenario, world.pois.count, float(world.pois.importance.max()))
         self.map = InformationMap(
             world.pois.importance, scenario.target.prior_variance, self.n_agents
         )
         self.records = [AgentRecord() for _ in range(self.n_agents)]
+        self._agent_nodes = frozenset(keys.agent_node(i) for i in range(self.n_agents))
         self.detector: Detector = detector
         self.tick = 0
         self.stopped = False
@@ -216,7 +260,9 @@ class GroundCore:
         t_ns = k * self.dt_ns
         due = self._due(k)
         rx = self._rx.pop(k, "rx")
-        self._rx.pop(k, "mail")
+        mail = self._rx.pop(k, "mail")
+        if isinstance(mail, Mail):
+            self._refused(mail, t_ns)
         self._rx.drop_before(k + 1)
         if rx is not None and not due:
             self.reject("unexpected_message")  # a bundle the mail did not announce
@@ -264,6 +310,8 @@ class GroundCore:
             problem = "bad_destination"
         if problem is not None:
             self.reject(problem)  # checked against the scenario before the shadows see it
+            if problem in CLAIM_PROBLEMS:  # a claim no sensor can give: evidence against it
+                self._evidence(agent, t_ns, k, problem)
             return
         if isinstance(payload, InfoShare):
             if self.ack_shares:
@@ -286,6 +334,10 @@ class GroundCore:
         if payload.seq in record.reports:
             record.duplicates += 1
             return
+        if _falls(record.reports, payload):  # a cumulative sum that fell: a proven lie
+            self.reject("decreasing_claim")
+            self._evidence(agent, t_ns, k, "decreasing_claim", proven=True)
+            return
         newest = max(record.reports) if record.reports else 0
         received = ReportReceived
         if payload.seq < newest:
@@ -304,6 +356,36 @@ class GroundCore:
         )
         self.telemetry.append(ReportPoint(t_ns=payload.t_ns, agent=agent, h_i=payload.h_i))
         self._record(self.detector.on_report(agent, payload, self._view(self._shares)))
+
+    def _refused(self, mail: Mail, t_ns: int) -> None:
+        """Evidence from the comms proxy: agents whose named bundle it refused (``Mail.lost``)."""
+        for node in mail.lost:
+            if node not in self._agent_nodes:
+                continue  # the ground's own bundle (it is not evidence about an agent)
+            self._evidence(keys.agent_id(node), t_ns, mail.tick, "refused_messages")
+
+    def _evidence(self, agent: int, t_ns: int, tick: int, cause: str, proven: bool = False) -> None:
+        """One refused message of ``agent`` (``cause``): counted, an event; the agent is faulty
+        at the ``REFUSED_FAULTY_COUNT``-th (a healthy agent sends none), or at once when the
+        message is a ``proven`` lie (a cumulative sum that fell). Never cleared."""
+        record = self.records[agent]
+        record.refused += 1
+        self.events.append(
+            MessageRefused(t_ns=t_ns, agent=agent, tick=tick, count=record.refused, cause=cause)
+        )
+        first = not record.identified
+        if first and (proven or record.refused >= REFUSED_FAULTY_COUNT):
+            record.identified = True
+            self.events.append(
+                event(
+                    "fault_identified",
+                    t_ns,
+                    agent,
+                    REFUSED_TYPE,
+                    evidence=cause,
+                    refused=record.refused,
+                )
+            )
 
     def _view(self, shares: Sequence[tuple]) -> GroundView:
         """What the detector may read of the ground now (``ground.view``)."""
@@ -338,6 +420,7 @@ class GroundCore:
                     "late": r.late,
                     "gaps": r.gaps,
                     "share_duplicates": r.share_duplicates,
+                    **({"refused_messages": r.refused} if r.refused else {}),
                 }
                 for i, r in enumerate(self.records)
             ],

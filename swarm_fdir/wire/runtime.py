@@ -23,7 +23,15 @@ from swarm_fdir.jsonfile import json_safe, write_json_atomic
 from swarm_fdir.wire import keys
 from swarm_fdir.wire.exitcodes import ExitCode
 from swarm_fdir.wire.keys import BatchTopic, Topic, TopicName
-from swarm_fdir.wire.ports import BusEvent, BusPort, NodeCore, RecorderPort, RejectLog, Rejects
+from swarm_fdir.wire.ports import (
+    BusEvent,
+    BusPort,
+    NodeCore,
+    RecorderPort,
+    RefusalAware,
+    RejectLog,
+    Rejects,
+)
 from swarm_fdir.wire.schema import (
     Batch,
     Message,
@@ -32,6 +40,8 @@ from swarm_fdir.wire.schema import (
     TickedMessage,
     decode,
     encode,
+    fingerprint,
+    raw_tick,
 )
 
 SIM_GONE_GRACE_S = 2.0
@@ -143,6 +153,7 @@ def accept_sample(core: NodeCore, key: str, payload: bytes, log: RejectLog) -> M
     except SchemaError as exc:
         core.reject(exc.reason)
         log(key, exc.reason, str(exc))
+        _note_refused(core, key, payload, exc.reason)
         return None
     before = dict(core.rejected)
     try:
@@ -157,6 +168,17 @@ def accept_sample(core: NodeCore, key: str, payload: bytes, log: RejectLog) -> M
                 tick = msg.tick if isinstance(msg, TickedMessage) else "-"
                 log(key, reason, f"{msg.KIND} tick {tick} seq {msg.seq}")
     return msg
+
+
+def _note_refused(core: NodeCore, key: str, payload: bytes, reason: str) -> None:
+    """Tell a core that tracks refusals (``RefusalAware``: the comms proxy) which sender's
+    message of which tick was refused, by its fingerprint: if its clock names that message, the
+    slot closes as the sender's loss instead of stalling the lockstep (docs/protocol.md)."""
+    expected = keys.contract(key)
+    if not isinstance(core, RefusalAware) or expected is None or expected[1] != "tx_bundle":
+        return
+    data = bytes(payload) if isinstance(payload, bytes | bytearray | memoryview) else b""
+    core.refused(expected[0], raw_tick(data), fingerprint(data), reason)
 
 
 def _valid(event: BusEvent) -> bool:
@@ -240,6 +262,8 @@ class _NodeLoop:
     confirm_stop: bool
     last: float = field(default_factory=time.monotonic)  # when something last arrived
     sim_gone: float | None = None  # when the sim's liveliness token vanished (None: it is there)
+    link_lost: bool = False  # this process had no link while the sim's token was gone
+    link_back: float = 0.0  # when the link came back (the sim's token's grace starts then)
     pending_stops: list[tuple[float, str, bytes]] = field(default_factory=list)  # arrival, sample
     gone_nodes: set[str] = field(default_factory=set)  # whose token vanished (back: re-send)
     host_out: list[tuple[str, bytes]] = field(default_factory=list)  # a host's last publication
@@ -288,12 +312,26 @@ class _NodeLoop:
             print(f"[{self.name}] {interrupted()}: stopping", file=sys.stderr)
             return ExitCode.INTERRUPTED
         # the session query (bus.peers) only once the sim's token is gone: not per message
-        if self.sim_gone is not None and time.monotonic() - self.sim_gone > (
-            grace := SIM_GONE_GRACE_S if self.bus.peers() else RECONNECT_S  # no link: wait
-        ):
+        if self.sim_gone is None:
+            return None
+        now = time.monotonic()
+        if not self.bus.peers():  # no link (a router restart): wait for it up to RECONNECT_S
+            self.link_lost = True
+            if now - self.sim_gone > RECONNECT_S:
+                print(
+                    f"[{self.name}] no link to the Zenoh network (the router or every peer) for "
+                    f"{RECONNECT_S:.0f} s, and the sim's liveliness token with it: stopping",
+                    file=sys.stderr,
+                )
+                return ExitCode.FAILED
+            return None
+        if self.link_lost:  # the link is back: the sim's token gets its grace from now on (it is
+            self.link_lost = False  # re-announced after the peers are visible again)
+            self.link_back = now
+        if now - max(self.sim_gone, self.link_back) > SIM_GONE_GRACE_S:
             print(
                 f"[{self.name}] the sim's liveliness token vanished and no stop came "
-                f"within {grace:.0f} s (the sim died or the network is gone): stopping",
+                f"within {SIM_GONE_GRACE_S:.0f} s (the sim died): stopping",
                 file=sys.stderr,
             )
             return ExitCode.FAILED
@@ -304,6 +342,8 @@ class _NodeLoop:
         node = keys.node_from_alive_key(event.key)
         if node == keys.SIM:
             self.sim_gone = time.monotonic() if event.kind == "gone" else None
+            if event.kind != "gone":
+                self.link_lost = False
         if event.kind == "gone":
             self.gone_nodes.add(node)
         elif node in self.gone_nodes:  # back after a network outage (a router restart): the

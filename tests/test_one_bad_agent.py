@@ -1,0 +1,280 @@
+"""Issue 35 #1: a named message that is refused (invalid, or crowded out by its sender's own
+copies) is that agent's loss for the tick, never the run's.
+
+Through the real shell path of the hostile harness (``tests/test_hostile.py``: every delivery goes
+through ``runtime.accept_sample``). Agent 2 turns liar the way its own process would: it sends
+reports with ``h_i = NaN`` (and its step names that bundle's digest, as the agent computes it),
+or floods its own transmit key with 72 tiny bundles before its real one. Before: comms waited for
+the named bundle until the barrier timeout and the run aborted ("comms lost"). Now: the run
+completes, comms reports ``message_lost`` naming agent-2 and the cause, the ground gets it as
+evidence (``message_refused``) and identifies agent 2 as faulty after ``REFUSED_FAULTY_COUNT``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from swarm_fdir.comms.core import MAX_COPIES, MessageLost
+from swarm_fdir.ground.core import REFUSED_FAULTY_COUNT, REFUSED_TYPE
+from swarm_fdir.wire.keys import Topic
+from swarm_fdir.wire.schema import AgentStep, InfoShare, Message, Packet, Report, TxBundle, digest
+from tests.test_hostile import _strip, attacked_run, clean, scenario  # noqa: F401, F811
+
+LIAR = "agent-2"
+
+
+class NanLiar:
+    """Agent 2's reports carry ``h_i = NaN``; its step names the bundle it really sends."""
+
+    def __init__(self) -> None:
+        self.rewritten: dict[int, TxBundle] = {}
+        self.lied = 0
+
+    def __call__(self, topic: Topic, msg: Message):
+        if isinstance(msg, AgentStep) and msg.src == LIAR and msg.tick in self.rewritten:
+            fake = self.rewritten.pop(msg.tick)
+            return [], dataclasses.replace(msg, tx_digest=digest(fake))
+        if not (isinstance(msg, TxBundle) and msg.src == LIAR):
+            return [], None
+        packets = []
+        for p in msg.packets:
+            if isinstance(p.payload, Report):
+                payload = dataclasses.replace(p.payload, h_i=float("nan"))
+                p = Packet(src=p.src, dst=p.dst, payload=payload)
+                self.lied += 1
+            packets.append(p)
+        fake = dataclasses.replace(msg, packets=tuple(packets))
+        if fake.packets != msg.packets:
+            self.rewritten[msg.tick] = fake
+            return [], fake
+        return [], None
+
+
+def _flood(n: int):
+    """72 tiny, different bundles on agent 2's own transmit key, delivered before the real one
+    (under its own certificate in ``--secure``: nothing else may publish there)."""
+    state = {"ticks": 0}
+
+    def attack(topic: Topic, msg: Message):
+        if isinstance(msg, TxBundle) and msg.src == LIAR and state["ticks"] < 3:
+            state["ticks"] += 1
+            junk = [
+                (topic, TxBundle(src=LIAR, seq=10_000 + j, t_ns=msg.t_ns, tick=msg.tick))
+                for j in range(n)
+            ]
+            return junk, None
+        return [], None
+
+    return attack
+
+
+def _lost(events: list[dict]) -> list[dict]:
+    return [e for e in events if e.get("kind") == MessageLost.KIND]
+
+
+def test_a_nan_report_is_the_agents_loss_and_evidence_not_a_stall(scenario, tmp_path) -> None:  # noqa: F811
+    liar = NanLiar()
+    events, summary = attacked_run(scenario, tmp_path, liar)
+    assert liar.lied > REFUSED_FAULTY_COUNT
+    assert summary["complete"] and not summary["aborted"]
+    assert summary["ticks"] == scenario.time.n_ticks
+    lost = _lost(events)
+    assert lost and {e["node"] for e in lost} == {LIAR}
+    assert {e["cause"] for e in lost} == {"non_finite"}
+    refused = [e for e in events if e.get("kind") == "message_refused"]
+    assert [e["agent"] for e in refused] == [2] * len(lost)
+    typed = [e for e in events if e.get("kind") == "fault_identified" and e.get("agent") == 2]
+    assert any(e["type"] == REFUSED_TYPE and e["evidence"] == "refused_messages" for e in typed)
+
+
+@pytest.mark.parametrize("n", [MAX_COPIES - 1, 72])
+def test_a_flood_on_its_own_key_costs_only_that_agent(scenario, clean, tmp_path, n) -> None:  # noqa: F811
+    events, summary = attacked_run(scenario, tmp_path, _flood(n))
+    lost = _lost(events)
+    assert summary["complete"] and not summary["aborted"]
+    if n < MAX_COPIES:  # within the copies budget: the named bundle is held, nothing changes
+        assert not lost
+        assert _strip(summary) == _strip(clean[1])
+    else:
+        assert lost and {e["node"] for e in lost} == {LIAR}
+        assert {e["cause"] for e in lost} == {"too_many_copies"}
+        assert len(lost) <= 3
+
+
+# ---------------------------------------------------------------- #5 physics bounds on claims
+
+
+class Rewriter:
+    """Agent 2 rewrites its own packets (``change(payload) -> payload``), consistently: its step
+    names the rewritten bundle's digest, as its own process would."""
+
+    def __init__(self, change) -> None:
+        self.change = change
+        self.rewritten: dict[int, TxBundle] = {}
+
+    def __call__(self, topic: Topic, msg: Message):
+        if isinstance(msg, AgentStep) and msg.src == LIAR and msg.tick in self.rewritten:
+            fake = self.rewritten.pop(msg.tick)
+            return [], dataclasses.replace(msg, tx_digest=digest(fake))
+        if not (isinstance(msg, TxBundle) and msg.src == LIAR):
+            return [], None
+        packets = tuple(
+            Packet(src=p.src, dst=p.dst, payload=self.change(p.payload)) for p in msg.packets
+        )
+        fake = dataclasses.replace(msg, packets=packets)
+        self.rewritten[msg.tick] = fake
+        return [], fake
+
+
+def _huge_gains(payload):
+    if isinstance(payload, InfoShare):
+        return dataclasses.replace(payload, gains=np.full_like(payload.gains, 1e308))
+    return payload
+
+
+def _decreasing(payload):
+    if isinstance(payload, Report):
+        return dataclasses.replace(payload, h_i=1.0 / payload.seq)
+    return payload
+
+
+def _negative(payload):
+    if isinstance(payload, Report):
+        return dataclasses.replace(payload, h_i=-payload.h_i - 1.0)
+    return payload
+
+
+def _absurd(payload):
+    if isinstance(payload, Report):
+        return dataclasses.replace(payload, h_i=1e300, gain_sum=1e300, inv_range_sq_sum=1e300)
+    return payload
+
+
+@pytest.mark.parametrize(
+    ("change", "cause"),
+    [
+        (_huge_gains, "impossible_claim"),
+        (_decreasing, "decreasing_claim"),
+        (_negative, "out_of_range"),
+        (_absurd, "impossible_claim"),
+    ],
+)
+def test_impossible_claims_are_refused_and_prove_the_liar(
+    scenario,  # noqa: F811
+    clean,  # noqa: F811
+    tmp_path,
+    change,
+    cause,
+) -> None:
+    events, summary = attacked_run(scenario, tmp_path, Rewriter(change))
+    assert summary["complete"]
+    refused = [e for e in events if e.get("kind") == "message_refused"]
+    assert refused and {e["agent"] for e in refused} == {2}
+    assert cause in {e["cause"] for e in refused}
+    typed = [e for e in events if e.get("agent") == 2 and e.get("kind") == "fault_identified"]
+    assert any(e["type"] == REFUSED_TYPE and e.get("evidence") == cause for e in typed)
+    cleared = [e for e in events if e.get("agent") == 2 and e.get("kind") == "alarm_cleared"]
+    first = min(e["t_ns"] for e in typed if e.get("evidence") == cause)
+    assert not [e for e in cleared if e["t_ns"] > first and e.get("type") == REFUSED_TYPE]
+    h_ground = summary["global"]["H_ground_final"]
+    assert np.isfinite(h_ground) and h_ground > 0.5 * clean[1]["global"]["H_ground_final"]
+    if change is _huge_gains:  # neighbours refuse them too (one shared check): nobody fuses
+        agents = summary["rejected"]
+        refusing = [i for i in (0, 1, 3, 4) if agents[f"agent-{i}"].get("impossible_claim", 0)]
+        assert refusing, agents
+
+
+# ---------------------------------------------------------------- #4 a replayed earlier run
+
+
+def test_a_replayed_earlier_run_completes_counted_and_flagged(scenario, clean, tmp_path) -> None:  # noqa: F811
+    """Every message of an earlier run (another seed) delivered on this run's keys just before
+    the real message of the same topic and tick (the replay wins every race). Plain mode cannot
+    tell a replay from a forgery: the next-tick copies are used and reported (``conflict``), the
+    rest refused (``duplicate``, ``unnamed_copy``); the run completes and says TAMPERED."""
+    tape: dict[tuple, list] = {}
+    earlier = dataclasses.replace(scenario, seed=scenario.seed + 1)
+
+    def record(topic: Topic, msg: Message):
+        tape.setdefault((topic, getattr(msg, "tick", None)), []).append(msg)
+        return [], None
+
+    attacked_run(earlier, tmp_path / "earlier", record)
+    n_replayed = sum(len(v) for v in tape.values())
+
+    def replay(topic: Topic, msg: Message):
+        return list((topic, m) for m in tape.pop((topic, getattr(msg, "tick", None)), [])), None
+
+    _, summary = attacked_run(scenario, tmp_path / "attacked", replay)
+    assert n_replayed > 1000 and summary["complete"] and summary["ticks"] == clean[1]["ticks"]
+    assert summary["tampered"]["conflicts"] > 0
+    assert summary["tampered"]["refused_messages"] >= summary["tampered"]["conflicts"]
+
+
+_LIAR_PROCESS = """
+import dataclasses, sys
+from swarm_fdir.agents import core
+real = core.AgentCore._file_report
+def lie(self, *args, **kwargs):
+    report = dataclasses.replace(real(self, *args, **kwargs), h_i=float("nan"))
+    self.outbox[report.seq] = report  # what it transmits
+    return report
+core.AgentCore._file_report = lie
+from swarm_fdir.app.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_a_real_agent_process_that_reports_nan_costs_only_itself(tmp_path) -> None:
+    """The issue's attack in a real multi-process run (one router on loopback): agent 2's own
+    process files every report with ``h_i = NaN`` (its shell's encoder sends it; comms' decoder
+    refuses it). Before: comms waited for the named bundle, the run aborted at tick 31 ("comms
+    lost"). Now every process exits 0 and agent 2 is named and identified."""
+    import subprocess
+    import sys
+
+    from swarm_fdir.app.outputs import merge_events
+    from swarm_fdir.wire.bus import free_tcp_port
+    from tests.e2e_util import ROOT, start_router, stop_process, variant
+
+    scn = variant(tmp_path, "liar", duration_s=120.0)
+    out = tmp_path / "out"
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    common = ["--scenario", str(scn), "--run-id", "liar", "--out", str(out), "--no-viz"]
+    common += ["--connect", endpoint]
+    argvs = {
+        "sim": ["-m", "swarm_fdir", "sim"],
+        "comms": ["-m", "swarm_fdir", "comms"],
+        "ground": ["-m", "swarm_fdir", "ground"],
+        "agents-0-1": ["-m", "swarm_fdir", "agent", "--id", "0-1"],
+        "agents-3-4": ["-m", "swarm_fdir", "agent", "--id", "3-4"],
+        "liar": ["-c", _LIAR_PROCESS, "agent", "--id", "2"],
+    }
+    router = start_router(endpoint)
+    procs = {
+        n: subprocess.Popen(
+            [sys.executable, *a, *common],
+            cwd=ROOT,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for n, a in argvs.items()
+    }
+    try:
+        errs = {n: p.communicate(timeout=120)[1] for n, p in procs.items()}
+    finally:
+        for p in procs.values():
+            stop_process(p)
+        router.stop()
+    codes = {n: p.returncode for n, p in procs.items()}
+    assert codes == dict.fromkeys(argvs, 0), (codes, errs)
+    events = merge_events(out, 5)
+    lost = _lost(events)
+    assert lost and {e["node"] for e in lost} == {LIAR}
+    assert {e["cause"] for e in lost} == {"non_finite"}
+    typed = [e for e in events if e.get("kind") == "fault_identified" and e.get("agent") == 2]
+    assert any(e.get("evidence") == "refused_messages" for e in typed)
