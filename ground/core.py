@@ -27,7 +27,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import ClassVar, Protocol
 
+from swarm_fdir.ground.alarms import FdirEvent
+from swarm_fdir.ground.recovery import APPLY, RecoveryAction, RecoveryPlanner
 from swarm_fdir.ground.view import Detected, GroundView
+from swarm_fdir.scenario.faults import Recovery
 from swarm_fdir.inspection.infomap import InformationMap
 from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario
@@ -137,9 +140,14 @@ class GroundCore:
         self.dt_ns = scenario.time.dt_ns
         self.n_ticks = scenario.time.n_ticks
         self.limits = Limits(n_agents=self.n_agents, n_pois=world.pois.count)
+        self.recovery = RecoveryPlanner() if scenario.recovery.enabled else None
         self.map = InformationMap(
-            world.pois.importance, scenario.target.prior_variance, self.n_agents
+            world.pois.importance,
+            scenario.target.prior_variance,
+            self.n_agents,
+            keep_history=self.recovery is not None,  # a quarantine retracts from the history
         )
+        self.recovery_actions: list[RecoveryAction] = []
         self.records = [AgentRecord() for _ in range(self.n_agents)]
         self.detector: Detector = detector
         self.tick = 0
@@ -273,7 +281,7 @@ class GroundCore:
                 record.share_duplicates += 1  # older than one we hold: the map is cumulative
                 return
             record.last_share_seq = payload.seq
-            self.map.fuse(payload.sources, payload.gains)
+            self.map.fuse(payload.sources, payload.gains, payload.t_ns)
             epoch_tick = round(payload.t_ns / (self.dt_s * 1e9))
             self._shares.append((agent, epoch_tick, payload.sources, payload.gains))
             return
@@ -315,9 +323,43 @@ class GroundCore:
         )
 
     def _record(self, out: Detected) -> None:
-        """Record what the detector produced: its events, then its telemetry."""
-        self.events += out.events
+        """Record what the detector produced: its events, then its telemetry; with
+        ``[recovery] enabled``, the recovery each alarm event calls for right after it."""
+        for ev in out.events:
+            self.events.append(ev)
+            if self.recovery is not None and isinstance(ev, FdirEvent):
+                for action in self._recover(ev):
+                    self.events.append(action)
+                    self.recovery_actions.append(action)
         self.telemetry += out.telemetry
+
+    def _recover(self, ev: FdirEvent) -> list[RecoveryAction]:
+        """Execute what the recovery planner decides for ``ev`` (``ground.recovery``): a
+        quarantine on the ground's own map now; the other policies are recorded for the
+        command channel (``executed`` false)."""
+        assert self.recovery is not None
+        out = []
+        for d in self.recovery.on_event(ev):
+            executed, retracted = False, 0.0
+            if d.policy is Recovery.QUARANTINE:
+                if d.action == APPLY:
+                    retracted = self.map.quarantine(d.agent, d.evidence_t_ns)
+                else:
+                    self.map.release(d.agent)
+                executed = True
+            out.append(
+                RecoveryAction(
+                    t_ns=ev.t_ns,
+                    agent=d.agent,
+                    type=d.type,
+                    policy=d.policy.value,
+                    action=d.action,
+                    evidence_t_s=d.evidence_t_ns / 1e9,
+                    executed=executed,
+                    retracted_information=retracted,
+                )
+            )
+        return out
 
     def pop_shares(self) -> list[tuple]:
         """Information shares received this tick: ``(agent, epoch_tick, sources, rows)``."""
@@ -325,7 +367,17 @@ class GroundCore:
         return shares
 
     def summary(self) -> dict:
-        """Summary fragment: per-agent report bookkeeping and the detector's output."""
+        """Summary fragment: per-agent report bookkeeping and the detector's output (and, with
+        ``[recovery] enabled``, the recovery actions)."""
+        out = self._summary()
+        if self.recovery is not None:
+            out["recovery"] = {
+                "actions": [a.as_dict() for a in self.recovery_actions],
+                "quarantined": sorted(self.map.quarantined),
+            }
+        return out
+
+    def _summary(self) -> dict:
         return {
             "node": keys.GROUND,
             "ticks": self.tick,

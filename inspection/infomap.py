@@ -4,6 +4,14 @@ A map holds, for each source agent ``j``, the cumulative information ``G_j(s)`` 
 each POI. The fused information is ``I(s) = 1/w + sum_j G_j(s)`` (paper eq. "information_gain":
 information from independent observations adds). Cumulative rows only grow, so fusing a received
 row by ``max`` is idempotent and order-free: duplicated, late or reordered shares change nothing.
+
+Quarantine (recovery of a spurious report, ``ground.recovery``): a map built with
+``keep_history=True`` remembers, per source, the rows it fused with the time of the share they
+came in. :meth:`InformationMap.quarantine` then puts back the source's row as it stood from the
+shares up to the evidence time, exactly (the rows are cumulative, so that is their elementwise
+max), stops fusing the source, and keeps what arrives meanwhile;
+:meth:`InformationMap.release` (the alarm cleared) fuses it all back. The fused information is
+recomputed from the rows after either, so the map equals one that never fused the retracted rows.
 """
 
 from __future__ import annotations
@@ -22,11 +30,22 @@ class InformationMap:
         n_sources: number of source agents S.
     """
 
-    def __init__(self, importance: np.ndarray, prior_variance: float, n_sources: int) -> None:
+    def __init__(
+        self,
+        importance: np.ndarray,
+        prior_variance: float,
+        n_sources: int,
+        *,
+        keep_history: bool = False,
+    ) -> None:
         self.importance = np.asarray(importance, dtype=np.float64)
         self.prior_information = 1.0 / prior_variance
         self.gains = np.zeros((n_sources, self.importance.size))
         self._information = np.full(self.importance.size, self.prior_information)
+        self.keep_history = keep_history
+        # per source: (share time [ns], row) of every fused row that changed it (keep_history)
+        self._history: list[list[tuple[int, np.ndarray]]] = [[] for _ in range(n_sources)]
+        self.quarantined: dict[int, np.ndarray] = {}  # source -> newest row held back
 
     @property
     def information(self) -> np.ndarray:
@@ -46,11 +65,21 @@ class InformationMap:
         self.gains[source] += delta_information
         self._information += delta_information
 
-    def fuse(self, sources: tuple[int, ...], rows: np.ndarray) -> int:
-        """Merge received cumulative rows (elementwise max per source). Returns rows that changed."""
+    def fuse(self, sources: tuple[int, ...], rows: np.ndarray, t_ns: int = 0) -> int:
+        """Merge received cumulative rows (elementwise max per source). Returns rows that changed.
+
+        ``t_ns``: the time of the share the rows came in (the history's clock, ``keep_history``).
+        A quarantined source's row is held back, not fused.
+        """
         changed = 0
         for source, row in zip(sources, rows, strict=True):
             if not 0 <= source < self.gains.shape[0] or row.shape != self.gains[source].shape:
+                continue
+            if self.keep_history:
+                self._history[source].append((t_ns, np.array(row, dtype=np.float64)))
+            held = self.quarantined.get(source)
+            if held is not None:
+                np.maximum(held, row, out=held)
                 continue
             merged = np.maximum(self.gains[source], row)
             if not np.array_equal(merged, self.gains[source]):
@@ -58,6 +87,42 @@ class InformationMap:
                 self.gains[source] = merged
                 changed += 1
         return changed
+
+    def row_until(self, source: int, t_ns: int) -> np.ndarray:
+        """``source``'s row as fused from the shares of time ``<= t_ns`` (``keep_history``)."""
+        row = np.zeros(self.importance.size)
+        for t, r in self._history[source]:
+            if t <= t_ns:
+                np.maximum(row, r, out=row)
+        return row
+
+    def _refresh(self) -> None:
+        """Recompute the fused information from the rows (after a retraction or a release)."""
+        self._information = self.prior_information + self.gains.sum(axis=0)
+
+    def quarantine(self, source: int, since_t_ns: int) -> float:
+        """Stop fusing ``source`` and retract its rows fused from shares after ``since_t_ns``.
+
+        Returns the information retracted (summed over POIs). Needs ``keep_history``; a source
+        already quarantined is left as it is.
+        """
+        if not self.keep_history:
+            raise ValueError("quarantine needs a map built with keep_history=True")
+        if source in self.quarantined or not 0 <= source < self.gains.shape[0]:
+            return 0.0
+        kept = self.row_until(source, since_t_ns)
+        self.quarantined[source] = self.gains[source].copy()
+        retracted = float((self.gains[source] - kept).sum())
+        self.gains[source] = kept
+        self._refresh()
+        return retracted
+
+    def release(self, source: int) -> None:
+        """End ``source``'s quarantine: fuse back every row held (a cleared alarm undone)."""
+        held = self.quarantined.pop(source, None)
+        if held is not None:
+            np.maximum(self.gains[source], held, out=self.gains[source])
+            self._refresh()
 
 
 class ContributionTracker:

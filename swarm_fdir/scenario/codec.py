@@ -21,6 +21,7 @@ from swarm_fdir.scenario.model import (
     FaultSpec,
     FdirConfig,
     OrbitConfig,
+    RecoveryConfig,
     Scenario,
     SensorConfig,
     TargetConfig,
@@ -51,6 +52,8 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     """
     out = _to_plain(scenario)
     assert isinstance(out, dict)
+    if scenario.recovery == RecoveryConfig():
+        del out["recovery"]  # an optional section at its defaults: runs without it unchanged
     return {"schema_version": SCHEMA_VERSION, **out}
 
 
@@ -91,6 +94,10 @@ def _plain_fields(cls: type, obj: object, path: str) -> dict[str, Any]:
             out[f.name] = t.choice(f.name, _CHOICES[kind])
         elif kind == "int":
             out[f.name] = t.integer(f.name)
+        elif kind == "bool":
+            if not isinstance(value, bool):
+                raise t.fail(f.name, value, "must be true or false")
+            out[f.name] = value
         elif kind == "float":
             if value == "inf":
                 value = math.inf
@@ -140,10 +147,12 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
     faults = tuple(
         FaultSpec(**_plain_fields(FaultSpec, f, f"faults[{i}]")) for i, f in enumerate(faults_raw)
     )
+    recovery_raw = top.raw("recovery", {})
     return Scenario(
         name=name,
         seed=_check_seed(top.raw("seed")),
         agents=agents,
         faults=faults,
+        recovery=RecoveryConfig(**_plain_fields(RecoveryConfig, recovery_raw, "recovery")),
         **sections,
     )

@@ -28,10 +28,12 @@ __all__ = [
     "NAV_SENSOR",
     "ORBIT_ACTUATOR",
     "POINTING_ACTUATOR",
+    "RECOVERY_REASONS",
     "SPURIOUS_REPORT",
     "TRANSMITTER_LOSS",
     "Effect",
     "FaultKind",
+    "Recovery",
     "Signature",
     "Sizing",
     "of_effect",
@@ -61,6 +63,46 @@ class Signature(enum.Enum):
     SILENCE = "silence"  # reports and shares missing beyond the link losses
 
 
+class Recovery(enum.Enum):
+    """The recovery policy the ground applies once a type is identified (``ground.recovery``;
+    docs/fdir.md, "Recovery"). Each entry's reason is in :data:`RECOVERY_REASONS`."""
+
+    QUARANTINE = "quarantine"  # stop fusing the source's rows, retract them since the evidence
+    NAV_UPLINK = "nav_uplink"  # send the agent the ground's estimate of its navigation bias
+    PASSIVATE = "passivate"  # switch the faulty thrusters off, re-plan the others around it
+    RETASK = "retask"  # hand its POIs to the others, weight its data by what it is worth
+    REPLAN_AROUND = "replan_around"  # it cannot be commanded: re-plan the others around it
+
+
+RECOVERY_REASONS: Final[Mapping[Recovery, str]] = MappingProxyType(
+    {
+        Recovery.QUARANTINE: (
+            "a liar's rows are fused into the ground's map and, through the shares, into every "
+            "peer's: its claims make H_ground (and the peers' pointing) believe the inspection "
+            "is further along than it is; the per-source bookkeeping retracts exactly its rows"
+        ),
+        Recovery.NAV_UPLINK: (
+            "a still position offset is a bias the ground has already estimated (the offset "
+            "from the PRO); the agent subtracting it points and plans from its true position"
+        ),
+        Recovery.PASSIVATE: (
+            "random impulses drive the agent off its PRO for good (paper_actuator_attack_1: out "
+            "of the ground's range at 4,655 s); thrusters off stop them, and the others cover "
+            "its POIs"
+        ),
+        Recovery.RETASK: (
+            "its camera or pointing still yields some information: its POIs go to the others "
+            "and its data count for what they are worth, not for what was planned"
+        ),
+        Recovery.REPLAN_AROUND: (
+            "nothing it sends arrives and nothing can be sent to it that it would acknowledge: "
+            "only the others can be re-planned"
+        ),
+    }
+)
+"""Why each recovery policy fits the types that name it (docs/fdir.md, "Recovery")."""
+
+
 class Sizing(enum.Enum):
     """How a fraction of the nominal magnitude is formed (``studies.minfault``)."""
 
@@ -87,6 +129,8 @@ class FaultKind:
             value (``None``: the type has no magnitude to write).
         takes_mode: whether ``faults[].mode`` is allowed (only a spurious report lies in modes).
         sizing: how ``studies.minfault`` scales it.
+        recovery: the policy the ground applies once the type is identified (``[recovery]
+            enabled``; ``ground.recovery``).
     """
 
     name: str
@@ -105,6 +149,7 @@ class FaultKind:
     report_size: str | None
     takes_mode: bool = False
     sizing: Sizing
+    recovery: Recovery
 
     def bounds(self) -> dict[str, Any]:
         """The magnitude range as the parser's ``number`` keywords (file units)."""
@@ -133,6 +178,7 @@ ORBIT_ACTUATOR: Final = FaultKind(
     signature=Signature.MOVING_OFFSET,
     report_size=", {:.3g} m/s 1-sigma impulses",
     sizing=Sizing.ADDITIVE,
+    recovery=Recovery.PASSIVATE,
 )
 POINTING_ACTUATOR: Final = FaultKind(
     name="pointing_actuator",
@@ -148,6 +194,7 @@ POINTING_ACTUATOR: Final = FaultKind(
     signature=Signature.POINTING,
     report_size=", {:.3g} deg 1-sigma",
     sizing=Sizing.ADDITIVE,
+    recovery=Recovery.RETASK,
 )
 INSPECTION_SENSOR: Final = FaultKind(
     name="inspection_sensor",
@@ -161,6 +208,7 @@ INSPECTION_SENSOR: Final = FaultKind(
     signature=Signature.SENSOR_RATIO,
     report_size=", x{:.3g}",
     sizing=Sizing.MULTIPLIER,
+    recovery=Recovery.RETASK,
 )
 NAV_SENSOR: Final = FaultKind(
     name="nav_sensor",
@@ -173,6 +221,7 @@ NAV_SENSOR: Final = FaultKind(
     signature=Signature.STILL_OFFSET,
     report_size=", {:.3g} m bias",
     sizing=Sizing.ADDITIVE,
+    recovery=Recovery.NAV_UPLINK,
 )
 SPURIOUS_REPORT: Final = FaultKind(
     name="spurious_report",
@@ -186,6 +235,7 @@ SPURIOUS_REPORT: Final = FaultKind(
     report_size=", x{:.3g}",
     takes_mode=True,
     sizing=Sizing.MULTIPLIER,
+    recovery=Recovery.QUARANTINE,
 )
 TRANSMITTER_LOSS: Final = FaultKind(
     name="transmitter_loss",
@@ -199,6 +249,7 @@ TRANSMITTER_LOSS: Final = FaultKind(
     signature=Signature.SILENCE,
     report_size=None,
     sizing=Sizing.DURATION,
+    recovery=Recovery.REPLAN_AROUND,
 )
 
 FAULTS: Final[tuple[FaultKind, ...]] = (

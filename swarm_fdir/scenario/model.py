@@ -51,6 +51,7 @@ __all__ = [
     "CommsConfig",
     "FaultSpec",
     "FdirConfig",
+    "RecoveryConfig",
     "OrbitConfig",
     "Scenario",
     "ScenarioError",
@@ -399,6 +400,19 @@ class FaultSpec:
 
 
 @dataclass(frozen=True, kw_only=True)
+class RecoveryConfig:
+    """What the ground does after an identification (``[recovery]``, docs/fdir.md "Recovery").
+
+    Attributes:
+        enabled: apply each identified type's recovery policy (``scenario.faults.Recovery``)
+            and undo it when the alarm clears; off (the default): detection only, the results
+            of every scenario as before.
+    """
+
+    enabled: bool = False
+
+
+@dataclass(frozen=True, kw_only=True)
 class Scenario:
     """A complete, validated scenario.
 
@@ -407,6 +421,8 @@ class Scenario:
         seed: root of every random stream (``numpy.random.SeedSequence(seed)``), 0 <= seed < 2**63.
         orbit, target, sensor, time, comms, fdir, agents: the sections.
         faults: the fault plan (empty in :meth:`public`).
+        recovery: the ``[recovery]`` section (optional; its defaults leave it out of the
+            scenario's dict, ``codec.scenario_to_dict``).
     """
 
     name: str
@@ -419,6 +435,7 @@ class Scenario:
     fdir: FdirConfig
     agents: AgentsConfig
     faults: tuple[FaultSpec, ...]
+    recovery: RecoveryConfig = RecoveryConfig()
 
     def __post_init__(self) -> None:
         """Check the cross-section invariants (catches ``dataclasses.replace`` slips)."""

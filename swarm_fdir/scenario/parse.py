@@ -33,6 +33,7 @@ from swarm_fdir.scenario.model import (
     FaultSpec,
     FdirConfig,
     OrbitConfig,
+    RecoveryConfig,
     Scenario,
     ScenarioError,
     SensorConfig,
@@ -214,6 +215,7 @@ _TOP_KEYS: Final = (
     "fdir",
     "agents",
     "faults",
+    "recovery",
 )
 _ORBIT_KEYS: Final = ("altitude_km", "inclination_deg", "dynamics")
 _TARGET_KEYS: Final = ("mesh", "n_pois", "prior_variance", "importance", "unseeable_pois")
@@ -250,6 +252,7 @@ _FDIR_KEYS: Final = (
     "report_retries",
 )
 _AGENTS_KEYS: Final = ("count", "pro")
+_RECOVERY_KEYS: Final = ("enabled",)
 _PRO_KEYS: Final = ("rho_x_m", "rho_y_m", "rho_z_m", "alpha_deg", "beta_deg")
 _FAULT_KEYS: Final = ("agent", "type", "start_s", "duration_s", "magnitude", "mode")
 
@@ -540,6 +543,7 @@ def parse_scenario(data: Mapping[str, Any], *, base_dir: Path) -> Scenario:
     comms = _parse_comms(top.table("comms", _COMMS_KEYS), time)
     fdir = _parse_fdir(top.table("fdir", _FDIR_KEYS), time, target)
     agents = _parse_agents(top.table("agents", _AGENTS_KEYS))
+    recovery = _parse_recovery(_Table(top.raw("recovery", {}), "recovery", _RECOVERY_KEYS))
     fault_tables = top.array_of_tables("faults", _FAULT_KEYS) or []
     faults = tuple(_parse_fault(f, agents, time) for f in fault_tables)
     return Scenario(
@@ -553,7 +557,16 @@ def parse_scenario(data: Mapping[str, Any], *, base_dir: Path) -> Scenario:
         fdir=fdir,
         agents=agents,
         faults=faults,
+        recovery=recovery,
     )
+
+
+def _parse_recovery(t: _Table) -> RecoveryConfig:
+    """The optional ``[recovery]`` table (docs/scenario.md)."""
+    enabled = t.raw("enabled", False)
+    if not isinstance(enabled, bool):
+        raise t.fail("enabled", enabled, "must be true or false")
+    return RecoveryConfig(enabled=enabled)
 
 
 _TOML_LOC_RE: Final = re.compile(r"\(at line (\d+), column \d+\)|\(at end of document\)")

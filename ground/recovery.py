@@ -1,0 +1,100 @@
+"""The R of FDIR: what the ground does once a fault is identified, and undoes when it clears.
+
+Each fault type names its policy in the registry (``scenario.faults.FaultKind.recovery``, the
+reasons in ``scenario.faults.RECOVERY_REASONS``; docs/fdir.md, "Recovery"). This module turns the
+detector's alarm events into recovery decisions, one agent at a time:
+
+* ``alarm_raised`` with a type, or ``fault_identified``: apply the type's policy;
+* ``fault_revised``: undo the old type's policy, apply the new one;
+* ``alarm_cleared``: undo the policy applied (a false alarm must cost little: the undo puts back
+  what the policy took away).
+
+An ``unknown`` alarm has no policy (nothing is done before the type is known). Decisions carry
+the evidence time of the alarm: a quarantine retracts what was fused after it
+(``inspection.infomap.InformationMap.quarantine``). The ground applies the quarantine to its own
+map (``ground.core``); the other policies need the ground-to-agent command channel and are
+decided and recorded here, their execution is the channel's.
+
+Pure: standard library, the run-event base, the alarm events and the fault registry only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+from swarm_fdir.ground.alarms import FdirEvent
+from swarm_fdir.scenario.faults import FAULT_BY_NAME, Recovery
+from swarm_fdir.wire.events import RunEvent
+
+APPLY = "apply"
+UNDO = "undo"
+
+
+@dataclass(frozen=True, kw_only=True)
+class RecoveryAction(RunEvent):
+    """A recovery decision of the ground (one line of ``events.jsonl``).
+
+    Attributes:
+        agent: the agent it concerns.
+        type: the identified fault type it answers.
+        policy: the registry's policy for that type (``scenario.faults.Recovery`` value).
+        action: ``"apply"`` or ``"undo"`` (the alarm cleared, or the type was revised).
+        evidence_t_s: the alarm's evidence time [s] (a quarantine retracts what came after).
+        executed: whether the ground carried it out itself (a quarantine of its own map);
+            ``False``: it needs a command to the agent.
+        retracted_information: information taken out of the ground's map (quarantine apply).
+    """
+
+    KIND: ClassVar[str] = "recovery_action"
+    agent: int
+    type: str
+    policy: str
+    action: str
+    evidence_t_s: float
+    executed: bool = False
+    retracted_information: float = 0.0
+
+
+@dataclass(frozen=True)
+class Decision:
+    """One policy to apply or undo for one agent (before the ground executes it)."""
+
+    agent: int
+    type: str
+    policy: Recovery
+    action: str
+    evidence_t_ns: int
+
+
+def policy_of(fault_type: str | None) -> Recovery | None:
+    """The registry's policy for an identified type (``None``: unknown, or no type)."""
+    kind = FAULT_BY_NAME.get(fault_type or "")
+    return kind.recovery if kind is not None else None
+
+
+@dataclass
+class RecoveryPlanner:
+    """Per agent, the policy in force; turns alarm events into :class:`Decision` s."""
+
+    active: dict[int, Decision] = field(default_factory=dict)
+
+    def on_event(self, ev: FdirEvent) -> list[Decision]:
+        """The decisions an alarm event calls for (module doc), in the order to execute them."""
+        if ev.agent is None:
+            return []  # the global alarm names no agent
+        out: list[Decision] = []
+        current = self.active.get(ev.agent)
+        if ev.kind in ("alarm_cleared", "fault_revised") and current is not None:
+            del self.active[ev.agent]
+            out.append(
+                Decision(current.agent, current.type, current.policy, UNDO, current.evidence_t_ns)
+            )
+        if ev.kind in ("alarm_raised", "fault_identified", "fault_revised"):
+            policy = policy_of(ev.type)
+            if policy is not None and ev.agent not in self.active:
+                evidence_s = float(ev.detail.get("evidence_t_s", ev.t_ns / 1e9))
+                decision = Decision(ev.agent, str(ev.type), policy, APPLY, round(evidence_s * 1e9))
+                self.active[ev.agent] = decision
+                out.append(decision)
+        return out

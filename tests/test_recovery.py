@@ -1,0 +1,183 @@
+"""Recovery after an identification (``ground.recovery``, ``InformationMap.quarantine``).
+
+Exact retraction: after a quarantine the map equals the map that never fused the source's rows
+after the evidence time; a release (the alarm cleared) puts back the map that never quarantined.
+The planner applies a type's registry policy on identification, undoes it on a clear or a
+revision. ``[recovery] enabled`` defaults to off, round-trips the codec and leaves the scenario's
+dict (and so the digests) unchanged when off.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from swarm_fdir.ground.alarms import event
+from swarm_fdir.ground.recovery import APPLY, UNDO, RecoveryPlanner, policy_of
+from swarm_fdir.inspection.infomap import InformationMap
+from swarm_fdir.scenario import (
+    FaultSpec,
+    RecoveryConfig,
+    ScenarioError,
+    apply_overrides,
+    load_scenario,
+    parse_scenario,
+    scenario_from_dict,
+    scenario_to_dict,
+)
+from swarm_fdir.scenario.faults import FAULTS, RECOVERY_REASONS, Recovery
+
+ROOT = Path(__file__).resolve().parents[1]
+
+M, S, LIAR = 12, 4, 2
+
+
+def _shares(seed: int = 3, n: int = 8) -> list[tuple[int, tuple[int, ...], np.ndarray]]:
+    """``n`` shares ``(t_ns, sources, cumulative rows)``: every source's row grows each share."""
+    rng = np.random.default_rng(seed)
+    rows = np.zeros((S, M))
+    out = []
+    for k in range(n):
+        rows = rows + rng.exponential(1.0, (S, M)) * (rng.random((S, M)) < 0.5)
+        sources = tuple(int(s) for s in rng.permutation(S)[: rng.integers(2, S + 1)])
+        out.append(((k + 1) * 10**9, sources, rows[list(sources)].copy()))
+    return out
+
+
+def _map(keep: bool = True) -> InformationMap:
+    return InformationMap(np.linspace(0.5, 1.5, M), 1.0, S, keep_history=keep)
+
+
+def _fused(shares, skip_after_ns: int | None = None) -> InformationMap:
+    """A map fed ``shares``; with ``skip_after_ns`` the liar's rows after it are left out."""
+    m = _map(keep=False)
+    for t, sources, rows in shares:
+        keep = [
+            i
+            for i, s in enumerate(sources)
+            if skip_after_ns is None or s != LIAR or t <= skip_after_ns
+        ]
+        m.fuse(tuple(sources[i] for i in keep), rows[keep], t)
+    return m
+
+
+@pytest.mark.parametrize("evidence_s", [0, 3, 5, 100])
+def test_quarantine_retracts_exactly_what_was_fused_after_the_evidence(evidence_s: int) -> None:
+    shares = _shares()
+    m = _map()
+    for t, sources, rows in shares:
+        m.fuse(sources, rows, t)
+    before = m.gains[LIAR].sum()
+    retracted = m.quarantine(LIAR, evidence_s * 10**9)
+    ref = _fused(shares, skip_after_ns=evidence_s * 10**9)
+    assert np.array_equal(m.gains, ref.gains)  # the rows: bit for bit
+    np.testing.assert_allclose(m.information, ref.information, rtol=1e-13)
+    assert m.cost() == pytest.approx(ref.cost(), rel=1e-13)
+    assert retracted == pytest.approx(before - ref.gains[LIAR].sum())
+    if evidence_s == 0:
+        assert not m.gains[LIAR].any()  # the map that never fused the liar
+        assert retracted > 0
+    if evidence_s == 100:
+        assert retracted == 0.0
+
+
+def test_quarantine_holds_back_later_rows_and_release_restores_them() -> None:
+    shares = _shares(seed=5, n=10)
+    m = _map()
+    for t, sources, rows in shares[:4]:
+        m.fuse(sources, rows, t)
+    m.quarantine(LIAR, 2 * 10**9)
+    for t, sources, rows in shares[4:]:
+        m.fuse(sources, rows, t)
+    assert np.array_equal(m.gains, _fused(shares, skip_after_ns=2 * 10**9).gains)
+    m.release(LIAR)  # the alarm cleared: the map that never quarantined
+    never = _fused(shares)
+    assert np.array_equal(m.gains, never.gains)
+    np.testing.assert_allclose(m.information, never.information, rtol=1e-13)
+    assert not m.quarantined
+
+
+def test_quarantine_needs_the_history() -> None:
+    with pytest.raises(ValueError, match="keep_history"):
+        _map(keep=False).quarantine(LIAR, 0)
+
+
+def test_every_type_names_a_documented_policy() -> None:
+    for kind in FAULTS:
+        assert isinstance(kind.recovery, Recovery)
+        assert len(RECOVERY_REASONS[kind.recovery]) > 40
+    assert policy_of("spurious_report") is Recovery.QUARANTINE
+    assert policy_of("orbit_actuator") is Recovery.PASSIVATE
+    assert policy_of("unknown") is None
+
+
+def test_planner_applies_on_identification_and_undoes_on_clear_and_revision() -> None:
+    p = RecoveryPlanner()
+    assert p.on_event(event("alarm_raised", 10, 1, "unknown", evidence_t_s=0.005)) == []
+    (d,) = p.on_event(event("fault_identified", 20, 1, "spurious_report", evidence_t_s=0.01))
+    assert (d.action, d.policy, d.evidence_t_ns) == (APPLY, Recovery.QUARANTINE, 10_000_000)
+    undo, apply = p.on_event(event("fault_revised", 30, 1, "nav_sensor", evidence_t_s=0.02))
+    assert (undo.action, undo.policy) == (UNDO, Recovery.QUARANTINE)
+    assert (apply.action, apply.policy) == (APPLY, Recovery.NAV_UPLINK)
+    (undo,) = p.on_event(event("alarm_cleared", 40, 1, "nav_sensor"))
+    assert (undo.action, undo.policy, undo.agent) == (UNDO, Recovery.NAV_UPLINK, 1)
+    assert p.on_event(event("global_alarm", 50, None, None)) == []
+    assert not p.active
+
+
+def test_recovery_key_defaults_off_and_round_trips() -> None:
+    s = load_scenario(ROOT / "scenarios" / "short.toml")
+    assert s.recovery == RecoveryConfig(enabled=False)
+    assert "recovery" not in scenario_to_dict(s)  # off: the scenario's dict as before
+    on = dataclasses.replace(s, recovery=RecoveryConfig(enabled=True))
+    d = scenario_to_dict(on)
+    assert d["recovery"] == {"enabled": True}
+    assert scenario_from_dict(d) == on
+    assert scenario_from_dict(scenario_to_dict(s)) == s
+
+
+def test_recovery_key_parses_and_rejects_a_non_bool() -> None:
+    import tomllib
+
+    data = tomllib.loads((ROOT / "scenarios" / "short.toml").read_text())
+    on = parse_scenario(apply_overrides(data, {"recovery.enabled": True}), base_dir=ROOT / "scenarios")
+    assert on.recovery.enabled
+    with pytest.raises(ScenarioError, match=r"recovery\.enabled"):
+        parse_scenario(apply_overrides(data, {"recovery.enabled": 1}), base_dir=ROOT / "scenarios")
+    with pytest.raises(ScenarioError, match=r"recovery\.bogus"):
+        parse_scenario(apply_overrides(data, {"recovery.bogus": True}), base_dir=ROOT / "scenarios")
+
+
+def _liar_run(tmp_path, enabled: bool):
+    from tests.e2e_util import run_inprocess
+
+    s = load_scenario(ROOT / "scenarios" / "short.toml")
+    spec = FaultSpec(
+        agent=1,
+        type="spurious_report",
+        start_s=60.0,
+        duration_s=math.inf,
+        magnitude=1.5,
+        mode="consistent",
+    )
+    s = dataclasses.replace(s, faults=(spec,), recovery=RecoveryConfig(enabled=enabled))
+    return run_inprocess(s, tmp_path / str(enabled))
+
+
+def test_a_consistent_liar_is_quarantined_and_nothing_else_changes(tmp_path) -> None:
+    ev_off, sum_off = _liar_run(tmp_path, False)
+    ev_on, sum_on = _liar_run(tmp_path, True)
+    actions = [e for e in ev_on if e["kind"] == "recovery_action"]
+    assert actions and actions[0]["agent"] == 1 and actions[0]["policy"] == "quarantine"
+    assert actions[0]["executed"] and actions[0]["action"] == "apply"
+    assert not any(e["kind"] == "recovery_action" for e in ev_off)
+    # the detection and the truth are the same runs; only the ground's map differs
+    strip = [e for e in ev_on if e["kind"] != "recovery_action"]
+    assert strip == ev_off
+    assert sum_on["global"]["H_final"] == sum_off["global"]["H_final"]
+    # the liar's inflated rows held back: the ground believes less has been done
+    assert sum_on["global"]["H_ground_final"] > sum_off["global"]["H_ground_final"]
