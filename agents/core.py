@@ -141,6 +141,7 @@ class AgentCore:
         self.tick = 0
         self.stopped = False
         self.stats = AgentStats()
+        self.passivated = False  # thrusters off (an orbit actuator's recovery command sets it)
         self.candidates = CandidateCache(world.visibility, candidate_refresh_ticks(self.dt_s))
         self.target_poi = -1  # the pointing target held (hysteresis), -1 before the first
         self.switch_ratio = scenario.sensor.target_switch_ratio
@@ -249,6 +250,7 @@ class AgentCore:
             target_poi=int(target),
             n_packets=len(packets),
             tx_digest=digest(tx) if packets else 0,  # the sim's frame names it to comms
+            passivated=self.passivated,
         )
         if not packets:  # the step says so: the comms proxy waits for no bundle of this tick
             return [(Topic("step", self.agent_id), out)]

@@ -151,6 +151,8 @@ class SimCore:
         self.latency_ticks = scenario.comms.latency_ticks
         self.actuator = CommandDelay(scenario.sensor.actuation_latency_ticks)  # the slew rule
         self._commands: dict[int, dict[int, tuple]] = {}  # tick -> agent -> its step's command
+        self._passivating: dict[int, frozenset[int]] = {}  # tick -> agents whose step passivates
+        self.passivated: set[int] = set()  # thrusters off: the fault's impulses stop (recovery)
         self._truth_prev: tuple | None = None  # (tick, t_ns, agent ids, positions) of the frame
         self._held_frames: list[Frame] = []  # closed, published at the next mail tick
         self._closed_tick = -1  # the newest tick whose frame is closed
@@ -276,6 +278,9 @@ class SimCore:
         self._commands[prev] = {
             a: st.boresight_cmd_lvlh for a, st in steps.items() if isinstance(st, AgentStep)
         }
+        self._passivating[prev] = frozenset(
+            a for a, st in steps.items() if isinstance(st, AgentStep) and st.passivated
+        )
         if sent or (isinstance(ground, TxBundle) and ground.packets):
             self._sent_ticks.add(prev)
         self._sent_ticks = {t for t in self._sent_ticks if t >= prev - self.latency_ticks}
@@ -432,6 +437,10 @@ class SimCore:
         initial command holds); forget those of earlier ticks."""
         commands = self._commands.pop(tick, {})
         self._commands = {t: c for t, c in self._commands.items() if t > tick}
+        if tick in self._passivating:  # the thrusters' state follows the step's, like attitude
+            stepped = set(commands)
+            self.passivated = (self.passivated - stepped) | set(self._passivating.pop(tick))
+            self._passivating = {t: p for t, p in self._passivating.items() if t > tick}
         for agent, (x, y, z) in commands.items():
             if agent in self.live:
                 length = norm((x, y, z))  # = np.linalg.norm of the (3,) command
@@ -447,7 +456,7 @@ class SimCore:
             )
         for agent in range(self.n_agents):
             dv = self.faults.delta_v_lvlh_mps(agent, t_s)
-            if dv is not None:
+            if dv is not None and agent not in self.passivated:
                 self.truth.apply_delta_v_lvlh(agent, dv)
 
     def _sensor_frames(

@@ -144,7 +144,9 @@ def test_recovery_key_parses_and_rejects_a_non_bool() -> None:
     import tomllib
 
     data = tomllib.loads((ROOT / "scenarios" / "short.toml").read_text())
-    on = parse_scenario(apply_overrides(data, {"recovery.enabled": True}), base_dir=ROOT / "scenarios")
+    on = parse_scenario(
+        apply_overrides(data, {"recovery.enabled": True}), base_dir=ROOT / "scenarios"
+    )
     assert on.recovery.enabled
     with pytest.raises(ScenarioError, match=r"recovery\.enabled"):
         parse_scenario(apply_overrides(data, {"recovery.enabled": 1}), base_dir=ROOT / "scenarios")
@@ -181,3 +183,38 @@ def test_a_consistent_liar_is_quarantined_and_nothing_else_changes(tmp_path) -> 
     assert sum_on["global"]["H_final"] == sum_off["global"]["H_final"]
     # the liar's inflated rows held back: the ground believes less has been done
     assert sum_on["global"]["H_ground_final"] > sum_off["global"]["H_ground_final"]
+
+
+def _truth_after(tmp_path, faults, passivate: bool, tag: str) -> np.ndarray:
+    """Agent 1's true relative state at the end of the short run (cut to 200 s)."""
+    from swarm_fdir.app.harness import InProcessRun
+    from swarm_fdir.wire import keys
+
+    s = load_scenario(ROOT / "scenarios" / "short.toml")
+    s = dataclasses.replace(s, faults=faults, time=dataclasses.replace(s.time, duration_s=200.0))
+
+    def prepare(cores) -> None:
+        cores[keys.agent_node(1)].passivated = passivate
+
+    run = InProcessRun(s, prepare=prepare)
+    run.open_outputs(tmp_path / tag, None)
+    run.advance()
+    state = run.sim.truth.rel_states_lvlh()[1].copy()
+    run.finish()
+    return state
+
+
+def test_passivation_stops_the_fault_impulses_in_the_truth(tmp_path) -> None:
+    kick = FaultSpec(
+        agent=1,
+        type="orbit_actuator",
+        start_s=30.0,
+        duration_s=math.inf,
+        magnitude=0.05,
+        mode="scaled",
+    )
+    clean = _truth_after(tmp_path, (), False, "clean")
+    kicked = _truth_after(tmp_path, (kick,), False, "kicked")
+    passive = _truth_after(tmp_path, (kick,), True, "passive")
+    assert np.linalg.norm(kicked[:3] - clean[:3]) > 1.0  # impulses moved it off its PRO
+    np.testing.assert_array_equal(passive, clean)  # thrusters off: not one impulse applied

@@ -229,7 +229,9 @@ class AgentStep(TickedMessage):
     ``target_poi``, -1 if none) and how many radio packets it transmitted at the tick
     (``n_packets``): those go to the comms proxy in a ``TxBundle`` on the agent's own
     ``agent/<i>/tx`` key, only at a tick with packets, and the sim lists the agent in its
-    ``Frame.tx_agents`` so that the comms proxy waits for exactly those bundles."""
+    ``Frame.tx_agents`` so that the comms proxy waits for exactly those bundles.
+    ``passivated``: the agent's thrusters are switched off (recovery of an orbit actuator,
+    ``ground.recovery``): the sim applies no impulse to it from the tick its command drives."""
 
     KIND: ClassVar[str] = "agent_step"
     agent: int
@@ -237,6 +239,7 @@ class AgentStep(TickedMessage):
     target_poi: int
     n_packets: int = 0
     tx_digest: int = 0  # ``digest`` of its TxBundle of ``tick`` (0 when ``n_packets`` is 0)
+    passivated: bool = False
 
 
 @dataclass(frozen=True, kw_only=True)
