@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from swarm_fdir.agents.commands import CommandLog
 from swarm_fdir.inspection.infomap import ContributionTracker, InformationMap
 from swarm_fdir.inspection.pointing import (
     CandidateCache,
@@ -56,6 +57,7 @@ from swarm_fdir.wire.lockstep import TickInbox, conflict_event, stop_problem
 from swarm_fdir.wire.schema import (
     Ack,
     AgentStep,
+    Command,
     InfoShare,
     Limits,
     Message,
@@ -70,6 +72,7 @@ from swarm_fdir.wire.schema import (
     packet_problem,
     vec3,
 )
+from swarm_fdir.wire.commands import FlyPlan
 from swarm_fdir.wire.telemetry import AgentCost, Telemetry
 
 MAX_OUTBOX = 256
@@ -145,6 +148,9 @@ class AgentCore:
         self.target_poi = -1  # the pointing target held (hysteresis), -1 before the first
         self.switch_ratio = scenario.sensor.target_switch_ratio
         self._inputs = TickInbox()
+        self.commands = CommandLog(agent_id)  # ground commands: executed once, every copy acked
+        self.command_ack_seq = 0
+        self.plan: FlyPlan | None = None  # the ground's plan, once a ``fly_plan`` command came
         self.events: list[RunEvent] = []
         self.telemetry: list[Telemetry] = []
 
@@ -234,6 +240,11 @@ class AgentCore:
                 packets.append(Packet(src=self.node, dst=keys.GROUND, payload=self.unacked_share))
         elif k % self.report_every == 0 and k > 0:
             self._file_report(sensor, target, t_ns)  # files, but the transmitter is dead
+        if sensor.tx_enabled:
+            ack = self.commands.ack(self.node, self.command_ack_seq + 1, t_ns)
+            if ack is not None:  # every copy received is acked at once (the ground re-sends)
+                self.command_ack_seq += 1
+                packets.append(Packet(src=self.node, dst=keys.GROUND, payload=ack))
         self.telemetry.append(
             AgentCost(t_ns=t_ns, h_i=self.tracker.h_i, h_i_reported=self.reported_h_i)
         )
@@ -277,6 +288,8 @@ class AgentCore:
                         ]
                     ).reshape(-1, self.map.gains.shape[1]),
                 )
+            elif isinstance(payload, Command) and payload.agent == self.agent_id:
+                self.events += self.commands.receive(payload, self, rx.tick, rx.t_ns)
             elif isinstance(payload, Ack) and payload.agent == self.agent_id:
                 self.stats.acks_received += 1
                 for seq in payload.acked:
@@ -433,4 +446,17 @@ class AgentCore:
             "acks_received": self.stats.acks_received,
             "outbox_left": len(self.outbox),
             "rejected": dict(sorted(self.stats.rejected.items())),
+            **self._command_summary(),
+        }
+
+    def _command_summary(self) -> dict:
+        """The command counters, only for an agent that got commands (a run without any
+        keeps the summary it always had)."""
+        log = self.commands
+        if not log.executed:
+            return {}
+        return {
+            "commands_executed": len(log.executed) - log.refused,
+            "command_duplicates": log.duplicates,
+            "commands_refused": log.refused,
         }

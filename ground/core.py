@@ -27,11 +27,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import ClassVar, Protocol
 
+from swarm_fdir.ground.commands import CommandSender
 from swarm_fdir.ground.view import Detected, GroundView
 from swarm_fdir.inspection.infomap import InformationMap
+from swarm_fdir.inspection.vectors import as_vec, norm
 from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario
 from swarm_fdir.wire import keys
+from swarm_fdir.wire.commands import CommandArgs
 from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.keys import Topic
 from swarm_fdir.wire.lockstep import (
@@ -43,6 +46,7 @@ from swarm_fdir.wire.lockstep import (
 )
 from swarm_fdir.wire.schema import (
     Ack,
+    CommandAck,
     InfoShare,
     Limits,
     Mail,
@@ -148,6 +152,10 @@ class GroundCore:
         self._rx = TickInbox(GROUND_WINDOW_TICKS)  # mails and bundles; it may lag the barrier
         self._mail_tick = 0  # the newest mail held (the comms proxy sends none for tick 0)
         self._shares: list[tuple] = []
+        # ground -> agent commands, re-sent a lockstep round trip apart until acked
+        self.commands = CommandSender(resend_ticks=2 * (1 + scenario.comms.latency_ticks))
+        self.comms_radius_m = scenario.comms.radius_m
+        self._ground_pos = as_vec(world.ground_pos_lvlh_m)
         self.rejected: dict[str, int] = {}
         self.events: list[RunEvent] = []
         self.telemetry: list[Telemetry] = []
@@ -159,6 +167,22 @@ class GroundCore:
     def publishes(self) -> list[Topic]:
         """Logical topics this core publishes on."""
         return [Topic("ground_tx")]
+
+    def send_command(self, agent: int, args: CommandArgs) -> int:
+        """Queue a command for ``agent`` (sent at the next transmit tick, re-sent until acked:
+        ``ground/commands.py``); returns its command id."""
+        cid, event = self.commands.queue(agent, args, self.tick * self.dt_ns)
+        self.events.append(event)
+        return cid
+
+    def believes_in_range(self, agent: int) -> bool:
+        """Whether the agent's newest report puts it within the comms radius of the antenna
+        (no report yet: in range)."""
+        newest = self.records[agent].newest
+        if newest is None:
+            return True
+        (x, y, z), (gx, gy, gz) = newest.nav_pos_lvlh_m, self._ground_pos
+        return norm((x - gx, y - gy, z - gz)) <= self.comms_radius_m
 
     def reject(self, reason: str) -> None:
         """Count a rejected input."""
@@ -239,6 +263,10 @@ class GroundCore:
                 shares=tuple(sorted(share_acks.get(agent, ()))),
             )
             packets.append(Packet(src=keys.GROUND, dst=keys.agent_node(agent), payload=ack))
+        if rx is not None and self.commands.pending:  # the ground transmits only at such ticks
+            sent, events = self.commands.transmit(k, t_ns, self.believes_in_range)
+            packets += sent
+            self.events += events
         self.telemetry.append(GroundCost(t_ns=t_ns, h_ground=self.map.cost()))
         self.tick += 1
         if rx is None:
@@ -276,6 +304,9 @@ class GroundCore:
             self.map.fuse(payload.sources, payload.gains)
             epoch_tick = round(payload.t_ns / (self.dt_s * 1e9))
             self._shares.append((agent, epoch_tick, payload.sources, payload.gains))
+            return
+        if isinstance(payload, CommandAck):
+            self.events += self.commands.on_ack(payload, t_ns)
             return
         if not isinstance(payload, Report):
             self.reject("unexpected_packet")
@@ -343,4 +374,5 @@ class GroundCore:
             ],
             "detector": self.detector.summary(),
             "rejected": dict(sorted(self.rejected.items())),
+            **({"commands": self.commands.summary()} if self.commands.next_id > 1 else {}),
         }

@@ -117,6 +117,7 @@ def test_agent_2_cannot_publish_as_agent_3_or_as_comms_or_sim(certs, router) -> 
         f"fdir/{RUN}/sim/frame",  # only the sim publishes clock, truth and sensors
         f"fdir/{RUN}/sim/roster",
         f"fdir/{RUN}/control",
+        f"fdir/{RUN}/ground/tx",  # only the ground transmits acks and commands
     ]
     own = f"fdir/{RUN}/agent/2/step"
     tokens = [f"fdir/{RUN}/alive/ground", f"fdir/{RUN}/alive/agent-2"]  # posing as the ground

@@ -22,6 +22,13 @@ fdir/<run>/alive/<node>/        every node   sim (queried at start-up)    - (its
   scenario/<section>.<digest>/..                                          digests in the key)
 ==============================  ===========  ===========================  ======================
 
+Radio payloads ride inside the bundles: the ground's ``ground/tx`` carries ``ack`` and ``command``
+packets (ground -> agent, docs/protocol.md), an agent's ``agent/<i>/tx`` its ``report``,
+``info_share`` and ``command_ack`` packets; the comms proxy passes each through the link model
+and delivers it in the receiver's ``rx/<node>`` bundle. So a command has no key of its own: only
+the ground publishes on ``ground/tx`` (with ``--secure``, the router's access control), so only
+the ground can command.
+
 Agents publish only on their own ``agent/<i>/...`` keys; only the comms proxy publishes ``rx/...``:
 the comms proxy is the one bridge between what is transmitted and what is received. A process
 hosting several agents (``<host>``: ``agents-0-4``, :func:`host_node`) sends its agents' steps in

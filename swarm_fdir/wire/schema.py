@@ -75,7 +75,7 @@ class Message:
 @dataclass(frozen=True, kw_only=True)
 class TickedMessage(Message):
     """A message of one lockstep tick: every message but the radio payloads (``Report``,
-    ``InfoShare``, ``Ack``), which travel inside bundles of the tick they are sent at."""
+    ``InfoShare``, ``Ack``, ``Command``, ``CommandAck``), which travel inside bundles of the tick they are sent at."""
 
     tick: int
 
@@ -198,7 +198,34 @@ class Ack(Message):
     shares: tuple[int, ...] = ()
 
 
-PAYLOAD_KINDS: tuple[type[Message], ...] = (Report, InfoShare, Ack)
+@dataclass(frozen=True, kw_only=True)
+class Command(Message):
+    """Ground -> agent (radio): one command, re-sent by the ground until the agent acks it.
+
+    ``command_id`` (>= 1) is unique in the run: the agent executes each id once and acks every
+    copy it receives (:class:`CommandAck`). ``command`` names the kind in the registry
+    (``wire.commands.COMMAND_KINDS``), whose arguments class reads ``ints`` and ``floats``."""
+
+    KIND: ClassVar[str] = "command"
+    agent: int
+    command_id: int
+    command: str
+    ints: tuple[int, ...] = ()
+    floats: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True, kw_only=True)
+class CommandAck(Message):
+    """Agent -> ground (radio): the command ids the agent received (executed now or before, or
+    refused: ``refused`` lists those); the ground stops re-sending them."""
+
+    KIND: ClassVar[str] = "command_ack"
+    agent: int
+    command_ids: tuple[int, ...]
+    refused: tuple[int, ...] = ()
+
+
+PAYLOAD_KINDS: tuple[type[Message], ...] = (Report, InfoShare, Ack, Command, CommandAck)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -320,6 +347,8 @@ MESSAGE_TYPES: dict[str, type[Message]] = {
         Report,
         InfoShare,
         Ack,
+        Command,
+        CommandAck,
         TxBundle,
         RxBundle,
         Stop,
@@ -771,6 +800,18 @@ def payload_problem(payload: Message, limits: Limits) -> str | None:
         if any(seq < 1 for seq in payload.acked) or any(seq < 1 for seq in payload.shares):
             return "out_of_range"
         return None
+    if isinstance(payload, Command):
+        if payload.src != "ground":
+            return "forged_source"  # only the ground commands
+        if payload.command_id < 1:
+            return "out_of_range"
+        return None
+    if isinstance(payload, CommandAck):
+        if payload.src != f"agent-{payload.agent}":
+            return "forged_source"  # an agent acks only its own commands
+        if any(i < 1 for i in (*payload.command_ids, *payload.refused)):
+            return "out_of_range"
+        return None
     return "wrong_kind"  # pragma: no cover - decode admits only the payload kinds
 
 
@@ -778,7 +819,8 @@ def packet_problem(packet: Packet, sender: str, limits: Limits) -> str | None:
     """Why a packet transmitted by node ``sender`` is not allowed (a reason tag), or None.
 
     Who may send what about whom: an agent sends its own reports (to the ground) and its own
-    information shares (to ``*`` or the ground); only the ground sends acks, each to its agent.
+    information shares (to ``*`` or the ground) and its command acks (to the ground); only the
+    ground sends acks and commands, each to its agent.
     """
     payload = packet.payload
     if packet.src != sender or payload.src != sender:
@@ -787,11 +829,11 @@ def packet_problem(packet: Packet, sender: str, limits: Limits) -> str | None:
     if problem is not None:
         return problem
     agents = {f"agent-{i}" for i in range(limits.n_agents)}
-    if isinstance(payload, Ack):
+    if isinstance(payload, Ack | Command):
         return None if packet.dst == f"agent-{payload.agent}" else "bad_destination"
     if sender not in agents:
         return "forged_source"
-    if isinstance(payload, Report) and packet.dst != "ground":
+    if isinstance(payload, Report | CommandAck) and packet.dst != "ground":
         return "bad_destination"
     if packet.dst not in ("*", "ground", *agents) or packet.dst == sender:
         return "bad_destination"
