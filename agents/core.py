@@ -31,10 +31,12 @@ takes part only in the ticks that carry radio traffic).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from swarm_fdir.agents import recovery as _recovery_handlers  # noqa: F401  (registers them)
 from swarm_fdir.agents.commands import CommandLog
 from swarm_fdir.inspection.infomap import ContributionTracker, InformationMap
 from swarm_fdir.inspection.pointing import (
@@ -120,7 +122,10 @@ class AgentCore:
         self.comms_radius_m = scenario.comms.radius_m
         self._ground_pos = as_vec(world.ground_pos_lvlh_m)
         self.map = InformationMap(
-            world.pois.importance, scenario.target.prior_variance, self.n_agents
+            world.pois.importance,
+            scenario.target.prior_variance,
+            self.n_agents,
+            keep_history=scenario.recovery.enabled,  # a quarantine command retracts from it
         )
         self.tracker = ContributionTracker(world.pois.importance, self.map.information)
         self.reported_h_i = 0.0
@@ -145,6 +150,7 @@ class AgentCore:
         self.stopped = False
         self.stats = AgentStats()
         self.passivated = False  # thrusters off (an orbit actuator's recovery command sets it)
+        self.nav_correction_m: tuple[float, float, float] | None = None  # ground's bias estimate
         self.candidates = CandidateCache(world.visibility, candidate_refresh_ticks(self.dt_s))
         self.target_poi = -1  # the pointing target held (hysteresis), -1 before the first
         self.switch_ratio = scenario.sensor.target_switch_ratio
@@ -210,6 +216,9 @@ class AgentCore:
         sensor = self._inputs.pop(self.tick, "sensor")
         rx = self._inputs.pop(self.tick, "rx")
         assert isinstance(sensor, SensorFrame)
+        if self.nav_correction_m is not None:  # recovery of a navigation bias (nav_correction)
+            (x, y, z), (bx, by, bz) = sensor.nav_pos_lvlh_m, self.nav_correction_m
+            sensor = dataclasses.replace(sensor, nav_pos_lvlh_m=(x - bx, y - by, z - bz))
         if rx is not None and not sensor.rx_due:
             self.reject("unexpected_message")  # a bundle the comms proxy did not announce
             rx = None
@@ -289,6 +298,7 @@ class AgentCore:
                             if s != self.agent_id
                         ]
                     ).reshape(-1, self.map.gains.shape[1]),
+                    payload.t_ns,
                 )
             elif isinstance(payload, Command) and payload.agent == self.agent_id:
                 self.events += self.commands.receive(payload, self, rx.tick, rx.t_ns)

@@ -29,7 +29,7 @@ from typing import ClassVar, Protocol
 
 from swarm_fdir.ground.alarms import FdirEvent
 from swarm_fdir.ground.commands import CommandSender
-from swarm_fdir.ground.recovery import APPLY, RecoveryAction, RecoveryPlanner
+from swarm_fdir.ground.recovery import APPLY, UNDO, Decision, RecoveryAction, RecoveryPlanner
 from swarm_fdir.ground.view import Detected, GroundView
 from swarm_fdir.inspection.infomap import InformationMap
 from swarm_fdir.inspection.vectors import as_vec, norm
@@ -38,6 +38,7 @@ from swarm_fdir.scenario import Scenario
 from swarm_fdir.scenario.faults import Recovery
 from swarm_fdir.wire import keys
 from swarm_fdir.wire.commands import CommandArgs
+from swarm_fdir.wire.recovery_commands import NavCorrection, Passivate, QuarantineSource
 from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.keys import Topic
 from swarm_fdir.wire.lockstep import (
@@ -152,6 +153,7 @@ class GroundCore:
             keep_history=self.recovery is not None,  # a quarantine retracts from the history
         )
         self.recovery_actions: list[RecoveryAction] = []
+        self.command_acked_t_ns: dict[int, int] = {}
         self.records = [AgentRecord() for _ in range(self.n_agents)]
         self.detector: Detector = detector
         self.tick = 0
@@ -314,7 +316,10 @@ class GroundCore:
             self._shares.append((agent, epoch_tick, payload.sources, payload.gains))
             return
         if isinstance(payload, CommandAck):
-            self.events += self.commands.on_ack(payload, t_ns)
+            acked = self.commands.on_ack(payload, t_ns)
+            self.events += acked
+            for e in acked:  # the delivery delays of the recovery actions (summary)
+                self.command_acked_t_ns.setdefault(getattr(e, "command_id", 0), e.t_ns)
             return
         if not isinstance(payload, Report):
             self.reject("unexpected_packet")
@@ -366,18 +371,13 @@ class GroundCore:
 
     def _recover(self, ev: FdirEvent) -> list[RecoveryAction]:
         """Execute what the recovery planner decides for ``ev`` (``ground.recovery``): a
-        quarantine on the ground's own map now; the other policies are recorded for the
-        command channel (``executed`` false)."""
+        quarantine on the ground's own map now and, by command, in every other agent's; a
+        passivation or a navigation correction by command to the agent. Re-tasking and
+        re-planning around an agent are decided and recorded only (``executed`` false)."""
         assert self.recovery is not None
         out = []
         for d in self.recovery.on_event(ev):
-            executed, retracted = False, 0.0
-            if d.policy is Recovery.QUARANTINE:
-                if d.action == APPLY:
-                    retracted = self.map.quarantine(d.agent, d.evidence_t_ns)
-                else:
-                    self.map.release(d.agent)
-                executed = True
+            executed, retracted, cids = self._execute(d)
             out.append(
                 RecoveryAction(
                     t_ns=ev.t_ns,
@@ -388,9 +388,32 @@ class GroundCore:
                     evidence_t_s=d.evidence_t_ns / 1e9,
                     executed=executed,
                     retracted_information=retracted,
+                    command_ids=cids,
                 )
             )
         return out
+
+    def _execute(self, d: Decision) -> tuple[bool, float, tuple[int, ...]]:
+        """Carry out one decision: ``(executed, information retracted, command ids)``."""
+        on = d.action == APPLY
+        if d.action not in (APPLY, UNDO):
+            return True, 0.0, ()  # recovered: the correction stays, nothing to send
+        if d.policy is Recovery.QUARANTINE:
+            retracted = self.map.quarantine(d.agent, d.evidence_t_ns) if on else 0.0
+            if not on:
+                self.map.release(d.agent)
+            args = QuarantineSource(source=d.agent, since_t_ns=d.evidence_t_ns, on=on)
+            peers = [i for i in range(self.n_agents) if i != d.agent]
+            return True, retracted, tuple(self.send_command(i, args) for i in peers)
+        if d.policy is Recovery.PASSIVATE:
+            return True, 0.0, (self.send_command(d.agent, Passivate(on=on)),)
+        if d.policy is Recovery.NAV_UPLINK:
+            estimate = getattr(self.detector, "position_residual_m", lambda _a: None)(d.agent)
+            if estimate is None:
+                return False, 0.0, ()
+            bias = estimate if on else (0.0, 0.0, 0.0)
+            return True, 0.0, (self.send_command(d.agent, NavCorrection(bias_lvlh_m=bias)),)
+        return False, 0.0, ()  # re-task / re-plan around: needs the planner's re-plan
 
     def pop_shares(self) -> list[tuple]:
         """Information shares received this tick: ``(agent, epoch_tick, sources, rows)``."""
@@ -403,10 +426,21 @@ class GroundCore:
         out = self._summary()
         if self.recovery is not None:
             out["recovery"] = {
-                "actions": [a.as_dict() for a in self.recovery_actions],
+                "actions": [self._action_row(a) for a in self.recovery_actions],
                 "quarantined": sorted(self.map.quarantined),
             }
         return out
+
+    def _action_row(self, a: RecoveryAction) -> dict:
+        """A recovery action for the summary, with the delivery delay of its commands (the
+        last ack's time minus the decision's; ``None`` while one is unacked)."""
+        acked = [self.command_acked_t_ns.get(c) for c in a.command_ids]
+        delay = (
+            (max(t for t in acked if t is not None) - a.t_ns) / 1e9
+            if acked and None not in acked
+            else None
+        )
+        return {**a.as_dict(), "delivered": None not in acked, "delivery_delay_s": delay}
 
     def _summary(self) -> dict:
         return {

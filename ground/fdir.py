@@ -332,6 +332,12 @@ class FdirDetector:
         events += self.silence.on_tick(tick, t_ns, view.reports)
         return Detected(events=tuple(events), telemetry=tuple(telemetry))
 
+    def position_residual_m(self, agent: int) -> tuple[float, float, float] | None:
+        """The agent's newest position residual from its PRO and healthy trend (LVLH, m): the
+        ground's estimate of a navigation bias (``ground.recovery``, nav uplink)."""
+        r = self.state[agent].last_resid_m
+        return None if r is None else (float(r[0]), float(r[1]), float(r[2]))
+
     def summary(self) -> dict:
         """Alarms per agent (latest type) and the threshold rule used."""
         return {

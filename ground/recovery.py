@@ -7,7 +7,8 @@ detector's alarm events into recovery decisions, one agent at a time:
 * ``alarm_raised`` with a type, or ``fault_identified``: apply the type's policy;
 * ``fault_revised``: undo the old type's policy, apply the new one;
 * ``alarm_cleared``: undo the policy applied (a false alarm must cost little: the undo puts back
-  what the policy took away).
+  what the policy took away) -- except a navigation correction, which a clear confirms
+  (``recovered``: the telemetry is healthy because the bias is corrected).
 
 An ``unknown`` alarm has no policy (nothing is done before the type is known). Decisions carry
 the evidence time of the alarm: a quarantine retracts what was fused after it
@@ -29,6 +30,10 @@ from swarm_fdir.wire.events import RunEvent
 
 APPLY = "apply"
 UNDO = "undo"
+RECOVERED = "recovered"  # the alarm cleared after a correction: kept, not undone
+KEPT_ON_CLEAR: frozenset[Recovery] = frozenset({Recovery.NAV_UPLINK})
+"""Policies a clear confirms rather than undoes: a corrected bias reads healthy because it is
+corrected (undoing it would bring the bias back, and the alarm)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -39,11 +44,13 @@ class RecoveryAction(RunEvent):
         agent: the agent it concerns.
         type: the identified fault type it answers.
         policy: the registry's policy for that type (``scenario.faults.Recovery`` value).
-        action: ``"apply"`` or ``"undo"`` (the alarm cleared, or the type was revised).
+        action: ``"apply"``, ``"undo"`` (the alarm cleared, or the type was revised) or
+            ``"recovered"`` (the alarm cleared after a correction that stays).
         evidence_t_s: the alarm's evidence time [s] (a quarantine retracts what came after).
         executed: whether the ground carried it out itself (a quarantine of its own map);
             ``False``: it needs a command to the agent.
         retracted_information: information taken out of the ground's map (quarantine apply).
+        command_ids: the commands sent for it (their delivery: ``command_acked`` events).
     """
 
     KIND: ClassVar[str] = "recovery_action"
@@ -54,6 +61,7 @@ class RecoveryAction(RunEvent):
     evidence_t_s: float
     executed: bool = False
     retracted_information: float = 0.0
+    command_ids: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -87,8 +95,10 @@ class RecoveryPlanner:
         current = self.active.get(ev.agent)
         if ev.kind in ("alarm_cleared", "fault_revised") and current is not None:
             del self.active[ev.agent]
+            kept = ev.kind == "alarm_cleared" and current.policy in KEPT_ON_CLEAR
+            action = RECOVERED if kept else UNDO
             out.append(
-                Decision(current.agent, current.type, current.policy, UNDO, current.evidence_t_ns)
+                Decision(current.agent, current.type, current.policy, action, current.evidence_t_ns)
             )
         if ev.kind in ("alarm_raised", "fault_identified", "fault_revised"):
             policy = policy_of(ev.type)

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from swarm_fdir.ground.alarms import event
-from swarm_fdir.ground.recovery import APPLY, UNDO, RecoveryPlanner, policy_of
+from swarm_fdir.ground.recovery import APPLY, RECOVERED, UNDO, RecoveryPlanner, policy_of
 from swarm_fdir.inspection.infomap import InformationMap
 from swarm_fdir.scenario import (
     FaultSpec,
@@ -123,8 +123,11 @@ def test_planner_applies_on_identification_and_undoes_on_clear_and_revision() ->
     undo, apply = p.on_event(event("fault_revised", 30, 1, "nav_sensor", evidence_t_s=0.02))
     assert (undo.action, undo.policy) == (UNDO, Recovery.QUARANTINE)
     assert (apply.action, apply.policy) == (APPLY, Recovery.NAV_UPLINK)
-    (undo,) = p.on_event(event("alarm_cleared", 40, 1, "nav_sensor"))
-    assert (undo.action, undo.policy, undo.agent) == (UNDO, Recovery.NAV_UPLINK, 1)
+    (done,) = p.on_event(event("alarm_cleared", 40, 1, "nav_sensor"))
+    assert (done.action, done.policy, done.agent) == (RECOVERED, Recovery.NAV_UPLINK, 1)
+    p.on_event(event("alarm_raised", 45, 2, "orbit_actuator", evidence_t_s=0.04))
+    (undo,) = p.on_event(event("alarm_cleared", 46, 2, "orbit_actuator"))
+    assert (undo.action, undo.policy, undo.agent) == (UNDO, Recovery.PASSIVATE, 2)
     assert p.on_event(event("global_alarm", 50, None, None)) == []
     assert not p.active
 
@@ -154,8 +157,10 @@ def test_recovery_key_parses_and_rejects_a_non_bool() -> None:
         parse_scenario(apply_overrides(data, {"recovery.bogus": True}), base_dir=ROOT / "scenarios")
 
 
-def _liar_run(tmp_path, enabled: bool):
-    from tests.e2e_util import run_inprocess
+def _liar_run(tmp_path, enabled: bool, drop: float = 0.0):
+    """The short run with a consistent x1.5 liar on agent 1 from 60 s: (events, cores)."""
+    from swarm_fdir.app.harness import InProcessRun
+    from swarm_fdir.app.outputs import merge_events
 
     s = load_scenario(ROOT / "scenarios" / "short.toml")
     spec = FaultSpec(
@@ -166,23 +171,50 @@ def _liar_run(tmp_path, enabled: bool):
         magnitude=1.5,
         mode="consistent",
     )
-    s = dataclasses.replace(s, faults=(spec,), recovery=RecoveryConfig(enabled=enabled))
-    return run_inprocess(s, tmp_path / str(enabled))
+    s = dataclasses.replace(
+        s,
+        faults=(spec,),
+        recovery=RecoveryConfig(enabled=enabled),
+        comms=dataclasses.replace(s.comms, drop_probability=drop),
+    )
+    cores: dict = {}
+    out = tmp_path / f"{enabled}-{drop}"
+    run = InProcessRun(s, prepare=cores.update)
+    run.open_outputs(out, None)
+    run.advance()
+    run.finish()
+    return merge_events(out, s.agents.count), cores
 
 
-def test_a_consistent_liar_is_quarantined_and_nothing_else_changes(tmp_path) -> None:
-    ev_off, sum_off = _liar_run(tmp_path, False)
-    ev_on, sum_on = _liar_run(tmp_path, True)
-    actions = [e for e in ev_on if e["kind"] == "recovery_action"]
-    assert actions and actions[0]["agent"] == 1 and actions[0]["policy"] == "quarantine"
-    assert actions[0]["executed"] and actions[0]["action"] == "apply"
-    assert not any(e["kind"] == "recovery_action" for e in ev_off)
-    # the detection and the truth are the same runs; only the ground's map differs
-    strip = [e for e in ev_on if e["kind"] != "recovery_action"]
-    assert strip == ev_off
-    assert sum_on["global"]["H_final"] == sum_off["global"]["H_final"]
-    # the liar's inflated rows held back: the ground believes less has been done
-    assert sum_on["global"]["H_ground_final"] > sum_off["global"]["H_ground_final"]
+@pytest.mark.parametrize("drop", [0.0, 0.5])
+def test_a_liar_is_quarantined_on_the_ground_and_in_every_peer(tmp_path, drop: float) -> None:
+    from swarm_fdir.wire import keys
+
+    events, cores = _liar_run(tmp_path, True, drop)
+    (apply,) = [e for e in events if e["kind"] == "recovery_action"]
+    assert (apply["agent"], apply["policy"], apply["action"]) == (1, "quarantine", "apply")
+    since_ns = round(apply["evidence_t_s"] * 1e9)
+    ground = cores[keys.GROUND].map
+    assert ground.quarantined.keys() == {1}
+    # honest H_ground: not one of the liar's rows after the evidence time is in the map
+    assert np.array_equal(ground.gains[1], ground.row_until(1, since_ns))
+    ids = set(apply["command_ids"])
+    assert len(ids) == 4  # one per peer
+    executed = [e for e in events if e["kind"] == "command_executed"]
+    # delivered and executed exactly once each, whatever the drop rate (re-sends, idempotence)
+    assert sorted(e["command_id"] for e in executed) == sorted(ids)
+    for peer in (0, 2, 3, 4):
+        m = cores[keys.agent_node(peer)].map
+        assert m.quarantined.keys() == {1}
+        assert np.array_equal(m.gains[1], m.row_until(1, since_ns))
+    assert not cores[keys.agent_node(1)].map.quarantined  # nothing commands the liar itself
+
+
+def test_recovery_off_sends_nothing(tmp_path) -> None:
+    events, cores = _liar_run(tmp_path, False)
+    assert any(e["kind"] == "alarm_raised" and e["agent"] == 1 for e in events)
+    assert not any(e["kind"] in ("recovery_action", "command_queued") for e in events)
+    assert all(not c.map.keep_history for c in cores.values() if hasattr(c, "map"))
 
 
 def _truth_after(tmp_path, faults, passivate: bool, tag: str) -> np.ndarray:
