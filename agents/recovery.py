@@ -17,7 +17,7 @@ def _quarantine(target: CommandTarget, args: CommandArgs, tick: int) -> None:
     if not infomap.keep_history or args.source == target.agent_id:
         return  # recovery off in this agent's scenario, or its own row: nothing to retract
     if args.on:
-        infomap.quarantine(args.source, args.since_t_ns)
+        infomap.quarantine(args.source, args.since_t_ns, args.weight)
     else:
         infomap.release(args.source)
 

@@ -378,6 +378,7 @@ class GroundCore:
         out = []
         for d in self.recovery.on_event(ev):
             executed, retracted, cids = self._execute(d)
+            weight = self.map.quarantine_weight(d.agent) if d.action == APPLY else None
             out.append(
                 RecoveryAction(
                     t_ns=ev.t_ns,
@@ -389,6 +390,7 @@ class GroundCore:
                     executed=executed,
                     retracted_information=retracted,
                     command_ids=cids,
+                    weight=weight or 0.0,
                 )
             )
         return out
@@ -399,10 +401,15 @@ class GroundCore:
         if d.action not in (APPLY, UNDO):
             return True, 0.0, ()  # recovered: the correction stays, nothing to send
         if d.policy is Recovery.QUARANTINE:
-            retracted = self.map.quarantine(d.agent, d.evidence_t_ns) if on else 0.0
+            ratio = getattr(self.detector, "information_ratio", lambda _a, _t: None)
+            gain = ratio(d.agent, d.evidence_t_ns) if on else None
+            weight = min(1.0, 1.0 / gain) if gain is not None and gain > 0 else 0.0
+            retracted = self.map.quarantine(d.agent, d.evidence_t_ns, weight) if on else 0.0
             if not on:
                 self.map.release(d.agent)
-            args = QuarantineSource(source=d.agent, since_t_ns=d.evidence_t_ns, on=on)
+            args = QuarantineSource(
+                source=d.agent, since_t_ns=d.evidence_t_ns, on=on, weight=weight
+            )
             peers = [i for i in range(self.n_agents) if i != d.agent]
             return True, retracted, tuple(self.send_command(i, args) for i in peers)
         if d.policy is Recovery.PASSIVATE:

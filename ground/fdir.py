@@ -148,6 +148,8 @@ class FdirDetector:
         ]
         self.fused_into: list[set[tuple[int, int]]] = [set() for _ in range(self.n)]
         self.last_report_tick: list[int] = [0] * self.n
+        # per agent, per window: (report t_ns, information booked, information predicted)
+        self.gain_track: list[list[tuple[int, float, float]]] = [[] for _ in range(self.n)]
 
     # ------------------------------------------------------------------ Detector protocol
     def on_report(self, agent: int, report: Report, view: GroundView) -> Detected:
@@ -168,6 +170,9 @@ class FdirDetector:
         for share in view.shares:  # a share in the same bundle as this report is read first
             self._hold_share(*share)
         window = self._evaluate(agent, prev, report, tick_a, tick_b)
+        booked = report.gain_sum - (prev.gain_sum if prev else 0.0)
+        predicted = self.shadow.predicted_gain(agent, tick_a, tick_b)
+        self.gain_track[agent].append((report.t_ns, booked, predicted))
         self._fuse_named_shares(agent, report)
         self._share_check(agent, view.reports[agent], window)
         st.windows.append(window)
@@ -337,6 +342,16 @@ class FdirDetector:
         ground's estimate of a navigation bias (``ground.recovery``, nav uplink)."""
         r = self.state[agent].last_resid_m
         return None if r is None else (float(r[0]), float(r[1]), float(r[2]))
+
+    def information_ratio(self, agent: int, since_t_ns: int) -> float | None:
+        """What the agent's booked information is worth: the information its reports say it
+        gained from ``since_t_ns`` on over what its shadow predicts for the same windows. A
+        consistent liar books ``g`` times what it saw (and fakes its ranges to match, so its
+        sensor ratio stays 1): ratio ``g``; a liar that only inflates ``H_i`` books what it saw:
+        ratio 1. ``None``: no prediction to compare with."""
+        rows = [(d, p) for t, d, p in self.gain_track[agent] if t >= since_t_ns]
+        predicted = sum(p for _, p in rows)
+        return sum(d for d, _ in rows) / predicted if predicted > 0 else None
 
     def summary(self) -> dict:
         """Alarms per agent (latest type) and the threshold rule used."""

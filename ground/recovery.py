@@ -51,6 +51,8 @@ class RecoveryAction(RunEvent):
             ``False``: it needs a command to the agent.
         retracted_information: information taken out of the ground's map (quarantine apply).
         command_ids: the commands sent for it (their delivery: ``command_acked`` events).
+        weight: a quarantine's weight on the source's later information (1 / the information
+            ratio the ground measured: what its booked information is worth).
     """
 
     KIND: ClassVar[str] = "recovery_action"
@@ -62,6 +64,7 @@ class RecoveryAction(RunEvent):
     executed: bool = False
     retracted_information: float = 0.0
     command_ids: tuple[int, ...] = ()
+    weight: float = 0.0
 
 
 @dataclass(frozen=True)

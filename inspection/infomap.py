@@ -9,9 +9,10 @@ Quarantine (recovery of a spurious report, ``ground.recovery``): a map built wit
 ``keep_history=True`` remembers, per source, the rows it fused with the time of the share they
 came in. :meth:`InformationMap.quarantine` then puts back the source's row as it stood from the
 shares up to the evidence time, exactly (the rows are cumulative, so that is their elementwise
-max), stops fusing the source, and keeps what arrives meanwhile;
-:meth:`InformationMap.release` (the alarm cleared) fuses it all back. The fused information is
-recomputed from the rows after either, so the map equals one that never fused the retracted rows.
+max), and from then on counts what the source adds beyond it at a ``weight`` (0: nothing, the
+map that never fused the retracted rows; ``1/g``: an information inflated ``g`` times counted
+for what it is worth); :meth:`InformationMap.release` (the alarm cleared) fuses it all back. The
+fused information is recomputed from the rows after either.
 """
 
 from __future__ import annotations
@@ -45,7 +46,8 @@ class InformationMap:
         self.keep_history = keep_history
         # per source: (share time [ns], row) of every fused row that changed it (keep_history)
         self._history: list[list[tuple[int, np.ndarray]]] = [[] for _ in range(n_sources)]
-        self.quarantined: dict[int, np.ndarray] = {}  # source -> newest row held back
+        self.quarantined: dict[int, np.ndarray] = {}  # source -> newest raw row held back
+        self._kept: dict[int, tuple[np.ndarray, float]] = {}  # source -> (row kept, weight)
 
     @property
     def information(self) -> np.ndarray:
@@ -80,6 +82,7 @@ class InformationMap:
             held = self.quarantined.get(source)
             if held is not None:
                 np.maximum(held, row, out=held)
+                self._weigh(source)
                 continue
             merged = np.maximum(self.gains[source], row)
             if not np.array_equal(merged, self.gains[source]):
@@ -100,8 +103,16 @@ class InformationMap:
         """Recompute the fused information from the rows (after a retraction or a release)."""
         self._information = self.prior_information + self.gains.sum(axis=0)
 
-    def quarantine(self, source: int, since_t_ns: int) -> float:
-        """Stop fusing ``source`` and retract its rows fused from shares after ``since_t_ns``.
+    def _weigh(self, source: int) -> None:
+        """A quarantined source's row: the row kept plus ``weight`` times what came after it."""
+        kept, weight = self._kept[source]
+        held = self.quarantined[source]
+        self.gains[source] = kept if weight == 0.0 else kept + weight * (held - kept)
+        self._refresh()
+
+    def quarantine(self, source: int, since_t_ns: int, weight: float = 0.0) -> float:
+        """Retract ``source``'s rows fused from shares after ``since_t_ns``; from then on count
+        what it adds beyond them at ``weight`` in ``[0, 1]`` (0: nothing).
 
         Returns the information retracted (summed over POIs). Needs ``keep_history``; a source
         already quarantined is left as it is.
@@ -110,18 +121,25 @@ class InformationMap:
             raise ValueError("quarantine needs a map built with keep_history=True")
         if source in self.quarantined or not 0 <= source < self.gains.shape[0]:
             return 0.0
-        kept = self.row_until(source, since_t_ns)
+        if not 0.0 <= weight <= 1.0:
+            raise ValueError(f"quarantine weight {weight!r}: must be in [0, 1]")
+        before = float(self.gains[source].sum())
+        self._kept[source] = (self.row_until(source, since_t_ns), float(weight))
         self.quarantined[source] = self.gains[source].copy()
-        retracted = float((self.gains[source] - kept).sum())
-        self.gains[source] = kept
-        self._refresh()
-        return retracted
+        self._weigh(source)
+        return before - float(self.gains[source].sum())
+
+    def quarantine_weight(self, source: int) -> float | None:
+        """The weight a quarantined source's later information counts at (``None``: free)."""
+        kept = self._kept.get(source)
+        return None if kept is None else kept[1]
 
     def release(self, source: int) -> None:
         """End ``source``'s quarantine: fuse back every row held (a cleared alarm undone)."""
         held = self.quarantined.pop(source, None)
         if held is not None:
-            np.maximum(self.gains[source], held, out=self.gains[source])
+            del self._kept[source]
+            self.gains[source] = held
             self._refresh()
 
 

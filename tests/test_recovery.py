@@ -196,8 +196,11 @@ def test_a_liar_is_quarantined_on_the_ground_and_in_every_peer(tmp_path, drop: f
     since_ns = round(apply["evidence_t_s"] * 1e9)
     ground = cores[keys.GROUND].map
     assert ground.quarantined.keys() == {1}
-    # honest H_ground: not one of the liar's rows after the evidence time is in the map
-    assert np.array_equal(ground.gains[1], ground.row_until(1, since_ns))
+    # honest H_ground: the liar's rows after the evidence time count at the weight only
+    w = apply["weight"]
+    assert 0.0 <= w < 1.0 and ground.quarantine_weight(1) == w
+    held, kept = ground.quarantined[1], ground.row_until(1, since_ns)
+    np.testing.assert_allclose(ground.gains[1], kept + w * (held - kept), rtol=1e-15)
     ids = set(apply["command_ids"])
     assert len(ids) == 4  # one per peer
     executed = [e for e in events if e["kind"] == "command_executed"]
@@ -205,8 +208,9 @@ def test_a_liar_is_quarantined_on_the_ground_and_in_every_peer(tmp_path, drop: f
     assert sorted(e["command_id"] for e in executed) == sorted(ids)
     for peer in (0, 2, 3, 4):
         m = cores[keys.agent_node(peer)].map
-        assert m.quarantined.keys() == {1}
-        assert np.array_equal(m.gains[1], m.row_until(1, since_ns))
+        assert m.quarantined.keys() == {1} and m.quarantine_weight(1) == w
+        held, kept = m.quarantined[1], m.row_until(1, since_ns)
+        np.testing.assert_allclose(m.gains[1], kept + w * (held - kept), rtol=1e-15)
     assert not cores[keys.agent_node(1)].map.quarantined  # nothing commands the liar itself
 
 
@@ -250,3 +254,20 @@ def test_passivation_stops_the_fault_impulses_in_the_truth(tmp_path) -> None:
     passive = _truth_after(tmp_path, (kick,), True, "passive")
     assert np.linalg.norm(kicked[:3] - clean[:3]) > 1.0  # impulses moved it off its PRO
     np.testing.assert_array_equal(passive, clean)  # thrusters off: not one impulse applied
+
+
+def test_a_weighted_quarantine_counts_later_information_at_its_weight() -> None:
+    shares = _shares(seed=9, n=10)
+    m = _map()
+    for t, sources, rows in shares[:6]:
+        m.fuse(sources, rows, t)
+    m.quarantine(LIAR, 3 * 10**9, weight=0.25)
+    for t, sources, rows in shares[6:]:
+        m.fuse(sources, rows, t)
+    kept = _fused(shares, skip_after_ns=3 * 10**9).gains[LIAR]
+    raw = _fused(shares).gains[LIAR]
+    np.testing.assert_allclose(m.gains[LIAR], kept + 0.25 * (raw - kept), rtol=1e-15)
+    others = [s for s in range(S) if s != LIAR]
+    assert np.array_equal(m.gains[others], _fused(shares).gains[others])
+    with pytest.raises(ValueError, match="weight"):
+        m.quarantine(0, 0, weight=1.5)

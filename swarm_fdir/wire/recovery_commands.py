@@ -23,25 +23,32 @@ def _flag(value: int, kind: str) -> bool:
 @register_command
 @dataclass(frozen=True)
 class QuarantineSource:
-    """Stop fusing ``source``'s rows and retract those fused from shares after
-    ``since_t_ns`` (``on``), or fuse them back (``not on``). Wire: ``ints = (source,
-    since_t_ns, on)``."""
+    """Retract ``source``'s rows fused from shares after ``since_t_ns`` and count what it adds
+    later at ``weight`` (``on``; ``InformationMap.quarantine``), or fuse them back (``not
+    on``). Wire: ``ints = (source, since_t_ns, on)``, ``floats = (weight,)``."""
 
     KIND: ClassVar[str] = "quarantine_source"
     source: int
     since_t_ns: int
     on: bool
+    weight: float = 0.0
 
     def to_wire(self) -> tuple[tuple[int, ...], tuple[float, ...]]:
-        """Three ints, no floats."""
-        return (self.source, self.since_t_ns, int(self.on)), ()
+        """Three ints, one float."""
+        return (self.source, self.since_t_ns, int(self.on)), (self.weight,)
 
     @classmethod
     def from_wire(cls, ints: tuple[int, ...], floats: tuple[float, ...]) -> Self:
-        """Checks: three ints, a source id and a time >= 0, ``on`` 0 or 1."""
-        if len(ints) != 3 or floats or ints[0] < 0 or ints[1] < 0:
-            raise ValueError("quarantine_source: ints = (source >= 0, since_t_ns >= 0, on)")
-        return cls(source=ints[0], since_t_ns=ints[1], on=_flag(ints[2], cls.KIND))
+        """Checks: a source id and a time >= 0, ``on`` 0 or 1, a weight in [0, 1]."""
+        if len(ints) != 3 or len(floats) != 1 or ints[0] < 0 or ints[1] < 0:
+            raise ValueError(
+                "quarantine_source: ints = (source >= 0, since_t_ns >= 0, on), floats = (weight,)"
+            )
+        if not 0.0 <= floats[0] <= 1.0:
+            raise ValueError("quarantine_source: weight must be in [0, 1]")
+        return cls(
+            source=ints[0], since_t_ns=ints[1], on=_flag(ints[2], cls.KIND), weight=floats[0]
+        )
 
 
 @register_command
