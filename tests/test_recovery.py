@@ -271,3 +271,107 @@ def test_a_weighted_quarantine_counts_later_information_at_its_weight() -> None:
     assert np.array_equal(m.gains[others], _fused(shares).gains[others])
     with pytest.raises(ValueError, match="weight"):
         m.quarantine(0, 0, weight=1.5)
+
+
+def _short_run(tmp_path, tag: str, enabled: bool, prepare=None, faults=()):
+    from swarm_fdir.app.harness import InProcessRun
+    from swarm_fdir.app.outputs import build_summary, merge_events
+
+    s = load_scenario(ROOT / "scenarios" / "short.toml")
+    s = dataclasses.replace(s, faults=faults, recovery=RecoveryConfig(enabled=enabled))
+    cores: dict = {}
+
+    def prep(c) -> None:
+        cores.update(c)
+        if prepare is not None:
+            prepare(c)
+
+    out = tmp_path / tag
+    run = InProcessRun(s, prepare=prep)
+    run.open_outputs(out, None)
+    run.advance()
+    run.finish()
+    summary = build_summary(out, s, "test", wall_time_s=0.0, mode="in_process")
+    return merge_events(out, s.agents.count), summary, cores
+
+
+def test_fault_free_runs_are_identical_with_recovery_on_and_off(tmp_path) -> None:
+    from swarm_fdir.app.outputs import comparable
+
+    ev_off, s_off, _ = _short_run(tmp_path, "off", False)
+    ev_on, s_on, _ = _short_run(tmp_path, "on", True)
+    assert ev_on == ev_off  # no alarm, no action, not one message more
+    assert s_on["recovery"] == {
+        "actions": [],
+        "quarantined": [],
+        "belief_error": s_on["recovery"]["belief_error"],
+    }
+    skip = ("recovery", "scenario_resolved")  # the switch itself, and what it did (nothing)
+
+    def strip(s: dict) -> dict:
+        return {k: v for k, v in comparable(s).items() if k not in skip}
+
+    assert strip(s_on) == strip(s_off)
+
+
+def test_a_forced_false_alarm_is_undone_when_it_clears(tmp_path) -> None:
+    """Test hook: the ground's detector is made to raise an orbit-actuator alarm on healthy
+    agent 2 at its first report after 90 s and to clear it after 180 s: the ground passivates
+    it, then switches its thrusters on again, each command executed once."""
+    from swarm_fdir.ground.alarms import event as alarm_event
+    from swarm_fdir.ground.view import Detected
+    from swarm_fdir.wire import keys
+
+    def prepare(cores) -> None:
+        det = cores[keys.GROUND].detector
+        real = det.on_report
+        phase = {"raised": False, "cleared": False}
+
+        def on_report(agent, report, view):
+            out = real(agent, report, view)
+            if agent != 2 or report.t_ns < 90 * 10**9 or phase["cleared"]:
+                return out
+            kind = "alarm_cleared" if phase["raised"] and report.t_ns >= 180 * 10**9 else None
+            if not phase["raised"]:
+                kind = "alarm_raised"
+            if kind is None:
+                return out
+            phase["raised" if kind == "alarm_raised" else "cleared"] = True
+            ev = alarm_event(kind, report.t_ns, 2, "orbit_actuator", evidence_t_s=report.t_ns / 1e9)
+            return Detected(events=(*out.events, ev), telemetry=out.telemetry)
+
+        det.on_report = on_report
+
+    events, summary, cores = _short_run(tmp_path, "false", True, prepare)
+    actions = [(a["action"], a["policy"], a["agent"]) for a in summary["recovery"]["actions"]]
+    assert actions == [("apply", "passivate", 2), ("undo", "passivate", 2)]
+    executed = [e for e in events if e["kind"] == "command_executed"]
+    assert [(e["agent"], e["command"]) for e in executed] == [(2, "passivate"), (2, "passivate")]
+    assert not cores[keys.agent_node(2)].passivated  # thrusters on again
+    assert all(
+        a["delivered"] and a["delivery_delay_s"] >= 0 for a in summary["recovery"]["actions"]
+    )
+
+
+@pytest.mark.slow
+def test_processes_equal_in_process_with_recovery_on(tmp_path) -> None:
+    """One real multi-process run: a consistent liar quarantined by command in every peer."""
+    from swarm_fdir.app.outputs import comparable
+    from tests.e2e_util import SHORT, fdir, read_run
+
+    scn = tmp_path / "liar.toml"
+    scn.write_text(
+        SHORT.read_text()
+        + "\n[recovery]\nenabled = true\n\n[[faults]]\nagent = 1\ntype = \"spurious_report\"\n"
+        + "start_s = 60.0\nmagnitude = 1.5\nmode = \"consistent\"\n"
+    )
+    runs = []
+    for name, extra in (("proc", ()), ("inproc", ("--in-process",))):
+        out = tmp_path / name
+        proc = fdir("run", str(scn), "--out", str(out), "--quiet", "--no-viz", *extra)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        runs.append(read_run(out))
+    (ev_a, s_a), (ev_b, s_b) = runs
+    assert any(e["kind"] == "command_executed" for e in ev_a)
+    assert s_a["recovery"]["actions"][0]["policy"] == "quarantine"
+    assert ev_a == ev_b and comparable(s_a) == comparable(s_b)

@@ -284,6 +284,14 @@ def build_summary(
             if (pt := _part(out_dir, node)) is not None and "max_rss_mb" in pt
         },
     }
+    if "recovery" in ground:  # [recovery] enabled: the actions and their delivery delays
+        h_truth, h_ground = sim.get("H_final"), ground.get("h_ground_final")
+        summary["recovery"] = {
+            **ground["recovery"],
+            "belief_error": abs(h_ground - h_truth) / h_truth
+            if isinstance(h_truth, float) and isinstance(h_ground, float) and h_truth > 0
+            else None,
+        }
     refusals = out_dir / "parts" / "router.refusals.json"
     if refusals.exists():  # a secured run's router: refused connections, access-control denials
         with contextlib.suppress(OSError, ValueError):
