@@ -76,6 +76,31 @@ def decision_line(ev: dict) -> str:
     return line
 
 
+RECOVERY_KINDS = ("recovery_action", "command_queued", "command_acked")
+"""Recovery decisions and their commands' fate, in the decisions log too (``ground.recovery``)."""
+
+
+def recovery_line(ev: dict) -> str:
+    """One line per recovery action or recovery command: what, whom, when, how it went."""
+    t_s = ev["t_ns"] * 1e-9
+    if ev["kind"] == "recovery_action":
+        line = (
+            f"agent-{ev['agent']} RECOVERY {ev['action'].upper()}: {ev['policy']} "
+            f"({ev['type']}) | decided {t_s:.0f} s"
+        )
+        if ev.get("command_ids"):
+            line += f" | commands {', '.join(str(c) for c in ev['command_ids'])}"
+        if not ev.get("executed", True):
+            line += " | not executed (needs a re-plan)"
+        return line
+    what = "QUEUED" if ev["kind"] == "command_queued" else "ACKED"
+    line = f"agent-{ev['agent']} COMMAND {ev['command_id']} {what}: {ev['command']} | {t_s:.0f} s"
+    if ev["kind"] == "command_acked":
+        line += f" | after {ev['attempts']} cop{'y' if ev['attempts'] == 1 else 'ies'}"
+        line += " | REFUSED" if ev.get("refused") else ""
+    return line
+
+
 def status_markdown(flagged: dict[int, str], t_s: float) -> str:
     """Large-type markdown of who is flagged (shown at the time cursor)."""
     if not flagged:
@@ -156,6 +181,10 @@ class GroundRecorder(Recorder):
         """Text log, the decisions log, alarm markers, the status and the 3D flag."""
         super().events(events)
         for ev in events:
+            if "agent" in ev and ev["kind"] in RECOVERY_KINDS:
+                self.at(ev["t_ns"])
+                self.log(DECISIONS, rr.TextLog(recovery_line(ev), level="INFO"))
+                continue
             if "agent" not in ev or ev["kind"] not in DECISION_KINDS:
                 continue
             agent = ev["agent"]

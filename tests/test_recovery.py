@@ -375,3 +375,27 @@ def test_processes_equal_in_process_with_recovery_on(tmp_path) -> None:
     assert any(e["kind"] == "command_executed" for e in ev_a)
     assert s_a["recovery"]["actions"][0]["policy"] == "quarantine"
     assert ev_a == ev_b and comparable(s_a) == comparable(s_b)
+
+
+def test_recovery_rows_in_the_viewer_log_and_the_report() -> None:
+    from swarm_fdir.ground.viz import recovery_line
+    from swarm_fdir.studies.run_report import recovery_table
+
+    action = {
+        "t_ns": 121 * 10**9,
+        "kind": "recovery_action",
+        "agent": 1,
+        "type": "spurious_report",
+        "policy": "quarantine",
+        "action": "apply",
+        "executed": True,
+        "command_ids": [1, 2],
+        "delivery_delay_s": 4.0,
+    }
+    line = recovery_line(action)
+    assert "agent-1 RECOVERY APPLY: quarantine" in line and "commands 1, 2" in line
+    acked = {"t_ns": 0, "kind": "command_acked", "agent": 0, "command_id": 2, "command": "passivate"}
+    assert "REFUSED" in recovery_line({**acked, "attempts": 3, "refused": True})
+    table = recovery_table({"recovery": {"actions": [action], "belief_error": 0.01}})
+    assert "quarantine" in table and "<td>4</td>" in table and "0.01" in table
+    assert recovery_table({}) == ""

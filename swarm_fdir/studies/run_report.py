@@ -467,6 +467,40 @@ def _num(value) -> str:
     return "-" if value is None else f"{float(value):.4g}"
 
 
+def recovery_table(summary: dict) -> str:
+    """HTML table of the recovery actions (``[recovery] enabled``; empty string otherwise)."""
+    rec = summary.get("recovery")
+    if not isinstance(rec, dict):
+        return ""
+    head = "".join(
+        f"<th>{h}</th>"
+        for h in ("t [s]", "agent", "type", "policy", "action", "commands", "delivery delay [s]")
+    )
+    rows = []
+    for a in rec.get("actions", []):
+        delay = a.get("delivery_delay_s")
+        cells = (
+            f"{a['t_ns'] / 1e9:.0f}",
+            f"agent-{a['agent']}",
+            a["type"],
+            a["policy"],
+            a["action"] + ("" if a.get("executed", True) else " (not executed)"),
+            ", ".join(str(c) for c in a.get("command_ids", ())) or "-",
+            "-"
+            if not a.get("command_ids")
+            else (f"{delay:.0f}" if delay is not None else "undelivered"),
+        )
+        rows.append("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in cells) + "</tr>")
+    error = rec.get("belief_error")
+    belief = (
+        f"<p>Ground's belief error |H_ground - H| / H: {_num(error)}</p>"
+        if error is not None
+        else ""
+    )
+    body = "".join(rows) or "<tr><td colspan=7>none</td></tr>"
+    return f"<h2>Recovery</h2>{belief}<table><tr>{head}</tr>{body}</table>"
+
+
 def summary_table(summary: dict) -> str:
     """HTML table of the agents' outcome (truth next to what FDIR concluded)."""
     rows = []
@@ -562,7 +596,7 @@ def write_index(summary: dict, out_dir: Path, agent: int, t_used: float) -> Path
 td,th{{border:1px solid #ccc;padding:4px 8px;text-align:left}}img{{max-width:100%}}figure{{margin:2em 0}}</style>
 </head><body><h1>swarm-fdir run report</h1>
 <table>{fact_rows}</table>
-<h2>Agents: truth and FDIR</h2>{summary_table(summary)}
+<h2>Agents: truth and FDIR</h2>{summary_table(summary)}{recovery_table(summary)}
 <p>H_i is each observer's cumulative first-order decrease of the cost (paper eq. "decomposed_cost",
 in the cost's units, weights frozen at each consensus epoch): a progress score, not a share of H.</p>
 <h2>Figures</h2>{figs}
