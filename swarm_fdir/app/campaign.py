@@ -77,6 +77,14 @@ def collect(out: Path, summary: Mapping[str, Any], scenario) -> dict[str, Any]:
         "trace": ground.get("detector", {}).get("trace", {}),
         "process_errors": dict(summary.get("process_errors") or {}),
         "aborted": summary.get("aborted"),
+        # paired recovery studies (studies.campaign_report.recovery_lines): the seed, the
+        # switch, the truth's and the ground's final H, and the mission block when there is one
+        "seed": scenario.seed,
+        "recovery_enabled": scenario.recovery.enabled,
+        "H_final": (summary.get("global") or {}).get("H_final"),
+        "H_ground_final": (summary.get("global") or {}).get("H_ground_final"),
+        "mission": summary.get("mission"),
+        "recovery_actions": len((summary.get("recovery") or {}).get("actions", [])),
     }
 
 

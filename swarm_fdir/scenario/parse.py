@@ -279,6 +279,7 @@ TABLE_KEYS: Final[Mapping[str, tuple[str, ...]]] = MappingProxyType(
         "time": _TIME_KEYS,
         "comms": _COMMS_KEYS,
         "fdir": _FDIR_KEYS,
+        "recovery": _RECOVERY_KEYS,
     }
 )
 """The plain tables of a scenario file and their keys (``agents`` and ``faults`` have nested

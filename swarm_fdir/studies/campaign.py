@@ -57,7 +57,7 @@ from swarm_fdir.scenario import (
 from swarm_fdir.scenario.parse import TABLE_KEYS
 from swarm_fdir.studies.scoring import DEFAULT_SCALES, DETECTORS
 
-FAULT_AXES: tuple[str, ...] = ("type", "agent", "start_s", "duration_s", "magnitude")
+FAULT_AXES: tuple[str, ...] = ("type", "agent", "start_s", "duration_s", "magnitude", "mode")
 SCENARIO_SECTIONS: tuple[str, ...] = tuple(TABLE_KEYS)  # the scenario schema's plain tables
 CAMPAIGN_KEYS: tuple[str, ...] = (
     "name",

@@ -327,6 +327,73 @@ def _html_table(md: Sequence[str]) -> str:
     return f"<table><tr>{head}</tr>{body}</table>"
 
 
+def belief_error(r: Mapping[str, Any]) -> float | None:
+    """``|H_ground - H| / H`` at the end of a run (the ground's belief error), or ``None``."""
+    h, g = r.get("H_final"), r.get("H_ground_final")
+    if not isinstance(h, float) or not isinstance(g, float) or h <= 0:
+        return None
+    return abs(g - h) / h
+
+
+def _time_to_complete(r: Mapping[str, Any]) -> float | None:
+    mission = r.get("mission")
+    t = mission.get("time_to_complete_s") if isinstance(mission, Mapping) else None
+    return float(t) if isinstance(t, int | float) else None
+
+
+def recovery_pairs(
+    results: Sequence[Mapping[str, Any]],
+) -> dict[tuple[str, float], list[tuple[Mapping[str, Any], Mapping[str, Any]]]]:
+    """Runs paired by everything but ``recovery.enabled`` (same seed, fault, drop: a campaign
+    with ``seeding = "common"`` sweeping it), grouped by (fault type, drop): ``(off, on)``."""
+    by_key: dict[str, dict[bool, Mapping[str, Any]]] = {}
+    for r in results:
+        if r.get("status") != "ok" or "recovery_enabled" not in r:
+            continue
+        fault = r["faults"][0] if r.get("faults") else {}
+        key = repr((r.get("seed"), r.get("drop_probability"), sorted(fault.items())))
+        by_key.setdefault(key, {})[bool(r["recovery_enabled"])] = r
+    out: dict[tuple[str, float], list[tuple[Mapping[str, Any], Mapping[str, Any]]]] = {}
+    for pair in by_key.values():
+        if True in pair and False in pair:
+            off, on = pair[False], pair[True]
+            fault = off["faults"][0]["type"] if off.get("faults") else "none"
+            out.setdefault((fault, float(off["drop_probability"])), []).append((off, on))
+    return dict(sorted(out.items()))
+
+
+def _median(xs: Sequence[float]) -> float:
+    ys = sorted(xs)
+    n = len(ys)
+    return math.nan if n == 0 else (ys[n // 2] if n % 2 else 0.5 * (ys[n // 2 - 1] + ys[n // 2]))
+
+
+def recovery_lines(results: Sequence[Mapping[str, Any]]) -> list[str]:
+    """Markdown table of the paired differences, recovery off vs on, per fault type and drop:
+    the median belief error off and on, and the median of the paired ``T_off - T_on`` of
+    ``time_to_complete_s`` (when the runs have a mission block). Empty without pairs."""
+    pairs = recovery_pairs(results)
+    if not pairs:
+        return []
+    lines = [
+        "| fault | drop | pairs | belief error off | on | T_off - T_on [s] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for (fault, drop), runs in pairs.items():
+        off = [e for r, _ in runs if (e := belief_error(r)) is not None]
+        on = [e for _, r in runs if (e := belief_error(r)) is not None]
+        dt = [
+            a - b
+            for o, n in runs
+            if (a := _time_to_complete(o)) is not None and (b := _time_to_complete(n)) is not None
+        ]
+        lines.append(
+            f"| {fault} | {drop:g} | {len(runs)} | {_fmt(_median(off), '.2%')} | "
+            f"{_fmt(_median(on), '.2%')} | {_fmt(_median(dt), '.0f')} |"
+        )
+    return lines
+
+
 def write_report(out: Path, campaign: Campaign) -> Path:
     """Write ``DIR/report/`` from the stored results; returns the path of ``index.html``."""
     d = Path(out) / "report"
@@ -336,6 +403,9 @@ def write_report(out: Path, campaign: Campaign) -> Path:
     failed = [r for r in results if r.get("status") != "ok"]
     headline = headline_lines(groups)
     detectors = quality_lines(groups, campaign.detectors)
+    recovery = recovery_lines(results)
+    if recovery:
+        (d / "recovery.md").write_text("\n".join(recovery) + "\n")
     (d / "headline.md").write_text("\n".join(headline) + "\n")
     (d / "detectors.md").write_text("\n".join(detectors) + "\n")
     agg = _figures(_pyplot(), campaign, groups, results, d) if groups else {}
@@ -359,6 +429,13 @@ def write_report(out: Path, campaign: Campaign) -> Path:
         "<h2>Detector variants (threshold scale 1)</h2>",
         _html_table(detectors),
     ]
+    if recovery:
+        parts += [
+            "<h2>Recovery: paired runs, off vs on (same seeds)</h2>",
+            _html_table(recovery),
+            "<p>Belief error: |H_ground - H| / H at the end (medians). T: the mission's "
+            "time_to_complete_s, the median of the paired differences.</p>",
+        ]
     if groups:
         for name, caption in FIGURES:
             parts.append(f"<h2>{html.escape(caption)}</h2><img src='{name}' alt='{name}'>")
