@@ -362,8 +362,8 @@ def test_processes_equal_in_process_with_recovery_on(tmp_path) -> None:
     scn = tmp_path / "liar.toml"
     scn.write_text(
         SHORT.read_text()
-        + "\n[recovery]\nenabled = true\n\n[[faults]]\nagent = 1\ntype = \"spurious_report\"\n"
-        + "start_s = 60.0\nmagnitude = 1.5\nmode = \"consistent\"\n"
+        + '\n[recovery]\nenabled = true\n\n[[faults]]\nagent = 1\ntype = "spurious_report"\n'
+        + 'start_s = 60.0\nmagnitude = 1.5\nmode = "consistent"\n'
     )
     runs = []
     for name, extra in (("proc", ()), ("inproc", ("--in-process",))):
@@ -394,8 +394,49 @@ def test_recovery_rows_in_the_viewer_log_and_the_report() -> None:
     }
     line = recovery_line(action)
     assert "agent-1 RECOVERY APPLY: quarantine" in line and "commands 1, 2" in line
-    acked = {"t_ns": 0, "kind": "command_acked", "agent": 0, "command_id": 2, "command": "passivate"}
+    acked = {
+        "t_ns": 0,
+        "kind": "command_acked",
+        "agent": 0,
+        "command_id": 2,
+        "command": "passivate",
+    }
     assert "REFUSED" in recovery_line({**acked, "attempts": 3, "refused": True})
     table = recovery_table({"recovery": {"actions": [action], "belief_error": 0.01}})
     assert "quarantine" in table and "<td>4</td>" in table and "0.01" in table
     assert recovery_table({}) == ""
+
+
+def test_the_campaign_report_pairs_runs_off_and_on_by_seed_fault_and_drop() -> None:
+    from swarm_fdir.studies.campaign import load_campaign
+    from swarm_fdir.studies.campaign_report import recovery_lines, recovery_pairs
+
+    c = load_campaign(ROOT / "scenarios" / "campaigns" / "recovery_liars.toml")
+    seeds_off = sorted(r.scenario["seed"] for r in c.runs if "recovery" not in r.scenario)
+    seeds_on = sorted(r.scenario["seed"] for r in c.runs if "recovery" in r.scenario)
+    assert seeds_off == seeds_on  # common seeds: every on run has its off twin
+
+    def result(seed: int, on: bool, drop: float, h_ground: float, t: float) -> dict:
+        fault = {"agent": 1, "type": "spurious_report", "start_s": 10.0, "magnitude": 1.5}
+        return {
+            "status": "ok",
+            "seed": seed,
+            "recovery_enabled": on,
+            "drop_probability": drop,
+            "faults": [fault],
+            "H_final": 1.0,
+            "H_ground_final": h_ground,
+            "mission": {"time_to_complete_s": t},
+        }
+
+    results = [
+        result(1, False, 0.0, 0.90, 100.0),
+        result(1, True, 0.0, 0.99, 80.0),
+        result(2, False, 0.0, 0.80, 120.0),
+        result(2, True, 0.0, 1.01, 90.0),
+        result(1, False, 0.5, 0.85, 130.0),  # no twin: not paired
+    ]
+    pairs = recovery_pairs(results)
+    assert list(pairs) == [("spurious_report", 0.0)] and len(pairs["spurious_report", 0.0]) == 2
+    (row,) = recovery_lines(results)[2:]
+    assert row == "| spurious_report | 0 | 2 | 15.00% | 1.00% | 25 |"
