@@ -87,8 +87,14 @@ def _ping(target: CommandTarget, args: CommandArgs, tick: int) -> None:
 
 @register_handler(FlyPlan.KIND)
 def _fly_plan(target: CommandTarget, args: CommandArgs, tick: int) -> None:
-    """Take the plan: its impulses are flown at their ticks (``AgentCore.plan``)."""
+    """Take the plan: its impulses are flown at their ticks (``AgentCore.plan``). Refused if
+    its first impulse can no longer be fired (the step of tick ``k`` fires at ``k + lead``)."""
     assert isinstance(args, FlyPlan)
+    lead = getattr(target, "burn_lead_ticks", 1)
+    if args.burn_ticks and args.burn_ticks[0] < tick + lead:
+        raise ValueError(
+            f"fly_plan arrived at tick {tick}, after its first impulse (tick {args.burn_ticks[0]})"
+        )
     target.plan = args  # type: ignore[attr-defined]  # AgentCore holds it
 
 
@@ -103,9 +109,7 @@ class CommandLog:
     duplicates: int = 0
     refused: int = 0
 
-    def receive(
-        self, cmd: Command, target: CommandTarget, tick: int, t_ns: int
-    ) -> list[RunEvent]:
+    def receive(self, cmd: Command, target: CommandTarget, tick: int, t_ns: int) -> list[RunEvent]:
         """Execute ``cmd`` if its id is new, owe its ack in any case; returns the events."""
         duplicate = cmd.command_id in self.executed
         events: list[RunEvent] = [
@@ -126,6 +130,7 @@ class CommandLog:
             handler = COMMAND_HANDLERS.get(cmd.command)
             if handler is None:
                 raise ValueError(f"no handler for command kind {cmd.command!r}")
+            handler(target, args, tick)  # may refuse (ValueError): e.g. a plan come too late
         except ValueError as exc:
             self.refused += 1
             self.refused_owed.append(cmd.command_id)
@@ -141,7 +146,6 @@ class CommandLog:
                 )
             )
             return events
-        handler(target, args, tick)
         if len(self.executed) < MAX_EXECUTED:
             self.executed.add(cmd.command_id)
         self.owed.append(cmd.command_id)

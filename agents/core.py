@@ -51,6 +51,7 @@ from swarm_fdir.inspection.vectors import as_vec, norm, row_norms
 from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario, report_retry_ticks, share_retry_ticks
 from swarm_fdir.wire import keys
+from swarm_fdir.wire.commands import FlyPlan
 from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.keys import Topic
 from swarm_fdir.wire.lockstep import TickInbox, conflict_event, stop_problem
@@ -72,7 +73,6 @@ from swarm_fdir.wire.schema import (
     packet_problem,
     vec3,
 )
-from swarm_fdir.wire.commands import FlyPlan
 from swarm_fdir.wire.telemetry import AgentCost, Telemetry
 
 MAX_OUTBOX = 256
@@ -151,6 +151,8 @@ class AgentCore:
         self.commands = CommandLog(agent_id)  # ground commands: executed once, every copy acked
         self.command_ack_seq = 0
         self.plan: FlyPlan | None = None  # the ground's plan, once a ``fly_plan`` command came
+        # the step of tick k drives the actuators at tick k + 1 + L (the sim's slew rule)
+        self.burn_lead_ticks = 1 + scenario.sensor.actuation_latency_ticks
         self.events: list[RunEvent] = []
         self.telemetry: list[Telemetry] = []
 
@@ -260,6 +262,7 @@ class AgentCore:
             target_poi=int(target),
             n_packets=len(packets),
             tx_digest=digest(tx) if packets else 0,  # the sim's frame names it to comms
+            dv_cmd_lvlh_mps=self._planned_impulse(k),
         )
         if not packets:  # the step says so: the comms proxy waits for no bundle of this tick
             return [(Topic("step", self.agent_id), out)]
@@ -298,6 +301,17 @@ class AgentCore:
                     self.unacked_share = None
             else:
                 self.reject("unexpected_packet")
+
+    def _planned_impulse(self, k: int) -> tuple[float, float, float]:
+        """The plan's impulse this step fires (at tick ``k + burn_lead_ticks``), or zero."""
+        plan = self.plan
+        if plan is None:
+            return (0.0, 0.0, 0.0)
+        fire = k + self.burn_lead_ticks
+        for tick, dv in zip(plan.burn_ticks, plan.dv_lvlh_mps, strict=True):
+            if tick == fire:
+                return dv
+        return (0.0, 0.0, 0.0)
 
     def _account_measurement(self, sensor: SensorFrame) -> None:
         n_pois = self.world.pois.count

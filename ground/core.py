@@ -154,6 +154,7 @@ class GroundCore:
         self._shares: list[tuple] = []
         # ground -> agent commands, re-sent a lockstep round trip apart until acked
         self.commands = CommandSender(resend_ticks=2 * (1 + scenario.comms.latency_ticks))
+        self.plan: object | None = None  # the flight plan (``planning.flight_plan``), if flown
         self.comms_radius_m = scenario.comms.radius_m
         self._ground_pos = as_vec(world.ground_pos_lvlh_m)
         self.rejected: dict[str, int] = {}

@@ -14,13 +14,14 @@ import numpy as np
 from swarm_fdir.ground.shadow import ShadowSwarm
 from swarm_fdir.ground.state import AgentFdirState
 from swarm_fdir.ground.thresholds import (
+    chi3_upper,
     pointing_threshold_rad,
     position_threshold_m,
     sensor_log_threshold,
     trend_variance_factor,
     velocity_threshold_mps,
 )
-from swarm_fdir.inspection.orbits import pro_state_lvlh
+from swarm_fdir.inspection.flight import execution_spread
 from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario
 from swarm_fdir.wire.schema import Report
@@ -106,6 +107,10 @@ class FeatureExtractor:
         self.sigma_calibration = scenario.sensor.sigma_calibration_noise
         # the camera's calibration bias is one draw per run: its test spends p once per run
         self.windows_per_run = scenario.time.duration_s / scenario.fdir.report_interval_s
+        self.dv_sigmas = (
+            scenario.planning.dv_magnitude_sigma,
+            scenario.planning.dv_direction_sigma_rad,
+        )
 
     def of_window(
         self, st: AgentFdirState, agent: int, a: Report | None, b: Report, tick_a: int, tick_b: int
@@ -113,13 +118,24 @@ class FeatureExtractor:
         """The feature tests' statistics and thresholds of window ``(a, b]`` of ``agent``
         (module doc of ``ground.fdir``); records the window's state deviation in ``st`` and
         sets the shadow's visibility band of the agent for the coming windows."""
-        pro = pro_state_lvlh(self.world.pros[agent], self.world.n_rad_s, tick_b * self.dt_s)
+        # the plan's state: on the PRO, or along the planned flight with its commanded delta-v
+        pro = self.world.planned_state_lvlh(agent, tick_b * self.dt_s)
         dev = np.concatenate([np.asarray(b.nav_pos_lvlh_m), np.asarray(b.nav_vel_lvlh_mps)]) - pro
         trend, factor = self.trend(st, tick_b)
         resid = dev - trend
         st.deviations.append((tick_b, dev))
         ticks = tick_b - tick_a
         pos_thr = position_threshold_m(self.nav_noise_m, self.p_test, factor)
+        vel_thr = velocity_threshold_mps(self.nav_noise_m, self.world.n_rad_s, self.p_test, factor)
+        if self.world.flight is not None:  # a planned maneuver: its execution error is healthy
+            spread_m, spread_mps = execution_spread(
+                self.world.flight.agents[agent],
+                self.world.n_rad_s,
+                tick_b * self.dt_s,
+                *self.dv_sigmas,
+            )
+            pos_thr += chi3_upper(self.p_test) * spread_m
+            vel_thr += chi3_upper(self.p_test) * spread_mps
         step = (
             float(np.linalg.norm(resid[:3] - st.last_resid_m))
             if st.last_pos_flagged and st.last_resid_m is not None
@@ -139,9 +155,7 @@ class FeatureExtractor:
             # nav-bias hypothesis: the residual holds still between two flagged windows
             "pos_step_m": step,
             "pos_step_thr_m": position_threshold_m(self.nav_noise_m, self.p_test, 2.0 * factor),
-            "vel_thr_mps": velocity_threshold_mps(
-                self.nav_noise_m, self.world.n_rad_s, self.p_test, factor
-            ),
+            "vel_thr_mps": vel_thr,
             "sensor_log_thr": sensor_log_threshold(
                 self.sigma_calibration, ticks, self.p_test, self.windows_per_run
             ),

@@ -6,20 +6,45 @@ comm model.
 
 from __future__ import annotations
 
+import dataclasses
+
 from swarm_fdir.ground.core import GroundCore
 from swarm_fdir.ground.fdir import build_detector
 from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario
+from swarm_fdir.scenario.views import flight_plan
 from swarm_fdir.wire import keys
+from swarm_fdir.wire.commands import FlyPlan
 from swarm_fdir.wire.shell import NodeOptions, serve
 from swarm_fdir.wire.worldcache import world_for
 
 
 def build_core(scenario: Scenario, world: World | None = None) -> GroundCore:
-    """The ground core with the FDIR detector, from the public scenario."""
+    """The ground core with the FDIR detector, from the public scenario.
+
+    With ``[planning] pros = "informative"`` this is the orbit assignment phase: the ground
+    plans (``scenario.views.flight_plan``), its shadow, nominal prediction and feature tests
+    follow the planned flight, and each agent's plan is queued as a ``fly_plan`` command."""
     public = scenario.public()
     world = world or world_for(public)
-    return GroundCore(public, world, detector=build_detector(public, world))
+    if not public.planning.informative:
+        return GroundCore(public, world, detector=build_detector(public, world))
+    plan = flight_plan(public, world)
+    planned = dataclasses.replace(
+        world, pros=plan.pros, flight=plan.flight(world.n_rad_s, public.time.dt_s)
+    )
+    ground = GroundCore(public, planned, detector=build_detector(public, planned))
+    for agent, (pro, ticks, dvs) in enumerate(
+        zip(plan.pros, plan.burn_ticks, plan.burn_dv_lvlh_mps, strict=True)
+    ):
+        args = FlyPlan(
+            pro=(pro.rho_x_m, pro.rho_y_m, pro.rho_z_m, pro.alpha_rad, pro.beta_rad),
+            burn_ticks=ticks,
+            dv_lvlh_mps=dvs,
+        )
+        ground.send_command(agent, args)
+    ground.plan = plan
+    return ground
 
 
 def build_recorder(scenario: Scenario, opts: NodeOptions):

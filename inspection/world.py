@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from swarm_fdir.inspection.flight import Flight
 from swarm_fdir.inspection.orbits import (
     Pro,
     pro_positions_lvlh_m,
@@ -76,13 +77,19 @@ class World:
     pros: tuple[Pro, ...]
     ground_pos_lvlh_m: np.ndarray
     poi_check: PoiCheck | None = None
+    flight: Flight | None = None  # the ground's plan when the swarm flies one (issue 33)
 
     def planned_state_lvlh(self, agent: int, t_s: float) -> np.ndarray:
-        """(6,) the agent's nominal (HCW PRO) state at ``t_s``."""
+        """(6,) the agent's nominal state at ``t_s``: on its HCW PRO, or along the planned
+        flight (``inspection.flight``) when there is one."""
+        if self.flight is not None:
+            return self.flight.state_lvlh(agent, t_s)
         return pro_state_lvlh(self.pros[agent], self.n_rad_s, t_s)
 
     def planned_positions_lvlh_m(self, t_s: float) -> np.ndarray:
         """(N, 3) every agent's nominal position at ``t_s`` (rows equal ``planned_state_lvlh``)."""
+        if self.flight is not None:
+            return self.flight.positions_lvlh_m(t_s)
         return pro_positions_lvlh_m(self._pro_table, self.n_rad_s, t_s)
 
     @cached_property

@@ -41,14 +41,16 @@ from typing import ClassVar
 
 import numpy as np
 
-from swarm_fdir.inspection.orbits import circular_chief_state_eci, pro_state_lvlh
+from swarm_fdir.inspection.orbits import circular_chief_state_eci
 from swarm_fdir.inspection.pointing import CommandDelay, slew_towards
 from swarm_fdir.inspection.vectors import norm
 from swarm_fdir.inspection.visibility import Visibility
 from swarm_fdir.inspection.world import SEED_SIM, World, component_seed
 from swarm_fdir.scenario import Scenario
+from swarm_fdir.scenario.views import keep_out_radius_m, start_states_lvlh
 from swarm_fdir.sim.dynamics import TruthPropagator
 from swarm_fdir.sim.faults import FaultPlan, SensorKnowledge
+from swarm_fdir.sim.maneuvers import ManeuverApplied, MissionTruth, perturbed_impulse
 from swarm_fdir.wire import keys
 from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.keys import Topic
@@ -129,10 +131,24 @@ class SimCore:
             attitude_noise_rad=scenario.sensor.attitude_noise_rad,
             sigma_calibration_noise=scenario.sensor.sigma_calibration_noise,
         )
+        (exec_seed,) = sim_seed.spawn(1)  # a fourth child: the maneuvers' execution error
+        self.exec_rngs = [np.random.default_rng(s) for s in exec_seed.spawn(self.n_agents)]
         self.faults = FaultPlan(scenario.faults, fault_seed, self.dt_s)
         self._fault_seed = fault_seed.entropy, fault_seed.spawn_key  # for replan_faults
         chief = circular_chief_state_eci(scenario.orbit.altitude_m, scenario.orbit.inclination_rad)
-        rel0 = np.array([pro_state_lvlh(p, world.n_rad_s, 0.0) for p in world.pros])
+        rel0 = start_states_lvlh(scenario, world)  # on the PROs unless a deployment start
+        planning = scenario.planning
+        self.mission = MissionTruth(
+            n_agents=self.n_agents,
+            keep_out_m=keep_out_radius_m(scenario, world),
+            min_separation_m=planning.min_separation_m,
+            completion_h=planning.completion_fraction
+            * float(np.sum(world.pois.importance))
+            * scenario.target.prior_variance,
+            report_events=planning.informative,
+        )
+        self._burns: dict[int, dict[int, tuple[float, float, float]]] = {}  # tick -> agent -> dv
+        self._due_burns: dict[int, tuple[float, float, float]] = {}
         self.truth = TruthPropagator(scenario.orbit.dynamics, chief, rel0)
         pos = rel0[:, :3]
         self.boresight_ctrl = -pos / np.linalg.norm(pos, axis=1, keepdims=True)
@@ -276,6 +292,13 @@ class SimCore:
         self._commands[prev] = {
             a: st.boresight_cmd_lvlh for a, st in steps.items() if isinstance(st, AgentStep)
         }
+        burns = {
+            a: st.dv_cmd_lvlh_mps
+            for a, st in steps.items()
+            if isinstance(st, AgentStep) and any(st.dv_cmd_lvlh_mps)
+        }
+        if burns:
+            self._burns[prev] = burns
         if sent or (isinstance(ground, TxBundle) and ground.packets):
             self._sent_ticks.add(prev)
         self._sent_ticks = {t for t in self._sent_ticks if t >= prev - self.latency_ticks}
@@ -361,6 +384,7 @@ class SimCore:
         if k > 0:
             self._take_commands(applied)
             self.truth.advance_to(t_s)
+            self._fire(t_ns)
         self._inject(t_s, t_ns)
         rel = self.truth.rel_states_lvlh()
         pos, vel = rel[:, :3], rel[:, 3:]
@@ -412,13 +436,15 @@ class SimCore:
             if keys.agent_node(agent) in due:
                 sensor = dataclasses.replace(sensor, rx_due=True)
             out.append((Topic("sensor", agent), sensor))
+        h_true = float(np.dot(self.world.pois.importance, 1.0 / self.information))
+        self.events += self.mission.check(k * self.dt_s, t_ns, live, pos, h_true)
         self.telemetry.append(
             TruthSample(
                 t_ns=t_ns,
                 pos_lvlh_m=pos.copy(),
                 boresight_lvlh=actual.copy(),
                 boresight_cmd_lvlh=self.command.copy(),
-                h_true=float(np.dot(self.world.pois.importance, 1.0 / self.information)),
+                h_true=h_true,
                 live=tuple(self.live),
                 variance=1.0 / self.information,
             )
@@ -432,11 +458,34 @@ class SimCore:
         initial command holds); forget those of earlier ticks."""
         commands = self._commands.pop(tick, {})
         self._commands = {t: c for t, c in self._commands.items() if t > tick}
+        self._due_burns = self._burns.pop(tick, {})
+        self._burns = {t: b for t, b in self._burns.items() if t > tick}
         for agent, (x, y, z) in commands.items():
             if agent in self.live:
                 length = norm((x, y, z))  # = np.linalg.norm of the (3,) command
                 if length > 1e-9:
                     self.command[agent] = (x / length, y / length, z / length)
+
+    def _fire(self, t_ns: int) -> None:
+        """Apply the planned impulses the steps just taken command (``sim.maneuvers``)."""
+        planning = self.scenario.planning
+        for agent, dv_cmd in sorted(self._due_burns.items()):
+            if agent not in self.live:
+                continue
+            dv = perturbed_impulse(
+                np.array(dv_cmd),
+                self.exec_rngs[agent],
+                planning.dv_magnitude_sigma,
+                planning.dv_direction_sigma_rad,
+            )
+            self.truth.apply_delta_v_lvlh(agent, dv)
+            self.mission.burned(agent, dv)
+            self.events.append(
+                ManeuverApplied(
+                    t_ns=t_ns, agent=agent, dv_cmd_lvlh_mps=dv_cmd, dv_applied_lvlh_mps=vec3(dv)
+                )
+            )
+        self._due_burns = {}
 
     def _inject(self, t_s: float, t_ns: int) -> None:
         for fault in self.faults.newly_started(t_s):
@@ -557,4 +606,5 @@ class SimCore:
             "aborted": self.aborted,
             "rejected": dict(sorted(self.rejected.items())),
             "poi_check": self.world.poi_check.as_dict() if self.world.poi_check else None,
+            "mission": self.mission.summary(),
         }

@@ -45,14 +45,20 @@ def _canon(obj: object) -> bytes:
     return json.dumps(obj, sort_keys=True, separators=(",", ":")).encode()
 
 
+def _stored(summary: dict) -> dict:
+    """The comparable summary without the ``mission`` block (issue 33: an output added after
+    the references were stored; ``tests/test_flight.py`` checks it against the rest)."""
+    return {k: v for k, v in comparable(summary).items() if k != "mission"}
+
+
 def content(result: swarm_fdir.RunResult) -> dict:
     """What the references hold: the run's events and its comparable summary."""
-    return {"events": result.events, "summary": comparable(result.summary)}
+    return {"events": result.events, "summary": _stored(result.summary)}
 
 
 def digest(result: swarm_fdir.RunResult) -> dict:
     """Digests of a run's events and of its summary without wall-clock and identity fields."""
-    summary = comparable(result.summary)
+    summary = _stored(result.summary)
     return {
         "events": hashlib.sha256(_canon(result.events)).hexdigest(),
         "summary": hashlib.sha256(_canon(summary)).hexdigest(),

@@ -58,7 +58,7 @@ def mutate(data: dict[str, Any], path: str, value: Any) -> dict[str, Any]:
     parts = path.split(".")
     for part in parts[:-1]:
         m = re.fullmatch(r"(\w+)\[(\d+)\]", part)
-        node = node[m.group(1)][int(m.group(2))] if m else node[part]
+        node = node[m.group(1)][int(m.group(2))] if m else node.setdefault(part, {})
     last = parts[-1]
     m = re.fullmatch(r"(\w+)\[(\d+)\]", last)
     if m:
@@ -326,6 +326,23 @@ BAD_CASES: list[tuple[str, Any, str | None]] = [
     ("faults[0].mode", "consistent", None),  # a mode on a pointing fault
     ("faults[0].mode", 3, None),
     ("faults", {"agent": 1}, None),
+    ("planning", 3, None),
+    ("planning.pros", "best", None),
+    ("planning.horizon_s", -1.0, None),
+    ("planning.fuel_weight", -0.1, None),
+    ("planning.keep_out_m", "10", None),
+    ("planning.min_separation_m", NAN, None),
+    ("planning.start", "orbit", None),
+    ("planning.start_offset_m", 0.0, None),
+    ("planning.plan_start_s", 0.5, None),  # not a multiple of dt
+    ("planning.plan_start_s", 1e7, None),  # beyond the run
+    ("planning.transfer_orbits", 0.0, None),
+    ("planning.impulses", 1, None),
+    ("planning.candidates", 0, None),
+    ("planning.dv_magnitude_sigma", 2.0, None),
+    ("planning.dv_direction_sigma_deg", 91.0, None),
+    ("planning.completion_fraction", 0.0, None),
+    ("planning.station_keeping", 1, None),  # unknown key
 ]
 
 
@@ -539,6 +556,7 @@ def _schema_keys() -> set[str]:
         "agents": sc._AGENTS_KEYS,
         "agents.pro": sc._PRO_KEYS,
         "faults": sc._FAULT_KEYS,
+        "planning": sc._PLANNING_KEYS,
     }
     out = set(sc._TOP_KEYS)
     for section, names in sections.items():

@@ -267,6 +267,7 @@ def build_summary(
             "H_nom_final": detector.get("H_nom_final"),
             "alarm_t_s": detector.get("global_alarm_t_s"),
         },
+        "mission": mission_block(sim, ground, scenario),
         "rejected": {
             node: pt.get("rejected", {})
             for node in node_order(n)
@@ -294,6 +295,35 @@ def build_summary(
             summary["complete"] = False
             summary["write_error"] = reason
     return json_safe(summary)
+
+
+def mission_block(sim: dict, ground: dict, scenario) -> dict:
+    """The summary's ``mission`` block (docs/planning.md, "Outputs"): the true and believed
+    final H and their relative difference, the completion time, fuel, the safe set in the truth."""
+    m = sim.get("mission") or {}
+    h_truth, h_ground = sim.get("H_final"), ground.get("h_ground_final")
+    belief = (
+        abs(h_ground - h_truth) / h_truth
+        if isinstance(h_truth, float | int) and isinstance(h_ground, float | int) and h_truth > 0
+        else None
+    )
+    dv = m.get("delta_v_mps") or [0.0] * scenario.agents.count
+    return {
+        "pros": scenario.planning.pros,
+        "time_to_complete_s": m.get("time_to_complete_s"),
+        "completion_h": m.get("completion_h"),
+        "h_final_truth": h_truth,
+        "h_final_ground": h_ground,
+        "belief_error": belief,
+        "delta_v_total_mps": m.get("delta_v_total_mps", 0.0),
+        "min_separation_m": m.get("min_separation_m"),
+        "min_target_distance_m": m.get("min_target_distance_m"),
+        "keep_out_m": m.get("keep_out_m"),
+        "separation_bound_m": m.get("separation_bound_m"),
+        "safe_set_violations": m.get("safe_set_violations", 0),
+        "agents": [{"id": i, "delta_v_mps": v} for i, v in enumerate(dv)],
+        "commands": ground.get("commands"),
+    }
 
 
 def _reason(sim: dict, interrupted: bool, errors: dict[str, str]) -> str:

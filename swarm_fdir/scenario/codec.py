@@ -21,6 +21,7 @@ from swarm_fdir.scenario.model import (
     FaultSpec,
     FdirConfig,
     OrbitConfig,
+    PlanningConfig,
     Scenario,
     SensorConfig,
     TargetConfig,
@@ -51,6 +52,8 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     """
     out = _to_plain(scenario)
     assert isinstance(out, dict)
+    if scenario.planning == PlanningConfig():  # a scenario without [planning] reads as before
+        del out["planning"]
     return {"schema_version": SCHEMA_VERSION, **out}
 
 
@@ -140,9 +143,16 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
     faults = tuple(
         FaultSpec(**_plain_fields(FaultSpec, f, f"faults[{i}]")) for i, f in enumerate(faults_raw)
     )
+    planning_raw = data.get("planning")
+    planning = (
+        PlanningConfig()
+        if planning_raw is None
+        else PlanningConfig(**_plain_fields(PlanningConfig, planning_raw, "planning"))
+    )
     return Scenario(
         name=name,
         seed=_check_seed(top.raw("seed")),
+        planning=planning,
         agents=agents,
         faults=faults,
         **sections,

@@ -52,6 +52,9 @@ __all__ = [
     "FaultSpec",
     "FdirConfig",
     "OrbitConfig",
+    "PLANNING_PROS",
+    "PLANNING_STARTS",
+    "PlanningConfig",
     "Scenario",
     "ScenarioError",
     "SensorConfig",
@@ -368,6 +371,55 @@ class AgentsConfig:
     pros: tuple[Pro, ...]
 
 
+PLANNING_PROS: Final = ("fixed", "informative")
+PLANNING_STARTS: Final = ("on_pro", "deployment")
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlanningConfig:
+    """``[planning]``: the orbit assignment phase and the maneuvers flown (docs/planning.md).
+
+    Attributes:
+        pros: ``fixed`` (the scenario's PROs, nobody thrusts: every published result) or
+            ``informative`` (the ground assigns PROs at tick 0 and commands the insertions).
+        horizon_s: information horizon of the assignment [s]; 0: the run, at most 2 orbits.
+        fuel_weight: lambda, in units of the prior cost ``H0`` per m/s.
+        keep_out_m: keep-out radius around the target centre [m]; 0: bounding radius + 5 m.
+        min_separation_m: minimum distance between two agents [m].
+        start: ``on_pro`` (each agent on its scenario PRO at t = 0) or ``deployment`` (at rest
+            on the V-bar behind the target, agent i at ``y = -(start_offset_m + 2 i d_min)``).
+        start_offset_m: the deployment train's distance behind the target [m].
+        plan_start_s: the insertion's first impulse [s]: the plan must reach the agents before.
+        transfer_orbits: insertion time of flight [orbits].
+        n_impulses: allowed impulse times of the insertion.
+        n_candidates: candidate PROs.
+        dv_magnitude_sigma: execution error, 1-sigma fraction of each impulse's magnitude.
+        dv_direction_sigma_rad: execution error, 1-sigma pointing error of each impulse [rad].
+        completion_fraction: the mission is complete when the true H reaches this fraction of
+            ``H0`` (``mission.time_to_complete_s``).
+    """
+
+    pros: str = "fixed"
+    horizon_s: float = 0.0
+    fuel_weight: float = 1.0
+    keep_out_m: float = 0.0
+    min_separation_m: float = 10.0
+    start: str = "on_pro"
+    start_offset_m: float = 60.0
+    plan_start_s: float = 120.0
+    transfer_orbits: float = 0.75
+    n_impulses: int = 7
+    n_candidates: int = 60
+    dv_magnitude_sigma: float = 0.01
+    dv_direction_sigma_rad: float = 0.008726646259971648  # 0.5 deg
+    completion_fraction: float = 0.01
+
+    @property
+    def informative(self) -> bool:
+        """The swarm flies a plan."""
+        return self.pros == "informative"
+
+
 @dataclass(frozen=True, kw_only=True)
 class FaultSpec:
     """One planned fault (a truth label; only the sim sees these).
@@ -419,6 +471,7 @@ class Scenario:
     fdir: FdirConfig
     agents: AgentsConfig
     faults: tuple[FaultSpec, ...]
+    planning: PlanningConfig = PlanningConfig()
 
     def __post_init__(self) -> None:
         """Check the cross-section invariants (catches ``dataclasses.replace`` slips)."""

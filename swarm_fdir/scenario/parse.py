@@ -26,6 +26,8 @@ from swarm_fdir.scenario.model import (
     GROUND_POSITIONS,
     IMPORTANCE_MODELS,
     LIAR_MODES,
+    PLANNING_PROS,
+    PLANNING_STARTS,
     THRESHOLD_RULES,
     UNSEEABLE_POI_POLICIES,
     AgentsConfig,
@@ -33,6 +35,7 @@ from swarm_fdir.scenario.model import (
     FaultSpec,
     FdirConfig,
     OrbitConfig,
+    PlanningConfig,
     Scenario,
     ScenarioError,
     SensorConfig,
@@ -214,6 +217,7 @@ _TOP_KEYS: Final = (
     "fdir",
     "agents",
     "faults",
+    "planning",
 )
 _ORBIT_KEYS: Final = ("altitude_km", "inclination_deg", "dynamics")
 _TARGET_KEYS: Final = ("mesh", "n_pois", "prior_variance", "importance", "unseeable_pois")
@@ -250,6 +254,22 @@ _FDIR_KEYS: Final = (
     "report_retries",
 )
 _AGENTS_KEYS: Final = ("count", "pro")
+_PLANNING_KEYS: Final = (
+    "pros",
+    "horizon_s",
+    "fuel_weight",
+    "keep_out_m",
+    "min_separation_m",
+    "start",
+    "start_offset_m",
+    "plan_start_s",
+    "transfer_orbits",
+    "impulses",
+    "candidates",
+    "dv_magnitude_sigma",
+    "dv_direction_sigma_deg",
+    "completion_fraction",
+)
 _PRO_KEYS: Final = ("rho_x_m", "rho_y_m", "rho_z_m", "alpha_deg", "beta_deg")
 _FAULT_KEYS: Final = ("agent", "type", "start_s", "duration_s", "magnitude", "mode")
 
@@ -276,6 +296,7 @@ TABLE_KEYS: Final[Mapping[str, tuple[str, ...]]] = MappingProxyType(
         "time": _TIME_KEYS,
         "comms": _COMMS_KEYS,
         "fdir": _FDIR_KEYS,
+        "planning": _PLANNING_KEYS,
     }
 )
 """The plain tables of a scenario file and their keys (``agents`` and ``faults`` have nested
@@ -450,6 +471,43 @@ def _parse_fdir(t: _Table, time: TimeConfig, target: TargetConfig) -> FdirConfig
     )
 
 
+def _parse_planning(t: _Table, time: TimeConfig) -> PlanningConfig:
+    """``[planning]`` (optional: the defaults fly the scenario's fixed PROs)."""
+    d = PlanningConfig()
+    plan_start_s = t.number("plan_start_s", default=d.plan_start_s, lo=0.0, hi=time.duration_s)
+    if not _is_multiple(plan_start_s, time.dt_s):
+        raise t.fail(
+            "plan_start_s", plan_start_s, f"must be a multiple of time.dt_s = {time.dt_s:g}"
+        )
+    return PlanningConfig(
+        pros=t.choice("pros", PLANNING_PROS, default=d.pros),
+        horizon_s=t.number("horizon_s", default=d.horizon_s, lo=0.0),
+        fuel_weight=t.number("fuel_weight", default=d.fuel_weight, lo=0.0),
+        keep_out_m=t.number("keep_out_m", default=d.keep_out_m, lo=0.0),
+        min_separation_m=t.number("min_separation_m", default=d.min_separation_m, lo=0.0),
+        start=t.choice("start", PLANNING_STARTS, default=d.start),
+        start_offset_m=t.number("start_offset_m", default=d.start_offset_m, lo=0.0, lo_open=True),
+        plan_start_s=plan_start_s,
+        transfer_orbits=t.number("transfer_orbits", default=d.transfer_orbits, lo=0.01, hi=10.0),
+        n_impulses=t.integer("impulses", default=d.n_impulses, lo=2, hi=64),
+        n_candidates=t.integer("candidates", default=d.n_candidates, lo=1, hi=10_000),
+        dv_magnitude_sigma=t.number(
+            "dv_magnitude_sigma", default=d.dv_magnitude_sigma, lo=0.0, hi=1.0
+        ),
+        dv_direction_sigma_rad=math.radians(
+            t.number(
+                "dv_direction_sigma_deg",
+                default=math.degrees(d.dv_direction_sigma_rad),
+                lo=0.0,
+                hi=90.0,
+            )
+        ),
+        completion_fraction=t.number(
+            "completion_fraction", default=d.completion_fraction, lo=0.0, hi=1.0, lo_open=True
+        ),
+    )
+
+
 def _parse_agents(t: _Table) -> AgentsConfig:
     """``[agents]`` and its optional ``[[agents.pro]]`` tables."""
     count = t.integer("count", lo=1, hi=1000)
@@ -542,7 +600,11 @@ def parse_scenario(data: Mapping[str, Any], *, base_dir: Path) -> Scenario:
     agents = _parse_agents(top.table("agents", _AGENTS_KEYS))
     fault_tables = top.array_of_tables("faults", _FAULT_KEYS) or []
     faults = tuple(_parse_fault(f, agents, time) for f in fault_tables)
+    planning = _parse_planning(
+        _Table(top.data.get("planning", {}), "planning", _PLANNING_KEYS), time
+    )
     return Scenario(
+        planning=planning,
         name=name,
         seed=seed,
         orbit=orbit,

@@ -7,11 +7,25 @@ builders here are the only bridge; every layer above calls them instead of copyi
 
 from __future__ import annotations
 
+import numpy as np
+
+from swarm_fdir.inspection.orbits import orbital_period_s, pro_state_lvlh
 from swarm_fdir.inspection.visibility import CameraModel
-from swarm_fdir.inspection.world import WorldSpec
+from swarm_fdir.inspection.world import World, WorldSpec
+from swarm_fdir.planning.flight_plan import FlightPlan, deployment_states, plan_flight
+from swarm_fdir.planning.mission import PlanningOptions
+from swarm_fdir.planning.safe_set import SafeSet
 from swarm_fdir.scenario.model import Scenario
 
-__all__ = ["camera_model", "world_spec"]
+__all__ = [
+    "camera_model",
+    "flight_plan",
+    "keep_out_radius_m",
+    "planning_options",
+    "safe_set",
+    "start_states_lvlh",
+    "world_spec",
+]
 
 
 def camera_model(scenario: Scenario) -> CameraModel:
@@ -37,4 +51,63 @@ def world_spec(scenario: Scenario) -> WorldSpec:
         unseeable_pois=target.unseeable_pois,
         n_rad_s=scenario.orbit.mean_motion_rad_s,
         pros=tuple(scenario.agents.pros),
+    )
+
+
+def keep_out_radius_m(scenario: Scenario, world: World) -> float:
+    """``[planning] keep_out_m``, or (0) the target's bounding radius + 5 m (``fdir plan``)."""
+    if scenario.planning.keep_out_m > 0:
+        return scenario.planning.keep_out_m
+    return float(np.linalg.norm(np.asarray(world.mesh.vertices), axis=1).max()) + 5.0
+
+
+def safe_set(scenario: Scenario, world: World) -> SafeSet:
+    """The safe set of ``[planning]``: keep-out, separation, the camera's reach."""
+    return SafeSet(
+        keep_out_radius_m=keep_out_radius_m(scenario, world),
+        min_separation_m=scenario.planning.min_separation_m,
+        max_range_m=scenario.sensor.max_range_m,
+    )
+
+
+def start_states_lvlh(scenario: Scenario, world: World) -> np.ndarray:
+    """(N, 6) each agent's state at t = 0: on its scenario PRO (the default, and every run
+    with fixed PROs), or the ``[planning] start = "deployment"`` train."""
+    p = scenario.planning
+    if p.informative and p.start == "deployment":
+        return deployment_states(scenario.agents.count, p.start_offset_m, p.min_separation_m)
+    return np.array([pro_state_lvlh(pro, world.n_rad_s, 0.0) for pro in world.pros])
+
+
+def planning_options(scenario: Scenario, world: World) -> PlanningOptions:
+    """The planning pass's parameters from ``[planning]`` (defaults as ``fdir plan``'s)."""
+    p = scenario.planning
+    period = orbital_period_s(world.n_rad_s)
+    horizon = p.horizon_s or min(scenario.time.duration_s, 2.0 * period)
+    h0 = float(np.sum(world.pois.importance)) * scenario.target.prior_variance
+    return PlanningOptions(
+        safe=safe_set(scenario, world),
+        horizon_s=horizon,
+        grid_step_s=min(60.0, horizon / 20.0),
+        fuel_weight=p.fuel_weight * h0,
+        n_candidates=p.n_candidates,
+        seed=scenario.seed,
+        transfer_orbits=p.transfer_orbits,
+        n_impulses=p.n_impulses,
+    )
+
+
+def flight_plan(scenario: Scenario, world: World) -> FlightPlan:
+    """The ground's plan at the orbit assignment phase, from the public scenario."""
+    return plan_flight(
+        world.visibility,
+        world.pois.importance,
+        scenario.target.prior_variance,
+        scenario.sensor.variance_coeff,
+        world.n_rad_s,
+        start_states_lvlh(scenario, world),
+        planning_options(scenario, world),
+        plan_start_s=scenario.planning.plan_start_s,
+        dt_s=scenario.time.dt_s,
+        own_pros=world.pros,
     )

@@ -26,6 +26,7 @@ MAX_MESSAGE_BYTES = 16 * 1024 * 1024
 MAX_ARRAY_ELEMENTS = 4_000_000
 MAX_PACKETS = 4096
 MAX_ID = 1_000_000
+MAX_IMPULSE_MPS = 10.0  # per axis: far above any planned insertion impulse (mm/s to cm/s)
 
 
 class SchemaError(ValueError):
@@ -264,6 +265,9 @@ class AgentStep(TickedMessage):
     target_poi: int
     n_packets: int = 0
     tx_digest: int = 0  # ``digest`` of its TxBundle of ``tick`` (0 when ``n_packets`` is 0)
+    # the planned impulse the orbit actuator fires with this step's pointing command (LVLH,
+    # m/s; zero: none): a maneuver of the ground's plan (``wire.commands.FlyPlan``)
+    dv_cmd_lvlh_mps: Vec3 = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -749,6 +753,8 @@ def _check_ranges(msg: Message) -> None:
         )
     if isinstance(msg, AgentStep) and not 0 <= msg.n_packets <= 10**6:
         raise SchemaError("out_of_range", f"agent_step.n_packets = {msg.n_packets}")
+    if isinstance(msg, AgentStep) and any(abs(c) > MAX_IMPULSE_MPS for c in msg.dv_cmd_lvlh_mps):
+        raise SchemaError("out_of_range", "agent_step.dv_cmd_lvlh_mps beyond the thruster's reach")
 
 
 # ------------------------------------------------------------------- checks against the scenario
