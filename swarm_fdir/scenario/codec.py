@@ -22,6 +22,7 @@ from swarm_fdir.scenario.model import (
     FdirConfig,
     OrbitConfig,
     RecoveryConfig,
+    PlanningConfig,
     Scenario,
     SensorConfig,
     TargetConfig,
@@ -54,6 +55,8 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     assert isinstance(out, dict)
     if scenario.recovery == RecoveryConfig():
         del out["recovery"]  # an optional section at its defaults: runs without it unchanged
+    if scenario.planning == PlanningConfig():  # a scenario without [planning] reads as before
+        del out["planning"]
     return {"schema_version": SCHEMA_VERSION, **out}
 
 
@@ -148,9 +151,16 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
         FaultSpec(**_plain_fields(FaultSpec, f, f"faults[{i}]")) for i, f in enumerate(faults_raw)
     )
     recovery_raw = top.raw("recovery", {})
+    planning_raw = data.get("planning")
+    planning = (
+        PlanningConfig()
+        if planning_raw is None
+        else PlanningConfig(**_plain_fields(PlanningConfig, planning_raw, "planning"))
+    )
     return Scenario(
         name=name,
         seed=_check_seed(top.raw("seed")),
+        planning=planning,
         agents=agents,
         faults=faults,
         recovery=RecoveryConfig(**_plain_fields(RecoveryConfig, recovery_raw, "recovery")),
