@@ -38,7 +38,6 @@ from swarm_fdir.scenario import Scenario
 from swarm_fdir.scenario.faults import Recovery
 from swarm_fdir.wire import keys
 from swarm_fdir.wire.commands import CommandArgs
-from swarm_fdir.wire.recovery_commands import NavCorrection, Passivate, QuarantineSource
 from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.keys import Topic
 from swarm_fdir.wire.lockstep import (
@@ -48,6 +47,7 @@ from swarm_fdir.wire.lockstep import (
     conflict_event,
     stop_problem,
 )
+from swarm_fdir.wire.recovery_commands import NavCorrection, Passivate, QuarantineSource
 from swarm_fdir.wire.schema import (
     Ack,
     CommandAck,
