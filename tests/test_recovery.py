@@ -273,12 +273,17 @@ def test_a_weighted_quarantine_counts_later_information_at_its_weight() -> None:
         m.quarantine(0, 0, weight=1.5)
 
 
-def _short_run(tmp_path, tag: str, enabled: bool, prepare=None, faults=()):
+def _short_run(tmp_path, tag: str, enabled: bool, prepare=None, faults=(), duration_s=300.0):
     from swarm_fdir.app.harness import InProcessRun
     from swarm_fdir.app.outputs import build_summary, merge_events
 
     s = load_scenario(ROOT / "scenarios" / "short.toml")
-    s = dataclasses.replace(s, faults=faults, recovery=RecoveryConfig(enabled=enabled))
+    s = dataclasses.replace(
+        s,
+        faults=faults,
+        recovery=RecoveryConfig(enabled=enabled),
+        time=dataclasses.replace(s.time, duration_s=duration_s),
+    )
     cores: dict = {}
 
     def prep(c) -> None:
@@ -440,3 +445,27 @@ def test_the_campaign_report_pairs_runs_off_and_on_by_seed_fault_and_drop() -> N
     assert list(pairs) == [("spurious_report", 0.0)] and len(pairs["spurious_report", 0.0]) == 2
     (row,) = recovery_lines(results)[2:]
     assert row == "| spurious_report | 0 | 2 | 15.00% | 1.00% | 25 |"
+
+
+def test_a_navigation_bias_is_corrected_by_uplink_and_the_alarm_recovers(tmp_path) -> None:
+    from swarm_fdir.wire import keys
+
+    bias = FaultSpec(
+        agent=1, type="nav_sensor", start_s=60.0, duration_s=math.inf, magnitude=10.0, mode="scaled"
+    )
+    events, summary, cores = _short_run(tmp_path, "nav", True, faults=(bias,), duration_s=900.0)
+    kinds = [
+        (e["kind"], e.get("action") or e.get("command"))
+        for e in events
+        if e["kind"] in ("alarm_raised", "alarm_cleared", "recovery_action", "command_executed")
+    ]
+    assert kinds == [
+        ("alarm_raised", None),
+        ("recovery_action", "apply"),
+        ("command_executed", "nav_correction"),
+        ("alarm_cleared", None),  # healthy telemetry again, and it stays quiet to the end
+        ("recovery_action", "recovered"),
+    ]
+    truth = cores[keys.SIM].faults.nav_bias_m(1, 900.0)
+    uplinked = np.asarray(cores[keys.agent_node(1)].nav_correction_m)
+    assert np.linalg.norm(uplinked - truth) < 0.2 * np.linalg.norm(truth)  # the estimate fits
