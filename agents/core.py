@@ -73,7 +73,7 @@ from swarm_fdir.wire.schema import (
     packet_problem,
     vec3,
 )
-from swarm_fdir.wire.telemetry import AgentCost, Telemetry
+from swarm_fdir.wire.telemetry import AgentCost, PlannedPro, Telemetry
 
 MAX_OUTBOX = 256
 """Reports kept for store-and-forward; the oldest are dropped beyond this (cumulative values make
@@ -292,7 +292,12 @@ class AgentCore:
                     ).reshape(-1, self.map.gains.shape[1]),
                 )
             elif isinstance(payload, Command) and payload.agent == self.agent_id:
+                before = self.plan
                 self.events += self.commands.receive(payload, self, rx.tick, rx.t_ns)
+                if self.plan is not None and self.plan is not before:  # for the viewer
+                    self.telemetry.append(
+                        PlannedPro(t_ns=rx.t_ns, agent=self.agent_id, pro=self.plan.pro)
+                    )
             elif isinstance(payload, Ack) and payload.agent == self.agent_id:
                 self.stats.acks_received += 1
                 for seq in payload.acked:

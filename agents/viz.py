@@ -11,10 +11,18 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
 import rerun as rr
 
-from swarm_fdir.wire.telemetry import AgentCost, Telemetry
-from swarm_fdir.wire.viz import Recorder, agent_color, h_i_entity, h_i_reported_entity
+from swarm_fdir.inspection.orbits import Pro
+from swarm_fdir.wire.telemetry import AgentCost, PlannedPro, Telemetry
+from swarm_fdir.wire.viz import (
+    Recorder,
+    agent_color,
+    h_i_entity,
+    h_i_reported_entity,
+    pro_points,
+)
 
 
 class AgentRecorder(Recorder):
@@ -44,6 +52,22 @@ class AgentRecorder(Recorder):
     def consume(self, telemetry: Sequence[Telemetry]) -> None:
         """:class:`AgentCost` records: ``H_i`` every tick, the reported value when it changes."""
         for rec in telemetry:
+            if isinstance(rec, PlannedPro):  # the PRO its plan assigns it, from then on
+                pro = Pro(
+                    rho_x_m=rec.pro[0],
+                    rho_y_m=rec.pro[1],
+                    rho_z_m=rec.pro[2],
+                    alpha_rad=rec.pro[3],
+                    beta_rad=rec.pro[4],
+                )
+                pts = pro_points([pro])[1:]
+                self.at(rec.t_ns)
+                self.log(
+                    f"world/planned/{self.node}",
+                    rr.LineStrips3D(
+                        [np.vstack([pts, pts[:1]])], colors=[agent_color(rec.agent)], radii=0.2
+                    ),
+                )
             if isinstance(rec, AgentCost):
                 self.scalar(h_i_entity(self.node), rec.t_ns, rec.h_i)
                 if rec.h_i_reported != self._reported:

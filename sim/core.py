@@ -69,7 +69,7 @@ from swarm_fdir.wire.schema import (
     message_problem,
     vec3,
 )
-from swarm_fdir.wire.telemetry import Telemetry, TruthSample
+from swarm_fdir.wire.telemetry import ManeuverSample, Telemetry, TruthSample
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -480,6 +480,10 @@ class SimCore:
             )
             self.truth.apply_delta_v_lvlh(agent, dv)
             self.mission.burned(agent, dv)
+            pos = self.truth.rel_states_lvlh()[agent, :3]
+            self.telemetry.append(
+                ManeuverSample(t_ns=t_ns, agent=agent, pos_lvlh_m=vec3(pos), dv_lvlh_mps=vec3(dv))
+            )
             self.events.append(
                 ManeuverApplied(
                     t_ns=t_ns, agent=agent, dv_cmd_lvlh_mps=dv_cmd, dv_applied_lvlh_mps=vec3(dv)

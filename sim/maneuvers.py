@@ -80,6 +80,7 @@ class MissionTruth:
     min_target_distance_m: float = math.inf
     violations: int = 0
     time_to_complete_s: float | None = None
+    h_series: list[tuple[float, float]] = field(default_factory=list)  # (t, H) every 10 s
     _active: set[tuple[str, tuple[int, ...]]] = field(default_factory=set)
 
     def __post_init__(self) -> None:
@@ -95,6 +96,8 @@ class MissionTruth:
         """The safe set and the completion at one tick (``pos``: (N, 3), rows of ``live`` used)."""
         if self.time_to_complete_s is None and h <= self.completion_h:
             self.time_to_complete_s = t_s
+        if not self.h_series or t_s >= self.h_series[-1][0] + 10.0:
+            self.h_series.append((t_s, h))
         events: list[RunEvent] = []
         now: set[tuple[str, tuple[int, ...]]] = set()
         p = pos[live]

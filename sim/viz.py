@@ -19,11 +19,10 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from swarm_fdir.inspection.orbits import Pro
 from swarm_fdir.inspection.world import World
 from swarm_fdir.wire import viz as paths
-from swarm_fdir.wire.telemetry import Telemetry, TruthSample
-from swarm_fdir.wire.viz import TIMELINE, Recorder, agent_color, agent_entity
+from swarm_fdir.wire.telemetry import ManeuverSample, Telemetry, TruthSample
+from swarm_fdir.wire.viz import TIMELINE, Recorder, agent_color, agent_entity, pro_points
 
 POSE_EVERY_TICKS = 5
 TRAIL_EVERY_TICKS = 30
@@ -92,28 +91,6 @@ POI_RADIUS_M = 0.07
 PLAN_ALPHA = 110
 
 
-def pro_points(pros: tuple[Pro, ...] | list[Pro], samples: int = 120) -> np.ndarray:
-    """(P * samples + 1, 3) points on every PRO over one period, and the target (the origin).
-
-    An HCW PRO is periodic, so one period is the whole run's planned trail.
-    """
-    theta = np.linspace(0.0, 2.0 * math.pi, samples, endpoint=False)
-    pts = [np.zeros((1, 3))]
-    for p in pros:
-        th = theta + p.alpha_rad
-        ph = theta + p.beta_rad
-        pts.append(
-            np.column_stack(
-                [
-                    p.rho_x_m * np.sin(th),
-                    p.rho_y_m + 2.0 * p.rho_x_m * np.cos(th),
-                    p.rho_z_m * np.sin(ph),
-                ]
-            )
-        )
-    return np.concatenate(pts)
-
-
 def frame_points(
     points: np.ndarray,
     *,
@@ -175,6 +152,9 @@ def framing_of(world: World) -> Framing:
         target_eye=tuple(map(float, t_eye)),  # type: ignore[arg-type]
         target_target=tuple(map(float, t_target)),  # type: ignore[arg-type]
     )
+
+
+MANEUVER_M_PER_MPS = 100.0  # a maneuver's arrow: 100 m per m/s of delta-v
 
 
 class SimRecorder(Recorder):
@@ -276,6 +256,18 @@ class SimRecorder(Recorder):
     def consume(self, telemetry: Sequence[Telemetry]) -> None:
         """:class:`TruthSample` records: ``H``, poses, frustums, trails and POI colours."""
         for rec in telemetry:
+            if isinstance(rec, ManeuverSample):  # an arrow at the burn, 100 m per m/s
+                self.at(rec.t_ns)
+                self.log(
+                    f"world/maneuvers/agent-{rec.agent}",
+                    rr.Arrows3D(
+                        origins=[rec.pos_lvlh_m],
+                        vectors=[[MANEUVER_M_PER_MPS * c for c in rec.dv_lvlh_mps]],
+                        colors=[agent_color(rec.agent)],
+                        radii=0.15,
+                    ),
+                )
+                continue
             if not isinstance(rec, TruthSample):
                 continue
             t_ns, pos, h, variance = rec.t_ns, rec.pos_lvlh_m, rec.h_true, rec.variance

@@ -395,6 +395,8 @@ class PlanningConfig:
         n_candidates: candidate PROs.
         dv_magnitude_sigma: execution error, 1-sigma fraction of each impulse's magnitude.
         dv_direction_sigma_rad: execution error, 1-sigma pointing error of each impulse [rad].
+        margin_m: the plan keeps this much farther from the keep-out sphere and from the other
+            agents than the bounds the truth is checked against (room for the execution error).
         completion_fraction: the mission is complete when the true H reaches this fraction of
             ``H0`` (``mission.time_to_complete_s``).
     """
@@ -412,7 +414,8 @@ class PlanningConfig:
     n_candidates: int = 60
     dv_magnitude_sigma: float = 0.01
     dv_direction_sigma_rad: float = 0.008726646259971648  # 0.5 deg
-    completion_fraction: float = 0.01
+    margin_m: float = 2.0
+    completion_fraction: float = 0.001
 
     @property
     def informative(self) -> bool:

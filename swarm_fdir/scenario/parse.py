@@ -268,6 +268,7 @@ _PLANNING_KEYS: Final = (
     "candidates",
     "dv_magnitude_sigma",
     "dv_direction_sigma_deg",
+    "margin_m",
     "completion_fraction",
 )
 _PRO_KEYS: Final = ("rho_x_m", "rho_y_m", "rho_z_m", "alpha_deg", "beta_deg")
@@ -502,6 +503,7 @@ def _parse_planning(t: _Table, time: TimeConfig) -> PlanningConfig:
                 hi=90.0,
             )
         ),
+        margin_m=t.number("margin_m", default=d.margin_m, lo=0.0),
         completion_fraction=t.number(
             "completion_fraction", default=d.completion_fraction, lo=0.0, hi=1.0, lo_open=True
         ),

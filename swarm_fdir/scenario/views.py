@@ -7,6 +7,8 @@ builders here are the only bridge; every layer above calls them instead of copyi
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from swarm_fdir.inspection.orbits import orbital_period_s, pro_state_lvlh
@@ -85,8 +87,14 @@ def planning_options(scenario: Scenario, world: World) -> PlanningOptions:
     period = orbital_period_s(world.n_rad_s)
     horizon = p.horizon_s or min(scenario.time.duration_s, 2.0 * period)
     h0 = float(np.sum(world.pois.importance)) * scenario.target.prior_variance
+    truth = safe_set(scenario, world)
+    margin = p.margin_m  # room for the execution error: the truth is checked against ``truth``
     return PlanningOptions(
-        safe=safe_set(scenario, world),
+        safe=dataclasses.replace(
+            truth,
+            keep_out_radius_m=truth.keep_out_radius_m + margin,
+            min_separation_m=truth.min_separation_m + margin,
+        ),
         horizon_s=horizon,
         grid_step_s=min(60.0, horizon / 20.0),
         fuel_weight=p.fuel_weight * h0,

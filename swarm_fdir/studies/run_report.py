@@ -470,6 +470,8 @@ def _num(value) -> str:
 def summary_table(summary: dict) -> str:
     """HTML table of the agents' outcome (truth next to what FDIR concluded)."""
     rows = []
+    mission = summary.get("mission") or {}
+    dv = {m["id"]: m["delta_v_mps"] for m in mission.get("agents", [])}
     for a in summary["agents"]:
         alarms = "; ".join(
             f"{al['type']} decided at {al['t_s']:.0f} s"
@@ -492,6 +494,7 @@ def summary_table(summary: dict) -> str:
                     _num(a.get("h_i_final")),
                     a.get("reports_sent"),
                     a.get("reports_received"),
+                    _num(dv.get(a["id"])),
                 )
             )
             + "</tr>"
@@ -506,6 +509,7 @@ def summary_table(summary: dict) -> str:
             "H_i final",
             "reports sent",
             "received",
+            "delta-v [m/s]",
         )
     )
     return f"<table><tr>{head}</tr>{''.join(rows)}</table>"
@@ -531,6 +535,15 @@ def write_index(summary: dict, out_dir: Path, agent: int, t_used: float) -> Path
         ),
         "faults injected (truth)": "; ".join(fault_in_file_units(f) for f in faults) or "none",
     }
+    m = summary.get("mission") or {}
+    if m:
+        facts["PROs"] = m.get("pros")
+        facts["mission complete at [s]"] = m.get("time_to_complete_s") or "never"
+        facts["delta-v total [m/s]"] = _num(m.get("delta_v_total_mps"))
+        facts["min separation / min target distance [m]"] = (
+            f"{_num(m.get('min_separation_m'))} / {_num(m.get('min_target_distance_m'))}"
+        )
+        facts["safe-set violations (truth)"] = m.get("safe_set_violations")
     if "poi_check" in summary:
         pc = summary["poi_check"]
         facts["POIs no camera position can see"] = (

@@ -85,7 +85,34 @@ class NominalCost:
     h_nom: float
 
 
+@dataclass(frozen=True, kw_only=True, slots=True)
+class ManeuverSample:
+    """A planned impulse the sim applied to ``agent`` (truth: where, and the applied delta-v)."""
+
+    t_ns: int
+    agent: int
+    pos_lvlh_m: tuple[float, float, float]
+    dv_lvlh_mps: tuple[float, float, float]
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class PlannedPro:
+    """The PRO an agent's plan assigns it (``rho_x, rho_y, rho_z [m], alpha, beta [rad]``)."""
+
+    t_ns: int
+    agent: int
+    pro: tuple[float, float, float, float, float]
+
+
 Telemetry = (
-    TruthSample | AgentCost | LinkState | GroundCost | ReportPoint | FdirWindow | NominalCost
+    TruthSample
+    | AgentCost
+    | LinkState
+    | GroundCost
+    | ReportPoint
+    | FdirWindow
+    | NominalCost
+    | ManeuverSample
+    | PlannedPro
 )
 """Any telemetry record."""

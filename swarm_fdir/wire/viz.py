@@ -26,6 +26,7 @@ Numbers in log lines are rounded (:func:`fmt_value`: 4 significant digits, ns ti
 from __future__ import annotations
 
 import contextlib
+import math
 import socket
 import urllib.parse
 from collections import defaultdict
@@ -35,6 +36,7 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
+from swarm_fdir.inspection.orbits import Pro
 from swarm_fdir.wire.telemetry import Telemetry
 
 APP_ID = "swarm-fdir"
@@ -301,3 +303,25 @@ class Recorder:
 
 def _time_column(times: list[int]) -> rr.TimeColumn:
     return rr.TimeColumn(TIMELINE, duration=np.asarray(times, dtype=np.int64) * 1e-9)
+
+
+def pro_points(pros: tuple[Pro, ...] | list[Pro], samples: int = 120) -> np.ndarray:
+    """(P * samples + 1, 3) points on every PRO over one period, and the target (the origin).
+
+    An HCW PRO is periodic, so one period is the whole run's planned trail.
+    """
+    theta = np.linspace(0.0, 2.0 * math.pi, samples, endpoint=False)
+    pts = [np.zeros((1, 3))]
+    for p in pros:
+        th = theta + p.alpha_rad
+        ph = theta + p.beta_rad
+        pts.append(
+            np.column_stack(
+                [
+                    p.rho_x_m * np.sin(th),
+                    p.rho_y_m + 2.0 * p.rho_x_m * np.cos(th),
+                    p.rho_z_m * np.sin(ph),
+                ]
+            )
+        )
+    return np.concatenate(pts)
