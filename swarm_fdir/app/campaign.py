@@ -80,6 +80,7 @@ def collect(out: Path, summary: Mapping[str, Any], scenario) -> dict[str, Any]:
         # paired recovery studies (studies.campaign_report.recovery_lines): the seed, the
         # switch, the truth's and the ground's final H, and the mission block when there is one
         "seed": scenario.seed,
+        "fault_modes": [f.mode for f in scenario.faults],
         "recovery_enabled": scenario.recovery.enabled,
         "H_final": (summary.get("global") or {}).get("H_final"),
         "H_ground_final": (summary.get("global") or {}).get("H_ground_final"),

@@ -341,6 +341,12 @@ def _time_to_complete(r: Mapping[str, Any]) -> float | None:
     return float(t) if isinstance(t, int | float) else None
 
 
+def _mode(r: Mapping[str, Any]) -> str:
+    """The first fault's mode (``scaled`` / ``consistent`` for a liar; ``""``: none known)."""
+    modes = r.get("fault_modes") or []
+    return str(modes[0]) if modes else ""
+
+
 def recovery_pairs(
     results: Sequence[Mapping[str, Any]],
 ) -> dict[tuple[str, float], list[tuple[Mapping[str, Any], Mapping[str, Any]]]]:
@@ -351,13 +357,14 @@ def recovery_pairs(
         if r.get("status") != "ok" or "recovery_enabled" not in r:
             continue
         fault = r["faults"][0] if r.get("faults") else {}
-        key = repr((r.get("seed"), r.get("drop_probability"), sorted(fault.items())))
+        key = repr((r.get("seed"), r.get("drop_probability"), sorted(fault.items()), _mode(r)))
         by_key.setdefault(key, {})[bool(r["recovery_enabled"])] = r
     out: dict[tuple[str, float], list[tuple[Mapping[str, Any], Mapping[str, Any]]]] = {}
     for pair in by_key.values():
         if True in pair and False in pair:
             off, on = pair[False], pair[True]
             fault = off["faults"][0]["type"] if off.get("faults") else "none"
+            fault += f" ({_mode(off)})" if _mode(off) not in ("", "scaled") else ""
             out.setdefault((fault, float(off["drop_probability"])), []).append((off, on))
     return dict(sorted(out.items()))
 
