@@ -81,7 +81,8 @@ def parse(data: dict[str, Any]) -> Scenario:
 @pytest.mark.parametrize("path", SHIPPED, ids=[p.stem for p in SHIPPED])
 def test_shipped_scenarios_load_and_round_trip(path: Path) -> None:
     s = load_scenario(path)
-    assert s.agents.count == len(s.agents.pros) == 5
+    stretched = path.stem.startswith("stretched")  # fewer observers on purpose (issue 34)
+    assert s.agents.count == len(s.agents.pros) == (3 if stretched else 5)
     d = scenario_to_dict(s)
     text = json.dumps(d, allow_nan=False)  # strict JSON: inf is spelled "inf"
     assert scenario_from_dict(json.loads(text)) == s
@@ -327,6 +328,8 @@ BAD_CASES: list[tuple[str, Any, str | None]] = [
     ("faults[0].mode", 3, None),
     ("faults", {"agent": 1}, None),
     ("planning", 3, None),
+    ("recovery", 3, None),
+    ("recovery.enabled", 1, None),
     ("planning.pros", "best", None),
     ("planning.horizon_s", -1.0, None),
     ("planning.fuel_weight", -0.1, None),
@@ -558,6 +561,7 @@ def _schema_keys() -> set[str]:
         "agents.pro": sc._PRO_KEYS,
         "faults": sc._FAULT_KEYS,
         "planning": sc._PLANNING_KEYS,
+        "recovery": sc._RECOVERY_KEYS,
     }
     out = set(sc._TOP_KEYS)
     for section, names in sections.items():
