@@ -31,10 +31,13 @@ takes part only in the ticks that carry radio traffic).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from swarm_fdir.agents import recovery as _recovery_handlers  # noqa: F401  (registers them)
+from swarm_fdir.agents.commands import CommandLog
 from swarm_fdir.inspection.infomap import ContributionTracker, InformationMap
 from swarm_fdir.inspection.pointing import (
     CandidateCache,
@@ -51,12 +54,14 @@ from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario, report_retry_ticks, share_retry_ticks
 from swarm_fdir.wire import keys
 from swarm_fdir.wire.claims import claim_limits
+from swarm_fdir.wire.commands import FlyPlan
 from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.keys import Topic
 from swarm_fdir.wire.lockstep import TickInbox, conflict_event, stop_problem
 from swarm_fdir.wire.schema import (
     Ack,
     AgentStep,
+    Command,
     InfoShare,
     Message,
     Packet,
@@ -70,7 +75,7 @@ from swarm_fdir.wire.schema import (
     packet_problem,
     vec3,
 )
-from swarm_fdir.wire.telemetry import AgentCost, Telemetry
+from swarm_fdir.wire.telemetry import AgentCost, PlannedPro, Telemetry
 
 MAX_OUTBOX = 256
 """Reports kept for store-and-forward; the oldest are dropped beyond this (cumulative values make
@@ -118,7 +123,10 @@ class AgentCore:
         self.comms_radius_m = scenario.comms.radius_m
         self._ground_pos = as_vec(world.ground_pos_lvlh_m)
         self.map = InformationMap(
-            world.pois.importance, scenario.target.prior_variance, self.n_agents
+            world.pois.importance,
+            scenario.target.prior_variance,
+            self.n_agents,
+            keep_history=scenario.recovery.enabled,  # a quarantine command retracts from it
         )
         self.tracker = ContributionTracker(world.pois.importance, self.map.information)
         self.reported_h_i = 0.0
@@ -142,10 +150,17 @@ class AgentCore:
         self.tick = 0
         self.stopped = False
         self.stats = AgentStats()
+        self.passivated = False  # thrusters off (an orbit actuator's recovery command sets it)
+        self.nav_correction_m: tuple[float, float, float] | None = None  # ground's bias estimate
         self.candidates = CandidateCache(world.visibility, candidate_refresh_ticks(self.dt_s))
         self.target_poi = -1  # the pointing target held (hysteresis), -1 before the first
         self.switch_ratio = scenario.sensor.target_switch_ratio
         self._inputs = TickInbox()
+        self.commands = CommandLog(agent_id)  # ground commands: executed once, every copy acked
+        self.command_ack_seq = 0
+        self.plan: FlyPlan | None = None  # the ground's plan, once a ``fly_plan`` command came
+        # the step of tick k drives the actuators at tick k + 1 + L (the sim's slew rule)
+        self.burn_lead_ticks = 1 + scenario.sensor.actuation_latency_ticks
         self.events: list[RunEvent] = []
         self.telemetry: list[Telemetry] = []
 
@@ -204,6 +219,9 @@ class AgentCore:
         sensor = self._inputs.pop(self.tick, "sensor")
         rx = self._inputs.pop(self.tick, "rx")
         assert isinstance(sensor, SensorFrame)
+        if self.nav_correction_m is not None:  # recovery of a navigation bias (nav_correction)
+            (x, y, z), (bx, by, bz) = sensor.nav_pos_lvlh_m, self.nav_correction_m
+            sensor = dataclasses.replace(sensor, nav_pos_lvlh_m=(x - bx, y - by, z - bz))
         if rx is not None and not sensor.rx_due:
             self.reject("unexpected_message")  # a bundle the comms proxy did not announce
             rx = None
@@ -235,6 +253,11 @@ class AgentCore:
                 packets.append(Packet(src=self.node, dst=keys.GROUND, payload=self.unacked_share))
         elif k % self.report_every == 0 and k > 0:
             self._file_report(sensor, target, t_ns)  # files, but the transmitter is dead
+        if sensor.tx_enabled:
+            ack = self.commands.ack(self.node, self.command_ack_seq + 1, t_ns)
+            if ack is not None:  # every copy received is acked at once (the ground re-sends)
+                self.command_ack_seq += 1
+                packets.append(Packet(src=self.node, dst=keys.GROUND, payload=ack))
         self.telemetry.append(
             AgentCost(t_ns=t_ns, h_i=self.tracker.h_i, h_i_reported=self.reported_h_i)
         )
@@ -250,6 +273,8 @@ class AgentCore:
             target_poi=int(target),
             n_packets=len(packets),
             tx_digest=digest(tx) if packets else 0,  # the sim's frame names it to comms
+            passivated=self.passivated,
+            dv_cmd_lvlh_mps=self._planned_impulse(k),
         )
         if not packets:  # the step says so: the comms proxy waits for no bundle of this tick
             return [(Topic("step", self.agent_id), out)]
@@ -277,7 +302,15 @@ class AgentCore:
                             if s != self.agent_id
                         ]
                     ).reshape(-1, self.map.gains.shape[1]),
+                    payload.t_ns,
                 )
+            elif isinstance(payload, Command) and payload.agent == self.agent_id:
+                before = self.plan
+                self.events += self.commands.receive(payload, self, rx.tick, rx.t_ns)
+                if self.plan is not None and self.plan is not before:  # for the viewer
+                    self.telemetry.append(
+                        PlannedPro(t_ns=rx.t_ns, agent=self.agent_id, pro=self.plan.pro)
+                    )
             elif isinstance(payload, Ack) and payload.agent == self.agent_id:
                 self.stats.acks_received += 1
                 for seq in payload.acked:
@@ -286,6 +319,17 @@ class AgentCore:
                     self.unacked_share = None
             else:
                 self.reject("unexpected_packet")
+
+    def _planned_impulse(self, k: int) -> tuple[float, float, float]:
+        """The plan's impulse this step fires (at tick ``k + burn_lead_ticks``), or zero."""
+        plan = self.plan
+        if plan is None or self.passivated:  # thrusters off (recovery): no burn is fired
+            return (0.0, 0.0, 0.0)
+        fire = k + self.burn_lead_ticks
+        for tick, dv in zip(plan.burn_ticks, plan.dv_lvlh_mps, strict=True):
+            if tick == fire:
+                return dv
+        return (0.0, 0.0, 0.0)
 
     def _account_measurement(self, sensor: SensorFrame) -> None:
         n_pois = self.world.pois.count
@@ -434,4 +478,17 @@ class AgentCore:
             "acks_received": self.stats.acks_received,
             "outbox_left": len(self.outbox),
             "rejected": dict(sorted(self.stats.rejected.items())),
+            **self._command_summary(),
+        }
+
+    def _command_summary(self) -> dict:
+        """The command counters, only for an agent that got commands (a run without any
+        keeps the summary it always had)."""
+        log = self.commands
+        if not log.executed:
+            return {}
+        return {
+            "commands_executed": len(log.executed) - log.refused,
+            "command_duplicates": log.duplicates,
+            "commands_refused": log.refused,
         }

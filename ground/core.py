@@ -27,14 +27,18 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import ClassVar, Protocol
 
-from swarm_fdir.ground.alarms import event
+from swarm_fdir.ground.alarms import FdirEvent, event
+from swarm_fdir.ground.commands import CommandSender
+from swarm_fdir.ground.recovery import APPLY, UNDO, Decision, RecoveryAction, RecoveryPlanner
 from swarm_fdir.ground.view import Detected, GroundView
 from swarm_fdir.inspection.infomap import InformationMap
+from swarm_fdir.inspection.vectors import as_vec, norm
 from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario
-from swarm_fdir.scenario.faults import Signature, of_signature
+from swarm_fdir.scenario.faults import Recovery, Signature, of_signature
 from swarm_fdir.wire import keys
 from swarm_fdir.wire.claims import claim_limits
+from swarm_fdir.wire.commands import CommandArgs
 from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.keys import Topic
 from swarm_fdir.wire.lockstep import (
@@ -44,8 +48,10 @@ from swarm_fdir.wire.lockstep import (
     conflict_event,
     stop_problem,
 )
+from swarm_fdir.wire.recovery_commands import NavCorrection, Passivate, QuarantineSource
 from swarm_fdir.wire.schema import (
     Ack,
+    CommandAck,
     InfoShare,
     Mail,
     Message,
@@ -180,9 +186,15 @@ class GroundCore:
         self.n_ticks = scenario.time.n_ticks
         # the same physics bounds on claims at the ground and every neighbour (``wire.claims``)
         self.limits = claim_limits(scenario, world.pois.count, float(world.pois.importance.max()))
+        self.recovery = RecoveryPlanner() if scenario.recovery.enabled else None
         self.map = InformationMap(
-            world.pois.importance, scenario.target.prior_variance, self.n_agents
+            world.pois.importance,
+            scenario.target.prior_variance,
+            self.n_agents,
+            keep_history=self.recovery is not None,  # a quarantine retracts from the history
         )
+        self.recovery_actions: list[RecoveryAction] = []
+        self.command_acked_t_ns: dict[int, int] = {}
         self.records = [AgentRecord() for _ in range(self.n_agents)]
         self._agent_nodes = frozenset(keys.agent_node(i) for i in range(self.n_agents))
         self.detector: Detector = detector
@@ -192,6 +204,11 @@ class GroundCore:
         self._rx = TickInbox(GROUND_WINDOW_TICKS)  # mails and bundles; it may lag the barrier
         self._mail_tick = 0  # the newest mail held (the comms proxy sends none for tick 0)
         self._shares: list[tuple] = []
+        # ground -> agent commands, re-sent a lockstep round trip apart until acked
+        self.commands = CommandSender(resend_ticks=2 * (1 + scenario.comms.latency_ticks))
+        self.plan: object | None = None  # the flight plan (``planning.flight_plan``), if flown
+        self.comms_radius_m = scenario.comms.radius_m
+        self._ground_pos = as_vec(world.ground_pos_lvlh_m)
         self.rejected: dict[str, int] = {}
         self.events: list[RunEvent] = []
         self.telemetry: list[Telemetry] = []
@@ -203,6 +220,22 @@ class GroundCore:
     def publishes(self) -> list[Topic]:
         """Logical topics this core publishes on."""
         return [Topic("ground_tx")]
+
+    def send_command(self, agent: int, args: CommandArgs) -> int:
+        """Queue a command for ``agent`` (sent at the next transmit tick, re-sent until acked:
+        ``ground/commands.py``); returns its command id."""
+        cid, event = self.commands.queue(agent, args, self.tick * self.dt_ns)
+        self.events.append(event)
+        return cid
+
+    def believes_in_range(self, agent: int) -> bool:
+        """Whether the agent's newest report puts it within the comms radius of the antenna
+        (no report yet: in range)."""
+        newest = self.records[agent].newest
+        if newest is None:
+            return True
+        (x, y, z), (gx, gy, gz) = newest.nav_pos_lvlh_m, self._ground_pos
+        return norm((x - gx, y - gy, z - gz)) <= self.comms_radius_m
 
     def reject(self, reason: str) -> None:
         """Count a rejected input."""
@@ -285,6 +318,10 @@ class GroundCore:
                 shares=tuple(sorted(share_acks.get(agent, ()))),
             )
             packets.append(Packet(src=keys.GROUND, dst=keys.agent_node(agent), payload=ack))
+        if rx is not None and self.commands.pending:  # the ground transmits only at such ticks
+            sent, events = self.commands.transmit(k, t_ns, self.believes_in_range)
+            packets += sent
+            self.events += events
         self.telemetry.append(GroundCost(t_ns=t_ns, h_ground=self.map.cost()))
         self.tick += 1
         if rx is None:
@@ -321,9 +358,15 @@ class GroundCore:
                 record.share_duplicates += 1  # older than one we hold: the map is cumulative
                 return
             record.last_share_seq = payload.seq
-            self.map.fuse(payload.sources, payload.gains)
+            self.map.fuse(payload.sources, payload.gains, payload.t_ns)
             epoch_tick = round(payload.t_ns / (self.dt_s * 1e9))
             self._shares.append((agent, epoch_tick, payload.sources, payload.gains))
+            return
+        if isinstance(payload, CommandAck):
+            acked = self.commands.on_ack(payload, t_ns)
+            self.events += acked
+            for e in acked:  # the delivery delays of the recovery actions (summary)
+                self.command_acked_t_ns.setdefault(getattr(e, "command_id", 0), e.t_ns)
             return
         if not isinstance(payload, Report):
             self.reject("unexpected_packet")
@@ -397,9 +440,68 @@ class GroundCore:
         )
 
     def _record(self, out: Detected) -> None:
-        """Record what the detector produced: its events, then its telemetry."""
-        self.events += out.events
+        """Record what the detector produced: its events, then its telemetry; with
+        ``[recovery] enabled``, the recovery each alarm event calls for right after it."""
+        for ev in out.events:
+            self.events.append(ev)
+            if self.recovery is not None and isinstance(ev, FdirEvent):
+                for action in self._recover(ev):
+                    self.events.append(action)
+                    self.recovery_actions.append(action)
         self.telemetry += out.telemetry
+
+    def _recover(self, ev: FdirEvent) -> list[RecoveryAction]:
+        """Execute what the recovery planner decides for ``ev`` (``ground.recovery``): a
+        quarantine on the ground's own map now and, by command, in every other agent's; a
+        passivation or a navigation correction by command to the agent. Re-tasking and
+        re-planning around an agent are decided and recorded only (``executed`` false)."""
+        assert self.recovery is not None
+        out = []
+        for d in self.recovery.on_event(ev):
+            executed, retracted, cids = self._execute(d)
+            weight = self.map.quarantine_weight(d.agent) if d.action == APPLY else None
+            out.append(
+                RecoveryAction(
+                    t_ns=ev.t_ns,
+                    agent=d.agent,
+                    type=d.type,
+                    policy=d.policy.value,
+                    action=d.action,
+                    evidence_t_s=d.evidence_t_ns / 1e9,
+                    executed=executed,
+                    retracted_information=retracted,
+                    command_ids=cids,
+                    weight=weight or 0.0,
+                )
+            )
+        return out
+
+    def _execute(self, d: Decision) -> tuple[bool, float, tuple[int, ...]]:
+        """Carry out one decision: ``(executed, information retracted, command ids)``."""
+        on = d.action == APPLY
+        if d.action not in (APPLY, UNDO):
+            return True, 0.0, ()  # recovered: the correction stays, nothing to send
+        if d.policy is Recovery.QUARANTINE:
+            ratio = getattr(self.detector, "information_ratio", lambda _a, _t: None)
+            gain = ratio(d.agent, d.evidence_t_ns) if on else None
+            weight = min(1.0, 1.0 / gain) if gain is not None and gain > 0 else 0.0
+            retracted = self.map.quarantine(d.agent, d.evidence_t_ns, weight) if on else 0.0
+            if not on:
+                self.map.release(d.agent)
+            args = QuarantineSource(
+                source=d.agent, since_t_ns=d.evidence_t_ns, on=on, weight=weight
+            )
+            peers = [i for i in range(self.n_agents) if i != d.agent]
+            return True, retracted, tuple(self.send_command(i, args) for i in peers)
+        if d.policy is Recovery.PASSIVATE:
+            return True, 0.0, (self.send_command(d.agent, Passivate(on=on)),)
+        if d.policy is Recovery.NAV_UPLINK:
+            estimate = getattr(self.detector, "position_residual_m", lambda _a: None)(d.agent)
+            if estimate is None:
+                return False, 0.0, ()
+            bias = estimate if on else (0.0, 0.0, 0.0)
+            return True, 0.0, (self.send_command(d.agent, NavCorrection(bias_lvlh_m=bias)),)
+        return False, 0.0, ()  # re-task / re-plan around: needs the planner's re-plan
 
     def pop_shares(self) -> list[tuple]:
         """Information shares received this tick: ``(agent, epoch_tick, sources, rows)``."""
@@ -407,7 +509,28 @@ class GroundCore:
         return shares
 
     def summary(self) -> dict:
-        """Summary fragment: per-agent report bookkeeping and the detector's output."""
+        """Summary fragment: per-agent report bookkeeping and the detector's output (and, with
+        ``[recovery] enabled``, the recovery actions)."""
+        out = self._summary()
+        if self.recovery is not None:
+            out["recovery"] = {
+                "actions": [self._action_row(a) for a in self.recovery_actions],
+                "quarantined": sorted(self.map.quarantined),
+            }
+        return out
+
+    def _action_row(self, a: RecoveryAction) -> dict:
+        """A recovery action for the summary, with the delivery delay of its commands (the
+        last ack's time minus the decision's; ``None`` while one is unacked)."""
+        acked = [self.command_acked_t_ns.get(c) for c in a.command_ids]
+        delay = (
+            (max(t for t in acked if t is not None) - a.t_ns) / 1e9
+            if acked and None not in acked
+            else None
+        )
+        return {**a.as_dict(), "delivered": None not in acked, "delivery_delay_s": delay}
+
+    def _summary(self) -> dict:
         return {
             "node": keys.GROUND,
             "ticks": self.tick,
@@ -426,4 +549,5 @@ class GroundCore:
             ],
             "detector": self.detector.summary(),
             "rejected": dict(sorted(self.rejected.items())),
+            **({"commands": self.commands.summary()} if self.commands.next_id > 1 else {}),
         }

@@ -14,7 +14,7 @@ import sys
 import time
 
 from swarm_fdir.app.cli import main
-from swarm_fdir.app.launcher import _headline
+from swarm_fdir.app.launcher import headline
 from swarm_fdir.app.outputs import LOCK, lock_out_dir
 from tests.e2e_util import SHORT
 from tests.test_hostile import attacked_run, next_tick_race, scenario  # noqa: F401
@@ -73,13 +73,13 @@ def test_a_tampered_run_says_so_first(scenario, tmp_path) -> None:  # noqa: F811
     on_disk = json.loads((tmp_path / "summary.json").read_text())
     assert next(iter(on_disk)) == "tampered"
     assert on_disk["tampered"]["conflicts"] >= 1
-    line = _headline(summary)
+    line = headline(summary)
     assert "TAMPERED: " in line and "message conflicts" in line
 
 
 def test_a_clean_summary_has_no_tampered_key(scenario, tmp_path) -> None:  # noqa: F811
     _, summary = attacked_run(scenario, tmp_path)
-    assert "tampered" not in summary and "TAMPERED" not in _headline(summary)
+    assert "tampered" not in summary and "TAMPERED" not in headline(summary)
 
 
 def test_a_symlinked_lock_file_is_refused_and_its_target_untouched(capsys, tmp_path) -> None:

@@ -26,6 +26,7 @@ MAX_MESSAGE_BYTES = 16 * 1024 * 1024
 MAX_ARRAY_ELEMENTS = 4_000_000
 MAX_PACKETS = 4096
 MAX_ID = 1_000_000
+MAX_IMPULSE_MPS = 10.0  # per axis: far above any planned insertion impulse (mm/s to cm/s)
 
 
 class SchemaError(ValueError):
@@ -75,7 +76,7 @@ class Message:
 @dataclass(frozen=True, kw_only=True)
 class TickedMessage(Message):
     """A message of one lockstep tick: every message but the radio payloads (``Report``,
-    ``InfoShare``, ``Ack``), which travel inside bundles of the tick they are sent at."""
+    ``InfoShare``, ``Ack``, ``Command``, ``CommandAck``), which travel inside bundles of the tick they are sent at."""
 
     tick: int
 
@@ -198,7 +199,34 @@ class Ack(Message):
     shares: tuple[int, ...] = ()
 
 
-PAYLOAD_KINDS: tuple[type[Message], ...] = (Report, InfoShare, Ack)
+@dataclass(frozen=True, kw_only=True)
+class Command(Message):
+    """Ground -> agent (radio): one command, re-sent by the ground until the agent acks it.
+
+    ``command_id`` (>= 1) is unique in the run: the agent executes each id once and acks every
+    copy it receives (:class:`CommandAck`). ``command`` names the kind in the registry
+    (``wire.commands.COMMAND_KINDS``), whose arguments class reads ``ints`` and ``floats``."""
+
+    KIND: ClassVar[str] = "command"
+    agent: int
+    command_id: int
+    command: str
+    ints: tuple[int, ...] = ()
+    floats: tuple[float, ...] = ()
+
+
+@dataclass(frozen=True, kw_only=True)
+class CommandAck(Message):
+    """Agent -> ground (radio): the command ids the agent received (executed now or before, or
+    refused: ``refused`` lists those); the ground stops re-sending them."""
+
+    KIND: ClassVar[str] = "command_ack"
+    agent: int
+    command_ids: tuple[int, ...]
+    refused: tuple[int, ...] = ()
+
+
+PAYLOAD_KINDS: tuple[type[Message], ...] = (Report, InfoShare, Ack, Command, CommandAck)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -229,7 +257,9 @@ class AgentStep(TickedMessage):
     ``target_poi``, -1 if none) and how many radio packets it transmitted at the tick
     (``n_packets``): those go to the comms proxy in a ``TxBundle`` on the agent's own
     ``agent/<i>/tx`` key, only at a tick with packets, and the sim lists the agent in its
-    ``Frame.tx_agents`` so that the comms proxy waits for exactly those bundles."""
+    ``Frame.tx_agents`` so that the comms proxy waits for exactly those bundles.
+    ``passivated``: the agent's thrusters are switched off (recovery of an orbit actuator,
+    ``ground.recovery``): the sim applies no impulse to it from the tick its command drives."""
 
     KIND: ClassVar[str] = "agent_step"
     agent: int
@@ -237,6 +267,10 @@ class AgentStep(TickedMessage):
     target_poi: int
     n_packets: int = 0
     tx_digest: int = 0  # ``digest`` of its TxBundle of ``tick`` (0 when ``n_packets`` is 0)
+    passivated: bool = False
+    # the planned impulse the orbit actuator fires with this step's pointing command (LVLH,
+    # m/s; zero: none): a maneuver of the ground's plan (``wire.commands.FlyPlan``)
+    dv_cmd_lvlh_mps: Vec3 = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -321,6 +355,8 @@ MESSAGE_TYPES: dict[str, type[Message]] = {
         Report,
         InfoShare,
         Ack,
+        Command,
+        CommandAck,
         TxBundle,
         RxBundle,
         Stop,
@@ -721,6 +757,8 @@ def _check_ranges(msg: Message) -> None:
         )
     if isinstance(msg, AgentStep) and not 0 <= msg.n_packets <= 10**6:
         raise SchemaError("out_of_range", f"agent_step.n_packets = {msg.n_packets}")
+    if isinstance(msg, AgentStep) and any(abs(c) > MAX_IMPULSE_MPS for c in msg.dv_cmd_lvlh_mps):
+        raise SchemaError("out_of_range", "agent_step.dv_cmd_lvlh_mps beyond the thruster's reach")
 
 
 # ------------------------------------------------------------------- checks against the scenario
@@ -821,6 +859,18 @@ def payload_problem(payload: Message, limits: Limits) -> str | None:
         if any(seq < 1 for seq in payload.acked) or any(seq < 1 for seq in payload.shares):
             return "out_of_range"
         return None
+    if isinstance(payload, Command):
+        if payload.src != "ground":
+            return "forged_source"  # only the ground commands
+        if payload.command_id < 1:
+            return "out_of_range"
+        return None
+    if isinstance(payload, CommandAck):
+        if payload.src != f"agent-{payload.agent}":
+            return "forged_source"  # an agent acks only its own commands
+        if any(i < 1 for i in (*payload.command_ids, *payload.refused)):
+            return "out_of_range"
+        return None
     return "wrong_kind"  # pragma: no cover - decode admits only the payload kinds
 
 
@@ -828,7 +878,8 @@ def packet_problem(packet: Packet, sender: str, limits: Limits) -> str | None:
     """Why a packet transmitted by node ``sender`` is not allowed (a reason tag), or None.
 
     Who may send what about whom: an agent sends its own reports (to the ground) and its own
-    information shares (to ``*`` or the ground); only the ground sends acks, each to its agent.
+    information shares (to ``*`` or the ground) and its command acks (to the ground); only the
+    ground sends acks and commands, each to its agent.
     """
     payload = packet.payload
     if packet.src != sender or payload.src != sender:
@@ -837,11 +888,11 @@ def packet_problem(packet: Packet, sender: str, limits: Limits) -> str | None:
     if problem is not None:
         return problem
     agents = {f"agent-{i}" for i in range(limits.n_agents)}
-    if isinstance(payload, Ack):
+    if isinstance(payload, Ack | Command):
         return None if packet.dst == f"agent-{payload.agent}" else "bad_destination"
     if sender not in agents:
         return "forged_source"
-    if isinstance(payload, Report) and packet.dst != "ground":
+    if isinstance(payload, Report | CommandAck) and packet.dst != "ground":
         return "bad_destination"
     if packet.dst not in ("*", "ground", *agents) or packet.dst == sender:
         return "bad_destination"

@@ -1,0 +1,471 @@
+"""Recovery after an identification (``ground.recovery``, ``InformationMap.quarantine``).
+
+Exact retraction: after a quarantine the map equals the map that never fused the source's rows
+after the evidence time; a release (the alarm cleared) puts back the map that never quarantined.
+The planner applies a type's registry policy on identification, undoes it on a clear or a
+revision. ``[recovery] enabled`` defaults to off, round-trips the codec and leaves the scenario's
+dict (and so the digests) unchanged when off.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from swarm_fdir.ground.alarms import event
+from swarm_fdir.ground.recovery import APPLY, RECOVERED, UNDO, RecoveryPlanner, policy_of
+from swarm_fdir.inspection.infomap import InformationMap
+from swarm_fdir.scenario import (
+    FaultSpec,
+    RecoveryConfig,
+    ScenarioError,
+    apply_overrides,
+    load_scenario,
+    parse_scenario,
+    scenario_from_dict,
+    scenario_to_dict,
+)
+from swarm_fdir.scenario.faults import FAULTS, RECOVERY_REASONS, Recovery
+
+ROOT = Path(__file__).resolve().parents[1]
+
+M, S, LIAR = 12, 4, 2
+
+
+def _shares(seed: int = 3, n: int = 8) -> list[tuple[int, tuple[int, ...], np.ndarray]]:
+    """``n`` shares ``(t_ns, sources, cumulative rows)``: every source's row grows each share."""
+    rng = np.random.default_rng(seed)
+    rows = np.zeros((S, M))
+    out = []
+    for k in range(n):
+        rows = rows + rng.exponential(1.0, (S, M)) * (rng.random((S, M)) < 0.5)
+        sources = tuple(int(s) for s in rng.permutation(S)[: rng.integers(2, S + 1)])
+        out.append(((k + 1) * 10**9, sources, rows[list(sources)].copy()))
+    return out
+
+
+def _map(keep: bool = True) -> InformationMap:
+    return InformationMap(np.linspace(0.5, 1.5, M), 1.0, S, keep_history=keep)
+
+
+def _fused(shares, skip_after_ns: int | None = None) -> InformationMap:
+    """A map fed ``shares``; with ``skip_after_ns`` the liar's rows after it are left out."""
+    m = _map(keep=False)
+    for t, sources, rows in shares:
+        keep = [
+            i
+            for i, s in enumerate(sources)
+            if skip_after_ns is None or s != LIAR or t <= skip_after_ns
+        ]
+        m.fuse(tuple(sources[i] for i in keep), rows[keep], t)
+    return m
+
+
+@pytest.mark.parametrize("evidence_s", [0, 3, 5, 100])
+def test_quarantine_retracts_exactly_what_was_fused_after_the_evidence(evidence_s: int) -> None:
+    shares = _shares()
+    m = _map()
+    for t, sources, rows in shares:
+        m.fuse(sources, rows, t)
+    before = m.gains[LIAR].sum()
+    retracted = m.quarantine(LIAR, evidence_s * 10**9)
+    ref = _fused(shares, skip_after_ns=evidence_s * 10**9)
+    assert np.array_equal(m.gains, ref.gains)  # the rows: bit for bit
+    np.testing.assert_allclose(m.information, ref.information, rtol=1e-13)
+    assert m.cost() == pytest.approx(ref.cost(), rel=1e-13)
+    assert retracted == pytest.approx(before - ref.gains[LIAR].sum())
+    if evidence_s == 0:
+        assert not m.gains[LIAR].any()  # the map that never fused the liar
+        assert retracted > 0
+    if evidence_s == 100:
+        assert retracted == 0.0
+
+
+def test_quarantine_holds_back_later_rows_and_release_restores_them() -> None:
+    shares = _shares(seed=5, n=10)
+    m = _map()
+    for t, sources, rows in shares[:4]:
+        m.fuse(sources, rows, t)
+    m.quarantine(LIAR, 2 * 10**9)
+    for t, sources, rows in shares[4:]:
+        m.fuse(sources, rows, t)
+    assert np.array_equal(m.gains, _fused(shares, skip_after_ns=2 * 10**9).gains)
+    m.release(LIAR)  # the alarm cleared: the map that never quarantined
+    never = _fused(shares)
+    assert np.array_equal(m.gains, never.gains)
+    np.testing.assert_allclose(m.information, never.information, rtol=1e-13)
+    assert not m.quarantined
+
+
+def test_quarantine_needs_the_history() -> None:
+    with pytest.raises(ValueError, match="keep_history"):
+        _map(keep=False).quarantine(LIAR, 0)
+
+
+def test_every_type_names_a_documented_policy() -> None:
+    for kind in FAULTS:
+        assert isinstance(kind.recovery, Recovery)
+        assert len(RECOVERY_REASONS[kind.recovery]) > 40
+    assert policy_of("spurious_report") is Recovery.QUARANTINE
+    assert policy_of("orbit_actuator") is Recovery.PASSIVATE
+    assert policy_of("unknown") is None
+
+
+def test_planner_applies_on_identification_and_undoes_on_clear_and_revision() -> None:
+    p = RecoveryPlanner()
+    assert p.on_event(event("alarm_raised", 10, 1, "unknown", evidence_t_s=0.005)) == []
+    (d,) = p.on_event(event("fault_identified", 20, 1, "spurious_report", evidence_t_s=0.01))
+    assert (d.action, d.policy, d.evidence_t_ns) == (APPLY, Recovery.QUARANTINE, 10_000_000)
+    undo, apply = p.on_event(event("fault_revised", 30, 1, "nav_sensor", evidence_t_s=0.02))
+    assert (undo.action, undo.policy) == (UNDO, Recovery.QUARANTINE)
+    assert (apply.action, apply.policy) == (APPLY, Recovery.NAV_UPLINK)
+    (done,) = p.on_event(event("alarm_cleared", 40, 1, "nav_sensor"))
+    assert (done.action, done.policy, done.agent) == (RECOVERED, Recovery.NAV_UPLINK, 1)
+    p.on_event(event("alarm_raised", 45, 2, "orbit_actuator", evidence_t_s=0.04))
+    (undo,) = p.on_event(event("alarm_cleared", 46, 2, "orbit_actuator"))
+    assert (undo.action, undo.policy, undo.agent) == (UNDO, Recovery.PASSIVATE, 2)
+    assert p.on_event(event("global_alarm", 50, None, None)) == []
+    assert not p.active
+
+
+def test_recovery_key_defaults_off_and_round_trips() -> None:
+    s = load_scenario(ROOT / "scenarios" / "short.toml")
+    assert s.recovery == RecoveryConfig(enabled=False)
+    assert "recovery" not in scenario_to_dict(s)  # off: the scenario's dict as before
+    on = dataclasses.replace(s, recovery=RecoveryConfig(enabled=True))
+    d = scenario_to_dict(on)
+    assert d["recovery"] == {"enabled": True}
+    assert scenario_from_dict(d) == on
+    assert scenario_from_dict(scenario_to_dict(s)) == s
+
+
+def test_recovery_key_parses_and_rejects_a_non_bool() -> None:
+    import tomllib
+
+    data = tomllib.loads((ROOT / "scenarios" / "short.toml").read_text())
+    on = parse_scenario(
+        apply_overrides(data, {"recovery.enabled": True}), base_dir=ROOT / "scenarios"
+    )
+    assert on.recovery.enabled
+    with pytest.raises(ScenarioError, match=r"recovery\.enabled"):
+        parse_scenario(apply_overrides(data, {"recovery.enabled": 1}), base_dir=ROOT / "scenarios")
+    with pytest.raises(ScenarioError, match=r"recovery\.bogus"):
+        parse_scenario(apply_overrides(data, {"recovery.bogus": True}), base_dir=ROOT / "scenarios")
+
+
+def _liar_run(tmp_path, enabled: bool, drop: float = 0.0):
+    """The short run with a consistent x1.5 liar on agent 1 from 60 s: (events, cores)."""
+    from swarm_fdir.app.harness import InProcessRun
+    from swarm_fdir.app.outputs import merge_events
+
+    s = load_scenario(ROOT / "scenarios" / "short.toml")
+    spec = FaultSpec(
+        agent=1,
+        type="spurious_report",
+        start_s=60.0,
+        duration_s=math.inf,
+        magnitude=1.5,
+        mode="consistent",
+    )
+    s = dataclasses.replace(
+        s,
+        faults=(spec,),
+        recovery=RecoveryConfig(enabled=enabled),
+        comms=dataclasses.replace(s.comms, drop_probability=drop),
+    )
+    cores: dict = {}
+    out = tmp_path / f"{enabled}-{drop}"
+    run = InProcessRun(s, prepare=cores.update)
+    run.open_outputs(out, None)
+    run.advance()
+    run.finish()
+    return merge_events(out, s.agents.count), cores
+
+
+@pytest.mark.parametrize("drop", [0.0, 0.5])
+def test_a_liar_is_quarantined_on_the_ground_and_in_every_peer(tmp_path, drop: float) -> None:
+    from swarm_fdir.wire import keys
+
+    events, cores = _liar_run(tmp_path, True, drop)
+    (apply,) = [e for e in events if e["kind"] == "recovery_action"]
+    assert (apply["agent"], apply["policy"], apply["action"]) == (1, "quarantine", "apply")
+    since_ns = round(apply["evidence_t_s"] * 1e9)
+    ground = cores[keys.GROUND].map
+    assert ground.quarantined.keys() == {1}
+    # honest H_ground: the liar's rows after the evidence time count at the weight only
+    w = apply["weight"]
+    assert 0.0 <= w < 1.0 and ground.quarantine_weight(1) == w
+    held, kept = ground.quarantined[1], ground.row_until(1, since_ns)
+    np.testing.assert_allclose(ground.gains[1], kept + w * (held - kept), rtol=1e-15)
+    ids = set(apply["command_ids"])
+    assert len(ids) == 4  # one per peer
+    executed = [e for e in events if e["kind"] == "command_executed"]
+    # delivered and executed exactly once each, whatever the drop rate (re-sends, idempotence)
+    assert sorted(e["command_id"] for e in executed) == sorted(ids)
+    for peer in (0, 2, 3, 4):
+        m = cores[keys.agent_node(peer)].map
+        assert m.quarantined.keys() == {1} and m.quarantine_weight(1) == w
+        held, kept = m.quarantined[1], m.row_until(1, since_ns)
+        np.testing.assert_allclose(m.gains[1], kept + w * (held - kept), rtol=1e-15)
+    assert not cores[keys.agent_node(1)].map.quarantined  # nothing commands the liar itself
+
+
+def test_recovery_off_sends_nothing(tmp_path) -> None:
+    events, cores = _liar_run(tmp_path, False)
+    assert any(e["kind"] == "alarm_raised" and e["agent"] == 1 for e in events)
+    assert not any(e["kind"] in ("recovery_action", "command_queued") for e in events)
+    assert all(not c.map.keep_history for c in cores.values() if hasattr(c, "map"))
+
+
+def _truth_after(tmp_path, faults, passivate: bool, tag: str) -> np.ndarray:
+    """Agent 1's true relative state at the end of the short run (cut to 200 s)."""
+    from swarm_fdir.app.harness import InProcessRun
+    from swarm_fdir.wire import keys
+
+    s = load_scenario(ROOT / "scenarios" / "short.toml")
+    s = dataclasses.replace(s, faults=faults, time=dataclasses.replace(s.time, duration_s=200.0))
+
+    def prepare(cores) -> None:
+        cores[keys.agent_node(1)].passivated = passivate
+
+    run = InProcessRun(s, prepare=prepare)
+    run.open_outputs(tmp_path / tag, None)
+    run.advance()
+    state = run.sim.truth.rel_states_lvlh()[1].copy()
+    run.finish()
+    return state
+
+
+def test_passivation_stops_the_fault_impulses_in_the_truth(tmp_path) -> None:
+    kick = FaultSpec(
+        agent=1,
+        type="orbit_actuator",
+        start_s=30.0,
+        duration_s=math.inf,
+        magnitude=0.05,
+        mode="scaled",
+    )
+    clean = _truth_after(tmp_path, (), False, "clean")
+    kicked = _truth_after(tmp_path, (kick,), False, "kicked")
+    passive = _truth_after(tmp_path, (kick,), True, "passive")
+    assert np.linalg.norm(kicked[:3] - clean[:3]) > 1.0  # impulses moved it off its PRO
+    np.testing.assert_array_equal(passive, clean)  # thrusters off: not one impulse applied
+
+
+def test_a_weighted_quarantine_counts_later_information_at_its_weight() -> None:
+    shares = _shares(seed=9, n=10)
+    m = _map()
+    for t, sources, rows in shares[:6]:
+        m.fuse(sources, rows, t)
+    m.quarantine(LIAR, 3 * 10**9, weight=0.25)
+    for t, sources, rows in shares[6:]:
+        m.fuse(sources, rows, t)
+    kept = _fused(shares, skip_after_ns=3 * 10**9).gains[LIAR]
+    raw = _fused(shares).gains[LIAR]
+    np.testing.assert_allclose(m.gains[LIAR], kept + 0.25 * (raw - kept), rtol=1e-15)
+    others = [s for s in range(S) if s != LIAR]
+    assert np.array_equal(m.gains[others], _fused(shares).gains[others])
+    with pytest.raises(ValueError, match="weight"):
+        m.quarantine(0, 0, weight=1.5)
+
+
+def _short_run(tmp_path, tag: str, enabled: bool, prepare=None, faults=(), duration_s=300.0):
+    from swarm_fdir.app.harness import InProcessRun
+    from swarm_fdir.app.outputs import build_summary, merge_events
+
+    s = load_scenario(ROOT / "scenarios" / "short.toml")
+    s = dataclasses.replace(
+        s,
+        faults=faults,
+        recovery=RecoveryConfig(enabled=enabled),
+        time=dataclasses.replace(s.time, duration_s=duration_s),
+    )
+    cores: dict = {}
+
+    def prep(c) -> None:
+        cores.update(c)
+        if prepare is not None:
+            prepare(c)
+
+    out = tmp_path / tag
+    run = InProcessRun(s, prepare=prep)
+    run.open_outputs(out, None)
+    run.advance()
+    run.finish()
+    summary = build_summary(out, s, "test", wall_time_s=0.0, mode="in_process")
+    return merge_events(out, s.agents.count), summary, cores
+
+
+def test_fault_free_runs_are_identical_with_recovery_on_and_off(tmp_path) -> None:
+    from swarm_fdir.app.outputs import comparable
+
+    ev_off, s_off, _ = _short_run(tmp_path, "off", False)
+    ev_on, s_on, _ = _short_run(tmp_path, "on", True)
+    assert ev_on == ev_off  # no alarm, no action, not one message more
+    assert s_on["recovery"] == {
+        "actions": [],
+        "quarantined": [],
+        "belief_error": s_on["recovery"]["belief_error"],
+    }
+    skip = ("recovery", "scenario_resolved")  # the switch itself, and what it did (nothing)
+
+    def strip(s: dict) -> dict:
+        return {k: v for k, v in comparable(s).items() if k not in skip}
+
+    assert strip(s_on) == strip(s_off)
+
+
+def test_a_forced_false_alarm_is_undone_when_it_clears(tmp_path) -> None:
+    """Test hook: the ground's detector is made to raise an orbit-actuator alarm on healthy
+    agent 2 at its first report after 90 s and to clear it after 180 s: the ground passivates
+    it, then switches its thrusters on again, each command executed once."""
+    from swarm_fdir.ground.alarms import event as alarm_event
+    from swarm_fdir.ground.view import Detected
+    from swarm_fdir.wire import keys
+
+    def prepare(cores) -> None:
+        det = cores[keys.GROUND].detector
+        real = det.on_report
+        phase = {"raised": False, "cleared": False}
+
+        def on_report(agent, report, view):
+            out = real(agent, report, view)
+            if agent != 2 or report.t_ns < 90 * 10**9 or phase["cleared"]:
+                return out
+            kind = "alarm_cleared" if phase["raised"] and report.t_ns >= 180 * 10**9 else None
+            if not phase["raised"]:
+                kind = "alarm_raised"
+            if kind is None:
+                return out
+            phase["raised" if kind == "alarm_raised" else "cleared"] = True
+            ev = alarm_event(kind, report.t_ns, 2, "orbit_actuator", evidence_t_s=report.t_ns / 1e9)
+            return Detected(events=(*out.events, ev), telemetry=out.telemetry)
+
+        det.on_report = on_report
+
+    events, summary, cores = _short_run(tmp_path, "false", True, prepare)
+    actions = [(a["action"], a["policy"], a["agent"]) for a in summary["recovery"]["actions"]]
+    assert actions == [("apply", "passivate", 2), ("undo", "passivate", 2)]
+    executed = [e for e in events if e["kind"] == "command_executed"]
+    assert [(e["agent"], e["command"]) for e in executed] == [(2, "passivate"), (2, "passivate")]
+    assert not cores[keys.agent_node(2)].passivated  # thrusters on again
+    assert all(
+        a["delivered"] and a["delivery_delay_s"] >= 0 for a in summary["recovery"]["actions"]
+    )
+
+
+@pytest.mark.slow
+def test_processes_equal_in_process_with_recovery_on(tmp_path) -> None:
+    """One real multi-process run: a consistent liar quarantined by command in every peer."""
+    from swarm_fdir.app.outputs import comparable
+    from tests.e2e_util import SHORT, fdir, read_run
+
+    scn = tmp_path / "liar.toml"
+    scn.write_text(
+        SHORT.read_text()
+        + '\n[recovery]\nenabled = true\n\n[[faults]]\nagent = 1\ntype = "spurious_report"\n'
+        + 'start_s = 60.0\nmagnitude = 1.5\nmode = "consistent"\n'
+    )
+    runs = []
+    for name, extra in (("proc", ()), ("inproc", ("--in-process",))):
+        out = tmp_path / name
+        proc = fdir("run", str(scn), "--out", str(out), "--quiet", "--no-viz", *extra)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        runs.append(read_run(out))
+    (ev_a, s_a), (ev_b, s_b) = runs
+    assert any(e["kind"] == "command_executed" for e in ev_a)
+    assert s_a["recovery"]["actions"][0]["policy"] == "quarantine"
+    assert ev_a == ev_b and comparable(s_a) == comparable(s_b)
+
+
+def test_recovery_rows_in_the_viewer_log_and_the_report() -> None:
+    from swarm_fdir.ground.viz import recovery_line
+    from swarm_fdir.studies.run_report import recovery_table
+
+    action = {
+        "t_ns": 121 * 10**9,
+        "kind": "recovery_action",
+        "agent": 1,
+        "type": "spurious_report",
+        "policy": "quarantine",
+        "action": "apply",
+        "executed": True,
+        "command_ids": [1, 2],
+        "delivery_delay_s": 4.0,
+    }
+    line = recovery_line(action)
+    assert "agent-1 RECOVERY APPLY: quarantine" in line and "commands 1, 2" in line
+    acked = {
+        "t_ns": 0,
+        "kind": "command_acked",
+        "agent": 0,
+        "command_id": 2,
+        "command": "passivate",
+    }
+    assert "REFUSED" in recovery_line({**acked, "attempts": 3, "refused": True})
+    table = recovery_table({"recovery": {"actions": [action], "belief_error": 0.01}})
+    assert "quarantine" in table and "<td>4</td>" in table and "0.01" in table
+    assert recovery_table({}) == ""
+
+
+def test_the_campaign_report_pairs_runs_off_and_on_by_seed_fault_and_drop() -> None:
+    from swarm_fdir.studies.campaign import load_campaign
+    from swarm_fdir.studies.campaign_report import recovery_lines, recovery_pairs
+
+    c = load_campaign(ROOT / "scenarios" / "campaigns" / "recovery_liars.toml")
+    seeds_off = sorted(r.scenario["seed"] for r in c.runs if "recovery" not in r.scenario)
+    seeds_on = sorted(r.scenario["seed"] for r in c.runs if "recovery" in r.scenario)
+    assert seeds_off == seeds_on  # common seeds: every on run has its off twin
+
+    def result(seed: int, on: bool, drop: float, h_ground: float, t: float) -> dict:
+        fault = {"agent": 1, "type": "spurious_report", "start_s": 10.0, "magnitude": 1.5}
+        return {
+            "status": "ok",
+            "seed": seed,
+            "recovery_enabled": on,
+            "drop_probability": drop,
+            "faults": [fault],
+            "H_final": 1.0,
+            "H_ground_final": h_ground,
+            "mission": {"time_to_complete_s": t},
+        }
+
+    results = [
+        result(1, False, 0.0, 0.90, 100.0),
+        result(1, True, 0.0, 0.99, 80.0),
+        result(2, False, 0.0, 0.80, 120.0),
+        result(2, True, 0.0, 1.01, 90.0),
+        result(1, False, 0.5, 0.85, 130.0),  # no twin: not paired
+    ]
+    pairs = recovery_pairs(results)
+    assert list(pairs) == [("spurious_report", 0.0)] and len(pairs["spurious_report", 0.0]) == 2
+    (row,) = recovery_lines(results)[2:]
+    assert row == "| spurious_report | 0 | 2 | 15.00% | 1.00% | 25 |"
+
+
+def test_a_navigation_bias_is_corrected_by_uplink_and_the_alarm_recovers(tmp_path) -> None:
+    from swarm_fdir.wire import keys
+
+    bias = FaultSpec(
+        agent=1, type="nav_sensor", start_s=60.0, duration_s=math.inf, magnitude=10.0, mode="scaled"
+    )
+    events, summary, cores = _short_run(tmp_path, "nav", True, faults=(bias,), duration_s=900.0)
+    kinds = [
+        (e["kind"], e.get("action") or e.get("command"))
+        for e in events
+        if e["kind"] in ("alarm_raised", "alarm_cleared", "recovery_action", "command_executed")
+    ]
+    assert kinds == [
+        ("alarm_raised", None),
+        ("recovery_action", "apply"),
+        ("command_executed", "nav_correction"),
+        ("alarm_cleared", None),  # healthy telemetry again, and it stays quiet to the end
+        ("recovery_action", "recovered"),
+    ]
+    truth = cores[keys.SIM].faults.nav_bias_m(1, 900.0)
+    uplinked = np.asarray(cores[keys.agent_node(1)].nav_correction_m)
+    assert np.linalg.norm(uplinked - truth) < 0.2 * np.linalg.norm(truth)  # the estimate fits
