@@ -31,6 +31,7 @@ takes part only in the ticks that carry radio traffic).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -122,6 +123,7 @@ class AgentCore:
         self.tracker = ContributionTracker(world.pois.importance, self.map.information)
         self.reported_h_i = 0.0
         self.n_obs = 0
+        self._count_carry = 0.0  # a count liar's booked images not yet whole (sim/faults.py)
         self.gain_sum = 0.0
         self.range_sum_m = 0.0
         self.nav_range_sum_m = 0.0
@@ -294,6 +296,9 @@ class AgentCore:
             return
         delta = np.zeros(n_pois)
         booked = sensor.booked_gain  # 1 unless the agent is a consistent liar (sim/faults.py)
+        counts = sensor.count_gain  # 1 unless the agent inflates its observation counts
+        if counts != 1.0:  # each image booked `counts` times: information and sums alike
+            booked *= counts
         rate = sensor.dt_s / sensor.sigma if booked == 1.0 else booked * sensor.dt_s / sensor.sigma
         if idx.size < 2 or bool((idx[1:] > idx[:-1]).all()):
             delta[idx] = rate  # distinct indices: 0 + x == x, as add.at
@@ -302,7 +307,13 @@ class AgentCore:
         self.map.add(self.agent_id, delta)
         inc = self.tracker.add(delta)
         self.reported_h_i += sensor.report_gain * inc
-        self.n_obs += int(idx.size)
+        if counts == 1.0:
+            self.n_obs += int(idx.size)
+        else:
+            self._count_carry += counts * idx.size
+            whole = math.floor(self._count_carry)
+            self.n_obs += whole
+            self._count_carry -= whole
         self.gain_sum += float(delta.sum())
         nav = np.asarray(sensor.nav_pos_lvlh_m)
         nav_ranges = row_norms(self.world.pois.pos_body_m[idx] - nav)
@@ -310,6 +321,10 @@ class AgentCore:
             self.range_sum_m += float(sensor.range_m.sum())
             self.inv_range_sq_sum += float((1.0 / sensor.range_m**2).sum())
             self.nav_range_sum_m += float(nav_ranges.sum())
+        elif counts != 1.0:  # the count liar: each image `counts` times at its own range
+            self.range_sum_m += float(sensor.range_m.sum()) * counts
+            self.inv_range_sq_sum += float((1.0 / sensor.range_m**2).sum()) * booked
+            self.nav_range_sum_m += float(nav_ranges.sum()) * counts
         else:  # the liar books its images as if taken at d / sqrt(booked): dI = booked dt / (k d^2)
             shrink = 1.0 / np.sqrt(booked)
             self.range_sum_m += float(sensor.range_m.sum()) * shrink

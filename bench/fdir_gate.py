@@ -45,14 +45,22 @@ def _jobs(args: argparse.Namespace) -> list[dict]:
     )
     from swarm_fdir.studies import suite
 
-    faults = ("none", *FAULT_TYPES) if args.faults == "each" else tuple(args.faults.split(","))
+    if args.faults == "each":
+        faults: tuple[str, ...] = ("none", *FAULT_TYPES)
+    elif args.faults == "new":  # issue 36's classes, and an incipient nav bias
+        faults = ("none", *suite.VARIANTS, "nav_sensor@1200")
+    else:
+        faults = tuple(args.faults.split(","))
     jobs = []
     for seed in suite.seeds_within(
         args.first_seed, args.count, args.max_cost, duration_orbits=args.orbits
     ):
         for fault in faults:
-            c = suite.case(seed, fault, duration_orbits=args.orbits)
+            base = fault.partition("@")[0].partition(":")[0]
+            c = suite.case(seed, base, duration_orbits=args.orbits)
             doc = suite.scenario_doc(c)
+            if fault != base:
+                doc = suite.with_variant(doc, fault)
             if args.actuation_latency_ticks:  # in each case's own ticks (dt_s varies)
                 lag_s = args.actuation_latency_ticks * doc["time"]["dt_s"]
                 doc = apply_overrides(doc, {"sensor.actuation_latency_s": lag_s})
@@ -122,6 +130,7 @@ def score(results: list[dict]) -> dict:
     per_type: dict[str, dict[str, int]] = {}
     per_drop: dict[str, dict[str, int]] = {}  # the issue's detection targets by link loss
     delays: list[float] = []
+    delay_by: dict[str, list[float]] = {}  # per type or variant (a ramp's detection time)
     failed = [r["key"] for r in results if r["status"] != "ok"]
     false_runs = []
     for r in results:
@@ -129,7 +138,7 @@ def score(results: list[dict]) -> dict:
             continue
         n_agents = len(r["scenario_agents"]) if "scenario_agents" in r else r["n_agents"]
         o = outcome(r)
-        healthy = n_agents - (1 if r["faults"] else 0)
+        healthy = n_agents - len({f["agent"] for f in r["faults"]})
         agent_orbits += healthy * r["orbits"]
         fa += o.false_alarms
         if r["faults"]:
@@ -141,7 +150,8 @@ def score(results: list[dict]) -> dict:
         if r["faults"] and r.get("origin_s") is not None:
             origin = r["origin_s"]
             t = r["faults"][0]["type"]
-            d = per_type.setdefault(t, {"runs": 0, "detected": 0, "typed": 0})
+            variant = str(r.get("fault", t))  # a type, or one of suite.VARIANTS (issue 36)
+            d = per_type.setdefault(variant, {"runs": 0, "detected": 0, "typed": 0})
             b = per_drop.setdefault(
                 "drop <= 0.3" if r.get("drop", 0.0) <= 0.3 else "drop > 0.3",
                 {"runs": 0, "detected": 0},
@@ -154,6 +164,7 @@ def score(results: list[dict]) -> dict:
                 d["detected"] += 1
                 b["detected"] += 1
                 d["typed"] += o.identified == t
+                delay_by[variant] = [*delay_by.get(variant, []), round(windows, 2)]
                 delays.append(windows)
     runs = sum(d["runs"] for d in per_type.values())
     det = sum(d["detected"] for d in per_type.values())
@@ -175,6 +186,7 @@ def score(results: list[dict]) -> dict:
         if delays
         else math.nan,
         "per_type": per_type,
+        "delay_windows_per_type": delay_by,
         "per_drop": per_drop,
         "lowest_type_identification": min(
             (d["typed"] / d["detected"] for d in per_type.values() if d["detected"]),

@@ -48,7 +48,7 @@ from swarm_fdir.inspection.visibility import Visibility
 from swarm_fdir.inspection.world import SEED_SIM, World, component_seed
 from swarm_fdir.scenario import Scenario
 from swarm_fdir.sim.dynamics import TruthPropagator
-from swarm_fdir.sim.faults import FaultPlan, SensorKnowledge
+from swarm_fdir.sim.faults import FaultPlan, NavMarkov, SensorKnowledge
 from swarm_fdir.wire import keys
 from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.keys import Topic
@@ -129,6 +129,16 @@ class SimCore:
             attitude_noise_rad=scenario.sensor.attitude_noise_rad,
             sigma_calibration_noise=scenario.sensor.sigma_calibration_noise,
         )
+        self.nav_markov: NavMarkov | None = None
+        if scenario.sensor.nav_gm_sigma_m > 0.0:
+            (markov_seed,) = sim_seed.spawn(1)  # a fourth child: the first three unchanged
+            self.nav_markov = NavMarkov(
+                markov_seed,
+                self.n_agents,
+                sigma_m=scenario.sensor.nav_gm_sigma_m,
+                tau_s=scenario.sensor.nav_gm_tau_s,
+                dt_s=self.dt_s,
+            )
         self.faults = FaultPlan(scenario.faults, fault_seed, self.dt_s)
         self._fault_seed = fault_seed.entropy, fault_seed.spawn_key  # for replan_faults
         chief = circular_chief_state_eci(scenario.orbit.altitude_m, scenario.orbit.inclination_rad)
@@ -495,6 +505,9 @@ class SimCore:
             )
             (p0, p1, p2), (v0, v1, v2) = pos[agent].tolist(), vel[agent].tolist()
             b0, b1, b2 = e.nav_bias_m
+            if self.nav_markov is not None:  # time-correlated error, added to the bias term
+                g0, g1, g2 = self.nav_markov.step(agent)
+                b0, b1, b2 = b0 + g0, b1 + g1, b2 + g2
             boresight = vec3(self.knowledge.measured_boresight(agent, actual[agent]))
             frames[agent] = SensorFrame(
                 src=keys.SIM,
@@ -512,6 +525,7 @@ class SimCore:
                 report_gain=e.report_gain,
                 booked_gain=e.booked_gain,
                 tx_enabled=e.tx_enabled,
+                count_gain=e.count_gain,
             )
         return frames
 

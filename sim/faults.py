@@ -14,6 +14,20 @@ Magnitudes, per type (SI units inside; docs/scenario.md gives the file units):
   ranges divided by ``sqrt(multiplier)`` -- the images claimed as if taken closer -- so that its
   reported ratios (sensor, psi, range residual) stay those of a healthy agent;
 * ``transmitter_loss``: nothing leaves the agent's radio.
+
+Modes and keys added by issue 36 (all off by default):
+
+* ``orbit_actuator`` mode ``bias``: a constant thruster bias, the same impulse of ``magnitude``
+  m/s along one fixed LVLH direction (drawn once) every ``ORBIT_IMPULSE_PERIOD_S``;
+* ``pointing_actuator`` mode ``stuck``: the camera frozen at its attitude at the fault start
+  (no magnitude);
+* ``spurious_report`` mode ``counts``: each image booked ``magnitude`` times -- its
+  observation count, booked information, range and ``1/d^2`` sums alike, so every per-image
+  ratio stays healthy (:attr:`SensorEffects.count_gain`);
+* ``ramp_s`` (any type with a magnitude): an incipient fault, its magnitude growing linearly
+  from healthy (0, or 1 for a multiplier) to ``magnitude`` over ``ramp_s`` seconds;
+* ``colluding_with``: two liars telling the same lie (the parser checks the pair); each one's
+  truth effect is its own lie.
 """
 
 from __future__ import annotations
@@ -26,7 +40,7 @@ import numpy as np
 
 from swarm_fdir.inspection.vectors import Vec, as_vec, dot_blas, norm
 from swarm_fdir.scenario import FaultSpec
-from swarm_fdir.scenario.faults import FAULT_BY_NAME, Effect
+from swarm_fdir.scenario.faults import FAULT_BY_NAME, Effect, Sizing
 
 ORBIT_IMPULSE_PERIOD_S = 60.0
 
@@ -41,11 +55,29 @@ class ActiveFault:
     end_s: float
     magnitude: float
     mode: str = "scaled"
+    ramp_s: float = 0.0
+    colluding_with: int = -1
 
     @property
     def effect(self) -> Effect:
         """The truth channel the fault acts on (``scenario.faults``)."""
         return FAULT_BY_NAME[self.type].effect
+
+    def ramp_fraction(self, t_s: float) -> float:
+        """How much of the magnitude acts at ``t_s``: ``(t - start) / ramp_s`` up to 1 (an
+        incipient fault), 1 without a ramp."""
+        if self.ramp_s <= 0.0:
+            return 1.0
+        return min(1.0, max(0.0, (t_s - self.start_s) / self.ramp_s))
+
+    def magnitude_at(self, t_s: float) -> float:
+        """The magnitude acting at ``t_s`` (SI): ramped from healthy (0, or 1 for a multiplier)."""
+        if self.ramp_s <= 0.0:
+            return self.magnitude
+        frac = self.ramp_fraction(t_s)
+        if FAULT_BY_NAME[self.type].sizing is Sizing.MULTIPLIER:
+            return 1.0 + frac * (self.magnitude - 1.0)
+        return frac * self.magnitude
 
     def active(self, t_s: float) -> bool:
         """True while the fault acts at time ``t_s`` (start inclusive, end exclusive)."""
@@ -56,14 +88,15 @@ class ActiveFault:
 class SensorEffects:
     """What the fault plan does to one agent's sensor frame at one time (healthy: the defaults).
 
-    ``variance_mult`` (inspection sensor), ``nav_bias_m`` (LVLH, m; nav sensor), ``report_gain``
-    and ``booked_gain`` (spurious report), ``tx_enabled`` (transmitter loss)."""
+    ``variance_mult`` (inspection sensor), ``nav_bias_m`` (LVLH, m; nav sensor), ``report_gain``,
+    ``booked_gain`` and ``count_gain`` (spurious report), ``tx_enabled`` (transmitter loss)."""
 
     variance_mult: float = 1.0
     nav_bias_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     report_gain: float = 1.0
     booked_gain: float = 1.0
     tx_enabled: bool = True
+    count_gain: float = 1.0
 
 
 HEALTHY = SensorEffects()
@@ -90,6 +123,8 @@ class FaultPlan:
                 end_s=f.start_s + f.duration_s,
                 magnitude=f.magnitude,
                 mode=f.mode,
+                ramp_s=f.ramp_s,
+                colluding_with=f.colluding_with,
             )
             for f in faults
         ]
@@ -101,6 +136,12 @@ class FaultPlan:
             if fault.effect is Effect.NAV_BIAS:
                 d = rng.normal(size=3)
                 self._nav_bias_dir[i] = d / np.linalg.norm(d)
+        self._thrust_dir: dict[int, np.ndarray] = {}
+        for i, (fault, rng) in enumerate(zip(self.faults, self.rngs, strict=True)):
+            if fault.effect is Effect.VELOCITY_IMPULSE and fault.mode == "bias":
+                d = rng.normal(size=3)
+                self._thrust_dir[i] = d / np.linalg.norm(d)
+        self._stuck_boresight: dict[int, np.ndarray] = {}
         self._started: set[int] = set()
         self._faulty_agents = frozenset(f.agent for f in self.faults)
 
@@ -132,6 +173,7 @@ class FaultPlan:
             report_gain=self.report_gain(agent, t_s),
             booked_gain=self.booked_gain(agent, t_s),
             tx_enabled=self.tx_enabled(agent, t_s),
+            count_gain=self.count_gain(agent, t_s),
         )
 
     def delta_v_lvlh_mps(self, agent: int, t_s: float) -> np.ndarray | None:
@@ -140,7 +182,10 @@ class FaultPlan:
         for i, fault in self._active(agent, Effect.VELOCITY_IMPULSE, t_s):
             phase = (t_s - fault.start_s) / ORBIT_IMPULSE_PERIOD_S
             if abs(phase - round(phase)) * ORBIT_IMPULSE_PERIOD_S < 0.5 * self.dt_s:
-                dv = self.rngs[i].normal(scale=fault.magnitude, size=3)
+                if fault.mode == "bias":  # a constant thruster bias: one fixed direction
+                    dv = fault.magnitude_at(t_s) * self._thrust_dir[i]
+                else:
+                    dv = self.rngs[i].normal(scale=fault.magnitude_at(t_s), size=3)
                 total = dv if total is None else total + dv
         return total
 
@@ -148,7 +193,10 @@ class FaultPlan:
         """The actual boresight: ``boresight`` perturbed by the pointing-actuator fault, if any."""
         out = boresight
         for i, fault in self._active(agent, Effect.POINTING_ERROR, t_s):
-            perp = self.rngs[i].normal(scale=fault.magnitude, size=3)
+            if fault.mode == "stuck":  # frozen at the attitude of the first faulty tick
+                out = self._stuck_boresight.setdefault(i, np.array(out, dtype=float))
+                continue
+            perp = self.rngs[i].normal(scale=fault.magnitude_at(t_s), size=3)
             perp -= np.dot(perp, out) * out
             tilted = out + np.tan(min(float(np.linalg.norm(perp)), 0.49 * math.pi)) * (
                 perp / max(np.linalg.norm(perp), 1e-300)
@@ -160,14 +208,14 @@ class FaultPlan:
         """Camera variance multiplier (inspection-sensor fault), 1 when healthy."""
         mult = 1.0
         for _, fault in self._active(agent, Effect.CAMERA_VARIANCE, t_s):
-            mult *= fault.magnitude
+            mult *= fault.magnitude_at(t_s)
         return mult
 
     def nav_bias_m(self, agent: int, t_s: float) -> np.ndarray:
         """(3,) navigation position bias (nav-sensor fault), zero when healthy."""
         bias = np.zeros(3)
         for i, fault in self._active(agent, Effect.NAV_BIAS, t_s):
-            bias += fault.magnitude * self._nav_bias_dir[i]
+            bias += fault.magnitude_at(t_s) * self._nav_bias_dir[i]
         return bias
 
     def report_gain(self, agent: int, t_s: float) -> float:
@@ -175,7 +223,7 @@ class FaultPlan:
         gain = 1.0
         for _, fault in self._active(agent, Effect.REPORT_GAIN, t_s):
             if fault.mode == "scaled":
-                gain *= fault.magnitude
+                gain *= fault.magnitude_at(t_s)
         return gain
 
     def booked_gain(self, agent: int, t_s: float) -> float:
@@ -183,7 +231,15 @@ class FaultPlan:
         gain = 1.0
         for _, fault in self._active(agent, Effect.REPORT_GAIN, t_s):
             if fault.mode == "consistent":
-                gain *= fault.magnitude
+                gain *= fault.magnitude_at(t_s)
+        return gain
+
+    def count_gain(self, agent: int, t_s: float) -> float:
+        """How many times the agent books each image (spurious report, mode ``counts``)."""
+        gain = 1.0
+        for _, fault in self._active(agent, Effect.REPORT_GAIN, t_s):
+            if fault.mode == "counts":
+                gain *= fault.magnitude_at(t_s)
         return gain
 
     def tx_enabled(self, agent: int, t_s: float) -> bool:
@@ -253,3 +309,43 @@ class SensorKnowledge:
         if self.log_sigma <= 0.0:
             return 1.0
         return float(np.exp(self.bias[agent] + self.rngs[agent].normal(scale=self.log_sigma)))
+
+
+class NavMarkov:
+    """Time-correlated navigation error (truth side): a first-order Gauss-Markov process per
+    agent and axis, on top of the white ``nav_noise_m``.
+
+    ``x_k = a x_{k-1} + sqrt(1 - a^2) sigma w_k``, ``a = exp(-dt / tau)``, ``w_k ~ N(0, 1)``,
+    started in its steady state ``x_0 ~ N(0, sigma^2)``: the stationary 1-sigma is ``sigma`` and
+    the autocorrelation ``exp(-|t - t'| / tau)`` (a navigation filter's slowly wandering error,
+    which white noise alone does not have). Each agent's process advances once per sensor frame.
+
+    Args:
+        seed: its own ``SeedSequence`` (one child per agent).
+        n_agents: number of agents.
+        sigma_m: steady-state 1-sigma per axis [m] (``sensor.nav_gm_sigma_m``).
+        tau_s: correlation time [s] (``sensor.nav_gm_tau_s``).
+        dt_s: the time between two frames of one agent [s] (the tick).
+    """
+
+    def __init__(
+        self,
+        seed: np.random.SeedSequence,
+        n_agents: int,
+        *,
+        sigma_m: float,
+        tau_s: float,
+        dt_s: float,
+    ) -> None:
+        self.sigma_m = sigma_m
+        self.a = math.exp(-dt_s / tau_s)
+        self.drive_m = sigma_m * math.sqrt(1.0 - self.a * self.a)
+        self.rngs = [np.random.default_rng(c) for c in seed.spawn(n_agents)]
+        self.state_m = np.array([r.normal(scale=sigma_m, size=3) for r in self.rngs])
+
+    def step(self, agent: int) -> tuple[float, float, float]:
+        """The error of ``agent``'s next frame (LVLH, m); the process advances one tick."""
+        x = self.a * self.state_m[agent] + self.rngs[agent].normal(scale=self.drive_m, size=3)
+        self.state_m[agent] = x
+        x0, x1, x2 = x.tolist()
+        return (x0, x1, x2)

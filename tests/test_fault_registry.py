@@ -68,7 +68,13 @@ def test_nominal_magnitude_is_inside_its_bounds_and_converts_back(kind: FaultKin
 
 def test_only_the_lost_transmitter_never_clears() -> None:
     assert frozenset({"transmitter_loss"}) == NEVER_CLEARS
-    assert [k.name for k in FAULTS if k.takes_mode] == ["spurious_report"]
+    assert [k.name for k in FAULTS if k.takes_mode] == [
+        "orbit_actuator",
+        "pointing_actuator",
+        "spurious_report",
+    ]
+    for k in FAULTS:
+        assert k.mode_names[0] == "scaled" and k.modes[0].nominal_si == k.nominal_si
 
 
 # ------------------------------------------------------------------------------ the parser
@@ -84,10 +90,15 @@ def test_parser_reads_every_type_in_file_units(kind: FaultKind) -> None:
 
 @pytest.mark.parametrize("kind", FAULTS, ids=IDS)
 def test_parser_allows_a_mode_exactly_where_the_registry_does(kind: FaultKind) -> None:
-    data = with_fault(type=kind.name, mode="consistent")
+    mode = kind.mode_names[-1] if kind.takes_mode else "consistent"
+    data = with_fault(type=kind.name, mode=mode)
     del data["faults"][0]["magnitude"]
     if kind.takes_mode:
-        assert parse(data).faults[0].mode == "consistent"
+        (fault,) = parse(data).faults
+        assert fault.mode == mode and fault.magnitude == kind.modes[-1].nominal_si
+        other = next(m for k in FAULTS for m in k.mode_names if m not in kind.mode_names)
+        with pytest.raises(ScenarioError, match=r"^faults\[0\]\.mode = "):
+            parse(with_fault(type=kind.name, mode=other))
     else:
         with pytest.raises(ScenarioError, match=r"^faults\[0\]\.mode = "):
             parse(data)

@@ -266,6 +266,8 @@ BAD_CASES: list[tuple[str, Any, str | None]] = [
     ("sensor.attitude_noise_deg", 20.0, None),
     ("sensor.sigma_calibration_noise", -0.1, None),
     ("sensor.sigma_calibration_noise", 2.0, None),
+    ("sensor.nav_gm_sigma_m", -1.0, None),
+    ("sensor.nav_gm_tau_s", 0.0, None),
     ("sensor.target_switch_ratio", 0.99, None),
     ("sensor.target_switch_ratio", "1.25", None),
     ("sensor.slew_rate_deg_s", 0.0, None),
@@ -325,6 +327,10 @@ BAD_CASES: list[tuple[str, Any, str | None]] = [
     ("faults[0].severity", 1.0, None),  # unknown key
     ("faults[0].mode", "consistent", None),  # a mode on a pointing fault
     ("faults[0].mode", 3, None),
+    ("faults[0].ramp_s", -1.0, None),
+    ("faults[0].ramp_s", "inf", None),
+    ("faults[0].colluding_with", 1, None),  # not a spurious report
+    ("faults[0].colluding_with", 3, None),  # itself
     ("faults", {"agent": 1}, None),
 ]
 

@@ -12,6 +12,7 @@ from swarm_fdir.inspection.orbits import Pro
 from swarm_fdir.jsonsafe import to_jsonable
 from swarm_fdir.scenario.model import (
     DYNAMICS,
+    FAULT_MODES,
     FAULT_TYPES,
     LIAR_MODES,
     SCHEMA_VERSION,
@@ -42,6 +43,22 @@ def _to_plain(value: object) -> object:
     return to_jsonable(value, non_finite="string")
 
 
+_OFF_BY_DEFAULT: Final[Mapping[str, Mapping[str, object]]] = MappingProxyType(
+    {
+        "sensor": MappingProxyType({"nav_gm_sigma_m": 0.0, "nav_gm_tau_s": 600.0}),
+        "faults": MappingProxyType({"ramp_s": 0.0, "colluding_with": -1}),
+    }
+)
+"""Keys written only when they differ from their default (issue 36's additions, all off by
+default): a scenario that does not use them resolves to the same dict, and so the same summary
+digest, as before they existed; :func:`scenario_from_dict` fills them back in."""
+
+
+def _drop_defaults(table: dict[str, Any], defaults: Mapping[str, object]) -> dict[str, Any]:
+    """``table`` without the keys of ``defaults`` that hold their default value."""
+    return {k: v for k, v in table.items() if k not in defaults or v != defaults[k]}
+
+
 def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     """The resolved scenario as a JSON-able dict (SI units, ``inf`` as ``"inf"``).
 
@@ -51,6 +68,8 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     """
     out = _to_plain(scenario)
     assert isinstance(out, dict)
+    out["sensor"] = _drop_defaults(out["sensor"], _OFF_BY_DEFAULT["sensor"])
+    out["faults"] = [_drop_defaults(f, _OFF_BY_DEFAULT["faults"]) for f in out["faults"]]
     return {"schema_version": SCHEMA_VERSION, **out}
 
 
@@ -72,6 +91,7 @@ _CHOICES: Final[Mapping[str, tuple[str, ...]]] = MappingProxyType(
         "FaultType": FAULT_TYPES,
         "ThresholdRule": THRESHOLD_RULES,
         "LiarMode": LIAR_MODES,
+        "FaultModeName": FAULT_MODES,
     }
 )
 

@@ -32,6 +32,7 @@ __all__ = [
     "TRANSMITTER_LOSS",
     "Effect",
     "FaultKind",
+    "FaultMode",
     "Signature",
     "Sizing",
     "of_effect",
@@ -69,6 +70,28 @@ class Sizing(enum.Enum):
     DURATION = "duration"  # no magnitude: sized by the outage length
 
 
+DEFAULT_MODE: Final = "scaled"
+"""``faults[].mode`` when the file gives none: every type's original behaviour (the name is the
+spurious report's historical default; for the other types it means "as before")."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class FaultMode:
+    """One way a type acts (``faults[].mode``), with its own nominal magnitude.
+
+    Attributes:
+        name: the mode's value in the file (the first mode of a type is :data:`DEFAULT_MODE`).
+        nominal_si: the magnitude used when the file gives none (SI).
+        ramps: whether ``faults[].ramp_s`` is allowed (an incipient fault growing from healthy).
+        doc: one line for docs/scenario.md and parser messages.
+    """
+
+    name: str
+    nominal_si: float
+    ramps: bool = True
+    doc: str
+
+
 @dataclass(frozen=True, kw_only=True)
 class FaultKind:
     """One fault type.
@@ -85,8 +108,9 @@ class FaultKind:
         signature: the detector test that identifies it.
         report_size: the report's magnitude text, a ``str.format`` template of the file-unit
             value (``None``: the type has no magnitude to write).
-        takes_mode: whether ``faults[].mode`` is allowed (only a spurious report lies in modes).
         sizing: how ``studies.minfault`` scales it.
+        modes: the type's modes, the default (:data:`DEFAULT_MODE`, nominal ``nominal_si``)
+            first; ``takes_mode`` is true where there is more than one.
     """
 
     name: str
@@ -103,8 +127,37 @@ class FaultKind:
     clears: bool = True
     signature: Signature
     report_size: str | None
-    takes_mode: bool = False
     sizing: Sizing
+    modes: tuple[FaultMode, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not self.modes:
+            default = FaultMode(
+                name=DEFAULT_MODE,
+                nominal_si=self.nominal_si,
+                ramps=self.sizing is not Sizing.DURATION,
+                doc="as before",
+            )
+            object.__setattr__(self, "modes", (default,))
+        if self.modes[0].name != DEFAULT_MODE or self.modes[0].nominal_si != self.nominal_si:
+            raise ValueError(f"{self.name}: the first mode must be {DEFAULT_MODE!r} at nominal")
+
+    @property
+    def takes_mode(self) -> bool:
+        """Whether ``faults[].mode`` is allowed (the type has more than one mode)."""
+        return len(self.modes) > 1
+
+    @property
+    def mode_names(self) -> tuple[str, ...]:
+        """The allowed ``faults[].mode`` values, the default first."""
+        return tuple(m.name for m in self.modes)
+
+    def mode(self, name: str) -> FaultMode:
+        """The mode called ``name`` (``KeyError`` if the type has none such)."""
+        for m in self.modes:
+            if m.name == name:
+                return m
+        raise KeyError(name)
 
     def bounds(self) -> dict[str, Any]:
         """The magnitude range as the parser's ``number`` keywords (file units)."""
@@ -133,6 +186,15 @@ ORBIT_ACTUATOR: Final = FaultKind(
     signature=Signature.MOVING_OFFSET,
     report_size=", {:.3g} m/s 1-sigma impulses",
     sizing=Sizing.ADDITIVE,
+    modes=(
+        FaultMode(name=DEFAULT_MODE, nominal_si=0.05, doc="random impulses (noise)"),
+        FaultMode(
+            name="bias",
+            nominal_si=0.005,  # m/s per 60 s in a fixed direction: ~8e-5 m/s^2 of thrust bias
+            doc="a constant thruster bias: the same impulse, in one fixed LVLH direction, "
+            "every 60 s",
+        ),
+    ),
 )
 POINTING_ACTUATOR: Final = FaultKind(
     name="pointing_actuator",
@@ -148,6 +210,15 @@ POINTING_ACTUATOR: Final = FaultKind(
     signature=Signature.POINTING,
     report_size=", {:.3g} deg 1-sigma",
     sizing=Sizing.ADDITIVE,
+    modes=(
+        FaultMode(name=DEFAULT_MODE, nominal_si=math.radians(15.0), doc="random tilts"),
+        FaultMode(
+            name="stuck",
+            nominal_si=0.0,  # no magnitude: the camera keeps its attitude at the fault start
+            ramps=False,
+            doc="a stuck attitude: the camera frozen at its attitude at the fault start",
+        ),
+    ),
 )
 INSPECTION_SENSOR: Final = FaultKind(
     name="inspection_sensor",
@@ -184,8 +255,21 @@ SPURIOUS_REPORT: Final = FaultKind(
     effect=Effect.REPORT_GAIN,
     signature=Signature.INFLATED_CLAIM,
     report_size=", x{:.3g}",
-    takes_mode=True,
     sizing=Sizing.MULTIPLIER,
+    modes=(
+        FaultMode(name=DEFAULT_MODE, nominal_si=3.0, doc="the reported H_i increments scaled"),
+        FaultMode(
+            name="consistent",
+            nominal_si=3.0,
+            doc="the booked information scaled, ranges booked as if closer",
+        ),
+        FaultMode(
+            name="counts",
+            nominal_si=3.0,
+            doc="each image booked this many times (observation counts, information and range "
+            "sums inflated alike)",
+        ),
+    ),
 )
 TRANSMITTER_LOSS: Final = FaultKind(
     name="transmitter_loss",

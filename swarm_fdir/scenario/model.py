@@ -41,6 +41,7 @@ __all__ = [
     "FAULT_TYPES",
     "GROUND_POSITIONS",
     "IMPORTANCE_MODELS",
+    "FAULT_MODES",
     "LIAR_MODES",
     "UNSEEABLE_POI_POLICIES",
     "MAGNITUDE_UNIT",
@@ -73,6 +74,7 @@ FaultType = Literal[  # the names of scenario.faults.FAULTS (a test keeps them e
 ]
 ThresholdRule = Literal["calibrated", "robust", "paper"]
 LiarMode = Literal["scaled", "consistent"]
+FaultModeName = Literal["scaled", "consistent", "counts", "bias", "stuck"]
 
 DYNAMICS: Final[tuple[str, ...]] = get_args(Dynamics)
 """Allowed ``orbit.dynamics`` (truth propagation only; agents and ground predict with HCW)."""
@@ -89,6 +91,11 @@ LIAR_MODES: Final[tuple[str, ...]] = get_args(LiarMode)
 increments are multiplied) or ``consistent`` (the information the agent books -- its map, its
 shares, its reported gains, ``H_i`` through its own ``psi`` -- is multiplied, with ranges booked
 as if each image were taken at ``d / sqrt(magnitude)``, so every reported ratio stays healthy)."""
+
+FAULT_MODES: Final[tuple[str, ...]] = get_args(FaultModeName)
+"""Every ``faults[].mode`` of any type (each type allows its own, ``FaultKind.mode_names``):
+``LIAR_MODES`` and ``counts`` for a spurious report, ``bias`` for an orbit actuator, ``stuck``
+for a pointing actuator."""
 
 GROUND_POSITIONS: Final[tuple[str, ...]] = ("target",)
 """Allowed ``comms.ground_position`` (the ground antenna is co-located with the target)."""
@@ -198,6 +205,10 @@ class SensorConfig:
         sigma_calibration_noise: 1-sigma relative (log-scale) error of the variance the camera
             reports for its own measurements: a per-agent calibration bias plus the same size of
             white per-image noise [-].
+        nav_gm_sigma_m: steady-state 1-sigma (per axis) of a time-correlated navigation position
+            error, a first-order Gauss-Markov process on top of the white ``nav_noise_m`` [m];
+            0 (the default): white noise only.
+        nav_gm_tau_s: its correlation time [s].
         target_switch_ratio: pointing hysteresis, >= 1: a new target must score ``phi V`` this
             many times the held one's to replace it (``inspection.pointing.select_target_poi``;
             1 = the plain argmax) [-].
@@ -218,6 +229,8 @@ class SensorConfig:
     slew_rate_rad_s: float
     attitude_noise_rad: float = 0.0
     sigma_calibration_noise: float = 0.0
+    nav_gm_sigma_m: float = 0.0
+    nav_gm_tau_s: float = 600.0
     target_switch_ratio: float = 1.0
     actuation_latency_s: float = 0.0
     actuation_latency_ticks: int = 0
@@ -378,7 +391,13 @@ class FaultSpec:
         start_s: sim time at which the fault starts acting [s], ``0 <= start_s < duration``.
         duration_s: how long it acts [s]; ``inf`` (the default) means to the end of the run.
         magnitude: size of the fault in SI (see :data:`MAGNITUDE_UNIT`).
-        mode: how a ``spurious_report`` lies (:data:`LIAR_MODES`); ``scaled`` for every type.
+        mode: how the fault acts (:data:`FAULT_MODES`, allowed per type by the registry);
+            ``scaled`` (every type's original behaviour) by default.
+        ramp_s: an incipient fault: the magnitude grows linearly from healthy (0, or 1 for a
+            multiplier) to ``magnitude`` over this many seconds from ``start_s`` [s]; 0 (the
+            default): at full size from the start.
+        colluding_with: a spurious report's accomplice, an agent id whose own spurious report
+            names this agent back (two liars telling the same lie); -1 (the default): none.
     """
 
     agent: int
@@ -386,7 +405,9 @@ class FaultSpec:
     start_s: float
     duration_s: float
     magnitude: float
-    mode: LiarMode = "scaled"
+    mode: FaultModeName = "scaled"
+    ramp_s: float = 0.0
+    colluding_with: int = -1
 
     @property
     def end_s(self) -> float:

@@ -25,7 +25,6 @@ from swarm_fdir.scenario.model import (
     FAULT_TYPES,
     GROUND_POSITIONS,
     IMPORTANCE_MODELS,
-    LIAR_MODES,
     THRESHOLD_RULES,
     UNSEEABLE_POI_POLICIES,
     AgentsConfig,
@@ -226,6 +225,8 @@ _SENSOR_KEYS: Final = (
     "slew_rate_deg_s",
     "attitude_noise_deg",
     "sigma_calibration_noise",
+    "nav_gm_sigma_m",
+    "nav_gm_tau_s",
     "target_switch_ratio",
     "actuation_latency_s",
 )
@@ -251,7 +252,16 @@ _FDIR_KEYS: Final = (
 )
 _AGENTS_KEYS: Final = ("count", "pro")
 _PRO_KEYS: Final = ("rho_x_m", "rho_y_m", "rho_z_m", "alpha_deg", "beta_deg")
-_FAULT_KEYS: Final = ("agent", "type", "start_s", "duration_s", "magnitude", "mode")
+_FAULT_KEYS: Final = (
+    "agent",
+    "type",
+    "start_s",
+    "duration_s",
+    "magnitude",
+    "mode",
+    "ramp_s",
+    "colluding_with",
+)
 
 ATTITUDE_NOISE_DEFAULT_DEG: Final[float] = 0.01
 """Default ``sensor.attitude_noise_deg``: 36 arcsec 1-sigma per axis, a small-satellite star
@@ -356,6 +366,8 @@ def _parse_sensor(t: _Table, time: TimeConfig) -> SensorConfig:
         sigma_calibration_noise=t.number(
             "sigma_calibration_noise", default=SIGMA_CALIBRATION_DEFAULT, lo=0.0, hi=1.0
         ),
+        nav_gm_sigma_m=t.number("nav_gm_sigma_m", default=0.0, lo=0.0, hi=1e4),
+        nav_gm_tau_s=t.number("nav_gm_tau_s", default=600.0, lo=0.0, lo_open=True, hi=1e7),
         target_switch_ratio=t.number(
             "target_switch_ratio", default=TARGET_SWITCH_RATIO_DEFAULT, lo=1.0, hi=100.0
         ),
@@ -493,24 +505,61 @@ def _parse_fault(t: _Table, agents: AgentsConfig, time: TimeConfig) -> FaultSpec
     start_s = t.number("start_s", lo=0.0, hi=time.duration_s, hi_open=True)
     duration_s = t.number("duration_s", default=math.inf, lo=0.0, lo_open=True, allow_inf=True)
     spec = FAULT_BY_NAME[kind]
+    if "mode" in t.data and not spec.takes_mode:
+        moded = " or ".join(k.name for k in FAULTS if k.takes_mode)
+        raise t.fail("mode", t.data["mode"], f"allowed only for a {moded}, not {kind}")
+    mode = spec.mode(t.choice("mode", spec.mode_names, default=spec.modes[0].name))
     if "magnitude" in t.data:
         magnitude = spec.to_si(
             t.number("magnitude", **spec.bounds(), unit=f"{kind}: {spec.file_unit}")
         )
     else:
-        magnitude = spec.nominal_si
-    mode = t.choice("mode", LIAR_MODES, default="scaled")
-    if "mode" in t.data and not spec.takes_mode:
-        moded = " or ".join(k.name for k in FAULTS if k.takes_mode)
-        raise t.fail("mode", t.data["mode"], f"allowed only for a {moded}, not {kind}")
+        magnitude = mode.nominal_si
+    ramp_s = t.number("ramp_s", default=0.0, lo=0.0, allow_inf=False)
+    if ramp_s > 0.0 and not mode.ramps:
+        raise t.fail("ramp_s", ramp_s, f"a {kind} (mode {mode.name}) has no magnitude to ramp")
+    colluding_with = t.integer("colluding_with", default=-1, lo=-1, hi=agents.count - 1)
+    if colluding_with >= 0 and kind != "spurious_report":
+        raise t.fail("colluding_with", colluding_with, "allowed only for a spurious_report")
+    if colluding_with == agent:
+        raise t.fail("colluding_with", colluding_with, "an agent cannot collude with itself")
     return FaultSpec(
         agent=agent,
         type=kind,  # type: ignore[arg-type]
         start_s=start_s,
         duration_s=duration_s,
         magnitude=magnitude,
-        mode=mode,  # type: ignore[arg-type]
+        mode=mode.name,  # type: ignore[arg-type]
+        ramp_s=ramp_s,
+        colluding_with=colluding_with,
     )
+
+
+def _check_collusion(faults: tuple[FaultSpec, ...]) -> None:
+    """Colluding liars come in pairs: each names the other, both lie alike (mode, magnitude)."""
+    for i, f in enumerate(faults):
+        if f.colluding_with < 0:
+            continue
+        partners = [
+            g
+            for g in faults
+            if g.agent == f.colluding_with
+            and g.type == "spurious_report"
+            and g.colluding_with == f.agent
+        ]
+        if not partners:
+            raise ScenarioError(
+                f"faults[{i}].colluding_with = {f.colluding_with}: agent {f.colluding_with} needs "
+                f"its own spurious_report with colluding_with = {f.agent}",
+                key=f"faults[{i}].colluding_with",
+            )
+        g = partners[0]
+        if (g.mode, g.magnitude) != (f.mode, f.magnitude):
+            raise ScenarioError(
+                f"faults[{i}].colluding_with = {f.colluding_with}: colluding liars tell the same "
+                f"lie; give both the same mode and magnitude",
+                key=f"faults[{i}].colluding_with",
+            )
 
 
 def parse_scenario(data: Mapping[str, Any], *, base_dir: Path) -> Scenario:
@@ -542,6 +591,7 @@ def parse_scenario(data: Mapping[str, Any], *, base_dir: Path) -> Scenario:
     agents = _parse_agents(top.table("agents", _AGENTS_KEYS))
     fault_tables = top.array_of_tables("faults", _FAULT_KEYS) or []
     faults = tuple(_parse_fault(f, agents, time) for f in fault_tables)
+    _check_collusion(faults)
     return Scenario(
         name=name,
         seed=seed,

@@ -27,12 +27,13 @@ vertices and faces; writing the mesh file is the caller's (:func:`write_mesh`). 
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import math
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 import trimesh
@@ -242,7 +243,7 @@ def case(seed: int, fault: str | None = None, *, duration_orbits: float = 2.0) -
                 "magnitude": magnitude,
             }
         ]
-        if spec.takes_mode:  # drawn last: every other draw is unchanged
+        if fault_type == "spurious_report":  # drawn last: every other draw is unchanged
             doc["faults"][0]["mode"] = str(rng.choice(LIAR_MODES))
     return SuiteCase(
         seed=seed,
@@ -251,6 +252,44 @@ def case(seed: int, fault: str | None = None, *, duration_orbits: float = 2.0) -
         vertices=np.asarray(mesh.vertices),
         faces=np.asarray(mesh.faces),
     )
+
+
+VARIANTS: Final[tuple[str, ...]] = (
+    "orbit_actuator:bias",
+    "pointing_actuator:stuck",
+    "spurious_report:counts",
+    "spurious_report:collude",
+)
+"""Issue 36's fault classes as suite variants (:func:`with_variant`): ``type:mode``, or
+``spurious_report:collude`` (two consistent liars confirming each other). Any of them, and any
+plain type, may end in ``@R`` for an incipient fault ramping over ``R`` seconds."""
+
+
+def with_variant(doc: dict[str, Any], variant: str) -> dict[str, Any]:
+    """``doc`` (a suite case's, with its one fault) turned into ``variant`` (:data:`VARIANTS`).
+
+    The draws of the case are kept (agent, start, the size scale): the mode's nominal magnitude
+    times the case's scale; a colluder is the next agent id, with the same lie.
+    """
+    out = copy.deepcopy(doc)
+    name, _, ramp = variant.partition("@")
+    fault_type, _, mode = name.partition(":")
+    (fault,) = out["faults"]
+    spec = FAULT_BY_NAME[fault_type]
+    scale = spec.to_si(float(fault["magnitude"])) / spec.nominal_si if spec.nominal_si else 1.0
+    if mode == "collude":
+        fault["mode"] = "consistent"
+        partner = (int(fault["agent"]) + 1) % int(out["agents"]["count"])
+        fault["colluding_with"] = partner
+        out["faults"].append({**fault, "agent": partner, "colluding_with": int(fault["agent"])})
+    elif mode:
+        m = spec.mode(mode)
+        fault["mode"] = mode
+        fault["magnitude"] = spec.from_si(m.nominal_si * scale)  # as the case sizes the type
+    if ramp:
+        for f in out["faults"]:
+            f["ramp_s"] = float(ramp)
+    return out
 
 
 def write_mesh(c: SuiteCase, directory: Path) -> Path:

@@ -90,7 +90,8 @@ class SensorFrame(TickedMessage):
     the attitude determination (unit vector). ``report_gain``, ``booked_gain`` and
     ``tx_enabled`` are the fault-injection harness for onboard-software faults (nominal 1.0, 1.0
     and true): ``report_gain`` multiplies the reported ``H_i`` increments, ``booked_gain`` the
-    information the agent books (a consistent liar, ``sim/faults.py``).
+    information the agent books (a consistent liar, ``sim/faults.py``), ``count_gain`` how many
+    times it books each image (a liar inflating its observation counts; nominal 1.0).
     """
 
     KIND: ClassVar[str] = "sensor"
@@ -106,6 +107,7 @@ class SensorFrame(TickedMessage):
     tx_enabled: bool = True
     booked_gain: float = 1.0
     rx_due: bool = False  # lockstep: an rx bundle for this tick comes from the comms proxy
+    count_gain: float = 1.0
 
 
 @dataclass(frozen=True, kw_only=True)
