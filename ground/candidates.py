@@ -23,6 +23,12 @@ SILENT_TYPE = of_signature(Signature.SILENCE).name
 """The fault type each detector test identifies (``scenario.faults``)."""
 
 
+PROOFS = frozenset({"share_claim", "count_claim", "poi_claim"})
+"""Window features that prove an impossible claim (``ground.sharecheck``): the share check's,
+and with ``fdir.claim_proofs = "geometry"`` the camera-cone image cap's and the per-POI
+information cap's."""
+
+
 def window_candidates(f: dict[str, float]) -> tuple[str, ...]:
     """Fault types whose signature this window shows (most specific first)."""
     out = []
@@ -87,6 +93,6 @@ def window_verdict(w: Window) -> WindowVerdict:
         and f.get("band_metric", w.metric) > w.threshold,
         candidates=w.candidates,
         position_ok=f.get("pos_dev_m", 0.0) < f.get("pos_thr_m", math.inf),
-        proven=(CLAIM_TYPE,) if "share_claim" in f else (),
+        proven=(CLAIM_TYPE,) if PROOFS & f.keys() else (),
         direction={"improved": 1, "deteriorating": -1}.get(w.performance, 0),
     )

@@ -78,7 +78,13 @@ from swarm_fdir.ground.features import (
 )
 from swarm_fdir.ground.globalcheck import GlobalCheck
 from swarm_fdir.ground.shadow import ShadowSwarm
-from swarm_fdir.ground.sharecheck import ShareLedger
+from swarm_fdir.ground.sharecheck import (
+    ShareLedger,
+    cone_image_cap,
+    count_violation,
+    poi_increment_cap,
+    poi_increment_violation,
+)
 from swarm_fdir.ground.silence import SilenceMonitor
 from swarm_fdir.ground.state import AgentFdirState, Window, trace_row
 from swarm_fdir.ground.thresholds import (
@@ -148,6 +154,21 @@ class FdirDetector:
         ]
         self.fused_into: list[set[tuple[int, int]]] = [set() for _ in range(self.n)]
         self.last_report_tick: list[int] = [0] * self.n
+        # the geometry proofs of an impossible claim (fdir.claim_proofs = "geometry", issue 36)
+        self.geometry_proofs = scenario.fdir.claim_proofs == "geometry"
+        self.cone_cap = (
+            cone_image_cap(
+                world.pois.normal_body,
+                scenario.sensor.fov_half_angle_rad,
+                scenario.sensor.max_incidence_rad,
+            )
+            if self.geometry_proofs
+            else 0
+        )
+        self.variance_coeff = scenario.sensor.variance_coeff
+        self.sigma_calibration = scenario.sensor.sigma_calibration_noise
+        self.range_margins_m: list[list[float]] = [[] for _ in range(self.n)]
+        self.poi_proofs: list[dict[str, float] | None] = [None] * self.n
 
     # ------------------------------------------------------------------ Detector protocol
     def on_report(self, agent: int, report: Report, view: GroundView) -> Detected:
@@ -170,6 +191,8 @@ class FdirDetector:
         window = self._evaluate(agent, prev, report, tick_a, tick_b)
         self._fuse_named_shares(agent, report)
         self._share_check(agent, view.reports[agent], window)
+        if self.geometry_proofs:
+            self._geometry_check(agent, prev, report, tick_b - tick_a, window)
         st.windows.append(window)
         # the trend follows every window whose position and velocity look healthy (an alarm of
         # another kind does not freeze it, or J2 drift would later read as an orbit/nav fault)
@@ -199,7 +222,9 @@ class FdirDetector:
     def _hold_share(self, agent: int, epoch_tick: int, sources, rows) -> None:
         """Keep an agent's own share for its share check (duplicates are ignored there)."""
         if 0 <= agent < self.n:
-            self.ledgers[agent].add(epoch_tick, tuple(sources), rows)
+            added = self.ledgers[agent].add(epoch_tick, tuple(sources), rows)
+            if added and self.geometry_proofs:
+                self._poi_cap_check(agent)
             held = self.recent_shares[agent]
             held.setdefault(epoch_tick, (tuple(sources), np.asarray(rows, dtype=np.float64)))
             for old in sorted(held)[:-SHARES_KEPT]:
@@ -253,6 +278,68 @@ class FdirDetector:
             w.features["share_to_s"] = verdict.end_tick * self.dt_s
             if CLAIM_TYPE not in w.candidates:
                 w.candidates = (*w.candidates, CLAIM_TYPE)
+
+    def _poi_cap_check(self, agent: int) -> None:
+        """Per-POI cap on the agent's newest own share (``sharecheck.poi_increment_cap``).
+
+        Between its two newest shares (epoch ticks ``k_j < k_n``: measurements of ticks
+        ``k_j .. k_n - 1``) no POI's row can grow by more than ``k_n - k_j`` images taken no
+        closer than the planned position's nearest POI minus the largest offset from the plan
+        the agent's recent reports showed (and the position test's noise bound): the range floor
+        of ``range_claim_m``. A violation is held until the agent's next window proves it.
+        """
+        shares = self.ledgers[agent].shares
+        margins = self.range_margins_m[agent]
+        if len(shares) < 2 or not margins:
+            return
+        before, after = shares[-2], shares[-1]
+        if before.row is None or after.row is None or after.tick - 1 >= len(self.shadow.closest_m):
+            return
+        ticks = after.tick - before.tick
+        floor_m = self.shadow.closest_range_m(agent, before.tick - 1, after.tick - 1) - max(margins)
+        cap = poi_increment_cap(
+            ticks, self.dt_s, self.variance_coeff, floor_m, self.sigma_calibration
+        )
+        hit = poi_increment_violation(before.row, after.row, cap)
+        if hit is not None:
+            self.poi_proofs[agent] = {
+                "poi_claim": hit[1],
+                "poi_cap": cap,
+                "poi_index": float(hit[0]),
+                "poi_from_s": before.tick * self.dt_s,
+                "poi_to_s": after.tick * self.dt_s,
+            }
+
+    def _geometry_check(
+        self, agent: int, a: Report | None, b: Report, ticks: int, w: Window
+    ) -> None:
+        """The geometry proofs of an impossible claim (``fdir.claim_proofs = "geometry"``).
+
+        * the camera-cone image cap: a window's images cannot exceed ``ticks`` times the most
+          POIs one image can hold (``sharecheck.cone_image_cap``; exact, noise-free);
+        * the per-POI information cap of the agent's shares (:meth:`_poi_cap_check`).
+
+        Either is a proven ``spurious_report`` (like the share check's): no honest agent can
+        produce it. The claim and the cap enter the window's features only when one fires.
+        """
+        f = w.features
+        floor = f.get("range_floor_m", -math.inf)
+        if math.isfinite(floor):
+            margin = f["pos_thr_m"] + max(0.0, f.get("pos_dev_raw_m", 0.0))
+            self.range_margins_m[agent] = [*self.range_margins_m[agent][-3:], margin]
+        d_obs = b.n_obs - (a.n_obs if a else 0)
+        proven = False
+        if count_violation(d_obs, ticks, self.cone_cap):
+            f["count_claim"] = float(d_obs)
+            f["count_cap"] = float(ticks * self.cone_cap)
+            proven = True
+        held = self.poi_proofs[agent]
+        if held is not None:
+            f.update(held)
+            self.poi_proofs[agent] = None
+            proven = True
+        if proven and CLAIM_TYPE not in w.candidates:
+            w.candidates = (*w.candidates, CLAIM_TYPE)
 
     @staticmethod
     def _track_performance(alarm: dict | None, w: Window) -> None:

@@ -50,6 +50,7 @@ Pure: numpy and the standard library.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -237,3 +238,97 @@ class ShareLedger:
                     if best is None or claim - bound > best[0] - best[1]:
                         best = (claim, bound, sh_j.tick, t_b)
         return None if best is None else ShareVerdict(*best)
+
+
+# ----------------------------------------------------------------- geometry caps (issue 36)
+CONE_DIRECTIONS = 4096
+"""Directions of the Fibonacci lattice :func:`cone_image_cap` maximises over."""
+
+CALIBRATION_SIGMAS = 6.0
+"""How many 1-sigma of the camera's log calibration error :func:`poi_increment_cap` allows, for
+the per-agent bias and again for the per-image noise (``sensor.sigma_calibration_noise``)."""
+
+
+def fibonacci_directions(n: int) -> tuple[np.ndarray, float]:
+    """(n, 3) unit vectors spread evenly over the sphere, and a covering radius [rad]: every unit
+    vector is within it of one of them (``sqrt(4 pi / n)``, above the lattice's; tested)."""
+    i = np.arange(n, dtype=np.float64) + 0.5
+    z = 1.0 - 2.0 * i / n
+    r = np.sqrt(np.maximum(0.0, 1.0 - z * z))
+    phi = i * math.pi * (3.0 - math.sqrt(5.0))
+    dirs = np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+    return dirs, math.sqrt(4.0 * math.pi / n)
+
+
+def cone_image_cap(
+    normals: np.ndarray,
+    fov_half_angle_rad: float,
+    max_incidence_rad: float,
+    n_directions: int = CONE_DIRECTIONS,
+) -> int:
+    """The most POIs one image can hold, whatever the camera's pose (an upper bound).
+
+    A POI ``s`` seen from camera ``c`` along boresight ``b`` is in the cone
+    (``angle(b, s - c) <= fov``) and faces the camera (``angle(n_s, c - s) <= inc``,
+    ``inspection.visibility``), so ``angle(n_s, -b) <= fov + inc``: every POI of one image has
+    its normal within ``fov + inc`` of one direction. This counts the POIs whose normals fall
+    in the fullest such cap, over a lattice of directions widened by its covering radius (so
+    the bound holds for every direction between them). Occlusion and range only lower the real
+    count. Each POI is seen at most once per tick, so ``ticks * cap`` bounds a window's images.
+
+    Args:
+        normals: (M, 3) the POIs' unit outward normals.
+        fov_half_angle_rad, max_incidence_rad: the camera (``sensor``).
+        n_directions: lattice size.
+    """
+    if normals.shape[0] == 0:
+        return 0
+    dirs, cover_rad = fibonacci_directions(n_directions)
+    half = fov_half_angle_rad + max_incidence_rad + cover_rad
+    if half >= math.pi:
+        return int(normals.shape[0])
+    cos_half = math.cos(half)
+    counts = np.zeros(n_directions, dtype=np.int64)
+    for lo in range(0, n_directions, 512):  # (512, M) at a time
+        counts[lo : lo + 512] = (dirs[lo : lo + 512] @ normals.T >= cos_half).sum(axis=1)
+    return int(counts.max())
+
+
+def count_violation(d_obs: int, ticks: int, cap: int) -> bool:
+    """Whether a window's claimed images exceed what ``ticks`` images of ``cap`` POIs hold
+    (:func:`cone_image_cap`): an exact, noise-free proof of an inflated observation count."""
+    return ticks > 0 and d_obs > ticks * cap
+
+
+def poi_increment_cap(
+    ticks: int,
+    dt_s: float,
+    variance_coeff: float,
+    range_floor_m: float,
+    sigma_calibration: float,
+) -> float:
+    """The most information one POI can gain in ``ticks`` ticks from a camera never closer than
+    ``range_floor_m`` to any POI.
+
+    Each tick adds at most ``dt / sigma``, ``sigma = k d^2`` (paper eq. "info_gain" with
+    "variance_function"), ``d >= range_floor_m``; the agent books its camera's reported
+    variance, ``sigma exp(b + e)`` (``sim.faults.SensorKnowledge``), so the cap allows
+    ``exp(-b)`` and each image's ``exp(-e)`` down to ``CALIBRATION_SIGMAS`` 1-sigma each (exact
+    when ``sigma_calibration = 0``). ``inf`` for a floor at or below 0 (no proof possible).
+    """
+    if range_floor_m <= 0.0 or ticks <= 0:
+        return math.inf
+    calibration = math.exp(2.0 * CALIBRATION_SIGMAS * sigma_calibration)
+    return ticks * dt_s / (variance_coeff * range_floor_m**2) * calibration
+
+
+def poi_increment_violation(
+    row_before: np.ndarray, row_after: np.ndarray, cap: float
+) -> tuple[int, float] | None:
+    """``(POI, increment)`` of the largest per-POI increment of an agent's own share row when it
+    exceeds ``cap`` (:func:`poi_increment_cap`), else ``None``."""
+    if not math.isfinite(cap) or row_after.size == 0:
+        return None
+    inc = np.asarray(row_after, dtype=np.float64) - np.asarray(row_before, dtype=np.float64)
+    m = int(np.argmax(inc))
+    return (m, float(inc[m])) if float(inc[m]) > cap else None

@@ -11,6 +11,7 @@ from typing import Any, Final
 from swarm_fdir.inspection.orbits import Pro
 from swarm_fdir.jsonsafe import to_jsonable
 from swarm_fdir.scenario.model import (
+    CLAIM_PROOFS,
     DYNAMICS,
     FAULT_MODES,
     FAULT_TYPES,
@@ -46,6 +47,7 @@ def _to_plain(value: object) -> object:
 _OFF_BY_DEFAULT: Final[Mapping[str, Mapping[str, object]]] = MappingProxyType(
     {
         "sensor": MappingProxyType({"nav_gm_sigma_m": 0.0, "nav_gm_tau_s": 600.0}),
+        "fdir": MappingProxyType({"claim_proofs": "share"}),
         "faults": MappingProxyType({"ramp_s": 0.0, "colluding_with": -1}),
     }
 )
@@ -69,6 +71,7 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     out = _to_plain(scenario)
     assert isinstance(out, dict)
     out["sensor"] = _drop_defaults(out["sensor"], _OFF_BY_DEFAULT["sensor"])
+    out["fdir"] = _drop_defaults(out["fdir"], _OFF_BY_DEFAULT["fdir"])
     out["faults"] = [_drop_defaults(f, _OFF_BY_DEFAULT["faults"]) for f in out["faults"]]
     return {"schema_version": SCHEMA_VERSION, **out}
 
@@ -92,6 +95,7 @@ _CHOICES: Final[Mapping[str, tuple[str, ...]]] = MappingProxyType(
         "ThresholdRule": THRESHOLD_RULES,
         "LiarMode": LIAR_MODES,
         "FaultModeName": FAULT_MODES,
+        "ClaimProofs": CLAIM_PROOFS,
     }
 )
 

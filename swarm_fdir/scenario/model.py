@@ -41,6 +41,7 @@ __all__ = [
     "FAULT_TYPES",
     "GROUND_POSITIONS",
     "IMPORTANCE_MODELS",
+    "CLAIM_PROOFS",
     "FAULT_MODES",
     "LIAR_MODES",
     "UNSEEABLE_POI_POLICIES",
@@ -73,6 +74,7 @@ FaultType = Literal[  # the names of scenario.faults.FAULTS (a test keeps them e
     "transmitter_loss",
 ]
 ThresholdRule = Literal["calibrated", "robust", "paper"]
+ClaimProofs = Literal["share", "geometry"]
 LiarMode = Literal["scaled", "consistent"]
 FaultModeName = Literal["scaled", "consistent", "counts", "bias", "stuck"]
 
@@ -85,6 +87,11 @@ its static mirror, checked equal by the tests)."""
 
 THRESHOLD_RULES: Final[tuple[str, ...]] = get_args(ThresholdRule)
 """Allowed ``fdir.threshold_rule``."""
+
+CLAIM_PROOFS: Final[tuple[str, ...]] = get_args(ClaimProofs)
+"""Allowed ``fdir.claim_proofs``: ``share`` (the exact share check only, as before) or
+``geometry`` (also the camera-cone image cap and the per-POI information cap,
+``ground.sharecheck``)."""
 
 LIAR_MODES: Final[tuple[str, ...]] = get_args(LiarMode)
 """Allowed ``faults[].mode`` of a ``spurious_report``: ``scaled`` (only the reported ``H_i``
@@ -314,6 +321,7 @@ class FdirConfig:
             consensus interval (automatic repeat request; 0: reports only at report ticks and
             on re-entering range, shares once, the former protocol); the retry ticks are
             :func:`report_retry_ticks` and :func:`share_retry_ticks`.
+        claim_proofs: which proofs of an impossible claim the ground runs (:data:`CLAIM_PROOFS`).
     """
 
     report_interval_s: float
@@ -327,6 +335,7 @@ class FdirConfig:
     consensus_interval_ticks: int
     false_alarm_probability: float = 1e-3
     report_retries: int = 0  # a file's default is 4 (parse); 0 reads summaries written before it
+    claim_proofs: ClaimProofs = "share"
 
 
 def report_retry_offsets(report_ticks: int, retries: int, latency_ticks: int) -> tuple[int, ...]:

@@ -21,6 +21,7 @@ from swarm_fdir.scenario.model import (
     _SEED_MAX,
     _TICK_TOL,
     BUILTIN_MESHES,
+    CLAIM_PROOFS,
     DYNAMICS,
     FAULT_TYPES,
     GROUND_POSITIONS,
@@ -249,6 +250,7 @@ _FDIR_KEYS: Final = (
     "global_threshold",
     "false_alarm_probability",
     "report_retries",
+    "claim_proofs",
 )
 _AGENTS_KEYS: Final = ("count", "pro")
 _PRO_KEYS: Final = ("rho_x_m", "rho_y_m", "rho_z_m", "alpha_deg", "beta_deg")
@@ -459,6 +461,7 @@ def _parse_fdir(t: _Table, time: TimeConfig, target: TargetConfig) -> FdirConfig
             hi_open=True,
         ),
         report_retries=retries,
+        claim_proofs=t.choice("claim_proofs", CLAIM_PROOFS, default="share"),  # type: ignore[arg-type]
     )
 
 
