@@ -18,7 +18,8 @@ no false alarm, every detected fault typed correctly >= ``--min-ident``, detecti
 windows >= ``--min-detect``.
 
 Usage: ``python bench/fdir_gate.py [--first-seed 1000] [--count 6] [--max-cost 1.5e4]
-[--orbits 1] [--workers 2] [--faults each] [--actuation-latency-ticks 0] [--check]``.
+[--orbits 1] [--workers 2] [--faults each|new|all|type[:mode][@ramp_s],...]
+[--evidence full|task] [--claim-proofs share|geometry] [--actuation-latency-ticks 0] [--check]``.
 """
 
 from __future__ import annotations
@@ -49,6 +50,8 @@ def _jobs(args: argparse.Namespace) -> list[dict]:
         faults: tuple[str, ...] = ("none", *FAULT_TYPES)
     elif args.faults == "new":  # issue 36's classes, and an incipient nav bias
         faults = ("none", *suite.VARIANTS, "nav_sensor@1200")
+    elif args.faults == "all":  # every type and issue 36's classes
+        faults = ("none", *FAULT_TYPES, *suite.VARIANTS, "nav_sensor@1200")
     else:
         faults = tuple(args.faults.split(","))
     jobs = []
@@ -61,6 +64,10 @@ def _jobs(args: argparse.Namespace) -> list[dict]:
             doc = suite.scenario_doc(c)
             if fault != base:
                 doc = suite.with_variant(doc, fault)
+            if args.evidence != "full" or args.claim_proofs != "share":  # issue 36's switches
+                doc = apply_overrides(
+                    doc, {"fdir.evidence": args.evidence, "fdir.claim_proofs": args.claim_proofs}
+                )
             if args.actuation_latency_ticks:  # in each case's own ticks (dt_s varies)
                 lag_s = args.actuation_latency_ticks * doc["time"]["dt_s"]
                 doc = apply_overrides(doc, {"sensor.actuation_latency_s": lag_s})
@@ -213,6 +220,8 @@ def main() -> int:
         default=0,
         help="every case with [sensor] actuation_latency_s = this many of its ticks (default 0)",
     )
+    ap.add_argument("--evidence", choices=("full", "task"), default="full")
+    ap.add_argument("--claim-proofs", choices=("share", "geometry"), default="share")
     ap.add_argument("--check", action="store_true", help="exit 1 when a target fails")
     args = ap.parse_args()
     t0 = time.monotonic()

@@ -88,9 +88,12 @@ def window_verdict(w: Window) -> WindowVerdict:
     return WindowVerdict(
         anchored=bool(f["anchored"]),
         # exceeded: more than tau from every prediction of the visibility band (band_metric)
-        exceeded=w.metric is not None
-        and w.metric > w.threshold
-        and f.get("band_metric", w.metric) > w.threshold,
+        exceeded=(
+            w.metric is not None
+            and w.metric > w.threshold
+            and f.get("band_metric", w.metric) > w.threshold
+        )
+        or "seq_exceeded" in f,  # the task-aware sequential test (ground.sequential)
         candidates=w.candidates,
         position_ok=f.get("pos_dev_m", 0.0) < f.get("pos_thr_m", math.inf),
         proven=(CLAIM_TYPE,) if PROOFS & f.keys() else (),

@@ -54,6 +54,7 @@ through a ``ground.view.GroundView`` and returns what it produced as a ``ground.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 
@@ -77,6 +78,8 @@ from swarm_fdir.ground.features import (
     performance_class,
 )
 from swarm_fdir.ground.globalcheck import GlobalCheck
+from swarm_fdir.ground.gradients import attribute
+from swarm_fdir.ground.sequential import Cusum, tail_p_value
 from swarm_fdir.ground.shadow import ShadowSwarm
 from swarm_fdir.ground.sharecheck import (
     ShareLedger,
@@ -97,6 +100,7 @@ from swarm_fdir.ground.thresholds import (
     threshold_policy,
 )
 from swarm_fdir.ground.view import Detected, GroundView
+from swarm_fdir.inspection.orbits import pro_state_lvlh
 from swarm_fdir.inspection.world import SEED_GROUND, World, component_rng
 from swarm_fdir.scenario import (  # one list of fault types, in the schema's order
     FAULT_TYPES,
@@ -168,6 +172,9 @@ class FdirDetector:
         self.variance_coeff = scenario.sensor.variance_coeff
         self.sigma_calibration = scenario.sensor.sigma_calibration_noise
         self.range_margins_m: list[list[float]] = [[] for _ in range(self.n)]
+        # fdir.evidence = "task": only H_i and the shares (the paper's agents' messages)
+        self.task_mode = scenario.fdir.evidence == "task"
+        self.cusums = [Cusum() for _ in range(self.n)]
         self.poi_proofs: list[dict[str, float] | None] = [None] * self.n
 
     # ------------------------------------------------------------------ Detector protocol
@@ -177,7 +184,9 @@ class FdirDetector:
         tick_b = round(report.t_ns / (self.dt_s * 1e9))
         if report.seq <= st.last_seq or tick_b >= len(self.shadow.cum_pred):
             return Detected()
-        if view.tick - tick_b <= 1 + self.latency_ticks:
+        if self.task_mode:
+            report = self._paper_report(report, tick_b)
+        elif view.tick - tick_b <= 1 + self.latency_ticks:
             self.shadow.anchor_attitude(
                 agent, np.asarray(report.boresight_lvlh), int(report.target_poi)
             )
@@ -191,7 +200,9 @@ class FdirDetector:
         window = self._evaluate(agent, prev, report, tick_a, tick_b)
         self._fuse_named_shares(agent, report)
         self._share_check(agent, view.reports[agent], window)
-        if self.geometry_proofs:
+        if self.task_mode:
+            self._task_test(agent, window)
+        elif self.geometry_proofs:
             self._geometry_check(agent, prev, report, tick_b - tick_a, window)
         st.windows.append(window)
         # the trend follows every window whose position and velocity look healthy (an alarm of
@@ -263,8 +274,9 @@ class FdirDetector:
         the bound enter the window's features only when it fires (the healthy windows' records
         stay as they were); ``share_margin`` keeps the healthy ratios for the measurements.
         """
-        reports = sorted(
-            (round(r.t_ns / (self.dt_s * 1e9)), r.h_i, r.gain_sum) for r in held.values()
+        reports = sorted(  # task evidence: no gain_sum (the next share's row bounds it)
+            (round(r.t_ns / (self.dt_s * 1e9)), r.h_i, math.inf if self.task_mode else r.gain_sum)
+            for r in held.values()
         )
         verdict = self.ledgers[agent].check(reports)
         if verdict is None:
@@ -278,6 +290,69 @@ class FdirDetector:
             w.features["share_to_s"] = verdict.end_tick * self.dt_s
             if CLAIM_TYPE not in w.candidates:
                 w.candidates = (*w.candidates, CLAIM_TYPE)
+
+    def _paper_report(self, report: Report, tick: int) -> Report:
+        """The report as the paper's agent sends it (``fdir.evidence = "task"``): its cumulative
+        ``H_i`` and its timing; every telemetry field neutral -- the navigation state the plan's,
+        no counts, gains, ranges, pointing error or named fused shares -- so no residual test
+        can fire and the shadow is never re-anchored on a reported attitude."""
+        pro = pro_state_lvlh(self.world.pros[report.agent], self.world.n_rad_s, tick * self.dt_s)
+        p0, p1, p2, v0, v1, v2 = (float(x) for x in pro)
+        return dataclasses.replace(
+            report,
+            n_obs=0,
+            gain_sum=0.0,
+            range_sum_m=0.0,
+            nav_range_sum_m=0.0,
+            inv_range_sq_sum=0.0,
+            pointing_err_sum_rad=0.0,
+            nav_pos_lvlh_m=(p0, p1, p2),
+            nav_vel_lvlh_mps=(v0, v1, v2),
+            fused_shares=(),
+        )
+
+    def _task_test(self, agent: int, w: Window) -> None:
+        """The task-aware detector's own evidence (``fdir.evidence = "task"``).
+
+        * the sequential test (``ground.sequential``): the window's band metric as a p-value in
+          the swarm's healthy pool, into the agent's CUSUM of its direction; a crossing marks the
+          window exceeded (``seq_exceeded``) even below the single-window threshold;
+        * identification from the cost's gradients (``ground.gradients.attribute``) with the
+          only pose information the paper's reports hold -- none: no reported offset, no
+          pointing error -- so the position and pointing hypotheses are never significant and
+          the residual's sign alone decides: more progress than predicted is a
+          ``spurious_report`` (the alarm machine's unexplained gain), less an
+          ``inspection_sensor`` (the free-scale hypothesis). Orbit, pointing and navigation
+          faults that lose information coincide with it (docs/fdir-evidence.md).
+        """
+        f = w.features
+        bm = f.get("band_metric")
+        direction = {"improved": 1, "deteriorating": -1}.get(w.performance, 0)
+        if bm is None or not math.isfinite(bm) or direction == 0 or not f["anchored"]:
+            return
+        pool = sorted(self.h_pool.values)
+        if len(pool) < self.h_pool.min_count:
+            return
+        p = tail_p_value(pool, bm)
+        crossed = self.cusums[agent].step(p, direction)
+        f["seq_p"] = p
+        f["seq_s"] = self.cusums[agent].s[direction]
+        exceeded = crossed or (w.metric is not None and w.metric > w.threshold and bm > w.threshold)
+        if crossed:
+            f["seq_exceeded"] = 1.0
+        if exceeded and direction < 0:
+            a = attribute(
+                f["dH"],
+                f["dH_pred"],
+                np.zeros(3),
+                np.zeros(3),
+                0.0,
+                0.0,
+                offset_significant=False,
+                pointing_significant=False,
+            )
+            if a.fault_type is not None and a.fault_type not in w.candidates:
+                w.candidates = (*w.candidates, a.fault_type)
 
     def _poi_cap_check(self, agent: int) -> None:
         """Per-POI cap on the agent's newest own share (``sharecheck.poi_increment_cap``).

@@ -190,6 +190,10 @@ class ShareLedger:
         nxt = self.shares[n + 1] if n + 1 < len(self.shares) else None
         if t_b < sh.tick or (nxt is not None and t_b > nxt.tick - 1) or sh.phi_psi is None:
             return None
+        if not math.isfinite(gain_b):  # no gain_sum reported (fdir.evidence = "task"):
+            if nxt is None:  # the next share's row bounds the gain up to its epoch
+                return None
+            gain_b = nxt.total
         if nxt is None:  # no cap yet: cheap, not cached (the next share tightens it)
             e = max_weighted_fill(sh.phi_psi, None, gain_b - sh.total)
             return e, sh.max_phi_psi * (abs(gain_b) + abs(sh.total))
@@ -203,7 +207,8 @@ class ShareLedger:
         """The tightest (largest excess) chain over the reports held.
 
         Args:
-            reports: ``(tick, h_i, gain_sum)`` of every report held, sorted by tick.
+            reports: ``(tick, h_i, gain_sum)`` of every report held, sorted by tick (``gain_sum
+                = inf`` when not reported: the next held share's row total stands for it).
 
         Returns:
             The verdict of the pair with the largest ``claim - bound``, or ``None`` when no

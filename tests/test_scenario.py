@@ -267,6 +267,7 @@ BAD_CASES: list[tuple[str, Any, str | None]] = [
     ("sensor.sigma_calibration_noise", -0.1, None),
     ("sensor.sigma_calibration_noise", 2.0, None),
     ("fdir.claim_proofs", "exact", None),
+    ("fdir.evidence", "some", None),
     ("sensor.nav_gm_sigma_m", -1.0, None),
     ("sensor.nav_gm_tau_s", 0.0, None),
     ("sensor.target_switch_ratio", 0.99, None),

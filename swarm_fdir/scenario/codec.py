@@ -13,6 +13,7 @@ from swarm_fdir.jsonsafe import to_jsonable
 from swarm_fdir.scenario.model import (
     CLAIM_PROOFS,
     DYNAMICS,
+    EVIDENCE,
     FAULT_MODES,
     FAULT_TYPES,
     LIAR_MODES,
@@ -47,7 +48,7 @@ def _to_plain(value: object) -> object:
 _OFF_BY_DEFAULT: Final[Mapping[str, Mapping[str, object]]] = MappingProxyType(
     {
         "sensor": MappingProxyType({"nav_gm_sigma_m": 0.0, "nav_gm_tau_s": 600.0}),
-        "fdir": MappingProxyType({"claim_proofs": "share"}),
+        "fdir": MappingProxyType({"claim_proofs": "share", "evidence": "full"}),
         "faults": MappingProxyType({"ramp_s": 0.0, "colluding_with": -1}),
     }
 )
@@ -96,6 +97,7 @@ _CHOICES: Final[Mapping[str, tuple[str, ...]]] = MappingProxyType(
         "LiarMode": LIAR_MODES,
         "FaultModeName": FAULT_MODES,
         "ClaimProofs": CLAIM_PROOFS,
+        "Evidence": EVIDENCE,
     }
 )
 

@@ -42,6 +42,7 @@ __all__ = [
     "GROUND_POSITIONS",
     "IMPORTANCE_MODELS",
     "CLAIM_PROOFS",
+    "EVIDENCE",
     "FAULT_MODES",
     "LIAR_MODES",
     "UNSEEABLE_POI_POLICIES",
@@ -75,6 +76,7 @@ FaultType = Literal[  # the names of scenario.faults.FAULTS (a test keeps them e
 ]
 ThresholdRule = Literal["calibrated", "robust", "paper"]
 ClaimProofs = Literal["share", "geometry"]
+Evidence = Literal["full", "task"]
 LiarMode = Literal["scaled", "consistent"]
 FaultModeName = Literal["scaled", "consistent", "counts", "bias", "stuck"]
 
@@ -87,6 +89,10 @@ its static mirror, checked equal by the tests)."""
 
 THRESHOLD_RULES: Final[tuple[str, ...]] = get_args(ThresholdRule)
 """Allowed ``fdir.threshold_rule``."""
+
+EVIDENCE: Final[tuple[str, ...]] = get_args(Evidence)
+"""Allowed ``fdir.evidence``: ``full`` (every report field, as before) or ``task`` (the ground
+decides from what the paper's agents send: cumulative ``H_i`` and the consensus shares)."""
 
 CLAIM_PROOFS: Final[tuple[str, ...]] = get_args(ClaimProofs)
 """Allowed ``fdir.claim_proofs``: ``share`` (the exact share check only, as before) or
@@ -322,6 +328,7 @@ class FdirConfig:
             on re-entering range, shares once, the former protocol); the retry ticks are
             :func:`report_retry_ticks` and :func:`share_retry_ticks`.
         claim_proofs: which proofs of an impossible claim the ground runs (:data:`CLAIM_PROOFS`).
+        evidence: what the ground's detector may read of the reports (:data:`EVIDENCE`).
     """
 
     report_interval_s: float
@@ -336,6 +343,7 @@ class FdirConfig:
     false_alarm_probability: float = 1e-3
     report_retries: int = 0  # a file's default is 4 (parse); 0 reads summaries written before it
     claim_proofs: ClaimProofs = "share"
+    evidence: Evidence = "full"
 
 
 def report_retry_offsets(report_ticks: int, retries: int, latency_ticks: int) -> tuple[int, ...]:

@@ -23,6 +23,7 @@ from swarm_fdir.scenario.model import (
     BUILTIN_MESHES,
     CLAIM_PROOFS,
     DYNAMICS,
+    EVIDENCE,
     FAULT_TYPES,
     GROUND_POSITIONS,
     IMPORTANCE_MODELS,
@@ -251,6 +252,7 @@ _FDIR_KEYS: Final = (
     "false_alarm_probability",
     "report_retries",
     "claim_proofs",
+    "evidence",
 )
 _AGENTS_KEYS: Final = ("count", "pro")
 _PRO_KEYS: Final = ("rho_x_m", "rho_y_m", "rho_z_m", "alpha_deg", "beta_deg")
@@ -462,6 +464,7 @@ def _parse_fdir(t: _Table, time: TimeConfig, target: TargetConfig) -> FdirConfig
         ),
         report_retries=retries,
         claim_proofs=t.choice("claim_proofs", CLAIM_PROOFS, default="share"),  # type: ignore[arg-type]
+        evidence=t.choice("evidence", EVIDENCE, default="full"),  # type: ignore[arg-type]
     )
 
 
