@@ -116,6 +116,15 @@ def run_one(job: dict) -> dict:
     return {**result, "case": job["case"], "fault": job["fault"]}
 
 
+def _typed_in_time(r: dict, fault: dict, origin: float) -> bool:
+    """Whether ``fault``'s agent had an alarm of its type within ``DETECT_WINDOWS`` windows."""
+    alarms = r["alarms"].get(str(fault["agent"]), [])
+    if not alarms or alarms[0]["t_s"] < fault["start_s"]:
+        return False
+    windows = max(0.0, alarms[0]["t_s"] - origin) / r["report_interval_s"]
+    return windows <= DETECT_WINDOWS and alarms[0]["type"] == fault["type"]
+
+
 def upper95(events: int, trials: float) -> float:
     """One-sided 95 % upper bound of a rate with ``events`` in ``trials`` (0 events: 1-0.05^(1/n))."""
     if trials <= 0:
@@ -171,6 +180,10 @@ def score(results: list[dict]) -> dict:
                 d["detected"] += 1
                 b["detected"] += 1
                 d["typed"] += o.identified == t
+                if len(r["faults"]) > 1:  # colluding liars: every one of them typed in time
+                    d["all_typed"] = d.get("all_typed", 0) + all(
+                        _typed_in_time(r, f, origin) for f in r["faults"]
+                    )
                 delay_by[variant] = [*delay_by.get(variant, []), round(windows, 2)]
                 delays.append(windows)
     runs = sum(d["runs"] for d in per_type.values())
@@ -254,9 +267,9 @@ def main() -> int:
         problems.append(f"failed runs {s['failed_runs']}")
     if s["false_alarms"]:
         problems.append(f"{s['false_alarms']} false alarms in {s['false_alarm_runs']}")
-    if not s["detection_rate"] >= args.min_detect:
+    if args.min_detect > 0 and not s["detection_rate"] >= args.min_detect:
         problems.append(f"detection {s['detection_rate']:.2f} < {args.min_detect}")
-    if not s["identification_accuracy"] >= args.min_ident:
+    if args.min_ident > 0 and not s["identification_accuracy"] >= args.min_ident:
         problems.append(f"identification {s['identification_accuracy']:.2f} < {args.min_ident}")
     for p in problems:
         print("fdir-gate FAILED:", p, file=sys.stderr)

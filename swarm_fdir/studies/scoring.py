@@ -104,10 +104,14 @@ def outcome(result: Mapping[str, Any], rule: str | None = None, scale: float = 1
     """Score one run: ``rule=None`` for the project's detector as it ran, else an offline rule.
 
     The run's first fault is its label; an alarm is counted at the ground's decision time
-    (project) or at its report window's time (offline rules).
+    (project) or at its report window's time (offline rules). An alarm on the agent of another
+    fault of the run, from that fault's start on, is no false alarm.
     """
     fault = result["faults"][0] if result["faults"] else None
     start = fault["start_s"] if fault else -math.inf
+    # the other faults' agents (colluding liars, simultaneous faults): their alarms after
+    # their own fault's start are not false
+    also_faulty = {int(f["agent"]): f["start_s"] for f in result["faults"][1:]}
     agents = sorted({*result["alarms"], *result["trace"]}, key=int)
     detected: bool | None = None
     delay: float | None = None
@@ -130,7 +134,7 @@ def outcome(result: Mapping[str, Any], rule: str | None = None, scale: float = 1
                 delay, identified = t_first - start, kind
             elif t_first is not None:
                 false_alarms += 1
-        elif t_first is not None:
+        elif t_first is not None and not t_first >= also_faulty.get(int(agent), math.inf):
             false_alarms += 1
     return Outcome(
         detected=detected if fault else None,
