@@ -123,3 +123,60 @@ def test_paper_attacks_detected(name: str, agent: int, performance, tmp_path) ->
         assert alarms[0]["performance_since"] == performance, alarms[0]
         assert alarms[0]["dH_since"] > alarms[0]["dH_pred_since"] > 0
     assert not [a for a in summary["agents"] if a["id"] != agent and a["alarms"]]
+
+
+NEW_CLASSES = [
+    ("orbit_actuator", "bias", -1),
+    ("pointing_actuator", "stuck", -1),
+    ("spurious_report", "counts", -1),
+    ("spurious_report", "consistent", FAULTY + 1),  # two colluding liars
+]
+"""Issue 36's fault classes at their nominal magnitude, with the geometry proofs on."""
+
+
+@pytest.mark.parametrize(("fault", "mode", "partner"), NEW_CLASSES, ids=lambda v: str(v))
+def test_new_fault_classes_are_detected_identified_and_isolated(
+    fault: str, mode: str, partner: int, tmp_path
+) -> None:
+    from swarm_fdir.scenario.faults import FAULT_BY_NAME  # noqa: PLC0415
+
+    s = _default()
+    s = dataclasses.replace(s, fdir=dataclasses.replace(s.fdir, claim_proofs="geometry"))
+    start = _fault_start(s)
+    kind = FAULT_BY_NAME[fault]
+    spec = FaultSpec(
+        agent=FAULTY,
+        type=fault,  # type: ignore[arg-type]
+        start_s=start,
+        duration_s=math.inf,
+        magnitude=kind.mode(mode).nominal_si,
+        mode=mode,  # type: ignore[arg-type]
+        colluding_with=partner,
+    )
+    faults = (spec,)
+    if partner >= 0:
+        faults += (dataclasses.replace(spec, agent=partner, colluding_with=FAULTY),)
+    _, summary = run_inprocess(_cut(dataclasses.replace(s, faults=faults), start), tmp_path)
+    interval = s.fdir.report_interval_s
+    liars = {f.agent for f in faults}
+    alarms = summary["agents"][FAULTY]["alarms"]
+    assert alarms, f"{fault}/{mode} not detected"
+    assert start <= alarms[0]["t_s"] <= start + 10 * interval, alarms[0]
+    assert alarms[0]["type"] == fault, alarms[0]
+    # the accomplice is out of the ground's range for much of the cut run: typed alike if seen
+    # (both colluders typed within 10 windows: the suite's variant, docs/fdir-evidence.md)
+    for agent in liars - {FAULTY}:
+        assert all(a["type"] == fault for a in summary["agents"][agent]["alarms"])
+    others = {
+        a["id"]: a["alarms"] for a in summary["agents"] if a["id"] not in liars and a["alarms"]
+    }
+    assert not others, others
+
+
+@pytest.mark.parametrize("evidence", ["task"])
+def test_no_fault_no_alarm_with_task_evidence(evidence: str, tmp_path) -> None:
+    s = _default(seed=21, drop_probability=0.2)
+    s = dataclasses.replace(s, fdir=dataclasses.replace(s.fdir, evidence=evidence))
+    _, summary = run_inprocess(s, tmp_path)
+    alarms = {a["id"]: a["alarms"] for a in summary["agents"] if a["alarms"]}
+    assert not alarms, alarms
