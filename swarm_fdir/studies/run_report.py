@@ -6,8 +6,9 @@ injected) and ``recording.rrd`` (the time series and truth poses, read with ``si
 
 * ``cost.png``: real-time cost ``H`` (truth, and as fused on the ground) against the expected
   (nominal) cost ``H_nom`` (paper Fig. 4);
-* ``fault_signal.png``: the fault metric ``H_m`` per spacecraft (paper Fig. 5-6), with the truth
-  fault start and the alarms;
+* ``fault_signal.png``: the story of each decision (``studies.story``): per spacecraft each test
+  over its own threshold (the fault metric ``H_m``, paper Fig. 5-6, and the test that fired),
+  unarmed periods, persistence, alarms open and cleared, and a comms strip per agent;
 * ``threshold.png``: the adaptive threshold ``tau_i`` against ``H_m`` for the faulty (or chosen)
   spacecraft (paper Fig. 7);
 * ``visible_set.png``: the visible set of POIs for one agent at one time and the
@@ -31,6 +32,17 @@ from pathlib import Path
 import numpy as np
 
 from swarm_fdir.scenario.faults import FAULT_BY_NAME
+from swarm_fdir.studies.figures import (
+    ALARM_RGB,
+    DOWN_RGB,
+    TRUTH_RGB,
+    _mark_alarms,
+    _plt,
+    _unique_legend,
+    agent_rgb,
+    fault_windows,
+    link_down_periods,
+)
 
 FIGURES = ("fault_signal.png", "cost.png", "threshold.png", "visible_set.png")
 
@@ -56,7 +68,9 @@ def load_run(run_dir: Path) -> tuple[dict, Path]:
     rrd = run_dir / "recording.rrd"
     if not rrd.is_file():
         raise ReportError(
-            f"{run_dir}: no recording.rrd (the run was made with --no-viz; re-run without it)"
+            f"{run_dir}: no recording.rrd (the run was made without one: fdir run --no-viz, or "
+            "a campaign run without --keep-recordings; fdir rerun CAMPAIGN_DIR KEY re-runs a "
+            "campaign row with its recording)"
         )
     return summary, rrd
 
@@ -89,20 +103,6 @@ def _fault_starts(summary: dict, agent: int) -> list[float]:
     return [float(w[0]) for w in fault_windows(summary, agent)]
 
 
-def fault_windows(summary: dict, agent: int) -> list[tuple[float, float, str]]:
-    """``(start_s, end_s, type)`` of every truth fault of ``agent`` (end = run end if open)."""
-    end_run = float(summary.get("sim_time_s", 0.0))
-    out = []
-    for f in summary.get("faults_injected", []):
-        if f.get("agent") != agent or "start_s" not in f:
-            continue
-        start = float(f["start_s"])
-        dur = f.get("duration_s")
-        end = end_run if dur is None or not math.isfinite(float(dur)) else start + float(dur)
-        out.append((start, min(end, end_run), str(f.get("type", "fault"))))
-    return out
-
-
 def fault_in_file_units(fault: dict) -> str:
     """One fault as the scenario file writes it (degrees for pointing, not radians)."""
     kind = str(fault.get("type", "?"))
@@ -119,47 +119,6 @@ def fault_in_file_units(fault: dict) -> str:
     return f"agent-{fault.get('agent')}: {kind}{size}, from {float(fault['start_s']):.0f} s {until}"
 
 
-def link_down_periods(series: dict, agent: int, end_s: float) -> list[tuple[float, float]]:
-    """``(start_s, end_s)`` while agent ``agent`` is out of the ground's range (recorded steps)."""
-    key = f"/links/up/agent-{agent}--ground"
-    if key not in series:
-        return []
-    t, up = series[key]
-    periods, down_since = [], None
-    for ti, ui in zip(t, up, strict=True):
-        if ui < 0.5 and down_since is None:
-            down_since = float(ti)
-        elif ui >= 0.5 and down_since is not None:
-            periods.append((down_since, float(ti)))
-            down_since = None
-    if down_since is not None:
-        periods.append((down_since, end_s))
-    return periods
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    plt.rcParams.update({"font.size": 10, "axes.titlesize": 11, "legend.fontsize": 9})
-    return plt
-
-
-def agent_rgb(i: int) -> tuple[float, float, float]:
-    """Agent ``i``'s colour, the same as in the viewer (never the alarm's red)."""
-    from swarm_fdir.wire.viz import agent_color
-
-    r, g, b = (int(c) for c in agent_color(i))
-    return (r / 255, g / 255, b / 255)
-
-
-TRUTH_RGB = "#f4a582"  # the truth fault window (light orange)
-DOWN_RGB = "0.85"  # link to the ground down (light grey)
-ALARM_RGB = "#d62728"
-
-
 def _shade_context(ax, series: dict, summary: dict, agent: int) -> None:
     """Link-down periods (grey) and the truth fault window (orange) behind the data."""
     end = float(summary.get("sim_time_s", 0.0))
@@ -167,40 +126,6 @@ def _shade_context(ax, series: dict, summary: dict, agent: int) -> None:
         ax.axvspan(lo, hi, color=DOWN_RGB, lw=0, zorder=0, label="out of the ground's range")
     for lo, hi, _ in fault_windows(summary, agent):
         ax.axvspan(lo, hi, color=TRUTH_RGB, alpha=0.35, lw=0, zorder=0, label="fault (truth)")
-
-
-def _mark_alarms(ax, summary: dict, agent: int, *, annotate: bool = True) -> None:
-    """Evidence time (dotted) and decision time (solid, red) of each alarm, with its type."""
-    for alarm in summary["agents"][agent]["alarms"]:
-        t_dec = float(alarm["t_s"])
-        t_ev = alarm.get("evidence_t_s")
-        if t_ev is not None:
-            ax.axvline(t_ev, color=ALARM_RGB, ls=":", lw=1.5, label="alarm evidence time")
-        ax.axvline(t_dec, color=ALARM_RGB, lw=2.0, label="alarm decision time")
-        if annotate:
-            text = f"ALARM {alarm['type']}\ndecided {t_dec:.0f} s"
-            if t_ev is not None:
-                text += f"\nevidence {float(t_ev):.0f} s (delay {t_dec - float(t_ev):.0f} s)"
-            ax.annotate(
-                text,
-                xy=(t_dec, 0.42),
-                xycoords=("data", "axes fraction"),
-                xytext=(6, 0),
-                textcoords="offset points",
-                va="top",
-                fontsize=9,
-                color=ALARM_RGB,
-                fontweight="bold",
-                bbox={"boxstyle": "round", "fc": "white", "ec": ALARM_RGB, "alpha": 0.9},
-            )
-
-
-def _unique_legend(fig_or_ax, axes, **kw) -> None:
-    seen: dict[str, object] = {}
-    for ax in axes:
-        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
-            seen.setdefault(lab, h)
-    fig_or_ax.legend(list(seen.values()), list(seen.keys()), **kw)
 
 
 def _interp(series: dict, key: str, t: np.ndarray) -> np.ndarray | None:
@@ -542,10 +467,13 @@ def write_index(summary: dict, out_dir: Path, agent: int, t_used: float) -> Path
     )
     captions = {
         "fault_signal.png": (
-            "The story: fault metric H_m against the threshold per spacecraft, on one scale; "
-            "orange = fault (truth), grey = out of the ground's range, dotted red = the alarm's "
-            "evidence time, solid red = the ground's decision (reports made out of range arrive "
-            "in a batch when the agent comes back)"
+            "The story: per spacecraft each test over its own threshold (log scale, 1 = the "
+            "threshold): the metric H_m / tau (hatched while tau is infinite: not armed), and "
+            "for an alarmed agent the test that fired; filled dots exceed, k/n counts them "
+            "against the persistence; orange = fault (truth), red bar = alarm open, dotted red "
+            "= the alarm's evidence time, solid red = the ground's decision. Under each row its "
+            "link to the ground: grey = out of range, each report first try / retried / stored "
+            "(sent when back in range) / late, red x = messages dropped while in range"
         ),
         "cost.png": "Real-time vs expected information cost, and H - H_nom",
         "threshold.png": f"Adaptive threshold vs metric, agent-{agent}",
@@ -575,6 +503,18 @@ in the cost's units, weights frozen at each consensus epoch): a progress score, 
     return index
 
 
+def run_windows(run_dir: Path) -> list[dict]:
+    """The run's detector windows (``studies.tables``), or ``[]`` if its parts do not hold
+    them (a run made before the ground recorded each window's tests)."""
+    from swarm_fdir.studies.tables import read_run_windows
+
+    try:
+        rows = read_run_windows(run_dir)
+    except ValueError:
+        return []
+    return rows if any(r.get("performance") is not None for r in rows) else []
+
+
 def write_report(run_dir: Path, *, agent: int | None = None, t_s: float | None = None) -> Path:
     """Write every figure and ``index.html`` into ``run_dir/report/``; returns the index path."""
     from swarm_fdir.sim.viz import read_scalars
@@ -586,7 +526,13 @@ def write_report(run_dir: Path, *, agent: int | None = None, t_s: float | None =
     out.mkdir(exist_ok=True)
     series = read_scalars(rrd)
     plot_cost(series, summary, out / "cost.png")
-    plot_fault_signal(series, summary, out / "fault_signal.png")
+    windows = run_windows(Path(run_dir))
+    if windows:  # the story of each decision (studies.story); the metric alone without the table
+        from swarm_fdir.studies.story import plot_story
+
+        plot_story(series, summary, windows, out / "fault_signal.png")
+    else:
+        plot_fault_signal(series, summary, out / "fault_signal.png")
     plot_threshold(series, summary, agent, out / "threshold.png")
     t_used = plot_visible_set(summary, rrd, agent, t_s, out / "visible_set.png")
     return write_index(summary, out, agent, t_used)
