@@ -18,7 +18,8 @@ no false alarm, every detected fault typed correctly >= ``--min-ident``, detecti
 windows >= ``--min-detect``.
 
 Usage: ``python bench/fdir_gate.py [--first-seed 1000] [--count 6] [--max-cost 1.5e4]
-[--orbits 1] [--workers 2] [--faults each] [--actuation-latency-ticks 0] [--check]``.
+[--orbits 1] [--workers 2] [--faults each|new|all|type[:mode][@ramp_s],...]
+[--evidence full|task] [--claim-proofs share|geometry] [--actuation-latency-ticks 0] [--check]``.
 """
 
 from __future__ import annotations
@@ -45,14 +46,28 @@ def _jobs(args: argparse.Namespace) -> list[dict]:
     )
     from swarm_fdir.studies import suite
 
-    faults = ("none", *FAULT_TYPES) if args.faults == "each" else tuple(args.faults.split(","))
+    if args.faults == "each":
+        faults: tuple[str, ...] = ("none", *FAULT_TYPES)
+    elif args.faults == "new":  # issue 36's classes, and an incipient nav bias
+        faults = ("none", *suite.VARIANTS, "nav_sensor@1200")
+    elif args.faults == "all":  # every type and issue 36's classes
+        faults = ("none", *FAULT_TYPES, *suite.VARIANTS, "nav_sensor@1200")
+    else:
+        faults = tuple(args.faults.split(","))
     jobs = []
     for seed in suite.seeds_within(
         args.first_seed, args.count, args.max_cost, duration_orbits=args.orbits
     ):
         for fault in faults:
-            c = suite.case(seed, fault, duration_orbits=args.orbits)
+            base = fault.partition("@")[0].partition(":")[0]
+            c = suite.case(seed, base, duration_orbits=args.orbits)
             doc = suite.scenario_doc(c)
+            if fault != base:
+                doc = suite.with_variant(doc, fault)
+            if args.evidence != "full" or args.claim_proofs != "share":  # issue 36's switches
+                doc = apply_overrides(
+                    doc, {"fdir.evidence": args.evidence, "fdir.claim_proofs": args.claim_proofs}
+                )
             if args.actuation_latency_ticks:  # in each case's own ticks (dt_s varies)
                 lag_s = args.actuation_latency_ticks * doc["time"]["dt_s"]
                 doc = apply_overrides(doc, {"sensor.actuation_latency_s": lag_s})
@@ -101,6 +116,15 @@ def run_one(job: dict) -> dict:
     return {**result, "case": job["case"], "fault": job["fault"]}
 
 
+def _typed_in_time(r: dict, fault: dict, origin: float) -> bool:
+    """Whether ``fault``'s agent had an alarm of its type within ``DETECT_WINDOWS`` windows."""
+    alarms = r["alarms"].get(str(fault["agent"]), [])
+    if not alarms or alarms[0]["t_s"] < fault["start_s"]:
+        return False
+    windows = max(0.0, alarms[0]["t_s"] - origin) / r["report_interval_s"]
+    return windows <= DETECT_WINDOWS and alarms[0]["type"] == fault["type"]
+
+
 def upper95(events: int, trials: float) -> float:
     """One-sided 95 % upper bound of a rate with ``events`` in ``trials`` (0 events: 1-0.05^(1/n))."""
     if trials <= 0:
@@ -122,6 +146,7 @@ def score(results: list[dict]) -> dict:
     per_type: dict[str, dict[str, int]] = {}
     per_drop: dict[str, dict[str, int]] = {}  # the issue's detection targets by link loss
     delays: list[float] = []
+    delay_by: dict[str, list[float]] = {}  # per type or variant (a ramp's detection time)
     failed = [r["key"] for r in results if r["status"] != "ok"]
     false_runs = []
     for r in results:
@@ -129,7 +154,7 @@ def score(results: list[dict]) -> dict:
             continue
         n_agents = len(r["scenario_agents"]) if "scenario_agents" in r else r["n_agents"]
         o = outcome(r)
-        healthy = n_agents - (1 if r["faults"] else 0)
+        healthy = n_agents - len({f["agent"] for f in r["faults"]})
         agent_orbits += healthy * r["orbits"]
         fa += o.false_alarms
         if r["faults"]:
@@ -141,7 +166,8 @@ def score(results: list[dict]) -> dict:
         if r["faults"] and r.get("origin_s") is not None:
             origin = r["origin_s"]
             t = r["faults"][0]["type"]
-            d = per_type.setdefault(t, {"runs": 0, "detected": 0, "typed": 0})
+            variant = str(r.get("fault", t))  # a type, or one of suite.VARIANTS (issue 36)
+            d = per_type.setdefault(variant, {"runs": 0, "detected": 0, "typed": 0})
             b = per_drop.setdefault(
                 "drop <= 0.3" if r.get("drop", 0.0) <= 0.3 else "drop > 0.3",
                 {"runs": 0, "detected": 0},
@@ -154,6 +180,11 @@ def score(results: list[dict]) -> dict:
                 d["detected"] += 1
                 b["detected"] += 1
                 d["typed"] += o.identified == t
+                if len(r["faults"]) > 1:  # colluding liars: every one of them typed in time
+                    d["all_typed"] = d.get("all_typed", 0) + all(
+                        _typed_in_time(r, f, origin) for f in r["faults"]
+                    )
+                delay_by[variant] = [*delay_by.get(variant, []), round(windows, 2)]
                 delays.append(windows)
     runs = sum(d["runs"] for d in per_type.values())
     det = sum(d["detected"] for d in per_type.values())
@@ -175,6 +206,7 @@ def score(results: list[dict]) -> dict:
         if delays
         else math.nan,
         "per_type": per_type,
+        "delay_windows_per_type": delay_by,
         "per_drop": per_drop,
         "lowest_type_identification": min(
             (d["typed"] / d["detected"] for d in per_type.values() if d["detected"]),
@@ -201,6 +233,8 @@ def main() -> int:
         default=0,
         help="every case with [sensor] actuation_latency_s = this many of its ticks (default 0)",
     )
+    ap.add_argument("--evidence", choices=("full", "task"), default="full")
+    ap.add_argument("--claim-proofs", choices=("share", "geometry"), default="share")
     ap.add_argument("--check", action="store_true", help="exit 1 when a target fails")
     args = ap.parse_args()
     t0 = time.monotonic()
@@ -233,9 +267,9 @@ def main() -> int:
         problems.append(f"failed runs {s['failed_runs']}")
     if s["false_alarms"]:
         problems.append(f"{s['false_alarms']} false alarms in {s['false_alarm_runs']}")
-    if not s["detection_rate"] >= args.min_detect:
+    if args.min_detect > 0 and not s["detection_rate"] >= args.min_detect:
         problems.append(f"detection {s['detection_rate']:.2f} < {args.min_detect}")
-    if not s["identification_accuracy"] >= args.min_ident:
+    if args.min_ident > 0 and not s["identification_accuracy"] >= args.min_ident:
         problems.append(f"identification {s['identification_accuracy']:.2f} < {args.min_ident}")
     for p in problems:
         print("fdir-gate FAILED:", p, file=sys.stderr)

@@ -54,6 +54,7 @@ through a ``ground.view.GroundView`` and returns what it produced as a ``ground.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 
@@ -77,8 +78,16 @@ from swarm_fdir.ground.features import (
     performance_class,
 )
 from swarm_fdir.ground.globalcheck import GlobalCheck
+from swarm_fdir.ground.gradients import attribute
+from swarm_fdir.ground.sequential import Cusum, tail_p_value
 from swarm_fdir.ground.shadow import ShadowSwarm
-from swarm_fdir.ground.sharecheck import ShareLedger
+from swarm_fdir.ground.sharecheck import (
+    ShareLedger,
+    cone_image_cap,
+    count_violation,
+    poi_increment_cap,
+    poi_increment_violation,
+)
 from swarm_fdir.ground.silence import SilenceMonitor
 from swarm_fdir.ground.state import AgentFdirState, Window, trace_row
 from swarm_fdir.ground.thresholds import (
@@ -91,6 +100,7 @@ from swarm_fdir.ground.thresholds import (
     threshold_policy,
 )
 from swarm_fdir.ground.view import Detected, GroundView
+from swarm_fdir.inspection.orbits import pro_state_lvlh
 from swarm_fdir.inspection.world import SEED_GROUND, World, component_rng
 from swarm_fdir.scenario import (  # one list of fault types, in the schema's order
     FAULT_TYPES,
@@ -150,6 +160,24 @@ class FdirDetector:
         self.last_report_tick: list[int] = [0] * self.n
         # per agent, per window: (report t_ns, information booked, information predicted)
         self.gain_track: list[list[tuple[int, float, float]]] = [[] for _ in range(self.n)]
+        # the geometry proofs of an impossible claim (fdir.claim_proofs = "geometry", issue 36)
+        self.geometry_proofs = scenario.fdir.claim_proofs == "geometry"
+        self.cone_cap = (
+            cone_image_cap(
+                world.pois.normal_body,
+                scenario.sensor.fov_half_angle_rad,
+                scenario.sensor.max_incidence_rad,
+            )
+            if self.geometry_proofs
+            else 0
+        )
+        self.variance_coeff = scenario.sensor.variance_coeff
+        self.sigma_calibration = scenario.sensor.sigma_calibration_noise
+        self.range_margins_m: list[list[float]] = [[] for _ in range(self.n)]
+        # fdir.evidence = "task": only H_i and the shares (the paper's agents' messages)
+        self.task_mode = scenario.fdir.evidence == "task"
+        self.cusums = [Cusum() for _ in range(self.n)]
+        self.poi_proofs: list[dict[str, float] | None] = [None] * self.n
 
     # ------------------------------------------------------------------ Detector protocol
     def on_report(self, agent: int, report: Report, view: GroundView) -> Detected:
@@ -158,7 +186,9 @@ class FdirDetector:
         tick_b = round(report.t_ns / (self.dt_s * 1e9))
         if report.seq <= st.last_seq or tick_b >= len(self.shadow.cum_pred):
             return Detected()
-        if view.tick - tick_b <= 1 + self.latency_ticks:
+        if self.task_mode:
+            report = self._paper_report(report, tick_b)
+        elif view.tick - tick_b <= 1 + self.latency_ticks:
             self.shadow.anchor_attitude(
                 agent, np.asarray(report.boresight_lvlh), int(report.target_poi)
             )
@@ -175,6 +205,10 @@ class FdirDetector:
         self.gain_track[agent].append((report.t_ns, booked, predicted))
         self._fuse_named_shares(agent, report)
         self._share_check(agent, view.reports[agent], window)
+        if self.task_mode:
+            self._task_test(agent, window)
+        elif self.geometry_proofs:
+            self._geometry_check(agent, prev, report, tick_b - tick_a, window)
         st.windows.append(window)
         # the trend follows every window whose position and velocity look healthy (an alarm of
         # another kind does not freeze it, or J2 drift would later read as an orbit/nav fault)
@@ -204,7 +238,9 @@ class FdirDetector:
     def _hold_share(self, agent: int, epoch_tick: int, sources, rows) -> None:
         """Keep an agent's own share for its share check (duplicates are ignored there)."""
         if 0 <= agent < self.n:
-            self.ledgers[agent].add(epoch_tick, tuple(sources), rows)
+            added = self.ledgers[agent].add(epoch_tick, tuple(sources), rows)
+            if added and self.geometry_proofs:
+                self._poi_cap_check(agent)
             held = self.recent_shares[agent]
             held.setdefault(epoch_tick, (tuple(sources), np.asarray(rows, dtype=np.float64)))
             for old in sorted(held)[:-SHARES_KEPT]:
@@ -243,8 +279,9 @@ class FdirDetector:
         the bound enter the window's features only when it fires (the healthy windows' records
         stay as they were); ``share_margin`` keeps the healthy ratios for the measurements.
         """
-        reports = sorted(
-            (round(r.t_ns / (self.dt_s * 1e9)), r.h_i, r.gain_sum) for r in held.values()
+        reports = sorted(  # task evidence: no gain_sum (the next share's row bounds it)
+            (round(r.t_ns / (self.dt_s * 1e9)), r.h_i, math.inf if self.task_mode else r.gain_sum)
+            for r in held.values()
         )
         verdict = self.ledgers[agent].check(reports)
         if verdict is None:
@@ -258,6 +295,131 @@ class FdirDetector:
             w.features["share_to_s"] = verdict.end_tick * self.dt_s
             if CLAIM_TYPE not in w.candidates:
                 w.candidates = (*w.candidates, CLAIM_TYPE)
+
+    def _paper_report(self, report: Report, tick: int) -> Report:
+        """The report as the paper's agent sends it (``fdir.evidence = "task"``): its cumulative
+        ``H_i`` and its timing; every telemetry field neutral -- the navigation state the plan's,
+        no counts, gains, ranges, pointing error or named fused shares -- so no residual test
+        can fire and the shadow is never re-anchored on a reported attitude."""
+        pro = pro_state_lvlh(self.world.pros[report.agent], self.world.n_rad_s, tick * self.dt_s)
+        p0, p1, p2, v0, v1, v2 = (float(x) for x in pro)
+        return dataclasses.replace(
+            report,
+            n_obs=0,
+            gain_sum=0.0,
+            range_sum_m=0.0,
+            nav_range_sum_m=0.0,
+            inv_range_sq_sum=0.0,
+            pointing_err_sum_rad=0.0,
+            nav_pos_lvlh_m=(p0, p1, p2),
+            nav_vel_lvlh_mps=(v0, v1, v2),
+            fused_shares=(),
+        )
+
+    def _task_test(self, agent: int, w: Window) -> None:
+        """The task-aware detector's own evidence (``fdir.evidence = "task"``).
+
+        * the sequential test (``ground.sequential``): the window's band metric as a p-value in
+          the swarm's healthy pool, into the agent's CUSUM of its direction; a crossing marks the
+          window exceeded (``seq_exceeded``) even below the single-window threshold;
+        * identification from the cost's gradients (``ground.gradients.attribute``) with the
+          only pose information the paper's reports hold -- none: no reported offset, no
+          pointing error -- so the position and pointing hypotheses are never significant and
+          the residual's sign alone decides: more progress than predicted is a
+          ``spurious_report`` (the alarm machine's unexplained gain), less an
+          ``inspection_sensor`` (the free-scale hypothesis). Orbit, pointing and navigation
+          faults that lose information coincide with it (docs/fdir-evidence.md).
+        """
+        f = w.features
+        bm = f.get("band_metric")
+        direction = {"improved": 1, "deteriorating": -1}.get(w.performance, 0)
+        if bm is None or not math.isfinite(bm) or direction == 0 or not f["anchored"]:
+            return
+        pool = sorted(self.h_pool.values)
+        if len(pool) < self.h_pool.min_count:
+            return
+        p = tail_p_value(pool, bm)
+        crossed = self.cusums[agent].step(p, direction)
+        f["seq_p"] = p
+        f["seq_s"] = self.cusums[agent].s[direction]
+        exceeded = crossed or (w.metric is not None and w.metric > w.threshold and bm > w.threshold)
+        if crossed:
+            f["seq_exceeded"] = 1.0
+        if exceeded and direction < 0:
+            a = attribute(
+                f["dH"],
+                f["dH_pred"],
+                np.zeros(3),
+                np.zeros(3),
+                0.0,
+                0.0,
+                offset_significant=False,
+                pointing_significant=False,
+            )
+            if a.fault_type is not None and a.fault_type not in w.candidates:
+                w.candidates = (*w.candidates, a.fault_type)
+
+    def _poi_cap_check(self, agent: int) -> None:
+        """Per-POI cap on the agent's newest own share (``sharecheck.poi_increment_cap``).
+
+        Between its two newest shares (epoch ticks ``k_j < k_n``: measurements of ticks
+        ``k_j .. k_n - 1``) no POI's row can grow by more than ``k_n - k_j`` images taken no
+        closer than the planned position's nearest POI minus the largest offset from the plan
+        the agent's recent reports showed (and the position test's noise bound): the range floor
+        of ``range_claim_m``. A violation is held until the agent's next window proves it.
+        """
+        shares = self.ledgers[agent].shares
+        margins = self.range_margins_m[agent]
+        if len(shares) < 2 or not margins:
+            return
+        before, after = shares[-2], shares[-1]
+        if before.row is None or after.row is None or after.tick - 1 >= len(self.shadow.closest_m):
+            return
+        ticks = after.tick - before.tick
+        floor_m = self.shadow.closest_range_m(agent, before.tick - 1, after.tick - 1) - max(margins)
+        cap = poi_increment_cap(
+            ticks, self.dt_s, self.variance_coeff, floor_m, self.sigma_calibration
+        )
+        hit = poi_increment_violation(before.row, after.row, cap)
+        if hit is not None:
+            self.poi_proofs[agent] = {
+                "poi_claim": hit[1],
+                "poi_cap": cap,
+                "poi_index": float(hit[0]),
+                "poi_from_s": before.tick * self.dt_s,
+                "poi_to_s": after.tick * self.dt_s,
+            }
+
+    def _geometry_check(
+        self, agent: int, a: Report | None, b: Report, ticks: int, w: Window
+    ) -> None:
+        """The geometry proofs of an impossible claim (``fdir.claim_proofs = "geometry"``).
+
+        * the camera-cone image cap: a window's images cannot exceed ``ticks`` times the most
+          POIs one image can hold (``sharecheck.cone_image_cap``; exact, noise-free);
+        * the per-POI information cap of the agent's shares (:meth:`_poi_cap_check`).
+
+        Either is a proven ``spurious_report`` (like the share check's): no honest agent can
+        produce it. The claim and the cap enter the window's features only when one fires.
+        """
+        f = w.features
+        floor = f.get("range_floor_m", -math.inf)
+        if math.isfinite(floor):
+            margin = f["pos_thr_m"] + max(0.0, f.get("pos_dev_raw_m", 0.0))
+            self.range_margins_m[agent] = [*self.range_margins_m[agent][-3:], margin]
+        d_obs = b.n_obs - (a.n_obs if a else 0)
+        proven = False
+        if count_violation(d_obs, ticks, self.cone_cap):
+            f["count_claim"] = float(d_obs)
+            f["count_cap"] = float(ticks * self.cone_cap)
+            proven = True
+        held = self.poi_proofs[agent]
+        if held is not None:
+            f.update(held)
+            self.poi_proofs[agent] = None
+            proven = True
+        if proven and CLAIM_TYPE not in w.candidates:
+            w.candidates = (*w.candidates, CLAIM_TYPE)
 
     @staticmethod
     def _track_performance(alarm: dict | None, w: Window) -> None:

@@ -41,6 +41,9 @@ __all__ = [
     "FAULT_TYPES",
     "GROUND_POSITIONS",
     "IMPORTANCE_MODELS",
+    "CLAIM_PROOFS",
+    "EVIDENCE",
+    "FAULT_MODES",
     "LIAR_MODES",
     "UNSEEABLE_POI_POLICIES",
     "MAGNITUDE_UNIT",
@@ -76,7 +79,10 @@ FaultType = Literal[  # the names of scenario.faults.FAULTS (a test keeps them e
     "transmitter_loss",
 ]
 ThresholdRule = Literal["calibrated", "robust", "paper"]
+ClaimProofs = Literal["share", "geometry"]
+Evidence = Literal["full", "task"]
 LiarMode = Literal["scaled", "consistent"]
+FaultModeName = Literal["scaled", "consistent", "counts", "bias", "stuck"]
 
 DYNAMICS: Final[tuple[str, ...]] = get_args(Dynamics)
 """Allowed ``orbit.dynamics`` (truth propagation only; agents and ground predict with HCW)."""
@@ -88,11 +94,25 @@ its static mirror, checked equal by the tests)."""
 THRESHOLD_RULES: Final[tuple[str, ...]] = get_args(ThresholdRule)
 """Allowed ``fdir.threshold_rule``."""
 
+EVIDENCE: Final[tuple[str, ...]] = get_args(Evidence)
+"""Allowed ``fdir.evidence``: ``full`` (every report field, as before) or ``task`` (the ground
+decides from what the paper's agents send: cumulative ``H_i`` and the consensus shares)."""
+
+CLAIM_PROOFS: Final[tuple[str, ...]] = get_args(ClaimProofs)
+"""Allowed ``fdir.claim_proofs``: ``share`` (the exact share check only, as before) or
+``geometry`` (also the camera-cone image cap and the per-POI information cap,
+``ground.sharecheck``)."""
+
 LIAR_MODES: Final[tuple[str, ...]] = get_args(LiarMode)
 """Allowed ``faults[].mode`` of a ``spurious_report``: ``scaled`` (only the reported ``H_i``
 increments are multiplied) or ``consistent`` (the information the agent books -- its map, its
 shares, its reported gains, ``H_i`` through its own ``psi`` -- is multiplied, with ranges booked
 as if each image were taken at ``d / sqrt(magnitude)``, so every reported ratio stays healthy)."""
+
+FAULT_MODES: Final[tuple[str, ...]] = get_args(FaultModeName)
+"""Every ``faults[].mode`` of any type (each type allows its own, ``FaultKind.mode_names``):
+``LIAR_MODES`` and ``counts`` for a spurious report, ``bias`` for an orbit actuator, ``stuck``
+for a pointing actuator."""
 
 GROUND_POSITIONS: Final[tuple[str, ...]] = ("target",)
 """Allowed ``comms.ground_position`` (the ground antenna is co-located with the target)."""
@@ -202,6 +222,10 @@ class SensorConfig:
         sigma_calibration_noise: 1-sigma relative (log-scale) error of the variance the camera
             reports for its own measurements: a per-agent calibration bias plus the same size of
             white per-image noise [-].
+        nav_gm_sigma_m: steady-state 1-sigma (per axis) of a time-correlated navigation position
+            error, a first-order Gauss-Markov process on top of the white ``nav_noise_m`` [m];
+            0 (the default): white noise only.
+        nav_gm_tau_s: its correlation time [s].
         target_switch_ratio: pointing hysteresis, >= 1: a new target must score ``phi V`` this
             many times the held one's to replace it (``inspection.pointing.select_target_poi``;
             1 = the plain argmax) [-].
@@ -222,6 +246,8 @@ class SensorConfig:
     slew_rate_rad_s: float
     attitude_noise_rad: float = 0.0
     sigma_calibration_noise: float = 0.0
+    nav_gm_sigma_m: float = 0.0
+    nav_gm_tau_s: float = 600.0
     target_switch_ratio: float = 1.0
     actuation_latency_s: float = 0.0
     actuation_latency_ticks: int = 0
@@ -305,6 +331,8 @@ class FdirConfig:
             consensus interval (automatic repeat request; 0: reports only at report ticks and
             on re-entering range, shares once, the former protocol); the retry ticks are
             :func:`report_retry_ticks` and :func:`share_retry_ticks`.
+        claim_proofs: which proofs of an impossible claim the ground runs (:data:`CLAIM_PROOFS`).
+        evidence: what the ground's detector may read of the reports (:data:`EVIDENCE`).
     """
 
     report_interval_s: float
@@ -318,6 +346,8 @@ class FdirConfig:
     consensus_interval_ticks: int
     false_alarm_probability: float = 1e-3
     report_retries: int = 0  # a file's default is 4 (parse); 0 reads summaries written before it
+    claim_proofs: ClaimProofs = "share"
+    evidence: Evidence = "full"
 
 
 def report_retry_offsets(report_ticks: int, retries: int, latency_ticks: int) -> tuple[int, ...]:
@@ -434,7 +464,13 @@ class FaultSpec:
         start_s: sim time at which the fault starts acting [s], ``0 <= start_s < duration``.
         duration_s: how long it acts [s]; ``inf`` (the default) means to the end of the run.
         magnitude: size of the fault in SI (see :data:`MAGNITUDE_UNIT`).
-        mode: how a ``spurious_report`` lies (:data:`LIAR_MODES`); ``scaled`` for every type.
+        mode: how the fault acts (:data:`FAULT_MODES`, allowed per type by the registry);
+            ``scaled`` (every type's original behaviour) by default.
+        ramp_s: an incipient fault: the magnitude grows linearly from healthy (0, or 1 for a
+            multiplier) to ``magnitude`` over this many seconds from ``start_s`` [s]; 0 (the
+            default): at full size from the start.
+        colluding_with: a spurious report's accomplice, an agent id whose own spurious report
+            names this agent back (two liars telling the same lie); -1 (the default): none.
     """
 
     agent: int
@@ -442,7 +478,9 @@ class FaultSpec:
     start_s: float
     duration_s: float
     magnitude: float
-    mode: LiarMode = "scaled"
+    mode: FaultModeName = "scaled"
+    ramp_s: float = 0.0
+    colluding_with: int = -1
 
     @property
     def end_s(self) -> float:
