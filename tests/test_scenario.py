@@ -659,3 +659,17 @@ def test_spurious_report_mode() -> None:
     assert scenario_from_dict(scenario_to_dict(liar)).faults[0].mode == "consistent"
     with pytest.raises(ScenarioError, match=r"^faults\[0\]\.mode = \"honest\": must be one of"):
         parse(with_fault(type="spurious_report", magnitude=3.0, mode="honest"))
+
+
+def test_a_run_shorter_than_the_default_plan_start_is_valid_with_fixed_pros() -> None:
+    """The plan's start is bounded by the run only where a plan is flown (``pros`` informative,
+    or the key given): a 60 s run with fixed PROs parses, with informative PROs it is refused."""
+    short = mutate(with_fault(), "time.duration_orbits", DELETE)
+    short = mutate(short, "time.duration_s", 60.0)
+    short = mutate(short, "faults", [])
+    scenario = parse(short)
+    assert scenario.planning.pros == "fixed"
+    informative = mutate(short, "planning.pros", "informative")
+    with pytest.raises(ScenarioError) as info:
+        parse(informative)
+    assert info.value.key == "planning.plan_start_s"

@@ -513,13 +513,17 @@ def _parse_fdir(t: _Table, time: TimeConfig, target: TargetConfig) -> FdirConfig
 def _parse_planning(t: _Table, time: TimeConfig) -> PlanningConfig:
     """``[planning]`` (optional: the defaults fly the scenario's fixed PROs)."""
     d = PlanningConfig()
-    plan_start_s = t.number("plan_start_s", default=d.plan_start_s, lo=0.0, hi=time.duration_s)
+    pros = t.choice("pros", PLANNING_PROS, default=d.pros)
+    # the plan's start must fall inside the run only where a plan is flown: a run shorter than
+    # the default start with fixed PROs is valid (nothing is planned)
+    end_s = time.duration_s if pros == "informative" or "plan_start_s" in t.data else None
+    plan_start_s = t.number("plan_start_s", default=d.plan_start_s, lo=0.0, hi=end_s)
     if not _is_multiple(plan_start_s, time.dt_s):
         raise t.fail(
             "plan_start_s", plan_start_s, f"must be a multiple of time.dt_s = {time.dt_s:g}"
         )
     return PlanningConfig(
-        pros=t.choice("pros", PLANNING_PROS, default=d.pros),
+        pros=pros,
         horizon_s=t.number("horizon_s", default=d.horizon_s, lo=0.0),
         fuel_weight=t.number("fuel_weight", default=d.fuel_weight, lo=0.0),
         keep_out_m=t.number("keep_out_m", default=d.keep_out_m, lo=0.0),
