@@ -666,6 +666,8 @@ def test_a_run_shorter_than_the_default_plan_start_is_valid_with_fixed_pros() ->
     or the key given): a 60 s run with fixed PROs parses, with informative PROs it is refused."""
     short = mutate(with_fault(), "time.duration_orbits", DELETE)
     short = mutate(short, "time.duration_s", 60.0)
+    short = mutate(short, "fdir.consensus_interval_s", 30.0)
+    short = mutate(short, "fdir.report_interval_s", 10.0)
     short = mutate(short, "faults", [])
     scenario = parse(short)
     assert scenario.planning.pros == "fixed"
