@@ -46,7 +46,7 @@ def test_two_real_launches_on_one_out(tmp_path) -> None:
     refused naming the first's pid and the first completes with its outputs intact."""
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "swarm_fdir", "run", "--in-process", "--no-viz", "--quiet"]
-    cmd += ["--realtime-factor", "50"]  # 300 s of sim in about 6 s: the second comes mid-run
+    cmd += ["--realtime-factor", "25"]  # 300 s of sim in about 12 s: the second comes mid-run
     cmd += ["--force", "--out", str(out), str(SHORT)]
     first = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
     try:

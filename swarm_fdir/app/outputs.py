@@ -53,6 +53,8 @@ def lock_out_dir(out: Path) -> IO[str] | None:
     ``prepare_out_dir``: a second ``--force`` launch may not delete a running launch's parts."""
     if out.is_symlink() and not out.exists() or (out.exists() and not out.is_dir()):
         return None
+    if out.is_dir() and not (out / MARKER).exists() and any(p.name != LOCK for p in out.iterdir()):
+        return None  # not empty and not ours: prepare_out_dir refuses it; nothing is written there
     try:
         out.mkdir(parents=True, exist_ok=True)
         # never through a symlink: ``.fdir-lock -> ~/file`` would truncate that file
