@@ -24,9 +24,10 @@ demo-fault: $(STAMP)
 	$(VENV)/bin/fdir run scenarios/demo_fault.toml --out runs/demo-fault --force
 
 # everything but the default-scenario FDIR acceptance tests (tests/scenarios), which run in the
-# slower quality gate below (.ci/run runs both)
+# slower quality gate below (.ci/run runs both), and the tests marked `gate` (the slowest real-process
+# equivalence and router-outage runs, and the paper scenarios' digests), which run in the gate too
 test: $(STAMP)
-	$(PY) -m pytest -q -n 2 --ignore=tests/scenarios
+	$(PY) -m pytest -q -n 2 --ignore=tests/scenarios -m "not gate"
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
@@ -34,12 +35,14 @@ lint: $(STAMP)
 	$(VENV)/bin/lint-imports
 
 # FDIR quality gate: the default-scenario acceptance tests (tests/scenarios: every fault type,
-# loss, bursts, the paper's attacks) and a fixed seeded slice of the generalization suite
+# loss, bursts, the paper's attacks), the suite's tests marked `gate` (slow real-process runs)
+# and a fixed seeded slice of the generalization suite
 # (bench/fdir_gate.py, reported-on seeds from 1000), in-process on 2 workers; then issue 36's
 # fault classes with the geometry proofs, and fault-free runs with the paper's evidence only
 # (fdir.evidence = "task": false alarms only); fails on quality targets, never on time
 fdir-gate: $(STAMP)
 	$(PY) -m pytest -q -n 2 tests/scenarios
+	$(PY) -m pytest -q -n 2 --ignore=tests/scenarios -m gate
 	$(PY) bench/fdir_gate.py --first-seed 1000 --count 4 --max-cost 1.5e4 --orbits 1 --workers 2 --check
 	$(PY) bench/fdir_gate.py --first-seed 1000 --count 2 --max-cost 1.5e4 --orbits 1 --workers 2 --faults new --claim-proofs geometry --check --min-detect 0.7
 	$(PY) bench/fdir_gate.py --first-seed 1000 --count 2 --max-cost 1.5e4 --orbits 1 --workers 2 --faults none --evidence task --check --min-detect 0 --min-ident 0

@@ -160,6 +160,7 @@ def test_faults_are_found_on_their_agent_with_a_latency(tmp_path, fault) -> None
     assert all(not det.state[i].alarms for i in range(len(det.state)) if i != 1)
 
 
+@pytest.mark.gate
 def test_processes_give_the_in_process_results_with_a_latency(tmp_path) -> None:
     """The sim computes tick k while the agents decide k - 1: the same events, over Zenoh
     (the key set with ``fdir run --set``, which reaches every process)."""

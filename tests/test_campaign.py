@@ -370,6 +370,7 @@ def test_offline_rules_and_threshold_scale():
 
 
 @pytest.mark.slow
+@pytest.mark.gate
 def test_in_process_equals_processes(tmp_path):
     path = write_campaign(tmp_path, "one", TWO_RUNS.replace("[0.0, 0.2]", "[0.2]"))
     a = fdir("campaign", str(path), "--out", str(tmp_path / "a"), "--no-report", timeout=120)

@@ -115,7 +115,13 @@ def _reference(name: str) -> dict:
         return json.load(fh)
 
 
-@pytest.mark.parametrize("name", SCENARIOS)
+@pytest.mark.parametrize(
+    "name",
+    [
+        n if not n.startswith("paper") else pytest.param(n, marks=pytest.mark.gate)
+        for n in SCENARIOS
+    ],
+)
 def test_shipped_scenario_matches_stored_results(name: str, tmp_path: Path) -> None:
     result = _run(name, tmp_path)
     assert result.ok and result.paths.recording is None

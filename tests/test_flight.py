@@ -130,6 +130,7 @@ def test_planning_keys_are_checked(tmp_path) -> None:
         parse_scenario(data, base_dir=SHORT.parent)
 
 
+@pytest.mark.gate
 def test_a_planned_run_as_processes_equals_the_in_process_run(tmp_path) -> None:
     scn = tmp_path / "planned.toml"
     scn.write_text(SHORT.read_text() + PLANNING)

@@ -41,6 +41,7 @@ def _node(command: list[str], out, run_id: str, endpoint: str, *, listen: bool =
 
 
 @pytest.mark.slow
+@pytest.mark.gate
 def test_nodes_started_by_hand_on_two_hosts_merge_into_the_run(tmp_path) -> None:
     here, there = tmp_path / "host-a", tmp_path / "host-b"
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"

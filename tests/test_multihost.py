@@ -154,6 +154,7 @@ def test_multi_host_run_equals_the_single_host_run(netns, scenario, tmp_path) ->
     assert comparable(summary) == comparable(clean_summary)
 
 
+@pytest.mark.gate
 def test_router_restart_mid_run_gives_the_uninterrupted_results(netns, scenario, tmp_path) -> None:
     """SIGKILL the router mid-run and start a new one (issue 15 #7): every node's link drops, the
     sim waits for the nodes to come back instead of dropping them, and every node publishes its
@@ -201,14 +202,14 @@ _FULL_OUTAGES = os.environ.get("FDIR_OUTAGE_FULL") == "1"
 @pytest.mark.parametrize(
     "down_s",
     [
-        5.0,
+        pytest.param(5.0, marks=pytest.mark.gate),
         pytest.param(
             15.0, marks=pytest.mark.skipif(not _FULL_OUTAGES, reason="FDIR_OUTAGE_FULL=1")
         ),
         pytest.param(
             29.0, marks=pytest.mark.skipif(not _FULL_OUTAGES, reason="FDIR_OUTAGE_FULL=1")
         ),
-        31.0,
+        pytest.param(31.0, marks=pytest.mark.gate),
     ],
 )
 def test_router_down_for_seconds(netns, scenario, tmp_path, down_s) -> None:

@@ -228,6 +228,7 @@ sys.exit(main(sys.argv[1:]))
 """
 
 
+@pytest.mark.gate
 def test_a_real_agent_process_that_reports_nan_costs_only_itself(tmp_path) -> None:
     """The issue's attack in a real multi-process run (one router on loopback): agent 2's own
     process files every report with ``h_i = NaN`` (its shell's encoder sends it; comms' decoder

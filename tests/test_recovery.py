@@ -359,6 +359,7 @@ def test_a_forced_false_alarm_is_undone_when_it_clears(tmp_path) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.gate
 def test_processes_equal_in_process_with_recovery_on(tmp_path) -> None:
     """One real multi-process run: a consistent liar quarantined by command in every peer."""
     from swarm_fdir.app.outputs import comparable
