@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import ClassVar, Protocol
+from typing import Protocol
 
 from swarm_fdir.wire.commands import CommandArgs, FlyPlan, Ping, parse_args
 from swarm_fdir.wire.events import RunEvent
@@ -26,32 +26,26 @@ MAX_EXECUTED = 100_000
 """Command ids remembered for idempotence (far above any run's command count)."""
 
 
-@dataclass(frozen=True, kw_only=True)
-class CommandDelivered(RunEvent):
+class CommandDelivered(RunEvent, kind="command_delivered"):
     """A copy of command ``command_id`` reached ``agent`` (``duplicate``: one came before)."""
 
-    KIND: ClassVar[str] = "command_delivered"
     agent: int
     command_id: int
     command: str
     duplicate: bool
 
 
-@dataclass(frozen=True, kw_only=True)
-class CommandExecuted(RunEvent):
+class CommandExecuted(RunEvent, kind="command_executed"):
     """``agent`` executed command ``command_id`` (once: later copies are only acked)."""
 
-    KIND: ClassVar[str] = "command_executed"
     agent: int
     command_id: int
     command: str
 
 
-@dataclass(frozen=True, kw_only=True)
-class CommandRefused(RunEvent):
+class CommandRefused(RunEvent, kind="command_refused"):
     """``agent`` refused command ``command_id`` (unknown kind, bad arguments)."""
 
-    KIND: ClassVar[str] = "command_refused"
     agent: int
     command_id: int
     command: str

@@ -19,8 +19,6 @@ delivered after the last one.
 from __future__ import annotations
 
 from collections import defaultdict
-from dataclasses import dataclass
-from typing import ClassVar
 
 import numpy as np
 
@@ -83,37 +81,29 @@ validation, or one over ``MAX_COPIES``); beyond this many the slot is marked cro
 named bundle not held is then lost too. Bounded: ``COMMS_WINDOW_TICKS`` x senders x this."""
 
 
-@dataclass(frozen=True, kw_only=True)
-class LinkUp(RunEvent):
+class LinkUp(RunEvent, kind="link_up"):
     """A directed link came into range (at the send time of the tick stepped)."""
 
-    KIND: ClassVar[str] = "link_up"
     link: str  # ``"src->dst"``
 
 
-@dataclass(frozen=True, kw_only=True)
-class LinkDown(RunEvent):
+class LinkDown(RunEvent, kind="link_down"):
     """A directed link went out of range (or an end was lost)."""
 
-    KIND: ClassVar[str] = "link_down"
     link: str  # ``"src->dst"``
 
 
-@dataclass(frozen=True, kw_only=True)
-class BundleMissing(RunEvent):
+class BundleMissing(RunEvent, kind="bundle_missing"):
     """A forced step went on without a sender's bundle (treated as empty)."""
 
-    KIND: ClassVar[str] = "bundle_missing"
     node: str
 
 
-@dataclass(frozen=True, kw_only=True)
-class MessageLost(RunEvent):
+class MessageLost(RunEvent, kind="message_lost"):
     """The bundle a frame names for a sender was refused (it failed validation, or was crowded
     out by the sender's own copies): that sender's loss for the tick, like a drop; the lockstep
     goes on (docs/protocol.md, "a refused message is its sender's loss")."""
 
-    KIND: ClassVar[str] = "message_lost"
     node: str  # the sender
     tick: int  # the tick the bundle was sent at
     cause: str  # the refusal reason (``non_finite``, ``too_many_copies``, ...)

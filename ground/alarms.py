@@ -70,7 +70,6 @@ class Mode(enum.Enum):
     ALARM_TYPED = "alarm_typed"
 
 
-@dataclass(frozen=True, kw_only=True)
 class FdirEvent(RunEvent):
     """An event that leaves the detector (alarm raised, identified, revised, cleared; global).
 

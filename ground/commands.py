@@ -14,7 +14,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import ClassVar
 
 from swarm_fdir.wire import keys
 from swarm_fdir.wire.commands import CommandArgs
@@ -22,33 +21,27 @@ from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.schema import Command, CommandAck, Packet
 
 
-@dataclass(frozen=True, kw_only=True)
-class CommandQueued(RunEvent):
+class CommandQueued(RunEvent, kind="command_queued"):
     """The ground queued command ``command_id`` for ``agent`` (not yet on the radio)."""
 
-    KIND: ClassVar[str] = "command_queued"
     agent: int
     command_id: int
     command: str
 
 
-@dataclass(frozen=True, kw_only=True)
-class CommandSent(RunEvent):
+class CommandSent(RunEvent, kind="command_sent"):
     """The ground transmitted copy ``attempt`` (1: the first) of command ``command_id``."""
 
-    KIND: ClassVar[str] = "command_sent"
     agent: int
     command_id: int
     command: str
     attempt: int
 
 
-@dataclass(frozen=True, kw_only=True)
-class CommandAcked(RunEvent):
+class CommandAcked(RunEvent, kind="command_acked"):
     """``agent``'s ack of command ``command_id`` reached the ground (``refused``: the agent
     refused it) after ``attempts`` copies; it is not sent again."""
 
-    KIND: ClassVar[str] = "command_acked"
     agent: int
     command_id: int
     command: str

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import ClassVar, Protocol
+from typing import Protocol
 
 from swarm_fdir.ground.alarms import FdirEvent, event
 from swarm_fdir.ground.commands import CommandSender
@@ -86,29 +86,22 @@ class AgentRecord:
         return self.reports[max(self.reports)] if self.reports else None
 
 
-@dataclass(frozen=True, kw_only=True)
-class ReportReceived(RunEvent):
+class ReportReceived(RunEvent, kind="report_received"):
     """A new report from ``agent`` (sequence number ``seq``, sent at ``report_t_ns``)."""
 
-    KIND: ClassVar[str] = "report_received"
     agent: int
     seq: int
     h_i: float
     report_t_ns: int
 
 
-@dataclass(frozen=True, kw_only=True)
-class ReportLate(ReportReceived):
+class ReportLate(ReportReceived, kind="report_late"):
     """A report older than the newest one held (stored in order: it refines the history)."""
 
-    KIND: ClassVar[str] = "report_late"
 
-
-@dataclass(frozen=True, kw_only=True)
-class ReportGap(RunEvent):
+class ReportGap(RunEvent, kind="report_gap"):
     """Reports ``from_seq + 1 .. to_seq - 1`` of ``agent`` are missing (so far)."""
 
-    KIND: ClassVar[str] = "report_gap"
     agent: int
     from_seq: int
     to_seq: int
@@ -122,11 +115,9 @@ loss"). Typed as the registry's lying-agent type (``Signature.INFLATED_CLAIM``),
 REFUSED_TYPE: str = of_signature(Signature.INFLATED_CLAIM).name
 
 
-@dataclass(frozen=True, kw_only=True)
-class MessageRefused(RunEvent):
+class MessageRefused(RunEvent, kind="message_refused"):
     """The comms proxy refused ``agent``'s named bundle of ``tick - 1`` (its mail says so)."""
 
-    KIND: ClassVar[str] = "message_refused"
     agent: int
     tick: int
     count: int  # refused so far

@@ -22,7 +22,6 @@ Pure: standard library, the run-event base, the alarm events and the fault regis
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import ClassVar
 
 from swarm_fdir.ground.alarms import FdirEvent
 from swarm_fdir.scenario.faults import FAULT_BY_NAME, Recovery
@@ -36,8 +35,7 @@ KEPT_ON_CLEAR: frozenset[Recovery] = frozenset({Recovery.NAV_UPLINK})
 corrected (undoing it would bring the bias back, and the alarm)."""
 
 
-@dataclass(frozen=True, kw_only=True)
-class RecoveryAction(RunEvent):
+class RecoveryAction(RunEvent, kind="recovery_action"):
     """A recovery decision of the ground (one line of ``events.jsonl``).
 
     Attributes:
@@ -55,7 +53,6 @@ class RecoveryAction(RunEvent):
             ratio the ground measured: what its booked information is worth).
     """
 
-    KIND: ClassVar[str] = "recovery_action"
     agent: int
     type: str
     policy: str

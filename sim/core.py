@@ -36,8 +36,6 @@ actually made is tracked here (the recording's ``H``).
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
-from typing import ClassVar
 
 import numpy as np
 
@@ -72,39 +70,31 @@ from swarm_fdir.wire.schema import (
 from swarm_fdir.wire.telemetry import ManeuverSample, Telemetry, TruthSample
 
 
-@dataclass(frozen=True, kw_only=True)
-class ProcessLost(RunEvent):
+class ProcessLost(RunEvent, kind="process_lost"):
     """A node's process died or timed out (an agent leaves the barrier; comms or ground abort)."""
 
-    KIND: ClassVar[str] = "process_lost"
     node: str
     reason: str
 
 
-@dataclass(frozen=True, kw_only=True)
-class RunComplete(RunEvent):
+class RunComplete(RunEvent, kind="run_complete"):
     """The sim ran every tick (``ticks``) and stops the run."""
 
-    KIND: ClassVar[str] = "run_complete"
     ticks: int
 
 
-@dataclass(frozen=True, kw_only=True)
-class FaultInjected(RunEvent):
+class FaultInjected(RunEvent, kind="fault_injected"):
     """A fault of the plan started on ``agent`` (the truth: ``truth`` is always true)."""
 
-    KIND: ClassVar[str] = "fault_injected"
     agent: int
     type: str
     magnitude: float
     truth: bool = True
 
 
-@dataclass(frozen=True, kw_only=True)
-class ScenarioMismatch(RunEvent):
+class ScenarioMismatch(RunEvent, kind="scenario_mismatch"):
     """A node loaded another scenario than the sim's (``detail`` names the sections)."""
 
-    KIND: ClassVar[str] = "scenario_mismatch"
     detail: str
 
 

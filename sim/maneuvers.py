@@ -18,28 +18,23 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import ClassVar
 
 import numpy as np
 
 from swarm_fdir.wire.events import RunEvent
 
 
-@dataclass(frozen=True, kw_only=True)
-class ManeuverApplied(RunEvent):
+class ManeuverApplied(RunEvent, kind="maneuver_applied"):
     """``agent`` fired a planned impulse: commanded and applied (with the execution error)."""
 
-    KIND: ClassVar[str] = "maneuver_applied"
     agent: int
     dv_cmd_lvlh_mps: tuple[float, float, float]
     dv_applied_lvlh_mps: tuple[float, float, float]
 
 
-@dataclass(frozen=True, kw_only=True)
-class SafeSetViolation(RunEvent):
+class SafeSetViolation(RunEvent, kind="safe_set_violation"):
     """A keep-out (``agents`` one id) or separation (two ids) violation started in the truth."""
 
-    KIND: ClassVar[str] = "safe_set_violation"
     violation: str  # "keep_out" or "separation"
     agents: tuple[int, ...]
     distance_m: float

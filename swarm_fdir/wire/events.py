@@ -2,7 +2,9 @@
 
 A core appends events to its ``events`` list; the shell drains them after each step and writes
 each as its :meth:`RunEvent.as_dict` (``wire.runtime.flush_core``), adding ``node`` and
-``t_s``. A concrete event names its ``KIND`` and declares its fields; its JSON object is
+``t_s``. A concrete event names its kind in the class line (``class LinkUp(RunEvent,
+kind="link_up")``: every subclass is made a frozen, keyword-only dataclass there, so it carries
+no decorator of its own) and declares its fields; its JSON object is
 ``{"t_ns", "kind", <fields in declaration order>}``: the keys and values the events had as
 dicts, so ``events.jsonl`` is unchanged. The detector's events (``ground.alarms.FdirEvent``) share the base and
 write their own object. Pure: standard library only.
@@ -11,15 +13,23 @@ write their own object. Pure: standard library only.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from typing import Any, ClassVar
+from typing import Any, ClassVar, dataclass_transform
 
 
+@dataclass_transform(kw_only_default=True, frozen_default=True)
 @dataclass(frozen=True, kw_only=True)
 class RunEvent:
     """Something a core reports at ``t_ns`` (its own time of the event) [ns]."""
 
     KIND: ClassVar[str] = ""
     t_ns: int
+
+    def __init_subclass__(cls, kind: str = "", **kwargs: Any) -> None:
+        """Make the subclass a frozen, keyword-only dataclass whose ``KIND`` is ``kind``."""
+        super().__init_subclass__(**kwargs)
+        if kind:
+            cls.KIND = kind
+        dataclass(frozen=True, kw_only=True)(cls)
 
     def as_dict(self) -> dict[str, Any]:
         """The event's JSON object: ``t_ns``, ``kind``, then the fields in declaration order."""

@@ -17,8 +17,6 @@ it can step on a forged frame at once).
 from __future__ import annotations
 
 from collections.abc import Hashable
-from dataclasses import dataclass
-from typing import ClassVar
 
 from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.schema import Message, Stop, same_message
@@ -140,11 +138,9 @@ def stop_problem(stop: Stop, tick: int, n_ticks: int, behind: int = 0) -> str | 
     return None
 
 
-@dataclass(frozen=True, kw_only=True)
-class MessageConflict(RunEvent):
+class MessageConflict(RunEvent, kind="message_conflict"):
     """A second, different message for a tick and slot already held (the first one is kept)."""
 
-    KIND: ClassVar[str] = "message_conflict"
     receiver: str  # the node that holds both
     source: str  # the second message's ``src``
     message: str  # its ``KIND``
