@@ -19,36 +19,26 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 from swarm_fdir.wire.commands import CommandArgs, FlyPlan, Ping, parse_args
-from swarm_fdir.wire.events import RunEvent
+from swarm_fdir.wire.events import CommandEvent, RunEvent
 from swarm_fdir.wire.schema import Command, CommandAck
 
 MAX_EXECUTED = 100_000
 """Command ids remembered for idempotence (far above any run's command count)."""
 
 
-class CommandDelivered(RunEvent, kind="command_delivered"):
+class CommandDelivered(CommandEvent, kind="command_delivered"):
     """A copy of command ``command_id`` reached ``agent`` (``duplicate``: one came before)."""
 
-    agent: int
-    command_id: int
-    command: str
     duplicate: bool
 
 
-class CommandExecuted(RunEvent, kind="command_executed"):
+class CommandExecuted(CommandEvent, kind="command_executed"):
     """``agent`` executed command ``command_id`` (once: later copies are only acked)."""
 
-    agent: int
-    command_id: int
-    command: str
 
-
-class CommandRefused(RunEvent, kind="command_refused"):
+class CommandRefused(CommandEvent, kind="command_refused"):
     """``agent`` refused command ``command_id`` (unknown kind, bad arguments)."""
 
-    agent: int
-    command_id: int
-    command: str
     reason: str
 
 

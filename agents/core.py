@@ -58,7 +58,7 @@ from swarm_fdir.wire.claims import claim_limits
 from swarm_fdir.wire.commands import FlyPlan
 from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.keys import Topic
-from swarm_fdir.wire.lockstep import TickInbox, conflict_event, stop_problem
+from swarm_fdir.wire.lockstep import TickInbox, accept_stop, conflict_event
 from swarm_fdir.wire.schema import (
     Ack,
     AgentStep,
@@ -178,11 +178,7 @@ class AgentCore:
     def accept(self, msg: Message) -> None:
         """Hold one decoded input message for its tick (checked against the scenario first)."""
         if isinstance(msg, Stop):
-            problem = stop_problem(msg, self.tick, self.n_ticks)
-            if problem is not None:
-                self.reject(problem)
-            else:
-                self.stopped = True
+            accept_stop(self, msg)
             return
         if isinstance(msg, SensorFrame) and msg.agent == self.agent_id and msg.src == keys.SIM:
             slot = "sensor"

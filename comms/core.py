@@ -29,9 +29,9 @@ from swarm_fdir.wire.keys import Topic
 from swarm_fdir.wire.linkmodel import LinkModel, LinkOutcome
 from swarm_fdir.wire.lockstep import (
     COMMS_WINDOW_TICKS,
+    accept_stop,
     conflict_event,
     ground_sync_tick,
-    stop_problem,
 )
 from swarm_fdir.wire.schema import (
     Frame,
@@ -213,11 +213,7 @@ class CommsCore:
         """Hold one decoded input for its tick (only the needed tick and the next one; a second,
         different message for a held tick is a reported conflict, the first one is kept)."""
         if isinstance(msg, Stop):
-            problem = stop_problem(msg, self.tick, self.n_ticks)
-            if problem is not None:
-                self.reject(problem)
-            else:
-                self.stopped = True
+            accept_stop(self, msg)
         elif isinstance(msg, Frame) and msg.src == keys.SIM:
             held = self._truth.get(msg.tick)
             problem = message_problem(msg, self.limits) or self._window(msg, held)

@@ -17,34 +17,24 @@ from dataclasses import dataclass, field
 
 from swarm_fdir.wire import keys
 from swarm_fdir.wire.commands import CommandArgs
-from swarm_fdir.wire.events import RunEvent
+from swarm_fdir.wire.events import CommandEvent, RunEvent
 from swarm_fdir.wire.schema import Command, CommandAck, Packet
 
 
-class CommandQueued(RunEvent, kind="command_queued"):
+class CommandQueued(CommandEvent, kind="command_queued"):
     """The ground queued command ``command_id`` for ``agent`` (not yet on the radio)."""
 
-    agent: int
-    command_id: int
-    command: str
 
-
-class CommandSent(RunEvent, kind="command_sent"):
+class CommandSent(CommandEvent, kind="command_sent"):
     """The ground transmitted copy ``attempt`` (1: the first) of command ``command_id``."""
 
-    agent: int
-    command_id: int
-    command: str
     attempt: int
 
 
-class CommandAcked(RunEvent, kind="command_acked"):
+class CommandAcked(CommandEvent, kind="command_acked"):
     """``agent``'s ack of command ``command_id`` reached the ground (``refused``: the agent
     refused it) after ``attempts`` copies; it is not sent again."""
 
-    agent: int
-    command_id: int
-    command: str
     attempts: int
     refused: bool
 

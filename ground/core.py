@@ -45,8 +45,8 @@ from swarm_fdir.wire.lockstep import (
     GROUND_SYNC_TICKS,
     GROUND_WINDOW_TICKS,
     TickInbox,
+    accept_stop,
     conflict_event,
-    stop_problem,
 )
 from swarm_fdir.wire.recovery_commands import NavCorrection, Passivate, QuarantineSource
 from swarm_fdir.wire.schema import (
@@ -235,11 +235,7 @@ class GroundCore:
     def accept(self, msg: Message) -> None:
         """Hold one decoded input for its tick (a bad stop or a conflict is counted, not raised)."""
         if isinstance(msg, Stop):
-            problem = stop_problem(msg, self.tick, self.n_ticks, behind=GROUND_SYNC_TICKS)
-            if problem is not None:
-                self.reject(problem)
-            else:
-                self.stopped = True
+            accept_stop(self, msg, behind=GROUND_SYNC_TICKS)
         elif (
             isinstance(msg, RxBundle)
             and msg.dst == keys.GROUND

@@ -38,3 +38,12 @@ class RunEvent:
             if f.name != "t_ns":
                 out[f.name] = getattr(self, f.name)
         return out
+
+
+class CommandEvent(RunEvent):
+    """The base of the command channel's events (ground and agent side): command
+    ``command_id`` of kind ``command`` for (or at) ``agent``; a subclass adds its own fields."""
+
+    agent: int
+    command_id: int
+    command: str

@@ -17,6 +17,7 @@ it can step on a forged frame at once).
 from __future__ import annotations
 
 from collections.abc import Hashable
+from typing import Protocol
 
 from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.schema import Message, Stop, same_message
@@ -136,6 +137,26 @@ def stop_problem(stop: Stop, tick: int, n_ticks: int, behind: int = 0) -> str | 
     if stop.reason == "complete" and stop.tick != n_ticks:
         return "bad_stop"
     return None
+
+
+class Stoppable(Protocol):
+    """A core that the sim's ``Stop`` ends: its tick, the run's length, its stop flag."""
+
+    tick: int
+    n_ticks: int
+    stopped: bool
+
+    def reject(self, reason: str) -> None:
+        """Count a rejected input."""
+
+
+def accept_stop(core: Stoppable, stop: Stop, behind: int = 0) -> None:
+    """Stop ``core`` on the sim's ``stop``, or count it rejected (:func:`stop_problem`)."""
+    problem = stop_problem(stop, core.tick, core.n_ticks, behind)
+    if problem is not None:
+        core.reject(problem)
+    else:
+        core.stopped = True
 
 
 class MessageConflict(RunEvent, kind="message_conflict"):
