@@ -24,6 +24,7 @@ from swarm_fdir.ground.thresholds import (
 from swarm_fdir.inspection.flight import execution_spread
 from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario
+from swarm_fdir.scenario.views import step_model
 from swarm_fdir.wire.schema import Report
 
 TREND_WINDOWS = 10
@@ -100,11 +101,7 @@ class FeatureExtractor:
         self.world = world
         self.shadow = shadow
         self.p_test = p_test
-        self.dt_s = scenario.time.dt_s
-        self.k = scenario.sensor.variance_coeff
-        self.nav_noise_m = scenario.sensor.nav_noise_m
-        self.attitude_noise_rad = scenario.sensor.attitude_noise_rad
-        self.sigma_calibration = scenario.sensor.sigma_calibration_noise
+        self.step = step_model(scenario)
         # the camera's calibration bias is one draw per run: its test spends p once per run
         self.windows_per_run = scenario.time.duration_s / scenario.fdir.report_interval_s
         self.dv_sigmas = (
@@ -119,19 +116,21 @@ class FeatureExtractor:
         (module doc of ``ground.fdir``); records the window's state deviation in ``st`` and
         sets the shadow's visibility band of the agent for the coming windows."""
         # the plan's state: on the PRO, or along the planned flight with its commanded delta-v
-        pro = self.world.planned_state_lvlh(agent, tick_b * self.dt_s)
+        pro = self.world.planned_state_lvlh(agent, tick_b * self.step.dt_s)
         dev = np.concatenate([np.asarray(b.nav_pos_lvlh_m), np.asarray(b.nav_vel_lvlh_mps)]) - pro
         trend, factor = self.trend(st, tick_b)
         resid = dev - trend
         st.deviations.append((tick_b, dev))
         ticks = tick_b - tick_a
-        pos_thr = position_threshold_m(self.nav_noise_m, self.p_test, factor)
-        vel_thr = velocity_threshold_mps(self.nav_noise_m, self.world.n_rad_s, self.p_test, factor)
+        pos_thr = position_threshold_m(self.step.nav_noise_m, self.p_test, factor)
+        vel_thr = velocity_threshold_mps(
+            self.step.nav_noise_m, self.world.n_rad_s, self.p_test, factor
+        )
         if self.world.flight is not None:  # a planned maneuver: its execution error is healthy
             spread_m, spread_mps = execution_spread(
                 self.world.flight.agents[agent],
                 self.world.n_rad_s,
-                tick_b * self.dt_s,
+                tick_b * self.step.dt_s,
                 *self.dv_sigmas,
             )
             pos_thr += chi3_upper(self.p_test) * spread_m
@@ -154,17 +153,21 @@ class FeatureExtractor:
             "pos_thr_m": pos_thr,
             # nav-bias hypothesis: the residual holds still between two flagged windows
             "pos_step_m": step,
-            "pos_step_thr_m": position_threshold_m(self.nav_noise_m, self.p_test, 2.0 * factor),
+            "pos_step_thr_m": position_threshold_m(
+                self.step.nav_noise_m, self.p_test, 2.0 * factor
+            ),
             "vel_thr_mps": vel_thr,
             "sensor_log_thr": sensor_log_threshold(
-                self.sigma_calibration, ticks, self.p_test, self.windows_per_run
+                self.step.sigma_calibration_noise, ticks, self.p_test, self.windows_per_run
             ),
-            "pointing_thr_rad": pointing_threshold_rad(self.attitude_noise_rad, ticks, self.p_test),
+            "pointing_thr_rad": pointing_threshold_rad(
+                self.step.attitude_noise_rad, ticks, self.p_test
+            ),
         }
         d_gain = b.gain_sum - (a.gain_sum if a else 0.0)
         d_inv = b.inv_range_sq_sum - (a.inv_range_sq_sum if a else 0.0)
         d_obs = b.n_obs - (a.n_obs if a else 0)
-        nominal_gain = self.dt_s / self.k * d_inv
+        nominal_gain = self.step.dt_s / self.step.variance_coeff * d_inv
         feats["sensor_ratio"] = d_gain / nominal_gain if nominal_gain > 0 else 1.0
         feats["sensor_valid"] = float(nominal_gain > 0 and d_gain > 0)
         feats["pointing_err_rad"] = (

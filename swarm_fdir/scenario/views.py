@@ -8,6 +8,7 @@ builders here are the only bridge; every layer above calls them instead of copyi
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -20,14 +21,60 @@ from swarm_fdir.planning.safe_set import SafeSet
 from swarm_fdir.scenario.model import Scenario
 
 __all__ = [
+    "StepModel",
     "camera_model",
     "flight_plan",
     "keep_out_radius_m",
     "planning_options",
     "safe_set",
     "start_states_lvlh",
+    "step_model",
     "world_spec",
 ]
+
+
+@dataclass(frozen=True, kw_only=True)
+class StepModel:
+    """What the per-tick models read of the scenario (the detector's parts, the shadow, the
+    truth): the swarm, the clock, the report cadence and the camera's and navigation's noise.
+
+    Attributes:
+        n_agents: agents in the swarm.
+        dt_s: the time step [s].
+        report_every: ticks between two reports of an agent (``fdir.report_interval_s``).
+        persistence: alarm persistence [windows].
+        variance_coeff: the camera's variance coefficient ``k`` (Eq. 1).
+        nav_noise_m: navigation noise, 1-sigma per axis [m].
+        attitude_noise_rad: attitude knowledge noise, 1-sigma [rad].
+        sigma_calibration_noise: 1-sigma of the camera's calibration bias (relative).
+        radius_m: the communication radius [m].
+    """
+
+    n_agents: int
+    dt_s: float
+    report_every: int
+    persistence: int
+    variance_coeff: float
+    nav_noise_m: float
+    attitude_noise_rad: float
+    sigma_calibration_noise: float
+    radius_m: float
+
+
+def step_model(scenario: Scenario) -> StepModel:
+    """The :class:`StepModel` of ``scenario`` (public fields only)."""
+    sensor = scenario.sensor
+    return StepModel(
+        n_agents=scenario.agents.count,
+        dt_s=scenario.time.dt_s,
+        report_every=round(scenario.fdir.report_interval_s / scenario.time.dt_s),
+        persistence=scenario.fdir.persistence,
+        variance_coeff=sensor.variance_coeff,
+        nav_noise_m=sensor.nav_noise_m,
+        attitude_noise_rad=sensor.attitude_noise_rad,
+        sigma_calibration_noise=sensor.sigma_calibration_noise,
+        radius_m=scenario.comms.radius_m,
+    )
 
 
 def camera_model(scenario: Scenario) -> CameraModel:
