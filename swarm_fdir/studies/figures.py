@@ -5,6 +5,7 @@ and one legend per figure (matplotlib, Agg backend)."""
 from __future__ import annotations
 
 import math
+from typing import Any
 
 
 def fault_windows(summary: dict, agent: int) -> list[tuple[float, float, str]]:
@@ -78,18 +79,24 @@ def _mark_alarms(ax, summary: dict, agent: int, *, annotate: bool = True) -> Non
             text = f"ALARM {alarm['type']}\ndecided {t_dec:.0f} s"
             if t_ev is not None:
                 text += f"\nevidence {float(t_ev):.0f} s (delay {t_dec - float(t_ev):.0f} s)"
-            ax.annotate(
-                text,
-                xy=(t_dec, 0.42),
-                xycoords=("data", "axes fraction"),
-                xytext=(6, 0),
-                textcoords="offset points",
-                va="top",
-                fontsize=9,
-                color=ALARM_RGB,
-                fontweight="bold",
-                bbox={"boxstyle": "round", "fc": "white", "ec": ALARM_RGB, "alpha": 0.9},
-            )
+            bbox = {"boxstyle": "round", "fc": "white", "ec": ALARM_RGB, "alpha": 0.9}
+            alarm_note(ax, text, t_dec, y=0.42, dx=6, fontsize=9, bbox=bbox)
+
+
+def alarm_note(ax, text: str, t_s: float, *, y: float, dx: float, **style: Any) -> None:
+    """``text`` in bold alarm red, ``dx`` points right of time ``t_s`` [s], its top at ``y``
+    (a fraction of the axes' height); ``style``: more text properties (size, box)."""
+    ax.annotate(
+        text,
+        xy=(t_s, y),
+        xycoords=("data", "axes fraction"),
+        xytext=(dx, 0),
+        textcoords="offset points",
+        va="top",
+        color=ALARM_RGB,
+        fontweight="bold",
+        **style,
+    )
 
 
 def _unique_legend(fig_or_ax, axes, **kw) -> None:

@@ -40,6 +40,7 @@ from swarm_fdir.studies.figures import (
     _plt,
     _unique_legend,
     agent_rgb,
+    alarm_note,
     fault_windows,
     link_down_periods,
 )
@@ -161,16 +162,7 @@ def plot_cost(series: dict, summary: dict, out: Path) -> None:
             _mark_alarms(axis, summary, agent, annotate=False)
     for agent in alarmed:
         al = summary["agents"][agent]["alarms"][0]
-        ax.annotate(
-            f"ALARM agent-{agent}\n{al['type']}",
-            xy=(float(al["t_s"]), 0.97),
-            xycoords=("data", "axes fraction"),
-            xytext=(5, 0),
-            textcoords="offset points",
-            va="top",
-            color=ALARM_RGB,
-            fontweight="bold",
-        )
+        alarm_note(ax, f"ALARM agent-{agent}\n{al['type']}", float(al["t_s"]), y=0.97, dx=5)
     ax.set_yscale("log")
     ax.set_ylabel("information cost H")
     ax.set_title("Real-time vs expected information cost")

@@ -282,6 +282,7 @@ def plot_story(
         _plt,
         _unique_legend,
         agent_rgb,
+        alarm_note,
         fault_windows,
     )
 
@@ -307,17 +308,8 @@ def plot_story(
         drawn.append(_plot_row(ax, delivered, agent.get("alarms") or [], persistence, end))
         _mark_alarms(ax, summary, i, annotate=False)
         for alarm in agent.get("alarms") or []:
-            ax.annotate(
-                f"ALARM {alarm['type']} at {float(alarm['t_s']):.0f} s",
-                xy=(float(alarm["t_s"]), 0.88),
-                xycoords=("data", "axes fraction"),
-                xytext=(4, 0),
-                textcoords="offset points",
-                va="top",
-                fontsize=8,
-                color="#d62728",
-                fontweight="bold",
-            )
+            text = f"ALARM {alarm['type']} at {float(alarm['t_s']):.0f} s"
+            alarm_note(ax, text, float(alarm["t_s"]), y=0.88, dx=4, fontsize=8)
         ax.set_ylabel(
             f"agent-{i}", rotation=0, ha="right", va="center", fontweight="bold", color=agent_rgb(i)
         )
