@@ -37,7 +37,13 @@ from swarm_fdir.wire.runtime import (
     resend,
     route,
 )
-from swarm_fdir.wire.shell import BadInput, NodeOptions, load_checked, open_node_bus
+from swarm_fdir.wire.shell import (
+    BadInput,
+    NodeOptions,
+    failure_exit,
+    load_checked,
+    open_node_bus,
+)
 from swarm_fdir.wire.worldcache import world_for
 
 STARTUP_TIMEOUT_S = 120.0
@@ -109,12 +115,8 @@ def main(opts: NodeOptions) -> int:
                 heartbeat_state=state,
                 agent_hosts=opts.agent_hosts,
             )
-    except BadInput as exc:
-        print(f"fdir: {exc}", file=sys.stderr)
-        return ExitCode.BAD_INPUT
-    except OSError as exc:  # a full disk: one line, no traceback
-        print(f"fdir: sim: cannot write its outputs: {exc.strerror or exc}", file=sys.stderr)
-        return ExitCode.FAILED
+    except (BadInput, OSError) as exc:
+        return failure_exit(keys.SIM, exc)
     finally:
         if heartbeat is not None:
             heartbeat.set()

@@ -352,9 +352,15 @@ def serve_hosted(
             return run_node(
                 hosted, process, opts.run_id, bus, opts.out, digests=scenario_digests(scenario)
             )
-    except BadInput as exc:
+    except (BadInput, OSError) as exc:
+        return failure_exit(process, exc)
+
+
+def failure_exit(process: str, exc: BadInput | OSError) -> ExitCode:
+    """One line on stderr for a process that could not run, and its exit code: bad input
+    (``BAD_INPUT``) or an output it cannot write, such as a full disk (``FAILED``, no traceback)."""
+    if isinstance(exc, BadInput):
         print(f"fdir: {exc}", file=sys.stderr)
         return ExitCode.BAD_INPUT
-    except OSError as exc:  # a full disk: one line, no traceback
-        print(f"fdir: {process}: cannot write its outputs: {exc.strerror or exc}", file=sys.stderr)
-        return ExitCode.FAILED
+    print(f"fdir: {process}: cannot write its outputs: {exc.strerror or exc}", file=sys.stderr)
+    return ExitCode.FAILED
