@@ -32,6 +32,8 @@ from typing import Any
 
 import numpy as np
 
+from swarm_fdir.studies import figures
+
 FIRED_TEST: dict[str, tuple[str, str, str]] = {
     "pointing_actuator": ("pointing_err_rad", "pointing_thr_rad", "pointing error / its threshold"),
     "orbit_actuator": ("vel_dev_mps", "vel_thr_mps", "velocity residual / its threshold"),
@@ -138,8 +140,6 @@ def _plot_row(
     """One agent's tests over their thresholds, the unarmed spans, exceedances, open alarms;
     returns what was drawn (``unarmed`` spans, each test's ``ratios`` and ``exceeding`` count)."""
     drawn: dict[str, Any] = {"unarmed": unarmed_periods(rows), "tests": {}}
-    from swarm_fdir.studies.figures import ALARM_RGB
-
     for lo, hi in unarmed_periods(rows):
         ax.axvspan(
             lo,
@@ -158,7 +158,7 @@ def _plot_row(
             0.97,
             lo,
             hi,
-            color=ALARM_RGB,
+            color=figures.ALARM_RGB,
             lw=5,
             transform=ax.get_xaxis_transform(),
             label="alarm open",
@@ -170,7 +170,7 @@ def _plot_row(
     for kind in dict.fromkeys(str(a.get("type")) for a in alarms):
         if kind in FIRED_TEST:
             stat, thr, label = FIRED_TEST[kind]
-            tests.append((stat, thr, label, ALARM_RGB, stat == "sensor_log_ratio"))
+            tests.append((stat, thr, label, figures.ALARM_RGB, stat == "sensor_log_ratio"))
         for (stat, thr, label), colour in zip(
             EXTRA_TESTS.get(kind, ()), ("#7b3294", "#1b7837"), strict=False
         ):
@@ -226,11 +226,11 @@ def stat_type_in(row: dict, stat: str) -> bool:
 
 def _plot_strip(ax, series: dict, summary: dict, rows: list[dict], agent: int) -> None:
     """The agent's link to the ground: out of range, each report's delivery, in-range drops."""
-    from swarm_fdir.studies.figures import DOWN_RGB, link_down_periods
-
     end = float(summary.get("sim_time_s", 0.0))
-    for lo, hi in link_down_periods(series, agent, end):
-        ax.axvspan(lo, hi, color=DOWN_RGB, lw=0, zorder=0, label="out of the ground's range")
+    for lo, hi in figures.link_down_periods(series, agent, end):
+        ax.axvspan(
+            lo, hi, color=figures.DOWN_RGB, lw=0, zorder=0, label="out of the ground's range"
+        )
     scen = summary.get("scenario_resolved") or {}
     latency = float((scen.get("comms") or {}).get("latency_s", 0.0))
     dt = float((scen.get("time") or {}).get("dt_s", 1.0))
@@ -276,17 +276,7 @@ def plot_story(
 ) -> list[dict[str, Any]]:
     """Write the story figure (see the module docstring) to ``out``; returns what each agent's
     row drew (``_plot_row``: unarmed spans, each test's ratios and exceedances)."""
-    from swarm_fdir.studies.figures import (
-        TRUTH_RGB,
-        _mark_alarms,
-        _plt,
-        _unique_legend,
-        agent_rgb,
-        alarm_note,
-        fault_windows,
-    )
-
-    plt = _plt()
+    plt = figures._plt()
     agents = summary["agents"]
     n = len(agents)
     persistence = int(
@@ -303,15 +293,22 @@ def plot_story(
         ax, strip = axes[2 * i], axes[2 * i + 1]
         rows = sorted((r for r in windows if r["agent"] == i), key=lambda r: r["t_s"])
         delivered = [r for r in rows if r.get("status") == "delivered"]
-        for lo, hi, _ in fault_windows(summary, i):
-            ax.axvspan(lo, hi, color=TRUTH_RGB, alpha=0.3, lw=0, zorder=0, label="fault (truth)")
+        for lo, hi, _ in figures.fault_windows(summary, i):
+            ax.axvspan(
+                lo, hi, color=figures.TRUTH_RGB, alpha=0.3, lw=0, zorder=0, label="fault (truth)"
+            )
         drawn.append(_plot_row(ax, delivered, agent.get("alarms") or [], persistence, end))
-        _mark_alarms(ax, summary, i, annotate=False)
+        figures._mark_alarms(ax, summary, i, annotate=False)
         for alarm in agent.get("alarms") or []:
             text = f"ALARM {alarm['type']} at {float(alarm['t_s']):.0f} s"
-            alarm_note(ax, text, float(alarm["t_s"]), y=0.88, dx=4, fontsize=8)
+            figures.alarm_note(ax, text, float(alarm["t_s"]), y=0.88, dx=4, fontsize=8)
         ax.set_ylabel(
-            f"agent-{i}", rotation=0, ha="right", va="center", fontweight="bold", color=agent_rgb(i)
+            f"agent-{i}",
+            rotation=0,
+            ha="right",
+            va="center",
+            fontweight="bold",
+            color=figures.agent_rgb(i),
         )
         ax.text(
             1.005,
@@ -332,7 +329,7 @@ def plot_story(
         y=0.998,
         fontsize=10,
     )
-    _unique_legend(
+    figures._unique_legend(
         fig,
         axes,
         loc="upper center",
