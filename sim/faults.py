@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -45,18 +45,9 @@ from swarm_fdir.scenario.faults import FAULT_BY_NAME, Effect, Sizing
 ORBIT_IMPULSE_PERIOD_S = 60.0
 
 
-@dataclass(frozen=True, kw_only=True)
-class ActiveFault:
-    """A fault of the plan with its own random stream."""
-
-    agent: int
-    type: str
-    start_s: float
-    end_s: float
-    magnitude: float
-    mode: str = "scaled"
-    ramp_s: float = 0.0
-    colluding_with: int = -1
+class ActiveFault(FaultSpec):
+    """A fault of the plan (its :class:`~swarm_fdir.scenario.FaultSpec`, one definition of the
+    fields) with what the truth asks of it; :class:`FaultPlan` gives each its own random stream."""
 
     @property
     def effect(self) -> Effect:
@@ -116,17 +107,7 @@ class FaultPlan:
     ) -> None:
         self.dt_s = dt_s
         self.faults = [
-            ActiveFault(
-                agent=f.agent,
-                type=f.type,
-                start_s=f.start_s,
-                end_s=f.start_s + f.duration_s,
-                magnitude=f.magnitude,
-                mode=f.mode,
-                ramp_s=f.ramp_s,
-                colluding_with=f.colluding_with,
-            )
-            for f in faults
+            ActiveFault(**{k.name: getattr(f, k.name) for k in fields(f)}) for f in faults
         ]
         children = seed.spawn(max(1, len(self.faults)))
         self.rngs = [np.random.default_rng(c) for c in children[: len(self.faults)]]
