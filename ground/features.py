@@ -102,6 +102,8 @@ class FeatureExtractor:
         self.shadow = shadow
         self.p_test = p_test
         self.step = step_model(scenario)
+        self.nav_noise_m = scenario.sensor.nav_noise_m
+        self.sigma_calibration = scenario.sensor.sigma_calibration_noise
         # the camera's calibration bias is one draw per run: its test spends p once per run
         self.windows_per_run = scenario.time.duration_s / scenario.fdir.report_interval_s
         self.dv_sigmas = (
@@ -122,10 +124,8 @@ class FeatureExtractor:
         resid = dev - trend
         st.deviations.append((tick_b, dev))
         ticks = tick_b - tick_a
-        pos_thr = position_threshold_m(self.step.nav_noise_m, self.p_test, factor)
-        vel_thr = velocity_threshold_mps(
-            self.step.nav_noise_m, self.world.n_rad_s, self.p_test, factor
-        )
+        pos_thr = position_threshold_m(self.nav_noise_m, self.p_test, factor)
+        vel_thr = velocity_threshold_mps(self.nav_noise_m, self.world.n_rad_s, self.p_test, factor)
         if self.world.flight is not None:  # a planned maneuver: its execution error is healthy
             spread_m, spread_mps = execution_spread(
                 self.world.flight.agents[agent],
@@ -153,12 +153,10 @@ class FeatureExtractor:
             "pos_thr_m": pos_thr,
             # nav-bias hypothesis: the residual holds still between two flagged windows
             "pos_step_m": step,
-            "pos_step_thr_m": position_threshold_m(
-                self.step.nav_noise_m, self.p_test, 2.0 * factor
-            ),
+            "pos_step_thr_m": position_threshold_m(self.nav_noise_m, self.p_test, 2.0 * factor),
             "vel_thr_mps": vel_thr,
             "sensor_log_thr": sensor_log_threshold(
-                self.step.sigma_calibration_noise, ticks, self.p_test, self.windows_per_run
+                self.sigma_calibration, ticks, self.p_test, self.windows_per_run
             ),
             "pointing_thr_rad": pointing_threshold_rad(
                 self.step.attitude_noise_rad, ticks, self.p_test
