@@ -33,6 +33,7 @@ from swarm_fdir.wire.lockstep import (
     conflict_event,
     ground_sync_tick,
 )
+from swarm_fdir.wire.ports import CoreOutputs
 from swarm_fdir.wire.schema import (
     Frame,
     Limits,
@@ -49,7 +50,7 @@ from swarm_fdir.wire.schema import (
     packet_problem,
     same_message,
 )
-from swarm_fdir.wire.telemetry import LinkState, Telemetry
+from swarm_fdir.wire.telemetry import LinkState
 
 COUNTERS_EVERY_TICKS = 10  # per-link counters in the telemetry (for the recording) this often
 MAX_COPIES = 4
@@ -113,7 +114,7 @@ CROWDED = "too_many_copies"
 OVER_BUDGET = "over_budget"
 
 
-class CommsCore:
+class CommsCore(CoreOutputs):
     """Comm-model proxy for a scenario (public part) and the comms component seed."""
 
     def __init__(
@@ -123,6 +124,7 @@ class CommsCore:
         ground_pos_lvlh_m: np.ndarray,
         n_pois: int | None = None,
     ) -> None:
+        super().__init__()
         self.n_agents = scenario.agents.count
         self.dt_ns = scenario.time.dt_ns
         self.n_ticks = scenario.time.n_ticks
@@ -162,9 +164,6 @@ class CommsCore:
         self.budget_bytes = sender_budget_bytes(self.n_agents, self.limits.n_pois)
         self._held_bytes: dict[str, int] = defaultdict(int)  # per sender, in ``_tx``
         self.peak_held_bytes = 0  # all senders together (the summary reports it)
-        self.rejected: dict[str, int] = {}
-        self.events: list[RunEvent] = []
-        self.telemetry: list[Telemetry] = []
 
     def subscriptions(self) -> list[Topic]:
         """Logical topics this core consumes."""
@@ -179,10 +178,6 @@ class CommsCore:
     def publishes(self) -> list[Topic]:
         """Logical topics this core publishes on."""
         return [Topic("mail"), Topic("clock"), *[Topic("rx", node) for node in self.nodes]]
-
-    def reject(self, reason: str) -> None:
-        """Count a rejected input."""
-        self.rejected[reason] = self.rejected.get(reason, 0) + 1
 
     def refused(self, publisher: str, tick: int | None, fingerprint: int, reason: str) -> None:
         """Remember a bundle the shell refused (``reason``) from ``publisher`` for ``tick``:

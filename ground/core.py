@@ -48,6 +48,7 @@ from swarm_fdir.wire.lockstep import (
     accept_stop,
     conflict_event,
 )
+from swarm_fdir.wire.ports import CoreOutputs
 from swarm_fdir.wire.recovery_commands import NavCorrection, Passivate, QuarantineSource
 from swarm_fdir.wire.schema import (
     Ack,
@@ -63,7 +64,7 @@ from swarm_fdir.wire.schema import (
     message_problem,
     packet_problem,
 )
-from swarm_fdir.wire.telemetry import GroundCost, ReportPoint, Telemetry
+from swarm_fdir.wire.telemetry import GroundCost, ReportPoint
 
 
 @dataclass
@@ -164,10 +165,11 @@ class Detector(Protocol):
         ...
 
 
-class GroundCore:
+class GroundCore(CoreOutputs):
     """Central ground agent."""
 
     def __init__(self, scenario: Scenario, world: World, *, detector: Detector) -> None:
+        super().__init__()
         self.scenario = scenario
         self.world = world
         self.n_agents = scenario.agents.count
@@ -200,9 +202,6 @@ class GroundCore:
         self.plan: object | None = None  # the flight plan (``planning.flight_plan``), if flown
         self.comms_radius_m = scenario.comms.radius_m
         self._ground_pos = as_vec(world.ground_pos_lvlh_m)
-        self.rejected: dict[str, int] = {}
-        self.events: list[RunEvent] = []
-        self.telemetry: list[Telemetry] = []
 
     def subscriptions(self) -> list[Topic]:
         """Logical topics this core consumes."""
@@ -227,10 +226,6 @@ class GroundCore:
             return True
         (x, y, z), (gx, gy, gz) = newest.nav_pos_lvlh_m, self._ground_pos
         return norm((x - gx, y - gy, z - gz)) <= self.comms_radius_m
-
-    def reject(self, reason: str) -> None:
-        """Count a rejected input."""
-        self.rejected[reason] = self.rejected.get(reason, 0) + 1
 
     def accept(self, msg: Message) -> None:
         """Hold one decoded input for its tick (a bad stop or a conflict is counted, not raised)."""

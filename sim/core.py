@@ -53,6 +53,7 @@ from swarm_fdir.wire import keys
 from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.keys import Topic
 from swarm_fdir.wire.lockstep import TickInbox, conflict_event, mail_tick
+from swarm_fdir.wire.ports import CoreOutputs
 from swarm_fdir.wire.schema import (
     AgentStep,
     Frame,
@@ -67,7 +68,7 @@ from swarm_fdir.wire.schema import (
     message_problem,
     vec3,
 )
-from swarm_fdir.wire.telemetry import ManeuverSample, Telemetry, TruthSample
+from swarm_fdir.wire.telemetry import ManeuverSample, TruthSample
 
 
 class ProcessLost(RunEvent, kind="process_lost"):
@@ -98,10 +99,11 @@ class ScenarioMismatch(RunEvent, kind="scenario_mismatch"):
     detail: str
 
 
-class SimCore:
+class SimCore(CoreOutputs):
     """Clock master and truth for a full scenario (with its fault plan)."""
 
     def __init__(self, scenario: Scenario, world: World) -> None:
+        super().__init__()
         self.scenario = scenario
         self.world = world
         self.n_agents = scenario.agents.count
@@ -174,9 +176,6 @@ class SimCore:
         self._closed_tick = -1  # the newest tick whose frame is closed
         self._mail_due = False  # the sim waits for Mail(tick) (valid once that frame is closed)
         self._sent_ticks: set[int] = set()  # ticks with radio traffic (recent ones only)
-        self.rejected: dict[str, int] = {}
-        self.events: list[RunEvent] = []
-        self.telemetry: list[Telemetry] = []
 
     # ------------------------------------------------------------------ inputs
     def subscriptions(self) -> list[Topic]:
@@ -200,10 +199,6 @@ class SimCore:
     def stopped(self) -> bool:
         """The run is over (the clock master's own stop)."""
         return self.finished
-
-    def reject(self, reason: str) -> None:
-        """Count a rejected input."""
-        self.rejected[reason] = self.rejected.get(reason, 0) + 1
 
     def accept(self, msg: Message) -> None:
         """Hold one decoded input for the barrier (only the barrier's tick and the next one)."""

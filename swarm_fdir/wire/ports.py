@@ -144,3 +144,17 @@ class RefusalAware(Protocol):
     def refused(self, publisher: str, tick: int | None, fingerprint: int, reason: str) -> None:
         """``publisher``'s message for ``tick`` with wire fingerprint ``fingerprint`` was refused."""
         ...
+
+
+class CoreOutputs:
+    """What every core keeps for its shell (:class:`NodeCore`): the inputs it rejected, by
+    reason, and the events and telemetry the shell drains after every step."""
+
+    def __init__(self) -> None:
+        self.rejected: dict[str, int] = {}
+        self.events: list[RunEvent] = []
+        self.telemetry: list[Telemetry] = []
+
+    def reject(self, reason: str) -> None:
+        """Count a rejected input."""
+        self.rejected[reason] = self.rejected.get(reason, 0) + 1
