@@ -64,6 +64,7 @@ from swarm_fdir.inspection.pointing import (
 from swarm_fdir.inspection.visibility import Visibility
 from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario
+from swarm_fdir.scenario.views import step_model
 
 
 def random_directions_in_cone(
@@ -113,15 +114,13 @@ class ShadowSwarm:
         sample_stride: int = 5,
     ) -> None:
         self.world = world
+        self.step_model = step_model(scenario)
         self.n = scenario.agents.count
         self.m = world.pois.count
         self.phi = world.pois.importance
         self.dt_s = scenario.time.dt_s
         self.k = scenario.sensor.variance_coeff
-        self.max_slew = scenario.sensor.slew_rate_rad_s * self.dt_s
-        self.radius_m = scenario.comms.radius_m
         self.consensus_every = round(scenario.fdir.consensus_interval_s / self.dt_s)
-        self.report_every = round(scenario.fdir.report_interval_s / self.dt_s)
         self.epsilon = scenario.fdir.epsilon_rad
         self.samples = samples
         self.stride = sample_stride
@@ -262,7 +261,7 @@ class ShadowSwarm:
                 self.psi[i] = consensus_weights(self.information(i))
             self._weight = None
             self.since_epoch[:] = 0.0
-        if k % self.report_every == 0 and self.samples:
+        if k % self.step_model.report_every == 0 and self.samples:
             self.offsets = random_directions_in_cone(
                 self.rng, self.command, self.epsilon, self.samples
             )
@@ -311,7 +310,9 @@ class ShadowSwarm:
             self.switch_ratio,
         )
         self.command = command
-        self.boresight = slew_towards(self.boresight, self.actuator.push(command), self.max_slew)
+        self.boresight = slew_towards(
+            self.boresight, self.actuator.push(command), self.step_model.max_slew_rad
+        )
         self.tick += 1
 
     def _band_edges(

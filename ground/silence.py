@@ -115,10 +115,12 @@ class SilenceMonitor:
         self.world = world
         self.shadow = shadow
         self.state = states
-        self.step = step_model(scenario)
+        self.step_model = step_model(scenario)
         # the plan's range must clear the radius by the drift it may be off by (J2: metres per
         # orbit for 50 m PROs); never more than a tenth of the radius (small formations)
-        self.silence_margin_m = min(SILENCE_MARGIN_M, SILENCE_MARGIN_FRACTION * self.step.radius_m)
+        self.silence_margin_m = min(
+            SILENCE_MARGIN_M, SILENCE_MARGIN_FRACTION * self.step_model.radius_m
+        )
         self.latency_ticks = scenario.comms.latency_ticks
         # a window's report may come with its last retry: silence is judged after that arrives
         self.last_retry_ticks = max(report_retry_ticks(scenario), default=0)
@@ -141,7 +143,7 @@ class SilenceMonitor:
     ) -> list[FdirEvent]:
         """Check the report tick whose last retry's delivery time has just passed, if any."""
         check_tick = tick - 1 - self.latency_ticks - self.last_retry_ticks
-        if check_tick > 0 and check_tick % self.step.report_every == 0:
+        if check_tick > 0 and check_tick % self.step_model.report_every == 0:
             return self.check(check_tick, t_ns, reports)
         return []
 
@@ -252,8 +254,10 @@ class SilenceMonitor:
             loss,
             st.neighbour_run,
             self.neighbour_loss_rate(),
-            self.step.persistence,
-            (self.step.n_agents - 1) * self.step.report_every / self.shadow.consensus_every,
+            self.step_model.persistence,
+            (self.step_model.n_agents - 1)
+            * self.step_model.report_every
+            / self.shadow.consensus_every,
             false_alarm=SILENCE_FALSE_ALARM if p_run is None else self.link_model_budget,
             p_ground_after_miss=self.ground_loss_after_miss(),
             p_ground_run=p_run,
@@ -321,12 +325,14 @@ class SilenceMonitor:
         -- and the trial is neutral. Fewer restarts never weaken the bound: each counted stale
         row still happens to a live agent with probability at most the loss rate.
         """
-        if not 0 <= sender < self.step.n_agents:
+        if not 0 <= sender < self.step_model.n_agents:
             return []
         events: list[FdirEvent] = []
         src = list(sources)
         totals = {
-            s: float(r.sum()) for s, r in zip(src, rows, strict=True) if 0 <= s < self.step.n_agents
+            s: float(r.sum())
+            for s, r in zip(src, rows, strict=True)
+            if 0 <= s < self.step_model.n_agents
         }
         st_s = self.state[sender]
         st_s.alive_at(epoch_tick)
@@ -334,13 +340,13 @@ class SilenceMonitor:
         c = self.shadow.consensus_every
         k_e, k_prev = epoch_tick - c, epoch_tick - 2 * c
         trials = st_s.alarm is None and k_prev >= 0
-        pos = self.world.planned_positions_lvlh_m(k_e * self.step.dt_s) if trials else None
+        pos = self.world.planned_positions_lvlh_m(k_e * self.step_model.dt_s) if trials else None
         for i, total in totals.items():
             st = self.state[i]
             if trials and i != sender and pos is not None:
                 near = (
                     np.linalg.norm(pos[i] - pos[sender])
-                    <= self.step.radius_m - self.silence_margin_m
+                    <= self.step_model.radius_m - self.silence_margin_m
                 )
                 half = k_prev + c // 2
                 gained = (
@@ -373,16 +379,16 @@ class SilenceMonitor:
         window's last retry has passed. A trial needs the plan within range (less the margin)
         both at the report tick and at that last retry (an agent leaving range mid-window stops
         retrying: its miss rate would not be the in-range windows' one)."""
-        pos = self.world.planned_positions_lvlh_m(report_tick * self.step.dt_s)
+        pos = self.world.planned_positions_lvlh_m(report_tick * self.step_model.dt_s)
         last_tick = report_tick + self.last_retry_ticks
         pos_last = (
-            self.world.planned_positions_lvlh_m(last_tick * self.step.dt_s)
+            self.world.planned_positions_lvlh_m(last_tick * self.step_model.dt_s)
             if self.last_retry_ticks
             else pos
         )
-        expected_seq = report_tick // self.step.report_every
+        expected_seq = report_tick // self.step_model.report_every
         loss = self.ground_loss_rate()
-        reach = self.step.radius_m - self.silence_margin_m
+        reach = self.step_model.radius_m - self.silence_margin_m
         events = []
         for i, st in enumerate(self.state):
             in_range = (

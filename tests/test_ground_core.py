@@ -279,7 +279,7 @@ def test_the_silence_test_uses_the_link_model_until_the_losses_reject_it(setup) 
     bursty = scenario_from_dict(doc)
     det = FdirDetector(bursty, world)
     monitor = det.silence
-    every = monitor.report_every
+    every = monitor.step_model.report_every
     assert monitor.try_offsets[0] == 0 and len(monitor.try_offsets) == 3
     st = det.state[0]
     st.silence_misses = [(10 * every, False), (11 * every, False)]

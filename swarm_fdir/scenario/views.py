@@ -48,6 +48,7 @@ class StepModel:
         attitude_noise_rad: attitude knowledge noise, 1-sigma [rad].
         sigma_calibration_noise: 1-sigma of the camera's calibration bias (relative).
         radius_m: the communication radius [m].
+        max_slew_rad: the largest boresight turn in one step [rad] (slew rate x step).
     """
 
     n_agents: int
@@ -59,6 +60,7 @@ class StepModel:
     attitude_noise_rad: float
     sigma_calibration_noise: float
     radius_m: float
+    max_slew_rad: float
 
 
 def step_model(scenario: Scenario) -> StepModel:
@@ -74,6 +76,7 @@ def step_model(scenario: Scenario) -> StepModel:
         attitude_noise_rad=sensor.attitude_noise_rad,
         sigma_calibration_noise=sensor.sigma_calibration_noise,
         radius_m=scenario.comms.radius_m,
+        max_slew_rad=sensor.slew_rate_rad_s * scenario.time.dt_s,
     )
 
 
