@@ -491,9 +491,8 @@ class FdirDetector:
             self.global_check.note_share(packet_agent, epoch_tick)
         self.shadow.step()
         fired = self.global_check.step(tick, view.map_cost())
-        if fired:
-            detail = {k: v for k, v in fired.items() if k not in ("t_ns", "kind")}
-            events.append(event(fired["kind"], fired["t_ns"], None, None, **detail))
+        if fired is not None:
+            events.append(fired)
         if tick % 10 == 0:
             telemetry.append(NominalCost(t_ns=t_ns, h_nom=self.global_check.h_nom))
         events += self.silence.on_tick(tick, t_ns, view.reports)

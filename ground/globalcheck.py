@@ -15,9 +15,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from swarm_fdir.ground.alarms import FdirEvent, event
 from swarm_fdir.inspection.prediction import NominalSwarm
 from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario
+
+GLOBAL_ALARM = "global_alarm"
+"""The kind of the event the check raises (no agent, no type: the swarm's task is late)."""
 
 
 class GlobalCheck:
@@ -70,7 +74,7 @@ class GlobalCheck:
             rows[agent] = self.rows_at_epoch[known][agent]
         return float(np.dot(self.phi, 1.0 / (self.prior_info + rows.sum(axis=0))))
 
-    def step(self, tick: int, h_ground: float) -> dict | None:
+    def step(self, tick: int, h_ground: float) -> FdirEvent | None:
         """Advance to ``tick``; returns the global alarm event the first time it fires."""
         if tick % self.consensus_every == 0:  # the epoch snapshot precedes the epoch tick's step
             self.rows_at_epoch[tick] = self.nominal.map.gains.copy()
@@ -83,10 +87,9 @@ class GlobalCheck:
         armed = self.alarm_t_s is None and t_s > 2 * self.consensus_every * self.dt_s
         if armed and self.integral >= self.threshold * t_s:
             self.alarm_t_s = t_s
-            return {
-                "t_ns": round(t_s * 1e9),
-                "kind": "global_alarm",
-                "integral": self.integral,
-                "threshold": self.threshold * t_s,
-            }
+            t_ns = round(t_s * 1e9)
+            threshold = self.threshold * t_s
+            return event(
+                GLOBAL_ALARM, t_ns, None, None, integral=self.integral, threshold=threshold
+            )
         return None
