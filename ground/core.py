@@ -164,6 +164,15 @@ class Detector(Protocol):
         """Per-agent alarms and detector state for the summary."""
         ...
 
+    def information_ratio(self, agent: int, since_t_ns: int) -> float | None:
+        """What ``agent``'s booked information is worth from ``since_t_ns`` on (reported over
+        predicted), or None without evidence: a quarantine's weight is its inverse."""
+        ...
+
+    def position_residual_m(self, agent: int) -> tuple[float, float, float] | None:
+        """``agent``'s newest position residual (LVLH, m), or None: the nav uplink's estimate."""
+        ...
+
 
 class GroundCore(CoreOutputs):
     """Central ground agent."""
@@ -464,8 +473,7 @@ class GroundCore(CoreOutputs):
         if d.action not in (APPLY, UNDO):
             return True, 0.0, ()  # recovered: the correction stays, nothing to send
         if d.policy is Recovery.QUARANTINE:
-            ratio = getattr(self.detector, "information_ratio", lambda _a, _t: None)
-            gain = ratio(d.agent, d.evidence_t_ns) if on else None
+            gain = self.detector.information_ratio(d.agent, d.evidence_t_ns) if on else None
             weight = min(1.0, 1.0 / gain) if gain is not None and gain > 0 else 0.0
             retracted = self.map.quarantine(d.agent, d.evidence_t_ns, weight) if on else 0.0
             if not on:
@@ -478,7 +486,7 @@ class GroundCore(CoreOutputs):
         if d.policy is Recovery.PASSIVATE:
             return True, 0.0, (self.send_command(d.agent, Passivate(on=on)),)
         if d.policy is Recovery.NAV_UPLINK:
-            estimate = getattr(self.detector, "position_residual_m", lambda _a: None)(d.agent)
+            estimate = self.detector.position_residual_m(d.agent)
             if estimate is None:
                 return False, 0.0, ()
             bias = estimate if on else (0.0, 0.0, 0.0)
