@@ -329,7 +329,7 @@ class GroundCore(CoreOutputs):
         share_acks: dict[int, list[int]],
     ) -> None:
         payload = packet.payload
-        agent = getattr(payload, "agent", -1)
+        agent = payload.agent
         if not 0 <= agent < self.n_agents or packet.src != keys.agent_node(agent):
             self.reject("forged_source")
             return

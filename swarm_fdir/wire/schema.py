@@ -82,6 +82,14 @@ class TickedMessage(Message):
 
 
 @dataclass(frozen=True, kw_only=True)
+class RadioPayload(Message):
+    """A radio payload (``Packet.payload``: ``PAYLOAD_KINDS``): ``agent`` is the agent it comes
+    from (``Report``, ``InfoShare``, ``CommandAck``) or is addressed to (``Ack``, ``Command``)."""
+
+    agent: int
+
+
+@dataclass(frozen=True, kw_only=True)
 class SensorFrame(TickedMessage):
     """Sim -> agent: the agent's own sensors at ``tick`` (onboard, not over the radio).
 
@@ -141,7 +149,7 @@ class Frame(TickedMessage):
 
 
 @dataclass(frozen=True, kw_only=True)
-class Report(Message):
+class Report(RadioPayload):
     """Agent -> ground (radio): cumulative task progress; ``seq`` is the report number.
 
     Cumulative values make a lost report cost only resolution. ``h_i`` is the agent's cumulative
@@ -159,7 +167,6 @@ class Report(Message):
     """
 
     KIND: ClassVar[str] = "report"
-    agent: int
     h_i: float
     n_obs: int
     gain_sum: float
@@ -176,7 +183,7 @@ class Report(Message):
 
 
 @dataclass(frozen=True, kw_only=True)
-class InfoShare(Message):
+class InfoShare(RadioPayload):
     """Agent -> neighbours and ground (radio): cumulative information gains per source agent.
 
     ``gains[j]`` is the cumulative information agent ``sources[j]`` added to each POI, as known to
@@ -185,24 +192,22 @@ class InfoShare(Message):
     """
 
     KIND: ClassVar[str] = "info_share"
-    agent: int
     sources: tuple[int, ...]
     gains: FloatArray  # (S, M)
 
 
 @dataclass(frozen=True, kw_only=True)
-class Ack(Message):
+class Ack(RadioPayload):
     """Ground -> agent (radio): report sequence numbers received (store-and-forward pruning),
     and the information-share sequence numbers received (the agent stops re-sending them)."""
 
     KIND: ClassVar[str] = "ack"
-    agent: int
     acked: tuple[int, ...]
     shares: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True, kw_only=True)
-class Command(Message):
+class Command(RadioPayload):
     """Ground -> agent (radio): one command, re-sent by the ground until the agent acks it.
 
     ``command_id`` (>= 1) is unique in the run: the agent executes each id once and acks every
@@ -210,7 +215,6 @@ class Command(Message):
     (``wire.commands.COMMAND_KINDS``), whose arguments class reads ``ints`` and ``floats``."""
 
     KIND: ClassVar[str] = "command"
-    agent: int
     command_id: int
     command: str
     ints: tuple[int, ...] = ()
@@ -218,17 +222,16 @@ class Command(Message):
 
 
 @dataclass(frozen=True, kw_only=True)
-class CommandAck(Message):
+class CommandAck(RadioPayload):
     """Agent -> ground (radio): the command ids the agent received (executed now or before, or
     refused: ``refused`` lists those); the ground stops re-sending them."""
 
     KIND: ClassVar[str] = "command_ack"
-    agent: int
     command_ids: tuple[int, ...]
     refused: tuple[int, ...] = ()
 
 
-PAYLOAD_KINDS: tuple[type[Message], ...] = (Report, InfoShare, Ack, Command, CommandAck)
+PAYLOAD_KINDS: tuple[type[RadioPayload], ...] = (Report, InfoShare, Ack, Command, CommandAck)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -237,7 +240,7 @@ class Packet:
 
     src: str
     dst: str
-    payload: Message
+    payload: RadioPayload
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -831,9 +834,9 @@ def _agent_ok(agent: int, limits: Limits) -> bool:
     return 0 <= agent < limits.n_agents
 
 
-def payload_problem(payload: Message, limits: Limits) -> str | None:
+def payload_problem(payload: RadioPayload, limits: Limits) -> str | None:
     """Why a radio payload does not fit the scenario (a reason tag), or None."""
-    if not _agent_ok(getattr(payload, "agent", -1), limits):
+    if not _agent_ok(payload.agent, limits):
         return "agent_out_of_range"
     if isinstance(payload, Report):
         if not -1 <= payload.target_poi < limits.n_pois:
