@@ -37,6 +37,7 @@ __all__ = [
     "FaultMode",
     "Signature",
     "Sizing",
+    "label_of",
     "of_effect",
     "of_signature",
 ]
@@ -140,6 +141,7 @@ class FaultKind:
 
     Attributes:
         name: ``faults[].type`` in the scenario file (and the type the detector reports).
+        label: its name in words, for the reports' readers (default: the name, spaced).
         si_unit: the unit of the stored (SI) magnitude (``scenario.MAGNITUDE_UNIT``).
         file_unit: the unit of ``faults[].magnitude`` in the file (parser messages).
         lo, hi, lo_open, hi_open: allowed magnitude range in file units.
@@ -158,6 +160,7 @@ class FaultKind:
     """
 
     name: str
+    label: str = ""
     si_unit: str
     file_unit: str
     lo: float
@@ -176,6 +179,8 @@ class FaultKind:
     modes: tuple[FaultMode, ...] = ()
 
     def __post_init__(self) -> None:
+        if not self.label:
+            object.__setattr__(self, "label", self.name.replace("_", " "))
         if not self.modes:
             default = FaultMode(
                 name=DEFAULT_MODE,
@@ -222,6 +227,7 @@ class FaultKind:
 
 ORBIT_ACTUATOR: Final = FaultKind(
     name="orbit_actuator",
+    label="orbit actuator fault",
     si_unit="m/s",
     file_unit="m/s, 1-sigma impulse every 60 s",
     lo=0.0,
@@ -244,6 +250,7 @@ ORBIT_ACTUATOR: Final = FaultKind(
 )
 POINTING_ACTUATOR: Final = FaultKind(
     name="pointing_actuator",
+    label="pointing actuator fault",
     si_unit="deg in the file, rad inside",
     file_unit="deg, 1-sigma",
     lo=0.0,
@@ -269,6 +276,7 @@ POINTING_ACTUATOR: Final = FaultKind(
 )
 INSPECTION_SENSOR: Final = FaultKind(
     name="inspection_sensor",
+    label="degraded inspection camera",
     si_unit="variance multiplier",
     file_unit="variance multiplier",
     lo=0.0,
@@ -283,6 +291,7 @@ INSPECTION_SENSOR: Final = FaultKind(
 )
 NAV_SENSOR: Final = FaultKind(
     name="nav_sensor",
+    label="navigation bias",
     si_unit="m",
     file_unit="m",
     lo=0.0,
@@ -296,6 +305,7 @@ NAV_SENSOR: Final = FaultKind(
 )
 SPURIOUS_REPORT: Final = FaultKind(
     name="spurious_report",
+    label="spurious progress reports",
     si_unit="multiplier on H_i increments",
     file_unit="multiplier",
     lo=0.0,
@@ -323,6 +333,7 @@ SPURIOUS_REPORT: Final = FaultKind(
 )
 TRANSMITTER_LOSS: Final = FaultKind(
     name="transmitter_loss",
+    label="transmitter loss",
     si_unit="none (must be 0)",
     file_unit="no magnitude",
     lo=0.0,
@@ -353,6 +364,13 @@ _BY_EFFECT: Final[Mapping[Effect, FaultKind]] = MappingProxyType({k.effect: k fo
 _BY_SIGNATURE: Final[Mapping[Signature, FaultKind]] = MappingProxyType(
     {k.signature: k for k in FAULTS}
 )
+
+
+def label_of(type_name: str) -> str:
+    """The human label of fault type ``type_name`` (the name itself if this version does not
+    know it: a summary written by another version)."""
+    kind = FAULT_BY_NAME.get(type_name)
+    return kind.label if kind is not None else type_name
 
 
 def of_effect(effect: Effect) -> FaultKind:

@@ -7,6 +7,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from swarm_fdir.scenario.faults import label_of
+
 
 def fault_windows(summary: dict, agent: int) -> list[tuple[float, float, str]]:
     """``(start_s, end_s, type)`` of every truth fault of ``agent`` (end = run end if open)."""
@@ -76,7 +78,7 @@ def _mark_alarms(ax, summary: dict, agent: int, *, annotate: bool = True) -> Non
             ax.axvline(t_ev, color=ALARM_RGB, ls=":", lw=1.5, label="alarm evidence time")
         ax.axvline(t_dec, color=ALARM_RGB, lw=2.0, label="alarm decision time")
         if annotate:
-            text = f"ALARM {alarm['type']}\ndecided {t_dec:.0f} s"
+            text = f"ALARM {label_of(alarm['type'])}\ndecided {t_dec:.0f} s"
             if t_ev is not None:
                 text += f"\nevidence {float(t_ev):.0f} s (delay {t_dec - float(t_ev):.0f} s)"
             bbox = {"boxstyle": "round", "fc": "white", "ec": ALARM_RGB, "alpha": 0.9}

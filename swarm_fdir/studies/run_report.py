@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from swarm_fdir.scenario.faults import FAULT_BY_NAME
+from swarm_fdir.scenario.faults import FAULT_BY_NAME, label_of
 from swarm_fdir.studies.figures import (
     ALARM_RGB,
     DOWN_RGB,
@@ -162,7 +162,8 @@ def plot_cost(series: dict, summary: dict, out: Path) -> None:
             _mark_alarms(axis, summary, agent, annotate=False)
     for agent in alarmed:
         al = summary["agents"][agent]["alarms"][0]
-        alarm_note(ax, f"ALARM agent-{agent}\n{al['type']}", float(al["t_s"]), y=0.97, dx=5)
+        text = f"ALARM agent-{agent}\n{label_of(al['type'])}"
+        alarm_note(ax, text, float(al["t_s"]), y=0.97, dx=5)
     ax.set_yscale("log")
     ax.set_ylabel("information cost H")
     ax.set_title("Real-time vs expected information cost")
@@ -399,7 +400,7 @@ def recovery_table(summary: dict) -> str:
         cells = (
             f"{a['t_ns'] / 1e9:.0f}",
             f"agent-{a['agent']}",
-            a["type"],
+            label_of(a["type"]),
             a["policy"],
             a["action"] + ("" if a.get("executed", True) else " (not executed)"),
             ", ".join(str(c) for c in a.get("command_ids", ())) or "-",
@@ -425,7 +426,7 @@ def summary_table(summary: dict) -> str:
     dv = {m["id"]: m["delta_v_mps"] for m in mission.get("agents", [])}
     for a in summary["agents"]:
         alarms = "; ".join(
-            f"{al['type']} decided at {al['t_s']:.0f} s"
+            f"{label_of(al['type'])} decided at {al['t_s']:.0f} s"
             + (
                 f" (evidence {al['evidence_t_s']:.0f} s)"
                 if al.get("evidence_t_s") is not None

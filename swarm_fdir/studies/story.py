@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from swarm_fdir.scenario.faults import label_of
 from swarm_fdir.studies import figures
 
 FIRED_TEST: dict[str, tuple[str, str, str]] = {
@@ -300,7 +301,7 @@ def plot_story(
         drawn.append(_plot_row(ax, delivered, agent.get("alarms") or [], persistence, end))
         figures._mark_alarms(ax, summary, i, annotate=False)
         for alarm in agent.get("alarms") or []:
-            text = f"ALARM {alarm['type']} at {float(alarm['t_s']):.0f} s"
+            text = f"ALARM {label_of(alarm['type'])} at {float(alarm['t_s']):.0f} s"
             figures.alarm_note(ax, text, float(alarm["t_s"]), y=0.88, dx=4, fontsize=8)
         ax.set_ylabel(
             f"agent-{i}",
