@@ -26,13 +26,18 @@ from pathlib import Path
 
 import numpy as np
 
+from swarm_fdir.scenario.faults import (
+    INSPECTION_SENSOR,
+    NAV_SENSOR,
+    ORBIT_ACTUATOR,
+    POINTING_ACTUATOR,
+    SPURIOUS_REPORT,
+)
+
 ROOT = Path(__file__).resolve().parents[1]
-H_FAULTS = (
-    "orbit_actuator",
-    "pointing_actuator",
-    "inspection_sensor",
-    "nav_sensor",
-    "spurious_report",
+H_FAULTS = tuple(
+    k.name
+    for k in (ORBIT_ACTUATOR, POINTING_ACTUATOR, INSPECTION_SENSOR, NAV_SENSOR, SPURIOUS_REPORT)
 )
 
 

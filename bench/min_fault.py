@@ -37,6 +37,15 @@ import typing
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 
+from swarm_fdir.scenario.faults import (
+    FAULT_BY_NAME,
+    INSPECTION_SENSOR,
+    NAV_SENSOR,
+    ORBIT_ACTUATOR,
+    POINTING_ACTUATOR,
+    SPURIOUS_REPORT,
+    Sizing,
+)
 from swarm_fdir.scenario.model import FaultType
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -64,16 +73,21 @@ START = {
     # the first size of each ladder, ~3 steps below the crossing the documented thresholds
     # predict (docs/fdir.md: velocity 1.6e-3 m/s, pointing 0.024 deg, |log sensor| 0.19,
     # position 1.5 m, H_m 0.5): chosen before any run, from the thresholds, not from results
-    "orbit_actuator": 0.001,
-    "pointing_actuator": 0.0005,
-    "inspection_sensor": 0.02,
-    "nav_sensor": 0.035,
-    "spurious_report": 0.06,
+    ORBIT_ACTUATOR.name: 0.001,
+    POINTING_ACTUATOR.name: 0.0005,
+    INSPECTION_SENSOR.name: 0.02,
+    NAV_SENSOR.name: 0.035,
+    SPURIOUS_REPORT.name: 0.06,
 }
-END = {"spurious_report": 4.0}  # beyond nominal (1.5x) only for the type known to be missed at 1
+END = {SPURIOUS_REPORT.name: 4.0}  # beyond nominal (1.5x) only for the type known to be missed at 1
 TX_WINDOWS = "1,2,4,8,12"
 TYPES = typing.get_args(FaultType)  # every fault type, in the scenario model's order
 CASE_TAG = 0x31F4  # the seed's agent and start stream
+
+
+def _sized_by_outage(t: str) -> bool:
+    """Whether type ``t`` is sized by its outage in report windows, not by a magnitude."""
+    return FAULT_BY_NAME[t].sizing is Sizing.DURATION
 
 
 def _case(seed: int, n_agents: int, warmup: int) -> tuple[int, int]:
@@ -159,7 +173,7 @@ def _floats(text: str) -> list[float]:
 
 def sizes_of(args: argparse.Namespace, t: str) -> list[float]:
     """The size ladder of one type (``--fractions`` overrides the per-type ladders)."""
-    if t == "transmitter_loss":
+    if _sized_by_outage(t):
         return _floats(args.tx_windows)
     if args.fractions:
         return _floats(args.fractions)
@@ -268,7 +282,7 @@ def table(records: list[dict], args: argparse.Namespace) -> list[str]:
         sizes = sorted({k[2] for k in pts if k[0] == t})
         if not sizes:
             continue
-        if t == "transmitter_loss":
+        if _sized_by_outage(t):
             head = "column: outage in report windows"
         else:
             head = f"column: x nominal / magnitude in {_UNIT[t]}"
@@ -282,10 +296,10 @@ def table(records: list[dict], args: argparse.Namespace) -> list[str]:
             cells = [f"{p.detected}/{p.runs}" if p else "" for p in row]
             c = minfault.crossing(sizes, [p.rate if p else math.nan for p in row])
             text = c.text()
-            if t != "transmitter_loss" and c.kind == "interpolated":
+            if not _sized_by_outage(t) and c.kind == "interpolated":
                 nominal = NOMINAL_MAGNITUDE[t]
                 mag = minfault.magnitude(t, c.value, nominal)
-                unit_mag = math.degrees(mag) if t == "pointing_actuator" else mag
+                unit_mag = FAULT_BY_NAME[t].from_si(mag)
                 text += f" ({unit_mag:.3g} {_UNIT[t]})"
             rs = [
                 r
@@ -327,19 +341,19 @@ def _header(t: str, size: float) -> str:
     from swarm_fdir.scenario import NOMINAL_MAGNITUDE
     from swarm_fdir.studies import minfault
 
-    if t == "transmitter_loss":
+    if _sized_by_outage(t):
         return f"{size:g}"
     mag = minfault.magnitude(t, size, NOMINAL_MAGNITUDE[t])
-    mag = math.degrees(mag) if t == "pointing_actuator" else mag
+    mag = FAULT_BY_NAME[t].from_si(mag)
     return f"{size:g}<br>{mag:.2g}"
 
 
 _UNIT = {
-    "orbit_actuator": "m/s",
-    "pointing_actuator": "deg",
-    "inspection_sensor": "x variance",
-    "nav_sensor": "m",
-    "spurious_report": "x H",
+    ORBIT_ACTUATOR.name: "m/s",
+    POINTING_ACTUATOR.name: "deg",
+    INSPECTION_SENSOR.name: "x variance",
+    NAV_SENSOR.name: "m",
+    SPURIOUS_REPORT.name: "x H",
 }
 
 
@@ -376,11 +390,11 @@ def figure(records: list[dict], args: argparse.Namespace, path: Path) -> None:
         ax.axhline(minfault.TARGET_RATE, color="grey", ls="--", lw=0.8)
         ax.set_xscale("log")
         ax.set_title(t)
-        if t == "transmitter_loss":
+        if _sized_by_outage(t):
             ax.set_xlabel("outage, report windows (60 s)")
         else:
             nominal = NOMINAL_MAGNITUDE[t]
-            nominal = math.degrees(nominal) if t == "pointing_actuator" else nominal
+            nominal = FAULT_BY_NAME[t].from_si(nominal)
             ax.axvline(1.0, color="k", lw=0.6)
             excess = " (of the excess over 1)" if t in minfault.MULTIPLIER_TYPES else ""
             ax.set_xlabel(f"x nominal{excess}; nominal = {nominal:g} {_UNIT[t]}")
