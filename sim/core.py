@@ -253,17 +253,27 @@ class SimCore(CoreOutputs):
     def close_barrier(self) -> None:
         """Close ``Frame(k-1)`` (and take its commands) once the agents' and the ground's part
         of its barrier is in (:meth:`_close_frame`; idempotent, a no-op before)."""
-        if self.tick > 0 and not self.finished and not self._missing_steps():
+        if self._can_close():
             self._close_frame()
+
+    def _can_close(self) -> bool:
+        """Whether ``Frame(k-1)`` is still open and its agents' and ground's part is in."""
+        return (
+            self.tick > 0
+            and not self.finished
+            and self._closed_tick != self.tick - 1
+            and self._truth_prev is not None
+            and not self._missing_steps()
+        )
 
     def ready(self) -> bool:
         """True when the barrier of the previous tick is complete, or the frames held must go
-        out first (a mail tick: the comms proxy needs them for its mail). Closes the frame
-        once it can (:meth:`close_barrier`)."""
+        out first (a mail tick: the comms proxy needs them for its mail). A query: a frame that
+        can close makes the sim ready (closed, it either goes out or needs no mail), and
+        :meth:`step` closes it."""
         if self.finished or self.aborted is not None:
             return False
-        self.close_barrier()
-        return self._flush_due() or not self.missing()
+        return self._can_close() or self._flush_due() or not self.missing()
 
     def _waits_for_mail(self) -> bool:
         """Whether the barrier of this tick is closed and waits for the comms proxy's mail."""
@@ -408,6 +418,7 @@ class SimCore(CoreOutputs):
         """Run the current tick (requires ``ready()``): :meth:`prepare` if not done yet, then the
         live agent's sensors with the mail's ``rx_due`` flag. At a mail tick, the frames held
         go out first, as a step of their own (the tick itself then waits for the mail)."""
+        self.close_barrier()
         if self._flush_due():
             frames, self._held_frames = self._held_frames, []
             return [(Topic("frame"), frame) for frame in frames]
