@@ -169,10 +169,6 @@ class Detector(Protocol):
         predicted), or None without evidence: a quarantine's weight is its inverse."""
         ...
 
-    def position_residual_m(self, agent: int) -> tuple[float, float, float] | None:
-        """``agent``'s newest position residual (LVLH, m), or None: the nav uplink's estimate."""
-        ...
-
 
 class GroundCore(CoreOutputs):
     """Central ground agent."""
@@ -486,7 +482,7 @@ class GroundCore(CoreOutputs):
         if d.policy is Recovery.PASSIVATE:
             return True, 0.0, (self.send_command(d.agent, Passivate(on=on)),)
         if d.policy is Recovery.NAV_UPLINK:
-            estimate = self.detector.position_residual_m(d.agent)
+            estimate = getattr(self.detector, "position_residual_m", lambda _a: None)(d.agent)
             if estimate is None:
                 return False, 0.0, ()
             bias = estimate if on else (0.0, 0.0, 0.0)
