@@ -7,11 +7,15 @@ turns them back into its children's command lines with ``NodeOptions.to_argv``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 from swarm_fdir.wire import keys
 from swarm_fdir.wire.shell import BusOptions, NodeOptions
+
+_T = TypeVar("_T")
 
 DEFAULT_LIVE_URL = "rerun+http://127.0.0.1:9876/proxy"
 
@@ -118,26 +122,19 @@ def node_from_args(args: argparse.Namespace) -> NodeOptions:
 
 def run_from_args(args: argparse.Namespace) -> RunOptions:
     """``fdir run`` flags."""
-    return RunOptions(
-        scenario=args.scenario,
-        out=args.out,
-        seed=args.seed,
-        quiet=args.quiet,
-        in_process=args.in_process,
-        no_viz=args.no_viz,
-        realtime_factor=args.realtime_factor,
-        barrier_timeout_s=args.barrier_timeout,
-        viewer=args.viewer,
-        serve_web=args.serve_web,
-        web_port=args.web_port,
-        grpc_port=args.grpc_port,
-        run_id=args.run_id,
-        router=args.router,
-        secure=args.secure,
-        force=args.force,
-        agents_per_process=args.agents_per_process,
-        overrides=tuple(args.set),
+    return flags_to(
+        RunOptions, args, barrier_timeout_s=args.barrier_timeout, overrides=tuple(args.set)
     )
+
+
+def flags_to(cls: type[_T], args: argparse.Namespace, **renamed: object) -> _T:
+    """The options dataclass ``cls`` from the flags of the same names (one rule for every
+    command; ``renamed``: the fields whose flag is spelled or typed otherwise)."""
+    assert dataclasses.is_dataclass(cls)
+    named = {
+        f.name: getattr(args, f.name) for f in dataclasses.fields(cls) if f.name not in renamed
+    }
+    return cls(**named, **renamed)
 
 
 def scenario_override(text: str) -> tuple[str, object]:
@@ -162,15 +159,4 @@ def scenario_override(text: str) -> tuple[str, object]:
 
 def campaign_from_args(args: argparse.Namespace) -> CampaignOptions:
     """``fdir campaign`` flags."""
-    return CampaignOptions(
-        campaign=args.campaign,
-        out=args.out,
-        workers=args.workers,
-        mode=args.mode,
-        cluster=args.cluster,
-        seeds=args.seeds,
-        no_report=args.no_report,
-        agents_per_process=args.agents_per_process,
-        no_shared_prefix=args.no_shared_prefix,
-        keep_recordings=getattr(args, "keep_recordings", None),
-    )
+    return flags_to(CampaignOptions, args, keep_recordings=getattr(args, "keep_recordings", None))
