@@ -70,6 +70,7 @@ class Mode(enum.Enum):
     ALARM_TYPED = "alarm_typed"
 
 
+@dataclass(frozen=True, kw_only=True)
 class FdirEvent(RunEvent):
     """An event that leaves the detector (alarm raised, identified, revised, cleared; global).
 

@@ -151,3 +151,19 @@ def test_the_sims_ready_is_a_query_and_its_step_closes_the_frame() -> None:
     assert (sim._closed_tick, len(sim._held_frames), sim._mail_due) == before
     sim.step()
     assert sim._closed_tick == 0
+
+
+def test_an_event_written_the_older_way_still_works_beside_the_new_ones() -> None:
+    """Events of other modules may keep their own decorator and ``KIND`` (merges, plug-ins)."""
+    from typing import ClassVar
+
+    @dataclasses.dataclass(frozen=True, kw_only=True)
+    class OldStyle(CommandEvent):
+        KIND: ClassVar[str] = "old_style"
+        attempt: int
+
+    e = OldStyle(t_ns=1, agent=2, command_id=3, command="ping", attempt=4)
+    assert list(e.as_dict().items())[:2] == [("t_ns", 1), ("kind", "old_style")]
+    assert list(e.as_dict())[-1] == "attempt"
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        e.attempt = 5  # type: ignore[misc]

@@ -3,8 +3,9 @@
 A core appends events to its ``events`` list; the shell drains them after each step and writes
 each as its :meth:`RunEvent.as_dict` (``wire.runtime.flush_core``), adding ``node`` and
 ``t_s``. A concrete event names its kind in the class line (``class LinkUp(RunEvent,
-kind="link_up")``: every subclass is made a frozen, keyword-only dataclass there, so it carries
-no decorator of its own) and declares its fields; its JSON object is
+kind="link_up")``: the subclass is made a frozen, keyword-only dataclass there, so it carries
+no decorator of its own; a base without a kind is decorated as usual) and declares its
+fields; its JSON object is
 ``{"t_ns", "kind", <fields in declaration order>}``: the keys and values the events had as
 dicts, so ``events.jsonl`` is unchanged. The detector's events (``ground.alarms.FdirEvent``) share the base and
 write their own object. Pure: standard library only.
@@ -25,11 +26,13 @@ class RunEvent:
     t_ns: int
 
     def __init_subclass__(cls, kind: str = "", **kwargs: Any) -> None:
-        """Make the subclass a frozen, keyword-only dataclass whose ``KIND`` is ``kind``."""
+        """With ``kind``: make the subclass a frozen, keyword-only dataclass whose ``KIND`` is
+        ``kind``. Without (a base of other events, or an event written the older way with its own
+        ``@dataclass(frozen=True, kw_only=True)`` and ``KIND``): leave the class as written."""
         super().__init_subclass__(**kwargs)
         if kind:
             cls.KIND = kind
-        dataclass(frozen=True, kw_only=True)(cls)
+            dataclass(frozen=True, kw_only=True)(cls)
 
     def as_dict(self) -> dict[str, Any]:
         """The event's JSON object: ``t_ns``, ``kind``, then the fields in declaration order."""
@@ -40,6 +43,7 @@ class RunEvent:
         return out
 
 
+@dataclass(frozen=True, kw_only=True)
 class CommandEvent(RunEvent):
     """The base of the command channel's events (ground and agent side): command
     ``command_id`` of kind ``command`` for (or at) ``agent``; a subclass adds its own fields."""
