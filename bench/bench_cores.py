@@ -98,7 +98,7 @@ def replay(scenario, name: str, rec: Recording) -> dict[str, float]:
         for msg in msgs:
             if msg is not None:
                 core.accept(msg)
-        core.ready()  # the protocol's own call before a step (closes the sim's barrier)
+        core.ready()  # the protocol's own call before a step (a query; the sim's step closes its barrier)
         t0 = time.thread_time()
         out = core.step()
         t1 = time.thread_time()
