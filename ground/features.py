@@ -101,6 +101,7 @@ class FeatureExtractor:
         self.world = world
         self.shadow = shadow
         self.p_test = p_test
+        self.dt_s = scenario.time.dt_s
         self.step_model = step_model(scenario)
         self.nav_noise_m = scenario.sensor.nav_noise_m
         self.sigma_calibration = scenario.sensor.sigma_calibration_noise
@@ -118,7 +119,7 @@ class FeatureExtractor:
         (module doc of ``ground.fdir``); records the window's state deviation in ``st`` and
         sets the shadow's visibility band of the agent for the coming windows."""
         # the plan's state: on the PRO, or along the planned flight with its commanded delta-v
-        pro = self.world.planned_state_lvlh(agent, tick_b * self.step_model.dt_s)
+        pro = self.world.planned_state_lvlh(agent, tick_b * self.dt_s)
         dev = np.concatenate([np.asarray(b.nav_pos_lvlh_m), np.asarray(b.nav_vel_lvlh_mps)]) - pro
         trend, factor = self.trend(st, tick_b)
         resid = dev - trend
@@ -130,7 +131,7 @@ class FeatureExtractor:
             spread_m, spread_mps = execution_spread(
                 self.world.flight.agents[agent],
                 self.world.n_rad_s,
-                tick_b * self.step_model.dt_s,
+                tick_b * self.dt_s,
                 *self.dv_sigmas,
             )
             pos_thr += chi3_upper(self.p_test) * spread_m
@@ -165,7 +166,7 @@ class FeatureExtractor:
         d_gain = b.gain_sum - (a.gain_sum if a else 0.0)
         d_inv = b.inv_range_sq_sum - (a.inv_range_sq_sum if a else 0.0)
         d_obs = b.n_obs - (a.n_obs if a else 0)
-        nominal_gain = self.step_model.dt_s / self.step_model.variance_coeff * d_inv
+        nominal_gain = self.dt_s / self.step_model.variance_coeff * d_inv
         feats["sensor_ratio"] = d_gain / nominal_gain if nominal_gain > 0 else 1.0
         feats["sensor_valid"] = float(nominal_gain > 0 and d_gain > 0)
         feats["pointing_err_rad"] = (
