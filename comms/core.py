@@ -19,8 +19,6 @@ delivered after the last one.
 from __future__ import annotations
 
 from collections import defaultdict
-from dataclasses import dataclass
-from typing import ClassVar
 
 import numpy as np
 
@@ -31,10 +29,11 @@ from swarm_fdir.wire.keys import Topic
 from swarm_fdir.wire.linkmodel import LinkModel, LinkOutcome
 from swarm_fdir.wire.lockstep import (
     COMMS_WINDOW_TICKS,
+    accept_stop,
     conflict_event,
     ground_sync_tick,
-    stop_problem,
 )
+from swarm_fdir.wire.ports import CoreOutputs
 from swarm_fdir.wire.schema import (
     Frame,
     Limits,
@@ -51,7 +50,7 @@ from swarm_fdir.wire.schema import (
     packet_problem,
     same_message,
 )
-from swarm_fdir.wire.telemetry import LinkState, Telemetry
+from swarm_fdir.wire.telemetry import LinkState
 
 COUNTERS_EVERY_TICKS = 10  # per-link counters in the telemetry (for the recording) this often
 MAX_COPIES = 4
@@ -83,37 +82,29 @@ validation, or one over ``MAX_COPIES``); beyond this many the slot is marked cro
 named bundle not held is then lost too. Bounded: ``COMMS_WINDOW_TICKS`` x senders x this."""
 
 
-@dataclass(frozen=True, kw_only=True)
-class LinkUp(RunEvent):
+class LinkUp(RunEvent, kind="link_up"):
     """A directed link came into range (at the send time of the tick stepped)."""
 
-    KIND: ClassVar[str] = "link_up"
     link: str  # ``"src->dst"``
 
 
-@dataclass(frozen=True, kw_only=True)
-class LinkDown(RunEvent):
+class LinkDown(RunEvent, kind="link_down"):
     """A directed link went out of range (or an end was lost)."""
 
-    KIND: ClassVar[str] = "link_down"
     link: str  # ``"src->dst"``
 
 
-@dataclass(frozen=True, kw_only=True)
-class BundleMissing(RunEvent):
+class BundleMissing(RunEvent, kind="bundle_missing"):
     """A forced step went on without a sender's bundle (treated as empty)."""
 
-    KIND: ClassVar[str] = "bundle_missing"
     node: str
 
 
-@dataclass(frozen=True, kw_only=True)
-class MessageLost(RunEvent):
+class MessageLost(RunEvent, kind="message_lost"):
     """The bundle a frame names for a sender was refused (it failed validation, or was crowded
     out by the sender's own copies): that sender's loss for the tick, like a drop; the lockstep
     goes on (docs/protocol.md, "a refused message is its sender's loss")."""
 
-    KIND: ClassVar[str] = "message_lost"
     node: str  # the sender
     tick: int  # the tick the bundle was sent at
     cause: str  # the refusal reason (``non_finite``, ``too_many_copies``, ...)
@@ -123,7 +114,7 @@ CROWDED = "too_many_copies"
 OVER_BUDGET = "over_budget"
 
 
-class CommsCore:
+class CommsCore(CoreOutputs):
     """Comm-model proxy for a scenario (public part) and the comms component seed."""
 
     def __init__(
@@ -133,6 +124,7 @@ class CommsCore:
         ground_pos_lvlh_m: np.ndarray,
         n_pois: int | None = None,
     ) -> None:
+        super().__init__()
         self.n_agents = scenario.agents.count
         self.dt_ns = scenario.time.dt_ns
         self.n_ticks = scenario.time.n_ticks
@@ -172,9 +164,6 @@ class CommsCore:
         self.budget_bytes = sender_budget_bytes(self.n_agents, self.limits.n_pois)
         self._held_bytes: dict[str, int] = defaultdict(int)  # per sender, in ``_tx``
         self.peak_held_bytes = 0  # all senders together (the summary reports it)
-        self.rejected: dict[str, int] = {}
-        self.events: list[RunEvent] = []
-        self.telemetry: list[Telemetry] = []
 
     def subscriptions(self) -> list[Topic]:
         """Logical topics this core consumes."""
@@ -189,10 +178,6 @@ class CommsCore:
     def publishes(self) -> list[Topic]:
         """Logical topics this core publishes on."""
         return [Topic("mail"), Topic("clock"), *[Topic("rx", node) for node in self.nodes]]
-
-    def reject(self, reason: str) -> None:
-        """Count a rejected input."""
-        self.rejected[reason] = self.rejected.get(reason, 0) + 1
 
     def refused(self, publisher: str, tick: int | None, fingerprint: int, reason: str) -> None:
         """Remember a bundle the shell refused (``reason``) from ``publisher`` for ``tick``:
@@ -223,11 +208,7 @@ class CommsCore:
         """Hold one decoded input for its tick (only the needed tick and the next one; a second,
         different message for a held tick is a reported conflict, the first one is kept)."""
         if isinstance(msg, Stop):
-            problem = stop_problem(msg, self.tick, self.n_ticks)
-            if problem is not None:
-                self.reject(problem)
-            else:
-                self.stopped = True
+            accept_stop(self, msg)
         elif isinstance(msg, Frame) and msg.src == keys.SIM:
             held = self._truth.get(msg.tick)
             problem = message_problem(msg, self.limits) or self._window(msg, held)

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import ClassVar, Protocol
+from typing import Protocol
 
 from swarm_fdir.ground.alarms import FdirEvent, event
 from swarm_fdir.ground.commands import CommandSender
@@ -45,9 +45,10 @@ from swarm_fdir.wire.lockstep import (
     GROUND_SYNC_TICKS,
     GROUND_WINDOW_TICKS,
     TickInbox,
+    accept_stop,
     conflict_event,
-    stop_problem,
 )
+from swarm_fdir.wire.ports import CoreOutputs
 from swarm_fdir.wire.recovery_commands import NavCorrection, Passivate, QuarantineSource
 from swarm_fdir.wire.schema import (
     Ack,
@@ -63,7 +64,7 @@ from swarm_fdir.wire.schema import (
     message_problem,
     packet_problem,
 )
-from swarm_fdir.wire.telemetry import GroundCost, ReportPoint, Telemetry
+from swarm_fdir.wire.telemetry import GroundCost, ReportPoint
 
 
 @dataclass
@@ -86,29 +87,22 @@ class AgentRecord:
         return self.reports[max(self.reports)] if self.reports else None
 
 
-@dataclass(frozen=True, kw_only=True)
-class ReportReceived(RunEvent):
+class ReportReceived(RunEvent, kind="report_received"):
     """A new report from ``agent`` (sequence number ``seq``, sent at ``report_t_ns``)."""
 
-    KIND: ClassVar[str] = "report_received"
     agent: int
     seq: int
     h_i: float
     report_t_ns: int
 
 
-@dataclass(frozen=True, kw_only=True)
-class ReportLate(ReportReceived):
+class ReportLate(ReportReceived, kind="report_late"):
     """A report older than the newest one held (stored in order: it refines the history)."""
 
-    KIND: ClassVar[str] = "report_late"
 
-
-@dataclass(frozen=True, kw_only=True)
-class ReportGap(RunEvent):
+class ReportGap(RunEvent, kind="report_gap"):
     """Reports ``from_seq + 1 .. to_seq - 1`` of ``agent`` are missing (so far)."""
 
-    KIND: ClassVar[str] = "report_gap"
     agent: int
     from_seq: int
     to_seq: int
@@ -122,11 +116,9 @@ loss"). Typed as the registry's lying-agent type (``Signature.INFLATED_CLAIM``),
 REFUSED_TYPE: str = of_signature(Signature.INFLATED_CLAIM).name
 
 
-@dataclass(frozen=True, kw_only=True)
-class MessageRefused(RunEvent):
+class MessageRefused(RunEvent, kind="message_refused"):
     """The comms proxy refused ``agent``'s named bundle of ``tick - 1`` (its mail says so)."""
 
-    KIND: ClassVar[str] = "message_refused"
     agent: int
     tick: int
     count: int  # refused so far
@@ -172,11 +164,17 @@ class Detector(Protocol):
         """Per-agent alarms and detector state for the summary."""
         ...
 
+    def information_ratio(self, agent: int, since_t_ns: int) -> float | None:
+        """What ``agent``'s booked information is worth from ``since_t_ns`` on (reported over
+        predicted), or None without evidence: a quarantine's weight is its inverse."""
+        ...
 
-class GroundCore:
+
+class GroundCore(CoreOutputs):
     """Central ground agent."""
 
     def __init__(self, scenario: Scenario, world: World, *, detector: Detector) -> None:
+        super().__init__()
         self.scenario = scenario
         self.world = world
         self.n_agents = scenario.agents.count
@@ -209,9 +207,6 @@ class GroundCore:
         self.plan: object | None = None  # the flight plan (``planning.flight_plan``), if flown
         self.comms_radius_m = scenario.comms.radius_m
         self._ground_pos = as_vec(world.ground_pos_lvlh_m)
-        self.rejected: dict[str, int] = {}
-        self.events: list[RunEvent] = []
-        self.telemetry: list[Telemetry] = []
 
     def subscriptions(self) -> list[Topic]:
         """Logical topics this core consumes."""
@@ -237,18 +232,10 @@ class GroundCore:
         (x, y, z), (gx, gy, gz) = newest.nav_pos_lvlh_m, self._ground_pos
         return norm((x - gx, y - gy, z - gz)) <= self.comms_radius_m
 
-    def reject(self, reason: str) -> None:
-        """Count a rejected input."""
-        self.rejected[reason] = self.rejected.get(reason, 0) + 1
-
     def accept(self, msg: Message) -> None:
         """Hold one decoded input for its tick (a bad stop or a conflict is counted, not raised)."""
         if isinstance(msg, Stop):
-            problem = stop_problem(msg, self.tick, self.n_ticks, behind=GROUND_SYNC_TICKS)
-            if problem is not None:
-                self.reject(problem)
-            else:
-                self.stopped = True
+            accept_stop(self, msg, behind=GROUND_SYNC_TICKS)
         elif (
             isinstance(msg, RxBundle)
             and msg.dst == keys.GROUND
@@ -338,7 +325,7 @@ class GroundCore:
         share_acks: dict[int, list[int]],
     ) -> None:
         payload = packet.payload
-        agent = getattr(payload, "agent", -1)
+        agent = payload.agent
         if not 0 <= agent < self.n_agents or packet.src != keys.agent_node(agent):
             self.reject("forged_source")
             return
@@ -482,8 +469,7 @@ class GroundCore:
         if d.action not in (APPLY, UNDO):
             return True, 0.0, ()  # recovered: the correction stays, nothing to send
         if d.policy is Recovery.QUARANTINE:
-            ratio = getattr(self.detector, "information_ratio", lambda _a, _t: None)
-            gain = ratio(d.agent, d.evidence_t_ns) if on else None
+            gain = self.detector.information_ratio(d.agent, d.evidence_t_ns) if on else None
             weight = min(1.0, 1.0 / gain) if gain is not None and gain > 0 else 0.0
             retracted = self.map.quarantine(d.agent, d.evidence_t_ns, weight) if on else 0.0
             if not on:

@@ -24,6 +24,7 @@ from swarm_fdir.ground.thresholds import (
 from swarm_fdir.inspection.flight import execution_spread
 from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario
+from swarm_fdir.scenario.views import step_model
 from swarm_fdir.wire.schema import Report
 
 TREND_WINDOWS = 10
@@ -101,9 +102,8 @@ class FeatureExtractor:
         self.shadow = shadow
         self.p_test = p_test
         self.dt_s = scenario.time.dt_s
-        self.k = scenario.sensor.variance_coeff
+        self.step_model = step_model(scenario)
         self.nav_noise_m = scenario.sensor.nav_noise_m
-        self.attitude_noise_rad = scenario.sensor.attitude_noise_rad
         self.sigma_calibration = scenario.sensor.sigma_calibration_noise
         # the camera's calibration bias is one draw per run: its test spends p once per run
         self.windows_per_run = scenario.time.duration_s / scenario.fdir.report_interval_s
@@ -159,12 +159,14 @@ class FeatureExtractor:
             "sensor_log_thr": sensor_log_threshold(
                 self.sigma_calibration, ticks, self.p_test, self.windows_per_run
             ),
-            "pointing_thr_rad": pointing_threshold_rad(self.attitude_noise_rad, ticks, self.p_test),
+            "pointing_thr_rad": pointing_threshold_rad(
+                self.step_model.attitude_noise_rad, ticks, self.p_test
+            ),
         }
         d_gain = b.gain_sum - (a.gain_sum if a else 0.0)
         d_inv = b.inv_range_sq_sum - (a.inv_range_sq_sum if a else 0.0)
         d_obs = b.n_obs - (a.n_obs if a else 0)
-        nominal_gain = self.dt_s / self.k * d_inv
+        nominal_gain = self.dt_s / self.step_model.variance_coeff * d_inv
         feats["sensor_ratio"] = d_gain / nominal_gain if nominal_gain > 0 else 1.0
         feats["sensor_valid"] = float(nominal_gain > 0 and d_gain > 0)
         feats["pointing_err_rad"] = (

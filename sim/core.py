@@ -36,8 +36,6 @@ actually made is tracked here (the recording's ``H``).
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
-from typing import ClassVar
 
 import numpy as np
 
@@ -55,6 +53,7 @@ from swarm_fdir.wire import keys
 from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.keys import Topic
 from swarm_fdir.wire.lockstep import TickInbox, conflict_event, mail_tick
+from swarm_fdir.wire.ports import CoreOutputs
 from swarm_fdir.wire.schema import (
     AgentStep,
     Frame,
@@ -69,49 +68,42 @@ from swarm_fdir.wire.schema import (
     message_problem,
     vec3,
 )
-from swarm_fdir.wire.telemetry import ManeuverSample, Telemetry, TruthSample
+from swarm_fdir.wire.telemetry import ManeuverSample, TruthSample
 
 
-@dataclass(frozen=True, kw_only=True)
-class ProcessLost(RunEvent):
+class ProcessLost(RunEvent, kind="process_lost"):
     """A node's process died or timed out (an agent leaves the barrier; comms or ground abort)."""
 
-    KIND: ClassVar[str] = "process_lost"
     node: str
     reason: str
 
 
-@dataclass(frozen=True, kw_only=True)
-class RunComplete(RunEvent):
+class RunComplete(RunEvent, kind="run_complete"):
     """The sim ran every tick (``ticks``) and stops the run."""
 
-    KIND: ClassVar[str] = "run_complete"
     ticks: int
 
 
-@dataclass(frozen=True, kw_only=True)
-class FaultInjected(RunEvent):
+class FaultInjected(RunEvent, kind="fault_injected"):
     """A fault of the plan started on ``agent`` (the truth: ``truth`` is always true)."""
 
-    KIND: ClassVar[str] = "fault_injected"
     agent: int
     type: str
     magnitude: float
     truth: bool = True
 
 
-@dataclass(frozen=True, kw_only=True)
-class ScenarioMismatch(RunEvent):
+class ScenarioMismatch(RunEvent, kind="scenario_mismatch"):
     """A node loaded another scenario than the sim's (``detail`` names the sections)."""
 
-    KIND: ClassVar[str] = "scenario_mismatch"
     detail: str
 
 
-class SimCore:
+class SimCore(CoreOutputs):
     """Clock master and truth for a full scenario (with its fault plan)."""
 
     def __init__(self, scenario: Scenario, world: World) -> None:
+        super().__init__()
         self.scenario = scenario
         self.world = world
         self.n_agents = scenario.agents.count
@@ -184,9 +176,6 @@ class SimCore:
         self._closed_tick = -1  # the newest tick whose frame is closed
         self._mail_due = False  # the sim waits for Mail(tick) (valid once that frame is closed)
         self._sent_ticks: set[int] = set()  # ticks with radio traffic (recent ones only)
-        self.rejected: dict[str, int] = {}
-        self.events: list[RunEvent] = []
-        self.telemetry: list[Telemetry] = []
 
     # ------------------------------------------------------------------ inputs
     def subscriptions(self) -> list[Topic]:
@@ -210,10 +199,6 @@ class SimCore:
     def stopped(self) -> bool:
         """The run is over (the clock master's own stop)."""
         return self.finished
-
-    def reject(self, reason: str) -> None:
-        """Count a rejected input."""
-        self.rejected[reason] = self.rejected.get(reason, 0) + 1
 
     def accept(self, msg: Message) -> None:
         """Hold one decoded input for the barrier (only the barrier's tick and the next one)."""
@@ -268,17 +253,27 @@ class SimCore:
     def close_barrier(self) -> None:
         """Close ``Frame(k-1)`` (and take its commands) once the agents' and the ground's part
         of its barrier is in (:meth:`_close_frame`; idempotent, a no-op before)."""
-        if self.tick > 0 and not self.finished and not self._missing_steps():
+        if self._can_close():
             self._close_frame()
+
+    def _can_close(self) -> bool:
+        """Whether ``Frame(k-1)`` is still open and its agents' and ground's part is in."""
+        return (
+            self.tick > 0
+            and not self.finished
+            and self._closed_tick != self.tick - 1
+            and self._truth_prev is not None
+            and not self._missing_steps()
+        )
 
     def ready(self) -> bool:
         """True when the barrier of the previous tick is complete, or the frames held must go
-        out first (a mail tick: the comms proxy needs them for its mail). Closes the frame
-        once it can (:meth:`close_barrier`)."""
+        out first (a mail tick: the comms proxy needs them for its mail). A query: a frame that
+        can close makes the sim ready (closed, it either goes out or needs no mail), and
+        :meth:`step` closes it."""
         if self.finished or self.aborted is not None:
             return False
-        self.close_barrier()
-        return self._flush_due() or not self.missing()
+        return self._can_close() or self._flush_due() or not self.missing()
 
     def _waits_for_mail(self) -> bool:
         """Whether the barrier of this tick is closed and waits for the comms proxy's mail."""
@@ -423,6 +418,7 @@ class SimCore:
         """Run the current tick (requires ``ready()``): :meth:`prepare` if not done yet, then the
         live agent's sensors with the mail's ``rx_due`` flag. At a mail tick, the frames held
         go out first, as a step of their own (the tick itself then waits for the mail)."""
+        self.close_barrier()
         if self._flush_due():
             frames, self._held_frames = self._held_frames, []
             return [(Topic("frame"), frame) for frame in frames]

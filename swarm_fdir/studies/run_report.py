@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from swarm_fdir.scenario.faults import FAULT_BY_NAME
+from swarm_fdir.scenario.faults import FAULT_BY_NAME, label_of
 from swarm_fdir.studies.figures import (
     ALARM_RGB,
     DOWN_RGB,
@@ -40,6 +40,7 @@ from swarm_fdir.studies.figures import (
     _plt,
     _unique_legend,
     agent_rgb,
+    alarm_note,
     fault_windows,
     link_down_periods,
 )
@@ -161,16 +162,8 @@ def plot_cost(series: dict, summary: dict, out: Path) -> None:
             _mark_alarms(axis, summary, agent, annotate=False)
     for agent in alarmed:
         al = summary["agents"][agent]["alarms"][0]
-        ax.annotate(
-            f"ALARM agent-{agent}\n{al['type']}",
-            xy=(float(al["t_s"]), 0.97),
-            xycoords=("data", "axes fraction"),
-            xytext=(5, 0),
-            textcoords="offset points",
-            va="top",
-            color=ALARM_RGB,
-            fontweight="bold",
-        )
+        text = f"ALARM agent-{agent}\n{label_of(al['type'])}"
+        alarm_note(ax, text, float(al["t_s"]), y=0.97, dx=5)
     ax.set_yscale("log")
     ax.set_ylabel("information cost H")
     ax.set_title("Real-time vs expected information cost")
@@ -407,7 +400,7 @@ def recovery_table(summary: dict) -> str:
         cells = (
             f"{a['t_ns'] / 1e9:.0f}",
             f"agent-{a['agent']}",
-            a["type"],
+            label_of(a["type"]),
             a["policy"],
             a["action"] + ("" if a.get("executed", True) else " (not executed)"),
             ", ".join(str(c) for c in a.get("command_ids", ())) or "-",
@@ -433,7 +426,7 @@ def summary_table(summary: dict) -> str:
     dv = {m["id"]: m["delta_v_mps"] for m in mission.get("agents", [])}
     for a in summary["agents"]:
         alarms = "; ".join(
-            f"{al['type']} decided at {al['t_s']:.0f} s"
+            f"{label_of(al['type'])} decided at {al['t_s']:.0f} s"
             + (
                 f" (evidence {al['evidence_t_s']:.0f} s)"
                 if al.get("evidence_t_s") is not None
