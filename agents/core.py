@@ -161,6 +161,7 @@ class AgentCore:
         self.commands = CommandLog(agent_id)  # ground commands: executed once, every copy acked
         self.command_ack_seq = 0
         self.plan: FlyPlan | None = None  # the ground's plan, once a ``fly_plan`` command came
+        self.plan_version = 0  # the plan in force: 0 the first, a ``replan`` command's later
         # the step of tick k drives the actuators at tick k + 1 + L (the sim's slew rule)
         self.burn_lead_ticks = 1 + scenario.sensor.actuation_latency_ticks
         self.events: list[RunEvent] = []

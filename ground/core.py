@@ -27,9 +27,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import ClassVar, Protocol
 
+import numpy as np
+
 from swarm_fdir.ground.alarms import FdirEvent, event
-from swarm_fdir.ground.commands import CommandSender
+from swarm_fdir.ground.commands import CommandAcked, CommandSender
 from swarm_fdir.ground.recovery import APPLY, UNDO, Decision, RecoveryAction, RecoveryPlanner
+from swarm_fdir.ground.replan import COAST, FLIES, ReplanManager, build_planner
 from swarm_fdir.ground.view import Detected, GroundView
 from swarm_fdir.inspection.infomap import InformationMap
 from swarm_fdir.inspection.vectors import as_vec, norm
@@ -207,6 +210,19 @@ class GroundCore:
         # ground -> agent commands, re-sent a lockstep round trip apart until acked
         self.commands = CommandSender(resend_ticks=2 * (1 + scenario.comms.latency_ticks))
         self.plan: object | None = None  # the flight plan (``planning.flight_plan``), if flown
+        # ``[recovery] replan``: re-plans after a recovery, over the command channel
+        self.replanner: ReplanManager | None = None
+        if self.recovery is not None and scenario.recovery.replan:
+            if world.flight is None:
+                raise ValueError("recovery.replan needs the ground's world to carry a flight")
+            self.replanner = ReplanManager(
+                flight=world.flight,
+                pros=list(world.pros),
+                planner=build_planner(scenario, world, lambda: self.map.information),
+                lead_ticks=max(1, round(scenario.recovery.replan_lead_s / self.dt_s)),
+                dt_s=self.dt_s,
+                max_attempts=scenario.recovery.replan_attempts,
+            )
         self.comms_radius_m = scenario.comms.radius_m
         self._ground_pos = as_vec(world.ground_pos_lvlh_m)
         self.rejected: dict[str, int] = {}
@@ -318,6 +334,8 @@ class GroundCore:
                 shares=tuple(sorted(share_acks.get(agent, ()))),
             )
             packets.append(Packet(src=keys.GROUND, dst=keys.agent_node(agent), payload=ack))
+        if self.replanner is not None:  # a re-plan not acked by its start is late: re-timed
+            self.events += self.replanner.on_tick(k, t_ns, self.send_command)
         if rx is not None and self.commands.pending:  # the ground transmits only at such ticks
             sent, events = self.commands.transmit(k, t_ns, self.believes_in_range)
             packets += sent
@@ -367,6 +385,10 @@ class GroundCore:
             self.events += acked
             for e in acked:  # the delivery delays of the recovery actions (summary)
                 self.command_acked_t_ns.setdefault(getattr(e, "command_id", 0), e.t_ns)
+                if self.replanner is not None and isinstance(e, CommandAcked):
+                    self.events += self.replanner.on_ack(
+                        e.command_id, e.refused, k, t_ns, self.send_command
+                    )
             return
         if not isinstance(payload, Report):
             self.reject("unexpected_packet")
@@ -494,14 +516,42 @@ class GroundCore:
             peers = [i for i in range(self.n_agents) if i != d.agent]
             return True, retracted, tuple(self.send_command(i, args) for i in peers)
         if d.policy is Recovery.PASSIVATE:
-            return True, 0.0, (self.send_command(d.agent, Passivate(on=on)),)
+            cids = (self.send_command(d.agent, Passivate(on=on)),)
+            return True, 0.0, cids + self._replan(d.agent, on, COAST)
         if d.policy is Recovery.NAV_UPLINK:
             estimate = getattr(self.detector, "position_residual_m", lambda _a: None)(d.agent)
             if estimate is None:
                 return False, 0.0, ()
             bias = estimate if on else (0.0, 0.0, 0.0)
             return True, 0.0, (self.send_command(d.agent, NavCorrection(bias_lvlh_m=bias)),)
-        return False, 0.0, ()  # re-task / re-plan around: needs the planner's re-plan
+        if self.replanner is not None:  # re-task / re-plan around: the others re-planned
+            return True, 0.0, self._replan(d.agent, on, FLIES)
+        return False, 0.0, ()  # re-task / re-plan around: recorded only without re-plans
+
+    def _replan(self, agent: int, exclude: bool, mode: str) -> tuple[int, ...]:
+        """With ``[recovery] replan``: leave ``agent`` out of the plan (or put it back) and
+        re-plan the others (``ground.replan``); returns the ``replan`` command ids."""
+        if self.replanner is None:
+            return ()
+        before = self.commands.next_id
+        t_ns = self.tick * self.dt_ns
+        if exclude:
+            newest = self.records[agent].newest
+            coast = (
+                (
+                    np.array([*newest.nav_pos_lvlh_m, *newest.nav_vel_lvlh_mps]),
+                    newest.t_ns / 1e9,
+                )
+                if newest is not None
+                else None
+            )
+            events = self.replanner.exclude(
+                agent, mode, self.tick, t_ns, self.send_command, coast_state=coast
+            )
+        else:
+            events = self.replanner.include(agent, self.tick, t_ns, self.send_command)
+        self.events += events
+        return tuple(range(before, self.commands.next_id))
 
     def pop_shares(self) -> list[tuple]:
         """Information shares received this tick: ``(agent, epoch_tick, sources, rows)``."""
@@ -516,6 +566,7 @@ class GroundCore:
             out["recovery"] = {
                 "actions": [self._action_row(a) for a in self.recovery_actions],
                 "quarantined": sorted(self.map.quarantined),
+                **({"replan": self.replanner.summary()} if self.replanner is not None else {}),
             }
         return out
 

@@ -11,6 +11,7 @@ import dataclasses
 from swarm_fdir.ground.core import GroundCore
 from swarm_fdir.ground.fdir import build_detector
 from swarm_fdir.inspection.world import World
+from swarm_fdir.planning.replan import flight_on_pros
 from swarm_fdir.scenario import Scenario
 from swarm_fdir.scenario.views import flight_plan
 from swarm_fdir.wire import keys
@@ -28,6 +29,8 @@ def build_core(scenario: Scenario, world: World | None = None) -> GroundCore:
     public = scenario.public()
     world = world or world_for(public)
     if not public.planning.informative:
+        if public.recovery.enabled and public.recovery.replan:  # re-plans graft on a flight
+            world = dataclasses.replace(world, flight=flight_on_pros(world.pros, world.n_rad_s))
         return GroundCore(public, world, detector=build_detector(public, world))
     plan = flight_plan(public, world)
     planned = dataclasses.replace(

@@ -56,13 +56,37 @@ class AgentFlight:
         """The planned total delta-v [m/s]."""
         return float(sum(np.linalg.norm(dv) for dv in self.burn_dv_lvlh_mps))
 
+    def replanned(
+        self,
+        from_t_s: float,
+        burn_times_s: tuple[float, ...],
+        burn_dv_lvlh_mps: tuple[tuple[float, float, float], ...],
+    ) -> AgentFlight:
+        """This flight up to ``from_t_s`` (its impulses before it), then the new impulses
+        (all at or after ``from_t_s``): what an agent flies once it takes a re-plan."""
+        keep = [j for j, t in enumerate(self.burn_times_s) if t < from_t_s]
+        return AgentFlight(
+            start_lvlh=self.start_lvlh,
+            burn_times_s=tuple(self.burn_times_s[j] for j in keep) + tuple(burn_times_s),
+            burn_dv_lvlh_mps=tuple(self.burn_dv_lvlh_mps[j] for j in keep)
+            + tuple(burn_dv_lvlh_mps),
+        )
 
-@dataclass(frozen=True, kw_only=True)
+
+@dataclass(kw_only=True)
 class Flight:
-    """Every agent's planned trajectory (:class:`AgentFlight`, in id order)."""
+    """Every agent's planned trajectory (:class:`AgentFlight`, in id order).
+
+    Not frozen: the ground adopts an agent's re-plan once the agent has acked it
+    (:meth:`adopt`), and every holder of the ground's ``World`` (shadow, nominal predictor,
+    feature tests) follows it from then on."""
 
     n_rad_s: float
     agents: tuple[AgentFlight, ...]
+
+    def adopt(self, agent: int, flight: AgentFlight) -> None:
+        """From now on ``agent`` flies ``flight`` (a re-plan it acked)."""
+        self.agents = self.agents[:agent] + (flight,) + self.agents[agent + 1 :]
 
     def state_lvlh(self, agent: int, t_s: float) -> np.ndarray:
         """(6,) agent ``agent``'s planned state at ``t_s``."""

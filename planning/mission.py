@@ -4,6 +4,7 @@ safe transfers (docs/planning.md "The planning pass")."""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,6 +53,9 @@ class PlanningOptions:
             singularities at whole and half orbits).
         n_impulses: allowed impulse times, evenly spread over the transfer (both ends included).
         path_samples: samples of each transfer where the safe set is enforced.
+        predict_from_s: the prediction grid starts here (plan time) instead of 0: a re-plan
+            predicts from the end of its insertion, ``[from, from + horizon]``, so a PRO is not
+            credited with the part of it an agent in transit never flies.
     """
 
     safe: SafeSet
@@ -63,6 +67,7 @@ class PlanningOptions:
     transfer_orbits: float = 0.75
     n_impulses: int = 7
     path_samples: int = 61
+    predict_from_s: float = 0.0
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -108,6 +113,8 @@ def plan_mission(
     options: PlanningOptions,
     *,
     include: tuple[Pro, ...] = (),
+    prior_information: np.ndarray | None = None,
+    obstacles: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> MissionPlan:
     """Assign one PRO to each agent and plan the safe minimum-fuel insertions onto them.
 
@@ -117,6 +124,13 @@ def plan_mission(
         starts_lvlh: (N, 6) each agent's LVLH state at t = 0.
         options: the planning parameters.
         include: PROs always among the candidates (e.g. the scenario's own PROs).
+        prior_information: (M,) the information already held per POI (a re-plan: what the
+            ground's map holds; default the prior ``1 / w``), so the plan covers what is left.
+        obstacles: ``times (T,) -> (K, T, 3)`` positions of spacecraft not planned (a
+            passivated or silent agent coasting): candidates that come within the minimum
+            separation of them over one period after the insertion are dropped, the insertions
+            keep clear of them, and the check reports violations against them (agents
+            ``N..N+K-1``).
     """
     starts = np.atleast_2d(np.asarray(starts_lvlh, dtype=float))
     safe = options.safe
@@ -129,11 +143,17 @@ def plan_mission(
         include=include,
     )
     tof = options.transfer_orbits * orbital_period_s(n_rad_s)
+    if obstacles is not None:
+        cands = clear_of_obstacles(cands, obstacles, n_rad_s, tof, safe.min_separation_m)
     gains = predicted_gains(visibility, cands, variance_coeff, n_rad_s, options)
     arrivals = np.stack([pro_state_lvlh(p, n_rad_s, tof) for p in cands])  # (C, 6)
     fuel = two_impulse_delta_v_mps(starts[:, None, :], arrivals[None, :, :], n_rad_s, tof)
     sep = min_pairwise_separation_m(pro_positions_grid_m(cands, n_rad_s, period_grid_s(n_rad_s)))
-    prior = np.full(len(importance), 1.0 / prior_variance)
+    prior = (
+        np.full(len(importance), 1.0 / prior_variance)
+        if prior_information is None
+        else np.asarray(prior_information, dtype=float)
+    )
     problem = AssignmentProblem(
         gains=gains,
         prior_information=prior,
@@ -150,18 +170,24 @@ def plan_mission(
     pros = tuple(cands[c] for c in best.candidates)
     targets = arrivals[list(best.candidates)]
     t_path = np.linspace(0.0, tof, options.path_samples)
-    transfers = insertion_transfers(starts, pros, targets, n_rad_s, tof, t_path, options)
-    violations = check_trajectories(
-        *planned_trajectories(
-            plan_pros=pros,
-            starts=starts,
-            transfers=transfers,
-            n_rad_s=n_rad_s,
-            tof_s=tof,
-            samples=10 * options.path_samples,
-        ),
-        safe,
+    extra = obstacles(t_path) if obstacles is not None else None
+    transfers = insertion_transfers(starts, pros, targets, n_rad_s, tof, t_path, options, extra)
+    pos, t_check = planned_trajectories(
+        plan_pros=pros,
+        starts=starts,
+        transfers=transfers,
+        n_rad_s=n_rad_s,
+        tof_s=tof,
+        samples=10 * options.path_samples,
     )
+    n = len(pros)
+    if obstacles is not None:
+        pos = np.concatenate([pos, obstacles(t_check)], axis=0)
+    violations = [
+        v
+        for v in check_trajectories(pos, t_check, safe)
+        if min(v.agents) < n  # the obstacles' own keep-out or pairs are not the plan's
+    ]
     return MissionPlan(
         pros=pros,
         assignment=best,
@@ -210,11 +236,13 @@ def insertion_transfers(
     tof_s: float,
     t_path_s: np.ndarray,
     options: PlanningOptions,
+    extra_obstacles_lvlh_m: np.ndarray | None = None,
 ) -> TransferPlan | None:
     """The safe insertions of the agents not already on their assigned PRO (None: none moves).
 
     The agents that stay coast on their PROs and are obstacles the movers keep the minimum
-    separation from; the result lists every agent (zero impulses for those that stay).
+    separation from, as are ``extra_obstacles_lvlh_m`` ((K, T, 3) at ``t_path_s``: spacecraft
+    not planned); the result lists every agent (zero impulses for those that stay).
     """
     on_pro = np.stack([pro_state_lvlh(p, n_rad_s, 0.0) for p in pros])
     moving = ~np.all(np.isclose(starts, on_pro, rtol=0.0, atol=1e-9), axis=1)
@@ -222,6 +250,9 @@ def insertion_transfers(
         return None
     staying = [p for p, m in zip(pros, moving, strict=True) if not m]
     obstacles = pro_positions_grid_m(tuple(staying), n_rad_s, t_path_s) if staying else None
+    if extra_obstacles_lvlh_m is not None and len(extra_obstacles_lvlh_m):
+        extra = np.asarray(extra_obstacles_lvlh_m, dtype=float)
+        obstacles = extra if obstacles is None else np.concatenate([obstacles, extra], axis=0)
     times = np.linspace(0.0, tof_s, options.n_impulses)
     plan = min_fuel_transfers(
         starts[moving],
@@ -247,12 +278,31 @@ def insertion_transfers(
     )
 
 
+def clear_of_obstacles(
+    cands: tuple[Pro, ...],
+    obstacles: Callable[[np.ndarray], np.ndarray],
+    n_rad_s: float,
+    tof_s: float,
+    min_separation_m: float,
+) -> tuple[Pro, ...]:
+    """The candidates that keep ``min_separation_m`` from every obstacle over one period after
+    the insertion (2 deg steps; at least one candidate is always kept: the farthest)."""
+    t = tof_s + period_grid_s(n_rad_s)
+    obs = obstacles(t)  # (K, T, 3)
+    if not len(obs):
+        return cands
+    pos = pro_positions_grid_m(cands, n_rad_s, t)  # (C, T, 3)
+    gap = np.linalg.norm(pos[:, None, :, :] - obs[None, :, :, :], axis=3).min(axis=(1, 2))
+    keep = [c for c, g in zip(cands, gap, strict=True) if g >= min_separation_m]
+    return tuple(keep) if keep else (cands[int(np.argmax(gap))],)
+
+
 def horizon_grid_s(options: PlanningOptions) -> tuple[np.ndarray, float]:
     """``(t (T,), dt)``: the coarse prediction grid, the midpoints of ``ceil(horizon / step)``
     equal steps of the horizon."""
     steps = max(1, math.ceil(options.horizon_s / options.grid_step_s))
     dt = options.horizon_s / steps
-    return (np.arange(steps) + 0.5) * dt, dt
+    return options.predict_from_s + (np.arange(steps) + 0.5) * dt, dt
 
 
 def predicted_gains(

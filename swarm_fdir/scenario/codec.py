@@ -52,6 +52,14 @@ _OFF_BY_DEFAULT: Final[Mapping[str, Mapping[str, object]]] = MappingProxyType(
         "sensor": MappingProxyType({"nav_gm_sigma_m": 0.0, "nav_gm_tau_s": 600.0}),
         "fdir": MappingProxyType({"claim_proofs": "share", "evidence": "full"}),
         "faults": MappingProxyType({"ramp_s": 0.0, "colluding_with": -1}),
+        "recovery": MappingProxyType(
+            {
+                "replan": False,
+                "replan_lead_s": 30.0,
+                "replan_attempts": 3,
+                "check_passivation": False,
+            }
+        ),
     }
 )
 """Keys written only when they differ from their default (issue 36's additions, all off by
@@ -75,6 +83,8 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     assert isinstance(out, dict)
     if scenario.recovery == RecoveryConfig():
         del out["recovery"]  # an optional section at its defaults: runs without it unchanged
+    else:  # issue 33/34's re-plan keys only when set: a recovery run resolves as before
+        out["recovery"] = _drop_defaults(out["recovery"], _OFF_BY_DEFAULT["recovery"])
     if scenario.planning == PlanningConfig():  # a scenario without [planning] reads as before
         del out["planning"]
     out["sensor"] = _drop_defaults(out["sensor"], _OFF_BY_DEFAULT["sensor"])

@@ -500,9 +500,23 @@ class RecoveryConfig:
         enabled: apply each identified type's recovery policy (``scenario.faults.Recovery``)
             and undo it when the alarm clears; off (the default): detection only, the results
             of every scenario as before.
+        replan: with ``enabled``, a passivation, re-task or re-plan-around re-plans the
+            remaining agents (``planning.replan``) and flies the new plan over the command
+            channel (a refused or late plan is re-timed); off: those are recorded only.
+        replan_lead_s: how far ahead of the decision the new plan starts [s] (its acks must
+            come before; a plan not acked by then is late).
+        replan_attempts: re-timings of one agent's refused or late plan before the ground
+            gives up (and records it).
+        check_passivation: before passivating an agent, check that its coasting trajectory
+            keeps the safe set with the others over the planning horizon; if not, the
+            passivation is deferred (re-checked at each new report) and the reason recorded.
     """
 
     enabled: bool = False
+    replan: bool = False
+    replan_lead_s: float = 30.0
+    replan_attempts: int = 3
+    check_passivation: bool = False
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -262,7 +262,13 @@ _FDIR_KEYS: Final = (
     "evidence",
 )
 _AGENTS_KEYS: Final = ("count", "pro")
-_RECOVERY_KEYS: Final = ("enabled",)
+_RECOVERY_KEYS: Final = (
+    "enabled",
+    "replan",
+    "replan_lead_s",
+    "replan_attempts",
+    "check_passivation",
+)
 _PLANNING_KEYS: Final = (
     "pros",
     "horizon_s",
@@ -704,10 +710,18 @@ def parse_scenario(data: Mapping[str, Any], *, base_dir: Path) -> Scenario:
 
 def _parse_recovery(t: _Table) -> RecoveryConfig:
     """The optional ``[recovery]`` table (docs/scenario.md)."""
-    enabled = t.raw("enabled", False)
-    if not isinstance(enabled, bool):
-        raise t.fail("enabled", enabled, "must be true or false")
-    return RecoveryConfig(enabled=enabled)
+    d = RecoveryConfig()
+    flags = {}
+    for name in ("enabled", "replan", "check_passivation"):
+        value = t.raw(name, getattr(d, name))
+        if not isinstance(value, bool):
+            raise t.fail(name, value, "must be true or false")
+        flags[name] = value
+    return RecoveryConfig(
+        **flags,
+        replan_lead_s=t.number("replan_lead_s", default=d.replan_lead_s, lo=0.0, lo_open=True),
+        replan_attempts=t.integer("replan_attempts", default=d.replan_attempts, lo=0, hi=100),
+    )
 
 
 _TOML_LOC_RE: Final = re.compile(r"\(at line (\d+), column \d+\)|\(at end of document\)")

@@ -1,0 +1,374 @@
+"""The ground's re-plans after a recovery, flown over the command channel (issues 33 and 34;
+docs/fdir.md "Recovery", docs/planning.md "Re-planning after a recovery").
+
+With ``[recovery] replan``, a passivation, re-task or re-plan-around leaves an agent out of the
+plan (:meth:`ReplanManager.exclude`; a clear puts it back, :meth:`ReplanManager.include`) and
+the agents still in it are re-planned at once (a *round*): ``planning.replan.replan_flight``
+from their planned states at ``F = now + replan_lead`` (the information the ground holds as the
+prior, the agents left out as obstacles), each agent's part sent as a ``replan`` command
+(``wire.recovery_commands.Replan``: its plan version, the version it was made on, ``F``).
+
+The ground's flight (``inspection.flight.Flight``, which the shadow, the nominal prediction and
+the feature tests follow) takes an agent's new plan only when the agent's ack says it executed
+it (:meth:`ReplanManager.on_ack`): a plan the agent refused or never received is never
+followed. The agent takes a re-plan only if it comes before ``F`` (less its actuation lead)
+and was made on the plan in force, so the ground always knows what is flown: the plan before
+``F``, then the new impulses. A refused plan, or one not acked by ``F`` (late,
+:meth:`ReplanManager.on_tick`), is *re-timed*: that agent alone is planned again from a new
+``F`` (the others as obstacles), up to ``replan_attempts`` times; a late plan whose ack then
+comes is taken (its re-timing is refused by the agent: made on the older plan).
+
+Pure: the planning and inspection models, the command arguments and the run-event base.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+import numpy as np
+
+from swarm_fdir.inspection.flight import Flight
+from swarm_fdir.inspection.orbits import Pro, orbital_period_s
+from swarm_fdir.inspection.world import World
+from swarm_fdir.planning.replan import Replan, coast_positions_lvlh_m, replan_flight
+from swarm_fdir.scenario import Scenario
+from swarm_fdir.scenario.views import planning_options
+from swarm_fdir.wire.commands import CommandArgs
+from swarm_fdir.wire.events import RunEvent
+from swarm_fdir.wire.recovery_commands import Replan as ReplanArgs
+
+Obstacles = Callable[[np.ndarray], np.ndarray]
+"""``run times (T,) -> (K, T, 3)`` positions of spacecraft a plan must keep clear of."""
+Planner = Callable[[tuple[int, ...], tuple[Pro, ...], int, Obstacles | None], Replan]
+"""``(agents, their PROs now, from_tick, obstacles) -> Replan`` (``planning.replan``)."""
+Send = Callable[[int, CommandArgs], int]
+"""Queue a command for an agent; returns its command id (``GroundCore.send_command``)."""
+
+COAST = "coast"  # a passivated agent: it coasts from its newest reported state
+FLIES = "flies"  # a re-tasked or silent agent: it keeps flying the plan it has
+
+
+def build_planner(
+    scenario: Scenario, world: World, information: Callable[[], np.ndarray]
+) -> Planner:
+    """The re-planning pass bound to the scenario (``[planning]``'s parameters, the horizon
+    from the re-plan's start to the run's end, at most two orbits) and to the ground's map
+    (``information``: what it holds now, the new plan's prior)."""
+    options = planning_options(scenario, world)
+    two_orbits = 2.0 * orbital_period_s(world.n_rad_s)
+    dt = scenario.time.dt_s
+    end_s = scenario.time.duration_s
+    flight = world.flight
+    assert flight is not None  # ``GroundCore`` checks it
+
+    def plan(
+        agents: tuple[int, ...], pros: tuple[Pro, ...], from_tick: int, obstacles: Obstacles | None
+    ) -> Replan:
+        # predicted from the end of the insertion to the run's end (at most two orbits)
+        tof = options.transfer_orbits * orbital_period_s(world.n_rad_s)
+        horizon = max(min(end_s - from_tick * dt - tof, two_orbits), 20 * dt)
+        opts = dataclasses.replace(
+            options,
+            horizon_s=horizon,
+            grid_step_s=min(60.0, horizon / 20),
+            predict_from_s=tof,
+        )
+        return replan_flight(
+            world.visibility,
+            world.pois.importance,
+            information(),
+            scenario.sensor.variance_coeff,
+            world.n_rad_s,
+            flight,
+            agents,
+            pros,
+            opts,
+            from_tick=from_tick,
+            dt_s=dt,
+            obstacles=obstacles,
+        )
+
+    return plan
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReplanIssued(RunEvent):
+    """The ground re-planned ``agents`` from tick ``from_tick`` (``reason``: ``exclude`` /
+    ``include`` of ``agent``, or ``refused`` / ``late``: a re-timing of one agent's plan)."""
+
+    KIND: ClassVar[str] = "replan"
+    round: int
+    reason: str
+    agent: int
+    agents: tuple[int, ...]
+    excluded: tuple[int, ...]
+    from_tick: int
+    delta_v_mps: float
+    agent_delta_v_mps: tuple[float, ...]
+    command_ids: tuple[int, ...]
+    safe_set_violations: int
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReplanAdopted(RunEvent):
+    """``agent`` executed re-plan ``version`` (command ``command_id``): the ground's flight
+    follows it from ``from_tick``."""
+
+    KIND: ClassVar[str] = "replan_adopted"
+    agent: int
+    command_id: int
+    version: int
+    from_tick: int
+    delta_v_mps: float
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReplanFailed(RunEvent):
+    """``agent``'s re-plan (command ``command_id``) was ``refused`` or is ``late`` (no ack by its
+    start); ``retimed``: the ground planned that agent again (attempt ``attempt``)."""
+
+    KIND: ClassVar[str] = "replan_failed"
+    agent: int
+    command_id: int
+    reason: str
+    attempt: int
+    retimed: bool
+
+
+@dataclass
+class _Pending:
+    agent: int
+    args: ReplanArgs
+    round: int
+    late: bool = False
+
+
+@dataclass
+class ReplanManager:
+    """Which agents are in the plan, the plans sent and the ones adopted (module doc).
+
+    Attributes:
+        flight: the ground's flight (mutated on adoption: every holder of it follows).
+        pros: each agent's PRO in force (run time).
+        planner: the planning pass (``planning.replan.replan_flight`` bound to the scenario).
+        lead_ticks: ``F - now`` of a new plan.
+        dt_s: the tick [s].
+        max_attempts: re-timings of one agent's plan per round.
+    """
+
+    flight: Flight
+    pros: list[Pro]
+    planner: Planner
+    lead_ticks: int
+    dt_s: float
+    max_attempts: int
+    excluded: dict[int, str] = field(default_factory=dict)
+    coast: dict[int, tuple[np.ndarray, float]] = field(default_factory=dict)
+    versions: list[int] = field(default_factory=list)
+    next_version: list[int] = field(default_factory=list)
+    adopted_round: list[int] = field(default_factory=list)
+    attempts: dict[int, int] = field(default_factory=dict)
+    pending: dict[int, _Pending] = field(default_factory=dict)
+    round: int = 0
+    delta_v_adopted_mps: float = 0.0
+
+    def __post_init__(self) -> None:
+        n = len(self.pros)
+        self.versions = [0] * n
+        self.next_version = [1] * n
+        self.adopted_round = [0] * n
+
+    # ------------------------------------------------------------------ decisions
+    def exclude(
+        self,
+        agent: int,
+        mode: str,
+        tick: int,
+        t_ns: int,
+        send: Send,
+        coast_state: tuple[np.ndarray, float] | None = None,
+    ) -> list[RunEvent]:
+        """Leave ``agent`` out of the plan (``COAST``: it coasts from ``coast_state`` =
+        ``(state (6,), t_s)``; ``FLIES``: it flies the plan it has) and re-plan the others."""
+        self.excluded[agent] = mode
+        if mode == COAST and coast_state is not None:
+            self.coast[agent] = coast_state
+        return self._round("exclude", agent, tick, t_ns, send)
+
+    def include(self, agent: int, tick: int, t_ns: int, send: Send) -> list[RunEvent]:
+        """Put ``agent`` back into the plan (its alarm cleared) and re-plan everyone."""
+        if agent not in self.excluded:
+            return []
+        del self.excluded[agent]
+        self.coast.pop(agent, None)
+        return self._round("include", agent, tick, t_ns, send)
+
+    def planned_agents(self) -> tuple[int, ...]:
+        """The agents in the plan (not excluded), in id order."""
+        return tuple(i for i in range(len(self.pros)) if i not in self.excluded)
+
+    # ------------------------------------------------------------------ channel
+    def on_ack(
+        self, command_id: int, refused: bool, tick: int, t_ns: int, send: Send
+    ) -> list[RunEvent]:
+        """A ``replan`` command's ack: adopt the plan, or re-time it (module doc)."""
+        p = self.pending.pop(command_id, None)
+        if p is None:
+            return []
+        a = p.agent
+        if not refused:
+            args = p.args
+            self.flight.adopt(
+                a,
+                self.flight.agents[a].replanned(
+                    args.from_tick * self.dt_s,
+                    tuple(t * self.dt_s for t in args.burn_ticks),
+                    args.dv_lvlh_mps,
+                ),
+            )
+            self.versions[a] = args.version
+            self.pros[a] = Pro(
+                rho_x_m=args.pro[0],
+                rho_y_m=args.pro[1],
+                rho_z_m=args.pro[2],
+                alpha_rad=args.pro[3],
+                beta_rad=args.pro[4],
+            )
+            self.adopted_round[a] = max(self.adopted_round[a], p.round)
+            dv = float(sum(np.linalg.norm(v) for v in args.dv_lvlh_mps))
+            self.delta_v_adopted_mps += dv
+            return [
+                ReplanAdopted(
+                    t_ns=t_ns,
+                    agent=a,
+                    command_id=command_id,
+                    version=args.version,
+                    from_tick=args.from_tick,
+                    delta_v_mps=dv,
+                )
+            ]
+        if p.late:
+            return []  # already re-timed when it went late (its refusal was expected)
+        return self._failed(p, command_id, "refused", tick, t_ns, send)
+
+    def on_tick(self, tick: int, t_ns: int, send: Send) -> list[RunEvent]:
+        """Plans whose start has come without an ack are late: re-time them."""
+        out: list[RunEvent] = []
+        for cid in sorted(self.pending):
+            p = self.pending.get(cid)
+            if p is None or p.late or tick < p.args.from_tick:
+                continue
+            p.late = True
+            out += self._failed(p, cid, "late", tick, t_ns, send)
+        return out
+
+    def summary(self) -> dict:
+        """The re-plans for the summary's ``recovery`` block."""
+        return {
+            "rounds": self.round,
+            "excluded": sorted(self.excluded),
+            "plan_versions": list(self.versions),
+            "pending": len(self.pending),
+            "delta_v_adopted_mps": self.delta_v_adopted_mps,
+        }
+
+    # ------------------------------------------------------------------ internals
+    def _failed(
+        self, p: _Pending, cid: int, reason: str, tick: int, t_ns: int, send: Send
+    ) -> list[RunEvent]:
+        a = p.agent
+        newer = any(q.agent == a and not q.late for q in self.pending.values())
+        attempt = self.attempts.get(a, 0) + 1
+        retime = (
+            p.round == self.round
+            and self.adopted_round[a] < self.round
+            and a not in self.excluded
+            and not newer
+            and attempt <= self.max_attempts
+        )
+        out: list[RunEvent] = [
+            ReplanFailed(
+                t_ns=t_ns, agent=a, command_id=cid, reason=reason, attempt=attempt, retimed=retime
+            )
+        ]
+        if retime:
+            self.attempts[a] = attempt
+            out += self._plan((a,), reason, a, tick, t_ns, send)
+        return out
+
+    def _round(self, reason: str, agent: int, tick: int, t_ns: int, send: Send) -> list[RunEvent]:
+        self.round += 1
+        self.attempts = {}
+        return self._plan(self.planned_agents(), reason, agent, tick, t_ns, send)
+
+    def _obstacles(self, planned: tuple[int, ...]) -> Obstacles | None:
+        """The spacecraft the plan of ``planned`` keeps clear of: the excluded agents (coasting
+        or flying their plans) and, for a re-timing, the other planned agents' flights."""
+        others = [i for i in range(len(self.pros)) if i not in planned]
+        if not others:
+            return None
+        flight, coast = self.flight, dict(self.coast)
+        n = flight.n_rad_s
+
+        def positions(t_s: np.ndarray) -> np.ndarray:
+            rows = []
+            for i in others:
+                if i in coast:
+                    state, t_state = coast[i]
+                    rows.append(coast_positions_lvlh_m(state, t_state, n, t_s))
+                else:
+                    rows.append(np.stack([flight.state_lvlh(i, float(t))[:3] for t in t_s]))
+            return np.stack(rows)
+
+        return positions
+
+    def _plan(
+        self,
+        agents: tuple[int, ...],
+        reason: str,
+        agent: int,
+        tick: int,
+        t_ns: int,
+        send: Send,
+    ) -> list[RunEvent]:
+        if not agents:
+            return []
+        from_tick = tick + self.lead_ticks
+        plan = self.planner(
+            agents, tuple(self.pros[i] for i in agents), from_tick, self._obstacles(agents)
+        )
+        cids = []
+        for part in plan.agents:
+            a = part.agent
+            version = self.next_version[a]
+            self.next_version[a] += 1
+            pro = part.pro
+            args = ReplanArgs(
+                from_tick=from_tick,
+                base=self.versions[a],
+                version=version,
+                pro=(pro.rho_x_m, pro.rho_y_m, pro.rho_z_m, pro.alpha_rad, pro.beta_rad),
+                burn_ticks=part.burn_ticks,
+                dv_lvlh_mps=part.burn_dv_lvlh_mps,
+            )
+            cid = send(a, args)
+            self.pending[cid] = _Pending(agent=a, args=args, round=self.round)
+            cids.append(cid)
+        return [
+            ReplanIssued(
+                t_ns=t_ns,
+                round=self.round,
+                reason=reason,
+                agent=agent,
+                agents=agents,
+                excluded=tuple(sorted(self.excluded)),
+                from_tick=from_tick,
+                delta_v_mps=plan.delta_v_mps,
+                agent_delta_v_mps=tuple(p.delta_v_mps for p in plan.agents),
+                command_ids=tuple(cids),
+                safe_set_violations=len(plan.mission.violations),
+            )
+        ]
