@@ -31,14 +31,24 @@ import numpy as np
 
 from swarm_fdir.ground.alarms import FdirEvent, event
 from swarm_fdir.ground.commands import CommandAcked, CommandSender
-from swarm_fdir.ground.recovery import APPLY, UNDO, Decision, RecoveryAction, RecoveryPlanner
+from swarm_fdir.ground.recovery import (
+    APPLY,
+    UNDO,
+    Decision,
+    PassivationCheck,
+    RecoveryAction,
+    RecoveryPlanner,
+)
 from swarm_fdir.ground.replan import COAST, FLIES, ReplanManager, build_planner
 from swarm_fdir.ground.view import Detected, GroundView
 from swarm_fdir.inspection.infomap import InformationMap
+from swarm_fdir.inspection.orbits import orbital_period_s
 from swarm_fdir.inspection.vectors import as_vec, norm
 from swarm_fdir.inspection.world import World
+from swarm_fdir.planning.replan import coast_positions_lvlh_m, passivation_violations
 from swarm_fdir.scenario import Scenario
 from swarm_fdir.scenario.faults import Recovery, Signature, of_signature
+from swarm_fdir.scenario.views import safe_set
 from swarm_fdir.wire import keys
 from swarm_fdir.wire.claims import claim_limits
 from swarm_fdir.wire.commands import CommandArgs
@@ -212,6 +222,13 @@ class GroundCore:
         self.plan: object | None = None  # the flight plan (``planning.flight_plan``), if flown
         # ``[recovery] replan``: re-plans after a recovery, over the command channel
         self.replanner: ReplanManager | None = None
+        self.check_passivation = self.recovery is not None and scenario.recovery.check_passivation
+        self.deferred_passivation: set[int] = set()  # unsafe to passivate yet (re-checked)
+        if self.check_passivation:
+            self._safe = safe_set(scenario, world)
+            self._check_horizon_s = min(
+                scenario.time.duration_s, 2.0 * orbital_period_s(world.n_rad_s)
+            )
         if self.recovery is not None and scenario.recovery.replan:
             if world.flight is None:
                 raise ValueError("recovery.replan needs the ground's world to carry a flight")
@@ -421,6 +438,8 @@ class GroundCore:
         )
         self.telemetry.append(ReportPoint(t_ns=payload.t_ns, agent=agent, h_i=payload.h_i))
         self._record(self.detector.on_report(agent, payload, self._view(self._shares)))
+        if self.deferred_passivation:
+            self._recheck_passivation(agent)
 
     def _refused(self, mail: Mail, t_ns: int) -> None:
         """Evidence from the comms proxy: agents whose named bundle it refused (``Mail.lost``)."""
@@ -516,8 +535,13 @@ class GroundCore:
             peers = [i for i in range(self.n_agents) if i != d.agent]
             return True, retracted, tuple(self.send_command(i, args) for i in peers)
         if d.policy is Recovery.PASSIVATE:
-            cids = (self.send_command(d.agent, Passivate(on=on)),)
-            return True, 0.0, cids + self._replan(d.agent, on, COAST)
+            if not on and d.agent in self.deferred_passivation:  # never passivated: nothing
+                self.deferred_passivation.discard(d.agent)
+                return True, 0.0, ()
+            if on and self.check_passivation and not self._passivation_safe(d.agent):
+                self.deferred_passivation.add(d.agent)  # re-checked at its next report
+                return False, 0.0, ()
+            return True, 0.0, self._passivate(d.agent, on)
         if d.policy is Recovery.NAV_UPLINK:
             estimate = getattr(self.detector, "position_residual_m", lambda _a: None)(d.agent)
             if estimate is None:
@@ -528,6 +552,72 @@ class GroundCore:
             return True, 0.0, self._replan(d.agent, on, FLIES)
         return False, 0.0, ()  # re-task / re-plan around: recorded only without re-plans
 
+    def _passivate(self, agent: int, on: bool) -> tuple[int, ...]:
+        """Send the thrusters' state and re-plan the others around the agent (or with it)."""
+        cids = (self.send_command(agent, Passivate(on=on)),)
+        return cids + self._replan(agent, on, COAST)
+
+    def _coast_state(self, agent: int) -> tuple[np.ndarray, float] | None:
+        """``(state (6,), t_s)``: the agent's newest reported navigation state."""
+        newest = self.records[agent].newest
+        if newest is None:
+            return None
+        state = np.array([*newest.nav_pos_lvlh_m, *newest.nav_vel_lvlh_mps])
+        return state, newest.t_ns / 1e9
+
+    def _passivation_safe(self, agent: int) -> bool:
+        """Whether the agent, passivated now, coasts clear of the target's keep-out and of the
+        others' planned trajectories over the planning horizon (``planning.replan``); records
+        the check (``PassivationCheck``). No report yet: nothing to check, safe."""
+        coast = self._coast_state(agent)
+        if coast is None:
+            return True
+        state, t_state = coast
+        t0 = self.tick * self.dt_s
+        t = t0 + np.linspace(0.0, self._check_horizon_s, 721)
+        others = [i for i in range(self.n_agents) if i != agent]
+        n = self.world.n_rad_s
+
+        def other_positions(ts: np.ndarray) -> np.ndarray:
+            return np.stack([self.world.planned_positions_lvlh_m(float(x))[others] for x in ts], 1)
+
+        violations = passivation_violations(
+            lambda ts: coast_positions_lvlh_m(state, t_state, n, ts), other_positions, t, self._safe
+        )
+        if violations:
+            v = min(violations, key=lambda v: v.t_start_s)
+            pair = [a for a in v.agents if a != 0]
+            check = PassivationCheck(
+                t_ns=self.tick * self.dt_ns,
+                agent=agent,
+                action="defer",
+                violation=v.kind,
+                other=others[pair[0] - 1] if pair else -1,
+                t_worst_s=v.t_worst_s,
+                worst_m=v.worst_m,
+                limit_m=v.limit_m,
+            )
+        else:
+            coast_pos = coast_positions_lvlh_m(state, t_state, n, t)
+            check = PassivationCheck(
+                t_ns=self.tick * self.dt_ns,
+                agent=agent,
+                action="passivate",
+                violation="",
+                other=-1,
+                t_worst_s=0.0,
+                worst_m=float(np.linalg.norm(coast_pos, axis=1).min()),
+                limit_m=self._safe.keep_out_radius_m,
+            )
+        self.events.append(check)
+        return not violations
+
+    def _recheck_passivation(self, agent: int) -> None:
+        """A deferred passivation, checked again at the agent's new report: sent once safe."""
+        if agent in self.deferred_passivation and self._passivation_safe(agent):
+            self.deferred_passivation.discard(agent)
+            self._passivate(agent, True)
+
     def _replan(self, agent: int, exclude: bool, mode: str) -> tuple[int, ...]:
         """With ``[recovery] replan``: leave ``agent`` out of the plan (or put it back) and
         re-plan the others (``ground.replan``); returns the ``replan`` command ids."""
@@ -536,17 +626,13 @@ class GroundCore:
         before = self.commands.next_id
         t_ns = self.tick * self.dt_ns
         if exclude:
-            newest = self.records[agent].newest
-            coast = (
-                (
-                    np.array([*newest.nav_pos_lvlh_m, *newest.nav_vel_lvlh_mps]),
-                    newest.t_ns / 1e9,
-                )
-                if newest is not None
-                else None
-            )
             events = self.replanner.exclude(
-                agent, mode, self.tick, t_ns, self.send_command, coast_state=coast
+                agent,
+                mode,
+                self.tick,
+                t_ns,
+                self.send_command,
+                coast_state=self._coast_state(agent),
             )
         else:
             events = self.replanner.include(agent, self.tick, t_ns, self.send_command)

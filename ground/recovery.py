@@ -67,6 +67,34 @@ class RecoveryAction(RunEvent):
     weight: float = 0.0
 
 
+@dataclass(frozen=True, kw_only=True)
+class PassivationCheck(RunEvent):
+    """The safe-set check of a passivation (``[recovery] check_passivation``): the agent's coast
+    from its newest reported state over the planning horizon, against the target's keep-out and
+    the others' planned trajectories.
+
+    Attributes:
+        agent: the agent to passivate.
+        action: ``"passivate"`` (the coast is safe: the command goes out) or ``"defer"`` (it
+            is not: the thrusters stay on, the check runs again at its next report).
+        violation: ``""`` when safe, else the first violation's kind (``keep_out`` or
+            ``separation``) -- the reason of the deferral.
+        other: the other agent of a separation violation (-1 otherwise).
+        t_worst_s: when the coast would come closest [s] (0 when safe).
+        worst_m: the distance there [m] (the smallest over the horizon when safe).
+        limit_m: the bound it would break [m].
+    """
+
+    KIND: ClassVar[str] = "passivation_check"
+    agent: int
+    action: str
+    violation: str
+    other: int
+    t_worst_s: float
+    worst_m: float
+    limit_m: float
+
+
 @dataclass(frozen=True)
 class Decision:
     """One policy to apply or undo for one agent (before the ground executes it)."""

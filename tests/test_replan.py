@@ -1,0 +1,394 @@
+"""Re-plans after a recovery (issues 33/34): the replan command, the ground's adoption rule
+(a refused or late plan is re-timed, never followed), the passivation's safe-set check on an
+analytic HCW case, and end-to-end runs on the short scenario (docs/fdir.md "Recovery",
+docs/planning.md "Re-planning after a recovery")."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from swarm_fdir.agents import recovery as _handlers  # noqa: F401  (registers the handlers)
+from swarm_fdir.agents.commands import CommandLog
+from swarm_fdir.ground.replan import ReplanManager
+from swarm_fdir.inspection.flight import AgentFlight
+from swarm_fdir.inspection.orbits import Pro, mean_motion_rad_s, pro_state_lvlh
+from swarm_fdir.planning.replan import (
+    AgentReplan,
+    Replan,
+    coast_positions_lvlh_m,
+    flight_on_pros,
+    passivation_violations,
+)
+from swarm_fdir.planning.safe_set import SafeSet
+from swarm_fdir.scenario import FaultSpec, RecoveryConfig, load_scenario
+from swarm_fdir.wire.commands import FlyPlan, parse_args
+from swarm_fdir.wire.recovery_commands import Replan as ReplanArgs
+from swarm_fdir.wire.schema import Command
+
+ROOT = Path(__file__).resolve().parents[1]
+N_RAD_S = 0.0011
+DT = 1.0
+
+
+# ---------------------------------------------------------------------------- the command
+def _args(**kw) -> ReplanArgs:
+    base = dict(
+        from_tick=100,
+        base=0,
+        version=1,
+        pro=(30.0, 0.0, 10.0, 0.1, 0.2),
+        burn_ticks=(100, 150),
+        dv_lvlh_mps=((0.01, 0.0, 0.0), (0.0, -0.02, 0.003)),
+    )
+    base.update(kw)
+    return ReplanArgs(**base)  # type: ignore[arg-type]
+
+
+def test_replan_round_trips_the_wire_and_rejects_bad_arguments() -> None:
+    args = _args()
+    ints, floats = args.to_wire()
+    assert parse_args("replan", ints, floats) == args
+    with pytest.raises(ValueError, match="at or after from_tick"):
+        ReplanArgs.from_wire((100, 0, 1, 99), floats[:8])
+    with pytest.raises(ValueError, match="base < version"):
+        ReplanArgs.from_wire((100, 1, 1), floats[:5])
+    with pytest.raises(ValueError, match="floats"):
+        ReplanArgs.from_wire((100, 0, 1, 120), floats[:5])
+
+
+class _Agent:
+    """What the replan handler acts on (``AgentCore``'s plan, version and actuation lead)."""
+
+    def __init__(self, plan: FlyPlan | None = None, lead: int = 1) -> None:
+        self.agent_id = 2
+        self.plan = plan
+        self.plan_version = 0
+        self.burn_lead_ticks = lead
+
+
+def _command(cid: int, args: ReplanArgs) -> Command:
+    ints, floats = args.to_wire()
+    return Command(
+        src="ground",
+        seq=cid,
+        t_ns=0,
+        agent=2,
+        command_id=cid,
+        command="replan",
+        ints=ints,
+        floats=floats,
+    )
+
+
+def test_an_agent_keeps_its_old_burns_before_the_replan_and_refuses_late_or_stale_ones() -> None:
+    old = FlyPlan(
+        pro=(50.0, 0.0, 20.0, 0.0, 0.0),
+        burn_ticks=(40, 90, 130),
+        dv_lvlh_mps=((0.1, 0.0, 0.0), (0.2, 0.0, 0.0), (0.3, 0.0, 0.0)),
+    )
+    agent, log = _Agent(old), CommandLog(2)
+    events = log.receive(_command(1, _args()), agent, tick=50, t_ns=0)
+    assert [e.KIND for e in events] == ["command_delivered", "command_executed"]
+    assert agent.plan is not None and agent.plan_version == 1
+    # the old impulses before tick 100 stay, the later one (130) is replaced by the new ones
+    assert agent.plan.burn_ticks == (40, 90, 100, 150)
+    assert agent.plan.dv_lvlh_mps[:2] == old.dv_lvlh_mps[:2]
+    # made on plan 0, but plan 1 is in force now: refused (the ground learns which is flown)
+    stale = log.receive(
+        _command(2, _args(version=2, from_tick=120, burn_ticks=(), dv_lvlh_mps=())), agent, 60, 0
+    )
+    assert stale[-1].KIND == "command_refused" and "in force" in stale[-1].reason
+    # too late to fly it from its start (the step of tick k fires at k + lead)
+    late_agent = _Agent(lead=3)
+    late = log.receive(
+        _command(3, _args(from_tick=52, burn_ticks=(), dv_lvlh_mps=())), late_agent, 50, 0
+    )
+    assert late[-1].KIND == "command_refused" and "too late" in late[-1].reason
+    assert late_agent.plan is None and late_agent.plan_version == 0
+
+
+def test_a_replanned_flight_keeps_the_past_and_takes_the_new_impulses() -> None:
+    pro = Pro(rho_x_m=30.0, rho_y_m=0.0, rho_z_m=10.0, alpha_rad=0.3, beta_rad=0.1)
+    start = tuple(float(v) for v in pro_state_lvlh(pro, N_RAD_S, 0.0))
+    old = AgentFlight(
+        start_lvlh=start, burn_times_s=(10.0, 200.0), burn_dv_lvlh_mps=((0.01, 0, 0),) * 2
+    )
+    new = old.replanned(100.0, (100.0, 150.0), ((0.0, 0.02, 0.0), (0.0, -0.02, 0.0)))
+    assert new.burn_times_s == (10.0, 100.0, 150.0)
+    np.testing.assert_array_equal(new.state_lvlh(N_RAD_S, 99.0), old.state_lvlh(N_RAD_S, 99.0))
+    assert not np.allclose(new.state_lvlh(N_RAD_S, 160.0), old.state_lvlh(N_RAD_S, 160.0))
+    flight = flight_on_pros((pro, pro), N_RAD_S)
+    flight.adopt(1, new)
+    assert flight.agents[1] is new and flight.agents[0] is not new
+
+
+# ---------------------------------------------------------------------------- the ground's rule
+PROS = tuple(
+    Pro(rho_x_m=40.0 + 10 * i, rho_y_m=0.0, rho_z_m=20.0, alpha_rad=i, beta_rad=i) for i in range(3)
+)
+
+
+def _fake_planner(calls: list):
+    """A planner that moves each agent with one impulse at the start tick."""
+
+    def plan(agents, pros, from_tick, obstacles):
+        calls.append((agents, from_tick, obstacles))
+        parts = tuple(
+            AgentReplan(
+                agent=a, pro=p, burn_ticks=(from_tick,), burn_dv_lvlh_mps=((0.0, 0.01 * a, 0.0),)
+            )
+            for a, p in zip(agents, pros, strict=True)
+        )
+        return Replan(from_tick=from_tick, agents=parts, mission=_NoMission())  # type: ignore[arg-type]
+
+    return plan
+
+
+class _NoMission:
+    violations: list = []
+
+
+def _manager(calls: list) -> tuple[ReplanManager, list]:
+    sent: list = []
+
+    def send(agent, args) -> int:
+        sent.append((agent, args))
+        return len(sent)
+
+    m = ReplanManager(
+        flight=flight_on_pros(PROS, N_RAD_S),
+        pros=list(PROS),
+        planner=_fake_planner(calls),
+        lead_ticks=20,
+        dt_s=DT,
+        max_attempts=2,
+    )
+    m.send = send  # type: ignore[attr-defined]
+    return m, sent
+
+
+def test_the_ground_follows_a_replan_only_once_acked_and_retimes_refused_and_late_ones() -> None:
+    calls: list = []
+    m, sent = _manager(calls)
+    before = [a for a in m.flight.agents]
+    events = m.exclude(1, "flies", tick=100, t_ns=0, send=m.send)  # type: ignore[attr-defined]
+    (issued,) = [e for e in events if e.KIND == "replan"]
+    assert issued.agents == (0, 2) and issued.from_tick == 120 and issued.excluded == (1,)
+    assert calls[0][2] is not None  # the excluded agent is an obstacle
+    assert [a for a, _ in sent] == [0, 2]
+    # agent 0 acks: the ground's flight follows its new plan; agent 2's is not followed yet
+    (adopted,) = m.on_ack(1, False, 105, 0, m.send)  # type: ignore[attr-defined]
+    assert adopted.KIND == "replan_adopted" and m.versions == [1, 0, 0]
+    assert m.flight.agents[0].burn_times_s == (120.0,) and m.flight.agents[2] is before[2]
+    # agent 2 refuses: re-timed alone from a new start, the others as obstacles
+    failed = m.on_ack(2, True, 110, 0, m.send)  # type: ignore[attr-defined]
+    assert [e.KIND for e in failed] == ["replan_failed", "replan"]
+    assert failed[0].reason == "refused" and failed[0].retimed
+    assert failed[1].agents == (2,) and failed[1].from_tick == 130
+    assert m.flight.agents[2] is before[2]  # never followed a plan the agent did not take
+    # the re-timed plan gets no ack by its start: late, re-timed once more (attempt 2)
+    late = m.on_tick(130, 0, m.send)  # type: ignore[attr-defined]
+    assert [e.KIND for e in late] == ["replan_failed", "replan"] and late[0].reason == "late"
+    # ... and then the late plan's ack comes after all: it was flown, the ground takes it
+    # (its successor, made on the older plan, will be refused by the agent: nothing more)
+    (took,) = m.on_ack(3, False, 131, 0, m.send)  # type: ignore[attr-defined]
+    assert took.KIND == "replan_adopted" and m.versions[2] == 2
+    (last,) = m.on_ack(4, True, 133, 0, m.send)  # type: ignore[attr-defined]
+    assert last.KIND == "replan_failed" and not last.retimed
+    assert m.flight.agents[2].burn_times_s == (130.0,)
+
+
+def test_attempts_are_bounded() -> None:
+    calls: list = []
+    m, _ = _manager(calls)
+    m.exclude(0, "coast", 0, 0, m.send, coast_state=(np.zeros(6), 0.0))  # type: ignore[attr-defined]
+    cid = 2  # agent 2's plan
+    retimes = 0
+    for _ in range(5):
+        out = m.on_ack(cid, True, 0, 0, m.send)  # type: ignore[attr-defined]
+        if not out or not out[0].retimed:
+            break
+        retimes += 1
+        cid = out[1].command_ids[0]
+    assert retimes == 2  # max_attempts
+
+
+# ---------------------------------------------------------------------------- the safe-set check
+SAFE = SafeSet(keep_out_radius_m=12.0, min_separation_m=10.0, max_range_m=500.0)
+
+
+@pytest.mark.parametrize(("rho_x", "violates"), [(8.0, True), (12.0, False)])
+def test_passivation_check_finds_the_analytic_closest_approach(
+    rho_x: float, violates: bool
+) -> None:
+    """HCW: an agent at rest on the V-bar at y0 is an equilibrium, so passivated it stays; a
+    neighbour on the 2:1 PRO centred there (rho_y = y0, rho_z = 0) is at
+    ``rho_x sqrt(sin^2 + 4 cos^2) >= rho_x`` from it, closest (= rho_x) at nt + alpha = pi/2."""
+    n = mean_motion_rad_s(500e3)
+    y0, alpha = 60.0, 0.4
+    state = np.array([0.0, y0, 0.0, 0.0, 0.0, 0.0])
+    neighbour = Pro(rho_x_m=rho_x, rho_y_m=y0, rho_z_m=0.0, alpha_rad=alpha, beta_rad=alpha)
+    period = 2 * math.pi / n
+    t = np.linspace(0.0, period, 3601)
+    coast = coast_positions_lvlh_m(state, 0.0, n, t)
+    np.testing.assert_allclose(coast, np.tile([0.0, y0, 0.0], (t.size, 1)), atol=1e-9)
+
+    def others(ts: np.ndarray) -> np.ndarray:
+        return np.stack([[pro_state_lvlh(neighbour, n, float(x))[:3] for x in ts]])
+
+    found = passivation_violations(
+        lambda ts: coast_positions_lvlh_m(state, 0.0, n, ts), others, t, SAFE
+    )
+    assert bool(found) == violates
+    if violates:
+        assert len(found) == 2  # the ellipse passes closest twice a period
+        for k, v in enumerate(found):
+            assert v.kind == "separation" and v.agents == (0, 1)
+            assert v.worst_m == pytest.approx(rho_x, abs=1e-4)
+            t_closest = ((math.pi / 2 - alpha) % math.pi + k * math.pi) / n
+            assert v.t_worst_s == pytest.approx(t_closest, abs=2 * period / 3600)
+
+
+def test_passivation_check_finds_a_coast_through_the_keep_out() -> None:
+    """An agent on a PRO with ``rho_x = 5 m`` centred on the target coasts to 5 m of it."""
+    n = mean_motion_rad_s(500e3)
+    pro = Pro(rho_x_m=5.0, rho_y_m=0.0, rho_z_m=0.0, alpha_rad=0.0, beta_rad=0.0)
+    state = pro_state_lvlh(pro, n, 0.0)
+    t = np.linspace(0.0, 2 * math.pi / n, 3601)
+    far = lambda ts: np.full((1, ts.size, 3), 200.0)  # noqa: E731
+    found = passivation_violations(
+        lambda ts: coast_positions_lvlh_m(state, 0.0, n, ts), far, t, SAFE
+    )
+    assert [v.kind for v in found] == ["keep_out"] * len(found) and found
+    assert min(v.worst_m for v in found) == pytest.approx(5.0, abs=1e-3)
+
+
+# ---------------------------------------------------------------------------- end to end
+def _run(tmp_path, tag: str, *, replan=True, check=False, faults=(), prepare=None, **planning):
+    from swarm_fdir.app.harness import InProcessRun
+    from swarm_fdir.app.outputs import build_summary, merge_events
+
+    s = load_scenario(ROOT / "scenarios" / "short.toml")
+    s = dataclasses.replace(
+        s,
+        faults=faults,
+        recovery=RecoveryConfig(enabled=True, replan=replan, check_passivation=check),
+        time=dataclasses.replace(s.time, duration_s=planning.pop("duration_s", 600.0)),
+        planning=dataclasses.replace(
+            s.planning, transfer_orbits=0.03, fuel_weight=3e-4, **planning
+        ),
+    )
+    cores: dict = {}
+
+    def prep(c) -> None:
+        cores.update(c)
+        if prepare is not None:
+            prepare(c)
+
+    out = tmp_path / tag
+    run = InProcessRun(s, prepare=prep)
+    run.open_outputs(out, None)
+    run.advance()
+    run.finish()
+    summary = build_summary(out, s, "test", wall_time_s=0.0, mode="in_process")
+    return merge_events(out, s.agents.count), summary, cores
+
+
+KICK = FaultSpec(
+    agent=1, type="orbit_actuator", start_s=60.0, duration_s=math.inf, magnitude=0.05, mode="scaled"
+)
+
+
+def test_a_passivated_agent_is_replanned_around_and_the_others_fly_it(tmp_path) -> None:
+    from swarm_fdir.wire import keys
+
+    events, summary, cores = _run(tmp_path, "replan", faults=(KICK,))
+    (action,) = [e for e in events if e["kind"] == "recovery_action"]
+    assert (action["agent"], action["policy"], action["executed"]) == (1, "passivate", True)
+    (issued,) = [e for e in events if e["kind"] == "replan"]
+    assert issued["agents"] == [0, 2, 3, 4] and issued["excluded"] == [1]
+    assert issued["delta_v_mps"] > 0 and issued["safe_set_violations"] == 0
+    assert set(issued["command_ids"]) <= set(action["command_ids"])
+    adopted = {e["agent"] for e in events if e["kind"] == "replan_adopted"}
+    assert adopted == {0, 2, 3, 4}
+    movers = [a for a, dv in zip(issued["agents"], issued["agent_delta_v_mps"], strict=True) if dv]
+    burns = [e for e in events if e["kind"] == "maneuver_applied"]
+    assert movers and {e["agent"] for e in burns} == set(movers)
+    assert min(e["t_s"] for e in burns) >= issued["from_tick"] * 1.0  # flown from its start
+    # the truth flew the plan: fuel as planned (to the execution error), safe set held
+    mission = summary["mission"]
+    assert mission["delta_v_total_mps"] == pytest.approx(issued["delta_v_mps"], rel=0.05)
+    assert mission["safe_set_violations"] == 0
+    # the ground's flight followed it: each re-planned agent is where the ground expects it
+    ground, sim = cores[keys.GROUND], cores[keys.SIM]
+    truth = sim.truth.rel_states_lvlh()
+    t_end = (ground.tick - 1) * 1.0
+    for a in movers:
+        planned = ground.world.flight.state_lvlh(a, t_end)[:3]
+        assert np.linalg.norm(truth[a, :3] - planned) < 5.0  # J2 and execution error only
+    # no alarm on an agent that flew the re-plan; the true H keeps decreasing
+    alarmed = {e["agent"] for e in events if e["kind"] == "alarm_raised"}
+    assert alarmed == {1}
+    h = [v for _, v in sim.mission.h_series]
+    assert all(b <= a + 1e-12 for a, b in zip(h, h[1:], strict=False))
+    assert summary["recovery"]["replan"]["excluded"] == [1]
+
+
+def test_a_plan_the_agent_refuses_is_retimed_and_never_followed(tmp_path) -> None:
+    """Agent 2 is made to refuse every re-plan (its actuation lead made longer than the plan's
+    lead): the ground re-times its plan up to ``replan_attempts`` times, then gives up; its
+    shadow keeps following the plan it flies (no alarm on it), the others fly theirs."""
+    from swarm_fdir.wire import keys
+
+    def prepare(cores) -> None:
+        cores[keys.agent_node(2)].burn_lead_ticks = 10_000
+
+    events, _, cores = _run(tmp_path, "refuse", faults=(KICK,), prepare=prepare)
+    failed = [e for e in events if e["kind"] == "replan_failed" and e["agent"] == 2]
+    assert [e["reason"] for e in failed] == ["refused"] * 4
+    assert [e["retimed"] for e in failed] == [True, True, True, False]  # replan_attempts = 3
+    retimes = [e for e in events if e["kind"] == "replan" and e["reason"] == "refused"]
+    assert len(retimes) == 3 and all(e["agents"] == [2] for e in retimes)
+    assert 2 not in {e["agent"] for e in events if e["kind"] == "replan_adopted"}
+    ground = cores[keys.GROUND]
+    assert ground.world.flight.agents[2].burn_times_s == ()  # still its original flight
+    assert ground.replanner.versions[2] == 0
+    assert 2 not in {e["agent"] for e in events if e["kind"] == "maneuver_applied"}
+    assert {e["agent"] for e in events if e["kind"] == "alarm_raised"} == {1}
+
+
+def test_an_unsafe_passivation_is_deferred_and_recorded(tmp_path) -> None:
+    """With a separation bound wider than the swarm (200 m), agent 1's coast is never clear of
+    the others: the passivation is deferred at every report and never sent."""
+    events, summary, _ = _run(
+        tmp_path,
+        "defer",
+        replan=False,
+        check=True,
+        faults=(KICK,),
+        min_separation_m=200.0,
+        duration_s=240.0,
+    )
+    checks = [e for e in events if e["kind"] == "passivation_check"]
+    assert checks and all(e["action"] == "defer" and e["agent"] == 1 for e in checks)
+    assert checks[0]["violation"] == "separation" and checks[0]["limit_m"] == 200.0
+    assert checks[0]["worst_m"] < 200.0 and checks[0]["other"] in (0, 2, 3, 4)
+    assert not [e for e in events if e["kind"] == "command_queued"]
+    (action,) = summary["recovery"]["actions"]
+    assert action["executed"] is False and action["command_ids"] == []
+
+
+def test_a_safe_passivation_goes_out_after_its_check(tmp_path) -> None:
+    events, _, cores = _run(
+        tmp_path, "safe", replan=False, check=True, faults=(KICK,), duration_s=240.0
+    )
+    (check,) = [e for e in events if e["kind"] == "passivation_check"]
+    assert check["action"] == "passivate" and check["violation"] == ""
+    assert check["worst_m"] > check["limit_m"]
+    executed = [e["command"] for e in events if e["kind"] == "command_executed"]
+    assert executed == ["passivate"]
