@@ -1,0 +1,111 @@
+"""Re-plan after a recovery on vs off, paired (same scenario, same seed), and the fault-free
+twin (issues 33/34; docs/fdir.md "Recovery", docs/planning.md "Re-planning after a
+recovery"). One JSON line per run on stdout.
+
+    python bench/bench_replan.py SCENARIO --seeds 7 8 [--fault orbit_actuator]
+        [--magnitude 0.05] [--agent 1] [--start-s 60] [--duration-s 600]
+        [--transfer-orbits 0.03] [--fuel-weight 3e-4] [--drop 0]
+
+Runs per seed: ``nofault`` (recovery off), ``recovery`` (recovery on, no re-plan: the
+passivation / re-task is applied or recorded only), ``replan`` (recovery and ``[recovery]
+replan`` on). Each line: the mission's ``time_to_complete_s``, final true and believed H, the
+re-plans' delta-v (planned and flown), the safe-set violations in the truth, the alarms on
+agents other than the faulty one (false alarms), the replan events.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import tempfile
+from pathlib import Path
+
+from swarm_fdir.app.harness import run_in_process
+from swarm_fdir.app.outputs import build_summary, merge_events
+from swarm_fdir.scenario import FaultSpec, RecoveryConfig, load_scenario
+
+
+def _run(scenario) -> tuple[list[dict], dict]:
+    with tempfile.TemporaryDirectory(prefix="bench-replan-") as tmp:
+        out = Path(tmp)
+        run_in_process(scenario, out)
+        events = merge_events(out, scenario.agents.count)
+        summary = build_summary(out, scenario, "bench", wall_time_s=0.0, mode="in_process")
+    return events, summary
+
+
+def main() -> None:
+    """The three runs per seed (module doc)."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("scenario")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[None])
+    ap.add_argument("--fault", default="orbit_actuator")
+    ap.add_argument("--magnitude", type=float, default=0.05)
+    ap.add_argument("--agent", type=int, default=1)
+    ap.add_argument("--start-s", type=float, default=60.0)
+    ap.add_argument("--duration-s", type=float, default=600.0)
+    ap.add_argument("--transfer-orbits", type=float, default=0.03)
+    ap.add_argument("--fuel-weight", type=float, default=3e-4)
+    ap.add_argument("--drop", type=float, default=0.0)
+    a = ap.parse_args()
+    spec = FaultSpec(
+        agent=a.agent,
+        type=a.fault,
+        start_s=a.start_s,
+        duration_s=math.inf,
+        magnitude=a.magnitude,
+        mode="scaled",
+    )
+    for seed in a.seeds:
+        s = load_scenario(a.scenario, seed=seed)
+        s = dataclasses.replace(
+            s,
+            time=dataclasses.replace(s.time, duration_s=a.duration_s),
+            comms=dataclasses.replace(s.comms, drop_probability=a.drop),
+            planning=dataclasses.replace(
+                s.planning, transfer_orbits=a.transfer_orbits, fuel_weight=a.fuel_weight
+            ),
+        )
+        for tag, faults, recovery in (
+            ("nofault", (), RecoveryConfig()),
+            ("recovery", (spec,), RecoveryConfig(enabled=True)),
+            ("replan", (spec,), RecoveryConfig(enabled=True, replan=True)),
+        ):
+            events, summary = _run(dataclasses.replace(s, faults=faults, recovery=recovery))
+            m = summary["mission"]
+            replans = [e for e in events if e["kind"] == "replan"]
+            row = {
+                "scenario": s.name,
+                "seed": s.seed,
+                "run": tag,
+                "fault": a.fault,
+                "drop": a.drop,
+                "time_to_complete_s": m["time_to_complete_s"],
+                "h_final_truth": m["h_final_truth"],
+                "h_final_ground": m["h_final_ground"],
+                "belief_error": m["belief_error"],
+                "delta_v_planned_mps": sum(e["delta_v_mps"] for e in replans),
+                "delta_v_flown_mps": m["delta_v_total_mps"],
+                "safe_set_violations": m["safe_set_violations"],
+                "min_separation_m": m["min_separation_m"],
+                "false_alarms": sorted(
+                    {
+                        e["agent"]
+                        for e in events
+                        if e["kind"] == "alarm_raised" and e.get("agent") != a.agent
+                    }
+                ),
+                "replans": [
+                    (e["t_ns"] / 1e9, e["reason"], e["agents"], round(e["delta_v_mps"], 4))
+                    for e in replans
+                ],
+                "adopted": sum(e["kind"] == "replan_adopted" for e in events),
+                "failed": sum(e["kind"] == "replan_failed" for e in events),
+            }
+            print(json.dumps(row), flush=True)
+
+
+if __name__ == "__main__":
+    main()
