@@ -76,8 +76,42 @@ def decision_line(ev: dict) -> str:
     return line
 
 
-RECOVERY_KINDS = ("recovery_action", "command_queued", "command_acked")
+RECOVERY_KINDS = (
+    "recovery_action",
+    "command_queued",
+    "command_acked",
+    "replan",
+    "replan_adopted",
+    "replan_failed",
+    "passivation_check",
+)
 """Recovery decisions and their commands' fate, in the decisions log too (``ground.recovery``)."""
+
+
+_REPLAN_KINDS = {
+    "replan": lambda e: (
+        f"agent-{e['agent']} REPLAN ({e['reason']}): agents "
+        f"{', '.join(str(a) for a in e['agents'])} from tick {e['from_tick']}, "
+        f"{e['delta_v_mps']:.3f} m/s planned"
+    ),
+    "replan_adopted": lambda e: (
+        f"agent-{e['agent']} REPLAN ADOPTED: plan {e['version']}, {e['delta_v_mps']:.3f} m/s"
+    ),
+    "replan_failed": lambda e: (
+        f"agent-{e['agent']} REPLAN {e['reason'].upper()}: command {e['command_id']}"
+        + (" | re-timed" if e["retimed"] else " | given up")
+    ),
+    "passivation_check": lambda e: (
+        f"agent-{e['agent']} PASSIVATION "
+        + (
+            "SAFE"
+            if e["action"] == "passivate"
+            else f"DEFERRED: {e['violation']} {e['worst_m']:.1f} m < {e['limit_m']:.1f} m "
+            f"at {e['t_worst_s']:.0f} s"
+        )
+    ),
+}
+"""The decisions-log line of each re-plan event (``ground.replan``, ``ground.recovery``)."""
 
 
 def recovery_line(ev: dict) -> str:
@@ -93,6 +127,8 @@ def recovery_line(ev: dict) -> str:
         if not ev.get("executed", True):
             line += " | not executed (needs a re-plan)"
         return line
+    if ev["kind"] in _REPLAN_KINDS:
+        return _REPLAN_KINDS[ev["kind"]](ev) + f" | {t_s:.0f} s"
     what = "QUEUED" if ev["kind"] == "command_queued" else "ACKED"
     line = f"agent-{ev['agent']} COMMAND {ev['command_id']} {what}: {ev['command']} | {t_s:.0f} s"
     if ev["kind"] == "command_acked":

@@ -392,3 +392,32 @@ def test_a_safe_passivation_goes_out_after_its_check(tmp_path) -> None:
     assert check["worst_m"] > check["limit_m"]
     executed = [e["command"] for e in events if e["kind"] == "command_executed"]
     assert executed == ["passivate"]
+
+
+def test_replan_events_are_lines_in_the_decisions_log() -> None:
+    from swarm_fdir.ground.viz import recovery_line
+
+    base = {"t_ns": 91 * 10**9, "agent": 1}
+    line = recovery_line(
+        {
+            **base,
+            "kind": "replan",
+            "reason": "exclude",
+            "agents": [0, 2],
+            "from_tick": 121,
+            "delta_v_mps": 0.5,
+        }
+    )
+    assert "REPLAN (exclude): agents 0, 2 from tick 121, 0.500 m/s" in line and "91 s" in line
+    failed = {**base, "kind": "replan_failed", "reason": "late", "command_id": 4, "retimed": False}
+    assert "REPLAN LATE: command 4 | given up" in recovery_line(failed)
+    check = {
+        **base,
+        "kind": "passivation_check",
+        "action": "defer",
+        "violation": "separation",
+        "worst_m": 8.0,
+        "limit_m": 10.0,
+        "t_worst_s": 300.0,
+    }
+    assert "PASSIVATION DEFERRED: separation 8.0 m < 10.0 m at 300 s" in recovery_line(check)
