@@ -543,7 +543,15 @@ class GroundCore:
                 return False, 0.0, ()
             return True, 0.0, self._passivate(d.agent, on)
         if d.policy is Recovery.NAV_UPLINK:
-            estimate = getattr(self.detector, "position_residual_m", lambda _a: None)(d.agent)
+            windows = self.scenario.recovery.bias_windows
+            residual = getattr(self.detector, "position_residual_m", None)
+            estimate = (
+                None
+                if residual is None
+                else residual(d.agent)
+                if windows <= 1
+                else residual(d.agent, d.evidence_t_ns, windows)
+            )
             if estimate is None:
                 return False, 0.0, ()
             bias = estimate if on else (0.0, 0.0, 0.0)

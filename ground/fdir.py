@@ -499,11 +499,33 @@ class FdirDetector:
         events += self.silence.on_tick(tick, t_ns, view.reports)
         return Detected(events=tuple(events), telemetry=tuple(telemetry))
 
-    def position_residual_m(self, agent: int) -> tuple[float, float, float] | None:
-        """The agent's newest position residual from its PRO and healthy trend (LVLH, m): the
-        ground's estimate of a navigation bias (``ground.recovery``, nav uplink)."""
-        r = self.state[agent].last_resid_m
-        return None if r is None else (float(r[0]), float(r[1]), float(r[2]))
+    def position_residual_m(
+        self, agent: int, since_t_ns: int = 0, windows: int = 1
+    ) -> tuple[float, float, float] | None:
+        """The agent's position residual from its PRO and healthy trend (LVLH, m): the ground's
+        estimate of a navigation bias (``ground.recovery``, nav uplink). ``windows = 1``: the
+        newest window's. More (``[recovery] bias_windows``): the mean over the newest run of
+        windows that show the same offset -- walking back from the newest while a window's
+        residual is within half the newest's norm of it, at most ``windows``, none ending before
+        ``since_t_ns`` less ``windows`` report intervals (the alarm's evidence comes after
+        its ``persistence`` windows)."""
+        st = self.state[agent]
+        if windows <= 1 or not st.resid_history:
+            r = st.last_resid_m
+            return None if r is None else (float(r[0]), float(r[1]), float(r[2]))
+        newest = st.resid_history[-1][1]
+        size = float(np.linalg.norm(newest))
+        interval_ticks = self.shadow.report_every
+        earliest = since_t_ns / (self.dt_s * 1e9) - windows * interval_ticks
+        rows: list[np.ndarray] = []
+        for t, r in reversed(st.resid_history):
+            if len(rows) >= windows or t < earliest:
+                break
+            if float(np.linalg.norm(r - newest)) > 0.5 * size:
+                break
+            rows.append(r)
+        m = np.mean(rows, axis=0)
+        return (float(m[0]), float(m[1]), float(m[2]))
 
     def information_ratio(self, agent: int, since_t_ns: int) -> float | None:
         """What the agent's booked information is worth: the information its reports say it

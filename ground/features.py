@@ -142,6 +142,7 @@ class FeatureExtractor:
             else 0.0
         )
         st.last_resid_m = resid[:3].copy()
+        st.resid_history.append((tick_b, st.last_resid_m))
         # the shadow's visibility band for the coming windows: the healthy offset from the plan
         # (the fitted trend) and the position test's noise bound around it (ground.shadow)
         self.shadow.band_offset_m[agent] = trend[:3]

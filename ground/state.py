@@ -82,6 +82,8 @@ class AgentFdirState:
         return [(t, d, c) for (t, d), c in zip(self.deviations, self.clean, strict=False)]
 
     last_resid_m: np.ndarray | None = None  # position residual of the previous window
+    # every window's (tick, position residual): the bias estimate averages the newest ones
+    resid_history: list[tuple[int, np.ndarray]] = field(default_factory=list)
 
     @property
     def silence_run(self) -> int:

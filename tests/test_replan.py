@@ -421,3 +421,20 @@ def test_replan_events_are_lines_in_the_decisions_log() -> None:
         "t_worst_s": 300.0,
     }
     assert "PASSIVATION DEFERRED: separation 8.0 m < 10.0 m at 300 s" in recovery_line(check)
+
+
+def test_the_bias_estimate_averages_the_newest_run_of_like_windows() -> None:
+    from swarm_fdir.ground.fdir import build_detector
+    from swarm_fdir.wire.worldcache import world_for
+
+    s = load_scenario(ROOT / "scenarios" / "short.toml").public()
+    det = build_detector(s, world_for(s))
+    st = det.state[1]
+    healthy, bias = np.array([0.3, -0.2, 0.1]), np.array([-5.0, 5.0, 7.0])
+    st.resid_history = [(270, healthy), (300, bias + 0.4), (330, bias - 0.2)]
+    st.last_resid_m = st.resid_history[-1][1]
+    evidence_ns = 330 * 10**9
+    assert det.position_residual_m(1) == tuple(bias - 0.2)  # the newest window alone
+    # two windows show the bias (the healthy one before them is left out): their mean
+    np.testing.assert_allclose(det.position_residual_m(1, evidence_ns, 4), bias + 0.1)
+    np.testing.assert_allclose(det.position_residual_m(1, evidence_ns, 1), bias - 0.2)

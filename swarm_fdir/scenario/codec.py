@@ -58,6 +58,7 @@ _OFF_BY_DEFAULT: Final[Mapping[str, Mapping[str, object]]] = MappingProxyType(
                 "replan_lead_s": 30.0,
                 "replan_attempts": 3,
                 "check_passivation": False,
+                "bias_windows": 1,
             }
         ),
     }

@@ -510,6 +510,9 @@ class RecoveryConfig:
         check_passivation: before passivating an agent, check that its coasting trajectory
             keeps the safe set with the others over the planning horizon; if not, the
             passivation is deferred (re-checked at each new report) and the reason recorded.
+        bias_windows: the navigation-bias estimate the ground uplinks is the position residual
+            averaged over the alarm's newest this many report windows from its evidence time
+            (1: the newest window's alone, as before).
     """
 
     enabled: bool = False
@@ -517,6 +520,7 @@ class RecoveryConfig:
     replan_lead_s: float = 30.0
     replan_attempts: int = 3
     check_passivation: bool = False
+    bias_windows: int = 1
 
 
 @dataclass(frozen=True, kw_only=True)

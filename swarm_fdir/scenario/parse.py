@@ -268,6 +268,7 @@ _RECOVERY_KEYS: Final = (
     "replan_lead_s",
     "replan_attempts",
     "check_passivation",
+    "bias_windows",
 )
 _PLANNING_KEYS: Final = (
     "pros",
@@ -721,6 +722,7 @@ def _parse_recovery(t: _Table) -> RecoveryConfig:
         **flags,
         replan_lead_s=t.number("replan_lead_s", default=d.replan_lead_s, lo=0.0, lo_open=True),
         replan_attempts=t.integer("replan_attempts", default=d.replan_attempts, lo=0, hi=100),
+        bias_windows=t.integer("bias_windows", default=d.bias_windows, lo=1, hi=1000),
     )
 
 
