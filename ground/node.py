@@ -45,7 +45,9 @@ def build_core(scenario: Scenario, world: World | None = None) -> GroundCore:
             burn_ticks=ticks,
             dv_lvlh_mps=dvs,
         )
-        ground.send_command(agent, args)
+        cid = ground.send_command(agent, args)
+        if ground.replanner is not None:  # a refused first plan is re-timed (ground.replan)
+            ground.replanner.track_initial(cid, agent)
     ground.plan = plan
     return ground
 

@@ -30,7 +30,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from swarm_fdir.inspection.flight import Flight
+from swarm_fdir.inspection.flight import AgentFlight, Flight
 from swarm_fdir.inspection.orbits import Pro, orbital_period_s
 from swarm_fdir.inspection.world import World
 from swarm_fdir.planning.replan import Replan, coast_positions_lvlh_m, replan_flight
@@ -172,6 +172,7 @@ class ReplanManager:
     adopted_round: list[int] = field(default_factory=list)
     attempts: dict[int, int] = field(default_factory=dict)
     pending: dict[int, _Pending] = field(default_factory=dict)
+    initial: dict[int, int] = field(default_factory=dict)  # first fly_plan: command id -> agent
     round: int = 0
     delta_v_adopted_mps: float = 0.0
 
@@ -206,6 +207,12 @@ class ReplanManager:
         self.coast.pop(agent, None)
         return self._round("include", agent, tick, t_ns, send)
 
+    def track_initial(self, command_id: int, agent: int) -> None:
+        """The orbit assignment phase's ``fly_plan`` to ``agent``: if the agent refuses it (it
+        came after its first impulse), the ground's flight becomes what the agent flies without
+        a plan -- it holds its start state, coasting -- and its insertion is re-timed."""
+        self.initial[command_id] = agent
+
     def planned_agents(self) -> tuple[int, ...]:
         """The agents in the plan (not excluded), in id order."""
         return tuple(i for i in range(len(self.pros)) if i not in self.excluded)
@@ -215,6 +222,8 @@ class ReplanManager:
         self, command_id: int, refused: bool, tick: int, t_ns: int, send: Send
     ) -> list[RunEvent]:
         """A ``replan`` command's ack: adopt the plan, or re-time it (module doc)."""
+        if command_id in self.initial:
+            return self._initial_acked(command_id, refused, tick, t_ns, send)
         p = self.pending.pop(command_id, None)
         if p is None:
             return []
@@ -276,6 +285,32 @@ class ReplanManager:
         }
 
     # ------------------------------------------------------------------ internals
+    def _initial_acked(
+        self, command_id: int, refused: bool, tick: int, t_ns: int, send: Send
+    ) -> list[RunEvent]:
+        a = self.initial.pop(command_id)
+        if not refused:
+            return []  # flown as planned: the ground's flight already is that plan
+        start = self.flight.agents[a].start_lvlh
+        self.flight.adopt(a, AgentFlight(start_lvlh=start))  # it coasts from its start state
+        attempt = self.attempts.get(a, 0) + 1
+        retime = a not in self.excluded and attempt <= self.max_attempts
+        out: list[RunEvent] = [
+            ReplanFailed(
+                t_ns=t_ns,
+                agent=a,
+                command_id=command_id,
+                reason="refused",
+                attempt=attempt,
+                retimed=retime,
+            )
+        ]
+        if retime:
+            self.attempts[a] = attempt
+            self.adopted_round[a] = -1  # not on any plan of this round: re-time until it is
+            out += self._plan((a,), "refused", a, tick, t_ns, send)
+        return out
+
     def _failed(
         self, p: _Pending, cid: int, reason: str, tick: int, t_ns: int, send: Send
     ) -> list[RunEvent]:

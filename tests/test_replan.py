@@ -438,3 +438,39 @@ def test_the_bias_estimate_averages_the_newest_run_of_like_windows() -> None:
     # two windows show the bias (the healthy one before them is left out): their mean
     np.testing.assert_allclose(det.position_residual_m(1, evidence_ns, 4), bias + 0.1)
     np.testing.assert_allclose(det.position_residual_m(1, evidence_ns, 1), bias - 0.2)
+
+
+@pytest.mark.parametrize("replan", [True, False])
+def test_a_refused_first_plan_is_not_followed(tmp_path, replan: bool) -> None:
+    """Informative PROs from a deployment start; agent 2 refuses every plan (its actuation lead
+    made longer than any plan's): with ``replan`` the ground's flight of agent 2 becomes its
+    coast at the refusal, its insertion is re-timed ``replan_attempts`` times, and no alarm is
+    raised; without, the ground keeps following the insertion agent 2 never flew, and raises a
+    false orbit-actuator alarm on it."""
+    from swarm_fdir.wire import keys
+
+    def prepare(cores) -> None:
+        cores[keys.agent_node(2)].burn_lead_ticks = 10_000
+
+    events, _, cores = _run(
+        tmp_path,
+        f"first-{replan}",
+        replan=replan,
+        prepare=prepare,
+        duration_s=400.0,
+        pros="informative",
+        start="deployment",
+        start_offset_m=60.0,
+    )
+    refused = [e for e in events if e["kind"] == "command_refused" and e["agent"] == 2]
+    assert refused and refused[0]["command"] == "fly_plan"
+    flight = cores[keys.GROUND].world.flight.agents[2]
+    alarmed = {e["agent"] for e in events if e["kind"] == "alarm_raised"}
+    if replan:
+        failed = [e for e in events if e["kind"] == "replan_failed"]
+        assert [e["retimed"] for e in failed] == [True, True, True, False]
+        assert flight.burn_times_s == ()  # it coasts from its start, as the agent does
+        assert alarmed == set()
+    else:
+        assert flight.burn_times_s  # the insertion it never flew
+        assert 2 in alarmed
