@@ -474,3 +474,30 @@ def test_a_refused_first_plan_is_not_followed(tmp_path, replan: bool) -> None:
     else:
         assert flight.burn_times_s  # the insertion it never flew
         assert 2 in alarmed
+
+
+@pytest.mark.slow
+def test_processes_equal_in_process_with_replans(tmp_path) -> None:
+    """One real multi-process run: a passivation checked, the others re-planned and flying it."""
+    from swarm_fdir.app.outputs import comparable
+    from tests.e2e_util import SHORT, fdir, read_run
+
+    scn = tmp_path / "replan.toml"
+    text = SHORT.read_text().replace("duration_s = 300.0", "duration_s = 400.0")
+    scn.write_text(
+        text
+        + "\n[recovery]\nenabled = true\nreplan = true\ncheck_passivation = true\n"
+        + "\n[planning]\ntransfer_orbits = 0.03\nfuel_weight = 3e-4\n"
+        + '\n[[faults]]\nagent = 1\ntype = "orbit_actuator"\nstart_s = 60.0\n'
+        + 'magnitude = 0.05\nmode = "scaled"\n'
+    )
+    runs = []
+    for name, extra in (("proc", ()), ("inproc", ("--in-process",))):
+        out = tmp_path / name
+        proc = fdir("run", str(scn), "--out", str(out), "--quiet", "--no-viz", *extra)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        runs.append(read_run(out))
+    (ev_a, s_a), (ev_b, s_b) = runs
+    assert sum(e["kind"] == "replan_adopted" for e in ev_a) == 4
+    assert any(e["kind"] == "maneuver_applied" for e in ev_a)
+    assert ev_a == ev_b and comparable(s_a) == comparable(s_b)
