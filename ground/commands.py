@@ -102,9 +102,9 @@ class CommandSender:
             )
         return packets, events
 
-    def on_ack(self, ack: CommandAck, t_ns: int) -> list[RunEvent]:
+    def on_ack(self, ack: CommandAck, t_ns: int) -> list[CommandAcked]:
         """Stop re-sending what ``ack`` names (ids of another agent or unknown are ignored)."""
-        events: list[RunEvent] = []
+        events: list[CommandAcked] = []
         refused = set(ack.refused)
         for cid in sorted({*ack.command_ids, *refused}):
             p = self.pending.get(cid)

@@ -30,7 +30,7 @@ from typing import Protocol
 import numpy as np
 
 from swarm_fdir.ground.alarms import FdirEvent, event
-from swarm_fdir.ground.commands import CommandAcked, CommandSender
+from swarm_fdir.ground.commands import CommandSender
 from swarm_fdir.ground.recovery import (
     APPLY,
     UNDO,
@@ -180,6 +180,13 @@ class Detector(Protocol):
     def information_ratio(self, agent: int, since_t_ns: int) -> float | None:
         """What ``agent``'s booked information is worth from ``since_t_ns`` on (reported over
         predicted), or None without evidence: a quarantine's weight is its inverse."""
+        ...
+
+    def position_residual_m(
+        self, agent: int, since_t_ns: int = 0, windows: int = 1
+    ) -> tuple[float, float, float] | None:
+        """``agent``'s position residual from its PRO and healthy trend (LVLH, m), the newest
+        window's or the mean of the newest ``windows`` alike (the nav uplink's bias estimate)."""
         ...
 
 
@@ -388,8 +395,8 @@ class GroundCore(CoreOutputs):
             acked = self.commands.on_ack(payload, t_ns)
             self.events += acked
             for e in acked:  # the delivery delays of the recovery actions (summary)
-                self.command_acked_t_ns.setdefault(getattr(e, "command_id", 0), e.t_ns)
-                if self.replanner is not None and isinstance(e, CommandAcked):
+                self.command_acked_t_ns.setdefault(e.command_id, e.t_ns)
+                if self.replanner is not None:
                     self.events += self.replanner.on_ack(
                         e.command_id, e.refused, k, t_ns, self.send_command
                     )
@@ -530,13 +537,10 @@ class GroundCore(CoreOutputs):
             return True, 0.0, self._passivate(d.agent, on)
         if d.policy is Recovery.NAV_UPLINK:
             windows = self.scenario.recovery.bias_windows
-            residual = getattr(self.detector, "position_residual_m", None)
             estimate = (
-                None
-                if residual is None
-                else residual(d.agent)
+                self.detector.position_residual_m(d.agent)
                 if windows <= 1
-                else residual(d.agent, d.evidence_t_ns, windows)
+                else self.detector.position_residual_m(d.agent, d.evidence_t_ns, windows)
             )
             if estimate is None:
                 return False, 0.0, ()

@@ -514,7 +514,7 @@ class FdirDetector:
             return None if r is None else (float(r[0]), float(r[1]), float(r[2]))
         newest = st.resid_history[-1][1]
         size = float(np.linalg.norm(newest))
-        interval_ticks = self.shadow.report_every
+        interval_ticks = self.shadow.step_model.report_every
         earliest = since_t_ns / (self.dt_s * 1e9) - windows * interval_ticks
         rows: list[np.ndarray] = []
         for t, r in reversed(st.resid_history):

@@ -64,8 +64,7 @@ class RecoveryAction(RunEvent, kind="recovery_action"):
     weight: float = 0.0
 
 
-@dataclass(frozen=True, kw_only=True)
-class PassivationCheck(RunEvent):
+class PassivationCheck(RunEvent, kind="passivation_check"):
     """The safe-set check of a passivation (``[recovery] check_passivation``): the agent's coast
     from its newest reported state over the planning horizon, against the target's keep-out and
     the others' planned trajectories.
@@ -82,7 +81,6 @@ class PassivationCheck(RunEvent):
         limit_m: the bound it would break [m].
     """
 
-    KIND: ClassVar[str] = "passivation_check"
     agent: int
     action: str
     violation: str

@@ -26,7 +26,6 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import ClassVar
 
 import numpy as np
 
@@ -94,12 +93,10 @@ def build_planner(
     return plan
 
 
-@dataclass(frozen=True, kw_only=True)
-class ReplanIssued(RunEvent):
+class ReplanIssued(RunEvent, kind="replan"):
     """The ground re-planned ``agents`` from tick ``from_tick`` (``reason``: ``exclude`` /
     ``include`` of ``agent``, or ``refused`` / ``late``: a re-timing of one agent's plan)."""
 
-    KIND: ClassVar[str] = "replan"
     round: int
     reason: str
     agent: int
@@ -112,12 +109,10 @@ class ReplanIssued(RunEvent):
     safe_set_violations: int
 
 
-@dataclass(frozen=True, kw_only=True)
-class ReplanAdopted(RunEvent):
+class ReplanAdopted(RunEvent, kind="replan_adopted"):
     """``agent`` executed re-plan ``version`` (command ``command_id``): the ground's flight
     follows it from ``from_tick``."""
 
-    KIND: ClassVar[str] = "replan_adopted"
     agent: int
     command_id: int
     version: int
@@ -125,12 +120,10 @@ class ReplanAdopted(RunEvent):
     delta_v_mps: float
 
 
-@dataclass(frozen=True, kw_only=True)
-class ReplanFailed(RunEvent):
+class ReplanFailed(RunEvent, kind="replan_failed"):
     """``agent``'s re-plan (command ``command_id``) was ``refused`` or is ``late`` (no ack by its
     start); ``retimed``: the ground planned that agent again (attempt ``attempt``)."""
 
-    KIND: ClassVar[str] = "replan_failed"
     agent: int
     command_id: int
     reason: str
