@@ -420,7 +420,8 @@ class AgentCore:
             seq=self.next_report_seq,
             t_ns=t_ns,
             agent=self.agent_id,
-            h_i=self.reported_h_i,
+            # invalid messages (fault injection): what a corrupted onboard computer sends
+            h_i=self.reported_h_i if sensor.report_valid else math.nan,
             n_obs=self.n_obs,
             gain_sum=self.gain_sum,
             range_sum_m=self.range_sum_m,

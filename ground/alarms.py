@@ -35,6 +35,10 @@ Rules, evaluated in this order, at most one fires per window:
 
 The silence monitor (transmitter loss) drives the same machine through :meth:`AgentAlarms.silent`:
 NOMINAL -> ALARM_TYPED(transmitter_loss), ALARM_UNKNOWN -> identified as transmitter loss.
+The ground's count of an agent's refused messages drives it through :meth:`AgentAlarms.refused`
+(docs/protocol.md, "A refused message is its sender's loss"): NOMINAL -> ALARM_TYPED(invalid
+messages), ALARM_UNKNOWN -> identified, ALARM_TYPED of a type that may clear -> revised (a refusal
+is a proof, no false-alarm rate to control); neither type ever clears.
 
 Events leave the detector as frozen :class:`FdirEvent`; ``as_dict()`` is the JSON line of
 ``events.jsonl`` (format unchanged; the base of every run event: ``wire.events.RunEvent``).
@@ -58,6 +62,8 @@ NEVER_CLEARS: frozenset[str] = frozenset(k.name for k in FAULTS if not k.clears)
 """Types whose alarm never clears nor is revised (``scenario.faults``: a lost transmitter)."""
 SILENT_TYPE: str = of_signature(Signature.SILENCE).name
 """The type the silence monitor confirms."""
+REFUSED_TYPE: str = of_signature(Signature.REFUSED).name
+"""The type the count of an agent's refused messages confirms."""
 UNEXPLAINED_GAIN_TYPE: str = of_signature(Signature.INFLATED_CLAIM).name
 """The type a persisting, otherwise unexplained "improved" H test confirms."""
 
@@ -203,10 +209,22 @@ class AgentAlarms:
 
     def silent(self) -> str | None:
         """The silence monitor confirmed a transmitter loss; returns the event kind or ``None``."""
+        return self._proven(SILENT_TYPE, revise=False)
+
+    def refused(self) -> str | None:
+        """The agent's refused messages reached the ground's count (or one was a proven lie);
+        returns the event kind or ``None`` (already typed so, or a lost transmitter)."""
+        return self._proven(REFUSED_TYPE, revise=True)
+
+    def _proven(self, type_: str, *, revise: bool) -> str | None:
+        """A type confirmed outside the windows: raise, identify or (``revise``) revise."""
         if self.mode is Mode.NOMINAL:
-            self.mode, self.type = Mode.ALARM_TYPED, SILENT_TYPE
+            self.mode, self.type = Mode.ALARM_TYPED, type_
             return "alarm_raised"
         if self.mode is Mode.ALARM_UNKNOWN:
-            self.mode, self.type = Mode.ALARM_TYPED, SILENT_TYPE
+            self.mode, self.type = Mode.ALARM_TYPED, type_
             return "fault_identified"
+        if revise and self.type != type_ and self.type not in NEVER_CLEARS:
+            self.type = type_
+            return "fault_revised"
         return None

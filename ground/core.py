@@ -27,7 +27,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import ClassVar, Protocol
 
-from swarm_fdir.ground.alarms import FdirEvent, event
+from swarm_fdir.ground.alarms import FdirEvent
 from swarm_fdir.ground.commands import CommandSender
 from swarm_fdir.ground.recovery import APPLY, UNDO, Decision, RecoveryAction, RecoveryPlanner
 from swarm_fdir.ground.view import Detected, GroundView
@@ -35,7 +35,7 @@ from swarm_fdir.inspection.infomap import InformationMap
 from swarm_fdir.inspection.vectors import as_vec, norm
 from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario
-from swarm_fdir.scenario.faults import Recovery, Signature, of_signature
+from swarm_fdir.scenario.faults import Recovery
 from swarm_fdir.wire import keys
 from swarm_fdir.wire.claims import claim_limits
 from swarm_fdir.wire.commands import CommandArgs
@@ -115,11 +115,9 @@ class ReportGap(RunEvent):
 
 
 REFUSED_FAULTY_COUNT = 3
-"""An agent whose named bundles the comms proxy refused this many times is faulty: a healthy
-agent never sends an invalid message (docs/protocol.md, "a refused message is its sender's
-loss"). Typed as the registry's lying-agent type (``Signature.INFLATED_CLAIM``), never cleared."""
-
-REFUSED_TYPE: str = of_signature(Signature.INFLATED_CLAIM).name
+"""An agent whose messages were refused this many times is faulty: a healthy agent never sends
+an invalid message (docs/protocol.md, "a refused message is its sender's loss"). Typed by the
+detector's alarm machine as the registry's ``Signature.REFUSED`` type, never cleared."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -166,6 +164,10 @@ class Detector(Protocol):
 
     def on_tick(self, tick: int, t_ns: int, view: GroundView) -> Detected:
         """End of a ground tick (``view.shares``: every share of the tick)."""
+        ...
+
+    def on_refused(self, agent: int, t_ns: int, cause: str, count: int) -> Detected:
+        """``agent``'s refused messages (``count``, the last one ``cause``) make it faulty."""
         ...
 
     def summary(self) -> dict:
@@ -419,16 +421,7 @@ class GroundCore:
         first = not record.identified
         if first and (proven or record.refused >= REFUSED_FAULTY_COUNT):
             record.identified = True
-            self.events.append(
-                event(
-                    "fault_identified",
-                    t_ns,
-                    agent,
-                    REFUSED_TYPE,
-                    evidence=cause,
-                    refused=record.refused,
-                )
-            )
+            self._record(self.detector.on_refused(agent, t_ns, cause, record.refused))
 
     def _view(self, shares: Sequence[tuple]) -> GroundView:
         """What the detector may read of the ground now (``ground.view``)."""

@@ -499,6 +499,35 @@ class FdirDetector:
         events += self.silence.on_tick(tick, t_ns, view.reports)
         return Detected(events=tuple(events), telemetry=tuple(telemetry))
 
+    def on_refused(self, agent: int, t_ns: int, cause: str, count: int) -> Detected:
+        """The ground counted ``count`` refused messages of ``agent`` (the last one ``cause``:
+        ``refused_messages`` by the comms proxy, or a claim no sensor gives) -- enough to call it
+        faulty (``ground.core.REFUSED_FAULTY_COUNT``, or one proven lie). The alarm machine
+        types it (``AgentAlarms.refused``): the agent's status, alarm list and events agree."""
+        st = self.state[agent]
+        kind = st.machine.refused()
+        if kind is None:
+            return Detected()
+        fault_type = st.machine.type
+        detail = {"evidence": cause, "refused": count}
+        if kind == "alarm_raised":
+            st.alarm = {
+                "t_s": t_ns / 1e9,
+                "evidence_t_s": t_ns / 1e9,
+                "type": fault_type,
+                "performance": "no_information",
+                "metric": None,
+                "threshold": None,
+                "features": {"refused_messages": float(count)},
+                "evidence": cause,
+            }
+            st.alarms.append(st.alarm)
+        elif st.alarm is not None:  # identified or revised: the open alarm takes the type
+            st.alarm["type"] = fault_type
+            st.alarm["identified_t_s"] = t_ns / 1e9
+            st.alarm["evidence"] = cause
+        return Detected(events=(event(kind, t_ns, agent, str(fault_type), **detail),))
+
     def position_residual_m(self, agent: int) -> tuple[float, float, float] | None:
         """The agent's newest position residual from its PRO and healthy trend (LVLH, m): the
         ground's estimate of a navigation bias (``ground.recovery``, nav uplink)."""

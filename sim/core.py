@@ -588,6 +588,7 @@ class SimCore:
                 booked_gain=e.booked_gain,
                 tx_enabled=e.tx_enabled,
                 count_gain=e.count_gain,
+                report_valid=e.report_valid,
             )
         return frames
 

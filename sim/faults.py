@@ -89,7 +89,8 @@ class SensorEffects:
     """What the fault plan does to one agent's sensor frame at one time (healthy: the defaults).
 
     ``variance_mult`` (inspection sensor), ``nav_bias_m`` (LVLH, m; nav sensor), ``report_gain``,
-    ``booked_gain`` and ``count_gain`` (spurious report), ``tx_enabled`` (transmitter loss)."""
+    ``booked_gain`` and ``count_gain`` (spurious report), ``tx_enabled`` (transmitter loss),
+    ``report_valid`` (invalid messages)."""
 
     variance_mult: float = 1.0
     nav_bias_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -97,6 +98,7 @@ class SensorEffects:
     booked_gain: float = 1.0
     tx_enabled: bool = True
     count_gain: float = 1.0
+    report_valid: bool = True
 
 
 HEALTHY = SensorEffects()
@@ -174,6 +176,7 @@ class FaultPlan:
             booked_gain=self.booked_gain(agent, t_s),
             tx_enabled=self.tx_enabled(agent, t_s),
             count_gain=self.count_gain(agent, t_s),
+            report_valid=self.report_valid(agent, t_s),
         )
 
     def delta_v_lvlh_mps(self, agent: int, t_s: float) -> np.ndarray | None:
@@ -245,6 +248,10 @@ class FaultPlan:
     def tx_enabled(self, agent: int, t_s: float) -> bool:
         """False while the agent's transmitter is lost."""
         return not any(True for _ in self._active(agent, Effect.TX_OFF, t_s))
+
+    def report_valid(self, agent: int, t_s: float) -> bool:
+        """False while the agent's reports carry a non-finite ``H_i`` (invalid messages)."""
+        return not any(True for _ in self._active(agent, Effect.CORRUPT_REPORT, t_s))
 
     def status(self, agent: int, t_s: float) -> str:
         """``faulty`` if any fault of ``agent`` has started by ``t_s`` (truth label), else ``nominal``."""

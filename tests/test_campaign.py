@@ -16,7 +16,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from swarm_fdir.app.campaign import execute_run, prefix_groups, run_campaign
-from swarm_fdir.scenario import FAULT_TYPES
+from swarm_fdir.scenario import STUDIED_FAULT_TYPES
 from swarm_fdir.studies.campaign import CampaignError, load_campaign, to_toml
 from swarm_fdir.studies.scoring import first_alarm, roc
 from tests.e2e_util import ROOT, fdir
@@ -178,7 +178,7 @@ def test_shipped_campaigns_load():
     assert len(sweep.runs) == 7 * 5 * 10
     assert len({r.seed for r in sweep.runs}) == len(sweep.runs)
     types = {r.point["fault.type"] for r in sweep.runs}
-    assert types == {"none", *FAULT_TYPES}
+    assert types == {"none", *STUDIED_FAULT_TYPES}
     quick = load_campaign(ROOT / "scenarios" / "campaigns" / "drop_sweep_quick.toml")
     assert len(quick.runs) == 7 * 5 * 2
     assert len(load_campaign(SMOKE, seeds=2).runs) == 8

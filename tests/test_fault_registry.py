@@ -13,7 +13,7 @@ from typing import get_args
 import numpy as np
 import pytest
 
-from swarm_fdir.ground.alarms import NEVER_CLEARS, AgentAlarms
+from swarm_fdir.ground.alarms import NEVER_CLEARS, AgentAlarms, Mode, WindowVerdict
 from swarm_fdir.ground.candidates import window_candidates
 from swarm_fdir.scenario import (
     FAULT_TYPES,
@@ -66,8 +66,8 @@ def test_nominal_magnitude_is_inside_its_bounds_and_converts_back(kind: FaultKin
     assert (kind.report_size is None) == (kind.sizing is Sizing.DURATION)
 
 
-def test_only_the_lost_transmitter_never_clears() -> None:
-    assert frozenset({"transmitter_loss"}) == NEVER_CLEARS
+def test_only_the_lost_transmitter_and_refused_messages_never_clear() -> None:
+    assert frozenset({"transmitter_loss", "invalid_messages"}) == NEVER_CLEARS
     assert [k.name for k in FAULTS if k.takes_mode] == [
         "orbit_actuator",
         "pointing_actuator",
@@ -127,6 +127,7 @@ SHOWS: dict[Effect, Callable[[FaultPlan], bool]] = {
     Effect.NAV_BIAS: lambda p: bool(np.any(p.nav_bias_m(0, 0.0))),
     Effect.REPORT_GAIN: lambda p: p.report_gain(0, 0.0) != 1.0,
     Effect.TX_OFF: lambda p: not p.tx_enabled(0, 0.0),
+    Effect.CORRUPT_REPORT: lambda p: not p.report_valid(0, 0.0),
 }
 """Whether the plan's agent 0 shows an effect channel at t = 0 (one probe per channel)."""
 
@@ -170,7 +171,7 @@ SIGNS: dict[Signature, dict[str, float]] = {
 
 
 def test_the_detector_names_every_windowed_signature() -> None:
-    assert set(SIGNS) == set(Signature) - {Signature.SILENCE}
+    assert set(SIGNS) == set(Signature) - {Signature.SILENCE, Signature.REFUSED}
     assert window_candidates(_healthy_features()) == ()
     for signature, change in SIGNS.items():
         f = {**_healthy_features(), **change}
@@ -181,6 +182,34 @@ def test_the_silence_monitor_confirms_the_silent_type() -> None:
     machine = AgentAlarms(FAULT_TYPES, 2)
     assert machine.silent() == "alarm_raised"
     assert machine.type == of_signature(Signature.SILENCE).name
+
+
+def test_refused_messages_type_the_agent_and_never_clear() -> None:
+    """The ground's refusal count drives the alarm machine (``AgentAlarms.refused``): it raises
+    from nominal, identifies an unknown alarm, revises a type that may clear, and neither a
+    clean run of windows nor a later window signature moves it."""
+    refused = of_signature(Signature.REFUSED).name
+    machine = AgentAlarms(FAULT_TYPES, 2)
+    assert machine.refused() == "alarm_raised" and machine.type == refused
+    assert machine.refused() is None
+    clean = WindowVerdict(anchored=True, exceeded=False, candidates=(), position_ok=True)
+    for _ in range(20):
+        assert machine.step(clean) is None
+    liar = WindowVerdict(
+        anchored=True, exceeded=False, candidates=("nav_sensor",), position_ok=True
+    )
+    for _ in range(10):
+        assert machine.step(liar) is None
+    assert machine.type == refused
+    typed = AgentAlarms(FAULT_TYPES, 2)
+    typed.mode, typed.type = Mode.ALARM_TYPED, "nav_sensor"
+    assert typed.refused() == "fault_revised" and typed.type == refused
+    unknown = AgentAlarms(FAULT_TYPES, 2)
+    unknown.mode, unknown.type = Mode.ALARM_UNKNOWN, "unknown"
+    assert unknown.refused() == "fault_identified"
+    silent = AgentAlarms(FAULT_TYPES, 2)
+    silent.silent()
+    assert silent.refused() is None and silent.type == of_signature(Signature.SILENCE).name
 
 
 # ------------------------------------------------------------------------------ the studies

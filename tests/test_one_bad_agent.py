@@ -18,7 +18,8 @@ import numpy as np
 import pytest
 
 from swarm_fdir.comms.core import MAX_COPIES, MessageLost
-from swarm_fdir.ground.core import REFUSED_FAULTY_COUNT, REFUSED_TYPE
+from swarm_fdir.ground.alarms import REFUSED_TYPE
+from swarm_fdir.ground.core import REFUSED_FAULTY_COUNT
 from swarm_fdir.wire.keys import Topic
 from swarm_fdir.wire.schema import AgentStep, InfoShare, Message, Packet, Report, TxBundle, digest
 from tests.test_hostile import _strip, attacked_run, clean, scenario  # noqa: F401, F811
@@ -86,8 +87,24 @@ def test_a_nan_report_is_the_agents_loss_and_evidence_not_a_stall(scenario, tmp_
     assert {e["cause"] for e in lost} == {"non_finite"}
     refused = [e for e in events if e.get("kind") == "message_refused"]
     assert [e["agent"] for e in refused] == [2] * len(lost)
-    typed = [e for e in events if e.get("kind") == "fault_identified" and e.get("agent") == 2]
+    typed = [e for e in events if e.get("kind") in TYPED and e.get("agent") == 2]
     assert any(e["type"] == REFUSED_TYPE and e["evidence"] == "refused_messages" for e in typed)
+    _agrees(summary, 2, len(lost))
+
+
+TYPED = ("alarm_raised", "fault_identified", "fault_revised")
+
+
+def _agrees(summary: dict, agent: int, refused: int) -> None:
+    """The summary says what the events say: the agent faulty, its open alarm of the refused
+    type, its count of refused messages; no other agent has a count."""
+    row = summary["agents"][agent]
+    assert row["status"] == "faulty"
+    assert row["refused_messages"] == refused
+    open_alarms = [a for a in row["alarms"] if "cleared_t_s" not in a]
+    assert [a["type"] for a in open_alarms][-1:] == [REFUSED_TYPE]
+    others = [a for a in summary["agents"] if a["id"] != agent]
+    assert not [a["id"] for a in others if "refused_messages" in a]
 
 
 @pytest.mark.parametrize("n", [MAX_COPIES - 1, 72])
@@ -174,8 +191,9 @@ def test_impossible_claims_are_refused_and_prove_the_liar(
     refused = [e for e in events if e.get("kind") == "message_refused"]
     assert refused and {e["agent"] for e in refused} == {2}
     assert cause in {e["cause"] for e in refused}
-    typed = [e for e in events if e.get("agent") == 2 and e.get("kind") == "fault_identified"]
+    typed = [e for e in events if e.get("agent") == 2 and e.get("kind") in TYPED]
     assert any(e["type"] == REFUSED_TYPE and e.get("evidence") == cause for e in typed)
+    _agrees(summary, 2, len(refused))
     cleared = [e for e in events if e.get("agent") == 2 and e.get("kind") == "alarm_cleared"]
     first = min(e["t_ns"] for e in typed if e.get("evidence") == cause)
     assert not [e for e in cleared if e["t_ns"] > first and e.get("type") == REFUSED_TYPE]
@@ -276,5 +294,34 @@ def test_a_real_agent_process_that_reports_nan_costs_only_itself(tmp_path) -> No
     lost = _lost(events)
     assert lost and {e["node"] for e in lost} == {LIAR}
     assert {e["cause"] for e in lost} == {"non_finite"}
-    typed = [e for e in events if e.get("kind") == "fault_identified" and e.get("agent") == 2]
+    typed = [e for e in events if e.get("kind") in TYPED and e.get("agent") == 2]
     assert any(e.get("evidence") == "refused_messages" for e in typed)
+
+
+def test_an_injected_invalid_messages_fault_is_typed_by_the_alarm_machine(
+    scenario,  # noqa: F811
+    clean,  # noqa: F811
+    tmp_path,
+) -> None:
+    """The registry's ``invalid_messages`` fault (a scenario key, no harness): agent 2's reports
+    carry ``h_i = NaN`` from 60 s on. Its bundles are refused by comms, the ground counts them,
+    the alarm machine types it (``alarm_raised``, type ``invalid_messages``); ``summary.json``
+    shows it faulty with that alarm and its count; the run completes, and no other agent gains
+    a count or loses a message."""
+    from swarm_fdir.scenario.model import FaultSpec
+
+    fault = FaultSpec(
+        agent=2, type="invalid_messages", start_s=60.0, duration_s=float("inf"), magnitude=0.0
+    )
+    injected = dataclasses.replace(scenario, faults=(fault,))
+    events, summary = attacked_run(injected, tmp_path)
+    assert summary["complete"] and summary["ticks"] == scenario.time.n_ticks
+    lost = _lost(events)
+    assert len(lost) >= REFUSED_FAULTY_COUNT and {e["node"] for e in lost} == {LIAR}
+    assert min(e["tick"] for e in lost) * scenario.time.dt_s >= 60.0
+    raised = [e for e in events if e.get("kind") == "alarm_raised" and e.get("agent") == 2]
+    assert [e["type"] for e in raised][-1] == REFUSED_TYPE
+    _agrees(summary, 2, len(lost))
+    assert not [e for e in events if e.get("kind") == "alarm_cleared" and e.get("agent") == 2]
+    healthy = [a["status"] for a in summary["agents"] if a["id"] != 2]
+    assert healthy == [a["status"] for a in clean[1]["agents"] if a["id"] != 2]

@@ -284,6 +284,8 @@ def build_summary(
                 "report_gaps": g.get("gaps", 0),
                 "report_late": g.get("late", 0),
                 "h_i_final": part.get("h_i"),
+                # the ground's count of its refused messages (absent: none, as in a clean run)
+                **({"refused_messages": g["refused_messages"]} if "refused_messages" in g else {}),
                 "alarms": alarms,
             }
         )

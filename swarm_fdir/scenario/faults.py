@@ -25,11 +25,13 @@ __all__ = [
     "FAULTS",
     "FAULT_BY_NAME",
     "INSPECTION_SENSOR",
+    "INVALID_MESSAGES",
     "NAV_SENSOR",
     "ORBIT_ACTUATOR",
     "POINTING_ACTUATOR",
     "RECOVERY_REASONS",
     "SPURIOUS_REPORT",
+    "STUDIED",
     "TRANSMITTER_LOSS",
     "Effect",
     "FaultKind",
@@ -51,6 +53,7 @@ class Effect(enum.Enum):
     NAV_BIAS = "nav_bias"  # a fixed navigation position bias (m, random direction)
     REPORT_GAIN = "report_gain"  # the agent lies about its information (multiplier)
     TX_OFF = "tx_off"  # nothing leaves the agent's radio
+    CORRUPT_REPORT = "corrupt_report"  # the agent's reports carry a non-finite H_i
 
 
 class Signature(enum.Enum):
@@ -62,6 +65,7 @@ class Signature(enum.Enum):
     POINTING = "pointing"  # attitude off the command
     INFLATED_CLAIM = "inflated_claim"  # closer ranges / more H than possible (share check, psi)
     SILENCE = "silence"  # reports and shares missing beyond the link losses
+    REFUSED = "refused"  # its messages refused: invalid, crowded out, or a claim no sensor gives
 
 
 class Recovery(enum.Enum):
@@ -155,6 +159,8 @@ class FaultKind:
             enabled``; ``ground.recovery``).
         modes: the type's modes, the default (:data:`DEFAULT_MODE`, nominal ``nominal_si``)
             first; ``takes_mode`` is true where there is more than one.
+        studied: whether the studies' random suites and default campaign grids draw it (a type
+            added after studies were published is not, so their draws stay the same).
     """
 
     name: str
@@ -174,6 +180,7 @@ class FaultKind:
     sizing: Sizing
     recovery: Recovery
     modes: tuple[FaultMode, ...] = ()
+    studied: bool = True
 
     def __post_init__(self) -> None:
         if not self.modes:
@@ -336,6 +343,26 @@ TRANSMITTER_LOSS: Final = FaultKind(
     recovery=Recovery.REPLAN_AROUND,
 )
 
+INVALID_MESSAGES: Final = FaultKind(
+    name="invalid_messages",
+    si_unit="none (must be 0)",
+    file_unit="no magnitude",
+    lo=0.0,
+    hi=0.0,
+    nominal_si=0.0,  # no magnitude: every report carries H_i = NaN while it acts
+    effect=Effect.CORRUPT_REPORT,
+    clears=False,  # a healthy agent never sends a message its receivers refuse
+    signature=Signature.REFUSED,
+    report_size=None,
+    sizing=Sizing.DURATION,
+    recovery=Recovery.QUARANTINE,
+    studied=False,
+)
+"""An agent whose messages are refused (docs/protocol.md, "A refused message is its sender's
+loss"): injected as reports with a non-finite ``H_i`` (a corrupted onboard computer), identified
+by the count of refusals -- those of the comms proxy (``Mail.lost``) and the ground's physics
+bounds on claims (``wire.claims``) -- never by a window statistic, and never cleared."""
+
 FAULTS: Final[tuple[FaultKind, ...]] = (
     ORBIT_ACTUATOR,
     POINTING_ACTUATOR,
@@ -343,8 +370,12 @@ FAULTS: Final[tuple[FaultKind, ...]] = (
     NAV_SENSOR,
     SPURIOUS_REPORT,
     TRANSMITTER_LOSS,
+    INVALID_MESSAGES,
 )
 """Every fault type in the schema's order (the order the alarm machine breaks ties in)."""
+
+STUDIED: Final[tuple[FaultKind, ...]] = tuple(k for k in FAULTS if k.studied)
+"""The types the studies draw (``FaultKind.studied``)."""
 
 FAULT_BY_NAME: Final[Mapping[str, FaultKind]] = MappingProxyType({k.name: k for k in FAULTS})
 """The registry by ``faults[].type``."""

@@ -34,11 +34,12 @@ from types import MappingProxyType
 from typing import Final, Literal, get_args
 
 from swarm_fdir.inspection.orbits import Pro, mean_motion_rad_s, orbital_period_s
-from swarm_fdir.scenario.faults import FAULTS
+from swarm_fdir.scenario.faults import FAULTS, STUDIED
 
 __all__ = [
     "DYNAMICS",
     "FAULT_TYPES",
+    "STUDIED_FAULT_TYPES",
     "GROUND_POSITIONS",
     "IMPORTANCE_MODELS",
     "CLAIM_PROOFS",
@@ -77,6 +78,7 @@ FaultType = Literal[  # the names of scenario.faults.FAULTS (a test keeps them e
     "nav_sensor",
     "spurious_report",
     "transmitter_loss",
+    "invalid_messages",
 ]
 ThresholdRule = Literal["calibrated", "robust", "paper"]
 ClaimProofs = Literal["share", "geometry"]
@@ -90,6 +92,9 @@ DYNAMICS: Final[tuple[str, ...]] = get_args(Dynamics)
 FAULT_TYPES: Final[tuple[str, ...]] = tuple(k.name for k in FAULTS)
 """Allowed ``faults[].type``, in the registry's order (``scenario.faults``; ``FaultType`` is
 its static mirror, checked equal by the tests)."""
+
+STUDIED_FAULT_TYPES: Final[tuple[str, ...]] = tuple(k.name for k in STUDIED)
+"""The types the studies' random suites and default grids draw (``FaultKind.studied``)."""
 
 THRESHOLD_RULES: Final[tuple[str, ...]] = get_args(ThresholdRule)
 """Allowed ``fdir.threshold_rule``."""

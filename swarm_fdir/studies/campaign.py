@@ -49,6 +49,7 @@ import tomli_w
 from swarm_fdir.jsonsafe import to_jsonable
 from swarm_fdir.scenario import (
     FAULT_TYPES,
+    STUDIED_FAULT_TYPES,
     ScenarioError,
     apply_overrides,
     parse_scenario,
@@ -514,7 +515,7 @@ def _suite_campaign(p: Path, data: Mapping[str, Any]) -> Campaign:
     count = _int_key(p, "suite.count", raw.get("count"), 1, 100_000, "1..100000")
     faults_raw = raw.get("faults", "each")
     if faults_raw == "each":
-        faults: tuple[str | None, ...] = ("none", *FAULT_TYPES)
+        faults: tuple[str | None, ...] = ("none", *STUDIED_FAULT_TYPES)
     elif faults_raw == "drawn":
         faults = (None,)
     else:

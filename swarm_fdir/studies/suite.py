@@ -39,7 +39,7 @@ import numpy as np
 import trimesh
 
 from swarm_fdir.inspection.orbits import Pro, default_pros, mean_motion_rad_s, pro_state_lvlh
-from swarm_fdir.scenario import FAULT_TYPES, LIAR_MODES
+from swarm_fdir.scenario import LIAR_MODES, STUDIED_FAULT_TYPES
 from swarm_fdir.scenario.faults import FAULT_BY_NAME
 
 SUITE_TAG = 0x5017E
@@ -184,7 +184,7 @@ def case(seed: int, fault: str | None = None, *, duration_orbits: float = 2.0) -
     dt = float(rng.choice(DT_CHOICES_S))
     report = float(rng.choice(REPORT_CHOICES_S))
     bursts = rng.uniform() < 0.5
-    fault_type = fault if fault is not None else str(rng.choice(("none", *FAULT_TYPES)))
+    fault_type = fault if fault is not None else str(rng.choice(("none", *STUDIED_FAULT_TYPES)))
     period_s = 2 * math.pi / n
     duration_s = duration_orbits * period_s
     doc: dict[str, Any] = {

@@ -92,7 +92,8 @@ class SensorFrame(TickedMessage):
     ``tx_enabled`` are the fault-injection harness for onboard-software faults (nominal 1.0, 1.0
     and true): ``report_gain`` multiplies the reported ``H_i`` increments, ``booked_gain`` the
     information the agent books (a consistent liar, ``sim/faults.py``), ``count_gain`` how many
-    times it books each image (a liar inflating its observation counts; nominal 1.0).
+    times it books each image (a liar inflating its observation counts; nominal 1.0),
+    ``report_valid`` false: its reports carry ``H_i = NaN`` (invalid messages; nominal true).
     """
 
     KIND: ClassVar[str] = "sensor"
@@ -109,6 +110,7 @@ class SensorFrame(TickedMessage):
     booked_gain: float = 1.0
     rx_due: bool = False  # lockstep: an rx bundle for this tick comes from the comms proxy
     count_gain: float = 1.0
+    report_valid: bool = True
 
 
 @dataclass(frozen=True, kw_only=True)
