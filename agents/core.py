@@ -58,7 +58,7 @@ from swarm_fdir.wire.claims import claim_limits
 from swarm_fdir.wire.commands import FlyPlan
 from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.keys import Topic
-from swarm_fdir.wire.lockstep import TickInbox, conflict_event, stop_problem
+from swarm_fdir.wire.lockstep import TickInbox, conflict_event, sensor_budget_bytes, stop_problem
 from swarm_fdir.wire.schema import (
     Ack,
     AgentStep,
@@ -157,7 +157,7 @@ class AgentCore:
         self.candidates = CandidateCache(world.visibility, candidate_refresh_ticks(self.dt_s))
         self.target_poi = -1  # the pointing target held (hysteresis), -1 before the first
         self.switch_ratio = scenario.sensor.target_switch_ratio
-        self._inputs = TickInbox()
+        self._inputs = TickInbox(budgets={"sensor": sensor_budget_bytes(world.pois.count)})
         self.commands = CommandLog(agent_id)  # ground commands: executed once, every copy acked
         self.command_ack_seq = 0
         self.plan: FlyPlan | None = None  # the ground's plan, once a ``fly_plan`` command came

@@ -11,7 +11,13 @@ contract, the core). Before the per-sender budget the core held them all (18 tic
 Prints the core's peak held bytes, the budget and the process's peak RSS (``ru_maxrss``) before
 and after. ``--no-budget`` shows the old behaviour (the budget lifted): careful, gigabytes.
 
-    .venv/bin/python bench/bench_flood_memory.py [--bundles 216] [--no-budget]
+``--ground``: the same flood at the ground's inbox instead (plain mode: anyone may publish on
+the comms proxy's keys): forged mails announcing a bundle for each of the
+``GROUND_WINDOW_TICKS`` ticks, then one forged 15 MB receive bundle per tick. Before the slot's
+byte budget (``lockstep.rx_budget_bytes``) the ground held one per tick (18 x 15 MB); with it,
+each is refused ``over_budget``.
+
+    .venv/bin/python bench/bench_flood_memory.py [--bundles 216] [--no-budget] [--ground]
 """
 
 from __future__ import annotations
@@ -22,12 +28,13 @@ import resource
 import numpy as np
 
 from swarm_fdir.comms import node as comms_node
+from swarm_fdir.ground import node as ground_node
 from swarm_fdir.scenario import load_scenario
 from swarm_fdir.wire import keys
 from swarm_fdir.wire.keys import Topic
-from swarm_fdir.wire.lockstep import COMMS_WINDOW_TICKS
+from swarm_fdir.wire.lockstep import COMMS_WINDOW_TICKS, GROUND_WINDOW_TICKS
 from swarm_fdir.wire.runtime import accept_sample
-from swarm_fdir.wire.schema import InfoShare, Packet, TxBundle, encode
+from swarm_fdir.wire.schema import InfoShare, Mail, Packet, RxBundle, TxBundle, encode, held_bytes
 
 RUN = "flood"
 GAINS = 1_900_000  # float64 elements: about 15 MB on the wire
@@ -56,11 +63,56 @@ def flood(core, n_bundles: int, gains: int = GAINS) -> int:
     return sent
 
 
+def flood_ground(core, gains: int = GAINS) -> int:
+    """Forged mails for ticks ``1 .. GROUND_WINDOW_TICKS`` naming the ground, then one forged
+    bundle of ``gains`` float64 per tick, delivered to the ground ``core``; returns the
+    bytes the inbox holds after (``held_bytes``)."""
+    row = np.ones((1, gains))
+    node = keys.agent_node(0)
+    share = InfoShare(src=node, seq=1, t_ns=0, agent=0, sources=(0,), gains=row)
+    clock = keys.topic_key(RUN, Topic("mail"))
+    for tick in range(1, GROUND_WINDOW_TICKS + 1):
+        mail = Mail(src=keys.COMMS, seq=tick, t_ns=0, tick=tick, dst=(keys.GROUND,))
+        accept_sample(core, clock, encode(mail), lambda *a: None)
+        bundle = RxBundle(
+            src=keys.COMMS,
+            seq=tick,
+            t_ns=0,
+            tick=tick,
+            dst=keys.GROUND,
+            packets=(Packet(src=node, dst=keys.GROUND, payload=share),),
+        )
+        key = keys.topic_key(RUN, Topic("rx", keys.GROUND))
+        accept_sample(core, key, encode(bundle), lambda *a: None)
+    held = core._rx._held.values()  # noqa: SLF001 (a bench reads the inbox it floods)
+    return sum(held_bytes(m) for m in held)
+
+
+def main_ground(no_budget: bool) -> None:
+    """The ``--ground`` flood: the ground's inbox under forged 15 MB receive bundles."""
+    scenario = load_scenario("scenarios/short.toml")
+    core = ground_node.build_core(scenario)
+    if no_budget:
+        core._rx.budgets = {}  # noqa: SLF001 (the old behaviour, one message per slot)
+    before = rss_mb()
+    held = flood_ground(core)
+    budget = core._rx.budgets.get("rx")  # noqa: SLF001
+    print(f"bundles delivered       {GROUND_WINDOW_TICKS} (about {GAINS * 8 / 1e6:.0f} MB each)")
+    print(f"budget per rx bundle    {budget / 2**20:.1f} MiB" if budget else "budget: none")
+    print(f"held by the ground      {held / 2**20:.1f} MiB")
+    print(f"refused                 {dict(sorted(core.rejected.items()))}")
+    print(f"peak RSS before / after {before:.0f} / {rss_mb():.0f} MiB")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--bundles", type=int, default=216)
     ap.add_argument("--no-budget", action="store_true", help="lift the budget (old behaviour)")
+    ap.add_argument("--ground", action="store_true", help="flood the ground's inbox instead")
     args = ap.parse_args()
+    if args.ground:
+        main_ground(args.no_budget)
+        return
     scenario = load_scenario("scenarios/short.toml")
     core = comms_node.build_core(scenario)
     if args.no_budget:

@@ -46,6 +46,7 @@ from swarm_fdir.wire.lockstep import (
     GROUND_WINDOW_TICKS,
     TickInbox,
     conflict_event,
+    rx_budget_bytes,
     stop_problem,
 )
 from swarm_fdir.wire.recovery_commands import NavCorrection, Passivate, QuarantineSource
@@ -203,7 +204,9 @@ class GroundCore:
         self.tick = 0
         self.stopped = False
         self.ack_seq = 0
-        self._rx = TickInbox(GROUND_WINDOW_TICKS)  # mails and bundles; it may lag the barrier
+        # mails and bundles; it may lag the barrier. Bundles within their byte budget only
+        rx_budget = rx_budget_bytes(self.n_agents, world.pois.count)
+        self._rx = TickInbox(GROUND_WINDOW_TICKS, budgets={"rx": rx_budget})
         self._mail_tick = 0  # the newest mail held (the comms proxy sends none for tick 0)
         self._shares: list[tuple] = []
         # ground -> agent commands, re-sent a lockstep round trip apart until acked

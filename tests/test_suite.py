@@ -45,7 +45,10 @@ def test_cases_are_valid_and_in_range(seed: int, tmp_path: Path) -> None:
 
 def test_suite_campaign_file_and_bad_keys(tmp_path: Path) -> None:
     c = load_campaign(ROOT / "scenarios" / "campaigns" / "suite_report.toml")
-    assert len(c.runs) == 70 and {r.point["fault.type"] for r in c.runs} == {"none", *STUDIED_FAULT_TYPES}
+    assert len(c.runs) == 70 and {r.point["fault.type"] for r in c.runs} == {
+        "none",
+        *STUDIED_FAULT_TYPES,
+    }
     assert all(r.point["suite.case"] >= 1000 for r in c.runs)
     bad = tmp_path / "bad.toml"
     bad.write_text('[suite]\ncount = 2\nfaults = ["gremlin"]\n')

@@ -16,12 +16,18 @@ it can step on a forged frame at once).
 
 from __future__ import annotations
 
-from collections.abc import Hashable
+from collections.abc import Hashable, Mapping
 from dataclasses import dataclass
 from typing import ClassVar
 
 from swarm_fdir.wire.events import RunEvent
-from swarm_fdir.wire.schema import Message, Stop, same_message
+from swarm_fdir.wire.schema import (
+    PACKET_OVERHEAD_BYTES,
+    Message,
+    Stop,
+    held_bytes,
+    same_message,
+)
 
 WINDOW_TICKS = 2  # the needed tick and the next one
 
@@ -69,19 +75,55 @@ def mail_tick(tick: int, n_ticks: int, sent_ticks: set[int], latency_ticks: int)
     return ground_sync_tick(tick, n_ticks) or (tick - 1 - latency_ticks) in sent_ticks
 
 
+REPORTS_PER_SENDER = 256
+"""The most reports one agent's bundle carries (its store-and-forward outbox,
+``agents.core.MAX_OUTBOX``; a test keeps them equal)."""
+
+INBOX_BUDGET_MIN_BYTES = 1 << 20
+"""The least byte budget of one inbox slot (``rx_budget_bytes``)."""
+
+
+def rx_budget_bytes(n_agents: int, n_pois: int) -> int:
+    """The byte budget of one receive bundle at the ground (``held_bytes``): twice what every
+    agent can honestly send it in one tick -- a full outbox of reports
+    (``REPORTS_PER_SENDER``, each ``PACKET_OVERHEAD_BYTES`` as message and as packet), two
+    information shares (one row per agent and POI, 8 bytes each, with their overheads) and a
+    command ack -- and at least ``INBOX_BUDGET_MIN_BYTES``. A larger bundle is none the comms
+    proxy built from honest traffic: refused (``over_budget``), counted and logged, never held.
+    With ``GROUND_WINDOW_TICKS`` bundles held, the ground's inbox holds at most that many times
+    this (docs/protocol.md, "Memory bound")."""
+    report = 2 * PACKET_OVERHEAD_BYTES
+    share = 8 * n_agents * n_pois + 8 * n_agents + 2 * PACKET_OVERHEAD_BYTES
+    per_agent = REPORTS_PER_SENDER * report + 2 * share + 4 * PACKET_OVERHEAD_BYTES
+    return max(INBOX_BUDGET_MIN_BYTES, 2 * (n_agents * per_agent + PACKET_OVERHEAD_BYTES))
+
+
+def sensor_budget_bytes(n_pois: int) -> int:
+    """The byte budget of one sensor frame at an agent: its three per-POI arrays (8 bytes per
+    POI seen, each) for every POI, plus overhead, at least ``INBOX_BUDGET_MIN_BYTES``."""
+    return max(INBOX_BUDGET_MIN_BYTES, 2 * (3 * 8 * n_pois + PACKET_OVERHEAD_BYTES))
+
+
 class TickInbox:
     """Messages held per ``(tick, slot)`` for the ticks ``needed .. needed + window - 1``
-    (``window`` = ``WINDOW_TICKS`` unless given: the needed tick and the next one)."""
+    (``window`` = ``WINDOW_TICKS`` unless given: the needed tick and the next one).
 
-    def __init__(self, window: int = WINDOW_TICKS) -> None:
+    ``budgets``: the byte budget of a slot (``held_bytes``; a slot not named has none beyond
+    the schema's ``MAX_MESSAGE_BYTES``): a larger message is refused (``over_budget``), so what
+    the inbox holds is at most ``window`` times the sum of the budgets."""
+
+    def __init__(
+        self, window: int = WINDOW_TICKS, budgets: Mapping[Hashable, int] | None = None
+    ) -> None:
         self.window = window
+        self.budgets: Mapping[Hashable, int] = dict(budgets or {})
         self._held: dict[tuple[int, Hashable], Message] = {}
         self._used: dict[tuple[int, Hashable], Message] = {}  # popped, kept for one tick more
 
     def offer(self, msg: Message, tick: int, slot: Hashable, needed: int) -> str | None:
         """Hold ``msg`` for ``(tick, slot)``; None if held, else why not: ``stale``, ``early``,
-        ``duplicate`` (the same message again) or ``conflict`` (a different one: the first is
-        kept; the caller reports it)."""
+        ``over_budget`` (larger than the slot's byte budget), ``duplicate`` (the same message
+        again) or ``conflict`` (a different one: the first is kept; the caller reports it)."""
         if tick < needed:
             used = self._used.get((tick, slot)) if tick == needed - 1 else None
             if used is not None:
@@ -89,6 +131,9 @@ class TickInbox:
             return "stale"
         if tick >= needed + self.window:
             return "early"
+        budget = self.budgets.get(slot)
+        if budget is not None and held_bytes(msg) > budget:
+            return "over_budget"
         key = (tick, slot)
         held = self._held.get(key)
         if held is not None:
