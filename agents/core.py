@@ -53,6 +53,7 @@ from swarm_fdir.inspection.pointing import (
 from swarm_fdir.inspection.vectors import as_vec, norm, row_norms
 from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario, report_retry_ticks, share_retry_ticks
+from swarm_fdir.scenario.digest import chain_anchor
 from swarm_fdir.wire import keys
 from swarm_fdir.wire.claims import claim_limits
 from swarm_fdir.wire.commands import FlyPlan
@@ -157,6 +158,8 @@ class AgentCore:
         self.candidates = CandidateCache(world.visibility, candidate_refresh_ticks(self.dt_s))
         self.target_poi = -1  # the pointing target held (hysteresis), -1 before the first
         self.switch_ratio = scenario.sensor.target_switch_ratio
+        # ``digest`` of the sensor frame of the last tick stepped (before tick 0: the anchor)
+        self.sensor_digest = chain_anchor(scenario)
         self._inputs = TickInbox(budgets={"sensor": sensor_budget_bytes(world.pois.count)})
         self.commands = CommandLog(agent_id)  # ground commands: executed once, every copy acked
         self.command_ack_seq = 0
@@ -170,6 +173,17 @@ class AgentCore:
     def subscriptions(self) -> list[Topic]:
         """Logical topics this core consumes."""
         return [Topic("sensor", self.agent_id), Topic("rx", self.node), Topic("control")]
+
+    def _chained(self, frame: SensorFrame) -> str | None:
+        """Why ``frame`` cannot be the sim's next sensor frame to this agent, or None: ``early``
+        (the sim sends the frame of a tick only after this agent's step of the tick before) or
+        ``replayed`` (it does not name the frame this agent answered last: one of another run).
+        An older tick is left to the inbox (``stale``, ``duplicate``, ``conflict``)."""
+        if frame.tick > self.tick:
+            return "early"
+        if frame.tick < self.tick:
+            return None
+        return None if frame.prev_digest == self.sensor_digest else "replayed"
 
     def publishes(self) -> list[Topic]:
         """Logical topics this core publishes on."""
@@ -192,6 +206,8 @@ class AgentCore:
             self.reject("unexpected_message")
             return
         problem = message_problem(msg, self.limits)
+        if problem is None and isinstance(msg, SensorFrame):
+            problem = self._chained(msg)
         if problem is None:
             problem = self._inputs.offer(msg, msg.tick, slot, self.tick)
         if problem == "conflict":
@@ -264,6 +280,7 @@ class AgentCore:
             AgentCost(t_ns=t_ns, h_i=self.tracker.h_i, h_i_reported=self.reported_h_i)
         )
         self.tick += 1
+        self.sensor_digest = digest(sensor)  # the next frame names it (``_chained``)
         tx = TxBundle(src=self.node, seq=k, t_ns=t_ns, tick=k, packets=tuple(packets))
         out = AgentStep(
             src=self.node,
@@ -277,6 +294,7 @@ class AgentCore:
             tx_digest=digest(tx) if packets else 0,  # the sim's frame names it to comms
             passivated=self.passivated,
             dv_cmd_lvlh_mps=self._planned_impulse(k),
+            sensor_digest=self.sensor_digest,  # the frame it answers (a replay names another)
         )
         if not packets:  # the step says so: the comms proxy waits for no bundle of this tick
             return [(Topic("step", self.agent_id), out)]

@@ -47,6 +47,7 @@ from swarm_fdir.inspection.vectors import norm
 from swarm_fdir.inspection.visibility import Visibility
 from swarm_fdir.inspection.world import SEED_SIM, World, component_seed
 from swarm_fdir.scenario import Scenario
+from swarm_fdir.scenario.digest import chain_anchor
 from swarm_fdir.scenario.views import keep_out_radius_m, start_states_lvlh
 from swarm_fdir.sim.dynamics import TruthPropagator
 from swarm_fdir.sim.faults import FaultPlan, NavMarkov, SensorKnowledge
@@ -171,6 +172,10 @@ class SimCore:
         self.aborted: str | None = None
         self.limits = Limits(n_agents=self.n_agents, n_pois=world.pois.count)
         self._inbox = TickInbox()  # ("act", i), ("done",), ("mail",): the barrier's tick, next
+        # the digests of the sensor frames sent of the last ticks, by (tick, agent): the next
+        # frame names it (``SensorFrame.prev_digest``), a step the one it answers
+        self._sensor_digests: dict[tuple[int, int], int] = {}
+        self.chain_anchor = chain_anchor(scenario)  # the chain's start (tick 0's prev_digest)
         self.outbox: list[tuple[Topic, Message]] = []  # a roster after a drop (the shell sends)
         self._prepared: tuple | None = None  # tick k computed ahead of the mail (prepare())
         self._ground_due = False  # the ground got a bundle at the previous tick (none at 0)
@@ -233,12 +238,25 @@ class SimCore:
             self.reject("unexpected_message")
             return
         problem = message_problem(msg, self.limits)
+        if problem is None and isinstance(msg, AgentStep):
+            problem = self._answers(msg)
         if problem is None:
             problem = self._inbox.offer(msg, tick, slot, self.tick - 1)
         if problem == "conflict":
             self.events.append(conflict_event(msg.tick * self.dt_ns, keys.SIM, msg, msg.tick))
         if problem is not None:
             self.reject(problem)
+
+    def _answers(self, step: AgentStep) -> str | None:
+        """Why ``step`` is not the agent's answer to the sensor frame the sim sent it for its
+        tick, or None: ``early`` (no frame of that tick sent yet: no agent can answer it) or
+        ``replayed`` (it names another frame: a step of another run, replayed or forged;
+        docs/protocol.md, attacker table). A tick older than the frames kept is left to the
+        inbox (``stale``)."""
+        want = self._sensor_digests.get((step.tick, step.agent))
+        if want is None:
+            return "early" if step.tick >= self.tick else None
+        return None if step.sensor_digest == want else "replayed"
 
     def _missing_steps(self) -> list[str]:
         """The agents and the ground whose part of the barrier of the previous tick is not in
@@ -447,10 +465,18 @@ class SimCore:
         self._truth_prev = (k, t_ns, tuple(live), pos[np.array(live, dtype=int)].reshape(-1, 3))
         out: list[tuple[Topic, Message]] = []
         for agent in live:
-            sensor = frames[agent]
-            if keys.agent_node(agent) in due:
-                sensor = dataclasses.replace(sensor, rx_due=True)
+            # the chain: each frame names the one before it (an agent refuses a frame that
+            # does not: a replay of another run), and a step must answer it (``_answers``)
+            sensor = dataclasses.replace(
+                frames[agent],
+                rx_due=keys.agent_node(agent) in due,
+                prev_digest=self._sensor_digests.get((k - 1, agent), self.chain_anchor),
+            )
+            self._sensor_digests[(k, agent)] = digest(sensor)
             out.append((Topic("sensor", agent), sensor))
+        self._sensor_digests = {
+            key: d for key, d in self._sensor_digests.items() if key[0] >= k - 2
+        }
         h_true = float(np.dot(self.world.pois.importance, 1.0 / self.information))
         self.events += self.mission.check(k * self.dt_s, t_ns, live, pos, h_true)
         self.telemetry.append(

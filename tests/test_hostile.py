@@ -284,10 +284,11 @@ def test_a_next_tick_forgery_that_arrives_first_is_a_reported_conflict(
     conflicts = [e for e in events if e["kind"] == "message_conflict"]
     common = {"kind": "message_conflict", "source": "sim", "t_ns": 101 * 10**9, "t_s": 101.0}
     assert sorted(conflicts, key=lambda e: e["node"]) == [
-        {**common, "message": "sensor", "node": "agent-2", "receiver": "agent-2", "tick": 101},
         {**common, "message": "frame", "node": "comms", "receiver": "comms", "tick": 101},
     ]
-    assert summary["rejected"]["agent-2"] == {"conflict": 1}
+    # the forged sensor frame does not name the frame agent 2 answered at tick 100 (the chain,
+    # ``SensorFrame.prev_digest``): refused, and agent 2 steps on the sim's real one
+    assert summary["rejected"]["agent-2"] == {"replayed": 1}
     # the comms proxy used the forged frame (agent 2 only, nobody transmitting) for tick 102:
     # the consequence of the reported forgery (no agent transmitted at 101 on this scenario)
     assert summary["rejected"]["comms"] == {"conflict": 1}

@@ -210,9 +210,11 @@ def test_impossible_claims_are_refused_and_prove_the_liar(
 
 def test_a_replayed_earlier_run_completes_counted_and_flagged(scenario, clean, tmp_path) -> None:  # noqa: F811
     """Every message of an earlier run (another seed) delivered on this run's keys just before
-    the real message of the same topic and tick (the replay wins every race). Plain mode cannot
-    tell a replay from a forgery: the next-tick copies are used and reported (``conflict``), the
-    rest refused (``duplicate``, ``unnamed_copy``); the run completes and says TAMPERED."""
+    the real message of the same topic and tick (the replay wins every race). Sensor frames and
+    steps are chained to this run (``prev_digest``, ``sensor_digest``): all refused
+    (``replayed``). For the other kinds plain mode cannot tell a replay from a forgery: the
+    next-tick copies are used and reported (``conflict``), the rest refused (``duplicate``,
+    ``unnamed_copy``); the run completes and says TAMPERED."""
     tape: dict[tuple, list] = {}
     earlier = dataclasses.replace(scenario, seed=scenario.seed + 1)
 
@@ -230,6 +232,13 @@ def test_a_replayed_earlier_run_completes_counted_and_flagged(scenario, clean, t
     assert n_replayed > 1000 and summary["complete"] and summary["ticks"] == clean[1]["ticks"]
     assert summary["tampered"]["conflicts"] > 0
     assert summary["tampered"]["refused_messages"] >= summary["tampered"]["conflicts"]
+    # the chained kinds are refused, every one: each replayed sensor frame at its agent (it
+    # does not continue the agent's chain) and each replayed step at the sim
+    n = scenario.agents.count
+    ticks = scenario.time.n_ticks
+    assert summary["rejected"]["sim"]["replayed"] == n * ticks
+    assert all(summary["rejected"][f"agent-{i}"]["replayed"] == ticks for i in range(n))
+    assert [a["status"] for a in summary["agents"]] == [a["status"] for a in clean[1]["agents"]]
 
 
 _LIAR_PROCESS = """
@@ -325,3 +334,99 @@ def test_an_injected_invalid_messages_fault_is_typed_by_the_alarm_machine(
     assert not [e for e in events if e.get("kind") == "alarm_cleared" and e.get("agent") == 2]
     healthy = [a["status"] for a in summary["agents"] if a["id"] != 2]
     assert healthy == [a["status"] for a in clean[1]["agents"] if a["id"] != 2]
+
+
+_REPLAY_PROCESS = """
+import sys, time
+from swarm_fdir.wire import keys
+from swarm_fdir.wire.bus import client_config, open_bus
+from swarm_fdir.wire.schema import AgentStep, SensorFrame, TxBundle, decode, digest, encode
+run, endpoint, ticks = sys.argv[1], sys.argv[2], {int(t) for t in sys.argv[3].split(",")}
+bus = open_bus(client_config(connect=[endpoint]))
+bus.subscribe(keys.sensor(run, 2))
+step_key = keys.agent_step(run, 2)
+sent, deadline = 0, time.monotonic() + 60.0
+while ticks and time.monotonic() < deadline:
+    event = bus.get(timeout_s=1.0)
+    if event is None or event.kind != "sample":
+        continue
+    frame = decode(event.payload)
+    if not isinstance(frame, SensorFrame) or frame.tick not in ticks:
+        continue
+    ticks.discard(frame.tick)
+    # agent 2's step of this tick in an earlier run: it names that run's bundle, never sent here
+    earlier = TxBundle(src="agent-2", seq=frame.tick, t_ns=frame.t_ns - 1, tick=frame.tick)
+    step = AgentStep(src="agent-2", seq=frame.tick, t_ns=frame.t_ns, tick=frame.tick, agent=2,
+                     boresight_cmd_lvlh=(1.0, 0.0, 0.0), target_poi=-1, n_packets=1,
+                     tx_digest=digest(earlier))
+    bus.put(step_key, encode(step))
+    sent += 1
+print(sent, flush=True)
+bus.close()
+"""
+
+REPLAYED_TICKS = (6, 13, 20)
+
+
+def test_a_replayed_agent_step_in_a_real_run_is_refused_not_a_stall(tmp_path) -> None:
+    """Issue 35 #4 as processes (one router on loopback): a replayer watches agent 2's sensor
+    key and, at ticks 6, 13 and 20, publishes agent 2's step of an earlier run at once -- it
+    wins the race against the real agent, which computes first -- naming that run's bundle,
+    which nobody sends here. Before: the sim took it, its frame named the missing bundle, and
+    comms waited for it until the barrier timeout (the run aborted). Now the sim refuses a step
+    that does not answer the sensor frame it sent (``replayed``, counted); the run completes."""
+    import subprocess
+    import sys
+
+    from swarm_fdir.app.outputs import merge_events
+    from swarm_fdir.wire.bus import free_tcp_port
+    from tests.e2e_util import ROOT, start_router, stop_process, variant
+
+    scn = variant(tmp_path, "replay", duration_s=60.0)
+    out = tmp_path / "out"
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    common = ["--scenario", str(scn), "--run-id", "replay", "--out", str(out), "--no-viz"]
+    common += ["--connect", endpoint]
+    argvs = {
+        "sim": ["-m", "swarm_fdir", "sim", "--barrier-timeout", "10"],
+        "comms": ["-m", "swarm_fdir", "comms"],
+        "ground": ["-m", "swarm_fdir", "ground"],
+        "agents-0-1": ["-m", "swarm_fdir", "agent", "--id", "0-1"],
+        "agent-2": ["-m", "swarm_fdir", "agent", "--id", "2"],
+        "agents-3-4": ["-m", "swarm_fdir", "agent", "--id", "3-4"],
+    }
+    router = start_router(endpoint)
+    ticks = ",".join(str(t) for t in REPLAYED_TICKS)
+    replayer = subprocess.Popen(
+        [sys.executable, "-c", _REPLAY_PROCESS, "replay", endpoint, ticks],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    procs = {
+        n: subprocess.Popen(
+            [sys.executable, *a, *common],
+            cwd=ROOT,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for n, a in argvs.items()
+    }
+    try:
+        errs = {n: p.communicate(timeout=120)[1] for n, p in procs.items()}
+        replayed = replayer.communicate(timeout=70)[0]
+    finally:
+        for p in (*procs.values(), replayer):
+            stop_process(p)
+        router.stop()
+    codes = {n: p.returncode for n, p in procs.items()}
+    assert replayed.strip() == str(len(REPLAYED_TICKS))
+    assert codes == dict.fromkeys(argvs, 0), (codes, errs)
+    import json
+
+    sim = json.loads((out / "parts" / "sim.summary.json").read_text())
+    assert not sim.get("aborted") and sim["ticks"] == 60
+    assert sim["rejected"].get("replayed") == len(REPLAYED_TICKS), sim["rejected"]
+    assert not _lost(merge_events(out, 5))

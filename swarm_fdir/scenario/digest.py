@@ -99,6 +99,13 @@ def scenario_digests(scenario: Scenario) -> dict[str, str]:
 
     Keys and digests are lowercase letters, digits and ``_`` only (they travel in a Zenoh key).
     """
+    out = scenario_digests_public(scenario)
+    out["software"] = software_digest()
+    return out
+
+
+def scenario_digests_public(scenario: Scenario) -> dict[str, str]:
+    """:func:`scenario_digests` without ``software``: the public scenario's sections only."""
     plain = scenario_to_dict(scenario.public())
     out: dict[str, str] = {}
     for section, value in plain.items():
@@ -108,8 +115,18 @@ def scenario_digests(scenario: Scenario) -> dict[str, str]:
             value = {**value, "mesh": mesh_digest(value["mesh"])}
         text = json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False)
         out[section] = _digest(text.encode())
-    out["software"] = software_digest()
     return out
+
+
+def chain_anchor(scenario: Scenario) -> int:
+    """The run's anchor of the sensor-frame chain (``SensorFrame.prev_digest`` at tick 0): a
+    63-bit digest of the public scenario's sections (as :func:`scenario_digests`, without the
+    software), never 0. The sim and every agent compute it from their own scenario; a frame of
+    a run of another public scenario -- another seed -- does not continue this run's chain."""
+    sections = scenario_digests_public(scenario)
+    text = json.dumps(sections, sort_keys=True, separators=(",", ":"))
+    value = int.from_bytes(hashlib.blake2b(text.encode(), digest_size=8).digest(), "big") >> 1
+    return value or 1
 
 
 def differing_sections(mine: Mapping[str, str], theirs: Mapping[str, str]) -> list[str]:

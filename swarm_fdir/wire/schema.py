@@ -94,6 +94,9 @@ class SensorFrame(TickedMessage):
     information the agent books (a consistent liar, ``sim/faults.py``), ``count_gain`` how many
     times it books each image (a liar inflating its observation counts; nominal 1.0),
     ``report_valid`` false: its reports carry ``H_i = NaN`` (invalid messages; nominal true).
+    ``prev_digest`` chains the frames: an agent refuses a frame that does not name the one it
+    answered last (``replayed``: a frame of another run), and its step names this one
+    (``AgentStep.sensor_digest``).
     """
 
     KIND: ClassVar[str] = "sensor"
@@ -111,6 +114,7 @@ class SensorFrame(TickedMessage):
     rx_due: bool = False  # lockstep: an rx bundle for this tick comes from the comms proxy
     count_gain: float = 1.0
     report_valid: bool = True
+    prev_digest: int = 0  # ``digest`` of the sim's frame of ``tick - 1`` (tick 0: the anchor)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -263,7 +267,9 @@ class AgentStep(TickedMessage):
     ``agent/<i>/tx`` key, only at a tick with packets, and the sim lists the agent in its
     ``Frame.tx_agents`` so that the comms proxy waits for exactly those bundles.
     ``passivated``: the agent's thrusters are switched off (recovery of an orbit actuator,
-    ``ground.recovery``): the sim applies no impulse to it from the tick its command drives."""
+    ``ground.recovery``): the sim applies no impulse to it from the tick its command drives.
+    ``sensor_digest``: the ``digest`` of the ``SensorFrame`` it answers (the sim refuses a step
+    that names another: a step of another run, replayed, is ``replayed``)."""
 
     KIND: ClassVar[str] = "agent_step"
     agent: int
@@ -275,6 +281,7 @@ class AgentStep(TickedMessage):
     # the planned impulse the orbit actuator fires with this step's pointing command (LVLH,
     # m/s; zero: none): a maneuver of the ground's plan (``wire.commands.FlyPlan``)
     dv_cmd_lvlh_mps: Vec3 = (0.0, 0.0, 0.0)
+    sensor_digest: int = 0
 
 
 @dataclass(frozen=True, kw_only=True)
