@@ -160,6 +160,7 @@ class AgentCore:
         self.switch_ratio = scenario.sensor.target_switch_ratio
         # ``digest`` of the sensor frame of the last tick stepped (before tick 0: the anchor)
         self.sensor_digest = chain_anchor(scenario)
+        self.used_prev_digest = 0  # the ``prev_digest`` of the frame of the last tick stepped
         self._inputs = TickInbox(budgets={"sensor": sensor_budget_bytes(world.pois.count)})
         self.commands = CommandLog(agent_id)  # ground commands: executed once, every copy acked
         self.command_ack_seq = 0
@@ -178,12 +179,18 @@ class AgentCore:
         """Why ``frame`` cannot be the sim's next sensor frame to this agent, or None: ``early``
         (the sim sends the frame of a tick only after this agent's step of the tick before) or
         ``replayed`` (it does not name the frame this agent answered last: one of another run).
-        An older tick is left to the inbox (``stale``, ``duplicate``, ``conflict``)."""
+        A frame of the tick just stepped is ``replayed`` too unless it continues the chain as the
+        frame used did (then the inbox calls it a ``duplicate`` or a ``conflict``); an older tick
+        is left to the inbox (``stale``)."""
         if frame.tick > self.tick:
             return "early"
-        if frame.tick < self.tick:
+        if frame.tick == self.tick:
+            want = self.sensor_digest
+        elif frame.tick == self.tick - 1:
+            want = self.used_prev_digest
+        else:
             return None
-        return None if frame.prev_digest == self.sensor_digest else "replayed"
+        return None if frame.prev_digest == want else "replayed"
 
     def publishes(self) -> list[Topic]:
         """Logical topics this core publishes on."""
@@ -280,6 +287,7 @@ class AgentCore:
             AgentCost(t_ns=t_ns, h_i=self.tracker.h_i, h_i_reported=self.reported_h_i)
         )
         self.tick += 1
+        self.used_prev_digest = sensor.prev_digest
         self.sensor_digest = digest(sensor)  # the next frame names it (``_chained``)
         tx = TxBundle(src=self.node, seq=k, t_ns=t_ns, tick=k, packets=tuple(packets))
         out = AgentStep(
