@@ -53,12 +53,13 @@ from swarm_fdir.inspection.pointing import (
 from swarm_fdir.inspection.vectors import as_vec, norm, row_norms
 from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario, report_retry_ticks, share_retry_ticks
+from swarm_fdir.scenario.digest import chain_anchor
 from swarm_fdir.wire import keys
 from swarm_fdir.wire.claims import claim_limits
 from swarm_fdir.wire.commands import FlyPlan
 from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.keys import Topic
-from swarm_fdir.wire.lockstep import TickInbox, accept_stop, conflict_event
+from swarm_fdir.wire.lockstep import TickInbox, accept_stop, conflict_event, sensor_budget_bytes
 from swarm_fdir.wire.schema import (
     Ack,
     AgentStep,
@@ -157,7 +158,10 @@ class AgentCore:
         self.candidates = CandidateCache(world.visibility, candidate_refresh_ticks(self.dt_s))
         self.target_poi = -1  # the pointing target held (hysteresis), -1 before the first
         self.switch_ratio = scenario.sensor.target_switch_ratio
-        self._inputs = TickInbox()
+        # ``digest`` of the sensor frame of the last tick stepped (before tick 0: the anchor)
+        self.sensor_digest = chain_anchor(scenario)
+        self.used_prev_digest = 0  # the ``prev_digest`` of the frame of the last tick stepped
+        self._inputs = TickInbox(budgets={"sensor": sensor_budget_bytes(world.pois.count)})
         self.commands = CommandLog(agent_id)  # ground commands: executed once, every copy acked
         self.command_ack_seq = 0
         self.plan: FlyPlan | None = None  # the ground's plan, once a ``fly_plan`` command came
@@ -171,6 +175,23 @@ class AgentCore:
     def subscriptions(self) -> list[Topic]:
         """Logical topics this core consumes."""
         return [Topic("sensor", self.agent_id), Topic("rx", self.node), Topic("control")]
+
+    def _chained(self, frame: SensorFrame) -> str | None:
+        """Why ``frame`` cannot be the sim's next sensor frame to this agent, or None: ``early``
+        (the sim sends the frame of a tick only after this agent's step of the tick before) or
+        ``replayed`` (it does not name the frame this agent answered last: one of another run).
+        A frame of the tick just stepped is ``replayed`` too unless it continues the chain as the
+        frame used did (then the inbox calls it a ``duplicate`` or a ``conflict``); an older tick
+        is left to the inbox (``stale``)."""
+        if frame.tick > self.tick:
+            return "early"
+        if frame.tick == self.tick:
+            want = self.sensor_digest
+        elif frame.tick == self.tick - 1:
+            want = self.used_prev_digest
+        else:
+            return None
+        return None if frame.prev_digest == want else "replayed"
 
     def publishes(self) -> list[Topic]:
         """Logical topics this core publishes on."""
@@ -189,6 +210,8 @@ class AgentCore:
             self.reject("unexpected_message")
             return
         problem = message_problem(msg, self.limits)
+        if problem is None and isinstance(msg, SensorFrame):
+            problem = self._chained(msg)
         if problem is None:
             problem = self._inputs.offer(msg, msg.tick, slot, self.tick)
         if problem == "conflict":
@@ -218,6 +241,7 @@ class AgentCore:
         sensor = self._inputs.pop(self.tick, "sensor")
         rx = self._inputs.pop(self.tick, "rx")
         assert isinstance(sensor, SensorFrame)
+        received = sensor  # the frame as the sim sent it: the chain names it, not a corrected copy
         if self.nav_correction_m is not None:  # recovery of a navigation bias (nav_correction)
             (x, y, z), (bx, by, bz) = sensor.nav_pos_lvlh_m, self.nav_correction_m
             sensor = dataclasses.replace(sensor, nav_pos_lvlh_m=(x - bx, y - by, z - bz))
@@ -261,6 +285,8 @@ class AgentCore:
             AgentCost(t_ns=t_ns, h_i=self.tracker.h_i, h_i_reported=self.reported_h_i)
         )
         self.tick += 1
+        self.used_prev_digest = received.prev_digest
+        self.sensor_digest = digest(received)  # the next frame names it (``_chained``)
         tx = TxBundle(src=self.node, seq=k, t_ns=t_ns, tick=k, packets=tuple(packets))
         out = AgentStep(
             src=self.node,
@@ -274,6 +300,7 @@ class AgentCore:
             tx_digest=digest(tx) if packets else 0,  # the sim's frame names it to comms
             passivated=self.passivated,
             dv_cmd_lvlh_mps=self._planned_impulse(k),
+            sensor_digest=self.sensor_digest,  # the frame it answers (a replay names another)
         )
         if not packets:  # the step says so: the comms proxy waits for no bundle of this tick
             return [(Topic("step", self.agent_id), out)]
@@ -417,7 +444,8 @@ class AgentCore:
             seq=self.next_report_seq,
             t_ns=t_ns,
             agent=self.agent_id,
-            h_i=self.reported_h_i,
+            # invalid messages (fault injection): what a corrupted onboard computer sends
+            h_i=self.reported_h_i if sensor.report_valid else math.nan,
             n_obs=self.n_obs,
             gain_sum=self.gain_sum,
             range_sum_m=self.range_sum_m,

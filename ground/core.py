@@ -29,7 +29,7 @@ from typing import Protocol
 
 import numpy as np
 
-from swarm_fdir.ground.alarms import FdirEvent, event
+from swarm_fdir.ground.alarms import FdirEvent
 from swarm_fdir.ground.commands import CommandSender
 from swarm_fdir.ground.recovery import (
     APPLY,
@@ -47,7 +47,7 @@ from swarm_fdir.inspection.vectors import as_vec, norm
 from swarm_fdir.inspection.world import World
 from swarm_fdir.planning.replan import coast_positions_lvlh_m, passivation_violations
 from swarm_fdir.scenario import Scenario
-from swarm_fdir.scenario.faults import Recovery, Signature, of_signature
+from swarm_fdir.scenario.faults import Recovery
 from swarm_fdir.scenario.views import safe_set
 from swarm_fdir.wire import keys
 from swarm_fdir.wire.claims import claim_limits
@@ -60,6 +60,7 @@ from swarm_fdir.wire.lockstep import (
     TickInbox,
     accept_stop,
     conflict_event,
+    rx_budget_bytes,
 )
 from swarm_fdir.wire.ports import CoreOutputs
 from swarm_fdir.wire.recovery_commands import NavCorrection, Passivate, QuarantineSource
@@ -122,11 +123,9 @@ class ReportGap(RunEvent, kind="report_gap"):
 
 
 REFUSED_FAULTY_COUNT = 3
-"""An agent whose named bundles the comms proxy refused this many times is faulty: a healthy
-agent never sends an invalid message (docs/protocol.md, "a refused message is its sender's
-loss"). Typed as the registry's lying-agent type (``Signature.INFLATED_CLAIM``), never cleared."""
-
-REFUSED_TYPE: str = of_signature(Signature.INFLATED_CLAIM).name
+"""An agent whose messages were refused this many times is faulty: a healthy agent never sends
+an invalid message (docs/protocol.md, "a refused message is its sender's loss"). Typed by the
+detector's alarm machine as the registry's ``Signature.REFUSED`` type, never cleared."""
 
 
 class MessageRefused(RunEvent, kind="message_refused"):
@@ -171,6 +170,10 @@ class Detector(Protocol):
 
     def on_tick(self, tick: int, t_ns: int, view: GroundView) -> Detected:
         """End of a ground tick (``view.shares``: every share of the tick)."""
+        ...
+
+    def on_refused(self, agent: int, t_ns: int, cause: str, count: int) -> Detected:
+        """``agent``'s refused messages (``count``, the last one ``cause``) make it faulty."""
         ...
 
     def summary(self) -> dict:
@@ -219,7 +222,9 @@ class GroundCore(CoreOutputs):
         self.tick = 0
         self.stopped = False
         self.ack_seq = 0
-        self._rx = TickInbox(GROUND_WINDOW_TICKS)  # mails and bundles; it may lag the barrier
+        # mails and bundles; it may lag the barrier. Bundles within their byte budget only
+        rx_budget = rx_budget_bytes(self.n_agents, world.pois.count)
+        self._rx = TickInbox(GROUND_WINDOW_TICKS, budgets={"rx": rx_budget})
         self._mail_tick = 0  # the newest mail held (the comms proxy sends none for tick 0)
         self._shares: list[tuple] = []
         # ground -> agent commands, re-sent a lockstep round trip apart until acked
@@ -454,16 +459,7 @@ class GroundCore(CoreOutputs):
         first = not record.identified
         if first and (proven or record.refused >= REFUSED_FAULTY_COUNT):
             record.identified = True
-            self.events.append(
-                event(
-                    "fault_identified",
-                    t_ns,
-                    agent,
-                    REFUSED_TYPE,
-                    evidence=cause,
-                    refused=record.refused,
-                )
-            )
+            self._record(self.detector.on_refused(agent, t_ns, cause, record.refused))
 
     def _view(self, shares: Sequence[tuple]) -> GroundView:
         """What the detector may read of the ground now (``ground.view``)."""
