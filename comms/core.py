@@ -53,7 +53,8 @@ from swarm_fdir.wire.schema import (
 )
 from swarm_fdir.wire.telemetry import LinkState, Telemetry
 
-COUNTERS_EVERY_TICKS = 10  # per-link counters in the telemetry (for the recording) this often
+COUNTERS_EVERY_TICKS = 10  # per-link counters in the telemetry (for the recording) at ticks
+# 0, 10, ... (so a report window's end, a multiple of the interval, has its counts)
 MAX_COPIES = 4
 """Different copies of one sender's bundle of one tick held at once (the real one and
 forgeries, in plain mode): the frame's digest says which one is used, the others are counted
@@ -490,7 +491,7 @@ class CommsCore:
                         self._pending[deliver_at][dst].append(
                             Packet(src=sender, dst=dst, payload=packet.payload)
                         )
-        counters = self.model.per_link() if k % COUNTERS_EVERY_TICKS == 0 else None
+        counters = self.model.per_link() if prev % COUNTERS_EVERY_TICKS == 0 else None
         self.telemetry.append(
             LinkState(
                 t_ns=truth.t_ns, range_m=self.model.range_m, pos_lvlh_m=pos, counters=counters

@@ -35,7 +35,12 @@ def build_recorder(scenario: Scenario, opts: NodeOptions):
     from swarm_fdir.comms.viz import CommsRecorder
 
     return CommsRecorder(
-        opts.part_rrd(keys.COMMS), opts.rerun_id, keys.COMMS, scenario.comms.radius_m, opts.viewer
+        opts.part_rrd(keys.COMMS),
+        opts.rerun_id,
+        keys.COMMS,
+        scenario.comms.radius_m,
+        opts.viewer,
+        window_s=scenario.fdir.report_interval_s,
     )
 
 

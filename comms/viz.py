@@ -19,6 +19,7 @@ from swarm_fdir.wire.viz import (
     LINKS_UP_3D,
     Recorder,
     agent_color,
+    comms_strip_entity,
 )
 
 
@@ -34,6 +35,27 @@ LINK_DOWN_RADIUS_M = 0.08
 LINKS_EVERY_TICKS = 10
 GROUND_ROW_UP = 0.7
 GROUND_ROWS_EVERY_TICKS = 60
+STRIP_SERIES = (
+    ("sent", (120, 120, 120)),
+    ("delivered", (26, 152, 80)),
+    ("dropped", (214, 39, 40)),
+)
+"""The comms strip's series (name, colour): messages per window over an agent's links."""
+
+
+def agent_link_totals(counters: dict[str, dict[str, int]]) -> dict[str, dict[str, int]]:
+    """Cumulative ``sent`` / ``delivered`` / ``dropped`` (range + random + burst) per agent node,
+    summed over every directed link to or from it (``"agent-0->ground"`` counts for agent-0)."""
+    out: dict[str, dict[str, int]] = {}
+    for link, c in counters.items():
+        dropped = c["dropped_range"] + c["dropped_random"] + c["dropped_burst"]
+        for node in set(link.split("->")):
+            if node.startswith("agent-"):
+                tot = out.setdefault(node, dict.fromkeys(("sent", "delivered", "dropped"), 0))
+                tot["sent"] += c["sent"]
+                tot["delivered"] += c["delivered"]
+                tot["dropped"] += dropped
+    return out
 
 
 def _ground_row(pair: str) -> int | None:
@@ -52,7 +74,11 @@ class CommsRecorder(Recorder):
     * ``links/delivered/<src>_to_<dst>`` and ``links/dropped/<src>_to_<dst>`` (range + random +
       burst): cumulative message counts, every ``COUNTERS_EVERY_TICKS`` ticks;
     * ``world/links/in_range`` (green, thick) and ``world/links/out_of_range`` (faint red, thin):
-      one segment per pair.
+      one segment per pair;
+    * ``links/agent/agent-<i>/{sent,delivered,dropped}``: the agent's comms strip, messages per
+      window of ``window_s`` (the report interval: the detector's windows) over every link to or
+      from it, logged at the window's end (a message sent in one window may be delivered in
+      the next); with ``window_s = 0`` no strip.
     """
 
     def __init__(
@@ -62,12 +88,18 @@ class CommsRecorder(Recorder):
         node: str,
         radius_m: float,
         live_url: str | None = None,
+        window_s: float = 0.0,
     ) -> None:
         super().__init__(path, recording_id, node, live_url)
         self.radius_m = radius_m
         self.ticks = 0
         self._up: dict[str, float] = {}
         self._last_t_ns = 0
+        self._window_ns = round(window_s * 1e9)
+        self._strip_end_ns = self._window_ns
+        self._strip_logged: dict[str, dict[str, int]] = {}  # totals at the last strip sample
+        self._strip_now: dict[str, dict[str, int]] = {}  # totals at the last counters
+        self._strip_now_t_ns = 0
 
     def consume(self, telemetry: Sequence[Telemetry]) -> None:
         """:class:`LinkState` records: link up/down per pair, counters, the 3D links."""
@@ -90,6 +122,8 @@ class CommsRecorder(Recorder):
                 self.scalar(f"{LINKS_DELIVERED}/{_link_name(link)}", t_ns, c["delivered"])
                 dropped = c["dropped_range"] + c["dropped_random"] + c["dropped_burst"]
                 self.scalar(f"{LINKS_DROPPED}/{_link_name(link)}", t_ns, dropped)
+            if counters:
+                self._strip(t_ns, counters)
             shown = [p for p in pairs if p[0] in pos and p[1] in pos]
             if self.ticks % LINKS_EVERY_TICKS == 0 and shown:
                 self.at(t_ns)
@@ -104,6 +138,34 @@ class CommsRecorder(Recorder):
                     rr.LineStrips3D(far, colors=[LINK_DOWN_RGBA], radii=LINK_DOWN_RADIUS_M),
                 )
             self.ticks += 1
+
+    def _strip(self, t_ns: int, counters: dict[str, dict[str, int]]) -> None:
+        """Each agent's messages over the window just closed, once ``t_ns`` reaches its end."""
+        if self._window_ns <= 0:
+            return
+        self._strip_now, self._strip_now_t_ns = agent_link_totals(counters), t_ns
+        if t_ns >= self._strip_end_ns:
+            self._log_strip(t_ns)
+            while self._strip_end_ns <= t_ns:
+                self._strip_end_ns += self._window_ns
+
+    def _log_strip(self, t_ns: int) -> None:
+        for node, totals in sorted(self._strip_now.items()):
+            before = self._strip_logged.get(node)
+            base = comms_strip_entity(int(node.split("-", 1)[1]))
+            if before is None:  # the strip's first sample: its series' styles
+                before = dict.fromkeys(totals, 0)
+                for name, colour in STRIP_SERIES:
+                    self.log(
+                        f"{base}/{name}",
+                        rr.SeriesLines(
+                            colors=[colour], names=[name], interpolation_mode="StepBefore"
+                        ),
+                        static=True,
+                    )
+            for name, _ in STRIP_SERIES:
+                self.scalar(f"{base}/{name}", t_ns, totals[name] - before[name])
+            self._strip_logged[node] = dict(totals)
 
     def _link_state(self, entity: str, t_ns: int, up: float) -> None:
         pair = entity.rsplit("/", 1)[1]
@@ -130,7 +192,10 @@ class CommsRecorder(Recorder):
             self._up[entity] = up
 
     def close(self) -> None:
-        """Close every link-state step at the last tick, then flush and close."""
+        """Close every link-state step and the last strip window at the last tick, then flush
+        and close."""
+        if self._window_ns > 0 and self._strip_now and self._strip_now != self._strip_logged:
+            self._log_strip(self._strip_now_t_ns)
         for entity, up in self._up.items():
             self.scalar(entity, self._last_t_ns, up)
             row = _ground_row(entity.rsplit("/", 1)[1])

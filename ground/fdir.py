@@ -89,7 +89,7 @@ from swarm_fdir.ground.sharecheck import (
     poi_increment_violation,
 )
 from swarm_fdir.ground.silence import SilenceMonitor
-from swarm_fdir.ground.state import AgentFdirState, Window, trace_row
+from swarm_fdir.ground.state import AgentFdirState, Window, trace_row, window_statistics
 from swarm_fdir.ground.thresholds import (
     TailPool,
     min_pool_count,
@@ -228,6 +228,7 @@ class FdirDetector:
             else 0.0,
             threshold_used=window.threshold if math.isfinite(window.threshold) else 0.0,
             h_i_predicted=(prev.h_i if prev else 0.0) + window.features["dH_pred"],
+            tests=window_statistics(window),
         )
         events = self._decide(agent, window, now_ns=round(view.tick * self.dt_s * 1e9))
         self._track_performance(st.alarm, window)

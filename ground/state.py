@@ -13,6 +13,7 @@ import numpy as np
 from swarm_fdir.ground.alarms import AgentAlarms
 from swarm_fdir.scenario import FAULT_TYPES
 from swarm_fdir.wire.schema import Report
+from swarm_fdir.wire.telemetry import WindowStatistic, WindowTest
 
 
 @dataclass
@@ -47,6 +48,46 @@ def trace_row(w: Window) -> list:
         float(w.features.get("anchored", 1.0)),
         _trace_value(w.features.get("tau_paper", math.inf)),
     ]
+
+
+_THRESHOLD_OF: dict[WindowTest, str] = {
+    WindowTest.POSITION: "pos_thr_m",
+    WindowTest.VELOCITY: "vel_thr_mps",
+    WindowTest.SENSOR: "sensor_log_thr",
+    WindowTest.POINTING: "pointing_thr_rad",
+    WindowTest.PSI: "psi_thr",
+    WindowTest.RANGE: "range_floor_m",
+    WindowTest.SHARE: "share_bound",
+}
+"""The feature holding each test's threshold (``ground.features``, ``ground.fdir``)."""
+
+
+def window_statistics(w: Window) -> tuple[WindowStatistic, ...]:
+    """Each identification test's statistic and threshold in window ``w`` (the viewer's
+    fired-test panel), as ``ground.candidates.window_candidates`` compares them: the sensor test
+    on ``|log sensor ratio|``, the psi ratio only where it is valid; a test without a statistic
+    in the window (no valid ratio, no image, no share check fired) is left out."""
+    f = w.features
+    stats: dict[WindowTest, float] = {}
+    for test in (WindowTest.POSITION, WindowTest.VELOCITY, WindowTest.POINTING):
+        if test.value in f:
+            stats[test] = f[test.value]
+    if f.get("sensor_valid") and f.get("sensor_ratio", 0.0) > 0:
+        stats[WindowTest.SENSOR] = abs(math.log(f["sensor_ratio"]))
+    if f.get("psi_valid"):
+        stats[WindowTest.PSI] = f["psi_ratio"]
+    for test in (WindowTest.RANGE, WindowTest.SHARE):
+        if test.value in f:
+            stats[test] = f[test.value]
+    return tuple(
+        WindowStatistic(
+            test=test,
+            statistic=float(value),
+            threshold=float(f.get(_THRESHOLD_OF[test], math.inf)),
+        )
+        for test, value in stats.items()
+        if math.isfinite(value)
+    )
 
 
 @dataclass

@@ -8,6 +8,12 @@ Series (sim time = the report's time, except alarm markers at the ground's decis
 * ``fdir/metric/agent-<i>/H_m`` and ``.../tau``: the fault metric (paper eq. 12) and the adaptive
   threshold; ``.../alarm``: big markers at alarms raised, identified or revised (value = metric);
 * ``metrics/H_ground``, ``metrics/H_nom`` and their ``log10`` (``metrics/log10_H/...``);
+* ``fdir/fired/agent-<i>/<test>/statistic`` and ``.../threshold``: the test an alarm's type rests
+  on (``wire.telemetry.SIGNATURE_TESTS``: the pointing error for a pointing alarm, the velocity
+  and position residuals for an orbit one, ...) against its own threshold in its own units, from
+  the first window of the run: logged back to 0 s when an alarm first names it, then every
+  window (no threshold sample while it is not armed); empty until an alarm names a test, and for
+  types with no window statistic (``transmitter_loss``, ``unknown``: the metric panel is theirs);
 * ``events/decisions``: FDIR decisions only (raised, identified, revised, cleared) with the
   evidence time, the decision time and the delay between them; ``fdir/status``: a large-type
   summary of who is flagged at the time cursor; ``world/agents/agent-<i>/flag``: a red shell and
@@ -19,12 +25,22 @@ Entity paths come from ``wire.viz`` (the one definition).
 from __future__ import annotations
 
 import math
+from collections import defaultdict
 from collections.abc import Sequence
 from pathlib import Path
 
 import rerun as rr
 
-from swarm_fdir.wire.telemetry import FdirWindow, GroundCost, NominalCost, ReportPoint, Telemetry
+from swarm_fdir.scenario.faults import FAULT_BY_NAME
+from swarm_fdir.wire.telemetry import (
+    SIGNATURE_TESTS,
+    FdirWindow,
+    GroundCost,
+    NominalCost,
+    ReportPoint,
+    Telemetry,
+    WindowTest,
+)
 from swarm_fdir.wire.viz import (
     DECISIONS,
     FDIR_STATUS,
@@ -32,6 +48,7 @@ from swarm_fdir.wire.viz import (
     H_NOM,
     Recorder,
     agent_color,
+    fired_entity,
     flag_entity,
     log_h_entity,
     metric_entity,
@@ -58,6 +75,24 @@ FLAG_HALF_SIZE_M = 9.0
 FLAG_LINE_RADIUS = -2.5  # negative radii are UI points (rr.Radius.ui_points)
 ALARM_MARKER_SIZE = 14.0
 COST_COLOURS = {"ground": (40, 40, 40), "nom": (150, 150, 150)}
+THRESHOLD_RGB = (90, 90, 90)
+TEST_LABELS: dict[WindowTest, tuple[str, str]] = {
+    WindowTest.POSITION: ("position residual [m]", "its threshold"),
+    WindowTest.VELOCITY: ("velocity residual [m/s]", "its threshold"),
+    WindowTest.SENSOR: ("|log sensor ratio|", "its threshold"),
+    WindowTest.POINTING: ("pointing error [rad]", "its threshold"),
+    WindowTest.PSI: ("psi ratio", "its threshold"),
+    WindowTest.RANGE: ("claimed image range [m]", "range floor (fires below)"),
+    WindowTest.SHARE: ("share check: claim", "its bound"),
+}
+"""Series names of each test's statistic and threshold in the fired-test panel."""
+
+
+def fired_tests(fault_type: str) -> tuple[WindowTest, ...]:
+    """The window tests an alarm of ``fault_type`` rests on (none for ``unknown`` or a type
+    identified without a window statistic)."""
+    kind = FAULT_BY_NAME.get(fault_type)
+    return () if kind is None else SIGNATURE_TESTS[kind.signature]
 
 
 def decision_line(ev: dict) -> str:
@@ -158,6 +193,12 @@ class GroundRecorder(Recorder):
         self.at(0)
         self.log(FDIR_STATUS, rr.TextDocument(status_markdown({}, 0.0), media_type="text/markdown"))
         self._flagged: dict[int, str] = {}
+        # per agent, every window's (t_ns, statistic, threshold) of each test, and the tests an
+        # alarm has named (drawn in the agent's fired-test panel from then on)
+        self._history: dict[tuple[int, WindowTest], list[tuple[int, float, float]]] = defaultdict(
+            list
+        )
+        self._fired: set[tuple[int, WindowTest]] = set()
 
     def consume(self, telemetry: Sequence[Telemetry]) -> None:
         """Reports received, ``H_ground`` and ``H_nom`` (also as log10), each evaluated FDIR window."""
@@ -178,6 +219,47 @@ class GroundRecorder(Recorder):
                 if rec.threshold_used > 0:  # 0 stands for an infinite tau: the metric test is
                     # not armed yet, and a line at 0 read as "metric above its threshold"
                     self.scalar(f"{metric_entity(rec.agent)}/tau", rec.t_ns, rec.threshold_used)
+                for stat in rec.tests:
+                    key = (rec.agent, stat.test)
+                    self._history[key].append((rec.t_ns, stat.statistic, stat.threshold))
+                    if key in self._fired:
+                        self._log_test(
+                            rec.agent, stat.test, rec.t_ns, stat.statistic, stat.threshold
+                        )
+
+    def _show_fired(self, agent: int, fault_type: str) -> None:
+        """Draw the tests an alarm of ``fault_type`` rests on in the agent's fired-test panel:
+        their series' styles, then every window so far (later windows follow as they come)."""
+        for test in fired_tests(fault_type):
+            key = (agent, test)
+            if key in self._fired:
+                continue
+            self._fired.add(key)
+            base = f"{fired_entity(agent)}/{test.value}"
+            stat_name, thr_name = TEST_LABELS[test]
+            self.log(
+                f"{base}/statistic",
+                rr.SeriesLines(colors=[agent_color(agent)], names=[stat_name], widths=[2.0]),
+                static=True,
+            )
+            self.log(
+                f"{base}/threshold",
+                rr.SeriesLines(
+                    colors=[THRESHOLD_RGB], names=[thr_name], interpolation_mode="StepBefore"
+                ),
+                static=True,
+            )
+            for t_ns, value, threshold in self._history[key]:
+                self._log_test(agent, test, t_ns, value, threshold)
+
+    def _log_test(
+        self, agent: int, test: WindowTest, t_ns: int, value: float, threshold: float
+    ) -> None:
+        """One window of a fired test: its statistic, and its threshold where it is armed."""
+        base = f"{fired_entity(agent)}/{test.value}"
+        self.scalar(f"{base}/statistic", t_ns, value)
+        if math.isfinite(threshold):
+            self.scalar(f"{base}/threshold", t_ns, threshold)
 
     def events(self, events: list[dict]) -> None:
         """Text log, the decisions log, alarm markers, the status and the 3D flag."""
@@ -205,6 +287,7 @@ class GroundRecorder(Recorder):
                 self.scalar(f"{metric_entity(agent)}/alarm", ev["t_ns"], value)
                 self._flagged[agent] = str(ev.get("type", "unknown"))
                 self._flag(agent, self._flagged[agent])
+                self._show_fired(agent, self._flagged[agent])
             else:
                 self._flagged.pop(agent, None)
                 self.log(flag_entity(agent), rr.Clear(recursive=False))

@@ -49,9 +49,12 @@ down to {VARIANCE_DECADES:.0f} decades below (viridis).
 boresight; a thin arrow is the commanded boresight when it differs by more than 1 deg; a red
 labelled shell marks an agent the ground has flagged (from the alarm until it is cleared).
 
-**Plots**: cost on a log10 scale (truth, as fused on the ground, nominal plan); per agent the
-fault metric H_m (agent colour) against the adaptive threshold tau (grey), red diamonds at FDIR
-decisions. Decision times are the ground's: an agent out of its range reports in a batch when it
+**Plots**: cost on a log10 scale (truth, as fused on the ground, nominal plan); per agent a
+panel: the fault metric H_m (agent colour) against the adaptive threshold tau (grey; no tau while
+the test is not armed), red diamonds at FDIR decisions; below it the test the agent's alarm
+fired on (e.g. the pointing error) against its own threshold, over the whole run (empty while
+no alarm names a test); then its comms strip: messages sent (grey), delivered (green) and
+dropped (red) per report window over every link to or from it. Decision times are the ground's: an agent out of its range reports in a batch when it
 comes back, so the decision can lag the evidence (both are in the FDIR decisions log).
 """
 
@@ -467,10 +470,26 @@ def _log_tabs() -> rrb.Tabs:
 
 
 def _metric_grid(agents: list[str], whole: _WholeRun, legend: rrb.PlotLegend) -> rrb.Grid:
-    """One ``H_m`` against ``tau`` plot per agent, two columns from three agents on."""
+    """One panel per agent, two columns from three agents on: its ``H_m`` against ``tau``, the
+    test its alarm fired on against that test's own threshold (``ground.viz``: empty until an
+    alarm names a test), and its comms strip (messages sent, delivered and dropped per window
+    over its links, ``comms.viz``)."""
+    with_legend = rrb.PlotLegend(corner="LeftTop")
     return rrb.Grid(
         *[
-            whole.series(f"{a}: H_m vs tau", legend, origin=paths.metric_entity(i))
+            rrb.Vertical(
+                whole.series(f"{a}: H_m vs tau", legend, origin=paths.metric_entity(i)),
+                whole.series(
+                    f"{a}: fired test vs its threshold", with_legend, origin=paths.fired_entity(i)
+                ),
+                whole.series(
+                    f"{a}: messages per window (sent, delivered, dropped)",
+                    legend,
+                    origin=paths.comms_strip_entity(i),
+                ),
+                row_shares=[3, 3, 2],
+                name=a,
+            )
             for i, a in enumerate(agents)
         ],
         grid_columns=2 if len(agents) > 2 else 1,

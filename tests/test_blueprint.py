@@ -41,8 +41,10 @@ def test_blueprint_holds_the_log_scale_cost_and_the_fdir_decisions() -> None:
     assert ("TextLog", paths.DECISIONS) in by_origin  # FDIR decisions only
     assert ("TextDocument", paths.FDIR_STATUS) in by_origin
     assert sum(v.class_identifier == "3D" for v in views) == 2  # the swarm and the target
-    for i in range(5):
+    for i in range(5):  # each agent's panel: metric, the test that fired, its comms strip
         assert ("TimeSeries", paths.metric_entity(i)) in by_origin
+        assert ("TimeSeries", paths.fired_entity(i)) in by_origin
+        assert ("TimeSeries", paths.comms_strip_entity(i)) in by_origin
     # the routine report lines are not in the FDIR log's subtree
     assert not paths.REPORT_EVENTS.startswith(paths.FDIR_EVENTS)
     assert paths.event_entity("ground", "report_received").startswith(paths.REPORT_EVENTS)

@@ -7,9 +7,15 @@ paths, which are defined there and nowhere else. Arrays are copies owned by the 
 
 from __future__ import annotations
 
+import enum
+from collections.abc import Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Final
 
 import numpy as np
+
+from swarm_fdir.scenario.faults import Signature
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
@@ -61,13 +67,51 @@ class ReportPoint:
     h_i: float
 
 
+class WindowTest(enum.Enum):
+    """A detector test evaluated on a report window (docs/fdir.md, "Identification"); the value
+    is its statistic's column in the windows table (``studies.tables.TESTS``)."""
+
+    POSITION = "pos_dev_m"  # position residual from the trend, against pos_thr_m
+    VELOCITY = "vel_dev_mps"  # velocity residual, against vel_thr_mps
+    SENSOR = "sensor_log_ratio"  # |log sensor ratio|, against sensor_log_thr
+    POINTING = "pointing_err_rad"  # mean pointing error, against pointing_thr_rad
+    PSI = "psi_ratio"  # information per booked gain over the shadow's, against psi_thr
+    RANGE = "range_claim_m"  # claimed image range: fires BELOW range_floor_m
+    SHARE = "share_claim"  # share check's claim, against its bound (only where it fired)
+
+
+SIGNATURE_TESTS: Final[Mapping[Signature, tuple[WindowTest, ...]]] = MappingProxyType(
+    {
+        Signature.SENSOR_RATIO: (WindowTest.SENSOR,),
+        Signature.MOVING_OFFSET: (WindowTest.VELOCITY, WindowTest.POSITION),
+        Signature.STILL_OFFSET: (WindowTest.POSITION,),
+        Signature.POINTING: (WindowTest.POINTING,),
+        Signature.INFLATED_CLAIM: (WindowTest.PSI, WindowTest.SHARE, WindowTest.RANGE),
+        Signature.SILENCE: (),  # missing reports: no window statistic (ground.silence)
+    }
+)
+"""The window tests behind each detector signature (``ground.candidates``): the statistics an
+alarm of that signature's fault type rests on (the viewer's fired-test panel)."""
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class WindowStatistic:
+    """One test's statistic in one window and the threshold it was compared with (``inf``: the
+    test is not armed yet, it cannot fire), in the test's own units."""
+
+    test: WindowTest
+    statistic: float
+    threshold: float
+
+
 @dataclass(frozen=True, kw_only=True, slots=True)
 class FdirWindow:
     """One report window evaluated by the detector for ``agent`` (recorded at the report time).
 
     ``metric`` is the fault metric ``H_m`` and ``threshold_used`` the threshold it was compared
     with (non-finite values recorded as 0 for plotting); ``h_i_predicted`` is the prediction of
-    the reported ``H_i``.
+    the reported ``H_i``; ``tests`` each identification test's statistic in the window (a test
+    without a statistic there, e.g. no valid sensor ratio, is left out).
     """
 
     t_ns: int
@@ -75,6 +119,7 @@ class FdirWindow:
     metric: float
     threshold_used: float
     h_i_predicted: float
+    tests: tuple[WindowStatistic, ...] = ()
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)

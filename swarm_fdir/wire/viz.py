@@ -14,8 +14,9 @@ Entity layout (defined once below, as constants and functions; the blueprint in
 * ``metrics/...``        ``H``, ``H_nom``, ``H_ground`` and their ``log10`` (``metrics/log10_H``),
   each ``H_i`` (truth and onboard values)
 * ``fdir/...``           what the ground knows: reports, predictions, metric, threshold, alarms,
-  ``fdir/status`` (who is flagged, as large text)
-* ``links/...``          per-link state and message counters, ``links/to_ground`` (comms proxy)
+  the fired tests (``fdir/fired/agent-<i>``), ``fdir/status`` (who is flagged, as large text)
+* ``links/...``          per-link state and message counters, ``links/to_ground``, each agent's
+  comms strip (``links/agent/agent-<i>``) (comms proxy)
 * ``events/truth``       the sim's events (faults injected: truth, kept apart from FDIR)
 * ``events/fdir``        the ground's events; ``events/decisions`` FDIR decisions only;
   ``events/reports/<node>`` routine report lines; ``events/comms``, ``events/agents/<node>``
@@ -128,6 +129,18 @@ def h_i_reported_entity(node: str) -> str:
 def metric_entity(i: int) -> str:
     """Folder of agent ``i``'s fault metric ``H_m``, threshold ``tau`` and alarm markers."""
     return f"fdir/metric/agent-{i}"
+
+
+def fired_entity(i: int) -> str:
+    """Folder of agent ``i``'s fired tests: per test that an alarm's type rests on,
+    ``<test>/statistic`` and ``<test>/threshold`` over the whole run (``ground.viz``)."""
+    return f"fdir/fired/agent-{i}"
+
+
+def comms_strip_entity(i: int) -> str:
+    """Folder of agent ``i``'s comms strip: ``sent``, ``delivered``, ``dropped`` messages per
+    window over every link to or from the agent (``comms.viz``)."""
+    return f"links/agent/agent-{i}"
 
 
 def report_entity(i: int) -> str:
