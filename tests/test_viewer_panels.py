@@ -26,7 +26,7 @@ def run_dir(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("panels")
     text = SHORT.read_text().replace("drop_probability = 0.0", "drop_probability = 0.2")
     text += (
-        f"\n[[faults]]\nagent = {FAULTY}\ntype = \"pointing_actuator\"\nstart_s = {ONSET_S}\n"
+        f'\n[[faults]]\nagent = {FAULTY}\ntype = "pointing_actuator"\nstart_s = {ONSET_S}\n'
         "magnitude = 30.0\n"
     )
     (tmp / "f.toml").write_text(text)
@@ -73,7 +73,9 @@ def test_each_agent_has_a_comms_strip_per_report_window(run_dir) -> None:
         t, sent = series[f"{base}/sent"]
         _, delivered = series[f"{base}/delivered"]
         _, dropped = series[f"{base}/dropped"]
-        assert np.allclose(np.diff(t)[:-1], 30.0)  # one sample per report window (the last: the end)
+        assert np.allclose(
+            np.diff(t)[:-1], 30.0
+        )  # one sample per report window (the last: the end)
         assert sent.sum() > 0 and dropped.sum() > 0  # 20 % random loss
         assert np.all(delivered + dropped <= sent + 2 * n_agents)  # in flight across a window end
         # the strip sums to the per-link counters over every link to or from the agent
