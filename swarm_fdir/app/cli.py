@@ -400,6 +400,12 @@ def _add_router(sub: Subcommands) -> None:
         metavar="FILE",
         help="with --secure: write the counts of refused connections and denials here on exit",
     )
+    router.add_argument(
+        "--run-id",
+        default=None,
+        metavar="ID",
+        help="end with run ID: exit once every node of it has left (default: run until Ctrl-C)",
+    )
     _secure_arg(router)
 
 
@@ -447,8 +453,18 @@ def _agent_ids(text: str) -> tuple[int, ...]:
 
 
 def _cmd_router(args) -> int:
-    """``fdir router``: prints ``READY`` once listening; runs until SIGINT/SIGTERM."""
+    """``fdir router``: prints ``READY`` once listening; runs until SIGINT/SIGTERM or, with
+    ``--run-id``, until every node of that run has left."""
+    from swarm_fdir.wire import keys
     from swarm_fdir.wire.bus import BusError, run_router
+
+    until_left = None
+    if args.run_id is not None:
+        try:
+            until_left = (keys.alive_all(args.run_id), keys.alive(args.run_id, keys.SIM))
+        except ValueError as exc:
+            print(f"fdir: --run-id: {exc}", file=sys.stderr)
+            return ExitCode.BAD_INPUT
 
     extra: tuple[tuple[str, str], ...] = ()
     if args.secure is not None:
@@ -467,11 +483,14 @@ def _cmd_router(args) -> int:
         counter = RefusalCounter()
         watch_zenoh_log(counter, lambda line: print(line, file=sys.stderr, flush=True))
     try:
-        run_router(
+        ended = run_router(
             tuple(args.listen) or ("tcp/127.0.0.1:7447",),
             extra=extra,
             on_ready=lambda: print("READY", flush=True),
+            until_left=until_left,
         )
+        if ended:
+            print(f"[router] run {args.run_id} ended (every node left): stopped", file=sys.stderr)
     except BusError as exc:
         print(f"fdir: {exc}", file=sys.stderr)
         return ExitCode.BAD_INPUT

@@ -583,6 +583,38 @@ def watch_zenoh_log(counter: Any, log: Callable[[str], None]) -> None:
     zenoh.init_log_from_env_or("warn")
 
 
+def _stop_when_left(
+    session: zenoh.Session,
+    until_left: tuple[str, str],
+    done: threading.Event,
+    left: threading.Event,
+) -> None:
+    """Set ``left`` and ``done`` once the token ``until_left[1]`` has been alive and no token
+    matching the expression ``until_left[0]`` is left."""
+    key_expr, leader = until_left
+    alive: set[str] = set()
+    seen_leader = False
+    lock = threading.Lock()
+
+    def on_token(sample: zenoh.Sample) -> None:
+        nonlocal seen_leader
+        key = str(sample.key_expr)
+        with lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                alive.add(key)
+                seen_leader = seen_leader or key == leader
+            else:
+                alive.discard(key)
+                if seen_leader and not alive:
+                    left.set()
+                    done.set()
+
+    # the subscriber lives as long as the session (closed with it)
+    session.liveliness().declare_subscriber(
+        key_expr, zenoh.handlers.Callback(on_token, None, indirect=False), history=True
+    )
+
+
 def run_router(
     listen: tuple[str, ...],
     stop: threading.Event | None = None,
@@ -594,7 +626,8 @@ def run_router(
     on_ready: Callable[[], None] | None = None,
     close_timeout_s: float = 2.0,
     extra: tuple[tuple[str, str], ...] = (),
-) -> None:
+    until_left: tuple[str, str] | None = None,
+) -> bool:
     """Run a Zenoh router (``zenoh.open`` in mode ``"router"``) until stopped.
 
     Blocks until ``stop`` is set or, when called from the main thread, SIGINT or SIGTERM is
@@ -602,7 +635,12 @@ def run_router(
     e.g. ``("tcp/127.0.0.1:7447",)``; ``connect`` links it to other routers.  ``on_ready`` is
     called once the router is listening.  Multicast scouting is off; gossip stays on so that
     peers connected to the router also learn about each other.  ``extra`` are raw
-    ``(key, json5 value)`` overrides (TLS, access control: ``wire.security``).
+    ``(key, json5 value)`` overrides (TLS, access control: ``wire.security``). With
+    ``until_left = (expression, leader)`` (``keys.alive_all(run_id)`` and the sim's
+    ``keys.alive(run_id, "sim")``) it also stops once the leader's token has been seen and no
+    token matching the expression is left: every node of the run has closed its session (or died
+    and its lease expired), so nothing needs the router any more; a node that gives up before
+    the sim has joined does not stop it. Returns whether that is why it stopped.
     """
     if not listen:
         raise BusError("run_router needs at least one explicit listen endpoint")
@@ -618,6 +656,7 @@ def run_router(
         extra=extra,
     )
     done = stop if stop is not None else threading.Event()
+    left = threading.Event()
     installed: dict[signal.Signals, Any] = {}
     if threading.current_thread() is threading.main_thread():
 
@@ -632,6 +671,8 @@ def run_router(
         except zenoh.ZError as exc:
             raise BusError(f"cannot start zenoh router on {listen}: {exc}") from exc
         try:
+            if until_left is not None:
+                _stop_when_left(session, until_left, done, left)
             if on_ready is not None:
                 on_ready()
             while not done.wait(0.1):
@@ -641,3 +682,4 @@ def run_router(
     finally:
         for sig, handler in installed.items():
             signal.signal(sig, handler)
+    return left.is_set()
