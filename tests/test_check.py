@@ -6,7 +6,13 @@ import pytest
 
 from swarm_fdir.app.cli import main
 from swarm_fdir.scenario import load_scenario
-from swarm_fdir.studies.preflight import format_preflight, preflight, run_size, sample_times_s
+from swarm_fdir.studies.preflight import (
+    expected_wall_s,
+    format_preflight,
+    preflight,
+    run_size,
+    sample_times_s,
+)
 from tests.e2e_util import ROOT, SHORT, run_inprocess
 from tests.test_poi_check import buried_mesh
 
@@ -68,3 +74,13 @@ def test_a_bad_scenario_is_one_line_and_exit_2(tmp_path, capsys) -> None:
     assert main(["check", str(SHORT), "--set", "agents.count=0"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("fdir: ") and "agents.count" in err and len(err.splitlines()) == 1
+
+
+def test_the_expected_wall_time_grows_with_the_pois() -> None:
+    # the default run (5 agents, 1,000 POIs) keeps its stated 4.5 ms per tick (README: 45-57 s)
+    assert expected_wall_s(11353, 5, 1000) == pytest.approx(11353 * 4.5e-3)
+    # 16,000 POIs: the (N, M) arrays' slope, about 0.2 us per agent and POI per tick
+    assert expected_wall_s(11353, 5, 16000) == pytest.approx(11353 * (4.5e-3 + 5 * 15000 * 0.2e-6))
+    assert (
+        expected_wall_s(100, 5, 250) < expected_wall_s(100, 5, 1000) < expected_wall_s(100, 7, 1000)
+    )

@@ -30,10 +30,21 @@ LINK_UP_WARN = 0.6
 SEPARATION_WARN_M = 10.0
 """Warn when two agents come closer than this."""
 TICK_COST_S = 1.0e-3
-TICK_COST_PER_AGENT_S = 0.7e-3
-"""Wall time per tick of ``fdir run`` (processes) on this project's 2-core VM: ``TICK_COST_S +
-TICK_COST_PER_AGENT_S * agents`` (the default run, 5 agents and 1,000 POIs, took 45-57 s for
-11,353 ticks, README "First steps"); more POIs, a busier machine or a recording viewer cost more."""
+TICK_COST_PER_AGENT_S = 0.5e-3
+TICK_COST_PER_AGENT_POI_S = 0.2e-6
+"""Wall time per tick of ``fdir run`` (processes) on this project's 2-core VM (:func:`expected_wall_s`):
+``TICK_COST_S + agents * (TICK_COST_PER_AGENT_S + TICK_COST_PER_AGENT_POI_S * POIs)``. The POI
+term is the slope of the (N, M) arrays (the sim's visibility, the ground's shadow): 0.19 us per
+agent and POI per tick between 1,000 and 16,000 POIs at 5 agents (docs/performance.md,
+"Scaling"); the rest is set so that the default run (5 agents, 1,000 POIs: 0.7 ms per agent)
+takes the 45-57 s for 11,353 ticks it took (README "First steps"). A busier machine or a
+recording viewer cost more."""
+
+
+def expected_wall_s(ticks: int, agents: int, pois: int) -> float:
+    """Expected wall time [s] of a run of ``ticks`` ticks (the stated per-tick cost above)."""
+    per_agent_s = TICK_COST_PER_AGENT_S + TICK_COST_PER_AGENT_POI_S * pois
+    return ticks * (TICK_COST_S + agents * per_agent_s)
 
 
 @dataclass(frozen=True)
@@ -137,7 +148,7 @@ def preflight(scenario: Scenario) -> Preflight:
     check = world.poi_check
     ticks, reports, epochs, messages = run_size(scenario)
     n = scenario.agents.count
-    wall_s = ticks * (TICK_COST_S + TICK_COST_PER_AGENT_S * n)
+    wall_s = expected_wall_s(ticks, n, scenario.target.n_pois)
     plan = Preflight(
         scenario=scenario.name,
         agents=tuple(agents),
@@ -212,7 +223,8 @@ def format_preflight(plan: Preflight) -> list[str]:
         f"size: {plan.ticks} ticks, {plan.reports} reports per agent, {plan.consensus_epochs} "
         f"consensus epochs, about {plan.messages} messages; expected wall time "
         f"{wall} at {1e3 * TICK_COST_S:.1f} ms + "
-        f"{1e3 * TICK_COST_PER_AGENT_S:.1f} ms per agent per tick"
+        f"({1e3 * TICK_COST_PER_AGENT_S:.1f} ms + {1e6 * TICK_COST_PER_AGENT_POI_S:.1f} us "
+        "per POI) per agent per tick"
     )
     lines += [f"warning: {w}" for w in plan.warnings]
     if not plan.warnings:
