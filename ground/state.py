@@ -50,18 +50,6 @@ def trace_row(w: Window) -> list:
     ]
 
 
-_THRESHOLD_OF: dict[WindowTest, str] = {
-    WindowTest.POSITION: "pos_thr_m",
-    WindowTest.VELOCITY: "vel_thr_mps",
-    WindowTest.SENSOR: "sensor_log_thr",
-    WindowTest.POINTING: "pointing_thr_rad",
-    WindowTest.PSI: "psi_thr",
-    WindowTest.RANGE: "range_floor_m",
-    WindowTest.SHARE: "share_bound",
-}
-"""The feature holding each test's threshold (``ground.features``, ``ground.fdir``)."""
-
-
 def window_statistics(w: Window) -> tuple[WindowStatistic, ...]:
     """Each identification test's statistic and threshold in window ``w`` (the viewer's
     fired-test panel), as ``ground.candidates.window_candidates`` compares them: the sensor test
@@ -83,7 +71,7 @@ def window_statistics(w: Window) -> tuple[WindowStatistic, ...]:
         WindowStatistic(
             test=test,
             statistic=float(value),
-            threshold=float(f.get(_THRESHOLD_OF[test], math.inf)),
+            threshold=float(f.get(test.threshold_key, math.inf)),
         )
         for test, value in stats.items()
         if math.isfinite(value)

@@ -149,3 +149,9 @@ def test_window_statistics_follow_the_candidate_tests() -> None:
     assert fired_tests("pointing_actuator") == (WindowTest.POINTING,)
     assert fired_tests("orbit_actuator") == (WindowTest.VELOCITY, WindowTest.POSITION)
     assert fired_tests("unknown") == () and fired_tests("transmitter_loss") == ()
+
+
+def test_each_window_test_is_a_column_pair_of_the_windows_table() -> None:
+    from swarm_fdir.studies.tables import TESTS
+
+    assert {(t.value, t.threshold_key) for t in WindowTest} <= set(TESTS)

@@ -79,6 +79,24 @@ class WindowTest(enum.Enum):
     RANGE = "range_claim_m"  # claimed image range: fires BELOW range_floor_m
     SHARE = "share_claim"  # share check's claim, against its bound (only where it fired)
 
+    @property
+    def threshold_key(self) -> str:
+        """The window feature (and windows-table column) holding this test's threshold."""
+        return _THRESHOLD_KEYS[self]
+
+
+_THRESHOLD_KEYS: Final[Mapping[WindowTest, str]] = MappingProxyType(
+    {
+        WindowTest.POSITION: "pos_thr_m",
+        WindowTest.VELOCITY: "vel_thr_mps",
+        WindowTest.SENSOR: "sensor_log_thr",
+        WindowTest.POINTING: "pointing_thr_rad",
+        WindowTest.PSI: "psi_thr",
+        WindowTest.RANGE: "range_floor_m",
+        WindowTest.SHARE: "share_bound",
+    }
+)
+
 
 SIGNATURE_TESTS: Final[Mapping[Signature, tuple[WindowTest, ...]]] = MappingProxyType(
     {
