@@ -39,22 +39,27 @@ STRIP_SERIES = (
     ("sent", (120, 120, 120)),
     ("delivered", (26, 152, 80)),
     ("dropped", (214, 39, 40)),
+    ("out_of_range", (253, 174, 97)),
 )
-"""The comms strip's series (name, colour): messages per window over an agent's links."""
+"""The comms strip's series (name, colour): messages per window over an agent's links;
+``out_of_range`` is the part of ``dropped`` the range gate took (the rest: random and burst
+loss)."""
 
 
 def agent_link_totals(counters: dict[str, dict[str, int]]) -> dict[str, dict[str, int]]:
-    """Cumulative ``sent`` / ``delivered`` / ``dropped`` (range + random + burst) per agent node,
-    summed over every directed link to or from it (``"agent-0->ground"`` counts for agent-0)."""
+    """Cumulative ``sent`` / ``delivered`` / ``dropped`` (range + random + burst) and
+    ``out_of_range`` (range only) per agent node, summed over every directed link to or from it
+    (``"agent-0->ground"`` counts for agent-0)."""
     out: dict[str, dict[str, int]] = {}
     for link, c in counters.items():
         dropped = c["dropped_range"] + c["dropped_random"] + c["dropped_burst"]
         for node in set(link.split("->")):
             if node.startswith("agent-"):
-                tot = out.setdefault(node, dict.fromkeys(("sent", "delivered", "dropped"), 0))
+                tot = out.setdefault(node, dict.fromkeys([name for name, _ in STRIP_SERIES], 0))
                 tot["sent"] += c["sent"]
                 tot["delivered"] += c["delivered"]
                 tot["dropped"] += dropped
+                tot["out_of_range"] += c["dropped_range"]
     return out
 
 
@@ -75,7 +80,8 @@ class CommsRecorder(Recorder):
       burst): cumulative message counts, every ``COUNTERS_EVERY_TICKS`` ticks;
     * ``world/links/in_range`` (green, thick) and ``world/links/out_of_range`` (faint red, thin):
       one segment per pair;
-    * ``links/agent/agent-<i>/{sent,delivered,dropped}``: the agent's comms strip, messages per
+    * ``links/agent/agent-<i>/{sent,delivered,dropped,out_of_range}``: the agent's comms strip
+      (``out_of_range``: the part of ``dropped`` the range gate took), messages per
       window of ``window_s`` (the report interval: the detector's windows) over every link to or
       from it, logged at the window's end (a message sent in one window may be delivered in
       the next); with ``window_s = 0`` no strip.

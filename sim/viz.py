@@ -54,7 +54,8 @@ panel: the fault metric H_m (agent colour) against the adaptive threshold tau (g
 the test is not armed), red diamonds at FDIR decisions; below it the test the agent's alarm
 fired on (e.g. the pointing error) against its own threshold, over the whole run (empty while
 no alarm names a test); then its comms strip: messages sent (grey), delivered (green) and
-dropped (red) per report window over every link to or from it. Decision times are the ground's: an agent out of its range reports in a batch when it
+dropped (red; orange: the part dropped out of range) per report window over every link to or
+from it. Decision times are the ground's: an agent out of its range reports in a batch when it
 comes back, so the decision can lag the evidence (both are in the FDIR decisions log).
 """
 
@@ -483,7 +484,7 @@ def _metric_grid(agents: list[str], whole: _WholeRun, legend: rrb.PlotLegend) ->
                     f"{a}: fired test vs its threshold", with_legend, origin=paths.fired_entity(i)
                 ),
                 whole.series(
-                    f"{a}: messages per window (sent, delivered, dropped)",
+                    f"{a}: messages per window (sent, delivered, dropped, of which out of range)",
                     legend,
                     origin=paths.comms_strip_entity(i),
                 ),

@@ -73,6 +73,8 @@ def test_each_agent_has_a_comms_strip_per_report_window(run_dir) -> None:
         t, sent = series[f"{base}/sent"]
         _, delivered = series[f"{base}/delivered"]
         _, dropped = series[f"{base}/dropped"]
+        _, out_of_range = series[f"{base}/out_of_range"]
+        assert np.all(out_of_range <= dropped)
         assert np.allclose(
             np.diff(t)[:-1], 30.0
         )  # one sample per report window (the last: the end)
@@ -113,8 +115,8 @@ def test_strip_totals_count_every_link_of_the_agent_once() -> None:
         },
     }
     totals = agent_link_totals(counters)
-    assert totals["agent-0"] == {"sent": 11, "delivered": 6, "dropped": 5}
-    assert totals["agent-1"] == {"sent": 4, "delivered": 1, "dropped": 3}
+    assert totals["agent-0"] == {"sent": 11, "delivered": 6, "dropped": 5, "out_of_range": 1}
+    assert totals["agent-1"] == {"sent": 4, "delivered": 1, "dropped": 3, "out_of_range": 0}
     assert "ground" not in totals
 
 
