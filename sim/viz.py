@@ -49,13 +49,13 @@ down to {VARIANCE_DECADES:.0f} decades below (viridis).
 boresight; a thin arrow is the commanded boresight when it differs by more than 1 deg; a red
 labelled shell marks an agent the ground has flagged (from the alarm until it is cleared).
 
-**Plots**: cost on a log10 scale (truth, as fused on the ground, nominal plan); per agent a
-panel: the fault metric H_m (agent colour) against the adaptive threshold tau (grey; no tau while
-the test is not armed), red diamonds at FDIR decisions; below it the test the agent's alarm
-fired on (e.g. the pointing error) against its own threshold, over the whole run (empty while
-no alarm names a test); then its comms strip: messages sent (grey), delivered (green) and
-dropped (red; orange: the part dropped out of range) per report window over every link to or
-from it. Decision times are the ground's: an agent out of its range reports in a batch when it
+**Plots**: cost on a log10 scale (truth, as fused on the ground, nominal plan); per agent the
+fault metric H_m (agent colour) against the adaptive threshold tau (grey; no tau while the test
+is not armed), red diamonds at FDIR decisions. The tab "agent-i panel" adds below it the test
+the agent's alarm fired on (e.g. the pointing error) against its own threshold, over the whole
+run (empty while no alarm names a test), then its comms strip: messages sent (grey), delivered
+(green) and dropped (red; orange: the part dropped out of range) per report window over every
+link to or from it. Decision times are the ground's: an agent out of its range reports in a batch when it
 comes back, so the decision can lag the evidence (both are in the FDIR decisions log).
 """
 
@@ -394,7 +394,8 @@ def build_blueprint(
 ) -> rrb.Blueprint:
     """The run's layout. Left: the swarm framed for the whole run, the target close up, the FDIR
     decisions and status; right: log10 of the cost, the per-agent fault metric against its
-    threshold (alarm diamonds), and tabs with ``H_i``, links and the other logs.
+    threshold (alarm diamonds) with a tab per agent for its panel (metric, fired test, comms
+    strip), and tabs with ``H_i``, links and the other logs.
 
     Every plot shows the whole run (``0..duration_s``) rather than following the time cursor.
     """
@@ -417,7 +418,10 @@ def build_blueprint(
             ),
             rrb.Vertical(
                 cost,
-                _metric_grid(agents, whole, no_legend),
+                rrb.Tabs(
+                    _metric_grid(agents, whole, no_legend),
+                    *_agent_panels(agents, whole, no_legend),
+                ),
                 rrb.Tabs(*links, *_share_views(agents, whole)),
                 row_shares=[2, 4, 2],
             ),
@@ -471,30 +475,41 @@ def _log_tabs() -> rrb.Tabs:
 
 
 def _metric_grid(agents: list[str], whole: _WholeRun, legend: rrb.PlotLegend) -> rrb.Grid:
-    """One panel per agent, two columns from three agents on: its ``H_m`` against ``tau``, the
-    test its alarm fired on against that test's own threshold (``ground.viz``: empty until an
-    alarm names a test), and its comms strip (messages sent, delivered and dropped per window
-    over its links, ``comms.viz``)."""
-    with_legend = rrb.PlotLegend(corner="LeftTop")
+    """One ``H_m`` against ``tau`` plot per agent, two columns from three agents on."""
     return rrb.Grid(
         *[
-            rrb.Vertical(
-                whole.series(f"{a}: H_m vs tau", legend, origin=paths.metric_entity(i)),
-                whole.series(
-                    f"{a}: fired test vs its threshold", with_legend, origin=paths.fired_entity(i)
-                ),
-                whole.series(
-                    f"{a}: messages per window (sent, delivered, dropped, of which out of range)",
-                    legend,
-                    origin=paths.comms_strip_entity(i),
-                ),
-                row_shares=[3, 3, 2],
-                name=a,
-            )
+            whole.series(f"{a}: H_m vs tau", legend, origin=paths.metric_entity(i))
             for i, a in enumerate(agents)
         ],
         grid_columns=2 if len(agents) > 2 else 1,
+        name="H_m vs tau, every agent",
     )
+
+
+def _agent_panels(
+    agents: list[str], whole: _WholeRun, legend: rrb.PlotLegend
+) -> list[rrb.Vertical]:
+    """Per agent a panel (a tab beside the metric grid): its ``H_m`` against ``tau``, the test
+    its alarm fired on against that test's own threshold (``ground.viz``: empty until an alarm
+    names a test), and its comms strip (messages sent, delivered and dropped per window over its
+    links, ``comms.viz``)."""
+    with_legend = rrb.PlotLegend(corner="LeftTop")
+    return [
+        rrb.Vertical(
+            whole.series(f"{a}: H_m vs tau", legend, origin=paths.metric_entity(i)),
+            whole.series(
+                f"{a}: fired test vs its threshold", with_legend, origin=paths.fired_entity(i)
+            ),
+            whole.series(
+                f"{a}: messages per window (sent, delivered, dropped, of which out of range)",
+                with_legend,
+                origin=paths.comms_strip_entity(i),
+            ),
+            row_shares=[2, 2, 1],
+            name=f"{a} panel",
+        )
+        for i, a in enumerate(agents)
+    ]
 
 
 def _share_views(agents: list[str], whole: _WholeRun) -> list[rrb.TimeSeriesView]:
