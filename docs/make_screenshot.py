@@ -4,6 +4,7 @@ The one way the README's viewer pictures are made::
 
     .venv/bin/python docs/make_screenshot.py RUN_DIR docs/img          # three moments
     .venv/bin/python docs/make_screenshot.py RUN_DIR out.png --time 3600  # one moment
+    .venv/bin/python docs/make_screenshot.py RUN_DIR out.png --time 290 --panel 1  # agent 1's panel
 
 With a directory, it writes ``viewer_before_fault.png`` (half-way to the first fault),
 ``viewer_alarm.png`` (just after the ground's first alarm decision) and ``viewer_end.png`` (the last
@@ -70,7 +71,9 @@ def free_port() -> int:
         return int(sock.getsockname()[1])
 
 
-def cut_recording(rrd: Path, summary: dict, t_s: float, out: Path) -> Path:
+def cut_recording(
+    rrd: Path, summary: dict, t_s: float, out: Path, panel_agent: int | None = None
+) -> Path:
     """``out``: the recording up to ``t_s`` (static data kept) with the run's blueprint."""
     import pyarrow.compute as pc
     import rerun.chunk as chunk
@@ -105,7 +108,10 @@ def cut_recording(rrd: Path, summary: dict, t_s: float, out: Path) -> Path:
     )
     scenario = scenario_from_dict(summary["scenario_resolved"])
     blueprint = build_blueprint(
-        scenario.agents.count, scenario.time.duration_s, framing_of(world_for(scenario))
+        scenario.agents.count,
+        scenario.time.duration_s,
+        framing_of(world_for(scenario)),
+        panel_agent=panel_agent,
     )
     rbl = out.with_suffix(".rbl")
     blueprint.save(APP_ID, str(rbl))
@@ -156,6 +162,9 @@ def main() -> int:
         default=60.0,
         help="seconds to let the viewer load and render (more on a loaded machine: 180)",
     )
+    ap.add_argument(
+        "--panel", type=int, default=None, metavar="AGENT", help="open on that agent's panel tab"
+    )
     ap.add_argument("--width", type=int, default=1800)
     ap.add_argument("--height", type=int, default=1000)
     ap.add_argument("--grpc-port", type=int, default=0, help="default: a free port")
@@ -170,7 +179,7 @@ def main() -> int:
         shots = {args.out / f"{stem}.png": t for stem, t in moments(summary).items()}
     with tempfile.TemporaryDirectory() as tmp:
         for out, t_s in shots.items():
-            cut = cut_recording(rrd, summary, t_s, Path(tmp) / f"{out.stem}.rrd")
+            cut = cut_recording(rrd, summary, t_s, Path(tmp) / f"{out.stem}.rrd", args.panel)
             shoot(cut, out, args)
     return 0
 

@@ -390,7 +390,11 @@ class _WholeRun:
 
 
 def build_blueprint(
-    n_agents: int, duration_s: float, framing: Framing | None = None
+    n_agents: int,
+    duration_s: float,
+    framing: Framing | None = None,
+    *,
+    panel_agent: int | None = None,
 ) -> rrb.Blueprint:
     """The run's layout. Left: the swarm framed for the whole run, the target close up, the FDIR
     decisions and status; right: log10 of the cost, the per-agent fault metric against its
@@ -398,6 +402,7 @@ def build_blueprint(
     strip), and tabs with ``H_i``, links and the other logs.
 
     Every plot shows the whole run (``0..duration_s``) rather than following the time cursor.
+    ``panel_agent`` opens on that agent's panel tab instead of the metric grid (screenshots).
     """
     framing = framing or Framing()
     agents = [f"agent-{i}" for i in range(n_agents)]
@@ -421,6 +426,7 @@ def build_blueprint(
                 rrb.Tabs(
                     _metric_grid(agents, whole, no_legend),
                     *_agent_panels(agents, whole, no_legend),
+                    active_tab=0 if panel_agent is None else 1 + panel_agent,
                 ),
                 rrb.Tabs(*links, *_share_views(agents, whole)),
                 row_shares=[2, 4, 2],

@@ -95,3 +95,11 @@ def test_frame_points_is_pure_and_tangent() -> None:
     assert np.allclose(target, 0.0)
     assert math.isclose(np.linalg.norm(eye), 1.0 / math.sin(VIEW_FOV_Y_RAD / 2))
     assert pts.shape == (1, 3)
+
+
+def test_the_blueprint_can_open_on_an_agents_panel(tmp_path) -> None:
+    """``panel_agent``: that agent's panel tab is active (Rerun checks the tab exists on save)."""
+    build_blueprint(5, 300.0, panel_agent=4).save(paths.APP_ID, str(tmp_path / "b.rbl"))
+    build_blueprint(5, 300.0).save(paths.APP_ID, str(tmp_path / "a.rbl"))
+    with pytest.raises(ValueError, match="Active tab"):
+        build_blueprint(5, 300.0, panel_agent=5).save(paths.APP_ID, str(tmp_path / "c.rbl"))
