@@ -41,8 +41,10 @@ def test_blueprint_holds_the_log_scale_cost_and_the_fdir_decisions() -> None:
     assert ("TextLog", paths.DECISIONS) in by_origin  # FDIR decisions only
     assert ("TextDocument", paths.FDIR_STATUS) in by_origin
     assert sum(v.class_identifier == "3D" for v in views) == 2  # the swarm and the target
-    for i in range(5):
+    for i in range(5):  # each agent's panel: metric, the test that fired, its comms strip
         assert ("TimeSeries", paths.metric_entity(i)) in by_origin
+        assert ("TimeSeries", paths.fired_entity(i)) in by_origin
+        assert ("TimeSeries", paths.comms_strip_entity(i)) in by_origin
     # the routine report lines are not in the FDIR log's subtree
     assert not paths.REPORT_EVENTS.startswith(paths.FDIR_EVENTS)
     assert paths.event_entity("ground", "report_received").startswith(paths.REPORT_EVENTS)
@@ -93,3 +95,11 @@ def test_frame_points_is_pure_and_tangent() -> None:
     assert np.allclose(target, 0.0)
     assert math.isclose(np.linalg.norm(eye), 1.0 / math.sin(VIEW_FOV_Y_RAD / 2))
     assert pts.shape == (1, 3)
+
+
+def test_the_blueprint_can_open_on_an_agents_panel(tmp_path) -> None:
+    """``panel_agent``: that agent's panel tab is active (Rerun checks the tab exists on save)."""
+    build_blueprint(5, 300.0, panel_agent=4).save(paths.APP_ID, str(tmp_path / "b.rbl"))
+    build_blueprint(5, 300.0).save(paths.APP_ID, str(tmp_path / "a.rbl"))
+    with pytest.raises(ValueError, match="Active tab"):
+        build_blueprint(5, 300.0, panel_agent=5).save(paths.APP_ID, str(tmp_path / "c.rbl"))
