@@ -550,17 +550,13 @@ class SimCore:
         scale = np.array([self.variance_coeff * e.variance_mult for e in effects])
         sigma = np.take(scale, rows) * rng_m**2
         np.add.at(self.information, poi, self.dt_s / sigma)
-        cuts = np.searchsorted(rows, np.arange(1, len(live))).tolist()
+        # each agent's rows: the views np.split would give, by plain slicing
+        bounds = [0, *np.searchsorted(rows, np.arange(1, len(live))).tolist(), rows.size]
         n_rad_s = self.world.n_rad_s
         frames: dict[int, SensorFrame] = {}
-        for agent, e, idx, rng_a, sigma_a in zip(
-            live,
-            effects,
-            np.split(poi, cuts),
-            np.split(rng_m, cuts),
-            np.split(sigma, cuts),
-            strict=True,
-        ):
+        for r, (agent, e) in enumerate(zip(live, effects, strict=True)):
+            cut = slice(bounds[r], bounds[r + 1])
+            idx, rng_a, sigma_a = poi[cut], rng_m[cut], sigma[cut]
             # in floats, the same operations as the (3,) arrays: (pos + noise) + bias, vel + n noise
             n0, n1, n2, n3, n4, n5 = (
                 self.nav_rngs[agent].normal(scale=self.nav_noise_m, size=6).tolist()

@@ -16,6 +16,7 @@ mission metric (issue 33; docs/planning.md, "Flying the plan").
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import ClassVar
@@ -104,38 +105,36 @@ class MissionTruth:
         dist = np.linalg.norm(p, axis=1)
         if len(live):
             self.min_target_distance_m = min(self.min_target_distance_m, float(dist.min()))
-        for j, a in enumerate(live):
-            if dist[j] < self.keep_out_m:
-                now.add(("keep_out", (a,)))
-                if ("keep_out", (a,)) not in self._active:
+        for j in np.flatnonzero(dist < self.keep_out_m).tolist():
+            a = live[j]
+            now.add(("keep_out", (a,)))
+            if ("keep_out", (a,)) not in self._active:
+                events.append(
+                    SafeSetViolation(
+                        t_ns=t_ns,
+                        violation="keep_out",
+                        agents=(a,),
+                        distance_m=float(dist[j]),
+                        bound_m=self.keep_out_m,
+                    )
+                )
+        if len(live) > 1:
+            first, second = _pairs(len(live))  # the upper triangle, row by row
+            sep = np.linalg.norm(p[first] - p[second], axis=1)  # the same sums as the full matrix
+            self.min_separation_seen_m = min(self.min_separation_seen_m, float(sep.min()))
+            for q in np.flatnonzero(sep < self.min_separation_m).tolist():
+                key = ("separation", (live[first[q]], live[second[q]]))
+                now.add(key)
+                if key not in self._active:
                     events.append(
                         SafeSetViolation(
                             t_ns=t_ns,
-                            violation="keep_out",
-                            agents=(a,),
-                            distance_m=float(dist[j]),
-                            bound_m=self.keep_out_m,
+                            violation="separation",
+                            agents=key[1],
+                            distance_m=float(sep[q]),
+                            bound_m=self.min_separation_m,
                         )
                     )
-        if len(live) > 1:
-            diff = p[:, None, :] - p[None, :, :]
-            sep = np.linalg.norm(diff, axis=2)
-            iu = np.triu_indices(len(live), 1)
-            self.min_separation_seen_m = min(self.min_separation_seen_m, float(sep[iu].min()))
-            for j, k in zip(iu[0].tolist(), iu[1].tolist(), strict=True):
-                if sep[j, k] < self.min_separation_m:
-                    key = ("separation", (live[j], live[k]))
-                    now.add(key)
-                    if key not in self._active:
-                        events.append(
-                            SafeSetViolation(
-                                t_ns=t_ns,
-                                violation="separation",
-                                agents=key[1],
-                                distance_m=float(sep[j, k]),
-                                bound_m=self.min_separation_m,
-                            )
-                        )
         self.violations += len(now - self._active)
         self._active = now
         return events if self.report_events else []
@@ -153,6 +152,13 @@ class MissionTruth:
             "separation_bound_m": self.min_separation_m,
             "safe_set_violations": self.violations,
         }
+
+
+@functools.cache
+def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The pairs ``j < k`` of ``n`` rows, row by row (``np.triu_indices(n, 1)``, formed once)."""
+    first, second = np.triu_indices(n, 1)
+    return first, second
 
 
 def _finite(value: float) -> float | None:
