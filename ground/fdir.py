@@ -70,6 +70,12 @@ from swarm_fdir.ground.candidates import (
     window_candidates,
     window_verdict,
 )
+from swarm_fdir.ground.ensemble import (
+    ShadowEnsemble,
+    calibration_allowance,
+    ensemble_seed,
+    window_p_value,
+)
 from swarm_fdir.ground.features import (
     TREND_WINDOWS,
     FeatureExtractor,
@@ -79,7 +85,7 @@ from swarm_fdir.ground.features import (
 )
 from swarm_fdir.ground.globalcheck import GlobalCheck
 from swarm_fdir.ground.gradients import attribute
-from swarm_fdir.ground.sequential import Cusum, tail_p_value
+from swarm_fdir.ground.sequential import Cusum
 from swarm_fdir.ground.shadow import ShadowSwarm
 from swarm_fdir.ground.sharecheck import (
     ShareLedger,
@@ -177,6 +183,17 @@ class FdirDetector:
         # fdir.evidence = "task": only H_i and the shares (the paper's agents' messages)
         self.task_mode = scenario.fdir.evidence == "task"
         self.cusums = [Cusum() for _ in range(self.n)]
+        # the predictive ensemble of perturbed shadows (``ground.ensemble``): task evidence only
+        self.ensemble = (
+            ShadowEnsemble(self.shadow, scenario, ensemble_seed(scenario.seed), p_test=self.p_test)
+            if self.task_mode
+            else None
+        )
+        self.calibration_allowance = calibration_allowance(
+            scenario.sensor.sigma_calibration_noise,
+            self.p_test,
+            scenario.time.duration_s / scenario.fdir.report_interval_s,
+        )
         self.poi_proofs: list[dict[str, float] | None] = [None] * self.n
 
     # ------------------------------------------------------------------ Detector protocol
@@ -206,7 +223,7 @@ class FdirDetector:
         self._fuse_named_shares(agent, report)
         self._share_check(agent, view.reports[agent], window)
         if self.task_mode:
-            self._task_test(agent, window)
+            self._task_test(agent, window, tick_a, tick_b)
         elif self.geometry_proofs:
             self._geometry_check(agent, prev, report, tick_b - tick_a, window)
         st.windows.append(window)
@@ -316,12 +333,17 @@ class FdirDetector:
             fused_shares=(),
         )
 
-    def _task_test(self, agent: int, w: Window) -> None:
+    def _task_test(self, agent: int, w: Window, tick_a: int, tick_b: int) -> None:
         """The task-aware detector's own evidence (``fdir.evidence = "task"``).
 
-        * the sequential test (``ground.sequential``): the window's band metric as a p-value in
-          the swarm's healthy pool, into the agent's CUSUM of its direction; a crossing marks the
-          window exceeded (``seq_exceeded``) even below the single-window threshold;
+        * the window's p-value in the predictive distribution of the ensemble of perturbed
+          shadows (``ground.ensemble.window_p_value``), from the first window on: below the
+          per-test probability the window is exceeded (``ens_exceeded``); before the ensemble
+          existed the only p-value was the swarm's healthy pool's, armed after
+          ``thresholds.min_pool_count`` windows (~900 s on ``short.toml``);
+        * the sequential test (``ground.sequential``) on that p-value, into the agent's CUSUM of
+          its direction (more or less progress than predicted); a crossing marks the window
+          exceeded (``seq_exceeded``) even below the single-window threshold;
         * identification from the cost's gradients (``ground.gradients.attribute``) with the
           only pose information the paper's reports hold -- none: no reported offset, no
           pointing error -- so the position and pointing hypotheses are never significant and
@@ -331,20 +353,27 @@ class FdirDetector:
           faults that lose information coincide with it (docs/fdir-evidence.md).
         """
         f = w.features
-        bm = f.get("band_metric")
-        direction = {"improved": 1, "deteriorating": -1}.get(w.performance, 0)
-        if bm is None or not math.isfinite(bm) or direction == 0 or not f["anchored"]:
+        if w.metric is None or not math.isfinite(w.metric) or self.ensemble is None:
             return
-        pool = sorted(self.h_pool.values)
-        if len(pool) < self.h_pool.min_count:
-            return
-        p = tail_p_value(pool, bm)
-        crossed = self.cusums[agent].step(p, direction)
-        f["seq_p"] = p
-        f["seq_s"] = self.cusums[agent].s[direction]
-        exceeded = crossed or (w.metric is not None and w.metric > w.threshold and bm > w.threshold)
-        if crossed:
-            f["seq_exceeded"] = 1.0
+        r, p = window_p_value(
+            f["dH"],
+            f["dH_pred"],
+            self.ensemble.increments(agent, tick_a, tick_b),
+            (f["dH_lo"], f["dH_hi"]),
+            self.calibration_allowance,
+        )
+        direction = 1 if r > 0 else -1
+        f["ens_r"] = r if math.isfinite(r) else -1e300
+        f["ens_p"] = p
+        beyond = p < self.p_test
+        if f["anchored"]:  # an unanchored window's psi may not be the agent's: no test
+            crossed = self.cusums[agent].step(p, direction)
+            f["seq_s"] = self.cusums[agent].s[direction]
+            if crossed or beyond:
+                f["seq_exceeded"] = 1.0
+        # typing also in an unanchored window beyond the ensemble: the alarm machine's type
+        # runs count every window, its exceedance runs only the anchored ones
+        exceeded = beyond or "seq_exceeded" in f or w.metric > w.threshold
         if exceeded and direction < 0:
             a = attribute(
                 f["dH"],
@@ -490,6 +519,8 @@ class FdirDetector:
             self.shadow.anchor_share(packet_agent, epoch_tick, sources, rows)
             self.global_check.note_share(packet_agent, epoch_tick)
         self.shadow.step()
+        if self.ensemble is not None:
+            self.ensemble.step()
         fired = self.global_check.step(tick, view.map_cost())
         if fired:
             detail = {k: v for k, v in fired.items() if k not in ("t_ns", "kind")}

@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 
 from swarm_fdir.app.harness import run_in_process
+from swarm_fdir.ground.ensemble import calibration_allowance, window_p_value
 from swarm_fdir.ground.sequential import DRIFT, LIMIT, Cusum, tail_p_value
+from swarm_fdir.ground.thresholds import z_upper
 from swarm_fdir.scenario import FaultSpec, load_scenario
 from tests.e2e_util import SHORT
 
@@ -56,3 +58,59 @@ def test_task_evidence_does_not_see_a_nav_bias_that_full_evidence_does(tmp_path)
     bias = FaultSpec(agent=0, type="nav_sensor", start_s=60.0, duration_s=math.inf, magnitude=10.0)
     assert _alarms(bias, "full", tmp_path / "a") == [(0, "nav_sensor")]
     assert _alarms(bias, "task", tmp_path / "b") == []
+
+
+def test_window_p_value_allows_the_calibration_bias_and_rejects_lost_progress() -> None:
+    members = np.array([1.0, 1.02, 0.98, 1.01, 0.99, 1.0, 1.03, 0.97])
+    band = (1.0, 1.0)
+    r, p = window_p_value(1.1, 1.0, members, band, allowance=0.2)
+    assert r == pytest.approx(math.log(1.1) - float(np.log(members).mean()), abs=1e-12)
+    assert p == 1.0  # inside the calibration dead zone
+    r, p = window_p_value(0.25, 1.0, members, band, allowance=0.2)
+    assert r < 0 and p < 1e-6
+    assert window_p_value(0.0, 1.0, members, band, allowance=0.2) == (-math.inf, 0.0)
+    # inside the visibility band: the band's nearest point is the reference
+    assert window_p_value(5.0, 1.0, members, (0.5, 6.0), allowance=0.0)[1] > 0.1
+    # a wider ensemble gives a larger p for the same report
+    wide = members**8
+    assert (
+        window_p_value(0.5, 1.0, wide, band, 0.2)[1]
+        > window_p_value(0.5, 1.0, members, band, 0.2)[1]
+    )
+
+
+def test_calibration_allowance_is_the_sensor_tests_per_run_budget() -> None:
+    p = 1e-3 / 6
+    assert calibration_allowance(0.05, p, 10.0) == pytest.approx(0.05 * z_upper(p / 20.0))
+    assert calibration_allowance(0.0, p, 10.0) == 0.0
+
+
+def _task_detector(fault: FaultSpec | None, tmp_path):
+    s = load_scenario(SHORT, overrides={"fdir.evidence": "task", "time.duration_s": 300.0})
+    s = dataclasses.replace(s, faults=(fault,) if fault else ())
+    return run_in_process(s, tmp_path).cores["ground"].detector  # type: ignore[attr-defined]
+
+
+def test_the_ensemble_detects_a_sensor_fault_in_the_first_windows_on_short(tmp_path) -> None:
+    """Before the ensemble the task-aware test waited for the healthy pool (8 windows of every
+    agent): on short.toml this x4 sensor fault at 60 s was not detected within 300 s (nor
+    within 1200 s of the same scenario run longer); now its second anchored window alarms."""
+    fault = FaultSpec(
+        agent=0, type="inspection_sensor", start_s=60.0, duration_s=math.inf, magnitude=4.0
+    )
+    det = _task_detector(fault, tmp_path / "a")
+    alarms = [(i, a["t_s"], a["type"]) for i, st in enumerate(det.state) for a in st.alarms]
+    assert alarms == [(0, 151.0, "inspection_sensor")]
+    faulty = [w.features for w in det.state[0].windows if w.t_ns / 1e9 > 60.0]
+    assert all(f["ens_p"] < 1e-6 for f in faulty if f["anchored"] and f["ens_r"] < -1.0)
+    assert math.isinf(det.state[0].windows[3].threshold)  # the pool's test is still unarmed
+
+
+def test_the_ensemble_raises_nothing_on_healthy_agents_and_is_deterministic(tmp_path) -> None:
+    runs = [_task_detector(None, tmp_path / name) for name in ("a", "b")]
+    for det in runs:
+        assert [a for st in det.state for a in st.alarms] == []
+        p = [w.features["ens_p"] for st in det.state for w in st.windows if "ens_p" in w.features]
+        assert len(p) >= 40 and min(p) > 1e-3
+    a, b = (np.array(det.ensemble.cum) for det in runs)
+    assert a.shape == (300, 8, 5) and np.array_equal(a, b)

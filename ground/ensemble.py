@@ -1,0 +1,191 @@
+"""The predictive distribution of each agent's window increment ``dH_i`` from an ensemble of
+perturbed shadows (``fdir.evidence = "task"``, issue 36).
+
+The task-aware detector compares the reported ``dH_i`` with the shadow's ``dH_i^pred`` (paper
+eq. "fault_metric"). Its calibrated threshold needs a pool of the swarm's healthy windows
+(``ground.thresholds.TailPool``: 8 windows of every agent, about 900 s on ``short.toml``), so
+without it the task-aware test cannot fire in the first windows of a run. This module gives each
+window a predictive distribution from the modelled noise instead, available from the first
+window:
+
+* ``K`` members per agent fly the plan offset by a draw of the healthy position band (``N(0,
+  s_p^2)`` per axis, ``s_p`` the position test's noise bound over its chi quantile, redrawn at
+  every report tick: the J2 drift and navigation error the task evidence does not report);
+* each member points as the agent does -- the pointing policy from its *navigation* position
+  (the flown one plus white ``sensor.nav_noise_m``), its own map (the shadow's, plus the member's
+  own gains of the epoch instead of the shadow's: so target tie-breaks diverge as the agent's
+  do), the slew limit and the actuator latency -- with a knowledge jitter of
+  ``sensor.attitude_noise_deg`` per axis on its boresight;
+* each member's camera books ``dt / (k d^2)`` times ``exp(-e_t)``, ``e_t ~ N(0, s^2)`` per
+  tick (``sensor.sigma_calibration_noise``: the per-image part of the calibration error).
+
+Members share the shadow's ``psi``, its anchoring on the agent's shares and its pointing
+candidates (range, incidence, occlusion of the plan's position: the visibility band,
+``ShadowSwarm.predicted_band``, covers the POIs at the edge of visibility). The per-agent
+calibration *bias* ``b_i ~ N(0, s^2)`` is one draw per agent and run shared by every window, so it
+is not sampled: :func:`window_p_value` allows it as a dead zone spent once per run, the budget of
+the sensor test (``thresholds.sensor_log_threshold``). Randomness: one ``SeedSequence`` child of
+the ground's seed (:func:`ensemble_seed`), so runs are deterministic.
+
+Pure: numpy, scipy.special and the project's inspection/ground cores (no I/O).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.special import stdtr
+
+from swarm_fdir.ground.shadow import ShadowSwarm
+from swarm_fdir.ground.thresholds import chi3_upper, z_upper
+from swarm_fdir.inspection.information import information_gain
+from swarm_fdir.inspection.pointing import CommandDelay, pointing_command, slew_towards
+from swarm_fdir.inspection.world import SEED_GROUND
+from swarm_fdir.scenario import Scenario
+
+MEMBERS = 8
+"""Perturbed shadows per agent (``K``)."""
+
+MODEL_LOG_SIGMA = 0.05
+"""Spread of ``log dH`` the members do not model (HCW vs the truth's dynamics, the neighbours'
+shares the task evidence does not name): added in quadrature to the members' spread."""
+
+
+def ensemble_seed(seed: int) -> np.random.SeedSequence:
+    """The ensemble's seed: the first child of the ground's ``SeedSequence`` (built directly,
+    like ``inspection.world.component_seed``; the ground's own generator is not advanced)."""
+    return np.random.SeedSequence(seed, spawn_key=(SEED_GROUND, 0))
+
+
+class ShadowEnsemble:
+    """``K`` perturbed copies of every agent's shadow (module doc), stepped after the shadow.
+
+    Args:
+        shadow: the ground's shadow swarm (its public state: map, psi, candidates, band).
+        scenario: the public scenario (sensor noise, tick, intervals).
+        seed: the ensemble's own seed child.
+        members: ``K``.
+        p_test: the per-test false-alarm probability (the band's chi quantile).
+    """
+
+    def __init__(
+        self,
+        shadow: ShadowSwarm,
+        scenario: Scenario,
+        seed: np.random.SeedSequence,
+        *,
+        members: int = MEMBERS,
+        p_test: float,
+    ) -> None:
+        if members < 2:
+            raise ValueError(f"an ensemble needs >= 2 members, got {members}")
+        self.shadow = shadow
+        self.k_members = members
+        self.n, self.m = shadow.n, shadow.m
+        self.rng = np.random.default_rng(seed)
+        self.nav_noise_m = scenario.sensor.nav_noise_m
+        self.attitude_noise_rad = scenario.sensor.attitude_noise_rad
+        self.sigma_calibration = scenario.sensor.sigma_calibration_noise
+        self.chi = chi3_upper(p_test)
+        shape = (members, self.n)
+        self.offset_m = np.zeros((*shape, 3))
+        self.boresight = np.broadcast_to(shadow.boresight, (*shape, 3)).copy()
+        self.target = np.full(members * self.n, -1)
+        self.actuator = CommandDelay(
+            scenario.sensor.actuation_latency_ticks, self.boresight.reshape(-1, 3).copy()
+        )
+        self.own_since = np.zeros((*shape, self.m))  # each member's own gains this epoch
+        self._cum = np.zeros(shape)
+        self.cum: list[np.ndarray] = []  # per tick (K, N): cumulative member H_i^pred
+
+    def step(self) -> None:
+        """Advance every member one tick; call right after ``ShadowSwarm.step``."""
+        sh = self.shadow
+        k = sh.tick - 1
+        t_s = k * sh.dt_s
+        kk, n, m = self.k_members, self.n, self.m
+        if k % sh.consensus_every == 0 and k > 0:
+            self.own_since[:] = 0.0
+        if k % sh.report_every == 0:
+            spread = (sh.band_m / self.chi)[None, :, None]
+            self.offset_m = sh.band_offset_m[None] + spread * self.rng.normal(size=(kk, n, 3))
+        plan = sh.world.planned_positions_lvlh_m(t_s)
+        candidates = sh.candidates.get(plan, k)  # the shadow's, cached this tick
+        pos = plan[None] + self.offset_m  # (K, N, 3)
+        vis = sh.world.visibility.cone(pos.reshape(-1, 3), self.boresight.reshape(-1, 3))
+        visible = candidates[None] & vis.visible.reshape(kk, n, m)
+        mult = sh.variance_mult[None] * np.exp(
+            self.sigma_calibration * self.rng.normal(size=(kk, n, 1))
+        )
+        gain = information_gain(visible, vis.range_m.reshape(kk, n, m), sh.dt_s, sh.k, mult)
+        weight = sh.phi * sh.psi  # (N, M)
+        self._cum = self._cum + np.einsum("knm,nm->kn", gain, weight)
+        self.cum.append(self._cum.copy())
+        self.own_since += gain
+        # each member's map: the shadow's with its own gains of the epoch instead of the shadow's
+        info = sh.prior_info + sh.gains.sum(axis=1)  # (N, M)
+        variance = 1.0 / (info[None] - sh.since_epoch[None] + self.own_since)
+        nav = pos + self.nav_noise_m * self.rng.normal(size=(kk, n, 3))
+        command, self.target = pointing_command(
+            nav.reshape(-1, 3),
+            sh.phi,
+            variance.reshape(-1, m),
+            np.broadcast_to(candidates[None], (kk, n, m)).reshape(-1, m),
+            sh.world.pois.pos_body_m,
+            self.target,
+            sh.switch_ratio,
+        )
+        b = slew_towards(self.boresight.reshape(-1, 3), self.actuator.push(command), sh.max_slew)
+        b = b + self.attitude_noise_rad * self.rng.normal(size=b.shape)
+        b /= np.linalg.norm(b, axis=1, keepdims=True)
+        self.boresight = b.reshape(kk, n, 3)
+
+    def increments(self, agent: int, tick_a: int, tick_b: int) -> np.ndarray:
+        """(K,) the members' predicted increments of agent's ``H_i`` between ticks a < b."""
+        return self.cum[tick_b][:, agent] - self.cum[tick_a][:, agent]
+
+
+def calibration_allowance(sigma_calibration: float, p_test: float, windows_per_run: float) -> float:
+    """Dead zone of ``|log(dH / dH_pred)|`` for the per-agent calibration bias ``b_i ~ N(0, s^2)``:
+    ``z(p / (2 W)) s`` -- one draw per agent and run, its tail spent once over the run's ``W``
+    windows (the budget of ``thresholds.sensor_log_threshold``)."""
+    return z_upper(p_test / (2.0 * max(windows_per_run, 1.0))) * sigma_calibration
+
+
+def window_p_value(
+    dh: float,
+    dh_pred: float,
+    members: np.ndarray,
+    band: tuple[float, float],
+    allowance: float,
+    model_sigma: float = MODEL_LOG_SIGMA,
+) -> tuple[float, float]:
+    """``(r, p)``: the window's log residual against the ensemble and its two-sided p-value.
+
+    ``r = log dH - log dH_ref - mu``, ``dH_ref`` the point of the visibility band nearest to
+    ``dH`` (``ground.features.band_metric``) and ``mu`` the members' mean of ``log(dH_k /
+    dH_pred)``; under the healthy hypothesis ``r - b_i`` is the prediction error of a new draw
+    from the members' distribution, Student-t with ``K - 1`` degrees of freedom and scale
+    ``sqrt(s_K^2 (1 + 1/K) + model_sigma^2)`` (the predictive distribution of a new observation
+    from a normal sample of ``K``; ``s_K`` the members' standard deviation of ``log dH_k``), with
+    ``|b_i| <= allowance`` (:func:`calibration_allowance`). So
+
+        p = 2 T_{K-1}(-max(0, |r| - allowance) / scale)
+
+    is a conservative p-value (1 inside the dead zone). A report of no progress where progress
+    was predicted is ``r = -inf``, ``p = 0``.
+    """
+    k = members.size
+    lo, hi = band
+    ref = min(max(dh, lo), hi)
+    if dh_pred <= 0 or ref <= 0 or not np.all(members > 0):
+        return 0.0, 1.0
+    if dh <= 0:
+        return -math.inf, 0.0
+    logs = np.log(members)
+    mu = float(logs.mean()) - math.log(dh_pred)
+    r = math.log(dh) - math.log(ref) - mu
+    scale = math.sqrt(float(logs.var(ddof=1)) * (1.0 + 1.0 / k) + model_sigma**2)
+    excess = max(0.0, abs(r) - allowance)
+    return r, float(2.0 * stdtr(k - 1, -excess / scale))
