@@ -143,7 +143,9 @@ class FdirDetector:
             samples=scenario.fdir.threshold_samples,
         )
         # the visibility band before any report: the position test's noise bound at the plan
-        self.shadow.band_m[:] = position_threshold_m(scenario.sensor.nav_noise_m, self.p_test, 1.0)
+        self.shadow.band_m[:] = position_threshold_m(
+            scenario.sensor.nav_noise_m, self.p_test, 1.0, scenario.sensor.nav_gm_sigma_m**2
+        )
         self.state = [
             AgentFdirState(machine=AgentAlarms(FAULT_TYPES, self.persistence))
             for _ in range(self.n)

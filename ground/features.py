@@ -14,7 +14,9 @@ import numpy as np
 from swarm_fdir.ground.shadow import ShadowSwarm
 from swarm_fdir.ground.state import AgentFdirState
 from swarm_fdir.ground.thresholds import (
+    MODEL_POS_M,
     chi3_upper,
+    gauss_markov_trend_factor,
     pointing_threshold_rad,
     position_threshold_m,
     sensor_log_threshold,
@@ -28,6 +30,55 @@ from swarm_fdir.wire.schema import Report
 
 TREND_WINDOWS = 10
 """Windows of the healthy linear trend of the state deviation from the PRO (``trend``)."""
+
+KINEMATIC_WINDOWS = 2 * TREND_WINDOWS
+"""Windows over which :func:`kinematic_drift` compares the position's change with the integral
+of the velocity (``fdir.drift_test = "kinematic"``)."""
+
+
+def kinematic_drift(
+    deviations: list[tuple[int, np.ndarray]],
+    dt_s: float,
+    nav_noise_m: float,
+    n_rad_s: float,
+    gm_sigma_m: float = 0.0,
+    gm_tau_s: float = math.inf,
+) -> tuple[np.ndarray, float]:
+    """``(D, var)``: the reported position's change over ``deviations`` minus what the reported
+    velocity integrates to, and the per-axis variance of ``D`` for a healthy agent.
+
+    ``deviations`` are ``(tick, (6,) state - plan)`` of consecutive windows. The plan's state
+    and the truth's both obey ``dr/dt = v`` (LVLH, rotating frame), so whatever the dynamics
+    -- J2 drift off the HCW plan, an orbit fault's velocity error -- the position's deviation
+    changes by the integral of the velocity's:
+
+        D = dev_r(t_L) - dev_r(t_0) - sum_k (t_k - t_(k-1)) (dev_v(t_k) + dev_v(t_(k-1))) / 2
+
+    (trapezoid rule over the window ends; its error for a drift varying at the orbit rate is
+    below a millimetre at 120 s windows). A navigation error that grows -- an incipient bias,
+    which a free linear trend follows as it follows J2 drift -- moves the reported position
+    without its velocity: ``D`` is that growth. Healthy, ``D`` is noise only: the white position
+    noise at both ends (``2 sigma^2``), the Gauss-Markov part's change over ``T = t_L - t_0``
+    (``2 sigma_g^2 (1 - exp(-T / tau))``) and the white velocity noise (``sigma n``, the sim's
+    model) through the trapezoid weights ``w_j`` (``sigma_v^2 sum w_j^2``).
+    """
+    t_s = np.array([t for t, _ in deviations], dtype=float) * dt_s
+    dev = np.array([d for _, d in deviations])
+    if len(t_s) < 2:
+        return np.zeros(3), math.inf
+    step = np.diff(t_s)
+    integral = np.sum(step[:, None] * (dev[1:, 3:] + dev[:-1, 3:]) / 2.0, axis=0)
+    drift = dev[-1, :3] - dev[0, :3] - integral
+    weights = np.zeros(len(t_s))
+    weights[1:] += step / 2.0
+    weights[:-1] += step / 2.0
+    span = float(t_s[-1] - t_s[0])
+    var = (
+        2.0 * nav_noise_m**2
+        + 2.0 * gm_sigma_m**2 * (1.0 - math.exp(-span / gm_tau_s))
+        + (nav_noise_m * n_rad_s) ** 2 * float(np.sum(weights**2))
+    )
+    return drift, var
 
 
 def performance_class(dh: float, dh_pred: float) -> str:
@@ -105,6 +156,11 @@ class FeatureExtractor:
         self.nav_noise_m = scenario.sensor.nav_noise_m
         self.attitude_noise_rad = scenario.sensor.attitude_noise_rad
         self.sigma_calibration = scenario.sensor.sigma_calibration_noise
+        # time-correlated navigation error (``sensor.nav_gm_sigma_m``; 0: white noise only)
+        self.gm_sigma_m = scenario.sensor.nav_gm_sigma_m
+        self.gm_tau_ticks = scenario.sensor.nav_gm_tau_s / scenario.time.dt_s
+        self.gm_tau_s = scenario.sensor.nav_gm_tau_s
+        self.kinematic = scenario.fdir.drift_test == "kinematic"
         # the camera's calibration bias is one draw per run: its test spends p once per run
         self.windows_per_run = scenario.time.duration_s / scenario.fdir.report_interval_s
         self.dv_sigmas = (
@@ -122,10 +178,11 @@ class FeatureExtractor:
         pro = self.world.planned_state_lvlh(agent, tick_b * self.dt_s)
         dev = np.concatenate([np.asarray(b.nav_pos_lvlh_m), np.asarray(b.nav_vel_lvlh_mps)]) - pro
         trend, factor = self.trend(st, tick_b)
+        gm_var = self.gauss_markov_variance_m2(st, tick_b)
         resid = dev - trend
         st.deviations.append((tick_b, dev))
         ticks = tick_b - tick_a
-        pos_thr = position_threshold_m(self.nav_noise_m, self.p_test, factor)
+        pos_thr = position_threshold_m(self.nav_noise_m, self.p_test, factor, gm_var)
         vel_thr = velocity_threshold_mps(self.nav_noise_m, self.world.n_rad_s, self.p_test, factor)
         if self.world.flight is not None:  # a planned maneuver: its execution error is healthy
             spread_m, spread_mps = execution_spread(
@@ -154,13 +211,26 @@ class FeatureExtractor:
             "pos_thr_m": pos_thr,
             # nav-bias hypothesis: the residual holds still between two flagged windows
             "pos_step_m": step,
-            "pos_step_thr_m": position_threshold_m(self.nav_noise_m, self.p_test, 2.0 * factor),
+            "pos_step_thr_m": position_threshold_m(
+                self.nav_noise_m, self.p_test, 2.0 * factor, 2.0 * gm_var
+            ),
             "vel_thr_mps": vel_thr,
             "sensor_log_thr": sensor_log_threshold(
                 self.sigma_calibration, ticks, self.p_test, self.windows_per_run
             ),
             "pointing_thr_rad": pointing_threshold_rad(self.attitude_noise_rad, ticks, self.p_test),
         }
+        if self.kinematic:  # fdir.drift_test = "kinematic": the drift the velocity explains
+            drift, var = kinematic_drift(
+                st.deviations[-(KINEMATIC_WINDOWS + 1) :],
+                self.dt_s,
+                self.nav_noise_m,
+                self.world.n_rad_s,
+                self.gm_sigma_m,
+                self.gm_tau_s,
+            )
+            feats["kin_drift_m"] = float(np.linalg.norm(drift))
+            feats["kin_thr_m"] = math.sqrt(var) * chi3_upper(self.p_test) + MODEL_POS_M
         d_gain = b.gain_sum - (a.gain_sum if a else 0.0)
         d_inv = b.inv_range_sq_sum - (a.inv_range_sq_sum if a else 0.0)
         d_obs = b.n_obs - (a.n_obs if a else 0)
@@ -219,3 +289,13 @@ class FeatureExtractor:
             out[part] = intercept + slope * tick
             factor = max(factor, trend_variance_factor(t, float(tick)))
         return out, factor
+
+    def gauss_markov_variance_m2(self, st: AgentFdirState, tick: int) -> float:
+        """Per-axis variance of the position residual's Gauss-Markov part [m^2]: ``sigma_g^2 g``
+        (``thresholds.gauss_markov_trend_factor`` over the ticks the position trend is fitted
+        on); 0 without time-correlated navigation error (``sensor.nav_gm_sigma_m = 0``)."""
+        if self.gm_sigma_m == 0.0:
+            return 0.0
+        ticks = [t for t, _, clean in st.trend_history() if clean[0]][-TREND_WINDOWS:]
+        g = gauss_markov_trend_factor(np.array(ticks, dtype=float), float(tick), self.gm_tau_ticks)
+        return self.gm_sigma_m**2 * g

@@ -133,9 +133,42 @@ def trend_variance_factor(t_fit: np.ndarray, t_eval: float) -> float:
     return 1.0 + 1.0 / n + ((t_eval - tbar) ** 2 / stt if stt > 0 else 0.0)
 
 
-def position_threshold_m(nav_noise_m: float, p: float, factor: float) -> float:
-    """Navigation position residual limit: ``sigma sqrt(f) chi_3(p) + MODEL_POS_M`` [m]."""
-    return nav_noise_m * math.sqrt(factor) * chi3_upper(p) + MODEL_POS_M
+def gauss_markov_trend_factor(t_fit: np.ndarray, t_eval: float, tau: float) -> float:
+    """Variance of ``x(t_eval) - fit(t_eval)`` over ``sigma_g^2`` for a first-order Gauss-Markov
+    ``x`` (autocorrelation ``exp(-|t - t'| / tau)``, ``t`` and ``tau`` in one unit) and the
+    least-squares line ``fit`` through ``x(t_fit)``.
+
+    The fit is linear in the data, ``fit(t) = l . x(t_fit)`` with ``l = [1, t - tbar] (X^T
+    X)^-1 X^T`` (``X = [1, t_j - tbar]``), so the prediction error of any noise with covariance
+    ``C`` has variance ``C(t, t) - 2 l . c + l^T C_fit l`` (``c_j = C(t, t_j)``): here
+
+        g = 1 - 2 l . rho + l^T R l,    rho_j = exp(-|t - t_j| / tau),  R_jk = exp(-|t_j - t_k| / tau)
+
+    White noise is the limit ``tau -> 0`` (``R = I``, ``rho = 0``: :func:`trend_variance_factor`);
+    a slow process (``tau`` much longer than the fit) is mostly absorbed by the line (``g`` small).
+    ``1`` without a fit (fewer than 3 points: no trend is removed).
+    """
+    n = t_fit.size
+    if n < 3:
+        return 1.0
+    t = np.asarray(t_fit, dtype=float) - float(np.mean(t_fit))
+    x = np.column_stack([np.ones(n), t])
+    weights = np.array([1.0, t_eval - float(np.mean(t_fit))]) @ np.linalg.solve(x.T @ x, x.T)
+    rho = np.exp(-np.abs(t_eval - np.asarray(t_fit, dtype=float)) / tau)
+    r = np.exp(-np.abs(t[:, None] - t[None, :]) / tau)
+    return float(1.0 - 2.0 * weights @ rho + weights @ r @ weights)
+
+
+def position_threshold_m(
+    nav_noise_m: float, p: float, factor: float, gm_variance_m2: float = 0.0
+) -> float:
+    """Navigation position residual limit: ``sigma sqrt(f) chi_3(p) + MODEL_POS_M`` [m], or
+    with a Gauss-Markov part of residual variance ``gm_variance_m2`` (``sigma_g^2 g``,
+    :func:`gauss_markov_trend_factor`) ``sqrt(sigma^2 f + sigma_g^2 g) chi_3(p) + MODEL_POS_M``."""
+    if gm_variance_m2 == 0.0:  # white noise only: the expression of before, bit for bit
+        return nav_noise_m * math.sqrt(factor) * chi3_upper(p) + MODEL_POS_M
+    spread = math.sqrt(nav_noise_m * nav_noise_m * factor + gm_variance_m2)
+    return spread * chi3_upper(p) + MODEL_POS_M
 
 
 def velocity_threshold_mps(nav_noise_m: float, n_rad_s: float, p: float, factor: float) -> float:
