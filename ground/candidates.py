@@ -37,8 +37,10 @@ def window_candidates(f: dict[str, float]) -> tuple[str, ...]:
     moved = f["pos_step_m"] > f.get("pos_step_thr_m", math.inf)
     if f["vel_dev_mps"] > f["vel_thr_mps"] or (f["pos_dev_m"] > f["pos_thr_m"] and moved):
         out.append(MOVING_OFFSET_TYPE)  # the offset moves: a velocity error propagating
-    elif f["pos_dev_m"] > f["pos_thr_m"]:
-        out.append(STILL_OFFSET_TYPE)  # a still offset with the velocity on the PRO: a bias
+    elif f["pos_dev_m"] > f["pos_thr_m"] or f.get("kin_drift_m", 0.0) > f.get("kin_thr_m", 1.0):
+        # a still offset with the velocity on the PRO: a bias; or a position that drifts
+        # without its velocity (fdir.drift_test = "kinematic"): a growing bias
+        out.append(STILL_OFFSET_TYPE)
     if f["pointing_err_rad"] > f["pointing_thr_rad"]:
         out.append(POINTING_TYPE)
     if f.get("range_claim_m", math.inf) < f.get("range_floor_m", -math.inf):

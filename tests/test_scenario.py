@@ -269,6 +269,7 @@ BAD_CASES: list[tuple[str, Any, str | None]] = [
     ("sensor.sigma_calibration_noise", 2.0, None),
     ("fdir.claim_proofs", "exact", None),
     ("fdir.evidence", "some", None),
+    ("fdir.drift_test", "linear", None),
     ("sensor.nav_gm_sigma_m", -1.0, None),
     ("sensor.nav_gm_tau_s", 0.0, None),
     ("sensor.target_switch_ratio", 0.99, None),

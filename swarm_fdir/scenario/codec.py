@@ -12,6 +12,7 @@ from swarm_fdir.inspection.orbits import Pro
 from swarm_fdir.jsonsafe import to_jsonable
 from swarm_fdir.scenario.model import (
     CLAIM_PROOFS,
+    DRIFT_TESTS,
     DYNAMICS,
     EVIDENCE,
     FAULT_MODES,
@@ -50,7 +51,9 @@ def _to_plain(value: object) -> object:
 _OFF_BY_DEFAULT: Final[Mapping[str, Mapping[str, object]]] = MappingProxyType(
     {
         "sensor": MappingProxyType({"nav_gm_sigma_m": 0.0, "nav_gm_tau_s": 600.0}),
-        "fdir": MappingProxyType({"claim_proofs": "share", "evidence": "full"}),
+        "fdir": MappingProxyType(
+            {"claim_proofs": "share", "evidence": "full", "drift_test": "trend"}
+        ),
         "faults": MappingProxyType({"ramp_s": 0.0, "colluding_with": -1}),
     }
 )
@@ -104,6 +107,7 @@ _CHOICES: Final[Mapping[str, tuple[str, ...]]] = MappingProxyType(
         "FaultModeName": FAULT_MODES,
         "ClaimProofs": CLAIM_PROOFS,
         "Evidence": EVIDENCE,
+        "DriftTest": DRIFT_TESTS,
     }
 )
 

@@ -43,6 +43,7 @@ __all__ = [
     "IMPORTANCE_MODELS",
     "CLAIM_PROOFS",
     "EVIDENCE",
+    "DRIFT_TESTS",
     "FAULT_MODES",
     "LIAR_MODES",
     "UNSEEABLE_POI_POLICIES",
@@ -81,6 +82,7 @@ FaultType = Literal[  # the names of scenario.faults.FAULTS (a test keeps them e
 ThresholdRule = Literal["calibrated", "robust", "paper"]
 ClaimProofs = Literal["share", "geometry"]
 Evidence = Literal["full", "task"]
+DriftTest = Literal["trend", "kinematic"]
 LiarMode = Literal["scaled", "consistent"]
 FaultModeName = Literal["scaled", "consistent", "counts", "bias", "stuck"]
 
@@ -97,6 +99,12 @@ THRESHOLD_RULES: Final[tuple[str, ...]] = get_args(ThresholdRule)
 EVIDENCE: Final[tuple[str, ...]] = get_args(Evidence)
 """Allowed ``fdir.evidence``: ``full`` (every report field, as before) or ``task`` (the ground
 decides from what the paper's agents send: cumulative ``H_i`` and the consensus shares)."""
+
+DRIFT_TESTS: Final[tuple[str, ...]] = get_args(DriftTest)
+"""Allowed ``fdir.drift_test``: ``trend`` (the navigation position residual from its fitted
+healthy trend only, as before) or ``kinematic`` (also the drift of the reported position
+against the integral of the reported velocity, ``ground.features.kinematic_drift``: an
+incipient navigation bias, which the trend absorbs)."""
 
 CLAIM_PROOFS: Final[tuple[str, ...]] = get_args(ClaimProofs)
 """Allowed ``fdir.claim_proofs``: ``share`` (the exact share check only, as before) or
@@ -333,6 +341,7 @@ class FdirConfig:
             :func:`report_retry_ticks` and :func:`share_retry_ticks`.
         claim_proofs: which proofs of an impossible claim the ground runs (:data:`CLAIM_PROOFS`).
         evidence: what the ground's detector may read of the reports (:data:`EVIDENCE`).
+        drift_test: how the position's drift is judged (:data:`DRIFT_TESTS`).
     """
 
     report_interval_s: float
@@ -348,6 +357,7 @@ class FdirConfig:
     report_retries: int = 0  # a file's default is 4 (parse); 0 reads summaries written before it
     claim_proofs: ClaimProofs = "share"
     evidence: Evidence = "full"
+    drift_test: DriftTest = "trend"
 
 
 def report_retry_offsets(report_ticks: int, retries: int, latency_ticks: int) -> tuple[int, ...]:

@@ -23,6 +23,7 @@ from swarm_fdir.scenario.model import (
     _TICK_TOL,
     BUILTIN_MESHES,
     CLAIM_PROOFS,
+    DRIFT_TESTS,
     DYNAMICS,
     EVIDENCE,
     FAULT_TYPES,
@@ -260,6 +261,7 @@ _FDIR_KEYS: Final = (
     "report_retries",
     "claim_proofs",
     "evidence",
+    "drift_test",
 )
 _AGENTS_KEYS: Final = ("count", "pro")
 _RECOVERY_KEYS: Final = ("enabled",)
@@ -507,6 +509,7 @@ def _parse_fdir(t: _Table, time: TimeConfig, target: TargetConfig) -> FdirConfig
         report_retries=retries,
         claim_proofs=t.choice("claim_proofs", CLAIM_PROOFS, default="share"),  # type: ignore[arg-type]
         evidence=t.choice("evidence", EVIDENCE, default="full"),  # type: ignore[arg-type]
+        drift_test=t.choice("drift_test", DRIFT_TESTS, default="trend"),  # type: ignore[arg-type]
     )
 
 
