@@ -19,7 +19,8 @@ windows >= ``--min-detect``.
 
 Usage: ``python bench/fdir_gate.py [--first-seed 1000] [--count 6] [--max-cost 1.5e4]
 [--orbits 1] [--workers 2] [--faults each|new|all|type[:mode][@ramp_s],...]
-[--evidence full|task] [--claim-proofs share|geometry] [--actuation-latency-ticks 0] [--check]``.
+[--evidence full|task] [--claim-proofs share|geometry] [--drift-test trend|kinematic]
+[--nav-gm-sigma-m 0] [--nav-gm-tau-s 600] [--actuation-latency-ticks 0] [--check]``.
 """
 
 from __future__ import annotations
@@ -67,6 +68,16 @@ def _jobs(args: argparse.Namespace) -> list[dict]:
             if args.evidence != "full" or args.claim_proofs != "share":  # issue 36's switches
                 doc = apply_overrides(
                     doc, {"fdir.evidence": args.evidence, "fdir.claim_proofs": args.claim_proofs}
+                )
+            if args.drift_test != "trend":
+                doc = apply_overrides(doc, {"fdir.drift_test": args.drift_test})
+            if args.nav_gm_sigma_m > 0:  # time-correlated navigation error, healthy noise
+                doc = apply_overrides(
+                    doc,
+                    {
+                        "sensor.nav_gm_sigma_m": args.nav_gm_sigma_m,
+                        "sensor.nav_gm_tau_s": args.nav_gm_tau_s,
+                    },
                 )
             if args.actuation_latency_ticks:  # in each case's own ticks (dt_s varies)
                 lag_s = args.actuation_latency_ticks * doc["time"]["dt_s"]
@@ -235,6 +246,9 @@ def main() -> int:
     )
     ap.add_argument("--evidence", choices=("full", "task"), default="full")
     ap.add_argument("--claim-proofs", choices=("share", "geometry"), default="share")
+    ap.add_argument("--drift-test", choices=("trend", "kinematic"), default="trend")
+    ap.add_argument("--nav-gm-sigma-m", type=float, default=0.0, help="sensor.nav_gm_sigma_m")
+    ap.add_argument("--nav-gm-tau-s", type=float, default=600.0, help="sensor.nav_gm_tau_s")
     ap.add_argument("--check", action="store_true", help="exit 1 when a target fails")
     args = ap.parse_args()
     t0 = time.monotonic()
