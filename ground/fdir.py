@@ -185,6 +185,7 @@ class FdirDetector:
         # fdir.evidence = "task": only H_i and the shares (the paper's agents' messages)
         self.task_mode = scenario.fdir.evidence == "task"
         self.cusums = [Cusum() for _ in range(self.n)]
+        self.task_type: list[str | None] = [None] * self.n  # last anchored window's attribution
         # the predictive ensemble of perturbed shadows (``ground.ensemble``): task evidence only
         self.ensemble = (
             ShadowEnsemble(self.shadow, scenario, ensemble_seed(scenario.seed), p_test=self.p_test)
@@ -368,14 +369,22 @@ class FdirDetector:
         f["ens_r"] = r if math.isfinite(r) else -1e300
         f["ens_p"] = p
         beyond = p < self.p_test
-        if f["anchored"]:  # an unanchored window's psi may not be the agent's: no test
-            crossed = self.cusums[agent].step(p, direction)
-            f["seq_s"] = self.cusums[agent].s[direction]
-            if crossed or beyond:
-                f["seq_exceeded"] = 1.0
-        # typing also in an unanchored window beyond the ensemble: the alarm machine's type
-        # runs count every window, its exceedance runs only the anchored ones
-        exceeded = beyond or "seq_exceeded" in f or w.metric > w.threshold
+        if not f["anchored"]:
+            # an unanchored window's psi may not be the agent's (its share of the epoch did not
+            # arrive: held-out case 1002, an agent out of the ground's range for 20 windows read
+            # dH 0.4x -> 0x of a prediction on the shadow's own psi), so it is no evidence; it
+            # only continues the type of the agent's last anchored window when it is beyond the
+            # ensemble too (the alarm machine's type runs count every window)
+            held = self.task_type[agent]
+            if beyond and held is not None and held not in w.candidates:
+                w.candidates = (*w.candidates, held)
+            return
+        crossed = self.cusums[agent].step(p, direction)
+        f["seq_s"] = self.cusums[agent].s[direction]
+        if crossed or beyond:
+            f["seq_exceeded"] = 1.0
+        self.task_type[agent] = None
+        exceeded = "seq_exceeded" in f or w.metric > w.threshold
         if exceeded and direction < 0:
             a = attribute(
                 f["dH"],
@@ -389,6 +398,7 @@ class FdirDetector:
             )
             if a.fault_type is not None and a.fault_type not in w.candidates:
                 w.candidates = (*w.candidates, a.fault_type)
+            self.task_type[agent] = a.fault_type
 
     def _poi_cap_check(self, agent: int) -> None:
         """Per-POI cap on the agent's newest own share (``sharecheck.poi_increment_cap``).
