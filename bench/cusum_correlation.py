@@ -29,11 +29,23 @@ from swarm_fdir.ground.sequential import DRIFT, LIMIT
 
 
 def false_alarm_rates(
-    rho: float, orbits: int, windows: int, p_test: float, persistence: int, seed: int
+    rho: float,
+    orbits: int,
+    windows: int,
+    p_test: float,
+    persistence: int,
+    seed: int,
+    ensemble: tuple[float, float, float, float] | None = None,
 ) -> tuple[float, float]:
-    """(CUSUM, single-window with persistence) false alarms per agent-orbit."""
+    """(CUSUM, single-window with persistence) false alarms per agent-orbit.
+
+    ``ensemble = (s, c, sigma_u, scale)``: instead of uniform p-values, the ensemble's
+    (``ground.ensemble.window_p_value``, normal predictive): ``r = b + sigma_u z_k`` with a
+    per-orbit calibration bias ``b ~ N(0, s^2)``, ``p = 2 Phi(-max(0, |r| - c) / scale)``.
+    """
     rng = np.random.default_rng(seed)
     z = rng.normal(size=orbits)
+    bias = rng.normal(size=orbits) * (ensemble[0] if ensemble else 0.0)
     s_up, s_down = np.zeros(orbits), np.zeros(orbits)
     cusum_fired = np.zeros(orbits, dtype=bool)
     run = np.zeros(orbits, dtype=int)
@@ -41,9 +53,14 @@ def false_alarm_rates(
     drive = math.sqrt(1.0 - rho * rho)
     for _ in range(windows):
         z = rho * z + drive * rng.normal(size=orbits)
-        p = 2.0 * ndtr(-np.abs(z))
+        if ensemble is None:
+            p = 2.0 * ndtr(-np.abs(z))
+        else:
+            _, c, sigma_u, scale = ensemble
+            r = bias + sigma_u * z
+            p = 2.0 * ndtr(-np.maximum(0.0, np.abs(r) - c) / scale)
         surprise = -np.log(np.maximum(p, 1e-300))
-        up = z > 0
+        up = z > 0 if ensemble is None else bias + ensemble[2] * z > 0
         s_up = np.maximum(0.0, s_up + np.where(up, surprise, 0.0) - DRIFT)
         s_down = np.maximum(0.0, s_down + np.where(up, 0.0, surprise) - DRIFT)
         cusum_fired |= (s_up > LIMIT) | (s_down > LIMIT)
@@ -98,6 +115,11 @@ def main() -> int:
     ap.add_argument("--p-test", type=float, default=1e-3 / 6)
     ap.add_argument("--persistence", type=int, default=2)
     ap.add_argument("--seed", type=int, default=36)
+    ap.add_argument(
+        "--ensemble",
+        default="",
+        help="s,c,sigma_u,scale: the ensemble's p-values with a calibration bias and dead zone",
+    )
     ap.add_argument("--measure-short", default="", help="comma-separated seeds of short.toml")
     ap.add_argument("--duration-s", type=float, default=900.0)
     args = ap.parse_args()
@@ -106,8 +128,15 @@ def main() -> int:
     )
     print("rho   CUSUM FA/agent-orbit   single-window x persistence FA/agent-orbit")
     for i, rho in enumerate(float(x) for x in args.rho.split(",")):
+        ens = tuple(float(x) for x in args.ensemble.split(",")) if args.ensemble else None
         c, s = false_alarm_rates(
-            rho, args.orbits, args.windows, args.p_test, args.persistence, args.seed + i
+            rho,
+            args.orbits,
+            args.windows,
+            args.p_test,
+            args.persistence,
+            args.seed + i,
+            ens,  # type: ignore[arg-type]
         )
         print(f"{rho:4.2f}  {c:.2e}                {s:.2e}", flush=True)
     if args.measure_short:
