@@ -70,6 +70,12 @@ from swarm_fdir.ground.candidates import (
     window_candidates,
     window_verdict,
 )
+from swarm_fdir.ground.ensemble import (
+    ShadowEnsemble,
+    calibration_allowance,
+    ensemble_seed,
+    window_p_value,
+)
 from swarm_fdir.ground.features import (
     TREND_WINDOWS,
     FeatureExtractor,
@@ -79,7 +85,7 @@ from swarm_fdir.ground.features import (
 )
 from swarm_fdir.ground.globalcheck import GlobalCheck
 from swarm_fdir.ground.gradients import attribute
-from swarm_fdir.ground.sequential import Cusum, tail_p_value
+from swarm_fdir.ground.sequential import Cusum
 from swarm_fdir.ground.shadow import ShadowSwarm
 from swarm_fdir.ground.sharecheck import (
     ShareLedger,
@@ -137,7 +143,9 @@ class FdirDetector:
             samples=scenario.fdir.threshold_samples,
         )
         # the visibility band before any report: the position test's noise bound at the plan
-        self.shadow.band_m[:] = position_threshold_m(scenario.sensor.nav_noise_m, self.p_test, 1.0)
+        self.shadow.band_m[:] = position_threshold_m(
+            scenario.sensor.nav_noise_m, self.p_test, 1.0, scenario.sensor.nav_gm_sigma_m**2
+        )
         self.state = [
             AgentFdirState(machine=AgentAlarms(FAULT_TYPES, self.persistence))
             for _ in range(self.n)
@@ -177,6 +185,18 @@ class FdirDetector:
         # fdir.evidence = "task": only H_i and the shares (the paper's agents' messages)
         self.task_mode = scenario.fdir.evidence == "task"
         self.cusums = [Cusum() for _ in range(self.n)]
+        self.task_type: list[str | None] = [None] * self.n  # last anchored window's attribution
+        # the predictive ensemble of perturbed shadows (``ground.ensemble``): task evidence only
+        self.ensemble = (
+            ShadowEnsemble(self.shadow, scenario, ensemble_seed(scenario.seed), p_test=self.p_test)
+            if self.task_mode
+            else None
+        )
+        self.calibration_allowance = calibration_allowance(
+            scenario.sensor.sigma_calibration_noise,
+            self.p_test,
+            scenario.time.duration_s / scenario.fdir.report_interval_s,
+        )
         self.poi_proofs: list[dict[str, float] | None] = [None] * self.n
 
     # ------------------------------------------------------------------ Detector protocol
@@ -206,7 +226,7 @@ class FdirDetector:
         self._fuse_named_shares(agent, report)
         self._share_check(agent, view.reports[agent], window)
         if self.task_mode:
-            self._task_test(agent, window)
+            self._task_test(agent, window, tick_a, tick_b)
         elif self.geometry_proofs:
             self._geometry_check(agent, prev, report, tick_b - tick_a, window)
         st.windows.append(window)
@@ -317,12 +337,17 @@ class FdirDetector:
             fused_shares=(),
         )
 
-    def _task_test(self, agent: int, w: Window) -> None:
+    def _task_test(self, agent: int, w: Window, tick_a: int, tick_b: int) -> None:
         """The task-aware detector's own evidence (``fdir.evidence = "task"``).
 
-        * the sequential test (``ground.sequential``): the window's band metric as a p-value in
-          the swarm's healthy pool, into the agent's CUSUM of its direction; a crossing marks the
-          window exceeded (``seq_exceeded``) even below the single-window threshold;
+        * the window's p-value in the predictive distribution of the ensemble of perturbed
+          shadows (``ground.ensemble.window_p_value``), from the first window on: below the
+          per-test probability the window is exceeded (``ens_exceeded``); before the ensemble
+          existed the only p-value was the swarm's healthy pool's, armed after
+          ``thresholds.min_pool_count`` windows (~900 s on ``short.toml``);
+        * the sequential test (``ground.sequential``) on that p-value, into the agent's CUSUM of
+          its direction (more or less progress than predicted); a crossing marks the window
+          exceeded (``seq_exceeded``) even below the single-window threshold;
         * identification from the cost's gradients (``ground.gradients.attribute``) with the
           only pose information the paper's reports hold -- none: no reported offset, no
           pointing error -- so the position and pointing hypotheses are never significant and
@@ -332,20 +357,35 @@ class FdirDetector:
           faults that lose information coincide with it (docs/fdir-evidence.md).
         """
         f = w.features
-        bm = f.get("band_metric")
-        direction = {"improved": 1, "deteriorating": -1}.get(w.performance, 0)
-        if bm is None or not math.isfinite(bm) or direction == 0 or not f["anchored"]:
+        if w.metric is None or not math.isfinite(w.metric) or self.ensemble is None:
             return
-        pool = sorted(self.h_pool.values)
-        if len(pool) < self.h_pool.min_count:
+        r, p = window_p_value(
+            f["dH"],
+            f["dH_pred"],
+            self.ensemble.increments(agent, tick_a, tick_b),
+            (f["dH_lo"], f["dH_hi"]),
+            self.calibration_allowance,
+        )
+        direction = 1 if r > 0 else -1
+        f["ens_r"] = r if math.isfinite(r) else -1e300
+        f["ens_p"] = p
+        beyond = p < self.p_test
+        if not f["anchored"]:
+            # an unanchored window's psi may not be the agent's (its share of the epoch did not
+            # arrive: held-out case 1002, an agent out of the ground's range for 20 windows read
+            # dH 0.4x -> 0x of a prediction on the shadow's own psi), so it is no evidence; it
+            # only continues the type of the agent's last anchored window when it is beyond the
+            # ensemble too (the alarm machine's type runs count every window)
+            held = self.task_type[agent]
+            if beyond and held is not None and held not in w.candidates:
+                w.candidates = (*w.candidates, held)
             return
-        p = tail_p_value(pool, bm)
         crossed = self.cusums[agent].step(p, direction)
-        f["seq_p"] = p
         f["seq_s"] = self.cusums[agent].s[direction]
-        exceeded = crossed or (w.metric is not None and w.metric > w.threshold and bm > w.threshold)
-        if crossed:
+        if crossed or beyond:
             f["seq_exceeded"] = 1.0
+        self.task_type[agent] = None
+        exceeded = "seq_exceeded" in f or w.metric > w.threshold
         if exceeded and direction < 0:
             a = attribute(
                 f["dH"],
@@ -359,6 +399,7 @@ class FdirDetector:
             )
             if a.fault_type is not None and a.fault_type not in w.candidates:
                 w.candidates = (*w.candidates, a.fault_type)
+            self.task_type[agent] = a.fault_type
 
     def _poi_cap_check(self, agent: int) -> None:
         """Per-POI cap on the agent's newest own share (``sharecheck.poi_increment_cap``).
@@ -491,6 +532,8 @@ class FdirDetector:
             self.shadow.anchor_share(packet_agent, epoch_tick, sources, rows)
             self.global_check.note_share(packet_agent, epoch_tick)
         self.shadow.step()
+        if self.ensemble is not None:
+            self.ensemble.step()
         fired = self.global_check.step(tick, view.map_cost())
         if fired is not None:
             events.append(fired)
