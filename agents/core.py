@@ -59,7 +59,7 @@ from swarm_fdir.wire.claims import claim_limits
 from swarm_fdir.wire.commands import FlyPlan
 from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.keys import Topic
-from swarm_fdir.wire.lockstep import TickInbox, accept_stop, conflict_event, sensor_budget_bytes
+from swarm_fdir.wire.lockstep import TickInbox, accept_stop, hold, sensor_budget_bytes
 from swarm_fdir.wire.schema import (
     Ack,
     AgentStep,
@@ -73,7 +73,6 @@ from swarm_fdir.wire.schema import (
     Stop,
     TxBundle,
     digest,
-    message_problem,
     packet_problem,
     vec3,
 )
@@ -209,15 +208,8 @@ class AgentCore:
         else:
             self.reject("unexpected_message")
             return
-        problem = message_problem(msg, self.limits)
-        if problem is None and isinstance(msg, SensorFrame):
-            problem = self._chained(msg)
-        if problem is None:
-            problem = self._inputs.offer(msg, msg.tick, slot, self.tick)
-        if problem == "conflict":
-            self.events.append(conflict_event(msg.tick * self.dt_ns, self.node, msg, msg.tick))
-        if problem is not None:
-            self.reject(problem)
+        check = (lambda: self._chained(msg)) if isinstance(msg, SensorFrame) else None
+        hold(self, self._inputs, msg, (msg.tick, slot, self.tick), self.node, check)
 
     @property
     def rejected(self) -> dict[str, int]:

@@ -69,7 +69,9 @@ class Pro:
 # validation helpers
 
 
-def _finite_scalar(value: float, name: str) -> float:
+def finite_scalar(value: float, name: str) -> float:
+    """``value`` as a finite float; ``ValueError`` naming ``name`` if it is not a real number
+    or not finite (the one check of the orbit model and the truth propagator)."""
     try:
         out = float(value)
     except (TypeError, ValueError) as exc:
@@ -80,7 +82,7 @@ def _finite_scalar(value: float, name: str) -> float:
 
 
 def _positive_scalar(value: float, name: str) -> float:
-    out = _finite_scalar(value, name)
+    out = finite_scalar(value, name)
     if out <= 0.0:
         raise ValueError(f"{name} must be > 0, got {out!r}")
     return out
@@ -120,7 +122,7 @@ def mean_motion_rad_s(altitude_m: float) -> float:
     Returns:
         Mean motion [rad/s].
     """
-    h = _finite_scalar(altitude_m, "altitude_m")
+    h = finite_scalar(altitude_m, "altitude_m")
     radius_m = R_EARTH_M + h
     if radius_m <= 0.0:
         raise ValueError(
@@ -224,7 +226,7 @@ def pro_positions_lvlh_m(table: FloatArray, n_rad_s: float, t_s: float) -> Float
     operations in the same order, elementwise (numpy's sin/cos give the same bits on an array as
     on its elements; tested).
     """
-    nt = _positive_scalar(n_rad_s, "n_rad_s") * _finite_scalar(t_s, "t_s")
+    nt = _positive_scalar(n_rad_s, "n_rad_s") * finite_scalar(t_s, "t_s")
     rx = table[:, 0]
     th = nt + table[:, 3]
     out = np.empty((table.shape[0], 3))
@@ -251,11 +253,11 @@ def pro_state_lvlh(pro: Pro, n_rad_s: float, t_s: float | ArrayLike) -> FloatArr
     """
     n = _positive_scalar(n_rad_s, "n_rad_s")
     t = _finite_array(t_s, "t_s")
-    rx = _finite_scalar(pro.rho_x_m, "pro.rho_x_m")
-    ry = _finite_scalar(pro.rho_y_m, "pro.rho_y_m")
-    rz = _finite_scalar(pro.rho_z_m, "pro.rho_z_m")
-    th = n * t + _finite_scalar(pro.alpha_rad, "pro.alpha_rad")
-    ph = n * t + _finite_scalar(pro.beta_rad, "pro.beta_rad")
+    rx = finite_scalar(pro.rho_x_m, "pro.rho_x_m")
+    ry = finite_scalar(pro.rho_y_m, "pro.rho_y_m")
+    rz = finite_scalar(pro.rho_z_m, "pro.rho_z_m")
+    th = n * t + finite_scalar(pro.alpha_rad, "pro.alpha_rad")
+    ph = n * t + finite_scalar(pro.beta_rad, "pro.beta_rad")
     sth, cth = np.sin(th), np.cos(th)
     out = np.empty(t.shape + (6,))
     out[..., 0] = rx * sth
@@ -283,7 +285,7 @@ def pro_from_state(state_lvlh: ArrayLike, n_rad_s: float, t_s: float) -> Pro:
     """
     x, y, z, vx, _vy, vz = _state_array(state_lvlh, "state_lvlh", single=True)
     n = _positive_scalar(n_rad_s, "n_rad_s")
-    nt = n * _finite_scalar(t_s, "t_s")
+    nt = n * finite_scalar(t_s, "t_s")
     return Pro(
         rho_x_m=math.hypot(x, vx / n),
         rho_y_m=float(y - 2.0 * vx / n),
@@ -395,9 +397,9 @@ def circular_chief_state_eci(
     """
     n = mean_motion_rad_s(altitude_m)
     r = R_EARTH_M + altitude_m
-    inc = _finite_scalar(inclination_rad, "inclination_rad")
-    raan = _finite_scalar(raan_rad, "raan_rad")
-    u = _finite_scalar(arg_lat_rad, "arg_lat_rad")
+    inc = finite_scalar(inclination_rad, "inclination_rad")
+    raan = finite_scalar(raan_rad, "raan_rad")
+    u = finite_scalar(arg_lat_rad, "arg_lat_rad")
     cO, sO = math.cos(raan), math.sin(raan)
     ci, si = math.cos(inc), math.sin(inc)
     cu, su = math.cos(u), math.sin(u)

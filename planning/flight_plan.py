@@ -84,10 +84,6 @@ class FlightPlan:
         )
 
 
-def _vec3(v: np.ndarray) -> tuple[float, float, float]:
-    return (float(v[0]), float(v[1]), float(v[2]))
-
-
 def plan_flight(
     visibility: VisibilityModel,
     importance: np.ndarray,
@@ -128,19 +124,9 @@ def plan_flight(
     ticks_all: list[tuple[int, ...]] = []
     dv_all: list[tuple[tuple[float, float, float], ...]] = []
     for i in range(len(starts)):
-        by_tick: dict[int, np.ndarray] = {}
-        if mission.transfers is not None:
-            for tau, dv in zip(
-                mission.transfers.impulse_times_s,
-                mission.transfers.delta_v_lvlh_mps[i],
-                strict=True,
-            ):
-                if float(np.linalg.norm(dv)) > 1e-9:
-                    tick = round((t0 + float(tau)) / dt_s)
-                    by_tick[tick] = by_tick.get(tick, np.zeros(3)) + dv
-        ticks = tuple(sorted(by_tick))
+        ticks, dvs = mission.burns(i, lambda tau: round((t0 + tau) / dt_s))
         ticks_all.append(ticks)
-        dv_all.append(tuple(_vec3(by_tick[t]) for t in ticks))
+        dv_all.append(dvs)
     return FlightPlan(
         starts_lvlh=starts,
         pros=pros,

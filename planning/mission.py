@@ -102,6 +102,27 @@ class MissionPlan:
             return (0.0,) * n
         return tuple(float(v) for v in self.transfers.delta_v_mps)
 
+    def burns(
+        self, agent: int, tick_of: Callable[[float], int]
+    ) -> tuple[tuple[int, ...], tuple[tuple[float, float, float], ...]]:
+        """``(ticks, dv_lvlh_mps)`` agent ``agent``'s (row's) impulses summed per tick, in tick
+        order: ``tick_of`` maps a plan time [s] to its run tick; impulses under 1e-9 m/s are
+        left out (the one rule of the flight plan and the re-plan)."""
+        by_tick: dict[int, np.ndarray] = {}
+        if self.transfers is not None:
+            for tau, dv in zip(
+                self.transfers.impulse_times_s,
+                self.transfers.delta_v_lvlh_mps[agent],
+                strict=True,
+            ):
+                if float(np.linalg.norm(dv)) > 1e-9:
+                    tick = tick_of(float(tau))
+                    by_tick[tick] = by_tick.get(tick, np.zeros(3)) + dv
+        ticks = tuple(sorted(by_tick))
+        return ticks, tuple(
+            (float(by_tick[t][0]), float(by_tick[t][1]), float(by_tick[t][2])) for t in ticks
+        )
+
 
 def plan_mission(
     visibility: VisibilityModel,

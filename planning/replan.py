@@ -141,26 +141,13 @@ def replan_flight(
     )
     out = []
     for j, agent in enumerate(agents):
-        by_tick: dict[int, np.ndarray] = {}
-        if mission.transfers is not None:
-            for tau, dv in zip(
-                mission.transfers.impulse_times_s,
-                mission.transfers.delta_v_lvlh_mps[j],
-                strict=True,
-            ):
-                if float(np.linalg.norm(dv)) > 1e-9:
-                    tick = from_tick + round(float(tau) / dt_s)
-                    by_tick[tick] = by_tick.get(tick, np.zeros(3)) + dv
-        ticks = tuple(sorted(by_tick))
+        ticks, dvs = mission.burns(j, lambda tau: from_tick + round(tau / dt_s))
         out.append(
             AgentReplan(
                 agent=agent,
                 pro=shift_pro(mission.pros[j], -phase),
                 burn_ticks=ticks,
-                burn_dv_lvlh_mps=tuple(
-                    (float(by_tick[t][0]), float(by_tick[t][1]), float(by_tick[t][2]))
-                    for t in ticks
-                ),
+                burn_dv_lvlh_mps=dvs,
             )
         )
     return Replan(from_tick=from_tick, agents=tuple(out), mission=mission)

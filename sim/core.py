@@ -53,7 +53,7 @@ from swarm_fdir.sim.maneuvers import ManeuverApplied, MissionTruth, perturbed_im
 from swarm_fdir.wire import keys
 from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.keys import Topic
-from swarm_fdir.wire.lockstep import TickInbox, conflict_event, mail_tick
+from swarm_fdir.wire.lockstep import TickInbox, hold, mail_tick
 from swarm_fdir.wire.ports import CoreOutputs
 from swarm_fdir.wire.schema import (
     AgentStep,
@@ -66,7 +66,6 @@ from swarm_fdir.wire.schema import (
     Stop,
     TxBundle,
     digest,
-    message_problem,
     vec3,
 )
 from swarm_fdir.wire.telemetry import ManeuverSample, TruthSample
@@ -222,15 +221,8 @@ class SimCore(CoreOutputs):
         else:
             self.reject("unexpected_message")
             return
-        problem = message_problem(msg, self.limits)
-        if problem is None and isinstance(msg, AgentStep):
-            problem = self._answers(msg)
-        if problem is None:
-            problem = self._inbox.offer(msg, tick, slot, self.tick - 1)
-        if problem == "conflict":
-            self.events.append(conflict_event(msg.tick * self.dt_ns, keys.SIM, msg, msg.tick))
-        if problem is not None:
-            self.reject(problem)
+        check = (lambda: self._answers(msg)) if isinstance(msg, AgentStep) else None
+        hold(self, self._inbox, msg, (tick, slot, self.tick - 1), keys.SIM, check)
 
     def _answers(self, step: AgentStep) -> str | None:
         """Why ``step`` is not the agent's answer to the sensor frame the sim sent it for its

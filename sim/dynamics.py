@@ -36,6 +36,7 @@ from swarm_fdir.inspection.orbits import (
     _lvlh_basis,
     _offset_from_rel,
     _rel_from_offset,
+    finite_scalar,
     hcw_propagate,
 )
 
@@ -130,12 +131,7 @@ class TruthPropagator:
             raise ValueError(f"model must be one of {MODELS}, got {model!r}")
         chief = _check_state(chief_state_eci, "chief_state_eci", "(6,)", 1)
         rel = _check_state(rel_states_lvlh, "rel_states_lvlh", "(N, 6)", 2)
-        try:
-            t0 = float(t0_s)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"t0_s must be a real number, got {t0_s!r}") from exc
-        if not math.isfinite(t0):
-            raise ValueError(f"t0_s must be finite, got {t0!r}")
+        t0 = finite_scalar(t0_s, "t0_s")
         r_norm = float(np.linalg.norm(chief[:3]))
         h_norm = float(np.linalg.norm(np.cross(chief[:3], chief[3:])))
         if r_norm <= R_EARTH_M * 0.5 or h_norm <= 0.0:
@@ -257,12 +253,7 @@ class TruthPropagator:
             ValueError: ``t_s`` not finite or earlier than the current time.
             RuntimeError: the integrator failed.
         """
-        try:
-            t = float(t_s)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"t_s must be a real number, got {t_s!r}") from exc
-        if not math.isfinite(t):
-            raise ValueError(f"t_s must be finite, got {t!r}")
+        t = finite_scalar(t_s, "t_s")
         if t < self._t_s:
             raise ValueError(
                 f"t_s must not decrease (advance_to is monotone): got {t!r} < current {self._t_s!r}"

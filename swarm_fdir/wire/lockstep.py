@@ -16,15 +16,18 @@ it can step on a forged frame at once).
 
 from __future__ import annotations
 
-from collections.abc import Hashable, Mapping
+from collections.abc import Callable, Hashable, Mapping
 from typing import Protocol
 
 from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.schema import (
     PACKET_OVERHEAD_BYTES,
+    Limits,
     Message,
     Stop,
+    TickedMessage,
     held_bytes,
+    message_problem,
     same_message,
 )
 
@@ -216,3 +219,37 @@ class MessageConflict(RunEvent, kind="message_conflict"):
 def conflict_event(t_ns: int, node: str, msg: Message, tick: int) -> MessageConflict:
     """The event reporting a second, different message for a tick and slot already held."""
     return MessageConflict(t_ns=t_ns, receiver=node, source=msg.src, message=msg.KIND, tick=tick)
+
+
+class Holder(Protocol):
+    """A core that holds its inputs in a :class:`TickInbox`: its limits, events, tick length."""
+
+    limits: Limits
+    events: list[RunEvent]
+    dt_ns: int
+
+    def reject(self, reason: str) -> None:
+        """Count a rejected input."""
+
+
+def hold(
+    core: Holder,
+    inbox: TickInbox,
+    msg: TickedMessage,
+    at: tuple[int, Hashable, int],
+    node: str,
+    check: Callable[[], str | None] | None = None,
+) -> None:
+    """Hold ``msg`` in ``inbox`` at ``at = (tick, slot, needed)`` (:meth:`TickInbox.offer`)
+    unless it breaks the core's limits (``schema.message_problem``) or ``check`` (the core's
+    own test, run only on a message within the limits) refuses it; a refusal is counted
+    (``core.reject``), a conflict also reported as an event of ``node``."""
+    problem = message_problem(msg, core.limits)
+    if problem is None and check is not None:
+        problem = check()
+    if problem is None:
+        problem = inbox.offer(msg, *at)
+    if problem == "conflict":
+        core.events.append(conflict_event(msg.tick * core.dt_ns, node, msg, msg.tick))
+    if problem is not None:
+        core.reject(problem)
