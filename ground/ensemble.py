@@ -107,7 +107,7 @@ class ShadowEnsemble:
         kk, n, m = self.k_members, self.n, self.m
         if k % sh.consensus_every == 0 and k > 0:
             self.own_since[:] = 0.0
-        if k % sh.report_every == 0:
+        if k % sh.step_model.report_every == 0:
             spread = (sh.band_m / self.chi)[None, :, None]
             self.offset_m = sh.band_offset_m[None] + spread * self.rng.normal(size=(kk, n, 3))
         plan = sh.world.planned_positions_lvlh_m(t_s)
@@ -136,7 +136,9 @@ class ShadowEnsemble:
             self.target,
             sh.switch_ratio,
         )
-        b = slew_towards(self.boresight.reshape(-1, 3), self.actuator.push(command), sh.max_slew)
+        b = slew_towards(
+            self.boresight.reshape(-1, 3), self.actuator.push(command), sh.step_model.max_slew_rad
+        )
         b = b + self.attitude_noise_rad * self.rng.normal(size=b.shape)
         b /= np.linalg.norm(b, axis=1, keepdims=True)
         self.boresight = b.reshape(kk, n, 3)

@@ -143,6 +143,7 @@ def test_the_sims_ready_is_a_query_and_its_step_closes_the_frame() -> None:
             agent=i,
             boresight_cmd_lvlh=(1.0, 0.0, 0.0),
             target_poi=-1,
+            sensor_digest=sim._sensor_digests[(0, i)],  # it answers the frame the sim sent
         )
         sim.accept(step)
     before = (sim._closed_tick, len(sim._held_frames), sim._mail_due)
