@@ -157,3 +157,18 @@ def test_each_window_test_is_a_column_pair_of_the_windows_table() -> None:
     from swarm_fdir.studies.tables import TESTS
 
     assert {(t.value, t.threshold_key) for t in WindowTest} <= set(TESTS)
+
+
+def test_every_fault_type_has_its_window_tests_and_the_story_reads_the_same_table() -> None:
+    from swarm_fdir.scenario.faults import FAULTS, Signature
+    from swarm_fdir.studies.story import EXTRA_TESTS, FIRED_TEST, story_test
+    from swarm_fdir.wire.telemetry import SIGNATURE_TESTS
+
+    assert set(SIGNATURE_TESTS) == set(Signature)  # a new signature without a row fails here
+    assert fired_tests("invalid_messages") == ()  # refused messages: no window statistic
+    for kind in FAULTS:
+        tests = SIGNATURE_TESTS[kind.signature]
+        assert FIRED_TEST.get(kind.name) == (story_test(tests[0]) if tests else None)
+        assert EXTRA_TESTS.get(kind.name, ()) == tuple(story_test(t) for t in tests[1:])
+    assert FIRED_TEST["nav_sensor"][:2] == ("pos_dev_m", "pos_thr_m")
+    assert story_test(WindowTest.RANGE)[:2] == ("range_floor_m", "range_claim_m")  # fires below

@@ -32,26 +32,42 @@ from typing import Any
 
 import numpy as np
 
-from swarm_fdir.scenario.faults import label_of
+from swarm_fdir.scenario.faults import FAULTS, label_of
 from swarm_fdir.studies import figures
+from swarm_fdir.wire.telemetry import SIGNATURE_TESTS, WindowTest
+
+TEST_LABELS: dict[WindowTest, str] = {
+    WindowTest.POINTING: "pointing error / its threshold",
+    WindowTest.VELOCITY: "velocity residual / its threshold",
+    WindowTest.POSITION: "position residual / its threshold",
+    WindowTest.SENSOR: "|log sensor ratio| / threshold",
+    WindowTest.PSI: "psi ratio / its threshold",
+    WindowTest.SHARE: "share check: claim / bound (proven above 1)",
+    WindowTest.RANGE: "range floor / claimed range",
+}
+"""The label of each window test's ratio in the story rows."""
+
+
+def story_test(test: WindowTest) -> tuple[str, str, str]:
+    """``(statistic, threshold, label)`` of ``test``'s row: the windows-table columns whose
+    ratio is drawn (the range test fires *below* its floor: floor / claim is above 1 then)."""
+    if test is WindowTest.RANGE:
+        return test.threshold_key, test.value, TEST_LABELS[test]
+    return test.value, test.threshold_key, TEST_LABELS[test]
+
 
 FIRED_TEST: dict[str, tuple[str, str, str]] = {
-    "pointing_actuator": ("pointing_err_rad", "pointing_thr_rad", "pointing error / its threshold"),
-    "orbit_actuator": ("vel_dev_mps", "vel_thr_mps", "velocity residual / its threshold"),
-    "nav_sensor": ("pos_dev_m", "pos_thr_m", "position residual / its threshold"),
-    "inspection_sensor": ("sensor_log_ratio", "sensor_log_thr", "|log sensor ratio| / threshold"),
-    "spurious_report": ("psi_ratio", "psi_thr", "psi ratio / its threshold"),
+    kind.name: story_test(tests[0]) for kind in FAULTS if (tests := SIGNATURE_TESTS[kind.signature])
 }
-"""The test whose statistic raised an alarm of each type: (statistic, threshold, label)."""
+"""The test whose statistic raises an alarm of each type (the first of its signature's tests,
+``wire.telemetry.SIGNATURE_TESTS``): (statistic, threshold, label)."""
 EXTRA_TESTS: dict[str, tuple[tuple[str, str, str], ...]] = {
-    # a spurious report is also caught by its claimed image range below the floor (the ratio
-    # floor / claim is above 1 then); the share check proves one without a window statistic
-    "spurious_report": (
-        ("share_claim", "share_bound", "share check: claim / bound (proven above 1)"),
-        ("range_floor_m", "range_claim_m", "range floor / claimed range"),
-    ),
+    kind.name: tuple(story_test(t) for t in tests[1:])
+    for kind in FAULTS
+    if len(tests := SIGNATURE_TESTS[kind.signature]) > 1
 }
-"""Further tests behind an alarm type, drawn when their statistic is in the windows."""
+"""The further tests of an alarm type's signature, drawn when their statistic is in the windows
+(a spurious report's share check proves one without a window statistic)."""
 UNARMED_RGB = "0.6"
 STRIP_COLOURS = {
     "first try": "#1a9850",
@@ -171,13 +187,18 @@ def _plot_row(
     for kind in dict.fromkeys(str(a.get("type")) for a in alarms):
         if kind in FIRED_TEST:
             stat, thr, label = FIRED_TEST[kind]
-            tests.append((stat, thr, label, figures.ALARM_RGB, stat == "sensor_log_ratio"))
+            absolute = stat == WindowTest.SENSOR.value  # |log ratio|
+            tests.append((stat, thr, label, figures.ALARM_RGB, absolute))
         for (stat, thr, label), colour in zip(
             EXTRA_TESTS.get(kind, ()), ("#7b3294", "#1b7837"), strict=False
         ):
             tests.append((stat, thr, label, colour, False))
     values: list[float] = []
+    drawn_stats: set[str] = set()
     for stat, thr, label, colour, absolute in tests:
+        if stat in drawn_stats:  # a test two of the alarms' types rest on: drawn once
+            continue
+        drawn_stats.add(stat)
         r = np.array(
             [
                 np.nan

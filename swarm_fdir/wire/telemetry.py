@@ -106,10 +106,12 @@ SIGNATURE_TESTS: Final[Mapping[Signature, tuple[WindowTest, ...]]] = MappingProx
         Signature.POINTING: (WindowTest.POINTING,),
         Signature.INFLATED_CLAIM: (WindowTest.PSI, WindowTest.SHARE, WindowTest.RANGE),
         Signature.SILENCE: (),  # missing reports: no window statistic (ground.silence)
+        Signature.REFUSED: (),  # refused messages: no window statistic (ground.alarms)
     }
 )
 """The window tests behind each detector signature (``ground.candidates``): the statistics an
-alarm of that signature's fault type rests on (the viewer's fired-test panel)."""
+alarm of that signature's fault type rests on, the one that fires first (the viewer's fired-test
+panel and the story figure, ``studies.story``); every signature has its row."""
 
 
 @dataclass(frozen=True, kw_only=True, slots=True)
