@@ -142,6 +142,7 @@ def test_asking_the_sim_what_its_barrier_misses_changes_nothing() -> None:
                 agent=i,
                 boresight_cmd_lvlh=(1.0, 0.0, 0.0),
                 target_poi=-1,
+                sensor_digest=sim._sensor_digests[(0, i)],  # it answers the frame it was sent
             )
         )
     before = (sim._closed_tick, len(sim._held_frames))
