@@ -35,14 +35,15 @@ lint: $(STAMP)
 	$(VENV)/bin/lint-imports
 
 # FDIR quality gate: the default-scenario acceptance tests (tests/scenarios: every fault type,
-# loss, bursts, the paper's attacks), the suite's tests marked `gate` (slow real-process runs)
+# loss, bursts, the paper's attacks), the suite's tests marked `gate` (slow real-process runs,
+# with every router outage of the test table: 5, 15, 29 and 31 s)
 # and a fixed seeded slice of the generalization suite
 # (bench/fdir_gate.py, reported-on seeds from 1000), in-process on 2 workers; then issue 36's
 # fault classes with the geometry proofs, and fault-free runs with the paper's evidence only
 # (fdir.evidence = "task": false alarms only); fails on quality targets, never on time
 fdir-gate: $(STAMP)
 	$(PY) -m pytest -q -n 2 tests/scenarios
-	$(PY) -m pytest -q -n 2 --ignore=tests/scenarios -m gate
+	FDIR_OUTAGE_FULL=1 $(PY) -m pytest -q -n 2 --ignore=tests/scenarios -m gate
 	$(PY) bench/fdir_gate.py --first-seed 1000 --count 4 --max-cost 1.5e4 --orbits 1 --workers 2 --check
 	$(PY) bench/fdir_gate.py --first-seed 1000 --count 2 --max-cost 1.5e4 --orbits 1 --workers 2 --faults new --claim-proofs geometry --check --min-detect 0.7
 	$(PY) bench/fdir_gate.py --first-seed 1000 --count 2 --max-cost 1.5e4 --orbits 1 --workers 2 --faults none --evidence task --check --min-detect 0 --min-ident 0

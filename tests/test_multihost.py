@@ -204,10 +204,18 @@ _FULL_OUTAGES = os.environ.get("FDIR_OUTAGE_FULL") == "1"
     [
         pytest.param(5.0, marks=pytest.mark.gate),
         pytest.param(
-            15.0, marks=pytest.mark.skipif(not _FULL_OUTAGES, reason="FDIR_OUTAGE_FULL=1")
+            15.0,
+            marks=[
+                pytest.mark.gate,
+                pytest.mark.skipif(not _FULL_OUTAGES, reason="FDIR_OUTAGE_FULL=1"),
+            ],
         ),
         pytest.param(
-            29.0, marks=pytest.mark.skipif(not _FULL_OUTAGES, reason="FDIR_OUTAGE_FULL=1")
+            29.0,
+            marks=[
+                pytest.mark.gate,
+                pytest.mark.skipif(not _FULL_OUTAGES, reason="FDIR_OUTAGE_FULL=1"),
+            ],
         ),
         pytest.param(31.0, marks=pytest.mark.gate),
     ],
