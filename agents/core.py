@@ -59,7 +59,13 @@ from swarm_fdir.wire.claims import claim_limits
 from swarm_fdir.wire.commands import FlyPlan
 from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.keys import Topic
-from swarm_fdir.wire.lockstep import TickInbox, accept_stop, conflict_event, sensor_budget_bytes
+from swarm_fdir.wire.lockstep import (
+    TickInbox,
+    accept_stop,
+    agent_rx_budget_bytes,
+    conflict_event,
+    sensor_budget_bytes,
+)
 from swarm_fdir.wire.schema import (
     Ack,
     AgentStep,
@@ -161,7 +167,9 @@ class AgentCore:
         # ``digest`` of the sensor frame of the last tick stepped (before tick 0: the anchor)
         self.sensor_digest = chain_anchor(scenario)
         self.used_prev_digest = 0  # the ``prev_digest`` of the frame of the last tick stepped
-        self._inputs = TickInbox(budgets={"sensor": sensor_budget_bytes(world.pois.count)})
+        n_pois, n_ticks = world.pois.count, scenario.time.n_ticks
+        rx_budget = agent_rx_budget_bytes(scenario.agents.count, n_pois, n_ticks)
+        self._inputs = TickInbox(budgets={"sensor": sensor_budget_bytes(n_pois), "rx": rx_budget})
         self.commands = CommandLog(agent_id)  # ground commands: executed once, every copy acked
         self.command_ack_seq = 0
         self.plan: FlyPlan | None = None  # the ground's plan, once a ``fly_plan`` command came

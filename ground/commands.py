@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from swarm_fdir.wire import keys
 from swarm_fdir.wire.commands import CommandArgs
 from swarm_fdir.wire.events import CommandEvent, RunEvent
+from swarm_fdir.wire.lockstep import COMMANDS_PER_BUNDLE
 from swarm_fdir.wire.schema import Command, CommandAck, Packet
 
 
@@ -79,13 +80,18 @@ class CommandSender:
     def transmit(
         self, tick: int, t_ns: int, in_range: Callable[[int], bool]
     ) -> tuple[list[Packet], list[RunEvent]]:
-        """The copies due at transmit tick ``tick`` (first sends, and re-sends a round trip on)."""
+        """The copies due at transmit tick ``tick`` (first sends, and re-sends a round trip on),
+        at most ``COMMANDS_PER_BUNDLE`` per agent (oldest first; the rest at a later tick)."""
         packets: list[Packet] = []
         events: list[RunEvent] = []
+        per_agent: dict[int, int] = {}
         for cid in sorted(self.pending):
             p = self.pending[cid]
             if tick - p.last_sent_tick < self.resend_ticks or not in_range(p.cmd.agent):
                 continue
+            if per_agent.get(p.cmd.agent, 0) >= COMMANDS_PER_BUNDLE:  # the agent's rx budget
+                continue
+            per_agent[p.cmd.agent] = per_agent.get(p.cmd.agent, 0) + 1
             p.attempts += 1
             p.last_sent_tick = tick
             self.sent += 1

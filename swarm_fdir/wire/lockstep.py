@@ -20,8 +20,10 @@ from collections.abc import Hashable, Mapping
 from typing import Protocol
 
 from swarm_fdir.wire.events import RunEvent
+from swarm_fdir.wire.commands import MAX_IMPULSES
 from swarm_fdir.wire.schema import (
     PACKET_OVERHEAD_BYTES,
+    TUPLE_ITEM_BYTES,
     Message,
     Stop,
     held_bytes,
@@ -91,10 +93,44 @@ def rx_budget_bytes(n_agents: int, n_pois: int) -> int:
     proxy built from honest traffic: refused (``over_budget``), counted and logged, never held.
     With ``GROUND_WINDOW_TICKS`` bundles held, the ground's inbox holds at most that many times
     this (docs/protocol.md, "Memory bound")."""
-    report = 2 * PACKET_OVERHEAD_BYTES
-    share = 8 * n_agents * n_pois + 8 * n_agents + 2 * PACKET_OVERHEAD_BYTES
-    per_agent = REPORTS_PER_SENDER * report + 2 * share + 4 * PACKET_OVERHEAD_BYTES
+    report = 2 * PACKET_OVERHEAD_BYTES  # its three vectors (12 tuple items): within the 2x
+    per_agent = REPORTS_PER_SENDER * report + 2 * _share_bytes(n_agents, n_pois)
+    per_agent += 4 * PACKET_OVERHEAD_BYTES
     return max(INBOX_BUDGET_MIN_BYTES, 2 * (n_agents * per_agent + PACKET_OVERHEAD_BYTES))
+
+
+def _share_bytes(n_agents: int, n_pois: int) -> int:
+    """``held_bytes`` of one information share as packet: a row of 8-byte gains per agent and
+    POI, its ``sources`` tuple, its overheads."""
+    return 8 * n_agents * n_pois + TUPLE_ITEM_BYTES * n_agents + 2 * PACKET_OVERHEAD_BYTES
+
+
+COMMANDS_PER_BUNDLE = 16
+"""The most commands the ground sends one agent in one transmission
+(``ground.commands.CommandSender.transmit``: the others wait for its next transmit tick)."""
+
+
+def command_bytes(n_ticks: int) -> int:
+    """``held_bytes`` of the largest command as packet a run of ``n_ticks`` ticks can carry: a
+    ``fly_plan`` or ``replan`` of ``min(MAX_IMPULSES, n_ticks)`` impulses (their burn ticks are
+    increasing ticks of the run): ``3 + n`` ints, ``5 + 3 n`` floats (the PRO, the delta-vs)."""
+    n = min(MAX_IMPULSES, n_ticks)
+    return 2 * PACKET_OVERHEAD_BYTES + TUPLE_ITEM_BYTES * (3 + n + 5 + 3 * n)
+
+
+def agent_rx_budget_bytes(n_agents: int, n_pois: int, n_ticks: int) -> int:
+    """The byte budget of one receive bundle at an agent (``held_bytes``): twice what it can
+    honestly receive in one tick -- two information shares from every other agent, the
+    ground's ack of a full outbox (``REPORTS_PER_SENDER`` sequence numbers and as many share
+    numbers), ``COMMANDS_PER_BUNDLE`` of the largest command (``command_bytes``) -- and at least
+    ``INBOX_BUDGET_MIN_BYTES``. A larger bundle is refused (``over_budget``), counted, never
+    held: the agent's inbox holds at most ``WINDOW_TICKS`` of them (docs/protocol.md,
+    "Memory bound")."""
+    shares = 2 * (n_agents - 1) * _share_bytes(n_agents, n_pois)
+    ack = 2 * PACKET_OVERHEAD_BYTES + TUPLE_ITEM_BYTES * 2 * REPORTS_PER_SENDER
+    commands = COMMANDS_PER_BUNDLE * command_bytes(n_ticks)
+    total = shares + ack + commands + PACKET_OVERHEAD_BYTES
+    return max(INBOX_BUDGET_MIN_BYTES, 2 * total)
 
 
 def sensor_budget_bytes(n_pois: int) -> int:

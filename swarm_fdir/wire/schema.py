@@ -970,13 +970,23 @@ def raw_tick(data: bytes) -> int | None:
 
 
 PACKET_OVERHEAD_BYTES = 512
-"""Held-memory estimate of one packet besides its arrays (its fields and Python objects)."""
+"""Held-memory estimate of one packet besides its arrays and tuples (its fixed fields)."""
+
+TUPLE_ITEM_BYTES = 32
+"""Held-memory estimate of one item of a decoded tuple (a pointer and a Python int or float
+object): a command's ``ints`` / ``floats`` are tuples, up to ``MAX_MESSAGE_BYTES`` of them."""
+
+
+def _tuple_bytes(value: tuple) -> int:
+    """``TUPLE_ITEM_BYTES`` per item of ``value``, nested tuples counted the same way."""
+    return sum(TUPLE_ITEM_BYTES + (_tuple_bytes(v) if type(v) is tuple else 0) for v in value)
 
 
 def held_bytes(msg: Message) -> int:
     """An upper estimate of the memory a decoded message holds [bytes]: its float/int arrays
     (decoded arrays are views of the received bytes, which they keep alive) plus
-    ``PACKET_OVERHEAD_BYTES`` per packet and for the message itself (look-ahead budgets)."""
+    ``PACKET_OVERHEAD_BYTES`` per packet and for the message itself, ``TUPLE_ITEM_BYTES`` per
+    item of its tuples (look-ahead budgets)."""
     total = PACKET_OVERHEAD_BYTES
     for name in _codec(type(msg)).names:
         value = getattr(msg, name)
@@ -984,6 +994,8 @@ def held_bytes(msg: Message) -> int:
             total += value.nbytes
         elif type(value) is tuple and value and isinstance(value[0], Packet):
             total += sum(held_bytes(p.payload) + PACKET_OVERHEAD_BYTES for p in value)
+        elif type(value) is tuple:
+            total += _tuple_bytes(value)
     return total
 
 
