@@ -19,8 +19,8 @@ from __future__ import annotations
 from collections.abc import Hashable, Mapping
 from typing import Protocol
 
-from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.commands import MAX_IMPULSES
+from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.schema import (
     PACKET_OVERHEAD_BYTES,
     TUPLE_ITEM_BYTES,
