@@ -39,7 +39,7 @@ from swarm_fdir.ground.recovery import (
     RecoveryAction,
     RecoveryPlanner,
 )
-from swarm_fdir.ground.replan import COAST, FLIES, ReplanManager, build_planner
+from swarm_fdir.ground.replan import COAST, FLIES, ReplanManager, build_judge, build_planner
 from swarm_fdir.ground.view import Detected, GroundView
 from swarm_fdir.inspection.infomap import InformationMap
 from swarm_fdir.inspection.orbits import orbital_period_s
@@ -249,6 +249,7 @@ class GroundCore(CoreOutputs):
                 lead_ticks=max(1, round(scenario.recovery.replan_lead_s / self.dt_s)),
                 dt_s=self.dt_s,
                 max_attempts=scenario.recovery.replan_attempts,
+                judge=build_judge(scenario, world, lambda: self.map.information),
             )
         self.comms_radius_m = scenario.comms.radius_m
         self._ground_pos = as_vec(world.ground_pos_lvlh_m)
@@ -543,13 +544,17 @@ class GroundCore(CoreOutputs):
             bias = estimate if on else (0.0, 0.0, 0.0)
             return True, 0.0, (self.send_command(d.agent, NavCorrection(bias_lvlh_m=bias)),)
         if self.replanner is not None:  # re-task / re-plan around: the others re-planned
-            return True, 0.0, self._replan(d.agent, on, FLIES)
+            # unless predicted worse than not; a silent agent's camera still counts, a
+            # re-tasked one's data is not trusted
+            observes = d.policy is Recovery.REPLAN_AROUND
+            cids = self._replan(d.agent, on, FLIES, observes)
+            return not self.replanner.declined, 0.0, cids
         return False, 0.0, ()  # re-task / re-plan around: recorded only without re-plans
 
     def _passivate(self, agent: int, on: bool) -> tuple[int, ...]:
         """Send the thrusters' state and re-plan the others around the agent (or with it)."""
         cids = (self.send_command(agent, Passivate(on=on)),)
-        return cids + self._replan(agent, on, COAST)
+        return cids + self._replan(agent, on, COAST, True)  # its camera still works
 
     def _coast_state(self, agent: int) -> tuple[np.ndarray, float] | None:
         """``(state (6,), t_s)``: the agent's newest reported navigation state."""
@@ -612,7 +617,7 @@ class GroundCore(CoreOutputs):
             self.deferred_passivation.discard(agent)
             self._passivate(agent, True)
 
-    def _replan(self, agent: int, exclude: bool, mode: str) -> tuple[int, ...]:
+    def _replan(self, agent: int, exclude: bool, mode: str, observes: bool) -> tuple[int, ...]:
         """With ``[recovery] replan``: leave ``agent`` out of the plan (or put it back) and
         re-plan the others (``ground.replan``); returns the ``replan`` command ids."""
         if self.replanner is None:
@@ -627,6 +632,7 @@ class GroundCore(CoreOutputs):
                 t_ns,
                 self.send_command,
                 coast_state=self._coast_state(agent),
+                observes=observes,
             )
         else:
             events = self.replanner.include(agent, self.tick, t_ns, self.send_command)

@@ -18,12 +18,20 @@ and was made on the plan in force, so the ground always knows what is flown: the
 ``F`` (the others as obstacles), up to ``replan_attempts`` times; a late plan whose ack then
 comes is taken (its re-timing is refused by the agent: made on the older plan).
 
+A round (an exclusion or an inclusion, not a re-timing) is sent only if it is predicted no
+worse than keeping the plan in force (:func:`build_judge`, ``planning.replan.no_worse``):
+both the new plan and the round's agents' current flights are predicted from ``F`` on the
+ground's map, by the same predictor over the same horizon, on the mission metric (time to
+complete when it is predicted within the horizon, else final H); a losing round is recorded
+(``ReplanDeclined``, both forecasts) and nothing is sent.
+
 Pure: the planning and inspection models, the command arguments and the run-event base.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -32,7 +40,15 @@ import numpy as np
 from swarm_fdir.inspection.flight import AgentFlight, Flight
 from swarm_fdir.inspection.orbits import Pro, orbital_period_s
 from swarm_fdir.inspection.world import World
-from swarm_fdir.planning.replan import Replan, coast_positions_lvlh_m, replan_flight
+from swarm_fdir.planning.replan import (
+    MissionForecast,
+    Replan,
+    coast_positions_lvlh_m,
+    forecast_flight,
+    no_worse,
+    replan_flight,
+    replanned_flight,
+)
 from swarm_fdir.scenario import Scenario
 from swarm_fdir.scenario.views import planning_options
 from swarm_fdir.wire.commands import CommandArgs
@@ -43,6 +59,11 @@ Obstacles = Callable[[np.ndarray], np.ndarray]
 """``run times (T,) -> (K, T, 3)`` positions of spacecraft a plan must keep clear of."""
 Planner = Callable[[tuple[int, ...], tuple[Pro, ...], int, Obstacles | None], Replan]
 """``(agents, their PROs now, from_tick, obstacles) -> Replan`` (``planning.replan``)."""
+Judge = Callable[
+    [tuple[int, ...], Replan, Obstacles | None], tuple[MissionForecast, MissionForecast]
+]
+"""``(agents, re-plan, observers left out) -> (forecast of the re-plan, of the flights in
+force)``; the observers (``times -> (K, T, 3)``) count alike in both."""
 Send = Callable[[int, CommandArgs], int]
 """Queue a command for an agent; returns its command id (``GroundCore.send_command``)."""
 
@@ -93,6 +114,76 @@ def build_planner(
     return plan
 
 
+PREDICT_STEP_S = 10.0
+"""The forecast grid of :func:`build_judge` [s]."""
+
+
+def build_judge(scenario: Scenario, world: World, information: Callable[[], np.ndarray]) -> Judge:
+    """The forecasts a round is judged on (module doc): from the round's start ``F`` to the
+    end of the planner's horizon (the insertion, then at most two orbits; the run's end at
+    the latest), ``PREDICT_STEP_S`` apart, against the completion level of the truth's
+    mission metric (``completion_fraction`` of ``H0``)."""
+    options = planning_options(scenario, world)
+    period = orbital_period_s(world.n_rad_s)
+    dt = scenario.time.dt_s
+    end_s = scenario.time.duration_s
+    completion_h = (
+        scenario.planning.completion_fraction
+        * float(np.sum(world.pois.importance))
+        * scenario.target.prior_variance
+    )
+    flight = world.flight
+    assert flight is not None  # ``GroundCore`` checks it
+
+    def judge(
+        agents: tuple[int, ...], plan: Replan, observers: Obstacles | None
+    ) -> tuple[MissionForecast, MissionForecast]:
+        t0 = plan.from_tick * dt
+        t1 = min(end_s, t0 + (options.transfer_orbits + 2.0) * period)
+        steps = max(1, math.ceil((t1 - t0) / PREDICT_STEP_S))
+        step = max(t1 - t0, dt) / steps
+        t = t0 + (np.arange(steps) + 0.5) * step
+        info = information()
+        others = None if observers is None else np.transpose(observers(t), (1, 0, 2))
+
+        def forecast(f: Flight) -> MissionForecast:
+            return forecast_flight(
+                world.visibility,
+                world.pois.importance,
+                info,
+                scenario.sensor.variance_coeff,
+                f,
+                agents,
+                t,
+                step,
+                completion_h,
+                others,
+            )
+
+        return forecast(replanned_flight(flight, plan, dt)), forecast(flight)
+
+    return judge
+
+
+class ReplanDeclined(RunEvent, kind="replan_declined"):
+    """Round ``round`` (``reason`` ``exclude`` / ``include`` of ``agent``) was not sent: the
+    re-plan is predicted worse than keeping the flights in force (``why``). ``new_*`` /
+    ``keep_*``: the two forecasts (``time_to_complete_s`` -1: not within the horizon)."""
+
+    round: int
+    reason: str
+    agent: int
+    agents: tuple[int, ...]
+    from_tick: int
+    executed: bool
+    why: str
+    new_time_to_complete_s: float
+    new_h_final: float
+    keep_time_to_complete_s: float
+    keep_h_final: float
+    delta_v_mps: float
+
+
 class ReplanIssued(RunEvent, kind="replan"):
     """The ground re-planned ``agents`` from tick ``from_tick`` (``reason``: ``exclude`` /
     ``include`` of ``agent``, or ``refused`` / ``late``: a re-timing of one agent's plan)."""
@@ -107,6 +198,10 @@ class ReplanIssued(RunEvent, kind="replan"):
     agent_delta_v_mps: tuple[float, ...]
     command_ids: tuple[int, ...]
     safe_set_violations: int
+    new_time_to_complete_s: float = -1.0
+    new_h_final: float = -1.0
+    keep_time_to_complete_s: float = -1.0
+    keep_h_final: float = -1.0
 
 
 class ReplanAdopted(RunEvent, kind="replan_adopted"):
@@ -150,6 +245,7 @@ class ReplanManager:
         lead_ticks: ``F - now`` of a new plan.
         dt_s: the tick [s].
         max_attempts: re-timings of one agent's plan per round.
+        judge: with it, a round is sent only if predicted no worse (module doc).
     """
 
     flight: Flight
@@ -158,7 +254,10 @@ class ReplanManager:
     lead_ticks: int
     dt_s: float
     max_attempts: int
+    judge: Judge | None = None
+    declined: bool = False  # the newest round was predicted worse than keeping the plan
     excluded: dict[int, str] = field(default_factory=dict)
+    observing: set[int] = field(default_factory=set)  # left out, but their camera counts
     coast: dict[int, tuple[np.ndarray, float]] = field(default_factory=dict)
     versions: list[int] = field(default_factory=list)
     next_version: list[int] = field(default_factory=list)
@@ -184,10 +283,15 @@ class ReplanManager:
         t_ns: int,
         send: Send,
         coast_state: tuple[np.ndarray, float] | None = None,
+        observes: bool = False,
     ) -> list[RunEvent]:
         """Leave ``agent`` out of the plan (``COAST``: it coasts from ``coast_state`` =
-        ``(state (6,), t_s)``; ``FLIES``: it flies the plan it has) and re-plan the others."""
+        ``(state (6,), t_s)``; ``FLIES``: it flies the plan it has) and re-plan the others.
+        ``observes``: its observations still count (a passivated or silent agent's camera
+        works), so the forecasts a round is judged on include them, alike for both."""
         self.excluded[agent] = mode
+        if observes:
+            self.observing.add(agent)
         if mode == COAST and coast_state is not None:
             self.coast[agent] = coast_state
         return self._round("exclude", agent, tick, t_ns, send)
@@ -197,6 +301,7 @@ class ReplanManager:
         if agent not in self.excluded:
             return []
         del self.excluded[agent]
+        self.observing.discard(agent)
         self.coast.pop(agent, None)
         return self._round("include", agent, tick, t_ns, send)
 
@@ -330,12 +435,16 @@ class ReplanManager:
     def _round(self, reason: str, agent: int, tick: int, t_ns: int, send: Send) -> list[RunEvent]:
         self.round += 1
         self.attempts = {}
+        self.declined = False
         return self._plan(self.planned_agents(), reason, agent, tick, t_ns, send)
 
     def _obstacles(self, planned: tuple[int, ...]) -> Obstacles | None:
         """The spacecraft the plan of ``planned`` keeps clear of: the excluded agents (coasting
         or flying their plans) and, for a re-timing, the other planned agents' flights."""
-        others = [i for i in range(len(self.pros)) if i not in planned]
+        return self._positions([i for i in range(len(self.pros)) if i not in planned])
+
+    def _positions(self, others: list[int]) -> Obstacles | None:
+        """``times -> (K, T, 3)``: where ``others`` are (coasting, or flying their plans)."""
         if not others:
             return None
         flight, coast = self.flight, dict(self.coast)
@@ -368,6 +477,33 @@ class ReplanManager:
         plan = self.planner(
             agents, tuple(self.pros[i] for i in agents), from_tick, self._obstacles(agents)
         )
+        judged: dict[str, float] = {}
+        if self.judge is not None and reason in ("exclude", "include"):
+            observers = self._positions(sorted(self.observing - set(agents)))
+            new, keep = self.judge(agents, plan, observers)
+            adopt, why = no_worse(new, keep)
+            judged = {
+                "new_time_to_complete_s": _or_never(new.time_to_complete_s),
+                "new_h_final": new.h_final,
+                "keep_time_to_complete_s": _or_never(keep.time_to_complete_s),
+                "keep_h_final": keep.h_final,
+            }
+            if not adopt:
+                self.declined = True
+                return [
+                    ReplanDeclined(
+                        t_ns=t_ns,
+                        round=self.round,
+                        reason=reason,
+                        agent=agent,
+                        agents=agents,
+                        from_tick=from_tick,
+                        executed=False,
+                        why=why,
+                        delta_v_mps=plan.delta_v_mps,
+                        **judged,
+                    )
+                ]
         cids = []
         for part in plan.agents:
             a = part.agent
@@ -398,5 +534,11 @@ class ReplanManager:
                 agent_delta_v_mps=tuple(p.delta_v_mps for p in plan.agents),
                 command_ids=tuple(cids),
                 safe_set_violations=len(plan.mission.violations),
+                **judged,
             )
         ]
+
+
+def _or_never(t_s: float | None) -> float:
+    """A forecast's completion time for an event (-1: not within the horizon)."""
+    return -1.0 if t_s is None else t_s

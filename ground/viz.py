@@ -118,9 +118,15 @@ RECOVERY_KINDS = (
     "replan",
     "replan_adopted",
     "replan_failed",
+    "replan_declined",
     "passivation_check",
 )
 """Recovery decisions and their commands' fate, in the decisions log too (``ground.recovery``)."""
+
+
+def _t(t_s: float) -> str:
+    """A forecast completion time (-1: never within the horizon)."""
+    return "never" if t_s < 0 else f"{t_s:.0f} s"
 
 
 _REPLAN_KINDS = {
@@ -135,6 +141,11 @@ _REPLAN_KINDS = {
     "replan_failed": lambda e: (
         f"agent-{e['agent']} REPLAN {e['reason'].upper()}: command {e['command_id']}"
         + (" | re-timed" if e["retimed"] else " | given up")
+    ),
+    "replan_declined": lambda e: (
+        f"agent-{e['agent']} REPLAN ({e['reason']}) NOT SENT: {e['why']} | "
+        f"predicted T {_t(e['new_time_to_complete_s'])} vs {_t(e['keep_time_to_complete_s'])} "
+        f"kept, H {e['new_h_final']:.3g} vs {e['keep_h_final']:.3g} kept"
     ),
     "passivation_check": lambda e: (
         f"agent-{e['agent']} PASSIVATION "

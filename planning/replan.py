@@ -7,6 +7,9 @@ and 34; docs/planning.md, "Re-planning after a recovery").
   plan covers what is left, paper eq. "info_problem_cost" from now on) and the agents left out
   as obstacles (their coasting trajectories). The result is in run time and on ticks, as
   :func:`planning.flight_plan.plan_flight`'s.
+* :func:`forecast_flight` and :func:`no_worse`: the mission metric a flight is predicted to
+  reach (time to complete, else final H) and the rule that adopts a re-plan only if it is
+  predicted no worse than keeping the flights in force.
 * :func:`coast_positions_lvlh_m`: the HCW coast of a state (a passivated agent fires nothing).
 * :func:`passivation_violations`: the safe-set violations a passivated agent's coast would
   cause over a horizon, against the target's keep-out and the others' planned trajectories.
@@ -25,6 +28,7 @@ import numpy as np
 from swarm_fdir.inspection.flight import AgentFlight, Flight
 from swarm_fdir.inspection.orbits import Pro, hcw_stm, pro_state_lvlh
 from swarm_fdir.inspection.visibility import VisibilityModel
+from swarm_fdir.planning.assignment import gain_matrix
 from swarm_fdir.planning.flight_plan import shift_pro
 from swarm_fdir.planning.mission import MissionPlan, PlanningOptions, plan_mission
 from swarm_fdir.planning.safe_set import SafeSet, Violation, check_trajectories
@@ -189,3 +193,83 @@ def passivation_violations(
         for v in check_trajectories(pos, t_s, safe)
         if 0 in v.agents and v.kind in ("keep_out", "separation")
     ]
+
+
+@dataclass(frozen=True, kw_only=True)
+class MissionForecast:
+    """What a flight is predicted to reach over a horizon, on the ground's map.
+
+    Attributes:
+        time_to_complete_s: the first grid time [s, run time] where the predicted ``H`` is at
+            or below the completion level; None: not within the horizon.
+        h_final: the predicted ``H`` at the horizon's end.
+    """
+
+    time_to_complete_s: float | None
+    h_final: float
+
+    def key(self) -> tuple[float, float]:
+        """The mission metric, ordered: completion time first (never: infinite), then final H."""
+        t = math.inf if self.time_to_complete_s is None else self.time_to_complete_s
+        return (t, self.h_final)
+
+
+def forecast_flight(
+    visibility: VisibilityModel,
+    importance: np.ndarray,
+    information: np.ndarray,
+    variance_coeff: float,
+    flight: Flight,
+    agents: tuple[int, ...],
+    t_s: np.ndarray,
+    step_s: float,
+    completion_h: float,
+    others_pos_lvlh_m: np.ndarray | None = None,
+) -> MissionForecast:
+    """The mission metric ``agents`` flying ``flight`` reach from the ground's ``information``.
+
+    Each grid time ``t_s`` (run time, ``step_s`` apart) stands for ``step_s`` of observation
+    by every agent from its planned position (the assignment's predictor,
+    ``planning.assignment.gain_matrix``, paper eq. "information_gain"); ``H(t) = sum phi /
+    (I + sum dI)`` (paper eq. "info_problem_cost"). Agents not in ``agents`` add nothing,
+    except the observers ``others_pos_lvlh_m`` ((T, K, 3) positions at ``t_s``: agents left
+    out of the plan whose camera still counts, e.g. a passivated one coasting).
+    """
+    info = np.asarray(information, dtype=float)
+    phi = np.asarray(importance, dtype=float)
+    pos = np.stack([[flight.state_lvlh(a, float(t))[:3] for a in agents] for t in t_s])
+    pos = pos.reshape(len(t_s), len(agents), 3)
+    if others_pos_lvlh_m is not None:
+        pos = np.concatenate([pos, np.asarray(others_pos_lvlh_m, dtype=float)], axis=1)
+    if pos.shape[1] == 0 or len(t_s) == 0:
+        return MissionForecast(time_to_complete_s=None, h_final=float(phi @ (1.0 / info)))
+    gains = gain_matrix(visibility, pos, step_s, variance_coeff)  # (T, M): each time, all agents
+    h = (phi[None, :] / (info[None, :] + np.cumsum(gains, axis=0))).sum(axis=1)
+    hit = np.flatnonzero(h <= completion_h)
+    return MissionForecast(
+        time_to_complete_s=float(t_s[hit[0]]) if len(hit) else None, h_final=float(h[-1])
+    )
+
+
+def replanned_flight(flight: Flight, plan: Replan, dt_s: float) -> Flight:
+    """``flight`` with every agent of ``plan`` flying its part from the plan's start (as the
+    ground's flight would once they all acked; ``AgentFlight.replanned``)."""
+    agents = list(flight.agents)
+    for part in plan.agents:
+        agents[part.agent] = agents[part.agent].replanned(
+            plan.from_tick * dt_s,
+            tuple(t * dt_s for t in part.burn_ticks),
+            part.burn_dv_lvlh_mps,
+        )
+    return Flight(n_rad_s=flight.n_rad_s, agents=tuple(agents))
+
+
+def no_worse(new: MissionForecast, keep: MissionForecast) -> tuple[bool, str]:
+    """``(adopt, reason)``: a re-plan is adopted only if it is predicted no worse than keeping
+    the flights in force -- on the time to complete when either completes within the horizon,
+    else on the final H (a tie adopts)."""
+    if new.key() <= keep.key():
+        return True, "no_worse"
+    if keep.time_to_complete_s is not None:
+        return False, "completes_later" if new.time_to_complete_s is not None else "never_completes"
+    return False, "higher_final_h"

@@ -323,30 +323,10 @@ def test_a_forced_false_alarm_is_undone_when_it_clears(tmp_path) -> None:
     """Test hook: the ground's detector is made to raise an orbit-actuator alarm on healthy
     agent 2 at its first report after 90 s and to clear it after 180 s: the ground passivates
     it, then switches its thrusters on again, each command executed once."""
-    from swarm_fdir.ground.alarms import event as alarm_event
-    from swarm_fdir.ground.view import Detected
     from swarm_fdir.wire import keys
+    from tests.hooks import forced_false_alarm
 
-    def prepare(cores) -> None:
-        det = cores[keys.GROUND].detector
-        real = det.on_report
-        phase = {"raised": False, "cleared": False}
-
-        def on_report(agent, report, view):
-            out = real(agent, report, view)
-            if agent != 2 or report.t_ns < 90 * 10**9 or phase["cleared"]:
-                return out
-            kind = "alarm_cleared" if phase["raised"] and report.t_ns >= 180 * 10**9 else None
-            if not phase["raised"]:
-                kind = "alarm_raised"
-            if kind is None:
-                return out
-            phase["raised" if kind == "alarm_raised" else "cleared"] = True
-            ev = alarm_event(kind, report.t_ns, 2, "orbit_actuator", evidence_t_s=report.t_ns / 1e9)
-            return Detected(events=(*out.events, ev), telemetry=out.telemetry)
-
-        det.on_report = on_report
-
+    prepare = forced_false_alarm(2, 90.0, 180.0)
     events, summary, cores = _short_run(tmp_path, "false", True, prepare)
     actions = [(a["action"], a["policy"], a["agent"]) for a in summary["recovery"]["actions"]]
     assert actions == [("apply", "passivate", 2), ("undo", "passivate", 2)]

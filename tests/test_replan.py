@@ -203,6 +203,71 @@ def test_the_ground_follows_a_replan_only_once_acked_and_retimes_refused_and_lat
     assert m.flight.agents[2].burn_times_s == (130.0,)
 
 
+def _judged(new_t, new_h, keep_t, keep_h):
+    """A manager whose judge forecasts ``(T, H)`` for the re-plan and for the kept flights."""
+    from swarm_fdir.planning.replan import MissionForecast
+
+    calls: list = []
+    m, sent = _manager(calls)
+    forecasts = (
+        MissionForecast(time_to_complete_s=new_t, h_final=new_h),
+        MissionForecast(time_to_complete_s=keep_t, h_final=keep_h),
+    )
+    m.judge = lambda agents, plan, observers: forecasts
+    return m, sent
+
+
+@pytest.mark.parametrize(
+    ("new", "keep", "why"),
+    [
+        ((552.0, 0.09), (450.0, 0.12), "completes_later"),  # lower H, but later: refused
+        ((None, 0.05), (450.0, 0.12), "never_completes"),
+        ((None, 0.20), (None, 0.15), "higher_final_h"),
+    ],
+)
+def test_a_replan_predicted_worse_than_keeping_the_plan_is_not_sent(new, keep, why) -> None:
+    m, sent = _judged(*new, *keep)
+    (declined,) = m.exclude(1, "flies", tick=100, t_ns=0, send=m.send)  # type: ignore[attr-defined]
+    assert declined.KIND == "replan_declined" and not declined.executed and declined.why == why
+    assert declined.agents == (0, 2) and declined.from_tick == 120 and m.declined
+    assert declined.new_h_final == new[1] and declined.keep_h_final == keep[1]
+    assert declined.keep_time_to_complete_s == (-1.0 if keep[0] is None else keep[0])
+    assert sent == [] and m.pending == {} and m.versions == [0, 0, 0]
+    assert m.on_tick(200, 0, m.send) == []  # nothing pending: nothing late, nothing re-timed
+
+
+@pytest.mark.parametrize(
+    ("new", "keep"),
+    [((300.0, 0.2), (450.0, 0.1)), ((None, 0.1), (None, 0.15)), ((450.0, 0.1), (450.0, 0.1))],
+)
+def test_a_replan_predicted_no_worse_is_sent(new, keep) -> None:
+    m, sent = _judged(*new, *keep)
+    (issued,) = m.exclude(1, "flies", tick=100, t_ns=0, send=m.send)  # type: ignore[attr-defined]
+    assert issued.KIND == "replan" and [a for a, _ in sent] == [0, 2] and not m.declined
+
+
+def test_the_forecast_counts_only_the_agents_flying_and_finds_the_completion_time() -> None:
+    from swarm_fdir.planning.replan import forecast_flight
+    from swarm_fdir.wire.worldcache import world_for
+
+    s = load_scenario(ROOT / "scenarios" / "short.toml")
+    w = world_for(s)
+    flight = flight_on_pros(w.pros, w.n_rad_s)
+    info = np.full(w.pois.count, 1.0 / s.target.prior_variance)
+    t = np.arange(5.0, 600.0, 10.0)
+    h0 = float(np.sum(w.pois.importance)) * s.target.prior_variance
+
+    def fc(agents, level):
+        args = (w.visibility, w.pois.importance, info, s.sensor.variance_coeff, flight)
+        return forecast_flight(*args, agents, t, 10.0, level)
+
+    none, one, all_ = fc((), 0.5 * h0), fc((0,), 0.5 * h0), fc(tuple(range(len(w.pros))), 0.5 * h0)
+    assert none.h_final == pytest.approx(h0) and none.time_to_complete_s is None
+    assert all_.h_final < one.h_final < h0
+    assert all_.time_to_complete_s is not None and all_.time_to_complete_s in t
+    assert fc(tuple(range(len(w.pros))), 1e-9 * h0).time_to_complete_s is None
+
+
 def test_attempts_are_bounded() -> None:
     calls: list = []
     m, _ = _manager(calls)
