@@ -125,9 +125,16 @@ def main() -> None:
                     }
                 ),
                 "replans": [
-                    (e["t_ns"] / 1e9, e["reason"], e["agents"], round(e["delta_v_mps"], 4),
-                     e.get("new_time_to_complete_s"), e.get("keep_time_to_complete_s"),
-                     round(e.get("new_h_final", -1), 4), round(e.get("keep_h_final", -1), 4))
+                    (
+                        e["t_ns"] / 1e9,
+                        e["reason"],
+                        e["agents"],
+                        round(e["delta_v_mps"], 4),
+                        e.get("new_time_to_complete_s"),
+                        e.get("keep_time_to_complete_s"),
+                        round(e.get("new_h_final", -1), 4),
+                        round(e.get("keep_h_final", -1), 4),
+                    )
                     for e in replans
                 ],
                 "declined": [

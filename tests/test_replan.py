@@ -566,3 +566,33 @@ def test_processes_equal_in_process_with_replans(tmp_path) -> None:
     assert sum(e["kind"] == "replan_adopted" for e in ev_a) == 4
     assert any(e["kind"] == "maneuver_applied" for e in ev_a)
     assert ev_a == ev_b and comparable(s_a) == comparable(s_b)
+
+
+def test_a_forced_false_alarm_with_replans_is_undone_by_its_clear(tmp_path) -> None:
+    """Test hook (``tests.hooks``): an orbit-actuator alarm forced on healthy agent 2 at 90 s
+    and cleared at 180 s. The ground passivates it and judges a round without it; the clear
+    switches its thrusters on and judges a round with it back in: afterwards it is in the plan
+    again, nothing is pending, and every round is either sent or recorded as declined."""
+    from swarm_fdir.wire import keys
+    from tests.hooks import forced_false_alarm
+
+    events, summary, cores = _run(tmp_path, "false", prepare=forced_false_alarm(2, 90.0, 180.0))
+    actions = [(a["action"], a["policy"], a["agent"]) for a in summary["recovery"]["actions"]]
+    assert actions == [("apply", "passivate", 2), ("undo", "passivate", 2)]
+    rounds = [e for e in events if e["kind"] in ("replan", "replan_declined")]
+    assert [(e["reason"], e["agent"]) for e in rounds] == [("exclude", 2), ("include", 2)]
+    assert rounds[0]["agents"] == [0, 1, 3, 4] and rounds[1]["agents"] == [0, 1, 2, 3, 4]
+    for e in rounds:  # both forecasts recorded, the rule applied as documented
+        new = (
+            math.inf if e["new_time_to_complete_s"] < 0 else e["new_time_to_complete_s"],
+            e["new_h_final"],
+        )
+        keep = (
+            math.inf if e["keep_time_to_complete_s"] < 0 else e["keep_time_to_complete_s"],
+            e["keep_h_final"],
+        )
+        assert (e["kind"] == "replan") == (new <= keep)
+    assert not cores[keys.agent_node(2)].passivated
+    replan = summary["recovery"]["replan"]
+    assert replan["excluded"] == [] and replan["pending"] == 0
+    assert {e["agent"] for e in events if e["kind"] == "alarm_raised"} == {2}
