@@ -270,6 +270,6 @@ def no_worse(new: MissionForecast, keep: MissionForecast) -> tuple[bool, str]:
     else on the final H (a tie adopts)."""
     if new.key() <= keep.key():
         return True, "no_worse"
-    if keep.time_to_complete_s is not None:
-        return False, "completes_later" if new.time_to_complete_s is not None else "never_completes"
-    return False, "higher_final_h"
+    if new.key()[0] == keep.key()[0]:  # the same completion time (or neither): on final H
+        return False, "higher_final_h"
+    return False, "completes_later" if new.time_to_complete_s is not None else "never_completes"

@@ -223,6 +223,7 @@ def _judged(new_t, new_h, keep_t, keep_h):
         ((552.0, 0.09), (450.0, 0.12), "completes_later"),  # lower H, but later: refused
         ((None, 0.05), (450.0, 0.12), "never_completes"),
         ((None, 0.20), (None, 0.15), "higher_final_h"),
+        ((335.7, 0.078), (335.7, 0.077), "higher_final_h"),  # the same time: on final H
     ],
 )
 def test_a_replan_predicted_worse_than_keeping_the_plan_is_not_sent(new, keep, why) -> None:
