@@ -477,6 +477,18 @@ def test_replan_events_are_lines_in_the_decisions_log() -> None:
     assert "REPLAN (exclude): agents 0, 2 from tick 121, 0.500 m/s" in line and "91 s" in line
     failed = {**base, "kind": "replan_failed", "reason": "late", "command_id": 4, "retimed": False}
     assert "REPLAN LATE: command 4 | given up" in recovery_line(failed)
+    declined = {
+        **base,
+        "kind": "replan_declined",
+        "reason": "exclude",
+        "why": "completes_later",
+        "new_time_to_complete_s": 556.0,
+        "keep_time_to_complete_s": -1.0,
+        "new_h_final": 0.103,
+        "keep_h_final": 0.135,
+    }
+    line = recovery_line(declined)
+    assert "REPLAN (exclude) NOT SENT: completes_later" in line and "556 s vs never kept" in line
     check = {
         **base,
         "kind": "passivation_check",
