@@ -203,6 +203,72 @@ def test_the_ground_follows_a_replan_only_once_acked_and_retimes_refused_and_lat
     assert m.flight.agents[2].burn_times_s == (130.0,)
 
 
+def _judged(new_t, new_h, keep_t, keep_h):
+    """A manager whose judge forecasts ``(T, H)`` for the re-plan and for the kept flights."""
+    from swarm_fdir.planning.replan import MissionForecast
+
+    calls: list = []
+    m, sent = _manager(calls)
+    forecasts = (
+        MissionForecast(time_to_complete_s=new_t, h_final=new_h),
+        MissionForecast(time_to_complete_s=keep_t, h_final=keep_h),
+    )
+    m.judge = lambda agents, plan, observers: forecasts
+    return m, sent
+
+
+@pytest.mark.parametrize(
+    ("new", "keep", "why"),
+    [
+        ((552.0, 0.09), (450.0, 0.12), "completes_later"),  # lower H, but later: refused
+        ((None, 0.05), (450.0, 0.12), "never_completes"),
+        ((None, 0.20), (None, 0.15), "higher_final_h"),
+        ((335.7, 0.078), (335.7, 0.077), "higher_final_h"),  # the same time: on final H
+    ],
+)
+def test_a_replan_predicted_worse_than_keeping_the_plan_is_not_sent(new, keep, why) -> None:
+    m, sent = _judged(*new, *keep)
+    (declined,) = m.exclude(1, "flies", tick=100, t_ns=0, send=m.send)  # type: ignore[attr-defined]
+    assert declined.KIND == "replan_declined" and not declined.executed and declined.why == why
+    assert declined.agents == (0, 2) and declined.from_tick == 120 and m.declined
+    assert declined.new_h_final == new[1] and declined.keep_h_final == keep[1]
+    assert declined.keep_time_to_complete_s == (-1.0 if keep[0] is None else keep[0])
+    assert sent == [] and m.pending == {} and m.versions == [0, 0, 0]
+    assert m.on_tick(200, 0, m.send) == []  # nothing pending: nothing late, nothing re-timed
+
+
+@pytest.mark.parametrize(
+    ("new", "keep"),
+    [((300.0, 0.2), (450.0, 0.1)), ((None, 0.1), (None, 0.15)), ((450.0, 0.1), (450.0, 0.1))],
+)
+def test_a_replan_predicted_no_worse_is_sent(new, keep) -> None:
+    m, sent = _judged(*new, *keep)
+    (issued,) = m.exclude(1, "flies", tick=100, t_ns=0, send=m.send)  # type: ignore[attr-defined]
+    assert issued.KIND == "replan" and [a for a, _ in sent] == [0, 2] and not m.declined
+
+
+def test_the_forecast_counts_only_the_agents_flying_and_finds_the_completion_time() -> None:
+    from swarm_fdir.planning.replan import forecast_flight
+    from swarm_fdir.wire.worldcache import world_for
+
+    s = load_scenario(ROOT / "scenarios" / "short.toml")
+    w = world_for(s)
+    flight = flight_on_pros(w.pros, w.n_rad_s)
+    info = np.full(w.pois.count, 1.0 / s.target.prior_variance)
+    t = np.arange(5.0, 600.0, 10.0)
+    h0 = float(np.sum(w.pois.importance)) * s.target.prior_variance
+
+    def fc(agents, level):
+        args = (w.visibility, w.pois.importance, info, s.sensor.variance_coeff, flight)
+        return forecast_flight(*args, agents, t, 10.0, level)
+
+    none, one, all_ = fc((), 0.5 * h0), fc((0,), 0.5 * h0), fc(tuple(range(len(w.pros))), 0.5 * h0)
+    assert none.h_final == pytest.approx(h0) and none.time_to_complete_s is None
+    assert all_.h_final < one.h_final < h0
+    assert all_.time_to_complete_s is not None and all_.time_to_complete_s in t
+    assert fc(tuple(range(len(w.pros))), 1e-9 * h0).time_to_complete_s is None
+
+
 def test_attempts_are_bounded() -> None:
     calls: list = []
     m, _ = _manager(calls)
@@ -411,6 +477,18 @@ def test_replan_events_are_lines_in_the_decisions_log() -> None:
     assert "REPLAN (exclude): agents 0, 2 from tick 121, 0.500 m/s" in line and "91 s" in line
     failed = {**base, "kind": "replan_failed", "reason": "late", "command_id": 4, "retimed": False}
     assert "REPLAN LATE: command 4 | given up" in recovery_line(failed)
+    declined = {
+        **base,
+        "kind": "replan_declined",
+        "reason": "exclude",
+        "why": "completes_later",
+        "new_time_to_complete_s": 556.0,
+        "keep_time_to_complete_s": -1.0,
+        "new_h_final": 0.103,
+        "keep_h_final": 0.135,
+    }
+    line = recovery_line(declined)
+    assert "REPLAN (exclude) NOT SENT: completes_later" in line and "556 s vs never kept" in line
     check = {
         **base,
         "kind": "passivation_check",
@@ -501,3 +579,33 @@ def test_processes_equal_in_process_with_replans(tmp_path) -> None:
     assert sum(e["kind"] == "replan_adopted" for e in ev_a) == 4
     assert any(e["kind"] == "maneuver_applied" for e in ev_a)
     assert ev_a == ev_b and comparable(s_a) == comparable(s_b)
+
+
+def test_a_forced_false_alarm_with_replans_is_undone_by_its_clear(tmp_path) -> None:
+    """Test hook (``tests.hooks``): an orbit-actuator alarm forced on healthy agent 2 at 90 s
+    and cleared at 180 s. The ground passivates it and judges a round without it; the clear
+    switches its thrusters on and judges a round with it back in: afterwards it is in the plan
+    again, nothing is pending, and every round is either sent or recorded as declined."""
+    from swarm_fdir.wire import keys
+    from tests.hooks import forced_false_alarm
+
+    events, summary, cores = _run(tmp_path, "false", prepare=forced_false_alarm(2, 90.0, 180.0))
+    actions = [(a["action"], a["policy"], a["agent"]) for a in summary["recovery"]["actions"]]
+    assert actions == [("apply", "passivate", 2), ("undo", "passivate", 2)]
+    rounds = [e for e in events if e["kind"] in ("replan", "replan_declined")]
+    assert [(e["reason"], e["agent"]) for e in rounds] == [("exclude", 2), ("include", 2)]
+    assert rounds[0]["agents"] == [0, 1, 3, 4] and rounds[1]["agents"] == [0, 1, 2, 3, 4]
+    for e in rounds:  # both forecasts recorded, the rule applied as documented
+        new = (
+            math.inf if e["new_time_to_complete_s"] < 0 else e["new_time_to_complete_s"],
+            e["new_h_final"],
+        )
+        keep = (
+            math.inf if e["keep_time_to_complete_s"] < 0 else e["keep_time_to_complete_s"],
+            e["keep_h_final"],
+        )
+        assert (e["kind"] == "replan") == (new <= keep)
+    assert not cores[keys.agent_node(2)].passivated
+    replan = summary["recovery"]["replan"]
+    assert replan["excluded"] == [] and replan["pending"] == 0
+    assert {e["agent"] for e in events if e["kind"] == "alarm_raised"} == {2}
