@@ -45,6 +45,7 @@ from swarm_fdir.planning.assignment import (
 from swarm_fdir.planning.family import candidate_pros, period_grid_s, pro_positions_grid_m
 from swarm_fdir.planning.mission import (
     PlanningOptions,
+    TargetModel,
     plan_mission,
     predicted_gains,
     predicted_h,
@@ -286,9 +287,8 @@ def bench_predictor(random_sets: int) -> None:
     horizon = scenario.time.duration_s
     options = PlanningOptions(safe=SAFE, horizon_s=horizon, grid_step_s=15.0, fuel_weight=0.0)
     starts = np.stack([pro_state_lvlh(p, n, 0.0) for p in world.pros])
-    planned = plan_mission(
-        world.visibility, world.pois.importance, 1.0, 1e-4, n, starts, options, include=world.pros
-    ).pros
+    target = TargetModel(world.visibility, world.pois.importance, 1e-4, n)
+    planned = plan_mission(target, 1.0, starts, options, include=world.pros).pros
     pool = candidate_pros(200, n, seed=99, keep_out_radius_m=SAFE.keep_out_radius_m, reach_m=250.0)
     sep = min_pairwise_separation_m(pro_positions_grid_m(pool, n, period_grid_s(n)))
     rng = np.random.default_rng(5)
@@ -299,9 +299,7 @@ def bench_predictor(random_sets: int) -> None:
             sets.append((f"random {len(sets) - 1}", tuple(pool[i] for i in pick)))
     coarse, nominal = [], []
     for _, pros in sets:
-        coarse.append(
-            predicted_h(world.visibility, world.pois.importance, 1.0, 1e-4, n, pros, options)
-        )
+        coarse.append(predicted_h(target, 1.0, pros, options))
         nominal.append(_nominal_h(world, scenario, pros, round(horizon / scenario.time.dt_s)))
     rho = spearmanr(coarse, nominal).statistic
     print(

@@ -34,6 +34,7 @@ import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -50,7 +51,7 @@ from swarm_fdir.planning.replan import (
     replanned_flight,
 )
 from swarm_fdir.scenario import Scenario
-from swarm_fdir.scenario.views import planning_options
+from swarm_fdir.scenario.views import planning_options, target_model
 from swarm_fdir.wire.commands import CommandArgs
 from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.recovery_commands import Replan as ReplanArgs
@@ -78,6 +79,7 @@ def build_planner(
     from the re-plan's start to the run's end, at most two orbits) and to the ground's map
     (``information``: what it holds now, the new plan's prior)."""
     options = planning_options(scenario, world)
+    target = target_model(scenario, world)
     two_orbits = 2.0 * orbital_period_s(world.n_rad_s)
     dt = scenario.time.dt_s
     end_s = scenario.time.duration_s
@@ -97,11 +99,8 @@ def build_planner(
             predict_from_s=tof,
         )
         return replan_flight(
-            world.visibility,
-            world.pois.importance,
+            target,
             information(),
-            scenario.sensor.variance_coeff,
-            world.n_rad_s,
             flight,
             agents,
             pros,
@@ -490,20 +489,8 @@ class ReplanManager:
             }
             if not adopt:
                 self.declined = True
-                return [
-                    ReplanDeclined(
-                        t_ns=t_ns,
-                        round=self.round,
-                        reason=reason,
-                        agent=agent,
-                        agents=agents,
-                        from_tick=from_tick,
-                        executed=False,
-                        why=why,
-                        delta_v_mps=plan.delta_v_mps,
-                        **judged,
-                    )
-                ]
+                round_ = self._round_fields(reason, agent, agents, from_tick, plan, t_ns, judged)
+                return [ReplanDeclined(**round_, executed=False, why=why)]
         cids = []
         for part in plan.agents:
             a = part.agent
@@ -523,20 +510,36 @@ class ReplanManager:
             cids.append(cid)
         return [
             ReplanIssued(
-                t_ns=t_ns,
-                round=self.round,
-                reason=reason,
-                agent=agent,
-                agents=agents,
+                **self._round_fields(reason, agent, agents, from_tick, plan, t_ns, judged),
                 excluded=tuple(sorted(self.excluded)),
-                from_tick=from_tick,
-                delta_v_mps=plan.delta_v_mps,
                 agent_delta_v_mps=tuple(p.delta_v_mps for p in plan.agents),
                 command_ids=tuple(cids),
                 safe_set_violations=len(plan.mission.violations),
-                **judged,
             )
         ]
+
+    def _round_fields(
+        self,
+        reason: str,
+        agent: int,
+        agents: tuple[int, ...],
+        from_tick: int,
+        plan: Replan,
+        t_ns: int,
+        judged: dict[str, float],
+    ) -> dict[str, Any]:
+        """The fields a sent (``ReplanIssued``) and a declined (``ReplanDeclined``) round share:
+        when, which round and why, who, from which tick, the plan's total Δv and the forecasts."""
+        return dict(
+            t_ns=t_ns,
+            round=self.round,
+            reason=reason,
+            agent=agent,
+            agents=agents,
+            from_tick=from_tick,
+            delta_v_mps=plan.delta_v_mps,
+            **judged,
+        )
 
 
 def _or_never(t_s: float | None) -> float:

@@ -18,8 +18,7 @@ import numpy as np
 
 from swarm_fdir.inspection.flight import AgentFlight, Flight
 from swarm_fdir.inspection.orbits import Pro, hcw_stm, pro_state_lvlh
-from swarm_fdir.inspection.visibility import VisibilityModel
-from swarm_fdir.planning.mission import MissionPlan, PlanningOptions, plan_mission
+from swarm_fdir.planning.mission import MissionPlan, PlanningOptions, TargetModel, plan_mission
 
 
 def shift_pro(pro: Pro, phase_rad: float) -> Pro:
@@ -85,11 +84,8 @@ class FlightPlan:
 
 
 def plan_flight(
-    visibility: VisibilityModel,
-    importance: np.ndarray,
+    target: TargetModel,
     prior_variance: float,
-    variance_coeff: float,
-    n_rad_s: float,
     starts_lvlh: np.ndarray,
     options: PlanningOptions,
     *,
@@ -102,6 +98,7 @@ def plan_flight(
     ``own_pros``: the scenario's PROs (candidates; with an ``on_pro`` start each agent's own, so
     "everyone stays" is a candidate assignment costing 0 m/s)."""
     t0 = plan_start_s
+    n_rad_s = target.n_rad_s
     phase = n_rad_s * t0
     starts = np.asarray(starts_lvlh, dtype=float)
     at_t0 = np.stack([hcw_stm(n_rad_s, t0) @ s for s in starts])
@@ -110,16 +107,7 @@ def plan_flight(
         starts, np.stack([pro_state_lvlh(p, n_rad_s, 0.0) for p in own_pros]), atol=1e-9
     ):
         at_t0 = np.stack([pro_state_lvlh(p, n_rad_s, 0.0) for p in include])  # exact: on a PRO
-    mission = plan_mission(
-        visibility,
-        importance,
-        prior_variance,
-        variance_coeff,
-        n_rad_s,
-        at_t0,
-        options,
-        include=include,
-    )
+    mission = plan_mission(target, prior_variance, at_t0, options, include=include)
     pros = tuple(shift_pro(p, -phase) for p in mission.pros)
     ticks_all: list[tuple[int, ...]] = []
     dv_all: list[tuple[tuple[float, float, float], ...]] = []

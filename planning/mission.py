@@ -124,12 +124,22 @@ class MissionPlan:
         )
 
 
+@dataclass(frozen=True)
+class TargetModel:
+    """What the planner predicts information with (paper eq. "information_gain"): the target's
+    visibility model, each POI's importance ``phi``, the sensor's variance coefficient, and the
+    chief's mean motion ``n_rad_s`` [rad/s] that the HCW relative orbits turn at. One value for
+    the orbit assignment, the re-plans and the fixed PROs' comparison."""
+
+    visibility: VisibilityModel
+    importance: np.ndarray
+    variance_coeff: float
+    n_rad_s: float
+
+
 def plan_mission(
-    visibility: VisibilityModel,
-    importance: np.ndarray,
+    target: TargetModel,
     prior_variance: float,
-    variance_coeff: float,
-    n_rad_s: float,
     starts_lvlh: np.ndarray,
     options: PlanningOptions,
     *,
@@ -140,8 +150,8 @@ def plan_mission(
     """Assign one PRO to each agent and plan the safe minimum-fuel insertions onto them.
 
     Args:
-        visibility, importance, prior_variance, variance_coeff: the sensor and target model.
-        n_rad_s: chief mean motion [rad/s].
+        target: the sensor and target model and the chief's mean motion.
+        prior_variance: the prior variance ``w`` of every POI (information ``1 / w``).
         starts_lvlh: (N, 6) each agent's LVLH state at t = 0.
         options: the planning parameters.
         include: PROs always among the candidates (e.g. the scenario's own PROs).
@@ -154,6 +164,8 @@ def plan_mission(
             ``N..N+K-1``).
     """
     starts = np.atleast_2d(np.asarray(starts_lvlh, dtype=float))
+    visibility, importance, n_rad_s = target.visibility, target.importance, target.n_rad_s
+    variance_coeff = target.variance_coeff
     safe = options.safe
     cands = candidate_pros(
         options.n_candidates,
@@ -339,18 +351,14 @@ def predicted_gains(
 
 
 def predicted_h(
-    visibility: VisibilityModel,
-    importance: np.ndarray,
-    prior_variance: float,
-    variance_coeff: float,
-    n_rad_s: float,
-    pros: tuple[Pro, ...],
-    options: PlanningOptions,
+    target: TargetModel, prior_variance: float, pros: tuple[Pro, ...], options: PlanningOptions
 ) -> float:
     """``H`` at the horizon with ``pros`` flown, by the assignment's predictor (e.g. the
     scenario's fixed PROs, for comparison)."""
-    gains = predicted_gains(visibility, pros, variance_coeff, n_rad_s, options)
-    return total_cost(1.0 / prior_variance + gains.sum(axis=0), np.asarray(importance, dtype=float))
+    gains = predicted_gains(target.visibility, pros, target.variance_coeff, target.n_rad_s, options)
+    return total_cost(
+        1.0 / prior_variance + gains.sum(axis=0), np.asarray(target.importance, dtype=float)
+    )
 
 
 def planned_trajectories(

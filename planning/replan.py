@@ -30,7 +30,7 @@ from swarm_fdir.inspection.orbits import Pro, hcw_stm, pro_state_lvlh
 from swarm_fdir.inspection.visibility import VisibilityModel
 from swarm_fdir.planning.assignment import gain_matrix
 from swarm_fdir.planning.flight_plan import shift_pro
-from swarm_fdir.planning.mission import MissionPlan, PlanningOptions, plan_mission
+from swarm_fdir.planning.mission import MissionPlan, PlanningOptions, TargetModel, plan_mission
 from swarm_fdir.planning.safe_set import SafeSet, Violation, check_trajectories
 
 ON_PRO_ATOL = 1e-6
@@ -95,11 +95,8 @@ def _at(flight: Flight, agent: int, t_s: float, pro: Pro, n_rad_s: float) -> np.
 
 
 def replan_flight(
-    visibility: VisibilityModel,
-    importance: np.ndarray,
+    target: TargetModel,
     information: np.ndarray,
-    variance_coeff: float,
-    n_rad_s: float,
     flight: Flight,
     agents: tuple[int, ...],
     current_pros: tuple[Pro, ...],
@@ -112,9 +109,8 @@ def replan_flight(
     """Re-plan ``agents`` from tick ``from_tick`` (module doc).
 
     Args:
-        visibility, importance, variance_coeff: the sensor and target model.
+        target: the sensor and target model and the chief's mean motion.
         information: (M,) what the ground's map holds per POI (the prior of the new plan).
-        n_rad_s: chief mean motion [rad/s].
         flight: the ground's planned flight (every agent; run time).
         agents: the agents to re-plan, in id order.
         current_pros: their PROs now (run time; candidates, so staying costs 0 m/s).
@@ -124,6 +120,7 @@ def replan_flight(
         obstacles: ``run times (T,) -> (K, T, 3)``: spacecraft left out of the plan.
     """
     t0 = from_tick * dt_s
+    n_rad_s = target.n_rad_s
     phase = n_rad_s * t0
     include = tuple(shift_pro(p, phase) for p in current_pros)  # in plan time tau = t - F
     starts = np.stack(
@@ -132,11 +129,8 @@ def replan_flight(
     # the same state in plan time: HCW is time-invariant, only the PROs' phases move
     plan_obstacles = None if obstacles is None else (lambda tau: obstacles(tau + t0))
     mission = plan_mission(
-        visibility,
-        importance,
+        target,
         1.0,
-        variance_coeff,
-        n_rad_s,
         starts,
         options,
         include=include,

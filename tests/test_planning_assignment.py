@@ -139,15 +139,14 @@ def test_the_coarse_predictor_agrees_with_the_nominal_predictor(world):
     predictor (1 s ticks, the pointing policy, ``inspection.prediction.NominalSwarm``) on the
     scenario's PROs over the 300 s run: within 10 % (measured 0.424 vs 0.441)."""
     from swarm_fdir.inspection.prediction import NominalSwarm
-    from swarm_fdir.planning.mission import PlanningOptions, predicted_h
+    from swarm_fdir.planning.mission import PlanningOptions, TargetModel, predicted_h
     from swarm_fdir.planning.safe_set import SafeSet
 
     scenario = load_scenario(SHORT)
     safe = SafeSet(keep_out_radius_m=12.0, min_separation_m=10.0, max_range_m=250.0)
     options = PlanningOptions(safe=safe, horizon_s=300.0, grid_step_s=15.0)
-    coarse = predicted_h(
-        world.visibility, world.pois.importance, 1.0, 1e-4, world.n_rad_s, world.pros, options
-    )
+    target = TargetModel(world.visibility, world.pois.importance, 1e-4, world.n_rad_s)
+    coarse = predicted_h(target, 1.0, world.pros, options)
     nominal = NominalSwarm(
         world,
         prior_variance=1.0,

@@ -92,7 +92,7 @@ def plan_report(scenario: Any, args: argparse.Namespace) -> dict[str, Any]:
     from swarm_fdir.inspection.world import build_world
     from swarm_fdir.planning.mission import PlanningOptions, plan_mission, predicted_h
     from swarm_fdir.planning.safe_set import SafeSet
-    from swarm_fdir.scenario.views import world_spec
+    from swarm_fdir.scenario.views import target_model, world_spec
 
     world = build_world(world_spec(scenario))
     n = world.n_rad_s
@@ -130,26 +130,9 @@ def plan_report(scenario: Any, args: argparse.Namespace) -> dict[str, Any]:
         start = f"V-bar deployment train from {args.start_offset_m} m behind the target"
     if lost:
         start += f", without agent(s) {', '.join(map(str, sorted(lost)))}"
-    sensor = scenario.sensor
-    plan = plan_mission(
-        world.visibility,
-        world.pois.importance,
-        scenario.target.prior_variance,
-        sensor.variance_coeff,
-        n,
-        starts,
-        options,
-        include=world.pros,
-    )
-    h_fixed = predicted_h(
-        world.visibility,
-        world.pois.importance,
-        scenario.target.prior_variance,
-        sensor.variance_coeff,
-        n,
-        own,
-        options,
-    )
+    target = target_model(scenario, world)
+    plan = plan_mission(target, scenario.target.prior_variance, starts, options, include=world.pros)
+    h_fixed = predicted_h(target, scenario.target.prior_variance, own, options)
     agents = []
     for k, (i, pro) in enumerate(zip(ids, plan.pros, strict=True)):
         impulses = []

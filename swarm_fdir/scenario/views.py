@@ -16,7 +16,7 @@ from swarm_fdir.inspection.orbits import orbital_period_s, pro_state_lvlh
 from swarm_fdir.inspection.visibility import CameraModel
 from swarm_fdir.inspection.world import World, WorldSpec
 from swarm_fdir.planning.flight_plan import FlightPlan, deployment_states, plan_flight
-from swarm_fdir.planning.mission import PlanningOptions
+from swarm_fdir.planning.mission import PlanningOptions, TargetModel
 from swarm_fdir.planning.safe_set import SafeSet
 from swarm_fdir.scenario.model import Scenario
 
@@ -155,14 +155,21 @@ def planning_options(scenario: Scenario, world: World) -> PlanningOptions:
     )
 
 
+def target_model(scenario: Scenario, world: World) -> TargetModel:
+    """The planner's model of the target and the sensor (``planning.mission.TargetModel``)."""
+    return TargetModel(
+        visibility=world.visibility,
+        importance=world.pois.importance,
+        variance_coeff=scenario.sensor.variance_coeff,
+        n_rad_s=world.n_rad_s,
+    )
+
+
 def flight_plan(scenario: Scenario, world: World) -> FlightPlan:
     """The ground's plan at the orbit assignment phase, from the public scenario."""
     return plan_flight(
-        world.visibility,
-        world.pois.importance,
+        target_model(scenario, world),
         scenario.target.prior_variance,
-        scenario.sensor.variance_coeff,
-        world.n_rad_s,
         start_states_lvlh(scenario, world),
         planning_options(scenario, world),
         plan_start_s=scenario.planning.plan_start_s,
