@@ -431,3 +431,23 @@ def test_a_replayed_agent_step_in_a_real_run_is_refused_not_a_stall(tmp_path) ->
     assert not sim.get("aborted") and sim["ticks"] == 60
     assert sim["rejected"].get("replayed") == len(REPLAYED_TICKS), sim["rejected"]
     assert not _lost(merge_events(out, 5))
+
+
+def test_an_in_process_run_refuses_the_corrupted_messages_as_processes_do(tmp_path) -> None:
+    """The in-process harness without the codec believes our own messages; a scenario with a
+    fault that corrupts them (``FaultKind.corrupts_messages``) is routed through the bytes, so the
+    NaN reports are refused and the fault is typed as in a multi-process run."""
+    from swarm_fdir.scenario import load_scenario
+    from swarm_fdir.scenario.faults import FAULT_BY_NAME
+    from swarm_fdir.scenario.model import FaultSpec
+    from tests.e2e_util import SHORT, run_inprocess
+
+    assert [k for k, f in FAULT_BY_NAME.items() if f.corrupts_messages] == [REFUSED_TYPE]
+    base = load_scenario(SHORT, overrides={"time.duration_s": 240.0, "target.n_pois": 100})
+    fault = FaultSpec(
+        agent=2, type="invalid_messages", start_s=60.0, duration_s=float("inf"), magnitude=0.0
+    )
+    events, summary = run_inprocess(dataclasses.replace(base, faults=(fault,)), tmp_path)
+    (row,) = [a for a in summary["agents"] if a["id"] == 2]
+    assert row["status"] == "faulty" and row["alarms"][-1]["type"] == REFUSED_TYPE
+    assert not [a for a in summary["agents"] if a["id"] != 2 and a["alarms"]]

@@ -5,7 +5,9 @@ to the topic, as the record a process decoding the bytes would hold (``schema.wi
 same values and types, arrays copied and frozen; :func:`deliver_record`) -- or, with
 ``codec=True``, through ``encode``/``decode`` exactly as the bus would (:func:`deliver`) -- so a
 run gives the same events and summary as the multi-process run with the same scenario and seed
-(tested, both ways). Skipping the codec is ~10 % of an in-process run (docs/performance.md).
+(tested, both ways). Skipping the codec is ~10 % of an in-process run (docs/performance.md); a
+scenario with a fault that corrupts the agent's messages (``FaultKind.corrupts_messages``:
+``invalid_messages``) always goes through the bytes, since only ``decode`` refuses them.
 Cores are
 stepped in a fixed order whenever they are ready, which is a valid schedule of the lockstep
 protocol; the protocol makes the results independent of the schedule.
@@ -27,11 +29,12 @@ from swarm_fdir.comms import node as comms_node
 from swarm_fdir.ground import node as ground_node
 from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario
+from swarm_fdir.scenario.faults import FAULT_BY_NAME
 from swarm_fdir.sim import node as sim_node
 from swarm_fdir.wire import keys
 from swarm_fdir.wire.keys import Topic
 from swarm_fdir.wire.ports import NodeCore, RecorderPort
-from swarm_fdir.wire.runtime import PartWriter, flush_core
+from swarm_fdir.wire.runtime import PartWriter, flush_core, note_refused
 from swarm_fdir.wire.schema import Message, SchemaError, decode, encode, wire_record
 from swarm_fdir.wire.shell import NodeOptions
 from swarm_fdir.wire.worldcache import world_for
@@ -55,20 +58,27 @@ def recorder_factory(
     return factory
 
 
-def deliver(data: bytes, readers: list[tuple[str, NodeCore]]) -> None:
+_RUN = "in-process"
+"""The run id of the keys the harness names its topics by (only their contract is read)."""
+
+
+def deliver(data: bytes, readers: list[tuple[str, NodeCore]], key: str = "") -> None:
     """Hand one published message to every reader, as each receiving process would.
 
     Every reader gets the same bytes, so the message is decoded once and the one decoded record
     goes to all of them: records are frozen and their float arrays read-only views of ``data``
     (``wire.schema``), so no reader can change what another receives. A message that fails to
     decode is rejected by every reader, counted by reason as ``wire.runtime.accept_sample``
-    counts it.
+    counts it, and tells a core that tracks refusals which sender's message was refused
+    (``runtime.note_refused``: the comms proxy closes that slot as the sender's loss), as a
+    receiving process does for the message's ``key``.
     """
     try:
         msg = decode(data)
     except SchemaError as exc:
         for _, core in readers:
             core.reject(exc.reason)
+            note_refused(core, key, data, exc.reason)
         return
     for _, core in readers:
         core.accept(msg)
@@ -154,7 +164,9 @@ class InProcessRun:
         for name, core in (*self.nodes[1:], self.nodes[0]):
             for topic in core.subscriptions():
                 self.subscribers[topic].append((name, core))
-        self.codec = codec
+        # a fault whose messages only the wire's validation refuses needs the bytes, or the
+        # in-process run would believe what every receiving process refuses
+        self.codec = codec or any(FAULT_BY_NAME[f.type].corrupts_messages for f in scenario.faults)
         self.writers: dict[str, PartWriter] = {}
         self.vizs: dict[str, RecorderPort | None] = {}
 
@@ -190,7 +202,7 @@ class InProcessRun:
                     for topic, msg in core.step():
                         readers = self.subscribers.get(topic, [])
                         if self.codec:
-                            deliver(encode(msg), readers)
+                            deliver(encode(msg), readers, keys.topic_key(_RUN, topic))
                         else:
                             deliver_record(msg, readers)
                     self._flush(name, core)

@@ -200,6 +200,13 @@ class FaultKind:
             raise ValueError(f"{self.name}: the first mode must be {DEFAULT_MODE!r} at nominal")
 
     @property
+    def corrupts_messages(self) -> bool:
+        """Whether the fault makes the agent publish messages the wire's validation refuses (a
+        non-finite ``H_i``): only ``decode`` finds it, so an in-process run of a scenario with
+        such a fault routes every message through its bytes (``app.harness``), as processes do."""
+        return self.effect is Effect.CORRUPT_REPORT
+
+    @property
     def takes_mode(self) -> bool:
         """Whether ``faults[].mode`` is allowed (the type has more than one mode)."""
         return len(self.modes) > 1

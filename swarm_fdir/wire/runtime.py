@@ -153,7 +153,7 @@ def accept_sample(core: NodeCore, key: str, payload: bytes, log: RejectLog) -> M
     except SchemaError as exc:
         core.reject(exc.reason)
         log(key, exc.reason, str(exc))
-        _note_refused(core, key, payload, exc.reason)
+        note_refused(core, key, payload, exc.reason)
         return None
     before = dict(core.rejected)
     try:
@@ -170,7 +170,7 @@ def accept_sample(core: NodeCore, key: str, payload: bytes, log: RejectLog) -> M
     return msg
 
 
-def _note_refused(core: NodeCore, key: str, payload: bytes, reason: str) -> None:
+def note_refused(core: NodeCore, key: str, payload: bytes, reason: str) -> None:
     """Tell a core that tracks refusals (``RefusalAware``: the comms proxy) which sender's
     message of which tick was refused, by its fingerprint: if its clock names that message, the
     slot closes as the sender's loss instead of stalling the lockstep (docs/protocol.md)."""
