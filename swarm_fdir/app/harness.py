@@ -58,6 +58,13 @@ def recorder_factory(
     return factory
 
 
+def _needs_bytes(scenario: Scenario) -> bool:
+    """Whether ``scenario`` has a fault whose messages only the wire's validation refuses
+    (``FaultKind.corrupts_messages``): in-process, those need the bytes, or the run would believe
+    what every receiving process refuses. The codec changes nothing else (tested equal)."""
+    return any(FAULT_BY_NAME[f.type].corrupts_messages for f in scenario.faults)
+
+
 _RUN = "in-process"
 """The run id of the keys the harness names its topics by (only their contract is read)."""
 
@@ -164,9 +171,7 @@ class InProcessRun:
         for name, core in (*self.nodes[1:], self.nodes[0]):
             for topic in core.subscriptions():
                 self.subscribers[topic].append((name, core))
-        # a fault whose messages only the wire's validation refuses needs the bytes, or the
-        # in-process run would believe what every receiving process refuses
-        self.codec = codec or any(FAULT_BY_NAME[f.type].corrupts_messages for f in scenario.faults)
+        self.codec = codec or _needs_bytes(scenario)
         self.writers: dict[str, PartWriter] = {}
         self.vizs: dict[str, RecorderPort | None] = {}
 
@@ -238,6 +243,7 @@ class InProcessRun:
             try:
                 die_with_parent(parent)  # a killed campaign leaves no run behind (prctl)
                 self.sim.replan_faults(scenario)
+                self.codec = self.codec or _needs_bytes(scenario)  # as the run from tick 0
                 self.open_outputs(out_dir)
                 self.advance()
                 result = self.finish()
