@@ -40,6 +40,7 @@ from swarm_fdir.ground.recovery import (
     RecoveryPlanner,
 )
 from swarm_fdir.ground.replan import COAST, FLIES, ReplanManager, build_judge, build_planner
+from swarm_fdir.ground.station_keeping import StationKeeper, StationKeepingAdopted, build_keeper
 from swarm_fdir.ground.view import Detected, GroundView
 from swarm_fdir.inspection.infomap import InformationMap
 from swarm_fdir.inspection.orbits import orbital_period_s
@@ -176,6 +177,11 @@ class Detector(Protocol):
         """``agent``'s refused messages (``count``, the last one ``cause``) make it faulty."""
         ...
 
+    def restart_trend(self, agent: int, tick: int) -> None:
+        """``agent``'s planned flight restarts at ``tick`` from a measured state (a
+        station-keeping correction, ``ground.station_keeping``)."""
+        ...
+
     def summary(self) -> dict:
         """Per-agent alarms and detector state for the summary."""
         ...
@@ -251,6 +257,13 @@ class GroundCore(CoreOutputs):
                 max_attempts=scenario.recovery.replan_attempts,
                 judge=build_judge(scenario, world, lambda: self.map.information),
             )
+        # ``[planning] station_keeping_s``: corrections back onto the PROs, over the channel
+        self.keeper: StationKeeper | None = None
+        self.alarmed: set[int] = set()  # agents with an open alarm (no correction for them)
+        if scenario.planning.station_keeping_s > 0:
+            if world.flight is None:
+                raise ValueError("planning.station_keeping_s needs the ground's world to carry a flight")
+            self.keeper = build_keeper(scenario, world, self.replanner)
         self.comms_radius_m = scenario.comms.radius_m
         self._ground_pos = as_vec(world.ground_pos_lvlh_m)
 
@@ -353,6 +366,9 @@ class GroundCore(CoreOutputs):
             packets.append(Packet(src=keys.GROUND, dst=keys.agent_node(agent), payload=ack))
         if self.replanner is not None:  # a re-plan not acked by its start is late: re-timed
             self.events += self.replanner.on_tick(k, t_ns, self.send_command)
+        if self.keeper is not None and self.keeper.due(k):  # station keeping (its cadence)
+            reports = [r.reports for r in self.records]
+            self.events += self.keeper.on_check(k, t_ns, reports, self._no_keeping(), self.send_command)
         if rx is not None and self.commands.pending:  # the ground transmits only at such ticks
             sent, events = self.commands.transmit(k, t_ns, self.believes_in_range)
             packets += sent
@@ -406,6 +422,11 @@ class GroundCore(CoreOutputs):
                     self.events += self.replanner.on_ack(
                         e.command_id, e.refused, k, t_ns, self.send_command
                     )
+                if self.keeper is not None:
+                    for done in self.keeper.on_ack(e.command_id, e.refused, t_ns):
+                        self.events.append(done)
+                        if isinstance(done, StationKeepingAdopted):
+                            self.detector.restart_trend(done.agent, done.from_tick)
             return
         if not isinstance(payload, Report):
             self.reject("unexpected_packet")
@@ -476,6 +497,11 @@ class GroundCore(CoreOutputs):
         ``[recovery] enabled``, the recovery each alarm event calls for right after it."""
         for ev in out.events:
             self.events.append(ev)
+            if isinstance(ev, FdirEvent) and ev.agent is not None:
+                if ev.kind == "alarm_raised":
+                    self.alarmed.add(ev.agent)
+                elif ev.kind == "alarm_cleared":
+                    self.alarmed.discard(ev.agent)
             if self.recovery is not None and isinstance(ev, FdirEvent):
                 for action in self._recover(ev):
                     self.events.append(action)
@@ -639,6 +665,17 @@ class GroundCore(CoreOutputs):
         self.events += events
         return tuple(range(before, self.commands.next_id))
 
+    def _no_keeping(self) -> set[int]:
+        """The agents station keeping leaves alone: an open alarm, identified as faulty, left
+        out of the plan (passivated, re-tasked, silent), quarantined, a deferred passivation,
+        or a re-plan of theirs unacked."""
+        skip = set(self.alarmed) | set(self.map.quarantined) | self.deferred_passivation
+        skip |= {i for i, r in enumerate(self.records) if r.identified}
+        if self.replanner is not None:
+            skip |= set(self.replanner.excluded)
+            skip |= {p.agent for p in self.replanner.pending.values()}
+        return skip
+
     def pop_shares(self) -> list[tuple]:
         """Information shares received this tick: ``(agent, epoch_tick, sources, rows)``."""
         shares, self._shares = self._shares, []
@@ -654,6 +691,8 @@ class GroundCore(CoreOutputs):
                 "quarantined": sorted(self.map.quarantined),
                 **({"replan": self.replanner.summary()} if self.replanner is not None else {}),
             }
+        if self.keeper is not None:
+            out["station_keeping"] = self.keeper.summary()
         return out
 
     def _action_row(self, a: RecoveryAction) -> dict:

@@ -542,6 +542,11 @@ class FdirDetector:
         events += self.silence.on_tick(tick, t_ns, view.reports)
         return Detected(events=tuple(events), telemetry=tuple(telemetry))
 
+    def restart_trend(self, agent: int, tick: int) -> None:
+        """``agent``'s planned flight restarts at ``tick`` from a measured state (a
+        station-keeping correction): its healthy trend is fitted on one side of it only."""
+        self.state[agent].trend_from_tick = tick
+
     def on_refused(self, agent: int, t_ns: int, cause: str, count: int) -> Detected:
         """The ground counted ``count`` refused messages of ``agent`` (the last one ``cause``:
         ``refused_messages`` by the comms proxy, or a claim no sensor gives) -- enough to call it

@@ -224,8 +224,13 @@ class FeatureExtractor:
             ),
         }
         if self.kinematic:  # fdir.drift_test = "kinematic": the drift the velocity explains
+            after_restart = tick_b >= st.trend_from_tick
             drift, var = kinematic_drift(
-                st.deviations[-(KINEMATIC_WINDOWS + 1) :],
+                [  # one side of a restart of the planned flight (``trend_from_tick``)
+                    d
+                    for d in st.deviations[-(KINEMATIC_WINDOWS + 1) :]
+                    if st.trend_from_tick < 0 or (d[0] >= st.trend_from_tick) == after_restart
+                ],
                 self.dt_s,
                 self.nav_noise_m,
                 self.world.n_rad_s,
@@ -280,7 +285,7 @@ class FeatureExtractor:
         residual from it (a navigation bias as a step, an orbit fault as a growing residual with
         a velocity residual).
         """
-        history = st.trend_history()
+        history = st.trend_history(tick)
         out, factor = np.zeros(6), 1.0
         for comp, part in ((0, slice(0, 3)), (1, slice(3, 6))):
             hist = [(t, d[part]) for t, d, clean in history if clean[comp]][-TREND_WINDOWS:]
@@ -299,6 +304,6 @@ class FeatureExtractor:
         on); 0 without time-correlated navigation error (``sensor.nav_gm_sigma_m = 0``)."""
         if self.gm_sigma_m == 0.0:
             return 0.0
-        ticks = [t for t, _, clean in st.trend_history() if clean[0]][-TREND_WINDOWS:]
+        ticks = [t for t, _, clean in st.trend_history(tick) if clean[0]][-TREND_WINDOWS:]
         g = gauss_markov_trend_factor(np.array(ticks, dtype=float), float(tick), self.gm_tau_ticks)
         return self.gm_sigma_m**2 * g

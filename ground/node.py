@@ -29,7 +29,8 @@ def build_core(scenario: Scenario, world: World | None = None) -> GroundCore:
     public = scenario.public()
     world = world or world_for(public)
     if not public.planning.informative:
-        if public.recovery.enabled and public.recovery.replan:  # re-plans graft on a flight
+        replans = public.recovery.enabled and public.recovery.replan
+        if replans or public.planning.station_keeping_s > 0:  # re-plans graft on a flight
             world = dataclasses.replace(world, flight=flight_on_pros(world.pros, world.n_rad_s))
         return GroundCore(public, world, detector=build_detector(public, world))
     plan = flight_plan(public, world)

@@ -106,9 +106,21 @@ class AgentFdirState:
     pending: list[Window] = field(default_factory=list)
     machine: AgentAlarms = field(default_factory=lambda: AgentAlarms(FAULT_TYPES, 2))
 
-    def trend_history(self) -> list[tuple[int, np.ndarray, tuple[bool, bool]]]:
-        """Past windows' (tick, state deviation, (position clean, velocity clean))."""
-        return [(t, d, c) for (t, d), c in zip(self.deviations, self.clean, strict=False)]
+    # the planned flight was restarted from a measured state at this tick (a station-keeping
+    # correction, ``ground.station_keeping``): the deviations before and after it are from two
+    # different references, so a trend is fitted on one side only (-1: never restarted)
+    trend_from_tick: int = -1
+
+    def trend_history(
+        self, tick: int | None = None
+    ) -> list[tuple[int, np.ndarray, tuple[bool, bool]]]:
+        """Past windows' (tick, state deviation, (position clean, velocity clean)); with
+        ``tick``, only those on its side of the newest restart (``trend_from_tick``)."""
+        rows = [(t, d, c) for (t, d), c in zip(self.deviations, self.clean, strict=False)]
+        if tick is None or self.trend_from_tick < 0:
+            return rows
+        after = tick >= self.trend_from_tick
+        return [r for r in rows if (r[0] >= self.trend_from_tick) == after]
 
     last_resid_m: np.ndarray | None = None  # position residual of the previous window
     # every window's (tick, position residual): the bias estimate averages the newest ones

@@ -20,19 +20,23 @@ from swarm_fdir.inspection.orbits import hcw_stm
 
 @dataclass(frozen=True, kw_only=True)
 class AgentFlight:
-    """One agent's planned trajectory: start state at ``t = 0`` and impulses at their times."""
+    """One agent's planned trajectory: start state at ``start_t_s`` (0 unless restarted) and
+    impulses at their times; before ``start_t_s`` the flight it was restarted from
+    (``before``, :meth:`restarted`)."""
 
     start_lvlh: tuple[float, ...]  # (6,) [m, m/s]
     burn_times_s: tuple[float, ...] = ()
     burn_dv_lvlh_mps: tuple[tuple[float, float, float], ...] = ()
+    start_t_s: float = 0.0
+    before: AgentFlight | None = None
     _anchors: list[tuple[float, np.ndarray]] = field(default_factory=list, compare=False)
 
     def anchors(self, n_rad_s: float) -> list[tuple[float, np.ndarray]]:
         """``(t, state just after the impulse at t)``, the start first (cached)."""
         if not self._anchors:
             state = np.asarray(self.start_lvlh, dtype=float)
-            out = [(0.0, state)]
-            t_prev = 0.0
+            out = [(self.start_t_s, state)]
+            t_prev = self.start_t_s
             for t, dv in zip(self.burn_times_s, self.burn_dv_lvlh_mps, strict=True):
                 state = hcw_stm(n_rad_s, t - t_prev) @ state
                 state = state + np.array([0.0, 0.0, 0.0, *dv])
@@ -43,6 +47,8 @@ class AgentFlight:
 
     def state_lvlh(self, n_rad_s: float, t_s: float) -> np.ndarray:
         """(6,) the planned state at ``t_s`` (>= 0)."""
+        if self.before is not None and t_s < self.start_t_s:
+            return self.before.state_lvlh(n_rad_s, t_s)
         anchors = self.anchors(n_rad_s)
         j = 0
         for i, (t, _) in enumerate(anchors):
@@ -67,9 +73,31 @@ class AgentFlight:
         keep = [j for j, t in enumerate(self.burn_times_s) if t < from_t_s]
         return AgentFlight(
             start_lvlh=self.start_lvlh,
+            start_t_s=self.start_t_s,
+            before=self.before,
             burn_times_s=tuple(self.burn_times_s[j] for j in keep) + tuple(burn_times_s),
             burn_dv_lvlh_mps=tuple(self.burn_dv_lvlh_mps[j] for j in keep)
             + tuple(burn_dv_lvlh_mps),
+        )
+
+
+    def restarted(
+        self,
+        from_t_s: float,
+        state_lvlh: tuple[float, ...],
+        burn_times_s: tuple[float, ...],
+        burn_dv_lvlh_mps: tuple[tuple[float, float, float], ...],
+    ) -> AgentFlight:
+        """This flight before ``from_t_s``, then from ``state_lvlh`` at ``from_t_s`` through the
+        new impulses (all at or after it): a station-keeping correction planned from the
+        agent's measured state (``planning.station_keeping``). This flight's impulses after
+        ``from_t_s`` are dropped, as :meth:`replanned` drops them."""
+        return AgentFlight(
+            start_lvlh=tuple(float(v) for v in state_lvlh),
+            burn_times_s=tuple(burn_times_s),
+            burn_dv_lvlh_mps=tuple(burn_dv_lvlh_mps),
+            start_t_s=from_t_s,
+            before=self,
         )
 
 

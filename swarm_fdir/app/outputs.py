@@ -418,6 +418,8 @@ def mission_block(sim: dict, ground: dict, scenario) -> dict:
         "safe_set_violations": m.get("safe_set_violations", 0),
         "agents": [{"id": i, "delta_v_mps": v} for i, v in enumerate(dv)],
         "commands": ground.get("commands"),
+        # ``[planning] station_keeping_s``: the corrections and their fuel (per agent, total)
+        **({"station_keeping": ground["station_keeping"]} if "station_keeping" in ground else {}),
     }
 
 

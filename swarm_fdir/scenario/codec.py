@@ -64,6 +64,14 @@ _OFF_BY_DEFAULT: Final[Mapping[str, Mapping[str, object]]] = MappingProxyType(
                 "bias_windows": 1,
             }
         ),
+        "planning": MappingProxyType(
+            {
+                "station_keeping_s": 0.0,
+                "station_keeping_tolerance_m": 0.0,
+                "station_keeping_orbits": 0.1,
+                "station_keeping_impulses": 3,
+            }
+        ),
     }
 )
 """Keys written only when they differ from their default (issue 36's additions, all off by
@@ -91,6 +99,8 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
         out["recovery"] = _drop_defaults(out["recovery"], _OFF_BY_DEFAULT["recovery"])
     if scenario.planning == PlanningConfig():  # a scenario without [planning] reads as before
         del out["planning"]
+    else:  # the station-keeping keys only when set: a planning run resolves as before
+        out["planning"] = _drop_defaults(out["planning"], _OFF_BY_DEFAULT["planning"])
     out["sensor"] = _drop_defaults(out["sensor"], _OFF_BY_DEFAULT["sensor"])
     out["fdir"] = _drop_defaults(out["fdir"], _OFF_BY_DEFAULT["fdir"])
     out["faults"] = [_drop_defaults(f, _OFF_BY_DEFAULT["faults"]) for f in out["faults"]]

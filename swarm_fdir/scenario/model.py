@@ -445,6 +445,12 @@ class PlanningConfig:
             agents than the bounds the truth is checked against (room for the execution error).
         completion_fraction: the mission is complete when the true H reaches this fraction of
             ``H0`` (``mission.time_to_complete_s``).
+        station_keeping_s: the ground checks each planned agent's predicted deviation from its
+            PRO every this many seconds and commands a correction when it would leave the
+            tolerance (``planning.station_keeping``); 0 (the default): no station keeping.
+        station_keeping_tolerance_m: the tolerance [m]; 0 (the default): ``margin_m / 2``.
+        station_keeping_orbits: a correction's time of flight [orbits].
+        station_keeping_impulses: a correction's allowed impulse times (both ends included).
     """
 
     pros: str = "fixed"
@@ -462,6 +468,16 @@ class PlanningConfig:
     dv_direction_sigma_rad: float = 0.008726646259971648  # 0.5 deg
     margin_m: float = 2.0
     completion_fraction: float = 0.001
+    station_keeping_s: float = 0.0
+    station_keeping_tolerance_m: float = 0.0
+    station_keeping_orbits: float = 0.1
+    station_keeping_impulses: int = 3
+
+    @property
+    def tolerance_m(self) -> float:
+        """The station-keeping tolerance [m] (``planning.station_keeping.default_tolerance_m``:
+        half the margin, when not given)."""
+        return self.station_keeping_tolerance_m or 0.5 * self.margin_m
 
     @property
     def informative(self) -> bool:

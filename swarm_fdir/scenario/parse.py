@@ -288,6 +288,10 @@ _PLANNING_KEYS: Final = (
     "dv_direction_sigma_deg",
     "margin_m",
     "completion_fraction",
+    "station_keeping_s",
+    "station_keeping_tolerance_m",
+    "station_keeping_orbits",
+    "station_keeping_impulses",
 )
 _PRO_KEYS: Final = ("rho_x_m", "rho_y_m", "rho_z_m", "alpha_deg", "beta_deg")
 _FAULT_KEYS: Final = (
@@ -559,7 +563,25 @@ def _parse_planning(t: _Table, time: TimeConfig) -> PlanningConfig:
         completion_fraction=t.number(
             "completion_fraction", default=d.completion_fraction, lo=0.0, hi=1.0, lo_open=True
         ),
+        station_keeping_s=_station_keeping_s(t, time, d.station_keeping_s),
+        station_keeping_tolerance_m=t.number(
+            "station_keeping_tolerance_m", default=d.station_keeping_tolerance_m, lo=0.0
+        ),
+        station_keeping_orbits=t.number(
+            "station_keeping_orbits", default=d.station_keeping_orbits, lo=0.01, hi=0.45
+        ),
+        station_keeping_impulses=t.integer(
+            "station_keeping_impulses", default=d.station_keeping_impulses, lo=2, hi=16
+        ),
     )
+
+
+def _station_keeping_s(t: _Table, time: TimeConfig, default: float) -> float:
+    """``station_keeping_s``: 0 (off) or a positive multiple of ``time.dt_s``."""
+    value = t.number("station_keeping_s", default=default, lo=0.0)
+    if not _is_multiple(value, time.dt_s):
+        raise t.fail("station_keeping_s", value, f"must be a multiple of time.dt_s = {time.dt_s:g}")
+    return value
 
 
 def _parse_agents(t: _Table) -> AgentsConfig:
