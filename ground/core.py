@@ -262,7 +262,9 @@ class GroundCore(CoreOutputs):
         self.alarmed: set[int] = set()  # agents with an open alarm (no correction for them)
         if scenario.planning.station_keeping_s > 0:
             if world.flight is None:
-                raise ValueError("planning.station_keeping_s needs the ground's world to carry a flight")
+                raise ValueError(
+                    "planning.station_keeping_s needs the ground's world to carry a flight"
+                )
             self.keeper = build_keeper(scenario, world, self.replanner)
         self.comms_radius_m = scenario.comms.radius_m
         self._ground_pos = as_vec(world.ground_pos_lvlh_m)
@@ -368,7 +370,9 @@ class GroundCore(CoreOutputs):
             self.events += self.replanner.on_tick(k, t_ns, self.send_command)
         if self.keeper is not None and self.keeper.due(k):  # station keeping (its cadence)
             reports = [r.reports for r in self.records]
-            self.events += self.keeper.on_check(k, t_ns, reports, self._no_keeping(), self.send_command)
+            self.events += self.keeper.on_check(
+                k, t_ns, reports, self._no_keeping(), self.send_command
+            )
         if rx is not None and self.commands.pending:  # the ground transmits only at such ticks
             sent, events = self.commands.transmit(k, t_ns, self.believes_in_range)
             packets += sent

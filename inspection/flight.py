@@ -80,7 +80,6 @@ class AgentFlight:
             + tuple(burn_dv_lvlh_mps),
         )
 
-
     def restarted(
         self,
         from_t_s: float,

@@ -227,7 +227,11 @@ def _run(tmp_path, tag: str, *, duration_s: float, **planning):
             (
                 t,
                 [
-                    float(np.linalg.norm(truth[a, :3] - pro_state_lvlh(p, ground.world.n_rad_s, t)[:3]))
+                    float(
+                        np.linalg.norm(
+                            truth[a, :3] - pro_state_lvlh(p, ground.world.n_rad_s, t)[:3]
+                        )
+                    )
                     for a, p in enumerate(pros)
                 ],
             )
