@@ -361,6 +361,11 @@ BAD_CASES: list[tuple[str, Any, str | None]] = [
     ("planning.completion_fraction", 0.0, None),
     ("planning.margin_m", -1.0, None),
     ("planning.station_keeping", 1, None),  # unknown key
+    ("planning.station_keeping_s", -1.0, None),
+    ("planning.station_keeping_s", 0.5, None),  # not a multiple of dt
+    ("planning.station_keeping_tolerance_m", -0.1, None),
+    ("planning.station_keeping_orbits", 0.5, None),  # half an orbit: singular
+    ("planning.station_keeping_impulses", 1, None),
 ]
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import difflib
 import math
 import os
 import re
@@ -82,6 +83,21 @@ def _range_text(lo: float | None, hi: float | None, lo_open: bool, hi_open: bool
     return ""
 
 
+_MESSAGE_CHARS: Final = 300
+"""An unknown key's message lists every allowed key if it stays this short, else the closest."""
+
+
+def _allowed_hint(name: str, path: str, allowed: tuple[str, ...]) -> str:
+    """The allowed keys of a table, or, for a long list, the closest ones (one short line)."""
+    where = path or "the top level"
+    listed = ", ".join(allowed)
+    if len(f"{path}.{name}: unknown key; allowed in {where}: {listed}") < _MESSAGE_CHARS:
+        return f"allowed in {where}: {listed}"
+    close = difflib.get_close_matches(name, allowed, n=4, cutoff=0.5)
+    near = f"did you mean {', '.join(close)}? " if close else ""
+    return f"{near}{len(allowed)} keys allowed in {where} (docs/scenario.md)"
+
+
 class _Table:
     """A TOML table being read: tracks its dotted path and rejects unknown keys up front."""
 
@@ -95,9 +111,7 @@ class _Table:
             if k not in allowed:
                 key = self.key(str(k))
                 raise ScenarioError(
-                    f"{key}: unknown key; allowed in {path or 'the top level'}: "
-                    + ", ".join(allowed),
-                    key=key,
+                    f"{key}: unknown key; {_allowed_hint(str(k), path, allowed)}", key=key
                 )
 
     def key(self, name: str) -> str:
