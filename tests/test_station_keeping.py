@@ -251,7 +251,6 @@ TOL_M = 0.3  # raised J2's effect on a short run: a tighter tolerance than the d
 EXCESS_M = 0.1  # what HCW does not predict: J2 over the look-ahead, the fit's error
 
 
-@pytest.mark.slow
 def test_station_keeping_holds_the_fixed_pros_against_j2_without_alarms(tmp_path) -> None:
     """short.toml (J2 truth) for 1500 s, tolerance 0.3 m: without station keeping the drift
     off the PROs grows past it; with it (checks every 150 s, 0.05-orbit corrections) it stays
@@ -285,7 +284,6 @@ def test_station_keeping_holds_the_fixed_pros_against_j2_without_alarms(tmp_path
     assert mission["delta_v_total_mps"] <= sk["delta_v_total_mps"] * 1.05 + 1e-9
 
 
-@pytest.mark.slow
 def test_station_keeping_in_an_informative_run_corrects_the_insertion(tmp_path) -> None:
     """Informative PROs from a deployment train (170 s insertions of about 0.5 m/s each, their
     1 % execution error leaves metres of drift): corrections bring every agent back within
