@@ -120,6 +120,9 @@ RECOVERY_KINDS = (
     "replan_failed",
     "replan_declined",
     "passivation_check",
+    "station_keeping",
+    "station_keeping_adopted",
+    "station_keeping_refused",
 )
 """Recovery decisions and their commands' fate, in the decisions log too (``ground.recovery``)."""
 
@@ -146,6 +149,17 @@ _REPLAN_KINDS = {
         f"agent-{e['agent']} REPLAN ({e['reason']}) NOT SENT: {e['why']} | "
         f"predicted T {_t(e['new_time_to_complete_s'])} vs {_t(e['keep_time_to_complete_s'])} "
         f"kept, H {e['new_h_final']:.3g} vs {e['keep_h_final']:.3g} kept"
+    ),
+    "station_keeping": lambda e: (
+        f"agent-{e['agent']} STATION KEEPING: predicted {e['deviation_m']:.2f} m off its PRO "
+        f"(tolerance {e['tolerance_m']:.2f} m), {1000 * e['delta_v_mps']:.2f} mm/s "
+        f"from tick {e['from_tick']}"
+    ),
+    "station_keeping_adopted": lambda e: (
+        f"agent-{e['agent']} STATION KEEPING ADOPTED: plan {e['version']}"
+    ),
+    "station_keeping_refused": lambda e: (
+        f"agent-{e['agent']} STATION KEEPING REFUSED: command {e['command_id']}"
     ),
     "passivation_check": lambda e: (
         f"agent-{e['agent']} PASSIVATION "

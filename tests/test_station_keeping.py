@@ -329,3 +329,24 @@ def test_processes_equal_in_process_with_station_keeping(tmp_path) -> None:
     assert sum(e["kind"] == "station_keeping_adopted" for e in ev_a) >= 1
     assert any(e["kind"] == "maneuver_applied" for e in ev_a)
     assert ev_a == ev_b and comparable(s_a) == comparable(s_b)
+
+
+def test_station_keeping_events_are_lines_in_the_decisions_log() -> None:
+    from swarm_fdir.ground.viz import RECOVERY_KINDS, recovery_line
+
+    base = {"t_ns": 300 * 10**9, "agent": 2, "command_id": 7, "version": 3}
+    issued = {
+        **base,
+        "kind": "station_keeping",
+        "deviation_m": 1.25,
+        "tolerance_m": 1.0,
+        "delta_v_mps": 0.0021,
+        "from_tick": 330,
+    }
+    line = recovery_line(issued)
+    assert "STATION KEEPING: predicted 1.25 m off its PRO (tolerance 1.00 m), 2.10 mm/s" in line
+    assert "STATION KEEPING ADOPTED: plan 3" in recovery_line(
+        {**base, "kind": "station_keeping_adopted"}
+    )
+    assert "REFUSED: command 7" in recovery_line({**base, "kind": "station_keeping_refused"})
+    assert {"station_keeping", "station_keeping_adopted"} <= set(RECOVERY_KINDS)
