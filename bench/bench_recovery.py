@@ -8,7 +8,10 @@
 Each line: the fault, the drop rate, the seed, recovery on/off, the mission's
 ``time_to_complete_s``, the true and believed final H, the belief error, the safe-set
 violations, the recovery actions (policy, action, decision time, delivery delay). The last line
-is the pair's summary: belief errors off/on and ``(T_off - T_on) / (T_off - T_nofault)``.
+is the pair's summary: belief errors (against the truth) of the three runs, the ground's
+optimism off/on, the belief against the fault-free run's ground map off/on
+(``|H_ground - H_ground(nofault)| / H_ground(nofault)``, docs/fdir.md, "The ground's belief")
+and ``(T_off - T_on) / (T_off - T_nofault)``.
 """
 
 from __future__ import annotations
@@ -86,6 +89,7 @@ def main() -> None:
             "h_final_truth": m["h_final_truth"],
             "h_final_ground": m["h_final_ground"],
             "belief_error": m["belief_error"],
+            "belief_optimism": m["belief_optimism"],
             "safe_set_violations": m["safe_set_violations"],
             "alarms": [
                 (e["kind"], e.get("agent"), e.get("type"), e["t_ns"] / 1e9)
@@ -103,10 +107,21 @@ def main() -> None:
     loss = None
     if None not in t.values() and t["off"] != t["nofault"]:
         loss = (t["off"] - t["on"]) / (t["off"] - t["nofault"])
+    g0 = rows["nofault"]["h_final_ground"]
+
+    def vs_fault_free(tag: str) -> float | None:
+        g = rows[tag]["h_final_ground"]
+        return abs(g - g0) / g0 if isinstance(g, float) and isinstance(g0, float) else None
+
     pair = {
         "run": "pair",
+        "belief_error_nofault": rows["nofault"]["belief_error"],
         "belief_error_off": rows["off"]["belief_error"],
         "belief_error_on": rows["on"]["belief_error"],
+        "belief_optimism_off": rows["off"]["belief_optimism"],
+        "belief_optimism_on": rows["on"]["belief_optimism"],
+        "vs_fault_free_ground_off": vs_fault_free("off"),
+        "vs_fault_free_ground_on": vs_fault_free("on"),
         "recovered_fraction_of_loss": loss,
         "on_vs_off_time": t["on"] / t["off"] - 1.0 if t["on"] and t["off"] else None,
     }

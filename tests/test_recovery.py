@@ -425,7 +425,16 @@ def test_the_campaign_report_pairs_runs_off_and_on_by_seed_fault_and_drop() -> N
     pairs = recovery_pairs(results)
     assert list(pairs) == [("spurious_report", 0.0)] and len(pairs["spurious_report", 0.0]) == 2
     (row,) = recovery_lines(results)[2:]
-    assert row == "| spurious_report | 0 | 2 | 15.00% | 1.00% | 25 |"
+    # errors 10 %, 20 % off (median 15 %), 1 %, 1 % on; optimism the same off, 1 % and 0 on;
+    # no fault-free run: no figure against it
+    assert row == "| spurious_report | 0 | 2 | 15.00% | 1.00% | 15.00% | 0.50% | - | - | 25 |"
+    # the fault-free twins of seeds 1 and 2 (drop 0): the ground's own fault-free belief
+    free = {**result(1, False, 0.0, 1.10, 100.0), "faults": []}
+    free2 = {**result(2, False, 0.0, 1.00, 100.0), "faults": []}
+    (row,) = recovery_lines([*results, free, free2])[2:]  # a fault-free run off alone: no pair
+    assert row == (
+        "| spurious_report | 0 | 2 | 15.00% | 1.00% | 15.00% | 0.50% | 19.09% | 5.50% | 25 |"
+    )  # off: |0.90 - 1.10| / 1.10 = 18.2 %, |0.80 - 1.00| = 20 %; on: 10 %, 1 %
 
 
 def test_a_navigation_bias_is_corrected_by_uplink_and_the_alarm_recovers(tmp_path) -> None:

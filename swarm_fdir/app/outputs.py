@@ -350,12 +350,9 @@ def build_summary(
         },
     }
     if "recovery" in ground:  # [recovery] enabled: the actions and their delivery delays
-        h_truth, h_ground = sim.get("H_final"), ground.get("h_ground_final")
         summary["recovery"] = {
             **ground["recovery"],
-            "belief_error": abs(h_ground - h_truth) / h_truth
-            if isinstance(h_truth, float) and isinstance(h_ground, float) and h_truth > 0
-            else None,
+            "belief_error": summary["mission"]["belief_error"],
         }
     refusals = out_dir / "parts" / "router.refusals.json"
     if refusals.exists():  # a secured run's router: refused connections, access-control denials
@@ -392,16 +389,28 @@ def tampering(rejected: dict[str, dict[str, int]], refused: dict | None) -> dict
     return out
 
 
+def belief_figures(h_truth: object, h_ground: object) -> tuple[float | None, float | None]:
+    """The ground's final belief against the truth: ``(belief_error, belief_optimism)``.
+
+    ``belief_error = |H_ground - H| / H`` (issue 34's figure, both signs) and ``belief_optimism =
+    max(0, (H - H_ground) / H)``: how much further along the ground believes the inspection is
+    than it is, the error an FDIR system must keep small (docs/fdir.md, "The ground's belief").
+    A fault-free ground lags the truth (its map holds only the shares delivered: ``H_ground >=``
+    the agents' own complete map), so its error is mostly pessimism and its optimism is zero but
+    for the cameras' calibration error (an agent books ``dt / sigma_reported``, a few per cent
+    off the truth's ``dt / sigma``, either sign). ``(None, None)`` without both figures."""
+    if not (isinstance(h_truth, float | int) and isinstance(h_ground, float | int)) or h_truth <= 0:
+        return None, None
+    return abs(h_ground - h_truth) / h_truth, max(0.0, (h_truth - h_ground) / h_truth)
+
+
 def mission_block(sim: dict, ground: dict, scenario) -> dict:
     """The summary's ``mission`` block (docs/planning.md, "Outputs"): the true and believed
-    final H and their relative difference, the completion time, fuel, the safe set in the truth."""
+    final H, the belief error and optimism (:func:`belief_figures`), the completion time, fuel,
+    the safe set in the truth."""
     m = sim.get("mission") or {}
     h_truth, h_ground = sim.get("H_final"), ground.get("h_ground_final")
-    belief = (
-        abs(h_ground - h_truth) / h_truth
-        if isinstance(h_truth, float | int) and isinstance(h_ground, float | int) and h_truth > 0
-        else None
-    )
+    belief, optimism = belief_figures(h_truth, h_ground)
     dv = m.get("delta_v_mps") or [0.0] * scenario.agents.count
     return {
         "pros": scenario.planning.pros,
@@ -410,6 +419,7 @@ def mission_block(sim: dict, ground: dict, scenario) -> dict:
         "h_final_truth": h_truth,
         "h_final_ground": h_ground,
         "belief_error": belief,
+        "belief_optimism": optimism,
         "delta_v_total_mps": m.get("delta_v_total_mps", 0.0),
         "min_separation_m": m.get("min_separation_m"),
         "min_target_distance_m": m.get("min_target_distance_m"),

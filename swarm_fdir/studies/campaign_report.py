@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import html
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -388,6 +388,41 @@ def belief_error(r: Mapping[str, Any]) -> float | None:
     return abs(g - h) / h
 
 
+def belief_optimism(r: Mapping[str, Any]) -> float | None:
+    """``max(0, (H - H_ground) / H)`` at the end: how much further along the ground believes the
+    inspection is than it is (``app.outputs.belief_figures``), or ``None``."""
+    h, g = r.get("H_final"), r.get("H_ground_final")
+    if not isinstance(h, float) or not isinstance(g, float) or h <= 0:
+        return None
+    return max(0.0, (h - g) / h)
+
+
+def fault_free_ground(
+    results: Sequence[Mapping[str, Any]],
+) -> dict[tuple[object, float], float]:
+    """The fault-free runs' final ``H_ground`` by (seed, drop): with ``seeding = "common"`` and
+    ``fault.type = "none"`` among the values, every faulty run's twin (recovery on and off give
+    the same fault-free run, tested, so either one serves)."""
+    out: dict[tuple[object, float], float] = {}
+    for r in results:
+        g = r.get("H_ground_final")
+        if r.get("status") == "ok" and not r.get("faults") and isinstance(g, float) and g > 0:
+            out.setdefault((r.get("seed"), float(r.get("drop_probability") or 0.0)), g)
+    return out
+
+
+def belief_vs_fault_free(r: Mapping[str, Any], free: Mapping[tuple[object, float], float]) -> float | None:
+    """``|H_ground - H_ground(no fault)| / H_ground(no fault)``: the ground's final belief against
+    its own fault-free twin (same seed and drop), the fault's and the recovery's effect alone
+    (the fault-free ground's lag behind the truth cancels; docs/fdir.md, "The ground's
+    belief"), or ``None`` without a twin."""
+    g = r.get("H_ground_final")
+    g0 = free.get((r.get("seed"), float(r.get("drop_probability") or 0.0)))
+    if not isinstance(g, float) or g0 is None:
+        return None
+    return abs(g - g0) / g0
+
+
 def _time_to_complete(r: Mapping[str, Any]) -> float | None:
     mission = r.get("mission")
     t = mission.get("time_to_complete_s") if isinstance(mission, Mapping) else None
@@ -430,26 +465,37 @@ def _median(xs: Sequence[float]) -> float:
 
 def recovery_lines(results: Sequence[Mapping[str, Any]]) -> list[str]:
     """Markdown table of the paired differences, recovery off vs on, per fault type and drop:
-    the median belief error off and on, and the median of the paired ``T_off - T_on`` of
-    ``time_to_complete_s`` (when the runs have a mission block). Empty without pairs."""
+    the medians, off and on, of the belief error against the truth, of the ground's optimism
+    (:func:`belief_optimism`) and of the belief against the fault-free twin
+    (:func:`belief_vs_fault_free`; "-" without ``fault.type = "none"`` runs), and the median of
+    the paired ``T_off - T_on`` of ``time_to_complete_s`` (when the runs have a mission block).
+    Empty without pairs."""
     pairs = recovery_pairs(results)
     if not pairs:
         return []
+    free = fault_free_ground(results)
     lines = [
-        "| fault | drop | pairs | belief error off | on | T_off - T_on [s] |",
-        "|---|---|---|---|---|---|",
+        "| fault | drop | pairs | belief error off | on | optimism off | on "
+        "| vs fault-free ground off | on | T_off - T_on [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
+
+    def medians(figure: Callable[[Mapping[str, Any]], float | None], side: int) -> str:
+        return _fmt(_median([e for p in runs if (e := figure(p[side])) is not None]), ".2%")
+
     for (fault, drop), runs in pairs.items():
-        off = [e for r, _ in runs if (e := belief_error(r)) is not None]
-        on = [e for _, r in runs if (e := belief_error(r)) is not None]
         dt = [
             a - b
             for o, n in runs
             if (a := _time_to_complete(o)) is not None and (b := _time_to_complete(n)) is not None
         ]
+        cells = [
+            medians(f, side)
+            for f in (belief_error, belief_optimism, lambda r: belief_vs_fault_free(r, free))
+            for side in (0, 1)
+        ]
         lines.append(
-            f"| {fault} | {drop:g} | {len(runs)} | {_fmt(_median(off), '.2%')} | "
-            f"{_fmt(_median(on), '.2%')} | {_fmt(_median(dt), '.0f')} |"
+            f"| {fault} | {drop:g} | {len(runs)} | {' | '.join(cells)} | {_fmt(_median(dt), '.0f')} |"
         )
     return lines
 
@@ -494,7 +540,9 @@ def write_report(out: Path, campaign: Campaign) -> Path:
         parts += [
             "<h2>Recovery: paired runs, off vs on (same seeds)</h2>",
             _html_table(recovery),
-            "<p>Belief error: |H_ground - H| / H at the end (medians). T: the mission's "
+            "<p>Belief error: |H_ground - H| / H at the end; optimism: max(0, (H - H_ground) / H); "
+            "vs fault-free ground: |H_ground - H_ground(no fault)| / H_ground(no fault), the "
+            "fault-free run of the same seed and drop (medians). T: the mission's "
             "time_to_complete_s, the median of the paired differences.</p>",
         ]
     if groups:
