@@ -45,7 +45,11 @@ from swarm_fdir.inspection.infomap import InformationMap
 from swarm_fdir.inspection.orbits import orbital_period_s
 from swarm_fdir.inspection.vectors import as_vec, norm
 from swarm_fdir.inspection.world import World
-from swarm_fdir.planning.replan import coast_positions_lvlh_m, passivation_violations
+from swarm_fdir.planning.replan import (
+    START_FIT_REPORTS,
+    coast_positions_lvlh_m,
+    passivation_violations,
+)
 from swarm_fdir.scenario import Scenario
 from swarm_fdir.scenario.faults import Recovery
 from swarm_fdir.scenario.views import safe_set
@@ -250,6 +254,9 @@ class GroundCore(CoreOutputs):
                 dt_s=self.dt_s,
                 max_attempts=scenario.recovery.replan_attempts,
                 judge=build_judge(scenario, world, lambda: self.map.information),
+                reported=self._reported_states
+                if scenario.recovery.replan_start == "report"
+                else None,
             )
         self.comms_radius_m = scenario.comms.radius_m
         self._ground_pos = as_vec(world.ground_pos_lvlh_m)
@@ -563,6 +570,15 @@ class GroundCore(CoreOutputs):
             return None
         state = np.array([*newest.nav_pos_lvlh_m, *newest.nav_vel_lvlh_mps])
         return state, newest.t_ns / 1e9
+
+    def _reported_states(self, agent: int) -> list[tuple[np.ndarray, float]]:
+        """``[(state (6,), t_s), ...]``: the agent's newest reported navigation states, oldest
+        first (a re-plan's start, ``planning.replan.reported_start_lvlh``)."""
+        reports = self.records[agent].reports
+        return [
+            (np.array([*r.nav_pos_lvlh_m, *r.nav_vel_lvlh_mps]), r.t_ns / 1e9)
+            for r in (reports[s] for s in sorted(reports)[-START_FIT_REPORTS:])
+        ]
 
     def _passivation_safe(self, agent: int) -> bool:
         """Whether the agent, passivated now, coasts clear of the target's keep-out and of the

@@ -4,8 +4,11 @@ docs/fdir.md "Recovery", docs/planning.md "Re-planning after a recovery").
 With ``[recovery] replan``, a passivation, re-task or re-plan-around leaves an agent out of the
 plan (:meth:`ReplanManager.exclude`; a clear puts it back, :meth:`ReplanManager.include`) and
 the agents still in it are re-planned at once (a *round*): ``planning.replan.replan_flight``
-from their planned states at ``F = now + replan_lead`` (the information the ground holds as the
-prior, the agents left out as obstacles), each agent's part sent as a ``replan`` command
+from their states at ``F = now + replan_lead`` -- with ``[recovery] replan_start = "report"``
+each agent's newest reported navigation state carried to ``F`` (``planning.replan.
+reported_start_lvlh``: through the impulses it flies until then; a passivated agent coasting),
+else its planned state -- (the information the ground holds as the prior, the agents left out
+as obstacles), each agent's part sent as a ``replan`` command
 (``wire.recovery_commands.Replan``: its plan version, the version it was made on, ``F``).
 
 The ground's flight (``inspection.flight.Flight``, which the shadow, the nominal prediction and
@@ -34,7 +37,7 @@ import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -49,6 +52,7 @@ from swarm_fdir.planning.replan import (
     no_worse,
     replan_flight,
     replanned_flight,
+    reported_start_lvlh,
 )
 from swarm_fdir.scenario import Scenario
 from swarm_fdir.scenario.views import planning_options, target_model
@@ -58,8 +62,26 @@ from swarm_fdir.wire.recovery_commands import Replan as ReplanArgs
 
 Obstacles = Callable[[np.ndarray], np.ndarray]
 """``run times (T,) -> (K, T, 3)`` positions of spacecraft a plan must keep clear of."""
-Planner = Callable[[tuple[int, ...], tuple[Pro, ...], int, Obstacles | None], Replan]
-"""``(agents, their PROs now, from_tick, obstacles) -> Replan`` (``planning.replan``)."""
+
+
+class Planner(Protocol):
+    """``(agents, their PROs now, from_tick, obstacles[, starts]) -> Replan``
+    (``planning.replan.replan_flight``; ``starts_lvlh`` (K, 6): the agents' states at the
+    start, None: their planned states)."""
+
+    def __call__(
+        self,
+        agents: tuple[int, ...],
+        pros: tuple[Pro, ...],
+        from_tick: int,
+        obstacles: Obstacles | None,
+        starts_lvlh: np.ndarray | None = None,
+    ) -> Replan: ...
+
+
+Reported = Callable[[int], list[tuple[np.ndarray, float]]]
+"""``agent -> [(navigation state (6,), t_s), ...]``: its newest reports, oldest first (empty:
+none yet)."""
 Judge = Callable[
     [tuple[int, ...], Replan, Obstacles | None], tuple[MissionForecast, MissionForecast]
 ]
@@ -87,7 +109,11 @@ def build_planner(
     assert flight is not None  # ``GroundCore`` checks it
 
     def plan(
-        agents: tuple[int, ...], pros: tuple[Pro, ...], from_tick: int, obstacles: Obstacles | None
+        agents: tuple[int, ...],
+        pros: tuple[Pro, ...],
+        from_tick: int,
+        obstacles: Obstacles | None,
+        starts_lvlh: np.ndarray | None = None,
     ) -> Replan:
         # predicted from the end of the insertion to the run's end (at most two orbits)
         tof = options.transfer_orbits * orbital_period_s(world.n_rad_s)
@@ -108,6 +134,7 @@ def build_planner(
             from_tick=from_tick,
             dt_s=dt,
             obstacles=obstacles,
+            starts_lvlh=starts_lvlh,
         )
 
     return plan
@@ -245,6 +272,9 @@ class ReplanManager:
         dt_s: the tick [s].
         max_attempts: re-timings of one agent's plan per round.
         judge: with it, a round is sent only if predicted no worse (module doc).
+        reported: with it, each agent is planned from its newest reported state carried to
+            the round's start (``[recovery] replan_start = "report"``); None: from its
+            planned state.
     """
 
     flight: Flight
@@ -254,6 +284,7 @@ class ReplanManager:
     dt_s: float
     max_attempts: int
     judge: Judge | None = None
+    reported: Reported | None = None
     declined: bool = False  # the newest round was predicted worse than keeping the plan
     excluded: dict[int, str] = field(default_factory=dict)
     observing: set[int] = field(default_factory=set)  # left out, but their camera counts
@@ -301,8 +332,9 @@ class ReplanManager:
             return []
         del self.excluded[agent]
         self.observing.discard(agent)
+        out = self._round("include", agent, tick, t_ns, send)  # from where it coasted
         self.coast.pop(agent, None)
-        return self._round("include", agent, tick, t_ns, send)
+        return out
 
     def track_initial(self, command_id: int, agent: int) -> None:
         """The orbit assignment phase's ``fly_plan`` to ``agent``: if the agent refuses it (it
@@ -437,6 +469,31 @@ class ReplanManager:
         self.declined = False
         return self._plan(self.planned_agents(), reason, agent, tick, t_ns, send)
 
+    def _starts(self, agents: tuple[int, ...], from_tick: int) -> np.ndarray | None:
+        """(K, 6) the agents' start states at ``from_tick`` from their newest reports
+        (``planning.replan.reported_start_lvlh``; an agent coasting -- passivated, or put back
+        after one -- coasts to it; one without a report: its planned state); None without
+        ``reported`` (planned states)."""
+        if self.reported is None:
+            return None
+        t0 = from_tick * self.dt_s
+        rows = []
+        for a in agents:
+            reports = self.reported(a)
+            coast = self.coast.get(a)
+            rows.append(
+                reported_start_lvlh(
+                    self.flight,
+                    a,
+                    reports,
+                    t0,
+                    coasting_since_s=None if coast is None else coast[1],
+                )
+                if reports
+                else self.flight.state_lvlh(a, t0)
+            )
+        return np.stack(rows)
+
     def _obstacles(self, planned: tuple[int, ...]) -> Obstacles | None:
         """The spacecraft the plan of ``planned`` keeps clear of: the excluded agents (coasting
         or flying their plans) and, for a re-timing, the other planned agents' flights."""
@@ -473,8 +530,12 @@ class ReplanManager:
         if not agents:
             return []
         from_tick = tick + self.lead_ticks
-        plan = self.planner(
-            agents, tuple(self.pros[i] for i in agents), from_tick, self._obstacles(agents)
+        pros, obstacles = tuple(self.pros[i] for i in agents), self._obstacles(agents)
+        starts = self._starts(agents, from_tick)
+        plan = (
+            self.planner(agents, pros, from_tick, obstacles)
+            if starts is None
+            else self.planner(agents, pros, from_tick, obstacles, starts)
         )
         judged: dict[str, float] = {}
         if self.judge is not None and reason in ("exclude", "include"):

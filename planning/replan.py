@@ -2,8 +2,9 @@
 and 34; docs/planning.md, "Re-planning after a recovery").
 
 * :func:`replan_flight`: the planning pass again, for the agents still in the plan, from their
-  planned states at the re-plan's start tick ``F`` (the ground's flight: what they fly until
-  the new plan takes over), with the information the ground already holds as the prior (the new
+  states at the re-plan's start tick ``F`` -- their planned states (the ground's flight: what
+  they fly until the new plan takes over) or, given, where their reports put them
+  (:func:`reported_start_lvlh`) -- with the information the ground already holds as the prior (the new
   plan covers what is left, paper eq. "info_problem_cost" from now on) and the agents left out
   as obstacles (their coasting trajectories). The result is in run time and on ticks, as
   :func:`planning.flight_plan.plan_flight`'s.
@@ -20,7 +21,7 @@ Pure: numpy and the planning and inspection models only.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -94,6 +95,51 @@ def _at(flight: Flight, agent: int, t_s: float, pro: Pro, n_rad_s: float) -> np.
     return on if np.allclose(state, on, rtol=0.0, atol=ON_PRO_ATOL) else state
 
 
+START_FIT_REPORTS = 10
+"""The newest reports a re-plan's start state is fitted to (:func:`reported_start_lvlh`; five
+minutes at the shipped 30 s report interval: chosen before any run, not tuned)."""
+
+
+def reported_start_lvlh(
+    flight: Flight,
+    agent: int,
+    reports: Sequence[tuple[np.ndarray, float]],
+    t_start_s: float,
+    *,
+    coasting_since_s: float | None = None,
+) -> np.ndarray:
+    """(6,) where ``agent`` will be at ``t_start_s`` by its reports (``(navigation state (6,),
+    t_s)``, oldest first), as a re-plan's start state.
+
+    The agent flies its plan's impulses until the re-plan takes over, so in HCW (linear) its
+    deviation from the plan ``d = x_reported - x_planned`` evolves freely between the impulses'
+    execution errors: ``d(t) = Phi(t - F) d(F)`` (Vallado eq. 6-66). ``d(F)`` is the weighted
+    least-squares fit to the reports since the plan's newest impulse (the newest
+    :data:`START_FIT_REPORTS` at most; position and velocity rows weighted ``1 : 1/n``, the
+    navigation noise's ratio, ``sim`` core: velocity noise ``n`` times the position's), so the
+    navigation noise of one report is averaged out; the start is ``x_planned(F) + d(F)``: the
+    J2 drift and the execution error so far, which a re-plan from the planned state leaves in
+    place. One report: its deviation propagated. ``coasting_since_s``: a passivated agent, which
+    fires nothing from then on: its state itself is fitted (``x(t) = Phi(t - F) x(F)``), to the
+    reports since its newest impulse before then (it is planned from where it coasted)."""
+    n_rad_s = flight.n_rad_s
+    own = flight.agents[agent]
+    t_newest = reports[-1][1]
+    t_cut = t_newest if coasting_since_s is None else min(t_newest, coasting_since_s)
+    t_free = max((t for t in own.burn_times_s if t <= t_cut), default=-math.inf)
+    used = [(x, t) for x, t in reports if t >= t_free][-START_FIT_REPORTS:] or [reports[-1]]
+    weight = np.array([1.0, 1.0, 1.0, 1.0 / n_rad_s, 1.0 / n_rad_s, 1.0 / n_rad_s])
+    rows, rhs = [], []
+    for x, t in used:
+        y = np.asarray(x, dtype=float)
+        if coasting_since_s is None:
+            y = y - flight.state_lvlh(agent, t)
+        rows.append(weight[:, None] * hcw_stm(n_rad_s, t - t_start_s))
+        rhs.append(weight * y)
+    fit = np.linalg.lstsq(np.concatenate(rows), np.concatenate(rhs), rcond=None)[0]
+    return fit if coasting_since_s is not None else flight.state_lvlh(agent, t_start_s) + fit
+
+
 def replan_flight(
     target: TargetModel,
     information: np.ndarray,
@@ -105,6 +151,7 @@ def replan_flight(
     from_tick: int,
     dt_s: float,
     obstacles: Callable[[np.ndarray], np.ndarray] | None = None,
+    starts_lvlh: np.ndarray | None = None,
 ) -> Replan:
     """Re-plan ``agents`` from tick ``from_tick`` (module doc).
 
@@ -118,13 +165,19 @@ def replan_flight(
         from_tick: the re-plan's start tick ``F`` (its first impulse is at ``F`` at the earliest).
         dt_s: the tick [s].
         obstacles: ``run times (T,) -> (K, T, 3)``: spacecraft left out of the plan.
+        starts_lvlh: (K, 6) the agents' states at ``F`` (e.g. :func:`reported_start_lvlh`);
+            None: their planned states in ``flight`` (snapped onto their PROs when on them).
     """
     t0 = from_tick * dt_s
     n_rad_s = target.n_rad_s
     phase = n_rad_s * t0
     include = tuple(shift_pro(p, phase) for p in current_pros)  # in plan time tau = t - F
-    starts = np.stack(
-        [_at(flight, i, t0, p, n_rad_s) for i, p in zip(agents, current_pros, strict=True)]
+    starts = (
+        np.stack(
+            [_at(flight, i, t0, p, n_rad_s) for i, p in zip(agents, current_pros, strict=True)]
+        )
+        if starts_lvlh is None
+        else np.asarray(starts_lvlh, dtype=float).reshape(len(agents), 6)
     )
     # the same state in plan time: HCW is time-invariant, only the PROs' phases move
     plan_obstacles = None if obstacles is None else (lambda tau: obstacles(tau + t0))

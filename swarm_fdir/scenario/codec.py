@@ -60,6 +60,7 @@ _OFF_BY_DEFAULT: Final[Mapping[str, Mapping[str, object]]] = MappingProxyType(
                 "replan": False,
                 "replan_lead_s": 30.0,
                 "replan_attempts": 3,
+                "replan_start": "report",
                 "check_passivation": False,
                 "bias_windows": 1,
             }

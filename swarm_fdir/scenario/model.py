@@ -59,6 +59,7 @@ __all__ = [
     "RecoveryConfig",
     "OrbitConfig",
     "PLANNING_PROS",
+    "REPLAN_STARTS",
     "PLANNING_STARTS",
     "PlanningConfig",
     "Scenario",
@@ -418,6 +419,9 @@ class AgentsConfig:
 
 
 PLANNING_PROS: Final = ("fixed", "informative")
+REPLAN_STARTS: Final = ("report", "plan")
+"""Where a re-plan starts each agent (``[recovery] replan_start``): ``report``, its newest
+reported navigation state propagated to the re-plan's start; ``plan``, its planned state."""
 PLANNING_STARTS: Final = ("on_pro", "deployment")
 
 
@@ -522,6 +526,10 @@ class RecoveryConfig:
             come before; a plan not acked by then is late).
         replan_attempts: re-timings of one agent's refused or late plan before the ground
             gives up (and records it).
+        replan_start: where a re-plan starts each agent at ``F``: ``report`` (the default),
+            its newest reported navigation state propagated to ``F`` through the impulses it
+            flies until then (the J2 drift and the execution error so far are corrected);
+            ``plan``, its planned (HCW) state, as before.
         check_passivation: before passivating an agent, check that its coasting trajectory
             keeps the safe set with the others over the planning horizon; if not, the
             passivation is deferred (re-checked at each new report) and the reason recorded.
@@ -534,6 +542,7 @@ class RecoveryConfig:
     replan: bool = False
     replan_lead_s: float = 30.0
     replan_attempts: int = 3
+    replan_start: str = "report"
     check_passivation: bool = False
     bias_windows: int = 1
 

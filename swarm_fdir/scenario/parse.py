@@ -31,6 +31,7 @@ from swarm_fdir.scenario.model import (
     IMPORTANCE_MODELS,
     PLANNING_PROS,
     PLANNING_STARTS,
+    REPLAN_STARTS,
     THRESHOLD_RULES,
     UNSEEABLE_POI_POLICIES,
     AgentsConfig,
@@ -269,6 +270,7 @@ _RECOVERY_KEYS: Final = (
     "replan",
     "replan_lead_s",
     "replan_attempts",
+    "replan_start",
     "check_passivation",
     "bias_windows",
 )
@@ -725,6 +727,7 @@ def _parse_recovery(t: _Table) -> RecoveryConfig:
         **flags,
         replan_lead_s=t.number("replan_lead_s", default=d.replan_lead_s, lo=0.0, lo_open=True),
         replan_attempts=t.integer("replan_attempts", default=d.replan_attempts, lo=0, hi=100),
+        replan_start=t.choice("replan_start", REPLAN_STARTS, default=d.replan_start),
         bias_windows=t.integer("bias_windows", default=d.bias_windows, lo=1, hi=1000),
     )
 
