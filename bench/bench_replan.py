@@ -6,10 +6,11 @@ recovery"). One JSON line per run on stdout.
         [--magnitude 0.05] [--agent 1] [--start-s 60] [--duration-s 600]
         [--transfer-orbits 0.03] [--fuel-weight 3e-4] [--drop 0]
         [--false-alarm AGENT [--alarm-type orbit_actuator] [--raise-s 90] [--clear-s 180]]
+        [--replan-start report|plan]
 
 Runs per seed: ``nofault`` (recovery off), ``recovery`` (recovery on, no re-plan: the
 passivation / re-task is applied or recorded only), ``replan`` (recovery and ``[recovery]
-replan`` on). With ``--false-alarm AGENT`` no fault is injected: the ground's detector is made
+replan`` on; ``--replan-start``: ``[recovery] replan_start``). With ``--false-alarm AGENT`` no fault is injected: the ground's detector is made
 to raise an alarm (``--alarm-type``) on that healthy agent at ``--raise-s`` and clear it at
 ``--clear-s`` (the test hook ``tests.hooks.forced_false_alarm``), runs ``none`` (recovery and
 re-plan on, no alarm: identical to off), ``false_passivate`` (recovery on, re-plan off) and
@@ -63,6 +64,7 @@ def main() -> None:
     ap.add_argument("--alarm-type", default="orbit_actuator")
     ap.add_argument("--raise-s", type=float, default=90.0)
     ap.add_argument("--clear-s", type=float, default=180.0)
+    ap.add_argument("--replan-start", choices=("report", "plan"), default="report")
     a = ap.parse_args()
     spec = FaultSpec(
         agent=a.agent,
@@ -82,7 +84,8 @@ def main() -> None:
                 s.planning, transfer_orbits=a.transfer_orbits, fuel_weight=a.fuel_weight
             ),
         )
-        on, replan = RecoveryConfig(enabled=True), RecoveryConfig(enabled=True, replan=True)
+        on = RecoveryConfig(enabled=True)
+        replan = RecoveryConfig(enabled=True, replan=True, replan_start=a.replan_start)
         runs: tuple = (
             ("nofault", (), RecoveryConfig(), None),
             ("recovery", (spec,), on, None),

@@ -493,7 +493,8 @@ class GroundCore(CoreOutputs):
         """Execute what the recovery planner decides for ``ev`` (``ground.recovery``): a
         quarantine on the ground's own map now and, by command, in every other agent's; a
         passivation or a navigation correction by command to the agent. Re-tasking and
-        re-planning around an agent are decided and recorded only (``executed`` false)."""
+        re-planning around an agent are decided and recorded only (``executed`` false) without
+        ``[recovery] replan``; with it, they and a quarantine re-plan the others."""
         assert self.recovery is not None
         out = []
         for d in self.recovery.on_event(ev):
@@ -530,7 +531,10 @@ class GroundCore(CoreOutputs):
                 source=d.agent, since_t_ns=d.evidence_t_ns, on=on, weight=weight
             )
             peers = [i for i in range(self.n_agents) if i != d.agent]
-            return True, retracted, tuple(self.send_command(i, args) for i in peers)
+            cids = tuple(self.send_command(i, args) for i in peers)
+            # with re-plans: its camera no longer counts for the ground, so the others are
+            # re-planned around it (it keeps flying its plan, an obstacle), judged as a re-task's
+            return True, retracted, cids + self._replan(d.agent, on, FLIES, False)
         if d.policy is Recovery.PASSIVATE:
             if not on and d.agent in self.deferred_passivation:  # never passivated: nothing
                 self.deferred_passivation.discard(d.agent)

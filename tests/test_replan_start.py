@@ -150,3 +150,54 @@ def test_a_replan_from_the_reports_lands_closer_to_its_pro_in_the_truth(tmp_path
     assert report[worst] < 0.85 * plan[worst]
     assert sum(report.values()) < sum(plan.values())
     assert all(d < 0.5 for a, d in report.items() if plan[a] < 0.5)
+
+
+def test_a_quarantine_replans_the_others_around_the_liar(tmp_path) -> None:
+    """With ``[recovery] replan`` a quarantine (a x1.5 consistent liar on agent 1 from 100 s)
+    re-plans the others around it: its camera no longer counts for the ground (it keeps flying
+    its plan, an obstacle), and the round is judged by the no-worse rule -- sent, with its
+    commands listed in the quarantine's action, or recorded as declined."""
+    from swarm_fdir.app.harness import InProcessRun
+    from swarm_fdir.app.outputs import build_summary, merge_events
+    from swarm_fdir.scenario import FaultSpec
+
+    liar = FaultSpec(
+        agent=1,
+        type="spurious_report",
+        start_s=100.0,
+        duration_s=math.inf,
+        magnitude=1.5,
+        mode="consistent",
+    )
+    s = load_scenario(ROOT / "scenarios" / "short.toml")
+    s = dataclasses.replace(
+        s,
+        faults=(liar,),
+        recovery=RecoveryConfig(enabled=True, replan=True),
+        time=dataclasses.replace(s.time, duration_s=600.0),
+        planning=dataclasses.replace(s.planning, transfer_orbits=0.03, fuel_weight=3e-4),
+    )
+    out = tmp_path / "liar"
+    run = InProcessRun(s)
+    run.open_outputs(out, None)
+    run.advance()
+    run.finish()
+    events = merge_events(out, s.agents.count)
+    summary = build_summary(out, s, "test", wall_time_s=0.0, mode="in_process")
+    (action,) = [e for e in events if e["kind"] == "recovery_action"]
+    assert (action["agent"], action["policy"], action["action"]) == (1, "quarantine", "apply")
+    (round_,) = [e for e in events if e["kind"] in ("replan", "replan_declined")]
+    assert (round_["reason"], round_["agent"], round_["agents"]) == ("exclude", 1, [0, 2, 3, 4])
+    new = (
+        math.inf if round_["new_time_to_complete_s"] < 0 else round_["new_time_to_complete_s"],
+        round_["new_h_final"],
+    )
+    keep = (
+        math.inf if round_["keep_time_to_complete_s"] < 0 else round_["keep_time_to_complete_s"],
+        round_["keep_h_final"],
+    )
+    assert (round_["kind"] == "replan") == (new <= keep)
+    if round_["kind"] == "replan":
+        assert set(round_["command_ids"]) <= set(action["command_ids"])
+    assert summary["recovery"]["replan"]["excluded"] == [1]
+    assert summary["mission"]["safe_set_violations"] == 0
