@@ -411,7 +411,9 @@ def fault_free_ground(
     return out
 
 
-def belief_vs_fault_free(r: Mapping[str, Any], free: Mapping[tuple[object, float], float]) -> float | None:
+def belief_vs_fault_free(
+    r: Mapping[str, Any], free: Mapping[tuple[object, float], float]
+) -> float | None:
     """``|H_ground - H_ground(no fault)| / H_ground(no fault)``: the ground's final belief against
     its own fault-free twin (same seed and drop), the fault's and the recovery's effect alone
     (the fault-free ground's lag behind the truth cancels; docs/fdir.md, "The ground's
