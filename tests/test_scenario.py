@@ -344,6 +344,7 @@ BAD_CASES: list[tuple[str, Any, str | None]] = [
     ("recovery.replan_lead_s", 0.0, None),
     ("recovery.replan_attempts", -1, None),
     ("recovery.bias_windows", 0, None),
+    ("recovery.replan_start", "nav", None),
     ("planning.pros", "best", None),
     ("planning.horizon_s", -1.0, None),
     ("planning.fuel_weight", -0.1, None),
