@@ -46,7 +46,11 @@ from swarm_fdir.inspection.infomap import InformationMap
 from swarm_fdir.inspection.orbits import orbital_period_s
 from swarm_fdir.inspection.vectors import as_vec, norm
 from swarm_fdir.inspection.world import World
-from swarm_fdir.planning.replan import coast_positions_lvlh_m, passivation_violations
+from swarm_fdir.planning.replan import (
+    START_FIT_REPORTS,
+    coast_positions_lvlh_m,
+    passivation_violations,
+)
 from swarm_fdir.scenario import Scenario
 from swarm_fdir.scenario.faults import Recovery
 from swarm_fdir.scenario.views import safe_set
@@ -256,6 +260,9 @@ class GroundCore(CoreOutputs):
                 dt_s=self.dt_s,
                 max_attempts=scenario.recovery.replan_attempts,
                 judge=build_judge(scenario, world, lambda: self.map.information),
+                reported=self._reported_states
+                if scenario.recovery.replan_start == "report"
+                else None,
             )
         # ``[planning] station_keeping_s``: corrections back onto the PROs, over the channel
         self.keeper: StationKeeper | None = None
@@ -516,7 +523,8 @@ class GroundCore(CoreOutputs):
         """Execute what the recovery planner decides for ``ev`` (``ground.recovery``): a
         quarantine on the ground's own map now and, by command, in every other agent's; a
         passivation or a navigation correction by command to the agent. Re-tasking and
-        re-planning around an agent are decided and recorded only (``executed`` false)."""
+        re-planning around an agent are decided and recorded only (``executed`` false) without
+        ``[recovery] replan``; with it, they and a quarantine re-plan the others."""
         assert self.recovery is not None
         out = []
         for d in self.recovery.on_event(ev):
@@ -553,7 +561,10 @@ class GroundCore(CoreOutputs):
                 source=d.agent, since_t_ns=d.evidence_t_ns, on=on, weight=weight
             )
             peers = [i for i in range(self.n_agents) if i != d.agent]
-            return True, retracted, tuple(self.send_command(i, args) for i in peers)
+            cids = tuple(self.send_command(i, args) for i in peers)
+            # with re-plans: its camera no longer counts for the ground, so the others are
+            # re-planned around it (it keeps flying its plan, an obstacle), judged as a re-task's
+            return True, retracted, cids + self._replan(d.agent, on, FLIES, False)
         if d.policy is Recovery.PASSIVATE:
             if not on and d.agent in self.deferred_passivation:  # never passivated: nothing
                 self.deferred_passivation.discard(d.agent)
@@ -593,6 +604,15 @@ class GroundCore(CoreOutputs):
             return None
         state = np.array([*newest.nav_pos_lvlh_m, *newest.nav_vel_lvlh_mps])
         return state, newest.t_ns / 1e9
+
+    def _reported_states(self, agent: int) -> list[tuple[np.ndarray, float]]:
+        """``[(state (6,), t_s), ...]``: the agent's newest reported navigation states, oldest
+        first (a re-plan's start, ``planning.replan.reported_start_lvlh``)."""
+        reports = self.records[agent].reports
+        return [
+            (np.array([*r.nav_pos_lvlh_m, *r.nav_vel_lvlh_mps]), r.t_ns / 1e9)
+            for r in (reports[s] for s in sorted(reports)[-START_FIT_REPORTS:])
+        ]
 
     def _passivation_safe(self, agent: int) -> bool:
         """Whether the agent, passivated now, coasts clear of the target's keep-out and of the
