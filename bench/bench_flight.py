@@ -1,11 +1,14 @@
 """Benchmark of flying the plan (issue 33, item 4; docs/planning.md, "Flying the plan").
 
-For each geometry: the scenario's fixed PROs, the informative PROs flown (``[planning] pros =
-"informative"``, from the scenario's PROs, execution errors at their defaults) and the best of
-``--random`` random safe PRO sets (fixed, drawn from the planning package's safe candidate
-generator, pairwise at least the minimum separation apart), each a full in-process run; the
-metric is the mission block's ``time_to_complete_s`` where the runs complete, else the final
-true ``H``. Also: the fuel spent, the safe-set violations in the truth, the alarms raised (every
+For each geometry: the scenario's fixed PROs; the informative PROs flown (``[planning] pros =
+"informative"``, from the scenario's PROs, execution errors at their defaults), with the
+assignment's two objectives (``objective = "horizon"``: H at the horizon, ``"time"``: the
+predicted time to complete); the assigned PROs (``pros = "assigned"``, ``objective = "time"``:
+the orbit assignment before the run, the swarm deployed on them at t = 0 like the fixed and
+random sets, so the comparison is between PRO sets alone); and the best of ``--random`` random
+safe PRO sets (fixed, drawn from the planning package's safe candidate generator, pairwise at
+least the minimum separation apart), each a full in-process run; the metric is the mission
+block's ``time_to_complete_s`` where the runs complete, else the final true ``H``. Also: the fuel spent, the safe-set violations in the truth, the alarms raised (every
 run is fault-free: any alarm is a false one) and a figure of the true H over time.
 
 Tuned on ``scenarios/short.toml`` (the planning parameters below), reported on the others.
@@ -42,6 +45,8 @@ PLANNING = {
     "transfer_orbits": 0.1,
     "fuel_weight": 3e-4,
 }
+# the orbit assignment before the run (not tuned: the objective's and the scenario's defaults)
+ASSIGNED = {"pros": "assigned", "objective": "time"}
 
 
 def geometries(tmp: Path, duration_orbits: float):
@@ -132,12 +137,23 @@ def main() -> None:
         fixed = run(s, tmp / f"{s.name}-fixed")
         informed_s = dataclasses.replace(s, planning=PlanningConfig(**PLANNING))
         informed = run(informed_s, tmp / f"{s.name}-informative")
+        timed_s = dataclasses.replace(s, planning=PlanningConfig(**PLANNING, objective="time"))
+        timed = run(timed_s, tmp / f"{s.name}-informative-time")
+        assigned_s = dataclasses.replace(s, planning=PlanningConfig(**ASSIGNED))
+        assigned = run(assigned_s, tmp / f"{s.name}-assigned")
         rand = []
         for j, pros in enumerate(random_sets(s, args.random, seed=1000)):
             rs = dataclasses.replace(s, agents=dataclasses.replace(s.agents, pros=pros))
             rand.append(run(rs, tmp / f"{s.name}-random{j}"))
         best = min(rand, key=lambda r: (r["metric_t"] or np.inf, r["h_final"])) if rand else None
-        row = {"geometry": name, "fixed": fixed, "informative": informed, "best_random": best}
+        row = {
+            "geometry": name,
+            "fixed": fixed,
+            "informative": informed,
+            "informative_time": timed,
+            "assigned": assigned,
+            "best_random": best,
+        }
         row["random_alarms"] = sum(r["alarms"] for r in rand)
         row["random_violations"] = sum(r["violations"] for r in rand)
         rows.append(row)
@@ -148,7 +164,9 @@ def main() -> None:
 
         print(f"== {name} ({s.agents.count} agents, {s.time.duration_s:.0f} s)", flush=True)
         print(f"   fixed        {fmt(fixed)}")
-        print(f"   informative  {fmt(informed)}")
+        print(f"   informative  {fmt(informed)}  (flown, objective horizon)")
+        print(f"   informative  {fmt(timed)}  (flown, objective time)")
+        print(f"   assigned     {fmt(assigned)}  (deployed at t = 0, objective time)")
         if best:
             print(
                 f"   best random  {fmt(best)}  (of {len(rand)}; their alarms {row['random_alarms']}, violations {row['random_violations']})",
@@ -169,7 +187,13 @@ def figure(rows: list[dict], path: Path) -> None:
 
     fig, axes = plt.subplots(1, len(rows), figsize=(4 * len(rows), 3.2), squeeze=False)
     for ax, row in zip(axes[0], rows, strict=True):
-        for key, style in (("fixed", "-"), ("informative", "-"), ("best_random", ":")):
+        for key, style in (
+            ("fixed", "-"),
+            ("informative", "-"),
+            ("informative_time", "-"),
+            ("assigned", "-"),
+            ("best_random", ":"),
+        ):
             r = row[key]
             if r and r["h_series"]:
                 t, h = zip(*r["h_series"], strict=True)

@@ -22,8 +22,11 @@ value is an upper bound and a candidate whose fresh value still tops the heap is
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 import itertools
+import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,15 +38,15 @@ CHUNK_CAMERAS = 4096
 """Camera positions per visibility query (bounds the (C, M) work arrays)."""
 
 
-def gain_matrix(
+def step_gains(
     visibility: VisibilityModel,
     pos_lvlh_m: np.ndarray,
     dt_s: float,
     variance_coeff: float,
 ) -> np.ndarray:
-    """(C, M) information each of C trajectories gathers on each POI over the sampled horizon.
+    """(C, T, M) information each of C trajectories gathers on each POI at each of T samples.
 
-    ``sum_t dI`` with ``dI = dt / (k d^2)`` where visible (paper eq. "information_gain";
+    ``dI = dt / (k d^2)`` where visible (paper eq. "information_gain";
     ``inspection.information.information_gain``), the boresight pointed at the target centre
     (the nominal predictor's initial attitude, ``inspection.prediction.NominalSwarm``).
 
@@ -61,7 +64,18 @@ def gain_matrix(
         p = flat[a : a + CHUNK_CAMERAS]
         vis = visibility.query(p, -p)
         out[a : a + len(p)] = information_gain(vis.visible, vis.range_m, dt_s, variance_coeff)
-    return out.reshape(c, t, -1).sum(axis=1)
+    return out.reshape(c, t, -1)
+
+
+def gain_matrix(
+    visibility: VisibilityModel,
+    pos_lvlh_m: np.ndarray,
+    dt_s: float,
+    variance_coeff: float,
+) -> np.ndarray:
+    """(C, M) information each of C trajectories gathers on each POI over the sampled horizon:
+    ``sum_t dI`` of :func:`step_gains` (same arguments)."""
+    return step_gains(visibility, pos_lvlh_m, dt_s, variance_coeff).sum(axis=1)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -254,3 +268,104 @@ def improve_by_swaps(
         h_reduction=tuple(reduction),
         evaluations=evaluations,
     )
+
+
+def completion_step(
+    cumulative_gains: np.ndarray,
+    prior_information: np.ndarray,
+    importance: np.ndarray,
+    chosen: tuple[int, ...],
+    level: float,
+) -> tuple[int | None, float]:
+    """``(k, H_end)``: the first grid step ``k`` at whose end the predicted ``H`` of ``chosen`` is at
+    or below ``level`` (None: not within the grid), and ``H`` at the grid's end.
+
+    ``H_k = sum_s phi_s / (I0_s + sum_i G[a_i, k, s])`` (paper eq. "info_problem_cost") with
+    ``cumulative_gains`` (C, K, M) the information gathered up to the end of each step.
+    """
+    info = prior_information[None, :] + cumulative_gains[list(chosen)].sum(axis=0)  # (K, M)
+    h = (importance[None, :] / info).sum(axis=1)
+    hit = np.flatnonzero(h <= level)
+    return (int(hit[0]) if len(hit) else None), float(h[-1])
+
+
+@dataclass(frozen=True, kw_only=True)
+class TimedAssignment:
+    """A solution of :func:`fastest_assign`.
+
+    Attributes:
+        assignment: the chosen candidates (its ``cost`` and ``h`` at the probe horizon ``step``).
+        step: the horizon step the assignment was solved at.
+        completion_step: the first step at whose end the predicted ``H`` reaches the level
+            (None: not within the grid).
+        h_end: the predicted ``H`` at the grid's end.
+        probes: horizons solved.
+    """
+
+    assignment: Assignment
+    step: int
+    completion_step: int | None
+    h_end: float
+    probes: int
+
+    def key(self) -> tuple[float, float]:
+        """Ordered: predicted completion first (never: infinite), then ``H`` at the grid's end."""
+        return (math.inf if self.completion_step is None else self.completion_step, self.h_end)
+
+
+def fastest_assign(
+    cumulative_gains: np.ndarray,
+    problem: AssignmentProblem,
+    level: float,
+    solve: Callable[[AssignmentProblem], Assignment],
+) -> TimedAssignment:
+    """The assignment predicted to bring ``H`` to ``level`` soonest (``[planning] objective =
+    "time"``; docs/planning.md "Assignment").
+
+    The mission metric is a covering time, ``T(a) = min {t : H_t(a) <= level}``; its optimum is
+    ``min {t : min_a H_t(a) <= level}``, and ``min_a H_t(a)`` never increases with ``t``
+    (information only accumulates, paper eq. "information_gain"). So the horizon is bisected:
+    each probe ``k`` is the coverage problem "minimise ``H`` at the end of step ``k``" (the
+    submodular objective of the module doc, with ``problem``'s fuel term, solved by ``solve``:
+    greedy + swaps), feasible when its ``H_k <= level``. The smallest feasible probe's solution
+    is kept -- or, since ``solve`` is approximate, whichever probed solution is predicted to
+    complete first on its whole ``H(t)`` curve (a tie, or none completing, on ``H`` at the end).
+    When no probe reaches the level within the grid, the last step's solution (minimum final
+    ``H``) is among those compared. ``1 + ceil(log2 K)`` probes.
+
+    Args:
+        cumulative_gains: (C, K, M) information per candidate up to the end of each step.
+        problem: the assignment's other data (its ``gains`` are replaced per probe).
+        level: the completion level of ``H``.
+        solve: one horizon's assignment.
+    """
+    steps = cumulative_gains.shape[1]
+    solved: dict[int, TimedAssignment] = {}
+
+    def probe(k: int) -> TimedAssignment:
+        if k not in solved:
+            at_k = dataclasses.replace(problem, gains=cumulative_gains[:, k, :])
+            a = solve(at_k)
+            done, h_end = completion_step(
+                cumulative_gains,
+                problem.prior_information,
+                problem.importance,
+                a.candidates,
+                level,
+            )
+            solved[k] = TimedAssignment(
+                assignment=a, step=k, completion_step=done, h_end=h_end, probes=0
+            )
+        return solved[k]
+
+    lo, hi = 0, steps - 1
+    if probe(hi).assignment.h <= level:
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if probe(mid).assignment.h <= level:
+                hi = mid
+            else:
+                lo = mid + 1
+        probe(lo)
+    best = min(solved.values(), key=lambda s: (s.key(), s.step))
+    return dataclasses.replace(best, probes=len(solved))

@@ -15,9 +15,10 @@ from swarm_fdir.inspection.visibility import VisibilityModel
 from swarm_fdir.planning.assignment import (
     Assignment,
     AssignmentProblem,
-    gain_matrix,
+    fastest_assign,
     greedy_assign,
     improve_by_swaps,
+    step_gains,
 )
 from swarm_fdir.planning.family import (
     candidate_pros,
@@ -56,6 +57,10 @@ class PlanningOptions:
         predict_from_s: the prediction grid starts here (plan time) instead of 0: a re-plan
             predicts from the end of its insertion, ``[from, from + horizon]``, so a PRO is not
             credited with the part of it an agent in transit never flies.
+        objective: ``"horizon"``: minimise ``H`` at the horizon's end (plus fuel); ``"time"``:
+            the assignment predicted to reach ``completion_h`` soonest
+            (``planning.assignment.fastest_assign``), ``H`` at the end where none does.
+        completion_h: the completion level of ``H`` (the ``"time"`` objective).
     """
 
     safe: SafeSet
@@ -68,6 +73,8 @@ class PlanningOptions:
     n_impulses: int = 7
     path_samples: int = 61
     predict_from_s: float = 0.0
+    objective: str = "horizon"
+    completion_h: float = 0.0
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -164,44 +171,19 @@ def plan_mission(
             ``N..N+K-1``).
     """
     starts = np.atleast_2d(np.asarray(starts_lvlh, dtype=float))
-    visibility, importance, n_rad_s = target.visibility, target.importance, target.n_rad_s
-    variance_coeff = target.variance_coeff
-    safe = options.safe
-    cands = candidate_pros(
-        options.n_candidates,
-        n_rad_s,
-        seed=options.seed,
-        keep_out_radius_m=safe.keep_out_radius_m,
-        reach_m=safe.max_range_m,
+    n_rad_s, safe = target.n_rad_s, options.safe
+    chosen = assign_pros(
+        target,
+        prior_variance,
+        starts,
+        options,
         include=include,
+        prior_information=prior_information,
+        obstacles=obstacles,
     )
-    tof = options.transfer_orbits * orbital_period_s(n_rad_s)
-    if obstacles is not None:
-        cands = clear_of_obstacles(cands, obstacles, n_rad_s, tof, safe.min_separation_m)
-    gains = predicted_gains(visibility, cands, variance_coeff, n_rad_s, options)
-    arrivals = np.stack([pro_state_lvlh(p, n_rad_s, tof) for p in cands])  # (C, 6)
-    fuel = two_impulse_delta_v_mps(starts[:, None, :], arrivals[None, :, :], n_rad_s, tof)
-    sep = min_pairwise_separation_m(pro_positions_grid_m(cands, n_rad_s, period_grid_s(n_rad_s)))
-    prior = (
-        np.full(len(importance), 1.0 / prior_variance)
-        if prior_information is None
-        else np.asarray(prior_information, dtype=float)
-    )
-    problem = AssignmentProblem(
-        gains=gains,
-        prior_information=prior,
-        importance=np.asarray(importance, dtype=float),
-        fuel_mps=fuel,
-        fuel_weight=options.fuel_weight,
-        compatible=sep >= safe.min_separation_m,
-    )
-    start = greedy_assign(problem)
-    stay = staying_assignment(problem, cands, starts, n_rad_s)
-    if stay is not None and stay.cost < start.cost:
-        start = stay
-    best = improve_by_swaps(problem, start)
-    pros = tuple(cands[c] for c in best.candidates)
-    targets = arrivals[list(best.candidates)]
+    cands, best, tof = chosen.candidates, chosen.assignment, chosen.tof_s
+    pros = chosen.pros
+    targets = chosen.arrivals_lvlh[list(best.candidates)]
     t_path = np.linspace(0.0, tof, options.path_samples)
     extra = obstacles(t_path) if obstacles is not None else None
     transfers = insertion_transfers(starts, pros, targets, n_rad_s, tof, t_path, options, extra)
@@ -225,11 +207,102 @@ def plan_mission(
         pros=pros,
         assignment=best,
         candidates=cands,
-        h_prior=total_cost(prior, problem.importance),
+        h_prior=chosen.h_prior,
         transfers=transfers,
         transfer_start_s=0.0,
         transfer_end_s=tof if transfers is not None else 0.0,
         violations=violations,
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class AssignedPros:
+    """The orbit assignment of a planning pass (:func:`assign_pros`).
+
+    Attributes:
+        pros: (N,) each agent's assigned PRO.
+        assignment: the chosen candidates and their costs.
+        candidates: every candidate PRO.
+        arrivals_lvlh: (C, 6) each candidate's state at the end of the insertion.
+        tof_s: the insertion's time of flight [s].
+        h_prior: ``H`` with no observation (or with ``prior_information``).
+    """
+
+    pros: tuple[Pro, ...]
+    assignment: Assignment
+    candidates: tuple[Pro, ...]
+    arrivals_lvlh: np.ndarray
+    tof_s: float
+    h_prior: float
+
+
+def assign_pros(
+    target: TargetModel,
+    prior_variance: float,
+    starts_lvlh: np.ndarray,
+    options: PlanningOptions,
+    *,
+    include: tuple[Pro, ...] = (),
+    prior_information: np.ndarray | None = None,
+    obstacles: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> AssignedPros:
+    """The orbit assignment alone (the first half of :func:`plan_mission`, same arguments):
+    safe candidates, their predicted information on the horizon grid, the two-impulse insertion
+    fuel from ``starts_lvlh``, then the objective of ``options`` (``horizon``: greedy + swaps
+    from the better of greedy and staying; ``time``: ``planning.assignment.fastest_assign``)."""
+    starts = np.atleast_2d(np.asarray(starts_lvlh, dtype=float))
+    visibility, importance, n_rad_s = target.visibility, target.importance, target.n_rad_s
+    variance_coeff = target.variance_coeff
+    safe = options.safe
+    cands = candidate_pros(
+        options.n_candidates,
+        n_rad_s,
+        seed=options.seed,
+        keep_out_radius_m=safe.keep_out_radius_m,
+        reach_m=safe.max_range_m,
+        include=include,
+    )
+    tof = options.transfer_orbits * orbital_period_s(n_rad_s)
+    if obstacles is not None:
+        cands = clear_of_obstacles(cands, obstacles, n_rad_s, tof, safe.min_separation_m)
+    step = step_gains_for(visibility, cands, variance_coeff, n_rad_s, options)  # (C, K, M)
+    arrivals = np.stack([pro_state_lvlh(p, n_rad_s, tof) for p in cands])  # (C, 6)
+    fuel = two_impulse_delta_v_mps(starts[:, None, :], arrivals[None, :, :], n_rad_s, tof)
+    sep = min_pairwise_separation_m(pro_positions_grid_m(cands, n_rad_s, period_grid_s(n_rad_s)))
+    prior = (
+        np.full(len(importance), 1.0 / prior_variance)
+        if prior_information is None
+        else np.asarray(prior_information, dtype=float)
+    )
+    problem = AssignmentProblem(
+        gains=step.sum(axis=1),
+        prior_information=prior,
+        importance=np.asarray(importance, dtype=float),
+        fuel_mps=fuel,
+        fuel_weight=options.fuel_weight,
+        compatible=sep >= safe.min_separation_m,
+    )
+
+    def solve(p: AssignmentProblem) -> Assignment:
+        start = greedy_assign(p)
+        stay = staying_assignment(p, cands, starts, n_rad_s)
+        if stay is not None and stay.cost < start.cost:
+            start = stay
+        return improve_by_swaps(p, start)
+
+    if options.objective == "time":
+        best = fastest_assign(
+            np.cumsum(step, axis=1, out=step), problem, options.completion_h, solve
+        ).assignment
+    else:
+        best = solve(problem)
+    return AssignedPros(
+        pros=tuple(cands[c] for c in best.candidates),
+        assignment=best,
+        candidates=cands,
+        arrivals_lvlh=arrivals,
+        tof_s=tof,
+        h_prior=total_cost(prior, problem.importance),
     )
 
 
@@ -338,6 +411,19 @@ def horizon_grid_s(options: PlanningOptions) -> tuple[np.ndarray, float]:
     return options.predict_from_s + (np.arange(steps) + 0.5) * dt, dt
 
 
+def step_gains_for(
+    visibility: VisibilityModel,
+    pros: tuple[Pro, ...],
+    variance_coeff: float,
+    n_rad_s: float,
+    options: PlanningOptions,
+) -> np.ndarray:
+    """(C, K, M) the information each PRO gathers in each step of the horizon grid
+    (:func:`horizon_grid_s`; ``planning.assignment.step_gains``)."""
+    grid, dt = horizon_grid_s(options)
+    return step_gains(visibility, pro_positions_grid_m(pros, n_rad_s, grid), dt, variance_coeff)
+
+
 def predicted_gains(
     visibility: VisibilityModel,
     pros: tuple[Pro, ...],
@@ -346,8 +432,7 @@ def predicted_gains(
     options: PlanningOptions,
 ) -> np.ndarray:
     """(C, M) the information each PRO gathers over the horizon (``planning.assignment``)."""
-    grid, dt = horizon_grid_s(options)
-    return gain_matrix(visibility, pro_positions_grid_m(pros, n_rad_s, grid), dt, variance_coeff)
+    return step_gains_for(visibility, pros, variance_coeff, n_rad_s, options).sum(axis=1)
 
 
 def predicted_h(

@@ -359,6 +359,7 @@ BAD_CASES: list[tuple[str, Any, str | None]] = [
     ("planning.dv_magnitude_sigma", 2.0, None),
     ("planning.dv_direction_sigma_deg", 91.0, None),
     ("planning.completion_fraction", 0.0, None),
+    ("planning.objective", "fastest", None),
     ("planning.margin_m", -1.0, None),
     ("planning.station_keeping", 1, None),  # unknown key
 ]

@@ -55,6 +55,7 @@ _OFF_BY_DEFAULT: Final[Mapping[str, Mapping[str, object]]] = MappingProxyType(
             {"claim_proofs": "share", "evidence": "full", "drift_test": "trend"}
         ),
         "faults": MappingProxyType({"ramp_s": 0.0, "colluding_with": -1}),
+        "planning": MappingProxyType({"objective": "horizon"}),
         "recovery": MappingProxyType(
             {
                 "replan": False,
@@ -91,6 +92,8 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
         out["recovery"] = _drop_defaults(out["recovery"], _OFF_BY_DEFAULT["recovery"])
     if scenario.planning == PlanningConfig():  # a scenario without [planning] reads as before
         del out["planning"]
+    else:
+        out["planning"] = _drop_defaults(out["planning"], _OFF_BY_DEFAULT["planning"])
     out["sensor"] = _drop_defaults(out["sensor"], _OFF_BY_DEFAULT["sensor"])
     out["fdir"] = _drop_defaults(out["fdir"], _OFF_BY_DEFAULT["fdir"])
     out["faults"] = [_drop_defaults(f, _OFF_BY_DEFAULT["faults"]) for f in out["faults"]]

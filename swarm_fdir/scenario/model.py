@@ -59,6 +59,7 @@ __all__ = [
     "RecoveryConfig",
     "OrbitConfig",
     "PLANNING_PROS",
+    "PLANNING_OBJECTIVES",
     "PLANNING_STARTS",
     "PlanningConfig",
     "Scenario",
@@ -417,8 +418,9 @@ class AgentsConfig:
     pros: tuple[Pro, ...]
 
 
-PLANNING_PROS: Final = ("fixed", "informative")
+PLANNING_PROS: Final = ("fixed", "informative", "assigned")
 PLANNING_STARTS: Final = ("on_pro", "deployment")
+PLANNING_OBJECTIVES: Final = ("horizon", "time")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -426,8 +428,10 @@ class PlanningConfig:
     """``[planning]``: the orbit assignment phase and the maneuvers flown (docs/planning.md).
 
     Attributes:
-        pros: ``fixed`` (the scenario's PROs, nobody thrusts: every published result) or
-            ``informative`` (the ground assigns PROs at tick 0 and commands the insertions).
+        pros: ``fixed`` (the scenario's PROs, nobody thrusts: every published result),
+            ``informative`` (the ground assigns PROs at tick 0 and commands the insertions) or
+            ``assigned`` (the orbit assignment happens before the run and the swarm is deployed
+            on the assigned PROs at t = 0: nobody thrusts; ``scenario.views.assigned_pros``).
         horizon_s: information horizon of the assignment [s]; 0: the run, at most 2 orbits.
         fuel_weight: lambda, in units of the prior cost ``H0`` per m/s.
         keep_out_m: keep-out radius around the target centre [m]; 0: bounding radius + 5 m.
@@ -445,6 +449,10 @@ class PlanningConfig:
             agents than the bounds the truth is checked against (room for the execution error).
         completion_fraction: the mission is complete when the true H reaches this fraction of
             ``H0`` (``mission.time_to_complete_s``).
+        objective: what the orbit assignment minimises: ``horizon`` (the predicted H at the
+            horizon's end, plus fuel) or ``time`` (the predicted time until H reaches the
+            completion level, plus fuel; H at the horizon where no assignment reaches it:
+            ``planning.assignment.fastest_assign``).
     """
 
     pros: str = "fixed"
@@ -462,6 +470,7 @@ class PlanningConfig:
     dv_direction_sigma_rad: float = 0.008726646259971648  # 0.5 deg
     margin_m: float = 2.0
     completion_fraction: float = 0.001
+    objective: str = "horizon"
 
     @property
     def informative(self) -> bool:

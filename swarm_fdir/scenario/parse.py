@@ -29,6 +29,7 @@ from swarm_fdir.scenario.model import (
     FAULT_TYPES,
     GROUND_POSITIONS,
     IMPORTANCE_MODELS,
+    PLANNING_OBJECTIVES,
     PLANNING_PROS,
     PLANNING_STARTS,
     THRESHOLD_RULES,
@@ -288,6 +289,7 @@ _PLANNING_KEYS: Final = (
     "dv_direction_sigma_deg",
     "margin_m",
     "completion_fraction",
+    "objective",
 )
 _PRO_KEYS: Final = ("rho_x_m", "rho_y_m", "rho_z_m", "alpha_deg", "beta_deg")
 _FAULT_KEYS: Final = (
@@ -532,13 +534,21 @@ def _parse_planning(t: _Table, time: TimeConfig) -> PlanningConfig:
         raise t.fail(
             "plan_start_s", plan_start_s, f"must be a multiple of time.dt_s = {time.dt_s:g}"
         )
+    start = t.choice("start", PLANNING_STARTS, default=d.start)
+    if pros == "assigned" and start != "on_pro":
+        raise t.fail(
+            "start",
+            start,
+            'with pros = "assigned" the swarm starts on its assigned PROs; drop the key, or '
+            'use pros = "informative" to fly insertions from a deployment',
+        )
     return PlanningConfig(
         pros=pros,
         horizon_s=t.number("horizon_s", default=d.horizon_s, lo=0.0),
         fuel_weight=t.number("fuel_weight", default=d.fuel_weight, lo=0.0),
         keep_out_m=t.number("keep_out_m", default=d.keep_out_m, lo=0.0),
         min_separation_m=t.number("min_separation_m", default=d.min_separation_m, lo=0.0),
-        start=t.choice("start", PLANNING_STARTS, default=d.start),
+        start=start,
         start_offset_m=t.number("start_offset_m", default=d.start_offset_m, lo=0.0, lo_open=True),
         plan_start_s=plan_start_s,
         transfer_orbits=t.number("transfer_orbits", default=d.transfer_orbits, lo=0.01, hi=10.0),
@@ -559,6 +569,7 @@ def _parse_planning(t: _Table, time: TimeConfig) -> PlanningConfig:
         completion_fraction=t.number(
             "completion_fraction", default=d.completion_fraction, lo=0.0, hi=1.0, lo_open=True
         ),
+        objective=t.choice("objective", PLANNING_OBJECTIVES, default=d.objective),
     )
 
 

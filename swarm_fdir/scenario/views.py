@@ -12,11 +12,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarm_fdir.inspection.orbits import orbital_period_s, pro_state_lvlh
+from swarm_fdir.inspection.orbits import Pro, orbital_period_s, pro_state_lvlh
 from swarm_fdir.inspection.visibility import CameraModel
 from swarm_fdir.inspection.world import World, WorldSpec
 from swarm_fdir.planning.flight_plan import FlightPlan, deployment_states, plan_flight
-from swarm_fdir.planning.mission import PlanningOptions, TargetModel
+from swarm_fdir.planning.mission import PlanningOptions, TargetModel, assign_pros
 from swarm_fdir.planning.safe_set import SafeSet
 from swarm_fdir.scenario.model import Scenario
 
@@ -152,6 +152,8 @@ def planning_options(scenario: Scenario, world: World) -> PlanningOptions:
         seed=scenario.seed,
         transfer_orbits=p.transfer_orbits,
         n_impulses=p.n_impulses,
+        objective=p.objective,
+        completion_h=p.completion_fraction * h0,
     )
 
 
@@ -163,6 +165,28 @@ def target_model(scenario: Scenario, world: World) -> TargetModel:
         variance_coeff=scenario.sensor.variance_coeff,
         n_rad_s=world.n_rad_s,
     )
+
+
+def assigned_pros(scenario: Scenario, world: World) -> tuple[Pro, ...]:
+    """The PROs of ``[planning] pros = "assigned"``: the orbit assignment phase before the run
+    (the paper's Problem 1 restricted to PROs), the swarm deployed on them at t = 0.
+
+    The planning pass's assignment alone (``planning.mission.assign_pros``) with the scenario's
+    objective, horizon, safe set and candidates (its own PROs among them), from t = 0 and with
+    no fuel term (no insertion is flown: the deployment is not part of the run). ``world`` is
+    the world of the scenario's own PROs; the result replaces them
+    (``wire.worldcache.world_for``). Pure and deterministic: every process of a run computes
+    the same PROs.
+    """
+    options = dataclasses.replace(planning_options(scenario, world), fuel_weight=0.0)
+    starts = np.array([pro_state_lvlh(pro, world.n_rad_s, 0.0) for pro in world.pros])
+    return assign_pros(
+        target_model(scenario, world),
+        scenario.target.prior_variance,
+        starts,
+        options,
+        include=world.pros,
+    ).pros
 
 
 def flight_plan(scenario: Scenario, world: World) -> FlightPlan:

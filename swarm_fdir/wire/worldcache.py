@@ -10,6 +10,7 @@ files and environment: this module (the I/O layer) does the reading and writing.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -29,8 +30,8 @@ from swarm_fdir.inspection.world import (
     assemble_world,
     build_world,
 )
-from swarm_fdir.scenario import Scenario
-from swarm_fdir.scenario.views import world_spec
+from swarm_fdir.scenario import PlanningConfig, Scenario
+from swarm_fdir.scenario.views import assigned_pros, world_spec
 
 __all__ = [
     "WORLD_CACHE_ENV",
@@ -169,9 +170,21 @@ def cached_world(scenario: Scenario) -> World | None:
     return _LOADED[memo]
 
 
+_ASSIGNED: dict[Scenario, World] = {}
+"""The worlds of ``[planning] pros = "assigned"`` runs this process resolved, by scenario."""
+
+
 def world_for(scenario: Scenario) -> World:
     """The shared model of ``scenario``: the launcher's world file if it holds this scenario's
     world (:func:`cached_world`: the same arrays, so the same world), else built
-    (``inspection.world.build_world``)."""
+    (``inspection.world.build_world``). With ``[planning] pros = "assigned"`` its PROs are the
+    orbit assignment's (``scenario.views.assigned_pros``: every process computes the same)."""
+    if scenario.planning.pros == "assigned":
+        key = scenario.public()
+        if key not in _ASSIGNED:
+            base = world_for(dataclasses.replace(key, planning=PlanningConfig()))
+            world = dataclasses.replace(base, pros=assigned_pros(key, base))
+            _ASSIGNED[key] = world
+        return _ASSIGNED[key]
     cached = cached_world(scenario)
     return cached if cached is not None else build_world(world_spec(scenario))
