@@ -20,7 +20,8 @@ windows >= ``--min-detect``.
 Usage: ``python bench/fdir_gate.py [--first-seed 1000] [--count 6] [--max-cost 1.5e4]
 [--orbits 1] [--workers 2] [--faults each|new|all|type[:mode][@ramp_s],...]
 [--evidence full|task] [--claim-proofs share|geometry] [--drift-test trend|kinematic]
-[--nav-gm-sigma-m 0] [--nav-gm-tau-s 600] [--actuation-latency-ticks 0] [--check]``.
+[--nav-gm-sigma-m 0] [--nav-gm-tau-s 600] [--actuation-latency-ticks 0]
+[--planning fixed|assigned|informative] [--check]``.
 """
 
 from __future__ import annotations
@@ -79,6 +80,8 @@ def _jobs(args: argparse.Namespace) -> list[dict]:
                         "sensor.nav_gm_tau_s": args.nav_gm_tau_s,
                     },
                 )
+            if args.planning != "fixed":  # issue 33: FDIR with the orbit assignment on
+                doc = apply_overrides(doc, {"planning.pros": args.planning})
             if args.actuation_latency_ticks:  # in each case's own ticks (dt_s varies)
                 lag_s = args.actuation_latency_ticks * doc["time"]["dt_s"]
                 doc = apply_overrides(doc, {"sensor.actuation_latency_s": lag_s})
@@ -108,8 +111,13 @@ def origin_s(s) -> float | None:
 
     if not s.faults:
         return None
+    from swarm_fdir.wire.worldcache import world_for
+
     f = s.faults[0]
-    pro, n = s.agents.pros[f.agent], s.orbit.mean_motion_rad_s
+    # the PROs flown (assigned PROs with ``--planning assigned``; with ``informative`` the
+    # scenario's, an approximation during and after the insertion)
+    pros = world_for(s.public()).pros if s.planning.pros == "assigned" else s.agents.pros
+    pro, n = pros[f.agent], s.orbit.mean_motion_rad_s
 
     def in_range(t: float) -> bool:  # the ground antenna is at the target (comms.ground_position)
         return bool(math.hypot(*pro_state_lvlh(pro, n, t)[:3]) <= s.comms.radius_m)
@@ -249,6 +257,12 @@ def main() -> int:
     ap.add_argument("--drift-test", choices=("trend", "kinematic"), default="trend")
     ap.add_argument("--nav-gm-sigma-m", type=float, default=0.0, help="sensor.nav_gm_sigma_m")
     ap.add_argument("--nav-gm-tau-s", type=float, default=600.0, help="sensor.nav_gm_tau_s")
+    ap.add_argument(
+        "--planning",
+        choices=("fixed", "assigned", "informative"),
+        default="fixed",
+        help="[planning] pros of every case (issue 33: FDIR with the orbit assignment on)",
+    )
     ap.add_argument("--check", action="store_true", help="exit 1 when a target fails")
     args = ap.parse_args()
     t0 = time.monotonic()

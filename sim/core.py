@@ -147,7 +147,8 @@ class SimCore(CoreOutputs):
             completion_h=planning.completion_fraction
             * float(np.sum(world.pois.importance))
             * scenario.target.prior_variance,
-            report_events=planning.informative,
+            # fixed PROs: counts only (their stored events digests predate the events)
+            report_events=planning.pros != "fixed",
         )
         self._burns: dict[int, dict[int, tuple[float, float, float]]] = {}  # tick -> agent -> dv
         self._due_burns: dict[int, tuple[float, float, float]] = {}
