@@ -294,7 +294,8 @@ class TimedAssignment:
     """A solution of :func:`fastest_assign`.
 
     Attributes:
-        assignment: the chosen candidates (its ``cost`` and ``h`` at the probe horizon ``step``).
+        assignment: the chosen candidates, its ``cost``, ``h`` and reductions on the whole
+            horizon (``problem``'s gains), as every objective reports them.
         step: the horizon step the assignment was solved at.
         completion_step: the first step at whose end the predicted ``H`` reaches the level
             (None: not within the grid).
@@ -335,7 +336,8 @@ def fastest_assign(
 
     Args:
         cumulative_gains: (C, K, M) information per candidate up to the end of each step.
-        problem: the assignment's other data (its ``gains`` are replaced per probe).
+        problem: the assignment on the whole horizon (its ``gains`` are replaced per probe; the
+            result's costs are taken on it).
         level: the completion level of ``H``.
         solve: one horizon's assignment.
     """
@@ -368,4 +370,17 @@ def fastest_assign(
                 lo = mid + 1
         probe(lo)
     best = min(solved.values(), key=lambda s: (s.key(), s.step))
-    return dataclasses.replace(best, probes=len(solved))
+    return dataclasses.replace(
+        best, assignment=at_horizon(problem, best.assignment), probes=len(solved)
+    )
+
+
+def at_horizon(problem: AssignmentProblem, a: Assignment) -> Assignment:
+    """``a`` with its cost, ``H`` and per-agent reductions taken on ``problem`` (e.g. the whole
+    horizon, for a solution found at a shorter probe horizon); reductions in agent order, adding
+    up to ``H(prior) - h``."""
+    cands = a.candidates
+    reductions = tuple(problem.h(cands[:i]) - problem.h(cands[: i + 1]) for i in range(len(cands)))
+    return dataclasses.replace(
+        a, cost=problem.cost(cands), h=problem.h(cands), h_reduction=reductions
+    )

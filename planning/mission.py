@@ -15,6 +15,7 @@ from swarm_fdir.inspection.visibility import VisibilityModel
 from swarm_fdir.planning.assignment import (
     Assignment,
     AssignmentProblem,
+    completion_step,
     fastest_assign,
     greedy_assign,
     improve_by_swaps,
@@ -444,6 +445,27 @@ def predicted_h(
     return total_cost(
         1.0 / prior_variance + gains.sum(axis=0), np.asarray(target.importance, dtype=float)
     )
+
+
+def predicted_completion_s(
+    target: TargetModel, prior_variance: float, pros: tuple[Pro, ...], options: PlanningOptions
+) -> float | None:
+    """When ``H`` reaches ``options.completion_h`` with ``pros`` flown, by the assignment's
+    predictor: the end of the first grid step at or below it [s, from ``predict_from_s``];
+    None if not within the horizon (``planning.assignment.completion_step``)."""
+    step = step_gains_for(target.visibility, pros, target.variance_coeff, target.n_rad_s, options)
+    phi = np.asarray(target.importance, dtype=float)
+    k, _ = completion_step(
+        np.cumsum(step, axis=1),
+        np.full(len(phi), 1.0 / prior_variance),
+        phi,
+        tuple(range(len(pros))),
+        options.completion_h,
+    )
+    if k is None:
+        return None
+    _, dt = horizon_grid_s(options)
+    return (k + 1) * dt
 
 
 def planned_trajectories(

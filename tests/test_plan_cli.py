@@ -79,3 +79,20 @@ def test_re_planning_without_a_lost_agent(tmp_path: Path, capsys) -> None:
     assert report["safe_set_violations"] == []
     assert "without agent(s) 0" in printed
     assert cli.main(["plan", str(SHORT), "--without", "5"]) == 2
+
+
+def test_the_time_objective_is_predicted_to_complete_no_later(tmp_path: Path, capsys) -> None:
+    """``--objective time``: the assignment predicted to reach the completion level soonest
+    (docs/planning.md, "The time objective"); free fuel, so both objectives may move anyone."""
+    horizon, _ = _plan(tmp_path, capsys, "--fuel-weight", "0")
+    timed, printed = _plan(tmp_path, capsys, "--fuel-weight", "0", "--objective", "time")
+    assert timed["options"]["objective"] == "time"
+    t_h = horizon["time_to_complete_planned_s"] or math.inf
+    assert timed["time_to_complete_planned_s"] is not None
+    assert timed["time_to_complete_planned_s"] <= t_h
+    assert timed["time_to_complete_planned_s"] < (
+        timed["time_to_complete_scenario_pros_s"] or math.inf
+    )
+    assert "predicted time to complete" in printed
+    total = sum(a["h_reduction"] for a in timed["agents"])  # reported on the whole horizon
+    assert total == pytest.approx(timed["h_prior"] - timed["h_planned"], rel=1e-9)

@@ -16,6 +16,8 @@ default derived from the scenario:
   ``--start-offset-m D`` a deployment train at rest on the V-bar behind the target, agent i at
   ``y = -(D + 2 i d_min)`` (an HCW equilibrium), inserted in ``--transfer-orbits`` (0.75) orbits
   with ``--impulses`` (7) allowed impulse times;
+- ``--objective``: ``horizon`` (H at the horizon + fuel) or ``time`` (the predicted time until H
+  reaches ``[planning] completion_fraction`` of ``H0``, + fuel; docs/planning.md);
 - ``--without ID`` (repeatable): re-plan for the swarm that lost these agents (the others start
   on their scenario PROs; ``h_scenario_pros`` is then what the survivors' PROs alone give).
 """
@@ -59,6 +61,12 @@ def add_parser(sub: Any) -> None:
         help="re-plan the swarm without this (lost) agent; its PRO stays a candidate (repeatable)",
     )
     p.add_argument("--transfer-orbits", type=float, default=0.75, help="insertion time (0.75)")
+    p.add_argument(
+        "--objective",
+        choices=("horizon", "time"),
+        default="horizon",
+        help="minimise H at the horizon (default) or the predicted time to complete",
+    )
     p.add_argument("--impulses", type=int, default=7, help="allowed impulse times (7)")
 
 
@@ -90,7 +98,12 @@ def plan_report(scenario: Any, args: argparse.Namespace) -> dict[str, Any]:
 
     from swarm_fdir.inspection.orbits import orbital_period_s, pro_state_lvlh
     from swarm_fdir.inspection.world import build_world
-    from swarm_fdir.planning.mission import PlanningOptions, plan_mission, predicted_h
+    from swarm_fdir.planning.mission import (
+        PlanningOptions,
+        plan_mission,
+        predicted_completion_s,
+        predicted_h,
+    )
     from swarm_fdir.planning.safe_set import SafeSet
     from swarm_fdir.scenario.views import target_model, world_spec
 
@@ -114,6 +127,8 @@ def plan_report(scenario: Any, args: argparse.Namespace) -> dict[str, Any]:
         seed=scenario.seed if args.seed is None else args.seed,
         transfer_orbits=args.transfer_orbits,
         n_impulses=args.impulses,
+        objective=args.objective,
+        completion_h=scenario.planning.completion_fraction * h0,
     )
     lost = set(args.without or ())
     if not lost < set(range(scenario.agents.count)):
@@ -133,6 +148,9 @@ def plan_report(scenario: Any, args: argparse.Namespace) -> dict[str, Any]:
     target = target_model(scenario, world)
     plan = plan_mission(target, scenario.target.prior_variance, starts, options, include=world.pros)
     h_fixed = predicted_h(target, scenario.target.prior_variance, own, options)
+    w = scenario.target.prior_variance
+    t_planned = predicted_completion_s(target, w, plan.pros, options)
+    t_fixed = predicted_completion_s(target, w, own, options)
     agents = []
     for k, (i, pro) in enumerate(zip(ids, plan.pros, strict=True)):
         impulses = []
@@ -171,10 +189,14 @@ def plan_report(scenario: Any, args: argparse.Namespace) -> dict[str, Any]:
             "candidates": len(plan.candidates),
             "seed": options.seed,
             "transfer_s": plan.transfer_end_s - plan.transfer_start_s,
+            "objective": options.objective,
+            "completion_h": options.completion_h,
         },
         "h_prior": plan.h_prior,
         "h_planned": plan.assignment.h,
         "h_scenario_pros": h_fixed,
+        "time_to_complete_planned_s": t_planned,
+        "time_to_complete_scenario_pros_s": t_fixed,
         "cost": plan.assignment.cost,
         "delta_v_total_mps": float(sum(plan.delta_v_mps)),
         "agents": agents,
@@ -191,7 +213,10 @@ def format_report(report: dict[str, Any]) -> str:
         f"candidates, keep-out {o['keep_out_radius_m']:.1f} m, separation "
         f"{o['min_separation_m']:.1f} m, reach {o['max_range_m']:.0f} m",
         f"  H: prior {report['h_prior']:.4g}, planned {report['h_planned']:.4g}, "
-        f"scenario PROs {report['h_scenario_pros']:.4g}",
+        f"scenario PROs {report['h_scenario_pros']:.4g} (objective {o['objective']})",
+        f"  predicted time to complete (H <= {o['completion_h']:.4g}): planned "
+        f"{_seconds(report['time_to_complete_planned_s'])}, scenario PROs "
+        f"{_seconds(report['time_to_complete_scenario_pros_s'])} (PROs flown from the start)",
         "  agent  rho_x_m  rho_y_m  rho_z_m  alpha_deg  beta_deg  H_reduction  delta_v_mps",
     ]
     for a in report["agents"]:
@@ -207,3 +232,8 @@ def format_report(report: dict[str, Any]) -> str:
         f"{len(report['safe_set_violations'])}"
     )
     return "\n".join(lines)
+
+
+def _seconds(t: float | None) -> str:
+    """``t`` in whole seconds, or "not within the horizon"."""
+    return "not within the horizon" if t is None else f"{t:.0f} s"
