@@ -13,7 +13,12 @@ run is fault-free: any alarm is a false one) and a figure of the true H over tim
 
 Tuned on ``scenarios/short.toml`` (the planning parameters below), reported on the others.
 
-Usage: ``python bench/bench_flight.py [--random 20] [--out DIR] [--only NAME]``.
+With ``--truth-top K`` all ``--random`` sets are ranked by the assignment's predictor (time to
+complete, then final H, flown from t = 0 on a 10 s grid) and only the best K are run in the truth
+(on the default geometry the predictor's ranking of 20 sets matched the truth's, each predicted
+time within 10 s of the truth's: docs/planning.md).
+
+Usage: ``python bench/bench_flight.py [--random 20] [--truth-top K] [--out DIR] [--only NAME]``.
 """
 
 from __future__ import annotations
@@ -120,6 +125,21 @@ def random_sets(s, count: int, seed: int) -> list[tuple]:
     return out
 
 
+def predicted_key(s, pros: tuple) -> tuple[float, float]:
+    """(predicted time to complete or inf, predicted final H) of ``pros`` flown from t = 0 over
+    the run, by the assignment's predictor on a 10 s grid (``planning.mission``)."""
+    from swarm_fdir.planning.mission import predicted_completion_s, predicted_h
+    from swarm_fdir.scenario.views import planning_options, target_model
+
+    world = world_for(s.public())
+    options = dataclasses.replace(
+        planning_options(s, world), horizon_s=s.time.duration_s, grid_step_s=10.0
+    )
+    tm = target_model(s, world)
+    t = predicted_completion_s(tm, s.target.prior_variance, pros, options)
+    return (np.inf if t is None else t, predicted_h(tm, s.target.prior_variance, pros, options))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--random", type=int, default=20)
@@ -127,12 +147,18 @@ def main() -> None:
         "--orbits", type=float, default=0.5, help="run length of the default-based geometries"
     )
     ap.add_argument("--only", default=None)
+    ap.add_argument(
+        "--truth-top",
+        type=int,
+        default=0,
+        help="run only the K random sets the predictor ranks best (0: run all)",
+    )
     ap.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="bench-flight-"))
     rows = []
     for name, s in geometries(tmp, args.orbits):
-        if args.only and args.only not in name:
+        if args.only and not any(part in name for part in args.only.split(",")):
             continue
         fixed = run(s, tmp / f"{s.name}-fixed")
         informed_s = dataclasses.replace(s, planning=PlanningConfig(**PLANNING))
@@ -142,7 +168,11 @@ def main() -> None:
         assigned_s = dataclasses.replace(s, planning=PlanningConfig(**ASSIGNED))
         assigned = run(assigned_s, tmp / f"{s.name}-assigned")
         rand = []
-        for j, pros in enumerate(random_sets(s, args.random, seed=1000)):
+        sets = random_sets(s, args.random, seed=1000)
+        if args.truth_top:  # only the best-predicted sets are run (the predictor's rank)
+            order = sorted(range(len(sets)), key=lambda j: predicted_key(s, sets[j]))
+            sets = [sets[j] for j in order[: args.truth_top]]
+        for j, pros in enumerate(sets):
             rs = dataclasses.replace(s, agents=dataclasses.replace(s.agents, pros=pros))
             rand.append(run(rs, tmp / f"{s.name}-random{j}"))
         best = min(rand, key=lambda r: (r["metric_t"] or np.inf, r["h_final"])) if rand else None

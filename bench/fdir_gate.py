@@ -35,6 +35,8 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+import numpy as np
+
 DETECT_WINDOWS = 10
 
 
@@ -81,7 +83,7 @@ def _jobs(args: argparse.Namespace) -> list[dict]:
                     },
                 )
             if args.planning != "fixed":  # issue 33: FDIR with the orbit assignment on
-                doc = apply_overrides(doc, {"planning.pros": args.planning})
+                doc = apply_overrides(doc, planning_overrides(doc, args.planning))
             if args.actuation_latency_ticks:  # in each case's own ticks (dt_s varies)
                 lag_s = args.actuation_latency_ticks * doc["time"]["dt_s"]
                 doc = apply_overrides(doc, {"sensor.actuation_latency_s": lag_s})
@@ -99,6 +101,32 @@ def _jobs(args: argparse.Namespace) -> list[dict]:
                 }
             )
     return jobs
+
+
+def planning_overrides(doc: dict, pros: str) -> dict:
+    """``[planning]`` of a suite case with the orbit assignment on: ``pros`` and a safe set that
+    the case's own PROs satisfy (the suite's meshes and PROs span 1-15 m, where the default
+    10 m separation and +5 m keep-out leave no safe orbit): keep-out and separation at 85 % of
+    the own PROs' smallest range and pairwise distance over a period, less a margin of 10 %
+    of them (at most the default 2 m) that the planner keeps beyond the checked bounds."""
+    from swarm_fdir.planning.family import period_grid_s, pro_positions_grid_m
+    from swarm_fdir.planning.safe_set import min_pairwise_separation_m
+    from swarm_fdir.scenario import parse_scenario
+
+    s = parse_scenario(doc, base_dir=Path("."))
+    n = s.orbit.mean_motion_rad_s
+    pos = pro_positions_grid_m(tuple(s.agents.pros), n, period_grid_s(n))
+    r = float(np.linalg.norm(pos, axis=2).min())
+    sep = min_pairwise_separation_m(pos)
+    off = ~np.eye(len(pos), dtype=bool)
+    d = float(sep[off].min()) if off.any() else r
+    margin = min(2.0, 0.1 * r, 0.1 * d)
+    return {
+        "planning.pros": pros,
+        "planning.keep_out_m": max(0.01, 0.85 * r - margin),
+        "planning.min_separation_m": max(0.0, 0.85 * d - margin),
+        "planning.margin_m": margin,
+    }
 
 
 def origin_s(s) -> float | None:

@@ -178,3 +178,16 @@ def test_an_assigned_run_as_processes_equals_the_in_process_run(tmp_path) -> Non
     assert ev_a == ev_b  # every process computed the same PROs
     assert comparable(sum_a) == comparable(sum_b)
     assert sum_a["mission"]["pros"] == "assigned"
+
+
+def test_a_planned_run_with_no_safe_pro_fails_before_anything_starts(tmp_path) -> None:
+    from tests.e2e_util import fdir
+
+    scn = tmp_path / "nosafe.toml"
+    scn.write_text(SHORT.read_text() + '\n[planning]\npros = "assigned"\nkeep_out_m = 200.0\n')
+    out = tmp_path / "out"
+    proc = fdir("run", str(scn), "--out", str(out), "--quiet", "--no-viz", "--in-process")
+    assert proc.returncode == 2
+    line = proc.stderr.strip().splitlines()[-1]
+    assert "[planning]" in line and "keep_out_m" in line and "Traceback" not in proc.stderr
+    assert not (out / "events.jsonl").exists()

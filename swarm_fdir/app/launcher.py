@@ -36,7 +36,7 @@ from swarm_fdir.app.process import EOF, ManagedProcess, ProcessStartError, raise
 from swarm_fdir.app.progress import Progress
 from swarm_fdir.inspection.poi_check import warning_line as poi_warning
 from swarm_fdir.jsonfile import write_json_atomic
-from swarm_fdir.scenario import Scenario
+from swarm_fdir.scenario import PlanningConfig, Scenario
 from swarm_fdir.wire import keys
 from swarm_fdir.wire.exitcodes import ExitCode
 from swarm_fdir.wire.shell import BadInput
@@ -131,6 +131,7 @@ def execute(opts: RunOptions, scenario: Scenario) -> LaunchResult:
         except SecurityError as exc:
             raise BadInput(str(exc)) from None
     check_memory(scenario, processes=not opts.in_process)
+    check_planning(scenario)
     out = Path(opts.out)
     lock = lock_out_dir(out)  # one launch per --out at a time, held until this returns
     try:
@@ -205,6 +206,39 @@ def check_memory(scenario: Scenario, *, processes: bool = True) -> None:
     from swarm_fdir.wire.shell import check_resources
 
     check_resources(scenario, in_process=not processes)
+
+
+def check_planning(scenario: Scenario) -> None:
+    """:class:`BadInput` (one line naming ``[planning]``) if a planned run's safe set admits no
+    candidate PROs (a keep-out and reach that leave no safe orbit: ``planning.family``), before
+    anything starts; for ``pros = "assigned"`` the assignment itself is made here (and cached
+    for this process)."""
+    if scenario.planning.pros == "fixed":
+        return
+    from swarm_fdir.planning.family import candidate_pros
+    from swarm_fdir.scenario.views import planning_options
+    from swarm_fdir.wire.worldcache import world_for
+
+    public = scenario.public()
+    base = world_for(dataclasses.replace(public, planning=PlanningConfig()))
+    options = planning_options(public, base)
+    try:
+        candidate_pros(
+            options.n_candidates,
+            base.n_rad_s,
+            seed=options.seed,
+            keep_out_radius_m=options.safe.keep_out_radius_m,
+            reach_m=options.safe.max_range_m,
+            include=base.pros,
+        )
+        world_for(public)
+    except ValueError as exc:
+        raise BadInput(
+            f"[planning] pros = {scenario.planning.pros!r}: no safe PRO set ({exc}) with keep-out "
+            f"{options.safe.keep_out_radius_m:.1f} m (planning.keep_out_m + margin_m) and reach "
+            f"{options.safe.max_range_m:.1f} m (sensor.max_range_m); lower planning.keep_out_m, "
+            "margin_m or min_separation_m, or raise sensor.max_range_m"
+        ) from None
 
 
 def _ship_scenario(scenario: Scenario, out: Path) -> Path:
