@@ -1,16 +1,24 @@
 """Benchmark of flying the plan (issue 33, item 4; docs/planning.md, "Flying the plan").
 
-For each geometry: the scenario's fixed PROs, the informative PROs flown (``[planning] pros =
-"informative"``, from the scenario's PROs, execution errors at their defaults) and the best of
-``--random`` random safe PRO sets (fixed, drawn from the planning package's safe candidate
-generator, pairwise at least the minimum separation apart), each a full in-process run; the
-metric is the mission block's ``time_to_complete_s`` where the runs complete, else the final
-true ``H``. Also: the fuel spent, the safe-set violations in the truth, the alarms raised (every
+For each geometry: the scenario's fixed PROs; the informative PROs flown (``[planning] pros =
+"informative"``, from the scenario's PROs, execution errors at their defaults), with the
+assignment's two objectives (``objective = "horizon"``: H at the horizon, ``"time"``: the
+predicted time to complete); the assigned PROs (``pros = "assigned"``, ``objective = "time"``:
+the orbit assignment before the run, the swarm deployed on them at t = 0 like the fixed and
+random sets, so the comparison is between PRO sets alone); and the best of ``--random`` random
+safe PRO sets (fixed, drawn from the planning package's safe candidate generator, pairwise at
+least the minimum separation apart), each a full in-process run; the metric is the mission
+block's ``time_to_complete_s`` where the runs complete, else the final true ``H``. Also: the fuel spent, the safe-set violations in the truth, the alarms raised (every
 run is fault-free: any alarm is a false one) and a figure of the true H over time.
 
 Tuned on ``scenarios/short.toml`` (the planning parameters below), reported on the others.
 
-Usage: ``python bench/bench_flight.py [--random 20] [--out DIR] [--only NAME]``.
+With ``--truth-top K`` all ``--random`` sets are ranked by the assignment's predictor (time to
+complete, then final H, flown from t = 0 on a 10 s grid) and only the best K are run in the truth
+(on the default geometry the predictor's ranking of 20 sets matched the truth's, each predicted
+time within 10 s of the truth's: docs/planning.md).
+
+Usage: ``python bench/bench_flight.py [--random 20] [--truth-top K] [--out DIR] [--only NAME]``.
 """
 
 from __future__ import annotations
@@ -42,6 +50,8 @@ PLANNING = {
     "transfer_orbits": 0.1,
     "fuel_weight": 3e-4,
 }
+# the orbit assignment before the run (not tuned: the objective's and the scenario's defaults)
+ASSIGNED = {"pros": "assigned", "objective": "time"}
 
 
 def geometries(tmp: Path, duration_orbits: float):
@@ -115,6 +125,21 @@ def random_sets(s, count: int, seed: int) -> list[tuple]:
     return out
 
 
+def predicted_key(s, pros: tuple) -> tuple[float, float]:
+    """(predicted time to complete or inf, predicted final H) of ``pros`` flown from t = 0 over
+    the run, by the assignment's predictor on a 10 s grid (``planning.mission``)."""
+    from swarm_fdir.planning.mission import predicted_completion_s, predicted_h
+    from swarm_fdir.scenario.views import planning_options, target_model
+
+    world = world_for(s.public())
+    options = dataclasses.replace(
+        planning_options(s, world), horizon_s=s.time.duration_s, grid_step_s=10.0
+    )
+    tm = target_model(s, world)
+    t = predicted_completion_s(tm, s.target.prior_variance, pros, options)
+    return (np.inf if t is None else t, predicted_h(tm, s.target.prior_variance, pros, options))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--random", type=int, default=20)
@@ -122,22 +147,43 @@ def main() -> None:
         "--orbits", type=float, default=0.5, help="run length of the default-based geometries"
     )
     ap.add_argument("--only", default=None)
+    ap.add_argument(
+        "--truth-top",
+        type=int,
+        default=0,
+        help="run only the K random sets the predictor ranks best (0: run all)",
+    )
     ap.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="bench-flight-"))
     rows = []
     for name, s in geometries(tmp, args.orbits):
-        if args.only and args.only not in name:
+        if args.only and not any(part in name for part in args.only.split(",")):
             continue
         fixed = run(s, tmp / f"{s.name}-fixed")
         informed_s = dataclasses.replace(s, planning=PlanningConfig(**PLANNING))
         informed = run(informed_s, tmp / f"{s.name}-informative")
+        timed_s = dataclasses.replace(s, planning=PlanningConfig(**PLANNING, objective="time"))
+        timed = run(timed_s, tmp / f"{s.name}-informative-time")
+        assigned_s = dataclasses.replace(s, planning=PlanningConfig(**ASSIGNED))
+        assigned = run(assigned_s, tmp / f"{s.name}-assigned")
         rand = []
-        for j, pros in enumerate(random_sets(s, args.random, seed=1000)):
+        sets = random_sets(s, args.random, seed=1000)
+        if args.truth_top:  # only the best-predicted sets are run (the predictor's rank)
+            order = sorted(range(len(sets)), key=lambda j: predicted_key(s, sets[j]))
+            sets = [sets[j] for j in order[: args.truth_top]]
+        for j, pros in enumerate(sets):
             rs = dataclasses.replace(s, agents=dataclasses.replace(s.agents, pros=pros))
             rand.append(run(rs, tmp / f"{s.name}-random{j}"))
         best = min(rand, key=lambda r: (r["metric_t"] or np.inf, r["h_final"])) if rand else None
-        row = {"geometry": name, "fixed": fixed, "informative": informed, "best_random": best}
+        row = {
+            "geometry": name,
+            "fixed": fixed,
+            "informative": informed,
+            "informative_time": timed,
+            "assigned": assigned,
+            "best_random": best,
+        }
         row["random_alarms"] = sum(r["alarms"] for r in rand)
         row["random_violations"] = sum(r["violations"] for r in rand)
         rows.append(row)
@@ -148,7 +194,9 @@ def main() -> None:
 
         print(f"== {name} ({s.agents.count} agents, {s.time.duration_s:.0f} s)", flush=True)
         print(f"   fixed        {fmt(fixed)}")
-        print(f"   informative  {fmt(informed)}")
+        print(f"   informative  {fmt(informed)}  (flown, objective horizon)")
+        print(f"   informative  {fmt(timed)}  (flown, objective time)")
+        print(f"   assigned     {fmt(assigned)}  (deployed at t = 0, objective time)")
         if best:
             print(
                 f"   best random  {fmt(best)}  (of {len(rand)}; their alarms {row['random_alarms']}, violations {row['random_violations']})",
@@ -169,7 +217,13 @@ def figure(rows: list[dict], path: Path) -> None:
 
     fig, axes = plt.subplots(1, len(rows), figsize=(4 * len(rows), 3.2), squeeze=False)
     for ax, row in zip(axes[0], rows, strict=True):
-        for key, style in (("fixed", "-"), ("informative", "-"), ("best_random", ":")):
+        for key, style in (
+            ("fixed", "-"),
+            ("informative", "-"),
+            ("informative_time", "-"),
+            ("assigned", "-"),
+            ("best_random", ":"),
+        ):
             r = row[key]
             if r and r["h_series"]:
                 t, h = zip(*r["h_series"], strict=True)

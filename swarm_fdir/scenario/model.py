@@ -60,6 +60,7 @@ __all__ = [
     "OrbitConfig",
     "PLANNING_PROS",
     "REPLAN_STARTS",
+    "PLANNING_OBJECTIVES",
     "PLANNING_STARTS",
     "PlanningConfig",
     "Scenario",
@@ -418,11 +419,12 @@ class AgentsConfig:
     pros: tuple[Pro, ...]
 
 
-PLANNING_PROS: Final = ("fixed", "informative")
+PLANNING_PROS: Final = ("fixed", "informative", "assigned")
 REPLAN_STARTS: Final = ("report", "plan")
 """Where a re-plan starts each agent (``[recovery] replan_start``): ``report``, its newest
 reported navigation state propagated to the re-plan's start; ``plan``, its planned state."""
 PLANNING_STARTS: Final = ("on_pro", "deployment")
+PLANNING_OBJECTIVES: Final = ("horizon", "time")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -430,8 +432,10 @@ class PlanningConfig:
     """``[planning]``: the orbit assignment phase and the maneuvers flown (docs/planning.md).
 
     Attributes:
-        pros: ``fixed`` (the scenario's PROs, nobody thrusts: every published result) or
-            ``informative`` (the ground assigns PROs at tick 0 and commands the insertions).
+        pros: ``fixed`` (the scenario's PROs, nobody thrusts: every published result),
+            ``informative`` (the ground assigns PROs at tick 0 and commands the insertions) or
+            ``assigned`` (the orbit assignment happens before the run and the swarm is deployed
+            on the assigned PROs at t = 0: nobody thrusts; ``scenario.views.assigned_pros``).
         horizon_s: information horizon of the assignment [s]; 0: the run, at most 2 orbits.
         fuel_weight: lambda, in units of the prior cost ``H0`` per m/s.
         keep_out_m: keep-out radius around the target centre [m]; 0: bounding radius + 5 m.
@@ -455,6 +459,10 @@ class PlanningConfig:
         station_keeping_tolerance_m: the tolerance [m]; 0 (the default): ``margin_m / 2``.
         station_keeping_orbits: a correction's time of flight [orbits].
         station_keeping_impulses: a correction's allowed impulse times (both ends included).
+        objective: what the orbit assignment minimises: ``horizon`` (the predicted H at the
+            horizon's end, plus fuel) or ``time`` (the predicted time until H reaches the
+            completion level, plus fuel; H at the horizon where no assignment reaches it:
+            ``planning.assignment.fastest_assign``).
     """
 
     pros: str = "fixed"
@@ -476,6 +484,7 @@ class PlanningConfig:
     station_keeping_tolerance_m: float = 0.0
     station_keeping_orbits: float = 0.1
     station_keeping_impulses: int = 3
+    objective: str = "horizon"
 
     @property
     def tolerance_m(self) -> float:
