@@ -161,7 +161,9 @@ def main() -> None:
         if args.only and not any(part in name for part in args.only.split(",")):
             continue
         fixed = run(s, tmp / f"{s.name}-fixed")
-        informed_s = dataclasses.replace(s, planning=PlanningConfig(**PLANNING))
+        informed_s = dataclasses.replace(
+            s, planning=PlanningConfig(**PLANNING, objective="horizon")
+        )
         informed = run(informed_s, tmp / f"{s.name}-informative")
         timed_s = dataclasses.replace(s, planning=PlanningConfig(**PLANNING, objective="time"))
         timed = run(timed_s, tmp / f"{s.name}-informative-time")

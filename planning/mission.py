@@ -74,7 +74,7 @@ class PlanningOptions:
     n_impulses: int = 7
     path_samples: int = 61
     predict_from_s: float = 0.0
-    objective: str = "horizon"
+    objective: str = "time"
     completion_h: float = 0.0
 
 

@@ -84,7 +84,7 @@ def test_re_planning_without_a_lost_agent(tmp_path: Path, capsys) -> None:
 def test_the_time_objective_is_predicted_to_complete_no_later(tmp_path: Path, capsys) -> None:
     """``--objective time``: the assignment predicted to reach the completion level soonest
     (docs/planning.md, "The time objective"); free fuel, so both objectives may move anyone."""
-    horizon, _ = _plan(tmp_path, capsys, "--fuel-weight", "0")
+    horizon, _ = _plan(tmp_path, capsys, "--fuel-weight", "0", "--objective", "horizon")
     timed, printed = _plan(tmp_path, capsys, "--fuel-weight", "0", "--objective", "time")
     assert timed["options"]["objective"] == "time"
     t_h = horizon["time_to_complete_planned_s"] or math.inf

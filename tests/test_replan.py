@@ -345,8 +345,8 @@ def _run(tmp_path, tag: str, *, replan=True, check=False, faults=(), prepare=Non
         faults=faults,
         recovery=RecoveryConfig(enabled=True, replan=replan, check_passivation=check),
         time=dataclasses.replace(s.time, duration_s=planning.pop("duration_s", 600.0)),
-        planning=dataclasses.replace(
-            s.planning, transfer_orbits=0.03, fuel_weight=3e-4, **planning
+        planning=dataclasses.replace(  # the objective issue 34's re-plans were measured with
+            s.planning, transfer_orbits=0.03, fuel_weight=3e-4, objective="horizon", **planning
         ),
     )
     cores: dict = {}

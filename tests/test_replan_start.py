@@ -106,6 +106,7 @@ def _landing(tmp_path, start: str) -> dict[int, float]:
         planning=dataclasses.replace(
             s.planning,
             pros="informative",
+            objective="horizon",  # the objective this case was set up with
             transfer_orbits=0.03,
             fuel_weight=3e-4,
             plan_start_s=60.0,

@@ -16,8 +16,9 @@ default derived from the scenario:
   ``--start-offset-m D`` a deployment train at rest on the V-bar behind the target, agent i at
   ``y = -(D + 2 i d_min)`` (an HCW equilibrium), inserted in ``--transfer-orbits`` (0.75) orbits
   with ``--impulses`` (7) allowed impulse times;
-- ``--objective``: ``horizon`` (H at the horizon + fuel) or ``time`` (the predicted time until H
-  reaches ``[planning] completion_fraction`` of ``H0``, + fuel; docs/planning.md);
+- ``--objective``: ``time`` (the default: the predicted time until H reaches ``[planning]
+  completion_fraction`` of ``H0``, + fuel; docs/planning.md) or ``horizon`` (H at the horizon +
+  fuel);
 - ``--without ID`` (repeatable): re-plan for the swarm that lost these agents (the others start
   on their scenario PROs; ``h_scenario_pros`` is then what the survivors' PROs alone give).
 """
@@ -64,8 +65,8 @@ def add_parser(sub: Any) -> None:
     p.add_argument(
         "--objective",
         choices=("horizon", "time"),
-        default="horizon",
-        help="minimise H at the horizon (default) or the predicted time to complete",
+        default="time",
+        help="minimise the predicted time to complete (default) or H at the horizon",
     )
     p.add_argument("--impulses", type=int, default=7, help="allowed impulse times (7)")
 

@@ -71,7 +71,7 @@ _OFF_BY_DEFAULT: Final[Mapping[str, Mapping[str, object]]] = MappingProxyType(
                 "station_keeping_tolerance_m": 0.0,
                 "station_keeping_orbits": 0.1,
                 "station_keeping_impulses": 3,
-                "objective": "horizon",
+                "objective": "time",
             }
         ),
     }

@@ -484,7 +484,7 @@ class PlanningConfig:
     station_keeping_tolerance_m: float = 0.0
     station_keeping_orbits: float = 0.1
     station_keeping_impulses: int = 3
-    objective: str = "horizon"
+    objective: str = "time"
 
     @property
     def tolerance_m(self) -> float:
