@@ -419,8 +419,26 @@ def _to_dict(msg: Message) -> dict[str, Any]:
     return out
 
 
+# The wire identity a message carries in its instance dict (not a field: no ``__eq__``, no
+# codec, no ``dataclasses.replace`` sees it). Messages are frozen and no one writes into their
+# arrays, so a message's bytes never change once it is built:
+# * ``_SENT``: the bytes :func:`digest` encoded our own message to; :func:`encode` (the shell
+#   publishing it, the harness's codec path) returns them instead of encoding it a second time;
+# * ``_FP``: the :func:`digest`, set by :func:`digest` and, for the kinds in :data:`DIGESTED`
+#   (the ones a receiver digests: the sensor-frame chain, the bundles comms and the sim name by
+#   digest), by :func:`decode` from the bytes received, so no receiver re-encodes a message to
+#   fingerprint it. Bytes our ``encode`` wrote decode and re-encode to the same bytes (canonical
+#   msgpack: the chain of every run depends on it, tested), so the two digests are equal.
+# ``wire_record`` carries both into the record it makes (it has the same encoding: tested).
+_SENT = "_wire_sent"
+_FP = "_wire_fp"
+
+
 def encode(msg: Message) -> bytes:
-    """Serialise a message to msgpack bytes."""
+    """Serialise a message to msgpack bytes (the ones :func:`digest` made, if it did)."""
+    sent = msg.__dict__.get(_SENT)
+    if sent is not None:
+        return sent
     return msgpack.packb(_to_dict(msg), use_bin_type=True)
 
 
@@ -432,7 +450,8 @@ def wire_record(msg: Message) -> Message:
     in-process harness) holds a record its publisher can no longer change, with the values and
     types a process receiving the bytes would hold (tested equal, ``tests/test_inprocess.py``).
     A message that needs no change is returned as it is. Our own messages only: nothing is
-    validated (``decode`` does that for whatever comes over a wire)."""
+    validated (``decode`` does that for whatever comes over a wire). A record keeps its
+    message's wire identity (``_SENT``, ``_FP``): it encodes to the same bytes."""
     changes = {}
     for name in _codec(type(msg)).names:
         value = getattr(msg, name)
@@ -947,8 +966,18 @@ def message_problem(msg: Message, limits: Limits) -> str | None:
 def digest(msg: Message) -> int:
     """A 63-bit fingerprint of a message's wire bytes (BLAKE2b, 8 bytes, top bit dropped: a
     msgpack int64), never 0. A step and a frame name the bundle they vouch for by it, so that
-    a receiver holding several copies of a slot takes the one the chain of its clock names."""
-    return fingerprint(encode(msg))
+    a receiver holding several copies of a slot takes the one the chain of its clock names.
+
+    Computed once per message: a decoded message of a :data:`DIGESTED` kind has it from the
+    bytes it came in (:func:`decode`), our own keeps the bytes it was encoded to, which
+    :func:`encode` then returns (see ``_SENT``)."""
+    state = msg.__dict__
+    value = state.get(_FP)
+    if value is None:
+        data = msgpack.packb(_to_dict(msg), use_bin_type=True)
+        state[_SENT] = data
+        value = state[_FP] = fingerprint(data)
+    return value
 
 
 def fingerprint(data: bytes) -> int:
@@ -1010,16 +1039,25 @@ def decode(data: bytes) -> Message:
         raise SchemaError("wrong_type", "payload is not bytes")
     if len(data) > MAX_MESSAGE_BYTES:
         raise SchemaError("oversized", f"{len(data)} bytes")
+    data = bytes(data)
     try:
-        raw = msgpack.unpackb(bytes(data), raw=False, strict_map_key=True)
+        raw = msgpack.unpackb(data, raw=False, strict_map_key=True)
     except Exception as exc:  # msgpack raises several types for garbage
         raise SchemaError("not_msgpack", type(exc).__name__) from None
     try:
-        return _from_dict(raw)
+        msg = _from_dict(raw)
     except SchemaError:
         raise
     except (TypeError, ValueError, KeyError, AttributeError) as exc:
         raise SchemaError("wrong_shape", str(exc)[:120]) from None
+    if type(msg) in DIGESTED:  # its receiver digests it: from these bytes (see ``_FP``)
+        msg.__dict__[_FP] = fingerprint(data)
+    return msg
+
+
+DIGESTED: frozenset[type[Message]] = frozenset({SensorFrame, TxBundle})
+"""The kinds whose receivers take their :func:`digest` (the agent its sensor frame, comms and
+the sim the bundles): :func:`decode` fingerprints their bytes as it decodes them."""
 
 
 def kinds() -> tuple[str, ...]:
