@@ -1008,16 +1008,36 @@ object): a command's ``ints`` / ``floats`` are tuples, up to ``MAX_MESSAGE_BYTES
 
 def _tuple_bytes(value: tuple) -> int:
     """``TUPLE_ITEM_BYTES`` per item of ``value``, nested tuples counted the same way."""
-    return sum(TUPLE_ITEM_BYTES + (_tuple_bytes(v) if type(v) is tuple else 0) for v in value)
+    total = TUPLE_ITEM_BYTES * len(value)
+    for v in value:
+        if type(v) is tuple:
+            total += _tuple_bytes(v)
+    return total
+
+
+def _held_names(cls: type) -> tuple[str, ...]:
+    """The fields of ``cls`` that can hold memory (:func:`held_bytes`): arrays, tuples and
+    packets; a plain number, string or flag field counts 0 bytes there (cached per class)."""
+    names = _HELD_NAMES.get(cls)
+    if names is None:
+        hints = get_type_hints(cls, include_extras=True)
+        plain = ("int", "float", "str", "bool")
+        names = tuple(n for n in _codec(cls).names if _tag(hints[n]) not in plain)
+        _HELD_NAMES[cls] = names
+    return names
+
+
+_HELD_NAMES: dict[type, tuple[str, ...]] = {}
 
 
 def held_bytes(msg: Message) -> int:
     """An upper estimate of the memory a decoded message holds [bytes]: its float/int arrays
     (decoded arrays are views of the received bytes, which they keep alive) plus
     ``PACKET_OVERHEAD_BYTES`` per packet and for the message itself, ``TUPLE_ITEM_BYTES`` per
-    item of its tuples (look-ahead budgets)."""
+    item of its tuples (look-ahead budgets). Only the fields that can hold any are visited
+    (``_held_names``: a decoded message's plain fields are plain values)."""
     total = PACKET_OVERHEAD_BYTES
-    for name in _codec(type(msg)).names:
+    for name in _held_names(type(msg)):
         value = getattr(msg, name)
         if isinstance(value, np.ndarray):
             total += value.nbytes
