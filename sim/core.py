@@ -35,8 +35,6 @@ actually made is tracked here (the recording's ``H``).
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 
 from swarm_fdir.inspection.orbits import circular_chief_state_eci
@@ -66,6 +64,7 @@ from swarm_fdir.wire.schema import (
     Stop,
     TxBundle,
     digest,
+    replaced,
     vec3,
 )
 from swarm_fdir.wire.telemetry import ManeuverSample, TruthSample
@@ -455,7 +454,7 @@ class SimCore(CoreOutputs):
         for agent in live:
             # the chain: each frame names the one before it (an agent refuses a frame that
             # does not: a replay of another run), and a step must answer it (``_answers``)
-            sensor = dataclasses.replace(
+            sensor = replaced(
                 frames[agent],
                 rx_due=keys.agent_node(agent) in due,
                 prev_digest=self._sensor_digests.get((k - 1, agent), self.chain_anchor),

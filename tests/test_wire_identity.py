@@ -9,6 +9,7 @@ import dataclasses
 
 import msgpack
 import numpy as np
+import pytest
 
 from swarm_fdir.wire.schema import (
     PACKET_OVERHEAD_BYTES,
@@ -29,6 +30,7 @@ from swarm_fdir.wire.schema import (
     encode,
     fingerprint,
     held_bytes,
+    replaced,
     wire_record,
 )
 
@@ -164,3 +166,15 @@ def test_held_bytes_equals_the_every_field_walk() -> None:
     ]
     for msg in msgs:
         assert held_bytes(msg) == _reference_held_bytes(msg), type(msg).__name__
+
+
+def test_replaced_is_dataclasses_replace_without_the_identity() -> None:
+    frame = _frame(5)
+    digest(frame)
+    fast = replaced(frame, rx_due=True, prev_digest=42)
+    slow = dataclasses.replace(frame, rx_due=True, prev_digest=42)
+    assert _fresh_encode(fast) == _fresh_encode(slow) and encode(fast) == encode(slow)
+    assert digest(fast) == digest(slow) != digest(frame)
+    assert frame.prev_digest == 12345 and not frame.rx_due  # the original is left as it was
+    with pytest.raises(TypeError, match="no fields"):
+        replaced(frame, not_a_field=1)

@@ -472,6 +472,19 @@ def _with_fields(msg: Any, changes: dict[str, Any]) -> Any:
     return new
 
 
+def replaced(msg: Any, **changes: Any) -> Any:
+    """``dataclasses.replace(msg, **changes)`` of a message without the call through its
+    ``__init__`` (``_with_fields``); the copy has fields of its own, so it drops the wire
+    identity ``msg`` may carry (``_SENT``, ``_FP``). Field names are checked."""
+    unknown = set(changes) - set(_codec(type(msg)).names)
+    if unknown:
+        raise TypeError(f"{type(msg).__name__} has no fields {sorted(unknown)}")
+    new = _with_fields(msg, changes)
+    new.__dict__.pop(_SENT, None)
+    new.__dict__.pop(_FP, None)
+    return new
+
+
 def _wire_value(value: Any) -> Any:
     """One field of :func:`wire_record` (the inverse path of ``_encode_value``)."""
     kind = type(value)
