@@ -76,11 +76,20 @@ def camera_rotation(boresight: np.ndarray) -> np.ndarray:
     along z), so the frustum keeps a steady roll.
     """
     fwd = boresight / np.linalg.norm(boresight)
-    up = np.array([0.0, 0.0, 1.0]) if abs(fwd[2]) < 0.95 else np.array([1.0, 0.0, 0.0])
-    right = np.cross(fwd, up)
+    up = (0.0, 0.0, 1.0) if abs(fwd[2]) < 0.95 else (1.0, 0.0, 0.0)
+    right = np.array(_cross(fwd.tolist(), up))
     right /= np.linalg.norm(right)
-    down = np.cross(fwd, right)
-    return np.column_stack([right, down, fwd])
+    down = _cross(fwd.tolist(), right.tolist())
+    return np.array([[right[j], down[j], fwd[j]] for j in range(3)])
+
+
+def _cross(a: list[float] | tuple[float, ...], b: list[float] | tuple[float, ...]) -> tuple:
+    """``np.cross`` of two 3-vectors in floats: its products and differences, in its order
+    (``a1 b2 - a2 b1``, ``a2 b0 - a0 b2``, ``a0 b1 - a1 b0``), so the same bits without its
+    array set-up (it was most of a camera pose's cost in the recording)."""
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    return (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
 
 
 VIEW_FOV_Y_RAD = math.radians(50.0)

@@ -35,6 +35,26 @@ def test_camera_rotation_is_proper_and_looks_along_the_boresight(boresight) -> N
     assert np.allclose(r[:, 2], b)  # RDF: forward is the third column
 
 
+def test_camera_rotation_is_the_numpy_cross_form_bit_for_bit() -> None:
+    """The recording's camera poses are the ones ``np.cross`` gave (issue 38: the same products
+    in floats), on both branches of the "down" reference."""
+
+    def with_np_cross(boresight: np.ndarray) -> np.ndarray:
+        fwd = boresight / np.linalg.norm(boresight)
+        up = np.array([0.0, 0.0, 1.0]) if abs(fwd[2]) < 0.95 else np.array([1.0, 0.0, 0.0])
+        right = np.cross(fwd, up)
+        right /= np.linalg.norm(right)
+        return np.column_stack([right, np.cross(fwd, right), fwd])
+
+    rng = np.random.default_rng(38)
+    vectors = rng.normal(size=(2000, 3))
+    vectors[:200, 2] = 40.0  # along z: the +x reference
+    for v in vectors:
+        r = camera_rotation(v)
+        assert r.dtype == np.float64 and r.shape == (3, 3)
+        assert r.tobytes() == with_np_cross(v).tobytes()
+
+
 def test_poses_and_scalars_read_back_from_a_recording(tmp_path) -> None:
     from swarm_fdir.wire.viz import Recorder
 
