@@ -419,8 +419,26 @@ def _to_dict(msg: Message) -> dict[str, Any]:
     return out
 
 
+# The wire identity a message carries in its instance dict (not a field: no ``__eq__``, no
+# codec, no ``dataclasses.replace`` sees it). Messages are frozen and no one writes into their
+# arrays, so a message's bytes never change once it is built:
+# * ``_SENT``: the bytes :func:`digest` encoded our own message to; :func:`encode` (the shell
+#   publishing it, the harness's codec path) returns them instead of encoding it a second time;
+# * ``_FP``: the :func:`digest`, set by :func:`digest` and, for the kinds in :data:`DIGESTED`
+#   (the ones a receiver digests: the sensor-frame chain, the bundles comms and the sim name by
+#   digest), by :func:`decode` from the bytes received, so no receiver re-encodes a message to
+#   fingerprint it. Bytes our ``encode`` wrote decode and re-encode to the same bytes (canonical
+#   msgpack: the chain of every run depends on it, tested), so the two digests are equal.
+# ``wire_record`` carries both into the record it makes (it has the same encoding: tested).
+_SENT = "_wire_sent"
+_FP = "_wire_fp"
+
+
 def encode(msg: Message) -> bytes:
-    """Serialise a message to msgpack bytes."""
+    """Serialise a message to msgpack bytes (the ones :func:`digest` made, if it did)."""
+    sent = msg.__dict__.get(_SENT)
+    if sent is not None:
+        return sent
     return msgpack.packb(_to_dict(msg), use_bin_type=True)
 
 
@@ -432,7 +450,8 @@ def wire_record(msg: Message) -> Message:
     in-process harness) holds a record its publisher can no longer change, with the values and
     types a process receiving the bytes would hold (tested equal, ``tests/test_inprocess.py``).
     A message that needs no change is returned as it is. Our own messages only: nothing is
-    validated (``decode`` does that for whatever comes over a wire)."""
+    validated (``decode`` does that for whatever comes over a wire). A record keeps its
+    message's wire identity (``_SENT``, ``_FP``): it encodes to the same bytes."""
     changes = {}
     for name in _codec(type(msg)).names:
         value = getattr(msg, name)
@@ -450,6 +469,19 @@ def _with_fields(msg: Any, changes: dict[str, Any]) -> Any:
     new = object.__new__(type(msg))
     new.__dict__.update(msg.__dict__)
     new.__dict__.update(changes)
+    return new
+
+
+def replaced(msg: Any, **changes: Any) -> Any:
+    """``dataclasses.replace(msg, **changes)`` of a message without the call through its
+    ``__init__`` (``_with_fields``); the copy has fields of its own, so it drops the wire
+    identity ``msg`` may carry (``_SENT``, ``_FP``). Field names are checked."""
+    unknown = set(changes) - set(_codec(type(msg)).names)
+    if unknown:
+        raise TypeError(f"{type(msg).__name__} has no fields {sorted(unknown)}")
+    new = _with_fields(msg, changes)
+    new.__dict__.pop(_SENT, None)
+    new.__dict__.pop(_FP, None)
     return new
 
 
@@ -947,8 +979,18 @@ def message_problem(msg: Message, limits: Limits) -> str | None:
 def digest(msg: Message) -> int:
     """A 63-bit fingerprint of a message's wire bytes (BLAKE2b, 8 bytes, top bit dropped: a
     msgpack int64), never 0. A step and a frame name the bundle they vouch for by it, so that
-    a receiver holding several copies of a slot takes the one the chain of its clock names."""
-    return fingerprint(encode(msg))
+    a receiver holding several copies of a slot takes the one the chain of its clock names.
+
+    Computed once per message: a decoded message of a :data:`DIGESTED` kind has it from the
+    bytes it came in (:func:`decode`), our own keeps the bytes it was encoded to, which
+    :func:`encode` then returns (see ``_SENT``)."""
+    state = msg.__dict__
+    value = state.get(_FP)
+    if value is None:
+        data = msgpack.packb(_to_dict(msg), use_bin_type=True)
+        state[_SENT] = data
+        value = state[_FP] = fingerprint(data)
+    return value
 
 
 def fingerprint(data: bytes) -> int:
@@ -979,16 +1021,36 @@ object): a command's ``ints`` / ``floats`` are tuples, up to ``MAX_MESSAGE_BYTES
 
 def _tuple_bytes(value: tuple) -> int:
     """``TUPLE_ITEM_BYTES`` per item of ``value``, nested tuples counted the same way."""
-    return sum(TUPLE_ITEM_BYTES + (_tuple_bytes(v) if type(v) is tuple else 0) for v in value)
+    total = TUPLE_ITEM_BYTES * len(value)
+    for v in value:
+        if type(v) is tuple:
+            total += _tuple_bytes(v)
+    return total
+
+
+def _held_names(cls: type) -> tuple[str, ...]:
+    """The fields of ``cls`` that can hold memory (:func:`held_bytes`): arrays, tuples and
+    packets; a plain number, string or flag field counts 0 bytes there (cached per class)."""
+    names = _HELD_NAMES.get(cls)
+    if names is None:
+        hints = get_type_hints(cls, include_extras=True)
+        plain = ("int", "float", "str", "bool")
+        names = tuple(n for n in _codec(cls).names if _tag(hints[n]) not in plain)
+        _HELD_NAMES[cls] = names
+    return names
+
+
+_HELD_NAMES: dict[type, tuple[str, ...]] = {}
 
 
 def held_bytes(msg: Message) -> int:
     """An upper estimate of the memory a decoded message holds [bytes]: its float/int arrays
     (decoded arrays are views of the received bytes, which they keep alive) plus
     ``PACKET_OVERHEAD_BYTES`` per packet and for the message itself, ``TUPLE_ITEM_BYTES`` per
-    item of its tuples (look-ahead budgets)."""
+    item of its tuples (look-ahead budgets). Only the fields that can hold any are visited
+    (``_held_names``: a decoded message's plain fields are plain values)."""
     total = PACKET_OVERHEAD_BYTES
-    for name in _codec(type(msg)).names:
+    for name in _held_names(type(msg)):
         value = getattr(msg, name)
         if isinstance(value, np.ndarray):
             total += value.nbytes
@@ -1010,16 +1072,25 @@ def decode(data: bytes) -> Message:
         raise SchemaError("wrong_type", "payload is not bytes")
     if len(data) > MAX_MESSAGE_BYTES:
         raise SchemaError("oversized", f"{len(data)} bytes")
+    data = bytes(data)
     try:
-        raw = msgpack.unpackb(bytes(data), raw=False, strict_map_key=True)
+        raw = msgpack.unpackb(data, raw=False, strict_map_key=True)
     except Exception as exc:  # msgpack raises several types for garbage
         raise SchemaError("not_msgpack", type(exc).__name__) from None
     try:
-        return _from_dict(raw)
+        msg = _from_dict(raw)
     except SchemaError:
         raise
     except (TypeError, ValueError, KeyError, AttributeError) as exc:
         raise SchemaError("wrong_shape", str(exc)[:120]) from None
+    if type(msg) in DIGESTED:  # its receiver digests it: from these bytes (see ``_FP``)
+        msg.__dict__[_FP] = fingerprint(data)
+    return msg
+
+
+DIGESTED: frozenset[type[Message]] = frozenset({SensorFrame, TxBundle})
+"""The kinds whose receivers take their :func:`digest` (the agent its sensor frame, comms and
+the sim the bundles): :func:`decode` fingerprints their bytes as it decodes them."""
 
 
 def kinds() -> tuple[str, ...]:
