@@ -185,6 +185,11 @@ class Detector(Protocol):
         predicted), or None without evidence: a quarantine's weight is its inverse."""
         ...
 
+    def note_nav_correction(self, agent: int, t_ns: int) -> None:
+        """``agent`` acked a navigation correction (``NavCorrection``) sent at ``t_ns``: it was
+        executed by then (the reported position moved without its velocity)."""
+        ...
+
     def position_residual_m(
         self, agent: int, since_t_ns: int = 0, windows: int = 1
     ) -> tuple[float, float, float] | None:
@@ -402,6 +407,8 @@ class GroundCore(CoreOutputs):
             self.events += acked
             for e in acked:  # the delivery delays of the recovery actions (summary)
                 self.command_acked_t_ns.setdefault(e.command_id, e.t_ns)
+                if e.command == NavCorrection.KIND and not e.refused:
+                    self.detector.note_nav_correction(agent, payload.t_ns)
                 if self.replanner is not None:
                     self.events += self.replanner.on_ack(
                         e.command_id, e.refused, k, t_ns, self.send_command

@@ -599,6 +599,15 @@ class FdirDetector:
         m = np.mean(rows, axis=0)
         return (float(m[0]), float(m[1]), float(m[2]))
 
+    def note_nav_correction(self, agent: int, t_ns: int) -> None:
+        """``agent`` executed a navigation correction (nav uplink) by ``t_ns``, its ack's time:
+        the kinematic drift test restarts after it (``ground.features``: a correction moves the
+        reported position without its velocity, which would read as a drift for
+        ``KINEMATIC_WINDOWS`` windows). An ack older than the one noted is ignored."""
+        if 0 <= agent < self.n:
+            st = self.state[agent]
+            st.nav_corrected_tick = max(st.nav_corrected_tick, round(t_ns / (self.dt_s * 1e9)))
+
     def information_ratio(self, agent: int, since_t_ns: int) -> float | None:
         """What the agent's booked information is worth: the information its reports say it
         gained from ``since_t_ns`` on over what its shadow predicts for the same windows. A

@@ -224,8 +224,13 @@ class FeatureExtractor:
             ),
         }
         if self.kinematic:  # fdir.drift_test = "kinematic": the drift the velocity explains
+            # a navigation correction moves the reported position without its velocity: the
+            # windows before its executed ack are another navigation solution's
+            since = [
+                d for d in st.deviations[-(KINEMATIC_WINDOWS + 1) :] if d[0] > st.nav_corrected_tick
+            ]
             drift, var = kinematic_drift(
-                st.deviations[-(KINEMATIC_WINDOWS + 1) :],
+                since,
                 self.dt_s,
                 self.nav_noise_m,
                 self.world.n_rad_s,

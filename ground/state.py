@@ -110,6 +110,9 @@ class AgentFdirState:
         """Past windows' (tick, state deviation, (position clean, velocity clean))."""
         return [(t, d, c) for (t, d), c in zip(self.deviations, self.clean, strict=False)]
 
+    # the tick of the agent's newest executed navigation correction (its ack, nav uplink): the
+    # kinematic drift test compares only windows after it (-1: none)
+    nav_corrected_tick: int = -1
     last_resid_m: np.ndarray | None = None  # position residual of the previous window
     # every window's (tick, position residual): the bias estimate averages the newest ones
     resid_history: list[tuple[int, np.ndarray]] = field(default_factory=list)

@@ -273,7 +273,9 @@ def test_a_weighted_quarantine_counts_later_information_at_its_weight() -> None:
         m.quarantine(0, 0, weight=1.5)
 
 
-def _short_run(tmp_path, tag: str, enabled: bool, prepare=None, faults=(), duration_s=300.0):
+def _short_run(
+    tmp_path, tag: str, enabled: bool, prepare=None, faults=(), duration_s=300.0, fdir=None
+):
     from swarm_fdir.app.harness import InProcessRun
     from swarm_fdir.app.outputs import build_summary, merge_events
 
@@ -284,6 +286,8 @@ def _short_run(tmp_path, tag: str, enabled: bool, prepare=None, faults=(), durat
         recovery=RecoveryConfig(enabled=enabled),
         time=dataclasses.replace(s.time, duration_s=duration_s),
     )
+    if fdir:  # [fdir] keys of the run (e.g. drift_test)
+        s = dataclasses.replace(s, fdir=dataclasses.replace(s.fdir, **fdir))
     cores: dict = {}
 
     def prep(c) -> None:
@@ -450,3 +454,38 @@ def test_a_navigation_bias_is_corrected_by_uplink_and_the_alarm_recovers(tmp_pat
     truth = cores[keys.SIM].faults.nav_bias_m(1, 900.0)
     uplinked = np.asarray(cores[keys.agent_node(1)].nav_correction_m)
     assert np.linalg.norm(uplinked - truth) < 0.2 * np.linalg.norm(truth)  # the estimate fits
+
+
+def test_the_kinematic_drift_test_restarts_at_an_executed_nav_correction(tmp_path) -> None:
+    """``fdir.drift_test = "kinematic"`` with the nav uplink: the correction moves the reported
+    position without its velocity, which the test reads as a drift for its 20 windows unless it
+    restarts at the correction's executed ack. The alarm recovers and nothing fires after."""
+    from swarm_fdir.wire import keys
+
+    bias = FaultSpec(
+        agent=1, type="nav_sensor", start_s=60.0, duration_s=math.inf, magnitude=10.0, mode="scaled"
+    )
+    events, summary, cores = _short_run(
+        tmp_path, "kin", True, faults=(bias,), duration_s=900.0, fdir={"drift_test": "kinematic"}
+    )
+    kinds = [
+        (e["kind"], e.get("action") or e.get("command"))
+        for e in events
+        if e["kind"] in ("alarm_raised", "alarm_cleared", "recovery_action", "command_executed")
+    ]
+    assert kinds == [
+        ("alarm_raised", None),
+        ("recovery_action", "apply"),
+        ("command_executed", "nav_correction"),
+        ("alarm_cleared", None),  # and no new alarm (nor revision) to the end
+        ("recovery_action", "recovered"),
+    ]
+    executed_s = next(e["t_ns"] / 1e9 for e in events if e["kind"] == "command_executed")
+    ground = cores[keys.GROUND].detector
+    windows = ground.summary()["window_features"]["1"]
+    after = [
+        w
+        for w, win in zip(windows, ground.state[1].windows, strict=True)
+        if win.t_ns / 1e9 > executed_s + 60.0
+    ]
+    assert after and all(w["kin_drift_m"] <= w["kin_thr_m"] for w in after)
