@@ -18,7 +18,7 @@ no false alarm, every detected fault typed correctly >= ``--min-ident``, detecti
 windows >= ``--min-detect``.
 
 Usage: ``python bench/fdir_gate.py [--first-seed 1000] [--count 6] [--max-cost 1.5e4]
-[--orbits 1] [--workers 2] [--faults each|new|all|type[:mode][@ramp_s],...]
+[--orbits 1] [--seeds S1,S2,...] [--workers 2] [--faults each|new|all|type[:mode][@ramp_s],...]
 [--evidence full|task] [--claim-proofs share|geometry] [--drift-test trend|kinematic]
 [--nav-gm-sigma-m 0] [--nav-gm-tau-s 600] [--actuation-latency-ticks 0] [--check]``.
 """
@@ -56,9 +56,14 @@ def _jobs(args: argparse.Namespace) -> list[dict]:
     else:
         faults = tuple(args.faults.split(","))
     jobs = []
-    for seed in suite.seeds_within(
-        args.first_seed, args.count, args.max_cost, duration_orbits=args.orbits
-    ):
+    seeds = (
+        [int(x) for x in args.seeds.split(",")]
+        if args.seeds
+        else suite.seeds_within(
+            args.first_seed, args.count, args.max_cost, duration_orbits=args.orbits
+        )
+    )
+    for seed in seeds:
         for fault in faults:
             base = fault.partition("@")[0].partition(":")[0]
             c = suite.case(seed, base, duration_orbits=args.orbits)
@@ -232,6 +237,9 @@ def main() -> int:
     ap.add_argument("--first-seed", type=int, default=1000)
     ap.add_argument("--count", type=int, default=6)
     ap.add_argument("--max-cost", type=float, default=1.5e4)
+    ap.add_argument(
+        "--seeds", default="", help="these case seeds (comma-separated) instead of --first-seed"
+    )
     ap.add_argument("--orbits", type=float, default=1.0)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--faults", default="each")

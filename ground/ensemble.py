@@ -17,7 +17,18 @@ window:
   do), the slew limit and the actuator latency -- with a knowledge jitter of
   ``sensor.attitude_noise_deg`` per axis on its boresight;
 * each member's camera books ``dt / (k d^2)`` times ``exp(-e_t)``, ``e_t ~ N(0, s^2)`` per
-  tick (``sensor.sigma_calibration_noise``: the per-image part of the calibration error).
+  tick (``sensor.sigma_calibration_noise``: the per-image part of the calibration error);
+* each member fuses the neighbours' shares the ground holds as the agent may have: a healthy
+  agent fuses every neighbour share its radio receives at once (``agents.core``: the pointing
+  follows the fused map, its ``psi`` stays the epoch's), the ground's shadow only at the agent's
+  next own share (task evidence names no fused shares). Each member draws, per agent and
+  neighbour share, whether the broadcast reached the agent: never beyond the planned
+  inter-agent range ``comms.radius_m`` at the share's epoch, else with the link model's
+  one-try delivery probability (``wire.linkmodel.link_loss_probability``: drops and
+  Gilbert-Elliott bursts). Without it every member pointed as if no neighbour share had arrived:
+  at heavy loss a systematic error of ``log dH`` the spread did not cover (held-out case 1008, 44
+  % loss with bursts, 9 agents: a healthy agent's ``dH`` 0.4-0.5x the prediction for ten windows,
+  a false alarm; with the shares it fused named, 0.85-1.0x).
 
 Members share the shadow's ``psi``, its anchoring on the agent's shares and its pointing
 candidates (range, incidence, occlusion of the plan's position: the visibility band,
@@ -43,6 +54,7 @@ from swarm_fdir.inspection.information import information_gain
 from swarm_fdir.inspection.pointing import CommandDelay, pointing_command, slew_towards
 from swarm_fdir.inspection.world import SEED_GROUND
 from swarm_fdir.scenario import Scenario
+from swarm_fdir.wire.linkmodel import link_loss_probability
 
 MEMBERS = 8
 """Perturbed shadows per agent (``K``)."""
@@ -96,6 +108,16 @@ class ShadowEnsemble:
             scenario.sensor.actuation_latency_ticks, self.boresight.reshape(-1, 3).copy()
         )
         self.own_since = np.zeros((*shape, self.m))  # each member's own gains this epoch
+        # neighbour shares each member's agent fused since the shadow's last anchor (module doc)
+        comms = scenario.comms
+        self.radius_m = comms.radius_m
+        self.delivery = 1.0 - link_loss_probability(
+            (0,), comms.drop_probability, comms.burst_p_enter, comms.burst_p_exit
+        )
+        self.fused: list[list[tuple[int, int, np.ndarray, np.ndarray]]] = [
+            [] for _ in range(self.n)
+        ]
+        self.fused_extra = np.zeros((*shape, self.m))  # information above the shadow's rows
         self._cum = np.zeros(shape)
         self.cum: list[np.ndarray] = []  # per tick (K, N): cumulative member H_i^pred
 
@@ -125,7 +147,7 @@ class ShadowEnsemble:
         self.own_since += gain
         # each member's map: the shadow's with its own gains of the epoch instead of the shadow's
         info = sh.prior_info + sh.gains.sum(axis=1)  # (N, M)
-        variance = 1.0 / (info[None] - sh.since_epoch[None] + self.own_since)
+        variance = 1.0 / (info[None] - sh.since_epoch[None] + self.own_since + self.fused_extra)
         nav = pos + self.nav_noise_m * self.rng.normal(size=(kk, n, 3))
         command, self.target = pointing_command(
             nav.reshape(-1, 3),
@@ -142,6 +164,46 @@ class ShadowEnsemble:
         b = b + self.attitude_noise_rad * self.rng.normal(size=b.shape)
         b /= np.linalg.norm(b, axis=1, keepdims=True)
         self.boresight = b.reshape(kk, n, 3)
+
+    def note_share(
+        self, sender: int, epoch_tick: int, sources: tuple[int, ...], rows: np.ndarray
+    ) -> None:
+        """A share the ground received (after ``ShadowSwarm.anchor_share``): the sender's own
+        anchor drops the neighbour shares its shadow now holds (those of older epochs); every
+        other agent's members draw whether its broadcast reached that agent (module doc) and
+        those that did fuse it (elementwise max per source, the agent's own row excluded)."""
+        sh = self.shadow
+        if not 0 <= sender < self.n or rows.shape != (len(sources), self.m):
+            return
+        if epoch_tick in sh.anchored_epochs[sender] and self.fused[sender]:
+            # anchored (its shadow's rows replaced): the older epochs' shares are in them
+            self.fused[sender] = [e for e in self.fused[sender] if e[0] >= epoch_tick]
+            self._refresh(sender)
+        t_s = epoch_tick * sh.dt_s
+        plan = sh.world.planned_positions_lvlh_m(t_s)
+        for agent in range(self.n):
+            anchor = max(sh.anchored_epochs[agent])
+            if agent == sender or epoch_tick < anchor:
+                continue  # an older share is in the agent's anchored map if it arrived at all
+            if float(np.linalg.norm(plan[agent] - plan[sender])) > self.radius_m:
+                received = np.zeros(self.k_members, dtype=bool)
+            else:
+                received = self.rng.uniform(size=self.k_members) < self.delivery
+            if received.any():
+                view = np.zeros((self.n, self.m))
+                for s, row in zip(sources, rows, strict=True):
+                    if 0 <= s < self.n and s != agent:
+                        view[s] = row
+                self.fused[agent].append((epoch_tick, sender, received, view))
+                self._refresh(agent)
+
+    def _refresh(self, agent: int) -> None:
+        """Each member's information above agent's shadow map from the shares it fused."""
+        rows = self.shadow.gains[agent]  # (N, M): the shadow's view of every source
+        best = np.broadcast_to(rows, (self.k_members, self.n, self.m)).copy()
+        for _, _, received, view in self.fused[agent]:
+            best[received] = np.maximum(best[received], view)
+        self.fused_extra[:, agent] = (best - rows[None]).sum(axis=1)
 
     def increments(self, agent: int, tick_a: int, tick_b: int) -> np.ndarray:
         """(K,) the members' predicted increments of agent's ``H_i`` between ticks a < b."""

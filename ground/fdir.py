@@ -530,6 +530,8 @@ class FdirDetector:
             self._hold_share(packet_agent, epoch_tick, sources, rows)
             events += self.silence.neighbour_evidence(packet_agent, epoch_tick, sources, rows, t_ns)
             self.shadow.anchor_share(packet_agent, epoch_tick, sources, rows)
+            if self.ensemble is not None:
+                self.ensemble.note_share(packet_agent, epoch_tick, sources, np.asarray(rows))
             self.global_check.note_share(packet_agent, epoch_tick)
         self.shadow.step()
         if self.ensemble is not None:

@@ -114,3 +114,47 @@ def test_the_ensemble_raises_nothing_on_healthy_agents_and_is_deterministic(tmp_
         assert len(p) >= 40 and min(p) > 1e-3
     a, b = (np.array(det.ensemble.cum) for det in runs)
     assert a.shape == (300, 8, 5) and np.array_equal(a, b)
+
+
+def _ensemble_detectors(*comms: dict[str, float]):
+    """Task-mode detectors of short.toml with these [comms] keys (one world: comms is not in it)."""
+    from swarm_fdir.ground.fdir import build_detector
+    from swarm_fdir.wire.worldcache import world_for
+
+    out, world = [], None
+    for keys in comms:
+        overrides = {"fdir.evidence": "task", **{f"comms.{k}": v for k, v in keys.items()}}
+        s = load_scenario(SHORT, overrides=overrides)
+        world = world or world_for(s)
+        out.append(build_detector(s, world))
+    return out
+
+
+def test_ensemble_members_fuse_a_neighbour_share_as_often_as_the_link_delivers_it() -> None:
+    """A healthy agent fuses every neighbour share its radio receives (its pointing follows);
+    the members draw that per share with the link model's delivery probability and the range
+    gate, and the agent's own anchor drops what its shadow's map then holds."""
+    det, lossy, bursty, silent = _ensemble_detectors(
+        {"drop_probability": 0.0, "radius_m": math.inf},
+        {"drop_probability": 0.5, "radius_m": math.inf},
+        {"drop_probability": 0.5, "burst_p_enter": 0.01, "burst_p_exit": 0.09},
+        {"drop_probability": 1.0},
+    )
+    ens, n, m = det.ensemble, det.n, det.shadow.m
+    assert ens.delivery == 1.0 and lossy.ensemble.delivery == 0.5
+    assert bursty.ensemble.delivery == pytest.approx(0.5 * 0.9)  # bad state 10 % of the time
+    rows = np.full((n, m), 2.0)
+    ens.note_share(1, 0, tuple(range(n)), rows)
+    extra = ens.fused_extra  # (K, N, M): information above each member's shadow map
+    assert np.all(extra[:, 1] == 0.0)  # the sender does not fuse its own share
+    # every other agent, every member: the n - 1 rows not its own (its own row stays its own)
+    assert np.allclose(extra[:, [0, 2, 3, 4]], 2.0 * (n - 1))
+    for epoch in range(200):
+        lossy.ensemble.note_share(1, 0, tuple(range(n)), rows * (1 + epoch))
+    fused = [received.mean() for _, _, received, _ in lossy.ensemble.fused[0]]
+    assert abs(np.mean(fused) - 0.5) < 0.05  # one try, half lost
+    det.shadow.anchored_epochs[0].add(det.shadow.consensus_every)  # agent 0's next own share
+    ens.note_share(0, det.shadow.consensus_every, tuple(range(n)), rows)
+    assert ens.fused[0] == [] and np.all(ens.fused_extra[:, 0] == 0.0)
+    silent.ensemble.note_share(1, 0, tuple(range(n)), rows)
+    assert np.all(silent.ensemble.fused_extra == 0.0)
