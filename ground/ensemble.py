@@ -149,6 +149,8 @@ class ShadowEnsemble:
         info = sh.prior_info + sh.gains.sum(axis=1)  # (N, M)
         variance = 1.0 / (info[None] - sh.since_epoch[None] + self.own_since + self.fused_extra)
         nav = pos + self.nav_noise_m * self.rng.normal(size=(kk, n, 3))
+        if k % sh.step_model.report_every == 0 and sh.switch_ratio > 1.0:
+            self.target = self._held_targets(variance.reshape(-1, m), candidates, kk)
         command, self.target = pointing_command(
             nav.reshape(-1, 3),
             sh.phi,
@@ -164,6 +166,20 @@ class ShadowEnsemble:
         b = b + self.attitude_noise_rad * self.rng.normal(size=b.shape)
         b /= np.linalg.norm(b, axis=1, keepdims=True)
         self.boresight = b.reshape(kk, n, 3)
+
+    def _held_targets(self, variance: np.ndarray, candidates: np.ndarray, kk: int) -> np.ndarray:
+        """(K N,) a target each member holds: drawn uniformly among the candidates whose ``phi V``
+        is within ``sensor.target_switch_ratio`` of the best in the member's map. The pointing
+        hysteresis keeps any of them, depending on the agent's history the task evidence does
+        not report (its target): without the draw every member held the shadow's (held-out case
+        1010, 20 % loss: all members on one POI, the agent on another, ``dH`` 3x theirs)."""
+        sh = self.shadow
+        cand = np.broadcast_to(candidates[None], (kk, *candidates.shape)).reshape(-1, self.m)
+        score = np.where(cand, sh.phi[None] * variance, -np.inf)
+        best = score.max(axis=1, keepdims=True)
+        eligible = (score >= best / sh.switch_ratio) & np.isfinite(score)
+        pick = self.rng.uniform(size=eligible.shape) * eligible  # uniform among the eligible
+        return np.where(eligible.any(axis=1), pick.argmax(axis=1), -1)
 
     def note_share(
         self, sender: int, epoch_tick: int, sources: tuple[int, ...], rows: np.ndarray

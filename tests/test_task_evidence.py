@@ -102,7 +102,8 @@ def test_the_ensemble_detects_a_sensor_fault_in_the_first_windows_on_short(tmp_p
     alarms = [(i, a["t_s"], a["type"]) for i, st in enumerate(det.state) for a in st.alarms]
     assert alarms == [(0, 151.0, "inspection_sensor")]
     faulty = [w.features for w in det.state[0].windows if w.t_ns / 1e9 > 60.0]
-    assert all(f["ens_p"] < 1e-6 for f in faulty if f["anchored"] and f["ens_r"] < -1.0)
+    # (1e-6 before the members drew their held targets: a wider spread, 1.0e-6 at 210 s now)
+    assert all(f["ens_p"] < 1e-5 for f in faulty if f["anchored"] and f["ens_r"] < -1.0)
     assert math.isinf(det.state[0].windows[3].threshold)  # the pool's test is still unarmed
 
 
