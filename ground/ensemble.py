@@ -15,7 +15,10 @@ window:
   (the flown one plus white ``sensor.nav_noise_m``), its own map (the shadow's, plus the member's
   own gains of the epoch instead of the shadow's: so target tie-breaks diverge as the agent's
   do), the slew limit and the actuator latency -- with a knowledge jitter of
-  ``sensor.attitude_noise_deg`` per axis on its boresight;
+  ``sensor.attitude_noise_deg`` per axis on its boresight; at every report tick it draws the
+  target it holds uniformly among the candidates within ``sensor.target_switch_ratio`` of its
+  best ``phi V`` (``_held_targets``: the hysteresis keeps any of them, by a history the task
+  evidence does not report);
 * each member's camera books ``dt / (k d^2)`` times ``exp(-e_t)``, ``e_t ~ N(0, s^2)`` per
   tick (``sensor.sigma_calibration_noise``: the per-image part of the calibration error);
 * each member fuses the neighbours' shares the ground holds as the agent may have: a healthy
