@@ -224,13 +224,18 @@ class FeatureExtractor:
             ),
         }
         if self.kinematic:  # fdir.drift_test = "kinematic": the drift the velocity explains
+            # one side of a restart of the planned flight (``trend_from_tick``), and a navigation
+            # correction moves the reported position without its velocity: the windows before
+            # its executed ack are another navigation solution's
             after_restart = tick_b >= st.trend_from_tick
+            since = [
+                d
+                for d in st.deviations[-(KINEMATIC_WINDOWS + 1) :]
+                if (st.trend_from_tick < 0 or (d[0] >= st.trend_from_tick) == after_restart)
+                and d[0] > st.nav_corrected_tick
+            ]
             drift, var = kinematic_drift(
-                [  # one side of a restart of the planned flight (``trend_from_tick``)
-                    d
-                    for d in st.deviations[-(KINEMATIC_WINDOWS + 1) :]
-                    if st.trend_from_tick < 0 or (d[0] >= st.trend_from_tick) == after_restart
-                ],
+                since,
                 self.dt_s,
                 self.nav_noise_m,
                 self.world.n_rad_s,

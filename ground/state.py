@@ -122,6 +122,9 @@ class AgentFdirState:
         after = tick >= self.trend_from_tick
         return [r for r in rows if (r[0] >= self.trend_from_tick) == after]
 
+    # the tick of the agent's newest executed navigation correction (its ack, nav uplink): the
+    # kinematic drift test compares only windows after it (-1: none)
+    nav_corrected_tick: int = -1
     last_resid_m: np.ndarray | None = None  # position residual of the previous window
     # every window's (tick, position residual): the bias estimate averages the newest ones
     resid_history: list[tuple[int, np.ndarray]] = field(default_factory=list)
