@@ -52,6 +52,18 @@ def read_run(out: Path) -> tuple[list[dict], dict]:
     return events, json.loads((out / "summary.json").read_text())
 
 
+def run_both_ways(scenario_file: Path, tmp: Path) -> tuple[tuple[list[dict], dict], ...]:
+    """``fdir run`` of ``scenario_file`` as processes, then ``--in-process``: their (events,
+    summary), each run checked to exit 0 (the processes == in-process tests)."""
+    runs = []
+    for name, extra in (("proc", ()), ("inproc", ("--in-process",))):
+        out = tmp / name
+        proc = fdir("run", str(scenario_file), "--out", str(out), "--quiet", "--no-viz", *extra)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        runs.append(read_run(out))
+    return tuple(runs)
+
+
 def run_inprocess(scenario, out: Path, *, codec: bool = False) -> tuple[list[dict], dict]:
     """Run a scenario object with the in-process harness; (events, summary) like a real run.
     ``codec``: every message through its bytes, as between processes."""

@@ -17,7 +17,7 @@ from swarm_fdir.scenario import PlanningConfig, ScenarioError, load_scenario, pa
 from swarm_fdir.wire import keys
 from swarm_fdir.wire.commands import FlyPlan
 from swarm_fdir.wire.schema import Command
-from tests.e2e_util import SHORT, fdir, read_run
+from tests.e2e_util import SHORT, run_both_ways
 
 PLANNING = """
 [planning]
@@ -134,13 +134,7 @@ def test_planning_keys_are_checked(tmp_path) -> None:
 def test_a_planned_run_as_processes_equals_the_in_process_run(tmp_path) -> None:
     scn = tmp_path / "planned.toml"
     scn.write_text(SHORT.read_text() + PLANNING)
-    runs = []
-    for name, extra in (("proc", ()), ("inproc", ("--in-process",))):
-        out = tmp_path / name
-        proc = fdir("run", str(scn), "--out", str(out), "--quiet", "--no-viz", *extra)
-        assert proc.returncode == 0, proc.stderr[-2000:]
-        runs.append(read_run(out))
-    (ev_a, sum_a), (ev_b, sum_b) = runs
+    (ev_a, sum_a), (ev_b, sum_b) = run_both_ways(scn, tmp_path)
     assert any(e["kind"] == "maneuver_applied" for e in ev_a)
     assert ev_a == ev_b
     assert comparable(sum_a) == comparable(sum_b)

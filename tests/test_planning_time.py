@@ -164,17 +164,11 @@ def test_an_assigned_swarm_completes_sooner_than_the_fixed_one_and_nobody_thrust
 @pytest.mark.gate
 def test_an_assigned_run_as_processes_equals_the_in_process_run(tmp_path) -> None:
     from swarm_fdir.app.outputs import comparable
-    from tests.e2e_util import fdir, read_run
+    from tests.e2e_util import run_both_ways
 
     scn = tmp_path / "assigned.toml"
     scn.write_text(SHORT.read_text() + '\n[planning]\npros = "assigned"\n')
-    runs = []
-    for name, extra in (("proc", ()), ("inproc", ("--in-process",))):
-        out = tmp_path / name
-        proc = fdir("run", str(scn), "--out", str(out), "--quiet", "--no-viz", *extra)
-        assert proc.returncode == 0, proc.stderr[-2000:]
-        runs.append(read_run(out))
-    (ev_a, sum_a), (ev_b, sum_b) = runs
+    (ev_a, sum_a), (ev_b, sum_b) = run_both_ways(scn, tmp_path)
     assert ev_a == ev_b  # every process computed the same PROs
     assert comparable(sum_a) == comparable(sum_b)
     assert sum_a["mission"]["pros"] == "assigned"

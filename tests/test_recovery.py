@@ -347,7 +347,7 @@ def test_a_forced_false_alarm_is_undone_when_it_clears(tmp_path) -> None:
 def test_processes_equal_in_process_with_recovery_on(tmp_path) -> None:
     """One real multi-process run: a consistent liar quarantined by command in every peer."""
     from swarm_fdir.app.outputs import comparable
-    from tests.e2e_util import SHORT, fdir, read_run
+    from tests.e2e_util import SHORT, run_both_ways
 
     scn = tmp_path / "liar.toml"
     scn.write_text(
@@ -355,13 +355,7 @@ def test_processes_equal_in_process_with_recovery_on(tmp_path) -> None:
         + '\n[recovery]\nenabled = true\n\n[[faults]]\nagent = 1\ntype = "spurious_report"\n'
         + 'start_s = 60.0\nmagnitude = 1.5\nmode = "consistent"\n'
     )
-    runs = []
-    for name, extra in (("proc", ()), ("inproc", ("--in-process",))):
-        out = tmp_path / name
-        proc = fdir("run", str(scn), "--out", str(out), "--quiet", "--no-viz", *extra)
-        assert proc.returncode == 0, proc.stderr[-2000:]
-        runs.append(read_run(out))
-    (ev_a, s_a), (ev_b, s_b) = runs
+    (ev_a, s_a), (ev_b, s_b) = run_both_ways(scn, tmp_path)
     assert any(e["kind"] == "command_executed" for e in ev_a)
     assert s_a["recovery"]["actions"][0]["policy"] == "quarantine"
     assert ev_a == ev_b and comparable(s_a) == comparable(s_b)

@@ -558,7 +558,7 @@ def test_a_refused_first_plan_is_not_followed(tmp_path, replan: bool) -> None:
 def test_processes_equal_in_process_with_replans(tmp_path) -> None:
     """One real multi-process run: a passivation checked, the others re-planned and flying it."""
     from swarm_fdir.app.outputs import comparable
-    from tests.e2e_util import SHORT, fdir, read_run
+    from tests.e2e_util import SHORT, run_both_ways
 
     scn = tmp_path / "replan.toml"
     text = SHORT.read_text().replace("duration_s = 300.0", "duration_s = 400.0")
@@ -569,13 +569,7 @@ def test_processes_equal_in_process_with_replans(tmp_path) -> None:
         + '\n[[faults]]\nagent = 1\ntype = "orbit_actuator"\nstart_s = 60.0\n'
         + 'magnitude = 0.05\nmode = "scaled"\n'
     )
-    runs = []
-    for name, extra in (("proc", ()), ("inproc", ("--in-process",))):
-        out = tmp_path / name
-        proc = fdir("run", str(scn), "--out", str(out), "--quiet", "--no-viz", *extra)
-        assert proc.returncode == 0, proc.stderr[-2000:]
-        runs.append(read_run(out))
-    (ev_a, s_a), (ev_b, s_b) = runs
+    (ev_a, s_a), (ev_b, s_b) = run_both_ways(scn, tmp_path)
     assert sum(e["kind"] == "replan_adopted" for e in ev_a) == 4
     assert any(e["kind"] == "maneuver_applied" for e in ev_a)
     assert ev_a == ev_b and comparable(s_a) == comparable(s_b)

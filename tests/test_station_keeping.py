@@ -312,20 +312,14 @@ def test_station_keeping_in_an_informative_run_corrects_the_insertion(tmp_path) 
 def test_processes_equal_in_process_with_station_keeping(tmp_path) -> None:
     """One real multi-process run with corrections flown: the same events and summary."""
     from swarm_fdir.app.outputs import comparable
-    from tests.e2e_util import SHORT, fdir, read_run
+    from tests.e2e_util import SHORT, run_both_ways
 
     scn = tmp_path / "keep.toml"
     text = SHORT.read_text().replace("duration_s = 300.0", "duration_s = 700.0")
     scn.write_text(
         text + "\n[planning]\nstation_keeping_s = 120.0\nstation_keeping_tolerance_m = 0.15\n"
     )
-    runs = []
-    for name, extra in (("proc", ()), ("inproc", ("--in-process",))):
-        out = tmp_path / name
-        proc = fdir("run", str(scn), "--out", str(out), "--quiet", "--no-viz", *extra)
-        assert proc.returncode == 0, proc.stderr[-2000:]
-        runs.append(read_run(out))
-    (ev_a, s_a), (ev_b, s_b) = runs
+    (ev_a, s_a), (ev_b, s_b) = run_both_ways(scn, tmp_path)
     assert sum(e["kind"] == "station_keeping_adopted" for e in ev_a) >= 1
     assert any(e["kind"] == "maneuver_applied" for e in ev_a)
     assert ev_a == ev_b and comparable(s_a) == comparable(s_b)
