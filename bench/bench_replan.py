@@ -6,15 +6,20 @@ recovery"). One JSON line per run on stdout.
         [--magnitude 0.05] [--agent 1] [--start-s 60] [--duration-s 600]
         [--transfer-orbits 0.03] [--fuel-weight 3e-4] [--drop 0]
         [--false-alarm AGENT [--alarm-type orbit_actuator] [--raise-s 90] [--clear-s 180]]
-        [--replan-start report|plan]
+        [--replan-start report|plan] [--set planning.pros=assigned ...]
 
-Runs per seed: ``nofault`` (recovery off), ``recovery`` (recovery on, no re-plan: the
+Runs per seed: ``nofault`` (recovery off), ``off`` (the fault, recovery off: issue 34's
+``T_off``), ``recovery`` (recovery on, no re-plan: the
 passivation / re-task is applied or recorded only), ``replan`` (recovery and ``[recovery]
-replan`` on; ``--replan-start``: ``[recovery] replan_start``). With ``--false-alarm AGENT`` no fault is injected: the ground's detector is made
+replan`` on; ``--replan-start``: ``[recovery] replan_start``). ``--set KEY=VALUE`` (repeatable):
+a scenario key in file units, as ``fdir run --set`` (``planning.pros=assigned``: every run,
+the fault-free twin included, deployed on the assigned PROs, so a re-plan's gain is the lost
+agent's coverage recovered, not the fixed PROs improved). With ``--false-alarm AGENT`` no fault is injected: the ground's detector is made
 to raise an alarm (``--alarm-type``) on that healthy agent at ``--raise-s`` and clear it at
 ``--clear-s`` (the test hook ``tests.hooks.forced_false_alarm``), runs ``none`` (recovery and
 re-plan on, no alarm: identical to off), ``false_passivate`` (recovery on, re-plan off) and
-``false_replan`` (both on): the cost of a false alarm. Each line: the mission's ``time_to_complete_s``, final true and believed H, the
+``false_replan`` (both on): the cost of a false alarm. Each line: the mission's ``time_to_complete_s`` (the truth's) and
+``time_to_complete_ground_s`` (the ground's map at the level: what was delivered), final true and believed H, the
 re-plans' delta-v (planned and flown), the safe-set violations in the truth, the alarms on
 agents other than the faulty one (false alarms), the replan events.
 """
@@ -31,6 +36,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from swarm_fdir.app.harness import run_in_process
+from swarm_fdir.app.options import scenario_override
 from swarm_fdir.app.outputs import build_summary, merge_events
 from swarm_fdir.scenario import FaultSpec, RecoveryConfig, load_scenario
 
@@ -65,6 +71,7 @@ def main() -> None:
     ap.add_argument("--raise-s", type=float, default=90.0)
     ap.add_argument("--clear-s", type=float, default=180.0)
     ap.add_argument("--replan-start", choices=("report", "plan"), default="report")
+    ap.add_argument("--set", action="append", default=[], type=scenario_override)
     a = ap.parse_args()
     spec = FaultSpec(
         agent=a.agent,
@@ -75,7 +82,7 @@ def main() -> None:
         mode="scaled",
     )
     for seed in a.seeds:
-        s = load_scenario(a.scenario, seed=seed)
+        s = load_scenario(a.scenario, seed=seed, overrides=dict(a.set))
         s = dataclasses.replace(
             s,
             time=dataclasses.replace(s.time, duration_s=a.duration_s),
@@ -88,6 +95,7 @@ def main() -> None:
         replan = RecoveryConfig(enabled=True, replan=True, replan_start=a.replan_start)
         runs: tuple = (
             ("nofault", (), RecoveryConfig(), None),
+            ("off", (spec,), RecoveryConfig(), None),
             ("recovery", (spec,), on, None),
             ("replan", (spec,), replan, None),
         )
@@ -111,6 +119,7 @@ def main() -> None:
                 "fault": a.fault if a.false_alarm is None else f"false {a.alarm_type}",
                 "drop": a.drop,
                 "time_to_complete_s": m["time_to_complete_s"],
+                "time_to_complete_ground_s": m["time_to_complete_ground_s"],
                 "h_final_truth": m["h_final_truth"],
                 "h_final_ground": m["h_final_ground"],
                 "belief_error": m["belief_error"],

@@ -53,7 +53,7 @@ from swarm_fdir.planning.replan import (
 )
 from swarm_fdir.scenario import Scenario
 from swarm_fdir.scenario.faults import Recovery
-from swarm_fdir.scenario.views import safe_set
+from swarm_fdir.scenario.views import completion_h, safe_set
 from swarm_fdir.wire import keys
 from swarm_fdir.wire.claims import claim_limits
 from swarm_fdir.wire.commands import CommandArgs
@@ -208,6 +208,30 @@ class Detector(Protocol):
         ...
 
 
+@dataclass
+class GroundCompletion:
+    """When the mission is complete for the ground: the first time from which the ground's
+    fused map stays at or below the completion level to the end of the run
+    (``time_to_complete_ground_s``; ``None`` while it is above).
+
+    The truth's ``time_to_complete_s`` counts what the cameras took; this counts what has
+    reached the ground, the mission's product. Decision (the paper and the issue are silent):
+    the level is the truth's (``scenario.views.completion_h``), and a rise above it -- a
+    quarantine retracting a liar's rows -- resets the time, so a lie's early "completion" does
+    not stand once it is retracted. A transmitter loss costs time here and not in the truth.
+    """
+
+    level_h: float
+    time_s: float | None = None
+
+    def update(self, t_s: float, h_ground: float) -> None:
+        """One tick's fused cost ``H_ground`` (eq. "info_cost" on the ground's map)."""
+        if h_ground > self.level_h:
+            self.time_s = None
+        elif self.time_s is None:
+            self.time_s = t_s
+
+
 class GroundCore(CoreOutputs):
     """Central ground agent."""
 
@@ -229,6 +253,7 @@ class GroundCore(CoreOutputs):
             self.n_agents,
             keep_history=self.recovery is not None,  # a quarantine retracts from the history
         )
+        self.completion = GroundCompletion(completion_h(scenario, world))
         self.recovery_actions: list[RecoveryAction] = []
         self.command_acked_t_ns: dict[int, int] = {}
         self.records = [AgentRecord() for _ in range(self.n_agents)]
@@ -389,7 +414,9 @@ class GroundCore(CoreOutputs):
             sent, events = self.commands.transmit(k, t_ns, self.believes_in_range)
             packets += sent
             self.events += events
-        self.telemetry.append(GroundCost(t_ns=t_ns, h_ground=self.map.cost()))
+        h_ground = self.map.cost()
+        self.completion.update(t_ns / 1e9, h_ground)
+        self.telemetry.append(GroundCost(t_ns=t_ns, h_ground=h_ground))
         self.tick += 1
         if rx is None:
             return []  # no bundle, so no acks: the sim and the comms proxy do not wait for one
@@ -592,10 +619,12 @@ class GroundCore(CoreOutputs):
             bias = estimate if on else (0.0, 0.0, 0.0)
             return True, 0.0, (self.send_command(d.agent, NavCorrection(bias_lvlh_m=bias)),)
         if self.replanner is not None:  # re-task / re-plan around: the others re-planned
-            # unless predicted worse than not; a silent agent's camera still counts, a
-            # re-tasked one's data is not trusted
-            observes = d.policy is Recovery.REPLAN_AROUND
-            cids = self._replan(d.agent, on, FLIES, observes)
+            # unless predicted worse than not. Neither left-out camera counts in the forecasts:
+            # a re-tasked agent's data is not trusted, and a silent agent's camera works but
+            # what it sees cannot reach the ground (the mission's product is the ground's map,
+            # ``time_to_complete_ground_s``; counted, its camera made a re-plan around it look
+            # needless). A passivated agent still reports: its camera counts (``_passivate``).
+            cids = self._replan(d.agent, on, FLIES, False)
             return not self.replanner.declined, 0.0, cids
         return False, 0.0, ()  # re-task / re-plan around: recorded only without re-plans
 
@@ -742,6 +771,7 @@ class GroundCore(CoreOutputs):
             "node": keys.GROUND,
             "ticks": self.tick,
             "h_ground_final": self.map.cost(),
+            "time_to_complete_ground_s": self.completion.time_s,
             "agents": [
                 {
                     "agent": i,

@@ -55,7 +55,7 @@ from swarm_fdir.planning.replan import (
     reported_start_lvlh,
 )
 from swarm_fdir.scenario import Scenario
-from swarm_fdir.scenario.views import planning_options, target_model
+from swarm_fdir.scenario.views import completion_h, planning_options, target_model
 from swarm_fdir.wire.commands import CommandArgs
 from swarm_fdir.wire.events import RunEvent
 from swarm_fdir.wire.recovery_commands import Replan as ReplanArgs
@@ -153,11 +153,7 @@ def build_judge(scenario: Scenario, world: World, information: Callable[[], np.n
     period = orbital_period_s(world.n_rad_s)
     dt = scenario.time.dt_s
     end_s = scenario.time.duration_s
-    completion_h = (
-        scenario.planning.completion_fraction
-        * float(np.sum(world.pois.importance))
-        * scenario.target.prior_variance
-    )
+    level_h = completion_h(scenario, world)
     flight = world.flight
     assert flight is not None  # ``GroundCore`` checks it
 
@@ -182,7 +178,7 @@ def build_judge(scenario: Scenario, world: World, information: Callable[[], np.n
                 agents,
                 t,
                 step,
-                completion_h,
+                level_h,
                 others,
             )
 

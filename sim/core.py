@@ -44,7 +44,7 @@ from swarm_fdir.inspection.visibility import Visibility
 from swarm_fdir.inspection.world import SEED_SIM, World, component_seed
 from swarm_fdir.scenario import Scenario
 from swarm_fdir.scenario.digest import chain_anchor
-from swarm_fdir.scenario.views import keep_out_radius_m, start_states_lvlh
+from swarm_fdir.scenario.views import completion_h, keep_out_radius_m, start_states_lvlh
 from swarm_fdir.sim.dynamics import TruthPropagator
 from swarm_fdir.sim.faults import FaultPlan, NavMarkov, SensorKnowledge
 from swarm_fdir.sim.maneuvers import ManeuverApplied, MissionTruth, perturbed_impulse
@@ -143,9 +143,7 @@ class SimCore(CoreOutputs):
             n_agents=self.n_agents,
             keep_out_m=keep_out_radius_m(scenario, world),
             min_separation_m=planning.min_separation_m,
-            completion_h=planning.completion_fraction
-            * float(np.sum(world.pois.importance))
-            * scenario.target.prior_variance,
+            completion_h=completion_h(scenario, world),
             # fixed PROs: counts only (their stored events digests predate the events)
             report_events=planning.pros != "fixed",
         )

@@ -415,6 +415,8 @@ def mission_block(sim: dict, ground: dict, scenario) -> dict:
     return {
         "pros": scenario.planning.pros,
         "time_to_complete_s": m.get("time_to_complete_s"),
+        # the ground's map at the level (ground.core.GroundCompletion): what was delivered
+        "time_to_complete_ground_s": ground.get("time_to_complete_ground_s"),
         "completion_h": m.get("completion_h"),
         "h_final_truth": h_truth,
         "h_final_ground": h_ground,

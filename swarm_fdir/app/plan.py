@@ -106,7 +106,7 @@ def plan_report(scenario: Any, args: argparse.Namespace) -> dict[str, Any]:
         predicted_h,
     )
     from swarm_fdir.planning.safe_set import SafeSet
-    from swarm_fdir.scenario.views import target_model, world_spec
+    from swarm_fdir.scenario.views import completion_h, prior_cost, target_model, world_spec
 
     world = build_world(world_spec(scenario))
     n = world.n_rad_s
@@ -118,7 +118,7 @@ def plan_report(scenario: Any, args: argparse.Namespace) -> dict[str, Any]:
         min_separation_m=args.min_separation_m,
         max_range_m=scenario.sensor.max_range_m,
     )
-    h0 = float(np.sum(world.pois.importance)) * scenario.target.prior_variance
+    h0 = prior_cost(scenario, world)
     options = PlanningOptions(
         safe=safe,
         horizon_s=horizon,
@@ -129,7 +129,7 @@ def plan_report(scenario: Any, args: argparse.Namespace) -> dict[str, Any]:
         transfer_orbits=args.transfer_orbits,
         n_impulses=args.impulses,
         objective=args.objective,
-        completion_h=scenario.planning.completion_fraction * h0,
+        completion_h=completion_h(scenario, world),
     )
     lost = set(args.without or ())
     if not lost < set(range(scenario.agents.count)):

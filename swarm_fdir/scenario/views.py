@@ -106,6 +106,19 @@ def world_spec(scenario: Scenario) -> WorldSpec:
     )
 
 
+def prior_cost(scenario: Scenario, world: World) -> float:
+    """``H0 = sum_j phi_j w``: the information cost of the prior alone (paper eq. "info_cost"
+    at ``t = 0``), the scale of the fuel weight and of the completion level."""
+    return float(np.sum(world.pois.importance)) * scenario.target.prior_variance
+
+
+def completion_h(scenario: Scenario, world: World) -> float:
+    """The mission's completion level, ``[planning] completion_fraction x H0``: the truth's
+    ``time_to_complete_s``, the ground's ``time_to_complete_ground_s`` and the planner's
+    time objective all count from it."""
+    return scenario.planning.completion_fraction * prior_cost(scenario, world)
+
+
 def keep_out_radius_m(scenario: Scenario, world: World) -> float:
     """``[planning] keep_out_m``, or (0) the target's bounding radius + 5 m (``fdir plan``)."""
     if scenario.planning.keep_out_m > 0:
@@ -136,7 +149,7 @@ def planning_options(scenario: Scenario, world: World) -> PlanningOptions:
     p = scenario.planning
     period = orbital_period_s(world.n_rad_s)
     horizon = p.horizon_s or min(scenario.time.duration_s, 2.0 * period)
-    h0 = float(np.sum(world.pois.importance)) * scenario.target.prior_variance
+    h0 = prior_cost(scenario, world)
     truth = safe_set(scenario, world)
     margin = p.margin_m  # room for the execution error: the truth is checked against ``truth``
     return PlanningOptions(
@@ -153,7 +166,7 @@ def planning_options(scenario: Scenario, world: World) -> PlanningOptions:
         transfer_orbits=p.transfer_orbits,
         n_impulses=p.n_impulses,
         objective=p.objective,
-        completion_h=p.completion_fraction * h0,
+        completion_h=completion_h(scenario, world),
     )
 
 
