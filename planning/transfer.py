@@ -26,17 +26,23 @@ are enforced at the path samples with the chord margin of :func:`chord_sag_m`, s
 samples stays outside too (to the curvature of the path over one sample step).
 
 Solved with cvxpy and the Clarabel interior-point conic solver; the impulses are scaled to mm/s
-inside the program (the response matrices are then O(1) at LEO mean motions).
+inside the program (the response matrices are then O(1) at LEO mean motions). cvxpy is
+imported by the solve alone (:func:`min_fuel_transfers`): every process imports this module
+through the scenario's views, and only the ground and ``fdir plan`` solve (issue 38: the import
+took ~0.6 s and ~50 MB of every agent, sim and comms process).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import cvxpy as cp
 import numpy as np
 
 from swarm_fdir.inspection.orbits import hcw_stm
+
+if TYPE_CHECKING:
+    import cvxpy as cp
 
 SCALE_MMPS = 1000.0
 """Program units: impulses in mm/s."""
@@ -210,6 +216,8 @@ def min_fuel_transfers(
         p0 = np.stack(
             [coast(x0[i], n_rad_s, t0_s, t_path)[:, :3] for i in range(n_agents)]
         )  # (N,J,3)
+    import cvxpy as cp  # the solve alone needs it (module doc)
+
     u = [cp.Variable(3 * k) for _ in range(n_agents)]
     cost = sum(cp.sum(cp.norm(cp.reshape(ui, (k, 3), order="C"), 2, axis=1)) for ui in u)
     terminal = [g_f @ u[i] == b_f[i] for i in range(n_agents)]
@@ -303,6 +311,8 @@ def _values(variables: list[cp.Variable]) -> np.ndarray:
 
 def _solve(prob: cp.Problem) -> None:
     """Solve with Clarabel; raise on anything but an optimal (or nearly optimal) status."""
+    import cvxpy as cp
+
     prob.solve(solver=cp.CLARABEL)  # type: ignore[no-untyped-call]
     if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
         raise RuntimeError(f"transfer program {prob.status}")
