@@ -238,6 +238,7 @@ def score(results: list[dict]) -> dict:
                     )
                 delay_by[variant] = [*delay_by.get(variant, []), round(windows, 2)]
                 delays.append(windows)
+    missions = [r["mission"] for r in results if r["status"] == "ok" and r.get("mission")]
     runs = sum(d["runs"] for d in per_type.values())
     det = sum(d["detected"] for d in per_type.values())
     typed = sum(d["typed"] for d in per_type.values())
@@ -264,6 +265,13 @@ def score(results: list[dict]) -> dict:
             (d["typed"] / d["detected"] for d in per_type.values() if d["detected"]),
             default=math.nan,
         ),
+        # the safe set in the truth (issue 33's target: zero across the suite, planning on)
+        "safe_set_violations": sum(m.get("safe_set_violations") or 0 for m in missions),
+        "min_separation_m": min(
+            (m["min_separation_m"] for m in missions if m.get("min_separation_m") is not None),
+            default=math.nan,
+        ),
+        "delta_v_total_mps": sum(m.get("delta_v_total_mps") or 0.0 for m in missions),
     }
 
 
