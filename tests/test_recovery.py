@@ -400,7 +400,7 @@ def test_the_campaign_report_pairs_runs_off_and_on_by_seed_fault_and_drop() -> N
     seeds_on = sorted(r.scenario["seed"] for r in c.runs if "recovery" in r.scenario)
     assert seeds_off == seeds_on  # common seeds: every on run has its off twin
 
-    def result(seed: int, on: bool, drop: float, h_ground: float, t: float) -> dict:
+    def result(seed: int, on: bool, drop: float, h_ground: float, t: float, tg=None) -> dict:
         fault = {"agent": 1, "type": "spurious_report", "start_s": 10.0, "magnitude": 1.5}
         return {
             "status": "ok",
@@ -410,14 +410,14 @@ def test_the_campaign_report_pairs_runs_off_and_on_by_seed_fault_and_drop() -> N
             "faults": [fault],
             "H_final": 1.0,
             "H_ground_final": h_ground,
-            "mission": {"time_to_complete_s": t},
+            "mission": {"time_to_complete_s": t, "time_to_complete_ground_s": tg},
         }
 
     results = [
-        result(1, False, 0.0, 0.90, 100.0),
-        result(1, True, 0.0, 0.99, 80.0),
-        result(2, False, 0.0, 0.80, 120.0),
-        result(2, True, 0.0, 1.01, 90.0),
+        result(1, False, 0.0, 0.90, 100.0, 160.0),
+        result(1, True, 0.0, 0.99, 80.0, 100.0),
+        result(2, False, 0.0, 0.80, 120.0, None),  # the ground never complete: not paired
+        result(2, True, 0.0, 1.01, 90.0, 120.0),
         result(1, False, 0.5, 0.85, 130.0),  # no twin: not paired
     ]
     pairs = recovery_pairs(results)
@@ -425,13 +425,15 @@ def test_the_campaign_report_pairs_runs_off_and_on_by_seed_fault_and_drop() -> N
     (row,) = recovery_lines(results)[2:]
     # errors 10 %, 20 % off (median 15 %), 1 %, 1 % on; optimism the same off, 1 % and 0 on;
     # no fault-free run: no figure against it
-    assert row == "| spurious_report | 0 | 2 | 15.00% | 1.00% | 15.00% | 0.50% | - | - | 25 |"
+    assert row == (
+        "| spurious_report | 0 | 2 | 15.00% | 1.00% | 15.00% | 0.50% | - | - | 25 | 60 |"
+    )
     # the fault-free twins of seeds 1 and 2 (drop 0): the ground's own fault-free belief
     free = {**result(1, False, 0.0, 1.10, 100.0), "faults": []}
     free2 = {**result(2, False, 0.0, 1.00, 100.0), "faults": []}
     (row,) = recovery_lines([*results, free, free2])[2:]  # a fault-free run off alone: no pair
     assert row == (
-        "| spurious_report | 0 | 2 | 15.00% | 1.00% | 15.00% | 0.50% | 19.09% | 5.50% | 25 |"
+        "| spurious_report | 0 | 2 | 15.00% | 1.00% | 15.00% | 0.50% | 19.09% | 5.50% | 25 | 60 |"
     )  # off: |0.90 - 1.10| / 1.10 = 18.2 %, |0.80 - 1.00| = 20 %; on: 10 %, 1 %
 
 

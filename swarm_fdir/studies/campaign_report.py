@@ -425,9 +425,11 @@ def belief_vs_fault_free(
     return abs(g - g0) / g0
 
 
-def _time_to_complete(r: Mapping[str, Any]) -> float | None:
+def _time_to_complete(r: Mapping[str, Any], key: str = "time_to_complete_s") -> float | None:
+    """The mission block's ``key`` (the truth's ``time_to_complete_s`` or the ground's
+    ``time_to_complete_ground_s``), ``None`` if never or absent."""
     mission = r.get("mission")
-    t = mission.get("time_to_complete_s") if isinstance(mission, Mapping) else None
+    t = mission.get(key) if isinstance(mission, Mapping) else None
     return float(t) if isinstance(t, int | float) else None
 
 
@@ -470,7 +472,8 @@ def recovery_lines(results: Sequence[Mapping[str, Any]]) -> list[str]:
     the medians, off and on, of the belief error against the truth, of the ground's optimism
     (:func:`belief_optimism`) and of the belief against the fault-free twin
     (:func:`belief_vs_fault_free`; "-" without ``fault.type = "none"`` runs), and the median of
-    the paired ``T_off - T_on`` of ``time_to_complete_s`` (when the runs have a mission block).
+    the paired ``T_off - T_on`` of ``time_to_complete_s`` and of ``time_to_complete_ground_s``
+    (the ground's map at the level: what was delivered) when the runs have a mission block.
     Empty without pairs."""
     pairs = recovery_pairs(results)
     if not pairs:
@@ -478,26 +481,31 @@ def recovery_lines(results: Sequence[Mapping[str, Any]]) -> list[str]:
     free = fault_free_ground(results)
     lines = [
         "| fault | drop | pairs | belief error off | on | optimism off | on "
-        "| vs fault-free ground off | on | T_off - T_on [s] |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| vs fault-free ground off | on | T_off - T_on [s] | ground's T_off - T_on [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
 
     def medians(figure: Callable[[Mapping[str, Any]], float | None], side: int) -> str:
         return _fmt(_median([e for p in runs if (e := figure(p[side])) is not None]), ".2%")
 
-    for (fault, drop), runs in pairs.items():
+    def paired(key: str) -> str:
         dt = [
             a - b
             for o, n in runs
-            if (a := _time_to_complete(o)) is not None and (b := _time_to_complete(n)) is not None
+            if (a := _time_to_complete(o, key)) is not None
+            and (b := _time_to_complete(n, key)) is not None
         ]
+        return _fmt(_median(dt), ".0f")
+
+    for (fault, drop), runs in pairs.items():
         cells = [
             medians(f, side)
             for f in (belief_error, belief_optimism, lambda r: belief_vs_fault_free(r, free))
             for side in (0, 1)
         ]
         lines.append(
-            f"| {fault} | {drop:g} | {len(runs)} | {' | '.join(cells)} | {_fmt(_median(dt), '.0f')} |"
+            f"| {fault} | {drop:g} | {len(runs)} | {' | '.join(cells)} "
+            f"| {paired('time_to_complete_s')} | {paired('time_to_complete_ground_s')} |"
         )
     return lines
 
@@ -545,7 +553,8 @@ def write_report(out: Path, campaign: Campaign) -> Path:
             "<p>Belief error: |H_ground - H| / H at the end; optimism: max(0, (H - H_ground) / H); "
             "vs fault-free ground: |H_ground - H_ground(no fault)| / H_ground(no fault), the "
             "fault-free run of the same seed and drop (medians). T: the mission's "
-            "time_to_complete_s, the median of the paired differences.</p>",
+            "time_to_complete_s (the truth's) and time_to_complete_ground_s (the ground's map "
+            "at the level), the medians of the paired differences.</p>",
         ]
     if groups:
         for name, caption in FIGURES:

@@ -491,6 +491,7 @@ def write_index(summary: dict, out_dir: Path, agent: int, t_used: float) -> Path
     if m:
         facts["PROs"] = m.get("pros")
         facts["mission complete at [s]"] = m.get("time_to_complete_s") or "never"
+        facts["complete for the ground at [s]"] = m.get("time_to_complete_ground_s") or "never"
         facts["delta-v total [m/s]"] = _num(m.get("delta_v_total_mps"))
         facts["min separation / min target distance [m]"] = (
             f"{_num(m.get('min_separation_m'))} / {_num(m.get('min_target_distance_m'))}"
