@@ -20,7 +20,6 @@ windows >= ``--min-detect``.
 Usage: ``python bench/fdir_gate.py [--first-seed 1000] [--count 6] [--max-cost 1.5e4]
 [--orbits 1] [--seeds S1,S2,...] [--workers 2] [--faults each|new|all|type[:mode][@ramp_s],...]
 [--evidence full|task] [--claim-proofs share|geometry] [--drift-test trend|kinematic]
-[--calibration-pool swarm|others]
 [--nav-gm-sigma-m 0] [--nav-gm-tau-s 600] [--actuation-latency-ticks 0]
 [--planning fixed|assigned|informative] [--check]``.
 """
@@ -80,8 +79,6 @@ def _jobs(args: argparse.Namespace) -> list[dict]:
                 )
             if args.drift_test != "trend":
                 doc = apply_overrides(doc, {"fdir.drift_test": args.drift_test})
-            if args.calibration_pool != "swarm":
-                doc = apply_overrides(doc, {"fdir.calibration_pool": args.calibration_pool})
             if args.nav_gm_sigma_m > 0:  # time-correlated navigation error, healthy noise
                 doc = apply_overrides(
                     doc,
@@ -302,7 +299,6 @@ def main() -> int:
     ap.add_argument("--evidence", choices=("full", "task"), default="full")
     ap.add_argument("--claim-proofs", choices=("share", "geometry"), default="share")
     ap.add_argument("--drift-test", choices=("trend", "kinematic"), default="trend")
-    ap.add_argument("--calibration-pool", choices=("swarm", "others"), default="swarm")
     ap.add_argument("--nav-gm-sigma-m", type=float, default=0.0, help="sensor.nav_gm_sigma_m")
     ap.add_argument("--nav-gm-tau-s", type=float, default=600.0, help="sensor.nav_gm_tau_s")
     ap.add_argument(

@@ -184,9 +184,6 @@ class FdirDetector:
         self.range_margins_m: list[list[float]] = [[] for _ in range(self.n)]
         # fdir.evidence = "task": only H_i and the shares (the paper's agents' messages)
         self.task_mode = scenario.fdir.evidence == "task"
-        # an agent's threshold from the other agents' windows only (a liar cannot calibrate
-        # its own: held-out case 2002, docs/fdir-results.md)
-        self.pool_others = scenario.fdir.calibration_pool == "others"
         self.cusums = [Cusum() for _ in range(self.n)]
         self.task_type: list[str | None] = [None] * self.n  # last anchored window's attribution
         # the predictive ensemble of perturbed shadows (``ground.ensemble``): task evidence only
@@ -520,10 +517,10 @@ class FdirDetector:
             st.pending.append(w)
         while len(st.pending) > self.persistence:
             old = st.pending.pop(0)
-            self.h_pool.add(old.metric if old.metric is not None else -1.0, agent)
+            self.h_pool.add(old.metric if old.metric is not None else -1.0)
             log_psi = abs(math.log(max(old.features["psi_ratio"], 1e-300)))
             if old.features.get("psi_valid", 0.0) and log_psi > 1e-9:  # exactly 1: no spread
-                self.psi_pool.add(log_psi, agent)
+                self.psi_pool.add(log_psi)
 
     def on_tick(self, tick: int, t_ns: int, view: GroundView) -> Detected:
         """Advance the shadows; anchor on the tick's shares; run the silence monitor."""
@@ -665,11 +662,10 @@ class FdirDetector:
             recent.append(dh_pred)
             del recent[:-TREND_WINDOWS]
         nominal, samples = self.shadow.sampled(agent, tick_a, tick_b)
-        own = agent if self.pool_others else None  # fdir.calibration_pool = "others"
-        tau = self.threshold.threshold(nominal, samples, self.h_pool, self.p_test, own)
+        tau = self.threshold.threshold(nominal, samples, self.h_pool, self.p_test)
         perf = performance_class(dh, dh_pred) if metric is not None else "no_information"
         feats = self.features.of_window(self.state[agent], agent, a, b, tick_a, tick_b)
-        feats["psi_thr"] = math.exp(self.psi_pool.threshold(self.p_test, own))
+        feats["psi_thr"] = math.exp(self.psi_pool.threshold(self.p_test))
         feats["anchored"] = float(self.shadow.is_anchored(agent, tick_a, tick_b))
         feats["dH"], feats["dH_pred"] = dh, dh_pred
         feats["dH_lo"], feats["dH_hi"] = band

@@ -226,27 +226,22 @@ class TailPool:
 
     def __init__(self, size: int = POOL_SIZE, min_count: int = MIN_POOL) -> None:
         self.values: deque[float] = deque(maxlen=size)
-        self.sources: deque[int] = deque(maxlen=size)  # the agent of each value
         self.min_count = min_count
 
-    def add(self, x: float, source: int = -1) -> None:
-        """Add a healthy value of agent ``source`` (negative or non-finite values are ignored)."""
+    def add(self, x: float) -> None:
+        """Add a healthy value (negative or non-finite values are ignored)."""
         if x >= 0 and math.isfinite(x):
             self.values.append(x)
-            self.sources.append(source)
 
     def __len__(self) -> int:
         """Number of values held."""
         return len(self.values)
 
-    def threshold(self, p: float, exclude: int | None = None) -> float:
-        """The pool's ``1 - p`` quantile (see the class doc); ``inf`` below the minimum count.
-        ``exclude``: leave that agent's values out (``fdir.calibration_pool = "others"``)."""
-        x = np.fromiter(self.values, dtype=float)
-        if exclude is not None:
-            x = x[np.fromiter(self.sources, dtype=int) != exclude]
-        if x.size < self.min_count:
+    def threshold(self, p: float) -> float:
+        """The pool's ``1 - p`` quantile (see the class doc); ``inf`` below the minimum count."""
+        if len(self.values) < self.min_count:
             return math.inf
+        x = np.fromiter(self.values, dtype=float)
         return max(gpd_quantile(x, p), float(x.max()))
 
 
@@ -319,17 +314,12 @@ class ThresholdPolicy:
     from_samples: Callable[[float, np.ndarray], float] | None = None
 
     def threshold(
-        self,
-        dh_nominal: float,
-        dh_samples: np.ndarray,
-        pool: TailPool,
-        p_test: float,
-        exclude: int | None = None,
+        self, dh_nominal: float, dh_samples: np.ndarray, pool: TailPool, p_test: float
     ) -> float:
         """``tau`` of one window: from its threshold samples, or ``pool``'s ``1 - p_test``
-        quantile (:class:`TailPool`; ``exclude``: without that agent's values)."""
+        quantile (:class:`TailPool`)."""
         if self.from_samples is None:
-            return pool.threshold(p_test, exclude)
+            return pool.threshold(p_test)
         return self.from_samples(dh_nominal, dh_samples)
 
 

@@ -270,7 +270,6 @@ BAD_CASES: list[tuple[str, Any, str | None]] = [
     ("fdir.claim_proofs", "exact", None),
     ("fdir.evidence", "some", None),
     ("fdir.drift_test", "linear", None),
-    ("fdir.calibration_pool", "mine", None),
     ("sensor.nav_gm_sigma_m", -1.0, None),
     ("sensor.nav_gm_tau_s", 0.0, None),
     ("sensor.target_switch_ratio", 0.99, None),

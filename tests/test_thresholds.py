@@ -90,27 +90,6 @@ def test_tail_pool_arms_and_bounds_the_healthy_values() -> None:
     assert len(pool) == 400
 
 
-def test_an_agent_left_out_of_the_pool_cannot_raise_its_own_threshold() -> None:
-    """``fdir.calibration_pool = "others"``: agent 3's inflated windows (a liar pooled while
-    unalarmed: held-out case 2002) raise the swarm's threshold above them, and leave the
-    threshold of agent 3 itself, taken from the others' values alone, where the healthy ones
-    put it; without ``exclude`` the pool is the whole swarm's, as before."""
-    rng = np.random.default_rng(9)
-    pool, healthy = TailPool(min_count=50), TailPool(min_count=50)
-    for i, v in enumerate(rng.exponential(scale=0.2, size=300)):
-        pool.add(float(v), i % 3)
-        healthy.add(float(v), i % 3)
-    for v in 2.5 + 0.3 * rng.random(20):  # the liar's windows
-        pool.add(float(v), 3)
-    assert pool.threshold(1e-3) > 2.5  # the whole pool: above the liar's own windows
-    assert pool.threshold(1e-3, exclude=3) == healthy.threshold(1e-3) < 2.5
-    assert pool.threshold(1e-3, exclude=0) > 2.5  # another agent's test still sees them
-    few = TailPool(min_count=50)
-    for v in rng.exponential(size=60):
-        few.add(float(v), 0)
-    assert few.threshold(1e-3, exclude=0) == math.inf  # nothing of the others: not armed
-
-
 def test_pool_arming_spans_the_same_mission_time_for_any_swarm() -> None:
     """A pool arms after ``MIN_POOL`` values or ``MIN_POOL_WINDOWS`` windows of every agent,
     whichever is more: 5 agents keep the 50-value rule, 12 need 8 windows each."""

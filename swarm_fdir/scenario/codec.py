@@ -11,7 +11,6 @@ from typing import Any, Final
 from swarm_fdir.inspection.orbits import Pro
 from swarm_fdir.jsonsafe import to_jsonable
 from swarm_fdir.scenario.model import (
-    CALIBRATION_POOLS,
     CLAIM_PROOFS,
     DRIFT_TESTS,
     DYNAMICS,
@@ -53,12 +52,7 @@ _OFF_BY_DEFAULT: Final[Mapping[str, Mapping[str, object]]] = MappingProxyType(
     {
         "sensor": MappingProxyType({"nav_gm_sigma_m": 0.0, "nav_gm_tau_s": 600.0}),
         "fdir": MappingProxyType(
-            {
-                "claim_proofs": "share",
-                "evidence": "full",
-                "drift_test": "trend",
-                "calibration_pool": "swarm",
-            }
+            {"claim_proofs": "share", "evidence": "full", "drift_test": "trend"}
         ),
         "faults": MappingProxyType({"ramp_s": 0.0, "colluding_with": -1}),
         "recovery": MappingProxyType(
@@ -137,7 +131,6 @@ _CHOICES: Final[Mapping[str, tuple[str, ...]]] = MappingProxyType(
         "ClaimProofs": CLAIM_PROOFS,
         "Evidence": EVIDENCE,
         "DriftTest": DRIFT_TESTS,
-        "CalibrationPool": CALIBRATION_POOLS,
     }
 )
 

@@ -45,7 +45,6 @@ __all__ = [
     "CLAIM_PROOFS",
     "EVIDENCE",
     "DRIFT_TESTS",
-    "CALIBRATION_POOLS",
     "FAULT_MODES",
     "LIAR_MODES",
     "UNSEEABLE_POI_POLICIES",
@@ -88,7 +87,6 @@ ThresholdRule = Literal["calibrated", "robust", "paper"]
 ClaimProofs = Literal["share", "geometry"]
 Evidence = Literal["full", "task"]
 DriftTest = Literal["trend", "kinematic"]
-CalibrationPool = Literal["swarm", "others"]
 LiarMode = Literal["scaled", "consistent"]
 FaultModeName = Literal["scaled", "consistent", "counts", "bias", "stuck"]
 
@@ -114,13 +112,6 @@ DRIFT_TESTS: Final[tuple[str, ...]] = get_args(DriftTest)
 healthy trend only, as before) or ``kinematic`` (also the drift of the reported position
 against the integral of the reported velocity, ``ground.features.kinematic_drift``: an
 incipient navigation bias, which the trend absorbs)."""
-
-CALIBRATION_POOLS: Final[tuple[str, ...]] = get_args(CalibrationPool)
-"""Allowed ``fdir.calibration_pool``: ``swarm`` (an agent's windows are tested against the tail
-of every agent's healthy-looking windows, its own included, as before) or ``others`` (against
-the other agents' only: an agent never calibrates its own threshold, so a liar whose inflated
-windows pass every feature test before the pool is armed cannot raise its own threshold above
-them; ``ground.thresholds.TailPool``)."""
 
 CLAIM_PROOFS: Final[tuple[str, ...]] = get_args(ClaimProofs)
 """Allowed ``fdir.claim_proofs``: ``share`` (the exact share check only, as before) or
@@ -358,8 +349,6 @@ class FdirConfig:
         claim_proofs: which proofs of an impossible claim the ground runs (:data:`CLAIM_PROOFS`).
         evidence: what the ground's detector may read of the reports (:data:`EVIDENCE`).
         drift_test: how the position's drift is judged (:data:`DRIFT_TESTS`).
-        calibration_pool: whose windows calibrate an agent's threshold
-            (:data:`CALIBRATION_POOLS`).
     """
 
     report_interval_s: float
@@ -376,7 +365,6 @@ class FdirConfig:
     claim_proofs: ClaimProofs = "share"
     evidence: Evidence = "full"
     drift_test: DriftTest = "trend"
-    calibration_pool: CalibrationPool = "swarm"
 
 
 def report_retry_offsets(report_ticks: int, retries: int, latency_ticks: int) -> tuple[int, ...]:

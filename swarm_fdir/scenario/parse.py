@@ -23,7 +23,6 @@ from swarm_fdir.scenario.model import (
     _SEED_MAX,
     _TICK_TOL,
     BUILTIN_MESHES,
-    CALIBRATION_POOLS,
     CLAIM_PROOFS,
     DRIFT_TESTS,
     DYNAMICS,
@@ -279,7 +278,6 @@ _FDIR_KEYS: Final = (
     "claim_proofs",
     "evidence",
     "drift_test",
-    "calibration_pool",
 )
 _AGENTS_KEYS: Final = ("count", "pro")
 _RECOVERY_KEYS: Final = (
@@ -541,9 +539,6 @@ def _parse_fdir(t: _Table, time: TimeConfig, target: TargetConfig) -> FdirConfig
         claim_proofs=t.choice("claim_proofs", CLAIM_PROOFS, default="share"),  # type: ignore[arg-type]
         evidence=t.choice("evidence", EVIDENCE, default="full"),  # type: ignore[arg-type]
         drift_test=t.choice("drift_test", DRIFT_TESTS, default="trend"),  # type: ignore[arg-type]
-        calibration_pool=t.choice(  # type: ignore[arg-type]
-            "calibration_pool", CALIBRATION_POOLS, default="swarm"
-        ),
     )
 
 
