@@ -313,8 +313,9 @@ class ReplanManager:
     ) -> list[RunEvent]:
         """Leave ``agent`` out of the plan (``COAST``: it coasts from ``coast_state`` =
         ``(state (6,), t_s)``; ``FLIES``: it flies the plan it has) and re-plan the others.
-        ``observes``: its observations still count (a passivated or silent agent's camera
-        works), so the forecasts a round is judged on include them, alike for both."""
+        ``observes``: its observations still count (a passivated agent's camera works and it
+        still reports; a silent agent's images never reach the ground, so it does not), so the
+        forecasts a round is judged on include them, alike for both."""
         self.excluded[agent] = mode
         if observes:
             self.observing.add(agent)
