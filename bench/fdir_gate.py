@@ -238,7 +238,13 @@ def score(results: list[dict]) -> dict:
                     )
                 delay_by[variant] = [*delay_by.get(variant, []), round(windows, 2)]
                 delays.append(windows)
-    missions = [r["mission"] for r in results if r["status"] == "ok" and r.get("mission")]
+    # the safe set of planned runs only (``--planning``): a fixed PRO table is not held to the
+    # planner's safe set (the suite's PROs pass 1-15 m from small targets), its counts say so
+    missions = [
+        m
+        for r in results
+        if r["status"] == "ok" and (m := r.get("mission")) and m.get("pros") not in (None, "fixed")
+    ]
     runs = sum(d["runs"] for d in per_type.values())
     det = sum(d["detected"] for d in per_type.values())
     typed = sum(d["typed"] for d in per_type.values())
@@ -266,7 +272,9 @@ def score(results: list[dict]) -> dict:
             default=math.nan,
         ),
         # the safe set in the truth (issue 33's target: zero across the suite, planning on)
-        "safe_set_violations": sum(m.get("safe_set_violations") or 0 for m in missions),
+        "safe_set_violations": sum(m.get("safe_set_violations") or 0 for m in missions)
+        if missions
+        else None,
         "min_separation_m": min(
             (m["min_separation_m"] for m in missions if m.get("min_separation_m") is not None),
             default=math.nan,
