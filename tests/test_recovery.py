@@ -437,18 +437,28 @@ def test_the_campaign_report_pairs_runs_off_and_on_by_seed_fault_and_drop() -> N
     )  # off: |0.90 - 1.10| / 1.10 = 18.2 %, |0.80 - 1.00| = 20 %; on: 10 %, 1 %
 
 
-def test_a_navigation_bias_is_corrected_by_uplink_and_the_alarm_recovers(tmp_path) -> None:
-    from swarm_fdir.wire import keys
+_NAV_BIAS = FaultSpec(
+    agent=1, type="nav_sensor", start_s=60.0, duration_s=math.inf, magnitude=10.0, mode="scaled"
+)
+"""A 10 m navigation bias on agent 1 from 60 s (the nav-uplink recovery's tests)."""
 
-    bias = FaultSpec(
-        agent=1, type="nav_sensor", start_s=60.0, duration_s=math.inf, magnitude=10.0, mode="scaled"
-    )
-    events, summary, cores = _short_run(tmp_path, "nav", True, faults=(bias,), duration_s=900.0)
-    kinds = [
+
+def _recovery_kinds(events: list[dict]) -> list[tuple[str, str | None]]:
+    """The alarm, recovery and command-execution events in order, with their action/command."""
+    return [
         (e["kind"], e.get("action") or e.get("command"))
         for e in events
         if e["kind"] in ("alarm_raised", "alarm_cleared", "recovery_action", "command_executed")
     ]
+
+
+def test_a_navigation_bias_is_corrected_by_uplink_and_the_alarm_recovers(tmp_path) -> None:
+    from swarm_fdir.wire import keys
+
+    events, summary, cores = _short_run(
+        tmp_path, "nav", True, faults=(_NAV_BIAS,), duration_s=900.0
+    )
+    kinds = _recovery_kinds(events)
     assert kinds == [
         ("alarm_raised", None),
         ("recovery_action", "apply"),
@@ -467,17 +477,15 @@ def test_the_kinematic_drift_test_restarts_at_an_executed_nav_correction(tmp_pat
     restarts at the correction's executed ack. The alarm recovers and nothing fires after."""
     from swarm_fdir.wire import keys
 
-    bias = FaultSpec(
-        agent=1, type="nav_sensor", start_s=60.0, duration_s=math.inf, magnitude=10.0, mode="scaled"
-    )
     events, summary, cores = _short_run(
-        tmp_path, "kin", True, faults=(bias,), duration_s=900.0, fdir={"drift_test": "kinematic"}
+        tmp_path,
+        "kin",
+        True,
+        faults=(_NAV_BIAS,),
+        duration_s=900.0,
+        fdir={"drift_test": "kinematic"},
     )
-    kinds = [
-        (e["kind"], e.get("action") or e.get("command"))
-        for e in events
-        if e["kind"] in ("alarm_raised", "alarm_cleared", "recovery_action", "command_executed")
-    ]
+    kinds = _recovery_kinds(events)
     assert kinds == [
         ("alarm_raised", None),
         ("recovery_action", "apply"),
