@@ -238,6 +238,17 @@ def score(results: list[dict]) -> dict:
                     )
                 delay_by[variant] = [*delay_by.get(variant, []), round(windows, 2)]
                 delays.append(windows)
+            ramp_s = float(r["faults"][0].get("ramp_s") or 0.0)
+            if ramp_s > 0.0:  # an incipient fault: also scored from its reaching nominal
+                # (the "nominal-magnitude" clock; before it the fault is smaller)
+                nominal_s = max(origin, r["faults"][0]["start_s"] + ramp_s)
+                after = max(0.0, t_alarm - nominal_s) / r["report_interval_s"]
+                d["detected_at_nominal"] = d.get("detected_at_nominal", 0) + bool(
+                    o.detected and after <= DETECT_WINDOWS
+                )
+                d["typed_at_nominal"] = d.get("typed_at_nominal", 0) + bool(
+                    o.detected and after <= DETECT_WINDOWS and o.identified == t
+                )
     # the safe set of planned runs only (``--planning``): a fixed PRO table is not held to the
     # planner's safe set (the suite's PROs pass 1-15 m from small targets), its counts say so
     missions = [

@@ -89,10 +89,12 @@ from swarm_fdir.ground.sequential import Cusum
 from swarm_fdir.ground.shadow import ShadowSwarm
 from swarm_fdir.ground.sharecheck import (
     ShareLedger,
+    WindowClaimBounds,
     cone_image_cap,
     count_violation,
     poi_increment_cap,
     poi_increment_violation,
+    window_claim_bounds,
 )
 from swarm_fdir.ground.silence import SilenceMonitor
 from swarm_fdir.ground.state import AgentFdirState, Window, trace_row, window_statistics
@@ -180,6 +182,8 @@ class FdirDetector:
             else 0
         )
         self.variance_coeff = scenario.sensor.variance_coeff
+        self.max_incidence_rad = scenario.sensor.max_incidence_rad
+        self.max_range_m = scenario.sensor.max_range_m
         self.sigma_calibration = scenario.sensor.sigma_calibration_noise
         self.range_margins_m: list[list[float]] = [[] for _ in range(self.n)]
         # fdir.evidence = "task": only H_i and the shares (the paper's agents' messages)
@@ -451,9 +455,20 @@ class FdirDetector:
             self.range_margins_m[agent] = [*self.range_margins_m[agent][-3:], margin]
         d_obs = b.n_obs - (a.n_obs if a else 0)
         proven = False
-        if count_violation(d_obs, ticks, self.cone_cap):
+        bounds = self._window_bounds(agent, a, b, d_obs)
+        if count_violation(d_obs, ticks, bounds.image_cap):
             f["count_claim"] = float(d_obs)
-            f["count_cap"] = float(ticks * self.cone_cap)
+            f["count_cap"] = bounds.image_cap
+            proven = True
+        d_range_m = b.range_sum_m - (a.range_sum_m if a else 0.0)
+        d_inv = b.inv_range_sq_sum - (a.inv_range_sq_sum if a else 0.0)
+        if d_obs > 0 and (
+            d_range_m < bounds.range_sum_floor_m or d_inv > bounds.inv_range_sq_ceiling
+        ):  # the images claimed closer than any camera within the margin could take them
+            f["range_sum_claim"] = d_range_m / d_obs
+            f["range_sum_floor_m"] = bounds.range_sum_floor_m / d_obs
+            f["inv_range_sq_claim"] = d_inv
+            f["inv_range_sq_ceiling"] = bounds.inv_range_sq_ceiling
             proven = True
         held = self.poi_proofs[agent]
         if held is not None:
@@ -462,6 +477,34 @@ class FdirDetector:
             proven = True
         if proven and CLAIM_TYPE not in w.candidates:
             w.candidates = (*w.candidates, CLAIM_TYPE)
+
+    def _window_bounds(
+        self, agent: int, a: Report | None, b: Report, d_obs: int
+    ) -> WindowClaimBounds:
+        """What the window ``(a, b]``'s ``d_obs`` images can hold (``sharecheck.window_claim_bounds``).
+
+        The cameras are the agent's planned positions at ticks ``a .. b`` inclusive (one tick
+        more than the window's images: an off-by-one in the window's ends only loosens the
+        bounds), within its position margin: the range floor's (the largest offset from the
+        plan the last four windows showed plus the position test's noise bound). Without a
+        margin yet (no window has measured one) only the pose-free cone cap, ``ticks *
+        cone_cap``, and no range bound.
+        """
+        tick_a = round(a.t_ns / (self.dt_s * 1e9)) if a else 0
+        tick_b = min(round(b.t_ns / (self.dt_s * 1e9)), len(self.shadow.planned_m) - 1)
+        margins = self.range_margins_m[agent]
+        if not margins or tick_b < tick_a:
+            return WindowClaimBounds(float((tick_b - tick_a) * self.cone_cap), 0.0, math.inf)
+        return window_claim_bounds(
+            self.shadow.planned_track_m(agent, tick_a, tick_b),
+            self.world.pois.pos_body_m,
+            self.world.pois.normal_body,
+            self.max_incidence_rad,
+            self.max_range_m,
+            max(margins),
+            self.cone_cap,
+            d_obs,
+        )
 
     @staticmethod
     def _track_performance(alarm: dict | None, w: Window) -> None:

@@ -147,6 +147,7 @@ class ShadowSwarm:
         self.cum_gain: list[np.ndarray] = []  # per tick (N,): cumulative predicted information
         self.cum_samples: list[np.ndarray] = []  # per tick (N, S)
         self.closest_m: list[np.ndarray] = []  # per tick (N,): planned position's nearest POI
+        self.planned_m: list[np.ndarray] = []  # per tick (N, 3): the planned positions (LVLH)
         self._cum = np.zeros(self.n)
         self._cum_g = np.zeros(self.n)
         self._cum_s = np.zeros((self.n, samples + 1))
@@ -299,6 +300,7 @@ class ShadowSwarm:
         self.cum_gain.append(self._cum_g.copy())
         self.cum_samples.append(self._cum_s.copy())
         self.closest_m.append(vis.range_m.min(axis=1))
+        self.planned_m.append(pos)
         variance = 1.0 / (self.prior_info + self.gains.sum(axis=1))
         command, self.target_poi = pointing_command(
             pos,
@@ -421,6 +423,10 @@ class ShadowSwarm:
     def closest_range_m(self, agent: int, tick_a: int, tick_b: int) -> float:
         """The planned position's smallest distance to any POI over ticks (a, b] [m]."""
         return float(min(self.closest_m[k][agent] for k in range(tick_a + 1, tick_b + 1)))
+
+    def planned_track_m(self, agent: int, tick_a: int, tick_b: int) -> np.ndarray:
+        """(T, 3) the planned positions of ``agent`` at ticks a..b inclusive (LVLH, m)."""
+        return np.array([self.planned_m[k][agent] for k in range(tick_a, tick_b + 1)])
 
     def sampled(self, agent: int, tick_a: int, tick_b: int) -> tuple[float, np.ndarray]:
         """Stride-sampled increments between report ticks a < b: (nominal, (S,) samples)."""

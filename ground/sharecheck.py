@@ -299,10 +299,109 @@ def cone_image_cap(
     return int(counts.max())
 
 
-def count_violation(d_obs: int, ticks: int, cap: int) -> bool:
-    """Whether a window's claimed images exceed what ``ticks`` images of ``cap`` POIs hold
-    (:func:`cone_image_cap`): an exact, noise-free proof of an inflated observation count."""
-    return ticks > 0 and d_obs > ticks * cap
+def count_violation(d_obs: int, ticks: int, cap: float) -> bool:
+    """Whether a window's claimed images exceed ``cap``, the most its ``ticks`` images can
+    hold (:func:`window_image_cap`): a proof of an inflated observation count."""
+    return ticks > 0 and d_obs > cap
+
+
+def facing_image_cap(
+    cameras_m: np.ndarray,
+    pois_m: np.ndarray,
+    normals: np.ndarray,
+    max_incidence_rad: float,
+    max_range_m: float,
+    margin_m: float,
+) -> np.ndarray:
+    """(T,) the most POIs one image can hold from a camera within ``margin_m`` of each of
+    ``cameras_m`` (T, 3), whatever its attitude (an upper bound; target body frame = LVLH).
+
+    A POI ``s`` is seen from ``c`` only in range (``|s - c| <= max_range``) and facing the
+    camera (``angle(n_s, c - s) <= inc``, ``inspection.visibility`` tests 1 and 3). Moving the
+    camera by ``delta <= margin`` moves ``s``'s range by at most ``margin`` and its direction
+    seen from ``s`` by at most ``asin(margin / |s - c|)`` (all directions once ``margin >=
+    |s - c|``), so a POI that fails both widened tests from ``c`` fails them from every camera
+    in the ball. The field of view and occlusion only lower the real count. On a convex target
+    seen from afar, the facing set is about what the camera sees: the pose-free
+    :func:`cone_image_cap` counts the fullest cap of normals *any* pose could face (a box's three
+    faces from its corner direction) and stays the cap where it is the smaller.
+    """
+    facing, _ = _facing_pairs(cameras_m, pois_m, normals, max_incidence_rad, max_range_m, margin_m)
+    return np.count_nonzero(facing, axis=1)
+
+
+def _facing_pairs(
+    cameras_m: np.ndarray,
+    pois_m: np.ndarray,
+    normals: np.ndarray,
+    max_incidence_rad: float,
+    max_range_m: float,
+    margin_m: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(facing, range_m)``, both (T, M): which POIs a camera within ``margin_m`` of each of
+    ``cameras_m`` could face in range (:func:`facing_image_cap`), and their planned ranges."""
+    cams = np.asarray(cameras_m, dtype=np.float64).reshape(-1, 3)
+    margin_m = max(0.0, margin_m)
+    to_cam = cams[:, None, :] - pois_m[None, :, :]  # (T, M, 3) POI -> camera
+    rng_m = np.linalg.norm(to_cam, axis=2)
+    ratio = margin_m / np.maximum(rng_m, 1e-12)
+    widen = np.where(ratio >= 1.0, math.pi, np.arcsin(np.minimum(1.0, ratio)))
+    limit = np.minimum(math.pi, max_incidence_rad + widen)
+    facing = np.einsum("tmj,mj->tm", to_cam, normals) >= rng_m * np.cos(limit)
+    return facing & (rng_m <= max_range_m + margin_m), rng_m
+
+
+@dataclass(frozen=True)
+class WindowClaimBounds:
+    """What a window's ``n`` images can sum to, from cameras within the margin of the plan
+    (:func:`window_claim_bounds`): the most images, the smallest range sum and the largest
+    ``1 / d^2`` sum of any ``n`` of them."""
+
+    image_cap: float
+    range_sum_floor_m: float
+    inv_range_sq_ceiling: float
+
+
+def window_claim_bounds(
+    cameras_m: np.ndarray,
+    pois_m: np.ndarray,
+    normals: np.ndarray,
+    max_incidence_rad: float,
+    max_range_m: float,
+    margin_m: float,
+    cone_cap: int,
+    n_images: int,
+) -> WindowClaimBounds:
+    """Bounds on a window's claimed images taken from ``cameras_m`` (T, 3), one per tick, each
+    within ``margin_m`` of the truth camera (target body frame = LVLH).
+
+    Every image is a (tick, POI) pair the tick's camera could face (:func:`facing_image_cap`),
+    each pair at most once. ``n`` images therefore sum to no less range than the ``n`` smallest
+    ``r - margin`` over the facing pairs, and to no more ``1 / d^2`` than the ``n`` largest
+    ``1 / (r - margin)^2`` (infinite once a pair's ``r <= margin``). A consistent liar books its
+    images as if taken ``sqrt(m)`` closer (``sim.faults``): its range sum shrinks by ``1 /
+    sqrt(m)`` and its ``1 / d^2`` sum grows by ``m``, while an honest camera's sums lie within
+    the bounds whatever it pointed at. Tight where the target is small against the range (all
+    pairs near one range), loose close in. ``n`` above the facing pairs: the image cap proves it.
+    """
+    facing, rng_m = _facing_pairs(
+        cameras_m, pois_m, normals, max_incidence_rad, max_range_m, margin_m
+    )
+    cap = window_image_cap(np.count_nonzero(facing, axis=1), cone_cap)
+    near_m = rng_m[facing] - max(0.0, margin_m)  # each facing pair's closest possible range
+    n = int(n_images)
+    if n <= 0 or n > near_m.size:
+        return WindowClaimBounds(cap, 0.0, math.inf)
+    smallest = np.partition(near_m, n - 1)[:n]
+    inv_sq = math.inf if smallest.min() <= 0.0 else float((1.0 / smallest**2).sum())
+    return WindowClaimBounds(cap, float(np.maximum(smallest, 0.0).sum()), inv_sq)
+
+
+def window_image_cap(facing_caps: np.ndarray, cone_cap: int) -> float:
+    """The most images a window can hold: per tick the smaller of the pose's
+    :func:`facing_image_cap` and the pose-free :func:`cone_image_cap`, summed (each POI is seen
+    at most once per tick)."""
+    return float(np.minimum(np.asarray(facing_caps), cone_cap).sum())
 
 
 def poi_increment_cap(

@@ -69,7 +69,13 @@ def collect(out: Path, summary: Mapping[str, Any], scenario) -> dict[str, Any]:
         "persistence": scenario.fdir.persistence,
         "drop_probability": scenario.comms.drop_probability,
         "faults": [
-            {"agent": f.agent, "type": f.type, "start_s": f.start_s, "magnitude": f.magnitude}
+            {
+                "agent": f.agent,
+                "type": f.type,
+                "start_s": f.start_s,
+                "magnitude": f.magnitude,
+                **({"ramp_s": f.ramp_s} if f.ramp_s > 0.0 else {}),  # an incipient fault
+            }
             for f in scenario.faults
         ],
         "comms": dict(summary["comms"]),
