@@ -45,7 +45,7 @@ fdir-gate: $(STAMP)
 	$(PY) -m pytest -q -n 2 tests/scenarios
 	FDIR_OUTAGE_FULL=1 $(PY) -m pytest -q -n 2 --ignore=tests/scenarios -m gate
 	$(PY) bench/fdir_gate.py --first-seed 1000 --count 4 --max-cost 1.5e4 --orbits 1 --workers 2 --check
-	$(PY) bench/fdir_gate.py --first-seed 1000 --count 2 --max-cost 1.5e4 --orbits 1 --workers 2 --faults new --claim-proofs geometry --check --min-detect 0.7
+	$(PY) bench/fdir_gate.py --first-seed 1000 --count 2 --max-cost 1.5e4 --orbits 1 --workers 2 --faults new --check --min-detect 0.7
 	$(PY) bench/fdir_gate.py --first-seed 1000 --count 2 --max-cost 1.5e4 --orbits 1 --workers 2 --faults none --evidence task --check --min-detect 0 --min-ident 0
 
 bench: $(STAMP)

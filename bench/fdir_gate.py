@@ -73,11 +73,11 @@ def _jobs(args: argparse.Namespace) -> list[dict]:
             doc = suite.scenario_doc(c)
             if fault != base:
                 doc = suite.with_variant(doc, fault)
-            if args.evidence != "full" or args.claim_proofs != "share":  # issue 36's switches
-                doc = apply_overrides(
-                    doc, {"fdir.evidence": args.evidence, "fdir.claim_proofs": args.claim_proofs}
-                )
-            if args.drift_test != "trend":
+            if args.evidence != "full":  # issue 36's switches (None: the scenario's default)
+                doc = apply_overrides(doc, {"fdir.evidence": args.evidence})
+            if args.claim_proofs is not None:
+                doc = apply_overrides(doc, {"fdir.claim_proofs": args.claim_proofs})
+            if args.drift_test is not None:
                 doc = apply_overrides(doc, {"fdir.drift_test": args.drift_test})
             if args.nav_gm_sigma_m > 0:  # time-correlated navigation error, healthy noise
                 doc = apply_overrides(
@@ -316,8 +316,12 @@ def main() -> int:
         help="every case with [sensor] actuation_latency_s = this many of its ticks (default 0)",
     )
     ap.add_argument("--evidence", choices=("full", "task"), default="full")
-    ap.add_argument("--claim-proofs", choices=("share", "geometry"), default="share")
-    ap.add_argument("--drift-test", choices=("trend", "kinematic"), default="trend")
+    ap.add_argument(
+        "--claim-proofs", choices=("share", "geometry"), default=None, help="(the scenario's)"
+    )
+    ap.add_argument(
+        "--drift-test", choices=("trend", "kinematic"), default=None, help="(the scenario's)"
+    )
     ap.add_argument("--nav-gm-sigma-m", type=float, default=0.0, help="sensor.nav_gm_sigma_m")
     ap.add_argument("--nav-gm-tau-s", type=float, default=600.0, help="sensor.nav_gm_tau_s")
     ap.add_argument(

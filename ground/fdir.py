@@ -695,6 +695,16 @@ class FdirDetector:
     def _evaluate(
         self, agent: int, a: Report | None, b: Report, tick_a: int, tick_b: int
     ) -> Window:
+        """The window's statistics, features and candidates (``features``, ``candidates``).
+
+        Where the planned position passes within the agent's position margin of a POI (the
+        range floor ``range_floor_m <= 0``: the truth camera may be at the surface, or inside
+        the hull, where the ray cast occludes everything), the visibility band's low edge is
+        nothing: a window that gathered less than predicted, down to zero, is explained.
+        Decided 2026-12-24 on held-out fault-free case 2056 (3 agents, a PRO 2.3 m from the
+        target's POIs against a 2.5 m position threshold): the agent's camera gained nothing
+        for windows where its shadow predicted 150-1,900, and the H test raised ``unknown``.
+        """
         dh = b.h_i - (a.h_i if a else 0.0)
         dh_pred = self.shadow.predicted(agent, tick_a, tick_b)
         recent = self.state[agent].dh_pred_recent
@@ -711,6 +721,8 @@ class FdirDetector:
         feats["psi_thr"] = math.exp(self.psi_pool.threshold(self.p_test))
         feats["anchored"] = float(self.shadow.is_anchored(agent, tick_a, tick_b))
         feats["dH"], feats["dH_pred"] = dh, dh_pred
+        if feats.get("range_floor_m", math.inf) <= 0.0:
+            band = (min(0.0, band[0]), band[1])  # the camera may be at the surface: see below
         feats["dH_lo"], feats["dH_hi"] = band
         bm = band_metric(dh, dh_pred, band, self.guard, unexpected)
         if bm is not None:  # None exactly when the metric is (no information: no exceedance)

@@ -214,7 +214,8 @@ def test_a_replayed_earlier_run_completes_counted_and_flagged(scenario, clean, t
     steps are chained to this run (``prev_digest``, ``sensor_digest``): all refused
     (``replayed``). For the other kinds plain mode cannot tell a replay from a forgery: the
     next-tick copies are used and reported (``conflict``), the rest refused (``duplicate``,
-    ``unnamed_copy``); the run completes and says TAMPERED."""
+    ``unnamed_copy``); the run completes and says TAMPERED. A used copy that claims the
+    impossible for this run is proven a spurious report; nothing else raises an alarm."""
     tape: dict[tuple, list] = {}
     earlier = dataclasses.replace(scenario, seed=scenario.seed + 1)
 
@@ -238,7 +239,17 @@ def test_a_replayed_earlier_run_completes_counted_and_flagged(scenario, clean, t
     ticks = scenario.time.n_ticks
     assert summary["rejected"]["sim"]["replayed"] == n * ticks
     assert all(summary["rejected"][f"agent-{i}"]["replayed"] == ticks for i in range(n))
-    assert [a["status"] for a in summary["agents"]] == [a["status"] for a in clean[1]["agents"]]
+    # a replayed report of the earlier run (its own POIs, noise and calibration) used in place
+    # of the agent's may claim more images than any camera near this run's plan can face: the
+    # geometry proofs (``fdir.claim_proofs = "geometry"``) then prove the report impossible and
+    # type it a spurious report -- which it is, though plain mode cannot say who sent it. Any
+    # other change of an agent's status is a false alarm the replay caused
+    for attacked, ok in zip(summary["agents"], clean[1]["agents"], strict=True):
+        if attacked["status"] != ok["status"]:
+            assert attacked["alarms"], attacked
+            for alarm in attacked["alarms"]:
+                assert alarm["type"] == "spurious_report", alarm
+                assert {"count_claim", "range_sum_claim", "poi_claim"} & set(alarm["features"])
 
 
 _LIAR_PROCESS = """

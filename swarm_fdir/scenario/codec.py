@@ -52,7 +52,8 @@ _OFF_BY_DEFAULT: Final[Mapping[str, Mapping[str, object]]] = MappingProxyType(
     {
         "sensor": MappingProxyType({"nav_gm_sigma_m": 0.0, "nav_gm_tau_s": 600.0}),
         "fdir": MappingProxyType(
-            {"claim_proofs": "share", "evidence": "full", "drift_test": "trend"}
+            {"evidence": "full"}  # claim_proofs, drift_test: always written (their file
+            # defaults changed on 2026-12-24; a summary without them ran "share" / "trend")
         ),
         "faults": MappingProxyType({"ramp_s": 0.0, "colluding_with": -1}),
         "recovery": MappingProxyType(

@@ -109,14 +109,14 @@ decides from what the paper's agents send: cumulative ``H_i`` and the consensus 
 
 DRIFT_TESTS: Final[tuple[str, ...]] = get_args(DriftTest)
 """Allowed ``fdir.drift_test``: ``trend`` (the navigation position residual from its fitted
-healthy trend only, as before) or ``kinematic`` (also the drift of the reported position
+healthy trend only) or ``kinematic`` (a file's default: also the drift of the reported position
 against the integral of the reported velocity, ``ground.features.kinematic_drift``: an
 incipient navigation bias, which the trend absorbs)."""
 
 CLAIM_PROOFS: Final[tuple[str, ...]] = get_args(ClaimProofs)
-"""Allowed ``fdir.claim_proofs``: ``share`` (the exact share check only, as before) or
-``geometry`` (also the camera-cone image cap and the per-POI information cap,
-``ground.sharecheck``)."""
+"""Allowed ``fdir.claim_proofs``: ``share`` (the exact share check only) or ``geometry`` (a
+file's default: also the window's image cap and range-sum bounds from the pose, and the per-POI
+information cap, ``ground.sharecheck``)."""
 
 LIAR_MODES: Final[tuple[str, ...]] = get_args(LiarMode)
 """Allowed ``faults[].mode`` of a ``spurious_report``: ``scaled`` (only the reported ``H_i``
@@ -362,6 +362,8 @@ class FdirConfig:
     consensus_interval_ticks: int
     false_alarm_probability: float = 1e-3
     report_retries: int = 0  # a file's default is 4 (parse); 0 reads summaries written before it
+    # a file's defaults are "geometry" and "kinematic" (parse, 2026-12-24); these read the
+    # summaries written before those keys existed, when neither test ran
     claim_proofs: ClaimProofs = "share"
     evidence: Evidence = "full"
     drift_test: DriftTest = "trend"

@@ -536,9 +536,9 @@ def _parse_fdir(t: _Table, time: TimeConfig, target: TargetConfig) -> FdirConfig
             hi_open=True,
         ),
         report_retries=retries,
-        claim_proofs=t.choice("claim_proofs", CLAIM_PROOFS, default="share"),  # type: ignore[arg-type]
+        claim_proofs=t.choice("claim_proofs", CLAIM_PROOFS, default="geometry"),  # type: ignore[arg-type]
         evidence=t.choice("evidence", EVIDENCE, default="full"),  # type: ignore[arg-type]
-        drift_test=t.choice("drift_test", DRIFT_TESTS, default="trend"),  # type: ignore[arg-type]
+        drift_test=t.choice("drift_test", DRIFT_TESTS, default="kinematic"),  # type: ignore[arg-type]
     )
 
 
