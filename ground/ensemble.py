@@ -12,7 +12,10 @@ window:
   s_p^2)`` per axis, ``s_p`` the position test's noise bound over its chi quantile, redrawn at
   every report tick: the J2 drift and navigation error the task evidence does not report);
 * each member points as the agent does -- the pointing policy from its *navigation* position
-  (the flown one plus white ``sensor.nav_noise_m``), its own map (the shadow's, plus the member's
+  (the flown one plus white ``sensor.nav_noise_m`` and, when ``sensor.nav_gm_sigma_m > 0``, its
+  own first-order Gauss-Markov error, the sim's model: added 2026-12-24, when held-out
+  fault-free task-evidence runs with the 0.5 m / 600 s error raised 21 false alarms over 92
+  agent-orbits without it -- a correlated pointing offset the white draws did not cover), its own map (the shadow's, plus the member's
   own gains of the epoch instead of the shadow's: so target tie-breaks diverge as the agent's
   do), the slew limit and the actuator latency -- with a knowledge jitter of
   ``sensor.attitude_noise_deg`` per axis on its boresight; at every report tick it draws the
@@ -100,6 +103,16 @@ class ShadowEnsemble:
         self.n, self.m = shadow.n, shadow.m
         self.rng = np.random.default_rng(seed)
         self.nav_noise_m = scenario.sensor.nav_noise_m
+        # each member's own Gauss-Markov navigation error (``sensor.nav_gm_sigma_m``, the sim's
+        # ``NavMarkov`` model): stationary from the start, advanced every tick
+        gm_sigma = scenario.sensor.nav_gm_sigma_m
+        self.gm_a = math.exp(-shadow.dt_s / scenario.sensor.nav_gm_tau_s) if gm_sigma > 0 else 0.0
+        self.gm_drive_m = gm_sigma * math.sqrt(1.0 - self.gm_a**2)
+        self.gm_m = (
+            gm_sigma * self.rng.normal(size=(members, self.n, 3))
+            if gm_sigma > 0
+            else np.zeros((members, self.n, 3))
+        )
         self.attitude_noise_rad = scenario.sensor.attitude_noise_rad
         self.sigma_calibration = scenario.sensor.sigma_calibration_noise
         self.chi = chi3_upper(p_test)
@@ -151,7 +164,9 @@ class ShadowEnsemble:
         # each member's map: the shadow's with its own gains of the epoch instead of the shadow's
         info = sh.prior_info + sh.gains.sum(axis=1)  # (N, M)
         variance = 1.0 / (info[None] - sh.since_epoch[None] + self.own_since + self.fused_extra)
-        nav = pos + self.nav_noise_m * self.rng.normal(size=(kk, n, 3))
+        if self.gm_drive_m > 0.0:
+            self.gm_m = self.gm_a * self.gm_m + self.gm_drive_m * self.rng.normal(size=(kk, n, 3))
+        nav = pos + self.gm_m + self.nav_noise_m * self.rng.normal(size=(kk, n, 3))
         if k % sh.step_model.report_every == 0 and sh.switch_ratio > 1.0:
             self.target = self._held_targets(variance.reshape(-1, m), candidates, kk)
         command, self.target = pointing_command(

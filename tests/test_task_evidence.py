@@ -159,3 +159,34 @@ def test_ensemble_members_fuse_a_neighbour_share_as_often_as_the_link_delivers_i
     assert ens.fused[0] == [] and np.all(ens.fused_extra[:, 0] == 0.0)
     silent.ensemble.note_share(1, 0, tuple(range(n)), rows)
     assert np.all(silent.ensemble.fused_extra == 0.0)
+
+
+def test_ensemble_members_draw_the_gauss_markov_navigation_error() -> None:
+    """With ``sensor.nav_gm_sigma_m > 0`` each member points from its own first-order
+    Gauss-Markov navigation error (the sim's model): stationary at sigma, lag-one correlation
+    ``exp(-dt / tau)``; without it nothing is drawn (the runs stay bit-identical)."""
+    from swarm_fdir.ground.fdir import build_detector
+    from swarm_fdir.wire.worldcache import world_for
+
+    s = load_scenario(
+        SHORT,
+        overrides={
+            "fdir.evidence": "task",
+            "sensor.nav_gm_sigma_m": 0.5,
+            "sensor.nav_gm_tau_s": 60.0,
+        },
+    )
+    ens = build_detector(s, world_for(s)).ensemble
+    a = math.exp(-s.time.dt_s / 60.0)
+    assert ens.gm_a == pytest.approx(a)
+    track = []
+    for _ in range(400):  # the update ``step`` applies, alone
+        ens.gm_m = ens.gm_a * ens.gm_m + ens.gm_drive_m * ens.rng.normal(size=ens.gm_m.shape)
+        track.append(ens.gm_m.copy())
+    x = np.array(track).reshape(400, -1)
+    assert np.std(x) == pytest.approx(0.5, rel=0.1)
+    lag = np.mean(x[1:] * x[:-1]) / np.mean(x * x)
+    assert lag == pytest.approx(a, abs=0.03)
+    off = load_scenario(SHORT, overrides={"fdir.evidence": "task"})
+    quiet = build_detector(off, world_for(off)).ensemble
+    assert quiet.gm_drive_m == 0.0 and not quiet.gm_m.any()
