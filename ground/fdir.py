@@ -722,7 +722,7 @@ class FdirDetector:
         feats["anchored"] = float(self.shadow.is_anchored(agent, tick_a, tick_b))
         feats["dH"], feats["dH_pred"] = dh, dh_pred
         if feats.get("range_floor_m", math.inf) <= 0.0:
-            band = (min(0.0, band[0]), band[1])  # the camera may be at the surface: see below
+            band = (min(0.0, band[0]), band[1])  # the camera may be at the surface (docstring)
         feats["dH_lo"], feats["dH_hi"] = band
         bm = band_metric(dh, dh_pred, band, self.guard, unexpected)
         if bm is not None:  # None exactly when the metric is (no information: no exceedance)
