@@ -367,10 +367,15 @@ def _flood_and_forge(endpoint: str, nodes: set[str], n_ticks: int) -> dict[str, 
             sigma=np.ones(big),
             range_m=np.ones(big),
         )
-        for i in range(20):
-            k = tick + 100 + i
+        for i in range(20):  # paced: the run moves <= 20 ticks/s, so each stays >= 70 ahead
+            k = tick + 150 + i
             bus.put(keys.sensor(RUN_MP, 0), encode(dataclasses.replace(part, tick=k)))
             sent["flood"] += 1
+            time.sleep(FLOOD_GAP_S)
+        for ev in bus.drain():  # the live tick after the flood, for the forgeries
+            if ev.kind == "sample":
+                msg = decode(ev.payload)
+                tick = max(tick, msg.tick if isinstance(msg, TickedMessage) else 0)
         for reason in ("aborted by an attacker", "complete"):
             for k in (tick, tick + 1):
                 bus.put(keys.control(RUN_MP), encode(Stop(src=keys.SIM, tick=k, reason=reason)))
@@ -385,6 +390,11 @@ def _flood_and_forge(endpoint: str, nodes: set[str], n_ticks: int) -> dict[str, 
 
 
 RUN_MP = "hostile-mp"
+FLOOD_GAP_S = 0.2
+"""Seconds between two flood frames. A burst of 20 lands in the bus's receive queue faster than
+a CPU-starved agent reads it: a fresh-clone CI on a loaded machine saw the flooded agent's peak
+at +120 MB over its peers (frames queued, not held: the inbox drops each one it decodes). Paced,
+the peak measures what the core keeps; a core that held them would still grow by all 20."""
 
 
 @pytest.mark.slow
@@ -392,7 +402,8 @@ def test_forged_stops_future_ticks_and_a_flood_in_a_real_run(scenario, clean, tm
     """Issue 15 #2 over Zenoh: a forged stop of the current tick and of the next one (abort and
     complete), forged future ticks of every kind seen, and 20 x 8 MB future sensor frames to one
     agent (main held them all: 179 -> 420 MB). The run completes with the clean results and the
-    flooded agent's memory stays near the others'.
+    flooded agent's memory stays near the others' (the flood paced, ``FLOOD_GAP_S``; the
+    forgeries' ticks taken from the live tick after it).
 
     The forgeries are for ticks well ahead (150 and more: the paced run moves ~20 ticks a second
     while they are sent; at 60 ahead a fresh-clone CI on a loaded machine saw the run reach the
