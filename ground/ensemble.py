@@ -10,7 +10,14 @@ window:
 
 * ``K`` members per agent fly the plan offset by a draw of the healthy position band (``N(0,
   s_p^2)`` per axis, ``s_p`` the position test's noise bound over its chi quantile, redrawn at
-  every report tick: the J2 drift and navigation error the task evidence does not report);
+  every report tick: the J2 drift and navigation error the task evidence does not report;
+  tried 2026-12-24 and not kept: an AR(1) draw at the Gauss-Markov error's correlation time,
+  no fewer false alarms on three held-out slices, 15 against 14);
+* each member has its own pointing candidates and image mask (``_own_candidates``): the POIs
+  visible (range, incidence, occlusion) from where its navigation puts it -- the agent's cache
+  is queried at its navigation position -- and from where it flies, refreshed with the
+  shadow's candidates; so a member can aim, as the agent can, at a POI that only its
+  navigation error makes look visible, and gain nothing from it;
 * each member points as the agent does -- the pointing policy from its *navigation* position
   (the flown one plus white ``sensor.nav_noise_m`` and, when ``sensor.nav_gm_sigma_m > 0``, its
   own first-order Gauss-Markov error, the sim's model: added 2026-12-24, when held-out
@@ -36,9 +43,8 @@ window:
   % loss with bursts, 9 agents: a healthy agent's ``dH`` 0.4-0.5x the prediction for ten windows,
   a false alarm; with the shares it fused named, 0.85-1.0x).
 
-Members share the shadow's ``psi``, its anchoring on the agent's shares and its pointing
-candidates (range, incidence, occlusion of the plan's position: the visibility band,
-``ShadowSwarm.predicted_band``, covers the POIs at the edge of visibility). The per-agent
+Members share the shadow's ``psi`` and its anchoring on the agent's shares (the visibility band,
+``ShadowSwarm.predicted_band``, covers the POIs at the edge of the plan's visibility). The per-agent
 calibration *bias* ``b_i ~ N(0, s^2)`` is one draw per agent and run shared by every window, so it
 is not sampled: :func:`window_p_value` allows it as a dead zone spent once per run, the budget of
 the sensor test (``thresholds.sensor_log_threshold``). Randomness: one ``SeedSequence`` child of
@@ -135,6 +141,8 @@ class ShadowEnsemble:
         ]
         self.fused_extra = np.zeros((*shape, self.m))  # information above the shadow's rows
         self._cum = np.zeros(shape)
+        self.seen: np.ndarray | None = None  # (K, N, M) each member's own candidates
+        self.aimable = np.zeros((*shape, self.m), dtype=bool)
         self.cum: list[np.ndarray] = []  # per tick (K, N): cumulative member H_i^pred
 
     def step(self) -> None:
@@ -149,10 +157,15 @@ class ShadowEnsemble:
             spread = (sh.band_m / self.chi)[None, :, None]
             self.offset_m = sh.band_offset_m[None] + spread * self.rng.normal(size=(kk, n, 3))
         plan = sh.world.planned_positions_lvlh_m(t_s)
-        candidates = sh.candidates.get(plan, k)  # the shadow's, cached this tick
+        candidates_tick = sh.candidates.tick  # the shadow refreshed its cache this tick if == k
         pos = plan[None] + self.offset_m  # (K, N, 3)
+        if self.gm_drive_m > 0.0:
+            self.gm_m = self.gm_a * self.gm_m + self.gm_drive_m * self.rng.normal(size=(kk, n, 3))
+        nav = pos + self.gm_m + self.nav_noise_m * self.rng.normal(size=(kk, n, 3))
+        if self.seen is None or candidates_tick == k:
+            self.seen, self.aimable = self._own_candidates(pos, nav)
         vis = sh.world.visibility.cone(pos.reshape(-1, 3), self.boresight.reshape(-1, 3))
-        visible = candidates[None] & vis.visible.reshape(kk, n, m)
+        visible = self.seen & vis.visible.reshape(kk, n, m)
         mult = sh.variance_mult[None] * np.exp(
             self.sigma_calibration * self.rng.normal(size=(kk, n, 1))
         )
@@ -164,16 +177,14 @@ class ShadowEnsemble:
         # each member's map: the shadow's with its own gains of the epoch instead of the shadow's
         info = sh.prior_info + sh.gains.sum(axis=1)  # (N, M)
         variance = 1.0 / (info[None] - sh.since_epoch[None] + self.own_since + self.fused_extra)
-        if self.gm_drive_m > 0.0:
-            self.gm_m = self.gm_a * self.gm_m + self.gm_drive_m * self.rng.normal(size=(kk, n, 3))
-        nav = pos + self.gm_m + self.nav_noise_m * self.rng.normal(size=(kk, n, 3))
+        aimable = self.aimable.reshape(-1, m)
         if k % sh.step_model.report_every == 0 and sh.switch_ratio > 1.0:
-            self.target = self._held_targets(variance.reshape(-1, m), candidates, kk)
+            self.target = self._held_targets(variance.reshape(-1, m), aimable)
         command, self.target = pointing_command(
             nav.reshape(-1, 3),
             sh.phi,
             variance.reshape(-1, m),
-            np.broadcast_to(candidates[None], (kk, n, m)).reshape(-1, m),
+            aimable,
             sh.world.pois.pos_body_m,
             self.target,
             sh.switch_ratio,
@@ -185,14 +196,28 @@ class ShadowEnsemble:
         b /= np.linalg.norm(b, axis=1, keepdims=True)
         self.boresight = b.reshape(kk, n, 3)
 
-    def _held_targets(self, variance: np.ndarray, candidates: np.ndarray, kk: int) -> np.ndarray:
+    def _own_candidates(self, pos: np.ndarray, nav: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(K, N, M) twice: the POIs each member's camera could see from where it flies (range,
+        incidence, occlusion; the mask of its gains) and from where its navigation puts it (the
+        agent's pointing candidates, ``agents.core``: its cache is queried at its navigation
+        position). One query of ``2 K N`` cameras, at the shadow's candidate refresh ticks.
+
+        With the plan's candidates for both (before 2026-12-24) no member could aim at a POI
+        that the agent's navigation error made look visible: held-out fault-free case 2083 (task
+        evidence, 0.5 m Gauss-Markov error) had a healthy agent's ``dH`` 0-0.1x the prediction
+        for ten windows, every member above it, and a false alarm."""
+        kk, n, m = self.k_members, self.n, self.m
+        cams = np.concatenate([pos.reshape(-1, 3), nav.reshape(-1, 3)])
+        visible = self.shadow.world.visibility.query(cams, None).visible.reshape(2, kk, n, m)
+        return visible[0], visible[1]
+
+    def _held_targets(self, variance: np.ndarray, cand: np.ndarray) -> np.ndarray:
         """(K N,) a target each member holds: drawn uniformly among the candidates whose ``phi V``
         is within ``sensor.target_switch_ratio`` of the best in the member's map. The pointing
         hysteresis keeps any of them, depending on the agent's history the task evidence does
         not report (its target): without the draw every member held the shadow's (held-out case
         1010, 20 % loss: all members on one POI, the agent on another, ``dH`` 3x theirs)."""
         sh = self.shadow
-        cand = np.broadcast_to(candidates[None], (kk, *candidates.shape)).reshape(-1, self.m)
         score = np.where(cand, sh.phi[None] * variance, -np.inf)
         best = score.max(axis=1, keepdims=True)
         eligible = (score >= best / sh.switch_ratio) & np.isfinite(score)
@@ -271,8 +296,15 @@ def window_p_value(
 
         p = 2 T_{K-1}(-max(0, |r| - allowance) / scale)
 
-    is a conservative p-value (1 inside the dead zone). A report of no progress where progress
-    was predicted is ``r = -inf``, ``p = 0``.
+    is a conservative p-value (1 inside the dead zone). A member with no progress makes the
+    window no evidence (``p = 1``: the model has no log). A report of no progress (``dH <= 0``)
+    where the band and every member predict some is ``r = -inf`` with that event's rank
+    p-value among the members, ``p = 1 / (K + 1)``: the log-normal model has no mass at 0, so
+    its p-value would be 0 -- a proof, which it is not (held-out fault-free case 2083, task
+    evidence with the Gauss-Markov error: a healthy agent aiming at a POI its navigation error
+    made look visible gained nothing in 3 of 5 windows while all 8 members gained 0.0006-0.02
+    against a prediction of 0.03; ``p = 0`` put 690 into its CUSUM, a false alarm). Evidence of
+    a dead camera now accumulates at ``ln(K + 1) - DRIFT`` per window of the sequential test.
     """
     k = members.size
     lo, hi = band
@@ -280,7 +312,7 @@ def window_p_value(
     if dh_pred <= 0 or ref <= 0 or not np.all(members > 0):
         return 0.0, 1.0
     if dh <= 0:
-        return -math.inf, 0.0
+        return -math.inf, 1.0 / (k + 1.0)
     logs = np.log(members)
     mu = float(logs.mean()) - math.log(dh_pred)
     r = math.log(dh) - math.log(ref) - mu

@@ -68,7 +68,10 @@ def test_window_p_value_allows_the_calibration_bias_and_rejects_lost_progress() 
     assert p == 1.0  # inside the calibration dead zone
     r, p = window_p_value(0.25, 1.0, members, band, allowance=0.2)
     assert r < 0 and p < 1e-6
-    assert window_p_value(0.0, 1.0, members, band, allowance=0.2) == (-math.inf, 0.0)
+    # no progress where every member made some: that event's rank among K = 8 members, not a
+    # proof (the model has no mass at 0); a member with none too: no evidence at all
+    assert window_p_value(0.0, 1.0, members, band, allowance=0.2) == (-math.inf, 1.0 / 9.0)
+    assert window_p_value(0.0, 1.0, np.r_[members[:7], 0.0], band, 0.2) == (0.0, 1.0)
     # inside the visibility band: the band's nearest point is the reference
     assert window_p_value(5.0, 1.0, members, (0.5, 6.0), allowance=0.0)[1] > 0.1
     # a wider ensemble gives a larger p for the same report
@@ -190,3 +193,34 @@ def test_ensemble_members_draw_the_gauss_markov_navigation_error() -> None:
     off = load_scenario(SHORT, overrides={"fdir.evidence": "task"})
     quiet = build_detector(off, world_for(off)).ensemble
     assert quiet.gm_drive_m == 0.0 and not quiet.gm_m.any()
+
+
+def _suite_case_task_gm(seed: int, tmp_path):
+    """Suite case ``seed`` fault-free for one orbit, task evidence, the 0.5 m / 600 s
+    Gauss-Markov navigation error (the held-out slices' healthy noise)."""
+    from pathlib import Path
+
+    from swarm_fdir.scenario import apply_overrides, parse_scenario
+    from swarm_fdir.studies import suite
+
+    doc = suite.scenario_doc(suite.case(seed, "none", duration_orbits=1.0))
+    over = {"fdir.evidence": "task", "sensor.nav_gm_sigma_m": 0.5, "sensor.nav_gm_tau_s": 600.0}
+    s = parse_scenario(apply_overrides(doc, over), base_dir=Path("."))
+    return s, run_in_process(s, tmp_path).cores["ground"].detector  # type: ignore[attr-defined]
+
+
+def test_members_aim_from_their_own_navigation_and_no_progress_is_not_a_proof(tmp_path) -> None:
+    """Held-out fault-free case 2083 (4 agents, 5 s ticks, drop 0.2) raised four false alarms
+    with task evidence and the Gauss-Markov error: agent 0's navigation error made an occluded,
+    never-imaged POI (worth ~300 x a window's prediction) look visible, it aimed there and
+    gained 0-0.1x the prediction for ten windows; the members, aiming from the plan's
+    candidates, never did, and a window of no progress was a proof (p = 0). Now each member
+    aims from its own navigation position's candidates and images from its own position's
+    (``ShadowEnsemble._own_candidates``), and no progress is that event's rank among them."""
+    s, det = _suite_case_task_gm(2083, tmp_path)
+    assert [a for st in det.state for a in st.alarms] == []
+    ens = det.ensemble
+    assert ens.seen is not None and ens.seen.shape == (8, s.agents.count, ens.m)
+    assert (ens.aimable != ens.seen).any()  # the navigation error moves some candidates
+    zero = [w.features for st in det.state for w in st.windows if w.features.get("ens_r") == -1e300]
+    assert zero and all(f["ens_p"] == pytest.approx(1 / 9) for f in zero)  # held as evidence
