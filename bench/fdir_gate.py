@@ -20,6 +20,7 @@ windows >= ``--min-detect``.
 Usage: ``python bench/fdir_gate.py [--first-seed 1000] [--count 6] [--max-cost 1.5e4]
 [--orbits 1] [--seeds S1,S2,...] [--workers 2] [--faults each|new|all|type[:mode][@ramp_s],...]
 [--evidence full|task] [--claim-proofs share|geometry] [--drift-test trend|kinematic]
+[--improved-test window|sequential]
 [--nav-gm-sigma-m 0] [--nav-gm-tau-s 600] [--actuation-latency-ticks 0]
 [--planning fixed|assigned|informative] [--check]``.
 """
@@ -79,6 +80,8 @@ def _jobs(args: argparse.Namespace) -> list[dict]:
                 doc = apply_overrides(doc, {"fdir.claim_proofs": args.claim_proofs})
             if args.drift_test is not None:
                 doc = apply_overrides(doc, {"fdir.drift_test": args.drift_test})
+            if args.improved_test is not None:
+                doc = apply_overrides(doc, {"fdir.improved_test": args.improved_test})
             if args.nav_gm_sigma_m > 0:  # time-correlated navigation error, healthy noise
                 doc = apply_overrides(
                     doc,
@@ -321,6 +324,9 @@ def main() -> int:
     )
     ap.add_argument(
         "--drift-test", choices=("trend", "kinematic"), default=None, help="(the scenario's)"
+    )
+    ap.add_argument(
+        "--improved-test", choices=("window", "sequential"), default=None, help="(the scenario's)"
     )
     ap.add_argument("--nav-gm-sigma-m", type=float, default=0.0, help="sensor.nav_gm_sigma_m")
     ap.add_argument("--nav-gm-tau-s", type=float, default=600.0, help="sensor.nav_gm_tau_s")

@@ -85,7 +85,7 @@ from swarm_fdir.ground.features import (
 )
 from swarm_fdir.ground.globalcheck import GlobalCheck
 from swarm_fdir.ground.gradients import attribute
-from swarm_fdir.ground.sequential import Cusum
+from swarm_fdir.ground.sequential import Cusum, tail_p_value
 from swarm_fdir.ground.shadow import ShadowSwarm
 from swarm_fdir.ground.sharecheck import (
     ShareLedger,
@@ -172,6 +172,7 @@ class FdirDetector:
         self.gain_track: list[list[tuple[int, float, float]]] = [[] for _ in range(self.n)]
         # the geometry proofs of an impossible claim (fdir.claim_proofs = "geometry", issue 36)
         self.geometry_proofs = scenario.fdir.claim_proofs == "geometry"
+        self.gain_sequential = scenario.fdir.improved_test == "sequential"  # full evidence only
         self.cone_cap = (
             cone_image_cap(
                 world.pois.normal_body,
@@ -231,8 +232,11 @@ class FdirDetector:
         self._share_check(agent, view.reports[agent], window)
         if self.task_mode:
             self._task_test(agent, window, tick_a, tick_b)
-        elif self.geometry_proofs:
-            self._geometry_check(agent, prev, report, tick_b - tick_a, window)
+        else:
+            if self.geometry_proofs:
+                self._geometry_check(agent, prev, report, tick_b - tick_a, window)
+            if self.gain_sequential:
+                self._gain_sequential(agent, window)
         st.windows.append(window)
         # the trend follows every window whose position and velocity look healthy (an alarm of
         # another kind does not freeze it, or J2 drift would later read as an orbit/nav fault)
@@ -404,6 +408,40 @@ class FdirDetector:
             if a.fault_type is not None and a.fault_type not in w.candidates:
                 w.candidates = (*w.candidates, a.fault_type)
             self.task_type[agent] = a.fault_type
+
+    def _gain_sequential(self, agent: int, w: Window) -> None:
+        """Full evidence: the sequential test (``ground.sequential``) on the H test's *improved*
+        side, from the swarm's healthy pool (issue 36).
+
+        Each anchored window of more progress than predicted gets the pool's conservative tail
+        p-value of its band metric (``sequential.tail_p_value``: the pool holds the healthy
+        windows' ``H_m``, and the band metric is at most the window's ``H_m``), every other
+        anchored window ``p = 1`` (the side decays by ``DRIFT``); the agent's CUSUM of that side
+        crossing ``LIMIT`` marks the window exceeded (``seq_exceeded``), typed by the alarm
+        machine's rules for an improved exceedance (the unexplained gain: ``spurious_report``).
+        Nothing before the pool is armed (``thresholds.min_pool_count``), nothing on an
+        unanchored window (its ``psi`` may not be the agent's).
+
+        Why: a consistent liar close in (held-out case 2032, x2.2: ``H_m`` 1.2-1.9 against a
+        calibrated threshold of 1.4-1.7, healthy windows 0.01-0.16) sat in the pool's extreme
+        tail window after window and crossed the single-window threshold only now and then;
+        found after 66 windows. One-sided because the classes the single-window test misses
+        report more progress than they made (the liars); less progress is every other fault
+        class's side, found within 10 windows already, and a second side would double the
+        false-alarm exposure of correlated healthy windows for nothing.
+        """
+        f = w.features
+        if not f["anchored"] or len(self.h_pool) < self.h_pool.min_count:
+            return
+        bm = f.get("band_metric")
+        p = 1.0
+        if w.performance == "improved" and bm is not None and math.isfinite(bm):
+            p = tail_p_value(sorted(self.h_pool.values), bm)
+        cusum = self.cusums[agent]
+        if cusum.step(p, 1):
+            f["seq_exceeded"] = 1.0
+        if cusum.s[1] > 0.0:
+            f["gain_seq_s"] = cusum.s[1]
 
     def _poi_cap_check(self, agent: int) -> None:
         """Per-POI cap on the agent's newest own share (``sharecheck.poi_increment_cap``).

@@ -270,6 +270,7 @@ BAD_CASES: list[tuple[str, Any, str | None]] = [
     ("fdir.claim_proofs", "exact", None),
     ("fdir.evidence", "some", None),
     ("fdir.drift_test", "linear", None),
+    ("fdir.improved_test", "cusum", None),
     ("sensor.nav_gm_sigma_m", -1.0, None),
     ("sensor.nav_gm_tau_s", 0.0, None),
     ("sensor.target_switch_ratio", 0.99, None),

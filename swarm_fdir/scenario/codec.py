@@ -17,6 +17,7 @@ from swarm_fdir.scenario.model import (
     EVIDENCE,
     FAULT_MODES,
     FAULT_TYPES,
+    IMPROVED_TESTS,
     LIAR_MODES,
     SCHEMA_VERSION,
     THRESHOLD_RULES,
@@ -52,8 +53,9 @@ _OFF_BY_DEFAULT: Final[Mapping[str, Mapping[str, object]]] = MappingProxyType(
     {
         "sensor": MappingProxyType({"nav_gm_sigma_m": 0.0, "nav_gm_tau_s": 600.0}),
         "fdir": MappingProxyType(
-            {"evidence": "full"}  # claim_proofs, drift_test: always written (their file
-            # defaults changed on 2026-12-24; a summary without them ran "share" / "trend")
+            {"evidence": "full"}  # claim_proofs, drift_test, improved_test: always written
+            # (their file defaults changed on 2026-12-24; a summary without them ran "share",
+            # "trend", "window")
         ),
         "faults": MappingProxyType({"ramp_s": 0.0, "colluding_with": -1}),
         "recovery": MappingProxyType(
@@ -132,6 +134,7 @@ _CHOICES: Final[Mapping[str, tuple[str, ...]]] = MappingProxyType(
         "ClaimProofs": CLAIM_PROOFS,
         "Evidence": EVIDENCE,
         "DriftTest": DRIFT_TESTS,
+        "ImprovedTest": IMPROVED_TESTS,
     }
 )
 

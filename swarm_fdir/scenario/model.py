@@ -45,6 +45,7 @@ __all__ = [
     "CLAIM_PROOFS",
     "EVIDENCE",
     "DRIFT_TESTS",
+    "IMPROVED_TESTS",
     "FAULT_MODES",
     "LIAR_MODES",
     "UNSEEABLE_POI_POLICIES",
@@ -87,6 +88,7 @@ ThresholdRule = Literal["calibrated", "robust", "paper"]
 ClaimProofs = Literal["share", "geometry"]
 Evidence = Literal["full", "task"]
 DriftTest = Literal["trend", "kinematic"]
+ImprovedTest = Literal["window", "sequential"]
 LiarMode = Literal["scaled", "consistent"]
 FaultModeName = Literal["scaled", "consistent", "counts", "bias", "stuck"]
 
@@ -112,6 +114,13 @@ DRIFT_TESTS: Final[tuple[str, ...]] = get_args(DriftTest)
 healthy trend only) or ``kinematic`` (a file's default: also the drift of the reported position
 against the integral of the reported velocity, ``ground.features.kinematic_drift``: an
 incipient navigation bias, which the trend absorbs)."""
+
+IMPROVED_TESTS: Final[tuple[str, ...]] = get_args(ImprovedTest)
+"""Allowed ``fdir.improved_test`` (full evidence): ``window`` (the single-window H test alone
+decides that a window gained more than predicted) or ``sequential`` (a file's default: also a
+CUSUM of the healthy pool's tail p-values on that side, ``FdirDetector._gain_sequential``: a liar
+whose ``H_m`` stays in the pool's tail without crossing the threshold). Task evidence always runs
+its own two-sided sequential test."""
 
 CLAIM_PROOFS: Final[tuple[str, ...]] = get_args(ClaimProofs)
 """Allowed ``fdir.claim_proofs``: ``share`` (the exact share check only) or ``geometry`` (a
@@ -349,6 +358,8 @@ class FdirConfig:
         claim_proofs: which proofs of an impossible claim the ground runs (:data:`CLAIM_PROOFS`).
         evidence: what the ground's detector may read of the reports (:data:`EVIDENCE`).
         drift_test: how the position's drift is judged (:data:`DRIFT_TESTS`).
+        improved_test: how more progress than predicted is judged with full evidence
+            (:data:`IMPROVED_TESTS`).
     """
 
     report_interval_s: float
@@ -367,6 +378,7 @@ class FdirConfig:
     claim_proofs: ClaimProofs = "share"
     evidence: Evidence = "full"
     drift_test: DriftTest = "trend"
+    improved_test: ImprovedTest = "window"  # a file's default is "sequential" (2026-12-24)
 
 
 def report_retry_offsets(report_ticks: int, retries: int, latency_ticks: int) -> tuple[int, ...]:

@@ -30,6 +30,7 @@ from swarm_fdir.scenario.model import (
     FAULT_TYPES,
     GROUND_POSITIONS,
     IMPORTANCE_MODELS,
+    IMPROVED_TESTS,
     PLANNING_OBJECTIVES,
     PLANNING_PROS,
     PLANNING_STARTS,
@@ -278,6 +279,7 @@ _FDIR_KEYS: Final = (
     "claim_proofs",
     "evidence",
     "drift_test",
+    "improved_test",
 )
 _AGENTS_KEYS: Final = ("count", "pro")
 _RECOVERY_KEYS: Final = (
@@ -539,6 +541,7 @@ def _parse_fdir(t: _Table, time: TimeConfig, target: TargetConfig) -> FdirConfig
         claim_proofs=t.choice("claim_proofs", CLAIM_PROOFS, default="geometry"),  # type: ignore[arg-type]
         evidence=t.choice("evidence", EVIDENCE, default="full"),  # type: ignore[arg-type]
         drift_test=t.choice("drift_test", DRIFT_TESTS, default="kinematic"),  # type: ignore[arg-type]
+        improved_test=t.choice("improved_test", IMPROVED_TESTS, default="sequential"),  # type: ignore[arg-type]
     )
 
 
