@@ -422,10 +422,11 @@ class FdirDetector:
         Nothing before the pool is armed (``thresholds.min_pool_count``), nothing on an
         unanchored window (its ``psi`` may not be the agent's).
 
-        Why: a consistent liar close in (held-out case 2032, x2.2: ``H_m`` 1.2-1.9 against a
-        calibrated threshold of 1.4-1.7, healthy windows 0.01-0.16) sat in the pool's extreme
-        tail window after window and crossed the single-window threshold only now and then;
-        found after 66 windows. One-sided because the classes the single-window test misses
+        Why: a consistent liar close in (suite case 2032, x2.2, the case this was built on:
+        ``H_m`` 1.2-1.9 against a calibrated threshold of 1.4-1.7, healthy windows 0.01-0.16)
+        sat in the pool's extreme tail window after window and crossed the single-window
+        threshold only now and then: found after 66 windows, now 8 (held out: case 2104's x3.2
+        liar 57 -> 9; docs/fdir-results.md). One-sided because the classes the single-window test misses
         report more progress than they made (the liars); less progress is every other fault
         class's side, found within 10 windows already, and a second side would double the
         false-alarm exposure of correlated healthy windows for nothing.
