@@ -21,11 +21,12 @@ pytestmark = pytest.mark.slow
 
 
 def _stop(proc: subprocess.Popen) -> None:
-    """Ctrl-C, then kill after 30 s: the clean exit is what is tested, not its speed (on a
-    loaded 2-core CI machine the web server's shutdown once took more than 10 s)."""
+    """Ctrl-C, then kill after 60 s: the clean exit is what is tested, not its speed (on a
+    loaded 2-core CI machine the web server's shutdown once took more than 10 s, and with a
+    208-run suite slice on both cores more than 30 s)."""
     proc.send_signal(signal.SIGINT)
     try:
-        proc.wait(timeout=30)
+        proc.wait(timeout=60)
     except subprocess.TimeoutExpired:
         proc.kill()
         proc.wait()
