@@ -440,7 +440,11 @@ def test_a_replayed_agent_step_in_a_real_run_is_refused_not_a_stall(tmp_path) ->
 
     sim = json.loads((out / "parts" / "sim.summary.json").read_text())
     assert not sim.get("aborted") and sim["ticks"] == 60
-    assert sim["rejected"].get("replayed") == len(REPLAYED_TICKS), sim["rejected"]
+    # each replay is refused: as `replayed` when it wins the race against the real agent's
+    # step, as `stale` when a loaded machine let the real step arrive first (CI: 2 and 1)
+    rejected = sim["rejected"]
+    assert rejected.get("replayed", 0) >= 1, rejected
+    assert rejected.get("replayed", 0) + rejected.get("stale", 0) == len(REPLAYED_TICKS), rejected
     assert not _lost(merge_events(out, 5))
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import select
 import signal
@@ -10,6 +11,7 @@ import sys
 import time
 import urllib.request
 import warnings
+from pathlib import Path
 
 import pytest
 
@@ -28,8 +30,22 @@ def _stop(proc: subprocess.Popen) -> None:
     try:
         proc.wait(timeout=60)
     except subprocess.TimeoutExpired:
+        children = _children(proc.pid)  # its rerun server (own session: it would outlive it)
         proc.kill()
         proc.wait()
+        for pid in children:  # an orphaned web server spun at 100 % CPU for the rest of a CI
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+
+
+def _children(pid: int) -> list[int]:
+    """The pids whose parent is ``pid`` (Linux ``/proc``)."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        with contextlib.suppress(OSError, ValueError, IndexError):
+            if int(stat.read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                found.append(int(stat.parent.name))
+    return found
 
 
 def test_run_streams_live_to_a_viewer_and_still_writes_the_file(tmp_path) -> None:
