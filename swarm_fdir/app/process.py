@@ -4,6 +4,16 @@
 group and a Ctrl-C on the terminal reaches only the launcher), optionally waits for its
 ``READY`` line or a listening port, and stops it the one way: SIGTERM to the group, a grace
 period, then SIGKILL. Used by the launcher, the campaign, the viewer helper and the tests.
+
+A child also dies with its parent (Linux): it asks the kernel, before it runs its command, for
+SIGTERM when the process that started it exits (``prctl(PR_SET_PDEATHSIG)``), so a launcher,
+campaign or ``fdir view`` killed by SIGKILL -- whose own stop path never runs -- leaves no
+node, router or rerun server behind (seen before: an orphaned ``rerun --serve-web`` spun at
+100 % CPU after its ``fdir view`` was killed). A child's own session keeps it out of the
+terminal's Ctrl-C; this keeps it from outliving the one that manages it. The kernel ties the
+signal to the *thread* that started the child, so a :class:`ManagedProcess` must be started
+from a thread that outlives it (every caller waits for or stops its children on the thread
+that started them).
 """
 
 from __future__ import annotations
@@ -63,6 +73,7 @@ class ManagedProcess:
             cwd=cwd,
             text=True,
             start_new_session=True,
+            preexec_fn=_pdeathsig_preexec(os.getpid()),
         )
         self._lines: queue.SimpleQueue[str | None] = queue.SimpleQueue()
         self._eof = False
@@ -209,17 +220,48 @@ PR_SET_PDEATHSIG = 1
 """``prctl(2)`` option: the signal the kernel sends this process when its parent exits (Linux)."""
 
 
+def _libc():  # noqa: ANN202 - a ctypes library handle, or None off Linux
+    """The C library (Linux), loaded once in the parent: the forked child only calls into it."""
+    if not sys.platform.startswith("linux"):
+        return None
+    import ctypes
+
+    try:
+        return ctypes.CDLL(None, use_errno=True)
+    except OSError:
+        return None
+
+
+_LIBC = _libc()
+
+
+def _pdeathsig_preexec(parent_pid: int):  # noqa: ANN202 - a callable for Popen, or None
+    """``preexec_fn`` for a child that must die with its parent (module doc); None off Linux.
+
+    Runs in the forked child before ``exec``: one ``prctl`` call on the already loaded C
+    library (no import, no allocation-heavy work, so no lock another thread could hold), then
+    the race check -- if the parent died between the fork and the ``prctl``, the child's
+    parent is already someone else and it exits at once instead of running orphaned."""
+    libc = _LIBC
+    if libc is None:
+        return None
+
+    def preexec() -> None:
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+        if os.getppid() != parent_pid:
+            os._exit(ExitCode.INTERRUPTED)
+
+    return preexec
+
+
 def die_with_parent(parent_pid: int) -> None:
     """Pool-worker initializer: ask the kernel for SIGTERM when the campaign process dies, so a
     campaign killed by any signal (SIGKILL included) leaves no worker finishing its run as an
     orphan (measured before: ``pkill -f 'fdir campaign'`` left both spawn workers running).
     Linux only (``prctl``); elsewhere a no-op, and the interrupt path terminates them."""
-    if not sys.platform.startswith("linux"):
+    if _LIBC is None:
         return
-    import ctypes
-
     with contextlib.suppress(OSError, AttributeError):
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+        _LIBC.prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
     if os.getppid() != parent_pid:  # the parent died before the prctl took effect
         os._exit(ExitCode.INTERRUPTED)

@@ -1,0 +1,65 @@
+"""``app.process.ManagedProcess``: a child dies with the process that started it, even when that
+process is killed by SIGKILL and its own stop path never runs (Linux: ``PR_SET_PDEATHSIG``)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+from swarm_fdir.app.process import ManagedProcess
+
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="prctl is Linux")
+
+PARENT = textwrap.dedent(
+    """
+    import sys, time
+    from swarm_fdir.app.process import ManagedProcess
+    child = ManagedProcess("sleeper", [sys.executable, "-c", "import time; time.sleep(120)"])
+    print(child.pid, flush=True)
+    time.sleep(120)
+    """
+)
+
+
+def _alive(pid: int) -> bool:
+    """Whether ``pid`` runs (a zombie waiting for its reaper counts as gone)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[-1].split()[0] != "Z"
+
+
+def test_a_child_dies_with_its_sigkilled_parent(tmp_path: Path) -> None:
+    parent = subprocess.Popen(
+        [sys.executable, "-c", PARENT], stdout=subprocess.PIPE, text=True, cwd=tmp_path
+    )
+    try:
+        assert parent.stdout is not None
+        child_pid = int(parent.stdout.readline())
+        assert _alive(child_pid)
+        time.sleep(0.5)
+        assert _alive(child_pid), "the child must run while its parent does"
+        parent.send_signal(signal.SIGKILL)  # no stop path, no atexit, no finally
+        parent.wait(10)
+        deadline = time.monotonic() + 20.0
+        while _alive(child_pid) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not _alive(child_pid), "the child outlived its SIGKILLed parent"
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+
+
+def test_a_child_still_runs_its_own_session_and_stops_the_one_way() -> None:
+    with ManagedProcess("sleeper", [sys.executable, "-c", "import time; time.sleep(60)"]) as p:
+        assert p.running()
+        assert os.getsid(p.pid) == p.pid  # its own session: the terminal's Ctrl-C misses it
+    assert p.returncode == -signal.SIGTERM
