@@ -46,19 +46,22 @@ def test_two_real_launches_on_one_out(tmp_path) -> None:
     refused naming the first's pid and the first completes with its outputs intact."""
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "swarm_fdir", "run", "--in-process", "--no-viz", "--quiet"]
-    cmd += ["--realtime-factor", "25"]  # 300 s of sim in about 12 s: the second comes mid-run
+    cmd += ["--realtime-factor", "15"]  # 300 s of sim in about 20 s: the second comes mid-run
     cmd += ["--force", "--out", str(out), str(SHORT)]
     first = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
     try:
-        deadline = time.monotonic() + 20
-        while time.monotonic() < deadline:
+        deadline = time.monotonic() + 30
+        held = False
+        while not held and time.monotonic() < deadline:
             text = (out / LOCK).read_text() if (out / LOCK).exists() else ""
-            if text.strip() == str(first.pid):
-                break
+            held = text.strip() == str(first.pid)
             time.sleep(0.05)
+        assert held, "the first launch never took the lock"
         second = subprocess.run(cmd, stderr=subprocess.PIPE, text=True, timeout=60)
-        assert first.poll() is None, "the first launch ended before the second was tried"
-        assert second.returncode == 2
+        # refused naming the first's pid: the lock was held when the second tried (whether the
+        # first is still running once the second's start-up is over depends on the machine's
+        # load: a loaded CI saw it finish first, which is no failure of the lock)
+        assert second.returncode == 2, second.stderr
         assert f"another launch (pid {first.pid})" in second.stderr
         assert first.wait(timeout=60) == 0
     finally:

@@ -63,3 +63,22 @@ def test_a_child_still_runs_its_own_session_and_stops_the_one_way() -> None:
         assert p.running()
         assert os.getsid(p.pid) == p.pid  # its own session: the terminal's Ctrl-C misses it
     assert p.returncode == -signal.SIGTERM
+
+
+def test_in_process_pacing_holds_the_run_to_its_realtime_factor() -> None:
+    """``--in-process --realtime-factor X`` paces like the sim node (``launcher.paced``): tick
+    ``k`` is not passed on before ``k dt / X`` of wall time (a lower bound: no timing ceiling)."""
+    from swarm_fdir.app.launcher import paced
+
+    seen: list[int] = []
+    on_tick = paced(lambda k, n: seen.append(k), dt_s=2.0, realtime_factor=100.0)
+    t0 = time.monotonic()
+    for k in range(1, 11):
+        on_tick(k, 10)
+    assert seen == list(range(1, 11))
+    assert time.monotonic() - t0 >= 9 * 2.0 / 100.0 - 1e-3  # 9 ticks after the first
+    fast = paced(lambda k, n: None, dt_s=2.0, realtime_factor=None)
+    t0 = time.monotonic()
+    for k in range(1, 1001):
+        fast(k, 1000)
+    assert time.monotonic() - t0 < 0.5 * 1000 * 2.0 / 100.0  # unpaced: no sleeping at all

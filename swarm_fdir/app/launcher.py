@@ -60,6 +60,29 @@ def tick_progress(
     return progress, on_tick
 
 
+def paced(
+    on_tick: Callable[[int, int], None], dt_s: float, realtime_factor: float | None
+) -> Callable[[int, int], None]:
+    """``on_tick`` that also holds the in-process run at ``realtime_factor`` times real time
+    (``--realtime-factor``): after sim tick ``k`` it sleeps until ``k dt / factor`` of wall
+    time has passed since the first tick -- the sim node's pacing of the processes
+    (``sim.node``), so ``--in-process --realtime-factor X`` paces the run as the processes do
+    (before, the in-process path ignored the flag). ``None`` or 0: as fast as possible."""
+    if not realtime_factor:
+        return on_tick
+    wall0: list[float] = []
+
+    def on_paced_tick(tick: int, total: int) -> None:
+        if not wall0:
+            wall0.append(time.monotonic())
+        lag = tick * dt_s / realtime_factor - (time.monotonic() - wall0[0])
+        if lag > 0:
+            time.sleep(lag)
+        on_tick(tick, total)
+
+    return on_paced_tick
+
+
 def merge_recordings(out: Path) -> str | None:
     """Merge ``parts/*.rrd`` into ``recording.rrd`` with the ``rerun`` CLI. Returns an error or None.
 
@@ -286,7 +309,8 @@ def _run(
         if not opts.no_viz:
             node_opts = NodeOptions(scenario=opts.scenario, run_id=run_id, out=out, viewer=live_url)
             viz_factory = recorder_factory(scenario, node_opts)
-        result = run_in_process(scenario, out, viz_factory=viz_factory, progress=progress)
+        pace = paced(progress, scenario.time.dt_s, opts.realtime_factor)
+        result = run_in_process(scenario, out, viz_factory=viz_factory, progress=pace)
         if result.aborted:
             errors["sim"] = result.aborted
         mode = "in_process"
