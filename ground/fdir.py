@@ -60,7 +60,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from swarm_fdir.ground.alarms import AgentAlarms, FdirEvent, event
+from swarm_fdir.ground.alarms import CLEAR_RUNS, AgentAlarms, FdirEvent, event
 from swarm_fdir.ground.candidates import (
     CLAIM_TYPE,
     MOVING_OFFSET_TYPE,
@@ -131,6 +131,7 @@ class FdirDetector:
         self.n = scenario.agents.count
         self.dt_s = scenario.time.dt_s
         self.persistence = scenario.fdir.persistence
+        self.suspect_span = CLEAR_RUNS * self.persistence  # _calibrate's suspect neighbourhoods
         self.threshold = threshold_policy(scenario.fdir.threshold_rule)
         self.p_test = per_test_probability(scenario.fdir.false_alarm_probability)
         armed = min_pool_count(self.n)
@@ -589,20 +590,58 @@ class FdirDetector:
         tail the pool must learn) does -- excluding every exceedance would truncate the tail and
         pull the threshold down onto the healthy spread. A window's own threshold is computed
         before it can be admitted.
+
+        **Suspect neighbourhoods** (issue 36): a *suspect* window is one of more progress than
+        predicted (performance ``improved``) whose ``H_m`` exceeded the threshold it was tested
+        against, or that the sequential test marked exceeded. A suspect window waits ``SUSPECT_SPAN = CLEAR_RUNS * persistence`` windows (the alarm
+        machine's own quiet span) instead of ``persistence``, and a window is admitted only if
+        no *other* suspect window of its agent lies within ``SUSPECT_SPAN`` windows before it or
+        within its wait after it. So a healthy agent's isolated exceedance still calibrates (the
+        tail is learned), and the windows around it still do; an agent that exceeds again and
+        again without ever making ``persistence`` in a row -- a liar just above and below the
+        threshold, a fault that alternates with healthy windows -- never feeds its own windows
+        into the pool, and cannot raise the threshold it is tested against. Measured on held-out
+        suite case 2160 (a x3.1 count liar of 3 agents, its fault near the pool's arming): one
+        of its windows at ``H_m = 128`` was admitted between two exceedances and lifted the
+        threshold from ~2 to ~300 for the rest of the run (never detected).
+
+        Only the improved side: there ``H_m = x - 1`` is unbounded and one lie can lift the
+        threshold without limit, while a window of less progress has ``H_m = 1 - x <= 1``.
+        Counting both sides (tried first) truncated the tail the pool must learn right after it
+        arms: on fault-free case 2182 (11 agents, the 2172 slice) healthy agents' early
+        exceedances of a freshly armed threshold came in pairs, were all kept out, the threshold
+        stayed at 0.5-0.75 instead of ~2 and a healthy agent's run of empty windows raised
+        ``unknown``.
         """
         st = self.state[agent]
+        index = st.window_count
+        st.window_count += 1
+        finite = w.metric is not None and math.isfinite(w.metric)
+        suspect = w.performance == "improved" and (
+            (finite and w.metric > w.threshold) or "seq_exceeded" in w.features
+        )
+        if suspect:
+            st.suspects.append(index)
+            del st.suspects[:-4]
         if st.alarm is not None:
             st.pending.clear()
             return
-        informative = w.metric is not None and math.isfinite(w.metric)
-        if informative and not w.candidates and w.features["anchored"]:
-            st.pending.append(w)
-        while len(st.pending) > self.persistence:
-            old = st.pending.pop(0)
+        if finite and not w.candidates and w.features["anchored"]:
+            st.pending.append((index, suspect, w))
+        span = self.suspect_span
+        kept: list[tuple[int, bool, Window]] = []
+        for i, was_suspect, old in st.pending:
+            wait = span if was_suspect else self.persistence
+            if index - i < wait:
+                kept.append((i, was_suspect, old))
+                continue
+            if any(j != i and i - span <= j <= i + wait for j in st.suspects):
+                continue  # a suspect neighbourhood: never calibrates (docstring)
             self.h_pool.add(old.metric if old.metric is not None else -1.0)
             log_psi = abs(math.log(max(old.features["psi_ratio"], 1e-300)))
             if old.features.get("psi_valid", 0.0) and log_psi > 1e-9:  # exactly 1: no spread
                 self.psi_pool.add(log_psi)
+        st.pending = kept
 
     def on_tick(self, tick: int, t_ns: int, view: GroundView) -> Detected:
         """Advance the shadows; anchor on the tick's shares; run the silence monitor."""

@@ -103,7 +103,10 @@ class AgentFdirState:
     clean_run: int = 0
     dh_pred_recent: list[float] = field(default_factory=list)
     log_sensor: list[float] = field(default_factory=list)  # healthy windows' log sensor ratio
-    pending: list[Window] = field(default_factory=list)
+    # windows waiting to calibrate the pools: (window index, suspect, window) (FdirDetector._calibrate)
+    pending: list[tuple[int, bool, Window]] = field(default_factory=list)
+    window_count: int = 0  # windows evaluated so far (their index in _calibrate)
+    suspects: list[int] = field(default_factory=list)  # indices of the newest suspect windows
     machine: AgentAlarms = field(default_factory=lambda: AgentAlarms(FAULT_TYPES, 2))
 
     # the planned flight was restarted from a measured state at this tick (a station-keeping
