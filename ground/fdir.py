@@ -611,14 +611,19 @@ class FdirDetector:
         arms: on fault-free case 2182 (11 agents, the 2172 slice) healthy agents' early
         exceedances of a freshly armed threshold came in pairs, were all kept out, the threshold
         stayed at 0.5-0.75 instead of ~2 and a healthy agent's run of empty windows raised
-        ``unknown``.
+        ``unknown``. Full evidence only: with ``fdir.evidence = "task"`` the pool feeds the
+        sequential test's p-values on both sides, and keeping suspect windows out tipped
+        fault-free case 2083 (``tests/test_task_evidence.py``) into a false alarm at 870 s.
         """
         st = self.state[agent]
         index = st.window_count
         st.window_count += 1
         finite = w.metric is not None and math.isfinite(w.metric)
-        suspect = w.performance == "improved" and (
-            (finite and w.metric > w.threshold) or "seq_exceeded" in w.features
+        exceeded = w.metric is not None and finite and w.metric > w.threshold
+        suspect = (
+            not self.task_mode
+            and w.performance == "improved"
+            and (exceeded or "seq_exceeded" in w.features)
         )
         if suspect:
             st.suspects.append(index)
