@@ -138,6 +138,7 @@ class FdirDetector:
         kept = pool_size(self.n)
         self.h_pool = TailPool(kept, armed)  # healthy H_m of the swarm (calibrated rule)
         self.psi_pool = TailPool(kept, armed)  # healthy psi ratios of the whole swarm
+        self.range_pool = TailPool(kept, armed)  # healthy |log range ratio| (the range test)
         self.latency_ticks = scenario.comms.latency_ticks
         self.shadow = ShadowSwarm(
             world,
@@ -174,6 +175,7 @@ class FdirDetector:
         # the geometry proofs of an impossible claim (fdir.claim_proofs = "geometry", issue 36)
         self.geometry_proofs = scenario.fdir.claim_proofs == "geometry"
         self.gain_sequential = scenario.fdir.improved_test == "sequential"  # full evidence only
+        self.range_cusums = [Cusum() for _ in range(self.n)]  # the range test's (one side)
         self.cone_cap = (
             cone_image_cap(
                 world.pois.normal_body,
@@ -238,6 +240,7 @@ class FdirDetector:
                 self._geometry_check(agent, prev, report, tick_b - tick_a, window)
             if self.gain_sequential:
                 self._gain_sequential(agent, window)
+                self._range_sequential(agent, window)
         st.windows.append(window)
         # the trend follows every window whose position and velocity look healthy (an alarm of
         # another kind does not freeze it, or J2 drift would later read as an orbit/nav fault)
@@ -445,6 +448,40 @@ class FdirDetector:
         if cusum.s[1] > 0.0:
             f["gain_seq_s"] = cusum.s[1]
 
+    def _range_sequential(self, agent: int, w: Window) -> None:
+        """Full evidence: the range test (``FeatureExtractor.range_test``, issue 36) as a
+        sequential test, like the improved side's (``_gain_sequential``).
+
+        Each window with the statistic has an excess ``e = -range_log_ratio - range_allow``
+        (images claimed closer than the plan's geometry, beyond what the reported offset
+        allows); ``e > 0`` in a window of more progress than predicted (performance
+        ``improved``: a liar claims more) gets the pool's conservative tail p-value
+        (``range_pool``: healthy windows' ``max(0, |range_log_ratio| - range_allow)``), every
+        other window ``p = 1``, and
+        a one-sided CUSUM per agent (drift 2, limit 16) above its limit makes the window a
+        claim candidate (``spurious_report``, confirmed after ``persistence`` windows). Not a
+        single-window test: tried first, it raised a false alarm on held-out case 2180 (a
+        healthy agent whose shadow pointed elsewhere for two 30 s windows read -0.13 and
+        -0.18 against a pooled 0.06); a liar's windows sit in the pool's extreme tail window
+        after window and cross in 4-6. The improved side only: on tuning case 2101 a healthy
+        agent imaged closer POIs than its shadow for 330 s (-0.11 to -0.13, just past the
+        allowance) while it gained *less* than predicted (x 0.2-0.7) -- another pointing, not
+        a claim.
+        """
+        f = w.features
+        if "range_log_ratio" not in f or len(self.range_pool) < self.range_pool.min_count:
+            return
+        excess = -f["range_log_ratio"] - f["range_allow"]
+        lie_side = excess > 0.0 and w.performance == "improved"
+        p = tail_p_value(sorted(self.range_pool.values), excess) if lie_side else 1.0
+        cusum = self.range_cusums[agent]
+        if cusum.step(p, 1):
+            f["range_seq_exceeded"] = 1.0
+            if CLAIM_TYPE not in w.candidates:
+                w.candidates = (*w.candidates, CLAIM_TYPE)
+        if cusum.s[1] > 0.0:
+            f["range_seq_s"] = cusum.s[1]
+
     def _poi_cap_check(self, agent: int) -> None:
         """Per-POI cap on the agent's newest own share (``sharecheck.poi_increment_cap``).
 
@@ -646,6 +683,9 @@ class FdirDetector:
             log_psi = abs(math.log(max(old.features["psi_ratio"], 1e-300)))
             if old.features.get("psi_valid", 0.0) and log_psi > 1e-9:  # exactly 1: no spread
                 self.psi_pool.add(log_psi)
+            if "range_log_ratio" in old.features:  # the excess over the geometric allowance
+                excess = abs(old.features["range_log_ratio"]) - old.features["range_allow"]
+                self.range_pool.add(max(0.0, excess))
         st.pending = kept
 
     def on_tick(self, tick: int, t_ns: int, view: GroundView) -> Detected:

@@ -32,6 +32,10 @@ from swarm_fdir.wire.schema import Report
 TREND_WINDOWS = 10
 """Windows of the healthy linear trend of the state deviation from the PRO (``trend``)."""
 
+RANGE_TEST_IMAGES = 10
+"""Fewest images (claimed, and predicted by the shadow) for a window's range test
+(``range_log_ratio``): below it one image's range moves the mean by more than the lie."""
+
 KINEMATIC_WINDOWS = 2 * TREND_WINDOWS
 """Windows over which :func:`kinematic_drift` compares the position's change with the integral
 of the velocity (``fdir.drift_test = "kinematic"``)."""
@@ -261,6 +265,7 @@ class FeatureExtractor:
         feats["range_floor_m"] = (
             self.shadow.closest_range_m(agent, tick_a, tick_b) - offset_m - pos_thr
         )
+        feats.update(self.range_test(agent, tick_a, tick_b, d_obs, offset_m, feats))
         feats["range_resid_m"] = (
             (
                 (b.range_sum_m - (a.range_sum_m if a else 0.0))
@@ -279,6 +284,60 @@ class FeatureExtractor:
         else:
             feats["psi_ratio"], feats["psi_valid"] = 1.0, 0.0
         return feats
+
+    def range_test(
+        self,
+        agent: int,
+        tick_a: int,
+        tick_b: int,
+        d_obs: int,
+        offset_m: float,
+        feats: dict[str, float],
+    ) -> dict[str, float]:
+        """The range test's statistic and allowance of window ``(a, b]`` (issue 36), or nothing.
+
+        ``range_log_ratio = ln(r_claim / r_pred)``: the report's range claim
+        ``r_claim = sqrt(n_obs / sum 1/d^2)`` (``range_claim_m``, the window's images) against
+        the same mean over the images the shadow predicts from the plan
+        (``ShadowSwarm.predicted_range_m``). A healthy camera's images are where the geometry
+        puts them, so the ratio is ~1 whatever the agent's information does (close-in suite
+        case 2119: within 5 % while ``dH / dH_pred`` ranged over 0.01-8); a consistent liar
+        books its images at ``d / sqrt(x)`` (``sim/faults.py``: the one way to inflate its
+        information and keep every per-image ratio healthy), ``ln(1 / sqrt(x))`` below: x1.68
+        reads -0.26, x2.16 -0.38.
+
+        ``range_allow = ln(r_pred / (r_pred - s))`` is what the geometry alone allows: the
+        camera is off its plan by the reported offset (``offset_m``, the larger of the window's
+        two reported deviations: J2 drift, metres per orbit) plus one sigma of navigation error
+        (white and Gauss-Markov), and a camera ``s`` closer along the line of sight sees every
+        POI up to ``s`` closer. The detector (``FdirDetector._range_sequential``) pools healthy
+        windows' excess ``max(0, |ln| - allow)`` and runs a CUSUM of the tail p-values of
+        ``-range_log_ratio - range_allow``: the allowance carries the range dependence (at
+        170 m the default scenario's two orbits of drift read -2 %, within an allowance of
+        2.7 %; a pooled threshold of the raw ratio, 1.8 %, raised a false alarm), the pool what
+        the geometry does not explain (the shadow's other pointing and visibility edges).
+
+        Left out (no statistic): fewer than ``RANGE_TEST_IMAGES`` claimed or predicted images,
+        a predicted mean range within ``s``, or a range floor ``<= 0`` (the camera may be at
+        the surface, where the shadow's ray cast occludes what the truth sees).
+
+        Tuned on the 2000, 2078 and 2122 suite slices and the shipped scenarios; reported on
+        the 2172 slice (docs/fdir-results.md).
+        """
+        range_pred = self.shadow.predicted_range_m(agent, tick_a, tick_b)
+        images_pred = self.shadow.predicted_images(agent, tick_a, tick_b)
+        along_m = offset_m + math.hypot(self.nav_noise_m, self.gm_sigma_m)
+        if (
+            min(d_obs, images_pred) < RANGE_TEST_IMAGES
+            or not math.isfinite(range_pred)
+            or range_pred <= along_m
+            or feats["range_floor_m"] <= 0.0
+        ):
+            return {}
+        return {
+            "range_log_ratio": math.log(feats["range_claim_m"] / range_pred),
+            "range_allow": math.log(range_pred / (range_pred - along_m)),
+        }
 
     def trend(self, st: AgentFdirState, tick: int) -> tuple[np.ndarray, float]:
         """(6,) the healthy trend of the state deviation from the PRO, extrapolated to ``tick``,

@@ -147,6 +147,12 @@ class ShadowSwarm:
         self.cum_gain: list[np.ndarray] = []  # per tick (N,): cumulative predicted information
         self.cum_samples: list[np.ndarray] = []  # per tick (N, S)
         self.closest_m: list[np.ndarray] = []  # per tick (N,): planned position's nearest POI
+        # per tick (N,): cumulative predicted images and their sum of 1 / d^2 (1/m^2), the
+        # predicted counterparts of a report's ``n_obs`` and ``inv_range_sq_sum``
+        self.cum_images: list[np.ndarray] = []
+        self.cum_inv_sq: list[np.ndarray] = []
+        self._cum_images = np.zeros(self.n)
+        self._cum_inv_sq = np.zeros(self.n)
         self.planned_m: list[np.ndarray] = []  # per tick (N, 3): the planned positions (LVLH)
         self._cum = np.zeros(self.n)
         self._cum_g = np.zeros(self.n)
@@ -269,9 +275,12 @@ class ShadowSwarm:
         pos = self.world.planned_positions_lvlh_m(t_s)
         candidates = self.candidates.get(pos, k)  # range, incidence, occlusion (cached)
         vis = self.world.visibility.cone(pos, self.boresight)
-        gain = information_gain(
-            candidates & vis.visible, vis.range_m, self.dt_s, self.k, self.variance_mult
-        )
+        seen = candidates & vis.visible
+        gain = information_gain(seen, vis.range_m, self.dt_s, self.k, self.variance_mult)
+        self._cum_images = self._cum_images + seen.sum(axis=1)
+        self._cum_inv_sq = self._cum_inv_sq + np.where(seen, 1.0 / vis.range_m**2, 0.0).sum(axis=1)
+        self.cum_images.append(self._cum_images.copy())
+        self.cum_inv_sq.append(self._cum_inv_sq.copy())
         if self._weight is None:  # phi psi changes only with psi (epochs, anchors)
             self._weight = self.phi * self.psi  # (N, M)
         weight = self._weight
@@ -419,6 +428,19 @@ class ShadowSwarm:
             return 0.0
         cum = np.array([self.cum_gain[k][agent] for k in range(tick_a, tick_b + 1)])
         return float(np.count_nonzero(np.diff(cum) > 0)) / (tick_b - tick_a)
+
+    def predicted_range_m(self, agent: int, tick_a: int, tick_b: int) -> float:
+        """The predicted images' range claim over ticks (a, b]: ``sqrt(n / sum 1/d^2)`` [m]
+        (the harmonic-square mean range a report's ``n_obs`` and ``inv_range_sq_sum`` give),
+        from the planned position moved by the healthy offset (``_offset_inv_sq``); ``inf``
+        when the shadow predicts no image."""
+        n = float(self.cum_images[tick_b][agent] - self.cum_images[tick_a][agent])
+        inv = float(self.cum_inv_sq[tick_b][agent] - self.cum_inv_sq[tick_a][agent])
+        return math.sqrt(n / inv) if n > 0 and inv > 0 else math.inf
+
+    def predicted_images(self, agent: int, tick_a: int, tick_b: int) -> float:
+        """The images the shadow predicts over ticks (a, b] (POIs seen, summed over ticks)."""
+        return float(self.cum_images[tick_b][agent] - self.cum_images[tick_a][agent])
 
     def closest_range_m(self, agent: int, tick_a: int, tick_b: int) -> float:
         """The planned position's smallest distance to any POI over ticks (a, b] [m]."""
