@@ -241,3 +241,24 @@ def with_fault(scenario, fault: str, *, start_s: float, scale: float = 1.0, mode
         mode=mode,  # type: ignore[arg-type]
     )
     return dataclasses.replace(scenario, faults=(spec,))
+
+
+GAUSS_MARKOV_NAV = {"sensor.nav_gm_sigma_m": 0.5, "sensor.nav_gm_tau_s": 600.0}
+"""The suite slices' healthy time-correlated navigation error (``bench/fdir_gate.py``'s
+``--nav-gm-sigma-m 0.5``)."""
+
+
+def suite_detector(seed: int, fault: str, tmp_path: Path, overrides: dict | None = None):  # noqa: ANN201
+    """Suite case ``seed`` with ``fault`` (a type or a ``type:mode`` variant,
+    ``studies.suite.with_variant``) and the Gauss-Markov error, run in-process: ``(scenario,
+    the ground's FdirDetector)`` in its final state."""
+    from swarm_fdir.app.harness import run_in_process
+    from swarm_fdir.scenario import apply_overrides, parse_scenario
+    from swarm_fdir.studies import suite
+
+    base = fault.partition(":")[0]
+    doc = suite.scenario_doc(suite.case(seed, base, duration_orbits=1.0))
+    if fault != base:
+        doc = suite.with_variant(doc, fault)
+    s = parse_scenario(apply_overrides(doc, overrides or GAUSS_MARKOV_NAV), base_dir=Path("."))
+    return s, run_in_process(s, tmp_path).cores["ground"].detector  # type: ignore[attr-defined]

@@ -5,21 +5,10 @@ a consistent liar close in, where the H test's spread is wider than the lie."""
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import pytest
 
-from swarm_fdir.app.harness import run_in_process
-from swarm_fdir.scenario import apply_overrides, parse_scenario
-from swarm_fdir.studies import suite
-
-GM = {"sensor.nav_gm_sigma_m": 0.5, "sensor.nav_gm_tau_s": 600.0}
-
-
-def _run(seed: int, fault: str, tmp_path: Path):
-    doc = suite.scenario_doc(suite.case(seed, fault, duration_orbits=1.0))
-    s = parse_scenario(apply_overrides(doc, GM), base_dir=Path("."))
-    return s, run_in_process(s, tmp_path).cores["ground"].detector  # type: ignore[attr-defined]
+from tests.e2e_util import suite_detector
 
 
 @pytest.mark.slow
@@ -29,7 +18,7 @@ def test_a_consistent_liar_found_by_nothing_else_is_found_by_its_ranges(tmp_path
     10-16 over its windows' 0.5-2 (never found before); its claimed mean range reads ~-0.26 below
     the predicted one, past the geometric allowance window after window: found within 10
     windows by the range test's CUSUM, typed, and no other agent raises."""
-    s, det = _run(2097, "spurious_report", tmp_path)
+    s, det = suite_detector(2097, "spurious_report", tmp_path)
     (fault,) = s.faults
     assert fault.agent == 4 and fault.mode == "consistent"
     first = det.state[4].alarms[0]
@@ -46,7 +35,7 @@ def test_a_close_in_consistent_liar_is_found_by_its_ranges(tmp_path) -> None:
     alike (never found before); its claimed mean range reads ~ln(1/sqrt(2.16)) = -0.38 below
     the predicted one: found (13 windows: half its windows show less progress than predicted,
     and only the liar's side counts), typed."""
-    s, det = _run(2119, "spurious_report", tmp_path)
+    s, det = suite_detector(2119, "spurious_report", tmp_path)
     (fault,) = s.faults
     assert fault.agent == 1 and fault.mode == "consistent"
     first = det.state[1].alarms[0]
@@ -66,7 +55,7 @@ def test_a_close_in_consistent_liar_is_found_by_its_ranges(tmp_path) -> None:
 def test_the_same_case_fault_free_stays_within_the_allowance(tmp_path) -> None:
     """Fault-free: no alarm, the test ran (the statistic there, the pool armed), and no
     agent's range CUSUM came near its limit."""
-    _, det = _run(2119, "none", tmp_path)
+    _, det = suite_detector(2119, "none", tmp_path)
     assert [a for st in det.state for a in st.alarms] == []
     windows = [w for st in det.state for w in st.windows if "range_log_ratio" in w.features]
     assert len(windows) > 100

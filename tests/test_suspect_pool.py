@@ -4,25 +4,10 @@ its own windows into the swarm's pool, so it cannot lift the threshold it is tes
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 
-from swarm_fdir.app.harness import run_in_process
 from swarm_fdir.ground.alarms import CLEAR_RUNS
-from swarm_fdir.scenario import apply_overrides, parse_scenario
-from swarm_fdir.studies import suite
-
-GM = {"sensor.nav_gm_sigma_m": 0.5, "sensor.nav_gm_tau_s": 600.0}
-
-
-def _run(seed: int, fault: str, tmp_path: Path):
-    base = fault.partition(":")[0]
-    doc = suite.scenario_doc(suite.case(seed, base, duration_orbits=1.0))
-    if fault != base:
-        doc = suite.with_variant(doc, fault)
-    s = parse_scenario(apply_overrides(doc, GM), base_dir=Path("."))
-    return s, run_in_process(s, tmp_path).cores["ground"].detector  # type: ignore[attr-defined]
+from tests.e2e_util import suite_detector
 
 
 @pytest.mark.slow
@@ -32,7 +17,7 @@ def test_a_count_liar_does_not_calibrate_its_own_threshold(tmp_path) -> None:
     ~2), the next one under it; admitted between the two, that window lifted the threshold to
     ~300 for the rest of the run and the liar was never found. Now: the threshold stays at the
     healthy spread, the liar is found within 10 windows and typed, nobody else raises."""
-    s, det = _run(2160, "spurious_report:counts", tmp_path)
+    s, det = suite_detector(2160, "spurious_report:counts", tmp_path)
     (fault,) = s.faults
     assert fault.agent == 1 and fault.mode == "counts"
     window_s = s.fdir.report_interval_s
@@ -49,7 +34,7 @@ def test_a_count_liar_does_not_calibrate_its_own_threshold(tmp_path) -> None:
 def test_the_same_case_fault_free_raises_nothing_and_calibrates(tmp_path) -> None:
     """Fault-free, the rule costs the pool only windows near a healthy exceedance: no alarm,
     the pool armed, and every agent's windows in it apart from the few near its exceedances."""
-    _, det = _run(2160, "none", tmp_path)
+    _, det = suite_detector(2160, "none", tmp_path)
     assert [a for st in det.state for a in st.alarms] == []
     assert len(det.h_pool) >= det.h_pool.min_count
     assert det.suspect_span == CLEAR_RUNS * det.persistence
