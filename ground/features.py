@@ -321,8 +321,9 @@ class FeatureExtractor:
         a predicted mean range within ``s``, or a range floor ``<= 0`` (the camera may be at
         the surface, where the shadow's ray cast occludes what the truth sees).
 
-        Tuned on the 2000, 2078 and 2122 suite slices and the shipped scenarios; reported on
-        the 2172 slice (docs/fdir-results.md).
+        Tuned on the 2000, 2078 and 2122 suite slices and the shipped scenarios, and on case
+        2180 of the 2172 slice (its false alarm made the test a CUSUM); reported on the 2172
+        slice and, held out for the final form, the 2210 slice (docs/fdir-results.md).
         """
         range_pred = self.shadow.predicted_range_m(agent, tick_a, tick_b)
         images_pred = self.shadow.predicted_images(agent, tick_a, tick_b)

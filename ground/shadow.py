@@ -277,8 +277,11 @@ class ShadowSwarm:
         vis = self.world.visibility.cone(pos, self.boresight)
         seen = candidates & vis.visible
         gain = information_gain(seen, vis.range_m, self.dt_s, self.k, self.variance_mult)
+        gain_sum = gain.sum(axis=1)
         self._cum_images = self._cum_images + seen.sum(axis=1)
-        self._cum_inv_sq = self._cum_inv_sq + np.where(seen, 1.0 / vis.range_m**2, 0.0).sum(axis=1)
+        # sum 1/d^2 of the seen POIs from the gain already formed: dI = dt / (k mult d^2)
+        inv_sq = gain_sum * (self.k / self.dt_s) * self.variance_mult[:, 0]
+        self._cum_inv_sq = self._cum_inv_sq + inv_sq
         self.cum_images.append(self._cum_images.copy())
         self.cum_inv_sq.append(self._cum_inv_sq.copy())
         if self._weight is None:  # phi psi changes only with psi (epochs, anchors)
@@ -291,7 +294,7 @@ class ShadowSwarm:
         self._cum_hi = self._cum_hi + inc + hi
         self.cum_hi.append(self._cum_hi.copy())
         self.cum_lo.append(self._cum_lo.copy())
-        self._cum_g = self._cum_g + gain.sum(axis=1)
+        self._cum_g = self._cum_g + gain_sum
         if self.gradient_step_m:
             self._cum_grad = self._cum_grad + self._position_gradient(pos, candidates, weight)
             self.cum_grad.append(self._cum_grad.copy())
@@ -432,9 +435,8 @@ class ShadowSwarm:
     def predicted_range_m(self, agent: int, tick_a: int, tick_b: int) -> float:
         """The predicted images' range claim over ticks (a, b]: ``sqrt(n / sum 1/d^2)`` [m]
         (the harmonic-square mean range a report's ``n_obs`` and ``inv_range_sq_sum`` give),
-        from the planned position moved by the healthy offset (``_offset_inv_sq``); ``inf``
-        when the shadow predicts no image."""
-        n = float(self.cum_images[tick_b][agent] - self.cum_images[tick_a][agent])
+        from the planned position; ``inf`` when the shadow predicts no image."""
+        n = self.predicted_images(agent, tick_a, tick_b)
         inv = float(self.cum_inv_sq[tick_b][agent] - self.cum_inv_sq[tick_a][agent])
         return math.sqrt(n / inv) if n > 0 and inv > 0 else math.inf
 
