@@ -15,6 +15,7 @@ import pytest
 from swarm_fdir.app import cli
 from swarm_fdir.app.outputs import comparable
 from swarm_fdir.comms.core import MAX_COPIES
+from swarm_fdir.wire.lockstep import COMMS_WINDOW_TICKS
 from swarm_fdir.scenario import load_scenario
 from swarm_fdir.wire.bus import free_tcp_port
 from tests.e2e_util import ROOT, fdir, read_run, run_inprocess, start_router, stop_process, variant
@@ -23,8 +24,11 @@ pytestmark = pytest.mark.slow
 
 RUN = "secflood"
 FLOODED_TICKS = tuple(range(5, 45))  # the attacker floods tick + AHEAD on seeing these
-AHEAD = 3
+AHEAD = 8  # < COMMS_WINDOW_TICKS - 1 (further ahead is refused as ``early``)
 COPIES = 72
+PACE = 20.0  # x real time: the flood of tick + AHEAD lands AHEAD / PACE s = 0.4 s before agent
+# 2 can send its own bundle of that tick. Unpaced on a loaded 2-core CI machine the attacker's
+# 72 puts sometimes came after it for every tick: the real bundle was held, nothing lost.
 
 _ATTACKER = """
 import sys, time
@@ -63,7 +67,7 @@ def _others(summary: dict) -> list[dict]:
 
 
 def test_a_flood_under_agent_2s_own_certificate_costs_only_agent_2(tmp_path) -> None:
-    assert COPIES > MAX_COPIES
+    assert COPIES > MAX_COPIES and AHEAD < COMMS_WINDOW_TICKS - 1
     certs = tmp_path / "certs"
     assert cli.main(["certs", str(certs), "--agents", "5"]) == 0
     scn = variant(tmp_path, "secflood", duration_s=120.0)
@@ -102,6 +106,8 @@ def test_a_flood_under_agent_2s_own_certificate_costs_only_agent_2(tmp_path) -> 
             endpoint,
             "--run-id",
             RUN,
+            "--realtime-factor",
+            str(PACE),
         )
         flooded, attack_err = attacker.communicate(timeout=100)
     finally:
