@@ -15,9 +15,9 @@ import pytest
 from swarm_fdir.app import cli
 from swarm_fdir.app.outputs import comparable
 from swarm_fdir.comms.core import MAX_COPIES
-from swarm_fdir.wire.lockstep import COMMS_WINDOW_TICKS
 from swarm_fdir.scenario import load_scenario
 from swarm_fdir.wire.bus import free_tcp_port
+from swarm_fdir.wire.lockstep import COMMS_WINDOW_TICKS
 from tests.e2e_util import ROOT, fdir, read_run, run_inprocess, start_router, stop_process, variant
 
 pytestmark = pytest.mark.slow
