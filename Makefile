@@ -2,12 +2,13 @@
 #   make demo   - run the default scenario end to end (every process over Zenoh, Rerun recording)
 #   make test   - run the whole test suite (lint, import contracts, unit, loopback and multi-process)
 # and one shows the job: make demo-fault - a fault under lossy comms, found by the ground
+# (make demo-recovery: a liar found and quarantined)
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo demo-fault test lint bench bench-peer fdir-gate clean
+.PHONY: demo demo-fault demo-recovery test lint bench bench-peer fdir-gate clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -22,6 +23,11 @@ demo: $(STAMP)
 # says what was injected, what the ground found and when, and how many messages were lost
 demo-fault: $(STAMP)
 	$(VENV)/bin/fdir run scenarios/demo_fault.toml --out runs/demo-fault --force
+
+# the R of FDIR (scenarios/demo_recovery.toml): a consistent liar under lossy comms, quarantined
+# by the ground once identified; the headline adds the recovery actions and the ground's belief
+demo-recovery: $(STAMP)
+	$(VENV)/bin/fdir run scenarios/demo_recovery.toml --out runs/demo-recovery --force
 
 # everything but the default-scenario FDIR acceptance tests (tests/scenarios), which run in the
 # slower quality gate below (.ci/run runs both), and the tests marked `gate` (the slowest real-process

@@ -22,7 +22,7 @@ Usage: ``python bench/fdir_gate.py [--first-seed 1000] [--count 6] [--max-cost 1
 [--evidence full|task] [--claim-proofs share|geometry] [--drift-test trend|kinematic]
 [--improved-test window|sequential]
 [--nav-gm-sigma-m 0] [--nav-gm-tau-s 600] [--actuation-latency-ticks 0]
-[--planning fixed|assigned|informative] [--check]``.
+[--planning fixed|assigned|informative] [--recovery off|on|replan] [--check]``.
 """
 
 from __future__ import annotations
@@ -92,6 +92,8 @@ def _jobs(args: argparse.Namespace) -> list[dict]:
                 )
             if args.planning != "fixed":  # issue 33: FDIR with the orbit assignment on
                 doc = apply_overrides(doc, planning_overrides(doc, args.planning))
+            if args.recovery != "off":  # issue 34: the R of FDIR on the suite
+                doc = apply_overrides(doc, recovery_overrides(args.recovery))
             if args.actuation_latency_ticks:  # in each case's own ticks (dt_s varies)
                 lag_s = args.actuation_latency_ticks * doc["time"]["dt_s"]
                 doc = apply_overrides(doc, {"sensor.actuation_latency_s": lag_s})
@@ -135,6 +137,16 @@ def planning_overrides(doc: dict, pros: str) -> dict:
         "planning.min_separation_m": max(0.0, 0.85 * d - margin),
         "planning.margin_m": margin,
     }
+
+
+def recovery_overrides(mode: str) -> dict:
+    """``[recovery]`` of a suite case (issue 34): ``on`` applies each identified type's policy
+    with the passivation's safe-set check; ``replan`` also re-plans the others around a lost,
+    re-tasked or quarantined agent (docs/fdir.md, "Recovery")."""
+    keys: dict = {"recovery.enabled": True, "recovery.check_passivation": True}
+    if mode == "replan":
+        keys["recovery.replan"] = True
+    return keys
 
 
 def origin_s(s) -> float | None:
@@ -335,6 +347,12 @@ def main() -> int:
         choices=("fixed", "assigned", "informative"),
         default="fixed",
         help="[planning] pros of every case (issue 33: FDIR with the orbit assignment on)",
+    )
+    ap.add_argument(
+        "--recovery",
+        choices=("off", "on", "replan"),
+        default="off",
+        help="[recovery] of every case (issue 34; bench/recovery_suite.py pairs two such runs)",
     )
     ap.add_argument("--check", action="store_true", help="exit 1 when a target fails")
     args = ap.parse_args()

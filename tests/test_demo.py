@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import re
 
-from swarm_fdir.app.launcher import fault_lines, headline
+from swarm_fdir.app.launcher import (
+    RECOVERY_LINES,
+    belief_line,
+    fault_lines,
+    headline,
+    recovery_lines,
+)
 from swarm_fdir.scenario import load_scenario, parse_scenario
 from tests.e2e_util import ROOT, SHORT, run_inprocess
 
@@ -57,3 +63,49 @@ def test_a_missed_fault_and_a_false_alarm_are_said() -> None:
         "messages lost: 1 of 10 (1 out of range, 0 at random, 0 in bursts)",
     ]
     assert fault_lines({"agents": []}) == []  # no fault: the one-line headline
+
+
+def test_the_recovery_demo_is_a_liar_with_recovery_on() -> None:
+    s = load_scenario(ROOT / "scenarios" / "demo_recovery.toml")
+    (fault,) = s.faults
+    assert fault.type == "spurious_report" and fault.mode == "consistent"
+    assert s.recovery.enabled and s.comms.drop_probability > 0
+    make = (ROOT / "Makefile").read_text()
+    assert re.search(r"(?m)^demo-recovery: .*\n\t.*fdir run scenarios/demo_recovery\.toml", make)
+    assert "make demo-recovery" in (ROOT / "README.md").read_text()
+
+
+def test_the_headline_says_what_the_recovery_did() -> None:
+    action = {"action": "apply", "policy": "quarantine", "agent": 1, "type": "spurious_report"}
+    action |= {"t_ns": 2_101_000_000_000, "command_ids": [1, 2], "delivered": True}
+    action |= {"delivery_delay_s": 4.0, "executed": True}
+    late = action | {"action": "undo", "t_ns": 3_000_000_000_000, "delivered": False}
+    recorded = {"action": "apply", "policy": "re-task", "agent": 2, "type": "pointing_actuator"}
+    recorded |= {"t_ns": 4_000_000_000_000, "command_ids": [], "executed": False}
+    summary = {
+        "recovery": {"actions": [action, late, recorded]},
+        "mission": {"h_final_truth": 0.0715, "h_final_ground": 0.0746, "belief_error": 0.043},
+    }
+    assert recovery_lines(summary) == [
+        "recovery: apply quarantine of agent 1 (spurious_report) at 2101 s, commands delivered"
+        " in 4 s",
+        "recovery: undo quarantine of agent 1 (spurious_report) at 3000 s, commands NOT delivered",
+        "recovery: apply re-task of agent 2 (pointing_actuator) at 4000 s (recorded, not executed)",
+    ]
+    many = {"recovery": {"actions": [action] * (RECOVERY_LINES + 2)}}
+    assert recovery_lines(many)[-1] == "recovery: 2 more actions (events.jsonl)"
+    assert recovery_lines({"recovery": {"actions": []}}) == ["recovery: enabled, no action"]
+    assert recovery_lines({"agents": []}) == []  # recovery off: nothing added
+    assert headline(summary).splitlines()[1:] == [f"fdir: {x}" for x in recovery_lines(summary)]
+
+
+def test_the_headline_says_which_way_the_grounds_belief_is_off() -> None:
+    liar = {"mission": {"h_final_truth": 0.0715, "h_final_ground": 0.0693}}
+    assert belief_line(liar) == [
+        "final H: the ground's 0.0693, the truth's 0.0715 (the ground 3.1% optimistic)"
+    ]
+    lag = {"mission": {"h_final_truth": 0.0715, "h_final_ground": 0.0749}}
+    assert belief_line(lag)[0].endswith("(the ground 4.8% conservative)")
+    assert belief_line({"mission": {"h_final_truth": None, "h_final_ground": 0.1}}) == []
+    faulty = {"faults_injected": [{"agent": 0, "type": "nav_sensor", "start_s": 10.0}]}
+    assert belief_line(liar)[0] in fault_lines({**faulty, **liar, "agents": []})

@@ -416,7 +416,41 @@ def headline(summary: dict) -> str:
         f"{summary.get('wall_time_s') or 0:.1f} s wall; H {h_text}; "
         f"messages {c.get('sent', 0)} sent / {c.get('delivered', 0)} delivered; "
         f"{alarms} alarms; {state}"
-    ) + "".join(f"\nfdir: {line}" for line in fault_lines(summary))
+    ) + "".join(f"\nfdir: {line}" for line in (*fault_lines(summary), *recovery_lines(summary)))
+
+
+RECOVERY_LINES = 4
+"""Recovery actions the headline names one by one (the rest are counted; every one is a
+``recovery_action`` event and a row of the report's "Recovery" table)."""
+
+
+def recovery_lines(summary: dict) -> list[str]:
+    """The headline's lines of a run with ``[recovery] enabled`` (none without): each action
+    of the ground (the policy, its agent and type, apply / undo / recovered, the decision time,
+    whether its commands were delivered and how long that took): what the R of FDIR did (what
+    it left is :func:`belief_line`)."""
+    block = summary.get("recovery")
+    if not isinstance(block, dict):
+        return []
+    actions = [a for a in block.get("actions") or [] if isinstance(a, dict)]
+    lines = []
+    for a in actions[:RECOVERY_LINES]:
+        t_s = float(a.get("t_ns") or 0) / 1e9
+        text = f"recovery: {a.get('action')} {a.get('policy')} of agent {a.get('agent')}"
+        text += f" ({a.get('type')}) at {t_s:.0f} s"
+        if a.get("command_ids"):
+            delay = a.get("delivery_delay_s")
+            text += (
+                f", commands delivered in {delay:.0f} s"
+                if a.get("delivered") and isinstance(delay, int | float)
+                else ", commands NOT delivered"
+            )
+        lines.append(text if a.get("executed", True) else f"{text} (recorded, not executed)")
+    if len(actions) > RECOVERY_LINES:
+        lines.append(f"recovery: {len(actions) - RECOVERY_LINES} more actions (events.jsonl)")
+    if not actions:
+        lines.append("recovery: enabled, no action")
+    return lines
 
 
 def fault_lines(summary: dict) -> list[str]:
@@ -451,6 +485,7 @@ def fault_lines(summary: dict) -> list[str]:
     false = [a["id"] for a in agents.values() if a.get("alarms") and a.get("id") not in faulty]
     if false:
         lines.append(f"false alarms on agents {', '.join(map(str, false))}")
+    lines.extend(belief_line(summary))
     c = summary.get("comms") or {}
     lost = {k: int(c.get(f"dropped_{k}") or 0) for k in ("range", "random", "burst")}
     lines.append(
@@ -458,6 +493,21 @@ def fault_lines(summary: dict) -> list[str]:
         f"range, {lost['random']} at random, {lost['burst']} in bursts)"
     )
     return lines
+
+
+def belief_line(summary: dict) -> list[str]:
+    """The ground's final H against the truth's (``mission``), and which way it is off:
+    *optimistic* (the ground believes the inspection further along than it is: what a liar
+    does, and what an FDIR system exists to prevent) or *conservative* (the ground's map lags
+    the truth by the shares still in flight: every healthy run's floor). Empty without both."""
+    mission = summary.get("mission") or {}
+    h, g = mission.get("h_final_truth"), mission.get("h_final_ground")
+    if not (isinstance(h, int | float) and isinstance(g, int | float)) or h <= 0:
+        return []
+    side = "optimistic" if g < h else "conservative"
+    return [
+        f"final H: the ground's {g:.4g}, the truth's {h:.4g} (the ground {abs(g - h) / h:.1%} {side})"
+    ]
 
 
 def _start_secure_router(endpoint: str, cert_dir, log: Path, env: dict) -> ManagedProcess:
