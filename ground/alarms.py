@@ -38,7 +38,9 @@ NOMINAL -> ALARM_TYPED(transmitter_loss), ALARM_UNKNOWN -> identified as transmi
 The ground's count of an agent's refused messages drives it through :meth:`AgentAlarms.refused`
 (docs/protocol.md, "A refused message is its sender's loss"): NOMINAL -> ALARM_TYPED(invalid
 messages), ALARM_UNKNOWN -> identified, ALARM_TYPED of a type that may clear -> revised (a refusal
-is a proof, no false-alarm rate to control); neither type ever clears.
+is a proof, no false-alarm rate to control); neither type ever clears. A refused claim of more
+than physics gives (an impossible claim) drives it through :meth:`AgentAlarms.inflated` the same
+way to a spurious report, held: never cleared nor revised by the windows.
 
 Events leave the detector as frozen :class:`FdirEvent`; ``as_dict()`` is the JSON line of
 ``events.jsonl`` (format unchanged; the base of every run event: ``wire.events.RunEvent``).
@@ -66,6 +68,11 @@ REFUSED_TYPE: str = of_signature(Signature.REFUSED).name
 """The type the count of an agent's refused messages confirms."""
 UNEXPLAINED_GAIN_TYPE: str = of_signature(Signature.INFLATED_CLAIM).name
 """The type a persisting, otherwise unexplained "improved" H test confirms."""
+INFLATED_CLAIM_CAUSES: frozenset[str] = frozenset({"impossible_claim"})
+"""Refusals that prove a spurious report (:meth:`AgentAlarms.inflated`): a report or share that
+claims more information, images or closeness than any sensor gives (``wire.schema.
+claim_problem``) is the liar's claim taken past physics, not a corrupted message. A negative,
+non-finite or falling sum, or a bundle comms refused, stays :data:`REFUSED_TYPE`."""
 
 
 class Mode(enum.Enum):
@@ -141,6 +148,8 @@ class AgentAlarms:
     exceed_sign: int = 0  # the direction of the current exceedance run
     clean_run: int = 0
     type_runs: dict[str, int] = field(default_factory=dict)
+    held: bool = False  # typed by a proof outside the windows (:meth:`inflated`): the windows
+    # neither revise nor clear it
 
     def confirmed(self) -> list[str]:
         """Types whose signature persisted ``persistence`` windows, in schema order."""
@@ -195,11 +204,13 @@ class AgentAlarms:
             and self.type not in v.candidates
             and self.type_runs.get(confirmed[0], 0) >= REVISE_RUNS
             and self.type not in NEVER_CLEARS
+            and not self.held
         ):
             self.type = confirmed[0]
             return "fault_revised"
         if (
             self.type not in NEVER_CLEARS
+            and not self.held
             and self.clean_run >= CLEAR_RUNS * self.persistence
             and v.position_ok
         ):
@@ -215,6 +226,17 @@ class AgentAlarms:
         """The agent's refused messages reached the ground's count (or one was a proven lie);
         returns the event kind or ``None`` (already typed so, or a lost transmitter)."""
         return self._proven(REFUSED_TYPE, revise=True)
+
+    def inflated(self) -> str | None:
+        """A report or share of the agent claimed more than any sensor gives
+        (:data:`INFLATED_CLAIM_CAUSES`): a proven spurious report, raised, identified or revised
+        like :meth:`refused` and then held -- a proof has no false-alarm rate to control, so
+        clean windows after it (the agent's refused reports make none) never clear it. Returns
+        the event kind or ``None``."""
+        kind = self._proven(UNEXPLAINED_GAIN_TYPE, revise=True)
+        if self.type == UNEXPLAINED_GAIN_TYPE:
+            self.held = True
+        return kind
 
     def _proven(self, type_: str, *, revise: bool) -> str | None:
         """A type confirmed outside the windows: raise, identify or (``revise``) revise."""

@@ -29,7 +29,7 @@ from typing import Protocol
 
 import numpy as np
 
-from swarm_fdir.ground.alarms import FdirEvent
+from swarm_fdir.ground.alarms import INFLATED_CLAIM_CAUSES, FdirEvent
 from swarm_fdir.ground.commands import CommandSender
 from swarm_fdir.ground.recovery import (
     APPLY,
@@ -442,7 +442,8 @@ class GroundCore(CoreOutputs):
         if problem is not None:
             self.reject(problem)  # checked against the scenario before the shadows see it
             if problem in CLAIM_PROBLEMS:  # a claim no sensor can give: evidence against it
-                self._evidence(agent, t_ns, k, problem)
+                # (more than physics gives proves a spurious report at once: alarms module)
+                self._evidence(agent, t_ns, k, problem, proven=problem in INFLATED_CLAIM_CAUSES)
             return
         if isinstance(payload, InfoShare):
             if self.ack_shares:
@@ -517,7 +518,8 @@ class GroundCore(CoreOutputs):
     def _evidence(self, agent: int, t_ns: int, tick: int, cause: str, proven: bool = False) -> None:
         """One refused message of ``agent`` (``cause``): counted, an event; the agent is faulty
         at the ``REFUSED_FAULTY_COUNT``-th (a healthy agent sends none), or at once when the
-        message is a ``proven`` lie (a cumulative sum that fell). Never cleared."""
+        message is a ``proven`` lie (a cumulative sum that fell; a claim beyond physics, typed a
+        spurious report: ``alarms.INFLATED_CLAIM_CAUSES``). Never cleared."""
         record = self.records[agent]
         record.refused += 1
         self.events.append(

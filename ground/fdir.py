@@ -60,7 +60,13 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from swarm_fdir.ground.alarms import CLEAR_RUNS, AgentAlarms, FdirEvent, event
+from swarm_fdir.ground.alarms import (
+    CLEAR_RUNS,
+    INFLATED_CLAIM_CAUSES,
+    AgentAlarms,
+    FdirEvent,
+    event,
+)
 from swarm_fdir.ground.candidates import (
     CLAIM_TYPE,
     MOVING_OFFSET_TYPE,
@@ -721,7 +727,8 @@ class FdirDetector:
         faulty (``ground.core.REFUSED_FAULTY_COUNT``, or one proven lie). The alarm machine
         types it (``AgentAlarms.refused``): the agent's status, alarm list and events agree."""
         st = self.state[agent]
-        kind = st.machine.refused()
+        inflated = cause in INFLATED_CLAIM_CAUSES  # a proven spurious report (alarms module)
+        kind = st.machine.inflated() if inflated else st.machine.refused()
         if kind is None:
             return Detected()
         fault_type = st.machine.type
@@ -731,7 +738,7 @@ class FdirDetector:
                 "t_s": t_ns / 1e9,
                 "evidence_t_s": t_ns / 1e9,
                 "type": fault_type,
-                "performance": "no_information",
+                "performance": "improved" if inflated else "no_information",
                 "metric": None,
                 "threshold": None,
                 "features": {"refused_messages": float(count)},

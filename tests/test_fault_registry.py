@@ -212,6 +212,36 @@ def test_refused_messages_type_the_agent_and_never_clear() -> None:
     assert silent.refused() is None and silent.type == of_signature(Signature.SILENCE).name
 
 
+def test_a_claim_beyond_physics_proves_a_spurious_report_and_holds_it() -> None:
+    """``AgentAlarms.inflated`` (an impossible claim, ``wire.schema.claim_problem``): the
+    inflated-claim type, raised from nominal, identified from unknown, revised from a type that
+    may clear; then held -- a clean run of windows does not clear it (a spurious report's
+    window alarm would clear) and another window signature does not revise it."""
+    liar = of_signature(Signature.INFLATED_CLAIM).name
+    machine = AgentAlarms(FAULT_TYPES, 2)
+    assert machine.inflated() == "alarm_raised" and machine.type == liar and machine.held
+    assert machine.inflated() is None
+    clean = WindowVerdict(anchored=True, exceeded=False, candidates=(), position_ok=True)
+    other = WindowVerdict(
+        anchored=True, exceeded=False, candidates=("pointing_actuator",), position_ok=True
+    )
+    for v in (clean,) * 20 + (other,) * 10:
+        assert machine.step(v) is None
+    assert machine.type == liar and machine.mode is Mode.ALARM_TYPED
+    window = AgentAlarms(FAULT_TYPES, 2)  # the same type from the windows clears
+    window.mode, window.type = Mode.ALARM_TYPED, liar
+    assert [window.step(clean) for _ in range(20)].count("alarm_cleared") == 1
+    typed = AgentAlarms(FAULT_TYPES, 2)
+    typed.mode, typed.type = Mode.ALARM_TYPED, "nav_sensor"
+    assert typed.inflated() == "fault_revised" and typed.type == liar and typed.held
+    unknown = AgentAlarms(FAULT_TYPES, 2)
+    unknown.mode, unknown.type = Mode.ALARM_UNKNOWN, "unknown"
+    assert unknown.inflated() == "fault_identified" and unknown.type == liar
+    corrupt = AgentAlarms(FAULT_TYPES, 2)
+    corrupt.refused()
+    assert corrupt.inflated() is None and not corrupt.held  # invalid messages never move
+
+
 # ------------------------------------------------------------------------------ the studies
 @pytest.mark.parametrize("kind", FAULTS, ids=IDS)
 def test_studies_size_and_write_every_type(kind: FaultKind) -> None:

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from swarm_fdir.comms.core import MAX_COPIES, MessageLost
-from swarm_fdir.ground.alarms import REFUSED_TYPE
+from swarm_fdir.ground.alarms import INFLATED_CLAIM_CAUSES, REFUSED_TYPE, UNEXPLAINED_GAIN_TYPE
 from swarm_fdir.ground.core import REFUSED_FAULTY_COUNT
 from swarm_fdir.wire.keys import Topic
 from swarm_fdir.wire.schema import AgentStep, InfoShare, Message, Packet, Report, TxBundle, digest
@@ -95,14 +95,14 @@ def test_a_nan_report_is_the_agents_loss_and_evidence_not_a_stall(scenario, tmp_
 TYPED = ("alarm_raised", "fault_identified", "fault_revised")
 
 
-def _agrees(summary: dict, agent: int, refused: int) -> None:
-    """The summary says what the events say: the agent faulty, its open alarm of the refused
-    type, its count of refused messages; no other agent has a count."""
+def _agrees(summary: dict, agent: int, refused: int, proves: str = REFUSED_TYPE) -> None:
+    """The summary says what the events say: the agent faulty, its open alarm of the type the
+    refusals prove, its count of refused messages; no other agent has a count."""
     row = summary["agents"][agent]
     assert row["status"] == "faulty"
     assert row["refused_messages"] == refused
     open_alarms = [a for a in row["alarms"] if "cleared_t_s" not in a]
-    assert [a["type"] for a in open_alarms][-1:] == [REFUSED_TYPE]
+    assert [a["type"] for a in open_alarms][-1:] == [proves]
     others = [a for a in summary["agents"] if a["id"] != agent]
     assert not [a["id"] for a in others if "refused_messages" in a]
 
@@ -192,11 +192,14 @@ def test_impossible_claims_are_refused_and_prove_the_liar(
     assert refused and {e["agent"] for e in refused} == {2}
     assert cause in {e["cause"] for e in refused}
     typed = [e for e in events if e.get("agent") == 2 and e.get("kind") in TYPED]
-    assert any(e["type"] == REFUSED_TYPE and e.get("evidence") == cause for e in typed)
-    _agrees(summary, 2, len(refused))
+    # a claim beyond physics proves the liar (a spurious report, at once); a negative or a
+    # falling sum is a corrupted message (invalid messages)
+    proves = UNEXPLAINED_GAIN_TYPE if cause in INFLATED_CLAIM_CAUSES else REFUSED_TYPE
+    assert any(e["type"] == proves and e.get("evidence") == cause for e in typed)
+    _agrees(summary, 2, len(refused), proves)
     cleared = [e for e in events if e.get("agent") == 2 and e.get("kind") == "alarm_cleared"]
     first = min(e["t_ns"] for e in typed if e.get("evidence") == cause)
-    assert not [e for e in cleared if e["t_ns"] > first and e.get("type") == REFUSED_TYPE]
+    assert not [e for e in cleared if e["t_ns"] > first]  # a proof is never cleared
     h_ground = summary["global"]["H_ground_final"]
     assert np.isfinite(h_ground) and h_ground > 0.5 * clean[1]["global"]["H_ground_final"]
     if change is _huge_gains:  # neighbours refuse them too (one shared check): nobody fuses
