@@ -33,6 +33,7 @@ from swarm_fdir.ground.alarms import INFLATED_CLAIM_CAUSES, FdirEvent
 from swarm_fdir.ground.commands import CommandSender
 from swarm_fdir.ground.recovery import (
     APPLY,
+    REWEIGH,
     UNDO,
     Decision,
     PassivationCheck,
@@ -274,6 +275,9 @@ class GroundCore(CoreOutputs):
         self.replanner: ReplanManager | None = None
         self.check_passivation = self.recovery is not None and scenario.recovery.check_passivation
         self.deferred_passivation: set[int] = set()  # unsafe to passivate yet (re-checked)
+        # quarantines applied before any evidence of what the source's information is worth
+        # (weight 0 for now): re-weighed once there is (``_reweigh``)
+        self.provisional_weight: dict[int, Decision] = {}
         if self.check_passivation:
             self._safe = safe_set(scenario, world)
             self._check_horizon_s = min(
@@ -391,6 +395,8 @@ class GroundCore(CoreOutputs):
         for packet in sorted(received, key=lambda p: (p.src, p.payload.KIND, p.payload.seq)):
             self._receive(packet, k, t_ns, acks, share_acks)
         self._record(self.detector.on_tick(k, t_ns, self._view(self.pop_shares())))
+        if self.provisional_weight:
+            self._reweigh(t_ns)
         packets = []
         for agent in sorted(set(acks) | set(share_acks)):
             self.ack_seq += 1
@@ -591,7 +597,10 @@ class GroundCore(CoreOutputs):
             gain = self.detector.information_ratio(d.agent, d.evidence_t_ns) if on else None
             weight = min(1.0, 1.0 / gain) if gain is not None and gain > 0 else 0.0
             retracted = self.map.quarantine(d.agent, d.evidence_t_ns, weight) if on else 0.0
+            if on and gain is None:  # nothing to weigh it by yet: 0 until there is
+                self.provisional_weight[d.agent] = d
             if not on:
+                self.provisional_weight.pop(d.agent, None)
                 self.map.release(d.agent)
             args = QuarantineSource(
                 source=d.agent, since_t_ns=d.evidence_t_ns, on=on, weight=weight
@@ -629,6 +638,42 @@ class GroundCore(CoreOutputs):
             cids = self._replan(d.agent, on, FLIES, False)
             return not self.replanner.declined, 0.0, cids
         return False, 0.0, ()  # re-task / re-plan around: recorded only without re-plans
+
+    def _reweigh(self, t_ns: int) -> None:
+        """Quarantines applied with no evidence of the source's worth (an alarm from a refused
+        claim: no report window since its evidence time) count its later information at 0
+        until the detector can measure it (``information_ratio``: from its own shares when its
+        reports are all refused); then at ``min(1, 1/g)`` like any other, on the ground's map
+        and, by command, in every peer's (``InformationMap.quarantine`` only ever raises a
+        weight, so a late copy of the first command cannot undo it). A ``recovery_action``
+        ``reweigh`` records it. Without this a liar of ``H_i`` alone, proven at its first
+        report, lost the swarm every honest row it shared (``short.toml``, a x3 liar from 0 s:
+        the ground's final H 20.5 against 1.54 without recovery)."""
+        for agent, d in sorted(self.provisional_weight.items()):
+            gain = self.detector.information_ratio(agent, d.evidence_t_ns)
+            if gain is None or gain <= 0.0:
+                continue
+            del self.provisional_weight[agent]
+            weight = min(1.0, 1.0 / gain)
+            restored = -self.map.quarantine(agent, d.evidence_t_ns, weight)
+            args = QuarantineSource(
+                source=agent, since_t_ns=d.evidence_t_ns, on=True, weight=weight
+            )
+            cids = tuple(self.send_command(i, args) for i in range(self.n_agents) if i != agent)
+            action = RecoveryAction(
+                t_ns=t_ns,
+                agent=agent,
+                type=d.type,
+                policy=d.policy.value,
+                action=REWEIGH,
+                evidence_t_s=d.evidence_t_ns / 1e9,
+                executed=True,
+                retracted_information=-restored,
+                command_ids=cids,
+                weight=weight,
+            )
+            self.events.append(action)
+            self.recovery_actions.append(action)
 
     def _passivate(self, agent: int, on: bool) -> tuple[int, ...]:
         """Send the thrusters' state and re-plan the others around the agent (or with it)."""

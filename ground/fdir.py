@@ -793,10 +793,36 @@ class FdirDetector:
         gained from ``since_t_ns`` on over what its shadow predicts for the same windows. A
         consistent liar books ``g`` times what it saw (and fakes its ranges to match, so its
         sensor ratio stays 1): ratio ``g``; a liar that only inflates ``H_i`` books what it saw:
-        ratio 1. ``None``: no prediction to compare with."""
+        ratio 1. ``None``: no prediction to compare with.
+
+        Without a report window since ``since_t_ns`` (every report of the agent refused: a
+        claim beyond physics, ``ground.alarms.INFLATED_CLAIM_CAUSES``), its own shares say
+        it: the information its held shares add from the newest one at or before
+        ``since_t_ns`` (the first after, if none) to the newest (``HeldShare.total``, its row's
+        sum: ``gain_sum`` at the epoch tick - 1) over what its shadow predicts for those ticks.
+        A share is a map row, not a claim the ground refused: a liar of ``H_i`` alone shares
+        what it saw (ratio 1), a consistent or count liar ``g`` times it."""
         rows = [(d, p) for t, d, p in self.gain_track[agent] if t >= since_t_ns]
         predicted = sum(p for _, p in rows)
-        return sum(d for d, _ in rows) / predicted if predicted > 0 else None
+        if rows:
+            return sum(d for d, _ in rows) / predicted if predicted > 0 else None
+        return self._share_ratio(agent, since_t_ns)
+
+    def _share_ratio(self, agent: int, since_t_ns: int) -> float | None:
+        """:meth:`information_ratio` from the agent's own held shares (its docstring)."""
+        held = self.ledgers[agent].shares[1:]  # the first is the virtual share of tick 0
+        since_tick = since_t_ns / (self.dt_s * 1e9)
+        before = [h for h in held if h.tick <= since_tick]
+        base = before[-1] if before else (held[0] if held else None)
+        if (
+            base is None
+            or held[-1].tick <= base.tick
+            or held[-1].tick - 1 >= len(self.shadow.cum_gain)
+        ):
+            return None
+        end = held[-1]
+        predicted = self.shadow.predicted_gain(agent, base.tick - 1, end.tick - 1)
+        return (end.total - base.total) / predicted if predicted > 0 else None
 
     def summary(self) -> dict:
         """Alarms per agent (latest type) and the threshold rule used."""

@@ -30,6 +30,7 @@ from swarm_fdir.wire.events import RunEvent
 APPLY = "apply"
 UNDO = "undo"
 RECOVERED = "recovered"  # the alarm cleared after a correction: kept, not undone
+REWEIGH = "reweigh"  # a quarantine's provisional weight (no evidence yet) set from evidence
 KEPT_ON_CLEAR: frozenset[Recovery] = frozenset({Recovery.NAV_UPLINK})
 """Policies a clear confirms rather than undoes: a corrected bias reads healthy because it is
 corrected (undoing it would bring the bias back, and the alarm)."""
@@ -42,8 +43,10 @@ class RecoveryAction(RunEvent, kind="recovery_action"):
         agent: the agent it concerns.
         type: the identified fault type it answers.
         policy: the registry's policy for that type (``scenario.faults.Recovery`` value).
-        action: ``"apply"``, ``"undo"`` (the alarm cleared, or the type was revised) or
-            ``"recovered"`` (the alarm cleared after a correction that stays).
+        action: ``"apply"``, ``"undo"`` (the alarm cleared, or the type was revised),
+            ``"recovered"`` (the alarm cleared after a correction that stays) or ``"reweigh"``
+            (a quarantine applied before any evidence of the source's worth, weighed once
+            there is: ``ground.core``).
         evidence_t_s: the alarm's evidence time [s] (a quarantine retracts what came after).
         executed: whether the ground carried it out itself (a quarantine of its own map);
             ``False``: it needs a command to the agent.

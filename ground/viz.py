@@ -182,6 +182,8 @@ def recovery_line(ev: dict) -> str:
             f"agent-{ev['agent']} RECOVERY {ev['action'].upper()}: {ev['policy']} "
             f"({ev['type']}) | decided {t_s:.0f} s"
         )
+        if ev["policy"] == "quarantine" and ev["action"] != "undo" and "weight" in ev:
+            line += f" | later information x{ev['weight']:.2f}"  # its worth (1 / ratio)
         if ev.get("command_ids"):
             line += f" | commands {', '.join(str(c) for c in ev['command_ids'])}"
         if not ev.get("executed", True):

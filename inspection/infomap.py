@@ -114,15 +114,27 @@ class InformationMap:
         """Retract ``source``'s rows fused from shares after ``since_t_ns``; from then on count
         what it adds beyond them at ``weight`` in ``[0, 1]`` (0: nothing).
 
-        Returns the information retracted (summed over POIs). Needs ``keep_history``; a source
-        already quarantined is left as it is.
+        Returns the information retracted (summed over POIs). Needs ``keep_history``. A source
+        already quarantined keeps its retraction; a *larger* weight re-weighs what it added
+        since (the ground's first weight is provisional when it had no evidence yet of what the
+        source's information is worth: ``ground.core``), a smaller or equal one changes nothing
+        (a late copy of the first command must not undo the re-weighing). Returns the change
+        of the source's fused information then (<= 0: added back).
         """
         if not self.keep_history:
             raise ValueError("quarantine needs a map built with keep_history=True")
-        if source in self.quarantined or not 0 <= source < self.gains.shape[0]:
+        if not 0 <= source < self.gains.shape[0]:
             return 0.0
         if not 0.0 <= weight <= 1.0:
             raise ValueError(f"quarantine weight {weight!r}: must be in [0, 1]")
+        if source in self.quarantined:
+            kept, old = self._kept[source]
+            if weight <= old:
+                return 0.0
+            before = float(self.gains[source].sum())
+            self._kept[source] = (kept, float(weight))
+            self._weigh(source)
+            return before - float(self.gains[source].sum())
         before = float(self.gains[source].sum())
         self._kept[source] = (self.row_until(source, since_t_ns), float(weight))
         self.quarantined[source] = self.gains[source].copy()

@@ -378,6 +378,8 @@ def test_recovery_rows_in_the_viewer_log_and_the_report() -> None:
     }
     line = recovery_line(action)
     assert "agent-1 RECOVERY APPLY: quarantine" in line and "commands 1, 2" in line
+    weighed = recovery_line({**action, "action": "reweigh", "weight": 0.5})
+    assert "RECOVERY REWEIGH: quarantine" in weighed and "later information x0.50" in weighed
     acked = {
         "t_ns": 0,
         "kind": "command_acked",
@@ -502,3 +504,50 @@ def test_the_kinematic_drift_test_restarts_at_an_executed_nav_correction(tmp_pat
         if win.t_ns / 1e9 > executed_s + 60.0
     ]
     assert after and all(w["kin_drift_m"] <= w["kin_thr_m"] for w in after)
+
+
+def test_a_larger_weight_reweighs_a_quarantine_and_a_smaller_one_does_not() -> None:
+    """``InformationMap.quarantine`` on a source already quarantined: the retraction stays; a
+    larger weight re-weighs what it added since (exactly, as if quarantined so at once), a
+    smaller or equal one -- a late copy of the first command -- changes nothing."""
+    shares = _shares(seed=11, n=10)
+    m, direct = _map(), _map()
+    for t, sources, rows in shares[:5]:
+        m.fuse(sources, rows, t)
+        direct.fuse(sources, rows, t)
+    m.quarantine(LIAR, 3 * 10**9, weight=0.0)
+    direct.quarantine(LIAR, 3 * 10**9, weight=0.5)
+    for t, sources, rows in shares[5:]:
+        m.fuse(sources, rows, t)
+        direct.fuse(sources, rows, t)
+    zero = m.gains[LIAR].copy()
+    added = -m.quarantine(LIAR, 3 * 10**9, weight=0.5)
+    np.testing.assert_allclose(m.gains, direct.gains, rtol=1e-15)
+    assert added == pytest.approx(float((m.gains[LIAR] - zero).sum())) and added > 0
+    assert m.quarantine(LIAR, 3 * 10**9, weight=0.0) == 0.0  # the late first command
+    assert m.quarantine_weight(LIAR) == 0.5
+    np.testing.assert_allclose(m.gains, direct.gains, rtol=1e-15)
+
+
+def test_a_liar_proven_at_its_first_report_is_weighed_by_its_shares(tmp_path) -> None:
+    """A x3 liar of ``H_i`` alone from 0 s: its first report claims more than physics gives
+    (``H_i`` above ``w^2 gain_sum`` while every ``V`` is the prior), so it is proven a spurious
+    report at once and every later report is refused too -- no report window to weigh its
+    information by. The quarantine holds its rows back (weight 0) until its own shares show
+    what they are worth (its rows are what it saw: ratio ~1), then re-weighs them, on the
+    ground and, by command, in every peer: the ground's final H is the fault-free run's."""
+    liar = FaultSpec(
+        agent=1, type="spurious_report", start_s=0.0, duration_s=math.inf, magnitude=3.0
+    )
+    events, summary, _ = _short_run(tmp_path, "on", True, faults=(liar,))
+    _, free, _ = _short_run(tmp_path, "free", False)
+    (alarm,) = summary["agents"][1]["alarms"]
+    assert alarm["type"] == "spurious_report" and alarm["evidence"] == "impossible_claim"
+    actions = [e for e in events if e.get("kind") == "recovery_action"]
+    assert [(a["action"], a["agent"]) for a in actions] == [("apply", 1), ("reweigh", 1)]
+    assert actions[0]["weight"] == 0.0 and 0.9 <= actions[1]["weight"] <= 1.0
+    executed = [e for e in events if e.get("kind") == "command_executed"]
+    for cid in actions[1]["command_ids"]:  # every peer re-weighed, once
+        assert sum(e.get("command_id") == cid for e in executed) == 1
+    g, g0 = summary["global"]["H_ground_final"], free["global"]["H_ground_final"]
+    assert abs(g - g0) / g0 < 0.01, (g, g0)
