@@ -189,8 +189,10 @@ def build_judge(scenario: Scenario, world: World, information: Callable[[], np.n
 
 class ReplanDeclined(RunEvent, kind="replan_declined"):
     """Round ``round`` (``reason`` ``exclude`` / ``include`` of ``agent``) was not sent: the
-    re-plan is predicted worse than keeping the flights in force (``why``). ``new_*`` /
-    ``keep_*``: the two forecasts (``time_to_complete_s`` -1: not within the horizon)."""
+    re-plan is predicted worse than keeping the flights in force, or its own planned
+    trajectories leave the safe set (``why``: ``unsafe: ...``; the flights in force are kept,
+    as for a worse plan). ``new_*`` / ``keep_*``: the two forecasts (``time_to_complete_s``
+    -1: not within the horizon or not made; ``h_final`` NaN: not made)."""
 
     round: int
     reason: str
@@ -204,6 +206,15 @@ class ReplanDeclined(RunEvent, kind="replan_declined"):
     keep_time_to_complete_s: float
     keep_h_final: float
     delta_v_mps: float
+
+
+NOT_JUDGED: dict[str, float] = {
+    "new_time_to_complete_s": -1.0,
+    "new_h_final": math.nan,
+    "keep_time_to_complete_s": -1.0,
+    "keep_h_final": math.nan,
+}
+"""A declined round's forecasts when none was made (a re-timing, or no judge)."""
 
 
 class ReplanIssued(RunEvent, kind="replan"):
@@ -549,6 +560,12 @@ class ReplanManager:
                 self.declined = True
                 round_ = self._round_fields(reason, agent, agents, from_tick, plan, t_ns, judged)
                 return [ReplanDeclined(**round_, executed=False, why=why)]
+        if plan.mission.violations:  # never fly a plan predicted to leave the safe set
+            self.declined = True
+            judged = {**NOT_JUDGED, **judged}
+            round_ = self._round_fields(reason, agent, agents, from_tick, plan, t_ns, judged)
+            why = f"unsafe: {len(plan.mission.violations)} safe-set violations predicted"
+            return [ReplanDeclined(**round_, executed=False, why=why)]
         cids = []
         for part in plan.agents:
             a = part.agent

@@ -146,9 +146,16 @@ _REPLAN_KINDS = {
         + (" | re-timed" if e["retimed"] else " | given up")
     ),
     "replan_declined": lambda e: (
-        f"agent-{e['agent']} REPLAN ({e['reason']}) NOT SENT: {e['why']} | "
-        f"predicted T {_t(e['new_time_to_complete_s'])} vs {_t(e['keep_time_to_complete_s'])} "
-        f"kept, H {e['new_h_final']:.3g} vs {e['keep_h_final']:.3g} kept"
+        f"agent-{e['agent']} REPLAN ({e['reason']}) NOT SENT: {e['why']}"
+        + (
+            f" | predicted T {_t(e['new_time_to_complete_s'])} vs "
+            f"{_t(e['keep_time_to_complete_s'])} kept, H {e['new_h_final']:.3g} vs "
+            f"{e['keep_h_final']:.3g} kept"
+            if isinstance(e.get("new_h_final"), float | int)
+            and isinstance(e.get("keep_h_final"), float | int)
+            and math.isfinite(e["new_h_final"])
+            else ""  # declined before any forecast (unsafe): the events file has null there
+        )
     ),
     "station_keeping": lambda e: (
         f"agent-{e['agent']} STATION KEEPING: predicted {e['deviation_m']:.2f} m off its PRO "

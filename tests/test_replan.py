@@ -247,6 +247,25 @@ def test_a_replan_predicted_no_worse_is_sent(new, keep) -> None:
     assert issued.KIND == "replan" and [a for a, _ in sent] == [0, 2] and not m.declined
 
 
+def test_a_replan_predicted_to_leave_the_safe_set_is_not_sent() -> None:
+    """Its own planned trajectories violate the safe set: declined (``unsafe``), the flights in
+    force kept -- before, such a plan was sent and recorded with its count (suite case 2322:
+    a predicted keep-out violation flown into the truth at 4,824 s)."""
+
+    class _Unsafe:
+        violations = ["keep_out", "separation"]
+
+    calls: list = []
+    m, sent = _manager(calls)
+    planner = m.planner
+    m.planner = lambda *a: dataclasses.replace(planner(*a), mission=_Unsafe())  # type: ignore[assignment]
+    (declined,) = m.exclude(1, "flies", tick=100, t_ns=0, send=m.send)  # type: ignore[attr-defined]
+    assert declined.KIND == "replan_declined" and not declined.executed
+    assert declined.why == "unsafe: 2 safe-set violations predicted" and m.declined
+    assert declined.new_time_to_complete_s == -1.0 and math.isnan(declined.keep_h_final)
+    assert sent == [] and m.pending == {} and m.versions == [0, 0, 0]
+
+
 def test_the_forecast_counts_only_the_agents_flying_and_finds_the_completion_time() -> None:
     from swarm_fdir.planning.replan import forecast_flight
     from swarm_fdir.wire.worldcache import world_for
@@ -489,6 +508,11 @@ def test_replan_events_are_lines_in_the_decisions_log() -> None:
     }
     line = recovery_line(declined)
     assert "REPLAN (exclude) NOT SENT: completes_later" in line and "556 s vs never kept" in line
+    unsafe = {**declined, "why": "unsafe: 1 safe-set violations predicted"}
+    unsafe |= {"new_time_to_complete_s": -1.0, "new_h_final": None, "keep_h_final": None}
+    assert recovery_line(unsafe).startswith(  # no forecast (null in events.jsonl)
+        "agent-1 REPLAN (exclude) NOT SENT: unsafe: 1 safe-set violations predicted |"
+    )
     check = {
         **base,
         "kind": "passivation_check",
