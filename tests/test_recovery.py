@@ -345,7 +345,8 @@ def test_a_forced_false_alarm_is_undone_when_it_clears(tmp_path) -> None:
 @pytest.mark.slow
 @pytest.mark.gate
 def test_processes_equal_in_process_with_recovery_on(tmp_path) -> None:
-    """One real multi-process run: a consistent liar quarantined by command in every peer."""
+    """One real multi-process run: a consistent liar quarantined by command in every peer, and
+    a liar proven at its first report whose quarantine is re-weighed from its shares."""
     from swarm_fdir.app.outputs import comparable
     from tests.e2e_util import SHORT, run_both_ways
 
@@ -354,10 +355,13 @@ def test_processes_equal_in_process_with_recovery_on(tmp_path) -> None:
         SHORT.read_text()
         + '\n[recovery]\nenabled = true\n\n[[faults]]\nagent = 1\ntype = "spurious_report"\n'
         + 'start_s = 60.0\nmagnitude = 1.5\nmode = "consistent"\n'
+        + '\n[[faults]]\nagent = 3\ntype = "spurious_report"\nstart_s = 0.0\nmagnitude = 3.0\n'
     )
     (ev_a, s_a), (ev_b, s_b) = run_both_ways(scn, tmp_path)
     assert any(e["kind"] == "command_executed" for e in ev_a)
-    assert s_a["recovery"]["actions"][0]["policy"] == "quarantine"
+    actions = s_a["recovery"]["actions"]
+    assert {a["policy"] for a in actions} == {"quarantine"}
+    assert [a["agent"] for a in actions if a["action"] == "reweigh"] == [3]
     assert ev_a == ev_b and comparable(s_a) == comparable(s_b)
 
 
