@@ -176,7 +176,13 @@ seeds = 3
 def test_shipped_campaigns_load():
     sweep = load_campaign(ROOT / "scenarios" / "campaigns" / "drop_sweep.toml")
     assert len(sweep.runs) == 7 * 5 * 10
-    assert len({r.seed for r in sweep.runs}) == len(sweep.runs)
+    # common random numbers (issue 38): seed index s is one seed at every grid point
+    assert sweep.seeding == "common" and len({r.seed for r in sweep.runs}) == 10
+    assert len({r.key for r in sweep.runs}) == len(sweep.runs)
+    by_index: dict[int, set[int]] = {}
+    for i, r in enumerate(sweep.runs):
+        by_index.setdefault(i % 10, set()).add(r.seed)
+    assert all(len(seeds) == 1 for seeds in by_index.values())
     types = {r.point["fault.type"] for r in sweep.runs}
     assert types == {"none", *STUDIED_FAULT_TYPES}
     quick = load_campaign(ROOT / "scenarios" / "campaigns" / "drop_sweep_quick.toml")
