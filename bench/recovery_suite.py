@@ -9,8 +9,9 @@ with common random numbers, and the case's fault-free run is each faulty run's t
 
 Prints the campaign report's paired table (``studies.campaign_report.recovery_lines``: belief
 error against the truth and against the fault-free twin's ground map, the ground's optimism,
-paired ``T_off - T_on``) per fault class and the suite's drop (rounded to 0.1), then the
-checks of the issue's targets that a suite can make:
+paired ``T_off - T_on``) per fault class and the suite's drop (rounded to 0.1), the same
+medians per class over every drop (:func:`class_lines`, docs/fdir.md "Measured: recovery on the
+generalization suite"), then the checks of the issue's targets that a suite can make:
 
 * fault-free runs: recovery on gives the very alarms of off and no recovery action;
 * detection: the first alarm of every faulty run's faulty agent (time and type) is the same
@@ -23,12 +24,15 @@ checks of the issue's targets that a suite can make:
 from __future__ import annotations
 
 import json
+import math
+import statistics
 import sys
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from swarm_fdir.studies.campaign_report import (
+    belief_optimism,
     belief_vs_fault_free,
     fault_free_ground,
     recovery_lines,
@@ -101,13 +105,68 @@ def checks(off: list[dict], on: list[dict]) -> list[str]:
     return lines
 
 
+def _median(values: list[float | None]) -> float:
+    kept = sorted(v for v in values if v is not None)
+    return statistics.median(kept) if kept else math.nan
+
+
+def _completion(r: Mapping[str, Any], key: str = "time_to_complete_s") -> float | None:
+    t = (r.get("mission") or {}).get(key)
+    return float(t) if isinstance(t, int | float) else None
+
+
+def class_lines(off: list[dict], on: list[dict]) -> list[str]:
+    """One row per fault class over every drop (the suite's drops are its cases' own): the
+    medians of the belief against the fault-free twin and of the ground's optimism, off and on,
+    the paired ``T_off - T_on`` medians (truth, ground; the pairs that complete both ways) and
+    the runs that complete more than 5 % later on (or only off)."""
+    twins = fault_free_ground([*off, *on])
+    by_key = {r["key"]: r for r in on if r.get("status") == "ok"}
+    classes: dict[str, list[tuple[dict, dict]]] = {}
+    for a in off:
+        if a.get("status") == "ok" and a["key"] in by_key:
+            classes.setdefault(str(a.get("fault")), []).append((a, by_key[a["key"]]))
+    lines = [
+        "| class | pairs | belief vs twin off | on | optimism off | on "
+        "| T_off - T_on truth [s] (pairs) | ground's [s] (pairs) | on > 5 % later |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, pairs in classes.items():
+        cells = [
+            f"{_median([figure(r) for r in side]):.2%}"
+            for figure in (lambda r: belief_vs_fault_free(r, twins), belief_optimism)
+            for side in ([a for a, _ in pairs], [b for _, b in pairs])
+        ]
+        times = []
+        for key in ("time_to_complete_s", "time_to_complete_ground_s"):
+            dt = [
+                t_off - t_on
+                for a, b in pairs
+                if (t_off := _completion(a, key)) is not None
+                and (t_on := _completion(b, key)) is not None
+            ]
+            times.append(f"{_median(list(dt)):.0f} ({len(dt)})")
+        later = sum(
+            1
+            for a, b in pairs
+            if (t_off := _completion(a)) is not None
+            and ((t_on := _completion(b)) is None or t_on > 1.05 * t_off)
+        )
+        lines.append(
+            f"| {name} | {len(pairs)} | {' | '.join(cells)} | {' | '.join(times)} | {later} |"
+        )
+    return lines
+
+
 def main() -> int:
-    """Print the paired table and the checks."""
+    """Print the paired table per class and drop, the table per class, and the checks."""
     if len(sys.argv) != 3:
         print(__doc__)
         return 2
     off, on = _load(Path(sys.argv[1]), False), _load(Path(sys.argv[2]), True)
     print("\n".join(recovery_lines([*off, *on])))
+    print()
+    print("\n".join(class_lines(off, on)))
     print()
     print("\n".join(checks(off, on)))
     return 0
