@@ -11,6 +11,20 @@ import pytest
 from tests.e2e_util import suite_detector
 
 
+def _liar_found(case: int, agent: int, windows: int, tmp_path):
+    """Run suite case ``case``'s liar: it is ``agent``'s consistent liar, and its first alarm is
+    a spurious report within ``windows`` report windows of the start; (scenario, detector,
+    that alarm)."""
+    s, det = suite_detector(case, "spurious_report", tmp_path)
+    (fault,) = s.faults
+    assert fault.agent == agent and fault.mode == "consistent"
+    first = det.state[agent].alarms[0]
+    assert first["type"] == "spurious_report"
+    limit_s = fault.start_s + windows * s.fdir.report_interval_s
+    assert fault.start_s < first["evidence_t_s"] <= limit_s
+    return s, det, first
+
+
 @pytest.mark.slow
 def test_a_consistent_liar_found_by_nothing_else_is_found_by_its_ranges(tmp_path) -> None:
     """Suite case 2097 (8 agents, 5 s ticks, 120 s windows, a PRO 10-14 m from the target):
@@ -18,12 +32,7 @@ def test_a_consistent_liar_found_by_nothing_else_is_found_by_its_ranges(tmp_path
     10-16 over its windows' 0.5-2 (never found before); its claimed mean range reads ~-0.26 below
     the predicted one, past the geometric allowance window after window: found within 10
     windows by the range test's CUSUM, typed, and no other agent raises."""
-    s, det = suite_detector(2097, "spurious_report", tmp_path)
-    (fault,) = s.faults
-    assert fault.agent == 4 and fault.mode == "consistent"
-    first = det.state[4].alarms[0]
-    assert first["type"] == "spurious_report"
-    assert fault.start_s < first["evidence_t_s"] <= fault.start_s + 10 * s.fdir.report_interval_s
+    _, det, first = _liar_found(2097, 4, 10, tmp_path)
     assert first["features"].get("range_seq_exceeded") == 1.0
     assert all(not st.alarms for i, st in enumerate(det.state) if i != 4)
 
@@ -35,12 +44,8 @@ def test_a_close_in_consistent_liar_is_found_by_its_ranges(tmp_path) -> None:
     alike (never found before); its claimed mean range reads ~ln(1/sqrt(2.16)) = -0.38 below
     the predicted one: found (13 windows: half its windows show less progress than predicted,
     and only the liar's side counts), typed."""
-    s, det = suite_detector(2119, "spurious_report", tmp_path)
+    s, det, _ = _liar_found(2119, 1, 15, tmp_path)
     (fault,) = s.faults
-    assert fault.agent == 1 and fault.mode == "consistent"
-    first = det.state[1].alarms[0]
-    assert first["type"] == "spurious_report"
-    assert fault.start_s < first["evidence_t_s"] <= fault.start_s + 15 * s.fdir.report_interval_s
     lies = [
         w.features["range_log_ratio"]
         for w in det.state[1].windows
