@@ -92,8 +92,8 @@ def _jobs(args: argparse.Namespace) -> list[dict]:
                 )
             if args.planning != "fixed":  # issue 33: FDIR with the orbit assignment on
                 doc = apply_overrides(doc, planning_overrides(doc, args.planning))
-            if args.recovery != "off":  # issue 34: the R of FDIR on the suite
-                doc = apply_overrides(doc, recovery_overrides(args.recovery))
+            # issue 34: the R of FDIR on the suite (on is the default of every scenario)
+            doc = apply_overrides(doc, recovery_overrides(args.recovery))
             if args.actuation_latency_ticks:  # in each case's own ticks (dt_s varies)
                 lag_s = args.actuation_latency_ticks * doc["time"]["dt_s"]
                 doc = apply_overrides(doc, {"sensor.actuation_latency_s": lag_s})
@@ -140,9 +140,12 @@ def planning_overrides(doc: dict, pros: str) -> dict:
 
 
 def recovery_overrides(mode: str) -> dict:
-    """``[recovery]`` of a suite case (issue 34): ``on`` applies each identified type's policy
-    with the passivation's safe-set check; ``replan`` also re-plans the others around a lost,
-    re-tasked or quarantined agent (docs/fdir.md, "Recovery")."""
+    """``[recovery]`` of a suite case (issue 34): ``on`` (every scenario's default) applies each
+    identified type's policy with the passivation's safe-set check; ``replan`` also re-plans the
+    others around a lost, re-tasked or quarantined agent; ``off``: detection only (docs/fdir.md,
+    "Recovery")."""
+    if mode == "off":
+        return {"recovery.enabled": False}
     keys: dict = {"recovery.enabled": True, "recovery.check_passivation": True}
     if mode == "replan":
         keys["recovery.replan"] = True
@@ -351,8 +354,9 @@ def main() -> int:
     ap.add_argument(
         "--recovery",
         choices=("off", "on", "replan"),
-        default="off",
-        help="[recovery] of every case (issue 34; bench/recovery_suite.py pairs two such runs)",
+        default="on",
+        help="[recovery] of every case (on: the scenario default; issue 34's "
+        "bench/recovery_suite.py pairs two such runs)",
     )
     ap.add_argument("--check", action="store_true", help="exit 1 when a target fails")
     args = ap.parse_args()

@@ -274,7 +274,8 @@ class GroundCore(CoreOutputs):
         # ``[recovery] replan``: re-plans after a recovery, over the command channel
         self.replanner: ReplanManager | None = None
         self.check_passivation = self.recovery is not None and scenario.recovery.check_passivation
-        self.deferred_passivation: set[int] = set()  # unsafe to passivate yet (re-checked)
+        # unsafe to passivate yet, by agent: its decision (re-checked at each of its reports)
+        self.deferred_passivation: dict[int, Decision] = {}
         # quarantines applied before any evidence of what the source's information is worth
         # (weight 0 for now): re-weighed once there is (``_reweigh``)
         self.provisional_weight: dict[int, Decision] = {}
@@ -510,8 +511,9 @@ class GroundCore(CoreOutputs):
             )
         )
         self.telemetry.append(ReportPoint(t_ns=payload.t_ns, agent=agent, h_i=payload.h_i))
+        deferred = agent in self.deferred_passivation  # before this report's own decisions
         self._record(self.detector.on_report(agent, payload, self._view(self._shares)))
-        if self.deferred_passivation:
+        if deferred:  # checked again with this report (a deferral made now waits for the next)
             self._recheck_passivation(agent)
 
     def _refused(self, mail: Mail, t_ns: int) -> None:
@@ -573,13 +575,10 @@ class GroundCore(CoreOutputs):
             executed, retracted, cids = self._execute(d)
             weight = self.map.quarantine_weight(d.agent) if d.action == APPLY else None
             out.append(
-                RecoveryAction(
-                    t_ns=ev.t_ns,
-                    agent=d.agent,
-                    type=d.type,
-                    policy=d.policy.value,
-                    action=d.action,
-                    evidence_t_s=d.evidence_t_ns / 1e9,
+                _action(
+                    d,
+                    ev.t_ns,
+                    d.action,
                     executed=executed,
                     retracted_information=retracted,
                     command_ids=cids,
@@ -612,10 +611,10 @@ class GroundCore(CoreOutputs):
             return True, retracted, cids + self._replan(d.agent, on, FLIES, False)
         if d.policy is Recovery.PASSIVATE:
             if not on and d.agent in self.deferred_passivation:  # never passivated: nothing
-                self.deferred_passivation.discard(d.agent)
+                del self.deferred_passivation[d.agent]
                 return True, 0.0, ()
             if on and self.check_passivation and not self._passivation_safe(d.agent):
-                self.deferred_passivation.add(d.agent)  # re-checked at its next report
+                self.deferred_passivation[d.agent] = d  # re-checked at its next report
                 return False, 0.0, ()
             return True, 0.0, self._passivate(d.agent, on)
         if d.policy is Recovery.NAV_UPLINK:
@@ -660,20 +659,23 @@ class GroundCore(CoreOutputs):
                 source=agent, since_t_ns=d.evidence_t_ns, on=True, weight=weight
             )
             cids = tuple(self.send_command(i, args) for i in range(self.n_agents) if i != agent)
-            action = RecoveryAction(
-                t_ns=t_ns,
-                agent=agent,
-                type=d.type,
-                policy=d.policy.value,
-                action=REWEIGH,
-                evidence_t_s=d.evidence_t_ns / 1e9,
-                executed=True,
-                retracted_information=-restored,
-                command_ids=cids,
-                weight=weight,
+            self._log_action(
+                _action(
+                    d,
+                    t_ns,
+                    REWEIGH,
+                    executed=True,
+                    retracted_information=-restored,
+                    command_ids=cids,
+                    weight=weight,
+                )
             )
-            self.events.append(action)
-            self.recovery_actions.append(action)
+
+    def _log_action(self, action: RecoveryAction) -> None:
+        """An action taken outside an alarm event's handling (a re-weigh, a deferred
+        passivation sent): an event and a row of the summary's ``recovery`` block."""
+        self.events.append(action)
+        self.recovery_actions.append(action)
 
     def _passivate(self, agent: int, on: bool) -> tuple[int, ...]:
         """Send the thrusters' state and re-plan the others around the agent (or with it)."""
@@ -745,10 +747,15 @@ class GroundCore(CoreOutputs):
         return not violations
 
     def _recheck_passivation(self, agent: int) -> None:
-        """A deferred passivation, checked again at the agent's new report: sent once safe."""
-        if agent in self.deferred_passivation and self._passivation_safe(agent):
-            self.deferred_passivation.discard(agent)
-            self._passivate(agent, True)
+        """A deferred passivation, checked again at the agent's new report: sent once safe, and
+        recorded then as a second ``apply`` of the same decision, ``executed`` with its
+        commands (the first one, at the alarm, is ``executed`` false: deferred)."""
+        d = self.deferred_passivation.get(agent)
+        if d is None or not self._passivation_safe(agent):
+            return
+        del self.deferred_passivation[agent]
+        cids = self._passivate(agent, True)
+        self._log_action(_action(d, self.tick * self.dt_ns, APPLY, executed=True, command_ids=cids))
 
     def _replan(self, agent: int, exclude: bool, mode: str, observes: bool) -> tuple[int, ...]:
         """With ``[recovery] replan``: leave ``agent`` out of the plan (or put it back) and
@@ -776,7 +783,7 @@ class GroundCore(CoreOutputs):
         """The agents station keeping leaves alone: an open alarm, identified as faulty, left
         out of the plan (passivated, re-tasked, silent), quarantined, a deferred passivation,
         or a re-plan of theirs unacked."""
-        skip = set(self.alarmed) | set(self.map.quarantined) | self.deferred_passivation
+        skip = set(self.alarmed) | set(self.map.quarantined) | set(self.deferred_passivation)
         skip |= {i for i, r in enumerate(self.records) if r.identified}
         if self.replanner is not None:
             skip |= set(self.replanner.excluded)
@@ -835,3 +842,17 @@ class GroundCore(CoreOutputs):
             "rejected": dict(sorted(self.rejected.items())),
             **({"commands": self.commands.summary()} if self.commands.next_id > 1 else {}),
         }
+
+
+def _action(d: Decision, t_ns: int, action: str, **fields: object) -> RecoveryAction:
+    """The ``recovery_action`` event of decision ``d`` taken at ``t_ns`` (``action``: apply,
+    undo, recovered, reweigh; ``fields``: what was done, ``RecoveryAction``'s attributes)."""
+    return RecoveryAction(
+        t_ns=t_ns,
+        agent=d.agent,
+        type=d.type,
+        policy=d.policy.value,
+        action=action,
+        evidence_t_s=d.evidence_t_ns / 1e9,
+        **fields,  # type: ignore[arg-type]
+    )

@@ -42,9 +42,14 @@ def test_the_headline_says_what_was_injected_found_when_and_lost(tmp_path) -> No
     c = summary["comms"]
     lost = c["dropped_range"] + c["dropped_random"] + c["dropped_burst"]
     assert c["dropped_random"] > 0
-    assert lines[-1] == (
+    assert lines[-2] == (
         f"fdir: messages lost: {lost} of {c['sent']} ({c['dropped_range']} out of range, "
         f"{c['dropped_random']} at random, {c['dropped_burst']} in bursts)"
+    )
+    # recovery is on by default; a re-task flies only with re-plans, and the line says so
+    assert lines[-1] == (
+        f"fdir: recovery: apply retask of agent 1 (pointing_actuator) at {found_t:.0f} s"
+        " (recorded only: re-plans are off, recovery.replan)"
     )
 
 
@@ -94,7 +99,9 @@ def test_the_headline_says_what_the_recovery_did() -> None:
     ]
     many = {"recovery": {"actions": [action] * (RECOVERY_LINES + 2)}}
     assert recovery_lines(many)[-1] == "recovery: 2 more actions (events.jsonl)"
-    assert recovery_lines({"recovery": {"actions": []}}) == ["recovery: enabled, no action"]
+    quiet = {"recovery": {"actions": []}, "faults_injected": [{"agent": 0}]}
+    assert recovery_lines(quiet) == ["recovery: enabled, no action"]
+    assert recovery_lines({"recovery": {"actions": []}, "agents": [{"alarms": []}]}) == []
     assert recovery_lines({"agents": []}) == []  # recovery off: nothing added
     assert headline(summary).splitlines()[1:] == [f"fdir: {x}" for x in recovery_lines(summary)]
 
@@ -109,3 +116,26 @@ def test_the_headline_says_which_way_the_grounds_belief_is_off() -> None:
     assert belief_line({"mission": {"h_final_truth": None, "h_final_ground": 0.1}}) == []
     faulty = {"faults_injected": [{"agent": 0, "type": "nav_sensor", "start_s": 10.0}]}
     assert belief_line(liar)[0] in fault_lines({**faulty, **liar, "agents": []})
+
+
+def test_the_headline_says_why_an_action_was_not_carried_out() -> None:
+    """A passivation whose coast would leave the safe set waits; a re-task without re-plans is
+    recorded only; a deferred passivation that goes out later is a second, executed line."""
+    base = {"agent": 3, "type": "orbit_actuator", "policy": "passivate", "action": "apply"}
+    deferred = base | {"t_ns": 2_615_000_000_000, "command_ids": [], "executed": False}
+    sent = base | {"t_ns": 2_800_000_000_000, "command_ids": [4], "executed": True}
+    sent |= {"delivered": True, "delivery_delay_s": 2.0}
+    retask = {"agent": 1, "type": "pointing_actuator", "policy": "retask", "action": "apply"}
+    retask |= {"t_ns": 91_000_000_000, "command_ids": [], "executed": False}
+    summary = {
+        "recovery": {"actions": [deferred, sent, retask]},
+        "scenario_resolved": {"recovery": {"enabled": True, "replan": False}},
+    }
+    assert recovery_lines(summary) == [
+        "recovery: apply passivate of agent 3 (orbit_actuator) at 2615 s"
+        " (deferred: its coast would leave the safe set; re-checked at each report)",
+        "recovery: apply passivate of agent 3 (orbit_actuator) at 2800 s,"
+        " commands delivered in 2 s",
+        "recovery: apply retask of agent 1 (pointing_actuator) at 91 s"
+        " (recorded only: re-plans are off, recovery.replan)",
+    ]

@@ -132,15 +132,24 @@ def test_planner_applies_on_identification_and_undoes_on_clear_and_revision() ->
     assert not p.active
 
 
-def test_recovery_key_defaults_off_and_round_trips() -> None:
+def test_recovery_key_defaults_on_and_round_trips() -> None:
+    """On by default (with the passivation's check, without re-plans) and always written; a
+    resolved scenario written before the flip -- no section, or none of ``check_passivation``
+    -- reads as it ran: off."""
     s = load_scenario(ROOT / "scenarios" / "short.toml")
-    assert s.recovery == RecoveryConfig(enabled=False)
-    assert "recovery" not in scenario_to_dict(s)  # off: the scenario's dict as before
-    on = dataclasses.replace(s, recovery=RecoveryConfig(enabled=True))
-    d = scenario_to_dict(on)
-    assert d["recovery"] == {"enabled": True}
-    assert scenario_from_dict(d) == on
-    assert scenario_from_dict(scenario_to_dict(s)) == s
+    assert s.recovery == RecoveryConfig(enabled=True, check_passivation=True, replan=False)
+    d = scenario_to_dict(s)
+    assert d["recovery"] == {"enabled": True, "check_passivation": True}
+    assert scenario_from_dict(d) == s
+    off = dataclasses.replace(s, recovery=RecoveryConfig(enabled=False))
+    assert scenario_from_dict(scenario_to_dict(off)) == off
+    old = {k: v for k, v in d.items() if k != "recovery"}  # as written before 2026-12-24
+    assert scenario_from_dict(old).recovery == RecoveryConfig(
+        enabled=False, check_passivation=False
+    )
+    assert scenario_from_dict({**old, "recovery": {"enabled": True}}).recovery == RecoveryConfig(
+        enabled=True, check_passivation=False
+    )
 
 
 def test_recovery_key_parses_and_rejects_a_non_bool() -> None:
@@ -402,9 +411,9 @@ def test_the_campaign_report_pairs_runs_off_and_on_by_seed_fault_and_drop() -> N
     from swarm_fdir.studies.campaign_report import recovery_lines, recovery_pairs
 
     c = load_campaign(ROOT / "scenarios" / "campaigns" / "recovery_liars.toml")
-    seeds_off = sorted(r.scenario["seed"] for r in c.runs if "recovery" not in r.scenario)
-    seeds_on = sorted(r.scenario["seed"] for r in c.runs if "recovery" in r.scenario)
-    assert seeds_off == seeds_on  # common seeds: every on run has its off twin
+    seeds_off = sorted(r.scenario["seed"] for r in c.runs if not r.scenario["recovery"]["enabled"])
+    seeds_on = sorted(r.scenario["seed"] for r in c.runs if r.scenario["recovery"]["enabled"])
+    assert seeds_off and seeds_off == seeds_on  # common seeds: every on run has its off twin
 
     def result(seed: int, on: bool, drop: float, h_ground: float, t: float, tg=None) -> dict:
         fault = {"agent": 1, "type": "spurious_report", "start_s": 10.0, "magnitude": 1.5}
@@ -555,3 +564,28 @@ def test_a_liar_proven_at_its_first_report_is_weighed_by_its_shares(tmp_path) ->
         assert sum(e.get("command_id") == cid for e in executed) == 1
     g, g0 = summary["global"]["H_ground_final"], free["global"]["H_ground_final"]
     assert abs(g - g0) / g0 < 0.01, (g, g0)
+
+
+def test_the_paper_orbit_attack_is_passivated_and_stays_in_reach() -> None:
+    """Issue 34's case, by default: in ``paper_actuator_attack_1`` agent 4's orbit actuator
+    kicked it out of the ground's range for good (its last report before 4,700 s, 77 reports
+    in all). With recovery on by default the ground passivates it at the identification (the
+    command executed once, within seconds), and its reports keep arriving to the run's end.
+    Read from the stored reference, which ``tests/test_digests.py`` holds to the live run."""
+    import gzip
+    import json
+
+    ref = ROOT / "tests" / "data" / "reference" / "paper_actuator_attack_1.json.gz"
+    data = json.loads(gzip.decompress(ref.read_bytes()))
+    events, summary = data["events"], data["summary"]
+    (alarm,) = summary["agents"][4]["alarms"]
+    (action,) = summary["recovery"]["actions"]
+    assert (action["agent"], action["policy"], action["executed"]) == (4, "passivate", True)
+    assert action["t_ns"] / 1e9 == alarm["t_s"] and action["delivery_delay_s"] <= 5.0
+    executed = [e for e in events if e["kind"] == "command_executed"]
+    assert [(e["agent"], e["command"]) for e in executed] == [(4, "passivate")]
+    reports = [e["t_s"] for e in events if e["kind"] == "report_received" and e["agent"] == 4]
+    assert max(reports) > summary["sim_time_s"] - 2 * 60.0  # in reach to the end
+    assert len(reports) > 150
+    healthy = [a for a in summary["agents"] if a["id"] != 4]
+    assert not any(a["alarms"] for a in healthy)

@@ -468,6 +468,34 @@ def test_an_unsafe_passivation_is_deferred_and_recorded(tmp_path) -> None:
     assert action["executed"] is False and action["command_ids"] == []
 
 
+def test_a_deferred_passivation_sent_later_is_a_second_executed_action(tmp_path) -> None:
+    """The check says unsafe at the alarm and safe at the next report (the ground's check made
+    to answer so): the first ``apply`` is recorded not executed, the second, at that report,
+    carries the ``passivate`` command, which the agent executes once."""
+    from swarm_fdir.wire import keys
+
+    def prepare(cores) -> None:
+        ground = cores[keys.GROUND]
+        calls, check = [], ground._passivation_safe
+
+        def first_unsafe(agent: int) -> bool:
+            calls.append(agent)
+            return len(calls) > 1 and check(agent)
+
+        ground._passivation_safe = first_unsafe
+
+    events, summary, _ = _run(
+        tmp_path, "later", replan=False, check=True, faults=(KICK,), prepare=prepare
+    )
+    first, second = summary["recovery"]["actions"]
+    assert (first["action"], first["executed"], first["command_ids"]) == ("apply", False, [])
+    assert (second["action"], second["policy"], second["executed"]) == ("apply", "passivate", True)
+    assert second["t_ns"] > first["t_ns"] and len(second["command_ids"]) == 1
+    assert second["delivered"] is True
+    executed = [e for e in events if e["kind"] == "command_executed"]
+    assert [(e["agent"], e["command"]) for e in executed] == [(1, "passivate")]
+
+
 def test_a_safe_passivation_goes_out_after_its_check(tmp_path) -> None:
     events, _, cores = _run(
         tmp_path, "safe", replan=False, check=True, faults=(KICK,), duration_s=240.0

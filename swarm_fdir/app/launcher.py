@@ -425,7 +425,8 @@ RECOVERY_LINES = 4
 
 
 def recovery_lines(summary: dict) -> list[str]:
-    """The headline's lines of a run with ``[recovery] enabled`` (none without): each action
+    """The headline's lines of a run with ``[recovery] enabled`` (none without, nor for a run
+    with no fault and no alarm): each action
     of the ground (the policy, its agent and type, apply / undo / recovered, the decision time,
     whether its commands were delivered and how long that took): what the R of FDIR did (what
     it left is :func:`belief_line`)."""
@@ -445,12 +446,27 @@ def recovery_lines(summary: dict) -> list[str]:
                 if a.get("delivered") and isinstance(delay, int | float)
                 else ", commands NOT delivered"
             )
-        lines.append(text if a.get("executed", True) else f"{text} (recorded, not executed)")
+        lines.append(text if a.get("executed", True) else f"{text} ({_not_executed(a, summary)})")
     if len(actions) > RECOVERY_LINES:
         lines.append(f"recovery: {len(actions) - RECOVERY_LINES} more actions (events.jsonl)")
-    if not actions:
+    found = summary.get("faults_injected") or any(
+        a.get("alarms") for a in summary.get("agents") or [] if isinstance(a, dict)
+    )
+    if not actions and found:  # a clean run (recovery is the default) says nothing of it
         lines.append("recovery: enabled, no action")
     return lines
+
+
+def _not_executed(action: dict, summary: dict) -> str:
+    """Why a recovery action was not carried out, in the headline's words: a passivation whose
+    coast would leave the safe set waits (``check_passivation``; a later ``apply`` line when it
+    goes out), a re-task or re-plan-around flies only with ``recovery.replan``."""
+    if action.get("policy") == "passivate" and action.get("action") == "apply":
+        return "deferred: its coast would leave the safe set; re-checked at each report"
+    recovery = (summary.get("scenario_resolved") or {}).get("recovery") or {}
+    if action.get("policy") in ("retask", "replan_around") and not recovery.get("replan"):
+        return "recorded only: re-plans are off, recovery.replan"
+    return "recorded, not executed"
 
 
 def fault_lines(summary: dict) -> list[str]:

@@ -236,6 +236,17 @@ def merge_events(out_dir: Path, n_agents: int) -> list[dict]:
     return events
 
 
+def agent_status(alarms: list[dict], *, lost: bool, recovered: bool) -> str:
+    """An agent's ``status`` in ``summary.json``: ``lost`` (the sim lost it), ``faulty`` (an
+    alarm still open), ``recovered`` (every alarm cleared, one after the ground's correction,
+    e.g. a navigation bias uplinked and the telemetry healthy again) or ``nominal``."""
+    if lost:
+        return "lost"
+    if any("cleared_t_s" not in a for a in alarms):
+        return "faulty"
+    return "recovered" if recovered else "nominal"
+
+
 def _part(out_dir: Path, node: str) -> dict | None:
     path = out_dir / "parts" / f"{node}.summary.json"
     try:
@@ -263,6 +274,11 @@ def build_summary(
     ground = _part(out_dir, keys.GROUND) or {}
     detector = ground.get("detector", {})
     alarms_by_agent = detector.get("alarms", {})
+    recovered = {  # the ground's "recovered" actions: an alarm cleared after its correction
+        a.get("agent")
+        for a in (ground.get("recovery") or {}).get("actions") or []
+        if isinstance(a, dict) and a.get("action") == "recovered"
+    }
     agents = []
     for i in range(n):
         part = _part(out_dir, keys.agent_node(i)) or {}
@@ -272,10 +288,9 @@ def build_summary(
         agents.append(
             {
                 "id": i,
-                # an alarm that cleared sets the status back; "ever_flagged" keeps the history
-                "status": "lost"
-                if lost
-                else ("faulty" if any("cleared_t_s" not in a for a in alarms) else "nominal"),
+                # an alarm that cleared sets the status back ("recovered" when it cleared after
+                # the ground's correction); "ever_flagged" keeps the history
+                "status": agent_status(alarms, lost=lost, recovered=i in recovered),
                 "ever_flagged": bool(alarms),
                 "truth": sim.get("status", {}).get(str(i)),
                 "reports_sent": part.get("reports_sent", 0),

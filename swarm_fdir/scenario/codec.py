@@ -64,7 +64,6 @@ _OFF_BY_DEFAULT: Final[Mapping[str, Mapping[str, object]]] = MappingProxyType(
                 "replan_lead_s": 30.0,
                 "replan_attempts": 3,
                 "replan_start": "report",
-                "check_passivation": False,
                 "bias_windows": 1,
             }
         ),
@@ -84,6 +83,14 @@ default): a scenario that does not use them resolves to the same dict, and so th
 digest, as before they existed; :func:`scenario_from_dict` fills them back in."""
 
 
+_RECOVERY_AS_WRITTEN: Final[Mapping[str, object]] = MappingProxyType(
+    {"enabled": False, "check_passivation": False}
+)
+"""What a resolved dict without these ``recovery`` keys ran: until 2026-12-24 recovery was off by
+default and the section (then ``check_passivation``) was written only when set. Their defaults
+are now on, so a dict written since always carries them, and an older one reads as it ran."""
+
+
 def _drop_defaults(table: dict[str, Any], defaults: Mapping[str, object]) -> dict[str, Any]:
     """``table`` without the keys of ``defaults`` that hold their default value."""
     return {k: v for k, v in table.items() if k not in defaults or v != defaults[k]}
@@ -98,10 +105,9 @@ def scenario_to_dict(scenario: Scenario) -> dict[str, Any]:
     """
     out = _to_plain(scenario)
     assert isinstance(out, dict)
-    if scenario.recovery == RecoveryConfig():
-        del out["recovery"]  # an optional section at its defaults: runs without it unchanged
-    else:  # issue 33/34's re-plan keys only when set: a recovery run resolves as before
-        out["recovery"] = _drop_defaults(out["recovery"], _OFF_BY_DEFAULT["recovery"])
+    # always written since recovery became the default (``_RECOVERY_AS_WRITTEN``): ``enabled``
+    # and ``check_passivation`` always, issue 33/34's re-plan keys only when set
+    out["recovery"] = _drop_defaults(out["recovery"], _OFF_BY_DEFAULT["recovery"])
     if scenario.planning == PlanningConfig():  # a scenario without [planning] reads as before
         del out["planning"]
     else:  # the station-keeping keys only when set: a planning run resolves as before
@@ -208,6 +214,8 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
         FaultSpec(**_plain_fields(FaultSpec, f, f"faults[{i}]")) for i, f in enumerate(faults_raw)
     )
     recovery_raw = top.raw("recovery", {})
+    if isinstance(recovery_raw, Mapping):  # the keys an older dict left out, as it ran
+        recovery_raw = {**_RECOVERY_AS_WRITTEN, **recovery_raw}
     planning_raw = data.get("planning")
     planning = (
         PlanningConfig()

@@ -556,8 +556,8 @@ class RecoveryConfig:
 
     Attributes:
         enabled: apply each identified type's recovery policy (``scenario.faults.Recovery``)
-            and undo it when the alarm clears; off (the default): detection only, the results
-            of every scenario as before.
+            and undo it when the alarm clears (the default since 2026-12-24, measured on the
+            held-out suite: docs/fdir.md, "The default"); off: detection only.
         replan: with ``enabled``, a passivation, re-task or re-plan-around re-plans the
             remaining agents (``planning.replan``) and flies the new plan over the command
             channel (a refused or late plan is re-timed); off: those are recorded only.
@@ -571,18 +571,19 @@ class RecoveryConfig:
             ``plan``, its planned (HCW) state, as before.
         check_passivation: before passivating an agent, check that its coasting trajectory
             keeps the safe set with the others over the planning horizon; if not, the
-            passivation is deferred (re-checked at each new report) and the reason recorded.
+            passivation is deferred (re-checked at each new report) and the reason recorded
+            (on by default, as measured).
         bias_windows: the navigation-bias estimate the ground uplinks is the position residual
             averaged over the alarm's newest this many report windows from its evidence time
             (1: the newest window's alone, as before).
     """
 
-    enabled: bool = False
+    enabled: bool = True
     replan: bool = False
     replan_lead_s: float = 30.0
     replan_attempts: int = 3
     replan_start: str = "report"
-    check_passivation: bool = False
+    check_passivation: bool = True
     bias_windows: int = 1
 
 

@@ -71,7 +71,8 @@ def test_each_fault_type_is_detected_identified_and_isolated(
     first = faulty["alarms"][0]
     assert start <= first["t_s"] <= start + 5 * interval, first
     assert first["type"] == fault, first
-    assert faulty["status"] == "faulty"
+    # recovery is on by default: a navigation bias is uplinked and its alarm clears recovered
+    assert faulty["status"] == ("recovered" if fault == "nav_sensor" else "faulty")
     others = {a["id"]: a["alarms"] for a in summary["agents"] if a["id"] != FAULTY and a["alarms"]}
     assert not others, others
     raised = [e for e in events if e["kind"] == "alarm_raised"]
