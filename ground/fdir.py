@@ -65,6 +65,7 @@ from swarm_fdir.ground.alarms import (
     INFLATED_CLAIM_CAUSES,
     AgentAlarms,
     FdirEvent,
+    Mode,
     event,
 )
 from swarm_fdir.ground.candidates import (
@@ -252,10 +253,21 @@ class FdirDetector:
         # another kind does not freeze it, or J2 drift would later read as an orbit/nav fault)
         # the velocity trend keeps following a nav-flagged window (under that hypothesis the
         # velocity is healthy; freezing it let its extrapolation error grow into an orbit type)
+        # and, before any alarm, a window that coasted (``features.coast_innovation`` within
+        # its limit: no impulse the plan does not hold) although its velocity residual is
+        # flagged: the J2 drift's curvature a straight line from before a long report gap does
+        # not follow, not a thrust; frozen on it, the trend locked out and a healthy agent was
+        # typed an orbit fault (the drop sweep, seed index 6 at 50 % loss: docs/fdir.md)
+        f = window.features
+        coasted = (
+            st.machine.mode is Mode.NOMINAL
+            and "coast_innov_mps" in f
+            and f["coast_innov_mps"] <= f["coast_thr_mps"]
+        )
         st.clean.append(
             (
                 not {MOVING_OFFSET_TYPE, STILL_OFFSET_TYPE} & set(window.candidates),
-                MOVING_OFFSET_TYPE not in window.candidates,
+                MOVING_OFFSET_TYPE not in window.candidates or coasted,
             )
         )
         telemetry = FdirWindow(

@@ -16,7 +16,9 @@ from swarm_fdir.ground.state import AgentFdirState
 from swarm_fdir.ground.thresholds import (
     MODEL_POS_M,
     chi3_upper,
+    coast_innovation_threshold_mps,
     gauss_markov_trend_factor,
+    j2_differential_mps,
     pointing_threshold_rad,
     position_threshold_m,
     sensor_log_threshold,
@@ -24,6 +26,7 @@ from swarm_fdir.ground.thresholds import (
     velocity_threshold_mps,
 )
 from swarm_fdir.inspection.flight import execution_spread
+from swarm_fdir.inspection.orbits import hcw_stm
 from swarm_fdir.inspection.world import World
 from swarm_fdir.scenario import Scenario
 from swarm_fdir.scenario.views import step_model
@@ -84,6 +87,35 @@ def kinematic_drift(
         + (nav_noise_m * n_rad_s) ** 2 * float(np.sum(weights**2))
     )
     return drift, var
+
+
+def coast_innovation(
+    before: tuple[int, np.ndarray] | None,
+    after: tuple[int, np.ndarray],
+    dt_s: float,
+    n_rad_s: float,
+) -> float | None:
+    """``|v_dev(b) - [Phi(T) x_dev(a)]_v|`` [m/s]: how far the velocity deviation from the plan
+    at the window's end is from where the HCW model carries the one at its start, ``Phi`` the
+    HCW transition matrix over ``T = t_b - t_a`` (``inspection.orbits.hcw_stm``); ``None``
+    without a window before.
+
+    The plan (a PRO, or the planned flight with its commanded impulses) and the truth obey the
+    same relative dynamics up to what HCW leaves out, so the deviation ``x_dev = x - x_plan``
+    obeys ``x_dev' = A x_dev + (J2 gradient across the range) + (impulses not in the plan)``:
+    for a healthy agent this is navigation noise and a small J2 term however long the window
+    (a 600 s report gap as much as 60 s), while an orbit actuator's impulses (or a thruster
+    bias) add their delta-v. A smooth J2 drift that a straight-line trend no longer follows
+    after a long gap keeps this small: ``FdirDetector`` lets such a *coasting* window feed the
+    velocity trend (docs/fdir.md, "The coast test")."""
+    if before is None:
+        return None
+    (tick_a, dev_a), (tick_b, dev_b) = before, after
+    span_s = (tick_b - tick_a) * dt_s
+    if span_s <= 0:
+        return None
+    carried = hcw_stm(n_rad_s, span_s) @ np.asarray(dev_a, dtype=float)
+    return float(np.linalg.norm(np.asarray(dev_b, dtype=float)[3:] - carried[3:]))
 
 
 def performance_class(dh: float, dh_pred: float) -> str:
@@ -165,6 +197,7 @@ class FeatureExtractor:
         self.gm_tau_ticks = scenario.sensor.nav_gm_tau_s / scenario.time.dt_s
         self.gm_tau_s = scenario.sensor.nav_gm_tau_s
         self.kinematic = scenario.fdir.drift_test == "kinematic"
+        self.altitude_m = scenario.orbit.altitude_m
         # the camera's calibration bias is one draw per run: its test spends p once per run
         self.windows_per_run = scenario.time.duration_s / scenario.fdir.report_interval_s
         self.dv_sigmas = (
@@ -184,6 +217,12 @@ class FeatureExtractor:
         trend, factor = self.trend(st, tick_b)
         gm_var = self.gauss_markov_variance_m2(st, tick_b)
         resid = dev - trend
+        coast = coast_innovation(
+            st.deviations[-1] if st.deviations else None,
+            (tick_b, dev),
+            self.dt_s,
+            self.world.n_rad_s,
+        )
         st.deviations.append((tick_b, dev))
         ticks = tick_b - tick_a
         pos_thr = position_threshold_m(self.nav_noise_m, self.p_test, factor, gm_var)
@@ -227,6 +266,21 @@ class FeatureExtractor:
                 self.step_model.attitude_noise_rad, ticks, self.p_test
             ),
         }
+        if coast is not None:  # the window coasted (no impulse beyond the plan's): trend input
+            span_s = (tick_b - st.deviations[-2][0]) * self.dt_s
+            range_m = max(
+                float(np.linalg.norm(b.nav_pos_lvlh_m)),
+                float(np.linalg.norm(a.nav_pos_lvlh_m)) if a else 0.0,
+            )
+            feats["coast_innov_mps"] = coast
+            feats["coast_thr_mps"] = coast_innovation_threshold_mps(
+                self.nav_noise_m,
+                self.gm_sigma_m,
+                self.world.n_rad_s,
+                span_s,
+                self.p_test,
+                j2_differential_mps(self.world.n_rad_s, self.altitude_m, range_m, span_s),
+            )
         if self.kinematic:  # fdir.drift_test = "kinematic": the drift the velocity explains
             # one side of a restart of the planned flight (``trend_from_tick``), and a navigation
             # correction moves the reported position without its velocity: the windows before

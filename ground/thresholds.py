@@ -52,6 +52,8 @@ from types import MappingProxyType
 import numpy as np
 from scipy.special import bdtrc, gammainccinv
 
+from swarm_fdir.inspection.orbits import J2_EARTH, R_EARTH_M, hcw_stm
+
 N_TESTS = 6
 """Tests sharing the per-window false-alarm budget: H_m, position, velocity, sensor, pointing, psi."""
 
@@ -174,6 +176,46 @@ def position_threshold_m(
 def velocity_threshold_mps(nav_noise_m: float, n_rad_s: float, p: float, factor: float) -> float:
     """Navigation velocity residual limit: ``sigma n sqrt(f) chi_3(p) + MODEL_VEL_MPS`` [m/s]."""
     return nav_noise_m * n_rad_s * math.sqrt(factor) * chi3_upper(p) + MODEL_VEL_MPS
+
+
+J2_GRADIENT_BOUND = 18.0
+"""``K`` in ``|grad a_J2| <= K J2 mu R^2 / r^5``: the J2 acceleration is ``(3/2) J2 mu R^2 / r^4``
+times a factor of at most 3 in magnitude (``1 - 5 z^2 / r^2`` and ``3 - 5 z^2 / r^2``), and each
+derivative brings at most ``4 / r``: ``K = 4 * 3 * 3/2``. An upper bound, never tuned."""
+
+
+def j2_differential_mps(n_rad_s: float, altitude_m: float, range_m: float, span_s: float) -> float:
+    """Bound on the velocity an agent ``range_m`` from the target gains over ``span_s`` from
+    what the HCW model leaves out [m/s]: the J2 gravity gradient between the two spacecraft,
+    ``K J2 n^2 (R / r)^2 rho T`` (``n^2 = mu / r^3``; :data:`J2_GRADIENT_BOUND`). With a truth
+    of HCW or two-body dynamics it is a margin, not a need."""
+    r_m = R_EARTH_M + altitude_m
+    return J2_GRADIENT_BOUND * J2_EARTH * n_rad_s**2 * (R_EARTH_M / r_m) ** 2 * range_m * span_s
+
+
+def coast_innovation_threshold_mps(
+    nav_noise_m: float,
+    gm_sigma_m: float,
+    n_rad_s: float,
+    span_s: float,
+    p: float,
+    model_mps: float,
+) -> float:
+    """Limit of the coast innovation's velocity part (``ground.features.coast_innovation``):
+    ``sqrt(max_i C_ii) chi_3(p) + model_mps`` [m/s], ``C`` the covariance of
+    ``v_b - [Phi(T) x_a]_v`` for white navigation noise ``sigma`` in position (and the
+    Gauss-Markov ``sigma_g``, at most) and ``sigma n`` in velocity (the sim's model):
+    ``sigma_v^2 I + Phi_vr Phi_vr^T (sigma^2 + sigma_g^2) + Phi_vv Phi_vv^T sigma_v^2``;
+    ``model_mps`` what the HCW model leaves out (:func:`j2_differential_mps`)."""
+    phi = hcw_stm(n_rad_s, span_s)
+    phi_vr, phi_vv = phi[3:, :3], phi[3:, 3:]
+    sv2 = (nav_noise_m * n_rad_s) ** 2
+    cov = (
+        sv2 * np.eye(3)
+        + (nav_noise_m**2 + gm_sigma_m**2) * (phi_vr @ phi_vr.T)
+        + sv2 * (phi_vv @ phi_vv.T)
+    )
+    return math.sqrt(float(np.max(np.diag(cov)))) * chi3_upper(p) + model_mps
 
 
 def sensor_log_threshold(
