@@ -279,6 +279,10 @@ class GroundCore(CoreOutputs):
         # quarantines applied before any evidence of what the source's information is worth
         # (weight 0 for now): re-weighed once there is (``_reweigh``)
         self.provisional_weight: dict[int, Decision] = {}
+        # the navigation correction each agent was last sent (LVLH, m; absent: none), and the
+        # one before each nav uplink in force (what its undo puts back): corrections add up
+        self.nav_correction_m: dict[int, tuple[float, float, float]] = {}
+        self.nav_before_m: dict[int, tuple[float, float, float]] = {}
         if self.check_passivation:
             self._safe = safe_set(scenario, world)
             self._check_horizon_s = min(
@@ -626,7 +630,7 @@ class GroundCore(CoreOutputs):
             )
             if estimate is None:
                 return False, 0.0, ()
-            bias = estimate if on else (0.0, 0.0, 0.0)
+            bias = self._nav_uplink(d.agent, estimate if on else None)
             return True, 0.0, (self.send_command(d.agent, NavCorrection(bias_lvlh_m=bias)),)
         if self.replanner is not None:  # re-task / re-plan around: the others re-planned
             # unless predicted worse than not. Neither left-out camera counts in the forecasts:
@@ -637,6 +641,29 @@ class GroundCore(CoreOutputs):
             cids = self._replan(d.agent, on, FLIES, False)
             return not self.replanner.declined, 0.0, cids
         return False, 0.0, ()  # re-task / re-plan around: recorded only without re-plans
+
+    def _nav_uplink(
+        self, agent: int, estimate: tuple[float, float, float] | None
+    ) -> tuple[float, float, float]:
+        """The navigation correction to send: with an ``estimate`` (apply), the one in force
+        plus the estimate -- the residual is measured on reports already corrected, so it is
+        what is left of the bias; ``None`` (undo), the correction before this uplink.
+
+        An agent replaces its correction with each one it executes (``agents.recovery``), so a
+        correction sent as the residual alone was wrong from the second on: an intermittent
+        bias that ended left the agent's own correction as its error, the next alarm's uplink
+        sent ``-b`` in place of ``b`` (the agent then off by ``+b`` again), and the alarm never
+        cleared (``default.toml``, a nominal bias from 3,780 s for 3,000 s: a second
+        ``nav_sensor`` alarm at 6,841 s, open at the end). Now that uplink sends ``b - b = 0``."""
+        zero = (0.0, 0.0, 0.0)
+        now = self.nav_correction_m.get(agent, zero)
+        if estimate is None:
+            bias = self.nav_before_m.pop(agent, zero)
+        else:
+            self.nav_before_m[agent] = now
+            bias = (now[0] + estimate[0], now[1] + estimate[1], now[2] + estimate[2])
+        self.nav_correction_m[agent] = bias
+        return bias
 
     def _reweigh(self, t_ns: int) -> None:
         """Quarantines applied with no evidence of the source's worth (an alarm from a refused

@@ -589,3 +589,46 @@ def test_the_paper_orbit_attack_is_passivated_and_stays_in_reach() -> None:
     assert len(reports) > 150
     healthy = [a for a in summary["agents"] if a["id"] != 4]
     assert not any(a["alarms"] for a in healthy)
+
+
+def test_an_intermittent_bias_that_ends_is_uncorrected_and_its_alarm_clears(tmp_path) -> None:
+    """Corrections add up (``GroundCore._nav_uplink``): a nominal navigation bias on agent 1
+    from 120 s for 600 s is uplinked and its alarm clears ``recovered``; when it ends, the
+    agent's own correction is the error -- a second ``nav_sensor`` alarm -- whose uplink sends
+    the correction in force plus the new residual, about zero (sent alone, the residual was
+    ``-b``: the agent then off by ``+b`` again and the alarm open to the end)."""
+    from swarm_fdir.app.harness import InProcessRun
+    from swarm_fdir.app.outputs import build_summary, merge_events
+    from swarm_fdir.scenario.faults import FAULT_BY_NAME
+    from swarm_fdir.wire import keys
+
+    s = load_scenario(ROOT / "scenarios" / "short.toml")
+    bias_m = FAULT_BY_NAME["nav_sensor"].nominal_si
+    spec = FaultSpec(agent=1, type="nav_sensor", start_s=120.0, duration_s=600.0, magnitude=bias_m)
+    s = dataclasses.replace(
+        s, faults=(spec,), time=dataclasses.replace(s.time, duration_s=1500.0)
+    )
+    cores: dict = {}
+    out = tmp_path / "run"
+    run = InProcessRun(s, prepare=cores.update)
+    run.open_outputs(out, None)
+    run.advance()
+    run.finish()
+    events = merge_events(out, s.agents.count)
+    summary = build_summary(out, s, "test", wall_time_s=0.0, mode="in_process")
+    first, second = summary["agents"][1]["alarms"]
+    assert first["type"] == second["type"] == "nav_sensor"
+    assert first["t_s"] >= 120.0 and first["cleared_t_s"] < 720.0 <= second["t_s"]
+    assert second["cleared_t_s"] < 1500.0 and summary["agents"][1]["status"] == "recovered"
+    uplinks = [e for e in events if e["kind"] == "recovery_action"]
+    assert [(e["action"], e["policy"]) for e in uplinks] == [
+        ("apply", "nav_uplink"),
+        ("recovered", "nav_uplink"),
+        ("apply", "nav_uplink"),
+        ("recovered", "nav_uplink"),
+    ]
+    sent = cores[keys.GROUND].nav_correction_m[1]
+    held = cores[keys.agent_node(1)].nav_correction_m
+    assert held == pytest.approx(sent)  # the agent holds the ground's last correction
+    assert np.linalg.norm(held) < 0.2 * bias_m  # about none: the bias is gone
+    assert not any(a["alarms"] for a in summary["agents"] if a["id"] != 1)
