@@ -605,9 +605,7 @@ def test_an_intermittent_bias_that_ends_is_uncorrected_and_its_alarm_clears(tmp_
     s = load_scenario(ROOT / "scenarios" / "short.toml")
     bias_m = FAULT_BY_NAME["nav_sensor"].nominal_si
     spec = FaultSpec(agent=1, type="nav_sensor", start_s=120.0, duration_s=600.0, magnitude=bias_m)
-    s = dataclasses.replace(
-        s, faults=(spec,), time=dataclasses.replace(s.time, duration_s=1500.0)
-    )
+    s = dataclasses.replace(s, faults=(spec,), time=dataclasses.replace(s.time, duration_s=1500.0))
     cores: dict = {}
     out = tmp_path / "run"
     run = InProcessRun(s, prepare=cores.update)
