@@ -51,6 +51,7 @@ from swarm_fdir.planning.replan import (
     START_FIT_REPORTS,
     coast_positions_lvlh_m,
     passivation_violations,
+    worse_than_plan,
 )
 from swarm_fdir.scenario import Scenario
 from swarm_fdir.scenario.faults import Recovery
@@ -728,8 +729,10 @@ class GroundCore(CoreOutputs):
 
     def _passivation_safe(self, agent: int) -> bool:
         """Whether the agent, passivated now, coasts clear of the target's keep-out and of the
-        others' planned trajectories over the planning horizon (``planning.replan``); records
-        the check (``PassivationCheck``). No report yet: nothing to check, safe."""
+        others' planned trajectories over the planning horizon (``planning.replan``) -- or
+        comes no closer to any of them than its own plan does (``worse_than_plan``: a PRO
+        table that breaks the safe set is not the passivation's doing); records the check
+        (``PassivationCheck``). No report yet: nothing to check, safe."""
         coast = self._coast_state(agent)
         if coast is None:
             return True
@@ -739,11 +742,17 @@ class GroundCore(CoreOutputs):
         others = [i for i in range(self.n_agents) if i != agent]
         n = self.world.n_rad_s
 
-        def other_positions(ts: np.ndarray) -> np.ndarray:
-            return np.stack([self.world.planned_positions_lvlh_m(float(x))[others] for x in ts], 1)
-
-        violations = passivation_violations(
-            lambda ts: coast_positions_lvlh_m(state, t_state, n, ts), other_positions, t, self._safe
+        planned = np.stack([self.world.planned_positions_lvlh_m(float(x)) for x in t], 1)
+        violations = worse_than_plan(  # only what the passivation makes worse than the plan
+            passivation_violations(
+                lambda ts: coast_positions_lvlh_m(state, t_state, n, ts),
+                lambda ts: planned[others],
+                t,
+                self._safe,
+            ),
+            passivation_violations(
+                lambda ts: planned[agent], lambda ts: planned[others], t, self._safe
+            ),
         )
         if violations:
             v = min(violations, key=lambda v: v.t_start_s)

@@ -74,8 +74,9 @@ class PassivationCheck(RunEvent, kind="passivation_check"):
 
     Attributes:
         agent: the agent to passivate.
-        action: ``"passivate"`` (the coast is safe: the command goes out) or ``"defer"`` (it
-            is not: the thrusters stay on, the check runs again at its next report).
+        action: ``"passivate"`` (the coast is safe, or no worse than the plan: the command
+            goes out) or ``"defer"`` (it is not: the thrusters stay on, the check runs again
+            at its next report).
         violation: ``""`` when safe, else the first violation's kind (``keep_out`` or
             ``separation``) -- the reason of the deferral.
         other: the other agent of a separation violation (-1 otherwise).

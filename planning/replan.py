@@ -229,6 +229,24 @@ def passivation_violations(
     ]
 
 
+def worse_than_plan(coast: list[Violation], plan: list[Violation]) -> list[Violation]:
+    """The coast's violations the plan in force does not already have: a violation of the same
+    kind with the same spacecraft that the agent's own plan comes at least as close in
+    (``worst_m``) is the geometry's, not the passivation's.
+
+    A user's PRO table need not keep the safe set (two PROs within the separation bound, an
+    orbit inside the keep-out): checked against the set alone, every coast near such an orbit
+    failed and the passivation was deferred for good, while the fault kept firing. The
+    passivation is deferred only when it makes the safe set worse than flying the plan."""
+    return [
+        v
+        for v in coast
+        if not any(
+            p.kind == v.kind and p.agents == v.agents and p.worst_m <= v.worst_m for p in plan
+        )
+    ]
+
+
 @dataclass(frozen=True, kw_only=True)
 class MissionForecast:
     """What a flight is predicted to reach over a horizon, on the ground's map.

@@ -23,6 +23,7 @@ from swarm_fdir.planning.replan import (
     coast_positions_lvlh_m,
     flight_on_pros,
     passivation_violations,
+    worse_than_plan,
 )
 from swarm_fdir.planning.safe_set import SafeSet
 from swarm_fdir.scenario import FaultSpec, RecoveryConfig, load_scenario
@@ -353,6 +354,33 @@ def test_passivation_check_finds_a_coast_through_the_keep_out() -> None:
     assert min(v.worst_m for v in found) == pytest.approx(5.0, abs=1e-3)
 
 
+def test_a_passivation_is_deferred_only_for_what_it_makes_worse_than_the_plan() -> None:
+    """The V-bar case with the neighbour's 2:1 PRO 8 m from the agent's rest point (bound
+    10 m): the agent's own plan (at rest) already comes to 8 m, so a coast that stays there is
+    no worse (a PRO table that breaks the safe set defers nothing); a coast 3 m above it,
+    drifting along the V-bar, comes closer than the plan does: deferred for that."""
+    n = mean_motion_rad_s(500e3)
+    y0, alpha = 60.0, 0.4
+    neighbour = Pro(rho_x_m=8.0, rho_y_m=y0, rho_z_m=0.0, alpha_rad=alpha, beta_rad=alpha)
+    t = np.linspace(0.0, 2 * math.pi / n, 3601)
+
+    def others(ts: np.ndarray) -> np.ndarray:
+        return np.stack([[pro_state_lvlh(neighbour, n, float(x))[:3] for x in ts]])
+
+    rest = np.array([0.0, y0, 0.0, 0.0, 0.0, 0.0])
+    plan = passivation_violations(
+        lambda ts: coast_positions_lvlh_m(rest, 0.0, n, ts), others, t, SAFE
+    )
+    assert plan and worse_than_plan(plan, plan) == []
+    closer = np.array([3.0, y0, 0.0, 0.0, -1.5 * n * 3.0, 0.0])  # a circular orbit 3 m up
+    coast = passivation_violations(
+        lambda ts: coast_positions_lvlh_m(closer, 0.0, n, ts), others, t, SAFE
+    )
+    worse = worse_than_plan(coast, plan)
+    assert worse and all(v.worst_m < 8.0 - 1.0 for v in worse)
+    assert worse_than_plan(coast, []) == coast  # a plan that keeps the set: every violation
+
+
 # ---------------------------------------------------------------------------- end to end
 def _run(tmp_path, tag: str, *, replan=True, check=False, faults=(), prepare=None, **planning):
     from swarm_fdir.app.harness import InProcessRun
@@ -449,7 +477,8 @@ def test_a_plan_the_agent_refuses_is_retimed_and_never_followed(tmp_path) -> Non
 
 def test_an_unsafe_passivation_is_deferred_and_recorded(tmp_path) -> None:
     """With a separation bound wider than the swarm (200 m), agent 1's coast is never clear of
-    the others: the passivation is deferred at every report and never sent."""
+    the others, and comes closer to one of them than its plan does: the passivation is deferred
+    at every report and never sent."""
     events, summary, _ = _run(
         tmp_path,
         "defer",
@@ -551,6 +580,8 @@ def test_replan_events_are_lines_in_the_decisions_log() -> None:
         "t_worst_s": 300.0,
     }
     assert "PASSIVATION DEFERRED: separation 8.0 m < 10.0 m at 300 s" in recovery_line(check)
+    safe = {**check, "action": "passivate", "violation": ""}
+    assert recovery_line(safe).startswith("agent-1 PASSIVATION SAFE |")
 
 
 def test_the_bias_estimate_averages_the_newest_run_of_like_windows() -> None:
