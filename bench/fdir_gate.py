@@ -69,7 +69,7 @@ def _jobs(args: argparse.Namespace) -> list[dict]:
     )
     for seed in seeds:
         for fault in faults:
-            base = fault.partition("@")[0].partition(":")[0]
+            base = fault.partition("~")[0].partition("@")[0].partition(":")[0]
             c = suite.case(seed, base, duration_orbits=args.orbits)
             doc = suite.scenario_doc(c)
             if fault != base:

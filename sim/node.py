@@ -232,7 +232,10 @@ def run_sim(
             for node in core.missing():
                 core.node_lost(node, f"barrier timeout ({barrier_timeout_s:.0f} s)")
             last_progress = time.monotonic()
-        if interrupted() and not core.aborted:
+        # a signal is the cause of whatever this loop saw since: Ctrl-C reaches every node of
+        # the group, and a peer that exits first is no "lost" node (its token gone in the same
+        # iteration made the reason "ground lost" under load)
+        if interrupted():
             core.aborted = interrupted()
         if core.aborted:
             print(f"[sim] run aborted: {core.aborted}", file=sys.stderr)
@@ -273,6 +276,8 @@ def _tokens_gone(
             back.add(keys.node_from_alive_key(event.key))
         elif event.kind == "sample":
             accept_any(core, run_id, event.key, event.payload, log)
+    if interrupted():  # a Ctrl-C to the process group: the others exit with this one
+        return set(), set()
     members = {keys.COMMS, keys.GROUND, *map(keys.agent_node, core.live)}
     if not bus.peers() or members <= set(gone):
         return {n for n in gone if n in members} - back, back & members

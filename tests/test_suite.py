@@ -68,3 +68,22 @@ def test_seeds_within_picks_the_first_cheap_enough_cases_and_says_when_none_are(
         suite.seeds_within(40, 1, 0.0, duration_orbits=1.0)
     doc = suite.scenario_doc(suite.case(want[0], duration_orbits=1.0), tmp_path)
     assert Path(doc["target"]["mesh"]).parent == tmp_path and Path(doc["target"]["mesh"]).exists()
+
+
+def test_a_variant_can_ramp_and_stop() -> None:
+    """``type[:mode][@ramp_s][~duration_s]``: an intermittent fault stops after its duration
+    (the variant keeps the case's draws: agent, start, size), and the scenario is valid."""
+    c = suite.case(11, "nav_sensor")
+    (plain,) = c.doc["faults"]
+    (f,) = suite.with_variant(suite.scenario_doc(c), "nav_sensor~1200")["faults"]
+    assert f["duration_s"] == 1200.0 and "ramp_s" not in f
+    assert (f["agent"], f["start_s"], f["magnitude"]) == (
+        plain["agent"],
+        plain["start_s"],
+        plain["magnitude"],
+    )
+    both = suite.with_variant(suite.scenario_doc(c), "nav_sensor@300~900")
+    (g,) = both["faults"]
+    assert (g["ramp_s"], g["duration_s"]) == (300.0, 900.0)
+    s = parse_scenario(both, base_dir=ROOT / "scenarios")
+    assert s.faults[0].end_s == s.faults[0].start_s + 900.0

@@ -49,7 +49,13 @@ from swarm_fdir.wire.exitcodes import ExitCode
 def _agent_alarms(summary: Mapping[str, Any]) -> dict[str, list[dict]]:
     return {
         str(a["id"]): [
-            {"t_s": al["t_s"], "type": al["type"], "evidence_t_s": al.get("evidence_t_s")}
+            {
+                "t_s": al["t_s"],
+                "type": al["type"],
+                "evidence_t_s": al.get("evidence_t_s"),
+                # when it cleared (an intermittent fault that stopped, a recovered agent)
+                **({"cleared_t_s": al["cleared_t_s"]} if "cleared_t_s" in al else {}),
+            }
             for al in a["alarms"]
         ]
         for a in summary["agents"]

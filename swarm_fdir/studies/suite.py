@@ -262,7 +262,8 @@ VARIANTS: Final[tuple[str, ...]] = (
 )
 """Issue 36's fault classes as suite variants (:func:`with_variant`): ``type:mode``, or
 ``spurious_report:collude`` (two consistent liars confirming each other). Any of them, and any
-plain type, may end in ``@R`` for an incipient fault ramping over ``R`` seconds."""
+plain type, may end in ``@R`` for an incipient fault ramping over ``R`` seconds, and then in
+``~D`` for an intermittent one that stops after ``D`` seconds (``nav_sensor~1200``)."""
 
 
 def with_variant(doc: dict[str, Any], variant: str) -> dict[str, Any]:
@@ -272,6 +273,7 @@ def with_variant(doc: dict[str, Any], variant: str) -> dict[str, Any]:
     times the case's scale; a colluder is the next agent id, with the same lie.
     """
     out = copy.deepcopy(doc)
+    variant, _, lasts = variant.partition("~")
     name, _, ramp = variant.partition("@")
     fault_type, _, mode = name.partition(":")
     (fault,) = out["faults"]
@@ -289,6 +291,9 @@ def with_variant(doc: dict[str, Any], variant: str) -> dict[str, Any]:
     if ramp:
         for f in out["faults"]:
             f["ramp_s"] = float(ramp)
+    if lasts:  # an intermittent fault: it stops after ``lasts`` seconds
+        for f in out["faults"]:
+            f["duration_s"] = float(lasts)
     return out
 
 
