@@ -284,3 +284,30 @@ def test_a_host_started_by_hand_works_whether_the_sim_knows_it_or_not(tmp_path) 
         assert events == clean_events, told
         assert comparable(summary) == comparable(clean_summary), told
         assert summary["comms"]["dropped_random"] > 0
+
+
+def test_recovery_commands_reach_hosted_agents_as_they_reach_lone_ones(tmp_path) -> None:
+    """Recovery is on by default: a consistent liar on agent 1 is quarantined, and the ground's
+    ``quarantine_source`` commands go to every peer, two of them hosted with another agent in
+    one process: executed once each, and the run equals the in-process one."""
+    text = SHORT.read_text().replace("drop_probability = 0.0", "drop_probability = 0.2")
+    text += (
+        '\n[[faults]]\nagent = 1\ntype = "spurious_report"\nmode = "consistent"\n'
+        "start_s = 60.0\nmagnitude = 1.5\n"
+    )
+    scn = tmp_path / "liar.toml"
+    scn.write_text(text)
+    grouped, inproc = tmp_path / "grouped", tmp_path / "inproc"
+    proc = fdir(
+        "run", str(scn), "--out", str(grouped), "--quiet", "--no-viz", "--agents-per-process", "2"
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    proc = fdir("run", str(scn), "--out", str(inproc), "--quiet", "--no-viz", "--in-process")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    ev_g, s_g = read_run(grouped)
+    ev_i, s_i = read_run(inproc)
+    assert ev_g == ev_i and comparable(s_g) == comparable(s_i)
+    (action,) = s_g["recovery"]["actions"]
+    assert (action["agent"], action["policy"], action["delivered"]) == (1, "quarantine", True)
+    executed = sorted(e["agent"] for e in ev_g if e["kind"] == "command_executed")
+    assert executed == [0, 2, 3, 4]  # once per peer: 0 shares a process with the liar
