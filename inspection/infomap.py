@@ -11,7 +11,12 @@ came in. :meth:`InformationMap.quarantine` then puts back the source's row as it
 shares up to the evidence time, exactly (the rows are cumulative, so that is their elementwise
 max), and from then on counts what the source adds beyond it at a ``weight`` (0: nothing, the
 map that never fused the retracted rows; ``1/g``: an information inflated ``g`` times counted
-for what it is worth); :meth:`InformationMap.release` (the alarm cleared) fuses it all back. The
+for what it is worth); :meth:`InformationMap.release` (the alarm cleared) fuses back what it
+held, less what the weight discounted over the quarantine's span: that part stays off the
+source's row from then on (a discount), so a liar that stopped lying gets its later, honest
+information back and not its lies (its rows are cumulative maxima: they carry the lies
+forward), while an honest source falsely alarmed (weight about 1) loses about nothing; a
+quarantine at weight 0 (nothing yet measured of the source's worth) is released whole. The
 fused information is recomputed from the rows after either.
 """
 
@@ -48,6 +53,8 @@ class InformationMap:
         self._history: list[list[tuple[int, np.ndarray]]] = [[] for _ in range(n_sources)]
         self.quarantined: dict[int, np.ndarray] = {}  # source -> newest raw row held back
         self._kept: dict[int, tuple[np.ndarray, float]] = {}  # source -> (row kept, weight)
+        # a released quarantine's part not counted: source -> (discount (M,), raw row (M,))
+        self._discount: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     @property
     def information(self) -> np.ndarray:
@@ -84,6 +91,16 @@ class InformationMap:
                 np.maximum(held, row, out=held)
                 self._weigh(source)
                 continue
+            discounted = self._discount.get(source)
+            if discounted is not None:  # a released quarantine: its discount stays
+                discount, raw = discounted
+                if not np.array_equal(np.maximum(raw, row), raw):
+                    np.maximum(raw, row, out=raw)
+                    new = raw - discount
+                    self._information += new - self.gains[source]
+                    self.gains[source] = new
+                    changed += 1
+                continue
             merged = np.maximum(self.gains[source], row)
             if not np.array_equal(merged, self.gains[source]):
                 self._information += merged - self.gains[source]
@@ -107,7 +124,9 @@ class InformationMap:
         """A quarantined source's row: the row kept plus ``weight`` times what came after it."""
         kept, weight = self._kept[source]
         held = self.quarantined[source]
-        self.gains[source] = kept if weight == 0.0 else kept + weight * (held - kept)
+        row = kept if weight == 0.0 else kept + weight * (held - kept)
+        discounted = self._discount.get(source)
+        self.gains[source] = row if discounted is None else row - discounted[0]
         self._refresh()
 
     def quarantine(self, source: int, since_t_ns: int, weight: float = 0.0) -> float:
@@ -137,7 +156,9 @@ class InformationMap:
             return before - float(self.gains[source].sum())
         before = float(self.gains[source].sum())
         self._kept[source] = (self.row_until(source, since_t_ns), float(weight))
-        self.quarantined[source] = self.gains[source].copy()
+        discounted = self._discount.get(source)  # the raw row (an earlier release's discount
+        raw = self.gains[source] if discounted is None else discounted[1]  # stays applied)
+        self.quarantined[source] = raw.copy()
         self._weigh(source)
         return before - float(self.gains[source].sum())
 
@@ -147,12 +168,24 @@ class InformationMap:
         return None if kept is None else kept[1]
 
     def release(self, source: int) -> None:
-        """End ``source``'s quarantine: fuse back every row held (a cleared alarm undone)."""
+        """End ``source``'s quarantine (a cleared alarm undone): fuse back the rows held, less
+        ``(1 - weight)`` of what the source added over the quarantine's span, which stays
+        discounted from its row from then on (module doc); at weight 0, everything."""
         held = self.quarantined.pop(source, None)
-        if held is not None:
-            del self._kept[source]
+        if held is None:
+            return
+        kept, weight = self._kept.pop(source)
+        previous = self._discount.get(source)
+        discount = np.zeros_like(held) if previous is None else previous[0]
+        if weight > 0.0:
+            discount = discount + (1.0 - weight) * (held - kept)
+        if discount.any():
+            self._discount[source] = (discount, held)
+            self.gains[source] = held - discount
+        else:
+            self._discount.pop(source, None)
             self.gains[source] = held
-            self._refresh()
+        self._refresh()
 
 
 class ContributionTracker:

@@ -1,7 +1,8 @@
 """Recovery after an identification (``ground.recovery``, ``InformationMap.quarantine``).
 
 Exact retraction: after a quarantine the map equals the map that never fused the source's rows
-after the evidence time; a release (the alarm cleared) puts back the map that never quarantined.
+after the evidence time; a release (the alarm cleared) puts back the map that never quarantined,
+less the weight's discount on the quarantine's span (none at weight 1, or 0).
 The planner applies a type's registry policy on identification, undoes it on a clear or a
 revision. ``[recovery] enabled`` defaults to off, round-trips the codec and leaves the scenario's
 dict (and so the digests) unchanged when off.
@@ -99,6 +100,42 @@ def test_quarantine_holds_back_later_rows_and_release_restores_them() -> None:
     assert np.array_equal(m.gains, never.gains)
     np.testing.assert_allclose(m.information, never.information, rtol=1e-13)
     assert not m.quarantined
+
+
+@pytest.mark.parametrize("weight", [0.25, 1.0])
+def test_a_release_keeps_the_quarantines_discount_on_the_span(weight: float) -> None:
+    """A liar quarantined at ``w`` from 2 s, released at 6 s (its alarm cleared), fused on to
+    10 s: its row is what it booked by 2 s, ``w`` times what it added from 2 to 6 s, and all
+    it added after 6 s -- the lies of the span stay discounted (its rows are cumulative
+    maxima: fused back whole, they came back with it); at ``w = 1`` (an honest source, a false
+    alarm) the map that never quarantined. A second quarantine keeps the first discount."""
+    shares = _shares(seed=9, n=10)
+    m = _map()
+    for t, sources, rows in shares[:3]:
+        m.fuse(sources, rows, t)
+    kept = m.row_until(LIAR, 2 * 10**9).copy()
+    m.quarantine(LIAR, 2 * 10**9, weight)
+    for t, sources, rows in shares[3:6]:
+        m.fuse(sources, rows, t)
+    at_release = m.quarantined[LIAR].copy()  # the raw row by 6 s
+    m.release(LIAR)
+    for t, sources, rows in shares[6:]:
+        m.fuse(sources, rows, t)
+    raw = _fused(shares).gains[LIAR]  # what it booked in all
+    want = kept + weight * (at_release - kept) + (raw - at_release)
+    np.testing.assert_allclose(m.gains[LIAR], want, rtol=1e-13, atol=1e-13)
+    others = [i for i in range(S) if i != LIAR]
+    assert np.array_equal(m.gains[others], _fused(shares).gains[others])
+    np.testing.assert_allclose(m.information, 1.0 + m.gains.sum(axis=0), rtol=1e-13)
+    if weight == 1.0:
+        assert np.array_equal(m.gains, _fused(shares).gains)
+        return
+    assert m.gains[LIAR].sum() < raw.sum()
+    discount = (1 - weight) * (at_release - kept)
+    m.quarantine(LIAR, 8 * 10**9, 1.0)  # a second alarm, its weight 1: the first discount stays
+    np.testing.assert_allclose(m.gains[LIAR], raw - discount, rtol=1e-13, atol=1e-13)
+    m.release(LIAR)
+    np.testing.assert_allclose(m.gains[LIAR], raw - discount, rtol=1e-13, atol=1e-13)
 
 
 def test_quarantine_needs_the_history() -> None:
