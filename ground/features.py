@@ -217,12 +217,8 @@ class FeatureExtractor:
         trend, factor = self.trend(st, tick_b)
         gm_var = self.gauss_markov_variance_m2(st, tick_b)
         resid = dev - trend
-        coast = coast_innovation(
-            st.deviations[-1] if st.deviations else None,
-            (tick_b, dev),
-            self.dt_s,
-            self.world.n_rad_s,
-        )
+        before = st.deviations[-1] if st.deviations else None
+        coast = coast_innovation(before, (tick_b, dev), self.dt_s, self.world.n_rad_s)
         st.deviations.append((tick_b, dev))
         ticks = tick_b - tick_a
         pos_thr = position_threshold_m(self.nav_noise_m, self.p_test, factor, gm_var)
@@ -266,8 +262,8 @@ class FeatureExtractor:
                 self.step_model.attitude_noise_rad, ticks, self.p_test
             ),
         }
-        if coast is not None:  # the window coasted (no impulse beyond the plan's): trend input
-            span_s = (tick_b - st.deviations[-2][0]) * self.dt_s
+        if coast is not None and before is not None:  # the coast test's statistic and limit
+            span_s = (tick_b - before[0]) * self.dt_s
             range_m = max(
                 float(np.linalg.norm(b.nav_pos_lvlh_m)),
                 float(np.linalg.norm(a.nav_pos_lvlh_m)) if a else 0.0,

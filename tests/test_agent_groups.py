@@ -80,6 +80,21 @@ def test_the_cli_refuses_a_bad_id_list_with_the_forms_that_work(tmp_path) -> Non
 
 
 @pytest.mark.slow
+def _grouped_and_in_process(tmp_path, text: str):
+    """Run scenario ``text`` with two agents per process and in-process: ``(the grouped run's
+    directory, (its events, summary), (the in-process run's events, summary))``."""
+    scn = tmp_path / "scenario.toml"
+    scn.write_text(text)
+    grouped, inproc = tmp_path / "grouped", tmp_path / "inproc"
+    proc = fdir(
+        "run", str(scn), "--out", str(grouped), "--quiet", "--no-viz", "--agents-per-process", "2"
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    proc = fdir("run", str(scn), "--out", str(inproc), "--quiet", "--no-viz", "--in-process")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return grouped, read_run(grouped), read_run(inproc)
+
+
 def test_grouped_agents_give_the_in_process_run_with_a_fault_and_drops(tmp_path) -> None:
     """Agents 0-1 and 2-3 in one process each, agent 4 alone, a pointing fault on agent 3 and
     20 % random loss: events and summary equal the in-process run's (which equals the one
@@ -89,17 +104,7 @@ def test_grouped_agents_give_the_in_process_run_with_a_fault_and_drops(tmp_path)
     text += (
         '\n[[faults]]\nagent = 3\ntype = "pointing_actuator"\nstart_s = 60.0\nmagnitude = 30.0\n'
     )
-    scn = tmp_path / "grouped.toml"
-    scn.write_text(text)
-    grouped, inproc = tmp_path / "grouped", tmp_path / "inproc"
-    proc = fdir(
-        "run", str(scn), "--out", str(grouped), "--quiet", "--no-viz", "--agents-per-process", "2"
-    )
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    proc = fdir("run", str(scn), "--out", str(inproc), "--quiet", "--no-viz", "--in-process")
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    ev_g, s_g = read_run(grouped)
-    ev_i, s_i = read_run(inproc)
+    grouped, (ev_g, s_g), (ev_i, s_i) = _grouped_and_in_process(tmp_path, text)
     assert ev_g == ev_i and comparable(s_g) == comparable(s_i)
     assert s_g["comms"]["dropped_random"] > 0
     assert [a["status"] for a in s_g["agents"]] == ["nominal"] * 3 + ["faulty", "nominal"]
@@ -295,17 +300,7 @@ def test_recovery_commands_reach_hosted_agents_as_they_reach_lone_ones(tmp_path)
         '\n[[faults]]\nagent = 1\ntype = "spurious_report"\nmode = "consistent"\n'
         "start_s = 60.0\nmagnitude = 1.5\n"
     )
-    scn = tmp_path / "liar.toml"
-    scn.write_text(text)
-    grouped, inproc = tmp_path / "grouped", tmp_path / "inproc"
-    proc = fdir(
-        "run", str(scn), "--out", str(grouped), "--quiet", "--no-viz", "--agents-per-process", "2"
-    )
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    proc = fdir("run", str(scn), "--out", str(inproc), "--quiet", "--no-viz", "--in-process")
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    ev_g, s_g = read_run(grouped)
-    ev_i, s_i = read_run(inproc)
+    _, (ev_g, s_g), (ev_i, s_i) = _grouped_and_in_process(tmp_path, text)
     assert ev_g == ev_i and comparable(s_g) == comparable(s_i)
     (action,) = s_g["recovery"]["actions"]
     assert (action["agent"], action["policy"], action["delivered"]) == (1, "quarantine", True)
