@@ -142,13 +142,16 @@ def planning_overrides(doc: dict, pros: str) -> dict:
 def recovery_overrides(mode: str) -> dict:
     """``[recovery]`` of a suite case (issue 34): ``on`` (every scenario's default) applies each
     identified type's policy with the passivation's safe-set check; ``replan`` also re-plans the
-    others around a lost, re-tasked or quarantined agent; ``off``: detection only (docs/fdir.md,
-    "Recovery")."""
+    others around a lost, re-tasked or quarantined agent; ``no-detours``: ``on`` without the
+    collision-avoidance detours (``recovery.avoid_collisions``); ``off``: detection only
+    (docs/fdir.md, "Recovery")."""
     if mode == "off":
         return {"recovery.enabled": False}
     keys: dict = {"recovery.enabled": True, "recovery.check_passivation": True}
     if mode == "replan":
         keys["recovery.replan"] = True
+    if mode == "no-detours":
+        keys["recovery.avoid_collisions"] = False
     return keys
 
 
@@ -353,10 +356,10 @@ def main() -> int:
     )
     ap.add_argument(
         "--recovery",
-        choices=("off", "on", "replan"),
+        choices=("off", "on", "replan", "no-detours"),
         default="on",
-        help="[recovery] of every case (on: the scenario default; issue 34's "
-        "bench/recovery_suite.py pairs two such runs)",
+        help="[recovery] of every case (on: the scenario default; no-detours: on without "
+        "collision avoidance; issue 34's bench/recovery_suite.py pairs two such runs)",
     )
     ap.add_argument("--check", action="store_true", help="exit 1 when a target fails")
     args = ap.parse_args()

@@ -41,7 +41,12 @@ from swarm_fdir.ground.recovery import (
     RecoveryPlanner,
 )
 from swarm_fdir.ground.replan import COAST, FLIES, ReplanManager, build_judge, build_planner
-from swarm_fdir.ground.station_keeping import StationKeeper, StationKeepingAdopted, build_keeper
+from swarm_fdir.ground.station_keeping import (
+    CollisionAvoidanceAdopted,
+    StationKeeper,
+    StationKeepingAdopted,
+    build_keeper,
+)
 from swarm_fdir.ground.view import Detected, GroundView
 from swarm_fdir.inspection.infomap import InformationMap
 from swarm_fdir.inspection.orbits import orbital_period_s
@@ -313,6 +318,15 @@ class GroundCore(CoreOutputs):
                     "planning.station_keeping_s needs the ground's world to carry a flight"
                 )
             self.keeper = build_keeper(scenario, world, self.replanner)
+        elif (
+            self.recovery is not None
+            and scenario.recovery.avoid_collisions
+            and world.flight is not None
+        ):  # collision-avoidance detours only
+            self.keeper = build_keeper(scenario, world, self.replanner)
+        # agents whose orbit actuator is identified faulty (a passivation applied, sent or
+        # deferred): the healthy ones are kept clear of their predicted coasts (``_avoid``)
+        self.threats: dict[int, Decision] = {}
         self.comms_radius_m = scenario.comms.radius_m
         self._ground_pos = as_vec(world.ground_pos_lvlh_m)
 
@@ -422,6 +436,11 @@ class GroundCore(CoreOutputs):
             self.events += self.keeper.on_check(
                 k, t_ns, reports, self._no_keeping(), self.send_command
             )
+        if self.keeper is not None and self.keeper.trimming:  # the check after a detour
+            reports = [r.reports for r in self.records]
+            self.events += self.keeper.on_trim(
+                k, t_ns, reports, self._no_keeping(), self.send_command
+            )
         if rx is not None and self.commands.pending:  # the ground transmits only at such ticks
             sent, events = self.commands.transmit(k, t_ns, self.believes_in_range)
             packets += sent
@@ -483,7 +502,7 @@ class GroundCore(CoreOutputs):
                 if self.keeper is not None:
                     for done in self.keeper.on_ack(e.command_id, e.refused, t_ns):
                         self.events.append(done)
-                        if isinstance(done, StationKeepingAdopted):
+                        if isinstance(done, StationKeepingAdopted | CollisionAvoidanceAdopted):
                             self.detector.restart_trend(done.agent, done.from_tick)
             return
         if not isinstance(payload, Report):
@@ -518,6 +537,8 @@ class GroundCore(CoreOutputs):
         self.telemetry.append(ReportPoint(t_ns=payload.t_ns, agent=agent, h_i=payload.h_i))
         deferred = agent in self.deferred_passivation  # before this report's own decisions
         self._record(self.detector.on_report(agent, payload, self._view(self._shares)))
+        if agent in self.threats:  # its newest state: the neighbours' detours decided again
+            self._avoid(agent)
         if deferred:  # checked again with this report (a deferral made now waits for the next)
             self._recheck_passivation(agent)
 
@@ -615,6 +636,11 @@ class GroundCore(CoreOutputs):
             # re-planned around it (it keeps flying its plan, an obstacle), judged as a re-task's
             return True, retracted, cids + self._replan(d.agent, on, FLIES, False)
         if d.policy is Recovery.PASSIVATE:
+            if on:  # its neighbours kept clear of where it is going, before the check
+                self.threats[d.agent] = d
+                self._avoid(d.agent)
+            else:
+                self.threats.pop(d.agent, None)
             if not on and d.agent in self.deferred_passivation:  # never passivated: nothing
                 del self.deferred_passivation[d.agent]
                 return True, 0.0, ()
@@ -710,6 +736,31 @@ class GroundCore(CoreOutputs):
         cids = (self.send_command(agent, Passivate(on=on)),)
         return cids + self._replan(agent, on, COAST, True)  # its camera still works
 
+    def _avoid(self, threat: int) -> None:
+        """Detours of the healthy agents around ``threat``'s predicted coast (from its newest
+        reported state; ``planning.avoidance``, ``StationKeeper.avoid``): each agent not left
+        alone by station keeping (``_no_keeping``: no alarm, not identified, quarantined or
+        left out of the plan) whose coast comes within ``d_min + tolerance`` of it is sent a
+        detour back onto its own PRO. Only where the ground flies a plan (a flight: the safe
+        set is the plan's, ``[planning]``)."""
+        coast = self._coast_state(threat)
+        if self.keeper is None or coast is None or not self.scenario.recovery.avoid_collisions:
+            return
+        state, t_state = coast
+        n = self.world.n_rad_s
+
+        def path(t_s: np.ndarray) -> np.ndarray:
+            return coast_positions_lvlh_m(state, t_state, n, t_s)
+
+        skip = self._no_keeping() | set(self.threats)
+        t_ns = self.tick * self.dt_ns
+        for j in range(self.n_agents):
+            if j in skip:
+                continue
+            self.events += self.keeper.avoid(
+                j, threat, path, self.tick, t_ns, self.records[j].reports, self.send_command
+            )
+
     def _coast_state(self, agent: int) -> tuple[np.ndarray, float] | None:
         """``(state (6,), t_s)``: the agent's newest reported navigation state."""
         newest = self.records[agent].newest
@@ -754,6 +805,15 @@ class GroundCore(CoreOutputs):
                 lambda ts: planned[agent], lambda ts: planned[others], t, self._safe
             ),
         )
+        if self.keeper is not None:  # a neighbour's detour is on its way: its conflict
+            violations = [  # is the detour's (the flight follows once it is acked)
+                v
+                for v in violations
+                if not (
+                    v.kind == "separation"
+                    and self.keeper.detouring(others[[a for a in v.agents if a != 0][0] - 1])
+                )
+            ]
         if violations:
             v = min(violations, key=lambda v: v.t_start_s)
             pair = [a for a in v.agents if a != 0]
@@ -841,8 +901,10 @@ class GroundCore(CoreOutputs):
                 "quarantined": sorted(self.map.quarantined),
                 **({"replan": self.replanner.summary()} if self.replanner is not None else {}),
             }
-        if self.keeper is not None:
+        if self.keeper is not None and self.scenario.planning.station_keeping_s > 0:
             out["station_keeping"] = self.keeper.summary()
+        if self.keeper is not None and "recovery" in out:
+            out["recovery"]["avoidance"] = self.keeper.avoidance_summary()
         return out
 
     def _action_row(self, a: RecoveryAction) -> dict:

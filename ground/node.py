@@ -30,7 +30,11 @@ def build_core(scenario: Scenario, world: World | None = None) -> GroundCore:
     world = world or world_for(public)
     if not public.planning.informative:
         replans = public.recovery.enabled and public.recovery.replan
-        if replans or public.planning.station_keeping_s > 0:  # re-plans graft on a flight
+        # collision-avoidance detours (``ground.core._avoid``) where the swarm keeps a safe
+        # set: assigned PROs (fixed ones have none, ``sim.maneuvers.MissionTruth``)
+        r = public.recovery
+        detours = r.enabled and r.avoid_collisions and public.planning.pros != "fixed"
+        if replans or detours or public.planning.station_keeping_s > 0:  # a flight to graft on
             world = dataclasses.replace(world, flight=flight_on_pros(world.pros, world.n_rad_s))
         return GroundCore(public, world, detector=build_detector(public, world))
     plan = flight_plan(public, world)

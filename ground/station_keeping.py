@@ -33,6 +33,7 @@ from swarm_fdir.ground.replan import ReplanManager
 from swarm_fdir.inspection.flight import Flight
 from swarm_fdir.inspection.orbits import Pro, orbital_period_s
 from swarm_fdir.inspection.world import World
+from swarm_fdir.planning.avoidance import detour
 from swarm_fdir.planning.replan import coast_positions_lvlh_m
 from swarm_fdir.planning.station_keeping import (
     Correction,
@@ -94,12 +95,69 @@ class StationKeepingRefused(RunEvent, kind="station_keeping_refused"):
     command_id: int
 
 
+class CollisionAvoidanceIssued(RunEvent, kind="collision_avoidance"):
+    """The ground commanded healthy ``agent`` a detour around ``threat`` (an agent whose orbit
+    actuator is identified as faulty; ``planning.avoidance``): the agent's coast came within
+    ``trigger_m`` of the threat's predicted coast (closest ``miss_before_m`` at
+    ``t_closest_s``); the detour (command ``command_id``, plan ``version``, from tick
+    ``from_tick``, ``delta_v_mps`` in impulses at ``burn_ticks``) keeps ``miss_after_m`` and
+    comes back onto the agent's PRO; ``drift_m``: the 1-sigma drift its execution error can
+    cause before the check after it (less than what it buys)."""
+
+    agent: int
+    threat: int
+    command_id: int
+    version: int
+    from_tick: int
+    miss_before_m: float
+    t_closest_s: float
+    miss_after_m: float
+    trigger_m: float
+    clear_m: float
+    delta_v_mps: float
+    drift_m: float
+    burn_ticks: tuple[int, ...]
+
+
+class CollisionAvoidanceAdopted(RunEvent, kind="collision_avoidance_adopted"):
+    """``agent`` executed detour ``version`` (command ``command_id``): the ground's flight
+    restarts at ``from_tick`` along it, as for a station-keeping correction."""
+
+    agent: int
+    command_id: int
+    version: int
+    from_tick: int
+    delta_v_mps: float
+
+
+class CollisionAvoidanceDeclined(RunEvent, kind="collision_avoidance_declined"):
+    """Healthy ``agent``'s coast comes within ``trigger_m`` of ``threat``'s (closest
+    ``miss_before_m`` at ``t_closest_s``), but no detour was flown: the minimum-fuel one
+    (``delta_v_mps``) would buy ``gain_m`` of closest approach for a 1-sigma drift of its own
+    execution error of ``drift_m`` (``planning.avoidance``: flown only if the gain is the
+    larger). Recorded once per pair until a detour is flown."""
+
+    agent: int
+    threat: int
+    miss_before_m: float
+    t_closest_s: float
+    trigger_m: float
+    delta_v_mps: float
+    gain_m: float
+    drift_m: float
+
+
+AVOIDANCE = "avoidance"
+STATION_KEEPING = "station_keeping"
+
+
 @dataclass
 class _Pending:
     agent: int
     args: ReplanArgs
     start_lvlh: tuple[float, ...]
     delta_v_mps: float
+    purpose: str = STATION_KEEPING
 
 
 @dataclass
@@ -118,6 +176,11 @@ class StationKeeper:
         report_interval_ticks: reports come this often (an agent silent for 3 is skipped).
         pos_sigma_m, vel_sigma_mps: the reports' navigation noise (the fit's weights).
         obstacles: where the other agents are (the correction keeps clear of them).
+        margin_m: the plan's safe-set margin (``[planning] margin_m``): a collision-avoidance
+            detour keeps ``d_min + margin_m`` from the threat (:meth:`avoid`).
+
+    ``every_ticks = 0``: no periodic check (station keeping off); the keeper then only flies
+    the collision-avoidance detours of :meth:`avoid` (``[recovery]``, a flown plan).
     """
 
     flight: Flight
@@ -132,22 +195,51 @@ class StationKeeper:
     pos_sigma_m: float
     vel_sigma_mps: float
     obstacles: Obstacles
+    margin_m: float = 0.0
+    execution_sigma: float = 0.0
     pending: dict[int, _Pending] = field(default_factory=dict)
     checks: int = 0
     delta_v_adopted_mps: list[float] = field(default_factory=list)
     corrections: list[int] = field(default_factory=list)
     adopted: list[int] = field(default_factory=list)
     refused: int = 0
+    detours: list[int] = field(default_factory=list)
+    detours_adopted: list[int] = field(default_factory=list)
+    detour_delta_v_mps: list[float] = field(default_factory=list)
+    trimming: dict[int, int] = field(default_factory=dict)  # agent -> its post-detour check tick
+    trims: list[int] = field(default_factory=list)
+    declined: set[tuple[int, int]] = field(default_factory=set)  # (agent, threat) recorded
+    declines: int = 0
 
     def __post_init__(self) -> None:
         n = len(self.pros)
         self.delta_v_adopted_mps = [0.0] * n
         self.corrections = [0] * n
         self.adopted = [0] * n
+        self.detours = [0] * n
+        self.detours_adopted = [0] * n
+        self.detour_delta_v_mps = [0.0] * n
+        self.trims = [0] * n
 
     def due(self, tick: int) -> bool:
-        """Whether ``tick`` is a check tick."""
-        return tick > 0 and tick % self.every_ticks == 0
+        """Whether ``tick`` is a check tick (never with ``every_ticks = 0``)."""
+        return self.every_ticks > 0 and tick > 0 and tick % self.every_ticks == 0
+
+    @property
+    def settle_s(self) -> float:
+        """From a detour's start until the check after it can correct its error: the detour's
+        time of flight, :data:`MIN_REPORTS` report intervals and the correction's lead
+        (``planning.avoidance.execution_drift_m``)."""
+        ticks = MIN_REPORTS * self.report_interval_ticks + 1 + self.lead_ticks
+        return self.options.tof_s + ticks * self.dt_s
+
+    def busy(self, agent: int) -> bool:
+        """Whether a correction or detour of ``agent``'s is sent and not yet acked."""
+        return any(p.agent == agent for p in self.pending.values())
+
+    def detouring(self, agent: int) -> bool:
+        """Whether a detour of ``agent``'s is sent and not yet acked."""
+        return any(p.agent == agent and p.purpose == AVOIDANCE for p in self.pending.values())
 
     def on_check(
         self,
@@ -163,7 +255,37 @@ class StationKeeper:
         for agent in range(len(self.pros)):
             if agent in skip or agent in busy:
                 continue
-            out += self._check(agent, tick, t_ns, reports[agent], send)
+            out += self._check(agent, tick, t_ns, reports[agent], send) or []
+        return out
+
+    def on_trim(
+        self,
+        tick: int,
+        t_ns: int,
+        reports: list[dict[int, Report]],
+        skip: set[int],
+        send: Send,
+    ) -> list[RunEvent]:
+        """The check after a detour (``trimming``): a detour's impulses are flown with the
+        execution error (``[planning] dv_magnitude_sigma``, ``dv_direction_sigma_deg``), so the
+        agent comes back near its PRO, not on it -- an error of ``1 %`` of a few cm/s drifts
+        metres per orbit, which station keeping (off by default) would not catch. Once
+        :data:`MIN_REPORTS` reports came after the detour's last impulse, the station-keeping
+        check runs on the agent (its tolerance and look-ahead) and sends the correction if
+        the predicted deviation leaves the tolerance; then the agent is done (a check that
+        cannot decide is retried a report interval later)."""
+        out: list[RunEvent] = []
+        window_s = 3 * self.report_interval_ticks * self.dt_s
+        for agent, due in sorted(self.trimming.items()):
+            if due > tick or agent in skip or self.busy(agent):
+                continue
+            done = self._check(agent, tick, t_ns, reports[agent], send, window_s)
+            if done is None:
+                self.trimming[agent] = tick + self.report_interval_ticks
+                continue
+            del self.trimming[agent]
+            self.trims[agent] += len(done)
+            out += done
         return out
 
     def on_ack(self, command_id: int, refused: bool, t_ns: int) -> list[RunEvent]:
@@ -186,6 +308,21 @@ class StationKeeper:
             ),
         )
         self.versions[a] = args.version
+        if p.purpose == AVOIDANCE:
+            last = max(args.burn_ticks, default=args.from_tick)
+            self.trimming[a] = last + MIN_REPORTS * self.report_interval_ticks + 1
+            self.detours_adopted[a] += 1
+            self.detour_delta_v_mps[a] += p.delta_v_mps
+            return [
+                CollisionAvoidanceAdopted(
+                    t_ns=t_ns,
+                    agent=a,
+                    command_id=command_id,
+                    version=args.version,
+                    from_tick=args.from_tick,
+                    delta_v_mps=p.delta_v_mps,
+                )
+            ]
         self.adopted[a] += 1
         self.delta_v_adopted_mps[a] += p.delta_v_mps
         return [
@@ -212,35 +349,195 @@ class StationKeeper:
             "delta_v_total_mps": float(sum(self.delta_v_adopted_mps)),
         }
 
-    # ------------------------------------------------------------------ internals
-    def _check(
-        self, agent: int, tick: int, t_ns: int, reports: dict[int, Report], send: Send
+    def avoidance_summary(self) -> dict:
+        """The collision-avoidance detours for the summary's ``recovery`` block."""
+        return {
+            "detours": list(self.detours),
+            "adopted": list(self.detours_adopted),
+            "trims": list(self.trims),
+            "declined": self.declines,
+            "delta_v_mps": list(self.detour_delta_v_mps),
+            "delta_v_total_mps": float(sum(self.detour_delta_v_mps)),
+        }
+
+    def avoid(
+        self,
+        agent: int,
+        threat: int,
+        threat_path: Callable[[np.ndarray], np.ndarray],
+        tick: int,
+        t_ns: int,
+        reports: dict[int, Report],
+        send: Send,
     ) -> list[RunEvent]:
+        """A detour of healthy ``agent`` around ``threat``'s predicted path
+        (``planning.avoidance.detour``), sent as a ``replan`` of the same PRO when its coast
+        comes within ``d_min + tolerance`` of the threat on ``[F, F + tof]``; the detour keeps
+        ``d_min + margin_m``. The agent's state: fitted to its reports since its last impulse
+        as for station keeping, its planned state where too few (or none) came. Nothing while
+        a correction of its own is unacked or an impulse of its plan is due in the interval
+        (the plan's transfer is the detour's start: re-decided after it)."""
+        if self.busy(agent):
+            return []
+        from_tick = tick + self.lead_ticks
+        from_s = from_tick * self.dt_s
+        path = path_times_s(from_s, self.options)
+        af = self.flight.agents[agent]
+        if any(tick * self.dt_s - self.dt_s < t <= path[-1] for t in af.burn_times_s):
+            return []
+        window_s = max(self.every_ticks, 3 * self.report_interval_ticks) * self.dt_s
+        fitted = self._fitted(agent, tick, reports, window_s)
+        if fitted is None:
+            state, t_state = self.flight.state_lvlh(agent, from_s), from_s
+        else:
+            state, t_state, _ = fitted
+        others = [i for i in range(len(self.pros)) if i not in (agent, threat)]
+        safe = self.options.safe
+        tol = self.options.tolerance_m
+        trigger = safe.min_separation_m + tol
+        clear = safe.min_separation_m + max(self.margin_m, tol)
+        d = detour(
+            state,
+            t_state,
+            self.pros[agent],
+            self.flight.n_rad_s,
+            from_s=from_s,
+            options=self.options,
+            threat_lvlh_m=threat_path(path),
+            others_lvlh_m=self.obstacles(others, path),
+            trigger_m=trigger,
+            clear_m=clear,
+            execution_sigma=self.execution_sigma,
+            settle_s=self.settle_s,
+        )
+        corr = d.correction
+        ticks, dvs = _burns(corr, self.dt_s) if corr is not None else ((), ())
+        if corr is None or not ticks:
+            if d.miss_before_m >= trigger or (agent, threat) in self.declined:
+                return []  # no conflict, or one already recorded as not avoidable
+            self.declined.add((agent, threat))
+            self.declines += 1
+            return [
+                CollisionAvoidanceDeclined(
+                    t_ns=t_ns,
+                    agent=agent,
+                    threat=threat,
+                    miss_before_m=d.miss_before_m,
+                    t_closest_s=d.t_closest_s,
+                    trigger_m=trigger,
+                    delta_v_mps=d.delta_v_mps,
+                    gain_m=d.gain_m,
+                    drift_m=d.drift_m,
+                )
+            ]
+        self.declined.discard((agent, threat))
+        cid, version = self._send(agent, from_tick, corr, ticks, dvs, send, AVOIDANCE)
+        self.detours[agent] += 1
+        return [
+            CollisionAvoidanceIssued(
+                t_ns=t_ns,
+                agent=agent,
+                threat=threat,
+                command_id=cid,
+                version=version,
+                from_tick=from_tick,
+                miss_before_m=d.miss_before_m,
+                t_closest_s=d.t_closest_s,
+                miss_after_m=d.miss_after_m,
+                trigger_m=trigger,
+                clear_m=clear,
+                delta_v_mps=corr.delta_v_mps,
+                drift_m=d.drift_m,
+                burn_ticks=ticks,
+            )
+        ]
+
+    # ------------------------------------------------------------------ internals
+    def _send(
+        self,
+        agent: int,
+        from_tick: int,
+        corr: Correction,
+        ticks: tuple[int, ...],
+        dvs: tuple[tuple[float, float, float], ...],
+        send: Send,
+        purpose: str,
+    ) -> tuple[int, int]:
+        """Send ``corr`` as a ``replan`` of the agent's PRO in force (its next plan version) and
+        hold it until acked (:meth:`on_ack`); returns ``(command id, version)``."""
+        pro = self.pros[agent]
+        version = self.next_version[agent]
+        self.next_version[agent] += 1
+        args = ReplanArgs(
+            from_tick=from_tick,
+            base=self.versions[agent],
+            version=version,
+            pro=(pro.rho_x_m, pro.rho_y_m, pro.rho_z_m, pro.alpha_rad, pro.beta_rad),
+            burn_ticks=ticks,
+            dv_lvlh_mps=dvs,
+        )
+        cid = send(agent, args)
+        self.pending[cid] = _Pending(
+            agent=agent,
+            args=args,
+            start_lvlh=tuple(float(v) for v in corr.start_lvlh),
+            delta_v_mps=corr.delta_v_mps,
+            purpose=purpose,
+        )
+        return cid, version
+
+    def _fitted(
+        self, agent: int, tick: int, reports: dict[int, Report], window_s: float
+    ) -> tuple[np.ndarray, float, int] | None:
+        """``(state (6,), t_fit_s, reports fitted)``: the agent's HCW state fitted to its
+        reports since its last impulse and within the last ``window_s`` (at the newest's
+        time), or None when fewer than :data:`MIN_REPORTS` came or the newest is more than
+        three report intervals old (silent)."""
         af = self.flight.agents[agent]
         now_s = tick * self.dt_s
         burns = [t for t in af.burn_times_s if t >= af.start_t_s]
         last_burn_s = max(burns, default=af.start_t_s if af.before is not None else -1.0)
-        if any(t > now_s - self.dt_s for t in af.burn_times_s):
-            return []  # an impulse of its plan is still to come (or has just been fired)
         fit = [
             r
             for r in reports.values()
-            if r.t_ns / 1e9 > last_burn_s and r.t_ns / 1e9 > now_s - self.every_ticks * self.dt_s
+            if r.t_ns / 1e9 > last_burn_s and r.t_ns / 1e9 > now_s - window_s
         ]
         newest_s = max((r.t_ns / 1e9 for r in fit), default=-1.0)
         if len(fit) < MIN_REPORTS or newest_s < now_s - 3 * self.report_interval_ticks * self.dt_s:
-            return []  # too few reports since its last impulse, or silent
-        self.checks += 1
-        t_fit = newest_s
+            return None
         state = fit_state_lvlh(
             np.array([r.t_ns / 1e9 for r in fit]),
             np.array([r.nav_pos_lvlh_m for r in fit]),
             np.array([r.nav_vel_lvlh_mps for r in fit]),
-            t_fit,
+            newest_s,
             self.flight.n_rad_s,
             pos_sigma_m=self.pos_sigma_m,
             vel_sigma_mps=self.vel_sigma_mps,
         )
+        return state, newest_s, len(fit)
+
+    def _check(
+        self,
+        agent: int,
+        tick: int,
+        t_ns: int,
+        reports: dict[int, Report],
+        send: Send,
+        window_s: float | None = None,
+    ) -> list[RunEvent] | None:
+        """One agent's check (module doc): the correction sent, ``[]`` if none is needed,
+        None if it cannot be decided now (an impulse due, too few reports: ``_fitted`` over
+        ``window_s``, default the check interval)."""
+        af = self.flight.agents[agent]
+        now_s = tick * self.dt_s
+        if any(t > now_s - self.dt_s for t in af.burn_times_s):
+            return None  # an impulse of its plan is still to come (or has just been fired)
+        window = self.every_ticks * self.dt_s if window_s is None else window_s
+        fitted = self._fitted(agent, tick, reports, window)
+        if fitted is None:
+            return None  # too few reports since its last impulse, or silent
+        self.checks += 1
+        state, t_fit, n_fit = fitted
         from_tick = tick + self.lead_ticks
         from_s = from_tick * self.dt_s
         path = path_times_s(from_s, self.options)
@@ -260,24 +557,7 @@ class StationKeeper:
         ticks, dvs = _burns(corr, self.dt_s)
         if not ticks:
             return []
-        pro = self.pros[agent]
-        version = self.next_version[agent]
-        self.next_version[agent] += 1
-        args = ReplanArgs(
-            from_tick=from_tick,
-            base=self.versions[agent],
-            version=version,
-            pro=(pro.rho_x_m, pro.rho_y_m, pro.rho_z_m, pro.alpha_rad, pro.beta_rad),
-            burn_ticks=ticks,
-            dv_lvlh_mps=dvs,
-        )
-        cid = send(agent, args)
-        self.pending[cid] = _Pending(
-            agent=agent,
-            args=args,
-            start_lvlh=tuple(float(v) for v in corr.start_lvlh),
-            delta_v_mps=corr.delta_v_mps,
-        )
+        cid, version = self._send(agent, from_tick, corr, ticks, dvs, send, STATION_KEEPING)
         self.corrections[agent] += 1
         return [
             StationKeepingIssued(
@@ -291,7 +571,7 @@ class StationKeeper:
                 delta_v_mps=corr.delta_v_mps,
                 two_impulse_mps=corr.two_impulse_mps,
                 burn_ticks=ticks,
-                fit_reports=len(fit),
+                fit_reports=n_fit,
             )
         ]
 
@@ -351,6 +631,8 @@ def build_keeper(
         pos_sigma_m=max(sigma, 1e-3),
         vel_sigma_mps=max(sigma * world.n_rad_s, 1e-6),
         obstacles=obstacles,
+        margin_m=p.margin_m,
+        execution_sigma=max(p.dv_magnitude_sigma, p.dv_direction_sigma_rad),  # as the detector's
     )
 
 

@@ -88,6 +88,7 @@ class Correction:
             bound: the convex optimum can only choose more impulse times).
         deviation_m: the predicted largest deviation from the PRO that triggered it [m].
         arrival_miss_m: the HCW miss of the PRO's position at arrival [m] (solver accuracy).
+        max_slack_m: the SCP's largest slack on the path's constraints [m] (0: every one met).
     """
 
     from_s: float
@@ -98,6 +99,7 @@ class Correction:
     two_impulse_mps: float
     deviation_m: float
     arrival_miss_m: float
+    max_slack_m: float = 0.0
 
 
 def fit_state_lvlh(
@@ -171,6 +173,37 @@ def station_keeping_correction(
     worst = float(dev.max())
     if worst <= options.tolerance_m:
         return None
+    return transfer_onto_pro(
+        state_lvlh,
+        t_state_s,
+        pro,
+        n_rad_s,
+        from_s=from_s,
+        options=options,
+        obstacles_lvlh_m=obstacles_lvlh_m,
+        obstacle_times_s=obstacle_times_s,
+        deviation_m=worst,
+    )
+
+
+def transfer_onto_pro(
+    state_lvlh: np.ndarray,
+    t_state_s: float,
+    pro: Pro,
+    n_rad_s: float,
+    *,
+    from_s: float,
+    options: StationKeepingOptions,
+    obstacles_lvlh_m: np.ndarray | None = None,
+    obstacle_times_s: np.ndarray | None = None,
+    deviation_m: float = 0.0,
+) -> Correction:
+    """The minimum-fuel transfer from the HCW coast of ``state_lvlh`` (at ``t_state_s``),
+    taken at ``from_s``, onto ``pro``'s state at ``from_s + tof_s`` (phase-matched), the
+    keep-out and the separation from ``obstacles_lvlh_m`` enforced on the path (SOCP + SCP,
+    ``planning.transfer.min_fuel_transfers``): the correction of :func:`station_keeping_correction`
+    and, from a state on the PRO, a detour that leaves it and comes back (the collision
+    avoidance of ``planning.avoidance``). ``deviation_m`` is recorded as given."""
     start = hcw_stm(n_rad_s, from_s - t_state_s) @ np.asarray(state_lvlh, dtype=float)
     t_f = from_s + options.tof_s
     target = np.asarray(pro_state_lvlh(pro, n_rad_s, t_f), dtype=float)
@@ -199,7 +232,8 @@ def station_keeping_correction(
         dv_lvlh_mps=dv,
         delta_v_mps=float(plan.delta_v_mps[0]),
         two_impulse_mps=float(two_impulse_delta_v_mps(start, target, n_rad_s, options.tof_s)),
-        deviation_m=worst,
+        deviation_m=deviation_m,
+        max_slack_m=float(plan.max_slack_m),
         arrival_miss_m=float(np.linalg.norm(arrival[:3] - target[:3])),
     )
 

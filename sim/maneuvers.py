@@ -78,6 +78,7 @@ class MissionTruth:
     time_to_complete_s: float | None = None
     h_series: list[tuple[float, float]] = field(default_factory=list)  # (t, H) every 10 s
     _active: set[tuple[str, tuple[int, ...]]] = field(default_factory=set)
+    starts: list[tuple[float, str, tuple[int, ...]]] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         self.delta_v_mps = [0.0] * self.n_agents
@@ -131,6 +132,7 @@ class MissionTruth:
                         )
                     )
         self.violations += len(now - self._active)
+        self.starts += [(t_s, kind, agents) for kind, agents in sorted(now - self._active)]
         self._active = now
         return events if self.report_events else []
 
@@ -146,6 +148,12 @@ class MissionTruth:
             "keep_out_m": self.keep_out_m,
             "separation_bound_m": self.min_separation_m,
             "safe_set_violations": self.violations,
+            # when each started, and of whom (flown plans only: the fixed-PRO summaries stay)
+            **(
+                {"violation_starts": [[t, k, list(a)] for t, k, a in self.starts]}
+                if self.report_events
+                else {}
+            ),
         }
 
 

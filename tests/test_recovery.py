@@ -176,16 +176,21 @@ def test_recovery_key_defaults_on_and_round_trips() -> None:
     s = load_scenario(ROOT / "scenarios" / "short.toml")
     assert s.recovery == RecoveryConfig(enabled=True, check_passivation=True, replan=False)
     d = scenario_to_dict(s)
-    assert d["recovery"] == {"enabled": True, "check_passivation": True}
+    assert d["recovery"] == {"enabled": True, "check_passivation": True, "avoid_collisions": True}
     assert scenario_from_dict(d) == s
     off = dataclasses.replace(s, recovery=RecoveryConfig(enabled=False))
     assert scenario_from_dict(scenario_to_dict(off)) == off
     old = {k: v for k, v in d.items() if k != "recovery"}  # as written before 2026-12-24
     assert scenario_from_dict(old).recovery == RecoveryConfig(
-        enabled=False, check_passivation=False
+        enabled=False, check_passivation=False, avoid_collisions=False
     )
     assert scenario_from_dict({**old, "recovery": {"enabled": True}}).recovery == RecoveryConfig(
-        enabled=True, check_passivation=False
+        enabled=True, check_passivation=False, avoid_collisions=False
+    )
+    # written on 2026-12-24 before collision avoidance: it ran without detours
+    noon = {**old, "recovery": {"enabled": True, "check_passivation": True}}
+    assert scenario_from_dict(noon).recovery == RecoveryConfig(
+        enabled=True, check_passivation=True, avoid_collisions=False
     )
 
 

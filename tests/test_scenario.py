@@ -342,6 +342,7 @@ BAD_CASES: list[tuple[str, Any, str | None]] = [
     ("recovery.enabled", 1, None),
     ("recovery.replan", "yes", None),
     ("recovery.check_passivation", 0, None),
+    ("recovery.avoid_collisions", "yes", None),
     ("recovery.replan_lead_s", 0.0, None),
     ("recovery.replan_attempts", -1, None),
     ("recovery.bias_windows", 0, None),

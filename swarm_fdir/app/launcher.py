@@ -449,6 +449,15 @@ def recovery_lines(summary: dict) -> list[str]:
         lines.append(text if a.get("executed", True) else f"{text} ({_not_executed(a, summary)})")
     if len(actions) > RECOVERY_LINES:
         lines.append(f"recovery: {len(actions) - RECOVERY_LINES} more actions (events.jsonl)")
+    avoidance = block.get("avoidance") or {}
+    flown, declined = sum(avoidance.get("adopted") or []), avoidance.get("declined", 0)
+    if flown or declined:
+        dv = float(avoidance.get("delta_v_total_mps") or 0.0)
+        lines.append(
+            f"recovery: collision avoidance: {flown} detour(s) flown ({dv:.3g} m/s), "
+            f"{declined} declined (its own execution error would drift more than it buys; "
+            "events.jsonl)"
+        )
     found = summary.get("faults_injected") or any(
         a.get("alarms") for a in summary.get("agents") or [] if isinstance(a, dict)
     )

@@ -11,6 +11,7 @@ import contextlib
 import errno
 import fcntl
 import json
+import math
 import os
 import shutil
 from pathlib import Path
@@ -419,6 +420,24 @@ def belief_figures(h_truth: object, h_ground: object) -> tuple[float | None, flo
     return abs(h_ground - h_truth) / h_truth, max(0.0, (h_truth - h_ground) / h_truth)
 
 
+def violations_after_alarm(mission: dict, ground: dict) -> int:
+    """The truth's safe-set violations that started once the ground had raised an alarm on one
+    of the agents in it: what recovery could act on (a fault that drives its agent into the
+    keep-out before it is detected is the detection's delay, not a recovery's failure; the
+    total stays ``safe_set_violations``)."""
+    alarms = (ground.get("detector") or {}).get("alarms") or {}
+    first = {
+        int(agent): min(float(a.get("t_s", math.inf)) for a in rows)
+        for agent, rows in alarms.items()
+        if rows
+    }
+    return sum(
+        1
+        for t_s, _, agents in mission.get("violation_starts") or []
+        if any(first.get(int(a), math.inf) <= float(t_s) for a in agents)
+    )
+
+
 def mission_block(sim: dict, ground: dict, scenario) -> dict:
     """The summary's ``mission`` block (docs/planning.md, "Outputs"): the true and believed
     final H, the belief error and optimism (:func:`belief_figures`), the completion time, fuel,
@@ -443,6 +462,11 @@ def mission_block(sim: dict, ground: dict, scenario) -> dict:
         "keep_out_m": m.get("keep_out_m"),
         "separation_bound_m": m.get("separation_bound_m"),
         "safe_set_violations": m.get("safe_set_violations", 0),
+        **(
+            {"safe_set_violations_after_alarm": violations_after_alarm(m, ground)}
+            if "violation_starts" in m
+            else {}
+        ),
         "agents": [{"id": i, "delta_v_mps": v} for i, v in enumerate(dv)],
         "commands": ground.get("commands"),
         # ``[planning] station_keeping_s``: the corrections and their fuel (per agent, total)

@@ -84,11 +84,12 @@ digest, as before they existed; :func:`scenario_from_dict` fills them back in.""
 
 
 _RECOVERY_AS_WRITTEN: Final[Mapping[str, object]] = MappingProxyType(
-    {"enabled": False, "check_passivation": False}
+    {"enabled": False, "check_passivation": False, "avoid_collisions": False}
 )
 """What a resolved dict without these ``recovery`` keys ran: until 2026-12-24 recovery was off by
-default and the section (then ``check_passivation``) was written only when set. Their defaults
-are now on, so a dict written since always carries them, and an older one reads as it ran."""
+default and the section (then ``check_passivation``) was written only when set; collision
+avoidance came that evening. Their defaults are now on, so a dict written since always carries
+them, and an older one reads as it ran."""
 
 
 def _drop_defaults(table: dict[str, Any], defaults: Mapping[str, object]) -> dict[str, Any]:

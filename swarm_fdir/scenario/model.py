@@ -576,6 +576,13 @@ class RecoveryConfig:
         bias_windows: the navigation-bias estimate the ground uplinks is the position residual
             averaged over the alarm's newest this many report windows from its evidence time
             (1: the newest window's alone, as before).
+        avoid_collisions: with ``enabled`` and a flown plan (``[planning] pros`` not
+            ``fixed``): each healthy agent whose coast comes within the separation bound plus
+            the station-keeping tolerance of an agent identified with an orbit-actuator fault
+            (its coast from its newest report) is sent a detour back onto its own PRO, flown
+            only if its own execution error would drift less than it buys, then checked once
+            and corrected (``planning.avoidance``, docs/fdir.md "Collision avoidance"). A
+            resolved dict without the key (written before 2026-12-24, evening) ran without.
     """
 
     enabled: bool = True
@@ -585,6 +592,7 @@ class RecoveryConfig:
     replan_start: str = "report"
     check_passivation: bool = True
     bias_windows: int = 1
+    avoid_collisions: bool = True
 
 
 @dataclass(frozen=True, kw_only=True)

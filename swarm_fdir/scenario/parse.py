@@ -290,6 +290,7 @@ _RECOVERY_KEYS: Final = (
     "replan_start",
     "check_passivation",
     "bias_windows",
+    "avoid_collisions",
 )
 _PLANNING_KEYS: Final = (
     "pros",
@@ -768,7 +769,7 @@ def _parse_recovery(t: _Table) -> RecoveryConfig:
     """The optional ``[recovery]`` table (docs/scenario.md)."""
     d = RecoveryConfig()
     flags = {}
-    for name in ("enabled", "replan", "check_passivation"):
+    for name in ("enabled", "replan", "check_passivation", "avoid_collisions"):
         value = t.raw(name, getattr(d, name))
         if not isinstance(value, bool):
             raise t.fail(name, value, "must be true or false")
