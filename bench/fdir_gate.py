@@ -307,6 +307,12 @@ def score(results: list[dict]) -> dict:
         "safe_set_violations": sum(m.get("safe_set_violations") or 0 for m in missions)
         if missions
         else None,
+        # of those, the ones that started once an agent in them had an alarm (recovery's share)
+        "safe_set_violations_after_alarm": sum(
+            m.get("safe_set_violations_after_alarm") or 0 for m in missions
+        )
+        if missions
+        else None,
         "min_separation_m": min(
             (m["min_separation_m"] for m in missions if m.get("min_separation_m") is not None),
             default=math.nan,

@@ -202,6 +202,11 @@ class Detector(Protocol):
         predicted), or None without evidence: a quarantine's weight is its inverse."""
         ...
 
+    def range_ratio(self, agent: int, since_t_ns: int) -> float | None:
+        """The factor ``agent``'s claimed image ranges say it books its information by from
+        ``since_t_ns`` on (a consistent liar's ``g``), or None without evidence."""
+        ...
+
     def note_nav_correction(self, agent: int, t_ns: int) -> None:
         """``agent`` acked a navigation correction (``NavCorrection``) sent at ``t_ns``: it was
         executed by then (the reported position moved without its velocity)."""
@@ -619,17 +624,15 @@ class GroundCore(CoreOutputs):
         if d.action not in (APPLY, UNDO):
             return True, 0.0, ()  # recovered: the correction stays, nothing to send
         if d.policy is Recovery.QUARANTINE:
-            gain = self.detector.information_ratio(d.agent, d.evidence_t_ns) if on else None
+            gain = self._lie_factor(d.agent, d.evidence_t_ns) if on else None
             weight = min(1.0, 1.0 / gain) if gain is not None and gain > 0 else 0.0
-            retracted = self.map.quarantine(d.agent, d.evidence_t_ns, weight) if on else 0.0
+            retracted = self.map.quarantine(d.agent, d.since_t_ns, weight) if on else 0.0
             if on and gain is None:  # nothing to weigh it by yet: 0 until there is
                 self.provisional_weight[d.agent] = d
             if not on:
                 self.provisional_weight.pop(d.agent, None)
                 self.map.release(d.agent)
-            args = QuarantineSource(
-                source=d.agent, since_t_ns=d.evidence_t_ns, on=on, weight=weight
-            )
+            args = QuarantineSource(source=d.agent, since_t_ns=d.since_t_ns, on=on, weight=weight)
             peers = [i for i in range(self.n_agents) if i != d.agent]
             cids = tuple(self.send_command(i, args) for i in peers)
             # with re-plans: its camera no longer counts for the ground, so the others are
@@ -692,6 +695,26 @@ class GroundCore(CoreOutputs):
         self.nav_correction_m[agent] = bias
         return bias
 
+    def _lie_factor(self, agent: int, since_t_ns: int) -> float | None:
+        """By how much ``agent`` books its information from ``since_t_ns`` on (a quarantine's
+        weight is ``min(1, 1/g)``): the larger of its reported over predicted information
+        (``information_ratio``) and the factor its claimed ranges say (``range_ratio``), or
+        None with neither. The first rests on the shadow's prediction of what the camera
+        gains, which close in can be off several times either way (suite case 2307: a x2.8
+        consistent liar's read 1.4 at its alarm, so its quarantine kept half its lies, the
+        ground 7 % optimistic); the second on the predicted mean range alone (2.86 there). A
+        liar of ``H_i`` alone (honest rows and ranges) reads ~1 on both: its rows keep their
+        weight."""
+        gains = [
+            g
+            for g in (
+                self.detector.information_ratio(agent, since_t_ns),
+                self.detector.range_ratio(agent, since_t_ns),
+            )
+            if g is not None
+        ]
+        return max(gains) if gains else None
+
     def _reweigh(self, t_ns: int) -> None:
         """Quarantines applied with no evidence of the source's worth (an alarm from a refused
         claim: no report window since its evidence time) count its later information at 0
@@ -703,15 +726,13 @@ class GroundCore(CoreOutputs):
         report, lost the swarm every honest row it shared (``short.toml``, a x3 liar from 0 s:
         the ground's final H 20.5 against 1.54 without recovery)."""
         for agent, d in sorted(self.provisional_weight.items()):
-            gain = self.detector.information_ratio(agent, d.evidence_t_ns)
+            gain = self._lie_factor(agent, d.evidence_t_ns)
             if gain is None or gain <= 0.0:
                 continue
             del self.provisional_weight[agent]
             weight = min(1.0, 1.0 / gain)
-            restored = -self.map.quarantine(agent, d.evidence_t_ns, weight)
-            args = QuarantineSource(
-                source=agent, since_t_ns=d.evidence_t_ns, on=True, weight=weight
-            )
+            restored = -self.map.quarantine(agent, d.since_t_ns, weight)
+            args = QuarantineSource(source=agent, since_t_ns=d.since_t_ns, on=True, weight=weight)
             cids = tuple(self.send_command(i, args) for i in range(self.n_agents) if i != agent)
             self._log_action(
                 _action(
@@ -952,5 +973,6 @@ def _action(d: Decision, t_ns: int, action: str, **fields: object) -> RecoveryAc
         policy=d.policy.value,
         action=action,
         evidence_t_s=d.evidence_t_ns / 1e9,
+        since_t_s=d.since_t_ns / 1e9,
         **fields,  # type: ignore[arg-type]
     )

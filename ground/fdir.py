@@ -121,6 +121,7 @@ from swarm_fdir.scenario import (  # one list of fault types, in the schema's or
     FAULT_TYPES,
     Scenario,
 )
+from swarm_fdir.scenario.faults import SPURIOUS_REPORT
 from swarm_fdir.wire.schema import Report
 from swarm_fdir.wire.telemetry import FdirWindow, NominalCost, Telemetry
 
@@ -744,7 +745,9 @@ class FdirDetector:
         if kind is None:
             return Detected()
         fault_type = st.machine.type
-        detail = {"evidence": cause, "refused": count}
+        detail: dict = {"evidence": cause, "refused": count}
+        if fault_type == SPURIOUS:  # a liar proven now may have lied, unproven, before
+            detail["onset_t_s"] = self.onset_ns(agent, t_ns) / 1e9
         if kind == "alarm_raised":
             st.alarm = {
                 "t_s": t_ns / 1e9,
@@ -819,6 +822,23 @@ class FdirDetector:
         if rows:
             return sum(d for d, _ in rows) / predicted if predicted > 0 else None
         return self._share_ratio(agent, since_t_ns)
+
+    def range_ratio(self, agent: int, since_t_ns: int) -> float | None:
+        """The factor by which the agent's claimed image ranges say it books its information,
+        from its report windows ending at or after ``since_t_ns``: ``exp(-2 mean L)`` of the
+        range test's ``L = ln(claimed / predicted mean range)`` (``range_log_ratio``;
+        ``ground.features``). A consistent liar books ``g`` times what it saw with ranges as if
+        ``sqrt g`` closer (``1/d^2`` weighs the information), so ``L = -ln(sqrt g)`` and this
+        is ``g``; a healthy agent or a liar of ``H_i`` alone reads ~1 (healthy ``|L|`` within a
+        few per cent where ``dH / dH_pred`` spans 0.01-8 close in, docs/fdir.md "The range
+        test"). None without a window that has the statistic."""
+        st = self.state[agent]
+        ls = [
+            w.features["range_log_ratio"]
+            for w in st.windows
+            if w.t_ns >= since_t_ns and "range_log_ratio" in w.features
+        ]
+        return math.exp(-2.0 * sum(ls) / len(ls)) if ls else None
 
     def _share_ratio(self, agent: int, since_t_ns: int) -> float | None:
         """:meth:`information_ratio` from the agent's own held shares (its docstring)."""
@@ -905,6 +925,31 @@ class FdirDetector:
             candidates=window_candidates(feats),
         )
 
+    def onset_ns(self, agent: int, evidence_t_ns: int) -> int:
+        """When the evidence of an alarm at ``evidence_t_ns`` began: the start of the earliest
+        of the agent's windows in the unbroken run of *suspect* windows that ends at it (the
+        window before it ends there; ``evidence_t_ns`` itself without one).
+
+        A window is suspect when it shows more progress than predicted -- ``H_m`` over its
+        threshold on the improved side, a sequential test of that side still positive
+        (``gain_seq_s``, ``range_seq_s``: Page's change-point estimate is where a CUSUM last
+        left zero), or a spurious-report signature; an unanchored window (no ``H_m``) neither
+        breaks the run nor starts it; the run never reaches back past the agent's previous
+        alarm. A liar found late (ten windows of a x2.8 liar under a wide threshold, suite
+        case 2307) lied from the run's start, not from the deciding window: a quarantine that
+        retracts only from the evidence time keeps every earlier lie fused (``ground.core``,
+        ``RecoveryDecision.since_t_ns``)."""
+        st = self.state[agent]
+        floor = max(  # the previous alarms' ends (the open one's is this one)
+            (
+                round(float(a.get("cleared_t_s") or a["t_s"]) * 1e9)
+                for a in st.alarms
+                if a is not st.alarm
+            ),
+            default=-1,
+        )
+        return evidence_onset_ns(st.windows, evidence_t_ns, floor)
+
     # ------------------------------------------------------------------ decisions
     def _decide(self, agent: int, w: Window, now_ns: int | None = None) -> list[FdirEvent]:
         """Step the agent's alarm state machine (``ground.alarms``) with window ``w``, evaluated
@@ -929,6 +974,8 @@ class FdirDetector:
             "metric": w.metric,
             "threshold": w.threshold,
         }
+        if kind != "alarm_cleared" and fault_type == SPURIOUS:  # a quarantine's span
+            detail["onset_t_s"] = self.onset_ns(agent, w.t_ns) / 1e9
         if kind == "alarm_raised":
             st.alarm = {
                 "t_s": now_ns / 1e9,
@@ -947,6 +994,39 @@ class FdirDetector:
             st.alarm["cleared_t_s"] = now_ns / 1e9
             st.alarm = None
         return [event(kind, now_ns, agent, str(fault_type), **detail)]
+
+
+SPURIOUS = SPURIOUS_REPORT.name
+"""The type whose alarm events carry the evidence's onset (a quarantine retracts from it)."""
+
+
+def evidence_onset_ns(windows: list[Window], evidence_t_ns: int, floor_ns: int = -1) -> int:
+    """The start of the earliest window of the unbroken run of suspect windows (``_suspect``)
+    that ends with the one at ``evidence_t_ns`` (``FdirDetector.onset_ns``): walking back from
+    it, an unanchored window (no ``H_m``, or its psi snapshot not at the ground) is passed over,
+    the first healthy one ends the run, and no window starting before ``floor_ns`` joins it;
+    ``evidence_t_ns`` itself when the run is empty. A window starts where the one before it
+    ends (report times)."""
+    onset = evidence_t_ns
+    ws = [w for w in windows if w.t_ns <= evidence_t_ns]
+    for i in range(len(ws) - 1, 0, -1):
+        w = ws[i]
+        if ws[i - 1].t_ns < floor_ns:
+            break
+        if w.metric is None or w.features.get("anchored", 1.0) == 0.0:
+            continue  # unanchored: no H test (the alarm machine's rule R0), the run goes on
+        if not _suspect(w):
+            break
+        onset = ws[i - 1].t_ns
+    return onset
+
+
+def _suspect(w: Window) -> bool:
+    """Whether window ``w`` shows more progress than predicted (``FdirDetector.onset_ns``)."""
+    f = w.features
+    exceeded = w.metric is not None and w.metric > w.threshold and w.performance == "improved"
+    sequential = f.get("gain_seq_s", 0.0) > 0.0 or f.get("range_seq_s", 0.0) > 0.0
+    return exceeded or sequential or SPURIOUS in w.candidates
 
 
 def build_detector(public_scenario: Scenario, world: World) -> FdirDetector:

@@ -21,6 +21,7 @@ Pure: standard library, the run-event base, the alarm events and the fault regis
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 from swarm_fdir.ground.alarms import FdirEvent
@@ -47,7 +48,9 @@ class RecoveryAction(RunEvent, kind="recovery_action"):
             ``"recovered"`` (the alarm cleared after a correction that stays) or ``"reweigh"``
             (a quarantine applied before any evidence of the source's worth, weighed once
             there is: ``ground.core``).
-        evidence_t_s: the alarm's evidence time [s] (a quarantine retracts what came after).
+        evidence_t_s: the alarm's evidence time [s].
+        since_t_s: from when a quarantine retracts the source's information [s]: the
+            evidence's onset (``FdirDetector.onset_ns``; the evidence time without one).
         executed: whether the ground carried it out itself (a quarantine of its own map);
             ``False``: it needs a command to the agent.
         retracted_information: information taken out of the ground's map (quarantine apply).
@@ -61,6 +64,7 @@ class RecoveryAction(RunEvent, kind="recovery_action"):
     policy: str
     action: str
     evidence_t_s: float
+    since_t_s: float = 0.0
     executed: bool = False
     retracted_information: float = 0.0
     command_ids: tuple[int, ...] = ()
@@ -103,6 +107,14 @@ class Decision:
     policy: Recovery
     action: str
     evidence_t_ns: int
+    onset_t_ns: int | None = None  # when the evidence began (``FdirDetector.onset_ns``)
+
+    @property
+    def since_t_ns(self) -> int:
+        """From when a quarantine retracts the source's information: the evidence's onset
+        where the detector estimated one (a liar found late lied from there), else the
+        evidence time."""
+        return self.evidence_t_ns if self.onset_t_ns is None else self.onset_t_ns
 
 
 def policy_of(fault_type: str | None) -> Recovery | None:
@@ -127,14 +139,22 @@ class RecoveryPlanner:
             del self.active[ev.agent]
             kept = ev.kind == "alarm_cleared" and current.policy in KEPT_ON_CLEAR
             action = RECOVERED if kept else UNDO
-            out.append(
-                Decision(current.agent, current.type, current.policy, action, current.evidence_t_ns)
-            )
+            out.append(dataclasses.replace(current, action=action))
         if ev.kind in ("alarm_raised", "fault_identified", "fault_revised"):
             policy = policy_of(ev.type)
             if policy is not None and ev.agent not in self.active:
                 evidence_s = float(ev.detail.get("evidence_t_s", ev.t_ns / 1e9))
-                decision = Decision(ev.agent, str(ev.type), policy, APPLY, round(evidence_s * 1e9))
+                onset_s = ev.detail.get("onset_t_s")
+                decision = Decision(
+                    ev.agent,
+                    str(ev.type),
+                    policy,
+                    APPLY,
+                    round(evidence_s * 1e9),
+                    None
+                    if onset_s is None
+                    else min(round(float(onset_s) * 1e9), round(evidence_s * 1e9)),
+                )
                 self.active[ev.agent] = decision
                 out.append(decision)
         return out

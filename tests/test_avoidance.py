@@ -167,28 +167,57 @@ def test_bad_bounds_are_refused() -> None:
         _detour(threat[:-1])
 
 
-def _suite_case_2316(tmp_path, avoid: bool) -> tuple[list[dict], dict]:  # noqa: ANN001
-    """Suite case 2316 (5 agents, assigned PROs, 0.5 m Gauss-Markov navigation error) with its
-    orbit-actuator fault on agent 2 from 2,280 s, recovery on, detours on or off."""
+def _load_gate():  # noqa: ANN202
+    """``bench/fdir_gate.py`` as a module (its suite cases' planning overrides)."""
     import importlib.util
     from pathlib import Path
-
-    import swarm_fdir
-    from swarm_fdir.scenario import apply_overrides, parse_scenario
-    from swarm_fdir.studies import suite
-    from tests.e2e_util import GAUSS_MARKOV_NAV
 
     root = Path(__file__).resolve().parents[1]
     spec = importlib.util.spec_from_file_location("fdir_gate", root / "bench" / "fdir_gate.py")
     assert spec is not None and spec.loader is not None
     gate = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(gate)
+    return gate
+
+
+def _case_2316_doc(avoid: bool) -> dict:
+    """Suite case 2316 (5 agents, assigned PROs, 0.5 m Gauss-Markov navigation error) with its
+    orbit-actuator fault on agent 2 from 2,280 s, recovery on, detours on or off."""
+    from swarm_fdir.scenario import apply_overrides
+    from swarm_fdir.studies import suite
+    from tests.e2e_util import GAUSS_MARKOV_NAV
+
     doc = suite.scenario_doc(suite.case(2316, "orbit_actuator", duration_orbits=1.0))
-    doc = apply_overrides(doc, gate.planning_overrides(doc, "assigned"))
-    doc = apply_overrides(doc, {**GAUSS_MARKOV_NAV, "recovery.avoid_collisions": avoid})
-    s = parse_scenario(doc, base_dir=Path("."))
+    doc = apply_overrides(doc, _load_gate().planning_overrides(doc, "assigned"))
+    return apply_overrides(doc, {**GAUSS_MARKOV_NAV, "recovery.avoid_collisions": avoid})
+
+
+def _suite_case_2316(tmp_path, avoid: bool) -> tuple[list[dict], dict]:  # noqa: ANN001
+    """:func:`_case_2316_doc` run in-process: ``(events, summary)``."""
+    from pathlib import Path
+
+    import swarm_fdir
+    from swarm_fdir.scenario import parse_scenario
+
+    s = parse_scenario(_case_2316_doc(avoid), base_dir=Path("."))
     res = swarm_fdir.run(s, out=tmp_path, in_process=True, no_viz=True, force=True)
     return res.events, res.summary
+
+
+@pytest.mark.slow
+@pytest.mark.gate
+def test_a_detour_is_the_same_as_processes(tmp_path) -> None:  # noqa: ANN001
+    """Case 2316 with its detour as separate processes over Zenoh and in-process: the same
+    events (the detour, its execution once, its adoption, the check after it) and summary."""
+    from swarm_fdir.app.outputs import comparable
+    from swarm_fdir.studies.campaign import to_toml
+    from tests.e2e_util import run_both_ways
+
+    scn = tmp_path / "case2316.toml"
+    scn.write_text(to_toml(_case_2316_doc(True)))
+    (ev_a, s_a), (ev_b, s_b) = run_both_ways(scn, tmp_path)
+    assert [e["agent"] for e in ev_a if e["kind"] == "collision_avoidance_adopted"] == [4]
+    assert ev_a == ev_b and comparable(s_a) == comparable(s_b)
 
 
 def test_a_neighbour_in_the_passivated_agents_way_is_detoured_and_trimmed(tmp_path) -> None:  # noqa: ANN001

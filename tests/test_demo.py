@@ -97,6 +97,11 @@ def test_the_headline_says_what_the_recovery_did() -> None:
         "recovery: undo quarantine of agent 1 (spurious_report) at 3000 s, commands NOT delivered",
         "recovery: apply re-task of agent 2 (pointing_actuator) at 4000 s (recorded, not executed)",
     ]
+    onset = action | {"evidence_t_s": 2100.0, "since_t_s": 1980.0}  # a liar found late
+    assert recovery_lines({"recovery": {"actions": [onset]}})[0] == (
+        "recovery: apply quarantine of agent 1 (spurious_report) at 2101 s, retracted from"
+        " 1980 s, commands delivered in 4 s"
+    )
     many = {"recovery": {"actions": [action] * (RECOVERY_LINES + 2)}}
     assert recovery_lines(many)[-1] == "recovery: 2 more actions (events.jsonl)"
     quiet = {"recovery": {"actions": []}, "faults_injected": [{"agent": 0}]}

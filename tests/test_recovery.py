@@ -244,7 +244,8 @@ def test_a_liar_is_quarantined_on_the_ground_and_in_every_peer(tmp_path, drop: f
     events, cores = _liar_run(tmp_path, True, drop)
     (apply,) = [e for e in events if e["kind"] == "recovery_action"]
     assert (apply["agent"], apply["policy"], apply["action"]) == (1, "quarantine", "apply")
-    since_ns = round(apply["evidence_t_s"] * 1e9)
+    since_ns = round(apply["since_t_s"] * 1e9)  # the evidence's onset (test_quarantine_span)
+    assert since_ns <= round(apply["evidence_t_s"] * 1e9)
     ground = cores[keys.GROUND].map
     assert ground.quarantined.keys() == {1}
     # honest H_ground: the liar's rows after the evidence time count at the weight only

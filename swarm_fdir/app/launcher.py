@@ -439,6 +439,14 @@ def recovery_lines(summary: dict) -> list[str]:
         t_s = float(a.get("t_ns") or 0) / 1e9
         text = f"recovery: {a.get('action')} {a.get('policy')} of agent {a.get('agent')}"
         text += f" ({a.get('type')}) at {t_s:.0f} s"
+        since, evidence = a.get("since_t_s"), a.get("evidence_t_s")
+        if (  # a liar found late: what it fused from the evidence's onset on is retracted
+            a.get("action") == "apply"
+            and isinstance(since, int | float)
+            and isinstance(evidence, int | float)
+            and since < evidence
+        ):
+            text += f", retracted from {since:.0f} s"
         if a.get("command_ids"):
             delay = a.get("delivery_delay_s")
             text += (

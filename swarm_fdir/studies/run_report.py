@@ -497,6 +497,10 @@ def write_index(summary: dict, out_dir: Path, agent: int, t_used: float) -> Path
             f"{_num(m.get('min_separation_m'))} / {_num(m.get('min_target_distance_m'))}"
         )
         facts["safe-set violations (truth)"] = m.get("safe_set_violations")
+        if "safe_set_violations_after_alarm" in m:  # what recovery could act on
+            facts["of which after an alarm on an agent in them"] = m.get(
+                "safe_set_violations_after_alarm"
+            )
     if "poi_check" in summary:
         pc = summary["poi_check"]
         facts["POIs no camera position can see"] = (
