@@ -207,6 +207,11 @@ class Detector(Protocol):
         ``since_t_ns`` on (a consistent liar's ``g``), or None without evidence."""
         ...
 
+    def image_ratio(self, agent: int, since_t_ns: int, before_t_ns: int) -> float | None:
+        """The factor ``agent`` books each image by from ``since_t_ns`` on, against its own
+        windows up to ``before_t_ns`` (a count liar's ``g``), or None without a baseline."""
+        ...
+
     def note_nav_correction(self, agent: int, t_ns: int) -> None:
         """``agent`` acked a navigation correction (``NavCorrection``) sent at ``t_ns``: it was
         executed by then (the reported position moved without its velocity)."""
@@ -624,7 +629,7 @@ class GroundCore(CoreOutputs):
         if d.action not in (APPLY, UNDO):
             return True, 0.0, ()  # recovered: the correction stays, nothing to send
         if d.policy is Recovery.QUARANTINE:
-            gain = self._lie_factor(d.agent, d.evidence_t_ns) if on else None
+            gain = self._lie_factor(d.agent, d.evidence_t_ns, d.since_t_ns) if on else None
             weight = min(1.0, 1.0 / gain) if gain is not None and gain > 0 else 0.0
             retracted = self.map.quarantine(d.agent, d.since_t_ns, weight) if on else 0.0
             if on and gain is None:  # nothing to weigh it by yet: 0 until there is
@@ -695,21 +700,25 @@ class GroundCore(CoreOutputs):
         self.nav_correction_m[agent] = bias
         return bias
 
-    def _lie_factor(self, agent: int, since_t_ns: int) -> float | None:
+    def _lie_factor(self, agent: int, since_t_ns: int, onset_t_ns: int) -> float | None:
         """By how much ``agent`` books its information from ``since_t_ns`` on (a quarantine's
-        weight is ``min(1, 1/g)``): the larger of its reported over predicted information
-        (``information_ratio``) and the factor its claimed ranges say (``range_ratio``), or
-        None with neither. The first rests on the shadow's prediction of what the camera
-        gains, which close in can be off several times either way (suite case 2307: a x2.8
+        weight is ``min(1, 1/g)``): the largest of its reported over predicted information
+        (``information_ratio``), the factor its claimed ranges say (``range_ratio``) and the
+        factor its claimed images say against its own windows before the evidence's onset
+        (``image_ratio``: a count liar, whose ranges are honest), or None with none (each
+        needs two windows from the evidence on: until then the quarantine waits at weight 0,
+        ``_reweigh``). The first rests on the shadow's prediction of what the camera gains,
+        which close in can be off several times either way (suite case 2307: a x2.8
         consistent liar's read 1.4 at its alarm, so its quarantine kept half its lies, the
-        ground 7 % optimistic); the second on the predicted mean range alone (2.86 there). A
-        liar of ``H_i`` alone (honest rows and ranges) reads ~1 on both: its rows keep their
-        weight."""
+        ground 7 % optimistic); the second on the predicted mean range alone (2.86 there);
+        the third on the agent's own healthy windows as its baseline. A liar of ``H_i`` alone
+        (honest rows, ranges and counts) reads ~1 on all three: its rows keep their weight."""
         gains = [
             g
             for g in (
                 self.detector.information_ratio(agent, since_t_ns),
                 self.detector.range_ratio(agent, since_t_ns),
+                self.detector.image_ratio(agent, since_t_ns, onset_t_ns),
             )
             if g is not None
         ]
@@ -726,7 +735,7 @@ class GroundCore(CoreOutputs):
         report, lost the swarm every honest row it shared (``short.toml``, a x3 liar from 0 s:
         the ground's final H 20.5 against 1.54 without recovery)."""
         for agent, d in sorted(self.provisional_weight.items()):
-            gain = self._lie_factor(agent, d.evidence_t_ns)
+            gain = self._lie_factor(agent, d.evidence_t_ns, d.since_t_ns)
             if gain is None or gain <= 0.0:
                 continue
             del self.provisional_weight[agent]

@@ -125,6 +125,9 @@ from swarm_fdir.scenario.faults import SPURIOUS_REPORT
 from swarm_fdir.wire.schema import Report
 from swarm_fdir.wire.telemetry import FdirWindow, NominalCost, Telemetry
 
+MIN_WINDOWS_AFTER = 2  # report windows from the evidence on that measure a quarantine's weight
+MIN_SHARES_AFTER = 2  # shares after the evidence a share-based weight needs (one straddles it)
+IMAGE_BASELINE_WINDOWS = 5  # an agent's own healthy windows a claimed-image ratio is scaled by
 GUARD_FRACTION = 1e-12
 UNEXPECTED_FRACTION = 0.5  # guarded window: progress above this share of a typical window counts
 CALIBRATION_WINDOWS = 10  # healthy windows whose sensor ratio gives an agent's camera calibration
@@ -180,6 +183,8 @@ class FdirDetector:
         self.last_report_tick: list[int] = [0] * self.n
         # per agent, per window: (report t_ns, information booked, information predicted)
         self.gain_track: list[list[tuple[int, float, float]]] = [[] for _ in range(self.n)]
+        # per agent, per window: (report t_ns, images claimed, images the shadow predicts)
+        self.image_track: list[list[tuple[int, float, float]]] = [[] for _ in range(self.n)]
         # the geometry proofs of an impossible claim (fdir.claim_proofs = "geometry", issue 36)
         self.geometry_proofs = scenario.fdir.claim_proofs == "geometry"
         self.gain_sequential = scenario.fdir.improved_test == "sequential"  # full evidence only
@@ -239,6 +244,10 @@ class FdirDetector:
         booked = report.gain_sum - (prev.gain_sum if prev else 0.0)
         predicted = self.shadow.predicted_gain(agent, tick_a, tick_b)
         self.gain_track[agent].append((report.t_ns, booked, predicted))
+        images = float(report.n_obs - (prev.n_obs if prev else 0))
+        self.image_track[agent].append(
+            (report.t_ns, images, self.shadow.predicted_images(agent, tick_a, tick_b))
+        )
         self._fuse_named_shares(agent, report)
         self._share_check(agent, view.reports[agent], window)
         if self.task_mode:
@@ -808,7 +817,10 @@ class FdirDetector:
         gained from ``since_t_ns`` on over what its shadow predicts for the same windows. A
         consistent liar books ``g`` times what it saw (and fakes its ranges to match, so its
         sensor ratio stays 1): ratio ``g``; a liar that only inflates ``H_i`` books what it saw:
-        ratio 1. ``None``: no prediction to compare with.
+        ratio 1. ``None``: no prediction to compare with, or a single window so far (the
+        deciding window of a proof may hold one lying tick: suite case 2300, a x4.3 count
+        liar weighed 0.885 from it, the ground 7.8 % optimistic; the quarantine then waits,
+        weight 0, for :data:`MIN_WINDOWS_AFTER` windows: ``ground.core``'s re-weigh).
 
         Without a report window since ``since_t_ns`` (every report of the agent refused: a
         claim beyond physics, ``ground.alarms.INFLATED_CLAIM_CAUSES``), its own shares say
@@ -819,8 +831,10 @@ class FdirDetector:
         what it saw (ratio 1), a consistent or count liar ``g`` times it."""
         rows = [(d, p) for t, d, p in self.gain_track[agent] if t >= since_t_ns]
         predicted = sum(p for _, p in rows)
-        if rows:
+        if len(rows) >= MIN_WINDOWS_AFTER:
             return sum(d for d, _ in rows) / predicted if predicted > 0 else None
+        if rows:
+            return None  # one window: not yet a measurement (``MIN_WINDOWS_AFTER``)
         return self._share_ratio(agent, since_t_ns)
 
     def range_ratio(self, agent: int, since_t_ns: int) -> float | None:
@@ -838,17 +852,45 @@ class FdirDetector:
             for w in st.windows
             if w.t_ns >= since_t_ns and "range_log_ratio" in w.features
         ]
-        return math.exp(-2.0 * sum(ls) / len(ls)) if ls else None
+        return math.exp(-2.0 * sum(ls) / len(ls)) if len(ls) >= MIN_WINDOWS_AFTER else None
+
+    def image_ratio(self, agent: int, since_t_ns: int, before_t_ns: int) -> float | None:
+        """The factor by which the agent books each image, from its report windows ending at
+        or after ``since_t_ns``: the images it claims over those its shadow predicts, divided
+        by the same ratio of its windows that end at or before ``before_t_ns`` (its own
+        healthy baseline: close in a healthy camera a metre off its plan sees up to 2.8 times
+        the predicted images for a dozen windows, docs/fdir-results.md "the count test"). A
+        count liar books every image ``g`` times, ranges and information alike (its range
+        ratio reads 1): this is ``g``. None with fewer than :data:`IMAGE_BASELINE_WINDOWS`
+        baseline windows or no predicted image on either side."""
+        rows = self.image_track[agent]
+        after = [(c, p) for t, c, p in rows if t >= since_t_ns]
+        base = [(c, p) for t, c, p in rows if t <= before_t_ns]
+        pred_after, pred_base = sum(p for _, p in after), sum(p for _, p in base)
+        if (
+            len(base) < IMAGE_BASELINE_WINDOWS
+            or len(after) < MIN_WINDOWS_AFTER
+            or pred_after <= 0
+            or pred_base <= 0
+        ):
+            return None
+        base_ratio = sum(c for c, _ in base) / pred_base
+        if base_ratio <= 0:
+            return None
+        return (sum(c for c, _ in after) / pred_after) / base_ratio
 
     def _share_ratio(self, agent: int, since_t_ns: int) -> float | None:
-        """:meth:`information_ratio` from the agent's own held shares (its docstring)."""
+        """:meth:`information_ratio` from the agent's own held shares (its docstring), once
+        :data:`MIN_SHARES_AFTER` came after the base: the first share after the evidence spans
+        it, mostly honest (suite case 2300: a x4.3 count liar proven at its first faulty report
+        was weighed 0.885 from that one share, the ground ended 7.8 % optimistic)."""
         held = self.ledgers[agent].shares[1:]  # the first is the virtual share of tick 0
         since_tick = since_t_ns / (self.dt_s * 1e9)
         before = [h for h in held if h.tick <= since_tick]
         base = before[-1] if before else (held[0] if held else None)
         if (
             base is None
-            or held[-1].tick <= base.tick
+            or sum(1 for h in held if h.tick > base.tick) < MIN_SHARES_AFTER
             or held[-1].tick - 1 >= len(self.shadow.cum_gain)
         ):
             return None

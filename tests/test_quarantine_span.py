@@ -90,11 +90,11 @@ def test_a_late_found_consistent_liar_is_retracted_from_its_onset_at_its_true_fa
     (raised,) = [e for e in res.events if e["kind"] == "alarm_raised" and e["agent"] == fault.agent]
     assert raised["type"] == "spurious_report"
     assert raised["onset_t_s"] == fault.start_s < raised["evidence_t_s"]
-    (apply,) = [
-        e
-        for e in res.events
-        if e["kind"] == "recovery_action" and e["action"] == "apply" and e["agent"] == fault.agent
+    actions = [
+        e for e in res.events if e["kind"] == "recovery_action" and e["agent"] == fault.agent
     ]
-    assert math.isclose(apply["weight"], 1.0 / fault.magnitude, rel_tol=0.1)
+    assert actions[0]["action"] == "apply" and actions[0]["since_t_s"] == fault.start_s
+    weight = [a for a in actions if a["action"] in ("apply", "reweigh")][-1]["weight"]
+    assert math.isclose(weight, 1.0 / fault.magnitude, rel_tol=0.1)
     m = res.summary["mission"]
     assert m["belief_optimism"] == 0.0 and m["belief_error"] < 0.03

@@ -242,19 +242,21 @@ def test_a_liar_is_quarantined_on_the_ground_and_in_every_peer(tmp_path, drop: f
     from swarm_fdir.wire import keys
 
     events, cores = _liar_run(tmp_path, True, drop)
-    (apply,) = [e for e in events if e["kind"] == "recovery_action"]
+    # applied, and re-weighed once two windows measure it (weight 0 until then: ground.core)
+    apply, *reweighs = [e for e in events if e["kind"] == "recovery_action"]
     assert (apply["agent"], apply["policy"], apply["action"]) == (1, "quarantine", "apply")
+    assert [r["action"] for r in reweighs] in ([], ["reweigh"])
     since_ns = round(apply["since_t_s"] * 1e9)  # the evidence's onset (test_quarantine_span)
     assert since_ns <= round(apply["evidence_t_s"] * 1e9)
     ground = cores[keys.GROUND].map
     assert ground.quarantined.keys() == {1}
-    # honest H_ground: the liar's rows after the evidence time count at the weight only
-    w = apply["weight"]
+    # honest H_ground: the liar's rows after the onset count at the weight only
+    w = (reweighs or [apply])[-1]["weight"]
     assert 0.0 <= w < 1.0 and ground.quarantine_weight(1) == w
     held, kept = ground.quarantined[1], ground.row_until(1, since_ns)
     np.testing.assert_allclose(ground.gains[1], kept + w * (held - kept), rtol=1e-15)
-    ids = set(apply["command_ids"])
-    assert len(ids) == 4  # one per peer
+    ids = {c for a in (apply, *reweighs) for c in a["command_ids"]}
+    assert len(ids) == 4 * (1 + len(reweighs))  # one per peer, per action
     executed = [e for e in events if e["kind"] == "command_executed"]
     # delivered and executed exactly once each, whatever the drop rate (re-sends, idempotence)
     assert sorted(e["command_id"] for e in executed) == sorted(ids)
@@ -397,8 +399,9 @@ def test_a_forced_false_alarm_is_undone_when_it_clears(tmp_path) -> None:
 @pytest.mark.slow
 @pytest.mark.gate
 def test_processes_equal_in_process_with_recovery_on(tmp_path) -> None:
-    """One real multi-process run: a consistent liar quarantined by command in every peer, and
-    a liar proven at its first report whose quarantine is re-weighed from its shares."""
+    """One real multi-process run: a consistent liar quarantined by command in every peer
+    (re-weighed once two windows measured it), and a liar proven at its first report whose
+    quarantine is re-weighed from its shares."""
     from swarm_fdir.app.outputs import comparable
     from tests.e2e_util import SHORT, run_both_ways
 
@@ -413,7 +416,7 @@ def test_processes_equal_in_process_with_recovery_on(tmp_path) -> None:
     assert any(e["kind"] == "command_executed" for e in ev_a)
     actions = s_a["recovery"]["actions"]
     assert {a["policy"] for a in actions} == {"quarantine"}
-    assert [a["agent"] for a in actions if a["action"] == "reweigh"] == [3]
+    assert sorted(a["agent"] for a in actions if a["action"] == "reweigh") == [1, 3]
     assert ev_a == ev_b and comparable(s_a) == comparable(s_b)
 
 
