@@ -98,3 +98,25 @@ def test_a_late_found_consistent_liar_is_retracted_from_its_onset_at_its_true_fa
     assert math.isclose(weight, 1.0 / fault.magnitude, rel_tol=0.1)
     m = res.summary["mission"]
     assert m["belief_optimism"] == 0.0 and m["belief_error"] < 0.03
+
+
+def test_a_count_liars_factor_is_read_against_its_own_healthy_windows() -> None:
+    """``image_ratio``: claimed over predicted images since the evidence, over the same ratio
+    of the windows before the onset -- a camera that always sees 1.6x its shadow's images
+    (close in, a metre off its plan) reads 1 healthy and ``g`` when it books each image ``g``
+    times; fewer than five baseline windows or one window after: no measurement."""
+    from swarm_fdir.ground.fdir import IMAGE_BASELINE_WINDOWS, FdirDetector
+
+    det = object.__new__(FdirDetector)  # only the image track is read
+    healthy = [(t * S, 16.0, 10.0) for t in range(60, 660, 60)]  # 1.6x, windows to 600 s
+    lying = [(t * S, 3.0 * 16.0, 10.0) for t in range(660, 900, 60)]  # x3 from 600 s
+    det.image_track = [healthy + lying]
+    assert math.isclose(det.image_ratio(0, 660 * S, 600 * S), 3.0)
+    # a healthy stretch against the healthy baseline: 1, though its raw ratio is 1.6
+    det.image_track = [healthy]
+    assert math.isclose(det.image_ratio(0, 420 * S, 360 * S), 1.0)
+    det.image_track = [healthy + lying]
+    det.image_track = [healthy[: IMAGE_BASELINE_WINDOWS - 1] + lying]
+    assert det.image_ratio(0, 660 * S, 600 * S) is None  # too short a baseline
+    det.image_track = [healthy + lying[:1]]
+    assert det.image_ratio(0, 660 * S, 600 * S) is None  # one window after the evidence
