@@ -302,7 +302,10 @@ def test_recovery_commands_reach_hosted_agents_as_they_reach_lone_ones(tmp_path)
     )
     _, (ev_g, s_g), (ev_i, s_i) = _grouped_and_in_process(tmp_path, text)
     assert ev_g == ev_i and comparable(s_g) == comparable(s_i)
-    (action,) = s_g["recovery"]["actions"]
-    assert (action["agent"], action["policy"], action["delivered"]) == (1, "quarantine", True)
+    # applied (weight 0) and re-weighed once two windows measure it: two rounds of commands
+    apply, reweigh = s_g["recovery"]["actions"]
+    assert [a["action"] for a in (apply, reweigh)] == ["apply", "reweigh"]
+    for action in (apply, reweigh):
+        assert (action["agent"], action["policy"], action["delivered"]) == (1, "quarantine", True)
     executed = sorted(e["agent"] for e in ev_g if e["kind"] == "command_executed")
-    assert executed == [0, 2, 3, 4]  # once per peer: 0 shares a process with the liar
+    assert executed == [0, 0, 2, 2, 3, 3, 4, 4]  # once per peer and round: 0 hosts the liar

@@ -185,8 +185,10 @@ def test_a_quarantine_replans_the_others_around_the_liar(tmp_path) -> None:
     run.finish()
     events = merge_events(out, s.agents.count)
     summary = build_summary(out, s, "test", wall_time_s=0.0, mode="in_process")
-    (action,) = [e for e in events if e["kind"] == "recovery_action"]
+    # applied, then re-weighed once two windows measure it (the re-plan goes with the apply)
+    action, *later = [e for e in events if e["kind"] == "recovery_action"]
     assert (action["agent"], action["policy"], action["action"]) == (1, "quarantine", "apply")
+    assert [a["action"] for a in later] in ([], ["reweigh"])
     (round_,) = [e for e in events if e["kind"] in ("replan", "replan_declined")]
     assert (round_["reason"], round_["agent"], round_["agents"]) == ("exclude", 1, [0, 2, 3, 4])
     new = (
