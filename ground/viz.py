@@ -123,6 +123,9 @@ RECOVERY_KINDS = (
     "station_keeping",
     "station_keeping_adopted",
     "station_keeping_refused",
+    "collision_avoidance",
+    "collision_avoidance_adopted",
+    "collision_avoidance_declined",
 )
 """Recovery decisions and their commands' fate, in the decisions log too (``ground.recovery``)."""
 
@@ -168,6 +171,21 @@ _REPLAN_KINDS = {
     "station_keeping_refused": lambda e: (
         f"agent-{e['agent']} STATION KEEPING REFUSED: command {e['command_id']}"
     ),
+    "collision_avoidance": lambda e: (
+        f"agent-{e['agent']} DETOUR around agent-{e['threat']}: closest "
+        f"{e['miss_before_m']:.1f} m -> {e['miss_after_m']:.1f} m (bound {e['trigger_m']:.1f} m) "
+        f"at {e['t_closest_s']:.0f} s, {1000 * e['delta_v_mps']:.1f} mm/s from tick "
+        f"{e['from_tick']}"
+    ),
+    "collision_avoidance_adopted": lambda e: (
+        f"agent-{e['agent']} DETOUR ADOPTED: plan {e['version']}"
+    ),
+    "collision_avoidance_declined": lambda e: (
+        f"agent-{e['agent']} DETOUR around agent-{e['threat']} NOT FLOWN: closest "
+        f"{e['miss_before_m']:.1f} m (bound {e['trigger_m']:.1f} m) at {e['t_closest_s']:.0f} s; "
+        f"{1000 * e['delta_v_mps']:.1f} mm/s would buy {e['gain_m']:.1f} m for a "
+        f"{e['drift_m']:.1f} m drift of its own execution error"
+    ),
     "passivation_check": lambda e: (
         f"agent-{e['agent']} PASSIVATION "
         + (
@@ -191,6 +209,13 @@ def recovery_line(ev: dict) -> str:
         )
         if ev["policy"] == "quarantine" and ev["action"] != "undo" and "weight" in ev:
             line += f" | later information x{ev['weight']:.2f}"  # its worth (1 / ratio)
+            since, evidence = ev.get("since_t_s"), ev.get("evidence_t_s")
+            if (  # a liar found late: retracted from the evidence's onset
+                isinstance(since, float | int)
+                and isinstance(evidence, float | int)
+                and since < evidence
+            ):
+                line += f" | retracted from {since:.0f} s"
         if ev.get("command_ids"):
             line += f" | commands {', '.join(str(c) for c in ev['command_ids'])}"
         if not ev.get("executed", True):

@@ -261,3 +261,46 @@ def test_a_neighbour_in_the_passivated_agents_way_is_detoured_and_trimmed(tmp_pa
 def summary_dt(summary: dict) -> float:
     """The run's tick [s], from its resolved scenario."""
     return float(summary["scenario_resolved"]["time"]["dt_s"])
+
+
+def test_detours_are_lines_of_the_viewers_decisions_log() -> None:
+    """The three collision-avoidance events are in the FDIR decisions log (``ground.viz``),
+    and a quarantine retracted from an earlier onset says so there too."""
+    from swarm_fdir.ground.viz import RECOVERY_KINDS, recovery_line
+
+    issued = {
+        "t_ns": 2_402_500_000_000,
+        "kind": "collision_avoidance",
+        "agent": 4,
+        "threat": 2,
+        "miss_before_m": 5.42,
+        "miss_after_m": 9.17,
+        "trigger_m": 7.92,
+        "t_closest_s": 2508.2,
+        "delta_v_mps": 0.229,
+        "from_tick": 973,
+        "version": 1,
+    }
+    declined = {**issued, "kind": "collision_avoidance_declined", "gain_m": 3.0, "drift_m": 11.7}
+    adopted = {**issued, "kind": "collision_avoidance_adopted"}
+    for ev in (issued, declined, adopted):
+        assert ev["kind"] in RECOVERY_KINDS
+    assert recovery_line(issued) == (
+        "agent-4 DETOUR around agent-2: closest 5.4 m -> 9.2 m (bound 7.9 m) at 2508 s, "
+        "229.0 mm/s from tick 973 | 2402 s"
+    )
+    assert "NOT FLOWN" in recovery_line(declined) and "11.7 m drift" in recovery_line(declined)
+    assert recovery_line(adopted) == "agent-4 DETOUR ADOPTED: plan 1 | 2402 s"
+    quarantine = {
+        "t_ns": 2_895_000_000_000,
+        "kind": "recovery_action",
+        "agent": 5,
+        "type": "spurious_report",
+        "policy": "quarantine",
+        "action": "apply",
+        "weight": 0.35,
+        "evidence_t_s": 2880.0,
+        "since_t_s": 2280.0,
+    }
+    assert "| retracted from 2280 s" in recovery_line(quarantine)
+    assert "retracted" not in recovery_line({**quarantine, "since_t_s": 2880.0})
