@@ -304,3 +304,22 @@ def test_detours_are_lines_of_the_viewers_decisions_log() -> None:
     }
     assert "| retracted from 2280 s" in recovery_line(quarantine)
     assert "retracted" not in recovery_line({**quarantine, "since_t_s": 2880.0})
+
+
+def test_detours_are_in_the_report_and_a_campaign_sweeps_the_switch(tmp_path) -> None:  # noqa: ANN001
+    """The run report's facts count the detours; ``recovery.avoid_collisions`` is a campaign
+    axis (paired runs on and off, common seeds)."""
+    from swarm_fdir.studies.campaign import load_campaign
+    from swarm_fdir.studies.run_report import avoidance_fact
+
+    avoidance = {"detours": [0, 1], "adopted": [0, 1], "declined": 2, "delta_v_total_mps": 0.229}
+    assert avoidance_fact({"recovery": {"avoidance": avoidance}}).startswith("1 / 2 (")
+    assert avoidance_fact({}) is None
+    root = __import__("pathlib").Path(__file__).resolve().parents[1]
+    camp = tmp_path / "detours.toml"
+    camp.write_text(
+        f'name = "detours"\nbase = "{root / "scenarios" / "short.toml"}"\nseed = 1\nseeds = 1\n'
+        'seeding = "common"\n\n[axes]\n"recovery.avoid_collisions" = [true, false]\n'
+    )
+    c = load_campaign(camp)
+    assert sorted(r.scenario["recovery"]["avoid_collisions"] for r in c.runs) == [False, True]

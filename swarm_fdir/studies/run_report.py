@@ -467,6 +467,18 @@ def summary_table(summary: dict) -> str:
     return f"<table><tr>{head}</tr>{''.join(rows)}</table>"
 
 
+def avoidance_fact(summary: dict) -> str | None:
+    """The report's collision-avoidance fact (``recovery.avoidance``: detours flown, declined,
+    their fuel), or None when none was flown or declined."""
+    avoidance = (summary.get("recovery") or {}).get("avoidance") or {}
+    if not (sum(avoidance.get("detours") or []) or avoidance.get("declined")):
+        return None
+    return (
+        f"{sum(avoidance.get('adopted') or [])} / {avoidance.get('declined', 0)} "
+        f"({_num(avoidance.get('delta_v_total_mps'))} m/s)"
+    )
+
+
 def write_index(summary: dict, out_dir: Path, agent: int, t_used: float) -> Path:
     """``index.html``: the summary table, the comm totals and every figure."""
     c = summary.get("comms", {})
@@ -501,6 +513,9 @@ def write_index(summary: dict, out_dir: Path, agent: int, t_used: float) -> Path
             facts["of which after an alarm on an agent in them"] = m.get(
                 "safe_set_violations_after_alarm"
             )
+    detours = avoidance_fact(summary)
+    if detours is not None:
+        facts["collision-avoidance detours flown / declined"] = detours
     if "poi_check" in summary:
         pc = summary["poi_check"]
         facts["POIs no camera position can see"] = (
