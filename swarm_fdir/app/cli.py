@@ -680,7 +680,11 @@ def main(argv: list[str] | None = None) -> int:
     if profile_dir:  # per-process profiles for benchmarks: FDIR_PROFILE_DIR=DIR fdir run ...
         import cProfile
 
-        node = f"agent-{args.id}" if args.command == "agent" else args.command
+        node = (  # agent-3, or agent-0+1+2 for a host
+            "agent-" + "+".join(str(i) for i in args.id)
+            if args.command == "agent"
+            else args.command
+        )
         Path(profile_dir).mkdir(parents=True, exist_ok=True)
         profiler = cProfile.Profile()
         try:
