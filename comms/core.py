@@ -35,6 +35,8 @@ from swarm_fdir.wire.lockstep import (
 )
 from swarm_fdir.wire.ports import CoreOutputs
 from swarm_fdir.wire.schema import (
+    Command,
+    CommandAck,
     Frame,
     Limits,
     Mail,
@@ -468,7 +470,8 @@ class CommsCore(CoreOutputs):
                     if dst not in self.nodes or dst == sender:
                         self.reject("bad_destination")
                         continue
-                    if self.model.transmit(sender, dst) is LinkOutcome.DELIVERED:
+                    command = isinstance(packet.payload, Command | CommandAck)
+                    if self.model.transmit(sender, dst, command=command) is LinkOutcome.DELIVERED:
                         self._pending[deliver_at][dst].append(
                             Packet(src=sender, dst=dst, payload=packet.payload)
                         )

@@ -294,3 +294,40 @@ def test_link_loss_probability_is_the_link_models_loss(ticks, p, a, b) -> None:
     q = a / (a + b) + b / (a + b) * p  # stationary loss of one try
     if a > 0:
         assert abs(share - q ** len(ticks)) > tolerance
+
+
+def test_commands_draw_from_their_own_stream() -> None:
+    """Common random numbers: a run that also carries commands and their acks (the recovery's
+    traffic) draws the same fate for every other message -- random loss and the burst chains,
+    which step on the links' regular streams -- as the run without them; the commands are lost
+    at the drop probability."""
+    kw = dict(drop_probability=0.3, burst_p_enter=0.05, burst_p_exit=0.3)
+    plain, mixed = _model(**kw), _model(**kw)
+    regular, regular_mixed, commands = [], [], []
+    for k in range(3000):
+        plain.step(POS)
+        mixed.step(POS)
+        regular.append(plain.transmit("agent-0", "ground"))
+        if k % 3 == 0:  # a command and its ack, interleaved with the regular traffic
+            commands.append(mixed.transmit("ground", "agent-0", command=True))
+            commands.append(mixed.transmit("agent-0", "ground", command=True))
+        regular_mixed.append(mixed.transmit("agent-0", "ground"))
+    assert regular_mixed == regular
+    assert LinkOutcome.DROPPED_BURST in regular
+    random_lost = commands.count(LinkOutcome.DROPPED_RANDOM)
+    live = len(commands) - commands.count(LinkOutcome.DROPPED_BURST)
+    assert abs(random_lost / live - 0.3) < 4.5 * math.sqrt(0.3 * 0.7 / live)
+
+
+def test_a_run_without_commands_draws_as_before() -> None:
+    """The regular streams are the comms seed's first children, as before the command streams
+    existed (so every run that sends no command keeps its drop pattern)."""
+    seed = np.random.SeedSequence(3)
+    model = _model(drop_probability=0.5)
+    model.step(POS)
+    pairs = model.pairs
+    link = pairs.index(("agent-0", "ground"))
+    expected = np.random.default_rng(np.random.SeedSequence(3).spawn(len(pairs))[link]).random(2)
+    u_drop = model.transmit("agent-0", "ground") is LinkOutcome.DROPPED_RANDOM
+    assert u_drop == (expected[1] < 0.5)  # draw 0 stepped the burst chain, draw 1 the message
+    assert seed.n_children_spawned == 0

@@ -17,6 +17,18 @@ Determinism: each directed link owns a generator spawned from the comms seed in 
 order; burst chains step every tick whatever the traffic, and messages draw in a canonical order
 (sender order, then the order in the sender's bundle), so the same scenario and seed give the same
 drop pattern regardless of process scheduling.
+
+Common random numbers across runs: the ground's commands and the agents' acknowledgements of
+them (``Command``, ``CommandAck``: the recovery's traffic) draw their random loss from a second
+generator per link (:data:`COMMAND_STREAM`), so a run with recovery on and its twin with it off
+-- or a faulty run and its fault-free twin -- draw the same fate for every other message (the
+same reports, shares and acks meet the same drops and the same burst chains) until the
+recovery changes what the swarm sends or where it flies. With one stream per link, the first
+command shifted every later draw on its link: at 39 % loss the ground of suite case 2420's
+liar run lacked a healthy agent's last share that its twin received, and its final map was 6 %
+further from the twin's than the quarantine itself left it (``docs/campaigns.md``, "Paired
+runs: the recovery's traffic on its own streams"). A run that sends no command draws exactly as
+before.
 """
 
 from __future__ import annotations
@@ -69,6 +81,9 @@ class LinkCounters:
 
 
 DRAW_BLOCK = 128  # uniforms pre-drawn per link and refill (memory: links x 128 x 8 bytes)
+
+COMMAND_STREAM = 1
+"""The spawn key appended to the comms seed's for the links' command generators (module doc)."""
 
 
 class _Uniforms:
@@ -141,9 +156,15 @@ class LinkModel:
         self.burst_p_exit = burst_p_exit
         self.latency_ticks = latency_ticks
         self.pairs = tuple((a, b) for a in nodes for b in nodes if a != b)
+        # the command streams' root is derived, not spawned: spawning would move the seed's
+        # child counter, and the regular streams are the first len(pairs) children as before
+        self._command_root = np.random.SeedSequence(
+            seed.entropy, spawn_key=(*seed.spawn_key, COMMAND_STREAM)
+        )
         seeds = seed.spawn(len(self.pairs))
         self._link = {pair: i for i, pair in enumerate(self.pairs)}
         self._uniforms = _Uniforms([np.random.default_rng(s) for s in seeds])
+        self._command_uniforms: _Uniforms | None = None  # drawn at the first command
         row = {n: i for i, n in enumerate(nodes)}
         self._src = np.array([row[a] for a, _ in self.pairs], dtype=np.int64)
         self._dst = np.array([row[b] for _, b in self.pairs], dtype=np.int64)
@@ -176,12 +197,20 @@ class LinkModel:
         self._bad = np.where(self._bad, u >= self.burst_p_exit, u < self.burst_p_enter)
         return changes
 
-    def transmit(self, src: str, dst: str) -> LinkOutcome:
-        """Outcome of one message over ``src -> dst`` at the current tick."""
+    def transmit(self, src: str, dst: str, *, command: bool = False) -> LinkOutcome:
+        """Outcome of one message over ``src -> dst`` at the current tick; ``command``: a
+        recovery message (a command or its acknowledgement), whose random loss is drawn from
+        the link's command stream (module doc). Range and bursts gate both alike."""
         link = self._link[(src, dst)]
         counters = self.counters[link]
         counters.sent += 1
-        u = self._uniforms.take(link)  # drawn for every message: the stream ignores range
+        if command:
+            if self._command_uniforms is None:
+                children = self._command_root.spawn(len(self.pairs))
+                self._command_uniforms = _Uniforms([np.random.default_rng(s) for s in children])
+            u = self._command_uniforms.take(link)
+        else:
+            u = self._uniforms.take(link)  # drawn for every message: the stream ignores range
         if self._in_range is None or not self._in_range[link]:
             outcome = LinkOutcome.DROPPED_RANGE
         elif self._bad[link]:
