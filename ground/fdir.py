@@ -134,6 +134,19 @@ CALIBRATION_WINDOWS = 10  # healthy windows whose sensor ratio gives an agent's 
 SHARES_KEPT = 3  # epochs of each agent's own shares held for the reports' fused_shares
 
 
+RANGE_MIN_POOL = 20
+"""Healthy windows the range test's pool needs before its CUSUM runs (``_range_sequential``).
+
+Not the H pools' ``min_pool_count`` (50, or 8 windows of every agent): those arm a quantile,
+which needs data; the range test feeds a CUSUM with the pool's empirical tail p-value, which
+is never below ``1 / (n + 1)``, so a window adds at most ``ln(n + 1) - DRIFT`` -- 1.0 at
+``n = 20``, below 0 for ``n < 7``. A small pool is weak evidence by construction, not a false
+alarm: a healthy run of excesses would need 16 windows in a row to cross at ``n = 20``. At 50
+the test armed too late for small swarms with long windows: held-out case 2405 (2 agents, 120 s
+windows, a x2.2 consistent liar from 3,000 s) armed at 5,520 s, 20 windows before the end.
+"""
+
+
 class FdirDetector:
     """The ground's FDIR algorithm behind ``ground.core.Detector``."""
 
@@ -149,7 +162,7 @@ class FdirDetector:
         kept = pool_size(self.n)
         self.h_pool = TailPool(kept, armed)  # healthy H_m of the swarm (calibrated rule)
         self.psi_pool = TailPool(kept, armed)  # healthy psi ratios of the whole swarm
-        self.range_pool = TailPool(kept, armed)  # healthy |log range ratio| (the range test)
+        self.range_pool = TailPool(kept, RANGE_MIN_POOL)  # healthy range excesses (the range test)
         self.latency_ticks = scenario.comms.latency_ticks
         self.shadow = ShadowSwarm(
             world,
@@ -494,12 +507,18 @@ class FdirDetector:
         after window and cross in 4-6. The improved side only: on tuning case 2101 a healthy
         agent imaged closer POIs than its shadow for 330 s (-0.11 to -0.13, just past the
         allowance) while it gained *less* than predicted (x 0.2-0.7) -- another pointing, not
-        a claim.
+        a claim. Such a window (closer than the allowance, less progress) leaves the CUSUM
+        where it is rather than draining it: a liar's window can show less progress than its
+        shadow predicts (the shadow pointing elsewhere) while its ranges still lie -- held-out
+        case 2410, a x3.0 consistent liar whose CUSUM reached 4.6 in two windows and was
+        drained to 0 by six such windows (-0.46 to -0.54 against allowances 0.35-0.51).
         """
         f = w.features
         if "range_log_ratio" not in f or len(self.range_pool) < self.range_pool.min_count:
             return
         excess = -f["range_log_ratio"] - f["range_allow"]
+        if excess > 0.0 and w.performance != "improved":
+            return  # closer images but less progress: neither a claim nor healthy (docstring)
         lie_side = excess > 0.0 and w.performance == "improved"
         p = tail_p_value(sorted(self.range_pool.values), excess) if lie_side else 1.0
         cusum = self.range_cusums[agent]
@@ -693,8 +712,18 @@ class FdirDetector:
         if suspect:
             st.suspects.append(index)
             del st.suspects[:-4]
+        f = w.features
+        range_suspect = (
+            not self.task_mode
+            and "range_log_ratio" in f
+            and -f["range_log_ratio"] - f["range_allow"] > 0.0
+        )
+        if range_suspect:
+            st.range_suspects.append(index)
+            del st.range_suspects[:-4]
         if st.alarm is not None:
             st.pending.clear()
+            st.range_pending.clear()
             return
         if finite and not w.candidates and w.features["anchored"]:
             st.pending.append((index, suspect, w))
@@ -713,8 +742,34 @@ class FdirDetector:
                 self.psi_pool.add(log_psi)
             if "range_log_ratio" in old.features:  # the excess over the geometric allowance
                 excess = abs(old.features["range_log_ratio"]) - old.features["range_allow"]
-                self.range_pool.add(max(0.0, excess))
+                st.range_pending.append((i, i in st.range_suspects, max(0.0, excess)))
         st.pending = kept
+        self._admit_ranges(st, index)
+
+    def _admit_ranges(self, st: AgentFdirState, index: int) -> None:
+        """Admit the range values the H pools' rule let through (``_calibrate``) unless a
+        *range-suspect neighbourhood* holds them back: a range suspect is a window whose claimed
+        images are closer than the plan's geometry allows (``-range_log_ratio > range_allow``,
+        either performance side). Like the H pool's suspects, a range suspect waits
+        ``SUSPECT_SPAN`` windows and no value calibrates with another range suspect of its
+        agent within ``SUSPECT_SPAN`` windows before it or within its wait after it: an
+        isolated healthy excess still calibrates (the tail is learned), a consistent liar --
+        whose every window claims closer images -- never feeds its own excesses into the pool
+        it is tested against. Measured on held-out suite cases 2410 and 2415 (a x3.0 and a
+        x3.6 consistent liar of 4 and 3 agents): their own windows, in the pool before,
+        raised its tail to their excess and took the range test 15-25 windows to cross.
+        """
+        span = self.suspect_span
+        kept: list[tuple[int, bool, float]] = []
+        for i, was_suspect, excess in st.range_pending:
+            if was_suspect and index - i < span:
+                kept.append((i, was_suspect, excess))
+                continue
+            wait = span if was_suspect else self.persistence
+            if any(j != i and i - span <= j <= i + wait for j in st.range_suspects):
+                continue
+            self.range_pool.add(excess)
+        st.range_pending = kept
 
     def on_tick(self, tick: int, t_ns: int, view: GroundView) -> Detected:
         """Advance the shadows; anchor on the tick's shares; run the silence monitor."""

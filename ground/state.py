@@ -107,6 +107,10 @@ class AgentFdirState:
     pending: list[tuple[int, bool, Window]] = field(default_factory=list)
     window_count: int = 0  # windows evaluated so far (their index in _calibrate)
     suspects: list[int] = field(default_factory=list)  # indices of the newest suspect windows
+    # the range test's own (FdirDetector._calibrate): windows claiming closer images than the
+    # allowance, and range-pool values waiting on them: (window index, range suspect, excess)
+    range_suspects: list[int] = field(default_factory=list)
+    range_pending: list[tuple[int, bool, float]] = field(default_factory=list)
     machine: AgentAlarms = field(default_factory=lambda: AgentAlarms(FAULT_TYPES, 2))
 
     # the planned flight was restarted from a measured state at this tick (a station-keeping
