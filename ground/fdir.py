@@ -517,11 +517,15 @@ class FdirDetector:
         if "range_log_ratio" not in f or len(self.range_pool) < self.range_pool.min_count:
             return
         excess = -f["range_log_ratio"] - f["range_allow"]
+        cusum = self.range_cusums[agent]
         if excess > 0.0 and w.performance != "improved":
-            return  # closer images but less progress: neither a claim nor healthy (docstring)
+            # closer images but less progress: neither a claim nor healthy (docstring); the
+            # window still shows the CUSUM it holds (the quarantine's onset walks back on it)
+            if cusum.s[1] > 0.0:
+                f["range_seq_s"] = cusum.s[1]
+            return
         lie_side = excess > 0.0 and w.performance == "improved"
         p = tail_p_value(sorted(self.range_pool.values), excess) if lie_side else 1.0
-        cusum = self.range_cusums[agent]
         if cusum.step(p, 1):
             f["range_seq_exceeded"] = 1.0
             if CLAIM_TYPE not in w.candidates:

@@ -79,7 +79,8 @@ def test_the_range_cusum_runs_from_a_small_pool(setup) -> None:
 
 def test_closer_images_with_less_progress_hold_the_cusum(setup) -> None:
     """A liar's window can show less progress than its shadow predicts while its ranges still
-    lie: it leaves the CUSUM where it was; a window within the allowance drains it."""
+    lie: it leaves the CUSUM where it was (and says so: the quarantine's onset walks back over
+    windows whose sequential test is positive); a window within the allowance drains it."""
     s, world = setup
     det = FdirDetector(s, world)
     for _ in range(100):
@@ -89,7 +90,9 @@ def test_closer_images_with_less_progress_hold_the_cusum(setup) -> None:
     held = det.range_cusums[0].s[1]
     assert held == pytest.approx(2 * (math.log(101) - DRIFT))
     for t in (90, 120, 150):
-        det._range_sequential(0, _window(t, -0.5, 0.35, performance="deteriorating"))
+        w = _window(t, -0.5, 0.35, performance="deteriorating")
+        det._range_sequential(0, w)
+        assert w.features["range_seq_s"] == pytest.approx(held)  # the onset's walk-back reads it
     assert det.range_cusums[0].s[1] == pytest.approx(held)
     det._range_sequential(0, _window(180, -0.01, 0.35, performance="deteriorating"))
     assert det.range_cusums[0].s[1] == pytest.approx(held - DRIFT)
