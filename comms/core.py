@@ -248,7 +248,7 @@ class CommsCore(CoreOutputs):
                 problem = OVER_BUDGET
                 self._note_refused(msg.tick, msg.src, fingerprint, OVER_BUDGET)
             if problem is not None:
-                self.reject(problem)
+                self.reject_from(msg.src, problem)
                 return
             copies.append((fingerprint, msg))  # the frame's digest picks the one used
             self._held_bytes[msg.src] += size
@@ -312,7 +312,7 @@ class CommsCore(CoreOutputs):
             if problem is None:
                 out.append(packet)
             else:
-                self.reject(problem)
+                self.reject_from(bundle.src, problem)
         return out
 
     def _live(self) -> set[int]:
@@ -435,7 +435,7 @@ class CommsCore(CoreOutputs):
             cause = self._lost_cause(prev, sender, want) if sender not in bundles else None
             if cause is not None:  # refused: the sender's loss for the tick, like a drop
                 self._lost_now[sender] = cause
-                self.reject("lost_refused")
+                self.reject_from(sender, "lost_refused")
         self._refused = {key: v for key, v in self._refused.items() if key[0] >= k}
         self._crowded = {key for key in self._crowded if key[0] >= k}
         truth = self._truth.pop(prev)
@@ -490,6 +490,9 @@ class CommsCore(CoreOutputs):
             "totals": self.model.totals(),
             "per_link": self.model.per_link(),
             "rejected": dict(sorted(self.rejected.items())),
+            "rejected_from": {
+                k: dict(sorted(v.items())) for k, v in sorted(self.rejected_from.items())
+            },
             "peak_held_mb": round(self.peak_held_bytes / 2**20, 1),
         }
 

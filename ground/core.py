@@ -968,6 +968,9 @@ class GroundCore(CoreOutputs):
             ],
             "detector": self.detector.summary(),
             "rejected": dict(sorted(self.rejected.items())),
+            "rejected_from": {
+                k: dict(sorted(v.items())) for k, v in sorted(self.rejected_from.items())
+            },
             **({"commands": self.commands.summary()} if self.commands.next_id > 1 else {}),
         }
 

@@ -641,6 +641,9 @@ class SimCore(CoreOutputs):
             ],
             "aborted": self.aborted,
             "rejected": dict(sorted(self.rejected.items())),
+            "rejected_from": {
+                k: dict(sorted(v.items())) for k, v in sorted(self.rejected_from.items())
+            },
             "poi_check": self.world.poi_check.as_dict() if self.world.poi_check else None,
             "mission": self.mission.summary(),
         }

@@ -107,7 +107,7 @@ def attacked_run(scenario, out: Path, attack: Attack | None = None) -> tuple[lis
 
 
 def _strip(summary: dict) -> dict:
-    return {k: v for k, v in comparable(summary).items() if k not in ("rejected", "_log")}
+    return {k: v for k, v in comparable(summary).items() if k not in ("rejected", "rejected_from", "_log")}
 
 
 @pytest.fixture(scope="module")

@@ -469,3 +469,35 @@ def test_an_in_process_run_refuses_the_corrupted_messages_as_processes_do(tmp_pa
     (row,) = [a for a in summary["agents"] if a["id"] == 2]
     assert row["status"] == "faulty" and row["alarms"][-1]["type"] == REFUSED_TYPE
     assert not [a for a in summary["agents"] if a["id"] != 2 and a["alarms"]]
+    # its refused messages are its own fault's, which the ground identified: not an attack
+    refused = sum(sum(c.values()) for c in summary["rejected"].values())
+    assert refused > 0 and "tampered" not in summary
+    assert summary["refused_explained"] == {
+        LIAR: {"type": REFUSED_TYPE, "refused_messages": refused}
+    }
+    assert set(summary["rejected_from"]["comms"]) == {LIAR}
+    from swarm_fdir.app.launcher import headline
+
+    assert "TAMPERED" not in headline(summary)
+    assert f"refused {refused} messages of {LIAR} (identified: {REFUSED_TYPE})" in headline(summary)
+
+
+def test_refusals_the_fdir_does_not_explain_still_say_tampered() -> None:
+    """``app.outputs.tampering``: refusals from an agent the ground identified as sending invalid
+    messages are its fault's; any other refusal (a sender nobody identified), a conflict or a
+    router refusal keeps the verdict, which then says how many were explained."""
+    from swarm_fdir.app.outputs import explained_refusals, tampering
+
+    agents = [{"id": 2, "alarms": [{"type": REFUSED_TYPE}]}, {"id": 3, "alarms": []}]
+    from_faulty = {"comms": {LIAR: {"non_finite": 4, "lost_refused": 4}}}
+    explained = explained_refusals(from_faulty, agents)
+    assert explained == {LIAR: {"type": REFUSED_TYPE, "refused_messages": 8}}
+    rejected = {"comms": {"non_finite": 4, "lost_refused": 4}, "ground": {}}
+    assert tampering(rejected, None, explained) == {}
+    forged = {"comms": {"non_finite": 4, "lost_refused": 4, "forged_source": 1}}
+    verdict = tampering(forged, None, explained)
+    assert verdict["refused_messages"] == 9 and verdict["explained_by_fdir"] == 8
+    assert tampering(rejected, {"tls_refused": 2}, explained)["router_refusals"]["tls_refused"] == 2
+    unidentified = [{"id": 2, "alarms": [{"type": "spurious_report"}]}]
+    assert explained_refusals(from_faulty, unidentified) == {}
+    assert tampering(rejected, None, {})["refused_messages"] == 8

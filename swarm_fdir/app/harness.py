@@ -34,7 +34,7 @@ from swarm_fdir.sim import node as sim_node
 from swarm_fdir.wire import keys
 from swarm_fdir.wire.keys import Topic
 from swarm_fdir.wire.ports import NodeCore, RecorderPort
-from swarm_fdir.wire.runtime import PartWriter, flush_core, note_refused
+from swarm_fdir.wire.runtime import PartWriter, flush_core, refuse
 from swarm_fdir.wire.schema import Message, SchemaError, decode, encode, wire_record
 from swarm_fdir.wire.shell import NodeOptions
 from swarm_fdir.wire.worldcache import world_for
@@ -84,8 +84,7 @@ def deliver(data: bytes, readers: list[tuple[str, NodeCore]], key: str = "") -> 
         msg = decode(data)
     except SchemaError as exc:
         for _, core in readers:
-            core.reject(exc.reason)
-            note_refused(core, key, data, exc.reason)
+            refuse(core, key, data, exc.reason)
         return
     for _, core in readers:
         core.accept(msg)

@@ -405,11 +405,18 @@ def headline(summary: dict) -> str:
         state += f" ({summary['reason']})"
     tampered = summary.get("tampered") or {}
     if tampered:
+        explained = tampered.get("explained_by_fdir")
         state += (
             f"; TAMPERED: {tampered.get('conflicts', 0)} message conflicts, "
             f"{tampered.get('refused_messages', 0)} messages refused"
+            + (f" ({explained} of them from agents the FDIR identified)" if explained else "")
             + ("; the router refused peers" if "router_refusals" in tampered else "")
             + " (summary.json: tampered)"
+        )
+    elif summary.get("refused_explained"):  # a fault's own refused messages, not an attack
+        state += "; refused " + ", ".join(
+            f"{row['refused_messages']} messages of {sender} (identified: {row['type']})"
+            for sender, row in summary["refused_explained"].items()
         )
     return (
         f"fdir: {summary.get('ticks', 0)} ticks, {summary.get('sim_time_s') or 0:.0f} s sim in "

@@ -19,6 +19,7 @@ from typing import IO
 
 from swarm_fdir.jsonfile import json_safe, write_json_atomic
 from swarm_fdir.scenario import scenario_to_dict
+from swarm_fdir.scenario.faults import Signature, of_signature
 from swarm_fdir.wire import keys
 from swarm_fdir.wire.shell import BadInput
 
@@ -353,6 +354,7 @@ def build_summary(
             for node in node_order(n)
             if (pt := _part(out_dir, node)) is not None
         },
+        **_rejected_from(out_dir, n),
         "process_errors": process_errors or {},
         "wall_process_cpu_s": {
             node: pt["cpu_s"]
@@ -374,7 +376,10 @@ def build_summary(
     if refusals.exists():  # a secured run's router: refused connections, access-control denials
         with contextlib.suppress(OSError, ValueError):
             summary["refused"] = json.loads(refusals.read_text())
-    tampered = tampering(summary["rejected"], summary.get("refused"))
+    explained = explained_refusals(summary.get("rejected_from") or {}, agents)
+    if explained:
+        summary["refused_explained"] = explained
+    tampered = tampering(summary["rejected"], summary.get("refused"), explained)
     if tampered:  # first in the file: a run that was attacked says so before its results
         summary = {"tampered": tampered, **summary}
     if write:
@@ -385,19 +390,62 @@ def build_summary(
     return json_safe(summary)
 
 
-def tampering(rejected: dict[str, dict[str, int]], refused: dict | None) -> dict:
+def _rejected_from(out_dir: Path, n: int) -> dict:
+    """``{"rejected_from": {node: {sender: {reason: count}}}}`` of the nodes that refused a
+    message whose sender they know (``CoreOutputs.reject_from``); empty in a clean run, so its
+    summary has no such key."""
+    per_node = {
+        node: pt["rejected_from"]
+        for node in node_order(n)
+        if (pt := _part(out_dir, node)) is not None and pt.get("rejected_from")
+    }
+    return {"rejected_from": per_node} if per_node else {}
+
+
+def explained_refusals(rejected_from: dict[str, dict[str, dict[str, int]]], agents: list) -> dict:
+    """The refusals the ground's own verdict explains: every message refused from an agent that
+    the ground identified with the fault whose signature is refused messages (the registry's
+    ``Signature.REFUSED``: ``invalid_messages``, a corrupted onboard computer) --
+    ``{sender: {"type": ..., "refused_messages": n}}``. Only the FDIR's identification counts,
+    never the truth's list of faults; a sender is whoever the refusing node saw send (in plain
+    mode the name a message claims: an attacker who forges that agent's messages is then
+    counted as it, which the ground's alarm on it already says)."""
+    refused_type = of_signature(Signature.REFUSED).name
+    identified = {
+        f"agent-{a['id']}": refused_type
+        for a in agents
+        if any(al.get("type") == refused_type for al in a.get("alarms") or [])
+    }
+    out: dict = {}
+    for counts in rejected_from.values():
+        for sender, reasons in counts.items():
+            if sender in identified:
+                row = out.setdefault(sender, {"type": identified[sender], "refused_messages": 0})
+                row["refused_messages"] += sum(reasons.values())
+    return dict(sorted(out.items()))
+
+
+def tampering(
+    rejected: dict[str, dict[str, int]], refused: dict | None, explained: dict | None = None
+) -> dict:
     """What says a run was tampered with (empty: nothing): messages our own nodes never send --
     conflicting copies of a slot (a forgery that may have been used), every other refusal by
-    reason, and a secured router's refusals. A clean run refuses nothing."""
+    reason, and a secured router's refusals. A clean run refuses nothing. Refusals the ground's
+    identification explains (``explained``: :func:`explained_refusals`) are a fault's, not an
+    attack's: a run whose every refusal is explained, with no conflict and no router refusal,
+    is not tampered with; otherwise the verdict says how many were explained."""
     by_reason: dict[str, int] = {}
     for counts in rejected.values():
         for reason, n in counts.items():
             by_reason[reason] = by_reason.get(reason, 0) + n
+    n_explained = sum(row["refused_messages"] for row in (explained or {}).values())
     out: dict = {}
-    if by_reason:
+    if by_reason and sum(by_reason.values()) > n_explained:
         out["conflicts"] = by_reason.get("conflict", 0)
         out["refused_messages"] = sum(by_reason.values())
         out["by_reason"] = dict(sorted(by_reason.items()))
+        if n_explained:
+            out["explained_by_fdir"] = n_explained
     denied = (refused or {}).get("acl_denied") or {}
     tls = (refused or {}).get("tls_refused") or 0
     if denied or tls:

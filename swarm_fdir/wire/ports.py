@@ -152,9 +152,19 @@ class CoreOutputs:
 
     def __init__(self) -> None:
         self.rejected: dict[str, int] = {}
+        self.rejected_from: dict[str, dict[str, int]] = {}  # sender -> reason -> count
         self.events: list[RunEvent] = []
         self.telemetry: list[Telemetry] = []
 
     def reject(self, reason: str) -> None:
         """Count a rejected input."""
         self.rejected[reason] = self.rejected.get(reason, 0) + 1
+
+    def reject_from(self, source: str, reason: str) -> None:
+        """Count a rejected input whose sender is known (the node its key or its bundle names:
+        in plain mode a claim, with ``--secure`` the authenticated publisher), by sender too --
+        so a run's summary can tell a faulty agent's own refused messages from an attack's
+        (``app.outputs.tampering``)."""
+        self.reject(reason)
+        counts = self.rejected_from.setdefault(source, {})
+        counts[reason] = counts.get(reason, 0) + 1

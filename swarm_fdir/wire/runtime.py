@@ -26,6 +26,7 @@ from swarm_fdir.wire.keys import BatchTopic, Topic, TopicName
 from swarm_fdir.wire.ports import (
     BusEvent,
     BusPort,
+    CoreOutputs,
     NodeCore,
     RecorderPort,
     RefusalAware,
@@ -151,9 +152,8 @@ def accept_sample(core: NodeCore, key: str, payload: bytes, log: RejectLog) -> M
     try:
         msg = check_contract(key, decode(payload))
     except SchemaError as exc:
-        core.reject(exc.reason)
+        refuse(core, key, payload, exc.reason)
         log(key, exc.reason, str(exc))
-        note_refused(core, key, payload, exc.reason)
         return None
     before = dict(core.rejected)
     try:
@@ -168,6 +168,19 @@ def accept_sample(core: NodeCore, key: str, payload: bytes, log: RejectLog) -> M
                 tick = msg.tick if isinstance(msg, TickedMessage) else "-"
                 log(key, reason, f"{msg.KIND} tick {tick} seq {msg.seq}")
     return msg
+
+
+def refuse(core: NodeCore, key: str, payload: bytes, reason: str) -> None:
+    """Count one message on ``key`` that failed to decode or to fit the key's contract: by
+    reason, and by sender where the key names its publisher (``CoreOutputs.reject_from``); and
+    tell a core that tracks refusals which message it was (:func:`note_refused`). The one path
+    of a receiving process (:func:`accept_sample`) and of the in-process harness."""
+    expected = keys.contract(key)
+    if expected is not None and isinstance(core, CoreOutputs):
+        core.reject_from(expected[0], reason)  # the key's publisher
+    else:
+        core.reject(reason)
+    note_refused(core, key, payload, reason)
 
 
 def note_refused(core: NodeCore, key: str, payload: bytes, reason: str) -> None:
