@@ -249,6 +249,10 @@ class GroundCompletion:
             self.time_s = t_s
 
 
+REWEIGH_STEP = 0.05
+"""The least rise of a quarantine's weight worth re-sending to every peer (``_refine_weights``)."""
+
+
 class GroundCore(CoreOutputs):
     """Central ground agent."""
 
@@ -295,6 +299,9 @@ class GroundCore(CoreOutputs):
         # quarantines applied before any evidence of what the source's information is worth
         # (weight 0 for now): re-weighed once there is (``_reweigh``)
         self.provisional_weight: dict[int, Decision] = {}
+        # quarantines weighed from evidence: (decision, windows measured, weight) -- re-measured
+        # as their windows double, raised when the measurement says (``_refine_weights``)
+        self.weighed: dict[int, tuple[Decision, int, float]] = {}
         # the navigation correction each agent was last sent (LVLH, m; absent: none), and the
         # one before each nav uplink in force (what its undo puts back): corrections add up
         self.nav_correction_m: dict[int, tuple[float, float, float]] = {}
@@ -427,6 +434,8 @@ class GroundCore(CoreOutputs):
         self._record(self.detector.on_tick(k, t_ns, self._view(self.pop_shares())))
         if self.provisional_weight:
             self._reweigh(t_ns)
+        if self.weighed:
+            self._refine_weights(t_ns)
         packets = []
         for agent in sorted(set(acks) | set(share_acks)):
             self.ack_seq += 1
@@ -634,8 +643,11 @@ class GroundCore(CoreOutputs):
             retracted = self.map.quarantine(d.agent, d.since_t_ns, weight) if on else 0.0
             if on and gain is None:  # nothing to weigh it by yet: 0 until there is
                 self.provisional_weight[d.agent] = d
+            elif on:
+                self._weighed(d, weight)
             if not on:
                 self.provisional_weight.pop(d.agent, None)
+                self.weighed.pop(d.agent, None)
                 self.map.release(d.agent)
             args = QuarantineSource(source=d.agent, since_t_ns=d.since_t_ns, on=on, weight=weight)
             peers = [i for i in range(self.n_agents) if i != d.agent]
@@ -740,6 +752,7 @@ class GroundCore(CoreOutputs):
                 continue
             del self.provisional_weight[agent]
             weight = min(1.0, 1.0 / gain)
+            self._weighed(d, weight)
             restored = -self.map.quarantine(agent, d.since_t_ns, weight)
             args = QuarantineSource(source=agent, since_t_ns=d.since_t_ns, on=True, weight=weight)
             cids = tuple(self.send_command(i, args) for i in range(self.n_agents) if i != agent)
@@ -752,6 +765,46 @@ class GroundCore(CoreOutputs):
                     retracted_information=-restored,
                     command_ids=cids,
                     weight=weight,
+                )
+            )
+
+    def _weighed(self, d: Decision, weight: float) -> None:
+        """Note a quarantine weighed from ``n`` windows since its evidence (``_refine_weights``)."""
+        self.weighed[d.agent] = (d, self.detector.windows_since(d.agent, d.evidence_t_ns), weight)
+
+    def _refine_weights(self, t_ns: int) -> None:
+        """Re-measure a quarantine's weight each time the windows since its evidence double
+        (2, 4, 8, ... : at most ``log2`` re-measurements a run) and raise it when the new
+        measurement, from all of them, says the source is worth more (by ``REWEIGH_STEP`` at
+        least): on the ground's map and, by command, in every peer's (``recovery_action``
+        ``reweigh``). The first weight comes from two windows, as noisy either way; a map only
+        ever raises a weight (a late copy of an earlier command must not undo a later one),
+        so a first weight too low -- honest information held back, the ground pessimistic --
+        is corrected as the evidence grows, and one too high stays. Measured on suite case
+        2415 (3 agents, 90 s windows): a liar of ``H_i`` alone (its rows honest) weighed 0.55
+        from its first two windows (their information ratio read 1.8; 0.5 over the 50 windows
+        to the end), the ground ended 21 % above its fault-free twin."""
+        for agent, (d, measured, weight) in sorted(self.weighed.items()):
+            n = self.detector.windows_since(agent, d.evidence_t_ns)
+            if n < 2 * max(measured, 1) or agent in self.provisional_weight:
+                continue
+            gain = self._lie_factor(agent, d.evidence_t_ns, d.since_t_ns)
+            new = min(1.0, 1.0 / gain) if gain is not None and gain > 0 else weight
+            self.weighed[agent] = (d, n, max(weight, new))
+            if new < weight + REWEIGH_STEP:
+                continue
+            restored = -self.map.quarantine(agent, d.since_t_ns, new)
+            args = QuarantineSource(source=agent, since_t_ns=d.since_t_ns, on=True, weight=new)
+            cids = tuple(self.send_command(i, args) for i in range(self.n_agents) if i != agent)
+            self._log_action(
+                _action(
+                    d,
+                    t_ns,
+                    REWEIGH,
+                    executed=True,
+                    retracted_information=-restored,
+                    command_ids=cids,
+                    weight=new,
                 )
             )
 

@@ -871,6 +871,10 @@ class FdirDetector:
             st = self.state[agent]
             st.nav_corrected_tick = max(st.nav_corrected_tick, round(t_ns / (self.dt_s * 1e9)))
 
+    def windows_since(self, agent: int, since_t_ns: int) -> int:
+        """The agent's report windows ending at or after ``since_t_ns`` (``gain_track``)."""
+        return sum(1 for t, _, _ in self.gain_track[agent] if t >= since_t_ns)
+
     def information_ratio(self, agent: int, since_t_ns: int) -> float | None:
         """What the agent's booked information is worth: the information its reports say it
         gained from ``since_t_ns`` on over what its shadow predicts for the same windows. A
