@@ -753,20 +753,25 @@ class GroundCore(CoreOutputs):
             del self.provisional_weight[agent]
             weight = min(1.0, 1.0 / gain)
             self._weighed(d, weight)
-            restored = -self.map.quarantine(agent, d.since_t_ns, weight)
-            args = QuarantineSource(source=agent, since_t_ns=d.since_t_ns, on=True, weight=weight)
-            cids = tuple(self.send_command(i, args) for i in range(self.n_agents) if i != agent)
-            self._log_action(
-                _action(
-                    d,
-                    t_ns,
-                    REWEIGH,
-                    executed=True,
-                    retracted_information=-restored,
-                    command_ids=cids,
-                    weight=weight,
-                )
+            self._send_weight(d, t_ns, weight)
+
+    def _send_weight(self, d: Decision, t_ns: int, weight: float) -> None:
+        """Raise ``d``'s quarantine to ``weight`` on the ground's map and, by command, in every
+        peer's; a ``recovery_action`` ``reweigh`` records it."""
+        restored = -self.map.quarantine(d.agent, d.since_t_ns, weight)
+        args = QuarantineSource(source=d.agent, since_t_ns=d.since_t_ns, on=True, weight=weight)
+        cids = tuple(self.send_command(i, args) for i in range(self.n_agents) if i != d.agent)
+        self._log_action(
+            _action(
+                d,
+                t_ns,
+                REWEIGH,
+                executed=True,
+                retracted_information=-restored,
+                command_ids=cids,
+                weight=weight,
             )
+        )
 
     def _weighed(self, d: Decision, weight: float) -> None:
         """Note a quarantine weighed from ``n`` windows since its evidence (``_refine_weights``)."""
@@ -791,22 +796,8 @@ class GroundCore(CoreOutputs):
             gain = self._lie_factor(agent, d.evidence_t_ns, d.since_t_ns)
             new = min(1.0, 1.0 / gain) if gain is not None and gain > 0 else weight
             self.weighed[agent] = (d, n, max(weight, new))
-            if new < weight + REWEIGH_STEP:
-                continue
-            restored = -self.map.quarantine(agent, d.since_t_ns, new)
-            args = QuarantineSource(source=agent, since_t_ns=d.since_t_ns, on=True, weight=new)
-            cids = tuple(self.send_command(i, args) for i in range(self.n_agents) if i != agent)
-            self._log_action(
-                _action(
-                    d,
-                    t_ns,
-                    REWEIGH,
-                    executed=True,
-                    retracted_information=-restored,
-                    command_ids=cids,
-                    weight=new,
-                )
-            )
+            if new >= weight + REWEIGH_STEP:
+                self._send_weight(d, t_ns, new)
 
     def _log_action(self, action: RecoveryAction) -> None:
         """An action taken outside an alarm event's handling (a re-weigh, a deferred
