@@ -35,11 +35,13 @@ LIMIT = 16.0
 """CUSUM alarm level (module doc)."""
 
 
-def tail_p_value(sorted_pool: list[float], metric: float) -> float:
-    """``(1 + #{pool >= metric}) / (n + 1)``: the conservative empirical tail p-value."""
+def tail_p_value(sorted_pool: list[float], metric: float, prior_below: int = 0) -> float:
+    """``(1 + #{pool >= metric}) / (n + 1)``: the conservative empirical tail p-value; with
+    ``prior_below``, that many more healthy values below ``metric`` join the pool (a prior from
+    design-time runs: ``FdirDetector``'s ``RANGE_PRIOR_WINDOWS``)."""
     n = len(sorted_pool)
     above = n - bisect.bisect_left(sorted_pool, metric)
-    return (1.0 + above) / (n + 1.0)
+    return (1.0 + above) / (n + prior_below + 1.0)
 
 
 @dataclass

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from swarm_fdir.ground.fdir import RANGE_MIN_POOL, FdirDetector
+from swarm_fdir.ground.fdir import RANGE_MIN_POOL, RANGE_PRIOR_WINDOWS, FdirDetector
 from swarm_fdir.ground.sequential import DRIFT
 from swarm_fdir.ground.state import Window
 from swarm_fdir.scenario import load_scenario
@@ -61,8 +61,9 @@ def test_a_run_of_closer_claims_never_enters_the_pool(setup) -> None:
 
 
 def test_the_range_cusum_runs_from_a_small_pool(setup) -> None:
-    """From ``RANGE_MIN_POOL`` healthy values a lying window adds ``ln(n + 1) - DRIFT``; below
-    it the test waits (no statistic can be judged)."""
+    """From ``RANGE_MIN_POOL`` healthy values of its run a lying window adds
+    ``ln(n + RANGE_PRIOR_WINDOWS + 1) - DRIFT`` (the design-time prior counts beside the run's
+    pool); below it the test waits (the prior alone does not arm it)."""
     s, world = setup
     det = FdirDetector(s, world)
     for _ in range(RANGE_MIN_POOL - 1):
@@ -74,7 +75,9 @@ def test_the_range_cusum_runs_from_a_small_pool(setup) -> None:
     lie = _window(60, -0.4, 0.3)
     det._range_sequential(0, lie)
     n = RANGE_MIN_POOL
-    assert lie.features["range_seq_s"] == pytest.approx(math.log(n + 1) - DRIFT)
+    assert lie.features["range_seq_s"] == pytest.approx(
+        math.log(n + RANGE_PRIOR_WINDOWS + 1) - DRIFT
+    )
 
 
 def test_closer_images_with_less_progress_hold_the_cusum(setup) -> None:
@@ -88,7 +91,7 @@ def test_closer_images_with_less_progress_hold_the_cusum(setup) -> None:
     det._range_sequential(0, _window(30, -0.4, 0.3))
     det._range_sequential(0, _window(60, -0.4, 0.3))
     held = det.range_cusums[0].s[1]
-    assert held == pytest.approx(2 * (math.log(101) - DRIFT))
+    assert held == pytest.approx(2 * (math.log(101 + RANGE_PRIOR_WINDOWS) - DRIFT))
     for t in (90, 120, 150):
         w = _window(t, -0.5, 0.35, performance="deteriorating")
         det._range_sequential(0, w)
