@@ -212,6 +212,11 @@ class Detector(Protocol):
         windows up to ``before_t_ns`` (a count liar's ``g``), or None without a baseline."""
         ...
 
+    def windows_since(self, agent: int, since_t_ns: int) -> int:
+        """``agent``'s report windows ending at or after ``since_t_ns`` (what a quarantine's
+        weight was measured on)."""
+        ...
+
     def note_nav_correction(self, agent: int, t_ns: int) -> None:
         """``agent`` acked a navigation correction (``NavCorrection``) sent at ``t_ns``: it was
         executed by then (the reported position moved without its velocity)."""

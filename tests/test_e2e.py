@@ -7,7 +7,7 @@ import threading
 
 import pytest
 
-from swarm_fdir.app.outputs import comparable
+from swarm_fdir.app.outputs import comparable, comparable_results
 from tests.e2e_util import (
     ROOT,
     SHORT,
@@ -181,7 +181,7 @@ def test_two_runs_at_once_through_one_router_do_not_interfere(tmp_path) -> None:
         ev_x, s_x = read_run(tmp_path / "x")
         ev_y, s_y = read_run(tmp_path / "y")
         assert s_x["run_id"] != s_y["run_id"]
-        strip = lambda s: {k: v for k, v in comparable(s).items() if k != "rejected"}  # noqa: E731
+        strip = comparable_results
         assert ev_x == ev_y and strip(s_x) == strip(s_y)
         # nothing from the other run leaked in: the only rejections allowed are a node's own
         # re-sends after a liveliness flap under load (idempotent: duplicate / stale)

@@ -26,7 +26,7 @@ import msgpack
 import pytest
 
 from swarm_fdir.agents.node import build_core as make_agent
-from swarm_fdir.app.outputs import comparable
+from swarm_fdir.app.outputs import comparable_results
 from swarm_fdir.comms.node import build_core as make_comms
 from swarm_fdir.ground.node import build_core as make_ground
 from swarm_fdir.scenario import load_scenario
@@ -259,7 +259,7 @@ def _survives_with_clean_results(out, code, err, sent, tmp_path) -> None:
     assert summary["complete"] and not summary["process_errors"]
     clean_events, clean_summary = run_inprocess(load_scenario(SHORT), tmp_path / "clean")
     assert events == clean_events
-    strip = lambda s: {k: v for k, v in comparable(s).items() if k != "rejected"}  # noqa: E731
+    strip = comparable_results
     assert strip(summary) == strip(clean_summary)
     assert len(sent) > 900  # about 60 per subscribed key (16 keys with 5 agents)
 

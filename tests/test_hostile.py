@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from swarm_fdir.agents import node as agent_node
-from swarm_fdir.app.outputs import build_summary, comparable, merge_events
+from swarm_fdir.app.outputs import build_summary, comparable_results, merge_events
 from swarm_fdir.comms import node as comms_node
 from swarm_fdir.ground import node as ground_node
 from swarm_fdir.scenario import load_scenario
@@ -107,7 +107,7 @@ def attacked_run(scenario, out: Path, attack: Attack | None = None) -> tuple[lis
 
 
 def _strip(summary: dict) -> dict:
-    return {k: v for k, v in comparable(summary).items() if k not in ("rejected", "rejected_from", "_log")}
+    return {k: v for k, v in comparable_results(summary).items() if k != "_log"}
 
 
 @pytest.fixture(scope="module")

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from swarm_fdir.app.outputs import build_summary, comparable, merge_events
+from swarm_fdir.app.outputs import build_summary, comparable, comparable_results, merge_events
 from swarm_fdir.scenario import load_scenario
 from tests.e2e_util import ROOT, run_inprocess, stop_process, variant
 
@@ -192,7 +192,7 @@ def test_router_restart_mid_run_gives_the_uninterrupted_results(netns, scenario,
     clean_events, clean_summary = run_inprocess(load_scenario(scenario), tmp_path / "single")
     assert summary["complete"] and summary["ticks"] == 150
     assert events == clean_events
-    strip = lambda s: {k: v for k, v in comparable(s).items() if k != "rejected"}  # noqa: E731
+    strip = comparable_results
     assert strip(summary) == strip(clean_summary)
 
 
@@ -256,7 +256,7 @@ def test_router_down_for_seconds(netns, scenario, tmp_path, down_s) -> None:
         assert {n: p.returncode for n, p in procs.items()} == dict.fromkeys(procs, 0), logs
         clean_events, clean_summary = run_inprocess(load_scenario(scenario), tmp_path / "single")
         assert summary["complete"] and events == clean_events
-        strip = lambda s: {k: v for k, v in comparable(s).items() if k != "rejected"}  # noqa: E731
+        strip = comparable_results
         assert strip(summary) == strip(clean_summary)
     else:
         assert code == 1, logs["sim"]

@@ -543,3 +543,14 @@ def comparable(summary: dict) -> dict:
     # refused: the router's; tampered: a verdict on the inputs (from ``rejected``), not a result
     skip = (*WALL_FIELDS, "run_id", "mode", "refused", "tampered")
     return {k: v for k, v in summary.items() if k not in skip}
+
+
+INPUT_VERDICTS = ("rejected", "rejected_from", "refused_explained")
+"""Summary fields that count the inputs a run refused, not what it computed: a run attacked
+with messages its nodes refuse has the clean run's results but these."""
+
+
+def comparable_results(summary: dict) -> dict:
+    """:func:`comparable` without the refused inputs (:data:`INPUT_VERDICTS`): what an attacked
+    or lossy-transport run must share with the clean one."""
+    return {k: v for k, v in comparable(summary).items() if k not in INPUT_VERDICTS}
