@@ -23,12 +23,14 @@ pytestmark = pytest.mark.slow
 
 
 def _stop(proc: subprocess.Popen) -> None:
-    """Ctrl-C, then kill after 60 s: the clean exit is what is tested, not its speed (on a
+    """Ctrl-C, then kill after 150 s: the clean exit is what is tested, not its speed (on a
     loaded 2-core CI machine the web server's shutdown once took more than 10 s, and with a
-    208-run suite slice on both cores more than 30 s)."""
+    208-run suite slice on both cores more than 30 s; on 2026-12-24 it was killed at 60 s twice
+    in ``make test`` beside the rest of the suite, and passed alone and under two CPU hogs in
+    7-11 s: where it waits is not known)."""
     proc.send_signal(signal.SIGINT)
     try:
-        proc.wait(timeout=60)
+        proc.wait(timeout=150)
     except subprocess.TimeoutExpired:
         children = _children(proc.pid)  # its rerun server (own session: it would outlive it)
         proc.kill()
