@@ -439,8 +439,8 @@ class GroundCore(CoreOutputs):
         self._record(self.detector.on_tick(k, t_ns, self._view(self.pop_shares())))
         if self.provisional_weight:
             self._reweigh(t_ns)
-        if self.weighed:
-            self._refine_weights(t_ns)
+        if self.weighed and any(isinstance(p.payload, Report) for p in received):
+            self._refine_weights(t_ns)  # a new window only comes with a report
         packets = []
         for agent in sorted(set(acks) | set(share_acks)):
             self.ack_seq += 1
