@@ -82,3 +82,45 @@ def test_in_process_pacing_holds_the_run_to_its_realtime_factor() -> None:
     for k in range(1, 1001):
         fast(k, 1000)
     assert time.monotonic() - t0 < 0.5 * 1000 * 2.0 / 100.0  # unpaced: no sleeping at all
+
+
+def test_an_interrupted_run_gives_ctrl_c_back_to_its_caller(tmp_path: Path, monkeypatch) -> None:
+    """The launcher ignores a second Ctrl-C while it stops its children (one must not orphan
+    them), and restores the caller's SIGINT handler once it returns: a Python API caller (a
+    notebook, a test session) could not interrupt anything after one interrupted run before."""
+    from swarm_fdir.app import launcher
+    from swarm_fdir.app.options import RunOptions
+    from swarm_fdir.scenario import load_scenario
+    from tests.e2e_util import SHORT
+
+    started: list[str] = []
+
+    class Idle:  # a child that is never started: the interrupt comes before the sim's first line
+        def __init__(self, name: str, cmd, **kw) -> None:
+            started.append(name)
+            self.returncode = 0
+
+        def stop(self, grace_s: float = 8.0) -> int:
+            return 0
+
+        def wait(self, timeout_s: float | None = None) -> int:
+            return 0
+
+        def signal(self, sig: int) -> None:
+            pass
+
+    def interrupted(*args) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(launcher, "ManagedProcess", Idle)
+    monkeypatch.setattr(launcher, "_watch_sim", interrupted)
+    mine = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        opts = RunOptions(scenario=SHORT, out=tmp_path)
+        errors, was_interrupted = launcher._run_processes(
+            load_scenario(SHORT), opts, tmp_path, "run", None, None
+        )
+        assert was_interrupted and "sim" in started
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, mine)

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import contextlib
 import os
-import select
 import signal
 import subprocess
 import sys
+import threading
 import time
 import urllib.request
 import warnings
@@ -22,20 +22,90 @@ from tests.e2e_util import ROOT, SHORT, fdir
 pytestmark = pytest.mark.slow
 
 
+def _default_sigint() -> None:
+    """A child's SIGINT back to its default action (``preexec_fn``): see :class:`_Served`."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+class _Served:
+    """A ``python -X faulthandler -m swarm_fdir ...`` child whose stderr is read continuously.
+
+    Read by a thread, not by the test between steps: a child that writes to a pipe nobody
+    drains blocks once the pipe's 64 KiB are full (the SDK's and the server's warnings after
+    Ctrl-C would do it), which is a hang of the test, not of the product. ``-X faulthandler``
+    lets :meth:`stop` ask a child that does not exit for every thread's stack (SIGABRT), so a
+    hang names where it waits."""
+
+    def __init__(self, args: list[str]) -> None:
+        self.proc = subprocess.Popen(
+            [sys.executable, "-X", "faulthandler", "-m", "swarm_fdir", *args],
+            cwd=ROOT,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+            # SIGINT's default action even when the test session was started with SIGINT
+            # ignored (a background job: `make test &`, nohup), which a child inherits: Python
+            # then installs no KeyboardInterrupt handler and Ctrl-C is ignored by design. This
+            # was the "known defect" of 2026-12-24: every full `make test` that hung here had
+            # been started in the background; the product exits in under a second
+            preexec_fn=_default_sigint,
+        )
+        self.text = ""
+        self._lock = threading.Lock()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        assert self.proc.stderr is not None
+        for line in self.proc.stderr:
+            with self._lock:
+                self.text += line
+
+    def wait_for(self, needle: str, timeout_s: float) -> bool:
+        """Whether ``needle`` appeared on stderr within ``timeout_s`` (False once it exited)."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            with self._lock:
+                if needle in self.text:
+                    return True
+            if self.proc.poll() is not None:
+                self._reader.join(5.0)
+                return needle in self.text
+            time.sleep(0.1)
+        return False
+
+    def stop(self) -> str:
+        """Ctrl-C, then up to 60 s to exit (the clean exit is what is tested, not its speed: on a
+        loaded 2-core CI machine the web server's shutdown once took more than 10 s). A child
+        still running then dumps its threads' stacks (SIGABRT) and is killed with its rerun
+        server; the dump is returned for the assertion message, "" after a clean exit."""
+        self.proc.send_signal(signal.SIGINT)
+        try:
+            self.proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            children = _children(self.proc.pid)  # its rerun server (own session)
+            self.proc.send_signal(signal.SIGABRT)  # faulthandler: every thread's stack
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                self.proc.wait(timeout=10)
+            self.proc.kill()
+            self.proc.wait()
+            for pid in children:  # an orphaned web server spun at 100 % CPU for a whole CI
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(pid, signal.SIGKILL)
+            self._reader.join(5.0)
+            return "did not exit within 60 s of Ctrl-C; its stacks:\n" + self.text[-6000:]
+        self._reader.join(5.0)
+        return ""
+
+
 def _stop(proc: subprocess.Popen) -> None:
-    """Ctrl-C, then kill after 60 s: the clean exit is what is tested, not its speed (on a
-    loaded 2-core CI machine the web server's shutdown once took more than 10 s, and with a
-    208-run suite slice on both cores more than 30 s)."""
+    """Ctrl-C, then kill after 60 s (a rerun server started by the test itself)."""
     proc.send_signal(signal.SIGINT)
     try:
         proc.wait(timeout=60)
     except subprocess.TimeoutExpired:
-        children = _children(proc.pid)  # its rerun server (own session: it would outlive it)
         proc.kill()
         proc.wait()
-        for pid in children:  # an orphaned web server spun at 100 % CPU for the rest of a CI
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(pid, signal.SIGKILL)
 
 
 def _children(pid: int) -> list[int]:
@@ -56,6 +126,7 @@ def test_run_streams_live_to_a_viewer_and_still_writes_the_file(tmp_path) -> Non
         + ["--save", str(live)],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
+        preexec_fn=_default_sigint,
     )
     try:
         time.sleep(1.5)
@@ -78,44 +149,28 @@ def test_run_streams_live_to_a_viewer_and_still_writes_the_file(tmp_path) -> Non
         assert entity in streamed and entity in on_disk, entity
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="known defect, open (2026-12-24): the Ctrl-C'd `--serve-web` process (here `fdir "
-    "view`) did not exit inside the full `make test` run (killed at 60 s); alone it exits at once",
-)
 def test_view_serves_the_web_viewer_on_loopback(tmp_path) -> None:
     out = tmp_path / "run"
     proc = fdir("run", str(SHORT), "--out", str(out), "--quiet", "--in-process")
     assert proc.returncode == 0, proc.stderr[-2000:]
     web, grpc = free_tcp_port(), free_tcp_port()
-    server = subprocess.Popen(
-        [sys.executable, "-m", "swarm_fdir", "view", str(out), "--serve-web"]
-        + ["--web-port", str(web), "--grpc-port", str(grpc)],
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
+    server = _Served(
+        ["view", str(out), "--serve-web", "--web-port", str(web), "--grpc-port", str(grpc)]
     )
     url = f"http://127.0.0.1:{web}/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A{grpc}"
+    hang = ""
     try:
         # The URL is printed once both the web and the gRPC ports are up. Wait for that line
         # before fetching and interrupting: a Ctrl-C while the server starts (the web port is
         # already up, the gRPC one not yet) stops it without a URL, by design.
-        deadline, printed = time.monotonic() + 60, ""
-        while time.monotonic() < deadline and url not in printed:
-            ready, _, _ = select.select([server.stderr], [], [], 1.0)
-            if ready:  # raw reads: a buffered readline could hold the line select cannot see
-                chunk = os.read(server.stderr.fileno(), 65536)
-                if not chunk:
-                    break  # the process ended
-                printed += chunk.decode("utf-8", "replace")
-        assert url in printed, printed[-2000:]
+        assert server.wait_for(url, 60), server.text[-2000:]
         with urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=10) as resp:
             page = resp.read().decode("utf-8", "replace")
         assert "rerun" in page.lower()
     finally:
-        _stop(server)
-    assert server.returncode == 0
+        hang = server.stop()
+    assert not hang, hang
+    assert server.proc.returncode == 0, server.text[-2000:]
 
 
 def test_view_refuses_a_directory_without_recording(tmp_path) -> None:
@@ -155,35 +210,20 @@ def test_viewer_url_with_nobody_listening_fails_before_anything_starts(tmp_path)
     assert bad.returncode == 2 and "not a Rerun gRPC URL" in bad.stderr
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="known defect, open (2026-12-24): inside the full `make test` run the Ctrl-C'd "
-    "`fdir run --serve-web` did not exit in 3 of 3 runs (killed at 60 s, and at 150 s), while "
-    "alone, two at a time and under two CPU hogs it exits in 5-11 s; where it waits is not known",
-)
 def test_run_serve_web_streams_then_keeps_serving_until_ctrl_c(tmp_path) -> None:
     web, grpc = free_tcp_port(), free_tcp_port()
     out = tmp_path / "run"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "swarm_fdir", "run", str(SHORT), "--out", str(out), "--quiet"]
-        + ["--in-process", "--serve-web", "--web-port", str(web), "--grpc-port", str(grpc)],
-        cwd=ROOT,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
+    proc = _Served(
+        ["run", str(SHORT), "--out", str(out), "--quiet", "--in-process", "--serve-web"]
+        + ["--web-port", str(web), "--grpc-port", str(grpc)]
     )
+    hang = ""
     try:
-        lines = []
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline:
-            line = proc.stderr.readline()
-            lines.append(line)
-            if "still serving" in line or not line:
-                break
-        assert any("still serving" in line for line in lines), lines
+        assert proc.wait_for("still serving", 120), proc.text[-2000:]
         with urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=5) as resp:
             assert resp.status == 200
         assert (out / "summary.json").exists() and (out / "recording.rrd").exists()
     finally:
-        _stop(proc)
-    assert proc.returncode == 0
+        hang = proc.stop()
+    assert not hang, hang
+    assert proc.proc.returncode == 0, proc.text[-2000:]

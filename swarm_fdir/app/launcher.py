@@ -635,6 +635,7 @@ def _run_processes(
     interrupted = False
     main = threading.current_thread() is threading.main_thread()
     previous_term = signal.signal(signal.SIGTERM, raise_interrupt) if main else None
+    previous_int = signal.getsignal(signal.SIGINT) if main else None
     router = None
     try:
         if secure is not None and not opts.router:
@@ -672,6 +673,8 @@ def _run_processes(
             signal.signal(signal.SIGTERM, previous_term)
         for proc in procs.values():
             proc.stop(grace_s=0.1)  # closes the logs; a no-op for children that ended
+        if main and previous_int is not None:  # Ctrl-C works again for the caller (the API
+            signal.signal(signal.SIGINT, previous_int)  # in a notebook, a test session)
         if router is not None:
             router.stop()
     for node, proc in procs.items():
