@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+from swarm_fdir.ground.nav_error import NavErrorFilter
 from swarm_fdir.ground.shadow import ShadowSwarm
 from swarm_fdir.ground.state import AgentFdirState
 from swarm_fdir.ground.thresholds import (
@@ -196,6 +197,14 @@ class FeatureExtractor:
         self.gm_sigma_m = scenario.sensor.nav_gm_sigma_m
         self.gm_tau_ticks = scenario.sensor.nav_gm_tau_s / scenario.time.dt_s
         self.gm_tau_s = scenario.sensor.nav_gm_tau_s
+        # where each agent aims from (ground.nav_error): the reports' navigation positions,
+        # "full" evidence only (the paper's reports carry none)
+        self.nav_error = NavErrorFilter(
+            scenario.agents.count,
+            self.gm_sigma_m if scenario.fdir.evidence == "full" else 0.0,
+            self.gm_tau_s,
+            self.nav_noise_m,
+        )
         self.kinematic = scenario.fdir.drift_test == "kinematic"
         self.altitude_m = scenario.orbit.altitude_m
         # the camera's calibration bias is one draw per run: its test spends p once per run
@@ -244,6 +253,7 @@ class FeatureExtractor:
         self.shadow.band_offset_m[agent] = trend[:3]
         self.shadow.band_m[agent] = pos_thr
         st.last_pos_flagged = float(np.linalg.norm(resid[:3])) > pos_thr
+        self._aim(agent, tick_b, dev[:3], clean=not st.last_pos_flagged)
         feats = {
             "pos_dev_m": float(np.linalg.norm(resid[:3])),
             "vel_dev_mps": float(np.linalg.norm(resid[3:])),
@@ -389,6 +399,14 @@ class FeatureExtractor:
             "range_log_ratio": math.log(feats["range_claim_m"] / range_pred),
             "range_allow": math.log(range_pred / (range_pred - along_m)),
         }
+
+    def _aim(self, agent: int, tick_b: int, nav_minus_plan_m: np.ndarray, *, clean: bool) -> None:
+        """The shadow's aim for the coming ticks: the navigation error estimated from this
+        report (``ground.nav_error``), decayed to the shadow's next tick."""
+        if not self.nav_error.enabled:
+            return
+        self.nav_error.update(agent, tick_b * self.dt_s, nav_minus_plan_m, clean=clean)
+        self.shadow.aim_from(agent, self.nav_error.estimate_m(agent, self.shadow.tick * self.dt_s))
 
     def trend(self, st: AgentFdirState, tick: int) -> tuple[np.ndarray, float]:
         """(6,) the healthy trend of the state deviation from the PRO, extrapolated to ``tick``,

@@ -41,6 +41,18 @@ occlusion, refreshed every ``CANDIDATE_REFRESH_S`` of mission time) and only app
 boresight: a prediction with an up to 10 s old occlusion mask, while the sim's truth casts its
 rays every tick, so the shadow lags a region coming into view (docs/fdir-results.md "Weaknesses": a full
 query per tick was measured and not kept).
+
+Aim (``aim_from``, ``ground.nav_error``): the agent points from its navigation position and images
+from its true one; with a time-correlated navigation error the shadow aims -- its pointing
+candidates and command -- from ``plan + g_hat`` (the detector's estimate of the error from the
+reports) and images from the plan. A point estimate predicts the camera only where the white
+noise's jitter of the aim is small against the cone: per agent and tick, where
+``sqrt(2) nav_noise_m < AIM_JITTER_FRACTION * fov_half_angle * d_min`` (``d_min`` the nearest
+POI's range from the plan); closer in the agent's camera wanders over and off its target tick
+by tick, the expected gain is a blur of the two, and the shadow keeps the plan's aim (held-out
+case 2119: PROs of 3-7 m, 16 m range, a 5 deg cone; the white noise alone misaimed the agent
+by 4-7 deg, and a shadow aimed from the estimate saw nothing where the agent saw 0-20 POIs a
+tick: a false ``unknown``).
 """
 
 from __future__ import annotations
@@ -57,8 +69,9 @@ from swarm_fdir.inspection.information import (
 from swarm_fdir.inspection.pointing import (
     CandidateCache,
     CommandDelay,
+    boresight_towards,
     candidate_refresh_ticks,
-    pointing_command,
+    select_target_poi,
     slew_towards,
 )
 from swarm_fdir.inspection.visibility import Visibility
@@ -91,6 +104,11 @@ BAND_DIRECTIONS = np.array(
 """The shifts (unit LVLH axes, times ``band_m``) of the visibility band's positions: the six
 faces of the position box -- a coarse cover of the ball of healthy positions, one batched
 query of 6N cameras per candidate refresh."""
+
+
+AIM_JITTER_FRACTION = 0.25
+"""The aim estimate is used where the white noise's misaim is under this fraction of the cone's
+half-angle at the nearest POI (module doc, "Aim")."""
 
 
 class ShadowSwarm:
@@ -142,6 +160,19 @@ class ShadowSwarm:
         self.actuator = CommandDelay(scenario.sensor.actuation_latency_ticks, self.command.copy())
         self.target_poi = np.full(self.n, -1)  # each shadow's pointing target held (hysteresis)
         self.switch_ratio = scenario.sensor.target_switch_ratio
+        # where each agent aims from: the plan plus its estimated navigation error (LVLH, m;
+        # ``ground.nav_error``, set by the detector from the reports: ``aim_from``), decaying by
+        # ``aim_decay`` per tick towards the plan; until the first such estimate the shadow aims
+        # from the plan and the aim's own candidate cache is never queried
+        self.aim_offset_m = np.zeros((self.n, 3))
+        tau_s = scenario.sensor.nav_gm_tau_s
+        self.aim_decay = math.exp(-self.dt_s / tau_s) if tau_s > 0 else 0.0
+        self.aiming = False
+        self.aim_candidates = CandidateCache(world.visibility, candidate_refresh_ticks(self.dt_s))
+        # the white navigation noise's misaim (rms, two axes across the line of sight) must be
+        # under this range for the estimate to predict the aim: AIM_JITTER_FRACTION of the cone
+        self.aim_jitter_m = math.sqrt(2.0) * scenario.sensor.nav_noise_m
+        self.aim_resolution_rad = AIM_JITTER_FRACTION * scenario.sensor.fov_half_angle_rad
         self.offsets = np.repeat(self.command[:, None, :], max(samples, 1), axis=1)
         self.cum_pred: list[np.ndarray] = []  # per tick (N,): cumulative predicted H_i
         self.cum_gain: list[np.ndarray] = []  # per tick (N,): cumulative predicted information
@@ -258,6 +289,15 @@ class ShadowSwarm:
         if 0 <= target_poi < self.m:
             self.target_poi[agent] = target_poi
 
+    def aim_from(self, agent: int, nav_error_m: np.ndarray) -> None:
+        """Aim agent's shadow from ``plan + nav_error_m`` (LVLH, m) from its next tick on: the
+        agent points from its navigation position and images from its true one, so its camera
+        misses its target by its navigation error (``ground.nav_error``)."""
+        err = np.asarray(nav_error_m, dtype=float)
+        if err.shape == (3,) and np.isfinite(err).all():
+            self.aim_offset_m[agent] = err
+            self.aiming = True
+
     # ------------------------------------------------------------------ tick
     def step(self) -> None:
         """Advance every shadow one tick."""
@@ -314,15 +354,27 @@ class ShadowSwarm:
         self.closest_m.append(vis.range_m.min(axis=1))
         self.planned_m.append(pos)
         variance = 1.0 / (self.prior_info + self.gains.sum(axis=1))
-        command, self.target_poi = pointing_command(
-            pos,
-            self.phi,
-            variance,
-            candidates,
-            self.world.pois.pos_body_m,
-            self.target_poi,
-            self.switch_ratio,
+        # the agent's pointing policy from where it believes it is (its candidates too: a POI
+        # seen from there and not from the plan is a target it may hold and miss)
+        believed, aim_candidates = pos, candidates
+        if self.aiming:
+            believed = pos + self.aim_offset_m
+            aim_candidates = self.aim_candidates.get(believed, k)
+        target = select_target_poi(
+            self.phi, variance, aim_candidates, self.target_poi, self.switch_ratio
         )
+        aim = pos
+        if self.aiming:
+            # the command from where the agent believes it is only where the white noise's
+            # jitter is small against the cone at the nearest POI (module doc, "Aim")
+            sharp = self.aim_jitter_m < self.aim_resolution_rad * vis.range_m.min(axis=1)
+            aim = np.where(sharp[:, None], believed, pos)
+            self.aim_offset_m *= self.aim_decay
+        self.target_poi = target
+        goal = np.where(
+            target[:, None] >= 0, self.world.pois.pos_body_m[np.maximum(target, 0)], 0.0
+        )
+        command = boresight_towards(aim, goal)
         self.command = command
         self.boresight = slew_towards(
             self.boresight, self.actuator.push(command), self.step_model.max_slew_rad

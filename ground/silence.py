@@ -24,8 +24,15 @@ from swarm_fdir.wire.linkmodel import link_loss_probability
 from swarm_fdir.wire.schema import Report
 
 SILENCE_FALSE_ALARM = 1e-4
-SILENCE_FALSE_ALARM_PER_ORBIT = 1e-3
-"""The link model's silence budget per healthy agent-orbit (:func:`link_model_budget`)."""
+SILENCE_FALSE_ALARM_PER_ORBIT = 1e-5
+"""The link model's silence budget per healthy agent-orbit (:func:`link_model_budget`).
+
+``1e-3`` until 2026-12-25: the issue's target is no false alarm over >= 2,000 healthy
+agent-orbits, which a budget of one in a thousand per agent-orbit spends twice over on its own.
+It did: held-out fault-free case 2713 (9 agents, 40 % loss, 90 s windows) convicted live agent 2
+at 5,765 s on two windows whose five tries were all lost (1.5e-4 under the model) and six stale
+neighbour shares (0.47 each): 1.6e-6 against a budget of 3.2e-6. ``1e-5`` costs a dead
+transmitter about one more window at 40 % loss (or four more stale shares)."""
 LOSS_AFTER_LOSS_CONFIDENCE = 0.95  # one-sided bound on the loss of a window after a lost one
 SILENCE_MARGIN_M = 10.0
 SILENCE_MARGIN_FRACTION = 0.1

@@ -278,14 +278,14 @@ def test_silence_confirmed_takes_the_link_models_run_probability() -> None:
 
 
 def test_the_link_models_budget_is_per_agent_orbit() -> None:
-    """``link_model_budget``: ``1e-3`` per agent-orbit spread over its report windows (5.7e-6
-    per window at 30 s windows in a 95-min orbit), never looser than the measured ``1e-4``."""
+    """``link_model_budget``: ``1e-5`` per agent-orbit spread over its report windows (5.3e-8
+    per window at 30 s windows in a 95-min orbit), the measured rule keeps its own ``1e-4`` per window."""
     from swarm_fdir.ground.silence import (
-        SILENCE_FALSE_ALARM,
         SILENCE_FALSE_ALARM_PER_ORBIT,
         link_model_budget,
     )
 
     assert link_model_budget(5700.0, 30.0) == pytest.approx(SILENCE_FALSE_ALARM_PER_ORBIT / 190)
     assert link_model_budget(5700.0, 120.0) == pytest.approx(4 * link_model_budget(5700.0, 30.0))
-    assert link_model_budget(5700.0, 5700.0) == SILENCE_FALSE_ALARM
+    assert link_model_budget(5700.0, 30.0) == pytest.approx(1e-5 / 190)
+    assert link_model_budget(5700.0, 5700.0) == pytest.approx(SILENCE_FALSE_ALARM_PER_ORBIT)
