@@ -371,8 +371,8 @@ class SilenceMonitor:
                     else:
                         st.neighbour_stale += 1
                         st.known_stale += known
-                        st.silence_misses.append((k_e, True))
-                        events += self._alarm(i, t_ns, self.ground_loss_rate())
+                        if st.miss(k_e, neighbour=True):
+                            events += self._alarm(i, t_ns, self.ground_loss_rate())
             if st.row_seen and st.row_seen[-1][0] == epoch_tick:
                 st.row_seen[-1] = (epoch_tick, max(st.row_seen[-1][1], total))
             else:
@@ -413,6 +413,6 @@ class SilenceMonitor:
                 continue
             st.misses += 1
             st.open_loss_run += 1
-            st.silence_misses.append((report_tick, False))
-            events += self._alarm(i, now_ns, loss)  # when the ground can know
+            if st.miss(report_tick, neighbour=False):
+                events += self._alarm(i, now_ns, loss)  # when the ground can know
         return events

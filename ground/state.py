@@ -91,6 +91,7 @@ class AgentFdirState:
     deviations: list[tuple[int, np.ndarray]] = field(default_factory=list)
     clean: list[tuple[bool, bool]] = field(default_factory=list)  # (position, velocity)
     silence_misses: list[tuple[int, bool]] = field(default_factory=list)  # (tick, neighbour?)
+    last_alive_tick: int = -1  # the newest tick the agent is proven to have transmitted at
     neighbour_trials: int = 0
     neighbour_stale: int = 0
     known_trials: int = 0  # trials whose previous own share the ground holds: stale = lost
@@ -150,7 +151,22 @@ class AgentFdirState:
         """Proof that the agent transmitted at ``tick``: the misses before it leave the run
         (it was alive then); later ones stay (a late proof of an old transmission does not
         clear a silence that began after it)."""
+        self.last_alive_tick = max(self.last_alive_tick, tick)
         self.silence_misses = [(t, nb) for t, nb in self.silence_misses if t > tick]
+
+    def miss(self, tick: int, neighbour: bool) -> bool:
+        """Add a miss dated ``tick`` to the silence run; ``False`` (and nothing added) when the
+        agent is already proven alive at or after ``tick`` (``alive_at``): evidence that arrives
+        after a later proof of life belongs to a run that proof already ended.
+
+        Added 2026-12-25: held-out fault-free case 13403 (a tiny PRO, agent 0 on a target it
+        could not image, its row unchanged for an epoch) convicted live agent 0, heard by the
+        ground every window, on five stale neighbour shares of one epoch ``k_e``, all appended
+        after its report of a later tick had cleared the run."""
+        if tick <= self.last_alive_tick:
+            return False
+        self.silence_misses.append((tick, neighbour))
+        return True
 
     share_margin: list[float] = field(default_factory=list)  # share check: claim / bound
     last_pos_flagged: bool = False

@@ -289,3 +289,41 @@ def test_the_link_models_budget_is_per_agent_orbit() -> None:
     assert link_model_budget(5700.0, 120.0) == pytest.approx(4 * link_model_budget(5700.0, 30.0))
     assert link_model_budget(5700.0, 30.0) == pytest.approx(1e-5 / 190)
     assert link_model_budget(5700.0, 5700.0) == pytest.approx(SILENCE_FALSE_ALARM_PER_ORBIT)
+
+
+def test_a_live_agent_whose_row_stalls_is_never_convicted_by_late_neighbour_evidence() -> None:
+    """Agent 1 sends its own share every epoch (a proof of life at the epoch tick) but gains
+    nothing, so every neighbour holds its row stale. Each neighbour trial is dated at the previous
+    epoch, before that proof of life: it joins no silence run (``AgentFdirState.miss``) and agent 1
+    is never flagged, however many neighbours report it stale (held-out case 13403). The stale
+    rows still count as link trials."""
+    det = _detector_with_shadow(1000)
+    c = det.shadow.consensus_every
+    n, m = det.n, det.world.pois.count
+    rows = np.zeros((n, m))
+    events = []
+    for e in range(1, 1000 // c):
+        for j in range(n):
+            if j != 1:
+                rows[j] += 1.0
+        # agent 1's share comes first: the proof of life at e * c precedes the neighbours' trials
+        for sender in [1, *(j for j in range(n) if j != 1)]:
+            events += det.silence.neighbour_evidence(sender, e * c, tuple(range(n)), rows.copy(), 0)
+    assert not [ev for ev in events if ev.kind == "alarm_raised"]
+    st = det.state[1]
+    assert st.neighbour_stale > 0 and st.neighbour_run == 0 and not st.alarms
+
+
+def test_a_miss_dated_before_the_last_proof_of_life_is_not_added() -> None:
+    """``AgentFdirState.miss``: a miss at or before the newest ``alive_at`` tick is refused; a
+    later one joins the run; a later proof of life removes it."""
+    from swarm_fdir.ground.state import AgentFdirState
+
+    st = AgentFdirState()
+    assert st.miss(30, neighbour=False) and st.silence_run == 1
+    st.alive_at(60)
+    assert st.silence_run == 0
+    assert not st.miss(60, neighbour=True) and not st.miss(30, neighbour=False)
+    assert st.miss(90, neighbour=True) and st.neighbour_run == 1
+    st.alive_at(45)  # an old proof of life: the later miss stays, the newest proof is kept
+    assert st.neighbour_run == 1 and st.last_alive_tick == 60
