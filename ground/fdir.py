@@ -257,6 +257,15 @@ class FdirDetector:
             self.shadow.anchor_attitude(
                 agent, np.asarray(report.boresight_lvlh), int(report.target_poi)
             )
+        else:
+            # a late report (a retry): its attitude has moved on since, its target has not --
+            # the agent holds a target for a dwell (the pointing hysteresis), so the report's is
+            # the best estimate of the one it holds now, and a shadow holding another one
+            # already differed at the report tick (held-out fault-free case 14083: the agent
+            # switched target at 2,442 s, the report of 2,460 s saying so arrived 3 ticks late,
+            # and the shadow kept the old target until the next fresh report at 2,490 s:
+            # 1.6-1.9x its prediction for two windows, a false ``spurious_report``)
+            self.shadow.anchor_target(agent, int(report.target_poi))
         prev = st.last_report
         tick_a = round(prev.t_ns / (self.dt_s * 1e9)) if prev else 0
         st.last_seq, st.last_report = report.seq, report

@@ -286,6 +286,11 @@ class ShadowSwarm:
         n = np.linalg.norm(b)
         if n > 1e-9:
             self.boresight[agent] = b / n
+        self.anchor_target(agent, target_poi)
+
+    def anchor_target(self, agent: int, target_poi: int) -> None:
+        """Re-anchor only the pointing target agent's shadow holds (a late report: its attitude
+        is stale, its target is held for a dwell); -1 or not a POI leaves the shadow's own."""
         if 0 <= target_poi < self.m:
             self.target_poi[agent] = target_poi
 

@@ -297,3 +297,37 @@ def test_unexplained_gain_is_an_improved_window_without_a_telemetry_signature() 
     assert unexplained_gain(high_psi, ("nav_sensor",), "improved")
     for perf in ("deteriorating", "nominal", "no_information"):
         assert not unexplained_gain(high_psi, (), perf)
+
+
+def test_a_late_report_re_anchors_the_shadows_target_and_not_its_attitude() -> None:
+    """A report that arrives ticks after its own tick (a retry) carries a target the agent holds
+    for a dwell, and an attitude that has moved on: the detector takes the target into the
+    shadow and leaves its boresight (held-out case 14083: a shadow on the old target for a
+    window after the agent switched, a false ``spurious_report``). A fresh report anchors both."""
+    import dataclasses
+
+    from swarm_fdir.ground import node as ground_node
+    from swarm_fdir.ground.view import GroundView
+    from swarm_fdir.scenario import load_scenario
+    from tests.test_schema import _report
+
+    s = load_scenario("scenarios/short.toml", overrides={"target.n_pois": 300})
+    det = ground_node.build_core(s).detector
+    sh = det.shadow
+    every = round(s.fdir.report_interval_s / s.time.dt_s)
+    for _ in range(every + 4):
+        sh.step()
+    reports: tuple[dict, ...] = tuple({} for _ in range(s.agents.count))
+    boresight = sh.boresight[1].copy()
+    other = (int(sh.target_poi[1]) + 1) % 300
+    late = _report(seq=1, t_ns=round(every * s.time.dt_s * 1e9), target_poi=other)
+    view = GroundView(tick=every + 4, reports=reports, shares=(), map_cost=lambda: 1.0)
+    det.on_report(1, late, view)
+    assert sh.target_poi[1] == other
+    assert np.array_equal(sh.boresight[1], boresight)  # the late attitude is not taken
+    fresh = dataclasses.replace(
+        late, seq=2, t_ns=round((every + 3) * s.time.dt_s * 1e9), target_poi=(other + 1) % 300
+    )
+    det.on_report(1, fresh, view)
+    assert sh.target_poi[1] == (other + 1) % 300
+    assert np.allclose(sh.boresight[1], [0.0, 1.0, 0.0])
