@@ -69,9 +69,8 @@ from swarm_fdir.inspection.information import (
 from swarm_fdir.inspection.pointing import (
     CandidateCache,
     CommandDelay,
-    boresight_towards,
     candidate_refresh_ticks,
-    select_target_poi,
+    pointing_command,
     slew_towards,
 )
 from swarm_fdir.inspection.visibility import Visibility
@@ -360,26 +359,25 @@ class ShadowSwarm:
         self.planned_m.append(pos)
         variance = 1.0 / (self.prior_info + self.gains.sum(axis=1))
         # the agent's pointing policy from where it believes it is (its candidates too: a POI
-        # seen from there and not from the plan is a target it may hold and miss)
-        believed, aim_candidates = pos, candidates
+        # seen from there and not from the plan is a target it may hold and miss); the command
+        # from there only where the white noise's jitter is small against the cone at the
+        # nearest POI (module doc, "Aim")
+        aim_candidates, aim = candidates, pos
         if self.aiming:
             believed = pos + self.aim_offset_m
             aim_candidates = self.aim_candidates.get(believed, k)
-        target = select_target_poi(
-            self.phi, variance, aim_candidates, self.target_poi, self.switch_ratio
-        )
-        aim = pos
-        if self.aiming:
-            # the command from where the agent believes it is only where the white noise's
-            # jitter is small against the cone at the nearest POI (module doc, "Aim")
             sharp = self.aim_jitter_m < self.aim_resolution_rad * vis.range_m.min(axis=1)
             aim = np.where(sharp[:, None], believed, pos)
             self.aim_offset_m *= self.aim_decay
-        self.target_poi = target
-        goal = np.where(
-            target[:, None] >= 0, self.world.pois.pos_body_m[np.maximum(target, 0)], 0.0
+        command, self.target_poi = pointing_command(
+            aim,
+            self.phi,
+            variance,
+            aim_candidates,
+            self.world.pois.pos_body_m,
+            self.target_poi,
+            self.switch_ratio,
         )
-        command = boresight_towards(aim, goal)
         self.command = command
         self.boresight = slew_towards(
             self.boresight, self.actuator.push(command), self.step_model.max_slew_rad

@@ -213,25 +213,36 @@ def _detector_with_shadow(ticks: int):
     return det
 
 
+def _epochs_of_shares(det, gains, senders) -> list:
+    """Drive ``det``'s silence monitor through the consensus epochs of 1000 ticks: at epoch
+    ``e`` every agent ``j`` with ``gains(e, j)`` gains 1 on every POI, then each of
+    ``senders(e)`` (in that order) delivers its share of the swarm's rows; the events raised."""
+    c = det.shadow.consensus_every
+    rows = np.zeros((det.n, det.world.pois.count))
+    events = []
+    for e in range(1, 1000 // c):
+        for j in range(det.n):
+            if gains(e, j):
+                rows[j] += 1.0
+        for sender in senders(e):
+            events += det.silence.neighbour_evidence(
+                sender, e * c, tuple(range(det.n)), rows.copy(), 0
+            )
+    return events
+
+
 def test_neighbour_shares_show_a_dead_transmitter_and_never_a_live_one() -> None:
     """Neighbours' shares of each epoch carry every live agent's newer row; a dead agent's row
     stays frozen, which the evidence counts until the loss the other links show cannot explain
     it; live agents are never flagged."""
     det = _detector_with_shadow(1000)
-    c = det.shadow.consensus_every
-    n, m = det.n, det.world.pois.count
-    rows = np.zeros((n, m))
-    events = []
-    for e in range(1, 1000 // c):
-        for j in range(n):
-            if j != 1:
-                rows[j] += 1.0  # every live agent gains every epoch
-        if e < 4:
-            rows[1] += 1.0  # agent 1's transmitter dies after epoch 3: its row freezes
-        for sender in range(n):
-            if sender == 1 and e >= 4:
-                continue  # a dead transmitter sends nothing
-            events += det.silence.neighbour_evidence(sender, e * c, tuple(range(n)), rows.copy(), 0)
+    n = det.n
+    # agent 1's transmitter dies after epoch 3: its row freezes and it sends nothing more
+    events = _epochs_of_shares(
+        det,
+        gains=lambda e, j: j != 1 or e < 4,
+        senders=lambda e: [j for j in range(n) if j != 1 or e < 4],
+    )
     raised = [ev for ev in events if ev.kind == "alarm_raised"]
     assert [(ev.agent, ev.type) for ev in raised] == [(1, "transmitter_loss")]
     st = det.state[1]
@@ -298,17 +309,12 @@ def test_a_live_agent_whose_row_stalls_is_never_convicted_by_late_neighbour_evid
     is never flagged, however many neighbours report it stale (held-out case 13403). The stale
     rows still count as link trials."""
     det = _detector_with_shadow(1000)
-    c = det.shadow.consensus_every
-    n, m = det.n, det.world.pois.count
-    rows = np.zeros((n, m))
-    events = []
-    for e in range(1, 1000 // c):
-        for j in range(n):
-            if j != 1:
-                rows[j] += 1.0
-        # agent 1's share comes first: the proof of life at e * c precedes the neighbours' trials
-        for sender in [1, *(j for j in range(n) if j != 1)]:
-            events += det.silence.neighbour_evidence(sender, e * c, tuple(range(n)), rows.copy(), 0)
+    n = det.n
+    # agent 1 gains nothing; its share comes first: the proof of life at e * c precedes the
+    # neighbours' trials
+    events = _epochs_of_shares(
+        det, gains=lambda e, j: j != 1, senders=lambda e: [1, *(j for j in range(n) if j != 1)]
+    )
     assert not [ev for ev in events if ev.kind == "alarm_raised"]
     st = det.state[1]
     assert st.neighbour_stale > 0 and st.neighbour_run == 0 and not st.alarms
