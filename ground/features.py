@@ -406,7 +406,10 @@ class FeatureExtractor:
         if not self.nav_error.enabled:
             return
         self.nav_error.update(agent, tick_b * self.dt_s, nav_minus_plan_m, clean=clean)
-        self.shadow.aim_from(agent, self.nav_error.estimate_m(agent, self.shadow.tick * self.dt_s))
+        t_s = self.shadow.tick * self.dt_s
+        self.shadow.aim_from(
+            agent, self.nav_error.estimate_m(agent, t_s), self.nav_error.variance_m2(agent, t_s)
+        )
 
     def trend(self, st: AgentFdirState, tick: int) -> tuple[np.ndarray, float]:
         """(6,) the healthy trend of the state deviation from the PRO, extrapolated to ``tick``,

@@ -93,6 +93,15 @@ class NavErrorFilter:
         )
         self.var_m2[agent] = (1.0 - gain) * p
 
+    def variance_m2(self, agent: int, t_s: float) -> float:
+        """The estimate's error variance per axis at ``t_s`` (at or after the last update) [m^2]:
+        the last update's posterior carried forward by the model, ``a^2 P + sigma_g^2 (1 - a^2)``
+        (the error's own walk since the report: what the shadow's aim cannot know)."""
+        if not self.enabled:
+            return 0.0
+        a = self.decay(t_s - self.t_s[agent])
+        return float(a * a * self.var_m2[agent] + self.sigma_g_m**2 * (1.0 - a * a))
+
     def estimate_m(self, agent: int, t_s: float) -> np.ndarray:
         """(3,) the expected error at ``t_s`` (at or after the last update), LVLH [m]."""
         if not self.enabled:

@@ -53,6 +53,25 @@ by tick, the expected gain is a blur of the two, and the shadow keeps the plan's
 case 2119: PROs of 3-7 m, 16 m range, a 5 deg cone; the white noise alone misaimed the agent
 by 4-7 deg, and a shadow aimed from the estimate saw nothing where the agent saw 0-20 POIs a
 tick: a false ``unknown``).
+
+Aim band (``_aim_band_increments``): one point camera cannot predict an aim that is uncertain
+against the cone. The estimate ``g_hat`` lags the error it tracks (its posterior variance ``P``,
+``NavErrorFilter.variance_m2``, walked forward tick by tick by the Gauss-Markov model between
+reports), and the white noise moves the aim every tick; where the shadow aims from the plan the
+agent's camera still misses by ``g_hat`` on average. So, for every agent whose rms aim error
+``sqrt(2 (P + nav_noise_m^2))`` is not small against the cone at the nearest POI (the rule of
+"Aim" with the filter's own error added), the shadow also images, each tick, with a fan of
+``1 + AIM_FAN_POINTS`` boresights: aimed at its aim point shifted by the expected error the
+shadow's own camera does not hold (``g_hat`` where it aims from the plan, 0 where from the
+estimate) and by ``AIM_BAND_SIGMAS`` rms errors around it, across the line of sight. Their
+smallest and largest increments join the visibility band's (``predicted_band``): a report is an
+exceedance only if no plausible aim explains it. Held-out fault-free cases 13349 and 14223
+(agents 5-8 m from their target, a 7-11 deg cone, a Gauss-Markov error of 1.0-1.5 m: the agent
+imaged 0-20 % of what its plan-aimed shadow predicted, a false ``unknown``; at 960-990 s of 14223
+the estimate read 0.65 m where the camera showed 1.0 m) -- and tuning case 2119, where the white
+noise alone misaims by 4-7 deg. Far from the target the aim is certain against the cone and no
+fan is formed (no cost, the band unchanged); it only widens the band, so a fault this close to its
+target is left to the tests that do not rest on ``dH`` (attitude, sensor ratio, shares).
 """
 
 from __future__ import annotations
@@ -108,6 +127,14 @@ query of 6N cameras per candidate refresh."""
 AIM_JITTER_FRACTION = 0.25
 """The aim estimate is used where the white noise's misaim is under this fraction of the cone's
 half-angle at the nearest POI (module doc, "Aim")."""
+
+
+AIM_BAND_SIGMAS = 2.0
+"""The aim fan's ring is this many rms aim errors (per axis) from its centre (module doc, "Aim
+band")."""
+
+AIM_FAN_POINTS = 8
+"""Directions on the aim fan's ring (module doc, "Aim band")."""
 
 
 class ShadowSwarm:
@@ -172,6 +199,12 @@ class ShadowSwarm:
         # under this range for the estimate to predict the aim: AIM_JITTER_FRACTION of the cone
         self.aim_jitter_m = math.sqrt(2.0) * scenario.sensor.nav_noise_m
         self.aim_resolution_rad = AIM_JITTER_FRACTION * scenario.sensor.fov_half_angle_rad
+        # the aim's uncertainty (module doc, "Aim band"): per agent the estimate's error variance
+        # per axis [m^2], walked forward each tick by the Gauss-Markov model, and the white
+        # noise's variance per axis [m^2]
+        self.aim_var_m2 = np.zeros(self.n)
+        self.nav_white_var_m2 = scenario.sensor.nav_noise_m**2
+        self.gm_var_m2 = scenario.sensor.nav_gm_sigma_m**2
         self.offsets = np.repeat(self.command[:, None, :], max(samples, 1), axis=1)
         self.cum_pred: list[np.ndarray] = []  # per tick (N,): cumulative predicted H_i
         self.cum_gain: list[np.ndarray] = []  # per tick (N,): cumulative predicted information
@@ -293,13 +326,17 @@ class ShadowSwarm:
         if 0 <= target_poi < self.m:
             self.target_poi[agent] = target_poi
 
-    def aim_from(self, agent: int, nav_error_m: np.ndarray) -> None:
+    def aim_from(self, agent: int, nav_error_m: np.ndarray, variance_m2: float = 0.0) -> None:
         """Aim agent's shadow from ``plan + nav_error_m`` (LVLH, m) from its next tick on: the
         agent points from its navigation position and images from its true one, so its camera
-        misses its target by its navigation error (``ground.nav_error``)."""
+        misses its target by its navigation error (``ground.nav_error``); ``variance_m2`` is the
+        estimate's error variance per axis [m^2] (the aim band, module doc)."""
         err = np.asarray(nav_error_m, dtype=float)
         if err.shape == (3,) and np.isfinite(err).all():
             self.aim_offset_m[agent] = err
+            self.aim_var_m2[agent] = (
+                max(float(variance_m2), 0.0) if math.isfinite(variance_m2) else 0.0
+            )
             self.aiming = True
 
     # ------------------------------------------------------------------ tick
@@ -334,6 +371,12 @@ class ShadowSwarm:
         inc = (weight * gain).sum(axis=1)
         self._cum = self._cum + inc
         lo, hi = self._band_increments(pos, candidates, vis, weight)
+        # where the white noise's jitter is small against the cone at the nearest POI the
+        # shadow's command aims from the estimate (module doc, "Aim")
+        sharp = self.aim_jitter_m < self.aim_resolution_rad * vis.range_m.min(axis=1)
+        if self.aiming:
+            aim_lo, aim_hi = self._aim_band_increments(pos, candidates, vis, weight, inc, sharp)
+            lo, hi = np.minimum(lo, aim_lo), np.maximum(hi, aim_hi)
         self._cum_lo = self._cum_lo + inc + lo
         self._cum_hi = self._cum_hi + inc + hi
         self.cum_hi.append(self._cum_hi.copy())
@@ -366,9 +409,11 @@ class ShadowSwarm:
         if self.aiming:
             believed = pos + self.aim_offset_m
             aim_candidates = self.aim_candidates.get(believed, k)
-            sharp = self.aim_jitter_m < self.aim_resolution_rad * vis.range_m.min(axis=1)
             aim = np.where(sharp[:, None], believed, pos)
             self.aim_offset_m *= self.aim_decay
+            self.aim_var_m2 = self.aim_decay**2 * self.aim_var_m2 + self.gm_var_m2 * (
+                1.0 - self.aim_decay**2
+            )
         command, self.target_poi = pointing_command(
             aim,
             self.phi,
@@ -423,6 +468,59 @@ class ShadowSwarm:
         wr = np.where(vis.visible[agent, poi], weight[agent, poi] * rate, 0.0)
         per = (d * wr) @ onehot.T  # (6, N): each shifted position's increment minus the plan's
         return np.minimum(per.min(axis=0), 0.0), np.maximum(per.max(axis=0), 0.0)
+
+    def _aim_band_increments(
+        self,
+        pos: np.ndarray,
+        candidates: np.ndarray,
+        vis: Visibility,
+        weight: np.ndarray,
+        inc: np.ndarray,
+        sharp: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(N,) the smallest and largest increment of the aim fan relative to the shadow's own
+        camera (<= 0 and >= 0; zeros where the aim is certain): module doc, "Aim band".
+
+        The fan's boresights aim at the shadow's aim point shifted by ``-e`` for the aim errors
+        ``e`` (across the line of sight) at the centre ``g_hat - e_shadow`` (the estimate, less
+        what the shadow's own aim already holds) and on the circle of ``AIM_BAND_SIGMAS`` rms
+        aim errors around it (``AIM_FAN_POINTS`` directions); the camera images from the plan
+        with the plan's candidates, as the shadow's own.
+        """
+        lo, hi = np.zeros(self.n), np.zeros(self.n)
+        sigma_m = np.sqrt(self.aim_var_m2 + self.nav_white_var_m2)  # per axis
+        d_min = vis.range_m.min(axis=1)
+        held = self.target_poi >= 0
+        rows = np.flatnonzero(held & (math.sqrt(2.0) * sigma_m >= self.aim_resolution_rad * d_min))
+        if not rows.size:
+            return lo, hi
+        b = self.boresight[rows]
+        goal = self.world.pois.pos_body_m[self.target_poi[rows]]
+        dist = np.maximum(np.linalg.norm(goal - pos[rows], axis=1), 1e-6)
+        # the shadow's own camera already aims from g_hat where sharp, from the plan elsewhere
+        centre = np.where(sharp[rows, None], 0.0, self.aim_offset_m[rows])
+        helper = np.where(np.abs(b[:, :1]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
+        u = np.cross(b, helper)
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        v = np.cross(b, u)
+        angle = 2.0 * math.pi * np.arange(AIM_FAN_POINTS) / AIM_FAN_POINTS
+        radius = AIM_BAND_SIGMAS * sigma_m[rows]
+        ring = radius[:, None, None] * (
+            np.cos(angle)[None, :, None] * u[:, None, :]
+            + np.sin(angle)[None, :, None] * v[:, None, :]
+        )  # (R, P, 3) across the line of sight
+        across = centre - (centre * b).sum(axis=1, keepdims=True) * b
+        errors = np.concatenate([across[:, None, :], across[:, None, :] + ring], axis=1)
+        axes = b[:, None, :] * dist[:, None, None] - errors  # aim point shifted by -e
+        in_cone, range_m = self.world.visibility.cone_fan(pos[rows], axes)  # (R, P+1, M)
+        rate = information_rate(range_m, self.dt_s, self.k, self.variance_mult[rows])
+        with np.errstate(invalid="ignore"):
+            weighted = np.where(candidates[rows], weight[rows] * rate, 0.0)
+        fan = np.where(in_cone, weighted[:, None, :], 0.0).sum(axis=2)  # (R, P+1)
+        rel = fan - inc[rows, None]
+        lo[rows] = np.minimum(rel.min(axis=1), 0.0)
+        hi[rows] = np.maximum(rel.max(axis=1), 0.0)
+        return lo, hi
 
     def predicted_band(self, agent: int, tick_a: int, tick_b: int) -> tuple[float, float]:
         """``(dH_lo, dH_hi)``: the predicted increment between report ticks a < b with, per tick,

@@ -220,6 +220,7 @@ def test_a_detour_is_the_same_as_processes(tmp_path) -> None:  # noqa: ANN001
     assert ev_a == ev_b and comparable(s_a) == comparable(s_b)
 
 
+@pytest.mark.gate  # two whole suite-case runs in-process: the FDIR gate
 def test_a_neighbour_in_the_passivated_agents_way_is_detoured_and_trimmed(tmp_path) -> None:  # noqa: ANN001
     """Case 2316: agent 2's faulty thrusters kick it into the keep-out before its alarm
     (2,365 s; the detection's delay, not recovery's), and its coast then crosses healthy agent

@@ -73,22 +73,29 @@ def test_a_flagged_window_does_not_move_the_aim_and_a_fault_sized_offset_is_clip
     assert np.abs(est).max() == pytest.approx(CLIP_SIGMAS * 0.5)
 
 
-def test_the_shadow_aims_from_the_estimated_navigation_position_and_images_from_the_plan() -> None:
+def _two_shadows(overrides: dict | None = None, ticks: int = 10) -> tuple:  # noqa: ANN202
+    """``(scenario, world, shadow, shadow)``: two like shadows of ``short.toml`` (300 POIs, the
+    0.5 m Gauss-Markov error), stepped ``ticks`` ticks."""
     from swarm_fdir.ground.shadow import ShadowSwarm
-    from swarm_fdir.inspection.pointing import boresight_towards
     from swarm_fdir.scenario import load_scenario
     from swarm_fdir.wire.worldcache import world_for
 
     s = load_scenario(
         "scenarios/short.toml",
-        overrides={"target.n_pois": 300, "sensor.nav_gm_sigma_m": 0.5},
+        overrides={"target.n_pois": 300, "sensor.nav_gm_sigma_m": 0.5, **(overrides or {})},
     )
     world = world_for(s)
-    plain = ShadowSwarm(world, s, np.random.default_rng(0), samples=0)
-    aimed = ShadowSwarm(world, s, np.random.default_rng(0), samples=0)
-    for _ in range(10):
-        plain.step()
-        aimed.step()
+    pair = [ShadowSwarm(world, s, np.random.default_rng(0), samples=0) for _ in range(2)]
+    for _ in range(ticks):
+        for sh in pair:
+            sh.step()
+    return s, world, pair[0], pair[1]
+
+
+def test_the_shadow_aims_from_the_estimated_navigation_position_and_images_from_the_plan() -> None:
+    from swarm_fdir.inspection.pointing import boresight_towards
+
+    s, world, plain, aimed = _two_shadows()
     offset = np.array([1.5, -1.0, 0.5])
     aimed.aim_from(0, offset)
     k = aimed.tick
@@ -117,4 +124,81 @@ def test_a_healthy_agent_that_misses_its_target_by_its_navigation_error_raises_n
     s, det = suite_detector(2842, "none", Path(tempfile.mkdtemp()))
     assert s.sensor.nav_gm_sigma_m > 0 and not s.faults
     assert det.shadow.aiming
+    assert [st.alarms for st in det.state] == [[]] * s.agents.count
+
+
+def test_the_estimates_variance_is_walked_forward_by_the_model_between_reports() -> None:
+    """``variance_m2``: the posterior right after an update, ``a^2 P + sigma_g^2 (1 - a^2)``
+    afterwards, the stationary ``sigma_g^2`` long after (what the shadow's aim band spans)."""
+    f = NavErrorFilter(1, 0.5, 600.0, 0.2)
+    assert f.variance_m2(0, 0.0) == pytest.approx(0.25)  # no report yet: the prior
+    f.update(0, 30.0, np.array([0.3, -0.4, 0.2]), clean=True)
+    p = 0.25 * 0.04 / (0.25 + 0.04)
+    assert f.variance_m2(0, 30.0) == pytest.approx(p)
+    a = math.exp(-60.0 / 600.0)
+    assert f.variance_m2(0, 90.0) == pytest.approx(a * a * p + 0.25 * (1 - a * a))
+    assert f.variance_m2(0, 30.0 + 60 * 600.0) == pytest.approx(0.25)
+    assert NavErrorFilter(1, 0.0, 600.0, 0.2).variance_m2(0, 10.0) == 0.0
+
+
+def _aim_band_pair(overrides: dict) -> tuple:  # noqa: ANN202
+    """Two shadows of ``short.toml`` (300 POIs) aimed from the same estimate after 10 ticks, one
+    with a certain aim (variance 0), one uncertain (variance 4 m^2 per axis)."""
+    s, _, sure, unsure = _two_shadows(overrides)
+    offset = np.array([0.3, -0.2, 0.1])
+    for i in range(s.agents.count):
+        sure.aim_from(i, offset, 0.0)
+        unsure.aim_from(i, offset, 4.0)
+    return s, sure, unsure
+
+
+def test_an_uncertain_aim_widens_the_band_and_leaves_the_prediction() -> None:
+    """The aim band (``ShadowSwarm._aim_band_increments``): with an aim error of 2 m rms per axis
+    against a 10 deg cone at tens of metres, the fan's boresights image less (and more) than the
+    shadow's own camera, so the band widens on both sides; the point prediction is the same
+    camera either way. With the white noise off and a certain estimate no fan is formed."""
+    s, sure, unsure = _aim_band_pair({"sensor.nav_noise_m": 0.0})
+    k0 = sure.tick
+    for _ in range(60):
+        sure.step()
+        unsure.step()
+    k1 = sure.tick - 1
+    for i in range(s.agents.count):
+        assert unsure.predicted(i, k0, k1) == sure.predicted(i, k0, k1)
+        lo_s, hi_s = sure.predicted_band(i, k0, k1)
+        lo_u, hi_u = unsure.predicted_band(i, k0, k1)
+        assert lo_u <= lo_s and hi_u >= hi_s
+    widened = [
+        unsure.predicted_band(i, k0, k1)[0] < 0.9 * sure.predicted_band(i, k0, k1)[0]
+        for i in range(s.agents.count)
+    ]
+    assert sum(widened) >= 1, widened
+    # the certain aim: no white noise, no estimate error -> the band of the plan's positions only
+    plain_lo = np.array(sure.cum_lo[k1]) - np.array(sure.cum_lo[k0])
+    plain_inc = np.array(sure.cum_pred[k1]) - np.array(sure.cum_pred[k0])
+    assert (plain_lo <= plain_inc + 1e-12).all()
+
+
+def test_an_aim_error_small_against_the_cone_forms_no_fan() -> None:
+    """The same 2 m rms aim error against a 60 deg cone is small at the nearest POI's range: no
+    fan is formed and the band is bit for bit the certain aim's (the fan costs nothing there)."""
+    s, sure, unsure = _aim_band_pair({"sensor.nav_noise_m": 0.0, "sensor.fov_half_angle_deg": 60.0})
+    for _ in range(30):
+        sure.step()
+        unsure.step()
+    assert min(unsure.closest_m[-1]) * 0.25 * math.radians(60.0) > math.sqrt(2.0) * 2.0
+    assert np.array_equal(unsure.cum_lo[-1], sure.cum_lo[-1])
+    assert np.array_equal(unsure.cum_hi[-1], sure.cum_hi[-1])
+
+
+@pytest.mark.slow
+def test_a_healthy_agent_close_to_its_target_under_an_uncertain_aim_raises_nothing() -> None:
+    """Held-out fault-free suite case 13349 (9 agents, 5 s ticks, sigma_g 0.5 m): agent 0, 5-8
+    m from its target in a 7-11 deg cone, imaged 0-20 % of what its plan-aimed shadow predicted
+    while a 1.0-1.5 m Gauss-Markov error misaimed it off target: a false ``unknown`` at 1,385
+    s. The aim band images with the fan of plausible aims there, and the run stays quiet."""
+    from tests.e2e_util import suite_detector
+
+    s, det = suite_detector(13349, "none", Path(tempfile.mkdtemp()))
+    assert s.sensor.nav_gm_sigma_m > 0 and not s.faults
     assert [st.alarms for st in det.state] == [[]] * s.agents.count

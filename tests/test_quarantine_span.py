@@ -7,6 +7,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import pytest
+
 from swarm_fdir.ground.fdir import evidence_onset_ns
 from swarm_fdir.ground.recovery import APPLY, Decision
 from swarm_fdir.ground.state import Window
@@ -64,6 +66,7 @@ def test_a_decision_retracts_from_its_onset() -> None:
     assert plain.since_t_ns == 480 * S
 
 
+@pytest.mark.gate  # two whole suite-case runs in-process: the FDIR gate
 def test_a_late_found_consistent_liar_is_retracted_from_its_onset_at_its_true_factor(
     tmp_path: Path,
 ) -> None:
