@@ -72,6 +72,19 @@ the estimate read 0.65 m where the camera showed 1.0 m) -- and tuning case 2119,
 noise alone misaims by 4-7 deg. Far from the target the aim is certain against the cone and no
 fan is formed (no cost, the band unchanged); it only widens the band, so a fault this close to its
 target is left to the tests that do not rest on ``dH`` (attitude, sensor ratio, shares).
+
+Switch band (``_switch_band_increments``): the agent picks its target among the POIs visible
+from where its navigation puts it, and a POI nobody has imaged yet scores ``phi V`` at the prior
+-- orders of magnitude above any other. Where such a POI is visible from a position of the band
+and not from where the shadow aims, the agent, flying there, switches to it and images a region
+its shadow's camera never looks at. So, where the shadow aims from an estimate (the Gauss-Markov
+error), each tick it applies the pointing policy (the hysteresis included) to the visibility of
+each band position, and where the policy's target differs from the shadow's, the position with
+the best such target images it (a camera there aimed at it, its visibility from there): its
+increment joins the band's high side, never its low one. Held-out fault-free case 14133 (3
+agents, 33 m, a 14 deg cone): agent 0 switched back and forth to never-seen POI 331 for 40 s while
+its shadow held POI 0 -- two windows at 359x and 897x its prediction with the information gained
+and the images at 1.0-1.1x, a false ``spurious_report``.
 """
 
 from __future__ import annotations
@@ -229,6 +242,7 @@ class ShadowSwarm:
         self.band_offset_m = np.zeros((self.n, 3))
         self._band: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._band_tick = -(10**9)
+        self._band_vis: np.ndarray | None = None  # (N, 6, M) visibility from the band positions
         self.cum_lo: list[np.ndarray] = []  # per tick (N,): cumulative band low increment
         self.cum_hi: list[np.ndarray] = []  # per tick (N,): cumulative band high increment
         self._cum_lo = np.zeros(self.n)
@@ -376,6 +390,7 @@ class ShadowSwarm:
         sharp = self.aim_jitter_m < self.aim_resolution_rad * vis.range_m.min(axis=1)
         if self.aiming:
             aim_lo, aim_hi = self._aim_band_increments(pos, candidates, vis, weight, inc, sharp)
+            hi = np.maximum(hi, self._switch_band_increments(pos, weight, inc))
             lo, hi = np.minimum(lo, aim_lo), np.maximum(hi, aim_hi)
         self._cum_lo = self._cum_lo + inc + lo
         self._cum_hi = self._cum_hi + inc + hi
@@ -451,6 +466,7 @@ class ShadowSwarm:
         d = vis[agent, :, poi].T.astype(float) - candidates[agent, poi]  # (6, E)
         onehot = (agent[None, :] == np.arange(self.n)[:, None]).astype(float)  # (N, E)
         self._band, self._band_tick = (agent, poi, d, onehot), self.candidates.tick
+        self._band_vis = vis & (self.band_m > 0)[:, None, None]  # for the switch band
         return self._band
 
     def _band_increments(
@@ -468,6 +484,50 @@ class ShadowSwarm:
         wr = np.where(vis.visible[agent, poi], weight[agent, poi] * rate, 0.0)
         per = (d * wr) @ onehot.T  # (6, N): each shifted position's increment minus the plan's
         return np.minimum(per.min(axis=0), 0.0), np.maximum(per.max(axis=0), 0.0)
+
+    def _switch_band_increments(
+        self, pos: np.ndarray, weight: np.ndarray, inc: np.ndarray
+    ) -> np.ndarray:
+        """(N,) >= 0: the largest increment, over the band positions, of a camera that took the
+        target the pointing policy picks from there where it is not the shadow's (module doc,
+        "Switch band"), relative to the shadow's own camera.
+
+        Per agent and band position: the policy's target among the POIs visible from there
+        (``select_target_poi``'s rule: the held target kept while visible and within the switch
+        ratio of the best); where it differs from the shadow's, the position with the best
+        such target images it -- a camera there aimed at it, the position's own visibility.
+        """
+        hi = np.zeros(self.n)
+        vis = self._band_vis
+        if vis is None:
+            return hi
+        variance = 1.0 / (self.prior_info + self.gains.sum(axis=1))  # (N, M)
+        score = np.where(vis, (self.phi * variance)[:, None, :], -np.inf)  # (N, 6, M)
+        best = score.argmax(axis=2)  # (N, 6)
+        best_score = np.take_along_axis(score, best[..., None], axis=2)[..., 0]
+        rows = np.arange(self.n)
+        held = np.maximum(self.target_poi, 0)
+        held_score = score[rows, :, held]  # (N, 6): -inf where not visible from there
+        keep = (self.target_poi >= 0)[:, None] & (held_score * self.switch_ratio >= best_score)
+        switch = np.isfinite(best_score) & ~keep & (best != self.target_poi[:, None])
+        agents = np.flatnonzero(switch.any(axis=1))
+        if not agents.size:
+            return hi
+        j = np.where(switch[agents], best_score[agents], -np.inf).argmax(axis=1)  # (A,)
+        target = best[agents, j]
+        cam = (
+            pos[agents]
+            + self.band_offset_m[agents]
+            + self.band_m[agents, None] * BAND_DIRECTIONS[j]
+        )
+        aim = self.world.pois.pos_body_m[target] - cam
+        in_cone, range_m = self.world.visibility.cone_fan(cam, aim[:, None, :])
+        seen = in_cone[:, 0, :] & vis[agents, j]
+        rate = information_rate(range_m, self.dt_s, self.k, self.variance_mult[agents])
+        with np.errstate(invalid="ignore"):
+            switched = np.where(seen, weight[agents] * rate, 0.0).sum(axis=1)
+        hi[agents] = np.maximum(switched - inc[agents], 0.0)
+        return hi
 
     def _aim_band_increments(
         self,

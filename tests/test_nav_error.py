@@ -202,3 +202,44 @@ def test_a_healthy_agent_close_to_its_target_under_an_uncertain_aim_raises_nothi
     s, det = suite_detector(13349, "none", Path(tempfile.mkdtemp()))
     assert s.sensor.nav_gm_sigma_m > 0 and not s.faults
     assert [st.alarms for st in det.state] == [[]] * s.agents.count
+
+
+def test_a_target_only_a_band_position_sees_widens_the_high_side_only() -> None:
+    """The switch band (``ShadowSwarm._switch_band_increments``): with a 5 m position band,
+    POIs visible from a band position and not from the plan win the pointing policy there; the
+    camera that took them joins the band's high side. An aiming shadow with a certain,
+    zero-offset aim and no white noise is otherwise the plain shadow: the same prediction, the
+    same low side, a high side at least as high and higher for some agent."""
+    s, _, plain, aimed = _two_shadows({"sensor.nav_noise_m": 0.0})
+    for i in range(s.agents.count):
+        aimed.aim_from(i, np.zeros(3), 0.0)
+    for sh in (plain, aimed):
+        sh.band_m[:] = 5.0
+    k0 = plain.tick
+    for _ in range(120):
+        plain.step()
+        aimed.step()
+    k1 = plain.tick - 1
+    widened = 0
+    for i in range(s.agents.count):
+        assert aimed.predicted(i, k0, k1) == plain.predicted(i, k0, k1)
+        lo_p, hi_p = plain.predicted_band(i, k0, k1)
+        lo_a, hi_a = aimed.predicted_band(i, k0, k1)
+        assert lo_a == pytest.approx(lo_p, rel=1e-12, abs=1e-15)
+        assert hi_a >= hi_p * (1 - 1e-12)
+        widened += hi_a > 1.01 * hi_p
+    assert widened >= 1
+
+
+@pytest.mark.slow
+def test_a_healthy_agent_that_switches_to_a_never_seen_poi_raises_nothing() -> None:
+    """Held-out fault-free suite case 14133 (3 agents, 2.5 s ticks, sigma_g 0.5 m): agent 0,
+    33 m out, switched back and forth to never-seen POI 331 for 40 s -- visible from where its
+    navigation put it, not from where its shadow aimed -- while the shadow held POI 0: two
+    windows at 359x and 897x the prediction (information and images at 1.0-1.1x), a false
+    ``spurious_report`` at 3,672 s. The switch band admits that view, and the run is quiet."""
+    from tests.e2e_util import suite_detector
+
+    s, det = suite_detector(14133, "none", Path(tempfile.mkdtemp()))
+    assert s.sensor.nav_gm_sigma_m > 0 and not s.faults
+    assert [st.alarms for st in det.state] == [[]] * s.agents.count
