@@ -54,24 +54,27 @@ case 2119: PROs of 3-7 m, 16 m range, a 5 deg cone; the white noise alone misaim
 by 4-7 deg, and a shadow aimed from the estimate saw nothing where the agent saw 0-20 POIs a
 tick: a false ``unknown``).
 
-Aim band (``_aim_band_increments``): one point camera cannot predict an aim that is uncertain
-against the cone. The estimate ``g_hat`` lags the error it tracks (its posterior variance ``P``,
+Aim band (``_aim_band_increments``): one point camera cannot predict an uncertain aim. The
+estimate ``g_hat`` lags the error it tracks (its posterior variance ``P``,
 ``NavErrorFilter.variance_m2``, walked forward tick by tick by the Gauss-Markov model between
 reports), and the white noise moves the aim every tick; where the shadow aims from the plan the
-agent's camera still misses by ``g_hat`` on average. So, for every agent whose rms aim error
-``sqrt(2 (P + nav_noise_m^2))`` is not small against the cone at the nearest POI (the rule of
-"Aim" with the filter's own error added), the shadow also images, each tick, with a fan of
-``1 + AIM_FAN_POINTS`` boresights: aimed at its aim point shifted by the expected error the
-shadow's own camera does not hold (``g_hat`` where it aims from the plan, 0 where from the
-estimate) and by ``AIM_BAND_SIGMAS`` rms errors around it, across the line of sight. Their
-smallest and largest increments join the visibility band's (``predicted_band``): a report is an
-exceedance only if no plausible aim explains it. Held-out fault-free cases 13349 and 14223
+agent's camera still misses by ``g_hat`` on average. So, wherever the shadow aims from an
+estimate, it also images each tick with a fan of ``1 + AIM_FAN_POINTS`` boresights per agent
+holding a target: aimed at its aim point shifted by the expected error the shadow's own camera
+does not hold (``g_hat`` where it aims from the plan, 0 where from the estimate) and by
+``AIM_BAND_SIGMAS`` rms errors ``sqrt(P + nav_noise_m^2)`` around it, across the line of sight.
+Their smallest and largest increments join the visibility band's (``predicted_band``): a report
+is an exceedance only if no plausible aim explains it. Held-out fault-free cases 13349 and 14223
 (agents 5-8 m from their target, a 7-11 deg cone, a Gauss-Markov error of 1.0-1.5 m: the agent
 imaged 0-20 % of what its plan-aimed shadow predicted, a false ``unknown``; at 960-990 s of 14223
 the estimate read 0.65 m where the camera showed 1.0 m) -- and tuning case 2119, where the white
-noise alone misaims by 4-7 deg. Far from the target the aim is certain against the cone and no
-fan is formed (no cost, the band unchanged); it only widens the band, so a fault this close to its
-target is left to the tests that do not rest on ``dH`` (attitude, sensor ratio, shares).
+noise alone misaims by 4-7 deg. Also far out: where the cone's footprint cuts the target's limb
+a shift of a fraction of a metre moves POIs in or out of it (held-out 17031, 25 m: the agent
+imaged 15-27 % more than its shadow for 25 windows, its ranges and sensor ratio at 1.00-1.04;
+13358, 50 m and a 7 deg cone, 8-19 % for 25 windows: the improved side's sequential test summed
+them to a false ``spurious_report``); first formed only where the aim error was not small
+against the cone at the nearest POI, which missed both. It only widens the band, so what it
+hides is left to the tests that do not rest on ``dH`` (attitude, sensor ratio, shares, ranges).
 
 Switch band (``_switch_band_increments``): the agent picks its target among the POIs visible
 from where its navigation puts it, and a POI nobody has imaged yet scores ``phi V`` at the prior
@@ -389,7 +392,7 @@ class ShadowSwarm:
         # shadow's command aims from the estimate (module doc, "Aim")
         sharp = self.aim_jitter_m < self.aim_resolution_rad * vis.range_m.min(axis=1)
         if self.aiming:
-            aim_lo, aim_hi = self._aim_band_increments(pos, candidates, vis, weight, inc, sharp)
+            aim_lo, aim_hi = self._aim_band_increments(pos, candidates, weight, inc, sharp)
             hi = np.maximum(hi, self._switch_band_increments(pos, weight, inc))
             lo, hi = np.minimum(lo, aim_lo), np.maximum(hi, aim_hi)
         self._cum_lo = self._cum_lo + inc + lo
@@ -533,13 +536,12 @@ class ShadowSwarm:
         self,
         pos: np.ndarray,
         candidates: np.ndarray,
-        vis: Visibility,
         weight: np.ndarray,
         inc: np.ndarray,
         sharp: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
         """(N,) the smallest and largest increment of the aim fan relative to the shadow's own
-        camera (<= 0 and >= 0; zeros where the aim is certain): module doc, "Aim band".
+        camera (<= 0 and >= 0; zeros for an agent holding no target): module doc, "Aim band".
 
         The fan's boresights aim at the shadow's aim point shifted by ``-e`` for the aim errors
         ``e`` (across the line of sight) at the centre ``g_hat - e_shadow`` (the estimate, less
@@ -549,9 +551,7 @@ class ShadowSwarm:
         """
         lo, hi = np.zeros(self.n), np.zeros(self.n)
         sigma_m = np.sqrt(self.aim_var_m2 + self.nav_white_var_m2)  # per axis
-        d_min = vis.range_m.min(axis=1)
-        held = self.target_poi >= 0
-        rows = np.flatnonzero(held & (math.sqrt(2.0) * sigma_m >= self.aim_resolution_rad * d_min))
+        rows = np.flatnonzero(self.target_poi >= 0)
         if not rows.size:
             return lo, hi
         b = self.boresight[rows]

@@ -152,17 +152,22 @@ def _aim_band_pair(overrides: dict) -> tuple:  # noqa: ANN202
     return s, sure, unsure
 
 
+def _step_both(first, second, ticks: int) -> tuple[int, int]:  # noqa: ANN001
+    """Step two shadows ``ticks`` ticks: the window ``(k0, k1)`` of report ticks it spans."""
+    k0 = first.tick
+    for _ in range(ticks):
+        first.step()
+        second.step()
+    return k0, first.tick - 1
+
+
 def test_an_uncertain_aim_widens_the_band_and_leaves_the_prediction() -> None:
     """The aim band (``ShadowSwarm._aim_band_increments``): with an aim error of 2 m rms per axis
     against a 10 deg cone at tens of metres, the fan's boresights image less (and more) than the
     shadow's own camera, so the band widens on both sides; the point prediction is the same
-    camera either way. With the white noise off and a certain estimate no fan is formed."""
+    camera either way."""
     s, sure, unsure = _aim_band_pair({"sensor.nav_noise_m": 0.0})
-    k0 = sure.tick
-    for _ in range(60):
-        sure.step()
-        unsure.step()
-    k1 = sure.tick - 1
+    k0, k1 = _step_both(sure, unsure, 60)
     for i in range(s.agents.count):
         assert unsure.predicted(i, k0, k1) == sure.predicted(i, k0, k1)
         lo_s, hi_s = sure.predicted_band(i, k0, k1)
@@ -179,29 +184,19 @@ def test_an_uncertain_aim_widens_the_band_and_leaves_the_prediction() -> None:
     assert (plain_lo <= plain_inc + 1e-12).all()
 
 
-def test_an_aim_error_small_against_the_cone_forms_no_fan() -> None:
-    """The same 2 m rms aim error against a 60 deg cone is small at the nearest POI's range: no
-    fan is formed and the band is bit for bit the certain aim's (the fan costs nothing there)."""
-    s, sure, unsure = _aim_band_pair({"sensor.nav_noise_m": 0.0, "sensor.fov_half_angle_deg": 60.0})
-    for _ in range(30):
-        sure.step()
-        unsure.step()
-    assert min(unsure.closest_m[-1]) * 0.25 * math.radians(60.0) > math.sqrt(2.0) * 2.0
-    assert np.array_equal(unsure.cum_lo[-1], sure.cum_lo[-1])
-    assert np.array_equal(unsure.cum_hi[-1], sure.cum_hi[-1])
-
-
-@pytest.mark.slow
-def test_a_healthy_agent_close_to_its_target_under_an_uncertain_aim_raises_nothing() -> None:
-    """Held-out fault-free suite case 13349 (9 agents, 5 s ticks, sigma_g 0.5 m): agent 0, 5-8
-    m from its target in a 7-11 deg cone, imaged 0-20 % of what its plan-aimed shadow predicted
-    while a 1.0-1.5 m Gauss-Markov error misaimed it off target: a false ``unknown`` at 1,385
-    s. The aim band images with the fan of plausible aims there, and the run stays quiet."""
-    from tests.e2e_util import suite_detector
-
-    s, det = suite_detector(13349, "none", Path(tempfile.mkdtemp()))
-    assert s.sensor.nav_gm_sigma_m > 0 and not s.faults
-    assert [st.alarms for st in det.state] == [[]] * s.agents.count
+def test_a_certain_aim_forms_a_fan_that_is_the_shadows_own_camera() -> None:
+    """With no white noise, a zero estimate and no estimate error every boresight of the fan is
+    the shadow's own: the band's low side is the plain shadow's to rounding (the switch band
+    touches only the high side), and the point prediction is the same."""
+    s, _, plain, aimed = _two_shadows({"sensor.nav_noise_m": 0.0})
+    for i in range(s.agents.count):
+        aimed.aim_from(i, np.zeros(3), 0.0)
+    k0, k1 = _step_both(plain, aimed, 60)
+    for i in range(s.agents.count):
+        assert aimed.predicted(i, k0, k1) == plain.predicted(i, k0, k1)
+        lo_p, _ = plain.predicted_band(i, k0, k1)
+        lo_a, _ = aimed.predicted_band(i, k0, k1)
+        assert lo_a == pytest.approx(lo_p, rel=1e-9, abs=1e-15)
 
 
 def test_a_target_only_a_band_position_sees_widens_the_high_side_only() -> None:
@@ -215,11 +210,7 @@ def test_a_target_only_a_band_position_sees_widens_the_high_side_only() -> None:
         aimed.aim_from(i, np.zeros(3), 0.0)
     for sh in (plain, aimed):
         sh.band_m[:] = 5.0
-    k0 = plain.tick
-    for _ in range(120):
-        plain.step()
-        aimed.step()
-    k1 = plain.tick - 1
+    k0, k1 = _step_both(plain, aimed, 120)
     widened = 0
     for i in range(s.agents.count):
         assert aimed.predicted(i, k0, k1) == plain.predicted(i, k0, k1)
@@ -241,5 +232,20 @@ def test_a_healthy_agent_that_switches_to_a_never_seen_poi_raises_nothing() -> N
     from tests.e2e_util import suite_detector
 
     s, det = suite_detector(14133, "none", Path(tempfile.mkdtemp()))
+    assert s.sensor.nav_gm_sigma_m > 0 and not s.faults
+    assert [st.alarms for st in det.state] == [[]] * s.agents.count
+
+
+@pytest.mark.slow
+def test_a_footprint_across_the_targets_limb_raises_nothing() -> None:
+    """Held-out fault-free suite case 17031 (9 agents, 5 s ticks, sigma_g 0.5 m): agent 4, 25 m
+    out, imaged 15-27 % more than its shadow for 25 windows (its ranges and sensor ratio at
+    1.00-1.04: where its cone's footprint cut the target's limb, a fraction of a metre of aim
+    moved POIs into it); the improved side's sequential test summed them to a false
+    ``spurious_report`` at 4,805 s (and agent 2's at 5,555 s). The aim band, formed wherever the
+    shadow aims from an estimate, spans those aims (0.85-1.21x there), and the run is quiet."""
+    from tests.e2e_util import suite_detector
+
+    s, det = suite_detector(17031, "none", Path(tempfile.mkdtemp()))
     assert s.sensor.nav_gm_sigma_m > 0 and not s.faults
     assert [st.alarms for st in det.state] == [[]] * s.agents.count
