@@ -495,24 +495,29 @@ class ShadowSwarm:
         target the pointing policy picks from there where it is not the shadow's (module doc,
         "Switch band"), relative to the shadow's own camera.
 
-        Per agent and band position: the policy's target among the POIs visible from there
-        (``select_target_poi``'s rule: the held target kept while visible and within the switch
-        ratio of the best); where it differs from the shadow's, the position with the best
-        such target images it -- a camera there aimed at it, the position's own visibility.
+        Per agent and band position: the best never-seen POI visible from there (no
+        information in the shadow's map beyond the prior); where it beats the shadow's held
+        target by the switch ratio (``select_target_poi``'s hysteresis), the position with the
+        best such POI images it -- a camera there aimed at it, the position's own visibility.
+        First built on every target the policy picks differently from a band position: close
+        in, where the band positions see different targets nearly every tick, that widened the
+        high side of most windows, and tuning case 2032's close-in x2.2 consistent liar crossed
+        the improved side's sequential test 76 windows after its start instead of within 10.
         """
         hi = np.zeros(self.n)
         vis = self._band_vis
         if vis is None:
             return hi
-        variance = 1.0 / (self.prior_info + self.gains.sum(axis=1))  # (N, M)
-        score = np.where(vis, (self.phi * variance)[:, None, :], -np.inf)  # (N, 6, M)
-        best = score.argmax(axis=2)  # (N, 6)
-        best_score = np.take_along_axis(score, best[..., None], axis=2)[..., 0]
+        info = self.gains.sum(axis=1)  # (N, M) each shadow's information beyond the prior
+        phi_v = self.phi / (self.prior_info + info)
         rows = np.arange(self.n)
         held = np.maximum(self.target_poi, 0)
-        held_score = score[rows, :, held]  # (N, 6): -inf where not visible from there
-        keep = (self.target_poi >= 0)[:, None] & (held_score * self.switch_ratio >= best_score)
-        switch = np.isfinite(best_score) & ~keep & (best != self.target_poi[:, None])
+        held_score = np.where(self.target_poi >= 0, phi_v[rows, held], 0.0)
+        # the first views only: POIs nobody's share has brought into the shadow's map
+        score = np.where(vis & (info == 0.0)[:, None, :], phi_v[:, None, :], -np.inf)
+        best = score.argmax(axis=2)  # (N, 6)
+        best_score = np.take_along_axis(score, best[..., None], axis=2)[..., 0]
+        switch = np.isfinite(best_score) & (best_score > self.switch_ratio * held_score[:, None])
         agents = np.flatnonzero(switch.any(axis=1))
         if not agents.size:
             return hi
