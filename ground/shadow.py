@@ -81,10 +81,11 @@ from where its navigation puts it, and a POI nobody has imaged yet scores ``phi 
 -- orders of magnitude above any other. Where such a POI is visible from a position of the band
 and not from where the shadow aims, the agent, flying there, switches to it and images a region
 its shadow's camera never looks at. So, where the shadow aims from an estimate (the Gauss-Markov
-error), each tick it applies the pointing policy (the hysteresis included) to the visibility of
-each band position, and where the policy's target differs from the shadow's, the position with
-the best such target images it (a camera there aimed at it, its visibility from there): its
-increment joins the band's high side, never its low one. Held-out fault-free case 14133 (3
+error), each tick it takes the best never-seen POI (no information in the shadow's map beyond
+the prior) visible from each band position; where it beats the shadow's held target by the
+switch ratio (the pointing policy's hysteresis), the position with the best such POI images it
+(a camera there aimed at it, its visibility from there): its increment joins the band's high
+side, never its low one. Held-out fault-free case 14133 (3
 agents, 33 m, a 14 deg cone): agent 0 switched back and forth to never-seen POI 331 for 40 s while
 its shadow held POI 0 -- two windows at 359x and 897x its prediction with the information gained
 and the images at 1.0-1.1x, a false ``spurious_report``.
@@ -114,6 +115,15 @@ from swarm_fdir.scenario import Scenario
 from swarm_fdir.scenario.views import step_model
 
 
+def cross_axes(axes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two (C, 3) unit vectors ``u, v`` completing each of (C, 3) unit ``axes`` to a right-handed
+    orthonormal frame (``v = axes x u``): the plane across each line of sight."""
+    helper = np.where(np.abs(axes[:, :1]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
+    u = np.cross(axes, helper)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    return u, np.cross(axes, u)
+
+
 def random_directions_in_cone(
     rng: np.random.Generator, axes: np.ndarray, half_angle_rad: float, count: int
 ) -> np.ndarray:
@@ -123,10 +133,7 @@ def random_directions_in_cone(
     cos_t = rng.uniform(cos_max, 1.0, size=(c, count))
     phi = rng.uniform(0.0, 2 * math.pi, size=(c, count))
     sin_t = np.sqrt(1.0 - cos_t**2)
-    helper = np.where(np.abs(axes[:, :1]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
-    u = np.cross(axes, helper)
-    u /= np.linalg.norm(u, axis=1, keepdims=True)
-    v = np.cross(axes, u)
+    u, v = cross_axes(axes)
     return cos_t[..., None] * axes[:, None, :] + sin_t[..., None] * (
         np.cos(phi)[..., None] * u[:, None, :] + np.sin(phi)[..., None] * v[:, None, :]
     )
@@ -390,7 +397,8 @@ class ShadowSwarm:
         lo, hi = self._band_increments(pos, candidates, vis, weight)
         # where the white noise's jitter is small against the cone at the nearest POI the
         # shadow's command aims from the estimate (module doc, "Aim")
-        sharp = self.aim_jitter_m < self.aim_resolution_rad * vis.range_m.min(axis=1)
+        closest_m = vis.range_m.min(axis=1)
+        sharp = self.aim_jitter_m < self.aim_resolution_rad * closest_m
         if self.aiming:
             aim_lo, aim_hi = self._aim_band_increments(pos, candidates, weight, inc, sharp)
             hi = np.maximum(hi, self._switch_band_increments(pos, weight, inc))
@@ -416,7 +424,7 @@ class ShadowSwarm:
         self.cum_pred.append(self._cum.copy())
         self.cum_gain.append(self._cum_g.copy())
         self.cum_samples.append(self._cum_s.copy())
-        self.closest_m.append(vis.range_m.min(axis=1))
+        self.closest_m.append(closest_m)
         self.planned_m.append(pos)
         variance = 1.0 / (self.prior_info + self.gains.sum(axis=1))
         # the agent's pointing policy from where it believes it is (its candidates too: a POI
@@ -564,10 +572,7 @@ class ShadowSwarm:
         dist = np.maximum(np.linalg.norm(goal - pos[rows], axis=1), 1e-6)
         # the shadow's own camera already aims from g_hat where sharp, from the plan elsewhere
         centre = np.where(sharp[rows, None], 0.0, self.aim_offset_m[rows])
-        helper = np.where(np.abs(b[:, :1]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
-        u = np.cross(b, helper)
-        u /= np.linalg.norm(u, axis=1, keepdims=True)
-        v = np.cross(b, u)
+        u, v = cross_axes(b)
         angle = 2.0 * math.pi * np.arange(AIM_FAN_POINTS) / AIM_FAN_POINTS
         radius = AIM_BAND_SIGMAS * sigma_m[rows]
         ring = radius[:, None, None] * (
