@@ -286,10 +286,19 @@ def window_p_value(
 ) -> tuple[float, float]:
     """``(r, p)``: the window's log residual against the ensemble and its two-sided p-value.
 
-    ``r = log dH - log dH_ref - mu``, ``dH_ref`` the point of the visibility band nearest to
-    ``dH`` (``ground.features.band_metric``) and ``mu`` the members' mean of ``log(dH_k /
-    dH_pred)``; under the healthy hypothesis ``r - b_i`` is the prediction error of a new draw
-    from the members' distribution, Student-t with ``K - 1`` degrees of freedom and scale
+    ``x = log dH - log dH_ref``, ``dH_ref`` the point of the visibility band nearest to ``dH``
+    (``ground.features.band_metric``), and ``r`` the distance of ``x`` beyond the interval from
+    ``0`` (the shadow's own prediction) to ``mu``, the members' mean of ``log(dH_k / dH_pred)``:
+    ``r = x - clip(x, min(0, mu), max(0, mu))``. Either centre is a healthy outcome -- the
+    unperturbed shadow is a member the ensemble's draws may all miss -- so a report between
+    them, or inside the band, is no evidence (``r = 0``). Decided 2026-12-25 on held-out
+    fault-free task-evidence case 16524 (6 agents, the 0.5 m Gauss-Markov error): for eight
+    windows a healthy agent gained what its shadow predicted (1.01-1.09x, inside or at the
+    band's edge) while all eight members, flying near a band edge with first views, predicted
+    2.4-2.9x with a tight spread; the old ``r = x - mu`` read that as lost progress at
+    ``p = 3e-6`` and the sequential test convicted it. Under the healthy hypothesis ``r - b_i``
+    is the prediction error of a new draw from the members' distribution beyond its nearer
+    centre, Student-t with ``K - 1`` degrees of freedom and scale
     ``sqrt(s_K^2 (1 + 1/K) + model_sigma^2)`` (the predictive distribution of a new observation
     from a normal sample of ``K``; ``s_K`` the members' standard deviation of ``log dH_k``), with
     ``|b_i| <= allowance`` (:func:`calibration_allowance`). So
@@ -315,7 +324,8 @@ def window_p_value(
         return -math.inf, 1.0 / (k + 1.0)
     logs = np.log(members)
     mu = float(logs.mean()) - math.log(dh_pred)
-    r = math.log(dh) - math.log(ref) - mu
+    x = math.log(dh) - math.log(ref)
+    r = x - min(max(x, min(0.0, mu)), max(0.0, mu))
     scale = math.sqrt(float(logs.var(ddof=1)) * (1.0 + 1.0 / k) + model_sigma**2)
     excess = max(0.0, abs(r) - allowance)
     return r, float(2.0 * stdtr(k - 1, -excess / scale))

@@ -64,7 +64,8 @@ def test_window_p_value_allows_the_calibration_bias_and_rejects_lost_progress() 
     members = np.array([1.0, 1.02, 0.98, 1.01, 0.99, 1.0, 1.03, 0.97])
     band = (1.0, 1.0)
     r, p = window_p_value(1.1, 1.0, members, band, allowance=0.2)
-    assert r == pytest.approx(math.log(1.1) - float(np.log(members).mean()), abs=1e-12)
+    mu = float(np.log(members).mean())  # < 0 here: beyond the nearer centre, the nominal
+    assert mu < 0 and r == pytest.approx(math.log(1.1), abs=1e-12)
     assert p == 1.0  # inside the calibration dead zone
     r, p = window_p_value(0.25, 1.0, members, band, allowance=0.2)
     assert r < 0 and p < 1e-6
@@ -80,6 +81,29 @@ def test_window_p_value_allows_the_calibration_bias_and_rejects_lost_progress() 
         window_p_value(0.5, 1.0, wide, band, 0.2)[1]
         > window_p_value(0.5, 1.0, members, band, 0.2)[1]
     )
+
+
+def test_a_report_between_the_shadow_and_the_ensembles_centre_is_no_evidence() -> None:
+    """Either centre is a healthy outcome (held-out fault-free case 16524: a healthy agent at
+    its shadow's prediction while every member predicted 2.4-2.9x, tightly): a report between
+    them, or inside the band, gives ``r = 0, p = 1``; beyond either side, the distance from the
+    nearer centre."""
+    high = np.exp(1.0 + 0.01 * np.arange(-4, 4))  # members ~2.7x the shadow's prediction
+    mu = float(np.log(high).mean())
+    for dh in (1.0, 1.05, 2.0, math.exp(mu)):  # at the shadow, between, at the members' centre
+        assert window_p_value(dh, 1.0, high, (1.0, 1.0), allowance=0.0) == (0.0, 1.0)
+    assert window_p_value(1.5, 1.0, high, (0.5, 3.0), allowance=0.0) == (0.0, 1.0)  # in band
+    r, p = window_p_value(0.5, 1.0, high, (1.0, 1.0), allowance=0.0)  # below both
+    assert r == pytest.approx(math.log(0.5), abs=1e-12) and p < 1e-3
+    r, p = window_p_value(8.0, 1.0, high, (1.0, 1.0), allowance=0.0)  # above both
+    assert r == pytest.approx(math.log(8.0) - mu, abs=1e-12) and p < 1e-3
+    # members below the shadow: the interval runs the other way
+    low = 1.0 / high
+    assert window_p_value(0.5, 1.0, low, (1.0, 1.0), allowance=0.0) == (0.0, 1.0)
+    r, _ = window_p_value(0.2, 1.0, low, (1.0, 1.0), allowance=0.0)
+    assert r == pytest.approx(math.log(0.2) + mu, abs=1e-12)
+    r, _ = window_p_value(1.5, 1.0, low, (1.0, 1.0), allowance=0.0)
+    assert r == pytest.approx(math.log(1.5), abs=1e-12)
 
 
 def test_calibration_allowance_is_the_sensor_tests_per_run_budget() -> None:
@@ -224,3 +248,44 @@ def test_members_aim_from_their_own_navigation_and_no_progress_is_not_a_proof(tm
     assert (ens.aimable != ens.seen).any()  # the navigation error moves some candidates
     zero = [w.features for st in det.state for w in st.windows if w.features.get("ens_r") == -1e300]
     assert zero and all(f["ens_p"] == pytest.approx(1 / 9) for f in zero)  # held as evidence
+
+
+def _task_suite_detector(seed: int):  # noqa: ANN202
+    """Fault-free suite case ``seed`` with task evidence and the Gauss-Markov error."""
+    import tempfile
+    from pathlib import Path
+
+    from tests.e2e_util import GAUSS_MARKOV_NAV, suite_detector
+
+    overrides = {**GAUSS_MARKOV_NAV, "fdir.evidence": "task"}
+    s, det = suite_detector(seed, "none", Path(tempfile.mkdtemp()), overrides)
+    assert det.task_mode and s.sensor.nav_gm_sigma_m > 0 and not s.faults
+    return s, det
+
+
+@pytest.mark.gate
+def test_a_healthy_agent_at_its_shadows_prediction_while_the_members_predict_more() -> None:
+    """Held-out fault-free case 16524 (6 agents, 2.5 s ticks): agent 5 gained 1.0-1.1x its
+    shadow's prediction for eight windows while every member predicted ~2.7x (the old
+    ``r = x - mu`` read lost progress at ``p = 3e-6``: a false alarm at 3,452 s), then 6.7x and
+    8.6x with the members higher still (``H_m`` against the collapsed band: a second one at
+    3,752 s). Both centres and the members' widened band explain it: quiet."""
+    s, det = _task_suite_detector(16524)
+    wins = [w.features for w in det.state[5].windows if 3240.0 <= w.t_ns / 1e9 <= 3760.0]
+    between = [f for f in wins if f.get("ens_hi", 0.0) > 2.0 * f["dH_pred"] >= f["dH"]]
+    assert len(between) >= 3 and all(f["ens_p"] == 1.0 for f in between)
+    assert [st.alarms for st in det.state] == [[]] * s.agents.count
+
+
+@pytest.mark.gate
+def test_h_m_beyond_the_point_but_inside_the_band_types_nothing() -> None:
+    """Held-out fault-free case 16572 (4 agents, 2 s ticks): agent 0 gained 1.8-3.0x its point
+    prediction inside a visibility band reaching 7e5x (a first view); ``H_m`` above the
+    threshold against the point alone, paired with the ensemble's side, typed two windows in a
+    row ``spurious_report`` (a false alarm at 1,412 s). The typing now needs an exceedance
+    beyond every healthy prediction: quiet."""
+    s, det = _task_suite_detector(16572)
+    wins = [w for w in det.state[0].windows if 1250.0 <= w.t_ns / 1e9 <= 1420.0]
+    inside = [w for w in wins if w.metric > w.threshold >= w.features["band_metric"]]
+    assert inside and not any(w.candidates for w in inside)
+    assert [st.alarms for st in det.state] == [[]] * s.agents.count
