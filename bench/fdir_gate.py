@@ -38,6 +38,8 @@ from pathlib import Path
 
 import numpy as np
 
+from swarm_fdir.app.options import scenario_override
+
 DETECT_WINDOWS = 10
 
 
@@ -97,6 +99,8 @@ def _jobs(args: argparse.Namespace) -> list[dict]:
             if args.actuation_latency_ticks:  # in each case's own ticks (dt_s varies)
                 lag_s = args.actuation_latency_ticks * doc["time"]["dt_s"]
                 doc = apply_overrides(doc, {"sensor.actuation_latency_s": lag_s})
+            if getattr(args, "set", None):  # --set KEY=VALUE: every case, after the flags
+                doc = apply_overrides(doc, dict(args.set))
             s = parse_scenario(doc, base_dir=Path("."))
             jobs.append(
                 {
@@ -366,6 +370,15 @@ def main() -> int:
         default="on",
         help="[recovery] of every case (on: the scenario default; no-detours: on without "
         "collision avoidance; issue 34's bench/recovery_suite.py pairs two such runs)",
+    )
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        type=scenario_override,
+        metavar="KEY=VALUE",
+        help="a scenario key of every case, in file units (as fdir run --set), e.g. "
+        "sensor.nav_noise_m=0.6 for a noisier-sensor slice; repeatable, applied last",
     )
     ap.add_argument("--check", action="store_true", help="exit 1 when a target fails")
     args = ap.parse_args()
