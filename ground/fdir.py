@@ -313,14 +313,16 @@ class FdirDetector:
                 MOVING_OFFSET_TYPE not in window.candidates or coasted,
             )
         )
+        h_prev = prev.h_i if prev else 0.0
         telemetry = FdirWindow(
             t_ns=report.t_ns,
             agent=agent,
-            metric=window.metric
-            if window.metric is not None and math.isfinite(window.metric)
-            else 0.0,
-            threshold_used=window.threshold if math.isfinite(window.threshold) else 0.0,
-            h_i_predicted=(prev.h_i if prev else 0.0) + window.features["dH_pred"],
+            metric=_plottable(window.metric),
+            threshold_used=_plottable(window.threshold),
+            h_i_predicted=h_prev + f["dH_pred"],
+            band_metric=_plottable(f.get("band_metric")),
+            h_i_predicted_lo=h_prev + _plottable(f["dH_lo"]),
+            h_i_predicted_hi=h_prev + _plottable(f["dH_hi"]),
             tests=window_statistics(window),
         )
         events = self._decide(agent, window, now_ns=round(view.tick * self.dt_s * 1e9))
@@ -1164,6 +1166,14 @@ class FdirDetector:
 
 
 SPURIOUS = SPURIOUS_REPORT.name
+
+
+def _plottable(x: float | None) -> float:
+    """A window's value for the recording: non-finite and missing values as 0 (the series
+    convention of ``wire.telemetry.FdirWindow``)."""
+    return x if x is not None and math.isfinite(x) else 0.0
+
+
 """The type whose alarm events carry the evidence's onset (a quarantine retracts from it)."""
 
 

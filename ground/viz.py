@@ -5,8 +5,13 @@ Series (sim time = the report's time, except alarm markers at the ground's decis
 * ``fdir/reports/agent-<i>``: ``H_i`` in each report received;
 * ``fdir/predicted/agent-<i>``: the ground's prediction of that ``H_i`` (previous report + the
   shadow's predicted increment over the window: the quantity the metric compares against);
+* ``fdir/predicted/agent-<i>/lo`` and ``.../hi``: the visibility band's edges around that
+  prediction (only in windows with a band: a POI at the edge of visibility);
 * ``fdir/metric/agent-<i>/H_m`` and ``.../tau``: the fault metric (paper eq. 12) and the adaptive
-  threshold; ``.../alarm``: big markers at alarms raised, identified or revised (value = metric);
+  threshold; ``.../H_m_band``: the metric from the band's nearest prediction (and, with task
+  evidence, the ensemble members'), the one a window's exceedance is decided on -- ``H_m`` above
+  ``tau`` with this below it is an explained window; ``.../alarm``: big markers at alarms
+  raised, identified or revised (value = metric);
 * ``metrics/H_ground``, ``metrics/H_nom`` and their ``log10`` (``metrics/log10_H/...``);
 * ``fdir/fired/agent-<i>/<test>/statistic`` and ``.../threshold``: the test an alarm's type rests
   on (``wire.telemetry.SIGNATURE_TESTS``: the pointing error for a pointing alarm, the velocity
@@ -76,6 +81,7 @@ FLAG_LINE_RADIUS = -2.5  # negative radii are UI points (rr.Radius.ui_points)
 ALARM_MARKER_SIZE = 14.0
 COST_COLOURS = {"ground": (40, 40, 40), "nom": (150, 150, 150)}
 THRESHOLD_RGB = (90, 90, 90)
+BAND_RGB = (70, 130, 180)  # the visibility band and the metric measured from it
 TEST_LABELS: dict[WindowTest, tuple[str, str]] = {
     WindowTest.POSITION: ("position residual [m]", "its threshold"),
     WindowTest.VELOCITY: ("velocity residual [m/s]", "its threshold"),
@@ -261,6 +267,13 @@ class GroundRecorder(Recorder):
             agent_rgb = agent_color(i)
             self.log(f"{base}/H_m", rr.SeriesLines(colors=[agent_rgb], names=["H_m"]), static=True)
             self.log(
+                f"{base}/H_m_band",
+                rr.SeriesLines(
+                    colors=[BAND_RGB], names=["H_m from the band (decides)"], widths=[1.0]
+                ),
+                static=True,
+            )
+            self.log(
                 f"{base}/tau", rr.SeriesLines(colors=[(90, 90, 90)], names=["tau"]), static=True
             )
             self.log(
@@ -285,6 +298,17 @@ class GroundRecorder(Recorder):
                 ),
                 static=True,
             )
+            for edge in ("lo", "hi"):
+                self.log(
+                    f"{predicted_entity(i)}/{edge}",
+                    rr.SeriesPoints(
+                        colors=[BAND_RGB],
+                        markers=["down" if edge == "lo" else "up"],
+                        marker_sizes=[2.0],
+                        names=[f"band {edge}"],
+                    ),
+                    static=True,
+                )
         self.at(0)
         self.log(FDIR_STATUS, rr.TextDocument(status_markdown({}, 0.0), media_type="text/markdown"))
         self._flagged: dict[int, str] = {}
@@ -310,7 +334,11 @@ class GroundRecorder(Recorder):
                     self.scalar(log_h_entity("nom"), rec.t_ns, math.log10(rec.h_nom))
             elif isinstance(rec, FdirWindow):
                 self.scalar(f"{metric_entity(rec.agent)}/H_m", rec.t_ns, rec.metric)
+                self.scalar(f"{metric_entity(rec.agent)}/H_m_band", rec.t_ns, rec.band_metric)
                 self.scalar(predicted_entity(rec.agent), rec.t_ns, rec.h_i_predicted)
+                if rec.h_i_predicted_lo != rec.h_i_predicted_hi:  # only where there is a band
+                    self.scalar(f"{predicted_entity(rec.agent)}/lo", rec.t_ns, rec.h_i_predicted_lo)
+                    self.scalar(f"{predicted_entity(rec.agent)}/hi", rec.t_ns, rec.h_i_predicted_hi)
                 if rec.threshold_used > 0:  # 0 stands for an infinite tau: the metric test is
                     # not armed yet, and a line at 0 read as "metric above its threshold"
                     self.scalar(f"{metric_entity(rec.agent)}/tau", rec.t_ns, rec.threshold_used)

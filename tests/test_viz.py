@@ -135,3 +135,30 @@ def test_report_writes_faults_in_the_files_units_and_finds_link_down_periods() -
     }
     assert link_down_periods(series, 3, 11353.0) == [(2640.0, 4205.0), (9000.0, 11353.0)]
     assert link_down_periods(series, 1, 11353.0) == []
+
+
+def test_the_ground_records_the_band_metric_and_the_bands_edges(tmp_path) -> None:
+    """``H_m_band`` every window (the statistic the threshold decides on); the band's edges
+    around the prediction only in windows with a band."""
+    from swarm_fdir.ground.viz import GroundRecorder
+    from swarm_fdir.wire.telemetry import FdirWindow
+
+    rec = GroundRecorder(tmp_path / "g.rrd", "rid", "ground", 1)
+    band = dict(band_metric=0.0, h_i_predicted_lo=9.5, h_i_predicted_hi=11.0)
+    point = dict(band_metric=0.4, h_i_predicted_lo=10.0, h_i_predicted_hi=10.0)
+    for k, extra in enumerate((band, point)):
+        w = FdirWindow(
+            t_ns=(k + 1) * 30_000_000_000,
+            agent=0,
+            metric=0.4 + k,
+            threshold_used=0.3,
+            h_i_predicted=10.0,
+            **extra,
+        )
+        rec.consume([w])
+    rec.close()
+    series = read_scalars(tmp_path / "g.rrd")
+    assert np.allclose(series["/fdir/metric/agent-0/H_m_band"][1], [0.0, 0.4])
+    assert np.allclose(series["/fdir/metric/agent-0/H_m"][1], [0.4, 1.4])
+    assert np.allclose(series["/fdir/predicted/agent-0/lo"][0], [30.0])  # the band's window only
+    assert np.allclose(series["/fdir/predicted/agent-0/hi"][1], [11.0])

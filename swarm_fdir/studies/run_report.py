@@ -210,6 +210,7 @@ def plot_fault_signal(series: dict, summary: dict, out: Path) -> None:
             t, v = series[f"{base}/H_m"]
             ax.plot(t, v, ".-", ms=2.5, lw=0.8, color=agent_rgb(i), label="fault metric H_m")
             top = max(top, float(np.nanmax(v)))
+        _plot_band_metric(ax, series, base)
         _mark_alarms(ax, summary, i)
         a = summary["agents"][i]
         ax.set_ylabel(f"agent-{i}", rotation=0, ha="right", va="center", fontweight="bold")
@@ -235,6 +236,16 @@ def plot_fault_signal(series: dict, summary: dict, out: Path) -> None:
     plt.close(fig)
 
 
+def _plot_band_metric(ax, series: dict, base: str) -> None:
+    """``H_m`` from the visibility band's nearest prediction (``ground.viz``'s ``H_m_band``, the
+    statistic a window's exceedance is decided on), where the recording has it."""
+    if f"{base}/H_m_band" in series:
+        t, v = series[f"{base}/H_m_band"]
+        ax.plot(
+            t, v, "-", lw=0.8, color="steelblue", alpha=0.8, label="H_m from the band (decides)"
+        )
+
+
 def plot_threshold(series: dict, summary: dict, agent: int, out: Path) -> None:
     """Adaptive threshold against the metric for one spacecraft (paper Fig. 7)."""
     plt = _plt()
@@ -244,6 +255,7 @@ def plot_threshold(series: dict, summary: dict, agent: int, out: Path) -> None:
     if f"{base}/H_m" in series:
         t, v = series[f"{base}/H_m"]
         ax.plot(t, v, ".-", ms=3, color=agent_rgb(agent), label="H_m (fault metric)")
+    _plot_band_metric(ax, series, base)
     if f"{base}/tau" in series:
         t, v = series[f"{base}/tau"]
         ax.step(t, v, where="post", color="0.2", ls="--", label="tau (adaptive threshold)")

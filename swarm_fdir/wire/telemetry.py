@@ -129,9 +129,14 @@ class FdirWindow:
     """One report window evaluated by the detector for ``agent`` (recorded at the report time).
 
     ``metric`` is the fault metric ``H_m`` and ``threshold_used`` the threshold it was compared
-    with (non-finite values recorded as 0 for plotting); ``h_i_predicted`` is the prediction of
-    the reported ``H_i``; ``tests`` each identification test's statistic in the window (a test
-    without a statistic there, e.g. no valid sensor ratio, is left out).
+    with (non-finite values recorded as 0 for plotting); ``band_metric`` is ``H_m`` from the
+    nearest healthy prediction -- the visibility band's and, with task evidence, the ensemble
+    members' (``ground.features.band_metric``): a window exceeds only where *it* is above the
+    threshold, so ``H_m`` above ``tau`` with ``band_metric`` below it is an explained window;
+    ``h_i_predicted`` is the prediction of the reported ``H_i`` and ``h_i_predicted_lo`` /
+    ``_hi`` the band's edges (equal to it where no POI is at the edge of visibility); ``tests``
+    each identification test's statistic in the window (a test without a statistic there, e.g.
+    no valid sensor ratio, is left out).
     """
 
     t_ns: int
@@ -139,6 +144,9 @@ class FdirWindow:
     metric: float
     threshold_used: float
     h_i_predicted: float
+    band_metric: float = 0.0
+    h_i_predicted_lo: float = 0.0
+    h_i_predicted_hi: float = 0.0
     tests: tuple[WindowStatistic, ...] = ()
 
 
