@@ -314,6 +314,7 @@ class FdirDetector:
             )
         )
         h_prev = prev.h_i if prev else 0.0
+        nav_est_m, nav_sigma_m = self._nav_estimate(agent, tick_b)
         telemetry = FdirWindow(
             t_ns=report.t_ns,
             agent=agent,
@@ -323,6 +324,8 @@ class FdirDetector:
             band_metric=_plottable(f.get("band_metric")),
             h_i_predicted_lo=h_prev + _plottable(f["dH_lo"]),
             h_i_predicted_hi=h_prev + _plottable(f["dH_hi"]),
+            nav_error_est_m=nav_est_m,
+            nav_error_sigma_m=nav_sigma_m,
             tests=window_statistics(window),
         )
         events = self._decide(agent, window, now_ns=round(view.tick * self.dt_s * 1e9))
@@ -330,6 +333,19 @@ class FdirDetector:
         self._calibrate(agent, window)
         self._learn_camera(agent, window)
         return Detected(events=tuple(events), telemetry=(telemetry,))
+
+    def _nav_estimate(self, agent: int, tick: int) -> tuple[float, float]:
+        """``(|g_hat|, sigma)`` [m]: the ground's estimate of the agent's Gauss-Markov navigation
+        error at ``tick`` (``ground.nav_error``, where the shadow aims from) and its 1-sigma per
+        axis; ``(0, 0)`` where it keeps none (no such error modelled, or task evidence)."""
+        nav = self.features.nav_error
+        if not nav.enabled:
+            return 0.0, 0.0
+        t_s = tick * self.dt_s
+        return (
+            float(np.linalg.norm(nav.estimate_m(agent, t_s))),
+            math.sqrt(nav.variance_m2(agent, t_s)),
+        )
 
     def _hold_share(self, agent: int, epoch_tick: int, sources, rows) -> None:
         """Keep an agent's own share for its share check (duplicates are ignored there)."""

@@ -7,6 +7,9 @@ Series (sim time = the report's time, except alarm markers at the ground's decis
   shadow's predicted increment over the window: the quantity the metric compares against);
 * ``fdir/predicted/agent-<i>/lo`` and ``.../hi``: the visibility band's edges around that
   prediction (only in windows with a band: a POI at the edge of visibility);
+* ``fdir/nav_estimate/agent-<i>/norm`` and ``.../sigma``: the ground's estimate of the agent's
+  time-correlated navigation error (``ground.nav_error``: where its shadow aims from) and its
+  1-sigma per axis, after each report; only in runs that model that error, "full" evidence;
 * ``fdir/metric/agent-<i>/H_m`` and ``.../tau``: the fault metric (paper eq. 12) and the adaptive
   threshold; ``.../H_m_band``: the metric from the band's nearest prediction (and, with task
   evidence, the ensemble members'), the one a window's exceedance is decided on -- ``H_m`` above
@@ -57,6 +60,7 @@ from swarm_fdir.wire.viz import (
     flag_entity,
     log_h_entity,
     metric_entity,
+    nav_estimate_entity,
     predicted_entity,
     report_entity,
 )
@@ -298,6 +302,17 @@ class GroundRecorder(Recorder):
                 ),
                 static=True,
             )
+            nav = nav_estimate_entity(i)
+            self.log(
+                f"{nav}/norm",
+                rr.SeriesLines(colors=[agent_rgb], names=["|estimate| [m]"]),
+                static=True,
+            )
+            self.log(
+                f"{nav}/sigma",
+                rr.SeriesLines(colors=[THRESHOLD_RGB], names=["1-sigma per axis [m]"]),
+                static=True,
+            )
             for edge in ("lo", "hi"):
                 self.log(
                     f"{predicted_entity(i)}/{edge}",
@@ -336,6 +351,10 @@ class GroundRecorder(Recorder):
                 self.scalar(f"{metric_entity(rec.agent)}/H_m", rec.t_ns, rec.metric)
                 self.scalar(f"{metric_entity(rec.agent)}/H_m_band", rec.t_ns, rec.band_metric)
                 self.scalar(predicted_entity(rec.agent), rec.t_ns, rec.h_i_predicted)
+                if rec.nav_error_sigma_m > 0.0:  # the ground estimates a Gauss-Markov error
+                    nav = nav_estimate_entity(rec.agent)
+                    self.scalar(f"{nav}/norm", rec.t_ns, rec.nav_error_est_m)
+                    self.scalar(f"{nav}/sigma", rec.t_ns, rec.nav_error_sigma_m)
                 if rec.h_i_predicted_lo != rec.h_i_predicted_hi:  # only where there is a band
                     self.scalar(f"{predicted_entity(rec.agent)}/lo", rec.t_ns, rec.h_i_predicted_lo)
                     self.scalar(f"{predicted_entity(rec.agent)}/hi", rec.t_ns, rec.h_i_predicted_hi)

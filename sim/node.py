@@ -89,6 +89,8 @@ def build_recorder(scenario: Scenario, opts: NodeOptions, world: World) -> Recor
         prior_variance=scenario.target.prior_variance,
         duration_s=scenario.time.duration_s,
         live_url=opts.viewer,
+        # the ground keeps a navigation-error estimate (ground.nav_error): show it
+        nav_estimate=scenario.sensor.nav_gm_sigma_m > 0 and scenario.fdir.evidence == "full",
     )
 
 

@@ -183,12 +183,13 @@ class SimRecorder(Recorder):
         prior_variance: float = 1.0,
         duration_s: float = 0.0,
         live_url: str | None = None,
+        nav_estimate: bool = False,
     ) -> None:
         super().__init__(path, recording_id, "sim", live_url)
         self.n = n_agents
         self.prior = prior_variance
         self.stream.send_blueprint(
-            build_blueprint(n_agents, duration_s, framing_of(world)),
+            build_blueprint(n_agents, duration_s, framing_of(world), nav_estimate=nav_estimate),
             make_active=True,
             make_default=True,
         )
@@ -404,6 +405,7 @@ def build_blueprint(
     framing: Framing | None = None,
     *,
     panel_agent: int | None = None,
+    nav_estimate: bool = False,
 ) -> rrb.Blueprint:
     """The run's layout. Left: the swarm framed for the whole run, the target close up, the FDIR
     decisions and status; right: log10 of the cost, the per-agent fault metric against its
@@ -411,7 +413,9 @@ def build_blueprint(
     strip), and tabs with ``H_i``, links and the other logs.
 
     Every plot shows the whole run (``0..duration_s``) rather than following the time cursor.
-    ``panel_agent`` opens on that agent's panel tab instead of the metric grid (screenshots).
+    ``panel_agent`` opens on that agent's panel tab instead of the metric grid (screenshots);
+    ``nav_estimate`` adds to each agent's panel the ground's estimate of its time-correlated
+    navigation error (runs with ``sensor.nav_gm_sigma_m > 0`` and "full" evidence).
     """
     framing = framing or Framing()
     agents = [f"agent-{i}" for i in range(n_agents)]
@@ -434,7 +438,7 @@ def build_blueprint(
                 cost,
                 rrb.Tabs(
                     _metric_grid(agents, whole, no_legend),
-                    *_agent_panels(agents, whole, no_legend),
+                    *_agent_panels(agents, whole, no_legend, nav_estimate=nav_estimate),
                     active_tab=0 if panel_agent is None else 1 + panel_agent,
                 ),
                 rrb.Tabs(*links, *_share_views(agents, whole)),
@@ -502,15 +506,17 @@ def _metric_grid(agents: list[str], whole: _WholeRun, legend: rrb.PlotLegend) ->
 
 
 def _agent_panels(
-    agents: list[str], whole: _WholeRun, legend: rrb.PlotLegend
+    agents: list[str], whole: _WholeRun, legend: rrb.PlotLegend, *, nav_estimate: bool = False
 ) -> list[rrb.Vertical]:
     """Per agent a panel (a tab beside the metric grid): its ``H_m`` against ``tau``, the test
     its alarm fired on against that test's own threshold (``ground.viz``: empty until an alarm
-    names a test), and its comms strip (messages sent, delivered and dropped per window over its
-    links, ``comms.viz``)."""
+    names a test), its comms strip (messages sent, delivered and dropped per window over its
+    links, ``comms.viz``) and, with ``nav_estimate``, the ground's estimate of its navigation
+    error."""
     with_legend = rrb.PlotLegend(corner="LeftTop")
-    return [
-        rrb.Vertical(
+    panels = []
+    for i, a in enumerate(agents):
+        rows = [
             whole.series(f"{a}: H_m vs tau", legend, origin=paths.metric_entity(i)),
             whole.series(
                 f"{a}: fired test vs its threshold", with_legend, origin=paths.fired_entity(i)
@@ -520,11 +526,18 @@ def _agent_panels(
                 with_legend,
                 origin=paths.comms_strip_entity(i),
             ),
-            row_shares=[2, 2, 1],
-            name=f"{a} panel",
-        )
-        for i, a in enumerate(agents)
-    ]
+        ]
+        if nav_estimate:
+            rows.append(
+                whole.series(
+                    f"{a}: the ground's estimate of its navigation error [m]",
+                    with_legend,
+                    origin=paths.nav_estimate_entity(i),
+                )
+            )
+        shares = [2, 2, 1, 1][: len(rows)]
+        panels.append(rrb.Vertical(*rows, row_shares=shares, name=f"{a} panel"))
+    return panels
 
 
 def _share_views(agents: list[str], whole: _WholeRun) -> list[rrb.TimeSeriesView]:
@@ -533,7 +546,11 @@ def _share_views(agents: list[str], whole: _WholeRun) -> list[rrb.TimeSeriesView
         whole.series(
             f"H_i {a} (cumulative first-order cost decrease)",
             rrb.PlotLegend(corner="LeftTop"),
-            contents=[paths.h_i_entity(a), paths.report_entity(i), paths.predicted_entity(i)],
+            contents=[
+                paths.h_i_entity(a),
+                paths.report_entity(i),
+                f"{paths.predicted_entity(i)}/**",  # the prediction and its band's edges
+            ],
         )
         for i, a in enumerate(agents)
     ]

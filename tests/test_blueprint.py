@@ -51,6 +51,14 @@ def test_blueprint_holds_the_log_scale_cost_and_the_fdir_decisions() -> None:
     assert paths.event_entity("ground", "alarm_raised") == paths.FDIR_EVENTS
 
 
+def test_the_navigation_estimate_row_only_where_the_ground_keeps_one() -> None:
+    plain = {_origin(v) for v in _views(build_blueprint(3, 300.0))}
+    gm = {_origin(v) for v in _views(build_blueprint(3, 300.0, nav_estimate=True))}
+    rows = {paths.nav_estimate_entity(i) for i in range(3)}
+    assert not rows & plain and rows <= gm
+    assert gm - plain == rows
+
+
 def test_log_lines_round_numbers() -> None:
     line = paths.event_line(
         {"t_ns": 1, "kind": "report_received", "h_i": 151149.43395118308, "report_t_ns": 8.4e12}

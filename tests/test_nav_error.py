@@ -249,3 +249,24 @@ def test_a_footprint_across_the_targets_limb_raises_nothing() -> None:
     s, det = suite_detector(17031, "none", Path(tempfile.mkdtemp()))
     assert s.sensor.nav_gm_sigma_m > 0 and not s.faults
     assert [st.alarms for st in det.state] == [[]] * s.agents.count
+
+
+def test_the_ground_publishes_its_navigation_estimate_where_it_keeps_one(tmp_path) -> None:
+    """``FdirDetector._nav_estimate`` (the ``FdirWindow`` telemetry the viewer draws): after a
+    run with the Gauss-Markov error, each agent's estimate is non-zero and its sigma below the
+    prior's (the reports taught it); without that error, nothing is kept."""
+    from swarm_fdir.app.harness import run_in_process
+    from swarm_fdir.scenario import load_scenario
+    from tests.e2e_util import GAUSS_MARKOV_NAV, SHORT
+
+    for gm in (True, False):
+        overrides = {"time.duration_s": 300.0, **(GAUSS_MARKOV_NAV if gm else {})}
+        s = load_scenario(SHORT, overrides=overrides)
+        det = run_in_process(s, tmp_path / str(gm)).cores["ground"].detector  # type: ignore[attr-defined]
+        tick = det.shadow.tick
+        for agent in range(s.agents.count):
+            norm_m, sigma_m = det._nav_estimate(agent, tick)
+            if gm:
+                assert norm_m > 0.0 and 0.0 < sigma_m < GAUSS_MARKOV_NAV["sensor.nav_gm_sigma_m"]
+            else:
+                assert (norm_m, sigma_m) == (0.0, 0.0)

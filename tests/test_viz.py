@@ -139,13 +139,20 @@ def test_report_writes_faults_in_the_files_units_and_finds_link_down_periods() -
 
 def test_the_ground_records_the_band_metric_and_the_bands_edges(tmp_path) -> None:
     """``H_m_band`` every window (the statistic the threshold decides on); the band's edges
-    around the prediction only in windows with a band."""
+    around the prediction only in windows with a band; the navigation-error estimate only in
+    windows that carry one."""
     from swarm_fdir.ground.viz import GroundRecorder
     from swarm_fdir.wire.telemetry import FdirWindow
 
     rec = GroundRecorder(tmp_path / "g.rrd", "rid", "ground", 1)
     band = dict(band_metric=0.0, h_i_predicted_lo=9.5, h_i_predicted_hi=11.0)
-    point = dict(band_metric=0.4, h_i_predicted_lo=10.0, h_i_predicted_hi=10.0)
+    point = dict(
+        band_metric=0.4,
+        h_i_predicted_lo=10.0,
+        h_i_predicted_hi=10.0,
+        nav_error_est_m=0.7,
+        nav_error_sigma_m=0.3,
+    )
     for k, extra in enumerate((band, point)):
         w = FdirWindow(
             t_ns=(k + 1) * 30_000_000_000,
@@ -162,3 +169,6 @@ def test_the_ground_records_the_band_metric_and_the_bands_edges(tmp_path) -> Non
     assert np.allclose(series["/fdir/metric/agent-0/H_m"][1], [0.4, 1.4])
     assert np.allclose(series["/fdir/predicted/agent-0/lo"][0], [30.0])  # the band's window only
     assert np.allclose(series["/fdir/predicted/agent-0/hi"][1], [11.0])
+    # the navigation-error estimate where the ground keeps one (sigma > 0) only
+    assert np.allclose(series["/fdir/nav_estimate/agent-0/norm"][0], [60.0])
+    assert np.allclose(series["/fdir/nav_estimate/agent-0/sigma"][1], [0.3])

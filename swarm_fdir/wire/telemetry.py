@@ -134,9 +134,13 @@ class FdirWindow:
     members' (``ground.features.band_metric``): a window exceeds only where *it* is above the
     threshold, so ``H_m`` above ``tau`` with ``band_metric`` below it is an explained window;
     ``h_i_predicted`` is the prediction of the reported ``H_i`` and ``h_i_predicted_lo`` /
-    ``_hi`` the band's edges (equal to it where no POI is at the edge of visibility); ``tests``
-    each identification test's statistic in the window (a test without a statistic there, e.g.
-    no valid sensor ratio, is left out).
+    ``_hi`` the band's edges (equal to it where no POI is at the edge of visibility);
+    ``nav_error_est_m`` and ``nav_error_sigma_m`` the norm of the ground's estimate of the
+    agent's time-correlated navigation error after this report, LVLH, and its 1-sigma per axis
+    (``ground.nav_error``: where the shadow aims from; both 0 when the scenario has no
+    Gauss-Markov error or the evidence is ``"task"``); ``tests`` each identification test's
+    statistic in the window (a test without a statistic there, e.g. no valid sensor ratio, is
+    left out).
     """
 
     t_ns: int
@@ -147,6 +151,8 @@ class FdirWindow:
     band_metric: float = 0.0
     h_i_predicted_lo: float = 0.0
     h_i_predicted_hi: float = 0.0
+    nav_error_est_m: float = 0.0
+    nav_error_sigma_m: float = 0.0
     tests: tuple[WindowStatistic, ...] = ()
 
 

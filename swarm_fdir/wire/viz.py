@@ -153,6 +153,12 @@ def predicted_entity(i: int) -> str:
     return f"fdir/predicted/agent-{i}"
 
 
+def nav_estimate_entity(i: int) -> str:
+    """Folder of the ground's estimate of agent ``i``'s time-correlated navigation error:
+    ``norm`` (of the estimate) and ``sigma`` (its 1-sigma per axis) [m] (``ground.viz``)."""
+    return f"fdir/nav_estimate/agent-{i}"
+
+
 def fmt_value(value: object) -> str:
     """A value for a log line: floats to 4 significant digits, times in ns to seconds."""
     if isinstance(value, bool) or not isinstance(value, float | np.floating):
