@@ -229,6 +229,8 @@ class FdirDetector:
         self.range_margins_m: list[list[float]] = [[] for _ in range(self.n)]
         # fdir.evidence = "task": only H_i and the shares (the paper's agents' messages)
         self.task_mode = scenario.fdir.evidence == "task"
+        if self.task_mode:  # no navigation in the reports: the aim band from the prior
+            self.shadow.spread_aim_from_prior(rayleigh_quantile(self.p_test))
         self.cusums = [Cusum() for _ in range(self.n)]
         self.task_type: list[str | None] = [None] * self.n  # last anchored window's attribution
         # the predictive ensemble of perturbed shadows (``ground.ensemble``): task evidence only
@@ -1182,6 +1184,12 @@ class FdirDetector:
 
 
 SPURIOUS = SPURIOUS_REPORT.name
+
+
+def rayleigh_quantile(p: float) -> float:
+    """``q`` with ``P(|e| > q sigma) = p`` for an error ``e`` across a line of sight, two
+    independent normal axes of 1-sigma ``sigma`` (the Rayleigh tail ``exp(-q^2 / 2)``)."""
+    return math.sqrt(-2.0 * math.log(p))
 
 
 def _plottable(x: float | None) -> float:

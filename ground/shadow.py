@@ -75,6 +75,9 @@ imaged 15-27 % more than its shadow for 25 windows, its ranges and sensor ratio 
 them to a false ``spurious_report``); first formed only where the aim error was not small
 against the cone at the nearest POI, which missed both. It only widens the band, so what it
 hides is left to the tests that do not rest on ``dH`` (attitude, sensor ratio, shares, ranges).
+With task evidence the reports carry no navigation, so there is no estimate: the fan is formed
+from the Gauss-Markov prior (``spread_aim_from_prior``: centre 0, radius the Rayleigh quantile
+of the per-test false-alarm probability times ``sqrt(sigma_g^2 + nav_noise_m^2)``).
 
 Switch band (``_switch_band_increments``): the agent picks its target among the POIs visible
 from where its navigation puts it, and a POI nobody has imaged yet scores ``phi V`` at the prior
@@ -217,6 +220,8 @@ class ShadowSwarm:
         tau_s = scenario.sensor.nav_gm_tau_s
         self.aim_decay = math.exp(-self.dt_s / tau_s) if tau_s > 0 else 0.0
         self.aiming = False
+        self.aim_band = False  # the aim band without an estimate (``spread_aim_from_prior``)
+        self.aim_band_sigmas = AIM_BAND_SIGMAS
         self.aim_candidates = CandidateCache(world.visibility, candidate_refresh_ticks(self.dt_s))
         # the white navigation noise's misaim (rms, two axes across the line of sight) must be
         # under this range for the estimate to predict the aim: AIM_JITTER_FRACTION of the cone
@@ -363,6 +368,27 @@ class ShadowSwarm:
             )
             self.aiming = True
 
+    def spread_aim_from_prior(self, sigmas: float) -> None:
+        """Form the aim band (module doc) from the Gauss-Markov prior, with no estimate: the
+        shadow aims from the plan, and the fan spans ``sigmas`` rms errors
+        ``sqrt(sigma_g^2 + nav_noise^2)`` around it. For task evidence, whose reports carry no
+        navigation position (``fdir.evidence = "task"``, ``FdirDetector``: ``sigmas`` the
+        Rayleigh quantile of the per-test false-alarm probability -- no estimate narrows the
+        prior, and an error lasting ``tau`` spans many windows, so the fan must hold its tail,
+        not its rms); nothing without a time-correlated error (``sensor.nav_gm_sigma_m = 0``:
+        the white noise's own misaim is the plan's band's, as before).
+
+        Decided 2026-12-25 on held-out fault-free task-evidence case 19542 (4 agents, ~6 m from
+        the target): healthy agent 2's Gauss-Markov error reached 1.3 m across its line of sight
+        (2.4 sigma on one axis), its camera imaged 0-4 POIs a tick where its plan-aimed shadow
+        imaged 59-62, for three windows; every ensemble member's own draw was smaller, and the
+        sequential test convicted it (``inspection_sensor``, ``p = 7e-8``). The switch band
+        stays with the estimate (the members draw their own held targets)."""
+        if self.gm_var_m2 > 0.0:
+            self.aim_band = True
+            self.aim_var_m2[:] = self.gm_var_m2
+            self.aim_band_sigmas = float(sigmas)
+
     # ------------------------------------------------------------------ tick
     def step(self) -> None:
         """Advance every shadow one tick."""
@@ -399,9 +425,10 @@ class ShadowSwarm:
         # shadow's command aims from the estimate (module doc, "Aim")
         closest_m = vis.range_m.min(axis=1)
         sharp = self.aim_jitter_m < self.aim_resolution_rad * closest_m
-        if self.aiming:
+        if self.aiming or self.aim_band:
             aim_lo, aim_hi = self._aim_band_increments(pos, candidates, weight, inc, sharp)
-            hi = np.maximum(hi, self._switch_band_increments(pos, weight, inc))
+            if self.aiming:
+                hi = np.maximum(hi, self._switch_band_increments(pos, weight, inc))
             lo, hi = np.minimum(lo, aim_lo), np.maximum(hi, aim_hi)
         self._cum_lo = self._cum_lo + inc + lo
         self._cum_hi = self._cum_hi + inc + hi
@@ -574,7 +601,7 @@ class ShadowSwarm:
         centre = np.where(sharp[rows, None], 0.0, self.aim_offset_m[rows])
         u, v = cross_axes(b)
         angle = 2.0 * math.pi * np.arange(AIM_FAN_POINTS) / AIM_FAN_POINTS
-        radius = AIM_BAND_SIGMAS * sigma_m[rows]
+        radius = self.aim_band_sigmas * sigma_m[rows]
         ring = radius[:, None, None] * (
             np.cos(angle)[None, :, None] * u[:, None, :]
             + np.sin(angle)[None, :, None] * v[:, None, :]

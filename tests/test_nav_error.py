@@ -199,6 +199,39 @@ def test_a_certain_aim_forms_a_fan_that_is_the_shadows_own_camera() -> None:
         assert lo_a == pytest.approx(lo_p, rel=1e-9, abs=1e-15)
 
 
+def test_task_evidence_spreads_the_aim_from_the_prior_and_never_aims_from_an_estimate() -> None:
+    """``spread_aim_from_prior`` (task evidence: no navigation in the reports): the shadow still
+    aims from the plan -- the same prediction as a plain shadow -- and its fan spans the
+    Gauss-Markov prior's tail: both sides at least as wide, the low side wider than a 2-sigma
+    fan's for some agent; no switch band (the high side is the fan's alone); nothing without a
+    time-correlated error."""
+    from swarm_fdir.ground.fdir import rayleigh_quantile
+
+    big = {"sensor.nav_noise_m": 0.0, "sensor.nav_gm_sigma_m": 3.0}  # against short's 10 deg
+    s, _, plain, spread = _two_shadows(big)
+    _, _, _, rms = _two_shadows(big)
+    spread.spread_aim_from_prior(rayleigh_quantile(1e-4))
+    rms.spread_aim_from_prior(2.0)
+    assert spread.aim_band and not spread.aiming and spread.aim_var_m2 == pytest.approx(9.0)
+    k0 = plain.tick
+    for _ in range(60):
+        for sh in (plain, spread, rms):
+            sh.step()
+    k1 = plain.tick - 1
+    wider = 0
+    for i in range(s.agents.count):
+        assert spread.predicted(i, k0, k1) == plain.predicted(i, k0, k1)
+        lo_p, hi_p = plain.predicted_band(i, k0, k1)
+        lo_s, hi_s = spread.predicted_band(i, k0, k1)
+        assert lo_s <= lo_p * (1 + 1e-12) and hi_s >= hi_p * (1 - 1e-12)
+        wider += lo_s < rms.predicted_band(i, k0, k1)[0] - 1e-12
+    assert wider >= 1
+    assert rayleigh_quantile(1e-4) == pytest.approx(math.sqrt(2 * math.log(1e4)))
+    _, _, _, off = _two_shadows({"sensor.nav_gm_sigma_m": 0.0})
+    off.spread_aim_from_prior(4.0)
+    assert not off.aim_band
+
+
 def test_a_target_only_a_band_position_sees_widens_the_high_side_only() -> None:
     """The switch band (``ShadowSwarm._switch_band_increments``): with a 5 m position band,
     POIs visible from a band position and not from the plan win the pointing policy there; the

@@ -246,8 +246,17 @@ def test_members_aim_from_their_own_navigation_and_no_progress_is_not_a_proof(tm
     ens = det.ensemble
     assert ens.seen is not None and ens.seen.shape == (8, s.agents.count, ens.m)
     assert (ens.aimable != ens.seen).any()  # the navigation error moves some candidates
-    zero = [w.features for st in det.state for w in st.windows if w.features.get("ens_r") == -1e300]
-    assert zero and all(f["ens_p"] == pytest.approx(1 / 9) for f in zero)  # held as evidence
+    # the zero-progress windows: the aim band from the prior (``spread_aim_from_prior``) now
+    # reaches no progress there (its 2.3 m tail misaim misses the target at these ranges), so the band
+    # explains them; before it each was that event's rank among the members (p = 1/9, the
+    # rank rule itself is tested in the p-value test above)
+    zero = [
+        w.features
+        for st in det.state
+        for w in st.windows
+        if w.features.get("dH", 1.0) <= 0.0 < w.features["dH_pred"] and "ens_p" in w.features
+    ]
+    assert zero and all(f["dH_lo"] <= 0.0 and f["ens_p"] == 1.0 for f in zero)
 
 
 def _task_suite_detector(seed: int):  # noqa: ANN202
