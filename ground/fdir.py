@@ -112,6 +112,7 @@ from swarm_fdir.ground.thresholds import (
     per_test_probability,
     pool_size,
     position_threshold_m,
+    rayleigh_quantile,
     threshold_policy,
 )
 from swarm_fdir.ground.view import Detected, GroundView
@@ -1184,12 +1185,6 @@ class FdirDetector:
 
 
 SPURIOUS = SPURIOUS_REPORT.name
-
-
-def rayleigh_quantile(p: float) -> float:
-    """``q`` with ``P(|e| > q sigma) = p`` for an error ``e`` across a line of sight, two
-    independent normal axes of 1-sigma ``sigma`` (the Rayleigh tail ``exp(-q^2 / 2)``)."""
-    return math.sqrt(-2.0 * math.log(p))
 
 
 def _plottable(x: float | None) -> float:

@@ -111,6 +111,12 @@ def z_upper(p: float) -> float:
     return NormalDist().inv_cdf(1.0 - p)
 
 
+def rayleigh_quantile(p: float) -> float:
+    """``q`` with ``P(|e| > q sigma) = p`` for an error ``e`` across a line of sight, two
+    independent normal axes of 1-sigma ``sigma`` (the Rayleigh tail ``exp(-q^2 / 2)``)."""
+    return math.sqrt(-2.0 * math.log(p))
+
+
 def chi3_upper(p: float) -> float:
     """``c`` with ``P(|N(0, I_3)| > c) = p`` (the chi distribution, 3 degrees of freedom).
 

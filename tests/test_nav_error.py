@@ -205,7 +205,7 @@ def test_task_evidence_spreads_the_aim_from_the_prior_and_never_aims_from_an_est
     Gauss-Markov prior's tail: both sides at least as wide, the low side wider than a 2-sigma
     fan's for some agent; no switch band (the high side is the fan's alone); nothing without a
     time-correlated error."""
-    from swarm_fdir.ground.fdir import rayleigh_quantile
+    from swarm_fdir.ground.thresholds import rayleigh_quantile
 
     big = {"sensor.nav_noise_m": 0.0, "sensor.nav_gm_sigma_m": 3.0}  # against short's 10 deg
     s, _, plain, spread = _two_shadows(big)
