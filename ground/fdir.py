@@ -231,7 +231,9 @@ class FdirDetector:
         # fdir.evidence = "task": only H_i and the shares (the paper's agents' messages)
         self.task_mode = scenario.fdir.evidence == "task"
         if self.task_mode:  # no navigation in the reports: the aim band from the prior
-            self.shadow.spread_aim_from_prior(rayleigh_quantile(self.p_test))
+            self.shadow.spread_aim_from_prior(
+                rayleigh_quantile(prior_aim_tail(scenario, self.p_test))
+            )
         self.cusums = [Cusum() for _ in range(self.n)]
         self.task_type: list[str | None] = [None] * self.n  # last anchored window's attribution
         # the predictive ensemble of perturbed shadows (``ground.ensemble``): task evidence only
@@ -1185,6 +1187,19 @@ class FdirDetector:
 
 
 SPURIOUS = SPURIOUS_REPORT.name
+
+
+def prior_aim_tail(scenario: Scenario, p_test: float) -> float:
+    """The tail probability the task evidence's aim band spans (``ShadowSwarm.
+    spread_aim_from_prior``): the per-window test probability times the windows one
+    Gauss-Markov error state lasts, ``p_test * max(1, tau / report_interval)``, at most 1.
+
+    A navigation error in the tail spoils every window of its correlation time alike, so it
+    raises one alarm, not one per window: the per-window budget is spent once per state. For
+    30 s windows and ``tau`` = 600 s the fan spans 3.4 rms errors (4.2 on the per-window
+    probability alone)."""
+    windows = max(1.0, scenario.sensor.nav_gm_tau_s / scenario.fdir.report_interval_s)
+    return min(1.0, p_test * windows)
 
 
 def _plottable(x: float | None) -> float:

@@ -77,7 +77,8 @@ against the cone at the nearest POI, which missed both. It only widens the band,
 hides is left to the tests that do not rest on ``dH`` (attitude, sensor ratio, shares, ranges).
 With task evidence the reports carry no navigation, so there is no estimate: the fan is formed
 from the Gauss-Markov prior (``spread_aim_from_prior``: centre 0, radius the Rayleigh quantile
-of the per-test false-alarm probability times ``sqrt(sigma_g^2 + nav_noise_m^2)``).
+of the per-window test probability spent once per error state, ``ground.fdir.prior_aim_tail``,
+times ``sqrt(sigma_g^2 + nav_noise_m^2)``).
 
 Switch band (``_switch_band_increments``): the agent picks its target among the POIs visible
 from where its navigation puts it, and a POI nobody has imaged yet scores ``phi V`` at the prior
@@ -373,9 +374,8 @@ class ShadowSwarm:
         shadow aims from the plan, and the fan spans ``sigmas`` rms errors
         ``sqrt(sigma_g^2 + nav_noise^2)`` around it. For task evidence, whose reports carry no
         navigation position (``fdir.evidence = "task"``, ``FdirDetector``: ``sigmas`` the
-        Rayleigh quantile of the per-test false-alarm probability -- no estimate narrows the
-        prior, and an error lasting ``tau`` spans many windows, so the fan must hold its tail,
-        not its rms); nothing without a time-correlated error (``sensor.nav_gm_sigma_m = 0``:
+        Rayleigh quantile of ``ground.fdir.prior_aim_tail`` -- no estimate narrows the prior,
+        so the fan must hold its tail, not its rms); nothing without a time-correlated error (``sensor.nav_gm_sigma_m = 0``:
         the white noise's own misaim is the plan's band's, as before).
 
         Decided 2026-12-25 on held-out fault-free task-evidence case 19542 (4 agents, ~6 m from

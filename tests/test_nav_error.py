@@ -303,3 +303,29 @@ def test_the_ground_publishes_its_navigation_estimate_where_it_keeps_one(tmp_pat
                 assert norm_m > 0.0 and 0.0 < sigma_m < GAUSS_MARKOV_NAV["sensor.nav_gm_sigma_m"]
             else:
                 assert (norm_m, sigma_m) == (0.0, 0.0)
+
+
+def test_the_prior_aim_band_spends_the_window_budget_once_per_error_state() -> None:
+    """``prior_aim_tail``: ``p_test`` times the windows one Gauss-Markov state lasts (``tau /
+    report_interval``), at least ``p_test`` (windows longer than ``tau``), at most 1."""
+    from swarm_fdir.ground.fdir import prior_aim_tail
+    from swarm_fdir.ground.thresholds import rayleigh_quantile
+    from swarm_fdir.scenario import load_scenario
+
+    def scenario(tau_s: float, report_s: float):  # noqa: ANN202
+        return load_scenario(
+            "scenarios/short.toml",
+            overrides={
+                "sensor.nav_gm_sigma_m": 0.5,
+                "sensor.nav_gm_tau_s": tau_s,
+                "time.duration_s": 1200.0,
+                "fdir.report_interval_s": report_s,
+                "fdir.consensus_interval_s": 2 * report_s,
+            },
+        )
+
+    p = 1e-3 / 6
+    assert prior_aim_tail(scenario(600.0, 30.0), p) == pytest.approx(20 * p)
+    assert prior_aim_tail(scenario(60.0, 120.0), p) == pytest.approx(p)
+    assert prior_aim_tail(scenario(1e6, 30.0), p) == 1.0
+    assert rayleigh_quantile(20 * p) == pytest.approx(3.38, abs=0.01)
