@@ -46,13 +46,17 @@ lint: $(STAMP)
 # and a fixed seeded slice of the generalization suite
 # (bench/fdir_gate.py, reported-on seeds from 1000), in-process on 2 workers; then issue 36's
 # fault classes with the geometry proofs, and fault-free runs with the paper's evidence only
-# (fdir.evidence = "task": false alarms only); fails on quality targets, never on time
+# (fdir.evidence = "task": false alarms only); then both again with issue 36's healthy
+# Gauss-Markov navigation error (0.5 m, 600 s): every type in full evidence, fault-free runs in
+# task evidence; fails on quality targets, never on time
 fdir-gate: $(STAMP)
 	$(PY) -m pytest -q -n 2 tests/scenarios
 	FDIR_OUTAGE_FULL=1 $(PY) -m pytest -q -n 2 --ignore=tests/scenarios -m gate
 	$(PY) bench/fdir_gate.py --first-seed 1000 --count 4 --max-cost 1.5e4 --orbits 1 --workers 2 --check
 	$(PY) bench/fdir_gate.py --first-seed 1000 --count 2 --max-cost 1.5e4 --orbits 1 --workers 2 --faults new --check --min-detect 0.7
 	$(PY) bench/fdir_gate.py --first-seed 1000 --count 2 --max-cost 1.5e4 --orbits 1 --workers 2 --faults none --evidence task --check --min-detect 0 --min-ident 0
+	$(PY) bench/fdir_gate.py --first-seed 1000 --count 2 --max-cost 1.5e4 --orbits 1 --workers 2 --nav-gm-sigma-m 0.5 --check
+	$(PY) bench/fdir_gate.py --first-seed 1000 --count 2 --max-cost 1.5e4 --orbits 1 --workers 2 --faults none --evidence task --nav-gm-sigma-m 0.5 --check --min-detect 0 --min-ident 0
 
 bench: $(STAMP)
 	$(PY) bench/bench_model.py
