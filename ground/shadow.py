@@ -375,8 +375,9 @@ class ShadowSwarm:
         ``sqrt(sigma_g^2 + nav_noise^2)`` around it. For task evidence, whose reports carry no
         navigation position (``fdir.evidence = "task"``, ``FdirDetector``: ``sigmas`` the
         Rayleigh quantile of ``ground.fdir.prior_aim_tail`` -- no estimate narrows the prior,
-        so the fan must hold its tail, not its rms); nothing without a time-correlated error (``sensor.nav_gm_sigma_m = 0``:
-        the white noise's own misaim is the plan's band's, as before).
+        so the fan must hold its tail, not its rms); nothing without a time-correlated error
+        (``sensor.nav_gm_sigma_m = 0``: the white noise's own misaim is the plan's band's, as
+        before).
 
         Decided 2026-12-25 on held-out fault-free task-evidence case 19542 (4 agents, ~6 m from
         the target): healthy agent 2's Gauss-Markov error reached 1.3 m across its line of sight
