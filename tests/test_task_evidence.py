@@ -247,9 +247,9 @@ def test_members_aim_from_their_own_navigation_and_no_progress_is_not_a_proof(tm
     assert ens.seen is not None and ens.seen.shape == (8, s.agents.count, ens.m)
     assert (ens.aimable != ens.seen).any()  # the navigation error moves some candidates
     # the zero-progress windows: the aim band from the prior (``spread_aim_from_prior``) now
-    # reaches no progress there (its 2.3 m tail misaim misses the target at these ranges), so the band
-    # explains them; before it each was that event's rank among the members (p = 1/9, the
-    # rank rule itself is tested in the p-value test above)
+    # reaches no progress there (its tail misaim misses the target at these ranges), so the
+    # band explains them; before it each was that event's rank among the members (p = 1/9,
+    # the rank rule itself is tested in the p-value test above)
     zero = [
         w.features
         for st in det.state
