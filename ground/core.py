@@ -40,7 +40,14 @@ from swarm_fdir.ground.recovery import (
     RecoveryAction,
     RecoveryPlanner,
 )
-from swarm_fdir.ground.replan import COAST, FLIES, ReplanManager, build_judge, build_planner
+from swarm_fdir.ground.replan import (
+    COAST,
+    FLIES,
+    ReplanManager,
+    build_judge,
+    build_mix_check,
+    build_planner,
+)
 from swarm_fdir.ground.station_keeping import (
     CollisionAvoidanceAdopted,
     StationKeeper,
@@ -54,6 +61,7 @@ from swarm_fdir.inspection.vectors import as_vec, norm
 from swarm_fdir.inspection.world import World
 from swarm_fdir.planning.replan import (
     START_FIT_REPORTS,
+    NavNoise,
     coast_positions_lvlh_m,
     passivation_violations,
     worse_than_plan,
@@ -330,6 +338,12 @@ class GroundCore(CoreOutputs):
                 reported=self._reported_states
                 if scenario.recovery.replan_start == "report"
                 else None,
+                nav_noise=NavNoise(
+                    white_m=scenario.sensor.nav_noise_m,
+                    gm_sigma_m=scenario.sensor.nav_gm_sigma_m,
+                    gm_tau_s=scenario.sensor.nav_gm_tau_s,
+                ),
+                mix=build_mix_check(scenario, world),
             )
         # ``[planning] station_keeping_s``: corrections back onto the PROs, over the channel
         self.keeper: StationKeeper | None = None

@@ -44,11 +44,14 @@ import numpy as np
 from swarm_fdir.inspection.flight import AgentFlight, Flight
 from swarm_fdir.inspection.orbits import Pro, orbital_period_s
 from swarm_fdir.inspection.world import World
+from swarm_fdir.planning.family import PERIOD_SAMPLES
 from swarm_fdir.planning.replan import (
     MissionForecast,
+    NavNoise,
     Replan,
     coast_positions_lvlh_m,
     forecast_flight,
+    mixed_adoption_violations,
     no_worse,
     replan_flight,
     replanned_flight,
@@ -138,6 +141,34 @@ def build_planner(
         )
 
     return plan
+
+
+@dataclass(frozen=True, kw_only=True)
+class MixCheck:
+    """The check that a round is safe however many of its agents adopt it
+    (:meth:`ReplanManager._unsafe_mix`, ``planning.replan.mixed_adoption_violations``).
+
+    Attributes:
+        separation_m: the separation bound (the planner's: the truth's plus ``margin_m``).
+        span_s: from the round's start: the insertion and one period after it [s].
+        samples: sample times over the span (the planner's own check's count).
+    """
+
+    separation_m: float
+    span_s: float
+    samples: int
+
+
+def build_mix_check(scenario: Scenario, world: World) -> MixCheck:
+    """The mix check of the scenario's planning pass: the planner's separation bound, over the
+    span and at the density of ``planning.mission.plan_mission``'s own check."""
+    options = planning_options(scenario, world)
+    period = orbital_period_s(world.n_rad_s)
+    return MixCheck(
+        separation_m=options.safe.min_separation_m,
+        span_s=(options.transfer_orbits + 1.0) * period,
+        samples=10 * options.path_samples + PERIOD_SAMPLES,
+    )
 
 
 PREDICT_STEP_S = 10.0
@@ -282,6 +313,12 @@ class ReplanManager:
         reported: with it, each agent is planned from its newest reported state carried to
             the round's start (``[recovery] replan_start = "report"``); None: from its
             planned state.
+        nav_noise: the reports' navigation error (``[sensor]``): a reported start is then
+            fitted under it and taken only where its deviation from the plan is significant
+            (``planning.replan.reported_start_lvlh``); None: the plain fit, always taken.
+        mix: with it, a round (and a re-timing) is sent only if every mix of its agents
+            adopting and not adopting it keeps the separation bound (:meth:`_unsafe_mix`);
+            a re-timing also keeps clear of the plans other agents have not acked yet.
     """
 
     flight: Flight
@@ -292,6 +329,8 @@ class ReplanManager:
     max_attempts: int
     judge: Judge | None = None
     reported: Reported | None = None
+    nav_noise: NavNoise | None = None
+    mix: MixCheck | None = None
     declined: bool = False  # the newest round was predicted worse than keeping the plan
     excluded: dict[int, str] = field(default_factory=dict)
     observing: set[int] = field(default_factory=set)  # left out, but their camera counts
@@ -496,6 +535,7 @@ class ReplanManager:
                     reports,
                     t0,
                     coasting_since_s=None if coast is None else coast[1],
+                    noise=self.nav_noise,
                 )
                 if reports
                 else self.flight.state_lvlh(a, t0)
@@ -504,27 +544,96 @@ class ReplanManager:
 
     def _obstacles(self, planned: tuple[int, ...]) -> Obstacles | None:
         """The spacecraft the plan of ``planned`` keeps clear of: the excluded agents (coasting
-        or flying their plans) and, for a re-timing, the other planned agents' flights."""
-        return self._positions([i for i in range(len(self.pros)) if i not in planned])
+        or flying their plans) and, for a re-timing, the other planned agents' flights -- with
+        ``mix``, each of them also along every plan it has been sent and not acked yet (it may
+        still take it: one row per alternative)."""
+        others = [i for i in range(len(self.pros)) if i not in planned]
+        return self._positions(others, pending=self.mix is not None)
 
-    def _positions(self, others: list[int]) -> Obstacles | None:
-        """``times -> (K, T, 3)``: where ``others`` are (coasting, or flying their plans)."""
+    def _pending_flights(self, agent: int) -> list[AgentFlight]:
+        """The flights ``agent`` would fly by each plan sent to it and not acked yet."""
+        own = self.flight.agents[agent]
+        return [
+            own.replanned(
+                p.args.from_tick * self.dt_s,
+                tuple(t * self.dt_s for t in p.args.burn_ticks),
+                p.args.dv_lvlh_mps,
+            )
+            for _, p in sorted(self.pending.items())
+            if p.agent == agent
+        ]
+
+    def _positions(self, others: list[int], pending: bool = False) -> Obstacles | None:
+        """``times -> (K, T, 3)``: where ``others`` are (coasting, or flying their plans; with
+        ``pending`` also along each plan they have not acked yet, a row each)."""
         if not others:
             return None
         flight, coast = self.flight, dict(self.coast)
-        n = flight.n_rad_s
+        extra = {i: self._pending_flights(i) for i in others} if pending else {}
 
         def positions(t_s: np.ndarray) -> np.ndarray:
-            rows = []
-            for i in others:
-                if i in coast:
-                    state, t_state = coast[i]
-                    rows.append(coast_positions_lvlh_m(state, t_state, n, t_s))
-                else:
-                    rows.append(np.stack([flight.state_lvlh(i, float(t))[:3] for t in t_s]))
-            return np.stack(rows)
+            t = np.asarray(t_s, dtype=float)
+            return np.concatenate(
+                [_alternatives(flight, coast, extra.get(i, []), i, t) for i in others]
+            )
 
         return positions
+
+    def _unsafe_mix(
+        self, plan: Replan, starts: np.ndarray | None
+    ) -> list[tuple[tuple[int, int], float, float]]:
+        """``[((agent, agent), worst separation [m], its time [s]), ...]``: the pairs some mix
+        of adoption brings within ``mix.separation_m`` (``planning.replan.
+        mixed_adoption_violations``; empty without ``mix``).
+
+        Each agent of ``plan`` may fly, from the round's start ``F``, its new part, the plan
+        in force (it refused the new one, or it came late) or a plan it has not acked yet --
+        from its start state at ``F`` (``starts``: where its reports put it; None: its planned
+        state); every other agent flies its plan in force or one it has not acked, or coasts.
+        A pair that the flights in force already bring as close is not counted (a user's PRO
+        table need not keep the set)."""
+        if self.mix is None or not plan.agents:
+            return []
+        n = self.flight.n_rad_s
+        t0 = plan.from_tick * self.dt_s
+        t = t0 + np.linspace(0.0, self.mix.span_s, self.mix.samples)
+        row = {part.agent: j for j, part in enumerate(plan.agents)}
+        alternatives = []
+        for i in range(len(self.pros)):
+            if i not in row:
+                pending = self._pending_flights(i)
+                alternatives.append(_alternatives(self.flight, self.coast, pending, i, t))
+                continue
+            part = plan.agents[row[i]]
+            own = self.flight.agents[i]
+            start = own.state_lvlh(n, t0) if starts is None else np.asarray(starts[row[i]], float)
+            kept = [
+                (tb, dv)
+                for tb, dv in zip(own.burn_times_s, own.burn_dv_lvlh_mps, strict=True)
+                if tb >= t0
+            ]
+            at_start = AgentFlight(start_lvlh=tuple(float(v) for v in start), start_t_s=t0)
+            flights = [
+                dataclasses.replace(
+                    at_start,
+                    burn_times_s=tuple(tb for tb, _ in kept),
+                    burn_dv_lvlh_mps=tuple(dv for _, dv in kept),
+                ),
+                *self._pending_flights(i),
+                dataclasses.replace(
+                    at_start,
+                    burn_times_s=tuple(tb * self.dt_s for tb in part.burn_ticks),
+                    burn_dv_lvlh_mps=part.burn_dv_lvlh_mps,
+                ),
+            ]
+            alternatives.append(np.stack([f.positions_lvlh_m(n, t) for f in flights]))
+        found = mixed_adoption_violations(alternatives, t, self.mix.separation_m, frozenset(row))
+        worst: dict[tuple[int, int], tuple[float, float]] = {}
+        for v in found:
+            pair = (v.agents[0], v.agents[1])
+            if pair not in worst or v.worst_m < worst[pair][0]:
+                worst[pair] = (v.worst_m, v.t_worst_s)
+        return [(pair, d, tw) for pair, (d, tw) in sorted(worst.items())]
 
     def _plan(
         self,
@@ -565,6 +674,17 @@ class ReplanManager:
             judged = {**NOT_JUDGED, **judged}
             round_ = self._round_fields(reason, agent, agents, from_tick, plan, t_ns, judged)
             why = f"unsafe: {len(plan.mission.violations)} safe-set violations predicted"
+            return [ReplanDeclined(**round_, executed=False, why=why)]
+        mixed = self._unsafe_mix(plan, starts)
+        if mixed:  # nor one that some of its agents taking it and others not would break
+            self.declined = True
+            judged = {**NOT_JUDGED, **judged}
+            round_ = self._round_fields(reason, agent, agents, from_tick, plan, t_ns, judged)
+            (a, b), d, _ = min(mixed, key=lambda m: m[1])
+            why = (
+                f"unsafe_mix: {len(mixed)} pairs within {self.mix.separation_m:.2f} m if only "
+                f"some agents adopt it (agents {a} and {b}: {d:.2f} m)"
+            )
             return [ReplanDeclined(**round_, executed=False, why=why)]
         cids = []
         for part in plan.agents:
@@ -615,6 +735,23 @@ class ReplanManager:
             delta_v_mps=plan.delta_v_mps,
             **judged,
         )
+
+
+def _alternatives(
+    flight: Flight,
+    coast: dict[int, tuple[np.ndarray, float]],
+    pending: list[AgentFlight],
+    agent: int,
+    t_s: np.ndarray,
+) -> np.ndarray:
+    """(A, T, 3) where ``agent`` may be at ``t_s``: coasting from its state in ``coast``, or
+    flying its plan in force (first) and each plan in ``pending`` (sent, not acked yet)."""
+    n = flight.n_rad_s
+    if agent in coast:
+        state, t_state = coast[agent]
+        return coast_positions_lvlh_m(state, t_state, n, t_s)[None]
+    in_force = np.stack([flight.state_lvlh(agent, float(t))[:3] for t in t_s])
+    return np.stack([in_force, *(f.positions_lvlh_m(n, t_s) for f in pending)])
 
 
 def _or_never(t_s: float | None) -> float:

@@ -29,7 +29,11 @@ class AgentFlight:
     burn_dv_lvlh_mps: tuple[tuple[float, float, float], ...] = ()
     start_t_s: float = 0.0
     before: AgentFlight | None = None
-    _anchors: list[tuple[float, np.ndarray]] = field(default_factory=list, compare=False)
+    # the cache of :meth:`anchors`: not an init field, so ``dataclasses.replace`` of a flight
+    # starts an empty one (a shared list would hand the copy the original's anchors)
+    _anchors: list[tuple[float, np.ndarray]] = field(
+        default_factory=list, compare=False, init=False, repr=False
+    )
 
     def anchors(self, n_rad_s: float) -> list[tuple[float, np.ndarray]]:
         """``(t, state just after the impulse at t)``, the start first (cached)."""
@@ -56,6 +60,23 @@ class AgentFlight:
                 j = i
         t0, s0 = anchors[j]
         return hcw_stm(n_rad_s, t_s - t0) @ s0
+
+    def positions_lvlh_m(self, n_rad_s: float, t_s: np.ndarray) -> np.ndarray:
+        """(T, 3) the planned positions at the times ``t_s`` [s]: :meth:`state_lvlh` at every
+        time, the state-transition matrices formed in one call."""
+        t = np.asarray(t_s, dtype=float).reshape(-1)
+        out = np.empty((t.shape[0], 3))
+        early = t < self.start_t_s if self.before is not None else np.zeros(t.shape[0], bool)
+        if self.before is not None and early.any():
+            out[early] = self.before.positions_lvlh_m(n_rad_s, t[early])
+        late = ~early
+        anchors = self.anchors(n_rad_s)
+        times = np.array([a for a, _ in anchors])
+        states = np.stack([x for _, x in anchors])
+        j = np.maximum(np.searchsorted(times, t[late], side="right") - 1, 0)
+        phi = hcw_stm(n_rad_s, t[late] - times[j])
+        out[late] = np.einsum("tij,tj->ti", phi[:, :3, :], states[j])
+        return out
 
     @property
     def delta_v_mps(self) -> float:

@@ -14,12 +14,15 @@ and 34; docs/planning.md, "Re-planning after a recovery").
 * :func:`coast_positions_lvlh_m`: the HCW coast of a state (a passivated agent fires nothing).
 * :func:`passivation_violations`: the safe-set violations a passivated agent's coast would
   cause over a horizon, against the target's keep-out and the others' planned trajectories.
+* :func:`mixed_adoption_violations`: the separation violations of a round adopted by some of
+  its agents only (every mix of old and new plans).
 
 Pure: numpy and the planning and inspection models only.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -100,6 +103,24 @@ START_FIT_REPORTS = 10
 minutes at the shipped 30 s report interval: chosen before any run, not tuned)."""
 
 
+@dataclass(frozen=True, kw_only=True)
+class NavNoise:
+    """The navigation error of a report, as the scenario states it (``[sensor]``): white
+    ``white_m`` per position axis (and ``white_m n`` per velocity axis, the sim's model) plus a
+    first-order Gauss-Markov position error of steady-state ``gm_sigma_m`` and correlation time
+    ``gm_tau_s`` (0: none)."""
+
+    white_m: float
+    gm_sigma_m: float = 0.0
+    gm_tau_s: float = 600.0
+
+
+START_SIGNIFICANCE = 1e-3
+"""The false-correction probability of :func:`reported_start_lvlh`'s test: a fitted deviation
+is taken only where a plan-following agent's navigation error alone would give one as large at
+most this often (chosen before any run, as the detector's per-window probabilities are)."""
+
+
 def reported_start_lvlh(
     flight: Flight,
     agent: int,
@@ -107,6 +128,7 @@ def reported_start_lvlh(
     t_start_s: float,
     *,
     coasting_since_s: float | None = None,
+    noise: NavNoise | None = None,
 ) -> np.ndarray:
     """(6,) where ``agent`` will be at ``t_start_s`` by its reports (``(navigation state (6,),
     t_s)``, oldest first), as a re-plan's start state.
@@ -121,7 +143,20 @@ def reported_start_lvlh(
     J2 drift and the execution error so far, which a re-plan from the planned state leaves in
     place. One report: its deviation propagated. ``coasting_since_s``: a passivated agent, which
     fires nothing from then on: its state itself is fitted (``x(t) = Phi(t - F) x(F)``), to the
-    reports since its newest impulse before then (it is planned from where it coasted)."""
+    reports since its newest impulse before then (it is planned from where it coasted).
+
+    ``noise`` (the reports' navigation error, :class:`NavNoise`): the deviation is then the
+    generalised least-squares fit under that error's covariance -- the Gauss-Markov part is
+    correlated across reports (``sigma^2 exp(-|t_k - t_l| / tau)``), so it does not average
+    out over ten reports as white noise does -- and it is **taken only if significant**: its
+    chi-square ``d^T P^-1 d`` (6 degrees of freedom, ``P`` the fit's covariance) above the
+    ``1 - START_SIGNIFICANCE`` quantile; else the planned state is the start. Without the test
+    (before 2026-12-25) a re-plan of agents on their PROs flew mm/s "corrections" of the
+    navigation error itself: on suite case 2316 (0.5 m Gauss-Markov error) a round whose agents
+    all stayed on their PROs (0 m/s from the planned state) flew 3.2 mm/s from the fit, and
+    agents 1 and 4 drifted 7.20 m apart 1,800 s later against a bound of 7.42 m (8.90 m from
+    the planned state). A coasting agent's state is fitted as before (there is no plan to
+    fall back on)."""
     n_rad_s = flight.n_rad_s
     own = flight.agents[agent]
     t_newest = reports[-1][1]
@@ -136,8 +171,64 @@ def reported_start_lvlh(
             y = y - flight.state_lvlh(agent, t)
         rows.append(weight[:, None] * hcw_stm(n_rad_s, t - t_start_s))
         rhs.append(weight * y)
+    if noise is not None and coasting_since_s is None and max(noise.white_m, noise.gm_sigma_m) > 0:
+        planned = flight.state_lvlh(agent, t_start_s)
+        phis = np.concatenate([hcw_stm(n_rad_s, t - t_start_s) for _, t in used])
+        dev = np.concatenate(
+            [np.asarray(x, dtype=float) - flight.state_lvlh(agent, t) for x, t in used]
+        )
+        times = np.array([t for _, t in used])
+        return planned + significant_deviation(phis, dev, times, noise, n_rad_s)
     fit = np.linalg.lstsq(np.concatenate(rows), np.concatenate(rhs), rcond=None)[0]
     return fit if coasting_since_s is not None else flight.state_lvlh(agent, t_start_s) + fit
+
+
+WHITE_FLOOR_M = 1e-6
+"""The smallest white navigation error :func:`report_covariance` assumes [m] (a scenario with
+the Gauss-Markov error alone still gets a positive definite matrix)."""
+
+
+def report_covariance(times_s: np.ndarray, noise: NavNoise, n_rad_s: float) -> np.ndarray:
+    """(6K, 6K) the covariance of K stacked navigation-state errors (rows ``[pos, vel]`` per
+    report, :class:`NavNoise`): white on every row, the Gauss-Markov term between the same
+    position axis of two reports ``sigma^2 exp(-|dt| / tau)``."""
+    t = np.asarray(times_s, dtype=float)
+    k = t.shape[0]
+    w = max(noise.white_m, WHITE_FLOOR_M)  # exact velocities would make the matrix singular
+    white = np.tile([w**2] * 3 + [(w * n_rad_s) ** 2] * 3, k)
+    cov = np.diag(white)
+    if noise.gm_sigma_m > 0.0:
+        corr = noise.gm_sigma_m**2 * np.exp(-np.abs(t[:, None] - t[None, :]) / noise.gm_tau_s)
+        for axis in range(3):
+            idx = 6 * np.arange(k) + axis
+            cov[np.ix_(idx, idx)] += corr
+    return cov
+
+
+def significant_deviation(
+    phis: np.ndarray, deviations: np.ndarray, times_s: np.ndarray, noise: NavNoise, n_rad_s: float
+) -> np.ndarray:
+    """(6,) the deviation from the plan at the start ``d(F)`` fitted to the reports'
+    deviations ``y_k = Phi(t_k - F) d(F) + e_k`` by generalised least squares under
+    :func:`report_covariance`, or zeros when it is not significant at
+    :data:`START_SIGNIFICANCE` (chi-square, 6 degrees of freedom; :func:`reported_start_lvlh`).
+
+    Args:
+        phis: (6K, 6) the stacked ``Phi(t_k - F)``.
+        deviations: (6K,) the stacked reported-minus-planned states.
+        times_s: (K,) the reports' times [s].
+        noise: the navigation error.
+        n_rad_s: the mean motion [rad/s].
+    """
+    from scipy.linalg import cho_factor, cho_solve
+    from scipy.stats import chi2
+
+    cov = cho_factor(report_covariance(times_s, noise, n_rad_s))
+    info = phis.T @ cho_solve(cov, phis)  # P^-1, the fit's information
+    d = np.linalg.solve(info, phis.T @ cho_solve(cov, deviations))
+    if float(d @ info @ d) <= chi2.ppf(1.0 - START_SIGNIFICANCE, 6):
+        return np.zeros(6)
+    return d
 
 
 def replan_flight(
@@ -245,6 +336,59 @@ def worse_than_plan(coast: list[Violation], plan: list[Violation]) -> list[Viola
             p.kind == v.kind and p.agents == v.agents and p.worst_m <= v.worst_m for p in plan
         )
     ]
+
+
+def mixed_adoption_violations(
+    alternatives: Sequence[np.ndarray],
+    t_s: np.ndarray,
+    min_separation_m: float,
+    movers: frozenset[int],
+) -> list[Violation]:
+    """The separation violations of any mix of flights the spacecraft may fly (issue 34: a
+    re-plan round adopted by some of its agents and not by others).
+
+    A round's commands travel over lossy links: an agent may refuse its plan, or take it late,
+    while the others take theirs, so the swarm can fly any mix of old and new plans. Separation
+    is pairwise, so checking every pair under every combination of the two spacecraft's own
+    alternatives covers every mix of the whole swarm. A pair that the flights in force
+    (alternative 0 of both) already bring at least as close is the geometry's, not the round's
+    (:func:`worse_than_plan`'s rule), so it is not counted.
+
+    Args:
+        alternatives: per spacecraft, (A_k, T, 3) the positions [m, LVLH] of each flight it
+            may fly at the T times ``t_s``; alternative 0 is the flight in force.
+        t_s: the sample times [s].
+        min_separation_m: the separation bound (the planner's: the truth's plus its margin).
+        movers: the spacecraft with more than one alternative whose pairs are checked (the
+            round's agents); pairs of two others are not the round's business.
+
+    Returns:
+        One violation per offending pair and combination (``agents`` the pair's indices).
+    """
+    safe = SafeSet(keep_out_radius_m=0.0, min_separation_m=min_separation_m, max_range_m=math.inf)
+    out: list[Violation] = []
+    n = len(alternatives)
+    for k in range(n):
+        for m in range(k + 1, n):
+            if k not in movers and m not in movers:
+                continue
+            base = _pair_separations(alternatives[k][0], alternatives[m][0], t_s, safe)
+            for a in range(alternatives[k].shape[0]):
+                for b in range(alternatives[m].shape[0]):
+                    if a == 0 and b == 0:
+                        continue
+                    found = _pair_separations(alternatives[k][a], alternatives[m][b], t_s, safe)
+                    out += [
+                        dataclasses.replace(v, agents=(k, m)) for v in worse_than_plan(found, base)
+                    ]
+    return out
+
+
+def _pair_separations(
+    p: np.ndarray, q: np.ndarray, t_s: np.ndarray, safe: SafeSet
+) -> list[Violation]:
+    """The separation violations of two sampled trajectories (T, 3) (agents ``(0, 1)``)."""
+    return [v for v in check_trajectories(np.stack([p, q]), t_s, safe) if v.kind == "separation"]
 
 
 @dataclass(frozen=True, kw_only=True)

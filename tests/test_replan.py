@@ -14,14 +14,15 @@ import pytest
 
 from swarm_fdir.agents import recovery as _handlers  # noqa: F401  (registers the handlers)
 from swarm_fdir.agents.commands import CommandLog
-from swarm_fdir.ground.replan import ReplanManager
+from swarm_fdir.ground.replan import MixCheck, ReplanManager
 from swarm_fdir.inspection.flight import AgentFlight
-from swarm_fdir.inspection.orbits import Pro, mean_motion_rad_s, pro_state_lvlh
+from swarm_fdir.inspection.orbits import Pro, hcw_stm, mean_motion_rad_s, pro_state_lvlh
 from swarm_fdir.planning.replan import (
     AgentReplan,
     Replan,
     coast_positions_lvlh_m,
     flight_on_pros,
+    mixed_adoption_violations,
     passivation_violations,
     worse_than_plan,
 )
@@ -302,6 +303,83 @@ def test_attempts_are_bounded() -> None:
         retimes += 1
         cid = out[1].command_ids[0]
     assert retimes == 2  # max_attempts
+
+
+# ---------------------------------------------------------------------------- a round's mixes
+def _collision_kick(flight, a: int, b: int, t0_s: float, t_hit_s: float) -> np.ndarray:
+    """(3,) the impulse at ``t0_s`` that brings agent ``b`` onto agent ``a``'s planned position
+    at ``t_hit_s`` (HCW is linear: the relative state ``d`` evolves by ``Phi``, so
+    ``Phi_rr d_r + Phi_rv (d_v + dv) = 0``; Vallado eq. 6-66)."""
+    d = flight.state_lvlh(b, t0_s) - flight.state_lvlh(a, t0_s)
+    phi = hcw_stm(N_RAD_S, t_hit_s - t0_s)
+    return np.linalg.solve(phi[:3, 3:], -phi[:3, :3] @ d[:3]) - d[3:]
+
+
+def test_mixed_adoption_is_checked_pair_by_pair_and_the_geometry_is_not_the_rounds() -> None:
+    t = np.linspace(0.0, 100.0, 101)
+    ramp = np.stack([np.zeros(101), 0.5 * t, np.zeros(101)], axis=1)  # 0 -> 50 m along y
+    at_50 = np.zeros((101, 3)) + [0.0, 50.0, 0.0]
+    # spacecraft 0 stays at the origin or moves onto 1's old place; 1 stays or moves on alike
+    alts = [np.stack([np.zeros((101, 3)), ramp]), np.stack([at_50, at_50 + ramp])]
+    found = mixed_adoption_violations(alts, t, 5.0, frozenset({0, 1}))
+    # old/old and new/new: 50 m apart all along; 0 new and 1 old: they meet at 100 s
+    assert {v.agents for v in found} == {(0, 1)} and len(found) == 1
+    assert found[0].worst_m == pytest.approx(0.0) and found[0].t_worst_s == pytest.approx(100.0)
+    # the same mix when the flights in force already come as close: the geometry's
+    assert mixed_adoption_violations([alts[0][[1, 1]], alts[1]], t, 5.0, frozenset({0, 1})) == []
+    # pairs of spacecraft outside the round are not the round's
+    assert mixed_adoption_violations(alts, t, 5.0, frozenset()) == []
+
+
+def test_a_round_that_a_partial_adoption_makes_unsafe_is_not_sent() -> None:
+    """Agents 0 and 2 re-planned with the same impulse: together their relative motion is the
+    plan's (safe), but agent 2 taking its plan while agent 0 refuses (or takes it late) brings
+    2 onto 0 at 1,000 s -- the partial adoption that broke the safe set on suite case 2307.
+    Declined (``unsafe_mix``), nothing sent; without the check the round goes out."""
+    flight = flight_on_pros(PROS, N_RAD_S)
+    t0 = 120 * DT
+    kick = tuple(float(v) for v in _collision_kick(flight, 0, 2, t0, t0 + 1000.0))
+
+    def plan(agents, pros, from_tick, obstacles):
+        parts = tuple(
+            AgentReplan(agent=a, pro=p, burn_ticks=(from_tick,), burn_dv_lvlh_mps=(kick,))
+            for a, p in zip(agents, pros, strict=True)
+        )
+        return Replan(from_tick=from_tick, agents=parts, mission=_NoMission())  # type: ignore[arg-type]
+
+    for mix, sent_agents in (
+        (MixCheck(separation_m=5.0, span_s=2000.0, samples=2001), []),
+        (None, [0, 2]),
+    ):
+        calls: list = []
+        m, sent = _manager(calls)
+        m.planner, m.mix = plan, mix  # type: ignore[assignment]
+        (event,) = m.exclude(1, "flies", tick=100, t_ns=0, send=m.send)  # type: ignore[attr-defined]
+        assert [a for a, _ in sent] == sent_agents
+        if mix is not None:
+            assert event.KIND == "replan_declined" and not event.executed and m.declined
+            assert event.why.startswith("unsafe_mix: 1 pairs within 5.00 m")
+            assert "agents 0 and 2" in event.why and m.pending == {}
+        else:
+            assert event.KIND == "replan"
+
+
+def test_a_retiming_keeps_clear_of_the_plans_others_have_not_acked() -> None:
+    """A re-timing's obstacles are the others' flights in force and, with the mix check, every
+    plan they were sent and have not acked yet (one row each): they may still take it."""
+    calls: list = []
+    m, sent = _manager(calls)
+    m.mix = MixCheck(separation_m=1.0, span_s=100.0, samples=11)
+    m.exclude(1, "flies", tick=100, t_ns=0, send=m.send)  # type: ignore[attr-defined]
+    m.on_ack(2, True, 110, 0, m.send)  # type: ignore[attr-defined]  # agent 2 refuses: re-timed
+    obstacles = calls[-1][2]
+    t = np.array([130.0, 500.0])
+    rows = obstacles(t)
+    # agent 0 (in force + its unacked plan), agent 1 (excluded: flies its plan)
+    assert rows.shape == (3, 2, 3)
+    pending = m.flight.agents[0].replanned(120.0, (120.0,), ((0.0, 0.0, 0.0),))
+    assert np.allclose(rows[0], [m.flight.state_lvlh(0, x)[:3] for x in t])
+    assert np.allclose(rows[1], pending.positions_lvlh_m(N_RAD_S, t))
 
 
 # ---------------------------------------------------------------------------- the safe-set check

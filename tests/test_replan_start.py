@@ -15,7 +15,12 @@ import pytest
 
 from swarm_fdir.inspection.flight import AgentFlight, Flight
 from swarm_fdir.inspection.orbits import Pro, hcw_stm, pro_state_lvlh
-from swarm_fdir.planning.replan import START_FIT_REPORTS, reported_start_lvlh
+from swarm_fdir.planning.replan import (
+    START_FIT_REPORTS,
+    NavNoise,
+    report_covariance,
+    reported_start_lvlh,
+)
 from swarm_fdir.scenario import RecoveryConfig, ScenarioError, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -62,6 +67,49 @@ def test_the_start_from_reports_carries_the_execution_error_to_the_replan() -> N
         errs.append((np.linalg.norm(fit[:3] - true_f[:3]), np.linalg.norm(one[:3] - true_f[:3])))
     fit_err, one_err = np.mean(errs, axis=0)
     assert fit_err < 0.2 < planned_error and fit_err < 0.7 * one_err
+
+
+def _gm_reports(truth: Flight, times: np.ndarray, noise: NavNoise, seed: int) -> list:
+    """Navigation states of the truth with the error of ``noise``: white on every row and the
+    correlated Gauss-Markov position error (drawn from :func:`report_covariance` itself, which
+    is the sim's stationary process sampled at the report times)."""
+    rng = np.random.default_rng(seed)
+    cov = report_covariance(times, noise, N_RAD_S)
+    err = rng.multivariate_normal(np.zeros(cov.shape[0]), cov).reshape(len(times), 6)
+    return [(truth.state_lvlh(0, float(t)) + e, float(t)) for t, e in zip(times, err, strict=True)]
+
+
+def test_a_deviation_within_the_navigation_error_is_not_corrected() -> None:
+    """An agent flying its plan exactly (no execution error): with a 0.5 m Gauss-Markov error
+    (600 s) the plain fit puts it ~0.5 m off its plan -- the error it would then fly a
+    "correction" of -- while the significance test keeps the planned state in all but a few
+    of 200 draws (``START_SIGNIFICANCE`` = 1e-3 per re-plan, so a handful at most). A real
+    execution error of metres is still taken, and fitted within the error's size."""
+    plan, _ = _planned_and_flown()
+    noise = NavNoise(white_m=0.2, gm_sigma_m=0.5, gm_tau_s=600.0)
+    times = np.arange(150.0, 421.0, 30.0)
+    f_s = 450.0
+    kept, plain = 0, []
+    for seed in range(200):
+        reports = _gm_reports(plan, times, noise, seed)
+        start = reported_start_lvlh(plan, 0, reports, f_s, noise=noise)
+        kept += int(np.array_equal(start, plan.state_lvlh(0, f_s)))
+        plain.append(np.linalg.norm(reported_start_lvlh(plan, 0, reports, f_s)[:3] - start[:3]))
+    assert kept >= 195 and float(np.median(plain)) > 0.3
+    big = (0.03, -0.015 + 0.002, 0.0075)  # the impulse 50 % long and 4 deg off
+    flown = Flight(
+        n_rad_s=N_RAD_S,
+        agents=(dataclasses.replace(plan.agents[0], burn_dv_lvlh_mps=(big,)),),
+    )
+    true_f = flown.state_lvlh(0, f_s)
+    planned_error = float(np.linalg.norm(plan.state_lvlh(0, f_s)[:3] - true_f[:3]))
+    errs = []
+    for seed in range(20):
+        start = reported_start_lvlh(
+            plan, 0, _gm_reports(flown, times, noise, seed), f_s, noise=noise
+        )
+        errs.append(float(np.linalg.norm(start[:3] - true_f[:3])))
+    assert planned_error > 2.0 and float(np.median(errs)) < 1.0 < planned_error
 
 
 def test_a_coasting_agent_is_started_from_where_it_coasted() -> None:
