@@ -59,9 +59,9 @@ from swarm_fdir.inspection.infomap import InformationMap
 from swarm_fdir.inspection.orbits import orbital_period_s
 from swarm_fdir.inspection.vectors import as_vec, norm
 from swarm_fdir.inspection.world import World
+from swarm_fdir.planning.navfit import NavNoise
 from swarm_fdir.planning.replan import (
     START_FIT_REPORTS,
-    NavNoise,
     coast_positions_lvlh_m,
     passivation_violations,
     worse_than_plan,

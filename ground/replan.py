@@ -45,9 +45,9 @@ from swarm_fdir.inspection.flight import AgentFlight, Flight
 from swarm_fdir.inspection.orbits import Pro, orbital_period_s
 from swarm_fdir.inspection.world import World
 from swarm_fdir.planning.family import PERIOD_SAMPLES
+from swarm_fdir.planning.navfit import NavNoise
 from swarm_fdir.planning.replan import (
     MissionForecast,
-    NavNoise,
     Replan,
     coast_positions_lvlh_m,
     forecast_flight,

@@ -4,7 +4,8 @@ part 3; docs/planning.md, "Station keeping").
 With ``[planning] station_keeping_s > 0`` the ground checks, every that many seconds, each agent
 that is flying its PRO undisturbed (no alarm, not left out of the plan, not quarantined, not
 silent, no impulse of its plan pending or recent, no command of this kind unacked): it fits the
-agent's state to its reports since its last impulse (``planning.station_keeping.fit_state_lvlh``)
+agent's deviation from its plan to its reports since its last impulse, under the reports'
+navigation error and only where significant (``planning.navfit.significant_deviation``)
 and asks the pure decision (``station_keeping_correction``) whether the HCW coast of that state
 leaves the tolerance around the PRO before a correction made at the next check could arrive.
 If so, the minimum-fuel transfer back onto the same PRO (phase-matched), starting at
@@ -31,14 +32,14 @@ import numpy as np
 
 from swarm_fdir.ground.replan import ReplanManager
 from swarm_fdir.inspection.flight import Flight
-from swarm_fdir.inspection.orbits import Pro, orbital_period_s
+from swarm_fdir.inspection.orbits import Pro, hcw_stm, orbital_period_s
 from swarm_fdir.inspection.world import World
 from swarm_fdir.planning.avoidance import detour
+from swarm_fdir.planning.navfit import NavNoise, significant_deviation
 from swarm_fdir.planning.replan import coast_positions_lvlh_m
 from swarm_fdir.planning.station_keeping import (
     Correction,
     StationKeepingOptions,
-    fit_state_lvlh,
     path_times_s,
     station_keeping_correction,
 )
@@ -175,6 +176,8 @@ class StationKeeper:
         dt_s: the tick [s].
         report_interval_ticks: reports come this often (an agent silent for 3 is skipped).
         pos_sigma_m, vel_sigma_mps: the reports' navigation noise (the fit's weights).
+        gm_sigma_m, gm_tau_s: their Gauss-Markov position error (``[sensor] nav_gm_*``; 0:
+            none), which the fit takes as correlated (``planning.navfit``).
         obstacles: where the other agents are (the correction keeps clear of them).
         margin_m: the plan's safe-set margin (``[planning] margin_m``): a collision-avoidance
             detour keeps ``d_min + margin_m`` from the threat (:meth:`avoid`).
@@ -195,6 +198,8 @@ class StationKeeper:
     pos_sigma_m: float
     vel_sigma_mps: float
     obstacles: Obstacles
+    gm_sigma_m: float = 0.0
+    gm_tau_s: float = 600.0
     margin_m: float = 0.0
     execution_sigma: float = 0.0
     pending: dict[int, _Pending] = field(default_factory=dict)
@@ -505,16 +510,28 @@ class StationKeeper:
         newest_s = max((r.t_ns / 1e9 for r in fit), default=-1.0)
         if len(fit) < MIN_REPORTS or newest_s < now_s - 3 * self.report_interval_ticks * self.dt_s:
             return None
-        state = fit_state_lvlh(
-            np.array([r.t_ns / 1e9 for r in fit]),
-            np.array([r.nav_pos_lvlh_m for r in fit]),
-            np.array([r.nav_vel_lvlh_mps for r in fit]),
-            newest_s,
-            self.flight.n_rad_s,
-            pos_sigma_m=self.pos_sigma_m,
-            vel_sigma_mps=self.vel_sigma_mps,
+        n = self.flight.n_rad_s
+        t = np.array([r.t_ns / 1e9 for r in fit])
+        noise = NavNoise(
+            white_m=self.pos_sigma_m,
+            vel_white_mps=self.vel_sigma_mps,
+            gm_sigma_m=self.gm_sigma_m,
+            gm_tau_s=self.gm_tau_s,
         )
-        return state, newest_s, len(fit)
+        deviation = significant_deviation(
+            hcw_stm(n, t - newest_s).reshape(-1, 6),
+            np.concatenate(
+                [
+                    np.array([*r.nav_pos_lvlh_m, *r.nav_vel_lvlh_mps])
+                    - self.flight.state_lvlh(agent, r.t_ns / 1e9)
+                    for r in fit
+                ]
+            ),
+            t,
+            noise,
+            n,
+        )
+        return self.flight.state_lvlh(agent, newest_s) + deviation, newest_s, len(fit)
 
     def _check(
         self,
@@ -631,6 +648,8 @@ def build_keeper(
         pos_sigma_m=max(sigma, 1e-3),
         vel_sigma_mps=max(sigma * world.n_rad_s, 1e-6),
         obstacles=obstacles,
+        gm_sigma_m=scenario.sensor.nav_gm_sigma_m,
+        gm_tau_s=scenario.sensor.nav_gm_tau_s,
         margin_m=p.margin_m,
         execution_sigma=max(p.dv_magnitude_sigma, p.dv_direction_sigma_rad),  # as the detector's
     )

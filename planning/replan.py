@@ -35,6 +35,7 @@ from swarm_fdir.inspection.visibility import VisibilityModel
 from swarm_fdir.planning.assignment import gain_matrix
 from swarm_fdir.planning.flight_plan import shift_pro
 from swarm_fdir.planning.mission import MissionPlan, PlanningOptions, TargetModel, plan_mission
+from swarm_fdir.planning.navfit import NavNoise, significant_deviation
 from swarm_fdir.planning.safe_set import SafeSet, Violation, check_trajectories
 
 ON_PRO_ATOL = 1e-6
@@ -103,24 +104,6 @@ START_FIT_REPORTS = 10
 minutes at the shipped 30 s report interval: chosen before any run, not tuned)."""
 
 
-@dataclass(frozen=True, kw_only=True)
-class NavNoise:
-    """The navigation error of a report, as the scenario states it (``[sensor]``): white
-    ``white_m`` per position axis (and ``white_m n`` per velocity axis, the sim's model) plus a
-    first-order Gauss-Markov position error of steady-state ``gm_sigma_m`` and correlation time
-    ``gm_tau_s`` (0: none)."""
-
-    white_m: float
-    gm_sigma_m: float = 0.0
-    gm_tau_s: float = 600.0
-
-
-START_SIGNIFICANCE = 1e-3
-"""The false-correction probability of :func:`reported_start_lvlh`'s test: a fitted deviation
-is taken only where a plan-following agent's navigation error alone would give one as large at
-most this often (chosen before any run, as the detector's per-window probabilities are)."""
-
-
 def reported_start_lvlh(
     flight: Flight,
     agent: int,
@@ -150,7 +133,7 @@ def reported_start_lvlh(
     correlated across reports (``sigma^2 exp(-|t_k - t_l| / tau)``), so it does not average
     out over ten reports as white noise does -- and it is **taken only if significant**: its
     chi-square ``d^T P^-1 d`` (6 degrees of freedom, ``P`` the fit's covariance) above the
-    ``1 - START_SIGNIFICANCE`` quantile; else the planned state is the start. Without the test
+    ``1 - planning.navfit.START_SIGNIFICANCE`` quantile; else the planned state is the start. Without the test
     (before 2026-12-25) a re-plan of agents on their PROs flew mm/s "corrections" of the
     navigation error itself: on suite case 2316 (0.5 m Gauss-Markov error) a round whose agents
     all stayed on their PROs (0 m/s from the planned state) flew 3.2 mm/s from the fit, and
@@ -181,54 +164,6 @@ def reported_start_lvlh(
         return planned + significant_deviation(phis, dev, times, noise, n_rad_s)
     fit = np.linalg.lstsq(np.concatenate(rows), np.concatenate(rhs), rcond=None)[0]
     return fit if coasting_since_s is not None else flight.state_lvlh(agent, t_start_s) + fit
-
-
-WHITE_FLOOR_M = 1e-6
-"""The smallest white navigation error :func:`report_covariance` assumes [m] (a scenario with
-the Gauss-Markov error alone still gets a positive definite matrix)."""
-
-
-def report_covariance(times_s: np.ndarray, noise: NavNoise, n_rad_s: float) -> np.ndarray:
-    """(6K, 6K) the covariance of K stacked navigation-state errors (rows ``[pos, vel]`` per
-    report, :class:`NavNoise`): white on every row, the Gauss-Markov term between the same
-    position axis of two reports ``sigma^2 exp(-|dt| / tau)``."""
-    t = np.asarray(times_s, dtype=float)
-    k = t.shape[0]
-    w = max(noise.white_m, WHITE_FLOOR_M)  # exact velocities would make the matrix singular
-    white = np.tile([w**2] * 3 + [(w * n_rad_s) ** 2] * 3, k)
-    cov = np.diag(white)
-    if noise.gm_sigma_m > 0.0:
-        corr = noise.gm_sigma_m**2 * np.exp(-np.abs(t[:, None] - t[None, :]) / noise.gm_tau_s)
-        for axis in range(3):
-            idx = 6 * np.arange(k) + axis
-            cov[np.ix_(idx, idx)] += corr
-    return cov
-
-
-def significant_deviation(
-    phis: np.ndarray, deviations: np.ndarray, times_s: np.ndarray, noise: NavNoise, n_rad_s: float
-) -> np.ndarray:
-    """(6,) the deviation from the plan at the start ``d(F)`` fitted to the reports'
-    deviations ``y_k = Phi(t_k - F) d(F) + e_k`` by generalised least squares under
-    :func:`report_covariance`, or zeros when it is not significant at
-    :data:`START_SIGNIFICANCE` (chi-square, 6 degrees of freedom; :func:`reported_start_lvlh`).
-
-    Args:
-        phis: (6K, 6) the stacked ``Phi(t_k - F)``.
-        deviations: (6K,) the stacked reported-minus-planned states.
-        times_s: (K,) the reports' times [s].
-        noise: the navigation error.
-        n_rad_s: the mean motion [rad/s].
-    """
-    from scipy.linalg import cho_factor, cho_solve
-    from scipy.stats import chi2
-
-    cov = cho_factor(report_covariance(times_s, noise, n_rad_s))
-    info = phis.T @ cho_solve(cov, phis)  # P^-1, the fit's information
-    d = np.linalg.solve(info, phis.T @ cho_solve(cov, deviations))
-    if float(d @ info @ d) <= chi2.ppf(1.0 - START_SIGNIFICANCE, 6):
-        return np.zeros(6)
-    return d
 
 
 def replan_flight(

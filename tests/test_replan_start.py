@@ -15,12 +15,8 @@ import pytest
 
 from swarm_fdir.inspection.flight import AgentFlight, Flight
 from swarm_fdir.inspection.orbits import Pro, hcw_stm, pro_state_lvlh
-from swarm_fdir.planning.replan import (
-    START_FIT_REPORTS,
-    NavNoise,
-    report_covariance,
-    reported_start_lvlh,
-)
+from swarm_fdir.planning.navfit import NavNoise, report_covariance
+from swarm_fdir.planning.replan import START_FIT_REPORTS, reported_start_lvlh
 from swarm_fdir.scenario import RecoveryConfig, ScenarioError, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -310,12 +310,17 @@ def test_station_keeping_in_an_informative_run_corrects_the_insertion(tmp_path) 
 
 @pytest.mark.slow
 def test_processes_equal_in_process_with_station_keeping(tmp_path) -> None:
-    """One real multi-process run with corrections flown: the same events and summary."""
+    """One real multi-process run with corrections flown: the same events and summary. The
+    tolerance (0.15 m) is tight so that the J2 drift of 700 s needs corrections; the navigation
+    noise is made finer (0.02 m) so that a drift of that size is significant in the reports
+    (``planning.navfit.significant_deviation``: at the shipped 0.2 m it is not, and nothing is
+    corrected -- station keeping cannot hold a tolerance below the navigation error)."""
     from swarm_fdir.app.outputs import comparable
     from tests.e2e_util import SHORT, run_both_ways
 
     scn = tmp_path / "keep.toml"
     text = SHORT.read_text().replace("duration_s = 300.0", "duration_s = 700.0")
+    text = text.replace("nav_noise_m = 0.2", "nav_noise_m = 0.02")
     scn.write_text(
         text + "\n[planning]\nstation_keeping_s = 120.0\nstation_keeping_tolerance_m = 0.15\n"
     )
