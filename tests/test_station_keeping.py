@@ -161,6 +161,64 @@ def test_the_state_fit_averages_the_navigation_noise() -> None:
     np.testing.assert_allclose(one, hcw_stm(N_RAD_S, 10.0) @ states[0], atol=1e-9)
 
 
+def test_the_keeper_takes_a_deviation_only_where_the_navigation_resolves_it() -> None:
+    """The ground's keeper fits an agent's deviation from its plan under the reports' error
+    (``planning.navfit.significant_deviation``): an agent flying its PRO exactly, reported with
+    a 0.5 m Gauss-Markov error, is where its plan says in at least 97 of 100 draws (the fit
+    alone puts it off by the error's size, and a detour restarted the ground's flight from
+    there); 5 m off its PRO, it is found off, within the error's size."""
+    from types import SimpleNamespace
+
+    from swarm_fdir.ground.station_keeping import StationKeeper
+    from swarm_fdir.planning.navfit import NavNoise, report_covariance
+    from swarm_fdir.planning.replan import flight_on_pros
+
+    flight = flight_on_pros((PRO,), N_RAD_S)
+    keeper = StationKeeper(
+        flight=flight,
+        pros=[PRO],
+        versions=[0],
+        next_version=[1],
+        options=OPTS,
+        every_ticks=0,
+        lead_ticks=30,
+        dt_s=1.0,
+        report_interval_ticks=30,
+        pos_sigma_m=0.2,
+        vel_sigma_mps=0.2 * N_RAD_S,
+        obstacles=lambda agents, t: None,
+        gm_sigma_m=0.5,
+        gm_tau_s=600.0,
+    )
+    t = np.arange(30.0, 301.0, 30.0)
+    cov = report_covariance(t, NavNoise(white_m=0.2, gm_sigma_m=0.5), N_RAD_S)
+    rng = np.random.default_rng(11)
+    off = np.array([5.0, 0.0, 0.0, 0.0, 0.0, 0.0])  # 5 m radially, coasting from 0 s
+
+    def reports(truth_offset: np.ndarray) -> dict:
+        e = rng.multivariate_normal(np.zeros(cov.shape[0]), cov).reshape(len(t), 6)
+        out = {}
+        for k, (tk, ek) in enumerate(zip(t, e, strict=True)):
+            x = flight.state_lvlh(0, float(tk)) + hcw_stm(N_RAD_S, float(tk)) @ truth_offset + ek
+            out[k] = SimpleNamespace(
+                t_ns=int(tk * 1e9), nav_pos_lvlh_m=tuple(x[:3]), nav_vel_lvlh_mps=tuple(x[3:])
+            )
+        return out
+
+    on_plan = 0
+    for _ in range(100):
+        state, t_fit, _n = keeper._fitted(0, 300, reports(np.zeros(6)), 400.0)
+        on_plan += int(np.array_equal(state, flight.state_lvlh(0, t_fit)))
+    assert on_plan >= 97
+    state, t_fit, _n = keeper._fitted(0, 300, reports(off), 400.0)
+    truth = flight.state_lvlh(0, t_fit) + hcw_stm(N_RAD_S, t_fit) @ off
+    assert (
+        np.linalg.norm(state[:3] - truth[:3])
+        < 1.5
+        < np.linalg.norm(truth[:3] - flight.state_lvlh(0, t_fit)[:3])
+    )
+
+
 def test_a_restarted_flight_keeps_its_past_and_follows_the_new_start() -> None:
     start = tuple(float(v) for v in pro_state_lvlh(PRO, N_RAD_S, 0.0))
     old = AgentFlight(
