@@ -676,7 +676,7 @@ class ReplanManager:
             why = f"unsafe: {len(plan.mission.violations)} safe-set violations predicted"
             return [ReplanDeclined(**round_, executed=False, why=why)]
         mixed = self._unsafe_mix(plan, starts)
-        if mixed:  # nor one that some of its agents taking it and others not would break
+        if mixed and self.mix is not None:  # nor one some of its agents taking it would break
             self.declined = True
             judged = {**NOT_JUDGED, **judged}
             round_ = self._round_fields(reason, agent, agents, from_tick, plan, t_ns, judged)
