@@ -32,10 +32,10 @@ import numpy as np
 
 from swarm_fdir.ground.replan import ReplanManager
 from swarm_fdir.inspection.flight import Flight
-from swarm_fdir.inspection.orbits import Pro, hcw_stm, orbital_period_s
+from swarm_fdir.inspection.orbits import Pro, orbital_period_s
 from swarm_fdir.inspection.world import World
 from swarm_fdir.planning.avoidance import detour
-from swarm_fdir.planning.navfit import NavNoise, significant_deviation
+from swarm_fdir.planning.navfit import NavNoise, significant_plan_deviation
 from swarm_fdir.planning.replan import coast_positions_lvlh_m
 from swarm_fdir.planning.station_keeping import (
     Correction,
@@ -510,27 +510,14 @@ class StationKeeper:
         newest_s = max((r.t_ns / 1e9 for r in fit), default=-1.0)
         if len(fit) < MIN_REPORTS or newest_s < now_s - 3 * self.report_interval_ticks * self.dt_s:
             return None
-        n = self.flight.n_rad_s
-        t = np.array([r.t_ns / 1e9 for r in fit])
         noise = NavNoise(
             white_m=self.pos_sigma_m,
             vel_white_mps=self.vel_sigma_mps,
             gm_sigma_m=self.gm_sigma_m,
             gm_tau_s=self.gm_tau_s,
         )
-        deviation = significant_deviation(
-            hcw_stm(n, t - newest_s).reshape(-1, 6),
-            np.concatenate(
-                [
-                    np.array([*r.nav_pos_lvlh_m, *r.nav_vel_lvlh_mps])
-                    - self.flight.state_lvlh(agent, r.t_ns / 1e9)
-                    for r in fit
-                ]
-            ),
-            t,
-            noise,
-            n,
-        )
+        states = [(np.array([*r.nav_pos_lvlh_m, *r.nav_vel_lvlh_mps]), r.t_ns / 1e9) for r in fit]
+        deviation = significant_plan_deviation(self.flight, agent, states, newest_s, noise)
         return self.flight.state_lvlh(agent, newest_s) + deviation, newest_s, len(fit)
 
     def _check(

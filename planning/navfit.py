@@ -10,14 +10,18 @@ the reports; it does not, and the fit's velocity then follows the error's wander
 generalised least-squares fit under the full covariance (:func:`gls_fit`) weighs the precise
 white velocity rows and the correlated position rows for what they are.
 
-Pure: numpy and scipy.
+Pure: numpy, scipy and the inspection model.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
+from swarm_fdir.inspection.flight import Flight
+from swarm_fdir.inspection.orbits import hcw_stm
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -103,3 +107,24 @@ def significant_deviation(
     if float(d @ info @ d) <= chi2.ppf(1.0 - START_SIGNIFICANCE, 6):
         return np.zeros(6)
     return d
+
+
+def significant_plan_deviation(
+    flight: Flight,
+    agent: int,
+    reports: Sequence[tuple[np.ndarray, float]],
+    t_fit_s: float,
+    noise: NavNoise,
+) -> np.ndarray:
+    """(6,) ``agent``'s deviation from its planned flight at ``t_fit_s``, from its reported
+    navigation states ``[(state (6,), t_s), ...]`` (all after its newest impulse, so the
+    deviation evolves freely in HCW: ``d(t_k) = Phi(t_k - t_fit) d``, Vallado eq. 6-66), by
+    :func:`significant_deviation` (zeros where not significant). The one fit of a re-plan's
+    start and of the ground's station keeping and detours."""
+    n = flight.n_rad_s
+    t = np.array([tk for _, tk in reports], dtype=float)
+    phis = hcw_stm(n, t - t_fit_s).reshape(-1, 6)
+    dev = np.concatenate(
+        [np.asarray(x, dtype=float) - flight.state_lvlh(agent, tk) for x, tk in reports]
+    )
+    return significant_deviation(phis, dev, t, noise, n)

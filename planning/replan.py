@@ -35,7 +35,7 @@ from swarm_fdir.inspection.visibility import VisibilityModel
 from swarm_fdir.planning.assignment import gain_matrix
 from swarm_fdir.planning.flight_plan import shift_pro
 from swarm_fdir.planning.mission import MissionPlan, PlanningOptions, TargetModel, plan_mission
-from swarm_fdir.planning.navfit import NavNoise, significant_deviation
+from swarm_fdir.planning.navfit import NavNoise, significant_plan_deviation
 from swarm_fdir.planning.safe_set import SafeSet, Violation, check_trajectories
 
 ON_PRO_ATOL = 1e-6
@@ -146,6 +146,9 @@ def reported_start_lvlh(
     t_cut = t_newest if coasting_since_s is None else min(t_newest, coasting_since_s)
     t_free = max((t for t in own.burn_times_s if t <= t_cut), default=-math.inf)
     used = [(x, t) for x, t in reports if t >= t_free][-START_FIT_REPORTS:] or [reports[-1]]
+    if noise is not None and coasting_since_s is None and max(noise.white_m, noise.gm_sigma_m) > 0:
+        deviation = significant_plan_deviation(flight, agent, used, t_start_s, noise)
+        return flight.state_lvlh(agent, t_start_s) + deviation
     weight = np.array([1.0, 1.0, 1.0, 1.0 / n_rad_s, 1.0 / n_rad_s, 1.0 / n_rad_s])
     rows, rhs = [], []
     for x, t in used:
@@ -154,14 +157,6 @@ def reported_start_lvlh(
             y = y - flight.state_lvlh(agent, t)
         rows.append(weight[:, None] * hcw_stm(n_rad_s, t - t_start_s))
         rhs.append(weight * y)
-    if noise is not None and coasting_since_s is None and max(noise.white_m, noise.gm_sigma_m) > 0:
-        planned = flight.state_lvlh(agent, t_start_s)
-        phis = np.concatenate([hcw_stm(n_rad_s, t - t_start_s) for _, t in used])
-        dev = np.concatenate(
-            [np.asarray(x, dtype=float) - flight.state_lvlh(agent, t) for x, t in used]
-        )
-        times = np.array([t for _, t in used])
-        return planned + significant_deviation(phis, dev, times, noise, n_rad_s)
     fit = np.linalg.lstsq(np.concatenate(rows), np.concatenate(rhs), rcond=None)[0]
     return fit if coasting_since_s is not None else flight.state_lvlh(agent, t_start_s) + fit
 
