@@ -423,12 +423,15 @@ def test_stopped_peer_under_traffic_put_is_bounded_gone_arrives_close_is_bounded
             if ev is not None and ev.kind == "gone":
                 gone_after = time.monotonic() - t0
         print(f"SIGSTOP under traffic: worst put {worst:.2f} s, gone after {gone_after} s")
-        assert 0.8 < worst < 1.5
-        assert gone_after is not None and gone_after < 2.0
+        # Upper bounds with head-room for a loaded 2-core CI machine: what is tested is that
+        # put is bounded by block_timeout_ms (not the 5 s loop) and close by close_timeout_s
+        # (not Zenoh's ~10 s teardown), not how fast this machine is.
+        assert 0.8 < worst < 2.5
+        assert gone_after is not None and gone_after < 3.5
     finally:
         t = time.monotonic()
         bus.close()
-        assert time.monotonic() - t < 1.5
+        assert time.monotonic() - t < 3.0
 
 
 def test_close_is_prompt_when_peers_died(procs) -> None:

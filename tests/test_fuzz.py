@@ -227,7 +227,9 @@ def fuzzed_run(out: Path):
     scenario = load_scenario(SHORT)
     subs = subscribers(scenario.public())
     cmd = [sys.executable, "-m", "swarm_fdir", "run", str(SHORT), "--out", str(out), "--quiet"]
-    cmd += ["--no-viz", "--run-id", RUN_ID, "--realtime-factor", "25"]
+    # 10x real time (30 s for the 300 s scenario): the fuzzer's rounds must all arrive while every
+    # node still runs, also on a loaded machine (at 25x a slow start cut them to one round).
+    cmd += ["--no-viz", "--run-id", RUN_ID, "--realtime-factor", "10"]
     proc = subprocess.Popen(
         cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
     )
@@ -236,6 +238,7 @@ def fuzzed_run(out: Path):
         args = Path(f"/proc/{sim}/cmdline").read_bytes().decode().split("\0")
         endpoint = args[args.index("--listen") + 1]
         sent = fuzz(endpoint, subs, set(expected_nodes(scenario.agents.count)))
+        assert proc.poll() is None, "the run ended before the fuzzer did: lower --realtime-factor"
         _, err = proc.communicate(timeout=180)
     finally:
         if proc.poll() is None:
