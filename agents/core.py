@@ -39,6 +39,7 @@ import numpy as np
 
 from swarm_fdir.agents import recovery as _recovery_handlers  # noqa: F401  (registers them)
 from swarm_fdir.agents.commands import CommandLog
+from swarm_fdir.agents.recovery import build_guard, guard_step
 from swarm_fdir.inspection.infomap import ContributionTracker, InformationMap
 from swarm_fdir.inspection.pointing import (
     CandidateCache,
@@ -159,6 +160,9 @@ class AgentCore:
         self.stopped = False
         self.stats = AgentStats()
         self.passivated = False  # thrusters off (an orbit actuator's recovery command sets it)
+        # a passivated agent's escape burn (its keep-out guard, ``agents.recovery``):
+        # (the tick it fires at, dv)
+        self.escape: tuple[int, tuple[float, float, float]] | None = None
         self.nav_correction_m: tuple[float, float, float] | None = None  # ground's bias estimate
         self.candidates = CandidateCache(world.visibility, candidate_refresh_ticks(self.dt_s))
         self.target_poi = -1  # the pointing target held (hysteresis), -1 before the first
@@ -175,6 +179,7 @@ class AgentCore:
         self.plan_version = 0  # the plan in force: 0 the first, a ``replan`` command's later
         # the step of tick k drives the actuators at tick k + 1 + L (the sim's slew rule)
         self.burn_lead_ticks = 1 + scenario.sensor.actuation_latency_ticks
+        self.guard = build_guard(scenario, world, agent_id)  # None: recovery or its check off
         self.events: list[RunEvent] = []
         self.telemetry: list[Telemetry] = []
 
@@ -252,6 +257,11 @@ class AgentCore:
         k, t_ns = self.tick, sensor.t_ns
         if isinstance(rx, RxBundle):
             self._apply_radio(rx)
+        if self.guard is not None and (self.passivated or self.guard.since_tick is not None):
+            nav = np.array([*sensor.nav_pos_lvlh_m, *sensor.nav_vel_lvlh_mps])
+            escape, events = guard_step(self.guard, self.agent_id, self.passivated, nav, k, t_ns)
+            self.escape = escape if escape is not None else self.escape
+            self.events += events
         epoch = k % self.consensus_every == 0 and k > 0
         if epoch:
             # psi and the shared map are the same snapshot, so the ground can reproduce psi exactly
@@ -298,7 +308,7 @@ class AgentCore:
             target_poi=int(target),
             n_packets=len(packets),
             tx_digest=digest(tx) if packets else 0,  # the sim's frame names it to comms
-            passivated=self.passivated,
+            passivated=self.passivated and not self._escaping(k),
             dv_cmd_lvlh_mps=self._planned_impulse(k),
             sensor_digest=self.sensor_digest,  # the frame it answers (a replay names another)
         )
@@ -346,9 +356,17 @@ class AgentCore:
             else:
                 self.reject("unexpected_packet")
 
+    def _escaping(self, k: int) -> bool:
+        """Whether this step fires the passivated agent's escape burn (its thrusters on for
+        that one tick: ``wire.recovery_commands.EscapeBurn``)."""
+        return self.escape is not None and self.escape[0] == k + self.burn_lead_ticks
+
     def _planned_impulse(self, k: int) -> tuple[float, float, float]:
-        """The plan's impulse this step fires (at tick ``k + burn_lead_ticks``), or zero."""
+        """The plan's impulse this step fires (at tick ``k + burn_lead_ticks``), or zero; a
+        passivated agent fires only its escape burn."""
         plan = self.plan
+        if self.passivated and self.escape is not None and self._escaping(k):
+            return self.escape[1]
         if plan is None or self.passivated:  # thrusters off (recovery): no burn is fired
             return (0.0, 0.0, 0.0)
         fire = k + self.burn_lead_ticks

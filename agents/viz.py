@@ -17,12 +17,27 @@ import rerun as rr
 from swarm_fdir.inspection.orbits import Pro
 from swarm_fdir.wire.telemetry import AgentCost, PlannedPro, Telemetry
 from swarm_fdir.wire.viz import (
+    DECISIONS,
     Recorder,
     agent_color,
     h_i_entity,
     h_i_reported_entity,
     pro_points,
 )
+
+ESCAPE_LINES = {
+    "escape_burn": lambda e: (
+        f"agent-{e['agent']} ESCAPE BURN (on board, passivated): coast {e['approach_m']:.1f} m "
+        f"from the target at {e['t_approach_s']:.0f} s (bound {e['trigger_m']:.1f} m) -> "
+        f"{e['after_m']:.1f} m, {1000 * e['delta_v_mps']:.1f} mm/s at tick {e['fire_tick']}"
+        + ("" if e["separation_kept"] else " | keep-out only")
+    ),
+    "escape_declined": lambda e: (
+        f"agent-{e['agent']} ESCAPE NOT POSSIBLE: coast {e['approach_m']:.1f} m from the "
+        f"target at {e['t_approach_s']:.0f} s (bound {e['trigger_m']:.1f} m): {e['why']}"
+    ),
+}
+"""The decisions-log line of each keep-out guard event (``agents.recovery``)."""
 
 
 class AgentRecorder(Recorder):
@@ -48,6 +63,15 @@ class AgentRecorder(Recorder):
             static=True,
         )
         self._reported: float | None = None
+
+    def events(self, events: list[dict]) -> None:
+        """Every event as a text line, and the keep-out guard's decisions in the FDIR
+        decisions log (``events/decisions``, beside the ground's recovery actions)."""
+        super().events(events)
+        for ev in events:
+            if ev["kind"] in ESCAPE_LINES:
+                self.at(ev["t_ns"])
+                self.log(DECISIONS, rr.TextLog(ESCAPE_LINES[ev["kind"]](ev), level="WARN"))
 
     def consume(self, telemetry: Sequence[Telemetry]) -> None:
         """:class:`AgentCost` records: ``H_i`` every tick, the reported value when it changes."""

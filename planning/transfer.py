@@ -235,7 +235,7 @@ def min_fuel_transfers(
                 cons.append(cp.norm(u[i] - u_ref[i], "inf") <= r_mm)
             if keep_out_radius_m > 0.0:
                 for i in range(n_agents):
-                    a = _unit(pos_ref[i])
+                    a = unit_rows(pos_ref[i])
                     d = np.einsum("jc,jck->jk", a, g_p)
                     s = cp.Variable(len(a), nonneg=True)
                     slacks.append(s)
@@ -244,7 +244,7 @@ def min_fuel_transfers(
             if min_separation_m > 0.0:
                 for i in range(n_agents):
                     for l in range(i + 1, n_agents):
-                        e = _unit(pos_ref[i] - pos_ref[l])
+                        e = unit_rows(pos_ref[i] - pos_ref[l])
                         d = np.einsum("jc,jck->jk", e, g_p)
                         s = cp.Variable(len(e), nonneg=True)
                         slacks.append(s)
@@ -253,7 +253,7 @@ def min_fuel_transfers(
                         bound = min_separation_m + chord_sag_m(rel, min_separation_m)
                         cons.append(d @ (u[i] - u[l]) + const >= bound - s)
                     for q in obstacles:
-                        e = _unit(pos_ref[i] - q)
+                        e = unit_rows(pos_ref[i] - q)
                         s = cp.Variable(len(e), nonneg=True)
                         slacks.append(s)
                         const = np.einsum("jc,jc->j", e, p0[i] - q)
@@ -293,7 +293,7 @@ def chord_sag_m(path_m: np.ndarray, radius_m: float) -> float:
     return float(steps.max() ** 2 / (8.0 * radius_m)) if steps.size else 0.0
 
 
-def _unit(v: np.ndarray) -> np.ndarray:
+def unit_rows(v: np.ndarray) -> np.ndarray:
     """Rows of ``v`` normalised (a zero row gets the radial axis: any unit vector is valid)."""
     norm = np.linalg.norm(v, axis=-1, keepdims=True)
     out = np.where(norm > 1e-9, v / np.maximum(norm, 1e-300), 0.0)

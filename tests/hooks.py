@@ -45,3 +45,27 @@ def forced_false_alarm(
         det.on_report = on_report
 
     return prepare
+
+
+def kick_before_passivation(agent: int, after_s: float, aim_s: float) -> Callable[[dict], None]:
+    """A harness ``prepare`` hook: at the first tick after ``after_s`` at which the sim has not
+    yet switched ``agent``'s thrusters off, its true velocity is set to head straight for the
+    target (reached in about ``aim_s`` seconds) -- the faulty thrusters' last kick between a
+    passivation's check and its execution (suite case 21139). ``hook.kicked`` holds the time."""
+    state: dict = {"kicked": None}
+
+    def prepare(cores: dict) -> None:
+        sim = cores[keys.SIM]
+        real = sim._inject
+
+        def inject(t_s: float, t_ns: int) -> None:
+            real(t_s, t_ns)
+            if state["kicked"] is None and t_s > after_s and agent not in sim.passivated:
+                rel = sim.truth.rel_states_lvlh()[agent]
+                sim.truth.apply_delta_v_lvlh(agent, -rel[:3] / aim_s - rel[3:])
+                state["kicked"] = t_s
+
+        sim._inject = inject
+
+    prepare.state = state  # type: ignore[attr-defined]
+    return prepare
