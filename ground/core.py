@@ -872,11 +872,12 @@ class GroundCore(CoreOutputs):
         ]
 
     def _passivation_safe(self, agent: int) -> bool:
-        """Whether the agent, passivated now, coasts clear of the target's keep-out and of the
-        others' planned trajectories over the planning horizon (``planning.replan``) -- or
-        comes no closer to any of them than its own plan does (``worse_than_plan``: a PRO
-        table that breaks the safe set is not the passivation's doing); records the check
-        (``PassivationCheck``). No report yet: nothing to check, safe."""
+        """Whether the agent, passivated now, coasts clear of the others' planned trajectories
+        over the planning horizon (``planning.replan``) -- or comes no closer to any of them
+        than its own plan does (``worse_than_plan``: a PRO table that breaks the safe set is
+        not the passivation's doing); records the check (``PassivationCheck``). A coast into
+        the target's keep-out is not deferred for: the passivated agent's on-board guard
+        escapes it (``planning.escape``). No report yet: nothing to check, safe."""
         coast = self._coast_state(agent)
         if coast is None:
             return True
@@ -898,6 +899,10 @@ class GroundCore(CoreOutputs):
                 lambda ts: planned[agent], lambda ts: planned[others], t, self._safe
             ),
         )
+        # the keep-out is the passivated agent's own: its on-board guard escapes a coast into
+        # it (``planning.escape``, docs/fdir.md "Escape burns"), while a deferral leaves the
+        # faulty thrusters kicking (case 2402: deferred, kicked into the keep-out 55 s later)
+        violations = [v for v in violations if v.kind != "keep_out"]
         if self.keeper is not None:  # a neighbour's detour is on its way: its conflict
             violations = [  # is the detour's (the flight follows once it is acked)
                 v

@@ -52,6 +52,11 @@ FIRE_SAMPLES = 3
 """Firing times in ``[F, L]`` the escape is made safe for (``F``, the middle and ``L``)."""
 FIT_STATES = 10
 """The newest navigation states the guard fits the coast to."""
+MIN_ESCAPE_MPS = 1e-3
+"""The smallest escape burn fired [m/s] (a thruster's impulse bit): a smaller one means the
+coast already keeps the bound, its tube only is wide (the fit has few states yet)."""
+CLEAR_AT_FIRE = 0.98
+"""The escape's bound is at most this fraction of the coast's distance when the burn fires."""
 TRUST_GROWTH = 2.0
 """How far the guard looks ahead: while the fit's predicted 3-sigma error stays within this
 many times its value now (:class:`KeepOutGuard`)."""
@@ -349,7 +354,10 @@ class KeepOutGuard:
     * **trigger**: ``min_t |r(t)| - 3 sigma(t) < keep_out + margin`` over the look-ahead
       (``margin``: the planner's ``[planning] margin_m``);
     * **clear**: the escape keeps ``keep_out + 2 margin + 3 sigma`` (at the look-ahead's
-      end) over a period: it aims a margin past the trigger (hysteresis);
+      end) over a period: it aims a margin past the trigger (hysteresis) -- but no farther
+      than :data:`CLEAR_AT_FIRE` of the coast's distance when it fires (a coast already that
+      near is kept where it is and out of the keep-out); nearer than the keep-out by then,
+      declined;
     * a coast the agent's own plan (``own_plan``) flies as close is the plan's (a user's PRO
       table), not the passivation's, and is not escaped from.
 
@@ -406,32 +414,43 @@ class KeepOutGuard:
         if before.distance_m >= self.trigger_m or self._as_planned(path, trusted):
             self.declined = False
             return None
-        clear = self.keep_out_m + 2.0 * self.margin_m + float(sig3[len(trusted) - 1])
         fire_s = (tick + self.burn_lead_ticks) * self.dt_s
-        t_others = np.linspace(fire_s, fire_s + period, OTHERS_SAMPLES)
-        esc = escape_burn(
-            fit,
-            t_s,
-            self.n_rad_s,
-            fire_s=fire_s,
-            last_s=fire_s,
-            horizon_s=period,
-            step_s=self.dt_s,
-            clear_m=clear,
-            others_lvlh_m=self.planned(t_others) if self.planned is not None else None,
-            others_t_s=t_others,
-            separation_m=self.separation_m,
+        # the bound to keep: a margin past the trigger, but no farther than the coast is when
+        # the burn fires (the escape starts there: a bound beyond it admits no impulse)
+        at_fire = float(np.linalg.norm(path[trusted <= fire_s + 1e-9], axis=1).min())
+        clear = min(
+            self.keep_out_m + 2.0 * self.margin_m + float(sig3[len(trusted) - 1]),
+            CLEAR_AT_FIRE * at_fire,
         )
+        t_others = np.linspace(fire_s, fire_s + period, OTHERS_SAMPLES)
+        esc = (
+            None
+            if clear <= self.keep_out_m
+            else escape_burn(
+                fit,
+                t_s,
+                self.n_rad_s,
+                fire_s=fire_s,
+                last_s=fire_s,
+                horizon_s=period,
+                step_s=self.dt_s,
+                clear_m=clear,
+                others_lvlh_m=self.planned(t_others) if self.planned is not None else None,
+                others_t_s=t_others,
+                separation_m=self.separation_m,
+            )
+        )
+        if esc is not None and float(np.linalg.norm(esc.dv_lvlh_mps)) < MIN_ESCAPE_MPS:
+            return None  # the coast keeps the bound (its tube is wide, its path is clear)
         if esc is not None:
             self.restart(tick + self.burn_lead_ticks + 1)  # its coast after the burn
             return dataclasses.replace(esc, before=before, clear_m=clear)
         if self.declined:
             return None
         self.declined = True
-        soon = coast_lvlh_m(fit, t_s, self.n_rad_s, np.array([t_s, fire_s]))
         why = (
-            f"the coast is within {clear:.1f} m before a burn can fire"
-            if float(np.linalg.norm(soon, axis=1).min()) < clear
+            f"the coast is {at_fire:.1f} m from the target when a burn can fire"
+            if clear <= self.keep_out_m
             else f"no impulse up to {MAX_ESCAPE_MPS:.1f} m/s keeps {clear:.1f} m"
         )
         return Declined(before=before, why=why)

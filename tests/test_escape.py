@@ -181,7 +181,7 @@ def test_the_guard_records_an_approach_it_cannot_escape_once() -> None:
     inside = np.array([14.0, 0.0, 0.0, -0.5, 0.0, 0.0])  # near the trigger, closing fast
     guard.restart(0)
     first = guard.observe(inside, 0)
-    assert isinstance(first, Declined) and "before a burn can fire" in first.why
+    assert isinstance(first, Declined) and "when a burn can fire" in first.why
     assert guard.observe(hcw_stm(N, STEP) @ inside, 1) is None  # once per approach
 
 

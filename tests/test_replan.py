@@ -575,6 +575,23 @@ def test_an_unsafe_passivation_is_deferred_and_recorded(tmp_path) -> None:
     assert action["executed"] is False and action["command_ids"] == []
 
 
+def test_a_coast_into_the_keep_out_is_passivated_and_left_to_the_guard(tmp_path) -> None:
+    """With a keep-out wider than the swarm (150 m) agent 1's coast is inside it from the
+    start: the passivation is not deferred for it (a deferral leaves the faulty thrusters
+    kicking; the keep-out is the passivated agent's own guard's, ``planning.escape``), it is
+    sent and executed; the guard fires nothing either: the agent's own PRO is as deep inside
+    (the table's, not the passivation's doing)."""
+    events, summary, _ = _run(
+        tmp_path, "keepout", replan=False, check=True, faults=(KICK,), keep_out_m=150.0
+    )
+    checks = [e for e in events if e["kind"] == "passivation_check"]
+    assert [e["action"] for e in checks] == ["passivate"]
+    assert checks[0]["worst_m"] < checks[0]["limit_m"] == 150.0  # the coast is inside
+    executed = [(e["agent"], e["command"]) for e in events if e["kind"] == "command_executed"]
+    assert executed == [(1, "passivate")]
+    assert not [e for e in events if e["kind"] in ("escape_burn", "escape_declined")]
+
+
 def test_a_deferred_passivation_sent_later_is_a_second_executed_action(tmp_path) -> None:
     """The check says unsafe at the alarm and safe at the next report (the ground's check made
     to answer so): the first ``apply`` is recorded not executed, the second, at that report,
