@@ -245,3 +245,31 @@ def _kicked_run(out, guard: bool) -> tuple[float, list[dict]]:
     run.finish()
     assert kick.state["kicked"] is not None  # type: ignore[attr-defined]
     return closest[0], merge_events(out, s.agents.count)
+
+
+def test_the_guards_decisions_are_lines_in_the_decisions_log() -> None:
+    from swarm_fdir.agents.viz import ESCAPE_LINES
+
+    burn = {
+        "kind": "escape_burn",
+        "agent": 4,
+        "approach_m": 0.34,
+        "t_approach_s": 3520.0,
+        "trigger_m": 13.4,
+        "after_m": 20.6,
+        "delta_v_mps": 0.132,
+        "fire_tick": 674,
+        "separation_kept": False,
+    }
+    line = ESCAPE_LINES["escape_burn"](burn)
+    assert line.startswith("agent-4 ESCAPE BURN (on board, passivated): coast 0.3 m")
+    assert "-> 20.6 m, 132.0 mm/s at tick 674 | keep-out only" in line
+    declined = {
+        "kind": "escape_declined",
+        "agent": 6,
+        "approach_m": 0.5,
+        "t_approach_s": 3330.0,
+        "trigger_m": 7.7,
+        "why": "the coast is 6.1 m from the target when a burn can fire",
+    }
+    assert ESCAPE_LINES["escape_declined"](declined).endswith("when a burn can fire")
