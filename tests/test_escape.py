@@ -273,3 +273,38 @@ def test_the_guards_decisions_are_lines_in_the_decisions_log() -> None:
         "why": "the coast is 6.1 m from the target when a burn can fire",
     }
     assert ESCAPE_LINES["escape_declined"](declined).endswith("when a burn can fire")
+
+
+def _case_2402_doc() -> dict:
+    """Suite case 2402 (8 agents, assigned PROs, 0.5 m Gauss-Markov navigation error, a 6.8 m
+    keep-out) with its orbit-actuator fault on agent 6, recovery on (the default)."""
+    from swarm_fdir.scenario import apply_overrides
+    from swarm_fdir.studies import suite
+    from tests.e2e_util import GAUSS_MARKOV_NAV
+    from tests.test_avoidance import _load_gate
+
+    doc = suite.scenario_doc(suite.case(2402, "orbit_actuator", duration_orbits=1.0))
+    doc = apply_overrides(doc, _load_gate().planning_overrides(doc, "assigned"))
+    return apply_overrides(doc, GAUSS_MARKOV_NAV)
+
+
+@pytest.mark.slow
+@pytest.mark.gate
+def test_an_escape_is_the_same_as_processes(tmp_path) -> None:
+    """Case 2402 as separate processes over Zenoh and in-process: agent 6, passivated at its
+    alarm though its coast heads into the keep-out (the keep-out defers no passivation), fires
+    one escape burn on board; the same events and summary both ways, and no violation after
+    the alarm."""
+    from swarm_fdir.app.outputs import comparable
+    from swarm_fdir.studies.campaign import to_toml
+    from tests.e2e_util import run_both_ways
+
+    scn = tmp_path / "case2402.toml"
+    scn.write_text(to_toml(_case_2402_doc()))
+    (ev_a, s_a), (ev_b, s_b) = run_both_ways(scn, tmp_path)
+    escapes = [e for e in ev_a if e["kind"] == "escape_burn"]
+    assert [e["agent"] for e in escapes] == [6]
+    fired = [e for e in ev_a if e["kind"] == "maneuver_applied" and e["agent"] == 6]
+    assert [round(e["t_s"] / 5.0) for e in fired] == [escapes[0]["fire_tick"]]  # dt = 5 s
+    assert s_a["mission"]["safe_set_violations_after_alarm"] == 0
+    assert ev_a == ev_b and comparable(s_a) == comparable(s_b)
