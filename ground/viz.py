@@ -199,7 +199,12 @@ _REPLAN_KINDS = {
     "passivation_check": lambda e: (
         f"agent-{e['agent']} PASSIVATION "
         + (
-            "SAFE"
+            (
+                "SAFE"
+                if e["worst_m"] >= e["limit_m"]
+                else f"SENT: its coast comes {e['worst_m']:.1f} m from the target (keep-out "
+                f"{e['limit_m']:.1f} m): left to its on-board escape burn"
+            )
             if e["action"] == "passivate"
             else f"DEFERRED: {e['violation']} {e['worst_m']:.1f} m < {e['limit_m']:.1f} m "
             f"at {e['t_worst_s']:.0f} s"

@@ -308,3 +308,22 @@ def test_an_escape_is_the_same_as_processes(tmp_path) -> None:
     assert [round(e["t_s"] / 5.0) for e in fired] == [escapes[0]["fire_tick"]]  # dt = 5 s
     assert s_a["mission"]["safe_set_violations_after_alarm"] == 0
     assert ev_a == ev_b and comparable(s_a) == comparable(s_b)
+
+
+def test_a_passivation_sent_into_the_keep_out_says_so_in_the_decisions_log() -> None:
+    from swarm_fdir.ground.viz import recovery_line
+
+    check = {
+        "t_ns": 3245 * 10**9,
+        "agent": 6,
+        "kind": "passivation_check",
+        "action": "passivate",
+        "violation": "",
+        "other": -1,
+        "t_worst_s": 0.0,
+        "worst_m": 3.16,
+        "limit_m": 6.82,
+    }
+    line = recovery_line(check)
+    assert "PASSIVATION SENT: its coast comes 3.2 m from the target (keep-out 6.8 m)" in line
+    assert "PASSIVATION SAFE" in recovery_line({**check, "worst_m": 21.6})

@@ -675,7 +675,7 @@ def test_replan_events_are_lines_in_the_decisions_log() -> None:
         "t_worst_s": 300.0,
     }
     assert "PASSIVATION DEFERRED: separation 8.0 m < 10.0 m at 300 s" in recovery_line(check)
-    safe = {**check, "action": "passivate", "violation": ""}
+    safe = {**check, "action": "passivate", "violation": "", "worst_m": 21.6}  # keep-out 10
     assert recovery_line(safe).startswith("agent-1 PASSIVATION SAFE |")
 
 
