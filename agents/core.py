@@ -180,6 +180,7 @@ class AgentCore:
         # the step of tick k drives the actuators at tick k + 1 + L (the sim's slew rule)
         self.burn_lead_ticks = 1 + scenario.sensor.actuation_latency_ticks
         self.guard = build_guard(scenario, world, agent_id)  # None: recovery or its check off
+        self.escapes: list[dict] = []  # the guard's decisions (``escape_burn``/``_declined``)
         self.events: list[RunEvent] = []
         self.telemetry: list[Telemetry] = []
 
@@ -262,6 +263,7 @@ class AgentCore:
             escape, events = guard_step(self.guard, self.agent_id, self.passivated, nav, k, t_ns)
             self.escape = escape if escape is not None else self.escape
             self.events += events
+            self.escapes += [e.as_dict() for e in events]  # the summary's rows
         epoch = k % self.consensus_every == 0 and k > 0
         if epoch:
             # psi and the shared map are the same snapshot, so the ground can reproduce psi exactly
@@ -537,6 +539,7 @@ class AgentCore:
             "outbox_left": len(self.outbox),
             "rejected": dict(sorted(self.stats.rejected.items())),
             **self._command_summary(),
+            **({"escapes": list(self.escapes)} if self.escapes else {}),
         }
 
     def _command_summary(self) -> dict:

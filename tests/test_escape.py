@@ -190,8 +190,8 @@ def test_a_kick_before_the_passivation_executes_is_escaped_on_board(tmp_path) ->
     execution (suite case 21139): it sends the agent through the target's keep-out. With the
     guard the passivated agent fires one escape burn on its own, the truth stays out; without
     it (the same run, the guard removed), the truth goes in."""
-    closest_on, events_on = _kicked_run(tmp_path / "on", guard=True)
-    closest_off, events_off = _kicked_run(tmp_path / "off", guard=False)
+    closest_on, events_on, summary_on = _kicked_run(tmp_path / "on", guard=True)
+    closest_off, events_off, summary_off = _kicked_run(tmp_path / "off", guard=False)
     keep_out = 12.071096096080154  # the short scenario's safe set (the target's mesh + margin)
     assert closest_off < keep_out - 3.0  # the kick's coast goes well inside
     assert closest_on > keep_out
@@ -204,14 +204,22 @@ def test_a_kick_before_the_passivation_executes_is_escaped_on_board(tmp_path) ->
     ]
     assert [round(e["t_s"] / 1.0) for e in fired] == [escapes[0]["fire_tick"]]  # dt = 1 s
     assert not any(e["kind"] == "escape_burn" for e in events_off)
+    # summary.json's recovery block carries the burn (the agent's own row), the report a row
+    from swarm_fdir.studies.run_report import recovery_table
+
+    (row,) = summary_on["recovery"]["escapes"]
+    assert row == {k: v for k, v in escapes[0].items() if k not in ("node", "t_s")}
+    assert "escape_burn" not in str(summary_off["recovery"].get("escapes", ""))
+    table = recovery_table(summary_on)
+    assert "escape burn (on board)" in table and f"at tick {row['fire_tick']}" in table
 
 
-def _kicked_run(out, guard: bool) -> tuple[float, list[dict]]:
+def _kicked_run(out, guard: bool) -> tuple[float, list[dict], dict]:
     """The short scenario with recovery on, a forced orbit alarm on agent 2 at 90 s and a kick
     at the tick after it towards the target: (agent 2's closest true distance to the target,
-    merged events)."""
+    merged events, summary)."""
     from swarm_fdir.app.harness import InProcessRun
-    from swarm_fdir.app.outputs import merge_events
+    from swarm_fdir.app.outputs import build_summary, merge_events
     from swarm_fdir.scenario import load_scenario
     from swarm_fdir.scenario.model import RecoveryConfig
     from swarm_fdir.scenario.views import safe_set
@@ -244,7 +252,8 @@ def _kicked_run(out, guard: bool) -> tuple[float, list[dict]]:
     run.advance()
     run.finish()
     assert kick.state["kicked"] is not None  # type: ignore[attr-defined]
-    return closest[0], merge_events(out, s.agents.count)
+    summary = build_summary(out, s, "test", wall_time_s=0.0, mode="in_process")
+    return closest[0], merge_events(out, s.agents.count), summary
 
 
 def test_the_guards_decisions_are_lines_in_the_decisions_log() -> None:

@@ -372,6 +372,14 @@ def build_summary(
             **ground["recovery"],
             "belief_error": summary["mission"]["belief_error"],
         }
+        escapes = [  # the passivated agents' own escape burns (their parts; none: no key)
+            row
+            for i in range(n)
+            for row in (_part(out_dir, keys.agent_node(i)) or {}).get("escapes", [])
+            if isinstance(row, dict)
+        ]
+        if escapes:
+            summary["recovery"]["escapes"] = sorted(escapes, key=lambda r: (r["t_ns"], r["agent"]))
     refusals = out_dir / "parts" / "router.refusals.json"
     if refusals.exists():  # a secured run's router: refused connections, access-control denials
         with contextlib.suppress(OSError, ValueError):

@@ -421,6 +421,22 @@ def recovery_table(summary: dict) -> str:
             else (f"{delay:.0f}" if delay is not None else "undelivered"),
         )
         rows.append("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in cells) + "</tr>")
+    for e in rec.get("escapes", []):  # a passivated agent's own burn (planning.escape)
+        what = (
+            f"fired {1000 * e['delta_v_mps']:.1f} mm/s at tick {e['fire_tick']}"
+            if e["kind"] == "escape_burn"
+            else f"not possible: {e['why']}"
+        )
+        cells = (
+            f"{e['t_ns'] / 1e9:.0f}",
+            f"agent-{e['agent']}",
+            label_of("orbit_actuator"),
+            "escape burn (on board)",
+            what,
+            "-",
+            "-",
+        )
+        rows.append("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in cells) + "</tr>")
     error = rec.get("belief_error")
     belief = (
         f"<p>Ground's belief error |H_ground - H| / H: {_num(error)}</p>"
