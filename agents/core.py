@@ -360,14 +360,15 @@ class AgentCore:
 
     def _escaping(self, k: int) -> bool:
         """Whether this step fires the passivated agent's escape burn (its thrusters on for
-        that one tick: ``wire.recovery_commands.EscapeBurn``)."""
+        that one tick: ``agents.recovery.guard_step``, ``planning.escape``)."""
         return self.escape is not None and self.escape[0] == k + self.burn_lead_ticks
 
     def _planned_impulse(self, k: int) -> tuple[float, float, float]:
         """The plan's impulse this step fires (at tick ``k + burn_lead_ticks``), or zero; a
         passivated agent fires only its escape burn."""
         plan = self.plan
-        if self.passivated and self.escape is not None and self._escaping(k):
+        if self.passivated and self._escaping(k):
+            assert self.escape is not None
             return self.escape[1]
         if plan is None or self.passivated:  # thrusters off (recovery): no burn is fired
             return (0.0, 0.0, 0.0)

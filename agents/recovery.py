@@ -82,9 +82,8 @@ class EscapeBurnDecided(RunEvent, kind="escape_burn"):
     """Passivated agent ``agent``'s on-board keep-out guard (``planning.escape.KeepOutGuard``)
     decided an escape burn: the 3-sigma tube of its coast (fitted to its own navigation
     states) came ``approach_m`` from the target at ``t_approach_s`` (trigger ``trigger_m``);
-    the burn
-    ``dv_lvlh_mps`` (``delta_v_mps``) fired at ``fire_tick`` keeps ``clear_m`` (``after_m``
-    predicted); ``separation_kept``: the others' planned paths kept too."""
+    the burn ``dv_lvlh_mps`` (``delta_v_mps``) fired at ``fire_tick`` keeps ``clear_m``
+    (``after_m`` predicted); ``separation_kept``: the others' planned paths kept too."""
 
     agent: int
     fire_tick: int
@@ -100,8 +99,8 @@ class EscapeBurnDecided(RunEvent, kind="escape_burn"):
 
 class EscapeDeclined(RunEvent, kind="escape_declined"):
     """Passivated ``agent``'s coast's 3-sigma tube comes ``approach_m`` from the target at
-    ``t_approach_s``
-    (trigger ``trigger_m``) and no escape burn can keep it out (``why``). Once per approach."""
+    ``t_approach_s`` (trigger ``trigger_m``) and no escape burn can keep it out (``why``).
+    Once per approach."""
 
     agent: int
     approach_m: float
@@ -161,14 +160,14 @@ def guard_step(
         guard.restart(tick + guard.burn_lead_ticks)
     decision = guard.observe(state, tick)
     if isinstance(decision, Escape):
-        dv = tuple(float(x) for x in decision.dv_lvlh_mps)
-        assert len(dv) == 3
+        x, y, z = (float(c) for c in decision.dv_lvlh_mps)
+        dv = (x, y, z)
         fire = tick + guard.burn_lead_ticks
         event = EscapeBurnDecided(
             t_ns=t_ns,
             agent=agent_id,
             fire_tick=fire,
-            dv_lvlh_mps=(dv[0], dv[1], dv[2]),
+            dv_lvlh_mps=dv,
             delta_v_mps=float(np.linalg.norm(decision.dv_lvlh_mps)),
             approach_m=decision.before.distance_m,
             t_approach_s=decision.before.t_s,
@@ -177,7 +176,7 @@ def guard_step(
             after_m=decision.after_m,
             separation_kept=decision.separation_kept,
         )
-        return (fire, (dv[0], dv[1], dv[2])), [event]
+        return (fire, dv), [event]
     if isinstance(decision, Declined):
         declined = EscapeDeclined(
             t_ns=t_ns,

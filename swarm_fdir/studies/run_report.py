@@ -407,6 +407,10 @@ def recovery_table(summary: dict) -> str:
         for h in ("t [s]", "agent", "type", "policy", "action", "commands", "delivery delay [s]")
     )
     rows = []
+
+    def row(cells: tuple[str, ...]) -> None:
+        rows.append("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in cells) + "</tr>")
+
     for a in rec.get("actions", []):
         delay = a.get("delivery_delay_s")
         cells = (
@@ -420,23 +424,24 @@ def recovery_table(summary: dict) -> str:
             if not a.get("command_ids")
             else (f"{delay:.0f}" if delay is not None else "undelivered"),
         )
-        rows.append("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in cells) + "</tr>")
+        row(cells)
     for e in rec.get("escapes", []):  # a passivated agent's own burn (planning.escape)
         what = (
             f"fired {1000 * e['delta_v_mps']:.1f} mm/s at tick {e['fire_tick']}"
             if e["kind"] == "escape_burn"
             else f"not possible: {e['why']}"
         )
-        cells = (
-            f"{e['t_ns'] / 1e9:.0f}",
-            f"agent-{e['agent']}",
-            label_of("orbit_actuator"),
-            "escape burn (on board)",
-            what,
-            "-",
-            "-",
+        row(
+            (
+                f"{e['t_ns'] / 1e9:.0f}",
+                f"agent-{e['agent']}",
+                label_of("orbit_actuator"),
+                "escape burn (on board)",
+                what,
+                "-",
+                "-",
+            )
         )
-        rows.append("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in cells) + "</tr>")
     error = rec.get("belief_error")
     belief = (
         f"<p>Ground's belief error |H_ground - H| / H: {_num(error)}</p>"
